@@ -1,0 +1,34 @@
+"""Code printers: SymPy's NumPy and C99 printers, overriding only what they must.
+
+Both run with ``strict=True``: an expression that cannot be printed stops the build.
+"""
+from __future__ import annotations
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+from sympy.printing.numpy import NumPyPrinter
+
+__all__ = ["CPrinter", "PythonPrinter"]
+
+
+class CPrinter(C99CodePrinter):
+    """C99 with small integer powers as products (``x*x``, not ``pow(x, 2)``)."""
+
+    def __init__(self):
+        super().__init__({"strict": True})
+
+    def _print_Pow(self, expr):
+        base, exp = expr.as_base_exp()
+        if exp.is_Integer and 2 <= int(exp) <= 4:
+            b = self.parenthesize(base, sp.printing.precedence.PRECEDENCE["Mul"])
+            return "*".join([b] * int(exp))
+        if exp.is_Integer and -4 <= int(exp) <= -1:
+            return f"1.0/({self._print(base ** -exp)})"
+        return super()._print_Pow(expr)
+
+
+class PythonPrinter(NumPyPrinter):
+    """NumPy functions by bare name (the template imports them from numpy)."""
+
+    def __init__(self):
+        super().__init__({"fully_qualified_modules": False, "strict": True})

@@ -1,0 +1,1 @@
+"""Jinja2 templates that lay out the generated kernels."""
