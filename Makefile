@@ -1,0 +1,42 @@
+# isoride: `make demo` runs the paper's analysis and report; `make test` runs the tests.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: venv derive check-generated docs test demo bench clean example
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[all]'
+	touch $@
+
+venv: $(STAMP)
+
+## Regenerate the equations, kernels and the paper check from the configs.
+derive: $(STAMP)
+	$(PY) -m isoride.derive
+	$(VENV)/bin/isoride check-paper --out docs/paper-check.md
+
+## Fail when generated/ differs from a fresh derivation.
+check-generated: $(STAMP)
+	$(PY) -m isoride.derive --check
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+## The main job: the paper's model analysed, with figures and an HTML report in report/.
+demo: $(STAMP)
+	$(VENV)/bin/isoride report kaul2019 --out report
+
+bench: $(STAMP)
+	$(PY) bench/run.py --out bench/results.json
+
+## The stand-alone C example (one cc command, no Python).
+example:
+	cc -std=c99 -O2 -Igenerated -o examples/c/demo examples/c/demo.c generated/paper_iso2.c -lm
+	./examples/c/demo
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache report examples/c/demo

@@ -1,0 +1,137 @@
+"""Generated code: byte-for-byte reproducible, C = NumPy = symbolic, strict C compiles,
+sanitizers clean."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import GENERATED, random_values, run
+from isoride import generated
+from isoride.derive.energies import energies
+from isoride.derive.lagrange import matrices
+from isoride.kernels import get_kernel
+from isoride.topology import Topology
+
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+
+
+def test_committed_tree_matches_a_fresh_derivation_under_another_hash_seed(tmp_path):
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    r = run([sys.executable, "-m", "isoride.derive", "--out", str(tmp_path)], env=env)
+    assert r.returncode == 0, r.stderr
+    fresh = {p.name: p.read_bytes() for p in tmp_path.iterdir() if not p.name.startswith(".")}
+    committed = {p.name: p.read_bytes() for p in GENERATED.iterdir()
+                 if p.suffix in (".py", ".c", ".h", ".md")}
+    assert sorted(fresh) == sorted(committed)
+    changed = [n for n in fresh if fresh[n] != committed[n]]
+    assert not changed, f"generated/ is stale ({changed}): run `make derive`"
+
+
+def test_check_mode_reports_drift(tmp_path):
+    for p in GENERATED.iterdir():
+        if p.suffix in (".py", ".c", ".h", ".md"):
+            (tmp_path / p.name).write_bytes(p.read_bytes())
+    target = tmp_path / "paper_iso2.c"
+    target.write_text(target.read_text().replace("const double", "double", 1))
+    r = run([sys.executable, "-m", "isoride.derive", "--check", "--out", str(tmp_path)])
+    assert r.returncode == 1
+    assert "paper_iso2.c" in r.stdout and "make derive" in r.stderr
+
+
+def test_every_file_has_the_preamble():
+    for p in GENERATED.iterdir():
+        if p.suffix in (".py", ".c", ".h", ".md"):
+            head = p.read_text().splitlines()[:4]
+            assert any("Do not edit" in line for line in head), p.name
+
+
+def _symbolic(topology, values):
+    e = energies(topology)
+    subs = {s: values[s.name] for s in e.params}
+    return [np.array(A.xreplace(subs).evalf(30), dtype=float) for A in matrices(e).as_dict().values()]
+
+
+@pytest.mark.parametrize("name", generated.TOPOLOGIES)
+def test_c_equals_numpy_equals_symbolic(name, rng, cc):
+    top = Topology.from_name(name)
+    kernel = get_kernel(name)
+    sets = [random_values(top, rng) for _ in range(4)]
+    params = np.array([[v[n] for n in top.parameter_names] for v in sets])
+    by_numpy = kernel.matrices_numpy(params)
+    by_c = kernel.matrices_c(params)
+    assert kernel.c_library() is not None
+    for b in (0, 3):
+        ref = _symbolic(top, sets[b])
+        for k, r in enumerate(ref):
+            scale = np.abs(r).max()
+            np.testing.assert_allclose(by_numpy[k][b], r, rtol=1e-12, atol=1e-12 * scale)
+            np.testing.assert_allclose(by_c[k][b], r, rtol=1e-12, atol=1e-12 * scale)
+
+
+DRIVER = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "{name}.h"
+int main(void) {{
+    double params[{N}_NPARAM];
+    double M[{N}_NDOF * {N}_NDOF], C[{N}_NDOF * {N}_NDOF], K[{N}_NDOF * {N}_NDOF];
+    double Kh[{N}_NDOF * {N}_NINPUT], Ch[{N}_NDOF * {N}_NINPUT];
+    double *out[5] = {{M, C, K, Kh, Ch}};
+    int sizes[5] = {{{N}_NDOF * {N}_NDOF, {N}_NDOF * {N}_NDOF, {N}_NDOF * {N}_NDOF,
+                     {N}_NDOF * {N}_NINPUT, {N}_NDOF * {N}_NINPUT}};
+    int i, j;
+    for (i = 0; i < {N}_NPARAM; ++i)
+        if (scanf("%lf", &params[i]) != 1) return 2;
+    {name}_matrices(params, M, C, K, Kh, Ch);
+    for (j = 0; j < 5; ++j)
+        for (i = 0; i < sizes[j]; ++i) printf("%.17g\n", out[j][i]);
+    printf("%s\n", {name}_parameter_names[{N}_NPARAM - 1]);
+    return 0;
+}}
+"""
+
+
+@pytest.mark.parametrize("name", ["paper_iso2", "rigidbody_iso2", "paper_rigid"])
+@pytest.mark.parametrize("flags", [["-O2"], ["-O1", "-g", "-fsanitize=address,undefined",
+                                                 "-fno-sanitize-recover=all"]],
+                         ids=["strict", "sanitizers"])
+def test_c_kernel_standalone_strict_and_sanitized(name, flags, tmp_path, rng, cc):
+    top = Topology.from_name(name)
+    (tmp_path / "driver.c").write_text(DRIVER.format(name=name, N=name.upper()))
+    exe = tmp_path / "driver"
+    r = run([cc, *STRICT, *flags, "-I", str(GENERATED), "-o", str(exe),
+             str(tmp_path / "driver.c"), str(GENERATED / f"{name}.c"), "-lm"])
+    assert r.returncode == 0, r.stderr
+    values = random_values(top, rng)
+    vec = [values[n] for n in top.parameter_names]
+    r = run([str(exe)], input=" ".join(repr(x) for x in vec))
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.split()
+    assert lines[-1] == top.parameter_names[-1]
+    got = np.array(lines[:-1], dtype=float)
+    want = np.concatenate([a.ravel() for a in get_kernel(name).matrices_numpy(np.array(vec))])
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13 * np.abs(want).max())
+
+
+def test_example_program_builds_with_the_documented_command(tmp_path, cc):
+    root = GENERATED.parent
+    exe = tmp_path / "demo"
+    r = run([cc, "-std=c99", "-O2", "-I", str(GENERATED), "-o", str(exe),
+             str(root / "examples" / "c" / "demo.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
+    assert r.returncode == 0, r.stderr
+    r = run([str(exe)])
+    assert r.returncode == 0, r.stderr
+    # The demo assembles the paper's model and prints the diagonals of M and K.
+    assert "M[0][0] = 200" in r.stdout
+
+
+def test_direct_import_without_runtime():
+    from isoride.generated import paper_iso3
+
+    params = np.ones((2, 5, len(paper_iso3.PARAMETER_NAMES)))
+    out = paper_iso3.matrices(params)
+    assert out.M.shape == (2, 5, 8, 8) and out.Khat.shape == (2, 5, 8, 2)
+    with pytest.raises(ValueError, match="shape"):
+        paper_iso3.matrices(np.ones(3))
