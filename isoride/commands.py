@@ -1,8 +1,184 @@
-"""Analysis subcommands of the CLI (modal, frf, psd, time, compare, report)."""
+"""Analysis subcommands of the CLI: modal, frf, psd, time, comfort, compare, report."""
 from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .errors import InputError
 
 __all__ = ["register"]
 
 
+def _model(args):
+    from .model import load
+
+    model = load(args.config)
+    return model.rigid() if getattr(args, "rigid", False) else model
+
+
+def _grid(args):
+    from .system import frequency_grid
+
+    return frequency_grid(args.fmin, args.fmax, args.points, log=not args.linear)
+
+
+def _emit(args, result, text):
+    """--json to stdout, --csv to a file (whole or not at all), else the text form."""
+    from .output import csv_text, dumps, write_text_atomic
+
+    if getattr(args, "csv", None):
+        header, rows = result.csv_rows()
+        write_text_atomic(args.csv, csv_text(header, rows))
+    if args.json:
+        sys.stdout.write(dumps(result.to_dict()))
+    elif text is not None:
+        print(text)
+
+
+def cmd_modal(args):
+    r = _model(args).modal()
+    _emit(args, r, r.table())
+
+
+def cmd_frf(args):
+    model = _model(args)
+    r = model.frf(_grid(args), kind=args.kind, speed=args.speed)
+    peak = np.abs(r.values).max(0)
+    lines = [f"{args.kind} FRF of {model.name}, {args.fmin:g}-{args.fmax:g} Hz, peak magnitudes:"]
+    for i, d in enumerate(model.dofs):
+        vals = np.atleast_1d(peak[i])
+        lines.append(f"  {d:>6} [{r.unit(i)}]: " + ", ".join(f"{v:.4g}" for v in vals))
+    _emit(args, r, "\n".join(lines))
+
+
+def _road(args):
+    from .roads import RoadSpectrum, road_spectrum
+
+    if args.gd is not None:
+        return RoadSpectrum(args.gd, args.waviness)
+    return road_spectrum(args.road)
+
+
+def cmd_psd(args):
+    model = _model(args)
+    r = model.psd(_grid(args), speed=args.speed, road=_road(args))
+    lines = [f"acceleration PSD of {model.name} at {args.speed:g} m/s, {r.road.label}:",
+             f"  {'DOF':>6} {'rms':>11} {'peak Hz':>8}"]
+    for i, d in enumerate(model.dofs):
+        lines.append(f"  {d:>6} {r.rms[i]:11.4g} {r.peak_hz()[i]:8.2f}  ({model.dof_units[i]}/s²)")
+    _emit(args, r, "\n".join(lines))
+
+
+def cmd_time(args):
+    from .roads import ISO8608, Sinusoid
+
+    model = _model(args)
+    if args.dt <= 0 or args.duration <= 0:
+        raise InputError("--dt and --duration must be positive")
+    t = np.arange(0.0, args.duration + 0.5 * args.dt, args.dt)
+    if args.random:
+        road = ISO8608(args.random, args.speed, seed=args.seed)
+    else:
+        road = Sinusoid(args.amplitude, args.wavelength, args.speed)
+    r = model.time_response(t, road)
+    peak = np.abs(r.displacement).max(0)
+    lines = [f"time response of {model.name}, {args.duration:g} s: peak |displacement|"]
+    lines += [f"  {d:>6}: " + (f"{np.degrees(p):.4f} deg" if u == "rad" else f"{p * 1e3:.4f} mm")
+              for d, u, p in zip(model.dofs, model.dof_units, peak)]
+    _emit(args, r, "\n".join(lines))
+
+
+def cmd_comfort(args):
+    from .comfort import comfort
+
+    model = _model(args)
+    seat = tuple(args.seat) if args.seat else None
+    r = comfort(model, args.speed, _road(args), seat=seat)
+    text = (f"ISO 2631-1 at the seat {r.seat} m, {args.speed:g} m/s, {r.road}:\n"
+            + "\n".join(f"  {k:>8}: a_w = {v:.4f}" for k, v in r.weighted_rms.items())
+            + f"\n  total a_v = {r.total:.4f} m/s² ({', '.join(r.bands)})")
+    if args.json:
+        from .output import dumps
+
+        sys.stdout.write(dumps(r.to_dict()))
+    else:
+        print(text)
+
+
+def cmd_compare(args):
+    from .compare import compare
+    from .output import dumps
+
+    model = _model(args)
+    if not model.topology.isolated:
+        raise InputError(f"{args.config} already has a rigid powertrain: compare an isolated model")
+    c = compare(model, speed=args.speed, road=_road(args))
+    if args.json:
+        sys.stdout.write(dumps(c.to_dict()))
+    else:
+        print(c.table())
+
+
+def cmd_report(args):
+    from .report import write_report
+
+    path = write_report(_model(args), args.out)
+    print(f"report written to {path}")
+
+
 def register(command, with_config):
-    """Add the analysis subcommands to the parser."""
+    def grid(p, fmin=0.5, fmax=100.0, points=1000):
+        p.add_argument("--fmin", type=float, default=fmin, help=f"lowest frequency, Hz (default {fmin:g})")
+        p.add_argument("--fmax", type=float, default=fmax, help=f"highest frequency, Hz (default {fmax:g})")
+        p.add_argument("--points", type=int, default=points, help=f"grid points (default {points})")
+        p.add_argument("--linear", action="store_true", help="linear grid (default: logarithmic)")
+
+    def outputs(p, csv=True):
+        p.add_argument("--json", action="store_true", help="JSON on stdout")
+        if csv:
+            p.add_argument("--csv", metavar="FILE", help="write the arrays to a CSV file")
+
+    def road(p):
+        p.add_argument("--road", default="A", help="ISO 8608 class A-H (default A)")
+        p.add_argument("--gd", type=float, default=None, help="custom Gd(n0) in m^3 (n0 = 0.1 cycles/m)")
+        p.add_argument("--waviness", type=float, default=2.0, help="custom waviness w (default 2)")
+
+    p = with_config(command("modal", cmd_modal, "undamped and damped natural modes"))
+    p.add_argument("--json", action="store_true", help="JSON on stdout")
+
+    p = with_config(command("frf", cmd_frf, "transmissibility (Eq. 9) or acceleration FRF (Eq. 11)"))
+    p.add_argument("--kind", choices=("displacement", "acceleration"), default="displacement")
+    p.add_argument("--speed", type=float, default=None, help="m/s: wheelbase-filtered H* (Eq. 12)")
+    grid(p)
+    outputs(p)
+
+    p = with_config(command("psd", cmd_psd, "acceleration PSD on an ISO 8608 road (Eq. 13)"))
+    p.add_argument("--speed", type=float, default=20.0, help="m/s (default 20)")
+    road(p)
+    grid(p, fmax=50.0)
+    outputs(p)
+
+    p = with_config(command("time", cmd_time, "time response to a sinusoidal or random road (Eq. 10)"))
+    p.add_argument("--speed", type=float, default=17.0, help="m/s (default 17)")
+    p.add_argument("--amplitude", type=float, default=0.02, help="sinusoid amplitude, m (default 0.02)")
+    p.add_argument("--wavelength", type=float, default=6.0, help="sinusoid wavelength, m (default 6)")
+    p.add_argument("--random", metavar="CLASS", default=None, help="a random ISO 8608 road of this class instead")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=3.0, help="s (default 3)")
+    p.add_argument("--dt", type=float, default=5e-4, help="sample interval, s (default 5e-4)")
+    outputs(p)
+
+    p = with_config(command("comfort", cmd_comfort, "ISO 2631-1 weighted acceleration at the seat"))
+    p.add_argument("--speed", type=float, default=20.0)
+    p.add_argument("--seat", type=float, nargs=2, metavar=("X", "Y"), help="seat on the sprung mass from its CoM, m")
+    road(p)
+    outputs(p, csv=False)
+
+    p = with_config(command("compare", cmd_compare, "isolated versus rigid mount"), rigid=False)
+    p.add_argument("--speed", type=float, default=20.0)
+    road(p)
+    outputs(p, csv=False)
+
+    p = with_config(command("report", cmd_report, "the paper's figures and tables as PNG, SVG and HTML"))
+    p.add_argument("--out", required=True, help="output folder (replaced whole)")

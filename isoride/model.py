@@ -87,6 +87,17 @@ class Model:
         out = self.kernel.matrices_numpy(p) if backend == "numpy" else self.kernel.matrices_c(p)
         return Matrices(*out)
 
+    def system(self, params=None):
+        """The :class:`~isoride.system.LinearSystem` at ``params`` (default: the config's)."""
+        from .system import LinearSystem
+
+        if params is not None and np.ndim(params) != 1:
+            raise ValueError("system() takes one parameter vector; use matrices() for batches")
+        mats = self.matrices(params)
+        return LinearSystem(*mats, dofs=self.dofs, wheelbase=float(
+            self.wheelbase if params is None else params[self.parameter_names.index("p")]),
+            dof_units=self.dof_units, dof_descriptions=self.dof_descriptions, name=self.name)
+
     # --- variants ----------------------------------------------------------------------
     def with_values(self, **values) -> "Model":
         """A copy with some parameter values replaced (SI units, kernel names)."""

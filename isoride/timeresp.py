@@ -1,0 +1,90 @@
+"""Time response of Eq. 10 to a road, integrated exactly for piecewise-linear input.
+
+Between samples the road displacement u is linear (first-order hold) and its rate constant,
+so the input term Khat u + Chat ud is linear in time and one matrix exponential of an
+augmented system gives the exact step: no fixed-step explicit scheme, no step-size error
+beyond the input's interpolation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+from .system import as_system
+
+__all__ = ["TimeResponse", "time_response", "foh_step_matrices"]
+
+
+@dataclass(frozen=True)
+class TimeResponse:
+    t: np.ndarray
+    displacement: np.ndarray     # (len(t), n_dof), m and rad
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    road: np.ndarray             # (len(t), 2): front and rear road displacement, m
+    dofs: tuple
+    dof_units: tuple
+
+    def to_dict(self) -> dict:
+        return {"dofs": list(self.dofs), "t": self.t, "displacement": self.displacement,
+                "road": self.road, "peak_abs": np.abs(self.displacement).max(0)}
+
+    def csv_rows(self):
+        return (["t", "u_f", "u_r", *self.dofs],
+                [[t, *u, *q] for t, u, q in zip(self.t, self.road, self.displacement)])
+
+    def plot(self, dofs=None, ax=None):
+        from .plots import plot_time
+
+        return plot_time(self, dofs=dofs, ax=ax)
+
+
+def foh_step_matrices(A, B, h):
+    """Phi, G0, G1 with x(t+h) = Phi x + G0 w(t) + G1 w'(t) for w linear over the step."""
+    from scipy.linalg import expm
+
+    ns, m = A.shape[0], B.shape[1]
+    E = np.zeros((ns + 2 * m, ns + 2 * m))
+    E[:ns, :ns], E[:ns, ns:ns + m] = A, B
+    E[ns:ns + m, ns + m:] = np.eye(m)
+    F = expm(E * h)
+    return F[:ns, :ns], F[:ns, ns:ns + m], F[:ns, ns + m:]
+
+
+def time_response(model_or_system, t, road, params=None) -> TimeResponse:
+    """Response to ``road`` (e.g. :class:`isoride.roads.Sinusoid`) at the times ``t`` (s).
+
+    The model starts at rest at t[0].
+    """
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise InputError("t must be a 1-D array of at least two times")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise InputError("t must be finite and strictly increasing")
+    sys = as_system(model_or_system, params)
+    n = sys.n
+    u, ud = road.inputs(t, sys.wheelbase)
+    Minv = np.linalg.inv(sys.M)
+    A = sys.state_matrix()
+    # Input w = [u, ud]: over a step u is linear and ud its (constant) slope.
+    B = np.vstack([np.zeros((n, 4)), np.hstack([Minv @ sys.Khat, Minv @ sys.Chat])])
+    h = np.diff(t)
+    slope = np.diff(u, axis=0) / h[:, None]
+    w0 = np.hstack([u[:-1], slope])
+    w1 = np.hstack([slope, np.zeros_like(slope)])
+    x = np.zeros((t.size, 2 * n))
+    uniform = np.allclose(h, h[0], rtol=1e-9, atol=0)
+    if uniform:
+        Phi, G0, G1 = foh_step_matrices(A, B, h[0])
+        drive = w0 @ G0.T + w1 @ G1.T
+        for k in range(h.size):
+            x[k + 1] = Phi @ x[k] + drive[k]
+    else:
+        for k in range(h.size):
+            Phi, G0, G1 = foh_step_matrices(A, B, h[k])
+            x[k + 1] = Phi @ x[k] + G0 @ w0[k] + G1 @ w1[k]
+    q, qd = x[:, :n], x[:, n:]
+    qdd = (Minv @ (sys.Khat @ u.T + sys.Chat @ ud.T - sys.K @ q.T - sys.C @ qd.T)).T
+    return TimeResponse(t, q, qd, qdd, u, sys.dofs, sys.dof_units)

@@ -1,0 +1,263 @@
+"""Analyses against independent references: closed forms, time vs frequency domain, the
+road spectrum's variance, ISO 8041-1 Annex B, and mode pairing under heavy damping."""
+import json
+
+import numpy as np
+import pytest
+
+import isoride
+from conftest import ISORIDE, run
+from isoride.comfort import comfort, comfort_bands, weighting
+from isoride.errors import InputError
+from isoride.frf import frf, wheelbase_filter
+from isoride.modal import modal
+from isoride.psd import psd
+from isoride.roads import ISO8608, ISO8608_CLASSES, RoadSpectrum, Sinusoid, road_spectrum
+from isoride.system import LinearSystem
+from isoride.timeresp import time_response
+
+
+def sdof(m=10.0, k=4e4, c=120.0, wheelbase=1.0):
+    """Mass on a spring-damper to the front road input: m x'' + c (x' - u') + k (x - u) = 0."""
+    return LinearSystem([[m]], [[c]], [[k]], [[k, 0.0]], [[c, 0.0]], dofs=("x",), wheelbase=wheelbase)
+
+
+def test_sdof_modes_and_transmissibility_peak_closed_form():
+    m, k, c = 10.0, 4e4, 120.0
+    s = sdof(m, k, c)
+    wn, zeta = np.sqrt(k / m), c / (2 * np.sqrt(k * m))
+    r = modal(s)
+    assert r.undamped_hz[0] == pytest.approx(wn / (2 * np.pi), rel=1e-12)
+    assert r.damping_ratio[0] == pytest.approx(zeta, rel=1e-10)
+    assert r.damped_hz[0] == pytest.approx(wn * np.sqrt(1 - zeta**2) / (2 * np.pi), rel=1e-10)
+    # Base-excitation transmissibility and its peak at r* = sqrt(sqrt(1 + 8 z^2) - 1) / (2 z).
+    ratio = np.linspace(0.2, 3, 4001)
+    T = frf(s, ratio * wn / (2 * np.pi)).values[:, 0, 0]
+    closed = np.sqrt((1 + (2 * zeta * ratio) ** 2) / ((1 - ratio**2) ** 2 + (2 * zeta * ratio) ** 2))
+    np.testing.assert_allclose(np.abs(T), closed, rtol=1e-12)
+    r_peak = np.sqrt(np.sqrt(1 + 8 * zeta**2) - 1) / (2 * zeta)
+    f_fine = np.linspace(0.99, 1.01, 20001) * r_peak * wn / (2 * np.pi)
+    got = f_fine[np.argmax(np.abs(frf(s, f_fine).values[:, 0, 0]))]
+    assert got == pytest.approx(r_peak * wn / (2 * np.pi), rel=1e-5)
+
+
+def test_two_dof_quarter_car_closed_form_frequencies():
+    """Sprung mass on a suspension over an unsprung mass on a tyre: roots of the quartic."""
+    ms, mu, ks, kt = 250.0, 35.0, 2e4, 2e5
+    M = np.diag([ms, mu])
+    K = np.array([[ks, -ks], [-ks, ks + kt]])
+    s = LinearSystem(M, np.zeros((2, 2)), K, [[0, 0], [kt, 0]], np.zeros((2, 2)), ("ys", "yu"), 1.0)
+    # det(K - w^2 M) = 0  ->  ms mu w^4 - (ms (ks + kt) + mu ks) w^2 + ks kt = 0
+    a, b, c = ms * mu, -(ms * (ks + kt) + mu * ks), ks * kt
+    w2 = np.sort(np.roots([a, b, c]).real)
+    np.testing.assert_allclose(modal(s).undamped_hz, np.sqrt(w2) / (2 * np.pi), rtol=1e-12)
+    # Undamped static transmissibility is 1 for both; sprung |T| = ks kt / det at any w.
+    f = np.array([0.3, 5.0, 30.0])
+    w = 2 * np.pi * f
+    det = (ks - w**2 * ms) * (ks + kt - w**2 * mu) - ks**2
+    np.testing.assert_allclose(frf(s, f).values[:, 0, 0].real, ks * kt / det, rtol=1e-12)
+
+
+def test_wheelbase_filter_zeros_for_equal_front_and_rear():
+    V, p = 17.0, 1.4
+    k = np.arange(4)
+    f_zero = (2 * k + 1) * V / (2 * p)
+    f = np.concatenate([f_zero, [0.0, V / p]])
+    H = np.ones((f.size, 1, 2), complex)
+    Hs = wheelbase_filter(H, f, V, p)[:, 0]
+    np.testing.assert_allclose(np.abs(Hs[:4]), 0, atol=1e-12)
+    np.testing.assert_allclose(np.abs(Hs[4:]) ** 2, 4.0, rtol=1e-12)   # 4 cos^2(w p / 2V) = 4
+
+
+@pytest.fixture(scope="module")
+def paper_model():
+    return isoride.load("kaul2019")
+
+
+def test_time_domain_steady_state_matches_frequency_response(paper_model):
+    road = Sinusoid(0.02, 6.0, 17.0)
+    f0 = road.frequency_hz
+    dt = 1.0 / (f0 * 400)
+    t = np.arange(0.0, 8.0, dt)
+    r = time_response(paper_model, t, road)
+    tail = t > 6.0
+    X = np.column_stack([np.sin(2 * np.pi * f0 * t[tail]), np.cos(2 * np.pi * f0 * t[tail])])
+    coef, *_ = np.linalg.lstsq(X, r.displacement[tail], rcond=None)
+    measured = (coef[0] + 1j * coef[1])  # response = Im(A e^{i w t}) -> A = a_sin + i a_cos
+    H = frf(paper_model, [f0], kind="displacement", speed=17.0).values[0]
+    expected = 0.02 * H
+    np.testing.assert_allclose(np.abs(measured), np.abs(expected), rtol=1e-3)
+    np.testing.assert_allclose(np.angle(measured), np.angle(expected), atol=1e-3)
+
+
+def test_time_response_integrates_a_free_sdof_exactly():
+    s = sdof(m=2.0, k=800.0, c=4.0)
+    # A step of road height 1 at t = 0: x(t) follows the closed form of a step base input.
+    class Step:
+        def inputs(self, t, wheelbase):
+            u = np.where(t >= 0, 1.0, 0.0)
+            return np.stack([u, 0 * u], -1), np.zeros((t.size, 2))
+    t = np.linspace(0, 2, 2001)
+    x = time_response(s, t, Step()).displacement[:, 0]
+    wn, z = np.sqrt(400.0), 4.0 / (2 * np.sqrt(1600.0))
+    wd = wn * np.sqrt(1 - z**2)
+    # With u = 1 from t = 0 (and ud = 0): m x'' + c x' + k x = k -> x = 1 - e^{-z wn t}(cos + z wn/wd sin)
+    closed = 1 - np.exp(-z * wn * t) * (np.cos(wd * t) + z * wn / wd * np.sin(wd * t))
+    np.testing.assert_allclose(x, closed, atol=1e-12)
+
+
+def test_paper_claims_on_the_sinusoidal_road(paper_model):
+    t = np.arange(0, 3, 5e-4)
+    r = time_response(paper_model, t, Sinusoid(0.02, 6.0, 17.0))
+    assert np.abs(r.displacement[:, 0]).max() < 0.02      # sprung bounce below the 20 mm input
+    assert r.displacement.shape == (t.size, 8)
+    assert np.all(r.displacement[0] == 0)                 # starts at rest
+
+
+def test_road_psd_variance_matches_integral():
+    road = ISO8608("C", speed=20.0, seed=7, n_waves=400)
+    from scipy.integrate import quad
+
+    integral, _ = quad(road.spectrum.spatial, road.n_min, road.n_max, epsrel=1e-12, limit=200)
+    assert road.variance() == pytest.approx(integral, rel=1e-10)
+    # Over a length holding a whole number of every component's cycles, the synthesised
+    # profile's sample variance is that sum too (bands of 0.01 cycles/m from 0.01: n_i L odd).
+    road = ISO8608("C", speed=20.0, seed=7, n_min=0.01, n_max=4.01, n_waves=400)
+    x = np.linspace(0, 200.0, 20001)[:-1]
+    z, _ = road.profile(x)
+    assert np.var(z) == pytest.approx(road.variance(), rel=1e-9)
+    integral, _ = quad(road.spectrum.spatial, road.n_min, road.n_max, epsrel=1e-12, limit=200)
+    assert np.var(z) == pytest.approx(integral, rel=1e-9)
+
+
+def test_iso8608_class_table():
+    assert ISO8608_CLASSES["A"] == pytest.approx(16e-6)
+    assert ISO8608_CLASSES["D"] == pytest.approx(1024e-6)
+    assert ISO8608_CLASSES["H"] == pytest.approx(262144e-6)
+    s = road_spectrum("b")
+    assert s.spatial(0.1) == pytest.approx(64e-6) and s.spatial(1.0) == pytest.approx(64e-8)
+    # Temporal PSD for w = 2: Gd(n0) n0^2 V / f^2.
+    assert s.temporal(np.array([4.0]), 20.0)[0] == pytest.approx(64e-6 * 0.01 * 20 / 16)
+    with pytest.raises(InputError, match="unknown road"):
+        road_spectrum("Z")
+
+
+def test_psd_equals_frf_squared_times_road(paper_model):
+    f = np.linspace(0.5, 40, 300)
+    P = psd(paper_model, f, 20.0, "A")
+    H = frf(paper_model, f, kind="acceleration", speed=20.0).values
+    Gz = 16e-6 * 0.1**2 * 20.0 / f**2
+    np.testing.assert_allclose(P.values, np.abs(H) ** 2 * Gz[:, None], rtol=1e-12)
+    np.testing.assert_allclose(P.rms, np.sqrt(np.trapezoid(P.values, f, axis=0)), rtol=1e-12)
+
+
+def test_iso_weightings_annex_b():
+    assert abs(weighting("Wk", [1.0])[0]) == pytest.approx(0.4825, rel=1e-3)
+    assert abs(weighting("Wk", [10**0.6])[0]) == pytest.approx(0.9648, rel=1e-3)
+    assert abs(weighting("Wd", [1.0])[0]) == pytest.approx(1.011, rel=1e-3)
+
+
+def test_comfort_bands_overlap():
+    assert comfort_bands(0.2) == ("not uncomfortable",)
+    assert comfort_bands(0.55) == ("a little uncomfortable", "fairly uncomfortable")
+    assert comfort_bands(3.0) == ("extremely uncomfortable",)
+
+
+def test_comfort_seat_checks(paper_model):
+    with pytest.raises(InputError, match="within the wheelbase"):
+        comfort(paper_model, 20.0, seat=(1.0, 0.2))
+    r = comfort(paper_model, 20.0, "A")
+    assert r.total == pytest.approx(np.sqrt(sum((k * r.weighted_rms[a]) ** 2 for a, k in
+                                                 (("vertical", 1), ("fore-aft", 1), ("pitch", 0.4)))))
+
+
+def _track_by_continuation(system, steps=400):
+    """Follow each undamped mode's eigenvalue as damping grows from 0 to its full value."""
+    n = system.n
+    from scipy.linalg import eigh
+
+    w2, _ = eigh(system.K, system.M)
+    current = 1j * np.sqrt(w2)
+    for s in np.linspace(0, 1, steps + 1)[1:]:
+        part = LinearSystem(system.M, s * system.C, system.K, system.Khat, system.Chat, system.dofs, 1.0)
+        lam = np.linalg.eigvals(part.state_matrix())
+        lam = lam[lam.imag >= 0]
+        current = np.array([lam[np.argmin(np.abs(lam - c))] for c in current])
+    return current
+
+
+def test_mode_pairing_survives_heavy_damping(paper_model):
+    sys_ = paper_model.system()
+    r = modal(sys_)
+    assert (r.damping_ratio > 0.5).sum() >= 2      # Table 1 has two modes above 0.5
+    # Heavily damped modes reorder: damped frequencies are not in undamped order.
+    assert np.any(np.diff(r.damped_hz) < 0)
+    tracked = _track_by_continuation(sys_)
+    np.testing.assert_allclose(r.eigenvalues, tracked, rtol=1e-6)
+
+
+def test_batched_frf_and_psd_match_single_calls(paper_model):
+    f = np.geomspace(1, 50, 50)
+    P = np.tile(paper_model.parameter_vector(), (3, 1))
+    P[:, paper_model.parameter_names.index("iso1_ky")] *= [0.5, 1.0, 2.0]
+    H = paper_model.frf(f, kind="acceleration", params=P)
+    assert H.values.shape == (3, 50, 8, 2)
+    S = paper_model.psd(f, speed=20.0, road="A", params=P)
+    assert S.values.shape == (3, 50, 8) and S.rms.shape == (3, 8)
+    single = paper_model.psd(f, speed=20.0, road="A")
+    np.testing.assert_allclose(S.values[1], single.values, rtol=1e-12)
+    np.testing.assert_allclose(S.rms[1], single.rms, rtol=1e-12)
+
+
+def test_rigid_twin_has_the_merged_dofs(paper_model):
+    rigid = paper_model.rigid()
+    assert rigid.dofs == ("y", "theta", "y_f", "x_r", "y_r")
+    M = rigid.matrices().M
+    assert M[0, 0] == 325.0 and M[1, 1] == 46.0
+
+
+@pytest.mark.parametrize("args,message", [
+    (["psd", "kaul2019", "--speed", "0"], "speed must be positive"),
+    (["frf", "kaul2019", "--fmin", "10", "--fmax", "1"], "fmin must be below fmax"),
+    (["frf", "kaul2019", "--points", "0"], "at least 2 points"),
+    (["psd", "kaul2019", "--road", "Q"], "unknown road 'Q'"),
+    (["comfort", "kaul2019", "--seat", "1.5", "0.3"], "within the wheelbase"),
+    (["time", "kaul2019", "--dt", "-1"], "must be positive"),
+])
+def test_cli_argument_errors(args, message, tmp_path):
+    out = tmp_path / "x.csv"
+    r = run([*ISORIDE, *args, "--csv", str(out)] if args[0] in ("psd", "frf") else [*ISORIDE, *args])
+    assert r.returncode == 2, r.stdout
+    assert message in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_cli_modal_json_keys():
+    r = run([*ISORIDE, "modal", "kaul2019", "--json"])
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert set(out) >= {"dofs", "undamped_hz", "damped_hz", "damping_ratio", "mode_shapes", "description"}
+    assert out["undamped_hz"] == sorted(out["undamped_hz"])
+    assert all(max(abs(v) for v in s) == pytest.approx(1) and max(s, key=abs) > 0 for s in out["mode_shapes"])
+
+
+def test_cli_psd_csv(tmp_path):
+    out = tmp_path / "psd.csv"
+    r = run([*ISORIDE, "psd", "kaul2019", "--points", "20", "--csv", str(out)])
+    assert r.returncode == 0, r.stderr
+    lines = out.read_text().splitlines()
+    assert lines[0].split(",") == ["f_hz", "y", "theta", "y_f", "x_r", "y_r", "x_p", "y_p", "gamma"]
+    assert len(lines) == 21
+
+
+def test_report_writes_every_figure(tmp_path, paper_model):
+    from isoride.report import write_report
+
+    index = write_report(paper_model, tmp_path / "rep", {"duration_s": 0.5})
+    names = {p.name for p in (tmp_path / "rep").iterdir()}
+    for k in range(2, 16):
+        assert any(n.startswith(f"fig{k:02d}") and n.endswith(".png") for n in names), k
+        assert any(n.startswith(f"fig{k:02d}") and n.endswith(".svg") for n in names), k
+    text = index.read_text()
+    assert "Natural modes" in text and "Rigid mount" in text and "ISO 2631-1" in text
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no staging left

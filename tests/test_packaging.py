@@ -1,0 +1,67 @@
+"""Packaging: the wheel maps every folder under the isoride namespace, and the installed
+runtime works from the shipped kernels without SymPy."""
+import sys
+import zipfile
+
+import pytest
+
+from conftest import ROOT, run
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    out = tmp_path_factory.mktemp("wheel")
+    r = run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+             "-w", str(out), str(ROOT)])
+    assert r.returncode == 0, r.stderr
+    (path,) = out.glob("isoride-*.whl")
+    return path
+
+
+def test_wheel_has_no_generic_top_level_names(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names}
+    assert {t for t in tops if not t.endswith(".dist-info")} == {"isoride"}
+    for needed in ("isoride/generated/paper_iso2.py", "isoride/generated/paper_iso2.c",
+                   "isoride/generated/paper_iso2.h", "isoride/models/kaul2019.toml",
+                   "isoride/derive/lagrange.py", "isoride/templates/kernel.c.jinja"):
+        assert needed in names, needed
+
+
+def test_installed_runtime_runs_without_sympy(wheel, tmp_path):
+    target = tmp_path / "site"
+    r = run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)])
+    assert r.returncode == 0, r.stderr
+    code = f"""
+import sys
+sys.path.insert(0, {str(target)!r})
+sys.modules["sympy"] = None      # any import of SymPy now fails
+sys.modules["jinja2"] = None
+import isoride
+assert isoride.__file__.startswith({str(target)!r}), isoride.__file__
+m = isoride.load("kaul2019")
+r = m.modal()
+print(round(r.undamped_hz[0], 3), m.kernel.source_dir.name)
+from isoride.cli import main
+sys.exit(main(["psd", "kaul2019", "--points", "10", "--json"]))
+"""
+    r = run([sys.executable, "-c", code], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    first = r.stdout.splitlines()[0].split()
+    assert float(first[0]) > 1.0 and first[1] == "generated"
+
+
+def test_missing_kernel_without_sympy_says_run_make_derive(tmp_path):
+    code = """
+import sys
+sys.modules["sympy"] = None
+from isoride.kernels import get_kernel
+from isoride.errors import KernelError
+try:
+    get_kernel("rigidbody_iso7")
+except KernelError as exc:
+    print(exc)
+"""
+    r = run([sys.executable, "-c", code])
+    assert r.returncode == 0, r.stderr
+    assert "make derive" in r.stdout and "rigidbody_iso7" in r.stdout
