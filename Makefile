@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: venv derive check-generated docs test demo bench clean example
+.PHONY: venv derive check-generated test demo bench clean example calibrate
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,3 +40,10 @@ example:
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache report examples/c/demo
+
+## Identify the paper's unstated parameters from its Table 1 (rewrites models/kaul2019*.toml).
+FREE := c_f,c_r,c_tf,c_tr,iso1_cx=iso2_cx,iso1_cy,iso2_cy,c_sa,k_sa,alpha_sa
+calibrate: $(STAMP)
+	$(VENV)/bin/isoride calibrate kaul2019 --targets models/targets/paper-table1.toml \
+	    --free $(FREE) --out models/kaul2019.toml --rigid-twin models/kaul2019-rigid.toml
+	$(VENV)/bin/isoride reproduce kaul2019 --out docs/reproduction.md

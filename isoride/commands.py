@@ -127,6 +127,59 @@ def cmd_report(args):
     print(f"report written to {path}")
 
 
+def cmd_calibrate(args):
+    from .calibrate import calibrate
+    from .config import load_config, resolve_model_path
+    from .configwrite import apply_values
+    from .model import load
+    from .output import dumps, write_text_atomic
+    from .targets import load_targets
+
+    model = load(args.config)
+    targets = load_targets(args.targets)
+    free = [f for f in args.free.split(",") if f.strip()]
+    result = calibrate(model, targets, free, starts=args.starts, seed=args.seed)
+    by_name = {}
+    for p in result.parameters:
+        se = p["std_error"]
+        note = ((f"std. error {se:.1%}" if p["log_space"] else f"std. error {np.degrees(se):.2g} deg")
+                if np.isfinite(se) else "not determined")
+        note += (f", tied {p['name']}" if "=" in p["name"] else "")
+        note += ("" if p["identified"] else ", weakly determined: a guess")
+        for n in p["name"].split("="):
+            by_name[n] = (result.values[n], note)
+    outputs = [(resolve_model_path(args.config), model.topology, args.out)]
+    if args.rigid_twin:
+        twin = load_config(args.rigid_twin)
+        outputs.append((resolve_model_path(args.rigid_twin), twin.topology, args.rigid_twin))
+    texts = []
+    for src, top, dest in outputs:
+        names = [n for n in by_name if n in top.parameter_names]
+        texts.append((dest, apply_values(src.read_text(encoding="utf-8"), top,
+                                         {n: by_name[n][0] for n in names},
+                                         {n: by_name[n][1] for n in names},
+                                         source=f"[fitted] to {targets.title} (isoride calibrate)")))
+    for dest, text in texts:          # all rendered first: nothing is written half
+        write_text_atomic(dest, text)
+    if args.json:
+        sys.stdout.write(dumps(result.to_dict()))
+    else:
+        print(result.table())
+        print("wrote " + ", ".join(str(d) for d, _ in texts))
+
+
+def cmd_reproduce(args):
+    from .output import write_text_atomic
+    from .reproduce import reproduction_page
+
+    text = reproduction_page(args.config, args.targets)
+    if args.out:
+        write_text_atomic(args.out, text)
+        print(f"wrote {args.out}")
+    else:
+        sys.stdout.write(text)
+
+
 def register(command, with_config):
     def grid(p, fmin=0.5, fmax=100.0, points=1000):
         p.add_argument("--fmin", type=float, default=fmin, help=f"lowest frequency, Hz (default {fmin:g})")
@@ -179,6 +232,19 @@ def register(command, with_config):
     p.add_argument("--speed", type=float, default=20.0)
     road(p)
     outputs(p, csv=False)
+
+    p = with_config(command("calibrate", cmd_calibrate, "fit free parameters to modal targets"), rigid=False)
+    p.add_argument("--targets", required=True, help="targets TOML (e.g. models/targets/paper-table1.toml)")
+    p.add_argument("--free", required=True, help="comma-separated kernel parameter names; a=b ties two")
+    p.add_argument("--out", required=True, help="the calibrated config to write")
+    p.add_argument("--rigid-twin", default=None, help="also write the fitted values into this rigid-mount config")
+    p.add_argument("--starts", type=int, default=8, help="optimiser starts (default 8)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
+    p.add_argument("--json", action="store_true")
+
+    p = with_config(command("reproduce", cmd_reproduce, "the paper's numbers beside the model's (Markdown)"), rigid=False)
+    p.add_argument("--targets", default=None, help="targets TOML (default: the shipped paper-table1)")
+    p.add_argument("--out", default=None, help="write to this file")
 
     p = with_config(command("report", cmd_report, "the paper's figures and tables as PNG, SVG and HTML"))
     p.add_argument("--out", required=True, help="output folder (replaced whole)")

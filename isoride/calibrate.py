@@ -1,0 +1,184 @@
+"""`isoride calibrate`: fit free parameters so that the model's modes match targets.
+
+Residuals are relative errors of each target quantity (undamped and damped frequency,
+damping ratio) of the isolated model and of its rigid-mount twin, each target tied to a mode
+by MAC (see :mod:`isoride.targets`). ``scipy.optimize.least_squares`` with bounds runs from
+the config's values and from seeded random starts; positive parameters are fitted in log
+space. Whether the targets determine a parameter is read off the Jacobian at the solution.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+from .modal import modal
+from .system import LinearSystem
+from .targets import QUANTITIES, TargetSet, assign
+
+__all__ = ["calibrate", "CalibrationResult", "DEFAULT_BOUNDS", "TARGET_PRECISION"]
+
+# Search bounds by SI unit (positive ones are searched in log space).
+DEFAULT_BOUNDS = {"N/m": (1e2, 1e10), "N*s/m": (1.0, 1e5), "kg": (1e-2, 1e4),
+                  "kg*m^2": (1e-3, 1e3), "rad": (-np.pi / 4, np.pi / 4), "m": (-2.0, 2.0)}
+LOG_UNITS = {"N/m", "N*s/m", "kg", "kg*m^2"}
+TARGET_PRECISION = 0.01     # relative precision assumed for the targets (1 %)
+IDENTIFIED_SE = 0.10        # a parameter is identified if its standard error is below 10 %
+IDENTIFIED_SE_RAD = 0.02    # ... or, for an angle, below 0.02 rad
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    values: dict             # every parameter, SI, fitted ones replaced
+    parameters: list         # per free parameter: name, unit, initial, fitted, std_error, identified
+    targets: list            # per target quantity: key, twin, description, quantity, target, fitted, rel_error, mode, fit, note
+    cost: float
+    starts: int
+    best_start: int
+    singular_values: list
+
+    def to_dict(self) -> dict:
+        return {"parameters": self.parameters, "targets": self.targets, "cost": self.cost,
+                "starts": self.starts, "best_start": self.best_start,
+                "singular_values": self.singular_values}
+
+    def table(self) -> str:
+        lines = [f"{'target':<16} {'quantity':<14} {'target':>10} {'fitted':>10} {'rel err':>9}  description"]
+        for t in self.targets:
+            fitted = "-" if t["fitted"] is None else f"{t['fitted']:.4g}"
+            err = "-" if t["rel_error"] is None else f"{t['rel_error']:+.2%}"
+            flag = "" if t["fit"] else "  [not fitted]"
+            lines.append(f"{t['key']:<16} {t['quantity']:<14} {t['target']:>10.4g} {fitted:>10} {err:>9}  "
+                         f"{t['description']}{flag}")
+        lines += ["", f"{'parameter':<12} {'unit':<7} {'initial':>11} {'fitted':>11} {'std err':>9}  determined"]
+        for p in self.parameters:
+            se = f"{p['std_error']:.3g}" if np.isfinite(p["std_error"]) else "inf"
+            lines.append(f"{p['name']:<12} {p['unit']:<7} {p['initial']:>11.5g} {p['fitted']:>11.5g} {se:>9}  "
+                         + ("yes" if p["identified"] else "no (a guess: the targets barely constrain it)"))
+        lines.append(f"\nbest of {self.starts} starts: #{self.best_start}, cost {self.cost:.3e}")
+        return "\n".join(lines)
+
+
+def parse_free(items):
+    """Free parameters: each item a name, or names tied to one value ("iso1_cx=iso2_cx")."""
+    groups = []
+    for item in items:
+        groups.append(tuple(n.strip() for n in item.split("=") if n.strip()))
+    return groups
+
+
+class _Problem:
+    def __init__(self, model, targets: TargetSet, free):
+        names = model.parameter_names
+        groups = parse_free(free)
+        flat = [n for g in groups for n in g]
+        unknown = [f for f in flat if f not in names]
+        if unknown:
+            raise InputError(f"--free: unknown parameters {', '.join(unknown)}; this model has "
+                             f"{', '.join(names)}")
+        if len(set(flat)) != len(flat) or not groups or any(not g for g in groups):
+            raise InputError("--free must name each parameter once")
+        units = {p.name: p.unit for p in model.topology.parameters}
+        for g in groups:
+            if len({units[n] for n in g}) != 1:
+                raise InputError(f"--free: tied parameters {'='.join(g)} have different units")
+        self.model, self.free = model, ["=".join(g) for g in groups]
+        self.units = [units[g[0]] for g in groups]
+        self.log = np.array([u in LOG_UNITS for u in self.units])
+        self.base = model.parameter_vector()
+        self.groups = [[names.index(n) for n in g] for g in groups]
+        # A tied group starts from the mean of its members.
+        self.start = np.array([np.mean(self.base[g]) for g in self.groups])
+        self.iso_targets = [t for t in targets.for_twin("isolated")]
+        self.rigid_targets = [t for t in targets.for_twin("rigid")]
+        self.rigid = model.rigid() if self.rigid_targets else None
+        if self.rigid_targets and not model.topology.isolated:
+            raise InputError("rigid_mode targets need an isolated model (its rigid twin is derived from it)")
+        if self.rigid is not None:
+            self.rigid_index = [names.index(n) for n in self.rigid.parameter_names]
+        lo, hi = zip(*(DEFAULT_BOUNDS[u] for u in self.units))
+        self.lo, self.hi = self.to_x(np.array(lo)), self.to_x(np.array(hi))
+
+    def to_x(self, v):
+        return np.where(self.log, np.log(np.abs(v) + (v == 0)), v)
+
+    def from_x(self, x):
+        return np.where(self.log, np.exp(x), x)
+
+    def vector(self, x):
+        p = self.base.copy()
+        for g, v in zip(self.groups, self.from_x(x)):
+            p[g] = v
+        return p
+
+    def _modes(self, model, p):
+        M = model.kernel.matrices_numpy(p)
+        sys = LinearSystem(*M, dofs=model.dofs, wheelbase=1.0, dof_descriptions=model.dof_descriptions)
+        return modal(sys)
+
+    def evaluate(self, x, strict=False):
+        """[(target, quantity, fitted value, mode index)] for every target quantity."""
+        p = self.vector(x)
+        out = []
+        for model, targets, pv in ((self.model, self.iso_targets, p),
+                                   (self.rigid, self.rigid_targets, p[self.rigid_index] if self.rigid else None)):
+            if not targets:
+                continue
+            r = self._modes(model, pv)
+            idx, _ = assign(targets, r.mode_shapes, model.dofs, strict=strict)
+            for t, k in zip(targets, idx):
+                got = {"undamped_hz": r.undamped_hz[k], "damped_hz": r.damped_hz[k],
+                       "damping_ratio": r.damping_ratio[k]}
+                for q in QUANTITIES:
+                    if q in t.values:
+                        out.append((t, q, float(got[q]), int(k)))
+        return out
+
+    def residuals(self, x):
+        return np.array([fitted / t.values[q] - 1.0 for t, q, fitted, _ in self.evaluate(x) if t.fit])
+
+
+def calibrate(model, targets: TargetSet, free, starts: int = 8, seed: int = 0) -> CalibrationResult:
+    """Fit ``free`` parameters (kernel names) of ``model`` to ``targets``."""
+    from scipy.optimize import least_squares
+
+    if starts < 1:
+        raise InputError("--starts must be at least 1")
+    prob = _Problem(model, targets, free)
+    try:
+        prob.evaluate(prob.to_x(prob.start), strict=True)   # every target must match a mode
+    except ValueError as exc:
+        raise InputError(f"{targets.source}: {exc}") from None
+    x_init = np.clip(prob.to_x(prob.start), prob.lo, prob.hi)
+    rng = np.random.default_rng(seed)
+    inits = [x_init] + [rng.uniform(prob.lo, prob.hi) for _ in range(starts - 1)]
+    best, best_k = None, 0
+    for k, x0 in enumerate(inits):
+        res = least_squares(prob.residuals, x0, bounds=(prob.lo, prob.hi), method="trf",
+                            x_scale=1.0, max_nfev=150 * (len(x0) + 1))
+        if best is None or res.cost < best.cost - 1e-15:
+            best, best_k = res, k
+    x = best.x
+    J = best.jac
+    sv = np.linalg.svd(J, compute_uv=False)
+    cov = TARGET_PRECISION**2 * np.linalg.pinv(J.T @ J, rcond=1e-12)
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    null = sv.size and sv.min() < 1e-9 * sv.max()
+    fitted = prob.from_x(x)
+    params = []
+    for i, name in enumerate(prob.free):
+        limit = IDENTIFIED_SE if prob.log[i] else IDENTIFIED_SE_RAD
+        # A parameter the residuals do not depend on has a zero Jacobian column.
+        flat = np.linalg.norm(J[:, i]) < 1e-9 * max(np.linalg.norm(J), 1e-300)
+        params.append({"name": name, "unit": prob.units[i], "initial": float(prob.start[i]),
+                       "fitted": float(fitted[i]), "std_error": float("inf") if flat else float(se[i]),
+                       "log_space": bool(prob.log[i]),
+                       "identified": bool(not flat and se[i] < limit and not (null and se[i] == 0))})
+    rows = []
+    for t, q, got, k in prob.evaluate(x):
+        rows.append({"key": t.key, "twin": t.twin, "description": t.description, "quantity": q,
+                     "target": t.values[q], "fitted": got, "rel_error": got / t.values[q] - 1.0,
+                     "mode": k + 1, "fit": t.fit, "note": t.note})
+    values = dict(zip(model.parameter_names, prob.vector(x)))
+    return CalibrationResult(values, params, rows, float(best.cost), len(inits), best_k, sv.tolist())

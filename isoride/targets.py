@@ -1,0 +1,160 @@
+"""Modal targets for calibration, and how a target is tied to a model's mode.
+
+A target names its mode by a description in the words the paper uses ("Powertrain pitch with
+some rear unsprung hop") or by a shape (one value per DOF). A description becomes a shape
+template: the first body-motion named dominates, those after "coupled with" are strong,
+those after "with some" weak. Targets are assigned to modes one-to-one by MAC against those
+templates, never by sort order.
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ConfigError
+from .modal import mac
+
+__all__ = ["Target", "TargetSet", "load_targets", "template", "assign", "PHRASES", "MIN_MAC"]
+
+PHRASES = {  # the paper's words for each DOF
+    "sprung mass bounce": "y", "sprung mass pitch": "theta", "front unsprung hop": "y_f",
+    "rear unsprung fore-aft": "x_r", "rear unsprung hop": "y_r", "powertrain fore-aft": "x_p",
+    "powertrain bounce": "y_p", "powertrain pitch": "gamma",
+}
+WEIGHTS = {"main": 1.0, "strong": 0.7, "weak": 0.3}
+MIN_MAC = 0.5            # a target whose best mode scores lower matches no mode
+QUANTITIES = ("undamped_hz", "damped_hz", "damping_ratio")
+
+
+@dataclass(frozen=True)
+class Target:
+    twin: str                    # "isolated" or "rigid"
+    index: int                   # position in the file's list
+    description: str
+    shape: tuple | None          # explicit shape, per DOF, or None
+    values: dict                 # quantity -> target value
+    fit: bool = True
+    note: str = ""
+
+    @property
+    def key(self) -> str:
+        table = "mode" if self.twin == "isolated" else "rigid_mode"
+        return f"{table}[{self.index}]"
+
+
+@dataclass(frozen=True)
+class TargetSet:
+    source: str
+    title: str
+    targets: tuple
+
+    def for_twin(self, twin):
+        return [t for t in self.targets if t.twin == twin]
+
+
+def _phrases(text):
+    """(DOF, role) for each body motion named in a description, in order."""
+    low = text.lower()
+    found = []
+    for phrase, dof in PHRASES.items():
+        for m in re.finditer(re.escape(phrase), low):
+            found.append((m.start(), dof))
+    found.sort()
+    out = []
+    for pos, dof in found:
+        before = low[:pos]
+        role = "main" if not out else ("weak" if before.rfind("with some") > before.rfind("coupled with") else "strong")
+        if dof not in [d for d, _ in out]:
+            out.append((dof, role))
+    return out
+
+
+def template(description: str, dofs) -> np.ndarray:
+    """Shape template of a description over ``dofs``; raises ValueError if it names none."""
+    named = _phrases(description)
+    if not named:
+        raise ValueError(f"names no body motion (use the words: {', '.join(PHRASES)})")
+    missing = [d for d, _ in named if d not in dofs]
+    if missing:
+        raise ValueError(f"names {', '.join(missing)}, which this model does not have")
+    t = np.zeros(len(dofs))
+    for dof, role in named:
+        t[list(dofs).index(dof)] = WEIGHTS[role]
+    return t
+
+
+def assign(targets, shapes, dofs, strict=True):
+    """Mode index for each target (one-to-one, by MAC of |shape| with the template).
+
+    Returns (indices, macs); with ``strict``, raises ValueError naming a target that matches
+    no mode.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    temps = np.array([np.asarray(t.shape, float) if t.shape is not None else template(t.description, dofs)
+                      for t in targets])
+    score = mac(np.abs(temps).T, np.abs(shapes).T)          # (targets, modes)
+    rows, cols = linear_sum_assignment(-score)
+    idx = np.empty(len(targets), int)
+    idx[rows] = cols
+    for k, t in enumerate(targets):
+        if strict and score[k, idx[k]] < MIN_MAC:
+            best = int(np.argmax(score[k]))
+            raise ValueError(f"{t.key} ({t.description!r}) matches no mode of the model "
+                             f"(best MAC {score[k, best]:.2f}, with mode {best + 1})")
+    return idx, score[np.arange(len(targets)), idx]
+
+
+def load_targets(path) -> TargetSet:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(path, None, f"cannot read: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path, None, f"not valid TOML: {exc}") from None
+    for key in data:
+        if key not in ("source", "mode", "rigid_mode"):
+            raise ConfigError(path, key, "unknown table; allowed: source, mode, rigid_mode")
+    targets = []
+    for table, twin in (("mode", "isolated"), ("rigid_mode", "rigid")):
+        for i, entry in enumerate(data.get(table, [])):
+            key = f"{table}[{i}]"
+            allowed = {"description", "shape", *QUANTITIES, "fit", "note"}
+            for k in entry:
+                if k not in allowed:
+                    raise ConfigError(path, f"{key}.{k}", f"unknown key; allowed: {', '.join(sorted(allowed))}")
+            if "description" not in entry and "shape" not in entry:
+                raise ConfigError(path, key, "needs a description or a shape to tie it to a mode")
+            values = {}
+            for q in QUANTITIES:
+                if q in entry:
+                    v = entry[q]
+                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                        raise ConfigError(path, f"{key}.{q}", f"must be a finite number, got {v!r}")
+                    if q.endswith("_hz") and v <= 0:
+                        raise ConfigError(path, f"{key}.{q}", f"a frequency must be positive, got {v!r}")
+                    if q == "damping_ratio" and v < 0:
+                        raise ConfigError(path, f"{key}.{q}", f"must not be negative, got {v!r}")
+                    values[q] = float(v)
+            if not values:
+                raise ConfigError(path, key, f"gives none of {', '.join(QUANTITIES)}")
+            if values.get("damping_ratio", 0) >= 1 and "damped_hz" in values:
+                raise ConfigError(path, f"{key}.damping_ratio",
+                                  f"{values['damping_ratio']:g} >= 1 means no oscillation, but the mode "
+                                  f"has a damped frequency of {values['damped_hz']:g} Hz")
+            shape = entry.get("shape")
+            if shape is not None:
+                if not isinstance(shape, list) or not all(isinstance(v, (int, float)) for v in shape):
+                    raise ConfigError(path, f"{key}.shape", "must be a list of numbers, one per DOF")
+                shape = tuple(float(v) for v in shape)
+            targets.append(Target(twin, i, str(entry.get("description", "")), shape, values,
+                                  bool(entry.get("fit", True)), str(entry.get("note", ""))))
+    if not targets:
+        raise ConfigError(path, None, "no [[mode]] or [[rigid_mode]] targets")
+    return TargetSet(str(path), str(data.get("source", {}).get("title", path.stem)), tuple(targets))
