@@ -96,8 +96,18 @@ def assign(targets, shapes, dofs, strict=True):
     """
     from scipy.optimize import linear_sum_assignment
 
-    temps = np.array([np.asarray(t.shape, float) if t.shape is not None else template(t.description, dofs)
-                      for t in targets])
+    temps = []
+    for t in targets:
+        if t.shape is not None:
+            if len(t.shape) != len(dofs):
+                raise ValueError(f"{t.key}: shape has {len(t.shape)} values, the model {len(dofs)} DOFs")
+            temps.append(np.asarray(t.shape, float))
+            continue
+        try:
+            temps.append(template(t.description, dofs))
+        except ValueError as exc:
+            raise ValueError(f"{t.key} ({t.description!r}) {exc}") from None
+    temps = np.array(temps)
     score = mac(np.abs(temps).T, np.abs(shapes).T)          # (targets, modes)
     rows, cols = linear_sum_assignment(-score)
     idx = np.empty(len(targets), int)

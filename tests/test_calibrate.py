@@ -1,0 +1,173 @@
+"""Calibration: a synthetic round trip, determinism, the paper fit's residuals pinned, and
+bad targets rejected with a clear message."""
+import json
+
+import numpy as np
+import pytest
+
+import isoride
+from conftest import ISORIDE, ROOT, run
+from isoride.calibrate import _Problem, calibrate
+from isoride.config import load_config
+from isoride.errors import ConfigError, InputError
+from isoride.targets import Target, TargetSet, load_targets
+
+PAPER_TARGETS = ROOT / "models" / "targets" / "paper-table1.toml"
+
+
+@pytest.fixture(scope="module")
+def paper_model():
+    return isoride.load("kaul2019")
+
+
+def synthetic_targets(model):
+    r = model.modal()
+    return TargetSet("synthetic", "synthetic", tuple(
+        Target("isolated", k, f"mode {k + 1}", tuple(np.abs(r.mode_shapes[k])),
+               {"undamped_hz": r.undamped_hz[k], "damped_hz": r.damped_hz[k],
+                "damping_ratio": r.damping_ratio[k]}) for k in range(len(r.undamped_hz))))
+
+
+def test_synthetic_round_trip_recovers_the_parameters(paper_model):
+    truth = {"c_f": 700.0, "iso1_cy": 450.0, "k_sa": 2.0e8}
+    targets = synthetic_targets(paper_model.with_values(**truth))
+    # Forget them: start from the shipped values, which differ from the truth by 10-30 %.
+    res = calibrate(paper_model, targets, list(truth), starts=2, seed=3)
+    for p in res.parameters:
+        assert p["fitted"] == pytest.approx(truth[p["name"]], rel=1e-5), p
+        assert p["identified"], p
+    assert max(abs(t["rel_error"]) for t in res.targets) < 1e-7
+
+
+def test_same_seed_same_result(paper_model):
+    targets = synthetic_targets(paper_model.with_values(c_r=900.0))
+    a = calibrate(paper_model, targets, ["c_r", "c_tr"], starts=3, seed=11)
+    b = calibrate(paper_model, targets, ["c_r", "c_tr"], starts=3, seed=11)
+    assert [p["fitted"] for p in a.parameters] == [p["fitted"] for p in b.parameters]
+    assert a.best_start == b.best_start
+
+
+def test_a_parameter_the_targets_cannot_see_is_not_identified(paper_model):
+    """Only the sum of the two isolators' fore-aft dampers shapes the fore-aft mode."""
+    targets = synthetic_targets(paper_model)
+    res = calibrate(paper_model, targets, ["iso1_cx", "iso2_cx", "m"], starts=2)
+    by = {p["name"]: p for p in res.parameters}
+    assert not by["iso1_cx"]["identified"] and not by["iso2_cx"]["identified"]
+    assert by["m"]["identified"]
+
+
+def evaluate_shipped(model):
+    prob = _Problem(model, load_targets(PAPER_TARGETS), ["c_f"])
+    return prob.evaluate(prob.to_x(prob.start), strict=True)
+
+
+def test_shipped_paper_fit_meets_the_acceptance_bounds(paper_model):
+    rows = evaluate_shipped(paper_model)
+    err = {}
+    for t, q, got, _ in rows:
+        err.setdefault((t.twin, q), []).append((t.description, got / t.values[q] - 1))
+    assert max(abs(e) for _, e in err["isolated", "undamped_hz"]) < 0.01
+    assert max(abs(e) for _, e in err["isolated", "damping_ratio"]) < 0.05
+    assert max(abs(e) for _, e in err["isolated", "damped_hz"]) < 0.03
+    rigid = dict(err["rigid", "undamped_hz"])
+    for d in ("Rear unsprung hop", "Front unsprung hop", "Rear unsprung fore-aft"):
+        assert abs(rigid[d]) < 0.01, d
+    assert abs(rigid["Sprung mass bounce"]) < 0.05
+    assert rigid["Sprung mass pitch"] < -0.99            # 915.71 Hz: not reproduced, reported
+
+
+# The shipped fit's relative errors, pinned (percent, 2 decimals): a change to the model,
+# the kernels or the shipped values that moves them fails here.
+PINNED = {
+    ("isolated", 0): (0.53, 0.90, 0.05), ("isolated", 1): (0.26, 1.68, 0.00),
+    ("isolated", 2): (0.07, 0.08, 0.00), ("isolated", 3): (0.01, 0.05, -0.00),
+    ("isolated", 4): (0.02, 0.28, 0.01), ("isolated", 5): (0.24, -0.84, -0.40),
+    ("isolated", 6): (0.04, -0.58, -0.23), ("isolated", 7): (0.01, 0.01, 0.00),
+    ("rigid", 0): (-2.98,), ("rigid", 1): (0.50,), ("rigid", 2): (0.04,), ("rigid", 3): (-0.02,),
+}
+
+
+def test_shipped_paper_fit_residuals_are_pinned(paper_model):
+    got = {}
+    for t, q, value, _ in evaluate_shipped(paper_model):
+        if t.fit:
+            got.setdefault((t.twin, t.index), []).append(round(100 * (value / t.values[q] - 1), 2))
+    assert set(got) == set(PINNED)
+    for key, values in PINNED.items():
+        assert got[key] == pytest.approx(list(values), abs=0.011), key
+
+
+def test_rigid_twin_config_carries_the_same_fitted_values():
+    iso, rig = load_config("kaul2019").values, load_config("kaul2019-rigid").values
+    for name, value in rig.items():
+        assert iso[name] == pytest.approx(value, rel=1e-5), name
+
+
+def write(tmp_path, text):
+    p = tmp_path / "targets.toml"
+    p.write_text(text)
+    return p
+
+
+def test_target_that_names_no_body_motion(tmp_path, paper_model):
+    p = write(tmp_path, '[[mode]]\ndescription = "Steering wobble"\nundamped_hz = 8.0\n')
+    with pytest.raises(InputError, match=r"mode\[0\] .*names no body motion"):
+        calibrate(paper_model, load_targets(p), ["c_f"], starts=1)
+
+
+def test_target_for_a_dof_the_rigid_twin_lacks(tmp_path, paper_model):
+    p = write(tmp_path, '[[rigid_mode]]\ndescription = "Powertrain pitch"\nundamped_hz = 8.0\n')
+    with pytest.raises(InputError, match=r"names gamma, which this model does not have"):
+        calibrate(paper_model, load_targets(p), ["c_f"], starts=1)
+
+
+def test_target_shape_that_matches_no_mode(tmp_path, paper_model):
+    p = write(tmp_path, '[[mode]]\nshape = [1, -1, 1, -1, 1, -1, 1, -1]\nundamped_hz = 8.0\n')
+    with pytest.raises(InputError, match=r"matches no mode of the model \(best MAC 0\.\d+"):
+        calibrate(paper_model, load_targets(p), ["c_f"], starts=1)
+
+
+@pytest.mark.parametrize("body,message", [
+    ('undamped_hz = -3.0', r"mode\[0\]\.undamped_hz: a frequency must be positive"),
+    ('damped_hz = 3.0\ndamping_ratio = 1.2', r"mode\[0\]\.damping_ratio: 1\.2 >= 1 means no oscillation"),
+    ('damping_ratio = -0.1', r"must not be negative"),
+    ('undamped_hz = "fast"', r"must be a finite number"),
+    ('colour = 3', r"mode\[0\]\.colour: unknown key"),
+])
+def test_bad_target_values(tmp_path, body, message):
+    p = write(tmp_path, f'[[mode]]\ndescription = "Front unsprung hop"\n{body}\n')
+    with pytest.raises(ConfigError, match=message) as info:
+        load_targets(p)
+    assert str(p) in str(info.value)
+
+
+def test_cli_calibrate_writes_a_loadable_config(tmp_path):
+    src = tmp_path / "bike.toml"
+    src.write_text((ROOT / "models" / "kaul2019.toml").read_text())
+    targets = write(tmp_path, "\n".join([
+        '[[mode]]', 'description = "Front unsprung hop"', 'undamped_hz = 18.16', 'damping_ratio = 0.5',
+        '[[mode]]', 'description = "Rear unsprung hop with some powertrain pitch"', 'damping_ratio = 0.6', '']))
+    out = tmp_path / "fitted.toml"
+    r = run([*ISORIDE, "calibrate", str(src), "--targets", str(targets), "--free", "c_tf,c_tr",
+             "--starts", "2", "--out", str(out), "--json"])
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    fitted = {p["name"]: p["fitted"] for p in res["parameters"]}
+    cfg = load_config(out)
+    assert cfg.values["c_tf"] == pytest.approx(fitted["c_tf"], rel=1e-5)
+    assert "[fitted]" in out.read_text()
+    zeta = {t["description"]: t["fitted"] for t in res["targets"] if t["quantity"] == "damping_ratio"}
+    assert zeta["Front unsprung hop"] == pytest.approx(0.5, rel=1e-4)
+
+
+def test_cli_calibrate_unknown_free_parameter(tmp_path):
+    out = tmp_path / "x.toml"
+    r = run([*ISORIDE, "calibrate", "kaul2019", "--targets", str(PAPER_TARGETS), "--free", "c_q",
+             "--out", str(out)])
+    assert r.returncode == 2 and "unknown parameters c_q" in r.stderr and not out.exists()
+
+
+def test_reproduction_page_is_current():
+    from isoride.reproduce import reproduction_page
+
+    assert (ROOT / "docs" / "reproduction.md").read_text() == reproduction_page("kaul2019")
