@@ -25,8 +25,13 @@ def test_units_are_converted_to_si():
     assert c.values["k_f"] == 15e3
     assert c.values["iso1_kx"] == pytest.approx(358.5e3)
     assert c.values["iso2_x"] == pytest.approx(-0.320)
-    assert c.values["alpha_sa"] == pytest.approx(math.radians(5))
     assert c.isolator_names == ("front", "rear")
+
+
+def test_angles_in_degrees(tmp_path):
+    path = tmp_path / "bike.toml"
+    path.write_text(BASE.replace('angle = "0 deg"', 'angle = "30 deg"', 1))
+    assert load_config(path).values["iso1_angle"] == pytest.approx(math.radians(30))
 
 
 def test_bare_numbers_are_si(tmp_path):
@@ -50,7 +55,8 @@ BAD = [
     ('inertia = "8 kg*m^2"', 'inertia = "0 kg*m^2"', r"powertrain\.inertia: must be positive"),
     ('wheelbase = "1.4 m"', 'wheelbase = "0 m"', r"sprung\.wheelbase: must be positive"),
     ('stiffness = "24 kN/m"', 'stiffness = "-24 kN/m"', r"rear_suspension\.stiffness: must be positive"),
-    ('damping = "600 N*s/m"           # [assumed] c_f', 'damping = "-1 N*s/m"', r"front_suspension\.damping: must not be negative"),
+    ('[front_suspension]\nstiffness = "15 kN/m"           # [paper] k_f\ndamping',
+     '[front_suspension]\nstiffness = "15 kN/m"\ndamping = "-1 N*s/m"\n#', r"front_suspension\.damping: must not be negative"),
     ('mass = "18 kg"', "mass = nan", r"rear_unsprung\.mass: must be finite"),
     ('stiffness = "180 kN/m"          # [paper] k_pf', "stiffness = inf", r"front_tyre\.stiffness: must be finite"),
     ('rear_contact_to_cg = "0.7 m"', 'rear_contact_to_cg = "1.5 m"', r"sprung\.rear_contact_to_cg: must lie strictly between 0 and the wheelbase"),
