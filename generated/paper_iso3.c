@@ -380,3 +380,2674 @@ void paper_iso3_matrices_batch(size_t count, const double *params,
             Khat + b * PAPER_ISO3_NDOF * PAPER_ISO3_NINPUT, Chat + b * PAPER_ISO3_NDOF * PAPER_ISO3_NINPUT);
     }
 }
+
+
+/* ---- Frequency response and road PSD ------------------------------------------------
+ * For each parameter set and frequency w = 2 pi f:
+ *   Z(w) x = r(w),  Z = K - w^2 M + i w C,  r = (Khat + i w Chat) u
+ * with u = [1, exp(-i w p / V)] (the wheelbase filter folded into one right-hand side) or
+ * the two inputs separately. 4 frequencies are solved at once, one per SIMD lane, by
+ * Gaussian elimination with partial pivoting chosen per lane.
+ */
+
+/* A lane vector: GCC/Clang vector types where available, else one lane of plain C99. */
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(ISORIDE_SCALAR)
+#define PAPER_ISO3_LANES 4
+typedef double paper_iso3_vd __attribute__((vector_size(8 * 4)));
+typedef long long paper_iso3_vl __attribute__((vector_size(8 * 4)));
+#define PAPER_ISO3_SEL(m, a, b) ((paper_iso3_vd)(((paper_iso3_vl)(a) & (m)) | ((paper_iso3_vl)(b) & ~(m))))
+static int paper_iso3_any(const paper_iso3_vl *m)
+{
+    long long out[4], any = 0;
+    int l;
+    memcpy(out, m, sizeof out);
+    for (l = 0; l < 4; ++l)
+        any |= out[l];
+    return any != 0;
+}
+#else
+#define PAPER_ISO3_LANES 1
+typedef double paper_iso3_vd;
+typedef long long paper_iso3_vl;
+#define PAPER_ISO3_SEL(m, a, b) ((m) ? (a) : (b))
+#define paper_iso3_any(m) (*(m) != 0)
+#endif
+/* Solve Z x = r for PAPER_ISO3_LANES frequencies at once (1 right-hand side), r from
+ * the road input; returns x in (xr, xi). Partial pivoting: the pivot row is chosen per lane and
+ * swapped in by blending. */
+static void paper_iso3_solve1(const double *M, const double *C, const double *K,
+    const double *Khat, const double *Chat, const paper_iso3_vd *wp, const paper_iso3_vd *crp, const paper_iso3_vd *cip,
+    paper_iso3_vd xr[1][8], paper_iso3_vd xi[1][8])
+{
+    const paper_iso3_vd w = *wp, cr = *crp, ci = *cip;
+    paper_iso3_vd ar[8][8], ai[8][8], best, m, fr, fi, tr, ti, inv_re, inv_im, d;
+    paper_iso3_vl piv, gt, sel;
+    const paper_iso3_vd w2 = w * w;
+    int i, j;
+    for (i = 0; i < 8; ++i) {
+        for (j = 0; j < 8; ++j) {
+            ar[i][j] = K[i * 8 + j] - w2 * M[i * 8 + j];
+            ai[i][j] = w * C[i * 8 + j];
+        }
+        /* front + rear * exp(-i w p / V) */
+        xr[0][i] = Khat[2 * i] + Khat[2 * i + 1] * cr - w * Chat[2 * i + 1] * ci;
+        xi[0][i] = w * Chat[2 * i] + Khat[2 * i + 1] * ci + w * Chat[2 * i + 1] * cr;
+    }
+    /* column 0 */
+    best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
+    piv = best != best;  /* all false */
+    m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
+    gt = m > best;
+    piv = (gt & 1) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
+    gt = m > best;
+    piv = (gt & 2) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[5][0] * ar[5][0] + ai[5][0] * ai[5][0];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][0] * ar[6][0] + ai[6][0] * ai[6][0];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][0] * ar[7][0] + ai[7][0] * ai[7][0];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 1;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[1][0], tr); ar[1][0] = PAPER_ISO3_SEL(sel, tr, ar[1][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[1][0], ti); ai[1][0] = PAPER_ISO3_SEL(sel, ti, ai[1][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[1][1], tr); ar[1][1] = PAPER_ISO3_SEL(sel, tr, ar[1][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[1][1], ti); ai[1][1] = PAPER_ISO3_SEL(sel, ti, ai[1][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[1][2], tr); ar[1][2] = PAPER_ISO3_SEL(sel, tr, ar[1][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[1][2], ti); ai[1][2] = PAPER_ISO3_SEL(sel, ti, ai[1][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[1][3], tr); ar[1][3] = PAPER_ISO3_SEL(sel, tr, ar[1][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[1][3], ti); ai[1][3] = PAPER_ISO3_SEL(sel, ti, ai[1][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[1][4], tr); ar[1][4] = PAPER_ISO3_SEL(sel, tr, ar[1][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[1][4], ti); ai[1][4] = PAPER_ISO3_SEL(sel, ti, ai[1][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[1][5], tr); ar[1][5] = PAPER_ISO3_SEL(sel, tr, ar[1][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[1][5], ti); ai[1][5] = PAPER_ISO3_SEL(sel, ti, ai[1][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[1][6], tr); ar[1][6] = PAPER_ISO3_SEL(sel, tr, ar[1][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[1][6], ti); ai[1][6] = PAPER_ISO3_SEL(sel, ti, ai[1][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[1][7], tr); ar[1][7] = PAPER_ISO3_SEL(sel, tr, ar[1][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[1][7], ti); ai[1][7] = PAPER_ISO3_SEL(sel, ti, ai[1][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][1], tr); xr[0][1] = PAPER_ISO3_SEL(sel, tr, xr[0][1]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][1], ti); xi[0][1] = PAPER_ISO3_SEL(sel, ti, xi[0][1]);
+    }
+    sel = piv == 2;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[2][0], tr); ar[2][0] = PAPER_ISO3_SEL(sel, tr, ar[2][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[2][0], ti); ai[2][0] = PAPER_ISO3_SEL(sel, ti, ai[2][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_ISO3_SEL(sel, tr, ar[2][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_ISO3_SEL(sel, ti, ai[2][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_ISO3_SEL(sel, tr, ar[2][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_ISO3_SEL(sel, ti, ai[2][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_ISO3_SEL(sel, tr, ar[2][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_ISO3_SEL(sel, ti, ai[2][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_ISO3_SEL(sel, tr, ar[2][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_ISO3_SEL(sel, ti, ai[2][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[2][5], tr); ar[2][5] = PAPER_ISO3_SEL(sel, tr, ar[2][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[2][5], ti); ai[2][5] = PAPER_ISO3_SEL(sel, ti, ai[2][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[2][6], tr); ar[2][6] = PAPER_ISO3_SEL(sel, tr, ar[2][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[2][6], ti); ai[2][6] = PAPER_ISO3_SEL(sel, ti, ai[2][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[2][7], tr); ar[2][7] = PAPER_ISO3_SEL(sel, tr, ar[2][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[2][7], ti); ai[2][7] = PAPER_ISO3_SEL(sel, ti, ai[2][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_ISO3_SEL(sel, tr, xr[0][2]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_ISO3_SEL(sel, ti, xi[0][2]);
+    }
+    sel = piv == 3;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[3][0], tr); ar[3][0] = PAPER_ISO3_SEL(sel, tr, ar[3][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[3][0], ti); ai[3][0] = PAPER_ISO3_SEL(sel, ti, ai[3][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_ISO3_SEL(sel, tr, ar[3][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_ISO3_SEL(sel, ti, ai[3][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
+    }
+    sel = piv == 4;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[4][0], tr); ar[4][0] = PAPER_ISO3_SEL(sel, tr, ar[4][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[4][0], ti); ai[4][0] = PAPER_ISO3_SEL(sel, ti, ai[4][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_ISO3_SEL(sel, tr, ar[4][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_ISO3_SEL(sel, ti, ai[4][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
+    }
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[5][0], tr); ar[5][0] = PAPER_ISO3_SEL(sel, tr, ar[5][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[5][0], ti); ai[5][0] = PAPER_ISO3_SEL(sel, ti, ai[5][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[5][1], tr); ar[5][1] = PAPER_ISO3_SEL(sel, tr, ar[5][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[5][1], ti); ai[5][1] = PAPER_ISO3_SEL(sel, ti, ai[5][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[6][0], tr); ar[6][0] = PAPER_ISO3_SEL(sel, tr, ar[6][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[6][0], ti); ai[6][0] = PAPER_ISO3_SEL(sel, ti, ai[6][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[6][1], tr); ar[6][1] = PAPER_ISO3_SEL(sel, tr, ar[6][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[6][1], ti); ai[6][1] = PAPER_ISO3_SEL(sel, ti, ai[6][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[7][0], tr); ar[7][0] = PAPER_ISO3_SEL(sel, tr, ar[7][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[7][0], ti); ai[7][0] = PAPER_ISO3_SEL(sel, ti, ai[7][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[7][1], tr); ar[7][1] = PAPER_ISO3_SEL(sel, tr, ar[7][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[7][1], ti); ai[7][1] = PAPER_ISO3_SEL(sel, ti, ai[7][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    }
+    d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
+    inv_re = ar[0][0] * d;
+    inv_im = -ai[0][0] * d;
+    ar[0][0] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[0][0] = inv_im;
+    fr = ar[1][0] * inv_re - ai[1][0] * inv_im;
+    fi = ar[1][0] * inv_im + ai[1][0] * inv_re;
+    ar[1][1] = ar[1][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[1][1] = ai[1][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[1][2] = ar[1][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[1][2] = ai[1][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[1][3] = ar[1][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[1][3] = ai[1][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[1][4] = ar[1][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[1][4] = ai[1][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[1][5] = ar[1][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[1][5] = ai[1][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[1][6] = ar[1][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[1][6] = ai[1][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[1][7] = ar[1][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[1][7] = ai[1][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][1] = xr[0][1] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][1] = xi[0][1] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[2][0] * inv_re - ai[2][0] * inv_im;
+    fi = ar[2][0] * inv_im + ai[2][0] * inv_re;
+    ar[2][1] = ar[2][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[2][1] = ai[2][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[2][2] = ar[2][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[2][2] = ai[2][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[2][3] = ar[2][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[2][3] = ai[2][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[2][4] = ar[2][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[2][4] = ai[2][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[2][5] = ar[2][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[2][5] = ai[2][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[2][6] = ar[2][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[2][6] = ai[2][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[2][7] = ar[2][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[2][7] = ai[2][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][2] = xr[0][2] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][2] = xi[0][2] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[3][0] * inv_re - ai[3][0] * inv_im;
+    fi = ar[3][0] * inv_im + ai[3][0] * inv_re;
+    ar[3][1] = ar[3][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[3][1] = ai[3][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[3][2] = ar[3][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[3][2] = ai[3][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[3][3] = ar[3][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[3][3] = ai[3][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[3][4] = ar[3][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[3][4] = ai[3][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[3][5] = ar[3][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[3][5] = ai[3][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[3][6] = ar[3][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[3][6] = ai[3][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[3][7] = ar[3][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[3][7] = ai[3][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][3] = xr[0][3] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][3] = xi[0][3] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[4][0] * inv_re - ai[4][0] * inv_im;
+    fi = ar[4][0] * inv_im + ai[4][0] * inv_re;
+    ar[4][1] = ar[4][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[4][1] = ai[4][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[4][2] = ar[4][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[4][2] = ai[4][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[4][3] = ar[4][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[4][3] = ai[4][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[4][4] = ar[4][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[4][4] = ai[4][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[4][5] = ar[4][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[4][5] = ai[4][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[4][6] = ar[4][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[4][6] = ai[4][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[4][7] = ar[4][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[4][7] = ai[4][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][4] = xr[0][4] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[5][0] * inv_re - ai[5][0] * inv_im;
+    fi = ar[5][0] * inv_im + ai[5][0] * inv_re;
+    ar[5][1] = ar[5][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[5][1] = ai[5][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[5][2] = ar[5][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[5][2] = ai[5][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[5][3] = ar[5][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[5][3] = ai[5][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[5][4] = ar[5][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[5][4] = ai[5][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[5][5] = ar[5][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[5][5] = ai[5][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[5][6] = ar[5][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[5][6] = ai[5][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[5][7] = ar[5][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[5][7] = ai[5][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][5] = xi[0][5] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[6][0] * inv_re - ai[6][0] * inv_im;
+    fi = ar[6][0] * inv_im + ai[6][0] * inv_re;
+    ar[6][1] = ar[6][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[6][1] = ai[6][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[6][2] = ar[6][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[6][2] = ai[6][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[6][3] = ar[6][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[6][3] = ai[6][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[6][4] = ar[6][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[6][4] = ai[6][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[6][5] = ar[6][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[6][5] = ai[6][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[6][6] = ar[6][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[6][6] = ai[6][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[6][7] = ar[6][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[6][7] = ai[6][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][6] = xi[0][6] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[7][0] * inv_re - ai[7][0] * inv_im;
+    fi = ar[7][0] * inv_im + ai[7][0] * inv_re;
+    ar[7][1] = ar[7][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[7][1] = ai[7][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[7][2] = ar[7][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[7][2] = ai[7][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[7][3] = ar[7][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[7][3] = ai[7][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[7][4] = ar[7][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[7][4] = ai[7][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[7][5] = ar[7][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[7][5] = ai[7][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[7][6] = ar[7][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[7][6] = ai[7][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[7][7] = ar[7][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[7][7] = ai[7][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][7] = xi[0][7] - fr * xi[0][0] - fi * xr[0][0];
+    /* column 1 */
+    best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
+    piv = best != best;  /* all false */
+    m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
+    gt = m > best;
+    piv = (gt & 2) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[5][1] * ar[5][1] + ai[5][1] * ai[5][1];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][1] * ar[6][1] + ai[6][1] * ai[6][1];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][1] * ar[7][1] + ai[7][1] * ai[7][1];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 2;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_ISO3_SEL(sel, tr, ar[2][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_ISO3_SEL(sel, ti, ai[2][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_ISO3_SEL(sel, tr, ar[2][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_ISO3_SEL(sel, ti, ai[2][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_ISO3_SEL(sel, tr, ar[2][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_ISO3_SEL(sel, ti, ai[2][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_ISO3_SEL(sel, tr, ar[2][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_ISO3_SEL(sel, ti, ai[2][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[2][5], tr); ar[2][5] = PAPER_ISO3_SEL(sel, tr, ar[2][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[2][5], ti); ai[2][5] = PAPER_ISO3_SEL(sel, ti, ai[2][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[2][6], tr); ar[2][6] = PAPER_ISO3_SEL(sel, tr, ar[2][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[2][6], ti); ai[2][6] = PAPER_ISO3_SEL(sel, ti, ai[2][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[2][7], tr); ar[2][7] = PAPER_ISO3_SEL(sel, tr, ar[2][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[2][7], ti); ai[2][7] = PAPER_ISO3_SEL(sel, ti, ai[2][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_ISO3_SEL(sel, tr, xr[0][2]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_ISO3_SEL(sel, ti, xi[0][2]);
+    }
+    sel = piv == 3;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_ISO3_SEL(sel, tr, ar[3][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_ISO3_SEL(sel, ti, ai[3][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
+    }
+    sel = piv == 4;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_ISO3_SEL(sel, tr, ar[4][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_ISO3_SEL(sel, ti, ai[4][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
+    }
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[5][1], tr); ar[5][1] = PAPER_ISO3_SEL(sel, tr, ar[5][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[5][1], ti); ai[5][1] = PAPER_ISO3_SEL(sel, ti, ai[5][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[6][1], tr); ar[6][1] = PAPER_ISO3_SEL(sel, tr, ar[6][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[6][1], ti); ai[6][1] = PAPER_ISO3_SEL(sel, ti, ai[6][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[7][1], tr); ar[7][1] = PAPER_ISO3_SEL(sel, tr, ar[7][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[7][1], ti); ai[7][1] = PAPER_ISO3_SEL(sel, ti, ai[7][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    }
+    d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
+    inv_re = ar[1][1] * d;
+    inv_im = -ai[1][1] * d;
+    ar[1][1] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[1][1] = inv_im;
+    fr = ar[2][1] * inv_re - ai[2][1] * inv_im;
+    fi = ar[2][1] * inv_im + ai[2][1] * inv_re;
+    ar[2][2] = ar[2][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[2][2] = ai[2][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[2][3] = ar[2][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[2][3] = ai[2][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[2][4] = ar[2][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[2][4] = ai[2][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[2][5] = ar[2][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[2][5] = ai[2][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[2][6] = ar[2][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[2][6] = ai[2][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[2][7] = ar[2][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[2][7] = ai[2][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][2] = xr[0][2] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][2] = xi[0][2] - fr * xi[0][1] - fi * xr[0][1];
+    fr = ar[3][1] * inv_re - ai[3][1] * inv_im;
+    fi = ar[3][1] * inv_im + ai[3][1] * inv_re;
+    ar[3][2] = ar[3][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[3][2] = ai[3][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[3][3] = ar[3][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[3][3] = ai[3][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[3][4] = ar[3][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[3][4] = ai[3][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[3][5] = ar[3][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[3][5] = ai[3][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[3][6] = ar[3][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[3][6] = ai[3][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[3][7] = ar[3][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[3][7] = ai[3][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][3] = xr[0][3] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][3] = xi[0][3] - fr * xi[0][1] - fi * xr[0][1];
+    fr = ar[4][1] * inv_re - ai[4][1] * inv_im;
+    fi = ar[4][1] * inv_im + ai[4][1] * inv_re;
+    ar[4][2] = ar[4][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[4][2] = ai[4][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[4][3] = ar[4][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[4][3] = ai[4][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[4][4] = ar[4][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[4][4] = ai[4][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[4][5] = ar[4][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[4][5] = ai[4][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[4][6] = ar[4][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[4][6] = ai[4][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[4][7] = ar[4][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[4][7] = ai[4][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][4] = xr[0][4] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
+    fr = ar[5][1] * inv_re - ai[5][1] * inv_im;
+    fi = ar[5][1] * inv_im + ai[5][1] * inv_re;
+    ar[5][2] = ar[5][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[5][2] = ai[5][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[5][3] = ar[5][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[5][3] = ai[5][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[5][4] = ar[5][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[5][4] = ai[5][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[5][5] = ar[5][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[5][5] = ai[5][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[5][6] = ar[5][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[5][6] = ai[5][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[5][7] = ar[5][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[5][7] = ai[5][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][5] = xi[0][5] - fr * xi[0][1] - fi * xr[0][1];
+    fr = ar[6][1] * inv_re - ai[6][1] * inv_im;
+    fi = ar[6][1] * inv_im + ai[6][1] * inv_re;
+    ar[6][2] = ar[6][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[6][2] = ai[6][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[6][3] = ar[6][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[6][3] = ai[6][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[6][4] = ar[6][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[6][4] = ai[6][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[6][5] = ar[6][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[6][5] = ai[6][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[6][6] = ar[6][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[6][6] = ai[6][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[6][7] = ar[6][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[6][7] = ai[6][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][6] = xi[0][6] - fr * xi[0][1] - fi * xr[0][1];
+    fr = ar[7][1] * inv_re - ai[7][1] * inv_im;
+    fi = ar[7][1] * inv_im + ai[7][1] * inv_re;
+    ar[7][2] = ar[7][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[7][2] = ai[7][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[7][3] = ar[7][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[7][3] = ai[7][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[7][4] = ar[7][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[7][4] = ai[7][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[7][5] = ar[7][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[7][5] = ai[7][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[7][6] = ar[7][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[7][6] = ai[7][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[7][7] = ar[7][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[7][7] = ai[7][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][7] = xi[0][7] - fr * xi[0][1] - fi * xr[0][1];
+    /* column 2 */
+    best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
+    piv = best != best;  /* all false */
+    m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[5][2] * ar[5][2] + ai[5][2] * ai[5][2];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][2] * ar[6][2] + ai[6][2] * ai[6][2];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][2] * ar[7][2] + ai[7][2] * ai[7][2];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 3;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
+    }
+    sel = piv == 4;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
+    }
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    }
+    d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
+    inv_re = ar[2][2] * d;
+    inv_im = -ai[2][2] * d;
+    ar[2][2] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[2][2] = inv_im;
+    fr = ar[3][2] * inv_re - ai[3][2] * inv_im;
+    fi = ar[3][2] * inv_im + ai[3][2] * inv_re;
+    ar[3][3] = ar[3][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[3][3] = ai[3][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[3][4] = ar[3][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[3][4] = ai[3][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[3][5] = ar[3][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[3][5] = ai[3][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[3][6] = ar[3][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[3][6] = ai[3][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[3][7] = ar[3][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[3][7] = ai[3][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][3] = xr[0][3] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][3] = xi[0][3] - fr * xi[0][2] - fi * xr[0][2];
+    fr = ar[4][2] * inv_re - ai[4][2] * inv_im;
+    fi = ar[4][2] * inv_im + ai[4][2] * inv_re;
+    ar[4][3] = ar[4][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[4][3] = ai[4][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[4][4] = ar[4][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[4][4] = ai[4][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[4][5] = ar[4][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[4][5] = ai[4][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[4][6] = ar[4][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[4][6] = ai[4][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[4][7] = ar[4][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[4][7] = ai[4][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][4] = xr[0][4] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
+    fr = ar[5][2] * inv_re - ai[5][2] * inv_im;
+    fi = ar[5][2] * inv_im + ai[5][2] * inv_re;
+    ar[5][3] = ar[5][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[5][3] = ai[5][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[5][4] = ar[5][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[5][4] = ai[5][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[5][5] = ar[5][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[5][5] = ai[5][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[5][6] = ar[5][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[5][6] = ai[5][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[5][7] = ar[5][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[5][7] = ai[5][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][5] = xi[0][5] - fr * xi[0][2] - fi * xr[0][2];
+    fr = ar[6][2] * inv_re - ai[6][2] * inv_im;
+    fi = ar[6][2] * inv_im + ai[6][2] * inv_re;
+    ar[6][3] = ar[6][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[6][3] = ai[6][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[6][4] = ar[6][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[6][4] = ai[6][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[6][5] = ar[6][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[6][5] = ai[6][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[6][6] = ar[6][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[6][6] = ai[6][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[6][7] = ar[6][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[6][7] = ai[6][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][6] = xi[0][6] - fr * xi[0][2] - fi * xr[0][2];
+    fr = ar[7][2] * inv_re - ai[7][2] * inv_im;
+    fi = ar[7][2] * inv_im + ai[7][2] * inv_re;
+    ar[7][3] = ar[7][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[7][3] = ai[7][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[7][4] = ar[7][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[7][4] = ai[7][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[7][5] = ar[7][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[7][5] = ai[7][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[7][6] = ar[7][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[7][6] = ai[7][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[7][7] = ar[7][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[7][7] = ai[7][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][7] = xi[0][7] - fr * xi[0][2] - fi * xr[0][2];
+    /* column 3 */
+    best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
+    piv = best != best;  /* all false */
+    m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[5][3] * ar[5][3] + ai[5][3] * ai[5][3];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][3] * ar[6][3] + ai[6][3] * ai[6][3];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][3] * ar[7][3] + ai[7][3] * ai[7][3];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 4;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
+        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
+        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
+        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
+        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
+        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
+        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
+        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
+        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
+        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
+        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
+    }
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
+        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
+        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
+        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
+        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
+        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
+        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    }
+    d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
+    inv_re = ar[3][3] * d;
+    inv_im = -ai[3][3] * d;
+    ar[3][3] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[3][3] = inv_im;
+    fr = ar[4][3] * inv_re - ai[4][3] * inv_im;
+    fi = ar[4][3] * inv_im + ai[4][3] * inv_re;
+    ar[4][4] = ar[4][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[4][4] = ai[4][4] - fr * ai[3][4] - fi * ar[3][4];
+    ar[4][5] = ar[4][5] - fr * ar[3][5] + fi * ai[3][5];
+    ai[4][5] = ai[4][5] - fr * ai[3][5] - fi * ar[3][5];
+    ar[4][6] = ar[4][6] - fr * ar[3][6] + fi * ai[3][6];
+    ai[4][6] = ai[4][6] - fr * ai[3][6] - fi * ar[3][6];
+    ar[4][7] = ar[4][7] - fr * ar[3][7] + fi * ai[3][7];
+    ai[4][7] = ai[4][7] - fr * ai[3][7] - fi * ar[3][7];
+    xr[0][4] = xr[0][4] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
+    fr = ar[5][3] * inv_re - ai[5][3] * inv_im;
+    fi = ar[5][3] * inv_im + ai[5][3] * inv_re;
+    ar[5][4] = ar[5][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[5][4] = ai[5][4] - fr * ai[3][4] - fi * ar[3][4];
+    ar[5][5] = ar[5][5] - fr * ar[3][5] + fi * ai[3][5];
+    ai[5][5] = ai[5][5] - fr * ai[3][5] - fi * ar[3][5];
+    ar[5][6] = ar[5][6] - fr * ar[3][6] + fi * ai[3][6];
+    ai[5][6] = ai[5][6] - fr * ai[3][6] - fi * ar[3][6];
+    ar[5][7] = ar[5][7] - fr * ar[3][7] + fi * ai[3][7];
+    ai[5][7] = ai[5][7] - fr * ai[3][7] - fi * ar[3][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][5] = xi[0][5] - fr * xi[0][3] - fi * xr[0][3];
+    fr = ar[6][3] * inv_re - ai[6][3] * inv_im;
+    fi = ar[6][3] * inv_im + ai[6][3] * inv_re;
+    ar[6][4] = ar[6][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[6][4] = ai[6][4] - fr * ai[3][4] - fi * ar[3][4];
+    ar[6][5] = ar[6][5] - fr * ar[3][5] + fi * ai[3][5];
+    ai[6][5] = ai[6][5] - fr * ai[3][5] - fi * ar[3][5];
+    ar[6][6] = ar[6][6] - fr * ar[3][6] + fi * ai[3][6];
+    ai[6][6] = ai[6][6] - fr * ai[3][6] - fi * ar[3][6];
+    ar[6][7] = ar[6][7] - fr * ar[3][7] + fi * ai[3][7];
+    ai[6][7] = ai[6][7] - fr * ai[3][7] - fi * ar[3][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][6] = xi[0][6] - fr * xi[0][3] - fi * xr[0][3];
+    fr = ar[7][3] * inv_re - ai[7][3] * inv_im;
+    fi = ar[7][3] * inv_im + ai[7][3] * inv_re;
+    ar[7][4] = ar[7][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[7][4] = ai[7][4] - fr * ai[3][4] - fi * ar[3][4];
+    ar[7][5] = ar[7][5] - fr * ar[3][5] + fi * ai[3][5];
+    ai[7][5] = ai[7][5] - fr * ai[3][5] - fi * ar[3][5];
+    ar[7][6] = ar[7][6] - fr * ar[3][6] + fi * ai[3][6];
+    ai[7][6] = ai[7][6] - fr * ai[3][6] - fi * ar[3][6];
+    ar[7][7] = ar[7][7] - fr * ar[3][7] + fi * ai[3][7];
+    ai[7][7] = ai[7][7] - fr * ai[3][7] - fi * ar[3][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][7] = xi[0][7] - fr * xi[0][3] - fi * xr[0][3];
+    /* column 4 */
+    best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
+    piv = best != best;  /* all false */
+    m = ar[5][4] * ar[5][4] + ai[5][4] * ai[5][4];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][4] * ar[6][4] + ai[6][4] * ai[6][4];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][4] * ar[7][4] + ai[7][4] * ai[7][4];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    }
+    d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
+    inv_re = ar[4][4] * d;
+    inv_im = -ai[4][4] * d;
+    ar[4][4] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[4][4] = inv_im;
+    fr = ar[5][4] * inv_re - ai[5][4] * inv_im;
+    fi = ar[5][4] * inv_im + ai[5][4] * inv_re;
+    ar[5][5] = ar[5][5] - fr * ar[4][5] + fi * ai[4][5];
+    ai[5][5] = ai[5][5] - fr * ai[4][5] - fi * ar[4][5];
+    ar[5][6] = ar[5][6] - fr * ar[4][6] + fi * ai[4][6];
+    ai[5][6] = ai[5][6] - fr * ai[4][6] - fi * ar[4][6];
+    ar[5][7] = ar[5][7] - fr * ar[4][7] + fi * ai[4][7];
+    ai[5][7] = ai[5][7] - fr * ai[4][7] - fi * ar[4][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][4] + fi * xi[0][4];
+    xi[0][5] = xi[0][5] - fr * xi[0][4] - fi * xr[0][4];
+    fr = ar[6][4] * inv_re - ai[6][4] * inv_im;
+    fi = ar[6][4] * inv_im + ai[6][4] * inv_re;
+    ar[6][5] = ar[6][5] - fr * ar[4][5] + fi * ai[4][5];
+    ai[6][5] = ai[6][5] - fr * ai[4][5] - fi * ar[4][5];
+    ar[6][6] = ar[6][6] - fr * ar[4][6] + fi * ai[4][6];
+    ai[6][6] = ai[6][6] - fr * ai[4][6] - fi * ar[4][6];
+    ar[6][7] = ar[6][7] - fr * ar[4][7] + fi * ai[4][7];
+    ai[6][7] = ai[6][7] - fr * ai[4][7] - fi * ar[4][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][4] + fi * xi[0][4];
+    xi[0][6] = xi[0][6] - fr * xi[0][4] - fi * xr[0][4];
+    fr = ar[7][4] * inv_re - ai[7][4] * inv_im;
+    fi = ar[7][4] * inv_im + ai[7][4] * inv_re;
+    ar[7][5] = ar[7][5] - fr * ar[4][5] + fi * ai[4][5];
+    ai[7][5] = ai[7][5] - fr * ai[4][5] - fi * ar[4][5];
+    ar[7][6] = ar[7][6] - fr * ar[4][6] + fi * ai[4][6];
+    ai[7][6] = ai[7][6] - fr * ai[4][6] - fi * ar[4][6];
+    ar[7][7] = ar[7][7] - fr * ar[4][7] + fi * ai[4][7];
+    ai[7][7] = ai[7][7] - fr * ai[4][7] - fi * ar[4][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][4] + fi * xi[0][4];
+    xi[0][7] = xi[0][7] - fr * xi[0][4] - fi * xr[0][4];
+    /* column 5 */
+    best = ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5];
+    piv = best != best;  /* all false */
+    m = ar[6][5] * ar[6][5] + ai[6][5] * ai[6][5];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][5] * ar[7][5] + ai[7][5] * ai[7][5];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[5][5]; ar[5][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[5][5]; ai[5][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[5][6]; ar[5][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[5][6]; ai[5][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[5][7]; ar[5][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[5][7]; ai[5][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][5]; xr[0][5] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][5]; xi[0][5] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[5][5]; ar[5][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[5][5]; ai[5][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[5][6]; ar[5][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[5][6]; ai[5][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[5][7]; ar[5][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[5][7]; ai[5][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][5]; xr[0][5] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][5]; xi[0][5] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    }
+    d = 1.0 / (ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5]);
+    inv_re = ar[5][5] * d;
+    inv_im = -ai[5][5] * d;
+    ar[5][5] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[5][5] = inv_im;
+    fr = ar[6][5] * inv_re - ai[6][5] * inv_im;
+    fi = ar[6][5] * inv_im + ai[6][5] * inv_re;
+    ar[6][6] = ar[6][6] - fr * ar[5][6] + fi * ai[5][6];
+    ai[6][6] = ai[6][6] - fr * ai[5][6] - fi * ar[5][6];
+    ar[6][7] = ar[6][7] - fr * ar[5][7] + fi * ai[5][7];
+    ai[6][7] = ai[6][7] - fr * ai[5][7] - fi * ar[5][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][5] + fi * xi[0][5];
+    xi[0][6] = xi[0][6] - fr * xi[0][5] - fi * xr[0][5];
+    fr = ar[7][5] * inv_re - ai[7][5] * inv_im;
+    fi = ar[7][5] * inv_im + ai[7][5] * inv_re;
+    ar[7][6] = ar[7][6] - fr * ar[5][6] + fi * ai[5][6];
+    ai[7][6] = ai[7][6] - fr * ai[5][6] - fi * ar[5][6];
+    ar[7][7] = ar[7][7] - fr * ar[5][7] + fi * ai[5][7];
+    ai[7][7] = ai[7][7] - fr * ai[5][7] - fi * ar[5][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][5] + fi * xi[0][5];
+    xi[0][7] = xi[0][7] - fr * xi[0][5] - fi * xr[0][5];
+    /* column 6 */
+    best = ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6];
+    piv = best != best;  /* all false */
+    m = ar[7][6] * ar[7][6] + ai[7][6] * ai[7][6];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[6][6]; ar[6][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[6][6]; ai[6][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[6][7]; ar[6][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[6][7]; ai[6][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][6]; xr[0][6] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][6]; xi[0][6] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    }
+    d = 1.0 / (ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6]);
+    inv_re = ar[6][6] * d;
+    inv_im = -ai[6][6] * d;
+    ar[6][6] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[6][6] = inv_im;
+    fr = ar[7][6] * inv_re - ai[7][6] * inv_im;
+    fi = ar[7][6] * inv_im + ai[7][6] * inv_re;
+    ar[7][7] = ar[7][7] - fr * ar[6][7] + fi * ai[6][7];
+    ai[7][7] = ai[7][7] - fr * ai[6][7] - fi * ar[6][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][6] + fi * xi[0][6];
+    xi[0][7] = xi[0][7] - fr * xi[0][6] - fi * xr[0][6];
+    /* column 7 */
+    best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
+    piv = best != best;  /* all false */
+    d = 1.0 / (ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7]);
+    inv_re = ar[7][7] * d;
+    inv_im = -ai[7][7] * d;
+    ar[7][7] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[7][7] = inv_im;
+    /* back substitution */
+    tr = xr[0][7];
+    ti = xi[0][7];
+    xr[0][7] = tr * ar[7][7] - ti * ai[7][7];
+    xi[0][7] = tr * ai[7][7] + ti * ar[7][7];
+    tr = xr[0][6];
+    ti = xi[0][6];
+    tr = tr - ar[6][7] * xr[0][7] + ai[6][7] * xi[0][7];
+    ti = ti - ar[6][7] * xi[0][7] - ai[6][7] * xr[0][7];
+    xr[0][6] = tr * ar[6][6] - ti * ai[6][6];
+    xi[0][6] = tr * ai[6][6] + ti * ar[6][6];
+    tr = xr[0][5];
+    ti = xi[0][5];
+    tr = tr - ar[5][6] * xr[0][6] + ai[5][6] * xi[0][6];
+    ti = ti - ar[5][6] * xi[0][6] - ai[5][6] * xr[0][6];
+    tr = tr - ar[5][7] * xr[0][7] + ai[5][7] * xi[0][7];
+    ti = ti - ar[5][7] * xi[0][7] - ai[5][7] * xr[0][7];
+    xr[0][5] = tr * ar[5][5] - ti * ai[5][5];
+    xi[0][5] = tr * ai[5][5] + ti * ar[5][5];
+    tr = xr[0][4];
+    ti = xi[0][4];
+    tr = tr - ar[4][5] * xr[0][5] + ai[4][5] * xi[0][5];
+    ti = ti - ar[4][5] * xi[0][5] - ai[4][5] * xr[0][5];
+    tr = tr - ar[4][6] * xr[0][6] + ai[4][6] * xi[0][6];
+    ti = ti - ar[4][6] * xi[0][6] - ai[4][6] * xr[0][6];
+    tr = tr - ar[4][7] * xr[0][7] + ai[4][7] * xi[0][7];
+    ti = ti - ar[4][7] * xi[0][7] - ai[4][7] * xr[0][7];
+    xr[0][4] = tr * ar[4][4] - ti * ai[4][4];
+    xi[0][4] = tr * ai[4][4] + ti * ar[4][4];
+    tr = xr[0][3];
+    ti = xi[0][3];
+    tr = tr - ar[3][4] * xr[0][4] + ai[3][4] * xi[0][4];
+    ti = ti - ar[3][4] * xi[0][4] - ai[3][4] * xr[0][4];
+    tr = tr - ar[3][5] * xr[0][5] + ai[3][5] * xi[0][5];
+    ti = ti - ar[3][5] * xi[0][5] - ai[3][5] * xr[0][5];
+    tr = tr - ar[3][6] * xr[0][6] + ai[3][6] * xi[0][6];
+    ti = ti - ar[3][6] * xi[0][6] - ai[3][6] * xr[0][6];
+    tr = tr - ar[3][7] * xr[0][7] + ai[3][7] * xi[0][7];
+    ti = ti - ar[3][7] * xi[0][7] - ai[3][7] * xr[0][7];
+    xr[0][3] = tr * ar[3][3] - ti * ai[3][3];
+    xi[0][3] = tr * ai[3][3] + ti * ar[3][3];
+    tr = xr[0][2];
+    ti = xi[0][2];
+    tr = tr - ar[2][3] * xr[0][3] + ai[2][3] * xi[0][3];
+    ti = ti - ar[2][3] * xi[0][3] - ai[2][3] * xr[0][3];
+    tr = tr - ar[2][4] * xr[0][4] + ai[2][4] * xi[0][4];
+    ti = ti - ar[2][4] * xi[0][4] - ai[2][4] * xr[0][4];
+    tr = tr - ar[2][5] * xr[0][5] + ai[2][5] * xi[0][5];
+    ti = ti - ar[2][5] * xi[0][5] - ai[2][5] * xr[0][5];
+    tr = tr - ar[2][6] * xr[0][6] + ai[2][6] * xi[0][6];
+    ti = ti - ar[2][6] * xi[0][6] - ai[2][6] * xr[0][6];
+    tr = tr - ar[2][7] * xr[0][7] + ai[2][7] * xi[0][7];
+    ti = ti - ar[2][7] * xi[0][7] - ai[2][7] * xr[0][7];
+    xr[0][2] = tr * ar[2][2] - ti * ai[2][2];
+    xi[0][2] = tr * ai[2][2] + ti * ar[2][2];
+    tr = xr[0][1];
+    ti = xi[0][1];
+    tr = tr - ar[1][2] * xr[0][2] + ai[1][2] * xi[0][2];
+    ti = ti - ar[1][2] * xi[0][2] - ai[1][2] * xr[0][2];
+    tr = tr - ar[1][3] * xr[0][3] + ai[1][3] * xi[0][3];
+    ti = ti - ar[1][3] * xi[0][3] - ai[1][3] * xr[0][3];
+    tr = tr - ar[1][4] * xr[0][4] + ai[1][4] * xi[0][4];
+    ti = ti - ar[1][4] * xi[0][4] - ai[1][4] * xr[0][4];
+    tr = tr - ar[1][5] * xr[0][5] + ai[1][5] * xi[0][5];
+    ti = ti - ar[1][5] * xi[0][5] - ai[1][5] * xr[0][5];
+    tr = tr - ar[1][6] * xr[0][6] + ai[1][6] * xi[0][6];
+    ti = ti - ar[1][6] * xi[0][6] - ai[1][6] * xr[0][6];
+    tr = tr - ar[1][7] * xr[0][7] + ai[1][7] * xi[0][7];
+    ti = ti - ar[1][7] * xi[0][7] - ai[1][7] * xr[0][7];
+    xr[0][1] = tr * ar[1][1] - ti * ai[1][1];
+    xi[0][1] = tr * ai[1][1] + ti * ar[1][1];
+    tr = xr[0][0];
+    ti = xi[0][0];
+    tr = tr - ar[0][1] * xr[0][1] + ai[0][1] * xi[0][1];
+    ti = ti - ar[0][1] * xi[0][1] - ai[0][1] * xr[0][1];
+    tr = tr - ar[0][2] * xr[0][2] + ai[0][2] * xi[0][2];
+    ti = ti - ar[0][2] * xi[0][2] - ai[0][2] * xr[0][2];
+    tr = tr - ar[0][3] * xr[0][3] + ai[0][3] * xi[0][3];
+    ti = ti - ar[0][3] * xi[0][3] - ai[0][3] * xr[0][3];
+    tr = tr - ar[0][4] * xr[0][4] + ai[0][4] * xi[0][4];
+    ti = ti - ar[0][4] * xi[0][4] - ai[0][4] * xr[0][4];
+    tr = tr - ar[0][5] * xr[0][5] + ai[0][5] * xi[0][5];
+    ti = ti - ar[0][5] * xi[0][5] - ai[0][5] * xr[0][5];
+    tr = tr - ar[0][6] * xr[0][6] + ai[0][6] * xi[0][6];
+    ti = ti - ar[0][6] * xi[0][6] - ai[0][6] * xr[0][6];
+    tr = tr - ar[0][7] * xr[0][7] + ai[0][7] * xi[0][7];
+    ti = ti - ar[0][7] * xi[0][7] - ai[0][7] * xr[0][7];
+    xr[0][0] = tr * ar[0][0] - ti * ai[0][0];
+    xi[0][0] = tr * ai[0][0] + ti * ar[0][0];
+}
+
+/* Solve Z x = r for PAPER_ISO3_LANES frequencies at once (2 right-hand sides), r from
+ * the road input; returns x in (xr, xi). Partial pivoting: the pivot row is chosen per lane and
+ * swapped in by blending. */
+static void paper_iso3_solve2(const double *M, const double *C, const double *K,
+    const double *Khat, const double *Chat, const paper_iso3_vd *wp, const paper_iso3_vd *crp, const paper_iso3_vd *cip,
+    paper_iso3_vd xr[2][8], paper_iso3_vd xi[2][8])
+{
+    const paper_iso3_vd w = *wp, cr = *crp, ci = *cip;
+    paper_iso3_vd ar[8][8], ai[8][8], best, m, fr, fi, tr, ti, inv_re, inv_im, d;
+    paper_iso3_vl piv, gt, sel;
+    const paper_iso3_vd w2 = w * w;
+    int i, j;
+    for (i = 0; i < 8; ++i) {
+        for (j = 0; j < 8; ++j) {
+            ar[i][j] = K[i * 8 + j] - w2 * M[i * 8 + j];
+            ai[i][j] = w * C[i * 8 + j];
+        }
+        xr[0][i] = Khat[2 * i] + 0 * w;
+        xi[0][i] = w * Chat[2 * i];
+        xr[1][i] = Khat[2 * i + 1] + 0 * w;
+        xi[1][i] = w * Chat[2 * i + 1];
+        (void)cr;
+        (void)ci;
+    }
+    /* column 0 */
+    best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
+    piv = best != best;  /* all false */
+    m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
+    gt = m > best;
+    piv = (gt & 1) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
+    gt = m > best;
+    piv = (gt & 2) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[5][0] * ar[5][0] + ai[5][0] * ai[5][0];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][0] * ar[6][0] + ai[6][0] * ai[6][0];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][0] * ar[7][0] + ai[7][0] * ai[7][0];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 1;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[1][0], tr); ar[1][0] = PAPER_ISO3_SEL(sel, tr, ar[1][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[1][0], ti); ai[1][0] = PAPER_ISO3_SEL(sel, ti, ai[1][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[1][1], tr); ar[1][1] = PAPER_ISO3_SEL(sel, tr, ar[1][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[1][1], ti); ai[1][1] = PAPER_ISO3_SEL(sel, ti, ai[1][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[1][2], tr); ar[1][2] = PAPER_ISO3_SEL(sel, tr, ar[1][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[1][2], ti); ai[1][2] = PAPER_ISO3_SEL(sel, ti, ai[1][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[1][3], tr); ar[1][3] = PAPER_ISO3_SEL(sel, tr, ar[1][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[1][3], ti); ai[1][3] = PAPER_ISO3_SEL(sel, ti, ai[1][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[1][4], tr); ar[1][4] = PAPER_ISO3_SEL(sel, tr, ar[1][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[1][4], ti); ai[1][4] = PAPER_ISO3_SEL(sel, ti, ai[1][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[1][5], tr); ar[1][5] = PAPER_ISO3_SEL(sel, tr, ar[1][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[1][5], ti); ai[1][5] = PAPER_ISO3_SEL(sel, ti, ai[1][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[1][6], tr); ar[1][6] = PAPER_ISO3_SEL(sel, tr, ar[1][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[1][6], ti); ai[1][6] = PAPER_ISO3_SEL(sel, ti, ai[1][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[1][7], tr); ar[1][7] = PAPER_ISO3_SEL(sel, tr, ar[1][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[1][7], ti); ai[1][7] = PAPER_ISO3_SEL(sel, ti, ai[1][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][1], tr); xr[0][1] = PAPER_ISO3_SEL(sel, tr, xr[0][1]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][1], ti); xi[0][1] = PAPER_ISO3_SEL(sel, ti, xi[0][1]);
+        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][1], tr); xr[1][1] = PAPER_ISO3_SEL(sel, tr, xr[1][1]);
+        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][1], ti); xi[1][1] = PAPER_ISO3_SEL(sel, ti, xi[1][1]);
+    }
+    sel = piv == 2;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[2][0], tr); ar[2][0] = PAPER_ISO3_SEL(sel, tr, ar[2][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[2][0], ti); ai[2][0] = PAPER_ISO3_SEL(sel, ti, ai[2][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_ISO3_SEL(sel, tr, ar[2][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_ISO3_SEL(sel, ti, ai[2][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_ISO3_SEL(sel, tr, ar[2][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_ISO3_SEL(sel, ti, ai[2][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_ISO3_SEL(sel, tr, ar[2][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_ISO3_SEL(sel, ti, ai[2][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_ISO3_SEL(sel, tr, ar[2][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_ISO3_SEL(sel, ti, ai[2][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[2][5], tr); ar[2][5] = PAPER_ISO3_SEL(sel, tr, ar[2][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[2][5], ti); ai[2][5] = PAPER_ISO3_SEL(sel, ti, ai[2][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[2][6], tr); ar[2][6] = PAPER_ISO3_SEL(sel, tr, ar[2][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[2][6], ti); ai[2][6] = PAPER_ISO3_SEL(sel, ti, ai[2][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[2][7], tr); ar[2][7] = PAPER_ISO3_SEL(sel, tr, ar[2][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[2][7], ti); ai[2][7] = PAPER_ISO3_SEL(sel, ti, ai[2][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_ISO3_SEL(sel, tr, xr[0][2]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_ISO3_SEL(sel, ti, xi[0][2]);
+        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][2], tr); xr[1][2] = PAPER_ISO3_SEL(sel, tr, xr[1][2]);
+        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][2], ti); xi[1][2] = PAPER_ISO3_SEL(sel, ti, xi[1][2]);
+    }
+    sel = piv == 3;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[3][0], tr); ar[3][0] = PAPER_ISO3_SEL(sel, tr, ar[3][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[3][0], ti); ai[3][0] = PAPER_ISO3_SEL(sel, ti, ai[3][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_ISO3_SEL(sel, tr, ar[3][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_ISO3_SEL(sel, ti, ai[3][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
+        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_ISO3_SEL(sel, tr, xr[1][3]);
+        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_ISO3_SEL(sel, ti, xi[1][3]);
+    }
+    sel = piv == 4;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[4][0], tr); ar[4][0] = PAPER_ISO3_SEL(sel, tr, ar[4][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[4][0], ti); ai[4][0] = PAPER_ISO3_SEL(sel, ti, ai[4][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_ISO3_SEL(sel, tr, ar[4][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_ISO3_SEL(sel, ti, ai[4][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
+        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_ISO3_SEL(sel, tr, xr[1][4]);
+        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_ISO3_SEL(sel, ti, xi[1][4]);
+    }
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[5][0], tr); ar[5][0] = PAPER_ISO3_SEL(sel, tr, ar[5][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[5][0], ti); ai[5][0] = PAPER_ISO3_SEL(sel, ti, ai[5][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[5][1], tr); ar[5][1] = PAPER_ISO3_SEL(sel, tr, ar[5][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[5][1], ti); ai[5][1] = PAPER_ISO3_SEL(sel, ti, ai[5][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
+        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[6][0], tr); ar[6][0] = PAPER_ISO3_SEL(sel, tr, ar[6][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[6][0], ti); ai[6][0] = PAPER_ISO3_SEL(sel, ti, ai[6][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[6][1], tr); ar[6][1] = PAPER_ISO3_SEL(sel, tr, ar[6][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[6][1], ti); ai[6][1] = PAPER_ISO3_SEL(sel, ti, ai[6][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
+        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[7][0], tr); ar[7][0] = PAPER_ISO3_SEL(sel, tr, ar[7][0]);
+        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[7][0], ti); ai[7][0] = PAPER_ISO3_SEL(sel, ti, ai[7][0]);
+        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[7][1], tr); ar[7][1] = PAPER_ISO3_SEL(sel, tr, ar[7][1]);
+        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[7][1], ti); ai[7][1] = PAPER_ISO3_SEL(sel, ti, ai[7][1]);
+        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
+        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
+        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
+        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
+        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
+        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    }
+    d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
+    inv_re = ar[0][0] * d;
+    inv_im = -ai[0][0] * d;
+    ar[0][0] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[0][0] = inv_im;
+    fr = ar[1][0] * inv_re - ai[1][0] * inv_im;
+    fi = ar[1][0] * inv_im + ai[1][0] * inv_re;
+    ar[1][1] = ar[1][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[1][1] = ai[1][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[1][2] = ar[1][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[1][2] = ai[1][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[1][3] = ar[1][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[1][3] = ai[1][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[1][4] = ar[1][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[1][4] = ai[1][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[1][5] = ar[1][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[1][5] = ai[1][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[1][6] = ar[1][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[1][6] = ai[1][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[1][7] = ar[1][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[1][7] = ai[1][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][1] = xr[0][1] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][1] = xi[0][1] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][1] = xr[1][1] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][1] = xi[1][1] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[2][0] * inv_re - ai[2][0] * inv_im;
+    fi = ar[2][0] * inv_im + ai[2][0] * inv_re;
+    ar[2][1] = ar[2][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[2][1] = ai[2][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[2][2] = ar[2][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[2][2] = ai[2][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[2][3] = ar[2][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[2][3] = ai[2][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[2][4] = ar[2][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[2][4] = ai[2][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[2][5] = ar[2][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[2][5] = ai[2][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[2][6] = ar[2][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[2][6] = ai[2][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[2][7] = ar[2][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[2][7] = ai[2][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][2] = xr[0][2] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][2] = xi[0][2] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][2] = xr[1][2] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][2] = xi[1][2] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[3][0] * inv_re - ai[3][0] * inv_im;
+    fi = ar[3][0] * inv_im + ai[3][0] * inv_re;
+    ar[3][1] = ar[3][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[3][1] = ai[3][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[3][2] = ar[3][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[3][2] = ai[3][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[3][3] = ar[3][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[3][3] = ai[3][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[3][4] = ar[3][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[3][4] = ai[3][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[3][5] = ar[3][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[3][5] = ai[3][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[3][6] = ar[3][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[3][6] = ai[3][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[3][7] = ar[3][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[3][7] = ai[3][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][3] = xr[0][3] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][3] = xi[0][3] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][3] = xr[1][3] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][3] = xi[1][3] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[4][0] * inv_re - ai[4][0] * inv_im;
+    fi = ar[4][0] * inv_im + ai[4][0] * inv_re;
+    ar[4][1] = ar[4][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[4][1] = ai[4][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[4][2] = ar[4][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[4][2] = ai[4][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[4][3] = ar[4][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[4][3] = ai[4][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[4][4] = ar[4][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[4][4] = ai[4][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[4][5] = ar[4][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[4][5] = ai[4][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[4][6] = ar[4][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[4][6] = ai[4][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[4][7] = ar[4][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[4][7] = ai[4][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][4] = xr[0][4] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][4] = xr[1][4] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][4] = xi[1][4] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[5][0] * inv_re - ai[5][0] * inv_im;
+    fi = ar[5][0] * inv_im + ai[5][0] * inv_re;
+    ar[5][1] = ar[5][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[5][1] = ai[5][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[5][2] = ar[5][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[5][2] = ai[5][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[5][3] = ar[5][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[5][3] = ai[5][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[5][4] = ar[5][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[5][4] = ai[5][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[5][5] = ar[5][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[5][5] = ai[5][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[5][6] = ar[5][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[5][6] = ai[5][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[5][7] = ar[5][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[5][7] = ai[5][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][5] = xi[0][5] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][5] = xr[1][5] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][5] = xi[1][5] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[6][0] * inv_re - ai[6][0] * inv_im;
+    fi = ar[6][0] * inv_im + ai[6][0] * inv_re;
+    ar[6][1] = ar[6][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[6][1] = ai[6][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[6][2] = ar[6][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[6][2] = ai[6][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[6][3] = ar[6][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[6][3] = ai[6][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[6][4] = ar[6][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[6][4] = ai[6][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[6][5] = ar[6][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[6][5] = ai[6][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[6][6] = ar[6][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[6][6] = ai[6][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[6][7] = ar[6][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[6][7] = ai[6][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][6] = xi[0][6] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][6] = xr[1][6] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][6] = xi[1][6] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[7][0] * inv_re - ai[7][0] * inv_im;
+    fi = ar[7][0] * inv_im + ai[7][0] * inv_re;
+    ar[7][1] = ar[7][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[7][1] = ai[7][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[7][2] = ar[7][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[7][2] = ai[7][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[7][3] = ar[7][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[7][3] = ai[7][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[7][4] = ar[7][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[7][4] = ai[7][4] - fr * ai[0][4] - fi * ar[0][4];
+    ar[7][5] = ar[7][5] - fr * ar[0][5] + fi * ai[0][5];
+    ai[7][5] = ai[7][5] - fr * ai[0][5] - fi * ar[0][5];
+    ar[7][6] = ar[7][6] - fr * ar[0][6] + fi * ai[0][6];
+    ai[7][6] = ai[7][6] - fr * ai[0][6] - fi * ar[0][6];
+    ar[7][7] = ar[7][7] - fr * ar[0][7] + fi * ai[0][7];
+    ai[7][7] = ai[7][7] - fr * ai[0][7] - fi * ar[0][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][7] = xi[0][7] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][7] = xr[1][7] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][7] = xi[1][7] - fr * xi[1][0] - fi * xr[1][0];
+    /* column 1 */
+    best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
+    piv = best != best;  /* all false */
+    m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
+    gt = m > best;
+    piv = (gt & 2) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[5][1] * ar[5][1] + ai[5][1] * ai[5][1];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][1] * ar[6][1] + ai[6][1] * ai[6][1];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][1] * ar[7][1] + ai[7][1] * ai[7][1];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 2;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_ISO3_SEL(sel, tr, ar[2][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_ISO3_SEL(sel, ti, ai[2][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_ISO3_SEL(sel, tr, ar[2][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_ISO3_SEL(sel, ti, ai[2][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_ISO3_SEL(sel, tr, ar[2][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_ISO3_SEL(sel, ti, ai[2][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_ISO3_SEL(sel, tr, ar[2][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_ISO3_SEL(sel, ti, ai[2][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[2][5], tr); ar[2][5] = PAPER_ISO3_SEL(sel, tr, ar[2][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[2][5], ti); ai[2][5] = PAPER_ISO3_SEL(sel, ti, ai[2][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[2][6], tr); ar[2][6] = PAPER_ISO3_SEL(sel, tr, ar[2][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[2][6], ti); ai[2][6] = PAPER_ISO3_SEL(sel, ti, ai[2][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[2][7], tr); ar[2][7] = PAPER_ISO3_SEL(sel, tr, ar[2][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[2][7], ti); ai[2][7] = PAPER_ISO3_SEL(sel, ti, ai[2][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_ISO3_SEL(sel, tr, xr[0][2]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_ISO3_SEL(sel, ti, xi[0][2]);
+        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][2], tr); xr[1][2] = PAPER_ISO3_SEL(sel, tr, xr[1][2]);
+        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][2], ti); xi[1][2] = PAPER_ISO3_SEL(sel, ti, xi[1][2]);
+    }
+    sel = piv == 3;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_ISO3_SEL(sel, tr, ar[3][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_ISO3_SEL(sel, ti, ai[3][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
+        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_ISO3_SEL(sel, tr, xr[1][3]);
+        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_ISO3_SEL(sel, ti, xi[1][3]);
+    }
+    sel = piv == 4;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_ISO3_SEL(sel, tr, ar[4][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_ISO3_SEL(sel, ti, ai[4][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
+        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_ISO3_SEL(sel, tr, xr[1][4]);
+        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_ISO3_SEL(sel, ti, xi[1][4]);
+    }
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[5][1], tr); ar[5][1] = PAPER_ISO3_SEL(sel, tr, ar[5][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[5][1], ti); ai[5][1] = PAPER_ISO3_SEL(sel, ti, ai[5][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
+        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[6][1], tr); ar[6][1] = PAPER_ISO3_SEL(sel, tr, ar[6][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[6][1], ti); ai[6][1] = PAPER_ISO3_SEL(sel, ti, ai[6][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
+        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[7][1], tr); ar[7][1] = PAPER_ISO3_SEL(sel, tr, ar[7][1]);
+        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[7][1], ti); ai[7][1] = PAPER_ISO3_SEL(sel, ti, ai[7][1]);
+        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
+        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
+        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
+        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
+        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
+        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    }
+    d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
+    inv_re = ar[1][1] * d;
+    inv_im = -ai[1][1] * d;
+    ar[1][1] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[1][1] = inv_im;
+    fr = ar[2][1] * inv_re - ai[2][1] * inv_im;
+    fi = ar[2][1] * inv_im + ai[2][1] * inv_re;
+    ar[2][2] = ar[2][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[2][2] = ai[2][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[2][3] = ar[2][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[2][3] = ai[2][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[2][4] = ar[2][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[2][4] = ai[2][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[2][5] = ar[2][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[2][5] = ai[2][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[2][6] = ar[2][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[2][6] = ai[2][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[2][7] = ar[2][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[2][7] = ai[2][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][2] = xr[0][2] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][2] = xi[0][2] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][2] = xr[1][2] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][2] = xi[1][2] - fr * xi[1][1] - fi * xr[1][1];
+    fr = ar[3][1] * inv_re - ai[3][1] * inv_im;
+    fi = ar[3][1] * inv_im + ai[3][1] * inv_re;
+    ar[3][2] = ar[3][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[3][2] = ai[3][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[3][3] = ar[3][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[3][3] = ai[3][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[3][4] = ar[3][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[3][4] = ai[3][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[3][5] = ar[3][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[3][5] = ai[3][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[3][6] = ar[3][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[3][6] = ai[3][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[3][7] = ar[3][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[3][7] = ai[3][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][3] = xr[0][3] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][3] = xi[0][3] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][3] = xr[1][3] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][3] = xi[1][3] - fr * xi[1][1] - fi * xr[1][1];
+    fr = ar[4][1] * inv_re - ai[4][1] * inv_im;
+    fi = ar[4][1] * inv_im + ai[4][1] * inv_re;
+    ar[4][2] = ar[4][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[4][2] = ai[4][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[4][3] = ar[4][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[4][3] = ai[4][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[4][4] = ar[4][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[4][4] = ai[4][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[4][5] = ar[4][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[4][5] = ai[4][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[4][6] = ar[4][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[4][6] = ai[4][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[4][7] = ar[4][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[4][7] = ai[4][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][4] = xr[0][4] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][4] = xr[1][4] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][4] = xi[1][4] - fr * xi[1][1] - fi * xr[1][1];
+    fr = ar[5][1] * inv_re - ai[5][1] * inv_im;
+    fi = ar[5][1] * inv_im + ai[5][1] * inv_re;
+    ar[5][2] = ar[5][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[5][2] = ai[5][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[5][3] = ar[5][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[5][3] = ai[5][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[5][4] = ar[5][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[5][4] = ai[5][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[5][5] = ar[5][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[5][5] = ai[5][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[5][6] = ar[5][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[5][6] = ai[5][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[5][7] = ar[5][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[5][7] = ai[5][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][5] = xi[0][5] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][5] = xr[1][5] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][5] = xi[1][5] - fr * xi[1][1] - fi * xr[1][1];
+    fr = ar[6][1] * inv_re - ai[6][1] * inv_im;
+    fi = ar[6][1] * inv_im + ai[6][1] * inv_re;
+    ar[6][2] = ar[6][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[6][2] = ai[6][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[6][3] = ar[6][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[6][3] = ai[6][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[6][4] = ar[6][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[6][4] = ai[6][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[6][5] = ar[6][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[6][5] = ai[6][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[6][6] = ar[6][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[6][6] = ai[6][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[6][7] = ar[6][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[6][7] = ai[6][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][6] = xi[0][6] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][6] = xr[1][6] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][6] = xi[1][6] - fr * xi[1][1] - fi * xr[1][1];
+    fr = ar[7][1] * inv_re - ai[7][1] * inv_im;
+    fi = ar[7][1] * inv_im + ai[7][1] * inv_re;
+    ar[7][2] = ar[7][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[7][2] = ai[7][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[7][3] = ar[7][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[7][3] = ai[7][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[7][4] = ar[7][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[7][4] = ai[7][4] - fr * ai[1][4] - fi * ar[1][4];
+    ar[7][5] = ar[7][5] - fr * ar[1][5] + fi * ai[1][5];
+    ai[7][5] = ai[7][5] - fr * ai[1][5] - fi * ar[1][5];
+    ar[7][6] = ar[7][6] - fr * ar[1][6] + fi * ai[1][6];
+    ai[7][6] = ai[7][6] - fr * ai[1][6] - fi * ar[1][6];
+    ar[7][7] = ar[7][7] - fr * ar[1][7] + fi * ai[1][7];
+    ai[7][7] = ai[7][7] - fr * ai[1][7] - fi * ar[1][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][7] = xi[0][7] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][7] = xr[1][7] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][7] = xi[1][7] - fr * xi[1][1] - fi * xr[1][1];
+    /* column 2 */
+    best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
+    piv = best != best;  /* all false */
+    m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[5][2] * ar[5][2] + ai[5][2] * ai[5][2];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][2] * ar[6][2] + ai[6][2] * ai[6][2];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][2] * ar[7][2] + ai[7][2] * ai[7][2];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 3;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
+        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_ISO3_SEL(sel, tr, xr[1][3]);
+        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_ISO3_SEL(sel, ti, xi[1][3]);
+    }
+    sel = piv == 4;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
+        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_ISO3_SEL(sel, tr, xr[1][4]);
+        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_ISO3_SEL(sel, ti, xi[1][4]);
+    }
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
+        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
+        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
+        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
+        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
+        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
+        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
+        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    }
+    d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
+    inv_re = ar[2][2] * d;
+    inv_im = -ai[2][2] * d;
+    ar[2][2] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[2][2] = inv_im;
+    fr = ar[3][2] * inv_re - ai[3][2] * inv_im;
+    fi = ar[3][2] * inv_im + ai[3][2] * inv_re;
+    ar[3][3] = ar[3][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[3][3] = ai[3][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[3][4] = ar[3][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[3][4] = ai[3][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[3][5] = ar[3][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[3][5] = ai[3][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[3][6] = ar[3][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[3][6] = ai[3][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[3][7] = ar[3][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[3][7] = ai[3][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][3] = xr[0][3] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][3] = xi[0][3] - fr * xi[0][2] - fi * xr[0][2];
+    xr[1][3] = xr[1][3] - fr * xr[1][2] + fi * xi[1][2];
+    xi[1][3] = xi[1][3] - fr * xi[1][2] - fi * xr[1][2];
+    fr = ar[4][2] * inv_re - ai[4][2] * inv_im;
+    fi = ar[4][2] * inv_im + ai[4][2] * inv_re;
+    ar[4][3] = ar[4][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[4][3] = ai[4][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[4][4] = ar[4][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[4][4] = ai[4][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[4][5] = ar[4][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[4][5] = ai[4][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[4][6] = ar[4][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[4][6] = ai[4][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[4][7] = ar[4][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[4][7] = ai[4][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][4] = xr[0][4] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
+    xr[1][4] = xr[1][4] - fr * xr[1][2] + fi * xi[1][2];
+    xi[1][4] = xi[1][4] - fr * xi[1][2] - fi * xr[1][2];
+    fr = ar[5][2] * inv_re - ai[5][2] * inv_im;
+    fi = ar[5][2] * inv_im + ai[5][2] * inv_re;
+    ar[5][3] = ar[5][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[5][3] = ai[5][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[5][4] = ar[5][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[5][4] = ai[5][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[5][5] = ar[5][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[5][5] = ai[5][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[5][6] = ar[5][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[5][6] = ai[5][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[5][7] = ar[5][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[5][7] = ai[5][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][5] = xi[0][5] - fr * xi[0][2] - fi * xr[0][2];
+    xr[1][5] = xr[1][5] - fr * xr[1][2] + fi * xi[1][2];
+    xi[1][5] = xi[1][5] - fr * xi[1][2] - fi * xr[1][2];
+    fr = ar[6][2] * inv_re - ai[6][2] * inv_im;
+    fi = ar[6][2] * inv_im + ai[6][2] * inv_re;
+    ar[6][3] = ar[6][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[6][3] = ai[6][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[6][4] = ar[6][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[6][4] = ai[6][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[6][5] = ar[6][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[6][5] = ai[6][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[6][6] = ar[6][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[6][6] = ai[6][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[6][7] = ar[6][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[6][7] = ai[6][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][6] = xi[0][6] - fr * xi[0][2] - fi * xr[0][2];
+    xr[1][6] = xr[1][6] - fr * xr[1][2] + fi * xi[1][2];
+    xi[1][6] = xi[1][6] - fr * xi[1][2] - fi * xr[1][2];
+    fr = ar[7][2] * inv_re - ai[7][2] * inv_im;
+    fi = ar[7][2] * inv_im + ai[7][2] * inv_re;
+    ar[7][3] = ar[7][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[7][3] = ai[7][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[7][4] = ar[7][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[7][4] = ai[7][4] - fr * ai[2][4] - fi * ar[2][4];
+    ar[7][5] = ar[7][5] - fr * ar[2][5] + fi * ai[2][5];
+    ai[7][5] = ai[7][5] - fr * ai[2][5] - fi * ar[2][5];
+    ar[7][6] = ar[7][6] - fr * ar[2][6] + fi * ai[2][6];
+    ai[7][6] = ai[7][6] - fr * ai[2][6] - fi * ar[2][6];
+    ar[7][7] = ar[7][7] - fr * ar[2][7] + fi * ai[2][7];
+    ai[7][7] = ai[7][7] - fr * ai[2][7] - fi * ar[2][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][7] = xi[0][7] - fr * xi[0][2] - fi * xr[0][2];
+    xr[1][7] = xr[1][7] - fr * xr[1][2] + fi * xi[1][2];
+    xi[1][7] = xi[1][7] - fr * xi[1][2] - fi * xr[1][2];
+    /* column 3 */
+    best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
+    piv = best != best;  /* all false */
+    m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[5][3] * ar[5][3] + ai[5][3] * ai[5][3];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][3] * ar[6][3] + ai[6][3] * ai[6][3];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][3] * ar[7][3] + ai[7][3] * ai[7][3];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 4;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
+        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
+        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
+        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
+        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
+        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
+        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
+        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
+        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
+        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
+        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
+        tr = xr[1][3]; xr[1][3] = PAPER_ISO3_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_ISO3_SEL(sel, tr, xr[1][4]);
+        ti = xi[1][3]; xi[1][3] = PAPER_ISO3_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_ISO3_SEL(sel, ti, xi[1][4]);
+    }
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
+        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
+        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+        tr = xr[1][3]; xr[1][3] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
+        ti = xi[1][3]; xi[1][3] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
+        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
+        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+        tr = xr[1][3]; xr[1][3] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
+        ti = xi[1][3]; xi[1][3] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
+        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
+        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+        tr = xr[1][3]; xr[1][3] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
+        ti = xi[1][3]; xi[1][3] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    }
+    d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
+    inv_re = ar[3][3] * d;
+    inv_im = -ai[3][3] * d;
+    ar[3][3] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[3][3] = inv_im;
+    fr = ar[4][3] * inv_re - ai[4][3] * inv_im;
+    fi = ar[4][3] * inv_im + ai[4][3] * inv_re;
+    ar[4][4] = ar[4][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[4][4] = ai[4][4] - fr * ai[3][4] - fi * ar[3][4];
+    ar[4][5] = ar[4][5] - fr * ar[3][5] + fi * ai[3][5];
+    ai[4][5] = ai[4][5] - fr * ai[3][5] - fi * ar[3][5];
+    ar[4][6] = ar[4][6] - fr * ar[3][6] + fi * ai[3][6];
+    ai[4][6] = ai[4][6] - fr * ai[3][6] - fi * ar[3][6];
+    ar[4][7] = ar[4][7] - fr * ar[3][7] + fi * ai[3][7];
+    ai[4][7] = ai[4][7] - fr * ai[3][7] - fi * ar[3][7];
+    xr[0][4] = xr[0][4] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
+    xr[1][4] = xr[1][4] - fr * xr[1][3] + fi * xi[1][3];
+    xi[1][4] = xi[1][4] - fr * xi[1][3] - fi * xr[1][3];
+    fr = ar[5][3] * inv_re - ai[5][3] * inv_im;
+    fi = ar[5][3] * inv_im + ai[5][3] * inv_re;
+    ar[5][4] = ar[5][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[5][4] = ai[5][4] - fr * ai[3][4] - fi * ar[3][4];
+    ar[5][5] = ar[5][5] - fr * ar[3][5] + fi * ai[3][5];
+    ai[5][5] = ai[5][5] - fr * ai[3][5] - fi * ar[3][5];
+    ar[5][6] = ar[5][6] - fr * ar[3][6] + fi * ai[3][6];
+    ai[5][6] = ai[5][6] - fr * ai[3][6] - fi * ar[3][6];
+    ar[5][7] = ar[5][7] - fr * ar[3][7] + fi * ai[3][7];
+    ai[5][7] = ai[5][7] - fr * ai[3][7] - fi * ar[3][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][5] = xi[0][5] - fr * xi[0][3] - fi * xr[0][3];
+    xr[1][5] = xr[1][5] - fr * xr[1][3] + fi * xi[1][3];
+    xi[1][5] = xi[1][5] - fr * xi[1][3] - fi * xr[1][3];
+    fr = ar[6][3] * inv_re - ai[6][3] * inv_im;
+    fi = ar[6][3] * inv_im + ai[6][3] * inv_re;
+    ar[6][4] = ar[6][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[6][4] = ai[6][4] - fr * ai[3][4] - fi * ar[3][4];
+    ar[6][5] = ar[6][5] - fr * ar[3][5] + fi * ai[3][5];
+    ai[6][5] = ai[6][5] - fr * ai[3][5] - fi * ar[3][5];
+    ar[6][6] = ar[6][6] - fr * ar[3][6] + fi * ai[3][6];
+    ai[6][6] = ai[6][6] - fr * ai[3][6] - fi * ar[3][6];
+    ar[6][7] = ar[6][7] - fr * ar[3][7] + fi * ai[3][7];
+    ai[6][7] = ai[6][7] - fr * ai[3][7] - fi * ar[3][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][6] = xi[0][6] - fr * xi[0][3] - fi * xr[0][3];
+    xr[1][6] = xr[1][6] - fr * xr[1][3] + fi * xi[1][3];
+    xi[1][6] = xi[1][6] - fr * xi[1][3] - fi * xr[1][3];
+    fr = ar[7][3] * inv_re - ai[7][3] * inv_im;
+    fi = ar[7][3] * inv_im + ai[7][3] * inv_re;
+    ar[7][4] = ar[7][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[7][4] = ai[7][4] - fr * ai[3][4] - fi * ar[3][4];
+    ar[7][5] = ar[7][5] - fr * ar[3][5] + fi * ai[3][5];
+    ai[7][5] = ai[7][5] - fr * ai[3][5] - fi * ar[3][5];
+    ar[7][6] = ar[7][6] - fr * ar[3][6] + fi * ai[3][6];
+    ai[7][6] = ai[7][6] - fr * ai[3][6] - fi * ar[3][6];
+    ar[7][7] = ar[7][7] - fr * ar[3][7] + fi * ai[3][7];
+    ai[7][7] = ai[7][7] - fr * ai[3][7] - fi * ar[3][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][7] = xi[0][7] - fr * xi[0][3] - fi * xr[0][3];
+    xr[1][7] = xr[1][7] - fr * xr[1][3] + fi * xi[1][3];
+    xi[1][7] = xi[1][7] - fr * xi[1][3] - fi * xr[1][3];
+    /* column 4 */
+    best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
+    piv = best != best;  /* all false */
+    m = ar[5][4] * ar[5][4] + ai[5][4] * ai[5][4];
+    gt = m > best;
+    piv = (gt & 5) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[6][4] * ar[6][4] + ai[6][4] * ai[6][4];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][4] * ar[7][4] + ai[7][4] * ai[7][4];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 5;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
+        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
+        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
+        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
+        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
+        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
+        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
+        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
+        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
+        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
+        tr = xr[1][4]; xr[1][4] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
+        ti = xi[1][4]; xi[1][4] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
+    }
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
+        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
+        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+        tr = xr[1][4]; xr[1][4] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
+        ti = xi[1][4]; xi[1][4] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
+        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
+        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+        tr = xr[1][4]; xr[1][4] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
+        ti = xi[1][4]; xi[1][4] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    }
+    d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
+    inv_re = ar[4][4] * d;
+    inv_im = -ai[4][4] * d;
+    ar[4][4] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[4][4] = inv_im;
+    fr = ar[5][4] * inv_re - ai[5][4] * inv_im;
+    fi = ar[5][4] * inv_im + ai[5][4] * inv_re;
+    ar[5][5] = ar[5][5] - fr * ar[4][5] + fi * ai[4][5];
+    ai[5][5] = ai[5][5] - fr * ai[4][5] - fi * ar[4][5];
+    ar[5][6] = ar[5][6] - fr * ar[4][6] + fi * ai[4][6];
+    ai[5][6] = ai[5][6] - fr * ai[4][6] - fi * ar[4][6];
+    ar[5][7] = ar[5][7] - fr * ar[4][7] + fi * ai[4][7];
+    ai[5][7] = ai[5][7] - fr * ai[4][7] - fi * ar[4][7];
+    xr[0][5] = xr[0][5] - fr * xr[0][4] + fi * xi[0][4];
+    xi[0][5] = xi[0][5] - fr * xi[0][4] - fi * xr[0][4];
+    xr[1][5] = xr[1][5] - fr * xr[1][4] + fi * xi[1][4];
+    xi[1][5] = xi[1][5] - fr * xi[1][4] - fi * xr[1][4];
+    fr = ar[6][4] * inv_re - ai[6][4] * inv_im;
+    fi = ar[6][4] * inv_im + ai[6][4] * inv_re;
+    ar[6][5] = ar[6][5] - fr * ar[4][5] + fi * ai[4][5];
+    ai[6][5] = ai[6][5] - fr * ai[4][5] - fi * ar[4][5];
+    ar[6][6] = ar[6][6] - fr * ar[4][6] + fi * ai[4][6];
+    ai[6][6] = ai[6][6] - fr * ai[4][6] - fi * ar[4][6];
+    ar[6][7] = ar[6][7] - fr * ar[4][7] + fi * ai[4][7];
+    ai[6][7] = ai[6][7] - fr * ai[4][7] - fi * ar[4][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][4] + fi * xi[0][4];
+    xi[0][6] = xi[0][6] - fr * xi[0][4] - fi * xr[0][4];
+    xr[1][6] = xr[1][6] - fr * xr[1][4] + fi * xi[1][4];
+    xi[1][6] = xi[1][6] - fr * xi[1][4] - fi * xr[1][4];
+    fr = ar[7][4] * inv_re - ai[7][4] * inv_im;
+    fi = ar[7][4] * inv_im + ai[7][4] * inv_re;
+    ar[7][5] = ar[7][5] - fr * ar[4][5] + fi * ai[4][5];
+    ai[7][5] = ai[7][5] - fr * ai[4][5] - fi * ar[4][5];
+    ar[7][6] = ar[7][6] - fr * ar[4][6] + fi * ai[4][6];
+    ai[7][6] = ai[7][6] - fr * ai[4][6] - fi * ar[4][6];
+    ar[7][7] = ar[7][7] - fr * ar[4][7] + fi * ai[4][7];
+    ai[7][7] = ai[7][7] - fr * ai[4][7] - fi * ar[4][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][4] + fi * xi[0][4];
+    xi[0][7] = xi[0][7] - fr * xi[0][4] - fi * xr[0][4];
+    xr[1][7] = xr[1][7] - fr * xr[1][4] + fi * xi[1][4];
+    xi[1][7] = xi[1][7] - fr * xi[1][4] - fi * xr[1][4];
+    /* column 5 */
+    best = ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5];
+    piv = best != best;  /* all false */
+    m = ar[6][5] * ar[6][5] + ai[6][5] * ai[6][5];
+    gt = m > best;
+    piv = (gt & 6) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    m = ar[7][5] * ar[7][5] + ai[7][5] * ai[7][5];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 6;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[5][5]; ar[5][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
+        ti = ai[5][5]; ai[5][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
+        tr = ar[5][6]; ar[5][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
+        ti = ai[5][6]; ai[5][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
+        tr = ar[5][7]; ar[5][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
+        ti = ai[5][7]; ai[5][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
+        tr = xr[0][5]; xr[0][5] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
+        ti = xi[0][5]; xi[0][5] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
+        tr = xr[1][5]; xr[1][5] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
+        ti = xi[1][5]; xi[1][5] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
+    }
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[5][5]; ar[5][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
+        ti = ai[5][5]; ai[5][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
+        tr = ar[5][6]; ar[5][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[5][6]; ai[5][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[5][7]; ar[5][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[5][7]; ai[5][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][5]; xr[0][5] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][5]; xi[0][5] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+        tr = xr[1][5]; xr[1][5] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
+        ti = xi[1][5]; xi[1][5] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    }
+    d = 1.0 / (ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5]);
+    inv_re = ar[5][5] * d;
+    inv_im = -ai[5][5] * d;
+    ar[5][5] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[5][5] = inv_im;
+    fr = ar[6][5] * inv_re - ai[6][5] * inv_im;
+    fi = ar[6][5] * inv_im + ai[6][5] * inv_re;
+    ar[6][6] = ar[6][6] - fr * ar[5][6] + fi * ai[5][6];
+    ai[6][6] = ai[6][6] - fr * ai[5][6] - fi * ar[5][6];
+    ar[6][7] = ar[6][7] - fr * ar[5][7] + fi * ai[5][7];
+    ai[6][7] = ai[6][7] - fr * ai[5][7] - fi * ar[5][7];
+    xr[0][6] = xr[0][6] - fr * xr[0][5] + fi * xi[0][5];
+    xi[0][6] = xi[0][6] - fr * xi[0][5] - fi * xr[0][5];
+    xr[1][6] = xr[1][6] - fr * xr[1][5] + fi * xi[1][5];
+    xi[1][6] = xi[1][6] - fr * xi[1][5] - fi * xr[1][5];
+    fr = ar[7][5] * inv_re - ai[7][5] * inv_im;
+    fi = ar[7][5] * inv_im + ai[7][5] * inv_re;
+    ar[7][6] = ar[7][6] - fr * ar[5][6] + fi * ai[5][6];
+    ai[7][6] = ai[7][6] - fr * ai[5][6] - fi * ar[5][6];
+    ar[7][7] = ar[7][7] - fr * ar[5][7] + fi * ai[5][7];
+    ai[7][7] = ai[7][7] - fr * ai[5][7] - fi * ar[5][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][5] + fi * xi[0][5];
+    xi[0][7] = xi[0][7] - fr * xi[0][5] - fi * xr[0][5];
+    xr[1][7] = xr[1][7] - fr * xr[1][5] + fi * xi[1][5];
+    xi[1][7] = xi[1][7] - fr * xi[1][5] - fi * xr[1][5];
+    /* column 6 */
+    best = ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6];
+    piv = best != best;  /* all false */
+    m = ar[7][6] * ar[7][6] + ai[7][6] * ai[7][6];
+    gt = m > best;
+    piv = (gt & 7) | (~gt & piv);
+    best = PAPER_ISO3_SEL(gt, m, best);
+    sel = piv == 7;
+    if (paper_iso3_any(&sel)) {
+        tr = ar[6][6]; ar[6][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
+        ti = ai[6][6]; ai[6][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
+        tr = ar[6][7]; ar[6][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
+        ti = ai[6][7]; ai[6][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
+        tr = xr[0][6]; xr[0][6] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
+        ti = xi[0][6]; xi[0][6] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+        tr = xr[1][6]; xr[1][6] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
+        ti = xi[1][6]; xi[1][6] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    }
+    d = 1.0 / (ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6]);
+    inv_re = ar[6][6] * d;
+    inv_im = -ai[6][6] * d;
+    ar[6][6] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[6][6] = inv_im;
+    fr = ar[7][6] * inv_re - ai[7][6] * inv_im;
+    fi = ar[7][6] * inv_im + ai[7][6] * inv_re;
+    ar[7][7] = ar[7][7] - fr * ar[6][7] + fi * ai[6][7];
+    ai[7][7] = ai[7][7] - fr * ai[6][7] - fi * ar[6][7];
+    xr[0][7] = xr[0][7] - fr * xr[0][6] + fi * xi[0][6];
+    xi[0][7] = xi[0][7] - fr * xi[0][6] - fi * xr[0][6];
+    xr[1][7] = xr[1][7] - fr * xr[1][6] + fi * xi[1][6];
+    xi[1][7] = xi[1][7] - fr * xi[1][6] - fi * xr[1][6];
+    /* column 7 */
+    best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
+    piv = best != best;  /* all false */
+    d = 1.0 / (ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7]);
+    inv_re = ar[7][7] * d;
+    inv_im = -ai[7][7] * d;
+    ar[7][7] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[7][7] = inv_im;
+    /* back substitution */
+    tr = xr[0][7];
+    ti = xi[0][7];
+    xr[0][7] = tr * ar[7][7] - ti * ai[7][7];
+    xi[0][7] = tr * ai[7][7] + ti * ar[7][7];
+    tr = xr[0][6];
+    ti = xi[0][6];
+    tr = tr - ar[6][7] * xr[0][7] + ai[6][7] * xi[0][7];
+    ti = ti - ar[6][7] * xi[0][7] - ai[6][7] * xr[0][7];
+    xr[0][6] = tr * ar[6][6] - ti * ai[6][6];
+    xi[0][6] = tr * ai[6][6] + ti * ar[6][6];
+    tr = xr[0][5];
+    ti = xi[0][5];
+    tr = tr - ar[5][6] * xr[0][6] + ai[5][6] * xi[0][6];
+    ti = ti - ar[5][6] * xi[0][6] - ai[5][6] * xr[0][6];
+    tr = tr - ar[5][7] * xr[0][7] + ai[5][7] * xi[0][7];
+    ti = ti - ar[5][7] * xi[0][7] - ai[5][7] * xr[0][7];
+    xr[0][5] = tr * ar[5][5] - ti * ai[5][5];
+    xi[0][5] = tr * ai[5][5] + ti * ar[5][5];
+    tr = xr[0][4];
+    ti = xi[0][4];
+    tr = tr - ar[4][5] * xr[0][5] + ai[4][5] * xi[0][5];
+    ti = ti - ar[4][5] * xi[0][5] - ai[4][5] * xr[0][5];
+    tr = tr - ar[4][6] * xr[0][6] + ai[4][6] * xi[0][6];
+    ti = ti - ar[4][6] * xi[0][6] - ai[4][6] * xr[0][6];
+    tr = tr - ar[4][7] * xr[0][7] + ai[4][7] * xi[0][7];
+    ti = ti - ar[4][7] * xi[0][7] - ai[4][7] * xr[0][7];
+    xr[0][4] = tr * ar[4][4] - ti * ai[4][4];
+    xi[0][4] = tr * ai[4][4] + ti * ar[4][4];
+    tr = xr[0][3];
+    ti = xi[0][3];
+    tr = tr - ar[3][4] * xr[0][4] + ai[3][4] * xi[0][4];
+    ti = ti - ar[3][4] * xi[0][4] - ai[3][4] * xr[0][4];
+    tr = tr - ar[3][5] * xr[0][5] + ai[3][5] * xi[0][5];
+    ti = ti - ar[3][5] * xi[0][5] - ai[3][5] * xr[0][5];
+    tr = tr - ar[3][6] * xr[0][6] + ai[3][6] * xi[0][6];
+    ti = ti - ar[3][6] * xi[0][6] - ai[3][6] * xr[0][6];
+    tr = tr - ar[3][7] * xr[0][7] + ai[3][7] * xi[0][7];
+    ti = ti - ar[3][7] * xi[0][7] - ai[3][7] * xr[0][7];
+    xr[0][3] = tr * ar[3][3] - ti * ai[3][3];
+    xi[0][3] = tr * ai[3][3] + ti * ar[3][3];
+    tr = xr[0][2];
+    ti = xi[0][2];
+    tr = tr - ar[2][3] * xr[0][3] + ai[2][3] * xi[0][3];
+    ti = ti - ar[2][3] * xi[0][3] - ai[2][3] * xr[0][3];
+    tr = tr - ar[2][4] * xr[0][4] + ai[2][4] * xi[0][4];
+    ti = ti - ar[2][4] * xi[0][4] - ai[2][4] * xr[0][4];
+    tr = tr - ar[2][5] * xr[0][5] + ai[2][5] * xi[0][5];
+    ti = ti - ar[2][5] * xi[0][5] - ai[2][5] * xr[0][5];
+    tr = tr - ar[2][6] * xr[0][6] + ai[2][6] * xi[0][6];
+    ti = ti - ar[2][6] * xi[0][6] - ai[2][6] * xr[0][6];
+    tr = tr - ar[2][7] * xr[0][7] + ai[2][7] * xi[0][7];
+    ti = ti - ar[2][7] * xi[0][7] - ai[2][7] * xr[0][7];
+    xr[0][2] = tr * ar[2][2] - ti * ai[2][2];
+    xi[0][2] = tr * ai[2][2] + ti * ar[2][2];
+    tr = xr[0][1];
+    ti = xi[0][1];
+    tr = tr - ar[1][2] * xr[0][2] + ai[1][2] * xi[0][2];
+    ti = ti - ar[1][2] * xi[0][2] - ai[1][2] * xr[0][2];
+    tr = tr - ar[1][3] * xr[0][3] + ai[1][3] * xi[0][3];
+    ti = ti - ar[1][3] * xi[0][3] - ai[1][3] * xr[0][3];
+    tr = tr - ar[1][4] * xr[0][4] + ai[1][4] * xi[0][4];
+    ti = ti - ar[1][4] * xi[0][4] - ai[1][4] * xr[0][4];
+    tr = tr - ar[1][5] * xr[0][5] + ai[1][5] * xi[0][5];
+    ti = ti - ar[1][5] * xi[0][5] - ai[1][5] * xr[0][5];
+    tr = tr - ar[1][6] * xr[0][6] + ai[1][6] * xi[0][6];
+    ti = ti - ar[1][6] * xi[0][6] - ai[1][6] * xr[0][6];
+    tr = tr - ar[1][7] * xr[0][7] + ai[1][7] * xi[0][7];
+    ti = ti - ar[1][7] * xi[0][7] - ai[1][7] * xr[0][7];
+    xr[0][1] = tr * ar[1][1] - ti * ai[1][1];
+    xi[0][1] = tr * ai[1][1] + ti * ar[1][1];
+    tr = xr[0][0];
+    ti = xi[0][0];
+    tr = tr - ar[0][1] * xr[0][1] + ai[0][1] * xi[0][1];
+    ti = ti - ar[0][1] * xi[0][1] - ai[0][1] * xr[0][1];
+    tr = tr - ar[0][2] * xr[0][2] + ai[0][2] * xi[0][2];
+    ti = ti - ar[0][2] * xi[0][2] - ai[0][2] * xr[0][2];
+    tr = tr - ar[0][3] * xr[0][3] + ai[0][3] * xi[0][3];
+    ti = ti - ar[0][3] * xi[0][3] - ai[0][3] * xr[0][3];
+    tr = tr - ar[0][4] * xr[0][4] + ai[0][4] * xi[0][4];
+    ti = ti - ar[0][4] * xi[0][4] - ai[0][4] * xr[0][4];
+    tr = tr - ar[0][5] * xr[0][5] + ai[0][5] * xi[0][5];
+    ti = ti - ar[0][5] * xi[0][5] - ai[0][5] * xr[0][5];
+    tr = tr - ar[0][6] * xr[0][6] + ai[0][6] * xi[0][6];
+    ti = ti - ar[0][6] * xi[0][6] - ai[0][6] * xr[0][6];
+    tr = tr - ar[0][7] * xr[0][7] + ai[0][7] * xi[0][7];
+    ti = ti - ar[0][7] * xi[0][7] - ai[0][7] * xr[0][7];
+    xr[0][0] = tr * ar[0][0] - ti * ai[0][0];
+    xi[0][0] = tr * ai[0][0] + ti * ar[0][0];
+    tr = xr[1][7];
+    ti = xi[1][7];
+    xr[1][7] = tr * ar[7][7] - ti * ai[7][7];
+    xi[1][7] = tr * ai[7][7] + ti * ar[7][7];
+    tr = xr[1][6];
+    ti = xi[1][6];
+    tr = tr - ar[6][7] * xr[1][7] + ai[6][7] * xi[1][7];
+    ti = ti - ar[6][7] * xi[1][7] - ai[6][7] * xr[1][7];
+    xr[1][6] = tr * ar[6][6] - ti * ai[6][6];
+    xi[1][6] = tr * ai[6][6] + ti * ar[6][6];
+    tr = xr[1][5];
+    ti = xi[1][5];
+    tr = tr - ar[5][6] * xr[1][6] + ai[5][6] * xi[1][6];
+    ti = ti - ar[5][6] * xi[1][6] - ai[5][6] * xr[1][6];
+    tr = tr - ar[5][7] * xr[1][7] + ai[5][7] * xi[1][7];
+    ti = ti - ar[5][7] * xi[1][7] - ai[5][7] * xr[1][7];
+    xr[1][5] = tr * ar[5][5] - ti * ai[5][5];
+    xi[1][5] = tr * ai[5][5] + ti * ar[5][5];
+    tr = xr[1][4];
+    ti = xi[1][4];
+    tr = tr - ar[4][5] * xr[1][5] + ai[4][5] * xi[1][5];
+    ti = ti - ar[4][5] * xi[1][5] - ai[4][5] * xr[1][5];
+    tr = tr - ar[4][6] * xr[1][6] + ai[4][6] * xi[1][6];
+    ti = ti - ar[4][6] * xi[1][6] - ai[4][6] * xr[1][6];
+    tr = tr - ar[4][7] * xr[1][7] + ai[4][7] * xi[1][7];
+    ti = ti - ar[4][7] * xi[1][7] - ai[4][7] * xr[1][7];
+    xr[1][4] = tr * ar[4][4] - ti * ai[4][4];
+    xi[1][4] = tr * ai[4][4] + ti * ar[4][4];
+    tr = xr[1][3];
+    ti = xi[1][3];
+    tr = tr - ar[3][4] * xr[1][4] + ai[3][4] * xi[1][4];
+    ti = ti - ar[3][4] * xi[1][4] - ai[3][4] * xr[1][4];
+    tr = tr - ar[3][5] * xr[1][5] + ai[3][5] * xi[1][5];
+    ti = ti - ar[3][5] * xi[1][5] - ai[3][5] * xr[1][5];
+    tr = tr - ar[3][6] * xr[1][6] + ai[3][6] * xi[1][6];
+    ti = ti - ar[3][6] * xi[1][6] - ai[3][6] * xr[1][6];
+    tr = tr - ar[3][7] * xr[1][7] + ai[3][7] * xi[1][7];
+    ti = ti - ar[3][7] * xi[1][7] - ai[3][7] * xr[1][7];
+    xr[1][3] = tr * ar[3][3] - ti * ai[3][3];
+    xi[1][3] = tr * ai[3][3] + ti * ar[3][3];
+    tr = xr[1][2];
+    ti = xi[1][2];
+    tr = tr - ar[2][3] * xr[1][3] + ai[2][3] * xi[1][3];
+    ti = ti - ar[2][3] * xi[1][3] - ai[2][3] * xr[1][3];
+    tr = tr - ar[2][4] * xr[1][4] + ai[2][4] * xi[1][4];
+    ti = ti - ar[2][4] * xi[1][4] - ai[2][4] * xr[1][4];
+    tr = tr - ar[2][5] * xr[1][5] + ai[2][5] * xi[1][5];
+    ti = ti - ar[2][5] * xi[1][5] - ai[2][5] * xr[1][5];
+    tr = tr - ar[2][6] * xr[1][6] + ai[2][6] * xi[1][6];
+    ti = ti - ar[2][6] * xi[1][6] - ai[2][6] * xr[1][6];
+    tr = tr - ar[2][7] * xr[1][7] + ai[2][7] * xi[1][7];
+    ti = ti - ar[2][7] * xi[1][7] - ai[2][7] * xr[1][7];
+    xr[1][2] = tr * ar[2][2] - ti * ai[2][2];
+    xi[1][2] = tr * ai[2][2] + ti * ar[2][2];
+    tr = xr[1][1];
+    ti = xi[1][1];
+    tr = tr - ar[1][2] * xr[1][2] + ai[1][2] * xi[1][2];
+    ti = ti - ar[1][2] * xi[1][2] - ai[1][2] * xr[1][2];
+    tr = tr - ar[1][3] * xr[1][3] + ai[1][3] * xi[1][3];
+    ti = ti - ar[1][3] * xi[1][3] - ai[1][3] * xr[1][3];
+    tr = tr - ar[1][4] * xr[1][4] + ai[1][4] * xi[1][4];
+    ti = ti - ar[1][4] * xi[1][4] - ai[1][4] * xr[1][4];
+    tr = tr - ar[1][5] * xr[1][5] + ai[1][5] * xi[1][5];
+    ti = ti - ar[1][5] * xi[1][5] - ai[1][5] * xr[1][5];
+    tr = tr - ar[1][6] * xr[1][6] + ai[1][6] * xi[1][6];
+    ti = ti - ar[1][6] * xi[1][6] - ai[1][6] * xr[1][6];
+    tr = tr - ar[1][7] * xr[1][7] + ai[1][7] * xi[1][7];
+    ti = ti - ar[1][7] * xi[1][7] - ai[1][7] * xr[1][7];
+    xr[1][1] = tr * ar[1][1] - ti * ai[1][1];
+    xi[1][1] = tr * ai[1][1] + ti * ar[1][1];
+    tr = xr[1][0];
+    ti = xi[1][0];
+    tr = tr - ar[0][1] * xr[1][1] + ai[0][1] * xi[1][1];
+    ti = ti - ar[0][1] * xi[1][1] - ai[0][1] * xr[1][1];
+    tr = tr - ar[0][2] * xr[1][2] + ai[0][2] * xi[1][2];
+    ti = ti - ar[0][2] * xi[1][2] - ai[0][2] * xr[1][2];
+    tr = tr - ar[0][3] * xr[1][3] + ai[0][3] * xi[1][3];
+    ti = ti - ar[0][3] * xi[1][3] - ai[0][3] * xr[1][3];
+    tr = tr - ar[0][4] * xr[1][4] + ai[0][4] * xi[1][4];
+    ti = ti - ar[0][4] * xi[1][4] - ai[0][4] * xr[1][4];
+    tr = tr - ar[0][5] * xr[1][5] + ai[0][5] * xi[1][5];
+    ti = ti - ar[0][5] * xi[1][5] - ai[0][5] * xr[1][5];
+    tr = tr - ar[0][6] * xr[1][6] + ai[0][6] * xi[1][6];
+    ti = ti - ar[0][6] * xi[1][6] - ai[0][6] * xr[1][6];
+    tr = tr - ar[0][7] * xr[1][7] + ai[0][7] * xi[1][7];
+    ti = ti - ar[0][7] * xi[1][7] - ai[0][7] * xr[1][7];
+    xr[1][0] = tr * ar[0][0] - ti * ai[0][0];
+    xi[1][0] = tr * ai[0][0] + ti * ar[0][0];
+}
+
+
+/* Lanes in and out of a vector. */
+static void paper_iso3_unpack(const paper_iso3_vd *v, double *x)
+{
+    memcpy(x, v, sizeof *v);
+}
+
+/* One parameter set over the frequency grid: PSD rows (may be NULL) and rms. */
+static void paper_iso3_psd_one(const double *params, size_t nfreq, const double *f_hz,
+    const double *road_psd, double speed, double *S, double *rms)
+{
+    double M[64], C[64], K[64], Khat[16], Chat[16];
+    double prev[8], acc[8], f_prev = 0.0;
+    double w[PAPER_ISO3_LANES], cr[PAPER_ISO3_LANES], ci[PAPER_ISO3_LANES], mag[8][PAPER_ISO3_LANES];
+    paper_iso3_vd xr[1][8], xi[1][8], wv, crv, civ;
+    const double delay = params[2] / speed;
+    size_t k0;
+    int i, l;
+    paper_iso3_matrices(params, M, C, K, Khat, Chat);
+    for (i = 0; i < 8; ++i) {
+        acc[i] = 0.0;
+        prev[i] = 0.0;
+    }
+    for (k0 = 0; k0 < nfreq; k0 += PAPER_ISO3_LANES) {
+        for (l = 0; l < PAPER_ISO3_LANES; ++l) {
+            const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
+            w[l] = 6.283185307179586 * f_hz[k];
+            cr[l] = cos(w[l] * delay);
+            ci[l] = -sin(w[l] * delay);
+        }
+        memcpy(&wv, w, sizeof wv);
+        memcpy(&crv, cr, sizeof crv);
+        memcpy(&civ, ci, sizeof civ);
+        paper_iso3_solve1(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
+        for (i = 0; i < 8; ++i) {
+            const paper_iso3_vd m2 = xr[0][i] * xr[0][i] + xi[0][i] * xi[0][i];
+            paper_iso3_unpack(&m2, mag[i]);
+        }
+        for (l = 0; l < PAPER_ISO3_LANES && k0 + (size_t)l < nfreq; ++l) {
+            const size_t k = k0 + (size_t)l;
+            const double g = w[l] * w[l] * w[l] * w[l] * road_psd[k];   /* |-w^2 x|^2 G_z */
+            for (i = 0; i < 8; ++i) {
+                const double v = g * mag[i][l];
+                if (S)
+                    S[k * 8 + (size_t)i] = v;
+                if (k > 0)
+                    acc[i] += 0.5 * (f_hz[k] - f_prev) * (v + prev[i]);   /* trapezoid rule */
+                prev[i] = v;
+            }
+            f_prev = f_hz[k];
+        }
+    }
+    for (i = 0; i < 8; ++i)
+        rms[i] = sqrt(acc[i]);
+}
+
+int paper_iso3_psd_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    const double *road_psd, double speed, double *S, double *rms, int nthreads)
+{
+    long b;
+    if (nfreq == 0 || speed <= 0.0)
+        return -1;
+    (void)nthreads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
+#endif
+    for (b = 0; b < (long)count; ++b) {
+        paper_iso3_psd_one(params + (size_t)b * PAPER_ISO3_NPARAM, nfreq, f_hz, road_psd, speed,
+            S ? S + (size_t)b * nfreq * 8 : NULL, rms + (size_t)b * 8);
+    }
+    return 0;
+}
+
+int paper_iso3_frf_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    int acceleration, double speed, double *out, int nthreads)
+{
+    long b;
+    const int nrhs = speed > 0.0 ? 1 : 2;
+    if (nfreq == 0)
+        return -1;
+    (void)nthreads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
+#endif
+    for (b = 0; b < (long)count; ++b) {
+        double M[64], C[64], K[64], Khat[16], Chat[16];
+        const double *p = params + (size_t)b * PAPER_ISO3_NPARAM;
+        double *o = out + (size_t)b * nfreq * 8 * (size_t)nrhs * 2;
+        double w[PAPER_ISO3_LANES], cr[PAPER_ISO3_LANES], ci[PAPER_ISO3_LANES], re[PAPER_ISO3_LANES], im[PAPER_ISO3_LANES];
+        paper_iso3_vd xr[2][8], xi[2][8], wv, crv, civ;
+        size_t k0;
+        int i, l, r;
+        paper_iso3_matrices(p, M, C, K, Khat, Chat);
+        for (k0 = 0; k0 < nfreq; k0 += PAPER_ISO3_LANES) {
+            for (l = 0; l < PAPER_ISO3_LANES; ++l) {
+                const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
+                w[l] = 6.283185307179586 * f_hz[k];
+                cr[l] = nrhs == 1 ? cos(w[l] * p[2] / speed) : 1.0;
+                ci[l] = nrhs == 1 ? -sin(w[l] * p[2] / speed) : 0.0;
+            }
+            memcpy(&wv, w, sizeof wv);
+            memcpy(&crv, cr, sizeof crv);
+            memcpy(&civ, ci, sizeof civ);
+            if (nrhs == 1)
+                paper_iso3_solve1(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
+            else
+                paper_iso3_solve2(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
+            for (i = 0; i < 8; ++i) {
+                for (r = 0; r < nrhs; ++r) {    /* (nfreq, n, nrhs) complex, interleaved */
+                    paper_iso3_unpack(&xr[r][i], re);
+                    paper_iso3_unpack(&xi[r][i], im);
+                    for (l = 0; l < PAPER_ISO3_LANES && k0 + (size_t)l < nfreq; ++l) {
+                        const size_t k = k0 + (size_t)l;
+                        const double scale = acceleration ? -w[l] * w[l] : 1.0;
+                        double *z = o + ((k * 8 + (size_t)i) * (size_t)nrhs + (size_t)r) * 2;
+                        z[0] = scale * re[l];
+                        z[1] = scale * im[l];
+                    }
+                }
+            }
+        }
+    }
+    return 0;
+}

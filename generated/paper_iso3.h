@@ -59,7 +59,8 @@
  *  41  iso3_angle   rad     isolator 3 axes, counter-clockwise rotation
 
  *
- * Build on its own:  cc -std=c99 -O2 -c paper_iso3.c   (link with -lm)
+ * Build on its own:  cc -std=c99 -O2 -c paper_iso3.c   (link with -lm; add -fopenmp
+ * for threads, -O3 -march=native for speed)
  */
 
 #include <stddef.h>
@@ -81,6 +82,25 @@ void paper_iso3_matrices(const double *params, double *M, double *C, double *K, 
 /* The same for `count` parameter vectors stored one after another; outputs likewise. */
 void paper_iso3_matrices_batch(size_t count, const double *params,
     double *M, double *C, double *K, double *Khat, double *Chat);
+
+/*
+ * Acceleration PSD on a road, for `count` parameter sets over `nfreq` frequencies f_hz (Hz):
+ *   S[b][k][i] = |w^2 x_i|^2 road_psd[k],  (K - w^2 M + i w C) x = (Khat + i w Chat) [1, e^{-i w p/V}]
+ * with road_psd the road's displacement PSD at the tyre (m^2/Hz) and speed V (m/s).
+ * S ((count, nfreq, NDOF), row-major) may be NULL; rms[b][i] (count, NDOF) is always written
+ * (trapezoid rule over f_hz). nthreads > 1 uses OpenMP where compiled with it. Returns 0, or
+ * -1 for nfreq == 0 or speed <= 0.
+ */
+int paper_iso3_psd_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    const double *road_psd, double speed, double *S, double *rms, int nthreads);
+
+/*
+ * Complex FRF (interleaved re, im): displacement (acceleration = 0) or acceleration (1) of every
+ * DOF; with speed > 0 wheelbase-filtered, out (count, nfreq, NDOF, 1, 2), else per input,
+ * out (count, nfreq, NDOF, 2, 2) (front, rear). Returns 0, or -1 for nfreq == 0.
+ */
+int paper_iso3_frf_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    int acceleration, double speed, double *out, int nthreads);
 
 #ifdef __cplusplus
 }

@@ -189,3 +189,990 @@ void rigidbody_rigid_matrices_batch(size_t count, const double *params,
             Khat + b * RIGIDBODY_RIGID_NDOF * RIGIDBODY_RIGID_NINPUT, Chat + b * RIGIDBODY_RIGID_NDOF * RIGIDBODY_RIGID_NINPUT);
     }
 }
+
+
+/* ---- Frequency response and road PSD ------------------------------------------------
+ * For each parameter set and frequency w = 2 pi f:
+ *   Z(w) x = r(w),  Z = K - w^2 M + i w C,  r = (Khat + i w Chat) u
+ * with u = [1, exp(-i w p / V)] (the wheelbase filter folded into one right-hand side) or
+ * the two inputs separately. 4 frequencies are solved at once, one per SIMD lane, by
+ * Gaussian elimination with partial pivoting chosen per lane.
+ */
+
+/* A lane vector: GCC/Clang vector types where available, else one lane of plain C99. */
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(ISORIDE_SCALAR)
+#define RIGIDBODY_RIGID_LANES 4
+typedef double rigidbody_rigid_vd __attribute__((vector_size(8 * 4)));
+typedef long long rigidbody_rigid_vl __attribute__((vector_size(8 * 4)));
+#define RIGIDBODY_RIGID_SEL(m, a, b) ((rigidbody_rigid_vd)(((rigidbody_rigid_vl)(a) & (m)) | ((rigidbody_rigid_vl)(b) & ~(m))))
+static int rigidbody_rigid_any(const rigidbody_rigid_vl *m)
+{
+    long long out[4], any = 0;
+    int l;
+    memcpy(out, m, sizeof out);
+    for (l = 0; l < 4; ++l)
+        any |= out[l];
+    return any != 0;
+}
+#else
+#define RIGIDBODY_RIGID_LANES 1
+typedef double rigidbody_rigid_vd;
+typedef long long rigidbody_rigid_vl;
+#define RIGIDBODY_RIGID_SEL(m, a, b) ((m) ? (a) : (b))
+#define rigidbody_rigid_any(m) (*(m) != 0)
+#endif
+/* Solve Z x = r for RIGIDBODY_RIGID_LANES frequencies at once (1 right-hand side), r from
+ * the road input; returns x in (xr, xi). Partial pivoting: the pivot row is chosen per lane and
+ * swapped in by blending. */
+static void rigidbody_rigid_solve1(const double *M, const double *C, const double *K,
+    const double *Khat, const double *Chat, const rigidbody_rigid_vd *wp, const rigidbody_rigid_vd *crp, const rigidbody_rigid_vd *cip,
+    rigidbody_rigid_vd xr[1][5], rigidbody_rigid_vd xi[1][5])
+{
+    const rigidbody_rigid_vd w = *wp, cr = *crp, ci = *cip;
+    rigidbody_rigid_vd ar[5][5], ai[5][5], best, m, fr, fi, tr, ti, inv_re, inv_im, d;
+    rigidbody_rigid_vl piv, gt, sel;
+    const rigidbody_rigid_vd w2 = w * w;
+    int i, j;
+    for (i = 0; i < 5; ++i) {
+        for (j = 0; j < 5; ++j) {
+            ar[i][j] = K[i * 5 + j] - w2 * M[i * 5 + j];
+            ai[i][j] = w * C[i * 5 + j];
+        }
+        /* front + rear * exp(-i w p / V) */
+        xr[0][i] = Khat[2 * i] + Khat[2 * i + 1] * cr - w * Chat[2 * i + 1] * ci;
+        xi[0][i] = w * Chat[2 * i] + Khat[2 * i + 1] * ci + w * Chat[2 * i + 1] * cr;
+    }
+    /* column 0 */
+    best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
+    piv = best != best;  /* all false */
+    m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
+    gt = m > best;
+    piv = (gt & 1) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
+    gt = m > best;
+    piv = (gt & 2) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    sel = piv == 1;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = RIGIDBODY_RIGID_SEL(sel, ar[1][0], tr); ar[1][0] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][0]);
+        ti = ai[0][0]; ai[0][0] = RIGIDBODY_RIGID_SEL(sel, ai[1][0], ti); ai[1][0] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][0]);
+        tr = ar[0][1]; ar[0][1] = RIGIDBODY_RIGID_SEL(sel, ar[1][1], tr); ar[1][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][1]);
+        ti = ai[0][1]; ai[0][1] = RIGIDBODY_RIGID_SEL(sel, ai[1][1], ti); ai[1][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][1]);
+        tr = ar[0][2]; ar[0][2] = RIGIDBODY_RIGID_SEL(sel, ar[1][2], tr); ar[1][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][2]);
+        ti = ai[0][2]; ai[0][2] = RIGIDBODY_RIGID_SEL(sel, ai[1][2], ti); ai[1][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][2]);
+        tr = ar[0][3]; ar[0][3] = RIGIDBODY_RIGID_SEL(sel, ar[1][3], tr); ar[1][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][3]);
+        ti = ai[0][3]; ai[0][3] = RIGIDBODY_RIGID_SEL(sel, ai[1][3], ti); ai[1][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][3]);
+        tr = ar[0][4]; ar[0][4] = RIGIDBODY_RIGID_SEL(sel, ar[1][4], tr); ar[1][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][4]);
+        ti = ai[0][4]; ai[0][4] = RIGIDBODY_RIGID_SEL(sel, ai[1][4], ti); ai[1][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][4]);
+        tr = xr[0][0]; xr[0][0] = RIGIDBODY_RIGID_SEL(sel, xr[0][1], tr); xr[0][1] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][1]);
+        ti = xi[0][0]; xi[0][0] = RIGIDBODY_RIGID_SEL(sel, xi[0][1], ti); xi[0][1] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][1]);
+    }
+    sel = piv == 2;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = RIGIDBODY_RIGID_SEL(sel, ar[2][0], tr); ar[2][0] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][0]);
+        ti = ai[0][0]; ai[0][0] = RIGIDBODY_RIGID_SEL(sel, ai[2][0], ti); ai[2][0] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][0]);
+        tr = ar[0][1]; ar[0][1] = RIGIDBODY_RIGID_SEL(sel, ar[2][1], tr); ar[2][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][1]);
+        ti = ai[0][1]; ai[0][1] = RIGIDBODY_RIGID_SEL(sel, ai[2][1], ti); ai[2][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][1]);
+        tr = ar[0][2]; ar[0][2] = RIGIDBODY_RIGID_SEL(sel, ar[2][2], tr); ar[2][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][2]);
+        ti = ai[0][2]; ai[0][2] = RIGIDBODY_RIGID_SEL(sel, ai[2][2], ti); ai[2][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][2]);
+        tr = ar[0][3]; ar[0][3] = RIGIDBODY_RIGID_SEL(sel, ar[2][3], tr); ar[2][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][3]);
+        ti = ai[0][3]; ai[0][3] = RIGIDBODY_RIGID_SEL(sel, ai[2][3], ti); ai[2][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][3]);
+        tr = ar[0][4]; ar[0][4] = RIGIDBODY_RIGID_SEL(sel, ar[2][4], tr); ar[2][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][4]);
+        ti = ai[0][4]; ai[0][4] = RIGIDBODY_RIGID_SEL(sel, ai[2][4], ti); ai[2][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][4]);
+        tr = xr[0][0]; xr[0][0] = RIGIDBODY_RIGID_SEL(sel, xr[0][2], tr); xr[0][2] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][2]);
+        ti = xi[0][0]; xi[0][0] = RIGIDBODY_RIGID_SEL(sel, xi[0][2], ti); xi[0][2] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][2]);
+    }
+    sel = piv == 3;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = RIGIDBODY_RIGID_SEL(sel, ar[3][0], tr); ar[3][0] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][0]);
+        ti = ai[0][0]; ai[0][0] = RIGIDBODY_RIGID_SEL(sel, ai[3][0], ti); ai[3][0] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][0]);
+        tr = ar[0][1]; ar[0][1] = RIGIDBODY_RIGID_SEL(sel, ar[3][1], tr); ar[3][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][1]);
+        ti = ai[0][1]; ai[0][1] = RIGIDBODY_RIGID_SEL(sel, ai[3][1], ti); ai[3][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][1]);
+        tr = ar[0][2]; ar[0][2] = RIGIDBODY_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][2]);
+        ti = ai[0][2]; ai[0][2] = RIGIDBODY_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][2]);
+        tr = ar[0][3]; ar[0][3] = RIGIDBODY_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][3]);
+        ti = ai[0][3]; ai[0][3] = RIGIDBODY_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][3]);
+        tr = ar[0][4]; ar[0][4] = RIGIDBODY_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][4]);
+        ti = ai[0][4]; ai[0][4] = RIGIDBODY_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][4]);
+        tr = xr[0][0]; xr[0][0] = RIGIDBODY_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][0]; xi[0][0] = RIGIDBODY_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][3]);
+    }
+    sel = piv == 4;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = RIGIDBODY_RIGID_SEL(sel, ar[4][0], tr); ar[4][0] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][0]);
+        ti = ai[0][0]; ai[0][0] = RIGIDBODY_RIGID_SEL(sel, ai[4][0], ti); ai[4][0] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][0]);
+        tr = ar[0][1]; ar[0][1] = RIGIDBODY_RIGID_SEL(sel, ar[4][1], tr); ar[4][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][1]);
+        ti = ai[0][1]; ai[0][1] = RIGIDBODY_RIGID_SEL(sel, ai[4][1], ti); ai[4][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][1]);
+        tr = ar[0][2]; ar[0][2] = RIGIDBODY_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][2]);
+        ti = ai[0][2]; ai[0][2] = RIGIDBODY_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][2]);
+        tr = ar[0][3]; ar[0][3] = RIGIDBODY_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][3]);
+        ti = ai[0][3]; ai[0][3] = RIGIDBODY_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][3]);
+        tr = ar[0][4]; ar[0][4] = RIGIDBODY_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][4]);
+        ti = ai[0][4]; ai[0][4] = RIGIDBODY_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][4]);
+        tr = xr[0][0]; xr[0][0] = RIGIDBODY_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][0]; xi[0][0] = RIGIDBODY_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][4]);
+    }
+    d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
+    inv_re = ar[0][0] * d;
+    inv_im = -ai[0][0] * d;
+    ar[0][0] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[0][0] = inv_im;
+    fr = ar[1][0] * inv_re - ai[1][0] * inv_im;
+    fi = ar[1][0] * inv_im + ai[1][0] * inv_re;
+    ar[1][1] = ar[1][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[1][1] = ai[1][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[1][2] = ar[1][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[1][2] = ai[1][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[1][3] = ar[1][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[1][3] = ai[1][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[1][4] = ar[1][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[1][4] = ai[1][4] - fr * ai[0][4] - fi * ar[0][4];
+    xr[0][1] = xr[0][1] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][1] = xi[0][1] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[2][0] * inv_re - ai[2][0] * inv_im;
+    fi = ar[2][0] * inv_im + ai[2][0] * inv_re;
+    ar[2][1] = ar[2][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[2][1] = ai[2][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[2][2] = ar[2][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[2][2] = ai[2][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[2][3] = ar[2][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[2][3] = ai[2][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[2][4] = ar[2][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[2][4] = ai[2][4] - fr * ai[0][4] - fi * ar[0][4];
+    xr[0][2] = xr[0][2] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][2] = xi[0][2] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[3][0] * inv_re - ai[3][0] * inv_im;
+    fi = ar[3][0] * inv_im + ai[3][0] * inv_re;
+    ar[3][1] = ar[3][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[3][1] = ai[3][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[3][2] = ar[3][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[3][2] = ai[3][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[3][3] = ar[3][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[3][3] = ai[3][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[3][4] = ar[3][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[3][4] = ai[3][4] - fr * ai[0][4] - fi * ar[0][4];
+    xr[0][3] = xr[0][3] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][3] = xi[0][3] - fr * xi[0][0] - fi * xr[0][0];
+    fr = ar[4][0] * inv_re - ai[4][0] * inv_im;
+    fi = ar[4][0] * inv_im + ai[4][0] * inv_re;
+    ar[4][1] = ar[4][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[4][1] = ai[4][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[4][2] = ar[4][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[4][2] = ai[4][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[4][3] = ar[4][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[4][3] = ai[4][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[4][4] = ar[4][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[4][4] = ai[4][4] - fr * ai[0][4] - fi * ar[0][4];
+    xr[0][4] = xr[0][4] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
+    /* column 1 */
+    best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
+    piv = best != best;  /* all false */
+    m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
+    gt = m > best;
+    piv = (gt & 2) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    sel = piv == 2;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = RIGIDBODY_RIGID_SEL(sel, ar[2][1], tr); ar[2][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][1]);
+        ti = ai[1][1]; ai[1][1] = RIGIDBODY_RIGID_SEL(sel, ai[2][1], ti); ai[2][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][1]);
+        tr = ar[1][2]; ar[1][2] = RIGIDBODY_RIGID_SEL(sel, ar[2][2], tr); ar[2][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][2]);
+        ti = ai[1][2]; ai[1][2] = RIGIDBODY_RIGID_SEL(sel, ai[2][2], ti); ai[2][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][2]);
+        tr = ar[1][3]; ar[1][3] = RIGIDBODY_RIGID_SEL(sel, ar[2][3], tr); ar[2][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][3]);
+        ti = ai[1][3]; ai[1][3] = RIGIDBODY_RIGID_SEL(sel, ai[2][3], ti); ai[2][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][3]);
+        tr = ar[1][4]; ar[1][4] = RIGIDBODY_RIGID_SEL(sel, ar[2][4], tr); ar[2][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][4]);
+        ti = ai[1][4]; ai[1][4] = RIGIDBODY_RIGID_SEL(sel, ai[2][4], ti); ai[2][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][4]);
+        tr = xr[0][1]; xr[0][1] = RIGIDBODY_RIGID_SEL(sel, xr[0][2], tr); xr[0][2] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][2]);
+        ti = xi[0][1]; xi[0][1] = RIGIDBODY_RIGID_SEL(sel, xi[0][2], ti); xi[0][2] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][2]);
+    }
+    sel = piv == 3;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = RIGIDBODY_RIGID_SEL(sel, ar[3][1], tr); ar[3][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][1]);
+        ti = ai[1][1]; ai[1][1] = RIGIDBODY_RIGID_SEL(sel, ai[3][1], ti); ai[3][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][1]);
+        tr = ar[1][2]; ar[1][2] = RIGIDBODY_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][2]);
+        ti = ai[1][2]; ai[1][2] = RIGIDBODY_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][2]);
+        tr = ar[1][3]; ar[1][3] = RIGIDBODY_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][3]);
+        ti = ai[1][3]; ai[1][3] = RIGIDBODY_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][3]);
+        tr = ar[1][4]; ar[1][4] = RIGIDBODY_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][4]);
+        ti = ai[1][4]; ai[1][4] = RIGIDBODY_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][4]);
+        tr = xr[0][1]; xr[0][1] = RIGIDBODY_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][1]; xi[0][1] = RIGIDBODY_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][3]);
+    }
+    sel = piv == 4;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = RIGIDBODY_RIGID_SEL(sel, ar[4][1], tr); ar[4][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][1]);
+        ti = ai[1][1]; ai[1][1] = RIGIDBODY_RIGID_SEL(sel, ai[4][1], ti); ai[4][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][1]);
+        tr = ar[1][2]; ar[1][2] = RIGIDBODY_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][2]);
+        ti = ai[1][2]; ai[1][2] = RIGIDBODY_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][2]);
+        tr = ar[1][3]; ar[1][3] = RIGIDBODY_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][3]);
+        ti = ai[1][3]; ai[1][3] = RIGIDBODY_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][3]);
+        tr = ar[1][4]; ar[1][4] = RIGIDBODY_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][4]);
+        ti = ai[1][4]; ai[1][4] = RIGIDBODY_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][4]);
+        tr = xr[0][1]; xr[0][1] = RIGIDBODY_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][1]; xi[0][1] = RIGIDBODY_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][4]);
+    }
+    d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
+    inv_re = ar[1][1] * d;
+    inv_im = -ai[1][1] * d;
+    ar[1][1] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[1][1] = inv_im;
+    fr = ar[2][1] * inv_re - ai[2][1] * inv_im;
+    fi = ar[2][1] * inv_im + ai[2][1] * inv_re;
+    ar[2][2] = ar[2][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[2][2] = ai[2][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[2][3] = ar[2][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[2][3] = ai[2][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[2][4] = ar[2][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[2][4] = ai[2][4] - fr * ai[1][4] - fi * ar[1][4];
+    xr[0][2] = xr[0][2] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][2] = xi[0][2] - fr * xi[0][1] - fi * xr[0][1];
+    fr = ar[3][1] * inv_re - ai[3][1] * inv_im;
+    fi = ar[3][1] * inv_im + ai[3][1] * inv_re;
+    ar[3][2] = ar[3][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[3][2] = ai[3][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[3][3] = ar[3][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[3][3] = ai[3][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[3][4] = ar[3][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[3][4] = ai[3][4] - fr * ai[1][4] - fi * ar[1][4];
+    xr[0][3] = xr[0][3] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][3] = xi[0][3] - fr * xi[0][1] - fi * xr[0][1];
+    fr = ar[4][1] * inv_re - ai[4][1] * inv_im;
+    fi = ar[4][1] * inv_im + ai[4][1] * inv_re;
+    ar[4][2] = ar[4][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[4][2] = ai[4][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[4][3] = ar[4][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[4][3] = ai[4][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[4][4] = ar[4][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[4][4] = ai[4][4] - fr * ai[1][4] - fi * ar[1][4];
+    xr[0][4] = xr[0][4] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
+    /* column 2 */
+    best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
+    piv = best != best;  /* all false */
+    m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    sel = piv == 3;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = RIGIDBODY_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][2]);
+        ti = ai[2][2]; ai[2][2] = RIGIDBODY_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][2]);
+        tr = ar[2][3]; ar[2][3] = RIGIDBODY_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][3]);
+        ti = ai[2][3]; ai[2][3] = RIGIDBODY_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][3]);
+        tr = ar[2][4]; ar[2][4] = RIGIDBODY_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][4]);
+        ti = ai[2][4]; ai[2][4] = RIGIDBODY_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][4]);
+        tr = xr[0][2]; xr[0][2] = RIGIDBODY_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][2]; xi[0][2] = RIGIDBODY_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][3]);
+    }
+    sel = piv == 4;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = RIGIDBODY_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][2]);
+        ti = ai[2][2]; ai[2][2] = RIGIDBODY_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][2]);
+        tr = ar[2][3]; ar[2][3] = RIGIDBODY_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][3]);
+        ti = ai[2][3]; ai[2][3] = RIGIDBODY_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][3]);
+        tr = ar[2][4]; ar[2][4] = RIGIDBODY_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][4]);
+        ti = ai[2][4]; ai[2][4] = RIGIDBODY_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][4]);
+        tr = xr[0][2]; xr[0][2] = RIGIDBODY_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][2]; xi[0][2] = RIGIDBODY_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][4]);
+    }
+    d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
+    inv_re = ar[2][2] * d;
+    inv_im = -ai[2][2] * d;
+    ar[2][2] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[2][2] = inv_im;
+    fr = ar[3][2] * inv_re - ai[3][2] * inv_im;
+    fi = ar[3][2] * inv_im + ai[3][2] * inv_re;
+    ar[3][3] = ar[3][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[3][3] = ai[3][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[3][4] = ar[3][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[3][4] = ai[3][4] - fr * ai[2][4] - fi * ar[2][4];
+    xr[0][3] = xr[0][3] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][3] = xi[0][3] - fr * xi[0][2] - fi * xr[0][2];
+    fr = ar[4][2] * inv_re - ai[4][2] * inv_im;
+    fi = ar[4][2] * inv_im + ai[4][2] * inv_re;
+    ar[4][3] = ar[4][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[4][3] = ai[4][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[4][4] = ar[4][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[4][4] = ai[4][4] - fr * ai[2][4] - fi * ar[2][4];
+    xr[0][4] = xr[0][4] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
+    /* column 3 */
+    best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
+    piv = best != best;  /* all false */
+    m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    sel = piv == 4;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = RIGIDBODY_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][3]);
+        ti = ai[3][3]; ai[3][3] = RIGIDBODY_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][3]);
+        tr = ar[3][4]; ar[3][4] = RIGIDBODY_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][4]);
+        ti = ai[3][4]; ai[3][4] = RIGIDBODY_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][4]);
+        tr = xr[0][3]; xr[0][3] = RIGIDBODY_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][3]; xi[0][3] = RIGIDBODY_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][4]);
+    }
+    d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
+    inv_re = ar[3][3] * d;
+    inv_im = -ai[3][3] * d;
+    ar[3][3] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[3][3] = inv_im;
+    fr = ar[4][3] * inv_re - ai[4][3] * inv_im;
+    fi = ar[4][3] * inv_im + ai[4][3] * inv_re;
+    ar[4][4] = ar[4][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[4][4] = ai[4][4] - fr * ai[3][4] - fi * ar[3][4];
+    xr[0][4] = xr[0][4] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
+    /* column 4 */
+    best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
+    piv = best != best;  /* all false */
+    d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
+    inv_re = ar[4][4] * d;
+    inv_im = -ai[4][4] * d;
+    ar[4][4] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[4][4] = inv_im;
+    /* back substitution */
+    tr = xr[0][4];
+    ti = xi[0][4];
+    xr[0][4] = tr * ar[4][4] - ti * ai[4][4];
+    xi[0][4] = tr * ai[4][4] + ti * ar[4][4];
+    tr = xr[0][3];
+    ti = xi[0][3];
+    tr = tr - ar[3][4] * xr[0][4] + ai[3][4] * xi[0][4];
+    ti = ti - ar[3][4] * xi[0][4] - ai[3][4] * xr[0][4];
+    xr[0][3] = tr * ar[3][3] - ti * ai[3][3];
+    xi[0][3] = tr * ai[3][3] + ti * ar[3][3];
+    tr = xr[0][2];
+    ti = xi[0][2];
+    tr = tr - ar[2][3] * xr[0][3] + ai[2][3] * xi[0][3];
+    ti = ti - ar[2][3] * xi[0][3] - ai[2][3] * xr[0][3];
+    tr = tr - ar[2][4] * xr[0][4] + ai[2][4] * xi[0][4];
+    ti = ti - ar[2][4] * xi[0][4] - ai[2][4] * xr[0][4];
+    xr[0][2] = tr * ar[2][2] - ti * ai[2][2];
+    xi[0][2] = tr * ai[2][2] + ti * ar[2][2];
+    tr = xr[0][1];
+    ti = xi[0][1];
+    tr = tr - ar[1][2] * xr[0][2] + ai[1][2] * xi[0][2];
+    ti = ti - ar[1][2] * xi[0][2] - ai[1][2] * xr[0][2];
+    tr = tr - ar[1][3] * xr[0][3] + ai[1][3] * xi[0][3];
+    ti = ti - ar[1][3] * xi[0][3] - ai[1][3] * xr[0][3];
+    tr = tr - ar[1][4] * xr[0][4] + ai[1][4] * xi[0][4];
+    ti = ti - ar[1][4] * xi[0][4] - ai[1][4] * xr[0][4];
+    xr[0][1] = tr * ar[1][1] - ti * ai[1][1];
+    xi[0][1] = tr * ai[1][1] + ti * ar[1][1];
+    tr = xr[0][0];
+    ti = xi[0][0];
+    tr = tr - ar[0][1] * xr[0][1] + ai[0][1] * xi[0][1];
+    ti = ti - ar[0][1] * xi[0][1] - ai[0][1] * xr[0][1];
+    tr = tr - ar[0][2] * xr[0][2] + ai[0][2] * xi[0][2];
+    ti = ti - ar[0][2] * xi[0][2] - ai[0][2] * xr[0][2];
+    tr = tr - ar[0][3] * xr[0][3] + ai[0][3] * xi[0][3];
+    ti = ti - ar[0][3] * xi[0][3] - ai[0][3] * xr[0][3];
+    tr = tr - ar[0][4] * xr[0][4] + ai[0][4] * xi[0][4];
+    ti = ti - ar[0][4] * xi[0][4] - ai[0][4] * xr[0][4];
+    xr[0][0] = tr * ar[0][0] - ti * ai[0][0];
+    xi[0][0] = tr * ai[0][0] + ti * ar[0][0];
+}
+
+/* Solve Z x = r for RIGIDBODY_RIGID_LANES frequencies at once (2 right-hand sides), r from
+ * the road input; returns x in (xr, xi). Partial pivoting: the pivot row is chosen per lane and
+ * swapped in by blending. */
+static void rigidbody_rigid_solve2(const double *M, const double *C, const double *K,
+    const double *Khat, const double *Chat, const rigidbody_rigid_vd *wp, const rigidbody_rigid_vd *crp, const rigidbody_rigid_vd *cip,
+    rigidbody_rigid_vd xr[2][5], rigidbody_rigid_vd xi[2][5])
+{
+    const rigidbody_rigid_vd w = *wp, cr = *crp, ci = *cip;
+    rigidbody_rigid_vd ar[5][5], ai[5][5], best, m, fr, fi, tr, ti, inv_re, inv_im, d;
+    rigidbody_rigid_vl piv, gt, sel;
+    const rigidbody_rigid_vd w2 = w * w;
+    int i, j;
+    for (i = 0; i < 5; ++i) {
+        for (j = 0; j < 5; ++j) {
+            ar[i][j] = K[i * 5 + j] - w2 * M[i * 5 + j];
+            ai[i][j] = w * C[i * 5 + j];
+        }
+        xr[0][i] = Khat[2 * i] + 0 * w;
+        xi[0][i] = w * Chat[2 * i];
+        xr[1][i] = Khat[2 * i + 1] + 0 * w;
+        xi[1][i] = w * Chat[2 * i + 1];
+        (void)cr;
+        (void)ci;
+    }
+    /* column 0 */
+    best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
+    piv = best != best;  /* all false */
+    m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
+    gt = m > best;
+    piv = (gt & 1) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
+    gt = m > best;
+    piv = (gt & 2) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    sel = piv == 1;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = RIGIDBODY_RIGID_SEL(sel, ar[1][0], tr); ar[1][0] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][0]);
+        ti = ai[0][0]; ai[0][0] = RIGIDBODY_RIGID_SEL(sel, ai[1][0], ti); ai[1][0] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][0]);
+        tr = ar[0][1]; ar[0][1] = RIGIDBODY_RIGID_SEL(sel, ar[1][1], tr); ar[1][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][1]);
+        ti = ai[0][1]; ai[0][1] = RIGIDBODY_RIGID_SEL(sel, ai[1][1], ti); ai[1][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][1]);
+        tr = ar[0][2]; ar[0][2] = RIGIDBODY_RIGID_SEL(sel, ar[1][2], tr); ar[1][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][2]);
+        ti = ai[0][2]; ai[0][2] = RIGIDBODY_RIGID_SEL(sel, ai[1][2], ti); ai[1][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][2]);
+        tr = ar[0][3]; ar[0][3] = RIGIDBODY_RIGID_SEL(sel, ar[1][3], tr); ar[1][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][3]);
+        ti = ai[0][3]; ai[0][3] = RIGIDBODY_RIGID_SEL(sel, ai[1][3], ti); ai[1][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][3]);
+        tr = ar[0][4]; ar[0][4] = RIGIDBODY_RIGID_SEL(sel, ar[1][4], tr); ar[1][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[1][4]);
+        ti = ai[0][4]; ai[0][4] = RIGIDBODY_RIGID_SEL(sel, ai[1][4], ti); ai[1][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[1][4]);
+        tr = xr[0][0]; xr[0][0] = RIGIDBODY_RIGID_SEL(sel, xr[0][1], tr); xr[0][1] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][1]);
+        ti = xi[0][0]; xi[0][0] = RIGIDBODY_RIGID_SEL(sel, xi[0][1], ti); xi[0][1] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][1]);
+        tr = xr[1][0]; xr[1][0] = RIGIDBODY_RIGID_SEL(sel, xr[1][1], tr); xr[1][1] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][1]);
+        ti = xi[1][0]; xi[1][0] = RIGIDBODY_RIGID_SEL(sel, xi[1][1], ti); xi[1][1] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][1]);
+    }
+    sel = piv == 2;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = RIGIDBODY_RIGID_SEL(sel, ar[2][0], tr); ar[2][0] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][0]);
+        ti = ai[0][0]; ai[0][0] = RIGIDBODY_RIGID_SEL(sel, ai[2][0], ti); ai[2][0] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][0]);
+        tr = ar[0][1]; ar[0][1] = RIGIDBODY_RIGID_SEL(sel, ar[2][1], tr); ar[2][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][1]);
+        ti = ai[0][1]; ai[0][1] = RIGIDBODY_RIGID_SEL(sel, ai[2][1], ti); ai[2][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][1]);
+        tr = ar[0][2]; ar[0][2] = RIGIDBODY_RIGID_SEL(sel, ar[2][2], tr); ar[2][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][2]);
+        ti = ai[0][2]; ai[0][2] = RIGIDBODY_RIGID_SEL(sel, ai[2][2], ti); ai[2][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][2]);
+        tr = ar[0][3]; ar[0][3] = RIGIDBODY_RIGID_SEL(sel, ar[2][3], tr); ar[2][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][3]);
+        ti = ai[0][3]; ai[0][3] = RIGIDBODY_RIGID_SEL(sel, ai[2][3], ti); ai[2][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][3]);
+        tr = ar[0][4]; ar[0][4] = RIGIDBODY_RIGID_SEL(sel, ar[2][4], tr); ar[2][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][4]);
+        ti = ai[0][4]; ai[0][4] = RIGIDBODY_RIGID_SEL(sel, ai[2][4], ti); ai[2][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][4]);
+        tr = xr[0][0]; xr[0][0] = RIGIDBODY_RIGID_SEL(sel, xr[0][2], tr); xr[0][2] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][2]);
+        ti = xi[0][0]; xi[0][0] = RIGIDBODY_RIGID_SEL(sel, xi[0][2], ti); xi[0][2] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][2]);
+        tr = xr[1][0]; xr[1][0] = RIGIDBODY_RIGID_SEL(sel, xr[1][2], tr); xr[1][2] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][2]);
+        ti = xi[1][0]; xi[1][0] = RIGIDBODY_RIGID_SEL(sel, xi[1][2], ti); xi[1][2] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][2]);
+    }
+    sel = piv == 3;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = RIGIDBODY_RIGID_SEL(sel, ar[3][0], tr); ar[3][0] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][0]);
+        ti = ai[0][0]; ai[0][0] = RIGIDBODY_RIGID_SEL(sel, ai[3][0], ti); ai[3][0] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][0]);
+        tr = ar[0][1]; ar[0][1] = RIGIDBODY_RIGID_SEL(sel, ar[3][1], tr); ar[3][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][1]);
+        ti = ai[0][1]; ai[0][1] = RIGIDBODY_RIGID_SEL(sel, ai[3][1], ti); ai[3][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][1]);
+        tr = ar[0][2]; ar[0][2] = RIGIDBODY_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][2]);
+        ti = ai[0][2]; ai[0][2] = RIGIDBODY_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][2]);
+        tr = ar[0][3]; ar[0][3] = RIGIDBODY_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][3]);
+        ti = ai[0][3]; ai[0][3] = RIGIDBODY_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][3]);
+        tr = ar[0][4]; ar[0][4] = RIGIDBODY_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][4]);
+        ti = ai[0][4]; ai[0][4] = RIGIDBODY_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][4]);
+        tr = xr[0][0]; xr[0][0] = RIGIDBODY_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][0]; xi[0][0] = RIGIDBODY_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][3]);
+        tr = xr[1][0]; xr[1][0] = RIGIDBODY_RIGID_SEL(sel, xr[1][3], tr); xr[1][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][3]);
+        ti = xi[1][0]; xi[1][0] = RIGIDBODY_RIGID_SEL(sel, xi[1][3], ti); xi[1][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][3]);
+    }
+    sel = piv == 4;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[0][0]; ar[0][0] = RIGIDBODY_RIGID_SEL(sel, ar[4][0], tr); ar[4][0] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][0]);
+        ti = ai[0][0]; ai[0][0] = RIGIDBODY_RIGID_SEL(sel, ai[4][0], ti); ai[4][0] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][0]);
+        tr = ar[0][1]; ar[0][1] = RIGIDBODY_RIGID_SEL(sel, ar[4][1], tr); ar[4][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][1]);
+        ti = ai[0][1]; ai[0][1] = RIGIDBODY_RIGID_SEL(sel, ai[4][1], ti); ai[4][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][1]);
+        tr = ar[0][2]; ar[0][2] = RIGIDBODY_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][2]);
+        ti = ai[0][2]; ai[0][2] = RIGIDBODY_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][2]);
+        tr = ar[0][3]; ar[0][3] = RIGIDBODY_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][3]);
+        ti = ai[0][3]; ai[0][3] = RIGIDBODY_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][3]);
+        tr = ar[0][4]; ar[0][4] = RIGIDBODY_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][4]);
+        ti = ai[0][4]; ai[0][4] = RIGIDBODY_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][4]);
+        tr = xr[0][0]; xr[0][0] = RIGIDBODY_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][0]; xi[0][0] = RIGIDBODY_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][4]);
+        tr = xr[1][0]; xr[1][0] = RIGIDBODY_RIGID_SEL(sel, xr[1][4], tr); xr[1][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][4]);
+        ti = xi[1][0]; xi[1][0] = RIGIDBODY_RIGID_SEL(sel, xi[1][4], ti); xi[1][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][4]);
+    }
+    d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
+    inv_re = ar[0][0] * d;
+    inv_im = -ai[0][0] * d;
+    ar[0][0] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[0][0] = inv_im;
+    fr = ar[1][0] * inv_re - ai[1][0] * inv_im;
+    fi = ar[1][0] * inv_im + ai[1][0] * inv_re;
+    ar[1][1] = ar[1][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[1][1] = ai[1][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[1][2] = ar[1][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[1][2] = ai[1][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[1][3] = ar[1][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[1][3] = ai[1][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[1][4] = ar[1][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[1][4] = ai[1][4] - fr * ai[0][4] - fi * ar[0][4];
+    xr[0][1] = xr[0][1] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][1] = xi[0][1] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][1] = xr[1][1] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][1] = xi[1][1] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[2][0] * inv_re - ai[2][0] * inv_im;
+    fi = ar[2][0] * inv_im + ai[2][0] * inv_re;
+    ar[2][1] = ar[2][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[2][1] = ai[2][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[2][2] = ar[2][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[2][2] = ai[2][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[2][3] = ar[2][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[2][3] = ai[2][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[2][4] = ar[2][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[2][4] = ai[2][4] - fr * ai[0][4] - fi * ar[0][4];
+    xr[0][2] = xr[0][2] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][2] = xi[0][2] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][2] = xr[1][2] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][2] = xi[1][2] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[3][0] * inv_re - ai[3][0] * inv_im;
+    fi = ar[3][0] * inv_im + ai[3][0] * inv_re;
+    ar[3][1] = ar[3][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[3][1] = ai[3][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[3][2] = ar[3][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[3][2] = ai[3][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[3][3] = ar[3][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[3][3] = ai[3][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[3][4] = ar[3][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[3][4] = ai[3][4] - fr * ai[0][4] - fi * ar[0][4];
+    xr[0][3] = xr[0][3] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][3] = xi[0][3] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][3] = xr[1][3] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][3] = xi[1][3] - fr * xi[1][0] - fi * xr[1][0];
+    fr = ar[4][0] * inv_re - ai[4][0] * inv_im;
+    fi = ar[4][0] * inv_im + ai[4][0] * inv_re;
+    ar[4][1] = ar[4][1] - fr * ar[0][1] + fi * ai[0][1];
+    ai[4][1] = ai[4][1] - fr * ai[0][1] - fi * ar[0][1];
+    ar[4][2] = ar[4][2] - fr * ar[0][2] + fi * ai[0][2];
+    ai[4][2] = ai[4][2] - fr * ai[0][2] - fi * ar[0][2];
+    ar[4][3] = ar[4][3] - fr * ar[0][3] + fi * ai[0][3];
+    ai[4][3] = ai[4][3] - fr * ai[0][3] - fi * ar[0][3];
+    ar[4][4] = ar[4][4] - fr * ar[0][4] + fi * ai[0][4];
+    ai[4][4] = ai[4][4] - fr * ai[0][4] - fi * ar[0][4];
+    xr[0][4] = xr[0][4] - fr * xr[0][0] + fi * xi[0][0];
+    xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
+    xr[1][4] = xr[1][4] - fr * xr[1][0] + fi * xi[1][0];
+    xi[1][4] = xi[1][4] - fr * xi[1][0] - fi * xr[1][0];
+    /* column 1 */
+    best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
+    piv = best != best;  /* all false */
+    m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
+    gt = m > best;
+    piv = (gt & 2) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    sel = piv == 2;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = RIGIDBODY_RIGID_SEL(sel, ar[2][1], tr); ar[2][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][1]);
+        ti = ai[1][1]; ai[1][1] = RIGIDBODY_RIGID_SEL(sel, ai[2][1], ti); ai[2][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][1]);
+        tr = ar[1][2]; ar[1][2] = RIGIDBODY_RIGID_SEL(sel, ar[2][2], tr); ar[2][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][2]);
+        ti = ai[1][2]; ai[1][2] = RIGIDBODY_RIGID_SEL(sel, ai[2][2], ti); ai[2][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][2]);
+        tr = ar[1][3]; ar[1][3] = RIGIDBODY_RIGID_SEL(sel, ar[2][3], tr); ar[2][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][3]);
+        ti = ai[1][3]; ai[1][3] = RIGIDBODY_RIGID_SEL(sel, ai[2][3], ti); ai[2][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][3]);
+        tr = ar[1][4]; ar[1][4] = RIGIDBODY_RIGID_SEL(sel, ar[2][4], tr); ar[2][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[2][4]);
+        ti = ai[1][4]; ai[1][4] = RIGIDBODY_RIGID_SEL(sel, ai[2][4], ti); ai[2][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[2][4]);
+        tr = xr[0][1]; xr[0][1] = RIGIDBODY_RIGID_SEL(sel, xr[0][2], tr); xr[0][2] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][2]);
+        ti = xi[0][1]; xi[0][1] = RIGIDBODY_RIGID_SEL(sel, xi[0][2], ti); xi[0][2] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][2]);
+        tr = xr[1][1]; xr[1][1] = RIGIDBODY_RIGID_SEL(sel, xr[1][2], tr); xr[1][2] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][2]);
+        ti = xi[1][1]; xi[1][1] = RIGIDBODY_RIGID_SEL(sel, xi[1][2], ti); xi[1][2] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][2]);
+    }
+    sel = piv == 3;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = RIGIDBODY_RIGID_SEL(sel, ar[3][1], tr); ar[3][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][1]);
+        ti = ai[1][1]; ai[1][1] = RIGIDBODY_RIGID_SEL(sel, ai[3][1], ti); ai[3][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][1]);
+        tr = ar[1][2]; ar[1][2] = RIGIDBODY_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][2]);
+        ti = ai[1][2]; ai[1][2] = RIGIDBODY_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][2]);
+        tr = ar[1][3]; ar[1][3] = RIGIDBODY_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][3]);
+        ti = ai[1][3]; ai[1][3] = RIGIDBODY_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][3]);
+        tr = ar[1][4]; ar[1][4] = RIGIDBODY_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][4]);
+        ti = ai[1][4]; ai[1][4] = RIGIDBODY_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][4]);
+        tr = xr[0][1]; xr[0][1] = RIGIDBODY_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][1]; xi[0][1] = RIGIDBODY_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][3]);
+        tr = xr[1][1]; xr[1][1] = RIGIDBODY_RIGID_SEL(sel, xr[1][3], tr); xr[1][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][3]);
+        ti = xi[1][1]; xi[1][1] = RIGIDBODY_RIGID_SEL(sel, xi[1][3], ti); xi[1][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][3]);
+    }
+    sel = piv == 4;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[1][1]; ar[1][1] = RIGIDBODY_RIGID_SEL(sel, ar[4][1], tr); ar[4][1] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][1]);
+        ti = ai[1][1]; ai[1][1] = RIGIDBODY_RIGID_SEL(sel, ai[4][1], ti); ai[4][1] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][1]);
+        tr = ar[1][2]; ar[1][2] = RIGIDBODY_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][2]);
+        ti = ai[1][2]; ai[1][2] = RIGIDBODY_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][2]);
+        tr = ar[1][3]; ar[1][3] = RIGIDBODY_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][3]);
+        ti = ai[1][3]; ai[1][3] = RIGIDBODY_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][3]);
+        tr = ar[1][4]; ar[1][4] = RIGIDBODY_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][4]);
+        ti = ai[1][4]; ai[1][4] = RIGIDBODY_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][4]);
+        tr = xr[0][1]; xr[0][1] = RIGIDBODY_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][1]; xi[0][1] = RIGIDBODY_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][4]);
+        tr = xr[1][1]; xr[1][1] = RIGIDBODY_RIGID_SEL(sel, xr[1][4], tr); xr[1][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][4]);
+        ti = xi[1][1]; xi[1][1] = RIGIDBODY_RIGID_SEL(sel, xi[1][4], ti); xi[1][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][4]);
+    }
+    d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
+    inv_re = ar[1][1] * d;
+    inv_im = -ai[1][1] * d;
+    ar[1][1] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[1][1] = inv_im;
+    fr = ar[2][1] * inv_re - ai[2][1] * inv_im;
+    fi = ar[2][1] * inv_im + ai[2][1] * inv_re;
+    ar[2][2] = ar[2][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[2][2] = ai[2][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[2][3] = ar[2][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[2][3] = ai[2][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[2][4] = ar[2][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[2][4] = ai[2][4] - fr * ai[1][4] - fi * ar[1][4];
+    xr[0][2] = xr[0][2] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][2] = xi[0][2] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][2] = xr[1][2] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][2] = xi[1][2] - fr * xi[1][1] - fi * xr[1][1];
+    fr = ar[3][1] * inv_re - ai[3][1] * inv_im;
+    fi = ar[3][1] * inv_im + ai[3][1] * inv_re;
+    ar[3][2] = ar[3][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[3][2] = ai[3][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[3][3] = ar[3][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[3][3] = ai[3][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[3][4] = ar[3][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[3][4] = ai[3][4] - fr * ai[1][4] - fi * ar[1][4];
+    xr[0][3] = xr[0][3] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][3] = xi[0][3] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][3] = xr[1][3] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][3] = xi[1][3] - fr * xi[1][1] - fi * xr[1][1];
+    fr = ar[4][1] * inv_re - ai[4][1] * inv_im;
+    fi = ar[4][1] * inv_im + ai[4][1] * inv_re;
+    ar[4][2] = ar[4][2] - fr * ar[1][2] + fi * ai[1][2];
+    ai[4][2] = ai[4][2] - fr * ai[1][2] - fi * ar[1][2];
+    ar[4][3] = ar[4][3] - fr * ar[1][3] + fi * ai[1][3];
+    ai[4][3] = ai[4][3] - fr * ai[1][3] - fi * ar[1][3];
+    ar[4][4] = ar[4][4] - fr * ar[1][4] + fi * ai[1][4];
+    ai[4][4] = ai[4][4] - fr * ai[1][4] - fi * ar[1][4];
+    xr[0][4] = xr[0][4] - fr * xr[0][1] + fi * xi[0][1];
+    xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
+    xr[1][4] = xr[1][4] - fr * xr[1][1] + fi * xi[1][1];
+    xi[1][4] = xi[1][4] - fr * xi[1][1] - fi * xr[1][1];
+    /* column 2 */
+    best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
+    piv = best != best;  /* all false */
+    m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
+    gt = m > best;
+    piv = (gt & 3) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    sel = piv == 3;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = RIGIDBODY_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][2]);
+        ti = ai[2][2]; ai[2][2] = RIGIDBODY_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][2]);
+        tr = ar[2][3]; ar[2][3] = RIGIDBODY_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][3]);
+        ti = ai[2][3]; ai[2][3] = RIGIDBODY_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][3]);
+        tr = ar[2][4]; ar[2][4] = RIGIDBODY_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[3][4]);
+        ti = ai[2][4]; ai[2][4] = RIGIDBODY_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[3][4]);
+        tr = xr[0][2]; xr[0][2] = RIGIDBODY_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][3]);
+        ti = xi[0][2]; xi[0][2] = RIGIDBODY_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][3]);
+        tr = xr[1][2]; xr[1][2] = RIGIDBODY_RIGID_SEL(sel, xr[1][3], tr); xr[1][3] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][3]);
+        ti = xi[1][2]; xi[1][2] = RIGIDBODY_RIGID_SEL(sel, xi[1][3], ti); xi[1][3] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][3]);
+    }
+    sel = piv == 4;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[2][2]; ar[2][2] = RIGIDBODY_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][2]);
+        ti = ai[2][2]; ai[2][2] = RIGIDBODY_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][2]);
+        tr = ar[2][3]; ar[2][3] = RIGIDBODY_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][3]);
+        ti = ai[2][3]; ai[2][3] = RIGIDBODY_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][3]);
+        tr = ar[2][4]; ar[2][4] = RIGIDBODY_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][4]);
+        ti = ai[2][4]; ai[2][4] = RIGIDBODY_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][4]);
+        tr = xr[0][2]; xr[0][2] = RIGIDBODY_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][2]; xi[0][2] = RIGIDBODY_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][4]);
+        tr = xr[1][2]; xr[1][2] = RIGIDBODY_RIGID_SEL(sel, xr[1][4], tr); xr[1][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][4]);
+        ti = xi[1][2]; xi[1][2] = RIGIDBODY_RIGID_SEL(sel, xi[1][4], ti); xi[1][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][4]);
+    }
+    d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
+    inv_re = ar[2][2] * d;
+    inv_im = -ai[2][2] * d;
+    ar[2][2] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[2][2] = inv_im;
+    fr = ar[3][2] * inv_re - ai[3][2] * inv_im;
+    fi = ar[3][2] * inv_im + ai[3][2] * inv_re;
+    ar[3][3] = ar[3][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[3][3] = ai[3][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[3][4] = ar[3][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[3][4] = ai[3][4] - fr * ai[2][4] - fi * ar[2][4];
+    xr[0][3] = xr[0][3] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][3] = xi[0][3] - fr * xi[0][2] - fi * xr[0][2];
+    xr[1][3] = xr[1][3] - fr * xr[1][2] + fi * xi[1][2];
+    xi[1][3] = xi[1][3] - fr * xi[1][2] - fi * xr[1][2];
+    fr = ar[4][2] * inv_re - ai[4][2] * inv_im;
+    fi = ar[4][2] * inv_im + ai[4][2] * inv_re;
+    ar[4][3] = ar[4][3] - fr * ar[2][3] + fi * ai[2][3];
+    ai[4][3] = ai[4][3] - fr * ai[2][3] - fi * ar[2][3];
+    ar[4][4] = ar[4][4] - fr * ar[2][4] + fi * ai[2][4];
+    ai[4][4] = ai[4][4] - fr * ai[2][4] - fi * ar[2][4];
+    xr[0][4] = xr[0][4] - fr * xr[0][2] + fi * xi[0][2];
+    xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
+    xr[1][4] = xr[1][4] - fr * xr[1][2] + fi * xi[1][2];
+    xi[1][4] = xi[1][4] - fr * xi[1][2] - fi * xr[1][2];
+    /* column 3 */
+    best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
+    piv = best != best;  /* all false */
+    m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
+    gt = m > best;
+    piv = (gt & 4) | (~gt & piv);
+    best = RIGIDBODY_RIGID_SEL(gt, m, best);
+    sel = piv == 4;
+    if (rigidbody_rigid_any(&sel)) {
+        tr = ar[3][3]; ar[3][3] = RIGIDBODY_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][3]);
+        ti = ai[3][3]; ai[3][3] = RIGIDBODY_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][3]);
+        tr = ar[3][4]; ar[3][4] = RIGIDBODY_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_RIGID_SEL(sel, tr, ar[4][4]);
+        ti = ai[3][4]; ai[3][4] = RIGIDBODY_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_RIGID_SEL(sel, ti, ai[4][4]);
+        tr = xr[0][3]; xr[0][3] = RIGIDBODY_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[0][4]);
+        ti = xi[0][3]; xi[0][3] = RIGIDBODY_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[0][4]);
+        tr = xr[1][3]; xr[1][3] = RIGIDBODY_RIGID_SEL(sel, xr[1][4], tr); xr[1][4] = RIGIDBODY_RIGID_SEL(sel, tr, xr[1][4]);
+        ti = xi[1][3]; xi[1][3] = RIGIDBODY_RIGID_SEL(sel, xi[1][4], ti); xi[1][4] = RIGIDBODY_RIGID_SEL(sel, ti, xi[1][4]);
+    }
+    d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
+    inv_re = ar[3][3] * d;
+    inv_im = -ai[3][3] * d;
+    ar[3][3] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[3][3] = inv_im;
+    fr = ar[4][3] * inv_re - ai[4][3] * inv_im;
+    fi = ar[4][3] * inv_im + ai[4][3] * inv_re;
+    ar[4][4] = ar[4][4] - fr * ar[3][4] + fi * ai[3][4];
+    ai[4][4] = ai[4][4] - fr * ai[3][4] - fi * ar[3][4];
+    xr[0][4] = xr[0][4] - fr * xr[0][3] + fi * xi[0][3];
+    xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
+    xr[1][4] = xr[1][4] - fr * xr[1][3] + fi * xi[1][3];
+    xi[1][4] = xi[1][4] - fr * xi[1][3] - fi * xr[1][3];
+    /* column 4 */
+    best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
+    piv = best != best;  /* all false */
+    d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
+    inv_re = ar[4][4] * d;
+    inv_im = -ai[4][4] * d;
+    ar[4][4] = inv_re;   /* 1/pivot, for the back substitution */
+    ai[4][4] = inv_im;
+    /* back substitution */
+    tr = xr[0][4];
+    ti = xi[0][4];
+    xr[0][4] = tr * ar[4][4] - ti * ai[4][4];
+    xi[0][4] = tr * ai[4][4] + ti * ar[4][4];
+    tr = xr[0][3];
+    ti = xi[0][3];
+    tr = tr - ar[3][4] * xr[0][4] + ai[3][4] * xi[0][4];
+    ti = ti - ar[3][4] * xi[0][4] - ai[3][4] * xr[0][4];
+    xr[0][3] = tr * ar[3][3] - ti * ai[3][3];
+    xi[0][3] = tr * ai[3][3] + ti * ar[3][3];
+    tr = xr[0][2];
+    ti = xi[0][2];
+    tr = tr - ar[2][3] * xr[0][3] + ai[2][3] * xi[0][3];
+    ti = ti - ar[2][3] * xi[0][3] - ai[2][3] * xr[0][3];
+    tr = tr - ar[2][4] * xr[0][4] + ai[2][4] * xi[0][4];
+    ti = ti - ar[2][4] * xi[0][4] - ai[2][4] * xr[0][4];
+    xr[0][2] = tr * ar[2][2] - ti * ai[2][2];
+    xi[0][2] = tr * ai[2][2] + ti * ar[2][2];
+    tr = xr[0][1];
+    ti = xi[0][1];
+    tr = tr - ar[1][2] * xr[0][2] + ai[1][2] * xi[0][2];
+    ti = ti - ar[1][2] * xi[0][2] - ai[1][2] * xr[0][2];
+    tr = tr - ar[1][3] * xr[0][3] + ai[1][3] * xi[0][3];
+    ti = ti - ar[1][3] * xi[0][3] - ai[1][3] * xr[0][3];
+    tr = tr - ar[1][4] * xr[0][4] + ai[1][4] * xi[0][4];
+    ti = ti - ar[1][4] * xi[0][4] - ai[1][4] * xr[0][4];
+    xr[0][1] = tr * ar[1][1] - ti * ai[1][1];
+    xi[0][1] = tr * ai[1][1] + ti * ar[1][1];
+    tr = xr[0][0];
+    ti = xi[0][0];
+    tr = tr - ar[0][1] * xr[0][1] + ai[0][1] * xi[0][1];
+    ti = ti - ar[0][1] * xi[0][1] - ai[0][1] * xr[0][1];
+    tr = tr - ar[0][2] * xr[0][2] + ai[0][2] * xi[0][2];
+    ti = ti - ar[0][2] * xi[0][2] - ai[0][2] * xr[0][2];
+    tr = tr - ar[0][3] * xr[0][3] + ai[0][3] * xi[0][3];
+    ti = ti - ar[0][3] * xi[0][3] - ai[0][3] * xr[0][3];
+    tr = tr - ar[0][4] * xr[0][4] + ai[0][4] * xi[0][4];
+    ti = ti - ar[0][4] * xi[0][4] - ai[0][4] * xr[0][4];
+    xr[0][0] = tr * ar[0][0] - ti * ai[0][0];
+    xi[0][0] = tr * ai[0][0] + ti * ar[0][0];
+    tr = xr[1][4];
+    ti = xi[1][4];
+    xr[1][4] = tr * ar[4][4] - ti * ai[4][4];
+    xi[1][4] = tr * ai[4][4] + ti * ar[4][4];
+    tr = xr[1][3];
+    ti = xi[1][3];
+    tr = tr - ar[3][4] * xr[1][4] + ai[3][4] * xi[1][4];
+    ti = ti - ar[3][4] * xi[1][4] - ai[3][4] * xr[1][4];
+    xr[1][3] = tr * ar[3][3] - ti * ai[3][3];
+    xi[1][3] = tr * ai[3][3] + ti * ar[3][3];
+    tr = xr[1][2];
+    ti = xi[1][2];
+    tr = tr - ar[2][3] * xr[1][3] + ai[2][3] * xi[1][3];
+    ti = ti - ar[2][3] * xi[1][3] - ai[2][3] * xr[1][3];
+    tr = tr - ar[2][4] * xr[1][4] + ai[2][4] * xi[1][4];
+    ti = ti - ar[2][4] * xi[1][4] - ai[2][4] * xr[1][4];
+    xr[1][2] = tr * ar[2][2] - ti * ai[2][2];
+    xi[1][2] = tr * ai[2][2] + ti * ar[2][2];
+    tr = xr[1][1];
+    ti = xi[1][1];
+    tr = tr - ar[1][2] * xr[1][2] + ai[1][2] * xi[1][2];
+    ti = ti - ar[1][2] * xi[1][2] - ai[1][2] * xr[1][2];
+    tr = tr - ar[1][3] * xr[1][3] + ai[1][3] * xi[1][3];
+    ti = ti - ar[1][3] * xi[1][3] - ai[1][3] * xr[1][3];
+    tr = tr - ar[1][4] * xr[1][4] + ai[1][4] * xi[1][4];
+    ti = ti - ar[1][4] * xi[1][4] - ai[1][4] * xr[1][4];
+    xr[1][1] = tr * ar[1][1] - ti * ai[1][1];
+    xi[1][1] = tr * ai[1][1] + ti * ar[1][1];
+    tr = xr[1][0];
+    ti = xi[1][0];
+    tr = tr - ar[0][1] * xr[1][1] + ai[0][1] * xi[1][1];
+    ti = ti - ar[0][1] * xi[1][1] - ai[0][1] * xr[1][1];
+    tr = tr - ar[0][2] * xr[1][2] + ai[0][2] * xi[1][2];
+    ti = ti - ar[0][2] * xi[1][2] - ai[0][2] * xr[1][2];
+    tr = tr - ar[0][3] * xr[1][3] + ai[0][3] * xi[1][3];
+    ti = ti - ar[0][3] * xi[1][3] - ai[0][3] * xr[1][3];
+    tr = tr - ar[0][4] * xr[1][4] + ai[0][4] * xi[1][4];
+    ti = ti - ar[0][4] * xi[1][4] - ai[0][4] * xr[1][4];
+    xr[1][0] = tr * ar[0][0] - ti * ai[0][0];
+    xi[1][0] = tr * ai[0][0] + ti * ar[0][0];
+}
+
+
+/* Lanes in and out of a vector. */
+static void rigidbody_rigid_unpack(const rigidbody_rigid_vd *v, double *x)
+{
+    memcpy(x, v, sizeof *v);
+}
+
+/* One parameter set over the frequency grid: PSD rows (may be NULL) and rms. */
+static void rigidbody_rigid_psd_one(const double *params, size_t nfreq, const double *f_hz,
+    const double *road_psd, double speed, double *S, double *rms)
+{
+    double M[25], C[25], K[25], Khat[10], Chat[10];
+    double prev[5], acc[5], f_prev = 0.0;
+    double w[RIGIDBODY_RIGID_LANES], cr[RIGIDBODY_RIGID_LANES], ci[RIGIDBODY_RIGID_LANES], mag[5][RIGIDBODY_RIGID_LANES];
+    rigidbody_rigid_vd xr[1][5], xi[1][5], wv, crv, civ;
+    const double delay = params[2] / speed;
+    size_t k0;
+    int i, l;
+    rigidbody_rigid_matrices(params, M, C, K, Khat, Chat);
+    for (i = 0; i < 5; ++i) {
+        acc[i] = 0.0;
+        prev[i] = 0.0;
+    }
+    for (k0 = 0; k0 < nfreq; k0 += RIGIDBODY_RIGID_LANES) {
+        for (l = 0; l < RIGIDBODY_RIGID_LANES; ++l) {
+            const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
+            w[l] = 6.283185307179586 * f_hz[k];
+            cr[l] = cos(w[l] * delay);
+            ci[l] = -sin(w[l] * delay);
+        }
+        memcpy(&wv, w, sizeof wv);
+        memcpy(&crv, cr, sizeof crv);
+        memcpy(&civ, ci, sizeof civ);
+        rigidbody_rigid_solve1(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
+        for (i = 0; i < 5; ++i) {
+            const rigidbody_rigid_vd m2 = xr[0][i] * xr[0][i] + xi[0][i] * xi[0][i];
+            rigidbody_rigid_unpack(&m2, mag[i]);
+        }
+        for (l = 0; l < RIGIDBODY_RIGID_LANES && k0 + (size_t)l < nfreq; ++l) {
+            const size_t k = k0 + (size_t)l;
+            const double g = w[l] * w[l] * w[l] * w[l] * road_psd[k];   /* |-w^2 x|^2 G_z */
+            for (i = 0; i < 5; ++i) {
+                const double v = g * mag[i][l];
+                if (S)
+                    S[k * 5 + (size_t)i] = v;
+                if (k > 0)
+                    acc[i] += 0.5 * (f_hz[k] - f_prev) * (v + prev[i]);   /* trapezoid rule */
+                prev[i] = v;
+            }
+            f_prev = f_hz[k];
+        }
+    }
+    for (i = 0; i < 5; ++i)
+        rms[i] = sqrt(acc[i]);
+}
+
+int rigidbody_rigid_psd_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    const double *road_psd, double speed, double *S, double *rms, int nthreads)
+{
+    long b;
+    if (nfreq == 0 || speed <= 0.0)
+        return -1;
+    (void)nthreads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
+#endif
+    for (b = 0; b < (long)count; ++b) {
+        rigidbody_rigid_psd_one(params + (size_t)b * RIGIDBODY_RIGID_NPARAM, nfreq, f_hz, road_psd, speed,
+            S ? S + (size_t)b * nfreq * 5 : NULL, rms + (size_t)b * 5);
+    }
+    return 0;
+}
+
+int rigidbody_rigid_frf_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    int acceleration, double speed, double *out, int nthreads)
+{
+    long b;
+    const int nrhs = speed > 0.0 ? 1 : 2;
+    if (nfreq == 0)
+        return -1;
+    (void)nthreads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
+#endif
+    for (b = 0; b < (long)count; ++b) {
+        double M[25], C[25], K[25], Khat[10], Chat[10];
+        const double *p = params + (size_t)b * RIGIDBODY_RIGID_NPARAM;
+        double *o = out + (size_t)b * nfreq * 5 * (size_t)nrhs * 2;
+        double w[RIGIDBODY_RIGID_LANES], cr[RIGIDBODY_RIGID_LANES], ci[RIGIDBODY_RIGID_LANES], re[RIGIDBODY_RIGID_LANES], im[RIGIDBODY_RIGID_LANES];
+        rigidbody_rigid_vd xr[2][5], xi[2][5], wv, crv, civ;
+        size_t k0;
+        int i, l, r;
+        rigidbody_rigid_matrices(p, M, C, K, Khat, Chat);
+        for (k0 = 0; k0 < nfreq; k0 += RIGIDBODY_RIGID_LANES) {
+            for (l = 0; l < RIGIDBODY_RIGID_LANES; ++l) {
+                const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
+                w[l] = 6.283185307179586 * f_hz[k];
+                cr[l] = nrhs == 1 ? cos(w[l] * p[2] / speed) : 1.0;
+                ci[l] = nrhs == 1 ? -sin(w[l] * p[2] / speed) : 0.0;
+            }
+            memcpy(&wv, w, sizeof wv);
+            memcpy(&crv, cr, sizeof crv);
+            memcpy(&civ, ci, sizeof civ);
+            if (nrhs == 1)
+                rigidbody_rigid_solve1(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
+            else
+                rigidbody_rigid_solve2(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
+            for (i = 0; i < 5; ++i) {
+                for (r = 0; r < nrhs; ++r) {    /* (nfreq, n, nrhs) complex, interleaved */
+                    rigidbody_rigid_unpack(&xr[r][i], re);
+                    rigidbody_rigid_unpack(&xi[r][i], im);
+                    for (l = 0; l < RIGIDBODY_RIGID_LANES && k0 + (size_t)l < nfreq; ++l) {
+                        const size_t k = k0 + (size_t)l;
+                        const double scale = acceleration ? -w[l] * w[l] : 1.0;
+                        double *z = o + ((k * 5 + (size_t)i) * (size_t)nrhs + (size_t)r) * 2;
+                        z[0] = scale * re[l];
+                        z[1] = scale * im[l];
+                    }
+                }
+            }
+        }
+    }
+    return 0;
+}

@@ -17,6 +17,8 @@ from pathlib import Path
 __all__ = ["CompilerUnavailable", "cache_dir", "compile_shared", "load_library", "BUILD_FLAGS"]
 
 BUILD_FLAGS = ("-std=c99", "-O3", "-fPIC", "-shared")
+# Tried in order: the first set the compiler accepts is used.
+OPTIONAL_FLAGS = (("-march=native", "-fopenmp"), ("-fopenmp",), ())
 
 
 class CompilerUnavailable(RuntimeError):
@@ -37,8 +39,19 @@ def compiler() -> str:
     return cc
 
 
-def compile_shared(sources, include_dir: Path, name: str, extra_flags=()) -> Path:
-    """Build ``lib<name>.so`` from ``sources`` unless the cache already has it."""
+def compile_shared(sources, include_dir: Path, name: str, extra_flags=None) -> Path:
+    """Build ``lib<name>.so`` from ``sources`` unless the cache already has it.
+
+    Without ``extra_flags``, each set of :data:`OPTIONAL_FLAGS` is tried in turn.
+    """
+    if extra_flags is None:
+        errors = []
+        for flags in OPTIONAL_FLAGS:
+            try:
+                return compile_shared(sources, include_dir, name, flags)
+            except CompilerUnavailable as exc:
+                errors.append(str(exc))
+        raise CompilerUnavailable(errors[-1])
     cc = compiler()
     flags = [*BUILD_FLAGS, *extra_flags, "-I", str(include_dir)]
     digest = hashlib.sha256()

@@ -1,49 +1,139 @@
-"""Batched FRF and PSD over many parameter sets (the design-study hot path).
+"""Batched FRF and road PSD over many parameter sets: the design-study hot path.
 
-Routes: ``"numpy"`` (a batched solve per parameter set) and, where built, ``"c"``. The batch
-is streamed: with ``rms_only`` memory stays bounded whatever the batch size.
+Routes, all agreeing with a per-frequency ``numpy.linalg.solve`` to better than 1e-9:
+
+``"c"``
+    the generated C kernel: a complex LU solve with partial pivoting per frequency, several
+    frequencies at once in SIMD lanes, the wheelbase filter folded into one right-hand side,
+    PSD and rms in the same pass, threads over the batch (OpenMP).
+``"modal"``
+    NumPy modal superposition. With the state matrix A = V diag(lam) V^-1 of Eq. 10,
+    the direct terms cancel (V V^-1 = I) and
+
+        T(w) = sum_m Vtop[:, m] (alpha_m + beta_m e^{-i w p/V}) / (i w - lam_m)
+
+    with alpha, beta the modal participations of Khat + lam Chat: two small matrix products
+    per parameter set instead of a solve per frequency.
+``"solve"``
+    one batched ``numpy.linalg.solve`` over the frequencies (the plain reference).
+
+The batch is streamed in chunks, so memory stays bounded when only rms is asked for.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
+from .errors import InputError
 from .frf import transmissibility, wheelbase_filter
 from .psd import integrate_rms
 
-__all__ = ["frf_batch", "psd_batch"]
+__all__ = ["ROUTES", "frf_batch", "psd_batch", "modal_poles", "default_threads", "pick_route"]
+
+ROUTES = ("auto", "c", "modal", "solve")
+CHUNK = 32   # parameter sets per chunk in the NumPy routes
 
 
-def _wheelbase_index(model):
-    return model.parameter_names.index("p")
+def default_threads() -> int:
+    """``$ISORIDE_THREADS``, else every core."""
+    env = os.environ.get("ISORIDE_THREADS")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise InputError(f"ISORIDE_THREADS must be an integer, got {env!r}") from None
+    return os.cpu_count() or 1
 
 
-def frf_batch(model, f_hz, params, kind="acceleration", speed=None) -> np.ndarray:
-    """(B, N, n, 2), or (B, N, n) with ``speed``."""
-    mats = model.matrices(params)
-    ip = _wheelbase_index(model)
-    w2 = (2 * np.pi * f_hz) ** 2
+def pick_route(model, route: str) -> str:
+    if route not in ROUTES:
+        raise InputError(f"route must be one of {', '.join(ROUTES)}, got {route!r}")
+    if route == "auto":
+        return "c" if model.kernel.c_library() is not None else "modal"
+    if route == "c" and model.kernel.c_library() is None:
+        return "modal"   # c_library() has warned
+    return route
+
+
+def modal_poles(mats):
+    """Poles lam (B, 2n) and residue factors P0, P1 (B, n, 2n) of every parameter set."""
+    M, C, K, Kh, Ch = mats
+    B, n = M.shape[0], M.shape[-1]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((B, 2 * n, 2 * n))
+    A[:, :n, n:] = np.eye(n)
+    A[:, n:, :n] = -Minv @ K
+    A[:, n:, n:] = -Minv @ C
+    lam, V = np.linalg.eig(A)
+    W = np.linalg.inv(V)[:, :, n:]                       # (B, 2n, n): V^-1 [0; .]
+    part_k, part_c = W @ (Minv @ Kh), W @ (Minv @ Ch)     # (B, 2n, 2)
+    residue = part_k + lam[:, :, None] * part_c          # alpha (front), beta (rear)
+    Vtop = V[:, :n, :]
+    return lam, Vtop * residue[:, None, :, 0], Vtop * residue[:, None, :, 1]
+
+
+def _modal_frf(mats, f_hz, wheelbase, speed):
+    """T (B, N, n) wheelbase-filtered with ``speed``, else (B, N, n, 2)."""
+    lam, P0, P1 = modal_poles(mats)
+    w = 2 * np.pi * f_hz
+    Q = 1.0 / (1j * w[None, :, None] - lam[:, None, :])          # (B, N, 2n)
+    T0 = Q @ np.swapaxes(P0, 1, 2)                                # (B, N, n)
+    T1 = Q @ np.swapaxes(P1, 1, 2)
+    if speed is None:
+        return np.stack([T0, T1], -1)
+    delay = np.exp(-1j * np.outer(wheelbase / speed, w))          # (B, N)
+    return T0 + delay[:, :, None] * T1
+
+
+def _solve_frf(mats, f_hz, wheelbase, speed):
     out = []
-    for b in range(params.shape[0]):
-        T = transmissibility(mats.M[b], mats.C[b], mats.K[b], mats.Khat[b], mats.Chat[b], f_hz)
-        if kind == "acceleration":
-            T = -w2[:, None, None] * T
-        if speed is not None:
-            T = wheelbase_filter(T, f_hz, speed, params[b, ip])
-        out.append(T)
+    for b in range(mats[0].shape[0]):
+        T = transmissibility(*(x[b] for x in mats), f_hz)
+        out.append(T if speed is None else wheelbase_filter(T, f_hz, speed, wheelbase[b]))
     return np.stack(out)
 
 
-def psd_batch(model, f_hz, params, speed, spectrum, rms_only=False, chunk=64):
-    """Acceleration PSD (B, N, n) and rms (B, n); ``values`` is None with ``rms_only``."""
-    Gz = spectrum.temporal(f_hz, speed)
+def _numpy_frf(model, f_hz, params, route, speed):
+    mats = model.matrices(params)
+    p = params[:, model.parameter_names.index("p")]
+    return (_modal_frf if route == "modal" else _solve_frf)(mats, f_hz, p, speed)
+
+
+def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto", threads=None):
+    """FRF over a batch: (B, N, n, 2), or (B, N, n) wheelbase-filtered with ``speed``."""
+    from .kernels import c_frf_batch
+
+    route = pick_route(model, route)
+    accel = kind == "acceleration"
+    if route == "c":
+        return c_frf_batch(model.kernel, params, f_hz, accel, speed, threads or default_threads())
+    chunks = []
+    for start in range(0, params.shape[0], CHUNK):
+        T = _numpy_frf(model, f_hz, params[start:start + CHUNK], route, speed)
+        if accel:
+            T = T * (-(2 * np.pi * f_hz) ** 2).reshape((1, -1) + (1,) * (T.ndim - 2))
+        chunks.append(T)
+    return np.concatenate(chunks)
+
+
+def psd_batch(model, f_hz, params, speed, spectrum, rms_only=False, route="auto", threads=None):
+    """Acceleration PSD (B, N, n) and rms (B, n); the PSD is None with ``rms_only``."""
+    from .kernels import c_psd_batch
+
+    route = pick_route(model, route)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Gz = np.where(f_hz > 0, spectrum.temporal(np.where(f_hz > 0, f_hz, 1.0), speed), 0.0)
+    if route == "c":
+        return c_psd_batch(model.kernel, params, f_hz, Gz, speed, not rms_only, threads or default_threads())
+    weight = (2 * np.pi * f_hz) ** 4 * Gz                          # |w^2|^2 G_z
     B = params.shape[0]
     rms = np.empty((B, len(model.dofs)))
     values = None if rms_only else np.empty((B, f_hz.size, len(model.dofs)))
-    for start in range(0, B, chunk):
-        part = params[start:start + chunk]
-        H = frf_batch(model, f_hz, part, kind="acceleration", speed=speed)
-        with np.errstate(invalid="ignore"):
-            S = np.where(f_hz[None, :, None] > 0, np.abs(H) ** 2 * Gz[None, :, None], 0.0)
+    for start in range(0, B, CHUNK):
+        part = params[start:start + CHUNK]
+        T = _numpy_frf(model, f_hz, part, route, speed)
+        S = (T.real**2 + T.imag**2) * weight[None, :, None]
         rms[start:start + len(part)] = integrate_rms(f_hz, S, axis=1)
         if values is not None:
             values[start:start + len(part)] = S

@@ -77,7 +77,8 @@ class FRFResult:
         return plot_frf(self, dofs=dofs, ax=ax)
 
 
-def frf(model_or_system, f_hz, kind="displacement", speed=None, params=None) -> FRFResult:
+def frf(model_or_system, f_hz, kind="displacement", speed=None, params=None, route="auto",
+        threads=None) -> FRFResult:
     """FRF of every DOF to the front and the rear tyre (or wheelbase-filtered, with ``speed``).
 
     Parameters
@@ -90,13 +91,15 @@ def frf(model_or_system, f_hz, kind="displacement", speed=None, params=None) -> 
         Forward speed in m/s: returns H* of Eq. 12, shape (N, n).
     params : array_like, optional
         One parameter vector (P,) or a batch (B, P): a leading batch axis is added.
+    route, threads
+        For a batch: see :mod:`isoride.fast`.
     """
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     f = check_frequencies(f_hz)
     v = None if speed is None else check_speed(speed)
     if params is not None and np.ndim(params) == 2:
-        return _frf_batch(model_or_system, f, kind, v, np.asarray(params, dtype=float))
+        return _frf_batch(model_or_system, f, kind, v, np.asarray(params, dtype=float), route, threads)
     sys = as_system(model_or_system, params)
     T = transmissibility(sys.M, sys.C, sys.K, sys.Khat, sys.Chat, f)
     if kind == "acceleration":
@@ -106,8 +109,8 @@ def frf(model_or_system, f_hz, kind="displacement", speed=None, params=None) -> 
     return FRFResult(f, T, kind, sys.dofs, sys.dof_units, v)
 
 
-def _frf_batch(model, f, kind, speed, params):
+def _frf_batch(model, f, kind, speed, params, route, threads):
     from .fast import frf_batch
 
-    values = frf_batch(model, f, params, kind=kind, speed=speed)
+    values = frf_batch(model, f, params, kind=kind, speed=speed, route=route, threads=threads)
     return FRFResult(f, values, kind, model.dofs, model.dof_units, speed)

@@ -50,6 +50,14 @@ class Kernel:
                 fn = getattr(self._c, f"{self.name}_matrices_batch")
                 fn.argtypes = [ctypes.c_size_t] + [_DOUBLE_P] * 6
                 fn.restype = None
+                fn = getattr(self._c, f"{self.name}_psd_batch")
+                fn.argtypes = [ctypes.c_size_t, _DOUBLE_P, ctypes.c_size_t, _DOUBLE_P, _DOUBLE_P,
+                               ctypes.c_double, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
+                fn.restype = ctypes.c_int
+                fn = getattr(self._c, f"{self.name}_frf_batch")
+                fn.argtypes = [ctypes.c_size_t, _DOUBLE_P, ctypes.c_size_t, _DOUBLE_P, ctypes.c_int,
+                               ctypes.c_double, _DOUBLE_P, ctypes.c_int]
+                fn.restype = ctypes.c_int
             except (CompilerUnavailable, OSError) as exc:
                 self._c_error = str(exc)
                 warnings.warn(f"C kernel for {self.name} unavailable, using NumPy: {exc}",
@@ -71,6 +79,43 @@ class Kernel:
         getattr(lib, f"{self.name}_matrices_batch")(
             count, params.ctypes.data_as(_DOUBLE_P), *(o.ctypes.data_as(_DOUBLE_P) for o in outs))
         return self.module.Matrices(*(o.reshape(batch + o.shape[1:]) for o in outs))
+
+
+def _ptr(a):
+    return None if a is None else a.ctypes.data_as(_DOUBLE_P)
+
+
+def c_psd_batch(kernel, params, f_hz, road_psd, speed, want_values, threads):
+    """Call the C PSD kernel: returns (S or None, rms). All arrays C-contiguous doubles."""
+    lib = kernel.c_library()
+    n = len(kernel.module.DOFS)
+    params = np.ascontiguousarray(params, dtype=float)
+    f_hz = np.ascontiguousarray(f_hz, dtype=float)
+    road_psd = np.ascontiguousarray(road_psd, dtype=float)
+    B = params.shape[0]
+    S = np.empty((B, f_hz.size, n)) if want_values else None
+    rms = np.empty((B, n))
+    rc = getattr(lib, f"{kernel.name}_psd_batch")(B, _ptr(params), f_hz.size, _ptr(f_hz), _ptr(road_psd),
+                                                  float(speed), _ptr(S), _ptr(rms), int(threads))
+    if rc != 0:
+        raise ValueError("the C PSD kernel rejected its arguments")
+    return S, rms
+
+
+def c_frf_batch(kernel, params, f_hz, acceleration, speed, threads):
+    """Call the C FRF kernel: (B, N, n) with speed, else (B, N, n, 2), complex."""
+    lib = kernel.c_library()
+    n = len(kernel.module.DOFS)
+    params = np.ascontiguousarray(params, dtype=float)
+    f_hz = np.ascontiguousarray(f_hz, dtype=float)
+    B, nrhs = params.shape[0], 1 if speed else 2
+    out = np.empty((B, f_hz.size, n, nrhs, 2))
+    rc = getattr(lib, f"{kernel.name}_frf_batch")(B, _ptr(params), f_hz.size, _ptr(f_hz), int(acceleration),
+                                                  float(speed or 0.0), _ptr(out), int(threads))
+    if rc != 0:
+        raise ValueError("the C FRF kernel rejected its arguments")
+    z = out[..., 0] + 1j * out[..., 1]
+    return z[..., 0] if speed else z
 
 
 def _import_generated(name: str):

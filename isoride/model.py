@@ -123,10 +123,10 @@ class Model:
 
         return modal(self, params)
 
-    def frf(self, f_hz, kind="displacement", speed=None, params=None):
+    def frf(self, f_hz, kind="displacement", speed=None, params=None, **kwargs):
         from .frf import frf
 
-        return frf(self, f_hz, kind=kind, speed=speed, params=params)
+        return frf(self, f_hz, kind=kind, speed=speed, params=params, **kwargs)
 
     def psd(self, f_hz, speed, road="A", params=None, **kwargs):
         from .psd import psd

@@ -53,15 +53,22 @@ class PSDResult:
         return plot_psd(self, dofs=dofs, ax=ax, label=label)
 
 
-def psd(model_or_system, f_hz, speed, road="A", params=None, rms_only=False) -> PSDResult:
-    """Acceleration PSD of every DOF at ``speed`` (m/s) on ``road`` (ISO 8608 class or spectrum)."""
+def psd(model_or_system, f_hz, speed, road="A", params=None, rms_only=False, route="auto",
+        threads=None) -> PSDResult:
+    """Acceleration PSD of every DOF at ``speed`` (m/s) on ``road`` (ISO 8608 class or spectrum).
+
+    With ``params`` of shape (B, P), values are (B, N, n_dof) and rms (B, n_dof), computed by
+    ``route`` ("auto": C where it builds, else NumPy modal superposition; see
+    :mod:`isoride.fast`) on ``threads`` threads; ``rms_only`` keeps memory bounded.
+    """
     f = check_frequencies(f_hz)
     v = check_speed(speed)
     spectrum = road_spectrum(road)
     if params is not None and np.ndim(params) == 2:
         from .fast import psd_batch
 
-        values, rms = psd_batch(model_or_system, f, np.asarray(params, float), v, spectrum, rms_only=rms_only)
+        values, rms = psd_batch(model_or_system, f, np.asarray(params, float), v, spectrum,
+                                rms_only=rms_only, route=route, threads=threads)
         m = model_or_system
         return PSDResult(f, values, rms, v, spectrum, m.dofs, m.dof_units)
     H = frf(model_or_system, f, kind="acceleration", speed=v, params=params)

@@ -1,0 +1,219 @@
+"""`make bench`: isoride's PSD routes beside what users would pick instead, in one run.
+
+The paper's model (kaul2019) with one stiffness (the front isolator's vertical rate) varied
+over B parameter sets, N frequencies; acceleration FRF -> wheelbase filter -> PSD on ISO 8608
+class A at 20 m/s. Throughput is frequency points per second (median of several rounds);
+each route's accuracy is its largest relative PSD error against the Python loop on the
+parameter sets both computed. BLAS runs on one thread so that the one-core rows compare.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")    # before NumPy is imported
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import isoride  # noqa: E402
+from isoride.roads import road_spectrum  # noqa: E402
+
+SPEED, ROAD, VARIED = 20.0, "A", "iso1_ky"
+
+
+def grid(n):
+    return np.geomspace(0.5, 100.0, n)
+
+
+def parameter_sets(model, B):
+    P = np.tile(model.parameter_vector(), (B, 1))
+    P[:, model.parameter_names.index(VARIED)] *= np.linspace(0.5, 1.5, B)
+    return P
+
+
+def road_weight(f):
+    return (2 * np.pi * f) ** 4 * road_spectrum(ROAD).temporal(f, SPEED)
+
+
+def route_loop(model, f, P):
+    """A Python loop: numpy.linalg.solve at every frequency of every set."""
+    W, ip = road_weight(f), model.parameter_names.index("p")
+    out = np.empty((len(P), f.size, len(model.dofs)))
+    for b, p in enumerate(P):
+        M, C, K, Kh, Ch = model.matrices(p)
+        for k, fk in enumerate(f):
+            w = 2 * np.pi * fk
+            u = np.array([1.0, np.exp(-1j * w * p[ip] / SPEED)])
+            x = np.linalg.solve(K - w * w * M + 1j * w * C, (Kh + 1j * w * Ch) @ u)
+            out[b, k] = np.abs(x) ** 2 * W[k]
+    return out
+
+
+def route_batched_solve(model, f, P):
+    """One batched numpy.linalg.solve over the (N, n, n) stack of each set."""
+    W, ip = road_weight(f), model.parameter_names.index("p")
+    w = 2 * np.pi * f
+    out = np.empty((len(P), f.size, len(model.dofs)))
+    for b, p in enumerate(P):
+        M, C, K, Kh, Ch = model.matrices(p)
+        Z = K[None] - (w**2)[:, None, None] * M + 1j * w[:, None, None] * C
+        u = np.stack([np.ones_like(w), np.exp(-1j * w * p[ip] / SPEED)], -1)
+        rhs = np.einsum("nij,nj->ni", Kh[None] + 1j * w[:, None, None] * Ch[None], u)
+        x = np.linalg.solve(Z, rhs[..., None])[..., 0]
+        out[b] = np.abs(x) ** 2 * W[:, None]
+    return out
+
+
+def route_control(model, f, P):
+    """python-control's frequency_response on the state-space form of each set."""
+    import control
+
+    W, ip = road_weight(f), model.parameter_names.index("p")
+    w = 2 * np.pi * f
+    n = len(model.dofs)
+    out = np.empty((len(P), f.size, n))
+    for b, p in enumerate(P):
+        M, C, K, Kh, Ch = model.matrices(p)
+        Minv = np.linalg.inv(M)
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+        Bu = np.vstack([np.zeros((n, 2)), Minv @ Kh])
+        Bd = np.vstack([np.zeros((n, 2)), Minv @ Ch])
+        # x~ = x - Bd u removes the input rate: x~' = A x~ + (A Bd + Bu) u, q = [I 0] x~.
+        sys_ = control.ss(A, A @ Bd + Bu, np.hstack([np.eye(n), np.zeros((n, n))]), np.zeros((n, 2)))
+        resp = control.frequency_response(sys_, w)
+        H = np.moveaxis(np.asarray(resp.complex), -1, 0)            # (N, n, 2)
+        x = H[..., 0] + H[..., 1] * np.exp(-1j * w * p[ip] / SPEED)[:, None]
+        out[b] = np.abs(x) ** 2 * W[:, None]
+    return out
+
+
+def route_isoride(route, threads):
+    def run(model, f, P):
+        return model.psd(f, SPEED, ROAD, params=P, route=route, threads=threads).values
+    return run
+
+
+ROUTES = [  # name, function, parameter sets used (slow routes run on a subset)
+    ("loop", route_loop, 10),
+    ("numpy-batched-solve", route_batched_solve, 100),
+    ("python-control", route_control, 10),
+    ("isoride-numpy", route_isoride("modal", 1), None),
+    ("isoride-c-1t", route_isoride("c", 1), None),
+    ("isoride-c-2t", route_isoride("c", 2), None),
+]
+
+
+def measure(fn, model, f, P, rounds):
+    fn(model, f, P[:2])                                   # warm up (C build, caches)
+    times, out = [], None
+    for _ in range(rounds):
+        t = time.perf_counter()
+        out = fn(model, f, P)
+        times.append(time.perf_counter() - t)
+    return len(P) * f.size / statistics.median(times), out
+
+
+def case(model, B, N, rounds, log):
+    f, P = grid(N), parameter_sets(model, B)
+    rows, results = [], {}
+    for name, fn, subset in ROUTES:
+        if B == 1 and name == "isoride-c-2t":
+            continue                                       # threads split the batch: B = 1 has one
+        part = P if subset is None else P[:min(subset, B)]
+        pps, out = measure(fn, model, f, part, rounds if subset is None else max(1, rounds // 2))
+        results[name] = out
+        rows.append({"case": f"B={B} x N={N}", "name": name, "points_per_s": pps, "sets_timed": len(part)})
+        log(f"  {name:<22} {pps:12.4g} points/s  ({len(part)} sets)")
+    ref = results["loop"]
+    base = {r["name"]: r["points_per_s"] for r in rows}
+    for r in rows:
+        got = results[r["name"]][:len(ref)]
+        r["ratio_vs_loop"] = r["points_per_s"] / base["loop"]
+        r["ratio_vs_control"] = r["points_per_s"] / base["python-control"]
+        r["max_rel_err"] = float(np.max(np.abs(got - ref) / ref))
+    return rows
+
+
+def derive_timings():
+    from isoride import generated
+    from isoride.derive.build import derive_files
+
+    out = {}
+    for name in generated.TOPOLOGIES:
+        t = time.perf_counter()
+        derive_files(name)
+        out[name] = time.perf_counter() - t
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "isoride.derive", "--out", tmp], check=True, capture_output=True)
+        out["all (make derive, 2 processes)"] = time.perf_counter() - t
+    return out
+
+
+def import_time(rounds=7):
+    def run(code):
+        ts = []
+        for _ in range(rounds):
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], check=True)
+            ts.append(time.perf_counter() - t)
+        return statistics.median(ts)
+    code = "import sys, isoride; m = isoride.load('kaul2019'); assert 'sympy' not in sys.modules"
+    return {"python -c pass": run("pass"), "import isoride": run("import sys, isoride; assert 'sympy' not in sys.modules"),
+            "import isoride + load kaul2019": run(code)}
+
+
+def calibration_time():
+    from isoride.calibrate import calibrate
+    from isoride.config import models_dir
+    from isoride.targets import load_targets
+
+    model = isoride.load("kaul2019")
+    targets = load_targets(models_dir() / "targets" / "paper-table1.toml")
+    free = "c_f,c_r,c_tf,c_tr,iso1_cx=iso2_cx,iso1_cy,iso2_cy,c_sa,k_sa,alpha_sa".split(",")
+    t = time.perf_counter()
+    calibrate(model, targets, free, starts=8, seed=0)
+    return time.perf_counter() - t
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("bench/results.json"))
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="B = 100 instead of 1000 (a smoke run)")
+    args = ap.parse_args(argv)
+    log = lambda s: print(s, flush=True)  # noqa: E731
+    model = isoride.load("kaul2019")
+    B = 100 if args.quick else 1000
+    rows = []
+    for b, n in ((B, 1000), (1, 100), (1, 10000)):
+        log(f"case B={b} x N={n}")
+        rows += case(model, b, n, args.rounds, log)
+    log("\n" + f"{'case':<16} {'route':<22} {'points/s':>11} {'x loop':>8} {'x control':>10} {'max rel err':>12}")
+    for r in rows:
+        log(f"{r['case']:<16} {r['name']:<22} {r['points_per_s']:11.4g} {r['ratio_vs_loop']:8.1f} "
+            f"{r['ratio_vs_control']:10.1f} {r['max_rel_err']:12.2g}")
+    timings = {"derive_s": derive_timings(), "startup_s": import_time(), "calibrate_paper_s": calibration_time()}
+    log("\n" + json.dumps(timings, indent=2))
+    from isoride.output import dumps, write_text_atomic
+
+    batch = [r for r in rows if r["case"] == f"B={B} x N=1000"]
+    write_text_atomic(args.out, dumps({"rows": batch, "single_set_rows": [r for r in rows if r not in batch],
+                                       "timings": timings, "settings": {
+                                           "model": "kaul2019", "varied": VARIED, "speed": SPEED, "road": ROAD,
+                                           "grid": "geomspace(0.5, 100, N) Hz", "rounds": args.rounds,
+                                           "blas_threads": os.environ["OPENBLAS_NUM_THREADS"]}}))
+    log(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
