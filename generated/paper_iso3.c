@@ -464,152 +464,18 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 1;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[1][0], tr); ar[1][0] = PAPER_ISO3_SEL(sel, tr, ar[1][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[1][0], ti); ai[1][0] = PAPER_ISO3_SEL(sel, ti, ai[1][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[1][1], tr); ar[1][1] = PAPER_ISO3_SEL(sel, tr, ar[1][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[1][1], ti); ai[1][1] = PAPER_ISO3_SEL(sel, ti, ai[1][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[1][2], tr); ar[1][2] = PAPER_ISO3_SEL(sel, tr, ar[1][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[1][2], ti); ai[1][2] = PAPER_ISO3_SEL(sel, ti, ai[1][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[1][3], tr); ar[1][3] = PAPER_ISO3_SEL(sel, tr, ar[1][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[1][3], ti); ai[1][3] = PAPER_ISO3_SEL(sel, ti, ai[1][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[1][4], tr); ar[1][4] = PAPER_ISO3_SEL(sel, tr, ar[1][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[1][4], ti); ai[1][4] = PAPER_ISO3_SEL(sel, ti, ai[1][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[1][5], tr); ar[1][5] = PAPER_ISO3_SEL(sel, tr, ar[1][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[1][5], ti); ai[1][5] = PAPER_ISO3_SEL(sel, ti, ai[1][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[1][6], tr); ar[1][6] = PAPER_ISO3_SEL(sel, tr, ar[1][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[1][6], ti); ai[1][6] = PAPER_ISO3_SEL(sel, ti, ai[1][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[1][7], tr); ar[1][7] = PAPER_ISO3_SEL(sel, tr, ar[1][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[1][7], ti); ai[1][7] = PAPER_ISO3_SEL(sel, ti, ai[1][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][1], tr); xr[0][1] = PAPER_ISO3_SEL(sel, tr, xr[0][1]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][1], ti); xi[0][1] = PAPER_ISO3_SEL(sel, ti, xi[0][1]);
-    }
-    sel = piv == 2;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[2][0], tr); ar[2][0] = PAPER_ISO3_SEL(sel, tr, ar[2][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[2][0], ti); ai[2][0] = PAPER_ISO3_SEL(sel, ti, ai[2][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_ISO3_SEL(sel, tr, ar[2][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_ISO3_SEL(sel, ti, ai[2][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_ISO3_SEL(sel, tr, ar[2][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_ISO3_SEL(sel, ti, ai[2][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_ISO3_SEL(sel, tr, ar[2][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_ISO3_SEL(sel, ti, ai[2][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_ISO3_SEL(sel, tr, ar[2][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_ISO3_SEL(sel, ti, ai[2][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[2][5], tr); ar[2][5] = PAPER_ISO3_SEL(sel, tr, ar[2][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[2][5], ti); ai[2][5] = PAPER_ISO3_SEL(sel, ti, ai[2][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[2][6], tr); ar[2][6] = PAPER_ISO3_SEL(sel, tr, ar[2][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[2][6], ti); ai[2][6] = PAPER_ISO3_SEL(sel, ti, ai[2][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[2][7], tr); ar[2][7] = PAPER_ISO3_SEL(sel, tr, ar[2][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[2][7], ti); ai[2][7] = PAPER_ISO3_SEL(sel, ti, ai[2][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_ISO3_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_ISO3_SEL(sel, ti, xi[0][2]);
-    }
-    sel = piv == 3;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[3][0], tr); ar[3][0] = PAPER_ISO3_SEL(sel, tr, ar[3][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[3][0], ti); ai[3][0] = PAPER_ISO3_SEL(sel, ti, ai[3][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_ISO3_SEL(sel, tr, ar[3][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_ISO3_SEL(sel, ti, ai[3][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[4][0], tr); ar[4][0] = PAPER_ISO3_SEL(sel, tr, ar[4][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[4][0], ti); ai[4][0] = PAPER_ISO3_SEL(sel, ti, ai[4][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_ISO3_SEL(sel, tr, ar[4][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_ISO3_SEL(sel, ti, ai[4][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
-    }
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[5][0], tr); ar[5][0] = PAPER_ISO3_SEL(sel, tr, ar[5][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[5][0], ti); ai[5][0] = PAPER_ISO3_SEL(sel, ti, ai[5][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[5][1], tr); ar[5][1] = PAPER_ISO3_SEL(sel, tr, ar[5][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[5][1], ti); ai[5][1] = PAPER_ISO3_SEL(sel, ti, ai[5][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[6][0], tr); ar[6][0] = PAPER_ISO3_SEL(sel, tr, ar[6][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[6][0], ti); ai[6][0] = PAPER_ISO3_SEL(sel, ti, ai[6][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[6][1], tr); ar[6][1] = PAPER_ISO3_SEL(sel, tr, ar[6][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[6][1], ti); ai[6][1] = PAPER_ISO3_SEL(sel, ti, ai[6][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[7][0], tr); ar[7][0] = PAPER_ISO3_SEL(sel, tr, ar[7][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[7][0], ti); ai[7][0] = PAPER_ISO3_SEL(sel, ti, ai[7][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[7][1], tr); ar[7][1] = PAPER_ISO3_SEL(sel, tr, ar[7][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[7][1], ti); ai[7][1] = PAPER_ISO3_SEL(sel, ti, ai[7][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 0; j < 8; ++j) {
+            tr = ar[0][j]; ar[0][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[0][j]; ai[0][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][0]; xr[j][0] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][0]; xi[j][0] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
     inv_re = ar[0][0] * d;
@@ -769,119 +635,18 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 2;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_ISO3_SEL(sel, tr, ar[2][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_ISO3_SEL(sel, ti, ai[2][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_ISO3_SEL(sel, tr, ar[2][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_ISO3_SEL(sel, ti, ai[2][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_ISO3_SEL(sel, tr, ar[2][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_ISO3_SEL(sel, ti, ai[2][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_ISO3_SEL(sel, tr, ar[2][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_ISO3_SEL(sel, ti, ai[2][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[2][5], tr); ar[2][5] = PAPER_ISO3_SEL(sel, tr, ar[2][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[2][5], ti); ai[2][5] = PAPER_ISO3_SEL(sel, ti, ai[2][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[2][6], tr); ar[2][6] = PAPER_ISO3_SEL(sel, tr, ar[2][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[2][6], ti); ai[2][6] = PAPER_ISO3_SEL(sel, ti, ai[2][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[2][7], tr); ar[2][7] = PAPER_ISO3_SEL(sel, tr, ar[2][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[2][7], ti); ai[2][7] = PAPER_ISO3_SEL(sel, ti, ai[2][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_ISO3_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_ISO3_SEL(sel, ti, xi[0][2]);
-    }
-    sel = piv == 3;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_ISO3_SEL(sel, tr, ar[3][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_ISO3_SEL(sel, ti, ai[3][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_ISO3_SEL(sel, tr, ar[4][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_ISO3_SEL(sel, ti, ai[4][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
-    }
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[5][1], tr); ar[5][1] = PAPER_ISO3_SEL(sel, tr, ar[5][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[5][1], ti); ai[5][1] = PAPER_ISO3_SEL(sel, ti, ai[5][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[6][1], tr); ar[6][1] = PAPER_ISO3_SEL(sel, tr, ar[6][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[6][1], ti); ai[6][1] = PAPER_ISO3_SEL(sel, ti, ai[6][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[7][1], tr); ar[7][1] = PAPER_ISO3_SEL(sel, tr, ar[7][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[7][1], ti); ai[7][1] = PAPER_ISO3_SEL(sel, ti, ai[7][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 1; j < 8; ++j) {
+            tr = ar[1][j]; ar[1][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[1][j]; ai[1][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][1]; xr[j][1] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][1]; xi[j][1] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
     inv_re = ar[1][1] * d;
@@ -1007,90 +772,18 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 3;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
-    }
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 2; j < 8; ++j) {
+            tr = ar[2][j]; ar[2][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[2][j]; ai[2][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][2]; xr[j][2] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][2]; xi[j][2] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
     inv_re = ar[2][2] * d;
@@ -1186,65 +879,18 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 4;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
-        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
-        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
-        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
-        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
-        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
-        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
-    }
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 3; j < 8; ++j) {
+            tr = ar[3][j]; ar[3][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[3][j]; ai[3][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][3]; xr[j][3] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][3]; xi[j][3] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
     inv_re = ar[3][3] * d;
@@ -1314,44 +960,18 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 4; j < 8; ++j) {
+            tr = ar[4][j]; ar[4][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[4][j]; ai[4][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][4]; xr[j][4] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][4]; xi[j][4] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
     inv_re = ar[4][4] * d;
@@ -1399,27 +1019,18 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[5][5]; ar[5][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[5][5]; ai[5][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[5][6]; ar[5][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[5][6]; ai[5][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[5][7]; ar[5][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[5][7]; ai[5][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][5]; xr[0][5] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][5]; xi[0][5] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[5][5]; ar[5][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[5][5]; ai[5][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[5][6]; ar[5][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[5][6]; ai[5][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[5][7]; ar[5][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[5][7]; ai[5][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][5]; xr[0][5] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][5]; xi[0][5] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 5; j < 8; ++j) {
+            tr = ar[5][j]; ar[5][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[5][j]; ai[5][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][5]; xr[j][5] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][5]; xi[j][5] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5]);
     inv_re = ar[5][5] * d;
@@ -1449,14 +1060,18 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[6][6]; ar[6][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[6][6]; ai[6][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[6][7]; ar[6][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[6][7]; ai[6][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][6]; xr[0][6] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][6]; xi[0][6] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
+    for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 6; j < 8; ++j) {
+            tr = ar[6][j]; ar[6][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[6][j]; ai[6][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][6]; xr[j][6] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][6]; xi[j][6] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6]);
     inv_re = ar[6][6] * d;
@@ -1472,6 +1087,19 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     /* column 7 */
     best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
     piv = best != best;  /* all false */
+    for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 7; j < 8; ++j) {
+            tr = ar[7][j]; ar[7][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[7][j]; ai[7][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][7]; xr[j][7] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][7]; xi[j][7] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
+    }
     d = 1.0 / (ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7]);
     inv_re = ar[7][7] * d;
     inv_im = -ai[7][7] * d;
@@ -1623,166 +1251,18 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 1;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[1][0], tr); ar[1][0] = PAPER_ISO3_SEL(sel, tr, ar[1][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[1][0], ti); ai[1][0] = PAPER_ISO3_SEL(sel, ti, ai[1][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[1][1], tr); ar[1][1] = PAPER_ISO3_SEL(sel, tr, ar[1][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[1][1], ti); ai[1][1] = PAPER_ISO3_SEL(sel, ti, ai[1][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[1][2], tr); ar[1][2] = PAPER_ISO3_SEL(sel, tr, ar[1][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[1][2], ti); ai[1][2] = PAPER_ISO3_SEL(sel, ti, ai[1][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[1][3], tr); ar[1][3] = PAPER_ISO3_SEL(sel, tr, ar[1][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[1][3], ti); ai[1][3] = PAPER_ISO3_SEL(sel, ti, ai[1][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[1][4], tr); ar[1][4] = PAPER_ISO3_SEL(sel, tr, ar[1][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[1][4], ti); ai[1][4] = PAPER_ISO3_SEL(sel, ti, ai[1][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[1][5], tr); ar[1][5] = PAPER_ISO3_SEL(sel, tr, ar[1][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[1][5], ti); ai[1][5] = PAPER_ISO3_SEL(sel, ti, ai[1][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[1][6], tr); ar[1][6] = PAPER_ISO3_SEL(sel, tr, ar[1][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[1][6], ti); ai[1][6] = PAPER_ISO3_SEL(sel, ti, ai[1][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[1][7], tr); ar[1][7] = PAPER_ISO3_SEL(sel, tr, ar[1][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[1][7], ti); ai[1][7] = PAPER_ISO3_SEL(sel, ti, ai[1][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][1], tr); xr[0][1] = PAPER_ISO3_SEL(sel, tr, xr[0][1]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][1], ti); xi[0][1] = PAPER_ISO3_SEL(sel, ti, xi[0][1]);
-        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][1], tr); xr[1][1] = PAPER_ISO3_SEL(sel, tr, xr[1][1]);
-        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][1], ti); xi[1][1] = PAPER_ISO3_SEL(sel, ti, xi[1][1]);
-    }
-    sel = piv == 2;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[2][0], tr); ar[2][0] = PAPER_ISO3_SEL(sel, tr, ar[2][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[2][0], ti); ai[2][0] = PAPER_ISO3_SEL(sel, ti, ai[2][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_ISO3_SEL(sel, tr, ar[2][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_ISO3_SEL(sel, ti, ai[2][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_ISO3_SEL(sel, tr, ar[2][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_ISO3_SEL(sel, ti, ai[2][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_ISO3_SEL(sel, tr, ar[2][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_ISO3_SEL(sel, ti, ai[2][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_ISO3_SEL(sel, tr, ar[2][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_ISO3_SEL(sel, ti, ai[2][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[2][5], tr); ar[2][5] = PAPER_ISO3_SEL(sel, tr, ar[2][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[2][5], ti); ai[2][5] = PAPER_ISO3_SEL(sel, ti, ai[2][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[2][6], tr); ar[2][6] = PAPER_ISO3_SEL(sel, tr, ar[2][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[2][6], ti); ai[2][6] = PAPER_ISO3_SEL(sel, ti, ai[2][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[2][7], tr); ar[2][7] = PAPER_ISO3_SEL(sel, tr, ar[2][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[2][7], ti); ai[2][7] = PAPER_ISO3_SEL(sel, ti, ai[2][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_ISO3_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_ISO3_SEL(sel, ti, xi[0][2]);
-        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][2], tr); xr[1][2] = PAPER_ISO3_SEL(sel, tr, xr[1][2]);
-        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][2], ti); xi[1][2] = PAPER_ISO3_SEL(sel, ti, xi[1][2]);
-    }
-    sel = piv == 3;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[3][0], tr); ar[3][0] = PAPER_ISO3_SEL(sel, tr, ar[3][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[3][0], ti); ai[3][0] = PAPER_ISO3_SEL(sel, ti, ai[3][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_ISO3_SEL(sel, tr, ar[3][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_ISO3_SEL(sel, ti, ai[3][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_ISO3_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_ISO3_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[4][0], tr); ar[4][0] = PAPER_ISO3_SEL(sel, tr, ar[4][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[4][0], ti); ai[4][0] = PAPER_ISO3_SEL(sel, ti, ai[4][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_ISO3_SEL(sel, tr, ar[4][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_ISO3_SEL(sel, ti, ai[4][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_ISO3_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_ISO3_SEL(sel, ti, xi[1][4]);
-    }
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[5][0], tr); ar[5][0] = PAPER_ISO3_SEL(sel, tr, ar[5][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[5][0], ti); ai[5][0] = PAPER_ISO3_SEL(sel, ti, ai[5][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[5][1], tr); ar[5][1] = PAPER_ISO3_SEL(sel, tr, ar[5][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[5][1], ti); ai[5][1] = PAPER_ISO3_SEL(sel, ti, ai[5][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[6][0], tr); ar[6][0] = PAPER_ISO3_SEL(sel, tr, ar[6][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[6][0], ti); ai[6][0] = PAPER_ISO3_SEL(sel, ti, ai[6][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[6][1], tr); ar[6][1] = PAPER_ISO3_SEL(sel, tr, ar[6][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[6][1], ti); ai[6][1] = PAPER_ISO3_SEL(sel, ti, ai[6][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_ISO3_SEL(sel, ar[7][0], tr); ar[7][0] = PAPER_ISO3_SEL(sel, tr, ar[7][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_ISO3_SEL(sel, ai[7][0], ti); ai[7][0] = PAPER_ISO3_SEL(sel, ti, ai[7][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_ISO3_SEL(sel, ar[7][1], tr); ar[7][1] = PAPER_ISO3_SEL(sel, tr, ar[7][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_ISO3_SEL(sel, ai[7][1], ti); ai[7][1] = PAPER_ISO3_SEL(sel, ti, ai[7][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[0][5]; ar[0][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[0][5]; ai[0][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[0][6]; ar[0][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[0][6]; ai[0][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[0][7]; ar[0][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[0][7]; ai[0][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][0]; xr[0][0] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][0]; xi[0][0] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][0]; xr[1][0] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][0]; xi[1][0] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 0; j < 8; ++j) {
+            tr = ar[0][j]; ar[0][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[0][j]; ai[0][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][0]; xr[j][0] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][0]; xi[j][0] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
     inv_re = ar[0][0] * d;
@@ -1956,131 +1436,18 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 2;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_ISO3_SEL(sel, tr, ar[2][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_ISO3_SEL(sel, ti, ai[2][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_ISO3_SEL(sel, tr, ar[2][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_ISO3_SEL(sel, ti, ai[2][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_ISO3_SEL(sel, tr, ar[2][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_ISO3_SEL(sel, ti, ai[2][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_ISO3_SEL(sel, tr, ar[2][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_ISO3_SEL(sel, ti, ai[2][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[2][5], tr); ar[2][5] = PAPER_ISO3_SEL(sel, tr, ar[2][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[2][5], ti); ai[2][5] = PAPER_ISO3_SEL(sel, ti, ai[2][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[2][6], tr); ar[2][6] = PAPER_ISO3_SEL(sel, tr, ar[2][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[2][6], ti); ai[2][6] = PAPER_ISO3_SEL(sel, ti, ai[2][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[2][7], tr); ar[2][7] = PAPER_ISO3_SEL(sel, tr, ar[2][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[2][7], ti); ai[2][7] = PAPER_ISO3_SEL(sel, ti, ai[2][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_ISO3_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_ISO3_SEL(sel, ti, xi[0][2]);
-        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][2], tr); xr[1][2] = PAPER_ISO3_SEL(sel, tr, xr[1][2]);
-        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][2], ti); xi[1][2] = PAPER_ISO3_SEL(sel, ti, xi[1][2]);
-    }
-    sel = piv == 3;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_ISO3_SEL(sel, tr, ar[3][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_ISO3_SEL(sel, ti, ai[3][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_ISO3_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_ISO3_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_ISO3_SEL(sel, tr, ar[4][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_ISO3_SEL(sel, ti, ai[4][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_ISO3_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_ISO3_SEL(sel, ti, xi[1][4]);
-    }
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[5][1], tr); ar[5][1] = PAPER_ISO3_SEL(sel, tr, ar[5][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[5][1], ti); ai[5][1] = PAPER_ISO3_SEL(sel, ti, ai[5][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[6][1], tr); ar[6][1] = PAPER_ISO3_SEL(sel, tr, ar[6][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[6][1], ti); ai[6][1] = PAPER_ISO3_SEL(sel, ti, ai[6][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_ISO3_SEL(sel, ar[7][1], tr); ar[7][1] = PAPER_ISO3_SEL(sel, tr, ar[7][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_ISO3_SEL(sel, ai[7][1], ti); ai[7][1] = PAPER_ISO3_SEL(sel, ti, ai[7][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[1][5]; ar[1][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[1][5]; ai[1][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[1][6]; ar[1][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[1][6]; ai[1][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[1][7]; ar[1][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[1][7]; ai[1][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][1]; xr[0][1] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][1]; xi[0][1] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][1]; xr[1][1] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][1]; xi[1][1] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 1; j < 8; ++j) {
+            tr = ar[1][j]; ar[1][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[1][j]; ai[1][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][1]; xr[j][1] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][1]; xi[j][1] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
     inv_re = ar[1][1] * d;
@@ -2218,100 +1585,18 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 3;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_ISO3_SEL(sel, tr, ar[3][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_ISO3_SEL(sel, ti, ai[3][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_ISO3_SEL(sel, tr, ar[3][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_ISO3_SEL(sel, ti, ai[3][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_ISO3_SEL(sel, tr, ar[3][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_ISO3_SEL(sel, ti, ai[3][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[3][5], tr); ar[3][5] = PAPER_ISO3_SEL(sel, tr, ar[3][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[3][5], ti); ai[3][5] = PAPER_ISO3_SEL(sel, ti, ai[3][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[3][6], tr); ar[3][6] = PAPER_ISO3_SEL(sel, tr, ar[3][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[3][6], ti); ai[3][6] = PAPER_ISO3_SEL(sel, ti, ai[3][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[3][7], tr); ar[3][7] = PAPER_ISO3_SEL(sel, tr, ar[3][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[3][7], ti); ai[3][7] = PAPER_ISO3_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_ISO3_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_ISO3_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_ISO3_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_ISO3_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_ISO3_SEL(sel, tr, ar[4][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_ISO3_SEL(sel, ti, ai[4][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_ISO3_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_ISO3_SEL(sel, ti, xi[1][4]);
-    }
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[5][2], tr); ar[5][2] = PAPER_ISO3_SEL(sel, tr, ar[5][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[5][2], ti); ai[5][2] = PAPER_ISO3_SEL(sel, ti, ai[5][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[6][2], tr); ar[6][2] = PAPER_ISO3_SEL(sel, tr, ar[6][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[6][2], ti); ai[6][2] = PAPER_ISO3_SEL(sel, ti, ai[6][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_ISO3_SEL(sel, ar[7][2], tr); ar[7][2] = PAPER_ISO3_SEL(sel, tr, ar[7][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_ISO3_SEL(sel, ai[7][2], ti); ai[7][2] = PAPER_ISO3_SEL(sel, ti, ai[7][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[2][5]; ar[2][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[2][5]; ai[2][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[2][6]; ar[2][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[2][6]; ai[2][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[2][7]; ar[2][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[2][7]; ai[2][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][2]; xr[0][2] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][2]; xi[0][2] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][2]; xr[1][2] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][2]; xi[1][2] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 2; j < 8; ++j) {
+            tr = ar[2][j]; ar[2][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[2][j]; ai[2][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][2]; xr[j][2] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][2]; xi[j][2] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
     inv_re = ar[2][2] * d;
@@ -2417,73 +1702,18 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 4;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_ISO3_SEL(sel, tr, ar[4][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_ISO3_SEL(sel, ti, ai[4][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_ISO3_SEL(sel, tr, ar[4][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_ISO3_SEL(sel, ti, ai[4][4]);
-        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[4][5], tr); ar[4][5] = PAPER_ISO3_SEL(sel, tr, ar[4][5]);
-        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[4][5], ti); ai[4][5] = PAPER_ISO3_SEL(sel, ti, ai[4][5]);
-        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[4][6], tr); ar[4][6] = PAPER_ISO3_SEL(sel, tr, ar[4][6]);
-        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[4][6], ti); ai[4][6] = PAPER_ISO3_SEL(sel, ti, ai[4][6]);
-        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[4][7], tr); ar[4][7] = PAPER_ISO3_SEL(sel, tr, ar[4][7]);
-        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[4][7], ti); ai[4][7] = PAPER_ISO3_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_ISO3_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_ISO3_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][3]; xr[1][3] = PAPER_ISO3_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_ISO3_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][3]; xi[1][3] = PAPER_ISO3_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_ISO3_SEL(sel, ti, xi[1][4]);
-    }
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[5][3], tr); ar[5][3] = PAPER_ISO3_SEL(sel, tr, ar[5][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[5][3], ti); ai[5][3] = PAPER_ISO3_SEL(sel, ti, ai[5][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][3]; xr[1][3] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][3]; xi[1][3] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[6][3], tr); ar[6][3] = PAPER_ISO3_SEL(sel, tr, ar[6][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[6][3], ti); ai[6][3] = PAPER_ISO3_SEL(sel, ti, ai[6][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][3]; xr[1][3] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][3]; xi[1][3] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_ISO3_SEL(sel, ar[7][3], tr); ar[7][3] = PAPER_ISO3_SEL(sel, tr, ar[7][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_ISO3_SEL(sel, ai[7][3], ti); ai[7][3] = PAPER_ISO3_SEL(sel, ti, ai[7][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[3][5]; ar[3][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[3][5]; ai[3][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[3][6]; ar[3][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[3][6]; ai[3][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[3][7]; ar[3][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[3][7]; ai[3][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][3]; xr[0][3] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][3]; xi[0][3] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][3]; xr[1][3] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][3]; xi[1][3] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 3; j < 8; ++j) {
+            tr = ar[3][j]; ar[3][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[3][j]; ai[3][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][3]; xr[j][3] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][3]; xi[j][3] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
     inv_re = ar[3][3] * d;
@@ -2561,50 +1791,18 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 5;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[5][4], tr); ar[5][4] = PAPER_ISO3_SEL(sel, tr, ar[5][4]);
-        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[5][4], ti); ai[5][4] = PAPER_ISO3_SEL(sel, ti, ai[5][4]);
-        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[5][5], tr); ar[5][5] = PAPER_ISO3_SEL(sel, tr, ar[5][5]);
-        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[5][5], ti); ai[5][5] = PAPER_ISO3_SEL(sel, ti, ai[5][5]);
-        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[5][6], tr); ar[5][6] = PAPER_ISO3_SEL(sel, tr, ar[5][6]);
-        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[5][6], ti); ai[5][6] = PAPER_ISO3_SEL(sel, ti, ai[5][6]);
-        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[5][7], tr); ar[5][7] = PAPER_ISO3_SEL(sel, tr, ar[5][7]);
-        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[5][7], ti); ai[5][7] = PAPER_ISO3_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][5], tr); xr[0][5] = PAPER_ISO3_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][5], ti); xi[0][5] = PAPER_ISO3_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][4]; xr[1][4] = PAPER_ISO3_SEL(sel, xr[1][5], tr); xr[1][5] = PAPER_ISO3_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][4]; xi[1][4] = PAPER_ISO3_SEL(sel, xi[1][5], ti); xi[1][5] = PAPER_ISO3_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[6][4], tr); ar[6][4] = PAPER_ISO3_SEL(sel, tr, ar[6][4]);
-        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[6][4], ti); ai[6][4] = PAPER_ISO3_SEL(sel, ti, ai[6][4]);
-        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][4]; xr[1][4] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][4]; xi[1][4] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = PAPER_ISO3_SEL(sel, ar[7][4], tr); ar[7][4] = PAPER_ISO3_SEL(sel, tr, ar[7][4]);
-        ti = ai[4][4]; ai[4][4] = PAPER_ISO3_SEL(sel, ai[7][4], ti); ai[7][4] = PAPER_ISO3_SEL(sel, ti, ai[7][4]);
-        tr = ar[4][5]; ar[4][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[4][5]; ai[4][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[4][6]; ar[4][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[4][6]; ai[4][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[4][7]; ar[4][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[4][7]; ai[4][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][4]; xr[0][4] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][4]; xi[0][4] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][4]; xr[1][4] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][4]; xi[1][4] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 4; j < 8; ++j) {
+            tr = ar[4][j]; ar[4][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[4][j]; ai[4][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][4]; xr[j][4] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][4]; xi[j][4] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
     inv_re = ar[4][4] * d;
@@ -2658,31 +1856,18 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 6;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[5][5]; ar[5][5] = PAPER_ISO3_SEL(sel, ar[6][5], tr); ar[6][5] = PAPER_ISO3_SEL(sel, tr, ar[6][5]);
-        ti = ai[5][5]; ai[5][5] = PAPER_ISO3_SEL(sel, ai[6][5], ti); ai[6][5] = PAPER_ISO3_SEL(sel, ti, ai[6][5]);
-        tr = ar[5][6]; ar[5][6] = PAPER_ISO3_SEL(sel, ar[6][6], tr); ar[6][6] = PAPER_ISO3_SEL(sel, tr, ar[6][6]);
-        ti = ai[5][6]; ai[5][6] = PAPER_ISO3_SEL(sel, ai[6][6], ti); ai[6][6] = PAPER_ISO3_SEL(sel, ti, ai[6][6]);
-        tr = ar[5][7]; ar[5][7] = PAPER_ISO3_SEL(sel, ar[6][7], tr); ar[6][7] = PAPER_ISO3_SEL(sel, tr, ar[6][7]);
-        ti = ai[5][7]; ai[5][7] = PAPER_ISO3_SEL(sel, ai[6][7], ti); ai[6][7] = PAPER_ISO3_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][5]; xr[0][5] = PAPER_ISO3_SEL(sel, xr[0][6], tr); xr[0][6] = PAPER_ISO3_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][5]; xi[0][5] = PAPER_ISO3_SEL(sel, xi[0][6], ti); xi[0][6] = PAPER_ISO3_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][5]; xr[1][5] = PAPER_ISO3_SEL(sel, xr[1][6], tr); xr[1][6] = PAPER_ISO3_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][5]; xi[1][5] = PAPER_ISO3_SEL(sel, xi[1][6], ti); xi[1][6] = PAPER_ISO3_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[5][5]; ar[5][5] = PAPER_ISO3_SEL(sel, ar[7][5], tr); ar[7][5] = PAPER_ISO3_SEL(sel, tr, ar[7][5]);
-        ti = ai[5][5]; ai[5][5] = PAPER_ISO3_SEL(sel, ai[7][5], ti); ai[7][5] = PAPER_ISO3_SEL(sel, ti, ai[7][5]);
-        tr = ar[5][6]; ar[5][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[5][6]; ai[5][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[5][7]; ar[5][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[5][7]; ai[5][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][5]; xr[0][5] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][5]; xi[0][5] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][5]; xr[1][5] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][5]; xi[1][5] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 5; j < 8; ++j) {
+            tr = ar[5][j]; ar[5][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[5][j]; ai[5][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][5]; xr[j][5] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][5]; xi[j][5] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5]);
     inv_re = ar[5][5] * d;
@@ -2716,16 +1901,18 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
-    sel = piv == 7;
-    if (paper_iso3_any(&sel)) {
-        tr = ar[6][6]; ar[6][6] = PAPER_ISO3_SEL(sel, ar[7][6], tr); ar[7][6] = PAPER_ISO3_SEL(sel, tr, ar[7][6]);
-        ti = ai[6][6]; ai[6][6] = PAPER_ISO3_SEL(sel, ai[7][6], ti); ai[7][6] = PAPER_ISO3_SEL(sel, ti, ai[7][6]);
-        tr = ar[6][7]; ar[6][7] = PAPER_ISO3_SEL(sel, ar[7][7], tr); ar[7][7] = PAPER_ISO3_SEL(sel, tr, ar[7][7]);
-        ti = ai[6][7]; ai[6][7] = PAPER_ISO3_SEL(sel, ai[7][7], ti); ai[7][7] = PAPER_ISO3_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][6]; xr[0][6] = PAPER_ISO3_SEL(sel, xr[0][7], tr); xr[0][7] = PAPER_ISO3_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][6]; xi[0][6] = PAPER_ISO3_SEL(sel, xi[0][7], ti); xi[0][7] = PAPER_ISO3_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][6]; xr[1][6] = PAPER_ISO3_SEL(sel, xr[1][7], tr); xr[1][7] = PAPER_ISO3_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][6]; xi[1][6] = PAPER_ISO3_SEL(sel, xi[1][7], ti); xi[1][7] = PAPER_ISO3_SEL(sel, ti, xi[1][7]);
+    for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 6; j < 8; ++j) {
+            tr = ar[6][j]; ar[6][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[6][j]; ai[6][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][6]; xr[j][6] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][6]; xi[j][6] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6]);
     inv_re = ar[6][6] * d;
@@ -2743,6 +1930,19 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     /* column 7 */
     best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
     piv = best != best;  /* all false */
+    for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_iso3_any(&sel))
+            continue;
+        for (j = 7; j < 8; ++j) {
+            tr = ar[7][j]; ar[7][j] = PAPER_ISO3_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO3_SEL(sel, tr, ar[i][j]);
+            ti = ai[7][j]; ai[7][j] = PAPER_ISO3_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO3_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][7]; xr[j][7] = PAPER_ISO3_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO3_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][7]; xi[j][7] = PAPER_ISO3_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO3_SEL(sel, ti, xi[j][i]);
+        }
+    }
     d = 1.0 / (ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7]);
     inv_re = ar[7][7] * d;
     inv_im = -ai[7][7] * d;

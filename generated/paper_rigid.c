@@ -245,65 +245,18 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     gt = m > best;
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
-    sel = piv == 1;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_RIGID_SEL(sel, ar[1][0], tr); ar[1][0] = PAPER_RIGID_SEL(sel, tr, ar[1][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_RIGID_SEL(sel, ai[1][0], ti); ai[1][0] = PAPER_RIGID_SEL(sel, ti, ai[1][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_RIGID_SEL(sel, ar[1][1], tr); ar[1][1] = PAPER_RIGID_SEL(sel, tr, ar[1][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_RIGID_SEL(sel, ai[1][1], ti); ai[1][1] = PAPER_RIGID_SEL(sel, ti, ai[1][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_RIGID_SEL(sel, ar[1][2], tr); ar[1][2] = PAPER_RIGID_SEL(sel, tr, ar[1][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_RIGID_SEL(sel, ai[1][2], ti); ai[1][2] = PAPER_RIGID_SEL(sel, ti, ai[1][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_RIGID_SEL(sel, ar[1][3], tr); ar[1][3] = PAPER_RIGID_SEL(sel, tr, ar[1][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_RIGID_SEL(sel, ai[1][3], ti); ai[1][3] = PAPER_RIGID_SEL(sel, ti, ai[1][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_RIGID_SEL(sel, ar[1][4], tr); ar[1][4] = PAPER_RIGID_SEL(sel, tr, ar[1][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_RIGID_SEL(sel, ai[1][4], ti); ai[1][4] = PAPER_RIGID_SEL(sel, ti, ai[1][4]);
-        tr = xr[0][0]; xr[0][0] = PAPER_RIGID_SEL(sel, xr[0][1], tr); xr[0][1] = PAPER_RIGID_SEL(sel, tr, xr[0][1]);
-        ti = xi[0][0]; xi[0][0] = PAPER_RIGID_SEL(sel, xi[0][1], ti); xi[0][1] = PAPER_RIGID_SEL(sel, ti, xi[0][1]);
-    }
-    sel = piv == 2;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_RIGID_SEL(sel, ar[2][0], tr); ar[2][0] = PAPER_RIGID_SEL(sel, tr, ar[2][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_RIGID_SEL(sel, ai[2][0], ti); ai[2][0] = PAPER_RIGID_SEL(sel, ti, ai[2][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_RIGID_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_RIGID_SEL(sel, tr, ar[2][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_RIGID_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_RIGID_SEL(sel, ti, ai[2][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_RIGID_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_RIGID_SEL(sel, tr, ar[2][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_RIGID_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_RIGID_SEL(sel, ti, ai[2][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_RIGID_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_RIGID_SEL(sel, tr, ar[2][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_RIGID_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_RIGID_SEL(sel, ti, ai[2][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_RIGID_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_RIGID_SEL(sel, tr, ar[2][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_RIGID_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_RIGID_SEL(sel, ti, ai[2][4]);
-        tr = xr[0][0]; xr[0][0] = PAPER_RIGID_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_RIGID_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][0]; xi[0][0] = PAPER_RIGID_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_RIGID_SEL(sel, ti, xi[0][2]);
-    }
-    sel = piv == 3;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_RIGID_SEL(sel, ar[3][0], tr); ar[3][0] = PAPER_RIGID_SEL(sel, tr, ar[3][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_RIGID_SEL(sel, ai[3][0], ti); ai[3][0] = PAPER_RIGID_SEL(sel, ti, ai[3][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_RIGID_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_RIGID_SEL(sel, tr, ar[3][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_RIGID_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_RIGID_SEL(sel, ti, ai[3][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_RIGID_SEL(sel, tr, ar[3][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_RIGID_SEL(sel, ti, ai[3][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_RIGID_SEL(sel, tr, ar[3][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_RIGID_SEL(sel, ti, ai[3][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_RIGID_SEL(sel, tr, ar[3][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_RIGID_SEL(sel, ti, ai[3][4]);
-        tr = xr[0][0]; xr[0][0] = PAPER_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_RIGID_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][0]; xi[0][0] = PAPER_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_RIGID_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_RIGID_SEL(sel, ar[4][0], tr); ar[4][0] = PAPER_RIGID_SEL(sel, tr, ar[4][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_RIGID_SEL(sel, ai[4][0], ti); ai[4][0] = PAPER_RIGID_SEL(sel, ti, ai[4][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_RIGID_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_RIGID_SEL(sel, tr, ar[4][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_RIGID_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_RIGID_SEL(sel, ti, ai[4][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_RIGID_SEL(sel, tr, ar[4][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_RIGID_SEL(sel, ti, ai[4][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_RIGID_SEL(sel, tr, ar[4][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_RIGID_SEL(sel, ti, ai[4][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_RIGID_SEL(sel, tr, ar[4][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_RIGID_SEL(sel, ti, ai[4][4]);
-        tr = xr[0][0]; xr[0][0] = PAPER_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_RIGID_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][0]; xi[0][0] = PAPER_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_RIGID_SEL(sel, ti, xi[0][4]);
+    for (i = 1; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 0; j < 5; ++j) {
+            tr = ar[0][j]; ar[0][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[0][j]; ai[0][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][0]; xr[j][0] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][0]; xi[j][0] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
     inv_re = ar[0][0] * d;
@@ -373,44 +326,18 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     gt = m > best;
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
-    sel = piv == 2;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_RIGID_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_RIGID_SEL(sel, tr, ar[2][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_RIGID_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_RIGID_SEL(sel, ti, ai[2][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_RIGID_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_RIGID_SEL(sel, tr, ar[2][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_RIGID_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_RIGID_SEL(sel, ti, ai[2][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_RIGID_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_RIGID_SEL(sel, tr, ar[2][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_RIGID_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_RIGID_SEL(sel, ti, ai[2][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_RIGID_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_RIGID_SEL(sel, tr, ar[2][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_RIGID_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_RIGID_SEL(sel, ti, ai[2][4]);
-        tr = xr[0][1]; xr[0][1] = PAPER_RIGID_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_RIGID_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][1]; xi[0][1] = PAPER_RIGID_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_RIGID_SEL(sel, ti, xi[0][2]);
-    }
-    sel = piv == 3;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_RIGID_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_RIGID_SEL(sel, tr, ar[3][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_RIGID_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_RIGID_SEL(sel, ti, ai[3][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_RIGID_SEL(sel, tr, ar[3][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_RIGID_SEL(sel, ti, ai[3][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_RIGID_SEL(sel, tr, ar[3][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_RIGID_SEL(sel, ti, ai[3][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_RIGID_SEL(sel, tr, ar[3][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_RIGID_SEL(sel, ti, ai[3][4]);
-        tr = xr[0][1]; xr[0][1] = PAPER_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_RIGID_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][1]; xi[0][1] = PAPER_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_RIGID_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_RIGID_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_RIGID_SEL(sel, tr, ar[4][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_RIGID_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_RIGID_SEL(sel, ti, ai[4][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_RIGID_SEL(sel, tr, ar[4][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_RIGID_SEL(sel, ti, ai[4][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_RIGID_SEL(sel, tr, ar[4][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_RIGID_SEL(sel, ti, ai[4][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_RIGID_SEL(sel, tr, ar[4][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_RIGID_SEL(sel, ti, ai[4][4]);
-        tr = xr[0][1]; xr[0][1] = PAPER_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_RIGID_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][1]; xi[0][1] = PAPER_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_RIGID_SEL(sel, ti, xi[0][4]);
+    for (i = 2; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 1; j < 5; ++j) {
+            tr = ar[1][j]; ar[1][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[1][j]; ai[1][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][1]; xr[j][1] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][1]; xi[j][1] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
     inv_re = ar[1][1] * d;
@@ -458,27 +385,18 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     gt = m > best;
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
-    sel = piv == 3;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_RIGID_SEL(sel, tr, ar[3][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_RIGID_SEL(sel, ti, ai[3][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_RIGID_SEL(sel, tr, ar[3][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_RIGID_SEL(sel, ti, ai[3][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_RIGID_SEL(sel, tr, ar[3][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_RIGID_SEL(sel, ti, ai[3][4]);
-        tr = xr[0][2]; xr[0][2] = PAPER_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_RIGID_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][2]; xi[0][2] = PAPER_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_RIGID_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_RIGID_SEL(sel, tr, ar[4][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_RIGID_SEL(sel, ti, ai[4][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_RIGID_SEL(sel, tr, ar[4][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_RIGID_SEL(sel, ti, ai[4][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_RIGID_SEL(sel, tr, ar[4][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_RIGID_SEL(sel, ti, ai[4][4]);
-        tr = xr[0][2]; xr[0][2] = PAPER_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_RIGID_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][2]; xi[0][2] = PAPER_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_RIGID_SEL(sel, ti, xi[0][4]);
+    for (i = 3; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 2; j < 5; ++j) {
+            tr = ar[2][j]; ar[2][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[2][j]; ai[2][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][2]; xr[j][2] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][2]; xi[j][2] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
     inv_re = ar[2][2] * d;
@@ -508,14 +426,18 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     gt = m > best;
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
-    sel = piv == 4;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_RIGID_SEL(sel, tr, ar[4][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_RIGID_SEL(sel, ti, ai[4][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_RIGID_SEL(sel, tr, ar[4][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_RIGID_SEL(sel, ti, ai[4][4]);
-        tr = xr[0][3]; xr[0][3] = PAPER_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_RIGID_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][3]; xi[0][3] = PAPER_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_RIGID_SEL(sel, ti, xi[0][4]);
+    for (i = 4; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 3; j < 5; ++j) {
+            tr = ar[3][j]; ar[3][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[3][j]; ai[3][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][3]; xr[j][3] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][3]; xi[j][3] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
     inv_re = ar[3][3] * d;
@@ -531,6 +453,19 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     /* column 4 */
     best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
     piv = best != best;  /* all false */
+    for (i = 5; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 4; j < 5; ++j) {
+            tr = ar[4][j]; ar[4][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[4][j]; ai[4][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][4]; xr[j][4] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][4]; xi[j][4] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
+    }
     d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
     inv_re = ar[4][4] * d;
     inv_im = -ai[4][4] * d;
@@ -622,73 +557,18 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     gt = m > best;
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
-    sel = piv == 1;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_RIGID_SEL(sel, ar[1][0], tr); ar[1][0] = PAPER_RIGID_SEL(sel, tr, ar[1][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_RIGID_SEL(sel, ai[1][0], ti); ai[1][0] = PAPER_RIGID_SEL(sel, ti, ai[1][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_RIGID_SEL(sel, ar[1][1], tr); ar[1][1] = PAPER_RIGID_SEL(sel, tr, ar[1][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_RIGID_SEL(sel, ai[1][1], ti); ai[1][1] = PAPER_RIGID_SEL(sel, ti, ai[1][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_RIGID_SEL(sel, ar[1][2], tr); ar[1][2] = PAPER_RIGID_SEL(sel, tr, ar[1][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_RIGID_SEL(sel, ai[1][2], ti); ai[1][2] = PAPER_RIGID_SEL(sel, ti, ai[1][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_RIGID_SEL(sel, ar[1][3], tr); ar[1][3] = PAPER_RIGID_SEL(sel, tr, ar[1][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_RIGID_SEL(sel, ai[1][3], ti); ai[1][3] = PAPER_RIGID_SEL(sel, ti, ai[1][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_RIGID_SEL(sel, ar[1][4], tr); ar[1][4] = PAPER_RIGID_SEL(sel, tr, ar[1][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_RIGID_SEL(sel, ai[1][4], ti); ai[1][4] = PAPER_RIGID_SEL(sel, ti, ai[1][4]);
-        tr = xr[0][0]; xr[0][0] = PAPER_RIGID_SEL(sel, xr[0][1], tr); xr[0][1] = PAPER_RIGID_SEL(sel, tr, xr[0][1]);
-        ti = xi[0][0]; xi[0][0] = PAPER_RIGID_SEL(sel, xi[0][1], ti); xi[0][1] = PAPER_RIGID_SEL(sel, ti, xi[0][1]);
-        tr = xr[1][0]; xr[1][0] = PAPER_RIGID_SEL(sel, xr[1][1], tr); xr[1][1] = PAPER_RIGID_SEL(sel, tr, xr[1][1]);
-        ti = xi[1][0]; xi[1][0] = PAPER_RIGID_SEL(sel, xi[1][1], ti); xi[1][1] = PAPER_RIGID_SEL(sel, ti, xi[1][1]);
-    }
-    sel = piv == 2;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_RIGID_SEL(sel, ar[2][0], tr); ar[2][0] = PAPER_RIGID_SEL(sel, tr, ar[2][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_RIGID_SEL(sel, ai[2][0], ti); ai[2][0] = PAPER_RIGID_SEL(sel, ti, ai[2][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_RIGID_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_RIGID_SEL(sel, tr, ar[2][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_RIGID_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_RIGID_SEL(sel, ti, ai[2][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_RIGID_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_RIGID_SEL(sel, tr, ar[2][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_RIGID_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_RIGID_SEL(sel, ti, ai[2][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_RIGID_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_RIGID_SEL(sel, tr, ar[2][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_RIGID_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_RIGID_SEL(sel, ti, ai[2][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_RIGID_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_RIGID_SEL(sel, tr, ar[2][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_RIGID_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_RIGID_SEL(sel, ti, ai[2][4]);
-        tr = xr[0][0]; xr[0][0] = PAPER_RIGID_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_RIGID_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][0]; xi[0][0] = PAPER_RIGID_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_RIGID_SEL(sel, ti, xi[0][2]);
-        tr = xr[1][0]; xr[1][0] = PAPER_RIGID_SEL(sel, xr[1][2], tr); xr[1][2] = PAPER_RIGID_SEL(sel, tr, xr[1][2]);
-        ti = xi[1][0]; xi[1][0] = PAPER_RIGID_SEL(sel, xi[1][2], ti); xi[1][2] = PAPER_RIGID_SEL(sel, ti, xi[1][2]);
-    }
-    sel = piv == 3;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_RIGID_SEL(sel, ar[3][0], tr); ar[3][0] = PAPER_RIGID_SEL(sel, tr, ar[3][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_RIGID_SEL(sel, ai[3][0], ti); ai[3][0] = PAPER_RIGID_SEL(sel, ti, ai[3][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_RIGID_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_RIGID_SEL(sel, tr, ar[3][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_RIGID_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_RIGID_SEL(sel, ti, ai[3][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_RIGID_SEL(sel, tr, ar[3][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_RIGID_SEL(sel, ti, ai[3][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_RIGID_SEL(sel, tr, ar[3][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_RIGID_SEL(sel, ti, ai[3][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_RIGID_SEL(sel, tr, ar[3][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_RIGID_SEL(sel, ti, ai[3][4]);
-        tr = xr[0][0]; xr[0][0] = PAPER_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_RIGID_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][0]; xi[0][0] = PAPER_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_RIGID_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][0]; xr[1][0] = PAPER_RIGID_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_RIGID_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][0]; xi[1][0] = PAPER_RIGID_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_RIGID_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = PAPER_RIGID_SEL(sel, ar[4][0], tr); ar[4][0] = PAPER_RIGID_SEL(sel, tr, ar[4][0]);
-        ti = ai[0][0]; ai[0][0] = PAPER_RIGID_SEL(sel, ai[4][0], ti); ai[4][0] = PAPER_RIGID_SEL(sel, ti, ai[4][0]);
-        tr = ar[0][1]; ar[0][1] = PAPER_RIGID_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_RIGID_SEL(sel, tr, ar[4][1]);
-        ti = ai[0][1]; ai[0][1] = PAPER_RIGID_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_RIGID_SEL(sel, ti, ai[4][1]);
-        tr = ar[0][2]; ar[0][2] = PAPER_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_RIGID_SEL(sel, tr, ar[4][2]);
-        ti = ai[0][2]; ai[0][2] = PAPER_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_RIGID_SEL(sel, ti, ai[4][2]);
-        tr = ar[0][3]; ar[0][3] = PAPER_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_RIGID_SEL(sel, tr, ar[4][3]);
-        ti = ai[0][3]; ai[0][3] = PAPER_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_RIGID_SEL(sel, ti, ai[4][3]);
-        tr = ar[0][4]; ar[0][4] = PAPER_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_RIGID_SEL(sel, tr, ar[4][4]);
-        ti = ai[0][4]; ai[0][4] = PAPER_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_RIGID_SEL(sel, ti, ai[4][4]);
-        tr = xr[0][0]; xr[0][0] = PAPER_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_RIGID_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][0]; xi[0][0] = PAPER_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_RIGID_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][0]; xr[1][0] = PAPER_RIGID_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_RIGID_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][0]; xi[1][0] = PAPER_RIGID_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_RIGID_SEL(sel, ti, xi[1][4]);
+    for (i = 1; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 0; j < 5; ++j) {
+            tr = ar[0][j]; ar[0][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[0][j]; ai[0][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][0]; xr[j][0] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][0]; xi[j][0] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
     inv_re = ar[0][0] * d;
@@ -766,50 +646,18 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     gt = m > best;
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
-    sel = piv == 2;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_RIGID_SEL(sel, ar[2][1], tr); ar[2][1] = PAPER_RIGID_SEL(sel, tr, ar[2][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_RIGID_SEL(sel, ai[2][1], ti); ai[2][1] = PAPER_RIGID_SEL(sel, ti, ai[2][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_RIGID_SEL(sel, ar[2][2], tr); ar[2][2] = PAPER_RIGID_SEL(sel, tr, ar[2][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_RIGID_SEL(sel, ai[2][2], ti); ai[2][2] = PAPER_RIGID_SEL(sel, ti, ai[2][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_RIGID_SEL(sel, ar[2][3], tr); ar[2][3] = PAPER_RIGID_SEL(sel, tr, ar[2][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_RIGID_SEL(sel, ai[2][3], ti); ai[2][3] = PAPER_RIGID_SEL(sel, ti, ai[2][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_RIGID_SEL(sel, ar[2][4], tr); ar[2][4] = PAPER_RIGID_SEL(sel, tr, ar[2][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_RIGID_SEL(sel, ai[2][4], ti); ai[2][4] = PAPER_RIGID_SEL(sel, ti, ai[2][4]);
-        tr = xr[0][1]; xr[0][1] = PAPER_RIGID_SEL(sel, xr[0][2], tr); xr[0][2] = PAPER_RIGID_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][1]; xi[0][1] = PAPER_RIGID_SEL(sel, xi[0][2], ti); xi[0][2] = PAPER_RIGID_SEL(sel, ti, xi[0][2]);
-        tr = xr[1][1]; xr[1][1] = PAPER_RIGID_SEL(sel, xr[1][2], tr); xr[1][2] = PAPER_RIGID_SEL(sel, tr, xr[1][2]);
-        ti = xi[1][1]; xi[1][1] = PAPER_RIGID_SEL(sel, xi[1][2], ti); xi[1][2] = PAPER_RIGID_SEL(sel, ti, xi[1][2]);
-    }
-    sel = piv == 3;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_RIGID_SEL(sel, ar[3][1], tr); ar[3][1] = PAPER_RIGID_SEL(sel, tr, ar[3][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_RIGID_SEL(sel, ai[3][1], ti); ai[3][1] = PAPER_RIGID_SEL(sel, ti, ai[3][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_RIGID_SEL(sel, tr, ar[3][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_RIGID_SEL(sel, ti, ai[3][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_RIGID_SEL(sel, tr, ar[3][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_RIGID_SEL(sel, ti, ai[3][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_RIGID_SEL(sel, tr, ar[3][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_RIGID_SEL(sel, ti, ai[3][4]);
-        tr = xr[0][1]; xr[0][1] = PAPER_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_RIGID_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][1]; xi[0][1] = PAPER_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_RIGID_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][1]; xr[1][1] = PAPER_RIGID_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_RIGID_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][1]; xi[1][1] = PAPER_RIGID_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_RIGID_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = PAPER_RIGID_SEL(sel, ar[4][1], tr); ar[4][1] = PAPER_RIGID_SEL(sel, tr, ar[4][1]);
-        ti = ai[1][1]; ai[1][1] = PAPER_RIGID_SEL(sel, ai[4][1], ti); ai[4][1] = PAPER_RIGID_SEL(sel, ti, ai[4][1]);
-        tr = ar[1][2]; ar[1][2] = PAPER_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_RIGID_SEL(sel, tr, ar[4][2]);
-        ti = ai[1][2]; ai[1][2] = PAPER_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_RIGID_SEL(sel, ti, ai[4][2]);
-        tr = ar[1][3]; ar[1][3] = PAPER_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_RIGID_SEL(sel, tr, ar[4][3]);
-        ti = ai[1][3]; ai[1][3] = PAPER_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_RIGID_SEL(sel, ti, ai[4][3]);
-        tr = ar[1][4]; ar[1][4] = PAPER_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_RIGID_SEL(sel, tr, ar[4][4]);
-        ti = ai[1][4]; ai[1][4] = PAPER_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_RIGID_SEL(sel, ti, ai[4][4]);
-        tr = xr[0][1]; xr[0][1] = PAPER_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_RIGID_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][1]; xi[0][1] = PAPER_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_RIGID_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][1]; xr[1][1] = PAPER_RIGID_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_RIGID_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][1]; xi[1][1] = PAPER_RIGID_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_RIGID_SEL(sel, ti, xi[1][4]);
+    for (i = 2; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 1; j < 5; ++j) {
+            tr = ar[1][j]; ar[1][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[1][j]; ai[1][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][1]; xr[j][1] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][1]; xi[j][1] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
     inv_re = ar[1][1] * d;
@@ -863,31 +711,18 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     gt = m > best;
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
-    sel = piv == 3;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_RIGID_SEL(sel, ar[3][2], tr); ar[3][2] = PAPER_RIGID_SEL(sel, tr, ar[3][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_RIGID_SEL(sel, ai[3][2], ti); ai[3][2] = PAPER_RIGID_SEL(sel, ti, ai[3][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_RIGID_SEL(sel, ar[3][3], tr); ar[3][3] = PAPER_RIGID_SEL(sel, tr, ar[3][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_RIGID_SEL(sel, ai[3][3], ti); ai[3][3] = PAPER_RIGID_SEL(sel, ti, ai[3][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_RIGID_SEL(sel, ar[3][4], tr); ar[3][4] = PAPER_RIGID_SEL(sel, tr, ar[3][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_RIGID_SEL(sel, ai[3][4], ti); ai[3][4] = PAPER_RIGID_SEL(sel, ti, ai[3][4]);
-        tr = xr[0][2]; xr[0][2] = PAPER_RIGID_SEL(sel, xr[0][3], tr); xr[0][3] = PAPER_RIGID_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][2]; xi[0][2] = PAPER_RIGID_SEL(sel, xi[0][3], ti); xi[0][3] = PAPER_RIGID_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][2]; xr[1][2] = PAPER_RIGID_SEL(sel, xr[1][3], tr); xr[1][3] = PAPER_RIGID_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][2]; xi[1][2] = PAPER_RIGID_SEL(sel, xi[1][3], ti); xi[1][3] = PAPER_RIGID_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = PAPER_RIGID_SEL(sel, ar[4][2], tr); ar[4][2] = PAPER_RIGID_SEL(sel, tr, ar[4][2]);
-        ti = ai[2][2]; ai[2][2] = PAPER_RIGID_SEL(sel, ai[4][2], ti); ai[4][2] = PAPER_RIGID_SEL(sel, ti, ai[4][2]);
-        tr = ar[2][3]; ar[2][3] = PAPER_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_RIGID_SEL(sel, tr, ar[4][3]);
-        ti = ai[2][3]; ai[2][3] = PAPER_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_RIGID_SEL(sel, ti, ai[4][3]);
-        tr = ar[2][4]; ar[2][4] = PAPER_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_RIGID_SEL(sel, tr, ar[4][4]);
-        ti = ai[2][4]; ai[2][4] = PAPER_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_RIGID_SEL(sel, ti, ai[4][4]);
-        tr = xr[0][2]; xr[0][2] = PAPER_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_RIGID_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][2]; xi[0][2] = PAPER_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_RIGID_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][2]; xr[1][2] = PAPER_RIGID_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_RIGID_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][2]; xi[1][2] = PAPER_RIGID_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_RIGID_SEL(sel, ti, xi[1][4]);
+    for (i = 3; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 2; j < 5; ++j) {
+            tr = ar[2][j]; ar[2][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[2][j]; ai[2][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][2]; xr[j][2] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][2]; xi[j][2] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
     inv_re = ar[2][2] * d;
@@ -921,16 +756,18 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     gt = m > best;
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
-    sel = piv == 4;
-    if (paper_rigid_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = PAPER_RIGID_SEL(sel, ar[4][3], tr); ar[4][3] = PAPER_RIGID_SEL(sel, tr, ar[4][3]);
-        ti = ai[3][3]; ai[3][3] = PAPER_RIGID_SEL(sel, ai[4][3], ti); ai[4][3] = PAPER_RIGID_SEL(sel, ti, ai[4][3]);
-        tr = ar[3][4]; ar[3][4] = PAPER_RIGID_SEL(sel, ar[4][4], tr); ar[4][4] = PAPER_RIGID_SEL(sel, tr, ar[4][4]);
-        ti = ai[3][4]; ai[3][4] = PAPER_RIGID_SEL(sel, ai[4][4], ti); ai[4][4] = PAPER_RIGID_SEL(sel, ti, ai[4][4]);
-        tr = xr[0][3]; xr[0][3] = PAPER_RIGID_SEL(sel, xr[0][4], tr); xr[0][4] = PAPER_RIGID_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][3]; xi[0][3] = PAPER_RIGID_SEL(sel, xi[0][4], ti); xi[0][4] = PAPER_RIGID_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][3]; xr[1][3] = PAPER_RIGID_SEL(sel, xr[1][4], tr); xr[1][4] = PAPER_RIGID_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][3]; xi[1][3] = PAPER_RIGID_SEL(sel, xi[1][4], ti); xi[1][4] = PAPER_RIGID_SEL(sel, ti, xi[1][4]);
+    for (i = 4; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 3; j < 5; ++j) {
+            tr = ar[3][j]; ar[3][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[3][j]; ai[3][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][3]; xr[j][3] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][3]; xi[j][3] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
     inv_re = ar[3][3] * d;
@@ -948,6 +785,19 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     /* column 4 */
     best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
     piv = best != best;  /* all false */
+    for (i = 5; i < 5; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!paper_rigid_any(&sel))
+            continue;
+        for (j = 4; j < 5; ++j) {
+            tr = ar[4][j]; ar[4][j] = PAPER_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_RIGID_SEL(sel, tr, ar[i][j]);
+            ti = ai[4][j]; ai[4][j] = PAPER_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_RIGID_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][4]; xr[j][4] = PAPER_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_RIGID_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][4]; xi[j][4] = PAPER_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_RIGID_SEL(sel, ti, xi[j][i]);
+        }
+    }
     d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
     inv_re = ar[4][4] * d;
     inv_im = -ai[4][4] * d;

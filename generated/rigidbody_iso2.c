@@ -484,152 +484,18 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 1;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[1][0], tr); ar[1][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[1][0], ti); ai[1][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[1][1], tr); ar[1][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[1][1], ti); ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[1][2], tr); ar[1][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[1][2], ti); ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[1][3], tr); ar[1][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[1][3], ti); ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[1][4], tr); ar[1][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[1][4], ti); ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[1][5], tr); ar[1][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[1][5], ti); ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[1][6], tr); ar[1][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[1][6], ti); ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[1][7], tr); ar[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[1][7], ti); ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][1], tr); xr[0][1] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][1]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][1], ti); xi[0][1] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][1]);
-    }
-    sel = piv == 2;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[2][0], tr); ar[2][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[2][0], ti); ai[2][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[2][1], tr); ar[2][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[2][1], ti); ai[2][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[2][2], tr); ar[2][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[2][2], ti); ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[2][3], tr); ar[2][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[2][3], ti); ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[2][4], tr); ar[2][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[2][4], ti); ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[2][5], tr); ar[2][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[2][5], ti); ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[2][6], tr); ar[2][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[2][6], ti); ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[2][7], tr); ar[2][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[2][7], ti); ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][2], tr); xr[0][2] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][2], ti); xi[0][2] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][2]);
-    }
-    sel = piv == 3;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[3][0], tr); ar[3][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[3][0], ti); ai[3][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[3][1], tr); ar[3][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[3][1], ti); ai[3][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[3][5], tr); ar[3][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[3][5], ti); ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[3][6], tr); ar[3][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[3][6], ti); ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[3][7], tr); ar[3][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[3][7], ti); ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[4][0], tr); ar[4][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[4][0], ti); ai[4][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[4][1], tr); ar[4][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[4][1], ti); ai[4][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[4][5], tr); ar[4][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[4][5], ti); ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[4][6], tr); ar[4][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[4][6], ti); ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[4][7], tr); ar[4][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[4][7], ti); ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][4]);
-    }
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[5][0], tr); ar[5][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[5][0], ti); ai[5][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[5][1], tr); ar[5][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[5][1], ti); ai[5][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[5][2], tr); ar[5][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[5][2], ti); ai[5][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[5][3], tr); ar[5][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[5][3], ti); ai[5][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[6][0], tr); ar[6][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[6][0], ti); ai[6][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[6][1], tr); ar[6][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[6][1], ti); ai[6][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[6][2], tr); ar[6][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[6][2], ti); ai[6][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[6][3], tr); ar[6][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[6][3], ti); ai[6][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[7][0], tr); ar[7][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[7][0], ti); ai[7][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[7][1], tr); ar[7][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[7][1], ti); ai[7][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[7][2], tr); ar[7][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[7][2], ti); ai[7][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[7][3], tr); ar[7][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[7][3], ti); ai[7][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
+    for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 0; j < 8; ++j) {
+            tr = ar[0][j]; ar[0][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[0][j]; ai[0][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][0]; xr[j][0] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][0]; xi[j][0] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
     inv_re = ar[0][0] * d;
@@ -789,119 +655,18 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 2;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[2][1], tr); ar[2][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[2][1], ti); ai[2][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[2][2], tr); ar[2][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[2][2], ti); ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[2][3], tr); ar[2][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[2][3], ti); ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[2][4], tr); ar[2][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[2][4], ti); ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[2][5], tr); ar[2][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[2][5], ti); ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[2][6], tr); ar[2][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[2][6], ti); ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[2][7], tr); ar[2][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[2][7], ti); ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][2], tr); xr[0][2] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][2], ti); xi[0][2] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][2]);
-    }
-    sel = piv == 3;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[3][1], tr); ar[3][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[3][1], ti); ai[3][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[3][5], tr); ar[3][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[3][5], ti); ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[3][6], tr); ar[3][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[3][6], ti); ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[3][7], tr); ar[3][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[3][7], ti); ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[4][1], tr); ar[4][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[4][1], ti); ai[4][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[4][5], tr); ar[4][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[4][5], ti); ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[4][6], tr); ar[4][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[4][6], ti); ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[4][7], tr); ar[4][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[4][7], ti); ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][4]);
-    }
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[5][1], tr); ar[5][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[5][1], ti); ai[5][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[5][2], tr); ar[5][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[5][2], ti); ai[5][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[5][3], tr); ar[5][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[5][3], ti); ai[5][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[6][1], tr); ar[6][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[6][1], ti); ai[6][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[6][2], tr); ar[6][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[6][2], ti); ai[6][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[6][3], tr); ar[6][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[6][3], ti); ai[6][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[7][1], tr); ar[7][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[7][1], ti); ai[7][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[7][2], tr); ar[7][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[7][2], ti); ai[7][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[7][3], tr); ar[7][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[7][3], ti); ai[7][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
+    for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 1; j < 8; ++j) {
+            tr = ar[1][j]; ar[1][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[1][j]; ai[1][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][1]; xr[j][1] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][1]; xi[j][1] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
     inv_re = ar[1][1] * d;
@@ -1027,90 +792,18 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 3;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[3][5], tr); ar[3][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[3][5], ti); ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[3][6], tr); ar[3][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[3][6], ti); ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[3][7], tr); ar[3][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[3][7], ti); ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][3]);
-    }
-    sel = piv == 4;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[4][5], tr); ar[4][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[4][5], ti); ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[4][6], tr); ar[4][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[4][6], ti); ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[4][7], tr); ar[4][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[4][7], ti); ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][4]);
-    }
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[5][2], tr); ar[5][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[5][2], ti); ai[5][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[5][3], tr); ar[5][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[5][3], ti); ai[5][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[6][2], tr); ar[6][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[6][2], ti); ai[6][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[6][3], tr); ar[6][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[6][3], ti); ai[6][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[7][2], tr); ar[7][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[7][2], ti); ai[7][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[7][3], tr); ar[7][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[7][3], ti); ai[7][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
+    for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 2; j < 8; ++j) {
+            tr = ar[2][j]; ar[2][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[2][j]; ai[2][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][2]; xr[j][2] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][2]; xi[j][2] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
     inv_re = ar[2][2] * d;
@@ -1206,65 +899,18 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 4;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = RIGIDBODY_ISO2_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][3]);
-        ti = ai[3][3]; ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][3]);
-        tr = ar[3][4]; ar[3][4] = RIGIDBODY_ISO2_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][4]);
-        ti = ai[3][4]; ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][4]);
-        tr = ar[3][5]; ar[3][5] = RIGIDBODY_ISO2_SEL(sel, ar[4][5], tr); ar[4][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][5]);
-        ti = ai[3][5]; ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ai[4][5], ti); ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][5]);
-        tr = ar[3][6]; ar[3][6] = RIGIDBODY_ISO2_SEL(sel, ar[4][6], tr); ar[4][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][6]);
-        ti = ai[3][6]; ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ai[4][6], ti); ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][6]);
-        tr = ar[3][7]; ar[3][7] = RIGIDBODY_ISO2_SEL(sel, ar[4][7], tr); ar[4][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][7]);
-        ti = ai[3][7]; ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ai[4][7], ti); ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][3]; xr[0][3] = RIGIDBODY_ISO2_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][3]; xi[0][3] = RIGIDBODY_ISO2_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][4]);
-    }
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = RIGIDBODY_ISO2_SEL(sel, ar[5][3], tr); ar[5][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][3]);
-        ti = ai[3][3]; ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ai[5][3], ti); ai[5][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][3]);
-        tr = ar[3][4]; ar[3][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[3][4]; ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[3][5]; ar[3][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[3][5]; ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[3][6]; ar[3][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[3][6]; ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[3][7]; ar[3][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[3][7]; ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][3]; xr[0][3] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][3]; xi[0][3] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = RIGIDBODY_ISO2_SEL(sel, ar[6][3], tr); ar[6][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][3]);
-        ti = ai[3][3]; ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ai[6][3], ti); ai[6][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][3]);
-        tr = ar[3][4]; ar[3][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[3][4]; ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[3][5]; ar[3][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[3][5]; ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[3][6]; ar[3][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[3][6]; ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[3][7]; ar[3][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[3][7]; ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][3]; xr[0][3] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][3]; xi[0][3] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = RIGIDBODY_ISO2_SEL(sel, ar[7][3], tr); ar[7][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][3]);
-        ti = ai[3][3]; ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ai[7][3], ti); ai[7][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][3]);
-        tr = ar[3][4]; ar[3][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[3][4]; ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[3][5]; ar[3][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[3][5]; ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[3][6]; ar[3][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[3][6]; ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[3][7]; ar[3][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[3][7]; ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][3]; xr[0][3] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][3]; xi[0][3] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
+    for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 3; j < 8; ++j) {
+            tr = ar[3][j]; ar[3][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[3][j]; ai[3][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][3]; xr[j][3] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][3]; xi[j][3] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
     inv_re = ar[3][3] * d;
@@ -1334,44 +980,18 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[4][4]; ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[4][5]; ar[4][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[4][5]; ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[4][6]; ar[4][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[4][6]; ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[4][7]; ar[4][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[4][7]; ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][4]; xr[0][4] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][4]; xi[0][4] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[4][4]; ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[4][5]; ar[4][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[4][5]; ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[4][6]; ar[4][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[4][6]; ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[4][7]; ar[4][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[4][7]; ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][4]; xr[0][4] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][4]; xi[0][4] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[4][4]; ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[4][5]; ar[4][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[4][5]; ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[4][6]; ar[4][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[4][6]; ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[4][7]; ar[4][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[4][7]; ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][4]; xr[0][4] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][4]; xi[0][4] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
+    for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 4; j < 8; ++j) {
+            tr = ar[4][j]; ar[4][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[4][j]; ai[4][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][4]; xr[j][4] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][4]; xi[j][4] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
     inv_re = ar[4][4] * d;
@@ -1419,27 +1039,18 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[5][5]; ar[5][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[5][5]; ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[5][6]; ar[5][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[5][6]; ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[5][7]; ar[5][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[5][7]; ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][5]; xr[0][5] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][5]; xi[0][5] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[5][5]; ar[5][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[5][5]; ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[5][6]; ar[5][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[5][6]; ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[5][7]; ar[5][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[5][7]; ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][5]; xr[0][5] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][5]; xi[0][5] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
+    for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 5; j < 8; ++j) {
+            tr = ar[5][j]; ar[5][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[5][j]; ai[5][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][5]; xr[j][5] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][5]; xi[j][5] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5]);
     inv_re = ar[5][5] * d;
@@ -1469,14 +1080,18 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[6][6]; ar[6][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[6][6]; ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[6][7]; ar[6][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[6][7]; ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][6]; xr[0][6] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][6]; xi[0][6] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
+    for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 6; j < 8; ++j) {
+            tr = ar[6][j]; ar[6][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[6][j]; ai[6][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][6]; xr[j][6] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][6]; xi[j][6] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6]);
     inv_re = ar[6][6] * d;
@@ -1492,6 +1107,19 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     /* column 7 */
     best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
     piv = best != best;  /* all false */
+    for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 7; j < 8; ++j) {
+            tr = ar[7][j]; ar[7][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[7][j]; ai[7][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 1; ++j) {
+            tr = xr[j][7]; xr[j][7] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][7]; xi[j][7] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
+    }
     d = 1.0 / (ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7]);
     inv_re = ar[7][7] * d;
     inv_im = -ai[7][7] * d;
@@ -1643,166 +1271,18 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 1;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[1][0], tr); ar[1][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[1][0], ti); ai[1][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[1][1], tr); ar[1][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[1][1], ti); ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[1][2], tr); ar[1][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[1][2], ti); ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[1][3], tr); ar[1][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[1][3], ti); ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[1][4], tr); ar[1][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[1][4], ti); ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[1][5], tr); ar[1][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[1][5], ti); ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[1][6], tr); ar[1][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[1][6], ti); ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[1][7], tr); ar[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[1][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[1][7], ti); ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[1][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][1], tr); xr[0][1] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][1]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][1], ti); xi[0][1] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][1]);
-        tr = xr[1][0]; xr[1][0] = RIGIDBODY_ISO2_SEL(sel, xr[1][1], tr); xr[1][1] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][1]);
-        ti = xi[1][0]; xi[1][0] = RIGIDBODY_ISO2_SEL(sel, xi[1][1], ti); xi[1][1] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][1]);
-    }
-    sel = piv == 2;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[2][0], tr); ar[2][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[2][0], ti); ai[2][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[2][1], tr); ar[2][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[2][1], ti); ai[2][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[2][2], tr); ar[2][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[2][2], ti); ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[2][3], tr); ar[2][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[2][3], ti); ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[2][4], tr); ar[2][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[2][4], ti); ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[2][5], tr); ar[2][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[2][5], ti); ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[2][6], tr); ar[2][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[2][6], ti); ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[2][7], tr); ar[2][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[2][7], ti); ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][2], tr); xr[0][2] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][2], ti); xi[0][2] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][2]);
-        tr = xr[1][0]; xr[1][0] = RIGIDBODY_ISO2_SEL(sel, xr[1][2], tr); xr[1][2] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][2]);
-        ti = xi[1][0]; xi[1][0] = RIGIDBODY_ISO2_SEL(sel, xi[1][2], ti); xi[1][2] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][2]);
-    }
-    sel = piv == 3;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[3][0], tr); ar[3][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[3][0], ti); ai[3][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[3][1], tr); ar[3][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[3][1], ti); ai[3][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[3][5], tr); ar[3][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[3][5], ti); ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[3][6], tr); ar[3][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[3][6], ti); ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[3][7], tr); ar[3][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[3][7], ti); ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][0]; xr[1][0] = RIGIDBODY_ISO2_SEL(sel, xr[1][3], tr); xr[1][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][0]; xi[1][0] = RIGIDBODY_ISO2_SEL(sel, xi[1][3], ti); xi[1][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[4][0], tr); ar[4][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[4][0], ti); ai[4][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[4][1], tr); ar[4][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[4][1], ti); ai[4][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[4][5], tr); ar[4][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[4][5], ti); ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[4][6], tr); ar[4][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[4][6], ti); ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[4][7], tr); ar[4][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[4][7], ti); ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][0]; xr[1][0] = RIGIDBODY_ISO2_SEL(sel, xr[1][4], tr); xr[1][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][0]; xi[1][0] = RIGIDBODY_ISO2_SEL(sel, xi[1][4], ti); xi[1][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][4]);
-    }
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[5][0], tr); ar[5][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[5][0], ti); ai[5][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[5][1], tr); ar[5][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[5][1], ti); ai[5][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[5][2], tr); ar[5][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[5][2], ti); ai[5][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[5][3], tr); ar[5][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[5][3], ti); ai[5][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][0]; xr[1][0] = RIGIDBODY_ISO2_SEL(sel, xr[1][5], tr); xr[1][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][0]; xi[1][0] = RIGIDBODY_ISO2_SEL(sel, xi[1][5], ti); xi[1][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[6][0], tr); ar[6][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[6][0], ti); ai[6][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[6][1], tr); ar[6][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[6][1], ti); ai[6][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[6][2], tr); ar[6][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[6][2], ti); ai[6][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[6][3], tr); ar[6][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[6][3], ti); ai[6][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][0]; xr[1][0] = RIGIDBODY_ISO2_SEL(sel, xr[1][6], tr); xr[1][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][0]; xi[1][0] = RIGIDBODY_ISO2_SEL(sel, xi[1][6], ti); xi[1][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[0][0]; ar[0][0] = RIGIDBODY_ISO2_SEL(sel, ar[7][0], tr); ar[7][0] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][0]);
-        ti = ai[0][0]; ai[0][0] = RIGIDBODY_ISO2_SEL(sel, ai[7][0], ti); ai[7][0] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][0]);
-        tr = ar[0][1]; ar[0][1] = RIGIDBODY_ISO2_SEL(sel, ar[7][1], tr); ar[7][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][1]);
-        ti = ai[0][1]; ai[0][1] = RIGIDBODY_ISO2_SEL(sel, ai[7][1], ti); ai[7][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][1]);
-        tr = ar[0][2]; ar[0][2] = RIGIDBODY_ISO2_SEL(sel, ar[7][2], tr); ar[7][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][2]);
-        ti = ai[0][2]; ai[0][2] = RIGIDBODY_ISO2_SEL(sel, ai[7][2], ti); ai[7][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][2]);
-        tr = ar[0][3]; ar[0][3] = RIGIDBODY_ISO2_SEL(sel, ar[7][3], tr); ar[7][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][3]);
-        ti = ai[0][3]; ai[0][3] = RIGIDBODY_ISO2_SEL(sel, ai[7][3], ti); ai[7][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][3]);
-        tr = ar[0][4]; ar[0][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[0][4]; ai[0][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[0][5]; ar[0][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[0][5]; ai[0][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[0][6]; ar[0][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[0][6]; ai[0][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[0][7]; ar[0][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[0][7]; ai[0][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][0]; xr[0][0] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][0]; xi[0][0] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][0]; xr[1][0] = RIGIDBODY_ISO2_SEL(sel, xr[1][7], tr); xr[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][0]; xi[1][0] = RIGIDBODY_ISO2_SEL(sel, xi[1][7], ti); xi[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][7]);
+    for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 0; j < 8; ++j) {
+            tr = ar[0][j]; ar[0][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[0][j]; ai[0][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][0]; xr[j][0] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][0]; xi[j][0] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
     inv_re = ar[0][0] * d;
@@ -1976,131 +1456,18 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 2;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[2][1], tr); ar[2][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[2][1], ti); ai[2][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[2][2], tr); ar[2][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[2][2], ti); ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[2][3], tr); ar[2][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[2][3], ti); ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[2][4], tr); ar[2][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[2][4], ti); ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[2][5], tr); ar[2][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[2][5], ti); ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[2][6], tr); ar[2][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[2][6], ti); ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[2][7], tr); ar[2][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[2][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[2][7], ti); ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[2][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][2], tr); xr[0][2] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][2]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][2], ti); xi[0][2] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][2]);
-        tr = xr[1][1]; xr[1][1] = RIGIDBODY_ISO2_SEL(sel, xr[1][2], tr); xr[1][2] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][2]);
-        ti = xi[1][1]; xi[1][1] = RIGIDBODY_ISO2_SEL(sel, xi[1][2], ti); xi[1][2] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][2]);
-    }
-    sel = piv == 3;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[3][1], tr); ar[3][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[3][1], ti); ai[3][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[3][5], tr); ar[3][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[3][5], ti); ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[3][6], tr); ar[3][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[3][6], ti); ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[3][7], tr); ar[3][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[3][7], ti); ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][1]; xr[1][1] = RIGIDBODY_ISO2_SEL(sel, xr[1][3], tr); xr[1][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][1]; xi[1][1] = RIGIDBODY_ISO2_SEL(sel, xi[1][3], ti); xi[1][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[4][1], tr); ar[4][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[4][1], ti); ai[4][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[4][5], tr); ar[4][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[4][5], ti); ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[4][6], tr); ar[4][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[4][6], ti); ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[4][7], tr); ar[4][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[4][7], ti); ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][1]; xr[1][1] = RIGIDBODY_ISO2_SEL(sel, xr[1][4], tr); xr[1][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][1]; xi[1][1] = RIGIDBODY_ISO2_SEL(sel, xi[1][4], ti); xi[1][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][4]);
-    }
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[5][1], tr); ar[5][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[5][1], ti); ai[5][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[5][2], tr); ar[5][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[5][2], ti); ai[5][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[5][3], tr); ar[5][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[5][3], ti); ai[5][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][1]; xr[1][1] = RIGIDBODY_ISO2_SEL(sel, xr[1][5], tr); xr[1][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][1]; xi[1][1] = RIGIDBODY_ISO2_SEL(sel, xi[1][5], ti); xi[1][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[6][1], tr); ar[6][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[6][1], ti); ai[6][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[6][2], tr); ar[6][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[6][2], ti); ai[6][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[6][3], tr); ar[6][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[6][3], ti); ai[6][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][1]; xr[1][1] = RIGIDBODY_ISO2_SEL(sel, xr[1][6], tr); xr[1][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][1]; xi[1][1] = RIGIDBODY_ISO2_SEL(sel, xi[1][6], ti); xi[1][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[1][1]; ar[1][1] = RIGIDBODY_ISO2_SEL(sel, ar[7][1], tr); ar[7][1] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][1]);
-        ti = ai[1][1]; ai[1][1] = RIGIDBODY_ISO2_SEL(sel, ai[7][1], ti); ai[7][1] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][1]);
-        tr = ar[1][2]; ar[1][2] = RIGIDBODY_ISO2_SEL(sel, ar[7][2], tr); ar[7][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][2]);
-        ti = ai[1][2]; ai[1][2] = RIGIDBODY_ISO2_SEL(sel, ai[7][2], ti); ai[7][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][2]);
-        tr = ar[1][3]; ar[1][3] = RIGIDBODY_ISO2_SEL(sel, ar[7][3], tr); ar[7][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][3]);
-        ti = ai[1][3]; ai[1][3] = RIGIDBODY_ISO2_SEL(sel, ai[7][3], ti); ai[7][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][3]);
-        tr = ar[1][4]; ar[1][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[1][4]; ai[1][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[1][5]; ar[1][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[1][5]; ai[1][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[1][6]; ar[1][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[1][6]; ai[1][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[1][7]; ar[1][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[1][7]; ai[1][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][1]; xr[0][1] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][1]; xi[0][1] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][1]; xr[1][1] = RIGIDBODY_ISO2_SEL(sel, xr[1][7], tr); xr[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][1]; xi[1][1] = RIGIDBODY_ISO2_SEL(sel, xi[1][7], ti); xi[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][7]);
+    for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 1; j < 8; ++j) {
+            tr = ar[1][j]; ar[1][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[1][j]; ai[1][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][1]; xr[j][1] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][1]; xi[j][1] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
     inv_re = ar[1][1] * d;
@@ -2238,100 +1605,18 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 3;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[3][2], tr); ar[3][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[3][2], ti); ai[3][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[3][3], tr); ar[3][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[3][3], ti); ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[3][4], tr); ar[3][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[3][4], ti); ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[3][5], tr); ar[3][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[3][5], ti); ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[3][6], tr); ar[3][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[3][6], ti); ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[3][7], tr); ar[3][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[3][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[3][7], ti); ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[3][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][3], tr); xr[0][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][3]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][3], ti); xi[0][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][3]);
-        tr = xr[1][2]; xr[1][2] = RIGIDBODY_ISO2_SEL(sel, xr[1][3], tr); xr[1][3] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][3]);
-        ti = xi[1][2]; xi[1][2] = RIGIDBODY_ISO2_SEL(sel, xi[1][3], ti); xi[1][3] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][3]);
-    }
-    sel = piv == 4;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[4][2], tr); ar[4][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[4][2], ti); ai[4][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[4][5], tr); ar[4][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[4][5], ti); ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[4][6], tr); ar[4][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[4][6], ti); ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[4][7], tr); ar[4][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[4][7], ti); ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][2]; xr[1][2] = RIGIDBODY_ISO2_SEL(sel, xr[1][4], tr); xr[1][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][2]; xi[1][2] = RIGIDBODY_ISO2_SEL(sel, xi[1][4], ti); xi[1][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][4]);
-    }
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[5][2], tr); ar[5][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[5][2], ti); ai[5][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[5][3], tr); ar[5][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[5][3], ti); ai[5][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][2]; xr[1][2] = RIGIDBODY_ISO2_SEL(sel, xr[1][5], tr); xr[1][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][2]; xi[1][2] = RIGIDBODY_ISO2_SEL(sel, xi[1][5], ti); xi[1][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[6][2], tr); ar[6][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[6][2], ti); ai[6][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[6][3], tr); ar[6][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[6][3], ti); ai[6][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][2]; xr[1][2] = RIGIDBODY_ISO2_SEL(sel, xr[1][6], tr); xr[1][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][2]; xi[1][2] = RIGIDBODY_ISO2_SEL(sel, xi[1][6], ti); xi[1][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[2][2]; ar[2][2] = RIGIDBODY_ISO2_SEL(sel, ar[7][2], tr); ar[7][2] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][2]);
-        ti = ai[2][2]; ai[2][2] = RIGIDBODY_ISO2_SEL(sel, ai[7][2], ti); ai[7][2] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][2]);
-        tr = ar[2][3]; ar[2][3] = RIGIDBODY_ISO2_SEL(sel, ar[7][3], tr); ar[7][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][3]);
-        ti = ai[2][3]; ai[2][3] = RIGIDBODY_ISO2_SEL(sel, ai[7][3], ti); ai[7][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][3]);
-        tr = ar[2][4]; ar[2][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[2][4]; ai[2][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[2][5]; ar[2][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[2][5]; ai[2][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[2][6]; ar[2][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[2][6]; ai[2][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[2][7]; ar[2][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[2][7]; ai[2][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][2]; xr[0][2] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][2]; xi[0][2] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][2]; xr[1][2] = RIGIDBODY_ISO2_SEL(sel, xr[1][7], tr); xr[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][2]; xi[1][2] = RIGIDBODY_ISO2_SEL(sel, xi[1][7], ti); xi[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][7]);
+    for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 2; j < 8; ++j) {
+            tr = ar[2][j]; ar[2][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[2][j]; ai[2][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][2]; xr[j][2] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][2]; xi[j][2] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
     inv_re = ar[2][2] * d;
@@ -2437,73 +1722,18 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 4;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = RIGIDBODY_ISO2_SEL(sel, ar[4][3], tr); ar[4][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][3]);
-        ti = ai[3][3]; ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ai[4][3], ti); ai[4][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][3]);
-        tr = ar[3][4]; ar[3][4] = RIGIDBODY_ISO2_SEL(sel, ar[4][4], tr); ar[4][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][4]);
-        ti = ai[3][4]; ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ai[4][4], ti); ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][4]);
-        tr = ar[3][5]; ar[3][5] = RIGIDBODY_ISO2_SEL(sel, ar[4][5], tr); ar[4][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][5]);
-        ti = ai[3][5]; ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ai[4][5], ti); ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][5]);
-        tr = ar[3][6]; ar[3][6] = RIGIDBODY_ISO2_SEL(sel, ar[4][6], tr); ar[4][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][6]);
-        ti = ai[3][6]; ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ai[4][6], ti); ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][6]);
-        tr = ar[3][7]; ar[3][7] = RIGIDBODY_ISO2_SEL(sel, ar[4][7], tr); ar[4][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[4][7]);
-        ti = ai[3][7]; ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ai[4][7], ti); ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[4][7]);
-        tr = xr[0][3]; xr[0][3] = RIGIDBODY_ISO2_SEL(sel, xr[0][4], tr); xr[0][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][4]);
-        ti = xi[0][3]; xi[0][3] = RIGIDBODY_ISO2_SEL(sel, xi[0][4], ti); xi[0][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][4]);
-        tr = xr[1][3]; xr[1][3] = RIGIDBODY_ISO2_SEL(sel, xr[1][4], tr); xr[1][4] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][4]);
-        ti = xi[1][3]; xi[1][3] = RIGIDBODY_ISO2_SEL(sel, xi[1][4], ti); xi[1][4] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][4]);
-    }
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = RIGIDBODY_ISO2_SEL(sel, ar[5][3], tr); ar[5][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][3]);
-        ti = ai[3][3]; ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ai[5][3], ti); ai[5][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][3]);
-        tr = ar[3][4]; ar[3][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[3][4]; ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[3][5]; ar[3][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[3][5]; ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[3][6]; ar[3][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[3][6]; ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[3][7]; ar[3][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[3][7]; ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][3]; xr[0][3] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][3]; xi[0][3] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][3]; xr[1][3] = RIGIDBODY_ISO2_SEL(sel, xr[1][5], tr); xr[1][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][3]; xi[1][3] = RIGIDBODY_ISO2_SEL(sel, xi[1][5], ti); xi[1][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = RIGIDBODY_ISO2_SEL(sel, ar[6][3], tr); ar[6][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][3]);
-        ti = ai[3][3]; ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ai[6][3], ti); ai[6][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][3]);
-        tr = ar[3][4]; ar[3][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[3][4]; ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[3][5]; ar[3][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[3][5]; ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[3][6]; ar[3][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[3][6]; ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[3][7]; ar[3][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[3][7]; ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][3]; xr[0][3] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][3]; xi[0][3] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][3]; xr[1][3] = RIGIDBODY_ISO2_SEL(sel, xr[1][6], tr); xr[1][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][3]; xi[1][3] = RIGIDBODY_ISO2_SEL(sel, xi[1][6], ti); xi[1][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[3][3]; ar[3][3] = RIGIDBODY_ISO2_SEL(sel, ar[7][3], tr); ar[7][3] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][3]);
-        ti = ai[3][3]; ai[3][3] = RIGIDBODY_ISO2_SEL(sel, ai[7][3], ti); ai[7][3] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][3]);
-        tr = ar[3][4]; ar[3][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[3][4]; ai[3][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[3][5]; ar[3][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[3][5]; ai[3][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[3][6]; ar[3][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[3][6]; ai[3][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[3][7]; ar[3][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[3][7]; ai[3][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][3]; xr[0][3] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][3]; xi[0][3] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][3]; xr[1][3] = RIGIDBODY_ISO2_SEL(sel, xr[1][7], tr); xr[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][3]; xi[1][3] = RIGIDBODY_ISO2_SEL(sel, xi[1][7], ti); xi[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][7]);
+    for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 3; j < 8; ++j) {
+            tr = ar[3][j]; ar[3][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[3][j]; ai[3][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][3]; xr[j][3] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][3]; xi[j][3] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
     inv_re = ar[3][3] * d;
@@ -2581,50 +1811,18 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 5;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = RIGIDBODY_ISO2_SEL(sel, ar[5][4], tr); ar[5][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][4]);
-        ti = ai[4][4]; ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ai[5][4], ti); ai[5][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][4]);
-        tr = ar[4][5]; ar[4][5] = RIGIDBODY_ISO2_SEL(sel, ar[5][5], tr); ar[5][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][5]);
-        ti = ai[4][5]; ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ai[5][5], ti); ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][5]);
-        tr = ar[4][6]; ar[4][6] = RIGIDBODY_ISO2_SEL(sel, ar[5][6], tr); ar[5][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][6]);
-        ti = ai[4][6]; ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ai[5][6], ti); ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][6]);
-        tr = ar[4][7]; ar[4][7] = RIGIDBODY_ISO2_SEL(sel, ar[5][7], tr); ar[5][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[5][7]);
-        ti = ai[4][7]; ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ai[5][7], ti); ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[5][7]);
-        tr = xr[0][4]; xr[0][4] = RIGIDBODY_ISO2_SEL(sel, xr[0][5], tr); xr[0][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][5]);
-        ti = xi[0][4]; xi[0][4] = RIGIDBODY_ISO2_SEL(sel, xi[0][5], ti); xi[0][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][5]);
-        tr = xr[1][4]; xr[1][4] = RIGIDBODY_ISO2_SEL(sel, xr[1][5], tr); xr[1][5] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][5]);
-        ti = xi[1][4]; xi[1][4] = RIGIDBODY_ISO2_SEL(sel, xi[1][5], ti); xi[1][5] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][5]);
-    }
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = RIGIDBODY_ISO2_SEL(sel, ar[6][4], tr); ar[6][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][4]);
-        ti = ai[4][4]; ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ai[6][4], ti); ai[6][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][4]);
-        tr = ar[4][5]; ar[4][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[4][5]; ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[4][6]; ar[4][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[4][6]; ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[4][7]; ar[4][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[4][7]; ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][4]; xr[0][4] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][4]; xi[0][4] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][4]; xr[1][4] = RIGIDBODY_ISO2_SEL(sel, xr[1][6], tr); xr[1][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][4]; xi[1][4] = RIGIDBODY_ISO2_SEL(sel, xi[1][6], ti); xi[1][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[4][4]; ar[4][4] = RIGIDBODY_ISO2_SEL(sel, ar[7][4], tr); ar[7][4] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][4]);
-        ti = ai[4][4]; ai[4][4] = RIGIDBODY_ISO2_SEL(sel, ai[7][4], ti); ai[7][4] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][4]);
-        tr = ar[4][5]; ar[4][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[4][5]; ai[4][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[4][6]; ar[4][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[4][6]; ai[4][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[4][7]; ar[4][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[4][7]; ai[4][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][4]; xr[0][4] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][4]; xi[0][4] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][4]; xr[1][4] = RIGIDBODY_ISO2_SEL(sel, xr[1][7], tr); xr[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][4]; xi[1][4] = RIGIDBODY_ISO2_SEL(sel, xi[1][7], ti); xi[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][7]);
+    for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 4; j < 8; ++j) {
+            tr = ar[4][j]; ar[4][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[4][j]; ai[4][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][4]; xr[j][4] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][4]; xi[j][4] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
     inv_re = ar[4][4] * d;
@@ -2678,31 +1876,18 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 6;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[5][5]; ar[5][5] = RIGIDBODY_ISO2_SEL(sel, ar[6][5], tr); ar[6][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][5]);
-        ti = ai[5][5]; ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ai[6][5], ti); ai[6][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][5]);
-        tr = ar[5][6]; ar[5][6] = RIGIDBODY_ISO2_SEL(sel, ar[6][6], tr); ar[6][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][6]);
-        ti = ai[5][6]; ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ai[6][6], ti); ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][6]);
-        tr = ar[5][7]; ar[5][7] = RIGIDBODY_ISO2_SEL(sel, ar[6][7], tr); ar[6][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[6][7]);
-        ti = ai[5][7]; ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ai[6][7], ti); ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[6][7]);
-        tr = xr[0][5]; xr[0][5] = RIGIDBODY_ISO2_SEL(sel, xr[0][6], tr); xr[0][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][6]);
-        ti = xi[0][5]; xi[0][5] = RIGIDBODY_ISO2_SEL(sel, xi[0][6], ti); xi[0][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][6]);
-        tr = xr[1][5]; xr[1][5] = RIGIDBODY_ISO2_SEL(sel, xr[1][6], tr); xr[1][6] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][6]);
-        ti = xi[1][5]; xi[1][5] = RIGIDBODY_ISO2_SEL(sel, xi[1][6], ti); xi[1][6] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][6]);
-    }
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[5][5]; ar[5][5] = RIGIDBODY_ISO2_SEL(sel, ar[7][5], tr); ar[7][5] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][5]);
-        ti = ai[5][5]; ai[5][5] = RIGIDBODY_ISO2_SEL(sel, ai[7][5], ti); ai[7][5] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][5]);
-        tr = ar[5][6]; ar[5][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[5][6]; ai[5][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[5][7]; ar[5][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[5][7]; ai[5][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][5]; xr[0][5] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][5]; xi[0][5] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][5]; xr[1][5] = RIGIDBODY_ISO2_SEL(sel, xr[1][7], tr); xr[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][5]; xi[1][5] = RIGIDBODY_ISO2_SEL(sel, xi[1][7], ti); xi[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][7]);
+    for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 5; j < 8; ++j) {
+            tr = ar[5][j]; ar[5][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[5][j]; ai[5][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][5]; xr[j][5] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][5]; xi[j][5] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5]);
     inv_re = ar[5][5] * d;
@@ -2736,16 +1921,18 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     gt = m > best;
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
-    sel = piv == 7;
-    if (rigidbody_iso2_any(&sel)) {
-        tr = ar[6][6]; ar[6][6] = RIGIDBODY_ISO2_SEL(sel, ar[7][6], tr); ar[7][6] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][6]);
-        ti = ai[6][6]; ai[6][6] = RIGIDBODY_ISO2_SEL(sel, ai[7][6], ti); ai[7][6] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][6]);
-        tr = ar[6][7]; ar[6][7] = RIGIDBODY_ISO2_SEL(sel, ar[7][7], tr); ar[7][7] = RIGIDBODY_ISO2_SEL(sel, tr, ar[7][7]);
-        ti = ai[6][7]; ai[6][7] = RIGIDBODY_ISO2_SEL(sel, ai[7][7], ti); ai[7][7] = RIGIDBODY_ISO2_SEL(sel, ti, ai[7][7]);
-        tr = xr[0][6]; xr[0][6] = RIGIDBODY_ISO2_SEL(sel, xr[0][7], tr); xr[0][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[0][7]);
-        ti = xi[0][6]; xi[0][6] = RIGIDBODY_ISO2_SEL(sel, xi[0][7], ti); xi[0][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[0][7]);
-        tr = xr[1][6]; xr[1][6] = RIGIDBODY_ISO2_SEL(sel, xr[1][7], tr); xr[1][7] = RIGIDBODY_ISO2_SEL(sel, tr, xr[1][7]);
-        ti = xi[1][6]; xi[1][6] = RIGIDBODY_ISO2_SEL(sel, xi[1][7], ti); xi[1][7] = RIGIDBODY_ISO2_SEL(sel, ti, xi[1][7]);
+    for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 6; j < 8; ++j) {
+            tr = ar[6][j]; ar[6][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[6][j]; ai[6][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][6]; xr[j][6] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][6]; xi[j][6] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
     }
     d = 1.0 / (ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6]);
     inv_re = ar[6][6] * d;
@@ -2763,6 +1950,19 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     /* column 7 */
     best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
     piv = best != best;  /* all false */
+    for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
+        sel = piv == i;
+        if (!rigidbody_iso2_any(&sel))
+            continue;
+        for (j = 7; j < 8; ++j) {
+            tr = ar[7][j]; ar[7][j] = RIGIDBODY_ISO2_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_ISO2_SEL(sel, tr, ar[i][j]);
+            ti = ai[7][j]; ai[7][j] = RIGIDBODY_ISO2_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_ISO2_SEL(sel, ti, ai[i][j]);
+        }
+        for (j = 0; j < 2; ++j) {
+            tr = xr[j][7]; xr[j][7] = RIGIDBODY_ISO2_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_ISO2_SEL(sel, tr, xr[j][i]);
+            ti = xi[j][7]; xi[j][7] = RIGIDBODY_ISO2_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_ISO2_SEL(sel, ti, xi[j][i]);
+        }
+    }
     d = 1.0 / (ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7]);
     inv_re = ar[7][7] * d;
     inv_im = -ai[7][7] * d;

@@ -205,8 +205,8 @@ def test_batched_frf_and_psd_match_single_calls(paper_model):
     S = paper_model.psd(f, speed=20.0, road="A", params=P)
     assert S.values.shape == (3, 50, 8) and S.rms.shape == (3, 8)
     single = paper_model.psd(f, speed=20.0, road="A")
-    np.testing.assert_allclose(S.values[1], single.values, rtol=1e-12)
-    np.testing.assert_allclose(S.rms[1], single.rms, rtol=1e-12)
+    np.testing.assert_allclose(S.values[1], single.values, rtol=1e-9)   # another route: 1e-9
+    np.testing.assert_allclose(S.rms[1], single.rms, rtol=1e-9)
 
 
 def test_rigid_twin_has_the_merged_dofs(paper_model):

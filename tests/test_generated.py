@@ -94,7 +94,7 @@ int main(void) {{
 
 
 @pytest.mark.parametrize("name", ["paper_iso2", "rigidbody_iso2", "paper_rigid"])
-@pytest.mark.parametrize("flags", [["-O2"], ["-O1", "-g", "-fsanitize=address,undefined",
+@pytest.mark.parametrize("flags", [["-O2"], ["-O0", "-g", "-fsanitize=address,undefined",
                                                  "-fno-sanitize-recover=all"]],
                          ids=["strict", "sanitizers"])
 def test_c_kernel_standalone_strict_and_sanitized(name, flags, tmp_path, rng, cc):

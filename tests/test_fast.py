@@ -1,0 +1,158 @@
+"""Batched routes (C, NumPy modal, batched solve) against a plain per-frequency
+numpy.linalg.solve, on seeded random batches and around antiresonances."""
+import numpy as np
+import pytest
+
+import isoride
+from conftest import GENERATED, random_values, run
+from isoride.fast import frf_batch, psd_batch
+from isoride.roads import road_spectrum
+from isoride.topology import Topology
+
+SPEED = 20.0
+
+
+def reference_psd(model, f, params):
+    """The plain way: one numpy.linalg.solve per frequency and parameter set."""
+    spectrum = road_spectrum("A")
+    ip = model.parameter_names.index("p")
+    out = np.empty((len(params), f.size, len(model.dofs)))
+    for b, p in enumerate(params):
+        M, C, K, Kh, Ch = model.matrices(p)
+        for k, fk in enumerate(f):
+            w = 2 * np.pi * fk
+            u = np.array([1.0, np.exp(-1j * w * p[ip] / SPEED)])
+            x = np.linalg.solve(K - w * w * M + 1j * w * C, (Kh + 1j * w * Ch) @ u)
+            out[b, k] = w**4 * np.abs(x) ** 2 * spectrum.temporal(np.array([fk]), SPEED)[0]
+    return out
+
+
+def random_batch(model, rng, B):
+    """The shipped model with every stiffness and damping scaled by 0.5-2 (seeded)."""
+    P = np.tile(model.parameter_vector(), (B, 1))
+    for j, par in enumerate(model.topology.parameters):
+        if par.unit in ("N/m", "N*s/m"):
+            P[:, j] *= np.exp(rng.uniform(np.log(0.5), np.log(2.0), B))
+    return P
+
+
+def antiresonances(model, p, f):
+    """Frequencies of the local minima of each DOF's PSD, refined on a fine grid."""
+    S = reference_psd(model, f, p[None])[0]
+    mins = [f[k] for i in range(S.shape[1]) for k in range(1, f.size - 1)
+            if S[k, i] < S[k - 1, i] and S[k, i] < S[k + 1, i]]
+    return np.array(sorted(mins))
+
+
+@pytest.fixture(scope="module")
+def model():
+    return isoride.load("kaul2019")
+
+
+@pytest.mark.parametrize("route", ["c", "modal", "solve"])
+def test_routes_match_per_frequency_solve(model, route, rng, cc):
+    P = random_batch(model, rng, 5)
+    f = np.geomspace(0.3, 200.0, 301)
+    ref = reference_psd(model, f, P)
+    values, rms = psd_batch(model, f, P, SPEED, road_spectrum("A"), route=route, threads=2)
+    np.testing.assert_allclose(values, ref, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(rms, np.sqrt(np.trapezoid(ref, f, axis=1)), rtol=1e-9)
+
+
+@pytest.mark.parametrize("route", ["c", "modal"])
+def test_routes_near_antiresonances(model, route, rng, cc):
+    P = random_batch(model, rng, 2)
+    coarse = np.geomspace(0.5, 100.0, 400)
+    for p in P:
+        f0 = antiresonances(model, p, coarse)
+        assert f0.size >= 5
+        f = np.unique(np.concatenate([f0 * (1 + d) for d in (-1e-3, -1e-5, 0.0, 1e-5, 1e-3)]))
+        ref = reference_psd(model, f, p[None])
+        values, _ = psd_batch(model, f, p[None], SPEED, road_spectrum("A"), route=route, threads=1)
+        np.testing.assert_allclose(values, ref, rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("name", ["paper_iso4", "rigidbody_iso2", "paper_rigid"])
+def test_c_and_modal_on_other_topologies(name, rng, cc):
+    top = Topology.from_name(name)
+    cfg = {"paper_iso4": "four-isolator", "rigidbody_iso2": "kaul2019-rigid-body", "paper_rigid": "kaul2019-rigid"}[name]
+    m = isoride.load(cfg)
+    assert m.topology == top
+    P = random_batch(m, rng, 3)
+    f = np.geomspace(0.5, 80.0, 97)          # not a multiple of the SIMD lane count
+    ref = reference_psd(m, f, P)
+    for route in ("c", "modal"):
+        values, _ = psd_batch(m, f, P, SPEED, road_spectrum("A"), route=route)
+        np.testing.assert_allclose(values, ref, rtol=1e-9, err_msg=route)
+
+
+def test_frf_batch_routes_agree(model, rng, cc):
+    P = random_batch(model, rng, 3)
+    f = np.geomspace(0.5, 60.0, 45)
+    for kind in ("displacement", "acceleration"):
+        for speed in (None, SPEED):
+            ref = frf_batch(model, f, P, kind=kind, speed=speed, route="solve")
+            for route in ("c", "modal"):
+                got = frf_batch(model, f, P, kind=kind, speed=speed, route=route)
+                assert got.shape == ref.shape == ((3, 45, 8) if speed else (3, 45, 8, 2))
+                np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
+def test_rms_only_streams_and_matches(model, rng, cc):
+    P = random_batch(model, rng, 70)
+    f = np.geomspace(0.5, 50.0, 64)
+    full = model.psd(f, SPEED, "A", params=P)
+    lean = model.psd(f, SPEED, "A", params=P, rms_only=True)
+    assert lean.values is None and lean.rms.shape == (70, 8)
+    np.testing.assert_allclose(lean.rms, full.rms, rtol=1e-12)
+    modal = model.psd(f, SPEED, "A", params=P, rms_only=True, route="modal")
+    np.testing.assert_allclose(modal.rms, full.rms, rtol=1e-9)
+
+
+def test_thread_count_does_not_change_results(model, rng, cc):
+    P = random_batch(model, rng, 9)
+    f = np.geomspace(0.5, 50.0, 33)
+    a = model.psd(f, SPEED, "A", params=P, route="c", threads=1)
+    b = model.psd(f, SPEED, "A", params=P, route="c", threads=2)
+    np.testing.assert_array_equal(a.values, b.values)
+
+
+SCALAR_DRIVER = r"""
+#include <stdio.h>
+#include "paper_iso2.h"
+int main(void) {
+    double p[PAPER_ISO2_NPARAM], f[7], G[7], S[7 * PAPER_ISO2_NDOF], rms[PAPER_ISO2_NDOF];
+    int i;
+    for (i = 0; i < PAPER_ISO2_NPARAM; ++i)
+        if (scanf("%lf", &p[i]) != 1) return 2;
+    for (i = 0; i < 7; ++i) { f[i] = 0.7 + 4.1 * i; G[i] = 1e-6 / (f[i] * f[i]); }
+    if (paper_iso2_psd_batch(1, p, 7, f, G, 20.0, S, rms, 1) != 0) return 3;
+    for (i = 0; i < 7 * PAPER_ISO2_NDOF; ++i) printf("%.17g\n", S[i]);
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize("flags", [["-O2"], ["-O2", "-DISORIDE_SCALAR"], ["-O0", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]],
+                         ids=["vector", "scalar-c99", "sanitizers"])
+def test_c_psd_kernel_standalone(flags, tmp_path, rng, cc):
+    """The PSD kernel built on its own: the GNU vector path, the plain C99 fallback, sanitizers."""
+    top = Topology.from_name("paper_iso2")
+    (tmp_path / "d.c").write_text(SCALAR_DRIVER)
+    exe = tmp_path / "d"
+    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(GENERATED),
+             "-o", str(exe), str(tmp_path / "d.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
+    assert r.returncode == 0, r.stderr
+    v = random_values(top, rng)
+    vec = np.array([v[n] for n in top.parameter_names])
+    r = run([str(exe)], input=" ".join(repr(float(x)) for x in vec))
+    assert r.returncode == 0, r.stderr
+    got = np.array(r.stdout.split(), dtype=float).reshape(7, 8)
+    f = 0.7 + 4.1 * np.arange(7)
+    from isoride.frf import transmissibility, wheelbase_filter
+    from isoride.kernels import get_kernel
+
+    mats = get_kernel("paper_iso2").matrices_numpy(vec)
+    H = wheelbase_filter(transmissibility(*mats, f), f, 20.0, v["p"])
+    want = (2 * np.pi * f[:, None]) ** 4 * np.abs(H) ** 2 * (1e-6 / f**2)[:, None]
+    np.testing.assert_allclose(got, want, rtol=1e-9)
