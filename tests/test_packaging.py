@@ -24,7 +24,8 @@ def test_wheel_has_no_generic_top_level_names(wheel):
     assert {t for t in tops if not t.endswith(".dist-info")} == {"isoride"}
     for needed in ("isoride/generated/paper_iso2.py", "isoride/generated/paper_iso2.c",
                    "isoride/generated/paper_iso2.h", "isoride/models/kaul2019.toml",
-                   "isoride/derive/lagrange.py", "isoride/templates/kernel.c.jinja"):
+                   "isoride/derive/lagrange.py", "isoride/templates/kernel.c.jinja",
+                   "isoride/templates/solver.c.jinja", "isoride/models/targets/paper-table1.toml"):
         assert needed in names, needed
 
 
