@@ -109,6 +109,7 @@ ROUTES = [  # name, function, parameter sets used (slow routes run on a subset)
     ("isoride-numpy", route_isoride("modal", 1), None),
     ("isoride-c-1t", route_isoride("c", 1), None),
     ("isoride-c-2t", route_isoride("c", 2), None),
+    ("isoride-c-modal-1t", route_isoride("c-modal", 1), None),   # for the record: C modal superposition
 ]
 
 
@@ -126,7 +127,7 @@ def case(model, B, N, rounds, log):
     f, P = grid(N), parameter_sets(model, B)
     rows, results = [], {}
     for name, fn, subset in ROUTES:
-        if B == 1 and name == "isoride-c-2t":
+        if B == 1 and name in ("isoride-c-2t",):
             continue                                       # threads split the batch: B = 1 has one
         part = P if subset is None else P[:min(subset, B)]
         pps, out = measure(fn, model, f, part, rounds if subset is None else max(1, rounds // 2))

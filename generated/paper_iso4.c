@@ -2288,3 +2288,94 @@ int paper_iso4_frf_batch(size_t count, const double *params, size_t nfreq, const
     }
     return 0;
 }
+
+/* ---- Modal superposition, for long frequency grids ---------------------------------
+ * With the state matrix's poles lam_m (one of each conjugate pair, Im > 0) and residues
+ * P0[i][m] (front input) and P1[i][m] (rear), all n pairs:
+ *   T_i(w) = sum_m P0 q_m + conj(P0) qb_m + e^{-i w p/V} (P1 q_m + conj(P1) qb_m),
+ *   q_m = 1 / (i w - lam_m),  qb_m = 1 / (i w - conj(lam_m)),
+ * so that each pair costs 4 multiply-adds per output and input. Inputs per parameter set:
+ * lam (n x 2: re, im), res (4 x n x n: Re P0, Im P0, Re P1, Im P1, [i][m]), delay = p/V.
+ * Outputs as for paper_iso4_psd_batch.
+ */
+static void paper_iso4_modal_one(const double *lam, const double *res, double delay, size_t nfreq,
+    const double *f_hz, const double *road_psd, double *S, double *rms)
+{
+    double w[PAPER_ISO4_LANES], cr[PAPER_ISO4_LANES], ci[PAPER_ISO4_LANES], mag[8][PAPER_ISO4_LANES];
+    double prev[8], acc[8], f_prev = 0.0;
+    paper_iso4_vd wv, crv, civ, sp[8], dm[8], sy[8], dx[8];
+    size_t k0;
+    int i, m, l;
+    for (i = 0; i < 8; ++i) {
+        acc[i] = 0.0;
+        prev[i] = 0.0;
+    }
+    for (k0 = 0; k0 < nfreq; k0 += PAPER_ISO4_LANES) {
+        for (l = 0; l < PAPER_ISO4_LANES; ++l) {
+            const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
+            w[l] = 6.283185307179586 * f_hz[k];
+            cr[l] = cos(w[l] * delay);
+            ci[l] = -sin(w[l] * delay);
+        }
+        memcpy(&wv, w, sizeof wv);
+        memcpy(&crv, cr, sizeof crv);
+        memcpy(&civ, ci, sizeof civ);
+        for (m = 0; m < 8; ++m) {
+            const double lr = lam[2 * m], li = lam[2 * m + 1];
+            const paper_iso4_vd a = wv - li, b = wv + li;
+            const paper_iso4_vd d1 = 1.0 / (lr * lr + a * a), d2 = 1.0 / (lr * lr + b * b);
+            const paper_iso4_vd x = -lr * d1, y = -a * d1, u = -lr * d2, v = -b * d2;
+            sp[m] = x + u;
+            dm[m] = v - y;
+            sy[m] = y + v;
+            dx[m] = x - u;
+        }
+        for (i = 0; i < 8; ++i) {
+            paper_iso4_vd t0r = wv * 0.0, t0i = wv * 0.0, t1r = wv * 0.0, t1i = wv * 0.0, tr, ti;
+            const double *a0 = res + i * 8, *b0 = res + 64 + i * 8;
+            const double *a1 = res + 128 + i * 8, *b1 = res + 192 + i * 8;
+            for (m = 0; m < 8; ++m) {
+                t0r += a0[m] * sp[m] + b0[m] * dm[m];
+                t0i += a0[m] * sy[m] + b0[m] * dx[m];
+                t1r += a1[m] * sp[m] + b1[m] * dm[m];
+                t1i += a1[m] * sy[m] + b1[m] * dx[m];
+            }
+            tr = t0r + t1r * crv - t1i * civ;     /* front + rear * exp(-i w p / V) */
+            ti = t0i + t1r * civ + t1i * crv;
+            tr = tr * tr + ti * ti;
+            paper_iso4_unpack(&tr, mag[i]);
+        }
+        for (l = 0; l < PAPER_ISO4_LANES && k0 + (size_t)l < nfreq; ++l) {
+            const size_t k = k0 + (size_t)l;
+            const double g = w[l] * w[l] * w[l] * w[l] * road_psd[k];
+            for (i = 0; i < 8; ++i) {
+                const double val = g * mag[i][l];
+                if (S)
+                    S[k * 8 + (size_t)i] = val;
+                if (k > 0)
+                    acc[i] += 0.5 * (f_hz[k] - f_prev) * (val + prev[i]);
+                prev[i] = val;
+            }
+            f_prev = f_hz[k];
+        }
+    }
+    for (i = 0; i < 8; ++i)
+        rms[i] = sqrt(acc[i]);
+}
+
+int paper_iso4_modal_psd_batch(size_t count, const double *lam, const double *res, const double *delay,
+    size_t nfreq, const double *f_hz, const double *road_psd, double *S, double *rms, int nthreads)
+{
+    long b;
+    if (nfreq == 0)
+        return -1;
+    (void)nthreads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
+#endif
+    for (b = 0; b < (long)count; ++b) {
+        paper_iso4_modal_one(lam + (size_t)b * 16, res + (size_t)b * 256, delay[b], nfreq,
+            f_hz, road_psd, S ? S + (size_t)b * nfreq * 8 : NULL, rms + (size_t)b * 8);
+    }
+    return 0;
+}

@@ -109,6 +109,15 @@ int paper_iso4_psd_batch(size_t count, const double *params, size_t nfreq, const
 int paper_iso4_frf_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
     int acceleration, double speed, double *out, int nthreads);
 
+/*
+ * The same PSD by modal superposition, from the poles and residues of each parameter set
+ * (computed by the caller, e.g. isoride.fast.modal_poles): lam (count, NDOF, 2) holds one pole
+ * of each conjugate pair (re, im; every mode oscillating), res (count, 4, NDOF, NDOF) the real
+ * and imaginary parts of the front and rear residues [i][m], delay (count) = wheelbase/speed.
+ */
+int paper_iso4_modal_psd_batch(size_t count, const double *lam, const double *res, const double *delay,
+    size_t nfreq, const double *f_hz, const double *road_psd, double *S, double *rms, int nthreads);
+
 #ifdef __cplusplus
 }
 #endif

@@ -3,9 +3,13 @@
 Routes, all agreeing with a per-frequency ``numpy.linalg.solve`` to better than 1e-9:
 
 ``"c"``
-    the generated C kernel: a complex LU solve with partial pivoting per frequency, several
-    frequencies at once in SIMD lanes, the wheelbase filter folded into one right-hand side,
-    PSD and rms in the same pass, threads over the batch (OpenMP).
+    the generated C kernels, threaded over the batch (OpenMP): on grids of at least
+    ``MODAL_MIN_POINTS`` frequencies, modal superposition ("c-modal": poles and residues from
+    NumPy, then per frequency one reciprocal per pole and 4 multiply-adds per conjugate pair,
+    output and input, frequencies in SIMD lanes); on shorter grids, or for a parameter set
+    with a non-oscillating mode or ill-conditioned eigenvectors, a complex LU solve with
+    partial pivoting per frequency ("c-lu": several frequencies at once in SIMD lanes, the
+    wheelbase filter folded into one right-hand side). PSD and rms come out of the same pass.
 ``"modal"``
     NumPy modal superposition. With the state matrix A = V diag(lam) V^-1 of Eq. 10,
     the direct terms cancel (V V^-1 = I) and
@@ -31,8 +35,10 @@ from .psd import integrate_rms
 
 __all__ = ["ROUTES", "frf_batch", "psd_batch", "modal_poles", "default_threads", "pick_route"]
 
-ROUTES = ("auto", "c", "modal", "solve")
-CHUNK = 32   # parameter sets per chunk in the NumPy routes
+ROUTES = ("auto", "c", "c-lu", "c-modal", "modal", "solve")
+CHUNK = 32               # parameter sets per chunk in the NumPy routes
+MODAL_MIN_POINTS = 4096  # below this the eigendecomposition (~0.1 ms a set) costs more than it saves
+STATIC_TOL = 1e-10       # modal static response must match K^-1 Khat this closely
 
 
 def default_threads() -> int:
@@ -51,7 +57,7 @@ def pick_route(model, route: str) -> str:
         raise InputError(f"route must be one of {', '.join(ROUTES)}, got {route!r}")
     if route == "auto":
         return "c" if model.kernel.c_library() is not None else "modal"
-    if route == "c" and model.kernel.c_library() is None:
+    if route.startswith("c") and model.kernel.c_library() is None:
         return "modal"   # c_library() has warned
     return route
 
@@ -71,6 +77,62 @@ def modal_poles(mats):
     residue = part_k + lam[:, :, None] * part_c          # alpha (front), beta (rear)
     Vtop = V[:, :n, :]
     return lam, Vtop * residue[:, None, :, 0], Vtop * residue[:, None, :, 1]
+
+
+def modal_pairs(mats):
+    """For the C modal kernel: (lam (B, n, 2), res (B, 4, n, n), usable (B,) bool).
+
+    One pole of each conjugate pair (Im > 0) and its residues. A set is not usable when a
+    mode does not oscillate, or when the modal sum misses the static response K^-1 Khat
+    (ill-conditioned or defective eigenvectors).
+    """
+    M, K, Kh = mats[0], mats[2], mats[3]
+    n = M.shape[-1]
+    lam, P0, P1 = modal_poles(mats)
+    order = np.argsort(-lam.imag, axis=1)
+    top = order[:, :n]
+    lam_top = np.take_along_axis(lam, top, 1)
+    lam_low = np.take_along_axis(lam, order[:, n:], 1)
+    scale = np.abs(lam).max(1, keepdims=True)
+    usable = np.all(lam_top.imag > 1e-9 * scale, 1) & np.all(lam_low.imag < -1e-9 * scale, 1)
+    static = np.stack([-(P0 / lam[:, None, :]).sum(-1), -(P1 / lam[:, None, :]).sum(-1)], -1)
+    exact = np.linalg.solve(K, Kh)
+    usable &= np.abs(static - exact).max((1, 2)) <= STATIC_TOL * np.abs(exact).max((1, 2))
+    pick = lambda P: np.take_along_axis(P, top[:, None, :], 2)  # noqa: E731
+    R0, R1 = pick(P0), pick(P1)
+    res = np.stack([R0.real, R0.imag, R1.real, R1.imag], 1)
+    return np.stack([lam_top.real, lam_top.imag], -1), res, usable
+
+
+def _c_psd(model, f_hz, params, speed, Gz, want_values, route, threads):
+    from .kernels import c_modal_psd_batch, c_psd_batch
+
+    if route == "c":
+        route = "c-modal" if f_hz.size >= MODAL_MIN_POINTS else "c-lu"
+    if route == "c-lu":
+        return c_psd_batch(model.kernel, params, f_hz, Gz, speed, want_values, threads)
+    B, n = params.shape[0], len(model.dofs)
+    values = np.empty((B, f_hz.size, n)) if want_values else None
+    rms = np.empty((B, n))
+    ip = model.parameter_names.index("p")
+    for start in range(0, B, 256):
+        part = params[start:start + 256]
+        lam, res, usable = modal_pairs(model.matrices(part))
+        sl = slice(start, start + len(part))
+        idx = np.flatnonzero(usable)
+        if idx.size:
+            S, r = c_modal_psd_batch(model.kernel, lam[idx], res[idx], part[idx, ip] / speed, f_hz, Gz,
+                                     want_values, threads)
+            rms[sl][idx] = r
+            if want_values:
+                values[sl][idx] = S
+        rest = np.flatnonzero(~usable)
+        if rest.size:
+            S, r = c_psd_batch(model.kernel, part[rest], f_hz, Gz, speed, want_values, threads)
+            rms[sl][rest] = r
+            if want_values:
+                values[sl][rest] = S
+    return values, rms
 
 
 def _modal_frf(mats, f_hz, wheelbase, speed):
@@ -106,7 +168,7 @@ def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto"
 
     route = pick_route(model, route)
     accel = kind == "acceleration"
-    if route == "c":
+    if route.startswith("c"):
         return c_frf_batch(model.kernel, params, f_hz, accel, speed, threads or default_threads())
     chunks = []
     for start in range(0, params.shape[0], CHUNK):
@@ -119,13 +181,11 @@ def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto"
 
 def psd_batch(model, f_hz, params, speed, spectrum, rms_only=False, route="auto", threads=None):
     """Acceleration PSD (B, N, n) and rms (B, n); the PSD is None with ``rms_only``."""
-    from .kernels import c_psd_batch
-
     route = pick_route(model, route)
     with np.errstate(divide="ignore", invalid="ignore"):
         Gz = np.where(f_hz > 0, spectrum.temporal(np.where(f_hz > 0, f_hz, 1.0), speed), 0.0)
-    if route == "c":
-        return c_psd_batch(model.kernel, params, f_hz, Gz, speed, not rms_only, threads or default_threads())
+    if route.startswith("c"):
+        return _c_psd(model, f_hz, params, speed, Gz, not rms_only, route, threads or default_threads())
     weight = (2 * np.pi * f_hz) ** 4 * Gz                          # |w^2|^2 G_z
     B = params.shape[0]
     rms = np.empty((B, len(model.dofs)))

@@ -54,6 +54,10 @@ class Kernel:
                 fn.argtypes = [ctypes.c_size_t, _DOUBLE_P, ctypes.c_size_t, _DOUBLE_P, _DOUBLE_P,
                                ctypes.c_double, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
                 fn.restype = ctypes.c_int
+                fn = getattr(self._c, f"{self.name}_modal_psd_batch")
+                fn.argtypes = [ctypes.c_size_t, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_size_t, _DOUBLE_P,
+                               _DOUBLE_P, _DOUBLE_P, _DOUBLE_P, ctypes.c_int]
+                fn.restype = ctypes.c_int
                 fn = getattr(self._c, f"{self.name}_frf_batch")
                 fn.argtypes = [ctypes.c_size_t, _DOUBLE_P, ctypes.c_size_t, _DOUBLE_P, ctypes.c_int,
                                ctypes.c_double, _DOUBLE_P, ctypes.c_int]
@@ -99,6 +103,24 @@ def c_psd_batch(kernel, params, f_hz, road_psd, speed, want_values, threads):
                                                   float(speed), _ptr(S), _ptr(rms), int(threads))
     if rc != 0:
         raise ValueError("the C PSD kernel rejected its arguments")
+    return S, rms
+
+
+def c_modal_psd_batch(kernel, lam, res, delay, f_hz, road_psd, want_values, threads):
+    """Call the C modal-superposition PSD kernel (poles and residues from the caller)."""
+    lib = kernel.c_library()
+    n = len(kernel.module.DOFS)
+    lam, res, delay = (np.ascontiguousarray(a, dtype=float) for a in (lam, res, delay))
+    f_hz = np.ascontiguousarray(f_hz, dtype=float)
+    road_psd = np.ascontiguousarray(road_psd, dtype=float)
+    B = lam.shape[0]
+    S = np.empty((B, f_hz.size, n)) if want_values else None
+    rms = np.empty((B, n))
+    rc = getattr(lib, f"{kernel.name}_modal_psd_batch")(B, _ptr(lam), _ptr(res), _ptr(delay), f_hz.size,
+                                                        _ptr(f_hz), _ptr(road_psd), _ptr(S), _ptr(rms),
+                                                        int(threads))
+    if rc != 0:
+        raise ValueError("the C modal PSD kernel rejected its arguments")
     return S, rms
 
 

@@ -49,7 +49,7 @@ def model():
     return isoride.load("kaul2019")
 
 
-@pytest.mark.parametrize("route", ["c", "modal", "solve"])
+@pytest.mark.parametrize("route", ["c", "c-lu", "c-modal", "modal", "solve"])
 def test_routes_match_per_frequency_solve(model, route, rng, cc):
     P = random_batch(model, rng, 5)
     f = np.geomspace(0.3, 200.0, 301)
@@ -59,7 +59,7 @@ def test_routes_match_per_frequency_solve(model, route, rng, cc):
     np.testing.assert_allclose(rms, np.sqrt(np.trapezoid(ref, f, axis=1)), rtol=1e-9)
 
 
-@pytest.mark.parametrize("route", ["c", "modal"])
+@pytest.mark.parametrize("route", ["c-lu", "c-modal", "modal"])
 def test_routes_near_antiresonances(model, route, rng, cc):
     P = random_batch(model, rng, 2)
     coarse = np.geomspace(0.5, 100.0, 400)
@@ -81,9 +81,21 @@ def test_c_and_modal_on_other_topologies(name, rng, cc):
     P = random_batch(m, rng, 3)
     f = np.geomspace(0.5, 80.0, 97)          # not a multiple of the SIMD lane count
     ref = reference_psd(m, f, P)
-    for route in ("c", "modal"):
+    for route in ("c-lu", "c-modal", "modal"):
         values, _ = psd_batch(m, f, P, SPEED, road_spectrum("A"), route=route)
         np.testing.assert_allclose(values, ref, rtol=1e-9, err_msg=route)
+
+
+def test_c_modal_falls_back_to_lu_for_an_overdamped_mode(model, cc):
+    from isoride.fast import modal_pairs
+
+    P = np.tile(model.parameter_vector(), (3, 1))
+    P[1, model.parameter_names.index("c_tf")] = 2e5          # front hop far past critical damping
+    _, _, usable = modal_pairs(model.matrices(P))
+    assert usable.tolist() == [True, False, True]
+    f = np.geomspace(0.5, 80.0, 50)
+    values, rms = psd_batch(model, f, P, SPEED, road_spectrum("A"), route="c-modal")
+    np.testing.assert_allclose(values, reference_psd(model, f, P), rtol=1e-9)
 
 
 def test_frf_batch_routes_agree(model, rng, cc):
