@@ -109,7 +109,7 @@ ROUTES = [  # name, function, parameter sets used (slow routes run on a subset)
     ("isoride-numpy", route_isoride("modal", 1), None),
     ("isoride-c-1t", route_isoride("c", 1), None),
     ("isoride-c-2t", route_isoride("c", 2), None),
-    ("isoride-c-modal-1t", route_isoride("c-modal", 1), None),   # for the record: C modal superposition
+    ("isoride-c-lu-1t", route_isoride("c-lu", 1), None),         # for the record: the C LU route alone
 ]
 
 

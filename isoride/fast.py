@@ -37,7 +37,7 @@ __all__ = ["ROUTES", "frf_batch", "psd_batch", "modal_poles", "default_threads",
 
 ROUTES = ("auto", "c", "c-lu", "c-modal", "modal", "solve")
 CHUNK = 32               # parameter sets per chunk in the NumPy routes
-MODAL_MIN_POINTS = 4096  # below this the eigendecomposition (~0.1 ms a set) costs more than it saves
+MODAL_MIN_POINTS = 1000  # measured: modal wins at N = 1000 (3.65e6 vs 3.41e6 points/s), loses at N = 100
 STATIC_TOL = 1e-10       # modal static response must match K^-1 Khat this closely
 
 
