@@ -38,6 +38,7 @@ __all__ = ["ROUTES", "frf_batch", "psd_batch", "modal_poles", "default_threads",
 ROUTES = ("auto", "c", "c-lu", "c-modal", "modal", "solve")
 CHUNK = 32               # parameter sets per chunk in the NumPy routes
 MODAL_MIN_POINTS = 1000  # measured: modal wins at N = 1000 (3.65e6 vs 3.41e6 points/s), loses at N = 100
+MODAL_CHUNK = 64         # parameter sets per task of the C modal route
 STATIC_TOL = 1e-10       # modal static response must match K^-1 Khat this closely
 
 
@@ -115,23 +116,32 @@ def _c_psd(model, f_hz, params, speed, Gz, want_values, route, threads):
     values = np.empty((B, f_hz.size, n)) if want_values else None
     rms = np.empty((B, n))
     ip = model.parameter_names.index("p")
-    for start in range(0, B, 256):
-        part = params[start:start + 256]
+
+    def chunk(start):
+        """Poles (NumPy, which releases the GIL) and the C sum, on one thread, for one chunk."""
+        part = params[start:start + MODAL_CHUNK]
         lam, res, usable = modal_pairs(model.matrices(part))
-        sl = slice(start, start + len(part))
-        idx = np.flatnonzero(usable)
-        if idx.size:
-            S, r = c_modal_psd_batch(model.kernel, lam[idx], res[idx], part[idx, ip] / speed, f_hz, Gz,
-                                     want_values, threads)
-            rms[sl][idx] = r
+        for idx, run in ((np.flatnonzero(usable), "modal"), (np.flatnonzero(~usable), "lu")):
+            if not idx.size:
+                continue
+            if run == "modal":
+                S, r = c_modal_psd_batch(model.kernel, lam[idx], res[idx], part[idx, ip] / speed, f_hz, Gz,
+                                         want_values, 1)
+            else:
+                S, r = c_psd_batch(model.kernel, part[idx], f_hz, Gz, speed, want_values, 1)
+            rms[start + idx] = r
             if want_values:
-                values[sl][idx] = S
-        rest = np.flatnonzero(~usable)
-        if rest.size:
-            S, r = c_psd_batch(model.kernel, part[rest], f_hz, Gz, speed, want_values, threads)
-            rms[sl][rest] = r
-            if want_values:
-                values[sl][rest] = S
+                values[start + idx] = S
+
+    starts = range(0, B, MODAL_CHUNK)
+    if threads > 1 and B > MODAL_CHUNK:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            list(pool.map(chunk, starts))
+    else:
+        for start in starts:
+            chunk(start)
     return values, rms
 
 
