@@ -198,7 +198,7 @@ def register(command, with_config):
         p.add_argument("--waviness", type=float, default=2.0, help="custom waviness w (default 2)")
 
     p = with_config(command("modal", cmd_modal, "undamped and damped natural modes"))
-    p.add_argument("--json", action="store_true", help="JSON on stdout")
+    outputs(p)
 
     p = with_config(command("frf", cmd_frf, "transmissibility (Eq. 9) or acceleration FRF (Eq. 11)"))
     p.add_argument("--kind", choices=("displacement", "acceleration"), default="displacement")

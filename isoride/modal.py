@@ -60,6 +60,12 @@ class ModalResult:
                 "damping_ratio": self.damping_ratio, "mode_shapes": self.mode_shapes,
                 "description": list(self.description), "pairing_mac": self.pairing_mac}
 
+    def csv_rows(self):
+        header = ["mode", "undamped_hz", "damped_hz", "damping_ratio", *[f"shape_{d}" for d in self.dofs], "description"]
+        rows = [[k + 1, fu, fd, z, *shape, desc] for k, (fu, fd, z, shape, desc) in
+                enumerate(zip(self.undamped_hz, self.damped_hz, self.damping_ratio, self.mode_shapes, self.description))]
+        return header, rows
+
     def table(self) -> str:
         rows = [f"{'mode':>4} {'undamped Hz':>12} {'damped Hz':>10} {'zeta':>7}  description"]
         for i, (fu, fd, z, d) in enumerate(zip(self.undamped_hz, self.damped_hz, self.damping_ratio, self.description)):

@@ -241,6 +241,15 @@ def test_cli_modal_json_keys():
     assert all(max(abs(v) for v in s) == pytest.approx(1) and max(s, key=abs) > 0 for s in out["mode_shapes"])
 
 
+def test_cli_modal_csv(tmp_path):
+    out = tmp_path / "modes.csv"
+    r = run([*ISORIDE, "modal", "kaul2019", "--csv", str(out)])
+    assert r.returncode == 0, r.stderr
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("mode,undamped_hz,damped_hz,damping_ratio,shape_y") and len(lines) == 9
+    assert float(lines[1].split(",")[1]) == pytest.approx(isoride.load("kaul2019").modal().undamped_hz[0])
+
+
 def test_cli_psd_csv(tmp_path):
     out = tmp_path / "psd.csv"
     r = run([*ISORIDE, "psd", "kaul2019", "--points", "20", "--csv", str(out)])

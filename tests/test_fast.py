@@ -168,3 +168,44 @@ def test_c_psd_kernel_standalone(flags, tmp_path, rng, cc):
     H = wheelbase_filter(transmissibility(*mats, f), f, 20.0, v["p"])
     want = (2 * np.pi * f[:, None]) ** 4 * np.abs(H) ** 2 * (1e-6 / f**2)[:, None]
     np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+MODAL_DRIVER = r"""
+#include <stdio.h>
+#include "paper_iso2.h"
+int main(void) {
+    double lam[2 * PAPER_ISO2_NDOF], res[4 * PAPER_ISO2_NDOF * PAPER_ISO2_NDOF], delay, f[7], G[7];
+    double S[7 * PAPER_ISO2_NDOF], rms[PAPER_ISO2_NDOF];
+    int i;
+    for (i = 0; i < 2 * PAPER_ISO2_NDOF; ++i) if (scanf("%lf", &lam[i]) != 1) return 2;
+    for (i = 0; i < 4 * PAPER_ISO2_NDOF * PAPER_ISO2_NDOF; ++i) if (scanf("%lf", &res[i]) != 1) return 2;
+    if (scanf("%lf", &delay) != 1) return 2;
+    for (i = 0; i < 7; ++i) { f[i] = 0.7 + 4.1 * i; G[i] = 1e-6 / (f[i] * f[i]); }
+    if (paper_iso2_modal_psd_batch(1, lam, res, &delay, 7, f, G, S, rms, 1) != 0) return 3;
+    for (i = 0; i < 7 * PAPER_ISO2_NDOF; ++i) printf("%.17g\n", S[i]);
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize("flags", [["-O2"], ["-O0", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]],
+                         ids=["vector", "sanitizers"])
+def test_c_modal_kernel_standalone(model, flags, tmp_path, cc):
+    """The modal PSD kernel built on its own, fed with poles and residues from NumPy."""
+    from isoride.fast import modal_pairs
+
+    (tmp_path / "d.c").write_text(MODAL_DRIVER)
+    exe = tmp_path / "d"
+    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(GENERATED),
+             "-o", str(exe), str(tmp_path / "d.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
+    assert r.returncode == 0, r.stderr
+    p = model.parameter_vector()
+    lam, res, usable = modal_pairs(model.matrices(p[None]))
+    assert usable[0]
+    numbers = [*lam[0].ravel(), *res[0].ravel(), model.wheelbase / 20.0]
+    r = run([str(exe)], input=" ".join(repr(float(x)) for x in numbers))
+    assert r.returncode == 0, r.stderr
+    got = np.array(r.stdout.split(), dtype=float).reshape(7, 8)
+    f = 0.7 + 4.1 * np.arange(7)
+    ref = reference_psd(model, f, p[None])[0] / road_spectrum("A").temporal(f, SPEED)[:, None] * (1e-6 / f**2)[:, None]
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
