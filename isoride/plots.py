@@ -92,8 +92,12 @@ def plot_psd(result, dofs=None, ax=None, label=None, others=(), title=None):
     return fig
 
 
+ROAD_SEEN = {"y": 0, "y_f": 0, "y_p": 0, "y_r": 1}   # which tyre's road a vertical DOF is drawn against
+
+
 def plot_time(result, dofs=None, ax=None, title=None):
-    """Displacements against time (rotations in degrees), with the road under the front tyre."""
+    """Displacements against time (rotations in degrees); vertical DOFs beside the road under
+    their tyre (the rear hop beside the rear input)."""
     dofs = list(dofs or result.dofs)
     fig, axes = figure(len(dofs), 1, sharex=True)
     for a, d in zip(axes[:, 0], dofs):
@@ -103,7 +107,9 @@ def plot_time(result, dofs=None, ax=None, title=None):
             a.set_ylabel(f"{d} [deg]")
         else:
             a.plot(result.t, 1e3 * result.displacement[:, i], label=d)
-            a.plot(result.t, 1e3 * result.road[:, 0], ":", color="0.5", label="road, front")
+            if d in ROAD_SEEN:
+                j = ROAD_SEEN[d]
+                a.plot(result.t, 1e3 * result.road[:, j], ":", color="0.5", label=f"road, {('front', 'rear')[j]}")
             a.set_ylabel(f"{d} [mm]")
         a.grid(alpha=0.3)
         a.legend(fontsize=8, loc="upper right")

@@ -23,7 +23,7 @@ __all__ = ["write_report", "REPORT_SETTINGS"]
 
 REPORT_SETTINGS = {
     "frf_hz": (0.5, 100.0, 800),     # Figs. 3-7
-    "psd_hz": (0.5, 50.0, 1000),     # Figs. 11-15 (linear grid)
+    "psd_hz": (0.5, 50.0, 1000),     # Figs. 11-15 (log grid)
     "sinusoid": (0.020, 6.0, 17.0),  # Figs. 8-10: amplitude m, wavelength m, speed m/s
     "duration_s": 3.0,
     "psd_speeds": (20.0, 17.0),
@@ -69,7 +69,7 @@ def _figures(model, out: Path, settings) -> list:
             title = f"{caption.split(': ', 1)[1]} ({amp * 1e3:g} mm, {wavelength:g} m, {speed:g} m/s)"
             _save(plot_time(resp, dofs, title=title), out, stem, figures, caption)
 
-    f = np.linspace(*settings["psd_hz"])
+    f = np.geomspace(*settings["psd_hz"])
     v1, v2 = settings["psd_speeds"]
     P1, P2 = psd(model, f, v1, settings["road"]), psd(model, f, v2, settings["road"])
     R1 = psd(rigid, f, v1, settings["road"]) if rigid else None
