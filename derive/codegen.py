@@ -51,6 +51,7 @@ class KernelSpec:
     energies_latex: dict         # "T", "V", "D" -> LaTeX
     connectors: tuple            # (name, stiffness, damping, elongation LaTeX)
     latex_names: dict
+    dof_latex: tuple             # the DOFs as LaTeX
     wheelbase_index: int         # index of the wheelbase p in the parameter vector
     lanes: int = 4               # frequencies solved at once by the C kernel
 
@@ -83,5 +84,5 @@ def kernel_spec(e: Energies, m: Matrices) -> KernelSpec:
         energies_latex={"T": sp.latex(e.T), "V": sp.latex(e.V), "D": sp.latex(e.D)},
         connectors=tuple((c.name, str(c.k), str(c.c), sp.latex(c.elongation)) for c in e.connectors
                          if top.isolated or not c.name.startswith("isolator")),
-        latex_names=LATEX_NAMES, wheelbase_index=top.parameter_names.index("p"),
+        latex_names=LATEX_NAMES, dof_latex=tuple(sp.latex(q) for q in e.coords.q), wheelbase_index=top.parameter_names.index("p"),
     )

@@ -166,6 +166,12 @@ KNOWN_ERRATA = {
         "with its neighbours (N*s, not N*m*s). A typo: the exponent was dropped."),
 }
 
+OTHER_NOTES = (
+    "Eq. 9 calls its input matrices (K and C with an accent) 8×1, while Eq. 11 calls the same "
+    "K-hat and C-hat 8×2: with the front and the rear tyre as inputs they are 8×2 (isoride's "
+    "Khat, Chat), or 8×1 only after the wheelbase filter of Eq. 12 folds the two columns.",
+)
+
 INPUT_NOTE = ("Eqs. 1-8 are printed homogeneous (= 0): the road input through the tyres, "
               "k_pf*u_f + c_pf*du_f/dt and k_pr*u_r + c_pr*du_r/dt, enters through K-hat and "
               "C-hat of Eqs. 9 and 11 instead, and is not compared here.")
@@ -191,7 +197,9 @@ def report_markdown() -> str:
         reason = KNOWN_ERRATA.get((d.equation, d.coordinate))
         lines.append(reason if reason else "Not yet explained.")
         lines.append("")
-    lines += ["## Not compared", "", INPUT_NOTE, ""]
+    lines += ["## Other printed inconsistencies (outside the coefficients)", ""]
+    lines += [f"- {note}" for note in OTHER_NOTES]
+    lines += ["", "## Not compared", "", INPUT_NOTE, ""]
     return "\n".join(lines)
 
 
