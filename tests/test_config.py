@@ -129,3 +129,13 @@ def test_cli_matrices_json():
     assert np.array(out["Khat"]).shape == (8, 2) and np.array(out["M"]).shape == (8, 8)
     ref = isoride.load("kaul2019").matrices()
     np.testing.assert_allclose(np.array(out["K"]), ref.K, rtol=1e-15)
+
+
+def test_more_than_eight_isolators(tmp_path):
+    head, iso = BASE.split("[[isolators]]", 1)
+    block = "[[isolators]]" + iso.split("[[isolators]]")[0]
+    blocks = [block.replace('name = "front"', f'name = "i{k}"') for k in range(9)]
+    path = tmp_path / "nine.toml"
+    path.write_text(head + "".join(blocks))
+    with pytest.raises(ConfigError, match=r"isolators: at most 8 isolators are supported, got 9"):
+        load_config(path)

@@ -70,3 +70,13 @@ def test_tyres_are_the_only_road_inputs(derived):
     expected[dofs.index("y_f"), 0] = P["k_tf"]
     expected[dofs.index("y_r"), 1] = P["k_tr"]
     assert m.Khat == expected
+
+
+def test_eight_isolators_the_most_a_config_may_have(rng):
+    """The largest topology a config may ask for derives and matches the numeric assembly."""
+    top = Topology("rigid-body", "isolated", 8)
+    e = energies(top)
+    m = matrices(e)
+    values = random_values(top, rng)
+    for name, g, r in zip("M C K Khat Chat".split(), evaluate(e, m, values), assemble(top, values)):
+        np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-12 * np.abs(r).max(), err_msg=name)
