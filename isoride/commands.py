@@ -127,6 +127,27 @@ def cmd_report(args):
     print(f"report written to {path}")
 
 
+def cmd_sweep(args):
+    import time
+
+    from .sweep import parse_vary, sweep
+
+    model = _model(args)
+    varied = dict(parse_vary(model, v) for v in args.vary)
+    t0 = time.perf_counter()
+    r = sweep(model, varied, _grid(args), args.speed, _road(args), threads=args.threads, route=args.route)
+    dt = time.perf_counter() - t0
+    n = r.values.shape[0]
+    lines = [f"{n} parameter sets x {args.points} frequencies in {dt:.2f} s "
+             f"({n * args.points / dt:.3g} points/s), {r.road} at {args.speed:g} m/s"]
+    for d in ("y", "theta"):
+        k = r.best(d)
+        at = ", ".join(f"{name} = {v:.6g}" for name, v in zip(r.names, r.values[k]))
+        i = model.dofs.index(d)
+        lines.append(f"  lowest rms {d}: {r.rms[k, i]:.4g} at {at} (range {r.rms[:, i].min():.4g}-{r.rms[:, i].max():.4g})")
+    _emit(args, r, "\n".join(lines))
+
+
 def cmd_calibrate(args):
     from .calibrate import calibrate
     from .config import load_config, resolve_model_path
@@ -232,6 +253,16 @@ def register(command, with_config):
     p.add_argument("--speed", type=float, default=20.0)
     road(p)
     outputs(p, csv=False)
+
+    p = with_config(command("sweep", cmd_sweep, "rms acceleration over a grid of parameter values (batched)"))
+    p.add_argument("--vary", action="append", required=True, metavar="NAME=LO:HI:N",
+                   help="a kernel parameter and its values (SI, or multiples of the config's with x); repeatable")
+    p.add_argument("--speed", type=float, default=20.0)
+    p.add_argument("--threads", type=int, default=None, help="threads (default $ISORIDE_THREADS or every core)")
+    p.add_argument("--route", choices=("auto", "c", "c-lu", "c-modal", "modal", "solve"), default="auto")
+    road(p)
+    grid(p, fmax=50.0)
+    outputs(p)
 
     p = with_config(command("calibrate", cmd_calibrate, "fit free parameters to modal targets"), rigid=False)
     p.add_argument("--targets", required=True, help="targets TOML (e.g. models/targets/paper-table1.toml)")

@@ -1,0 +1,87 @@
+"""Parameter sweeps: a grid of parameter sets through the batched PSD, rms per DOF.
+
+Each varied parameter gets values ``LO:HI:N`` in SI units, or as multiples of the config's
+value with an ``x`` suffix (``iso1_ky=0.5x:2x:31``); the sets are the Cartesian product.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["SweepResult", "sweep", "parse_vary", "MAX_SETS"]
+
+MAX_SETS = 1_000_000
+
+
+def parse_vary(model, spec: str):
+    """``NAME=LO:HI:N`` -> (name, values); ``x`` marks multiples of the config's value."""
+    try:
+        name, rng = spec.split("=", 1)
+        lo, hi, n = rng.split(":")
+        n = int(n)
+    except ValueError:
+        raise InputError(f"--vary {spec!r}: expected NAME=LO:HI:N, e.g. iso1_ky=0.5x:2x:31") from None
+    name = name.strip()
+    if name not in model.parameter_names:
+        raise InputError(f"--vary {spec!r}: unknown parameter {name!r}; this model has "
+                         f"{', '.join(model.parameter_names)}")
+    if n < 1:
+        raise InputError(f"--vary {spec!r}: N must be at least 1")
+    base = model.config.values[name]
+
+    def value(text):
+        text = text.strip()
+        try:
+            return float(text[:-1]) * base if text.endswith("x") else float(text)
+        except ValueError:
+            raise InputError(f"--vary {spec!r}: {text!r} is not a number") from None
+
+    values = np.linspace(value(lo), value(hi), n)
+    if not np.all(np.isfinite(values)):
+        raise InputError(f"--vary {spec!r}: values must be finite")
+    unit = {p.name: p.unit for p in model.topology.parameters}[name]
+    if unit in ("kg", "kg*m^2", "N/m") and values.min() <= 0:
+        raise InputError(f"--vary {spec!r}: {name} ({unit}) must stay positive")
+    if unit == "N*s/m" and values.min() < 0:
+        raise InputError(f"--vary {spec!r}: {name} ({unit}) must not be negative")
+    return name, values
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    names: tuple             # varied parameters
+    values: np.ndarray       # (B, len(names)), SI
+    rms: np.ndarray          # (B, n_dof): m/s², rad/s²
+    dofs: tuple
+    speed: float
+    road: str
+
+    def best(self, dof: str) -> int:
+        """Index of the set with the lowest rms of ``dof``."""
+        return int(np.argmin(self.rms[:, self.dofs.index(dof)]))
+
+    def to_dict(self) -> dict:
+        return {"varied": list(self.names), "values": self.values, "dofs": list(self.dofs),
+                "rms": self.rms, "speed": self.speed, "road": self.road}
+
+    def csv_rows(self):
+        return ([*self.names, *(f"rms_{d}" for d in self.dofs)],
+                [[*v, *r] for v, r in zip(self.values, self.rms)])
+
+
+def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto") -> SweepResult:
+    """RMS acceleration of every DOF for each combination of the ``varied`` values."""
+    names = tuple(varied)
+    count = int(np.prod([len(v) for v in varied.values()], dtype=float))
+    if count > MAX_SETS:
+        raise InputError(f"the sweep has {count} parameter sets; at most {MAX_SETS}")
+    grid = np.array(list(itertools.product(*varied.values())), dtype=float).reshape(count, len(names))
+    P = np.tile(model.parameter_vector(), (count, 1))
+    for j, name in enumerate(names):
+        P[:, model.parameter_names.index(name)] = grid[:, j]
+    res = model.psd(f_hz, speed, road, params=P, rms_only=True, threads=threads, route=route)
+    return SweepResult(names, grid, res.rms, model.dofs, float(speed), res.road.label)
