@@ -15,7 +15,7 @@ from .frf import frf
 from .roads import road_spectrum
 from .system import check_speed
 
-__all__ = ["WEIGHTINGS", "weighting", "ComfortResult", "comfort", "comfort_bands", "BANDS"]
+__all__ = ["WEIGHTINGS", "weighting", "ComfortResult", "comfort", "comfort_batch", "comfort_bands", "BANDS"]
 
 INF = float("inf")
 # name: (f1, f2, f3, f4, Q4, f5, Q5, f6, Q6), Hz
@@ -72,29 +72,57 @@ class ComfortResult:
                 "factors": FACTORS, "total": self.total, "bands": list(self.bands)}
 
 
+def _check_seat(model, seat):
+    seat = tuple(model.seat if seat is None else seat)
+    b, p = model.config.values["b"], model.wheelbase
+    if not -b < seat[0] < p - b:
+        raise InputError(f"the seat must lie within the wheelbase: {-b:g} m < x < {p - b:g} m "
+                         f"from the sprung CoM, got x = {seat[0]:g} m")
+    return seat
+
+
+def _seat_rms(H_y, H_th, f, Gz, seat):
+    """Weighted and plain rms per axis from sprung FRFs (..., N): dicts of arrays (...)."""
+    axes = {"vertical": (H_y + seat[0] * H_th, "Wk"), "fore-aft": (-seat[1] * H_th, "Wd"),
+            "pitch": (H_th, "We")}
+    weighted, plain = {}, {}
+    for axis, (h, w) in axes.items():
+        S = np.abs(h) ** 2 * Gz
+        plain[axis] = np.sqrt(np.trapezoid(S, f, axis=-1))
+        weighted[axis] = np.sqrt(np.trapezoid(np.abs(weighting(w, f)) ** 2 * S, f, axis=-1))
+    total = np.sqrt(sum((FACTORS[a] * weighted[a]) ** 2 for a in weighted))
+    return weighted, plain, total
+
+
 def comfort(model, speed, road="A", seat=None, points=2000) -> ComfortResult:
     """ISO 2631-1 comfort at the seat: a point (x, y) on the sprung mass, m from its CoM.
 
     Vertical acceleration ydd + x*thetadd (Wk), fore-aft -y*thetadd (Wd), pitch thetadd (We).
     """
     v = check_speed(speed)
-    seat = tuple(model.seat if seat is None else seat)
-    b, p = model.config.values["b"], model.wheelbase
-    if not -b < seat[0] < p - b:
-        raise InputError(f"the seat must lie within the wheelbase: {-b:g} m < x < {p - b:g} m "
-                         f"from the sprung CoM, got x = {seat[0]:g} m")
+    seat = _check_seat(model, seat)
     f = np.geomspace(*BAND_LIMITS_HZ, points)
     H = frf(model, f, kind="acceleration", speed=v).values
     i_y, i_th = model.dofs.index("y"), model.dofs.index("theta")
     spectrum = road_spectrum(road)
-    Gz = spectrum.temporal(f, v)
-    axes = {"vertical": (H[:, i_y] + seat[0] * H[:, i_th], "Wk"),
-            "fore-aft": (-seat[1] * H[:, i_th], "Wd"),
-            "pitch": (H[:, i_th], "We")}
-    weighted, plain = {}, {}
-    for axis, (h, w) in axes.items():
-        S = np.abs(h) ** 2 * Gz
-        plain[axis] = float(np.sqrt(np.trapezoid(S, f)))
-        weighted[axis] = float(np.sqrt(np.trapezoid(np.abs(weighting(w, f)) ** 2 * S, f)))
-    total = float(np.sqrt(sum((FACTORS[a] * weighted[a]) ** 2 for a in weighted)))
-    return ComfortResult(v, spectrum.label, seat, weighted, plain, total, comfort_bands(total))
+    weighted, plain, total = _seat_rms(H[:, i_y], H[:, i_th], f, spectrum.temporal(f, v), seat)
+    total = float(total)
+    return ComfortResult(v, spectrum.label, seat, {k: float(x) for k, x in weighted.items()},
+                         {k: float(x) for k, x in plain.items()}, total, comfort_bands(total))
+
+
+def comfort_batch(model, params, speed, road="A", seat=None, points=400, threads=None) -> np.ndarray:
+    """Total seat value a_v (m/s²) for each parameter set (B, P), through the batched FRF."""
+    from .fast import frf_batch
+
+    v = check_speed(speed)
+    seat = _check_seat(model, seat)
+    f = np.geomspace(*BAND_LIMITS_HZ, points)
+    i_y, i_th = model.dofs.index("y"), model.dofs.index("theta")
+    Gz = road_spectrum(road).temporal(f, v)
+    out = np.empty(len(params))
+    for start in range(0, len(params), 256):
+        H = frf_batch(model, f, np.asarray(params[start:start + 256], float), kind="acceleration", speed=v,
+                      threads=threads)
+        out[start:start + len(H)] = _seat_rms(H[:, :, i_y], H[:, :, i_th], f, Gz, seat)[2]
+    return out

@@ -135,7 +135,8 @@ def cmd_sweep(args):
     model = _model(args)
     varied = dict(parse_vary(model, v) for v in args.vary)
     t0 = time.perf_counter()
-    r = sweep(model, varied, _grid(args), args.speed, _road(args), threads=args.threads, route=args.route)
+    r = sweep(model, varied, _grid(args), args.speed, _road(args), threads=args.threads, route=args.route,
+              comfort=args.comfort)
     dt = time.perf_counter() - t0
     n = r.values.shape[0]
     lines = [f"{n} parameter sets x {args.points} frequencies in {dt:.2f} s "
@@ -145,6 +146,10 @@ def cmd_sweep(args):
         at = ", ".join(f"{name} = {v:.6g}" for name, v in zip(r.names, r.values[k]))
         i = model.dofs.index(d)
         lines.append(f"  lowest rms {d}: {r.rms[k, i]:.4g} at {at} (range {r.rms[:, i].min():.4g}-{r.rms[:, i].max():.4g})")
+    if r.comfort is not None:
+        k = int(np.argmin(r.comfort))
+        at = ", ".join(f"{name} = {v:.6g}" for name, v in zip(r.names, r.values[k]))
+        lines.append(f"  lowest seat a_v (ISO 2631-1): {r.comfort[k]:.4g} m/s² at {at}")
     _emit(args, r, "\n".join(lines))
 
 
@@ -260,6 +265,7 @@ def register(command, with_config):
     p.add_argument("--speed", type=float, default=20.0)
     p.add_argument("--threads", type=int, default=None, help="threads (default $ISORIDE_THREADS or every core)")
     p.add_argument("--route", choices=("auto", "c", "c-lu", "c-modal", "modal", "solve"), default="auto")
+    p.add_argument("--comfort", action="store_true", help="also the ISO 2631-1 seat value a_v of each set")
     road(p)
     grid(p, fmax=50.0)
     outputs(p)

@@ -59,6 +59,7 @@ class SweepResult:
     dofs: tuple
     speed: float
     road: str
+    comfort: np.ndarray | None = None   # (B,): ISO 2631-1 total a_v at the seat, m/s²
 
     def best(self, dof: str) -> int:
         """Index of the set with the lowest rms of ``dof``."""
@@ -66,15 +67,19 @@ class SweepResult:
 
     def to_dict(self) -> dict:
         return {"varied": list(self.names), "values": self.values, "dofs": list(self.dofs),
-                "rms": self.rms, "speed": self.speed, "road": self.road}
+                "rms": self.rms, "speed": self.speed, "road": self.road, "comfort_av": self.comfort}
 
     def csv_rows(self):
-        return ([*self.names, *(f"rms_{d}" for d in self.dofs)],
-                [[*v, *r] for v, r in zip(self.values, self.rms)])
+        extra = [] if self.comfort is None else ["comfort_av"]
+        rows = [[*v, *r, *([] if self.comfort is None else [self.comfort[k]])]
+                for k, (v, r) in enumerate(zip(self.values, self.rms))]
+        return [*self.names, *(f"rms_{d}" for d in self.dofs), *extra], rows
 
 
-def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto") -> SweepResult:
-    """RMS acceleration of every DOF for each combination of the ``varied`` values."""
+def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto",
+          comfort=False) -> SweepResult:
+    """RMS acceleration of every DOF for each combination of the ``varied`` values; with
+    ``comfort``, the ISO 2631-1 total a_v at the config's seat as well."""
     names = tuple(varied)
     count = int(np.prod([len(v) for v in varied.values()], dtype=float))
     if count > MAX_SETS:
@@ -84,4 +89,9 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
     for j, name in enumerate(names):
         P[:, model.parameter_names.index(name)] = grid[:, j]
     res = model.psd(f_hz, speed, road, params=P, rms_only=True, threads=threads, route=route)
-    return SweepResult(names, grid, res.rms, model.dofs, float(speed), res.road.label)
+    av = None
+    if comfort:
+        from .comfort import comfort_batch
+
+        av = comfort_batch(model, P, speed, road, threads=threads)
+    return SweepResult(names, grid, res.rms, model.dofs, float(speed), res.road.label, av)

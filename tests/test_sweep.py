@@ -44,3 +44,13 @@ def test_cli_sweep_csv(tmp_path):
     lines = out.read_text().splitlines()
     assert lines[0].startswith("iso2_ky,rms_y,rms_theta") and len(lines) == 6
     assert "lowest rms theta" in r.stdout
+
+
+def test_sweep_comfort_matches_single_comfort(model):
+    from isoride.comfort import comfort
+
+    varied = dict([parse_vary(model, "c_r=400:1200:3")])
+    r = sweep(model, varied, np.geomspace(0.5, 50.0, 50), 20.0, "A", comfort=True)
+    for k, (cr,) in enumerate(r.values):
+        single = comfort(model.with_values(c_r=cr), 20.0, "A", points=400)
+        assert r.comfort[k] == pytest.approx(single.total, rel=1e-9)
