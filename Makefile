@@ -28,7 +28,7 @@ test: $(STAMP)
 
 ## The main job: the paper's model analysed, with figures and an HTML report in report/.
 demo: $(STAMP)
-	$(VENV)/bin/isoride report kaul2019 --out report
+	$(VENV)/bin/isoride report kaul2019 --targets models/targets/paper-table1.toml --out report
 
 bench: $(STAMP)
 	$(PY) bench/run.py --out bench/results.json

@@ -123,7 +123,12 @@ def cmd_compare(args):
 def cmd_report(args):
     from .report import write_report
 
-    path = write_report(_model(args), args.out)
+    targets = None
+    if args.targets:
+        from .targets import load_targets
+
+        targets = load_targets(args.targets)
+    path = write_report(_model(args), args.out, targets=targets)
     print(f"report written to {path}")
 
 
@@ -285,3 +290,4 @@ def register(command, with_config):
 
     p = with_config(command("report", cmd_report, "the paper's figures and tables as PNG, SVG and HTML"))
     p.add_argument("--out", required=True, help="output folder (replaced whole)")
+    p.add_argument("--targets", default=None, help="modal targets to set beside the model's (e.g. the paper's Table 1)")

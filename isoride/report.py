@@ -100,7 +100,34 @@ def _table(header, rows) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def _html(model, figures, resp, settings) -> str:
+def _targets_table(model, targets) -> str:
+    """The targets (e.g. the paper's Table 1) beside the model's modes, paired by MAC."""
+    from .targets import assign
+
+    parts = [f"<h2>Against {html.escape(targets.title)}</h2>"]
+    for twin, mod in (("isolated", model), ("rigid", model.rigid() if model.topology.isolated else None)):
+        ts = targets.for_twin(twin) if mod is not None else []
+        if not ts:
+            continue
+        r = mod.modal()
+        idx, _ = assign(ts, r.mode_shapes, mod.dofs, strict=False)
+        rows = []
+        for t, k in zip(ts, idx):
+            got = {"undamped_hz": r.undamped_hz[k], "damped_hz": r.damped_hz[k], "damping_ratio": r.damping_ratio[k]}
+            cells = []
+            for q in ("undamped_hz", "damped_hz", "damping_ratio"):
+                if q in t.values:
+                    cells.append(f"{t.values[q]:.4g} / {got[q]:.4g} ({100 * (got[q] / t.values[q] - 1):+.1f} %)")
+                else:
+                    cells.append("")
+            rows.append((t.description + ("" if t.fit else " (not reproducible)"), *cells))
+        label = "isolated" if twin == "isolated" else "rigid mount"
+        parts.append(_table([f"{label}: mode (target's words)", "undamped Hz: target / model",
+                             "damped Hz: target / model", "damping ratio: target / model"], rows))
+    return "\n".join(parts)
+
+
+def _html(model, figures, resp, settings, targets=None) -> str:
     m = model.modal()
     modes = _table(["mode", "undamped (Hz)", "damped (Hz)", "damping ratio", "mode shape"],
                    [(i + 1, f"{fu:.2f}", f"{fd:.2f}", f"{z:.3f}", d) for i, (fu, fd, z, d)
@@ -108,6 +135,8 @@ def _html(model, figures, resp, settings) -> str:
     parts = [f"<h1>isoride report: {html.escape(model.name)}</h1>",
              f"<p>{html.escape(model.config.description)} Topology <code>{model.topology.name}</code>, "
              f"DOFs {', '.join(model.dofs)}.</p>", "<h2>Natural modes (as Table 1)</h2>", modes]
+    if targets is not None:
+        parts.append(_targets_table(model, targets))
     v = settings["psd_speeds"][0]
     if model.topology.isolated:
         c = compare(model, speed=v, road=settings["road"])
@@ -146,15 +175,16 @@ def _html(model, figures, resp, settings) -> str:
             + "\n".join(parts) + "\n</body></html>\n")
 
 
-def write_report(model, out_dir, settings=None) -> Path:
-    """Write the figures and ``index.html`` into ``out_dir`` (replaced whole)."""
+def write_report(model, out_dir, settings=None, targets=None) -> Path:
+    """Write the figures and ``index.html`` into ``out_dir`` (replaced whole); with
+    ``targets`` (a :class:`~isoride.targets.TargetSet`) the page sets them beside the modes."""
     settings = {**REPORT_SETTINGS, **(settings or {})}
     out_dir = Path(out_dir).resolve()
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.tmp-"))
     try:
         figures, resp = _figures(model, stage, settings)
-        (stage / "index.html").write_text(_html(model, figures, resp, settings), encoding="utf-8")
+        (stage / "index.html").write_text(_html(model, figures, resp, settings, targets), encoding="utf-8")
         old = None
         if out_dir.exists():
             old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"

@@ -262,11 +262,16 @@ def test_cli_psd_csv(tmp_path):
 def test_report_writes_every_figure(tmp_path, paper_model):
     from isoride.report import write_report
 
-    index = write_report(paper_model, tmp_path / "rep", {"duration_s": 0.5})
+    from isoride.config import models_dir
+    from isoride.targets import load_targets
+
+    targets = load_targets(models_dir() / "targets" / "paper-table1.toml")
+    index = write_report(paper_model, tmp_path / "rep", {"duration_s": 0.5}, targets=targets)
     names = {p.name for p in (tmp_path / "rep").iterdir()}
     for k in range(2, 16):
         assert any(n.startswith(f"fig{k:02d}") and n.endswith(".png") for n in names), k
         assert any(n.startswith(f"fig{k:02d}") and n.endswith(".svg") for n in names), k
     text = index.read_text()
     assert "Natural modes" in text and "Rigid mount" in text and "ISO 2631-1" in text
+    assert "621.1 / 621.2" in text and "915.7 / 3.09" in text    # Table 1 and the rigid mount, paired
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no staging left
