@@ -15,7 +15,7 @@ import numpy as np
 from .errors import InputError
 from .modal import modal
 from .system import LinearSystem
-from .targets import QUANTITIES, TargetSet, assign
+from .targets import QUANTITIES, TargetSet, match
 
 __all__ = ["calibrate", "CalibrationResult", "DEFAULT_BOUNDS", "TARGET_PRECISION"]
 
@@ -125,14 +125,8 @@ class _Problem:
                                    (self.rigid, self.rigid_targets, p[self.rigid_index] if self.rigid else None)):
             if not targets:
                 continue
-            r = self._modes(model, pv)
-            idx, _ = assign(targets, r.mode_shapes, model.dofs, strict=strict)
-            for t, k in zip(targets, idx):
-                got = {"undamped_hz": r.undamped_hz[k], "damped_hz": r.damped_hz[k],
-                       "damping_ratio": r.damping_ratio[k]}
-                for q in QUANTITIES:
-                    if q in t.values:
-                        out.append((t, q, float(got[q]), int(k)))
+            for t, k, got in match(targets, self._modes(model, pv), model.dofs, strict=strict):
+                out += [(t, q, got[q], k) for q in QUANTITIES if q in t.values]
         return out
 
     def residuals(self, x):

@@ -9,17 +9,11 @@ from .errors import IsorideError
 __all__ = ["main"]
 
 
-def _model(args):
-    from .model import load
-
-    model = load(args.config)
-    return model.rigid() if getattr(args, "rigid", False) else model
-
-
 def cmd_matrices(args):
+    from .commands import load_model
     from .output import dumps
 
-    model = _model(args)
+    model = load_model(args)
     mats = model.matrices(backend=args.backend)
     out = {"model": model.name, "topology": model.topology.name, "dofs": list(model.dofs),
            "parameter_names": list(model.parameter_names),

@@ -10,7 +10,8 @@ from .errors import InputError
 __all__ = ["register"]
 
 
-def _model(args):
+def load_model(args):
+    """The CONFIG argument's model, or its rigid-mount twin with --rigid."""
     from .model import load
 
     model = load(args.config)
@@ -37,12 +38,12 @@ def _emit(args, result, text):
 
 
 def cmd_modal(args):
-    r = _model(args).modal()
+    r = load_model(args).modal()
     _emit(args, r, r.table())
 
 
 def cmd_frf(args):
-    model = _model(args)
+    model = load_model(args)
     r = model.frf(_grid(args), kind=args.kind, speed=args.speed)
     peak = np.abs(r.values).max(0)
     lines = [f"{args.kind} FRF of {model.name}, {args.fmin:g}-{args.fmax:g} Hz, peak magnitudes:"]
@@ -61,7 +62,7 @@ def _road(args):
 
 
 def cmd_psd(args):
-    model = _model(args)
+    model = load_model(args)
     r = model.psd(_grid(args), speed=args.speed, road=_road(args))
     lines = [f"acceleration PSD of {model.name} at {args.speed:g} m/s, {r.road.label}:",
              f"  {'DOF':>6} {'rms':>11} {'peak Hz':>8}"]
@@ -73,7 +74,7 @@ def cmd_psd(args):
 def cmd_time(args):
     from .roads import ISO8608, Sinusoid
 
-    model = _model(args)
+    model = load_model(args)
     if args.dt <= 0 or args.duration <= 0:
         raise InputError("--dt and --duration must be positive")
     t = np.arange(0.0, args.duration + 0.5 * args.dt, args.dt)
@@ -92,7 +93,7 @@ def cmd_time(args):
 def cmd_comfort(args):
     from .comfort import comfort
 
-    model = _model(args)
+    model = load_model(args)
     seat = tuple(args.seat) if args.seat else None
     r = comfort(model, args.speed, _road(args), seat=seat)
     text = (f"ISO 2631-1 at the seat {r.seat} m, {args.speed:g} m/s, {r.road}:\n"
@@ -110,7 +111,7 @@ def cmd_compare(args):
     from .compare import compare
     from .output import dumps
 
-    model = _model(args)
+    model = load_model(args)
     if not model.topology.isolated:
         raise InputError(f"{args.config} already has a rigid powertrain: compare an isolated model")
     c = compare(model, speed=args.speed, road=_road(args))
@@ -128,7 +129,7 @@ def cmd_report(args):
         from .targets import load_targets
 
         targets = load_targets(args.targets)
-    path = write_report(_model(args), args.out, targets=targets)
+    path = write_report(load_model(args), args.out, targets=targets)
     print(f"report written to {path}")
 
 
@@ -137,7 +138,7 @@ def cmd_sweep(args):
 
     from .sweep import parse_vary, sweep
 
-    model = _model(args)
+    model = load_model(args)
     varied = dict(parse_vary(model, v) for v in args.vary)
     t0 = time.perf_counter()
     r = sweep(model, varied, _grid(args), args.speed, _road(args), threads=args.threads, route=args.route,

@@ -102,18 +102,15 @@ def _table(header, rows) -> str:
 
 def _targets_table(model, targets) -> str:
     """The targets (e.g. the paper's Table 1) beside the model's modes, paired by MAC."""
-    from .targets import assign
+    from .targets import match
 
     parts = [f"<h2>Against {html.escape(targets.title)}</h2>"]
     for twin, mod in (("isolated", model), ("rigid", model.rigid() if model.topology.isolated else None)):
         ts = targets.for_twin(twin) if mod is not None else []
         if not ts:
             continue
-        r = mod.modal()
-        idx, _ = assign(ts, r.mode_shapes, mod.dofs, strict=False)
         rows = []
-        for t, k in zip(ts, idx):
-            got = {"undamped_hz": r.undamped_hz[k], "damped_hz": r.damped_hz[k], "damping_ratio": r.damping_ratio[k]}
+        for t, _, got in match(ts, mod.modal(), mod.dofs, strict=False):
             cells = []
             for q in ("undamped_hz", "damped_hz", "damping_ratio"):
                 if q in t.values:

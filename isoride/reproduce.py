@@ -7,7 +7,7 @@ from .config import models_dir
 from .model import load
 from .psd import psd
 from .roads import Sinusoid
-from .targets import assign, load_targets
+from .targets import load_targets, match
 from .timeresp import time_response
 
 __all__ = ["reproduction_page", "paper_claims"]
@@ -89,23 +89,17 @@ def reproduction_page(config="kaul2019", targets_path=None) -> str:
              "| paper: undamped Hz | model | error | paper: damped Hz | model | error | paper: ζ | model | error | paper's description | model's shape |",
              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"]
     m = model.modal()
-    iso_t = targets.for_twin("isolated")
-    idx, _ = assign(iso_t, m.mode_shapes, model.dofs)
-    for t, k in zip(iso_t, idx):
+    for t, k, got in match(targets.for_twin("isolated"), m, model.dofs):
         v = t.values
-        lines.append(f"| {v['undamped_hz']:.2f} | {m.undamped_hz[k]:.2f} | {_pct(m.undamped_hz[k], v['undamped_hz'])} "
-                     f"| {v['damped_hz']:.2f} | {m.damped_hz[k]:.2f} | {_pct(m.damped_hz[k], v['damped_hz'])} "
-                     f"| {v['damping_ratio']:.3f} | {m.damping_ratio[k]:.3f} | {_pct(m.damping_ratio[k], v['damping_ratio'])} "
-                     f"| {t.description} | {m.description[k]} |")
+        lines.append(" | ".join(["", *(f"{v[q]:{fmt}} | {got[q]:{fmt}} | {_pct(got[q], v[q])}" for q, fmt in
+                                       (("undamped_hz", ".2f"), ("damped_hz", ".2f"), ("damping_ratio", ".3f"))),
+                                 t.description, m.description[k], ""]).strip())
     rigid = model.rigid()
-    rm = rigid.modal()
-    rig_t = targets.for_twin("rigid")
-    ridx, _ = assign(rig_t, rm.mode_shapes, rigid.dofs, strict=False)
     lines += ["", "## Section 3.1: the rigid mount", "",
               "| paper's mode | paper Hz | model Hz | error | reproduced |", "|---|---:|---:|---:|---|"]
     missed = []
-    for t, k in zip(rig_t, ridx):
-        want, got = t.values["undamped_hz"], rm.undamped_hz[k]
+    for t, _, found in match(targets.for_twin("rigid"), rigid.modal(), rigid.dofs, strict=False):
+        want, got = t.values["undamped_hz"], found["undamped_hz"]
         ok = abs(got / want - 1) < (0.05 if "bounce" in t.description.lower() else 0.01)
         lines.append(f"| {t.description} | {want:.2f} | {got:.2f} | {_pct(got, want)} | {'yes' if ok else 'no'} |")
         if not ok:

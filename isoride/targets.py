@@ -19,7 +19,7 @@ import numpy as np
 from .errors import ConfigError
 from .modal import mac
 
-__all__ = ["Target", "TargetSet", "load_targets", "template", "assign", "PHRASES", "MIN_MAC"]
+__all__ = ["Target", "TargetSet", "load_targets", "template", "assign", "match", "PHRASES", "MIN_MAC"]
 
 PHRASES = {  # the paper's words for each DOF
     "sprung mass bounce": "y", "sprung mass pitch": "theta", "front unsprung hop": "y_f",
@@ -118,6 +118,13 @@ def assign(targets, shapes, dofs, strict=True):
             raise ValueError(f"{t.key} ({t.description!r}) matches no mode of the model "
                              f"(best MAC {score[k, best]:.2f}, with mode {best + 1})")
     return idx, score[np.arange(len(targets)), idx]
+
+
+def match(targets, modes, dofs, strict=True):
+    """[(target, mode index, {quantity: the model's value})] for modes (a ModalResult)."""
+    idx, _ = assign(targets, modes.mode_shapes, dofs, strict=strict)
+    return [(t, int(k), {"undamped_hz": float(modes.undamped_hz[k]), "damped_hz": float(modes.damped_hz[k]),
+                         "damping_ratio": float(modes.damping_ratio[k])}) for t, k in zip(targets, idx)]
 
 
 def load_targets(path) -> TargetSet:
