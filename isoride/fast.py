@@ -3,8 +3,8 @@
 Routes, all agreeing with a per-frequency ``numpy.linalg.solve`` to better than 1e-9:
 
 ``"c"``
-    the generated C kernels, threaded over the batch (OpenMP): on grids of at least
-    ``MODAL_MIN_POINTS`` frequencies, modal superposition ("c-modal": poles and residues from
+    the generated C kernels, threaded over the batch (OpenMP): on one thread and grids of
+    at least ``MODAL_MIN_POINTS`` frequencies, modal superposition ("c-modal": poles and residues from
     NumPy, then per frequency one reciprocal per pole and 4 multiply-adds per conjugate pair,
     output and input, frequencies in SIMD lanes); on shorter grids, or for a parameter set
     with a non-oscillating mode or ill-conditioned eigenvectors, a complex LU solve with
@@ -108,8 +108,8 @@ def modal_pairs(mats):
 def _c_psd(model, f_hz, params, speed, Gz, want_values, route, threads):
     from .kernels import c_modal_psd_batch, c_psd_batch
 
-    if route == "c":
-        route = "c-modal" if f_hz.size >= MODAL_MIN_POINTS else "c-lu"
+    if route == "c":   # measured: modal wins on one thread; on more, LU scales better (1.97x vs 1.7x)
+        route = "c-modal" if f_hz.size >= MODAL_MIN_POINTS and threads == 1 else "c-lu"
     if route == "c-lu":
         return c_psd_batch(model.kernel, params, f_hz, Gz, speed, want_values, threads)
     B, n = params.shape[0], len(model.dofs)
