@@ -395,6 +395,7 @@ void paper_iso3_matrices_batch(size_t count, const double *params,
 #define PAPER_ISO3_LANES 4
 typedef double paper_iso3_vd __attribute__((vector_size(8 * 4)));
 typedef long long paper_iso3_vl __attribute__((vector_size(8 * 4)));
+#define PAPER_ISO3_MASK(c) (c)      /* vector comparisons already give all-ones lanes */
 #define PAPER_ISO3_SEL(m, a, b) ((paper_iso3_vd)(((paper_iso3_vl)(a) & (m)) | ((paper_iso3_vl)(b) & ~(m))))
 static int paper_iso3_any(const paper_iso3_vl *m)
 {
@@ -409,6 +410,7 @@ static int paper_iso3_any(const paper_iso3_vl *m)
 #define PAPER_ISO3_LANES 1
 typedef double paper_iso3_vd;
 typedef long long paper_iso3_vl;
+#define PAPER_ISO3_MASK(c) (-(long long)(c))   /* 1/0 -> all ones/0, as a vector comparison gives */
 #define PAPER_ISO3_SEL(m, a, b) ((m) ? (a) : (b))
 #define paper_iso3_any(m) (*(m) != 0)
 #endif
@@ -435,37 +437,37 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     }
     /* column 0 */
     best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 1) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[5][0] * ar[5][0] + ai[5][0] * ai[5][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][0] * ar[6][0] + ai[6][0] * ai[6][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][0] * ar[7][0] + ai[7][0] * ai[7][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 0; j < 8; ++j) {
@@ -610,33 +612,33 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     xi[0][7] = xi[0][7] - fr * xi[0][0] - fi * xr[0][0];
     /* column 1 */
     best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[5][1] * ar[5][1] + ai[5][1] * ai[5][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][1] * ar[6][1] + ai[6][1] * ai[6][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][1] * ar[7][1] + ai[7][1] * ai[7][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 1; j < 8; ++j) {
@@ -751,29 +753,29 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     xi[0][7] = xi[0][7] - fr * xi[0][1] - fi * xr[0][1];
     /* column 2 */
     best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[5][2] * ar[5][2] + ai[5][2] * ai[5][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][2] * ar[6][2] + ai[6][2] * ai[6][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][2] * ar[7][2] + ai[7][2] * ai[7][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 2; j < 8; ++j) {
@@ -862,25 +864,25 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     xi[0][7] = xi[0][7] - fr * xi[0][2] - fi * xr[0][2];
     /* column 3 */
     best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[5][3] * ar[5][3] + ai[5][3] * ai[5][3];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][3] * ar[6][3] + ai[6][3] * ai[6][3];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][3] * ar[7][3] + ai[7][3] * ai[7][3];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 3; j < 8; ++j) {
@@ -947,21 +949,21 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     xi[0][7] = xi[0][7] - fr * xi[0][3] - fi * xr[0][3];
     /* column 4 */
     best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[5][4] * ar[5][4] + ai[5][4] * ai[5][4];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][4] * ar[6][4] + ai[6][4] * ai[6][4];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][4] * ar[7][4] + ai[7][4] * ai[7][4];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 4; j < 8; ++j) {
@@ -1010,17 +1012,17 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     xi[0][7] = xi[0][7] - fr * xi[0][4] - fi * xr[0][4];
     /* column 5 */
     best = ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[6][5] * ar[6][5] + ai[6][5] * ai[6][5];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][5] * ar[7][5] + ai[7][5] * ai[7][5];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 5; j < 8; ++j) {
@@ -1055,13 +1057,13 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     xi[0][7] = xi[0][7] - fr * xi[0][5] - fi * xr[0][5];
     /* column 6 */
     best = ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[7][6] * ar[7][6] + ai[7][6] * ai[7][6];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 6; j < 8; ++j) {
@@ -1086,9 +1088,9 @@ static void paper_iso3_solve1(const double *M, const double *C, const double *K,
     xi[0][7] = xi[0][7] - fr * xi[0][6] - fi * xr[0][6];
     /* column 7 */
     best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 7; j < 8; ++j) {
@@ -1222,37 +1224,37 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     }
     /* column 0 */
     best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 1) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[5][0] * ar[5][0] + ai[5][0] * ai[5][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][0] * ar[6][0] + ai[6][0] * ai[6][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][0] * ar[7][0] + ai[7][0] * ai[7][0];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 0; j < 8; ++j) {
@@ -1411,33 +1413,33 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     xi[1][7] = xi[1][7] - fr * xi[1][0] - fi * xr[1][0];
     /* column 1 */
     best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[5][1] * ar[5][1] + ai[5][1] * ai[5][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][1] * ar[6][1] + ai[6][1] * ai[6][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][1] * ar[7][1] + ai[7][1] * ai[7][1];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 1; j < 8; ++j) {
@@ -1564,29 +1566,29 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     xi[1][7] = xi[1][7] - fr * xi[1][1] - fi * xr[1][1];
     /* column 2 */
     best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[5][2] * ar[5][2] + ai[5][2] * ai[5][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][2] * ar[6][2] + ai[6][2] * ai[6][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][2] * ar[7][2] + ai[7][2] * ai[7][2];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 2; j < 8; ++j) {
@@ -1685,25 +1687,25 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     xi[1][7] = xi[1][7] - fr * xi[1][2] - fi * xr[1][2];
     /* column 3 */
     best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[5][3] * ar[5][3] + ai[5][3] * ai[5][3];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][3] * ar[6][3] + ai[6][3] * ai[6][3];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][3] * ar[7][3] + ai[7][3] * ai[7][3];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 3; j < 8; ++j) {
@@ -1778,21 +1780,21 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     xi[1][7] = xi[1][7] - fr * xi[1][3] - fi * xr[1][3];
     /* column 4 */
     best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[5][4] * ar[5][4] + ai[5][4] * ai[5][4];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[6][4] * ar[6][4] + ai[6][4] * ai[6][4];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][4] * ar[7][4] + ai[7][4] * ai[7][4];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 4; j < 8; ++j) {
@@ -1847,17 +1849,17 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     xi[1][7] = xi[1][7] - fr * xi[1][4] - fi * xr[1][4];
     /* column 5 */
     best = ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[6][5] * ar[6][5] + ai[6][5] * ai[6][5];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     m = ar[7][5] * ar[7][5] + ai[7][5] * ai[7][5];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 5; j < 8; ++j) {
@@ -1896,13 +1898,13 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     xi[1][7] = xi[1][7] - fr * xi[1][5] - fi * xr[1][5];
     /* column 6 */
     best = ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     m = ar[7][6] * ar[7][6] + ai[7][6] * ai[7][6];
-    gt = m > best;
+    gt = PAPER_ISO3_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = PAPER_ISO3_SEL(gt, m, best);
     for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 6; j < 8; ++j) {
@@ -1929,9 +1931,9 @@ static void paper_iso3_solve2(const double *M, const double *C, const double *K,
     xi[1][7] = xi[1][7] - fr * xi[1][6] - fi * xr[1][6];
     /* column 7 */
     best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
-    piv = best != best;  /* all false */
+    piv = PAPER_ISO3_MASK(best != best);  /* all false */
     for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_ISO3_MASK(piv == i);
         if (!paper_iso3_any(&sel))
             continue;
         for (j = 7; j < 8; ++j) {

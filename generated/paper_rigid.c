@@ -188,6 +188,7 @@ void paper_rigid_matrices_batch(size_t count, const double *params,
 #define PAPER_RIGID_LANES 4
 typedef double paper_rigid_vd __attribute__((vector_size(8 * 4)));
 typedef long long paper_rigid_vl __attribute__((vector_size(8 * 4)));
+#define PAPER_RIGID_MASK(c) (c)      /* vector comparisons already give all-ones lanes */
 #define PAPER_RIGID_SEL(m, a, b) ((paper_rigid_vd)(((paper_rigid_vl)(a) & (m)) | ((paper_rigid_vl)(b) & ~(m))))
 static int paper_rigid_any(const paper_rigid_vl *m)
 {
@@ -202,6 +203,7 @@ static int paper_rigid_any(const paper_rigid_vl *m)
 #define PAPER_RIGID_LANES 1
 typedef double paper_rigid_vd;
 typedef long long paper_rigid_vl;
+#define PAPER_RIGID_MASK(c) (-(long long)(c))   /* 1/0 -> all ones/0, as a vector comparison gives */
 #define PAPER_RIGID_SEL(m, a, b) ((m) ? (a) : (b))
 #define paper_rigid_any(m) (*(m) != 0)
 #endif
@@ -228,25 +230,25 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     }
     /* column 0 */
     best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 1) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     for (i = 1; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 0; j < 5; ++j) {
@@ -313,21 +315,21 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
     /* column 1 */
     best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     for (i = 2; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 1; j < 5; ++j) {
@@ -376,17 +378,17 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
     /* column 2 */
     best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     for (i = 3; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 2; j < 5; ++j) {
@@ -421,13 +423,13 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
     /* column 3 */
     best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     for (i = 4; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 3; j < 5; ++j) {
@@ -452,9 +454,9 @@ static void paper_rigid_solve1(const double *M, const double *C, const double *K
     xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
     /* column 4 */
     best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     for (i = 5; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 4; j < 5; ++j) {
@@ -540,25 +542,25 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     }
     /* column 0 */
     best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 1) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     for (i = 1; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 0; j < 5; ++j) {
@@ -633,21 +635,21 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     xi[1][4] = xi[1][4] - fr * xi[1][0] - fi * xr[1][0];
     /* column 1 */
     best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     for (i = 2; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 1; j < 5; ++j) {
@@ -702,17 +704,17 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     xi[1][4] = xi[1][4] - fr * xi[1][1] - fi * xr[1][1];
     /* column 2 */
     best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     for (i = 3; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 2; j < 5; ++j) {
@@ -751,13 +753,13 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     xi[1][4] = xi[1][4] - fr * xi[1][2] - fi * xr[1][2];
     /* column 3 */
     best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = m > best;
+    gt = PAPER_RIGID_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = PAPER_RIGID_SEL(gt, m, best);
     for (i = 4; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 3; j < 5; ++j) {
@@ -784,9 +786,9 @@ static void paper_rigid_solve2(const double *M, const double *C, const double *K
     xi[1][4] = xi[1][4] - fr * xi[1][3] - fi * xr[1][3];
     /* column 4 */
     best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = best != best;  /* all false */
+    piv = PAPER_RIGID_MASK(best != best);  /* all false */
     for (i = 5; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = PAPER_RIGID_MASK(piv == i);
         if (!paper_rigid_any(&sel))
             continue;
         for (j = 4; j < 5; ++j) {

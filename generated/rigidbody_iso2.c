@@ -415,6 +415,7 @@ void rigidbody_iso2_matrices_batch(size_t count, const double *params,
 #define RIGIDBODY_ISO2_LANES 4
 typedef double rigidbody_iso2_vd __attribute__((vector_size(8 * 4)));
 typedef long long rigidbody_iso2_vl __attribute__((vector_size(8 * 4)));
+#define RIGIDBODY_ISO2_MASK(c) (c)      /* vector comparisons already give all-ones lanes */
 #define RIGIDBODY_ISO2_SEL(m, a, b) ((rigidbody_iso2_vd)(((rigidbody_iso2_vl)(a) & (m)) | ((rigidbody_iso2_vl)(b) & ~(m))))
 static int rigidbody_iso2_any(const rigidbody_iso2_vl *m)
 {
@@ -429,6 +430,7 @@ static int rigidbody_iso2_any(const rigidbody_iso2_vl *m)
 #define RIGIDBODY_ISO2_LANES 1
 typedef double rigidbody_iso2_vd;
 typedef long long rigidbody_iso2_vl;
+#define RIGIDBODY_ISO2_MASK(c) (-(long long)(c))   /* 1/0 -> all ones/0, as a vector comparison gives */
 #define RIGIDBODY_ISO2_SEL(m, a, b) ((m) ? (a) : (b))
 #define rigidbody_iso2_any(m) (*(m) != 0)
 #endif
@@ -455,37 +457,37 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     }
     /* column 0 */
     best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 1) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[5][0] * ar[5][0] + ai[5][0] * ai[5][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][0] * ar[6][0] + ai[6][0] * ai[6][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][0] * ar[7][0] + ai[7][0] * ai[7][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 0; j < 8; ++j) {
@@ -630,33 +632,33 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     xi[0][7] = xi[0][7] - fr * xi[0][0] - fi * xr[0][0];
     /* column 1 */
     best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[5][1] * ar[5][1] + ai[5][1] * ai[5][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][1] * ar[6][1] + ai[6][1] * ai[6][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][1] * ar[7][1] + ai[7][1] * ai[7][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 1; j < 8; ++j) {
@@ -771,29 +773,29 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     xi[0][7] = xi[0][7] - fr * xi[0][1] - fi * xr[0][1];
     /* column 2 */
     best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[5][2] * ar[5][2] + ai[5][2] * ai[5][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][2] * ar[6][2] + ai[6][2] * ai[6][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][2] * ar[7][2] + ai[7][2] * ai[7][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 2; j < 8; ++j) {
@@ -882,25 +884,25 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     xi[0][7] = xi[0][7] - fr * xi[0][2] - fi * xr[0][2];
     /* column 3 */
     best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[5][3] * ar[5][3] + ai[5][3] * ai[5][3];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][3] * ar[6][3] + ai[6][3] * ai[6][3];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][3] * ar[7][3] + ai[7][3] * ai[7][3];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 3; j < 8; ++j) {
@@ -967,21 +969,21 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     xi[0][7] = xi[0][7] - fr * xi[0][3] - fi * xr[0][3];
     /* column 4 */
     best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[5][4] * ar[5][4] + ai[5][4] * ai[5][4];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][4] * ar[6][4] + ai[6][4] * ai[6][4];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][4] * ar[7][4] + ai[7][4] * ai[7][4];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 4; j < 8; ++j) {
@@ -1030,17 +1032,17 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     xi[0][7] = xi[0][7] - fr * xi[0][4] - fi * xr[0][4];
     /* column 5 */
     best = ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[6][5] * ar[6][5] + ai[6][5] * ai[6][5];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][5] * ar[7][5] + ai[7][5] * ai[7][5];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 5; j < 8; ++j) {
@@ -1075,13 +1077,13 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     xi[0][7] = xi[0][7] - fr * xi[0][5] - fi * xr[0][5];
     /* column 6 */
     best = ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[7][6] * ar[7][6] + ai[7][6] * ai[7][6];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 6; j < 8; ++j) {
@@ -1106,9 +1108,9 @@ static void rigidbody_iso2_solve1(const double *M, const double *C, const double
     xi[0][7] = xi[0][7] - fr * xi[0][6] - fi * xr[0][6];
     /* column 7 */
     best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 7; j < 8; ++j) {
@@ -1242,37 +1244,37 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     }
     /* column 0 */
     best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 1) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[5][0] * ar[5][0] + ai[5][0] * ai[5][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][0] * ar[6][0] + ai[6][0] * ai[6][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][0] * ar[7][0] + ai[7][0] * ai[7][0];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 0; j < 8; ++j) {
@@ -1431,33 +1433,33 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     xi[1][7] = xi[1][7] - fr * xi[1][0] - fi * xr[1][0];
     /* column 1 */
     best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 2) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[5][1] * ar[5][1] + ai[5][1] * ai[5][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][1] * ar[6][1] + ai[6][1] * ai[6][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][1] * ar[7][1] + ai[7][1] * ai[7][1];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 1; j < 8; ++j) {
@@ -1584,29 +1586,29 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     xi[1][7] = xi[1][7] - fr * xi[1][1] - fi * xr[1][1];
     /* column 2 */
     best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 3) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[5][2] * ar[5][2] + ai[5][2] * ai[5][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][2] * ar[6][2] + ai[6][2] * ai[6][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][2] * ar[7][2] + ai[7][2] * ai[7][2];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 2; j < 8; ++j) {
@@ -1705,25 +1707,25 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     xi[1][7] = xi[1][7] - fr * xi[1][2] - fi * xr[1][2];
     /* column 3 */
     best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 4) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[5][3] * ar[5][3] + ai[5][3] * ai[5][3];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][3] * ar[6][3] + ai[6][3] * ai[6][3];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][3] * ar[7][3] + ai[7][3] * ai[7][3];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 3; j < 8; ++j) {
@@ -1798,21 +1800,21 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     xi[1][7] = xi[1][7] - fr * xi[1][3] - fi * xr[1][3];
     /* column 4 */
     best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[5][4] * ar[5][4] + ai[5][4] * ai[5][4];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 5) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[6][4] * ar[6][4] + ai[6][4] * ai[6][4];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][4] * ar[7][4] + ai[7][4] * ai[7][4];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 4; j < 8; ++j) {
@@ -1867,17 +1869,17 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     xi[1][7] = xi[1][7] - fr * xi[1][4] - fi * xr[1][4];
     /* column 5 */
     best = ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[6][5] * ar[6][5] + ai[6][5] * ai[6][5];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 6) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     m = ar[7][5] * ar[7][5] + ai[7][5] * ai[7][5];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 5; j < 8; ++j) {
@@ -1916,13 +1918,13 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     xi[1][7] = xi[1][7] - fr * xi[1][5] - fi * xr[1][5];
     /* column 6 */
     best = ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     m = ar[7][6] * ar[7][6] + ai[7][6] * ai[7][6];
-    gt = m > best;
+    gt = RIGIDBODY_ISO2_MASK(m > best);
     piv = (gt & 7) | (~gt & piv);
     best = RIGIDBODY_ISO2_SEL(gt, m, best);
     for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 6; j < 8; ++j) {
@@ -1949,9 +1951,9 @@ static void rigidbody_iso2_solve2(const double *M, const double *C, const double
     xi[1][7] = xi[1][7] - fr * xi[1][6] - fi * xr[1][6];
     /* column 7 */
     best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
-    piv = best != best;  /* all false */
+    piv = RIGIDBODY_ISO2_MASK(best != best);  /* all false */
     for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = piv == i;
+        sel = RIGIDBODY_ISO2_MASK(piv == i);
         if (!rigidbody_iso2_any(&sel))
             continue;
         for (j = 7; j < 8; ++j) {

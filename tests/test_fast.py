@@ -209,3 +209,41 @@ def test_c_modal_kernel_standalone(model, flags, tmp_path, cc):
     f = 0.7 + 4.1 * np.arange(7)
     ref = reference_psd(model, f, p[None])[0] / road_spectrum("A").temporal(f, SPEED)[:, None] * (1e-6 / f**2)[:, None]
     np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+ZERO_PIVOT_DRIVER = r"""
+#include <stdio.h>
+#include "paper_iso2.h"
+int main(void) {
+    double p[PAPER_ISO2_NPARAM], f[4], G[4] = {1.0, 1.0, 1.0, 1.0}, S[4 * PAPER_ISO2_NDOF], rms[PAPER_ISO2_NDOF];
+    int i;
+    for (i = 0; i < PAPER_ISO2_NPARAM; ++i) if (scanf("%lf", &p[i]) != 1) return 2;
+    for (i = 0; i < 4; ++i) if (scanf("%lf", &f[i]) != 1) return 2;
+    if (paper_iso2_psd_batch(1, p, 4, f, G, 20.0, S, rms, 1) != 0) return 3;
+    for (i = 0; i < 4 * PAPER_ISO2_NDOF; ++i) printf("%.17g\n", S[i]);
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize("flags", [["-O2"], ["-O2", "-DISORIDE_SCALAR"]], ids=["vector", "scalar-c99"])
+def test_c_pivoting_survives_a_vanishing_first_pivot(model, flags, tmp_path, cc):
+    """Undamped sprung connections: at w^2 = K00/M00 the first pivot is exactly zero, so a
+    solve whose pivot choice is wrong divides by zero."""
+    p = model.parameter_vector().copy()
+    for name in ("c_f", "c_r", "iso1_cy", "iso2_cy", "iso1_cx", "iso2_cx"):
+        p[model.parameter_names.index(name)] = 0.0
+    M, C, K, Kh, Ch = model.matrices(p)
+    assert C[0, 0] == 0
+    f0 = np.sqrt(K[0, 0] / M[0, 0]) / (2 * np.pi)
+    f = np.array([f0, 1.3 * f0, f0, 0.7 * f0])
+    (tmp_path / "d.c").write_text(ZERO_PIVOT_DRIVER)
+    exe = tmp_path / "d"
+    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(GENERATED),
+             "-o", str(exe), str(tmp_path / "d.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
+    assert r.returncode == 0, r.stderr
+    r = run([str(exe)], input=" ".join(repr(float(x)) for x in [*p, *f]))
+    assert r.returncode == 0, r.stderr
+    got = np.array(r.stdout.split(), dtype=float).reshape(4, 8)
+    ref = reference_psd(model, f, p[None])[0] / road_spectrum("A").temporal(f, SPEED)[:, None]
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
