@@ -192,8 +192,7 @@ def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto"
 def psd_batch(model, f_hz, params, speed, spectrum, rms_only=False, route="auto", threads=None):
     """Acceleration PSD (B, N, n) and rms (B, n); the PSD is None with ``rms_only``."""
     route = pick_route(model, route)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        Gz = np.where(f_hz > 0, spectrum.temporal(np.where(f_hz > 0, f_hz, 1.0), speed), 0.0)
+    Gz = spectrum.acceleration_input(f_hz, speed)
     if route.startswith("c"):
         return _c_psd(model, f_hz, params, speed, Gz, not rms_only, route, threads or default_threads())
     weight = (2 * np.pi * f_hz) ** 4 * Gz                          # |w^2|^2 G_z

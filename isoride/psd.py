@@ -72,7 +72,5 @@ def psd(model_or_system, f_hz, speed, road="A", params=None, rms_only=False, rou
         m = model_or_system
         return PSDResult(f, values, rms, v, spectrum, m.dofs, m.dof_units)
     H = frf(model_or_system, f, kind="acceleration", speed=v, params=params)
-    Gz = spectrum.temporal(f, v)
-    with np.errstate(invalid="ignore"):
-        S = np.where(f[:, None] > 0, np.abs(H.values) ** 2 * Gz[:, None], 0.0)  # a(0) = 0
+    S = np.abs(H.values) ** 2 * spectrum.acceleration_input(f, v)[:, None]
     return PSDResult(f, S, integrate_rms(f, S, axis=0), v, spectrum, H.dofs, H.dof_units)

@@ -54,6 +54,13 @@ class RoadSpectrum:
             return np.where(f > 0, self.spatial(np.where(f > 0, f, 1.0) / v) / v, np.inf)
 
 
+    def acceleration_input(self, f_hz, speed):
+        """G_z(f) for acceleration PSDs: as :meth:`temporal`, but 0 at f = 0, where the
+        acceleration (w^2 times the displacement) vanishes and G_z would be infinite."""
+        f = np.asarray(f_hz, dtype=float)
+        return np.where(f > 0, self.temporal(np.where(f > 0, f, 1.0), speed), 0.0)
+
+
 def road_spectrum(road) -> RoadSpectrum:
     """A RoadSpectrum from an ISO 8608 class letter ("A"-"H") or a RoadSpectrum."""
     if isinstance(road, RoadSpectrum):
