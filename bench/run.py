@@ -25,7 +25,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import isoride  # noqa: E402
-from isoride.roads import road_spectrum  # noqa: E402
+from isoride.analysis.roads import road_spectrum  # noqa: E402
 
 SPEED, ROAD, VARIED = 20.0, "A", "iso1_ky"
 
@@ -174,9 +174,9 @@ def import_time(rounds=7):
 
 
 def calibration_time():
-    from isoride.calibrate import calibrate
-    from isoride.config import models_dir
-    from isoride.targets import load_targets
+    from isoride.studies.calibrate import calibrate
+    from isoride.core.config import models_dir
+    from isoride.studies.targets import load_targets
 
     model = isoride.load("kaul2019")
     targets = load_targets(models_dir() / "targets" / "paper-table1.toml")
@@ -205,7 +205,7 @@ def main(argv=None):
             f"{r['ratio_vs_control']:10.1f} {r['max_rel_err']:12.2g}")
     timings = {"derive_s": derive_timings(), "startup_s": import_time(), "calibrate_paper_s": calibration_time()}
     log("\n" + json.dumps(timings, indent=2))
-    from isoride.output import dumps, write_text_atomic
+    from isoride.core.output import dumps, write_text_atomic
 
     batch = [r for r in rows if r["case"] == f"B={B} x N=1000"]
     write_text_atomic(args.out, dumps({"rows": batch, "single_set_rows": [r for r in rows if r not in batch],

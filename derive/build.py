@@ -14,9 +14,9 @@ import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from isoride.config import load_config, models_dir
-from isoride.errors import IsorideError
-from isoride.topology import Topology
+from isoride.core.config import load_config, models_dir
+from isoride.core.errors import IsorideError
+from isoride.core.topology import Topology
 
 from .codegen import kernel_spec
 from .energies import energies

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from isoride.topology import DOF_DESCRIPTIONS, DOF_UNITS, Topology
+from isoride.core.topology import DOF_DESCRIPTIONS, DOF_UNITS, Topology
 
 from .energies import INPUTS, Energies
 from .lagrange import Matrices
@@ -41,7 +41,7 @@ class KernelSpec:
     dof_descriptions: tuple
     dof_units: tuple
     inputs: tuple
-    parameters: tuple            # isoride.topology.Parameter
+    parameters: tuple            # isoride.core.topology.Parameter
     shapes: dict                 # matrix name -> (rows, cols)
     temporaries: tuple           # (name, python, c)
     entries: tuple               # Entry, nonzero only

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from isoride.topology import ISOLATED_DOFS, Topology
+from isoride.core.topology import ISOLATED_DOFS, Topology
 
 __all__ = ["Energies", "Connector", "energies", "coordinates", "INPUTS"]
 

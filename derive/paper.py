@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 
 import sympy as sp
 
-from isoride.topology import Topology
+from isoride.core.topology import Topology
 
 from .energies import energies, rate
 from .lagrange import matrices

@@ -111,7 +111,7 @@ int paper_iso4_frf_batch(size_t count, const double *params, size_t nfreq, const
 
 /*
  * The same PSD by modal superposition, from the poles and residues of each parameter set
- * (computed by the caller, e.g. isoride.fast.modal_poles): lam (count, NDOF, 2) holds one pole
+ * (computed by the caller, e.g. isoride.kernels.routes.modal_poles): lam (count, NDOF, 2) holds one pole
  * of each conjugate pair (re, im; every mode oscillating), res (count, 4, NDOF, NDOF) the real
  * and imaginary parts of the front and rear residues [i][m], delay (count) = wheelbase/speed.
  */

@@ -26,5 +26,5 @@ def __getattr__(name):
     if name in ("roads", "comfort"):
         import importlib
 
-        return importlib.import_module(f".{name}", __name__)
+        return importlib.import_module(f".analysis.{name}", __name__)
     raise AttributeError(f"module 'isoride' has no attribute {name!r}")

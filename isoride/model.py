@@ -6,10 +6,10 @@ from collections import namedtuple
 
 import numpy as np
 
-from .config import ModelConfig, load_config
-from .errors import ConfigError
-from .kernels import get_kernel
-from .topology import DOF_DESCRIPTIONS, DOF_UNITS
+from .core.config import ModelConfig, load_config
+from .core.errors import ConfigError
+from .kernels.loader import get_kernel
+from .core.topology import DOF_DESCRIPTIONS, DOF_UNITS
 
 __all__ = ["Model", "Matrices", "load", "BACKENDS"]
 
@@ -47,6 +47,11 @@ class Model:
     @property
     def dof_descriptions(self) -> tuple:
         return tuple(DOF_DESCRIPTIONS[d] for d in self.dofs)
+
+    @property
+    def parameters(self) -> tuple:
+        """The parameter spec entries (``.name``, ``.unit``, ``.path``, ``.bounds`` …), in kernel order."""
+        return self.topology.parameters
 
     @property
     def parameter_names(self) -> tuple:
@@ -89,7 +94,7 @@ class Model:
 
     def system(self, params=None):
         """The :class:`~isoride.system.LinearSystem` at ``params`` (default: the config's)."""
-        from .system import LinearSystem
+        from .kernels.system import LinearSystem
 
         if params is not None and np.ndim(params) != 1:
             raise ValueError("system() takes one parameter vector; use matrices() for batches")
@@ -119,22 +124,22 @@ class Model:
 
     # --- analyses (each in its own module) ----------------------------------------------
     def modal(self, params=None):
-        from .modal import modal
+        from .analysis.modal import modal
 
         return modal(self, params)
 
     def frf(self, f_hz, kind="displacement", speed=None, params=None, **kwargs):
-        from .frf import frf
+        from .analysis.frf import frf
 
         return frf(self, f_hz, kind=kind, speed=speed, params=params, **kwargs)
 
     def psd(self, f_hz, speed, road="A", params=None, **kwargs):
-        from .psd import psd
+        from .analysis.psd import psd
 
         return psd(self, f_hz, speed, road=road, params=params, **kwargs)
 
     def time_response(self, t, road):
-        from .timeresp import time_response
+        from .analysis.timeresp import time_response
 
         return time_response(self, t, road)
 

@@ -7,14 +7,15 @@ import pytest
 
 import isoride
 from conftest import ISORIDE, run
-from isoride.comfort import comfort, comfort_bands, weighting
-from isoride.errors import InputError
-from isoride.frf import frf, wheelbase_filter
-from isoride.modal import modal
-from isoride.psd import psd
-from isoride.roads import ISO8608, ISO8608_CLASSES, RoadSpectrum, Sinusoid, road_spectrum
-from isoride.system import LinearSystem
-from isoride.timeresp import time_response
+from isoride.analysis.comfort import comfort, comfort_bands, weighting
+from isoride.core.errors import InputError
+from isoride.analysis.frf import frf
+from isoride.kernels.system import wheelbase_filter
+from isoride.analysis.modal import modal
+from isoride.analysis.psd import psd
+from isoride.analysis.roads import ISO8608, ISO8608_CLASSES, RoadSpectrum, Sinusoid, road_spectrum
+from isoride.kernels.system import LinearSystem
+from isoride.analysis.timeresp import time_response
 
 
 def sdof(m=10.0, k=4e4, c=120.0, wheelbase=1.0):
@@ -260,10 +261,10 @@ def test_cli_psd_csv(tmp_path):
 
 
 def test_report_writes_every_figure(tmp_path, paper_model):
-    from isoride.report import write_report
+    from isoride.present.report import write_report
 
-    from isoride.config import models_dir
-    from isoride.targets import load_targets
+    from isoride.core.config import models_dir
+    from isoride.studies.targets import load_targets
 
     targets = load_targets(models_dir() / "targets" / "paper-table1.toml")
     index = write_report(paper_model, tmp_path / "rep", {"duration_s": 0.5}, targets=targets)

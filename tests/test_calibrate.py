@@ -7,10 +7,10 @@ import pytest
 
 import isoride
 from conftest import ISORIDE, ROOT, run
-from isoride.calibrate import _Problem, calibrate
-from isoride.config import load_config
-from isoride.errors import ConfigError, InputError
-from isoride.targets import Target, TargetSet, load_targets
+from isoride.studies.calibrate import _Problem, calibrate
+from isoride.core.config import load_config
+from isoride.core.errors import ConfigError, InputError
+from isoride.studies.targets import Target, TargetSet, load_targets
 
 PAPER_TARGETS = ROOT / "models" / "targets" / "paper-table1.toml"
 
@@ -168,6 +168,6 @@ def test_cli_calibrate_unknown_free_parameter(tmp_path):
 
 
 def test_reproduction_page_is_current():
-    from isoride.reproduce import reproduction_page
+    from isoride.studies.reproduce import reproduction_page
 
     assert (ROOT / "docs" / "reproduction.md").read_text() == reproduction_page("kaul2019")

@@ -7,8 +7,8 @@ import pytest
 
 import isoride
 from conftest import ISORIDE, ROOT, run
-from isoride.config import load_config, shipped_models
-from isoride.errors import ConfigError
+from isoride.core.config import load_config, shipped_models
+from isoride.core.errors import ConfigError
 
 BASE = (ROOT / "models" / "kaul2019.toml").read_text()
 

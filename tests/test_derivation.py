@@ -7,7 +7,7 @@ import sympy as sp
 from conftest import random_values
 from isoride.derive.energies import energies
 from isoride.derive.lagrange import matrices
-from isoride.topology import Topology
+from isoride.core.topology import Topology
 from reference_assembly import assemble
 
 TOPOLOGIES = [Topology("paper", "isolated", 1), Topology("paper", "isolated", 2),

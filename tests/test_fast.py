@@ -5,9 +5,9 @@ import pytest
 
 import isoride
 from conftest import GENERATED, random_values, run
-from isoride.fast import frf_batch, psd_batch
-from isoride.roads import road_spectrum
-from isoride.topology import Topology
+from isoride.kernels.routes import frf_batch, psd_batch
+from isoride.analysis.roads import road_spectrum
+from isoride.core.topology import Topology
 
 SPEED = 20.0
 
@@ -87,7 +87,7 @@ def test_c_and_modal_on_other_topologies(name, rng, cc):
 
 
 def test_c_modal_falls_back_to_lu_for_an_overdamped_mode(model, cc):
-    from isoride.fast import modal_pairs
+    from isoride.kernels.routes import modal_pairs
 
     P = np.tile(model.parameter_vector(), (3, 1))
     P[1, model.parameter_names.index("c_tf")] = 2e5          # front hop far past critical damping
@@ -161,8 +161,8 @@ def test_c_psd_kernel_standalone(flags, tmp_path, rng, cc):
     assert r.returncode == 0, r.stderr
     got = np.array(r.stdout.split(), dtype=float).reshape(7, 8)
     f = 0.7 + 4.1 * np.arange(7)
-    from isoride.frf import transmissibility, wheelbase_filter
-    from isoride.kernels import get_kernel
+    from isoride.kernels.system import transmissibility, wheelbase_filter
+    from isoride.kernels.loader import get_kernel
 
     mats = get_kernel("paper_iso2").matrices_numpy(vec)
     H = wheelbase_filter(transmissibility(*mats, f), f, 20.0, v["p"])
@@ -192,7 +192,7 @@ int main(void) {
                          ids=["vector", "sanitizers"])
 def test_c_modal_kernel_standalone(model, flags, tmp_path, cc):
     """The modal PSD kernel built on its own, fed with poles and residues from NumPy."""
-    from isoride.fast import modal_pairs
+    from isoride.kernels.routes import modal_pairs
 
     (tmp_path / "d.c").write_text(MODAL_DRIVER)
     exe = tmp_path / "d"

@@ -11,8 +11,8 @@ from conftest import GENERATED, random_values, run
 from isoride import generated
 from isoride.derive.energies import energies
 from isoride.derive.lagrange import matrices
-from isoride.kernels import get_kernel
-from isoride.topology import Topology
+from isoride.kernels.loader import get_kernel
+from isoride.core.topology import Topology
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 

@@ -43,7 +43,7 @@ assert isoride.__file__.startswith({str(target)!r}), isoride.__file__
 m = isoride.load("kaul2019")
 r = m.modal()
 print(round(r.undamped_hz[0], 3), m.kernel.source_dir.name)
-from isoride.cli import main
+from isoride.cli.main import main
 sys.exit(main(["psd", "kaul2019", "--points", "10", "--json"]))
 """
     r = run([sys.executable, "-c", code], cwd=tmp_path)
@@ -56,8 +56,8 @@ def test_missing_kernel_without_sympy_says_run_make_derive(tmp_path):
     code = """
 import sys
 sys.modules["sympy"] = None
-from isoride.kernels import get_kernel
-from isoride.errors import KernelError
+from isoride.kernels.loader import get_kernel
+from isoride.core.errors import KernelError
 try:
     get_kernel("rigidbody_iso7")
 except KernelError as exc:

@@ -7,9 +7,9 @@ import pytest
 
 import isoride
 from conftest import ROOT, run
-from isoride.errors import InputError
-from isoride.roads import ISO8608
-from isoride.timeresp import time_response
+from isoride.core.errors import InputError
+from isoride.analysis.roads import ISO8608
+from isoride.analysis.timeresp import time_response
 from reference_assembly import assemble
 
 BASE = (ROOT / "models" / "kaul2019.toml").read_text()
@@ -18,7 +18,7 @@ BASE = (ROOT / "models" / "kaul2019.toml").read_text()
 def test_without_a_compiler_numpy_is_used_with_a_warning(tmp_path):
     code = """
 import warnings, numpy as np, isoride
-from isoride.kernels import CFallbackWarning
+from isoride.kernels.loader import CFallbackWarning
 m = isoride.load("kaul2019")
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
@@ -49,7 +49,7 @@ angle = "{10 * i} deg"
 ''' for i in range(3))
     path = tmp_path / "five.toml"
     path.write_text(BASE + extra)
-    from isoride.kernels import get_kernel
+    from isoride.kernels.loader import get_kernel
 
     get_kernel.cache_clear()
     m = isoride.load(path)

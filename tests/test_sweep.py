@@ -4,8 +4,8 @@ import pytest
 
 import isoride
 from conftest import ISORIDE, run
-from isoride.errors import InputError
-from isoride.sweep import parse_vary, sweep
+from isoride.core.errors import InputError
+from isoride.studies.sweep import parse_vary, sweep
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def test_cli_sweep_csv(tmp_path):
 
 
 def test_sweep_comfort_matches_single_comfort(model):
-    from isoride.comfort import comfort
+    from isoride.analysis.comfort import comfort
 
     varied = dict([parse_vary(model, "c_r=400:1200:3")])
     r = sweep(model, varied, np.geomspace(0.5, 50.0, 50), 20.0, "A", comfort=True)

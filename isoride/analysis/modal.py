@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .system import LinearSystem, as_system
+from ..kernels.system import LinearSystem, as_system
 
 __all__ = ["ModalResult", "modal", "mac", "describe_mode"]
 
@@ -73,7 +73,7 @@ class ModalResult:
         return "\n".join(rows)
 
     def plot(self, ax=None):
-        from .plots import plot_modes
+        from ..present.plots import plot_modes
 
         return plot_modes(self, ax=ax)
 

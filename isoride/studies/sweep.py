@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from ..core.errors import InputError
 
 __all__ = ["SweepResult", "sweep", "parse_vary", "MAX_SETS"]
 
@@ -91,7 +91,7 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
     res = model.psd(f_hz, speed, road, params=P, rms_only=True, threads=threads, route=route)
     av = None
     if comfort:
-        from .comfort import comfort_batch
+        from ..analysis.comfort import comfort_batch
 
         av = comfort_batch(model, P, speed, road, threads=threads)
     return SweepResult(names, grid, res.rms, model.dofs, float(speed), res.road.label, av)

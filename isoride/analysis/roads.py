@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .system import check_speed
+from ..core.errors import InputError
+from ..kernels.system import check_speed
 
 __all__ = ["ISO8608_CLASSES", "RoadSpectrum", "road_spectrum", "Sinusoid", "ISO8608"]
 

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import models_dir
-from .model import load
-from .psd import psd
-from .roads import Sinusoid
+from ..core.config import models_dir
+from ..model import load
+from ..analysis.psd import psd
+from ..analysis.roads import Sinusoid
 from .targets import load_targets, match
-from .timeresp import time_response
+from ..analysis.timeresp import time_response
 
 __all__ = ["reproduction_page", "paper_claims"]
 
@@ -64,7 +64,7 @@ def paper_claims(model) -> list:
 
 def _steeper_road_note(model) -> str:
     """Where the unsprung hop PSD peaks sit on a road spectrum falling faster than n^-2."""
-    from .roads import RoadSpectrum
+    from ..analysis.roads import RoadSpectrum
 
     f = np.linspace(0.5, 50.0, 4951)
     road = RoadSpectrum(16e-6, waviness=2.5, label="Gd(n0) = 16e-6 m^3, w = 2.5")

@@ -12,14 +12,9 @@ import numpy as np
 
 from .frf import frf
 from .roads import RoadSpectrum, road_spectrum
-from .system import check_frequencies, check_speed
+from ..kernels.system import check_frequencies, check_speed, integrate_rms
 
-__all__ = ["PSDResult", "psd", "integrate_rms"]
-
-
-def integrate_rms(f_hz, S, axis=-2) -> np.ndarray:
-    """sqrt of the integral of S over f (trapezoid rule) along ``axis``."""
-    return np.sqrt(np.trapezoid(S, f_hz, axis=axis))
+__all__ = ["PSDResult", "psd"]
 
 
 @dataclass(frozen=True)
@@ -48,7 +43,7 @@ class PSDResult:
         return ["f_hz", *self.dofs], [[f, *row] for f, row in zip(self.f_hz, self.values)]
 
     def plot(self, dofs=None, ax=None, label=None):
-        from .plots import plot_psd
+        from ..present.plots import plot_psd
 
         return plot_psd(self, dofs=dofs, ax=ax, label=label)
 
@@ -65,7 +60,7 @@ def psd(model_or_system, f_hz, speed, road="A", params=None, rms_only=False, rou
     v = check_speed(speed)
     spectrum = road_spectrum(road)
     if params is not None and np.ndim(params) == 2:
-        from .fast import psd_batch
+        from ..kernels.routes import psd_batch
 
         values, rms = psd_batch(model_or_system, f, np.asarray(params, float), v, spectrum,
                                 rms_only=rms_only, route=route, threads=threads)

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .modal import modal
-from .system import LinearSystem
+from ..core.errors import InputError
+from ..analysis.modal import modal
+from ..kernels.system import LinearSystem
 from .targets import QUANTITIES, TargetSet, match
 
 __all__ = ["calibrate", "CalibrationResult", "DEFAULT_BOUNDS", "TARGET_PRECISION"]

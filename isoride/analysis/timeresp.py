@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .system import as_system
+from ..core.errors import InputError
+from ..kernels.system import as_system
 
 __all__ = ["TimeResponse", "time_response", "foh_step_matrices"]
 
@@ -36,7 +36,7 @@ class TimeResponse:
                 [[t, *u, *q] for t, u, q in zip(self.t, self.road, self.displacement)])
 
     def plot(self, dofs=None, ax=None):
-        from .plots import plot_time
+        from ..present.plots import plot_time
 
         return plot_time(self, dofs=dofs, ax=ax)
 

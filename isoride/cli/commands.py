@@ -5,28 +5,28 @@ import sys
 
 import numpy as np
 
-from .errors import InputError
+from ..core.errors import InputError
 
 __all__ = ["register"]
 
 
 def load_model(args):
     """The CONFIG argument's model, or its rigid-mount twin with --rigid."""
-    from .model import load
+    from ..model import load
 
     model = load(args.config)
     return model.rigid() if getattr(args, "rigid", False) else model
 
 
 def _grid(args):
-    from .system import frequency_grid
+    from ..kernels.system import frequency_grid
 
     return frequency_grid(args.fmin, args.fmax, args.points, log=not args.linear)
 
 
 def _emit(args, result, text):
     """--json to stdout, --csv to a file (whole or not at all), else the text form."""
-    from .output import csv_text, dumps, write_text_atomic
+    from ..core.output import csv_text, dumps, write_text_atomic
 
     if getattr(args, "csv", None):
         header, rows = result.csv_rows()
@@ -54,7 +54,7 @@ def cmd_frf(args):
 
 
 def _road(args):
-    from .roads import RoadSpectrum, road_spectrum
+    from ..analysis.roads import RoadSpectrum, road_spectrum
 
     if args.gd is not None:
         return RoadSpectrum(args.gd, args.waviness)
@@ -72,7 +72,7 @@ def cmd_psd(args):
 
 
 def cmd_time(args):
-    from .roads import ISO8608, Sinusoid
+    from ..analysis.roads import ISO8608, Sinusoid
 
     model = load_model(args)
     if args.dt <= 0 or args.duration <= 0:
@@ -91,7 +91,7 @@ def cmd_time(args):
 
 
 def cmd_comfort(args):
-    from .comfort import comfort
+    from ..analysis.comfort import comfort
 
     model = load_model(args)
     seat = tuple(args.seat) if args.seat else None
@@ -100,7 +100,7 @@ def cmd_comfort(args):
             + "\n".join(f"  {k:>8}: a_w = {v:.4f}" for k, v in r.weighted_rms.items())
             + f"\n  total a_v = {r.total:.4f} m/s² ({', '.join(r.bands)})")
     if args.json:
-        from .output import dumps
+        from ..core.output import dumps
 
         sys.stdout.write(dumps(r.to_dict()))
     else:
@@ -108,8 +108,8 @@ def cmd_comfort(args):
 
 
 def cmd_compare(args):
-    from .compare import compare
-    from .output import dumps
+    from ..analysis.compare import compare
+    from ..core.output import dumps
 
     model = load_model(args)
     if not model.topology.isolated:
@@ -122,11 +122,11 @@ def cmd_compare(args):
 
 
 def cmd_report(args):
-    from .report import write_report
+    from ..present.report import write_report
 
     targets = None
     if args.targets:
-        from .targets import load_targets
+        from ..studies.targets import load_targets
 
         targets = load_targets(args.targets)
     path = write_report(load_model(args), args.out, targets=targets)
@@ -136,7 +136,7 @@ def cmd_report(args):
 def cmd_sweep(args):
     import time
 
-    from .sweep import parse_vary, sweep
+    from ..studies.sweep import parse_vary, sweep
 
     model = load_model(args)
     varied = dict(parse_vary(model, v) for v in args.vary)
@@ -160,12 +160,12 @@ def cmd_sweep(args):
 
 
 def cmd_calibrate(args):
-    from .calibrate import calibrate
-    from .config import load_config, resolve_model_path
-    from .configwrite import apply_values
-    from .model import load
-    from .output import dumps, write_text_atomic
-    from .targets import load_targets
+    from ..studies.calibrate import calibrate
+    from ..core.config import load_config, resolve_model_path
+    from ..core.configwrite import apply_values
+    from ..model import load
+    from ..core.output import dumps, write_text_atomic
+    from ..studies.targets import load_targets
 
     model = load(args.config)
     targets = load_targets(args.targets)
@@ -201,8 +201,8 @@ def cmd_calibrate(args):
 
 
 def cmd_reproduce(args):
-    from .output import write_text_atomic
-    from .reproduce import reproduction_page
+    from ..core.output import write_text_atomic
+    from ..studies.reproduce import reproduction_page
 
     text = reproduction_page(args.config, args.targets)
     if args.out:

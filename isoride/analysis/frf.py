@@ -10,26 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .system import as_system, check_frequencies, check_speed
+from ..kernels.system import as_system, check_frequencies, check_speed, transmissibility, wheelbase_filter
 
-__all__ = ["FRFResult", "frf", "transmissibility", "wheelbase_filter", "KINDS"]
+__all__ = ["FRFResult", "frf", "KINDS"]
 
 KINDS = ("displacement", "acceleration")
-
-
-def transmissibility(M, C, K, Khat, Chat, f_hz) -> np.ndarray:
-    """T of Eq. 9 for one system, shape (len(f_hz), n, 2), by a solve per frequency."""
-    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
-    Z = K[None] - (w**2)[:, None, None] * M[None] + 1j * w[:, None, None] * C[None]
-    rhs = Khat[None] + 1j * w[:, None, None] * Chat[None]
-    return np.linalg.solve(Z, rhs)
-
-
-def wheelbase_filter(H, f_hz, speed, wheelbase) -> np.ndarray:
-    """Fold front and rear columns with the rear delay p/V: (..., N, n, 2) -> (..., N, n)."""
-    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
-    delay = np.exp(-1j * w * wheelbase / speed)
-    return H[..., 0] + H[..., 1] * delay[:, None]
 
 
 @dataclass(frozen=True)
@@ -72,7 +57,7 @@ class FRFResult:
         return cols, rows
 
     def plot(self, dofs=None, ax=None):
-        from .plots import plot_frf
+        from ..present.plots import plot_frf
 
         return plot_frf(self, dofs=dofs, ax=ax)
 
@@ -110,7 +95,7 @@ def frf(model_or_system, f_hz, kind="displacement", speed=None, params=None, rou
 
 
 def _frf_batch(model, f, kind, speed, params, route, threads):
-    from .fast import frf_batch
+    from ..kernels.routes import frf_batch
 
     values = frf_batch(model, f, params, kind=kind, speed=speed, route=route, threads=threads)
     return FRFResult(f, values, kind, model.dofs, model.dof_units, speed)

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from ..core.errors import InputError
 from .frf import frf
 from .roads import road_spectrum
-from .system import check_speed
+from ..kernels.system import check_speed
 
 __all__ = ["WEIGHTINGS", "weighting", "ComfortResult", "comfort", "comfort_batch", "comfort_bands", "BANDS"]
 
@@ -113,7 +113,7 @@ def comfort(model, speed, road="A", seat=None, points=2000) -> ComfortResult:
 
 def comfort_batch(model, params, speed, road="A", seat=None, points=400, threads=None) -> np.ndarray:
     """Total seat value a_v (m/s²) for each parameter set (B, P), through the batched FRF."""
-    from .fast import frf_batch
+    from ..kernels.routes import frf_batch
 
     v = check_speed(speed)
     seat = _check_seat(model, seat)

@@ -9,9 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from ..core.errors import InputError
 
-__all__ = ["LinearSystem", "as_system", "frequency_grid", "check_speed"]
+__all__ = ["LinearSystem", "as_system", "frequency_grid", "check_speed", "check_frequencies",
+           "transmissibility", "wheelbase_filter", "integrate_rms"]
 
 
 @dataclass(frozen=True)
@@ -92,3 +93,25 @@ def check_speed(speed) -> float:
     if not np.isfinite(v) or v <= 0:
         raise InputError(f"speed must be positive (m/s), got {speed!r}")
     return v
+
+
+def transmissibility(M, C, K, Khat, Chat, f_hz) -> np.ndarray:
+    """T of Eq. 9 for one system, shape (len(f_hz), n, 2), by a solve per frequency."""
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    Z = K[None] - (w**2)[:, None, None] * M[None] + 1j * w[:, None, None] * C[None]
+    rhs = Khat[None] + 1j * w[:, None, None] * Chat[None]
+    return np.linalg.solve(Z, rhs)
+
+
+def wheelbase_filter(H, f_hz, speed, wheelbase) -> np.ndarray:
+    """Fold front and rear columns with the rear delay p/V: (..., N, n, 2) -> (..., N, n)."""
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    delay = np.exp(-1j * w * wheelbase / speed)
+    return H[..., 0] + H[..., 1] * delay[:, None]
+
+
+def integrate_rms(f_hz, S, axis=-2) -> np.ndarray:
+    """sqrt of the integral of S over f (trapezoid rule) along ``axis``."""
+    return np.sqrt(np.trapezoid(S, f_hz, axis=axis))
+
+

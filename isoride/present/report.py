@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .comfort import comfort
-from .compare import compare
-from .frf import frf
-from .psd import psd
-from .roads import Sinusoid
+from ..analysis.comfort import comfort
+from ..analysis.compare import compare
+from ..analysis.frf import frf
+from ..analysis.psd import psd
+from ..analysis.roads import Sinusoid
 
 __all__ = ["write_report", "REPORT_SETTINGS"]
 
@@ -102,7 +102,7 @@ def _table(header, rows) -> str:
 
 def _targets_table(model, targets) -> str:
     """The targets (e.g. the paper's Table 1) beside the model's modes, paired by MAC."""
-    from .targets import match
+    from ..studies.targets import match
 
     parts = [f"<h2>Against {html.escape(targets.title)}</h2>"]
     for twin, mod in (("isolated", model), ("rigid", model.rigid() if model.topology.isolated else None)):

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError
-from .modal import mac
+from ..core.errors import ConfigError
+from ..analysis.modal import mac
 
 __all__ = ["Target", "TargetSet", "load_targets", "template", "assign", "match", "PHRASES", "MIN_MAC"]
 

@@ -39,7 +39,7 @@ def compiler() -> str:
     return cc
 
 
-def compile_shared(sources, include_dir: Path, name: str, extra_flags=None) -> Path:
+def compile_shared(sources, include_dirs, name: str, extra_flags=None) -> Path:
     """Build ``lib<name>.so`` from ``sources`` unless the cache already has it.
 
     Without ``extra_flags``, each set of :data:`OPTIONAL_FLAGS` is tried in turn.
@@ -48,16 +48,17 @@ def compile_shared(sources, include_dir: Path, name: str, extra_flags=None) -> P
         errors = []
         for flags in OPTIONAL_FLAGS:
             try:
-                return compile_shared(sources, include_dir, name, flags)
+                return compile_shared(sources, include_dirs, name, flags)
             except CompilerUnavailable as exc:
                 errors.append(str(exc))
         raise CompilerUnavailable(errors[-1])
     cc = compiler()
-    flags = [*BUILD_FLAGS, *extra_flags, "-I", str(include_dir)]
+    include_dirs = [Path(d) for d in include_dirs]
+    flags = [*BUILD_FLAGS, *extra_flags, *(f"-I{d}" for d in include_dirs)]
     digest = hashlib.sha256()
     for part in [cc, *flags]:
         digest.update(part.encode() + b"\0")
-    headers = sorted(Path(include_dir).glob("*.h"))
+    headers = sorted(h for d in include_dirs for h in d.glob("*.h"))
     for src in [*map(Path, sources), *headers]:
         digest.update(src.name.encode() + b"\0" + src.read_bytes())
     out_dir = cache_dir() / "c" / digest.hexdigest()[:24]

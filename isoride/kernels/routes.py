@@ -25,13 +25,11 @@ The batch is streamed in chunks, so memory stays bounded when only rms is asked 
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
-from .errors import InputError
-from .frf import transmissibility, wheelbase_filter
-from .psd import integrate_rms
+from ..core.errors import InputError
+from .threads import default_threads
+from .system import integrate_rms, transmissibility, wheelbase_filter
 
 __all__ = ["ROUTES", "frf_batch", "psd_batch", "modal_poles", "default_threads", "pick_route"]
 
@@ -40,17 +38,6 @@ CHUNK = 32               # parameter sets per chunk in the NumPy routes
 MODAL_MIN_POINTS = 1000  # measured: modal wins at N = 1000 (3.65e6 vs 3.41e6 points/s), loses at N = 100
 MODAL_CHUNK = 64         # parameter sets per task of the C modal route
 STATIC_TOL = 1e-10       # modal static response must match K^-1 Khat this closely
-
-
-def default_threads() -> int:
-    """``$ISORIDE_THREADS``, else every core."""
-    env = os.environ.get("ISORIDE_THREADS")
-    if env:
-        try:
-            return max(1, int(env))
-        except ValueError:
-            raise InputError(f"ISORIDE_THREADS must be an integer, got {env!r}") from None
-    return os.cpu_count() or 1
 
 
 def pick_route(model, route: str) -> str:
@@ -106,7 +93,7 @@ def modal_pairs(mats):
 
 
 def _c_psd(model, f_hz, params, speed, Gz, want_values, route, threads):
-    from .kernels import c_modal_psd_batch, c_psd_batch
+    from .bindings import c_modal_psd_batch, c_psd_batch
 
     if route == "c":   # measured: modal wins on one thread; on more, LU scales better (1.97x vs 1.7x)
         route = "c-modal" if f_hz.size >= MODAL_MIN_POINTS and threads == 1 else "c-lu"
@@ -174,7 +161,7 @@ def _numpy_frf(model, f_hz, params, route, speed):
 
 def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto", threads=None):
     """FRF over a batch: (B, N, n, 2), or (B, N, n) wheelbase-filtered with ``speed``."""
-    from .kernels import c_frf_batch
+    from .bindings import c_frf_batch
 
     route = pick_route(model, route)
     accel = kind == "acceleration"

@@ -4,14 +4,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .errors import IsorideError
+from ..core.errors import IsorideError
 
 __all__ = ["main"]
 
 
 def cmd_matrices(args):
     from .commands import load_model
-    from .output import dumps
+    from ..core.output import dumps
 
     model = load_model(args)
     mats = model.matrices(backend=args.backend)
@@ -38,10 +38,10 @@ def cmd_derive(args):
 
 def cmd_check_paper(args):
     try:
-        from .derive import paper
+        from ..derive import paper
     except ImportError as exc:
         raise IsorideError(f"check-paper needs SymPy ({exc.name} is missing): install isoride[derive]") from None
-    from .output import dumps, write_text_atomic
+    from ..core.output import dumps, write_text_atomic
 
     text = dumps(paper.as_json()) if args.json else paper.report_markdown()
     if args.out:
@@ -52,7 +52,7 @@ def cmd_check_paper(args):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .. import __version__
 
     ap = argparse.ArgumentParser(prog="isoride", description="In-plane ride dynamics of a motorcycle with an isolated powertrain.")
     ap.add_argument("--version", action="version", version=f"isoride {__version__}")

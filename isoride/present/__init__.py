@@ -1,0 +1,1 @@
+"""Layer 5: figures and the HTML report."""

@@ -1,0 +1,1 @@
+"""Layer 4: studies over many parameter sets (sweeps, calibration, reproduction)."""
