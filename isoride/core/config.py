@@ -46,6 +46,8 @@ SCHEMA = {
 ISOLATOR_SCHEMA = {"name": "str", "position": "length[2]", "stiffness": "stiffness[2]",
                    "damping": "damping[2]", "angle": "angle?"}
 OPTIONAL_TABLES = {"seat", "isolators"}
+# Tables validated by their own modules from ModelConfig.raw (isoride.core.engine reads [engine]).
+EXTENSION_TABLES = ("engine",)
 POSITIVE = {"mass", "inertia", "stiffness"}
 NON_NEGATIVE = {"damping"}
 DEFAULT_SEAT = (0.0, 0.0)
@@ -150,8 +152,8 @@ def parse_config(data: dict, source="<config>") -> ModelConfig:
     """Validate a config already read from TOML (a dict) into a :class:`ModelConfig`."""
     r = _Reader(source)
     for key in data:
-        if key not in SCHEMA and key != "isolators":
-            r.fail((key,), f"unknown table; allowed: {', '.join([*SCHEMA, 'isolators'])}")
+        if key not in SCHEMA and key not in ("isolators", *EXTENSION_TABLES):
+            r.fail((key,), f"unknown table; allowed: {', '.join([*SCHEMA, 'isolators', *EXTENSION_TABLES])}")
     tables = {}
     for key, schema in SCHEMA.items():
         if key not in data:
