@@ -2,19 +2,22 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections import namedtuple
 
 import numpy as np
 
+from .analysis.frf import DEFAULT_KIND
 from .core.config import ModelConfig, load_config
-from .core.errors import ConfigError
-from .kernels.loader import get_kernel
+from .core.errors import ConfigError, InputError
 from .core.topology import DOF_DESCRIPTIONS, DOF_UNITS
+from .kernels.loader import get_kernel
+from .kernels.options import ROUTES, check_route
+from .kernels.system import _real_array
 
-__all__ = ["Model", "Matrices", "load", "BACKENDS"]
+__all__ = ["Model", "Matrices", "load", "ROUTES", "DEFAULT_KIND"]
 
 Matrices = namedtuple("Matrices", "M C K Khat Chat")
-BACKENDS = ("auto", "c", "numpy")
 
 
 class Model:
@@ -72,44 +75,67 @@ class Model:
     def __repr__(self):
         return f"<isoride.Model {self.name!r}: {self.topology.name}, {len(self.dofs)} DOF>"
 
+    # --- parameters --------------------------------------------------------------------
+    def check_params(self, params=None) -> np.ndarray:
+        """``params`` as a float array of shape (P,) or (B, P), checked; default: the config's.
+
+        Raises
+        ------
+        InputError
+            For anything but a real array of that shape, or values the parameter spec refuses.
+        """
+        if params is None:
+            return self.parameter_vector()
+        P = len(self.parameter_names)
+        p = _real_array(params, "params")
+        if p.ndim not in (1, 2) or p.shape[-1] != P or p.size == 0:
+            raise InputError(f"params must have shape ({P},) or (B, {P}) in the order of "
+                             f"model.parameter_names, got {p.shape}")
+        return np.ascontiguousarray(p)
+
     # --- matrices ----------------------------------------------------------------------
-    def matrices(self, params=None, backend: str = "numpy") -> Matrices:
+    def matrices(self, params=None, route: str = "auto", threads=None) -> Matrices:
         """M, C, K (n×n) and Khat, Chat (n×2, columns front, rear), SI units.
 
         Parameters
         ----------
         params : array_like, shape (P,) or (B, P), optional
-            Parameter vectors in the order of :attr:`parameter_names`; default: the config's.
-        backend : {"numpy", "c", "auto"}
-            Which generated kernel assembles them ("auto" and "c" use C where it builds).
+            Parameter vectors in the order of :attr:`parameter_names`, SI units; default: the
+            config's. A batch adds a leading axis to every matrix.
+        route : str
+            One of :data:`ROUTES`. The C routes ("c", "c-lu", "c-modal") assemble with the
+            generated C kernel, "modal" and "solve" with the NumPy one; "auto" uses C for
+            batches where it builds. Both give the same numbers to rounding.
+        threads : int, optional
+            Accepted for symmetry with the other analyses; assembly runs on one thread.
         """
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        p = self.parameter_vector() if params is None else np.asarray(params, dtype=float)
-        if p.ndim not in (1, 2) or p.shape[-1] != len(self.parameter_names):
-            raise ValueError(f"params must have shape ({len(self.parameter_names)},) or "
-                             f"(B, {len(self.parameter_names)}), got {p.shape}")
-        out = self.kernel.matrices_numpy(p) if backend == "numpy" else self.kernel.matrices_c(p)
+        route = check_route(route)
+        p = self.check_params(params)
+        use_c = route.startswith("c") or (route == "auto" and p.ndim == 2)
+        out = self.kernel.matrices_c(p) if use_c else self.kernel.matrices_numpy(p)
         return Matrices(*out)
 
     def system(self, params=None):
-        """The :class:`~isoride.system.LinearSystem` at ``params`` (default: the config's)."""
+        """The :class:`~isoride.kernels.system.LinearSystem` at one parameter vector."""
         from .kernels.system import LinearSystem
 
-        if params is not None and np.ndim(params) != 1:
-            raise ValueError("system() takes one parameter vector; use matrices() for batches")
-        mats = self.matrices(params)
-        return LinearSystem(*mats, dofs=self.dofs, wheelbase=float(
-            self.wheelbase if params is None else params[self.parameter_names.index("p")]),
-            dof_units=self.dof_units, dof_descriptions=self.dof_descriptions, name=self.name)
+        p = self.check_params(params)
+        if p.ndim != 1:
+            raise InputError("system() takes one parameter vector (P,); use matrices() for batches")
+        mats = self.matrices(p, route="modal")
+        return LinearSystem(*mats, dofs=self.dofs, wheelbase=float(p[self.parameter_names.index("p")]),
+                            dof_units=self.dof_units, dof_descriptions=self.dof_descriptions, name=self.name)
 
     # --- variants ----------------------------------------------------------------------
     def with_values(self, **values) -> "Model":
-        """A copy with some parameter values replaced (SI units, kernel names)."""
+        """A copy with some parameter values replaced (SI units, names of :attr:`parameter_names`)."""
         unknown = set(values) - set(self.parameter_names)
         if unknown:
-            raise KeyError(f"unknown parameters: {', '.join(sorted(unknown))}")
-        cfg = dataclasses.replace(self.config, values={**self.config.values, **values})
+            raise InputError(f"unknown parameters: {', '.join(sorted(unknown))} "
+                             f"(see model.parameter_names)")
+        new = {**self.config.values, **{k: float(v) for k, v in values.items()}}
+        self.check_params([new[n] for n in self.parameter_names])
+        cfg = dataclasses.replace(self.config, values=new)
         return Model(cfg)
 
     def rigid(self) -> "Model":
@@ -122,26 +148,51 @@ class Model:
                                   values=values, isolator_names=())
         return Model(cfg)
 
+    def rigid_params(self, params=None) -> np.ndarray:
+        """The rigid twin's parameter vector(s) taken from this model's (P,) or (B, P)."""
+        p = self.check_params(params)
+        twin = self.topology.rigid_twin().parameter_names
+        return p[..., [self.parameter_names.index(n) for n in twin]]
+
     # --- analyses (each in its own module) ----------------------------------------------
-    def modal(self, params=None):
+    def modal(self, params=None, route="auto", threads=None):
+        """Natural modes; see :func:`isoride.analysis.modal.modal`."""
         from .analysis.modal import modal
 
-        return modal(self, params)
+        return modal(self, params=params, route=route, threads=threads)
 
-    def frf(self, f_hz, kind="displacement", speed=None, params=None, **kwargs):
+    def frf(self, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route="auto", threads=None):
+        """Frequency response to road input; see :func:`isoride.analysis.frf.frf`."""
         from .analysis.frf import frf
 
-        return frf(self, f_hz, kind=kind, speed=speed, params=params, **kwargs)
+        return frf(self, f_hz, kind=kind, speed=speed, params=params, route=route, threads=threads)
 
-    def psd(self, f_hz, speed, road="A", params=None, **kwargs):
+    def psd(self, f_hz, speed, road="A", params=None, rms_only=False, route="auto", threads=None):
+        """Acceleration PSD on a random road; see :func:`isoride.analysis.psd.psd`."""
         from .analysis.psd import psd
 
-        return psd(self, f_hz, speed, road=road, params=params, **kwargs)
+        return psd(self, f_hz, speed, road=road, params=params, rms_only=rms_only, route=route,
+                   threads=threads)
 
-    def time_response(self, t, road):
+    def time_response(self, t, road, params=None, route="auto", threads=None):
+        """Time response to a road; see :func:`isoride.analysis.timeresp.time_response`."""
         from .analysis.timeresp import time_response
 
-        return time_response(self, t, road)
+        return time_response(self, t, road, params=params, route=route, threads=threads)
+
+    def comfort(self, speed, road="A", seat=None, f_hz=None, params=None, route="auto", threads=None):
+        """ISO 2631-1 seat comfort; see :func:`isoride.analysis.comfort.comfort`."""
+        from .analysis.comfort import comfort
+
+        return comfort(self, speed, road=road, seat=seat, f_hz=f_hz, params=params, route=route,
+                       threads=threads)
+
+    def state_space(self, inputs=None, outputs=None, params=None, library="control", pade=None, speed=None):
+        """A python-control or SciPy state-space system; see :func:`isoride.export.statespace.state_space`."""
+        from .export.statespace import state_space
+
+        return state_space(self, inputs=inputs, outputs=outputs, params=params, library=library,
+                           pade=pade, speed=speed)
 
 
 def check_restrained(model: Model) -> None:
@@ -163,7 +214,15 @@ def check_restrained(model: Model) -> None:
 
 
 def load(name_or_path) -> Model:
-    """Load a config file, or a shipped model by name (e.g. ``"kaul2019"``)."""
+    """Load a config file, or a shipped model by name (e.g. ``"kaul2019"``).
+
+    Parameters
+    ----------
+    name_or_path : str or os.PathLike
+        A TOML config's path, or the name of a shipped model (``isoride.core.config.shipped_models()``).
+    """
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise InputError(f"load() takes a config path or a shipped model's name, got {name_or_path!r}")
     model = Model(load_config(name_or_path))
     check_restrained(model)
     return model

@@ -52,5 +52,5 @@ def test_sweep_comfort_matches_single_comfort(model):
     varied = dict([parse_vary(model, "c_r=400:1200:3")])
     r = sweep(model, varied, np.geomspace(0.5, 50.0, 50), 20.0, "A", comfort=True)
     for k, (cr,) in enumerate(r.values):
-        single = comfort(model.with_values(c_r=cr), 20.0, "A", points=400)
+        single = comfort(model.with_values(c_r=cr), 20.0, "A")
         assert r.comfort[k] == pytest.approx(single.total, rel=1e-9)

@@ -13,7 +13,7 @@ import numpy as np
 from ..core.errors import InputError
 from .frf import frf
 from .roads import road_spectrum
-from ..kernels.system import check_speed
+from ..kernels.system import check_frequencies, check_speed, default_grid
 
 __all__ = ["WEIGHTINGS", "weighting", "ComfortResult", "comfort", "comfort_batch", "comfort_bands", "BANDS"]
 
@@ -29,7 +29,7 @@ BANDS = ((0.0, 0.315, "not uncomfortable"), (0.315, 0.63, "a little uncomfortabl
          (0.5, 1.0, "fairly uncomfortable"), (0.8, 1.6, "uncomfortable"),
          (1.25, 2.5, "very uncomfortable"), (2.0, INF, "extremely uncomfortable"))
 FACTORS = {"vertical": 1.0, "fore-aft": 1.0, "pitch": 0.4}
-BAND_LIMITS_HZ = (0.5, 80.0)
+COMFORT_CHUNK = 256   # parameter sets per FRF call in a batch
 
 
 def weighting(name: str, f_hz) -> np.ndarray:
@@ -58,16 +58,39 @@ def comfort_bands(a_v: float) -> tuple:
 
 @dataclass(frozen=True)
 class ComfortResult:
+    """ISO 2631-1 seat comfort (a batch makes every number an array over the sets).
+
+    Attributes
+    ----------
+    speed : float
+        m/s.
+    road : str
+        The road's label.
+    seat : tuple
+        (x, y) of the seat from the sprung CoM, m.
+    band_hz : tuple
+        (low, high) of the log-spaced grid the rms integrates over, Hz; ``points`` its size.
+    weighted_rms, unweighted_rms : dict
+        Per axis ("vertical", "fore-aft": m/s²; "pitch": rad/s²): a_w and the plain rms.
+    total : float
+        a_v = sqrt(sum (k a_w)^2), m/s², factors :data:`FACTORS`.
+    bands : tuple
+        ISO 2631-1 Annex C labels of ``total`` (per set for a batch).
+    """
+
     speed: float
     road: str
     seat: tuple
-    weighted_rms: dict      # axis -> a_w (m/s² or rad/s²)
+    weighted_rms: dict
     unweighted_rms: dict
-    total: float            # a_v, m/s²
+    total: float
     bands: tuple
+    band_hz: tuple = (0.5, 80.0)
+    points: int = 0
 
     def to_dict(self) -> dict:
         return {"speed": self.speed, "road": self.road, "seat": list(self.seat),
+                "band_hz": list(self.band_hz), "points": self.points,
                 "weighted_rms": self.weighted_rms, "unweighted_rms": self.unweighted_rms,
                 "factors": FACTORS, "total": self.total, "bands": list(self.bands)}
 
@@ -94,35 +117,60 @@ def _seat_rms(H_y, H_th, f, Gz, seat):
     return weighted, plain, total
 
 
-def comfort(model, speed, road="A", seat=None, points=2000) -> ComfortResult:
-    """ISO 2631-1 comfort at the seat: a point (x, y) on the sprung mass, m from its CoM.
+def comfort(model, speed, road="A", seat=None, f_hz=None, params=None, route="auto",
+            threads=None) -> ComfortResult:
+    """ISO 2631-1 comfort at the seat, a point (x, y) on the sprung mass, m from its CoM.
 
     Vertical acceleration ydd + x*thetadd (Wk), fore-aft -y*thetadd (Wd), pitch thetadd (We).
+
+    Parameters
+    ----------
+    model : Model
+    speed : float
+        m/s.
+    road : str or RoadSpectrum
+        ISO 8608 class or spectrum.
+    seat : (float, float), optional
+        Seat position from the sprung CoM, m; default the config's ``[seat]``.
+    f_hz : array_like, optional
+        The grid the rms integrates over; default :func:`isoride.kernels.system.default_grid`
+        (ISO 2631-1's 0.5-80 Hz band, the same for every command).
+    params : array_like, optional
+        One parameter vector (P,) or a batch (B, P): a batch gives arrays over the sets.
+    route, threads
+        As for :func:`isoride.analysis.frf.frf`.
     """
     v = check_speed(speed)
     seat = _check_seat(model, seat)
-    f = np.geomspace(*BAND_LIMITS_HZ, points)
-    H = frf(model, f, kind="acceleration", speed=v).values
-    i_y, i_th = model.dofs.index("y"), model.dofs.index("theta")
+    f = default_grid() if f_hz is None else check_frequencies(f_hz)
     spectrum = road_spectrum(road)
-    weighted, plain, total = _seat_rms(H[:, i_y], H[:, i_th], f, spectrum.temporal(f, v), seat)
-    total = float(total)
-    return ComfortResult(v, spectrum.label, seat, {k: float(x) for k, x in weighted.items()},
-                         {k: float(x) for k, x in plain.items()}, total, comfort_bands(total))
-
-
-def comfort_batch(model, params, speed, road="A", seat=None, points=400, threads=None) -> np.ndarray:
-    """Total seat value a_v (m/s²) for each parameter set (B, P), through the batched FRF."""
-    from ..kernels.routes import frf_batch
-
-    v = check_speed(speed)
-    seat = _check_seat(model, seat)
-    f = np.geomspace(*BAND_LIMITS_HZ, points)
+    Gz = spectrum.temporal(f, v)
     i_y, i_th = model.dofs.index("y"), model.dofs.index("theta")
-    Gz = road_spectrum(road).temporal(f, v)
-    out = np.empty(len(params))
-    for start in range(0, len(params), 256):
-        H = frf_batch(model, f, np.asarray(params[start:start + 256], float), kind="acceleration", speed=v,
-                      threads=threads)
-        out[start:start + len(H)] = _seat_rms(H[:, :, i_y], H[:, :, i_th], f, Gz, seat)[2]
-    return out
+    p = model.check_params(params)
+    if p.ndim == 1:
+        H = frf(model, f, kind="acceleration", speed=v, params=p, route=route, threads=threads).values
+        weighted, plain, total = _seat_rms(H[..., i_y], H[..., i_th], f, Gz, seat)
+    else:   # in chunks of sets, so memory stays bounded whatever the batch size
+        parts = []
+        for start in range(0, p.shape[0], COMFORT_CHUNK):
+            H = frf(model, f, kind="acceleration", speed=v, params=p[start:start + COMFORT_CHUNK],
+                    route=route, threads=threads).values
+            parts.append(_seat_rms(H[..., i_y], H[..., i_th], f, Gz, seat))
+        weighted = {a: np.concatenate([w[a] for w, _, _ in parts]) for a in FACTORS}
+        plain = {a: np.concatenate([q[a] for _, q, _ in parts]) for a in FACTORS}
+        total = np.concatenate([tot for *_, tot in parts])
+    band = (float(f[0]), float(f[-1]))
+    if np.ndim(total) == 0:
+        total = float(total)
+        return ComfortResult(v, spectrum.label, seat, {k: float(x) for k, x in weighted.items()},
+                             {k: float(x) for k, x in plain.items()}, total, comfort_bands(total), band, f.size)
+    return ComfortResult(v, spectrum.label, seat, weighted, plain, total,
+                         tuple(comfort_bands(a) for a in total), band, f.size)
+
+
+def comfort_batch(model, params, speed, road="A", seat=None, f_hz=None, route="auto", threads=None) -> np.ndarray:
+    """Total seat value a_v (m/s²) for each parameter set of ``params`` (B, P)."""
+    p = model.check_params(params)
+    if p.ndim != 2:
+        raise InputError(f"comfort_batch takes a batch (B, P), got shape {p.shape}")
+    return comfort(model, speed, road, seat, f_hz=f_hz, params=p, route=route, threads=threads).total

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kernels.system import check_frequencies, default_grid
 from .comfort import comfort
 from .psd import psd
 
@@ -47,7 +48,7 @@ class Comparison:
 def _summary(model, f, speed, road):
     m = model.modal()
     p = psd(model, f, speed, road)
-    c = comfort(model, speed, road)
+    c = comfort(model, speed, road, f_hz=f)
     return {"model": model.name, "dofs": list(model.dofs), "undamped_hz": m.undamped_hz,
             "damped_hz": m.damped_hz, "damping_ratio": m.damping_ratio,
             "description": list(m.description),
@@ -57,7 +58,7 @@ def _summary(model, f, speed, road):
 
 def compare(model, speed=20.0, road="A", f_hz=None) -> Comparison:
     """Modes, PSD rms and peaks per DOF, and comfort: isolated versus rigid mount."""
-    f = np.geomspace(0.5, 100.0, 2000) if f_hz is None else np.asarray(f_hz, float)
+    f = default_grid() if f_hz is None else check_frequencies(f_hz)
     rigid = model.rigid()
     iso, rig = _summary(model, f, speed, road), _summary(rigid, f, speed, road)
     common = tuple(d for d in model.dofs if d in rigid.dofs)

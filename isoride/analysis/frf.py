@@ -10,21 +10,41 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kernels.options import check_route
 from ..kernels.system import as_system, check_frequencies, check_speed, transmissibility, wheelbase_filter
+from .common import DEFAULT_KIND, KINDS, batch_params, check_kind, require_finite
 
-__all__ = ["FRFResult", "frf", "KINDS"]
-
-KINDS = ("displacement", "acceleration")
+__all__ = ["FRFResult", "frf", "KINDS", "DEFAULT_KIND"]
 
 
 @dataclass(frozen=True)
 class FRFResult:
+    """Frequency response: ``np.asarray(result)`` is :attr:`values`.
+
+    Attributes
+    ----------
+    f_hz : ndarray (N,)
+        Frequencies, Hz.
+    values : ndarray, complex
+        (N, n, 2) per input (front, rear), or (N, n) wheelbase-filtered; batch axis first.
+        Displacement: m/m and rad/m; acceleration: m/s² and rad/s² per m of road.
+    kind : str
+        "displacement" or "acceleration".
+    dofs, dof_units : tuple
+        DOF names and units (m, rad).
+    speed : float or None
+        Forward speed (m/s) of the wheelbase filter, None per input.
+    """
+
     f_hz: np.ndarray
-    values: np.ndarray       # (N, n, 2) per input, or (N, n) wheelbase-filtered; batch axis first
+    values: np.ndarray
     kind: str
     dofs: tuple
     dof_units: tuple
     speed: float | None
+
+    def __array__(self, dtype=None, copy=None):
+        return np.asarray(self.values, dtype=dtype)
 
     @property
     def filtered(self) -> bool:
@@ -62,40 +82,50 @@ class FRFResult:
         return plot_frf(self, dofs=dofs, ax=ax)
 
 
-def frf(model_or_system, f_hz, kind="displacement", speed=None, params=None, route="auto",
+def frf(model_or_system, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route="auto",
         threads=None) -> FRFResult:
     """FRF of every DOF to the front and the rear tyre (or wheelbase-filtered, with ``speed``).
 
     Parameters
     ----------
+    model_or_system : Model or LinearSystem
     f_hz : array_like
-        Frequencies, in Hz.
+        Frequencies, in Hz: 1-D, non-negative, strictly increasing.
     kind : {"displacement", "acceleration"}
         Eq. 9 (m/m, rad/m) or Eq. 11 (m/s² per m, rad/s² per m).
     speed : float, optional
         Forward speed in m/s: returns H* of Eq. 12, shape (N, n).
     params : array_like, optional
-        One parameter vector (P,) or a batch (B, P): a leading batch axis is added.
-    route, threads
-        For a batch: see :mod:`isoride.fast`.
+        One parameter vector (P,) or a batch (B, P), SI, in the order of
+        ``model.parameter_names``: a batch adds a leading axis.
+    route : str
+        One of :data:`isoride.kernels.options.ROUTES`; a single set is solved per frequency
+        with NumPy whatever the route (the route is still checked).
+    threads : int, optional
+        Threads for a batch on the C route (default ``$ISORIDE_THREADS`` or every core).
+
+    Returns
+    -------
+    FRFResult
+        ``values`` complex, (N, n, 2) per input or (N, n) filtered, batch axis first.
     """
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    kind = check_kind(kind)
+    route = check_route(route)
     f = check_frequencies(f_hz)
     v = None if speed is None else check_speed(speed)
-    if params is not None and np.ndim(params) == 2:
-        return _frf_batch(model_or_system, f, kind, v, np.asarray(params, dtype=float), route, threads)
-    sys = as_system(model_or_system, params)
+    p, batched = batch_params(model_or_system, params)
+    if batched:
+        from ..kernels.routes import frf_batch
+
+        values = frf_batch(model_or_system, f, p, kind=kind, speed=v, route=route, threads=threads)
+        require_finite(values, "frequency response", True)
+        m = model_or_system
+        return FRFResult(f, values, kind, m.dofs, m.dof_units, v)
+    sys = as_system(model_or_system, p)
     T = transmissibility(sys.M, sys.C, sys.K, sys.Khat, sys.Chat, f)
     if kind == "acceleration":
         T = -((2 * np.pi * f) ** 2)[:, None, None] * T
     if v is not None:
         T = wheelbase_filter(T, f, v, sys.wheelbase)
+    require_finite(T, "frequency response", False)
     return FRFResult(f, T, kind, sys.dofs, sys.dof_units, v)
-
-
-def _frf_batch(model, f, kind, speed, params, route, threads):
-    from ..kernels.routes import frf_batch
-
-    values = frf_batch(model, f, params, kind=kind, speed=speed, route=route, threads=threads)
-    return FRFResult(f, values, kind, model.dofs, model.dof_units, speed)

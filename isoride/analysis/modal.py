@@ -10,7 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kernels.options import check_route
 from ..kernels.system import LinearSystem, as_system
+from .common import batch_params
 
 __all__ = ["ModalResult", "modal", "mac", "describe_mode"]
 
@@ -44,7 +46,22 @@ def describe_mode(shape, descriptions, strong=0.5, weak=0.15) -> str:
 
 @dataclass(frozen=True)
 class ModalResult:
-    """Modes in ascending undamped frequency; damped values in the same order."""
+    """Modes in ascending undamped frequency; damped values in the same order.
+
+    Attributes (a batch adds a leading axis)
+    ----------------------------------------
+    undamped_hz, damped_hz : ndarray (n_modes,)
+        Natural frequencies, Hz; damped 0 for an overdamped mode.
+    damping_ratio : ndarray (n_modes,)
+        Dimensionless.
+    mode_shapes : ndarray (n_modes, n_dofs)
+        Undamped shapes in m and rad, largest magnitude +1.
+    description : tuple of str
+    pairing_mac : ndarray (n_modes,)
+        MAC of each damped mode with its undamped partner.
+    eigenvalues : ndarray (n_modes,), complex
+        Damped eigenvalue of each mode, rad/s, Im >= 0.
+    """
 
     dofs: tuple
     undamped_hz: np.ndarray
@@ -116,9 +133,44 @@ def _damped(sys: LinearSystem, shapes):
     return out_lam, fd, zeta, quality
 
 
-def modal(model_or_system, params=None) -> ModalResult:
-    """Undamped and damped natural modes of a model (or a :class:`LinearSystem`)."""
-    sys = as_system(model_or_system, params)
+def modal(model_or_system, params=None, route="auto", threads=None) -> ModalResult:
+    """Undamped and damped natural modes of a model (or a :class:`LinearSystem`).
+
+    Parameters
+    ----------
+    model_or_system : Model or LinearSystem
+    params : array_like, optional
+        One parameter vector (P,) or a batch (B, P), SI: a batch adds a leading axis to
+        every array of the result (``description`` becomes one tuple per set).
+    route : str
+        One of :data:`isoride.kernels.options.ROUTES`: which kernel assembles the matrices
+        (the eigenproblems are LAPACK's either way).
+    threads : int, optional
+        Accepted for symmetry with the other analyses.
+
+    Returns
+    -------
+    ModalResult
+        Frequencies in Hz, damping ratios, shapes (largest component +1), damped eigenvalues
+        in rad/s.
+    """
+    route = check_route(route)
+    p, batched = batch_params(model_or_system, params)
+    if not batched:
+        return _modal_one(as_system(model_or_system, p))
+    m = model_or_system
+    mats = m.matrices(p, route=route)
+    ip = m.parameter_names.index("p")
+    parts = [_modal_one(LinearSystem(*(x[b] for x in mats), dofs=m.dofs, wheelbase=float(p[b, ip]),
+                                     dof_units=m.dof_units, dof_descriptions=m.dof_descriptions))
+             for b in range(p.shape[0])]
+    stack = lambda name: np.stack([getattr(r, name) for r in parts])  # noqa: E731
+    return ModalResult(m.dofs, stack("undamped_hz"), stack("damped_hz"), stack("damping_ratio"),
+                       stack("mode_shapes"), tuple(r.description for r in parts), stack("pairing_mac"),
+                       stack("eigenvalues"))
+
+
+def _modal_one(sys: LinearSystem) -> ModalResult:
     f_u, shapes = _undamped(sys)
     lam, f_d, zeta, quality = _damped(sys, shapes)
     descriptions = tuple(describe_mode(s, sys.dof_descriptions) for s in shapes)

@@ -12,31 +12,65 @@ import numpy as np
 
 from .frf import frf
 from .roads import RoadSpectrum, road_spectrum
+from ..core.errors import InputError
+from ..kernels.options import check_route
 from ..kernels.system import check_frequencies, check_speed, integrate_rms
+from .common import batch_params, require_finite
 
 __all__ = ["PSDResult", "psd"]
 
 
 @dataclass(frozen=True)
 class PSDResult:
+    """Acceleration PSD of every DOF: ``np.asarray(result)`` is :attr:`values`.
+
+    Attributes
+    ----------
+    f_hz : ndarray (N,)
+        Frequencies, Hz; the rms integrates over exactly this grid (:attr:`band_hz`).
+    values : ndarray or None
+        (N, n_dof), batch axis first: (m/s²)²/Hz and (rad/s²)²/Hz; None with ``rms_only``.
+    rms : ndarray
+        (n_dof,), batch axis first: m/s² and rad/s², trapezoid rule over ``f_hz``.
+    speed : float
+        m/s.
+    road : RoadSpectrum
+    dofs, dof_units : tuple
+    """
+
     f_hz: np.ndarray
-    values: np.ndarray       # (N, n_dof) [or (B, N, n_dof)]: (m/s²)²/Hz, (rad/s²)²/Hz
-    rms: np.ndarray          # (n_dof,) [or (B, n_dof)]: m/s², rad/s²
+    values: np.ndarray
+    rms: np.ndarray
     speed: float
     road: RoadSpectrum
     dofs: tuple
     dof_units: tuple
 
+    def __array__(self, dtype=None, copy=None):
+        if self.values is None:
+            raise InputError("this PSD was computed with rms_only=True: it has rms, no values")
+        return np.asarray(self.values, dtype=dtype)
+
+    @property
+    def band_hz(self) -> tuple:
+        """(lowest, highest) frequency of the grid the rms integrates over, Hz."""
+        return float(self.f_hz[0]), float(self.f_hz[-1])
+
     def unit(self, i) -> str:
         return f"({self.dof_units[i]}/s²)²/Hz"
 
     def peak_hz(self) -> np.ndarray:
+        """Frequency (Hz) of each DOF's PSD maximum (batch axis first)."""
+        if self.values is None:
+            raise InputError("this PSD was computed with rms_only=True: it has no peaks")
         return self.f_hz[np.argmax(self.values, axis=-2)]
 
     def to_dict(self) -> dict:
         return {"dofs": list(self.dofs), "speed": self.speed, "road": self.road.label,
-                "gd_n0": self.road.gd_n0, "waviness": self.road.waviness, "f_hz": self.f_hz,
-                "values": self.values, "rms": self.rms, "peak_hz": self.peak_hz(),
+                "gd_n0": self.road.gd_n0, "waviness": self.road.waviness,
+                "rms_band_hz": list(self.band_hz), "points": int(self.f_hz.size), "f_hz": self.f_hz,
+                "values": self.values, "rms": self.rms,
+                "peak_hz": None if self.values is None else self.peak_hz(),
                 "units": [self.unit(i) for i in range(len(self.dofs))]}
 
     def csv_rows(self):
@@ -50,22 +84,40 @@ class PSDResult:
 
 def psd(model_or_system, f_hz, speed, road="A", params=None, rms_only=False, route="auto",
         threads=None) -> PSDResult:
-    """Acceleration PSD of every DOF at ``speed`` (m/s) on ``road`` (ISO 8608 class or spectrum).
+    """Acceleration PSD of every DOF at ``speed`` on ``road`` (Eq. 13), and its rms.
 
-    With ``params`` of shape (B, P), values are (B, N, n_dof) and rms (B, n_dof), computed by
-    ``route`` ("auto": C where it builds, else NumPy modal superposition; see
-    :mod:`isoride.fast`) on ``threads`` threads; ``rms_only`` keeps memory bounded.
+    Parameters
+    ----------
+    model_or_system : Model or LinearSystem
+    f_hz : array_like
+        Frequencies, Hz: 1-D, non-negative, strictly increasing. The rms integrates over this
+        grid; :func:`isoride.kernels.system.default_grid` is the band every command uses.
+    speed : float
+        Forward speed, m/s.
+    road : str or RoadSpectrum
+        An ISO 8608 class ("A" ... "H") or a :class:`~isoride.analysis.roads.RoadSpectrum`.
+    params : array_like, optional
+        One parameter vector (P,) or a batch (B, P), SI: a batch adds a leading axis.
+    rms_only : bool
+        For a batch, keep only the rms (memory bounded whatever B is).
+    route : str
+        One of :data:`isoride.kernels.options.ROUTES` (see :mod:`isoride.kernels.routes`).
+    threads : int, optional
+        Threads for a batch on the C route.
     """
+    route = check_route(route)
     f = check_frequencies(f_hz)
     v = check_speed(speed)
     spectrum = road_spectrum(road)
-    if params is not None and np.ndim(params) == 2:
+    p, batched = batch_params(model_or_system, params)
+    if batched:
         from ..kernels.routes import psd_batch
 
-        values, rms = psd_batch(model_or_system, f, np.asarray(params, float), v, spectrum,
-                                rms_only=rms_only, route=route, threads=threads)
+        values, rms = psd_batch(model_or_system, f, p, v, spectrum, rms_only=bool(rms_only), route=route,
+                                threads=threads)
+        require_finite(rms, "acceleration PSD", True)
         m = model_or_system
         return PSDResult(f, values, rms, v, spectrum, m.dofs, m.dof_units)
-    H = frf(model_or_system, f, kind="acceleration", speed=v, params=params)
+    H = frf(model_or_system, f, kind="acceleration", speed=v, params=p)
     S = np.abs(H.values) ** 2 * spectrum.acceleration_input(f, v)[:, None]
     return PSDResult(f, S, integrate_rms(f, S, axis=0), v, spectrum, H.dofs, H.dof_units)

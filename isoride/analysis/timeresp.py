@@ -12,13 +12,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.errors import InputError
-from ..kernels.system import as_system
+from ..core.limits import check_allocation
+from ..kernels.options import check_route
+from ..kernels.system import _real_array, as_system
+from .common import batch_params
 
 __all__ = ["TimeResponse", "time_response", "foh_step_matrices"]
 
 
 @dataclass(frozen=True)
 class TimeResponse:
+    """Time histories (a batch adds a leading axis); ``np.asarray(result)`` is the displacement."""
+
     t: np.ndarray
     displacement: np.ndarray     # (len(t), n_dof), m and rad
     velocity: np.ndarray
@@ -26,6 +31,9 @@ class TimeResponse:
     road: np.ndarray             # (len(t), 2): front and rear road displacement, m
     dofs: tuple
     dof_units: tuple
+
+    def __array__(self, dtype=None, copy=None):
+        return np.asarray(self.displacement, dtype=dtype)
 
     def to_dict(self) -> dict:
         return {"dofs": list(self.dofs), "t": self.t, "displacement": self.displacement,
@@ -53,17 +61,53 @@ def foh_step_matrices(A, B, h):
     return F[:ns, :ns], F[:ns, ns:ns + m], F[:ns, ns + m:]
 
 
-def time_response(model_or_system, t, road, params=None) -> TimeResponse:
-    """Response to ``road`` (e.g. :class:`isoride.roads.Sinusoid`) at the times ``t`` (s).
+def time_response(model_or_system, t, road, params=None, route="auto", threads=None) -> TimeResponse:
+    """Response to ``road`` at the times ``t``, from rest at ``t[0]``.
 
-    The model starts at rest at t[0].
+    Parameters
+    ----------
+    model_or_system : Model or LinearSystem
+    t : array_like
+        Times, s: 1-D, finite, strictly increasing, at least two. Uniform steps cost one
+        matrix exponential in all; uneven ones one per step.
+    road : Sinusoid or ISO8608
+        A road of :mod:`isoride.analysis.roads` (anything with ``inputs(t, wheelbase)``).
+    params : array_like, optional
+        One parameter vector (P,) or a batch (B, P), SI: a batch adds a leading axis.
+    route : str
+        One of :data:`isoride.kernels.options.ROUTES`: which kernel assembles the matrices.
+    threads : int, optional
+        Accepted for symmetry with the other analyses.
+
+    Returns
+    -------
+    TimeResponse
+        Displacement (m, rad), velocity (m/s, rad/s) and acceleration (m/s², rad/s²) of every
+        DOF, (len(t), n), and the road under each tyre (len(t), 2), m.
     """
-    t = np.asarray(t, dtype=float)
+    route = check_route(route)
+    t = _real_array(t, "t")
     if t.ndim != 1 or t.size < 2:
-        raise InputError("t must be a 1-D array of at least two times")
+        raise InputError(f"t must be a 1-D array of at least two times, got shape {t.shape}")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise InputError("t must be finite and strictly increasing")
-    sys = as_system(model_or_system, params)
+    if not callable(getattr(road, "inputs", None)):
+        raise InputError(f"road must be a road of isoride.analysis.roads (Sinusoid, ISO8608), got {road!r}; "
+                         "for a PSD use model.psd(f, speed, road)")
+    p, batched = batch_params(model_or_system, params)
+    n_dof = len(model_or_system.dofs)
+    sets = p.shape[0] if batched else 1
+    check_allocation(8.0 * t.size * (5 * n_dof + 6) * sets, f"the time response ({t.size} steps)")
+    if not batched:
+        return _response(as_system(model_or_system, p), t, road)
+    parts = [_response(as_system(model_or_system, row), t, road) for row in p]
+    first = parts[0]
+    stack = lambda name: np.stack([getattr(r, name) for r in parts])  # noqa: E731
+    return TimeResponse(t, stack("displacement"), stack("velocity"), stack("acceleration"), stack("road"),
+                        first.dofs, first.dof_units)
+
+
+def _response(sys, t, road) -> TimeResponse:
     n = sys.n
     u, ud = road.inputs(t, sys.wheelbase)
     Minv = np.linalg.inv(sys.M)
@@ -85,6 +129,8 @@ def time_response(model_or_system, t, road, params=None) -> TimeResponse:
         for k in range(h.size):
             Phi, G0, G1 = foh_step_matrices(A, B, h[k])
             x[k + 1] = Phi @ x[k] + G0 @ w0[k] + G1 @ w1[k]
+    if not np.all(np.isfinite(x)):
+        raise InputError("the time response is not finite: the model is unstable or its values unphysical")
     q, qd = x[:, :n], x[:, n:]
     qdd = (Minv @ (sys.Khat @ u.T + sys.Chat @ ud.T - sys.K @ q.T - sys.C @ qd.T)).T
     return TimeResponse(t, q, qd, qdd, u, sys.dofs, sys.dof_units)

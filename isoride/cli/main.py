@@ -5,6 +5,7 @@ import argparse
 import sys
 
 from ..core.errors import IsorideError
+from ..kernels.options import ROUTES
 
 __all__ = ["main"]
 
@@ -14,7 +15,7 @@ def cmd_matrices(args):
     from ..core.output import dumps
 
     model = load_model(args)
-    mats = model.matrices(backend=args.backend)
+    mats = model.matrices(route=args.route)
     out = {"model": model.name, "topology": model.topology.name, "dofs": list(model.dofs),
            "parameter_names": list(model.parameter_names),
            "parameters": model.parameter_vector(), **mats._asdict()}
@@ -71,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = with_config(command("matrices", cmd_matrices, "print M, C, K, Khat, Chat (SI units)"))
     p.add_argument("--json", action="store_true", help="JSON on stdout")
-    p.add_argument("--backend", choices=("numpy", "c"), default="numpy", help="which generated kernel assembles them")
+    p.add_argument("--route", choices=ROUTES, default="auto", help="which generated kernel assembles them (C routes: the C kernel)")
 
     p = command("derive", cmd_derive, "derive topologies and regenerate the kernels (needs SymPy)")
     p.add_argument("configs", nargs="*", metavar="CONFIG")

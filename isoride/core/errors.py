@@ -1,6 +1,6 @@
 """Errors that the CLI reports as one clear line, without a traceback."""
 
-__all__ = ["IsorideError", "ConfigError", "KernelError", "InputError"]
+__all__ = ["IsorideError", "ConfigError", "KernelError", "InputError", "MissingDependency"]
 
 
 class IsorideError(Exception):
@@ -22,3 +22,7 @@ class KernelError(IsorideError):
 
 class InputError(IsorideError, ValueError):
     """An argument of an analysis is out of range (speed, frequency grid, time vector …)."""
+
+
+class MissingDependency(IsorideError, ImportError):
+    """An optional dependency is not installed: the message names the extra to install."""

@@ -28,12 +28,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.errors import InputError
+from .options import ROUTES, check_route
 from .threads import default_threads
 from .system import integrate_rms, transmissibility, wheelbase_filter
 
 __all__ = ["ROUTES", "frf_batch", "psd_batch", "modal_poles", "default_threads", "pick_route"]
 
-ROUTES = ("auto", "c", "c-lu", "c-modal", "modal", "solve")
 CHUNK = 32               # parameter sets per chunk in the NumPy routes
 MODAL_MIN_POINTS = 1000  # measured: modal wins at N = 1000 (3.65e6 vs 3.41e6 points/s), loses at N = 100
 MODAL_CHUNK = 64         # parameter sets per task of the C modal route
@@ -41,8 +41,7 @@ STATIC_TOL = 1e-10       # modal static response must match K^-1 Khat this close
 
 
 def pick_route(model, route: str) -> str:
-    if route not in ROUTES:
-        raise InputError(f"route must be one of {', '.join(ROUTES)}, got {route!r}")
+    check_route(route)
     if route == "auto":
         return "c" if model.kernel.c_library() is not None else "modal"
     if route.startswith("c") and model.kernel.c_library() is None:

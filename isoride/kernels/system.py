@@ -11,7 +11,8 @@ import numpy as np
 
 from ..core.errors import InputError
 
-__all__ = ["LinearSystem", "as_system", "frequency_grid", "check_speed", "check_frequencies",
+__all__ = ["LinearSystem", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
+           "DEFAULT_BAND_HZ", "DEFAULT_POINTS", "MAX_SPEED", "MAX_POINTS",
            "transmissibility", "wheelbase_filter", "integrate_rms"]
 
 
@@ -35,7 +36,7 @@ class LinearSystem:
         for key, shape in (("M", (n, n)), ("C", (n, n)), ("K", (n, n)), ("Khat", (n, 2)), ("Chat", (n, 2))):
             a = np.asarray(getattr(self, key), dtype=float)
             if a.shape != shape:
-                raise ValueError(f"{key} must have shape {shape}, got {a.shape}")
+                raise InputError(f"{key} must have shape {shape}, got {a.shape}")
             object.__setattr__(self, key, a)
         if not self.dof_units:
             object.__setattr__(self, "dof_units", tuple("rad" if d in ("theta", "gamma") else "m" for d in self.dofs))
@@ -57,41 +58,91 @@ def as_system(obj, params=None) -> LinearSystem:
     """A LinearSystem from a Model (at ``params``) or a LinearSystem itself."""
     if isinstance(obj, LinearSystem):
         if params is not None:
-            raise TypeError("params only apply to a Model")
+            raise InputError("params only apply to a Model, not to a LinearSystem")
         return obj
+    if not callable(getattr(obj, "system", None)):
+        raise InputError(f"expected an isoride Model or LinearSystem, got {type(obj).__name__}")
     return obj.system(params)
 
 
+# One band and grid for every quantity integrated over frequency (rms, comfort): ISO 2631-1's
+# 0.5-80 Hz band, log-spaced. With 1000 points the seat a_v of kaul2019 is within 2e-6 of a
+# 20,000-point grid's.
+DEFAULT_BAND_HZ = (0.5, 80.0)
+DEFAULT_POINTS = 1000
+MAX_SPEED = 200.0   # m/s: beyond any motorcycle, and keeps the wheelbase phase representable
+
+
+def default_grid() -> np.ndarray:
+    """The default frequency grid (Hz): :data:`DEFAULT_POINTS` log-spaced over :data:`DEFAULT_BAND_HZ`."""
+    return np.geomspace(*DEFAULT_BAND_HZ, DEFAULT_POINTS)
+
+
 def frequency_grid(fmin: float, fmax: float, points: int, log: bool = True) -> np.ndarray:
-    """A frequency grid in Hz, checked: 0 <= fmin < fmax (fmin > 0 on a log grid), points >= 2."""
+    """A frequency grid in Hz, checked: 0 <= fmin < fmax (fmin > 0 on a log grid), points >= 2.
+
+    Parameters
+    ----------
+    fmin, fmax : float
+        Band edges, in Hz.
+    points : int
+        Number of grid points (at most :data:`MAX_POINTS`).
+    log : bool
+        Log-spaced (default) or linear.
+    """
     if not (np.isfinite(fmin) and np.isfinite(fmax)):
-        raise InputError(f"--fmin/--fmax must be finite, got {fmin}, {fmax}")
+        raise InputError(f"fmin and fmax must be finite, got {fmin}, {fmax}")
     if fmin >= fmax:
         raise InputError(f"fmin must be below fmax, got fmin={fmin:g} Hz, fmax={fmax:g} Hz")
-    if points < 2:
-        raise InputError(f"the grid needs at least 2 points, got {points}")
+    if isinstance(points, bool) or int(points) != points or points < 2:
+        raise InputError(f"the grid needs at least 2 points (an integer), got {points!r}")
+    if points > MAX_POINTS:
+        raise InputError(f"the grid may have at most {MAX_POINTS} points, got {points}")
     if log:
         if fmin <= 0:
-            raise InputError(f"a log grid needs fmin > 0, got {fmin:g} Hz (use --linear)")
-        return np.geomspace(fmin, fmax, points)
+            raise InputError(f"a log grid needs fmin > 0, got {fmin:g} Hz (use a linear grid)")
+        return np.geomspace(fmin, fmax, int(points))
     if fmin < 0:
         raise InputError(f"fmin must not be negative, got {fmin:g} Hz")
-    return np.linspace(fmin, fmax, points)
+    return np.linspace(fmin, fmax, int(points))
+
+
+MAX_POINTS = 1_000_000
+
+
+def _real_array(x, what: str) -> np.ndarray:
+    """``x`` as a float array; complex, strings, None and objects are an InputError."""
+    try:
+        a = np.asarray(x)
+    except Exception as exc:  # ragged lists and the like
+        raise InputError(f"{what} must be an array of real numbers ({exc})") from None
+    if a.dtype.kind not in "biuf":
+        kind = "complex" if a.dtype.kind == "c" else f"{a.dtype} values"
+        raise InputError(f"{what} must be real numbers, got {kind}")
+    return a.astype(float, copy=False)
 
 
 def check_frequencies(f_hz) -> np.ndarray:
-    f = np.asarray(f_hz, dtype=float)
+    """A frequency grid (Hz) as given: 1-D, real, finite, non-negative and strictly increasing."""
+    f = _real_array(f_hz, "f_hz")
     if f.ndim != 1 or f.size == 0:
         raise InputError(f"f_hz must be a non-empty 1-D array, got shape {f.shape}")
+    if f.size > MAX_POINTS:
+        raise InputError(f"f_hz may have at most {MAX_POINTS} points, got {f.size}")
     if not np.all(np.isfinite(f)) or np.any(f < 0):
         raise InputError("f_hz must be finite and non-negative")
+    if np.any(np.diff(f) <= 0):
+        raise InputError("f_hz must be strictly increasing (sort it and drop repeats)")
     return f
 
 
 def check_speed(speed) -> float:
+    """Forward speed in m/s: a real number with 0 < speed <= :data:`MAX_SPEED`."""
+    if isinstance(speed, bool) or not isinstance(speed, (int, float, np.integer, np.floating)):
+        raise InputError(f"speed must be a number in m/s, got {speed!r}")
     v = float(speed)
-    if not np.isfinite(v) or v <= 0:
-        raise InputError(f"speed must be positive (m/s), got {speed!r}")
+    if not np.isfinite(v) or v <= 0 or v > MAX_SPEED:
+        raise InputError(f"speed must be positive and at most {MAX_SPEED:g} m/s, got {speed!r}")
     return v
 
 

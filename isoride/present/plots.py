@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.errors import InputError, MissingDependency
+
 __all__ = ["plot_modes", "plot_frf", "plot_psd", "plot_time", "figure"]
 
 INPUT_STYLE = {0: ("front tyre input", "-"), 1: ("rear tyre input", "--")}
 
 
 def _plt():
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:
+        raise MissingDependency("plotting needs matplotlib: pip install 'isoride[plot]'") from None
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
@@ -26,13 +31,32 @@ def figure(nrows=1, ncols=1, **kw):
     return fig, axes
 
 
+def _axes(ax, n, **kw):
+    """(figure, axes (n, 1)): new ones, or the caller's ``ax`` (one Axes for n = 1, or n Axes)."""
+    if ax is None:
+        return figure(n, 1, **kw)
+    axes = np.atleast_1d(np.asarray(ax, dtype=object)).ravel()
+    if axes.size != n:
+        raise InputError(f"ax must hold {n} Axes (one per DOF drawn), got {axes.size}")
+    return axes[0].figure, axes.reshape(n, 1)
+
+
 def _label(dof, unit):
     return f"{dof} [{unit}]"
 
 
 def plot_modes(result, ax=None):
-    """Mode shapes as bars over the DOFs (as the paper's Fig. 2)."""
+    """Mode shapes as bars over the DOFs (as the paper's Fig. 2); on one given Axes, as lines."""
     n = len(result.undamped_hz)
+    if ax is not None and not np.iterable(ax):
+        x = np.arange(1, len(result.dofs) + 1)
+        for k in range(n):
+            ax.plot(x, result.mode_shapes[k], "o-", label=f"mode {k + 1}: {result.undamped_hz[k]:.2f} Hz")
+        ax.set_xticks(x, list(result.dofs))
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_ylabel("amplitude [-]")
+        ax.legend(fontsize=7)
+        return ax.figure
     cols = 2
     rows = int(np.ceil(n / cols))
     fig, axes = figure(rows, cols, figsize=(8, 1.9 * rows + 0.6), sharex=True)
@@ -56,7 +80,7 @@ def plot_modes(result, ax=None):
 def plot_frf(result, dofs=None, ax=None, title=None):
     """|FRF| of the chosen DOFs, each to the front and the rear input (or wheelbase-filtered)."""
     dofs = list(dofs or result.dofs)
-    fig, axes = figure(len(dofs), 1, sharex=True)
+    fig, axes = _axes(ax, len(dofs), sharex=True)
     for a, d in zip(axes[:, 0], dofs):
         i = result.dofs.index(d)
         if result.filtered:
@@ -68,14 +92,15 @@ def plot_frf(result, dofs=None, ax=None, title=None):
         a.grid(which="both", alpha=0.3)
         a.legend(fontsize=8)
     axes[-1, 0].set_xlabel("frequency [Hz]")
-    fig.suptitle(title or f"{result.kind.capitalize()} transmissibility")
+    if ax is None:
+        fig.suptitle(title or f"{result.kind.capitalize()} transmissibility")
     return fig
 
 
 def plot_psd(result, dofs=None, ax=None, label=None, others=(), title=None):
     """Acceleration PSD of the chosen DOFs; ``others`` adds (result, label) curves beside it."""
     dofs = list(dofs or result.dofs)
-    fig, axes = figure(len(dofs), 1, sharex=True)
+    fig, axes = _axes(ax, len(dofs), sharex=True)
     curves = [(result, label or f"{result.speed:g} m/s")] + list(others)
     for a, d in zip(axes[:, 0], dofs):
         for k, (res, lab) in enumerate(curves):
@@ -88,7 +113,8 @@ def plot_psd(result, dofs=None, ax=None, label=None, others=(), title=None):
         a.grid(which="both", alpha=0.3)
         a.legend(fontsize=8)
     axes[-1, 0].set_xlabel("frequency [Hz]")
-    fig.suptitle(title or f"Acceleration PSD, {result.road.label}")
+    if ax is None:
+        fig.suptitle(title or f"Acceleration PSD, {result.road.label}")
     return fig
 
 
@@ -99,7 +125,7 @@ def plot_time(result, dofs=None, ax=None, title=None):
     """Displacements against time (rotations in degrees); vertical DOFs beside the road under
     their tyre (the rear hop beside the rear input)."""
     dofs = list(dofs or result.dofs)
-    fig, axes = figure(len(dofs), 1, sharex=True)
+    fig, axes = _axes(ax, len(dofs), sharex=True)
     for a, d in zip(axes[:, 0], dofs):
         i = result.dofs.index(d)
         if result.dof_units[i] == "rad":
@@ -114,5 +140,6 @@ def plot_time(result, dofs=None, ax=None, title=None):
         a.grid(alpha=0.3)
         a.legend(fontsize=8, loc="upper right")
     axes[-1, 0].set_xlabel("time [s]")
-    fig.suptitle(title or "Time response")
+    if ax is None:
+        fig.suptitle(title or "Time response")
     return fig
