@@ -1,70 +1,40 @@
-"""Model configs: TOML files with units, validated into SI parameter values.
+"""Model configs: TOML files with units, validated against the parameter spec into SI values.
 
-A value is either a string with units ("358.5 N/mm", parsed with pint) or a bare number in SI.
-Every problem is reported as a :class:`~isoride.errors.ConfigError` naming the file, the key
-and what is wrong.
+A value is a string with a unit (``"358.5 N/mm"``, ``"5 deg"``) or a bare number in SI units
+(kg, kg*m^2, m, N/m, N*s/m, rad). A string without a unit is refused for every kind. Which
+keys a config has, their kinds, defaults and plausible ranges all come from the spec
+(:mod:`isoride.core.spec`). Every problem is reported as a
+:class:`~isoride.core.errors.ConfigError` naming the file, the key and what is wrong.
 """
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 from .errors import ConfigError
+from .spec import CONFIG_FIELDS, SPEC, Spec, format_key
 from .topology import KINEMATICS, MAX_ISOLATORS, MOUNTS, Topology
+from .units import DimensionError, UnitSyntaxError, parse_quantity
 
-__all__ = ["ModelConfig", "load_config", "parse_config", "shipped_models", "resolve_model_path"]
+__all__ = ["ModelConfig", "load_config", "parse_config", "read_toml", "read_scalar", "shipped_models",
+           "resolve_model_path", "MAX_CONFIG_BYTES"]
 
-
-# kind -> (pint unit the value is converted to, human name, example)
-KINDS = {
-    "mass": ("kg", "a mass", "200 kg"),
-    "inertia": ("kg*m^2", "an inertia", "38 kg*m^2"),
-    "length": ("m", "a length", "325 mm"),
-    "stiffness": ("N/m", "a stiffness (force/length)", "358.5 N/mm"),
-    "damping": ("N*s/m", "a damping constant (force*time/length)", "500 N*s/m"),
-    "angle": ("rad", "an angle", "5 deg"),
-}
-
-SCHEMA = {
-    "model": {"name": "str", "kinematics": "str", "powertrain": "str", "description": "str?"},
-    "sprung": {"mass": "mass", "inertia": "inertia", "wheelbase": "length",
-               "rear_contact_to_cg": "length"},
-    "front_unsprung": {"mass": "mass"},
-    "rear_unsprung": {"mass": "mass"},
-    "front_suspension": {"stiffness": "stiffness", "damping": "damping"},
-    "rear_suspension": {"stiffness": "stiffness", "damping": "damping"},
-    "front_tyre": {"stiffness": "stiffness", "damping": "damping"},
-    "rear_tyre": {"stiffness": "stiffness", "damping": "damping"},
-    "powertrain": {"mass": "mass", "inertia": "inertia", "cg_offset": "length[2]?"},
-    "swingarm": {"pivot": "length[2]", "stiffness": "stiffness", "damping": "damping",
-                 "angle": "angle"},
-    "seat": {"position": "length[2]"},
-}
-ISOLATOR_SCHEMA = {"name": "str", "position": "length[2]", "stiffness": "stiffness[2]",
-                   "damping": "damping[2]", "angle": "angle?"}
-OPTIONAL_TABLES = {"seat", "isolators"}
+MODEL_TABLE = {"name": True, "kinematics": True, "powertrain": True, "description": False}
 # Tables validated by their own modules from ModelConfig.raw (isoride.core.engine reads [engine]).
 EXTENSION_TABLES = ("engine",)
-POSITIVE = {"mass", "inertia", "stiffness"}
-NON_NEGATIVE = {"damping"}
 DEFAULT_SEAT = (0.0, 0.0)
+MAX_CONFIG_BYTES = 1 << 20     # a config is a few kB; anything past 1 MiB is not one
+MAX_TEXT = 200                 # characters in a name or description line
 
 
-@lru_cache(maxsize=1)
-def _units():
-    import pint  # imported on first use: keeps `import isoride` fast
-
-    return pint.UnitRegistry()
-
-
-def _fmt_key(path) -> str:
-    out = ""
-    for part in path:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else part)
-    return out
+def _show(value) -> str:
+    """A config value for a message: its repr, cut short."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 @dataclass(frozen=True)
@@ -86,135 +56,211 @@ class ModelConfig:
         return np.array([self.values[n] for n in self.topology.parameter_names], dtype=float)
 
 
+def read_scalar(source, path, value, par) -> float:
+    """One config value of the spec entry ``par``, in SI units (raises :class:`ConfigError`).
+
+    A string needs a unit; a bare number is SI. The value must be finite, follow the kind's
+    sign rule and lie in its plausible range.
+    """
+    kind = par.kind
+    where = format_key(path)
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ConfigError(source, where, f"expected {kind.what} such as '{kind.example}', got {_show(value)}")
+    if isinstance(value, str):
+        try:
+            number = parse_quantity(value, kind.unit)
+        except DimensionError as exc:
+            raise ConfigError(source, where, f"expected {kind.what} such as '{kind.example}', got "
+                                             f"{_show(value)} ({exc.got})") from None
+        except UnitSyntaxError as exc:
+            hint = (f"; for degrees write '{value.strip()} deg'" if kind.name == "angle" and str(exc) == "has no unit"
+                    else "")
+            raise ConfigError(source, where, f"cannot read {_show(value)} as {kind.what} such as "
+                                             f"'{kind.example}': {exc}{hint}") from None
+    elif isinstance(value, int) and abs(value) > 1 << 64:
+        raise ConfigError(source, where, f"the number {str(value)[:12]}... ({len(str(abs(value)))} digits) "
+                                         f"is not {kind.what}")
+    else:
+        number = float(value)
+    problem = par.problem(number)
+    if problem:
+        shown = _show(value) if isinstance(value, str) else f"{number:g} {kind.unit}"
+        hint = ""
+        if kind.name == "angle" and not isinstance(value, str) and problem.startswith("is not"):
+            hint = f"; a bare number is in radians, for degrees write '{number:g} deg'"
+        raise ConfigError(source, where, f"{problem}, got {shown}{hint}")
+    return number
+
+
 class _Reader:
     def __init__(self, source):
         self.source = source
 
     def fail(self, path, problem):
-        raise ConfigError(self.source, _fmt_key(path), problem)
+        raise ConfigError(self.source, format_key(path), problem)
 
-    def scalar(self, path, value, kind):
-        unit, what, example = KINDS[kind]
-        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-            self.fail(path, f"expected {what} such as '{example}', got {value!r}")
-        if isinstance(value, str):
-            ureg = _units()
-            try:
-                q = ureg.Quantity(value)
-            except Exception as exc:  # pint raises several unrelated types
-                self.fail(path, f"cannot read {value!r} as a quantity ({exc})")
-            if not isinstance(q, ureg.Quantity):
-                q = ureg.Quantity(q)
-            target = ureg.Quantity(1, unit)
-            if q.dimensionality != target.dimensionality:
-                got = "a pure number" if q.dimensionless else f"{q.dimensionality}"
-                self.fail(path, f"expected {what} such as '{example}', got {value!r} ({got})")
-            number = float(q.to(unit).magnitude)
-        else:
-            number = float(value)
-        if not math.isfinite(number):
-            self.fail(path, f"must be finite, got {value!r}")
-        if kind in POSITIVE and number <= 0:
-            self.fail(path, f"must be positive, got {value!r}")
-        if kind in NON_NEGATIVE and number < 0:
-            self.fail(path, f"must not be negative, got {value!r}")
-        return number
+    def table(self, path, node, allowed, what="table"):
+        if not isinstance(node, dict):
+            self.fail(path, f"expected a {what}, got {_show(node)}")
+        for key in node:
+            if key not in allowed:
+                self.fail((*path, key), f"unknown key; allowed: {', '.join(allowed)}")
+        return node
 
-    def value(self, path, value, spec):
-        kind = spec.rstrip("?")
-        if kind == "str":
-            if not isinstance(value, str):
-                self.fail(path, f"expected a string, got {value!r}")
-            return value
-        if kind.endswith("[2]"):
-            if not isinstance(value, list) or len(value) != 2:
-                self.fail(path, f"expected a list of two values [x, y], got {value!r}")
-            return tuple(self.scalar((*path, i), v, kind[:-3]) for i, v in enumerate(value))
-        return self.scalar(path, value, kind)
-
-    def table(self, path, table, schema):
-        if not isinstance(table, dict):
-            self.fail(path, f"expected a table, got {table!r}")
-        for key in table:
-            if key not in schema:
-                self.fail((*path, key), f"unknown key; allowed: {', '.join(schema)}")
-        out = {}
-        for key, spec in schema.items():
-            if key not in table:
-                if not spec.endswith("?"):
-                    self.fail((*path, key), "missing")
-                continue
-            out[key] = self.value((*path, key), table[key], spec)
-        return out
+    def text(self, path, value, required=True):
+        if not isinstance(value, str):
+            self.fail(path, f"expected a string, got {_show(value)}")
+        if (required and not value.strip()) or len(value) > MAX_TEXT or any(c in value for c in "\r\n\x00"):
+            self.fail(path, f"expected a one-line text of at most {MAX_TEXT} characters")
+        return value
 
 
-def parse_config(data: dict, source="<config>") -> ModelConfig:
-    """Validate a config already read from TOML (a dict) into a :class:`ModelConfig`."""
-    r = _Reader(source)
-    for key in data:
-        if key not in SCHEMA and key not in ("isolators", *EXTENSION_TABLES):
-            r.fail((key,), f"unknown table; allowed: {', '.join([*SCHEMA, 'isolators', *EXTENSION_TABLES])}")
+def _layout(entries):
+    """{table path: {key: [entry or None per component] or entry}} for a list of (path, entry)."""
     tables = {}
-    for key, schema in SCHEMA.items():
-        if key not in data:
-            if key not in OPTIONAL_TABLES:
-                r.fail((key,), "missing table")
-            continue
-        tables[key] = r.table((key,), data[key], schema)
+    for path, item in entries:
+        *table, key = path
+        index = None
+        if isinstance(key, int):
+            *table, key = table
+            index = path[-1]
+        keys = tables.setdefault(tuple(table), {})
+        if index is None:
+            keys[key] = item
+        else:
+            slots = keys.setdefault(key, [])
+            slots.extend([None] * (index + 1 - len(slots)))
+            slots[index] = item
+    return tables
 
-    model = tables["model"]
+
+def _read_tables(r: _Reader, data: dict, items) -> dict:
+    """{path: SI value} for every (path, entry) in ``items``, with the spec's defaults."""
+    out = {}
+    for table, keys in _layout(items).items():
+        node = data
+        for k, part in enumerate(table):
+            node = node.get(part) if isinstance(node, dict) else node[part]
+            if node is None:
+                break
+        if node is None:
+            required = [p for e in keys.values() for p in (e if isinstance(e, list) else [e]) if p.default is None]
+            if required:
+                r.fail(table, "missing table")
+            node = {}
+        r.table(table, node, [*keys, *(["name"] if table[:1] == ("isolators",) else [])])
+        for key, slot in keys.items():
+            path = (*table, key)
+            parts = slot if isinstance(slot, list) else [slot]
+            if key not in node:
+                if any(p.default is None for p in parts):
+                    r.fail(path, "missing")
+                values = [p.default for p in parts]
+            elif isinstance(slot, list):
+                raw = node[key]
+                if not isinstance(raw, list) or len(raw) != len(slot):
+                    shape = "two values [x, y]" if len(slot) == 2 else f"{len(slot)} values"
+                    r.fail(path, f"expected a list of {shape}, got {_show(raw)}")
+                values = [read_scalar(r.source, (*path, i), v, p) for i, (v, p) in enumerate(zip(raw, slot))]
+            else:
+                values = [read_scalar(r.source, path, node[key], slot)]
+            if isinstance(slot, list):
+                out.update({(*path, i): v for i, v in enumerate(values)})
+            else:
+                out[path] = values[0]
+    return out
+
+
+def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfig:
+    """Validate a config already read from TOML (a dict) into a :class:`ModelConfig`.
+
+    Parameters
+    ----------
+    data : dict
+        The TOML document.
+    source : str or Path
+        Where it came from, for messages.
+    spec : Spec, optional
+        The parameter spec (default: isoride's).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the key and the problem.
+    """
+    r = _Reader(source)
+    if not isinstance(data, dict):
+        r.fail((), f"expected a TOML document (a table), got {_show(data)}")
+    tables = {p.path[0] for p in spec.parameters(Topology("rigid-body", "isolated", 1, spec))}
+    tables |= {p.path[0] for p in CONFIG_FIELDS}
+    allowed = ["model", *sorted(tables - {"isolators"}, key=_table_order(spec)), "isolators", *EXTENSION_TABLES]
+    for key in data:
+        if key not in allowed:
+            r.fail((key,), f"unknown table; allowed: {', '.join(allowed)}")
+    if "model" not in data:
+        r.fail(("model",), "missing table")
+    model = r.table(("model",), data["model"], list(MODEL_TABLE))
+    for key, required in MODEL_TABLE.items():
+        if key not in model:
+            if required:
+                r.fail(("model", key), "missing")
+            continue
+        r.text(("model", key), model[key], required)
     if model["kinematics"] not in KINEMATICS:
-        r.fail(("model", "kinematics"), f"must be one of {', '.join(KINEMATICS)}, got {model['kinematics']!r}")
+        r.fail(("model", "kinematics"), f"must be one of {', '.join(KINEMATICS)}, got {_show(model['kinematics'])}")
     if model["powertrain"] not in MOUNTS:
-        r.fail(("model", "powertrain"), f"must be one of {', '.join(MOUNTS)}, got {model['powertrain']!r}")
+        r.fail(("model", "powertrain"), f"must be one of {', '.join(MOUNTS)}, got {_show(model['powertrain'])}")
 
     raw_isolators = data.get("isolators", [])
     if not isinstance(raw_isolators, list):
         r.fail(("isolators",), "expected an array of tables [[isolators]]")
-    isolators = [r.table(("isolators", i), t, ISOLATOR_SCHEMA) for i, t in enumerate(raw_isolators)]
-    if model["powertrain"] == "rigid" and isolators:
+    if model["powertrain"] == "rigid" and raw_isolators:
         r.fail(("isolators",), "a rigid powertrain has no isolators: remove them or set powertrain = \"isolated\"")
-    if model["powertrain"] == "isolated" and not isolators:
+    if model["powertrain"] == "isolated" and not raw_isolators:
         r.fail(("isolators",), "an isolated powertrain needs at least one [[isolators]] entry")
-    if len(isolators) > MAX_ISOLATORS:
-        r.fail(("isolators",), f"at most {MAX_ISOLATORS} isolators are supported, got {len(isolators)}")
-    seen = {}
-    for i, iso in enumerate(isolators):
-        if iso["name"] in seen:
-            r.fail(("isolators", i, "name"), f"duplicate isolator name {iso['name']!r} (also isolators[{seen[iso['name']]}])")
-        seen[iso["name"]] = i
-        iso.setdefault("angle", 0.0)
+    if len(raw_isolators) > MAX_ISOLATORS:
+        r.fail(("isolators",), f"at most {MAX_ISOLATORS} isolators are supported, got {len(raw_isolators)}")
+    names = {}
+    for i, iso in enumerate(raw_isolators):
+        if not isinstance(iso, dict):
+            r.fail(("isolators", i), f"expected a table, got {_show(iso)}")
+        if "name" not in iso:
+            r.fail(("isolators", i, "name"), "missing")
+        name = r.text(("isolators", i, "name"), iso["name"])
+        if name in names:
+            r.fail(("isolators", i, "name"), f"duplicate isolator name {name!r} (also isolators[{names[name]}])")
+        names[name] = i
 
-    sprung = tables["sprung"]
-    if sprung["wheelbase"] <= 0:
-        r.fail(("sprung", "wheelbase"), f"must be positive, got {data['sprung']['wheelbase']!r}")
-    if not 0 < sprung["rear_contact_to_cg"] < sprung["wheelbase"]:
-        r.fail(("sprung", "rear_contact_to_cg"), "must lie strictly between 0 and the wheelbase")
+    topology = Topology(model["kinematics"], model["powertrain"], len(raw_isolators), spec)
+    params = topology.parameters
+    unused = spec.unused(topology)
+    items = [(p.path, p) for p in (*params, *(p for p, _ in unused), *CONFIG_FIELDS)]
+    read = _read_tables(r, data, items)
+    for par, group in unused:
+        if read[par.path] != 0:
+            r.fail(par.path[:2] if isinstance(par.path[-1], int) else par.path, group.unused)
 
-    topology = Topology(model["kinematics"], model["powertrain"], len(isolators))
-    powertrain = tables["powertrain"]
-    powertrain.setdefault("cg_offset", (0.0, 0.0))
-    if not topology.has_cg_offset and any(powertrain["cg_offset"]):
-        r.fail(("powertrain", "cg_offset"),
-               "paper kinematics takes the powertrain CoM at the sprung CoM: "
-               "use kinematics = \"rigid-body\" or set cg_offset to zero")
+    values = {p.name: read[p.path] for p in params}
+    for rel in spec.relations:
+        if rel.small in values and rel.large in values and not values[rel.small] < values[rel.large]:
+            par = next(p for p in params if p.name == rel.small)
+            r.fail(par.path, f"{rel.message} ({values[rel.large]:g} {par.unit}), got {values[rel.small]:g} {par.unit}")
 
-    seat = tables.get("seat", {}).get("position", DEFAULT_SEAT)
-    b, p = sprung["rear_contact_to_cg"], sprung["wheelbase"]
-    if not -b < seat[0] < p - b:
-        r.fail(("seat", "position", 0), f"the seat must lie within the wheelbase: {-b:g} m < x < {p - b:g} m from the sprung CoM")
-
-    values = {}
-    for par in topology.parameters:
-        node = {**tables, "isolators": isolators}
-        for part in par.key:
-            node = node[part]
-        values[par.name] = float(node)
+    seat = tuple(read[f.path] for f in CONFIG_FIELDS)
+    b, p = values.get("b", 0.0), values.get("p", 0.0)
+    if "p" in values and not -b < seat[0] < p - b:
+        r.fail(("seat", "position", 0), f"the seat must lie within the wheelbase: {-b:g} m < x < {p - b:g} m "
+                                        "from the sprung CoM")
     return ModelConfig(
-        name=model["name"], topology=topology, values=values,
-        isolator_names=tuple(iso["name"] for iso in isolators), seat=tuple(seat),
+        name=model["name"], topology=topology, values=values, isolator_names=tuple(names), seat=seat,
         description=model.get("description", ""), source=str(source), raw=data,
     )
+
+
+def _table_order(spec):
+    order = [p.path[0] for p in spec.parameters(Topology("rigid-body", "isolated", 1, spec))]
+    order += [p.path[0] for p in CONFIG_FIELDS]
+    return lambda name: order.index(name)
 
 
 def models_dir() -> Path:
@@ -230,6 +276,9 @@ def shipped_models() -> list[str]:
 
 
 def resolve_model_path(name_or_path) -> Path:
+    """The config file a name or path means: a path as given, or a shipped model's file."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise ConfigError(repr(name_or_path), None, "expected a config path or a shipped model name")
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         return path
@@ -240,15 +289,43 @@ def resolve_model_path(name_or_path) -> Path:
                       f"no such file, and not a shipped model (shipped: {', '.join(shipped_models())})")
 
 
+def read_toml(path, limit: int = MAX_CONFIG_BYTES) -> dict:
+    """Read a TOML file: at most ``limit`` bytes, UTF-8; every failure is a :class:`ConfigError`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (a regular file or a pipe; devices and folders are refused).
+    limit : int
+        Largest size accepted, bytes.
+    """
+    path = Path(path)
+    try:
+        mode = os.stat(path).st_mode
+        if not (stat.S_ISREG(mode) or stat.S_ISFIFO(mode)):
+            raise ConfigError(path, None, "not a regular file")
+        with open(path, "rb") as fh:
+            blob = fh.read(limit + 1)
+    except OSError as exc:
+        raise ConfigError(path, None, f"cannot read: {exc.strerror or exc}") from None
+    if len(blob) > limit:
+        raise ConfigError(path, None, f"larger than {limit // 1024} KiB: not a config file")
+    if blob.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ConfigError(path, None, "is UTF-16 text: save it as UTF-8")
+    try:
+        text = blob.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(path, None, f"not UTF-8 text (byte 0x{blob[exc.start]:02x} at offset {exc.start}): "
+                                      "save it as UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, ValueError) as exc:   # ValueError: integers past 4300 digits
+        raise ConfigError(path, None, f"not valid TOML: {str(exc)[:200]}") from None
+    except RecursionError:
+        raise ConfigError(path, None, "not valid TOML: nested too deeply") from None
+
+
 def load_config(name_or_path) -> ModelConfig:
     """Read and validate a config file, or a shipped model by name (e.g. ``"kaul2019"``)."""
     path = resolve_model_path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(path, None, f"cannot read: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, None, f"not valid TOML: {exc}") from None
-    return parse_config(data, source=path)
+    return parse_config(read_toml(path), source=path)

@@ -2,12 +2,14 @@
 
 A topology is fixed by the kinematics ("paper" or "rigid-body"), the powertrain mount
 ("isolated" or "rigid") and the number of isolators. One symbolic derivation serves every
-parameter set of a topology. This module is pure Python: the runtime and the derivation
-both use it.
+parameter set of a topology. Its parameters come from the spec (:mod:`isoride.core.spec`).
+This module is pure Python: the runtime and the derivation both use it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from .spec import SPEC, Parameter, Spec
 
 __all__ = ["KINEMATICS", "MOUNTS", "MAX_ISOLATORS", "Parameter", "Topology"]
 
@@ -32,31 +34,11 @@ DOF_UNITS = {"theta": "rad", "gamma": "rad"}  # all others: m
 
 
 @dataclass(frozen=True)
-class Parameter:
-    """One entry of a topology's parameter vector.
-
-    ``key`` is where the value lives in a config file: a tuple of table names, isolator
-    indices and vector components, e.g. ``("isolators", 0, "stiffness", 1)``.
-    """
-
-    name: str
-    unit: str
-    description: str
-    key: tuple
-
-
-def _connector(name: str, section: str, what: str) -> list[Parameter]:
-    return [
-        Parameter(f"k_{name}", "N/m", f"{what} stiffness", (section, "stiffness")),
-        Parameter(f"c_{name}", "N*s/m", f"{what} damping", (section, "damping")),
-    ]
-
-
-@dataclass(frozen=True)
 class Topology:
     kinematics: str
     powertrain: str
     n_isolators: int
+    spec: Spec = field(default=SPEC, compare=False, repr=False)
 
     def __post_init__(self):
         if self.kinematics not in KINEMATICS:
@@ -102,50 +84,13 @@ class Topology:
         return ISOLATED_DOFS if self.isolated else RIGID_DOFS
 
     def rigid_twin(self) -> "Topology":
-        return Topology(self.kinematics, "rigid", 0)
+        return Topology(self.kinematics, "rigid", 0, self.spec)
 
     @property
     def parameters(self) -> tuple[Parameter, ...]:
-        """The parameter vector's entries, in order, with SI units."""
-        P = Parameter
-        out = [
-            P("m", "kg", "sprung mass (chassis + rider)", ("sprung", "mass")),
-            P("I", "kg*m^2", "sprung pitch inertia about its CoM", ("sprung", "inertia")),
-            P("p", "m", "wheelbase", ("sprung", "wheelbase")),
-            P("b", "m", "rear contact point to sprung CoM, horizontal", ("sprung", "rear_contact_to_cg")),
-            P("m_f", "kg", "front unsprung mass", ("front_unsprung", "mass")),
-            P("m_r", "kg", "rear unsprung mass", ("rear_unsprung", "mass")),
-            *_connector("f", "front_suspension", "front suspension"),
-            *_connector("r", "rear_suspension", "rear suspension"),
-            *_connector("tf", "front_tyre", "front tyre"),
-            *_connector("tr", "rear_tyre", "rear tyre"),
-            P("m_p", "kg", "powertrain mass", ("powertrain", "mass")),
-            P("I_p", "kg*m^2", "powertrain pitch inertia about its CoM", ("powertrain", "inertia")),
-        ]
-        if self.has_cg_offset:
-            out += [
-                P("d_x", "m", "powertrain CoM from sprung CoM, forward", ("powertrain", "cg_offset", 0)),
-                P("d_y", "m", "powertrain CoM from sprung CoM, up", ("powertrain", "cg_offset", 1)),
-            ]
-        out += [
-            P("sa_x", "m", "swing-arm pivot from powertrain CoM, forward", ("swingarm", "pivot", 0)),
-            P("sa_y", "m", "swing-arm pivot from powertrain CoM, up", ("swingarm", "pivot", 1)),
-            P("k_sa", "N/m", "swing-arm axial stiffness", ("swingarm", "stiffness")),
-            P("c_sa", "N*s/m", "swing-arm axial damping", ("swingarm", "damping")),
-            P("alpha_sa", "rad", "axle-to-pivot line above horizontal", ("swingarm", "angle")),
-        ]
-        for i in range(self.n_isolators):
-            s, n = ("isolators", i), f"isolator {i + 1}"
-            out += [
-                P(f"iso{i+1}_x", "m", f"{n} position from powertrain CoM, forward", (*s, "position", 0)),
-                P(f"iso{i+1}_y", "m", f"{n} position from powertrain CoM, up", (*s, "position", 1)),
-                P(f"iso{i+1}_kx", "N/m", f"{n} stiffness along its own x axis", (*s, "stiffness", 0)),
-                P(f"iso{i+1}_ky", "N/m", f"{n} stiffness along its own y axis", (*s, "stiffness", 1)),
-                P(f"iso{i+1}_cx", "N*s/m", f"{n} damping along its own x axis", (*s, "damping", 0)),
-                P(f"iso{i+1}_cy", "N*s/m", f"{n} damping along its own y axis", (*s, "damping", 1)),
-                P(f"iso{i+1}_angle", "rad", f"{n} axes, counter-clockwise rotation", (*s, "angle")),
-            ]
-        return tuple(out)
+        """The parameter vector's entries (spec entries: ``.name``, ``.unit``, ``.path``,
+        ``.bounds``, ``.id_bounds`` ...), in kernel order."""
+        return self.spec.parameters(self)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:

@@ -1,0 +1,142 @@
+"""Read a config value with units ("358.5 N/mm") into SI, without evaluating anything.
+
+A value is a decimal number followed by a unit expression: unit names joined by ``*``, ``/``
+or spaces, with small integer powers (``^2``, ``**-1``) and parentheses. The text is checked
+against that grammar and bounded in length before pint sees it, and pint is given only the
+unit expression: a power of numbers (``"9**9**9 kg"``) is never evaluated.
+"""
+from __future__ import annotations
+
+import re
+from functools import lru_cache
+
+__all__ = ["UnitSyntaxError", "DimensionError", "parse_quantity", "si_factor", "MAX_LENGTH", "MAX_POWER"]
+
+MAX_LENGTH = 64        # characters in one value
+MAX_POWER = 6          # largest |exponent| in a unit expression
+
+_NUMBER = re.compile(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)(.*)\Z", re.S)
+_TOKEN = re.compile(r"\s*(?:(?P<name>[^\W\d]\w*)|(?P<op>\*\*|[*/^·])|(?P<open>\()|(?P<close>\))"
+                    r"|(?P<int>[+-]?\d+))")
+
+
+class UnitSyntaxError(ValueError):
+    """A value is not a number followed by a unit expression (the message says why)."""
+
+
+class DimensionError(UnitSyntaxError):
+    """A value's unit is of another dimension; ``got`` names the dimension it has."""
+
+    def __init__(self, message, got):
+        super().__init__(message)
+        self.got = got
+
+
+def _normalise(expr: str) -> str:
+    """The unit expression in pint's syntax, after checking it against the grammar."""
+    out, pos, depth = [], 0, 0
+    state = "operand"           # what comes next: "operand", "after" (an operand), "power"
+    while pos < len(expr):
+        if expr[pos:].isspace():
+            break
+        m = _TOKEN.match(expr, pos)
+        if m is None:
+            raise UnitSyntaxError(f"unexpected {expr[pos:].strip()[:10]!r} in the unit")
+        pos = m.end()
+        kind = m.lastgroup
+        text = m.group(kind)
+        if state == "power":
+            if kind != "int" or abs(int(text)) > MAX_POWER:
+                raise UnitSyntaxError(f"a unit's power must be a whole number from -{MAX_POWER} to {MAX_POWER}")
+            out.append(f"({int(text)})")
+            state = "powered"
+            continue
+        if kind in ("name", "open"):
+            if state in ("after", "powered"):
+                out.append("*")          # "N s" means N*s
+            if kind == "name":
+                out.append(text)
+                state = "after"
+            else:
+                depth += 1
+                out.append("(")
+                state = "operand"
+            continue
+        if state == "operand":
+            raise UnitSyntaxError(f"expected a unit name before {text!r}")
+        if kind == "op":
+            if text in ("^", "**"):
+                if state == "powered":
+                    raise UnitSyntaxError("a unit may have one power")
+                out.append("**")
+                state = "power"
+            else:
+                out.append("/" if text == "/" else "*")
+                state = "operand"
+        elif kind == "close":
+            depth -= 1
+            if depth < 0:
+                raise UnitSyntaxError("unbalanced ')'")
+            out.append(")")
+            state = "after"
+        else:
+            raise UnitSyntaxError(f"unexpected number {text!r} in the unit")
+    if state in ("operand", "power"):
+        raise UnitSyntaxError("the unit ends early")
+    if depth:
+        raise UnitSyntaxError("unbalanced '('")
+    return "".join(out)
+
+
+@lru_cache(maxsize=1)
+def _registry():
+    import pint  # imported on first use: keeps `import isoride` fast
+
+    return pint.UnitRegistry()
+
+
+@lru_cache(maxsize=512)
+def si_factor(expr: str, si_unit: str) -> float:
+    """The size of one ``expr`` in ``si_unit`` (e.g. ``si_factor("N/mm", "N/m") == 1000``).
+
+    Raises
+    ------
+    UnitSyntaxError
+        If ``expr`` breaks the grammar, names an unknown unit, or is not of the dimension of
+        ``si_unit``. Angles must be angle units (``deg``, ``rad``): pint takes any pure number
+        as an angle, this does not.
+    """
+    text = _normalise(expr)
+    ureg = _registry()
+    try:
+        factor, root = ureg.get_root_units(text)
+        target_factor, target_root = ureg.get_root_units(_normalise(si_unit))
+    except Exception as exc:      # pint raises several unrelated types; the input is bounded
+        name = getattr(exc, "unit_names", None)
+        if name:
+            raise UnitSyntaxError(f"unknown unit {name[0] if isinstance(name, (list, tuple)) else name!r}") from None
+        raise UnitSyntaxError(f"cannot read the unit {expr.strip()!r}") from None
+    if root != target_root:
+        got = "a pure number" if root.dimensionless else str(ureg.parse_units(text).dimensionality)
+        raise DimensionError(f"{expr.strip()!r} is not a unit of {si_unit} ({got})", got)
+    return float(factor) / float(target_factor)
+
+
+def parse_quantity(text: str, si_unit: str) -> float:
+    """``"358.5 N/mm"`` -> 358500.0 in ``si_unit`` (``"N/m"``); possibly inf (checked by the caller).
+
+    Raises
+    ------
+    UnitSyntaxError
+        If the text is too long, has no number or no unit, or its unit is unknown or of
+        another dimension.
+    """
+    if len(text) > MAX_LENGTH:
+        raise UnitSyntaxError(f"longer than {MAX_LENGTH} characters")
+    m = _NUMBER.match(text)
+    if m is None:
+        raise UnitSyntaxError("expected a number followed by a unit")
+    number, unit = m.groups()
+    if not unit.strip():
+        raise UnitSyntaxError("has no unit")
+    return float(number) * si_factor(unit, si_unit)
