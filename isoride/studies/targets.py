@@ -19,7 +19,7 @@ import numpy as np
 from ..core.errors import ConfigError
 from ..analysis.modal import mac
 
-__all__ = ["Target", "TargetSet", "load_targets", "template", "assign", "match", "PHRASES", "MIN_MAC"]
+__all__ = ["Target", "TargetSet", "load_targets", "resolve_targets_path", "shipped_targets", "template", "assign", "match", "PHRASES", "MIN_MAC"]
 
 PHRASES = {  # the paper's words for each DOF
     "sprung mass bounce": "y", "sprung mass pitch": "theta", "front unsprung hop": "y_f",
@@ -127,8 +127,31 @@ def match(targets, modes, dofs, strict=True):
                          "damping_ratio": float(modes.damping_ratio[k])}) for t, k in zip(targets, idx)]
 
 
+def shipped_targets() -> list:
+    """Names of the target sets shipped with isoride (e.g. ``"paper-table1"``)."""
+    from ..core.config import models_dir
+
+    return sorted(p.stem for p in (models_dir() / "targets").glob("*.toml"))
+
+
+def resolve_targets_path(name_or_path) -> Path:
+    """The targets file a name or path means: a path as given, or a shipped set's file
+    (``"paper-table1"``), as :func:`isoride.core.config.resolve_model_path` does for models."""
+    from ..core.config import models_dir
+
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    shipped = models_dir() / "targets" / f"{name_or_path}.toml"
+    if shipped.exists():
+        return shipped
+    raise ConfigError(str(name_or_path), None,
+                      f"no such file, and not a shipped target set (shipped: {', '.join(shipped_targets())})")
+
+
 def load_targets(path) -> TargetSet:
-    path = Path(path)
+    """Targets from a TOML file, or a shipped set by name (:func:`resolve_targets_path`)."""
+    path = resolve_targets_path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
