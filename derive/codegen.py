@@ -14,6 +14,7 @@ from isoride.core.topology import DOF_DESCRIPTIONS, DOF_UNITS, Topology
 
 from .energies import INPUTS, Energies
 from .lagrange import Matrices
+from .outputs import signal_spec
 from .printers import CPrinter, PythonPrinter
 
 __all__ = ["KernelSpec", "kernel_spec", "MATRIX_NAMES"]
@@ -54,6 +55,7 @@ class KernelSpec:
     dof_latex: tuple             # the DOFs as LaTeX
     wheelbase_index: int         # index of the wheelbase p in the parameter vector
     lanes: int = 4               # frequencies solved at once by the C kernel
+    signals: object = None       # derive.outputs.SignalSpec: named inputs, loads and outputs
 
 
 def kernel_spec(e: Energies, m: Matrices) -> KernelSpec:
@@ -85,4 +87,5 @@ def kernel_spec(e: Energies, m: Matrices) -> KernelSpec:
         connectors=tuple((c.name, str(c.k), str(c.c), sp.latex(c.elongation)) for c in e.connectors
                          if top.isolated or not c.name.startswith("isolator")),
         latex_names=LATEX_NAMES, dof_latex=tuple(sp.latex(q) for q in e.coords.q), wheelbase_index=top.parameter_names.index("p"),
+        signals=signal_spec(e),
     )

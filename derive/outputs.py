@@ -1,0 +1,220 @@
+"""Named inputs and outputs: every output as a linear map of the states and the inputs,
+
+    y = Cq q + Cv qd + Ca qdd + Du u + Dud ud,   u = (road_front, road_rear, engine_fx, engine_fy, engine_m)
+
+so that in the frequency domain Y = (Cq + i w Cv - w^2 Ca) X + (Du + i w Dud) U. Each output is
+written from the connectors' elongations (:mod:`.energies`) and the powertrain's motion
+(:mod:`.loads`), then the five matrices are read off as Jacobians; a remainder that does not
+vanish stops the build. Sign conventions are stated with each output (and in the generated
+equations document).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from isoride.core.topology import DOF_UNITS, ISOLATED_DOFS
+
+from .energies import Energies, coordinates, rate
+from .loads import LOAD_INPUTS, accelerations, load_matrix, load_symbols, offset, powertrain_motion, rate_of, to_topology
+from .printers import CPrinter, PythonPrinter
+
+__all__ = ["INPUT_NAMES", "Output", "outputs", "point_outputs", "SignalSpec", "signal_spec"]
+
+INPUT_NAMES = ("road_front", "road_rear", *LOAD_INPUTS)
+INPUT_UNITS = ("m", "m", "N", "N", "N*m")
+INPUT_DESCRIPTIONS = (
+    "road displacement under the front tyre, up",
+    "road displacement under the rear tyre, up",
+    "force on the powertrain at its CoM, forward (frame axes)",
+    "force on the powertrain at its CoM, up (frame axes)",
+    "moment on the powertrain, counter-clockwise (nose up)",
+)
+OUTPUT_MATRICES = ("Cq", "Cv", "Ca", "Du", "Dud")
+
+
+@dataclass(frozen=True)
+class Output:
+    name: str
+    unit: str
+    description: str      # with its sign convention
+    expr: sp.Expr         # linear in q, qd, qdd, u, ud
+
+
+class _Vars:
+    """The symbols outputs are written in, topology coordinates."""
+
+    def __init__(self, e: Energies):
+        c = e.coords
+        self.q, self.qd, self.qdd = c.q, c.qd, accelerations(e)
+        self.u = (*c.u, *load_symbols())
+        self.ud = (*c.ud, *(sp.Symbol(f"{s.name}_dot", real=True) for s in load_symbols()))
+        self.full = coordinates(ISOLATED_DOFS)
+
+
+def _connector_force(e: Energies, v: _Vars, name: str):
+    """(elongation, rate, k e + c edot) of a connector, in topology coordinates."""
+    (con,) = [c for c in e.connectors if c.name == name]
+    el = to_topology(con.elongation, e)
+    rt = to_topology(rate(con.elongation, v.full), e)
+    return el, rt, con.k * el + con.c * rt
+
+
+def outputs(e: Energies) -> list:
+    """Every named output of a topology, in kernel order (sprung-body points excluded)."""
+    top = e.topology
+    P = dict(zip(top.parameter_names, e.params))
+    v = _Vars(e)
+    out = []
+    units = [DOF_UNITS.get(d, "m") for d in top.dofs]
+    for d, q, u in zip(top.dofs, v.q, units):
+        out.append(Output(d, u, f"{d}: displacement (DOF)", q))
+    for d, qd, u in zip(top.dofs, v.qd, units):
+        out.append(Output(f"{d}_vel", f"{u}/s", f"{d}: velocity", qd))
+    for d, qdd, u in zip(top.dofs, v.qdd, units):
+        out.append(Output(f"{d}_acc", f"{u}/s^2", f"{d}: acceleration", qdd))
+
+    Fe = v.u[2:]  # engine_fx, engine_fy, engine_m
+    theta = v.q[1]
+    # Swing arm: tension T > 0 pulls the pivot toward the rear axle.
+    _, _, T = _connector_force(e, v, "swing arm")
+    a = P["alpha_sa"]
+    f_sa = (-T * sp.cos(a), -T * sp.sin(a))                       # on the powertrain
+    m_sa = P["sa_x"] * f_sa[1] - P["sa_y"] * f_sa[0]              # about the powertrain CoM
+
+    if top.isolated:
+        frame = [sp.S.Zero, sp.S.Zero, sp.S.Zero]
+        for i in range(1, top.n_isolators + 1):
+            ex, _, fx = _connector_force(e, v, f"isolator {i} x")
+            ey, _, fy = _connector_force(e, v, f"isolator {i} y")
+            phi = P[f"iso{i}_angle"]
+            Fx = fx * sp.cos(phi) - fy * sp.sin(phi)               # on the frame, frame axes
+            Fy = fx * sp.sin(phi) + fy * sp.cos(phi)
+            # Moment on the sprung body: the isolator's generalised force on theta.
+            Mth = -(fx * sp.diff(ex, theta) + fy * sp.diff(ey, theta))
+            out += [
+                Output(f"iso{i}_fx", "N", f"isolator {i}: force on the frame, forward", Fx),
+                Output(f"iso{i}_fy", "N", f"isolator {i}: force on the frame, up", Fy),
+                Output(f"iso{i}_dx", "m", f"isolator {i}: deflection along its own x axis "
+                       "(powertrain end relative to frame end)", ex),
+                Output(f"iso{i}_dy", "m", f"isolator {i}: deflection along its own y axis "
+                       "(powertrain end relative to frame end)", ey),
+            ]
+            frame = [frame[0] + Fx, frame[1] + Fy, frame[2] + Mth]
+    else:
+        # Bolted: the mounts carry what the powertrain does not take up as its own inertia.
+        xP, yP, gP = powertrain_motion(e)
+        acc = [rate_of(rate_of(s, v.q, v.qd), v.qd, v.qdd) for s in (xP, yP, gP)]
+        Fx = Fe[0] + f_sa[0] - P["m_p"] * acc[0]
+        Fy = Fe[1] + f_sa[1] - P["m_p"] * acc[1]
+        d = offset(e)
+        Mth = Fe[2] + m_sa - P["I_p"] * acc[2] + d[0] * Fy - d[1] * Fx
+        frame = [Fx, Fy, Mth]
+    mount = "isolators" if top.isolated else "mount (bolted powertrain)"
+    out += [
+        Output("frame_fx", "N", f"total force of the {mount} on the frame, forward", frame[0]),
+        Output("frame_fy", "N", f"total force of the {mount} on the frame, up", frame[1]),
+        Output("frame_m", "N*m", f"moment of the {mount} on the sprung body about its CoM, "
+               "counter-clockwise (generalised force on theta)", frame[2]),
+        Output("swingarm_force", "N", "swing-arm axial force, positive in tension", T),
+    ]
+    for side in ("front", "rear"):
+        _, _, f = _connector_force(e, v, f"{side} tyre")
+        out.append(Output(f"tyre_{side}", "N", f"{side} dynamic tyre load (ground on tyre), "
+                          "positive when the load grows", -f))
+    for side in ("front", "rear"):
+        el, _, _ = _connector_force(e, v, f"{side} suspension")
+        out.append(Output(f"susp_{side}", "m", f"{side} suspension travel, positive in "
+                          "compression (wheel up relative to the frame)", el))
+    return out
+
+
+def point_outputs(e: Energies):
+    """Acceleration of a point (pt_x, pt_y) of the sprung body, from its CoM: (ax, ay) outputs."""
+    pt = (sp.Symbol("pt_x", real=True), sp.Symbol("pt_y", real=True))
+    qdd = accelerations(e)
+    ax, ay = -pt[1] * qdd[1], qdd[0] + pt[0] * qdd[1]   # point on a body: (u - r_y phi, v + r_x phi)
+    return pt, [Output("ax", "m/s^2", "acceleration, forward", ax),
+                Output("ay", "m/s^2", "acceleration, up", ay)]
+
+
+def output_matrices(e: Energies, outs) -> dict:
+    """Cq, Cv, Ca, Du, Dud of a list of outputs, checked to reproduce each output exactly."""
+    v = _Vars(e)
+    groups = dict(zip(OUTPUT_MATRICES, (v.q, v.qd, v.qdd, v.u, v.ud)))
+    mats = {}
+    for name, syms in groups.items():
+        mats[name] = sp.Matrix([[sp.expand(sp.diff(o.expr, s)) for s in syms] for o in outs])
+    for i, o in enumerate(outs):
+        rebuilt = sum((mats[n][i, j] * s for n, syms in groups.items() for j, s in enumerate(syms)), sp.S.Zero)
+        if sp.expand(o.expr - rebuilt) != 0:
+            raise AssertionError(f"output {o.name} is not linear in the states and inputs")
+    return mats
+
+
+# --- printed for the templates ----------------------------------------------------------------
+@dataclass(frozen=True)
+class SignalEntry:
+    matrix: str
+    row: int
+    col: int
+    index: int           # flat row-major index within the matrix
+    python: str
+    c: str
+
+
+@dataclass(frozen=True)
+class SignalSpec:
+    input_names: tuple
+    input_units: tuple
+    input_descriptions: tuple
+    outputs: tuple            # (name, unit, description)
+    shapes: dict              # "B", "Cq", ... -> (rows, cols) (outputs: base rows only)
+    load_entries: tuple       # SignalEntry of B
+    temporaries: tuple        # (name, python, c) of the output matrices
+    entries: tuple            # SignalEntry of Cq ... Dud
+    point_outputs: tuple      # (suffix, unit, description)
+    point_entries: tuple      # SignalEntry, row within a point's block, in pt_x, pt_y
+    operation_count: int
+    load_parameters: tuple    # (index, name) of the parameters B depends on
+    used_parameters: tuple    # (index, name) of the parameters the output matrices depend on
+    load_latex: tuple         # (row, col, LaTeX) of the nonzero entries of B
+
+
+def _flat(mats):
+    return [(name, i, j, A.cols, A[i, j]) for name, A in mats.items()
+            for i in range(A.rows) for j in range(A.cols) if A[i, j] != 0]
+
+
+def signal_spec(e: Energies) -> SignalSpec:
+    top = e.topology
+    cpr, ppr = CPrinter(), PythonPrinter()
+    B = load_matrix(e)
+    outs = outputs(e)
+    mats = output_matrices(e, outs)
+    load_entries = tuple(SignalEntry("B", i, j, i * cols + j, ppr.doprint(x), cpr.doprint(x))
+                         for name, i, j, cols, x in _flat({"B": B}))
+    flat = _flat(mats)
+    temps, reduced = sp.cse([x for *_, x in flat], symbols=sp.numbered_symbols("s"), order="canonical")
+    temporaries = tuple((str(s), ppr.doprint(x), cpr.doprint(x)) for s, x in temps)
+    entries = tuple(SignalEntry(name, i, j, i * cols + j, ppr.doprint(r), cpr.doprint(r))
+                    for (name, i, j, cols, _), r in zip(flat, reduced))
+    _, pouts = point_outputs(e)
+    pmats = output_matrices(e, pouts)
+    point_entries = tuple(SignalEntry(name, i, j, i * cols + j, ppr.doprint(x), cpr.doprint(x))
+                          for name, i, j, cols, x in _flat(pmats))
+    used = set().union(*(x.free_symbols for _, x in temps), *(r.free_symbols for r in reduced))
+    names, load_names = {s.name for s in used}, {s.name for s in B.free_symbols}
+    n = len(top.dofs)
+    shapes = {"B": (n, 3), **{k: (len(outs), A.cols) for k, A in mats.items()}}
+    return SignalSpec(
+        input_names=INPUT_NAMES, input_units=INPUT_UNITS, input_descriptions=INPUT_DESCRIPTIONS,
+        outputs=tuple((o.name, o.unit, o.description) for o in outs), shapes=shapes,
+        load_entries=load_entries, temporaries=temporaries, entries=entries,
+        point_outputs=tuple((o.name, o.unit, o.description) for o in pouts), point_entries=point_entries,
+        operation_count=int(sp.count_ops([x for _, x in temps] + list(reduced))),
+        load_parameters=tuple((i, nm) for i, nm in enumerate(top.parameter_names) if nm in load_names),
+        used_parameters=tuple((i, nm) for i, nm in enumerate(top.parameter_names) if nm in names),
+        load_latex=tuple((i, j, sp.latex(B[i, j])) for i in range(B.rows) for j in range(B.cols) if B[i, j] != 0),
+    )
