@@ -12,22 +12,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def random_values(topology, rng):
-    """A plausible random parameter set (SI) for a topology: positive where it must be."""
+    """A plausible random parameter set (SI) for a topology, drawn within each parameter's
+    design bounds from the spec: log-uniform for positive kinds, uniform otherwise."""
     v = {}
     for par in topology.parameters:
-        n = par.name
-        if par.unit in ("kg", "kg*m^2"):
-            v[n] = rng.uniform(0.5, 2.0) * {"m": 200, "I": 38, "m_f": 15, "m_r": 18, "m_p": 125, "I_p": 8}[n]
-        elif par.unit == "N/m":
-            v[n] = 10 ** rng.uniform(4, 6) if n != "k_sa" else 10 ** rng.uniform(7, 8.5)
-        elif par.unit == "N*s/m":
-            v[n] = 10 ** rng.uniform(1, 3.5)
-        elif par.unit == "rad":
-            v[n] = rng.uniform(-0.6, 0.6)
-        else:  # lengths
-            v[n] = rng.uniform(-0.4, 0.4)
-    v["p"] = rng.uniform(1.2, 1.6)
-    v["b"] = rng.uniform(0.3, 0.7) * v["p"]
+        lo, hi = par.bounds
+        v[par.name] = float(np.exp(rng.uniform(np.log(lo), np.log(hi))) if par.log else rng.uniform(lo, hi))
     return v
 
 

@@ -3,8 +3,8 @@
 Residuals are relative errors of each target quantity (undamped and damped frequency,
 damping ratio) of the isolated model and of its rigid-mount twin, each target tied to a mode
 by MAC (see :mod:`isoride.targets`). ``scipy.optimize.least_squares`` with bounds runs from
-the config's values and from seeded random starts; positive parameters are fitted in log
-space. Whether the targets determine a parameter is read off the Jacobian at the solution.
+the config's values and from seeded random starts, within each parameter's identification
+bounds from the spec (:mod:`isoride.core.spec`); positive kinds are fitted in log space. Whether the targets determine a parameter is read off the Jacobian at the solution.
 """
 from __future__ import annotations
 
@@ -13,16 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.spec import check_parameter_sets
 from ..analysis.modal import modal
 from ..kernels.system import LinearSystem
 from .targets import QUANTITIES, TargetSet, match
 
-__all__ = ["calibrate", "CalibrationResult", "DEFAULT_BOUNDS", "TARGET_PRECISION"]
+__all__ = ["calibrate", "CalibrationResult", "search_bounds", "TARGET_PRECISION"]
 
-# Search bounds by SI unit (positive ones are searched in log space).
-DEFAULT_BOUNDS = {"N/m": (1e2, 1e10), "N*s/m": (1.0, 1e5), "kg": (1e-2, 1e4),
-                  "kg*m^2": (1e-3, 1e3), "rad": (-np.pi / 4, np.pi / 4), "m": (-2.0, 2.0)}
-LOG_UNITS = {"N/m", "N*s/m", "kg", "kg*m^2"}
 TARGET_PRECISION = 0.01     # relative precision assumed for the targets (1 %)
 IDENTIFIED_SE = 0.10        # a parameter is identified if its standard error is below 10 %
 IDENTIFIED_SE_RAD = 0.02    # ... or, for an angle, below 0.02 rad
@@ -68,6 +65,36 @@ def parse_free(items):
     return groups
 
 
+def search_bounds(parameters, groups):
+    """Identification bounds (SI) and log-space flags of the free parameter groups.
+
+    Parameters
+    ----------
+    parameters : sequence of Parameter
+        The model's spec entries (``model.parameters``).
+    groups : sequence of tuple of str
+        Free parameters, names tied to one value grouped (see :func:`parse_free`).
+
+    Returns
+    -------
+    lo, hi : ndarray
+        Bounds per group: the intersection of its members' identification bounds.
+    log : ndarray of bool
+        Whether a group is searched in log space (positive kinds).
+    """
+    by = {p.name: p for p in parameters}
+    lo, hi, log = [], [], []
+    for g in groups:
+        pars = [by[n] for n in g]
+        if len({p.kind.name for p in pars}) != 1:
+            raise InputError(f"--free: tied parameters {'='.join(g)} are of different kinds "
+                             f"({', '.join(sorted({p.kind.name for p in pars}))})")
+        lo.append(max(p.id_bounds[0] for p in pars))
+        hi.append(min(p.id_bounds[1] for p in pars))
+        log.append(pars[0].log and lo[-1] > 0)
+    return np.array(lo, float), np.array(hi, float), np.array(log, bool)
+
+
 class _Problem:
     def __init__(self, model, targets: TargetSet, free):
         names = model.parameter_names
@@ -79,14 +106,11 @@ class _Problem:
                              f"{', '.join(names)}")
         if len(set(flat)) != len(flat) or not groups or any(not g for g in groups):
             raise InputError("--free must name each parameter once")
-        units = {p.name: p.unit for p in model.topology.parameters}
-        for g in groups:
-            if len({units[n] for n in g}) != 1:
-                raise InputError(f"--free: tied parameters {'='.join(g)} have different units")
+        units = {p.name: p.unit for p in model.parameters}
+        lo, hi, self.log = search_bounds(model.parameters, groups)
         self.model, self.free = model, ["=".join(g) for g in groups]
         self.units = [units[g[0]] for g in groups]
-        self.log = np.array([u in LOG_UNITS for u in self.units])
-        self.base = model.parameter_vector()
+        self.base = check_parameter_sets(model.parameters, model.parameter_vector(), label=str(model.name))
         self.groups = [[names.index(n) for n in g] for g in groups]
         # A tied group starts from the mean of its members.
         self.start = np.array([np.mean(self.base[g]) for g in self.groups])
@@ -97,8 +121,7 @@ class _Problem:
             raise InputError("rigid_mode targets need an isolated model (its rigid twin is derived from it)")
         if self.rigid is not None:
             self.rigid_index = [names.index(n) for n in self.rigid.parameter_names]
-        lo, hi = zip(*(DEFAULT_BOUNDS[u] for u in self.units))
-        self.lo, self.hi = self.to_x(np.array(lo)), self.to_x(np.array(hi))
+        self.lo, self.hi = self.to_x(lo), self.to_x(hi)
 
     def to_x(self, v):
         return np.where(self.log, np.log(np.abs(v) + (v == 0)), v)
@@ -174,5 +197,6 @@ def calibrate(model, targets: TargetSet, free, starts: int = 8, seed: int = 0) -
         rows.append({"key": t.key, "twin": t.twin, "description": t.description, "quantity": q,
                      "target": t.values[q], "fitted": got, "rel_error": got / t.values[q] - 1.0,
                      "mode": k + 1, "fit": t.fit, "note": t.note})
-    values = dict(zip(model.parameter_names, prob.vector(x)))
+    values = dict(zip(model.parameter_names,
+                      check_parameter_sets(model.parameters, prob.vector(x), label="the fitted parameters")))
     return CalibrationResult(values, params, rows, float(best.cost), len(inits), best_k, sv.tolist())

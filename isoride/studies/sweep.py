@@ -1,7 +1,9 @@
 """Parameter sweeps: a grid of parameter sets through the batched PSD, rms per DOF.
 
 Each varied parameter gets values ``LO:HI:N`` in SI units, or as multiples of the config's
-value with an ``x`` suffix (``iso1_ky=0.5x:2x:31``); the sets are the Cartesian product.
+value with an ``x`` suffix (``iso1_ky=0.5x:2x:31``); the sets are the Cartesian product. Every
+value and every set is checked against the parameter spec (sign, plausible range, ``0 < b < p``)
+before anything is computed.
 """
 from __future__ import annotations
 
@@ -11,14 +13,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.spec import parameter_set_problems
 
-__all__ = ["SweepResult", "sweep", "parse_vary", "MAX_SETS"]
+__all__ = ["SweepResult", "sweep", "parse_vary", "parse_varied", "MAX_SETS"]
 
 MAX_SETS = 1_000_000
 
 
 def parse_vary(model, spec: str):
     """``NAME=LO:HI:N`` -> (name, values); ``x`` marks multiples of the config's value."""
+    if not isinstance(spec, str):
+        raise InputError(f"--vary: expected NAME=LO:HI:N, got {spec!r}")
     try:
         name, rng = spec.split("=", 1)
         lo, hi, n = rng.split(":")
@@ -29,8 +34,8 @@ def parse_vary(model, spec: str):
     if name not in model.parameter_names:
         raise InputError(f"--vary {spec!r}: unknown parameter {name!r}; this model has "
                          f"{', '.join(model.parameter_names)}")
-    if n < 1:
-        raise InputError(f"--vary {spec!r}: N must be at least 1")
+    if not 1 <= n <= MAX_SETS:
+        raise InputError(f"--vary {spec!r}: N must be from 1 to {MAX_SETS}")
     base = model.config.values[name]
 
     def value(text):
@@ -41,14 +46,22 @@ def parse_vary(model, spec: str):
             raise InputError(f"--vary {spec!r}: {text!r} is not a number") from None
 
     values = np.linspace(value(lo), value(hi), n)
-    if not np.all(np.isfinite(values)):
-        raise InputError(f"--vary {spec!r}: values must be finite")
-    unit = {p.name: p.unit for p in model.topology.parameters}[name]
-    if unit in ("kg", "kg*m^2", "N/m") and values.min() <= 0:
-        raise InputError(f"--vary {spec!r}: {name} ({unit}) must stay positive")
-    if unit == "N*s/m" and values.min() < 0:
-        raise InputError(f"--vary {spec!r}: {name} ({unit}) must not be negative")
+    par = next(p for p in model.parameters if p.name == name)
+    problems = parameter_set_problems([par], values[:, None], relations=())
+    if problems:
+        raise InputError(f"--vary {spec!r}: {next(iter(problems.values()))}")
     return name, values
+
+
+def parse_varied(model, specs) -> dict:
+    """{name: values} for several ``NAME=LO:HI:N`` items; a name given twice is an error."""
+    varied = {}
+    for spec in specs:
+        name, values = parse_vary(model, spec)
+        if name in varied:
+            raise InputError(f"--vary {spec!r}: {name} is varied twice; give each parameter once")
+        varied[name] = values
+    return varied
 
 
 @dataclass(frozen=True)
@@ -81,6 +94,9 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
     """RMS acceleration of every DOF for each combination of the ``varied`` values; with
     ``comfort``, the ISO 2631-1 total a_v at the config's seat as well."""
     names = tuple(varied)
+    unknown = [n for n in names if n not in model.parameter_names]
+    if unknown or not names:
+        raise InputError(f"sweep: unknown parameters {', '.join(unknown)}" if unknown else "sweep: nothing varied")
     count = int(np.prod([len(v) for v in varied.values()], dtype=float))
     if count > MAX_SETS:
         raise InputError(f"the sweep has {count} parameter sets; at most {MAX_SETS}")
@@ -88,6 +104,12 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
     P = np.tile(model.parameter_vector(), (count, 1))
     for j, name in enumerate(names):
         P[:, model.parameter_names.index(name)] = grid[:, j]
+    problems = parameter_set_problems(model.parameters, P)
+    if problems:
+        k, message = next(iter(problems.items()))
+        at = ", ".join(f"{n} = {v:g}" for n, v in zip(names, grid[k]))
+        more = f"; {len(problems) - 1} more sets are invalid" if len(problems) > 1 else ""
+        raise InputError(f"sweep: set {k} ({at}): {message}{more}")
     res = model.psd(f_hz, speed, road, params=P, rms_only=True, threads=threads, route=route)
     av = None
     if comfort:
