@@ -196,21 +196,75 @@ class Model:
 
 
 def check_restrained(model: Model) -> None:
-    """Raise a ConfigError if K is singular (e.g. isolators that leave the powertrain free)."""
-    K = model.matrices().K
-    d = np.sqrt(np.abs(np.diag(K)))
-    if np.any(d == 0):
-        free = [model.dofs[i] for i in np.flatnonzero(d == 0)]
-        raise ConfigError(model.config.source, "isolators", f"nothing restrains {', '.join(free)}")
-    scaled = K / np.outer(d, d)
-    w, v = np.linalg.eigh(scaled)
-    if w[0] < 1e-10 * w[-1]:
-        shape = v[:, 0]
-        dom = [model.dofs[i] for i in np.argsort(-np.abs(shape))[:3] if abs(shape[i]) > 0.1]
+    """Raise a ConfigError, naming the key to blame, if the model is singular or absurd.
+
+    The undamped eigenvalues lambda = omega^2 of ``K v = lambda M v`` decide: a mode below
+    ``0.01 Hz`` is a motion nothing restrains (isolators that leave the powertrain free, a
+    swing arm at 90 deg), and a lowest/highest ratio below ``1e-12`` leaves the lowest modes
+    within rounding error. The key blamed is the parameter whose change (x1.5 or /1.5 for a
+    positive kind, 5 % of its design range otherwise) moves the offending eigenvalue most.
+    """
+    floor, spread = (2 * np.pi * 0.01) ** 2, 1e-12
+    source, pars = model.config.source, model.parameters
+    p0 = model.parameter_vector()
+
+    def eigen(P):
+        M, _, K, *_ = model.kernel.matrices_numpy(P)
+        L = np.linalg.cholesky(M)
+        X = np.linalg.solve(L, K)                                     # L^-1 K
+        A = np.linalg.solve(L, np.swapaxes(X, -1, -2))                # L^-1 K L^-T
+        return np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2), K
+
+    try:
+        with np.errstate(all="ignore"):
+            (lam, vec), K0 = eigen(p0)
+    except np.linalg.LinAlgError:
+        raise ConfigError(source, None, "the mass matrix is not positive definite") from None
+    lo, hi = lam[0], lam[-1]
+    if not (np.isfinite(lam).all() and np.isfinite(K0).all()):
+        raise ConfigError(source, None, "the stiffness matrix is not finite")
+    if lo >= floor and lo >= spread * hi:
+        return
+    # Each parameter K depends on, changed a little either way.
+    trials, index = [], []
+    for j, par in enumerate(pars):
+        v = p0[j]
+        if par.log:
+            steps = (v * 1.5, v / 1.5) if v > 0 else (par.bounds[0], par.bounds[0])
+        else:
+            d = 0.05 * (par.bounds[1] - par.bounds[0])
+            steps = (v + d, v - d)
+        for s in steps:
+            q = p0.copy()
+            q[j] = s
+            trials.append(q)
+            index.append(j)
+    try:
+        with np.errstate(all="ignore"):
+            (lam_t, _), K_t = eigen(np.array(trials))
+    except np.linalg.LinAlgError:
+        lam_t, K_t = np.full((len(trials), len(lam)), np.nan), np.broadcast_to(K0, (len(trials), *K0.shape))
+    index = np.array(index)
+    moves = ~np.all(K_t == K0, axis=(-1, -2))
+    freq = lambda x: np.sqrt(max(x, 0.0)) / (2 * np.pi)
+    if lo < floor:
+        shape = np.abs(vec[:, 0])
+        dofs = [model.dofs[i] for i in np.argsort(-shape) if shape[i] > 0.3 * shape.max()]
+        gain = np.where(moves, np.nan_to_num(lam_t[:, 0], nan=-np.inf), -np.inf)
+        best = int(np.argmax(gain))
+        text = (f"the stiffness matrix is singular: nothing restrains a motion of mostly {', '.join(dofs[:3])} "
+                f"(lowest mode {freq(lo):.2g} Hz)")
+        if gain[best] >= floor:
+            par = pars[index[best]]
+            raise ConfigError(source, par.toml_key, f"{text}; changing {par.name} restrains it most")
         key = "isolators" if model.topology.isolated else "swingarm"
-        raise ConfigError(model.config.source, key,
-                          "the stiffness matrix is singular: the layout leaves a rigid-body motion "
-                          f"unrestrained (mostly {', '.join(dom)}); move or add isolators")
+        raise ConfigError(source, key, f"{text}; move or add isolators")
+    with np.errstate(all="ignore"):
+        spread_t = np.abs(np.log(np.where(moves, lam_t[:, -1], hi) / hi))
+    par = pars[index[int(np.argmax(np.nan_to_num(spread_t)))]]
+    raise ConfigError(source, par.toml_key,
+                      f"the modes span too wide a range ({freq(lo):.3g} Hz to {freq(hi):.3g} Hz): the "
+                      f"lowest are lost to rounding; the highest is set mostly by {par.name}")
 
 
 def load(name_or_path) -> Model:
