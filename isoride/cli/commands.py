@@ -5,9 +5,17 @@ import sys
 
 import numpy as np
 
-from ..core.errors import InputError
+from ..analysis.frf import DEFAULT_KIND, KINDS
+from ..analysis.roads import ISO8608_CLASSES
+from ..core.errors import InputError, MissingDependency
+from ..core.limits import check_allocation
+from ..kernels.options import ROUTES
+from ..kernels.threads import resolve_threads
+from .options import finite, nonnegative_int, output_file, output_folder, positive, positive_int
 
 __all__ = ["register"]
+
+ROAD_CLASSES = tuple(ISO8608_CLASSES)
 
 
 def load_model(args):
@@ -75,8 +83,9 @@ def cmd_time(args):
     from ..analysis.roads import ISO8608, Sinusoid
 
     model = load_model(args)
-    if args.dt <= 0 or args.duration <= 0:
-        raise InputError("--dt and --duration must be positive")
+    steps = np.floor(args.duration / args.dt + 0.5) + 1       # --dt and --duration are positive, finite
+    check_allocation(8.0 * steps * (5 * len(model.dofs) + 7),
+                     f"the time response ({steps:.3g} steps of {args.dt:g} s over {args.duration:g} s)")
     t = np.arange(0.0, args.duration + 0.5 * args.dt, args.dt)
     if args.random:
         road = ISO8608(args.random, args.speed, seed=args.seed)
@@ -121,9 +130,20 @@ def cmd_compare(args):
         print(c.table())
 
 
-def cmd_report(args):
-    from ..present.report import write_report
+def _require_matplotlib(command: str) -> None:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise MissingDependency(f"{command} needs matplotlib, which is not installed: "
+                                "pip install 'isoride[plot]'") from None
 
+
+def cmd_report(args):
+    _require_matplotlib("isoride report")
+    from ..core.output import check_folder_target
+    from ..present.report import REPORT_KIND, write_report
+
+    check_folder_target(args.out, REPORT_KIND)      # refused before the figures are computed
     targets = None
     if args.targets:
         from ..studies.targets import load_targets
@@ -140,8 +160,9 @@ def cmd_sweep(args):
 
     model = load_model(args)
     varied = dict(parse_vary(model, v) for v in args.vary)
+    threads = resolve_threads(args.threads)
     t0 = time.perf_counter()
-    r = sweep(model, varied, _grid(args), args.speed, _road(args), threads=args.threads, route=args.route,
+    r = sweep(model, varied, _grid(args), args.speed, _road(args), threads=threads, route=args.route,
               comfort=args.comfort)
     dt = time.perf_counter() - t0
     n = r.values.shape[0]
@@ -214,63 +235,66 @@ def cmd_reproduce(args):
 
 def register(command, with_config):
     def grid(p, fmin=0.5, fmax=100.0, points=1000):
-        p.add_argument("--fmin", type=float, default=fmin, help=f"lowest frequency, Hz (default {fmin:g})")
-        p.add_argument("--fmax", type=float, default=fmax, help=f"highest frequency, Hz (default {fmax:g})")
-        p.add_argument("--points", type=int, default=points, help=f"grid points (default {points})")
+        p.add_argument("--fmin", type=positive, default=fmin, help=f"lowest frequency, Hz (default {fmin:g})")
+        p.add_argument("--fmax", type=positive, default=fmax, help=f"highest frequency, Hz (default {fmax:g})")
+        p.add_argument("--points", type=positive_int, default=points, help=f"grid points (default {points})")
         p.add_argument("--linear", action="store_true", help="linear grid (default: logarithmic)")
 
     def outputs(p, csv=True):
         p.add_argument("--json", action="store_true", help="JSON on stdout")
         if csv:
-            p.add_argument("--csv", metavar="FILE", help="write the arrays to a CSV file")
+            p.add_argument("--csv", metavar="FILE", type=output_file, help="write the arrays to a CSV file")
 
     def road(p):
-        p.add_argument("--road", default="A", help="ISO 8608 class A-H (default A)")
-        p.add_argument("--gd", type=float, default=None, help="custom Gd(n0) in m^3 (n0 = 0.1 cycles/m)")
-        p.add_argument("--waviness", type=float, default=2.0, help="custom waviness w (default 2)")
+        p.add_argument("--road", default="A", type=str.upper, choices=ROAD_CLASSES,
+                       help=f"ISO 8608 class {ROAD_CLASSES[0]}-{ROAD_CLASSES[-1]} (default A)")
+        p.add_argument("--gd", type=positive, default=None, help="custom Gd(n0) in m^3 (n0 = 0.1 cycles/m)")
+        p.add_argument("--waviness", type=positive, default=2.0, help="custom waviness w (default 2)")
 
     p = with_config(command("modal", cmd_modal, "undamped and damped natural modes"))
     outputs(p)
 
     p = with_config(command("frf", cmd_frf, "transmissibility (Eq. 9) or acceleration FRF (Eq. 11)"))
-    p.add_argument("--kind", choices=("displacement", "acceleration"), default="displacement")
-    p.add_argument("--speed", type=float, default=None, help="m/s: wheelbase-filtered H* (Eq. 12)")
+    p.add_argument("--kind", choices=KINDS, default=DEFAULT_KIND)
+    p.add_argument("--speed", type=positive, default=None, help="m/s: wheelbase-filtered H* (Eq. 12)")
     grid(p)
     outputs(p)
 
     p = with_config(command("psd", cmd_psd, "acceleration PSD on an ISO 8608 road (Eq. 13)"))
-    p.add_argument("--speed", type=float, default=20.0, help="m/s (default 20)")
+    p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
     road(p)
     grid(p, fmax=50.0)
     outputs(p)
 
     p = with_config(command("time", cmd_time, "time response to a sinusoidal or random road (Eq. 10)"))
-    p.add_argument("--speed", type=float, default=17.0, help="m/s (default 17)")
-    p.add_argument("--amplitude", type=float, default=0.02, help="sinusoid amplitude, m (default 0.02)")
-    p.add_argument("--wavelength", type=float, default=6.0, help="sinusoid wavelength, m (default 6)")
-    p.add_argument("--random", metavar="CLASS", default=None, help="a random ISO 8608 road of this class instead")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=float, default=3.0, help="s (default 3)")
-    p.add_argument("--dt", type=float, default=5e-4, help="sample interval, s (default 5e-4)")
+    p.add_argument("--speed", type=positive, default=17.0, help="m/s (default 17)")
+    p.add_argument("--amplitude", type=finite, default=0.02, help="sinusoid amplitude, m (default 0.02)")
+    p.add_argument("--wavelength", type=positive, default=6.0, help="sinusoid wavelength, m (default 6)")
+    p.add_argument("--random", metavar="CLASS", type=str.upper, choices=ROAD_CLASSES, default=None,
+                   help="a random ISO 8608 road of this class instead")
+    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--duration", type=positive, default=3.0, help="s (default 3)")
+    p.add_argument("--dt", type=positive, default=5e-4, help="sample interval, s (default 5e-4)")
     outputs(p)
 
     p = with_config(command("comfort", cmd_comfort, "ISO 2631-1 weighted acceleration at the seat"))
-    p.add_argument("--speed", type=float, default=20.0)
-    p.add_argument("--seat", type=float, nargs=2, metavar=("X", "Y"), help="seat on the sprung mass from its CoM, m")
+    p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
+    p.add_argument("--seat", type=finite, nargs=2, metavar=("X", "Y"), help="seat on the sprung mass from its CoM, m")
     road(p)
     outputs(p, csv=False)
 
     p = with_config(command("compare", cmd_compare, "isolated versus rigid mount"), rigid=False)
-    p.add_argument("--speed", type=float, default=20.0)
+    p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
     road(p)
     outputs(p, csv=False)
 
     p = with_config(command("sweep", cmd_sweep, "rms acceleration over a grid of parameter values (batched)"))
     p.add_argument("--vary", action="append", required=True, metavar="NAME=LO:HI:N",
                    help="a kernel parameter and its values (SI, or multiples of the config's with x); repeatable")
-    p.add_argument("--speed", type=float, default=20.0)
-    p.add_argument("--threads", type=int, default=None, help="threads (default $ISORIDE_THREADS or every core)")
-    p.add_argument("--route", choices=("auto", "c", "c-lu", "c-modal", "modal", "solve"), default="auto")
+    p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="threads, at most the available cores (default $ISORIDE_THREADS or every core)")
+    p.add_argument("--route", choices=ROUTES, default="auto")
     p.add_argument("--comfort", action="store_true", help="also the ISO 2631-1 seat value a_v of each set")
     road(p)
     grid(p, fmax=50.0)
@@ -279,16 +303,18 @@ def register(command, with_config):
     p = with_config(command("calibrate", cmd_calibrate, "fit free parameters to modal targets"), rigid=False)
     p.add_argument("--targets", required=True, help="targets TOML (e.g. models/targets/paper-table1.toml)")
     p.add_argument("--free", required=True, help="comma-separated kernel parameter names; a=b ties two")
-    p.add_argument("--out", required=True, help="the calibrated config to write")
-    p.add_argument("--rigid-twin", default=None, help="also write the fitted values into this rigid-mount config")
-    p.add_argument("--starts", type=int, default=8, help="optimiser starts (default 8)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
+    p.add_argument("--out", required=True, type=output_file, help="the calibrated config to write")
+    p.add_argument("--rigid-twin", default=None, type=output_file,
+                   help="also write the fitted values into this rigid-mount config")
+    p.add_argument("--starts", type=positive_int, default=8, help="optimiser starts (default 8)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random starts")
     p.add_argument("--json", action="store_true")
 
     p = with_config(command("reproduce", cmd_reproduce, "the paper's numbers beside the model's (Markdown)"), rigid=False)
     p.add_argument("--targets", default=None, help="targets TOML (default: the shipped paper-table1)")
-    p.add_argument("--out", default=None, help="write to this file")
+    p.add_argument("--out", default=None, type=output_file, help="write to this file")
 
     p = with_config(command("report", cmd_report, "the paper's figures and tables as PNG, SVG and HTML"))
-    p.add_argument("--out", required=True, help="output folder (replaced whole)")
+    p.add_argument("--out", required=True, type=output_folder,
+                   help="output folder: new, empty or an earlier report (replaced whole)")
     p.add_argument("--targets", default=None, help="modal targets to set beside the model's (e.g. the paper's Table 1)")

@@ -1,13 +1,27 @@
-"""The ``isoride`` command line. Every user error is one line on stderr and exit status 2."""
+"""The ``isoride`` command line.
+
+Every failure is one line on stderr: a refused input, a bad config, a missing optional
+dependency (naming the extra to install), an unwritable output, a closed pipe: exit status 2.
+An interrupt: exit status 130. Anything else is a bug in isoride: one line naming the error
+type and asking for a report, exit status 1, so a script can tell "my input was refused"
+(2) from "isoride failed" (1). ``isoride --traceback ...`` or ``ISORIDE_DEBUG=1`` shows the
+full traceback of any failure.
+"""
 from __future__ import annotations
 
-import argparse
+import os
 import sys
+import traceback
+import warnings
 
-from ..core.errors import IsorideError
+from ..core.errors import IsorideError, MissingDependency
 from ..kernels.options import ROUTES
+from .options import Parser, output_file, positive_int
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser", "EXTRAS"]
+
+# Optional dependencies and the extra that installs each.
+EXTRAS = {"matplotlib": "plot", "sympy": "derive", "jinja2": "derive"}
 
 
 def cmd_matrices(args):
@@ -30,19 +44,25 @@ def cmd_matrices(args):
                 print(f"\n{k} =\n{v}")
 
 
-def cmd_derive(args):
-    from .derive.build import main as derive_main
+def _derive_toolchain(command: str):
+    """``isoride.derive.build``, or a :class:`MissingDependency` naming the extra."""
+    try:
+        from ..derive import build
+    except ImportError as exc:
+        raise MissingDependency(f"{command} needs SymPy and Jinja2 ({exc.name or 'sympy'} is not "
+                                "installed): pip install 'isoride[derive]'") from None
+    return build
 
-    argv = [*args.configs, *(["--check"] if args.check else []), *(["--out", str(args.out)] if args.out else [])]
-    return derive_main(argv)
+
+def cmd_derive(args):
+    build = _derive_toolchain("isoride derive")
+    return build.run(args.configs, args.out, check=args.check, jobs=args.jobs)
 
 
 def cmd_check_paper(args):
-    try:
-        from ..derive import paper
-    except ImportError as exc:
-        raise IsorideError(f"check-paper needs SymPy ({exc.name} is missing): install isoride[derive]") from None
+    _derive_toolchain("isoride check-paper")
     from ..core.output import dumps, write_text_atomic
+    from ..derive import paper
 
     text = dumps(paper.as_json()) if args.json else paper.report_markdown()
     if args.out:
@@ -52,11 +72,13 @@ def cmd_check_paper(args):
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> Parser:
     from .. import __version__
 
-    ap = argparse.ArgumentParser(prog="isoride", description="In-plane ride dynamics of a motorcycle with an isolated powertrain.")
+    ap = Parser(prog="isoride", description="In-plane ride dynamics of a motorcycle with an isolated powertrain.")
     ap.add_argument("--version", action="version", version=f"isoride {__version__}")
+    ap.add_argument("--traceback", action="store_true",
+                    help="show the full traceback of a failure (or set ISORIDE_DEBUG=1)")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def command(name, func, help_):
@@ -77,12 +99,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("derive", cmd_derive, "derive topologies and regenerate the kernels (needs SymPy)")
     p.add_argument("configs", nargs="*", metavar="CONFIG")
     p.add_argument("--check", action="store_true", help="write nothing; fail if generated/ differs")
-    p.add_argument("--out", default=None, help="output folder")
+    p.add_argument("--out", default=None, help="output folder (default: the isoride.generated package); "
+                   "only a new, empty or earlier derive output is replaced")
+    p.add_argument("--jobs", type=positive_int, default=None, help="parallel derivations (default: one per core)")
 
     p = command("check-paper", cmd_check_paper, "compare the derived EOM with the paper's Eqs. 1-8 (needs SymPy)")
     p.add_argument("--json", action="store_true", help="machine-readable comparison")
-    p.add_argument("--markdown", action="store_true", help="the Markdown report (the default)")
-    p.add_argument("--out", default=None, help="write to this file instead of stdout")
+    p.add_argument("--out", type=output_file, default=None, help="write to this file instead of stdout (Markdown, or JSON with --json)")
 
     from . import commands
 
@@ -90,16 +113,60 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _one_line(exc) -> str:
+    return " ".join(part.strip() for part in str(exc).splitlines() if part.strip()) or type(exc).__name__
+
+
+def _fail(message: str, status: int, debug: bool) -> int:
+    if debug:
+        traceback.print_exc()
+    print(f"isoride: {message}", file=sys.stderr)
+    return status
+
+
+def _warning_line(message, category, filename, lineno, line=None):
+    return f"isoride: warning: {_one_line(message)}\n"
+
+
 def main(argv=None) -> int:
+    """Run the command line; returns the exit status (see the module's docstring)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    debug = args.traceback or os.environ.get("ISORIDE_DEBUG", "").strip() not in ("", "0")
+    shown = warnings.formatwarning
+    if not debug:
+        warnings.formatwarning = _warning_line
     try:
         rc = args.func(args)
-    except IsorideError as exc:
-        print(f"isoride: error: {exc}", file=sys.stderr)
-        return 2
+        sys.stdout.flush()            # a closed pipe shows here, not at exit
+    except BrokenPipeError:
+        # The reader went away (e.g. `| head -1`): nothing more can be written to stdout.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return _fail("error: standard output was closed before all output was written", 2, debug)
     except KeyboardInterrupt:
-        return 130
+        return _fail("interrupted", 130, debug)
+    except IsorideError as exc:
+        return _fail(f"error: {_one_line(exc)}", 2, debug)
+    except ImportError as exc:
+        name = (exc.name or "").split(".")[0]
+        if name in EXTRAS:
+            return _fail(f"error: isoride {args.command} needs {name}, which is not installed: "
+                         f"pip install 'isoride[{EXTRAS[name]}]'", 2, debug)
+        return _fail(f"internal error: {type(exc).__name__}: {_one_line(exc)}. This is a bug in "
+                     "isoride: please report it with the command line (--traceback shows details)", 1, debug)
+    except MemoryError:
+        return _fail("error: not enough memory for this request: ask for fewer points or parameter sets",
+                     2, debug)
+    except OSError as exc:            # the system refused something: a file, a device, a limit
+        where = f" ({exc.filename})" if exc.filename else ""
+        return _fail(f"error: {exc.strerror or _one_line(exc)}{where}", 2, debug)
+    except Exception as exc:          # a bug: one line, and where to look
+        return _fail(f"internal error: {type(exc).__name__}: {_one_line(exc)}. This is a bug in "
+                     "isoride: please report it with the command line (--traceback shows details)", 1, debug)
+    finally:
+        warnings.formatwarning = shown
     return int(rc or 0)
 
 

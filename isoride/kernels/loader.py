@@ -7,19 +7,28 @@ to run ``make derive``.
 """
 from __future__ import annotations
 
+import hashlib
 import importlib
+import importlib.metadata
 import importlib.util
+import re
+import sys
+import types
 import warnings
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from .bindings import DOUBLE_P, bind
-from .cbuild import CompilerUnavailable, cache_dir, compile_shared, load_library
-from ..core.errors import KernelError
+from .bindings import bind, c_matrices_batch
+from .cache import CacheError, cache_subdir, store_entry, valid_entry
+from .cbuild import CompilerUnavailable, compile_shared, load_library
+from ..core.errors import InputError, KernelError
+from ..core.output import read_manifest, remove_folder
 
-__all__ = ["Kernel", "get_kernel", "CFallbackWarning"]
+__all__ = ["Kernel", "get_kernel", "derivation_hash", "CFallbackWarning"]
+
+DERIVED_KIND = "isoride derived kernel"
 
 class CFallbackWarning(RuntimeWarning):
     """The C kernel could not be built: the NumPy kernel is used instead."""
@@ -43,29 +52,46 @@ class Kernel:
         """The compiled C kernel (built on first use), or ``None`` with a warning."""
         if self._c is None and self._c_error is None:
             try:
-                self._c = load_library(compile_shared([self.c_source], [self.source_dir], self.name))
-                bind(self._c, self.name)
+                lib = load_library(compile_shared([self.c_source], [solver_dir(), self.source_dir], self.name))
+                bind(lib, self.module)
+                self._c = lib
             except (CompilerUnavailable, OSError) as exc:
                 self._c_error = str(exc)
                 warnings.warn(f"C kernel for {self.name} unavailable, using NumPy: {exc}",
                               CFallbackWarning, stacklevel=3)
         return self._c
 
+    def _check_params(self, params):
+        """params as float64 of shape (..., P), else an InputError naming that shape."""
+        P = len(self.module.PARAMETER_NAMES)
+        try:
+            p = np.asarray(params, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"params must be real numbers of shape (..., {P}): {exc}") from None
+        if p.ndim == 0 or p.shape[-1] != P:
+            raise InputError(f"params must have shape ({P},) or (B, {P}) for {self.name}, got {p.shape}")
+        return p
+
     def matrices_numpy(self, params):
-        return self.module.matrices(params)
+        """Assemble with the generated NumPy kernel; params of shape (..., P)."""
+        return self.module.matrices(self._check_params(params))
 
     def matrices_c(self, params):
-        """Assemble with the C kernel; params of shape (..., P)."""
-        lib = self.c_library()
-        if lib is None:
-            return self.matrices_numpy(params)
-        params = np.ascontiguousarray(params, dtype=float)
-        batch = params.shape[:-1]
-        count = int(np.prod(batch, dtype=int))
-        outs = [np.empty((count, *self.module.SHAPES[k])) for k in ("M", "C", "K", "Khat", "Chat")]
-        getattr(lib, f"{self.name}_matrices_batch")(
-            count, params.ctypes.data_as(DOUBLE_P), *(o.ctypes.data_as(DOUBLE_P) for o in outs))
+        """Assemble with the C kernel; params of shape (..., P) (checked before the call)."""
+        p = self._check_params(params)
+        if self.c_library() is None:
+            return self.matrices_numpy(p)
+        batch = p.shape[:-1]
+        outs = c_matrices_batch(self, p.reshape(-1, p.shape[-1]))
         return self.module.Matrices(*(o.reshape(batch + o.shape[1:]) for o in outs))
+
+
+def solver_dir() -> Path:
+    """The folder of the hand-written C solver header (isoride.csrc: csrc/ in the source tree)."""
+    spec = importlib.util.find_spec("isoride.csrc")
+    if spec is None or not spec.submodule_search_locations:
+        raise KernelError("the C solver (isoride.csrc) is not installed: reinstall isoride")
+    return Path(next(iter(spec.submodule_search_locations)))
 
 
 def _import_generated(name: str):
@@ -78,32 +104,99 @@ def _import_generated(name: str):
     return importlib.import_module(f"isoride.generated.{name}")
 
 
-def _derive_on_the_fly(name: str):
+def derivation_hash() -> str:
+    """The derivation's own source hash: SHA-256 (16 hex digits) of derive/*.py and
+    templates/*.jinja, read without importing them (so without SymPy)."""
+    digest = hashlib.sha256()
+    for package, pattern in (("isoride.derive", "*.py"), ("isoride.templates", "*.jinja")):
+        spec = importlib.util.find_spec(package)
+        if spec is None or not spec.submodule_search_locations:
+            raise KernelError(f"the derivation sources ({package}) are not installed: reinstall isoride")
+        folder = Path(next(iter(spec.submodule_search_locations)))
+        for path in sorted(folder.glob(pattern)):
+            digest.update(f"{package}/{path.name}".encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def _sympy_version() -> str | None:
+    """The installed SymPy's version from its metadata (SymPy is not imported)."""
     try:
-        from isoride.derive.build import derive_files
-    except ImportError as exc:
-        raise KernelError(
-            f"no generated kernel for topology {name!r}, and SymPy is not installed to derive it "
-            f"({exc.name}): install isoride[derive] or run `make derive` in the source tree") from None
-    import hashlib
+        version = importlib.metadata.version("sympy")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    return re.sub(r"[^A-Za-z0-9.+-]", "_", version)
 
-    from .. import __version__
 
-    files = derive_files(name)
-    digest = hashlib.sha256("".join(files[k] for k in sorted(files)).encode()).hexdigest()[:16]
-    out = cache_dir() / "derived" / f"{name}-{__version__}-{digest}"
-    if not (out / f"{name}.py").exists():
-        from isoride.derive.build import write_tree
+def _load_derived(entry: Path, name: str):
+    """Execute the cached ``<name>.py`` from the very bytes whose hash the manifest records
+    (no bytecode is read or written), as module ``isoride_derived_<name>``."""
+    path = entry / f"{name}.py"
+    source = path.read_bytes()
+    recorded = (read_manifest(entry) or {}).get("files", {}).get(path.name)
+    if recorded != hashlib.sha256(source).hexdigest():
+        remove_folder(entry)
+        raise KernelError(f"the cached kernel {path} changed while it was read: try again")
+    module = types.ModuleType(f"isoride_derived_{name}")
+    module.__file__ = str(path)
+    sys.modules[module.__name__] = module
+    try:
+        exec(compile(source, str(path), "exec"), module.__dict__)
+    except Exception as exc:
+        del sys.modules[module.__name__]
+        remove_folder(entry)
+        raise KernelError(f"the cached kernel {path} does not load ({type(exc).__name__}: {exc}); "
+                          "it was removed and will be derived again") from None
+    return module
 
-        write_tree(files, out, prune=False)
-    spec = importlib.util.spec_from_file_location(f"isoride_derived_{name}", out / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module, out
+
+def _derive_on_the_fly(name: str):
+    """The kernel of a topology without a committed one, from the cache, derived (with
+    SymPy) and cached where the cache has no intact entry.
+
+    The cache entry ``derived/<name>-<derivation hash>-sympy<version>`` is looked up first
+    and loaded without SymPy; where SymPy is not installed, an entry from any SymPy version
+    for the same derivation sources serves.
+    """
+    source = derivation_hash()
+    version = _sympy_version()
+    try:
+        root = cache_subdir("derived")
+        exact = root / f"{name}-{source}-sympy{version}" if version else None
+        if exact is not None and valid_entry(exact, DERIVED_KIND):
+            return _load_derived(exact, name), exact
+        try:
+            from isoride.derive.build import derive_files
+        except ImportError as exc:
+            for other in sorted(root.glob(f"{name}-{source}-sympy*"), reverse=True):
+                if valid_entry(other, DERIVED_KIND):
+                    return _load_derived(other, name), other
+            raise KernelError(
+                f"no generated kernel for topology {name!r}, and SymPy is not installed to derive it "
+                f"({exc.name} is missing): pip install 'isoride[derive]', or run `make derive` in the "
+                "source tree") from None
+        if exact is None:                  # SymPy importable but without metadata (a source tree)
+            import sympy
+
+            version = re.sub(r"[^A-Za-z0-9.+-]", "_", sympy.__version__)
+            exact = root / f"{name}-{source}-sympy{version}"
+        store_entry(exact, derive_files(name), DERIVED_KIND,
+                    meta={"topology": name, "derivation": source, "sympy": version})
+    except CacheError as exc:
+        raise KernelError(f"topology {name!r} has no committed kernel and must be derived, but {exc}") from None
+    return _load_derived(exact, name), exact
 
 
 @lru_cache(maxsize=None)
 def get_kernel(name: str) -> Kernel:
+    """The kernels of topology ``name``: committed, cached, or derived now.
+
+    Raises
+    ------
+    KernelError
+        For a malformed name, or a topology that can be neither found nor derived.
+    """
+    if not isinstance(name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", name):
+        raise KernelError(f"not a topology name: {name!r}")
     module = _import_generated(name)
     if module is not None:
         return Kernel(module, Path(module.__file__).parent)

@@ -1,14 +1,12 @@
 """`isoride report`: the paper's figures and tables for a model, as PNG, SVG and one HTML page.
 
 The report is built in a staging folder beside the target and moved into place when whole,
-so a failed run leaves no partial report.
+so a failed run leaves no partial report; a folder that is not an earlier report is never
+replaced (:func:`isoride.core.output.write_folder`).
 """
 from __future__ import annotations
 
 import html
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +16,11 @@ from ..analysis.compare import compare
 from ..analysis.frf import frf
 from ..analysis.psd import psd
 from ..analysis.roads import Sinusoid
+from ..core.output import check_folder_target, write_folder
 
-__all__ = ["write_report", "REPORT_SETTINGS"]
+__all__ = ["write_report", "REPORT_SETTINGS", "REPORT_KIND"]
+
+REPORT_KIND = "isoride report"
 
 REPORT_SETTINGS = {
     "frf_hz": (0.5, 100.0, 800),     # Figs. 3-7
@@ -173,23 +174,18 @@ def _html(model, figures, resp, settings, targets=None) -> str:
 
 
 def write_report(model, out_dir, settings=None, targets=None) -> Path:
-    """Write the figures and ``index.html`` into ``out_dir`` (replaced whole); with
-    ``targets`` (a :class:`~isoride.targets.TargetSet`) the page sets them beside the modes."""
+    """Write the figures and ``index.html`` into ``out_dir``; with ``targets`` (a
+    :class:`~isoride.studies.targets.TargetSet`) the page sets them beside the modes.
+
+    The report is built in a staging folder and renamed into place whole. ``out_dir`` must be
+    new, empty or an earlier report (its manifest lists every file, unchanged): anything else
+    is refused before any work, with an :class:`~isoride.core.output.OutputError`.
+    """
     settings = {**REPORT_SETTINGS, **(settings or {})}
-    out_dir = Path(out_dir).resolve()
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}.tmp-"))
-    try:
+    out_dir = check_folder_target(out_dir, REPORT_KIND)
+
+    def fill(stage: Path):
         figures, resp = _figures(model, stage, settings)
         (stage / "index.html").write_text(_html(model, figures, resp, settings, targets), encoding="utf-8")
-        old = None
-        if out_dir.exists():
-            old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
-            os.replace(out_dir, old)
-        os.replace(stage, out_dir)
-        if old is not None:
-            shutil.rmtree(old)
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
-    return out_dir / "index.html"
+
+    return write_folder(out_dir, fill, kind=REPORT_KIND) / "index.html"
