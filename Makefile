@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: venv derive check-generated test demo bench clean example calibrate
+.PHONY: venv derive check-generated test demo bench clean example calibrate browser
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,12 +18,24 @@ venv: $(STAMP)
 derive: $(STAMP)
 	$(PY) -m isoride.derive
 	$(VENV)/bin/isoride check-paper --out docs/paper-check.md
+	$(PY) -m isoride.core.specdoc --out docs/parameters.md
 
 ## Fail when generated/ differs from a fresh derivation.
 check-generated: $(STAMP)
 	$(PY) -m isoride.derive --check
+	$(PY) -m isoride.core.specdoc --out docs/parameters.md --check
 
-test: $(STAMP)
+## Headless Chromium for the report's browser test (tests/test_report.py).
+browser:
+	@if [ ! -x /usr/bin/chromium ]; then \
+	    if [ "$$(id -u)" = 0 ]; then \
+	        apt-get update -qq && apt-get install -y --no-install-recommends chromium; \
+	    else \
+	        echo "the report's browser test needs Chromium: run 'apt-get install -y --no-install-recommends chromium' as root"; \
+	    fi; \
+	fi
+
+test: $(STAMP) browser
 	$(PY) -m pytest
 
 ## The main job: the paper's model analysed, with figures and an HTML report in report/.
