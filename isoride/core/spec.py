@@ -100,6 +100,8 @@ class Group:
     entries: tuple
     when: str = "always"
     unused: str = ""
+    title: str = ""            # for the parameter reference
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -270,19 +272,22 @@ BODIES = Group((
     *_connector("tr", "rear_tyre", "rear tyre"),
     Entry("m_p", "mass", "powertrain.mass", "powertrain mass", bounds=(62.5, 250.0)),
     Entry("I_p", "inertia", "powertrain.inertia", "powertrain pitch inertia about its CoM", bounds=(4.0, 16.0)),
-))
+), title="Bodies, suspensions and tyres", note="Every topology has these.")
 CG_OFFSET = Group((
     Entry("d_x", "length", "powertrain.cg_offset[0]", "powertrain CoM from sprung CoM, forward", default=0.0),
     Entry("d_y", "length", "powertrain.cg_offset[1]", "powertrain CoM from sprung CoM, up", default=0.0),
 ), when="cg-offset", unused="paper kinematics takes the powertrain CoM at the sprung CoM: "
-                            "use kinematics = \"rigid-body\" or set cg_offset to zero")
+                            "use kinematics = \"rigid-body\" or set cg_offset to zero",
+   title="Powertrain centre of mass",
+   note="Rigid-body kinematics only; paper kinematics takes the powertrain CoM at the sprung CoM "
+        "(a config may state `cg_offset` only as zero).")
 SWINGARM = Group((
     Entry("sa_x", "length", "swingarm.pivot[0]", "swing-arm pivot from powertrain CoM, forward"),
     Entry("sa_y", "length", "swingarm.pivot[1]", "swing-arm pivot from powertrain CoM, up"),
     Entry("k_sa", "stiffness", "swingarm.stiffness", "swing-arm axial stiffness", bounds=(1e7, 10**8.5)),
     Entry("c_sa", "damping", "swingarm.damping", "swing-arm axial damping"),
     Entry("alpha_sa", "angle", "swingarm.angle", "axle-to-pivot line above horizontal"),
-))
+), title="Swing arm", note="Every topology has these: the axial link from the rear axle to its pivot on the powertrain.")
 ISOLATOR = Group((
     Entry("iso{n}_x", "length", "isolators[{i}].position[0]", "isolator {n} position from powertrain CoM, forward"),
     Entry("iso{n}_y", "length", "isolators[{i}].position[1]", "isolator {n} position from powertrain CoM, up"),
@@ -292,7 +297,8 @@ ISOLATOR = Group((
     Entry("iso{n}_cy", "damping", "isolators[{i}].damping[1]", "isolator {n} damping along its own y axis"),
     Entry("iso{n}_angle", "angle", "isolators[{i}].angle", "isolator {n} axes, counter-clockwise rotation",
           default=0.0),
-), when="per-isolator")
+), when="per-isolator", title="Isolators (shown for the first; repeated per `[[isolators]]` entry)",
+   note="An isolated powertrain has 1 to 8; a rigid one none.")
 
 SPEC = Spec(groups=(BODIES, CG_OFFSET, SWINGARM, ISOLATOR),
             relations=(Less("b", "p", "must lie strictly between 0 and the wheelbase"),))

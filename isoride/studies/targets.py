@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..core.errors import ConfigError
+from ..core.spec import format_key
 from ..analysis.modal import mac
 
 __all__ = ["Target", "TargetSet", "load_targets", "resolve_targets_path", "shipped_targets", "template", "assign", "match", "PHRASES", "MIN_MAC"]
@@ -150,51 +150,75 @@ def resolve_targets_path(name_or_path) -> Path:
 
 
 def load_targets(path) -> TargetSet:
-    """Targets from a TOML file, or a shipped set by name (:func:`resolve_targets_path`)."""
-    path = resolve_targets_path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(path, None, f"cannot read: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, None, f"not valid TOML: {exc}") from None
+    """Read a targets file (``[[mode]]`` and ``[[rigid_mode]]`` tables); every problem is a
+    :class:`ConfigError` naming the file, the key and what is wrong."""
+    from ..core.config import read_toml
+
+    path = Path(path)
+    data = read_toml(path)
+
+    def fail(key, problem):
+        raise ConfigError(path, key, problem)
+
     for key in data:
         if key not in ("source", "mode", "rigid_mode"):
-            raise ConfigError(path, key, "unknown table; allowed: source, mode, rigid_mode")
+            fail(format_key((key,)), "unknown table; allowed: source, mode, rigid_mode")
+    source = data.get("source", {})
+    if not isinstance(source, dict):
+        fail("source", "expected a table")
+    for k in source:
+        if k != "title":
+            fail(format_key(("source", k)), "unknown key; allowed: title")
+    title = source.get("title", path.stem)
+    if not isinstance(title, str) or len(title) > 200 or "\n" in title:
+        fail("source.title", "expected a one-line text")
     targets = []
+    allowed = {"description", "shape", *QUANTITIES, "fit", "note"}
     for table, twin in (("mode", "isolated"), ("rigid_mode", "rigid")):
-        for i, entry in enumerate(data.get(table, [])):
+        entries = data.get(table, [])
+        if not isinstance(entries, list):
+            fail(table, f"expected an array of tables [[{table}]]")
+        for i, entry in enumerate(entries):
             key = f"{table}[{i}]"
-            allowed = {"description", "shape", *QUANTITIES, "fit", "note"}
+            if not isinstance(entry, dict):
+                fail(key, f"expected a table, got {str(entry)[:40]!r}")
             for k in entry:
                 if k not in allowed:
-                    raise ConfigError(path, f"{key}.{k}", f"unknown key; allowed: {', '.join(sorted(allowed))}")
+                    fail(f"{key}.{format_key((k,))}", f"unknown key; allowed: {', '.join(sorted(allowed))}")
             if "description" not in entry and "shape" not in entry:
-                raise ConfigError(path, key, "needs a description or a shape to tie it to a mode")
+                fail(key, "needs a description or a shape to tie it to a mode")
+            for k in ("description", "note"):
+                if not isinstance(entry.get(k, ""), str):
+                    fail(f"{key}.{k}", "expected a string")
+            if not isinstance(entry.get("fit", True), bool):
+                fail(f"{key}.fit", "expected true or false")
             values = {}
             for q in QUANTITIES:
                 if q in entry:
                     v = entry[q]
-                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                        raise ConfigError(path, f"{key}.{q}", f"must be a finite number, got {v!r}")
+                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                            or abs(v) > 1e12:
+                        fail(f"{key}.{q}", f"must be a finite number, got {str(v)[:40]!r}")
                     if q.endswith("_hz") and v <= 0:
-                        raise ConfigError(path, f"{key}.{q}", f"a frequency must be positive, got {v!r}")
+                        fail(f"{key}.{q}", f"a frequency must be positive, got {v!r}")
                     if q == "damping_ratio" and v < 0:
-                        raise ConfigError(path, f"{key}.{q}", f"must not be negative, got {v!r}")
+                        fail(f"{key}.{q}", f"must not be negative, got {v!r}")
                     values[q] = float(v)
             if not values:
-                raise ConfigError(path, key, f"gives none of {', '.join(QUANTITIES)}")
+                fail(key, f"gives none of {', '.join(QUANTITIES)}")
             if values.get("damping_ratio", 0) >= 1 and "damped_hz" in values:
-                raise ConfigError(path, f"{key}.damping_ratio",
-                                  f"{values['damping_ratio']:g} >= 1 means no oscillation, but the mode "
-                                  f"has a damped frequency of {values['damped_hz']:g} Hz")
+                fail(f"{key}.damping_ratio", f"{values['damping_ratio']:g} >= 1 means no oscillation, but the "
+                                             f"mode has a damped frequency of {values['damped_hz']:g} Hz")
             shape = entry.get("shape")
             if shape is not None:
-                if not isinstance(shape, list) or not all(isinstance(v, (int, float)) for v in shape):
-                    raise ConfigError(path, f"{key}.shape", "must be a list of numbers, one per DOF")
+                if (not isinstance(shape, list) or not shape or len(shape) > 64
+                        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in shape)
+                        or not all(math.isfinite(v) and abs(v) < 1e12 for v in shape)
+                        or not any(v != 0 for v in shape)):
+                    fail(f"{key}.shape", "must be a list of finite numbers, one per DOF, not all zero")
                 shape = tuple(float(v) for v in shape)
             targets.append(Target(twin, i, str(entry.get("description", "")), shape, values,
-                                  bool(entry.get("fit", True)), str(entry.get("note", ""))))
+                                  entry.get("fit", True), entry.get("note", "")))
     if not targets:
-        raise ConfigError(path, None, "no [[mode]] or [[rigid_mode]] targets")
-    return TargetSet(str(path), str(data.get("source", {}).get("title", path.stem)), tuple(targets))
+        fail(None, "no [[mode]] or [[rigid_mode]] targets")
+    return TargetSet(str(path), title, tuple(targets))
