@@ -12,7 +12,7 @@ import sympy
 
 from .codegen import KernelSpec
 
-__all__ = ["environment", "preamble", "render_topology", "render_index"]
+__all__ = ["environment", "preamble", "render_topology", "render_jacobians", "render_index"]
 
 COMMENT_STYLES = {".py": ("# ", "", ""), ".c": (" * ", "/*", " */"), ".h": (" * ", "/*", " */"),
                   ".md": ("", "<!--", "-->")}
@@ -53,6 +53,13 @@ def render_topology(spec: KernelSpec, env: jinja2.Environment | None = None) -> 
             for ext, template in TOPOLOGY_TEMPLATES.items()}
 
 
+def render_jacobians(spec, env: jinja2.Environment | None = None) -> dict:
+    """The sensitivities module of a topology (:class:`isoride.derive.jacobians.JacobianSpec`)."""
+    env = env or environment()
+    return {f"{spec.name}.py": _render(env, "jacobians.py.jinja", f"{spec.name}.py", spec.topology, spec=spec)}
+
+
 def render_index(names, env: jinja2.Environment | None = None) -> dict:
     env = env or environment()
-    return {"__init__.py": _render(env, "index.py.jinja", "__init__.py", None, names=sorted(names))}
+    names = sorted(n for n in names if not n.endswith("_jacobians"))   # modules beside a topology's
+    return {"__init__.py": _render(env, "index.py.jinja", "__init__.py", None, names=names)}

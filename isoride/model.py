@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from collections import namedtuple
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from .analysis.frf import DEFAULT_KIND
 from .core.config import ModelConfig, load_config
-from .core.errors import ConfigError, InputError
+from .core.errors import ConfigError, InputError, KernelError
 from .core.topology import DOF_DESCRIPTIONS, DOF_UNITS
 from .kernels.loader import get_kernel
 from .kernels.options import ROUTES, check_route
@@ -115,6 +116,23 @@ class Model:
         out = self.kernel.matrices_c(p) if use_c else self.kernel.matrices_numpy(p)
         return Matrices(*out)
 
+    def matrix_jacobians(self, params=None) -> Matrices:
+        """Exact sensitivities dM/dp, dC/dp, dK/dp, dKhat/dp, dChat/dp (generated from the derivation).
+
+        Parameters
+        ----------
+        params : array_like, shape (P,) or (B, P), optional
+            As for :meth:`matrices`; default: the config's.
+
+        Returns
+        -------
+        Matrices
+            Five arrays with a parameter axis before the matrix axes: (P, n, n) and (P, n, 2),
+            or (B, P, n, n) and (B, P, n, 2) for a batch; entry [k] is the derivative by
+            ``parameter_names[k]``, in the matrix entry's SI unit per the parameter's.
+        """
+        return Matrices(*_jacobian_module(self.kernel).matrix_jacobians(self.check_params(params)))
+
     def system(self, params=None):
         """The :class:`~isoride.kernels.system.LinearSystem` at one parameter vector."""
         from .kernels.system import LinearSystem
@@ -193,6 +211,27 @@ class Model:
 
         return state_space(self, inputs=inputs, outputs=outputs, params=params, library=library,
                            pade=pade, speed=speed)
+
+
+@functools.lru_cache(maxsize=None)
+def _jacobian_module(kernel):
+    """The generated ``<topology>_jacobians`` module beside a kernel (committed or cached)."""
+    import importlib
+    import importlib.util
+
+    name = f"{kernel.name}_jacobians"
+    if kernel.module.__name__.startswith("isoride.generated."):
+        try:
+            return importlib.import_module(f"isoride.generated.{name}")
+        except ModuleNotFoundError:
+            raise KernelError(f"no generated sensitivities for {kernel.name}: run `make derive`") from None
+    path = kernel.source_dir / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"isoride_derived_{name}", path)
+    if spec is None or not path.is_file():
+        raise KernelError(f"no derived sensitivities for {kernel.name} in {kernel.source_dir}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def check_restrained(model: Model) -> None:
