@@ -1,0 +1,384 @@
+"""The catalogue of quantities a layout study can minimise or bound.
+
+Each quantity is a small function over a batch of parameter sets (B, P) returning (B,)
+values, and, where it is smooth, an exact gradient at one set through the generated matrix
+sensitivities (:meth:`isoride.Model.matrix_jacobians`):
+
+- ``seat_av``: ISO 2631-1 total a_v at the seat on an ISO 8608 road at a speed (m/s²);
+- ``rms_acc``: rms acceleration of one DOF on that road (m/s² or rad/s²);
+- ``handling``: static compliance of the rear axle relative to the frame under a unit
+  fore-aft (or vertical) load pair, from K (m/N): the isolators let the swing-arm pivot float;
+- ``mode_hz``: the k-th undamped natural frequency (Hz);
+- ``powertrain_hz``: the highest (or lowest) frequency of the three modes with the largest
+  share of kinetic energy in the powertrain (Hz);
+- ``band_clearance``: how far the nearest mode lies outside a band (Hz; negative inside);
+- ``ratio``: one parameter divided by another (e.g. an isolator's stiffness ratio).
+
+Frequency-domain gradients follow dT/dp = Z^-1 (dR/dp - dZ/dp T) with Z = K - w^2 M + i w C,
+R = Khat + i w Chat; eigenvalue gradients d(w^2) = phi^T (dK - w^2 dM) phi for mass-normalised
+shapes; the compliance's dc/dp = -u^T dK u with u = K^-1 g.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..analysis.comfort import FACTORS, weighting
+from ..analysis.roads import ISO8608_CLASSES, road_spectrum
+from ..core.errors import ConfigError
+from ..core.units import UnitSyntaxError, parse_quantity
+from ..kernels.system import DEFAULT_BAND_HZ, DEFAULT_POINTS
+
+__all__ = ["Quantity", "CATALOGUE", "read_quantity", "trapezoid_weights", "POWERTRAIN_DOFS"]
+
+POWERTRAIN_DOFS = ("x_p", "y_p", "gamma")
+AXES = {"vertical": "Wk", "fore-aft": "Wd", "pitch": "We"}
+
+
+def trapezoid_weights(f) -> np.ndarray:
+    """w with sum(w * S) equal to the trapezoid rule's integral of S over ``f``."""
+    d = np.diff(f)
+    w = np.zeros_like(f)
+    w[:-1] += d / 2
+    w[1:] += d / 2
+    return w
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One catalogue quantity with its options read; ``values`` and ``gradient`` evaluate it."""
+
+    kind: str
+    label: str
+    unit: str
+    options: dict = field(default_factory=dict)
+
+    @property
+    def smooth(self) -> bool:
+        return CATALOGUE[self.kind].gradient is not None
+
+    def values(self, model, P, cache=None) -> np.ndarray:
+        """(B,) values for the parameter sets ``P`` (B, P), SI."""
+        return CATALOGUE[self.kind].values(self, model, np.atleast_2d(P), {} if cache is None else cache)
+
+    def gradient(self, model, p, indices):
+        """(value, d value / d p[indices]) at one parameter set ``p`` (P,), exact."""
+        entry = CATALOGUE[self.kind]
+        if entry.gradient is None:
+            raise NotImplementedError(f"{self.kind} has no gradient")
+        return entry.gradient(self, model, np.asarray(p, float), list(indices))
+
+
+# --- the road quantities --------------------------------------------------------------
+
+def _grid(q):
+    return np.geomspace(*DEFAULT_BAND_HZ, q.options["points"])
+
+
+def _seat_axes(model, q, H):
+    """(axis, weighting, filtered FRF) at the seat from DOF FRFs H (..., N, n)."""
+    x, y = model.seat
+    i_y, i_t = model.dofs.index("y"), model.dofs.index("theta")
+    return (("vertical", H[..., i_y] + x * H[..., i_t]), ("fore-aft", -y * H[..., i_t]),
+            ("pitch", H[..., i_t]))
+
+
+def _seat_values(q, model, P, cache):
+    from ..analysis.comfort import comfort
+
+    return np.asarray(comfort(model, q.options["speed"], q.options["road"], f_hz=_grid(q), params=P).total,
+                      float).reshape(-1)
+
+
+def _rms_values(q, model, P, cache):
+    r = model.psd(_grid(q), q.options["speed"], q.options["road"], params=P, rms_only=True)
+    return np.asarray(r.rms)[..., model.dofs.index(q.options["dof"])].reshape(-1)
+
+
+def _frf_sensitivity(model, p, f, speed, indices):
+    """H (N, n) wheelbase-filtered acceleration FRF and dH (len(indices), N, n), exact."""
+    M, C, K, Kh, Ch = model.matrices(p, route="solve")
+    J = model.matrix_jacobians(p)
+    w = 2 * np.pi * f
+    iw = 1j * w[:, None, None]
+    Zinv = np.linalg.inv(K[None] - (w**2)[:, None, None] * M[None] + iw * C[None])
+    T = Zinv @ (Kh[None] + iw * Ch[None])                          # (N, n, 2)
+    wb = float(p[model.parameter_names.index("p")])
+    delay = np.exp(-1j * w * wb / speed)[:, None]
+    acc = -(w**2)[:, None]
+    H = acc * (T[..., 0] + T[..., 1] * delay)
+    dH = np.empty((len(indices), *H.shape), complex)
+    ip = model.parameter_names.index("p")
+    for j, k in enumerate(indices):
+        dZ = J.K[k] - (w**2)[:, None, None] * J.M[k] + iw * J.C[k]
+        dT = Zinv @ (J.Khat[k] + iw * J.Chat[k] - dZ @ T)
+        dH[j] = acc * (dT[..., 0] + dT[..., 1] * delay)
+        if k == ip:                                                # the rear input's delay
+            dH[j] += acc * T[..., 1] * delay * (-1j * w[:, None] / speed)
+    return H, dH
+
+
+def _seat_gradient(q, model, p, indices):
+    f = _grid(q)
+    v = q.options["speed"]
+    Gz = road_spectrum(q.options["road"]).temporal(f, v)
+    wt = trapezoid_weights(f)
+    H, dH = _frf_sensitivity(model, p, f, v, indices)
+    total, dtotal = 0.0, np.zeros(len(indices))
+    for (axis, h), (_, dh) in zip(_seat_axes(model, q, H), _seat_axes(model, q, dH)):
+        k2w = FACTORS[axis] ** 2 * np.abs(weighting(AXES[axis], f)) ** 2 * Gz * wt
+        total += np.sum(k2w * np.abs(h) ** 2)
+        dtotal += np.sum(k2w * 2 * np.real(np.conj(h) * dh), axis=-1)
+    av = math.sqrt(total)
+    return av, dtotal / (2 * av)
+
+
+def _rms_gradient(q, model, p, indices):
+    f = _grid(q)
+    v = q.options["speed"]
+    G = road_spectrum(q.options["road"]).acceleration_input(f, v) * trapezoid_weights(f)
+    i = model.dofs.index(q.options["dof"])
+    H, dH = _frf_sensitivity(model, p, f, v, indices)
+    ms = np.sum(G * np.abs(H[:, i]) ** 2)
+    dms = np.sum(G * 2 * np.real(np.conj(H[:, i]) * dH[:, :, i]), axis=-1)
+    rms = math.sqrt(ms)
+    return rms, dms / (2 * rms)
+
+
+# --- statics ----------------------------------------------------------------------------
+
+def _load_vector(model, q):
+    n = len(model.dofs)
+    g = np.zeros(n)
+    d = model.dofs
+    if q.options["direction"] == "fore-aft":
+        g[d.index("x_r")] = 1.0                        # the frame has no fore-aft DOF of its own
+    else:                                              # rear axle up, less the frame above it
+        b = model.config.values["b"]
+        g[d.index("y_r")] += 1.0
+        g[d.index("y")] -= 1.0
+        g[d.index("theta")] += b
+    return g
+
+
+def _handling_values(q, model, P, cache):
+    K = model.matrices(P, route="solve").K
+    g = _load_vector(model, q)
+    u = np.linalg.solve(K, np.broadcast_to(g, K.shape[:-1])[..., None])[..., 0]
+    return u @ g
+
+
+def _handling_gradient(q, model, p, indices):
+    K = model.matrices(p, route="solve").K
+    dK = model.matrix_jacobians(p).K
+    g = _load_vector(model, q)
+    u = np.linalg.solve(K, g)
+    return float(u @ g), np.array([-u @ dK[k] @ u for k in indices])
+
+
+# --- modes ------------------------------------------------------------------------------
+
+def _modes(model, P, cache):
+    """Undamped frequencies (B, n) in Hz, ascending, mass-normalised shapes (B, n, n) and
+    each mode's powertrain share of kinetic energy (B, n); cached per batch."""
+    if "modes" not in cache:
+        M, _, K, *_ = model.matrices(P, route="solve")
+        L = np.linalg.cholesky(M)
+        Linv = np.linalg.inv(L)
+        A = Linv @ K @ np.swapaxes(Linv, -1, -2)
+        lam, V = np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2)
+        phi = np.swapaxes(Linv, -1, -2) @ V                         # columns: phi^T M phi = 1
+        pt = [i for i, d in enumerate(model.dofs) if d in POWERTRAIN_DOFS]
+        share = np.einsum("bik,bij,bjk->bk", phi[:, pt], M[:, pt][:, :, pt], phi[:, pt]) if pt else None
+        cache["modes"] = (np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi), phi, share, lam)
+    return cache["modes"]
+
+
+def _mode_pick(q, f, share):
+    """Index (B,) of the mode a quantity reads."""
+    if q.kind == "mode_hz":
+        return np.full(f.shape[0], q.options["mode"] - 1)
+    if q.kind == "powertrain_hz":
+        top = np.argsort(-share, axis=-1)[:, :3]
+        ft = np.take_along_axis(f, top, -1)
+        pick = np.argmax(ft, -1) if q.options["which"] == "max" else np.argmin(ft, -1)
+        return np.take_along_axis(top, pick[:, None], -1)[:, 0]
+    lo, hi = q.options["band"]
+    return np.argmin(np.maximum(lo - f, f - hi), axis=-1)
+
+
+def _mode_values(q, model, P, cache):
+    f, _, share, _ = _modes(model, P, cache)
+    k = _mode_pick(q, f, share)
+    fk = f[np.arange(f.shape[0]), k]
+    if q.kind == "band_clearance":
+        lo, hi = q.options["band"]
+        return np.maximum(lo - fk, fk - hi)
+    return fk
+
+
+def _mode_gradient(q, model, p, indices):
+    cache = {}
+    P = p[None]
+    f, phi, share, lam = _modes(model, P, cache)
+    k = int(_mode_pick(q, f, share)[0])
+    fk, v = float(f[0, k]), phi[0, :, k]
+    J = model.matrix_jacobians(p)
+    dlam = np.array([v @ (J.K[j] - lam[0, k] * J.M[j]) @ v for j in indices])
+    df = dlam / (8 * np.pi**2 * fk)
+    if q.kind == "band_clearance":
+        lo, hi = q.options["band"]
+        return (lo - fk, -df) if lo - fk > fk - hi else (fk - hi, df)
+    return fk, df
+
+
+# --- parameter ratios -------------------------------------------------------------------
+
+def _ratio_values(q, model, P, cache):
+    a, b = (model.parameter_names.index(n) for n in q.options["of"])
+    return P[:, a] / P[:, b]
+
+
+def _ratio_gradient(q, model, p, indices):
+    a, b = (model.parameter_names.index(n) for n in q.options["of"])
+    r = p[a] / p[b]
+    return r, np.array([(1 / p[b] if k == a else 0.0) - (r / p[b] if k == b else 0.0) for k in indices])
+
+
+# --- reading a quantity from a study ----------------------------------------------------
+
+@dataclass(frozen=True)
+class _Entry:
+    values: object
+    gradient: object
+    unit: str
+    options: dict          # option -> (reader, default); default None: required
+    needs_isolated: bool = False
+
+
+def _speed(source, key, value):
+    return _si(source, key, value, "m/s", positive=True)
+
+
+def _si(source, key, value, unit, positive=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ConfigError(source, key, f"expected a value in {unit} such as '20 {unit}', got {value!r}")
+    try:
+        x = parse_quantity(value, unit) if isinstance(value, str) else float(value)
+    except UnitSyntaxError as exc:
+        raise ConfigError(source, key, f"cannot read {value!r} as a value in {unit}: {exc}") from None
+    if not math.isfinite(x) or (positive and x <= 0):
+        raise ConfigError(source, key, f"must be a {'positive ' if positive else ''}finite value in {unit}, got {value!r}")
+    return x
+
+
+def _road(source, key, value):
+    if not isinstance(value, str) or value.strip().upper() not in ISO8608_CLASSES:
+        raise ConfigError(source, key, f"expected an ISO 8608 class {', '.join(ISO8608_CLASSES)}, got {value!r}")
+    return value.strip().upper()
+
+
+def _points(source, key, value):
+    if isinstance(value, bool) or not isinstance(value, int) or not 16 <= value <= 20000:
+        raise ConfigError(source, key, f"expected a whole number of grid points from 16 to 20000, got {value!r}")
+    return value
+
+
+def _choice(*allowed):
+    def read(source, key, value):
+        if value not in allowed:
+            raise ConfigError(source, key, f"must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+        return value
+    return read
+
+
+def _band(source, key, value):
+    if not isinstance(value, list) or len(value) != 2:
+        raise ConfigError(source, key, f"expected [low, high] in Hz such as ['20 Hz', '40 Hz'], got {value!r}")
+    lo, hi = (_si(source, f"{key}[{i}]", v, "Hz") for i, v in enumerate(value))
+    if not 0 <= lo < hi:
+        raise ConfigError(source, key, f"the band is empty: {lo:g} Hz to {hi:g} Hz")
+    return (lo, hi)
+
+
+def _mode_index(source, key, value):
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(source, key, f"expected a mode number from 1 (the lowest), got {value!r}")
+    return value
+
+
+ROAD = {"speed": (_speed, None), "road": (_road, None), "points": (_points, DEFAULT_POINTS)}
+CATALOGUE = {
+    "seat_av": _Entry(_seat_values, _seat_gradient, "m/s^2", ROAD),
+    "rms_acc": _Entry(_rms_values, _rms_gradient, "", {**ROAD, "dof": (None, None)}),
+    "handling": _Entry(_handling_values, _handling_gradient, "m/N",
+                       {"direction": (_choice("fore-aft", "vertical"), "fore-aft")}),
+    "mode_hz": _Entry(_mode_values, _mode_gradient, "Hz", {"mode": (_mode_index, None)}),
+    "powertrain_hz": _Entry(_mode_values, _mode_gradient, "Hz", {"which": (_choice("max", "min"), "max")},
+                            needs_isolated=True),
+    "band_clearance": _Entry(_mode_values, _mode_gradient, "Hz", {"band": (_band, None)}),
+    "ratio": _Entry(_ratio_values, _ratio_gradient, "", {"of": (None, None)}),
+}
+COMMON = ("quantity", "name", "min", "max", "sense")
+
+
+def read_quantity(source, key, table: dict, model) -> Quantity:
+    """A catalogue quantity from a study table (``quantity = "seat_av"``, its options).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source`` and ``key`` for an unknown quantity, option or value.
+    """
+    kind = table.get("quantity")
+    if kind not in CATALOGUE:
+        raise ConfigError(source, f"{key}.quantity", f"unknown quantity {kind!r}; the catalogue has "
+                                                     f"{', '.join(CATALOGUE)}")
+    entry = CATALOGUE[kind]
+    for opt in table:
+        if opt not in entry.options and opt not in COMMON:
+            raise ConfigError(source, f"{key}.{opt}", f"unknown option of {kind}; allowed: "
+                                                      f"{', '.join([*entry.options, *COMMON[1:]])}")
+    if entry.needs_isolated and not model.topology.isolated:
+        raise ConfigError(source, f"{key}.quantity", f"{kind} needs an isolated powertrain")
+    options = {}
+    for opt, (reader, default) in entry.options.items():
+        where = f"{key}.{opt}"
+        if opt not in table:
+            if default is None:
+                raise ConfigError(source, where, "missing")
+            options[opt] = default
+        elif opt == "dof":
+            if table[opt] not in model.dofs:
+                raise ConfigError(source, where, f"unknown DOF {table[opt]!r}; this model has {', '.join(model.dofs)}")
+            options[opt] = table[opt]
+        elif opt == "of":
+            pair = table[opt]
+            if (not isinstance(pair, list) or len(pair) != 2
+                    or any(n not in model.parameter_names for n in pair)):
+                raise ConfigError(source, where, f"expected two parameter names [a, b] of this model, got {pair!r}")
+            options[opt] = tuple(pair)
+        else:
+            options[opt] = reader(source, where, table[opt])
+    if kind == "mode_hz" and options["mode"] > len(model.dofs):
+        raise ConfigError(source, f"{key}.mode", f"this model has {len(model.dofs)} modes")
+    unit = entry.unit
+    if kind == "rms_acc":
+        unit = "rad/s^2" if options["dof"] in ("theta", "gamma") else "m/s^2"
+    return Quantity(kind, _label(kind, options, table.get("name")), unit, options)
+
+
+def _label(kind, o, name) -> str:
+    if name is not None:
+        return str(name)
+    road = f"class {o.get('road')} at {o.get('speed', 0):g} m/s"
+    text = {"seat_av": f"seat a_v, {road}", "rms_acc": f"rms {o.get('dof')} acceleration, {road}",
+            "handling": f"rear-axle {o.get('direction')} compliance",
+            "mode_hz": f"mode {o.get('mode')} frequency",
+            "powertrain_hz": f"{o.get('which')} powertrain mode frequency",
+            "band_clearance": "modes clear of {:g}-{:g} Hz".format(*o.get("band", (0, 0))),
+            "ratio": "{}/{}".format(*o.get("of", ("a", "b")))}[kind]
+    return re.sub(r"\s+", " ", text)
