@@ -212,6 +212,46 @@ class Model:
         return state_space(self, inputs=inputs, outputs=outputs, params=params, library=library,
                            pade=pade, speed=speed)
 
+    # --- named inputs and outputs, engine excitation, statics (analysis.transfer, engine, static)
+    @property
+    def inputs(self) -> tuple:
+        """Named inputs ``(name, unit, description)``: road_front, road_rear, engine_fx, engine_fy, engine_m."""
+        from .analysis.transfer import input_signals
+
+        return input_signals(self)
+
+    @property
+    def outputs(self) -> tuple:
+        """Named outputs ``(name, unit, description)``; see :func:`isoride.analysis.transfer.transfer`."""
+        from .analysis.transfer import output_signals
+
+        return output_signals(self)
+
+    def transfer(self, f_hz, inputs=None, outputs=None, params=None):
+        """Complex response (N, n_out, n_in) between named signals; see :func:`isoride.analysis.transfer.transfer`."""
+        from .analysis.transfer import transfer
+
+        return transfer(self, f_hz, inputs=inputs, outputs=outputs, params=params)
+
+    @property
+    def engine(self):
+        """The validated ``[engine]`` table (:class:`isoride.core.engine.EngineSpec`)."""
+        from .core.engine import engine_of
+
+        return engine_of(self.config)
+
+    def engine_response(self, rpm, outputs=None, params=None, engine=None):
+        """Response to the engine's shaking orders; see :func:`isoride.analysis.engine.engine_response`."""
+        from .analysis.engine import engine_response
+
+        return engine_response(self, rpm, outputs=outputs, params=params, engine=engine)
+
+    def static(self, loads=None, gravity=True, params=None):
+        """Static equilibrium under gravity (and extra loads); see :func:`isoride.analysis.static.static`."""
+        from .analysis.static import static
+
+        return static(self, loads=loads, gravity=gravity, params=params)
+
 
 @functools.lru_cache(maxsize=None)
 def _jacobian_module(kernel):

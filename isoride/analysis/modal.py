@@ -61,6 +61,9 @@ class ModalResult:
         MAC of each damped mode with its undamped partner.
     eigenvalues : ndarray (n_modes,), complex
         Damped eigenvalue of each mode, rad/s, Im >= 0.
+    energy_distribution : ndarray (n_modes, n_dofs)
+        Kinetic-energy distribution of each undamped mode over the DOFs,
+        phi_i (M phi)_i / (phi^T M phi): rows sum to 1 (entries may dip below 0 where M couples DOFs).
     """
 
     dofs: tuple
@@ -71,6 +74,7 @@ class ModalResult:
     description: tuple
     pairing_mac: np.ndarray      # MAC of each damped mode with its undamped partner
     eigenvalues: np.ndarray      # damped eigenvalue (rad/s) of each mode, Im >= 0
+    energy_distribution: np.ndarray = None  # (n_modes, n_dofs): kinetic-energy share, rows sum to 1
 
     def to_dict(self) -> dict:
         return {"dofs": list(self.dofs), "undamped_hz": self.undamped_hz, "damped_hz": self.damped_hz,
@@ -167,11 +171,13 @@ def modal(model_or_system, params=None, route="auto", threads=None) -> ModalResu
     stack = lambda name: np.stack([getattr(r, name) for r in parts])  # noqa: E731
     return ModalResult(m.dofs, stack("undamped_hz"), stack("damped_hz"), stack("damping_ratio"),
                        stack("mode_shapes"), tuple(r.description for r in parts), stack("pairing_mac"),
-                       stack("eigenvalues"))
+                       stack("eigenvalues"), stack("energy_distribution"))
 
 
 def _modal_one(sys: LinearSystem) -> ModalResult:
     f_u, shapes = _undamped(sys)
     lam, f_d, zeta, quality = _damped(sys, shapes)
     descriptions = tuple(describe_mode(s, sys.dof_descriptions) for s in shapes)
-    return ModalResult(sys.dofs, f_u, f_d, zeta, shapes, descriptions, quality, lam)
+    Mphi = shapes @ sys.M                         # rows: (M phi_k)^T, M symmetric
+    energy = shapes * Mphi / np.sum(shapes * Mphi, axis=1, keepdims=True)
+    return ModalResult(sys.dofs, f_u, f_d, zeta, shapes, descriptions, quality, lam, energy)

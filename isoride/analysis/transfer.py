@@ -1,0 +1,128 @@
+"""Transfer functions between named inputs and named outputs.
+
+Inputs u = (road_front, road_rear, engine_fx, engine_fy, engine_m) enter as
+
+    M qdd + C qd + K q = [Khat, B] u + [Chat, 0] ud
+
+and every output is y = Cq q + Cv qd + Ca qdd + Du u + Dud ud (generated from the
+derivation, see the equations document of each topology), so that
+
+    H(w) = (Cq + i w Cv - w^2 Ca) Z(w)^-1 ([Khat, B] + i w [Chat, 0]) + Du + i w Dud,
+    Z(w) = K - w^2 M + i w C,
+
+solved per frequency. The accelerations of named sprung-body points (``seat_ax``,
+``seat_ay`` …) follow the kernel's outputs.
+"""
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+
+from ..core.errors import InputError
+from ..core.points import sprung_points
+from ..kernels.system import check_frequencies
+
+__all__ = ["Signal", "input_signals", "output_signals", "signal_matrices", "select", "transfer",
+           "frequency_response"]
+
+Signal = namedtuple("Signal", "name unit description")
+CHUNK = 16   # parameter sets per solve
+
+
+def input_signals(model) -> tuple:
+    """The model's named inputs (name, SI unit, meaning)."""
+    mod = model.kernel.module
+    return tuple(Signal(*t) for t in zip(mod.INPUT_NAMES, mod.INPUT_UNITS, mod.INPUT_DESCRIPTIONS))
+
+
+def output_signals(model) -> tuple:
+    """The model's named outputs (name, SI unit, meaning and sign), points last."""
+    mod = model.kernel.module
+    out = [Signal(*o) for o in mod.OUTPUTS]
+    for point in sprung_points(model.config):
+        out += [Signal(f"{point}_{s}", u, f"{point}: {d}") for s, u, d in mod.POINT_OUTPUTS]
+    return tuple(out)
+
+
+def select(names, available, what) -> list:
+    """Indices of ``names`` in ``available`` (all of them for None); one InputError for unknowns."""
+    available = list(available)
+    if names is None:
+        return list(range(len(available)))
+    if isinstance(names, str):
+        names = [names]
+    names = list(names)
+    unknown = [n for n in names if n not in available]
+    if unknown or not names:
+        raise InputError(f"unknown {what}{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}"
+                         f"; the model's {what}s: {', '.join(available)}" if unknown
+                         else f"no {what}s selected")
+    return [available.index(n) for n in names]
+
+
+def signal_matrices(model, params=None):
+    """(M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud) at ``params`` (P,) or (B, P).
+
+    Bk = [Khat, B] and Bc = [Chat, 0] are the input matrices of all five inputs.
+    """
+    p = model.check_params(params)
+    M, C, K, Kh, Ch = model.matrices(p, route="modal")
+    B = model.kernel.module.loads(p)
+    points = np.array(list(sprung_points(model.config).values()), dtype=float).reshape(-1, 2)
+    O = model.kernel.module.outputs(p, points)
+    Bk = np.concatenate([Kh, B], axis=-1)
+    Bc = np.concatenate([Ch, np.zeros_like(B)], axis=-1)
+    return (M, C, K, Bk, Bc, *O)
+
+
+def frequency_response(mats, f_hz, rows=None, cols=None) -> np.ndarray:
+    """H (..., N, n_rows, n_cols) from :func:`signal_matrices`' arrays (batch axes first)."""
+    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
+    rows = slice(None) if rows is None else list(rows)
+    cols = slice(None) if cols is None else list(cols)
+    Bk, Bc, Du, Dud = Bk[..., cols], Bc[..., cols], Du[..., rows, :][..., cols], Dud[..., rows, :][..., cols]
+    Cq, Cv, Ca = Cq[..., rows, :], Cv[..., rows, :], Ca[..., rows, :]
+    w = 2 * np.pi * np.asarray(f_hz, dtype=float)
+    W = w[:, None, None]
+    ex = lambda A: A[..., None, :, :]  # noqa: E731  (add the frequency axis)
+    Z = ex(K) - W**2 * ex(M) + 1j * W * ex(C)
+    X = np.linalg.solve(Z, ex(Bk) + 1j * W * ex(Bc))
+    return (ex(Cq) + 1j * W * ex(Cv) - W**2 * ex(Ca)) @ X + ex(Du) + 1j * W * ex(Dud)
+
+
+def transfer(model, f_hz, inputs=None, outputs=None, params=None) -> np.ndarray:
+    """Complex frequency response from named inputs to named outputs.
+
+    Parameters
+    ----------
+    model : Model
+    f_hz : array_like, shape (N,)
+        Frequencies, in Hz (0 allowed where K is regular).
+    inputs, outputs : list of str, optional
+        Names from ``model.inputs`` and ``model.outputs`` (default: all), in the order wanted.
+    params : array_like, shape (P,) or (B, P), optional
+        Parameter vector(s); default: the config's.
+
+    Returns
+    -------
+    ndarray, complex, shape (N, n_outputs, n_inputs), or (B, N, n_outputs, n_inputs)
+        In SI units of output per unit of input (e.g. N/N for ``frame_fy`` by ``engine_fy``,
+        m/s^2 per m for ``seat_ay`` by ``road_front``).
+
+    Raises
+    ------
+    InputError
+        For unknown names, a bad frequency grid or bad params.
+    """
+    f = check_frequencies(f_hz)
+    cols = select(inputs, [s.name for s in input_signals(model)], "input")
+    rows = select(outputs, [s.name for s in output_signals(model)], "output")
+    p = model.check_params(params)
+    if p.ndim == 1:
+        return frequency_response(signal_matrices(model, p), f, rows, cols)
+    out = np.empty((p.shape[0], f.size, len(rows), len(cols)), complex)
+    for start in range(0, p.shape[0], CHUNK):
+        part = p[start:start + CHUNK]
+        out[start:start + len(part)] = frequency_response(signal_matrices(model, part), f, rows, cols)
+    return out
