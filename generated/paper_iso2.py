@@ -53,7 +53,8 @@ import numpy as np
 from numpy import cos, sin
 
 __all__ = ["TOPOLOGY", "DOFS", "DOF_UNITS", "INPUTS", "PARAMETERS", "PARAMETER_NAMES",
-           "SHAPES", "Matrices", "matrices"]
+           "SHAPES", "Matrices", "matrices", "INPUT_NAMES", "OUTPUTS", "POINT_OUTPUTS",
+           "Outputs", "loads", "outputs"]
 
 TOPOLOGY = "paper_iso2"
 KINEMATICS = "paper"
@@ -110,6 +111,60 @@ SHAPES = {
 OPERATION_COUNT = 289
 C_SOURCE = "paper_iso2.c"
 C_HEADER = "paper_iso2.h"
+# The exported C functions, rendered from the same table as the header's prototypes:
+# name -> (result, ((argument, kind, shape), ...)); kinds and shape names as in derive/codegen.py.
+C_FUNCTIONS = {
+    "matrices": ("void", (
+        ("params", "in", ("NPARAM",)),
+        ("M", "out", ("NDOF", "NDOF")),
+        ("C", "out", ("NDOF", "NDOF")),
+        ("K", "out", ("NDOF", "NDOF")),
+        ("Khat", "out", ("NDOF", "NINPUT")),
+        ("Chat", "out", ("NDOF", "NINPUT")),
+    )),
+    "matrices_batch": ("void", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("M", "out", ("count", "NDOF", "NDOF")),
+        ("C", "out", ("count", "NDOF", "NDOF")),
+        ("K", "out", ("count", "NDOF", "NDOF")),
+        ("Khat", "out", ("count", "NDOF", "NINPUT")),
+        ("Chat", "out", ("count", "NDOF", "NINPUT")),
+    )),
+    "psd_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("speed", "double", ()),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+    "frf_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("acceleration", "int", ()),
+        ("speed", "double", ()),
+        ("out", "out", ("count", "nfreq", "NDOF", "nrhs", 2)),
+        ("nthreads", "int", ()),
+    )),
+    "modal_psd_batch": ("int", (
+        ("count", "size", ()),
+        ("lam", "in", ("count", "NDOF", 2)),
+        ("res", "in", ("count", 4, "NDOF", "NDOF")),
+        ("delay", "in", ("count",)),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+}
 
 Matrices = namedtuple("Matrices", "M C K Khat Chat")
 
@@ -405,3 +460,385 @@ def matrices(params):
     Chat[..., 2, 0] = c_tf
     Chat[..., 4, 1] = c_tr
     return Matrices(M, C, K, Khat, Chat)
+
+# --- named inputs and outputs ----------------------------------------------------------------
+INPUT_NAMES = ("road_front", "road_rear", "engine_fx", "engine_fy", "engine_m", )
+INPUT_UNITS = ("m", "m", "N", "N", "N*m", )
+INPUT_DESCRIPTIONS = (
+    "road displacement under the front tyre, up",
+    "road displacement under the rear tyre, up",
+    "force on the powertrain at its CoM, forward (frame axes)",
+    "force on the powertrain at its CoM, up (frame axes)",
+    "moment on the powertrain, counter-clockwise (nose up)",
+)
+OUTPUTS = (  # (name, SI unit, meaning and sign)
+    ("y", "m", "y: displacement (DOF)"),
+    ("theta", "rad", "theta: displacement (DOF)"),
+    ("y_f", "m", "y_f: displacement (DOF)"),
+    ("x_r", "m", "x_r: displacement (DOF)"),
+    ("y_r", "m", "y_r: displacement (DOF)"),
+    ("x_p", "m", "x_p: displacement (DOF)"),
+    ("y_p", "m", "y_p: displacement (DOF)"),
+    ("gamma", "rad", "gamma: displacement (DOF)"),
+    ("y_vel", "m/s", "y: velocity"),
+    ("theta_vel", "rad/s", "theta: velocity"),
+    ("y_f_vel", "m/s", "y_f: velocity"),
+    ("x_r_vel", "m/s", "x_r: velocity"),
+    ("y_r_vel", "m/s", "y_r: velocity"),
+    ("x_p_vel", "m/s", "x_p: velocity"),
+    ("y_p_vel", "m/s", "y_p: velocity"),
+    ("gamma_vel", "rad/s", "gamma: velocity"),
+    ("y_acc", "m/s^2", "y: acceleration"),
+    ("theta_acc", "rad/s^2", "theta: acceleration"),
+    ("y_f_acc", "m/s^2", "y_f: acceleration"),
+    ("x_r_acc", "m/s^2", "x_r: acceleration"),
+    ("y_r_acc", "m/s^2", "y_r: acceleration"),
+    ("x_p_acc", "m/s^2", "x_p: acceleration"),
+    ("y_p_acc", "m/s^2", "y_p: acceleration"),
+    ("gamma_acc", "rad/s^2", "gamma: acceleration"),
+    ("iso1_fx", "N", "isolator 1: force on the frame, forward"),
+    ("iso1_fy", "N", "isolator 1: force on the frame, up"),
+    ("iso1_dx", "m", "isolator 1: deflection along its own x axis (powertrain end relative to frame end)"),
+    ("iso1_dy", "m", "isolator 1: deflection along its own y axis (powertrain end relative to frame end)"),
+    ("iso2_fx", "N", "isolator 2: force on the frame, forward"),
+    ("iso2_fy", "N", "isolator 2: force on the frame, up"),
+    ("iso2_dx", "m", "isolator 2: deflection along its own x axis (powertrain end relative to frame end)"),
+    ("iso2_dy", "m", "isolator 2: deflection along its own y axis (powertrain end relative to frame end)"),
+    ("frame_fx", "N", "total force of the isolators on the frame, forward"),
+    ("frame_fy", "N", "total force of the isolators on the frame, up"),
+    ("frame_m", "N*m", "moment of the isolators on the sprung body about its CoM, counter-clockwise (generalised force on theta)"),
+    ("swingarm_force", "N", "swing-arm axial force, positive in tension"),
+    ("tyre_front", "N", "front dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("tyre_rear", "N", "rear dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("susp_front", "m", "front suspension travel, positive in compression (wheel up relative to the frame)"),
+    ("susp_rear", "m", "rear suspension travel, positive in compression (wheel up relative to the frame)"),
+)
+OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+POINT_OUTPUTS = (  # appended per sprung-body point: (suffix, SI unit, meaning)
+    ("ax", "m/s^2", "acceleration, forward"),
+    ("ay", "m/s^2", "acceleration, up"),
+)
+OUTPUT_OPERATION_COUNT = 237
+
+Outputs = namedtuple("Outputs", "Cq Cv Ca Du Dud")
+
+
+def _params(params):
+    params = np.asarray(params, dtype=float)
+    if params.ndim == 0 or params.shape[-1] != 35:
+        raise ValueError(f"params must have shape (..., 35), got {params.shape}")
+    return params
+
+
+def loads(params):
+    """B: generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM.
+
+    ``M qdd + C qd + K q = Khat u + Chat ud + B (F_x, F_y, M)``, by virtual work.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 35)
+        Parameter vectors, SI units; leading axes are batch axes.
+
+    Returns
+    -------
+    ndarray, shape (..., 8, 3)
+    """
+    params = _params(params)
+    B = np.zeros(params.shape[:-1] + (8, 3))
+    B[..., 5, 0] = 1
+    B[..., 6, 1] = 1
+    B[..., 7, 2] = 1
+    return B
+
+
+def outputs(params, points=()):
+    """Output matrices: y = Cq q + Cv qd + Ca qdd + Du u + Dud ud.
+
+    u = INPUT_NAMES (road displacements, m; engine force, N, and moment, N*m). Rows follow
+    OUTPUT_NAMES, then two rows (POINT_OUTPUTS) per sprung-body point.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 35)
+        Parameter vectors, SI units; leading axes are batch axes.
+    points : array_like, shape (k, 2), optional
+        Points of the sprung body, from its CoM (forward, up), in m.
+
+    Returns
+    -------
+    Outputs
+        ``Cq``, ``Cv``, ``Ca`` of shape (..., n_out, 8) and ``Du``, ``Dud`` of shape
+        (..., n_out, 5), n_out = 40 + 2 k.
+    """
+    params = _params(params)
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    p = params[..., 2]
+    b = params[..., 3]
+    k_tf = params[..., 10]
+    c_tf = params[..., 11]
+    k_tr = params[..., 12]
+    c_tr = params[..., 13]
+    sa_x = params[..., 16]
+    sa_y = params[..., 17]
+    k_sa = params[..., 18]
+    c_sa = params[..., 19]
+    alpha_sa = params[..., 20]
+    iso1_x = params[..., 21]
+    iso1_y = params[..., 22]
+    iso1_kx = params[..., 23]
+    iso1_ky = params[..., 24]
+    iso1_cx = params[..., 25]
+    iso1_cy = params[..., 26]
+    iso1_angle = params[..., 27]
+    iso2_x = params[..., 28]
+    iso2_y = params[..., 29]
+    iso2_kx = params[..., 30]
+    iso2_ky = params[..., 31]
+    iso2_cx = params[..., 32]
+    iso2_cy = params[..., 33]
+    iso2_angle = params[..., 34]
+    s0 = sin(iso1_angle)
+    s1 = cos(iso1_angle)
+    s2 = s0*s1
+    s3 = iso1_kx*s2 - iso1_ky*s0*s1
+    s4 = iso1_x*s0
+    s5 = s1*s4
+    s6 = iso1_kx*s5
+    s7 = iso1_ky*s5
+    s8 = s6 - s7
+    s9 = s1**2
+    s10 = iso1_kx*s9
+    s11 = s0**2
+    s12 = iso1_ky*s11
+    s13 = s10 + s12
+    s14 = iso1_y*s10 + iso1_y*s12 - s6 + s7
+    s15 = iso1_kx*s11
+    s16 = iso1_ky*s9
+    s17 = s15 + s16
+    s18 = iso1_x*s15 + iso1_x*s16
+    s19 = iso1_y*s1
+    s20 = s0*s19
+    s21 = -iso1_kx*s20 + iso1_ky*s20 + s18
+    s22 = -s0
+    s23 = iso1_x*s1
+    s24 = sin(iso2_angle)
+    s25 = cos(iso2_angle)
+    s26 = s24*s25
+    s27 = iso2_kx*s26 - iso2_ky*s24*s25
+    s28 = iso2_x*s24
+    s29 = s25*s28
+    s30 = iso2_kx*s29
+    s31 = iso2_ky*s29
+    s32 = s30 - s31
+    s33 = s25**2
+    s34 = iso2_kx*s33
+    s35 = s24**2
+    s36 = iso2_ky*s35
+    s37 = s34 + s36
+    s38 = iso2_y*s34 + iso2_y*s36 - s30 + s31
+    s39 = iso2_kx*s35
+    s40 = iso2_ky*s33
+    s41 = s39 + s40
+    s42 = iso2_x*s39 + iso2_x*s40
+    s43 = iso2_y*s25
+    s44 = s24*s43
+    s45 = -iso2_kx*s44 + iso2_ky*s44 + s42
+    s46 = -s24
+    s47 = iso2_x*s25
+    s48 = s27 + s3
+    s49 = s32 + s8
+    s50 = s17 + s41
+    s51 = s18 + s42
+    s52 = -s51
+    s53 = iso1_x**2
+    s54 = iso2_x**2
+    s55 = s15*s53 + s16*s53 + s39*s54 + s40*s54
+    s56 = s19*s4
+    s57 = s28*s43
+    s58 = cos(alpha_sa)
+    s59 = k_sa*s58
+    s60 = sin(alpha_sa)
+    s61 = k_sa*s60
+    s62 = iso1_cx*s2 - iso1_cy*s0*s1
+    s63 = iso1_cx*s5
+    s64 = iso1_cy*s5
+    s65 = s63 - s64
+    s66 = iso1_cx*s9
+    s67 = iso1_cy*s11
+    s68 = s66 + s67
+    s69 = iso1_y*s66 + iso1_y*s67 - s63 + s64
+    s70 = iso1_cx*s11
+    s71 = iso1_cy*s9
+    s72 = s70 + s71
+    s73 = iso1_x*s70 + iso1_x*s71
+    s74 = -iso1_cx*s20 + iso1_cy*s20 + s73
+    s75 = iso2_cx*s26 - iso2_cy*s24*s25
+    s76 = iso2_cx*s29
+    s77 = iso2_cy*s29
+    s78 = s76 - s77
+    s79 = iso2_cx*s33
+    s80 = iso2_cy*s35
+    s81 = s79 + s80
+    s82 = iso2_y*s79 + iso2_y*s80 - s76 + s77
+    s83 = iso2_cx*s35
+    s84 = iso2_cy*s33
+    s85 = s83 + s84
+    s86 = iso2_x*s83 + iso2_x*s84
+    s87 = -iso2_cx*s44 + iso2_cy*s44 + s86
+    s88 = s62 + s75
+    s89 = s65 + s78
+    s90 = s72 + s85
+    s91 = s73 + s86
+    s92 = -s91
+    s93 = s53*s70 + s53*s71 + s54*s83 + s54*s84
+    s94 = c_sa*s58
+    s95 = c_sa*s60
+    rows = 40 + 2 * len(pts)
+    batch = params.shape[:-1]
+    Cq, Cv, Ca = (np.zeros(batch + (rows, 8)) for _ in range(3))
+    Du, Dud = (np.zeros(batch + (rows, 5)) for _ in range(2))
+    Cq[..., 0, 0] = 1
+    Cq[..., 1, 1] = 1
+    Cq[..., 2, 2] = 1
+    Cq[..., 3, 3] = 1
+    Cq[..., 4, 4] = 1
+    Cq[..., 5, 5] = 1
+    Cq[..., 6, 6] = 1
+    Cq[..., 7, 7] = 1
+    Cq[..., 24, 0] = -s3
+    Cq[..., 24, 1] = -s8
+    Cq[..., 24, 5] = s13
+    Cq[..., 24, 6] = s3
+    Cq[..., 24, 7] = -s14
+    Cq[..., 25, 0] = -s17
+    Cq[..., 25, 1] = -s18
+    Cq[..., 25, 5] = s3
+    Cq[..., 25, 6] = s17
+    Cq[..., 25, 7] = s21
+    Cq[..., 26, 0] = s22
+    Cq[..., 26, 1] = -s4
+    Cq[..., 26, 5] = s1
+    Cq[..., 26, 6] = s0
+    Cq[..., 26, 7] = -s19 + s4
+    Cq[..., 27, 0] = -s1
+    Cq[..., 27, 1] = -s23
+    Cq[..., 27, 5] = s22
+    Cq[..., 27, 6] = s1
+    Cq[..., 27, 7] = iso1_y*s0 + s23
+    Cq[..., 28, 0] = -s27
+    Cq[..., 28, 1] = -s32
+    Cq[..., 28, 5] = s37
+    Cq[..., 28, 6] = s27
+    Cq[..., 28, 7] = -s38
+    Cq[..., 29, 0] = -s41
+    Cq[..., 29, 1] = -s42
+    Cq[..., 29, 5] = s27
+    Cq[..., 29, 6] = s41
+    Cq[..., 29, 7] = s45
+    Cq[..., 30, 0] = s46
+    Cq[..., 30, 1] = -s28
+    Cq[..., 30, 5] = s25
+    Cq[..., 30, 6] = s24
+    Cq[..., 30, 7] = s28 - s43
+    Cq[..., 31, 0] = -s25
+    Cq[..., 31, 1] = -s47
+    Cq[..., 31, 5] = s46
+    Cq[..., 31, 6] = s25
+    Cq[..., 31, 7] = iso2_y*s24 + s47
+    Cq[..., 32, 0] = -s48
+    Cq[..., 32, 1] = -s49
+    Cq[..., 32, 5] = s13 + s37
+    Cq[..., 32, 6] = s48
+    Cq[..., 32, 7] = -s14 - s38
+    Cq[..., 33, 0] = -s50
+    Cq[..., 33, 1] = s52
+    Cq[..., 33, 5] = s48
+    Cq[..., 33, 6] = s50
+    Cq[..., 33, 7] = s21 + s45
+    Cq[..., 34, 0] = s52
+    Cq[..., 34, 1] = -s55
+    Cq[..., 34, 5] = s49
+    Cq[..., 34, 6] = s51
+    Cq[..., 34, 7] = -iso1_kx*s56 + iso1_ky*s56 - iso2_kx*s57 + iso2_ky*s57 + s55
+    Cq[..., 35, 3] = -s59
+    Cq[..., 35, 4] = -s61
+    Cq[..., 35, 5] = s59
+    Cq[..., 35, 6] = s61
+    Cq[..., 35, 7] = -s59*sa_y + s61*sa_x
+    Cq[..., 36, 2] = -k_tf
+    Cq[..., 37, 4] = -k_tr
+    Cq[..., 38, 0] = -1
+    Cq[..., 38, 1] = b - p
+    Cq[..., 38, 2] = 1
+    Cq[..., 39, 0] = -1
+    Cq[..., 39, 1] = b
+    Cq[..., 39, 4] = 1
+    Cv[..., 8, 0] = 1
+    Cv[..., 9, 1] = 1
+    Cv[..., 10, 2] = 1
+    Cv[..., 11, 3] = 1
+    Cv[..., 12, 4] = 1
+    Cv[..., 13, 5] = 1
+    Cv[..., 14, 6] = 1
+    Cv[..., 15, 7] = 1
+    Cv[..., 24, 0] = -s62
+    Cv[..., 24, 1] = -s65
+    Cv[..., 24, 5] = s68
+    Cv[..., 24, 6] = s62
+    Cv[..., 24, 7] = -s69
+    Cv[..., 25, 0] = -s72
+    Cv[..., 25, 1] = -s73
+    Cv[..., 25, 5] = s62
+    Cv[..., 25, 6] = s72
+    Cv[..., 25, 7] = s74
+    Cv[..., 28, 0] = -s75
+    Cv[..., 28, 1] = -s78
+    Cv[..., 28, 5] = s81
+    Cv[..., 28, 6] = s75
+    Cv[..., 28, 7] = -s82
+    Cv[..., 29, 0] = -s85
+    Cv[..., 29, 1] = -s86
+    Cv[..., 29, 5] = s75
+    Cv[..., 29, 6] = s85
+    Cv[..., 29, 7] = s87
+    Cv[..., 32, 0] = -s88
+    Cv[..., 32, 1] = -s89
+    Cv[..., 32, 5] = s68 + s81
+    Cv[..., 32, 6] = s88
+    Cv[..., 32, 7] = -s69 - s82
+    Cv[..., 33, 0] = -s90
+    Cv[..., 33, 1] = s92
+    Cv[..., 33, 5] = s88
+    Cv[..., 33, 6] = s90
+    Cv[..., 33, 7] = s74 + s87
+    Cv[..., 34, 0] = s92
+    Cv[..., 34, 1] = -s93
+    Cv[..., 34, 5] = s89
+    Cv[..., 34, 6] = s91
+    Cv[..., 34, 7] = -iso1_cx*s56 + iso1_cy*s56 - iso2_cx*s57 + iso2_cy*s57 + s93
+    Cv[..., 35, 3] = -s94
+    Cv[..., 35, 4] = -s95
+    Cv[..., 35, 5] = s94
+    Cv[..., 35, 6] = s95
+    Cv[..., 35, 7] = -s94*sa_y + s95*sa_x
+    Cv[..., 36, 2] = -c_tf
+    Cv[..., 37, 4] = -c_tr
+    Ca[..., 16, 0] = 1
+    Ca[..., 17, 1] = 1
+    Ca[..., 18, 2] = 1
+    Ca[..., 19, 3] = 1
+    Ca[..., 20, 4] = 1
+    Ca[..., 21, 5] = 1
+    Ca[..., 22, 6] = 1
+    Ca[..., 23, 7] = 1
+    Du[..., 36, 0] = k_tf
+    Du[..., 37, 1] = k_tr
+    Dud[..., 36, 0] = c_tf
+    Dud[..., 37, 1] = c_tr
+    for k, (pt_x, pt_y) in enumerate(pts):
+        row = 40 + 2 * k
+        Ca[..., row + 0, 1] = -pt_y
+        Ca[..., row + 1, 0] = 1
+        Ca[..., row + 1, 1] = pt_x
+    return Outputs(Cq, Cv, Ca, Du, Dud)

@@ -67,7 +67,8 @@ import numpy as np
 from numpy import cos, sin
 
 __all__ = ["TOPOLOGY", "DOFS", "DOF_UNITS", "INPUTS", "PARAMETERS", "PARAMETER_NAMES",
-           "SHAPES", "Matrices", "matrices"]
+           "SHAPES", "Matrices", "matrices", "INPUT_NAMES", "OUTPUTS", "POINT_OUTPUTS",
+           "Outputs", "loads", "outputs"]
 
 TOPOLOGY = "paper_iso4"
 KINEMATICS = "paper"
@@ -138,6 +139,60 @@ SHAPES = {
 OPERATION_COUNT = 491
 C_SOURCE = "paper_iso4.c"
 C_HEADER = "paper_iso4.h"
+# The exported C functions, rendered from the same table as the header's prototypes:
+# name -> (result, ((argument, kind, shape), ...)); kinds and shape names as in derive/codegen.py.
+C_FUNCTIONS = {
+    "matrices": ("void", (
+        ("params", "in", ("NPARAM",)),
+        ("M", "out", ("NDOF", "NDOF")),
+        ("C", "out", ("NDOF", "NDOF")),
+        ("K", "out", ("NDOF", "NDOF")),
+        ("Khat", "out", ("NDOF", "NINPUT")),
+        ("Chat", "out", ("NDOF", "NINPUT")),
+    )),
+    "matrices_batch": ("void", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("M", "out", ("count", "NDOF", "NDOF")),
+        ("C", "out", ("count", "NDOF", "NDOF")),
+        ("K", "out", ("count", "NDOF", "NDOF")),
+        ("Khat", "out", ("count", "NDOF", "NINPUT")),
+        ("Chat", "out", ("count", "NDOF", "NINPUT")),
+    )),
+    "psd_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("speed", "double", ()),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+    "frf_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("acceleration", "int", ()),
+        ("speed", "double", ()),
+        ("out", "out", ("count", "nfreq", "NDOF", "nrhs", 2)),
+        ("nthreads", "int", ()),
+    )),
+    "modal_psd_batch": ("int", (
+        ("count", "size", ()),
+        ("lam", "in", ("count", "NDOF", 2)),
+        ("res", "in", ("count", 4, "NDOF", "NDOF")),
+        ("delay", "in", ("count",)),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+}
 
 Matrices = namedtuple("Matrices", "M C K Khat Chat")
 
@@ -493,3 +548,545 @@ def matrices(params):
     Chat[..., 2, 0] = c_tf
     Chat[..., 4, 1] = c_tr
     return Matrices(M, C, K, Khat, Chat)
+
+# --- named inputs and outputs ----------------------------------------------------------------
+INPUT_NAMES = ("road_front", "road_rear", "engine_fx", "engine_fy", "engine_m", )
+INPUT_UNITS = ("m", "m", "N", "N", "N*m", )
+INPUT_DESCRIPTIONS = (
+    "road displacement under the front tyre, up",
+    "road displacement under the rear tyre, up",
+    "force on the powertrain at its CoM, forward (frame axes)",
+    "force on the powertrain at its CoM, up (frame axes)",
+    "moment on the powertrain, counter-clockwise (nose up)",
+)
+OUTPUTS = (  # (name, SI unit, meaning and sign)
+    ("y", "m", "y: displacement (DOF)"),
+    ("theta", "rad", "theta: displacement (DOF)"),
+    ("y_f", "m", "y_f: displacement (DOF)"),
+    ("x_r", "m", "x_r: displacement (DOF)"),
+    ("y_r", "m", "y_r: displacement (DOF)"),
+    ("x_p", "m", "x_p: displacement (DOF)"),
+    ("y_p", "m", "y_p: displacement (DOF)"),
+    ("gamma", "rad", "gamma: displacement (DOF)"),
+    ("y_vel", "m/s", "y: velocity"),
+    ("theta_vel", "rad/s", "theta: velocity"),
+    ("y_f_vel", "m/s", "y_f: velocity"),
+    ("x_r_vel", "m/s", "x_r: velocity"),
+    ("y_r_vel", "m/s", "y_r: velocity"),
+    ("x_p_vel", "m/s", "x_p: velocity"),
+    ("y_p_vel", "m/s", "y_p: velocity"),
+    ("gamma_vel", "rad/s", "gamma: velocity"),
+    ("y_acc", "m/s^2", "y: acceleration"),
+    ("theta_acc", "rad/s^2", "theta: acceleration"),
+    ("y_f_acc", "m/s^2", "y_f: acceleration"),
+    ("x_r_acc", "m/s^2", "x_r: acceleration"),
+    ("y_r_acc", "m/s^2", "y_r: acceleration"),
+    ("x_p_acc", "m/s^2", "x_p: acceleration"),
+    ("y_p_acc", "m/s^2", "y_p: acceleration"),
+    ("gamma_acc", "rad/s^2", "gamma: acceleration"),
+    ("iso1_fx", "N", "isolator 1: force on the frame, forward"),
+    ("iso1_fy", "N", "isolator 1: force on the frame, up"),
+    ("iso1_dx", "m", "isolator 1: deflection along its own x axis (powertrain end relative to frame end)"),
+    ("iso1_dy", "m", "isolator 1: deflection along its own y axis (powertrain end relative to frame end)"),
+    ("iso2_fx", "N", "isolator 2: force on the frame, forward"),
+    ("iso2_fy", "N", "isolator 2: force on the frame, up"),
+    ("iso2_dx", "m", "isolator 2: deflection along its own x axis (powertrain end relative to frame end)"),
+    ("iso2_dy", "m", "isolator 2: deflection along its own y axis (powertrain end relative to frame end)"),
+    ("iso3_fx", "N", "isolator 3: force on the frame, forward"),
+    ("iso3_fy", "N", "isolator 3: force on the frame, up"),
+    ("iso3_dx", "m", "isolator 3: deflection along its own x axis (powertrain end relative to frame end)"),
+    ("iso3_dy", "m", "isolator 3: deflection along its own y axis (powertrain end relative to frame end)"),
+    ("iso4_fx", "N", "isolator 4: force on the frame, forward"),
+    ("iso4_fy", "N", "isolator 4: force on the frame, up"),
+    ("iso4_dx", "m", "isolator 4: deflection along its own x axis (powertrain end relative to frame end)"),
+    ("iso4_dy", "m", "isolator 4: deflection along its own y axis (powertrain end relative to frame end)"),
+    ("frame_fx", "N", "total force of the isolators on the frame, forward"),
+    ("frame_fy", "N", "total force of the isolators on the frame, up"),
+    ("frame_m", "N*m", "moment of the isolators on the sprung body about its CoM, counter-clockwise (generalised force on theta)"),
+    ("swingarm_force", "N", "swing-arm axial force, positive in tension"),
+    ("tyre_front", "N", "front dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("tyre_rear", "N", "rear dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("susp_front", "m", "front suspension travel, positive in compression (wheel up relative to the frame)"),
+    ("susp_rear", "m", "rear suspension travel, positive in compression (wheel up relative to the frame)"),
+)
+OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+POINT_OUTPUTS = (  # appended per sprung-body point: (suffix, SI unit, meaning)
+    ("ax", "m/s^2", "acceleration, forward"),
+    ("ay", "m/s^2", "acceleration, up"),
+)
+OUTPUT_OPERATION_COUNT = 455
+
+Outputs = namedtuple("Outputs", "Cq Cv Ca Du Dud")
+
+
+def _params(params):
+    params = np.asarray(params, dtype=float)
+    if params.ndim == 0 or params.shape[-1] != 49:
+        raise ValueError(f"params must have shape (..., 49), got {params.shape}")
+    return params
+
+
+def loads(params):
+    """B: generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM.
+
+    ``M qdd + C qd + K q = Khat u + Chat ud + B (F_x, F_y, M)``, by virtual work.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 49)
+        Parameter vectors, SI units; leading axes are batch axes.
+
+    Returns
+    -------
+    ndarray, shape (..., 8, 3)
+    """
+    params = _params(params)
+    B = np.zeros(params.shape[:-1] + (8, 3))
+    B[..., 5, 0] = 1
+    B[..., 6, 1] = 1
+    B[..., 7, 2] = 1
+    return B
+
+
+def outputs(params, points=()):
+    """Output matrices: y = Cq q + Cv qd + Ca qdd + Du u + Dud ud.
+
+    u = INPUT_NAMES (road displacements, m; engine force, N, and moment, N*m). Rows follow
+    OUTPUT_NAMES, then two rows (POINT_OUTPUTS) per sprung-body point.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 49)
+        Parameter vectors, SI units; leading axes are batch axes.
+    points : array_like, shape (k, 2), optional
+        Points of the sprung body, from its CoM (forward, up), in m.
+
+    Returns
+    -------
+    Outputs
+        ``Cq``, ``Cv``, ``Ca`` of shape (..., n_out, 8) and ``Du``, ``Dud`` of shape
+        (..., n_out, 5), n_out = 48 + 2 k.
+    """
+    params = _params(params)
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    p = params[..., 2]
+    b = params[..., 3]
+    k_tf = params[..., 10]
+    c_tf = params[..., 11]
+    k_tr = params[..., 12]
+    c_tr = params[..., 13]
+    sa_x = params[..., 16]
+    sa_y = params[..., 17]
+    k_sa = params[..., 18]
+    c_sa = params[..., 19]
+    alpha_sa = params[..., 20]
+    iso1_x = params[..., 21]
+    iso1_y = params[..., 22]
+    iso1_kx = params[..., 23]
+    iso1_ky = params[..., 24]
+    iso1_cx = params[..., 25]
+    iso1_cy = params[..., 26]
+    iso1_angle = params[..., 27]
+    iso2_x = params[..., 28]
+    iso2_y = params[..., 29]
+    iso2_kx = params[..., 30]
+    iso2_ky = params[..., 31]
+    iso2_cx = params[..., 32]
+    iso2_cy = params[..., 33]
+    iso2_angle = params[..., 34]
+    iso3_x = params[..., 35]
+    iso3_y = params[..., 36]
+    iso3_kx = params[..., 37]
+    iso3_ky = params[..., 38]
+    iso3_cx = params[..., 39]
+    iso3_cy = params[..., 40]
+    iso3_angle = params[..., 41]
+    iso4_x = params[..., 42]
+    iso4_y = params[..., 43]
+    iso4_kx = params[..., 44]
+    iso4_ky = params[..., 45]
+    iso4_cx = params[..., 46]
+    iso4_cy = params[..., 47]
+    iso4_angle = params[..., 48]
+    s0 = sin(iso1_angle)
+    s1 = cos(iso1_angle)
+    s2 = s0*s1
+    s3 = iso1_kx*s2 - iso1_ky*s0*s1
+    s4 = iso1_x*s0
+    s5 = s1*s4
+    s6 = iso1_kx*s5
+    s7 = iso1_ky*s5
+    s8 = s6 - s7
+    s9 = s1**2
+    s10 = iso1_kx*s9
+    s11 = s0**2
+    s12 = iso1_ky*s11
+    s13 = s10 + s12
+    s14 = iso1_y*s10 + iso1_y*s12 - s6 + s7
+    s15 = iso1_kx*s11
+    s16 = iso1_ky*s9
+    s17 = s15 + s16
+    s18 = iso1_x*s15 + iso1_x*s16
+    s19 = iso1_y*s1
+    s20 = s0*s19
+    s21 = -iso1_kx*s20 + iso1_ky*s20 + s18
+    s22 = -s0
+    s23 = iso1_x*s1
+    s24 = sin(iso2_angle)
+    s25 = cos(iso2_angle)
+    s26 = s24*s25
+    s27 = iso2_kx*s26 - iso2_ky*s24*s25
+    s28 = iso2_x*s24
+    s29 = s25*s28
+    s30 = iso2_kx*s29
+    s31 = iso2_ky*s29
+    s32 = s30 - s31
+    s33 = s25**2
+    s34 = iso2_kx*s33
+    s35 = s24**2
+    s36 = iso2_ky*s35
+    s37 = s34 + s36
+    s38 = iso2_y*s34 + iso2_y*s36 - s30 + s31
+    s39 = iso2_kx*s35
+    s40 = iso2_ky*s33
+    s41 = s39 + s40
+    s42 = iso2_x*s39 + iso2_x*s40
+    s43 = iso2_y*s25
+    s44 = s24*s43
+    s45 = -iso2_kx*s44 + iso2_ky*s44 + s42
+    s46 = -s24
+    s47 = iso2_x*s25
+    s48 = sin(iso3_angle)
+    s49 = cos(iso3_angle)
+    s50 = s48*s49
+    s51 = iso3_kx*s50 - iso3_ky*s48*s49
+    s52 = iso3_x*s48
+    s53 = s49*s52
+    s54 = iso3_kx*s53
+    s55 = iso3_ky*s53
+    s56 = s54 - s55
+    s57 = s49**2
+    s58 = iso3_kx*s57
+    s59 = s48**2
+    s60 = iso3_ky*s59
+    s61 = s58 + s60
+    s62 = iso3_y*s58 + iso3_y*s60 - s54 + s55
+    s63 = iso3_kx*s59
+    s64 = iso3_ky*s57
+    s65 = s63 + s64
+    s66 = iso3_x*s63 + iso3_x*s64
+    s67 = iso3_y*s49
+    s68 = s48*s67
+    s69 = -iso3_kx*s68 + iso3_ky*s68 + s66
+    s70 = -s48
+    s71 = iso3_x*s49
+    s72 = sin(iso4_angle)
+    s73 = cos(iso4_angle)
+    s74 = s72*s73
+    s75 = iso4_kx*s74 - iso4_ky*s72*s73
+    s76 = iso4_x*s72
+    s77 = s73*s76
+    s78 = iso4_kx*s77
+    s79 = iso4_ky*s77
+    s80 = s78 - s79
+    s81 = s73**2
+    s82 = iso4_kx*s81
+    s83 = s72**2
+    s84 = iso4_ky*s83
+    s85 = s82 + s84
+    s86 = iso4_y*s82 + iso4_y*s84 - s78 + s79
+    s87 = iso4_kx*s83
+    s88 = iso4_ky*s81
+    s89 = s87 + s88
+    s90 = iso4_x*s87 + iso4_x*s88
+    s91 = iso4_y*s73
+    s92 = s72*s91
+    s93 = -iso4_kx*s92 + iso4_ky*s92 + s90
+    s94 = -s72
+    s95 = iso4_x*s73
+    s96 = s27 + s3 + s51 + s75
+    s97 = s32 + s56 + s8 + s80
+    s98 = s17 + s41 + s65 + s89
+    s99 = s18 + s42 + s66 + s90
+    s100 = -s99
+    s101 = iso1_x**2
+    s102 = iso2_x**2
+    s103 = iso3_x**2
+    s104 = iso4_x**2
+    s105 = s101*s15 + s101*s16 + s102*s39 + s102*s40 + s103*s63 + s103*s64 + s104*s87 + s104*s88
+    s106 = s19*s4
+    s107 = s28*s43
+    s108 = s52*s67
+    s109 = s76*s91
+    s110 = cos(alpha_sa)
+    s111 = k_sa*s110
+    s112 = sin(alpha_sa)
+    s113 = k_sa*s112
+    s114 = iso1_cx*s2 - iso1_cy*s0*s1
+    s115 = iso1_cx*s5
+    s116 = iso1_cy*s5
+    s117 = s115 - s116
+    s118 = iso1_cx*s9
+    s119 = iso1_cy*s11
+    s120 = s118 + s119
+    s121 = iso1_y*s118 + iso1_y*s119 - s115 + s116
+    s122 = iso1_cx*s11
+    s123 = iso1_cy*s9
+    s124 = s122 + s123
+    s125 = iso1_x*s122 + iso1_x*s123
+    s126 = -iso1_cx*s20 + iso1_cy*s20 + s125
+    s127 = iso2_cx*s26 - iso2_cy*s24*s25
+    s128 = iso2_cx*s29
+    s129 = iso2_cy*s29
+    s130 = s128 - s129
+    s131 = iso2_cx*s33
+    s132 = iso2_cy*s35
+    s133 = s131 + s132
+    s134 = iso2_y*s131 + iso2_y*s132 - s128 + s129
+    s135 = iso2_cx*s35
+    s136 = iso2_cy*s33
+    s137 = s135 + s136
+    s138 = iso2_x*s135 + iso2_x*s136
+    s139 = -iso2_cx*s44 + iso2_cy*s44 + s138
+    s140 = iso3_cx*s50 - iso3_cy*s48*s49
+    s141 = iso3_cx*s53
+    s142 = iso3_cy*s53
+    s143 = s141 - s142
+    s144 = iso3_cx*s57
+    s145 = iso3_cy*s59
+    s146 = s144 + s145
+    s147 = iso3_y*s144 + iso3_y*s145 - s141 + s142
+    s148 = iso3_cx*s59
+    s149 = iso3_cy*s57
+    s150 = s148 + s149
+    s151 = iso3_x*s148 + iso3_x*s149
+    s152 = -iso3_cx*s68 + iso3_cy*s68 + s151
+    s153 = iso4_cx*s74 - iso4_cy*s72*s73
+    s154 = iso4_cx*s77
+    s155 = iso4_cy*s77
+    s156 = s154 - s155
+    s157 = iso4_cx*s81
+    s158 = iso4_cy*s83
+    s159 = s157 + s158
+    s160 = iso4_y*s157 + iso4_y*s158 - s154 + s155
+    s161 = iso4_cx*s83
+    s162 = iso4_cy*s81
+    s163 = s161 + s162
+    s164 = iso4_x*s161 + iso4_x*s162
+    s165 = -iso4_cx*s92 + iso4_cy*s92 + s164
+    s166 = s114 + s127 + s140 + s153
+    s167 = s117 + s130 + s143 + s156
+    s168 = s124 + s137 + s150 + s163
+    s169 = s125 + s138 + s151 + s164
+    s170 = -s169
+    s171 = s101*s122 + s101*s123 + s102*s135 + s102*s136 + s103*s148 + s103*s149 + s104*s161 + s104*s162
+    s172 = c_sa*s110
+    s173 = c_sa*s112
+    rows = 48 + 2 * len(pts)
+    batch = params.shape[:-1]
+    Cq, Cv, Ca = (np.zeros(batch + (rows, 8)) for _ in range(3))
+    Du, Dud = (np.zeros(batch + (rows, 5)) for _ in range(2))
+    Cq[..., 0, 0] = 1
+    Cq[..., 1, 1] = 1
+    Cq[..., 2, 2] = 1
+    Cq[..., 3, 3] = 1
+    Cq[..., 4, 4] = 1
+    Cq[..., 5, 5] = 1
+    Cq[..., 6, 6] = 1
+    Cq[..., 7, 7] = 1
+    Cq[..., 24, 0] = -s3
+    Cq[..., 24, 1] = -s8
+    Cq[..., 24, 5] = s13
+    Cq[..., 24, 6] = s3
+    Cq[..., 24, 7] = -s14
+    Cq[..., 25, 0] = -s17
+    Cq[..., 25, 1] = -s18
+    Cq[..., 25, 5] = s3
+    Cq[..., 25, 6] = s17
+    Cq[..., 25, 7] = s21
+    Cq[..., 26, 0] = s22
+    Cq[..., 26, 1] = -s4
+    Cq[..., 26, 5] = s1
+    Cq[..., 26, 6] = s0
+    Cq[..., 26, 7] = -s19 + s4
+    Cq[..., 27, 0] = -s1
+    Cq[..., 27, 1] = -s23
+    Cq[..., 27, 5] = s22
+    Cq[..., 27, 6] = s1
+    Cq[..., 27, 7] = iso1_y*s0 + s23
+    Cq[..., 28, 0] = -s27
+    Cq[..., 28, 1] = -s32
+    Cq[..., 28, 5] = s37
+    Cq[..., 28, 6] = s27
+    Cq[..., 28, 7] = -s38
+    Cq[..., 29, 0] = -s41
+    Cq[..., 29, 1] = -s42
+    Cq[..., 29, 5] = s27
+    Cq[..., 29, 6] = s41
+    Cq[..., 29, 7] = s45
+    Cq[..., 30, 0] = s46
+    Cq[..., 30, 1] = -s28
+    Cq[..., 30, 5] = s25
+    Cq[..., 30, 6] = s24
+    Cq[..., 30, 7] = s28 - s43
+    Cq[..., 31, 0] = -s25
+    Cq[..., 31, 1] = -s47
+    Cq[..., 31, 5] = s46
+    Cq[..., 31, 6] = s25
+    Cq[..., 31, 7] = iso2_y*s24 + s47
+    Cq[..., 32, 0] = -s51
+    Cq[..., 32, 1] = -s56
+    Cq[..., 32, 5] = s61
+    Cq[..., 32, 6] = s51
+    Cq[..., 32, 7] = -s62
+    Cq[..., 33, 0] = -s65
+    Cq[..., 33, 1] = -s66
+    Cq[..., 33, 5] = s51
+    Cq[..., 33, 6] = s65
+    Cq[..., 33, 7] = s69
+    Cq[..., 34, 0] = s70
+    Cq[..., 34, 1] = -s52
+    Cq[..., 34, 5] = s49
+    Cq[..., 34, 6] = s48
+    Cq[..., 34, 7] = s52 - s67
+    Cq[..., 35, 0] = -s49
+    Cq[..., 35, 1] = -s71
+    Cq[..., 35, 5] = s70
+    Cq[..., 35, 6] = s49
+    Cq[..., 35, 7] = iso3_y*s48 + s71
+    Cq[..., 36, 0] = -s75
+    Cq[..., 36, 1] = -s80
+    Cq[..., 36, 5] = s85
+    Cq[..., 36, 6] = s75
+    Cq[..., 36, 7] = -s86
+    Cq[..., 37, 0] = -s89
+    Cq[..., 37, 1] = -s90
+    Cq[..., 37, 5] = s75
+    Cq[..., 37, 6] = s89
+    Cq[..., 37, 7] = s93
+    Cq[..., 38, 0] = s94
+    Cq[..., 38, 1] = -s76
+    Cq[..., 38, 5] = s73
+    Cq[..., 38, 6] = s72
+    Cq[..., 38, 7] = s76 - s91
+    Cq[..., 39, 0] = -s73
+    Cq[..., 39, 1] = -s95
+    Cq[..., 39, 5] = s94
+    Cq[..., 39, 6] = s73
+    Cq[..., 39, 7] = iso4_y*s72 + s95
+    Cq[..., 40, 0] = -s96
+    Cq[..., 40, 1] = -s97
+    Cq[..., 40, 5] = s13 + s37 + s61 + s85
+    Cq[..., 40, 6] = s96
+    Cq[..., 40, 7] = -s14 - s38 - s62 - s86
+    Cq[..., 41, 0] = -s98
+    Cq[..., 41, 1] = s100
+    Cq[..., 41, 5] = s96
+    Cq[..., 41, 6] = s98
+    Cq[..., 41, 7] = s21 + s45 + s69 + s93
+    Cq[..., 42, 0] = s100
+    Cq[..., 42, 1] = -s105
+    Cq[..., 42, 5] = s97
+    Cq[..., 42, 6] = s99
+    Cq[..., 42, 7] = -iso1_kx*s106 + iso1_ky*s106 - iso2_kx*s107 + iso2_ky*s107 - iso3_kx*s108 + iso3_ky*s108 - iso4_kx*s109 + iso4_ky*s109 + s105
+    Cq[..., 43, 3] = -s111
+    Cq[..., 43, 4] = -s113
+    Cq[..., 43, 5] = s111
+    Cq[..., 43, 6] = s113
+    Cq[..., 43, 7] = -s111*sa_y + s113*sa_x
+    Cq[..., 44, 2] = -k_tf
+    Cq[..., 45, 4] = -k_tr
+    Cq[..., 46, 0] = -1
+    Cq[..., 46, 1] = b - p
+    Cq[..., 46, 2] = 1
+    Cq[..., 47, 0] = -1
+    Cq[..., 47, 1] = b
+    Cq[..., 47, 4] = 1
+    Cv[..., 8, 0] = 1
+    Cv[..., 9, 1] = 1
+    Cv[..., 10, 2] = 1
+    Cv[..., 11, 3] = 1
+    Cv[..., 12, 4] = 1
+    Cv[..., 13, 5] = 1
+    Cv[..., 14, 6] = 1
+    Cv[..., 15, 7] = 1
+    Cv[..., 24, 0] = -s114
+    Cv[..., 24, 1] = -s117
+    Cv[..., 24, 5] = s120
+    Cv[..., 24, 6] = s114
+    Cv[..., 24, 7] = -s121
+    Cv[..., 25, 0] = -s124
+    Cv[..., 25, 1] = -s125
+    Cv[..., 25, 5] = s114
+    Cv[..., 25, 6] = s124
+    Cv[..., 25, 7] = s126
+    Cv[..., 28, 0] = -s127
+    Cv[..., 28, 1] = -s130
+    Cv[..., 28, 5] = s133
+    Cv[..., 28, 6] = s127
+    Cv[..., 28, 7] = -s134
+    Cv[..., 29, 0] = -s137
+    Cv[..., 29, 1] = -s138
+    Cv[..., 29, 5] = s127
+    Cv[..., 29, 6] = s137
+    Cv[..., 29, 7] = s139
+    Cv[..., 32, 0] = -s140
+    Cv[..., 32, 1] = -s143
+    Cv[..., 32, 5] = s146
+    Cv[..., 32, 6] = s140
+    Cv[..., 32, 7] = -s147
+    Cv[..., 33, 0] = -s150
+    Cv[..., 33, 1] = -s151
+    Cv[..., 33, 5] = s140
+    Cv[..., 33, 6] = s150
+    Cv[..., 33, 7] = s152
+    Cv[..., 36, 0] = -s153
+    Cv[..., 36, 1] = -s156
+    Cv[..., 36, 5] = s159
+    Cv[..., 36, 6] = s153
+    Cv[..., 36, 7] = -s160
+    Cv[..., 37, 0] = -s163
+    Cv[..., 37, 1] = -s164
+    Cv[..., 37, 5] = s153
+    Cv[..., 37, 6] = s163
+    Cv[..., 37, 7] = s165
+    Cv[..., 40, 0] = -s166
+    Cv[..., 40, 1] = -s167
+    Cv[..., 40, 5] = s120 + s133 + s146 + s159
+    Cv[..., 40, 6] = s166
+    Cv[..., 40, 7] = -s121 - s134 - s147 - s160
+    Cv[..., 41, 0] = -s168
+    Cv[..., 41, 1] = s170
+    Cv[..., 41, 5] = s166
+    Cv[..., 41, 6] = s168
+    Cv[..., 41, 7] = s126 + s139 + s152 + s165
+    Cv[..., 42, 0] = s170
+    Cv[..., 42, 1] = -s171
+    Cv[..., 42, 5] = s167
+    Cv[..., 42, 6] = s169
+    Cv[..., 42, 7] = -iso1_cx*s106 + iso1_cy*s106 - iso2_cx*s107 + iso2_cy*s107 - iso3_cx*s108 + iso3_cy*s108 - iso4_cx*s109 + iso4_cy*s109 + s171
+    Cv[..., 43, 3] = -s172
+    Cv[..., 43, 4] = -s173
+    Cv[..., 43, 5] = s172
+    Cv[..., 43, 6] = s173
+    Cv[..., 43, 7] = -s172*sa_y + s173*sa_x
+    Cv[..., 44, 2] = -c_tf
+    Cv[..., 45, 4] = -c_tr
+    Ca[..., 16, 0] = 1
+    Ca[..., 17, 1] = 1
+    Ca[..., 18, 2] = 1
+    Ca[..., 19, 3] = 1
+    Ca[..., 20, 4] = 1
+    Ca[..., 21, 5] = 1
+    Ca[..., 22, 6] = 1
+    Ca[..., 23, 7] = 1
+    Du[..., 44, 0] = k_tf
+    Du[..., 45, 1] = k_tr
+    Dud[..., 44, 0] = c_tf
+    Dud[..., 45, 1] = c_tr
+    for k, (pt_x, pt_y) in enumerate(pts):
+        row = 48 + 2 * k
+        Ca[..., row + 0, 1] = -pt_y
+        Ca[..., row + 1, 0] = 1
+        Ca[..., row + 1, 1] = pt_x
+    return Outputs(Cq, Cv, Ca, Du, Dud)

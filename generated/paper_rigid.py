@@ -39,7 +39,8 @@ import numpy as np
 from numpy import cos, sin
 
 __all__ = ["TOPOLOGY", "DOFS", "DOF_UNITS", "INPUTS", "PARAMETERS", "PARAMETER_NAMES",
-           "SHAPES", "Matrices", "matrices"]
+           "SHAPES", "Matrices", "matrices", "INPUT_NAMES", "OUTPUTS", "POINT_OUTPUTS",
+           "Outputs", "loads", "outputs"]
 
 TOPOLOGY = "paper_rigid"
 KINEMATICS = "paper"
@@ -82,6 +83,60 @@ SHAPES = {
 OPERATION_COUNT = 89
 C_SOURCE = "paper_rigid.c"
 C_HEADER = "paper_rigid.h"
+# The exported C functions, rendered from the same table as the header's prototypes:
+# name -> (result, ((argument, kind, shape), ...)); kinds and shape names as in derive/codegen.py.
+C_FUNCTIONS = {
+    "matrices": ("void", (
+        ("params", "in", ("NPARAM",)),
+        ("M", "out", ("NDOF", "NDOF")),
+        ("C", "out", ("NDOF", "NDOF")),
+        ("K", "out", ("NDOF", "NDOF")),
+        ("Khat", "out", ("NDOF", "NINPUT")),
+        ("Chat", "out", ("NDOF", "NINPUT")),
+    )),
+    "matrices_batch": ("void", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("M", "out", ("count", "NDOF", "NDOF")),
+        ("C", "out", ("count", "NDOF", "NDOF")),
+        ("K", "out", ("count", "NDOF", "NDOF")),
+        ("Khat", "out", ("count", "NDOF", "NINPUT")),
+        ("Chat", "out", ("count", "NDOF", "NINPUT")),
+    )),
+    "psd_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("speed", "double", ()),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+    "frf_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("acceleration", "int", ()),
+        ("speed", "double", ()),
+        ("out", "out", ("count", "nfreq", "NDOF", "nrhs", 2)),
+        ("nthreads", "int", ()),
+    )),
+    "modal_psd_batch": ("int", (
+        ("count", "size", ()),
+        ("lam", "in", ("count", "NDOF", 2)),
+        ("res", "in", ("count", 4, "NDOF", "NDOF")),
+        ("delay", "in", ("count",)),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+}
 
 Matrices = namedtuple("Matrices", "M C K Khat Chat")
 
@@ -224,3 +279,209 @@ def matrices(params):
     Chat[..., 2, 0] = c_tf
     Chat[..., 4, 1] = c_tr
     return Matrices(M, C, K, Khat, Chat)
+
+# --- named inputs and outputs ----------------------------------------------------------------
+INPUT_NAMES = ("road_front", "road_rear", "engine_fx", "engine_fy", "engine_m", )
+INPUT_UNITS = ("m", "m", "N", "N", "N*m", )
+INPUT_DESCRIPTIONS = (
+    "road displacement under the front tyre, up",
+    "road displacement under the rear tyre, up",
+    "force on the powertrain at its CoM, forward (frame axes)",
+    "force on the powertrain at its CoM, up (frame axes)",
+    "moment on the powertrain, counter-clockwise (nose up)",
+)
+OUTPUTS = (  # (name, SI unit, meaning and sign)
+    ("y", "m", "y: displacement (DOF)"),
+    ("theta", "rad", "theta: displacement (DOF)"),
+    ("y_f", "m", "y_f: displacement (DOF)"),
+    ("x_r", "m", "x_r: displacement (DOF)"),
+    ("y_r", "m", "y_r: displacement (DOF)"),
+    ("y_vel", "m/s", "y: velocity"),
+    ("theta_vel", "rad/s", "theta: velocity"),
+    ("y_f_vel", "m/s", "y_f: velocity"),
+    ("x_r_vel", "m/s", "x_r: velocity"),
+    ("y_r_vel", "m/s", "y_r: velocity"),
+    ("y_acc", "m/s^2", "y: acceleration"),
+    ("theta_acc", "rad/s^2", "theta: acceleration"),
+    ("y_f_acc", "m/s^2", "y_f: acceleration"),
+    ("x_r_acc", "m/s^2", "x_r: acceleration"),
+    ("y_r_acc", "m/s^2", "y_r: acceleration"),
+    ("frame_fx", "N", "total force of the mount (bolted powertrain) on the frame, forward"),
+    ("frame_fy", "N", "total force of the mount (bolted powertrain) on the frame, up"),
+    ("frame_m", "N*m", "moment of the mount (bolted powertrain) on the sprung body about its CoM, counter-clockwise (generalised force on theta)"),
+    ("swingarm_force", "N", "swing-arm axial force, positive in tension"),
+    ("tyre_front", "N", "front dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("tyre_rear", "N", "rear dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("susp_front", "m", "front suspension travel, positive in compression (wheel up relative to the frame)"),
+    ("susp_rear", "m", "rear suspension travel, positive in compression (wheel up relative to the frame)"),
+)
+OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+POINT_OUTPUTS = (  # appended per sprung-body point: (suffix, SI unit, meaning)
+    ("ax", "m/s^2", "acceleration, forward"),
+    ("ay", "m/s^2", "acceleration, up"),
+)
+OUTPUT_OPERATION_COUNT = 79
+
+Outputs = namedtuple("Outputs", "Cq Cv Ca Du Dud")
+
+
+def _params(params):
+    params = np.asarray(params, dtype=float)
+    if params.ndim == 0 or params.shape[-1] != 21:
+        raise ValueError(f"params must have shape (..., 21), got {params.shape}")
+    return params
+
+
+def loads(params):
+    """B: generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM.
+
+    ``M qdd + C qd + K q = Khat u + Chat ud + B (F_x, F_y, M)``, by virtual work.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 21)
+        Parameter vectors, SI units; leading axes are batch axes.
+
+    Returns
+    -------
+    ndarray, shape (..., 5, 3)
+    """
+    params = _params(params)
+    B = np.zeros(params.shape[:-1] + (5, 3))
+    B[..., 0, 1] = 1
+    B[..., 1, 2] = 1
+    return B
+
+
+def outputs(params, points=()):
+    """Output matrices: y = Cq q + Cv qd + Ca qdd + Du u + Dud ud.
+
+    u = INPUT_NAMES (road displacements, m; engine force, N, and moment, N*m). Rows follow
+    OUTPUT_NAMES, then two rows (POINT_OUTPUTS) per sprung-body point.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 21)
+        Parameter vectors, SI units; leading axes are batch axes.
+    points : array_like, shape (k, 2), optional
+        Points of the sprung body, from its CoM (forward, up), in m.
+
+    Returns
+    -------
+    Outputs
+        ``Cq``, ``Cv``, ``Ca`` of shape (..., n_out, 5) and ``Du``, ``Dud`` of shape
+        (..., n_out, 5), n_out = 23 + 2 k.
+    """
+    params = _params(params)
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    p = params[..., 2]
+    b = params[..., 3]
+    k_tf = params[..., 10]
+    c_tf = params[..., 11]
+    k_tr = params[..., 12]
+    c_tr = params[..., 13]
+    m_p = params[..., 14]
+    I_p = params[..., 15]
+    sa_x = params[..., 16]
+    sa_y = params[..., 17]
+    k_sa = params[..., 18]
+    c_sa = params[..., 19]
+    alpha_sa = params[..., 20]
+    s0 = cos(alpha_sa)
+    s1 = sin(alpha_sa)
+    s2 = k_sa*s1
+    s3 = s0*s2
+    s4 = s0**2
+    s5 = -k_sa*s4*sa_y + s3*sa_x
+    s6 = k_sa*s4
+    s7 = s1**2
+    s8 = k_sa*s7
+    s9 = -k_sa*s0*s1*sa_y + s8*sa_x
+    s10 = -s9
+    s11 = sa_x**2
+    s12 = sa_y**2
+    s13 = k_sa*s0
+    s14 = c_sa*s1
+    s15 = s0*s14
+    s16 = -c_sa*s4*sa_y + s15*sa_x
+    s17 = c_sa*s4
+    s18 = c_sa*s7
+    s19 = -c_sa*s0*s1*sa_y + s18*sa_x
+    s20 = -s19
+    s21 = c_sa*s0
+    rows = 23 + 2 * len(pts)
+    batch = params.shape[:-1]
+    Cq, Cv, Ca = (np.zeros(batch + (rows, 5)) for _ in range(3))
+    Du, Dud = (np.zeros(batch + (rows, 5)) for _ in range(2))
+    Cq[..., 0, 0] = 1
+    Cq[..., 1, 1] = 1
+    Cq[..., 2, 2] = 1
+    Cq[..., 3, 3] = 1
+    Cq[..., 4, 4] = 1
+    Cq[..., 15, 0] = -s3
+    Cq[..., 15, 1] = -s5
+    Cq[..., 15, 3] = s6
+    Cq[..., 15, 4] = s3
+    Cq[..., 16, 0] = -s8
+    Cq[..., 16, 1] = s10
+    Cq[..., 16, 3] = s3
+    Cq[..., 16, 4] = s8
+    Cq[..., 17, 0] = s10
+    Cq[..., 17, 1] = 2*k_sa*s0*s1*sa_x*sa_y - s11*s8 - s12*s6
+    Cq[..., 17, 3] = s5
+    Cq[..., 17, 4] = s9
+    Cq[..., 18, 0] = s2
+    Cq[..., 18, 1] = -s13*sa_y + s2*sa_x
+    Cq[..., 18, 3] = -s13
+    Cq[..., 18, 4] = -s2
+    Cq[..., 19, 2] = -k_tf
+    Cq[..., 20, 4] = -k_tr
+    Cq[..., 21, 0] = -1
+    Cq[..., 21, 1] = b - p
+    Cq[..., 21, 2] = 1
+    Cq[..., 22, 0] = -1
+    Cq[..., 22, 1] = b
+    Cq[..., 22, 4] = 1
+    Cv[..., 5, 0] = 1
+    Cv[..., 6, 1] = 1
+    Cv[..., 7, 2] = 1
+    Cv[..., 8, 3] = 1
+    Cv[..., 9, 4] = 1
+    Cv[..., 15, 0] = -s15
+    Cv[..., 15, 1] = -s16
+    Cv[..., 15, 3] = s17
+    Cv[..., 15, 4] = s15
+    Cv[..., 16, 0] = -s18
+    Cv[..., 16, 1] = s20
+    Cv[..., 16, 3] = s15
+    Cv[..., 16, 4] = s18
+    Cv[..., 17, 0] = s20
+    Cv[..., 17, 1] = 2*c_sa*s0*s1*sa_x*sa_y - s11*s18 - s12*s17
+    Cv[..., 17, 3] = s16
+    Cv[..., 17, 4] = s19
+    Cv[..., 18, 0] = s14
+    Cv[..., 18, 1] = s14*sa_x - s21*sa_y
+    Cv[..., 18, 3] = -s21
+    Cv[..., 18, 4] = -s14
+    Cv[..., 19, 2] = -c_tf
+    Cv[..., 20, 4] = -c_tr
+    Ca[..., 10, 0] = 1
+    Ca[..., 11, 1] = 1
+    Ca[..., 12, 2] = 1
+    Ca[..., 13, 3] = 1
+    Ca[..., 14, 4] = 1
+    Ca[..., 16, 0] = -m_p
+    Ca[..., 17, 1] = -I_p
+    Du[..., 15, 2] = 1
+    Du[..., 16, 3] = 1
+    Du[..., 17, 4] = 1
+    Du[..., 19, 0] = k_tf
+    Du[..., 20, 1] = k_tr
+    Dud[..., 19, 0] = c_tf
+    Dud[..., 20, 1] = c_tr
+    for k, (pt_x, pt_y) in enumerate(pts):
+        row = 23 + 2 * k
+        Ca[..., row + 0, 1] = -pt_y
+        Ca[..., row + 1, 0] = 1
+        Ca[..., row + 1, 1] = pt_x
+    return Outputs(Cq, Cv, Ca, Du, Dud)

@@ -55,7 +55,8 @@ import numpy as np
 from numpy import cos, sin
 
 __all__ = ["TOPOLOGY", "DOFS", "DOF_UNITS", "INPUTS", "PARAMETERS", "PARAMETER_NAMES",
-           "SHAPES", "Matrices", "matrices"]
+           "SHAPES", "Matrices", "matrices", "INPUT_NAMES", "OUTPUTS", "POINT_OUTPUTS",
+           "Outputs", "loads", "outputs"]
 
 TOPOLOGY = "rigidbody_iso2"
 KINEMATICS = "rigid-body"
@@ -114,6 +115,60 @@ SHAPES = {
 OPERATION_COUNT = 504
 C_SOURCE = "rigidbody_iso2.c"
 C_HEADER = "rigidbody_iso2.h"
+# The exported C functions, rendered from the same table as the header's prototypes:
+# name -> (result, ((argument, kind, shape), ...)); kinds and shape names as in derive/codegen.py.
+C_FUNCTIONS = {
+    "matrices": ("void", (
+        ("params", "in", ("NPARAM",)),
+        ("M", "out", ("NDOF", "NDOF")),
+        ("C", "out", ("NDOF", "NDOF")),
+        ("K", "out", ("NDOF", "NDOF")),
+        ("Khat", "out", ("NDOF", "NINPUT")),
+        ("Chat", "out", ("NDOF", "NINPUT")),
+    )),
+    "matrices_batch": ("void", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("M", "out", ("count", "NDOF", "NDOF")),
+        ("C", "out", ("count", "NDOF", "NDOF")),
+        ("K", "out", ("count", "NDOF", "NDOF")),
+        ("Khat", "out", ("count", "NDOF", "NINPUT")),
+        ("Chat", "out", ("count", "NDOF", "NINPUT")),
+    )),
+    "psd_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("speed", "double", ()),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+    "frf_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("acceleration", "int", ()),
+        ("speed", "double", ()),
+        ("out", "out", ("count", "nfreq", "NDOF", "nrhs", 2)),
+        ("nthreads", "int", ()),
+    )),
+    "modal_psd_batch": ("int", (
+        ("count", "size", ()),
+        ("lam", "in", ("count", "NDOF", 2)),
+        ("res", "in", ("count", 4, "NDOF", "NDOF")),
+        ("delay", "in", ("count",)),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+}
 
 Matrices = namedtuple("Matrices", "M C K Khat Chat")
 
@@ -464,3 +519,447 @@ def matrices(params):
     Chat[..., 2, 0] = c_tf
     Chat[..., 4, 1] = c_tr
     return Matrices(M, C, K, Khat, Chat)
+
+# --- named inputs and outputs ----------------------------------------------------------------
+INPUT_NAMES = ("road_front", "road_rear", "engine_fx", "engine_fy", "engine_m", )
+INPUT_UNITS = ("m", "m", "N", "N", "N*m", )
+INPUT_DESCRIPTIONS = (
+    "road displacement under the front tyre, up",
+    "road displacement under the rear tyre, up",
+    "force on the powertrain at its CoM, forward (frame axes)",
+    "force on the powertrain at its CoM, up (frame axes)",
+    "moment on the powertrain, counter-clockwise (nose up)",
+)
+OUTPUTS = (  # (name, SI unit, meaning and sign)
+    ("y", "m", "y: displacement (DOF)"),
+    ("theta", "rad", "theta: displacement (DOF)"),
+    ("y_f", "m", "y_f: displacement (DOF)"),
+    ("x_r", "m", "x_r: displacement (DOF)"),
+    ("y_r", "m", "y_r: displacement (DOF)"),
+    ("x_p", "m", "x_p: displacement (DOF)"),
+    ("y_p", "m", "y_p: displacement (DOF)"),
+    ("gamma", "rad", "gamma: displacement (DOF)"),
+    ("y_vel", "m/s", "y: velocity"),
+    ("theta_vel", "rad/s", "theta: velocity"),
+    ("y_f_vel", "m/s", "y_f: velocity"),
+    ("x_r_vel", "m/s", "x_r: velocity"),
+    ("y_r_vel", "m/s", "y_r: velocity"),
+    ("x_p_vel", "m/s", "x_p: velocity"),
+    ("y_p_vel", "m/s", "y_p: velocity"),
+    ("gamma_vel", "rad/s", "gamma: velocity"),
+    ("y_acc", "m/s^2", "y: acceleration"),
+    ("theta_acc", "rad/s^2", "theta: acceleration"),
+    ("y_f_acc", "m/s^2", "y_f: acceleration"),
+    ("x_r_acc", "m/s^2", "x_r: acceleration"),
+    ("y_r_acc", "m/s^2", "y_r: acceleration"),
+    ("x_p_acc", "m/s^2", "x_p: acceleration"),
+    ("y_p_acc", "m/s^2", "y_p: acceleration"),
+    ("gamma_acc", "rad/s^2", "gamma: acceleration"),
+    ("iso1_fx", "N", "isolator 1: force on the frame, forward"),
+    ("iso1_fy", "N", "isolator 1: force on the frame, up"),
+    ("iso1_dx", "m", "isolator 1: deflection along its own x axis (powertrain end relative to frame end)"),
+    ("iso1_dy", "m", "isolator 1: deflection along its own y axis (powertrain end relative to frame end)"),
+    ("iso2_fx", "N", "isolator 2: force on the frame, forward"),
+    ("iso2_fy", "N", "isolator 2: force on the frame, up"),
+    ("iso2_dx", "m", "isolator 2: deflection along its own x axis (powertrain end relative to frame end)"),
+    ("iso2_dy", "m", "isolator 2: deflection along its own y axis (powertrain end relative to frame end)"),
+    ("frame_fx", "N", "total force of the isolators on the frame, forward"),
+    ("frame_fy", "N", "total force of the isolators on the frame, up"),
+    ("frame_m", "N*m", "moment of the isolators on the sprung body about its CoM, counter-clockwise (generalised force on theta)"),
+    ("swingarm_force", "N", "swing-arm axial force, positive in tension"),
+    ("tyre_front", "N", "front dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("tyre_rear", "N", "rear dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("susp_front", "m", "front suspension travel, positive in compression (wheel up relative to the frame)"),
+    ("susp_rear", "m", "rear suspension travel, positive in compression (wheel up relative to the frame)"),
+)
+OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+POINT_OUTPUTS = (  # appended per sprung-body point: (suffix, SI unit, meaning)
+    ("ax", "m/s^2", "acceleration, forward"),
+    ("ay", "m/s^2", "acceleration, up"),
+)
+OUTPUT_OPERATION_COUNT = 585
+
+Outputs = namedtuple("Outputs", "Cq Cv Ca Du Dud")
+
+
+def _params(params):
+    params = np.asarray(params, dtype=float)
+    if params.ndim == 0 or params.shape[-1] != 37:
+        raise ValueError(f"params must have shape (..., 37), got {params.shape}")
+    return params
+
+
+def loads(params):
+    """B: generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM.
+
+    ``M qdd + C qd + K q = Khat u + Chat ud + B (F_x, F_y, M)``, by virtual work.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 37)
+        Parameter vectors, SI units; leading axes are batch axes.
+
+    Returns
+    -------
+    ndarray, shape (..., 8, 3)
+    """
+    params = _params(params)
+    B = np.zeros(params.shape[:-1] + (8, 3))
+    B[..., 5, 0] = 1
+    B[..., 6, 1] = 1
+    B[..., 7, 2] = 1
+    return B
+
+
+def outputs(params, points=()):
+    """Output matrices: y = Cq q + Cv qd + Ca qdd + Du u + Dud ud.
+
+    u = INPUT_NAMES (road displacements, m; engine force, N, and moment, N*m). Rows follow
+    OUTPUT_NAMES, then two rows (POINT_OUTPUTS) per sprung-body point.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 37)
+        Parameter vectors, SI units; leading axes are batch axes.
+    points : array_like, shape (k, 2), optional
+        Points of the sprung body, from its CoM (forward, up), in m.
+
+    Returns
+    -------
+    Outputs
+        ``Cq``, ``Cv``, ``Ca`` of shape (..., n_out, 8) and ``Du``, ``Dud`` of shape
+        (..., n_out, 5), n_out = 40 + 2 k.
+    """
+    params = _params(params)
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    p = params[..., 2]
+    b = params[..., 3]
+    k_tf = params[..., 10]
+    c_tf = params[..., 11]
+    k_tr = params[..., 12]
+    c_tr = params[..., 13]
+    d_x = params[..., 16]
+    d_y = params[..., 17]
+    sa_x = params[..., 18]
+    sa_y = params[..., 19]
+    k_sa = params[..., 20]
+    c_sa = params[..., 21]
+    alpha_sa = params[..., 22]
+    iso1_x = params[..., 23]
+    iso1_y = params[..., 24]
+    iso1_kx = params[..., 25]
+    iso1_ky = params[..., 26]
+    iso1_cx = params[..., 27]
+    iso1_cy = params[..., 28]
+    iso1_angle = params[..., 29]
+    iso2_x = params[..., 30]
+    iso2_y = params[..., 31]
+    iso2_kx = params[..., 32]
+    iso2_ky = params[..., 33]
+    iso2_cx = params[..., 34]
+    iso2_cy = params[..., 35]
+    iso2_angle = params[..., 36]
+    s0 = cos(iso1_angle)
+    s1 = sin(iso1_angle)
+    s2 = s0*s1
+    s3 = iso1_kx*s2 - iso1_ky*s0*s1
+    s4 = s0**2
+    s5 = iso1_kx*s4
+    s6 = d_y*s5
+    s7 = s1**2
+    s8 = iso1_ky*s7
+    s9 = d_y*s8
+    s10 = d_x*s1
+    s11 = iso1_ky*s0
+    s12 = iso1_kx*s0
+    s13 = iso1_x*s1
+    s14 = iso1_y*s5 + iso1_y*s8 + s11*s13 - s12*s13
+    s15 = s10*s11 - s10*s12 + s14 + s6 + s9
+    s16 = s5 + s8
+    s17 = iso1_kx*s7
+    s18 = iso1_ky*s4
+    s19 = s17 + s18
+    s20 = d_x*s17
+    s21 = d_x*s18
+    s22 = d_y*s0
+    s23 = iso1_ky*s1
+    s24 = iso1_y*s0
+    s25 = -iso1_kx*s1*s24 + iso1_x*s17 + iso1_x*s18 + s23*s24
+    s26 = -d_y*iso1_kx*s0*s1 + s20 + s21 + s22*s23 + s25
+    s27 = -s1
+    s28 = s13 - s24
+    s29 = iso1_x*s0 + iso1_y*s1
+    s30 = cos(iso2_angle)
+    s31 = sin(iso2_angle)
+    s32 = s30*s31
+    s33 = iso2_kx*s32 - iso2_ky*s30*s31
+    s34 = s30**2
+    s35 = iso2_kx*s34
+    s36 = d_y*s35
+    s37 = s31**2
+    s38 = iso2_ky*s37
+    s39 = d_y*s38
+    s40 = d_x*s31
+    s41 = iso2_ky*s30
+    s42 = iso2_kx*s30
+    s43 = iso2_x*s31
+    s44 = iso2_y*s35 + iso2_y*s38 + s41*s43 - s42*s43
+    s45 = s36 + s39 + s40*s41 - s40*s42 + s44
+    s46 = s35 + s38
+    s47 = iso2_kx*s37
+    s48 = iso2_ky*s34
+    s49 = s47 + s48
+    s50 = d_x*s47
+    s51 = d_x*s48
+    s52 = d_y*s30
+    s53 = iso2_ky*s31
+    s54 = iso2_y*s30
+    s55 = -iso2_kx*s31*s54 + iso2_x*s47 + iso2_x*s48 + s53*s54
+    s56 = -d_y*iso2_kx*s30*s31 + s50 + s51 + s52*s53 + s55
+    s57 = -s31
+    s58 = s43 - s54
+    s59 = iso2_x*s30 + iso2_y*s31
+    s60 = s3 + s33
+    s61 = s15 + s45
+    s62 = s19 + s49
+    s63 = s26 + s56
+    s64 = -s63
+    s65 = d_x**2
+    s66 = d_y**2
+    s67 = iso1_x*s20
+    s68 = iso1_x*s21
+    s69 = iso2_x*s50
+    s70 = iso2_x*s51
+    s71 = iso1_y*s6
+    s72 = iso1_y*s9
+    s73 = iso2_y*s36
+    s74 = iso2_y*s39
+    s75 = 2*iso1_ky
+    s76 = s10*s22
+    s77 = 2*iso2_ky
+    s78 = s40*s52
+    s79 = s10*s24
+    s80 = iso1_ky*s79
+    s81 = s40*s54
+    s82 = iso2_ky*s81
+    s83 = s13*s22
+    s84 = iso1_ky*s83
+    s85 = s43*s52
+    s86 = iso2_ky*s85
+    s87 = iso1_x**2
+    s88 = iso1_y**2
+    s89 = iso2_x**2
+    s90 = iso2_y**2
+    s91 = s13*s24
+    s92 = s43*s54
+    s93 = -2*iso1_kx*s91 - 2*iso2_kx*s92 + s17*s87 + s18*s87 + s35*s90 + s38*s90 + s47*s89 + s48*s89 + s5*s88 + s75*s91 + s77*s92 + s8*s88
+    s94 = cos(alpha_sa)
+    s95 = k_sa*s94
+    s96 = sin(alpha_sa)
+    s97 = k_sa*s96
+    s98 = iso1_cx*s2 - iso1_cy*s0*s1
+    s99 = iso1_cx*s4
+    s100 = d_y*s99
+    s101 = iso1_cy*s7
+    s102 = d_y*s101
+    s103 = iso1_cy*s0
+    s104 = iso1_cx*s0
+    s105 = iso1_y*s101 + iso1_y*s99 + s103*s13 - s104*s13
+    s106 = s10*s103 - s10*s104 + s100 + s102 + s105
+    s107 = s101 + s99
+    s108 = iso1_cx*s7
+    s109 = iso1_cy*s4
+    s110 = s108 + s109
+    s111 = d_x*s108
+    s112 = d_x*s109
+    s113 = iso1_cy*s1
+    s114 = -iso1_cx*s1*s24 + iso1_x*s108 + iso1_x*s109 + s113*s24
+    s115 = -d_y*iso1_cx*s0*s1 + s111 + s112 + s113*s22 + s114
+    s116 = iso2_cx*s32 - iso2_cy*s30*s31
+    s117 = iso2_cx*s34
+    s118 = d_y*s117
+    s119 = iso2_cy*s37
+    s120 = d_y*s119
+    s121 = iso2_cy*s30
+    s122 = iso2_cx*s30
+    s123 = iso2_y*s117 + iso2_y*s119 + s121*s43 - s122*s43
+    s124 = s118 + s120 + s121*s40 - s122*s40 + s123
+    s125 = s117 + s119
+    s126 = iso2_cx*s37
+    s127 = iso2_cy*s34
+    s128 = s126 + s127
+    s129 = d_x*s126
+    s130 = d_x*s127
+    s131 = iso2_cy*s31
+    s132 = -iso2_cx*s31*s54 + iso2_x*s126 + iso2_x*s127 + s131*s54
+    s133 = -d_y*iso2_cx*s30*s31 + s129 + s130 + s131*s52 + s132
+    s134 = s116 + s98
+    s135 = s106 + s124
+    s136 = s110 + s128
+    s137 = s115 + s133
+    s138 = -s137
+    s139 = iso1_x*s111
+    s140 = iso1_x*s112
+    s141 = iso2_x*s129
+    s142 = iso2_x*s130
+    s143 = iso1_y*s100
+    s144 = iso1_y*s102
+    s145 = iso2_y*s118
+    s146 = iso2_y*s120
+    s147 = 2*iso1_cy
+    s148 = 2*iso2_cy
+    s149 = iso1_cy*s79
+    s150 = iso2_cy*s81
+    s151 = iso1_cy*s83
+    s152 = iso2_cy*s85
+    s153 = -2*iso1_cx*s91 - 2*iso2_cx*s92 + s101*s88 + s108*s87 + s109*s87 + s117*s90 + s119*s90 + s126*s89 + s127*s89 + s147*s91 + s148*s92 + s88*s99
+    s154 = c_sa*s94
+    s155 = c_sa*s96
+    rows = 40 + 2 * len(pts)
+    batch = params.shape[:-1]
+    Cq, Cv, Ca = (np.zeros(batch + (rows, 8)) for _ in range(3))
+    Du, Dud = (np.zeros(batch + (rows, 5)) for _ in range(2))
+    Cq[..., 0, 0] = 1
+    Cq[..., 1, 1] = 1
+    Cq[..., 2, 2] = 1
+    Cq[..., 3, 3] = 1
+    Cq[..., 4, 4] = 1
+    Cq[..., 5, 5] = 1
+    Cq[..., 6, 6] = 1
+    Cq[..., 7, 7] = 1
+    Cq[..., 24, 0] = -s3
+    Cq[..., 24, 1] = s15
+    Cq[..., 24, 5] = s16
+    Cq[..., 24, 6] = s3
+    Cq[..., 24, 7] = -s14
+    Cq[..., 25, 0] = -s19
+    Cq[..., 25, 1] = -s26
+    Cq[..., 25, 5] = s3
+    Cq[..., 25, 6] = s19
+    Cq[..., 25, 7] = s25
+    Cq[..., 26, 0] = s27
+    Cq[..., 26, 1] = d_y*s0 - s10 - s28
+    Cq[..., 26, 5] = s0
+    Cq[..., 26, 6] = s1
+    Cq[..., 26, 7] = s28
+    Cq[..., 27, 0] = -s0
+    Cq[..., 27, 1] = -d_x*s0 - d_y*s1 - s29
+    Cq[..., 27, 5] = s27
+    Cq[..., 27, 6] = s0
+    Cq[..., 27, 7] = s29
+    Cq[..., 28, 0] = -s33
+    Cq[..., 28, 1] = s45
+    Cq[..., 28, 5] = s46
+    Cq[..., 28, 6] = s33
+    Cq[..., 28, 7] = -s44
+    Cq[..., 29, 0] = -s49
+    Cq[..., 29, 1] = -s56
+    Cq[..., 29, 5] = s33
+    Cq[..., 29, 6] = s49
+    Cq[..., 29, 7] = s55
+    Cq[..., 30, 0] = s57
+    Cq[..., 30, 1] = d_y*s30 - s40 - s58
+    Cq[..., 30, 5] = s30
+    Cq[..., 30, 6] = s31
+    Cq[..., 30, 7] = s58
+    Cq[..., 31, 0] = -s30
+    Cq[..., 31, 1] = -d_x*s30 - d_y*s31 - s59
+    Cq[..., 31, 5] = s57
+    Cq[..., 31, 6] = s30
+    Cq[..., 31, 7] = s59
+    Cq[..., 32, 0] = -s60
+    Cq[..., 32, 1] = s61
+    Cq[..., 32, 5] = s16 + s46
+    Cq[..., 32, 6] = s60
+    Cq[..., 32, 7] = -s14 - s44
+    Cq[..., 33, 0] = -s62
+    Cq[..., 33, 1] = s64
+    Cq[..., 33, 5] = s60
+    Cq[..., 33, 6] = s62
+    Cq[..., 33, 7] = s25 + s55
+    Cq[..., 34, 0] = s64
+    Cq[..., 34, 1] = 2*d_x*d_y*iso1_kx*s0*s1 + 2*d_x*d_y*iso2_kx*s30*s31 + 2*d_x*iso1_kx*iso1_y*s0*s1 + 2*d_x*iso2_kx*iso2_y*s30*s31 + 2*d_y*iso1_kx*iso1_x*s0*s1 + 2*d_y*iso2_kx*iso2_x*s30*s31 - s17*s65 - s18*s65 - s35*s66 - s38*s66 - s47*s65 - s48*s65 - s5*s66 - s66*s8 - 2*s67 - 2*s68 - 2*s69 - 2*s70 - 2*s71 - 2*s72 - 2*s73 - 2*s74 - s75*s76 - s77*s78 - 2*s80 - 2*s82 - 2*s84 - 2*s86 - s93
+    Cq[..., 34, 5] = -s61
+    Cq[..., 34, 6] = s63
+    Cq[..., 34, 7] = -iso1_kx*s79 - iso1_kx*s83 - iso2_kx*s81 - iso2_kx*s85 + s67 + s68 + s69 + s70 + s71 + s72 + s73 + s74 + s80 + s82 + s84 + s86 + s93
+    Cq[..., 35, 3] = -s95
+    Cq[..., 35, 4] = -s97
+    Cq[..., 35, 5] = s95
+    Cq[..., 35, 6] = s97
+    Cq[..., 35, 7] = -s95*sa_y + s97*sa_x
+    Cq[..., 36, 2] = -k_tf
+    Cq[..., 37, 4] = -k_tr
+    Cq[..., 38, 0] = -1
+    Cq[..., 38, 1] = b - p
+    Cq[..., 38, 2] = 1
+    Cq[..., 39, 0] = -1
+    Cq[..., 39, 1] = b
+    Cq[..., 39, 4] = 1
+    Cv[..., 8, 0] = 1
+    Cv[..., 9, 1] = 1
+    Cv[..., 10, 2] = 1
+    Cv[..., 11, 3] = 1
+    Cv[..., 12, 4] = 1
+    Cv[..., 13, 5] = 1
+    Cv[..., 14, 6] = 1
+    Cv[..., 15, 7] = 1
+    Cv[..., 24, 0] = -s98
+    Cv[..., 24, 1] = s106
+    Cv[..., 24, 5] = s107
+    Cv[..., 24, 6] = s98
+    Cv[..., 24, 7] = -s105
+    Cv[..., 25, 0] = -s110
+    Cv[..., 25, 1] = -s115
+    Cv[..., 25, 5] = s98
+    Cv[..., 25, 6] = s110
+    Cv[..., 25, 7] = s114
+    Cv[..., 28, 0] = -s116
+    Cv[..., 28, 1] = s124
+    Cv[..., 28, 5] = s125
+    Cv[..., 28, 6] = s116
+    Cv[..., 28, 7] = -s123
+    Cv[..., 29, 0] = -s128
+    Cv[..., 29, 1] = -s133
+    Cv[..., 29, 5] = s116
+    Cv[..., 29, 6] = s128
+    Cv[..., 29, 7] = s132
+    Cv[..., 32, 0] = -s134
+    Cv[..., 32, 1] = s135
+    Cv[..., 32, 5] = s107 + s125
+    Cv[..., 32, 6] = s134
+    Cv[..., 32, 7] = -s105 - s123
+    Cv[..., 33, 0] = -s136
+    Cv[..., 33, 1] = s138
+    Cv[..., 33, 5] = s134
+    Cv[..., 33, 6] = s136
+    Cv[..., 33, 7] = s114 + s132
+    Cv[..., 34, 0] = s138
+    Cv[..., 34, 1] = 2*d_x*d_y*iso1_cx*s0*s1 + 2*d_x*d_y*iso2_cx*s30*s31 + 2*d_x*iso1_cx*iso1_y*s0*s1 + 2*d_x*iso2_cx*iso2_y*s30*s31 + 2*d_y*iso1_cx*iso1_x*s0*s1 + 2*d_y*iso2_cx*iso2_x*s30*s31 - s101*s66 - s108*s65 - s109*s65 - s117*s66 - s119*s66 - s126*s65 - s127*s65 - 2*s139 - 2*s140 - 2*s141 - 2*s142 - 2*s143 - 2*s144 - 2*s145 - 2*s146 - s147*s76 - s148*s78 - 2*s149 - 2*s150 - 2*s151 - 2*s152 - s153 - s66*s99
+    Cv[..., 34, 5] = -s135
+    Cv[..., 34, 6] = s137
+    Cv[..., 34, 7] = -iso1_cx*s79 - iso1_cx*s83 - iso2_cx*s81 - iso2_cx*s85 + s139 + s140 + s141 + s142 + s143 + s144 + s145 + s146 + s149 + s150 + s151 + s152 + s153
+    Cv[..., 35, 3] = -s154
+    Cv[..., 35, 4] = -s155
+    Cv[..., 35, 5] = s154
+    Cv[..., 35, 6] = s155
+    Cv[..., 35, 7] = -s154*sa_y + s155*sa_x
+    Cv[..., 36, 2] = -c_tf
+    Cv[..., 37, 4] = -c_tr
+    Ca[..., 16, 0] = 1
+    Ca[..., 17, 1] = 1
+    Ca[..., 18, 2] = 1
+    Ca[..., 19, 3] = 1
+    Ca[..., 20, 4] = 1
+    Ca[..., 21, 5] = 1
+    Ca[..., 22, 6] = 1
+    Ca[..., 23, 7] = 1
+    Du[..., 36, 0] = k_tf
+    Du[..., 37, 1] = k_tr
+    Dud[..., 36, 0] = c_tf
+    Dud[..., 37, 1] = c_tr
+    for k, (pt_x, pt_y) in enumerate(pts):
+        row = 40 + 2 * k
+        Ca[..., row + 0, 1] = -pt_y
+        Ca[..., row + 1, 0] = 1
+        Ca[..., row + 1, 1] = pt_x
+    return Outputs(Cq, Cv, Ca, Du, Dud)

@@ -41,7 +41,8 @@ import numpy as np
 from numpy import cos, sin
 
 __all__ = ["TOPOLOGY", "DOFS", "DOF_UNITS", "INPUTS", "PARAMETERS", "PARAMETER_NAMES",
-           "SHAPES", "Matrices", "matrices"]
+           "SHAPES", "Matrices", "matrices", "INPUT_NAMES", "OUTPUTS", "POINT_OUTPUTS",
+           "Outputs", "loads", "outputs"]
 
 TOPOLOGY = "rigidbody_rigid"
 KINEMATICS = "rigid-body"
@@ -86,6 +87,60 @@ SHAPES = {
 OPERATION_COUNT = 156
 C_SOURCE = "rigidbody_rigid.c"
 C_HEADER = "rigidbody_rigid.h"
+# The exported C functions, rendered from the same table as the header's prototypes:
+# name -> (result, ((argument, kind, shape), ...)); kinds and shape names as in derive/codegen.py.
+C_FUNCTIONS = {
+    "matrices": ("void", (
+        ("params", "in", ("NPARAM",)),
+        ("M", "out", ("NDOF", "NDOF")),
+        ("C", "out", ("NDOF", "NDOF")),
+        ("K", "out", ("NDOF", "NDOF")),
+        ("Khat", "out", ("NDOF", "NINPUT")),
+        ("Chat", "out", ("NDOF", "NINPUT")),
+    )),
+    "matrices_batch": ("void", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("M", "out", ("count", "NDOF", "NDOF")),
+        ("C", "out", ("count", "NDOF", "NDOF")),
+        ("K", "out", ("count", "NDOF", "NDOF")),
+        ("Khat", "out", ("count", "NDOF", "NINPUT")),
+        ("Chat", "out", ("count", "NDOF", "NINPUT")),
+    )),
+    "psd_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("speed", "double", ()),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+    "frf_batch": ("int", (
+        ("count", "size", ()),
+        ("params", "in", ("count", "NPARAM")),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("acceleration", "int", ()),
+        ("speed", "double", ()),
+        ("out", "out", ("count", "nfreq", "NDOF", "nrhs", 2)),
+        ("nthreads", "int", ()),
+    )),
+    "modal_psd_batch": ("int", (
+        ("count", "size", ()),
+        ("lam", "in", ("count", "NDOF", 2)),
+        ("res", "in", ("count", 4, "NDOF", "NDOF")),
+        ("delay", "in", ("count",)),
+        ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)),
+        ("road_psd", "in", ("nfreq",)),
+        ("S", "out?", ("count", "nfreq", "NDOF")),
+        ("rms", "out", ("count", "NDOF")),
+        ("nthreads", "int", ()),
+    )),
+}
 
 Matrices = namedtuple("Matrices", "M C K Khat Chat")
 
@@ -242,3 +297,227 @@ def matrices(params):
     Chat[..., 2, 0] = c_tf
     Chat[..., 4, 1] = c_tr
     return Matrices(M, C, K, Khat, Chat)
+
+# --- named inputs and outputs ----------------------------------------------------------------
+INPUT_NAMES = ("road_front", "road_rear", "engine_fx", "engine_fy", "engine_m", )
+INPUT_UNITS = ("m", "m", "N", "N", "N*m", )
+INPUT_DESCRIPTIONS = (
+    "road displacement under the front tyre, up",
+    "road displacement under the rear tyre, up",
+    "force on the powertrain at its CoM, forward (frame axes)",
+    "force on the powertrain at its CoM, up (frame axes)",
+    "moment on the powertrain, counter-clockwise (nose up)",
+)
+OUTPUTS = (  # (name, SI unit, meaning and sign)
+    ("y", "m", "y: displacement (DOF)"),
+    ("theta", "rad", "theta: displacement (DOF)"),
+    ("y_f", "m", "y_f: displacement (DOF)"),
+    ("x_r", "m", "x_r: displacement (DOF)"),
+    ("y_r", "m", "y_r: displacement (DOF)"),
+    ("y_vel", "m/s", "y: velocity"),
+    ("theta_vel", "rad/s", "theta: velocity"),
+    ("y_f_vel", "m/s", "y_f: velocity"),
+    ("x_r_vel", "m/s", "x_r: velocity"),
+    ("y_r_vel", "m/s", "y_r: velocity"),
+    ("y_acc", "m/s^2", "y: acceleration"),
+    ("theta_acc", "rad/s^2", "theta: acceleration"),
+    ("y_f_acc", "m/s^2", "y_f: acceleration"),
+    ("x_r_acc", "m/s^2", "x_r: acceleration"),
+    ("y_r_acc", "m/s^2", "y_r: acceleration"),
+    ("frame_fx", "N", "total force of the mount (bolted powertrain) on the frame, forward"),
+    ("frame_fy", "N", "total force of the mount (bolted powertrain) on the frame, up"),
+    ("frame_m", "N*m", "moment of the mount (bolted powertrain) on the sprung body about its CoM, counter-clockwise (generalised force on theta)"),
+    ("swingarm_force", "N", "swing-arm axial force, positive in tension"),
+    ("tyre_front", "N", "front dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("tyre_rear", "N", "rear dynamic tyre load (ground on tyre), positive when the load grows"),
+    ("susp_front", "m", "front suspension travel, positive in compression (wheel up relative to the frame)"),
+    ("susp_rear", "m", "rear suspension travel, positive in compression (wheel up relative to the frame)"),
+)
+OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+POINT_OUTPUTS = (  # appended per sprung-body point: (suffix, SI unit, meaning)
+    ("ax", "m/s^2", "acceleration, forward"),
+    ("ay", "m/s^2", "acceleration, up"),
+)
+OUTPUT_OPERATION_COUNT = 175
+
+Outputs = namedtuple("Outputs", "Cq Cv Ca Du Dud")
+
+
+def _params(params):
+    params = np.asarray(params, dtype=float)
+    if params.ndim == 0 or params.shape[-1] != 23:
+        raise ValueError(f"params must have shape (..., 23), got {params.shape}")
+    return params
+
+
+def loads(params):
+    """B: generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM.
+
+    ``M qdd + C qd + K q = Khat u + Chat ud + B (F_x, F_y, M)``, by virtual work.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 23)
+        Parameter vectors, SI units; leading axes are batch axes.
+
+    Returns
+    -------
+    ndarray, shape (..., 5, 3)
+    """
+    params = _params(params)
+    d_x = params[..., 16]
+    d_y = params[..., 17]
+    B = np.zeros(params.shape[:-1] + (5, 3))
+    B[..., 0, 1] = 1
+    B[..., 1, 0] = -d_y
+    B[..., 1, 1] = d_x
+    B[..., 1, 2] = 1
+    return B
+
+
+def outputs(params, points=()):
+    """Output matrices: y = Cq q + Cv qd + Ca qdd + Du u + Dud ud.
+
+    u = INPUT_NAMES (road displacements, m; engine force, N, and moment, N*m). Rows follow
+    OUTPUT_NAMES, then two rows (POINT_OUTPUTS) per sprung-body point.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 23)
+        Parameter vectors, SI units; leading axes are batch axes.
+    points : array_like, shape (k, 2), optional
+        Points of the sprung body, from its CoM (forward, up), in m.
+
+    Returns
+    -------
+    Outputs
+        ``Cq``, ``Cv``, ``Ca`` of shape (..., n_out, 5) and ``Du``, ``Dud`` of shape
+        (..., n_out, 5), n_out = 23 + 2 k.
+    """
+    params = _params(params)
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    p = params[..., 2]
+    b = params[..., 3]
+    k_tf = params[..., 10]
+    c_tf = params[..., 11]
+    k_tr = params[..., 12]
+    c_tr = params[..., 13]
+    m_p = params[..., 14]
+    I_p = params[..., 15]
+    d_x = params[..., 16]
+    d_y = params[..., 17]
+    sa_x = params[..., 18]
+    sa_y = params[..., 19]
+    k_sa = params[..., 20]
+    c_sa = params[..., 21]
+    alpha_sa = params[..., 22]
+    s0 = cos(alpha_sa)
+    s1 = sin(alpha_sa)
+    s2 = k_sa*s1
+    s3 = s0*s2
+    s4 = s0**2
+    s5 = d_x*s3 - d_y*k_sa*s4 - k_sa*s4*sa_y + s3*sa_x
+    s6 = k_sa*s4
+    s7 = s1**2
+    s8 = k_sa*s7
+    s9 = d_x*s8
+    s10 = -d_y*k_sa*s0*s1 - k_sa*s0*s1*sa_y + s8*sa_x + s9
+    s11 = -s10
+    s12 = d_x**2
+    s13 = d_y**2
+    s14 = sa_x**2
+    s15 = sa_y**2
+    s16 = 2*sa_x
+    s17 = 2*sa_y
+    s18 = k_sa*s0
+    s19 = c_sa*s1
+    s20 = s0*s19
+    s21 = -c_sa*d_y*s4 - c_sa*s4*sa_y + d_x*s20 + s20*sa_x
+    s22 = c_sa*s4
+    s23 = c_sa*s7
+    s24 = d_x*s23
+    s25 = -c_sa*d_y*s0*s1 - c_sa*s0*s1*sa_y + s23*sa_x + s24
+    s26 = -s25
+    s27 = c_sa*s0
+    s28 = -d_x*m_p
+    rows = 23 + 2 * len(pts)
+    batch = params.shape[:-1]
+    Cq, Cv, Ca = (np.zeros(batch + (rows, 5)) for _ in range(3))
+    Du, Dud = (np.zeros(batch + (rows, 5)) for _ in range(2))
+    Cq[..., 0, 0] = 1
+    Cq[..., 1, 1] = 1
+    Cq[..., 2, 2] = 1
+    Cq[..., 3, 3] = 1
+    Cq[..., 4, 4] = 1
+    Cq[..., 15, 0] = -s3
+    Cq[..., 15, 1] = -s5
+    Cq[..., 15, 3] = s6
+    Cq[..., 15, 4] = s3
+    Cq[..., 16, 0] = -s8
+    Cq[..., 16, 1] = s11
+    Cq[..., 16, 3] = s3
+    Cq[..., 16, 4] = s8
+    Cq[..., 17, 0] = s11
+    Cq[..., 17, 1] = 2*d_x*d_y*k_sa*s0*s1 + 2*d_x*k_sa*s0*s1*sa_y + 2*d_y*k_sa*s0*s1*sa_x - d_y*s17*s6 + 2*k_sa*s0*s1*sa_x*sa_y - s12*s8 - s13*s6 - s14*s8 - s15*s6 - s16*s9
+    Cq[..., 17, 3] = s5
+    Cq[..., 17, 4] = s10
+    Cq[..., 18, 0] = s2
+    Cq[..., 18, 1] = d_x*s2 - d_y*s18 - s18*sa_y + s2*sa_x
+    Cq[..., 18, 3] = -s18
+    Cq[..., 18, 4] = -s2
+    Cq[..., 19, 2] = -k_tf
+    Cq[..., 20, 4] = -k_tr
+    Cq[..., 21, 0] = -1
+    Cq[..., 21, 1] = b - p
+    Cq[..., 21, 2] = 1
+    Cq[..., 22, 0] = -1
+    Cq[..., 22, 1] = b
+    Cq[..., 22, 4] = 1
+    Cv[..., 5, 0] = 1
+    Cv[..., 6, 1] = 1
+    Cv[..., 7, 2] = 1
+    Cv[..., 8, 3] = 1
+    Cv[..., 9, 4] = 1
+    Cv[..., 15, 0] = -s20
+    Cv[..., 15, 1] = -s21
+    Cv[..., 15, 3] = s22
+    Cv[..., 15, 4] = s20
+    Cv[..., 16, 0] = -s23
+    Cv[..., 16, 1] = s26
+    Cv[..., 16, 3] = s20
+    Cv[..., 16, 4] = s23
+    Cv[..., 17, 0] = s26
+    Cv[..., 17, 1] = 2*c_sa*d_x*d_y*s0*s1 + 2*c_sa*d_x*s0*s1*sa_y + 2*c_sa*d_y*s0*s1*sa_x + 2*c_sa*s0*s1*sa_x*sa_y - d_y*s17*s22 - s12*s23 - s13*s22 - s14*s23 - s15*s22 - s16*s24
+    Cv[..., 17, 3] = s21
+    Cv[..., 17, 4] = s25
+    Cv[..., 18, 0] = s19
+    Cv[..., 18, 1] = d_x*s19 - d_y*s27 + s19*sa_x - s27*sa_y
+    Cv[..., 18, 3] = -s27
+    Cv[..., 18, 4] = -s19
+    Cv[..., 19, 2] = -c_tf
+    Cv[..., 20, 4] = -c_tr
+    Ca[..., 10, 0] = 1
+    Ca[..., 11, 1] = 1
+    Ca[..., 12, 2] = 1
+    Ca[..., 13, 3] = 1
+    Ca[..., 14, 4] = 1
+    Ca[..., 15, 1] = d_y*m_p
+    Ca[..., 16, 0] = -m_p
+    Ca[..., 16, 1] = s28
+    Ca[..., 17, 0] = s28
+    Ca[..., 17, 1] = -I_p - m_p*s12 - m_p*s13
+    Du[..., 15, 2] = 1
+    Du[..., 16, 3] = 1
+    Du[..., 17, 2] = -d_y
+    Du[..., 17, 3] = d_x
+    Du[..., 17, 4] = 1
+    Du[..., 19, 0] = k_tf
+    Du[..., 20, 1] = k_tr
+    Dud[..., 19, 0] = c_tf
+    Dud[..., 20, 1] = c_tr
+    for k, (pt_x, pt_y) in enumerate(pts):
+        row = 23 + 2 * k
+        Ca[..., row + 0, 1] = -pt_y
+        Ca[..., row + 1, 0] = 1
+        Ca[..., row + 1, 1] = pt_x
+    return Outputs(Cq, Cv, Ca, Du, Dud)
