@@ -1,0 +1,406 @@
+"""Properties of the model on random layouts (Hypothesis): 1 to 8 isolators, rotated
+isolators, an offset powertrain CoM, both kinematics, isolated and rigid.
+
+Each property is held to an exact identity or an independent reference: the hand assembly
+of tests/reference_assembly.py, LAPACK through NumPy/SciPy, the rigid twin's own
+derivation, the energy bookkeeping of the connectors. Topologies with a committed kernel run
+in the fast tests; the others (1 and 5-8 isolators) are assembled from the SymPy energies
+once per topology and marked slow.
+"""
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.linalg import eigh
+
+import strategies as S
+from conftest import c_compiler
+from isoride.analysis.roads import ISO8608, Sinusoid, road_spectrum
+from isoride.core.topology import Topology
+from isoride.kernels.system import LinearSystem
+from reference_assembly import assemble
+
+FAST = settings(max_examples=25, deadline=None, derandomize=True, database=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SLOW = settings(FAST, max_examples=10)
+HEAVY = settings(FAST, max_examples=6)   # the route and time-response tests: a batch each
+
+ALL_FAST = S.COMMITTED_ISOLATED + S.RIGID_TWINS
+NO_C = pytest.mark.skipif(c_compiler() is None, reason="no C compiler on PATH: the C routes cannot run")
+
+
+def scale_isolators(top, values, factor):
+    out = dict(values)
+    for i in range(1, top.n_isolators + 1):
+        out[f"iso{i}_kx"] *= factor
+        out[f"iso{i}_ky"] *= factor
+    return out
+
+
+def undamped_hz(M, K):
+    return np.sqrt(np.clip(eigh(K, M, eigvals_only=True), 0.0, None)) / (2 * np.pi)
+
+
+# --- M, C, K ------------------------------------------------------------------------------
+def check_matrices(top, values):
+    mats = S.matrices_of(top, values)
+    for name, got, want in zip(("M", "C", "K", "Khat", "Chat"), mats, assemble(top, values)):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13 * np.abs(want).max(), err_msg=name)
+    M, C, K = mats[:3]
+    for name, A in (("M", M), ("C", C), ("K", K)):
+        np.testing.assert_allclose(A, A.T, rtol=0, atol=1e-14 * np.abs(A).max(), err_msg=name)
+    np.linalg.cholesky(M)                         # raises unless positive definite
+    for name, A in (("C", C), ("K", K)):
+        w = np.linalg.eigvalsh(A)
+        assert w[0] >= -1e-13 * w[-1], f"{name} has a negative eigenvalue {w[0]:.3e} (max {w[-1]:.3e})"
+
+
+@FAST
+@given(S.layouts(ALL_FAST, generic=False))
+def test_matrices_symmetric_definite_and_as_assembled_by_hand(layout):
+    check_matrices(*layout)
+
+
+@NO_C
+@FAST
+@given(S.layouts(S.COMMITTED_ISOLATED + S.RIGID_TWINS, generic=False), st.integers(1, 5))
+def test_c_assembly_matches_numpy_over_a_batch(layout, extra):
+    top, values = layout
+    rng = np.random.default_rng(extra)
+    from conftest import random_values
+    from isoride.kernels.loader import get_kernel
+
+    P = np.array([S.vector(top, values)] + [S.vector(top, random_values(top, rng)) for _ in range(extra)])
+    kernel = get_kernel(top.name)
+    for name, c, n in zip("M C K Khat Chat".split(), kernel.matrices_c(P), kernel.matrices_numpy(P)):
+        np.testing.assert_allclose(c, n, rtol=1e-13, atol=1e-13 * np.abs(n).max(), err_msg=name)
+
+
+@pytest.mark.slow
+@SLOW
+@given(S.layouts(S.UNCOMMITTED, generic=False))
+def test_matrices_of_uncommitted_topologies(layout):
+    check_matrices(*layout)
+
+
+# --- null space -----------------------------------------------------------------------------
+def check_null_space(top, values):
+    """With the tyres removed K annihilates exactly the motions of ``S.free_motions``: those
+    vectors are in its null space, and every other direction is restrained."""
+    ungrounded = dict(values, k_tf=0.0, k_tr=0.0)
+    K = S.matrices_of(top, ungrounded)[2]
+    free = S.free_motions(top, ungrounded)
+    Q = np.linalg.qr(free)[0]
+    w = np.linalg.eigvalsh(K)
+    assert np.abs(K @ Q).max() <= 1e-13 * w[-1], "an expected free motion strains a connector"
+    k = free.shape[1]
+    assert np.all(np.abs(w[:k]) <= 1e-13 * w[-1])
+    assert w[k] >= 1e-10 * w[-1], f"{len(top.dofs) - k} restrained directions expected, one is free"
+    # With the tyres on, only the pin of a single isolator stays free.
+    Kg = S.matrices_of(top, values)[2]
+    wg = np.linalg.eigvalsh(Kg)
+    pinned = 1 if top.n_isolators == 1 else 0
+    assert np.all(np.abs(wg[:pinned]) <= 1e-13 * wg[-1]) and wg[pinned] >= 1e-10 * wg[-1]
+
+
+@FAST
+@given(S.layouts(ALL_FAST))
+def test_null_space_without_tyres_is_the_free_motions(layout):
+    """Paper kinematics, isolators at distinct heights: bounce only. Rigid-body kinematics
+    and the rigid twins: bounce and rigid pitch about the sprung CoM."""
+    check_null_space(*layout)
+
+
+@FAST
+@given(S.layouts(tuple(t for t in S.COMMITTED_ISOLATED if t.kinematics == "paper")),
+       st.floats(-0.4, 0.4))
+def test_paper_isolators_at_one_height_free_a_pitch(layout, height):
+    """Paper kinematics with every isolator at height h: a pitch with x_p = h is free too."""
+    top, values = layout
+    values = dict(values, **{f"iso{i}_y": height for i in range(1, top.n_isolators + 1)})
+    assert S.free_motions(top, values).shape[1] == 2
+    check_null_space(top, values)
+
+
+@pytest.mark.slow
+@SLOW
+@given(S.layouts(S.UNCOMMITTED))
+def test_null_space_of_uncommitted_topologies(layout):
+    """One isolator: a pin, the powertrain turns about it (and in paper kinematics the sprung
+    body pitches alone); five to eight: as two."""
+    check_null_space(*layout)
+
+
+# --- reciprocity ------------------------------------------------------------------------------
+def check_receptance(top, values, f_hz):
+    M, C, K, _, _ = S.matrices_of(top, values)
+    for f in f_hz:
+        w = 2 * np.pi * f
+        H = np.linalg.solve(K - w * w * M + 1j * w * C, np.eye(len(top.dofs)))
+        np.testing.assert_allclose(H, H.T, rtol=0, atol=1e-9 * np.abs(H).max())
+
+
+FREQS = st.lists(st.floats(0.05, 2000.0), min_size=1, max_size=4)
+
+
+@FAST
+@given(S.layouts(ALL_FAST), FREQS)
+def test_force_receptance_is_symmetric(layout, f_hz):
+    check_receptance(*layout, f_hz)
+
+
+@pytest.mark.slow
+@SLOW
+@given(S.layouts(tuple(t for t in S.UNCOMMITTED if t.n_isolators > 1)), FREQS)
+def test_force_receptance_is_symmetric_uncommitted(layout, f_hz):
+    """Single-isolator layouts are left out: K is singular there (the pin), H at f -> 0 diverges."""
+    check_receptance(*layout, f_hz)
+
+
+# --- routes -----------------------------------------------------------------------------------
+SPEED = 20.0
+
+
+def reference_frf(top, params, f):
+    """(B, N, n, 2): a numpy.linalg.solve per frequency on the hand-assembled matrices."""
+    out = np.empty((len(params), f.size, len(top.dofs), 2), complex)
+    for b, values in enumerate(params):
+        M, C, K, Kh, Ch = assemble(top, values)
+        for k, fk in enumerate(f):
+            w = 2 * np.pi * fk
+            out[b, k] = np.linalg.solve(K - w * w * M + 1j * w * C, Kh + 1j * w * Ch)
+    return out
+
+
+LU_ROUTES = ("c", "c-lu", "solve")      # "c" takes the LU kernel on grids below 1000 points
+MODAL_ROUTES = ("c-modal", "modal")
+
+
+def close(got, want, route, factor=1.0):
+    """LU routes: every element to 1e-9. Modal routes: to 1e-9 of the largest DOF response at
+    that frequency (see test_modal_routes_keep_weak_responses_to_1e-9 for why not more)."""
+    if route in LU_ROUTES:
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=0, err_msg=route)
+    else:
+        scale = np.abs(want).max(axis=2, keepdims=True)          # over DOFs: (B, N, 1, ...)
+        assert np.all(np.abs(got - want) <= factor * 1e-9 * scale), (route, np.max(np.abs(got - want) / scale))
+
+
+C_STRICT = pytest.mark.filterwarnings("error::isoride.kernels.loader.CFallbackWarning")
+
+
+@pytest.mark.parametrize("route", LU_ROUTES + MODAL_ROUTES)
+@NO_C
+@C_STRICT
+@HEAVY
+@given(S.layouts(S.COMMITTED_ISOLATED + S.RIGID_TWINS), st.integers(1, 3), st.integers(0, 2**32 - 1),
+       st.lists(st.floats(0.05, 400.0), min_size=1, max_size=6))
+def test_every_route_matches_a_per_frequency_solve(route, layout, extra, seed, f_drawn):
+    """model.frf and model.psd over a batch (B, P), against the hand assembly solved per
+    frequency: FRF per input, wheelbase-filtered acceleration FRF, PSD and rms; and the
+    road-input reciprocity T[y_r, front] / (k_tf + i w c_tf) = T[y_f, rear] / (k_tr + i w c_tr)."""
+    from conftest import random_values
+
+    top, values = layout
+    rng = np.random.default_rng(seed)
+    sets = [values] + [random_values(top, rng) for _ in range(extra)]
+    P = np.array([S.vector(top, v) for v in sets])
+    model = S.model_of(top, values)
+    f = np.unique(np.concatenate([np.geomspace(0.3, 300.0, 37), f_drawn]))
+    ref = reference_frf(top, sets, f)
+    w = 2 * np.pi * f
+
+    T = model.frf(f, params=P, route=route, threads=2).values
+    close(T, ref, route)
+    p = np.array([v["p"] for v in sets])
+    delay = np.exp(-1j * np.outer(p / SPEED, w))
+    H = -(w**2)[None, :, None] * (ref[..., 0] + delay[:, :, None] * ref[..., 1])
+    close(model.frf(f, kind="acceleration", speed=SPEED, params=P, route=route, threads=2).values, H, route)
+    S_ref = np.abs(H) ** 2 * road_spectrum("A").temporal(f, SPEED)[None, :, None]
+    res = model.psd(f, SPEED, "A", params=P, route=route, threads=2)
+    close(res.values, S_ref, route, factor=2.0)     # |H|^2: twice the relative error of H
+    np.testing.assert_allclose(res.rms, np.sqrt(np.trapezoid(S_ref, f, axis=1)), rtol=1e-9)
+
+    yf, yr = top.dofs.index("y_f"), top.dofs.index("y_r")
+    tyre = lambda k, c: np.array([v[k] for v in sets])[:, None] + 1j * np.outer([v[c] for v in sets], w)  # noqa: E731
+    front, rear = T[..., 0] / tyre("k_tf", "c_tf")[..., None], T[..., 1] / tyre("k_tr", "c_tr")[..., None]
+    a, b = front[:, :, yr], rear[:, :, yf]
+    scale = np.abs(a) if route in LU_ROUTES else np.maximum(np.abs(front).max(2), np.abs(rear).max(2))
+    assert np.all(np.abs(a - b) <= 2e-9 * scale), np.max(np.abs(a - b) / scale)
+
+
+@pytest.mark.parametrize("route", [
+    pytest.param(r, marks=pytest.mark.xfail(strict=True, reason=(
+        "modal superposition sums pole terms much larger than a weak DOF's response: x_r of "
+        "four-isolator at 400 Hz is 1.7e-7 off (np.linalg.solve: 1.2e-16, checked with mpmath)")))
+    for r in MODAL_ROUTES])
+@NO_C
+@C_STRICT
+def test_modal_routes_keep_weak_responses_to_1e_9(route):
+    """The routes module promises every route within 1e-9 of a per-frequency solve; the LU
+    routes meet that per element, the modal ones only relative to the strongest DOF."""
+    import isoride
+
+    m = isoride.load("four-isolator")
+    f = np.geomspace(100.0, 400.0, 5)
+    P = m.parameter_vector()[None]
+    got = m.frf(f, params=P, route=route).values
+    np.testing.assert_allclose(got, m.frf(f, params=P, route="solve").values, rtol=1e-9, atol=0)
+
+
+# --- stiff isolators ----------------------------------------------------------------------------
+SCALES = 10.0 ** np.arange(3, 9)   # isolator stiffnesses x 1e3 ... 1e8
+
+
+def check_stiffening(top, values, reference_hz):
+    """The lowest modes approach ``reference_hz`` and the rest go to infinity.
+
+    The error falls like 1/scale once the isolators dominate (a decade per decade), which
+    takes up to x1e6 for paper layouts whose isolators differ little in height; eigh on K
+    of 1e14 N/m resolves the low modes to about 1e-6. So: the error never grows, falls at
+    least 20-fold over the last two decades (or is at that floor), and ends below 5e-3; every
+    other mode grows at least 2-fold over the last decade (sqrt(10) asymptotically, a mode
+    that stayed bounded would not grow).
+    """
+    n_low = reference_hz.size
+    errors, high = [], []
+    for s in SCALES:
+        M, _, K, _, _ = S.matrices_of(top, scale_isolators(top, values, s))
+        f = undamped_hz(M, K)
+        errors.append(np.max(np.abs(f[:n_low] - reference_hz) / reference_hz))
+        high.append(f[n_low:])
+    e = np.array(errors)
+    assert np.all(e[1:] <= e[:-1] * 1.01 + 1e-6), e
+    assert e[-1] <= max(0.05 * e[-3], 2e-5), e
+    assert e[-1] < 5e-3, e
+    assert np.all(high[-1] >= 2 * high[-2]), (high[-2], high[-1])
+
+
+def limit_hz(top, values):
+    """Frequencies of the stiff limit: M and K without isolators, restricted to the motions
+    rigid isolators allow (S.stiff_limit)."""
+    M, _, K, _, _ = S.matrices_of(top, scale_isolators(top, values, 0.0))
+    T = S.stiff_limit(top, values)
+    return undamped_hz(T.T @ M @ T, T.T @ K @ T)
+
+
+def twin_hz(top, values):
+    twin = top.rigid_twin()
+    M, _, K, _, _ = S.matrices_of(twin, {n: values[n] for n in twin.parameter_names})
+    return undamped_hz(M, K)
+
+
+@FAST
+@given(S.layouts(S.COMMITTED_ISOLATED))
+def test_stiff_isolators_approach_the_rigid_limit(layout):
+    """Rigid-body kinematics: the lowest five modes go to the rigid twin's (model.rigid()), the
+    three powertrain modes to infinity. Paper kinematics: isolators at different heights
+    lock the sprung pitch too (see S.stiff_limit), so four modes go to those of bounce, front
+    hop and the rear axle with the pitch held, and four to infinity."""
+    top, values = layout
+    ref = limit_hz(top, values)
+    if top.kinematics == "rigid-body":
+        twin = S.model_of(top, values).rigid()
+        assert twin.topology == top.rigid_twin()
+        np.testing.assert_allclose(twin.modal().undamped_hz, ref, rtol=1e-9)
+        assert ref.size == 5
+    else:
+        assert ref.size == 4
+    check_stiffening(top, values, ref)
+
+
+@FAST
+@given(S.layouts(tuple(t for t in S.COMMITTED_ISOLATED if t.kinematics == "paper")))
+def test_paper_isolators_at_the_cg_height_approach_the_rigid_twin(layout):
+    """Paper kinematics with every isolator at the powertrain CoM height (iso_y = 0): the
+    frame ends need no fore-aft motion, and the stiff limit is the rigid twin after all."""
+    top, values = layout
+    values = dict(values, **{f"iso{i}_y": 0.0 for i in range(1, top.n_isolators + 1)})
+    check_stiffening(top, values, S.model_of(top, values).rigid().modal().undamped_hz)
+
+
+@pytest.mark.slow
+@SLOW
+@given(S.layouts(tuple(t for t in S.UNCOMMITTED if t.n_isolators > 1)))
+def test_stiff_isolators_approach_the_rigid_limit_uncommitted(layout):
+    top, values = layout
+    ref = limit_hz(top, values)
+    if top.kinematics == "rigid-body":
+        np.testing.assert_allclose(twin_hz(top, values), ref, rtol=1e-9)
+    check_stiffening(top, values, ref)
+
+
+# --- energy balance ------------------------------------------------------------------------------
+DT, DURATION = 1e-4, 0.3
+
+
+def energy_balance(top, values, response):
+    """(road work, change of T + V, dissipated energy), J, from the sampled response.
+
+    Built from the hand assembly and the tyre values, not from the kernel's input matrices:
+    V = q'Kq/2 - q'Khat u + sum k_t u^2/2 (so the tyres hold k_t (y - u)^2/2), the Rayleigh
+    rate 2D = qd'C qd - 2 qd'Chat ud + sum c_t ud^2, the road's power ud . F with
+    F = k_t (u - y) + c_t (ud - yd) the tyre forces. Between samples time_response holds the
+    road linear, so ud is the step's slope; each integral over a step is the trapezoid rule
+    with its end correction h^2/12 (f'(t0) - f'(t1)), f' from the equations of motion, whose
+    error is O(h^4) (measured: 7e-12 of the work at h = 1e-4 s, 5e-14 at 3e-5 s).
+    """
+    M, C, K, Kh, Ch = assemble(top, values)
+    Minv = np.linalg.inv(M)
+    t, q, qd, u = response.t, response.displacement, response.velocity, response.road
+    tyres = [top.dofs.index("y_f"), top.dofs.index("y_r")]
+    kt = np.array([values["k_tf"], values["k_tr"]])
+    ct = np.array([values["c_tf"], values["c_tr"]])
+    quad = lambda x, A, y: np.einsum("ti,ij,tj->t", x, A, y)  # noqa: E731
+    E = quad(qd, M, qd) / 2 + quad(q, K, q) / 2 - quad(q, Kh, u) + (kt * u**2).sum(1) / 2
+    h = np.diff(t)
+    slope = np.diff(u, axis=0) / h[:, None]
+
+    def rates(q, qd, u):
+        qdd = (Minv @ (Kh @ u.T + Ch @ slope.T - K @ q.T - C @ qd.T)).T
+        F = kt * (u - q[:, tyres]) + ct * (slope - qd[:, tyres])
+        dF = kt * (slope - qd[:, tyres]) - ct * qdd[:, tyres]
+        R = quad(qd, C, qd) - 2 * quad(qd, Ch, slope) + (ct * slope**2).sum(1)
+        dR = 2 * quad(qdd, C, qd) - 2 * quad(qdd, Ch, slope)
+        return (slope * F).sum(1), (slope * dF).sum(1), R, dR
+
+    (P0, dP0, R0, dR0), (P1, dP1, R1, dR1) = rates(q[:-1], qd[:-1], u[:-1]), rates(q[1:], qd[1:], u[1:])
+    integral = lambda f0, f1, d0, d1: np.sum(h / 2 * (f0 + f1) + h**2 / 12 * (d0 - d1))  # noqa: E731
+    return integral(P0, P1, dP0, dP1), E[-1] - E[0], integral(R0, R1, dR0, dR1)
+
+
+ROADS = st.one_of(
+    st.builds(Sinusoid, st.floats(1e-3, 0.05), st.floats(0.5, 20.0), st.floats(5.0, 40.0)),
+    st.builds(ISO8608, st.sampled_from("ABC"), st.floats(5.0, 40.0), seed=st.integers(0, 1000),
+              n_waves=st.just(60)))
+
+
+def check_energy(top, values, road, system=None):
+    t = np.linspace(0.0, DURATION, int(round(DURATION / DT)) + 1)
+    if system is None:
+        response = S.model_of(top, values).time_response(t, road)
+    else:
+        from isoride.analysis.timeresp import time_response
+
+        response = time_response(system, t, road)
+    work, stored, dissipated = energy_balance(top, values, response)
+    assert dissipated > 0
+    assert abs(work - stored - dissipated) <= 1e-8 * (abs(work) + stored + dissipated), \
+        (work, stored, dissipated)
+
+
+@HEAVY
+@given(S.layouts(ALL_FAST), ROADS)
+def test_road_work_is_stored_or_dissipated(layout, road):
+    """model.time_response: the road's work on the tyres equals the change of kinetic plus
+    potential energy plus the energy the dampers dissipate."""
+    check_energy(*layout, road)
+
+
+@pytest.mark.slow
+@settings(HEAVY, max_examples=4)
+@given(S.layouts(S.UNCOMMITTED), ROADS)
+def test_road_work_is_stored_or_dissipated_uncommitted(layout, road):
+    top, values = layout
+    system = LinearSystem(*S.matrices_of(top, values), dofs=top.dofs, wheelbase=values["p"])
+    check_energy(top, values, road, system)
