@@ -265,13 +265,11 @@ def _jacobian_module(kernel):
             return importlib.import_module(f"isoride.generated.{name}")
         except ModuleNotFoundError:
             raise KernelError(f"no generated sensitivities for {kernel.name}: run `make derive`") from None
-    path = kernel.source_dir / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"isoride_derived_{name}", path)
-    if spec is None or not path.is_file():
+    if not (kernel.source_dir / f"{name}.py").is_file():
         raise KernelError(f"no derived sensitivities for {kernel.name} in {kernel.source_dir}")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    from .kernels.loader import load_derived      # verified against the cache entry's manifest
+
+    return load_derived(kernel.source_dir, name)
 
 
 def check_restrained(model: Model) -> None:

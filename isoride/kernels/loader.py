@@ -1,9 +1,11 @@
 """Find the generated kernels of a topology: the NumPy module and, where a C compiler
 exists, the compiled C library.
 
-Kernels come from :mod:`isoride.generated`. A topology without a generated kernel is derived
-on the fly where SymPy is installed (into the cache folder), else a :class:`KernelError` says
-to run ``make derive``.
+Kernels come from :mod:`isoride.generated`. A topology without a generated kernel is looked
+up in the cache (:mod:`isoride.kernels.cache`), keyed by the topology and the derivation's own
+source hash, and loaded without SymPy; where the cache has no intact entry it is derived
+(with SymPy) into the cache, else a :class:`KernelError` says to install isoride[derive] or
+run ``make derive``.
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ from .cbuild import CompilerUnavailable, compile_shared, load_library
 from ..core.errors import InputError, KernelError
 from ..core.output import read_manifest, remove_folder
 
-__all__ = ["Kernel", "get_kernel", "derivation_hash", "CFallbackWarning"]
+__all__ = ["Kernel", "get_kernel", "derivation_hash", "load_derived", "CFallbackWarning"]
 
 DERIVED_KIND = "isoride derived kernel"
 
@@ -127,15 +129,33 @@ def _sympy_version() -> str | None:
     return re.sub(r"[^A-Za-z0-9.+-]", "_", version)
 
 
-def _load_derived(entry: Path, name: str):
-    """Execute the cached ``<name>.py`` from the very bytes whose hash the manifest records
-    (no bytecode is read or written), as module ``isoride_derived_<name>``."""
+def load_derived(entry: Path, name: str):
+    """Module ``<name>.py`` of a derived-kernel cache entry, executed from the very bytes whose
+    SHA-256 the entry's manifest records (no bytecode is read or written), as
+    ``isoride_derived_<name>``.
+
+    Raises
+    ------
+    KernelError
+        Where ``entry`` is no derived-kernel cache entry, or the file fails verification or
+        does not load (the entry is then removed, to be derived again).
+    """
+    entry = Path(entry)
+    doc = read_manifest(entry)
+    if doc is None or doc["written_by"] != DERIVED_KIND:
+        raise KernelError(f"{entry} is not a derived-kernel cache entry")
     path = entry / f"{name}.py"
-    source = path.read_bytes()
-    recorded = (read_manifest(entry) or {}).get("files", {}).get(path.name)
-    if recorded != hashlib.sha256(source).hexdigest():
+    try:
+        source = path.read_bytes()
+    except OSError as exc:
+        source, problem = None, exc.strerror
+    else:
+        problem = None if doc["files"].get(path.name) == hashlib.sha256(source).hexdigest() else \
+            "it differs from what was cached"
+    if problem is not None:
         remove_folder(entry)
-        raise KernelError(f"the cached kernel {path} changed while it was read: try again")
+        raise KernelError(f"the cached kernel {path} failed verification ({problem}): it was removed "
+                          "and will be derived again")
     module = types.ModuleType(f"isoride_derived_{name}")
     module.__file__ = str(path)
     sys.modules[module.__name__] = module
@@ -163,13 +183,13 @@ def _derive_on_the_fly(name: str):
         root = cache_subdir("derived")
         exact = root / f"{name}-{source}-sympy{version}" if version else None
         if exact is not None and valid_entry(exact, DERIVED_KIND):
-            return _load_derived(exact, name), exact
+            return load_derived(exact, name), exact
         try:
             from isoride.derive.build import derive_files
         except ImportError as exc:
             for other in sorted(root.glob(f"{name}-{source}-sympy*"), reverse=True):
                 if valid_entry(other, DERIVED_KIND):
-                    return _load_derived(other, name), other
+                    return load_derived(other, name), other
             raise KernelError(
                 f"no generated kernel for topology {name!r}, and SymPy is not installed to derive it "
                 f"({exc.name} is missing): pip install 'isoride[derive]', or run `make derive` in the "
@@ -183,7 +203,7 @@ def _derive_on_the_fly(name: str):
                     meta={"topology": name, "derivation": source, "sympy": version})
     except CacheError as exc:
         raise KernelError(f"topology {name!r} has no committed kernel and must be derived, but {exc}") from None
-    return _load_derived(exact, name), exact
+    return load_derived(exact, name), exact
 
 
 @lru_cache(maxsize=None)
