@@ -154,7 +154,7 @@ def load_targets(path) -> TargetSet:
     :class:`ConfigError` naming the file, the key and what is wrong."""
     from ..core.config import read_toml
 
-    path = Path(path)
+    path = resolve_targets_path(path)     # a path, or a shipped set's name
     data = read_toml(path)
 
     def fail(key, problem):
