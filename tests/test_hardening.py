@@ -139,6 +139,25 @@ def test_report_replaces_its_own_output_whole_and_nothing_else(tmp_path, cheap_r
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]         # no staging leftovers
 
 
+def test_a_report_from_before_manifests_is_replaced_but_a_web_page_is_not(tmp_path, cheap_report):
+    report, content = cheap_report
+    model = isoride.load("kaul2019")
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "index.html").write_text('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+                                    "<title>isoride report: kaul2019</title></head></html>\n")
+    (old / "fig02_modes.png").write_bytes(b"old figure")
+    report.write_report(model, old)
+    assert sorted(p.name for p in old.iterdir()) == sorted([MANIFEST, "fig.png", "index.html"])
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "index.html").write_text("<title>My page</title>\n")
+    (site / "fig01_photo.png").write_bytes(b"mine")
+    with pytest.raises(OutputError, match="did not write"):
+        report.write_report(model, site)
+    assert (site / "index.html").read_text() == "<title>My page</title>\n"
+
+
 def test_a_failed_report_leaves_the_earlier_one_untouched(tmp_path, cheap_report, monkeypatch):
     report, content = cheap_report
     model = isoride.load("kaul2019")

@@ -21,7 +21,7 @@ from .options import Parser, output_file, positive_int
 __all__ = ["main", "build_parser", "EXTRAS"]
 
 # Optional dependencies and the extra that installs each.
-EXTRAS = {"matplotlib": "plot", "sympy": "derive", "jinja2": "derive"}
+EXTRAS = {"matplotlib": "plot", "sympy": "derive"}
 
 
 def cmd_matrices(args):
@@ -49,8 +49,10 @@ def _derive_toolchain(command: str):
     try:
         from ..derive import build
     except ImportError as exc:
-        raise MissingDependency(f"{command} needs SymPy and Jinja2 ({exc.name or 'sympy'} is not "
-                                "installed): pip install 'isoride[derive]'") from None
+        if (exc.name or "sympy").split(".")[0] not in EXTRAS:
+            raise
+        raise MissingDependency(f"{command} needs SymPy, which is not installed: "
+                                "pip install 'isoride[derive]'") from None
     return build
 
 
@@ -107,10 +109,12 @@ def build_parser() -> Parser:
     p.add_argument("--json", action="store_true", help="machine-readable comparison")
     p.add_argument("--out", type=output_file, default=None, help="write to this file instead of stdout (Markdown, or JSON with --json)")
 
-    from . import commands, optimize
+    from . import commands, fmu, optimize
 
     commands.register(command, with_config)
+    fmu.register(command, with_config)
     optimize.register(command, with_config)
+    from . import engine; engine.register(command, with_config)  # noqa: E702
     return ap
 
 
