@@ -76,3 +76,83 @@ def assemble(topology, v):
         connector(v[f"iso{i}_kx"], v[f"iso{i}_cx"], combine((np.cos(phi), dx), (np.sin(phi), dy)))
         connector(v[f"iso{i}_ky"], v[f"iso{i}_cy"], combine((-np.sin(phi), dx), (np.cos(phi), dy)))
     return M, C, K, Kh, Ch
+
+
+def assemble_outputs(topology, v):
+    """The engine-load matrix B (n x 3) and output rows, written by hand from the geometry.
+
+    Returns ``(B, rows)`` with rows[name] = {"Cq", "Cv", "Ca": (n,), "Du", "Dud": (5,)}, inputs
+    (road_front, road_rear, engine_fx, engine_fy, engine_m). Forces follow the documented
+    signs: isolator force on the frame, tyre load (ground on tyre) up, swing arm in tension.
+    """
+    dofs = list(topology.dofs)
+    n = len(dofs)
+    g = lambda terms: _gradient(dofs, terms)  # noqa: E731
+    d = (v["d_x"], v["d_y"]) if topology.has_cg_offset else (0.0, 0.0)
+    if topology.isolated:
+        xp, yp, ga = g({"x_p": 1.0}), g({"y_p": 1.0}), g({"gamma": 1.0})
+    else:
+        xp, yp, ga = g({"theta": -d[1]}), g({"y": 1.0, "theta": d[0]}), g({"theta": 1.0})
+    B = np.stack([xp, yp, ga], axis=1)
+
+    def row(Cq=None, Cv=None, Ca=None, Du=None, Dud=None):
+        z = np.zeros(n)
+        return {"Cq": z if Cq is None else Cq, "Cv": z if Cv is None else Cv, "Ca": z if Ca is None else Ca,
+                "Du": np.zeros(5) if Du is None else np.asarray(Du, float),
+                "Dud": np.zeros(5) if Dud is None else np.asarray(Dud, float)}
+
+    rows = {}
+    for i, dof in enumerate(dofs):
+        e = np.eye(n)[i]
+        rows[dof], rows[f"{dof}_vel"], rows[f"{dof}_acc"] = row(Cq=e), row(Cv=e), row(Ca=e)
+    p, b = v["p"], v["b"]
+    rows["susp_front"] = row(Cq=g({"y_f": 1, "y": -1, "theta": -(p - b)}))
+    rows["susp_rear"] = row(Cq=g({"y_r": 1, "y": -1, "theta": b}))
+    rows["tyre_front"] = row(Cq=-v["k_tf"] * g({"y_f": 1}), Cv=-v["c_tf"] * g({"y_f": 1}),
+                             Du=[v["k_tf"], 0, 0, 0, 0], Dud=[v["c_tf"], 0, 0, 0, 0])
+    rows["tyre_rear"] = row(Cq=-v["k_tr"] * g({"y_r": 1}), Cv=-v["c_tr"] * g({"y_r": 1}),
+                            Du=[0, v["k_tr"], 0, 0, 0], Dud=[0, v["c_tr"], 0, 0, 0])
+    a, sx, sy = v["alpha_sa"], v["sa_x"], v["sa_y"]
+    pivot_x, pivot_y = xp - sy * ga, yp + sx * ga
+    g_sa = np.cos(a) * (pivot_x - g({"x_r": 1})) + np.sin(a) * (pivot_y - g({"y_r": 1}))
+    rows["swingarm_force"] = row(Cq=v["k_sa"] * g_sa, Cv=v["c_sa"] * g_sa)
+    zero = np.zeros(n)
+    if topology.isolated:
+        fx, fy, fm = row(), row(), row()
+        for i in range(1, topology.n_isolators + 1):
+            rx, ry, phi = v[f"iso{i}_x"], v[f"iso{i}_y"], v[f"iso{i}_angle"]
+            ex, ey = xp - ry * ga, yp + rx * ga
+            if topology.kinematics == "paper":
+                arm = (0.0, rx)                              # frame end moves (0, y + r_x theta)
+                fr_x, fr_y = zero, g({"y": 1.0, "theta": rx})
+            else:
+                s = (d[0] + rx, d[1] + ry)
+                arm = (-s[1], s[0])
+                fr_x, fr_y = g({"theta": -s[1]}), g({"y": 1.0, "theta": s[0]})
+            dx, dy = ex - fr_x, ey - fr_y
+            gx = np.cos(phi) * dx + np.sin(phi) * dy
+            gy = -np.sin(phi) * dx + np.cos(phi) * dy
+            kx, ky, cx, cy = (v[f"iso{i}_{k}"] for k in ("kx", "ky", "cx", "cy"))
+            rows[f"iso{i}_dx"], rows[f"iso{i}_dy"] = row(Cq=gx), row(Cq=gy)
+            rows[f"iso{i}_fx"] = row(Cq=np.cos(phi) * kx * gx - np.sin(phi) * ky * gy,
+                                     Cv=np.cos(phi) * cx * gx - np.sin(phi) * cy * gy)
+            rows[f"iso{i}_fy"] = row(Cq=np.sin(phi) * kx * gx + np.cos(phi) * ky * gy,
+                                     Cv=np.sin(phi) * cx * gx + np.cos(phi) * cy * gy)
+            for key in ("Cq", "Cv"):
+                fx[key] = fx[key] + rows[f"iso{i}_fx"][key]
+                fy[key] = fy[key] + rows[f"iso{i}_fy"][key]
+                fm[key] = fm[key] + arm[0] * rows[f"iso{i}_fx"][key] + arm[1] * rows[f"iso{i}_fy"][key]
+    else:
+        # Bolted: reaction = engine load + swing-arm pull on the powertrain - powertrain inertia.
+        T = rows["swingarm_force"]
+        fsa_x = {k: -np.cos(a) * T[k] for k in ("Cq", "Cv")}
+        fsa_y = {k: -np.sin(a) * T[k] for k in ("Cq", "Cv")}
+        fx = row(Cq=fsa_x["Cq"], Cv=fsa_x["Cv"], Ca=-v["m_p"] * xp, Du=[0, 0, 1, 0, 0])
+        fy = row(Cq=fsa_y["Cq"], Cv=fsa_y["Cv"], Ca=-v["m_p"] * yp, Du=[0, 0, 0, 1, 0])
+        fm = {}
+        for key in ("Cq", "Cv", "Ca", "Du", "Dud"):
+            own = {"Cq": sx * fsa_y["Cq"] - sy * fsa_x["Cq"], "Cv": sx * fsa_y["Cv"] - sy * fsa_x["Cv"],
+                   "Ca": -v["I_p"] * ga, "Du": np.array([0, 0, 0, 0, 1.0]), "Dud": np.zeros(5)}[key]
+            fm[key] = own + d[0] * fy[key] - d[1] * fx[key]
+    rows["frame_fx"], rows["frame_fy"], rows["frame_m"] = fx, fy, fm
+    return B, rows

@@ -113,6 +113,7 @@ def build_parser() -> Parser:
 
     commands.register(command, with_config)
     optimize.register(command, with_config)
+    from . import engine; engine.register(command, with_config)  # noqa: E702
     return ap
 
 
