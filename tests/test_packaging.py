@@ -66,3 +66,28 @@ except KernelError as exc:
     r = run([sys.executable, "-c", code])
     assert r.returncode == 0, r.stderr
     assert "make derive" in r.stdout and "rigidbody_iso7" in r.stdout
+
+
+@pytest.mark.slow
+def test_a_plain_install_names_the_extra_each_command_needs(wheel, tmp_path):
+    """Without matplotlib and SymPy (a plain `pip install isoride`), `report`, `derive` and
+    `check-paper` each fail in one line that names the extra to install."""
+    target = tmp_path / "site"
+    r = run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)])
+    assert r.returncode == 0, r.stderr
+    code = f"""
+import sys
+sys.path.insert(0, {str(target)!r})
+sys.modules["sympy"] = None
+sys.modules["matplotlib"] = None
+from isoride.cli.main import main
+argv = {{"report": ["report", "kaul2019", "--out", {str(tmp_path / "rep")!r}],
+        "derive": ["derive", "--out", {str(tmp_path / "gen")!r}], "check-paper": ["check-paper"]}}[sys.argv[1]]
+sys.exit(main(argv))
+"""
+    for command, extra in (("report", "plot"), ("derive", "derive"), ("check-paper", "derive")):
+        r = run([sys.executable, "-c", code, command], cwd=tmp_path)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1, r.stderr
+        assert f"pip install 'isoride[{extra}]'" in lines[0] and command in lines[0]
+    assert not (tmp_path / "rep").exists() and not (tmp_path / "gen").exists()
