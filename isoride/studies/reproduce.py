@@ -10,7 +10,7 @@ from ..analysis.roads import Sinusoid
 from .targets import load_targets, match
 from ..analysis.timeresp import time_response
 
-__all__ = ["reproduction_page", "paper_claims"]
+__all__ = ["reproduction_page", "reproduction_data", "paper_claims"]
 
 
 def _pct(got, want):
@@ -77,50 +77,42 @@ def _steeper_road_note(model) -> str:
             f"\"good road\" spectrum is likely steeper than ISO 8608's.")
 
 
-def reproduction_page(config="kaul2019", targets_path=None) -> str:
+def reproduction_data(config="kaul2019", targets_path=None) -> dict:
+    """The reproduction page's rows, formatted: Table 1, the rigid mount, the claims and what is
+    not reproduced (the context of ``templates/reproduction.md.jinja``)."""
     model = load(config)
     targets = load_targets(targets_path or models_dir() / "targets" / "paper-table1.toml")
-    lines = ["# Reproducing Kaul (2019)", "",
-             f"Made by `isoride reproduce {config}`: the paper's numbers beside those of the model",
-             f"`{model.name}` (`models/{model.name}.toml`), whose unstated parameters were identified",
-             f"from the paper's Table 1 and Section 3.1 by `make calibrate` ({targets.title}).",
-             "Modes are paired with the paper's by shape (MAC against each description), not by order.",
-             "", "## Table 1: the isolated model", "",
-             "| paper: undamped Hz | model | error | paper: damped Hz | model | error | paper: ζ | model | error | paper's description | model's shape |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"]
     m = model.modal()
+    table1 = []
     for t, k, got in match(targets.for_twin("isolated"), m, model.dofs):
         v = t.values
-        lines.append(" | ".join(["", *(f"{v[q]:{fmt}} | {got[q]:{fmt}} | {_pct(got[q], v[q])}" for q, fmt in
-                                       (("undamped_hz", ".2f"), ("damped_hz", ".2f"), ("damping_ratio", ".3f"))),
-                                 t.description, m.description[k], ""]).strip())
+        table1.append({"cells": [c for q, fmt in (("undamped_hz", ".2f"), ("damped_hz", ".2f"), ("damping_ratio", ".3f"))
+                                 for c in (f"{v[q]:{fmt}}", f"{got[q]:{fmt}}", _pct(got[q], v[q]))],
+                       "paper": t.description, "model": m.description[k]})
     rigid = model.rigid()
-    lines += ["", "## Section 3.1: the rigid mount", "",
-              "| paper's mode | paper Hz | model Hz | error | reproduced |", "|---|---:|---:|---:|---|"]
-    missed = []
+    rigid_rows, missed = [], []
     for t, _, found in match(targets.for_twin("rigid"), rigid.modal(), rigid.dofs, strict=False):
         want, got = t.values["undamped_hz"], found["undamped_hz"]
         ok = abs(got / want - 1) < (0.05 if "bounce" in t.description.lower() else 0.01)
-        lines.append(f"| {t.description} | {want:.2f} | {got:.2f} | {_pct(got, want)} | {'yes' if ok else 'no'} |")
+        rigid_rows.append({"mode": t.description, "paper": f"{want:.2f}", "model": f"{got:.2f}",
+                           "error": _pct(got, want), "ok": "yes" if ok else "no"})
         if not ok:
-            missed.append((f"Rigid-mount {t.description.lower()} at {want:.2f} Hz (model: {got:.2f} Hz)",
-                           t.note or "outside the tolerance"))
-    lines += ["", "## Claims of Section 3", "", "| claim | paper | model | holds |", "|---|---|---|---|"]
-    road_note = _steeper_road_note(model)
+            missed.append({"what": f"Rigid-mount {t.description.lower()} at {want:.2f} Hz (model: {got:.2f} Hz)",
+                           "why": t.note or "outside the tolerance"})
+    claims = []
     for claim, paper, got, ok in paper_claims(model):
-        lines.append(f"| {claim} | {paper} | {got} | {'yes' if ok else 'no'} |")
+        claims.append({"claim": claim, "paper": paper, "model": got, "ok": "yes" if ok else "no"})
         if not ok:
             why = f"The model gives {got}."
             if "PSD peak" in claim:
                 why += " See the road spectrum below."
-            missed.append((claim, why))
-    lines += ["", "## Not reproduced, and why", ""]
-    for what, why in missed:
-        lines.append(f"- **{what}.** {why}")
-    lines += ["- **PSD magnitudes and peaks (Figs. 11–15): the road spectrum.** The paper's \"good road\" "
-              "spectrum (its refs. 3 and 15) is not given; isoride uses ISO 8608 class A, so PSD levels "
-              "compare in shape and peak frequency only. " + road_note,
-              "- **Figures' exact curves.** The damping constants and the swing arm's stiffness and angle were "
-              "identified from Table 1 only; the swing-arm angle is weakly determined (see the config's "
-              "standard errors), so curves dominated by it are approximate.", ""]
-    return "\n".join(lines)
+            missed.append({"what": claim, "why": why})
+    return {"config": config, "name": model.name, "targets_title": targets.title, "table1": table1,
+            "rigid": rigid_rows, "claims": claims, "missed": missed, "road_note": _steeper_road_note(model)}
+
+
+def reproduction_page(config="kaul2019", targets_path=None) -> str:
+    """The Markdown page of ``isoride reproduce`` (docs/reproduction.md)."""
+    from ..present.templating import render
+
+    return render("reproduction.md.jinja", **reproduction_data(config, targets_path))
