@@ -180,7 +180,7 @@ INPUT_NOTE = ("Eqs. 1-8 are printed homogeneous (= 0): the road input through th
 def report_markdown() -> str:
     found = compare()
     lines = ["# The paper's Eqs. 1–8 against the derived equations of motion", "",
-             "Made by `isoride check-paper --markdown`. The derivation (Lagrange's equations from",
+             "Made by `isoride check-paper`. The derivation (Lagrange's equations from",
              "T, V, D; see `generated/paper_iso2.md`) is compared with Eqs. 1–8 transcribed as printed",
              "(`derive/paper.py`), coefficient by coefficient for mass, damping and stiffness, with",
              "the paper's magnitudes mapped onto signed positions: front isolator at (x_f1, y_f1),",
