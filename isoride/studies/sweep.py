@@ -90,9 +90,11 @@ class SweepResult:
 
 
 def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto",
-          comfort=False) -> SweepResult:
+          comfort=False, scheduler=None) -> SweepResult:
     """RMS acceleration of every DOF for each combination of the ``varied`` values; with
-    ``comfort``, the ISO 2631-1 total a_v at the config's seat as well."""
+    ``comfort``, the ISO 2631-1 total a_v at the config's seat as well. With ``scheduler``
+    (``tcp://HOST:PORT``, default ``$ISORIDE_SCHEDULER``) the sets are evaluated in chunks on
+    that Dask cluster (:mod:`isoride.studies.distributed`)."""
     names = tuple(varied)
     unknown = [n for n in names if n not in model.parameter_names]
     if unknown or not names:
@@ -110,6 +112,16 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
         at = ", ".join(f"{n} = {v:g}" for n, v in zip(names, grid[k]))
         more = f"; {len(problems) - 1} more sets are invalid" if len(problems) > 1 else ""
         raise InputError(f"sweep: set {k} ({at}): {message}{more}")
+    from .distributed import Pool, model_spec, resolve_scheduler, sweep_chunk
+
+    if resolve_scheduler(scheduler) is not None:
+        from ..analysis.roads import road_spectrum
+        from ..kernels.system import check_frequencies, check_speed
+
+        f, v, label = check_frequencies(f_hz), check_speed(speed), road_spectrum(road).label
+        with Pool(scheduler=scheduler) as pool:
+            rms, av = pool.map_rows(sweep_chunk, model_spec(model), P, f, v, road, comfort, route)
+        return SweepResult(names, grid, rms, model.dofs, v, label, av)
     res = model.psd(f_hz, speed, road, params=P, rms_only=True, threads=threads, route=route)
     av = None
     if comfort:

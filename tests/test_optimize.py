@@ -1,0 +1,166 @@
+"""Optimisers: exact gradients of every smooth quantity against central differences of the
+batched evaluation; the Pareto filter against brute force; NSGA-II and differential evolution
+seeded and deterministic; the polish against SciPy's finite differences; the CLI's outputs."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import isoride
+from isoride.studies.distributed import Pool
+from isoride.studies.optimize import optimize, pareto_mask, polish
+from isoride.studies.study import parse_study
+
+SRC = "s.toml"
+VARS = {"iso1_ky": ["0.5x", "2x"], "iso2_x": ["-400 mm", "-250 mm"], "iso1_angle": ["-10 deg", "10 deg"],
+        "iso1_cx = iso2_cx": {}, "p": ["1.3 m", "1.5 m"]}
+QUANTITIES = [
+    {"quantity": "seat_av", "speed": "20 m/s", "road": "B", "points": 200},
+    {"quantity": "rms_acc", "dof": "gamma", "speed": "15 m/s", "road": "C", "points": 200},
+    {"quantity": "rms_acc", "dof": "y", "speed": "25 m/s", "road": "A", "points": 200},
+    {"quantity": "handling", "direction": "fore-aft"},
+    {"quantity": "handling", "direction": "vertical"},
+    {"quantity": "mode_hz", "mode": 2, "max": 100},
+    {"quantity": "powertrain_hz", "which": "max", "max": 100},
+    {"quantity": "band_clearance", "band": ["5 Hz", "9 Hz"], "min": 0},
+    {"quantity": "ratio", "of": ["iso1_ky", "iso1_kx"], "max": 100},
+]
+
+
+@pytest.fixture(scope="module")
+def kaul():
+    return isoride.load("kaul2019")
+
+
+@pytest.mark.parametrize("q", QUANTITIES, ids=lambda q: q["quantity"] + "-" + str(q.get("dof", q.get("direction", ""))))
+def test_exact_gradient_against_central_differences(kaul, q):
+    as_constraint = "min" in q or "max" in q
+    table = {"variables": VARS, "objectives": [{"quantity": "handling"}] if as_constraint else [q],
+             "constraints": [q] if as_constraint else []}
+    s = parse_study(table, kaul, SRC)
+    x0 = s.start() + np.array([0.05, -0.01, 0.02, 0.1, 0.02])       # off the config's values
+    f, df, g, dg = s.gradients(x0)
+    value, grad = (g[0], dg[0]) if as_constraint else (f[0], df[0])
+    e0 = s.evaluate(x0[None])
+    assert value == pytest.approx((e0.margins if as_constraint else e0.objectives)[0, 0], rel=1e-9)
+    h = 1e-4        # search units (log10 for positive kinds); small modes carry rounding of the large ones
+    X = np.concatenate([x0 + h * np.eye(5), x0 - h * np.eye(5)])
+    e = s.evaluate(X)
+    col = (e.margins if as_constraint else e.objectives)[:, 0]
+    fd = (col[:5] - col[5:]) / (2 * h)
+    np.testing.assert_allclose(grad, fd, rtol=2e-5, atol=2e-6 * np.abs(fd).max())
+    assert np.abs(grad).max() > 0
+
+
+def test_pareto_mask_against_brute_force():
+    rng = np.random.default_rng(0)
+    F = np.round(rng.random((60, 3)), 1)                  # ties and duplicates on purpose
+    keep = pareto_mask(F)
+    for i in range(len(F)):
+        dominated = any(np.all(F[j] <= F[i]) and np.any(F[j] < F[i]) for j in range(len(F)))
+        duplicate = any(np.all(F[j] == F[i]) for j in range(i))
+        assert keep[i] == (not dominated and not duplicate)
+
+
+STUDY2 = {"variables": {"iso1_ky": ["0.5x", "2x"], "iso2_ky": ["0.5x", "2x"], "iso1_x": ["250 mm", "400 mm"]},
+          "objectives": [{"quantity": "seat_av", "speed": "20 m/s", "road": "B", "points": 120},
+                         {"quantity": "handling"}],
+          "constraints": [{"quantity": "powertrain_hz", "which": "max", "max": "30 Hz"}],
+          "optimizer": {"population": 12, "generations": 4, "seed": 5, "chunk": 5}}
+
+
+@pytest.mark.slow
+def test_nsga2_seeded_deterministic_and_non_dominated(kaul):
+    s = parse_study(STUDY2, kaul, SRC)
+    with Pool(local="process", chunk=5) as pool:
+        a = optimize(s, pool, quiet=True)
+        b = optimize(s, pool, quiet=True)
+    np.testing.assert_array_equal(a.X, b.X)
+    np.testing.assert_array_equal(a.objectives, b.objectives)
+    assert a.evaluations == 12 * 4 + 0 or a.evaluations >= 12 * 4
+    # every reported design is feasible, non-dominated, and its values are what evaluate says
+    assert np.all(a.margins >= 0) and a.feasible.all()
+    assert pareto_mask(a.objectives).all()
+    np.testing.assert_allclose(s.evaluate(a.X).objectives, a.objectives, rtol=1e-12)
+    # a different seed explores differently
+    s2 = parse_study({**STUDY2, "optimizer": {**STUDY2["optimizer"], "seed": 6}}, kaul, SRC)
+    with Pool(local="process", chunk=5) as pool:
+        c = optimize(s2, pool, quiet=True)
+    assert not (c.X.shape == a.X.shape and np.array_equal(c.X, a.X))
+
+
+STUDY1 = {"variables": {"iso1_ky": ["0.5x", "2x"], "iso2_ky": ["0.5x", "2x"]},
+          "objectives": [{"quantity": "rms_acc", "dof": "gamma", "speed": "20 m/s", "road": "B", "points": 150}],
+          "constraints": [{"quantity": "powertrain_hz", "which": "min", "min": "1.2 Hz"}],
+          "optimizer": {"population": 10, "generations": 4, "seed": 3}}
+
+
+@pytest.mark.slow
+def test_differential_evolution_then_polish(kaul):
+    s = parse_study(STUDY1, kaul, SRC)
+    with Pool(local="process") as pool:
+        a = optimize(s, pool, quiet=True)
+        b = optimize(s, pool, quiet=True)
+    np.testing.assert_array_equal(a.X, b.X)
+    assert a.method == "de" and a.X.shape == (1, 2) and a.feasible.all()
+    p = a.polish
+    assert p["exact_gradients"] and p["end"] <= p["start"] + 1e-15
+    assert a.objectives[0, 0] <= s.evaluate(s.start()[None]).objectives[0, 0]
+
+
+@pytest.mark.slow
+def test_polish_exact_against_finite_differences(kaul):
+    """SLSQP with exact gradients reaches the finite-difference run's optimum (or better)."""
+    table = {**STUDY1, "constraints": []}
+    s = parse_study(table, kaul, SRC)
+    x0 = s.start()
+    xe, re_ = polish(s, x0, exact=True)
+    xf, rf = polish(s, x0, exact=False)
+    assert re_["end"] <= rf["end"] * (1 + 1e-6)
+    assert re_["end"] < re_["start"]
+    lo, hi = s.bounds()
+    # at the optimum the gradient vanishes in every direction that is not held by a bound
+    _, df, _, _ = s.gradients(xe)
+    free = (xe > lo + 1e-6) & (xe < hi - 1e-6)
+    assert np.all(np.abs(df[0][free]) * (hi - lo)[free] < 1e-4 * re_["end"])
+
+
+@pytest.mark.slow
+def test_cli_writes_the_pareto_set_and_configs(tmp_path):
+    study = tmp_path / "study.toml"
+    study.write_text("""
+[variables]
+iso1_ky = ["0.5x", "2x"]
+iso1_x = ["250 mm", "400 mm"]
+[[objectives]]
+quantity = "seat_av"
+speed = "20 m/s"
+road = "B"
+points = 100
+[[objectives]]
+quantity = "handling"
+[optimizer]
+population = 8
+generations = 2
+seed = 2
+""")
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "isoride", "optimize", "kaul2019", "--study", str(study),
+                        "--out", str(out), "--json", "--no-html"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert r.stderr.count("\r") == 0                       # no progress bar under --json
+    assert {"pareto.csv", "pareto.json"} <= {p.name for p in out.iterdir()}
+    for name, k in doc["chosen"].items():
+        model = isoride.load(out / name)                     # a config as it is
+        d = doc["designs"][k - 1]
+        assert model.config.values["iso1_x"] == pytest.approx(d["variables"]["iso1_x"] * 1e-3, rel=1e-5)
+        assert "[optimized]" in (out / name).read_text()
+        assert "[paper]" in (out / name).read_text()        # the baseline's comments kept
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[variables]\niso9_x = ["1 mm", "2 mm"]\n[[objectives]]\nquantity = "handling"\n')
+    r = subprocess.run([sys.executable, "-m", "isoride", "optimize", "kaul2019", "--study", str(bad),
+                        "--out", str(tmp_path / "o2")], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "variables.iso9_x" in r.stderr
