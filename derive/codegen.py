@@ -17,10 +17,64 @@ from .lagrange import Matrices
 from .outputs import signal_spec
 from .printers import CPrinter, PythonPrinter
 
-__all__ = ["KernelSpec", "kernel_spec", "MATRIX_NAMES"]
+__all__ = ["KernelSpec", "kernel_spec", "MATRIX_NAMES", "C_API", "c_prototype"]
 
 MATRIX_NAMES = ("M", "C", "K", "Khat", "Chat")
 LATEX_NAMES = {"M": "M", "C": "C", "K": "K", "Khat": r"\hat K", "Chat": r"\hat C"}
+
+
+# The exported C functions of every kernel, the one statement of their signatures: the
+# header's prototypes and the Python binding's table (generated/<topology>.py, C_FUNCTIONS)
+# are both rendered from it. An argument is (name, kind, shape): kind "size" (size_t),
+# "int", "double", "in" (const double *), "out" (double *), "out?" (double *, may be NULL);
+# an array's shape names sizes: other arguments (count, nfreq), NDOF, NINPUT, NPARAM, or
+# nrhs (1 with speed > 0, else NINPUT).
+_COUNT = ("count", "size", ())
+_PARAMS = ("params", "in", ("count", "NPARAM"))
+_NFREQ = ("nfreq", "size", ())
+_FREQ = ("f_hz", "in", ("nfreq",))
+_ROAD = ("road_psd", "in", ("nfreq",))
+_S = ("S", "out?", ("count", "nfreq", "NDOF"))
+_RMS = ("rms", "out", ("count", "NDOF"))
+_THREADS = ("nthreads", "int", ())
+C_API = (
+    ("matrices", "void", (("params", "in", ("NPARAM",)), ("M", "out", ("NDOF", "NDOF")),
+                          ("C", "out", ("NDOF", "NDOF")), ("K", "out", ("NDOF", "NDOF")),
+                          ("Khat", "out", ("NDOF", "NINPUT")), ("Chat", "out", ("NDOF", "NINPUT"))),
+     "Assemble the matrices for one parameter vector (every output is fully written)."),
+    ("matrices_batch", "void", (_COUNT, ("params", "in", ("count", "NPARAM")),
+                                ("M", "out", ("count", "NDOF", "NDOF")), ("C", "out", ("count", "NDOF", "NDOF")),
+                                ("K", "out", ("count", "NDOF", "NDOF")), ("Khat", "out", ("count", "NDOF", "NINPUT")),
+                                ("Chat", "out", ("count", "NDOF", "NINPUT"))),
+     "The same for `count` parameter vectors stored one after another; outputs likewise."),
+    ("psd_batch", "int", (_COUNT, _PARAMS, _NFREQ, _FREQ, _ROAD, ("speed", "double", ()), _S, _RMS, _THREADS),
+     "Acceleration PSD on a road, for `count` parameter sets over `nfreq` frequencies f_hz (Hz):\n"
+     "  S[b][k][i] = |w^2 x_i|^2 road_psd[k],  (K - w^2 M + i w C) x = (Khat + i w Chat) [1, e^{-i w p/V}, 0...]\n"
+     "with road_psd the road's displacement PSD at the tyre (m^2/Hz) and speed V (m/s).\n"
+     "S (count, nfreq, NDOF) may be NULL; rms[b][i] (count, NDOF) is always written (trapezoid\n"
+     "rule over f_hz). nthreads > 1 uses OpenMP where compiled with it. Returns 0, or -1 for\n"
+     "nfreq == 0 or speed <= 0."),
+    ("frf_batch", "int", (_COUNT, _PARAMS, _NFREQ, _FREQ, ("acceleration", "int", ()), ("speed", "double", ()),
+                          ("out", "out", ("count", "nfreq", "NDOF", "nrhs", 2)), _THREADS),
+     "Complex FRF (interleaved re, im): displacement (acceleration = 0) or acceleration (1) of every\n"
+     "DOF; with speed > 0 wheelbase-filtered, out (count, nfreq, NDOF, 1, 2), else per input,\n"
+     "out (count, nfreq, NDOF, NINPUT, 2). Returns 0, or -1 for nfreq == 0."),
+    ("modal_psd_batch", "int", (_COUNT, ("lam", "in", ("count", "NDOF", 2)), ("res", "in", ("count", 4, "NDOF", "NDOF")),
+                                ("delay", "in", ("count",)), _NFREQ, _FREQ, _ROAD, _S, _RMS, _THREADS),
+     "The same PSD by modal superposition, from the poles and residues of each parameter set\n"
+     "(computed by the caller, e.g. isoride.kernels.routes.modal_pairs): lam (count, NDOF, 2) holds one\n"
+     "pole of each conjugate pair (re, im; every mode oscillating), res (count, 4, NDOF, NDOF) the real\n"
+     "and imaginary parts of the front and rear residues [i][m], delay (count) = wheelbase/speed (s)."),
+)
+_C_TYPES = {"size": "size_t", "int": "int", "double": "double", "in": "const double *", "out": "double *",
+            "out?": "double *"}
+
+
+def c_prototype(prefix: str, function) -> str:
+    """The C declaration of one :data:`C_API` entry, without the semicolon."""
+    name, ret, args, _ = function
+    params = ", ".join(_C_TYPES[kind] + ("" if kind in ("in", "out", "out?") else " ") + arg for arg, kind, _ in args)
+    return f"{ret} {prefix}{name}({params})"
 
 
 @dataclass(frozen=True)
@@ -54,8 +108,12 @@ class KernelSpec:
     latex_names: dict
     dof_latex: tuple             # the DOFs as LaTeX
     wheelbase_index: int         # index of the wheelbase p in the parameter vector
-    lanes: int = 4               # frequencies solved at once by the C kernel
+    c_api: tuple = C_API         # the exported C functions (name, result, arguments, doc)
     signals: object = None       # derive.outputs.SignalSpec: named inputs, loads and outputs
+
+    def c_prototypes(self):
+        """(doc lines, declaration) of every exported C function, for the header."""
+        return [(f[3].split("\n"), c_prototype(f"{self.name}_", f)) for f in self.c_api]
 
 
 def kernel_spec(e: Energies, m: Matrices) -> KernelSpec:

@@ -407,1977 +407,510 @@ void paper_iso4_matrices(const double *params, double *M, double *C, double *K, 
     Chat[9] = c_tr;
 }
 
-void paper_iso4_matrices_batch(size_t count, const double *params,
-    double *M, double *C, double *K, double *Khat, double *Chat)
+const char *const paper_iso4_input_names[PAPER_ISO4_NSIGNAL_IN] = {
+    "road_front",
+    "road_rear",
+    "engine_fx",
+    "engine_fy",
+    "engine_m",
+};
+
+const char *const paper_iso4_output_names[PAPER_ISO4_NOUTPUT] = {
+    "y",
+    "theta",
+    "y_f",
+    "x_r",
+    "y_r",
+    "x_p",
+    "y_p",
+    "gamma",
+    "y_vel",
+    "theta_vel",
+    "y_f_vel",
+    "x_r_vel",
+    "y_r_vel",
+    "x_p_vel",
+    "y_p_vel",
+    "gamma_vel",
+    "y_acc",
+    "theta_acc",
+    "y_f_acc",
+    "x_r_acc",
+    "y_r_acc",
+    "x_p_acc",
+    "y_p_acc",
+    "gamma_acc",
+    "iso1_fx",
+    "iso1_fy",
+    "iso1_dx",
+    "iso1_dy",
+    "iso2_fx",
+    "iso2_fy",
+    "iso2_dx",
+    "iso2_dy",
+    "iso3_fx",
+    "iso3_fy",
+    "iso3_dx",
+    "iso3_dy",
+    "iso4_fx",
+    "iso4_fy",
+    "iso4_dx",
+    "iso4_dy",
+    "frame_fx",
+    "frame_fy",
+    "frame_m",
+    "swingarm_force",
+    "tyre_front",
+    "tyre_rear",
+    "susp_front",
+    "susp_rear",
+};
+
+void paper_iso4_loads(const double *params, double *B)
 {
-    size_t b;
-    for (b = 0; b < count; ++b) {
-        paper_iso4_matrices(params + b * PAPER_ISO4_NPARAM,
-            M + b * PAPER_ISO4_NDOF * PAPER_ISO4_NDOF, C + b * PAPER_ISO4_NDOF * PAPER_ISO4_NDOF, K + b * PAPER_ISO4_NDOF * PAPER_ISO4_NDOF,
-            Khat + b * PAPER_ISO4_NDOF * PAPER_ISO4_NINPUT, Chat + b * PAPER_ISO4_NDOF * PAPER_ISO4_NINPUT);
+    (void)params;
+    memset(B, 0, sizeof(double) * 24);
+    B[15] = 1;
+    B[19] = 1;
+    B[23] = 1;
+}
+
+/* 174 common subexpressions, 455 operations after CSE. */
+void paper_iso4_outputs(const double *params, size_t npoints, const double *points,
+    double *Cq, double *Cv, double *Ca, double *Du, double *Dud)
+{
+    const size_t rows = PAPER_ISO4_NOUTPUT + 2 * npoints;
+    size_t k;
+    const double p = params[2];
+    const double b = params[3];
+    const double k_tf = params[10];
+    const double c_tf = params[11];
+    const double k_tr = params[12];
+    const double c_tr = params[13];
+    const double sa_x = params[16];
+    const double sa_y = params[17];
+    const double k_sa = params[18];
+    const double c_sa = params[19];
+    const double alpha_sa = params[20];
+    const double iso1_x = params[21];
+    const double iso1_y = params[22];
+    const double iso1_kx = params[23];
+    const double iso1_ky = params[24];
+    const double iso1_cx = params[25];
+    const double iso1_cy = params[26];
+    const double iso1_angle = params[27];
+    const double iso2_x = params[28];
+    const double iso2_y = params[29];
+    const double iso2_kx = params[30];
+    const double iso2_ky = params[31];
+    const double iso2_cx = params[32];
+    const double iso2_cy = params[33];
+    const double iso2_angle = params[34];
+    const double iso3_x = params[35];
+    const double iso3_y = params[36];
+    const double iso3_kx = params[37];
+    const double iso3_ky = params[38];
+    const double iso3_cx = params[39];
+    const double iso3_cy = params[40];
+    const double iso3_angle = params[41];
+    const double iso4_x = params[42];
+    const double iso4_y = params[43];
+    const double iso4_kx = params[44];
+    const double iso4_ky = params[45];
+    const double iso4_cx = params[46];
+    const double iso4_cy = params[47];
+    const double iso4_angle = params[48];
+    const double s0 = sin(iso1_angle);
+    const double s1 = cos(iso1_angle);
+    const double s2 = s0*s1;
+    const double s3 = iso1_kx*s2 - iso1_ky*s0*s1;
+    const double s4 = iso1_x*s0;
+    const double s5 = s1*s4;
+    const double s6 = iso1_kx*s5;
+    const double s7 = iso1_ky*s5;
+    const double s8 = s6 - s7;
+    const double s9 = s1*s1;
+    const double s10 = iso1_kx*s9;
+    const double s11 = s0*s0;
+    const double s12 = iso1_ky*s11;
+    const double s13 = s10 + s12;
+    const double s14 = iso1_y*s10 + iso1_y*s12 - s6 + s7;
+    const double s15 = iso1_kx*s11;
+    const double s16 = iso1_ky*s9;
+    const double s17 = s15 + s16;
+    const double s18 = iso1_x*s15 + iso1_x*s16;
+    const double s19 = iso1_y*s1;
+    const double s20 = s0*s19;
+    const double s21 = -iso1_kx*s20 + iso1_ky*s20 + s18;
+    const double s22 = -s0;
+    const double s23 = iso1_x*s1;
+    const double s24 = sin(iso2_angle);
+    const double s25 = cos(iso2_angle);
+    const double s26 = s24*s25;
+    const double s27 = iso2_kx*s26 - iso2_ky*s24*s25;
+    const double s28 = iso2_x*s24;
+    const double s29 = s25*s28;
+    const double s30 = iso2_kx*s29;
+    const double s31 = iso2_ky*s29;
+    const double s32 = s30 - s31;
+    const double s33 = s25*s25;
+    const double s34 = iso2_kx*s33;
+    const double s35 = s24*s24;
+    const double s36 = iso2_ky*s35;
+    const double s37 = s34 + s36;
+    const double s38 = iso2_y*s34 + iso2_y*s36 - s30 + s31;
+    const double s39 = iso2_kx*s35;
+    const double s40 = iso2_ky*s33;
+    const double s41 = s39 + s40;
+    const double s42 = iso2_x*s39 + iso2_x*s40;
+    const double s43 = iso2_y*s25;
+    const double s44 = s24*s43;
+    const double s45 = -iso2_kx*s44 + iso2_ky*s44 + s42;
+    const double s46 = -s24;
+    const double s47 = iso2_x*s25;
+    const double s48 = sin(iso3_angle);
+    const double s49 = cos(iso3_angle);
+    const double s50 = s48*s49;
+    const double s51 = iso3_kx*s50 - iso3_ky*s48*s49;
+    const double s52 = iso3_x*s48;
+    const double s53 = s49*s52;
+    const double s54 = iso3_kx*s53;
+    const double s55 = iso3_ky*s53;
+    const double s56 = s54 - s55;
+    const double s57 = s49*s49;
+    const double s58 = iso3_kx*s57;
+    const double s59 = s48*s48;
+    const double s60 = iso3_ky*s59;
+    const double s61 = s58 + s60;
+    const double s62 = iso3_y*s58 + iso3_y*s60 - s54 + s55;
+    const double s63 = iso3_kx*s59;
+    const double s64 = iso3_ky*s57;
+    const double s65 = s63 + s64;
+    const double s66 = iso3_x*s63 + iso3_x*s64;
+    const double s67 = iso3_y*s49;
+    const double s68 = s48*s67;
+    const double s69 = -iso3_kx*s68 + iso3_ky*s68 + s66;
+    const double s70 = -s48;
+    const double s71 = iso3_x*s49;
+    const double s72 = sin(iso4_angle);
+    const double s73 = cos(iso4_angle);
+    const double s74 = s72*s73;
+    const double s75 = iso4_kx*s74 - iso4_ky*s72*s73;
+    const double s76 = iso4_x*s72;
+    const double s77 = s73*s76;
+    const double s78 = iso4_kx*s77;
+    const double s79 = iso4_ky*s77;
+    const double s80 = s78 - s79;
+    const double s81 = s73*s73;
+    const double s82 = iso4_kx*s81;
+    const double s83 = s72*s72;
+    const double s84 = iso4_ky*s83;
+    const double s85 = s82 + s84;
+    const double s86 = iso4_y*s82 + iso4_y*s84 - s78 + s79;
+    const double s87 = iso4_kx*s83;
+    const double s88 = iso4_ky*s81;
+    const double s89 = s87 + s88;
+    const double s90 = iso4_x*s87 + iso4_x*s88;
+    const double s91 = iso4_y*s73;
+    const double s92 = s72*s91;
+    const double s93 = -iso4_kx*s92 + iso4_ky*s92 + s90;
+    const double s94 = -s72;
+    const double s95 = iso4_x*s73;
+    const double s96 = s27 + s3 + s51 + s75;
+    const double s97 = s32 + s56 + s8 + s80;
+    const double s98 = s17 + s41 + s65 + s89;
+    const double s99 = s18 + s42 + s66 + s90;
+    const double s100 = -s99;
+    const double s101 = iso1_x*iso1_x;
+    const double s102 = iso2_x*iso2_x;
+    const double s103 = iso3_x*iso3_x;
+    const double s104 = iso4_x*iso4_x;
+    const double s105 = s101*s15 + s101*s16 + s102*s39 + s102*s40 + s103*s63 + s103*s64 + s104*s87 + s104*s88;
+    const double s106 = s19*s4;
+    const double s107 = s28*s43;
+    const double s108 = s52*s67;
+    const double s109 = s76*s91;
+    const double s110 = cos(alpha_sa);
+    const double s111 = k_sa*s110;
+    const double s112 = sin(alpha_sa);
+    const double s113 = k_sa*s112;
+    const double s114 = iso1_cx*s2 - iso1_cy*s0*s1;
+    const double s115 = iso1_cx*s5;
+    const double s116 = iso1_cy*s5;
+    const double s117 = s115 - s116;
+    const double s118 = iso1_cx*s9;
+    const double s119 = iso1_cy*s11;
+    const double s120 = s118 + s119;
+    const double s121 = iso1_y*s118 + iso1_y*s119 - s115 + s116;
+    const double s122 = iso1_cx*s11;
+    const double s123 = iso1_cy*s9;
+    const double s124 = s122 + s123;
+    const double s125 = iso1_x*s122 + iso1_x*s123;
+    const double s126 = -iso1_cx*s20 + iso1_cy*s20 + s125;
+    const double s127 = iso2_cx*s26 - iso2_cy*s24*s25;
+    const double s128 = iso2_cx*s29;
+    const double s129 = iso2_cy*s29;
+    const double s130 = s128 - s129;
+    const double s131 = iso2_cx*s33;
+    const double s132 = iso2_cy*s35;
+    const double s133 = s131 + s132;
+    const double s134 = iso2_y*s131 + iso2_y*s132 - s128 + s129;
+    const double s135 = iso2_cx*s35;
+    const double s136 = iso2_cy*s33;
+    const double s137 = s135 + s136;
+    const double s138 = iso2_x*s135 + iso2_x*s136;
+    const double s139 = -iso2_cx*s44 + iso2_cy*s44 + s138;
+    const double s140 = iso3_cx*s50 - iso3_cy*s48*s49;
+    const double s141 = iso3_cx*s53;
+    const double s142 = iso3_cy*s53;
+    const double s143 = s141 - s142;
+    const double s144 = iso3_cx*s57;
+    const double s145 = iso3_cy*s59;
+    const double s146 = s144 + s145;
+    const double s147 = iso3_y*s144 + iso3_y*s145 - s141 + s142;
+    const double s148 = iso3_cx*s59;
+    const double s149 = iso3_cy*s57;
+    const double s150 = s148 + s149;
+    const double s151 = iso3_x*s148 + iso3_x*s149;
+    const double s152 = -iso3_cx*s68 + iso3_cy*s68 + s151;
+    const double s153 = iso4_cx*s74 - iso4_cy*s72*s73;
+    const double s154 = iso4_cx*s77;
+    const double s155 = iso4_cy*s77;
+    const double s156 = s154 - s155;
+    const double s157 = iso4_cx*s81;
+    const double s158 = iso4_cy*s83;
+    const double s159 = s157 + s158;
+    const double s160 = iso4_y*s157 + iso4_y*s158 - s154 + s155;
+    const double s161 = iso4_cx*s83;
+    const double s162 = iso4_cy*s81;
+    const double s163 = s161 + s162;
+    const double s164 = iso4_x*s161 + iso4_x*s162;
+    const double s165 = -iso4_cx*s92 + iso4_cy*s92 + s164;
+    const double s166 = s114 + s127 + s140 + s153;
+    const double s167 = s117 + s130 + s143 + s156;
+    const double s168 = s124 + s137 + s150 + s163;
+    const double s169 = s125 + s138 + s151 + s164;
+    const double s170 = -s169;
+    const double s171 = s101*s122 + s101*s123 + s102*s135 + s102*s136 + s103*s148 + s103*s149 + s104*s161 + s104*s162;
+    const double s172 = c_sa*s110;
+    const double s173 = c_sa*s112;
+    memset(Cq, 0, sizeof(double) * rows * PAPER_ISO4_NDOF);
+    memset(Cv, 0, sizeof(double) * rows * PAPER_ISO4_NDOF);
+    memset(Ca, 0, sizeof(double) * rows * PAPER_ISO4_NDOF);
+    memset(Du, 0, sizeof(double) * rows * PAPER_ISO4_NSIGNAL_IN);
+    memset(Dud, 0, sizeof(double) * rows * PAPER_ISO4_NSIGNAL_IN);
+    Cq[0] = 1;
+    Cq[9] = 1;
+    Cq[18] = 1;
+    Cq[27] = 1;
+    Cq[36] = 1;
+    Cq[45] = 1;
+    Cq[54] = 1;
+    Cq[63] = 1;
+    Cq[192] = -s3;
+    Cq[193] = -s8;
+    Cq[197] = s13;
+    Cq[198] = s3;
+    Cq[199] = -s14;
+    Cq[200] = -s17;
+    Cq[201] = -s18;
+    Cq[205] = s3;
+    Cq[206] = s17;
+    Cq[207] = s21;
+    Cq[208] = s22;
+    Cq[209] = -s4;
+    Cq[213] = s1;
+    Cq[214] = s0;
+    Cq[215] = -s19 + s4;
+    Cq[216] = -s1;
+    Cq[217] = -s23;
+    Cq[221] = s22;
+    Cq[222] = s1;
+    Cq[223] = iso1_y*s0 + s23;
+    Cq[224] = -s27;
+    Cq[225] = -s32;
+    Cq[229] = s37;
+    Cq[230] = s27;
+    Cq[231] = -s38;
+    Cq[232] = -s41;
+    Cq[233] = -s42;
+    Cq[237] = s27;
+    Cq[238] = s41;
+    Cq[239] = s45;
+    Cq[240] = s46;
+    Cq[241] = -s28;
+    Cq[245] = s25;
+    Cq[246] = s24;
+    Cq[247] = s28 - s43;
+    Cq[248] = -s25;
+    Cq[249] = -s47;
+    Cq[253] = s46;
+    Cq[254] = s25;
+    Cq[255] = iso2_y*s24 + s47;
+    Cq[256] = -s51;
+    Cq[257] = -s56;
+    Cq[261] = s61;
+    Cq[262] = s51;
+    Cq[263] = -s62;
+    Cq[264] = -s65;
+    Cq[265] = -s66;
+    Cq[269] = s51;
+    Cq[270] = s65;
+    Cq[271] = s69;
+    Cq[272] = s70;
+    Cq[273] = -s52;
+    Cq[277] = s49;
+    Cq[278] = s48;
+    Cq[279] = s52 - s67;
+    Cq[280] = -s49;
+    Cq[281] = -s71;
+    Cq[285] = s70;
+    Cq[286] = s49;
+    Cq[287] = iso3_y*s48 + s71;
+    Cq[288] = -s75;
+    Cq[289] = -s80;
+    Cq[293] = s85;
+    Cq[294] = s75;
+    Cq[295] = -s86;
+    Cq[296] = -s89;
+    Cq[297] = -s90;
+    Cq[301] = s75;
+    Cq[302] = s89;
+    Cq[303] = s93;
+    Cq[304] = s94;
+    Cq[305] = -s76;
+    Cq[309] = s73;
+    Cq[310] = s72;
+    Cq[311] = s76 - s91;
+    Cq[312] = -s73;
+    Cq[313] = -s95;
+    Cq[317] = s94;
+    Cq[318] = s73;
+    Cq[319] = iso4_y*s72 + s95;
+    Cq[320] = -s96;
+    Cq[321] = -s97;
+    Cq[325] = s13 + s37 + s61 + s85;
+    Cq[326] = s96;
+    Cq[327] = -s14 - s38 - s62 - s86;
+    Cq[328] = -s98;
+    Cq[329] = s100;
+    Cq[333] = s96;
+    Cq[334] = s98;
+    Cq[335] = s21 + s45 + s69 + s93;
+    Cq[336] = s100;
+    Cq[337] = -s105;
+    Cq[341] = s97;
+    Cq[342] = s99;
+    Cq[343] = -iso1_kx*s106 + iso1_ky*s106 - iso2_kx*s107 + iso2_ky*s107 - iso3_kx*s108 + iso3_ky*s108 - iso4_kx*s109 + iso4_ky*s109 + s105;
+    Cq[347] = -s111;
+    Cq[348] = -s113;
+    Cq[349] = s111;
+    Cq[350] = s113;
+    Cq[351] = -s111*sa_y + s113*sa_x;
+    Cq[354] = -k_tf;
+    Cq[364] = -k_tr;
+    Cq[368] = -1;
+    Cq[369] = b - p;
+    Cq[370] = 1;
+    Cq[376] = -1;
+    Cq[377] = b;
+    Cq[380] = 1;
+    Cv[64] = 1;
+    Cv[73] = 1;
+    Cv[82] = 1;
+    Cv[91] = 1;
+    Cv[100] = 1;
+    Cv[109] = 1;
+    Cv[118] = 1;
+    Cv[127] = 1;
+    Cv[192] = -s114;
+    Cv[193] = -s117;
+    Cv[197] = s120;
+    Cv[198] = s114;
+    Cv[199] = -s121;
+    Cv[200] = -s124;
+    Cv[201] = -s125;
+    Cv[205] = s114;
+    Cv[206] = s124;
+    Cv[207] = s126;
+    Cv[224] = -s127;
+    Cv[225] = -s130;
+    Cv[229] = s133;
+    Cv[230] = s127;
+    Cv[231] = -s134;
+    Cv[232] = -s137;
+    Cv[233] = -s138;
+    Cv[237] = s127;
+    Cv[238] = s137;
+    Cv[239] = s139;
+    Cv[256] = -s140;
+    Cv[257] = -s143;
+    Cv[261] = s146;
+    Cv[262] = s140;
+    Cv[263] = -s147;
+    Cv[264] = -s150;
+    Cv[265] = -s151;
+    Cv[269] = s140;
+    Cv[270] = s150;
+    Cv[271] = s152;
+    Cv[288] = -s153;
+    Cv[289] = -s156;
+    Cv[293] = s159;
+    Cv[294] = s153;
+    Cv[295] = -s160;
+    Cv[296] = -s163;
+    Cv[297] = -s164;
+    Cv[301] = s153;
+    Cv[302] = s163;
+    Cv[303] = s165;
+    Cv[320] = -s166;
+    Cv[321] = -s167;
+    Cv[325] = s120 + s133 + s146 + s159;
+    Cv[326] = s166;
+    Cv[327] = -s121 - s134 - s147 - s160;
+    Cv[328] = -s168;
+    Cv[329] = s170;
+    Cv[333] = s166;
+    Cv[334] = s168;
+    Cv[335] = s126 + s139 + s152 + s165;
+    Cv[336] = s170;
+    Cv[337] = -s171;
+    Cv[341] = s167;
+    Cv[342] = s169;
+    Cv[343] = -iso1_cx*s106 + iso1_cy*s106 - iso2_cx*s107 + iso2_cy*s107 - iso3_cx*s108 + iso3_cy*s108 - iso4_cx*s109 + iso4_cy*s109 + s171;
+    Cv[347] = -s172;
+    Cv[348] = -s173;
+    Cv[349] = s172;
+    Cv[350] = s173;
+    Cv[351] = -s172*sa_y + s173*sa_x;
+    Cv[354] = -c_tf;
+    Cv[364] = -c_tr;
+    Ca[128] = 1;
+    Ca[137] = 1;
+    Ca[146] = 1;
+    Ca[155] = 1;
+    Ca[164] = 1;
+    Ca[173] = 1;
+    Ca[182] = 1;
+    Ca[191] = 1;
+    Du[220] = k_tf;
+    Du[226] = k_tr;
+    Dud[220] = c_tf;
+    Dud[226] = c_tr;
+    for (k = 0; k < npoints; ++k) {
+        const double pt_x = points[2 * k], pt_y = points[2 * k + 1];
+        const size_t row = PAPER_ISO4_NOUTPUT + 2 * k;
+        Ca[(row + 0) * 8 + 1] = -pt_y;
+        Ca[(row + 1) * 8 + 0] = 1;
+        Ca[(row + 1) * 8 + 1] = pt_x;
     }
 }
 
-
-/* ---- Frequency response and road PSD ------------------------------------------------
- * For each parameter set and frequency w = 2 pi f:
- *   Z(w) x = r(w),  Z = K - w^2 M + i w C,  r = (Khat + i w Chat) u
- * with u = [1, exp(-i w p / V)] (the wheelbase filter folded into one right-hand side) or
- * the two inputs separately. 4 frequencies are solved at once, one per SIMD lane, by
- * Gaussian elimination with partial pivoting chosen per lane.
- */
-
-/* A lane vector: GCC/Clang vector types where available, else one lane of plain C99. */
-#if (defined(__GNUC__) || defined(__clang__)) && !defined(ISORIDE_SCALAR)
-#define PAPER_ISO4_LANES 4
-typedef double paper_iso4_vd __attribute__((vector_size(8 * 4)));
-typedef long long paper_iso4_vl __attribute__((vector_size(8 * 4)));
-#define PAPER_ISO4_MASK(c) (c)      /* vector comparisons already give all-ones lanes */
-#define PAPER_ISO4_SEL(m, a, b) ((paper_iso4_vd)(((paper_iso4_vl)(a) & (m)) | ((paper_iso4_vl)(b) & ~(m))))
-static int paper_iso4_any(const paper_iso4_vl *m)
-{
-    long long out[4], any = 0;
-    int l;
-    memcpy(out, m, sizeof out);
-    for (l = 0; l < 4; ++l)
-        any |= out[l];
-    return any != 0;
-}
-#else
-#define PAPER_ISO4_LANES 1
-typedef double paper_iso4_vd;
-typedef long long paper_iso4_vl;
-#define PAPER_ISO4_MASK(c) (-(long long)(c))   /* 1/0 -> all ones/0, as a vector comparison gives */
-#define PAPER_ISO4_SEL(m, a, b) ((m) ? (a) : (b))
-#define paper_iso4_any(m) (*(m) != 0)
-#endif
-/* Solve Z x = r for PAPER_ISO4_LANES frequencies at once (1 right-hand side), r from
- * the road input; returns x in (xr, xi). Partial pivoting: the pivot row is chosen per lane and
- * swapped in by blending. */
-static void paper_iso4_solve1(const double *M, const double *C, const double *K,
-    const double *Khat, const double *Chat, const paper_iso4_vd *wp, const paper_iso4_vd *crp, const paper_iso4_vd *cip,
-    paper_iso4_vd xr[1][8], paper_iso4_vd xi[1][8])
-{
-    const paper_iso4_vd w = *wp, cr = *crp, ci = *cip;
-    paper_iso4_vd ar[8][8], ai[8][8], best, m, fr, fi, tr, ti, inv_re, inv_im, d;
-    paper_iso4_vl piv, gt, sel;
-    const paper_iso4_vd w2 = w * w;
-    int i, j;
-    for (i = 0; i < 8; ++i) {
-        for (j = 0; j < 8; ++j) {
-            ar[i][j] = K[i * 8 + j] - w2 * M[i * 8 + j];
-            ai[i][j] = w * C[i * 8 + j];
-        }
-        /* front + rear * exp(-i w p / V) */
-        xr[0][i] = Khat[2 * i] + Khat[2 * i + 1] * cr - w * Chat[2 * i + 1] * ci;
-        xi[0][i] = w * Chat[2 * i] + Khat[2 * i + 1] * ci + w * Chat[2 * i + 1] * cr;
-    }
-    /* column 0 */
-    best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 1) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 2) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[5][0] * ar[5][0] + ai[5][0] * ai[5][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][0] * ar[6][0] + ai[6][0] * ai[6][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][0] * ar[7][0] + ai[7][0] * ai[7][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 0; j < 8; ++j) {
-            tr = ar[0][j]; ar[0][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[0][j]; ai[0][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][0]; xr[j][0] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][0]; xi[j][0] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
-    inv_re = ar[0][0] * d;
-    inv_im = -ai[0][0] * d;
-    ar[0][0] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[0][0] = inv_im;
-    fr = ar[1][0] * inv_re - ai[1][0] * inv_im;
-    fi = ar[1][0] * inv_im + ai[1][0] * inv_re;
-    ar[1][1] = ar[1][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[1][1] = ai[1][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[1][2] = ar[1][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[1][2] = ai[1][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[1][3] = ar[1][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[1][3] = ai[1][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[1][4] = ar[1][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[1][4] = ai[1][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[1][5] = ar[1][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[1][5] = ai[1][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[1][6] = ar[1][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[1][6] = ai[1][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[1][7] = ar[1][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[1][7] = ai[1][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][1] = xr[0][1] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][1] = xi[0][1] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[2][0] * inv_re - ai[2][0] * inv_im;
-    fi = ar[2][0] * inv_im + ai[2][0] * inv_re;
-    ar[2][1] = ar[2][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[2][1] = ai[2][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[2][2] = ar[2][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[2][2] = ai[2][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[2][3] = ar[2][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[2][3] = ai[2][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[2][4] = ar[2][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[2][4] = ai[2][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[2][5] = ar[2][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[2][5] = ai[2][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[2][6] = ar[2][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[2][6] = ai[2][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[2][7] = ar[2][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[2][7] = ai[2][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][2] = xr[0][2] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][2] = xi[0][2] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[3][0] * inv_re - ai[3][0] * inv_im;
-    fi = ar[3][0] * inv_im + ai[3][0] * inv_re;
-    ar[3][1] = ar[3][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[3][1] = ai[3][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[3][2] = ar[3][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[3][2] = ai[3][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[3][3] = ar[3][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[3][3] = ai[3][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[3][4] = ar[3][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[3][4] = ai[3][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[3][5] = ar[3][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[3][5] = ai[3][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[3][6] = ar[3][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[3][6] = ai[3][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[3][7] = ar[3][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[3][7] = ai[3][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][3] = xr[0][3] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][3] = xi[0][3] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[4][0] * inv_re - ai[4][0] * inv_im;
-    fi = ar[4][0] * inv_im + ai[4][0] * inv_re;
-    ar[4][1] = ar[4][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[4][1] = ai[4][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[4][2] = ar[4][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[4][2] = ai[4][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[4][3] = ar[4][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[4][3] = ai[4][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[4][4] = ar[4][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[4][4] = ai[4][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[4][5] = ar[4][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[4][5] = ai[4][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[4][6] = ar[4][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[4][6] = ai[4][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[4][7] = ar[4][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[4][7] = ai[4][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][4] = xr[0][4] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[5][0] * inv_re - ai[5][0] * inv_im;
-    fi = ar[5][0] * inv_im + ai[5][0] * inv_re;
-    ar[5][1] = ar[5][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[5][1] = ai[5][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[5][2] = ar[5][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[5][2] = ai[5][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[5][3] = ar[5][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[5][3] = ai[5][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[5][4] = ar[5][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[5][4] = ai[5][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[5][5] = ar[5][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[5][5] = ai[5][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[5][6] = ar[5][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[5][6] = ai[5][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[5][7] = ar[5][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[5][7] = ai[5][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][5] = xi[0][5] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[6][0] * inv_re - ai[6][0] * inv_im;
-    fi = ar[6][0] * inv_im + ai[6][0] * inv_re;
-    ar[6][1] = ar[6][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[6][1] = ai[6][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[6][2] = ar[6][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[6][2] = ai[6][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[6][3] = ar[6][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[6][3] = ai[6][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[6][4] = ar[6][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[6][4] = ai[6][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[6][5] = ar[6][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[6][5] = ai[6][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[6][6] = ar[6][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[6][6] = ai[6][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[6][7] = ar[6][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[6][7] = ai[6][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][6] = xi[0][6] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[7][0] * inv_re - ai[7][0] * inv_im;
-    fi = ar[7][0] * inv_im + ai[7][0] * inv_re;
-    ar[7][1] = ar[7][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[7][1] = ai[7][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[7][2] = ar[7][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[7][2] = ai[7][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[7][3] = ar[7][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[7][3] = ai[7][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[7][4] = ar[7][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[7][4] = ai[7][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[7][5] = ar[7][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[7][5] = ai[7][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[7][6] = ar[7][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[7][6] = ai[7][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[7][7] = ar[7][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[7][7] = ai[7][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][7] = xi[0][7] - fr * xi[0][0] - fi * xr[0][0];
-    /* column 1 */
-    best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 2) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[5][1] * ar[5][1] + ai[5][1] * ai[5][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][1] * ar[6][1] + ai[6][1] * ai[6][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][1] * ar[7][1] + ai[7][1] * ai[7][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 1; j < 8; ++j) {
-            tr = ar[1][j]; ar[1][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[1][j]; ai[1][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][1]; xr[j][1] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][1]; xi[j][1] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
-    inv_re = ar[1][1] * d;
-    inv_im = -ai[1][1] * d;
-    ar[1][1] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[1][1] = inv_im;
-    fr = ar[2][1] * inv_re - ai[2][1] * inv_im;
-    fi = ar[2][1] * inv_im + ai[2][1] * inv_re;
-    ar[2][2] = ar[2][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[2][2] = ai[2][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[2][3] = ar[2][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[2][3] = ai[2][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[2][4] = ar[2][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[2][4] = ai[2][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[2][5] = ar[2][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[2][5] = ai[2][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[2][6] = ar[2][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[2][6] = ai[2][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[2][7] = ar[2][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[2][7] = ai[2][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][2] = xr[0][2] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][2] = xi[0][2] - fr * xi[0][1] - fi * xr[0][1];
-    fr = ar[3][1] * inv_re - ai[3][1] * inv_im;
-    fi = ar[3][1] * inv_im + ai[3][1] * inv_re;
-    ar[3][2] = ar[3][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[3][2] = ai[3][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[3][3] = ar[3][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[3][3] = ai[3][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[3][4] = ar[3][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[3][4] = ai[3][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[3][5] = ar[3][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[3][5] = ai[3][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[3][6] = ar[3][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[3][6] = ai[3][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[3][7] = ar[3][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[3][7] = ai[3][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][3] = xr[0][3] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][3] = xi[0][3] - fr * xi[0][1] - fi * xr[0][1];
-    fr = ar[4][1] * inv_re - ai[4][1] * inv_im;
-    fi = ar[4][1] * inv_im + ai[4][1] * inv_re;
-    ar[4][2] = ar[4][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[4][2] = ai[4][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[4][3] = ar[4][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[4][3] = ai[4][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[4][4] = ar[4][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[4][4] = ai[4][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[4][5] = ar[4][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[4][5] = ai[4][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[4][6] = ar[4][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[4][6] = ai[4][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[4][7] = ar[4][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[4][7] = ai[4][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][4] = xr[0][4] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
-    fr = ar[5][1] * inv_re - ai[5][1] * inv_im;
-    fi = ar[5][1] * inv_im + ai[5][1] * inv_re;
-    ar[5][2] = ar[5][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[5][2] = ai[5][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[5][3] = ar[5][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[5][3] = ai[5][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[5][4] = ar[5][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[5][4] = ai[5][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[5][5] = ar[5][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[5][5] = ai[5][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[5][6] = ar[5][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[5][6] = ai[5][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[5][7] = ar[5][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[5][7] = ai[5][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][5] = xi[0][5] - fr * xi[0][1] - fi * xr[0][1];
-    fr = ar[6][1] * inv_re - ai[6][1] * inv_im;
-    fi = ar[6][1] * inv_im + ai[6][1] * inv_re;
-    ar[6][2] = ar[6][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[6][2] = ai[6][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[6][3] = ar[6][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[6][3] = ai[6][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[6][4] = ar[6][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[6][4] = ai[6][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[6][5] = ar[6][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[6][5] = ai[6][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[6][6] = ar[6][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[6][6] = ai[6][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[6][7] = ar[6][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[6][7] = ai[6][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][6] = xi[0][6] - fr * xi[0][1] - fi * xr[0][1];
-    fr = ar[7][1] * inv_re - ai[7][1] * inv_im;
-    fi = ar[7][1] * inv_im + ai[7][1] * inv_re;
-    ar[7][2] = ar[7][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[7][2] = ai[7][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[7][3] = ar[7][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[7][3] = ai[7][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[7][4] = ar[7][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[7][4] = ai[7][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[7][5] = ar[7][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[7][5] = ai[7][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[7][6] = ar[7][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[7][6] = ai[7][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[7][7] = ar[7][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[7][7] = ai[7][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][7] = xi[0][7] - fr * xi[0][1] - fi * xr[0][1];
-    /* column 2 */
-    best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[5][2] * ar[5][2] + ai[5][2] * ai[5][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][2] * ar[6][2] + ai[6][2] * ai[6][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][2] * ar[7][2] + ai[7][2] * ai[7][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 2; j < 8; ++j) {
-            tr = ar[2][j]; ar[2][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[2][j]; ai[2][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][2]; xr[j][2] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][2]; xi[j][2] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
-    inv_re = ar[2][2] * d;
-    inv_im = -ai[2][2] * d;
-    ar[2][2] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[2][2] = inv_im;
-    fr = ar[3][2] * inv_re - ai[3][2] * inv_im;
-    fi = ar[3][2] * inv_im + ai[3][2] * inv_re;
-    ar[3][3] = ar[3][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[3][3] = ai[3][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[3][4] = ar[3][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[3][4] = ai[3][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[3][5] = ar[3][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[3][5] = ai[3][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[3][6] = ar[3][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[3][6] = ai[3][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[3][7] = ar[3][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[3][7] = ai[3][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][3] = xr[0][3] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][3] = xi[0][3] - fr * xi[0][2] - fi * xr[0][2];
-    fr = ar[4][2] * inv_re - ai[4][2] * inv_im;
-    fi = ar[4][2] * inv_im + ai[4][2] * inv_re;
-    ar[4][3] = ar[4][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[4][3] = ai[4][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[4][4] = ar[4][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[4][4] = ai[4][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[4][5] = ar[4][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[4][5] = ai[4][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[4][6] = ar[4][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[4][6] = ai[4][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[4][7] = ar[4][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[4][7] = ai[4][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][4] = xr[0][4] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
-    fr = ar[5][2] * inv_re - ai[5][2] * inv_im;
-    fi = ar[5][2] * inv_im + ai[5][2] * inv_re;
-    ar[5][3] = ar[5][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[5][3] = ai[5][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[5][4] = ar[5][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[5][4] = ai[5][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[5][5] = ar[5][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[5][5] = ai[5][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[5][6] = ar[5][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[5][6] = ai[5][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[5][7] = ar[5][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[5][7] = ai[5][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][5] = xi[0][5] - fr * xi[0][2] - fi * xr[0][2];
-    fr = ar[6][2] * inv_re - ai[6][2] * inv_im;
-    fi = ar[6][2] * inv_im + ai[6][2] * inv_re;
-    ar[6][3] = ar[6][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[6][3] = ai[6][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[6][4] = ar[6][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[6][4] = ai[6][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[6][5] = ar[6][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[6][5] = ai[6][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[6][6] = ar[6][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[6][6] = ai[6][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[6][7] = ar[6][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[6][7] = ai[6][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][6] = xi[0][6] - fr * xi[0][2] - fi * xr[0][2];
-    fr = ar[7][2] * inv_re - ai[7][2] * inv_im;
-    fi = ar[7][2] * inv_im + ai[7][2] * inv_re;
-    ar[7][3] = ar[7][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[7][3] = ai[7][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[7][4] = ar[7][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[7][4] = ai[7][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[7][5] = ar[7][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[7][5] = ai[7][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[7][6] = ar[7][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[7][6] = ai[7][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[7][7] = ar[7][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[7][7] = ai[7][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][7] = xi[0][7] - fr * xi[0][2] - fi * xr[0][2];
-    /* column 3 */
-    best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[5][3] * ar[5][3] + ai[5][3] * ai[5][3];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][3] * ar[6][3] + ai[6][3] * ai[6][3];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][3] * ar[7][3] + ai[7][3] * ai[7][3];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 3; j < 8; ++j) {
-            tr = ar[3][j]; ar[3][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[3][j]; ai[3][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][3]; xr[j][3] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][3]; xi[j][3] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
-    inv_re = ar[3][3] * d;
-    inv_im = -ai[3][3] * d;
-    ar[3][3] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[3][3] = inv_im;
-    fr = ar[4][3] * inv_re - ai[4][3] * inv_im;
-    fi = ar[4][3] * inv_im + ai[4][3] * inv_re;
-    ar[4][4] = ar[4][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[4][4] = ai[4][4] - fr * ai[3][4] - fi * ar[3][4];
-    ar[4][5] = ar[4][5] - fr * ar[3][5] + fi * ai[3][5];
-    ai[4][5] = ai[4][5] - fr * ai[3][5] - fi * ar[3][5];
-    ar[4][6] = ar[4][6] - fr * ar[3][6] + fi * ai[3][6];
-    ai[4][6] = ai[4][6] - fr * ai[3][6] - fi * ar[3][6];
-    ar[4][7] = ar[4][7] - fr * ar[3][7] + fi * ai[3][7];
-    ai[4][7] = ai[4][7] - fr * ai[3][7] - fi * ar[3][7];
-    xr[0][4] = xr[0][4] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
-    fr = ar[5][3] * inv_re - ai[5][3] * inv_im;
-    fi = ar[5][3] * inv_im + ai[5][3] * inv_re;
-    ar[5][4] = ar[5][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[5][4] = ai[5][4] - fr * ai[3][4] - fi * ar[3][4];
-    ar[5][5] = ar[5][5] - fr * ar[3][5] + fi * ai[3][5];
-    ai[5][5] = ai[5][5] - fr * ai[3][5] - fi * ar[3][5];
-    ar[5][6] = ar[5][6] - fr * ar[3][6] + fi * ai[3][6];
-    ai[5][6] = ai[5][6] - fr * ai[3][6] - fi * ar[3][6];
-    ar[5][7] = ar[5][7] - fr * ar[3][7] + fi * ai[3][7];
-    ai[5][7] = ai[5][7] - fr * ai[3][7] - fi * ar[3][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][5] = xi[0][5] - fr * xi[0][3] - fi * xr[0][3];
-    fr = ar[6][3] * inv_re - ai[6][3] * inv_im;
-    fi = ar[6][3] * inv_im + ai[6][3] * inv_re;
-    ar[6][4] = ar[6][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[6][4] = ai[6][4] - fr * ai[3][4] - fi * ar[3][4];
-    ar[6][5] = ar[6][5] - fr * ar[3][5] + fi * ai[3][5];
-    ai[6][5] = ai[6][5] - fr * ai[3][5] - fi * ar[3][5];
-    ar[6][6] = ar[6][6] - fr * ar[3][6] + fi * ai[3][6];
-    ai[6][6] = ai[6][6] - fr * ai[3][6] - fi * ar[3][6];
-    ar[6][7] = ar[6][7] - fr * ar[3][7] + fi * ai[3][7];
-    ai[6][7] = ai[6][7] - fr * ai[3][7] - fi * ar[3][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][6] = xi[0][6] - fr * xi[0][3] - fi * xr[0][3];
-    fr = ar[7][3] * inv_re - ai[7][3] * inv_im;
-    fi = ar[7][3] * inv_im + ai[7][3] * inv_re;
-    ar[7][4] = ar[7][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[7][4] = ai[7][4] - fr * ai[3][4] - fi * ar[3][4];
-    ar[7][5] = ar[7][5] - fr * ar[3][5] + fi * ai[3][5];
-    ai[7][5] = ai[7][5] - fr * ai[3][5] - fi * ar[3][5];
-    ar[7][6] = ar[7][6] - fr * ar[3][6] + fi * ai[3][6];
-    ai[7][6] = ai[7][6] - fr * ai[3][6] - fi * ar[3][6];
-    ar[7][7] = ar[7][7] - fr * ar[3][7] + fi * ai[3][7];
-    ai[7][7] = ai[7][7] - fr * ai[3][7] - fi * ar[3][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][7] = xi[0][7] - fr * xi[0][3] - fi * xr[0][3];
-    /* column 4 */
-    best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[5][4] * ar[5][4] + ai[5][4] * ai[5][4];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][4] * ar[6][4] + ai[6][4] * ai[6][4];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][4] * ar[7][4] + ai[7][4] * ai[7][4];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 4; j < 8; ++j) {
-            tr = ar[4][j]; ar[4][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[4][j]; ai[4][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][4]; xr[j][4] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][4]; xi[j][4] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
-    inv_re = ar[4][4] * d;
-    inv_im = -ai[4][4] * d;
-    ar[4][4] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[4][4] = inv_im;
-    fr = ar[5][4] * inv_re - ai[5][4] * inv_im;
-    fi = ar[5][4] * inv_im + ai[5][4] * inv_re;
-    ar[5][5] = ar[5][5] - fr * ar[4][5] + fi * ai[4][5];
-    ai[5][5] = ai[5][5] - fr * ai[4][5] - fi * ar[4][5];
-    ar[5][6] = ar[5][6] - fr * ar[4][6] + fi * ai[4][6];
-    ai[5][6] = ai[5][6] - fr * ai[4][6] - fi * ar[4][6];
-    ar[5][7] = ar[5][7] - fr * ar[4][7] + fi * ai[4][7];
-    ai[5][7] = ai[5][7] - fr * ai[4][7] - fi * ar[4][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][4] + fi * xi[0][4];
-    xi[0][5] = xi[0][5] - fr * xi[0][4] - fi * xr[0][4];
-    fr = ar[6][4] * inv_re - ai[6][4] * inv_im;
-    fi = ar[6][4] * inv_im + ai[6][4] * inv_re;
-    ar[6][5] = ar[6][5] - fr * ar[4][5] + fi * ai[4][5];
-    ai[6][5] = ai[6][5] - fr * ai[4][5] - fi * ar[4][5];
-    ar[6][6] = ar[6][6] - fr * ar[4][6] + fi * ai[4][6];
-    ai[6][6] = ai[6][6] - fr * ai[4][6] - fi * ar[4][6];
-    ar[6][7] = ar[6][7] - fr * ar[4][7] + fi * ai[4][7];
-    ai[6][7] = ai[6][7] - fr * ai[4][7] - fi * ar[4][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][4] + fi * xi[0][4];
-    xi[0][6] = xi[0][6] - fr * xi[0][4] - fi * xr[0][4];
-    fr = ar[7][4] * inv_re - ai[7][4] * inv_im;
-    fi = ar[7][4] * inv_im + ai[7][4] * inv_re;
-    ar[7][5] = ar[7][5] - fr * ar[4][5] + fi * ai[4][5];
-    ai[7][5] = ai[7][5] - fr * ai[4][5] - fi * ar[4][5];
-    ar[7][6] = ar[7][6] - fr * ar[4][6] + fi * ai[4][6];
-    ai[7][6] = ai[7][6] - fr * ai[4][6] - fi * ar[4][6];
-    ar[7][7] = ar[7][7] - fr * ar[4][7] + fi * ai[4][7];
-    ai[7][7] = ai[7][7] - fr * ai[4][7] - fi * ar[4][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][4] + fi * xi[0][4];
-    xi[0][7] = xi[0][7] - fr * xi[0][4] - fi * xr[0][4];
-    /* column 5 */
-    best = ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[6][5] * ar[6][5] + ai[6][5] * ai[6][5];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][5] * ar[7][5] + ai[7][5] * ai[7][5];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 5; j < 8; ++j) {
-            tr = ar[5][j]; ar[5][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[5][j]; ai[5][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][5]; xr[j][5] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][5]; xi[j][5] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5]);
-    inv_re = ar[5][5] * d;
-    inv_im = -ai[5][5] * d;
-    ar[5][5] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[5][5] = inv_im;
-    fr = ar[6][5] * inv_re - ai[6][5] * inv_im;
-    fi = ar[6][5] * inv_im + ai[6][5] * inv_re;
-    ar[6][6] = ar[6][6] - fr * ar[5][6] + fi * ai[5][6];
-    ai[6][6] = ai[6][6] - fr * ai[5][6] - fi * ar[5][6];
-    ar[6][7] = ar[6][7] - fr * ar[5][7] + fi * ai[5][7];
-    ai[6][7] = ai[6][7] - fr * ai[5][7] - fi * ar[5][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][5] + fi * xi[0][5];
-    xi[0][6] = xi[0][6] - fr * xi[0][5] - fi * xr[0][5];
-    fr = ar[7][5] * inv_re - ai[7][5] * inv_im;
-    fi = ar[7][5] * inv_im + ai[7][5] * inv_re;
-    ar[7][6] = ar[7][6] - fr * ar[5][6] + fi * ai[5][6];
-    ai[7][6] = ai[7][6] - fr * ai[5][6] - fi * ar[5][6];
-    ar[7][7] = ar[7][7] - fr * ar[5][7] + fi * ai[5][7];
-    ai[7][7] = ai[7][7] - fr * ai[5][7] - fi * ar[5][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][5] + fi * xi[0][5];
-    xi[0][7] = xi[0][7] - fr * xi[0][5] - fi * xr[0][5];
-    /* column 6 */
-    best = ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[7][6] * ar[7][6] + ai[7][6] * ai[7][6];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 6; j < 8; ++j) {
-            tr = ar[6][j]; ar[6][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[6][j]; ai[6][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][6]; xr[j][6] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][6]; xi[j][6] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6]);
-    inv_re = ar[6][6] * d;
-    inv_im = -ai[6][6] * d;
-    ar[6][6] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[6][6] = inv_im;
-    fr = ar[7][6] * inv_re - ai[7][6] * inv_im;
-    fi = ar[7][6] * inv_im + ai[7][6] * inv_re;
-    ar[7][7] = ar[7][7] - fr * ar[6][7] + fi * ai[6][7];
-    ai[7][7] = ai[7][7] - fr * ai[6][7] - fi * ar[6][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][6] + fi * xi[0][6];
-    xi[0][7] = xi[0][7] - fr * xi[0][6] - fi * xr[0][6];
-    /* column 7 */
-    best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 7; j < 8; ++j) {
-            tr = ar[7][j]; ar[7][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[7][j]; ai[7][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][7]; xr[j][7] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][7]; xi[j][7] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7]);
-    inv_re = ar[7][7] * d;
-    inv_im = -ai[7][7] * d;
-    ar[7][7] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[7][7] = inv_im;
-    /* back substitution */
-    tr = xr[0][7];
-    ti = xi[0][7];
-    xr[0][7] = tr * ar[7][7] - ti * ai[7][7];
-    xi[0][7] = tr * ai[7][7] + ti * ar[7][7];
-    tr = xr[0][6];
-    ti = xi[0][6];
-    tr = tr - ar[6][7] * xr[0][7] + ai[6][7] * xi[0][7];
-    ti = ti - ar[6][7] * xi[0][7] - ai[6][7] * xr[0][7];
-    xr[0][6] = tr * ar[6][6] - ti * ai[6][6];
-    xi[0][6] = tr * ai[6][6] + ti * ar[6][6];
-    tr = xr[0][5];
-    ti = xi[0][5];
-    tr = tr - ar[5][6] * xr[0][6] + ai[5][6] * xi[0][6];
-    ti = ti - ar[5][6] * xi[0][6] - ai[5][6] * xr[0][6];
-    tr = tr - ar[5][7] * xr[0][7] + ai[5][7] * xi[0][7];
-    ti = ti - ar[5][7] * xi[0][7] - ai[5][7] * xr[0][7];
-    xr[0][5] = tr * ar[5][5] - ti * ai[5][5];
-    xi[0][5] = tr * ai[5][5] + ti * ar[5][5];
-    tr = xr[0][4];
-    ti = xi[0][4];
-    tr = tr - ar[4][5] * xr[0][5] + ai[4][5] * xi[0][5];
-    ti = ti - ar[4][5] * xi[0][5] - ai[4][5] * xr[0][5];
-    tr = tr - ar[4][6] * xr[0][6] + ai[4][6] * xi[0][6];
-    ti = ti - ar[4][6] * xi[0][6] - ai[4][6] * xr[0][6];
-    tr = tr - ar[4][7] * xr[0][7] + ai[4][7] * xi[0][7];
-    ti = ti - ar[4][7] * xi[0][7] - ai[4][7] * xr[0][7];
-    xr[0][4] = tr * ar[4][4] - ti * ai[4][4];
-    xi[0][4] = tr * ai[4][4] + ti * ar[4][4];
-    tr = xr[0][3];
-    ti = xi[0][3];
-    tr = tr - ar[3][4] * xr[0][4] + ai[3][4] * xi[0][4];
-    ti = ti - ar[3][4] * xi[0][4] - ai[3][4] * xr[0][4];
-    tr = tr - ar[3][5] * xr[0][5] + ai[3][5] * xi[0][5];
-    ti = ti - ar[3][5] * xi[0][5] - ai[3][5] * xr[0][5];
-    tr = tr - ar[3][6] * xr[0][6] + ai[3][6] * xi[0][6];
-    ti = ti - ar[3][6] * xi[0][6] - ai[3][6] * xr[0][6];
-    tr = tr - ar[3][7] * xr[0][7] + ai[3][7] * xi[0][7];
-    ti = ti - ar[3][7] * xi[0][7] - ai[3][7] * xr[0][7];
-    xr[0][3] = tr * ar[3][3] - ti * ai[3][3];
-    xi[0][3] = tr * ai[3][3] + ti * ar[3][3];
-    tr = xr[0][2];
-    ti = xi[0][2];
-    tr = tr - ar[2][3] * xr[0][3] + ai[2][3] * xi[0][3];
-    ti = ti - ar[2][3] * xi[0][3] - ai[2][3] * xr[0][3];
-    tr = tr - ar[2][4] * xr[0][4] + ai[2][4] * xi[0][4];
-    ti = ti - ar[2][4] * xi[0][4] - ai[2][4] * xr[0][4];
-    tr = tr - ar[2][5] * xr[0][5] + ai[2][5] * xi[0][5];
-    ti = ti - ar[2][5] * xi[0][5] - ai[2][5] * xr[0][5];
-    tr = tr - ar[2][6] * xr[0][6] + ai[2][6] * xi[0][6];
-    ti = ti - ar[2][6] * xi[0][6] - ai[2][6] * xr[0][6];
-    tr = tr - ar[2][7] * xr[0][7] + ai[2][7] * xi[0][7];
-    ti = ti - ar[2][7] * xi[0][7] - ai[2][7] * xr[0][7];
-    xr[0][2] = tr * ar[2][2] - ti * ai[2][2];
-    xi[0][2] = tr * ai[2][2] + ti * ar[2][2];
-    tr = xr[0][1];
-    ti = xi[0][1];
-    tr = tr - ar[1][2] * xr[0][2] + ai[1][2] * xi[0][2];
-    ti = ti - ar[1][2] * xi[0][2] - ai[1][2] * xr[0][2];
-    tr = tr - ar[1][3] * xr[0][3] + ai[1][3] * xi[0][3];
-    ti = ti - ar[1][3] * xi[0][3] - ai[1][3] * xr[0][3];
-    tr = tr - ar[1][4] * xr[0][4] + ai[1][4] * xi[0][4];
-    ti = ti - ar[1][4] * xi[0][4] - ai[1][4] * xr[0][4];
-    tr = tr - ar[1][5] * xr[0][5] + ai[1][5] * xi[0][5];
-    ti = ti - ar[1][5] * xi[0][5] - ai[1][5] * xr[0][5];
-    tr = tr - ar[1][6] * xr[0][6] + ai[1][6] * xi[0][6];
-    ti = ti - ar[1][6] * xi[0][6] - ai[1][6] * xr[0][6];
-    tr = tr - ar[1][7] * xr[0][7] + ai[1][7] * xi[0][7];
-    ti = ti - ar[1][7] * xi[0][7] - ai[1][7] * xr[0][7];
-    xr[0][1] = tr * ar[1][1] - ti * ai[1][1];
-    xi[0][1] = tr * ai[1][1] + ti * ar[1][1];
-    tr = xr[0][0];
-    ti = xi[0][0];
-    tr = tr - ar[0][1] * xr[0][1] + ai[0][1] * xi[0][1];
-    ti = ti - ar[0][1] * xi[0][1] - ai[0][1] * xr[0][1];
-    tr = tr - ar[0][2] * xr[0][2] + ai[0][2] * xi[0][2];
-    ti = ti - ar[0][2] * xi[0][2] - ai[0][2] * xr[0][2];
-    tr = tr - ar[0][3] * xr[0][3] + ai[0][3] * xi[0][3];
-    ti = ti - ar[0][3] * xi[0][3] - ai[0][3] * xr[0][3];
-    tr = tr - ar[0][4] * xr[0][4] + ai[0][4] * xi[0][4];
-    ti = ti - ar[0][4] * xi[0][4] - ai[0][4] * xr[0][4];
-    tr = tr - ar[0][5] * xr[0][5] + ai[0][5] * xi[0][5];
-    ti = ti - ar[0][5] * xi[0][5] - ai[0][5] * xr[0][5];
-    tr = tr - ar[0][6] * xr[0][6] + ai[0][6] * xi[0][6];
-    ti = ti - ar[0][6] * xi[0][6] - ai[0][6] * xr[0][6];
-    tr = tr - ar[0][7] * xr[0][7] + ai[0][7] * xi[0][7];
-    ti = ti - ar[0][7] * xi[0][7] - ai[0][7] * xr[0][7];
-    xr[0][0] = tr * ar[0][0] - ti * ai[0][0];
-    xi[0][0] = tr * ai[0][0] + ti * ar[0][0];
-}
-
-/* Solve Z x = r for PAPER_ISO4_LANES frequencies at once (2 right-hand sides), r from
- * the road input; returns x in (xr, xi). Partial pivoting: the pivot row is chosen per lane and
- * swapped in by blending. */
-static void paper_iso4_solve2(const double *M, const double *C, const double *K,
-    const double *Khat, const double *Chat, const paper_iso4_vd *wp, const paper_iso4_vd *crp, const paper_iso4_vd *cip,
-    paper_iso4_vd xr[2][8], paper_iso4_vd xi[2][8])
-{
-    const paper_iso4_vd w = *wp, cr = *crp, ci = *cip;
-    paper_iso4_vd ar[8][8], ai[8][8], best, m, fr, fi, tr, ti, inv_re, inv_im, d;
-    paper_iso4_vl piv, gt, sel;
-    const paper_iso4_vd w2 = w * w;
-    int i, j;
-    for (i = 0; i < 8; ++i) {
-        for (j = 0; j < 8; ++j) {
-            ar[i][j] = K[i * 8 + j] - w2 * M[i * 8 + j];
-            ai[i][j] = w * C[i * 8 + j];
-        }
-        xr[0][i] = Khat[2 * i] + 0 * w;
-        xi[0][i] = w * Chat[2 * i];
-        xr[1][i] = Khat[2 * i + 1] + 0 * w;
-        xi[1][i] = w * Chat[2 * i + 1];
-        (void)cr;
-        (void)ci;
-    }
-    /* column 0 */
-    best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 1) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 2) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[5][0] * ar[5][0] + ai[5][0] * ai[5][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][0] * ar[6][0] + ai[6][0] * ai[6][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][0] * ar[7][0] + ai[7][0] * ai[7][0];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 1; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 0; j < 8; ++j) {
-            tr = ar[0][j]; ar[0][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[0][j]; ai[0][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][0]; xr[j][0] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][0]; xi[j][0] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
-    inv_re = ar[0][0] * d;
-    inv_im = -ai[0][0] * d;
-    ar[0][0] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[0][0] = inv_im;
-    fr = ar[1][0] * inv_re - ai[1][0] * inv_im;
-    fi = ar[1][0] * inv_im + ai[1][0] * inv_re;
-    ar[1][1] = ar[1][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[1][1] = ai[1][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[1][2] = ar[1][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[1][2] = ai[1][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[1][3] = ar[1][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[1][3] = ai[1][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[1][4] = ar[1][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[1][4] = ai[1][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[1][5] = ar[1][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[1][5] = ai[1][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[1][6] = ar[1][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[1][6] = ai[1][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[1][7] = ar[1][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[1][7] = ai[1][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][1] = xr[0][1] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][1] = xi[0][1] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][1] = xr[1][1] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][1] = xi[1][1] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[2][0] * inv_re - ai[2][0] * inv_im;
-    fi = ar[2][0] * inv_im + ai[2][0] * inv_re;
-    ar[2][1] = ar[2][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[2][1] = ai[2][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[2][2] = ar[2][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[2][2] = ai[2][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[2][3] = ar[2][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[2][3] = ai[2][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[2][4] = ar[2][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[2][4] = ai[2][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[2][5] = ar[2][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[2][5] = ai[2][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[2][6] = ar[2][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[2][6] = ai[2][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[2][7] = ar[2][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[2][7] = ai[2][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][2] = xr[0][2] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][2] = xi[0][2] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][2] = xr[1][2] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][2] = xi[1][2] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[3][0] * inv_re - ai[3][0] * inv_im;
-    fi = ar[3][0] * inv_im + ai[3][0] * inv_re;
-    ar[3][1] = ar[3][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[3][1] = ai[3][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[3][2] = ar[3][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[3][2] = ai[3][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[3][3] = ar[3][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[3][3] = ai[3][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[3][4] = ar[3][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[3][4] = ai[3][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[3][5] = ar[3][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[3][5] = ai[3][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[3][6] = ar[3][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[3][6] = ai[3][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[3][7] = ar[3][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[3][7] = ai[3][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][3] = xr[0][3] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][3] = xi[0][3] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][3] = xr[1][3] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][3] = xi[1][3] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[4][0] * inv_re - ai[4][0] * inv_im;
-    fi = ar[4][0] * inv_im + ai[4][0] * inv_re;
-    ar[4][1] = ar[4][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[4][1] = ai[4][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[4][2] = ar[4][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[4][2] = ai[4][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[4][3] = ar[4][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[4][3] = ai[4][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[4][4] = ar[4][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[4][4] = ai[4][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[4][5] = ar[4][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[4][5] = ai[4][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[4][6] = ar[4][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[4][6] = ai[4][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[4][7] = ar[4][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[4][7] = ai[4][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][4] = xr[0][4] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][4] = xr[1][4] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][4] = xi[1][4] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[5][0] * inv_re - ai[5][0] * inv_im;
-    fi = ar[5][0] * inv_im + ai[5][0] * inv_re;
-    ar[5][1] = ar[5][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[5][1] = ai[5][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[5][2] = ar[5][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[5][2] = ai[5][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[5][3] = ar[5][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[5][3] = ai[5][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[5][4] = ar[5][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[5][4] = ai[5][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[5][5] = ar[5][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[5][5] = ai[5][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[5][6] = ar[5][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[5][6] = ai[5][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[5][7] = ar[5][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[5][7] = ai[5][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][5] = xi[0][5] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][5] = xr[1][5] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][5] = xi[1][5] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[6][0] * inv_re - ai[6][0] * inv_im;
-    fi = ar[6][0] * inv_im + ai[6][0] * inv_re;
-    ar[6][1] = ar[6][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[6][1] = ai[6][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[6][2] = ar[6][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[6][2] = ai[6][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[6][3] = ar[6][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[6][3] = ai[6][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[6][4] = ar[6][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[6][4] = ai[6][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[6][5] = ar[6][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[6][5] = ai[6][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[6][6] = ar[6][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[6][6] = ai[6][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[6][7] = ar[6][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[6][7] = ai[6][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][6] = xi[0][6] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][6] = xr[1][6] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][6] = xi[1][6] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[7][0] * inv_re - ai[7][0] * inv_im;
-    fi = ar[7][0] * inv_im + ai[7][0] * inv_re;
-    ar[7][1] = ar[7][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[7][1] = ai[7][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[7][2] = ar[7][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[7][2] = ai[7][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[7][3] = ar[7][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[7][3] = ai[7][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[7][4] = ar[7][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[7][4] = ai[7][4] - fr * ai[0][4] - fi * ar[0][4];
-    ar[7][5] = ar[7][5] - fr * ar[0][5] + fi * ai[0][5];
-    ai[7][5] = ai[7][5] - fr * ai[0][5] - fi * ar[0][5];
-    ar[7][6] = ar[7][6] - fr * ar[0][6] + fi * ai[0][6];
-    ai[7][6] = ai[7][6] - fr * ai[0][6] - fi * ar[0][6];
-    ar[7][7] = ar[7][7] - fr * ar[0][7] + fi * ai[0][7];
-    ai[7][7] = ai[7][7] - fr * ai[0][7] - fi * ar[0][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][7] = xi[0][7] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][7] = xr[1][7] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][7] = xi[1][7] - fr * xi[1][0] - fi * xr[1][0];
-    /* column 1 */
-    best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 2) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[5][1] * ar[5][1] + ai[5][1] * ai[5][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][1] * ar[6][1] + ai[6][1] * ai[6][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][1] * ar[7][1] + ai[7][1] * ai[7][1];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 2; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 1; j < 8; ++j) {
-            tr = ar[1][j]; ar[1][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[1][j]; ai[1][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][1]; xr[j][1] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][1]; xi[j][1] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
-    inv_re = ar[1][1] * d;
-    inv_im = -ai[1][1] * d;
-    ar[1][1] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[1][1] = inv_im;
-    fr = ar[2][1] * inv_re - ai[2][1] * inv_im;
-    fi = ar[2][1] * inv_im + ai[2][1] * inv_re;
-    ar[2][2] = ar[2][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[2][2] = ai[2][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[2][3] = ar[2][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[2][3] = ai[2][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[2][4] = ar[2][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[2][4] = ai[2][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[2][5] = ar[2][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[2][5] = ai[2][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[2][6] = ar[2][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[2][6] = ai[2][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[2][7] = ar[2][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[2][7] = ai[2][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][2] = xr[0][2] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][2] = xi[0][2] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][2] = xr[1][2] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][2] = xi[1][2] - fr * xi[1][1] - fi * xr[1][1];
-    fr = ar[3][1] * inv_re - ai[3][1] * inv_im;
-    fi = ar[3][1] * inv_im + ai[3][1] * inv_re;
-    ar[3][2] = ar[3][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[3][2] = ai[3][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[3][3] = ar[3][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[3][3] = ai[3][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[3][4] = ar[3][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[3][4] = ai[3][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[3][5] = ar[3][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[3][5] = ai[3][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[3][6] = ar[3][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[3][6] = ai[3][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[3][7] = ar[3][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[3][7] = ai[3][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][3] = xr[0][3] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][3] = xi[0][3] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][3] = xr[1][3] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][3] = xi[1][3] - fr * xi[1][1] - fi * xr[1][1];
-    fr = ar[4][1] * inv_re - ai[4][1] * inv_im;
-    fi = ar[4][1] * inv_im + ai[4][1] * inv_re;
-    ar[4][2] = ar[4][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[4][2] = ai[4][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[4][3] = ar[4][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[4][3] = ai[4][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[4][4] = ar[4][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[4][4] = ai[4][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[4][5] = ar[4][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[4][5] = ai[4][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[4][6] = ar[4][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[4][6] = ai[4][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[4][7] = ar[4][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[4][7] = ai[4][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][4] = xr[0][4] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][4] = xr[1][4] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][4] = xi[1][4] - fr * xi[1][1] - fi * xr[1][1];
-    fr = ar[5][1] * inv_re - ai[5][1] * inv_im;
-    fi = ar[5][1] * inv_im + ai[5][1] * inv_re;
-    ar[5][2] = ar[5][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[5][2] = ai[5][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[5][3] = ar[5][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[5][3] = ai[5][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[5][4] = ar[5][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[5][4] = ai[5][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[5][5] = ar[5][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[5][5] = ai[5][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[5][6] = ar[5][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[5][6] = ai[5][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[5][7] = ar[5][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[5][7] = ai[5][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][5] = xi[0][5] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][5] = xr[1][5] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][5] = xi[1][5] - fr * xi[1][1] - fi * xr[1][1];
-    fr = ar[6][1] * inv_re - ai[6][1] * inv_im;
-    fi = ar[6][1] * inv_im + ai[6][1] * inv_re;
-    ar[6][2] = ar[6][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[6][2] = ai[6][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[6][3] = ar[6][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[6][3] = ai[6][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[6][4] = ar[6][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[6][4] = ai[6][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[6][5] = ar[6][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[6][5] = ai[6][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[6][6] = ar[6][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[6][6] = ai[6][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[6][7] = ar[6][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[6][7] = ai[6][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][6] = xi[0][6] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][6] = xr[1][6] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][6] = xi[1][6] - fr * xi[1][1] - fi * xr[1][1];
-    fr = ar[7][1] * inv_re - ai[7][1] * inv_im;
-    fi = ar[7][1] * inv_im + ai[7][1] * inv_re;
-    ar[7][2] = ar[7][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[7][2] = ai[7][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[7][3] = ar[7][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[7][3] = ai[7][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[7][4] = ar[7][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[7][4] = ai[7][4] - fr * ai[1][4] - fi * ar[1][4];
-    ar[7][5] = ar[7][5] - fr * ar[1][5] + fi * ai[1][5];
-    ai[7][5] = ai[7][5] - fr * ai[1][5] - fi * ar[1][5];
-    ar[7][6] = ar[7][6] - fr * ar[1][6] + fi * ai[1][6];
-    ai[7][6] = ai[7][6] - fr * ai[1][6] - fi * ar[1][6];
-    ar[7][7] = ar[7][7] - fr * ar[1][7] + fi * ai[1][7];
-    ai[7][7] = ai[7][7] - fr * ai[1][7] - fi * ar[1][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][7] = xi[0][7] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][7] = xr[1][7] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][7] = xi[1][7] - fr * xi[1][1] - fi * xr[1][1];
-    /* column 2 */
-    best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[5][2] * ar[5][2] + ai[5][2] * ai[5][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][2] * ar[6][2] + ai[6][2] * ai[6][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][2] * ar[7][2] + ai[7][2] * ai[7][2];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 3; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 2; j < 8; ++j) {
-            tr = ar[2][j]; ar[2][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[2][j]; ai[2][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][2]; xr[j][2] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][2]; xi[j][2] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
-    inv_re = ar[2][2] * d;
-    inv_im = -ai[2][2] * d;
-    ar[2][2] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[2][2] = inv_im;
-    fr = ar[3][2] * inv_re - ai[3][2] * inv_im;
-    fi = ar[3][2] * inv_im + ai[3][2] * inv_re;
-    ar[3][3] = ar[3][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[3][3] = ai[3][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[3][4] = ar[3][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[3][4] = ai[3][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[3][5] = ar[3][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[3][5] = ai[3][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[3][6] = ar[3][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[3][6] = ai[3][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[3][7] = ar[3][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[3][7] = ai[3][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][3] = xr[0][3] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][3] = xi[0][3] - fr * xi[0][2] - fi * xr[0][2];
-    xr[1][3] = xr[1][3] - fr * xr[1][2] + fi * xi[1][2];
-    xi[1][3] = xi[1][3] - fr * xi[1][2] - fi * xr[1][2];
-    fr = ar[4][2] * inv_re - ai[4][2] * inv_im;
-    fi = ar[4][2] * inv_im + ai[4][2] * inv_re;
-    ar[4][3] = ar[4][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[4][3] = ai[4][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[4][4] = ar[4][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[4][4] = ai[4][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[4][5] = ar[4][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[4][5] = ai[4][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[4][6] = ar[4][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[4][6] = ai[4][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[4][7] = ar[4][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[4][7] = ai[4][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][4] = xr[0][4] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
-    xr[1][4] = xr[1][4] - fr * xr[1][2] + fi * xi[1][2];
-    xi[1][4] = xi[1][4] - fr * xi[1][2] - fi * xr[1][2];
-    fr = ar[5][2] * inv_re - ai[5][2] * inv_im;
-    fi = ar[5][2] * inv_im + ai[5][2] * inv_re;
-    ar[5][3] = ar[5][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[5][3] = ai[5][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[5][4] = ar[5][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[5][4] = ai[5][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[5][5] = ar[5][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[5][5] = ai[5][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[5][6] = ar[5][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[5][6] = ai[5][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[5][7] = ar[5][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[5][7] = ai[5][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][5] = xi[0][5] - fr * xi[0][2] - fi * xr[0][2];
-    xr[1][5] = xr[1][5] - fr * xr[1][2] + fi * xi[1][2];
-    xi[1][5] = xi[1][5] - fr * xi[1][2] - fi * xr[1][2];
-    fr = ar[6][2] * inv_re - ai[6][2] * inv_im;
-    fi = ar[6][2] * inv_im + ai[6][2] * inv_re;
-    ar[6][3] = ar[6][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[6][3] = ai[6][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[6][4] = ar[6][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[6][4] = ai[6][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[6][5] = ar[6][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[6][5] = ai[6][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[6][6] = ar[6][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[6][6] = ai[6][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[6][7] = ar[6][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[6][7] = ai[6][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][6] = xi[0][6] - fr * xi[0][2] - fi * xr[0][2];
-    xr[1][6] = xr[1][6] - fr * xr[1][2] + fi * xi[1][2];
-    xi[1][6] = xi[1][6] - fr * xi[1][2] - fi * xr[1][2];
-    fr = ar[7][2] * inv_re - ai[7][2] * inv_im;
-    fi = ar[7][2] * inv_im + ai[7][2] * inv_re;
-    ar[7][3] = ar[7][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[7][3] = ai[7][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[7][4] = ar[7][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[7][4] = ai[7][4] - fr * ai[2][4] - fi * ar[2][4];
-    ar[7][5] = ar[7][5] - fr * ar[2][5] + fi * ai[2][5];
-    ai[7][5] = ai[7][5] - fr * ai[2][5] - fi * ar[2][5];
-    ar[7][6] = ar[7][6] - fr * ar[2][6] + fi * ai[2][6];
-    ai[7][6] = ai[7][6] - fr * ai[2][6] - fi * ar[2][6];
-    ar[7][7] = ar[7][7] - fr * ar[2][7] + fi * ai[2][7];
-    ai[7][7] = ai[7][7] - fr * ai[2][7] - fi * ar[2][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][7] = xi[0][7] - fr * xi[0][2] - fi * xr[0][2];
-    xr[1][7] = xr[1][7] - fr * xr[1][2] + fi * xi[1][2];
-    xi[1][7] = xi[1][7] - fr * xi[1][2] - fi * xr[1][2];
-    /* column 3 */
-    best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[5][3] * ar[5][3] + ai[5][3] * ai[5][3];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][3] * ar[6][3] + ai[6][3] * ai[6][3];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][3] * ar[7][3] + ai[7][3] * ai[7][3];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 4; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 3; j < 8; ++j) {
-            tr = ar[3][j]; ar[3][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[3][j]; ai[3][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][3]; xr[j][3] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][3]; xi[j][3] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
-    inv_re = ar[3][3] * d;
-    inv_im = -ai[3][3] * d;
-    ar[3][3] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[3][3] = inv_im;
-    fr = ar[4][3] * inv_re - ai[4][3] * inv_im;
-    fi = ar[4][3] * inv_im + ai[4][3] * inv_re;
-    ar[4][4] = ar[4][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[4][4] = ai[4][4] - fr * ai[3][4] - fi * ar[3][4];
-    ar[4][5] = ar[4][5] - fr * ar[3][5] + fi * ai[3][5];
-    ai[4][5] = ai[4][5] - fr * ai[3][5] - fi * ar[3][5];
-    ar[4][6] = ar[4][6] - fr * ar[3][6] + fi * ai[3][6];
-    ai[4][6] = ai[4][6] - fr * ai[3][6] - fi * ar[3][6];
-    ar[4][7] = ar[4][7] - fr * ar[3][7] + fi * ai[3][7];
-    ai[4][7] = ai[4][7] - fr * ai[3][7] - fi * ar[3][7];
-    xr[0][4] = xr[0][4] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
-    xr[1][4] = xr[1][4] - fr * xr[1][3] + fi * xi[1][3];
-    xi[1][4] = xi[1][4] - fr * xi[1][3] - fi * xr[1][3];
-    fr = ar[5][3] * inv_re - ai[5][3] * inv_im;
-    fi = ar[5][3] * inv_im + ai[5][3] * inv_re;
-    ar[5][4] = ar[5][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[5][4] = ai[5][4] - fr * ai[3][4] - fi * ar[3][4];
-    ar[5][5] = ar[5][5] - fr * ar[3][5] + fi * ai[3][5];
-    ai[5][5] = ai[5][5] - fr * ai[3][5] - fi * ar[3][5];
-    ar[5][6] = ar[5][6] - fr * ar[3][6] + fi * ai[3][6];
-    ai[5][6] = ai[5][6] - fr * ai[3][6] - fi * ar[3][6];
-    ar[5][7] = ar[5][7] - fr * ar[3][7] + fi * ai[3][7];
-    ai[5][7] = ai[5][7] - fr * ai[3][7] - fi * ar[3][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][5] = xi[0][5] - fr * xi[0][3] - fi * xr[0][3];
-    xr[1][5] = xr[1][5] - fr * xr[1][3] + fi * xi[1][3];
-    xi[1][5] = xi[1][5] - fr * xi[1][3] - fi * xr[1][3];
-    fr = ar[6][3] * inv_re - ai[6][3] * inv_im;
-    fi = ar[6][3] * inv_im + ai[6][3] * inv_re;
-    ar[6][4] = ar[6][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[6][4] = ai[6][4] - fr * ai[3][4] - fi * ar[3][4];
-    ar[6][5] = ar[6][5] - fr * ar[3][5] + fi * ai[3][5];
-    ai[6][5] = ai[6][5] - fr * ai[3][5] - fi * ar[3][5];
-    ar[6][6] = ar[6][6] - fr * ar[3][6] + fi * ai[3][6];
-    ai[6][6] = ai[6][6] - fr * ai[3][6] - fi * ar[3][6];
-    ar[6][7] = ar[6][7] - fr * ar[3][7] + fi * ai[3][7];
-    ai[6][7] = ai[6][7] - fr * ai[3][7] - fi * ar[3][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][6] = xi[0][6] - fr * xi[0][3] - fi * xr[0][3];
-    xr[1][6] = xr[1][6] - fr * xr[1][3] + fi * xi[1][3];
-    xi[1][6] = xi[1][6] - fr * xi[1][3] - fi * xr[1][3];
-    fr = ar[7][3] * inv_re - ai[7][3] * inv_im;
-    fi = ar[7][3] * inv_im + ai[7][3] * inv_re;
-    ar[7][4] = ar[7][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[7][4] = ai[7][4] - fr * ai[3][4] - fi * ar[3][4];
-    ar[7][5] = ar[7][5] - fr * ar[3][5] + fi * ai[3][5];
-    ai[7][5] = ai[7][5] - fr * ai[3][5] - fi * ar[3][5];
-    ar[7][6] = ar[7][6] - fr * ar[3][6] + fi * ai[3][6];
-    ai[7][6] = ai[7][6] - fr * ai[3][6] - fi * ar[3][6];
-    ar[7][7] = ar[7][7] - fr * ar[3][7] + fi * ai[3][7];
-    ai[7][7] = ai[7][7] - fr * ai[3][7] - fi * ar[3][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][7] = xi[0][7] - fr * xi[0][3] - fi * xr[0][3];
-    xr[1][7] = xr[1][7] - fr * xr[1][3] + fi * xi[1][3];
-    xi[1][7] = xi[1][7] - fr * xi[1][3] - fi * xr[1][3];
-    /* column 4 */
-    best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[5][4] * ar[5][4] + ai[5][4] * ai[5][4];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 5) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[6][4] * ar[6][4] + ai[6][4] * ai[6][4];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][4] * ar[7][4] + ai[7][4] * ai[7][4];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 5; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 4; j < 8; ++j) {
-            tr = ar[4][j]; ar[4][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[4][j]; ai[4][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][4]; xr[j][4] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][4]; xi[j][4] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
-    inv_re = ar[4][4] * d;
-    inv_im = -ai[4][4] * d;
-    ar[4][4] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[4][4] = inv_im;
-    fr = ar[5][4] * inv_re - ai[5][4] * inv_im;
-    fi = ar[5][4] * inv_im + ai[5][4] * inv_re;
-    ar[5][5] = ar[5][5] - fr * ar[4][5] + fi * ai[4][5];
-    ai[5][5] = ai[5][5] - fr * ai[4][5] - fi * ar[4][5];
-    ar[5][6] = ar[5][6] - fr * ar[4][6] + fi * ai[4][6];
-    ai[5][6] = ai[5][6] - fr * ai[4][6] - fi * ar[4][6];
-    ar[5][7] = ar[5][7] - fr * ar[4][7] + fi * ai[4][7];
-    ai[5][7] = ai[5][7] - fr * ai[4][7] - fi * ar[4][7];
-    xr[0][5] = xr[0][5] - fr * xr[0][4] + fi * xi[0][4];
-    xi[0][5] = xi[0][5] - fr * xi[0][4] - fi * xr[0][4];
-    xr[1][5] = xr[1][5] - fr * xr[1][4] + fi * xi[1][4];
-    xi[1][5] = xi[1][5] - fr * xi[1][4] - fi * xr[1][4];
-    fr = ar[6][4] * inv_re - ai[6][4] * inv_im;
-    fi = ar[6][4] * inv_im + ai[6][4] * inv_re;
-    ar[6][5] = ar[6][5] - fr * ar[4][5] + fi * ai[4][5];
-    ai[6][5] = ai[6][5] - fr * ai[4][5] - fi * ar[4][5];
-    ar[6][6] = ar[6][6] - fr * ar[4][6] + fi * ai[4][6];
-    ai[6][6] = ai[6][6] - fr * ai[4][6] - fi * ar[4][6];
-    ar[6][7] = ar[6][7] - fr * ar[4][7] + fi * ai[4][7];
-    ai[6][7] = ai[6][7] - fr * ai[4][7] - fi * ar[4][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][4] + fi * xi[0][4];
-    xi[0][6] = xi[0][6] - fr * xi[0][4] - fi * xr[0][4];
-    xr[1][6] = xr[1][6] - fr * xr[1][4] + fi * xi[1][4];
-    xi[1][6] = xi[1][6] - fr * xi[1][4] - fi * xr[1][4];
-    fr = ar[7][4] * inv_re - ai[7][4] * inv_im;
-    fi = ar[7][4] * inv_im + ai[7][4] * inv_re;
-    ar[7][5] = ar[7][5] - fr * ar[4][5] + fi * ai[4][5];
-    ai[7][5] = ai[7][5] - fr * ai[4][5] - fi * ar[4][5];
-    ar[7][6] = ar[7][6] - fr * ar[4][6] + fi * ai[4][6];
-    ai[7][6] = ai[7][6] - fr * ai[4][6] - fi * ar[4][6];
-    ar[7][7] = ar[7][7] - fr * ar[4][7] + fi * ai[4][7];
-    ai[7][7] = ai[7][7] - fr * ai[4][7] - fi * ar[4][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][4] + fi * xi[0][4];
-    xi[0][7] = xi[0][7] - fr * xi[0][4] - fi * xr[0][4];
-    xr[1][7] = xr[1][7] - fr * xr[1][4] + fi * xi[1][4];
-    xi[1][7] = xi[1][7] - fr * xi[1][4] - fi * xr[1][4];
-    /* column 5 */
-    best = ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[6][5] * ar[6][5] + ai[6][5] * ai[6][5];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 6) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    m = ar[7][5] * ar[7][5] + ai[7][5] * ai[7][5];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 6; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 5; j < 8; ++j) {
-            tr = ar[5][j]; ar[5][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[5][j]; ai[5][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][5]; xr[j][5] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][5]; xi[j][5] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[5][5] * ar[5][5] + ai[5][5] * ai[5][5]);
-    inv_re = ar[5][5] * d;
-    inv_im = -ai[5][5] * d;
-    ar[5][5] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[5][5] = inv_im;
-    fr = ar[6][5] * inv_re - ai[6][5] * inv_im;
-    fi = ar[6][5] * inv_im + ai[6][5] * inv_re;
-    ar[6][6] = ar[6][6] - fr * ar[5][6] + fi * ai[5][6];
-    ai[6][6] = ai[6][6] - fr * ai[5][6] - fi * ar[5][6];
-    ar[6][7] = ar[6][7] - fr * ar[5][7] + fi * ai[5][7];
-    ai[6][7] = ai[6][7] - fr * ai[5][7] - fi * ar[5][7];
-    xr[0][6] = xr[0][6] - fr * xr[0][5] + fi * xi[0][5];
-    xi[0][6] = xi[0][6] - fr * xi[0][5] - fi * xr[0][5];
-    xr[1][6] = xr[1][6] - fr * xr[1][5] + fi * xi[1][5];
-    xi[1][6] = xi[1][6] - fr * xi[1][5] - fi * xr[1][5];
-    fr = ar[7][5] * inv_re - ai[7][5] * inv_im;
-    fi = ar[7][5] * inv_im + ai[7][5] * inv_re;
-    ar[7][6] = ar[7][6] - fr * ar[5][6] + fi * ai[5][6];
-    ai[7][6] = ai[7][6] - fr * ai[5][6] - fi * ar[5][6];
-    ar[7][7] = ar[7][7] - fr * ar[5][7] + fi * ai[5][7];
-    ai[7][7] = ai[7][7] - fr * ai[5][7] - fi * ar[5][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][5] + fi * xi[0][5];
-    xi[0][7] = xi[0][7] - fr * xi[0][5] - fi * xr[0][5];
-    xr[1][7] = xr[1][7] - fr * xr[1][5] + fi * xi[1][5];
-    xi[1][7] = xi[1][7] - fr * xi[1][5] - fi * xr[1][5];
-    /* column 6 */
-    best = ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    m = ar[7][6] * ar[7][6] + ai[7][6] * ai[7][6];
-    gt = PAPER_ISO4_MASK(m > best);
-    piv = (gt & 7) | (~gt & piv);
-    best = PAPER_ISO4_SEL(gt, m, best);
-    for (i = 7; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 6; j < 8; ++j) {
-            tr = ar[6][j]; ar[6][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[6][j]; ai[6][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][6]; xr[j][6] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][6]; xi[j][6] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[6][6] * ar[6][6] + ai[6][6] * ai[6][6]);
-    inv_re = ar[6][6] * d;
-    inv_im = -ai[6][6] * d;
-    ar[6][6] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[6][6] = inv_im;
-    fr = ar[7][6] * inv_re - ai[7][6] * inv_im;
-    fi = ar[7][6] * inv_im + ai[7][6] * inv_re;
-    ar[7][7] = ar[7][7] - fr * ar[6][7] + fi * ai[6][7];
-    ai[7][7] = ai[7][7] - fr * ai[6][7] - fi * ar[6][7];
-    xr[0][7] = xr[0][7] - fr * xr[0][6] + fi * xi[0][6];
-    xi[0][7] = xi[0][7] - fr * xi[0][6] - fi * xr[0][6];
-    xr[1][7] = xr[1][7] - fr * xr[1][6] + fi * xi[1][6];
-    xi[1][7] = xi[1][7] - fr * xi[1][6] - fi * xr[1][6];
-    /* column 7 */
-    best = ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7];
-    piv = PAPER_ISO4_MASK(best != best);  /* all false */
-    for (i = 8; i < 8; ++i) {   /* rare: a loop keeps the code small */
-        sel = PAPER_ISO4_MASK(piv == i);
-        if (!paper_iso4_any(&sel))
-            continue;
-        for (j = 7; j < 8; ++j) {
-            tr = ar[7][j]; ar[7][j] = PAPER_ISO4_SEL(sel, ar[i][j], tr); ar[i][j] = PAPER_ISO4_SEL(sel, tr, ar[i][j]);
-            ti = ai[7][j]; ai[7][j] = PAPER_ISO4_SEL(sel, ai[i][j], ti); ai[i][j] = PAPER_ISO4_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][7]; xr[j][7] = PAPER_ISO4_SEL(sel, xr[j][i], tr); xr[j][i] = PAPER_ISO4_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][7]; xi[j][7] = PAPER_ISO4_SEL(sel, xi[j][i], ti); xi[j][i] = PAPER_ISO4_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[7][7] * ar[7][7] + ai[7][7] * ai[7][7]);
-    inv_re = ar[7][7] * d;
-    inv_im = -ai[7][7] * d;
-    ar[7][7] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[7][7] = inv_im;
-    /* back substitution */
-    tr = xr[0][7];
-    ti = xi[0][7];
-    xr[0][7] = tr * ar[7][7] - ti * ai[7][7];
-    xi[0][7] = tr * ai[7][7] + ti * ar[7][7];
-    tr = xr[0][6];
-    ti = xi[0][6];
-    tr = tr - ar[6][7] * xr[0][7] + ai[6][7] * xi[0][7];
-    ti = ti - ar[6][7] * xi[0][7] - ai[6][7] * xr[0][7];
-    xr[0][6] = tr * ar[6][6] - ti * ai[6][6];
-    xi[0][6] = tr * ai[6][6] + ti * ar[6][6];
-    tr = xr[0][5];
-    ti = xi[0][5];
-    tr = tr - ar[5][6] * xr[0][6] + ai[5][6] * xi[0][6];
-    ti = ti - ar[5][6] * xi[0][6] - ai[5][6] * xr[0][6];
-    tr = tr - ar[5][7] * xr[0][7] + ai[5][7] * xi[0][7];
-    ti = ti - ar[5][7] * xi[0][7] - ai[5][7] * xr[0][7];
-    xr[0][5] = tr * ar[5][5] - ti * ai[5][5];
-    xi[0][5] = tr * ai[5][5] + ti * ar[5][5];
-    tr = xr[0][4];
-    ti = xi[0][4];
-    tr = tr - ar[4][5] * xr[0][5] + ai[4][5] * xi[0][5];
-    ti = ti - ar[4][5] * xi[0][5] - ai[4][5] * xr[0][5];
-    tr = tr - ar[4][6] * xr[0][6] + ai[4][6] * xi[0][6];
-    ti = ti - ar[4][6] * xi[0][6] - ai[4][6] * xr[0][6];
-    tr = tr - ar[4][7] * xr[0][7] + ai[4][7] * xi[0][7];
-    ti = ti - ar[4][7] * xi[0][7] - ai[4][7] * xr[0][7];
-    xr[0][4] = tr * ar[4][4] - ti * ai[4][4];
-    xi[0][4] = tr * ai[4][4] + ti * ar[4][4];
-    tr = xr[0][3];
-    ti = xi[0][3];
-    tr = tr - ar[3][4] * xr[0][4] + ai[3][4] * xi[0][4];
-    ti = ti - ar[3][4] * xi[0][4] - ai[3][4] * xr[0][4];
-    tr = tr - ar[3][5] * xr[0][5] + ai[3][5] * xi[0][5];
-    ti = ti - ar[3][5] * xi[0][5] - ai[3][5] * xr[0][5];
-    tr = tr - ar[3][6] * xr[0][6] + ai[3][6] * xi[0][6];
-    ti = ti - ar[3][6] * xi[0][6] - ai[3][6] * xr[0][6];
-    tr = tr - ar[3][7] * xr[0][7] + ai[3][7] * xi[0][7];
-    ti = ti - ar[3][7] * xi[0][7] - ai[3][7] * xr[0][7];
-    xr[0][3] = tr * ar[3][3] - ti * ai[3][3];
-    xi[0][3] = tr * ai[3][3] + ti * ar[3][3];
-    tr = xr[0][2];
-    ti = xi[0][2];
-    tr = tr - ar[2][3] * xr[0][3] + ai[2][3] * xi[0][3];
-    ti = ti - ar[2][3] * xi[0][3] - ai[2][3] * xr[0][3];
-    tr = tr - ar[2][4] * xr[0][4] + ai[2][4] * xi[0][4];
-    ti = ti - ar[2][4] * xi[0][4] - ai[2][4] * xr[0][4];
-    tr = tr - ar[2][5] * xr[0][5] + ai[2][5] * xi[0][5];
-    ti = ti - ar[2][5] * xi[0][5] - ai[2][5] * xr[0][5];
-    tr = tr - ar[2][6] * xr[0][6] + ai[2][6] * xi[0][6];
-    ti = ti - ar[2][6] * xi[0][6] - ai[2][6] * xr[0][6];
-    tr = tr - ar[2][7] * xr[0][7] + ai[2][7] * xi[0][7];
-    ti = ti - ar[2][7] * xi[0][7] - ai[2][7] * xr[0][7];
-    xr[0][2] = tr * ar[2][2] - ti * ai[2][2];
-    xi[0][2] = tr * ai[2][2] + ti * ar[2][2];
-    tr = xr[0][1];
-    ti = xi[0][1];
-    tr = tr - ar[1][2] * xr[0][2] + ai[1][2] * xi[0][2];
-    ti = ti - ar[1][2] * xi[0][2] - ai[1][2] * xr[0][2];
-    tr = tr - ar[1][3] * xr[0][3] + ai[1][3] * xi[0][3];
-    ti = ti - ar[1][3] * xi[0][3] - ai[1][3] * xr[0][3];
-    tr = tr - ar[1][4] * xr[0][4] + ai[1][4] * xi[0][4];
-    ti = ti - ar[1][4] * xi[0][4] - ai[1][4] * xr[0][4];
-    tr = tr - ar[1][5] * xr[0][5] + ai[1][5] * xi[0][5];
-    ti = ti - ar[1][5] * xi[0][5] - ai[1][5] * xr[0][5];
-    tr = tr - ar[1][6] * xr[0][6] + ai[1][6] * xi[0][6];
-    ti = ti - ar[1][6] * xi[0][6] - ai[1][6] * xr[0][6];
-    tr = tr - ar[1][7] * xr[0][7] + ai[1][7] * xi[0][7];
-    ti = ti - ar[1][7] * xi[0][7] - ai[1][7] * xr[0][7];
-    xr[0][1] = tr * ar[1][1] - ti * ai[1][1];
-    xi[0][1] = tr * ai[1][1] + ti * ar[1][1];
-    tr = xr[0][0];
-    ti = xi[0][0];
-    tr = tr - ar[0][1] * xr[0][1] + ai[0][1] * xi[0][1];
-    ti = ti - ar[0][1] * xi[0][1] - ai[0][1] * xr[0][1];
-    tr = tr - ar[0][2] * xr[0][2] + ai[0][2] * xi[0][2];
-    ti = ti - ar[0][2] * xi[0][2] - ai[0][2] * xr[0][2];
-    tr = tr - ar[0][3] * xr[0][3] + ai[0][3] * xi[0][3];
-    ti = ti - ar[0][3] * xi[0][3] - ai[0][3] * xr[0][3];
-    tr = tr - ar[0][4] * xr[0][4] + ai[0][4] * xi[0][4];
-    ti = ti - ar[0][4] * xi[0][4] - ai[0][4] * xr[0][4];
-    tr = tr - ar[0][5] * xr[0][5] + ai[0][5] * xi[0][5];
-    ti = ti - ar[0][5] * xi[0][5] - ai[0][5] * xr[0][5];
-    tr = tr - ar[0][6] * xr[0][6] + ai[0][6] * xi[0][6];
-    ti = ti - ar[0][6] * xi[0][6] - ai[0][6] * xr[0][6];
-    tr = tr - ar[0][7] * xr[0][7] + ai[0][7] * xi[0][7];
-    ti = ti - ar[0][7] * xi[0][7] - ai[0][7] * xr[0][7];
-    xr[0][0] = tr * ar[0][0] - ti * ai[0][0];
-    xi[0][0] = tr * ai[0][0] + ti * ar[0][0];
-    tr = xr[1][7];
-    ti = xi[1][7];
-    xr[1][7] = tr * ar[7][7] - ti * ai[7][7];
-    xi[1][7] = tr * ai[7][7] + ti * ar[7][7];
-    tr = xr[1][6];
-    ti = xi[1][6];
-    tr = tr - ar[6][7] * xr[1][7] + ai[6][7] * xi[1][7];
-    ti = ti - ar[6][7] * xi[1][7] - ai[6][7] * xr[1][7];
-    xr[1][6] = tr * ar[6][6] - ti * ai[6][6];
-    xi[1][6] = tr * ai[6][6] + ti * ar[6][6];
-    tr = xr[1][5];
-    ti = xi[1][5];
-    tr = tr - ar[5][6] * xr[1][6] + ai[5][6] * xi[1][6];
-    ti = ti - ar[5][6] * xi[1][6] - ai[5][6] * xr[1][6];
-    tr = tr - ar[5][7] * xr[1][7] + ai[5][7] * xi[1][7];
-    ti = ti - ar[5][7] * xi[1][7] - ai[5][7] * xr[1][7];
-    xr[1][5] = tr * ar[5][5] - ti * ai[5][5];
-    xi[1][5] = tr * ai[5][5] + ti * ar[5][5];
-    tr = xr[1][4];
-    ti = xi[1][4];
-    tr = tr - ar[4][5] * xr[1][5] + ai[4][5] * xi[1][5];
-    ti = ti - ar[4][5] * xi[1][5] - ai[4][5] * xr[1][5];
-    tr = tr - ar[4][6] * xr[1][6] + ai[4][6] * xi[1][6];
-    ti = ti - ar[4][6] * xi[1][6] - ai[4][6] * xr[1][6];
-    tr = tr - ar[4][7] * xr[1][7] + ai[4][7] * xi[1][7];
-    ti = ti - ar[4][7] * xi[1][7] - ai[4][7] * xr[1][7];
-    xr[1][4] = tr * ar[4][4] - ti * ai[4][4];
-    xi[1][4] = tr * ai[4][4] + ti * ar[4][4];
-    tr = xr[1][3];
-    ti = xi[1][3];
-    tr = tr - ar[3][4] * xr[1][4] + ai[3][4] * xi[1][4];
-    ti = ti - ar[3][4] * xi[1][4] - ai[3][4] * xr[1][4];
-    tr = tr - ar[3][5] * xr[1][5] + ai[3][5] * xi[1][5];
-    ti = ti - ar[3][5] * xi[1][5] - ai[3][5] * xr[1][5];
-    tr = tr - ar[3][6] * xr[1][6] + ai[3][6] * xi[1][6];
-    ti = ti - ar[3][6] * xi[1][6] - ai[3][6] * xr[1][6];
-    tr = tr - ar[3][7] * xr[1][7] + ai[3][7] * xi[1][7];
-    ti = ti - ar[3][7] * xi[1][7] - ai[3][7] * xr[1][7];
-    xr[1][3] = tr * ar[3][3] - ti * ai[3][3];
-    xi[1][3] = tr * ai[3][3] + ti * ar[3][3];
-    tr = xr[1][2];
-    ti = xi[1][2];
-    tr = tr - ar[2][3] * xr[1][3] + ai[2][3] * xi[1][3];
-    ti = ti - ar[2][3] * xi[1][3] - ai[2][3] * xr[1][3];
-    tr = tr - ar[2][4] * xr[1][4] + ai[2][4] * xi[1][4];
-    ti = ti - ar[2][4] * xi[1][4] - ai[2][4] * xr[1][4];
-    tr = tr - ar[2][5] * xr[1][5] + ai[2][5] * xi[1][5];
-    ti = ti - ar[2][5] * xi[1][5] - ai[2][5] * xr[1][5];
-    tr = tr - ar[2][6] * xr[1][6] + ai[2][6] * xi[1][6];
-    ti = ti - ar[2][6] * xi[1][6] - ai[2][6] * xr[1][6];
-    tr = tr - ar[2][7] * xr[1][7] + ai[2][7] * xi[1][7];
-    ti = ti - ar[2][7] * xi[1][7] - ai[2][7] * xr[1][7];
-    xr[1][2] = tr * ar[2][2] - ti * ai[2][2];
-    xi[1][2] = tr * ai[2][2] + ti * ar[2][2];
-    tr = xr[1][1];
-    ti = xi[1][1];
-    tr = tr - ar[1][2] * xr[1][2] + ai[1][2] * xi[1][2];
-    ti = ti - ar[1][2] * xi[1][2] - ai[1][2] * xr[1][2];
-    tr = tr - ar[1][3] * xr[1][3] + ai[1][3] * xi[1][3];
-    ti = ti - ar[1][3] * xi[1][3] - ai[1][3] * xr[1][3];
-    tr = tr - ar[1][4] * xr[1][4] + ai[1][4] * xi[1][4];
-    ti = ti - ar[1][4] * xi[1][4] - ai[1][4] * xr[1][4];
-    tr = tr - ar[1][5] * xr[1][5] + ai[1][5] * xi[1][5];
-    ti = ti - ar[1][5] * xi[1][5] - ai[1][5] * xr[1][5];
-    tr = tr - ar[1][6] * xr[1][6] + ai[1][6] * xi[1][6];
-    ti = ti - ar[1][6] * xi[1][6] - ai[1][6] * xr[1][6];
-    tr = tr - ar[1][7] * xr[1][7] + ai[1][7] * xi[1][7];
-    ti = ti - ar[1][7] * xi[1][7] - ai[1][7] * xr[1][7];
-    xr[1][1] = tr * ar[1][1] - ti * ai[1][1];
-    xi[1][1] = tr * ai[1][1] + ti * ar[1][1];
-    tr = xr[1][0];
-    ti = xi[1][0];
-    tr = tr - ar[0][1] * xr[1][1] + ai[0][1] * xi[1][1];
-    ti = ti - ar[0][1] * xi[1][1] - ai[0][1] * xr[1][1];
-    tr = tr - ar[0][2] * xr[1][2] + ai[0][2] * xi[1][2];
-    ti = ti - ar[0][2] * xi[1][2] - ai[0][2] * xr[1][2];
-    tr = tr - ar[0][3] * xr[1][3] + ai[0][3] * xi[1][3];
-    ti = ti - ar[0][3] * xi[1][3] - ai[0][3] * xr[1][3];
-    tr = tr - ar[0][4] * xr[1][4] + ai[0][4] * xi[1][4];
-    ti = ti - ar[0][4] * xi[1][4] - ai[0][4] * xr[1][4];
-    tr = tr - ar[0][5] * xr[1][5] + ai[0][5] * xi[1][5];
-    ti = ti - ar[0][5] * xi[1][5] - ai[0][5] * xr[1][5];
-    tr = tr - ar[0][6] * xr[1][6] + ai[0][6] * xi[1][6];
-    ti = ti - ar[0][6] * xi[1][6] - ai[0][6] * xr[1][6];
-    tr = tr - ar[0][7] * xr[1][7] + ai[0][7] * xi[1][7];
-    ti = ti - ar[0][7] * xi[1][7] - ai[0][7] * xr[1][7];
-    xr[1][0] = tr * ar[0][0] - ti * ai[0][0];
-    xi[1][0] = tr * ai[0][0] + ti * ar[0][0];
-}
-
-
-/* Lanes in and out of a vector. */
-static void paper_iso4_unpack(const paper_iso4_vd *v, double *x)
-{
-    memcpy(x, v, sizeof *v);
-}
-
-/* One parameter set over the frequency grid: PSD rows (may be NULL) and rms. */
-static void paper_iso4_psd_one(const double *params, size_t nfreq, const double *f_hz,
-    const double *road_psd, double speed, double *S, double *rms)
-{
-    double M[64], C[64], K[64], Khat[16], Chat[16];
-    double prev[8], acc[8], f_prev = 0.0;
-    double w[PAPER_ISO4_LANES], cr[PAPER_ISO4_LANES], ci[PAPER_ISO4_LANES], mag[8][PAPER_ISO4_LANES];
-    paper_iso4_vd xr[1][8], xi[1][8], wv, crv, civ;
-    const double delay = params[2] / speed;
-    size_t k0;
-    int i, l;
-    paper_iso4_matrices(params, M, C, K, Khat, Chat);
-    for (i = 0; i < 8; ++i) {
-        acc[i] = 0.0;
-        prev[i] = 0.0;
-    }
-    for (k0 = 0; k0 < nfreq; k0 += PAPER_ISO4_LANES) {
-        for (l = 0; l < PAPER_ISO4_LANES; ++l) {
-            const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
-            w[l] = 6.283185307179586 * f_hz[k];
-            cr[l] = cos(w[l] * delay);
-            ci[l] = -sin(w[l] * delay);
-        }
-        memcpy(&wv, w, sizeof wv);
-        memcpy(&crv, cr, sizeof crv);
-        memcpy(&civ, ci, sizeof civ);
-        paper_iso4_solve1(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
-        for (i = 0; i < 8; ++i) {
-            const paper_iso4_vd m2 = xr[0][i] * xr[0][i] + xi[0][i] * xi[0][i];
-            paper_iso4_unpack(&m2, mag[i]);
-        }
-        for (l = 0; l < PAPER_ISO4_LANES && k0 + (size_t)l < nfreq; ++l) {
-            const size_t k = k0 + (size_t)l;
-            const double g = w[l] * w[l] * w[l] * w[l] * road_psd[k];   /* |-w^2 x|^2 G_z */
-            for (i = 0; i < 8; ++i) {
-                const double v = g * mag[i][l];
-                if (S)
-                    S[k * 8 + (size_t)i] = v;
-                if (k > 0)
-                    acc[i] += 0.5 * (f_hz[k] - f_prev) * (v + prev[i]);   /* trapezoid rule */
-                prev[i] = v;
-            }
-            f_prev = f_hz[k];
-        }
-    }
-    for (i = 0; i < 8; ++i)
-        rms[i] = sqrt(acc[i]);
-}
-
-int paper_iso4_psd_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
-    const double *road_psd, double speed, double *S, double *rms, int nthreads)
-{
-    long b;
-    if (nfreq == 0 || speed <= 0.0)
-        return -1;
-    (void)nthreads;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
-#endif
-    for (b = 0; b < (long)count; ++b) {
-        paper_iso4_psd_one(params + (size_t)b * PAPER_ISO4_NPARAM, nfreq, f_hz, road_psd, speed,
-            S ? S + (size_t)b * nfreq * 8 : NULL, rms + (size_t)b * 8);
-    }
-    return 0;
-}
-
-int paper_iso4_frf_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
-    int acceleration, double speed, double *out, int nthreads)
-{
-    long b;
-    const int nrhs = speed > 0.0 ? 1 : 2;
-    if (nfreq == 0)
-        return -1;
-    (void)nthreads;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
-#endif
-    for (b = 0; b < (long)count; ++b) {
-        double M[64], C[64], K[64], Khat[16], Chat[16];
-        const double *p = params + (size_t)b * PAPER_ISO4_NPARAM;
-        double *o = out + (size_t)b * nfreq * 8 * (size_t)nrhs * 2;
-        double w[PAPER_ISO4_LANES], cr[PAPER_ISO4_LANES], ci[PAPER_ISO4_LANES], re[PAPER_ISO4_LANES], im[PAPER_ISO4_LANES];
-        paper_iso4_vd xr[2][8], xi[2][8], wv, crv, civ;
-        size_t k0;
-        int i, l, r;
-        paper_iso4_matrices(p, M, C, K, Khat, Chat);
-        for (k0 = 0; k0 < nfreq; k0 += PAPER_ISO4_LANES) {
-            for (l = 0; l < PAPER_ISO4_LANES; ++l) {
-                const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
-                w[l] = 6.283185307179586 * f_hz[k];
-                cr[l] = nrhs == 1 ? cos(w[l] * p[2] / speed) : 1.0;
-                ci[l] = nrhs == 1 ? -sin(w[l] * p[2] / speed) : 0.0;
-            }
-            memcpy(&wv, w, sizeof wv);
-            memcpy(&crv, cr, sizeof crv);
-            memcpy(&civ, ci, sizeof civ);
-            if (nrhs == 1)
-                paper_iso4_solve1(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
-            else
-                paper_iso4_solve2(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
-            for (i = 0; i < 8; ++i) {
-                for (r = 0; r < nrhs; ++r) {    /* (nfreq, n, nrhs) complex, interleaved */
-                    paper_iso4_unpack(&xr[r][i], re);
-                    paper_iso4_unpack(&xi[r][i], im);
-                    for (l = 0; l < PAPER_ISO4_LANES && k0 + (size_t)l < nfreq; ++l) {
-                        const size_t k = k0 + (size_t)l;
-                        const double scale = acceleration ? -w[l] * w[l] : 1.0;
-                        double *z = o + ((k * 8 + (size_t)i) * (size_t)nrhs + (size_t)r) * 2;
-                        z[0] = scale * re[l];
-                        z[1] = scale * im[l];
-                    }
-                }
-            }
-        }
-    }
-    return 0;
-}
-
-/* ---- Modal superposition, for long frequency grids ---------------------------------
- * With the state matrix's poles lam_m (one of each conjugate pair, Im > 0) and residues
- * P0[i][m] (front input) and P1[i][m] (rear), all n pairs:
- *   T_i(w) = sum_m P0 q_m + conj(P0) qb_m + e^{-i w p/V} (P1 q_m + conj(P1) qb_m),
- *   q_m = 1 / (i w - lam_m),  qb_m = 1 / (i w - conj(lam_m)),
- * so that each pair costs 4 multiply-adds per output and input. Inputs per parameter set:
- * lam (n x 2: re, im), res (4 x n x n: Re P0, Im P0, Re P1, Im P1, [i][m]), delay = p/V.
- * Outputs as for paper_iso4_psd_batch.
- */
-static void paper_iso4_modal_one(const double *lam, const double *res, double delay, size_t nfreq,
-    const double *f_hz, const double *road_psd, double *S, double *rms)
-{
-    double w[PAPER_ISO4_LANES], cr[PAPER_ISO4_LANES], ci[PAPER_ISO4_LANES], mag[8][PAPER_ISO4_LANES];
-    double prev[8], acc[8], f_prev = 0.0;
-    paper_iso4_vd wv, crv, civ, sp[8], dm[8], sy[8], dx[8];
-    size_t k0;
-    int i, m, l;
-    for (i = 0; i < 8; ++i) {
-        acc[i] = 0.0;
-        prev[i] = 0.0;
-    }
-    for (k0 = 0; k0 < nfreq; k0 += PAPER_ISO4_LANES) {
-        for (l = 0; l < PAPER_ISO4_LANES; ++l) {
-            const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
-            w[l] = 6.283185307179586 * f_hz[k];
-            cr[l] = cos(w[l] * delay);
-            ci[l] = -sin(w[l] * delay);
-        }
-        memcpy(&wv, w, sizeof wv);
-        memcpy(&crv, cr, sizeof crv);
-        memcpy(&civ, ci, sizeof civ);
-        for (m = 0; m < 8; ++m) {
-            const double lr = lam[2 * m], li = lam[2 * m + 1];
-            const paper_iso4_vd a = wv - li, b = wv + li;
-            const paper_iso4_vd d1 = 1.0 / (lr * lr + a * a), d2 = 1.0 / (lr * lr + b * b);
-            const paper_iso4_vd x = -lr * d1, y = -a * d1, u = -lr * d2, v = -b * d2;
-            sp[m] = x + u;
-            dm[m] = v - y;
-            sy[m] = y + v;
-            dx[m] = x - u;
-        }
-        for (i = 0; i < 8; ++i) {
-            paper_iso4_vd t0r = wv * 0.0, t0i = wv * 0.0, t1r = wv * 0.0, t1i = wv * 0.0, tr, ti;
-            const double *a0 = res + i * 8, *b0 = res + 64 + i * 8;
-            const double *a1 = res + 128 + i * 8, *b1 = res + 192 + i * 8;
-            for (m = 0; m < 8; ++m) {
-                t0r += a0[m] * sp[m] + b0[m] * dm[m];
-                t0i += a0[m] * sy[m] + b0[m] * dx[m];
-                t1r += a1[m] * sp[m] + b1[m] * dm[m];
-                t1i += a1[m] * sy[m] + b1[m] * dx[m];
-            }
-            tr = t0r + t1r * crv - t1i * civ;     /* front + rear * exp(-i w p / V) */
-            ti = t0i + t1r * civ + t1i * crv;
-            tr = tr * tr + ti * ti;
-            paper_iso4_unpack(&tr, mag[i]);
-        }
-        for (l = 0; l < PAPER_ISO4_LANES && k0 + (size_t)l < nfreq; ++l) {
-            const size_t k = k0 + (size_t)l;
-            const double g = w[l] * w[l] * w[l] * w[l] * road_psd[k];
-            for (i = 0; i < 8; ++i) {
-                const double val = g * mag[i][l];
-                if (S)
-                    S[k * 8 + (size_t)i] = val;
-                if (k > 0)
-                    acc[i] += 0.5 * (f_hz[k] - f_prev) * (val + prev[i]);
-                prev[i] = val;
-            }
-            f_prev = f_hz[k];
-        }
-    }
-    for (i = 0; i < 8; ++i)
-        rms[i] = sqrt(acc[i]);
-}
-
-int paper_iso4_modal_psd_batch(size_t count, const double *lam, const double *res, const double *delay,
-    size_t nfreq, const double *f_hz, const double *road_psd, double *S, double *rms, int nthreads)
-{
-    long b;
-    if (nfreq == 0)
-        return -1;
-    (void)nthreads;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
-#endif
-    for (b = 0; b < (long)count; ++b) {
-        paper_iso4_modal_one(lam + (size_t)b * 16, res + (size_t)b * 256, delay[b], nfreq,
-            f_hz, road_psd, S ? S + (size_t)b * nfreq * 8 : NULL, rms + (size_t)b * 8);
-    }
-    return 0;
-}
+/* The batched solver (csrc/isoride_solver.h, installed as isoride.csrc) for this topology. */
+#define ISORIDE_PREFIX paper_iso4_
+#define ISORIDE_NDOF PAPER_ISO4_NDOF
+#define ISORIDE_NINPUT PAPER_ISO4_NINPUT
+#define ISORIDE_NPARAM PAPER_ISO4_NPARAM
+#define ISORIDE_WHEELBASE 2
+#define ISORIDE_MATRICES paper_iso4_matrices
+#include "isoride_solver.h"

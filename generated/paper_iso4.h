@@ -12,7 +12,8 @@
  *
  * q = (y, theta, y_f, x_r, y_r, x_p, y_p, gamma), in m and rad; u = (u_f, u_r), road displacement
  * under the front and the rear tyre, in m. Matrices are row-major doubles: M, C, K are
- * 8x8, Khat and Chat 8x2 (columns front, rear).
+ * 8x8, Khat and Chat 8x2 (columns front, rear); a batch stores one
+ * set after another.
  *
  * Parameter vector (index, name, SI unit, meaning):
  *   0  m            kg      sprung mass (chassis + rider)
@@ -66,8 +67,10 @@
  *  48  iso4_angle   rad     isolator 4 axes, counter-clockwise rotation
 
  *
- * Build on its own:  cc -std=c99 -O2 -c paper_iso4.c   (link with -lm; add -fopenmp
- * for threads, -O3 -march=native for speed)
+ * The solver functions are csrc/isoride_solver.h (installed as isoride.csrc), included by
+ * paper_iso4.c. Build on its own:
+ *   cc -std=c99 -O2 -Icsrc -Igenerated -c generated/paper_iso4.c   (link with -lm; add
+ *   -fopenmp for threads, -O3 -march=native for speed)
  */
 
 #include <stddef.h>
@@ -86,37 +89,55 @@ extern const char *const paper_iso4_dof_names[PAPER_ISO4_NDOF];
 /* Assemble the matrices for one parameter vector (every output is fully written). */
 void paper_iso4_matrices(const double *params, double *M, double *C, double *K, double *Khat, double *Chat);
 
+/*
+ * Named inputs u = (road_front, road_rear, engine_fx, engine_fy, engine_m) (m, m, N, N, N*m) and outputs
+ *   y = Cq q + Cv qd + Ca qdd + Du u + Dud ud,  Y(w) = (Cq + i w Cv - w^2 Ca) X + (Du + i w Dud) U
+ * (names, units and signs: the generated Python module and equations document).
+ */
+#define PAPER_ISO4_NSIGNAL_IN 5
+#define PAPER_ISO4_NOUTPUT 48
+
+extern const char *const paper_iso4_input_names[PAPER_ISO4_NSIGNAL_IN];
+extern const char *const paper_iso4_output_names[PAPER_ISO4_NOUTPUT];
+
+/* B (NDOF x 3, row-major): generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM. */
+void paper_iso4_loads(const double *params, double *B);
+
+/*
+ * Output matrices for one parameter vector: rows = NOUTPUT + 2 npoints (two rows, ax and ay, per
+ * sprung-body point; points (npoints, 2) from the sprung CoM, m). Cq, Cv, Ca are rows x NDOF,
+ * Du, Dud rows x NSIGNAL_IN, row-major; every entry is written.
+ */
+void paper_iso4_outputs(const double *params, size_t npoints, const double *points,
+    double *Cq, double *Cv, double *Ca, double *Du, double *Dud);
+
 /* The same for `count` parameter vectors stored one after another; outputs likewise. */
-void paper_iso4_matrices_batch(size_t count, const double *params,
-    double *M, double *C, double *K, double *Khat, double *Chat);
+void paper_iso4_matrices_batch(size_t count, const double *params, double *M, double *C, double *K, double *Khat, double *Chat);
 
 /*
  * Acceleration PSD on a road, for `count` parameter sets over `nfreq` frequencies f_hz (Hz):
- *   S[b][k][i] = |w^2 x_i|^2 road_psd[k],  (K - w^2 M + i w C) x = (Khat + i w Chat) [1, e^{-i w p/V}]
+ *   S[b][k][i] = |w^2 x_i|^2 road_psd[k],  (K - w^2 M + i w C) x = (Khat + i w Chat) [1, e^{-i w p/V}, 0...]
  * with road_psd the road's displacement PSD at the tyre (m^2/Hz) and speed V (m/s).
- * S ((count, nfreq, NDOF), row-major) may be NULL; rms[b][i] (count, NDOF) is always written
- * (trapezoid rule over f_hz). nthreads > 1 uses OpenMP where compiled with it. Returns 0, or
- * -1 for nfreq == 0 or speed <= 0.
+ * S (count, nfreq, NDOF) may be NULL; rms[b][i] (count, NDOF) is always written (trapezoid
+ * rule over f_hz). nthreads > 1 uses OpenMP where compiled with it. Returns 0, or -1 for
+ * nfreq == 0 or speed <= 0.
  */
-int paper_iso4_psd_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
-    const double *road_psd, double speed, double *S, double *rms, int nthreads);
+int paper_iso4_psd_batch(size_t count, const double *params, size_t nfreq, const double *f_hz, const double *road_psd, double speed, double *S, double *rms, int nthreads);
 
 /*
  * Complex FRF (interleaved re, im): displacement (acceleration = 0) or acceleration (1) of every
  * DOF; with speed > 0 wheelbase-filtered, out (count, nfreq, NDOF, 1, 2), else per input,
- * out (count, nfreq, NDOF, 2, 2) (front, rear). Returns 0, or -1 for nfreq == 0.
+ * out (count, nfreq, NDOF, NINPUT, 2). Returns 0, or -1 for nfreq == 0.
  */
-int paper_iso4_frf_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
-    int acceleration, double speed, double *out, int nthreads);
+int paper_iso4_frf_batch(size_t count, const double *params, size_t nfreq, const double *f_hz, int acceleration, double speed, double *out, int nthreads);
 
 /*
  * The same PSD by modal superposition, from the poles and residues of each parameter set
- * (computed by the caller, e.g. isoride.kernels.routes.modal_poles): lam (count, NDOF, 2) holds one pole
- * of each conjugate pair (re, im; every mode oscillating), res (count, 4, NDOF, NDOF) the real
- * and imaginary parts of the front and rear residues [i][m], delay (count) = wheelbase/speed.
+ * (computed by the caller, e.g. isoride.kernels.routes.modal_pairs): lam (count, NDOF, 2) holds one
+ * pole of each conjugate pair (re, im; every mode oscillating), res (count, 4, NDOF, NDOF) the real
+ * and imaginary parts of the front and rear residues [i][m], delay (count) = wheelbase/speed (s).
  */
-int paper_iso4_modal_psd_batch(size_t count, const double *lam, const double *res, const double *delay,
-    size_t nfreq, const double *f_hz, const double *road_psd, double *S, double *rms, int nthreads);
+int paper_iso4_modal_psd_batch(size_t count, const double *lam, const double *res, const double *delay, size_t nfreq, const double *f_hz, const double *road_psd, double *S, double *rms, int nthreads);
 
 #ifdef __cplusplus
 }

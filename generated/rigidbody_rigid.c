@@ -179,943 +179,191 @@ void rigidbody_rigid_matrices(const double *params, double *M, double *C, double
     Chat[9] = c_tr;
 }
 
-void rigidbody_rigid_matrices_batch(size_t count, const double *params,
-    double *M, double *C, double *K, double *Khat, double *Chat)
+const char *const rigidbody_rigid_input_names[RIGIDBODY_RIGID_NSIGNAL_IN] = {
+    "road_front",
+    "road_rear",
+    "engine_fx",
+    "engine_fy",
+    "engine_m",
+};
+
+const char *const rigidbody_rigid_output_names[RIGIDBODY_RIGID_NOUTPUT] = {
+    "y",
+    "theta",
+    "y_f",
+    "x_r",
+    "y_r",
+    "y_vel",
+    "theta_vel",
+    "y_f_vel",
+    "x_r_vel",
+    "y_r_vel",
+    "y_acc",
+    "theta_acc",
+    "y_f_acc",
+    "x_r_acc",
+    "y_r_acc",
+    "frame_fx",
+    "frame_fy",
+    "frame_m",
+    "swingarm_force",
+    "tyre_front",
+    "tyre_rear",
+    "susp_front",
+    "susp_rear",
+};
+
+void rigidbody_rigid_loads(const double *params, double *B)
 {
-    size_t b;
-    for (b = 0; b < count; ++b) {
-        rigidbody_rigid_matrices(params + b * RIGIDBODY_RIGID_NPARAM,
-            M + b * RIGIDBODY_RIGID_NDOF * RIGIDBODY_RIGID_NDOF, C + b * RIGIDBODY_RIGID_NDOF * RIGIDBODY_RIGID_NDOF, K + b * RIGIDBODY_RIGID_NDOF * RIGIDBODY_RIGID_NDOF,
-            Khat + b * RIGIDBODY_RIGID_NDOF * RIGIDBODY_RIGID_NINPUT, Chat + b * RIGIDBODY_RIGID_NDOF * RIGIDBODY_RIGID_NINPUT);
+    const double d_x = params[16];
+    const double d_y = params[17];
+    memset(B, 0, sizeof(double) * 15);
+    B[1] = 1;
+    B[3] = -d_y;
+    B[4] = d_x;
+    B[5] = 1;
+}
+
+/* 29 common subexpressions, 175 operations after CSE. */
+void rigidbody_rigid_outputs(const double *params, size_t npoints, const double *points,
+    double *Cq, double *Cv, double *Ca, double *Du, double *Dud)
+{
+    const size_t rows = RIGIDBODY_RIGID_NOUTPUT + 2 * npoints;
+    size_t k;
+    const double p = params[2];
+    const double b = params[3];
+    const double k_tf = params[10];
+    const double c_tf = params[11];
+    const double k_tr = params[12];
+    const double c_tr = params[13];
+    const double m_p = params[14];
+    const double I_p = params[15];
+    const double d_x = params[16];
+    const double d_y = params[17];
+    const double sa_x = params[18];
+    const double sa_y = params[19];
+    const double k_sa = params[20];
+    const double c_sa = params[21];
+    const double alpha_sa = params[22];
+    const double s0 = cos(alpha_sa);
+    const double s1 = sin(alpha_sa);
+    const double s2 = k_sa*s1;
+    const double s3 = s0*s2;
+    const double s4 = s0*s0;
+    const double s5 = d_x*s3 - d_y*k_sa*s4 - k_sa*s4*sa_y + s3*sa_x;
+    const double s6 = k_sa*s4;
+    const double s7 = s1*s1;
+    const double s8 = k_sa*s7;
+    const double s9 = d_x*s8;
+    const double s10 = -d_y*k_sa*s0*s1 - k_sa*s0*s1*sa_y + s8*sa_x + s9;
+    const double s11 = -s10;
+    const double s12 = d_x*d_x;
+    const double s13 = d_y*d_y;
+    const double s14 = sa_x*sa_x;
+    const double s15 = sa_y*sa_y;
+    const double s16 = 2*sa_x;
+    const double s17 = 2*sa_y;
+    const double s18 = k_sa*s0;
+    const double s19 = c_sa*s1;
+    const double s20 = s0*s19;
+    const double s21 = -c_sa*d_y*s4 - c_sa*s4*sa_y + d_x*s20 + s20*sa_x;
+    const double s22 = c_sa*s4;
+    const double s23 = c_sa*s7;
+    const double s24 = d_x*s23;
+    const double s25 = -c_sa*d_y*s0*s1 - c_sa*s0*s1*sa_y + s23*sa_x + s24;
+    const double s26 = -s25;
+    const double s27 = c_sa*s0;
+    const double s28 = -d_x*m_p;
+    memset(Cq, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NDOF);
+    memset(Cv, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NDOF);
+    memset(Ca, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NDOF);
+    memset(Du, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NSIGNAL_IN);
+    memset(Dud, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NSIGNAL_IN);
+    Cq[0] = 1;
+    Cq[6] = 1;
+    Cq[12] = 1;
+    Cq[18] = 1;
+    Cq[24] = 1;
+    Cq[75] = -s3;
+    Cq[76] = -s5;
+    Cq[78] = s6;
+    Cq[79] = s3;
+    Cq[80] = -s8;
+    Cq[81] = s11;
+    Cq[83] = s3;
+    Cq[84] = s8;
+    Cq[85] = s11;
+    Cq[86] = 2*d_x*d_y*k_sa*s0*s1 + 2*d_x*k_sa*s0*s1*sa_y + 2*d_y*k_sa*s0*s1*sa_x - d_y*s17*s6 + 2*k_sa*s0*s1*sa_x*sa_y - s12*s8 - s13*s6 - s14*s8 - s15*s6 - s16*s9;
+    Cq[88] = s5;
+    Cq[89] = s10;
+    Cq[90] = s2;
+    Cq[91] = d_x*s2 - d_y*s18 - s18*sa_y + s2*sa_x;
+    Cq[93] = -s18;
+    Cq[94] = -s2;
+    Cq[97] = -k_tf;
+    Cq[104] = -k_tr;
+    Cq[105] = -1;
+    Cq[106] = b - p;
+    Cq[107] = 1;
+    Cq[110] = -1;
+    Cq[111] = b;
+    Cq[114] = 1;
+    Cv[25] = 1;
+    Cv[31] = 1;
+    Cv[37] = 1;
+    Cv[43] = 1;
+    Cv[49] = 1;
+    Cv[75] = -s20;
+    Cv[76] = -s21;
+    Cv[78] = s22;
+    Cv[79] = s20;
+    Cv[80] = -s23;
+    Cv[81] = s26;
+    Cv[83] = s20;
+    Cv[84] = s23;
+    Cv[85] = s26;
+    Cv[86] = 2*c_sa*d_x*d_y*s0*s1 + 2*c_sa*d_x*s0*s1*sa_y + 2*c_sa*d_y*s0*s1*sa_x + 2*c_sa*s0*s1*sa_x*sa_y - d_y*s17*s22 - s12*s23 - s13*s22 - s14*s23 - s15*s22 - s16*s24;
+    Cv[88] = s21;
+    Cv[89] = s25;
+    Cv[90] = s19;
+    Cv[91] = d_x*s19 - d_y*s27 + s19*sa_x - s27*sa_y;
+    Cv[93] = -s27;
+    Cv[94] = -s19;
+    Cv[97] = -c_tf;
+    Cv[104] = -c_tr;
+    Ca[50] = 1;
+    Ca[56] = 1;
+    Ca[62] = 1;
+    Ca[68] = 1;
+    Ca[74] = 1;
+    Ca[76] = d_y*m_p;
+    Ca[80] = -m_p;
+    Ca[81] = s28;
+    Ca[85] = s28;
+    Ca[86] = -I_p - m_p*s12 - m_p*s13;
+    Du[77] = 1;
+    Du[83] = 1;
+    Du[87] = -d_y;
+    Du[88] = d_x;
+    Du[89] = 1;
+    Du[95] = k_tf;
+    Du[101] = k_tr;
+    Dud[95] = c_tf;
+    Dud[101] = c_tr;
+    for (k = 0; k < npoints; ++k) {
+        const double pt_x = points[2 * k], pt_y = points[2 * k + 1];
+        const size_t row = RIGIDBODY_RIGID_NOUTPUT + 2 * k;
+        Ca[(row + 0) * 5 + 1] = -pt_y;
+        Ca[(row + 1) * 5 + 0] = 1;
+        Ca[(row + 1) * 5 + 1] = pt_x;
     }
 }
 
-
-/* ---- Frequency response and road PSD ------------------------------------------------
- * For each parameter set and frequency w = 2 pi f:
- *   Z(w) x = r(w),  Z = K - w^2 M + i w C,  r = (Khat + i w Chat) u
- * with u = [1, exp(-i w p / V)] (the wheelbase filter folded into one right-hand side) or
- * the two inputs separately. 4 frequencies are solved at once, one per SIMD lane, by
- * Gaussian elimination with partial pivoting chosen per lane.
- */
-
-/* A lane vector: GCC/Clang vector types where available, else one lane of plain C99. */
-#if (defined(__GNUC__) || defined(__clang__)) && !defined(ISORIDE_SCALAR)
-#define RIGIDBODY_RIGID_LANES 4
-typedef double rigidbody_rigid_vd __attribute__((vector_size(8 * 4)));
-typedef long long rigidbody_rigid_vl __attribute__((vector_size(8 * 4)));
-#define RIGIDBODY_RIGID_MASK(c) (c)      /* vector comparisons already give all-ones lanes */
-#define RIGIDBODY_RIGID_SEL(m, a, b) ((rigidbody_rigid_vd)(((rigidbody_rigid_vl)(a) & (m)) | ((rigidbody_rigid_vl)(b) & ~(m))))
-static int rigidbody_rigid_any(const rigidbody_rigid_vl *m)
-{
-    long long out[4], any = 0;
-    int l;
-    memcpy(out, m, sizeof out);
-    for (l = 0; l < 4; ++l)
-        any |= out[l];
-    return any != 0;
-}
-#else
-#define RIGIDBODY_RIGID_LANES 1
-typedef double rigidbody_rigid_vd;
-typedef long long rigidbody_rigid_vl;
-#define RIGIDBODY_RIGID_MASK(c) (-(long long)(c))   /* 1/0 -> all ones/0, as a vector comparison gives */
-#define RIGIDBODY_RIGID_SEL(m, a, b) ((m) ? (a) : (b))
-#define rigidbody_rigid_any(m) (*(m) != 0)
-#endif
-/* Solve Z x = r for RIGIDBODY_RIGID_LANES frequencies at once (1 right-hand side), r from
- * the road input; returns x in (xr, xi). Partial pivoting: the pivot row is chosen per lane and
- * swapped in by blending. */
-static void rigidbody_rigid_solve1(const double *M, const double *C, const double *K,
-    const double *Khat, const double *Chat, const rigidbody_rigid_vd *wp, const rigidbody_rigid_vd *crp, const rigidbody_rigid_vd *cip,
-    rigidbody_rigid_vd xr[1][5], rigidbody_rigid_vd xi[1][5])
-{
-    const rigidbody_rigid_vd w = *wp, cr = *crp, ci = *cip;
-    rigidbody_rigid_vd ar[5][5], ai[5][5], best, m, fr, fi, tr, ti, inv_re, inv_im, d;
-    rigidbody_rigid_vl piv, gt, sel;
-    const rigidbody_rigid_vd w2 = w * w;
-    int i, j;
-    for (i = 0; i < 5; ++i) {
-        for (j = 0; j < 5; ++j) {
-            ar[i][j] = K[i * 5 + j] - w2 * M[i * 5 + j];
-            ai[i][j] = w * C[i * 5 + j];
-        }
-        /* front + rear * exp(-i w p / V) */
-        xr[0][i] = Khat[2 * i] + Khat[2 * i + 1] * cr - w * Chat[2 * i + 1] * ci;
-        xi[0][i] = w * Chat[2 * i] + Khat[2 * i + 1] * ci + w * Chat[2 * i + 1] * cr;
-    }
-    /* column 0 */
-    best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 1) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 2) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    for (i = 1; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 0; j < 5; ++j) {
-            tr = ar[0][j]; ar[0][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[0][j]; ai[0][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][0]; xr[j][0] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][0]; xi[j][0] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
-    inv_re = ar[0][0] * d;
-    inv_im = -ai[0][0] * d;
-    ar[0][0] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[0][0] = inv_im;
-    fr = ar[1][0] * inv_re - ai[1][0] * inv_im;
-    fi = ar[1][0] * inv_im + ai[1][0] * inv_re;
-    ar[1][1] = ar[1][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[1][1] = ai[1][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[1][2] = ar[1][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[1][2] = ai[1][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[1][3] = ar[1][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[1][3] = ai[1][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[1][4] = ar[1][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[1][4] = ai[1][4] - fr * ai[0][4] - fi * ar[0][4];
-    xr[0][1] = xr[0][1] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][1] = xi[0][1] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[2][0] * inv_re - ai[2][0] * inv_im;
-    fi = ar[2][0] * inv_im + ai[2][0] * inv_re;
-    ar[2][1] = ar[2][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[2][1] = ai[2][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[2][2] = ar[2][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[2][2] = ai[2][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[2][3] = ar[2][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[2][3] = ai[2][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[2][4] = ar[2][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[2][4] = ai[2][4] - fr * ai[0][4] - fi * ar[0][4];
-    xr[0][2] = xr[0][2] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][2] = xi[0][2] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[3][0] * inv_re - ai[3][0] * inv_im;
-    fi = ar[3][0] * inv_im + ai[3][0] * inv_re;
-    ar[3][1] = ar[3][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[3][1] = ai[3][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[3][2] = ar[3][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[3][2] = ai[3][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[3][3] = ar[3][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[3][3] = ai[3][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[3][4] = ar[3][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[3][4] = ai[3][4] - fr * ai[0][4] - fi * ar[0][4];
-    xr[0][3] = xr[0][3] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][3] = xi[0][3] - fr * xi[0][0] - fi * xr[0][0];
-    fr = ar[4][0] * inv_re - ai[4][0] * inv_im;
-    fi = ar[4][0] * inv_im + ai[4][0] * inv_re;
-    ar[4][1] = ar[4][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[4][1] = ai[4][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[4][2] = ar[4][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[4][2] = ai[4][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[4][3] = ar[4][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[4][3] = ai[4][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[4][4] = ar[4][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[4][4] = ai[4][4] - fr * ai[0][4] - fi * ar[0][4];
-    xr[0][4] = xr[0][4] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
-    /* column 1 */
-    best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 2) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    for (i = 2; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 1; j < 5; ++j) {
-            tr = ar[1][j]; ar[1][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[1][j]; ai[1][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][1]; xr[j][1] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][1]; xi[j][1] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
-    inv_re = ar[1][1] * d;
-    inv_im = -ai[1][1] * d;
-    ar[1][1] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[1][1] = inv_im;
-    fr = ar[2][1] * inv_re - ai[2][1] * inv_im;
-    fi = ar[2][1] * inv_im + ai[2][1] * inv_re;
-    ar[2][2] = ar[2][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[2][2] = ai[2][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[2][3] = ar[2][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[2][3] = ai[2][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[2][4] = ar[2][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[2][4] = ai[2][4] - fr * ai[1][4] - fi * ar[1][4];
-    xr[0][2] = xr[0][2] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][2] = xi[0][2] - fr * xi[0][1] - fi * xr[0][1];
-    fr = ar[3][1] * inv_re - ai[3][1] * inv_im;
-    fi = ar[3][1] * inv_im + ai[3][1] * inv_re;
-    ar[3][2] = ar[3][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[3][2] = ai[3][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[3][3] = ar[3][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[3][3] = ai[3][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[3][4] = ar[3][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[3][4] = ai[3][4] - fr * ai[1][4] - fi * ar[1][4];
-    xr[0][3] = xr[0][3] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][3] = xi[0][3] - fr * xi[0][1] - fi * xr[0][1];
-    fr = ar[4][1] * inv_re - ai[4][1] * inv_im;
-    fi = ar[4][1] * inv_im + ai[4][1] * inv_re;
-    ar[4][2] = ar[4][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[4][2] = ai[4][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[4][3] = ar[4][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[4][3] = ai[4][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[4][4] = ar[4][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[4][4] = ai[4][4] - fr * ai[1][4] - fi * ar[1][4];
-    xr[0][4] = xr[0][4] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
-    /* column 2 */
-    best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    for (i = 3; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 2; j < 5; ++j) {
-            tr = ar[2][j]; ar[2][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[2][j]; ai[2][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][2]; xr[j][2] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][2]; xi[j][2] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
-    inv_re = ar[2][2] * d;
-    inv_im = -ai[2][2] * d;
-    ar[2][2] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[2][2] = inv_im;
-    fr = ar[3][2] * inv_re - ai[3][2] * inv_im;
-    fi = ar[3][2] * inv_im + ai[3][2] * inv_re;
-    ar[3][3] = ar[3][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[3][3] = ai[3][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[3][4] = ar[3][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[3][4] = ai[3][4] - fr * ai[2][4] - fi * ar[2][4];
-    xr[0][3] = xr[0][3] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][3] = xi[0][3] - fr * xi[0][2] - fi * xr[0][2];
-    fr = ar[4][2] * inv_re - ai[4][2] * inv_im;
-    fi = ar[4][2] * inv_im + ai[4][2] * inv_re;
-    ar[4][3] = ar[4][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[4][3] = ai[4][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[4][4] = ar[4][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[4][4] = ai[4][4] - fr * ai[2][4] - fi * ar[2][4];
-    xr[0][4] = xr[0][4] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
-    /* column 3 */
-    best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    for (i = 4; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 3; j < 5; ++j) {
-            tr = ar[3][j]; ar[3][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[3][j]; ai[3][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][3]; xr[j][3] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][3]; xi[j][3] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
-    inv_re = ar[3][3] * d;
-    inv_im = -ai[3][3] * d;
-    ar[3][3] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[3][3] = inv_im;
-    fr = ar[4][3] * inv_re - ai[4][3] * inv_im;
-    fi = ar[4][3] * inv_im + ai[4][3] * inv_re;
-    ar[4][4] = ar[4][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[4][4] = ai[4][4] - fr * ai[3][4] - fi * ar[3][4];
-    xr[0][4] = xr[0][4] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
-    /* column 4 */
-    best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    for (i = 5; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 4; j < 5; ++j) {
-            tr = ar[4][j]; ar[4][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[4][j]; ai[4][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 1; ++j) {
-            tr = xr[j][4]; xr[j][4] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][4]; xi[j][4] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
-    inv_re = ar[4][4] * d;
-    inv_im = -ai[4][4] * d;
-    ar[4][4] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[4][4] = inv_im;
-    /* back substitution */
-    tr = xr[0][4];
-    ti = xi[0][4];
-    xr[0][4] = tr * ar[4][4] - ti * ai[4][4];
-    xi[0][4] = tr * ai[4][4] + ti * ar[4][4];
-    tr = xr[0][3];
-    ti = xi[0][3];
-    tr = tr - ar[3][4] * xr[0][4] + ai[3][4] * xi[0][4];
-    ti = ti - ar[3][4] * xi[0][4] - ai[3][4] * xr[0][4];
-    xr[0][3] = tr * ar[3][3] - ti * ai[3][3];
-    xi[0][3] = tr * ai[3][3] + ti * ar[3][3];
-    tr = xr[0][2];
-    ti = xi[0][2];
-    tr = tr - ar[2][3] * xr[0][3] + ai[2][3] * xi[0][3];
-    ti = ti - ar[2][3] * xi[0][3] - ai[2][3] * xr[0][3];
-    tr = tr - ar[2][4] * xr[0][4] + ai[2][4] * xi[0][4];
-    ti = ti - ar[2][4] * xi[0][4] - ai[2][4] * xr[0][4];
-    xr[0][2] = tr * ar[2][2] - ti * ai[2][2];
-    xi[0][2] = tr * ai[2][2] + ti * ar[2][2];
-    tr = xr[0][1];
-    ti = xi[0][1];
-    tr = tr - ar[1][2] * xr[0][2] + ai[1][2] * xi[0][2];
-    ti = ti - ar[1][2] * xi[0][2] - ai[1][2] * xr[0][2];
-    tr = tr - ar[1][3] * xr[0][3] + ai[1][3] * xi[0][3];
-    ti = ti - ar[1][3] * xi[0][3] - ai[1][3] * xr[0][3];
-    tr = tr - ar[1][4] * xr[0][4] + ai[1][4] * xi[0][4];
-    ti = ti - ar[1][4] * xi[0][4] - ai[1][4] * xr[0][4];
-    xr[0][1] = tr * ar[1][1] - ti * ai[1][1];
-    xi[0][1] = tr * ai[1][1] + ti * ar[1][1];
-    tr = xr[0][0];
-    ti = xi[0][0];
-    tr = tr - ar[0][1] * xr[0][1] + ai[0][1] * xi[0][1];
-    ti = ti - ar[0][1] * xi[0][1] - ai[0][1] * xr[0][1];
-    tr = tr - ar[0][2] * xr[0][2] + ai[0][2] * xi[0][2];
-    ti = ti - ar[0][2] * xi[0][2] - ai[0][2] * xr[0][2];
-    tr = tr - ar[0][3] * xr[0][3] + ai[0][3] * xi[0][3];
-    ti = ti - ar[0][3] * xi[0][3] - ai[0][3] * xr[0][3];
-    tr = tr - ar[0][4] * xr[0][4] + ai[0][4] * xi[0][4];
-    ti = ti - ar[0][4] * xi[0][4] - ai[0][4] * xr[0][4];
-    xr[0][0] = tr * ar[0][0] - ti * ai[0][0];
-    xi[0][0] = tr * ai[0][0] + ti * ar[0][0];
-}
-
-/* Solve Z x = r for RIGIDBODY_RIGID_LANES frequencies at once (2 right-hand sides), r from
- * the road input; returns x in (xr, xi). Partial pivoting: the pivot row is chosen per lane and
- * swapped in by blending. */
-static void rigidbody_rigid_solve2(const double *M, const double *C, const double *K,
-    const double *Khat, const double *Chat, const rigidbody_rigid_vd *wp, const rigidbody_rigid_vd *crp, const rigidbody_rigid_vd *cip,
-    rigidbody_rigid_vd xr[2][5], rigidbody_rigid_vd xi[2][5])
-{
-    const rigidbody_rigid_vd w = *wp, cr = *crp, ci = *cip;
-    rigidbody_rigid_vd ar[5][5], ai[5][5], best, m, fr, fi, tr, ti, inv_re, inv_im, d;
-    rigidbody_rigid_vl piv, gt, sel;
-    const rigidbody_rigid_vd w2 = w * w;
-    int i, j;
-    for (i = 0; i < 5; ++i) {
-        for (j = 0; j < 5; ++j) {
-            ar[i][j] = K[i * 5 + j] - w2 * M[i * 5 + j];
-            ai[i][j] = w * C[i * 5 + j];
-        }
-        xr[0][i] = Khat[2 * i] + 0 * w;
-        xi[0][i] = w * Chat[2 * i];
-        xr[1][i] = Khat[2 * i + 1] + 0 * w;
-        xi[1][i] = w * Chat[2 * i + 1];
-        (void)cr;
-        (void)ci;
-    }
-    /* column 0 */
-    best = ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    m = ar[1][0] * ar[1][0] + ai[1][0] * ai[1][0];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 1) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[2][0] * ar[2][0] + ai[2][0] * ai[2][0];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 2) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[3][0] * ar[3][0] + ai[3][0] * ai[3][0];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[4][0] * ar[4][0] + ai[4][0] * ai[4][0];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    for (i = 1; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 0; j < 5; ++j) {
-            tr = ar[0][j]; ar[0][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[0][j]; ai[0][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][0]; xr[j][0] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][0]; xi[j][0] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[0][0] * ar[0][0] + ai[0][0] * ai[0][0]);
-    inv_re = ar[0][0] * d;
-    inv_im = -ai[0][0] * d;
-    ar[0][0] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[0][0] = inv_im;
-    fr = ar[1][0] * inv_re - ai[1][0] * inv_im;
-    fi = ar[1][0] * inv_im + ai[1][0] * inv_re;
-    ar[1][1] = ar[1][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[1][1] = ai[1][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[1][2] = ar[1][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[1][2] = ai[1][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[1][3] = ar[1][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[1][3] = ai[1][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[1][4] = ar[1][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[1][4] = ai[1][4] - fr * ai[0][4] - fi * ar[0][4];
-    xr[0][1] = xr[0][1] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][1] = xi[0][1] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][1] = xr[1][1] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][1] = xi[1][1] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[2][0] * inv_re - ai[2][0] * inv_im;
-    fi = ar[2][0] * inv_im + ai[2][0] * inv_re;
-    ar[2][1] = ar[2][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[2][1] = ai[2][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[2][2] = ar[2][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[2][2] = ai[2][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[2][3] = ar[2][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[2][3] = ai[2][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[2][4] = ar[2][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[2][4] = ai[2][4] - fr * ai[0][4] - fi * ar[0][4];
-    xr[0][2] = xr[0][2] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][2] = xi[0][2] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][2] = xr[1][2] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][2] = xi[1][2] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[3][0] * inv_re - ai[3][0] * inv_im;
-    fi = ar[3][0] * inv_im + ai[3][0] * inv_re;
-    ar[3][1] = ar[3][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[3][1] = ai[3][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[3][2] = ar[3][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[3][2] = ai[3][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[3][3] = ar[3][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[3][3] = ai[3][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[3][4] = ar[3][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[3][4] = ai[3][4] - fr * ai[0][4] - fi * ar[0][4];
-    xr[0][3] = xr[0][3] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][3] = xi[0][3] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][3] = xr[1][3] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][3] = xi[1][3] - fr * xi[1][0] - fi * xr[1][0];
-    fr = ar[4][0] * inv_re - ai[4][0] * inv_im;
-    fi = ar[4][0] * inv_im + ai[4][0] * inv_re;
-    ar[4][1] = ar[4][1] - fr * ar[0][1] + fi * ai[0][1];
-    ai[4][1] = ai[4][1] - fr * ai[0][1] - fi * ar[0][1];
-    ar[4][2] = ar[4][2] - fr * ar[0][2] + fi * ai[0][2];
-    ai[4][2] = ai[4][2] - fr * ai[0][2] - fi * ar[0][2];
-    ar[4][3] = ar[4][3] - fr * ar[0][3] + fi * ai[0][3];
-    ai[4][3] = ai[4][3] - fr * ai[0][3] - fi * ar[0][3];
-    ar[4][4] = ar[4][4] - fr * ar[0][4] + fi * ai[0][4];
-    ai[4][4] = ai[4][4] - fr * ai[0][4] - fi * ar[0][4];
-    xr[0][4] = xr[0][4] - fr * xr[0][0] + fi * xi[0][0];
-    xi[0][4] = xi[0][4] - fr * xi[0][0] - fi * xr[0][0];
-    xr[1][4] = xr[1][4] - fr * xr[1][0] + fi * xi[1][0];
-    xi[1][4] = xi[1][4] - fr * xi[1][0] - fi * xr[1][0];
-    /* column 1 */
-    best = ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    m = ar[2][1] * ar[2][1] + ai[2][1] * ai[2][1];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 2) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[3][1] * ar[3][1] + ai[3][1] * ai[3][1];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[4][1] * ar[4][1] + ai[4][1] * ai[4][1];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    for (i = 2; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 1; j < 5; ++j) {
-            tr = ar[1][j]; ar[1][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[1][j]; ai[1][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][1]; xr[j][1] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][1]; xi[j][1] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[1][1] * ar[1][1] + ai[1][1] * ai[1][1]);
-    inv_re = ar[1][1] * d;
-    inv_im = -ai[1][1] * d;
-    ar[1][1] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[1][1] = inv_im;
-    fr = ar[2][1] * inv_re - ai[2][1] * inv_im;
-    fi = ar[2][1] * inv_im + ai[2][1] * inv_re;
-    ar[2][2] = ar[2][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[2][2] = ai[2][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[2][3] = ar[2][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[2][3] = ai[2][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[2][4] = ar[2][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[2][4] = ai[2][4] - fr * ai[1][4] - fi * ar[1][4];
-    xr[0][2] = xr[0][2] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][2] = xi[0][2] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][2] = xr[1][2] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][2] = xi[1][2] - fr * xi[1][1] - fi * xr[1][1];
-    fr = ar[3][1] * inv_re - ai[3][1] * inv_im;
-    fi = ar[3][1] * inv_im + ai[3][1] * inv_re;
-    ar[3][2] = ar[3][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[3][2] = ai[3][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[3][3] = ar[3][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[3][3] = ai[3][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[3][4] = ar[3][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[3][4] = ai[3][4] - fr * ai[1][4] - fi * ar[1][4];
-    xr[0][3] = xr[0][3] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][3] = xi[0][3] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][3] = xr[1][3] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][3] = xi[1][3] - fr * xi[1][1] - fi * xr[1][1];
-    fr = ar[4][1] * inv_re - ai[4][1] * inv_im;
-    fi = ar[4][1] * inv_im + ai[4][1] * inv_re;
-    ar[4][2] = ar[4][2] - fr * ar[1][2] + fi * ai[1][2];
-    ai[4][2] = ai[4][2] - fr * ai[1][2] - fi * ar[1][2];
-    ar[4][3] = ar[4][3] - fr * ar[1][3] + fi * ai[1][3];
-    ai[4][3] = ai[4][3] - fr * ai[1][3] - fi * ar[1][3];
-    ar[4][4] = ar[4][4] - fr * ar[1][4] + fi * ai[1][4];
-    ai[4][4] = ai[4][4] - fr * ai[1][4] - fi * ar[1][4];
-    xr[0][4] = xr[0][4] - fr * xr[0][1] + fi * xi[0][1];
-    xi[0][4] = xi[0][4] - fr * xi[0][1] - fi * xr[0][1];
-    xr[1][4] = xr[1][4] - fr * xr[1][1] + fi * xi[1][1];
-    xi[1][4] = xi[1][4] - fr * xi[1][1] - fi * xr[1][1];
-    /* column 2 */
-    best = ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    m = ar[3][2] * ar[3][2] + ai[3][2] * ai[3][2];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 3) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    m = ar[4][2] * ar[4][2] + ai[4][2] * ai[4][2];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    for (i = 3; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 2; j < 5; ++j) {
-            tr = ar[2][j]; ar[2][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[2][j]; ai[2][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][2]; xr[j][2] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][2]; xi[j][2] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[2][2] * ar[2][2] + ai[2][2] * ai[2][2]);
-    inv_re = ar[2][2] * d;
-    inv_im = -ai[2][2] * d;
-    ar[2][2] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[2][2] = inv_im;
-    fr = ar[3][2] * inv_re - ai[3][2] * inv_im;
-    fi = ar[3][2] * inv_im + ai[3][2] * inv_re;
-    ar[3][3] = ar[3][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[3][3] = ai[3][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[3][4] = ar[3][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[3][4] = ai[3][4] - fr * ai[2][4] - fi * ar[2][4];
-    xr[0][3] = xr[0][3] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][3] = xi[0][3] - fr * xi[0][2] - fi * xr[0][2];
-    xr[1][3] = xr[1][3] - fr * xr[1][2] + fi * xi[1][2];
-    xi[1][3] = xi[1][3] - fr * xi[1][2] - fi * xr[1][2];
-    fr = ar[4][2] * inv_re - ai[4][2] * inv_im;
-    fi = ar[4][2] * inv_im + ai[4][2] * inv_re;
-    ar[4][3] = ar[4][3] - fr * ar[2][3] + fi * ai[2][3];
-    ai[4][3] = ai[4][3] - fr * ai[2][3] - fi * ar[2][3];
-    ar[4][4] = ar[4][4] - fr * ar[2][4] + fi * ai[2][4];
-    ai[4][4] = ai[4][4] - fr * ai[2][4] - fi * ar[2][4];
-    xr[0][4] = xr[0][4] - fr * xr[0][2] + fi * xi[0][2];
-    xi[0][4] = xi[0][4] - fr * xi[0][2] - fi * xr[0][2];
-    xr[1][4] = xr[1][4] - fr * xr[1][2] + fi * xi[1][2];
-    xi[1][4] = xi[1][4] - fr * xi[1][2] - fi * xr[1][2];
-    /* column 3 */
-    best = ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    m = ar[4][3] * ar[4][3] + ai[4][3] * ai[4][3];
-    gt = RIGIDBODY_RIGID_MASK(m > best);
-    piv = (gt & 4) | (~gt & piv);
-    best = RIGIDBODY_RIGID_SEL(gt, m, best);
-    for (i = 4; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 3; j < 5; ++j) {
-            tr = ar[3][j]; ar[3][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[3][j]; ai[3][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][3]; xr[j][3] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][3]; xi[j][3] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[3][3] * ar[3][3] + ai[3][3] * ai[3][3]);
-    inv_re = ar[3][3] * d;
-    inv_im = -ai[3][3] * d;
-    ar[3][3] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[3][3] = inv_im;
-    fr = ar[4][3] * inv_re - ai[4][3] * inv_im;
-    fi = ar[4][3] * inv_im + ai[4][3] * inv_re;
-    ar[4][4] = ar[4][4] - fr * ar[3][4] + fi * ai[3][4];
-    ai[4][4] = ai[4][4] - fr * ai[3][4] - fi * ar[3][4];
-    xr[0][4] = xr[0][4] - fr * xr[0][3] + fi * xi[0][3];
-    xi[0][4] = xi[0][4] - fr * xi[0][3] - fi * xr[0][3];
-    xr[1][4] = xr[1][4] - fr * xr[1][3] + fi * xi[1][3];
-    xi[1][4] = xi[1][4] - fr * xi[1][3] - fi * xr[1][3];
-    /* column 4 */
-    best = ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4];
-    piv = RIGIDBODY_RIGID_MASK(best != best);  /* all false */
-    for (i = 5; i < 5; ++i) {   /* rare: a loop keeps the code small */
-        sel = RIGIDBODY_RIGID_MASK(piv == i);
-        if (!rigidbody_rigid_any(&sel))
-            continue;
-        for (j = 4; j < 5; ++j) {
-            tr = ar[4][j]; ar[4][j] = RIGIDBODY_RIGID_SEL(sel, ar[i][j], tr); ar[i][j] = RIGIDBODY_RIGID_SEL(sel, tr, ar[i][j]);
-            ti = ai[4][j]; ai[4][j] = RIGIDBODY_RIGID_SEL(sel, ai[i][j], ti); ai[i][j] = RIGIDBODY_RIGID_SEL(sel, ti, ai[i][j]);
-        }
-        for (j = 0; j < 2; ++j) {
-            tr = xr[j][4]; xr[j][4] = RIGIDBODY_RIGID_SEL(sel, xr[j][i], tr); xr[j][i] = RIGIDBODY_RIGID_SEL(sel, tr, xr[j][i]);
-            ti = xi[j][4]; xi[j][4] = RIGIDBODY_RIGID_SEL(sel, xi[j][i], ti); xi[j][i] = RIGIDBODY_RIGID_SEL(sel, ti, xi[j][i]);
-        }
-    }
-    d = 1.0 / (ar[4][4] * ar[4][4] + ai[4][4] * ai[4][4]);
-    inv_re = ar[4][4] * d;
-    inv_im = -ai[4][4] * d;
-    ar[4][4] = inv_re;   /* 1/pivot, for the back substitution */
-    ai[4][4] = inv_im;
-    /* back substitution */
-    tr = xr[0][4];
-    ti = xi[0][4];
-    xr[0][4] = tr * ar[4][4] - ti * ai[4][4];
-    xi[0][4] = tr * ai[4][4] + ti * ar[4][4];
-    tr = xr[0][3];
-    ti = xi[0][3];
-    tr = tr - ar[3][4] * xr[0][4] + ai[3][4] * xi[0][4];
-    ti = ti - ar[3][4] * xi[0][4] - ai[3][4] * xr[0][4];
-    xr[0][3] = tr * ar[3][3] - ti * ai[3][3];
-    xi[0][3] = tr * ai[3][3] + ti * ar[3][3];
-    tr = xr[0][2];
-    ti = xi[0][2];
-    tr = tr - ar[2][3] * xr[0][3] + ai[2][3] * xi[0][3];
-    ti = ti - ar[2][3] * xi[0][3] - ai[2][3] * xr[0][3];
-    tr = tr - ar[2][4] * xr[0][4] + ai[2][4] * xi[0][4];
-    ti = ti - ar[2][4] * xi[0][4] - ai[2][4] * xr[0][4];
-    xr[0][2] = tr * ar[2][2] - ti * ai[2][2];
-    xi[0][2] = tr * ai[2][2] + ti * ar[2][2];
-    tr = xr[0][1];
-    ti = xi[0][1];
-    tr = tr - ar[1][2] * xr[0][2] + ai[1][2] * xi[0][2];
-    ti = ti - ar[1][2] * xi[0][2] - ai[1][2] * xr[0][2];
-    tr = tr - ar[1][3] * xr[0][3] + ai[1][3] * xi[0][3];
-    ti = ti - ar[1][3] * xi[0][3] - ai[1][3] * xr[0][3];
-    tr = tr - ar[1][4] * xr[0][4] + ai[1][4] * xi[0][4];
-    ti = ti - ar[1][4] * xi[0][4] - ai[1][4] * xr[0][4];
-    xr[0][1] = tr * ar[1][1] - ti * ai[1][1];
-    xi[0][1] = tr * ai[1][1] + ti * ar[1][1];
-    tr = xr[0][0];
-    ti = xi[0][0];
-    tr = tr - ar[0][1] * xr[0][1] + ai[0][1] * xi[0][1];
-    ti = ti - ar[0][1] * xi[0][1] - ai[0][1] * xr[0][1];
-    tr = tr - ar[0][2] * xr[0][2] + ai[0][2] * xi[0][2];
-    ti = ti - ar[0][2] * xi[0][2] - ai[0][2] * xr[0][2];
-    tr = tr - ar[0][3] * xr[0][3] + ai[0][3] * xi[0][3];
-    ti = ti - ar[0][3] * xi[0][3] - ai[0][3] * xr[0][3];
-    tr = tr - ar[0][4] * xr[0][4] + ai[0][4] * xi[0][4];
-    ti = ti - ar[0][4] * xi[0][4] - ai[0][4] * xr[0][4];
-    xr[0][0] = tr * ar[0][0] - ti * ai[0][0];
-    xi[0][0] = tr * ai[0][0] + ti * ar[0][0];
-    tr = xr[1][4];
-    ti = xi[1][4];
-    xr[1][4] = tr * ar[4][4] - ti * ai[4][4];
-    xi[1][4] = tr * ai[4][4] + ti * ar[4][4];
-    tr = xr[1][3];
-    ti = xi[1][3];
-    tr = tr - ar[3][4] * xr[1][4] + ai[3][4] * xi[1][4];
-    ti = ti - ar[3][4] * xi[1][4] - ai[3][4] * xr[1][4];
-    xr[1][3] = tr * ar[3][3] - ti * ai[3][3];
-    xi[1][3] = tr * ai[3][3] + ti * ar[3][3];
-    tr = xr[1][2];
-    ti = xi[1][2];
-    tr = tr - ar[2][3] * xr[1][3] + ai[2][3] * xi[1][3];
-    ti = ti - ar[2][3] * xi[1][3] - ai[2][3] * xr[1][3];
-    tr = tr - ar[2][4] * xr[1][4] + ai[2][4] * xi[1][4];
-    ti = ti - ar[2][4] * xi[1][4] - ai[2][4] * xr[1][4];
-    xr[1][2] = tr * ar[2][2] - ti * ai[2][2];
-    xi[1][2] = tr * ai[2][2] + ti * ar[2][2];
-    tr = xr[1][1];
-    ti = xi[1][1];
-    tr = tr - ar[1][2] * xr[1][2] + ai[1][2] * xi[1][2];
-    ti = ti - ar[1][2] * xi[1][2] - ai[1][2] * xr[1][2];
-    tr = tr - ar[1][3] * xr[1][3] + ai[1][3] * xi[1][3];
-    ti = ti - ar[1][3] * xi[1][3] - ai[1][3] * xr[1][3];
-    tr = tr - ar[1][4] * xr[1][4] + ai[1][4] * xi[1][4];
-    ti = ti - ar[1][4] * xi[1][4] - ai[1][4] * xr[1][4];
-    xr[1][1] = tr * ar[1][1] - ti * ai[1][1];
-    xi[1][1] = tr * ai[1][1] + ti * ar[1][1];
-    tr = xr[1][0];
-    ti = xi[1][0];
-    tr = tr - ar[0][1] * xr[1][1] + ai[0][1] * xi[1][1];
-    ti = ti - ar[0][1] * xi[1][1] - ai[0][1] * xr[1][1];
-    tr = tr - ar[0][2] * xr[1][2] + ai[0][2] * xi[1][2];
-    ti = ti - ar[0][2] * xi[1][2] - ai[0][2] * xr[1][2];
-    tr = tr - ar[0][3] * xr[1][3] + ai[0][3] * xi[1][3];
-    ti = ti - ar[0][3] * xi[1][3] - ai[0][3] * xr[1][3];
-    tr = tr - ar[0][4] * xr[1][4] + ai[0][4] * xi[1][4];
-    ti = ti - ar[0][4] * xi[1][4] - ai[0][4] * xr[1][4];
-    xr[1][0] = tr * ar[0][0] - ti * ai[0][0];
-    xi[1][0] = tr * ai[0][0] + ti * ar[0][0];
-}
-
-
-/* Lanes in and out of a vector. */
-static void rigidbody_rigid_unpack(const rigidbody_rigid_vd *v, double *x)
-{
-    memcpy(x, v, sizeof *v);
-}
-
-/* One parameter set over the frequency grid: PSD rows (may be NULL) and rms. */
-static void rigidbody_rigid_psd_one(const double *params, size_t nfreq, const double *f_hz,
-    const double *road_psd, double speed, double *S, double *rms)
-{
-    double M[25], C[25], K[25], Khat[10], Chat[10];
-    double prev[5], acc[5], f_prev = 0.0;
-    double w[RIGIDBODY_RIGID_LANES], cr[RIGIDBODY_RIGID_LANES], ci[RIGIDBODY_RIGID_LANES], mag[5][RIGIDBODY_RIGID_LANES];
-    rigidbody_rigid_vd xr[1][5], xi[1][5], wv, crv, civ;
-    const double delay = params[2] / speed;
-    size_t k0;
-    int i, l;
-    rigidbody_rigid_matrices(params, M, C, K, Khat, Chat);
-    for (i = 0; i < 5; ++i) {
-        acc[i] = 0.0;
-        prev[i] = 0.0;
-    }
-    for (k0 = 0; k0 < nfreq; k0 += RIGIDBODY_RIGID_LANES) {
-        for (l = 0; l < RIGIDBODY_RIGID_LANES; ++l) {
-            const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
-            w[l] = 6.283185307179586 * f_hz[k];
-            cr[l] = cos(w[l] * delay);
-            ci[l] = -sin(w[l] * delay);
-        }
-        memcpy(&wv, w, sizeof wv);
-        memcpy(&crv, cr, sizeof crv);
-        memcpy(&civ, ci, sizeof civ);
-        rigidbody_rigid_solve1(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
-        for (i = 0; i < 5; ++i) {
-            const rigidbody_rigid_vd m2 = xr[0][i] * xr[0][i] + xi[0][i] * xi[0][i];
-            rigidbody_rigid_unpack(&m2, mag[i]);
-        }
-        for (l = 0; l < RIGIDBODY_RIGID_LANES && k0 + (size_t)l < nfreq; ++l) {
-            const size_t k = k0 + (size_t)l;
-            const double g = w[l] * w[l] * w[l] * w[l] * road_psd[k];   /* |-w^2 x|^2 G_z */
-            for (i = 0; i < 5; ++i) {
-                const double v = g * mag[i][l];
-                if (S)
-                    S[k * 5 + (size_t)i] = v;
-                if (k > 0)
-                    acc[i] += 0.5 * (f_hz[k] - f_prev) * (v + prev[i]);   /* trapezoid rule */
-                prev[i] = v;
-            }
-            f_prev = f_hz[k];
-        }
-    }
-    for (i = 0; i < 5; ++i)
-        rms[i] = sqrt(acc[i]);
-}
-
-int rigidbody_rigid_psd_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
-    const double *road_psd, double speed, double *S, double *rms, int nthreads)
-{
-    long b;
-    if (nfreq == 0 || speed <= 0.0)
-        return -1;
-    (void)nthreads;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
-#endif
-    for (b = 0; b < (long)count; ++b) {
-        rigidbody_rigid_psd_one(params + (size_t)b * RIGIDBODY_RIGID_NPARAM, nfreq, f_hz, road_psd, speed,
-            S ? S + (size_t)b * nfreq * 5 : NULL, rms + (size_t)b * 5);
-    }
-    return 0;
-}
-
-int rigidbody_rigid_frf_batch(size_t count, const double *params, size_t nfreq, const double *f_hz,
-    int acceleration, double speed, double *out, int nthreads)
-{
-    long b;
-    const int nrhs = speed > 0.0 ? 1 : 2;
-    if (nfreq == 0)
-        return -1;
-    (void)nthreads;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
-#endif
-    for (b = 0; b < (long)count; ++b) {
-        double M[25], C[25], K[25], Khat[10], Chat[10];
-        const double *p = params + (size_t)b * RIGIDBODY_RIGID_NPARAM;
-        double *o = out + (size_t)b * nfreq * 5 * (size_t)nrhs * 2;
-        double w[RIGIDBODY_RIGID_LANES], cr[RIGIDBODY_RIGID_LANES], ci[RIGIDBODY_RIGID_LANES], re[RIGIDBODY_RIGID_LANES], im[RIGIDBODY_RIGID_LANES];
-        rigidbody_rigid_vd xr[2][5], xi[2][5], wv, crv, civ;
-        size_t k0;
-        int i, l, r;
-        rigidbody_rigid_matrices(p, M, C, K, Khat, Chat);
-        for (k0 = 0; k0 < nfreq; k0 += RIGIDBODY_RIGID_LANES) {
-            for (l = 0; l < RIGIDBODY_RIGID_LANES; ++l) {
-                const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
-                w[l] = 6.283185307179586 * f_hz[k];
-                cr[l] = nrhs == 1 ? cos(w[l] * p[2] / speed) : 1.0;
-                ci[l] = nrhs == 1 ? -sin(w[l] * p[2] / speed) : 0.0;
-            }
-            memcpy(&wv, w, sizeof wv);
-            memcpy(&crv, cr, sizeof crv);
-            memcpy(&civ, ci, sizeof civ);
-            if (nrhs == 1)
-                rigidbody_rigid_solve1(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
-            else
-                rigidbody_rigid_solve2(M, C, K, Khat, Chat, &wv, &crv, &civ, xr, xi);
-            for (i = 0; i < 5; ++i) {
-                for (r = 0; r < nrhs; ++r) {    /* (nfreq, n, nrhs) complex, interleaved */
-                    rigidbody_rigid_unpack(&xr[r][i], re);
-                    rigidbody_rigid_unpack(&xi[r][i], im);
-                    for (l = 0; l < RIGIDBODY_RIGID_LANES && k0 + (size_t)l < nfreq; ++l) {
-                        const size_t k = k0 + (size_t)l;
-                        const double scale = acceleration ? -w[l] * w[l] : 1.0;
-                        double *z = o + ((k * 5 + (size_t)i) * (size_t)nrhs + (size_t)r) * 2;
-                        z[0] = scale * re[l];
-                        z[1] = scale * im[l];
-                    }
-                }
-            }
-        }
-    }
-    return 0;
-}
-
-/* ---- Modal superposition, for long frequency grids ---------------------------------
- * With the state matrix's poles lam_m (one of each conjugate pair, Im > 0) and residues
- * P0[i][m] (front input) and P1[i][m] (rear), all n pairs:
- *   T_i(w) = sum_m P0 q_m + conj(P0) qb_m + e^{-i w p/V} (P1 q_m + conj(P1) qb_m),
- *   q_m = 1 / (i w - lam_m),  qb_m = 1 / (i w - conj(lam_m)),
- * so that each pair costs 4 multiply-adds per output and input. Inputs per parameter set:
- * lam (n x 2: re, im), res (4 x n x n: Re P0, Im P0, Re P1, Im P1, [i][m]), delay = p/V.
- * Outputs as for rigidbody_rigid_psd_batch.
- */
-static void rigidbody_rigid_modal_one(const double *lam, const double *res, double delay, size_t nfreq,
-    const double *f_hz, const double *road_psd, double *S, double *rms)
-{
-    double w[RIGIDBODY_RIGID_LANES], cr[RIGIDBODY_RIGID_LANES], ci[RIGIDBODY_RIGID_LANES], mag[5][RIGIDBODY_RIGID_LANES];
-    double prev[5], acc[5], f_prev = 0.0;
-    rigidbody_rigid_vd wv, crv, civ, sp[5], dm[5], sy[5], dx[5];
-    size_t k0;
-    int i, m, l;
-    for (i = 0; i < 5; ++i) {
-        acc[i] = 0.0;
-        prev[i] = 0.0;
-    }
-    for (k0 = 0; k0 < nfreq; k0 += RIGIDBODY_RIGID_LANES) {
-        for (l = 0; l < RIGIDBODY_RIGID_LANES; ++l) {
-            const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
-            w[l] = 6.283185307179586 * f_hz[k];
-            cr[l] = cos(w[l] * delay);
-            ci[l] = -sin(w[l] * delay);
-        }
-        memcpy(&wv, w, sizeof wv);
-        memcpy(&crv, cr, sizeof crv);
-        memcpy(&civ, ci, sizeof civ);
-        for (m = 0; m < 5; ++m) {
-            const double lr = lam[2 * m], li = lam[2 * m + 1];
-            const rigidbody_rigid_vd a = wv - li, b = wv + li;
-            const rigidbody_rigid_vd d1 = 1.0 / (lr * lr + a * a), d2 = 1.0 / (lr * lr + b * b);
-            const rigidbody_rigid_vd x = -lr * d1, y = -a * d1, u = -lr * d2, v = -b * d2;
-            sp[m] = x + u;
-            dm[m] = v - y;
-            sy[m] = y + v;
-            dx[m] = x - u;
-        }
-        for (i = 0; i < 5; ++i) {
-            rigidbody_rigid_vd t0r = wv * 0.0, t0i = wv * 0.0, t1r = wv * 0.0, t1i = wv * 0.0, tr, ti;
-            const double *a0 = res + i * 5, *b0 = res + 25 + i * 5;
-            const double *a1 = res + 50 + i * 5, *b1 = res + 75 + i * 5;
-            for (m = 0; m < 5; ++m) {
-                t0r += a0[m] * sp[m] + b0[m] * dm[m];
-                t0i += a0[m] * sy[m] + b0[m] * dx[m];
-                t1r += a1[m] * sp[m] + b1[m] * dm[m];
-                t1i += a1[m] * sy[m] + b1[m] * dx[m];
-            }
-            tr = t0r + t1r * crv - t1i * civ;     /* front + rear * exp(-i w p / V) */
-            ti = t0i + t1r * civ + t1i * crv;
-            tr = tr * tr + ti * ti;
-            rigidbody_rigid_unpack(&tr, mag[i]);
-        }
-        for (l = 0; l < RIGIDBODY_RIGID_LANES && k0 + (size_t)l < nfreq; ++l) {
-            const size_t k = k0 + (size_t)l;
-            const double g = w[l] * w[l] * w[l] * w[l] * road_psd[k];
-            for (i = 0; i < 5; ++i) {
-                const double val = g * mag[i][l];
-                if (S)
-                    S[k * 5 + (size_t)i] = val;
-                if (k > 0)
-                    acc[i] += 0.5 * (f_hz[k] - f_prev) * (val + prev[i]);
-                prev[i] = val;
-            }
-            f_prev = f_hz[k];
-        }
-    }
-    for (i = 0; i < 5; ++i)
-        rms[i] = sqrt(acc[i]);
-}
-
-int rigidbody_rigid_modal_psd_batch(size_t count, const double *lam, const double *res, const double *delay,
-    size_t nfreq, const double *f_hz, const double *road_psd, double *S, double *rms, int nthreads)
-{
-    long b;
-    if (nfreq == 0)
-        return -1;
-    (void)nthreads;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
-#endif
-    for (b = 0; b < (long)count; ++b) {
-        rigidbody_rigid_modal_one(lam + (size_t)b * 10, res + (size_t)b * 100, delay[b], nfreq,
-            f_hz, road_psd, S ? S + (size_t)b * nfreq * 5 : NULL, rms + (size_t)b * 5);
-    }
-    return 0;
-}
+/* The batched solver (csrc/isoride_solver.h, installed as isoride.csrc) for this topology. */
+#define ISORIDE_PREFIX rigidbody_rigid_
+#define ISORIDE_NDOF RIGIDBODY_RIGID_NDOF
+#define ISORIDE_NINPUT RIGIDBODY_RIGID_NINPUT
+#define ISORIDE_NPARAM RIGIDBODY_RIGID_NPARAM
+#define ISORIDE_WHEELBASE 2
+#define ISORIDE_MATRICES rigidbody_rigid_matrices
+#include "isoride_solver.h"

@@ -5,6 +5,8 @@ import pytest
 
 import isoride
 from conftest import GENERATED, random_values, run
+
+CSRC = GENERATED.parent / "csrc"   # the hand-written solver the generated C includes
 from isoride.kernels.routes import frf_batch, psd_batch
 from isoride.analysis.roads import road_spectrum
 from isoride.core.topology import Topology
@@ -152,7 +154,7 @@ def test_c_psd_kernel_standalone(flags, tmp_path, rng, cc):
     top = Topology.from_name("paper_iso2")
     (tmp_path / "d.c").write_text(SCALAR_DRIVER)
     exe = tmp_path / "d"
-    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(GENERATED),
+    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(CSRC), "-I", str(GENERATED),
              "-o", str(exe), str(tmp_path / "d.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
     assert r.returncode == 0, r.stderr
     v = random_values(top, rng)
@@ -196,7 +198,7 @@ def test_c_modal_kernel_standalone(model, flags, tmp_path, cc):
 
     (tmp_path / "d.c").write_text(MODAL_DRIVER)
     exe = tmp_path / "d"
-    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(GENERATED),
+    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(CSRC), "-I", str(GENERATED),
              "-o", str(exe), str(tmp_path / "d.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
     assert r.returncode == 0, r.stderr
     p = model.parameter_vector()
@@ -239,7 +241,7 @@ def test_c_pivoting_survives_a_vanishing_first_pivot(model, flags, tmp_path, cc)
     f = np.array([f0, 1.3 * f0, f0, 0.7 * f0])
     (tmp_path / "d.c").write_text(ZERO_PIVOT_DRIVER)
     exe = tmp_path / "d"
-    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(GENERATED),
+    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *flags, "-I", str(CSRC), "-I", str(GENERATED),
              "-o", str(exe), str(tmp_path / "d.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
     assert r.returncode == 0, r.stderr
     r = run([str(exe)], input=" ".join(repr(float(x)) for x in [*p, *f]))

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from conftest import GENERATED, random_values, run
+
+CSRC = GENERATED.parent / "csrc"   # the hand-written solver the generated C includes
 from isoride import generated
 from isoride.derive.energies import energies
 from isoride.derive.lagrange import matrices
@@ -101,7 +103,7 @@ def test_c_kernel_standalone_strict_and_sanitized(name, flags, tmp_path, rng, cc
     top = Topology.from_name(name)
     (tmp_path / "driver.c").write_text(DRIVER.format(name=name, N=name.upper()))
     exe = tmp_path / "driver"
-    r = run([cc, *STRICT, *flags, "-I", str(GENERATED), "-o", str(exe),
+    r = run([cc, *STRICT, *flags, "-I", str(CSRC), "-I", str(GENERATED), "-o", str(exe),
              str(tmp_path / "driver.c"), str(GENERATED / f"{name}.c"), "-lm"])
     assert r.returncode == 0, r.stderr
     values = random_values(top, rng)
@@ -118,7 +120,7 @@ def test_c_kernel_standalone_strict_and_sanitized(name, flags, tmp_path, rng, cc
 def test_example_program_builds_with_the_documented_command(tmp_path, cc):
     root = GENERATED.parent
     exe = tmp_path / "demo"
-    r = run([cc, "-std=c99", "-O2", "-I", str(GENERATED), "-o", str(exe),
+    r = run([cc, "-std=c99", "-O2", "-I", str(CSRC), "-I", str(GENERATED), "-o", str(exe),
              str(root / "examples" / "c" / "demo.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
     assert r.returncode == 0, r.stderr
     r = run([str(exe)])

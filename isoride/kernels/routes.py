@@ -158,10 +158,26 @@ def _numpy_frf(model, f_hz, params, route, speed):
     return (_modal_frf if route == "modal" else _solve_frf)(mats, f_hz, p, speed)
 
 
+def check_batch(model, params, f_hz):
+    """params as float64 (B, P) and f_hz as float64 (N,), else an InputError naming the shapes."""
+    P = len(model.parameter_names)
+    try:
+        p = np.ascontiguousarray(params, dtype=float)
+        f = np.ascontiguousarray(f_hz, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"params and f_hz must be real numbers: {exc}") from None
+    if p.ndim != 2 or p.shape[1] != P:
+        raise InputError(f"params must have shape (B, {P}) for {model.topology.name}, got {p.shape}")
+    if f.ndim != 1:
+        raise InputError(f"f_hz must have shape (N,), got {f.shape}")
+    return p, f
+
+
 def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto", threads=None):
     """FRF over a batch: (B, N, n, 2), or (B, N, n) wheelbase-filtered with ``speed``."""
     from .bindings import c_frf_batch
 
+    params, f_hz = check_batch(model, params, f_hz)
     route = pick_route(model, route)
     accel = kind == "acceleration"
     if route.startswith("c"):
@@ -177,6 +193,7 @@ def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto"
 
 def psd_batch(model, f_hz, params, speed, spectrum, rms_only=False, route="auto", threads=None):
     """Acceleration PSD (B, N, n) and rms (B, n); the PSD is None with ``rms_only``."""
+    params, f_hz = check_batch(model, params, f_hz)
     route = pick_route(model, route)
     Gz = spectrum.acceleration_input(f_hz, speed)
     if route.startswith("c"):
