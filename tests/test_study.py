@@ -155,3 +155,44 @@ def test_one_clear_error_naming_file_and_key(kaul, data, key, words):
 def test_powertrain_quantities_need_an_isolated_powertrain(kaul):
     with pytest.raises(ConfigError, match="isolated powertrain"):
         study(kaul.rigid(), {"k_r": ["0.5x", "2x"]}, constraints=[{"quantity": "powertrain_hz", "max": 20}])
+
+
+def test_engine_output_and_sag_quantities(kaul):
+    s = study(kaul, {"iso1_ky": ["0.5x", "2x"], "iso2_x": ["-400 mm", "-250 mm"]},
+              [{"quantity": "frame_force", "rpm": ["1300 rpm", 9000], "points": 40},
+               {"quantity": "frame_force", "rpm": [1300, 9000], "points": 40, "order": 2, "mount": "iso2"},
+               {"quantity": "rms_output", "output": "y_acc", "speed": "20 m/s", "road": "B", "points": 300}],
+              [{"quantity": "sag", "axis": "y", "max": "10 mm"}])
+    assert s.constraints[0].quantity.unit == "m" and s.objectives[0].quantity.unit == "N"
+    X = np.array([s.start(), s.start() + np.array([0.1, 0.02])])
+    e = s.evaluate(X)
+    rpm = np.linspace(1300, 9000, 40)
+    f = np.geomspace(0.5, 80, 300)
+    d = list(kaul.dofs)
+    for k, p in enumerate(s.params(X)):
+        r = kaul.engine_response(rpm, params=p)                 # one design at a time
+        assert e.objectives[k, 0] == pytest.approx(r.frame_force.max(), rel=1e-10)
+        two = list(r.orders).index(2.0)
+        assert e.objectives[k, 1] == pytest.approx(r.force_magnitude("iso2_fx", "iso2_fy")[:, two].max(), rel=1e-10)
+        # rms of the output y_acc is the rms acceleration of the DOF y, through another route
+        assert e.objectives[k, 2] == pytest.approx(kaul.psd(f, 20.0, "B", params=p).rms[d.index("y")], rel=1e-8)
+        # sag: K^-1 of the gravity load assembled by hand, isolator deflections in closed form
+        v = dict(zip(kaul.parameter_names, p))
+        M, _, K, _, _ = assemble(kaul.topology, v)
+        t = np.array([1.0 if n in ("y", "y_f", "y_r", "y_p") else 0.0 for n in d])
+        q = np.linalg.solve(K, -9.80665 * M @ t)
+        y, th, yp, ga = (q[d.index(n)] for n in ("y", "theta", "y_p", "gamma"))
+        sag = max(abs(yp + v[f"iso{i}_x"] * ga - (y + v[f"iso{i}_x"] * th)) for i in (1, 2))
+        assert 10e-3 - e.margins[k, 0] == pytest.approx(sag, rel=1e-9)
+
+
+def test_engine_quantities_are_checked(kaul):
+    with pytest.raises(ConfigError) as info:
+        study(kaul, objectives=[{"quantity": "frame_force", "rpm": [9000, 1300]}])
+    assert info.value.key == "objectives[0].rpm"
+    with pytest.raises(ConfigError) as info:
+        study(kaul, objectives=[{"quantity": "frame_force", "rpm": [1300, 9000], "mount": "iso7"}])
+    assert info.value.key == "objectives[0].mount"
+    with pytest.raises(ConfigError) as info:
+        study(kaul, objectives=[{"quantity": "rms_output", "output": "tyre_middle", "speed": 20, "road": "A"}])
+    assert info.value.key == "objectives[0].output"

@@ -12,7 +12,16 @@ sensitivities (:meth:`isoride.Model.matrix_jacobians`):
 - ``powertrain_hz``: the highest (or lowest) frequency of the three modes with the largest
   share of kinetic energy in the powertrain (Hz);
 - ``band_clearance``: how far the nearest mode lies outside a band (Hz; negative inside);
-- ``ratio``: one parameter divided by another (e.g. an isolator's stiffness ratio).
+- ``ratio``: one parameter divided by another (e.g. an isolator's stiffness ratio);
+- ``frame_force``: the worst (or rms over the band) peak force on the frame, or through one
+  mount, from the engine's shaking orders over an rpm band (N; :func:`isoride.analysis.engine.engine_response`);
+- ``rms_output``: rms of a named output (dynamic tyre load, suspension travel ...) on the road
+  (its unit; :func:`isoride.analysis.transfer.transfer`, the rear input delayed by p/V);
+- ``sag``: the largest static deflection of the isolators under gravity, along their axes (m;
+  :func:`isoride.analysis.static.static`).
+
+The last three have no exact gradient (the output matrices' sensitivities are not derived):
+a study using them is optimised without the gradient polish.
 
 Frequency-domain gradients follow dT/dp = Z^-1 (dR/dp - dZ/dp T) with Z = K - w^2 M + i w C,
 R = Khat + i w Chat; eigenvalue gradients d(w^2) = phi^T (dK - w^2 dM) phi for mass-normalised
@@ -248,6 +257,48 @@ def _ratio_gradient(q, model, p, indices):
     return r, np.array([(1 / p[b] if k == a else 0.0) - (r / p[b] if k == b else 0.0) for k in indices])
 
 
+# --- engine orders, named outputs, statics (no gradients) --------------------------------
+
+def _frame_force_values(q, model, P, cache):
+    from ..analysis.engine import peak_magnitude
+
+    lo, hi = q.options["rpm"]
+    rpm = np.linspace(lo, hi, q.options["points"])
+    mount = q.options["mount"]
+    names = ["frame_fx", "frame_fy"] if mount == "frame" else [f"{mount}_fx", f"{mount}_fy"]
+    r = model.engine_response(rpm, outputs=names, params=P)
+    mag = peak_magnitude(r.values[..., 0], r.values[..., 1])          # (B, R, n_orders)
+    order = q.options["order"]
+    if order != "all":
+        keep = np.flatnonzero(np.isclose(r.orders, float(order)))
+        mag = mag[..., keep]
+    if q.options["statistic"] == "max":
+        return mag.max(axis=(-2, -1)) if mag.size else np.zeros(P.shape[0])
+    return np.sqrt(np.mean(np.sum(mag**2, -1), -1))
+
+
+def _rms_output_values(q, model, P, cache):
+    f = _grid(q)
+    v = q.options["speed"]
+    H = np.asarray(model.transfer(f, inputs=["road_front", "road_rear"], outputs=[q.options["output"]],
+                                  params=P))                          # (B, N, 1, 2)
+    wb = P[:, model.parameter_names.index("p")]
+    delay = np.exp(-2j * np.pi * f[None, :] * wb[:, None] / v)
+    y = H[:, :, 0, 0] + H[:, :, 0, 1] * delay
+    G = road_spectrum(q.options["road"]).temporal(f, v)
+    return np.sqrt(np.trapezoid(np.abs(y) ** 2 * G, f, axis=-1))
+
+
+def _sag_values(q, model, P, cache):
+    axis = q.options["axis"]
+    out = np.empty(P.shape[0])
+    for b, p in enumerate(P):
+        d = model.static(params=p).isolator_deflection                # (n_iso, 2), m
+        d = np.abs(d) if axis == "both" else np.abs(d[:, "xy".index(axis)])
+        out[b] = d.max()
+    return out
+
+
 # --- reading a quantity from a study ----------------------------------------------------
 
 @dataclass(frozen=True)
@@ -304,6 +355,21 @@ def _band(source, key, value):
     return (lo, hi)
 
 
+def _rpm(source, key, value):
+    if not isinstance(value, list) or len(value) != 2:
+        raise ConfigError(source, key, f"expected [low, high] engine speeds such as [1300, 9000] (rev/min), got {value!r}")
+    lo, hi = (_si(source, f"{key}[{i}]", v, "rpm", positive=True) for i, v in enumerate(value))
+    if not lo < hi:
+        raise ConfigError(source, key, f"the rpm band is empty: {lo:g} to {hi:g}")
+    return (lo, hi)
+
+
+def _order(source, key, value):
+    if value != "all" and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
+        raise ConfigError(source, key, f"expected an engine order (1, 2 ...) or 'all', got {value!r}")
+    return value
+
+
 def _mode_index(source, key, value):
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ConfigError(source, key, f"expected a mode number from 1 (the lowest), got {value!r}")
@@ -321,6 +387,11 @@ CATALOGUE = {
                             needs_isolated=True),
     "band_clearance": _Entry(_mode_values, _mode_gradient, "Hz", {"band": (_band, None)}),
     "ratio": _Entry(_ratio_values, _ratio_gradient, "", {"of": (None, None)}),
+    "frame_force": _Entry(_frame_force_values, None, "N",
+                          {"rpm": (_rpm, None), "points": (_points, 100), "order": (_order, "all"),
+                           "statistic": (_choice("max", "rms"), "max"), "mount": (None, "frame")}),
+    "rms_output": _Entry(_rms_output_values, None, "", {**ROAD, "output": (None, None)}),
+    "sag": _Entry(_sag_values, None, "m", {"axis": (_choice("y", "x", "both"), "both")}, needs_isolated=True),
 }
 COMMON = ("quantity", "name", "min", "max", "sense")
 
@@ -355,6 +426,16 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
             if table[opt] not in model.dofs:
                 raise ConfigError(source, where, f"unknown DOF {table[opt]!r}; this model has {', '.join(model.dofs)}")
             options[opt] = table[opt]
+        elif opt == "output":
+            names = [sig.name for sig in model.outputs]
+            if table[opt] not in names:
+                raise ConfigError(source, where, f"unknown output {table[opt]!r}; this model has {', '.join(names)}")
+            options[opt] = table[opt]
+        elif opt == "mount":
+            mounts = ["frame", *(f"iso{i}" for i in range(1, model.topology.n_isolators + 1))]
+            if table[opt] not in mounts:
+                raise ConfigError(source, where, f"expected one of {', '.join(mounts)}, got {table[opt]!r}")
+            options[opt] = table[opt]
         elif opt == "of":
             pair = table[opt]
             if (not isinstance(pair, list) or len(pair) != 2
@@ -368,6 +449,13 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
     unit = entry.unit
     if kind == "rms_acc":
         unit = "rad/s^2" if options["dof"] in ("theta", "gamma") else "m/s^2"
+    if kind == "rms_output":
+        unit = next(sig.unit for sig in model.outputs if sig.name == options["output"])
+    if kind == "frame_force":
+        try:
+            model.engine
+        except ConfigError as exc:
+            raise ConfigError(source, f"{key}.quantity", f"frame_force needs the config's [engine] table: {exc}") from None
     return Quantity(kind, _label(kind, options, table.get("name")), unit, options)
 
 
@@ -380,5 +468,10 @@ def _label(kind, o, name) -> str:
             "mode_hz": f"mode {o.get('mode')} frequency",
             "powertrain_hz": f"{o.get('which')} powertrain mode frequency",
             "band_clearance": "modes clear of {:g}-{:g} Hz".format(*o.get("band", (0, 0))),
-            "ratio": "{}/{}".format(*o.get("of", ("a", "b")))}[kind]
+            "ratio": "{}/{}".format(*o.get("of", ("a", "b"))),
+            "frame_force": "{} {} force on the {}, order {}, {:g}-{:g} rpm".format(
+                o.get("statistic"), "peak", "frame" if o.get("mount") == "frame" else f"frame through {o.get('mount')}",
+                o.get("order"), *o.get("rpm", (0, 0))),
+            "rms_output": f"rms {o.get('output')}, {road}",
+            "sag": f"isolator static sag ({o.get('axis')})"}[kind]
     return re.sub(r"\s+", " ", text)
