@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from scipy.linalg import eigh
 
 import strategies as S
-from conftest import c_compiler
+from conftest import c_compiler, random_values
 from isoride.analysis.roads import ISO8608, Sinusoid, road_spectrum
 from isoride.core.topology import Topology
 from isoride.kernels.system import LinearSystem
@@ -28,6 +28,7 @@ HEAVY = settings(FAST, max_examples=5)   # the route and time-response tests: a 
 ALL_FAST = S.COMMITTED_ISOLATED + S.RIGID_TWINS
 EACH_UNCOMMITTED = pytest.mark.parametrize("name", [t.name for t in S.UNCOMMITTED])
 NO_C = pytest.mark.skipif(c_compiler() is None, reason="no C compiler on PATH: the C routes cannot run")
+C_STRICT = pytest.mark.filterwarnings("error::isoride.kernels.loader.CFallbackWarning")  # no silent NumPy
 
 
 def scale_isolators(top, values, factor):
@@ -63,12 +64,12 @@ def test_matrices_symmetric_definite_and_as_assembled_by_hand(layout):
 
 
 @NO_C
+@C_STRICT
 @FAST
-@given(S.layouts(S.COMMITTED_ISOLATED + S.RIGID_TWINS, generic=False), st.integers(1, 5))
+@given(S.layouts(ALL_FAST, generic=False), st.integers(1, 5))
 def test_c_assembly_matches_numpy_over_a_batch(layout, extra):
     top, values = layout
     rng = np.random.default_rng(extra)
-    from conftest import random_values
     from isoride.kernels.loader import get_kernel
 
     P = np.array([S.vector(top, values)] + [S.vector(top, random_values(top, rng)) for _ in range(extra)])
@@ -192,9 +193,6 @@ def close(got, want, factor=1.0):
     assert np.all(err <= factor * 1e-9), f"{err.max():.2e} of the largest response"
 
 
-C_STRICT = pytest.mark.filterwarnings("error::isoride.kernels.loader.CFallbackWarning")
-
-
 @pytest.mark.parametrize("route", ROUTES)
 @NO_C
 @C_STRICT
@@ -205,8 +203,6 @@ def test_every_route_matches_a_per_frequency_solve(route, layout, extra, seed, f
     """model.frf and model.psd over a batch (B, P), against the hand assembly solved per
     frequency: FRF per input, wheelbase-filtered acceleration FRF, PSD and rms; and the
     road-input reciprocity T[y_r, front] / (k_tf + i w c_tf) = T[y_f, rear] / (k_tr + i w c_tr)."""
-    from conftest import random_values
-
     top, values = layout
     rng = np.random.default_rng(seed)
     sets = [values] + [random_values(top, rng) for _ in range(extra)]
@@ -393,7 +389,7 @@ def check_energy(top, values, road, system=None):
         response = time_response(system, t, road)
     work, stored, dissipated = energy_balance(top, values, response)
     assert dissipated > 0
-    assert abs(work - stored - dissipated) <= 1e-8 * (abs(work) + stored + dissipated), \
+    assert abs(work - stored - dissipated) <= 1e-8 * (abs(work) + abs(stored) + dissipated), \
         (work, stored, dissipated)
 
 
