@@ -263,16 +263,44 @@ def test_cli_psd_csv(tmp_path):
 def test_report_writes_every_figure(tmp_path, paper_model):
     from isoride.present.report import write_report
 
-    from isoride.core.config import models_dir
-    from isoride.studies.targets import load_targets
-
-    targets = load_targets(models_dir() / "targets" / "paper-table1.toml")
-    index = write_report(paper_model, tmp_path / "rep", {"duration_s": 0.5}, targets=targets)
+    # no targets given: for the paper's config the page brings its Table 1 by itself
+    index = write_report(paper_model, tmp_path / "rep", {"duration_s": 0.5})
     names = {p.name for p in (tmp_path / "rep").iterdir()}
-    for k in range(2, 16):
+    for k in range(2, 17):
         assert any(n.startswith(f"fig{k:02d}") and n.endswith(".png") for n in names), k
         assert any(n.startswith(f"fig{k:02d}") and n.endswith(".svg") for n in names), k
+    assert {f"mode{k:02d}.svg" for k in range(1, 9)} <= names
     text = index.read_text()
     assert "Natural modes" in text and "Rigid mount" in text and "ISO 2631-1" in text
-    assert "621.1 / 621.2" in text and "915.7 / 3.09" in text    # Table 1 and the rigid mount, paired
+    # Table 1 and the rigid mount, paired by shape: the paper's 621.10 Hz beside the model's
+    # 621.16 Hz, and its 915.71 Hz "sprung mass pitch" beside the model's pitch at 3.09 Hz
+    assert '<td class="num">621.10</td><td class="num">621.16</td>' in text
+    assert '<td class="num">915.71</td><td class="num">3.09</td>' in text
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no staging left
+
+
+def test_compare_pairs_modes_by_shape_not_index():
+    """pair_modes against a brute-force search over every one-to-one assignment, with the MAC
+    written out; and the pairing follows the shapes when the rigid modes are reordered."""
+    import itertools
+
+    from isoride.analysis.compare import compare, pair_modes
+
+    rng = np.random.default_rng(3)
+    iso_dofs, rig_dofs = ("a", "b", "c", "d", "e"), ("b", "d", "a")
+    iso = rng.normal(size=(5, 5))
+    rig = iso[[3, 0, 4]][:, [1, 3, 0]] + 0.05 * rng.normal(size=(3, 3))  # noisy copies of modes 4, 1, 5
+    got = pair_modes(iso, iso_dofs, rig, rig_dofs)
+    sub = iso[:, [1, 3, 0]]
+    macs = lambda r, i: np.dot(rig[r], sub[i]) ** 2 / (np.dot(rig[r], rig[r]) * np.dot(sub[i], sub[i]))  # noqa: E731
+    best = max(itertools.permutations(range(5), 3), key=lambda c: sum(macs(r, i) for r, i in enumerate(c)))
+    assert [i for _, i, _ in got] == list(best) == [3, 0, 4]
+    assert all(m == pytest.approx(macs(r, i), rel=1e-12) for r, i, m in got)
+    flipped = pair_modes(iso, iso_dofs, rig[::-1], rig_dofs)
+    assert [i for _, i, _ in flipped] == [4, 0, 3]
+
+    c = compare(isoride.load("kaul2019"))
+    pairs = {r: i for r, i, _ in c.pairs}
+    assert pairs == {0: 0, 1: 1, 2: 5, 3: 6, 4: 7}     # powertrain modes 3-5 have no rigid partner
+    assert c.unpaired() == [2, 3, 4]
+    assert "paired by mode shape" in c.table() and "(isolated only)" in c.table()

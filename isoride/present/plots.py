@@ -6,8 +6,9 @@ import numpy as np
 
 from ..core.errors import InputError, MissingDependency
 
-__all__ = ["plot_modes", "plot_frf", "plot_psd", "plot_time", "figure"]
+__all__ = ["plot_modes", "plot_mode_outlines", "plot_frf", "plot_psd", "plot_time", "plot_bands", "figure"]
 
+TITLE_SIZE = 10.5
 INPUT_STYLE = {0: ("front tyre input", "-"), 1: ("rear tyre input", "--")}
 
 
@@ -77,23 +78,52 @@ def plot_modes(result, ax=None):
     return fig
 
 
-def plot_frf(result, dofs=None, ax=None, title=None):
-    """|FRF| of the chosen DOFs, each to the front and the rear input (or wheelbase-filtered)."""
+def _legend(fig, axes, ax_given):
+    """One legend for the figure, above the plots (never over a curve); on a caller's Axes, a
+    legend on each."""
+    if ax_given:
+        for a in np.ravel(axes):
+            if a.get_legend_handles_labels()[0]:
+                a.legend(fontsize=8)
+        return
+    seen = {}
+    for a in np.ravel(axes):
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    if seen:
+        fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncols=min(len(seen), 4),
+                   fontsize=8, frameon=False)
+
+
+def plot_frf(result, dofs=None, ax=None, title=None, phase=None):
+    """|FRF| of the chosen DOFs, each to the front and the rear input (or wheelbase-filtered),
+    with the phase (deg, unwrapped) beside the magnitude (``phase``: default on new figures)."""
     dofs = list(dofs or result.dofs)
-    fig, axes = _axes(ax, len(dofs), sharex=True)
-    for a, d in zip(axes[:, 0], dofs):
-        i = result.dofs.index(d)
-        if result.filtered:
-            a.loglog(result.f_hz, np.abs(result.values[:, i]), label=f"V = {result.speed:g} m/s")
-        else:
-            for j, (label, ls) in INPUT_STYLE.items():
-                a.loglog(result.f_hz, np.abs(result.values[:, i, j]), ls, label=label)
-        a.set_ylabel(_label(d, result.unit(i)))
-        a.grid(which="both", alpha=0.3)
-        a.legend(fontsize=8)
-    axes[-1, 0].set_xlabel("frequency [Hz]")
+    phase = ax is None if phase is None else phase
     if ax is None:
-        fig.suptitle(title or f"{result.kind.capitalize()} transmissibility")
+        fig, axes = figure(len(dofs), 2 if phase else 1, sharex=True,
+                           figsize=(9.5 if phase else 7.5, 2.3 * len(dofs) + 1.0))
+    else:
+        fig, axes = _axes(ax, len(dofs) * (2 if phase else 1))
+        axes = axes.reshape(len(dofs), 2 if phase else 1)
+    curves = ([(result.values[:, :], f"V = {result.speed:g} m/s", "-")] if result.filtered else
+              [(result.values[:, :, j], label, ls) for j, (label, ls) in INPUT_STYLE.items()])
+    for row, d in zip(axes, dofs):
+        i = result.dofs.index(d)
+        for vals, label, ls in curves:
+            row[0].loglog(result.f_hz, np.abs(vals[:, i]), ls, label=label)
+            if phase:
+                row[1].semilogx(result.f_hz, np.degrees(np.unwrap(np.angle(vals[:, i]))), ls, label=label)
+        row[0].set_ylabel(f"|{d}| [{result.unit(i)}]")
+        row[0].grid(which="both", alpha=0.3)
+        if phase:
+            row[1].set_ylabel(f"phase of {d} [deg]")
+            row[1].grid(which="both", alpha=0.3)
+    for a in axes[-1]:
+        a.set_xlabel("frequency [Hz]")
+    _legend(fig, axes, ax is not None)
+    if ax is None:
+        fig.suptitle(title or f"{result.kind.capitalize()} transmissibility", fontsize=TITLE_SIZE)
     return fig
 
 
@@ -111,35 +141,130 @@ def plot_psd(result, dofs=None, ax=None, label=None, others=(), title=None):
         i = result.dofs.index(d)
         a.set_ylabel(f"{d} [{result.unit(i)}]", fontsize=8)
         a.grid(which="both", alpha=0.3)
-        a.legend(fontsize=8)
     axes[-1, 0].set_xlabel("frequency [Hz]")
+    _legend(fig, axes, ax is not None)
     if ax is None:
-        fig.suptitle(title or f"Acceleration PSD, {result.road.label}")
+        fig.suptitle(title or f"Acceleration PSD, {result.road.label}", fontsize=TITLE_SIZE)
     return fig
 
 
 ROAD_SEEN = {"y": 0, "y_f": 0, "y_p": 0, "y_r": 1}   # which tyre's road a vertical DOF is drawn against
 
 
-def plot_time(result, dofs=None, ax=None, title=None):
-    """Displacements against time (rotations in degrees); vertical DOFs beside the road under
-    their tyre (the rear hop beside the rear input)."""
+def plot_time(result, dofs=None, ax=None, title=None, acceleration=None):
+    """Displacements against time (rotations in degrees), vertical DOFs beside the road under
+    their tyre (the rear hop beside the rear input); the accelerations beside them
+    (``acceleration``: default on new figures)."""
     dofs = list(dofs or result.dofs)
-    fig, axes = _axes(ax, len(dofs), sharex=True)
-    for a, d in zip(axes[:, 0], dofs):
-        i = result.dofs.index(d)
-        if result.dof_units[i] == "rad":
-            a.plot(result.t, np.degrees(result.displacement[:, i]), label=d)
-            a.set_ylabel(f"{d} [deg]")
-        else:
-            a.plot(result.t, 1e3 * result.displacement[:, i], label=d)
-            if d in ROAD_SEEN:
-                j = ROAD_SEEN[d]
-                a.plot(result.t, 1e3 * result.road[:, j], ":", color="0.5", label=f"road, {('front', 'rear')[j]}")
-            a.set_ylabel(f"{d} [mm]")
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8, loc="upper right")
-    axes[-1, 0].set_xlabel("time [s]")
+    acceleration = ax is None if acceleration is None else acceleration
+    cols = 2 if acceleration else 1
     if ax is None:
-        fig.suptitle(title or "Time response")
+        fig, axes = figure(len(dofs), cols, sharex=True, figsize=(9.5 if acceleration else 7.5, 2.3 * len(dofs) + 1.0))
+    else:
+        fig, axes = _axes(ax, len(dofs) * cols)
+        axes = axes.reshape(len(dofs), cols)
+    for row, d in zip(axes, dofs):
+        i = result.dofs.index(d)
+        a = row[0]
+        rot = result.dof_units[i] == "rad"
+        k, unit = (np.degrees(1.0), "deg") if rot else (1e3, "mm")
+        a.plot(result.t, k * result.displacement[:, i], color="tab:blue", label="response")
+        if not rot and d in ROAD_SEEN:
+            j = ROAD_SEEN[d]
+            a.plot(result.t, 1e3 * result.road[:, j], ":", color="0.45", label=f"road under the {('front', 'rear')[j]} tyre")
+        a.set_ylabel(f"{d} [{unit}]")
+        a.grid(alpha=0.3)
+        if acceleration:
+            row[1].plot(result.t, result.acceleration[:, i], color="tab:red", lw=1.0, label="acceleration")
+            row[1].set_ylabel(f"d²{d}/dt² [{result.dof_units[i]}/s²]")
+            row[1].grid(alpha=0.3)
+    for a in axes[-1]:
+        a.set_xlabel("time [s]")
+    _legend(fig, axes, ax is not None)
+    if ax is None:
+        fig.suptitle(title or "Time response", fontsize=TITLE_SIZE)
+    return fig
+
+
+ROLE_STYLE = {  # colour, line width, fill
+    "ground": ("0.35", 1.0, None), "wheel": ("0.15", 1.6, None), "suspension": ("tab:green", 2.0, None),
+    "sprung": ("tab:blue", 1.5, "#cfe0f3"), "powertrain": ("tab:orange", 1.5, "#fde0c2"),
+    "swingarm": ("tab:purple", 2.5, None), "isolator": ("tab:red", 2.5, None), "seat": ("k", 1.0, "k"),
+    "cg": ("tab:blue", 1.0, "tab:blue"),
+}
+
+
+def _draw_outline(a, parts, ghost=False):
+    import matplotlib.patches as mp
+
+    for part in parts:
+        colour, lw, fill = ROLE_STYLE[part.role]
+        if ghost:
+            colour, fill, lw = "0.8", None, 0.8
+        if part.kind == "circle":
+            c = part.points[0]
+            a.add_patch(mp.Circle(c, part.radius, fill=fill is not None, facecolor=fill or "none",
+                                  edgecolor=colour, lw=lw))
+        elif part.kind == "polygon":
+            a.add_patch(mp.Polygon(part.points, closed=True, facecolor=fill or "none", edgecolor=colour,
+                                   lw=lw, alpha=0.9 if fill else 1.0))
+        else:
+            a.plot(part.points[:, 0], part.points[:, 1], color=colour, lw=lw, solid_capstyle="round")
+
+
+def plot_mode_outlines(model, result=None, title=None, cols=2):
+    """Each mode drawn on a side view of the bike (grey: at rest), displaced to its largest
+    amplitude (:mod:`isoride.present.outline`)."""
+    from .outline import DRAWN_AMPLITUDE, mode_scale, outline
+
+    result = model.modal() if result is None else result
+    n = len(result.undamped_hz)
+    rows = int(np.ceil(n / cols))
+    fig, axes = figure(rows, cols, figsize=(4.6 * cols, 2.45 * rows + 0.7))
+    rest = outline(model)
+    xs = np.concatenate([p.points[:, 0] for p in rest])
+    for k in range(rows * cols):
+        a = axes[k // cols, k % cols]
+        a.set_axis_off()
+        if k >= n:
+            continue
+        shape = result.mode_shapes[k]
+        _draw_outline(a, rest, ghost=True)
+        _draw_outline(a, outline(model, shape, mode_scale(model, shape)))
+        a.set_aspect("equal")
+        a.set_xlim(xs.min() - 0.12, xs.max() + 0.12)
+        a.set_ylim(-0.05, 1.15)
+        desc = result.description[k]
+        a.set_title(f"mode {k + 1}: {result.undamped_hz[k]:.2f} Hz, ζ = {result.damping_ratio[k]:.3f}\n"
+                    f"{_wrap(desc, 60)}", fontsize=8)
+    fig.suptitle(title or "Natural modes on the bike's outline (grey: at rest; largest displacement "
+                 f"drawn as {100 * DRAWN_AMPLITUDE:.0f} cm)", fontsize=TITLE_SIZE)
+    return fig
+
+
+def _wrap(text, width):
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)[:2])
+
+
+def plot_bands(bands_by_case, title=None):
+    """One-third-octave band values of the weighted seat acceleration, per axis, for each case
+    ({label: {axis: BandValues}})."""
+    axes_names = list(next(iter(bands_by_case.values())))
+    fig, axes = figure(len(axes_names), 1, sharex=True, figsize=(9.5, 2.0 * len(axes_names) + 1.0))
+    width = 0.8 / len(bands_by_case)
+    units = {"vertical": "m/s²", "fore-aft": "m/s²", "pitch": "rad/s²"}
+    for a, axis in zip(axes[:, 0], axes_names):
+        for c, (label, bands) in enumerate(bands_by_case.items()):
+            b = bands[axis]
+            x = np.arange(len(b.centre_hz)) + (c - (len(bands_by_case) - 1) / 2) * width
+            a.bar(x, b.rms, width, label=label)
+        a.set_ylabel(f"{axis} a_w\n[{units.get(axis, '')}]", fontsize=8)
+        a.grid(axis="y", alpha=0.3)
+    first = next(iter(bands_by_case.values()))[axes_names[0]]
+    axes[-1, 0].set_xticks(np.arange(len(first.centre_hz)), first.nominal, rotation=90, fontsize=7)
+    axes[-1, 0].set_xlabel("one-third-octave band centre [Hz]")
+    _legend(fig, axes, False)
+    fig.suptitle(title or "Weighted seat acceleration per one-third-octave band", fontsize=TITLE_SIZE)
     return fig

@@ -1,23 +1,30 @@
 """`isoride report`: the paper's figures and tables for a model, as PNG, SVG and one HTML page.
 
+The numbers are computed here and in :mod:`isoride.present.content`; the page is rendered from
+``templates/report.html.jinja``, each mode's animation from ``templates/mode_shape.svg.jinja``.
+
 The report is built in a staging folder beside the target and moved into place when whole,
 so a failed run leaves no partial report; a folder that is not an earlier report is never
 replaced (:func:`isoride.core.output.write_folder`).
 """
 from __future__ import annotations
 
-import html
 import re
 from pathlib import Path
 
 import numpy as np
 
+from ..analysis import iso2631
 from ..analysis.comfort import comfort
 from ..analysis.compare import compare
 from ..analysis.frf import frf
 from ..analysis.psd import psd
 from ..analysis.roads import Sinusoid
 from ..core.output import MANIFEST, check_folder_target, write_folder
+from ..kernels.system import DEFAULT_BAND_HZ, DEFAULT_POINTS
+from . import content
+from .engine_section import engine_section
+from .templating import render
 
 __all__ = ["write_report", "REPORT_SETTINGS", "REPORT_KIND"]
 
@@ -28,6 +35,7 @@ REPORT_SETTINGS = {
     "psd_hz": (0.5, 50.0, 1000),     # Figs. 11-15 (log grid)
     "sinusoid": (0.020, 6.0, 17.0),  # Figs. 8-10: amplitude m, wavelength m, speed m/s
     "duration_s": 3.0,
+    "sample_hz": 2000.0,             # time response sampling (ISO 2631-1 weighting filters too)
     "psd_speeds": (20.0, 17.0),
     "road": "A",
 }
@@ -39,139 +47,189 @@ def _save(fig, out: Path, stem: str, figures: list, caption: str):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
-    figures.append((stem, caption))
+    figures.append({"stem": stem, "caption": caption})
 
 
-def _figures(model, out: Path, settings) -> list:
-    from .plots import plot_frf, plot_modes, plot_psd, plot_time
+def _title(caption: str) -> str:
+    """A figure's title: its caption without the number, capitalised."""
+    text = caption.split(": ", 1)[1]
+    return text[0].upper() + text[1:]
+
+
+def _figures(model, out: Path, settings):
+    """Draw every figure into ``out``; returns (figures, results) for the page."""
+    from .outline import mode_svg
+    from .plots import plot_bands, plot_frf, plot_mode_outlines, plot_psd, plot_time
 
     figures = []
     rigid = model.rigid() if model.topology.isolated else None
-    _save(plot_modes(model.modal()), out, "fig02_modes", figures, "Fig. 2: natural modes")
+    results = {"rigid": rigid, "modal": model.modal(), "mode_links": []}
+    for k in range(len(results["modal"].undamped_hz)):
+        name = f"mode{k + 1:02d}.svg"
+        (out / name).write_text(mode_svg(model, results["modal"], k), encoding="utf-8")
+        results["mode_links"].append(name)
+    cap = "Fig. 2: natural modes on the bike's outline" + (", isolated powertrain" if rigid else "")
+    _save(plot_mode_outlines(model, results["modal"], title=_title(cap)), out, "fig02_modes", figures, cap)
+    if rigid is not None:
+        results["rigid_modal"] = rigid.modal()
+        cap = "Fig. 2b: natural modes of the rigid-mount twin on the bike's outline"
+        _save(plot_mode_outlines(rigid, results["rigid_modal"], title=_title(cap)), out, "fig02b_modes_rigid",
+              figures, cap)
+
     T = frf(model, np.geomspace(*settings["frf_hz"]), kind="displacement")
-    groups = [("fig03_front_unsprung", ["y_f"], "Fig. 3: displacement transmissibility, front unsprung hop"),
-              ("fig04_rear_unsprung_hop", ["y_r"], "Fig. 4: displacement transmissibility, rear unsprung hop"),
-              ("fig05_rear_unsprung_fore_aft", ["x_r"], "Fig. 5: displacement transmissibility, rear unsprung fore-aft"),
-              ("fig06_powertrain", ["x_p", "y_p", "gamma"], "Fig. 6: displacement transmissibility, powertrain"),
-              ("fig07_sprung", ["y", "theta"], "Fig. 7: displacement transmissibility, sprung mass")]
+    groups = [("fig03_front_unsprung", ["y_f"], "Fig. 3: displacement transmissibility of the front unsprung hop"),
+              ("fig04_rear_unsprung_hop", ["y_r"], "Fig. 4: displacement transmissibility of the rear unsprung hop"),
+              ("fig05_rear_unsprung_fore_aft", ["x_r"], "Fig. 5: displacement transmissibility of the rear unsprung fore-aft motion"),
+              ("fig06_powertrain", ["x_p", "y_p", "gamma"], "Fig. 6: displacement transmissibility of the powertrain"),
+              ("fig07_sprung", ["y", "theta"], "Fig. 7: displacement transmissibility of the sprung mass")]
     for stem, dofs, caption in groups:
         dofs = [d for d in dofs if d in model.dofs]
         if dofs:
-            _save(plot_frf(T, dofs, title=caption.split(": ", 1)[1]), out, stem, figures, caption)
+            _save(plot_frf(T, dofs, title=_title(caption)), out, stem, figures, caption)
 
     amp, wavelength, speed = settings["sinusoid"]
     road = Sinusoid(amp, wavelength, speed)
-    t = np.linspace(0.0, settings["duration_s"], int(settings["duration_s"] * 2000) + 1)
+    fs = float(settings["sample_hz"])
+    t = np.arange(int(round(settings["duration_s"] * fs)) + 1) / fs
     resp = model.time_response(t, road)
-    for stem, dofs, caption in (("fig08_time_sprung", ["y", "theta"], "Fig. 8: response to the sinusoidal road, sprung mass"),
-                                ("fig09_time_unsprung", ["y_f", "x_r", "y_r"], "Fig. 9: response to the sinusoidal road, unsprung masses"),
-                                ("fig10_time_powertrain", ["x_p", "y_p", "gamma"], "Fig. 10: response to the sinusoidal road, powertrain")):
+    results.update(resp=resp, road_text=f"{amp * 1e3:g} mm amplitude, {wavelength:g} m wavelength, {speed:g} m/s")
+    results["rigid_resp"] = rigid.time_response(t, road) if rigid is not None else None
+    for stem, dofs, caption in (("fig08_time_sprung", ["y", "theta"], "Fig. 8: sprung mass on the sinusoidal road"),
+                                ("fig09_time_unsprung", ["y_f", "x_r", "y_r"], "Fig. 9: unsprung masses on the sinusoidal road"),
+                                ("fig10_time_powertrain", ["x_p", "y_p", "gamma"], "Fig. 10: powertrain on the sinusoidal road")):
         dofs = [d for d in dofs if d in model.dofs]
         if dofs:
-            title = f"{caption.split(': ', 1)[1]} ({amp * 1e3:g} mm, {wavelength:g} m, {speed:g} m/s)"
-            _save(plot_time(resp, dofs, title=title), out, stem, figures, caption)
+            caption = f"{caption} ({results['road_text']})"
+            _save(plot_time(resp, dofs, title=_title(caption)), out, stem, figures, caption)
 
     f = np.geomspace(*settings["psd_hz"])
     v1, v2 = settings["psd_speeds"]
     P1, P2 = psd(model, f, v1, settings["road"]), psd(model, f, v2, settings["road"])
     R1 = psd(rigid, f, v1, settings["road"]) if rigid else None
     tag = "isolated" if model.topology.isolated else "rigid mount"
+    label = P1.road.label
+    cap = f"Fig. 11: sprung mass acceleration PSD, {label}, {v1:g} and {v2:g} m/s"
     _save(plot_psd(P1, ["y", "theta"], label=f"{tag}, {v1:g} m/s", others=[(P2, f"{tag}, {v2:g} m/s")],
-                   title=f"Sprung mass acceleration PSD ({P1.road.label})"),
-          out, "fig11_psd_sprung", figures, f"Fig. 11: sprung mass acceleration PSD at {v1:g} and {v2:g} m/s")
+                   title=_title(cap)), out, "fig11_psd_sprung", figures, cap)
     if "x_p" in model.dofs:
-        _save(plot_psd(P1, ["x_p", "y_p", "gamma"], label=f"{tag}, {v1:g} m/s",
-                       title=f"Powertrain acceleration PSD ({P1.road.label})"),
-              out, "fig12_psd_powertrain", figures, f"Fig. 12: powertrain acceleration PSD at {v1:g} m/s")
-    _save(plot_psd(P1, ["y_f", "x_r", "y_r"], label=f"{tag}, {v1:g} m/s",
-                   title=f"Unsprung mass acceleration PSD ({P1.road.label})"),
-          out, "fig13_psd_unsprung", figures, f"Fig. 13: unsprung mass acceleration PSD at {v1:g} m/s")
+        cap = f"Fig. 12: powertrain acceleration PSD, {label}, {v1:g} m/s"
+        _save(plot_psd(P1, ["x_p", "y_p", "gamma"], label=f"{tag}, {v1:g} m/s", title=_title(cap)),
+              out, "fig12_psd_powertrain", figures, cap)
+    cap = f"Fig. 13: unsprung mass acceleration PSD, {label}, {v1:g} m/s"
+    _save(plot_psd(P1, ["y_f", "x_r", "y_r"], label=f"{tag}, {v1:g} m/s", title=_title(cap)),
+          out, "fig13_psd_unsprung", figures, cap)
     if R1 is not None:
+        cap = f"Fig. 14: sprung mass acceleration PSD without isolation (isolated dashed), {label}, {v1:g} m/s"
         _save(plot_psd(R1, ["y", "theta"], label=f"rigid mount, {v1:g} m/s", others=[(P1, f"isolated, {v1:g} m/s")],
-                       title="Sprung mass acceleration PSD without isolation"),
-              out, "fig14_psd_sprung_rigid", figures, "Fig. 14: sprung mass acceleration PSD without isolation (isolated dashed)")
+                       title=_title(cap)), out, "fig14_psd_sprung_rigid", figures, cap)
+        cap = f"Fig. 15: unsprung mass acceleration PSD without isolation (isolated dashed), {label}, {v1:g} m/s"
         _save(plot_psd(R1, ["y_f", "x_r", "y_r"], label=f"rigid mount, {v1:g} m/s", others=[(P1, f"isolated, {v1:g} m/s")],
-                       title="Unsprung mass acceleration PSD without isolation"),
-              out, "fig15_psd_unsprung_rigid", figures, "Fig. 15: unsprung mass acceleration PSD without isolation (isolated dashed)")
-    return figures, resp
+                       title=_title(cap)), out, "fig15_psd_unsprung_rigid", figures, cap)
+
+    bands = {tag: iso2631.seat_bands(model, v1, settings["road"])}
+    if rigid is not None:
+        bands["rigid mount"] = iso2631.seat_bands(rigid, v1, settings["road"])
+    results["bands"] = bands
+    cap = (f"Fig. 16: ISO 2631-1 weighted seat acceleration per one-third-octave band, {label}, {v1:g} m/s "
+           f"(not in the paper)")
+    _save(plot_bands(bands, title=_title(cap)), out, "fig16_seat_bands", figures, cap)
+    results["engine"] = engine_section(model, out, figures, _save)
+    return figures, results
 
 
-def _table(header, rows) -> str:
-    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+def _shock_table(model, results) -> content.Table:
+    """ISO 2631-1 measures at the seat on the sinusoidal road, per axis and mount."""
+    cases = [("isolated" if model.topology.isolated else "rigid mount", model, results["resp"])]
+    if results.get("rigid_resp") is not None:
+        cases.append(("rigid mount", results["rigid"], results["rigid_resp"]))
+    rows = []
+    for name, mod, resp in cases:
+        m = iso2631.shock_measures(resp, mod.seat)
+        flags = m.needs_additional_method()
+        for axis in iso2631.AXES:
+            u = iso2631.UNITS[axis]
+            rows.append([name, f"{axis} ({iso2631.AXES[axis]})", f"{m.weighted_rms[axis]:.3f} {u}",
+                         f"{m.vdv[axis]:.3f} {u.replace('s²', 's^1.75')}", f"{m.crest_factor[axis]:.2f}",
+                         f"{m.mtvv[axis]:.3f} {u}" if np.isfinite(m.mtvv[axis]) else "record < 1 s",
+                         "yes" if flags[axis] else "no"])
+    return content.Table(["mount", "seat axis (weighting)", "a_w", "VDV", "crest factor", "MTVV (1 s)",
+                          "VDV or MTVV needed (ISO 2631-1 6.3.3)"], rows, numeric=[2, 3, 4, 5])
 
 
-def _targets_table(model, targets) -> str:
-    """The targets (e.g. the paper's Table 1) beside the model's modes, paired by MAC."""
-    from ..studies.targets import match
-
-    parts = [f"<h2>Against {html.escape(targets.title)}</h2>"]
-    for twin, mod in (("isolated", model), ("rigid", model.rigid() if model.topology.isolated else None)):
-        ts = targets.for_twin(twin) if mod is not None else []
-        if not ts:
-            continue
-        rows = []
-        for t, _, got in match(ts, mod.modal(), mod.dofs, strict=False):
-            cells = []
-            for q in ("undamped_hz", "damped_hz", "damping_ratio"):
-                if q in t.values:
-                    cells.append(f"{t.values[q]:.4g} / {got[q]:.4g} ({100 * (got[q] / t.values[q] - 1):+.1f} %)")
-                else:
-                    cells.append("")
-            rows.append((t.description + ("" if t.fit else " (not reproducible)"), *cells))
-        label = "isolated" if twin == "isolated" else "rigid mount"
-        parts.append(_table([f"{label}: mode (target's words)", "undamped Hz: target / model",
-                             "damped Hz: target / model", "damping ratio: target / model"], rows))
-    return "\n".join(parts)
+def _peaks_table(resp) -> content.Table:
+    rows = []
+    disp, acc = np.abs(resp.displacement).max(0), np.abs(resp.acceleration).max(0)
+    for d, u, x, a in zip(resp.dofs, resp.dof_units, disp, acc):
+        rows.append([d, f"{np.degrees(x):.3f} deg" if u == "rad" else f"{x * 1e3:.3f} mm", f"{a:.3g} {u}/s²"])
+    return content.Table(["DOF", "peak displacement", "peak acceleration"], rows, numeric=[1, 2])
 
 
-def _html(model, figures, resp, settings, targets=None) -> str:
-    m = model.modal()
-    modes = _table(["mode", "undamped (Hz)", "damped (Hz)", "damping ratio", "mode shape"],
-                   [(i + 1, f"{fu:.2f}", f"{fd:.2f}", f"{z:.3f}", d) for i, (fu, fd, z, d)
-                    in enumerate(zip(m.undamped_hz, m.damped_hz, m.damping_ratio, m.description))])
-    parts = [f"<h1>isoride report: {html.escape(model.name)}</h1>",
-             f"<p>{html.escape(model.config.description)} Topology <code>{model.topology.name}</code>, "
-             f"DOFs {', '.join(model.dofs)}.</p>", "<h2>Natural modes (as Table 1)</h2>", modes]
-    if targets is not None:
-        parts.append(_targets_table(model, targets))
-    v = settings["psd_speeds"][0]
-    if model.topology.isolated:
-        c = compare(model, speed=v, road=settings["road"])
-        rows = [(d, f"{c.isolated['rms'][d]:.4g}", f"{c.rigid['rms'][d]:.4g}",
-                 f"{c.isolated['peak_hz'][d]:.2f}", f"{c.rigid['peak_hz'][d]:.2f}") for d in c.common_dofs]
-        rig = c.rigid
-        parts += ["<h2>Rigid mount</h2>",
-                  _table(["mode", "undamped (Hz)", "damping ratio", "mode shape"],
-                         [(i + 1, f"{fu:.2f}", f"{z:.3f}", d) for i, (fu, z, d)
-                          in enumerate(zip(rig["undamped_hz"], rig["damping_ratio"], rig["description"]))]),
-                  f"<h2>Isolated versus rigid mount: acceleration at {v:g} m/s, {html.escape(c.road)}</h2>",
-                  _table(["DOF", "rms isolated", "rms rigid", "PSD peak isolated (Hz)", "PSD peak rigid (Hz)"], rows),
-                  "<p>rms in m/s² for translations, rad/s² for rotations.</p>"]
-        comforts = [("isolated", c.isolated["comfort"]), ("rigid mount", c.rigid["comfort"])]
+def _comfort_table(model, results, v, road) -> tuple:
+    c = results.get("comparison")
+    if c is not None:
+        cases = [("isolated", c.isolated["comfort"]), ("rigid mount", c.rigid["comfort"])]
     else:
-        comforts = [("rigid mount", comfort(model, v, settings["road"]).to_dict())]
-    parts += [f"<h2>Ride comfort at the seat (ISO 2631-1), {v:g} m/s</h2>",
-              _table(["mount", "vertical a_w (m/s²)", "fore-aft a_w (m/s²)", "pitch a_w (rad/s²)", "total a_v (m/s²)", "Annex C"],
-                     [(name, f"{d['weighted_rms']['vertical']:.3f}", f"{d['weighted_rms']['fore-aft']:.3f}",
-                       f"{d['weighted_rms']['pitch']:.3f}", f"{d['total']:.3f}", ", ".join(d["bands"]))
-                      for name, d in comforts])]
-    peak = np.abs(resp.displacement).max(0)
-    amp, wl, sp = settings["sinusoid"]
-    parts += [f"<h2>Sinusoidal road ({amp * 1e3:g} mm, {wl:g} m, {sp:g} m/s): peak displacements</h2>",
-              _table(["DOF", "peak"], [(d, f"{np.degrees(x):.3f} deg" if u == "rad" else f"{x * 1e3:.3f} mm")
-                                      for d, u, x in zip(resp.dofs, resp.dof_units, peak)])]
-    parts.append("<h2>Figures</h2>")
-    for stem, caption in figures:
-        parts.append(f'<figure><img src="{stem}.png" alt="{html.escape(caption)}">'
-                     f'<figcaption>{html.escape(caption)} (<a href="{stem}.svg">SVG</a>)</figcaption></figure>')
-    style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto;padding:0 1em}"
-             "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:.25em .6em}"
-             "th{background:#eee}figure{margin:1.5em 0}img{max-width:100%}")
-    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>isoride report: "
-            f"{html.escape(model.name)}</title><style>{style}</style></head><body>\n"
-            + "\n".join(parts) + "\n</body></html>\n")
+        cases = [("rigid mount", comfort(model, v, road).to_dict())]
+    rows = [[name, f"{d['weighted_rms']['vertical']:.3f}", f"{d['weighted_rms']['fore-aft']:.3f}",
+             f"{d['weighted_rms']['pitch']:.3f}", f"{d['total']:.3f}", ", ".join(d["bands"])] for name, d in cases]
+    table = content.Table(["mount", "vertical a_w, Wk (m/s²)", "fore-aft a_w, Wd (m/s²)", "pitch a_w, We (rad/s²)",
+                           "total a_v (m/s²)", "ISO 2631-1 Annex C"], rows, numeric=[1, 2, 3, 4])
+    return table, cases[0][1]
+
+
+def _psd_table(c) -> content.Table:
+    units = dict(zip(c.isolated["dofs"], c.isolated["acc_units"]))
+    rows = [[d, units[d], f"{c.isolated['rms'][d]:.4g}", f"{c.rigid['rms'][d]:.4g}",
+             f"{100 * (c.isolated['rms'][d] / c.rigid['rms'][d] - 1):+.0f} %",
+             f"{c.isolated['peak_hz'][d]:.2f}", f"{c.rigid['peak_hz'][d]:.2f}"] for d in c.common_dofs]
+    return content.Table(["DOF", "unit", "rms isolated", "rms rigid", "isolated vs rigid", "PSD peak isolated (Hz)",
+                          "PSD peak rigid (Hz)"], rows, numeric=[2, 3, 4, 5, 6])
+
+
+def _html(model, figures, results, settings, targets=None) -> str:
+    v, road = settings["psd_speeds"][0], settings["road"]
+    paper = content.is_paper_config(model)
+    if targets is None and paper:
+        targets = content.paper_targets()
+    comparison = compare(model, speed=v, road=road) if model.topology.isolated else None
+    results["comparison"] = comparison
+    comfort_table, first = _comfort_table(model, results, v, road)
+    band = first["band_hz"]
+    seat = model.seat
+    sections = {
+        "modes": content.modes_table(results["modal"]),
+        "mode_links": [{"file": name, "caption": f"mode {k + 1}: {results['modal'].undamped_hz[k]:.2f} Hz, "
+                        f"{results['modal'].description[k]}"} for k, name in enumerate(results["mode_links"])],
+        "rigid": content.rigid_table(comparison) if comparison is not None else None,
+        "targets": content.targets_tables(model, targets) if targets is not None else [],
+        "targets_title": targets.title if targets is not None else "",
+        "claims": content.claims_table(model) if paper and model.topology.isolated else None,
+        "psd": _psd_table(comparison) if comparison is not None else None,
+        "comfort": comfort_table,
+        "shock": _shock_table(model, results),
+        "peaks": _peaks_table(results["resp"]),
+        "parameters": content.parameter_table(model),
+    }
+    if comparison is not None:
+        sections["unpaired"] = ", ".join(f"{i + 1} ({comparison.isolated['undamped_hz'][i]:.2f} Hz)"
+                                         for i in comparison.unpaired())
+    else:
+        sections["unpaired"] = ""
+    facts = {
+        "speed": f"{v:g} m/s", "road": first["road"],
+        "band": f"{band[0]:g}–{band[1]:g} Hz ({first['points']} log-spaced points)",
+        "default_band": f"{DEFAULT_BAND_HZ[0]:g}–{DEFAULT_BAND_HZ[1]:g} Hz, {DEFAULT_POINTS} points",
+        "seat": f"x = {seat[0] * 1e3:+.0f} mm, y = {seat[1] * 1e3:+.0f} mm from the sprung CoM",
+        "sinusoid": results["road_text"], "duration": f"{settings['duration_s']:g} s",
+        "sample_hz": f"{settings['sample_hz']:g} Hz",
+    }
+    description = model.config.description.rstrip()
+    description += "" if description.endswith(".") or not description else "."
+    return render("report.html.jinja", model={"name": model.name, "description": description,
+                                              "topology": model.topology.name, "dofs": ", ".join(model.dofs),
+                                              "isolated": model.topology.isolated},
+                  provenance=content.config_provenance(model), sections=sections, facts=facts,
+                  figures=figures, engine=results.get("engine"))
 
 
 def write_report(model, out_dir, settings=None, targets=None) -> Path:

@@ -1,0 +1,110 @@
+"""The report's engine-isolation section: force on the frame per mount over engine speed (first
+and second order, isolated beside rigid mount), force transmissibility, static sag, and the
+modes' kinetic-energy distribution. Numbers from :meth:`Model.engine_response`,
+:meth:`Model.static` and :func:`isoride.analysis.modal.modal`."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..core.errors import IsorideError
+from .content import Table
+
+__all__ = ["engine_section", "RPM_POINTS"]
+
+RPM_POINTS = 201
+
+
+def _spec(model):
+    try:
+        return model.engine
+    except (AttributeError, IsorideError):
+        return None
+
+
+def _forces(resp, model):
+    """{label: (R, n_orders) peak force on the frame, N}: each mount, and their total."""
+    out = {}
+    for i, name in enumerate(getattr(model.config, "isolator_names", ()) or ()):
+        out[f"isolator {i + 1} ({name})"] = resp.force_magnitude(f"iso{i + 1}_fx", f"iso{i + 1}_fy")
+    out["frame, total"] = resp.frame_force
+    return out
+
+
+def engine_section(model, out: Path, figures: list, save) -> dict | None:
+    """Draw the section's figures into ``out`` (through ``save(fig, out, stem, figures, caption)``)
+    and return its tables, or None when the model has no engine table or no isolators."""
+    spec = _spec(model)
+    if spec is None or not model.topology.isolated:
+        return None
+    from .plots import figure
+
+    rigid = model.rigid()
+    rpm = np.linspace(spec.idle_rpm, spec.redline_rpm, RPM_POINTS)
+    iso = model.engine_response(rpm)
+    rig = rigid.engine_response(rpm)
+    f_iso, f_rig = _forces(iso, model), {"frame, total (rigid mount)": rig.frame_force}
+    orders = [float(k) for k in iso.orders]
+
+    fig, axes = figure(1, len(orders), figsize=(4.8 * len(orders), 3.9), sharey=True)
+    for k, order in enumerate(orders):
+        a = axes[0, k]
+        for label, F in f_iso.items():
+            a.semilogy(rpm, F[:, k], lw=1.6 if "total" in label else 1.2, label=f"isolated: {label}")
+        for label, F in f_rig.items():
+            a.semilogy(rpm, F[:, k], "k--", lw=1.4, label=label)
+        a.semilogy(rpm, iso.shaking_force[:, k], ":", color="0.5", label="shaking force")
+        a.set_title(f"order {order:g} ({order:g} × rpm / 60 Hz)", fontsize=9)
+        a.set_xlabel("engine speed [rpm]")
+        a.grid(which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("peak in-plane force [N]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
+    cap = f"Fig. 17: engine force on the frame through each mount, {spec.layout} engine, {spec.idle_rpm:g}–{spec.redline_rpm:g} rpm"
+    fig.suptitle(cap.split(": ", 1)[1].capitalize(), fontsize=10.5)
+    save(fig, out, "fig17_engine_frame_force", figures, cap)
+
+    fig, axes = figure(1, 1, figsize=(7.5, 3.6))
+    a = axes[0, 0]
+    for k, order in enumerate(orders):
+        a.semilogy(rpm, iso.transmissibility[:, k], label=f"isolated, order {order:g}")
+        a.semilogy(rpm, rig.transmissibility[:, k], "--", label=f"rigid mount, order {order:g}")
+    a.axhline(1.0, color="0.4", lw=0.8)
+    a.set_xlabel("engine speed [rpm]")
+    a.set_ylabel("|frame force| / |shaking force| [-]")
+    a.grid(which="both", alpha=0.3)
+    fig.legend(*a.get_legend_handles_labels(), loc="outside lower center", ncols=2, fontsize=8, frameon=False)
+    cap = "Fig. 18: force transmissibility from the engine to the frame"
+    fig.suptitle(cap.split(": ", 1)[1].capitalize(), fontsize=10.5)
+    save(fig, out, "fig18_engine_transmissibility", figures, cap)
+
+    worst = []
+    for label, F in list(f_iso.items()) + list(f_rig.items()):
+        for k, order in enumerate(orders):
+            j = int(np.argmax(F[:, k]))
+            worst.append([label if "rigid" in label else f"isolated: {label}", f"{order:g}",
+                          f"{F[j, k]:.1f} N", f"{rpm[j]:.0f} rpm", f"{F[-1, k]:.1f} N"])
+    worst_table = Table(["where", "order", "worst force", "at", f"at {spec.redline_rpm:g} rpm (redline)"], worst,
+                        numeric=[1, 2, 3, 4])
+
+    st = model.static()
+    names = getattr(model.config, "isolator_names", ()) or ()
+    sag_rows = []
+    for i in range(st.isolator_deflection.shape[0]):
+        dx, dy = st.isolator_deflection[i]
+        fx, fy = st.isolator_force[i]
+        sag_rows.append([f"isolator {i + 1} ({names[i] if i < len(names) else ''})", f"{dx * 1e3:+.3f} mm",
+                         f"{dy * 1e3:+.3f} mm", f"{fx:+.1f} N", f"{fy:+.1f} N"])
+    sag = Table(["mount", "deflection along its x", "deflection along its y", "force on the frame along x",
+                 "along y"], sag_rows, numeric=[1, 2, 3, 4])
+    tyre = f"static tyre loads: front {st.tyre_load[0]:.0f} N, rear {st.tyre_load[1]:.0f} N"
+
+    m = model.modal()
+    E = m.energy_distribution
+    energy = Table(["mode", "Hz", *model.dofs],
+                   [[str(k + 1), f"{m.undamped_hz[k]:.2f}", *(f"{100 * e:.0f} %" if e >= 0.005 else "" for e in E[k])]
+                    for k in range(E.shape[0])], numeric=list(range(0, 2 + len(model.dofs))))
+    return {"worst": worst_table, "sag": sag, "tyre": tyre, "energy": energy,
+            "engine": (f"{spec.layout} engine: reciprocating mass {spec.reciprocating_mass:g} kg, crank radius "
+                       f"{spec.crank_radius * 1e3:g} mm, con-rod {spec.conrod_length * 1e3:g} mm, from {Path(spec.source).name}")}
