@@ -109,9 +109,10 @@ def build_parser() -> Parser:
     p.add_argument("--json", action="store_true", help="machine-readable comparison")
     p.add_argument("--out", type=output_file, default=None, help="write to this file instead of stdout (Markdown, or JSON with --json)")
 
-    from . import commands, optimize
+    from . import commands, fmu, optimize
 
     commands.register(command, with_config)
+    fmu.register(command, with_config)
     optimize.register(command, with_config)
     from . import engine; engine.register(command, with_config)  # noqa: E702
     return ap

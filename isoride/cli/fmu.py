@@ -1,0 +1,24 @@
+"""``isoride fmu``: export a model as an FMI 2.0 FMU."""
+from __future__ import annotations
+
+__all__ = ["register"]
+
+
+def cmd_fmu(args):
+    from ..export.fmu import KINDS, build_fmu
+    from .commands import load_model
+
+    model = load_model(args)
+    path = build_fmu(model, args.out, kind=args.kind)
+    import fmpy
+
+    print(f"wrote {path}: FMI 2.0 {KINDS[args.kind]} of {model.name} ({model.topology.name}) for "
+          f"{fmpy.platform}; {len(model.parameter_names)} tunable parameters, 4 road inputs, "
+          f"{3 * len(model.dofs)} outputs")
+
+
+def register(command, with_config):
+    p = with_config(command("fmu", cmd_fmu, "export an FMI 2.0 FMU (co-simulation or model exchange)"))
+    p.add_argument("--out", required=True, help="the .fmu file to write")
+    p.add_argument("--kind", choices=("cs", "me"), default="cs",
+                   help="cs: co-simulation, exact step for piecewise-linear road input (default); me: model exchange")

@@ -1,0 +1,263 @@
+"""FMI 2.0 FMUs of a model: co-simulation (exact first-order-hold step) or model exchange.
+
+The FMU is compiled for this platform with the system's C compiler from the hand-written
+source in ``csrc/fmu/`` (the FMI functions and the matrix exponential) and the topology's
+generated kernel (``generated/<topology>.c``, for ``<topology>_matrices``). The FMI 2 headers
+come from FMPy (the extra ``isoride[fmu]``).
+
+Variables, in value-reference order:
+
+- every model parameter, ``causality="parameter"``, ``variability="tunable"``, with its SI unit,
+  description and the config's value as start value;
+- inputs ``road_front``, ``road_rear`` (road height under each tyre, m),
+  ``road_front_rate``, ``road_rear_rate`` (its vertical velocity, m/s), ``engine_fx``,
+  ``engine_fy`` (N) and ``engine_m`` (N*m) at the powertrain CoM;
+- outputs: every one of ``model.outputs``: each DOF ``<dof>`` (m or rad), ``<dof>_vel`` and
+  ``<dof>_acc``, the isolator forces and deflections, the loads on the frame, the swing-arm and
+  tyre loads, the suspension travel and the accelerations of the seat and other named points.
+
+Co-simulation integrates each communication step exactly for inputs linear over the step
+(see ``csrc/fmu/isoride_fmu.c``): the road height moves with the rate input over the step (or
+with its input derivative, when the master sets one; ``canInterpolateInputs``), every other
+input is held (or follows its input derivative). A master that feeds each height with the slope to the
+next sample as its rate reproduces :func:`isoride.analysis.timeresp.time_response`.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import re
+import uuid
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from ..core.errors import IsorideError
+from .statespace import signals
+
+__all__ = ["FMUBuildError", "KINDS", "build_fmu", "model_description", "fmi2_headers", "model_identifier"]
+
+KINDS = {"cs": "co-simulation", "me": "model exchange"}
+# SI base-unit exponents of the unit symbols used by the parameter spec and the outputs.
+_BASE = {"kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "rad": {"rad": 1},
+         "N": {"kg": 1, "m": 1, "s": -2}, "Hz": {"s": -1}}
+
+
+class FMUBuildError(IsorideError):
+    """The FMU could not be built (no C compiler, no FMI headers, a failed compile)."""
+
+
+def _source_dir() -> Path:
+    """csrc/fmu/: beside the package in a source tree, inside it once installed."""
+    import isoride
+
+    pkg = Path(isoride.__file__).resolve().parent
+    for cand in (pkg.parent / "csrc" / "fmu", pkg / "csrc" / "fmu"):
+        if (cand / "isoride_fmu.c").is_file():
+            return cand
+    raise FMUBuildError(f"the FMU's C source (csrc/fmu/isoride_fmu.c) is missing from {pkg}")
+
+
+def fmi2_headers() -> Path:
+    """The folder of FMPy's FMI 2 headers (fmi2Functions.h ...)."""
+    try:
+        from importlib.resources import files
+
+        folder = Path(str(files("fmpy") / "c-code"))
+    except ImportError:
+        raise FMUBuildError("building an FMU needs FMPy's FMI 2 headers: pip install 'isoride[fmu]'") from None
+    if not (folder / "fmi2Functions.h").is_file():
+        raise FMUBuildError(f"FMPy is installed but ships no fmi2Functions.h in {folder}")
+    return folder
+
+
+def model_identifier(name: str) -> str:
+    """A C identifier from a model's name (the FMU's library name)."""
+    ident = re.sub(r"\W+", "_", name).strip("_") or "isoride"
+    return ident if not ident[0].isdigit() else f"m_{ident}"
+
+
+def _unit_exponents(unit: str) -> dict:
+    out: dict = {}
+    num, *den = unit.split("/")
+    for sign, part in [(1, num), *((-1, d) for d in den)]:
+        for tok in part.split("*"):
+            sym, _, exp = tok.strip().partition("^")
+            if sym in ("", "1"):
+                continue
+            if sym not in _BASE:
+                raise FMUBuildError(f"no SI base units known for the unit {unit!r}")
+            for base, e in _BASE[sym].items():
+                out[base] = out.get(base, 0) + sign * e * int(exp or 1)
+    return {k: v for k, v in out.items() if v}
+
+
+def _signals(model):
+    """The FMU's inputs and outputs, checked: the outputs start with q, qd, qdd (the states
+    and their derivatives, in DOF order)."""
+    ins, outs = signals(model)
+    n, names = len(model.dofs), [o.name for o in outs]
+    expected = [*model.dofs, *(f"{d}_vel" for d in model.dofs), *(f"{d}_acc" for d in model.dofs)]
+    if names[:3 * n] != expected or [s.name for s in model.inputs][:2] != ["road_front", "road_rear"]:
+        raise FMUBuildError(f"{model.topology.name}: the kernel's signals are not laid out as the FMU expects")
+    return ins, outs
+
+
+def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-0000-000000000000}") -> str:
+    """The modelDescription.xml of ``model``'s FMU (FMI 2.0)."""
+    from .. import __version__
+
+    if kind not in KINDS:
+        raise FMUBuildError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    ident = model_identifier(model.name)
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": model.name, "guid": guid,
+        "description": f"isoride {model.topology.name}: in-plane ride of a motorcycle, "
+                       f"{len(model.dofs)} DOF, road input at both tyres",
+        "generationTool": f"isoride {__version__}", "variableNamingConvention": "flat",
+        "numberOfEventIndicators": "0"})
+    common = {"modelIdentifier": ident, "canBeInstantiatedOnlyOncePerProcess": "false",
+              "canNotUseMemoryManagementFunctions": "false", "canGetAndSetFMUstate": "false",
+              "canSerializeFMUstate": "false", "providesDirectionalDerivative": "false"}
+    if kind == "cs":
+        ET.SubElement(root, "CoSimulation", {**common, "needsExecutionTool": "false",
+                                             "canHandleVariableCommunicationStepSize": "true",
+                                             "canInterpolateInputs": "true", "maxOutputDerivativeOrder": "0",
+                                             "canRunAsynchronuously": "false"})
+    else:
+        ET.SubElement(root, "ModelExchange", {**common, "needsExecutionTool": "false",
+                                              "completedIntegratorStepNotNeeded": "true"})
+    ins, outs = _signals(model)
+    params = model.parameters
+    values = model.parameter_vector()
+    units = sorted({p.unit for p in params} | {s.unit for s in (*ins, *outs)})
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for u in units:
+        ET.SubElement(ET.SubElement(ud, "Unit", {"name": u}), "BaseUnit",
+                      {k: str(v) for k, v in _unit_exponents(u).items()})
+    ET.SubElement(ET.SubElement(root, "LogCategories"), "Category", {"name": "logStatusError"})
+    ET.SubElement(root, "DefaultExperiment", {"startTime": "0", "stopTime": "3", "stepSize": "0.0005"})
+    mv = ET.SubElement(root, "ModelVariables")
+
+    def var(name, vr, causality, variability, description, real, initial=None):
+        attrs = {"name": name, "valueReference": str(vr), "description": description,
+                 "causality": causality, "variability": variability}
+        if initial:
+            attrs["initial"] = initial
+        ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), "Real", real)
+
+    vr = 0
+    for p, v in zip(params, values):
+        var(p.name, vr, "parameter", "tunable", p.description, {"unit": p.unit, "start": repr(float(v))})
+        vr += 1
+    for sig in ins:
+        var(sig.name, vr, "input", "continuous", sig.description, {"unit": sig.unit, "start": "0.0"})
+        vr += 1
+    n = len(model.dofs)
+    first_out = vr + 1                       # 1-based index of the first output
+    for k, (name, unit, text) in enumerate(outs):
+        real = {"unit": unit}
+        if kind == "me" and k >= n:          # der(q) = qd, der(qd) = qdd
+            real["derivative"] = str(first_out + k - n)
+        if k < 2 * n:                        # the states: at rest at the start
+            real["start"] = "0.0"
+            var(name, vr, "output", "continuous", text, real, initial="exact")
+        else:
+            var(name, vr, "output", "continuous", text, real)
+        vr += 1
+    ms = ET.SubElement(root, "ModelStructure")
+    out_list = ET.SubElement(ms, "Outputs")
+    for k in range(len(outs)):
+        ET.SubElement(out_list, "Unknown", {"index": str(first_out + k)})
+    if kind == "me":
+        ders = ET.SubElement(ms, "Derivatives")
+        for k in range(n, 3 * n):
+            ET.SubElement(ders, "Unknown", {"index": str(first_out + k)})
+    init = ET.SubElement(ms, "InitialUnknowns")
+    for k in range(2 * n, len(outs)):
+        ET.SubElement(init, "Unknown", {"index": str(first_out + k)})
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _config_header(model, ident: str, guid: str) -> str:
+    from ..core.points import sprung_points
+
+    topo = model.kernel.name
+    values = ",\n    ".join(repr(float(v)) for v in model.parameter_vector())
+    points = [float(c) for xy in sprung_points(model.config).values() for c in xy]
+    return (f"/* FMU configuration of {model.name}, written by isoride.export.fmu. */\n"
+            f"#define ISO_KERNEL_HEADER \"{topo}.h\"\n"
+            f"#define ISO_MATRICES {topo}_matrices\n"
+            f"#define ISO_LOADS {topo}_loads\n"
+            f"#define ISO_OUTPUTS {topo}_outputs\n"
+            f"#define ISO_NDOF {len(model.dofs)}\n"
+            f"#define ISO_NPARAM {len(model.parameter_names)}\n"
+            f"#define ISO_NU {len(model.inputs)}\n"
+            f"#define ISO_NKOUT {len(model.kernel.module.OUTPUT_NAMES)}\n"
+            f"#define ISO_NPOINTS {len(points) // 2}\n"
+            f"#define ISO_GUID \"{guid}\"\n"
+            f"static const double iso_start_values[ISO_NPARAM] = {{\n    {values}\n}};\n"
+            f"static const double iso_points[2 * ISO_NPOINTS + 1] = {{{', '.join(map(repr, points + [0.0]))}}};\n")
+
+
+def _kernel_sources(model):
+    """The generated kernel's C sources and include folders (as the C kernel is built)."""
+    from ..kernels import loader
+
+    kernel = model.kernel
+    include = [Path(kernel.source_dir)]
+    solver_dir = getattr(loader, "solver_dir", None)     # the hand-written solver's header
+    if solver_dir is not None:
+        include.insert(0, Path(solver_dir()))
+    return [kernel.c_source], include
+
+
+def build_fmu(model, out, kind: str = "cs") -> Path:
+    """Compile ``model`` into an FMI 2.0 FMU at ``out`` (written whole or not at all).
+
+    Parameters
+    ----------
+    model : Model
+    out : path
+        The .fmu file to write.
+    kind : {"cs", "me"}
+        Co-simulation (default) or model exchange.
+
+    Returns
+    -------
+    Path of the written FMU.
+    """
+    from ..core.output import write_bytes_atomic, write_text_atomic
+    from ..kernels.cbuild import CompilerUnavailable, cache_dir, compile_shared
+
+    if kind not in KINDS:
+        raise FMUBuildError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    headers = fmi2_headers()
+    import fmpy
+
+    src = _source_dir()
+    ident = model_identifier(model.name)
+    kernel_sources, kernel_include = _kernel_sources(model)
+    digest = hashlib.sha256(model_description(model, kind).encode())
+    for f in [src / "isoride_fmu.c", src / "expm.c", src / "expm.h", *kernel_sources]:
+        digest.update(Path(f).read_bytes())
+    guid = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
+    xml = model_description(model, kind, guid)
+    header = _config_header(model, ident, guid)
+    # A folder named by the header's hash, so the compiled library is cached like the kernels'.
+    build = cache_dir() / "fmu" / hashlib.sha256(header.encode()).hexdigest()[:24]
+    if not (build / "isoride_fmu_config.h").is_file():
+        write_text_atomic(build / "isoride_fmu_config.h", header)
+    try:
+        lib = compile_shared([src / "isoride_fmu.c", src / "expm.c", *kernel_sources],
+                             [build, src, *kernel_include, headers], f"fmu_{ident}", extra_flags=())
+    except CompilerUnavailable as exc:
+        first = str(exc).strip().splitlines()
+        raise FMUBuildError(f"cannot build the FMU: {first[0] if first else exc}") from None
+    binary = lib.read_bytes()
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", xml)
+        z.writestr(f"binaries/{fmpy.platform}/{ident}{fmpy.sharedLibraryExtension}", binary)
+    return write_bytes_atomic(out, buf.getvalue())
