@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: venv derive check-generated test demo bench clean example calibrate browser
+.PHONY: venv derive check-generated test demo bench bench-update clean example calibrate browser
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -42,16 +42,22 @@ test: $(STAMP) browser
 demo: $(STAMP)
 	$(VENV)/bin/isoride report kaul2019 --targets models/targets/paper-table1.toml --out report
 
+## The benchmark; results in build/bench/results.json (the committed tree stays clean).
 bench: $(STAMP)
+	$(PY) bench/run.py --out build/bench/results.json
+
+## The benchmark, rewriting the committed bench/results.json (the README's figures).
+bench-update: $(STAMP)
 	$(PY) bench/run.py --out bench/results.json
 
-## The stand-alone C example (one cc command, no Python).
-example:
-	cc -std=c99 -O2 -Igenerated -o examples/c/demo examples/c/demo.c generated/paper_iso2.c -lm
-	./examples/c/demo
+## The stand-alone C example: parameters from the shipped config, then one cc command.
+example: $(STAMP)
+	$(PY) examples/c/params_header.py kaul2019 --out build/example/model_params.h
+	cc -std=c99 -O2 -Icsrc -Igenerated -Ibuild/example -o build/example/demo examples/c/demo.c generated/paper_iso2.c -lm
+	./build/example/demo
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache report examples/c/demo
+	rm -rf $(VENV) build *.egg-info .pytest_cache report
 
 ## Identify the paper's unstated parameters from its Table 1 (rewrites models/kaul2019*.toml).
 FREE := c_f,c_r,c_tf,c_tr,iso1_cx=iso2_cx,iso1_cy,iso2_cy,c_sa,k_sa,alpha_sa

@@ -5,6 +5,10 @@ over B parameter sets, N frequencies; acceleration FRF -> wheelbase filter -> PS
 class A at 20 m/s. Throughput is frequency points per second (median of several rounds);
 each route's accuracy is its largest relative PSD error against the Python loop on the
 parameter sets both computed. BLAS runs on one thread so that the one-core rows compare.
+
+The hardware's figure comes from the same run: single-core DGEMM (NumPy matmul of 2000 x 2000
+matrices, BLAS limited to one thread in a subprocess), as ``peak_gflops``; every row states
+``gflops`` = points/s x :data:`FLOP_PER_POINT` and its ``fraction_of_peak``.
 """
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import platform  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -28,6 +33,48 @@ import isoride  # noqa: E402
 from isoride.analysis.roads import road_spectrum  # noqa: E402
 
 SPEED, ROAD, VARIED = 20.0, "A", "iso1_ky"
+
+
+def flop_per_point(n: int) -> int:
+    """Floating-point operations of one frequency point of the LU route, n DOFs, a multiply-add
+    counted as two (what DGEMM's 2 n^3 counts):
+
+    - Z = K - w^2 M + i w C: 3 per entry, 3 n^2;
+    - the right-hand side (Khat + i w Chat)[1, e^{-i w p/V}]: 10 per row, 10 n;
+    - LU with partial pivoting, step k = 0..n-1 with m = n-1-k rows below the pivot: moduli
+      3 (m + 1), reciprocal of the pivot 4, multipliers 6 m, the complex update 8 m^2;
+    - forward substitution 8 per entry of L, back substitution 8 per entry of U above the
+      diagonal and 6 per diagonal entry: 8 n (n - 1) + 6 n;
+    - the wheelbase phase (sincos) 40; PSD |x|^2 w^4 G 4 n + 3, rms accumulation 2 n.
+
+    For n = 8: 192 + 80 + 1428 + 496 + 40 + 35 + 16 = 2287.
+    """
+    lu = sum(3 * (m + 1) + 4 + 6 * m + 8 * m * m for m in range(n))
+    return 3 * n * n + 10 * n + lu + 8 * n * (n - 1) + 6 * n + 40 + 4 * n + 3 + 2 * n
+
+
+FLOP_PER_POINT = flop_per_point(8)
+
+DGEMM = """
+import time, numpy as np
+n = {n}
+a, b = np.random.default_rng(0).random((2, n, n))
+best = float("inf")
+for _ in range({rounds}):
+    t = time.perf_counter()
+    a @ b
+    best = min(best, time.perf_counter() - t)
+print(2 * n**3 / best / 1e9)
+"""
+
+
+def peak_gflops(n=2000, rounds=7) -> float:
+    """Single-core DGEMM GFLOP/s: NumPy matmul with BLAS on one thread, in a subprocess."""
+    env = {**os.environ, **{k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                                             "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")}}
+    out = subprocess.run([sys.executable, "-c", DGEMM.format(n=n, rounds=rounds)], env=env, check=True,
+                         capture_output=True, text=True)
+    return float(out.stdout)
 
 
 def grid(n):
@@ -109,7 +156,9 @@ ROUTES = [  # name, function, parameter sets used (slow routes run on a subset)
     ("isoride-numpy", route_isoride("modal", 1), None),
     ("isoride-c-1t", route_isoride("c", 1), None),
     ("isoride-c-2t", route_isoride("c", 2), None),
-    ("isoride-c-lu-1t", route_isoride("c-lu", 1), None),         # for the record: the C LU route alone
+    ("isoride-c-lu-1t", route_isoride("c-lu", 1), None),         # the C routes alone, for the record
+    ("isoride-c-lu-2t", route_isoride("c-lu", 2), None),
+    ("isoride-c-modal-1t", route_isoride("c-modal", 1), None),
 ]
 
 
@@ -123,17 +172,19 @@ def measure(fn, model, f, P, rounds):
     return len(P) * f.size / statistics.median(times), out
 
 
-def case(model, B, N, rounds, log):
+def case(model, B, N, rounds, log, peak):
     f, P = grid(N), parameter_sets(model, B)
     rows, results = [], {}
     for name, fn, subset in ROUTES:
-        if B == 1 and name in ("isoride-c-2t",):
+        if B == 1 and name.endswith("-2t"):
             continue                                       # threads split the batch: B = 1 has one
         part = P if subset is None else P[:min(subset, B)]
         pps, out = measure(fn, model, f, part, rounds if subset is None else max(1, rounds // 2))
         results[name] = out
-        rows.append({"case": f"B={B} x N={N}", "name": name, "points_per_s": pps, "sets_timed": len(part)})
-        log(f"  {name:<22} {pps:12.4g} points/s  ({len(part)} sets)")
+        gflops = pps * FLOP_PER_POINT / 1e9
+        rows.append({"case": f"B={B} x N={N}", "name": name, "points_per_s": pps, "sets_timed": len(part),
+                     "gflops": gflops, "fraction_of_peak": gflops / peak})
+        log(f"  {name:<22} {pps:12.4g} points/s  {gflops:7.2f} GFLOP/s  ({len(part)} sets)")
     ref = results["loop"]
     base = {r["name"]: r["points_per_s"] for r in rows}
     for r in rows:
@@ -188,31 +239,41 @@ def calibration_time():
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path("bench/results.json"))
+    ap.add_argument("--out", type=Path, default=Path("build/bench/results.json"),
+                    help="results file (default build/bench/results.json; `make bench-update` writes bench/results.json)")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="B = 100 instead of 1000 (a smoke run)")
     args = ap.parse_args(argv)
     log = lambda s: print(s, flush=True)  # noqa: E731
+    load_at_start = os.getloadavg()[0]
     model = isoride.load("kaul2019")
     B = 100 if args.quick else 1000
+    peak = peak_gflops()
+    log(f"single-core DGEMM: {peak:.1f} GFLOP/s; LU route: {FLOP_PER_POINT} flop per point")
     rows = []
     for b, n in ((B, 1000), (1, 100), (1, 10000)):
         log(f"case B={b} x N={n}")
-        rows += case(model, b, n, args.rounds, log)
-    log("\n" + f"{'case':<16} {'route':<22} {'points/s':>11} {'x loop':>8} {'x control':>10} {'max rel err':>12}")
+        rows += case(model, b, n, args.rounds, log, peak)
+    log("\n" + f"{'case':<16} {'route':<22} {'points/s':>11} {'GFLOP/s':>8} {'of peak':>8} {'x loop':>8} "
+        f"{'x control':>10} {'max rel err':>12}")
     for r in rows:
-        log(f"{r['case']:<16} {r['name']:<22} {r['points_per_s']:11.4g} {r['ratio_vs_loop']:8.1f} "
-            f"{r['ratio_vs_control']:10.1f} {r['max_rel_err']:12.2g}")
+        log(f"{r['case']:<16} {r['name']:<22} {r['points_per_s']:11.4g} {r['gflops']:8.2f} "
+            f"{r['fraction_of_peak']:8.1%} {r['ratio_vs_loop']:8.1f} {r['ratio_vs_control']:10.1f} "
+            f"{r['max_rel_err']:12.2g}")
     timings = {"derive_s": derive_timings(), "startup_s": import_time(), "calibrate_paper_s": calibration_time()}
     log("\n" + json.dumps(timings, indent=2))
     from isoride.core.output import dumps, write_text_atomic
 
     batch = [r for r in rows if r["case"] == f"B={B} x N=1000"]
-    write_text_atomic(args.out, dumps({"rows": batch, "single_set_rows": [r for r in rows if r not in batch],
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(args.out, dumps({"peak_gflops": peak, "flop_per_point": FLOP_PER_POINT, "rows": batch, "single_set_rows": [r for r in rows if r not in batch],
                                        "timings": timings, "settings": {
                                            "model": "kaul2019", "varied": VARIED, "speed": SPEED, "road": ROAD,
                                            "grid": "geomspace(0.5, 100, N) Hz", "rounds": args.rounds,
-                                           "blas_threads": os.environ["OPENBLAS_NUM_THREADS"]}}))
+                                           "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
+                                           "machine": platform.processor() or platform.machine(),
+                                           "cpus": os.cpu_count(),
+                                           "load_average_at_start": load_at_start}}))
     log(f"wrote {args.out}")
 
 

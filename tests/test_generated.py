@@ -117,16 +117,29 @@ def test_c_kernel_standalone_strict_and_sanitized(name, flags, tmp_path, rng, cc
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13 * np.abs(want).max())
 
 
-def test_example_program_builds_with_the_documented_command(tmp_path, cc):
+def test_example_program_takes_its_parameters_from_the_config(tmp_path, cc):
+    """`make example`'s steps: the parameter header written from the shipped config, one cc
+    command; the printed K[4][4] and rms are the Python model's."""
+    import re
+
+    import isoride
+
     root = GENERATED.parent
+    r = run([sys.executable, str(root / "examples" / "c" / "params_header.py"), "kaul2019",
+             "--out", str(tmp_path / "model_params.h")])
+    assert r.returncode == 0, r.stderr
     exe = tmp_path / "demo"
-    r = run([cc, "-std=c99", "-O2", "-I", str(CSRC), "-I", str(GENERATED), "-o", str(exe),
+    r = run([cc, *STRICT, "-O2", "-I", str(CSRC), "-I", str(GENERATED), "-I", str(tmp_path), "-o", str(exe),
              str(root / "examples" / "c" / "demo.c"), str(GENERATED / "paper_iso2.c"), "-lm"])
     assert r.returncode == 0, r.stderr
     r = run([str(exe)])
     assert r.returncode == 0, r.stderr
-    # The demo assembles the paper's model and prints the diagonals of M and K.
-    assert "M[0][0] = 200" in r.stdout
+    model = isoride.load("kaul2019")
+    k44 = float(re.search(r"K\[4\]\[4\] = (\S+)", r.stdout).group(1))
+    assert k44 == pytest.approx(model.matrices().K[4, 4], rel=1e-5)
+    f = 0.5 * 160.0 ** (np.arange(2000) / 1999.0)
+    rms = float(re.search(r"0.5-80 Hz: (\S+) m/s", r.stdout).group(1))
+    assert rms == pytest.approx(model.psd(f, 20.0, "A").rms[0], rel=1e-3)
 
 
 def test_direct_import_without_runtime():
