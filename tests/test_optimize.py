@@ -79,7 +79,8 @@ def test_nsga2_seeded_deterministic_and_non_dominated(kaul):
         b = optimize(s, pool, quiet=True)
     np.testing.assert_array_equal(a.X, b.X)
     np.testing.assert_array_equal(a.objectives, b.objectives)
-    assert a.evaluations == 12 * 4 + 0 or a.evaluations >= 12 * 4
+    assert len(a.history) == 4 and a.history[-1]["evaluations"] == a.evaluations
+    assert 12 * 3 < a.evaluations <= 12 * 4                # one population per generation
     # every reported design is feasible, non-dominated, and its values are what evaluate says
     assert np.all(a.margins >= 0) and a.feasible.all()
     assert pareto_mask(a.objectives).all()

@@ -6,6 +6,7 @@ designs whatever the number of workers.
 """
 from __future__ import annotations
 
+import inspect
 import sys
 import time
 from dataclasses import dataclass, field
@@ -190,8 +191,9 @@ def differential_evolution(study, pool: Pool, population, generations, seed, pro
             progress.update(count[0], best)
 
     popsize = max(1, -(-population // study.n_var))      # SciPy's popsize is per variable
-    r = de(objective, list(zip(lo, hi)), popsize=popsize, maxiter=generations, rng=seed, polish=False,
-           vectorized=True, updating="deferred", constraints=cons, callback=report, tol=0, atol=0)
+    seeding = {"rng": seed} if "rng" in inspect.signature(de).parameters else {"seed": seed}   # SciPy < 1.15
+    r = de(objective, list(zip(lo, hi)), popsize=popsize, maxiter=generations, polish=False,
+           vectorized=True, updating="deferred", constraints=cons, callback=report, tol=0, atol=0, **seeding)
     x = np.asarray(r.x, float)
     record = None
     if polish_result and study.smooth:

@@ -103,6 +103,40 @@ def pareto_files(study, result, config_text: str, baseline, run: dict, html: boo
     return files
 
 
+def _png(fig) -> str:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _engine_figure(plt, model, base, chosen, P):
+    """Force on the frame versus rpm per engine order, baseline against the chosen designs."""
+    from ..core.errors import ConfigError
+
+    try:
+        spec = model.engine
+    except ConfigError:
+        return None
+    rpm = np.linspace(spec.idle_rpm, spec.redline_rpm, 200)
+    r0 = model.engine_response(rpm, outputs=["frame_fx", "frame_fy"], params=base)
+    fig, axes = plt.subplots(1, len(r0.orders), figsize=(5.2 * len(r0.orders), 3.8), squeeze=False)
+    runs = [("baseline", r0)] + [(stem, model.engine_response(rpm, outputs=["frame_fx", "frame_fy"], params=p))
+                                 for (stem, _), p in zip(chosen.items(), P)]
+    for k, (ax, order) in enumerate(zip(axes[0], r0.orders)):
+        for label, r in runs:
+            ax.plot(rpm, r.frame_force[:, k], "k-" if label == "baseline" else "-", lw=1.4, label=label)
+        ax.set_xlabel("engine speed [rpm]")
+        ax.set_ylabel("peak force on the frame [N]")
+        ax.set_title(f"engine order {order:g}")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    return _png(fig)
+
+
 def _html(study, result, baseline, chosen):
     try:
         import matplotlib
@@ -131,18 +165,24 @@ def _html(study, result, baseline, chosen):
         ax.set_xlabel(f"{oi.label} [{oi.quantity.unit}]")
         ax.set_ylabel(f"{oj.label} [{oj.quantity.unit}]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
+    front = _png(fig)
     V = study.values(result.X)
+    model = study.model
+    P = study.params(result.X[list(chosen.values())]) if chosen else np.zeros((0, len(model.parameter_names)))
+    base = model.parameter_vector()
+    modes = {"baseline": model.modal(params=base).undamped_hz}
+    for (stem, _), p in zip(chosen.items(), P):
+        modes[stem] = model.modal(params=p).undamped_hz
+    engine = _engine_figure(plt, model, base, chosen, P)
     designs = [{"file": f"{stem}.toml", "design": k + 1,
                 "variables": [f"{_display(v, x):.4g}" for v, x in zip(study.variables, V[k])],
                 "objectives": [f"{x:.4g}" for x in result.objectives[k]]} for stem, k in chosen.items()]
     env = Environment(loader=PackageLoader("isoride.studies", "templates"), undefined=StrictUndefined,
                       autoescape=True, trim_blocks=True, lstrip_blocks=True)
     return env.get_template("index.html.jinja").render(
-        study=study, front=base64.b64encode(buf.getvalue()).decode("ascii"), designs=designs,
+        study=study, front=front, engine=engine, modes=[(k, [f"{x:.3g}" for x in v]) for k, v in modes.items()],
+        n_modes=len(model.dofs), designs=designs,
         baseline_variables=[f"{_display(v, v.start):.4g}" for v in study.variables],
         baseline_objectives=[f"{x:.4g}" for x in baseline.objectives[0]], count=len(V), result=result)
