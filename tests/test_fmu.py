@@ -365,3 +365,18 @@ def test_missing_fmpy(model, tmp_path, monkeypatch):
 def test_bad_kind(model, tmp_path):
     with pytest.raises(IsorideError, match="kind"):
         F.build_fmu(model, tmp_path / "x.fmu", kind="hil")
+
+
+@pytest.mark.parametrize("name", ["kaul2019-rigid", "kaul2019-rigid-body", "four-isolator"])
+def test_every_shipped_topology(name, tmp_path):
+    """Each topology's unit validates and follows its time response on the paper's road."""
+    m = isoride.load(name)
+    path = F.build_fmu(m, tmp_path / f"{name}.fmu")
+    assert validate_fmu(str(path)) == []
+    road, t, u, slope = sinusoid_case(m, dt=2e-3, duration=1.0)
+    ref = m.time_response(t, road)
+    res = fmpy.simulate_fmu(str(path), stop_time=t[-1], output_interval=t[1], input=signals(t, u, slope),
+                            output=["y", "theta"])
+    for i, d in enumerate(("y", "theta")):
+        scale = np.abs(ref.displacement[:, i]).max()
+        assert np.abs(res[d] - ref.displacement[:, i]).max() <= 1e-9 * scale
