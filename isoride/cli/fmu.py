@@ -12,13 +12,18 @@ def cmd_fmu(args):
     path = build_fmu(model, args.out, kind=args.kind)
     import fmpy
 
+    from ..export.statespace import signals
+
+    ins, outs = signals(model)
     print(f"wrote {path}: FMI 2.0 {KINDS[args.kind]} of {model.name} ({model.topology.name}) for "
-          f"{fmpy.platform}; {len(model.parameter_names)} tunable parameters, 4 road inputs, "
-          f"{3 * len(model.dofs)} outputs")
+          f"{fmpy.platform}; {len(model.parameter_names)} tunable parameters, {len(ins)} inputs "
+          f"({', '.join(s.name for s in ins)}), {len(outs)} outputs")
 
 
 def register(command, with_config):
+    from .options import output_file
+
     p = with_config(command("fmu", cmd_fmu, "export an FMI 2.0 FMU (co-simulation or model exchange)"))
-    p.add_argument("--out", required=True, help="the .fmu file to write")
+    p.add_argument("--out", required=True, type=output_file, help="the .fmu file to write")
     p.add_argument("--kind", choices=("cs", "me"), default="cs",
                    help="cs: co-simulation, exact step for piecewise-linear road input (default); me: model exchange")
