@@ -45,7 +45,8 @@ def parse_vary(model, spec: str):
         except ValueError:
             raise InputError(f"--vary {spec!r}: {text!r} is not a number") from None
 
-    values = np.linspace(value(lo), value(hi), n)
+    with np.errstate(all="ignore"):
+        values = np.linspace(value(lo), value(hi), n)
     par = next(p for p in model.parameters if p.name == name)
     problems = parameter_set_problems([par], values[:, None], relations=())
     if problems:
