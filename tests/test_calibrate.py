@@ -171,3 +171,26 @@ def test_reproduction_page_is_current():
     from isoride.studies.reproduce import reproduction_page
 
     assert (ROOT / "docs" / "reproduction.md").read_text() == reproduction_page("kaul2019")
+
+
+def test_search_bounds_come_from_the_spec(paper_model):
+    """Each free parameter is searched within its own identification bounds: the shipped fit's
+    free parameters keep the ranges it was made with, and a tied group takes the tighter one."""
+    from isoride.studies.calibrate import search_bounds
+
+    groups = [("c_f",), ("iso1_cx", "iso2_cx"), ("k_sa",), ("alpha_sa",), ("m",), ("I_p",), ("sa_x",), ("p",)]
+    lo, hi, log = search_bounds(paper_model.parameters, groups)
+    assert list(zip(lo, hi)) == [(1.0, 1e5), (1.0, 1e5), (1e2, 1e10), (-np.pi / 4, np.pi / 4), (1e-2, 1e4),
+                                 (1e-3, 1e3), (-2.0, 2.0), (0.2, 5.0)]
+    assert list(log) == [True, True, True, False, True, True, False, False]
+    with pytest.raises(InputError, match=r"tied parameters c_f=k_f are of different kinds \(damping, stiffness\)"):
+        search_bounds(paper_model.parameters, [("c_f", "k_f")])
+
+
+def test_calibration_refuses_an_invalid_start(paper_model):
+    import dataclasses
+
+    cfg = paper_model.config
+    bad = isoride.Model(dataclasses.replace(cfg, values={**cfg.values, "m_f": -1.0}))
+    with pytest.raises(InputError, match=r"m_f \(front_unsprung\.mass\) = -1 kg: must be positive"):
+        calibrate(bad, synthetic_targets(paper_model), ["c_f"], starts=1)
