@@ -136,7 +136,6 @@ def test_an_added_parameter_flows_into_validation_writing_and_bounds(tmp_path):
     with pytest.raises(InputError, match=r"params\[2\]: k_fork \(front_suspension\.fork_stiffness\)"):
         check_parameter_sets(cfg.topology.parameters, P)
     # The reference page lists it.
-    pytest.importorskip("jinja2")
     from isoride.core.specdoc import reference_page
 
     assert "| `k_fork` | `front_suspension.fork_stiffness` | stiffness |" in reference_page(spec)
@@ -237,7 +236,6 @@ def test_imports_stay_light():
 
 
 def test_parameter_reference_is_current():
-    pytest.importorskip("jinja2")
     from isoride.core.specdoc import reference_page
 
     assert (ROOT / "docs" / "parameters.md").read_text() == reference_page()

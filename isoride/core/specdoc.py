@@ -1,19 +1,22 @@
 """The parameter reference page (docs/parameters.md), rendered from the spec.
 
 ``python -m isoride.core.specdoc --out docs/parameters.md`` writes it (``make derive`` does);
-``--check`` fails when the file differs from a fresh rendering. Needs Jinja2 (the ``derive``
-extra).
+``--check`` fails when the file differs from a fresh rendering (``make check-generated``).
 """
 from __future__ import annotations
 
 import argparse
 import sys
+from importlib.resources import files
 from pathlib import Path
+
+import jinja2
 
 from .spec import CONFIG_FIELDS, KINDS, SPEC, Spec
 from .topology import Topology
 
 __all__ = ["reference_page", "main"]
+
 
 def _num(x: float) -> str:
     return f"{x:.4g}"
@@ -21,9 +24,6 @@ def _num(x: float) -> str:
 
 def reference_page(spec: Spec = SPEC) -> str:
     """The Markdown text of the parameter reference (deterministic)."""
-    import jinja2
-    from importlib.resources import files
-
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(files("isoride.templates"))),
                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
                              keep_trailing_newline=True, autoescape=False)
