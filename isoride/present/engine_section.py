@@ -105,6 +105,10 @@ def engine_section(model, out: Path, figures: list, save) -> dict | None:
     energy = Table(["mode", "Hz", *model.dofs],
                    [[str(k + 1), f"{m.undamped_hz[k]:.2f}", *(f"{100 * e:.0f} %" if e >= 0.005 else "" for e in E[k])]
                     for k in range(E.shape[0])], numeric=list(range(0, 2 + len(model.dofs))))
-    return {"worst": worst_table, "sag": sag, "tyre": tyre, "energy": energy,
+    k1 = 0
+    headline = (f"Engine order {orders[k1]:g} over {spec.idle_rpm:g}–{spec.redline_rpm:g} rpm: at most "
+                f"{f_iso['frame, total'][:, k1].max():.0f} N on the frame through the isolators, "
+                f"{rig.frame_force[:, k1].max():.0f} N with the rigid mount.")
+    return {"headline": headline, "worst": worst_table, "sag": sag, "tyre": tyre, "energy": energy,
             "engine": (f"{spec.layout} engine: reciprocating mass {spec.reciprocating_mass:g} kg, crank radius "
                        f"{spec.crank_radius * 1e3:g} mm, con-rod {spec.conrod_length * 1e3:g} mm, from {Path(spec.source).name}")}

@@ -223,12 +223,28 @@ def _html(model, figures, results, settings, targets=None) -> str:
         "sinusoid": results["road_text"], "duration": f"{settings['duration_s']:g} s",
         "sample_hz": f"{settings['sample_hz']:g} Hz",
     }
+    summary = [f"{len(results['modal'].undamped_hz)} modes from {results['modal'].undamped_hz[0]:.2f} to "
+               f"{results['modal'].undamped_hz[-1]:.2f} Hz; the lowest: {results['modal'].description[0]}."]
+    if comparison is not None:
+        ci, cr = comparison.isolated["comfort"], comparison.rigid["comfort"]
+        summary.append(f"Seat comfort a_v on {first['road']} at {v:g} m/s: isolated {ci['total']:.3f} m/s² "
+                       f"({', '.join(ci['bands'])}), rigid mount {cr['total']:.3f} m/s² ({', '.join(cr['bands'])}).")
+    else:
+        summary.append(f"Seat comfort a_v on {first['road']} at {v:g} m/s: {first['total']:.3f} m/s² "
+                       f"({', '.join(first['bands'])}).")
+    for t in sections["targets"][:1]:
+        errs = [abs(float(c.rstrip(" %"))) for row in t.rows for c in row if c.endswith(" %")]
+        if errs:
+            summary.append(f"Against {sections['targets_title']}: largest error {max(errs):.1f} % "
+                           f"over {len(t.rows)} modes of the isolated model.")
+    if results.get("engine"):
+        summary.append(results["engine"]["headline"])
     description = model.config.description.rstrip()
     description += "" if description.endswith(".") or not description else "."
     return render("report.html.jinja", model={"name": model.name, "description": description,
                                               "topology": model.topology.name, "dofs": ", ".join(model.dofs),
                                               "isolated": model.topology.isolated},
-                  provenance=content.config_provenance(model), sections=sections, facts=facts,
+                  provenance=content.config_provenance(model), sections=sections, facts=facts, summary=summary,
                   figures=figures, engine=results.get("engine"))
 
 
