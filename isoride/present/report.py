@@ -236,7 +236,7 @@ def _html(model, figures, results, settings, targets=None) -> str:
         errs = [abs(float(c.rstrip(" %"))) for row in t.rows for c in row if c.endswith(" %")]
         if errs:
             summary.append(f"Against {sections['targets_title']}: largest error {max(errs):.1f} % "
-                           f"over {len(t.rows)} modes of the isolated model.")
+                           f"over {len(t.rows)} modes ({t.caption}).")
     if results.get("engine"):
         summary.append(results["engine"]["headline"])
     description = model.config.description.rstrip()
