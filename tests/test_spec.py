@@ -9,7 +9,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from conftest import ISORIDE, ROOT, random_values, run
+from conftest import ROOT, random_values, run
 from isoride.core.config import load_config, parse_config
 from isoride.core.configwrite import apply_values, format_value
 from isoride.core.errors import ConfigError, InputError

@@ -8,7 +8,6 @@ keys a config has, their kinds, defaults and plausible ranges all come from the 
 """
 from __future__ import annotations
 
-import math
 import os
 import stat
 import tomllib
