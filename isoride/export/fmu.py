@@ -32,7 +32,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from ..core.errors import IsorideError
+from ..core.errors import InputError, IsorideError
 from .statespace import signals
 
 __all__ = ["FMUBuildError", "KINDS", "build_fmu", "model_description", "fmi2_headers", "model_identifier"]
@@ -108,7 +108,7 @@ def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-
     from .. import __version__
 
     if kind not in KINDS:
-        raise FMUBuildError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+        raise InputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     ident = model_identifier(model.name)
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": model.name, "guid": guid,
@@ -180,7 +180,7 @@ def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _config_header(model, ident: str, guid: str) -> str:
+def _config_header(model, guid: str) -> str:
     from ..core.points import sprung_points
 
     topo = model.kernel.name
@@ -226,13 +226,22 @@ def build_fmu(model, out, kind: str = "cs") -> Path:
 
     Returns
     -------
-    Path of the written FMU.
+    Path
+        The written FMU. Its library is built without ``-march=native``, so it runs on any CPU
+        of this platform.
+
+    Raises
+    ------
+    FMUBuildError
+        No C compiler, no FMI headers (FMPy), or a failed compile.
+    InputError
+        An unknown ``kind``.
     """
     from ..core.output import write_bytes_atomic, write_text_atomic
     from ..kernels.cbuild import CompilerUnavailable, cache_dir, compile_shared
 
     if kind not in KINDS:
-        raise FMUBuildError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+        raise InputError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     headers = fmi2_headers()
     import fmpy
 
@@ -244,7 +253,7 @@ def build_fmu(model, out, kind: str = "cs") -> Path:
         digest.update(Path(f).read_bytes())
     guid = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
     xml = model_description(model, kind, guid)
-    header = _config_header(model, ident, guid)
+    header = _config_header(model, guid)
     # A folder named by the header's hash, so the compiled library is cached like the kernels'.
     build = cache_dir() / "fmu" / hashlib.sha256(header.encode()).hexdigest()[:24]
     if not (build / "isoride_fmu_config.h").is_file():
