@@ -243,6 +243,8 @@ def main(argv=None):
                     help="results file (default build/bench/results.json; `make bench-update` writes bench/results.json)")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="B = 100 instead of 1000 (a smoke run)")
+    ap.add_argument("--no-timings", action="store_true",
+                    help="skip the derivation, start-up and calibration timings (the routes only)")
     args = ap.parse_args(argv)
     log = lambda s: print(s, flush=True)  # noqa: E731
     load_at_start = os.getloadavg()[0]
@@ -260,7 +262,8 @@ def main(argv=None):
         log(f"{r['case']:<16} {r['name']:<22} {r['points_per_s']:11.4g} {r['gflops']:8.2f} "
             f"{r['fraction_of_peak']:8.1%} {r['ratio_vs_loop']:8.1f} {r['ratio_vs_control']:10.1f} "
             f"{r['max_rel_err']:12.2g}")
-    timings = {"derive_s": derive_timings(), "startup_s": import_time(), "calibrate_paper_s": calibration_time()}
+    timings = {} if args.no_timings else {"derive_s": derive_timings(), "startup_s": import_time(),
+                                          "calibrate_paper_s": calibration_time()}
     log("\n" + json.dumps(timings, indent=2))
     from isoride.core.output import dumps, write_text_atomic
 

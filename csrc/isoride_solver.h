@@ -402,6 +402,7 @@ static INLINE_ void substitute_(const lu_ *restrict lu, vd_ br[N_], vd_ bi[N_])
             br[i] = br[i] - lr * br[k] + li * bi[k];
             bi[i] = bi[i] - lr * bi[k] - li * br[k];
         }
+    BARRIER_();
     UNROLL_
     for (i = N_ - 1; i >= 0; --i) {
         vd_ tr = br[i], ti = bi[i];
@@ -446,6 +447,20 @@ static INLINE_ void block_load_(block_ *restrict blk, size_t k0, size_t nfreq, c
 {
     double w[L_], g[L_], dt[L_];
     int l;
+    if (k0 > 0 && k0 + L_ < nfreq) {      /* inside the grid: whole vectors, no edge cases */
+        vd_ f, lo, hi;
+        memcpy(&f, f_hz + k0, sizeof f);
+        memcpy(&lo, f_hz + k0 - 1, sizeof lo);
+        memcpy(&hi, f_hz + k0 + 1, sizeof hi);
+        blk->w = 6.283185307179586 * f;
+        blk->dt = 0.5 * (hi - lo);
+        if (road_psd)
+            memcpy(&blk->g, road_psd + k0, sizeof blk->g);
+        else
+            blk->g = 0.0 * f;
+        blk->count = L_;
+        return;
+    }
     blk->count = 0;
     UNROLL_
     for (l = 0; l < L_; ++l) {

@@ -1,5 +1,7 @@
 """Batched routes (C, NumPy modal, batched solve) against a plain per-frequency
 numpy.linalg.solve, on seeded random batches and around antiresonances."""
+import re
+
 import numpy as np
 import pytest
 
@@ -249,3 +251,146 @@ def test_c_pivoting_survives_a_vanishing_first_pivot(model, flags, tmp_path, cc)
     got = np.array(r.stdout.split(), dtype=float).reshape(4, 8)
     ref = reference_psd(model, f, p[None])[0] / road_spectrum("A").temporal(f, SPEED)[:, None]
     np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+WRONG_WIDTHS = {
+    "one too many": lambda P0: np.tile(np.r_[P0, 1.0], (3, 1)),
+    "one column": lambda P0: np.ones((10, 1)),
+    "three columns": lambda P0: np.ones((2, 3)),
+    "three axes": lambda P0: np.tile(P0, (2, 2, 1))[..., :-1],
+}
+
+
+@pytest.mark.parametrize("route", ["c", "c-lu", "c-modal", "modal", "solve"])
+@pytest.mark.parametrize("bad", list(WRONG_WIDTHS))
+def test_wrong_width_params_are_refused_on_every_entry_point(model, route, bad, cc):
+    """Batched params of the wrong width never reach a kernel: an InputError naming the
+    expected width, from the model's methods and the batched routes alike."""
+    from isoride.core.errors import InputError
+
+    P0 = model.parameter_vector()
+    params = WRONG_WIDTHS[bad](P0)
+    f = np.geomspace(0.5, 50.0, 40)
+    width = str(len(P0))
+    calls = {
+        "matrices": lambda: model.matrices(params, route=route),
+        "frf": lambda: model.frf(f, params=params, route=route),
+        "frf at speed": lambda: model.frf(f, speed=SPEED, params=params, route=route),
+        "psd": lambda: model.psd(f, SPEED, "A", params=params, route=route),
+        "psd rms only": lambda: model.psd(f, SPEED, "A", params=params, route=route, rms_only=True),
+        "frf_batch": lambda: frf_batch(model, f, params, route=route),
+        "psd_batch": lambda: psd_batch(model, f, params, SPEED, road_spectrum("A"), route=route),
+    }
+    for name, fn in calls.items():
+        with pytest.raises(InputError, match=width) as err:
+            fn()
+        assert "shape" in str(err.value), name
+    good = np.tile(P0, (2, 1))                 # the same calls with the right width run
+    np.testing.assert_allclose(model.psd(f, SPEED, "A", params=good, route=route).rms,
+                               np.sqrt(np.trapezoid(reference_psd(model, f, good), f, axis=1)), rtol=1e-9)
+
+
+def test_binding_checks_every_array_before_the_call(model, cc):
+    """The checked binding itself: dtype, shape, contiguity, writeability, each named."""
+    from isoride.core.errors import InputError
+    from isoride.kernels.bindings import call
+
+    k = model.kernel
+    n, P = len(model.dofs), len(model.parameter_names)
+    f = np.linspace(1.0, 10.0, 5)
+    ok = dict(count=2, params=np.tile(model.parameter_vector(), (2, 1)), nfreq=5, f_hz=f, road_psd=np.ones(5),
+              speed=SPEED, S=np.empty((2, 5, n)), rms=np.empty((2, n)), nthreads=1)
+    assert call(k, "psd_batch", **ok) == 0
+    cases = {
+        "params": (np.ones((2, P + 1)), f"({2}, {P})"),
+        "f_hz": (np.ones(4), "(5,)"),
+        "road_psd": (np.ones(5, dtype=np.float32), "float64"),
+        "rms": (np.empty((n, 2)).T, "C-contiguous"),
+        "S": (np.empty((2, 5, n - 1)), f"(2, 5, {n})"),
+    }
+    for arg, (value, expect) in cases.items():
+        with pytest.raises(InputError, match=re.escape(expect)):
+            call(k, "psd_batch", **{**ok, arg: value})
+    frozen = np.empty((2, n))
+    frozen.flags.writeable = False
+    with pytest.raises(InputError, match="writeable"):
+        call(k, "psd_batch", **{**ok, "rms": frozen})
+
+
+SANITIZED_CALLS = r"""
+import ctypes, sys
+import re
+
+import numpy as np
+import isoride
+from isoride.core.errors import InputError
+from isoride.kernels import bindings
+
+model = isoride.load("kaul2019")
+kernel = model.kernel
+lib = ctypes.CDLL(sys.argv[1])
+bindings.bind(lib, kernel.module)
+kernel._c = lib                                  # every C call below goes to the sanitized build
+P0 = model.parameter_vector()
+f = np.geomspace(0.5, 50.0, 37)
+refused = 0
+for bad in (np.tile(np.r_[P0, 1.0], (3, 1)), np.ones((10, 1)), np.ones((2, 3))):
+    for fn in (lambda: bindings.c_psd_batch(kernel, bad, f, np.ones(f.size), 20.0, True, 1),
+               lambda: bindings.c_frf_batch(kernel, bad, f, True, 20.0, 1),
+               lambda: bindings.c_matrices_batch(kernel, bad)):
+        try:
+            fn()
+        except InputError:
+            refused += 1
+for fn in (lambda: bindings.c_psd_batch(kernel, np.tile(P0, (2, 1)), f, np.ones(f.size + 1), 20.0, True, 1),
+           lambda: bindings.c_modal_psd_batch(kernel, np.ones((2, 8, 2)), np.ones((2, 4, 8, 7)), np.ones(2), f,
+                                              np.ones(f.size), True, 1)):
+    try:
+        fn()
+    except InputError:
+        refused += 1
+P = np.tile(P0, (3, 1))
+P[:, model.parameter_names.index("iso1_ky")] *= [0.5, 1.0, 1.5]
+S, rms = bindings.c_psd_batch(kernel, P, f, np.ones(f.size), 20.0, True, 2)
+T = bindings.c_frf_batch(kernel, P, f, False, None, 1)
+M = bindings.c_matrices_batch(kernel, P)
+np.save(sys.argv[2], np.concatenate([S.ravel(), rms.ravel(), T.real.ravel(), T.imag.ravel(), M[2].ravel()]))
+print(refused)
+"""
+
+
+@pytest.mark.slow
+def test_sanitized_kernel_through_the_python_binding(model, tmp_path, cc):
+    """The kernel built with -fsanitize=address,undefined as a shared library, called through
+    the binding with wrong shapes (refused before C) and right ones (no report, right numbers)."""
+    import os
+
+    from isoride.kernels.loader import solver_dir
+
+    asan = run([cc, "-print-file-name=libasan.so"]).stdout.strip()
+    if not os.path.isabs(asan) or not os.path.exists(asan):
+        pytest.skip(f"{cc} has no shared AddressSanitizer runtime to preload")
+    lib = tmp_path / "libsan.so"
+    r = run([cc, "-std=c99", "-O1", "-g", "-fPIC", "-shared", "-fopenmp", "-fsanitize=address,undefined",
+             "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-I", str(solver_dir()), "-I", str(GENERATED),
+             "-o", str(lib), str(GENERATED / "paper_iso2.c"), "-lm"])
+    assert r.returncode == 0, r.stderr
+    (tmp_path / "calls.py").write_text(SANITIZED_CALLS)
+    env = {**os.environ, "LD_PRELOAD": asan, "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
+           "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
+    import sys
+
+    r = run([sys.executable, str(tmp_path / "calls.py"), str(lib), str(tmp_path / "out.npy")], env=env)
+    assert r.returncode == 0, r.stderr[-4000:]
+    assert "AddressSanitizer" not in r.stderr and "runtime error" not in r.stderr
+    assert r.stdout.split()[-1] == "11"                      # every wrong shape refused
+    got = np.load(tmp_path / "out.npy")
+    P = np.tile(model.parameter_vector(), (3, 1))
+    P[:, model.parameter_names.index("iso1_ky")] *= [0.5, 1.0, 1.5]
+    f = np.geomspace(0.5, 50.0, 37)
+    G = np.ones(f.size)
+    S = reference_psd(model, f, P) / road_spectrum("A").temporal(f, SPEED)[None, :, None] * G[None, :, None]
+    T = frf_batch(model, f, P, kind="displacement", route="solve")
+    want = np.concatenate([S.ravel(), np.sqrt(np.trapezoid(S, f, axis=1)).ravel(), T.real.ravel(), T.imag.ravel(),
+                           model.matrices(P, route="solve").K.ravel()])
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())

@@ -3,13 +3,16 @@
 Routes, all agreeing with a per-frequency ``numpy.linalg.solve`` to better than 1e-9:
 
 ``"c"``
-    the generated C kernels, threaded over the batch (OpenMP): on one thread and grids of
-    at least ``MODAL_MIN_POINTS`` frequencies, modal superposition ("c-modal": poles and residues from
-    NumPy, then per frequency one reciprocal per pole and 4 multiply-adds per conjugate pair,
-    output and input, frequencies in SIMD lanes); on shorter grids, or for a parameter set
-    with a non-oscillating mode or ill-conditioned eigenvectors, a complex LU solve with
-    partial pivoting per frequency ("c-lu": several frequencies at once in SIMD lanes, the
-    wheelbase filter folded into one right-hand side). PSD and rms come out of the same pass.
+    the generated C kernels (the solver csrc/isoride_solver.h), threaded over the batch
+    (OpenMP): a complex LU solve with partial pivoting per frequency ("c-lu": 8 frequencies
+    at once in AVX-512 lanes, 4 under AVX, the wheelbase filter folded into one right-hand
+    side, PSD and rms in the same pass).
+``"c-modal"``
+    C modal superposition (poles and residues from NumPy, then per frequency one reciprocal
+    per pole and 4 multiply-adds per conjugate pair, output and input), with the LU route
+    for a parameter set with a non-oscillating mode or ill-conditioned eigenvectors. Not
+    chosen by "c": its NumPy eigen-decomposition per set costs more than the LU solve
+    (measured, 1000 x 1000: 2.5e5 against 8.1e5 points/s on one thread).
 ``"modal"``
     NumPy modal superposition. With the state matrix A = V diag(lam) V^-1 of Eq. 10,
     the direct terms cancel (V V^-1 = I) and
@@ -35,7 +38,6 @@ from .system import integrate_rms, transmissibility, wheelbase_filter
 __all__ = ["ROUTES", "frf_batch", "psd_batch", "modal_poles", "default_threads", "pick_route"]
 
 CHUNK = 32               # parameter sets per chunk in the NumPy routes
-MODAL_MIN_POINTS = 1000  # measured: modal wins at N = 1000 (3.65e6 vs 3.41e6 points/s), loses at N = 100
 MODAL_CHUNK = 64         # parameter sets per task of the C modal route
 STATIC_TOL = 1e-10       # modal static response must match K^-1 Khat this closely
 
@@ -94,9 +96,7 @@ def modal_pairs(mats):
 def _c_psd(model, f_hz, params, speed, Gz, want_values, route, threads):
     from .bindings import c_modal_psd_batch, c_psd_batch
 
-    if route == "c":   # measured: modal wins on one thread; on more, LU scales better (1.97x vs 1.7x)
-        route = "c-modal" if f_hz.size >= MODAL_MIN_POINTS and threads == 1 else "c-lu"
-    if route == "c-lu":
+    if route in ("c", "c-lu"):   # "c" is the LU route: see the module docstring
         return c_psd_batch(model.kernel, params, f_hz, Gz, speed, want_values, threads)
     B, n = params.shape[0], len(model.dofs)
     values = np.empty((B, f_hz.size, n)) if want_values else None
