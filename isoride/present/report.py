@@ -233,10 +233,12 @@ def _html(model, figures, results, settings, targets=None) -> str:
         summary.append(f"Seat comfort a_v on {first['road']} at {v:g} m/s: {first['total']:.3f} m/s² "
                        f"({', '.join(first['bands'])}).")
     for t in sections["targets"][:1]:
-        errs = [abs(float(c.rstrip(" %"))) for row in t.rows for c in row if c.endswith(" %")]
+        fitted = [row for row in t.rows if "(not reproducible" not in row[0]]
+        errs = [abs(float(c.rstrip(" %"))) for row in fitted for c in row[2:] if c.endswith(" %")]
         if errs:
-            summary.append(f"Against {sections['targets_title']}: largest error {max(errs):.1f} % "
-                           f"over {len(t.rows)} modes ({t.caption}).")
+            left = len(t.rows) - len(fitted)
+            summary.append(f"Against {sections['targets_title']}: largest error {max(errs):.1f} % over "
+                           f"{len(fitted)} modes ({t.caption})" + (f"; {left} marked not reproducible." if left else "."))
     if results.get("engine"):
         summary.append(results["engine"]["headline"])
     description = model.config.description.rstrip()
