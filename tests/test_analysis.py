@@ -218,12 +218,12 @@ def test_rigid_twin_has_the_merged_dofs(paper_model):
 
 
 @pytest.mark.parametrize("args,message", [
-    (["psd", "kaul2019", "--speed", "0"], "speed must be positive"),
+    (["psd", "kaul2019", "--speed", "0"], "argument --speed: must be a positive finite number"),
     (["frf", "kaul2019", "--fmin", "10", "--fmax", "1"], "fmin must be below fmax"),
-    (["frf", "kaul2019", "--points", "0"], "at least 2 points"),
-    (["psd", "kaul2019", "--road", "Q"], "unknown road 'Q'"),
+    (["frf", "kaul2019", "--points", "0"], "argument --points: must be a positive integer"),
+    (["psd", "kaul2019", "--road", "Q"], "argument --road: invalid choice: 'Q'"),
     (["comfort", "kaul2019", "--seat", "1.5", "0.3"], "within the wheelbase"),
-    (["time", "kaul2019", "--dt", "-1"], "must be positive"),
+    (["time", "kaul2019", "--dt", "-1"], "argument --dt: must be a positive finite number"),
 ])
 def test_cli_argument_errors(args, message, tmp_path):
     out = tmp_path / "x.csv"
