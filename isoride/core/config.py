@@ -14,7 +14,9 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .engine import parse_engine
 from .errors import ConfigError
+from .points import parse_points
 from .spec import CONFIG_FIELDS, SPEC, Spec, format_key
 from .topology import KINEMATICS, MAX_ISOLATORS, MOUNTS, Topology
 from .units import DimensionError, UnitSyntaxError, parse_quantity
@@ -24,7 +26,7 @@ __all__ = ["ModelConfig", "load_config", "parse_config", "read_toml", "read_scal
 
 MODEL_TABLE = {"name": True, "kinematics": True, "powertrain": True, "description": False}
 # Tables validated by their own modules from ModelConfig.raw (isoride.core.engine reads [engine]).
-EXTENSION_TABLES = ("engine",)
+EXTENSION_TABLES = ("engine", "points")
 DEFAULT_SEAT = (0.0, 0.0)
 MAX_CONFIG_BYTES = 1 << 20     # a config is a few kB; anything past 1 MiB is not one
 MAX_TEXT = 200                 # characters in a name or description line
@@ -250,10 +252,19 @@ def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfi
     if "p" in values and not -b < seat[0] < p - b:
         r.fail(("seat", "position", 0), f"the seat must lie within the wheelbase: {-b:g} m < x < {p - b:g} m "
                                         "from the sprung CoM")
+    _check_extension_tables(data, source)
     return ModelConfig(
         name=model["name"], topology=topology, values=values, isolator_names=tuple(names), seat=seat,
         description=model.get("description", ""), source=str(source), raw=data,
     )
+
+
+def _check_extension_tables(data: dict, source) -> None:
+    """Tables with validators of their own fail when the config loads, not when first used."""
+    if "engine" in data:
+        parse_engine(data["engine"], source)
+    if "points" in data:
+        parse_points(data["points"], source)
 
 
 def _table_order(spec):
