@@ -92,7 +92,8 @@ class Model:
         if p.ndim not in (1, 2) or p.shape[-1] != P or p.size == 0:
             raise InputError(f"params must have shape ({P},) or (B, {P}) in the order of "
                              f"model.parameter_names, got {p.shape}")
-        return np.ascontiguousarray(p)
+        # The same rules as a config's values (signs, plausible ranges, 0 < b < p).
+        return np.ascontiguousarray(check_parameter_sets(self.parameters, p))
 
     # --- matrices ----------------------------------------------------------------------
     def matrices(self, params=None, route: str = "auto", threads=None) -> Matrices:

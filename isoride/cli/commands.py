@@ -156,10 +156,10 @@ def cmd_report(args):
 def cmd_sweep(args):
     import time
 
-    from ..studies.sweep import parse_vary, sweep
+    from ..studies.sweep import parse_varied, sweep
 
     model = load_model(args)
-    varied = dict(parse_vary(model, v) for v in args.vary)
+    varied = parse_varied(model, args.vary)
     threads = resolve_threads(args.threads)
     t0 = time.perf_counter()
     r = sweep(model, varied, _grid(args), args.speed, _road(args), threads=threads, route=args.route,

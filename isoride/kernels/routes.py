@@ -1,6 +1,7 @@
 """Batched FRF and road PSD over many parameter sets: the design-study hot path.
 
-Routes, all agreeing with a per-frequency ``numpy.linalg.solve`` to better than 1e-9:
+Routes, all agreeing with a per-frequency ``numpy.linalg.solve`` to better than 1e-9 of the largest
+DOF response at each frequency (a weak DOF far above its modes can lose more, relative to itself):
 
 ``"c"``
     the generated C kernels (the solver csrc/isoride_solver.h), threaded over the batch
@@ -32,7 +33,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from .options import ROUTES, check_route
-from .threads import default_threads
+from .threads import default_threads, resolve_threads
 from .system import integrate_rms, transmissibility, wheelbase_filter
 
 __all__ = ["ROUTES", "frf_batch", "psd_batch", "modal_poles", "default_threads", "pick_route"]
@@ -173,7 +174,7 @@ def check_batch(model, params, f_hz):
     return p, f
 
 
-def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto", threads=None):
+def frf_batch(model, f_hz, params, kind="displacement", speed=None, route="auto", threads=None):
     """FRF over a batch: (B, N, n, 2), or (B, N, n) wheelbase-filtered with ``speed``."""
     from .bindings import c_frf_batch
 
@@ -181,7 +182,7 @@ def frf_batch(model, f_hz, params, kind="acceleration", speed=None, route="auto"
     route = pick_route(model, route)
     accel = kind == "acceleration"
     if route.startswith("c"):
-        return c_frf_batch(model.kernel, params, f_hz, accel, speed, threads or default_threads())
+        return c_frf_batch(model.kernel, params, f_hz, accel, speed, resolve_threads(threads))
     chunks = []
     for start in range(0, params.shape[0], CHUNK):
         T = _numpy_frf(model, f_hz, params[start:start + CHUNK], route, speed)
@@ -197,7 +198,7 @@ def psd_batch(model, f_hz, params, speed, spectrum, rms_only=False, route="auto"
     route = pick_route(model, route)
     Gz = spectrum.acceleration_input(f_hz, speed)
     if route.startswith("c"):
-        return _c_psd(model, f_hz, params, speed, Gz, not rms_only, route, threads or default_threads())
+        return _c_psd(model, f_hz, params, speed, Gz, not rms_only, route, resolve_threads(threads))
     weight = (2 * np.pi * f_hz) ** 4 * Gz                          # |w^2|^2 G_z
     B = params.shape[0]
     rms = np.empty((B, len(model.dofs)))
