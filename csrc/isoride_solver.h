@@ -130,6 +130,18 @@ typedef long long vl_;
 #endif
 #define L_ ISORIDE_LANES
 
+/* Two-vector lane shuffle with constant indices (0..7 the first vector, 8..15 the second),
+ * for the 8-lane 8-DOF output transpose. */
+#if L_ == 8 && N_ == 8 && defined(__clang__)
+#define TRANSPOSE8_ 1
+#define SHUF_(x, y, ...) __builtin_shufflevector((x), (y), __VA_ARGS__)
+#elif L_ == 8 && N_ == 8 && defined(__GNUC__)
+#define TRANSPOSE8_ 1
+#define SHUF_(x, y, ...) __builtin_shuffle((x), (y), (vl_){__VA_ARGS__})
+#else
+#define TRANSPOSE8_ 0
+#endif
+
 /* Bit patterns of a double vector and back (memcpy compiles to nothing). */
 static INLINE_ vl_ bits_(vd_ x)
 {
@@ -488,6 +500,32 @@ static INLINE_ void block_store_(const block_ *restrict blk, const vd_ v[N_], si
         acc[i] += blk->dt * v[i];
     if (!S)
         return;
+#if TRANSPOSE8_
+    if (blk->count == L_) {           /* 8 x 8 register transpose: one whole row per frequency */
+        vd_ a[8], b[8], c;
+        int r;
+        UNROLL_
+        for (r = 0; r < 4; ++r) {     /* pairs of DOFs interleaved */
+            a[2 * r] = SHUF_(v[2 * r], v[2 * r + 1], 0, 8, 2, 10, 4, 12, 6, 14);
+            a[2 * r + 1] = SHUF_(v[2 * r], v[2 * r + 1], 1, 9, 3, 11, 5, 13, 7, 15);
+        }
+        UNROLL_
+        for (r = 0; r < 2; ++r) {     /* then pairs of pairs: b[4 r + m] holds lanes m, m + 4 */
+            b[4 * r] = SHUF_(a[4 * r], a[4 * r + 2], 0, 1, 8, 9, 4, 5, 12, 13);
+            b[4 * r + 2] = SHUF_(a[4 * r], a[4 * r + 2], 2, 3, 10, 11, 6, 7, 14, 15);
+            b[4 * r + 1] = SHUF_(a[4 * r + 1], a[4 * r + 3], 0, 1, 8, 9, 4, 5, 12, 13);
+            b[4 * r + 3] = SHUF_(a[4 * r + 1], a[4 * r + 3], 2, 3, 10, 11, 6, 7, 14, 15);
+        }
+        UNROLL_
+        for (r = 0; r < 4; ++r) {     /* halves: frequency r and r + 4 */
+            c = SHUF_(b[r], b[r + 4], 0, 1, 2, 3, 8, 9, 10, 11);
+            memcpy(S + (k0 + (size_t)r) * N_, &c, sizeof c);
+            c = SHUF_(b[r], b[r + 4], 4, 5, 6, 7, 12, 13, 14, 15);
+            memcpy(S + (k0 + (size_t)r + 4) * N_, &c, sizeof c);
+        }
+        return;
+    }
+#endif
     {
         double t[N_][L_];
         memcpy(t, v, sizeof t);
@@ -710,6 +748,8 @@ int ISORIDE_FN(modal_psd_batch)(size_t count, const double *lam, const double *r
 }
 
 #undef UNROLL_
+#undef TRANSPOSE8_
+#undef SHUF_
 #undef BARRIER_
 #undef INLINE_
 #undef N_
