@@ -35,6 +35,23 @@ def _model_for(name):
     pytest.skip(f"no shipped model has topology {name}")
 
 
+def _ideal_transfer(model, f, inputs, outputs, p):
+    """``model.transfer`` for an idealised limit (cut connectors, a 1e12 kg frame) that the
+    parameter spec refuses as a design: the same generated matrices, without the checks."""
+    from isoride.analysis.transfer import frequency_response, input_signals, output_signals, select
+    from isoride.core.points import sprung_points
+
+    mod = model.kernel.module
+    M, C, K, Kh, Ch = mod.matrices(p)
+    B = mod.loads(p)
+    points = np.array(list(sprung_points(model.config).values()), dtype=float).reshape(-1, 2)
+    mats = (M, C, K, np.concatenate([Kh, B], -1), np.concatenate([Ch, np.zeros_like(B)], -1),
+            *mod.outputs(p, points))
+    rows = select(outputs, [s.name for s in output_signals(model)], "output")
+    cols = select(inputs, [s.name for s in input_signals(model)], "input")
+    return frequency_response(mats, f, rows, cols)
+
+
 @pytest.mark.parametrize("name", generated.TOPOLOGIES)
 def test_loads_and_outputs_equal_the_hand_assembly(name, rng):
     top = Topology.from_name(name)
@@ -125,8 +142,8 @@ def test_rigid_mount_frame_gets_the_shaking_force_less_the_powertrain_inertia(na
     m, mp, Ip = v["m"], v["m_p"], v["I_p"]
     Mrb = np.array([[m + mp, mp * d[0]], [mp * d[0], v["I"] + Ip + mp * (d[0] ** 2 + d[1] ** 2)]])
     f = np.array([0.7, 5.0, 40.0, 400.0])
-    H = model.transfer(f, inputs=["engine_fx", "engine_fy", "engine_m"],
-                       outputs=["frame_fx", "frame_fy", "frame_m", "y_acc", "theta_acc"], params=_vector(top, v))
+    H = _ideal_transfer(model, f, ["engine_fx", "engine_fy", "engine_m"],
+                        ["frame_fx", "frame_fy", "frame_m", "y_acc", "theta_acc"], _vector(top, v))
     for j, F in enumerate(np.eye(3)):
         Q = np.array([F[1], -d[1] * F[0] + d[0] * F[1] + F[2]])
         yacc, thacc = np.linalg.solve(Mrb, Q)
@@ -154,7 +171,7 @@ def test_one_dof_mount_on_a_fixed_base_matches_the_textbook_transmissibility(nam
     k, c, mp = v["iso1_ky"], v["iso1_cy"], v["m_p"]
     fn = np.sqrt(k / mp) / (2 * np.pi)
     f = fn * np.array([0.1, 0.5, 0.9, 1.0, 1.1, np.sqrt(2), 2.0, 10.0])
-    H = model.transfer(f, inputs=["engine_fy"], outputs=["iso1_fy", "frame_fy"], params=_vector(top, v))
+    H = _ideal_transfer(model, f, ["engine_fy"], ["iso1_fy", "frame_fy"], _vector(top, v))
     w = 2 * np.pi * f
     T = (k + 1j * w * c) / (k - mp * w**2 + 1j * w * c)
     np.testing.assert_allclose(H[:, 0, 0], T, rtol=1e-7)
