@@ -703,9 +703,9 @@ def test_sweep_with_ten_thousand_threads_runs_on_the_cores(capsys, monkeypatch, 
     k_f = np.array([float(r[header.index("k_f")]) for r in rows])
     P = np.tile(m.parameter_vector(), (3, 1))
     P[:, m.parameter_names.index("k_f")] = k_f
-    from isoride.kernels.system import frequency_grid
+    from isoride.kernels.system import DEFAULT_BAND_HZ, frequency_grid
 
-    ref = m.psd(frequency_grid(0.5, 50.0, 50, log=True), 20.0, "A", params=P, route="solve").rms
+    ref = m.psd(frequency_grid(*DEFAULT_BAND_HZ, 50, log=True), 20.0, "A", params=P, route="solve").rms
     rms_cols = [i for i, h in enumerate(header) if h.startswith("rms")]
     got = np.array([[float(r[i]) for i in rms_cols] for r in rows])
     np.testing.assert_allclose(got, ref[:, :len(rms_cols)], rtol=1e-8)

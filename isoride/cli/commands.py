@@ -10,6 +10,7 @@ from ..analysis.roads import ISO8608_CLASSES
 from ..core.errors import InputError, MissingDependency
 from ..core.limits import check_allocation
 from ..kernels.options import ROUTES
+from ..kernels.system import DEFAULT_BAND_HZ, DEFAULT_POINTS
 from ..kernels.threads import resolve_threads
 from .options import finite, nonnegative_int, output_file, output_folder, positive, positive_int
 
@@ -53,11 +54,14 @@ def cmd_modal(args):
 def cmd_frf(args):
     model = load_model(args)
     r = model.frf(_grid(args), kind=args.kind, speed=args.speed)
-    peak = np.abs(r.values).max(0)
-    lines = [f"{args.kind} FRF of {model.name}, {args.fmin:g}-{args.fmax:g} Hz, peak magnitudes:"]
-    for i, d in enumerate(model.dofs):
-        vals = np.atleast_1d(peak[i])
-        lines.append(f"  {d:>6} [{r.unit(i)}]: " + ", ".join(f"{v:.4g}" for v in vals))
+    inputs = [f"wheelbase-filtered at {args.speed:g} m/s"] if r.filtered else ["front tyre input", "rear tyre input"]
+    lines = [f"{args.kind} FRF of {model.name}, {args.fmin:g}-{args.fmax:g} Hz: peak |FRF| and its frequency"]
+    mag = np.abs(r.values).reshape(r.f_hz.size, len(model.dofs), -1)
+    for j, label in enumerate(inputs):
+        lines.append(f"  {label}:")
+        for i, d in enumerate(model.dofs):
+            k = int(np.argmax(mag[:, i, j]))
+            lines.append(f"    {d:>6}: {mag[k, i, j]:10.4g} {r.unit(i):<10} at {r.f_hz[k]:8.3f} Hz")
     _emit(args, r, "\n".join(lines))
 
 
@@ -72,7 +76,8 @@ def _road(args):
 def cmd_psd(args):
     model = load_model(args)
     r = model.psd(_grid(args), speed=args.speed, road=_road(args))
-    lines = [f"acceleration PSD of {model.name} at {args.speed:g} m/s, {r.road.label}:",
+    lines = [f"acceleration PSD of {model.name} at {args.speed:g} m/s, {r.road.label}, rms over "
+             f"{r.band_hz[0]:g}-{r.band_hz[1]:g} Hz ({r.f_hz.size} points):",
              f"  {'DOF':>6} {'rms':>11} {'peak Hz':>8}"]
     for i, d in enumerate(model.dofs):
         lines.append(f"  {d:>6} {r.rms[i]:11.4g} {r.peak_hz()[i]:8.2f}  ({model.dof_units[i]}/s²)")
@@ -87,15 +92,36 @@ def cmd_time(args):
     check_allocation(8.0 * steps * (5 * len(model.dofs) + 7),
                      f"the time response ({steps:.3g} steps of {args.dt:g} s over {args.duration:g} s)")
     t = np.arange(0.0, args.duration + 0.5 * args.dt, args.dt)
+    if args.random and (args.amplitude is not None or args.wavelength is not None):
+        raise InputError("--amplitude and --wavelength describe the sinusoidal road: not with --random")
+    f_top = float(model.modal().undamped_hz.max())
+    if args.dt > 0.5 / f_top:
+        raise InputError(f"--dt {args.dt:g} s does not resolve the highest mode ({f_top:.1f} Hz): "
+                         f"use --dt {0.1 / f_top:.2g} or less (at most {0.5 / f_top:.2g} s)")
     if args.random:
         road = ISO8608(args.random, args.speed, seed=args.seed)
+        what = f"a random ISO 8608 class {args.random} road (seed {args.seed}) at {args.speed:g} m/s"
     else:
-        road = Sinusoid(args.amplitude, args.wavelength, args.speed)
+        amplitude = 0.02 if args.amplitude is None else args.amplitude
+        wavelength = 6.0 if args.wavelength is None else args.wavelength
+        road = Sinusoid(amplitude, wavelength, args.speed)
+        what = (f"the sinusoidal road ({amplitude * 1e3:g} mm, {wavelength:g} m wavelength) "
+                f"at {args.speed:g} m/s")
     r = model.time_response(t, road)
     peak = np.abs(r.displacement).max(0)
-    lines = [f"time response of {model.name}, {args.duration:g} s: peak |displacement|"]
+    lines = [f"time response of {model.name} to {what}, {args.duration:g} s: peak |displacement|"]
     lines += [f"  {d:>6}: " + (f"{np.degrees(p):.4f} deg" if u == "rad" else f"{p * 1e3:.4f} mm")
               for d, u, p in zip(model.dofs, model.dof_units, peak)]
+    from ..analysis.iso2631 import UNITS, shock_measures
+
+    s = shock_measures(r, model.seat)
+    extra = s.needs_additional_method()
+    lines.append(f"ISO 2631-1 at the seat ({model.seat[0]:g}, {model.seat[1]:g}) m over the record:")
+    for ax in s.weighted_rms:
+        lines.append(f"  {ax:>8}: a_w = {s.weighted_rms[ax]:.4g} {UNITS[ax]}, "
+                     f"VDV = {s.vdv[ax]:.4g} {UNITS[ax].replace('s²', 's^1.75')}, "
+                     f"crest factor {s.crest_factor[ax]:.3g}"
+                     + (", MTVV/VDV needed (6.3.3)" if extra[ax] else ""))
     _emit(args, r, "\n".join(lines))
 
 
@@ -105,9 +131,17 @@ def cmd_comfort(args):
     model = load_model(args)
     seat = tuple(args.seat) if args.seat else None
     r = comfort(model, args.speed, _road(args), seat=seat)
-    text = (f"ISO 2631-1 at the seat {r.seat} m, {args.speed:g} m/s, {r.road}:\n"
-            + "\n".join(f"  {k:>8}: a_w = {v:.4f}" for k, v in r.weighted_rms.items())
+    from ..analysis.iso2631 import UNITS as unit
+
+    text = (f"ISO 2631-1 at the seat ({r.seat[0]:g}, {r.seat[1]:g}) m, {args.speed:g} m/s, {r.road}, "
+            f"{r.band_hz[0]:g}-{r.band_hz[1]:g} Hz ({r.points} points):\n"
+            + "\n".join(f"  {k:>8}: a_w = {v:.4f} {unit[k]}" for k, v in r.weighted_rms.items())
             + f"\n  total a_v = {r.total:.4f} m/s² ({', '.join(r.bands)})")
+    from ..analysis.iso2631 import seat_bands
+
+    bands = seat_bands(model, args.speed, _road(args), seat=seat)["vertical"]
+    text += "\n  vertical one-third-octave bands (weighted rms, m/s²): " + ", ".join(
+        f"{n} Hz {v:.3g}" for n, v in zip(bands.nominal, bands.rms) if v >= 0.01 * bands.rms.max())
     if args.json:
         from ..core.output import dumps
 
@@ -234,7 +268,7 @@ def cmd_reproduce(args):
 
 
 def register(command, with_config):
-    def grid(p, fmin=0.5, fmax=100.0, points=1000):
+    def grid(p, fmin=DEFAULT_BAND_HZ[0], fmax=DEFAULT_BAND_HZ[1], points=DEFAULT_POINTS):
         p.add_argument("--fmin", type=positive, default=fmin, help=f"lowest frequency, Hz (default {fmin:g})")
         p.add_argument("--fmax", type=positive, default=fmax, help=f"highest frequency, Hz (default {fmax:g})")
         p.add_argument("--points", type=positive_int, default=points, help=f"grid points (default {points})")
@@ -263,13 +297,13 @@ def register(command, with_config):
     p = with_config(command("psd", cmd_psd, "acceleration PSD on an ISO 8608 road (Eq. 13)"))
     p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
     road(p)
-    grid(p, fmax=50.0)
+    grid(p)
     outputs(p)
 
     p = with_config(command("time", cmd_time, "time response to a sinusoidal or random road (Eq. 10)"))
     p.add_argument("--speed", type=positive, default=17.0, help="m/s (default 17)")
-    p.add_argument("--amplitude", type=finite, default=0.02, help="sinusoid amplitude, m (default 0.02)")
-    p.add_argument("--wavelength", type=positive, default=6.0, help="sinusoid wavelength, m (default 6)")
+    p.add_argument("--amplitude", type=finite, default=None, help="sinusoid amplitude, m (default 0.02)")
+    p.add_argument("--wavelength", type=positive, default=None, help="sinusoid wavelength, m (default 6)")
     p.add_argument("--random", metavar="CLASS", type=str.upper, choices=ROAD_CLASSES, default=None,
                    help="a random ISO 8608 road of this class instead")
     p.add_argument("--seed", type=nonnegative_int, default=0)
@@ -297,7 +331,7 @@ def register(command, with_config):
     p.add_argument("--route", choices=ROUTES, default="auto")
     p.add_argument("--comfort", action="store_true", help="also the ISO 2631-1 seat value a_v of each set")
     road(p)
-    grid(p, fmax=50.0)
+    grid(p)
     outputs(p)
 
     p = with_config(command("calibrate", cmd_calibrate, "fit free parameters to modal targets"), rigid=False)
