@@ -36,7 +36,7 @@ browser:
 	fi
 
 test: $(STAMP) browser
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto
 
 ## The main job: the paper's model analysed, with figures and an HTML report in report/.
 demo: $(STAMP)
