@@ -201,8 +201,9 @@ class Pool:
                 parts[i] = func(spec, rows[s:s + self.chunk], *args)
         else:
             distributed = _dask()
-            spec_f = self.client.scatter(spec, broadcast=True) if self._cluster is None else spec
-            futures = {self.client.submit(func, spec_f, rows[s:s + self.chunk], *args, pure=False): i
+            # The spec travels with each task (it is small): a worker lost mid-run then costs a
+            # retry of its chunks, not the loss of scattered data every task depends on.
+            futures = {self.client.submit(func, spec, rows[s:s + self.chunk], *args, pure=False, retries=2): i
                        for i, s in enumerate(starts)}
             for fut in distributed.as_completed(futures):
                 parts[futures[fut]] = fut.result()
