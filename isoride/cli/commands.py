@@ -202,15 +202,25 @@ def cmd_sweep(args):
     n = r.values.shape[0]
     lines = [f"{n} parameter sets x {args.points} frequencies in {dt:.2f} s "
              f"({n * args.points / dt:.3g} points/s), {r.road} at {args.speed:g} m/s"]
+    unit = {p.name: p.unit for p in model.parameters}
+
+    def at(k):
+        """The set's values with units, and a warning where a best value sits on its grid's edge."""
+        text = ", ".join(f"{name} = {v:.6g} {unit[name]}" for name, v in zip(r.names, r.values[k]))
+        edge = [name for name, v in zip(r.names, r.values[k])
+                if len(varied[name]) > 2 and v in (np.min(varied[name]), np.max(varied[name]))]
+        return text + (f" (on the edge of the grid of {', '.join(edge)}: widen it)" if edge else "")
+
+    lines[0] += f", rms over {r.f_hz[0]:g}-{r.f_hz[-1]:g} Hz" if hasattr(r, "f_hz") else ""
     for d in ("y", "theta"):
         k = r.best(d)
-        at = ", ".join(f"{name} = {v:.6g}" for name, v in zip(r.names, r.values[k]))
         i = model.dofs.index(d)
-        lines.append(f"  lowest rms {d}: {r.rms[k, i]:.4g} at {at} (range {r.rms[:, i].min():.4g}-{r.rms[:, i].max():.4g})")
+        u = f"{model.dof_units[i]}/s²"
+        lines.append(f"  lowest rms {d}: {r.rms[k, i]:.4g} {u} at {at(k)} "
+                     f"(range {r.rms[:, i].min():.4g}-{r.rms[:, i].max():.4g} {u})")
     if r.comfort is not None:
         k = int(np.argmin(r.comfort))
-        at = ", ".join(f"{name} = {v:.6g}" for name, v in zip(r.names, r.values[k]))
-        lines.append(f"  lowest seat a_v (ISO 2631-1): {r.comfort[k]:.4g} m/s² at {at}")
+        lines.append(f"  lowest seat a_v (ISO 2631-1): {r.comfort[k]:.4g} m/s² at {at(k)}")
     _emit(args, r, "\n".join(lines))
 
 

@@ -40,6 +40,9 @@ def cmd_matrices(args):
 
         with np.printoptions(precision=5, linewidth=150, suppress=False):
             print(f"{model.name} ({model.topology.name}); DOFs: {', '.join(model.dofs)}")
+            print("SI units: rows are forces (N) or moments (N·m), columns per m or rad of a DOF "
+                  "(M: kg, kg·m, kg·m²; C: N·s/m, N·s, N·m·s/rad; K: N/m, N/rad, N·m/rad); "
+                  "Khat, Chat per m and m/s of road under the front and the rear tyre")
             for k, v in mats._asdict().items():
                 print(f"\n{k} =\n{v}")
 
