@@ -1,5 +1,6 @@
 """Packaging: the wheel maps every folder under the isoride namespace, and the installed
 runtime works from the shipped kernels without SymPy."""
+import shutil
 import sys
 import zipfile
 
@@ -11,8 +12,12 @@ from conftest import ROOT, run
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("wheel")
+    # Built from a copy without build/ and other local leftovers, which setuptools would pack.
+    src = tmp_path_factory.mktemp("src") / "isoride"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "report", "*.egg-info", "__pycache__", ".pytest_cache"))
     r = run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-             "-w", str(out), str(ROOT)])
+             "-w", str(out), str(src)])
     assert r.returncode == 0, r.stderr
     (path,) = out.glob("isoride-*.whl")
     return path
@@ -25,7 +30,8 @@ def test_wheel_has_no_generic_top_level_names(wheel):
     for needed in ("isoride/generated/paper_iso2.py", "isoride/generated/paper_iso2.c",
                    "isoride/generated/paper_iso2.h", "isoride/models/kaul2019.toml",
                    "isoride/derive/lagrange.py", "isoride/templates/kernel.c.jinja",
-                   "isoride/templates/solver.c.jinja", "isoride/models/targets/paper-table1.toml"):
+                   "isoride/csrc/isoride_solver.h", "isoride/present/templates/report.html.jinja",
+                   "isoride/models/targets/paper-table1.toml"):
         assert needed in names, needed
 
 
