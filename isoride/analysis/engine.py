@@ -25,6 +25,7 @@ import numpy as np
 
 from ..core.engine import EngineSpec, engine_of
 from ..core.errors import InputError
+from ..kernels.system import _real_array
 from .transfer import output_signals, select, signal_matrices, frequency_response, input_signals
 
 __all__ = ["cylinders", "shaking_orders", "shaking_force", "peak_magnitude", "EngineResponse",
@@ -105,7 +106,7 @@ def peak_magnitude(vx, vy):
 
 
 def check_rpm(rpm) -> np.ndarray:
-    r = np.atleast_1d(np.asarray(rpm, dtype=float))
+    r = np.atleast_1d(_real_array(rpm, "rpm"))
     if r.ndim != 1 or r.size == 0 or not np.all(np.isfinite(r)) or np.any(r <= 0):
         raise InputError(f"rpm must be positive finite numbers (a 1-D array), got {rpm!r}")
     return r
