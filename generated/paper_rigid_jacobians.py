@@ -9,13 +9,21 @@ parameters in the order of its ``PARAMETER_NAMES``, SI units. Nonzero derivative
 M 7, C 78, K 78, Khat 2, Chat 2.
 The matrices depend on 21 of the 21 parameters (``DEPENDS``).
 65 common subexpressions, 135 operations after CSE.
+
+The signal matrices' sensitivities (``signal_jacobians``): dB/dp_k of ``paper_rigid.loads`` and
+dCq/dp_k, dCv/dp_k, dCa/dp_k, dDu/dp_k, dDud/dp_k of ``paper_rigid.outputs``, sprung-body point
+rows included. Nonzero derivative entries:
+B 0, Cq 51, Cv 48, Ca 2, Du 2, Dud 2.
+They depend on 13 of the 21 parameters (``SIGNAL_DEPENDS``).
+59 common subexpressions, 140 operations after CSE.
 """
 from collections import namedtuple
 
 import numpy as np
 from numpy import cos, sin
 
-__all__ = ["TOPOLOGY", "PARAMETER_NAMES", "DEPENDS", "SHAPES", "Jacobians", "matrix_jacobians"]
+__all__ = ["TOPOLOGY", "PARAMETER_NAMES", "DEPENDS", "SHAPES", "Jacobians", "matrix_jacobians",
+           "SIGNAL_DEPENDS", "SIGNAL_SHAPES", "SignalJacobians", "signal_jacobians"]
 
 TOPOLOGY = "paper_rigid"
 PARAMETER_NAMES = (
@@ -49,8 +57,18 @@ SHAPES = {
     "Khat": (5, 2),
     "Chat": (5, 2),
 }
+SIGNAL_DEPENDS = ("p", "b", "k_tf", "c_tf", "k_tr", "c_tr", "m_p", "I_p", "sa_x", "sa_y", "k_sa", "c_sa", "alpha_sa", )
+SIGNAL_SHAPES = {  # the output matrices' base rows; 2 rows are appended per point
+    "B": (5, 3),
+    "Cq": (23, 5),
+    "Cv": (23, 5),
+    "Ca": (23, 5),
+    "Du": (23, 5),
+    "Dud": (23, 5),
+}
 
 Jacobians = namedtuple("Jacobians", "M C K Khat Chat")
+SignalJacobians = namedtuple("SignalJacobians", "B Cq Cv Ca Du Dud")
 
 
 def matrix_jacobians(params):
@@ -322,3 +340,204 @@ def matrix_jacobians(params):
     dChat[..., 11, 2, 0] = 1
     dChat[..., 13, 4, 1] = 1
     return Jacobians(dM, dC, dK, dKhat, dChat)
+
+
+def signal_jacobians(params, points=()):
+    """dB/dp of ``loads`` and dCq/dp, dCv/dp, dCa/dp, dDu/dp, dDud/dp of ``outputs`` at ``params``.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 21)
+        Parameter vectors in the order of ``PARAMETER_NAMES``, SI units. Leading axes are
+        batch axes.
+    points : array_like, shape (k, 2), optional
+        Points of the sprung body, from its CoM (forward, up), in m, as for ``outputs``.
+
+    Returns
+    -------
+    SignalJacobians
+        ``B`` of shape (..., 21, 5, 3); ``Cq``, ``Cv``, ``Ca`` of shape (..., 21, n_out, 5) and
+        ``Du``, ``Dud`` of shape (..., 21, n_out, 5), n_out = 23 + 2 k: the axis after the
+        batch axes is the parameter; units are those of the matrix entry per SI unit of the
+        parameter.
+    """
+    params = np.asarray(params, dtype=float)
+    if params.ndim == 0 or params.shape[-1] != 21:
+        raise ValueError(f"params must have shape (..., 21), got {params.shape}")
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    sa_x = params[..., 16]
+    sa_y = params[..., 17]
+    k_sa = params[..., 18]
+    c_sa = params[..., 19]
+    alpha_sa = params[..., 20]
+    t0 = cos(alpha_sa)
+    t1 = sin(alpha_sa)
+    t2 = k_sa*t1
+    t3 = t0*t2
+    t4 = -t3
+    t5 = t1**2
+    t6 = k_sa*t5
+    t7 = -t6
+    t8 = 2*sa_x*t6
+    t9 = sa_y*t0
+    t10 = 2*t2*t9
+    t11 = t0**2
+    t12 = k_sa*t11
+    t13 = 2*t3
+    t14 = sa_x*t13
+    t15 = -t12
+    t16 = k_sa*t0
+    t17 = -t16
+    t18 = t0*t1
+    t19 = -t18
+    t20 = sa_x*t18
+    t21 = -sa_y*t11 + t20
+    t22 = -t21
+    t23 = -t5
+    t24 = sa_x*t5
+    t25 = -sa_y*t0*t1 + t24
+    t26 = -t25
+    t27 = sa_x**2
+    t28 = sa_y**2
+    t29 = 2*sa_x*sa_y*t0*t1 - t11*t28 - t27*t5
+    t30 = sa_x*t1 - t9
+    t31 = -t0
+    t32 = -t1
+    t33 = t15 + t6
+    t34 = -k_sa*sa_x*t5 + sa_x*t12 + t10
+    t35 = -t13
+    t36 = -t33
+    t37 = -k_sa*sa_y*t11 + sa_y*t6 + t14
+    t38 = -t37
+    t39 = c_sa*t18
+    t40 = -t39
+    t41 = c_sa*t5
+    t42 = -t41
+    t43 = 2*c_sa*t24
+    t44 = 2*c_sa
+    t45 = sa_y*t18*t44
+    t46 = c_sa*t1
+    t47 = c_sa*t11
+    t48 = t20*t44
+    t49 = -t47
+    t50 = c_sa*t0
+    t51 = -t50
+    t52 = t41 + t49
+    t53 = -c_sa*sa_x*t5 + sa_x*t47 + t45
+    t54 = 2*t39
+    t55 = -t54
+    t56 = -t52
+    t57 = -c_sa*sa_y*t11 + sa_y*t41 + t48
+    t58 = -t57
+    batch = params.shape[:-1]
+    rows = 23 + 2 * len(pts)
+    dB = np.zeros(batch + (21, 5, 3))
+    dCq, dCv, dCa = (np.zeros(batch + (21, rows, 5)) for _ in range(3))
+    dDu, dDud = (np.zeros(batch + (21, rows, 5)) for _ in range(2))
+    dCq[..., 2, 21, 1] = -1
+    dCq[..., 3, 21, 1] = 1
+    dCq[..., 3, 22, 1] = 1
+    dCq[..., 10, 19, 2] = -1
+    dCq[..., 12, 20, 4] = -1
+    dCq[..., 16, 15, 1] = t4
+    dCq[..., 16, 16, 1] = t7
+    dCq[..., 16, 17, 0] = t7
+    dCq[..., 16, 17, 1] = t10 - t8
+    dCq[..., 16, 17, 3] = t3
+    dCq[..., 16, 17, 4] = t6
+    dCq[..., 16, 18, 1] = t2
+    dCq[..., 17, 15, 1] = t12
+    dCq[..., 17, 16, 1] = t3
+    dCq[..., 17, 17, 0] = t3
+    dCq[..., 17, 17, 1] = -2*sa_y*t12 + t14
+    dCq[..., 17, 17, 3] = t15
+    dCq[..., 17, 17, 4] = t4
+    dCq[..., 17, 18, 1] = t17
+    dCq[..., 18, 15, 0] = t19
+    dCq[..., 18, 15, 1] = t22
+    dCq[..., 18, 15, 3] = t11
+    dCq[..., 18, 15, 4] = t18
+    dCq[..., 18, 16, 0] = t23
+    dCq[..., 18, 16, 1] = t26
+    dCq[..., 18, 16, 3] = t18
+    dCq[..., 18, 16, 4] = t5
+    dCq[..., 18, 17, 0] = t26
+    dCq[..., 18, 17, 1] = t29
+    dCq[..., 18, 17, 3] = t21
+    dCq[..., 18, 17, 4] = t25
+    dCq[..., 18, 18, 0] = t1
+    dCq[..., 18, 18, 1] = t30
+    dCq[..., 18, 18, 3] = t31
+    dCq[..., 18, 18, 4] = t32
+    dCq[..., 20, 15, 0] = t33
+    dCq[..., 20, 15, 1] = -t34
+    dCq[..., 20, 15, 3] = t35
+    dCq[..., 20, 15, 4] = t36
+    dCq[..., 20, 16, 0] = t35
+    dCq[..., 20, 16, 1] = t38
+    dCq[..., 20, 16, 3] = t36
+    dCq[..., 20, 16, 4] = t13
+    dCq[..., 20, 17, 0] = t38
+    dCq[..., 20, 17, 1] = 2*k_sa*sa_x*sa_y*t11 + 2*k_sa*t0*t1*t28 - sa_y*t8 - t13*t27
+    dCq[..., 20, 17, 3] = t34
+    dCq[..., 20, 17, 4] = t37
+    dCq[..., 20, 18, 0] = t16
+    dCq[..., 20, 18, 1] = sa_x*t16 + sa_y*t2
+    dCq[..., 20, 18, 3] = t2
+    dCq[..., 20, 18, 4] = t17
+    dCv[..., 11, 19, 2] = -1
+    dCv[..., 13, 20, 4] = -1
+    dCv[..., 16, 15, 1] = t40
+    dCv[..., 16, 16, 1] = t42
+    dCv[..., 16, 17, 0] = t42
+    dCv[..., 16, 17, 1] = -t43 + t45
+    dCv[..., 16, 17, 3] = t39
+    dCv[..., 16, 17, 4] = t41
+    dCv[..., 16, 18, 1] = t46
+    dCv[..., 17, 15, 1] = t47
+    dCv[..., 17, 16, 1] = t39
+    dCv[..., 17, 17, 0] = t39
+    dCv[..., 17, 17, 1] = -2*c_sa*sa_y*t11 + t48
+    dCv[..., 17, 17, 3] = t49
+    dCv[..., 17, 17, 4] = t40
+    dCv[..., 17, 18, 1] = t51
+    dCv[..., 19, 15, 0] = t19
+    dCv[..., 19, 15, 1] = t22
+    dCv[..., 19, 15, 3] = t11
+    dCv[..., 19, 15, 4] = t18
+    dCv[..., 19, 16, 0] = t23
+    dCv[..., 19, 16, 1] = t26
+    dCv[..., 19, 16, 3] = t18
+    dCv[..., 19, 16, 4] = t5
+    dCv[..., 19, 17, 0] = t26
+    dCv[..., 19, 17, 1] = t29
+    dCv[..., 19, 17, 3] = t21
+    dCv[..., 19, 17, 4] = t25
+    dCv[..., 19, 18, 0] = t1
+    dCv[..., 19, 18, 1] = t30
+    dCv[..., 19, 18, 3] = t31
+    dCv[..., 19, 18, 4] = t32
+    dCv[..., 20, 15, 0] = t52
+    dCv[..., 20, 15, 1] = -t53
+    dCv[..., 20, 15, 3] = t55
+    dCv[..., 20, 15, 4] = t56
+    dCv[..., 20, 16, 0] = t55
+    dCv[..., 20, 16, 1] = t58
+    dCv[..., 20, 16, 3] = t56
+    dCv[..., 20, 16, 4] = t54
+    dCv[..., 20, 17, 0] = t58
+    dCv[..., 20, 17, 1] = 2*c_sa*sa_x*sa_y*t11 + 2*c_sa*t0*t1*t28 - sa_y*t43 - t27*t54
+    dCv[..., 20, 17, 3] = t53
+    dCv[..., 20, 17, 4] = t57
+    dCv[..., 20, 18, 0] = t50
+    dCv[..., 20, 18, 1] = sa_x*t50 + sa_y*t46
+    dCv[..., 20, 18, 3] = t46
+    dCv[..., 20, 18, 4] = t51
+    dCa[..., 14, 16, 0] = -1
+    dCa[..., 15, 17, 1] = -1
+    dDu[..., 10, 19, 0] = 1
+    dDu[..., 12, 20, 1] = 1
+    dDud[..., 11, 19, 0] = 1
+    dDud[..., 13, 20, 1] = 1
+    # the point rows do not depend on the parameters: their derivatives are zero
+    return SignalJacobians(dB, dCq, dCv, dCa, dDu, dDud)

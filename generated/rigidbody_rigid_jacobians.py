@@ -9,13 +9,21 @@ parameters in the order of its ``PARAMETER_NAMES``, SI units. Nonzero derivative
 M 14, C 92, K 92, Khat 2, Chat 2.
 The matrices depend on 23 of the 23 parameters (``DEPENDS``).
 92 common subexpressions, 248 operations after CSE.
+
+The signal matrices' sensitivities (``signal_jacobians``): dB/dp_k of ``rigidbody_rigid.loads`` and
+dCq/dp_k, dCv/dp_k, dCa/dp_k, dDu/dp_k, dDud/dp_k of ``rigidbody_rigid.outputs``, sprung-body point
+rows included. Nonzero derivative entries:
+B 2, Cq 65, Cv 62, Ca 11, Du 4, Dud 2.
+They depend on 15 of the 23 parameters (``SIGNAL_DEPENDS``).
+82 common subexpressions, 318 operations after CSE.
 """
 from collections import namedtuple
 
 import numpy as np
 from numpy import cos, sin
 
-__all__ = ["TOPOLOGY", "PARAMETER_NAMES", "DEPENDS", "SHAPES", "Jacobians", "matrix_jacobians"]
+__all__ = ["TOPOLOGY", "PARAMETER_NAMES", "DEPENDS", "SHAPES", "Jacobians", "matrix_jacobians",
+           "SIGNAL_DEPENDS", "SIGNAL_SHAPES", "SignalJacobians", "signal_jacobians"]
 
 TOPOLOGY = "rigidbody_rigid"
 PARAMETER_NAMES = (
@@ -51,8 +59,18 @@ SHAPES = {
     "Khat": (5, 2),
     "Chat": (5, 2),
 }
+SIGNAL_DEPENDS = ("p", "b", "k_tf", "c_tf", "k_tr", "c_tr", "m_p", "I_p", "d_x", "d_y", "sa_x", "sa_y", "k_sa", "c_sa", "alpha_sa", )
+SIGNAL_SHAPES = {  # the output matrices' base rows; 2 rows are appended per point
+    "B": (5, 3),
+    "Cq": (23, 5),
+    "Cv": (23, 5),
+    "Ca": (23, 5),
+    "Du": (23, 5),
+    "Dud": (23, 5),
+}
 
 Jacobians = namedtuple("Jacobians", "M C K Khat Chat")
+SignalJacobians = namedtuple("SignalJacobians", "B Cq Cv Ca Du Dud")
 
 
 def matrix_jacobians(params):
@@ -389,3 +407,271 @@ def matrix_jacobians(params):
     dChat[..., 11, 2, 0] = 1
     dChat[..., 13, 4, 1] = 1
     return Jacobians(dM, dC, dK, dKhat, dChat)
+
+
+def signal_jacobians(params, points=()):
+    """dB/dp of ``loads`` and dCq/dp, dCv/dp, dCa/dp, dDu/dp, dDud/dp of ``outputs`` at ``params``.
+
+    Parameters
+    ----------
+    params : array_like, shape (..., 23)
+        Parameter vectors in the order of ``PARAMETER_NAMES``, SI units. Leading axes are
+        batch axes.
+    points : array_like, shape (k, 2), optional
+        Points of the sprung body, from its CoM (forward, up), in m, as for ``outputs``.
+
+    Returns
+    -------
+    SignalJacobians
+        ``B`` of shape (..., 23, 5, 3); ``Cq``, ``Cv``, ``Ca`` of shape (..., 23, n_out, 5) and
+        ``Du``, ``Dud`` of shape (..., 23, n_out, 5), n_out = 23 + 2 k: the axis after the
+        batch axes is the parameter; units are those of the matrix entry per SI unit of the
+        parameter.
+    """
+    params = np.asarray(params, dtype=float)
+    if params.ndim == 0 or params.shape[-1] != 23:
+        raise ValueError(f"params must have shape (..., 23), got {params.shape}")
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    m_p = params[..., 14]
+    d_x = params[..., 16]
+    d_y = params[..., 17]
+    sa_x = params[..., 18]
+    sa_y = params[..., 19]
+    k_sa = params[..., 20]
+    c_sa = params[..., 21]
+    alpha_sa = params[..., 22]
+    t0 = cos(alpha_sa)
+    t1 = sin(alpha_sa)
+    t2 = k_sa*t1
+    t3 = t0*t2
+    t4 = -t3
+    t5 = t1**2
+    t6 = k_sa*t5
+    t7 = -t6
+    t8 = 2*d_x*t6
+    t9 = 2*sa_x*t6
+    t10 = d_y*t0
+    t11 = 2*t2
+    t12 = t10*t11
+    t13 = sa_y*t0
+    t14 = t11*t13
+    t15 = t12 + t14 - t8 - t9
+    t16 = t0**2
+    t17 = k_sa*t16
+    t18 = 2*t3
+    t19 = 2*sa_x
+    t20 = d_x*t18 + t19*t3
+    t21 = -2*d_y*t17 - 2*sa_y*t17 + t20
+    t22 = -t17
+    t23 = k_sa*t0
+    t24 = -t23
+    t25 = t0*t1
+    t26 = -t25
+    t27 = d_x*t25
+    t28 = sa_x*t25
+    t29 = -d_y*t16 - sa_y*t16 + t27 + t28
+    t30 = -t29
+    t31 = -t5
+    t32 = d_x*t5
+    t33 = sa_x*t5
+    t34 = -d_y*t0*t1 - sa_y*t0*t1 + t32 + t33
+    t35 = -t34
+    t36 = d_x**2
+    t37 = d_y**2
+    t38 = sa_x**2
+    t39 = sa_y**2
+    t40 = d_y*t16
+    t41 = 2*sa_y
+    t42 = 2*d_x*d_y*t0*t1 + 2*d_x*sa_y*t0*t1 + 2*d_y*sa_x*t0*t1 + 2*sa_x*sa_y*t0*t1 - t16*t37 - t16*t39 - t19*t32 - t36*t5 - t38*t5 - t40*t41
+    t43 = d_x*t1 + sa_x*t1 - t10 - t13
+    t44 = -t0
+    t45 = -t1
+    t46 = t22 + t6
+    t47 = -d_x*k_sa*t5 + d_x*t17 - k_sa*sa_x*t5 + sa_x*t17 + t12 + t14
+    t48 = -t18
+    t49 = -t46
+    t50 = -d_y*k_sa*t16 + d_y*t6 - k_sa*sa_y*t16 + sa_y*t6 + t20
+    t51 = -t50
+    t52 = 4*sa_x
+    t53 = c_sa*t25
+    t54 = -t53
+    t55 = c_sa*t5
+    t56 = -t55
+    t57 = c_sa*t32
+    t58 = 2*t57
+    t59 = c_sa*t33
+    t60 = 2*t59
+    t61 = 2*c_sa
+    t62 = d_y*t25*t61
+    t63 = sa_y*t25*t61
+    t64 = -t58 - t60 + t62 + t63
+    t65 = c_sa*t1
+    t66 = c_sa*t16
+    t67 = t27*t61 + t28*t61
+    t68 = -2*c_sa*sa_y*t16 - 2*c_sa*t40 + t67
+    t69 = -t66
+    t70 = c_sa*t0
+    t71 = -t70
+    t72 = t55 + t69
+    t73 = -c_sa*d_x*t5 - c_sa*sa_x*t5 + d_x*t66 + sa_x*t66 + t62 + t63
+    t74 = 2*t53
+    t75 = -t74
+    t76 = -t72
+    t77 = -c_sa*d_y*t16 - c_sa*sa_y*t16 + d_y*t55 + sa_y*t55 + t67
+    t78 = -t77
+    t79 = -d_x
+    t80 = -m_p
+    t81 = 2*m_p
+    batch = params.shape[:-1]
+    rows = 23 + 2 * len(pts)
+    dB = np.zeros(batch + (23, 5, 3))
+    dCq, dCv, dCa = (np.zeros(batch + (23, rows, 5)) for _ in range(3))
+    dDu, dDud = (np.zeros(batch + (23, rows, 5)) for _ in range(2))
+    dB[..., 16, 1, 1] = 1
+    dB[..., 17, 1, 0] = -1
+    dCq[..., 2, 21, 1] = -1
+    dCq[..., 3, 21, 1] = 1
+    dCq[..., 3, 22, 1] = 1
+    dCq[..., 10, 19, 2] = -1
+    dCq[..., 12, 20, 4] = -1
+    dCq[..., 16, 15, 1] = t4
+    dCq[..., 16, 16, 1] = t7
+    dCq[..., 16, 17, 0] = t7
+    dCq[..., 16, 17, 1] = t15
+    dCq[..., 16, 17, 3] = t3
+    dCq[..., 16, 17, 4] = t6
+    dCq[..., 16, 18, 1] = t2
+    dCq[..., 17, 15, 1] = t17
+    dCq[..., 17, 16, 1] = t3
+    dCq[..., 17, 17, 0] = t3
+    dCq[..., 17, 17, 1] = t21
+    dCq[..., 17, 17, 3] = t22
+    dCq[..., 17, 17, 4] = t4
+    dCq[..., 17, 18, 1] = t24
+    dCq[..., 18, 15, 1] = t4
+    dCq[..., 18, 16, 1] = t7
+    dCq[..., 18, 17, 0] = t7
+    dCq[..., 18, 17, 1] = t15
+    dCq[..., 18, 17, 3] = t3
+    dCq[..., 18, 17, 4] = t6
+    dCq[..., 18, 18, 1] = t2
+    dCq[..., 19, 15, 1] = t17
+    dCq[..., 19, 16, 1] = t3
+    dCq[..., 19, 17, 0] = t3
+    dCq[..., 19, 17, 1] = t21
+    dCq[..., 19, 17, 3] = t22
+    dCq[..., 19, 17, 4] = t4
+    dCq[..., 19, 18, 1] = t24
+    dCq[..., 20, 15, 0] = t26
+    dCq[..., 20, 15, 1] = t30
+    dCq[..., 20, 15, 3] = t16
+    dCq[..., 20, 15, 4] = t25
+    dCq[..., 20, 16, 0] = t31
+    dCq[..., 20, 16, 1] = t35
+    dCq[..., 20, 16, 3] = t25
+    dCq[..., 20, 16, 4] = t5
+    dCq[..., 20, 17, 0] = t35
+    dCq[..., 20, 17, 1] = t42
+    dCq[..., 20, 17, 3] = t29
+    dCq[..., 20, 17, 4] = t34
+    dCq[..., 20, 18, 0] = t1
+    dCq[..., 20, 18, 1] = t43
+    dCq[..., 20, 18, 3] = t44
+    dCq[..., 20, 18, 4] = t45
+    dCq[..., 22, 15, 0] = t46
+    dCq[..., 22, 15, 1] = -t47
+    dCq[..., 22, 15, 3] = t48
+    dCq[..., 22, 15, 4] = t49
+    dCq[..., 22, 16, 0] = t48
+    dCq[..., 22, 16, 1] = t51
+    dCq[..., 22, 16, 3] = t49
+    dCq[..., 22, 16, 4] = t18
+    dCq[..., 22, 17, 0] = t51
+    dCq[..., 22, 17, 1] = 2*d_x*d_y*k_sa*t16 + 2*d_x*k_sa*sa_y*t16 - d_x*t3*t52 + 2*d_y*k_sa*sa_x*t16 + 4*d_y*k_sa*sa_y*t0*t1 - d_y*t8 - d_y*t9 + 2*k_sa*sa_x*sa_y*t16 + 2*k_sa*t0*t1*t37 + 2*k_sa*t0*t1*t39 - sa_y*t8 - sa_y*t9 - t18*t36 - t18*t38
+    dCq[..., 22, 17, 3] = t47
+    dCq[..., 22, 17, 4] = t50
+    dCq[..., 22, 18, 0] = t23
+    dCq[..., 22, 18, 1] = d_x*t23 + d_y*t2 + sa_x*t23 + sa_y*t2
+    dCq[..., 22, 18, 3] = t2
+    dCq[..., 22, 18, 4] = t24
+    dCv[..., 11, 19, 2] = -1
+    dCv[..., 13, 20, 4] = -1
+    dCv[..., 16, 15, 1] = t54
+    dCv[..., 16, 16, 1] = t56
+    dCv[..., 16, 17, 0] = t56
+    dCv[..., 16, 17, 1] = t64
+    dCv[..., 16, 17, 3] = t53
+    dCv[..., 16, 17, 4] = t55
+    dCv[..., 16, 18, 1] = t65
+    dCv[..., 17, 15, 1] = t66
+    dCv[..., 17, 16, 1] = t53
+    dCv[..., 17, 17, 0] = t53
+    dCv[..., 17, 17, 1] = t68
+    dCv[..., 17, 17, 3] = t69
+    dCv[..., 17, 17, 4] = t54
+    dCv[..., 17, 18, 1] = t71
+    dCv[..., 18, 15, 1] = t54
+    dCv[..., 18, 16, 1] = t56
+    dCv[..., 18, 17, 0] = t56
+    dCv[..., 18, 17, 1] = t64
+    dCv[..., 18, 17, 3] = t53
+    dCv[..., 18, 17, 4] = t55
+    dCv[..., 18, 18, 1] = t65
+    dCv[..., 19, 15, 1] = t66
+    dCv[..., 19, 16, 1] = t53
+    dCv[..., 19, 17, 0] = t53
+    dCv[..., 19, 17, 1] = t68
+    dCv[..., 19, 17, 3] = t69
+    dCv[..., 19, 17, 4] = t54
+    dCv[..., 19, 18, 1] = t71
+    dCv[..., 21, 15, 0] = t26
+    dCv[..., 21, 15, 1] = t30
+    dCv[..., 21, 15, 3] = t16
+    dCv[..., 21, 15, 4] = t25
+    dCv[..., 21, 16, 0] = t31
+    dCv[..., 21, 16, 1] = t35
+    dCv[..., 21, 16, 3] = t25
+    dCv[..., 21, 16, 4] = t5
+    dCv[..., 21, 17, 0] = t35
+    dCv[..., 21, 17, 1] = t42
+    dCv[..., 21, 17, 3] = t29
+    dCv[..., 21, 17, 4] = t34
+    dCv[..., 21, 18, 0] = t1
+    dCv[..., 21, 18, 1] = t43
+    dCv[..., 21, 18, 3] = t44
+    dCv[..., 21, 18, 4] = t45
+    dCv[..., 22, 15, 0] = t72
+    dCv[..., 22, 15, 1] = -t73
+    dCv[..., 22, 15, 3] = t75
+    dCv[..., 22, 15, 4] = t76
+    dCv[..., 22, 16, 0] = t75
+    dCv[..., 22, 16, 1] = t78
+    dCv[..., 22, 16, 3] = t76
+    dCv[..., 22, 16, 4] = t74
+    dCv[..., 22, 17, 0] = t78
+    dCv[..., 22, 17, 1] = 2*c_sa*d_x*d_y*t16 + 2*c_sa*d_x*sa_y*t16 + 2*c_sa*d_y*sa_x*t16 + 4*c_sa*d_y*sa_y*t0*t1 + 2*c_sa*sa_x*sa_y*t16 + 2*c_sa*t0*t1*t37 + 2*c_sa*t0*t1*t39 - c_sa*t27*t52 - d_y*t58 - d_y*t60 - t36*t74 - t38*t74 - t41*t57 - t41*t59
+    dCv[..., 22, 17, 3] = t73
+    dCv[..., 22, 17, 4] = t77
+    dCv[..., 22, 18, 0] = t70
+    dCv[..., 22, 18, 1] = d_x*t70 + d_y*t65 + sa_x*t70 + sa_y*t65
+    dCv[..., 22, 18, 3] = t65
+    dCv[..., 22, 18, 4] = t71
+    dCa[..., 14, 15, 1] = d_y
+    dCa[..., 14, 16, 0] = -1
+    dCa[..., 14, 16, 1] = t79
+    dCa[..., 14, 17, 0] = t79
+    dCa[..., 14, 17, 1] = -t36 - t37
+    dCa[..., 15, 17, 1] = -1
+    dCa[..., 16, 16, 1] = t80
+    dCa[..., 16, 17, 0] = t80
+    dCa[..., 16, 17, 1] = -d_x*t81
+    dCa[..., 17, 15, 1] = m_p
+    dCa[..., 17, 17, 1] = -d_y*t81
+    dDu[..., 10, 19, 0] = 1
+    dDu[..., 12, 20, 1] = 1
+    dDu[..., 16, 17, 3] = 1
+    dDu[..., 17, 17, 2] = -1
+    dDud[..., 11, 19, 0] = 1
+    dDud[..., 13, 20, 1] = 1
+    # the point rows do not depend on the parameters: their derivatives are zero
+    return SignalJacobians(dB, dCq, dCv, dCa, dDu, dDud)

@@ -135,6 +135,36 @@ class Model:
         """
         return Matrices(*_jacobian_module(self.kernel).matrix_jacobians(self.check_params(params)))
 
+    def signal_jacobians(self, params=None, points=None):
+        """Exact sensitivities of the signal matrices: dB/dp of the engine-load matrix
+        (``kernel.module.loads``) and dCq/dp, dCv/dp, dCa/dp, dDu/dp, dDud/dp of the output
+        matrices (``kernel.module.outputs``), generated from the derivation.
+
+        Parameters
+        ----------
+        params : array_like, shape (P,) or (B, P), optional
+            As for :meth:`matrices`; default: the config's.
+        points : array_like, shape (k, 2), optional
+            Sprung-body points (forward, up from its CoM, m) whose rows follow the base outputs;
+            default: the config's (seat first), so the rows are those of :attr:`outputs`.
+
+        Returns
+        -------
+        namedtuple (B, Cq, Cv, Ca, Du, Dud)
+            Arrays with a parameter axis before the matrix axes, like :meth:`matrix_jacobians`:
+            B (P, n, 3), Cq, Cv, Ca (P, n_out, n), Du, Dud (P, n_out, 5), a leading (B,) for a
+            batch; entry [k] is the derivative by ``parameter_names[k]``, SI units.
+        """
+        from .core.points import sprung_points
+
+        if points is None:
+            points = list(sprung_points(self.config).values())
+        pts = _real_array(points, "points")
+        pts = pts.reshape(0, 2) if pts.size == 0 else np.atleast_2d(pts)
+        if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
+            raise InputError(f"points must be finite (k, 2) coordinates in m, got shape {pts.shape}")
+        return _jacobian_module(self.kernel).signal_jacobians(self.check_params(params), pts)
+
     def system(self, params=None):
         """The :class:`~isoride.kernels.system.LinearSystem` at one parameter vector."""
         from .kernels.system import LinearSystem
