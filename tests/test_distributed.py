@@ -50,8 +50,53 @@ def test_scheduler_address_is_checked(monkeypatch):
     assert resolve_scheduler("tcp://127.0.0.1:2") == "tcp://127.0.0.1:2"
     monkeypatch.delenv("ISORIDE_SCHEDULER")
     assert resolve_scheduler() is None
-    with pytest.raises(InputError, match="tcp://HOST:PORT"):
-        resolve_scheduler("127.0.0.1")
+    assert resolve_scheduler("tls://[::1]:8786") == "tls://[::1]:8786"
+    assert resolve_scheduler("tcp://sched.example:8786") == "tcp://sched.example:8786"
+    for bad in ("127.0.0.1", "127.0.0.1:8786", "tcp://127.0.0.1", "tcp://127.0.0.1:x", "tcp://:1",
+                "tcp://127.0.0.1:0", "tcp://127.0.0.1:65536", "http://127.0.0.1:1", 8786):
+        with pytest.raises(InputError, match="tcp://HOST:PORT"):
+            resolve_scheduler(bad)
+
+
+def test_nothing_listening_is_refused_at_once():
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    t = time.monotonic()
+    with pytest.raises(InputError, match=f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}: "
+                                         "connection refused"):
+        with Pool(scheduler=f"tcp://127.0.0.1:{port}"):
+            pass
+    assert time.monotonic() - t < 10              # not the client's 20 s of retries
+
+
+def test_chunks_stream_with_a_bounded_number_in_flight():
+    """imap_rows keeps at most _in_flight() chunks submitted and not yet handed back, and
+    map_rows places every chunk by its rows."""
+    def double(spec, rows, scale):
+        return rows * scale, None
+
+    rows = np.arange(23.0)[:, None]
+    with Pool(local="dask", workers=2, chunk=2) as pool:
+        window = pool._in_flight()
+        assert window == 4
+        submit, submitted = pool.client.submit, [0]
+
+        def counting(*a, **kw):
+            submitted[0] += 1
+            return submit(*a, **kw)
+
+        pool.client.submit = counting
+        starts = []
+        for k, (s, (part, none)) in enumerate(pool.imap_rows(double, None, rows, 3.0), 1):
+            assert submitted[0] - k <= window
+            starts.append(s)
+            np.testing.assert_array_equal(part, rows[s:s + 2] * 3.0)
+            assert none is None
+        assert sorted(starts) == list(range(0, 23, 2)) and submitted[0] == 12
+        out, none = pool.map_rows(double, None, rows, 3.0)
+    np.testing.assert_array_equal(out, rows * 3.0)
+    assert none is None
 
 
 @pytest.mark.slow
@@ -114,7 +159,7 @@ def cluster(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_real_cluster_gives_the_local_pareto_set_and_sweep(kaul, cluster):
+def test_real_cluster_gives_the_local_pareto_set(kaul, cluster):
     s = parse_study(STUDY, kaul, "s.toml")
     with Pool(local="process", chunk=4) as pool:
         local = optimize(s, pool, quiet=True)
@@ -126,13 +171,34 @@ def test_real_cluster_gives_the_local_pareto_set_and_sweep(kaul, cluster):
     np.testing.assert_allclose(remote.objectives, local.objectives, rtol=1e-12)
     np.testing.assert_allclose(remote.margins, local.margins, rtol=1e-12, atol=1e-12)
 
+
+@pytest.mark.slow
+def test_real_cluster_gives_the_sweep_of_this_process(kaul, cluster):
+    """21 sets in chunks of 4: more chunks than the 4 kept in flight on two worker threads."""
     f = np.geomspace(0.5, 50, 64)
     varied = {"iso1_ky": np.linspace(2e5, 4e5, 7), "iso2_x": np.linspace(-0.35, -0.3, 3)}
-    here = sweep(kaul, varied, f, 20.0, "B", comfort=True)
-    there = sweep(kaul, varied, f, 20.0, "B", comfort=True, scheduler=cluster)
-    np.testing.assert_allclose(there.rms, here.rms, rtol=1e-10)
-    np.testing.assert_allclose(there.comfort, here.comfort, rtol=1e-10)
-    np.testing.assert_array_equal(there.values, here.values)
+    here = sweep(kaul, varied, f, 20.0, "B", comfort=True, chunk=4, local="process")
+    default = sweep(kaul, varied, f, 20.0, "B", comfort=True, chunk=4)
+    there = sweep(kaul, varied, f, 20.0, "B", comfort=True, chunk=4, scheduler=cluster)
+    assert there.where == f"the Dask cluster at {cluster}" and default.where.startswith("a local Dask cluster")
+    for r in (default, there):
+        np.testing.assert_array_equal(r.values, here.values)
+        np.testing.assert_allclose(r.rms, here.rms, rtol=1e-13)
+        np.testing.assert_allclose(r.comfort, here.comfort, rtol=1e-13)
+
+
+@pytest.mark.slow
+def test_cli_sweep_on_the_cluster_equals_this_process(kaul, cluster):
+    r = subprocess.run([sys.executable, "-m", "isoride", "sweep", "kaul2019", "--vary", "iso1_ky=0.5x:2x:6",
+                        "--points", "50", "--scheduler", cluster, "--json"], capture_output=True, text=True,
+                       env={k: v for k, v in os.environ.items() if k != "ISORIDE_SCHEDULER"})
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    from isoride.kernels.system import DEFAULT_BAND_HZ, frequency_grid
+
+    here = sweep(kaul, {"iso1_ky": np.array(doc["values"])[:, 0]}, frequency_grid(*DEFAULT_BAND_HZ, 50),
+                 20.0, "A", local="process")
+    np.testing.assert_allclose(np.array(doc["rms"]), here.rms, rtol=1e-13)
 
 
 @pytest.mark.slow

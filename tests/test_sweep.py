@@ -87,3 +87,131 @@ def test_wheelbase_sweep_within_the_rules_matches_single_calls(model):
     for k, (p,) in enumerate(r.values):
         single = model.with_values(p=p).psd(f, 20.0, "A")
         np.testing.assert_allclose(r.rms[k], single.rms, rtol=1e-9)
+
+
+def _one_batch(model, varied, f, speed, road, comfort=False):
+    """The sweep as one batched call in this process: the reference every route must equal."""
+    import itertools
+
+    from isoride.analysis.comfort import comfort_batch
+
+    grid = np.array(list(itertools.product(*varied.values())), dtype=float)
+    P = np.tile(model.parameter_vector(), (len(grid), 1))
+    for j, name in enumerate(varied):
+        P[:, model.parameter_names.index(name)] = grid[:, j]
+    rms = model.psd(f, speed, road, params=P, rms_only=True).rms
+    return grid, rms, comfort_batch(model, P, speed, road) if comfort else None
+
+
+def test_sweep_by_default_equals_one_batch_in_this_process(model):
+    """Chunks of 4 of 15 sets (the last one short), on the local Dask cluster where Dask is
+    installed: the same numbers in the same order as one batch, and as chunks in this process."""
+    f = np.geomspace(0.5, 50.0, 40)
+    varied = parse_varied(model, ["iso1_ky=0.5x:2x:5", "c_r=400:900:3"])
+    grid, rms, av = _one_batch(model, varied, f, 20.0, "B", comfort=True)
+    default = sweep(model, varied, f, 20.0, "B", comfort=True, chunk=4)
+    here = sweep(model, varied, f, 20.0, "B", comfort=True, chunk=4, local="process")
+    try:
+        import dask.distributed  # noqa: F401
+        assert default.where == "a local Dask cluster (1 thread)"
+    except ImportError:
+        assert default.where == "this process"
+    assert here.where == "this process"
+    for r in (default, here):
+        np.testing.assert_array_equal(r.values, grid)
+        np.testing.assert_array_equal(r.rms, rms)
+        np.testing.assert_array_equal(r.comfort, av)
+
+
+def test_without_dask_a_sweep_runs_here_and_a_scheduler_names_the_extra(model, monkeypatch):
+    from isoride.core.errors import MissingDependency
+    from isoride.studies import distributed
+
+    def missing():
+        raise MissingDependency("a Dask cluster needs dask.distributed, which is not installed: "
+                                "pip install 'isoride[distributed]'")
+
+    monkeypatch.setattr(distributed, "_dask", missing)
+    f = np.geomspace(0.5, 50.0, 30)
+    varied = parse_varied(model, ["c_r=400:900:3"])
+    r = sweep(model, varied, f, 20.0, "A", chunk=2)
+    assert r.where == "this process"
+    np.testing.assert_array_equal(r.rms, _one_batch(model, varied, f, 20.0, "A")[1])
+    with pytest.raises(MissingDependency, match=r"isoride\[distributed\]"):
+        sweep(model, varied, f, 20.0, "A", scheduler="tcp://127.0.0.1:8786")
+    with pytest.raises(MissingDependency, match=r"isoride\[distributed\]"):
+        sweep(model, varied, f, 20.0, "A", local="dask")
+
+
+def test_a_model_without_a_config_document_sweeps_here_not_on_a_cluster(model):
+    """In this process (and its local cluster) the chunks use the model object itself; a
+    cluster's workers need the config document to rebuild it from."""
+    import dataclasses
+
+    from isoride.model import Model
+    from isoride.studies.distributed import model_spec
+
+    bare = Model(dataclasses.replace(model.with_values(c_r=700.0).config, raw={}))
+    f = np.geomspace(0.5, 50.0, 30)
+    varied = parse_varied(bare, ["iso1_ky=1x:2x:3"])
+    np.testing.assert_array_equal(sweep(bare, varied, f, 20.0, "A", chunk=2).rms,
+                                  _one_batch(bare, varied, f, 20.0, "A")[1])
+    with pytest.raises(InputError, match="no config document"):
+        model_spec(bare)
+
+
+def _main(capsys, monkeypatch, *argv, env=None):
+    from isoride.cli.main import main
+
+    monkeypatch.delenv("ISORIDE_SCHEDULER", raising=False)
+    for k, v in (env or {}).items():
+        monkeypatch.setenv(k, v)
+    try:
+        rc = main(list(argv))
+    except SystemExit as exc:
+        rc = exc.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _closed_port():
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]          # nothing listens there once the socket is closed
+
+
+@pytest.mark.parametrize("address,message", [
+    ("127.0.0.1:8786", r"looks like tcp://HOST:PORT, got '127\.0\.0\.1:8786'"),
+    ("tcp://127.0.0.1:port", "looks like tcp://HOST:PORT"),
+    ("tcp://127.0.0.1:70000", "the port must be from 1 to 65535"),
+    ("http://127.0.0.1:8786", "the scheme must be one of tcp"),
+    ("tcp://:8786", "looks like tcp://HOST:PORT"),
+    ("closed", "cannot reach the Dask scheduler at tcp://127.0.0.1:[0-9]+: connection refused"),
+])
+@pytest.mark.parametrize("via", ["option", "environment"])
+def test_cli_sweep_bad_scheduler_is_one_line_and_status_2(capsys, monkeypatch, address, message, via):
+    pytest.importorskip("dask.distributed", reason="the distributed extra is not installed")
+    import re
+
+    if address == "closed":
+        address = f"tcp://127.0.0.1:{_closed_port()}"
+    argv = ["sweep", "kaul2019", "--vary", "c_r=400:900:2", "--points", "8"]
+    if via == "option":
+        rc, out, err = _main(capsys, monkeypatch, *argv, "--scheduler", address)
+    else:
+        rc, out, err = _main(capsys, monkeypatch, *argv, env={"ISORIDE_SCHEDULER": address})
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and out == "" and len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("isoride: error: ") and re.search(message, lines[0]), lines[0]
+
+
+def test_cli_sweep_workers_of_the_local_cluster(capsys, monkeypatch):
+    pytest.importorskip("dask.distributed", reason="the distributed extra is not installed")
+    rc, out, err = _main(capsys, monkeypatch, "sweep", "kaul2019", "--vary", "c_r=400:900:3", "--points", "20",
+                         "--workers", "2")
+    assert rc == 0, err
+    assert "on a local Dask cluster (2 threads)" in out.splitlines()[0]
+    rc, out, err = _main(capsys, monkeypatch, "sweep", "kaul2019", "--vary", "c_r=400:900:3", "--workers", "0")
+    assert rc == 2 and "--workers" in err

@@ -190,18 +190,24 @@ def cmd_report(args):
 def cmd_sweep(args):
     import time
 
+    from ..studies.distributed import resolve_scheduler
     from ..studies.sweep import parse_varied, sweep
 
+    remote = resolve_scheduler(args.scheduler) is not None      # a bad address: refused first
+    threads = resolve_threads(args.threads)                      # and a bad $ISORIDE_THREADS
+    if remote or (args.threads is None and args.workers):
+        # A cluster's workers count their own cores, and the threads of a local cluster share
+        # these (sweep's default): only an explicit --threads travels.
+        threads = args.threads
     model = load_model(args)
     varied = parse_varied(model, args.vary)
-    threads = resolve_threads(args.threads)
     t0 = time.perf_counter()
     r = sweep(model, varied, _grid(args), args.speed, _road(args), threads=threads, route=args.route,
-              comfort=args.comfort)
+              comfort=args.comfort, scheduler=args.scheduler, workers=args.workers)
     dt = time.perf_counter() - t0
     n = r.values.shape[0]
     lines = [f"{n} parameter sets x {args.points} frequencies in {dt:.2f} s "
-             f"({n * args.points / dt:.3g} points/s), {r.road} at {args.speed:g} m/s"]
+             f"({n * args.points / dt:.3g} points/s) on {r.where}, {r.road} at {args.speed:g} m/s"]
     unit = {p.name: p.unit for p in model.parameters}
 
     def at(k):
@@ -340,6 +346,9 @@ def register(command, with_config):
                    help="threads, at most the available cores (default $ISORIDE_THREADS or every core)")
     p.add_argument("--route", choices=ROUTES, default="auto")
     p.add_argument("--comfort", action="store_true", help="also the ISO 2631-1 seat value a_v of each set")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="a running Dask scheduler (default $ISORIDE_SCHEDULER, else a local in-process cluster)")
+    p.add_argument("--workers", type=positive_int, default=None, help="threads of the local cluster (default 1)")
     road(p)
     grid(p)
     outputs(p)

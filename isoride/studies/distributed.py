@@ -1,29 +1,44 @@
-"""Batches of designs evaluated on Dask: an in-process local cluster by default, or an
-existing ``dask.distributed`` cluster named by ``--scheduler tcp://HOST:PORT`` or
-``$ISORIDE_SCHEDULER``.
+"""Batches of designs and parameter sets evaluated on Dask: an in-process local cluster by
+default, or an existing ``dask.distributed`` cluster named by ``--scheduler tcp://HOST:PORT``
+or ``$ISORIDE_SCHEDULER``. ``isoride optimize`` (populations) and ``isoride sweep`` (grids)
+both run here.
 
-A batch (B, ...) is cut into fixed-size chunks; each chunk is one task. Tasks carry a small
-picklable description of the work (the config and study documents, not a model): each
-worker builds the model once, loading or compiling the C kernel into its own cache, and
-keeps it. Results stream back as they complete (``as_completed``) and are placed by chunk
-index, so at most the finished results are held, and the answer does not depend on the
-number of workers or the order tasks finish in. Without Dask installed and no scheduler
-asked for, the chunks run in this process, with the same results.
+A batch (B, ...) is cut into fixed-size chunks; each chunk is one task. On a cluster, tasks
+carry a small picklable description of the work (the config and study documents, not a
+model): each worker builds the model once, loading or compiling the C kernel into its own
+cache, and keeps it. In this process (the local cluster's threads, or no Dask) tasks name the
+caller's own model or study object (:class:`LocalRef`). Results stream back as they complete
+(``as_completed``) and are placed by chunk index, so the answer does not depend on the number
+of workers or the order tasks finish in. At most a few tasks per worker thread are in flight
+at a time (:meth:`Pool.imap_rows`): the next chunk is submitted as one comes back, so a batch
+of any size holds the scheduler and the workers to a bounded number of chunks. Without Dask
+installed and no scheduler asked for, the chunks run in this process, with the same results;
+with a scheduler (or ``local="dask"``) asked for, a missing Dask is a one-line
+:class:`~isoride.core.errors.MissingDependency` naming the ``distributed`` extra.
 """
 from __future__ import annotations
 
+import itertools
+import logging
 import os
+import re
+import socket
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
 from ..core.errors import InputError, MissingDependency
 
-__all__ = ["SCHEDULER_ENV", "ModelSpec", "StudySpec", "Pool", "resolve_scheduler", "study_spec", "model_spec"]
+__all__ = ["SCHEDULER_ENV", "ModelSpec", "StudySpec", "Pool", "resolve_scheduler", "study_spec", "model_spec",
+           "LocalRef", "evaluate_chunk", "sweep_chunk"]
 
 SCHEDULER_ENV = "ISORIDE_SCHEDULER"
 DEFAULT_CHUNK = 256
+IN_FLIGHT_PER_THREAD = 2          # tasks queued per worker thread: busy workers, bounded memory
+CONNECT_TIMEOUT_S = 20
+SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+_ADDRESS = re.compile(r"(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://(?P<host>\[[0-9A-Fa-f:.]+\]|[^\s/:\[\]]+)"
+                      r":(?P<port>[0-9]+)")
 
 
 @dataclass(frozen=True)
@@ -56,8 +71,20 @@ class StudySpec:
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+@dataclass(frozen=True)
+class LocalRef:
+    """A model or study held by this process (:meth:`Pool.handle`): what the in-process cluster's
+    worker threads and this process use, so that they compute with the very object given,
+    also one built without a config document."""
+
+    key: int
+
+
 def model_spec(model) -> ModelSpec:
     cfg = model.config
+    if not cfg.raw:
+        raise InputError(f"the model {cfg.name!r} has no config document for a Dask cluster's workers "
+                         "to rebuild it from: load it from a config file")
     return ModelSpec(cfg.raw, cfg.source, rigid=not model.topology.isolated and bool(cfg.raw.get("isolators")))
 
 
@@ -66,9 +93,13 @@ def study_spec(study) -> StudySpec:
 
 
 _BUILT = {}
+_LOCAL = {}
+_LOCAL_KEYS = itertools.count()
 
 
-def _build_model(spec: ModelSpec):
+def _build_model(spec):
+    if isinstance(spec, LocalRef):
+        return _LOCAL[spec.key]
     key = ("model", spec.token())
     if key not in _BUILT:
         from ..core.config import parse_config
@@ -80,7 +111,9 @@ def _build_model(spec: ModelSpec):
     return _BUILT[key]
 
 
-def _build_study(spec: StudySpec):
+def _build_study(spec):
+    if isinstance(spec, LocalRef):
+        return _LOCAL[spec.key]
     key = ("study", spec.token())
     if key not in _BUILT:
         from .study import parse_study
@@ -89,31 +122,69 @@ def _build_study(spec: StudySpec):
     return _BUILT[key]
 
 
-def evaluate_chunk(spec: StudySpec, X):
+def evaluate_chunk(spec, X):
     """Objectives and margins of the designs ``X`` of one chunk (runs on a worker)."""
     e = _build_study(spec).evaluate(X)
     return e.objectives, e.margins
 
 
-def sweep_chunk(spec: ModelSpec, P, f_hz, speed, road, comfort, route):
-    """rms (B, n) and, with ``comfort``, a_v (B,) of one chunk of parameter sets."""
+def sweep_chunk(spec, P, f_hz, speed, road, comfort, route, threads=None):
+    """rms (B, n) and, with ``comfort``, a_v (B,) of one chunk of parameter sets.
+
+    ``threads`` is the kernel's thread count on the worker (None: the worker's
+    ``$ISORIDE_THREADS`` or its cores; always clamped to the cores the worker may use).
+    """
     model = _build_model(spec)
-    rms = model.psd(f_hz, speed, road, params=P, rms_only=True, route=route).rms
+    rms = model.psd(f_hz, speed, road, params=P, rms_only=True, route=route, threads=threads).rms
     av = None
     if comfort:
         from ..analysis.comfort import comfort_batch
 
-        av = comfort_batch(model, P, speed, road, route=route)
+        av = comfort_batch(model, P, speed, road, route=route, threads=threads)
     return rms, av
 
 
 def resolve_scheduler(scheduler=None):
-    """The scheduler address to use: ``scheduler``, else ``$ISORIDE_SCHEDULER``, else None (local)."""
+    """The scheduler address to use: ``scheduler``, else ``$ISORIDE_SCHEDULER``, else None (local).
+
+    Raises
+    ------
+    InputError
+        For anything but ``SCHEME://HOST:PORT`` with a Dask scheme (tcp, tls, ws, wss, ucx) and
+        a port from 1 to 65535; checked here, before anything slow starts.
+    """
     if scheduler is None:
         scheduler = os.environ.get(SCHEDULER_ENV, "").strip() or None
-    if scheduler is not None and (not isinstance(scheduler, str) or "://" not in scheduler):
-        raise InputError(f"a scheduler address looks like tcp://HOST:PORT, got {scheduler!r}")
-    return scheduler
+    if scheduler is None:
+        return None
+    shape = f"a scheduler address looks like tcp://HOST:PORT, got {scheduler!r}"
+    if not isinstance(scheduler, str):
+        raise InputError(shape)
+    m = _ADDRESS.fullmatch(scheduler.strip())
+    if m is None:
+        raise InputError(shape)
+    if m["scheme"].lower() not in SCHEMES:
+        raise InputError(f"{shape}: the scheme must be one of {', '.join(SCHEMES)}")
+    if not 1 <= int(m["port"]) <= 65535:
+        raise InputError(f"{shape}: the port must be from 1 to 65535")
+    return scheduler.strip()
+
+
+def _reachable(address, timeout=CONNECT_TIMEOUT_S):
+    """An :class:`InputError` now, not after the client's retries, where nothing listens at
+    ``address`` or its host does not resolve (TCP-based schemes)."""
+    m = _ADDRESS.fullmatch(address)
+    if m["scheme"].lower() not in ("tcp", "tls", "ws", "wss"):
+        return
+    host = m["host"].strip("[]")
+    try:
+        socket.create_connection((host, int(m["port"])), timeout=timeout).close()
+    except socket.gaierror as exc:
+        raise InputError(f"cannot reach the Dask scheduler at {address}: unknown host {host!r} "
+                         f"({exc.strerror or exc})") from None
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc)).lower()
+        raise InputError(f"cannot reach the Dask scheduler at {address}: {reason}") from None
 
 
 def _dask():
@@ -139,25 +210,33 @@ class Pool:
     chunk : int
         Rows per task. Fixed, so the results do not depend on the worker count.
     local : {"auto", "dask", "process"}
-        For no scheduler: "dask" insists on the in-process cluster, "process" skips it.
+        For no scheduler: "auto" uses the in-process cluster where Dask is installed and this
+        process where not; "dask" insists on the cluster (a missing Dask is then a
+        :class:`~isoride.core.errors.MissingDependency`); "process" skips it.
     """
 
     def __init__(self, scheduler=None, workers=None, chunk=DEFAULT_CHUNK, local="auto"):
         if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
             raise InputError(f"chunk must be a positive integer, got {chunk!r}")
+        if local not in ("auto", "dask", "process"):
+            raise InputError(f"local must be 'auto', 'dask' or 'process', got {local!r}")
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise InputError(f"workers must be a positive integer, got {workers!r}")
         self.address = resolve_scheduler(scheduler)
         self.workers = workers or 1
         self.chunk = chunk
         self.local = local
         self.client = None
         self._cluster = None
+        self._refs = {}                         # id(obj) -> its key in _LOCAL
 
     def __enter__(self):
         if self.address is not None:
             distributed = _dask()
+            _reachable(self.address)
             try:
-                self.client = distributed.Client(self.address, timeout="20s")
-            except (OSError, TimeoutError) as exc:
+                self.client = distributed.Client(self.address, timeout=f"{CONNECT_TIMEOUT_S}s")
+            except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"cannot reach the Dask scheduler at {self.address}: {exc}") from None
         elif self.local != "process":
             try:
@@ -166,18 +245,43 @@ class Pool:
                 if self.local == "dask":
                     raise
                 return self
-            self._cluster = distributed.LocalCluster(processes=False, n_workers=1,
-                                                     threads_per_worker=self.workers,
-                                                     dashboard_address=None)
+            # A task's error comes back to this process as the exception itself; the cluster's
+            # own log of it ("Compute Failed" and the arguments) would only repeat it on stderr.
+            # No dashboard, and the scheduler's HTTP routes on a free loopback port: not 8787,
+            # which a cluster on this machine may hold (a warning on stderr otherwise).
+            self._cluster = distributed.LocalCluster(
+                processes=False, n_workers=1, threads_per_worker=self.workers, dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
             self.client = distributed.Client(self._cluster)
         return self
 
     def __exit__(self, *exc):
+        for key in self._refs.values():
+            _LOCAL.pop(key, None)
+        self._refs = {}
         if self.client is not None:
             self.client.close()
         if self._cluster is not None:
             self._cluster.close()
         self.client = self._cluster = None
+
+    @property
+    def in_process(self) -> bool:
+        """True where the chunks run in this process (its own threads or the caller's)."""
+        return self.client is None or self._cluster is not None
+
+    def handle(self, obj, spec):
+        """What a task names ``obj`` (a model or study) by: in this process a
+        :class:`LocalRef` to the object itself (held until the pool closes), on a cluster
+        ``spec(obj)``, the document its workers rebuild it from."""
+        if not self.in_process:
+            return spec(obj)
+        key = self._refs.get(id(obj))          # the id stays valid: _LOCAL holds the object
+        if key is None:
+            key = self._refs[id(obj)] = next(_LOCAL_KEYS)
+            _LOCAL[key] = obj
+        return LocalRef(key)
 
     @property
     def where(self) -> str:
@@ -187,30 +291,99 @@ class Pool:
             return f"a local Dask cluster ({self.workers} thread{'s' if self.workers > 1 else ''})"
         return f"the Dask cluster at {self.address}"
 
-    def map_rows(self, func, spec, rows, *args):
-        """``func(spec, rows[chunk], *args)`` for every chunk, results in chunk order.
+    def _in_flight(self) -> int:
+        """How many tasks to keep submitted: a few per worker thread of the cluster."""
+        if self._cluster is not None:
+            threads = self.workers
+        else:
+            try:
+                threads = sum(self.client.nthreads().values())
+            except Exception:       # noqa: BLE001 - a count for pacing only; the tasks will tell
+                threads = 1
+        return IN_FLIGHT_PER_THREAD * max(1, threads)
 
-        ``func`` returns a tuple of arrays (or None) with the chunk's rows first; the results
-        are concatenated per position.
+    def imap_rows(self, func, spec, rows, *args):
+        """``(start, func(spec, rows[start:start + chunk], *args))`` for every chunk, as each
+        finishes (in chunk order in this process, in completion order on Dask).
+
+        At most :meth:`_in_flight` tasks are submitted at a time: the next chunk goes out as one
+        comes back, so the scheduler and workers hold a bounded number of chunks and results
+        whatever the batch size. A task's exception is raised here; the chunks still queued are
+        cancelled.
         """
         rows = np.asarray(rows)
-        starts = list(range(0, rows.shape[0], self.chunk))
-        parts = [None] * len(starts)
+        starts = range(0, rows.shape[0], self.chunk)
         if self.client is None:
-            for i, s in enumerate(starts):
-                parts[i] = func(spec, rows[s:s + self.chunk], *args)
-        else:
-            distributed = _dask()
-            # The spec travels with each task (it is small): a worker lost mid-run then costs a
-            # retry of its chunks, not the loss of scattered data every task depends on.
-            futures = {self.client.submit(func, spec, rows[s:s + self.chunk], *args, pure=False, retries=2): i
-                       for i, s in enumerate(starts)}
-            for fut in distributed.as_completed(futures):
-                parts[futures[fut]] = fut.result()
+            for s in starts:
+                yield s, func(spec, rows[s:s + self.chunk], *args)
+            return
+        distributed = _dask()
+        todo = iter(starts)
+        pending = {}
+
+        def submit():
+            s = next(todo, None)
+            if s is not None:
+                # The spec travels with each task (it is small): a worker lost mid-run costs the
+                # rerun of its chunks (the scheduler reassigns them), not the loss of scattered
+                # data every task depends on.
+                fut = self.client.submit(func, spec, rows[s:s + self.chunk], *args, pure=False)
+                pending[fut] = s
+                return fut
+            return None
+
+        first = [f for f in (submit() for _ in range(self._in_flight())) if f is not None]
+        queue = distributed.as_completed(first)
+        try:
+            for fut in queue:
+                s = pending.pop(fut)
+                result = fut.result()
                 fut.release()
-        return tuple(None if parts[0][k] is None else np.concatenate([p[k] for p in parts])
-                     for k in range(len(parts[0])))
+                nxt = submit()
+                if nxt is not None:
+                    queue.add(nxt)
+                yield s, result
+        finally:
+            if pending:
+                self.client.cancel(list(pending))
+
+    def map_rows(self, func, spec, rows, *args):
+        """``func(spec, rows[chunk], *args)`` for every chunk, results in row order.
+
+        ``func`` returns a tuple of arrays (or None) with the chunk's rows first; each position
+        is written into one array of all the rows as its chunks arrive (no list of parts to
+        concatenate), so the answer is the same whatever the order chunks finish in.
+        """
+        rows = np.asarray(rows)
+        n = rows.shape[0]
+        if n == 0:
+            return func(spec, rows, *args)
+        out = None
+        for s, part in self.imap_rows(func, spec, rows, *args):
+            if out is None:
+                out = [None if p is None else np.empty((n, *np.shape(p)[1:]), dtype=np.asarray(p).dtype)
+                       for p in part]
+            for k, p in enumerate(part):
+                if (p is None) != (out[k] is None):
+                    raise TypeError(f"{getattr(func, '__name__', func)}: result {k} is None for some "
+                                    "chunks and an array for others")
+                if p is not None:
+                    out[k][s:s + len(p)] = p
+        return tuple(out)
 
     def evaluate(self, study, X):
         """(objectives, margins) of the designs ``X`` (B, n_var) of ``study``."""
-        return self.map_rows(evaluate_chunk, study_spec(study), X)
+        return self.map_rows(evaluate_chunk, self.handle(study, study_spec), X)
+
+    def sweep(self, model, P, f_hz, speed, road, comfort, route, threads=None):
+        """(rms (B, n), a_v (B,) or None) of the parameter sets ``P`` (B, P) of ``model``.
+
+        ``threads=None`` on a local cluster of several threads shares this process's cores
+        among them (each chunk's kernel gets ``cores // workers``, at least 1).
+        """
+        if threads is None and self._cluster is not None and self.workers > 1:
+            from ..kernels.threads import default_threads
+
+            threads = max(1, default_threads() // self.workers)
+        return self.map_rows(sweep_chunk, self.handle(model, model_spec), P, f_hz, speed, road, comfort,
+                             route, threads)

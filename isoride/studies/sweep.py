@@ -74,6 +74,7 @@ class SweepResult:
     speed: float
     road: str
     comfort: np.ndarray | None = None   # (B,): ISO 2631-1 total a_v at the seat, m/s²
+    where: str | None = None            # where the chunks ran (Pool.where)
 
     def best(self, dof: str) -> int:
         """Index of the set with the lowest rms of ``dof``."""
@@ -91,11 +92,24 @@ class SweepResult:
 
 
 def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto",
-          comfort=False, scheduler=None) -> SweepResult:
+          comfort=False, scheduler=None, workers=None, chunk=None, local="auto") -> SweepResult:
     """RMS acceleration of every DOF for each combination of the ``varied`` values; with
-    ``comfort``, the ISO 2631-1 total a_v at the config's seat as well. With ``scheduler``
-    (``tcp://HOST:PORT``, default ``$ISORIDE_SCHEDULER``) the sets are evaluated in chunks on
-    that Dask cluster (:mod:`isoride.studies.distributed`)."""
+    ``comfort``, the ISO 2631-1 total a_v at the config's seat as well.
+
+    The sets are evaluated in chunks of ``chunk`` rows (default
+    :data:`~isoride.studies.distributed.DEFAULT_CHUNK`) through a
+    :class:`~isoride.studies.distributed.Pool`: an in-process local Dask cluster of ``workers``
+    threads by default, the Dask cluster at ``scheduler`` (``tcp://HOST:PORT``, default
+    ``$ISORIDE_SCHEDULER``), or this process (``local="process"``, and where Dask is not
+    installed). Each set's numbers do not depend on the chunk it is in: every way gives the same
+    result, in the grid's order, as one batch in this process. Results are placed as chunks
+    finish, so only the (B, n) answer is held whole, and a large sweep never needs the memory
+    of a single batched call. ``threads`` is each chunk's kernel thread count (None: each
+    worker's ``$ISORIDE_THREADS`` or its cores).
+    """
+    from .distributed import DEFAULT_CHUNK, Pool, resolve_scheduler
+
+    resolve_scheduler(scheduler)            # a malformed address is refused before the grid is built
     names = tuple(varied)
     unknown = [n for n in names if n not in model.parameter_names]
     if unknown or not names:
@@ -113,20 +127,17 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
         at = ", ".join(f"{n} = {v:g}" for n, v in zip(names, grid[k]))
         more = f"; {len(problems) - 1} more sets are invalid" if len(problems) > 1 else ""
         raise InputError(f"sweep: set {k} ({at}): {message}{more}")
-    from .distributed import Pool, model_spec, resolve_scheduler, sweep_chunk
+    from ..analysis.roads import road_spectrum
+    from ..kernels.options import check_route
+    from ..kernels.system import check_frequencies, check_speed
+    from ..kernels.threads import resolve_threads
 
-    if resolve_scheduler(scheduler) is not None:
-        from ..analysis.roads import road_spectrum
-        from ..kernels.system import check_frequencies, check_speed
-
-        f, v, label = check_frequencies(f_hz), check_speed(speed), road_spectrum(road).label
-        with Pool(scheduler=scheduler) as pool:
-            rms, av = pool.map_rows(sweep_chunk, model_spec(model), P, f, v, road, comfort, route)
-        return SweepResult(names, grid, rms, model.dofs, v, label, av)
-    res = model.psd(f_hz, speed, road, params=P, rms_only=True, threads=threads, route=route)
-    av = None
-    if comfort:
-        from ..analysis.comfort import comfort_batch
-
-        av = comfort_batch(model, P, speed, road, threads=threads)
-    return SweepResult(names, grid, res.rms, model.dofs, float(speed), res.road.label, av)
+    # Checked here, once, so that bad input is refused before any cluster starts.
+    f, v, label, route = check_frequencies(f_hz), check_speed(speed), road_spectrum(road).label, check_route(route)
+    if threads is not None:
+        resolve_threads(threads)
+    with Pool(scheduler=scheduler, workers=workers, chunk=DEFAULT_CHUNK if chunk is None else chunk,
+              local=local) as pool:
+        rms, av = pool.sweep(model, P, f, v, road, comfort, route, threads)
+        where = pool.where
+    return SweepResult(names, grid, rms, model.dofs, v, label, av if comfort else None, where)
