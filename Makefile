@@ -42,13 +42,16 @@ test: $(STAMP) browser
 demo: $(STAMP)
 	$(VENV)/bin/isoride report kaul2019 --targets models/targets/paper-table1.toml --out report
 
-## The benchmark; results in build/bench/results.json (the committed tree stays clean).
+## The benchmarks; results in build/bench/results.json (PSD routes) and build/bench/optimize.json
+## (layout studies: batched designs/s, exact-gradient polish); the committed tree stays clean.
 bench: $(STAMP)
 	$(PY) bench/run.py --out build/bench/results.json
+	$(PY) bench/optimize.py --out build/bench/optimize.json
 
-## The benchmark, rewriting the committed bench/results.json (the README's figures).
+## The benchmarks, rewriting the committed bench/results.json and bench/optimize.json (the README's figures).
 bench-update: $(STAMP)
 	$(PY) bench/run.py --out bench/results.json
+	$(PY) bench/optimize.py --out bench/optimize.json
 
 ## The stand-alone C example: parameters from the shipped config, then one cc command.
 example: $(STAMP)

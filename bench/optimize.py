@@ -1,7 +1,12 @@
 """Layout-study benchmark: designs evaluated per second, batched against a per-design loop,
 and the exact-gradient polish against finite differences.
 
-    .venv/bin/python bench/optimize.py [--designs 256] [--out bench/optimize.json]
+    .venv/bin/python bench/optimize.py [--designs 256] [--loop 32] [--quick] [--out FILE]
+
+``make bench`` runs it after ``bench/run.py`` and writes ``build/bench/optimize.json`` beside
+``build/bench/results.json``; ``make bench-update`` writes the committed ``bench/optimize.json``.
+Under a minute on the 2-core development machine; ``--quick`` (32 designs, a loop of 4) is a
+smoke run of a few seconds plus the polish.
 
 1. A full objective set on the four-isolator layout (kaul2019's [engine] table added): the
    worst engine-order force on the frame over 100 rpm points, the seat's ISO 2631-1 a_v and
@@ -16,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import sys
 import time
 from pathlib import Path
@@ -63,10 +70,18 @@ def per_design(model, P):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--designs", type=int, default=256)
-    ap.add_argument("--loop", type=int, default=32, help="designs in the per-design loop")
-    ap.add_argument("--out", default=None)
+    ap.add_argument("--designs", type=int, default=None, help="designs in the batch (default 256)")
+    ap.add_argument("--loop", type=int, default=None, help="designs in the per-design loop (default 32)")
+    ap.add_argument("--quick", action="store_true", help="32 designs and a loop of 4 (a smoke run)")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="results file (`make bench`: build/bench/optimize.json; `make bench-update`: "
+                         "bench/optimize.json); default: stdout only")
     args = ap.parse_args(argv)
+    args.designs = args.designs or (32 if args.quick else 256)
+    args.loop = min(args.loop or (4 if args.quick else 32), args.designs)
+    if args.designs < 4 or args.loop < 1:
+        ap.error("--designs must be at least 4 and --loop at least 1")
+    load_at_start = os.getloadavg()[0]
     model = four_isolator_with_engine()
     s = full_study(model)
     lo, hi = s.bounds()
@@ -99,10 +114,16 @@ def main(argv=None):
                       "seconds": time.perf_counter() - t}
     runs["time_ratio"] = runs["finite_differences"]["seconds"] / runs["exact"]["seconds"]
     result["polish"] = runs
+    result["settings"] = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+                          "load_average_at_start": load_at_start}
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:
-        Path(args.out).write_text(text + "\n")
+        from isoride.core.output import write_text_atomic
+
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(args.out, text + "\n")
+        print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":
