@@ -1,8 +1,9 @@
 """The catalogue of quantities a layout study can minimise or bound.
 
 Each quantity is a small function over a batch of parameter sets (B, P) returning (B,)
-values, and, where it is smooth, an exact gradient at one set through the generated matrix
-sensitivities (:meth:`isoride.Model.matrix_jacobians`):
+values, and an exact gradient at one set through the generated sensitivities of the matrices
+(:meth:`isoride.Model.matrix_jacobians`) and of the signal matrices, the engine-load matrix B
+and the output matrices Cq, Cv, Ca, Du, Dud (:meth:`isoride.Model.signal_jacobians`):
 
 - ``seat_av``: ISO 2631-1 total a_v at the seat on an ISO 8608 road at a speed (m/s²);
 - ``rms_acc``: rms acceleration of one DOF on that road (m/s² or rad/s²);
@@ -20,12 +21,18 @@ sensitivities (:meth:`isoride.Model.matrix_jacobians`):
 - ``sag``: the largest static deflection of the isolators under gravity, along their axes (m;
   :func:`isoride.analysis.static.static`).
 
-The last three have no exact gradient (the output matrices' sensitivities are not derived):
-a study using them is optimised without the gradient polish.
-
 Frequency-domain gradients follow dT/dp = Z^-1 (dR/dp - dZ/dp T) with Z = K - w^2 M + i w C,
 R = Khat + i w Chat; eigenvalue gradients d(w^2) = phi^T (dK - w^2 dM) phi for mass-normalised
-shapes; the compliance's dc/dp = -u^T dK u with u = K^-1 g.
+shapes; the compliance's dc/dp = -u^T dK u with u = K^-1 g. A named output Y = Cy X + D U, with
+Cy = Cq + i w Cv - w^2 Ca and D = Du + i w Dud, has dY = dCy X + Cy dX + dD U, dX = Z^-1 (dR U
+- dZ X) (taken as the adjoint: Cy dX = lambda (dR U - dZ X), lambda = Cy Z^-1); the engine's
+orders are fixed forcing phasors (they depend on the rpm, not on the parameters). The static
+deflection q = K^-1 F under the gravity load F = -g M t has dq = K^-1 (dF - dK q), dF = -g dM t.
+A largest value (of the isolators' sag, or of the engine-order force over the rpm grid and the
+orders) is differentiated at the active maximum, as ``band_clearance`` is at the nearest mode:
+the gradient is one-sided where two entries tie. The force's peak magnitude (the semi-major axis
+of its ellipse, :func:`isoride.analysis.engine.peak_magnitude`) is not differentiable where the
+force turns in a circle (vx^2 + vy^2 = 0); the term of that kink is taken as zero there.
 """
 from __future__ import annotations
 
@@ -257,24 +264,108 @@ def _ratio_gradient(q, model, p, indices):
     return r, np.array([(1 / p[b] if k == a else 0.0) - (r / p[b] if k == b else 0.0) for k in indices])
 
 
-# --- engine orders, named outputs, statics (no gradients) --------------------------------
+# --- engine orders, named outputs, statics ---------------------------------------------
 
-def _frame_force_values(q, model, P, cache):
-    from ..analysis.engine import peak_magnitude
+def _signal_setup(model, p):
+    """Signal matrices (:func:`isoride.analysis.transfer.signal_matrices`), the matrix and the
+    signal-matrix sensitivities, and the output names, at one parameter set."""
+    from ..analysis.transfer import output_signals, signal_matrices
 
+    mats = signal_matrices(model, p)
+    return mats, model.matrix_jacobians(p), model.signal_jacobians(p), [s.name for s in output_signals(model)]
+
+
+def _output_response(mats, J, S, rows, cols, w, U, indices):
+    """Outputs ``rows`` Y (N, m, c) = Cy Z^-1 R U + D U at w (N,) rad/s, and dY (len(indices), N, m, c).
+
+    R = Bk + i w Bc and D = Du + i w Dud restricted to the input columns ``cols``; U (N, len(cols), c)
+    the input phasors per frequency (fixed: they do not depend on the parameters).
+    """
+    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
+    W = w[:, None, None]
+    Z = K[None] - W**2 * M[None] + 1j * W * C[None]
+    R = (Bk[None][..., cols] + 1j * W * Bc[None][..., cols]) @ U             # (N, n, c)
+    X = np.linalg.solve(Z, R)
+    Cy = Cq[None, rows] + 1j * W * Cv[None, rows] - W**2 * Ca[None, rows]    # (N, m, n)
+    D = Du[rows][:, cols][None] + 1j * W * Dud[rows][:, cols][None]          # (N, m, len(cols))
+    Y = Cy @ X + D @ U
+    lam = np.swapaxes(np.linalg.solve(np.swapaxes(Z, -1, -2), np.swapaxes(Cy, -1, -2)), -1, -2)  # Cy Z^-1
+    n_in = Bk.shape[-1]
+    dY = np.empty((len(indices), *Y.shape), complex)
+    for j, k in enumerate(indices):
+        dZ = J.K[k][None] - W**2 * J.M[k][None] + 1j * W * J.C[k][None]
+        dBk = np.concatenate([J.Khat[k], S.B[k]], axis=-1)                   # d [Khat, B]
+        dBc = np.concatenate([J.Chat[k], np.zeros((K.shape[0], n_in - J.Chat.shape[-1]))], axis=-1)
+        dR = (dBk[None][..., cols] + 1j * W * dBc[None][..., cols]) @ U
+        dCy = S.Cq[k][None, rows] + 1j * W * S.Cv[k][None, rows] - W**2 * S.Ca[k][None, rows]
+        dD = S.Du[k][rows][:, cols][None] + 1j * W * S.Dud[k][rows][:, cols][None]
+        dY[j] = dCy @ X + lam @ (dR - dZ @ X) + dD @ U
+    return Y, dY
+
+
+def _frame_force_setup(q, model):
     lo, hi = q.options["rpm"]
     rpm = np.linspace(lo, hi, q.options["points"])
     mount = q.options["mount"]
     names = ["frame_fx", "frame_fy"] if mount == "frame" else [f"{mount}_fx", f"{mount}_fy"]
+    return rpm, names
+
+
+def _kept_orders(q, orders):
+    order = q.options["order"]
+    return np.arange(len(orders)) if order == "all" else np.flatnonzero(np.isclose(orders, float(order)))
+
+
+def _frame_force_values(q, model, P, cache):
+    from ..analysis.engine import peak_magnitude
+
+    rpm, names = _frame_force_setup(q, model)
     r = model.engine_response(rpm, outputs=names, params=P)
     mag = peak_magnitude(r.values[..., 0], r.values[..., 1])          # (B, R, n_orders)
-    order = q.options["order"]
-    if order != "all":
-        keep = np.flatnonzero(np.isclose(r.orders, float(order)))
-        mag = mag[..., keep]
+    mag = mag[..., _kept_orders(q, r.orders)]
     if q.options["statistic"] == "max":
         return mag.max(axis=(-2, -1)) if mag.size else np.zeros(P.shape[0])
     return np.sqrt(np.mean(np.sum(mag**2, -1), -1))
+
+
+def _peak_magnitude_sensitivity(vx, vy, dvx, dvy):
+    """peak_magnitude(vx, vy) and its derivative, from the phasors' derivatives (leading axis)."""
+    from ..analysis.engine import peak_magnitude
+
+    mag = peak_magnitude(vx, vy)
+    c2 = vx * vx + vy * vy
+    a = np.abs(c2)
+    ds = 2 * np.real(np.conj(vx) * dvx + np.conj(vy) * dvy)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        da = np.where(a > 0, np.real(np.conj(c2) * 2 * (vx * dvx + vy * dvy)) / np.where(a > 0, a, 1), 0.0)
+        dmag = np.where(mag > 0, 0.25 * (ds + da) / np.where(mag > 0, mag, 1), 0.0)
+    return mag, dmag
+
+
+def _frame_force_gradient(q, model, p, indices):
+    from ..analysis.engine import shaking_orders
+
+    rpm, names = _frame_force_setup(q, model)
+    orders, amp = shaking_orders(model.engine)
+    keep = _kept_orders(q, orders)
+    if keep.size == 0:
+        return 0.0, np.zeros(len(indices))
+    mats, J, S, outs = _signal_setup(model, p)
+    rows = [outs.index(n) for n in names]
+    inputs = [s.name for s in model.inputs]
+    cols = [inputs.index(n) for n in ("engine_fx", "engine_fy", "engine_m")]
+    w_crank = 2 * np.pi * rpm / 60                                      # (R,)
+    forcing = (w_crank**2)[:, None, None] * amp[keep][None]             # (R, K, 3): rpm only
+    w = (orders[keep][None, :] * w_crank[:, None]).reshape(-1)          # order k at k rpm / 60 Hz
+    Y, dY = _output_response(mats, J, S, rows, cols, w, forcing.reshape(-1, 3)[..., None], indices)
+    mag, dmag = _peak_magnitude_sensitivity(Y[:, 0, 0], Y[:, 1, 0], dY[:, :, 0, 0], dY[:, :, 1, 0])
+    if q.options["statistic"] == "max":
+        a = int(np.argmax(mag))                                         # the active maximum
+        return float(mag[a]), dmag[:, a]
+    value = math.sqrt(np.sum(mag**2) / len(rpm))
+    if value == 0:
+        return 0.0, np.zeros(len(indices))
+    return value, (dmag @ mag) / (len(rpm) * value)
 
 
 def _rms_output_values(q, model, P, cache):
@@ -289,6 +380,34 @@ def _rms_output_values(q, model, P, cache):
     return np.sqrt(np.trapezoid(np.abs(y) ** 2 * G, f, axis=-1))
 
 
+def _rms_output_gradient(q, model, p, indices):
+    f = _grid(q)
+    v = q.options["speed"]
+    mats, J, S, outs = _signal_setup(model, p)
+    inputs = [s.name for s in model.inputs]
+    cols = [inputs.index("road_front"), inputs.index("road_rear")]
+    w = 2 * np.pi * f
+    eye = np.broadcast_to(np.eye(2), (f.size, 2, 2))                   # both road inputs, one at a time
+    H, dH = _output_response(mats, J, S, [outs.index(q.options["output"])], cols, w, eye, indices)
+    ip = model.parameter_names.index("p")
+    delay = np.exp(-1j * w * float(p[ip]) / v)
+    y = H[:, 0, 0] + H[:, 0, 1] * delay
+    dy = dH[:, :, 0, 0] + dH[:, :, 0, 1] * delay
+    for j, k in enumerate(indices):
+        if k == ip:                                                    # the rear input's delay
+            dy[j] += H[:, 0, 1] * delay * (-1j * w / v)
+    G = road_spectrum(q.options["road"]).temporal(f, v) * trapezoid_weights(f)
+    rms = math.sqrt(np.sum(G * np.abs(y) ** 2))
+    if rms == 0:
+        return 0.0, np.zeros(len(indices))
+    return rms, np.sum(G * 2 * np.real(np.conj(y) * dy), axis=-1) / (2 * rms)
+
+
+def _sag_rows(q, model, outs):
+    axes = "xy" if q.options["axis"] == "both" else q.options["axis"]
+    return [outs.index(f"iso{i}_d{a}") for i in range(1, model.topology.n_isolators + 1) for a in axes]
+
+
 def _sag_values(q, model, P, cache):
     axis = q.options["axis"]
     out = np.empty(P.shape[0])
@@ -297,6 +416,21 @@ def _sag_values(q, model, P, cache):
         d = np.abs(d) if axis == "both" else np.abs(d[:, "xy".index(axis)])
         out[b] = d.max()
     return out
+
+
+def _sag_gradient(q, model, p, indices):
+    from ..analysis.static import gravity_load
+
+    mats, J, S, outs = _signal_setup(model, p)
+    M, K, Cq = mats[0], mats[2], mats[5]
+    u = np.linalg.solve(K, gravity_load(M, model.dofs))                 # the static deflection, u = 0
+    rows = _sag_rows(q, model, outs)
+    d = Cq[rows] @ u
+    a = int(np.argmax(np.abs(d)))                                       # the active maximum
+    row, sign = rows[a], (1.0 if d[a] >= 0 else -1.0)
+    lam = np.linalg.solve(K.T, Cq[row])                                 # Cq[row] K^-1
+    grad = [S.Cq[k, row] @ u + lam @ (gravity_load(J.M[k], model.dofs) - J.K[k] @ u) for k in indices]
+    return float(abs(d[a])), sign * np.array(grad)
 
 
 # --- reading a quantity from a study ----------------------------------------------------
@@ -387,11 +521,11 @@ CATALOGUE = {
                             needs_isolated=True),
     "band_clearance": _Entry(_mode_values, _mode_gradient, "Hz", {"band": (_band, None)}),
     "ratio": _Entry(_ratio_values, _ratio_gradient, "", {"of": (None, None)}),
-    "frame_force": _Entry(_frame_force_values, None, "N",
+    "frame_force": _Entry(_frame_force_values, _frame_force_gradient, "N",
                           {"rpm": (_rpm, None), "points": (_points, 100), "order": (_order, "all"),
                            "statistic": (_choice("max", "rms"), "max"), "mount": (None, "frame")}),
-    "rms_output": _Entry(_rms_output_values, None, "", {**ROAD, "output": (None, None)}),
-    "sag": _Entry(_sag_values, None, "m", {"axis": (_choice("y", "x", "both"), "both")}, needs_isolated=True),
+    "rms_output": _Entry(_rms_output_values, _rms_output_gradient, "", {**ROAD, "output": (None, None)}),
+    "sag": _Entry(_sag_values, _sag_gradient, "m", {"axis": (_choice("y", "x", "both"), "both")}, needs_isolated=True),
 }
 COMMON = ("quantity", "name", "min", "max", "sense")
 
