@@ -26,9 +26,10 @@ LATEX_NAMES = {"M": "M", "C": "C", "K": "K", "Khat": r"\hat K", "Chat": r"\hat C
 # The exported C functions of every kernel, the one statement of their signatures: the
 # header's prototypes and the Python binding's table (generated/<topology>.py, C_FUNCTIONS)
 # are both rendered from it. An argument is (name, kind, shape): kind "size" (size_t),
-# "int", "double", "in" (const double *), "out" (double *), "out?" (double *, may be NULL);
-# an array's shape names sizes: other arguments (count, nfreq), NDOF, NINPUT, NPARAM, or
-# nrhs (1 with speed > 0, else NINPUT).
+# "int", "double", "in" (const double *), "out" (double *), "out?" (double *, may be NULL),
+# "index" (const int *); an array's shape names sizes: other arguments (count, nfreq, nin,
+# ...), NDOF, NINPUT, NPARAM, NLOAD (engine loads), NSIGNAL (named inputs: NINPUT + NLOAD),
+# rows (named outputs: NOUTPUT + 2 npoints), or nrhs (1 with speed > 0, else NINPUT).
 _COUNT = ("count", "size", ())
 _PARAMS = ("params", "in", ("count", "NPARAM"))
 _NFREQ = ("nfreq", "size", ())
@@ -47,6 +48,14 @@ C_API = (
                                 ("K", "out", ("count", "NDOF", "NDOF")), ("Khat", "out", ("count", "NDOF", "NINPUT")),
                                 ("Chat", "out", ("count", "NDOF", "NINPUT"))),
      "The same for `count` parameter vectors stored one after another; outputs likewise."),
+    ("loads", "void", (("params", "in", ("NPARAM",)), ("B", "out", ("NDOF", "NLOAD"))),
+     "B (NDOF x NLOAD, row-major): generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM."),
+    ("outputs", "void", (("params", "in", ("NPARAM",)), ("npoints", "size", ()), ("points", "in", ("npoints", 2)),
+                         ("Cq", "out", ("rows", "NDOF")), ("Cv", "out", ("rows", "NDOF")), ("Ca", "out", ("rows", "NDOF")),
+                         ("Du", "out", ("rows", "NSIGNAL")), ("Dud", "out", ("rows", "NSIGNAL"))),
+     "Output matrices for one parameter vector: rows = NOUTPUT + 2 npoints (two rows, ax and ay, per\n"
+     "sprung-body point; points (npoints, 2) from the sprung CoM, m). Cq, Cv, Ca are rows x NDOF,\n"
+     "Du, Dud rows x NSIGNAL, row-major; every entry is written."),
     ("psd_batch", "int", (_COUNT, _PARAMS, _NFREQ, _FREQ, _ROAD, ("speed", "double", ()), _S, _RMS, _THREADS),
      "Acceleration PSD on a road, for `count` parameter sets over `nfreq` frequencies f_hz (Hz):\n"
      "  S[b][k][i] = |w^2 x_i|^2 road_psd[k],  (K - w^2 M + i w C) x = (Khat + i w Chat) [1, e^{-i w p/V}, 0...]\n"
@@ -65,15 +74,26 @@ C_API = (
      "(computed by the caller, e.g. isoride.kernels.routes.modal_pairs): lam (count, NDOF, 2) holds one\n"
      "pole of each conjugate pair (re, im; every mode oscillating), res (count, 4, NDOF, NDOF) the real\n"
      "and imaginary parts of the front and rear residues [i][m], delay (count) = wheelbase/speed (s)."),
+    ("transfer_batch", "int", (_COUNT, _PARAMS, _NFREQ, _FREQ, ("npoints", "size", ()), ("points", "in", ("npoints", 2)),
+                               ("nin", "size", ()), ("in_index", "index", ("nin",)),
+                               ("nout", "size", ()), ("out_index", "index", ("nout",)),
+                               ("out", "out", ("count", "nfreq", "nout", "nin", 2)), _THREADS),
+     "Complex frequency response (interleaved re, im) between named signals, for `count` parameter sets:\n"
+     "out[b][k][y][u] = H(f_hz[k]) from input in_index[u] (0 <= . < NSIGNAL: the road inputs, then the\n"
+     "loads) to output row out_index[y] (0 <= . < rows of the outputs function at these points),\n"
+     "  H = (Cq + i w Cv - w^2 Ca) Z^-1 r + Du + i w Dud,  Z = K - w^2 M + i w C,\n"
+     "r = Khat + i w Chat (road) or B (loads). Returns 0, -1 for an empty grid or selection or an index\n"
+     "out of range, -2 when memory runs out."),
 )
 _C_TYPES = {"size": "size_t", "int": "int", "double": "double", "in": "const double *", "out": "double *",
-            "out?": "double *"}
+            "out?": "double *", "index": "const int *"}
 
 
 def c_prototype(prefix: str, function) -> str:
     """The C declaration of one :data:`C_API` entry, without the semicolon."""
     name, ret, args, _ = function
-    params = ", ".join(_C_TYPES[kind] + ("" if kind in ("in", "out", "out?") else " ") + arg for arg, kind, _ in args)
+    params = ", ".join(_C_TYPES[kind] + ("" if kind in ("in", "out", "out?", "index") else " ") + arg
+                       for arg, kind, _ in args)
     return f"{ret} {prefix}{name}({params})"
 
 

@@ -370,7 +370,7 @@ void paper_iso3_matrices(const double *params, double *M, double *C, double *K, 
     Chat[9] = c_tr;
 }
 
-const char *const paper_iso3_input_names[PAPER_ISO3_NSIGNAL_IN] = {
+const char *const paper_iso3_input_names[PAPER_ISO3_NSIGNAL] = {
     "road_front",
     "road_rear",
     "engine_fx",
@@ -610,8 +610,8 @@ void paper_iso3_outputs(const double *params, size_t npoints, const double *poin
     memset(Cq, 0, sizeof(double) * rows * PAPER_ISO3_NDOF);
     memset(Cv, 0, sizeof(double) * rows * PAPER_ISO3_NDOF);
     memset(Ca, 0, sizeof(double) * rows * PAPER_ISO3_NDOF);
-    memset(Du, 0, sizeof(double) * rows * PAPER_ISO3_NSIGNAL_IN);
-    memset(Dud, 0, sizeof(double) * rows * PAPER_ISO3_NSIGNAL_IN);
+    memset(Du, 0, sizeof(double) * rows * PAPER_ISO3_NSIGNAL);
+    memset(Dud, 0, sizeof(double) * rows * PAPER_ISO3_NSIGNAL);
     Cq[0] = 1;
     Cq[9] = 1;
     Cq[18] = 1;
@@ -797,3 +797,10 @@ void paper_iso3_outputs(const double *params, size_t npoints, const double *poin
 #define ISORIDE_WHEELBASE 2
 #define ISORIDE_MATRICES paper_iso3_matrices
 #include "isoride_solver.h"
+
+/* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
+#define ISORIDE_NSIGNAL PAPER_ISO3_NSIGNAL
+#define ISORIDE_NOUTPUT PAPER_ISO3_NOUTPUT
+#define ISORIDE_LOADS paper_iso3_loads
+#define ISORIDE_OUTPUTS paper_iso3_outputs
+#include "isoride_transfer.h"

@@ -407,7 +407,7 @@ void paper_iso4_matrices(const double *params, double *M, double *C, double *K, 
     Chat[9] = c_tr;
 }
 
-const char *const paper_iso4_input_names[PAPER_ISO4_NSIGNAL_IN] = {
+const char *const paper_iso4_input_names[PAPER_ISO4_NSIGNAL] = {
     "road_front",
     "road_rear",
     "engine_fx",
@@ -697,8 +697,8 @@ void paper_iso4_outputs(const double *params, size_t npoints, const double *poin
     memset(Cq, 0, sizeof(double) * rows * PAPER_ISO4_NDOF);
     memset(Cv, 0, sizeof(double) * rows * PAPER_ISO4_NDOF);
     memset(Ca, 0, sizeof(double) * rows * PAPER_ISO4_NDOF);
-    memset(Du, 0, sizeof(double) * rows * PAPER_ISO4_NSIGNAL_IN);
-    memset(Dud, 0, sizeof(double) * rows * PAPER_ISO4_NSIGNAL_IN);
+    memset(Du, 0, sizeof(double) * rows * PAPER_ISO4_NSIGNAL);
+    memset(Dud, 0, sizeof(double) * rows * PAPER_ISO4_NSIGNAL);
     Cq[0] = 1;
     Cq[9] = 1;
     Cq[18] = 1;
@@ -914,3 +914,10 @@ void paper_iso4_outputs(const double *params, size_t npoints, const double *poin
 #define ISORIDE_WHEELBASE 2
 #define ISORIDE_MATRICES paper_iso4_matrices
 #include "isoride_solver.h"
+
+/* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
+#define ISORIDE_NSIGNAL PAPER_ISO4_NSIGNAL
+#define ISORIDE_NOUTPUT PAPER_ISO4_NOUTPUT
+#define ISORIDE_LOADS paper_iso4_loads
+#define ISORIDE_OUTPUTS paper_iso4_outputs
+#include "isoride_transfer.h"

@@ -163,7 +163,7 @@ void paper_rigid_matrices(const double *params, double *M, double *C, double *K,
     Chat[9] = c_tr;
 }
 
-const char *const paper_rigid_input_names[PAPER_RIGID_NSIGNAL_IN] = {
+const char *const paper_rigid_input_names[PAPER_RIGID_NSIGNAL] = {
     "road_front",
     "road_rear",
     "engine_fx",
@@ -249,8 +249,8 @@ void paper_rigid_outputs(const double *params, size_t npoints, const double *poi
     memset(Cq, 0, sizeof(double) * rows * PAPER_RIGID_NDOF);
     memset(Cv, 0, sizeof(double) * rows * PAPER_RIGID_NDOF);
     memset(Ca, 0, sizeof(double) * rows * PAPER_RIGID_NDOF);
-    memset(Du, 0, sizeof(double) * rows * PAPER_RIGID_NSIGNAL_IN);
-    memset(Dud, 0, sizeof(double) * rows * PAPER_RIGID_NSIGNAL_IN);
+    memset(Du, 0, sizeof(double) * rows * PAPER_RIGID_NSIGNAL);
+    memset(Dud, 0, sizeof(double) * rows * PAPER_RIGID_NSIGNAL);
     Cq[0] = 1;
     Cq[6] = 1;
     Cq[12] = 1;
@@ -334,3 +334,10 @@ void paper_rigid_outputs(const double *params, size_t npoints, const double *poi
 #define ISORIDE_WHEELBASE 2
 #define ISORIDE_MATRICES paper_rigid_matrices
 #include "isoride_solver.h"
+
+/* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
+#define ISORIDE_NSIGNAL PAPER_RIGID_NSIGNAL
+#define ISORIDE_NOUTPUT PAPER_RIGID_NOUTPUT
+#define ISORIDE_LOADS paper_rigid_loads
+#define ISORIDE_OUTPUTS paper_rigid_outputs
+#include "isoride_transfer.h"

@@ -66,25 +66,25 @@ void paper_rigid_matrices(const double *params, double *M, double *C, double *K,
  *   y = Cq q + Cv qd + Ca qdd + Du u + Dud ud,  Y(w) = (Cq + i w Cv - w^2 Ca) X + (Du + i w Dud) U
  * (names, units and signs: the generated Python module and equations document).
  */
-#define PAPER_RIGID_NSIGNAL_IN 5
+#define PAPER_RIGID_NSIGNAL 5
+#define PAPER_RIGID_NLOAD 3
 #define PAPER_RIGID_NOUTPUT 23
 
-extern const char *const paper_rigid_input_names[PAPER_RIGID_NSIGNAL_IN];
+extern const char *const paper_rigid_input_names[PAPER_RIGID_NSIGNAL];
 extern const char *const paper_rigid_output_names[PAPER_RIGID_NOUTPUT];
 
-/* B (NDOF x 3, row-major): generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM. */
+/* The same for `count` parameter vectors stored one after another; outputs likewise. */
+void paper_rigid_matrices_batch(size_t count, const double *params, double *M, double *C, double *K, double *Khat, double *Chat);
+
+/* B (NDOF x NLOAD, row-major): generalised forces of (engine_fx, engine_fy, engine_m) at the powertrain CoM. */
 void paper_rigid_loads(const double *params, double *B);
 
 /*
  * Output matrices for one parameter vector: rows = NOUTPUT + 2 npoints (two rows, ax and ay, per
  * sprung-body point; points (npoints, 2) from the sprung CoM, m). Cq, Cv, Ca are rows x NDOF,
- * Du, Dud rows x NSIGNAL_IN, row-major; every entry is written.
+ * Du, Dud rows x NSIGNAL, row-major; every entry is written.
  */
-void paper_rigid_outputs(const double *params, size_t npoints, const double *points,
-    double *Cq, double *Cv, double *Ca, double *Du, double *Dud);
-
-/* The same for `count` parameter vectors stored one after another; outputs likewise. */
-void paper_rigid_matrices_batch(size_t count, const double *params, double *M, double *C, double *K, double *Khat, double *Chat);
+void paper_rigid_outputs(const double *params, size_t npoints, const double *points, double *Cq, double *Cv, double *Ca, double *Du, double *Dud);
 
 /*
  * Acceleration PSD on a road, for `count` parameter sets over `nfreq` frequencies f_hz (Hz):
@@ -110,6 +110,16 @@ int paper_rigid_frf_batch(size_t count, const double *params, size_t nfreq, cons
  * and imaginary parts of the front and rear residues [i][m], delay (count) = wheelbase/speed (s).
  */
 int paper_rigid_modal_psd_batch(size_t count, const double *lam, const double *res, const double *delay, size_t nfreq, const double *f_hz, const double *road_psd, double *S, double *rms, int nthreads);
+
+/*
+ * Complex frequency response (interleaved re, im) between named signals, for `count` parameter sets:
+ * out[b][k][y][u] = H(f_hz[k]) from input in_index[u] (0 <= . < NSIGNAL: the road inputs, then the
+ * loads) to output row out_index[y] (0 <= . < rows of the outputs function at these points),
+ *   H = (Cq + i w Cv - w^2 Ca) Z^-1 r + Du + i w Dud,  Z = K - w^2 M + i w C,
+ * r = Khat + i w Chat (road) or B (loads). Returns 0, -1 for an empty grid or selection or an index
+ * out of range, -2 when memory runs out.
+ */
+int paper_rigid_transfer_batch(size_t count, const double *params, size_t nfreq, const double *f_hz, size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index, double *out, int nthreads);
 
 #ifdef __cplusplus
 }

@@ -390,7 +390,7 @@ void rigidbody_iso2_matrices(const double *params, double *M, double *C, double 
     Chat[9] = c_tr;
 }
 
-const char *const rigidbody_iso2_input_names[RIGIDBODY_ISO2_NSIGNAL_IN] = {
+const char *const rigidbody_iso2_input_names[RIGIDBODY_ISO2_NSIGNAL] = {
     "road_front",
     "road_rear",
     "engine_fx",
@@ -642,8 +642,8 @@ void rigidbody_iso2_outputs(const double *params, size_t npoints, const double *
     memset(Cq, 0, sizeof(double) * rows * RIGIDBODY_ISO2_NDOF);
     memset(Cv, 0, sizeof(double) * rows * RIGIDBODY_ISO2_NDOF);
     memset(Ca, 0, sizeof(double) * rows * RIGIDBODY_ISO2_NDOF);
-    memset(Du, 0, sizeof(double) * rows * RIGIDBODY_ISO2_NSIGNAL_IN);
-    memset(Dud, 0, sizeof(double) * rows * RIGIDBODY_ISO2_NSIGNAL_IN);
+    memset(Du, 0, sizeof(double) * rows * RIGIDBODY_ISO2_NSIGNAL);
+    memset(Dud, 0, sizeof(double) * rows * RIGIDBODY_ISO2_NSIGNAL);
     Cq[0] = 1;
     Cq[9] = 1;
     Cq[18] = 1;
@@ -799,3 +799,10 @@ void rigidbody_iso2_outputs(const double *params, size_t npoints, const double *
 #define ISORIDE_WHEELBASE 2
 #define ISORIDE_MATRICES rigidbody_iso2_matrices
 #include "isoride_solver.h"
+
+/* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
+#define ISORIDE_NSIGNAL RIGIDBODY_ISO2_NSIGNAL
+#define ISORIDE_NOUTPUT RIGIDBODY_ISO2_NOUTPUT
+#define ISORIDE_LOADS rigidbody_iso2_loads
+#define ISORIDE_OUTPUTS rigidbody_iso2_outputs
+#include "isoride_transfer.h"

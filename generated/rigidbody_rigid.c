@@ -179,7 +179,7 @@ void rigidbody_rigid_matrices(const double *params, double *M, double *C, double
     Chat[9] = c_tr;
 }
 
-const char *const rigidbody_rigid_input_names[RIGIDBODY_RIGID_NSIGNAL_IN] = {
+const char *const rigidbody_rigid_input_names[RIGIDBODY_RIGID_NSIGNAL] = {
     "road_front",
     "road_rear",
     "engine_fx",
@@ -277,8 +277,8 @@ void rigidbody_rigid_outputs(const double *params, size_t npoints, const double 
     memset(Cq, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NDOF);
     memset(Cv, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NDOF);
     memset(Ca, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NDOF);
-    memset(Du, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NSIGNAL_IN);
-    memset(Dud, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NSIGNAL_IN);
+    memset(Du, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NSIGNAL);
+    memset(Dud, 0, sizeof(double) * rows * RIGIDBODY_RIGID_NSIGNAL);
     Cq[0] = 1;
     Cq[6] = 1;
     Cq[12] = 1;
@@ -367,3 +367,10 @@ void rigidbody_rigid_outputs(const double *params, size_t npoints, const double 
 #define ISORIDE_WHEELBASE 2
 #define ISORIDE_MATRICES rigidbody_rigid_matrices
 #include "isoride_solver.h"
+
+/* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
+#define ISORIDE_NSIGNAL RIGIDBODY_RIGID_NSIGNAL
+#define ISORIDE_NOUTPUT RIGIDBODY_RIGID_NOUTPUT
+#define ISORIDE_LOADS rigidbody_rigid_loads
+#define ISORIDE_OUTPUTS rigidbody_rigid_outputs
+#include "isoride_transfer.h"

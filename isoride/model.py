@@ -259,11 +259,11 @@ class Model:
 
         return output_signals(self)
 
-    def transfer(self, f_hz, inputs=None, outputs=None, params=None):
+    def transfer(self, f_hz, inputs=None, outputs=None, params=None, route="auto", threads=None):
         """Complex response (N, n_out, n_in) between named signals; see :func:`isoride.analysis.transfer.transfer`."""
         from .analysis.transfer import transfer
 
-        return transfer(self, f_hz, inputs=inputs, outputs=outputs, params=params)
+        return transfer(self, f_hz, inputs=inputs, outputs=outputs, params=params, route=route, threads=threads)
 
     @property
     def engine(self):
@@ -272,11 +272,12 @@ class Model:
 
         return engine_of(self.config)
 
-    def engine_response(self, rpm, outputs=None, params=None, engine=None):
+    def engine_response(self, rpm, outputs=None, params=None, engine=None, route="auto", threads=None):
         """Response to the engine's shaking orders; see :func:`isoride.analysis.engine.engine_response`."""
         from .analysis.engine import engine_response
 
-        return engine_response(self, rpm, outputs=outputs, params=params, engine=engine)
+        return engine_response(self, rpm, outputs=outputs, params=params, engine=engine, route=route,
+                               threads=threads)
 
     def static(self, loads=None, gravity=True, params=None):
         """Static equilibrium under gravity (and extra loads); see :func:`isoride.analysis.static.static`."""

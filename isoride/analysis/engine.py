@@ -26,7 +26,7 @@ import numpy as np
 from ..core.engine import EngineSpec, engine_of
 from ..core.errors import InputError
 from ..kernels.system import _real_array
-from .transfer import output_signals, select, signal_matrices, frequency_response, input_signals
+from .transfer import input_signals, output_signals, select, signal_response
 
 __all__ = ["cylinders", "shaking_orders", "shaking_force", "peak_magnitude", "EngineResponse",
            "engine_response", "check_rpm"]
@@ -155,7 +155,7 @@ class EngineResponse:
                 "phase_rad": np.angle(self.values)}
 
 
-def engine_response(model, rpm, outputs=None, params=None, engine=None) -> EngineResponse:
+def engine_response(model, rpm, outputs=None, params=None, engine=None, route="auto", threads=None) -> EngineResponse:
     """Response of named outputs to the engine's shaking orders over engine speed.
 
     Parameters
@@ -169,6 +169,8 @@ def engine_response(model, rpm, outputs=None, params=None, engine=None) -> Engin
         Parameter vector(s); default: the config's. A batch adds a leading axis to ``values``.
     engine : EngineSpec, optional
         Default: the config's ``[engine]`` table.
+    route, threads
+        As for :func:`isoride.analysis.transfer.transfer` (C where it builds, else NumPy).
 
     Returns
     -------
@@ -182,10 +184,10 @@ def engine_response(model, rpm, outputs=None, params=None, engine=None) -> Engin
     orders, amp = shaking_orders(spec)
     w2 = (2 * np.pi * r / 60) ** 2
     forcing = w2[:, None, None] * amp[None]                        # (R, n_orders, 3)
-    mats = signal_matrices(model, params)
+    p = model.check_params(params)
     values = []
     for k, order in enumerate(orders):
-        H = frequency_response(mats, order * r / 60, rows, cols)    # (..., R, n_out, 3)
+        H = signal_response(model, order * r / 60, rows, cols, p, route, threads)   # (..., R, n_out, 3)
         values.append(np.einsum("...roi,ri->...ro", H, forcing[:, k]))
     units = tuple(output_signals(model)[i].unit for i in rows)
     return EngineResponse(r, orders, tuple(names[i] for i in rows), units,

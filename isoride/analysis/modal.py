@@ -79,12 +79,15 @@ class ModalResult:
     def to_dict(self) -> dict:
         return {"dofs": list(self.dofs), "undamped_hz": self.undamped_hz, "damped_hz": self.damped_hz,
                 "damping_ratio": self.damping_ratio, "mode_shapes": self.mode_shapes,
-                "description": list(self.description), "pairing_mac": self.pairing_mac}
+                "description": list(self.description), "pairing_mac": self.pairing_mac,
+                "energy_distribution": self.energy_distribution}
 
     def csv_rows(self):
-        header = ["mode", "undamped_hz", "damped_hz", "damping_ratio", *[f"shape_{d}" for d in self.dofs], "description"]
-        rows = [[k + 1, fu, fd, z, *shape, desc] for k, (fu, fd, z, shape, desc) in
-                enumerate(zip(self.undamped_hz, self.damped_hz, self.damping_ratio, self.mode_shapes, self.description))]
+        header = ["mode", "undamped_hz", "damped_hz", "damping_ratio", *[f"shape_{d}" for d in self.dofs],
+                  *[f"energy_{d}" for d in self.dofs], "description"]
+        rows = [[k + 1, fu, fd, z, *shape, *energy, desc] for k, (fu, fd, z, shape, energy, desc) in
+                enumerate(zip(self.undamped_hz, self.damped_hz, self.damping_ratio, self.mode_shapes,
+                              self.energy_distribution, self.description))]
         return header, rows
 
     def table(self) -> str:

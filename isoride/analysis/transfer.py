@@ -12,6 +12,13 @@ derivation, see the equations document of each topology), so that
 
 solved per frequency. The accelerations of named sprung-body points (``seat_ax``,
 ``seat_ay`` …) follow the kernel's outputs.
+
+Routes: ``"c"`` (``"c-lu"``) is the C solver (csrc/isoride_transfer.h on the block LU of
+csrc/isoride_solver.h), threaded over the batch; ``"solve"`` is ``numpy.linalg.solve`` per
+frequency; ``"auto"`` takes C where it builds. :func:`isoride.analysis.frf.frf` and
+:func:`isoride.analysis.psd.psd` are special cases: the road inputs to the DOF outputs
+(``y``, ``y_vel``, ``y_acc`` …), the rear input delayed by p/V with a speed; their C
+kernels fold that delay into one right-hand side (tested equal to this function).
 """
 from __future__ import annotations
 
@@ -21,10 +28,14 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.points import sprung_points
+from ..kernels.options import check_route
 from ..kernels.system import check_frequencies
+from ..kernels.threads import resolve_threads
 
-__all__ = ["Signal", "input_signals", "output_signals", "signal_matrices", "select", "transfer",
-           "frequency_response"]
+__all__ = ["Signal", "TRANSFER_ROUTES", "input_signals", "output_signals", "signal_matrices", "select",
+           "transfer", "signal_response", "frequency_response", "transfer_route"]
+
+TRANSFER_ROUTES = ("auto", "c", "c-lu", "solve")
 
 Signal = namedtuple("Signal", "name unit description")
 CHUNK = 16   # parameter sets per solve
@@ -61,6 +72,22 @@ def select(names, available, what) -> list:
     return [available.index(n) for n in names]
 
 
+def point_array(model) -> np.ndarray:
+    """The config's sprung-body points (n_points, 2), m from the sprung CoM, in output order."""
+    return np.array(list(sprung_points(model.config).values()), dtype=float).reshape(-1, 2)
+
+
+def transfer_route(model, route) -> str:
+    """"c" or "solve" for a ``route=`` argument of :func:`transfer`; else an InputError."""
+    check_route(route)
+    if route not in TRANSFER_ROUTES:
+        raise InputError(f"transfer has no modal-superposition route: route must be one of "
+                         f"{', '.join(TRANSFER_ROUTES)}, got {route!r}")
+    if route == "solve":
+        return "solve"
+    return "c" if model.kernel.c_library() is not None else "solve"   # c_library() warns if it fails
+
+
 def signal_matrices(model, params=None):
     """(M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud) at ``params`` (P,) or (B, P).
 
@@ -69,8 +96,7 @@ def signal_matrices(model, params=None):
     p = model.check_params(params)
     M, C, K, Kh, Ch = model.matrices(p, route="modal")
     B = model.kernel.module.loads(p)
-    points = np.array(list(sprung_points(model.config).values()), dtype=float).reshape(-1, 2)
-    O = model.kernel.module.outputs(p, points)
+    O = model.kernel.module.outputs(p, point_array(model))
     Bk = np.concatenate([Kh, B], axis=-1)
     Bc = np.concatenate([Ch, np.zeros_like(B)], axis=-1)
     return (M, C, K, Bk, Bc, *O)
@@ -91,7 +117,7 @@ def frequency_response(mats, f_hz, rows=None, cols=None) -> np.ndarray:
     return (ex(Cq) + 1j * W * ex(Cv) - W**2 * ex(Ca)) @ X + ex(Du) + 1j * W * ex(Dud)
 
 
-def transfer(model, f_hz, inputs=None, outputs=None, params=None) -> np.ndarray:
+def transfer(model, f_hz, inputs=None, outputs=None, params=None, route="auto", threads=None) -> np.ndarray:
     """Complex frequency response from named inputs to named outputs.
 
     Parameters
@@ -103,6 +129,10 @@ def transfer(model, f_hz, inputs=None, outputs=None, params=None) -> np.ndarray:
         Names from ``model.inputs`` and ``model.outputs`` (default: all), in the order wanted.
     params : array_like, shape (P,) or (B, P), optional
         Parameter vector(s); default: the config's.
+    route : {"auto", "c", "c-lu", "solve"}
+        The C solver (threaded over the batch) or NumPy; "auto" takes C where it builds.
+    threads : int, optional
+        Threads of the C route (default ``$ISORIDE_THREADS`` or every core).
 
     Returns
     -------
@@ -113,12 +143,23 @@ def transfer(model, f_hz, inputs=None, outputs=None, params=None) -> np.ndarray:
     Raises
     ------
     InputError
-        For unknown names, a bad frequency grid or bad params.
+        For unknown names, a bad frequency grid, bad params or an unknown route.
     """
     f = check_frequencies(f_hz)
     cols = select(inputs, [s.name for s in input_signals(model)], "input")
     rows = select(outputs, [s.name for s in output_signals(model)], "output")
-    p = model.check_params(params)
+    return signal_response(model, f, rows, cols, model.check_params(params), route, threads)
+
+
+def signal_response(model, f, rows, cols, p, route="auto", threads=None) -> np.ndarray:
+    """:func:`transfer` on checked arguments: any real grid ``f`` (Hz), output ``rows`` and input
+    ``cols`` (indices), parameters ``p`` (P,) or (B, P)."""
+    if transfer_route(model, route) == "c":
+        from ..kernels.bindings import c_transfer_batch
+
+        H = c_transfer_batch(model.kernel, np.atleast_2d(p), f, point_array(model), cols, rows,
+                             resolve_threads(threads))
+        return H[0] if p.ndim == 1 else H
     if p.ndim == 1:
         return frequency_response(signal_matrices(model, p), f, rows, cols)
     out = np.empty((p.shape[0], f.size, len(rows), len(cols)), complex)

@@ -1,4 +1,4 @@
-"""Analysis subcommands of the CLI: modal, frf, psd, time, comfort, compare, report."""
+"""Analysis subcommands of the CLI: modal, frf, psd, transfer, time, comfort, compare, sweep, report."""
 from __future__ import annotations
 
 import sys
@@ -7,6 +7,7 @@ import numpy as np
 
 from ..analysis.frf import DEFAULT_KIND, KINDS
 from ..analysis.roads import ISO8608_CLASSES
+from ..analysis.transfer import TRANSFER_ROUTES
 from ..core.errors import InputError, MissingDependency
 from ..core.limits import check_allocation
 from ..kernels.options import ROUTES
@@ -63,6 +64,62 @@ def cmd_frf(args):
             k = int(np.argmax(mag[:, i, j]))
             lines.append(f"    {d:>6}: {mag[k, i, j]:10.4g} {r.unit(i):<10} at {r.f_hz[k]:8.3f} Hz")
     _emit(args, r, "\n".join(lines))
+
+
+class TransferTable:
+    """``isoride transfer``'s result: H (N, n_out, n_in) with its grid, names and units."""
+
+    def __init__(self, f_hz, values, outputs, inputs):
+        self.f_hz, self.values, self.outputs, self.inputs = f_hz, values, outputs, inputs
+
+    def unit(self, o, i) -> str:
+        return f"{self.outputs[o].unit}/{self.inputs[i].unit}"
+
+    def pairs(self):
+        return [(o, i) for o in range(len(self.outputs)) for i in range(len(self.inputs))]
+
+    def to_dict(self) -> dict:
+        return {"f_hz": self.f_hz, "outputs": [s.name for s in self.outputs], "inputs": [s.name for s in self.inputs],
+                "units": [[self.unit(o, i) for i in range(len(self.inputs))] for o in range(len(self.outputs))],
+                "magnitude": np.abs(self.values), "phase_rad": np.angle(self.values)}
+
+    def csv_rows(self):
+        names = [f"{self.outputs[o].name}/{self.inputs[i].name}" for o, i in self.pairs()]
+        header = ["f_hz", *[f"{n} |H| ({self.unit(o, i)})" for n, (o, i) in zip(names, self.pairs())],
+                  *[f"{n} phase (rad)" for n in names]]
+        mag = np.abs(self.values).reshape(self.f_hz.size, -1)
+        phase = np.angle(self.values).reshape(self.f_hz.size, -1)
+        return header, [[f, *m, *ph] for f, m, ph in zip(self.f_hz, mag, phase)]
+
+    def text(self, title) -> str:
+        lines = [title]
+        for o, i in self.pairs():
+            mag = np.abs(self.values[:, o, i])
+            k = int(np.argmax(mag))
+            lines.append(f"  {self.outputs[o].name:>14} / {self.inputs[i].name:<10} {mag[k]:10.4g} "
+                         f"{self.unit(o, i):<12} at {self.f_hz[k]:8.3f} Hz")
+        return "\n".join(lines)
+
+
+def _names(values):
+    """Names from repeatable, comma-separated options; None (all) when not given."""
+    if not values:
+        return None
+    return [n.strip() for v in values for n in v.split(",") if n.strip()]
+
+
+def cmd_transfer(args):
+    from ..analysis.transfer import input_signals, output_signals, select
+
+    model = load_model(args)
+    inputs, outputs = _names(args.input), _names(args.output)
+    f = _grid(args)
+    cols = select(inputs, [s.name for s in input_signals(model)], "input")
+    rows = select(outputs, [s.name for s in output_signals(model)], "output")
+    check_allocation(16.0 * f.size * len(rows) * len(cols), f"the response ({f.size} points x {len(rows)} x {len(cols)})")
+    H = model.transfer(f, inputs=inputs, outputs=outputs, route=args.route)
+    r = TransferTable(f, H, [output_signals(model)[k] for k in rows], [input_signals(model)[k] for k in cols])
+    _emit(args, r, r.text(f"frequency response of {model.name}, {f[0]:g}-{f[-1]:g} Hz: peak |H| and its frequency"))
 
 
 def _road(args):
@@ -313,6 +370,15 @@ def register(command, with_config):
     p = with_config(command("psd", cmd_psd, "acceleration PSD on an ISO 8608 road (Eq. 13)"))
     p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
     road(p)
+    grid(p)
+    outputs(p)
+
+    p = with_config(command("transfer", cmd_transfer, "frequency response between named inputs and outputs"))
+    p.add_argument("--input", action="append", metavar="NAMES",
+                   help="inputs, comma-separated or repeated (default all; e.g. engine_fy, road_front)")
+    p.add_argument("--output", action="append", metavar="NAMES",
+                   help="outputs, comma-separated or repeated (default all; e.g. iso1_fy,frame_fy)")
+    p.add_argument("--route", choices=TRANSFER_ROUTES, default="auto")
     grid(p)
     outputs(p)
 

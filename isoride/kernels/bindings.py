@@ -15,9 +15,13 @@ import numpy as np
 
 from ..core.errors import InputError
 
-__all__ = ["DOUBLE_P", "bind", "call", "c_psd_batch", "c_modal_psd_batch", "c_frf_batch", "c_matrices_batch"]
+__all__ = ["DOUBLE_P", "INT_P", "bind", "call", "c_psd_batch", "c_modal_psd_batch", "c_frf_batch", "c_matrices_batch",
+           "c_loads", "c_outputs", "c_transfer_batch"]
 
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+INT_P = ctypes.POINTER(ctypes.c_int)
+_POINTER = {"in": DOUBLE_P, "out": DOUBLE_P, "out?": DOUBLE_P, "index": INT_P}
+_DTYPE = {"in": np.float64, "out": np.float64, "out?": np.float64, "index": np.intc}
 _SCALAR = {"size": ctypes.c_size_t, "int": ctypes.c_int, "double": ctypes.c_double}
 _RESULT = {"void": None, "int": ctypes.c_int}
 
@@ -26,12 +30,16 @@ def bind(lib, module) -> None:
     """Set the argument and result types of every function in ``module.C_FUNCTIONS``."""
     for fname, (result, args) in module.C_FUNCTIONS.items():
         fn = getattr(lib, f"{module.TOPOLOGY}_{fname}")
-        fn.argtypes = [_SCALAR.get(kind, DOUBLE_P) for _, kind, _ in args]
+        fn.argtypes = [_SCALAR.get(kind) or _POINTER[kind] for _, kind, _ in args]
         fn.restype = _RESULT[result]
 
 
 def _sizes(module, **given):
-    return {"NDOF": len(module.DOFS), "NINPUT": len(module.INPUTS), "NPARAM": len(module.PARAMETER_NAMES), **given}
+    sizes = {"NDOF": len(module.DOFS), "NINPUT": len(module.INPUTS), "NPARAM": len(module.PARAMETER_NAMES),
+             "NSIGNAL": len(module.INPUT_NAMES), "NLOAD": len(module.INPUT_NAMES) - len(module.INPUTS), **given}
+    if "npoints" in given:
+        sizes["rows"] = len(module.OUTPUTS) + 2 * given["npoints"]
+    return sizes
 
 
 def _check_array(fname, arg, kind, a, want):
@@ -42,22 +50,23 @@ def _check_array(fname, arg, kind, a, want):
         raise InputError(f"{what} is required, shape {want}")
     if not isinstance(a, np.ndarray):
         raise InputError(f"{what} must be a NumPy array of shape {want}, got {type(a).__name__}")
-    if a.dtype != np.float64:
-        raise InputError(f"{what} must be float64, got {a.dtype}")
+    if a.dtype != _DTYPE[kind]:
+        raise InputError(f"{what} must be {np.dtype(_DTYPE[kind]).name}, got {a.dtype}")
     if a.shape != want:
         raise InputError(f"{what} must have shape {want}, got {a.shape}")
     if not a.flags.c_contiguous:
         raise InputError(f"{what} must be C-contiguous")
     if kind != "in" and not a.flags.writeable:
         raise InputError(f"{what} must be writeable")
-    return a.ctypes.data_as(DOUBLE_P)
+    return a.ctypes.data_as(_POINTER[kind])
 
 
 def call(kernel, fname: str, **kw):
     """Call ``<topology>_<fname>`` with keyword arguments, every array checked first.
 
     Size arguments not given (``count``, ``nfreq``) are taken from the first array whose
-    shape names them; ``nrhs`` must be given where a shape uses it.
+    shape names them; ``nrhs`` must be given where a shape uses it, and ``rows`` follows
+    from ``npoints``.
     """
     lib = kernel.c_library()
     module = kernel.module
@@ -67,16 +76,18 @@ def call(kernel, fname: str, **kw):
     if unknown:
         raise TypeError(f"{fname}: unknown arguments {sorted(unknown)}")
     given = {name: int(kw[name]) for name, kind, _ in args if kind == "size" and name in kw}
+    for name, kind, shape in args:            # sizes not given: from the first array naming them
+        a = kw.get(name)
+        if kind in _POINTER and isinstance(a, np.ndarray) and a.ndim == len(shape):
+            for dim, n in zip(shape, a.shape):
+                if isinstance(dim, str) and dim in names and dim not in given:
+                    given[dim] = n
     if "nrhs" in kw:
         given["nrhs"] = int(kw["nrhs"])
     sizes = _sizes(module, **given)
-    for name, kind, shape in args:            # sizes not given: from the first array naming them
-        a = kw.get(name)
-        if kind in ("in", "out", "out?") and isinstance(a, np.ndarray) and a.ndim == len(shape):
-            for dim, n in zip(shape, a.shape):
-                if isinstance(dim, str) and dim not in sizes:
-                    sizes[dim] = n
     missing = [name for name, kind, _ in args if kind == "size" and name not in sizes]
+    missing += sorted({d for _, kind, shape in args if kind in _POINTER for d in shape
+                       if isinstance(d, str) and d not in sizes and d not in names})
     if missing:
         raise InputError(f"{fname}: {', '.join(missing)} required")
     values = []
@@ -151,5 +162,47 @@ def c_frf_batch(kernel, params, f_hz, acceleration, speed, threads):
     out = np.empty((B, f_hz.size, len(module.DOFS), nrhs, 2))
     call(kernel, "frf_batch", count=B, params=params, nfreq=f_hz.size, f_hz=f_hz, acceleration=int(acceleration),
          speed=float(speed or 0.0), out=out, nthreads=int(threads), nrhs=nrhs)
-    z = out[..., 0] + 1j * out[..., 1]
+    z = out.view(np.complex128)[..., 0]             # (re, im) pairs are complex128's layout
     return z[..., 0] if speed else z
+
+
+def _points(points):
+    return _doubles(np.reshape(points, (-1, 2)) if np.size(points) else np.zeros((0, 2)), "points", 2)
+
+
+def c_loads(kernel, params):
+    """B (NDOF, NLOAD) of one parameter vector through the C kernel."""
+    module = kernel.module
+    B = np.empty((len(module.DOFS), len(module.INPUT_NAMES) - len(module.INPUTS)))
+    call(kernel, "loads", params=_doubles(params, "params", 1), B=B)
+    return B
+
+
+def c_outputs(kernel, params, points):
+    """(Cq, Cv, Ca, Du, Dud) of one parameter vector at sprung-body ``points`` (npoints, 2)."""
+    module = kernel.module
+    pts = _points(points)
+    rows, n, s = len(module.OUTPUTS) + 2 * pts.shape[0], len(module.DOFS), len(module.INPUT_NAMES)
+    out = {"Cq": np.empty((rows, n)), "Cv": np.empty((rows, n)), "Ca": np.empty((rows, n)),
+           "Du": np.empty((rows, s)), "Dud": np.empty((rows, s))}
+    call(kernel, "outputs", params=_doubles(params, "params", 1), npoints=pts.shape[0], points=pts, **out)
+    return tuple(out[k] for k in ("Cq", "Cv", "Ca", "Du", "Dud"))
+
+
+def c_transfer_batch(kernel, params, f_hz, points, in_index, out_index, threads):
+    """H (B, N, len(out_index), len(in_index)) complex between named signals, through the C kernel."""
+    params = _doubles(params, "params", 2)
+    f_hz = _doubles(f_hz, "f_hz", 1)
+    pts = _points(points)
+    cols = np.ascontiguousarray(in_index, dtype=np.intc)
+    rows = np.ascontiguousarray(out_index, dtype=np.intc)
+    module = kernel.module
+    for what, idx, n in (("input", cols, len(module.INPUT_NAMES)),
+                         ("output", rows, len(module.OUTPUTS) + 2 * pts.shape[0])):
+        if idx.ndim != 1 or not idx.size or idx.min() < 0 or idx.max() >= n:
+            raise InputError(f"{what} indices must be 0 to {n - 1} (one or more), got {idx.tolist()}: out of range")
+    out = np.empty((params.shape[0], f_hz.size, rows.size, cols.size, 2))
+    call(kernel, "transfer_batch", count=params.shape[0], params=params, nfreq=f_hz.size, f_hz=f_hz,
+         npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size, out_index=rows,
+         out=out, nthreads=int(threads))
+    return out.view(np.complex128)[..., 0]        # (re, im) pairs are complex128's layout

@@ -1,0 +1,168 @@
+/*
+ * isoride_transfer.h: frequency response between named inputs and named outputs, batched.
+ *
+ * Included by a generated kernel source after isoride_solver.h, whose factorisation and
+ * substitution it reuses, with the topology's signal functions:
+ *
+ *   #define ISORIDE_NSIGNAL   5                  named inputs: the NINPUT road inputs, then the loads
+ *   #define ISORIDE_NOUTPUT   40                 named outputs before the sprung-body point rows
+ *   #define ISORIDE_LOADS     paper_iso2_loads   void f(const double *params, double *B), B (NDOF x loads)
+ *   #define ISORIDE_OUTPUTS   paper_iso2_outputs void f(params, npoints, points, Cq, Cv, Ca, Du, Dud)
+ *   #include "isoride_transfer.h"
+ *
+ * Per parameter set and frequency w = 2 pi f (rad/s), for each chosen input u and output y:
+ *   Z(w) x = r(w),  Z = K - w^2 M + i w C,
+ *   r = Khat[:, u] + i w Chat[:, u] for a road input, B[:, u - NINPUT] for a load,
+ *   H[y][u] = (Cq + i w Cv - w^2 Ca)[y, :] x + (Du + i w Dud)[y, u],
+ * with the block LU of isoride_solver.h (partial pivoting, LANES frequencies per pass): one
+ * factorisation per block, one substitution per chosen input.
+ */
+#ifndef ISORIDE_TRANSFER_H
+#define ISORIDE_TRANSFER_H
+
+#ifndef ISORIDE_SOLVER_H
+#error "include isoride_solver.h first"
+#endif
+#if !defined(ISORIDE_NSIGNAL) || !defined(ISORIDE_NOUTPUT) || !defined(ISORIDE_LOADS) || !defined(ISORIDE_OUTPUTS)
+#error "define ISORIDE_NSIGNAL, ISORIDE_NOUTPUT, ISORIDE_LOADS and ISORIDE_OUTPUTS first"
+#endif
+
+#include <stdlib.h>
+
+/* The solver header's short names (it undefines its own at its end). */
+#define N_ ISORIDE_NDOF
+#define NI_ ISORIDE_NINPUT
+#define L_ ISORIDE_LANES
+#if defined(__GNUC__) || defined(__clang__)
+#define UNROLL_ _Pragma("GCC unroll 16")
+#else
+#define UNROLL_
+#endif
+#define NS_ ISORIDE_NSIGNAL
+#define NLOAD_ (NS_ - NI_)
+
+/* The output matrices of one parameter set (rows = NOUTPUT + 2 npoints), in one allocation. */
+typedef struct {
+    double *Cq, *Cv, *Ca, *Du, *Dud;
+} signals_;
+
+static double *signals_alloc_(size_t rows, signals_ *o)
+{
+    double *work = (double *)malloc(sizeof(double) * rows * (3 * N_ + 2 * NS_));
+    if (work) {
+        o->Cq = work;
+        o->Cv = o->Cq + rows * N_;
+        o->Ca = o->Cv + rows * N_;
+        o->Du = o->Ca + rows * N_;
+        o->Dud = o->Du + rows * NS_;
+    }
+    return work;
+}
+
+/* One parameter set: out (nfreq, nout, nin, 2), interleaved re, im. */
+static void transfer_one_(const double *restrict params, size_t nfreq, const double *restrict f_hz,
+    size_t npoints, const double *restrict points, size_t nin, const int *restrict in_index, size_t nout,
+    const int *restrict out_index, const signals_ *restrict o, double *restrict out)
+{
+    set_ s;
+    lu_ lu;
+    block_ blk;
+    vl_ rid[N_];
+    double B[N_ * (NLOAD_ > 0 ? NLOAD_ : 1)];
+    size_t k0, c, y;
+    int i, l;
+    set_init_(&s, params);
+    ISORIDE_LOADS(params, B);
+    ISORIDE_OUTPUTS(params, npoints, points, o->Cq, o->Cv, o->Ca, o->Du, o->Dud);
+    for (k0 = 0; k0 < nfreq; k0 += L_) {
+        vd_ w2;
+        int pivoted;
+        block_load_(&blk, k0, nfreq, f_hz, NULL);
+        w2 = blk.w * blk.w;
+        pivoted = factor_(&s, blk.w, &lu, rid);
+        for (c = 0; c < nin; ++c) {
+            const int u = in_index[c];
+            vd_ br[N_], bi[N_];
+            UNROLL_
+            for (i = 0; i < N_; ++i) {          /* the input's column in the set's row order */
+                const int r = s.perm[i];
+                if (u < NI_) {
+                    br[i] = s.Kh[r * NI_ + u] + blk.w * 0.0;
+                    bi[i] = blk.w * s.Ch[r * NI_ + u];
+                } else {
+                    br[i] = splat_(B[r * NLOAD_ + (u - NI_)]);
+                    bi[i] = splat_(0.0);
+                }
+            }
+            if (pivoted)
+                rhs_reorder_(rid, br, bi);
+            substitute_(&lu, br, bi);
+            for (y = 0; y < nout; ++y) {        /* project the DOFs onto the output row */
+                const size_t row = (size_t)out_index[y];
+                const double *cq = o->Cq + row * N_, *cv = o->Cv + row * N_, *ca = o->Ca + row * N_;
+                vd_ yr = splat_(o->Du[row * NS_ + (size_t)u]), yi = blk.w * o->Dud[row * NS_ + (size_t)u];
+                double tr[L_], ti[L_];
+                UNROLL_
+                for (i = 0; i < N_; ++i) {
+                    const vd_ a = cq[i] - w2 * ca[i], b = blk.w * cv[i];
+                    yr = yr + a * br[i] - b * bi[i];
+                    yi = yi + a * bi[i] + b * br[i];
+                }
+                memcpy(tr, &yr, sizeof tr);
+                memcpy(ti, &yi, sizeof ti);
+                for (l = 0; l < blk.count; ++l) {
+                    double *z = out + (((k0 + (size_t)l) * nout + y) * nin + c) * 2;
+                    z[0] = tr[l];
+                    z[1] = ti[l];
+                }
+            }
+        }
+        if (pivoted)
+            adopt_order_(&s, rid);
+    }
+}
+
+int ISORIDE_FN(transfer_batch)(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index,
+    double *out, int nthreads)
+{
+    const size_t rows = ISORIDE_NOUTPUT + 2 * npoints;
+    long b;
+    int failed = 0;
+    size_t k;
+    if (nfreq == 0 || nin == 0 || nout == 0)
+        return -1;
+    for (k = 0; k < nin; ++k)
+        if (in_index[k] < 0 || in_index[k] >= NS_)
+            return -1;
+    for (k = 0; k < nout; ++k)
+        if (out_index[k] < 0 || (size_t)out_index[k] >= rows)
+            return -1;
+    (void)nthreads;
+#ifdef _OPENMP
+#pragma omp parallel num_threads(nthreads > 0 ? nthreads : 1) reduction(| : failed)
+#endif
+    {
+        signals_ o;
+        double *work = signals_alloc_(rows, &o);
+        if (!work)
+            failed = 1;
+#ifdef _OPENMP
+#pragma omp for schedule(static)
+#endif
+        for (b = 0; b < (long)count; ++b)
+            if (work)
+                transfer_one_(params + (size_t)b * ISORIDE_NPARAM, nfreq, f_hz, npoints, points, nin, in_index,
+                    nout, out_index, &o, out + (size_t)b * nfreq * nout * nin * 2);
+        free(work);
+    }
+    return failed ? -2 : 0;
+}
+
+#undef UNROLL_
+#undef N_
+#undef NI_
+#undef L_
+#undef NS_
+#undef NLOAD_
+#endif /* ISORIDE_TRANSFER_H */
