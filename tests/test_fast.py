@@ -354,7 +354,10 @@ P[:, model.parameter_names.index("iso1_ky")] *= [0.5, 1.0, 1.5]
 S, rms = bindings.c_psd_batch(kernel, P, f, np.ones(f.size), 20.0, True, 2)
 T = bindings.c_frf_batch(kernel, P, f, False, None, 1)
 M = bindings.c_matrices_batch(kernel, P)
+from isoride.analysis.transfer import point_array
+H = bindings.c_transfer_batch(kernel, P, f, point_array(model), range(5), range(len(model.outputs)), 2)
 np.save(sys.argv[2], np.concatenate([S.ravel(), rms.ravel(), T.real.ravel(), T.imag.ravel(), M[2].ravel()]))
+np.save(sys.argv[2].replace(".npy", "-transfer.npy"), H)
 print(refused)
 """
 
@@ -394,3 +397,7 @@ def test_sanitized_kernel_through_the_python_binding(model, tmp_path, cc):
     want = np.concatenate([S.ravel(), np.sqrt(np.trapezoid(S, f, axis=1)).ravel(), T.real.ravel(), T.imag.ravel(),
                            model.matrices(P, route="solve").K.ravel()])
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+    H = np.load(tmp_path / "out-transfer.npy")
+    want = model.transfer(f, params=P, route="solve")
+    scale = np.abs(want).max(axis=1, keepdims=True)
+    assert np.all(np.abs(H - want) <= 1e-9 * np.where(scale > 0, scale, 1.0))
