@@ -195,6 +195,61 @@ def case(model, B, N, rounds, log, peak):
     return rows
 
 
+# Named signals: engine force and front road to mount, frame and seat outputs (model.transfer).
+TRANSFER_INPUTS = ("engine_fy", "road_front")
+TRANSFER_OUTPUTS = ("iso1_fy", "iso2_fy", "frame_fy", "frame_m", "seat_ay")
+
+
+def transfer_loop(model, f, P):
+    """A Python loop: numpy.linalg.solve at every frequency of every set, then the output rows."""
+    from isoride.analysis.transfer import input_signals, output_signals, signal_matrices
+
+    cols = [[s.name for s in input_signals(model)].index(n) for n in TRANSFER_INPUTS]
+    rows = [[s.name for s in output_signals(model)].index(n) for n in TRANSFER_OUTPUTS]
+    out = np.empty((len(P), f.size, len(rows), len(cols)), complex)
+    for b, p in enumerate(P):
+        M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = signal_matrices(model, p)
+        for k, fk in enumerate(f):
+            w = 2 * np.pi * fk
+            X = np.linalg.solve(K - w * w * M + 1j * w * C, (Bk + 1j * w * Bc)[:, cols])
+            out[b, k] = ((Cq + 1j * w * Cv - w * w * Ca) @ X + (Du + 1j * w * Dud)[:, cols])[rows]
+    return out
+
+
+def transfer_isoride(route, threads):
+    def run(model, f, P):
+        return model.transfer(f, inputs=TRANSFER_INPUTS, outputs=TRANSFER_OUTPUTS, params=P, route=route,
+                              threads=threads)
+    return run
+
+
+TRANSFER_ROUTES = [
+    ("transfer-loop", transfer_loop, 10),
+    ("transfer-isoride-numpy", transfer_isoride("solve", 1), 100),
+    ("transfer-isoride-c-1t", transfer_isoride("c", 1), None),
+    ("transfer-isoride-c-2t", transfer_isoride("c", 2), None),
+]
+
+
+def transfer_case(model, B, N, rounds, log):
+    """Points/s of model.transfer (2 inputs x 5 outputs) per route, and each route's largest
+    error relative to the loop's largest value of each output and input."""
+    f, P = grid(N), parameter_sets(model, B)
+    rows, results = [], {}
+    for name, fn, subset in TRANSFER_ROUTES:
+        part = P if subset is None else P[:min(subset, B)]
+        pps, out = measure(fn, model, f, part, rounds if subset is None else max(1, rounds // 2))
+        results[name] = out
+        rows.append({"case": f"B={B} x N={N}", "name": name, "points_per_s": pps, "sets_timed": len(part)})
+        log(f"  {name:<24} {pps:12.4g} points/s  ({len(part)} sets)")
+    ref = results["transfer-loop"]
+    scale = np.abs(ref).max(axis=1, keepdims=True)
+    for r in rows:
+        r["ratio_vs_loop"] = r["points_per_s"] / rows[0]["points_per_s"]
+        r["max_rel_err"] = float(np.max(np.abs(results[r["name"]][:len(ref)] - ref) / scale))
+    return rows
+
+
 def derive_timings():
     from isoride import generated
     from isoride.derive.build import derive_files
@@ -262,6 +317,11 @@ def main(argv=None):
         log(f"{r['case']:<16} {r['name']:<22} {r['points_per_s']:11.4g} {r['gflops']:8.2f} "
             f"{r['fraction_of_peak']:8.1%} {r['ratio_vs_loop']:8.1f} {r['ratio_vs_control']:10.1f} "
             f"{r['max_rel_err']:12.2g}")
+    log(f"transfer {', '.join(TRANSFER_INPUTS)} -> {', '.join(TRANSFER_OUTPUTS)}, B={B} x N=1000")
+    transfer_rows = transfer_case(model, B, 1000, args.rounds, log)
+    for r in transfer_rows:
+        log(f"{r['case']:<16} {r['name']:<24} {r['points_per_s']:11.4g} points/s {r['ratio_vs_loop']:8.1f} x loop "
+            f"{r['max_rel_err']:12.2g} max rel err")
     timings = {} if args.no_timings else {"derive_s": derive_timings(), "startup_s": import_time(),
                                           "calibrate_paper_s": calibration_time()}
     log("\n" + json.dumps(timings, indent=2))
@@ -270,6 +330,7 @@ def main(argv=None):
     batch = [r for r in rows if r["case"] == f"B={B} x N=1000"]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(args.out, dumps({"peak_gflops": peak, "flop_per_point": FLOP_PER_POINT, "rows": batch, "single_set_rows": [r for r in rows if r not in batch],
+                                       "transfer_rows": transfer_rows,
                                        "timings": timings, "settings": {
                                            "model": "kaul2019", "varied": VARIED, "speed": SPEED, "road": ROAD,
                                            "grid": "geomspace(0.5, 100, N) Hz", "rounds": args.rounds,
