@@ -196,8 +196,8 @@ def load_targets(path) -> TargetSet:
             for q in QUANTITIES:
                 if q in entry:
                     v = entry[q]
-                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                            or abs(v) > 1e12:
+                    if isinstance(v, bool) or not isinstance(v, (int, float)) or abs(v) > 1e12 \
+                            or not math.isfinite(v):      # (abs first: math.isfinite overflows on huge ints)
                         fail(f"{key}.{q}", f"must be a finite number, got {str(v)[:40]!r}")
                     if q.endswith("_hz") and v <= 0:
                         fail(f"{key}.{q}", f"a frequency must be positive, got {v!r}")
