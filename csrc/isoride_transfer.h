@@ -35,8 +35,10 @@
 #define L_ ISORIDE_LANES
 #if defined(__GNUC__) || defined(__clang__)
 #define UNROLL_ _Pragma("GCC unroll 16")
+#define INLINE_ __attribute__((always_inline)) inline
 #else
 #define UNROLL_
+#define INLINE_
 #endif
 #define NS_ ISORIDE_NSIGNAL
 #define NLOAD_ (NS_ - NI_)
@@ -59,7 +61,27 @@ static double *signals_alloc_(size_t rows, signals_ *o)
     return work;
 }
 
-/* One parameter set: out (nfreq, nout, nin, 2), interleaved re, im. */
+/* Right-hand side of named input u in the set's current row order. */
+static INLINE_ void signal_rhs_(const set_ *restrict s, const double *restrict B, int u, vd_ w, vd_ br[N_],
+    vd_ bi[N_])
+{
+    int i;
+    UNROLL_
+    for (i = 0; i < N_; ++i) {
+        const int r = s->perm[i];
+        if (u < NI_) {
+            br[i] = s->Kh[r * NI_ + u] + w * 0.0;
+            bi[i] = w * s->Ch[r * NI_ + u];
+        } else {                                /* a load: real (w * 0 + x broadcasts in registers) */
+            br[i] = w * 0.0 + B[r * NLOAD_ + (u - NI_)];
+            bi[i] = w * 0.0;
+        }
+    }
+}
+
+/* One parameter set: out (nfreq, nout, nin, 2), interleaved re, im. Per block: factor once,
+ * solve up to NS_ inputs, then per output row form (Cq - w^2 Ca) and w Cv once and project
+ * every solved input onto it. */
 static void transfer_one_(const double *restrict params, size_t nfreq, const double *restrict f_hz,
     size_t npoints, const double *restrict points, size_t nin, const int *restrict in_index, size_t nout,
     const int *restrict out_index, const signals_ *restrict o, double *restrict out)
@@ -68,52 +90,62 @@ static void transfer_one_(const double *restrict params, size_t nfreq, const dou
     lu_ lu;
     block_ blk;
     vl_ rid[N_];
+    vd_ xr[NS_][N_], xi[NS_][N_];
     double B[N_ * (NLOAD_ > 0 ? NLOAD_ : 1)];
-    size_t k0, c, y;
+    size_t k0, c0, c, y;
     int i, l;
     set_init_(&s, params);
     ISORIDE_LOADS(params, B);
     ISORIDE_OUTPUTS(params, npoints, points, o->Cq, o->Cv, o->Ca, o->Du, o->Dud);
     for (k0 = 0; k0 < nfreq; k0 += L_) {
+        const vd_ zero = splat_(0.0);
         vd_ w2;
         int pivoted;
         block_load_(&blk, k0, nfreq, f_hz, NULL);
         w2 = blk.w * blk.w;
         pivoted = factor_(&s, blk.w, &lu, rid);
-        for (c = 0; c < nin; ++c) {
-            const int u = in_index[c];
-            vd_ br[N_], bi[N_];
-            UNROLL_
-            for (i = 0; i < N_; ++i) {          /* the input's column in the set's row order */
-                const int r = s.perm[i];
-                if (u < NI_) {
-                    br[i] = s.Kh[r * NI_ + u] + blk.w * 0.0;
-                    bi[i] = blk.w * s.Ch[r * NI_ + u];
-                } else {
-                    br[i] = splat_(B[r * NLOAD_ + (u - NI_)]);
-                    bi[i] = splat_(0.0);
-                }
+        for (c0 = 0; c0 < nin; c0 += NS_) {     /* inputs in groups of at most NS_ */
+            const size_t nc = nin - c0 < NS_ ? nin - c0 : NS_;
+            for (c = 0; c < nc; ++c) {
+                signal_rhs_(&s, B, in_index[c0 + c], blk.w, xr[c], xi[c]);
+                if (pivoted)
+                    rhs_reorder_(rid, xr[c], xi[c]);
+                substitute_(&lu, xr[c], xi[c]);
             }
-            if (pivoted)
-                rhs_reorder_(rid, br, bi);
-            substitute_(&lu, br, bi);
-            for (y = 0; y < nout; ++y) {        /* project the DOFs onto the output row */
+            for (y = 0; y < nout; ++y) {        /* project the solved inputs onto output row y */
                 const size_t row = (size_t)out_index[y];
                 const double *cq = o->Cq + row * N_, *cv = o->Cv + row * N_, *ca = o->Ca + row * N_;
-                vd_ yr = splat_(o->Du[row * NS_ + (size_t)u]), yi = blk.w * o->Dud[row * NS_ + (size_t)u];
-                double tr[L_], ti[L_];
+                vd_ a[N_], b[N_];
                 UNROLL_
                 for (i = 0; i < N_; ++i) {
-                    const vd_ a = cq[i] - w2 * ca[i], b = blk.w * cv[i];
-                    yr = yr + a * br[i] - b * bi[i];
-                    yi = yi + a * bi[i] + b * br[i];
+                    a[i] = cq[i] - w2 * ca[i];
+                    b[i] = blk.w * cv[i];
                 }
-                memcpy(tr, &yr, sizeof tr);
-                memcpy(ti, &yi, sizeof ti);
-                for (l = 0; l < blk.count; ++l) {
-                    double *z = out + (((k0 + (size_t)l) * nout + y) * nin + c) * 2;
-                    z[0] = tr[l];
-                    z[1] = ti[l];
+                for (c = 0; c < nc; ++c) {
+                    const size_t u = (size_t)in_index[c0 + c];
+                    /* two partial sums each, for shorter dependency chains */
+                    vd_ yr = zero + o->Du[row * NS_ + u], yi = blk.w * o->Dud[row * NS_ + u], zr = zero, zi = zero;
+                    double tr[L_], ti[L_];
+                    UNROLL_
+                    for (i = 0; i + 1 < N_; i += 2) {
+                        yr = yr + a[i] * xr[c][i] - b[i] * xi[c][i];
+                        yi = yi + a[i] * xi[c][i] + b[i] * xr[c][i];
+                        zr = zr + a[i + 1] * xr[c][i + 1] - b[i + 1] * xi[c][i + 1];
+                        zi = zi + a[i + 1] * xi[c][i + 1] + b[i + 1] * xr[c][i + 1];
+                    }
+                    if (N_ % 2) {
+                        yr = yr + a[N_ - 1] * xr[c][N_ - 1] - b[N_ - 1] * xi[c][N_ - 1];
+                        yi = yi + a[N_ - 1] * xi[c][N_ - 1] + b[N_ - 1] * xr[c][N_ - 1];
+                    }
+                    yr = yr + zr;
+                    yi = yi + zi;
+                    memcpy(tr, &yr, sizeof tr);
+                    memcpy(ti, &yi, sizeof ti);
+                    for (l = 0; l < blk.count; ++l) {
+                        double *z = out + (((k0 + (size_t)l) * nout + y) * nin + c0 + c) * 2;
+                        z[0] = tr[l];
+                        z[1] = ti[l];
+                    }
                 }
             }
         }
@@ -160,6 +192,7 @@ int ISORIDE_FN(transfer_batch)(size_t count, const double *params, size_t nfreq,
 }
 
 #undef UNROLL_
+#undef INLINE_
 #undef N_
 #undef NI_
 #undef L_
