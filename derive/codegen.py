@@ -15,7 +15,7 @@ from isoride.core.topology import DOF_DESCRIPTIONS, DOF_UNITS, Topology
 from .energies import INPUTS, Energies
 from .lagrange import Matrices
 from .outputs import signal_spec
-from .printers import CPrinter, PythonPrinter
+from .printers import CPrinter, Entry, PythonPrinter
 
 __all__ = ["KernelSpec", "kernel_spec", "MATRIX_NAMES", "C_API", "c_prototype"]
 
@@ -95,17 +95,6 @@ def c_prototype(prefix: str, function) -> str:
     params = ", ".join(_C_TYPES[kind] + ("" if kind in ("in", "out", "out?", "index") else " ") + arg
                        for arg, kind, _ in args)
     return f"{ret} {prefix}{name}({params})"
-
-
-@dataclass(frozen=True)
-class Entry:
-    matrix: str
-    row: int
-    col: int
-    index: int       # flat row-major index within the matrix
-    python: str
-    c: str
-    latex: str
 
 
 @dataclass(frozen=True)

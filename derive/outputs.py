@@ -18,7 +18,7 @@ from isoride.core.topology import DOF_UNITS, ISOLATED_DOFS
 
 from .energies import Energies, coordinates, rate
 from .loads import LOAD_INPUTS, accelerations, load_matrix, load_symbols, offset, powertrain_motion, rate_of, to_topology
-from .printers import CPrinter, PythonPrinter
+from .printers import CPrinter, Entry, PythonPrinter
 
 __all__ = ["INPUT_NAMES", "Output", "outputs", "point_outputs", "SignalSpec", "signal_spec"]
 
@@ -155,27 +155,17 @@ def output_matrices(e: Energies, outs) -> dict:
 
 # --- printed for the templates ----------------------------------------------------------------
 @dataclass(frozen=True)
-class SignalEntry:
-    matrix: str
-    row: int
-    col: int
-    index: int           # flat row-major index within the matrix
-    python: str
-    c: str
-
-
-@dataclass(frozen=True)
 class SignalSpec:
     input_names: tuple
     input_units: tuple
     input_descriptions: tuple
     outputs: tuple            # (name, unit, description)
     shapes: dict              # "B", "Cq", ... -> (rows, cols) (outputs: base rows only)
-    load_entries: tuple       # SignalEntry of B
+    load_entries: tuple       # Entry of B
     temporaries: tuple        # (name, python, c) of the output matrices
-    entries: tuple            # SignalEntry of Cq ... Dud
+    entries: tuple            # Entry of Cq ... Dud
     point_outputs: tuple      # (suffix, unit, description)
-    point_entries: tuple      # SignalEntry, row within a point's block, in pt_x, pt_y
+    point_entries: tuple      # Entry, row within a point's block, in pt_x, pt_y
     operation_count: int
     load_parameters: tuple    # (index, name) of the parameters B depends on
     used_parameters: tuple    # (index, name) of the parameters the output matrices depend on
@@ -193,16 +183,16 @@ def signal_spec(e: Energies) -> SignalSpec:
     B = load_matrix(e)
     outs = outputs(e)
     mats = output_matrices(e, outs)
-    load_entries = tuple(SignalEntry("B", i, j, i * cols + j, ppr.doprint(x), cpr.doprint(x))
+    load_entries = tuple(Entry("B", i, j, i * cols + j, ppr.doprint(x), cpr.doprint(x))
                          for name, i, j, cols, x in _flat({"B": B}))
     flat = _flat(mats)
     temps, reduced = sp.cse([x for *_, x in flat], symbols=sp.numbered_symbols("s"), order="canonical")
     temporaries = tuple((str(s), ppr.doprint(x), cpr.doprint(x)) for s, x in temps)
-    entries = tuple(SignalEntry(name, i, j, i * cols + j, ppr.doprint(r), cpr.doprint(r))
+    entries = tuple(Entry(name, i, j, i * cols + j, ppr.doprint(r), cpr.doprint(r))
                     for (name, i, j, cols, _), r in zip(flat, reduced))
     _, pouts = point_outputs(e)
     pmats = output_matrices(e, pouts)
-    point_entries = tuple(SignalEntry(name, i, j, i * cols + j, ppr.doprint(x), cpr.doprint(x))
+    point_entries = tuple(Entry(name, i, j, i * cols + j, ppr.doprint(x), cpr.doprint(x))
                           for name, i, j, cols, x in _flat(pmats))
     used = set().union(*(x.free_symbols for _, x in temps), *(r.free_symbols for r in reduced))
     names, load_names = {s.name for s in used}, {s.name for s in B.free_symbols}

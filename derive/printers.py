@@ -1,14 +1,29 @@
 """Code printers: SymPy's NumPy and C99 printers, overriding only what they must.
 
 Both run with ``strict=True``: an expression that cannot be printed stops the build.
+:class:`Entry` is one printed matrix entry, as the templates read it.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 
-__all__ = ["CPrinter", "PythonPrinter"]
+__all__ = ["CPrinter", "PythonPrinter", "Entry"]
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One nonzero entry of a generated matrix, printed for the templates."""
+    matrix: str
+    row: int
+    col: int
+    index: int       # flat row-major index within the matrix
+    python: str
+    c: str
+    latex: str = ""  # for the equations document, where it shows the entry
 
 
 class CPrinter(C99CodePrinter):
