@@ -419,7 +419,7 @@ static INLINE_ void substitute_(const lu_ *restrict lu, vd_ br[N_], vd_ bi[N_])
     for (i = N_ - 1; i >= 0; --i) {
         vd_ tr = br[i], ti = bi[i];
         UNROLL_
-        for (j = i + 1; j < N_; ++j) {
+        for (j = N_ - 1; j > i; --j) {     /* x[i + 1], the latest, last: a short dependency chain */
             const vd_ ur = lu->re[j][i], ui = lu->im[j][i];
             tr = tr - ur * br[j] + ui * bi[j];
             ti = ti - ur * bi[j] - ui * br[j];
