@@ -572,6 +572,13 @@ static void psd_one_(const double *restrict params, size_t nfreq, const double *
         vd_ sn, cs, w2;
         int pivoted;
         block_load_(&blk, k0, nfreq, f_hz, road_psd);
+#if defined(__GNUC__) || defined(__clang__)
+        if (S && k0 + 4 * L_ < nfreq) {    /* the output lines four blocks on, for writing */
+            UNROLL_
+            for (i = 0; i < L_ * N_; i += 8)
+                __builtin_prefetch(S + (k0 + 4 * L_) * N_ + i, 1, 3);
+        }
+#endif
         sincos_(blk.w * delay, &sn, &cs);
         pivoted = factor_(&s, blk.w, &lu, rid);
         rhs_(&s, -1, blk.w, cs, -sn, br, bi);      /* e^{-i w p/V} = cos - i sin */
