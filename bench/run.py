@@ -2,7 +2,8 @@
 
 The paper's model (kaul2019) with one stiffness (the front isolator's vertical rate) varied
 over B parameter sets, N frequencies; acceleration FRF -> wheelbase filter -> PSD on ISO 8608
-class A at 20 m/s. Throughput is frequency points per second (median of several rounds);
+class A at 20 m/s. Throughput is frequency points per second, from the fastest of several
+rounds (on a shared machine the other rounds measure its neighbours as much as the code);
 each route's accuracy is its largest relative PSD error against the Python loop on the
 parameter sets both computed. BLAS runs on one thread so that the one-core rows compare.
 
@@ -143,9 +144,12 @@ def route_control(model, f, P):
     return out
 
 
-def route_isoride(route, threads):
+def route_isoride(route, threads, rms_only=False):
+    """model.psd's values (B, N, n), or with ``rms_only`` its rms (B, n): the same solve without
+    writing the (B, N, n) PSD, as sweeps and layout studies call it."""
     def run(model, f, P):
-        return model.psd(f, SPEED, ROAD, params=P, route=route, threads=threads).values
+        r = model.psd(f, SPEED, ROAD, params=P, route=route, threads=threads, rms_only=rms_only)
+        return r.rms if rms_only else r.values
     return run
 
 
@@ -156,6 +160,8 @@ ROUTES = [  # name, function, parameter sets used (slow routes run on a subset)
     ("isoride-numpy", route_isoride("modal", 1), None),
     ("isoride-c-1t", route_isoride("c", 1), None),
     ("isoride-c-2t", route_isoride("c", 2), None),
+    ("isoride-c-rms-1t", route_isoride("c", 1, rms_only=True), None),    # rms only: no (B, N, n) output
+    ("isoride-c-rms-2t", route_isoride("c", 2, rms_only=True), None),
     ("isoride-c-lu-1t", route_isoride("c-lu", 1), None),         # the C routes alone, for the record
     ("isoride-c-lu-2t", route_isoride("c-lu", 2), None),
     ("isoride-c-modal-1t", route_isoride("c-modal", 1), None),
@@ -169,7 +175,7 @@ def measure(fn, model, f, P, rounds):
         t = time.perf_counter()
         out = fn(model, f, P)
         times.append(time.perf_counter() - t)
-    return len(P) * f.size / statistics.median(times), out
+    return len(P) * f.size / min(times), out
 
 
 def case(model, B, N, rounds, log, peak):
@@ -186,12 +192,14 @@ def case(model, B, N, rounds, log, peak):
                      "gflops": gflops, "fraction_of_peak": gflops / peak})
         log(f"  {name:<22} {pps:12.4g} points/s  {gflops:7.2f} GFLOP/s  ({len(part)} sets)")
     ref = results["loop"]
+    ref_rms = np.sqrt(np.trapezoid(ref, f, axis=1))
     base = {r["name"]: r["points_per_s"] for r in rows}
     for r in rows:
         got = results[r["name"]][:len(ref)]
+        ref_row = ref_rms if got.ndim == 2 else ref        # an rms-only row: against the loop's rms
         r["ratio_vs_loop"] = r["points_per_s"] / base["loop"]
         r["ratio_vs_control"] = r["points_per_s"] / base["python-control"]
-        r["max_rel_err"] = float(np.max(np.abs(got - ref) / ref))
+        r["max_rel_err"] = float(np.max(np.abs(got - ref_row) / ref_row))
     return rows
 
 
