@@ -5,6 +5,7 @@
  * substitution it reuses, with the topology's signal functions:
  *
  *   #define ISORIDE_NSIGNAL   5                  named inputs: the NINPUT road inputs, then the loads
+ *   #define ISORIDE_NLOAD     3                  loads (columns of B): NSIGNAL - NINPUT
  *   #define ISORIDE_NOUTPUT   40                 named outputs before the sprung-body point rows
  *   #define ISORIDE_LOADS     paper_iso2_loads   void f(const double *params, double *B), B (NDOF x loads)
  *   #define ISORIDE_OUTPUTS   paper_iso2_outputs void f(params, npoints, points, Cq, Cv, Ca, Du, Dud)
@@ -14,8 +15,8 @@
  *   Z(w) x = r(w),  Z = K - w^2 M + i w C,
  *   r = Khat[:, u] + i w Chat[:, u] for a road input, B[:, u - NINPUT] for a load,
  *   H[y][u] = (Cq + i w Cv - w^2 Ca)[y, :] x + (Du + i w Dud)[y, u],
- * with the block LU of isoride_solver.h (partial pivoting, LANES frequencies per pass): one
- * factorisation per block, one substitution per chosen input.
+ * with the block LU of isoride_solver.h (partial pivoting, one SIMD block of frequencies per
+ * pass: 8 with AVX-512): one factorisation per block, one substitution per chosen input.
  */
 #ifndef ISORIDE_TRANSFER_H
 #define ISORIDE_TRANSFER_H
@@ -23,8 +24,12 @@
 #ifndef ISORIDE_SOLVER_H
 #error "include isoride_solver.h first"
 #endif
-#if !defined(ISORIDE_NSIGNAL) || !defined(ISORIDE_NOUTPUT) || !defined(ISORIDE_LOADS) || !defined(ISORIDE_OUTPUTS)
-#error "define ISORIDE_NSIGNAL, ISORIDE_NOUTPUT, ISORIDE_LOADS and ISORIDE_OUTPUTS first"
+#if !defined(ISORIDE_NSIGNAL) || !defined(ISORIDE_NLOAD) || !defined(ISORIDE_NOUTPUT) || !defined(ISORIDE_LOADS) || \
+    !defined(ISORIDE_OUTPUTS)
+#error "define ISORIDE_NSIGNAL, ISORIDE_NLOAD, ISORIDE_NOUTPUT, ISORIDE_LOADS and ISORIDE_OUTPUTS first"
+#endif
+#if ISORIDE_NSIGNAL != ISORIDE_NINPUT + ISORIDE_NLOAD
+#error "the named inputs must be the road inputs and then the loads: NSIGNAL = NINPUT + NLOAD"
 #endif
 
 #include <stdlib.h>
@@ -41,7 +46,7 @@
 #define INLINE_
 #endif
 #define NS_ ISORIDE_NSIGNAL
-#define NLOAD_ (NS_ - NI_)
+#define NLOAD_ ISORIDE_NLOAD
 
 /* The output matrices of one parameter set (rows = NOUTPUT + 2 npoints), in one allocation. */
 typedef struct {

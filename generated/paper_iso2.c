@@ -683,6 +683,7 @@ void paper_iso2_outputs(const double *params, size_t npoints, const double *poin
 
 /* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
 #define ISORIDE_NSIGNAL PAPER_ISO2_NSIGNAL
+#define ISORIDE_NLOAD PAPER_ISO2_NLOAD
 #define ISORIDE_NOUTPUT PAPER_ISO2_NOUTPUT
 #define ISORIDE_LOADS paper_iso2_loads
 #define ISORIDE_OUTPUTS paper_iso2_outputs

@@ -800,6 +800,7 @@ void paper_iso3_outputs(const double *params, size_t npoints, const double *poin
 
 /* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
 #define ISORIDE_NSIGNAL PAPER_ISO3_NSIGNAL
+#define ISORIDE_NLOAD PAPER_ISO3_NLOAD
 #define ISORIDE_NOUTPUT PAPER_ISO3_NOUTPUT
 #define ISORIDE_LOADS paper_iso3_loads
 #define ISORIDE_OUTPUTS paper_iso3_outputs

@@ -917,6 +917,7 @@ void paper_iso4_outputs(const double *params, size_t npoints, const double *poin
 
 /* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
 #define ISORIDE_NSIGNAL PAPER_ISO4_NSIGNAL
+#define ISORIDE_NLOAD PAPER_ISO4_NLOAD
 #define ISORIDE_NOUTPUT PAPER_ISO4_NOUTPUT
 #define ISORIDE_LOADS paper_iso4_loads
 #define ISORIDE_OUTPUTS paper_iso4_outputs

@@ -337,6 +337,7 @@ void paper_rigid_outputs(const double *params, size_t npoints, const double *poi
 
 /* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
 #define ISORIDE_NSIGNAL PAPER_RIGID_NSIGNAL
+#define ISORIDE_NLOAD PAPER_RIGID_NLOAD
 #define ISORIDE_NOUTPUT PAPER_RIGID_NOUTPUT
 #define ISORIDE_LOADS paper_rigid_loads
 #define ISORIDE_OUTPUTS paper_rigid_outputs

@@ -802,6 +802,7 @@ void rigidbody_iso2_outputs(const double *params, size_t npoints, const double *
 
 /* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
 #define ISORIDE_NSIGNAL RIGIDBODY_ISO2_NSIGNAL
+#define ISORIDE_NLOAD RIGIDBODY_ISO2_NLOAD
 #define ISORIDE_NOUTPUT RIGIDBODY_ISO2_NOUTPUT
 #define ISORIDE_LOADS rigidbody_iso2_loads
 #define ISORIDE_OUTPUTS rigidbody_iso2_outputs

@@ -370,6 +370,7 @@ void rigidbody_rigid_outputs(const double *params, size_t npoints, const double 
 
 /* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
 #define ISORIDE_NSIGNAL RIGIDBODY_RIGID_NSIGNAL
+#define ISORIDE_NLOAD RIGIDBODY_RIGID_NLOAD
 #define ISORIDE_NOUTPUT RIGIDBODY_RIGID_NOUTPUT
 #define ISORIDE_LOADS rigidbody_rigid_loads
 #define ISORIDE_OUTPUTS rigidbody_rigid_outputs

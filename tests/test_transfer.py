@@ -11,7 +11,13 @@ from isoride.core.errors import InputError
 from isoride.kernels.bindings import c_loads, c_outputs, c_transfer_batch
 from isoride.model import load
 
-MODELS = ["kaul2019", "kaul2019-rigid", "three-isolator", "four-isolator", "kaul2019-rigid-body"]
+MODELS = ["kaul2019", "kaul2019-rigid", "three-isolator", "four-isolator", "kaul2019-rigid-body",
+          "kaul2019-rigid-body:rigid"]     # every committed topology
+
+
+def _load(name):
+    base, _, twin = name.partition(":")
+    return load(base).rigid() if twin else load(base)
 
 
 def _c_or_skip(model):
@@ -39,7 +45,7 @@ def _close(a, b, tol=1e-9):
 
 @pytest.mark.parametrize("name", MODELS)
 def test_c_route_equals_the_numpy_solve_for_every_input_and_output(name, rng):
-    model = load(name)
+    model = _load(name)
     _c_or_skip(model)
     f = np.concatenate([[0.0], np.geomspace(0.2, 300, 301)])      # static, modes, far above them
     P = _perturbed(model, rng, 5)
@@ -141,6 +147,13 @@ def test_bad_arguments_reach_no_c_code():
         c_transfer_batch(k, P, f, np.zeros((1, 2)), [5], [0], 1)            # five inputs: 0-4
     with pytest.raises(InputError, match="out of range"):
         c_transfer_batch(k, P, f, np.zeros((1, 2)), [0], [-1], 1)
+    with pytest.raises(InputError, match="integers"):
+        c_transfer_batch(k, P, f, np.zeros((1, 2)), [1.7], [0], 1)          # no silent cast to 1
+    with pytest.raises(InputError, match="out of range"):
+        c_transfer_batch(k, P, f, np.zeros((1, 2)), np.array([2**32 + 1]), [0], 1)   # would wrap to 1
+    frozen = np.array([0, 3], np.intc)
+    frozen.flags.writeable = False
+    assert c_transfer_batch(k, P, f, np.zeros((1, 2)), frozen, [0], 1).shape == (1, 2, 1, 2)
     with pytest.raises(InputError, match="must have shape"):
         c_transfer_batch(k, P[:, :-1], f, np.zeros((1, 2)), [0], [0], 1)
     from isoride.kernels.bindings import call
@@ -187,7 +200,7 @@ def test_cli_transfer_prints_peaks_and_writes_json_and_csv(tmp_path):
              "--output", "frame_m", "--points", "5", "--csv", str(out))
     assert r.returncode == 0, r.stderr
     rows = out.read_text().splitlines()
-    assert rows[0].startswith("f_hz,frame_m/engine_fx |H| (N*m/N),frame_m/engine_m |H| (N*m/N*m)")
+    assert rows[0].startswith("f_hz,frame_m/engine_fx |H| ((N*m)/N),frame_m/engine_m |H| ((N*m)/(N*m))")
     assert len(rows) == 6
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from ..core.engine import EngineSpec, engine_of
 from ..core.errors import InputError
 from ..kernels.system import _real_array
-from .transfer import input_signals, output_signals, select, signal_response
+from .transfer import frequency_response, input_signals, output_signals, select, signal_matrices, signal_response, transfer_route
 
 __all__ = ["cylinders", "shaking_orders", "shaking_force", "peak_magnitude", "EngineResponse",
            "engine_response", "check_rpm"]
@@ -185,9 +185,12 @@ def engine_response(model, rpm, outputs=None, params=None, engine=None, route="a
     w2 = (2 * np.pi * r / 60) ** 2
     forcing = w2[:, None, None] * amp[None]                        # (R, n_orders, 3)
     p = model.check_params(params)
+    mats = signal_matrices(model, p) if transfer_route(model, route) == "solve" else None   # once for all orders
     values = []
     for k, order in enumerate(orders):
-        H = signal_response(model, order * r / 60, rows, cols, p, route, threads)   # (..., R, n_out, 3)
+        f = order * r / 60
+        H = (frequency_response(mats, f, rows, cols) if mats is not None
+             else signal_response(model, f, rows, cols, p, "c", threads))           # (..., R, n_out, 3)
         values.append(np.einsum("...roi,ri->...ro", H, forcing[:, k]))
     units = tuple(output_signals(model)[i].unit for i in rows)
     return EngineResponse(r, orders, tuple(names[i] for i in rows), units,

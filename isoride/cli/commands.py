@@ -73,7 +73,8 @@ class TransferTable:
         self.f_hz, self.values, self.outputs, self.inputs = f_hz, values, outputs, inputs
 
     def unit(self, o, i) -> str:
-        return f"{self.outputs[o].unit}/{self.inputs[i].unit}"
+        wrap = lambda u: f"({u})" if "*" in u or "/" in u else u  # noqa: E731  (N*m per N*m: (N*m)/(N*m))
+        return f"{wrap(self.outputs[o].unit)}/{wrap(self.inputs[i].unit)}"
 
     def pairs(self):
         return [(o, i) for o in range(len(self.outputs)) for i in range(len(self.inputs))]

@@ -56,7 +56,7 @@ def _check_array(fname, arg, kind, a, want):
         raise InputError(f"{what} must have shape {want}, got {a.shape}")
     if not a.flags.c_contiguous:
         raise InputError(f"{what} must be C-contiguous")
-    if kind != "in" and not a.flags.writeable:
+    if kind not in ("in", "index") and not a.flags.writeable:
         raise InputError(f"{what} must be writeable")
     return a.ctypes.data_as(_POINTER[kind])
 
@@ -102,6 +102,8 @@ def call(kernel, fname: str, **kw):
             want = tuple(sizes[d] if isinstance(d, str) else d for d in shape)
             values.append(_check_array(fname, name, kind, kw.get(name), want))
     rc = getattr(lib, f"{module.TOPOLOGY}_{fname}")(*values)
+    if result == "int" and rc == -2:
+        raise MemoryError(f"the C kernel {module.TOPOLOGY}_{fname} ran out of memory")
     if result == "int" and rc != 0:
         raise InputError(f"the C kernel {module.TOPOLOGY}_{fname} rejected its arguments (code {rc})")
     return rc
@@ -170,6 +172,15 @@ def _points(points):
     return _doubles(np.reshape(points, (-1, 2)) if np.size(points) else np.zeros((0, 2)), "points", 2)
 
 
+def _indices(idx, what, n):
+    """Integer indices 0..n-1 as int32, checked before any cast (a float or a wrapped int is refused)."""
+    a = np.asarray(list(idx) if isinstance(idx, range) else idx)
+    if a.ndim != 1 or not a.size or a.dtype.kind not in "iu" or a.min() < 0 or a.max() >= n:
+        raise InputError(f"{what} indices must be integers 0 to {n - 1} (one or more), "
+                         f"got {a.tolist()!r:.80}: out of range")
+    return np.ascontiguousarray(a, dtype=np.intc)
+
+
 def c_loads(kernel, params):
     """B (NDOF, NLOAD) of one parameter vector through the C kernel."""
     module = kernel.module
@@ -194,13 +205,9 @@ def c_transfer_batch(kernel, params, f_hz, points, in_index, out_index, threads)
     params = _doubles(params, "params", 2)
     f_hz = _doubles(f_hz, "f_hz", 1)
     pts = _points(points)
-    cols = np.ascontiguousarray(in_index, dtype=np.intc)
-    rows = np.ascontiguousarray(out_index, dtype=np.intc)
     module = kernel.module
-    for what, idx, n in (("input", cols, len(module.INPUT_NAMES)),
-                         ("output", rows, len(module.OUTPUTS) + 2 * pts.shape[0])):
-        if idx.ndim != 1 or not idx.size or idx.min() < 0 or idx.max() >= n:
-            raise InputError(f"{what} indices must be 0 to {n - 1} (one or more), got {idx.tolist()}: out of range")
+    cols, rows = (_indices(idx, what, n) for idx, what, n in (
+        (in_index, "input", len(module.INPUT_NAMES)), (out_index, "output", len(module.OUTPUTS) + 2 * pts.shape[0])))
     out = np.empty((params.shape[0], f_hz.size, rows.size, cols.size, 2))
     call(kernel, "transfer_batch", count=params.shape[0], params=params, nfreq=f_hz.size, f_hz=f_hz,
          npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size, out_index=rows,
