@@ -66,21 +66,20 @@ static double *signals_alloc_(size_t rows, signals_ *o)
     return work;
 }
 
-/* Right-hand side of named input u in the set's current row order. */
+/* Right-hand side of named input u in the set's current row order: a road input is the
+ * solver's own (rhs_), a load a column of B. */
 static INLINE_ void signal_rhs_(const set_ *restrict s, const double *restrict B, int u, vd_ w, vd_ br[N_],
     vd_ bi[N_])
 {
     int i;
+    if (u < NI_) {
+        rhs_(s, u, w, w, w, br, bi);            /* (the wheelbase phase is unused for one input) */
+        return;
+    }
     UNROLL_
-    for (i = 0; i < N_; ++i) {
-        const int r = s->perm[i];
-        if (u < NI_) {
-            br[i] = s->Kh[r * NI_ + u] + w * 0.0;
-            bi[i] = w * s->Ch[r * NI_ + u];
-        } else {                                /* a load: real (w * 0 + x broadcasts in registers) */
-            br[i] = w * 0.0 + B[r * NLOAD_ + (u - NI_)];
-            bi[i] = w * 0.0;
-        }
+    for (i = 0; i < N_; ++i) {                  /* real (w * 0 + x broadcasts in registers) */
+        br[i] = w * 0.0 + B[s->perm[i] * NLOAD_ + (u - NI_)];
+        bi[i] = w * 0.0;
     }
 }
 

@@ -183,17 +183,17 @@ def _indices(idx, what, n):
 
 def c_loads(kernel, params):
     """B (NDOF, NLOAD) of one parameter vector through the C kernel."""
-    module = kernel.module
-    B = np.empty((len(module.DOFS), len(module.INPUT_NAMES) - len(module.INPUTS)))
+    sizes = _sizes(kernel.module)
+    B = np.empty((sizes["NDOF"], sizes["NLOAD"]))
     call(kernel, "loads", params=_doubles(params, "params", 1), B=B)
     return B
 
 
 def c_outputs(kernel, params, points):
     """(Cq, Cv, Ca, Du, Dud) of one parameter vector at sprung-body ``points`` (npoints, 2)."""
-    module = kernel.module
     pts = _points(points)
-    rows, n, s = len(module.OUTPUTS) + 2 * pts.shape[0], len(module.DOFS), len(module.INPUT_NAMES)
+    sizes = _sizes(kernel.module, npoints=pts.shape[0])
+    rows, n, s = sizes["rows"], sizes["NDOF"], sizes["NSIGNAL"]
     out = {"Cq": np.empty((rows, n)), "Cv": np.empty((rows, n)), "Ca": np.empty((rows, n)),
            "Du": np.empty((rows, s)), "Dud": np.empty((rows, s))}
     call(kernel, "outputs", params=_doubles(params, "params", 1), npoints=pts.shape[0], points=pts, **out)
@@ -205,9 +205,8 @@ def c_transfer_batch(kernel, params, f_hz, points, in_index, out_index, threads)
     params = _doubles(params, "params", 2)
     f_hz = _doubles(f_hz, "f_hz", 1)
     pts = _points(points)
-    module = kernel.module
-    cols, rows = (_indices(idx, what, n) for idx, what, n in (
-        (in_index, "input", len(module.INPUT_NAMES)), (out_index, "output", len(module.OUTPUTS) + 2 * pts.shape[0])))
+    sizes = _sizes(kernel.module, npoints=pts.shape[0])
+    cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
     out = np.empty((params.shape[0], f_hz.size, rows.size, cols.size, 2))
     call(kernel, "transfer_batch", count=params.shape[0], params=params, nfreq=f_hz.size, f_hz=f_hz,
          npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size, out_index=rows,
