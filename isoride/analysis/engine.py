@@ -26,7 +26,7 @@ import numpy as np
 from ..core.engine import EngineSpec, engine_of
 from ..core.errors import InputError
 from ..kernels.system import _real_array
-from .transfer import frequency_response, input_signals, output_signals, select, signal_matrices, signal_response, transfer_route
+from .transfer import input_signals, output_signals, select, signal_response
 
 __all__ = ["cylinders", "shaking_orders", "shaking_force", "peak_magnitude", "EngineResponse",
            "engine_response", "check_rpm"]
@@ -184,14 +184,9 @@ def engine_response(model, rpm, outputs=None, params=None, engine=None, route="a
     orders, amp = shaking_orders(spec)
     w2 = (2 * np.pi * r / 60) ** 2
     forcing = w2[:, None, None] * amp[None]                        # (R, n_orders, 3)
-    p = model.check_params(params)
-    mats = signal_matrices(model, p) if transfer_route(model, route) == "solve" else None   # once for all orders
-    values = []
-    for k, order in enumerate(orders):
-        f = order * r / 60
-        H = (frequency_response(mats, f, rows, cols) if mats is not None
-             else signal_response(model, f, rows, cols, p, "c", threads))           # (..., R, n_out, 3)
-        values.append(np.einsum("...roi,ri->...ro", H, forcing[:, k]))
+    f = (r[:, None] * orders[None, :] / 60).reshape(-1)              # order k at k rpm / 60 Hz, (R * n_orders,)
+    H = signal_response(model, f, rows, cols, model.check_params(params), route, threads)   # one solve for all
+    H = H.reshape(H.shape[:-3] + (r.size, orders.size) + H.shape[-2:])     # (..., R, n_orders, n_out, 3)
     units = tuple(output_signals(model)[i].unit for i in rows)
     return EngineResponse(r, orders, tuple(names[i] for i in rows), units,
-                          np.stack(values, axis=-2), forcing)
+                          np.einsum("...rkoi,rki->...rko", H, forcing), forcing)
