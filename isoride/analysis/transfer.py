@@ -27,6 +27,7 @@ from collections import namedtuple
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.limits import check_allocation
 from ..core.points import sprung_points
 from ..kernels.options import check_route
 from ..kernels.system import check_frequencies
@@ -154,6 +155,9 @@ def transfer(model, f_hz, inputs=None, outputs=None, params=None, route="auto", 
 def signal_response(model, f, rows, cols, p, route="auto", threads=None) -> np.ndarray:
     """:func:`transfer` on checked arguments: any real grid ``f`` (Hz), output ``rows`` and input
     ``cols`` (indices), parameters ``p`` (P,) or (B, P)."""
+    sets = p.shape[0] if p.ndim == 2 else 1
+    check_allocation(16.0 * sets * f.size * len(rows) * len(cols),
+                     f"the response ({sets} sets x {f.size} frequencies x {len(rows)} outputs x {len(cols)} inputs)")
     if transfer_route(model, route) == "c":
         from ..kernels.bindings import c_transfer_batch
 

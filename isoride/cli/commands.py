@@ -110,16 +110,12 @@ def _names(values):
 
 
 def cmd_transfer(args):
-    from ..analysis.transfer import input_signals, output_signals, select
-
     model = load_model(args)
     inputs, outputs = _names(args.input), _names(args.output)
     f = _grid(args)
-    cols = select(inputs, [s.name for s in input_signals(model)], "input")
-    rows = select(outputs, [s.name for s in output_signals(model)], "output")
-    check_allocation(16.0 * f.size * len(rows) * len(cols), f"the response ({f.size} points x {len(rows)} x {len(cols)})")
-    H = model.transfer(f, inputs=inputs, outputs=outputs, route=args.route)
-    r = TransferTable(f, H, [output_signals(model)[k] for k in rows], [input_signals(model)[k] for k in cols])
+    H = model.transfer(f, inputs=inputs, outputs=outputs, route=args.route)     # checks the names
+    pick = lambda signals, names: [{s.name: s for s in signals}[n] for n in names] if names else list(signals)  # noqa: E731
+    r = TransferTable(f, H, pick(model.outputs, outputs), pick(model.inputs, inputs))
     _emit(args, r, r.text(f"frequency response of {model.name}, {f[0]:g}-{f[-1]:g} Hz: peak |H| and its frequency"))
 
 
