@@ -158,10 +158,15 @@ def _rms_gradient(q, model, p, indices):
     G = road_spectrum(q.options["road"]).acceleration_input(f, v) * trapezoid_weights(f)
     i = model.dofs.index(q.options["dof"])
     H, dH = _frf_sensitivity(model, p, f, v, indices)
-    ms = np.sum(G * np.abs(H[:, i]) ** 2)
-    dms = np.sum(G * 2 * np.real(np.conj(H[:, i]) * dH[:, :, i]), axis=-1)
-    rms = math.sqrt(ms)
-    return rms, dms / (2 * rms)
+    return _weighted_rms(G, H[:, i], dH[:, :, i], len(indices))
+
+
+def _weighted_rms(G, y, dy, n):
+    """sqrt(sum G |y|^2) and its gradient from dy (n, N); zero (not NaN) where y vanishes."""
+    rms = math.sqrt(np.sum(G * np.abs(y) ** 2))
+    if rms == 0:
+        return 0.0, np.zeros(n)
+    return rms, np.sum(G * 2 * np.real(np.conj(y) * dy), axis=-1) / (2 * rms)
 
 
 # --- statics ----------------------------------------------------------------------------
@@ -397,10 +402,7 @@ def _rms_output_gradient(q, model, p, indices):
         if k == ip:                                                    # the rear input's delay
             dy[j] += H[:, 0, 1] * delay * (-1j * w / v)
     G = road_spectrum(q.options["road"]).temporal(f, v) * trapezoid_weights(f)
-    rms = math.sqrt(np.sum(G * np.abs(y) ** 2))
-    if rms == 0:
-        return 0.0, np.zeros(len(indices))
-    return rms, np.sum(G * 2 * np.real(np.conj(y) * dy), axis=-1) / (2 * rms)
+    return _weighted_rms(G, y, dy, len(indices))
 
 
 def _sag_rows(q, model, outs):
