@@ -16,6 +16,7 @@ from .energies import INPUTS, Energies
 from .lagrange import Matrices
 from .outputs import signal_spec
 from .printers import CPrinter, Entry, PythonPrinter
+from .sparsity import Structure, structure
 
 __all__ = ["KernelSpec", "kernel_spec", "MATRIX_NAMES", "C_API", "c_prototype"]
 
@@ -119,6 +120,7 @@ class KernelSpec:
     wheelbase_index: int         # index of the wheelbase p in the parameter vector
     c_api: tuple = C_API         # the exported C functions (name, result, arguments, doc)
     signals: object = None       # derive.outputs.SignalSpec: named inputs, loads and outputs
+    structure: Structure = None  # symmetry, sparsity and elimination order of Z, for the C solver
 
     def c_prototypes(self):
         """(doc lines, declaration) of every exported C function, for the header."""
@@ -154,5 +156,5 @@ def kernel_spec(e: Energies, m: Matrices) -> KernelSpec:
         connectors=tuple((c.name, str(c.k), str(c.c), sp.latex(c.elongation)) for c in e.connectors
                          if top.isolated or not c.name.startswith("isolator")),
         latex_names=LATEX_NAMES, dof_latex=tuple(sp.latex(q) for q in e.coords.q), wheelbase_index=top.parameter_names.index("p"),
-        signals=signal_spec(e),
+        signals=signal_spec(e), structure=structure(m),
     )

@@ -679,6 +679,17 @@ void paper_iso2_outputs(const double *params, size_t npoints, const double *poin
 #define ISORIDE_NPARAM PAPER_ISO2_NPARAM
 #define ISORIDE_WHEELBASE 2
 #define ISORIDE_MATRICES paper_iso2_matrices
+/* M, C and K are symmetric: the solver's symmetric path, rows and columns eliminated in this
+ * order, skipping the entries that are zero for every parameter set (bit i of mask j: entry
+ * (i, j) can be nonzero); 48 multiply-adds per factorisation instead of 84. */
+#define ISORIDE_SYMMETRIC 1
+#define ISORIDE_ORDER {2, 3, 0, 1, 4, 5, 6, 7}
+#define ISORIDE_M_PATTERN {0x1, 0x2, 0x4, 0x8, 0x10, 0x20, 0x40, 0x80}
+#define ISORIDE_C_PATTERN {0xf7, 0xf7, 0x7, 0xf8, 0xfb, 0xfb, 0xfb, 0xfb}
+#define ISORIDE_K_PATTERN {0xf7, 0xf7, 0x7, 0xf8, 0xfb, 0xfb, 0xfb, 0xfb}
+#define ISORIDE_KH_PATTERN {0x4, 0x10}
+#define ISORIDE_CH_PATTERN {0x4, 0x10}
+#define ISORIDE_L_PATTERN {0xc, 0xf0, 0xf8, 0xf0, 0xe0, 0xc0, 0x80, 0x0}
 #include "isoride_solver.h"
 
 /* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */

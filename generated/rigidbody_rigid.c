@@ -366,6 +366,17 @@ void rigidbody_rigid_outputs(const double *params, size_t npoints, const double 
 #define ISORIDE_NPARAM RIGIDBODY_RIGID_NPARAM
 #define ISORIDE_WHEELBASE 2
 #define ISORIDE_MATRICES rigidbody_rigid_matrices
+/* M, C and K are symmetric: the solver's symmetric path, rows and columns eliminated in this
+ * order, skipping the entries that are zero for every parameter set (bit i of mask j: entry
+ * (i, j) can be nonzero); 13 multiply-adds per factorisation instead of 20. */
+#define ISORIDE_SYMMETRIC 1
+#define ISORIDE_ORDER {2, 0, 1, 3, 4}
+#define ISORIDE_M_PATTERN {0x3, 0x3, 0x4, 0x8, 0x10}
+#define ISORIDE_C_PATTERN {0x1f, 0x1f, 0x7, 0x1b, 0x1b}
+#define ISORIDE_K_PATTERN {0x1f, 0x1f, 0x7, 0x1b, 0x1b}
+#define ISORIDE_KH_PATTERN {0x4, 0x10}
+#define ISORIDE_CH_PATTERN {0x4, 0x10}
+#define ISORIDE_L_PATTERN {0x6, 0x1c, 0x18, 0x10, 0x0}
 #include "isoride_solver.h"
 
 /* Named inputs to named outputs (csrc/isoride_transfer.h) on the same solver. */
