@@ -28,8 +28,15 @@
  * per SIMD lane (GCC/Clang vector extensions; a plain C99 scalar build with ISORIDE_SCALAR or
  * without them):
  *
- * - Left-looking (column-by-column) LU: column j is formed from M, C, K, brought up to date
- *   with the factor columns before it, and written once; only one column lives in registers.
+ * - Left-looking (column-by-column) factors: column j is formed from M, C, K, brought up to
+ *   date with the factor columns before it, and written once; only one column lives in
+ *   registers.
+ * - Symmetric path: where the topology declares M, C and K symmetric (ISORIDE_SYMMETRIC, see
+ *   "The structure of Z" below), a block is first factored as Z = L D L^T in a fixed
+ *   elimination order without row exchanges, skipping the entries that are zero for every
+ *   parameter set: threshold pivoting (Duff and Reid), accepted when every multiplier has
+ *   |L[i][j]| <= ISORIDE_THRESHOLD (10) in every lane, which bounds the growth of the factors.
+ *   Half the update work of LU, less again with the zeros; a refused block goes on below.
  * - Pivoting: partial pivoting, exactly. A block of frequencies is first eliminated in the
  *   row order the previous block ended with; at every step every lane checks that partial
  *   pivoting would have picked the same row (no entry below the pivot is larger in modulus).
@@ -201,8 +208,9 @@ static INLINE_ void sincos_(vd_ x, vd_ *s, vd_ *c)
 /* ---- One parameter set: its matrices in the row order of the current pivots ----------- */
 typedef struct {
     double M[N_ * N_], C[N_ * N_], K[N_ * N_], Kh[N_ * NI_], Ch[N_ * NI_];   /* as assembled */
-    double pM[N_ * N_], pC[N_ * N_], pK[N_ * N_], pKh[N_ * NI_], pCh[N_ * NI_];  /* rows permuted */
+    double pM[N_ * N_], pC[N_ * N_], pK[N_ * N_];   /* rows permuted */
     int perm[N_];               /* row r of the permuted copies is row perm[r] of the originals */
+    int wait;                   /* blocks to go before the symmetric path is tried again */
 } set_;
 
 static void set_permute_(set_ *restrict s)
@@ -217,11 +225,6 @@ static void set_permute_(set_ *restrict s)
             s->pC[r * N_ + j] = s->C[o * N_ + j];
             s->pK[r * N_ + j] = s->K[o * N_ + j];
         }
-        UNROLL_
-        for (j = 0; j < NI_; ++j) {
-            s->pKh[r * NI_ + j] = s->Kh[o * NI_ + j];
-            s->pCh[r * NI_ + j] = s->Ch[o * NI_ + j];
-        }
     }
 }
 
@@ -231,8 +234,59 @@ static void set_init_(set_ *restrict s, const double *restrict params)
     ISORIDE_MATRICES(params, s->M, s->C, s->K, s->Kh, s->Ch);
     for (r = 0; r < N_; ++r)
         s->perm[r] = r;
+    s->wait = 0;
     set_permute_(s);
 }
+
+/* ---- The structure of Z, from the generator ------------------------------------------
+ * A topology whose M, C and K are symmetric (every Lagrangian one) defines ISORIDE_SYMMETRIC
+ * and may describe Z's structure, so that the symmetric path below skips what is zero:
+ *   ISORIDE_ORDER        {q0, q1, ...}  the order its rows and columns are eliminated in
+ *   ISORIDE_M_PATTERN,   one bit mask per column j, bit i set when entry (i, j) of M (of C,
+ *   ISORIDE_C_PATTERN,   of K, of Khat, of Chat) can be nonzero, in the DOF order
+ *   ISORIDE_K_PATTERN,
+ *   ISORIDE_KH_PATTERN,
+ *   ISORIDE_CH_PATTERN
+ *   ISORIDE_L_PATTERN    the same for the factor L (fill-in included), in the elimination
+ *                        order: column k of L may be nonzero in the rows of bit mask k
+ * Each is optional (dense, natural order without it). The masks are compile-time constants:
+ * after unrolling, every test of a bit folds away and a structural zero costs nothing. */
+#ifdef ISORIDE_ORDER
+static const int order_[N_] = ISORIDE_ORDER;
+#define ORD_(r) order_[r]
+#else
+#define ORD_(r) (r)
+#endif
+#ifdef ISORIDE_M_PATTERN
+static const unsigned long long pat_m_[N_] = ISORIDE_M_PATTERN, pat_c_[N_] = ISORIDE_C_PATTERN,
+    pat_k_[N_] = ISORIDE_K_PATTERN, pat_kh_[NI_] = ISORIDE_KH_PATTERN, pat_ch_[NI_] = ISORIDE_CH_PATTERN;
+#define NZ_(p, i, j) ((int)((pat_##p##_[j] >> (i)) & 1u))
+#else
+#define NZ_(p, i, j) 1
+#endif
+#ifdef ISORIDE_L_PATTERN
+static const unsigned long long pat_l_[N_] = ISORIDE_L_PATTERN;
+#define NZL_(i, k) ((int)((pat_l_[k] >> (i)) & 1u))
+#else
+#define NZL_(i, k) 1
+#endif
+/* The rows of input c's right-hand side that can be nonzero (DOF order), and the road's. */
+static INLINE_ unsigned long long input_rows_(int c)
+{
+#ifdef ISORIDE_M_PATTERN
+    return pat_kh_[c] | pat_ch_[c];
+#else
+    (void)c;
+    return ~0ull;
+#endif
+}
+#define ROAD_ROWS_ (input_rows_(0) | input_rows_(1))
+
+#ifndef ISORIDE_THRESHOLD
+#define ISORIDE_THRESHOLD 10.0    /* the largest multiplier |L[i][j]| the symmetric path accepts */
+#endif
+#define RETRY_ 3                  /* blocks skipped by the symmetric path after it is refused */
+enum { PATH_ORDER_, PATH_PIVOTED_, PATH_SYMMETRIC_ };   /* how a block was factored */
 
 /* The LU factors of one block, column-major: col[j].re[i] is row i of column j. Below the
  * diagonal L (unit diagonal implied), above it U, on it 1 / U[j][j]. */
@@ -363,21 +417,125 @@ static void adopt_order_(set_ *restrict s, const vl_ rid[N_])
     set_permute_(s);
 }
 
-/* Right-hand side in the set's current row order: input `in` alone (in >= 0), or the road
- * through the wheelbase filter (in < 0): input 0 + input 1 * (cr + i ci). */
+#ifdef ISORIDE_SYMMETRIC
+/* Left-looking LDL^T of the symmetric Z, rows and columns in the elimination order ORD_,
+ * structural zeros skipped: threshold pivoting without exchanges. Column j is formed from the
+ * lower triangle and updated with the columns k < j whose L[j][k] can be nonzero, using
+ * U[k][j] = d_k L[j][k], stored (with L and 1 / d_j) in the LU layout. Returns nonzero when
+ * some lane has a multiplier |L[i][j]| above ISORIDE_THRESHOLD or a pivot that is zero or not
+ * finite: the factors are then void and the block goes to partial pivoting. */
+static INLINE_ int factor_symmetric_(const set_ *restrict s, vd_ w, vd_ w2, lu_ *restrict lu)
+{
+    const vd_ zero = w * 0.0;
+    vl_ bad = GT_(w, w + 1.0);     /* all false */
+    int i, j, k;
+    UNROLL_
+    for (j = 0; j < N_; ++j) {
+        const int qj = ORD_(j);
+        vd_ ar[N_], ai[N_], mj, lim, d, inv_r, inv_i;
+        UNROLL_
+        for (i = j; i < N_; ++i) {
+            const int qi = ORD_(i), e = qi * N_ + qj;
+            if (NZ_(k, qi, qj) && NZ_(m, qi, qj))
+                ar[i] = s->K[e] - w2 * s->M[e];
+            else if (NZ_(k, qi, qj))
+                ar[i] = zero + s->K[e];
+            else if (NZ_(m, qi, qj))
+                ar[i] = -(w2 * s->M[e]);
+            else
+                ar[i] = zero;
+            ai[i] = NZ_(c, qi, qj) ? w * s->C[e] : zero;
+        }
+        UNROLL_
+        for (k = 0; k < j; ++k) {
+            if (NZL_(j, k)) {
+                const vd_ ur = lu->re[j][k], ui = lu->im[j][k];
+                UNROLL_
+                for (i = j; i < N_; ++i)
+                    if (NZL_(i, k)) {
+                        const vd_ lr = lu->re[k][i], li = lu->im[k][i];
+                        ar[i] = ar[i] - lr * ur + li * ui;
+                        ai[i] = ai[i] - lr * ui - li * ur;
+                    }
+            }
+        }
+        mj = ar[j] * ar[j] + ai[j] * ai[j];
+        lim = (ISORIDE_THRESHOLD * ISORIDE_THRESHOLD) * mj;
+        bad |= ~GT_(mj, zero);                    /* (a NaN compares false: refused too) */
+        UNROLL_
+        for (i = j + 1; i < N_; ++i)
+            if (NZL_(i, j))
+                bad |= ~GE_(lim, ar[i] * ar[i] + ai[i] * ai[i]);
+        d = 1.0 / mj;
+        inv_r = ar[j] * d;
+        inv_i = -ai[j] * d;
+        lu->re[j][j] = inv_r;
+        lu->im[j][j] = inv_i;
+        UNROLL_
+        for (i = j + 1; i < N_; ++i)
+            if (NZL_(i, j)) {
+                lu->re[i][j] = ar[i];             /* U[j][i] = d_j L[i][j] */
+                lu->im[i][j] = ai[i];
+                lu->re[j][i] = ar[i] * inv_r - ai[i] * inv_i;
+                lu->im[j][i] = ar[i] * inv_i + ai[i] * inv_r;
+            }
+        BARRIER_();
+    }
+    return any_(bad);
+}
+
+/* Solve with the symmetric factors, b (in the elimination order) overwritten by x; rows is
+ * the bit mask of b's rows that can be nonzero: forward substitution starts where they do. */
+static INLINE_ void substitute_symmetric_(const lu_ *restrict lu, unsigned long long rows, vd_ br[N_],
+    vd_ bi[N_])
+{
+    int i, j, k;
+    UNROLL_
+    for (k = 0; k < N_; ++k)
+        UNROLL_
+        for (i = k + 1; i < N_; ++i)
+            if (((rows >> k) & 1u) && NZL_(i, k)) {
+                const vd_ lr = lu->re[k][i], li = lu->im[k][i];
+                rows |= 1ull << i;
+                br[i] = br[i] - lr * br[k] + li * bi[k];
+                bi[i] = bi[i] - lr * bi[k] - li * br[k];
+            }
+    BARRIER_();
+    UNROLL_
+    for (i = N_ - 1; i >= 0; --i) {
+        vd_ tr = br[i], ti = bi[i];
+        UNROLL_
+        for (j = N_ - 1; j > i; --j)
+            if (NZL_(j, i)) {
+                const vd_ ur = lu->re[j][i], ui = lu->im[j][i];
+                tr = tr - ur * br[j] + ui * bi[j];
+                ti = ti - ur * bi[j] - ui * br[j];
+            }
+        br[i] = tr * lu->re[i][i] - ti * lu->im[i][i];
+        bi[i] = tr * lu->im[i][i] + ti * lu->re[i][i];
+    }
+}
+#endif
+
+/* Right-hand side in the DOF order: input `in` alone (in >= 0), or the road through the
+ * wheelbase filter (in < 0): input 0 + input 1 * (cr + i ci). Rows that are structurally
+ * zero for the road are set to zero without arithmetic. */
 static INLINE_ void rhs_(const set_ *restrict s, int in, vd_ w, vd_ cr, vd_ ci, vd_ br[N_], vd_ bi[N_])
 {
     int i;
     UNROLL_
     for (i = 0; i < N_; ++i) {
-        if (in < 0) {
-            const double k0 = s->pKh[i * NI_], k1 = s->pKh[i * NI_ + 1];
-            const double c0 = s->pCh[i * NI_], c1 = s->pCh[i * NI_ + 1];
+        if (in < 0 && !((ROAD_ROWS_ >> i) & 1u)) {
+            br[i] = w * 0.0;
+            bi[i] = w * 0.0;
+        } else if (in < 0) {
+            const double k0 = s->Kh[i * NI_], k1 = s->Kh[i * NI_ + 1];
+            const double c0 = s->Ch[i * NI_], c1 = s->Ch[i * NI_ + 1];
             br[i] = k0 + k1 * cr - w * (c1 * ci);
             bi[i] = w * c0 + k1 * ci + w * (c1 * cr);
         } else {
-            br[i] = s->pKh[i * NI_ + in] + w * 0.0;
-            bi[i] = w * s->pCh[i * NI_ + in];
+            br[i] = s->Kh[i * NI_ + in] + w * 0.0;
+            bi[i] = w * s->Ch[i * NI_ + in];
         }
     }
 }
@@ -429,22 +587,74 @@ static INLINE_ void substitute_(const lu_ *restrict lu, vd_ br[N_], vd_ bi[N_])
     }
 }
 
-/* Factor one block: the set's row order if partial pivoting agrees in every lane, else per
- * lane. Returns 1 (and rid) in the second case: right-hand sides need rhs_reorder_, then
- * adopt_order_ once they are built. */
+/* Factor one block: by the symmetric path where the topology has one and its threshold holds
+ * in every lane (after a refusal it rests RETRY_ blocks); else in the set's row order where
+ * partial pivoting agrees in every lane; else with pivots per lane. Returns the PATH_ taken;
+ * for PATH_PIVOTED_ rid holds the rows, and adopt_order_ follows once the block is solved. */
 #ifdef ISORIDE_STATS
-long isoride_pivoted_blocks;
+long isoride_pivoted_blocks, isoride_symmetric_blocks;
 #endif
-static INLINE_ int factor_(const set_ *restrict s, vd_ w, lu_ *restrict lu, vl_ rid[N_])
+static INLINE_ int factor_(set_ *restrict s, vd_ w, lu_ *restrict lu, vl_ rid[N_])
 {
     const vd_ w2 = w * w;
+#ifdef ISORIDE_SYMMETRIC
+    if (s->wait == 0) {
+        if (!factor_symmetric_(s, w, w2, lu)) {
+#ifdef ISORIDE_STATS
+            ++isoride_symmetric_blocks;
+#endif
+            return PATH_SYMMETRIC_;
+        }
+        s->wait = RETRY_;
+    } else {
+        --s->wait;
+    }
+#endif
     if (!factor_fixed_(s, w, w2, lu))
-        return 0;
+        return PATH_ORDER_;
 #ifdef ISORIDE_STATS
     ++isoride_pivoted_blocks;
 #endif
     factor_pivoting_(s, w, w2, lu, rid);
-    return 1;
+    return PATH_PIVOTED_;
+}
+
+/* x = Z^-1 b with the block's factors: b (DOF order) is brought into the factors' row order,
+ * solved and overwritten by x. rows: the bit mask of b's rows that can be nonzero. */
+static INLINE_ void solve_(const set_ *restrict s, int path, const lu_ *restrict lu, const vl_ rid[N_],
+    unsigned long long rows, vd_ br[N_], vd_ bi[N_])
+{
+    vd_ tr[N_], ti[N_];
+    int r;
+#ifdef ISORIDE_SYMMETRIC
+    if (path == PATH_SYMMETRIC_) {          /* P Z P^T (P x) = P b, P the constant order */
+        unsigned long long ordered = 0;
+        UNROLL_
+        for (r = 0; r < N_; ++r) {
+            tr[r] = br[ORD_(r)];
+            ti[r] = bi[ORD_(r)];
+            ordered |= ((rows >> ORD_(r)) & 1ull) << r;
+        }
+        substitute_symmetric_(lu, ordered, tr, ti);
+        UNROLL_
+        for (r = 0; r < N_; ++r) {
+            br[ORD_(r)] = tr[r];
+            bi[ORD_(r)] = ti[r];
+        }
+        return;
+    }
+#endif
+    (void)rows;
+    UNROLL_
+    for (r = 0; r < N_; ++r) {              /* P Z x = P b, P the set's row order */
+        tr[r] = br[s->perm[r]];
+        ti[r] = bi[s->perm[r]];
+    }
+    if (path == PATH_PIVOTED_)
+        rhs_reorder_(rid, tr, ti);
+    substitute_(lu, tr, ti);
+    memcpy(br, tr, sizeof tr);
+    memcpy(bi, ti, sizeof ti);
 }
 
 /* ---- Frequency blocks ------------------------------------------------------------------ */
@@ -570,7 +780,7 @@ static void psd_one_(const double *restrict params, size_t nfreq, const double *
         acc[i] = splat_(0.0);
     for (k0 = 0; k0 < nfreq; k0 += L_) {
         vd_ sn, cs, w2;
-        int pivoted;
+        int path;
         block_load_(&blk, k0, nfreq, f_hz, road_psd);
 #if defined(__GNUC__) || defined(__clang__)
         if (S && k0 + 4 * L_ < nfreq) {    /* the output lines four blocks on, for writing */
@@ -580,13 +790,11 @@ static void psd_one_(const double *restrict params, size_t nfreq, const double *
         }
 #endif
         sincos_(blk.w * delay, &sn, &cs);
-        pivoted = factor_(&s, blk.w, &lu, rid);
+        path = factor_(&s, blk.w, &lu, rid);
         rhs_(&s, -1, blk.w, cs, -sn, br, bi);      /* e^{-i w p/V} = cos - i sin */
-        if (pivoted) {
-            rhs_reorder_(rid, br, bi);
+        solve_(&s, path, &lu, rid, ROAD_ROWS_, br, bi);
+        if (path == PATH_PIVOTED_)
             adopt_order_(&s, rid);
-        }
-        substitute_(&lu, br, bi);
         w2 = blk.w * blk.w;
         UNROLL_
         for (i = 0; i < N_; ++i)
@@ -637,17 +845,15 @@ static void frf_one_(const double *restrict params, size_t nfreq, const double *
     set_init_(&s, params);
     for (k0 = 0; k0 < nfreq; k0 += L_) {
         vd_ br[N_], bi[N_], sn, cs, scale;
-        int pivoted;
+        int path;
         block_load_(&blk, k0, nfreq, f_hz, NULL);
         sincos_(blk.w * delay, &sn, &cs);
         scale = acceleration ? -(blk.w * blk.w) : blk.w * 0.0 + 1.0;
-        pivoted = factor_(&s, blk.w, &lu, rid);
+        path = factor_(&s, blk.w, &lu, rid);
         for (r = 0; r < nrhs; ++r) {
             double tr[N_][L_], ti[N_][L_];
             rhs_(&s, nrhs == 1 ? -1 : r, blk.w, cs, -sn, br, bi);
-            if (pivoted)
-                rhs_reorder_(rid, br, bi);
-            substitute_(&lu, br, bi);
+            solve_(&s, path, &lu, rid, nrhs == 1 ? ROAD_ROWS_ : input_rows_(r), br, bi);
             for (i = 0; i < N_; ++i) {
                 br[i] = scale * br[i];
                 bi[i] = scale * bi[i];
@@ -661,7 +867,7 @@ static void frf_one_(const double *restrict params, size_t nfreq, const double *
                     z[1] = ti[i][l];
                 }
         }
-        if (pivoted)
+        if (path == PATH_PIVOTED_)
             adopt_order_(&s, rid);
     }
 }
@@ -754,6 +960,11 @@ int ISORIDE_FN(modal_psd_batch)(size_t count, const double *lam, const double *r
     return 0;
 }
 
+#undef ORD_
+#undef NZ_
+#undef NZL_
+#undef ROAD_ROWS_
+#undef RETRY_
 #undef UNROLL_
 #undef TRANSPOSE8_
 #undef SHUF_

@@ -15,8 +15,8 @@
  *   Z(w) x = r(w),  Z = K - w^2 M + i w C,
  *   r = Khat[:, u] + i w Chat[:, u] for a road input, B[:, u - NINPUT] for a load,
  *   H[y][u] = (Cq + i w Cv - w^2 Ca)[y, :] x + (Du + i w Dud)[y, u],
- * with the block LU of isoride_solver.h (partial pivoting, one SIMD block of frequencies per
- * pass: 8 with AVX-512): one factorisation per block, one substitution per chosen input.
+ * with the block factorisation of isoride_solver.h (one SIMD block of frequencies per pass: 8
+ * with AVX-512): one factorisation per block, one substitution per chosen input.
  */
 #ifndef ISORIDE_TRANSFER_H
 #define ISORIDE_TRANSFER_H
@@ -66,8 +66,8 @@ static double *signals_alloc_(size_t rows, signals_ *o)
     return work;
 }
 
-/* Right-hand side of named input u in the set's current row order: a road input is the
- * solver's own (rhs_), a load a column of B. */
+/* Right-hand side of named input u in the DOF order: a road input is the solver's own
+ * (rhs_), a load a column of B. */
 static INLINE_ void signal_rhs_(const set_ *restrict s, const double *restrict B, int u, vd_ w, vd_ br[N_],
     vd_ bi[N_])
 {
@@ -78,7 +78,7 @@ static INLINE_ void signal_rhs_(const set_ *restrict s, const double *restrict B
     }
     UNROLL_
     for (i = 0; i < N_; ++i) {                  /* real (w * 0 + x broadcasts in registers) */
-        br[i] = w * 0.0 + B[s->perm[i] * NLOAD_ + (u - NI_)];
+        br[i] = w * 0.0 + B[i * NLOAD_ + (u - NI_)];
         bi[i] = w * 0.0;
     }
 }
@@ -104,17 +104,16 @@ static void transfer_one_(const double *restrict params, size_t nfreq, const dou
     for (k0 = 0; k0 < nfreq; k0 += L_) {
         const vd_ zero = splat_(0.0);
         vd_ w2;
-        int pivoted;
+        int path;
         block_load_(&blk, k0, nfreq, f_hz, NULL);
         w2 = blk.w * blk.w;
-        pivoted = factor_(&s, blk.w, &lu, rid);
+        path = factor_(&s, blk.w, &lu, rid);
         for (c0 = 0; c0 < nin; c0 += NS_) {     /* inputs in groups of at most NS_ */
             const size_t nc = nin - c0 < NS_ ? nin - c0 : NS_;
             for (c = 0; c < nc; ++c) {
-                signal_rhs_(&s, B, in_index[c0 + c], blk.w, xr[c], xi[c]);
-                if (pivoted)
-                    rhs_reorder_(rid, xr[c], xi[c]);
-                substitute_(&lu, xr[c], xi[c]);
+                const int u = in_index[c0 + c];
+                signal_rhs_(&s, B, u, blk.w, xr[c], xi[c]);
+                solve_(&s, path, &lu, rid, u < NI_ ? input_rows_(u) : ~0ull, xr[c], xi[c]);
             }
             for (y = 0; y < nout; ++y) {        /* project the solved inputs onto output row y */
                 const size_t row = (size_t)out_index[y];
@@ -153,7 +152,7 @@ static void transfer_one_(const double *restrict params, size_t nfreq, const dou
                 }
             }
         }
-        if (pivoted)
+        if (path == PATH_PIVOTED_)
             adopt_order_(&s, rid);
     }
 }

@@ -6,7 +6,8 @@
  *                      3: modal_psd_batch)
  *   then per mode: params (count * NPARAM) [speed] f (nfreq) [road (nfreq)]
  *   (mode 3: lam (count * 2n), res (count * 4n^2), delay (count), f, road)
- * and prints every output number.
+ * and prints every output number. Built with -DISORIDE_STATS it also writes to stderr how many
+ * blocks of frequencies the symmetric path and per-lane pivoting took.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -91,5 +92,9 @@ int main(void)
         }
         free(params), free(f), free(road);
     }
+#ifdef ISORIDE_STATS
+    fprintf(stderr, "blocks symmetric %ld pivoted %ld lanes %d\n", isoride_symmetric_blocks, isoride_pivoted_blocks,
+        ISORIDE_LANES);
+#endif
     return 0;
 }

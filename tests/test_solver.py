@@ -6,8 +6,12 @@ systems, ill-conditioned ones, systems whose first pivot vanishes, sizes that ar
 multiple of the SIMD lane count; built as the vector kernel, as the plain C99 scalar
 fallback and under AddressSanitizer/UndefinedBehaviorSanitizer.
 """
+import re
+
 import numpy as np
 import pytest
+
+import isoride
 
 from conftest import GENERATED, run
 
@@ -24,21 +28,25 @@ BUILDS = {
 _built = {}
 
 
-def harness(cc, tmp_path_factory, build, n, m):
-    key = (build, n, m)
+def harness(cc, tmp_path_factory, build, n, m, extra=()):
+    key = (build, n, m, tuple(extra))
     if key not in _built:
         exe = tmp_path_factory.mktemp("solver") / f"h_{build}_{n}_{m}"
-        r = run([cc, *STRICT, *BUILDS[build], f"-DTEST_NDOF={n}", f"-DTEST_NINPUT={m}", "-I", str(CSRC),
+        r = run([cc, *STRICT, *BUILDS[build], *extra, f"-DTEST_NDOF={n}", f"-DTEST_NINPUT={m}", "-I", str(CSRC),
                  "-o", str(exe), str(HARNESS), "-lm"])
         assert r.returncode == 0, r.stderr
         _built[key] = exe
     return _built[key]
 
 
-def call(exe, numbers):
+def call(exe, numbers, stats=False):
     r = run([str(exe)], input=" ".join(repr(float(x)) if not isinstance(x, int) else str(x) for x in numbers))
     assert r.returncode == 0, r.stderr
-    return np.array(r.stdout.split(), dtype=float)
+    out = np.array(r.stdout.split(), dtype=float)
+    if not stats:
+        return out
+    words = r.stderr.split()      # "blocks symmetric S pivoted P"
+    return out, {key: int(words[words.index(key) + 1]) for key in ("symmetric", "pivoted", "lanes")}
 
 
 def pack(M, C, K, Kh, Ch, p=1.3):
@@ -70,7 +78,7 @@ def frf(exe, systems, f, n, m):
 
 @pytest.fixture
 def build_harness(cc, tmp_path_factory):
-    return lambda build, n, m: harness(cc, tmp_path_factory, build, n, m)
+    return lambda build, n, m, extra=(): harness(cc, tmp_path_factory, build, n, m, extra)
 
 
 @pytest.mark.parametrize("build", [*BUILDS][:3] + [pytest.param("sanitizers", marks=pytest.mark.slow)])
@@ -183,3 +191,120 @@ def test_modal_superposition_sum(build_harness, build, rng):
     T = q @ P0.T + qb @ P0.conj().T + np.exp(-1j * w * delay)[:, None] * (q @ P1.T + qb @ P1.conj().T)
     want = w[:, None] ** 4 * np.abs(T) ** 2 * road[:, None]
     np.testing.assert_allclose(S, want, rtol=1e-10)
+
+
+# ---- The symmetric path (ISORIDE_SYMMETRIC): LDL^T with a threshold, structure skipped ------
+SYMMETRIC = ("-DISORIDE_SYMMETRIC", "-DISORIDE_STATS")
+
+
+def symmetric_system(rng, n, m, mask=None):
+    """Symmetric M, C, K of a damped mechanical system (M, K positive definite, C semidefinite),
+    entries outside a symmetric mask (the diagonal always in) zeroed."""
+    A, B, D = (rng.normal(size=(n, n)) for _ in range(3))
+    M, C, K = A @ A.T + n * np.eye(n), 0.05 * (D @ D.T), 400 * (B @ B.T + n * np.eye(n))
+    if mask is not None:
+        keep = mask | mask.T | np.eye(n, dtype=bool)
+        M, C, K = (np.where(keep, X, 0.0) for X in (M, C, K))
+    return M, C, K, rng.normal(size=(n, m)), rng.normal(size=(n, m))
+
+
+@pytest.mark.parametrize("build", ["vector", "vector-4-lanes", "scalar-c99",
+                                   pytest.param("sanitizers", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("n, m", [(8, 2), (5, 3)])
+def test_symmetric_path_matches_lapack(build_harness, build, n, m, rng):
+    """Symmetric systems through frf_batch (per input and at a speed) and psd_batch: LAPACK's
+    answer, with the symmetric path taking the blocks (it is not just falling back)."""
+    exe = build_harness(build, n, m, SYMMETRIC)
+    systems = [symmetric_system(rng, n, m) for _ in range(3)]
+    f = np.concatenate([[0.0], np.geomspace(0.01, 30.0, 77)])
+    numbers = [0, len(systems), f.size, *np.concatenate([pack(*s) for s in systems]), *f]
+    z, stats = call(exe, numbers, stats=True)
+    z = z.reshape(len(systems), f.size, n, m, 2)
+    got = z[..., 0] + 1j * z[..., 1]
+    for b, s in enumerate(systems):
+        ref = lapack_frf(*s, f)
+        np.testing.assert_allclose(got[b], ref, rtol=0, atol=1e-11 * np.abs(ref).max())
+    assert stats["symmetric"] > 0, stats
+    speed, p = 3.0, 1.3
+    road = 1.0 / (1.0 + f)
+    out, stats = call(exe, [2, 1, f.size, *pack(*systems[0], p=p), speed, *f, *road], stats=True)
+    H = lapack_frf(*systems[0], f)
+    w = 2 * np.pi * f
+    x = H[:, :, 0] + H[:, :, 1] * np.exp(-1j * w * p / speed)[:, None]
+    np.testing.assert_allclose(out[:f.size * n].reshape(f.size, n), w[:, None] ** 4 * np.abs(x) ** 2 * road[:, None],
+                               rtol=1e-9, atol=1e-300)
+    assert stats["symmetric"] > 0, stats
+
+
+@pytest.mark.parametrize("build", ["vector", "scalar-c99"])
+@pytest.mark.parametrize("coupling, accepted", [(9.5, True), (10.5, False)])
+def test_symmetric_path_threshold(build_harness, build, coupling, accepted):
+    """A multiplier |L[1][0]| = coupling at f = 0: the symmetric path takes the blocks below the
+    threshold (10) and leaves them to partial pivoting above it; LAPACK's answer either way."""
+    n, m = 3, 2
+    K = np.array([[1.0, coupling, 0.0], [coupling, 1e3, 0.5], [0.0, 0.5, 2.0]])
+    M, C = 1e-9 * np.eye(n), 1e-12 * np.eye(n)
+    Kh, Ch = np.eye(n, m), np.zeros((n, m))
+    f = np.zeros(32)
+    out, stats = call(build_harness(build, n, m, SYMMETRIC), [0, 1, f.size, *pack(M, C, K, Kh, Ch), *f], stats=True)
+    got = out.reshape(f.size, n, m, 2)
+    np.testing.assert_allclose(got[..., 0] + 1j * got[..., 1], lapack_frf(M, C, K, Kh, Ch, f), rtol=0, atol=1e-12)
+    if accepted:
+        assert stats["symmetric"] > 0 and stats["pivoted"] == 0, stats
+    else:
+        assert stats["symmetric"] == 0, stats
+
+
+@pytest.mark.parametrize("build", ["vector", "scalar-c99", pytest.param("sanitizers", marks=pytest.mark.slow)])
+def test_symmetric_path_vanishing_pivot_falls_back(build_harness, build, rng):
+    """Z[0, 0] = 0 at every frequency: the symmetric path refuses every block (a zero pivot),
+    partial pivoting gives LAPACK's answer, and nothing is NaN."""
+    n, m = 8, 2
+    M, C, K, Kh, Ch = symmetric_system(rng, n, m)
+    for A in (M, C, K):
+        A[0, 0] = 0.0
+    f = np.geomspace(0.05, 20.0, 41)
+    out, stats = call(build_harness(build, n, m, SYMMETRIC), [0, 1, f.size, *pack(M, C, K, Kh, Ch), *f], stats=True)
+    z = out.reshape(f.size, n, m, 2)
+    got = z[..., 0] + 1j * z[..., 1]
+    ref = lapack_frf(M, C, K, Kh, Ch, f)
+    assert np.isfinite(got).all()
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-11 * np.abs(ref).max())
+    assert stats["symmetric"] == 0 and stats["pivoted"] > 0, stats
+
+
+def generated_structure(topology):
+    """The structure #defines a generated kernel hands the solver, as compiler flags."""
+    text = (GENERATED / f"{topology}.c").read_text()
+    found = re.findall(r"^#define (ISORIDE_(?:SYMMETRIC|ORDER|[A-Z]+_PATTERN)) (.*)$", text, re.M)
+    return [f"-D{name}={value}" for name, value in found]
+
+
+@pytest.mark.parametrize("config, rigid", [("kaul2019.toml", False), ("four-isolator.toml", False),
+                                           ("kaul2019.toml", True)], ids=["kaul2019", "four-isolator", "kaul2019-rigid"])
+def test_generated_structure_on_the_shipped_models(build_harness, config, rigid):
+    """The symmetry, order and zero patterns the generator wrote for a topology, with its real
+    matrices: every entry the masks call zero is zero, the solve equals LAPACK over the band
+    (antiresonances included) and, on the isolated models, the symmetric path takes nearly
+    every block."""
+    model = isoride.load(ROOT / "models" / config)
+    if rigid:
+        model = model.rigid()
+    flags = generated_structure(model.topology.name)
+    assert "-DISORIDE_SYMMETRIC=1" in flags and len(flags) == 8, flags
+    mt = model.matrices()
+    M, C, K, Kh, Ch = (np.asarray(getattr(mt, name)) for name in ("M", "C", "K", "Khat", "Chat"))
+    n, m = Kh.shape
+    masks = {f.split("=")[0][10:]: [int(x, 16) for x in re.findall(r"0x[0-9a-f]+", f.split("=", 1)[1])] for f in flags}
+    for name, A in (("M", M), ("C", C), ("K", K), ("KH", Kh), ("CH", Ch)):
+        allowed = np.array([[(masks[name + "_PATTERN"][j] >> i) & 1 for j in range(A.shape[1])] for i in range(A.shape[0])])
+        assert not np.any(A[allowed == 0]), name
+    f = np.concatenate([[0.0], np.geomspace(0.5, 100.0, 400)])
+    out, stats = call(build_harness("vector", n, m, (*flags, "-DISORIDE_STATS")),
+                      [0, 1, f.size, *pack(M, C, K, Kh, Ch), *f], stats=True)
+    z = out.reshape(f.size, n, m, 2)
+    got, ref = z[..., 0] + 1j * z[..., 1], lapack_frf(M, C, K, Kh, Ch, f)
+    error = np.abs(got - ref) / np.abs(ref).max(axis=0, keepdims=True)    # of each response's peak
+    assert error.max() < 1e-10, error.max()
+    nblocks = -(-f.size // stats["lanes"])
+    assert stats["symmetric"] >= (0.95 * nblocks if not rigid else 1), stats
