@@ -8,8 +8,12 @@ each route's accuracy is its largest relative PSD error against the Python loop 
 parameter sets both computed. BLAS runs on one thread so that the one-core rows compare.
 
 The hardware's figure comes from the same run: single-core DGEMM (NumPy matmul of 2000 x 2000
-matrices, BLAS limited to one thread in a subprocess), as ``peak_gflops``; every row states
-``gflops`` = points/s x :data:`FLOP_PER_POINT` and its ``fraction_of_peak``.
+matrices, BLAS limited to one thread in a subprocess), measured before and right after the
+main case, the higher of the two as ``peak_gflops``; every row states ``gflops`` = points/s x
+:data:`FLOP_PER_POINT` and its ``fraction_of_peak``. FLOP_PER_POINT is the work of a dense
+LU solve, the unit of the comparison; the C kernel's symmetric path does less of it on the
+same problem (the structural zeros of Z skipped), so its fraction measures points per DGEMM
+flop, not the kernel's own flop rate.
 """
 from __future__ import annotations
 
@@ -178,7 +182,7 @@ def measure(fn, model, f, P, rounds):
     return len(P) * f.size / min(times), out
 
 
-def case(model, B, N, rounds, log, peak):
+def case(model, B, N, rounds, log):
     f, P = grid(N), parameter_sets(model, B)
     rows, results = [], {}
     for name, fn, subset in ROUTES:
@@ -189,7 +193,7 @@ def case(model, B, N, rounds, log, peak):
         results[name] = out
         gflops = pps * FLOP_PER_POINT / 1e9
         rows.append({"case": f"B={B} x N={N}", "name": name, "points_per_s": pps, "sets_timed": len(part),
-                     "gflops": gflops, "fraction_of_peak": gflops / peak})
+                     "gflops": gflops})
         log(f"  {name:<22} {pps:12.4g} points/s  {gflops:7.2f} GFLOP/s  ({len(part)} sets)")
     ref = results["loop"]
     ref_rms = np.sqrt(np.trapezoid(ref, f, axis=1))
@@ -313,12 +317,18 @@ def main(argv=None):
     load_at_start = os.getloadavg()[0]
     model = isoride.load("kaul2019")
     B = 100 if args.quick else 1000
-    peak = peak_gflops()
-    log(f"single-core DGEMM: {peak:.1f} GFLOP/s; LU route: {FLOP_PER_POINT} flop per point")
+    peaks = [peak_gflops()]
+    log(f"single-core DGEMM: {peaks[0]:.1f} GFLOP/s; LU route: {FLOP_PER_POINT} flop per point")
     rows = []
     for b, n in ((B, 1000), (1, 100), (1, 10000)):
         log(f"case B={b} x N={n}")
-        rows += case(model, b, n, args.rounds, log, peak)
+        rows += case(model, b, n, args.rounds, log)
+        if b == B:      # DGEMM again right after the main case; the higher figure is the peak
+            peaks.append(peak_gflops())
+            log(f"single-core DGEMM again: {peaks[-1]:.1f} GFLOP/s")
+    peak = max(peaks)
+    for r in rows:
+        r["fraction_of_peak"] = r["gflops"] / peak
     log("\n" + f"{'case':<16} {'route':<22} {'points/s':>11} {'GFLOP/s':>8} {'of peak':>8} {'x loop':>8} "
         f"{'x control':>10} {'max rel err':>12}")
     for r in rows:
@@ -337,7 +347,7 @@ def main(argv=None):
 
     batch = [r for r in rows if r["case"] == f"B={B} x N=1000"]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(args.out, dumps({"peak_gflops": peak, "flop_per_point": FLOP_PER_POINT, "rows": batch, "single_set_rows": [r for r in rows if r not in batch],
+    write_text_atomic(args.out, dumps({"peak_gflops": peak, "dgemm_gflops_before_after": peaks, "flop_per_point": FLOP_PER_POINT, "rows": batch, "single_set_rows": [r for r in rows if r not in batch],
                                        "transfer_rows": transfer_rows,
                                        "timings": timings, "settings": {
                                            "model": "kaul2019", "varied": VARIED, "speed": SPEED, "road": ROAD,
