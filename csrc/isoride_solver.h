@@ -47,7 +47,9 @@
  *   frequency); PSD values and the trapezoid-rule rms accumulate in vectors in the same pass.
  *
  * Threads: the batch functions split parameter sets over OpenMP threads when compiled with
- * -fopenmp and called with nthreads > 1.
+ * -fopenmp and called with nthreads > 1, four sets at a time to whichever thread is free (on
+ * a shared machine one thread may get less of its core; each set's result is independent of
+ * which thread computes it).
  */
 #ifndef ISORIDE_SOLVER_H
 #define ISORIDE_SOLVER_H
@@ -822,7 +824,7 @@ int ISORIDE_FN(psd_batch)(size_t count, const double *params, size_t nfreq, cons
         return -1;
     (void)nthreads;
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
+#pragma omp parallel for schedule(dynamic, 4) num_threads(nthreads > 0 ? nthreads : 1)
 #endif
     for (b = 0; b < (long)count; ++b)
         psd_one_(params + (size_t)b * ISORIDE_NPARAM, nfreq, f_hz, road_psd, speed,
@@ -881,7 +883,7 @@ int ISORIDE_FN(frf_batch)(size_t count, const double *params, size_t nfreq, cons
         return -1;
     (void)nthreads;
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
+#pragma omp parallel for schedule(dynamic, 4) num_threads(nthreads > 0 ? nthreads : 1)
 #endif
     for (b = 0; b < (long)count; ++b)
         frf_one_(params + (size_t)b * ISORIDE_NPARAM, nfreq, f_hz, acceleration, speed,
@@ -952,7 +954,7 @@ int ISORIDE_FN(modal_psd_batch)(size_t count, const double *lam, const double *r
         return -1;
     (void)nthreads;
 #ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(nthreads > 0 ? nthreads : 1)
+#pragma omp parallel for schedule(dynamic, 4) num_threads(nthreads > 0 ? nthreads : 1)
 #endif
     for (b = 0; b < (long)count; ++b)
         modal_one_(lam + (size_t)b * 2 * N_, res + (size_t)b * 4 * N_ * N_, delay[b], nfreq, f_hz, road_psd,

@@ -183,7 +183,7 @@ int ISORIDE_FN(transfer_batch)(size_t count, const double *params, size_t nfreq,
         if (!work)
             failed = 1;
 #ifdef _OPENMP
-#pragma omp for schedule(static)
+#pragma omp for schedule(dynamic, 4)
 #endif
         for (b = 0; b < (long)count; ++b)
             if (work)
