@@ -61,7 +61,11 @@
 #if ISORIDE_NINPUT < 2
 #error "the road needs two inputs (front and rear tyre) as inputs 0 and 1"
 #endif
+#if ISORIDE_NDOF > 64 || ISORIDE_NINPUT > 64
+#error "row bit masks are 64 bits wide: at most 64 DOFs and 64 inputs"
+#endif
 
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -424,8 +428,9 @@ static void adopt_order_(set_ *restrict s, const vl_ rid[N_])
  * structural zeros skipped: threshold pivoting without exchanges. Column j is formed from the
  * lower triangle and updated with the columns k < j whose L[j][k] can be nonzero, using
  * U[k][j] = d_k L[j][k], stored (with L and 1 / d_j) in the LU layout. Returns nonzero when
- * some lane has a multiplier |L[i][j]| above ISORIDE_THRESHOLD or a pivot that is zero or not
- * finite: the factors are then void and the block goes to partial pivoting. */
+ * some lane has a multiplier |L[i][j]| above ISORIDE_THRESHOLD or a pivot whose squared
+ * modulus is not a normal double (zero, subnormal, infinite or NaN, so that 1 / |d|^2 would
+ * not be finite): the factors are then void and the block goes to partial pivoting. */
 static INLINE_ int factor_symmetric_(const set_ *restrict s, vd_ w, vd_ w2, lu_ *restrict lu)
 {
     const vd_ zero = w * 0.0;
@@ -463,7 +468,7 @@ static INLINE_ int factor_symmetric_(const set_ *restrict s, vd_ w, vd_ w2, lu_ 
         }
         mj = ar[j] * ar[j] + ai[j] * ai[j];
         lim = (ISORIDE_THRESHOLD * ISORIDE_THRESHOLD) * mj;
-        bad |= ~GT_(mj, zero);                    /* (a NaN compares false: refused too) */
+        bad |= ~(GE_(mj, zero + DBL_MIN) & GE_(zero + DBL_MAX, mj));   /* 1 / mj finite; NaN refused too */
         UNROLL_
         for (i = j + 1; i < N_; ++i)
             if (NZL_(i, j))

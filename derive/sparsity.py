@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from isoride.core.errors import InputError
+
 from .lagrange import Matrices
 
 __all__ = ["Structure", "structure", "minimum_degree_order", "factor_pattern"]
@@ -78,6 +80,8 @@ def _updates(L: tuple, n: int) -> int:
 
 def structure(m: Matrices) -> Structure:
     n = m.M.rows
+    if n > 64 or m.Khat.cols > 64:
+        raise InputError(f"the solver's row masks are 64 bits wide: {n} DOFs and {m.Khat.cols} inputs")
     symmetric = all(sp.expand(A[i, j] - A[j, i]) == 0 for A in (m.M, m.C, m.K) for i in range(n) for j in range(i))
     nonzero = [[any(A[i, j] != 0 for A in (m.M, m.C, m.K)) for j in range(n)] for i in range(n)]
     order = minimum_degree_order(nonzero)

@@ -255,6 +255,20 @@ def test_symmetric_path_threshold(build_harness, build, coupling, accepted):
         assert stats["symmetric"] == 0, stats
 
 
+@pytest.mark.parametrize("build", ["vector", "scalar-c99"])
+@pytest.mark.parametrize("scale", [1e160, 1e-160])
+def test_symmetric_path_refuses_pivots_out_of_range(build_harness, build, scale):
+    """A pivot whose squared modulus overflows (|d| ~ 1e160) or is subnormal (1e-160) would
+    make 1 / |d|^2 zero or infinite: the symmetric path refuses every such block."""
+    n, m = 3, 2
+    K = scale * np.array([[2.0, 0.5, 0.0], [0.5, 3.0, 0.5], [0.0, 0.5, 2.0]])
+    M, C = np.zeros((n, n)), np.zeros((n, n))
+    Kh, Ch = np.eye(n, m), np.zeros((n, m))
+    f = np.zeros(16)
+    _, stats = call(build_harness(build, n, m, SYMMETRIC), [0, 1, f.size, *pack(M, C, K, Kh, Ch), *f], stats=True)
+    assert stats["symmetric"] == 0, stats
+
+
 @pytest.mark.parametrize("build", ["vector", "scalar-c99", pytest.param("sanitizers", marks=pytest.mark.slow)])
 def test_symmetric_path_vanishing_pivot_falls_back(build_harness, build, rng):
     """Z[0, 0] = 0 at every frequency: the symmetric path refuses every block (a zero pivot),
