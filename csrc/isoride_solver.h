@@ -491,37 +491,6 @@ static INLINE_ int factor_symmetric_(const set_ *restrict s, vd_ w, vd_ w2, lu_ 
     return any_(bad);
 }
 
-/* Solve with the symmetric factors, b (in the elimination order) overwritten by x; rows is
- * the bit mask of b's rows that can be nonzero: forward substitution starts where they do. */
-static INLINE_ void substitute_symmetric_(const lu_ *restrict lu, unsigned long long rows, vd_ br[N_],
-    vd_ bi[N_])
-{
-    int i, j, k;
-    UNROLL_
-    for (k = 0; k < N_; ++k)
-        UNROLL_
-        for (i = k + 1; i < N_; ++i)
-            if (((rows >> k) & 1u) && NZL_(i, k)) {
-                const vd_ lr = lu->re[k][i], li = lu->im[k][i];
-                rows |= 1ull << i;
-                br[i] = br[i] - lr * br[k] + li * bi[k];
-                bi[i] = bi[i] - lr * bi[k] - li * br[k];
-            }
-    BARRIER_();
-    UNROLL_
-    for (i = N_ - 1; i >= 0; --i) {
-        vd_ tr = br[i], ti = bi[i];
-        UNROLL_
-        for (j = N_ - 1; j > i; --j)
-            if (NZL_(j, i)) {
-                const vd_ ur = lu->re[j][i], ui = lu->im[j][i];
-                tr = tr - ur * br[j] + ui * bi[j];
-                ti = ti - ur * bi[j] - ui * br[j];
-            }
-        br[i] = tr * lu->re[i][i] - ti * lu->im[i][i];
-        bi[i] = tr * lu->im[i][i] + ti * lu->re[i][i];
-    }
-}
 #endif
 
 /* Right-hand side in the DOF order: input `in` alone (in >= 0), or the road through the
@@ -567,28 +536,35 @@ static INLINE_ void rhs_reorder_(const vl_ rid[N_], vd_ br[N_], vd_ bi[N_])
     memcpy(bi, ti, sizeof ti);
 }
 
-/* Solve with the factors: forward with L, back with U; b is overwritten by x. */
-static INLINE_ void substitute_(const lu_ *restrict lu, vd_ br[N_], vd_ bi[N_])
+/* Solve with the factors: forward with L, back with U; b is overwritten by x. With `sparse`
+ * (a constant: the symmetric path's factors) the structural zeros of L and U are skipped and
+ * forward substitution starts where b does: rows is the bit mask of b's rows that can be
+ * nonzero. */
+static INLINE_ void substitute_(const lu_ *restrict lu, int sparse, unsigned long long rows, vd_ br[N_],
+    vd_ bi[N_])
 {
     int i, j, k;
     UNROLL_
     for (k = 0; k < N_; ++k)
         UNROLL_
-        for (i = k + 1; i < N_; ++i) {
-            const vd_ lr = lu->re[k][i], li = lu->im[k][i];
-            br[i] = br[i] - lr * br[k] + li * bi[k];
-            bi[i] = bi[i] - lr * bi[k] - li * br[k];
-        }
+        for (i = k + 1; i < N_; ++i)
+            if (!sparse || (((rows >> k) & 1u) && NZL_(i, k))) {
+                const vd_ lr = lu->re[k][i], li = lu->im[k][i];
+                rows |= 1ull << i;
+                br[i] = br[i] - lr * br[k] + li * bi[k];
+                bi[i] = bi[i] - lr * bi[k] - li * br[k];
+            }
     BARRIER_();
     UNROLL_
     for (i = N_ - 1; i >= 0; --i) {
         vd_ tr = br[i], ti = bi[i];
         UNROLL_
-        for (j = N_ - 1; j > i; --j) {     /* x[i + 1], the latest, last: a short dependency chain */
-            const vd_ ur = lu->re[j][i], ui = lu->im[j][i];
-            tr = tr - ur * br[j] + ui * bi[j];
-            ti = ti - ur * bi[j] - ui * br[j];
-        }
+        for (j = N_ - 1; j > i; --j)      /* x[i + 1], the latest, last: a short dependency chain */
+            if (!sparse || NZL_(j, i)) {
+                const vd_ ur = lu->re[j][i], ui = lu->im[j][i];
+                tr = tr - ur * br[j] + ui * bi[j];
+                ti = ti - ur * bi[j] - ui * br[j];
+            }
         br[i] = tr * lu->re[i][i] - ti * lu->im[i][i];
         bi[i] = tr * lu->im[i][i] + ti * lu->re[i][i];
     }
@@ -642,7 +618,7 @@ static INLINE_ void solve_(const set_ *restrict s, int path, const lu_ *restrict
             ti[r] = bi[ORD_(r)];
             ordered |= ((rows >> ORD_(r)) & 1ull) << r;
         }
-        substitute_symmetric_(lu, ordered, tr, ti);
+        substitute_(lu, 1, ordered, tr, ti);
         UNROLL_
         for (r = 0; r < N_; ++r) {
             br[ORD_(r)] = tr[r];
@@ -659,7 +635,7 @@ static INLINE_ void solve_(const set_ *restrict s, int path, const lu_ *restrict
     }
     if (path == PATH_PIVOTED_)
         rhs_reorder_(rid, tr, ti);
-    substitute_(lu, tr, ti);
+    substitute_(lu, 0, ~0ull, tr, ti);
     memcpy(br, tr, sizeof tr);
     memcpy(bi, ti, sizeof ti);
 }
