@@ -836,7 +836,10 @@ static void frf_one_(const double *restrict params, size_t nfreq, const double *
         for (r = 0; r < nrhs; ++r) {
             double tr[N_][L_], ti[N_][L_];
             rhs_(&s, nrhs == 1 ? -1 : r, blk.w, cs, -sn, br, bi);
-            solve_(&s, path, &lu, rid, nrhs == 1 ? ROAD_ROWS_ : input_rows_(r), br, bi);
+            if (nrhs == 1)      /* (two calls, so that each row mask is a constant) */
+                solve_(&s, path, &lu, rid, ROAD_ROWS_, br, bi);
+            else
+                solve_(&s, path, &lu, rid, ~0ull, br, bi);
             for (i = 0; i < N_; ++i) {
                 br[i] = scale * br[i];
                 bi[i] = scale * bi[i];

@@ -113,7 +113,7 @@ static void transfer_one_(const double *restrict params, size_t nfreq, const dou
             for (c = 0; c < nc; ++c) {
                 const int u = in_index[c0 + c];
                 signal_rhs_(&s, B, u, blk.w, xr[c], xi[c]);
-                solve_(&s, path, &lu, rid, u < NI_ ? input_rows_(u) : ~0ull, xr[c], xi[c]);
+                solve_(&s, path, &lu, rid, ~0ull, xr[c], xi[c]);   /* (u varies at run time: no row skipping) */
             }
             for (y = 0; y < nout; ++y) {        /* project the solved inputs onto output row y */
                 const size_t row = (size_t)out_index[y];
