@@ -276,17 +276,12 @@ static const unsigned long long pat_l_[N_] = ISORIDE_L_PATTERN;
 #else
 #define NZL_(i, k) 1
 #endif
-/* The rows of input c's right-hand side that can be nonzero (DOF order), and the road's. */
-static INLINE_ unsigned long long input_rows_(int c)
-{
+/* The rows of the road's right-hand side (inputs 0 and 1) that can be nonzero, DOF order. */
 #ifdef ISORIDE_M_PATTERN
-    return pat_kh_[c] | pat_ch_[c];
+#define ROAD_ROWS_ (pat_kh_[0] | pat_kh_[1] | pat_ch_[0] | pat_ch_[1])
 #else
-    (void)c;
-    return ~0ull;
+#define ROAD_ROWS_ (~0ull)
 #endif
-}
-#define ROAD_ROWS_ (input_rows_(0) | input_rows_(1))
 
 #ifndef ISORIDE_THRESHOLD
 #define ISORIDE_THRESHOLD 10.0    /* the largest multiplier |L[i][j]| the symmetric path accepts */
