@@ -70,10 +70,21 @@ def lapack_frf(M, C, K, Kh, Ch, f):
     return np.array(out)
 
 
-def frf(exe, systems, f, n, m):
+def frf(exe, systems, f, n, m, stats=False):
+    """frf_batch per input: (len(systems), N, n, m) complex; with ``stats`` also the harness's
+    block counters (a build with -DISORIDE_STATS)."""
     numbers = [0, len(systems), f.size, *np.concatenate([pack(*s) for s in systems]), *f]
-    z = call(exe, numbers).reshape(len(systems), f.size, n, m, 2)
-    return z[..., 0] + 1j * z[..., 1]
+    out = call(exe, numbers, stats=stats)
+    z = (out[0] if stats else out).reshape(len(systems), f.size, n, m, 2)
+    got = z[..., 0] + 1j * z[..., 1]
+    return (got, out[1]) if stats else got
+
+
+def lapack_road_psd(system, f, p, speed, road):
+    """|w^2 x|^2 G, x the LAPACK response to [1, e^{-i w p/V}] on inputs 0 and 1: (N, n)."""
+    H, w = lapack_frf(*system, f), 2 * np.pi * f
+    x = H[:, :, 0] + H[:, :, 1] * np.exp(-1j * w * p / speed)[:, None]
+    return w[:, None] ** 4 * np.abs(x) ** 2 * road[:, None]
 
 
 @pytest.fixture
@@ -163,11 +174,8 @@ def test_psd_and_rms_through_the_wheelbase_filter(build_harness, build, rng):
     numbers = [2, 2, f.size, *np.concatenate([pack(*s, p=pb) for s, pb in zip(systems, p)]), speed, *f, *road]
     out = call(build_harness(build, n, m), numbers)
     S, rms = out[:2 * f.size * n].reshape(2, f.size, n), out[2 * f.size * n:].reshape(2, n)
-    w = 2 * np.pi * f
     for b, s in enumerate(systems):
-        H = lapack_frf(*s, f)
-        x = H[:, :, 0] + H[:, :, 1] * np.exp(-1j * w * p[b] / speed)[:, None]
-        want = w[:, None] ** 4 * np.abs(x) ** 2 * road[:, None]
+        want = lapack_road_psd(s, f, p[b], speed, road)
         np.testing.assert_allclose(S[b], want, rtol=1e-9)
         np.testing.assert_allclose(rms[b], np.sqrt(np.trapezoid(want, f, axis=0)), rtol=1e-9)
 
@@ -197,14 +205,10 @@ def test_modal_superposition_sum(build_harness, build, rng):
 SYMMETRIC = ("-DISORIDE_SYMMETRIC", "-DISORIDE_STATS")
 
 
-def symmetric_system(rng, n, m, mask=None):
-    """Symmetric M, C, K of a damped mechanical system (M, K positive definite, C semidefinite),
-    entries outside a symmetric mask (the diagonal always in) zeroed."""
+def symmetric_system(rng, n, m):
+    """Symmetric M, C, K of a damped mechanical system (M, K positive definite, C semidefinite)."""
     A, B, D = (rng.normal(size=(n, n)) for _ in range(3))
     M, C, K = A @ A.T + n * np.eye(n), 0.05 * (D @ D.T), 400 * (B @ B.T + n * np.eye(n))
-    if mask is not None:
-        keep = mask | mask.T | np.eye(n, dtype=bool)
-        M, C, K = (np.where(keep, X, 0.0) for X in (M, C, K))
     return M, C, K, rng.normal(size=(n, m)), rng.normal(size=(n, m))
 
 
@@ -217,10 +221,7 @@ def test_symmetric_path_matches_lapack(build_harness, build, n, m, rng):
     exe = build_harness(build, n, m, SYMMETRIC)
     systems = [symmetric_system(rng, n, m) for _ in range(3)]
     f = np.concatenate([[0.0], np.geomspace(0.01, 30.0, 77)])
-    numbers = [0, len(systems), f.size, *np.concatenate([pack(*s) for s in systems]), *f]
-    z, stats = call(exe, numbers, stats=True)
-    z = z.reshape(len(systems), f.size, n, m, 2)
-    got = z[..., 0] + 1j * z[..., 1]
+    got, stats = frf(exe, systems, f, n, m, stats=True)
     for b, s in enumerate(systems):
         ref = lapack_frf(*s, f)
         np.testing.assert_allclose(got[b], ref, rtol=0, atol=1e-11 * np.abs(ref).max())
@@ -228,10 +229,7 @@ def test_symmetric_path_matches_lapack(build_harness, build, n, m, rng):
     speed, p = 3.0, 1.3
     road = 1.0 / (1.0 + f)
     out, stats = call(exe, [2, 1, f.size, *pack(*systems[0], p=p), speed, *f, *road], stats=True)
-    H = lapack_frf(*systems[0], f)
-    w = 2 * np.pi * f
-    x = H[:, :, 0] + H[:, :, 1] * np.exp(-1j * w * p / speed)[:, None]
-    np.testing.assert_allclose(out[:f.size * n].reshape(f.size, n), w[:, None] ** 4 * np.abs(x) ** 2 * road[:, None],
+    np.testing.assert_allclose(out[:f.size * n].reshape(f.size, n), lapack_road_psd(systems[0], f, p, speed, road),
                                rtol=1e-9, atol=1e-300)
     assert stats["symmetric"] > 0, stats
 
@@ -246,9 +244,8 @@ def test_symmetric_path_threshold(build_harness, build, coupling, accepted):
     M, C = 1e-9 * np.eye(n), 1e-12 * np.eye(n)
     Kh, Ch = np.eye(n, m), np.zeros((n, m))
     f = np.zeros(32)
-    out, stats = call(build_harness(build, n, m, SYMMETRIC), [0, 1, f.size, *pack(M, C, K, Kh, Ch), *f], stats=True)
-    got = out.reshape(f.size, n, m, 2)
-    np.testing.assert_allclose(got[..., 0] + 1j * got[..., 1], lapack_frf(M, C, K, Kh, Ch, f), rtol=0, atol=1e-12)
+    got, stats = frf(build_harness(build, n, m, SYMMETRIC), [(M, C, K, Kh, Ch)], f, n, m, stats=True)
+    np.testing.assert_allclose(got[0], lapack_frf(M, C, K, Kh, Ch, f), rtol=0, atol=1e-12)
     if accepted:
         assert stats["symmetric"] > 0 and stats["pivoted"] == 0, stats
     else:
@@ -265,7 +262,7 @@ def test_symmetric_path_refuses_pivots_out_of_range(build_harness, build, scale)
     M, C = np.zeros((n, n)), np.zeros((n, n))
     Kh, Ch = np.eye(n, m), np.zeros((n, m))
     f = np.zeros(16)
-    _, stats = call(build_harness(build, n, m, SYMMETRIC), [0, 1, f.size, *pack(M, C, K, Kh, Ch), *f], stats=True)
+    _, stats = frf(build_harness(build, n, m, SYMMETRIC), [(M, C, K, Kh, Ch)], f, n, m, stats=True)
     assert stats["symmetric"] == 0, stats
 
 
@@ -278,9 +275,7 @@ def test_symmetric_path_vanishing_pivot_falls_back(build_harness, build, rng):
     for A in (M, C, K):
         A[0, 0] = 0.0
     f = np.geomspace(0.05, 20.0, 41)
-    out, stats = call(build_harness(build, n, m, SYMMETRIC), [0, 1, f.size, *pack(M, C, K, Kh, Ch), *f], stats=True)
-    z = out.reshape(f.size, n, m, 2)
-    got = z[..., 0] + 1j * z[..., 1]
+    (got,), stats = frf(build_harness(build, n, m, SYMMETRIC), [(M, C, K, Kh, Ch)], f, n, m, stats=True)
     ref = lapack_frf(M, C, K, Kh, Ch, f)
     assert np.isfinite(got).all()
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-11 * np.abs(ref).max())
@@ -314,10 +309,9 @@ def test_generated_structure_on_the_shipped_models(build_harness, config, rigid)
         allowed = np.array([[(masks[name + "_PATTERN"][j] >> i) & 1 for j in range(A.shape[1])] for i in range(A.shape[0])])
         assert not np.any(A[allowed == 0]), name
     f = np.concatenate([[0.0], np.geomspace(0.5, 100.0, 400)])
-    out, stats = call(build_harness("vector", n, m, (*flags, "-DISORIDE_STATS")),
-                      [0, 1, f.size, *pack(M, C, K, Kh, Ch), *f], stats=True)
-    z = out.reshape(f.size, n, m, 2)
-    got, ref = z[..., 0] + 1j * z[..., 1], lapack_frf(M, C, K, Kh, Ch, f)
+    (got,), stats = frf(build_harness("vector", n, m, (*flags, "-DISORIDE_STATS")), [(M, C, K, Kh, Ch)], f, n, m,
+                        stats=True)
+    ref = lapack_frf(M, C, K, Kh, Ch, f)
     error = np.abs(got - ref) / np.abs(ref).max(axis=0, keepdims=True)    # of each response's peak
     assert error.max() < 1e-10, error.max()
     nblocks = -(-f.size // stats["lanes"])
