@@ -31,14 +31,15 @@ DERIVE_STEPS = ("energies and Lagrange's equations (M, C, K, Khat, Chat)",
                 "the kernels: common subexpressions, NumPy and C sources", "the matrix sensitivities")
 
 
-def derive_files(topology_name: str, step=None) -> dict:
-    """Derive one topology and render its files: {file name: text}.
+def derive_files(topology, step=None) -> dict:
+    """Derive one topology (a :class:`Topology`, or the name of one without added bodies) and
+    render its files: {file name: text}.
 
     ``step(k, what)``, where given, is called as step k (1-based) of :data:`DERIVE_STEPS` starts.
     """
     step = step or (lambda k, what: None)
     step(1, DERIVE_STEPS[0])
-    e = energies(Topology.from_name(topology_name))
+    e = energies(topology if isinstance(topology, Topology) else Topology.from_name(topology))
     m = matrices(e)
     step(2, DERIVE_STEPS[1])
     files = render_topology(kernel_spec(e, m))
@@ -46,17 +47,20 @@ def derive_files(topology_name: str, step=None) -> dict:
     return {**files, **render_jacobians(jacobian_spec(e, m))}
 
 
-def topologies_for(config_paths) -> list[str]:
-    """Topologies of the configs, with the rigid-mount twin of each (for ``model.rigid()``)."""
-    names = set()
+def topologies_for(config_paths) -> list[Topology]:
+    """Topologies of the configs, with the rigid-mount twin of each (for ``model.rigid()``),
+    sorted by name."""
+    tops = {}
     for path in config_paths:
         top = load_config(path).topology
-        names |= {top.name, top.rigid_twin().name}
-    return sorted(names)
+        tops.update({t.name: t for t in (top, top.rigid_twin())})
+    return [tops[n] for n in sorted(tops)]
 
 
 def render_tree(names, jobs: int | None = None) -> dict:
-    names = sorted(names)
+    """The files of every topology in ``names`` (Topology objects or names), derived in
+    ``jobs`` processes."""
+    names = sorted(names, key=lambda t: t.name if isinstance(t, Topology) else t)
     jobs = jobs or min(len(names), os.cpu_count() or 1)
     if jobs > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -164,8 +168,9 @@ def run(configs=(), out_dir=None, check=False, jobs=None) -> int:
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir()
     if not check:
         check_folder_target(out_dir, KIND, IGNORED, derive_output)      # before the slow part
-    names = topologies_for(list(configs) or sorted(models_dir().glob("*.toml")))
-    files = render_tree(names, jobs)
+    tops = topologies_for(list(configs) or sorted(models_dir().glob("*.toml")))
+    names = [t.name for t in tops]
+    files = render_tree(tops, jobs)
     if check:
         if out_dir.exists() and not out_dir.is_dir():
             raise InputError(f"{out_dir} is a file, not a folder")

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from isoride.core.topology import DOF_DESCRIPTIONS, DOF_UNITS, Topology
+from isoride.core.topology import Topology
 
 from .energies import INPUTS, Energies
 from .lagrange import Matrices
@@ -146,8 +146,7 @@ def kernel_spec(e: Energies, m: Matrices) -> KernelSpec:
     imports = tuple(sorted(ppr.module_imports.get("numpy", ())))
     return KernelSpec(
         topology=top, name=top.name, dofs=top.dofs,
-        dof_descriptions=tuple(DOF_DESCRIPTIONS[d] for d in top.dofs),
-        dof_units=tuple(DOF_UNITS.get(d, "m") for d in top.dofs),
+        dof_descriptions=top.dof_descriptions, dof_units=top.dof_units,
         inputs=INPUTS, parameters=top.parameters,
         shapes={k: (v.rows, v.cols) for k, v in mats.items()},
         temporaries=temporaries, entries=entries, operation_count=int(ops), used_parameters=used_parameters,

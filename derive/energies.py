@@ -1,9 +1,14 @@
-"""Kinetic energy T, potential energy V and Rayleigh dissipation D of a topology.
+"""Kinetic energy T, potential energy V and Rayleigh dissipation D of a mechanism.
 
-Every connector (suspension, tyre, swing arm, isolator axis) is a linear spring with a
-damper beside it, acting on one scalar elongation ``e`` that is linear in the coordinates
-and the road inputs: ``V += k e**2 / 2`` and ``D += c edot**2 / 2``. A rigid powertrain is
-made by substituting its constraint into T, V and D.
+Built from the model's description alone (:class:`isoride.core.mechanism.Mechanism`):
+
+- every body (and connector node) adds ``m (xdot**2 + ydot**2) / 2 + I gammadot**2 / 2`` for
+  the motion of its CoM, its own DOFs or, for a body fixed by a joint, the motion of the
+  point it is fixed to;
+- a point at r from a body's CoM moves by (u - r_y gamma, v + r_x gamma) for small motions;
+- every connector axis is a linear spring with a damper beside it, acting on one scalar
+  elongation ``e = n . (u_start - u_end)``, linear in the coordinates and the road inputs:
+  ``V += k e**2 / 2`` and ``D += c edot**2 / 2``.
 """
 from __future__ import annotations
 
@@ -12,11 +17,13 @@ from dataclasses import dataclass
 import sympy as sp
 
 from isoride.core.errors import KernelError
-from isoride.core.topology import ISOLATED_DOFS, Topology
+from isoride.core.mechanism import ROADS, Mechanism
+from isoride.core.topology import Topology
 
-__all__ = ["Energies", "Connector", "DerivationError", "energies", "coordinates", "INPUTS"]
+__all__ = ["Energies", "Connector", "DerivationError", "energies", "coordinates", "INPUTS", "rate",
+           "Kinematics"]
 
-INPUTS = ("u_f", "u_r")  # road displacement under the front and the rear tyre
+INPUTS = tuple(ROADS.values())  # road displacement under the front and the rear tyre
 
 
 class DerivationError(KernelError):
@@ -34,10 +41,13 @@ class Coordinates:
 
 @dataclass(frozen=True)
 class Connector:
+    """One spring-damper stage along one axis (an isolator has two: "isolator 1 x", "... y")."""
+
     name: str
     k: sp.Expr
     c: sp.Expr
-    elongation: sp.Expr  # in terms of the full (isolated) coordinate set
+    elongation: sp.Expr  # in the topology's coordinates and the road inputs
+    direction: tuple = (sp.S.Zero, sp.S.One)   # unit vector of its axis, frame axes
 
 
 @dataclass(frozen=True)
@@ -48,7 +58,8 @@ class Energies:
     T: sp.Expr
     V: sp.Expr
     D: sp.Expr
-    connectors: tuple    # for documentation and the paper check
+    connectors: tuple    # Connector, for the outputs, the documentation and the paper check
+    kinematics: "Kinematics" = None
 
 
 def coordinates(dofs) -> Coordinates:
@@ -71,58 +82,84 @@ def point(translation, rotation, r):
     return (u - ry * rotation, v + rx * rotation)
 
 
+class Kinematics:
+    """Displacements of bodies and points of a mechanism, in its coordinates."""
+
+    def __init__(self, mech: Mechanism, params: dict, coords: Coordinates):
+        self.mech, self.P, self.coords = mech, params, coords
+        self.symbol = dict(zip((d.name for d in mech.dofs), coords.q))
+        self._motion = {}
+
+    def expr(self, text: str):
+        """A description's expression of parameter names (``"p - b"``, ``"iso1_angle + pi/2"``)."""
+        return sp.sympify(text, locals={**self.P, "pi": sp.pi})
+
+    def motion(self, name: str) -> tuple:
+        """(x, y, rotation) of a body's CoM."""
+        if name not in self._motion:
+            joint = next((j for j in self.mech.joints if j.body == name), None)
+            if joint is not None:
+                parent, _ = joint.to.split(".", 1)
+                self._motion[name] = (*self.end(joint.to), self.motion(parent)[2])
+            else:
+                own = {d.motion: self.symbol[d.name] for d in self.mech.body(name).dofs}
+                self._motion[name] = tuple(own.get(m, sp.S.Zero) for m in ("x", "y", "rotation"))
+        return self._motion[name]
+
+    def end(self, ref: str, vertical_only: bool = False) -> tuple:
+        """(x, y) displacement of a connector end: ``body``, ``body.point`` or a road input."""
+        if ref in ROADS:
+            return (sp.S.Zero, sp.Symbol(ROADS[ref], real=True))
+        name, _, pt = ref.partition(".")
+        x, y, rot = self.motion(name)
+        r = tuple(self.expr(s) for s in self.mech.body(name).point(pt)) if pt else (sp.S.Zero, sp.S.Zero)
+        u, v = point((x, y), rot, r)
+        return (sp.S.Zero if vertical_only else u, v)
+
+
+def _stages(kin: Kinematics, con, P) -> list:
+    """The spring-damper stages (Connector) of one connector of the description."""
+    start = kin.end(con.start)
+    end = kin.end(con.end, vertical_only=con.paper_kinematics)
+    rel = (start[0] - end[0], start[1] - end[1])
+    out = []
+    for axis in con.axes:
+        angle = kin.expr(axis.angle)
+        n = (sp.cos(angle), sp.sin(angle))
+        name = f"{con.name} {axis.label}" if axis.label else con.name
+        if con.node is None:
+            out.append(Connector(name, P[axis.stiffness], P[axis.damping], n[0] * rel[0] + n[1] * rel[1], n))
+            continue
+        w = kin.symbol[con.node.dof]
+        out.append(Connector(name, P[axis.stiffness], P[axis.damping], n[0] * start[0] + n[1] * start[1] - w, n))
+        out.append(Connector(f"{con.name} node", P[con.node.stiffness], P[con.node.damping],
+                             w - (n[0] * end[0] + n[1] * end[1]), n))
+    return out
+
+
 def energies(top: Topology) -> Energies:
+    mech = top.mechanism
     P = {n: sp.Symbol(n, real=True) for n in top.parameter_names}
-    full = coordinates(ISOLATED_DOFS)
-    y, th, y_f, x_r, y_r, x_p, y_p, ga = full.q
-    yd, thd, y_fd, x_rd, y_rd, x_pd, y_pd, gad = full.qd
-    u_f, u_r = full.u
-    p, b = P["p"], P["b"]
-    d = (P["d_x"], P["d_y"]) if top.has_cg_offset else (0, 0)
+    coords = coordinates(mech.dof_names)
+    kin = Kinematics(mech, P, coords)
+    speed = dict(zip(coords.q, coords.qd))
 
-    T = (P["m"] * yd**2 + P["I"] * thd**2 + P["m_f"] * y_fd**2
-         + P["m_r"] * (x_rd**2 + y_rd**2)
-         + P["m_p"] * (x_pd**2 + y_pd**2) + P["I_p"] * gad**2) / 2
+    def dt(expr):
+        return sum((sp.diff(expr, q) * speed[q] for q in expr.free_symbols if q in speed), sp.S.Zero)
 
-    cs = [
-        Connector("front suspension", P["k_f"], P["c_f"], y_f - (y + (p - b) * th)),
-        Connector("rear suspension", P["k_r"], P["c_r"], y_r - (y - b * th)),
-        Connector("front tyre", P["k_tf"], P["c_tf"], y_f - u_f),
-        Connector("rear tyre", P["k_tr"], P["c_tr"], y_r - u_r),
-    ]
-    # Swing arm: a two-force member, axial along the line from the rear axle to the pivot.
-    alpha = P["alpha_sa"]
-    pivot = point((x_p, y_p), ga, (P["sa_x"], P["sa_y"]))
-    cs.append(Connector("swing arm", P["k_sa"], P["c_sa"],
-                        sp.cos(alpha) * (pivot[0] - x_r) + sp.sin(alpha) * (pivot[1] - y_r)))
-    for i in range(1, top.n_isolators + 1):
-        r = (P[f"iso{i}_x"], P[f"iso{i}_y"])
-        engine_end = point((x_p, y_p), ga, r)
-        if top.kinematics == "paper":
-            frame_end = (0, y + r[0] * th)
-        else:
-            frame_end = point((0, y), th, (d[0] + r[0], d[1] + r[1]))
-        dx, dy = engine_end[0] - frame_end[0], engine_end[1] - frame_end[1]
-        phi = P[f"iso{i}_angle"]
-        cs.append(Connector(f"isolator {i} x", P[f"iso{i}_kx"], P[f"iso{i}_cx"],
-                            sp.cos(phi) * dx + sp.sin(phi) * dy))
-        cs.append(Connector(f"isolator {i} y", P[f"iso{i}_ky"], P[f"iso{i}_cy"],
-                            -sp.sin(phi) * dx + sp.cos(phi) * dy))
+    T = sp.S.Zero
+    for body in mech.bodies:
+        x, y, rot = (dt(s) for s in kin.motion(body.name))
+        T += P[body.mass] * (x**2 + y**2) / 2
+        if body.inertia is not None:
+            T += P[body.inertia] * rot**2 / 2
+    for con in mech.connectors:
+        if con.node is not None:
+            T += P[con.node.mass] * speed[kin.symbol[con.node.dof]]**2 / 2
 
+    cs = [stage for con in mech.connectors for stage in _stages(kin, con, P)]
     V = sum((c.k * c.elongation**2 / 2 for c in cs), sp.S.Zero)
-    D = sum((c.c * rate(c.elongation, full)**2 / 2 for c in cs), sp.S.Zero)
-
-    coords = full
-    if not top.isolated:
-        # Powertrain bolted to the sprung body: x_p = -d_y*theta, y_p = y + d_x*theta, gamma = theta.
-        coords = coordinates(top.dofs)
-        yr_, thr_ = coords.q[0], coords.q[1]
-        ydr_, thdr_ = coords.qd[0], coords.qd[1]
-        constraint = {
-            x_p: -d[1] * thr_, y_p: yr_ + d[0] * thr_, ga: thr_,
-            x_pd: -d[1] * thdr_, y_pd: ydr_ + d[0] * thdr_, gad: thdr_,
-        }
-        constraint.update(zip(full.q[:5] + full.qd[:5], coords.q + coords.qd))
-        T, V, D = (sp.expand(e.xreplace(constraint)) for e in (T, V, D))
-
-    return Energies(top, coords, tuple(P[n] for n in top.parameter_names), T, V, D, tuple(cs))
+    D = sum((c.c * rate(c.elongation, coords)**2 / 2 for c in cs), sp.S.Zero)
+    if mech.joints:                  # as the substitution of a constraint into T, V, D gives them
+        T, V, D = (sp.expand(e) for e in (T, V, D))
+    return Energies(top, coords, tuple(P[n] for n in top.parameter_names), T, V, D, tuple(cs), kin)

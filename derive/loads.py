@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .energies import Energies, coordinates
-from isoride.core.topology import ISOLATED_DOFS
+from isoride.core.mechanism import POWERTRAIN
 
-__all__ = ["LOAD_INPUTS", "load_symbols", "powertrain_motion", "to_topology", "load_matrix",
-           "accelerations", "rate_of"]
+from .energies import Energies
+
+__all__ = ["LOAD_INPUTS", "load_symbols", "powertrain_motion", "load_matrix", "accelerations", "rate_of", "offset"]
 
 LOAD_INPUTS = ("engine_fx", "engine_fy", "engine_m")
 
@@ -35,37 +35,18 @@ def accelerations(e: Energies) -> tuple:
 
 
 def offset(e: Energies) -> tuple:
-    """Powertrain CoM from the sprung CoM (zero in paper kinematics)."""
-    if not e.topology.has_cg_offset:
+    """Powertrain CoM from the sprung CoM, where the powertrain is fixed to it (zero in paper
+    kinematics)."""
+    joint = next((j for j in e.topology.mechanism.joints if j.body == POWERTRAIN), None)
+    if joint is None:
         return (sp.S.Zero, sp.S.Zero)
-    P = dict(zip(e.topology.parameter_names, e.params))
-    return (P["d_x"], P["d_y"])
-
-
-def to_topology(expr, e: Energies):
-    """Write an expression of the full (isolated) coordinates and rates in the topology's.
-
-    For a rigid powertrain the constraint x_p = -d_y theta, y_p = y + d_x theta,
-    gamma = theta (and its rates and accelerations) is substituted.
-    """
-    if e.topology.isolated:
-        return expr
-    full = coordinates(ISOLATED_DOFS)
-    acc = tuple(sp.Symbol(f"{q}_ddot", real=True) for q in ISOLATED_DOFS)
-    d = offset(e)
-    sub = {}
-    for level in (full.q, full.qd, acc):
-        y, th = level[0], level[1]
-        sub[level[5]] = -d[1] * th
-        sub[level[6]] = y + d[0] * th
-        sub[level[7]] = th
-    return sp.expand(sp.sympify(expr).xreplace(sub))
+    body, pt = joint.to.split(".", 1)
+    return tuple(e.kinematics.expr(s) for s in e.topology.mechanism.body(body).point(pt))
 
 
 def powertrain_motion(e: Energies) -> tuple:
     """(x_P, y_P, gamma_P): the powertrain CoM's displacement and rotation, topology coordinates."""
-    full = coordinates(ISOLATED_DOFS)
-    return tuple(to_topology(s, e) for s in full.q[5:8])
+    return e.kinematics.motion(POWERTRAIN)
 
 
 def rate_of(expr, frm, to):

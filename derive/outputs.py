@@ -14,10 +14,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from isoride.core.topology import DOF_UNITS, ISOLATED_DOFS
-
-from .energies import DerivationError, Energies, coordinates, rate
-from .loads import LOAD_INPUTS, accelerations, load_matrix, load_symbols, offset, powertrain_motion, rate_of, to_topology
+from .energies import DerivationError, Energies, rate
+from .loads import LOAD_INPUTS, accelerations, load_matrix, load_symbols, offset, powertrain_motion, rate_of
 from .printers import CPrinter, Entry, PythonPrinter
 
 __all__ = ["INPUT_NAMES", "Output", "outputs", "point_outputs", "SignalSpec", "signal_spec"]
@@ -50,7 +48,6 @@ class _Vars:
         self.q, self.qd, self.qdd = c.q, c.qd, accelerations(e)
         self.u = (*c.u, *load_symbols())
         self.ud = (*c.ud, *(sp.Symbol(f"{s.name}_dot", real=True) for s in load_symbols()))
-        self.full = coordinates(ISOLATED_DOFS)
 
 
 def _connector_force(e: Energies, v: _Vars, name: str):
@@ -59,8 +56,7 @@ def _connector_force(e: Energies, v: _Vars, name: str):
     if len(found) != 1:
         raise DerivationError(f"{e.topology.name}: {len(found)} connectors named {name!r}, expected one")
     (con,) = found
-    el = to_topology(con.elongation, e)
-    rt = to_topology(rate(con.elongation, v.full), e)
+    el, rt = con.elongation, rate(con.elongation, e.coords)
     return el, rt, con.k * el + con.c * rt
 
 
@@ -70,7 +66,7 @@ def outputs(e: Energies) -> list:
     P = dict(zip(top.parameter_names, e.params))
     v = _Vars(e)
     out = []
-    units = [DOF_UNITS.get(d, "m") for d in top.dofs]
+    units = top.dof_units
     for d, q, u in zip(top.dofs, v.q, units):
         out.append(Output(d, u, f"{d}: displacement (DOF)", q))
     for d, qd, u in zip(top.dofs, v.qd, units):
@@ -130,6 +126,12 @@ def outputs(e: Energies) -> list:
         el, _, _ = _connector_force(e, v, f"{side} suspension")
         out.append(Output(f"susp_{side}", "m", f"{side} suspension travel, positive in "
                           "compression (wheel up relative to the frame)", el))
+    for c in top.extras.connectors:       # a config's connectors: force and deflection
+        stages = [_connector_force(e, v, c.name)] + ([_connector_force(e, v, f"{c.name} node")] if c.node else [])
+        out += [Output(f"{c.name}_force", "N", f"{c.name}: force, positive in extension ({c.start} moving "
+                       f"along +{c.direction} relative to {c.end})", stages[-1][2]),
+                Output(f"{c.name}_defl", "m", f"{c.name}: extension along {c.direction} ({c.start} relative "
+                       f"to {c.end})", sum((s[0] for s in stages), sp.S.Zero))]
     return out
 
 

@@ -12,7 +12,6 @@ from .analysis.frf import DEFAULT_KIND
 from .core.config import ModelConfig, load_config
 from .core.errors import ConfigError, InputError, KernelError
 from .core.spec import check_parameter_sets
-from .core.topology import DOF_DESCRIPTIONS, DOF_UNITS
 from .kernels.loader import get_kernel
 from .kernels.options import ROUTES, check_route
 from .kernels.system import _real_array
@@ -50,7 +49,7 @@ class Model:
         check_parameter_sets(top.parameters, [config.values[n] for n in top.parameter_names], label="values")
         self.config = config
         self.topology = top
-        self.kernel = get_kernel(top.name)
+        self.kernel = get_kernel(top)
         check_restrained(self)
 
     # --- description -------------------------------------------------------------------
@@ -64,11 +63,11 @@ class Model:
 
     @property
     def dof_units(self) -> tuple:
-        return tuple(DOF_UNITS.get(d, "m") for d in self.dofs)
+        return self.topology.dof_units
 
     @property
     def dof_descriptions(self) -> tuple:
-        return tuple(DOF_DESCRIPTIONS[d] for d in self.dofs)
+        return self.topology.dof_descriptions
 
     @property
     def parameters(self) -> tuple:

@@ -135,12 +135,17 @@ def test_list_shows_every_shipped_file_with_topology_and_dofs(capsys):
     assert [r["name"] for r in doc["target sets"]] == installed("targets")
     import tomllib
 
+    from isoride.core.config import with_base
+
     for row in doc["models"]:
-        raw = tomllib.loads(shipped_file("model", row["name"]).read_text(encoding="utf-8"))
+        path = shipped_file("model", row["name"])
+        raw = with_base(tomllib.loads(path.read_text(encoding="utf-8")), path)
         n_iso = len(raw.get("isolators", []))
         kin = {"paper": "paper", "rigid-body": "rigidbody"}[raw["model"]["kinematics"]]
-        assert row["topology"] == f"{kin}_iso{n_iso}" if n_iso else f"{kin}_rigid"
-        assert row["dofs"] == (8 if n_iso else 5)        # the paper's 8 DOFs; 3 fewer when bolted on
+        base = f"{kin}_iso{n_iso}" if n_iso else f"{kin}_rigid"
+        added = sum(len(b["dofs"]) for b in raw.get("bodies", []))
+        assert row["topology"] == base if not added else row["topology"].startswith(base + "_")
+        assert row["dofs"] == (8 if n_iso else 5) + added   # the paper's 8 DOFs; 3 fewer when bolted on
         assert row["description"] == raw["model"].get("description", "")
     study = tomllib.loads(shipped_file("study", "kaul2019-isolators").read_text(encoding="utf-8"))
     assert doc["studies"][0]["description"] == study["study"]["description"]
@@ -301,12 +306,12 @@ def test_the_cli_shows_isoride_progress_on_stderr(capsys, monkeypatch, json_out)
 
     real = model_module.get_kernel
 
-    def get_kernel(name):
-        loader.log.info("deriving topology %s (first use, with SymPy; cached afterwards)", name)
+    def get_kernel(top):
+        loader.log.info("deriving topology %s (first use, with SymPy; cached afterwards)", top.name)
         loader.log.debug("not shown")
         logging.getLogger("isoride").info("not progress: the package's logger")
         logging.getLogger("isoride.studies.sweep").info("not progress: another module's logger")
-        return real(name)
+        return real(top)
     monkeypatch.setattr(model_module, "get_kernel", get_kernel)
     rc, out, err = run_cli(capsys, "modal", "kaul2019", *(["--json"] if json_out else []))
     assert rc == 0

@@ -67,12 +67,15 @@ def test_every_parameter_is_a_full_spec_entry():
 
 
 def test_shipped_configs_round_trip_through_the_spec_paths():
-    """Every parameter's path, read straight from the TOML with pint, gives the loaded value."""
+    """Every parameter's path, read straight from the TOML (over the config it extends) with
+    pint, gives the loaded value."""
     import pint
+
+    from isoride.core.config import with_base
 
     ureg = pint.UnitRegistry()
     for path in sorted((ROOT / "models").glob("*.toml")):
-        data = tomllib.loads(path.read_text())
+        data = with_base(tomllib.loads(path.read_text()), path)
         cfg = load_config(path)
         for p in cfg.topology.parameters:
             node = data

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from .engine import parse_engine
 from .errors import ConfigError
+from .extras import STRUCTURAL_KEYS, parse_extras
 from .points import parse_points
 from .spec import CONFIG_FIELDS, SPEC, Spec, format_key
 from .topology import KINEMATICS, MAX_ISOLATORS, MOUNTS, Topology
@@ -28,7 +29,8 @@ __all__ = ["ModelConfig", "load_config", "parse_config", "read_toml", "read_scal
            "resolve_model_path", "resolve_path", "shipped_names", "shipped_dir", "SHIPPED", "ShippedKind",
            "MAX_CONFIG_BYTES"]
 
-MODEL_TABLE = {"name": True, "kinematics": True, "powertrain": True, "description": False}
+MODEL_TABLE = {"name": True, "kinematics": True, "powertrain": True, "description": False, "extends": False}
+MAX_EXTENDS = 4                # depth of a chain of configs extending one another
 # Tables validated by their own modules from ModelConfig.raw (isoride.core.engine reads [engine]).
 EXTENSION_TABLES = ("engine", "points")
 DEFAULT_SEAT = (0.0, 0.0)
@@ -153,7 +155,8 @@ def _read_tables(r: _Reader, data: dict, items) -> dict:
             if required:
                 r.fail(table, "missing table")
             node = {}
-        r.table(table, node, [*keys, *(["name"] if table[:1] == ("isolators",) else [])])
+        structural = STRUCTURAL_KEYS.get(table[0], ()) if len(table) == 2 else ()
+        r.table(table, node, [*keys, *(["name"] if table[:1] == ("isolators",) else []), *structural])
         for key, slot in keys.items():
             path = (*table, key)
             parts = slot if isinstance(slot, list) else [slot]
@@ -196,9 +199,11 @@ def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfi
     r = _Reader(source)
     if not isinstance(data, dict):
         r.fail((), f"expected a TOML document (a table), got {_show(data)}")
+    data = with_base(data, source)
     tables = {p.path[0] for p in spec.parameters(Topology("rigid-body", "isolated", 1, spec))}
     tables |= {p.path[0] for p in CONFIG_FIELDS}
-    allowed = ["model", *sorted(tables - {"isolators"}, key=_table_order(spec)), "isolators", *EXTENSION_TABLES]
+    allowed = ["model", *sorted(tables - {"isolators"}, key=_table_order(spec)), "isolators", *STRUCTURAL_KEYS,
+               *EXTENSION_TABLES]
     for key in data:
         if key not in allowed:
             r.fail((key,), f"unknown table; allowed: {', '.join(allowed)}")
@@ -236,7 +241,8 @@ def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfi
             r.fail(("isolators", i, "name"), f"duplicate isolator name {name!r} (also isolators[{names[name]}])")
         names[name] = i
 
-    topology = Topology(model["kinematics"], model["powertrain"], len(raw_isolators), spec)
+    extras = parse_extras(data, source, model["kinematics"], model["powertrain"] == "isolated", len(raw_isolators))
+    topology = Topology(model["kinematics"], model["powertrain"], len(raw_isolators), spec, extras)
     params = topology.parameters
     unused = spec.unused(topology)
     items = [(p.path, p) for p in (*params, *(p for p, _ in unused), *CONFIG_FIELDS)]
@@ -261,6 +267,43 @@ def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfi
         name=model["name"], topology=topology, values=values, isolator_names=tuple(names), seat=seat,
         description=model.get("description", ""), source=str(source), raw=data,
     )
+
+
+def with_base(data: dict, source, depth: int = 0) -> dict:
+    """The config with the one it names in ``[model] extends`` under it.
+
+    ``extends`` is a shipped model's name or a path relative to the config's folder. The
+    config's tables override the base's key by key; its arrays of tables (``[[isolators]]``,
+    ``[[bodies]]`` ...) replace the base's whole.
+    """
+    model = data.get("model")
+    if not isinstance(model, dict) or "extends" not in model:
+        return data
+    where = "model.extends"
+    name = model["extends"]
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(source, where, f"expected the name or path of a config, got {_show(name)}")
+    if depth >= MAX_EXTENDS:
+        raise ConfigError(source, where, f"configs extend one another more than {MAX_EXTENDS} deep (a cycle?)")
+    folder = Path(str(source)).parent if str(source) != "<config>" else Path.cwd()
+    try:
+        path = folder / name if (folder / name).is_file() else None
+    except OSError:             # a name too long for a path: not a file
+        path = None
+    if path is None:
+        try:
+            path = resolve_model_path(name)
+        except ConfigError as exc:
+            raise ConfigError(source, where, f"{name!r}: {exc.problem}") from None
+    base = with_base(read_toml(path), path, depth + 1)
+    merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for key, value in data.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    merged["model"] = {k: v for k, v in merged["model"].items() if k != "extends"}
+    return merged
 
 
 def _check_extension_tables(data: dict, source) -> None:

@@ -19,7 +19,7 @@ from functools import lru_cache
 from .errors import InputError
 
 __all__ = ["Kind", "KINDS", "Entry", "Group", "Less", "Parameter", "Spec", "SPEC", "CONFIG_FIELDS",
-           "format_key", "check_parameter_sets", "parameter_set_problems"]
+           "format_key", "check_parameter_sets", "parameter_set_problems", "extra_parameter_entries"]
 
 
 @dataclass(frozen=True)
@@ -302,6 +302,15 @@ ISOLATOR = Group((
 
 SPEC = Spec(groups=(BODIES, CG_OFFSET, SWINGARM, ISOLATOR),
             relations=(Less("b", "p", "must lie strictly between 0 and the wheelbase"),))
+
+@lru_cache(maxsize=64)
+def extra_parameter_entries(extras) -> tuple:
+    """The parameters of the bodies and connectors a config adds
+    (:func:`isoride.core.mechanism.extra_parameters`), as spec entries, in kernel order."""
+    from .mechanism import extra_parameters
+
+    return tuple(_make(Entry(name, kind, path, what)) for name, kind, path, what in extra_parameters(extras))
+
 
 # Config values that are not kernel parameters (read by the analyses that need them).
 CONFIG_FIELDS = (

@@ -1,18 +1,23 @@
 """Topologies: which bodies, degrees of freedom and parameters a model has.
 
-A topology is fixed by the kinematics ("paper" or "rigid-body"), the powertrain mount
-("isolated" or "rigid") and the number of isolators. One symbolic derivation serves every
-parameter set of a topology. Its parameters come from the spec (:mod:`isoride.core.spec`).
-This module is pure Python: the runtime and the derivation both use it.
+A topology is the structure of a model without its values: the kinematics ("paper" or
+"rigid-body"), the powertrain mount ("isolated" or "rigid"), the number of isolators, and
+what a config adds (bodies and connectors, :class:`~isoride.core.mechanism.Extras`). It
+expands into a :class:`~isoride.core.mechanism.Mechanism`, the data the derivation reads.
+One symbolic derivation serves every parameter set of a topology. Its parameters come from
+the spec (:mod:`isoride.core.spec`) and from the added bodies and connectors. This module is
+pure Python: the runtime and the derivation both use it.
 """
 from __future__ import annotations
 
 import numbers
 import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 from .errors import InputError
-from .spec import SPEC, Parameter, Spec
+from .mechanism import Extras, Mechanism, standard_mechanism
+from .spec import SPEC, Parameter, Spec, extra_parameter_entries
 
 __all__ = ["KINEMATICS", "MOUNTS", "MAX_ISOLATORS", "Parameter", "Topology"]
 
@@ -42,6 +47,7 @@ class Topology:
     powertrain: str
     n_isolators: int
     spec: Spec = field(default=SPEC, compare=False, repr=False)
+    extras: Extras = Extras()
 
     def __post_init__(self):
         # A config's [model] table is checked before a Topology is made (ConfigError, naming
@@ -57,20 +63,25 @@ class Topology:
             raise InputError(f"a rigid powertrain has no isolators, got n_isolators={n}")
         if self.powertrain == "isolated" and not 1 <= n <= MAX_ISOLATORS:
             raise InputError(f"an isolated powertrain needs 1 to {MAX_ISOLATORS} isolators, got n_isolators={n}")
+        if not isinstance(self.extras, Extras):
+            raise InputError(f"extras must be an isoride.core.mechanism.Extras, got {type(self.extras).__name__}")
 
     @property
     def name(self) -> str:
-        """Identifier used for generated files, e.g. ``paper_iso2`` or ``rigidbody_rigid``."""
+        """Identifier used for generated files, e.g. ``paper_iso2``, ``rigidbody_rigid``, or with
+        added bodies ``paper_iso2_rider_3fa9c1`` (their names and a hash of their structure)."""
         kin = self.kinematics.replace("-", "")
         mount = "rigid" if self.powertrain == "rigid" else f"iso{self.n_isolators}"
-        return f"{kin}_{mount}"
+        return f"{kin}_{mount}" + (f"_{self.extras.tag}" if self.extras else "")
 
     @classmethod
     def from_name(cls, name: str) -> "Topology":
         """The topology named ``name`` (:attr:`name`), else an InputError naming it."""
         m = re.fullmatch(r"(paper|rigidbody)_(rigid|iso([1-9][0-9]*))", name) if isinstance(name, str) else None
         if m is None:
-            raise InputError(f"not a topology name: {name!r} (e.g. paper_iso2, rigidbody_rigid)")
+            extra = isinstance(name, str) and re.fullmatch(r"(paper|rigidbody)_(rigid|iso[0-9]+)_[a-z0-9_]+", name)
+            raise InputError(f"not a topology name: {name!r} (e.g. paper_iso2, rigidbody_rigid)" +
+                             ("; a topology with added bodies is known by its config, not its name" if extra else ""))
         kinematics = {"paper": "paper", "rigidbody": "rigid-body"}[m[1]]
         if m[2] == "rigid":
             return cls(kinematics, "rigid", 0)
@@ -86,18 +97,37 @@ class Topology:
         return self.kinematics == "rigid-body"
 
     @property
+    def mechanism(self) -> Mechanism:
+        """Bodies, points, joints and connectors: what the derivation reads."""
+        return _mechanism(self.kinematics, self.isolated, self.n_isolators, self.extras)
+
+    @property
     def dofs(self) -> tuple[str, ...]:
-        return ISOLATED_DOFS if self.isolated else RIGID_DOFS
+        return self.mechanism.dof_names
+
+    @property
+    def dof_units(self) -> tuple[str, ...]:
+        return self.mechanism.dof_units
+
+    @property
+    def dof_descriptions(self) -> tuple[str, ...]:
+        return self.mechanism.dof_descriptions
 
     def rigid_twin(self) -> "Topology":
-        return Topology(self.kinematics, "rigid", 0, self.spec)
+        """The same bike with the powertrain fixed to the sprung body (no isolators)."""
+        return Topology(self.kinematics, "rigid", 0, self.spec, self.extras)
 
     @property
     def parameters(self) -> tuple[Parameter, ...]:
         """The parameter vector's entries (spec entries: ``.name``, ``.unit``, ``.path``,
         ``.bounds``, ``.id_bounds`` ...), in kernel order."""
-        return self.spec.parameters(self)
+        return self.spec.parameters(self) + extra_parameter_entries(self.extras)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.parameters)
+
+
+@lru_cache(maxsize=128)
+def _mechanism(kinematics, isolated, n_isolators, extras) -> Mechanism:
+    return standard_mechanism(kinematics, isolated, n_isolators, extras)

@@ -24,7 +24,6 @@ import sys
 import time
 import types
 import warnings
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -178,7 +177,7 @@ def load_derived(entry: Path, name: str):
     return module
 
 
-def _derive_on_the_fly(name: str):
+def _derive_on_the_fly(name: str, topology=None):
     """The kernel of a topology without a committed one, from the cache, derived (with
     SymPy) and cached where the cache has no intact entry.
 
@@ -209,7 +208,7 @@ def _derive_on_the_fly(name: str):
             version = re.sub(r"[^A-Za-z0-9.+-]", "_", sympy.__version__)
             exact = root / f"{name}-{source}-sympy{version}"
         t0 = time.perf_counter()
-        store_entry(exact, derive_files(name, step=_progress(name, t0)), DERIVED_KIND,
+        store_entry(exact, derive_files(topology or name, step=_progress(name, t0)), DERIVED_KIND,
                     meta={"topology": name, "derivation": source, "sympy": version})
         log.info("derived topology %s in %.0f s; cached in %s", name, time.perf_counter() - t0, exact)
     except CacheError as exc:
@@ -230,19 +229,39 @@ def _progress(name: str, t0: float):
     return step
 
 
-@lru_cache(maxsize=None)
-def get_kernel(name: str) -> Kernel:
-    """The kernels of topology ``name``: committed, cached, or derived now.
+def get_kernel(topology) -> Kernel:
+    """The kernels of a topology: committed, cached, or derived now.
+
+    Parameters
+    ----------
+    topology : Topology or str
+        The topology (``config.topology``), or the name of one without added bodies
+        (``"paper_iso2"``); a topology with added bodies is derived from its description,
+        which its name (with the structure's hash) keys in the cache.
 
     Raises
     ------
     KernelError
         For a malformed name, or a topology that can be neither found nor derived.
     """
+    name = getattr(topology, "name", topology)
     if not isinstance(name, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", name):
         raise KernelError(f"not a topology name: {name!r}")
+    if name not in _KERNELS:
+        _KERNELS[name] = _kernel(name, topology if not isinstance(topology, str) else None)
+    return _KERNELS[name]
+
+
+_KERNELS = {}                       # name -> Kernel, for the process
+get_kernel.cache_clear = _KERNELS.clear
+
+
+def _kernel(name: str, topology) -> Kernel:
     module = _import_generated(name)
     if module is not None:
         return Kernel(module, Path(module.__file__).parent)
-    module, folder = _derive_on_the_fly(name)
+    if topology is None and re.fullmatch(r"(paper|rigidbody)_(rigid|iso[0-9]+)_[a-z0-9_]+", name):
+        raise KernelError(f"no generated kernel for {name!r}: a topology with added bodies is derived from its "
+                          "config (load the config, or pass its topology)")
+    module, folder = _derive_on_the_fly(name, topology)
     return Kernel(module, folder)

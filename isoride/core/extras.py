@@ -1,0 +1,152 @@
+"""A config's own bodies and connectors: the ``[[bodies]]`` and ``[[connectors]]`` tables.
+
+They add to the paper's motorcycle (:func:`isoride.core.mechanism.standard_mechanism`); a
+rider on the seat cushion is one body and one connector::
+
+    [[bodies]]
+    name = "rider"
+    description = "rider's upper body"
+    dofs = { y = "y_rider" }          # motion (x, y, rotation) = DOF name
+    mass = "45 kg"                    # and inertia = "..." for a body that rotates
+
+    [[connectors]]
+    name = "cushion"
+    from = "rider"                    # from this body's CoM ...
+    to = "sprung"                     # ... to a point of this body,
+    position = ["-100 mm", "250 mm"]  # here from its CoM
+    direction = "y"                   # along x or y
+    stiffness = "40 kN/m"
+    damping = "800 N*s/m"
+    # node = { mass = "0.5 kg", stiffness = "...", damping = "..." }   # a DOF of its own
+
+Here only the structure is read (names, DOFs, ends, directions): it fixes the kernel. The
+values are spec entries (:func:`isoride.core.mechanism.extra_parameters`), read with every
+other parameter by :mod:`isoride.core.config`.
+"""
+from __future__ import annotations
+
+import re
+
+from .errors import ConfigError
+from .mechanism import MOTIONS, ExtraBody, ExtraConnector, Extras, extra_parameters, standard_mechanism
+from .spec import SPEC
+
+__all__ = ["parse_extras", "STRUCTURAL_KEYS", "MAX_EXTRAS"]
+
+NAME = re.compile(r"[a-z][a-z0-9_]{0,23}")
+MAX_EXTRAS = 8            # bodies, and connectors, a config may add
+STRUCTURAL_KEYS = {"bodies": ("name", "description", "dofs"),
+                   "connectors": ("name", "description", "from", "to", "direction", "node")}
+VALUE_KEYS = {"bodies": ("mass", "inertia"), "connectors": ("position", "stiffness", "damping")}
+
+
+def _fail(source, key, problem):
+    raise ConfigError(source, key, problem)
+
+
+def _entries(data, table, source):
+    raw = data.get(table, [])
+    if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
+        _fail(source, table, f"expected an array of tables [[{table}]]")
+    if len(raw) > MAX_EXTRAS:
+        _fail(source, table, f"at most {MAX_EXTRAS} entries are supported, got {len(raw)}")
+    for i, entry in enumerate(raw):
+        allowed = (*STRUCTURAL_KEYS[table], *VALUE_KEYS[table])
+        for key in entry:
+            if key not in allowed:
+                _fail(source, f"{table}[{i}].{key}", f"unknown key; allowed: {', '.join(allowed)}")
+    return raw
+
+
+def _name(source, key, value, taken, what):
+    if not isinstance(value, str) or not NAME.fullmatch(value):
+        _fail(source, key, f"expected a {what} name of lower-case letters, digits and _ (at most 24, "
+                           f"starting with a letter), got {value!r}")
+    if value in taken:
+        _fail(source, key, f"the name {value!r} is taken ({taken[value]})")
+    return value
+
+
+def _text(source, key, value):
+    if not isinstance(value, str) or len(value) > 200 or any(c in value for c in "\r\n\x00"):
+        _fail(source, key, "expected a one-line text of at most 200 characters")
+    return value
+
+
+def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolators: int) -> Extras:
+    """The structure of a config's ``[[bodies]]`` and ``[[connectors]]`` (ConfigError naming
+    the key on any problem)."""
+    if "bodies" not in data and "connectors" not in data:
+        return Extras()
+    base = standard_mechanism(kinematics, isolated, n_isolators)
+    taken = {b.name: "a body of the model" for b in base.bodies}
+    dofs = {d.name: "a DOF of the model" for b in base.bodies for d in b.dofs}
+    bodies = []
+    for i, entry in enumerate(_entries(data, "bodies", source)):
+        key = f"bodies[{i}]"
+        if "name" not in entry:
+            _fail(source, f"{key}.name", "missing")
+        name = _name(source, f"{key}.name", entry["name"], taken, "body")
+        taken[name] = key
+        description = _text(source, f"{key}.description", entry.get("description", ""))
+        table = entry.get("dofs")
+        if not isinstance(table, dict) or not table:
+            _fail(source, f"{key}.dofs", "expected a table of motion = DOF name, e.g. { y = \"y_rider\" }, "
+                                         f"with motions from {', '.join(MOTIONS)}")
+        own = []
+        for motion in MOTIONS:                 # DOF order: x, y, rotation
+            if motion in table:
+                own.append((motion, _name(source, f"{key}.dofs.{motion}", table[motion], dofs, "DOF")))
+                dofs[own[-1][1]] = f"{key}.dofs.{motion}"
+        for motion in table:
+            if motion not in MOTIONS:
+                _fail(source, f"{key}.dofs.{motion}", f"unknown motion; allowed: {', '.join(MOTIONS)}")
+        body = ExtraBody(name, tuple(own), description)
+        if body.rotates != ("inertia" in entry):
+            _fail(source, f"{key}.inertia", "a body with a rotation DOF needs its inertia" if body.rotates
+                  else "a body without a rotation DOF has no inertia: remove it or add dofs.rotation")
+        bodies.append(body)
+    names = {b.name for b in base.bodies} | {b.name for b in bodies}
+    connected = set()
+    connectors = []
+    conn_taken = {c.name: "a connector of the model" for c in base.connectors} | dict(taken)
+    for j, entry in enumerate(_entries(data, "connectors", source)):
+        key = f"connectors[{j}]"
+        for required in ("name", "from", "to", "direction"):
+            if required not in entry:
+                _fail(source, f"{key}.{required}", "missing")
+        name = _name(source, f"{key}.name", entry["name"], conn_taken, "connector")
+        conn_taken[name] = key
+        ends = []
+        for end in ("from", "to"):
+            value = entry[end]
+            if not isinstance(value, str) or value not in names:
+                _fail(source, f"{key}.{end}", f"expected a body: one of {', '.join(sorted(names))}; got {value!r}")
+            ends.append(value)
+        if ends[0] == ends[1]:
+            _fail(source, f"{key}.to", f"a connector joins two bodies, got {ends[0]!r} at both ends")
+        if entry["direction"] not in ("x", "y"):
+            _fail(source, f"{key}.direction", f"expected \"x\" (forward) or \"y\" (up), got {entry['direction']!r}")
+        node = entry.get("node")
+        if node is not None and (not isinstance(node, dict) or set(node) - {"mass", "stiffness", "damping"}):
+            _fail(source, f"{key}.node", "expected a table { mass = ..., stiffness = ..., damping = ... }")
+        connectors.append(ExtraConnector(name, ends[0], ends[1], entry["direction"], node is not None,
+                                         _text(source, f"{key}.description", entry.get("description", ""))))
+        connected |= set(ends)
+    for i, b in enumerate(bodies):
+        if b.name not in connected:
+            _fail(source, f"bodies[{i}]", f"body {b.name!r} is held by no connector: add a [[connectors]] entry "
+                                          "from or to it")
+    extras = Extras(tuple(bodies), tuple(connectors))
+    standard = {p.name for p in SPEC.parameters(_Switches(kinematics == "rigid-body", n_isolators))}
+    for name, _, path, _ in extra_parameters(extras):
+        if name in standard or name in dofs:
+            _fail(source, path, f"its parameter name {name!r} is taken by the model: rename the body or connector")
+    return extras
+
+
+class _Switches:
+    """What :meth:`Spec.parameters` reads of a topology."""
+
+    def __init__(self, cg_offset, n_isolators):
+        self.has_cg_offset, self.n_isolators = cg_offset, n_isolators
