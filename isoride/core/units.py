@@ -7,6 +7,8 @@ unit expression: a power of numbers (``"9**9**9 kg"``) is never evaluated.
 """
 from __future__ import annotations
 
+import json
+import math
 import re
 from functools import lru_cache
 
@@ -96,6 +98,51 @@ def _registry():
     return pint.UnitRegistry()
 
 
+_MEMO_LIMIT = 4096            # conversions remembered on disk
+
+
+def _memo_path():
+    """The file of remembered conversions for the installed pint, or None (no usable cache)."""
+    import importlib.metadata
+
+    from .cachedir import CacheError, cache_subdir
+
+    try:
+        version = importlib.metadata.version("pint")
+        return cache_subdir("units") / f"pint-{re.sub(r'[^A-Za-z0-9.+-]', '_', version)}.json"
+    except (CacheError, importlib.metadata.PackageNotFoundError, OSError):
+        return None
+
+
+@lru_cache(maxsize=1)
+def _memo() -> dict:
+    """{"<expr>|<si unit>": factor}: conversions pint made before, so that loading a config
+    whose units were all seen needs no pint (its import and registry take about a second)."""
+    path = _memo_path()
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8")) if path is not None else {}
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(doc, dict):
+        return {}
+    return {k: float(v) for k, v in doc.items() if isinstance(k, str) and isinstance(v, (int, float))
+            and not isinstance(v, bool) and math.isfinite(v) and v > 0}
+
+
+def _remember(key: str, factor: float) -> None:
+    memo = _memo()
+    memo[key] = factor
+    path = _memo_path()
+    if path is None or len(memo) > _MEMO_LIMIT:
+        return
+    from .output import write_text_atomic
+
+    try:
+        write_text_atomic(path, json.dumps(memo, sort_keys=True), private=True)
+    except OSError:
+        pass                      # a cache that cannot be written only costs time
+
+
 @lru_cache(maxsize=512)
 def si_factor(expr: str, si_unit: str) -> float:
     """The size of one ``expr`` in ``si_unit`` (e.g. ``si_factor("N/mm", "N/m") == 1000``).
@@ -108,6 +155,15 @@ def si_factor(expr: str, si_unit: str) -> float:
         as an angle, this does not.
     """
     text = _normalise(expr)
+    key = f"{text}|{si_unit}"
+    if key in _memo():
+        return _memo()[key]
+    factor = _si_factor_pint(text, expr, si_unit)
+    _remember(key, factor)
+    return factor
+
+
+def _si_factor_pint(text: str, expr: str, si_unit: str) -> float:
     ureg = _registry()
     try:
         factor, root = ureg.get_root_units(text)
