@@ -156,3 +156,60 @@ def assemble_outputs(topology, v):
             fm[key] = own + d[0] * fy[key] - d[1] * fx[key]
     rows["frame_fx"], rows["frame_fy"], rows["frame_m"] = fx, fy, fm
     return B, rows
+
+
+def body_motion(topology, v, body):
+    """(x, y, rotation) of a body's CoM as gradients over the DOF names (dicts), from the
+    model's description: the paper's bodies as in :func:`assemble`, a config's body by its own DOFs."""
+    d = (v["d_x"], v["d_y"]) if topology.has_cg_offset else (0.0, 0.0)
+    standard = {"sprung": ({}, {"y": 1.0}, {"theta": 1.0}),
+                "front_unsprung": ({}, {"y_f": 1.0}, {}),
+                "rear_unsprung": ({"x_r": 1.0}, {"y_r": 1.0}, {}),
+                "powertrain": (({"x_p": 1.0}, {"y_p": 1.0}, {"gamma": 1.0}) if topology.isolated else
+                               ({"theta": -d[1]}, {"y": 1.0, "theta": d[0]}, {"theta": 1.0}))}
+    if body in standard:
+        return standard[body]
+    (extra,) = [b for b in topology.extras.bodies if b.name == body]
+    own = {motion: {dof: 1.0} for motion, dof in extra.dofs}
+    return own.get("x", {}), own.get("y", {}), own.get("rotation", {})
+
+
+def assemble_extras(topology, v):
+    """M, C, K (n x n, n = every DOF of the topology) of a config's ``[[bodies]]`` and
+    ``[[connectors]]`` alone: m on each added body's translations and I on its rotation; a
+    connector from the CoM of ``start`` to the point (<name>_x, <name>_y) of ``end`` along n
+    (forward for "x", up for "y") is k g g^T with g the gradient of n . (u_start - u_end), and
+    with a node w, k g1 g1^T + k_node g2 g2^T, g1 of n . u_start - w and g2 of w - n . u_end,
+    plus m_node on w (DOF ``<name>_node``). No added connector touches the road: Khat and Chat
+    are the paper's."""
+    dofs = list(topology.dofs)
+    n = len(dofs)
+    M, C, K = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    for b in topology.extras.bodies:
+        for motion, dof in b.dofs:
+            g = _gradient(dofs, {dof: 1.0})
+            M += (v[f"I_{b.name}"] if motion == "rotation" else v[f"m_{b.name}"]) * np.outer(g, g)
+    for c in topology.extras.connectors:
+        axis = 0 if c.direction == "x" else 1
+        start = _gradient(dofs, body_motion(topology, v, c.start)[axis])
+        x, y, rot = (_gradient(dofs, t) for t in body_motion(topology, v, c.end))
+        rx, ry = v[f"{c.name}_x"], v[f"{c.name}_y"]
+        end = x - ry * rot if axis == 0 else y + rx * rot
+        stages = [(v[f"k_{c.name}"], v[f"c_{c.name}"], start - end)]
+        if c.node:
+            w = _gradient(dofs, {f"{c.name}_node": 1.0})
+            M += v[f"m_{c.name}_node"] * np.outer(w, w)
+            stages = [(v[f"k_{c.name}"], v[f"c_{c.name}"], start - w),
+                      (v[f"k_{c.name}_node"], v[f"c_{c.name}_node"], w - end)]
+        for k, c_, g in stages:
+            K += k * np.outer(g, g)
+            C += c_ * np.outer(g, g)
+    return M, C, K
+
+
+def assemble_with_extras(topology, v):
+    """M, C, K, Khat, Chat of a topology with a config's bodies and connectors:
+    :func:`assemble` (which leaves the added DOFs' rows and columns zero) plus :func:`assemble_extras`."""
+    M, C, K, Kh, Ch = assemble(topology, v)
+    dM, dC, dK = assemble_extras(topology, v)
+    return M + dM, C + dC, K + dK, Kh, Ch

@@ -130,6 +130,9 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
         node = entry.get("node")
         if node is not None and (not isinstance(node, dict) or set(node) - {"mass", "stiffness", "damping"}):
             _fail(source, f"{key}.node", "expected a table { mass = ..., stiffness = ..., damping = ... }")
+        if node is not None:
+            _name(source, f"{key}.node", f"{name}_node", dofs, "node DOF")
+            dofs[f"{name}_node"] = f"{key}.node"
         connectors.append(ExtraConnector(name, ends[0], ends[1], entry["direction"], node is not None,
                                          _text(source, f"{key}.description", entry.get("description", ""))))
         connected |= set(ends)

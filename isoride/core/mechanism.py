@@ -194,6 +194,13 @@ class Extras:
     def __bool__(self):
         return bool(self.bodies or self.connectors)
 
+    @classmethod
+    def from_json(cls, text: str) -> "Extras":
+        """The inverse of :meth:`structure` (a generated kernel's ``EXTRAS``)."""
+        doc = json.loads(text)
+        return cls(tuple(ExtraBody(b["name"], tuple(tuple(d) for d in b["dofs"]), b["description"]) for b in doc["bodies"]),
+                   tuple(ExtraConnector(**c) for c in doc["connectors"]))
+
     def structure(self) -> str:
         """Canonical text of the structure (no values): the kernel key's part from the config."""
         return json.dumps(asdict(self), sort_keys=True, separators=(",", ":"))

@@ -87,6 +87,13 @@ class Topology:
             return cls(kinematics, "rigid", 0)
         return cls(kinematics, "isolated", int(m[3]))
 
+    @classmethod
+    def of_kernel(cls, module) -> "Topology":
+        """The topology a generated kernel module was derived for (its KINEMATICS,
+        POWERTRAIN, N_ISOLATORS and EXTRAS)."""
+        extras = Extras.from_json(getattr(module, "EXTRAS", Extras().structure()))
+        return cls(module.KINEMATICS, module.POWERTRAIN, module.N_ISOLATORS, extras=extras)
+
     @property
     def isolated(self) -> bool:
         return self.powertrain == "isolated"
