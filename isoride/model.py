@@ -252,12 +252,13 @@ class Model:
 
         return time_response(self, t, road, params=params, route=route, threads=threads)
 
-    def comfort(self, speed, road="A", seat=None, f_hz=None, params=None, route="auto", threads=None):
-        """ISO 2631-1 seat comfort; see :func:`isoride.analysis.comfort.comfort`."""
+    def comfort(self, speed, road="A", seat=None, f_hz=None, params=None, route="auto", threads=None, at=None):
+        """ISO 2631-1 comfort where the rider sits (``at`` the seat, by default) or at a DOF such
+        as an added rider's (``at="y_rider"``); see :func:`isoride.analysis.comfort.comfort`."""
         from .analysis.comfort import comfort
 
         return comfort(self, speed, road=road, seat=seat, f_hz=f_hz, params=params, route=route,
-                       threads=threads)
+                       threads=threads, at=at)
 
     def state_space(self, inputs=None, outputs=None, params=None, library="control", pade=None, speed=None):
         """A python-control or SciPy state-space system; see :func:`isoride.export.statespace.state_space`."""

@@ -3,6 +3,10 @@
 Frequency weightings in analytic form (ISO 8041-1): H = H_h H_l H_t H_s with p = i 2 pi f.
 Weighted rms a_w^2 = integral of |W|^2 G_a df over 0.5-80 Hz; total a_v = sqrt(sum k^2 a_w^2)
 with seated comfort factors vertical 1, fore-aft 1, pitch 0.4 m/rad.
+
+The three axes are the seat point's motion (:func:`~isoride.analysis.common.point_map`); the
+vertical one may be measured elsewhere instead (``at``): on a vertical DOF, such as a seated
+rider's bounce on the cushion, or a vertical acceleration output (:func:`measured_at`).
 """
 from __future__ import annotations
 
@@ -13,13 +17,13 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.limits import check_number
 from ..core.spec import KINDS
-from .common import point_motion
+from .common import map_motion, point_map
 from .frf import frf
 from .roads import road_spectrum
 from ..kernels.system import check_frequencies, check_speed, default_grid
 
 __all__ = ["WEIGHTINGS", "AXES", "weighting", "ComfortResult", "comfort", "comfort_batch", "comfort_bands", "BANDS",
-           "check_band"]
+           "check_band", "measured_at", "SEAT"]
 
 INF = float("inf")
 # name: (f1, f2, f3, f4, Q4, f5, Q5, f6, Q6), Hz
@@ -35,6 +39,7 @@ BANDS = ((0.0, 0.315, "not uncomfortable"), (0.315, 0.63, "a little uncomfortabl
 AXES = {"vertical": "Wk", "fore-aft": "Wd", "pitch": "We"}   # seated rider, ISO 2631-1 Table 1
 FACTORS = {"vertical": 1.0, "fore-aft": 1.0, "pitch": 0.4}
 COMFORT_CHUNK = 256   # parameter sets per FRF call in a batch
+SEAT = "seat"         # ``at`` for the seat point's own vertical acceleration
 
 
 def weighting(name: str, f_hz) -> np.ndarray:
@@ -73,6 +78,9 @@ class ComfortResult:
         The road's label.
     seat : tuple
         (x, y) of the seat from the sprung CoM, m.
+    at : str
+        Where the vertical acceleration is measured: ``"seat"`` (the seat point), or the
+        vertical DOF or output named (:func:`measured_at`); fore-aft and pitch are the seat's.
     band_hz : tuple
         (low, high) of the log-spaced grid the rms integrates over, Hz; ``points`` its size.
     weighted_rms, unweighted_rms : dict
@@ -92,10 +100,11 @@ class ComfortResult:
     bands: tuple
     band_hz: tuple = (0.5, 80.0)
     points: int = 0
+    at: str = SEAT
 
     def to_dict(self) -> dict:
         axes = {a: "rad/s²" if a == "pitch" else "m/s²" for a in FACTORS}
-        return {"speed": self.speed, "road": self.road, "seat": list(self.seat),
+        return {"speed": self.speed, "road": self.road, "seat": list(self.seat), "at": self.at,
                 "band_hz": list(self.band_hz), "points": self.points,
                 "weighted_rms": self.weighted_rms, "unweighted_rms": self.unweighted_rms,
                 "factors": FACTORS, "total": self.total, "bands": list(self.bands),
@@ -130,10 +139,47 @@ def check_band(f_hz) -> np.ndarray:
     return f
 
 
-def _seat_rms(H, dofs, seat, f, Gz):
-    """Weighted and plain rms per axis from DOF acceleration FRFs H (..., N, n): dicts of arrays (...)."""
+def measured_at(model, seat, at=None) -> np.ndarray:
+    """What comfort measures: the map A (3, n) from the DOF accelerations to the axes of
+    :data:`~isoride.analysis.common.POINT_AXES`.
+
+    Fore-aft and pitch are those of the seat point ``seat`` (m from the sprung CoM); the
+    vertical one too for ``at`` None or ``"seat"``. Otherwise ``at`` names where the vertical
+    acceleration is taken instead: a vertical DOF of the model (1 in its mechanism's
+    :meth:`~isoride.core.mechanism.Mechanism.unit_lift`, e.g. ``"y_rider"``), that DOF's
+    acceleration output (``"y_rider_acc"``) or a point's vertical acceleration output
+    (``"<point>_ay"``).
+    """
+    A = point_map(model.dofs, seat)
+    if at is None or at == SEAT:
+        return A
+    dofs = tuple(model.dofs)
+    vertical = [d for d, t in zip(dofs, model.topology.mechanism.unit_lift()) if t == 1.0]
+    points = getattr(model, "points", {})
+    choices = (f"'{SEAT}', a vertical DOF ({', '.join(vertical)}), its _acc output or a point's _ay output "
+               f"({', '.join(f'{p}_ay' for p in points)})")
+    if not isinstance(at, str):
+        raise InputError(f"at must name where the vertical acceleration is measured: {choices}; got {at!r}")
+    dof = at[:-len("_acc")] if at.endswith("_acc") and at[:-len("_acc")] in dofs else at
+    if dof in dofs:
+        if dof not in vertical:
+            raise InputError(f"at={at!r}: {dof} is not a vertical motion; use {choices}")
+        row = np.zeros(len(dofs))
+        row[dofs.index(dof)] = 1.0
+    elif at.endswith("_ay") and at[:-len("_ay")] in points:
+        row = point_map(dofs, points[at[:-len("_ay")]])[0]
+    else:
+        raise InputError(f"at={at!r} names no vertical acceleration of this model; use {choices}")
+    A = A.copy()
+    A[0] = row
+    return A
+
+
+def _seat_rms(H, A, f, Gz):
+    """Weighted and plain rms per axis from DOF acceleration FRFs H (..., N, n) mapped by A
+    (:func:`measured_at`): dicts of arrays (...)."""
     weighted, plain = {}, {}
-    for axis, h in point_motion(dofs, seat, H).items():
+    for axis, h in map_motion(A, H).items():
         S = np.abs(h) ** 2 * Gz
         plain[axis] = np.sqrt(np.trapezoid(S, f, axis=-1))
         weighted[axis] = np.sqrt(np.trapezoid(np.abs(weighting(AXES[axis], f)) ** 2 * S, f, axis=-1))
@@ -142,11 +188,12 @@ def _seat_rms(H, dofs, seat, f, Gz):
 
 
 def comfort(model, speed, road="A", seat=None, f_hz=None, params=None, route="auto",
-            threads=None) -> ComfortResult:
+            threads=None, at=None) -> ComfortResult:
     """ISO 2631-1 comfort at the seat, a point (x, y) on the sprung mass, m from its CoM.
 
     The seat's vertical, fore-aft and pitch accelerations
-    (:func:`~isoride.analysis.common.point_motion`), weighted :data:`AXES` (Wk, Wd, We).
+    (:func:`~isoride.analysis.common.point_motion`), weighted :data:`AXES` (Wk, Wd, We); with
+    ``at``, the vertical one measured there instead (:func:`measured_at`).
 
     Parameters
     ----------
@@ -164,22 +211,27 @@ def comfort(model, speed, road="A", seat=None, f_hz=None, params=None, route="au
         One parameter vector (P,) or a batch (B, P): a batch gives arrays over the sets.
     route, threads
         As for :func:`isoride.analysis.frf.frf`.
+    at : str, optional
+        Where the vertical acceleration is measured: ``"seat"`` (default: the seat point), a
+        vertical DOF such as ``"y_rider"``, or a vertical acceleration output.
     """
     v = check_speed(speed)
     seat = _check_seat(model, seat)
+    A = measured_at(model, seat, at)
+    at = SEAT if at is None else at
     f = check_band(f_hz)
     spectrum = road_spectrum(road)
     Gz = spectrum.acceleration_input(f, v)          # 0 at 0 Hz, where the acceleration vanishes
     p = model.check_params(params)
     if p.ndim == 1:
         H = frf(model, f, kind="acceleration", speed=v, params=p, route=route, threads=threads).values
-        weighted, plain, total = _seat_rms(H, model.dofs, seat, f, Gz)
+        weighted, plain, total = _seat_rms(H, A, f, Gz)
     else:   # in chunks of sets, so memory stays bounded whatever the batch size
         parts = []
         for start in range(0, p.shape[0], COMFORT_CHUNK):
             H = frf(model, f, kind="acceleration", speed=v, params=p[start:start + COMFORT_CHUNK],
                     route=route, threads=threads).values
-            parts.append(_seat_rms(H, model.dofs, seat, f, Gz))
+            parts.append(_seat_rms(H, A, f, Gz))
         weighted = {a: np.concatenate([w[a] for w, _, _ in parts]) for a in FACTORS}
         plain = {a: np.concatenate([q[a] for _, q, _ in parts]) for a in FACTORS}
         total = np.concatenate([tot for *_, tot in parts])
@@ -191,14 +243,15 @@ def comfort(model, speed, road="A", seat=None, f_hz=None, params=None, route="au
     if np.ndim(total) == 0:
         total = float(total)
         return ComfortResult(v, spectrum.label, seat, {k: float(x) for k, x in weighted.items()},
-                             {k: float(x) for k, x in plain.items()}, total, comfort_bands(total), band, f.size)
+                             {k: float(x) for k, x in plain.items()}, total, comfort_bands(total), band, f.size, at)
     return ComfortResult(v, spectrum.label, seat, weighted, plain, total,
-                         tuple(comfort_bands(a) for a in total), band, f.size)
+                         tuple(comfort_bands(a) for a in total), band, f.size, at)
 
 
-def comfort_batch(model, params, speed, road="A", seat=None, f_hz=None, route="auto", threads=None) -> np.ndarray:
+def comfort_batch(model, params, speed, road="A", seat=None, f_hz=None, route="auto", threads=None,
+                  at=None) -> np.ndarray:
     """Total seat value a_v (m/s²) for each parameter set of ``params`` (B, P)."""
     p = model.check_params(params)
     if p.ndim != 2:
         raise InputError(f"comfort_batch takes a batch (B, P), got shape {p.shape}")
-    return comfort(model, speed, road, seat, f_hz=f_hz, params=p, route=route, threads=threads).total
+    return comfort(model, speed, road, seat, f_hz=f_hz, params=p, route=route, threads=threads, at=at).total

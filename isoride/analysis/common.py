@@ -1,14 +1,18 @@
-"""Shared by the analyses: argument handling (parameter batches, kinds, unsolvable sets) and the
-motion of a point of the sprung body."""
+"""Shared by the analyses: argument handling (parameter batches, kinds, unsolvable sets), the
+motion of a point of the sprung body (or of any body of the mechanism) and the value of a
+mechanism's point coordinate."""
 from __future__ import annotations
+
+import re
 
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.mechanism import FRAME, standard_mechanism
 from ..kernels.system import LinearSystem
 
 __all__ = ["KINDS", "DEFAULT_KIND", "check_kind", "batch_params", "systems_at", "require_finite", "POINT_AXES", "point_map",
-           "point_motion"]
+           "body_point_map", "point_motion", "map_motion", "length_value"]
 
 KINDS = ("displacement", "acceleration")
 DEFAULT_KIND = "displacement"
@@ -77,6 +81,9 @@ def require_finite(values, what: str, batched: bool) -> None:
 
 
 POINT_AXES = ("vertical", "fore-aft", "pitch")
+# The sprung body: its DOFs are the same in every topology (a config adds points to it, never
+# motions).
+_FRAME = standard_mechanism("paper", True, 1).body(FRAME)
 
 
 def point_map(dofs, point) -> np.ndarray:
@@ -85,34 +92,65 @@ def point_map(dofs, point) -> np.ndarray:
     Parameters
     ----------
     dofs : sequence of str
-        The model's DOF names; the sprung body moves by ``y`` (m, up) and ``theta`` (rad, nose up).
+        The model's DOF names; the sprung body (:data:`~isoride.core.mechanism.FRAME`) moves by
+        its own DOFs, named by their motion in the mechanism (bounce up, m; pitch nose up, rad).
     point : (float, float)
         (x, y) of the point from the sprung CoM, forward and up, m.
 
     Returns
     -------
     ndarray, shape (3, n)
-        Rows :data:`POINT_AXES`: vertical y + x theta (m), fore-aft -y theta (m), pitch theta
-        (rad), per unit of each DOF; the same map takes velocities and accelerations. On
-        accelerations these are the generated outputs ``<point>_ay``, ``<point>_ax`` and
-        ``theta_acc`` (tested equal).
+        Rows :data:`POINT_AXES`: vertical v + x phi (m), fore-aft u - y phi (m), pitch phi
+        (rad), per unit of each DOF, with u, v, phi the body's fore-aft, bounce and pitch (a
+        motion it lacks is zero); the same map takes velocities and accelerations. On
+        accelerations these are the generated outputs ``<point>_ay``, ``<point>_ax`` and the
+        pitch DOF's ``_acc`` (tested equal).
     """
+    return body_point_map(_FRAME, dofs, point)
+
+
+def body_point_map(body, dofs, point) -> np.ndarray:
+    """:func:`point_map` for a point (x, y), m from its CoM, of any free body of a mechanism
+    (a :class:`~isoride.core.mechanism.Body` whose DOFs are among ``dofs``)."""
     dofs = tuple(dofs)
     x, y = (float(v) for v in point)
     A = np.zeros((len(POINT_AXES), len(dofs)))
-    i_y, i_th = dofs.index("y"), dofs.index("theta")
-    A[0, i_y], A[0, i_th] = 1.0, x
-    A[1, i_th] = -y
-    A[2, i_th] = 1.0
+    # (row, coefficient) of each motion of the body: vertical, fore-aft, pitch.
+    rows = {"x": ((1, 1.0),), "y": ((0, 1.0),), "rotation": ((0, x), (1, -y), (2, 1.0))}
+    for dof in body.dofs:
+        for row, coefficient in rows[dof.motion]:
+            A[row, dofs.index(dof.name)] += coefficient
     return A
+
+
+_TERM = r"(?:[A-Za-z_][A-Za-z0-9_]*|[0-9.]+)"
+_SUM = re.compile(rf"\s*[+-]?\s*{_TERM}(?:\s*[+-]\s*{_TERM})*\s*")
+
+
+def length_value(expression: str, values) -> float:
+    """The value (m) of a mechanism's point coordinate, a sum of parameter names and numbers
+    (``"p - b"``, ``"d_x + iso1_x"``), from the parameter ``values`` {name: SI value}."""
+    if not _SUM.fullmatch(expression):
+        raise ValueError(f"not a sum of parameters: {expression!r}")
+    total = 0.0
+    for sign, term in re.findall(rf"([+-]?)\s*({_TERM})", expression):
+        value = float(term) if term[0].isdigit() or term[0] == "." else float(values[term])
+        total = total - value if sign == "-" else total + value
+    return total
 
 
 def point_motion(dofs, point, X) -> dict:
     """``{axis: motion}`` of a sprung-body point (:func:`point_map`) from the DOFs' motion ``X``
     (..., n): displacements, velocities or accelerations, as time histories or FRFs; each value
     has the shape of ``X`` without its last axis. Only the DOFs the point moves with enter."""
+    return map_motion(point_map(dofs, point), X)
+
+
+def map_motion(A, X) -> dict:
+    """``{axis: A[row] . X}`` for the rows :data:`POINT_AXES` of a map ``A`` (3, n) over the DOFs'
+    motion ``X`` (..., n); only the DOFs a row has a coefficient for enter."""
     X = np.asarray(X)
     out = {}
-    for axis, row in zip(POINT_AXES, point_map(dofs, point)):
+    for axis, row in zip(POINT_AXES, A):
         out[axis] = sum((X[..., j] * row[j] for j in np.flatnonzero(row)), np.zeros_like(X[..., 0]))
     return out

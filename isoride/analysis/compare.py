@@ -57,11 +57,8 @@ class Comparison:
             """One model's summary with the units of its values (comfort carries its own)."""
             acc = dict(zip(s["dofs"], s["acc_units"]))
             units = {"undamped_hz": "Hz", "damped_hz": "Hz", "damping_ratio": "1",
-                     "mode_shapes": [DOF_UNITS.get(d, "m") for d in s["dofs"]],
-                     "rms": {d: acc[d] for d in s["rms"]}, "peak_hz": "Hz"}
+                     "mode_shapes": list(s["dof_units"]), "rms": {d: acc[d] for d in s["rms"]}, "peak_hz": "Hz"}
             return {**s, "units": units}
-
-        from ..core.topology import DOF_UNITS
 
         return {"speed": self.speed, "road": self.road, "common_dofs": list(self.common_dofs),
                 "band_hz": list(self.band_hz),
@@ -86,11 +83,12 @@ class Comparison:
             lines.append(f"{'-':>5} {'':>9} {'':>6}  {i + 1:>8} {iso['undamped_hz'][i]:9.3f} "
                          f"{iso['damping_ratio'][i]:6.3f} {'':>5}  (isolated only) {iso['description'][i]}")
         band = f", {self.band_hz[0]:g}-{self.band_hz[1]:g} Hz" if self.band_hz else ""
+        w = max([6, *map(len, self.common_dofs)])
         lines += ["", f"Acceleration PSD at {self.speed:g} m/s on {self.road}{band}",
-                  f"{'DOF':>6} {'rms iso':>10} {'rms rigid':>10} {'unit':>8} {'peak iso Hz':>12} {'peak rigid Hz':>14}"]
+                  f"{'DOF':>{w}} {'rms iso':>10} {'rms rigid':>10} {'unit':>8} {'peak iso Hz':>12} {'peak rigid Hz':>14}"]
         units = dict(zip(iso["dofs"], iso.get("acc_units", ())))
         for d in self.common_dofs:
-            lines.append(f"{d:>6} {iso['rms'][d]:10.4g} {rig['rms'][d]:10.4g} {units.get(d, ''):>8} "
+            lines.append(f"{d:>{w}} {iso['rms'][d]:10.4g} {rig['rms'][d]:10.4g} {units.get(d, ''):>8} "
                          f"{iso['peak_hz'][d]:12.2f} {rig['peak_hz'][d]:14.2f}")
         lines += ["", "Comfort at the seat (ISO 2631-1): a_v isolated "
                   f"{iso['comfort']['total']:.3f} m/s² ({', '.join(iso['comfort']['bands'])}), rigid "
@@ -105,7 +103,7 @@ def _summary(model, f, speed, road):
     return {"model": model.name, "dofs": list(model.dofs), "undamped_hz": m.undamped_hz,
             "damped_hz": m.damped_hz, "damping_ratio": m.damping_ratio,
             "description": list(m.description), "mode_shapes": m.mode_shapes,
-            "acc_units": [f"{u}/s²" for u in model.dof_units],
+            "dof_units": list(model.dof_units), "acc_units": [f"{u}/s²" for u in model.dof_units],
             "rms": dict(zip(model.dofs, p.rms)), "peak_hz": dict(zip(model.dofs, p.peak_hz())),
             "comfort": c.to_dict()}
 

@@ -20,8 +20,8 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..kernels.system import _real_array, check_frequencies, check_speed, default_grid
-from .comfort import AXES, FACTORS, WEIGHTINGS, _check_seat, weighting
-from .common import point_motion
+from .comfort import AXES, FACTORS, WEIGHTINGS, _check_seat, measured_at, weighting
+from .common import map_motion, point_motion
 from .frf import frf
 from .roads import road_spectrum
 
@@ -263,25 +263,28 @@ def band_values(f_hz, G) -> BandValues:
                       rms.reshape((centres.size,) + G.shape[1:]))
 
 
-def seat_psd(model, speed, road="A", seat=None, f_hz=None, weighted_by=True) -> tuple:
+def seat_psd(model, speed, road="A", seat=None, f_hz=None, weighted_by=True, at=None) -> tuple:
     """(f_hz, {axis: PSD}) of the seat accelerations on a random road, ISO 2631-1 weighted
-    (``weighted_by=True``) or plain; (m/s²)²/Hz, (rad/s²)²/Hz for pitch."""
+    (``weighted_by=True``) or plain; (m/s²)²/Hz, (rad/s²)²/Hz for pitch. ``at``: where the
+    vertical acceleration is measured, as for :func:`isoride.analysis.comfort.comfort`."""
     v = check_speed(speed)
     seat = _check_seat(model, seat)
+    A = measured_at(model, seat, at)
     f = default_grid() if f_hz is None else check_frequencies(f_hz)
     Gz = road_spectrum(road).temporal(f, v)
     H = frf(model, f, kind="acceleration", speed=v).values
     out = {}
-    for ax, x in point_motion(model.dofs, seat, H).items():
+    for ax, x in map_motion(A, H).items():
         W = np.abs(weighting(AXES[ax], f)) ** 2 if weighted_by else 1.0
         out[ax] = W * np.abs(x) ** 2 * Gz
     return f, out
 
 
-def seat_bands(model, speed, road="A", seat=None, f_hz=None) -> dict:
+def seat_bands(model, speed, road="A", seat=None, f_hz=None, at=None) -> dict:
     """{axis: :class:`BandValues`} of the weighted seat acceleration on a random road; their
-    power sums are the a_w of :func:`isoride.analysis.comfort.comfort` on the same grid."""
-    f, G = seat_psd(model, speed, road, seat, f_hz)
+    power sums are the a_w of :func:`isoride.analysis.comfort.comfort` on the same grid (and
+    the same ``at``)."""
+    f, G = seat_psd(model, speed, road, seat, f_hz, at=at)
     return {ax: band_values(f, g) for ax, g in G.items()}
 
 

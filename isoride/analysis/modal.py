@@ -65,6 +65,8 @@ class ModalResult:
     energy_distribution : ndarray (n_modes, n_dofs)
         Kinetic-energy distribution of each undamped mode over the DOFs,
         phi_i (M phi)_i / (phi^T M phi): rows sum to 1 (entries may dip below 0 where M couples DOFs).
+    dof_units : tuple of str
+        Unit of each DOF (m, rad): the unit of its shape component.
     """
 
     dofs: tuple
@@ -76,25 +78,21 @@ class ModalResult:
     pairing_mac: np.ndarray      # MAC of each damped mode with its undamped partner
     eigenvalues: np.ndarray      # damped eigenvalue (rad/s) of each mode, Im >= 0
     energy_distribution: np.ndarray = None  # (n_modes, n_dofs): kinetic-energy share, rows sum to 1
+    dof_units: tuple = ()                   # unit of each DOF (m, rad)
 
     def to_dict(self) -> dict:
-        from ..core.topology import DOF_UNITS
-
-        units = [DOF_UNITS.get(d, "m") for d in self.dofs]
         return {"dofs": list(self.dofs), "undamped_hz": self.undamped_hz, "damped_hz": self.damped_hz,
                 "damping_ratio": self.damping_ratio, "mode_shapes": self.mode_shapes,
                 "description": list(self.description), "pairing_mac": self.pairing_mac,
                 "energy_distribution": self.energy_distribution,
-                "units": {"undamped_hz": "Hz", "damped_hz": "Hz", "damping_ratio": "1", "mode_shapes": list(units),
-                          "pairing_mac": "1", "energy_distribution": "1"}}
+                "units": {"undamped_hz": "Hz", "damped_hz": "Hz", "damping_ratio": "1",
+                          "mode_shapes": list(self.dof_units), "pairing_mac": "1", "energy_distribution": "1"}}
 
     def csv_rows(self):
-        from ..core.topology import DOF_UNITS
         from ..core.units import column
 
-        units = [DOF_UNITS.get(d, "m") for d in self.dofs]
         header = ["mode", column("undamped", "Hz"), column("damped", "Hz"), column("damping_ratio", "1"),
-                  *[column(f"shape_{d}", u) for d, u in zip(self.dofs, units)],
+                  *[column(f"shape_{d}", u) for d, u in zip(self.dofs, self.dof_units)],
                   *[column(f"energy_{d}", "1") for d in self.dofs], "description"]
         rows = [[k + 1, fu, fd, z, *shape, *energy, desc] for k, (fu, fd, z, shape, energy, desc) in
                 enumerate(zip(self.undamped_hz, self.damped_hz, self.damping_ratio, self.mode_shapes,
@@ -183,7 +181,7 @@ def modal(model_or_system, params=None, route="auto", threads=None) -> ModalResu
     stack = lambda name: np.stack([getattr(r, name) for r in parts])  # noqa: E731
     return ModalResult(model_or_system.dofs, stack("undamped_hz"), stack("damped_hz"), stack("damping_ratio"),
                        stack("mode_shapes"), tuple(r.description for r in parts), stack("pairing_mac"),
-                       stack("eigenvalues"), stack("energy_distribution"))
+                       stack("eigenvalues"), stack("energy_distribution"), parts[0].dof_units)
 
 
 def _modal_one(sys: LinearSystem) -> ModalResult:
@@ -192,4 +190,4 @@ def _modal_one(sys: LinearSystem) -> ModalResult:
     descriptions = tuple(describe_mode(s, sys.dof_descriptions) for s in shapes)
     Mphi = shapes @ sys.M                         # rows: (M phi_k)^T, M symmetric
     energy = shapes * Mphi / np.sum(shapes * Mphi, axis=1, keepdims=True)
-    return ModalResult(sys.dofs, f_u, f_d, zeta, shapes, descriptions, quality, lam, energy)
+    return ModalResult(sys.dofs, f_u, f_d, zeta, shapes, descriptions, quality, lam, energy, tuple(sys.dof_units))

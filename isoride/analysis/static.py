@@ -1,9 +1,11 @@
 """Static equilibrium: the sag under gravity (and extra steady loads), K q = F.
 
 The coordinates are measured from the unloaded springs' free lengths, so the gravity load is
-F_g = -g M t, with t the vertical translation of every body by 1 m (y, y_f, y_r, y_p = 1;
-rotations and fore-aft DOFs 0): t^T M qd is the total vertical momentum. Extra loads are
-named inputs held constant (``engine_m`` for a drive-torque reaction, road displacements).
+F_g = -g M t, with t the vertical translation of every body by 1 m (the mechanism's
+:meth:`~isoride.core.mechanism.Mechanism.unit_lift`: 1 on vertical DOFs, 0 on rotations and
+fore-aft DOFs): t^T M qd is the total vertical momentum, so each body's weight comes from its
+mass in M. Extra loads are named inputs held constant (``engine_m`` for a drive-torque
+reaction, road displacements).
 """
 from __future__ import annotations
 
@@ -16,16 +18,19 @@ from ..core.errors import InputError
 from ..core.limits import check_number
 from .transfer import output_signals, select, signal_matrices, signal_names
 
-__all__ = ["G", "StaticResult", "static", "gravity_load"]
+__all__ = ["G", "StaticResult", "static", "gravity_load", "unit_lift"]
 
 G = 9.80665                            # m/s^2, standard gravity
-_VERTICAL = ("y", "y_f", "y_r", "y_p")
 
 
-def gravity_load(M, dofs) -> np.ndarray:
-    """Generalised gravity forces -g M t, (..., n)."""
-    t = np.array([1.0 if d in _VERTICAL else 0.0 for d in dofs])
-    return -G * M @ t
+def unit_lift(model) -> np.ndarray:
+    """t (n,): the DOF vector of every mass of ``model`` moved up by 1 m."""
+    return np.array(model.topology.mechanism.unit_lift(), dtype=float)
+
+
+def gravity_load(M, lift) -> np.ndarray:
+    """Generalised gravity forces -g M t, (..., n), for the unit lift t (:func:`unit_lift`)."""
+    return -G * M @ np.asarray(lift, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -38,19 +43,18 @@ class StaticResult:
     outputs: tuple                    # every output name
     values: np.ndarray                # (n_outputs,): static value of each output
     output_units: tuple = ()          # SI unit of each output
+    dof_units: tuple = ()             # SI unit of each DOF (m, rad)
 
     def output(self, name) -> float:
         (i,) = select([name], self.outputs, "output")
         return float(self.values[i])
 
     def to_dict(self) -> dict:
-        from ..core.topology import DOF_UNITS
-
         units = dict(zip(self.outputs, self.output_units))
         return {"dofs": list(self.dofs), "displacement": self.displacement,
                 "isolator_deflection": self.isolator_deflection, "isolator_force": self.isolator_force,
                 "tyre_load": self.tyre_load, "outputs": dict(zip(self.outputs, self.values)),
-                "units": {"displacement": [DOF_UNITS.get(d, "m") for d in self.dofs], "isolator_deflection": "m",
+                "units": {"displacement": list(self.dof_units), "isolator_deflection": "m",
                           "isolator_force": "N", "tyre_load": "N",
                           "outputs": {n: units.get(n) for n in self.outputs}}}
 
@@ -90,7 +94,7 @@ def static(model, loads=None, gravity=True, params=None) -> StaticResult:
     M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = signal_matrices(model, p)
     u = np.zeros(Bk.shape[-1])
     u[list(load)] = list(load.values())
-    F = Bk @ u + (gravity_load(M, model.dofs) if gravity else 0.0)
+    F = Bk @ u + (gravity_load(M, unit_lift(model)) if gravity else 0.0)
     try:
         with np.errstate(all="ignore"):
             q = np.linalg.solve(K, F)
@@ -109,4 +113,4 @@ def static(model, loads=None, gravity=True, params=None) -> StaticResult:
     stiff = np.array([[v[f"iso{i}_k{a}"] for a in "xy"] for i in range(1, n_iso + 1)]).reshape(n_iso, 2)
     tyres = np.array([values[outs.index("tyre_front")], values[outs.index("tyre_rear")]])
     return StaticResult(model.dofs, q, defl, stiff * defl, tyres, tuple(outs), values,
-                        tuple(s.unit for s in signals))
+                        tuple(s.unit for s in signals), tuple(model.dof_units))

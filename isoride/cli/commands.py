@@ -29,6 +29,11 @@ def load_model(args):
     return model.rigid() if getattr(args, "rigid", False) else model
 
 
+def _name_width(names) -> int:
+    """Width of a right-aligned column of DOF names: 6, or the longest name."""
+    return max([6, *map(len, names)])
+
+
 def _grid(args):
     from ..kernels.system import frequency_grid
 
@@ -55,11 +60,12 @@ def cmd_frf(args):
     inputs = [f"wheelbase-filtered at {args.speed:g} m/s"] if r.filtered else ["front tyre input", "rear tyre input"]
     lines = [f"{args.kind} FRF of {model.name}, {args.fmin:g}-{args.fmax:g} Hz: peak |FRF| and its frequency"]
     mag = np.abs(r.values).reshape(r.f_hz.size, len(model.dofs), -1)
+    w = _name_width(model.dofs)
     for j, label in enumerate(inputs):
         lines.append(f"  {label}:")
         for i, d in enumerate(model.dofs):
             k = int(np.argmax(mag[:, i, j]))
-            lines.append(f"    {d:>6}: {mag[k, i, j]:10.4g} {r.unit(i):<10} at {r.f_hz[k]:8.3f} Hz")
+            lines.append(f"    {d:>{w}}: {mag[k, i, j]:10.4g} {r.unit(i):<10} at {r.f_hz[k]:8.3f} Hz")
     _emit(args, r, "\n".join(lines))
 
 
@@ -137,11 +143,12 @@ def _road(args):
 def cmd_psd(args):
     model = load_model(args)
     r = model.psd(_grid(args), speed=args.speed, road=_road(args))
+    w = _name_width(model.dofs)
     lines = [f"acceleration PSD of {model.name} at {args.speed:g} m/s, {r.road.label}, rms over "
              f"{r.band_hz[0]:g}-{r.band_hz[1]:g} Hz ({r.f_hz.size} points):",
-             f"  {'DOF':>6} {'rms':>11} {'peak Hz':>8}"]
+             f"  {'DOF':>{w}} {'rms':>11} {'peak Hz':>8}"]
     for i, d in enumerate(model.dofs):
-        lines.append(f"  {d:>6} {r.rms[i]:11.4g} {r.peak_hz()[i]:8.2f}  ({model.dof_units[i]}/s²)")
+        lines.append(f"  {d:>{w}} {r.rms[i]:11.4g} {r.peak_hz()[i]:8.2f}  ({model.dof_units[i]}/s²)")
     _emit(args, r, "\n".join(lines))
 
 
@@ -167,7 +174,8 @@ def cmd_time(args):
     r = model.time_response(t, road)
     peak = np.abs(r.displacement).max(0)
     lines = [f"time response of {model.name} to {what}, {args.duration:g} s: peak |displacement|"]
-    lines += [f"  {d:>6}: " + (f"{np.degrees(p):.4f} deg" if u == "rad" else f"{p * 1e3:.4f} mm")
+    w = _name_width(model.dofs)
+    lines += [f"  {d:>{w}}: " + (f"{np.degrees(p):.4f} deg" if u == "rad" else f"{p * 1e3:.4f} mm")
               for d, u, p in zip(model.dofs, model.dof_units, peak)]
     from ..analysis.iso2631 import UNITS, shock_measures
 
@@ -183,18 +191,21 @@ def cmd_time(args):
 
 
 def cmd_comfort(args):
+    from ..analysis.comfort import SEAT, comfort
     from ..analysis.iso2631 import UNITS as unit, seat_bands
 
     model = load_model(args)
     road = _road(args)
-    r = model.comfort(args.speed, road, seat=args.seat)
+    r = comfort(model, args.speed, road, seat=args.seat, at=args.at)
     if args.json:
         from ..core.output import dumps
 
         sys.stdout.write(dumps(r.to_dict()))
         return
-    bands = seat_bands(model, args.speed, road, seat=args.seat)["vertical"]
-    print(f"ISO 2631-1 at the seat ({r.seat[0]:g}, {r.seat[1]:g}) m, {args.speed:g} m/s, {r.road}, "
+    bands = seat_bands(model, args.speed, road, seat=args.seat, at=args.at)["vertical"]
+    seat = f"the seat ({r.seat[0]:g}, {r.seat[1]:g}) m"
+    where = seat if r.at == SEAT else f"{r.at} (vertical) and {seat} (fore-aft, pitch)"
+    print(f"ISO 2631-1 at {where}, {args.speed:g} m/s, {r.road}, "
           f"{r.band_hz[0]:g}-{r.band_hz[1]:g} Hz ({r.points} points):\n"
           + "\n".join(f"  {k:>8}: a_w = {v:.4f} {unit[k]}" for k, v in r.weighted_rms.items())
           + f"\n  total a_v = {r.total:.4f} m/s² ({', '.join(r.bands)})"
@@ -409,6 +420,10 @@ def register(command, with_config):
     p = with_config(command("comfort", cmd_comfort, "ISO 2631-1 weighted acceleration at the seat"))
     p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
     p.add_argument("--seat", type=finite, nargs=2, metavar=("X", "Y"), help="seat on the sprung mass from its CoM, m")
+    p.add_argument("--at", default=None, metavar="NAME",
+                   help="where the vertical acceleration is measured: seat (default), a vertical DOF (e.g. "
+                        "y_rider) or a vertical acceleration output (e.g. y_rider_acc, seat_ay); fore-aft and "
+                        "pitch stay the seat's")
     road(p)
     outputs(p, csv=False)
 

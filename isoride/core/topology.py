@@ -25,21 +25,6 @@ KINEMATICS = ("paper", "rigid-body")
 MOUNTS = ("isolated", "rigid")
 MAX_ISOLATORS = 8
 
-ISOLATED_DOFS = ("y", "theta", "y_f", "x_r", "y_r", "x_p", "y_p", "gamma")
-RIGID_DOFS = ("y", "theta", "y_f", "x_r", "y_r")
-
-DOF_DESCRIPTIONS = {
-    "y": "sprung mass bounce",
-    "theta": "sprung mass pitch",
-    "y_f": "front unsprung hop",
-    "x_r": "rear unsprung fore-aft",
-    "y_r": "rear unsprung hop",
-    "x_p": "powertrain fore-aft",
-    "y_p": "powertrain bounce",
-    "gamma": "powertrain pitch",
-}
-DOF_UNITS = {"theta": "rad", "gamma": "rad"}  # all others: m
-
 
 @dataclass(frozen=True)
 class Topology:

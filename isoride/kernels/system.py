@@ -1,7 +1,8 @@
 """The numeric form every analysis works on: M, C, K, Khat, Chat and what names them.
 
-A :class:`LinearSystem` can come from a model (``model.system()``) or be built by hand (the
-tests build single- and two-DOF systems with known closed forms this way).
+A :class:`LinearSystem` can come from a model (``model.system()``, which names its DOFs and
+their units from the model's mechanism) or be built by hand (the tests build single- and
+two-DOF systems with known closed forms this way).
 """
 from __future__ import annotations
 
@@ -10,15 +11,29 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.mechanism import standard_mechanism
 
-__all__ = ["LinearSystem", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
+__all__ = ["LinearSystem", "default_dof_units", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
            "DEFAULT_BAND_HZ", "DEFAULT_POINTS", "MAX_SPEED", "MIN_SPEED", "MAX_POINTS", "MAX_FREQUENCY_HZ",
            "transmissibility", "wheelbase_delay", "wheelbase_filter", "integrate_rms"]
 
 
+# The unit of each DOF of the paper's motorcycle (every body, the powertrain's too).
+_PAPER_DOF_UNITS = {d.name: d.unit for b in standard_mechanism("paper", True, 1).bodies for d in b.dofs}
+
+
+def default_dof_units(dofs) -> tuple:
+    """Units for DOFs named without them (a hand-built system): those of the paper's motorcycle's
+    DOFs of the same names, m for any other."""
+    return tuple(_PAPER_DOF_UNITS.get(d, "m") for d in dofs)
+
+
 @dataclass(frozen=True)
 class LinearSystem:
-    """``M qdd + C qd + K q = Khat u + Chat ud``; u = (front, rear) road displacement."""
+    """``M qdd + C qd + K q = Khat u + Chat ud``; u = (front, rear) road displacement.
+
+    ``dof_units`` default: :func:`default_dof_units`; ``dof_descriptions`` default: the DOF names.
+    """
 
     M: np.ndarray
     C: np.ndarray
@@ -39,7 +54,9 @@ class LinearSystem:
                 raise InputError(f"{key} must have shape {shape}, got {a.shape}")
             object.__setattr__(self, key, a)
         if not self.dof_units:
-            object.__setattr__(self, "dof_units", tuple("rad" if d in ("theta", "gamma") else "m" for d in self.dofs))
+            object.__setattr__(self, "dof_units", default_dof_units(self.dofs))
+        elif len(self.dof_units) != n:
+            raise InputError(f"dof_units must name one unit per DOF ({n}), got {len(self.dof_units)}")
         if not self.dof_descriptions:
             object.__setattr__(self, "dof_descriptions", tuple(self.dofs))
 

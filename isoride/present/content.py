@@ -139,7 +139,7 @@ def targets_tables(model, targets) -> list:
                                                           ("damping_ratio", ".3f", "ζ"))
                       if any(q in t.values for t in ts)]        # the columns some target fills
         rows, classes = [], []
-        for t, k, got in match(ts, mod.modal(), mod.dofs, strict=False):
+        for t, k, got in match(ts, mod.modal(), mod.dofs, strict=False, mechanism=mod.topology.mechanism):
             cells, worst = [], 0.0
             for q, fmt, _ in quantities:
                 if q in t.values:

@@ -6,12 +6,14 @@ inclination, which sets the powertrain's height above the rear axle. It fixes no
 the wheel radius and, in the paper's kinematics, the powertrain's depth below the sprung CoM are
 drawing choices (:data:`WHEEL_RADIUS`, :data:`POWERTRAIN_DROP`).
 
-Each body moves as the DOFs say: the sprung body by (y, theta) about its CoM (no fore-aft DOF),
-the front wheel by y_f, the rear wheel by (x_r, y_r), the powertrain by (x_p, y_p, gamma) about its
-CoM (with a rigid mount, as a part of the sprung body). An isolator's frame end moves as the
-model's kinematics say: in the paper's, by (0, y + x theta); in rigid-body kinematics as a point of
-the sprung body. Displacements are scaled so the largest is :data:`DRAWN_AMPLITUDE`; rotations
-are drawn as rotations by the same scale.
+Each body moves as its DOFs in the model's mechanism say (fore-aft, bounce, pitch about its CoM;
+a motion it lacks is zero): the sprung body, the wheels, the powertrain (with a rigid mount, as a
+part of the sprung body). An isolator's frame end moves as the model's kinematics say: in the
+paper's, by (0, y + x theta) of the sprung body; in rigid-body kinematics as a point of the sprung
+body. A body a config adds is drawn as a point mass :data:`ADDED_RISE` above the attachment of its
+connector, joined to it by the connector; a connector's node is not drawn. Displacements are
+scaled so the largest is :data:`DRAWN_AMPLITUDE`; rotations are drawn as rotations by the same
+scale.
 """
 from __future__ import annotations
 
@@ -19,12 +21,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..analysis.common import length_value
+from ..core.mechanism import FRAME, POWERTRAIN, ROADS
+
 __all__ = ["Part", "rest_geometry", "outline", "mode_frames", "mode_scale", "mode_svg", "DRAWN_AMPLITUDE", "WHEEL_RADIUS"]
 
 WHEEL_RADIUS = 0.30       # m, drawing choice
 POWERTRAIN_DROP = 0.20    # m, powertrain CoM below the sprung CoM when the model does not say
 DRAWN_AMPLITUDE = 0.10    # m: the largest displacement drawn
 PT_HALF = (0.19, 0.12)    # m: half length and height of the powertrain's box
+ADDED_RISE = 0.12         # m: an added body drawn this far above its connector's attachment
+ADDED_RADIUS = 0.035      # m: an added body's drawn radius
 
 
 @dataclass(frozen=True)
@@ -82,15 +89,21 @@ def _rotate(pts, centre, phi):
 
 
 def _moves(model, q):
-    """Displacement of each body from the DOF vector q (m, rad), as dicts of (u, v, phi)."""
+    """Displacement (u, v, phi) of each body (by name) from the DOF vector q (m, rad); None for a
+    body fixed by a joint (it moves with the body it is fixed to)."""
     d = dict(zip(model.dofs, q))
-    sprung = (0.0, d.get("y", 0.0), d.get("theta", 0.0))
-    if "x_p" in d:
-        pt = (d["x_p"], d["y_p"], d["gamma"])
-    else:
-        pt = None                                  # bolted: moves with the sprung body
-    return {"sprung": sprung, "front": (0.0, d.get("y_f", 0.0), 0.0),
-            "rear": (d.get("x_r", 0.0), d.get("y_r", 0.0), 0.0), "powertrain": pt}
+    mech = model.topology.mechanism
+    out = {}
+    for body in mech.bodies:
+        motion = {dof.motion: d[dof.name] for dof in body.dofs} if body.name not in mech.jointed else None
+        out[body.name] = None if motion is None else (motion.get("x", 0.0), motion.get("y", 0.0),
+                                                      motion.get("rotation", 0.0))
+    return out
+
+
+def _wheels(model) -> dict:
+    """{road input: the body on that tyre}, e.g. {"road.front": "front_unsprung", ...}."""
+    return {c.end: c.start for c in model.topology.mechanism.connectors if c.end in ROADS}
 
 
 def _apply(points, centre, move, scale):
@@ -106,14 +119,15 @@ def outline(model, q=None, scale=1.0) -> list:
     v = model.config.values
     q = np.zeros(len(model.dofs)) if q is None else np.asarray(q, float)
     mv = _moves(model, q)
+    wheels = _wheels(model)
     cg, pt = g["cg"], g["powertrain"]
-    sprung = lambda pts: _apply(pts, cg, mv["sprung"], scale)  # noqa: E731
-    if mv["powertrain"] is None:
+    sprung = lambda pts: _apply(pts, cg, mv[FRAME], scale)  # noqa: E731
+    if mv[POWERTRAIN] is None:
         power = sprung
     else:
-        power = lambda pts: _apply(pts, pt, mv["powertrain"], scale)  # noqa: E731
-    front = _apply(g["axle_f"], g["axle_f"], mv["front"], scale)[0]
-    rear = _apply(g["axle_r"], g["axle_r"], mv["rear"], scale)[0]
+        power = lambda pts: _apply(pts, pt, mv[POWERTRAIN], scale)  # noqa: E731
+    front = _apply(g["axle_f"], g["axle_f"], mv[wheels["road.front"]], scale)[0]
+    rear = _apply(g["axle_r"], g["axle_r"], mv[wheels["road.rear"]], scale)[0]
     body = sprung(cg + _sprung_shape(g, v["p"], v["b"]))
     hx, hy = PT_HALF
     mounts = np.array([g["pivot"] - pt, *g["isolators"]])
@@ -142,6 +156,47 @@ def outline(model, q=None, scale=1.0) -> list:
         parts.append(Part("circle", "isolator", eng[None], 0.018, f"isolator {i + 1}"))
     parts.append(Part("circle", "seat", sprung(g["seat"][None]), 0.015, "seat"))
     parts.append(Part("circle", "cg", sprung(cg[None]), 0.012, "sprung CoM"))
+    placed = {FRAME: (cg, sprung), POWERTRAIN: (pt, power)}
+    for road, axle in (("road.front", g["axle_f"]), ("road.rear", g["axle_r"])):
+        placed[wheels[road]] = (axle, lambda pts, a=axle, m=mv[wheels[road]]: _apply(pts, a, m, scale))
+    return parts + _added_parts(model, mv, placed, scale)
+
+
+def _added_parts(model, mv, placed, scale) -> list:
+    """The bodies a config adds, each a point mass above the attachment of its first connector
+    to a body already drawn (``placed``: {body: (rest position of its CoM, the map of its rest
+    points to displaced ones)}), and that connector; a body joined to none drawn is skipped."""
+    mech, v = model.topology.mechanism, model.config.values
+    added = [b.name for b in mech.bodies if b.name not in placed]
+    parts = []
+
+    def rest_of(end):
+        """Rest position of a connector end ("body" or "body.point") of a drawn body."""
+        body, _, point = end.partition(".")
+        origin = placed[body][0]
+        if not point:
+            return origin
+        return origin + np.array([length_value(e, v) for e in mech.body(body).point(point)])
+
+    progress = True
+    while added and progress:
+        progress = False
+        for name in list(added):
+            ends = [(c.end if c.start.split(".")[0] == name else c.start) for c in mech.connectors
+                    if name in (c.start.split(".")[0], c.end.split(".")[0])]
+            anchor = next((e for e in ends if e.split(".")[0] in placed), None)
+            if anchor is None:
+                continue
+            at = rest_of(anchor)
+            centre = at + np.array([0.0, ADDED_RISE])
+            move = lambda pts, c=centre, m=mv[name]: _apply(pts, c, m, scale)  # noqa: E731
+            placed[name] = (centre, move)
+            base = placed[anchor.split(".")[0]][1](at[None])[0]
+            mass = move(centre[None])[0]
+            parts.append(Part("line", "suspension", np.array([base, mass]), label=f"{name}: connector"))
+            parts.append(Part("circle", "sprung", mass[None], ADDED_RADIUS, name))
+            added.remove(name)
+            progress = True
     return parts
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.errors import InputError, MissingDependency
+from ..core.mechanism import standard_mechanism
 
 __all__ = ["plot_modes", "plot_mode_outlines", "plot_frf", "plot_psd", "plot_time", "plot_engine", "plot_bands",
            "figure"]
@@ -192,7 +193,14 @@ def plot_psd(result, dofs=None, ax=None, label=None, others=(), title=None):
     return fig
 
 
-ROAD_SEEN = {"y": 0, "y_f": 0, "y_p": 0, "y_r": 1}   # which tyre's road a vertical DOF is drawn against
+def _road_seen(mechanism) -> dict:
+    """{vertical DOF: 0 (front) or 1 (rear)}: the tyre whose road a DOF is drawn against, the
+    rear for the body on the rear tyre, the front for every other."""
+    rear = next(c.start for c in mechanism.connectors if c.end == "road.rear")
+    return {d.name: int(b.name == rear) for b in mechanism.bodies for d in b.dofs if d.motion == "y"}
+
+
+ROAD_SEEN = _road_seen(standard_mechanism("paper", True, 1))     # the paper's motorcycle's DOFs
 
 
 def plot_time(result, dofs=None, ax=None, title=None, acceleration=None):

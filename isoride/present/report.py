@@ -58,6 +58,32 @@ def _title(caption: str) -> str:
     return text[0].upper() + text[1:]
 
 
+# The paper's figures of transmissibility (Figs. 3-7) and of the sinusoidal road (Figs. 8-10), by
+# the paper's DOFs; a DOF a model lacks is left out, and DOFs of none (a config's added bodies)
+# get figures of their own.
+FRF_FIGURES = (("fig03_front_unsprung", ("y_f",), "Fig. 3: displacement transmissibility of the front unsprung hop"),
+               ("fig04_rear_unsprung_hop", ("y_r",), "Fig. 4: displacement transmissibility of the rear unsprung hop"),
+               ("fig05_rear_unsprung_fore_aft", ("x_r",),
+                "Fig. 5: displacement transmissibility of the rear unsprung fore-aft motion"),
+               ("fig06_powertrain", ("x_p", "y_p", "gamma"), "Fig. 6: displacement transmissibility of the powertrain"),
+               ("fig07_sprung", ("y", "theta"), "Fig. 7: displacement transmissibility of the sprung mass"))
+TIME_FIGURES = (("fig08_time_sprung", ("y", "theta"), "Fig. 8: sprung mass on the sinusoidal road"),
+                ("fig09_time_unsprung", ("y_f", "x_r", "y_r"), "Fig. 9: unsprung masses on the sinusoidal road"),
+                ("fig10_time_powertrain", ("x_p", "y_p", "gamma"), "Fig. 10: powertrain on the sinusoidal road"))
+
+
+def added_dofs(model) -> list:
+    """The model's DOFs that none of the paper's figures shows (those of bodies a config adds)."""
+    shown = {d for _, dofs, _ in FRF_FIGURES + TIME_FIGURES for d in dofs}
+    return [d for d in model.dofs if d not in shown]
+
+
+def _vertical_added(model) -> list:
+    """The added DOFs that are vertical motions, where comfort can be measured (``at``)."""
+    lift = dict(zip(model.dofs, model.topology.mechanism.unit_lift()))
+    return [d for d in added_dofs(model) if lift[d] == 1.0]
+
+
 def _figures(model, out: Path, settings):
     """Draw every figure into ``out``; returns (figures, results) for the page."""
     from .outline import mode_svg
@@ -79,13 +105,8 @@ def _figures(model, out: Path, settings):
               figures, cap)
 
     T = frf(model, np.geomspace(*settings["frf_hz"]), kind="displacement")
-    groups = [("fig03_front_unsprung", ["y_f"], "Fig. 3: displacement transmissibility of the front unsprung hop"),
-              ("fig04_rear_unsprung_hop", ["y_r"], "Fig. 4: displacement transmissibility of the rear unsprung hop"),
-              ("fig05_rear_unsprung_fore_aft", ["x_r"], "Fig. 5: displacement transmissibility of the rear unsprung fore-aft motion"),
-              ("fig06_powertrain", ["x_p", "y_p", "gamma"], "Fig. 6: displacement transmissibility of the powertrain"),
-              ("fig07_sprung", ["y", "theta"], "Fig. 7: displacement transmissibility of the sprung mass")]
-    for stem, dofs, caption in groups:
-        dofs = [d for d in dofs if d in model.dofs]
+    for stem, dofs, caption in FRF_FIGURES:
+        dofs = _have(model, dofs)
         if dofs:
             _save(plot_frf(T, dofs, title=_title(caption)), out, stem, figures, caption)
 
@@ -95,10 +116,8 @@ def _figures(model, out: Path, settings):
     results.update(resp=resp, road_text=f"{road.amplitude * 1e3:g} mm amplitude, {road.wavelength:g} m wavelength, "
                                         f"{road.speed:g} m/s")
     results["rigid_resp"] = rigid.time_response(t, road) if rigid is not None else None
-    for stem, dofs, caption in (("fig08_time_sprung", ["y", "theta"], "Fig. 8: sprung mass on the sinusoidal road"),
-                                ("fig09_time_unsprung", ["y_f", "x_r", "y_r"], "Fig. 9: unsprung masses on the sinusoidal road"),
-                                ("fig10_time_powertrain", ["x_p", "y_p", "gamma"], "Fig. 10: powertrain on the sinusoidal road")):
-        dofs = [d for d in dofs if d in model.dofs]
+    for stem, dofs, caption in TIME_FIGURES:
+        dofs = _have(model, dofs)
         if dofs:
             caption = f"{caption} ({results['road_text']})"
             _save(plot_time(resp, dofs, title=_title(caption)), out, stem, figures, caption)
@@ -109,23 +128,26 @@ def _figures(model, out: Path, settings):
     R1 = psd(rigid, f, v1, settings["road"]) if rigid else None
     tag = "isolated" if model.topology.isolated else "rigid mount"
     label = P1.road.label
+    sprung, powertrain, unsprung = (("y", "theta"), ("x_p", "y_p", "gamma"), ("y_f", "x_r", "y_r"))
     cap = f"Fig. 11: sprung mass acceleration PSD, {label}, {v1:g} and {v2:g} m/s"
-    _save(plot_psd(P1, ["y", "theta"], label=f"{tag}, {v1:g} m/s", others=[(P2, f"{tag}, {v2:g} m/s")],
+    _save(plot_psd(P1, _have(model, sprung), label=f"{tag}, {v1:g} m/s", others=[(P2, f"{tag}, {v2:g} m/s")],
                    title=_title(cap)), out, "fig11_psd_sprung", figures, cap)
-    if "x_p" in model.dofs:
+    if _have(model, powertrain):
         cap = f"Fig. 12: powertrain acceleration PSD, {label}, {v1:g} m/s"
-        _save(plot_psd(P1, ["x_p", "y_p", "gamma"], label=f"{tag}, {v1:g} m/s", title=_title(cap)),
+        _save(plot_psd(P1, _have(model, powertrain), label=f"{tag}, {v1:g} m/s", title=_title(cap)),
               out, "fig12_psd_powertrain", figures, cap)
     cap = f"Fig. 13: unsprung mass acceleration PSD, {label}, {v1:g} m/s"
-    _save(plot_psd(P1, ["y_f", "x_r", "y_r"], label=f"{tag}, {v1:g} m/s", title=_title(cap)),
+    _save(plot_psd(P1, _have(model, unsprung), label=f"{tag}, {v1:g} m/s", title=_title(cap)),
           out, "fig13_psd_unsprung", figures, cap)
     if R1 is not None:
         cap = f"Fig. 14: sprung mass acceleration PSD without isolation (isolated dashed), {label}, {v1:g} m/s"
-        _save(plot_psd(R1, ["y", "theta"], label=f"rigid mount, {v1:g} m/s", others=[(P1, f"isolated, {v1:g} m/s")],
-                       title=_title(cap)), out, "fig14_psd_sprung_rigid", figures, cap)
+        _save(plot_psd(R1, _have(rigid, sprung), label=f"rigid mount, {v1:g} m/s",
+                       others=[(P1, f"isolated, {v1:g} m/s")], title=_title(cap)),
+              out, "fig14_psd_sprung_rigid", figures, cap)
         cap = f"Fig. 15: unsprung mass acceleration PSD without isolation (isolated dashed), {label}, {v1:g} m/s"
-        _save(plot_psd(R1, ["y_f", "x_r", "y_r"], label=f"rigid mount, {v1:g} m/s", others=[(P1, f"isolated, {v1:g} m/s")],
-                       title=_title(cap)), out, "fig15_psd_unsprung_rigid", figures, cap)
+        _save(plot_psd(R1, _have(rigid, unsprung), label=f"rigid mount, {v1:g} m/s",
+                       others=[(P1, f"isolated, {v1:g} m/s")], title=_title(cap)),
+              out, "fig15_psd_unsprung_rigid", figures, cap)
 
     bands = {tag: iso2631.seat_bands(model, v1, settings["road"])}
     if rigid is not None:
@@ -135,7 +157,36 @@ def _figures(model, out: Path, settings):
            f"(not in the paper)")
     _save(plot_bands(bands, title=_title(cap)), out, "fig16_seat_bands", figures, cap)
     results["engine"] = engine_section(model, out, figures, _save)
+    _added_figures(model, out, figures, T, resp, P1, R1, results["road_text"])
     return figures, results
+
+
+def _have(model, dofs) -> list:
+    """Those of ``dofs`` the model has, in their order."""
+    return [d for d in dofs if d in model.dofs]
+
+
+def _added_figures(model, out, figures, T, resp, P1, R1, road_text):
+    """Transmissibility ``T``, sinusoidal-road response ``resp`` and PSD ``P1`` (beside the rigid
+    mount's ``R1``) of the DOFs none of the paper's figures shows, numbered after every other
+    figure."""
+    added = added_dofs(model)
+    if not added:
+        return
+    from .plots import plot_frf, plot_psd, plot_time
+
+    number = 1 + max(int(m[1]) for f in figures if (m := re.match(r"Fig\. (\d+)", f["caption"])))
+    names = ", ".join(added)
+    cap = f"Fig. {number}: displacement transmissibility of the added DOFs ({names}; not in the paper)"
+    _save(plot_frf(T, added, title=_title(cap)), out, f"fig{number:02d}_added_transmissibility", figures, cap)
+    cap = f"Fig. {number + 1}: added DOFs ({names}) on the sinusoidal road ({road_text}; not in the paper)"
+    _save(plot_time(resp, added, title=_title(cap)), out, f"fig{number + 1:02d}_added_time", figures, cap)
+    tag = "isolated" if model.topology.isolated else "rigid mount"
+    others = [(R1, f"rigid mount, {P1.speed:g} m/s")] if R1 is not None else []
+    cap = (f"Fig. {number + 2}: acceleration PSD of the added DOFs, {P1.road.label}, {P1.speed:g} m/s ("
+           + ("rigid mount dashed; " if others else "") + "not in the paper)")
+    _save(plot_psd(P1, added, label=f"{tag}, {P1.speed:g} m/s", others=others, title=_title(cap)),
+          out, f"fig{number + 2:02d}_added_psd", figures, cap)
 
 
 def _shock_table(model, results) -> content.Table:
@@ -166,11 +217,17 @@ def _peaks_table(resp) -> content.Table:
 
 
 def _comfort_table(model, results, v, road) -> tuple:
+    """Comfort at the seat per mount; then, for each added vertical DOF (a rider on the cushion),
+    with the vertical acceleration measured on it instead (``at``)."""
     c = results.get("comparison")
     if c is not None:
         cases = [("isolated", c.isolated["comfort"]), ("rigid mount", c.rigid["comfort"])]
+        mounts = [("isolated", model), ("rigid mount", results["rigid"])]
     else:
         cases = [("rigid mount", comfort(model, v, road).to_dict())]
+        mounts = [("rigid mount", model)]
+    cases += [(f"{name}, vertical at {dof}", comfort(mod, v, road, at=dof).to_dict())
+              for dof in _vertical_added(model) for name, mod in mounts]
     rows = [[name, f"{d['weighted_rms']['vertical']:.3f}", f"{d['weighted_rms']['fore-aft']:.3f}",
              f"{d['weighted_rms']['pitch']:.3f}", f"{d['total']:.3f}", ", ".join(d["bands"])] for name, d in cases]
     table = content.Table(["mount", "vertical a_w, Wk (m/s²)", "fore-aft a_w, Wd (m/s²)", "pitch a_w, We (rad/s²)",

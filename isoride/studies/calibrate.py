@@ -236,7 +236,8 @@ class _Problem:
                                    (self.rigid, self.rigid_targets, p[self.rigid_index] if self.rigid else None)):
             if not targets:
                 continue
-            for t, k, got in match(targets, self._modes(model, pv), model.dofs, strict=strict):
+            for t, k, got in match(targets, self._modes(model, pv), model.dofs, strict=strict,
+                                     mechanism=model.topology.mechanism):
                 out += [(t, q, got[q], k) for q in QUANTITIES if q in t.values]
         return out
 

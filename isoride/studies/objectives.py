@@ -43,15 +43,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..analysis.comfort import AXES, FACTORS, weighting
-from ..analysis.common import point_motion
+from ..analysis.common import body_point_map, length_value, point_motion
 from ..analysis.roads import ISO8608_CLASSES, road_spectrum
 from ..core.errors import ConfigError
+from ..core.mechanism import FRAME, POWERTRAIN
 from ..core.units import UnitSyntaxError, parse_quantity
 from ..kernels.system import DEFAULT_BAND_HZ, DEFAULT_POINTS, wheelbase_delay
 
-__all__ = ["Quantity", "CATALOGUE", "read_quantity", "trapezoid_weights", "POWERTRAIN_DOFS"]
-
-POWERTRAIN_DOFS = ("x_p", "y_p", "gamma")
+__all__ = ["Quantity", "CATALOGUE", "read_quantity", "trapezoid_weights"]
 
 
 def trapezoid_weights(f) -> np.ndarray:
@@ -165,17 +164,17 @@ def _weighted_rms(G, y, dy, n):
 # --- statics ----------------------------------------------------------------------------
 
 def _load_vector(model, q):
-    n = len(model.dofs)
-    g = np.zeros(n)
-    d = model.dofs
-    if q.options["direction"] == "fore-aft":
-        g[d.index("x_r")] = 1.0                        # the frame has no fore-aft DOF of its own
-    else:                                              # rear axle up, less the frame above it
-        b = model.config.values["b"]
-        g[d.index("y_r")] += 1.0
-        g[d.index("y")] -= 1.0
-        g[d.index("theta")] += b
-    return g
+    """Generalised forces of the unit load pair: +1 on the rear axle (the CoM of the body on the
+    rear tyre), -1 on the frame at its point above the axle (where the rear suspension meets
+    it), along x ("fore-aft") or y ("vertical"): each is the transpose of its point's motion map
+    (the frame has no fore-aft DOF of its own, so there the load on the frame does no work)."""
+    mech = model.topology.mechanism
+    axle = next(c.start for c in mech.connectors if c.end == "road.rear")
+    frame_point = next(c.end for c in mech.connectors if c.start == axle and c.end.startswith(f"{FRAME}."))
+    xy = [length_value(e, model.config.values) for e in mech.body(FRAME).point(frame_point.split(".", 1)[1])]
+    row = 1 if q.options["direction"] == "fore-aft" else 0
+    return (body_point_map(mech.body(axle), model.dofs, (0.0, 0.0))[row]
+            - body_point_map(mech.body(FRAME), model.dofs, xy)[row])
 
 
 def _handling_values(q, model, P, cache):
@@ -205,7 +204,8 @@ def _modes(model, P, cache):
         A = Linv @ K @ np.swapaxes(Linv, -1, -2)
         lam, V = np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2)
         phi = np.swapaxes(Linv, -1, -2) @ V                         # columns: phi^T M phi = 1
-        pt = [i for i, d in enumerate(model.dofs) if d in POWERTRAIN_DOFS]
+        powertrain = {d.name for d in model.topology.mechanism.body(POWERTRAIN).dofs}
+        pt = [i for i, d in enumerate(model.dofs) if d in powertrain]     # none where it is jointed
         share = np.einsum("bik,bij,bjk->bk", phi[:, pt], M[:, pt][:, :, pt], phi[:, pt]) if pt else None
         cache["modes"] = (np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi), phi, share, lam)
     return cache["modes"]
@@ -413,17 +413,18 @@ def _sag_values(q, model, P, cache):
 
 
 def _sag_gradient(q, model, p, indices):
-    from ..analysis.static import gravity_load
+    from ..analysis.static import gravity_load, unit_lift
 
     mats, J, S, outs = _signal_setup(model, p)
     M, K, Cq = mats[0], mats[2], mats[5]
-    u = np.linalg.solve(K, gravity_load(M, model.dofs))                 # the static deflection, u = 0
+    lift = unit_lift(model)
+    u = np.linalg.solve(K, gravity_load(M, lift))                       # the static deflection, u = 0
     rows = _sag_rows(q, model, outs)
     d = Cq[rows] @ u
     a = int(np.argmax(np.abs(d)))                                       # the active maximum
     row, sign = rows[a], (1.0 if d[a] >= 0 else -1.0)
     lam = np.linalg.solve(K.T, Cq[row])                                 # Cq[row] K^-1
-    grad = [S.Cq[k, row] @ u + lam @ (gravity_load(J.M[k], model.dofs) - J.K[k] @ u) for k in indices]
+    grad = [S.Cq[k, row] @ u + lam @ (gravity_load(J.M[k], lift) - J.K[k] @ u) for k in indices]
     return float(abs(d[a])), sign * np.array(grad)
 
 
@@ -580,7 +581,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
         raise ConfigError(source, f"{key}.mode", f"this model has {len(model.dofs)} modes")
     unit = entry.unit
     if kind == "rms_acc":
-        unit = "rad/s^2" if options["dof"] in ("theta", "gamma") else "m/s^2"
+        unit = f"{model.dof_units[model.dofs.index(options['dof'])]}/s^2"
     if kind == "rms_output":
         unit = next(sig.unit for sig in model.outputs if sig.name == options["output"])
     if kind == "frame_force":

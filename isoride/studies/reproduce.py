@@ -84,14 +84,15 @@ def reproduction_data(config="kaul2019", targets_path=None) -> dict:
     targets = load_targets(targets_path or models_dir() / "targets" / "paper-table1.toml")
     m = model.modal()
     table1 = []
-    for t, k, got in match(targets.for_twin("isolated"), m, model.dofs):
+    for t, k, got in match(targets.for_twin("isolated"), m, model.dofs, mechanism=model.topology.mechanism):
         v = t.values
         table1.append({"cells": [c for q, fmt in (("undamped_hz", ".2f"), ("damped_hz", ".2f"), ("damping_ratio", ".3f"))
                                  for c in (f"{v[q]:{fmt}}", f"{got[q]:{fmt}}", _pct(got[q], v[q]))],
                        "paper": t.description, "model": m.description[k]})
     rigid = model.rigid()
     rigid_rows, missed = [], []
-    for t, _, found in match(targets.for_twin("rigid"), rigid.modal(), rigid.dofs, strict=False):
+    for t, _, found in match(targets.for_twin("rigid"), rigid.modal(), rigid.dofs, strict=False,
+                              mechanism=rigid.topology.mechanism):
         want, got = t.values["undamped_hz"], found["undamped_hz"]
         ok = abs(got / want - 1) < (0.05 if "bounce" in t.description.lower() else 0.01)
         rigid_rows.append({"mode": t.description, "paper": f"{want:.2f}", "model": f"{got:.2f}",

@@ -80,10 +80,10 @@ class SweepResult:
 
     def _units(self):
         """(units of the varied parameters, units of the rms per DOF)."""
-        from ..core.topology import DOF_UNITS
+        from ..kernels.system import default_dof_units
 
         params = self.units or ("SI",) * len(self.names)
-        dofs = self.dof_units or tuple(DOF_UNITS.get(d, "m") for d in self.dofs)
+        dofs = self.dof_units or default_dof_units(self.dofs)
         return list(params), [f"{u}/s²" for u in dofs]
 
     def best(self, dof: str) -> int:

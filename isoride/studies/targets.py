@@ -1,10 +1,10 @@
 """Modal targets for calibration, and how a target is tied to a model's mode.
 
-A target names its mode by a description in the words the paper uses ("Powertrain pitch with
-some rear unsprung hop") or by a shape (one value per DOF). A description becomes a shape
-template: the first body-motion named dominates, those after "coupled with" are strong,
-those after "with some" weak. Targets are assigned to modes one-to-one by MAC against those
-templates, never by sort order.
+A target names its mode by a description in the words of the model's DOF descriptions (the
+paper's: "Powertrain pitch with some rear unsprung hop") or by a shape (one value per DOF). A
+description becomes a shape template: the first body-motion named dominates, those after
+"coupled with" are strong, those after "with some" weak. Targets are assigned to modes
+one-to-one by MAC against those templates, never by sort order.
 """
 from __future__ import annotations
 
@@ -16,16 +16,23 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import ConfigError
+from ..core.mechanism import standard_mechanism
 from ..core.spec import format_key
 from ..analysis.modal import mac
 
-__all__ = ["Target", "TargetSet", "load_targets", "resolve_targets_path", "shipped_targets", "template", "assign", "match", "PHRASES", "MIN_MAC"]
+__all__ = ["Target", "TargetSet", "load_targets", "resolve_targets_path", "shipped_targets", "template", "assign",
+           "match", "phrases", "PHRASES", "MIN_MAC"]
 
-PHRASES = {  # the paper's words for each DOF
-    "sprung mass bounce": "y", "sprung mass pitch": "theta", "front unsprung hop": "y_f",
-    "rear unsprung fore-aft": "x_r", "rear unsprung hop": "y_r", "powertrain fore-aft": "x_p",
-    "powertrain bounce": "y_p", "powertrain pitch": "gamma",
-}
+
+def phrases(mechanism) -> dict:
+    """{description, lower case: DOF name} of every DOF a mechanism's bodies and nodes have, a
+    body fixed by a joint included (its motions are named, though it has no DOF of its own)."""
+    dofs = [d for b in mechanism.bodies for d in b.dofs]
+    dofs += [d for d in mechanism.dofs if d not in dofs]                  # the connectors' nodes
+    return {d.description.lower(): d.name for d in dofs}
+
+
+PHRASES = phrases(standard_mechanism("paper", True, 1))     # the paper's words for each DOF
 WEIGHTS = {"main": 1.0, "strong": 0.7, "weak": 0.3}
 MIN_MAC = 0.5            # a target whose best mode scores lower matches no mode
 QUANTITIES = ("undamped_hz", "damped_hz", "damping_ratio")
@@ -57,11 +64,11 @@ class TargetSet:
         return [t for t in self.targets if t.twin == twin]
 
 
-def _phrases(text):
+def _phrases(text, vocabulary):
     """(DOF, role) for each body motion named in a description, in order."""
     low = text.lower()
     found = []
-    for phrase, dof in PHRASES.items():
+    for phrase, dof in vocabulary.items():
         for m in re.finditer(re.escape(phrase), low):
             found.append((m.start(), dof))
     found.sort()
@@ -74,11 +81,14 @@ def _phrases(text):
     return out
 
 
-def template(description: str, dofs) -> np.ndarray:
-    """Shape template of a description over ``dofs``; raises ValueError if it names none."""
-    named = _phrases(description)
+def template(description: str, dofs, mechanism=None) -> np.ndarray:
+    """Shape template of a description over ``dofs``, in the words of ``mechanism``'s DOF
+    descriptions (default: the paper's motorcycle's, :data:`PHRASES`); raises ValueError if it
+    names none."""
+    vocabulary = PHRASES if mechanism is None else phrases(mechanism)
+    named = _phrases(description, vocabulary)
     if not named:
-        raise ValueError(f"names no body motion (use the words: {', '.join(PHRASES)})")
+        raise ValueError(f"names no body motion (use the words: {', '.join(vocabulary)})")
     missing = [d for d, _ in named if d not in dofs]
     if missing:
         raise ValueError(f"names {', '.join(missing)}, which this model does not have")
@@ -88,8 +98,9 @@ def template(description: str, dofs) -> np.ndarray:
     return t
 
 
-def assign(targets, shapes, dofs, strict=True):
-    """Mode index for each target (one-to-one, by MAC of |shape| with the template).
+def assign(targets, shapes, dofs, strict=True, mechanism=None):
+    """Mode index for each target (one-to-one, by MAC of |shape| with the template; descriptions
+    read in the words of ``mechanism``, as :func:`template` does).
 
     Returns (indices, macs); with ``strict``, raises ValueError naming a target that matches
     no mode.
@@ -104,7 +115,7 @@ def assign(targets, shapes, dofs, strict=True):
             temps.append(np.asarray(t.shape, float))
             continue
         try:
-            temps.append(template(t.description, dofs))
+            temps.append(template(t.description, dofs, mechanism))
         except ValueError as exc:
             raise ValueError(f"{t.key} ({t.description!r}) {exc}") from None
     temps = np.array(temps)
@@ -120,9 +131,10 @@ def assign(targets, shapes, dofs, strict=True):
     return idx, score[np.arange(len(targets)), idx]
 
 
-def match(targets, modes, dofs, strict=True):
-    """[(target, mode index, {quantity: the model's value})] for modes (a ModalResult)."""
-    idx, _ = assign(targets, modes.mode_shapes, dofs, strict=strict)
+def match(targets, modes, dofs, strict=True, mechanism=None):
+    """[(target, mode index, {quantity: the model's value})] for modes (a ModalResult); the
+    descriptions read in the words of ``mechanism`` (default the paper's motorcycle's)."""
+    idx, _ = assign(targets, modes.mode_shapes, dofs, strict=strict, mechanism=mechanism)
     return [(t, int(k), {"undamped_hz": float(modes.undamped_hz[k]), "damped_hz": float(modes.damped_hz[k]),
                          "damping_ratio": float(modes.damping_ratio[k])}) for t, k in zip(targets, idx)]
 
