@@ -262,19 +262,55 @@ def transfer_case(model, B, N, rounds, log):
     return rows
 
 
-def derive_timings():
+def _committed_topologies():
+    import importlib
+
     from isoride import generated
+    from isoride.core.topology import Topology
+
+    return [Topology.of_kernel(importlib.import_module(f"isoride.generated.{n}")) for n in generated.TOPOLOGIES]
+
+
+def derive_timings():
     from isoride.derive.build import derive_files
 
     out = {}
-    for name in generated.TOPOLOGIES:
+    for top in _committed_topologies():
         t = time.perf_counter()
-        derive_files(name)
-        out[name] = time.perf_counter() - t
+        derive_files(top)
+        out[top.name] = time.perf_counter() - t
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "isoride.derive", "--out", tmp], check=True, capture_output=True)
         out["all (make derive, 2 processes)"] = time.perf_counter() - t
+    return out
+
+
+def first_use_timings():
+    """What the first use of a topology without a committed kernel costs, per committed
+    topology: the kernel's derivation, the C compile (the flags the loader tries first) and,
+    apart, the sensitivities' derivation (made when a gradient first asks), in seconds."""
+    from isoride.derive.build import derive_files, derive_sensitivities
+    from isoride.kernels.cbuild import BUILD_FLAGS, OPTIONAL_FLAGS
+    from isoride.kernels.loader import solver_dir
+
+    out = {}
+    for top in _committed_topologies():
+        t = time.perf_counter()
+        files = derive_files(top, sensitivities=False)
+        t_kernel = time.perf_counter() - t
+        t = time.perf_counter()
+        derive_sensitivities(top)
+        t_sens = time.perf_counter() - t
+        with tempfile.TemporaryDirectory() as tmp:
+            for fname, text in files.items():
+                Path(tmp, fname).write_text(text)
+            t = time.perf_counter()
+            subprocess.run(["cc", *BUILD_FLAGS, *OPTIONAL_FLAGS[0], f"-I{solver_dir()}", f"-I{tmp}", "-o",
+                            str(Path(tmp, "k.so")), str(Path(tmp, f"{top.name}.c")), "-lm"], check=True)
+            t_cc = time.perf_counter() - t
+        out[top.name] = {"dofs": len(top.dofs), "derive_kernel": t_kernel, "c_compile": t_cc,
+                         "derive_sensitivities": t_sens}
     return out
 
 
@@ -340,7 +376,8 @@ def main(argv=None):
     for r in transfer_rows:
         log(f"{r['case']:<16} {r['name']:<24} {r['points_per_s']:11.4g} points/s {r['ratio_vs_loop']:8.1f} x loop "
             f"{r['max_rel_err']:12.2g} max rel err")
-    timings = {} if args.no_timings else {"derive_s": derive_timings(), "startup_s": import_time(),
+    timings = {} if args.no_timings else {"derive_s": derive_timings(), "first_use_s": first_use_timings(),
+                                          "startup_s": import_time(),
                                           "calibrate_paper_s": calibration_time()}
     log("\n" + json.dumps(timings, indent=2))
     from isoride.core.output import dumps, write_text_atomic

@@ -24,27 +24,45 @@ from .lagrange import matrices
 from .jacobians import jacobian_spec
 from .render import render_index, render_jacobians, render_topology
 
-__all__ = ["derive_files", "DERIVE_STEPS", "topologies_for", "render_tree", "derive_output", "full_tree", "write_tree", "check_tree", "run", "main"]
+__all__ = ["derive_files", "derive_sensitivities", "DERIVE_STEPS", "SENSITIVITY_STEPS", "topologies_for", "render_tree", "derive_output", "full_tree", "write_tree", "check_tree", "run", "main"]
 
 
 DERIVE_STEPS = ("energies and Lagrange's equations (M, C, K, Khat, Chat)",
-                "the kernels: common subexpressions, NumPy and C sources", "the matrix sensitivities")
+                "the kernels: common subexpressions, NumPy and C sources")
+SENSITIVITY_STEPS = (DERIVE_STEPS[0], "the sensitivities of every matrix to every parameter")
 
 
-def derive_files(topology, step=None) -> dict:
+def _topology(topology) -> Topology:
+    return topology if isinstance(topology, Topology) else Topology.from_name(topology)
+
+
+def derive_files(topology, step=None, sensitivities=True) -> dict:
     """Derive one topology (a :class:`Topology`, or the name of one without added bodies) and
-    render its files: {file name: text}.
+    render its files: {file name: text}; the sensitivities module too unless
+    ``sensitivities`` is false (the runtime derives it apart, when a gradient first asks).
 
     ``step(k, what)``, where given, is called as step k (1-based) of :data:`DERIVE_STEPS` starts.
     """
     step = step or (lambda k, what: None)
     step(1, DERIVE_STEPS[0])
-    e = energies(topology if isinstance(topology, Topology) else Topology.from_name(topology))
+    e = energies(_topology(topology))
     m = matrices(e)
     step(2, DERIVE_STEPS[1])
     files = render_topology(kernel_spec(e, m))
-    step(3, DERIVE_STEPS[2])
-    return {**files, **render_jacobians(jacobian_spec(e, m))}
+    if sensitivities:
+        files.update(render_jacobians(jacobian_spec(e, m)))
+    return files
+
+
+def derive_sensitivities(topology, step=None) -> dict:
+    """The sensitivities module of one topology alone: {file name: text}; ``step`` as for
+    :func:`derive_files`, over :data:`SENSITIVITY_STEPS`."""
+    step = step or (lambda k, what: None)
+    step(1, SENSITIVITY_STEPS[0])
+    e = energies(_topology(topology))
+    m = matrices(e)
+    step(2, SENSITIVITY_STEPS[1])
+    return render_jacobians(jacobian_spec(e, m))
 
 
 def topologies_for(config_paths) -> list[Topology]:

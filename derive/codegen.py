@@ -15,7 +15,7 @@ from isoride.core.topology import Topology
 from .energies import INPUTS, Energies
 from .lagrange import Matrices
 from .outputs import signal_spec
-from .printers import CPrinter, Entry, PythonPrinter
+from .printers import CPrinter, Entry, LaTeXPrinter, PythonPrinter
 from .sparsity import Structure, structure
 
 __all__ = ["KernelSpec", "kernel_spec", "MATRIX_NAMES", "C_API", "c_prototype"]
@@ -134,10 +134,10 @@ def kernel_spec(e: Energies, m: Matrices) -> KernelSpec:
             for i in range(mats[name].rows) for j in range(mats[name].cols)
             if mats[name][i, j] != 0]
     temps, reduced = sp.cse([v for *_, v in flat], symbols=sp.numbered_symbols("t"), order="canonical")
-    cpr, ppr = CPrinter(), PythonPrinter()
+    cpr, ppr, tex = CPrinter(), PythonPrinter(), LaTeXPrinter().doprint
     temporaries = tuple((str(s), ppr.doprint(v), cpr.doprint(v)) for s, v in temps)
     entries = tuple(
-        Entry(name, i, j, i * mats[name].cols + j, ppr.doprint(r), cpr.doprint(r), sp.latex(v))
+        Entry(name, i, j, i * mats[name].cols + j, ppr.doprint(r), cpr.doprint(r), tex(v))
         for (name, i, j, v), r in zip(flat, reduced))
     ops = sp.count_ops([v for _, v in temps] + list(reduced))
     used = set().union(*(v.free_symbols for _, v in temps), *(r.free_symbols for r in reduced))
@@ -151,9 +151,9 @@ def kernel_spec(e: Energies, m: Matrices) -> KernelSpec:
         shapes={k: (v.rows, v.cols) for k, v in mats.items()},
         temporaries=temporaries, entries=entries, operation_count=int(ops), used_parameters=used_parameters,
         python_imports=imports,
-        energies_latex={"T": sp.latex(e.T), "V": sp.latex(e.V), "D": sp.latex(e.D)},
-        connectors=tuple((c.name, str(c.k), str(c.c), sp.latex(c.elongation)) for c in e.connectors
+        energies_latex={"T": tex(e.T), "V": tex(e.V), "D": tex(e.D)},
+        connectors=tuple((c.name, str(c.k), str(c.c), tex(c.elongation)) for c in e.connectors
                          if top.isolated or not c.name.startswith("isolator")),
-        latex_names=LATEX_NAMES, dof_latex=tuple(sp.latex(q) for q in e.coords.q), wheelbase_index=top.parameter_names.index("p"),
+        latex_names=LATEX_NAMES, dof_latex=tuple(tex(q) for q in e.coords.q), wheelbase_index=top.parameter_names.index("p"),
         signals=signal_spec(e), structure=structure(m),
     )

@@ -2,7 +2,8 @@
 dChat/dp) and of the signal matrices (the engine-load matrix B and the output matrices Cq, Cv,
 Ca, Du, Dud, sprung-body point rows included).
 
-Each entry of each derived matrix is differentiated by each parameter symbolically; the
+Each entry of each derived matrix is differentiated by each parameter symbolically (by
+:class:`~.lagrange.Differentiator`, which differentiates a shared subexpression once); the
 nonzero derivatives go through one CSE pass per generated function and are printed for the
 NumPy module ``<topology>_jacobians.py`` (template ``templates/jacobians.py.jinja``). The point
 rows are functions of the point's coordinates (pt_x, pt_y), which stay arguments as in the
@@ -21,9 +22,8 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .energies import Energies
-from .lagrange import Matrices
-from .loads import load_matrix
-from .outputs import OUTPUT_MATRICES, output_matrices, outputs, point_outputs
+from .lagrange import Differentiator, Matrices
+from .outputs import OUTPUT_MATRICES, signal_matrices
 from .printers import PythonPrinter
 
 __all__ = ["JacobianSpec", "JacobianEntry", "jacobian_spec", "jacobian_matrices", "signal_jacobian_matrices",
@@ -71,39 +71,34 @@ class JacobianSpec:
 
 def jacobian_matrices(e: Energies, m: Matrices) -> dict:
     """{matrix name: [d matrix / d p_k for k in parameter order]} (SymPy matrices)."""
-    mats = m.as_dict()
-    return {name: [sp.Matrix(mats[name].rows, mats[name].cols,
-                             lambda i, j, s=s, X=mats[name]: sp.diff(X[i, j], s))
+    mats, d = m.as_dict(), Differentiator()
+    return {name: [sp.Matrix(mats[name].rows, mats[name].cols, lambda i, j, s=s, X=mats[name]: d(X[i, j], s))
                    for s in e.params] for name in MATRIX_NAMES}
 
 
 def _signal_matrices(e: Energies):
     """({"B": B, "Cq": ..., "Dud": ...} base rows, {"Cq": ..., "Dud": ...} of one point)."""
-    base = {"B": load_matrix(e), **output_matrices(e, outputs(e))}
-    _, pouts = point_outputs(e)
-    return base, output_matrices(e, pouts)
+    return signal_matrices(e)
 
 
 def signal_jacobian_matrices(e: Energies) -> dict:
     """{name: [d matrix / d p_k]} of B and of the output matrices' base rows (SymPy matrices)."""
-    base, _ = _signal_matrices(e)
-    return {name: [sp.Matrix(X.rows, X.cols, lambda i, j, s=s, X=X: sp.diff(X[i, j], s)) for s in e.params]
+    (base, _), d = _signal_matrices(e), Differentiator()
+    return {name: [sp.Matrix(X.rows, X.cols, lambda i, j, s=s, X=X: d(X[i, j], s)) for s in e.params]
             for name, X in base.items()}
 
 
-def _derivatives(mats: dict, params) -> list:
+def _derivatives(mats: dict, params, d: Differentiator) -> list:
     """(matrix, k, row, col, derivative) of every nonzero derivative: matrices, parameters,
     rows, columns in that fixed order."""
     flat = []
     for name, X in mats.items():
+        entries = [(i, j, X[i, j]) for i in range(X.rows) for j in range(X.cols) if X[i, j] != 0]
         for k, s in enumerate(params):
-            for i in range(X.rows):
-                for j in range(X.cols):
-                    if X[i, j] == 0 or s not in X[i, j].free_symbols:
-                        continue
-                    d = sp.diff(X[i, j], s)
-                    if d != 0:
-                        flat.append((name, k, i, j, d))
+            for i, j, x in entries:
+                dx = d(x, s)
+                if dx != 0:
+                    flat.append((name, k, i, j, dx))
     return flat
 
 
@@ -120,15 +115,15 @@ def jacobian_spec(e: Energies, m: Matrices) -> JacobianSpec:
     top = e.topology
     mats = m.as_dict()
     names = top.parameter_names
-    ppr = PythonPrinter()
-    flat = _derivatives({name: mats[name] for name in MATRIX_NAMES}, e.params)
+    ppr, derivative = PythonPrinter(), Differentiator()
+    flat = _derivatives({name: mats[name] for name in MATRIX_NAMES}, e.params, derivative)
     temporaries, entries, used_names, ops = _printed(flat, ppr)
     depends = {flat_k for _, flat_k, *_ in flat}
 
     base, point = _signal_matrices(e)
-    sflat = _derivatives(base, e.params)
+    sflat = _derivatives(base, e.params, derivative)
     s_temporaries, s_entries, s_used, s_ops = _printed(sflat, ppr)
-    pflat = _derivatives(point, e.params)     # in pt_x, pt_y: printed whole inside the points' loop
+    pflat = _derivatives(point, e.params, derivative)     # in pt_x, pt_y: printed whole inside the points' loop
     point_entries = tuple(JacobianEntry(name, k, i, j, ppr.doprint(d)) for name, k, i, j, d in pflat)
     s_used |= {s.name for *_, d in pflat for s in d.free_symbols}
     s_depends = {k for _, k, *_ in sflat} | {k for _, k, *_ in pflat}

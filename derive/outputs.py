@@ -16,6 +16,7 @@ import sympy as sp
 
 from .energies import DerivationError, Energies, rate
 from .loads import LOAD_INPUTS, accelerations, load_matrix, load_symbols, offset, powertrain_motion, rate_of
+from .lagrange import Differentiator
 from .printers import CPrinter, Entry, PythonPrinter
 
 __all__ = ["INPUT_NAMES", "Output", "outputs", "point_outputs", "SignalSpec", "signal_spec"]
@@ -145,18 +146,38 @@ def point_outputs(e: Energies):
 
 
 def output_matrices(e: Energies, outs) -> dict:
-    """Cq, Cv, Ca, Du, Dud of a list of outputs, checked to reproduce each output exactly."""
+    """Cq, Cv, Ca, Du, Dud of a list of outputs, read off as first derivatives.
+
+    Each output is checked to be linear: every derivative free of the states and inputs (so
+    the output is affine in them) and the output zero where they all are (no constant part).
+    """
     v = _Vars(e)
     groups = dict(zip(OUTPUT_MATRICES, (v.q, v.qd, v.qdd, v.u, v.ud)))
-    mats = {}
-    for name, syms in groups.items():
-        mats[name] = sp.Matrix([[sp.expand(sp.diff(o.expr, s)) for s in syms] for o in outs])
+    states = frozenset(s for syms in groups.values() for s in syms)
+    d = Differentiator()
+    mats = {name: sp.Matrix([[d(o.expr, s) for s in syms] for o in outs]) for name, syms in groups.items()}
+    zero = {s: 0 for s in states}
     for i, o in enumerate(outs):
-        rebuilt = sum((mats[n][i, j] * s for n, syms in groups.items() for j, s in enumerate(syms)), sp.S.Zero)
-        if sp.expand(o.expr - rebuilt) != 0:
-            raise DerivationError(f"{e.topology.name}: output {o.name} is not linear in the states and inputs "
-                                  f"(remainder {sp.expand(o.expr - rebuilt)})")
+        row = [x for name in mats for x in mats[name].row(i)]
+        offending = sorted({s.name for x in row for s in d.free_symbols(x) & states})
+        if offending or sp.expand(sp.sympify(o.expr).xreplace(zero)) != 0:
+            what = f"its derivatives hold {', '.join(offending)}" if offending else "it has a constant part"
+            raise DerivationError(f"{e.topology.name}: output {o.name} is not linear in the states and inputs ({what})")
     return mats
+
+
+def signal_matrices(e: Energies):
+    """({"B": B, "Cq": ..., "Dud": ...} of the base rows, {"Cq": ..., "Dud": ...} of one
+    sprung-body point), derived once per topology for the kernel and its sensitivities."""
+    key = (e.topology, e.topology.parameter_names)
+    if key not in _SIGNALS:
+        base = {"B": load_matrix(e), **output_matrices(e, outputs(e))}
+        _SIGNALS.clear()                   # one topology at a time
+        _SIGNALS[key] = (base, output_matrices(e, point_outputs(e)[1]))
+    return _SIGNALS[key]
+
+
+_SIGNALS = {}
 
 
 # --- printed for the templates ----------------------------------------------------------------
@@ -186,9 +207,10 @@ def _flat(mats):
 def signal_spec(e: Energies) -> SignalSpec:
     top = e.topology
     cpr, ppr = CPrinter(), PythonPrinter()
-    B = load_matrix(e)
+    base, pmats = signal_matrices(e)
+    B = base["B"]
     outs = outputs(e)
-    mats = output_matrices(e, outs)
+    mats = {k: base[k] for k in OUTPUT_MATRICES}
     load_entries = tuple(Entry("B", i, j, i * cols + j, ppr.doprint(x), cpr.doprint(x))
                          for name, i, j, cols, x in _flat({"B": B}))
     flat = _flat(mats)
@@ -197,7 +219,6 @@ def signal_spec(e: Energies) -> SignalSpec:
     entries = tuple(Entry(name, i, j, i * cols + j, ppr.doprint(r), cpr.doprint(r))
                     for (name, i, j, cols, _), r in zip(flat, reduced))
     _, pouts = point_outputs(e)
-    pmats = output_matrices(e, pouts)
     point_entries = tuple(Entry(name, i, j, i * cols + j, ppr.doprint(x), cpr.doprint(x))
                           for name, i, j, cols, x in _flat(pmats))
     used = set().union(*(x.free_symbols for _, x in temps), *(r.free_symbols for r in reduced))

@@ -10,9 +10,11 @@ The C source and header of each topology sit beside its module.
 
 TOPOLOGIES = (
     "paper_iso2",
+    "paper_iso2_rider_b4cb2d",
     "paper_iso3",
     "paper_iso4",
     "paper_rigid",
+    "paper_rigid_rider_b4cb2d",
     "rigidbody_iso2",
     "rigidbody_rigid",
 )

@@ -8,6 +8,8 @@ energies of ``derive/energies.py``, once per topology per session.
 """
 from functools import lru_cache
 
+import importlib
+
 import numpy as np
 from hypothesis import assume
 from hypothesis import strategies as st
@@ -18,8 +20,15 @@ from isoride.core.config import ModelConfig
 from isoride.core.topology import KINEMATICS, Topology
 from isoride.model import Model
 
-COMMITTED_ISOLATED = tuple(Topology.from_name(n) for n in generated.TOPOLOGIES
-                           if Topology.from_name(n).isolated)
+def committed(name: str) -> Topology:
+    """The topology of a committed kernel (with the bodies a config added, if any)."""
+    return Topology.of_kernel(importlib.import_module(f"isoride.generated.{name}"))
+
+
+# The paper's motorcycle only: models with added bodies have their own tests (test_rider.py,
+# test_model_as_data.py), whose references know their bodies.
+STANDARD = tuple(n for n in generated.TOPOLOGIES if not committed(n).extras)
+COMMITTED_ISOLATED = tuple(committed(n) for n in STANDARD if committed(n).isolated)
 RIGID_TWINS = tuple(Topology(k, "rigid", 0) for k in KINEMATICS)
 UNCOMMITTED = tuple(Topology(k, "isolated", n) for k in KINEMATICS for n in (1, 5, 6, 7, 8)
                     if Topology(k, "isolated", n).name not in generated.TOPOLOGIES)
@@ -44,12 +53,12 @@ def layouts(topologies, generic=True):
     least ``MIN_SPREAD`` in x and in y: isolators that (nearly) share a height or a station
     restrain less in paper kinematics (a separate property covers that case).
     """
-    return _layouts(tuple(t.name for t in topologies), generic)
+    return _layouts(tuple(topologies), generic)
 
 
 @st.composite
 def _layouts(draw, names, generic):
-    top = Topology.from_name(draw(st.sampled_from(names)))
+    top = draw(st.sampled_from(names))
     values = random_values(top, np.random.default_rng(draw(st.integers(0, 2**32 - 1))))
     if generic and top.n_isolators >= 2:
         assume(min(spread(top, values, 0), spread(top, values, 1)) >= MIN_SPREAD)

@@ -264,7 +264,7 @@ def _fake_derivation(monkeypatch, tmp_path):
 
     monkeypatch.setenv("ISORIDE_CACHE_DIR", str(tmp_path / "cache"))
 
-    def derive_files(name, step=None):
+    def derive_files(name, step=None, sensitivities=True):
         for k, what in enumerate(build.DERIVE_STEPS, 1):
             step(k, what)
         return {f"{name}.py": f"TOPOLOGY = {name!r}\n"}
@@ -343,10 +343,10 @@ def test_a_real_first_use_says_so_on_stderr_and_then_is_cached(tmp_path):
     first = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     lines = first.stderr.splitlines()
     assert lines[0] == "isoride: deriving topology paper_iso1 (first use, with SymPy; cached afterwards)", lines
-    assert [ln.split(":")[1] for ln in lines[1:4]] == [" deriving paper_iso1, step 1 of 3",
-                                                       " deriving paper_iso1, step 2 of 3",
-                                                       " deriving paper_iso1, step 3 of 3"], lines
-    assert lines[4].startswith("isoride: derived topology paper_iso1 in ") and "cached in" in lines[4]
-    assert first.returncode == 2 and len(lines) == 6 and lines[5].startswith("isoride: error: "), lines
+    # The kernel's two steps; the sensitivities wait for a gradient.
+    assert [ln.split(":")[1] for ln in lines[1:3]] == [" deriving paper_iso1, step 1 of 2",
+                                                       " deriving paper_iso1, step 2 of 2"], lines
+    assert lines[3].startswith("isoride: derived topology paper_iso1 in ") and "cached in" in lines[3]
+    assert first.returncode == 2 and len(lines) == 5 and lines[4].startswith("isoride: error: "), lines
     second = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-    assert second.returncode == 2 and second.stderr.splitlines() == lines[5:]     # loaded from the cache, quietly
+    assert second.returncode == 2 and second.stderr.splitlines() == lines[4:]     # loaded from the cache, quietly

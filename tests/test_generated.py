@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import strategies as S
 from conftest import GENERATED, random_values, run, slow_beyond
 
 CSRC = GENERATED.parent / "csrc"   # the hand-written solver the generated C includes
@@ -75,7 +76,7 @@ def _symbolic(topology, values):
 
 @pytest.mark.parametrize("name", slow_beyond(generated.TOPOLOGIES, {"paper_iso2"}))
 def test_c_equals_numpy_equals_symbolic(name, rng, cc):
-    top = Topology.from_name(name)
+    top = S.committed(name)
     kernel = get_kernel(name)
     sets = [random_values(top, rng) for _ in range(4)]
     params = np.array([[v[n] for n in top.parameter_names] for v in sets])

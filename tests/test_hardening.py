@@ -289,7 +289,7 @@ def test_cache_folder_from_platformdirs_honouring_xdg_and_the_override(tmp_path,
 
 
 def test_a_cache_folder_others_may_write_or_own_is_refused(tmp_path, monkeypatch):
-    from isoride.kernels import cache as cachemod
+    from isoride.core import cachedir as cachemod
 
     folder = tmp_path / "shared"
     folder.mkdir()

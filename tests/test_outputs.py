@@ -6,9 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+import strategies as S
 from conftest import random_values
 from reference_assembly import assemble, assemble_outputs
 from isoride import generated
+from isoride.core.config import load_config
 from isoride.core.errors import InputError
 from isoride.core.topology import Topology
 from isoride.kernels.loader import get_kernel
@@ -16,8 +18,8 @@ from isoride.model import load
 
 ISOLATED = [n for n in generated.TOPOLOGIES if "_iso" in n]
 RIGID = [n for n in generated.TOPOLOGIES if n.endswith("_rigid")]
-MODELS = {"paper_iso2": "kaul2019", "paper_iso3": "three-isolator", "paper_iso4": "four-isolator",
-          "rigidbody_iso2": "kaul2019-rigid-body"}
+MODELS = {load_config(cfg).topology.name: cfg
+          for cfg in ("kaul2019", "three-isolator", "four-isolator", "kaul2019-rider", "kaul2019-rigid-body")}
 
 
 def _vector(top, v):
@@ -52,7 +54,7 @@ def _ideal_transfer(model, f, inputs, outputs, p):
     return frequency_response(mats, f, rows, cols)
 
 
-@pytest.mark.parametrize("name", generated.TOPOLOGIES)
+@pytest.mark.parametrize("name", S.STANDARD)
 def test_loads_and_outputs_equal_the_hand_assembly(name, rng):
     top = Topology.from_name(name)
     mod = get_kernel(name).module
@@ -72,7 +74,7 @@ def test_loads_and_outputs_equal_the_hand_assembly(name, rng):
 
 @pytest.mark.parametrize("name", generated.TOPOLOGIES)
 def test_batched_outputs_equal_one_at_a_time(name, rng):
-    top = Topology.from_name(name)
+    top = S.committed(name)
     mod = get_kernel(name).module
     P = np.array([_vector(top, random_values(top, rng)) for _ in range(3)])
     pts = [(0.1, 0.3), (-0.2, 0.5)]
@@ -248,7 +250,7 @@ def test_c_outputs_equal_numpy(name, rng, cc):
     lib = kernel.c_library()
     if lib is None:
         pytest.skip("the C kernel did not build here")
-    mod, top = kernel.module, Topology.from_name(name)
+    mod, top = kernel.module, S.committed(name)
     dp = ctypes.POINTER(ctypes.c_double)
     lib[f"{name}_loads"].argtypes = [dp, dp]
     lib[f"{name}_outputs"].argtypes = [dp, ctypes.c_size_t, dp] + [dp] * 5

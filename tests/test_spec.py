@@ -29,12 +29,11 @@ def all_topologies():
 
 
 def kernel_names():
+    """The committed kernel modules (not the sensitivities' nor the package's)."""
     out = []
     for p in sorted((ROOT / "generated").glob("*.py")):
-        try:
-            out.append(Topology.from_name(p.stem).name)
-        except ValueError:          # __init__ and other generated modules
-            pass
+        if p.stem != "__init__" and not p.stem.endswith("_jacobians"):
+            out.append(p.stem)
     return out
 
 
@@ -42,7 +41,8 @@ def kernel_names():
 def test_generated_kernels_take_the_spec_order(name):
     """The committed kernels were generated from the same order, units and descriptions."""
     mod = importlib.import_module(f"isoride.generated.{name}")
-    top = Topology.from_name(name)
+    top = Topology.of_kernel(mod)
+    assert top.name == name
     assert tuple(mod.PARAMETER_NAMES) == top.parameter_names
     for p, row in zip(top.parameters, mod.PARAMETERS):
         assert (p.name, p.unit, p.description) == tuple(row[:3])

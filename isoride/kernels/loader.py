@@ -34,7 +34,7 @@ from .cbuild import CompilerUnavailable, compile_shared, load_library
 from ..core.errors import InputError, KernelError
 from ..core.output import read_manifest, remove_folder
 
-__all__ = ["Kernel", "get_kernel", "derivation_hash", "load_derived", "CFallbackWarning"]
+__all__ = ["Kernel", "get_kernel", "sensitivities", "derivation_hash", "load_derived", "CFallbackWarning"]
 
 DERIVED_KIND = "isoride derived kernel"
 log = logging.getLogger(__name__)
@@ -45,12 +45,14 @@ class CFallbackWarning(RuntimeWarning):
 
 
 class Kernel:
-    """The generated kernels of one topology."""
+    """The generated kernels of one topology (``topology``: the Topology it was loaded for,
+    where known: a derivation of its sensitivities needs it for added bodies)."""
 
-    def __init__(self, module, source_dir: Path):
+    def __init__(self, module, source_dir: Path, topology=None):
         self.module = module
         self.name = module.TOPOLOGY
         self.source_dir = Path(source_dir)
+        self.topology = topology
         self._c = None
         self._c_error = None
 
@@ -177,14 +179,18 @@ def load_derived(entry: Path, name: str):
     return module
 
 
-def _derive_on_the_fly(name: str, topology=None):
-    """The kernel of a topology without a committed one, from the cache, derived (with
-    SymPy) and cached where the cache has no intact entry.
+def _derive_on_the_fly(name: str, topology=None, part: str = "kernel"):
+    """The kernel (or, with ``part="sensitivities"``, the sensitivities module
+    ``<name>_jacobians``) of a topology without a committed one, from the cache, derived
+    (with SymPy) and cached where the cache has no intact entry.
 
-    The cache entry ``derived/<name>-<derivation hash>-sympy<version>`` is looked up first
+    The cache entry ``derived/<module>-<derivation hash>-sympy<version>`` is looked up first
     and loaded without SymPy; where SymPy is not installed, an entry from any SymPy version
     for the same derivation sources serves.
     """
+    topology_name = name
+    if part == "sensitivities":
+        name = f"{name}_jacobians"
     source = derivation_hash()
     version = _sympy_version()
     try:
@@ -193,7 +199,7 @@ def _derive_on_the_fly(name: str, topology=None):
         if exact is not None and valid_entry(exact, DERIVED_KIND):
             return load_derived(exact, name), exact
         try:
-            from isoride.derive.build import derive_files
+            from isoride.derive import build
         except ImportError as exc:
             for other in sorted(root.glob(f"{name}-{source}-sympy*"), reverse=True):
                 if valid_entry(other, DERIVED_KIND):
@@ -208,23 +214,30 @@ def _derive_on_the_fly(name: str, topology=None):
             version = re.sub(r"[^A-Za-z0-9.+-]", "_", sympy.__version__)
             exact = root / f"{name}-{source}-sympy{version}"
         t0 = time.perf_counter()
-        store_entry(exact, derive_files(topology or name, step=_progress(name, t0)), DERIVED_KIND,
-                    meta={"topology": name, "derivation": source, "sympy": version})
-        log.info("derived topology %s in %.0f s; cached in %s", name, time.perf_counter() - t0, exact)
+        what = topology or topology_name
+        if part == "sensitivities":
+            files = build.derive_sensitivities(what, step=_progress(topology_name, t0, build.SENSITIVITY_STEPS, part))
+        else:
+            files = build.derive_files(what, step=_progress(topology_name, t0, build.DERIVE_STEPS, part),
+                                       sensitivities=False)
+        store_entry(exact, files, DERIVED_KIND, meta={"topology": topology_name, "derivation": source, "sympy": version})
+        log.info("derived %s %s in %.0f s; cached in %s", "the sensitivities of" if part == "sensitivities"
+                 else "topology", topology_name, time.perf_counter() - t0, exact)
     except CacheError as exc:
         raise KernelError(f"topology {name!r} has no committed kernel and must be derived, but {exc}") from None
     return load_derived(exact, name), exact
 
 
-def _progress(name: str, t0: float):
-    """Announce the derivation of ``name``; the ``step`` callback of ``derive_files`` that logs
-    each step with the seconds since ``t0``."""
-    from isoride.derive.build import DERIVE_STEPS
-
-    log.info("deriving topology %s (first use, with SymPy; cached afterwards)", name)
+def _progress(name: str, t0: float, steps, part: str = "kernel"):
+    """Announce the derivation of ``name``; the ``step`` callback that logs each of ``steps``
+    with the seconds since ``t0``."""
+    if part == "sensitivities":
+        log.info("deriving the sensitivities of %s (first gradient, with SymPy; cached afterwards)", name)
+    else:
+        log.info("deriving topology %s (first use, with SymPy; cached afterwards)", name)
 
     def step(k, what):
-        log.info("deriving %s, step %d of %d: %s (%.0f s so far)", name, k, len(DERIVE_STEPS), what,
+        log.info("deriving %s, step %d of %d: %s (%.0f s so far)", name, k, len(steps), what,
                  time.perf_counter() - t0)
     return step
 
@@ -264,4 +277,27 @@ def _kernel(name: str, topology) -> Kernel:
         raise KernelError(f"no generated kernel for {name!r}: a topology with added bodies is derived from its "
                           "config (load the config, or pass its topology)")
     module, folder = _derive_on_the_fly(name, topology)
-    return Kernel(module, folder)
+    return Kernel(module, folder, topology)
+
+
+def sensitivities(kernel: Kernel):
+    """The ``<topology>_jacobians`` module of a kernel: committed beside it, else cached, else
+    derived now (with SymPy: the exact sensitivities are derived when a gradient first asks).
+
+    Raises
+    ------
+    KernelError
+        Where it can be neither found nor derived.
+    """
+    name = f"{kernel.name}_jacobians"
+    if kernel.module.__name__.startswith("isoride.generated."):
+        try:
+            return importlib.import_module(f"isoride.generated.{name}")
+        except ModuleNotFoundError:
+            raise KernelError(f"no generated sensitivities for {kernel.name}: run `make derive`") from None
+    if (kernel.source_dir / f"{name}.py").is_file():     # an entry that holds both
+        return load_derived(kernel.source_dir, name)
+    if kernel.topology is None and re.fullmatch(r"(paper|rigidbody)_(rigid|iso[0-9]+)_[a-z0-9_]+", kernel.name):
+        raise KernelError(f"the sensitivities of {kernel.name} are derived from its config: load the config")
+    module, _ = _derive_on_the_fly(kernel.name, kernel.topology, part="sensitivities")
+    return module
