@@ -233,6 +233,13 @@ class Model:
 
         return modal(self, params=params, route=route, threads=threads)
 
+    def decoupling(self, params=None, powertrain=None, engine=None, route="auto", threads=None):
+        """Kinetic-energy shares, the powertrain modes and the idle firing margin; see
+        :func:`isoride.analysis.decoupling.decoupling`."""
+        from .analysis.decoupling import decoupling
+
+        return decoupling(self, params=params, powertrain=powertrain, engine=engine, route=route, threads=threads)
+
     def frf(self, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route="auto", threads=None):
         """Frequency response to road input; see :func:`isoride.analysis.frf.frf`."""
         from .analysis.frf import frf
@@ -313,6 +320,15 @@ class Model:
         return engine_response(self, rpm, outputs=outputs, params=params, engine=engine, route=route,
                                threads=threads)
 
+    def exposure(self, rpm, speed, road="A", points=None, hours=8.0, params=None, f_hz=None, route="auto",
+                 threads=None):
+        """Hand-arm (grips, pegs) and whole-body (seat) vibration exposure from the road and the
+        engine orders; see :func:`isoride.analysis.exposure.exposure`."""
+        from .analysis.exposure import exposure
+
+        return exposure(self, rpm, speed, road=road, points=points, hours=hours, params=params, f_hz=f_hz,
+                        route=route, threads=threads)
+
     def static(self, loads=None, gravity=True, params=None):
         """Static equilibrium under gravity (and extra loads); see :func:`isoride.analysis.static.static`."""
         from .analysis.static import static
@@ -322,21 +338,10 @@ class Model:
 
 @functools.lru_cache(maxsize=None)
 def _jacobian_module(kernel):
-    """The generated ``<topology>_jacobians`` module beside a kernel (committed or cached)."""
-    import importlib
-    import importlib.util
+    """The generated ``<topology>_jacobians`` module of a kernel (committed, cached or derived now)."""
+    from .kernels.loader import sensitivities
 
-    name = f"{kernel.name}_jacobians"
-    if kernel.module.__name__.startswith("isoride.generated."):
-        try:
-            return importlib.import_module(f"isoride.generated.{name}")
-        except ModuleNotFoundError:
-            raise KernelError(f"no generated sensitivities for {kernel.name}: run `make derive`") from None
-    if not (kernel.source_dir / f"{name}.py").is_file():
-        raise KernelError(f"no derived sensitivities for {kernel.name} in {kernel.source_dir}")
-    from .kernels.loader import load_derived      # verified against the cache entry's manifest
-
-    return load_derived(kernel.source_dir, name)
+    return sensitivities(kernel)
 
 
 def check_restrained(model: Model) -> None:

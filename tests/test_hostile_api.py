@@ -204,10 +204,12 @@ def test_an_overflowing_frequency_is_one_line_and_status_2(capsys, command):
 
 
 def _points_config(tmp_path, n):
+    """kaul2019 with ``n`` points beside its own two (handlebar, footpegs): ``n + 2`` in all."""
     body = "".join(f'p{i} = ["{i} mm", "{-i} mm"]\n' for i in range(n))
     folder = tmp_path / f"n{n}"
     folder.mkdir()
-    return config_with(folder, "\n[points]\n" + body)
+    grips = 'handlebar = ["550 mm", "450 mm"]'
+    return config_with(folder, replace=[(grips, body + grips)])
 
 
 def test_the_engine_command_reads_each_point_once_per_model(tmp_path, monkeypatch, capsys):
@@ -233,8 +235,8 @@ def test_the_engine_command_reads_each_point_once_per_model(tmp_path, monkeypatc
         assert len(r.outputs) == len(model.outputs) and f"p{n - 1}_ay" in r.outputs
         model.transfer(np.array([1.0, 2.0]))
         model.static()
-        assert calls["n"] == 2 * n              # one model: every point read once, in all three
-        assert after_load <= 5 * 2 * n, after_load   # the command: the config check, two models
+        assert calls["n"] == 2 * (n + 2)        # one model: every point read once, in all three
+        assert after_load <= 5 * 2 * (n + 2), after_load   # the command: the config check, two models
 
 
 def test_select_keeps_the_first_of_repeated_names():
@@ -326,6 +328,6 @@ def test_with_values_names_the_parameter(model):
 
 def test_points_and_signals_are_read_only_and_built_once(model):
     assert model.outputs is model.outputs and model.inputs is model.inputs
-    assert list(model.points) == ["seat"] and model.points["seat"] == tuple(model.seat)
+    assert list(model.points) == ["seat", "handlebar", "footpegs"] and model.points["seat"] == tuple(model.seat)
     with pytest.raises(TypeError):
         model.points["handlebar"] = (0.5, 0.4)

@@ -330,8 +330,11 @@ def test_text_that_would_not_fit_is_refused_before_it_is_built(monkeypatch, caps
     with pytest.raises(InputError, match=r"numbers as CSV text.*\(10 MiB\)"):
         csv_text(["a", "b"], [[0.0, 1.0]] * 100000)
     # the transfer table's CSV: refused before the responses are computed, naming the sizes
+    import isoride
+
+    n_out = len(isoride.load("kaul2019").outputs)
     line = refused(capsys, ["transfer", "kaul2019", "--points", "100000", "--csv", str(tmp_path / "h.csv")],
-                   "100000 frequencies x 42 outputs x 5 inputs", "CSV text", "10 MiB")
+                   f"100000 frequencies x {n_out} outputs x 5 inputs", "CSV text", "10 MiB")
     assert not (tmp_path / "h.csv").exists() and line.startswith("isoride: error:")
 
 

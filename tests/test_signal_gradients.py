@@ -69,10 +69,10 @@ def test_rows_follow_the_models_outputs_and_batches():
     rng = np.random.default_rng(3)
     P = np.array([model.parameter_vector() * (1 + 0.05 * rng.uniform(-1, 1, model.parameter_vector().size))
                   for _ in range(3)])
-    S = model.signal_jacobians(P)                              # default points: the config's (seat)
+    S = model.signal_jacobians(P)                 # default points: the config's (seat, handlebar, footpegs)
     assert S.Cq.shape == (3, P.shape[1], len(model.outputs), len(model.dofs))
     for b in range(3):
-        single = model.signal_jacobians(P[b], [model.seat])
+        single = model.signal_jacobians(P[b], list(model.points.values()))
         for a, s in zip(S, single):
             np.testing.assert_array_equal(a[b], s)
     none = model.signal_jacobians(P[0], [])

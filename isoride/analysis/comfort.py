@@ -31,6 +31,8 @@ WEIGHTINGS = {
     "Wk": (0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91),
     "Wd": (0.4, 100.0, 2.0, 2.0, 0.63, INF, None, INF, None),
     "We": (0.4, 100.0, 1.0, 1.0, 0.63, INF, None, INF, None),
+    # hand-arm, ISO 5349-1 / ISO 8041-1: exact parameters (ISO 5349-1 Table A.1 rounds them)
+    "Wh": (10 ** 0.8, 10 ** 3.1, 100 / (2 * np.pi), 100 / (2 * np.pi), 0.64, INF, None, INF, None),
 }
 # ISO 2631-1 Annex C: (low, high, label); the bands overlap.
 BANDS = ((0.0, 0.315, "not uncomfortable"), (0.315, 0.63, "a little uncomfortable"),

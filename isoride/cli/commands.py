@@ -49,9 +49,29 @@ def _emit(args, result, text):
         print(text)
 
 
+class ModalTable:
+    """``isoride modal``'s result: the modes, with their decoupling under the key "decoupling"
+    (JSON) and its per-mode columns after the modal ones (CSV)."""
+
+    def __init__(self, modes, decoupling):
+        self.modes, self.decoupling = modes, decoupling
+
+    def to_dict(self) -> dict:
+        return {**self.modes.to_dict(), "decoupling": self.decoupling.to_dict()}
+
+    def csv_rows(self):
+        header, rows = self.modes.csv_rows()
+        extra_header, extra = self.decoupling.mode_columns()
+        return [*header, *extra_header], [[*r, *x] for r, x in zip(rows, extra)]
+
+    def text(self) -> str:
+        return f"{self.modes.table()}\n\n{self.decoupling.table()}"
+
+
 def cmd_modal(args):
-    r = load_model(args).modal()
-    _emit(args, r, r.table())
+    model = load_model(args)
+    r = ModalTable(model.modal(), model.decoupling())
+    _emit(args, r, r.text())
 
 
 def cmd_frf(args):

@@ -32,13 +32,14 @@ import re
 from dataclasses import asdict, dataclass
 
 __all__ = ["MOTIONS", "Dof", "Body", "Axis", "Node", "Connector", "Joint", "Mechanism", "Extras",
-           "ExtraBody", "ExtraConnector", "standard_mechanism", "ROADS", "FRAME", "POWERTRAIN"]
+           "ExtraBody", "ExtraConnector", "standard_mechanism", "ROADS", "FRAME", "POWERTRAIN", "MOTION_WORDS"]
 
 MOTIONS = ("x", "y", "rotation")
 ROADS = {"road.front": "u_f", "road.rear": "u_r"}   # road inputs: vertical displacement under the tyres
 FRAME = "sprung"              # the body whose points are the comfort and point outputs
 POWERTRAIN = "powertrain"     # the body the engine loads act on (at its CoM)
 UNITS = {"x": "m", "y": "m", "rotation": "rad"}
+MOTION_WORDS = {"x": "fore-aft", "y": "bounce", "rotation": "pitch"}
 
 
 @dataclass(frozen=True)
@@ -286,7 +287,7 @@ def standard_mechanism(kinematics: str, isolated: bool, n_isolators: int, extras
     # of another body.
     for b in extras.bodies:
         bodies.append(Body(b.name, f"m_{b.name}", f"I_{b.name}" if b.rotates else None,
-                           tuple(Dof(n, m, f"{b.description or b.name}: {_MOTION_WORDS[m]}") for m, n in b.dofs),
+                           tuple(Dof(n, m, f"{b.description or b.name}: {MOTION_WORDS[m]}") for m, n in b.dofs),
                            (), b.description))
     for c in extras.connectors:
         angle = "0" if c.direction == "x" else up
@@ -300,8 +301,6 @@ def standard_mechanism(kinematics: str, isolated: bool, n_isolators: int, extras
                                     node=node, description=c.description))
     return Mechanism(tuple(bodies), tuple(connectors), joints)
 
-
-_MOTION_WORDS = {"x": "fore-aft", "y": "bounce", "rotation": "pitch"}
 
 
 def expression_names(text: str) -> set:

@@ -12,10 +12,20 @@ and the output matrices Cq, Cv, Ca, Du, Dud (:meth:`isoride.Model.signal_jacobia
 - ``mode_hz``: the k-th undamped natural frequency (Hz);
 - ``powertrain_hz``: the highest (or lowest) frequency of the three modes with the largest
   share of kinetic energy in the powertrain (Hz);
+- ``decoupling``: the kinetic-energy share of the powertrain mode whose intended motion is
+  ``mode`` ("fore-aft", "bounce", "pitch") in the powertrain DOF of that motion (1; the modes
+  assigned by content, :func:`isoride.analysis.decoupling.assign_modes`);
+- ``firing_margin``: the idle firing frequency of the config's engine / sqrt(2) less the highest
+  of those powertrain modes (Hz; negative where a mode lies above);
 - ``band_clearance``: how far the nearest mode lies outside a band (Hz; negative inside);
 - ``ratio``: one parameter divided by another that is always positive (e.g. an isolator's stiffness ratio);
 - ``frame_force``: the worst (or rms over the band) peak force on the frame, or through one
   mount, from the engine's shaking orders over an rpm band (N; :func:`isoride.analysis.engine.engine_response`);
+- ``hav``: the hand-arm vibration total value a_hv (ISO 5349-1, Wh) at a hand or foot point of
+  the config's ``[points]``, from the road and the engine orders together, at one engine speed
+  or the worst over an rpm band (m/s²; :func:`isoride.analysis.exposure.exposure`);
+- ``wbv``: the seat's whole-body health value that A(8) is made of, the highest of 1.4 a_wx and
+  a_wz (ISO 2631-1, Directive 2002/44/EC), from the road and the engine orders (m/s²);
 - ``rms_output``: rms of a named output (dynamic tyre load, suspension travel ...) on the road
   (its unit; :func:`isoride.analysis.transfer.transfer`, the rear input delayed by p/V);
 - ``sag``: the largest static deflection of the isolators under gravity, along their axes (m;
@@ -23,14 +33,19 @@ and the output matrices Cq, Cv, Ca, Du, Dud (:meth:`isoride.Model.signal_jacobia
 
 Frequency-domain gradients follow dT/dp = Z^-1 (dR/dp - dZ/dp T) with Z = K - w^2 M + i w C,
 R = Khat + i w Chat; eigenvalue gradients d(w^2) = phi^T (dK - w^2 dM) phi for mass-normalised
-shapes; the compliance's dc/dp = -u^T dK u with u = K^-1 g. A named output Y = Cy X + D U, with
+shapes; the shapes' own for the ``decoupling`` share by the modal expansion over every mode
+(exact for a full eigenbasis of distinct frequencies), dphi_r = sum_{s != r} phi_s phi_s^T
+(dK - w_r^2 dM) phi_r / (w_r^2 - w_s^2) - phi_r phi_r^T dM phi_r / 2, at a fixed assignment of
+the powertrain modes (it changes only where two candidates tie, and the share jumps there); the
+compliance's dc/dp = -u^T dK u with u = K^-1 g. A named output Y = Cy X + D U, with
 Cy = Cq + i w Cv - w^2 Ca and D = Du + i w Dud, has dY = dCy X + Cy dX + dD U, dX = Z^-1 (dR U
 - dZ X) (taken as the adjoint: Cy dX = lambda (dR U - dZ X), lambda = Cy Z^-1); the engine's
 orders are fixed forcing phasors (they depend on the rpm, not on the parameters). The static
 deflection q = K^-1 F under the gravity load F = -g M t has dq = K^-1 (dF - dK q), dF = -g dM t.
-A largest value (of the isolators' sag, or of the engine-order force over the rpm grid and the
-orders) is differentiated at the active maximum, as ``band_clearance`` is at the nearest mode:
-the gradient is one-sided where two entries tie. The force's peak magnitude (the semi-major axis
+A largest value (of the isolators' sag, of the engine-order force over the rpm grid and the
+orders, or of the powertrain modes for ``firing_margin``) is differentiated at the active
+maximum, as ``band_clearance`` is at the nearest mode: the gradient is one-sided where two
+entries tie. The force's peak magnitude (the semi-major axis
 of its ellipse, :func:`isoride.analysis.engine.peak_magnitude`) is not differentiable where the
 force turns in a circle (vx^2 + vy^2 = 0); the term of that kink is taken as zero there.
 """
@@ -44,6 +59,8 @@ import numpy as np
 
 from ..analysis.comfort import AXES, FACTORS, weighting
 from ..analysis.common import body_point_map, length_value, point_motion
+from ..analysis.exposure import (HAND_AXES, HAND_POINTS, HAND_WEIGHTING, HEALTH_FACTORS, hand_arm_rms, hand_grid,
+                                 seat_rms)
 from ..analysis.roads import ISO8608_CLASSES, road_spectrum
 from ..core.errors import ConfigError
 from ..core.mechanism import FRAME, POWERTRAIN
@@ -249,6 +266,105 @@ def _mode_gradient(q, model, p, indices):
     return fk, df
 
 
+# --- powertrain decoupling and the firing margin ------------------------------------------
+
+def _powertrain_modes(model, P, cache):
+    """Kinetic-energy shares (B, n_modes, n_dofs), the mode assigned to each powertrain DOF
+    (B, n_pt), the powertrain DOFs' columns and motions, and M (B, n, n); cached per batch."""
+    from ..analysis.decoupling import assign_modes, energy_shares, powertrain_dofs
+
+    if "powertrain_modes" not in cache:
+        _, phi, _, _ = _modes(model, P, cache)
+        M = model.matrices(P, route="solve").M
+        share = energy_shares(M, phi)
+        pairs = powertrain_dofs(model)
+        cols = [model.dofs.index(n) for n, _ in pairs]
+        cache["powertrain_modes"] = (share, assign_modes(share, cols), cols, [m for _, m in pairs], M)
+    return cache["powertrain_modes"]
+
+
+def _firing_limit(model) -> float:
+    """The idle firing frequency / sqrt(2), Hz: the highest a powertrain mode should be."""
+    from ..analysis.decoupling import idle_firing_hz
+
+    return idle_firing_hz(model.engine) / math.sqrt(2)
+
+
+def _decoupling_values(q, model, P, cache):
+    share, assigned, cols, motions, _ = _powertrain_modes(model, P, cache)
+    k = motions.index(q.options["mode"])
+    return share[np.arange(P.shape[0]), assigned[:, k], cols[k]]
+
+
+def _firing_margin_values(q, model, P, cache):
+    f = _modes(model, P, cache)[0]
+    assigned = _powertrain_modes(model, P, cache)[1]
+    return _firing_limit(model) - np.take_along_axis(f, assigned, -1).max(axis=-1)
+
+
+def _share_sensitivity(phi, lam, M, J, r, j, indices):
+    """d/dp of mode r's kinetic-energy share in DOF j, for the parameters ``indices``.
+
+    ``phi`` (n, n) holds the mass-normalised modes in its columns, ``lam`` their eigenvalues
+    w^2 (distinct). The mode's derivative by the modal expansion over every mode (exact for a
+    full eigenbasis): dphi_r = sum_{s != r} phi_s phi_s^T (dK - w_r^2 dM) phi_r / (w_r^2 - w_s^2)
+    - phi_r phi_r^T dM phi_r / 2.
+    """
+    v = phi[:, r]
+    Mv = M @ v
+    denominator = v @ Mv
+    share = v[j] * Mv[j] / denominator
+    gap = lam[r] - lam
+    gap[r] = 1.0
+    out = np.empty(len(indices))
+    for i, k in enumerate(indices):
+        dMv = J.M[k] @ v
+        c = phi.T @ (J.K[k] @ v - lam[r] * dMv) / gap
+        c[r] = -0.5 * v @ dMv
+        dv = phi @ c
+        MdV = M @ dv
+        d_numerator = dv[j] * Mv[j] + v[j] * (dMv[j] + MdV[j])
+        d_denominator = 2 * v @ MdV + v @ dMv
+        out[i] = (d_numerator - share * d_denominator) / denominator
+    return share, out
+
+
+def _decoupling_gradient(q, model, p, indices):
+    cache = {}
+    P = p[None]
+    _, phi, _, lam = _modes(model, P, cache)
+    share, assigned, cols, motions, M = _powertrain_modes(model, P, cache)
+    k = motions.index(q.options["mode"])
+    return _share_sensitivity(phi[0], lam[0], M[0], model.matrix_jacobians(p), int(assigned[0, k]), cols[k],
+                              indices)
+
+
+def _firing_margin_gradient(q, model, p, indices):
+    cache = {}
+    P = p[None]
+    f, phi, _, lam = _modes(model, P, cache)
+    assigned = _powertrain_modes(model, P, cache)[1][0]
+    r = int(assigned[np.argmax(f[0, assigned])])                   # the active highest powertrain mode
+    v, J = phi[0, :, r], model.matrix_jacobians(p)
+    dlam = np.array([v @ (J.K[j] - lam[0, r] * J.M[j]) @ v for j in indices])
+    return _firing_limit(model) - float(f[0, r]), -dlam / (8 * np.pi**2 * f[0, r])
+
+
+def _check_powertrain_quantity(source, key, kind, options, model) -> None:
+    """A ConfigError naming ``key`` where the model cannot give ``kind``: a powertrain without
+    the motion asked for, or (firing_margin) no engine with cylinders."""
+    from ..analysis.decoupling import idle_firing_hz, powertrain_dofs
+
+    if kind == "decoupling" and options["mode"] not in [m for _, m in powertrain_dofs(model)]:
+        raise ConfigError(source, f"{key}.mode", f"this model's powertrain has no {options['mode']} DOF")
+    if kind == "firing_margin":
+        try:
+            idle_firing_hz(model.engine)
+        except ConfigError as exc:
+            raise ConfigError(source, f"{key}.quantity", f"firing_margin needs the config's [engine] table "
+                              f"with cylinders: {exc}") from None
+
+
 # --- parameter ratios -------------------------------------------------------------------
 
 def _ratio_values(q, model, P, cache):
@@ -364,6 +480,96 @@ def _frame_force_gradient(q, model, p, indices):
     if value == 0:
         return 0.0, np.zeros(len(indices))
     return value, (dmag @ mag) / (len(rpm) * value)
+
+
+# --- vibration exposure: hand-arm at a point, whole body at the seat ---------------------
+
+def _exposure_rpm(q):
+    """The engine speeds an exposure quantity reads (R,): its one speed, or ``rpm_points`` over its band."""
+    lo, hi = q.options["rpm"]
+    return np.array([lo]) if lo == hi else np.linspace(lo, hi, q.options["rpm_points"])
+
+
+def _hav_values(q, model, P, cache):
+    point = q.options["point"]
+    road, engine = hand_arm_rms(model, _exposure_rpm(q), q.options["speed"], q.options["road"], [point],
+                                params=P, f_hz=hand_grid(q.options["points"]))
+    ms = sum(np.asarray(road[point][a])[..., None] ** 2 + engine[point][a] ** 2 for a in road[point])   # (B, R)
+    return np.sqrt(ms.max(axis=-1))
+
+
+def _wbv_values(q, model, P, cache):
+    road, engine, _, _ = seat_rms(model, _exposure_rpm(q), q.options["speed"], q.options["road"], params=P,
+                                  f_hz=_grid(q))
+    ms = np.stack([HEALTH_FACTORS[a] ** 2 * (np.asarray(road[a])[..., None] ** 2 + engine[a] ** 2)
+                   for a in HEALTH_FACTORS])                          # (axes, B, R)
+    return np.sqrt(ms.max(axis=(0, -1)))
+
+
+def _exposure_sensitivity(q, model, p, indices, names, weightings, f):
+    """Weighted mean squares of the outputs ``names`` (each weighted by its ``weightings`` entry):
+    the road's over the grid ``f`` (m,) and the engine orders' per engine speed (R, m), with their
+    derivatives (len(indices), m) and (len(indices), R, m)."""
+    from ..analysis.engine import shaking_orders
+
+    mats, J, S, outs = _signal_setup(model, p)
+    rows = [outs.index(n) for n in names]
+    inputs = [s.name for s in model.inputs]
+    v = q.options["speed"]
+    # the road under both tyres, the rear's input delayed by p/V
+    w = 2 * np.pi * f
+    eye = np.broadcast_to(np.eye(2), (f.size, 2, 2))
+    H, dH = _output_response(mats, J, S, rows, [inputs.index("road_front"), inputs.index("road_rear")], w, eye,
+                             indices)                                 # (N, m, 2), (n, N, m, 2)
+    ip = model.parameter_names.index("p")
+    delay = wheelbase_delay(f, v, p[ip])[:, None]
+    y = H[..., 0] + H[..., 1] * delay
+    dy = dH[..., 0] + dH[..., 1] * delay
+    for j, k in enumerate(indices):
+        if k == ip:                                                    # the rear input's delay
+            dy[j] += H[..., 1] * delay * (-1j * w[:, None] / v)
+    W2 = np.stack([np.abs(weighting(name, f)) ** 2 for name in weightings], axis=-1)         # (N, m)
+    G = (road_spectrum(q.options["road"]).temporal(f, v) * trapezoid_weights(f))[:, None] * W2
+    road, droad = np.sum(G * np.abs(y) ** 2, axis=0), np.sum(G * 2 * np.real(np.conj(y) * dy), axis=1)
+    # the engine orders: fixed forcing phasors at k rpm / 60 Hz, mean square |W|^2 |Y|^2 / 2 each
+    orders, amp = shaking_orders(model.engine)
+    w_crank = 2 * np.pi * _exposure_rpm(q) / 60
+    forcing = (w_crank ** 2)[:, None, None] * amp[None]                 # (R, K, 3)
+    we = (orders[None, :] * w_crank[:, None]).reshape(-1)
+    cols = [inputs.index(n) for n in ("engine_fx", "engine_fy", "engine_m")]
+    Y, dY = _output_response(mats, J, S, rows, cols, we, forcing.reshape(-1, 3)[..., None], indices)
+    Y, dY = Y[..., 0], dY[..., 0]                                       # (RK, m), (n, RK, m)
+    W2e = np.stack([np.abs(weighting(name, we / (2 * np.pi))) ** 2 for name in weightings], axis=-1)
+    shape = (w_crank.size, orders.size, len(names))
+    engine = (W2e * np.abs(Y) ** 2 / 2).reshape(shape).sum(axis=1)
+    dengine = (W2e * np.real(np.conj(Y) * dY)).reshape((len(indices), *shape)).sum(axis=2)
+    return road, droad, engine, dengine
+
+
+def _hav_gradient(q, model, p, indices):
+    names = [f"{q.options['point']}_{s}" for s in HAND_AXES.values()]
+    road, droad, engine, dengine = _exposure_sensitivity(q, model, p, indices, names, [HAND_WEIGHTING] * len(names),
+                                                         hand_grid(q.options["points"]))
+    ms = road.sum() + engine.sum(axis=-1)                               # (R,)
+    a = int(np.argmax(ms))                                              # the active maximum
+    value = math.sqrt(ms[a])
+    if value == 0:
+        return 0.0, np.zeros(len(indices))
+    return value, (droad.sum(axis=-1) + dengine[:, a].sum(axis=-1)) / (2 * value)
+
+
+def _wbv_gradient(q, model, p, indices):
+    axes = list(HEALTH_FACTORS)                                         # the seat's outputs, by axis
+    names = [{"fore-aft": "seat_ax", "vertical": "seat_ay"}[a] for a in axes]
+    road, droad, engine, dengine = _exposure_sensitivity(q, model, p, indices, names, [AXES[a] for a in axes],
+                                                         _grid(q))
+    k2 = np.array([HEALTH_FACTORS[a] ** 2 for a in axes])
+    ms = k2 * (road + engine)                                           # (R, axes)
+    r, i = np.unravel_index(int(np.argmax(ms)), ms.shape)               # the active maximum
+    value = math.sqrt(ms[r, i])
+    if value == 0:
+        return 0.0, np.zeros(len(indices))
+    return value, k2[i] * (droad[:, i] + dengine[:, r, i]) / (2 * value)
 
 
 def _rms_output_values(q, model, P, cache):
@@ -493,6 +699,14 @@ def _rpm(source, key, value):
     return (lo, hi)
 
 
+def _rpm_or_band(source, key, value):
+    """A band [low, high] of engine speeds (rev/min) whose worst value counts, or one speed (low = high)."""
+    if isinstance(value, list):
+        return _rpm(source, key, value)
+    rpm = _si(source, key, value, "rpm", positive=True)
+    return (rpm, rpm)
+
+
 def _order(source, key, value):
     if value != "all" and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
         raise ConfigError(source, key, f"expected an engine order (1, 2 ...) or 'all', got {value!r}")
@@ -514,11 +728,19 @@ CATALOGUE = {
     "mode_hz": _Entry(_mode_values, _mode_gradient, "Hz", {"mode": (_mode_index, None)}),
     "powertrain_hz": _Entry(_mode_values, _mode_gradient, "Hz", {"which": (_choice("max", "min"), "max")},
                             needs_isolated=True),
+    "decoupling": _Entry(_decoupling_values, _decoupling_gradient, "1",
+                         {"mode": (_choice("fore-aft", "bounce", "pitch"), None)}, needs_isolated=True),
+    "firing_margin": _Entry(_firing_margin_values, _firing_margin_gradient, "Hz", {}, needs_isolated=True),
     "band_clearance": _Entry(_mode_values, _mode_gradient, "Hz", {"band": (_band, None)}),
     "ratio": _Entry(_ratio_values, _ratio_gradient, "", {"of": (None, None)}),
     "frame_force": _Entry(_frame_force_values, _frame_force_gradient, "N",
                           {"rpm": (_rpm, None), "points": (_points, 100), "order": (_order, "all"),
                            "statistic": (_choice("max", "rms"), "max"), "mount": (None, "frame")}),
+    "hav": _Entry(_hav_values, _hav_gradient, "m/s^2",
+                  {"point": (None, None), "rpm": (_rpm_or_band, None), "rpm_points": (_points, 100),
+                   **ROAD, "points": (_points, HAND_POINTS)}),
+    "wbv": _Entry(_wbv_values, _wbv_gradient, "m/s^2",
+                  {"rpm": (_rpm_or_band, None), "rpm_points": (_points, 100), **ROAD}),
     "rms_output": _Entry(_rms_output_values, _rms_output_gradient, "", {**ROAD, "output": (None, None)}),
     "sag": _Entry(_sag_values, _sag_gradient, "m", {"axis": (_choice("y", "x", "both"), "both")}, needs_isolated=True),
 }
@@ -560,6 +782,12 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
             if table[opt] not in names:
                 raise ConfigError(source, where, f"unknown output {table[opt]!r}; this model has {', '.join(names)}")
             options[opt] = table[opt]
+        elif opt == "point":
+            points = [n for n in model.points if n != "seat"]
+            if table[opt] not in points:
+                raise ConfigError(source, where, f"unknown point {table[opt]!r}; the config's [points]: "
+                                                 f"{', '.join(points) or 'none'}")
+            options[opt] = table[opt]
         elif opt == "mount":
             mounts = ["frame", *(f"iso{i}" for i in range(1, model.topology.n_isolators + 1))]
             if table[opt] not in mounts:
@@ -577,6 +805,8 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
             options[opt] = tuple(pair)
         else:
             options[opt] = reader(source, where, table[opt])
+    if kind in ("decoupling", "firing_margin"):
+        _check_powertrain_quantity(source, key, kind, options, model)
     if kind == "mode_hz" and options["mode"] > len(model.dofs):
         raise ConfigError(source, f"{key}.mode", f"this model has {len(model.dofs)} modes")
     unit = entry.unit
@@ -584,12 +814,17 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
         unit = f"{model.dof_units[model.dofs.index(options['dof'])]}/s^2"
     if kind == "rms_output":
         unit = next(sig.unit for sig in model.outputs if sig.name == options["output"])
-    if kind == "frame_force":
+    if kind in ("frame_force", "hav", "wbv"):
         try:
             model.engine
         except ConfigError as exc:
-            raise ConfigError(source, f"{key}.quantity", f"frame_force needs the config's [engine] table: {exc}") from None
+            raise ConfigError(source, f"{key}.quantity", f"{kind} needs the config's [engine] table: {exc}") from None
     return Quantity(kind, _label(kind, options, table.get("name")), unit, options)
+
+
+def _rpm_label(rpm) -> str:
+    lo, hi = rpm or (0, 0)
+    return f"{lo:g} rpm" if lo == hi else f"worst of {lo:g}-{hi:g} rpm"
 
 
 def _label(kind, o, name) -> str:
@@ -600,11 +835,15 @@ def _label(kind, o, name) -> str:
             "handling": f"rear-axle {o.get('direction')} compliance",
             "mode_hz": f"mode {o.get('mode')} frequency",
             "powertrain_hz": f"{o.get('which')} powertrain mode frequency",
+            "decoupling": f"kinetic-energy share of the powertrain {o.get('mode')} mode in its motion",
+            "firing_margin": "idle firing frequency / sqrt(2) less the highest powertrain mode",
             "band_clearance": "modes clear of {:g}-{:g} Hz".format(*o.get("band", (0, 0))),
             "ratio": "{}/{}".format(*o.get("of", ("a", "b"))),
             "frame_force": "{} {} force on the {}, order {}, {:g}-{:g} rpm".format(
                 o.get("statistic"), "peak", "frame" if o.get("mount") == "frame" else f"frame through {o.get('mount')}",
                 o.get("order"), *o.get("rpm", (0, 0))),
+            "hav": f"a_hv at {o.get('point')}, {_rpm_label(o.get('rpm'))}, {road}",
+            "wbv": f"seat whole-body a_w, {_rpm_label(o.get('rpm'))}, {road}",
             "rms_output": f"rms {o.get('output')}, {road}",
             "sag": f"isolator static sag ({o.get('axis')})"}[kind]
     return re.sub(r"\s+", " ", text)
