@@ -175,6 +175,8 @@ def build_parser() -> Parser:
     fmu.register(command, with_config)
     optimize.register(command, with_config)
     from . import engine; engine.register(command, with_config)  # noqa: E702
+    from . import exposure; exposure.register(command, with_config)  # noqa: E702
+    from . import robust; robust.register(command, with_config)  # noqa: E702
     return ap
 
 

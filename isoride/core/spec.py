@@ -28,7 +28,8 @@ class Kind:
 
     ``sign`` is "positive", "non-negative" or "any"; ``limits`` the plausible range (of the
     value for signed kinds, of its magnitude for "any"), SI; ``log`` whether bounds are
-    searched in log space.
+    searched in log space; ``scatter`` the default production scatter, a normal whose three
+    sigma is ("relative", a fraction of the value) or ("absolute", SI).
     """
 
     name: str
@@ -41,22 +42,23 @@ class Kind:
     id_bounds: tuple           # default identification bounds, SI
     design_bounds: tuple       # default design bounds, SI
     log: bool
+    scatter: tuple             # ("relative" | "absolute", three sigma): production tolerance
 
 
 DEG = math.pi / 180.0
 KINDS = {k.name: k for k in (
     Kind("mass", "kg", "a mass", "200 kg", "positive", (1e-2, 1e5), ("kg", 1.0),
-         (1e-2, 1e4), (1.0, 1e3), True),
+         (1e-2, 1e4), (1.0, 1e3), True, ("relative", 0.02)),
     Kind("inertia", "kg*m^2", "an inertia", "38 kg*m^2", "positive", (1e-4, 1e4), ("kg*m^2", 1.0),
-         (1e-3, 1e3), (1e-2, 1e2), True),
+         (1e-3, 1e3), (1e-2, 1e2), True, ("relative", 0.02)),
     Kind("length", "m", "a length", "325 mm", "any", (0.0, 10.0), ("mm", 1e-3),
-         (-2.0, 2.0), (-0.4, 0.4), False),
+         (-2.0, 2.0), (-0.4, 0.4), False, ("absolute", 2e-3)),
     Kind("stiffness", "N/m", "a stiffness (force/length)", "358.5 N/mm", "positive", (1.0, 1e11),
-         ("N/m", 1.0), (1e2, 1e10), (1e4, 1e6), True),
+         ("N/m", 1.0), (1e2, 1e10), (1e4, 1e6), True, ("relative", 0.15)),
     Kind("damping", "N*s/m", "a damping constant (force*time/length)", "500 N*s/m", "non-negative",
-         (0.0, 1e7), ("N*s/m", 1.0), (1.0, 1e5), (10.0, 10**3.5), True),
+         (0.0, 1e7), ("N*s/m", 1.0), (1.0, 1e5), (10.0, 10**3.5), True, ("relative", 0.15)),
     Kind("angle", "rad", "an angle", "5 deg", "any", (0.0, math.pi), ("deg", DEG),
-         (-math.pi / 4, math.pi / 4), (-0.6, 0.6), False),
+         (-math.pi / 4, math.pi / 4), (-0.6, 0.6), False, ("absolute", DEG)),
 )}
 
 
@@ -183,6 +185,12 @@ class Parameter:
     def log(self) -> bool:
         """Whether bounds are searched in log space."""
         return self.kind.log
+
+    @property
+    def scatter(self) -> tuple:
+        """Default production scatter: ("relative", fraction) or ("absolute", SI), the three
+        sigma of a normal about the value (a robustness study's ``[scatter]`` may override it)."""
+        return self.kind.scatter
 
     @property
     def toml_key(self) -> str:

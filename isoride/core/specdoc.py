@@ -15,7 +15,7 @@ import jinja2
 from .spec import CONFIG_FIELDS, KINDS, SPEC, Spec
 from .topology import Topology
 
-__all__ = ["reference_page", "main"]
+__all__ = ["reference_page", "scatter_text", "main"]
 
 
 def _num(x: float) -> str:
@@ -43,7 +43,16 @@ def reference_page(spec: Spec = SPEC) -> str:
 
     return env.get_template("parameters.md.jinja").render(
         kinds=list(KINDS.values()), groups=groups, relations=spec.relations, fields=CONFIG_FIELDS,
-        pair=pair, limits=limits)
+        pair=pair, limits=limits, scatter=scatter_text)
+
+
+def scatter_text(kind) -> str:
+    """A kind's default production scatter as written in a ``[scatter]`` table: ``±15 %``, ``±2 mm``."""
+    how, three_sigma = kind.scatter
+    if how == "relative":
+        return f"±{_num(100 * three_sigma)} %"
+    unit, size = kind.display
+    return f"±{_num(three_sigma / size)} {unit}"
 
 
 def main(argv=None) -> int:
