@@ -343,3 +343,23 @@ def test_the_mistakes_base_config_is_good(tmp_path):
     path = tmp_path / "good.toml"
     path.write_text(HEAD + BODY + CONNECTOR)
     assert load_config(path).topology.dofs[-1] == "y_rider"
+
+
+def test_values_written_into_a_config_that_extends_another(tmp_path):
+    """calibrate and optimize write values into the config itself: an inherited array of
+    tables is brought in whole, an inherited table gets its own key, the config's own keys
+    are rewritten; the written file loads with exactly those values."""
+    from isoride.core.config import load_config, models_dir
+    from isoride.core.configwrite import apply_values
+
+    path = models_dir() / "kaul2019-rider.toml"
+    cfg = load_config(path)
+    values = {"iso1_ky": 2.5e5, "k_f": 1.6e4, "m": 151.0, "m_rider": 48.0}
+    text = apply_values(path.read_text(encoding="utf-8"), cfg.topology, values, {}, source="test",
+                        config_path=path)
+    out = tmp_path / "written.toml"
+    out.write_text(text, encoding="utf-8")
+    got = load_config(out)
+    assert got.topology == cfg.topology
+    for name, v in cfg.values.items():
+        assert got.values[name] == pytest.approx(values.get(name, v), rel=1e-6), name   # 6 significant digits written

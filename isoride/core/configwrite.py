@@ -54,11 +54,49 @@ def config_unit(raw: dict, par: Parameter) -> tuple:
     return written_unit(node, par.unit) or (par.display_unit, par.display_scale)
 
 
-def apply_values(text: str, topology: Topology, values: dict, comments: dict, source: str = "") -> str:
+def _inherited(doc, text: str, config_path, path):
+    """Where a config that ``extends`` another lacks the table or array of tables on ``path``,
+    bring it in so that a value can be written there: an empty table (a config overrides its
+    base's tables key by key) or a copy of the base's whole array of tables (arrays replace
+    the base's whole). Returns whether ``doc`` extends another config."""
+    model = doc.get("model")
+    if not hasattr(model, "get") or "extends" not in model:
+        return False
+    import tomllib
+
+    from .config import with_base
+
+    merged = with_base(tomllib.loads(text), config_path or "<config>")
+    node, base = doc, merged
+    for part in path:
+        base = base[part] if isinstance(base, list) or part in base else None
+        if base is None:
+            return True
+        missing = (part not in node) if hasattr(node, "get") else part >= len(node)
+        if missing and isinstance(part, str):
+            if isinstance(base, list):
+                aot = tomlkit.aot()
+                for entry in base:
+                    table = tomlkit.table()
+                    table.update(entry)
+                    aot.append(table)
+                node[part] = aot
+            elif isinstance(base, dict):
+                node[part] = tomlkit.table()
+            else:
+                return True
+        node = node[part]
+    return True
+
+
+def apply_values(text: str, topology: Topology, values: dict, comments: dict, source: str = "",
+                 config_path=None) -> str:
     """The config ``text`` with ``values`` (kernel names, SI) written in.
 
     Each written value gets the comment ``source: detail``, ``comments`` giving the detail
-    per parameter; the components of one array share a comment ("x: ...; y: ...").
+    per parameter; the components of one array share a comment ("x: ...; y: ..."). A config
+    that ``extends`` another (found from ``config_path``'s folder) gets the tables it
+    inherits where a value must go: a table of its own, or the base's whole array of tables.
     """
     doc = tomlkit.parse(text)
     params = {p.name: p for p in topology.parameters}
@@ -69,6 +107,7 @@ def apply_values(text: str, topology: Topology, values: dict, comments: dict, so
     for name, value in values.items():
         par = params[name]
         *path, last = par.path
+        _inherited(doc, text, config_path, path[:-1] if isinstance(last, int) else path)
         node = doc
         for part in path:
             node = node.get(part) if hasattr(node, "get") else node[part]

@@ -75,7 +75,7 @@ class CalibrationResult:
         fitted = {n: v for n, v in self._fitted().items() if n in topology.parameter_names}
         return apply_values(path.read_text(encoding="utf-8"), topology, {n: v for n, (v, _) in fitted.items()},
                             {n: note for n, (_, note) in fitted.items()},
-                            source=f"[fitted] to {self.targets_title} (isoride calibrate)")
+                            source=f"[fitted] to {self.targets_title} (isoride calibrate)", config_path=path)
 
     def write_config(self, out, config=None, rigid_twin=None) -> list:
         """Write :meth:`config_text` of ``config`` to ``out``; with ``rigid_twin`` (a rigid-mount
