@@ -79,7 +79,8 @@ def test_a_missing_file_that_names_nothing_shipped_lists_what_ships(elsewhere, g
         resolve_path(given, "study")
     text = str(info.value)
     assert text.startswith(f"{given}: cannot read: No such file") and "\n" not in text
-    assert "not the name of a shipped study (shipped: kaul2019-isolators;" in text and "isoride list" in text
+    assert f"not the name of a shipped study (shipped: {', '.join(installed('study'))};" in text
+    assert "kaul2019-isolators" in text and "isoride list" in text
 
 
 def test_the_kind_decides_which_folder_a_name_means(elsewhere):

@@ -15,7 +15,7 @@ def cmd_optimize(args):
     from ..model import load
     from ..studies.distributed import Pool
     from ..studies.optimize import check_feasible, optimize
-    from ..studies.pareto import KIND, pareto_files, run_summary
+    from ..studies.pareto import KIND, objective_labels, pareto_files, run_notes, run_summary
     from ..studies.study import load_study
 
     check_folder_target(args.out, KIND)                 # refused before the slow part
@@ -33,7 +33,8 @@ def cmd_optimize(args):
         seconds = time.perf_counter() - t0              # the one measurement: console, JSON and page
     check_feasible(study, result)                       # no "best" of designs that meet no constraint
     run = {"seed": study.optimizer["seed"], "population": study.optimizer["population"],
-           "generations": study.optimizer["generations"], "where": where, "seconds": seconds}
+           "generations": study.optimizer["generations"], "stall_generations": study.optimizer["stall_generations"],
+           "where": where, "seconds": seconds}
     text = resolve_model_path(args.config).read_text(encoding="utf-8")
     files = pareto_files(study, result, text, baseline, run, html=not args.no_html)
     write_folder(args.out, files, kind=KIND)
@@ -46,12 +47,17 @@ def cmd_optimize(args):
         return 0
     lines = [f"{study.name}: {result.method}, {run_summary(result, run)}; {len(result.X)} non-dominated "
              f"design{'s' if len(result.X) != 1 else ''}"]
-    for k, o in enumerate(study.objectives):
+    for k, (o, label) in enumerate(zip(study.objectives, objective_labels(study))):
         best = result.objectives[:, k].min() if o.sense > 0 else result.objectives[:, k].max()
-        lines.append(f"  {o.label}: baseline {baseline.objectives[0, k]:.4g}, best {best:.4g} {o.quantity.unit}")
+        lines.append(f"  {label}: baseline {baseline.objectives[0, k]:.4g}, best {best:.4g} {o.quantity.unit}")
     if result.polish:
         p = result.polish
         lines.append(f"  gradient polish: {p['start']:.6g} -> {p['end']:.6g} in {p['iterations']} iterations")
+    hv = [v for v in result.hypervolume if v is not None]
+    if hv:
+        lines.append(f"  hypervolume of the feasible front (scaled objectives): {hv[0]:.6g} -> {hv[-1]:.6g} "
+                     f"over {len(result.hypervolume)} generations")
+    lines.extend(f"  {note}" for note in run_notes(study, result))
     lines.append(f"wrote {args.out}: pareto.csv, pareto.json, "
                  + ", ".join(n for n in files if n.endswith(".toml"))
                  + (", index.html" if "index.html" in files else ""))

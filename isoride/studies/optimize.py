@@ -1,8 +1,13 @@
 """Optimisers for layout studies: NSGA-II (pymoo) for several objectives; differential
 evolution (SciPy, a population per call) then a gradient polish (SLSQP with exact gradients)
 for one. Each generation's population is evaluated as one batch through a
-:class:`~isoride.studies.distributed.Pool`. Seeded: a seed and a chunk size give the same
-designs whatever the number of workers.
+:class:`~isoride.studies.distributed.Pool` (a robust study's: the scattered parameter sets of
+every design, :func:`evaluate_designs`). Seeded: a seed and a chunk size give the same designs
+whatever the number of workers.
+
+Convergence is recorded as the hypervolume of each generation's feasible front
+(:class:`HypervolumeRecord`); ``[optimizer] stall_generations = N`` stops a run whose
+hypervolume has grown by no more than a relative :data:`STALL_GROWTH` over N generations.
 """
 from __future__ import annotations
 
@@ -18,7 +23,11 @@ from .distributed import Pool
 
 __all__ = ["OptimizeResult", "optimize", "nsga2", "differential_evolution", "polish", "pareto_mask",
            "Progress", "optimizer_memory", "dominance_sort_bytes", "check_size", "check_feasible",
-           "violation"]
+           "violation", "evaluate_designs", "hypervolume", "HypervolumeRecord", "STALL_GROWTH",
+           "REFERENCE_MARGIN"]
+
+STALL_GROWTH = 1e-6        # relative hypervolume growth below which generations count as stalled
+REFERENCE_MARGIN = 0.1     # the reference point: this far beyond the first feasible front's nadir
 
 
 @dataclass
@@ -45,6 +54,17 @@ class OptimizeResult:
     closest : ndarray (n_con,) or None
         Per constraint, the largest margin any evaluated design reached (negative: no design
         met it), the quantity's unit.
+    hypervolume : list
+        Per generation, the hypervolume of its feasible front (None before any design is
+        feasible), :class:`HypervolumeRecord`.
+    reference : dict or None
+        How the hypervolume is measured (:meth:`HypervolumeRecord.reference`).
+    stopped : str or None
+        Why the run stopped before its last generation (a stalled hypervolume), else None.
+    notes : list of str
+        What the run left out and why (the polish of a study without gradients).
+    sets_per_design : int
+        Parameter sets evaluated per design: a robust study's samples, else 1.
     """
 
     X: np.ndarray
@@ -57,6 +77,115 @@ class OptimizeResult:
     history: list = field(default_factory=list)
     polish: dict | None = None
     closest: np.ndarray | None = None
+    hypervolume: list = field(default_factory=list)
+    reference: dict | None = None
+    stopped: str | None = None
+    notes: list = field(default_factory=list)
+    sets_per_design: int = 1
+
+
+def evaluate_designs(study, pool: Pool, X):
+    """(objectives, margins) of the designs ``X`` (B, n_var) through ``pool``. A robust
+    study's scattered sets of every design (B * samples, :meth:`Study.evaluation_sets`) run as
+    one batch of parameter sets, cut into the pool's chunks of sets; the statistics are taken
+    here, so the answer equals ``study.evaluate(X)`` whatever the chunks and workers."""
+    if study.robust is None:
+        return pool.evaluate(study, X)
+    from .distributed import model_spec
+    from .robust import quantities_chunk
+
+    X = np.atleast_2d(np.asarray(X, float))
+    Y, = pool.map_rows(quantities_chunk, pool.handle(study.model, model_spec), study.evaluation_sets(X),
+                       study.quantities)
+    e = study.reduce(Y)
+    return e.objectives, e.margins
+
+
+def hypervolume(F, reference) -> float:
+    """The hypervolume (minimisation) that the points ``F`` (K, m) dominate up to ``reference``
+    (m,): pymoo's :class:`~pymoo.indicators.hv.HV` for several objectives, ``reference - min``
+    for one. Points that do not lie strictly below the reference in every objective add
+    nothing."""
+    F = np.asarray(F, float).reshape(-1, np.size(reference))
+    reference = np.asarray(reference, float)
+    F = F[np.all(F < reference, axis=1)]
+    if len(F) == 0:
+        return 0.0
+    if reference.size == 1:
+        return float(reference[0] - F.min())
+    from pymoo.indicators.hv import HV
+
+    return float(HV(ref_point=reference)(F))
+
+
+class HypervolumeRecord:
+    """The hypervolume of each generation's feasible front, in a frame fixed for the run.
+
+    Each objective is taken as minimised (a maximised one negated, as the optimisers search)
+    and scaled so that the first generation with a feasible design spans 0 (the ideal of its
+    feasible designs) to 1 (their nadir); an objective on which they tie is scaled by its
+    magnitude there (by 1 where that is 0). The reference point is 1 + :data:`REFERENCE_MARGIN`
+    in every scaled objective. Frame and reference stay fixed from that generation on, so the
+    values of one run compare with each other, and a better front has a larger hypervolume.
+    Generations before any feasible design record None.
+    """
+
+    def __init__(self, n_obj):
+        self.n_obj = n_obj
+        self.values = []
+        self.offset = self.span = None
+        self.generation = None
+
+    def add(self, F) -> float | None:
+        """Record the generation whose feasible front has the (minimised) objectives ``F`` (K, m)."""
+        F = np.asarray(F, float).reshape(-1, self.n_obj)
+        F = F[np.all(np.isfinite(F), axis=1)]
+        if self.offset is None and len(F):
+            ideal, nadir = F.min(axis=0), F.max(axis=0)
+            span = nadir - ideal
+            size = np.where(np.abs(nadir) > 0, np.abs(nadir), 1.0)
+            self.offset, self.span = ideal, np.where(span > 0, span, size)
+            self.generation = len(self.values) + 1
+        value = None if self.offset is None else hypervolume((F - self.offset) / self.span, self.point)
+        self.values.append(value)
+        return value
+
+    @property
+    def point(self) -> np.ndarray:
+        return np.full(self.n_obj, 1.0 + REFERENCE_MARGIN)
+
+    def stalled(self, generations) -> bool:
+        """Whether the hypervolume grew by no more than a relative :data:`STALL_GROWTH` over the
+        last ``generations`` generations (both ends recorded)."""
+        if not generations or len(self.values) <= generations:
+            return False
+        old, new = self.values[-1 - generations], self.values[-1]
+        return old is not None and new - old <= STALL_GROWTH * abs(old)
+
+    def reference(self, units) -> dict | None:
+        """The frame: the generation it was fixed at, each objective's offset and span (as
+        minimised, in ``units``), and the reference point in it."""
+        if self.offset is None:
+            return None
+        return {"generation": self.generation, "offset": self.offset, "span": self.span, "point": self.point,
+                "rule": "each objective (maximised ones negated) less the ideal of the first generation's "
+                        "feasible designs, over their span (their nadir less the ideal), reference point "
+                        f"{1 + REFERENCE_MARGIN:g} in each",
+                "units": {"offset": list(units), "span": list(units), "point": "1"}}
+
+    def stop_reason(self, generations, total) -> str:
+        old, new = self.values[-1 - generations], self.values[-1]
+        return (f"stopped after generation {len(self.values)} of {total}: the hypervolume grew by no more than "
+                f"a relative {STALL_GROWTH:g} over the last {generations} generations ({old:.9g} to {new:.9g})")
+
+
+def _polish_note(study) -> str:
+    """Why a study of one objective is not polished."""
+    if study.robust is not None and any(c.probability is not None for c in study.constraints):
+        return ("the exact-gradient polish is skipped: a probability constraint (a share of the scattered sets) "
+                "has no gradient")
+    rough = [q.label for q in (*study.objectives, *study.constraints) if not q.quantity.smooth]
+    return f"the exact-gradient polish is skipped: {', '.join(rough)} has no exact gradient"
 
 
 def pareto_mask(F) -> np.ndarray:
@@ -129,24 +258,40 @@ def nsga2(study, pool: Pool, population, generations, seed, progress=None) -> Op
     except ImportError:
         raise MissingDependency("isoride optimize needs pymoo for several objectives, which is not "
                                 "installed: pip install 'isoride[optimize]'") from None
+    from pymoo.core.termination import Termination
+
     lo, hi = study.bounds()
     n_con = len(study.constraints)
     t0 = time.perf_counter()
     count = [0]
     closest = [None]
     history = []
+    record = HypervolumeRecord(len(study.objectives))
+    stall = study.optimizer.get("stall_generations")
+    stopped = []
 
     class Layout(Problem):
         def __init__(self):
             super().__init__(n_var=study.n_var, n_obj=len(study.objectives), n_ieq_constr=n_con, xl=lo, xu=hi)
 
         def _evaluate(self, X, out, *args, **kwargs):
-            F, G = pool.evaluate(study, X)
+            F, G = evaluate_designs(study, pool, X)
             count[0] += len(X)
             closest[0] = _closest(closest[0], G)
             out["F"], g = _scaled(study, F, G)
             if n_con:
                 out["G"] = g
+
+    class Generations(Termination):
+        """The generations, or fewer where the front's hypervolume stalls; records it each generation."""
+
+        def _update(self, algorithm):
+            opt = algorithm.opt
+            record.add(opt.get("F")[opt.get("FEAS").ravel()])
+            if stall and record.stalled(stall) and algorithm.n_gen < generations:
+                stopped.append(record.stop_reason(stall, generations))
+                return 1.0
+            return algorithm.n_gen / generations
 
     class Report(Callback):
         def notify(self, algorithm):
@@ -156,11 +301,11 @@ def nsga2(study, pool: Pool, population, generations, seed, progress=None) -> Op
             if progress is not None:
                 progress.update(count[0], best)
 
-    res = minimize(Layout(), NSGA2(pop_size=population), ("n_gen", generations), seed=seed,
+    res = minimize(Layout(), NSGA2(pop_size=population), Generations(), seed=seed,
                    callback=Report(), verbose=False, save_history=False)
     pop = res.pop
     X = pop.get("X")
-    F, G = pool.evaluate(study, X)        # the final population's values, in the study's units
+    F, G = evaluate_designs(study, pool, X)     # the final population's values, in the study's units
     feasible = np.all(G >= 0, 1) if n_con else np.ones(len(X), bool)
     if feasible.any():
         X, F, G, feasible = X[feasible], F[feasible], G[feasible], feasible[feasible]
@@ -170,7 +315,9 @@ def nsga2(study, pool: Pool, population, generations, seed, progress=None) -> Op
         keep[np.argmin(violation(study, G))] = True
     order = np.lexsort((F[keep] * np.array([o.sense for o in study.objectives]))[:, ::-1].T)
     return OptimizeResult(X[keep][order], F[keep][order], G[keep][order], feasible[keep][order], "nsga2",
-                          count[0], time.perf_counter() - t0, history, closest=_closest(closest[0], G))
+                          count[0], time.perf_counter() - t0, history, closest=_closest(closest[0], G),
+                          hypervolume=record.values, reference=record.reference(_minimised_units(study)),
+                          stopped=stopped[0] if stopped else None, sets_per_design=_sets_per_design(study))
 
 
 def differential_evolution(study, pool: Pool, population, generations, seed, progress=None,
@@ -185,13 +332,16 @@ def differential_evolution(study, pool: Pool, population, generations, seed, pro
     count = [0]
     closest = [None]
     history = []
+    record = HypervolumeRecord(1)
+    stall = study.optimizer.get("stall_generations")
+    stopped = []
     t0 = time.perf_counter()
 
     def batch(XT):
         X = np.atleast_2d(np.asarray(XT, float).T)
         todo = [x for x in X if x.tobytes() not in memo]
         if todo:
-            F, G = pool.evaluate(study, np.array(todo))
+            F, G = evaluate_designs(study, pool, np.array(todo))
             count[0] += len(todo)
             closest[0] = _closest(closest[0], G)
             for x, f, g in zip(todo, F, G):
@@ -213,19 +363,41 @@ def differential_evolution(study, pool: Pool, population, generations, seed, pro
         history.append({"generation": len(history) + 1, "evaluations": count[0], "best": best})
         if progress is not None:
             progress.update(count[0], best)
+        x = np.asarray(intermediate_result.x, float)
+        if x.tobytes() not in memo:
+            batch(x[:, None])
+        f, g = memo[x.tobytes()]
+        record.add([sense * f[0]] if np.all(g >= 0) else [])           # the best, where it is feasible
+        if stall and record.stalled(stall) and len(history) < generations:
+            stopped.append(record.stop_reason(stall, generations))
+            return True
+        return False
 
     popsize = max(1, -(-population // study.n_var))      # SciPy's popsize is per variable
     seeding = {"rng": seed} if "rng" in inspect.signature(de).parameters else {"seed": seed}   # SciPy < 1.15
     r = de(objective, list(zip(lo, hi)), popsize=popsize, maxiter=generations, polish=False,
            vectorized=True, updating="deferred", constraints=cons, callback=report, tol=0, atol=0, **seeding)
     x = np.asarray(r.x, float)
-    record = None
+    polished, notes = None, []
     if polish_result and study.smooth:
-        x, record = polish(study, x)
-    F, G = pool.evaluate(study, x[None])
+        x, polished = polish(study, x)
+    elif polish_result:
+        notes.append(_polish_note(study))
+    F, G = evaluate_designs(study, pool, x[None])
     feasible = np.all(G >= 0, 1) if study.constraints else np.ones(1, bool)
-    return OptimizeResult(x[None], F, G, feasible, "de", count[0], time.perf_counter() - t0, history, record,
-                          _closest(closest[0], G))
+    return OptimizeResult(x[None], F, G, feasible, "de", count[0], time.perf_counter() - t0, history, polished,
+                          _closest(closest[0], G), hypervolume=record.values,
+                          reference=record.reference(_minimised_units(study)),
+                          stopped=stopped[0] if stopped else None, notes=notes,
+                          sets_per_design=_sets_per_design(study))
+
+
+def _minimised_units(study):
+    return [o.quantity.unit or "1" for o in study.objectives]
+
+
+def _sets_per_design(study) -> int:
+    return 1 if study.robust is None else study.robust.samples
 
 
 def polish(study, x0, tol=1e-9, maxiter=200, exact=True):
@@ -364,7 +536,16 @@ def check_feasible(study, result) -> None:
         u, s = c.display_unit or c.quantity.unit or "1", c.display_scale
         bound = " and ".join(f"{side} {b / s:.4g} {u}" for side, b in (("min", c.lower), ("max", c.upper))
                              if np.isfinite(b))
-        gap = f"{-closest[j] / s:.3g} {u}" if np.isfinite(closest[j]) else "an amount that is not finite"
+        if c.probability is not None:
+            bound += f" with probability {c.probability:g}"
+        elif study.robust is not None:
+            bound += " at every scattered set"
+        if not np.isfinite(closest[j]):
+            gap = "an amount that is not finite"
+        elif c.probability is not None:
+            gap = f"a probability of {-closest[j]:.3g}"
+        else:
+            gap = f"{-closest[j] / s:.3g} {u}"
         parts.append(f"{c.label} ({bound}) missed by {gap} {tail}")
     keys = ", ".join(f"constraints[{j}]" for j in missed)
     raise ConfigError(study.source, keys, f"{head}: " + "; ".join(parts)

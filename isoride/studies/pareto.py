@@ -1,10 +1,13 @@
 """What a layout study leaves in its output folder: the Pareto set as CSV and JSON, the chosen
 designs as configs (written from the baseline with tomlkit, comments kept, changed values
-marked) and, where matplotlib is installed, an HTML page with the Pareto front.
+marked) and, where matplotlib is installed, an HTML page with the Pareto front and the
+hypervolume per generation.
 
 Every value is shown in the unit the study wrote it in (a variable's bounds, a constraint's
-``max`` or ``min``; else the config's unit of the parameter, or the quantity's SI unit), and
-every CSV column and JSON object states it.
+``max`` or ``min``; else the config's unit of the parameter, or the quantity's SI unit; a
+probability constraint's margin is a probability, unit 1), and every CSV column and JSON
+object states it. A robust study's objectives are its statistics (mean + k sigma) and its
+margins the worst over the scattered sets, or the probability met less the one asked for.
 """
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ from ..core.configwrite import apply_values, config_unit
 from ..core.output import csv_text, dumps
 from ..core.units import column
 
-__all__ = ["KIND", "chosen_designs", "pareto_files", "run_summary"]
+__all__ = ["KIND", "chosen_designs", "pareto_files", "run_summary", "run_notes", "objective_labels"]
 
 KIND = "isoride optimize"
 
@@ -48,11 +51,35 @@ def chosen_designs(study, result) -> dict:
 
 def run_summary(result, run: dict) -> str:
     """"80 designs in 1.7 s (47.1/s) on WHERE": the one statement of a run's pace, from ``run``'s
-    ``seconds`` (measured once, by the caller) and ``where``."""
+    ``seconds`` (measured once, by the caller) and ``where``; a robust run's adds its parameter
+    sets ("80 designs of 32 scattered sets each (2560 sets) in ...")."""
     seconds = run.get("seconds", result.seconds)
     rate = result.evaluations / max(seconds, 1e-9)
     where = f" on {run['where']}" if run.get("where") else ""
-    return f"{result.evaluations} designs in {seconds:.1f} s ({rate:.3g}/s){where}"
+    n = getattr(result, "sets_per_design", 1)
+    sets = (f" of {n} scattered sets each ({result.evaluations * n} sets)" if n > 1 else "")
+    return f"{result.evaluations} designs{sets} in {seconds:.1f} s ({rate:.3g}/s){where}"
+
+
+def run_notes(study, result) -> list:
+    """Sentences on how the run went beyond its pace: the robust statistics, an early stop,
+    what was left out."""
+    out = []
+    r = study.robust
+    if r is not None:
+        stats = sorted({r.statistic(o.sense) for o in study.objectives})
+        text = (f"robust: each design over the same {r.samples} scattered parameter sets ({r.method}, seed "
+                f"{r.seed}, {len(r.parameters)} parameters scattered); objectives: "
+                + (f"{stats[0]} of each quantity over them" if len(stats) == 1 else
+                   ", ".join(f"{r.statistic(o.sense)} of {o.label}" for o in study.objectives)))
+        every = [c.label for c in study.constraints if c.probability is None]
+        some = [f"{c.label} with probability {c.probability:g}" for c in study.constraints if c.probability is not None]
+        if every:
+            some.insert(0, f"{', '.join(every)} in every set")
+        out.append(text + (f"; constraints met: {'; '.join(some)}" if some else ""))
+    if result.stopped:
+        out.append(result.stopped)
+    return out + list(getattr(result, "notes", []))
 
 
 def _display(v, value):
@@ -76,8 +103,32 @@ def _option_units(q) -> dict:
 
 
 def _margins(study, G) -> np.ndarray:
-    """Constraint margins (..., n_con) in each constraint's display unit."""
-    return np.asarray(G, float) / np.array([c.display_scale for c in study.constraints], float)
+    """Constraint margins (..., n_con) in each constraint's margin unit."""
+    return np.asarray(G, float) / np.array([c.margin_scale for c in study.constraints], float)
+
+
+def objective_labels(study) -> list:
+    """Each objective's label as the outputs head it: a robust study's with its statistic
+    ("mean + 3 sigma of seat a_v ...")."""
+    if study.robust is None:
+        return [o.label for o in study.objectives]
+    return [f"{study.robust.statistic(o.sense)} of {o.label}" for o in study.objectives]
+
+
+def _margin_kind(study, c) -> str:
+    if c.probability is not None:
+        return "probability margin"
+    return "margin" if study.robust is None else "worst margin"
+
+
+def _robust_record(study):
+    r = study.robust
+    if r is None:
+        return None
+    return {"samples": r.samples, "k": r.k, "method": r.method, "seed": r.seed, "parameters": list(r.parameters),
+            "objectives": [r.statistic(o.sense) for o in study.objectives],
+            "constraints": ["probability" if c.probability is not None else "worst" for c in study.constraints],
+            "units": {"samples": "1", "k": "1"}}
 
 
 def pareto_files(study, result, config_text: str, baseline, run: dict, html: bool = True) -> dict:
@@ -98,11 +149,12 @@ def pareto_files(study, result, config_text: str, baseline, run: dict, html: boo
     V = study.values(result.X)
     var_units = [v.display_unit for v in study.variables]
     obj_units = [o.quantity.unit or "1" for o in study.objectives]
-    con_units = [c.display_unit or c.quantity.unit or "1" for c in study.constraints]
+    bound_units = [c.display_unit or c.quantity.unit or "1" for c in study.constraints]
+    con_units = [c.margin_unit for c in study.constraints]
     G = _margins(study, result.margins)
     header = ["design", *map(column, [v.name for v in study.variables], var_units),
-              *map(column, [o.label for o in study.objectives], obj_units),
-              *map(column, [f"margin: {c.label}" for c in study.constraints], con_units)]
+              *map(column, objective_labels(study), obj_units),
+              *map(column, [f"{_margin_kind(study, c)}: {c.label}" for c in study.constraints], con_units)]
     rows = [[k + 1, *(_display(v, x) for v, x in zip(study.variables, V[k])), *result.objectives[k], *G[k]]
             for k in range(len(V))]
     files = {"pareto.csv": csv_text(header, rows)}
@@ -124,19 +176,24 @@ def pareto_files(study, result, config_text: str, baseline, run: dict, html: boo
         "variables": _variables_table(study),
         "objectives": [{"label": o.label, "quantity": o.quantity.kind, "unit": u,
                         "sense": "min" if o.sense > 0 else "max", "options": o.quantity.options,
+                        **({"statistic": study.robust.statistic(o.sense)} if study.robust else {}),
                         "units": {"options": _option_units(o.quantity)}}
                        for o, u in zip(study.objectives, obj_units)],
         "constraints": [{"label": c.label, "quantity": c.quantity.kind, "unit": u,
                          "min": c.lower / c.display_scale, "max": c.upper / c.display_scale,
-                         "options": c.quantity.options,
-                         "units": {"min": u, "max": u, "options": _option_units(c.quantity)}}
-                        for c, u in zip(study.constraints, con_units)],
+                         "options": c.quantity.options, "margin_unit": mu,
+                         **({"probability": c.probability} if c.probability is not None else {}),
+                         "units": {"min": u, "max": u, "probability": "1", "options": _option_units(c.quantity)}}
+                        for c, u, mu in zip(study.constraints, bound_units, con_units)],
+        "robust": _robust_record(study),
         "baseline": {"objectives": baseline.objectives[0], "margins": _margins(study, baseline.margins)[0]},
         "designs": designs, "chosen": {f"{stem}.toml": k + 1 for stem, k in chosen.items()},
         "history": result.history, "polish": result.polish,
-        "units": {"seconds": "s", "designs_per_second": "1/s",
+        "hypervolume": result.hypervolume, "hypervolume_reference": result.reference,
+        "stopped": result.stopped, "notes": run_notes(study, result),
+        "units": {"seconds": "s", "designs_per_second": "1/s", "stall_generations": "1",
                   "baseline": {"objectives": obj_units, "margins": con_units},
-                  "designs": record, "history": {"best": obj_units[0]},
+                  "designs": record, "history": {"best": obj_units[0]}, "hypervolume": "1",
                   "polish": {"start": obj_units[0], "end": obj_units[0], "seconds": "s"}}})
     top = study.model.topology
     params = {p.name: p for p in study.model.parameters}
@@ -148,9 +205,11 @@ def pareto_files(study, result, config_text: str, baseline, run: dict, html: boo
                 shown, scale = config_unit(study.model.config.raw, params[n])
                 notes[n] = f"was {v.start / scale:.6g} {shown}"
         files[f"{stem}.toml"] = apply_values(config_text, top, values, notes,
-                                             source=f"[optimized] {study.name}, design {k + 1} (isoride optimize)")
+                                             source=f"[optimized] {study.name}, design {k + 1} (isoride optimize)",
+                                             config_path=study.model.config.source)
     if html:
-        page = _html(study, result, baseline, chosen, run_summary(result, {**run, "seconds": seconds}))
+        page = _html(study, result, baseline, chosen, run_summary(result, {**run, "seconds": seconds}),
+                     run_notes(study, result))
         if page is not None:
             files["index.html"] = page
     return files
@@ -190,7 +249,21 @@ def _engine_figure(plt, model, base, chosen, P):
     return _png(fig)
 
 
-def _html(study, result, baseline, chosen, summary):
+def _hypervolume_figure(plt, result):
+    """The feasible front's hypervolume per generation, or None where none was recorded."""
+    hv = [(g + 1, v) for g, v in enumerate(result.hypervolume) if v is not None]
+    if not hv:
+        return None
+    fig, ax = plt.subplots(figsize=(5.2, 3.4))
+    ax.plot(*zip(*hv), "o-", ms=3)
+    ax.set_xlabel("generation")
+    ax.set_ylabel("hypervolume (scaled objectives)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _html(study, result, baseline, chosen, summary, notes=()):
     try:
         import matplotlib
 
@@ -201,13 +274,14 @@ def _html(study, result, baseline, chosen, summary):
     from jinja2 import Environment, PackageLoader, StrictUndefined
 
     m = len(study.objectives)
+    labels = objective_labels(study)
     pairs = [(i, j) for i in range(m) for j in range(i + 1, m)] or [(0, None)]
     fig, axes = plt.subplots(1, len(pairs), figsize=(5.2 * len(pairs), 4.2), squeeze=False)
     for ax, (i, j) in zip(axes[0], pairs):
         oi = study.objectives[i]
         if j is None:
             ax.bar(["baseline", "optimised"], [baseline.objectives[0, i], result.objectives[0, i]])
-            ax.set_ylabel(f"{oi.label} [{oi.quantity.unit}]")
+            ax.set_ylabel(f"{labels[i]} [{oi.quantity.unit}]")
             continue
         oj = study.objectives[j]
         ax.plot(result.objectives[:, i], result.objectives[:, j], "o", ms=4, label="Pareto set")
@@ -215,8 +289,8 @@ def _html(study, result, baseline, chosen, summary):
         for stem, k in chosen.items():
             ax.annotate(stem, (result.objectives[k, i], result.objectives[k, j]), fontsize=7,
                         xytext=(4, 4), textcoords="offset points")
-        ax.set_xlabel(f"{oi.label} [{oi.quantity.unit}]")
-        ax.set_ylabel(f"{oj.label} [{oj.quantity.unit}]")
+        ax.set_xlabel(f"{labels[i]} [{oi.quantity.unit}]")
+        ax.set_ylabel(f"{labels[j]} [{oj.quantity.unit}]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.tight_layout()
@@ -229,6 +303,7 @@ def _html(study, result, baseline, chosen, summary):
     for (stem, _), p in zip(chosen.items(), P):
         modes[stem] = model.modal(params=p).undamped_hz
     engine = _engine_figure(plt, model, base, chosen, P)
+    hypervolume = _hypervolume_figure(plt, result)
     designs = [{"file": f"{stem}.toml", "design": k + 1,
                 "variables": [f"{_display(v, x):.4g}" for v, x in zip(study.variables, V[k])],
                 "objectives": [f"{x:.4g}" for x in result.objectives[k]]} for stem, k in chosen.items()]
@@ -239,4 +314,4 @@ def _html(study, result, baseline, chosen, summary):
         n_modes=len(model.dofs), designs=designs,
         baseline_variables=[f"{_display(v, v.start):.4g}" for v in study.variables],
         baseline_objectives=[f"{x:.4g}" for x in baseline.objectives[0]], count=len(V), result=result,
-        summary=summary)
+        summary=summary, notes=list(notes), hypervolume=hypervolume, objective_labels=objective_labels(study))

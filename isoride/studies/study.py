@@ -22,6 +22,18 @@
     generations = 25
     seed = 1
 
+    [scatter]                                 # production scatter, as isoride robust reads it
+    iso1_ky = "20 %"
+
+    [robust]                                  # optimise under that scatter
+    samples = 64
+
+With ``[robust]`` every design is evaluated over ``samples`` scattered parameter sets, the same
+standard-normal draws (one seeded Sobol or Latin-hypercube draw) for every design: an objective
+becomes mean + k sigma of its quantity over them (mean - k sigma for ``sense = "max"``), a
+constraint its worst margin over them or, with ``probability = 0.9973``, the share of the sets
+that meet it less that probability.
+
 Values are read as config values are (:func:`isoride.core.config.read_scalar`), in SI.
 Positive kinds (stiffness, damping, mass) are searched in log space. Every problem is one
 :class:`~isoride.core.errors.ConfigError` naming the study file and the key.
@@ -42,13 +54,16 @@ from ..core.errors import ConfigError
 from ..core.spec import format_key
 from ..core.units import written_unit
 from .objectives import Quantity, read_quantity
+from .robust import METHODS, read_scatter, scattered_parameters, standard_normal_draws
 
-__all__ = ["Variable", "Objective", "Constraint", "Study", "parse_study", "load_study", "Evaluation",
-           "OPTIMIZER_DEFAULTS"]
+__all__ = ["Variable", "Objective", "Constraint", "Robustness", "Study", "parse_study", "load_study",
+           "Evaluation", "OPTIMIZER_DEFAULTS", "ROBUST_DEFAULTS", "ROBUST_SAMPLES"]
 
-TABLES = ("study", "variables", "objectives", "constraints", "optimizer")
+TABLES = ("study", "variables", "objectives", "constraints", "optimizer", "scatter", "robust")
 OPTIMIZER_DEFAULTS = {"method": "auto", "population": 40, "generations": 25, "seed": 0, "polish": True,
-                      "chunk": 256}
+                      "chunk": 256, "stall_generations": None}
+ROBUST_DEFAULTS = {"samples": 64, "k": 3.0, "method": "sobol", "seed": 0}
+ROBUST_SAMPLES = (2, 100_000)             # scattered sets per design
 _MULTIPLE = re.compile(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*x\s*\Z")
 
 
@@ -98,13 +113,18 @@ class Objective:
 class Constraint:
     """Bounds (SI, the quantity's unit) on a quantity; outputs show its values and margins in
     ``display_unit`` (one of them is ``display_scale`` of the quantity's unit), the unit of the
-    study's ``max`` or ``min``."""
+    study's ``max`` or ``min``.
+
+    ``probability`` (robust studies only): the share of the scattered sets that must meet the
+    bounds; the margin is then the share that meets them less that probability (unit 1), not a
+    distance."""
 
     quantity: Quantity
     lower: float             # -inf where absent
     upper: float             # +inf where absent
     display_unit: str = ""
     display_scale: float = 1.0
+    probability: float | None = None
 
     @property
     def label(self) -> str:
@@ -113,8 +133,27 @@ class Constraint:
     @property
     def scale(self) -> float:
         """A size for the margin, so constraints of different units weigh alike."""
+        if self.probability is not None:
+            return 1.0
         finite = [abs(b) for b in (self.lower, self.upper) if math.isfinite(b) and b != 0]
         return max(finite) if finite else 1.0
+
+    @property
+    def margin_unit(self) -> str:
+        """The unit the outputs show the margin in."""
+        if self.probability is not None:
+            return "1"
+        return self.display_unit or self.quantity.unit or "1"
+
+    @property
+    def margin_scale(self) -> float:
+        """SI (or probability) units per unit of :attr:`margin_unit`."""
+        return 1.0 if self.probability is not None else self.display_scale
+
+    def met(self, values):
+        """Where ``values`` lie within the bounds (NaN: not)."""
+        v = np.asarray(values, float)
+        return (v >= self.lower) & (v <= self.upper)
 
     def margin(self, values):
         """How far ``values`` lie inside the bounds (negative: violated), the quantity's unit."""
@@ -131,8 +170,53 @@ class Evaluation:
 
 
 @dataclass(frozen=True)
+class Robustness:
+    """A robust study's Monte Carlo: ``draws`` (samples, S) standard-normal values, drawn once
+    (seeded), scatter the parameters at ``indices`` of every design by ``draws * sigma``, where
+    sigma is a third of ``three_sigma``: of the design's value where ``relative``, else SI."""
+
+    samples: int
+    k: float
+    method: str
+    seed: int
+    parameters: tuple        # the scattered parameters' names
+    indices: tuple           # their places in the parameter vector
+    relative: np.ndarray = field(repr=False, compare=False)      # (S,) bool
+    three_sigma: np.ndarray = field(repr=False, compare=False)   # (S,) relative, or SI
+    draws: np.ndarray = field(repr=False, compare=False)         # (samples, S)
+    notes: tuple = ()
+
+    def sigma(self, P) -> np.ndarray:
+        """(B, S) standard deviations of the scattered parameters about the sets ``P`` (B, P)."""
+        values = np.asarray(P, float)[:, list(self.indices)]
+        return np.where(self.relative, np.abs(values), 1.0) * (self.three_sigma / 3)
+
+    def scattered(self, P) -> np.ndarray:
+        """(B * samples, P) sets: each row of ``P`` (B, P) once per draw, design by design."""
+        from ..core.limits import check_allocation
+
+        P = np.atleast_2d(np.asarray(P, float))
+        B, n = P.shape[0], self.samples
+        check_allocation(8.0 * B * n * (P.shape[1] + 2 * len(self.indices)),
+                         f"the scattered sets of {B} designs ({n} each)", hint="lower the population or the samples")
+        out = np.repeat(P, n, axis=0)
+        shift = self.draws[None] * self.sigma(P)[:, None, :]           # (B, n, S)
+        out[:, list(self.indices)] += shift.reshape(B * n, -1)
+        return out
+
+    def statistic(self, sense) -> str:
+        """"mean + 3 sigma" (a minimised objective) or "mean - 3 sigma" (a maximised one)."""
+        return f"mean {'+' if sense > 0 else '-'} {self.k:g} sigma"
+
+
+@dataclass(frozen=True)
 class Study:
-    """A parsed study bound to its model."""
+    """A parsed study bound to its model.
+
+    ``scatter`` holds the ``[scatter]`` table as read ({parameter: (kind, three sigma)},
+    :func:`isoride.studies.robust.read_scatter`); ``robust`` the ``[robust]`` table's Monte
+    Carlo, None for a study of nominal values.
+    """
 
     source: str
     name: str
@@ -142,6 +226,8 @@ class Study:
     constraints: tuple
     optimizer: dict
     raw: dict = field(default_factory=dict, repr=False, compare=False)
+    scatter: dict = field(default_factory=dict, compare=False)
+    robust: Robustness | None = None
 
     # --- search space ----------------------------------------------------------------
     @property
@@ -174,50 +260,123 @@ class Study:
         return P
 
     # --- evaluation ------------------------------------------------------------------
-    def evaluate(self, X) -> Evaluation:
-        """Every objective and constraint of the designs ``X`` (B, n_var), as one batch."""
+    @property
+    def quantities(self) -> tuple:
+        """The objectives' quantities, then the constraints'."""
+        return tuple(q.quantity for q in (*self.objectives, *self.constraints))
+
+    def evaluation_sets(self, X) -> np.ndarray:
+        """The parameter sets that evaluating the designs ``X`` (B, n_var) takes: (B, P), or for
+        a robust study (B * samples, P), each design's scattered sets in turn."""
         P = self.params(X)
-        cache = {}
-        F = np.stack([o.quantity.values(self.model, P, cache) for o in self.objectives], axis=-1)
-        G = (np.stack([c.margin(c.quantity.values(self.model, P, cache)) for c in self.constraints], axis=-1)
-             if self.constraints else np.zeros((P.shape[0], 0)))
+        return P if self.robust is None else self.robust.scattered(P)
+
+    def reduce(self, Y) -> Evaluation:
+        """Objectives and margins from the quantities' values ``Y`` (rows, n_obj + n_con) over the
+        :meth:`evaluation_sets`: each quantity itself, or for a robust study its statistics over
+        each design's scattered sets."""
+        Y = np.asarray(Y, float)
+        n_obj = len(self.objectives)
+        if self.robust is None:
+            F = Y[:, :n_obj]
+            G = (np.stack([c.margin(Y[:, n_obj + i]) for i, c in enumerate(self.constraints)], axis=-1)
+                 if self.constraints else np.zeros((Y.shape[0], 0)))
+            return Evaluation(F, G)
+        r = self.robust
+        Y = Y.reshape(-1, r.samples, Y.shape[-1])                          # (B, samples, Q)
+        sense = np.array([o.sense for o in self.objectives])
+        F = Y[..., :n_obj].mean(axis=1) + sense * r.k * Y[..., :n_obj].std(axis=1, ddof=1)
+        margins = []
+        for i, c in enumerate(self.constraints):
+            y = Y[..., n_obj + i]
+            margins.append(c.met(y).mean(axis=1) - c.probability if c.probability is not None
+                           else c.margin(y).min(axis=1))                   # NaN: a failed set, no margin
+        G = np.stack(margins, axis=-1) if margins else np.zeros((Y.shape[0], 0))
         return Evaluation(F, G)
+
+    def evaluate(self, X) -> Evaluation:
+        """Every objective and constraint of the designs ``X`` (B, n_var), their parameter sets
+        (with a robust study's scattered ones) as one batch."""
+        P = self.evaluation_sets(X)
+        cache = {}
+        Y = np.stack([q.values(self.model, P, cache) for q in self.quantities], axis=-1)
+        return self.reduce(Y)
 
     def gradients(self, x):
         """Objectives, margins and their exact gradients by the search coordinates at one ``x``.
+
+        A robust study's gradients are those of its statistics over the fixed draws: the mean's
+        is the mean of the sets' gradients, sigma's sum((f_i - mean) df_i) / ((n - 1) sigma), a
+        worst margin's that of its worst set; each set's gradient by the design's parameters
+        carries d p_i / d p = 1 + z_i t / 3 of a relative tolerance t.
 
         Returns
         -------
         (f, df, g, dg)
             f (n_obj,), df (n_obj, n_var), g (n_con,), dg (n_con, n_var).
+
+        Raises
+        ------
+        InputError
+            For a robust study with a ``probability`` constraint (a count has no gradient).
         """
         x = np.asarray(x, float)
         p = self.params(x)[0]
         idx = [k for v in self.variables for k in v.indices]
         owner = [j for j, v in enumerate(self.variables) for _ in v.indices]
         chain = np.array([self.variables[j].dvalue_dx(p[k]) for j, k in zip(owner, idx)])
+        if self.robust is None:
+            sets, dset = p[None], np.ones((1, len(idx)))
+        else:
+            r = self.robust
+            if any(c.probability is not None for c in self.constraints):
+                from ..core.errors import InputError
 
-        def reduce(grad_p):
-            out = np.zeros(self.n_var)
-            np.add.at(out, owner, grad_p * chain)
-            return out
+                raise InputError("a probability constraint has no gradient: the share of sets that meet it "
+                                 "changes in steps")
+            sets = r.scattered(p[None])
+            dset = np.ones((r.samples, len(idx)))                           # d sets[:, k] / d p[k]
+            col = {k: s for s, k in enumerate(r.indices)}
+            for a, k in enumerate(idx):
+                s = col.get(k)
+                if s is not None and r.relative[s]:
+                    dset[:, a] += r.draws[:, s] * r.three_sigma[s] / 3 * np.sign(p[k])
+
+        def per_set(q):
+            """(values (n,), gradients (n, n_var)) over the sets."""
+            values, grads = np.empty(len(sets)), np.zeros((len(sets), self.n_var))
+            for i, pi in enumerate(sets):
+                values[i], grad = q.gradient(self.model, pi, idx)
+                np.add.at(grads[i], owner, np.asarray(grad) * dset[i] * chain)
+            return values, grads
 
         f, df = [], []
         for o in self.objectives:
-            value, grad = o.quantity.gradient(self.model, p, idx)
-            f.append(value)
-            df.append(reduce(grad))
+            values, grads = per_set(o.quantity)
+            if self.robust is None:
+                f.append(values[0])
+                df.append(grads[0])
+                continue
+            mean, sd = values.mean(), values.std(ddof=1)
+            dsd = (values - mean) @ grads / ((len(values) - 1) * sd) if sd > 0 else np.zeros(self.n_var)
+            f.append(mean + o.sense * self.robust.k * sd)
+            df.append(grads.mean(axis=0) + o.sense * self.robust.k * dsd)
         g, dg = [], []
         for c in self.constraints:
-            value, grad = c.quantity.gradient(self.model, p, idx)
-            lo_side = value - c.lower <= c.upper - value
-            g.append(value - c.lower if lo_side else c.upper - value)
-            dg.append(reduce(grad) * (1.0 if lo_side else -1.0))
+            values, grads = per_set(c.quantity)
+            lo_side = values - c.lower <= c.upper - values
+            margins = np.where(lo_side, values - c.lower, c.upper - values)
+            worst = int(np.argmin(margins))
+            g.append(margins[worst])
+            dg.append(grads[worst] * (1.0 if lo_side[worst] else -1.0))
         return (np.array(f), np.array(df).reshape(len(f), self.n_var),
                 np.array(g), np.array(dg).reshape(len(g), self.n_var))
 
     @property
     def smooth(self) -> bool:
+        """Whether every objective and margin has an exact gradient (:meth:`gradients`)."""
+        if self.robust is not None and any(c.probability is not None for c in self.constraints):
+            return False
         return all(q.quantity.smooth for q in (*self.objectives, *self.constraints))
 
     def token(self) -> str:
@@ -303,6 +462,49 @@ def _optimizer(source, table) -> dict:
     return out
 
 
+def _whole(source, where, value, low, high):
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(source, where, f"expected a whole number from {low} to {high}, got {value!r}")
+    return value
+
+
+def _robust(source, table, model, scatter) -> Robustness:
+    """The Monte Carlo of a ``[robust]`` table over the study's scatter."""
+    if not isinstance(table, dict):
+        raise ConfigError(source, "robust", f"expected a table with {', '.join(ROBUST_DEFAULTS)}, got {table!r}")
+    out = dict(ROBUST_DEFAULTS)
+    for key, value in table.items():
+        where = f"robust.{key}"
+        if key not in ROBUST_DEFAULTS:
+            raise ConfigError(source, where, f"unknown key; allowed: {', '.join(ROBUST_DEFAULTS)}")
+        if key == "samples":
+            _whole(source, where, value, *ROBUST_SAMPLES)
+        elif key == "seed":
+            _whole(source, where, value, 0, 2**63 - 1)
+        elif key == "method":
+            if value not in METHODS:
+                raise ConfigError(source, where, f"must be one of {', '.join(map(repr, METHODS))}, got {value!r}")
+        elif isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+            raise ConfigError(source, where, f"expected a number of sigmas, 0 or more (3 is usual), got {value!r}")
+        out[key] = value
+    chosen = scattered_parameters(model, scatter)
+    if not chosen:
+        raise ConfigError(source, "scatter", "nothing scatters: every parameter is held at its value, so [robust] "
+                                             "has nothing to sample")
+    draws, notes = standard_normal_draws(out["method"], out["samples"], len(chosen), out["seed"])
+    return Robustness(out["samples"], float(out["k"]), out["method"], out["seed"],
+                      tuple(par.name for _, par, *_ in chosen), tuple(j for j, *_ in chosen),
+                      np.array([how == "relative" for _, _, how, _, _ in chosen]),
+                      np.array([t for *_, t, _ in chosen], float), draws, tuple(notes))
+
+
+def _probability(source, where, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1:
+        raise ConfigError(source, where, f"expected a probability between 0 and 1 (exclusive), such as 0.9973 "
+                                         f"(three sigma), got {value!r}")
+    return float(value)
+
+
 def parse_study(data: dict, model, source="<study>") -> Study:
     """A study from its TOML document, bound to ``model``.
 
@@ -311,7 +513,8 @@ def parse_study(data: dict, model, source="<study>") -> Study:
     ConfigError
         Naming ``source``, the key and the problem: unknown tables, keys, parameters or
         quantities, empty bounds, a config value outside its variable's bounds (an
-        infeasible start), a study without variables or objectives.
+        infeasible start), a study without variables or objectives, a bad ``[scatter]`` or
+        ``[robust]`` value, a ``probability`` without ``[robust]``.
     """
     source = str(source)
     for key in data:
@@ -348,9 +551,23 @@ def parse_study(data: dict, model, source="<study>") -> Study:
         objectives.append(Objective(q, 1.0 if sense == "min" else -1.0))
     if not objectives:
         raise ConfigError(source, "objectives", "missing: a study needs at least one objective")
+    scatter = read_scatter(data.get("scatter", {}), model, source=source)
+    robust = _robust(source, data["robust"], model, scatter) if "robust" in data else None
+    if robust is not None:
+        import warnings
+
+        for text in robust.notes:
+            warnings.warn(f"{source}: robust: {text}", UserWarning, stacklevel=2)
     constraints = []
     for i, t in enumerate(tables("constraints")):
         key = f"constraints[{i}]"
+        probability = None
+        if "probability" in t:
+            if robust is None:
+                raise ConfigError(source, f"{key}.probability", "a probability is of the scattered sets: it needs "
+                                                                "a [robust] table")
+            probability = _probability(source, f"{key}.probability", t["probability"])
+            t = {k: v for k, v in t.items() if k != "probability"}
         q = read_quantity(source, key, t, model)
         if "sense" in t:
             raise ConfigError(source, f"{key}.sense", "a constraint has min and/or max, not a sense")
@@ -364,13 +581,13 @@ def parse_study(data: dict, model, source="<study>") -> Study:
         written = [written_unit(t[side], unit if unit != "1" else "dimensionless")
                    for side in ("max", "min") if side in t]
         shown, scale = next((w for w in written if w is not None and w[0] != "dimensionless"), None) or (unit, 1.0)
-        constraints.append(Constraint(q, lo, hi, shown, scale))
+        constraints.append(Constraint(q, lo, hi, shown, scale, probability))
     optimizer = _optimizer(source, data.get("optimizer", {}))
     if optimizer["method"] == "de" and len(objectives) > 1:
         raise ConfigError(source, "optimizer.method", "differential evolution takes one objective; "
                                                       "use 'nsga2' for several")
     return Study(source, str(head.get("name", "study")), model, variables, tuple(objectives),
-                 tuple(constraints), optimizer, data)
+                 tuple(constraints), optimizer, data, scatter, robust)
 
 
 def _limit(source, where, value, unit) -> float:
