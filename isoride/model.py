@@ -335,6 +335,14 @@ class Model:
 
         return static(self, loads=loads, gravity=gravity, params=params)
 
+    def event(self, case, params=None, duration=None, dt=None, contacts=None):
+        """Response in time to a load case (a bump, a launch ... or a name of the config's
+        ``[load_cases]``) with the config's snubbers, bump stops and tyre lift-off; see
+        :func:`isoride.analysis.events.event`."""
+        from .analysis.events import event
+
+        return event(self, case, params=params, duration=duration, dt=dt, contacts=contacts)
+
 
 @functools.lru_cache(maxsize=None)
 def _jacobian_module(kernel):

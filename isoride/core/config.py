@@ -17,6 +17,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .contacts import CONTACT_TABLES, parse_contacts
 from .engine import parse_engine
 from .errors import ConfigError
 from .extras import STRUCTURAL_KEYS, parse_extras
@@ -31,8 +32,9 @@ __all__ = ["ModelConfig", "load_config", "parse_config", "read_toml", "read_scal
 
 MODEL_TABLE = {"name": True, "kinematics": True, "powertrain": True, "description": False, "extends": False}
 MAX_EXTENDS = 4                # depth of a chain of configs extending one another
-# Tables validated by their own modules from ModelConfig.raw (isoride.core.engine reads [engine]).
-EXTENSION_TABLES = ("engine", "points")
+# Tables validated by their own modules from ModelConfig.raw (isoride.core.engine reads [engine],
+# isoride.core.contacts the nonlinear elements and load cases).
+EXTENSION_TABLES = ("engine", "points", *CONTACT_TABLES)
 DEFAULT_SEAT = (0.0, 0.0)
 MAX_CONFIG_BYTES = 1 << 20     # a config is a few kB; anything past 1 MiB is not one
 MAX_TEXT = 200                 # characters in a name or description line
@@ -312,6 +314,8 @@ def _check_extension_tables(data: dict, source) -> None:
         parse_engine(data["engine"], source)
     if "points" in data:
         parse_points(data["points"], source)
+    if any(t in data for t in CONTACT_TABLES):
+        parse_contacts(data, source)
 
 
 def _table_order(spec):

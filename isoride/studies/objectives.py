@@ -30,6 +30,11 @@ and the output matrices Cq, Cv, Ca, Du, Dud (:meth:`isoride.Model.signal_jacobia
   (its unit; :func:`isoride.analysis.transfer.transfer`, the rear input delayed by p/V);
 - ``sag``: the largest static deflection of the isolators under gravity, along their axes (m;
   :func:`isoride.analysis.static.static`).
+- ``excursion``: the largest deflection of the mounts (or of one: ``mount``) along ``axis``
+  ("any" direction, "x", "y") over a list of the config's load cases (``cases``), integrated in
+  time with the config's snubbers, bump stops and tyre lift-off (m;
+  :func:`isoride.analysis.events.excursions`). It has no exact gradient (a largest value over
+  time of a motion with contacts): a study holding it is not polished.
 
 Frequency-domain gradients follow dT/dp = Z^-1 (dR/dp - dZ/dp T) with Z = K - w^2 M + i w C,
 R = Khat + i w Chat; eigenvalue gradients d(w^2) = phi^T (dK - w^2 dM) phi for mass-normalised
@@ -609,13 +614,17 @@ def _sag_rows(q, model, outs):
 
 
 def _sag_values(q, model, P, cache):
-    axis = q.options["axis"]
-    out = np.empty(P.shape[0])
-    for b, p in enumerate(P):
-        d = model.static(params=p).isolator_deflection                # (n_iso, 2), m
-        d = np.abs(d) if axis == "both" else np.abs(d[:, "xy".index(axis)])
-        out[b] = d.max()
-    return out
+    """The largest isolator deflection under gravity, the whole batch at once: q = K^-1 F with
+    F = -g M t per set, through the isolators' deflection rows of Cq (as ``model.static``)."""
+    from ..analysis.static import gravity_load, unit_lift
+    from ..analysis.transfer import output_signals
+
+    mod = model.kernel.module
+    M, _, K, _, _ = mod.matrices(P)
+    Cq = mod.outputs(P, np.zeros((0, 2)))[0]                           # (B, outputs, n)
+    rows = _sag_rows(q, model, [s.name for s in output_signals(model)])
+    u = np.linalg.solve(K, gravity_load(M, unit_lift(model))[..., None])[..., 0]
+    return np.abs(np.einsum("bri,bi->br", Cq[:, rows], u)).max(axis=1)
 
 
 def _sag_gradient(q, model, p, indices):
@@ -632,6 +641,40 @@ def _sag_gradient(q, model, p, indices):
     lam = np.linalg.solve(K.T, Cq[row])                                 # Cq[row] K^-1
     grad = [S.Cq[k, row] @ u + lam @ (gravity_load(J.M[k], lift) - J.K[k] @ u) for k in indices]
     return float(abs(d[a])), sign * np.array(grad)
+
+
+def _excursion_values(q, model, P, cache):
+    from ..analysis.events import excursions
+
+    return excursions(model, q.options["cases"], P, q.options["mount"], q.options["axis"])
+
+
+def _case_names(source, key, value):
+    if (not isinstance(value, list) or not value or len(value) > 16
+            or not all(isinstance(v, str) and v for v in value)):
+        raise ConfigError(source, key, f"expected a list of the config's load case names such as ['kerb'], "
+                                       f"got {value!r}")
+    return tuple(value)
+
+
+def _mount_name(source, key, value):
+    if not isinstance(value, str) or not value:
+        raise ConfigError(source, key, f"expected an isolator's name or 'all', got {value!r}")
+    return value
+
+
+def _check_excursion(source, key, options, model) -> None:
+    """The load cases named in the model's config, the mount one of its isolators."""
+    from ..core.contacts import load_cases_of
+
+    named = load_cases_of(model.config)
+    for i, name in enumerate(options["cases"]):
+        if name not in named:
+            raise ConfigError(source, f"{key}.cases[{i}]", f"no load case {name!r} in the config's [load_cases] "
+                                                         f"({', '.join(named) or 'none'})")
+    mounts = ["all", *model.config.isolator_names, *(f"iso{i}" for i in range(1, model.topology.n_isolators + 1))]
+    if options["mount"] not in mounts:
+        raise ConfigError(source, f"{key}.mount", f"expected one of {', '.join(mounts)}, got {options['mount']!r}")
 
 
 # --- reading a quantity from a study ----------------------------------------------------
@@ -743,6 +786,8 @@ CATALOGUE = {
                   {"rpm": (_rpm_or_band, None), "rpm_points": (_points, 100), **ROAD}),
     "rms_output": _Entry(_rms_output_values, _rms_output_gradient, "", {**ROAD, "output": (None, None)}),
     "sag": _Entry(_sag_values, _sag_gradient, "m", {"axis": (_choice("y", "x", "both"), "both")}, needs_isolated=True),
+    "excursion": _Entry(_excursion_values, None, "m", {"cases": (_case_names, None), "mount": (_mount_name, "all"),
+                                                       "axis": (_choice("any", "x", "y"), "any")}, needs_isolated=True),
 }
 COMMON = ("quantity", "name", "min", "max", "sense")
 
@@ -788,7 +833,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
                 raise ConfigError(source, where, f"unknown point {table[opt]!r}; the config's [points]: "
                                                  f"{', '.join(points) or 'none'}")
             options[opt] = table[opt]
-        elif opt == "mount":
+        elif opt == "mount" and kind != "excursion":
             mounts = ["frame", *(f"iso{i}" for i in range(1, model.topology.n_isolators + 1))]
             if table[opt] not in mounts:
                 raise ConfigError(source, where, f"expected one of {', '.join(mounts)}, got {table[opt]!r}")
@@ -805,6 +850,8 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
             options[opt] = tuple(pair)
         else:
             options[opt] = reader(source, where, table[opt])
+    if kind == "excursion":
+        _check_excursion(source, key, options, model)
     if kind in ("decoupling", "firing_margin"):
         _check_powertrain_quantity(source, key, kind, options, model)
     if kind == "mode_hz" and options["mode"] > len(model.dofs):
@@ -845,5 +892,7 @@ def _label(kind, o, name) -> str:
             "hav": f"a_hv at {o.get('point')}, {_rpm_label(o.get('rpm'))}, {road}",
             "wbv": f"seat whole-body a_w, {_rpm_label(o.get('rpm'))}, {road}",
             "rms_output": f"rms {o.get('output')}, {road}",
-            "sag": f"isolator static sag ({o.get('axis')})"}[kind]
+            "sag": f"isolator static sag ({o.get('axis')})",
+            "excursion": f"largest deflection of {'the mounts' if o.get('mount') == 'all' else o.get('mount')} "
+                         f"({o.get('axis')}) over {', '.join(o.get('cases', ()))}"}[kind]
     return re.sub(r"\s+", " ", text)

@@ -1,0 +1,1590 @@
+"""Large loads in time: snubbers, bump stops and tyre lift-off on the linear model, under named
+load cases (a bump, a pothole, a road profile, a launch, a torque reversal, a run-down or run-up).
+
+Everything but the contacts stays linear: the generated M, C, K, the input maps [Khat, B] and
+[Chat, 0] and the output rows Cq, Cv, Ca, Du, Dud. A contact acts on one deflection
+d = a q + b u (an output row: an isolator's ``iso<i>_dx``/``_dy``, the suspension's
+``susp_front``/``susp_rear``, a tyre's compression) beyond its clearance: with penetration
+pen = sigma (d - offset) (sigma = +1 past the positive clearance, -1 past the negative one) its
+force is F = spring(pen) + c pen_dot while in contact, and the contact holds only while pen > 0
+and F > 0 (the force only pushes); its generalised force is -sigma F a^T. A tyre's force is in
+the linear model already; lift-off removes it while its total load (the static load plus the
+dynamic ``tyre_front``/``tyre_rear``) would be negative, and it lands again the same way.
+
+Between two changes of contact state the equations are linear with constant matrices, so each
+step is integrated exactly by the matrix exponential of an augmented system (as
+:mod:`isoride.analysis.timeresp`), the inputs interpolated by a cubic through four interior
+Chebyshev points of the step (exact for piecewise-linear inputs; the steps are split at every
+kink of the input). Every change of state is located by bracketing the sign change of its event
+function on the exact solution within the step (a root of min(pen, F), direction-aware), and the
+integration restarts there with the new state; a contact grazed within one step is caught from
+the penetration's cubic Hermite over the step. The energy balance of every result is computed by
+Gauss-Legendre quadrature over each step of the same solution.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+
+from ..core.contacts import CASE_KINDS, ContactSpec, contacts_of, load_cases_of, read_case_field, read_case_fields
+from ..core.errors import ConfigError, InputError
+from ..core.limits import check_allocation, check_number
+from ..core.mechanism import FRAME
+
+__all__ = ["LoadCase", "Bump", "Pothole", "RoadProfile", "Launch", "Reversal", "RunDown", "RunUp", "Combined",
+           "load_case", "case_from_fields", "Contact", "Plant", "Trajectory", "integrate", "EventResult",
+           "MountEnvelope", "ContactEvent", "event", "SETTLE", "DEFAULT_START", "MAX_EVENTS", "excursions"]
+
+SETTLE = 1.0               # s after the last change of the inputs, by default
+DEFAULT_START = 0.1        # s of rest before a load case begins, by default
+MAX_EVENTS = 20000         # changes of contact state before the contacts count as chattering
+MAX_SAMPLES = 2_000_000    # samples of one event
+_CHUNK = 1024              # steps integrated before their events are looked for
+_NODES = (1 - np.cos((2 * np.arange(4) + 1) * np.pi / 8)) / 2           # interior Chebyshev points of [0, 1]
+_FIT = np.linalg.inv(_NODES[:, None] ** np.arange(4)[None, :])          # values at the nodes -> s^j coefficients
+_FACT = np.array([1.0, 1.0, 2.0, 6.0])
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(6)
+_GAUSS_X, _GAUSS_W = (_GAUSS_X + 1) / 2, _GAUSS_W / 2                     # on [0, 1]
+
+
+# --- load cases -------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Context:
+    """What a load case needs of the model: the wheelbase (m), the input names, and the engine's
+    shaking orders (orders (k,), phasors (k, 3) per (rad/s)^2) with its idle speed (rpm)."""
+
+    wheelbase: float
+    inputs: tuple
+    engine_orders: tuple | None = None
+    idle_rpm: float | None = None
+
+    def column(self, name) -> int:
+        return self.inputs.index(name)
+
+
+class LoadCase:
+    """A load case: inputs u(t), u'(t) (N, 5) for the named inputs, the times where they kink,
+    a static preload at t = 0 and, for an engine already running, its periodic steady state."""
+
+    kind = ""
+
+    def signals(self, t, ctx):
+        raise NotImplementedError
+
+    def breakpoints(self, ctx) -> list:
+        return []
+
+    def end(self, ctx) -> float:
+        """When the inputs stop changing, s."""
+        return 0.0
+
+    def time_scale(self, ctx) -> float:
+        """The shortest time over which the inputs vary smoothly (the step resolves it), s."""
+        return math.inf
+
+    def preload(self, ctx) -> np.ndarray:
+        return np.zeros(len(ctx.inputs))
+
+    def running(self, ctx) -> list:
+        """[(crank speed rad/s, orders (k,), phasors (k, 5))] already running at t = 0."""
+        return []
+
+    def parts(self) -> tuple:
+        return (self,)
+
+    def describe(self) -> str:
+        return self.kind
+
+
+def _checked(obj, kind):
+    """Check a load case's fields by the config's rules (an InputError naming the field), and
+    keep them in SI; a field left None takes its default (None for the engine's idle speed)."""
+    def fail(name, problem):
+        raise InputError(f"{kind} {name}: {problem}")
+    given = {}
+    for n in CASE_KINDS[kind]:
+        v = getattr(obj, n)
+        if v is not None:
+            given[n] = float(v) if isinstance(v, (np.integer, np.floating)) else v
+    for n, v in read_case_fields(kind, given, fail).items():
+        object.__setattr__(obj, n, None if v == "idle" else v)
+
+
+def _mm(x) -> str:
+    return f"{x * 1e3:g} mm"
+
+
+@dataclass(frozen=True)
+class _RoadEvent(LoadCase):
+    """A shape z(s) along the road met by the front tyre at ``start`` and by the rear a
+    wheelbase later, at ``speed``."""
+
+    def _shape(self, s):
+        raise NotImplementedError
+
+    def _length(self) -> float:
+        raise NotImplementedError
+
+    def signals(self, t, ctx):
+        t = np.asarray(t, float)
+        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+        s = self.speed * (t - self.start)
+        for name, shift in (("road_front", 0.0), ("road_rear", ctx.wheelbase)):
+            z, dz = self._shape(s - shift)
+            u[..., ctx.column(name)] = z
+            ud[..., ctx.column(name)] = self.speed * dz
+        return u, ud
+
+    def breakpoints(self, ctx) -> list:
+        edges = [self.start + x / self.speed for x in self._edges()]
+        return sorted({t + shift for t in edges for shift in (0.0, ctx.wheelbase / self.speed)})
+
+    def _edges(self):
+        return (0.0, self._length())
+
+    def end(self, ctx) -> float:
+        return self.start + (self._length() + ctx.wheelbase) / self.speed
+
+
+@dataclass(frozen=True)
+class Bump(_RoadEvent):
+    """A half-sine bump ``height`` (m) high and ``length`` (m) long, at ``speed`` (m/s); the
+    front tyre meets it at ``start`` (s)."""
+
+    height: float
+    length: float
+    speed: float
+    start: float = DEFAULT_START
+    kind = "bump"
+
+    def __post_init__(self):
+        _checked(self, "bump")
+
+    def _length(self):
+        return self.length
+
+    def _shape(self, s):
+        on = (s >= 0) & (s <= self.length)
+        k = np.pi / self.length
+        return (np.where(on, self.height * np.sin(k * s), 0.0), np.where(on, self.height * k * np.cos(k * s), 0.0))
+
+    def time_scale(self, ctx):
+        return self.length / self.speed
+
+    def describe(self):
+        return (f"bump {_mm(self.height)} high, {self.length:g} m long at {self.speed:g} m/s "
+                f"(front tyre at {self.start:g} s)")
+
+
+@dataclass(frozen=True)
+class Pothole(_RoadEvent):
+    """A half-sine dip ``depth`` (m) deep and ``length`` (m) long, at ``speed`` (m/s); the front
+    tyre meets it at ``start`` (s). (Its edges are rounded, as a tyre's footprint rounds them.)"""
+
+    depth: float
+    length: float
+    speed: float
+    start: float = DEFAULT_START
+    kind = "pothole"
+
+    def __post_init__(self):
+        _checked(self, "pothole")
+
+    def _length(self):
+        return self.length
+
+    def _shape(self, s):
+        on = (s >= 0) & (s <= self.length)
+        k = np.pi / self.length
+        return (np.where(on, -self.depth * np.sin(k * s), 0.0), np.where(on, -self.depth * k * np.cos(k * s), 0.0))
+
+    def time_scale(self, ctx):
+        return self.length / self.speed
+
+    def describe(self):
+        return (f"pothole {_mm(self.depth)} deep, {self.length:g} m long at {self.speed:g} m/s "
+                f"(front tyre at {self.start:g} s)")
+
+
+MAX_PROFILE_POINTS = 1_000_000
+
+
+@dataclass(frozen=True, eq=False)
+class RoadProfile(_RoadEvent):
+    """A road profile: heights (m) at distances (m, increasing), linear between them, taken from
+    the first point's height; the front tyre is at the first point at ``start`` (s), the road
+    level before it and at the last height after."""
+
+    distance: np.ndarray
+    height: np.ndarray
+    speed: float
+    start: float = DEFAULT_START
+    label: str = "profile"
+    source: str = ""              # the file it was read from
+    kind = "profile"
+
+    def __post_init__(self):
+        x = np.asarray(self.distance, float).ravel()
+        z = np.asarray(self.height, float).ravel()
+        if x.size != z.size or not 2 <= x.size <= MAX_PROFILE_POINTS:
+            raise InputError(f"a road profile needs 2 to {MAX_PROFILE_POINTS} (distance, height) points of "
+                             f"equal count, got {x.size} and {z.size}")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
+            raise InputError("a road profile's distances and heights must be finite")
+        if np.any(np.diff(x) <= 0):
+            raise InputError("a road profile's distances must increase")
+        if np.abs(z - z[0]).max() > 10.0:
+            raise InputError("a road profile's heights vary by more than 10 m: not a road under a tyre (units?)")
+        object.__setattr__(self, "distance", x - x[0])
+        object.__setattr__(self, "height", z - z[0])
+        object.__setattr__(self, "speed", _field("profile", "speed", self.speed))
+        object.__setattr__(self, "start", _field("profile", "start", self.start))
+
+    @classmethod
+    def from_csv(cls, path, speed, start=DEFAULT_START):
+        x, z = read_profile_csv(path)
+        return cls(x, z, speed, start, label=Path(path).name, source=str(path))
+
+    def _length(self):
+        return float(self.distance[-1])
+
+    def _edges(self):
+        return tuple(self.distance)
+
+    def _shape(self, s):
+        s = np.asarray(s, float)
+        x, z = self.distance, self.height
+        slope = np.diff(z) / np.diff(x)
+        k = np.clip(np.searchsorted(x, s, side="right") - 1, 0, x.size - 2)
+        inside = (s >= 0) & (s < x[-1])
+        zs = np.where(s < 0, 0.0, np.where(inside, z[k] + slope[k] * (s - x[k]), z[-1]))
+        return zs, np.where(inside, slope[k], 0.0)
+
+    def inputs(self, t, wheelbase):
+        """(u, u') (N, 2) under the front and rear tyres: the road protocol of
+        :func:`isoride.analysis.timeresp.time_response`."""
+        ctx = _Context(wheelbase, ("road_front", "road_rear"))
+        return self.signals(t, ctx)
+
+    def describe(self):
+        return (f"road profile {self.label} ({self.distance.size} points over {self._length():g} m, "
+                f"{_mm(np.ptp(self.height))} from lowest to highest) at {self.speed:g} m/s "
+                f"(front tyre at {self.start:g} s)")
+
+
+def _field(kind, name, value):
+    def fail(n, problem):
+        raise InputError(f"{kind} {n}: {problem}")
+    return read_case_field(name, float(value) if isinstance(value, (np.integer, np.floating)) else value, fail)
+
+
+def read_profile_csv(path):
+    """(distance (m), height (m)) from a CSV file of two columns, an optional header naming each
+    column's unit as isoride writes them (``x (m)``, ``z (mm)``; SI where none)."""
+    from ..core.units import UnitSyntaxError, si_factor
+
+    p = Path(path)
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{p}: cannot read the road profile: {getattr(exc, 'strerror', None) or exc}") from None
+    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    scale = [1.0, 1.0]
+    if rows:
+        try:
+            [float(c) for c in rows[0]]
+        except ValueError:
+            header, rows = rows[0], rows[1:]
+            if len(header) != 2:
+                raise InputError(f"{p}: the road profile has two columns (distance, height), got {len(header)}")
+            for i, name in enumerate(header):
+                if "(" in name and name.rstrip().endswith(")"):
+                    unit = name[name.index("(") + 1:name.rstrip().rindex(")")]
+                    try:
+                        scale[i] = si_factor(unit, "m")
+                    except UnitSyntaxError as exc:
+                        raise InputError(f"{p}: column {name.strip()!r}: {exc}") from None
+    if len(rows) > MAX_PROFILE_POINTS:
+        raise InputError(f"{p}: at most {MAX_PROFILE_POINTS} points in a road profile, got {len(rows)}")
+    try:
+        data = np.array([[float(c) for c in r] for r in rows], float)
+    except ValueError as exc:
+        raise InputError(f"{p}: the road profile holds a value that is not a number ({exc})") from None
+    if data.ndim != 2 or data.shape[0] < 2 or data.shape[1] != 2:
+        raise InputError(f"{p}: a road profile is two columns (distance, height) of at least two rows")
+    return data[:, 0] * scale[0], data[:, 1] * scale[1]
+
+
+@dataclass(frozen=True)
+class Launch(LoadCase):
+    """A launch: the moment on the powertrain (``engine_m``, N*m, counter-clockwise) ramps from 0
+    to ``torque`` over ``ramp`` (s) from ``start`` (s), then holds."""
+
+    torque: float
+    ramp: float
+    start: float = DEFAULT_START
+    kind = "launch"
+
+    def __post_init__(self):
+        _checked(self, "launch")
+
+    def signals(self, t, ctx):
+        t = np.asarray(t, float)
+        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+        s = (t - self.start) / self.ramp
+        u[..., ctx.column("engine_m")] = self.torque * np.clip(s, 0.0, 1.0)
+        ud[..., ctx.column("engine_m")] = np.where((s >= 0) & (s < 1), self.torque / self.ramp, 0.0)
+        return u, ud
+
+    def breakpoints(self, ctx):
+        return [self.start, self.start + self.ramp]
+
+    def end(self, ctx):
+        return self.start + self.ramp
+
+    def describe(self):
+        return f"launch: engine_m to {self.torque:g} N*m over {self.ramp:g} s from {self.start:g} s"
+
+
+@dataclass(frozen=True)
+class Reversal(LoadCase):
+    """A torque reversal: the moment on the powertrain (``engine_m``, N*m) goes from ``drive``
+    (held before, the bike at its static equilibrium under it) to ``overrun`` in ``time`` (s)
+    from ``start`` (s)."""
+
+    drive: float
+    overrun: float
+    time: float
+    start: float = DEFAULT_START
+    kind = "reversal"
+
+    def __post_init__(self):
+        _checked(self, "reversal")
+
+    def signals(self, t, ctx):
+        t = np.asarray(t, float)
+        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+        s = (t - self.start) / self.time
+        rate = (self.overrun - self.drive) / self.time
+        u[..., ctx.column("engine_m")] = self.drive + (self.overrun - self.drive) * np.clip(s, 0.0, 1.0)
+        ud[..., ctx.column("engine_m")] = np.where((s >= 0) & (s < 1), rate, 0.0)
+        return u, ud
+
+    def breakpoints(self, ctx):
+        return [self.start, self.start + self.time]
+
+    def end(self, ctx):
+        return self.start + self.time
+
+    def preload(self, ctx):
+        u = np.zeros(len(ctx.inputs))
+        u[ctx.column("engine_m")] = self.drive
+        return u
+
+    def describe(self):
+        return (f"torque reversal: engine_m {self.drive:g} N*m to {self.overrun:g} N*m in {self.time:g} s "
+                f"from {self.start:g} s")
+
+
+@dataclass(frozen=True)
+class _EngineSpeedEvent(LoadCase):
+    """The engine's shaking orders (:func:`isoride.analysis.engine.shaking_orders`) while the
+    crank speed changes linearly; quasi-steady: the forces of the crank's angular acceleration
+    are left out (they are of relative size w'/w^2)."""
+
+    def _rpm(self, ctx) -> float:
+        if self.rpm is not None:
+            return self.rpm
+        if ctx.idle_rpm is None:
+            raise InputError(f"a {self.kind} needs the config's [engine] table (or an rpm)")
+        return ctx.idle_rpm
+
+    def _speed_angle(self, t, w0):
+        raise NotImplementedError
+
+    def signals(self, t, ctx):
+        if ctx.engine_orders is None:
+            raise InputError(f"a {self.kind} needs the config's [engine] table (see docs/engine.md)")
+        t = np.asarray(t, float)
+        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+        orders, amp = ctx.engine_orders
+        w, phi = self._speed_angle(t, 2 * np.pi * self._rpm(ctx) / 60)
+        phase = np.exp(1j * np.multiply.outer(phi, orders))                    # (..., k)
+        force = np.real((w**2)[..., None] * (phase @ amp))                     # (..., 3)
+        for j, name in enumerate(("engine_fx", "engine_fy", "engine_m")):
+            u[..., ctx.column(name)] = force[..., j]
+        return u, ud
+
+    def breakpoints(self, ctx):
+        return [self.start, self.start + self.time]
+
+    def end(self, ctx):
+        return self.start + self.time
+
+    def time_scale(self, ctx):
+        if ctx.engine_orders is None:
+            return math.inf
+        orders = ctx.engine_orders[0]
+        return 1.0 / (max(float(np.max(orders)), 1.0) * self._rpm(ctx) / 60)
+
+
+@dataclass(frozen=True)
+class RunDown(_EngineSpeedEvent):
+    """A run-down: the engine at ``rpm`` (default: the config's idle) until ``start`` (s), in its
+    periodic steady state, then its speed falls linearly to zero in ``time`` (s)."""
+
+    time: float
+    rpm: float | None = None
+    start: float = DEFAULT_START
+    kind = "rundown"
+
+    def __post_init__(self):
+        _checked(self, "rundown")
+
+    def _speed_angle(self, t, w0):
+        tau = np.clip(t - self.start, 0.0, self.time)
+        w = np.where(t < self.start, w0, w0 * (1 - tau / self.time))
+        phi = w0 * np.minimum(t, self.start) + w0 * (tau - tau**2 / (2 * self.time))
+        return w, phi
+
+    def running(self, ctx):
+        if ctx.engine_orders is None:
+            raise InputError("a rundown needs the config's [engine] table (see docs/engine.md)")
+        orders, amp = ctx.engine_orders
+        full = np.zeros((orders.size, len(ctx.inputs)), complex)
+        for j, name in enumerate(("engine_fx", "engine_fy", "engine_m")):
+            full[:, ctx.column(name)] = amp[:, j]
+        return [(2 * np.pi * self._rpm(ctx) / 60, orders, full)]
+
+    def describe(self):
+        rpm = "idle" if self.rpm is None else f"{self.rpm:g} rpm"
+        return f"run-down: engine orders from {rpm} to rest in {self.time:g} s from {self.start:g} s"
+
+
+@dataclass(frozen=True)
+class RunUp(_EngineSpeedEvent):
+    """A run-up: the engine at rest until ``start`` (s), then its speed rises linearly to ``rpm``
+    (default: the config's idle) in ``time`` (s), and holds."""
+
+    time: float
+    rpm: float | None = None
+    start: float = DEFAULT_START
+    kind = "runup"
+
+    def __post_init__(self):
+        _checked(self, "runup")
+
+    def _speed_angle(self, t, w0):
+        tau = np.clip(t - self.start, 0.0, None)
+        ramp = np.minimum(tau, self.time)
+        w = w0 * ramp / self.time
+        phi = w0 * ramp**2 / (2 * self.time) + w0 * (tau - ramp)
+        return w, phi
+
+    def describe(self):
+        rpm = "idle" if self.rpm is None else f"{self.rpm:g} rpm"
+        return f"run-up: engine orders from rest to {rpm} in {self.time:g} s from {self.start:g} s"
+
+
+@dataclass(frozen=True)
+class Combined(LoadCase):
+    """Several load cases at once (a bump during a launch): their inputs add."""
+
+    cases: tuple
+    kind = "combined"
+
+    def __post_init__(self):
+        flat = []
+        for c in self.cases:
+            if not isinstance(c, LoadCase):
+                raise InputError(f"a combined load case takes load cases, got {c!r}")
+            flat.extend(c.parts())
+        if not flat:
+            raise InputError("a combined load case needs at least one load case")
+        object.__setattr__(self, "cases", tuple(flat))
+
+    def parts(self):
+        return self.cases
+
+    def signals(self, t, ctx):
+        u, ud = self.cases[0].signals(t, ctx)
+        for c in self.cases[1:]:
+            du, dud = c.signals(t, ctx)
+            u, ud = u + du, ud + dud
+        return u, ud
+
+    def breakpoints(self, ctx):
+        return sorted({b for c in self.cases for b in c.breakpoints(ctx)})
+
+    def end(self, ctx):
+        return max(c.end(ctx) for c in self.cases)
+
+    def time_scale(self, ctx):
+        return min(c.time_scale(ctx) for c in self.cases)
+
+    def preload(self, ctx):
+        return sum(c.preload(ctx) for c in self.cases)
+
+    def running(self, ctx):
+        return [r for c in self.cases for r in c.running(ctx)]
+
+    def describe(self):
+        return " + ".join(c.describe() for c in self.cases)
+
+
+_CLASSES = {"bump": Bump, "pothole": Pothole, "launch": Launch, "reversal": Reversal, "rundown": RunDown,
+            "runup": RunUp}
+
+
+def case_from_fields(kind, values: dict, folder=None) -> LoadCase:
+    """A load case from SI ``values`` as :func:`isoride.core.contacts.read_case_fields` gives
+    them; a profile's file is read relative to ``folder``."""
+    if kind == "profile":
+        path = Path(values["file"])
+        if folder is not None and not path.is_absolute():
+            path = Path(folder) / path
+        return RoadProfile.from_csv(path, values["speed"], values["start"])
+    values = {k: (None if v == "idle" else v) for k, v in values.items()}
+    return _CLASSES[kind](**values)
+
+
+def load_case(model, case) -> LoadCase:
+    """``case`` as a LoadCase: one, a name of the config's ``[load_cases]``, or a list of those
+    (combined)."""
+    if isinstance(case, LoadCase):
+        return case
+    if isinstance(case, (list, tuple)):
+        if not case:
+            raise InputError("no load case given")
+        return Combined(tuple(load_case(model, c) for c in case))
+    if isinstance(case, str):
+        cases = load_cases_of(model.config)
+        if case not in cases:
+            known = ", ".join(cases) or "none"
+            raise InputError(f"no load case {case!r} in the config's [load_cases] (named there: {known}); "
+                             f"or give a load case such as isoride.analysis.events.Bump(...)")
+        spec = cases[case]
+        folder = Path(model.config.source).parent if model.config.source != "<config>" else None
+        try:
+            if spec.kind == "combine":
+                return Combined(tuple(case_from_fields(cases[p].kind, cases[p].values, folder) for p in spec.parts))
+            return case_from_fields(spec.kind, spec.values, folder)
+        except InputError as exc:
+            raise ConfigError(model.config.source, f"load_cases.{case}", str(exc)) from None
+    raise InputError(f"case must be a load case (isoride.analysis.events.Bump, Launch, ...), the name of one "
+                     f"in the config's [load_cases], or a list of those; got {case!r}")
+
+
+# --- contacts and the plant -------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class Contact:
+    """One contact on the deflection d = a q + b u: penetration pen = sign (d - offset); force
+    spring(pen) + damping pen' (``pens``, ``forces``: the spring's points from (0, 0), linear
+    between, the last slope beyond) while in contact. ``baseline``: its force is in the linear
+    model already (a tyre), and leaving contact removes it."""
+
+    name: str
+    a: np.ndarray
+    b: np.ndarray
+    sign: float
+    offset: float
+    pens: np.ndarray
+    forces: np.ndarray
+    damping: float = 0.0
+    baseline: bool = False
+
+    def __post_init__(self):
+        pens, forces = np.asarray(self.pens, float), np.asarray(self.forces, float)
+        object.__setattr__(self, "pens", pens)
+        object.__setattr__(self, "forces", forces)
+        object.__setattr__(self, "a", np.asarray(self.a, float))
+        object.__setattr__(self, "b", np.asarray(self.b, float))
+        object.__setattr__(self, "slopes", np.diff(forces) / np.diff(pens))
+
+    @property
+    def segments(self) -> int:
+        return self.pens.size - 1
+
+    def segment(self, pen) -> np.ndarray:
+        return np.clip(np.searchsorted(self.pens, pen, side="right") - 1, 0, self.segments - 1)
+
+    def spring(self, pen):
+        """The spring force at ``pen`` (any sign; linear extension of the first segment below 0)."""
+        j = self.segment(pen)
+        return self.forces[j] + self.slopes[j] * (pen - self.pens[j])
+
+    def potential(self, pen):
+        """The spring's energy at ``pen`` >= 0 (the integral of :meth:`spring` from 0), J."""
+        pen = np.asarray(pen, float)
+        j = self.segment(pen)
+        full = np.concatenate([[0.0], np.cumsum(0.5 * (self.forces[1:] + self.forces[:-1]) * np.diff(self.pens))])
+        d = pen - self.pens[j]
+        return full[j] + self.forces[j] * d + 0.5 * self.slopes[j] * d**2
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """M qdd + C qd + K q = Bk u + Bc u' + (contact forces): the linear model and its contacts."""
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Bk: np.ndarray
+    Bc: np.ndarray
+    contacts: tuple = ()
+
+    def __post_init__(self):
+        for key in ("M", "C", "K", "Bk", "Bc"):
+            object.__setattr__(self, key, np.asarray(getattr(self, key), float))
+        object.__setattr__(self, "contacts", tuple(self.contacts))
+        k, n, m = len(self.contacts), self.M.shape[0], self.Bk.shape[1]
+        rows = (np.array([c.a for c in self.contacts]).reshape(k, n),
+                np.array([c.b for c in self.contacts]).reshape(k, m),
+                np.array([c.sign for c in self.contacts], float), np.array([c.offset for c in self.contacts], float))
+        object.__setattr__(self, "rows", rows)
+
+    @property
+    def n(self) -> int:
+        return self.M.shape[0]
+
+
+class _Mode:
+    """The linear system while each contact is in a given state (segment index, -1 out of contact)."""
+
+    def __init__(self, plant: Plant, state: tuple):
+        n = plant.n
+        K, C, Bk, Bc = plant.K.copy(), plant.C.copy(), plant.Bk.copy(), plant.Bc.copy()
+        f0 = np.zeros(n)
+        for c, s in zip(plant.contacts, state):
+            factor = (0.0 if s >= 0 else -1.0) if c.baseline else (1.0 if s >= 0 else 0.0)
+            if factor == 0.0:
+                continue
+            j = max(s, 0)
+            k, cd = c.slopes[j], c.damping
+            intercept = c.forces[j] - k * c.pens[j]
+            K += factor * k * np.outer(c.a, c.a)
+            C += factor * cd * np.outer(c.a, c.a)
+            Bk -= factor * k * np.outer(c.a, c.b)
+            Bc -= factor * cd * np.outer(c.a, c.b)
+            f0 += factor * (k * c.offset - c.sign * intercept) * c.a
+        self.state, self.K, self.C, self.Bk, self.Bc, self.f0 = state, K, C, Bk, Bc, f0
+        self.Minv = np.linalg.inv(plant.M)
+        self.A = np.block([[np.zeros((n, n)), np.eye(n)], [-self.Minv @ K, -self.Minv @ C]])
+        self.Bm = np.vstack([np.zeros((n, n)), self.Minv])
+        self._steps = {}
+
+    def forcing(self, U, UD):
+        """Generalised-force coefficients (..., 4, n) of input coefficients U, UD (..., 4, m)."""
+        F = U @ self.Bk.T + UD @ self.Bc.T
+        F[..., 0, :] += self.f0
+        return F
+
+    def step(self, h):
+        """(Phi, G (4, 2n, n)) with x(h) = Phi x(0) + sum_j G_j F_j for the forcing sum_j F_j t^j / j!."""
+        key = float(h)
+        if key not in self._steps:
+            from scipy.linalg import expm
+
+            n2, n = self.A.shape[0], self.Minv.shape[0]
+            E = np.zeros((n2 + 4 * n, n2 + 4 * n))
+            E[:n2, :n2], E[:n2, n2:n2 + n] = self.A, self.Bm
+            for j in range(3):
+                E[n2 + j * n:n2 + (j + 1) * n, n2 + (j + 1) * n:n2 + (j + 2) * n] = np.eye(n)
+            X = expm(E * key)
+            G = np.stack([X[:n2, n2 + j * n:n2 + (j + 1) * n] for j in range(4)])
+            if len(self._steps) > 4096:
+                self._steps.clear()
+            self._steps[key] = (X[:n2, :n2], G)
+        return self._steps[key]
+
+    def dense(self, x0, F, tau):
+        """x(tau) from x0 under the forcing coefficients F (4, n), by one small exponential."""
+        from scipy.linalg import expm
+
+        n2 = self.A.shape[0]
+        E = np.zeros((n2 + 4, n2 + 4))
+        E[:n2, :n2] = self.A
+        E[:n2, n2:] = self.Bm @ F.T
+        E[n2 + 1, n2], E[n2 + 2, n2 + 1], E[n2 + 3, n2 + 2] = 1.0, 1.0, 1.0
+        z0 = np.concatenate([x0, [1.0, 0.0, 0.0, 0.0]])
+        return (expm(E * tau) @ z0)[:n2]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The integrated states: samples (t, x = (q, qd), inputs, contact states) and the changes of
+    contact state, with the energy balance over the whole record."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    ud: np.ndarray
+    states: np.ndarray          # (N, n_contacts): segment index, -1 out of contact (right limits)
+    events: tuple               # (t, contact index, old state, new state, penetration)
+    energy: dict
+
+
+def _poly(coef, tau):
+    """sum_j coef_j tau^j / j! for coef (..., 4, m) at tau (...,)."""
+    tau = np.asarray(tau, float)[..., None]
+    return coef[..., 0, :] + tau * coef[..., 1, :] + tau**2 / 2 * coef[..., 2, :] + tau**3 / 6 * coef[..., 3, :]
+
+
+def _fit(signals, t0, h):
+    """Cubic coefficients (S, 4, m) of u and u' over steps [t0, t0 + h] from four interior points."""
+    times = t0[:, None] + h[:, None] * _NODES[None, :]
+    u, ud = signals(times.ravel())
+    S, m = t0.size, u.shape[-1]
+    scale = (_FACT[None, :] / h[:, None] ** np.arange(4)[None, :])[..., None]          # (S, 4, 1)
+    U = np.einsum("jk,skm->sjm", _FIT, u.reshape(S, 4, m)) * scale
+    UD = np.einsum("jk,skm->sjm", _FIT, ud.reshape(S, 4, m)) * scale
+    return U, UD
+
+
+class _Watch:
+    """The event functions of the contacts in their current states: each (contact, function,
+    new state); an event happens where a function turns positive."""
+
+    def __init__(self, plant, state):
+        self.items = []
+        for i, (c, s) in enumerate(zip(plant.contacts, state)):
+            if s < 0:
+                self.items.append((i, "on", None))
+            else:
+                self.items.append((i, "off", None))
+                if s > 0:
+                    self.items.append((i, "down", s - 1))
+                if s < c.segments - 1:
+                    self.items.append((i, "up", s + 1))
+
+    @staticmethod
+    def value(c, what, seg, pen, pend):
+        if what in ("on", "off"):
+            g = np.minimum(pen, c.spring(pen) + c.damping * pend)
+            return g if what == "on" else -g
+        if what == "up":
+            return pen - c.pens[seg]
+        return c.pens[seg + 1] - pen
+
+    @staticmethod
+    def new_state(c, what, seg, pen):
+        if what == "on":
+            return int(c.segment(max(pen, 0.0)))
+        if what == "off":
+            return -1
+        return seg
+
+
+def _gap(plant, q, qd, u, ud):
+    """Penetrations and their rates (..., n_contacts)."""
+    A, B, sign, offset = plant.rows
+    return sign * (q @ A.T + u @ B.T - offset), sign * (qd @ A.T + ud @ B.T)
+
+
+def _static_state(plant, u0):
+    """The static equilibrium (q, state) under the constant inputs u0, contacts included (their
+    springs), by iterating the contact states; qd = 0."""
+    n = plant.n
+    state = tuple(0 if c.baseline else -1 for c in plant.contacts)
+    seen = set()
+    for _ in range(64):
+        mode = _Mode(plant, state)
+        q = np.linalg.solve(mode.K, mode.Bk @ u0 + mode.f0)
+        if not plant.contacts:
+            return q, state
+        pen, _ = _gap(plant, q, np.zeros(n), u0, np.zeros_like(u0))
+        new = tuple(int(c.segment(p)) if p > 0 else -1 for c, p in zip(plant.contacts, pen))
+        if new == state:
+            return q, state
+        if new in seen:
+            break
+        seen.add(state)
+        state = new
+    raise InputError("no static equilibrium was found with the contacts at the start of the load case "
+                     "(the preload leans on a contact whose state does not settle)")
+
+
+def _initial(plant, case, ctx):
+    """(x0, state0): the static equilibrium under the case's preload, plus the periodic steady
+    state of an engine already running (linear: contacts left out of the periodic part)."""
+    n = plant.n
+    u0 = case.preload(ctx)
+    q, state = _static_state(plant, u0)
+    qd = np.zeros(n)
+    for w, orders, amp in case.running(ctx):
+        for k, a in zip(orders, amp):
+            wk = k * w
+            Z = plant.K - wk**2 * plant.M + 1j * wk * plant.C
+            Q = np.linalg.solve(Z, plant.Bk @ (a * w**2))
+            q, qd = q + Q.real, qd + np.real(1j * wk * Q)
+    u, ud = case.signals(np.array([0.0]), ctx)
+    return np.concatenate([q, qd]), _states_at(plant, q, qd, u[0], ud[0])
+
+
+def _states_at(plant, q, qd, u, ud) -> tuple:
+    """Each contact's state where min(pen, force) says: in contact (its segment) or not (-1)."""
+    pen, pend = _gap(plant, q[None], qd[None], u[None], ud[None])
+    return tuple(int(c.segment(p)) if min(p, c.spring(p) + c.damping * pd) > 0 else -1
+                 for c, p, pd in zip(plant.contacts, pen[0], pend[0]))
+
+
+def _locate(fun, lo, hi, f_lo, f_hi, tol):
+    """(lo, hi) bracketing the first turn of ``fun`` positive, f(lo) <= 0 < f(hi), hi - lo about
+    ``tol`` (Brent's method, then the bracket's positive end)."""
+    from scipy.optimize import brentq
+
+    if f_lo == 0:
+        return lo, lo if f_hi <= 0 else hi
+    r = brentq(fun, lo, hi, xtol=tol, rtol=4 * np.finfo(float).eps, maxiter=200)
+    if fun(r) > 0:
+        return max(lo, r - tol), r
+    step = tol
+    while True:
+        b = min(hi, r + step)
+        if b >= hi or fun(b) > 0:
+            return r, b
+        step *= 2
+
+
+def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: int = MAX_EVENTS,
+              energy: bool = True) -> Trajectory:
+    """Integrate the plant with its contacts over the sample ``times`` (increasing, from the
+    start; every kink of the inputs must be one of them).
+
+    Parameters
+    ----------
+    plant : Plant
+    signals : callable
+        ``signals(t) -> (u, u')``, each (len(t), m): the inputs at the times t.
+    times : array_like
+        The sample times, s: each step ends on one, and every contact change adds a sample.
+    x0 : array_like, shape (2 n,), optional
+        The state (q, qd) at ``times[0]``; default rest.
+    state0 : tuple, optional
+        Each contact's state at the start (segment, -1 out of contact); default from x0.
+    max_events : int
+        More changes of contact state than this is an InputError (chattering contacts).
+    energy : bool
+        Whether to compute the energy balance (``Trajectory.energy``; ``{}`` without).
+    """
+    times = np.asarray(times, float)
+    n = plant.n
+    x = np.zeros(2 * n) if x0 is None else np.asarray(x0, float).copy()
+    contacts = plant.contacts
+    if state0 is None:
+        u, ud = signals(times[:1])
+        state0 = _states_at(plant, x[:n], x[n:], u[0], ud[0])
+    state = tuple(state0)
+    modes = {}
+
+    def mode_of(s):
+        if s not in modes:
+            modes[s] = _Mode(plant, s)
+        return modes[s]
+
+    out_t, out_x, out_s = [times[0]], [x.copy()], [state]
+    steps = []            # (mode state, t0, h, x0, U, UD) for the energy quadrature
+    events = []
+    t = float(times[0])
+    i = 1                 # the next sample time
+    tol_t = 8 * np.finfo(float).eps * max(1.0, float(abs(times[-1])))
+    chunk = 16
+    nominal = float(np.median(np.diff(times))) if times.size > 1 else 0.0
+    while i < times.size:
+        mode = mode_of(state)
+        stop = min(i + chunk, times.size)
+        ends = times[i:stop]
+        t0 = np.concatenate([[t], ends[:-1]])
+        h = ends - t0
+        h = np.where(np.abs(h - nominal) <= 1e-9 * nominal, nominal, h)      # one exponential per uniform step
+        U, UD = _fit(signals, t0, h)
+        F = mode.forcing(U, UD)
+        S = h.size
+        X = np.empty((S + 1, 2 * n))
+        X[0] = x
+        drive = np.empty((S, 2 * n))
+        phis = [None] * S
+        for hk in np.unique(h):
+            ks = np.flatnonzero(h == hk)
+            Phi, G = mode.step(hk)
+            drive[ks] = np.einsum("jab,sjb->sa", G, F[ks])
+            for k in ks:
+                phis[k] = Phi
+        for k in range(S):
+            X[k + 1] = phis[k] @ X[k] + drive[k]
+        first, hit = S, None
+        if contacts:
+            watch = _Watch(plant, state)
+            flagged = []
+            u_end, ud_end = _poly(U, h), _poly(UD, h)
+            u_beg, ud_beg = U[:, 0, :], UD[:, 0, :]
+            pen1, pend1 = _gap(plant, X[1:, :n], X[1:, n:], u_end, ud_end)
+            pen0, pend0 = _gap(plant, X[:-1, :n], X[:-1, n:], u_beg, ud_beg)
+            for item in watch.items:
+                ci, what, seg = item
+                c = contacts[ci]
+                v1 = _Watch.value(c, what, seg, pen1[:, ci], pend1[:, ci])
+                v0 = _Watch.value(c, what, seg, pen0[:, ci], pend0[:, ci])
+                bad = np.flatnonzero((v1 > 0) | (v0 > 0))
+                k = int(bad[0]) if bad.size else S
+                if what == "on":                      # a contact grazed within a step
+                    k = min(k, _grazed(pen0[:k, ci], pen1[:k, ci], pend0[:k, ci] * h[:k], pend1[:k, ci] * h[:k]))
+                flagged.append((k, item))
+                first = min(first, k)
+            if first < S:
+                items = [item for k, item in flagged if k == first]
+                hit = _event_in_step(plant, mode, items, X[first], F[first], U[first], UD[first], h[first], tol_t)
+        # Accept the steps before the event.
+        for k in range(first):
+            steps.append((state, t0[k], h[k], X[k], U[k], UD[k]))
+        out_t.extend(ends[:first])
+        out_x.extend(X[1:first + 1])
+        out_s.extend([state] * first)
+        if first == S:
+            t, x, i = float(ends[-1]), X[-1].copy(), stop
+            chunk = min(2 * chunk, _CHUNK)
+            continue
+        chunk = 16
+        if hit is None:                               # a graze that does not reach contact
+            steps.append((state, t0[first], h[first], X[first], U[first], UD[first]))
+            out_t.append(ends[first])
+            out_x.append(X[first + 1])
+            out_s.append(state)
+            t, x, i = float(ends[first]), X[first + 1].copy(), i + first + 1
+            continue
+        tau, x_hit, changes = hit
+        if tau > 0:
+            steps.append((state, t0[first], tau, X[first], U[first], UD[first]))
+        new = list(state)
+        for ci, s, pen in changes:
+            events.append((t0[first] + tau, ci, state[ci], s, pen))
+            new[ci] = s
+        if len(events) > max_events:
+            raise InputError(f"more than {max_events} changes of contact state: the contacts chatter "
+                             "(a stiff contact with little damping on a light body?)")
+        state, t, x = tuple(new), float(t0[first] + tau), x_hit
+        i = i + first
+        if times[i] - t <= tol_t:                     # the event is on a sample: that sample is it
+            i += 1
+        if out_t[-1] == t:                            # the sample there is the right limit
+            out_x[-1], out_s[-1] = x.copy(), state
+        else:
+            out_t.append(t)
+            out_x.append(x.copy())
+            out_s.append(state)
+    t_out = np.array(out_t)
+    u, ud = signals(t_out)
+    traj_energy = _energy(plant, mode_of, steps, events, np.array(out_x), tuple(out_s), u) if energy else {}
+    return Trajectory(t_out, np.array(out_x), u, ud,
+                      np.array(out_s, dtype=int).reshape(len(out_s), len(contacts)), tuple(events), traj_energy)
+
+
+def _grazed(p0, p1, m0, m1) -> int:
+    """The first step whose penetration's cubic Hermite (ends p0, p1 <= 0, end slopes m0, m1 per
+    step) rises near 0 inside; the number of steps where none does."""
+    cand = np.flatnonzero((m0 > 0) & (m1 < 0) & (p0 <= 0) & (p1 <= 0))
+    for k in cand:
+        a = 2 * p0[k] - 2 * p1[k] + m0[k] + m1[k]
+        b = -3 * p0[k] + 3 * p1[k] - 2 * m0[k] - m1[k]
+        roots = np.roots([3 * a, 2 * b, m0[k]]) if abs(a) > 0 or abs(b) > 0 else np.array([])
+        s = roots[np.isreal(roots)].real
+        s = s[(s > 0) & (s < 1)]
+        peak = max([a * r**3 + b * r**2 + m0[k] * r + p0[k] for r in s], default=-np.inf)
+        if peak > -0.05 * max(abs(p0[k]), abs(p1[k])):
+            return int(k)
+    return p0.size
+
+
+def _event_in_step(plant, mode, items, x0, F, U, UD, h, tol):
+    """The earliest change of contact state within a step: (tau, x(tau), [(contact, new state,
+    penetration)]), or None where a graze stays clear of contact."""
+    from scipy.optimize import minimize_scalar
+
+    n = plant.n
+    contacts = plant.contacts
+    cache = {}
+
+    def state_at(tau):
+        if tau not in cache:
+            cache[tau] = mode.dense(x0, F, tau) if tau > 0 else x0
+        return cache[tau]
+
+    def gap_at(tau):
+        xs = state_at(tau)
+        u, ud = _poly(U, tau), _poly(UD, tau)
+        pen, pend = _gap(plant, xs[None, :n], xs[None, n:], u[None], ud[None])
+        return pen[0], pend[0]
+
+    best = None
+    for ci, what, seg in items:
+        c = contacts[ci]
+        fun = lambda tau: float(_Watch.value(c, what, seg, *[g[ci] for g in gap_at(tau)]))  # noqa: E731
+        f0, f1 = fun(0.0), fun(h)
+        if f0 > 0:
+            lo, hi = 0.0, 0.0
+        elif f1 > 0:
+            lo, hi = _locate(fun, 0.0, h, f0, f1, tol)
+        elif what == "on":                            # both ends clear: a graze reaching in?
+            r = minimize_scalar(lambda tau: -gap_at(tau)[0][ci], bounds=(0.0, h), method="bounded",
+                                options={"xatol": tol})
+            if not fun(r.x) > 0:
+                continue
+            lo, hi = _locate(fun, 0.0, r.x, f0, fun(r.x), tol)
+        else:
+            continue
+        if best is None or hi < best[0] - tol:
+            best = (hi, [(ci, what, seg)])
+        elif abs(hi - best[0]) <= tol:
+            best[1].append((ci, what, seg))
+    if best is None:
+        return None
+    tau = best[0]
+    pen, _ = gap_at(tau)
+    changes = {}
+    for ci, what, seg in best[1]:
+        changes[ci] = (ci, _Watch.new_state(contacts[ci], what, seg, float(pen[ci])), float(pen[ci]))
+    return tau, state_at(tau).copy(), [changes[ci] for ci in sorted(changes)]
+
+
+def _energy(plant, mode_of, steps, events, X, states, u):
+    """The energy balance (J): input work (through the input maps, and the inputs' share of
+    contact forces), lift-off work (of the tyre forces removed in the air), and the changes of
+    kinetic and potential energy, with the energy dissipated (linear dampers, contact dampers,
+    and the spring energy a contact held when its force fell to zero)."""
+    n = plant.n
+    contacts = plant.contacts
+    work = {"input": 0.0, "lift_off": 0.0, "dissipated": 0.0}
+    groups = {}
+    for k, (s, t0, h, x0, U, UD) in enumerate(steps):
+        groups.setdefault((s, float(h)), []).append(k)
+    for (s, h), ks in groups.items():
+        mode = mode_of(s)
+        x0 = np.array([steps[k][3] for k in ks])
+        U = np.array([steps[k][4] for k in ks])
+        UD = np.array([steps[k][5] for k in ks])
+        F = mode.forcing(U, UD)
+        for xi, wi in zip(_GAUSS_X, _GAUSS_W):
+            tau = h * xi
+            Phi, G = mode.step(tau)
+            xs = x0 @ Phi.T + np.einsum("jab,sjb->sa", G, F)
+            q, qd = xs[:, :n], xs[:, n:]
+            un, udn = _poly(U, tau), _poly(UD, tau)
+            power = np.einsum("si,si->s", qd, un @ plant.Bk.T + udn @ plant.Bc.T)
+            work["input"] += wi * h * power.sum()
+            work["dissipated"] += wi * h * np.einsum("si,ij,sj->s", qd, plant.C, qd).sum()
+            if contacts:
+                pen, pend = _gap(plant, q, qd, un, udn)
+                for ci, c in enumerate(contacts):
+                    active = s[ci] >= 0
+                    if c.baseline and not active:         # the removed force's work on the DOFs
+                        force = c.spring(pen[:, ci]) + c.damping * pend[:, ci]
+                        work["lift_off"] += wi * h * np.sum(c.sign * force * (qd @ c.a))
+                    elif active and not c.baseline:
+                        force = c.spring(pen[:, ci]) + c.damping * pend[:, ci]
+                        work["dissipated"] += wi * h * np.sum(c.damping * pend[:, ci] ** 2)
+                        work["input"] += wi * h * np.sum(c.sign * force * (udn @ c.b))
+    # A contact released while its spring still held energy (its force fell to zero first), or
+    # landing inside its clearance's spring: that energy leaves (or joins) the stored energy.
+    for t, ci, old, new, pen in events:
+        c = contacts[ci]
+        if c.baseline or (old >= 0) == (new >= 0):
+            continue
+        held = float(c.potential(max(pen, 0.0)))
+        work["dissipated"] += held if old >= 0 else -held
+
+    def stored(x, s, uu):
+        q, qd = x[:n], x[n:]
+        e_kin = 0.5 * qd @ plant.M @ qd
+        e_pot = 0.5 * q @ plant.K @ q
+        if contacts:
+            pen, _ = _gap(plant, q[None], qd[None], uu[None], np.zeros_like(uu)[None])
+            e_pot += sum(float(c.potential(max(pen[0, ci], 0.0))) for ci, c in enumerate(contacts)
+                         if s[ci] >= 0 and not c.baseline)
+        return e_kin, e_pot
+    k0, v0 = stored(X[0], states[0], u[0])
+    k1, v1 = stored(X[-1], states[-1], u[-1])
+    out = {"input": work["input"], "lift_off": work["lift_off"], "kinetic": k1 - k0, "potential": v1 - v0,
+           "dissipated": work["dissipated"]}
+    out["residual"] = out["input"] + out["lift_off"] - out["kinetic"] - out["potential"] - out["dissipated"]
+    return out
+
+
+# --- the model's contacts -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Setup:
+    """A model's plant at one parameter set, with what the results need: the output matrices,
+    the static tyre loads and isolator deflections, and each contact's element."""
+
+    plant: Plant
+    outputs: tuple          # Signal (name, unit, description)
+    maps: tuple             # Cq, Cv, Ca, Du, Dud
+    inputs: tuple           # input names
+    static_tyres: np.ndarray
+    static_isolators: np.ndarray
+    elements: tuple         # per contact: (kind, name, axis or side, sign)
+    isolators: tuple        # (index, name, angle)
+    frame_rotation: int | None
+    dofs: tuple
+    dof_units: tuple
+
+
+def _setup(model, p, spec: ContactSpec) -> _Setup:
+    from .static import static
+    from .transfer import signal_matrices
+
+    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = signal_matrices(model, p)
+    signals = tuple(model.outputs)
+    names = [s.name for s in signals]
+    inputs = tuple(s.name for s in model.inputs)
+    m = len(inputs)
+    st = static(model, params=p)
+    contacts, elements = [], []
+    values = dict(zip(model.parameter_names, p))
+    n_iso = model.topology.n_isolators
+    iso_names = tuple(model.config.isolator_names) or tuple(f"iso{i}" for i in range(1, n_iso + 1))
+    for sn in spec.snubbers:
+        if not 1 <= sn.index <= n_iso:
+            raise InputError(f"a snubber on isolator {sn.index}: the model has {n_iso} isolators")
+        row = names.index(f"iso{sn.index}_d{sn.axis}")
+        if np.any(Cv[row]) or np.any(Ca[row]) or np.any(Du[row]) or np.any(Dud[row]):
+            raise InputError(f"isolator {sn.index}'s deflection is not a map of the displacements alone")
+        pens, forces = sn.law.points()
+        for sign, offset, side in ((1.0, sn.upper, "+"), (-1.0, sn.lower, "-")):
+            contacts.append(Contact(f"snubber {sn.isolator} {sn.axis}{side}", Cq[row], np.zeros(m), sign, offset,
+                                    pens, forces, sn.law.damping))
+            elements.append(("snubber", sn.index, sn.axis, sign))
+    for bs in spec.bump_stops:
+        row = names.index(f"susp_{bs.wheel}")
+        sign, offset = (1.0, bs.travel) if bs.side == "compression" else (-1.0, -bs.travel)
+        pens, forces = bs.law.points()
+        contacts.append(Contact(f"bump stop {bs.wheel} {bs.side}", Cq[row], np.zeros(m), sign, offset, pens, forces,
+                                bs.law.damping))
+        elements.append(("bump_stop", bs.wheel, bs.side, sign))
+    if spec.tyre_lift_off:
+        for k, wheel in enumerate(("front", "rear")):
+            row, j = names.index(f"tyre_{wheel}"), inputs.index(f"road_{wheel}")
+            kt, ct = Du[row, j], Dud[row, j]
+            a = Cq[row] / kt
+            if not (kt > 0 and np.allclose(Cv[row], ct * a, rtol=1e-12, atol=1e-12 * abs(ct))):
+                raise InputError(f"the {wheel} tyre's load is not a spring and damper on the road input")
+            if not st.tyre_load[k] > 0:
+                raise InputError(f"the {wheel} tyre carries no static load ({st.tyre_load[k]:g} N): the bike "
+                                 "does not stand on it")
+            b = np.zeros(m)
+            b[j] = 1.0
+            contacts.append(Contact(f"tyre {wheel}", a, b, 1.0, -st.tyre_load[k] / kt, (0.0, 1.0), (0.0, kt), ct,
+                                    baseline=True))
+            elements.append(("tyre", wheel, None, 1.0))
+    frame = model.topology.mechanism.body(FRAME)
+    rotation = next((model.dofs.index(d.name) for d in frame.dofs if d.motion == "rotation"), None)
+    isolators = tuple((i, iso_names[i - 1], float(values.get(f"iso{i}_angle", 0.0))) for i in range(1, n_iso + 1))
+    return _Setup(Plant(M, C, K, Bk, Bc, tuple(contacts)), signals, (Cq, Cv, Ca, Du, Dud), inputs, st.tyre_load,
+                  st.isolator_deflection, tuple(elements), isolators, rotation, tuple(model.dofs),
+                  tuple(model.dof_units))
+
+
+def _context(model, p, inputs) -> _Context:
+    wheelbase = float(p[model.parameter_names.index("p")])
+    raw = getattr(model.config, "raw", None) or {}
+    if "engine" not in raw:
+        return _Context(wheelbase, inputs)
+    from .engine import shaking_orders
+
+    spec = model.engine
+    return _Context(wheelbase, inputs, shaking_orders(spec), spec.idle_rpm)
+
+
+def _highest_hz(plant) -> float:
+    lam = np.linalg.eigvals(np.linalg.solve(plant.M, plant.K)).real
+    return float(np.sqrt(max(lam.max(), 0.0)) / (2 * np.pi))
+
+
+def _times(duration, steps, breakpoints):
+    """``steps`` uniform steps from 0 to ``duration``, and the inputs' kinks."""
+    grid = np.linspace(0.0, duration, steps + 1)
+    dt = duration / steps
+    kinks = np.sort(np.array([b for b in breakpoints if 0 < b < duration], float))
+    if kinks.size:
+        kinks = kinks[np.concatenate([[True], np.diff(kinks) > 1e-9 * dt])]
+        near = np.abs(grid[:, None] - kinks[None, :]).min(axis=1) <= 1e-9 * dt
+        grid = np.union1d(grid[~near | (grid == 0)], kinks)
+    return grid
+
+
+@dataclass(frozen=True)
+class ContactEvent:
+    """A change of contact state: ``what`` is "contact", "release", "lift-off", "landing",
+    "stiffer" or "softer" (a force table's next or previous segment)."""
+
+    t: float
+    element: str
+    what: str
+
+
+@dataclass(frozen=True)
+class MountEnvelope:
+    """One mount's deflection along its own axes (from the ride position, m): the least and
+    largest of each axis, the largest in any direction, the snubber clearance of each axis
+    ((negative, positive), None without one) and the static deflection under gravity."""
+
+    name: str
+    index: int
+    minimum: tuple
+    maximum: tuple
+    largest: float
+    clearance: tuple
+    static: tuple
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "isolator": f"iso{self.index}", "min": list(self.minimum), "max": list(self.maximum),
+                "largest": self.largest, "clearance": [None if c is None else list(c) for c in self.clearance],
+                "static": list(self.static)}
+
+
+@dataclass(frozen=True, eq=False)
+class EventResult:
+    """Every named output against time under a load case, with the contacts' events.
+
+    ``outputs`` maps each name to its history (N,): the model's linear outputs evaluated on the
+    nonlinear motion (accelerations with the contact forces; ``tyre_front``/``tyre_rear`` the
+    tyres' actual dynamic loads where lift-off is on), and the contacts' own:
+    ``iso<i>_snubber_x``/``_y`` (the snubber's force on the frame along the isolator's axis),
+    ``iso<i>_total_fx``/``_fy`` and ``frame_total_fx``/``_fy``/``_m`` (isolators and snubbers),
+    ``bump_stop_front``/``_rear`` (positive in compression) and ``tyre_front_load``/``_rear_load``
+    (the total load, ground on tyre).
+    """
+
+    model: str
+    case: str
+    t: np.ndarray
+    names: tuple
+    units: tuple
+    values: np.ndarray           # (N, n_outputs)
+    dofs: tuple
+    dof_units: tuple
+    displacement: np.ndarray     # (N, n_dof): from the static equilibrium under gravity
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    input_names: tuple
+    inputs: np.ndarray           # (N, 5)
+    envelope: tuple              # MountEnvelope per isolator
+    peak_forces: dict
+    events: tuple                # ContactEvent
+    energy: dict
+    dt: float
+    contacts: tuple = ()         # the contacts' names
+
+    @property
+    def outputs(self):
+        return MappingProxyType({n: self.values[:, i] for i, n in enumerate(self.names)})
+
+    def output(self, name) -> np.ndarray:
+        if name not in self.names:
+            raise InputError(f"unknown output {name!r}; the event's outputs: {', '.join(self.names)}")
+        return self.values[:, self.names.index(name)]
+
+    @property
+    def largest_deflection(self) -> float:
+        """The largest deflection of any mount in any direction, m."""
+        return max((e.largest for e in self.envelope), default=0.0)
+
+    def to_dict(self) -> dict:
+        return {"model": self.model, "case": self.case, "t": self.t,
+                "outputs": {n: self.values[:, i] for i, n in enumerate(self.names)},
+                "inputs": {n: self.inputs[:, i] for i, n in enumerate(self.input_names)},
+                "envelope": [e.to_dict() for e in self.envelope], "peak_forces": self.peak_forces,
+                "events": [{"t": e.t, "element": e.element, "what": e.what} for e in self.events],
+                "energy": self.energy, "dt": self.dt,
+                "units": {"t": "s", "outputs": dict(zip(self.names, self.units)),
+                          "inputs": dict(zip(self.input_names, ("m", "m", "N", "N", "N*m"))),
+                          "envelope": {"min": "m", "max": "m", "largest": "m", "clearance": "m", "static": "m"},
+                          "peak_forces": _peak_units(self.peak_forces), "events": {"t": "s"},
+                          "energy": "J", "dt": "s"}}
+
+    def csv_rows(self):
+        from ..core.units import column
+
+        units = ("m", "m", "N", "N", "N*m")
+        header = [column("t", "s"), *(column(n, u) for n, u in zip(self.input_names, units)),
+                  *(column(n, u) for n, u in zip(self.names, self.units))]
+        return header, ([t, *u, *y] for t, u, y in zip(self.t, self.inputs, self.values))
+
+    def table(self) -> str:
+        lines = [f"{self.case} on {self.model}: 0 to {self.t[-1]:.4g} s ({self.t.size} samples, dt "
+                 f"{self.dt * 1e3:.3g} ms), {len(self.events)} contact changes"]
+        if self.envelope:
+            lines.append("  mount deflection from the ride position (mm): min, max per own axis [clearance]; "
+                         "largest in any direction; peak force through the mount")
+        for e in self.envelope:
+            axes = []
+            for k, axis in enumerate("xy"):
+                gap = e.clearance[k]
+                clear = f" [{gap[0] * 1e3:g}, {gap[1] * 1e3:g}]" if gap is not None else ""
+                axes.append(f"{axis} {e.minimum[k] * 1e3:8.3f} {e.maximum[k] * 1e3:8.3f}{clear}")
+            lines.append(f"  {e.name:<10} {';  '.join(axes)};  largest {e.largest * 1e3:.3f} mm;  "
+                         f"{self.peak_forces['mounts'][e.name]:.4g} N")
+        for what, label in (("snubbers", "snubber"), ("bump_stops", "bump stop")):
+            for name, f in self.peak_forces.get(what, {}).items():
+                lines.append(f"  {label} {name}: peak {f:.4g} N")
+        frame = self.peak_forces.get("frame")
+        if frame:
+            lines.append(f"  frame: peak force {frame['force']:.4g} N, peak moment {frame['moment']:.4g} N*m")
+        for wheel, tyre in self.peak_forces.get("tyres", {}).items():
+            lines.append(f"  tyre {wheel}: load {tyre['min']:.4g} N to {tyre['max']:.4g} N, "
+                         f"in the air {tyre['airborne'] * 1e3:.4g} ms")
+        e = self.energy
+        scale = max(abs(e["input"]) + abs(e["lift_off"]), 1e-300)
+        lines.append(f"  energy: input {e['input']:.5g} J, lift-off {e['lift_off']:.5g} J = "
+                     f"kinetic {e['kinetic']:.5g} J "
+                     f"+ potential {e['potential']:.5g} J + dissipated {e['dissipated']:.5g} J "
+                     f"(balance to {abs(e['residual']) / scale:.1e})")
+        return "\n".join(lines)
+
+    def plot(self, ax=None, outputs=None):
+        """Each mount's deflection along its own axes (mm) against time with its clearances
+        (dashed), one Axes per mount; or the ``outputs`` named, one Axes per output. One Axes
+        given draws every curve on it, labelled with name and unit. Returns the figure."""
+        from ..present.plots import _axes
+
+        if outputs is None:
+            groups = [(e.name, [(f"iso{e.index}_d{a}", e.clearance[k]) for k, a in enumerate("xy")])
+                      for e in self.envelope]
+            if not groups:
+                raise InputError("this model has no isolators: name the outputs to plot")
+        else:
+            names = [outputs] if isinstance(outputs, str) else list(outputs)
+            for n in names:
+                self.output(n)
+            groups = [(n, [(n, None)]) for n in names]
+        fig, axes, one_row = _axes(ax, len(groups), 1, per="mount" if outputs is None else "output",
+                                   sharex=True, figsize=(7.5, 2.4 * len(groups) + 0.8))
+        rows = [axes[0]] * len(groups) if one_row else list(axes)
+        for row, (title, curves) in zip(rows, groups):
+            a = row[0]
+            for name, gap in curves:
+                unit = self.units[self.names.index(name)]
+                k, shown = (1e3, "mm") if unit == "m" else (1.0, unit)
+                line, = a.plot(self.t, k * self.output(name), lw=1.0, label=f"{name} [{shown}]")
+                for g in gap or ():
+                    a.axhline(k * g, ls="--", lw=0.8, color=line.get_color())
+            if not one_row:
+                a.set_title(f"mount {title}: deflection, clearances dashed" if outputs is None else title, fontsize=10)
+                a.set_ylabel(f"deflection [{shown}]" if outputs is None else f"{title} [{shown}]")
+            a.legend(fontsize=8, loc="best")
+        rows[-1][0].set_xlabel("t [s]")
+        return fig
+
+
+def _peak_units(peaks) -> dict:
+    return {"mounts": "N", "snubbers": "N", "bump_stops": "N", "frame": {"force": "N", "moment": "N*m"},
+            "tyres": {wheel: {"min": "N", "max": "N", "airborne": "s"} for wheel in peaks.get("tyres", {})}}
+
+
+def _event_words(element, old, new):
+    kind = element[0]
+    if (old >= 0) != (new >= 0):
+        if kind == "tyre":
+            return "landing" if new >= 0 else "lift-off"
+        return "contact" if new >= 0 else "release"
+    return "stiffer" if new > old else "softer"
+
+
+def event(model, case, params=None, duration=None, dt=None, contacts=None) -> EventResult:
+    """The response to a load case with the config's snubbers, bump stops and tyre lift-off.
+
+    Parameters
+    ----------
+    model : Model
+    case : LoadCase, str or list
+        A load case (:class:`Bump`, :class:`Pothole`, :class:`RoadProfile`, :class:`Launch`,
+        :class:`Reversal`, :class:`RunDown`, :class:`RunUp`, :class:`Combined`), the name of one
+        in the config's ``[load_cases]``, or a list of those (combined: their inputs add).
+    params : array_like, shape (P,), optional
+        One parameter vector, SI; default: the config's.
+    duration : float, optional
+        Seconds from rest; default: until the inputs stop changing, and :data:`SETTLE` more.
+    dt : float, optional
+        Largest sample interval, s (the samples are uniform to ``duration``); default: a tenth
+        of the highest mode's period or a fiftieth of the input's shortest time scale, whichever
+        is less, and at most 1 ms. Each contact change and each kink of the inputs adds a sample.
+    contacts : ContactSpec, optional
+        The nonlinear elements (:func:`isoride.core.contacts.parse_contacts`); default: the config's.
+
+    Returns
+    -------
+    EventResult
+    """
+    lc = load_case(model, case)
+    p = model.check_params(params)
+    if p.ndim != 1:
+        raise InputError("event() takes one parameter vector (P,); loop over a batch (see excursions())")
+    spec = contacts_of(model.config) if contacts is None else contacts
+    if not isinstance(spec, ContactSpec):
+        raise InputError(f"contacts must be a ContactSpec (isoride.core.contacts.parse_contacts) or None, got {spec!r}")
+    return _event(model, lc, p, spec, duration, dt)
+
+
+def _event(model, lc, p, spec, duration=None, dt=None, energy=True) -> EventResult:
+    if not model.topology.isolated:                   # the rigid-mount twin: no mounts to snub
+        spec = dataclasses.replace(spec, snubbers=())
+    setup = _setup(model, p, spec)
+    ctx = _context(model, p, setup.inputs)
+    plant = setup.plant
+    end = lc.end(ctx)
+    duration = end + SETTLE if duration is None else check_number(duration, "duration", 1e-6, 3600.0, "s")
+    top = _highest_hz(plant)
+    if dt is None:
+        dt = min(0.1 / top if top > 0 else 1e-3, lc.time_scale(ctx) / 50, 1e-3)
+    else:
+        dt = check_number(dt, "dt", 1e-7, 1.0, "s")
+    if duration / dt > MAX_SAMPLES:
+        raise InputError(f"{duration / dt:.3g} samples of {dt:g} s over {duration:g} s: more than {MAX_SAMPLES}; "
+                         "give a larger dt or a shorter duration")
+    steps = max(int(math.ceil(duration / dt - 1e-9)), 1)           # uniform, at most dt apart
+    dt = duration / steps
+    check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
+    times = _times(duration, steps, lc.breakpoints(ctx))
+    x0, state0 = _initial(plant, lc, ctx)
+    traj = integrate(plant, lambda t: lc.signals(t, ctx), times, x0, state0, energy=energy)
+    return _result(model, setup, lc, traj, dt)
+
+
+def _result(model, setup, lc, traj, dt) -> EventResult:
+    plant = setup.plant
+    n = plant.n
+    q, qd = traj.x[:, :n], traj.x[:, n:]
+    u, ud = traj.u, traj.ud
+    qdd = np.empty_like(q)
+    keys, which = np.unique(traj.states.reshape(q.shape[0], -1), axis=0, return_inverse=True)
+    for j, key in enumerate(keys):
+        rows = which.ravel() == j
+        mode = _Mode(plant, tuple(int(s) for s in key))
+        rhs = u[rows] @ mode.Bk.T + ud[rows] @ mode.Bc.T + mode.f0 - q[rows] @ mode.K.T - qd[rows] @ mode.C.T
+        qdd[rows] = rhs @ mode.Minv.T
+    Cq, Cv, Ca, Du, Dud = setup.maps
+    Y = q @ Cq.T + qd @ Cv.T + qdd @ Ca.T + u @ Du.T + ud @ Dud.T
+    names = [s.name for s in setup.outputs]
+    units = [s.unit for s in setup.outputs]
+    N = traj.t.size
+    force = np.zeros((N, len(plant.contacts)))
+    if plant.contacts:
+        pen, pend = _gap(plant, q, qd, u, ud)
+        for ci, c in enumerate(plant.contacts):
+            s = c.spring(pen[:, ci]) + c.damping * pend[:, ci]
+            force[:, ci] = np.where(traj.states[:, ci] >= 0, np.maximum(s, 0.0), 0.0)
+    extra, extra_units = {}, {}
+    iso_dirs = {}
+    for i, name, angle in setup.isolators:
+        iso_dirs[i] = {"x": np.array([math.cos(angle), math.sin(angle)]),       # own axes in the frame's
+                       "y": np.array([-math.sin(angle), math.cos(angle)])}
+        for axis in "xy":
+            extra[f"iso{i}_snubber_{axis}"] = np.zeros(N)
+    frame_m_extra = np.zeros(N)
+    for ci, el in enumerate(setup.elements):
+        if el[0] == "snubber":
+            _, i, axis, sign = el
+            extra[f"iso{i}_snubber_{axis}"] += sign * force[:, ci]
+            if setup.frame_rotation is not None:
+                frame_m_extra -= sign * force[:, ci] * plant.contacts[ci].a[setup.frame_rotation]
+    frame = np.zeros((N, 2))
+    for i, name, angle in setup.isolators:
+        snub = (extra[f"iso{i}_snubber_x"][:, None] * iso_dirs[i]["x"]
+                + extra[f"iso{i}_snubber_y"][:, None] * iso_dirs[i]["y"])
+        total = np.stack([Y[:, names.index(f"iso{i}_fx")], Y[:, names.index(f"iso{i}_fy")]], -1) + snub
+        extra[f"iso{i}_total_fx"], extra[f"iso{i}_total_fy"] = total[:, 0], total[:, 1]
+        frame += snub
+    if "frame_fx" in names:
+        extra["frame_total_fx"] = Y[:, names.index("frame_fx")] + frame[:, 0]
+        extra["frame_total_fy"] = Y[:, names.index("frame_fy")] + frame[:, 1]
+        extra["frame_total_m"] = Y[:, names.index("frame_m")] + frame_m_extra
+    for wheel in ("front", "rear"):
+        extra[f"bump_stop_{wheel}"] = np.zeros(N)
+    for ci, el in enumerate(setup.elements):
+        if el[0] == "bump_stop":
+            extra[f"bump_stop_{el[1]}"] += el[3] * force[:, ci]
+    for k, wheel in enumerate(("front", "rear")):
+        row = names.index(f"tyre_{wheel}")
+        ci = next((ci for ci, el in enumerate(setup.elements) if el[:2] == ("tyre", wheel)), None)
+        if ci is not None:
+            Y[:, row] = force[:, ci] - setup.static_tyres[k]
+        extra[f"tyre_{wheel}_load"] = setup.static_tyres[k] + Y[:, row]
+    for key in extra:
+        extra_units[key] = "N*m" if key == "frame_total_m" else "N"
+    all_names = (*names, *extra)
+    values = np.concatenate([Y, np.stack(list(extra.values()), -1)], axis=1) if extra else Y
+    all_units = (*units, *extra_units.values())
+    col = {nm: k for k, nm in enumerate(all_names)}
+
+    spec_gaps = {}
+    for ci, el in enumerate(setup.elements):
+        if el[0] == "snubber":
+            gap = spec_gaps.setdefault((el[1], el[2]), [None, None])
+            gap[0 if el[3] < 0 else 1] = plant.contacts[ci].offset
+    envelope = []
+    peaks = {"mounts": {}, "snubbers": {}, "bump_stops": {}, "tyres": {}}
+    for i, name, angle in setup.isolators:
+        d = np.stack([values[:, col[f"iso{i}_dx"]], values[:, col[f"iso{i}_dy"]]], -1)
+        clearance = tuple(tuple(spec_gaps[(i, a)]) if (i, a) in spec_gaps else None for a in "xy")
+        envelope.append(MountEnvelope(name, i, tuple(map(float, d.min(0))), tuple(map(float, d.max(0))),
+                                      float(np.hypot(d[:, 0], d[:, 1]).max()), clearance,
+                                      tuple(map(float, setup.static_isolators[i - 1]))))
+        total = np.hypot(values[:, col[f"iso{i}_total_fx"]], values[:, col[f"iso{i}_total_fy"]])
+        peaks["mounts"][name] = float(total.max())
+    for ci, el in enumerate(setup.elements):
+        label = plant.contacts[ci].name.split(" ", 1 if el[0] == "snubber" else 2)[-1]
+        if el[0] == "snubber":
+            peaks["snubbers"][label] = float(force[:, ci].max())
+        elif el[0] == "bump_stop":
+            peaks["bump_stops"][f"{el[1]} {el[2]}"] = float(force[:, ci].max())
+    for k, wheel in enumerate(("front", "rear")):
+        load = values[:, col[f"tyre_{wheel}_load"]]
+        ci = next((ci for ci, el in enumerate(setup.elements) if el[:2] == ("tyre", wheel)), None)
+        air = 0.0
+        if ci is not None:
+            off = traj.states[:, ci] < 0
+            air = float(np.sum(np.diff(traj.t) * off[:-1]))
+        peaks["tyres"][wheel] = {"min": float(load.min()), "max": float(load.max()), "airborne": air}
+    if "frame_total_fx" in col:
+        frame_force = np.hypot(values[:, col["frame_total_fx"]], values[:, col["frame_total_fy"]])
+        peaks["frame"] = {"force": float(frame_force.max()),
+                          "moment": float(np.abs(values[:, col["frame_total_m"]]).max())}
+    events = tuple(ContactEvent(float(t), plant.contacts[ci].name, _event_words(setup.elements[ci], old, new))
+                   for t, ci, old, new, _ in traj.events)
+    return EventResult(model.name, lc.describe(), traj.t, all_names, all_units, values, setup.dofs, setup.dof_units,
+                       q, qd, qdd, setup.inputs, u, tuple(envelope), peaks, events,
+                       {k: float(v) for k, v in traj.energy.items()}, float(dt),
+                       tuple(c.name for c in plant.contacts))
+
+
+def excursions(model, cases, P, mount="all", axis="any") -> np.ndarray:
+    """The largest deflection (m) of ``mount`` (an isolator's name or ``iso<i>``, or "all") along
+    ``axis`` ("x", "y": the largest size either way; "any": in any direction) over the load
+    ``cases`` (names of the config's [load_cases] or load cases), for each parameter set of
+    ``P`` (B, P): (B,)."""
+    P = np.atleast_2d(model.check_params(P))
+    lcs = [load_case(model, c) for c in cases]
+    spec = contacts_of(model.config)
+    out = np.zeros(P.shape[0])
+    for b, p in enumerate(P):
+        for lc in lcs:
+            r = _event(model, lc, p, spec, energy=False)
+            for e in r.envelope:
+                if mount not in ("all", e.name, f"iso{e.index}"):
+                    continue
+                if axis == "any":
+                    value = e.largest
+                else:
+                    k = "xy".index(axis)
+                    value = max(abs(e.minimum[k]), abs(e.maximum[k]))
+                out[b] = max(out[b], value)
+    return out

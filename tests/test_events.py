@@ -1,0 +1,398 @@
+"""Large loads in time (isoride.analysis.events): the nonlinear integration against the linear
+time response below the clearances, a one-DOF oscillator between stops against its exact
+piecewise-harmonic motion, the energy balance, snubbers, tyre lift-off, the config's tables,
+the command line and the study quantity."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+import isoride
+from conftest import cli
+from test_output_units import check_units, read_csv
+from isoride.analysis.events import (Bump, Combined, Contact, Launch, Plant, Pothole, RoadProfile, integrate)
+from isoride.core.contacts import SPEED_RANGE, ContactSpec, parse_contacts
+from isoride.core.errors import ConfigError, InputError
+
+SNUBBED = """
+[model]
+extends = "kaul2019"
+name = "kaul2019 snubbed"
+
+[snubbers]
+front = { clearance = ["-4 mm", "4 mm"], stiffness = "2000 N/mm", damping = "500 N*s/m" }
+rear = { clearance = { y = ["-3 mm", "5 mm"] }, force = [["0 mm", "0 N"], ["1 mm", "900 N"], ["3 mm", "6000 N"]] }
+
+[bump_stops]
+front = { compression = "80 mm", extension = "20 mm", stiffness = "200 N/mm" }
+rear = { compression = "60 mm", stiffness = { compression = "300 N/mm" } }
+
+[load_cases]
+kerb = { kind = "bump", height = "50 mm", length = "0.4 m", speed = "10 m/s" }
+pull = { kind = "launch", torque = "400 N*m", ramp = "0.2 s" }
+kerb_pull = { combine = ["kerb", "pull"] }
+"""
+KERB = Bump(0.05, 0.4, 10.0)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return isoride.load("kaul2019")
+
+
+@pytest.fixture(scope="module")
+def snubbed_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("events") / "snubbed.toml"
+    path.write_text(SNUBBED)
+    return path
+
+
+@pytest.fixture(scope="module")
+def snubbed(snubbed_path):
+    return isoride.load(snubbed_path)
+
+
+@pytest.fixture(scope="module")
+def kerb(snubbed):
+    return snubbed.event("kerb")
+
+
+# --- the checks: linear below the clearances, the exact one-DOF motion, the energy balance -------------
+
+def test_below_the_clearances_the_event_is_the_linear_time_response(model):
+    """A piecewise-linear road whose kinks (front, and rear p/V later) lie on the sample grid:
+    time_response is exact for it, and so is the event's integration (matrix exponentials,
+    the inputs interpolated exactly), so the two differ by rounding alone: about N eps times the
+    exponentials' growth over N = 1500 steps, far below the 1e-9 of the peak asserted. No contact
+    is reached: snubbers 40 mm away, the tyres loaded throughout."""
+    spec = parse_contacts({"isolators": [{"name": "front"}, {"name": "rear"}],
+                           "snubbers": {"front": {"clearance": ["-40 mm", "40 mm"], "stiffness": "2000 N/mm"}}})
+    x = np.arange(0.0, 2.01, 0.05)                       # 5 ms apart at 10 m/s; p/V = 0.14 s
+    road = RoadProfile(x, 0.004 * np.sin(2 * np.pi * x / 0.8) * (x <= 1.6), 10.0, start=0.1)
+    dt = 1e-3
+    r = model.event(road, dt=dt, duration=1.5, contacts=spec)
+    t = np.arange(0.0, 1.5 + dt / 2, dt)
+    lin = model.time_response(t, road)
+    assert r.events == () and r.t.size == t.size
+    np.testing.assert_allclose(r.t, t, rtol=0, atol=1e-15)
+    for got, want in ((r.displacement, lin.displacement), (r.velocity, lin.velocity)):
+        assert np.all(np.abs(got - want) <= 1e-9 * np.abs(want).max(0))        # per DOF, of its peak
+    # Accelerations where the road's slope is defined on both sides (off its kinks).
+    kinks = np.concatenate([0.1 + x / 10, 0.1 + 0.14 + x / 10])
+    smooth = np.abs(t[:, None] - kinks[None, :]).min(1) > dt / 2
+    assert np.all(np.abs(r.acceleration[smooth] - lin.acceleration[smooth]) <= 1e-9 * np.abs(lin.acceleration).max(0))
+    assert abs(r.energy["residual"]) <= 1e-8 * abs(r.energy["input"])
+
+
+def _exact_oscillator(m, k, c, ks, cs, lower, upper, v0, t_end):
+    """The motion of m x'' + c x' + k x = contact force from x = 0, x' = v0, with stops at
+    ``lower`` < 0 < ``upper`` (stiffness ks, damping cs on the penetration, the force only
+    pushing): closed-form damped harmonics per phase, each change of phase found by Brent's
+    method on the closed form. Returns the phases [(t0, side, x0, v0)] and the change times."""
+    from scipy.optimize import brentq
+
+    def law(side):               # (k_eff, c_eff, constant force)
+        return {0: (k, c, 0.0), 1: (k + ks, c + cs, ks * upper), -1: (k + ks, c + cs, ks * lower)}[side]
+
+    def motion(side, x0, v0, s):
+        ke, ce, f = law(side)
+        w0 = math.sqrt(ke / m)
+        a = ce / (2 * m)
+        wd = math.sqrt(w0**2 - a**2)
+        xe = f / ke
+        y0 = x0 - xe
+        e, cw, sw = np.exp(-a * s), np.cos(wd * s), np.sin(wd * s)
+        return xe + e * (y0 * cw + (v0 + a * y0) / wd * sw), e * (v0 * cw - (a * v0 + w0**2 * y0) / wd * sw)
+
+    def gaps(x, v):              # min(penetration, trial force) past each stop
+        pen_up, pen_lo = x - upper, lower - x
+        return (np.minimum(pen_up, ks * pen_up + cs * v), np.minimum(pen_lo, ks * pen_lo - cs * v))
+
+    phases, changes, t, side, x0, vel = [], [], 0.0, 0, 0.0, v0
+    while t < t_end:
+        phases.append((t, side, x0, vel))
+        grid = np.linspace(0.0, t_end - t, int((t_end - t) * 4000) + 2)
+        xs, vs = motion(side, x0, vel, grid)
+        up, lo = gaps(xs, vs)
+        if side == 0:                        # the first sample past the start where a stop engages
+            hit = [(np.flatnonzero(g[1:] > 0) + 1, s) for g, s in ((up, 1), (lo, -1))]
+        else:                                # ... or where the contact lets go
+            g = up if side == 1 else lo
+            hit = [(np.flatnonzero(g[1:] <= 0) + 1, 0)]
+        hit = [(int(h[0]), s) for h, s in hit if h.size]
+        if not hit:
+            break
+        i, new = min(hit)
+        g_of = (lambda s_, sd=side, nw=new: gaps(*motion(sd, x0, vel, s_))[0 if (nw or sd) == 1 else 1])
+        sign = 1.0 if side == 0 else -1.0
+        s = brentq(lambda s_: sign * g_of(s_), grid[i - 1], grid[i], xtol=1e-15, rtol=8.9e-16)
+        x0, vel = (float(v) for v in motion(side, x0, vel, s))
+        t, side = t + s, new
+        changes.append(t)
+    return phases, changes
+
+
+def _oscillator_at(phases, m, k, c, ks, cs, lower, upper, t):
+    """x at the times ``t`` from the phases of :func:`_exact_oscillator`."""
+    starts = np.array([p[0] for p in phases])
+    out = np.empty_like(t)
+    for j, (t0, side, x0, v0) in enumerate(phases):
+        sel = (t >= t0) & ((t < starts[j + 1]) if j + 1 < len(phases) else True)
+        ke, ce, f = {0: (k, c, 0.0), 1: (k + ks, c + cs, ks * upper), -1: (k + ks, c + cs, ks * lower)}[side]
+        w0, a = math.sqrt(ke / m), ce / (2 * m)
+        wd, xe = math.sqrt(w0**2 - a**2), f / ke
+        s = t[sel] - t0
+        out[sel] = xe + np.exp(-a * s) * ((x0 - xe) * np.cos(wd * s) + (v0 + a * (x0 - xe)) / wd * np.sin(wd * s))
+    return out
+
+
+@pytest.mark.parametrize("lower,upper", [(-0.01, 0.01), (-0.005, 0.015)], ids=["symmetric", "asymmetric"])
+def test_a_one_dof_oscillator_between_stops_is_piecewise_harmonic(lower, upper):
+    """The same integrator on a one-DOF plant against the closed form: every contact and release
+    (the release where the damped contact force falls to zero, before the penetration does) and
+    the motion. Both are exact up to rounding and the location of each change (to 1e-15 s), so
+    1e-8 (of the largest deflection; of the period for the times) is a wide margin."""
+    m, k, c, ks, cs, v0 = 2.0, 800.0, 2.0, 2e4, 20.0, 0.6
+    law = dict(pens=(0.0, 1.0), forces=(0.0, ks), damping=cs)
+    stops = (Contact("upper", [1.0], [0.0], 1.0, upper, **law), Contact("lower", [1.0], [0.0], -1.0, lower, **law))
+    plant = Plant([[m]], [[c]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), stops)
+    t = np.arange(0.0, 1.5 + 5e-4, 1e-3)
+    zero = lambda tt: (np.zeros((np.size(tt), 1)), np.zeros((np.size(tt), 1)))  # noqa: E731
+    traj = integrate(plant, zero, t, x0=[0.0, v0])
+    phases, changes = _exact_oscillator(m, k, c, ks, cs, lower, upper, v0, t[-1])
+    period = 2 * np.pi / math.sqrt(k / m)
+    assert len(changes) >= 8 and len(traj.events) == len(changes)
+    np.testing.assert_allclose([e[0] for e in traj.events], changes, rtol=0, atol=1e-8 * period)
+    assert [e[3] >= 0 for e in traj.events] == [p[1] != 0 for p in phases[1:]]
+    want = _oscillator_at(phases, m, k, c, ks, cs, lower, upper, traj.t)
+    np.testing.assert_allclose(traj.x[:, 0], want, rtol=0, atol=1e-8 * np.abs(want).max())
+    released_inside = [e for e in traj.events if e[3] < 0 and e[4] > 0]
+    assert released_inside, "the damped contact force reaches zero before the penetration does"
+
+
+def test_a_contact_shorter_than_a_step_is_found():
+    """A stop 0.1 mm inside the free amplitude is touched for 7.8 ms: with steps of 10 and 23 ms
+    both samples around it lie clear, and the penetration's Hermite over the step finds it; the
+    contact and release times are those of 0.1 ms steps (each located to about 1e-15 s)."""
+    m, k, ks = 2.0, 800.0, 2e4
+    stop = Contact("upper", [1.0], [0.0], 1.0, 0.6 / math.sqrt(k / m) - 1e-4, (0.0, 1.0), (0.0, ks))
+    plant = Plant([[m]], [[0.0]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), (stop,))
+    zero = lambda tt: (np.zeros((np.size(tt), 1)), np.zeros((np.size(tt), 1)))  # noqa: E731
+    fine = integrate(plant, zero, np.arange(0.0, 0.5, 1e-4), x0=[0.0, 0.6])
+    assert len(fine.events) == 4 and fine.events[1][0] - fine.events[0][0] < 0.008
+    for dt in (1e-2, 2.3e-2):
+        coarse = integrate(plant, zero, np.arange(0.0, 0.5, dt), x0=[0.0, 0.6])
+        np.testing.assert_allclose([e[0] for e in coarse.events], [e[0] for e in fine.events], rtol=0, atol=1e-12)
+
+
+def test_the_energy_balance_closes_with_contact_damping(kerb):
+    """Input work (and the work of the tyre forces removed in the air) = kinetic + potential +
+    dissipated, contact damping and the spring energy of clipped releases included. Each term is
+    a Gauss-Legendre quadrature (6 points per step) of the exact solution: its error, and
+    rounding, are orders below the 1e-8 of the work asserted."""
+    e = kerb.energy
+    work = abs(e["input"]) + abs(e["lift_off"])
+    assert any(ev.element.startswith("snubber") for ev in kerb.events)
+    assert e["dissipated"] > 0 and work > 1.0
+    assert abs(e["input"] + e["lift_off"] - e["kinetic"] - e["potential"] - e["dissipated"]) <= 1e-8 * work
+    assert abs(e["residual"]) <= 1e-8 * work
+
+
+# --- snubbers, tyres, the config's tables -----------------------------------------------------------
+
+def test_a_bump_closes_a_snubber_and_its_force_acts_only_in_contact(kerb):
+    env = {e.name: e for e in kerb.envelope}
+    front = env["front"]
+    assert front.clearance == ((-0.004, 0.004), (-0.004, 0.004))
+    assert env["rear"].clearance == (None, (-0.003, 0.005))
+    assert front.maximum[1] >= 0.004                          # the envelope reaches the clearance
+    d, f = kerb.output("iso1_dy"), kerb.output("iso1_snubber_y")
+    assert np.all(f >= 0) and f.max() > 0                     # the positive side's only; it only pushes
+    assert np.all(d[f > 0] >= 0.004 - 1e-12)                  # force only in contact
+    assert np.all(f[d < 0.004 - 1e-12] == 0)
+    assert kerb.peak_forces["snubbers"]["front y+"] == pytest.approx(f.max())
+    whats = [(ev.element, ev.what) for ev in kerb.events if ev.element == "snubber front y+"]
+    assert whats[0] == ("snubber front y+", "contact") and ("snubber front y+", "release") in whats
+    # The frame carries the isolators and the snubbers.
+    total = kerb.output("frame_total_fy") - kerb.output("frame_fy")
+    snub = sum(kerb.output(f"iso{i}_snubber_y") for i in (1, 2))        # both isolators at 0 deg
+    np.testing.assert_allclose(total, snub, rtol=0, atol=1e-9 * np.abs(snub).max())
+
+
+def test_a_tyre_never_pulls(model):
+    """A 50 mm pothole at 10 m/s: both wheels leave the road; the tyre's load never falls below
+    zero, as the linear model's would."""
+    pothole = Pothole(0.05, 0.4, 10.0)
+    r = model.event(pothole, duration=0.7)
+    for wheel in ("front", "rear"):
+        load = r.output(f"tyre_{wheel}_load")
+        assert load.min() == 0.0 and r.peak_forces["tyres"][wheel]["airborne"] > 0.005
+        np.testing.assert_allclose(r.output(f"tyre_{wheel}"), load - load[0], rtol=0, atol=1e-9 * load.max())
+    whats = [ev.what for ev in r.events if ev.element == "tyre front"]
+    assert whats[:2] == ["lift-off", "landing"]
+    linear = model.event(pothole, duration=0.7, contacts=ContactSpec(tyre_lift_off=False))
+    assert linear.events == () and linear.output("tyre_front_load").min() < -1000.0
+
+
+def test_config_cases_by_name_and_combined(snubbed, kerb):
+    again = snubbed.event(KERB)
+    np.testing.assert_array_equal(again.values, kerb.values)
+    both = snubbed.event("kerb_pull", duration=0.8)
+    assert both.case == Combined((KERB, Launch(400.0, 0.2))).describe()
+    assert both.inputs[:, both.input_names.index("engine_m")].max() == pytest.approx(400.0)
+    with pytest.raises(InputError, match=r"no load case 'curb' in the config's \[load_cases\] \(named there: kerb, "
+                                         r"pull, kerb_pull\)"):
+        snubbed.event("curb")
+
+
+@pytest.mark.parametrize("table,key,message", [
+    ('[snubbers]\nmiddle = { clearance = ["-4 mm", "4 mm"], stiffness = "2 N/mm" }', "snubbers.middle",
+     "no isolator named 'middle' (the config's isolators: front, rear)"),
+    ('[snubbers]\nfront = { clearance = ["4 mm", "4 mm"], stiffness = "2 N/mm" }', r"snubbers.front.clearance\[0\]",
+     "the negative clearance must be 0 or below"),
+    ('[snubbers]\nfront = { clearance = ["-4 mm", "4 mm"] }', "snubbers.front", "give one of stiffness"),
+    ('[snubbers]\nfront = { clearance = ["-4 mm", "4 kg"], stiffness = "2 N/mm" }', r"snubbers.front.clearance\[1\]",
+     "cannot read '4 kg' as a clearance"),
+    ('[snubbers]\nfront = { clearance = ["-4 mm", "4 mm"], force = [["0 mm", "0 N"], ["1 mm", "9 N"], '
+     '["1 mm", "90 N"]] }', r"snubbers.front.force\[2\]\[0\]", "penetrations must increase"),
+    ('[bump_stops]\nfront = { stiffness = "200 N/mm" }', "bump_stops.front", "give the travel to the stop"),
+    ('[bump_stops]\nmiddle = { compression = "80 mm", stiffness = "200 N/mm" }', "bump_stops.middle", "unknown key"),
+    ('[contacts]\ntyre_lift_off = "yes"', "contacts.tyre_lift_off", "expected true or false"),
+    ('[load_cases]\nkerb = { kind = "bump", height = "50 mm", length = "0.4 m" }', "load_cases.kerb.speed", "missing"),
+    ('[load_cases]\nkerb = { kind = "bump", height = "50 mm", length = "0.4 m", speed = "300 m/s" }',
+     "load_cases.kerb.speed", "must lie between 0.1 and 200 m/s"),
+    ('[load_cases]\nkerb = { kind = "hump" }', "load_cases.kerb.kind", "must be one of bump, pothole"),
+    ('[load_cases]\nboth = { combine = ["kerb", "pull"] }', r"load_cases.both.combine\[0\]", "no load case 'kerb'"),
+    ('[load_cases]\nbump = { kind = "bump", height = "5 mm", length = "1 m", speed = "5 m/s" }', "load_cases.bump",
+     "not a kind"),
+])
+def test_a_bad_contact_or_load_case_table_names_the_file_and_key(tmp_path, table, key, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[model]\nextends = "kaul2019"\nname = "bad"\n{table}\n')
+    with pytest.raises(ConfigError) as info:
+        isoride.load(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: ") and "\n" not in text
+    assert info.value.key is not None
+    import re
+
+    assert re.fullmatch(key, info.value.key), info.value.key
+    assert message in info.value.problem, info.value.problem
+
+
+def test_load_cases_check_their_fields():
+    with pytest.raises(InputError, match="bump height: must lie above 0"):
+        Bump(-0.05, 0.4, 10.0)
+    with pytest.raises(InputError, match="launch torque: must not be 0"):
+        Launch(0.0, 0.2)
+    with pytest.raises(InputError, match="distances must increase"):
+        RoadProfile([0.0, 1.0, 1.0], [0.0, 0.01, 0.0], 10.0)
+    assert SPEED_RANGE == (isoride.kernels.system.MIN_SPEED, isoride.kernels.system.MAX_SPEED)
+
+
+# --- the command line and the study quantity ------------------------------------------------------
+
+def test_the_command_line_reports_the_envelope_with_units(capsys, tmp_path, snubbed_path):
+    rc, out, err = cli(capsys, "event", str(snubbed_path), "--case", "bump", "--height", "50 mm", "--length",
+                       "0.4 m", "--speed", "10 m/s", "--duration", "0.5 s")
+    assert rc == 0 and err == "", err
+    assert "mount deflection from the ride position (mm)" in out and "[-4, 4]" in out
+    assert "snubber front y+: peak" in out and "tyre front: load 0 N" in out
+    csv_path = tmp_path / "kerb.csv"
+    rc, out, err = cli(capsys, "event", str(snubbed_path), "--case", "kerb", "--duration", "0.3", "--json",
+                       "--csv", str(csv_path))
+    assert rc == 0 and err == "", err
+    doc = json.loads(out)
+    check_units(doc)
+    assert doc["units"]["outputs"]["iso1_dy"] == "m" and doc["units"]["outputs"]["frame_total_m"] == "N*m"
+    assert doc["envelope"][0]["clearance"] == [[-0.004, 0.004], [-0.004, 0.004]]
+    table = read_csv(csv_path)
+    assert list(table)[:2] == ["t", "road_front"] and table["iso1_snubber_y"][0] == "N"
+    assert table["t"][1].size == len(doc["t"]) and table["iso1_dy"][0] == "m"
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--case", "bump", "--height", "50 mm", "--length", "0.4 m"], "a bump needs --speed"),
+    (["--case", "bump", "--height", "50 mm", "--length", "0.4 m", "--speed", "10", "--torque", "5"],
+     "--torque has no effect on --case bump"),
+    (["--case", "bump", "--height", "50 kg", "--length", "0.4 m", "--speed", "10"], "cannot read '50 kg'"),
+    (["--case", "hump"], "unknown load case 'hump'"),
+    (["--case", "launch", "--torque", "400", "--ramp", "0.2", "--duration", "-1"], "must be a positive time"),
+    (["--case", "profile", "--profile", "/nonexistent/road.csv", "--speed", "10"], "cannot read the road profile"),
+])
+def test_a_bad_event_request_is_one_line(capsys, argv, message):
+    rc, out, err = cli(capsys, "event", "kaul2019", *argv)
+    assert rc == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
+    assert message in err, err
+
+
+def test_excursion_is_the_largest_mount_deflection_over_the_cases(snubbed_path, snubbed, kerb, tmp_path):
+    from isoride.studies.study import load_study
+
+    study = tmp_path / "study.toml"
+    study.write_text('[study]\nname = "snubbed"\n[variables]\niso1_ky = ["0.5x", "2x"]\n'
+                     '[[objectives]]\nquantity = "excursion"\ncases = ["kerb"]\nmount = "front"\naxis = "y"\n'
+                     '[[constraints]]\nquantity = "excursion"\ncases = ["kerb", "pull"]\nmax = "6 mm"\n')
+    s = load_study(study, snubbed)
+    assert not s.smooth                                      # no exact gradient: no polish
+    q = s.objectives[0].quantity
+    front = next(e for e in kerb.envelope if e.name == "front")
+    p = snubbed.parameter_vector()
+    value = q.values(snubbed, p[None])
+    assert value[0] == pytest.approx(max(abs(front.minimum[1]), front.maximum[1]), rel=1e-12)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[study]\nname = "x"\n[variables]\niso1_ky = ["0.5x", "2x"]\n'
+                   '[[objectives]]\nquantity = "excursion"\ncases = ["curb"]\n')
+    with pytest.raises(ConfigError, match=r"objectives\[0\]\.cases\[0\]: no load case 'curb'"):
+        load_study(bad, snubbed)
+
+
+def test_the_result_plots_each_mount_against_its_clearances(kerb):
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    fig = kerb.plot()
+    axes = fig.axes
+    assert len(axes) == 2 and axes[0].get_ylabel() == "deflection [mm]"
+    assert [ln.get_label() for ln in axes[0].get_lines()][:1] == ["iso1_dx [mm]"]
+    dashed = sorted({round(ln.get_ydata()[0], 9) for ln in axes[1].get_lines() if ln.get_linestyle() == "--"})
+    assert dashed == [-3.0, 5.0]                                  # the rear mount's y clearance, mm
+    fig, ax = plt.subplots()
+    assert kerb.plot(ax=ax, outputs=["tyre_front_load", "tyre_rear_load"]) is fig
+    assert [ln.get_label() for ln in ax.get_lines()] == ["tyre_front_load [N]", "tyre_rear_load [N]"]
+    with pytest.raises(InputError, match="unknown output 'tyre'"):
+        kerb.plot(outputs=["tyre"])
+    plt.close("all")
+
+
+def test_a_run_down_starts_in_the_engines_periodic_steady_state(model):
+    """Held at idle before it runs down, the engine's response repeats each crank revolution
+    (orders 1 and 2): the start is the linear steady state. The cubic interpolation of the
+    shaking force over each step errs by about (2 w h)^4 / 192 = 2e-8 of it at h = T/300."""
+    from isoride.analysis.events import RunDown
+
+    period = 60.0 / model.engine.idle_rpm
+    r = model.event(RunDown(1.0, start=0.2), dt=period / 300, duration=0.25)
+    k = int(np.argmin(np.abs(r.t - period)))
+    assert abs(r.t[k] - period) < 1e-12
+    np.testing.assert_allclose(r.displacement[k], r.displacement[0], rtol=0,
+                               atol=1e-6 * np.abs(r.displacement[:k]).max())
+    assert r.inputs[:, r.input_names.index("engine_fy")].std() > 1.0
+
+
+def test_a_profile_from_a_csv_file_with_units(tmp_path, capsys, model):
+    csv_path = tmp_path / "road.csv"
+    csv_path.write_text("x (m),z (mm)\n0,0\n0.5,20\n1.0,0\n")
+    cfg = tmp_path / "road.toml"
+    cfg.write_text('[model]\nextends = "kaul2019"\nname = "road"\n'
+                   '[load_cases]\nramp = { kind = "profile", file = "road.csv", speed = "5 m/s" }\n')
+    r = isoride.load(cfg).event("ramp", duration=0.5)
+    front = r.inputs[:, r.input_names.index("road_front")]
+    t = r.t
+    want = np.interp(5.0 * (t - 0.1), [0.0, 0.5, 1.0], [0.0, 0.02, 0.0])
+    np.testing.assert_allclose(front, want, rtol=0, atol=1e-15)
+    rc, out, err = cli(capsys, "event", "kaul2019", "--case", "profile", "--profile", str(csv_path), "--speed", "5",
+                       "--csv", str(csv_path))
+    assert rc == 2 and "refusing to write --csv" in err and err.count("\n") == 1, err
+    assert csv_path.read_text().startswith("x (m)")
