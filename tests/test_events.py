@@ -5,6 +5,8 @@ the command line and the study quantity."""
 import json
 import math
 
+import re
+
 import numpy as np
 import pytest
 
@@ -241,8 +243,11 @@ def test_config_cases_by_name_and_combined(snubbed, kerb):
     both = snubbed.event("kerb_pull", duration=0.8)
     assert both.case == Combined((KERB, Launch(400.0, 0.2))).describe()
     assert both.inputs[:, both.input_names.index("engine_m")].max() == pytest.approx(400.0)
-    with pytest.raises(InputError, match=r"no load case 'curb' in the config's \[load_cases\] \(named there: kerb, "
-                                         r"pull, kerb_pull\)"):
+    from isoride.core.contacts import load_cases_of
+
+    named = ", ".join(load_cases_of(snubbed.config))           # its own and those kaul2019's it inherits
+    assert {"kerb", "pull", "kerb_pull"} <= set(load_cases_of(snubbed.config))
+    with pytest.raises(InputError, match=re.escape(f"no load case 'curb' in the config's [load_cases] (named there: {named})")):
         snubbed.event("curb")
 
 
@@ -263,7 +268,7 @@ def test_config_cases_by_name_and_combined(snubbed, kerb):
     ('[load_cases]\nkerb = { kind = "bump", height = "50 mm", length = "0.4 m", speed = "300 m/s" }',
      "load_cases.kerb.speed", "must lie between 0.1 and 200 m/s"),
     ('[load_cases]\nkerb = { kind = "hump" }', "load_cases.kerb.kind", "must be one of bump, pothole"),
-    ('[load_cases]\nboth = { combine = ["kerb", "pull"] }', r"load_cases.both.combine\[0\]", "no load case 'kerb'"),
+    ('[load_cases]\nboth = { combine = ["curb", "pull"] }', r"load_cases.both.combine\[0\]", "no load case 'curb'"),
     ('[load_cases]\nbump = { kind = "bump", height = "5 mm", length = "1 m", speed = "5 m/s" }', "load_cases.bump",
      "not a kind"),
 ])

@@ -25,6 +25,7 @@ from ..core.output import MANIFEST, check_folder_target, write_folder
 from ..kernels.system import DEFAULT_BAND_HZ, DEFAULT_POINTS
 from . import content
 from .engine_section import engine_section
+from .events_section import events_section
 from .templating import render
 
 __all__ = ["write_report", "REPORT_SETTINGS", "REPORT_KIND"]
@@ -157,6 +158,7 @@ def _figures(model, out: Path, settings):
            f"(not in the paper)")
     _save(plot_bands(bands, title=_title(cap)), out, "fig16_seat_bands", figures, cap)
     results["engine"] = engine_section(model, out, figures, _save)
+    results["events"] = events_section(model, out, figures, _save, _next_figure(figures))
     _added_figures(model, out, figures, T, resp, P1, R1, results["road_text"])
     return figures, results
 
@@ -164,6 +166,11 @@ def _figures(model, out: Path, settings):
 def _have(model, dofs) -> list:
     """Those of ``dofs`` the model has, in their order."""
     return [d for d in dofs if d in model.dofs]
+
+
+def _next_figure(figures) -> int:
+    """The number after every figure's so far."""
+    return 1 + max(int(m[1]) for f in figures if (m := re.match(r"Fig\. (\d+)", f["caption"])))
 
 
 def _added_figures(model, out, figures, T, resp, P1, R1, road_text):
@@ -175,7 +182,7 @@ def _added_figures(model, out, figures, T, resp, P1, R1, road_text):
         return
     from .plots import plot_frf, plot_psd, plot_time
 
-    number = 1 + max(int(m[1]) for f in figures if (m := re.match(r"Fig\. (\d+)", f["caption"])))
+    number = _next_figure(figures)
     names = ", ".join(added)
     cap = f"Fig. {number}: displacement transmissibility of the added DOFs ({names}; not in the paper)"
     _save(plot_frf(T, added, title=_title(cap)), out, f"fig{number:02d}_added_transmissibility", figures, cap)
@@ -305,7 +312,7 @@ def _html(model, figures, results, settings, targets=None) -> str:
                                               "topology": model.topology.name, "dofs": ", ".join(model.dofs),
                                               "isolated": model.topology.isolated},
                   provenance=content.config_provenance(model), sections=sections, facts=facts, summary=summary,
-                  figures=figures, engine=results.get("engine"))
+                  figures=figures, engine=results.get("engine"), events=results.get("events"))
 
 
 def write_report(model, out_dir, settings=None, targets=None) -> Path:
