@@ -401,3 +401,24 @@ def test_a_profile_from_a_csv_file_with_units(tmp_path, capsys, model):
                        "--csv", str(csv_path))
     assert rc == 2 and "refusing to write --csv" in err and err.count("\n") == 1, err
     assert csv_path.read_text().startswith("x (m)")
+
+
+def test_snubber_force_quantity_is_the_events_peak_over_cases_and_mounts(tmp_path):
+    """``snubber_force`` over a batch equals the largest peak snubber force of each set's own
+    events, as model.event reports them, over every mount or over the one named."""
+    from isoride.studies.objectives import read_quantity
+
+    model = isoride.load("kaul2019")
+    q = read_quantity("s.toml", "constraints[0]", {"quantity": "snubber_force", "cases": ["kerb", "hole"]}, model)
+    p0 = model.parameter_vector()
+    stiff = p0.copy()
+    for n in ("iso1_ky", "iso2_ky", "iso1_kx", "iso2_kx"):
+        stiff[model.parameter_names.index(n)] *= 4.0           # a stiffer mount: less travel
+    got = q.values(model, np.stack([p0, stiff]))
+    for b, p in enumerate((p0, stiff)):
+        want = max(max(model.event(c, params=p).peak_forces["snubbers"].values()) for c in ("kerb", "hole"))
+        assert got[b] == want
+    assert got[0] > 0.0
+    rear = read_quantity("s.toml", "c", {"quantity": "snubber_force", "cases": ["kerb"], "mount": "rear"}, model)
+    assert rear.values(model, p0[None])[0] == max(v for k, v in model.event("kerb").peak_forces["snubbers"].items()
+                                                   if k.startswith("rear "))

@@ -39,7 +39,8 @@ from ..core.mechanism import FRAME
 
 __all__ = ["LoadCase", "Bump", "Pothole", "RoadProfile", "Launch", "Reversal", "RunDown", "RunUp", "Combined",
            "load_case", "case_from_fields", "Contact", "Plant", "Trajectory", "integrate", "EventResult",
-           "MountEnvelope", "ContactEvent", "event", "SETTLE", "DEFAULT_START", "MAX_EVENTS", "excursions"]
+           "MountEnvelope", "ContactEvent", "event", "SETTLE", "DEFAULT_START", "MAX_EVENTS", "excursions",
+           "snubber_forces"]
 
 SETTLE = 1.0               # s after the last change of the inputs, by default
 DEFAULT_START = 0.1        # s of rest before a load case begins, by default
@@ -1564,6 +1565,25 @@ def _result(model, setup, lc, traj, dt) -> EventResult:
                        q, qd, qdd, setup.inputs, u, tuple(envelope), peaks, events,
                        {k: float(v) for k, v in traj.energy.items()}, float(dt),
                        tuple(c.name for c in plant.contacts))
+
+
+def snubber_forces(model, cases, P, mount="all") -> np.ndarray:
+    """The largest snubber force (N) of ``mount`` (an isolator's name or ``iso<i>``, or "all"),
+    any axis and side, over the load ``cases`` (as for :func:`excursions`), for each
+    parameter set of ``P`` (B, P): (B,)."""
+    P = np.atleast_2d(model.check_params(P))
+    lcs = [load_case(model, c) for c in cases]
+    spec = contacts_of(model.config)
+    names = {f"iso{i + 1}": n for i, n in enumerate(model.config.isolator_names)}
+    wanted = names.get(mount, mount)
+    out = np.zeros(P.shape[0])
+    for b, p in enumerate(P):
+        for lc in lcs:
+            r = _event(model, lc, p, spec, energy=False)
+            for label, force in r.peak_forces.get("snubbers", {}).items():
+                if wanted in ("all", label.rsplit(" ", 1)[0]):
+                    out[b] = max(out[b], force)
+    return out
 
 
 def excursions(model, cases, P, mount="all", axis="any") -> np.ndarray:

@@ -35,6 +35,8 @@ and the output matrices Cq, Cv, Ca, Du, Dud (:meth:`isoride.Model.signal_jacobia
   time with the config's snubbers, bump stops and tyre lift-off (m;
   :func:`isoride.analysis.events.excursions`). It has no exact gradient (a largest value over
   time of a motion with contacts): a study holding it is not polished.
+- ``snubber_force``: the largest snubber force (N) of the mounts (or of one) over the same
+  load cases (:func:`isoride.analysis.events.snubber_forces`); no exact gradient either.
 
 Frequency-domain gradients follow dT/dp = Z^-1 (dR/dp - dZ/dp T) with Z = K - w^2 M + i w C,
 R = Khat + i w Chat; eigenvalue gradients d(w^2) = phi^T (dK - w^2 dM) phi for mass-normalised
@@ -649,6 +651,12 @@ def _excursion_values(q, model, P, cache):
     return excursions(model, q.options["cases"], P, q.options["mount"], q.options["axis"])
 
 
+def _snubber_force_values(q, model, P, cache):
+    from ..analysis.events import snubber_forces
+
+    return snubber_forces(model, q.options["cases"], P, q.options["mount"])
+
+
 def _case_names(source, key, value):
     if (not isinstance(value, list) or not value or len(value) > 16
             or not all(isinstance(v, str) and v for v in value)):
@@ -788,6 +796,8 @@ CATALOGUE = {
     "sag": _Entry(_sag_values, _sag_gradient, "m", {"axis": (_choice("y", "x", "both"), "both")}, needs_isolated=True),
     "excursion": _Entry(_excursion_values, None, "m", {"cases": (_case_names, None), "mount": (_mount_name, "all"),
                                                        "axis": (_choice("any", "x", "y"), "any")}, needs_isolated=True),
+    "snubber_force": _Entry(_snubber_force_values, None, "N", {"cases": (_case_names, None),
+                                                                "mount": (_mount_name, "all")}, needs_isolated=True),
 }
 COMMON = ("quantity", "name", "min", "max", "sense")
 
@@ -833,7 +843,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
                 raise ConfigError(source, where, f"unknown point {table[opt]!r}; the config's [points]: "
                                                  f"{', '.join(points) or 'none'}")
             options[opt] = table[opt]
-        elif opt == "mount" and kind != "excursion":
+        elif opt == "mount" and kind not in ("excursion", "snubber_force"):
             mounts = ["frame", *(f"iso{i}" for i in range(1, model.topology.n_isolators + 1))]
             if table[opt] not in mounts:
                 raise ConfigError(source, where, f"expected one of {', '.join(mounts)}, got {table[opt]!r}")
@@ -850,7 +860,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
             options[opt] = tuple(pair)
         else:
             options[opt] = reader(source, where, table[opt])
-    if kind == "excursion":
+    if kind in ("excursion", "snubber_force"):
         _check_excursion(source, key, options, model)
     if kind in ("decoupling", "firing_margin"):
         _check_powertrain_quantity(source, key, kind, options, model)
@@ -894,5 +904,7 @@ def _label(kind, o, name) -> str:
             "rms_output": f"rms {o.get('output')}, {road}",
             "sag": f"isolator static sag ({o.get('axis')})",
             "excursion": f"largest deflection of {'the mounts' if o.get('mount') == 'all' else o.get('mount')} "
-                         f"({o.get('axis')}) over {', '.join(o.get('cases', ()))}"}[kind]
+                         f"({o.get('axis')}) over {', '.join(o.get('cases', ()))}",
+            "snubber_force": f"largest snubber force of {'the mounts' if o.get('mount') == 'all' else o.get('mount')} "
+                             f"over {', '.join(o.get('cases', ()))}"}[kind]
     return re.sub(r"\s+", " ", text)
