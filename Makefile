@@ -47,11 +47,13 @@ test-all: $(STAMP) browser
 demo: $(STAMP)
 	$(VENV)/bin/isoride report kaul2019 --targets paper-table1 --out report
 
-## The benchmarks; results in build/bench/results.json (PSD routes) and build/bench/optimize.json
-## (layout studies: batched designs/s, exact-gradient polish); the committed tree stays clean.
+## The benchmarks; results in build/bench/results.json (PSD routes), build/bench/optimize.json
+## (layout studies: batched designs/s, exact-gradient polish) and build/bench/robust.json (Monte
+## Carlo samples/s, direct and low-rank paths, with DGEMM); the committed tree stays clean.
 bench: $(STAMP)
 	$(PY) bench/run.py --out build/bench/results.json
 	$(PY) bench/optimize.py --out build/bench/optimize.json
+	$(PY) bench/robust.py --out build/bench/robust.json
 
 ## The benchmarks, rewriting the committed bench/results.json and bench/optimize.json, then the
 ## figures of README.md and docs/optimization.md from them.

@@ -15,6 +15,16 @@ mapped through the normal's inverse CDF. Every quantity of the study (its object
 constraints; without a study, the model's undamped natural frequencies) is evaluated over the
 drawn sets in chunks through a :class:`~isoride.studies.distributed.Pool`, as ``optimize`` and
 ``sweep`` are.
+
+Where every scattered parameter is a connector's stiffness or damping rate, a set's matrices
+differ from the config's by a rank-one term per connector axis, and the road quantities
+(``seat_av``, ``rms_acc``, ``rms_output``), the engine-order ``frame_force`` and the statics
+(``sag``, ``handling``) may take the low-rank path (``path="low-rank"``; ``"auto"`` takes it
+where the scattered connectors have fewer axes than the model has DOFs): one
+factorisation of the config's dynamic stiffness per frequency, then an r x r solve per set
+(:mod:`isoride.kernels.lowrank`, r the number of axes), within 1e-9 of each direct value (the
+bound is derived and checked in tests/test_lowrank.py). The modal quantities are evaluated
+directly in the same chunks.
 """
 from __future__ import annotations
 
@@ -26,12 +36,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import ConfigError, InputError
+from ..core.errors import ConfigError, InputError, KernelError
 from ..core.spec import parameter_set_problems
 from ..core.units import UnitSyntaxError, parse_quantity
 
-__all__ = ["RobustResult", "robust", "load_robust_study", "read_scatter", "scattered_parameters",
-           "quantities_chunk", "QUANTILES", "MIN_SAMPLES", "MAX_SAMPLES", "METHODS"]
+__all__ = ["RobustResult", "robust", "load_robust_study", "read_scatter", "scattered_parameters", "low_rank_plan",
+           "low_rank_chunk", "LowRankPlan", "PATHS", "LOW_RANK_KINDS",
+           "standard_normal_draws", "quantities_chunk", "QUANTILES", "MIN_SAMPLES", "MAX_SAMPLES", "METHODS"]
 
 METHODS = ("sobol", "lhs")
 MIN_SAMPLES, MAX_SAMPLES = 2, 10**7
@@ -122,9 +133,10 @@ def scattered_parameters(model, overrides=None) -> list:
 
 def load_robust_study(path, model):
     """(study or None, ``[scatter]`` overrides, source) of a study file, or a shipped study's
-    name. The file is a layout study (:func:`isoride.studies.study.parse_study`) with an
-    optional ``[scatter]`` table; one with nothing but ``[study]`` and ``[scatter]`` gives no
-    study (the model's natural frequencies are evaluated).
+    name. The file is a layout study (:func:`isoride.studies.study.parse_study`, which reads
+    its ``[scatter]`` table into :attr:`~isoride.studies.study.Study.scatter`); one with nothing
+    but ``[study]`` and ``[scatter]`` gives no study (the model's natural frequencies are
+    evaluated).
 
     Raises
     ------
@@ -135,17 +147,17 @@ def load_robust_study(path, model):
     from .study import TABLES, parse_study
 
     path = resolve_path(path, "study")
-    data = dict(read_toml(path))
+    data = read_toml(path)
     for key in data:
-        if key not in (*TABLES, "scatter"):
-            raise ConfigError(str(path), key, f"unknown table; allowed: {', '.join((*TABLES, 'scatter'))}")
-    overrides = read_scatter(data.pop("scatter", {}), model, source=str(path))
-    if set(data) <= {"study"}:
+        if key not in TABLES:
+            raise ConfigError(str(path), key, f"unknown table; allowed: {', '.join(TABLES)}")
+    if set(data) <= {"study", "scatter"}:
         head = data.get("study", {})
         if not isinstance(head, dict) or any(k not in ("name", "description") for k in head):
             raise ConfigError(str(path), "study", "expected a table with name and description")
-        return None, overrides, str(path)
-    return parse_study(data, model, source=path), overrides, str(path)
+        return None, read_scatter(data.get("scatter", {}), model, source=str(path)), str(path)
+    study = parse_study(data, model, source=path)
+    return study, dict(study.scatter), str(path)
 
 
 # --- evaluation -----------------------------------------------------------------------------
@@ -157,6 +169,203 @@ def quantities_chunk(spec, P, quantities):
     model = _build_model(spec)
     cache = {}
     return (np.stack([np.asarray(q.values(model, P, cache), float).reshape(-1) for q in quantities], axis=-1),)
+
+
+# --- the low-rank path ----------------------------------------------------------------------
+# Where only connector rates scatter, a set's matrices differ from the nominal by rank-one terms
+# per axis (isoride.kernels.lowrank): one factorisation of the nominal per frequency serves every
+# set. The road and engine-order quantities and the statics take that path; the others (modes)
+# are evaluated directly in the same chunk.
+
+PATHS = ("auto", "direct", "low-rank")
+LOW_RANK_KINDS = ("seat_av", "rms_acc", "rms_output", "frame_force", "sag", "handling")
+_RATE_KINDS = ("stiffness", "damping")
+
+
+@dataclass(frozen=True)
+class _LowRankQuantity:
+    """One quantity over scattered sets from the nominal's factorisation: ``reduce`` "rms"
+    (sqrt of the weighted mean square of the outputs), "peak_force" (the engine-order force's
+    peak magnitude, its max or rms over the rpm grid), "max_abs" (the largest output) or
+    "value" (the one output)."""
+
+    response: object                      # isoride.kernels.lowrank.LowRankResponse, or None (zero)
+    reduce: str
+    weights: np.ndarray | None = None
+    grid: tuple = ()                      # (rpm points, orders) of "peak_force"
+    statistic: str = "max"
+
+    def values(self, dk, dc) -> np.ndarray:
+        if self.response is None:
+            return np.zeros(dk.shape[0])
+        if self.reduce == "rms":
+            return np.sqrt(self.response.mean_square(dk, dc, self.weights))
+        Y = self.response.responses(dk, dc)[..., 0]                   # (B, N, m)
+        if self.reduce == "peak_force":
+            from ..analysis.engine import peak_magnitude
+
+            mag = peak_magnitude(Y[..., 0], Y[..., 1]).reshape(Y.shape[0], *self.grid)
+            if self.statistic == "max":
+                return mag.max(axis=(-2, -1))
+            return np.sqrt(np.mean(np.sum(mag**2, -1), -1))
+        if self.reduce == "max_abs":
+            return np.abs(Y.real).max(axis=(-2, -1))
+        return Y.real[:, 0, 0]
+
+
+@dataclass(frozen=True)
+class LowRankPlan:
+    """The low-rank evaluation of a study's quantities: the scattered parameters' places
+    ``indices`` and nominal values ``base``, the map of their changes to the axes' rates
+    (:class:`isoride.kernels.lowrank.LowRankFactors`) and per quantity its evaluator, or None
+    where it is evaluated directly."""
+
+    indices: tuple
+    base: np.ndarray
+    k_map: np.ndarray
+    c_map: np.ndarray
+    evaluators: tuple
+
+    @property
+    def rank(self) -> int:
+        return self.k_map.shape[1]
+
+    def rates(self, P):
+        dP = np.asarray(P, float)[:, list(self.indices)] - self.base
+        return dP @ self.k_map, dP @ self.c_map
+
+
+def _low_rank_quantity(q, model, mats, factors, base):
+    """A :class:`_LowRankQuantity` for a catalogue quantity of :data:`LOW_RANK_KINDS`, else None."""
+    from ..analysis.comfort import AXES, FACTORS, weighting
+    from ..analysis.common import POINT_AXES, point_map
+    from ..analysis.engine import shaking_orders
+    from ..analysis.roads import road_spectrum
+    from ..analysis.static import gravity_load, unit_lift
+    from ..kernels.lowrank import LowRankResponse
+    from ..kernels.system import wheelbase_delay
+    from .objectives import (Quantity, _frame_force_setup, _grid, _kept_orders, _load_vector, _sag_rows,
+                             trapezoid_weights)
+
+    if not isinstance(q, Quantity) or q.kind not in LOW_RANK_KINDS:
+        return None
+    kind, options = q.kind, q.options
+    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
+    U, E, Dd = factors.U, factors.E, factors.Dd
+    inputs, outs = [s.name for s in model.inputs], [s.name for s in model.outputs]
+
+    def response(w, cols, u, rows=None, Cy=None):
+        """The outputs ``rows`` (or ``Cy`` (N, m, n)) of the inputs ``cols`` combined by ``u`` (N, len(cols))."""
+        W = w[:, None, None]
+        u = u[..., None]
+        R = (Bk[:, cols][None] + 1j * W * Bc[:, cols][None]) @ u
+        if rows is not None:
+            Cy = Cq[rows][None] + 1j * W * Cv[rows][None] - W**2 * Ca[rows][None]
+            F = (Du[rows][:, cols][None] + 1j * W * Dud[rows][:, cols][None]) @ u
+            return LowRankResponse(M, C, K, U, w, R, E=E[cols].T[None] @ u, Cy=Cy, F=F, Dd=Dd[rows])
+        return LowRankResponse(M, C, K, U, w, R, E=E[cols].T[None] @ u, Cy=Cy)
+
+    if kind in ("seat_av", "rms_acc", "rms_output"):
+        f, v = _grid(q), options["speed"]
+        w = 2 * np.pi * f
+        spectrum = road_spectrum(options["road"])
+        cols = [inputs.index("road_front"), inputs.index("road_rear")]
+        u = np.stack([np.ones(f.size), wheelbase_delay(f, v, base[model.parameter_names.index("p")])], -1)
+        wt = trapezoid_weights(f)
+        if kind == "seat_av":
+            A = point_map(model.dofs, model.seat)
+            weights = np.stack([FACTORS[a] ** 2 * np.abs(weighting(AXES[a], f)) ** 2 for a in POINT_AXES], -1)
+            weights *= (spectrum.acceleration_input(f, v) * wt)[:, None]
+            return _LowRankQuantity(response(w, cols, u, Cy=-(w**2)[:, None, None] * A[None]), "rms", weights)
+        if kind == "rms_acc":
+            A = np.eye(len(model.dofs))[[model.dofs.index(options["dof"])]]
+            weights = (spectrum.acceleration_input(f, v) * wt)[:, None]
+            return _LowRankQuantity(response(w, cols, u, Cy=-(w**2)[:, None, None] * A[None]), "rms", weights)
+        weights = (spectrum.temporal(f, v) * wt)[:, None]
+        return _LowRankQuantity(response(w, cols, u, rows=[outs.index(options["output"])]), "rms", weights)
+    if kind == "frame_force":
+        rpm, names = _frame_force_setup(q, model)
+        orders, amp = shaking_orders(model.engine)
+        keep = _kept_orders(q, orders)
+        if keep.size == 0:
+            return _LowRankQuantity(None, "zero")
+        w_crank = 2 * np.pi * rpm / 60
+        forcing = (w_crank**2)[:, None, None] * amp[keep][None]          # (R, K, 3)
+        w = (orders[keep][None, :] * w_crank[:, None]).reshape(-1)       # order k at k rpm / 60 Hz
+        cols = [inputs.index(n) for n in ("engine_fx", "engine_fy", "engine_m")]
+        return _LowRankQuantity(response(w, cols, forcing.reshape(-1, 3), rows=[outs.index(n) for n in names]),
+                                "peak_force", grid=(rpm.size, keep.size), statistic=options["statistic"])
+    w0 = np.zeros(1)
+    if kind == "sag":
+        F = gravity_load(M, unit_lift(model))[None, :, None]
+        rows = _sag_rows(q, model, outs)
+        return _LowRankQuantity(LowRankResponse(M, C, K, U, w0, F, Cy=Cq[rows][None], Dd=Dd[rows]), "max_abs")
+    g = _load_vector(model, q)
+    return _LowRankQuantity(LowRankResponse(M, C, K, U, w0, g[None, :, None], Cy=g[None, None, :]), "value")
+
+
+def low_rank_plan(model, indices, quantities, shift):
+    """(plan or None, refused): the low-rank evaluation of ``quantities`` under the scatter of
+    the parameters at ``indices`` (kernel order), and {name: reason} of the scattered parameters
+    it cannot take. A parameter qualifies where its sensitivities are of the low-rank form
+    (:func:`isoride.kernels.lowrank.low_rank_factors`: a connector's stiffness or damping,
+    nothing of the masses or positions) at the config's values and at the values moved by
+    ``shift`` (len(indices),), so that the matrices are affine in it over the scatter. The plan
+    is None where a parameter is refused or no quantity has a low-rank form.
+    """
+    from ..analysis.transfer import signal_matrices
+    from ..kernels.lowrank import RANK_RTOL, low_rank_factors
+
+    idx = list(indices)
+    names = [model.parameter_names[j] for j in idx]
+    refused = {n: f"a {p.kind.name} parameter (only stiffness and damping rates are low-rank)"
+               for n, p in ((model.parameter_names[j], model.parameters[j]) for j in idx)
+               if p.kind.name not in _RATE_KINDS}
+    if refused:
+        return None, refused
+    if not any(getattr(q, "kind", None) in LOW_RANK_KINDS for q in quantities):
+        return None, {}
+    base = model.parameter_vector()
+
+    def sensitivities(p):
+        J, S = model.matrix_jacobians(p), model.signal_jacobians(p)
+        return (J.M[idx], J.C[idx], J.K[idx], np.concatenate([J.Khat[idx], S.B[idx]], -1),
+                np.concatenate([J.Chat[idx], np.zeros_like(S.B[idx])], -1), S.Cq[idx], S.Cv[idx], S.Ca[idx],
+                S.Du[idx], S.Dud[idx])
+
+    at_base = sensitivities(base)
+    factors = low_rank_factors(*at_base)
+    refused = {names[j]: why for j, why in factors.refused.items()}
+    moved = base.copy()
+    moved[idx] += shift
+    for a, b in zip(at_base, sensitivities(moved)):
+        for j, name in enumerate(names):
+            if name not in refused and np.abs(a[j] - b[j]).max() > RANK_RTOL * np.abs(a[j]).max():
+                refused[name] = "its sensitivities change with the scattered values"
+    if refused:
+        return None, refused
+    mats = signal_matrices(model, base)
+    evaluators = tuple(_low_rank_quantity(q, model, mats, factors, base) for q in quantities)
+    if all(e is None for e in evaluators):
+        return None, {}
+    return LowRankPlan(tuple(idx), base[idx], factors.k_map, factors.c_map, evaluators), {}
+
+
+def low_rank_chunk(spec, P, plan, quantities):
+    """(values (B, Q),) of one chunk by the low-rank ``plan`` (or a :class:`LocalRef` to it), the
+    quantities it has no evaluator for directly (runs on a worker)."""
+    from .distributed import _LOCAL, LocalRef, _build_model
+
+    plan = _LOCAL[plan.key] if isinstance(plan, LocalRef) else plan
+    dk, dc = plan.rates(P)
+    model, cache, columns = None, {}, []
+    for q, evaluator in zip(quantities, plan.evaluators):
+        if evaluator is None:
+            model = _build_model(spec) if model is None else model
+            columns.append(np.asarray(q.values(model, P, cache), float).reshape(-1))
+        else:
+            columns.append(evaluator.values(dk, dc))
+    return (np.stack(columns, axis=-1),)
 
 
 def _quantities(model, study):
@@ -187,6 +396,14 @@ def _draw(method, n, d, seed, notes):
             warnings.simplefilter("ignore", UserWarning)
             return engine.random(n)
     return engine.random(n)
+
+
+def standard_normal_draws(method, n, d, seed):
+    """(Z (n, d) standard normal, notes): scrambled Sobol points (``"sobol"``) or a Latin
+    hypercube (``"lhs"``), seeded, through the normal's inverse CDF; the notes say where a
+    Sobol count is not a power of two."""
+    notes = []
+    return _norm_ppf(_draw(method, n, d, seed, notes)), notes
 
 
 def _sensitivities(Z, Y):
@@ -256,6 +473,7 @@ class RobustResult:
     base: np.ndarray              # (P,) the config's parameter vector
     warnings: tuple = ()
     where: str = ""
+    path: str = "direct"          # "direct" or "low-rank" (:func:`robust`)
 
     @property
     def evaluated(self) -> int:
@@ -303,7 +521,8 @@ class RobustResult:
             quantities.append(entry)
         return {"model": self.model, "study": self.study, "method": self.method, "seed": self.seed,
                 "drawn": self.drawn, "excluded": self.excluded, "evaluated": self.evaluated,
-                "warnings": list(self.warnings), "where": self.where, "quantile_levels": list(QUANTILES),
+                "warnings": list(self.warnings), "where": self.where, "path": self.path,
+                "quantile_levels": list(QUANTILES),
                 "scatter": {"parameters": list(self.parameters), "kind": [s[0] for s in self.scatter],
                             "three_sigma": [s[1] for s in self.scatter], "value": self.nominal_parameters,
                             "sigma": self.sigma,
@@ -350,7 +569,7 @@ class RobustResult:
 
 
 def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=None, pool=None,
-           progress=None) -> RobustResult:
+           progress=None, path="auto") -> RobustResult:
     """Spread of every quantity of ``study`` under production scatter of the parameters.
 
     Parameters
@@ -361,8 +580,9 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
         keeps its balance where it is a power of two (another is drawn and noted in
         ``warnings``).
     study : Study, str or os.PathLike, optional
-        A layout study (its objectives and constraints are evaluated; its variables play no
-        part), or a study file's path or shipped name whose ``[scatter]`` table is read too
+        A layout study (its objectives and constraints are evaluated at the config's values,
+        their nominal quantities, whatever its ``[robust]`` table; its variables play no part;
+        its ``[scatter]`` table applies), or a study file's path or shipped name
         (:func:`load_robust_study`). Default: the model's undamped natural frequencies.
     seed : int
         Seed of the scrambling (Sobol) or of the hypercube (LHS): the same seed, the same sets.
@@ -378,6 +598,14 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
     progress : callable, optional
         Called with the number of sets of each chunk as it finishes (and once with the
         number excluded), so the calls add up to ``samples``.
+    path : {"auto", "direct", "low-rank"}
+        How the road, engine-order and static quantities are evaluated: "direct" solves every
+        set; "low-rank" factors the config's matrices once per frequency and updates them per
+        set by the scattered connector rates (:func:`low_rank_plan`; within 1e-9 of the direct
+        values), which needs every scattered parameter to be a stiffness or damping rate;
+        "auto" takes it where they all are and their connectors have fewer axes than the model
+        has DOFs (else the r x r solve per set is no smaller than the direct one). The other
+        quantities are evaluated directly.
 
     Returns
     -------
@@ -406,12 +634,15 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
         raise InputError(f"seed must be a non-negative whole number, got {seed!r}")
     if method not in METHODS:
         raise InputError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
+    if not isinstance(path, str) or path not in PATHS:
+        raise InputError(f"path must be one of {', '.join(map(repr, PATHS))}, got {path!r}")
     samples, seed = int(samples), int(seed)
-    overrides = {}
     if isinstance(study, (str, os.PathLike)):
         study, overrides, _ = load_robust_study(study, model)
     elif study is not None and getattr(study, "model", model) is not model:
         raise InputError("the study is bound to another model: load it for this one")
+    else:
+        overrides = dict(getattr(study, "scatter", None) or {})
     if scatter is not None:
         overrides = {**overrides, **read_scatter(scatter, model)}
     chosen = scattered_parameters(model, overrides)
@@ -425,8 +656,7 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
     check_allocation(8.0 * samples * (3 * S + base.size + 2 * Q), f"a Monte Carlo of {samples} sets",
                      hint="ask for fewer samples")
 
-    notes = []
-    Z = _norm_ppf(_draw(method, samples, S, seed, notes))          # (N, S) standard normal
+    Z, notes = standard_normal_draws(method, samples, S, seed)     # (N, S)
     P = np.tile(base, (samples, 1))
     P[:, idx] = base[idx] + Z * sigma
     problems = parameter_set_problems(model.parameters, P)
@@ -447,9 +677,28 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
 
     nominal = np.array([np.asarray(q.values(model, base[None], {}), float).reshape(-1)[0] for q, *_ in quantities])
     qs = tuple(q for q, *_ in quantities)
+    plan, refused = None, {}
+    if path == "low-rank":
+        plan, refused = low_rank_plan(model, idx, qs, sigma)
+    elif path == "auto":
+        try:
+            plan, refused = low_rank_plan(model, idx, qs, sigma)
+        except KernelError:                 # no sensitivities for this topology: solve every set
+            pass
+        if plan is not None and plan.rank >= len(model.dofs):
+            plan = None                     # an r x r solve no smaller than the direct n x n one
+    if path == "low-rank" and plan is None:
+        if refused:
+            raise InputError("the low-rank path cannot take the scatter of " + "; ".join(
+                f"{name} ({why})" for name, why in refused.items()) + ": hold them (scatter '0') or use path='direct'")
+        raise InputError(f"none of the quantities has a low-rank form (those of kinds {', '.join(LOW_RANK_KINDS)} "
+                         "do): use path='direct'")
 
     def run(p):
-        return p.map_rows(quantities_chunk, p.handle(model, model_spec), P, qs, progress=progress)[0], p.where
+        if plan is None:
+            return p.map_rows(quantities_chunk, p.handle(model, model_spec), P, qs, progress=progress)[0], p.where
+        return p.map_rows(low_rank_chunk, p.handle(model, model_spec), P, p.handle(plan, lambda obj: obj), qs,
+                          progress=progress)[0], p.where
 
     if pool is None:
         with Pool() as own:
@@ -478,7 +727,8 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
         nominal_parameters=base[idx], sigma=sigma, labels=tuple(q.label for q in qs),
         units=tuple(q.unit or "1" for q in qs), roles=roles, lower=lower, upper=upper, nominal=nominal,
         mean=Y.mean(axis=0), std=Y.std(axis=0, ddof=1), low=lo_q, high=hi_q, p_met=p_met, shares=shares, r2=r2,
-        values=Y, samples=P[:, idx], indices=tuple(idx), base=base, warnings=tuple(notes), where=where)
+        values=Y, samples=P[:, idx], indices=tuple(idx), base=base, warnings=tuple(notes), where=where,
+        path="direct" if plan is None else "low-rank")
 
 
 def _norm_ppf(U):
