@@ -14,6 +14,7 @@ from .content import Table
 __all__ = ["engine_section", "rigid_mount_shares", "RPM_POINTS"]
 
 RPM_POINTS = 201
+EXPOSURE_HOURS = 2.0  # a day's riding, for the exposure table
 MASS_LINE = 100.0     # x the highest mode: where the rigid mount's shares are read
 
 
@@ -57,7 +58,11 @@ def _forces(resp, model):
     return out
 
 
-def engine_section(model, out: Path, figures: list, save) -> dict | None:
+def _hours(h) -> str:
+    return "never" if not np.isfinite(h) else (f"{h:.1f} h" if h >= 0.1 else f"{60 * h:.1f} min")
+
+
+def engine_section(model, out: Path, figures: list, save, speed: float = 20.0, road="A") -> dict | None:
     """Draw the section's figures into ``out`` (through ``save(fig, out, stem, figures, caption)``)
     and return its tables, or None when the model has no engine table or no isolators."""
     spec = _spec(model)
@@ -131,10 +136,36 @@ def engine_section(model, out: Path, figures: list, save) -> dict | None:
     energy = Table(["mode", "Hz", *model.dofs],
                    [[str(k + 1), f"{m.undamped_hz[k]:.2f}", *(f"{100 * e:.0f} %" if e >= 0.005 else "" for e in E[k])]
                     for k in range(E.shape[0])], numeric=list(range(0, 2 + len(model.dofs))))
+    dec = model.decoupling().to_dict()
+    decoupling = Table(["intended motion", "mode", "undamped Hz", "share in it", "largest other share"],
+                       [[f"{p['motion']} ({p['dof']})", str(int(p["mode"])), f"{float(p['frequency_hz']):.2f}",
+                         f"{100 * float(p['share']):.1f} %", f"{p['other_dof']} {100 * float(p['other_share']):.1f} %"]
+                        for p in dec["powertrain"]], numeric=[1, 2, 3])
+    if dec["margin_hz"] is None:
+        firing = f"no firing margin: {dec['note']}"
+    else:
+        m = float(dec["margin_hz"])
+        firing = (f"idle firing frequency {dec['firing_hz']:.2f} Hz ({dec['note']}): the mount modes should lie below "
+                  f"{dec['limit_hz']:.2f} Hz (its 1/√2); the highest powertrain mode lies {abs(m):.2f} Hz "
+                  f"{'below' if m >= 0 else 'above'} it")
+
+    exposure_rows = []
+    for r in (spec.idle_rpm, 0.5 * (spec.idle_rpm + spec.redline_rpm), spec.redline_rpm):
+        x = model.exposure(rpm=float(r), speed=speed, road=road, hours=EXPOSURE_HOURS)
+        to = {lev: x.time_to(lev) for lev in ("action", "limit")}
+        for where in (*x.a_hv, "seat"):
+            value = x.a_hv[where] if where != "seat" else x.a_w
+            exposure_rows.append([where, f"{r:.0f} rpm", f"{value:.3f} m/s²", f"{x.a8[where]:.3f} m/s²",
+                                  _hours(to["action"][where]), _hours(to["limit"][where])])
+    exposure = Table(["where", "engine", "a_hv (seat: health a_w)", f"A(8) for {EXPOSURE_HOURS:g} h a day",
+                      "time to the action value", "time to the limit value"], exposure_rows, numeric=[2, 3, 4, 5])
+
     k1 = 0
     headline = (f"Engine order {orders[k1]:g} over {spec.idle_rpm:g}–{spec.redline_rpm:g} rpm: at most "
                 f"{f_iso['frame, total'][:, k1].max():.0f} N on the frame through the isolators, "
                 f"{rig.frame_force[:, k1].max():.0f} N with the rigid mount.")
     return {"headline": headline, "worst": worst_table, "sag": sag, "tyre": tyre, "energy": energy,
+            "decoupling": decoupling, "firing": firing, "exposure": exposure,
+            "exposure_setting": f"{speed:g} m/s on road {getattr(road, 'label', road)}",
             "engine": (f"{spec.layout} engine: reciprocating mass {spec.reciprocating_mass:g} kg, crank radius "
                        f"{spec.crank_radius * 1e3:g} mm, con-rod {spec.conrod_length * 1e3:g} mm, from {Path(spec.source).name}")}

@@ -157,7 +157,7 @@ def _figures(model, out: Path, settings):
     cap = (f"Fig. 16: ISO 2631-1 weighted seat acceleration per one-third-octave band, {label}, {v1:g} m/s "
            f"(not in the paper)")
     _save(plot_bands(bands, title=_title(cap)), out, "fig16_seat_bands", figures, cap)
-    results["engine"] = engine_section(model, out, figures, _save)
+    results["engine"] = engine_section(model, out, figures, _save, speed=v1, road=settings["road"])
     results["events"] = events_section(model, out, figures, _save, _next_figure(figures))
     _added_figures(model, out, figures, T, resp, P1, R1, results["road_text"])
     return figures, results
