@@ -231,6 +231,7 @@ class Model:
         """Natural modes; see :func:`isoride.analysis.modal.modal`."""
         from .analysis.modal import modal
 
+        _refuse_mounts(self, "modal")
         return modal(self, params=params, route=route, threads=threads)
 
     def decoupling(self, params=None, powertrain=None, engine=None, route="auto", threads=None):
@@ -238,6 +239,7 @@ class Model:
         :func:`isoride.analysis.decoupling.decoupling`."""
         from .analysis.decoupling import decoupling
 
+        _refuse_mounts(self, "decoupling")
         return decoupling(self, params=params, powertrain=powertrain, engine=engine, route=route, threads=threads)
 
     def frf(self, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route="auto", threads=None):
@@ -250,6 +252,7 @@ class Model:
         """Acceleration PSD on a random road; see :func:`isoride.analysis.psd.psd`."""
         from .analysis.psd import psd
 
+        _refuse_mounts(self, "psd")
         return psd(self, f_hz, speed, road=road, params=params, rms_only=rms_only, route=route,
                    threads=threads)
 
@@ -257,6 +260,7 @@ class Model:
         """Time response to a road; see :func:`isoride.analysis.timeresp.time_response`."""
         from .analysis.timeresp import time_response
 
+        _refuse_mounts(self, "time_response")
         return time_response(self, t, road, params=params, route=route, threads=threads)
 
     def comfort(self, speed, road="A", seat=None, f_hz=None, params=None, route="auto", threads=None, at=None):
@@ -264,6 +268,7 @@ class Model:
         as an added rider's (``at="y_rider"``); see :func:`isoride.analysis.comfort.comfort`."""
         from .analysis.comfort import comfort
 
+        _refuse_mounts(self, "comfort")
         return comfort(self, speed, road=road, seat=seat, f_hz=f_hz, params=params, route=route,
                        threads=threads, at=at)
 
@@ -271,6 +276,7 @@ class Model:
         """A python-control or SciPy state-space system; see :func:`isoride.export.statespace.state_space`."""
         from .export.statespace import state_space
 
+        _refuse_mounts(self, "state_space")
         return state_space(self, inputs=inputs, outputs=outputs, params=params, library=library,
                            pade=pade, speed=speed)
 
@@ -326,6 +332,7 @@ class Model:
         engine orders; see :func:`isoride.analysis.exposure.exposure`."""
         from .analysis.exposure import exposure
 
+        _refuse_mounts(self, "exposure")
         return exposure(self, rpm, speed, road=road, points=points, hours=hours, params=params, f_hz=f_hz,
                         route=route, threads=threads)
 
@@ -341,7 +348,15 @@ class Model:
         :func:`isoride.analysis.events.event`."""
         from .analysis.events import event
 
+        _refuse_mounts(self, "event")
         return event(self, case, params=params, duration=duration, dt=dt, contacts=contacts)
+
+
+def _refuse_mounts(model, what):
+    """An InputError where the model has frequency-dependent mounts (frequency responses only)."""
+    from .analysis.mounts import refuse_mounts
+
+    refuse_mounts(model, what)
 
 
 @functools.lru_cache(maxsize=None)

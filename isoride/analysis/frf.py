@@ -130,6 +130,13 @@ def frf(model_or_system, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route
     threads = resolve_threads(threads)
     p, batched = batch_params(model_or_system, params)
     m = model_or_system
+    if not isinstance(m, LinearSystem):
+        from .mounts import frequency_dependent_axes, refuse_mounts
+
+        if frequency_dependent_axes(m):
+            if route not in ("auto", "solve"):
+                refuse_mounts(m, f"frf route {route!r}", 'route="solve"')
+            return _mounted_frf(m, f, kind, v, m.parameter_vector() if p is None else p, batched)
     if not isinstance(m, LinearSystem) and (batched or route != "auto"):
         from ..kernels.routes import frf_batch
 
@@ -154,3 +161,21 @@ def frf(model_or_system, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route
                          "route 'auto', 'modal' or 'solve'")
     require_finite(T, "frequency response", False)
     return FRFResult(f, T, kind, sys.dofs, sys.dof_units, v)
+
+
+def _mounted_frf(model, f, kind, speed, p, batched) -> FRFResult:
+    """:func:`frf` of a model with frequency-dependent mounts: the road columns of the DOF rows of
+    :func:`isoride.analysis.transfer.signal_response` (NumPy, with the mounts' corrections)."""
+    from .transfer import select, signal_names, signal_response
+
+    rows = select(list(model.dofs), signal_names(model, "output"), "output")
+    cols = select(["road_front", "road_rear"], signal_names(model, "input"), "input")
+    T = signal_response(model, f, rows, cols, p, "solve")
+    if kind == "acceleration":
+        T = -((2 * np.pi * f) ** 2)[:, None, None] * T
+    if speed is not None:
+        wheelbase = p[..., model.parameter_names.index("p")]
+        T = (np.stack([wheelbase_filter(t, f, speed, b) for t, b in zip(T, wheelbase)]) if batched
+             else wheelbase_filter(T, f, speed, float(wheelbase)))
+    require_finite(T, "frequency response", batched)
+    return FRFResult(f, T, kind, model.dofs, model.dof_units, speed)

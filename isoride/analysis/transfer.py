@@ -124,6 +124,12 @@ def transfer_route(model, route) -> str:
                          f"{', '.join(TRANSFER_ROUTES)}, got {route!r}")
     if route == "solve":
         return "solve"
+    from .mounts import frequency_dependent_axes, refuse_mounts
+
+    if route != "auto":
+        refuse_mounts(model, f"route {route!r}", 'route="solve" (or "auto")')
+    elif frequency_dependent_axes(model):
+        return "solve"
     return "c" if model.kernel.c_library() is not None else "solve"   # c_library() warns if it fails
 
 
@@ -141,8 +147,13 @@ def signal_matrices(model, params=None):
     return (M, C, K, Bk, Bc, *O)
 
 
-def frequency_response(mats, f_hz, rows=None, cols=None) -> np.ndarray:
-    """H (..., N, n_rows, n_cols) from :func:`signal_matrices`' arrays (batch axes first)."""
+def frequency_response(mats, f_hz, rows=None, cols=None, mounts=None) -> np.ndarray:
+    """H (..., N, n_rows, n_cols) from :func:`signal_matrices`' arrays (batch axes first).
+
+    ``mounts``: the rank-one corrections (A, Dd, Delta) of frequency-dependent isolator axes
+    (:func:`isoride.analysis.mounts.mount_terms`): Z += A^T diag(Delta) A, and each output
+    gains Dd diag(Delta) A X.
+    """
     M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
     rows = slice(None) if rows is None else list(rows)
     cols = slice(None) if cols is None else list(cols)
@@ -152,8 +163,22 @@ def frequency_response(mats, f_hz, rows=None, cols=None) -> np.ndarray:
     W = w[:, None, None]
     ex = lambda A: A[..., None, :, :]  # noqa: E731  (add the frequency axis)
     Z = ex(K) - W**2 * ex(M) + 1j * W * ex(C)
+    if mounts is not None:
+        A, Dd, Delta = mounts
+        Z = Z + (np.swapaxes(ex(A), -1, -2) * Delta[..., None, :]) @ ex(A)
     X = np.linalg.solve(Z, ex(Bk) + 1j * W * ex(Bc))
-    return (ex(Cq) + 1j * W * ex(Cv) - W**2 * ex(Ca)) @ X + ex(Du) + 1j * W * ex(Dud)
+    H = (ex(Cq) + 1j * W * ex(Cv) - W**2 * ex(Ca)) @ X + ex(Du) + 1j * W * ex(Dud)
+    if mounts is not None:
+        H = H + (ex(Dd[..., rows, :]) * Delta[..., None, :]) @ (ex(A) @ X)
+    return H
+
+
+def _response(model, p, f, rows, cols):
+    """:func:`frequency_response` of the model at ``p``, with its mounts' corrections."""
+    from .mounts import mount_terms
+
+    mats = signal_matrices(model, p)
+    return frequency_response(mats, f, rows, cols, mount_terms(model, p, mats[5], f))
 
 
 def transfer(model, f_hz, inputs=None, outputs=None, params=None, route="auto", threads=None) -> np.ndarray:
@@ -207,9 +232,9 @@ def signal_response(model, f, rows, cols, p, route="auto", threads=None) -> np.n
                              resolve_threads(threads))
         return H[0] if p.ndim == 1 else H
     if p.ndim == 1:
-        return frequency_response(signal_matrices(model, p), f, rows, cols)
+        return _response(model, p, f, rows, cols)
     out = np.empty((p.shape[0], f.size, len(rows), len(cols)), complex)
     for start in range(0, p.shape[0], CHUNK):
         part = p[start:start + CHUNK]
-        out[start:start + len(part)] = frequency_response(signal_matrices(model, part), f, rows, cols)
+        out[start:start + len(part)] = _response(model, part, f, rows, cols)
     return out

@@ -178,6 +178,7 @@ def build_parser() -> Parser:
     from . import exposure; exposure.register(command, with_config)  # noqa: E702
     from . import robust; robust.register(command, with_config)  # noqa: E702
     from . import event; event.register(command, with_config)  # noqa: E702
+    from . import mount; mount.register(command, with_config)  # noqa: E702
     return ap
 
 

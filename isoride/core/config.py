@@ -21,6 +21,7 @@ from .contacts import CONTACT_TABLES, parse_contacts
 from .engine import parse_engine
 from .errors import ConfigError
 from .extras import STRUCTURAL_KEYS, parse_extras
+from .mounts import MOUNT_KEYS, parse_mounts
 from .points import parse_points
 from .spec import CONFIG_FIELDS, SPEC, Spec, format_key
 from .topology import KINEMATICS, MAX_ISOLATORS, MOUNTS, Topology
@@ -158,7 +159,7 @@ def _read_tables(r: _Reader, data: dict, items) -> dict:
                 r.fail(table, "missing table")
             node = {}
         structural = STRUCTURAL_KEYS.get(table[0], ()) if len(table) == 2 else ()
-        r.table(table, node, [*keys, *(["name"] if table[:1] == ("isolators",) else []), *structural])
+        r.table(table, node, [*keys, *(["name", *MOUNT_KEYS] if table[:1] == ("isolators",) else []), *structural])
         for key, slot in keys.items():
             path = (*table, key)
             parts = slot if isinstance(slot, list) else [slot]
@@ -316,6 +317,7 @@ def _check_extension_tables(data: dict, source) -> None:
         parse_points(data["points"], source)
     if any(t in data for t in CONTACT_TABLES):
         parse_contacts(data, source)
+    parse_mounts(data, source)
 
 
 def _table_order(spec):

@@ -1,0 +1,247 @@
+"""Dynamic stiffness of isolator models: K*(f) = K' + i K'' per axis, SI units (N/m).
+
+|K*| is the dynamic stiffness, delta = atan2(K'', K') the loss angle. The models:
+
+- Kelvin-Voigt: K* = k + i w c.
+- Generalised Maxwell (Prony series): K* = k_inf + sum_i k_i i w tau_i / (1 + i w tau_i),
+  tau_i = c_i / k_i; static stiffness k_inf, high-frequency limit k_inf + sum k_i.
+- Fractional Kelvin-Voigt: K* = k (1 + (i w tau)^alpha), 0 < alpha < 1.
+- Measured table: |K*| and delta interpolated linearly in log f.
+- Lumped hydraulic mount with an inertia track (Singh, Kim & Ravindra, JSV 158, 1992; Kim &
+  Singh, JSV 163, 1993): top displacement x, chamber pressures p1, p2 (compliances C1, C2),
+  track flow q (inertance I_i, resistance R_i), piston area A_p, rubber path k_r, c_r:
+
+      C1 s p1 = A_p s x - q,   C2 s p2 = q,   (I_i s + R_i) q = p1 - p2,
+      F = (k_r + c_r s) x + A_p p1.
+
+  With s = i w, q = p1 / (I_i s + R_i + 1/(C2 s)) and p1 = A_p s x / (C1 s + 1/(I_i s + R_i + 1/(C2 s))),
+  so that, with Y = 1 + C2 R_i s + C2 I_i s^2,
+
+      K* = k_r + c_r s + A_p^2 Y / (C1 Y + C2),
+
+  regular at s = 0: static stiffness k_r + A_p^2 / (C1 + C2) (both chambers in series), and
+  k_r + c_r s + A_p^2 / C1 once the track's fluid no longer moves (high frequency).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.errors import InputError
+
+__all__ = ["Mount", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
+           "HYDRAULIC_UNITS", "MODELS"]
+
+MODELS = ("kelvin-voigt", "maxwell", "fractional", "hydraulic", "table")
+HYDRAULIC_UNITS = {"k_r": "N/m", "c_r": "N*s/m", "A_p": "m^2", "C1": "m^5/N", "C2": "m^5/N",
+                   "I_i": "kg/m^4", "R_i": "N*s/m^5"}
+
+
+def _positive(name, value, allow_zero=False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise InputError(f"{name} must be {'non-negative' if allow_zero else 'positive'} and finite, got {value!r}")
+    return v
+
+
+def _frequencies(f) -> np.ndarray:
+    f = np.asarray(f, dtype=float)
+    if not np.all(np.isfinite(f)) or np.any(f < 0):
+        raise InputError("frequencies must be finite and non-negative (Hz)")
+    return f
+
+
+def loss_angle(K) -> np.ndarray:
+    """delta = atan2(K'', K'), rad."""
+    return np.angle(K)
+
+
+@dataclass(frozen=True)
+class Mount:
+    """A mount model: ``K(f)`` complex N/m at f Hz, ``static`` K*(0), ``describe()``."""
+
+    model: str
+    values: dict            # the model's parameters, SI
+    units: dict             # their SI units
+    _k: object = None       # w (rad/s) -> K*
+
+    def K(self, f_hz) -> np.ndarray:
+        """Complex dynamic stiffness at ``f_hz`` (Hz), N/m, shaped as ``f_hz``."""
+        return np.asarray(self._k(2 * np.pi * _frequencies(f_hz)), dtype=complex)
+
+    @property
+    def static(self) -> float:
+        """K*(0), N/m."""
+        return float(np.real(self.K(0.0)))
+
+    def describe(self) -> str:
+        parts = []
+        for name, value in self.values.items():
+            if isinstance(value, (list, tuple)):
+                parts.append(f"{name} = [{', '.join(f'({a:.6g}, {b:.6g})' for a, b in value)}] {self.units[name]}")
+            else:
+                parts.append(f"{name} = {value:.6g} {self.units[name]}".rstrip())
+        return f"{self.model}: " + ", ".join(parts)
+
+
+def kelvin_voigt(k, c) -> Mount:
+    """K* = k + i w c (k N/m, c N*s/m)."""
+    k, c = _positive("k", k), _positive("c", c, allow_zero=True)
+    return Mount("kelvin-voigt", {"k": k, "c": c}, {"k": "N/m", "c": "N*s/m"}, lambda w: k + 1j * w * c)
+
+
+def maxwell(k_inf, branches) -> Mount:
+    """K* = k_inf + sum k_i i w tau_i / (1 + i w tau_i), tau_i = c_i / k_i; ``branches`` [(k_i N/m, c_i N*s/m)]."""
+    k_inf = _positive("k_inf", k_inf)
+    try:
+        pairs = [(float(a), float(b)) for a, b in branches]
+    except (TypeError, ValueError):
+        raise InputError(f"branches must be a list of (k_i, c_i) pairs, got {branches!r}") from None
+    if not pairs:
+        raise InputError("a Maxwell model needs at least one branch (k_i, c_i)")
+    pairs = [(_positive(f"branch {i} k_i", a), _positive(f"branch {i} c_i", b)) for i, (a, b) in enumerate(pairs)]
+    taus = np.array([c / k for k, c in pairs])
+    ks = np.array([k for k, _ in pairs])
+
+    def K(w):
+        iwt = 1j * np.multiply.outer(w, taus)
+        return k_inf + np.sum(ks * iwt / (1 + iwt), axis=-1)
+    return Mount("maxwell", {"k_inf": k_inf, "branches": pairs}, {"k_inf": "N/m", "branches": "(N/m, N*s/m)"}, K)
+
+
+def fractional(k, tau, alpha) -> Mount:
+    """K* = k (1 + (i w tau)^alpha), k N/m, tau s, 0 < alpha < 1."""
+    k, tau, alpha = _positive("k", k), _positive("tau", tau), _positive("alpha", alpha)
+    if not alpha < 1:
+        raise InputError(f"alpha must lie between 0 and 1, got {alpha:g}")
+    # (i w tau)^alpha = (w tau)^alpha e^{i alpha pi / 2} for w >= 0
+    phase = np.exp(0.5j * np.pi * alpha)
+    return Mount("fractional", {"k": k, "tau": tau, "alpha": alpha}, {"k": "N/m", "tau": "s", "alpha": ""},
+                 lambda w: k * (1 + (np.asarray(w) * tau) ** alpha * phase))
+
+
+def hydraulic(k_r, c_r, A_p, C1, C2, I_i, R_i) -> Mount:
+    """The lumped inertia-track hydraulic mount (see the module's docstring; units :data:`HYDRAULIC_UNITS`)."""
+    given = {"k_r": k_r, "c_r": c_r, "A_p": A_p, "C1": C1, "C2": C2, "I_i": I_i, "R_i": R_i}
+    v = {n: _positive(n, x, allow_zero=n in ("c_r", "R_i")) for n, x in given.items()}
+
+    def K(w):
+        s = 1j * np.asarray(w)
+        Y = 1 + v["C2"] * v["R_i"] * s + v["C2"] * v["I_i"] * s**2
+        return v["k_r"] + v["c_r"] * s + v["A_p"] ** 2 * Y / (v["C1"] * Y + v["C2"])
+    return Mount("hydraulic", v, dict(HYDRAULIC_UNITS), K)
+
+
+def table(f, magnitude, loss_angle, extrapolate=False) -> Mount:
+    """Measured |K*| (N/m) and delta (rad) at ``f`` (Hz), interpolated linearly in log f.
+
+    Outside the measured band the table is refused (an InputError naming the band) unless
+    ``extrapolate``, which holds the end values; ``static`` is then the lowest point's K'.
+    """
+    f, mag, delta = (np.asarray(x, dtype=float).ravel() for x in (f, magnitude, loss_angle))
+    if not (f.size == mag.size == delta.size) or f.size < 2:
+        raise InputError("a table needs at least two rows of f, |K*| and delta of the same length")
+    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(mag)) and np.all(np.isfinite(delta))):
+        raise InputError("a table's f, |K*| and delta must be finite")
+    if np.any(f <= 0) or np.any(np.diff(f) <= 0):
+        raise InputError("a table's frequencies must be positive and strictly increasing")
+    if np.any(mag <= 0):
+        raise InputError("a table's |K*| must be positive")
+    if np.any(np.abs(delta) >= np.pi / 2):
+        raise InputError("a table's loss angle must lie within +-90 deg")
+    lo, hi = f[0], f[-1]
+    logf, logm = np.log(f), np.log(mag)
+
+    def K(w):
+        fq = np.asarray(w) / (2 * np.pi)
+        if not extrapolate and np.any((fq < lo * (1 - 1e-12)) | (fq > hi * (1 + 1e-12))):
+            raise InputError(f"the mount table covers {lo:g} to {hi:g} Hz only; asked for "
+                             f"{np.min(fq):g} to {np.max(fq):g} Hz (extrapolate=True holds its end values)")
+        x = np.log(np.clip(fq, lo, hi))
+        return np.exp(np.interp(x, logf, logm)) * np.exp(1j * np.interp(x, logf, delta))
+    return Mount("table", {"f_min": lo, "f_max": hi, "points": float(f.size)},
+                 {"f_min": "Hz", "f_max": "Hz", "points": ""}, K)
+
+
+# --- mounts in a model's frequency responses ----------------------------------------------------
+
+def axis_model(axis, k) -> Mount:
+    """The :class:`Mount` of a config's frequency-dependent axis (an
+    :class:`isoride.core.mounts.AxisMount`) whose static stiffness is ``k`` (N/m)."""
+    v = axis.values
+    if axis.model == "fractional":
+        return fractional(k, v["tau"], v["alpha"])
+    if axis.model == "maxwell":
+        return maxwell(k, v["branches"])
+    if axis.model == "hydraulic":
+        k_r = k - v["A_p"] ** 2 / (v["C1"] + v["C2"])
+        if not k_r > 0:
+            raise InputError(f"isolator {axis.name!r}, axis {axis.axis}: a static stiffness of {k:g} N/m leaves its "
+                             f"hydraulic mount's rubber path k_r = {k_r:g} N/m, not positive")
+        return hydraulic(k_r, v["c_r"], v["A_p"], v["C1"], v["C2"], v["I_i"], v["R_i"])
+    raise InputError(f"isolator {axis.name!r}, axis {axis.axis}: no frequency-dependent model {axis.model!r}")
+
+
+def frequency_dependent_axes(model) -> tuple:
+    """The model's frequency-dependent isolator axes (:func:`isoride.core.mounts.axis_mounts`)."""
+    from ..core.mounts import axis_mounts
+
+    return axis_mounts(model.config)
+
+
+def refuse_mounts(model, what: str, instead: str = 'route="solve" of transfer, engine_response or frf') -> None:
+    """An InputError where ``model`` has frequency-dependent mounts, which ``what`` cannot take."""
+    axes = frequency_dependent_axes(model) if getattr(model, "config", None) is not None else ()
+    if axes:
+        a = axes[0]
+        more = f" (and {len(axes) - 1} more axes)" if len(axes) > 1 else ""
+        raise InputError(f"isolator {a.name!r} has a frequency-dependent {a.model} mount ({a.key}){more}, which "
+                         f"{what} does not take: use {instead}")
+
+
+def mount_terms(model, p, Cq, f_hz):
+    """Rank-one corrections of the model's frequency-dependent axes at parameters ``p`` (P,) or
+    (B, P), or None where it has none.
+
+    An axis' elongation is e = a^T q (its ``iso{n}_d{x,y}`` row of ``Cq``); as a Kelvin-Voigt
+    axis it adds (k + i w c) a a^T to Z(w) and (k + i w c) d e to each output, d its column of
+    dCq/dk. Its mount replaces k + i w c by K*(w), so that
+
+        Z <- Z + sum_j a_j Delta_j a_j^T,  y <- y + sum_j d_j Delta_j a_j^T X,
+        Delta_j(w) = K*_j(w) - k_j - i w c_j.
+
+    Returns (A (..., r, n), Dd (..., n_out, r), Delta (..., N, r)).
+    """
+    axes = frequency_dependent_axes(model)
+    if not axes:
+        return None
+    names = [o[0] for o in model.kernel.module.OUTPUTS]
+    pnames = model.parameter_names
+    jac = model.signal_jacobians(p, np.zeros((0, 2)))
+    mats = model.matrix_jacobians(p)
+    w = 2 * np.pi * np.asarray(f_hz, float)
+    P = np.atleast_2d(p)
+    A, Dd, Delta = [], [], []
+    for axis in axes:
+        jk = pnames.index(f"iso{axis.isolator}_k{axis.axis}")
+        jc = pnames.index(f"iso{axis.isolator}_c{axis.axis}")
+        a = Cq[..., names.index(f"iso{axis.isolator}_d{axis.axis}"), :]
+        inputs_moved = np.abs(mats.Khat[..., jk, :, :]).max() + np.abs(jac.B[..., jk, :, :]).max()
+        if inputs_moved > 0:
+            raise InputError(f"isolator {axis.name!r}: its stiffness moves an input matrix; a frequency-dependent "
+                             "mount there is not supported")
+        dCq = jac.Cq[..., jk, :, :]
+        Cq_base = dCq.shape[-2]
+        d = np.einsum("...on,...n->...o", dCq, a) / np.einsum("...n,...n->...", a, a)[..., None]
+        d = np.concatenate([d, np.zeros(d.shape[:-1] + (Cq.shape[-2] - Cq_base,))], axis=-1)   # points: none
+        delta = np.empty((P.shape[0], w.size), complex)
+        for b, row in enumerate(P):
+            delta[b] = axis_model(axis, row[jk]).K(f_hz) - row[jk] - 1j * w * row[jc]
+        A.append(a)
+        Dd.append(d)
+        Delta.append(delta if np.ndim(p) == 2 else delta[0])
+    return np.stack(A, axis=-2), np.stack(Dd, axis=-1), np.stack(Delta, axis=-1)
