@@ -334,6 +334,7 @@ def test_a_real_first_use_says_so_on_stderr_and_then_is_cached(tmp_path):
     pytest.importorskip("sympy")
     text = shipped_file("model", "kaul2019").read_text(encoding="utf-8")
     one = ONE_ISOLATOR.sub("", text, count=1)
+    one = re.sub(r"\nrear = \{ clearance.*", "", one, count=1)          # and the rear isolator's snubber
     assert one.count("[[isolators]]") == 1
     cfg = tmp_path / "one.toml"
     cfg.write_text(one, encoding="utf-8")
