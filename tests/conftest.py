@@ -64,3 +64,11 @@ def cli(capsys, *argv):
         rc = exc.code
     out, err = capsys.readouterr()
     return rc, out, err
+
+
+def dof_vector(dofs, **entries):
+    """A vector over ``dofs`` with the named entries set (``dof_vector(dofs, y=1.0, theta=0.1)``)."""
+    v = np.zeros(len(dofs))
+    for name, value in entries.items():
+        v[dofs.index(name)] = value
+    return v

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import isoride
-from conftest import ROOT, c_compiler, cli
+from conftest import dof_vector as unit, ROOT, c_compiler, cli
 from isoride.analysis.static import G
 from isoride.core.config import load_config
 from isoride.core.errors import ConfigError
@@ -54,13 +54,6 @@ def bar(tmp_path_factory):
 @pytest.fixture(scope="module")
 def rider():
     return isoride.load("kaul2019-rider")
-
-
-def unit(dofs, **entries):
-    v = np.zeros(len(dofs))
-    for name, value in entries.items():
-        v[dofs.index(name)] = value
-    return v
 
 
 def solve_allowance(K, q, size):

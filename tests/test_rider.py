@@ -6,7 +6,7 @@ import pytest
 from scipy.linalg import eigh
 
 import isoride
-from conftest import c_compiler
+from conftest import dof_vector as unit, c_compiler
 from isoride.analysis.roads import Sinusoid
 from isoride.analysis.static import G
 from reference_assembly import assemble, assemble_with_extras
@@ -21,13 +21,6 @@ C_STRICT = pytest.mark.filterwarnings("error::isoride.kernels.loader.CFallbackWa
 @pytest.fixture(scope="module")
 def rider():
     return isoride.load("kaul2019-rider")
-
-
-def unit(dofs, **entries):
-    v = np.zeros(len(dofs))
-    for name, value in entries.items():
-        v[dofs.index(name)] = value
-    return v
 
 
 def by_hand(model, values=None):
