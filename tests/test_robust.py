@@ -343,3 +343,13 @@ def test_cli_robust_refuses_bad_input(here, capsys, argv, message):
     rc, out, err = cli(capsys, "robust", "kaul2019", *argv)
     assert rc == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
     assert message in err, err
+
+
+def test_the_cli_offers_the_paths_robust_takes(capsys):
+    from isoride.cli.robust import PATH_CHOICES
+    from isoride.studies.robust import PATHS
+
+    assert PATH_CHOICES == PATHS
+    rc, out, err = cli(capsys, "robust", "kaul2019", "--samples", "64", "--path", "direct", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["path"] == "direct"

@@ -8,7 +8,9 @@ import time
 
 from .options import nonnegative_int, output_file, positive_int
 
-__all__ = ["register", "cmd_robust", "sample_count"]
+__all__ = ["register", "cmd_robust", "sample_count", "PATH_CHOICES"]
+
+PATH_CHOICES = ("auto", "direct", "low-rank")   # isoride.studies.robust.PATHS, without importing it
 
 
 def sample_count(text: str) -> int:
@@ -81,7 +83,7 @@ def cmd_robust(args):
     try:
         with Pool(scheduler=args.scheduler, workers=args.workers) as pool:
             r = robust(model, samples, study=study, seed=args.seed, method=args.method, scatter=scatter,
-                       pool=pool, progress=bar)
+                       pool=pool, progress=bar, path=args.path)
     finally:
         bar.close()
     seconds = time.perf_counter() - t0
@@ -109,6 +111,9 @@ def register(command, with_config):
     p.add_argument("--method", choices=("sobol", "lhs"), default="sobol",
                    help="scrambled Sobol sequence or Latin hypercube (default sobol)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the draws (default 0)")
+    p.add_argument("--path", choices=PATH_CHOICES, default="auto",
+                   help="how scattered rates are solved: one LU per set (direct), one factorisation of the nominal "
+                        "plus a small solve per set (low-rank), or the faster of the two for the scatter (auto)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="a running Dask scheduler (default $ISORIDE_SCHEDULER, else a local in-process cluster)")
     p.add_argument("--workers", type=positive_int, default=None, help="threads of the local cluster (default 1)")
