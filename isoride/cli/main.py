@@ -115,8 +115,9 @@ def cmd_list(args):
     lines = ["shipped with isoride, each found by its name wherever a file is asked for:"]
     for what in SHIPPED.values():
         lines.append(f"{what.plural} ({what.argument}):")
+        width = max((len(row["topology"]) for row in files[what.plural] if "topology" in row), default=15)
         for row in files[what.plural]:
-            model = f"{row['topology']:<15} {row['dofs']:>2} DOFs  " if "topology" in row else ""
+            model = f"{row['topology']:<{width}} {row['dofs']:>2} DOFs  " if "topology" in row else ""
             lines.append(f"  {row['name']:<20} {model}{row['description']}".rstrip())
     print("\n".join(lines))
 
