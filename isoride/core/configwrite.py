@@ -54,24 +54,29 @@ def config_unit(raw: dict, par: Parameter) -> tuple:
     return written_unit(node, par.unit) or (par.display_unit, par.display_scale)
 
 
-def _inherited(doc, text: str, config_path, path):
-    """Where a config that ``extends`` another lacks the table or array of tables on ``path``,
-    bring it in so that a value can be written there: an empty table (a config overrides its
-    base's tables key by key) or a copy of the base's whole array of tables (arrays replace
-    the base's whole). Returns whether ``doc`` extends another config."""
+def _merged(doc, text: str, config_path):
+    """The config over the one it ``extends`` (a dict, as :func:`isoride.core.config.with_base`
+    gives it), or None for a config that extends none."""
     model = doc.get("model")
     if not hasattr(model, "get") or "extends" not in model:
-        return False
+        return None
     import tomllib
 
     from .config import with_base
 
-    merged = with_base(tomllib.loads(text), config_path or "<config>")
+    return with_base(tomllib.loads(text), config_path or "<config>")
+
+
+def _inherited(doc, merged: dict, path) -> None:
+    """Where a config that extends another lacks the table or array of tables on ``path``,
+    bring it in from ``merged`` (:func:`_merged`) so that a value can be written there: an
+    empty table (a config overrides its base's tables key by key) or a copy of the base's whole
+    array of tables (arrays replace the base's whole)."""
     node, base = doc, merged
     for part in path:
         base = base[part] if isinstance(base, list) or part in base else None
         if base is None:
-            return True
+            return
         missing = (part not in node) if hasattr(node, "get") else part >= len(node)
         if missing and isinstance(part, str):
             if isinstance(base, list):
@@ -84,9 +89,8 @@ def _inherited(doc, text: str, config_path, path):
             elif isinstance(base, dict):
                 node[part] = tomlkit.table()
             else:
-                return True
+                return
         node = node[part]
-    return True
 
 
 def apply_values(text: str, topology: Topology, values: dict, comments: dict, source: str = "",
@@ -99,6 +103,7 @@ def apply_values(text: str, topology: Topology, values: dict, comments: dict, so
     inherits where a value must go: a table of its own, or the base's whole array of tables.
     """
     doc = tomlkit.parse(text)
+    merged = _merged(doc, text, config_path)
     params = {p.name: p for p in topology.parameters}
     unknown = [n for n in values if n not in params]
     if unknown:
@@ -107,7 +112,8 @@ def apply_values(text: str, topology: Topology, values: dict, comments: dict, so
     for name, value in values.items():
         par = params[name]
         *path, last = par.path
-        _inherited(doc, text, config_path, path[:-1] if isinstance(last, int) else path)
+        if merged is not None:
+            _inherited(doc, merged, path[:-1] if isinstance(last, int) else path)
         node = doc
         for part in path:
             node = node.get(part) if hasattr(node, "get") else node[part]

@@ -28,8 +28,8 @@ from __future__ import annotations
 import re
 
 from .errors import ConfigError
-from .mechanism import MOTIONS, ExtraBody, ExtraConnector, Extras, extra_parameters, standard_mechanism
-from .spec import SPEC
+from .mechanism import MOTIONS, ExtraBody, ExtraConnector, Extras, extra_parameters
+from .topology import Topology
 
 __all__ = ["parse_extras", "STRUCTURAL_KEYS", "MAX_EXTRAS"]
 
@@ -78,7 +78,8 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
     the key on any problem)."""
     if "bodies" not in data and "connectors" not in data:
         return Extras()
-    base = standard_mechanism(kinematics, isolated, n_isolators)
+    paper_bike = Topology(kinematics, "isolated" if isolated else "rigid", n_isolators)
+    base = paper_bike.mechanism
     taken = {b.name: "a body of the model" for b in base.bodies}
     dofs = {d.name: "a DOF of the model" for b in base.bodies for d in b.dofs}
     bodies = []
@@ -141,15 +142,8 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
             _fail(source, f"bodies[{i}]", f"body {b.name!r} is held by no connector: add a [[connectors]] entry "
                                           "from or to it")
     extras = Extras(tuple(bodies), tuple(connectors))
-    standard = {p.name for p in SPEC.parameters(_Switches(kinematics == "rigid-body", n_isolators))}
+    standard = set(paper_bike.parameter_names)
     for name, _, path, _ in extra_parameters(extras):
         if name in standard or name in dofs:
             _fail(source, path, f"its parameter name {name!r} is taken by the model: rename the body or connector")
     return extras
-
-
-class _Switches:
-    """What :meth:`Spec.parameters` reads of a topology."""
-
-    def __init__(self, cg_offset, n_isolators):
-        self.has_cg_offset, self.n_isolators = cg_offset, n_isolators

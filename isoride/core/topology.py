@@ -19,11 +19,20 @@ from .errors import InputError
 from .mechanism import Extras, Mechanism, standard_mechanism
 from .spec import SPEC, Parameter, Spec, extra_parameter_entries
 
-__all__ = ["KINEMATICS", "MOUNTS", "MAX_ISOLATORS", "Parameter", "Topology"]
+__all__ = ["KINEMATICS", "MOUNTS", "MAX_ISOLATORS", "Parameter", "Topology", "names_added_bodies"]
 
 KINEMATICS = ("paper", "rigid-body")
 MOUNTS = ("isolated", "rigid")
 MAX_ISOLATORS = 8
+
+
+_ADDED_BODIES_NAME = re.compile(r"(paper|rigidbody)_(rigid|iso[0-9]+)_[a-z0-9_]+")
+
+
+def names_added_bodies(name) -> bool:
+    """Whether ``name`` is a topology name with a config's added bodies
+    (``paper_iso2_rider_b4cb2d``): such a topology is known by its config, not its name."""
+    return isinstance(name, str) and _ADDED_BODIES_NAME.fullmatch(name) is not None
 
 
 @dataclass(frozen=True)
@@ -64,9 +73,9 @@ class Topology:
         """The topology named ``name`` (:attr:`name`), else an InputError naming it."""
         m = re.fullmatch(r"(paper|rigidbody)_(rigid|iso([1-9][0-9]*))", name) if isinstance(name, str) else None
         if m is None:
-            extra = isinstance(name, str) and re.fullmatch(r"(paper|rigidbody)_(rigid|iso[0-9]+)_[a-z0-9_]+", name)
             raise InputError(f"not a topology name: {name!r} (e.g. paper_iso2, rigidbody_rigid)" +
-                             ("; a topology with added bodies is known by its config, not its name" if extra else ""))
+                             ("; a topology with added bodies is known by its config, not its name"
+                              if names_added_bodies(name) else ""))
         kinematics = {"paper": "paper", "rigidbody": "rigid-body"}[m[1]]
         if m[2] == "rigid":
             return cls(kinematics, "rigid", 0)

@@ -32,6 +32,7 @@ from .bindings import bind, c_matrices_batch
 from .cache import CacheError, cache_subdir, store_entry, valid_entry
 from .cbuild import CompilerUnavailable, compile_shared, load_library
 from ..core.errors import InputError, KernelError
+from ..core.topology import names_added_bodies
 from ..core.output import read_manifest, remove_folder
 
 __all__ = ["Kernel", "get_kernel", "sensitivities", "derivation_hash", "load_derived", "CFallbackWarning"]
@@ -273,7 +274,7 @@ def _kernel(name: str, topology) -> Kernel:
     module = _import_generated(name)
     if module is not None:
         return Kernel(module, Path(module.__file__).parent)
-    if topology is None and re.fullmatch(r"(paper|rigidbody)_(rigid|iso[0-9]+)_[a-z0-9_]+", name):
+    if topology is None and names_added_bodies(name):
         raise KernelError(f"no generated kernel for {name!r}: a topology with added bodies is derived from its "
                           "config (load the config, or pass its topology)")
     module, folder = _derive_on_the_fly(name, topology)
@@ -297,7 +298,7 @@ def sensitivities(kernel: Kernel):
             raise KernelError(f"no generated sensitivities for {kernel.name}: run `make derive`") from None
     if (kernel.source_dir / f"{name}.py").is_file():     # an entry that holds both
         return load_derived(kernel.source_dir, name)
-    if kernel.topology is None and re.fullmatch(r"(paper|rigidbody)_(rigid|iso[0-9]+)_[a-z0-9_]+", kernel.name):
+    if kernel.topology is None and names_added_bodies(kernel.name):
         raise KernelError(f"the sensitivities of {kernel.name} are derived from its config: load the config")
     module, _ = _derive_on_the_fly(kernel.name, kernel.topology, part="sensitivities")
     return module
