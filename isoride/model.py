@@ -187,7 +187,19 @@ class Model:
             raise InputError("system() takes one parameter vector (P,); use matrices() for batches")
         mats = self.matrices(p, route="modal")
         return LinearSystem(*mats, dofs=self.dofs, wheelbase=float(p[self.parameter_names.index("p")]),
-                            dof_units=self.dof_units, dof_descriptions=self.dof_descriptions, name=self.name)
+                            dof_units=self.dof_units, dof_descriptions=self.dof_descriptions, name=self.name,
+                            mounts=self.mount_axes(p))
+
+    def mount_axes(self, params=None) -> tuple:
+        """The frequency-dependent isolator axes at one parameter vector, as
+        :class:`~isoride.kernels.system.MountAxis` (none for Kelvin-Voigt mounts)."""
+        from .analysis.mounts import frequency_dependent_axes, mount_axes
+        from .analysis.transfer import point_array
+
+        if not frequency_dependent_axes(self):
+            return ()
+        p = self.check_params(params)
+        return mount_axes(self, p, self.kernel.module.outputs(p, point_array(self))[0])[0]
 
     # --- variants ----------------------------------------------------------------------
     def with_values(self, **values) -> "Model":
@@ -231,7 +243,6 @@ class Model:
         """Natural modes; see :func:`isoride.analysis.modal.modal`."""
         from .analysis.modal import modal
 
-        _refuse_mounts(self, "modal")
         return modal(self, params=params, route=route, threads=threads)
 
     def decoupling(self, params=None, powertrain=None, engine=None, route="auto", threads=None):
@@ -239,7 +250,6 @@ class Model:
         :func:`isoride.analysis.decoupling.decoupling`."""
         from .analysis.decoupling import decoupling
 
-        _refuse_mounts(self, "decoupling")
         return decoupling(self, params=params, powertrain=powertrain, engine=engine, route=route, threads=threads)
 
     def frf(self, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route="auto", threads=None):
@@ -260,7 +270,6 @@ class Model:
         """Time response to a road; see :func:`isoride.analysis.timeresp.time_response`."""
         from .analysis.timeresp import time_response
 
-        _refuse_mounts(self, "time_response")
         return time_response(self, t, road, params=params, route=route, threads=threads)
 
     def comfort(self, speed, road="A", seat=None, f_hz=None, params=None, route="auto", threads=None, at=None):
@@ -276,7 +285,6 @@ class Model:
         """A python-control or SciPy state-space system; see :func:`isoride.export.statespace.state_space`."""
         from .export.statespace import state_space
 
-        _refuse_mounts(self, "state_space")
         return state_space(self, inputs=inputs, outputs=outputs, params=params, library=library,
                            pade=pade, speed=speed)
 

@@ -58,7 +58,8 @@ def systems_at(model_or_system, p, batched: bool, route: str) -> list:
     mats = m.matrices(sets, route=route)
     ip = m.parameter_names.index("p")
     return [LinearSystem(*(x[b] for x in mats), dofs=m.dofs, wheelbase=float(sets[b, ip]), dof_units=m.dof_units,
-                         dof_descriptions=m.dof_descriptions, name=m.name) for b in range(sets.shape[0])]
+                         dof_descriptions=m.dof_descriptions, name=m.name, mounts=m.mount_axes(sets[b]))
+            for b in range(sets.shape[0])]
 
 
 def require_finite(values, what: str, batched: bool) -> None:

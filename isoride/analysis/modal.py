@@ -3,6 +3,16 @@
 Each damped mode is paired with an undamped one by the modal assurance criterion (MAC) of
 their displacement shapes, with a one-to-one assignment: heavily damped modes reorder, so
 sort order would pair them wrongly.
+
+With frequency-dependent mounts (a system's ``mounts``), each undamped mode is that of K
+with every mount axis at its storage stiffness Re K*(w) at the mode's own frequency, found by
+iteration. The damped modes are the eigenvalues of the exact state form where every mount has
+one (Maxwell, hydraulic): the structural modes are told apart from the mounts' own (a Maxwell
+branch's relaxation, a hydraulic mount's fluid column) by the assignment above, weighted by
+the share of each eigenvector in the structure's DOFs rather than in the mounts' states; the
+rest are :class:`MountMode`. Without a state form (fractional, table), each damped mode is
+that of the equivalent system at its own damped frequency (K' = Re K*, C' = Im K* / w), again
+by iteration.
 """
 from __future__ import annotations
 
@@ -10,12 +20,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.errors import InputError
 from ..kernels.options import check_route
 from ..kernels.system import LinearSystem
 from ..kernels.threads import resolve_threads
 from .common import batch_params, systems_at
 
-__all__ = ["ModalResult", "modal", "mac", "describe_mode"]
+__all__ = ["ModalResult", "MountMode", "modal", "mac", "describe_mode"]
+
+FREQUENCY_RTOL = 1e-11     # the fixed point's tolerance on a mode's frequency with frequency-dependent mounts
+MAX_ITERATIONS = 200
 
 
 def mac(a, b) -> np.ndarray:
@@ -46,6 +60,25 @@ def describe_mode(shape, descriptions, strong=0.5, weak=0.15) -> str:
 
 
 @dataclass(frozen=True)
+class MountMode:
+    """An eigenvalue of a mount's own states: ``eigenvalue`` rad/s (Im >= 0), ``damped_hz`` (0 for
+    a real root), ``damping_ratio`` (1 or more for a real root), ``time_constant_s`` (-1/Re),
+    ``mount`` the isolator axis whose states it moves most, ``description``."""
+
+    eigenvalue: complex
+    damped_hz: float
+    damping_ratio: float
+    time_constant_s: float
+    mount: str
+    description: str
+
+    def to_dict(self) -> dict:
+        return {"eigenvalue_re": self.eigenvalue.real, "eigenvalue_im": self.eigenvalue.imag,
+                "damped_hz": self.damped_hz, "damping_ratio": self.damping_ratio,
+                "time_constant_s": self.time_constant_s, "mount": self.mount, "description": self.description}
+
+
+@dataclass(frozen=True)
 class ModalResult:
     """Modes in ascending undamped frequency; damped values in the same order.
 
@@ -67,6 +100,9 @@ class ModalResult:
         phi_i (M phi)_i / (phi^T M phi): rows sum to 1 (entries may dip below 0 where M couples DOFs).
     dof_units : tuple of str
         Unit of each DOF (m, rad): the unit of its shape component.
+    mount_modes : tuple of MountMode
+        The eigenvalues of the mounts' own states (one tuple per set in a batch); empty without
+        internal states.
     """
 
     dofs: tuple
@@ -79,14 +115,20 @@ class ModalResult:
     eigenvalues: np.ndarray      # damped eigenvalue (rad/s) of each mode, Im >= 0
     energy_distribution: np.ndarray = None  # (n_modes, n_dofs): kinetic-energy share, rows sum to 1
     dof_units: tuple = ()                   # unit of each DOF (m, rad)
+    mount_modes: tuple = ()
 
     def to_dict(self) -> dict:
-        return {"dofs": list(self.dofs), "undamped_hz": self.undamped_hz, "damped_hz": self.damped_hz,
-                "damping_ratio": self.damping_ratio, "mode_shapes": self.mode_shapes,
-                "description": list(self.description), "pairing_mac": self.pairing_mac,
-                "energy_distribution": self.energy_distribution,
-                "units": {"undamped_hz": "Hz", "damped_hz": "Hz", "damping_ratio": "1",
-                          "mode_shapes": list(self.dof_units), "pairing_mac": "1", "energy_distribution": "1"}}
+        out = {"dofs": list(self.dofs), "undamped_hz": self.undamped_hz, "damped_hz": self.damped_hz,
+               "damping_ratio": self.damping_ratio, "mode_shapes": self.mode_shapes,
+               "description": list(self.description), "pairing_mac": self.pairing_mac,
+               "energy_distribution": self.energy_distribution,
+               "units": {"undamped_hz": "Hz", "damped_hz": "Hz", "damping_ratio": "1",
+                         "mode_shapes": list(self.dof_units), "pairing_mac": "1", "energy_distribution": "1"}}
+        if self.mount_modes and isinstance(self.mount_modes[0], MountMode):
+            out["mount_modes"] = [m.to_dict() for m in self.mount_modes]
+            out["units"]["mount_modes"] = {"eigenvalue_re": "rad/s", "eigenvalue_im": "rad/s", "damped_hz": "Hz",
+                                           "damping_ratio": "1", "time_constant_s": "s"}
+        return out
 
     def csv_rows(self):
         from ..core.units import column
@@ -103,6 +145,12 @@ class ModalResult:
         rows = [f"{'mode':>4} {'undamped Hz':>12} {'damped Hz':>10} {'zeta':>7}  description"]
         for i, (fu, fd, z, d) in enumerate(zip(self.undamped_hz, self.damped_hz, self.damping_ratio, self.description)):
             rows.append(f"{i + 1:>4} {fu:>12.3f} {fd:>10.3f} {z:>7.3f}  {d}")
+        if self.mount_modes and isinstance(self.mount_modes[0], MountMode):
+            rows += ["", "the mounts' own modes (eigenvalues of their internal states, not of the structure):",
+                     f"{'':>4} {'tau ms':>12} {'damped Hz':>10} {'zeta':>7}  description"]
+            for m in self.mount_modes:
+                rows.append(f"{'':>4} {1e3 * m.time_constant_s:>12.4g} {m.damped_hz:>10.3f} "
+                            f"{m.damping_ratio:>7.3f}  {m.description}")
         return "\n".join(rows)
 
     def plot(self, ax=None):
@@ -181,13 +229,139 @@ def modal(model_or_system, params=None, route="auto", threads=None) -> ModalResu
     stack = lambda name: np.stack([getattr(r, name) for r in parts])  # noqa: E731
     return ModalResult(model_or_system.dofs, stack("undamped_hz"), stack("damped_hz"), stack("damping_ratio"),
                        stack("mode_shapes"), tuple(r.description for r in parts), stack("pairing_mac"),
-                       stack("eigenvalues"), stack("energy_distribution"), parts[0].dof_units)
+                       stack("eigenvalues"), stack("energy_distribution"), parts[0].dof_units,
+                       tuple(r.mount_modes for r in parts))
 
 
 def _modal_one(sys: LinearSystem) -> ModalResult:
-    f_u, shapes = _undamped(sys)
-    lam, f_d, zeta, quality = _damped(sys, shapes)
+    mount_modes = ()
+    if not sys.mounts:
+        f_u, shapes = _undamped(sys)
+        lam, f_d, zeta, quality = _damped(sys, shapes)
+    else:
+        f_u, shapes = _undamped_mounted(sys)
+        if sys.has_state_form:
+            lam, f_d, zeta, quality, mount_modes = _damped_state_form(sys, shapes)
+        else:
+            lam, f_d, zeta, quality = _damped_equivalent(sys, shapes, f_u)
     descriptions = tuple(describe_mode(s, sys.dof_descriptions) for s in shapes)
     Mphi = shapes @ sys.M                         # rows: (M phi_k)^T, M symmetric
     energy = shapes * Mphi / np.sum(shapes * Mphi, axis=1, keepdims=True)
-    return ModalResult(sys.dofs, f_u, f_d, zeta, shapes, descriptions, quality, lam, energy, tuple(sys.dof_units))
+    return ModalResult(sys.dofs, f_u, f_d, zeta, shapes, descriptions, quality, lam, energy, tuple(sys.dof_units),
+                       mount_modes)
+
+
+def _fixed_point(step, w0, what):
+    """The w > 0 with step(w) = w (rad/s), by iteration from w0; halves the step where it
+    oscillates. ``step(w)`` returns (w_new, payload); returns the converged (w, payload)."""
+    w, payload = w0, None
+    relax = 1.0
+    last = np.inf
+    for _ in range(MAX_ITERATIONS):
+        w_new, payload = step(w)
+        change = abs(w_new - w)
+        if change <= FREQUENCY_RTOL * w_new:
+            return w_new, payload
+        if change >= last:
+            relax = max(relax / 2, 1 / 64)
+        last = change
+        w = w + relax * (w_new - w)
+    raise InputError(f"{what}: the mode's frequency does not settle with the mounts' frequency-dependent "
+                     f"stiffness (last change {last / (2 * np.pi):.3g} Hz after {MAX_ITERATIONS} iterations)")
+
+
+def _undamped_mounted(sys: LinearSystem):
+    """Undamped modes with each mount at Re K* of the mode's own frequency (module docstring)."""
+    from scipy.linalg import eigh
+
+    f0, shapes0 = _undamped(sys)                      # the static stiffness: the starting point
+    freqs, shapes = np.empty(sys.n), np.empty((sys.n, sys.n))
+    for k in range(sys.n):
+        ref = shapes0[k]
+
+        def step(w, ref=ref):
+            Kw, _ = sys.stiffness_at(w)
+            w2, phi = eigh(Kw, sys.M)
+            j = int(np.argmax(mac(ref[:, None], phi)[0]))
+            return float(np.sqrt(max(w2[j], 0.0))), phi[:, j]
+
+        w, phi = _fixed_point(step, max(2 * np.pi * f0[k], 1e-6), f"undamped mode {k + 1}")
+        freqs[k], shapes[k] = w / (2 * np.pi), normalise_shape(phi)
+    order = np.argsort(freqs, kind="stable")
+    return freqs[order], shapes[order]
+
+
+def _root_values(lam, tol):
+    """(wn, zeta, fd) of a complex root (Im > tol)."""
+    wn = abs(lam)
+    return wn, -lam.real / wn, lam.imag / (2 * np.pi)
+
+
+def _damped_state_form(sys: LinearSystem, shapes):
+    """Damped structural modes and the mounts' own modes from the exact state form."""
+    from scipy.optimize import linear_sum_assignment
+
+    n = sys.n
+    lam, vec = np.linalg.eig(sys.state_matrix())
+    states = sys.internal_states
+    disp_states = [2 * n + i for i, (_, unit) in enumerate(states) if unit == "m"]
+    disp, inner = vec[:n], vec[disp_states]
+    tol = 1e-9 * np.abs(lam).max()
+    cand = np.flatnonzero((lam.imag > tol) | (np.abs(lam.imag) <= tol))
+    q2 = np.sum(np.abs(disp[:, cand]) ** 2, 0)
+    share = q2 / (q2 + np.sum(np.abs(inner[:, cand]) ** 2, 0))     # of the structure, against the mounts' states
+    macs = mac(shapes.T, disp[:, cand])
+    rows, cols = linear_sum_assignment(-(macs * share))
+    out_lam = np.empty(n, complex)
+    zeta, fd, quality = np.empty(n), np.empty(n), np.empty(n)
+    used = set()
+    for r, c in zip(rows, cols):
+        k = cand[c]
+        used.add(k)
+        out_lam[r], quality[r] = lam[k], macs[r, c]
+        if abs(lam[k].imag) > tol:
+            _, zeta[r], fd[r] = _root_values(lam[k], tol)
+        else:  # overdamped: the real root of the same mode that best matches completes the pair
+            reals = [j for j in cand if abs(lam[j].imag) <= tol and j != k and j not in used]
+            partner = max(reals, key=lambda j: mac(shapes[r][:, None], disp[:, [j]])[0, 0] * share[list(cand).index(j)])
+            used.add(partner)
+            l1, l2 = lam[k].real, lam[partner].real
+            wn = np.sqrt(l1 * l2)
+            zeta[r], fd[r] = -(l1 + l2) / (2 * wn), 0.0
+    owners = []
+    at = 0
+    for m in sys.mounts:
+        size = sum(1 for u in m.state_form.units if u == "m")
+        owners += [m] * size
+        at += size
+    modes = []
+    for k in sorted((j for j in cand if j not in used), key=lambda j: abs(lam[j])):
+        m = owners[int(np.argmax(np.abs(inner[:, k])))]
+        if abs(lam[k].imag) > tol:
+            _, z, f = _root_values(lam[k], tol)
+            kind = "fluid column" if m.model == "hydraulic" else "internal resonance"
+        else:
+            z, f = 1.0, 0.0
+            kind = "fluid column (overdamped)" if m.model == "hydraulic" else "branch relaxation"
+        modes.append(MountMode(complex(lam[k]), float(f), float(z), float(-1 / lam[k].real), m.name,
+                               f"{m.name} {m.model} mount: {kind}"))
+    return out_lam, fd, zeta, quality, tuple(modes)
+
+
+def _damped_equivalent(sys: LinearSystem, shapes, f_u):
+    """Damped modes of mounts without a state form: each that of the system with every mount
+    axis at K* of its own damped frequency (module docstring)."""
+    n = sys.n
+    out_lam = np.empty(n, complex)
+    zeta, fd, quality = np.empty(n), np.empty(n), np.empty(n)
+    for r in range(n):
+        def step(w, r=r):
+            Kw, Cw = sys.stiffness_at(w)
+            eq = LinearSystem(sys.M, Cw, Kw, sys.Khat, sys.Chat, sys.dofs, sys.wheelbase, sys.dof_units,
+                              sys.dof_descriptions, sys.name)
+            lam, f, z, q = _damped(eq, shapes)
+            w_new = lam[r].imag if f[r] > 0 else abs(lam[r])
+            return float(w_new), (lam[r], f[r], z[r], q[r])
+
+        _, (out_lam[r], fd[r], zeta[r], quality[r]) = _fixed_point(step, 2 * np.pi * f_u[r], f"damped mode {r + 1}")
+    return out_lam, fd, zeta, quality

@@ -21,6 +21,23 @@
 
   regular at s = 0: static stiffness k_r + A_p^2 / (C1 + C2) (both chambers in series), and
   k_r + c_r s + A_p^2 / C1 once the track's fluid no longer moves (high frequency).
+
+State form (:class:`StateForm`): a Maxwell or hydraulic mount is linear with internal states z,
+its force on the elongation e
+
+    f = d0 e + d1 e' + c^T z,   z' = A z + b e,   so that K*(s) = d0 + d1 s + c^T (s I - A)^-1 b.
+
+- Maxwell: z_i the deflection of branch i's damper (m): z_i' = (e - z_i) / tau_i, and
+  f = (k_inf + sum k_i) e - sum k_i z_i.
+- Hydraulic: the fluid column as the equivalent piston displacement x_f = V / A_p (m), V the
+  volume through the track: a mass m_f = I_i A_p^2 between the upper chamber's spring
+  k_1 = A_p^2 / C1 (to the top) and the lower one's k_2 = A_p^2 / C2 with the track's damper
+  c_f = R_i A_p^2 (to the housing):
+
+      m_f x_f'' + c_f x_f' + (k_1 + k_2) x_f = k_1 e,   f = (k_r + k_1) e + c_r e' - k_1 x_f,
+
+  which is the closed form above (the fluid's inertia is taken relative to the housing, as the
+  lumped model takes it). Its states are x_f and x_f'.
 """
 from __future__ import annotations
 
@@ -30,7 +47,7 @@ import numpy as np
 
 from ..core.errors import InputError
 
-__all__ = ["Mount", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
+__all__ = ["Mount", "StateForm", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
            "HYDRAULIC_UNITS", "MODELS"]
 
 MODELS = ("kelvin-voigt", "maxwell", "fractional", "hydraulic", "table")
@@ -61,17 +78,47 @@ def loss_angle(K) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class StateForm:
+    """f = d0 e + d1 e' + c^T z, z' = A z + b e (see the module's docstring); SI units."""
+
+    d0: float               # N/m
+    d1: float               # N*s/m
+    A: np.ndarray           # (m, m), 1/s and 1/s^2
+    b: np.ndarray           # (m,)
+    c: np.ndarray           # (m,), N/m per unit of each state
+    states: tuple           # name of each state (suffixes such as "branch1", "fluid", "fluid_vel")
+    units: tuple            # its SI unit
+
+    def stiffness(self, s) -> np.ndarray:
+        """K*(s) at complex s (rad/s) from the state form."""
+        s = np.asarray(s, dtype=complex)
+        m = self.b.size
+        out = np.empty(s.shape, complex)
+        for i, si in np.ndenumerate(s):
+            out[i] = self.d0 + self.d1 * si + self.c @ np.linalg.solve(si * np.eye(m) - self.A, self.b)
+        return out
+
+
+@dataclass(frozen=True)
 class Mount:
-    """A mount model: ``K(f)`` complex N/m at f Hz, ``static`` K*(0), ``describe()``."""
+    """A mount model: ``K(f)`` complex N/m at f Hz, ``static`` K*(0), ``describe()``, and
+    ``state_form`` (a :class:`StateForm`) where it is linear with finitely many states
+    (Kelvin-Voigt with none, Maxwell, hydraulic); None for a fractional or a table mount."""
 
     model: str
     values: dict            # the model's parameters, SI
     units: dict             # their SI units
     _k: object = None       # w (rad/s) -> K*
+    state_form: StateForm | None = None
 
     def K(self, f_hz) -> np.ndarray:
         """Complex dynamic stiffness at ``f_hz`` (Hz), N/m, shaped as ``f_hz``."""
         return np.asarray(self._k(2 * np.pi * _frequencies(f_hz)), dtype=complex)
+
+    def dynamic_stiffness(self, w) -> np.ndarray:
+        """K* at angular frequency ``w`` (rad/s), unchecked: a real w >= 0, or for a rational model
+        (Kelvin-Voigt, Maxwell, hydraulic) a complex one, w = s / i (the closed form, not the state form)."""
+        return np.asarray(self._k(w), dtype=complex)
 
     @property
     def static(self) -> float:
@@ -91,7 +138,9 @@ class Mount:
 def kelvin_voigt(k, c) -> Mount:
     """K* = k + i w c (k N/m, c N*s/m)."""
     k, c = _positive("k", k), _positive("c", c, allow_zero=True)
-    return Mount("kelvin-voigt", {"k": k, "c": c}, {"k": "N/m", "c": "N*s/m"}, lambda w: k + 1j * w * c)
+    empty = np.zeros(0)
+    return Mount("kelvin-voigt", {"k": k, "c": c}, {"k": "N/m", "c": "N*s/m"}, lambda w: k + 1j * w * c,
+                 StateForm(k, c, np.zeros((0, 0)), empty, empty, (), ()))
 
 
 def maxwell(k_inf, branches) -> Mount:
@@ -110,7 +159,11 @@ def maxwell(k_inf, branches) -> Mount:
     def K(w):
         iwt = 1j * np.multiply.outer(w, taus)
         return k_inf + np.sum(ks * iwt / (1 + iwt), axis=-1)
-    return Mount("maxwell", {"k_inf": k_inf, "branches": pairs}, {"k_inf": "N/m", "branches": "(N/m, N*s/m)"}, K)
+    rate = 1 / taus
+    form = StateForm(k_inf + ks.sum(), 0.0, np.diag(-rate), rate, -ks,
+                     tuple(f"branch{i + 1}" for i in range(ks.size)), ("m",) * ks.size)
+    return Mount("maxwell", {"k_inf": k_inf, "branches": pairs}, {"k_inf": "N/m", "branches": "(N/m, N*s/m)"}, K,
+                 form)
 
 
 def fractional(k, tau, alpha) -> Mount:
@@ -133,7 +186,11 @@ def hydraulic(k_r, c_r, A_p, C1, C2, I_i, R_i) -> Mount:
         s = 1j * np.asarray(w)
         Y = 1 + v["C2"] * v["R_i"] * s + v["C2"] * v["I_i"] * s**2
         return v["k_r"] + v["c_r"] * s + v["A_p"] ** 2 * Y / (v["C1"] * Y + v["C2"])
-    return Mount("hydraulic", v, dict(HYDRAULIC_UNITS), K)
+    m_f, c_f = v["I_i"] * v["A_p"] ** 2, v["R_i"] * v["A_p"] ** 2
+    k1, k2 = v["A_p"] ** 2 / v["C1"], v["A_p"] ** 2 / v["C2"]
+    form = StateForm(v["k_r"] + k1, v["c_r"], np.array([[0.0, 1.0], [-(k1 + k2) / m_f, -c_f / m_f]]),
+                     np.array([0.0, k1 / m_f]), np.array([-k1, 0.0]), ("fluid", "fluid_vel"), ("m", "m/s"))
+    return Mount("hydraulic", v, dict(HYDRAULIC_UNITS), K, form)
 
 
 def table(f, magnitude, loss_angle, extrapolate=False) -> Mount:
@@ -203,6 +260,24 @@ def refuse_mounts(model, what: str, instead: str = 'route="solve" of transfer, e
                          f"{what} does not take: use {instead}")
 
 
+def _axis_columns(model, axis, p, Cq, jac, mats):
+    """(jk, jc, a, d) of one axis: its stiffness' and damping's parameter indices, its elongation
+    row a of ``Cq`` and the output column d that its force moves (d e = dCq/dk e)."""
+    names = [o[0] for o in model.kernel.module.OUTPUTS]
+    pnames = model.parameter_names
+    jk = pnames.index(f"iso{axis.isolator}_k{axis.axis}")
+    jc = pnames.index(f"iso{axis.isolator}_c{axis.axis}")
+    a = Cq[..., names.index(f"iso{axis.isolator}_d{axis.axis}"), :]
+    inputs_moved = np.abs(mats.Khat[..., jk, :, :]).max() + np.abs(jac.B[..., jk, :, :]).max()
+    if inputs_moved > 0:
+        raise InputError(f"isolator {axis.name!r}: its stiffness moves an input matrix; a frequency-dependent "
+                         "mount there is not supported")
+    dCq = jac.Cq[..., jk, :, :]
+    d = np.einsum("...on,...n->...o", dCq, a) / np.einsum("...n,...n->...", a, a)[..., None]
+    d = np.concatenate([d, np.zeros(d.shape[:-1] + (Cq.shape[-2] - dCq.shape[-2],))], axis=-1)   # points: none
+    return jk, jc, a, d
+
+
 def mount_terms(model, p, Cq, f_hz):
     """Rank-one corrections of the model's frequency-dependent axes at parameters ``p`` (P,) or
     (B, P), or None where it has none.
@@ -219,25 +294,13 @@ def mount_terms(model, p, Cq, f_hz):
     axes = frequency_dependent_axes(model)
     if not axes:
         return None
-    names = [o[0] for o in model.kernel.module.OUTPUTS]
-    pnames = model.parameter_names
     jac = model.signal_jacobians(p, np.zeros((0, 2)))
     mats = model.matrix_jacobians(p)
     w = 2 * np.pi * np.asarray(f_hz, float)
     P = np.atleast_2d(p)
     A, Dd, Delta = [], [], []
     for axis in axes:
-        jk = pnames.index(f"iso{axis.isolator}_k{axis.axis}")
-        jc = pnames.index(f"iso{axis.isolator}_c{axis.axis}")
-        a = Cq[..., names.index(f"iso{axis.isolator}_d{axis.axis}"), :]
-        inputs_moved = np.abs(mats.Khat[..., jk, :, :]).max() + np.abs(jac.B[..., jk, :, :]).max()
-        if inputs_moved > 0:
-            raise InputError(f"isolator {axis.name!r}: its stiffness moves an input matrix; a frequency-dependent "
-                             "mount there is not supported")
-        dCq = jac.Cq[..., jk, :, :]
-        Cq_base = dCq.shape[-2]
-        d = np.einsum("...on,...n->...o", dCq, a) / np.einsum("...n,...n->...", a, a)[..., None]
-        d = np.concatenate([d, np.zeros(d.shape[:-1] + (Cq.shape[-2] - Cq_base,))], axis=-1)   # points: none
+        jk, jc, a, d = _axis_columns(model, axis, p, Cq, jac, mats)
         delta = np.empty((P.shape[0], w.size), complex)
         for b, row in enumerate(P):
             delta[b] = axis_model(axis, row[jk]).K(f_hz) - row[jk] - 1j * w * row[jc]
@@ -245,3 +308,24 @@ def mount_terms(model, p, Cq, f_hz):
         Dd.append(d)
         Delta.append(delta if np.ndim(p) == 2 else delta[0])
     return np.stack(A, axis=-2), np.stack(Dd, axis=-1), np.stack(Delta, axis=-1)
+
+
+def mount_axes(model, p, Cq) -> tuple:
+    """The model's frequency-dependent axes at one parameter vector ``p`` (P,) as
+    :class:`isoride.kernels.system.MountAxis` (elongation row from ``Cq``, the outputs' matrix at
+    ``p``), and the output column d of each (n_out, r): the outputs its force moves."""
+    from ..kernels.system import MountAxis
+
+    axes = frequency_dependent_axes(model)
+    if not axes:
+        return (), None
+    jac = model.signal_jacobians(p, np.zeros((0, 2)))
+    mats = model.matrix_jacobians(p)
+    out, cols = [], []
+    for axis in axes:
+        jk, jc, a, d = _axis_columns(model, axis, p, Cq, jac, mats)
+        law = axis_model(axis, p[jk])
+        out.append(MountAxis(f"{axis.name} {axis.axis}", axis.model, a, float(p[jk]), float(p[jc]),
+                             law.dynamic_stiffness, law.state_form))
+        cols.append(d)
+    return tuple(out), np.stack(cols, axis=-1)

@@ -3,7 +3,9 @@
 Between samples the road displacement u is linear (first-order hold) and its rate constant,
 so the input term Khat u + Chat ud is linear in time and one matrix exponential of an
 augmented system gives the exact step: no fixed-step explicit scheme, no step-size error
-beyond the input's interpolation.
+beyond the input's interpolation. A model's Maxwell and hydraulic mounts add their internal
+states to the state vector (:meth:`isoride.kernels.system.LinearSystem.state_matrix`), so the
+response with them is exact too; a fractional or table mount has no state form and is refused.
 """
 from __future__ import annotations
 
@@ -35,6 +37,8 @@ class TimeResponse:
     road: np.ndarray             # (len(t), 2): front and rear road displacement, m
     dofs: tuple
     dof_units: tuple
+    internal: np.ndarray = None  # (len(t), n_internal): the mounts' states (empty without them)
+    internal_states: tuple = ()  # (name, unit) of each
 
     def __array__(self, dtype=None, copy=None):
         return np.asarray(self.displacement, dtype=dtype)
@@ -165,21 +169,20 @@ def time_response(model_or_system, t, road, params=None, route="auto", threads=N
     first = parts[0]
     stack = lambda name: np.stack([getattr(r, name) for r in parts])  # noqa: E731
     return TimeResponse(t, stack("displacement"), stack("velocity"), stack("acceleration"), stack("road"),
-                        first.dofs, first.dof_units)
+                        first.dofs, first.dof_units, stack("internal"), first.internal_states)
 
 
 def _response(sys, t, road) -> TimeResponse:
     n = sys.n
     u, ud = road.inputs(t, sys.wheelbase)
-    Minv = np.linalg.inv(sys.M)
     A = sys.state_matrix()
     # Input w = [u, ud]: over a step u is linear and ud its (constant) slope.
-    B = np.vstack([np.zeros((n, 4)), np.hstack([Minv @ sys.Khat, Minv @ sys.Chat])])
+    B = np.hstack(sys.state_input_matrices())
     h = np.diff(t)
     slope = np.diff(u, axis=0) / h[:, None]
     w0 = np.hstack([u[:-1], slope])
     w1 = np.hstack([slope, np.zeros_like(slope)])
-    x = np.zeros((t.size, 2 * n))
+    x = np.zeros((t.size, A.shape[0]))
     uniform = np.allclose(h, h[0], rtol=1e-9, atol=0)
     if uniform:
         Phi, G0, G1 = foh_step_matrices(A, B, h[0])
@@ -192,6 +195,12 @@ def _response(sys, t, road) -> TimeResponse:
             x[k + 1] = Phi @ x[k] + G0 @ w0[k] + G1 @ w1[k]
     if not np.all(np.isfinite(x)):
         raise InputError("the time response is not finite: the model is unstable or its values unphysical")
-    q, qd = x[:, :n], x[:, n:]
-    qdd = (Minv @ (sys.Khat @ u.T + sys.Chat @ ud.T - sys.K @ q.T - sys.C @ qd.T)).T
-    return TimeResponse(t, q, qd, qdd, u, sys.dofs, sys.dof_units)
+    q, qd = x[:, :n], x[:, n:2 * n]
+    if sys.mounts:
+        qdd = x @ A[n:2 * n].T + np.hstack([u, ud]) @ B[n:2 * n].T
+        internal_states = sys.internal_states
+    else:   # the same, term by term as Eq. 10
+        Minv = np.linalg.inv(sys.M)
+        qdd = (Minv @ (sys.Khat @ u.T + sys.Chat @ ud.T - sys.K @ q.T - sys.C @ qd.T)).T
+        internal_states = ()
+    return TimeResponse(t, q, qd, qdd, u, sys.dofs, sys.dof_units, x[:, 2 * n:], internal_states)

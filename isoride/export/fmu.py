@@ -237,9 +237,13 @@ def build_fmu(model, out, kind: str = "cs") -> Path:
     FMUBuildError
         No C compiler, no FMI headers (FMPy), or a failed compile.
     InputError
-        An unknown ``kind``.
+        An unknown ``kind``, or a model with frequency-dependent mounts (the FMU's C code holds
+        every isolator axis as a spring beside a damper).
     """
+    from ..analysis.mounts import refuse_mounts
     from ..core.output import write_bytes_atomic
+
+    refuse_mounts(model, "the FMU", "model.state_space() (exact with Maxwell and hydraulic mounts)")
     from ..kernels.cache import CacheError, UntrustedCache, cache_subdir, store_entry, valid_entry
     from ..kernels.cbuild import CompilerUnavailable, compile_shared
 

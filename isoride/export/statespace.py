@@ -142,14 +142,19 @@ def state_space_matrices(model, params=None, pade=None, speed=None) -> StateSpac
         raise KernelError(f"{model.topology.name}: the rate of a non-road input enters the model")
     n = M.shape[0]
     Minv = np.linalg.inv(M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
     Bq = Minv @ (Bk @ Wu + Bc @ Wud)                    # qdd = Bq w - M^-1 K q - M^-1 C qd
-    B = np.vstack([np.zeros_like(Bq), Bq])
-    Cs = np.hstack([Cq - Ca @ Minv @ K, Cv - Ca @ Minv @ C])
     D = Ca @ Bq + Du @ Wu + Dud @ Wud
-    ins, outs = signals(model)
     dofs = model.dofs
     states = (*dofs, *(f"{d}_vel" for d in dofs))
+    axes, Dd = _mount_axes(model, params, Cq)
+    if not axes:
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+        B = np.vstack([np.zeros_like(Bq), Bq])
+        Cs = np.hstack([Cq - Ca @ Minv @ K, Cv - Ca @ Minv @ C])
+    else:
+        A, B, Cs, internal = _with_mount_states(M, C, K, Bq, Cq, Cv, Ca, axes, Dd)
+        states = (*states, *internal)
+    ins, outs = signals(model)
     out = StateSpaceMatrices(A, B, Cs, D, states, tuple(s.name for s in ins), tuple(s.name for s in outs),
                              tuple(s.unit for s in ins), tuple(s.unit for s in outs))
     if pade is None:
@@ -162,6 +167,41 @@ def state_space_matrices(model, params=None, pade=None, speed=None) -> StateSpac
         raise InputError("pade=N needs the forward speed (m/s) that sets the wheelbase delay")
     wheelbase = model.wheelbase if params is None else float(params[model.parameter_names.index("p")])
     return _with_pade(out, pade_delay(pade, wheelbase / check_speed(speed)))
+
+
+def _mount_axes(model, params, Cq):
+    """The model's frequency-dependent axes at ``params`` and the output column of each."""
+    from ..analysis.mounts import frequency_dependent_axes, mount_axes
+
+    if getattr(model, "config", None) is None or not frequency_dependent_axes(model):
+        return (), None
+    return mount_axes(model, model.check_params(params), Cq)
+
+
+def _with_mount_states(M, C, K, Bq, Cq, Cv, Ca, axes, Dd):
+    """A, B, C of x = [q, qd, z] with the mounts' states z (their state forms): each output that an
+    axis' force moves (its column of Dd) takes the mount's force in place of k e + c e'.
+
+    Returns (A, B, C, names of the states z)."""
+    from ..kernels.system import LinearSystem
+
+    n = M.shape[0]
+    zero = np.zeros((n, 2))
+    sys = LinearSystem(M, C, K, zero, zero, tuple(f"q{i}" for i in range(n)), 1.0, ("m",) * n, mounts=axes)
+    A = sys.state_matrix()
+    ns = A.shape[0]
+    B = np.zeros((ns, Bq.shape[1]))
+    B[n:2 * n] = Bq
+    Cs = np.hstack([Cq, Cv, np.zeros((Cq.shape[0], ns - 2 * n))]) + Ca @ A[n:2 * n]
+    at = 2 * n
+    for j, m in enumerate(axes):
+        form, size = m.state_form, m.state_form.b.size
+        force = np.zeros(ns)                          # the force beyond k e + c e' in terms of x
+        force[:n], force[n:2 * n] = (form.d0 - m.k) * m.a, (form.d1 - m.c) * m.a
+        force[at:at + size] = form.c
+        Cs += np.outer(Dd[:, j], force)
+        at += size
+    return A, B, Cs, tuple(name for name, _ in sys.internal_states)
 
 
 def _with_pade(ss: StateSpaceMatrices, delay_system) -> StateSpaceMatrices:

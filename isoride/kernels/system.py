@@ -3,6 +3,11 @@
 A :class:`LinearSystem` can come from a model (``model.system()``, which names its DOFs and
 their units from the model's mechanism) or be built by hand (the tests build single- and
 two-DOF systems with known closed forms this way).
+
+A system may carry frequency-dependent isolator axes (:class:`MountAxis`): the matrices hold
+each as a spring k beside a damper c on its elongation e = a^T q, and the axis' law K*(w)
+replaces k + i w c. Where every such law has a state form (Maxwell, hydraulic), the state
+vector is x = [q, qd, z], z the mounts' internal states, and the state matrix is exact.
 """
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.mechanism import standard_mechanism
 
-__all__ = ["LinearSystem", "default_dof_units", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
+__all__ = ["LinearSystem", "MountAxis", "default_dof_units", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
            "DEFAULT_BAND_HZ", "DEFAULT_POINTS", "MAX_SPEED", "MIN_SPEED", "MAX_POINTS", "MAX_FREQUENCY_HZ",
            "transmissibility", "wheelbase_delay", "wheelbase_filter", "integrate_rms"]
 
@@ -29,10 +34,29 @@ def default_dof_units(dofs) -> tuple:
 
 
 @dataclass(frozen=True)
+class MountAxis:
+    """A frequency-dependent isolator axis: elongation e = a^T q, held in the matrices as k and c.
+
+    ``stiffness(w)``: K*(w), complex N/m, at w rad/s (real); ``state_form``: its
+    :class:`isoride.analysis.mounts.StateForm` (f = d0 e + d1 e' + c^T z, z' = A z + b e), or
+    None where it has none (a fractional or a table mount).
+    """
+
+    name: str               # e.g. "front y"
+    model: str              # "maxwell", "hydraulic", "fractional", "table"
+    a: np.ndarray           # (n,)
+    k: float                # N/m
+    c: float                # N*s/m
+    stiffness: object
+    state_form: object = None
+
+
+@dataclass(frozen=True)
 class LinearSystem:
     """``M qdd + C qd + K q = Khat u + Chat ud``; u = (front, rear) road displacement.
 
-    ``dof_units`` default: :func:`default_dof_units`; ``dof_descriptions`` default: the DOF names.
+    ``dof_units`` default: :func:`default_dof_units`; ``dof_descriptions`` default: the DOF names;
+    ``mounts``: its frequency-dependent isolator axes (:class:`MountAxis`), none by default.
     """
 
     M: np.ndarray
@@ -45,6 +69,7 @@ class LinearSystem:
     dof_units: tuple = ()
     dof_descriptions: tuple = ()
     name: str = ""
+    mounts: tuple = ()
 
     def __post_init__(self):
         n = len(self.dofs)
@@ -64,11 +89,70 @@ class LinearSystem:
     def n(self) -> int:
         return len(self.dofs)
 
+    @property
+    def has_state_form(self) -> bool:
+        """Whether every mount axis has a state form (true without mounts)."""
+        return all(m.state_form is not None for m in self.mounts)
+
+    @property
+    def internal_states(self) -> tuple:
+        """(name, unit) of each mount state z, in the order of the state vector."""
+        self._require_state_form()
+        return tuple((f"{m.name.replace(' ', '_')}_{s}", u) for m in self.mounts
+                     for s, u in zip(m.state_form.states, m.state_form.units))
+
+    def _require_state_form(self):
+        for m in self.mounts:
+            if m.state_form is None:
+                raise InputError(f"isolator axis {m.name!r} has a {m.model} mount, which has no state form (no "
+                                 "finite set of internal states): take a frequency response, or a Maxwell fit "
+                                 "of it (isoride mount fit)")
+
+    def stiffness_at(self, w) -> tuple:
+        """K' (n, n) and C' (n, n) with each mount axis' k + i w c replaced by K*(w) at one real
+        w > 0 rad/s: K' holds Re K*, C' holds Im K* / w (the equivalent viscous damper)."""
+        K, C = self.K.copy(), self.C.copy()
+        for m in self.mounts:
+            Kw = complex(m.stiffness(w))
+            aa = np.outer(m.a, m.a)
+            K += (Kw.real - m.k) * aa
+            C += (Kw.imag / w - m.c) * aa
+        return K, C
+
     def state_matrix(self) -> np.ndarray:
-        """A of Eq. 10: d/dt [q, qd] = A [q, qd] + inputs."""
+        """A of Eq. 10: d/dt x = A x + inputs, x = [q, qd] (and the mounts' states z after them)."""
         n = self.n
         Minv = np.linalg.inv(self.M)
-        return np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ self.K, -Minv @ self.C]])
+        if not self.mounts:
+            return np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ self.K, -Minv @ self.C]])
+        self._require_state_form()
+        K, C = self.K.copy(), self.C.copy()
+        blocks = []
+        for m in self.mounts:
+            form, aa = m.state_form, np.outer(m.a, m.a)
+            K += (form.d0 - m.k) * aa
+            C += (form.d1 - m.c) * aa
+            blocks.append(form)
+        nz = sum(f.b.size for f in blocks)
+        A = np.zeros((2 * n + nz, 2 * n + nz))
+        A[:n, n:2 * n] = np.eye(n)
+        A[n:2 * n, :n], A[n:2 * n, n:2 * n] = -Minv @ K, -Minv @ C
+        at = 2 * n
+        for m, form in zip(self.mounts, blocks):
+            z = slice(at, at + form.b.size)
+            A[n:2 * n, z] = -Minv @ np.outer(m.a, form.c)        # the states' force c^T z along a
+            A[z, :n] = np.outer(form.b, m.a)                     # z' = A z + b a^T q
+            A[z, z] = form.A
+            at += form.b.size
+        return A
+
+    def state_input_matrices(self) -> tuple:
+        """Bu, Bud (n_states, 2) with d/dt x = A x + Bu u + Bud ud (the road and its rate)."""
+        Minv = np.linalg.inv(self.M)
+        n, ns = self.n, 2 * self.n + len(self.internal_states if self.mounts else ())
+        Bu, Bud = np.zeros((ns, 2)), np.zeros((ns, 2))
+        Bu[n:2 * n], Bud[n:2 * n] = Minv @ self.Khat, Minv @ self.Chat
+        return Bu, Bud
 
 
 def as_system(obj, params=None) -> LinearSystem:

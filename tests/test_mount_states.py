@@ -1,0 +1,186 @@
+"""Mounts with internal states (Maxwell branches, a hydraulic mount's fluid column) in the modes,
+the time response and the state-space form, against closed forms and the frequency response."""
+import pathlib
+
+import numpy as np
+import pytest
+
+import isoride
+from isoride.analysis import mounts
+from isoride.analysis.modal import modal
+from isoride.analysis.roads import Sinusoid
+from isoride.core.errors import InputError
+from isoride.export.statespace import state_space_matrices
+from isoride.kernels.system import LinearSystem, MountAxis
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+KAUL = (ROOT / "models" / "kaul2019.toml").read_text()
+MAXWELL_Y = 'mount_y = { model = "maxwell", branches = [["80 N/mm", "250 N*s/m"], ["60 N/mm", "20 N*s/m"]] }'
+HYDRAULIC_Y = ('mount_y = { model = "hydraulic", c_r = "100 N*s/m", A_p = "3e-3 m^2", C1 = 3e-11, C2 = 5e-10, '
+               'I_i = 5e5, R_i = 1e7 }')
+FRACTIONAL = 'mount = { model = "fractional", tau = "0.34 ms", alpha = 0.3 }'
+HYDRAULIC = dict(k_r=2e5, c_r=100.0, A_p=3e-3, C1=3e-11, C2=5e-10, I_i=5e5, R_i=1e7)
+
+
+def _with_mount(tmp_path, line):
+    path = tmp_path / "m.toml"
+    path.write_text(KAUL.replace('angle = "0 deg"\n', f'angle = "0 deg"\n{line}\n'))
+    return isoride.load(path)
+
+
+def _one_dof(law, m=100.0, c=300.0):
+    """A mass m on the mount ``law`` (the matrices hold it as its static k and some c)."""
+    k = law.static
+    axis = MountAxis("m y", law.model, np.ones(1), k, c, law.dynamic_stiffness, law.state_form)
+    zero = np.zeros((1, 2))
+    return LinearSystem([[m]], [[c]], [[k]], zero, zero, ("y",), 1.0, mounts=(axis,))
+
+
+def _all_roots(result):
+    lam = [result.eigenvalues[0]] + [mm.eigenvalue for mm in result.mount_modes]
+    return np.array(sorted([*lam, *(np.conj(x) for x in lam if abs(x.imag) > 0)], key=lambda z: (z.real, z.imag)))
+
+
+def _sorted(z):
+    return np.array(sorted(z, key=lambda x: (x.real, x.imag)))
+
+
+# --- the state forms against the closed forms --------------------------------------------------
+
+@pytest.mark.parametrize("law", [mounts.kelvin_voigt(3e5, 800), mounts.maxwell(3e5, [(8e4, 250), (6e4, 20)]),
+                                 mounts.hydraulic(**HYDRAULIC)], ids=["kelvin-voigt", "maxwell", "hydraulic"])
+def test_state_form_is_the_closed_form(law):
+    w = 2 * np.pi * np.geomspace(0.1, 2000, 80)
+    # the state form's solve of an (m x m) system with m <= 2: a few eps of |K*|
+    assert np.allclose(law.state_form.stiffness(1j * w), law.K(w / (2 * np.pi)), rtol=1e-13, atol=0)
+
+
+def test_fractional_and_table_mounts_have_no_state_form():
+    assert mounts.fractional(3e5, 5e-4, 0.25).state_form is None
+    f = np.geomspace(1, 100, 5)
+    assert mounts.table(f, np.full(5, 3e5), np.full(5, 0.1)).state_form is None
+
+
+# --- a one-DOF mass on each rational mount: its roots against the characteristic polynomial ------
+
+def test_one_dof_maxwell_roots_are_the_cubic():
+    """m s^2 + k + k1 s tau / (1 + s tau) = 0, i.e. m tau s^3 + m s^2 + (k + k1) tau s + k = 0."""
+    m, k, k1, c1 = 100.0, 1e5, 5e4, 100.0
+    tau = c1 / k1
+    result = modal(_one_dof(mounts.maxwell(k, [(k1, c1)]), m))
+    expected = _sorted(np.roots([m * tau, m, (k + k1) * tau, k]))
+    # both are eigenvalues of 3 x 3 matrices of norm ~ 1e4: backward errors ~ 1e-12 relative
+    assert np.allclose(_all_roots(result), expected, rtol=1e-9, atol=0)
+    assert len(result.mount_modes) == 1 and result.mount_modes[0].description.endswith("branch relaxation")
+
+
+def test_one_dof_hydraulic_roots_are_the_quartic():
+    """(m s^2 + c_r s + k_r)(C1 Y + C2) + A_p^2 Y = 0 with Y = 1 + C2 R_i s + C2 I_i s^2."""
+    h, m = HYDRAULIC, 100.0
+    Y = np.array([h["C2"] * h["I_i"], h["C2"] * h["R_i"], 1.0])
+    expected = _sorted(np.roots(np.polyadd(np.polymul([m, h["c_r"], h["k_r"]], h["C1"] * Y + np.array([0, 0, h["C2"]])),
+                                           h["A_p"] ** 2 * Y)))
+    result = modal(_one_dof(mounts.hydraulic(**h), m))
+    # the quartic's coefficients span ~1e-13 to 1e0 (C1 C2 I_i m down to k_r C2 ...): scaled by
+    # np.roots' companion matrix, its roots keep ~1e-12 relative accuracy; 1e-9 leaves margin
+    assert np.allclose(_all_roots(result), expected, rtol=1e-9, atol=0)
+    assert [mm.description for mm in result.mount_modes] == ["m y hydraulic mount: fluid column"]
+
+
+def test_one_dof_undamped_mode_is_at_the_storage_stiffness_of_its_own_frequency():
+    law, m = mounts.fractional(1e5, 5e-4, 0.3), 50.0
+    result = modal(_one_dof(law, m))
+    w = 2 * np.pi * result.undamped_hz[0]
+    # the fixed point's tolerance is 1e-11 of w
+    assert w == pytest.approx(np.sqrt(law.K(w / (2 * np.pi)).real / m), rel=1e-10)
+    # damped: the root of m s^2 + K*(|Im s|) = 0 with K* at the damped frequency
+    lam = result.eigenvalues[0]
+    Kd = law.K(lam.imag / (2 * np.pi))
+    assert abs(m * lam**2 + Kd.real + lam * Kd.imag / lam.imag) <= 1e-9 * abs(Kd)
+
+
+# --- the motorcycle ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("line", [MAXWELL_Y, HYDRAULIC_Y], ids=["maxwell", "hydraulic"])
+def test_every_eigenvalue_makes_the_dynamic_stiffness_singular(tmp_path, line):
+    model = _with_mount(tmp_path, line)
+    sys = model.system()
+    result = model.modal()
+    assert result.mount_modes                        # the mounts' own roots are reported apart
+    scale = np.linalg.norm(sys.K, 2)
+    for lam in [*result.eigenvalues, *(mm.eigenvalue for mm in result.mount_modes)]:
+        Z = lam**2 * sys.M + lam * sys.C + sys.K
+        for ax in sys.mounts:
+            Z = Z + np.outer(ax.a, ax.a) * (ax.stiffness(-1j * lam) - ax.k - lam * ax.c)
+        smallest = np.linalg.svd(Z, compute_uv=False)[-1]
+        # an eigenvalue of the state matrix is exact to ~eps ||A|| / |dZ/ds|-scaled: far below 1e-8
+        assert smallest <= 1e-8 * scale, (lam, smallest / scale)
+
+
+@pytest.mark.parametrize("line", [MAXWELL_Y, HYDRAULIC_Y], ids=["maxwell", "hydraulic"])
+def test_state_space_is_the_frequency_response(tmp_path, line):
+    model = _with_mount(tmp_path, line)
+    ss = state_space_matrices(model)
+    assert ss.A.shape[0] > 2 * len(model.dofs) and ss.states[-1].startswith(("front_y", "rear_y"))
+    f = np.geomspace(0.5, 300, 50)
+    s = 2j * np.pi * f
+    H = ss.frequency_response(f)
+    H = np.concatenate([H[..., 0:2] + s[:, None, None] * H[..., 2:4], H[..., 4:]], axis=-1)
+    ref = model.transfer(f, route="solve")
+    peak = np.abs(ref).max(axis=0)
+    # two dense solves of a well-scaled 20-state system and of the 8-DOF Z: ~1e-12 of each peak
+    assert np.all(np.abs(H - ref).max(axis=0) <= 1e-9 * peak + 1e-300)
+
+
+def test_time_response_settles_to_the_frequency_response(tmp_path):
+    model = _with_mount(tmp_path, MAXWELL_Y)
+    road = Sinusoid(0.005, 2.5, 20.0)                # 8 Hz
+    w = 2 * np.pi * road.frequency_hz
+    slowest = min(-lam.real for lam in model.modal().eigenvalues)
+    h = 2.5e-5
+    t = np.arange(0.0, 20 / slowest + 1.0, h)        # the start's transient decays below e^-20
+    r = model.time_response(t, road)
+    assert r.internal.shape == (t.size, 4) and len(r.internal_states) == 4
+    H = model.frf([road.frequency_hz], kind="displacement", speed=road.speed).values[0]
+    last = t > t[-1] - 1.0
+    steady = np.imag(road.amplitude * H[None, :] * np.exp(1j * w * t[last])[:, None])
+    err = np.abs(r.displacement[last] - steady).max(0) / np.abs(steady).max(0)
+    # the road is sampled linearly between steps: its error is at most (w h)^2 / 8 = 2e-7 of the
+    # amplitude; with the response's gain of order one at and above the drive, 1e-6 leaves margin
+    assert (w * h) ** 2 / 8 < 2.1e-7
+    assert np.all(err < 1e-6), err
+
+
+def test_kelvin_voigt_mount_keeps_every_number(tmp_path):
+    base = isoride.load("kaul2019")
+    kv = _with_mount(tmp_path, 'mount = { model = "kelvin-voigt" }')
+    a, b = base.modal(), kv.modal()
+    assert np.array_equal(a.eigenvalues, b.eigenvalues) and b.mount_modes == ()
+    assert np.array_equal(state_space_matrices(base).A, state_space_matrices(kv).A)
+
+
+def test_fractional_mount_modes_and_its_refusals(tmp_path):
+    model = _with_mount(tmp_path, FRACTIONAL)
+    result = model.modal()
+    sys = model.system()
+    for k in range(len(model.dofs)):                  # each undamped mode at its own storage stiffness
+        w = 2 * np.pi * result.undamped_hz[k]
+        Kw, _ = sys.stiffness_at(w)
+        from scipy.linalg import eigh
+
+        w_at = np.sqrt(eigh(Kw, sys.M, eigvals_only=True))
+        assert np.min(np.abs(w_at - w)) <= 1e-9 * w
+    t = np.linspace(0, 0.1, 101)
+    with pytest.raises(InputError, match="front x.*fractional mount, which has no state form"):
+        model.time_response(t, Sinusoid(0.005, 2.5, 20.0))
+    with pytest.raises(InputError, match="no state form"):
+        model.state_space(library="scipy")
+
+
+def test_the_fmu_refuses_frequency_dependent_mounts(tmp_path):
+    from isoride.export.fmu import build_fmu
+
+    model = _with_mount(tmp_path, MAXWELL_Y)
+    with pytest.raises(InputError, match="maxwell mount.*the FMU"):
+        build_fmu(model, tmp_path / "m.fmu")
+    assert not (tmp_path / "m.fmu").exists()
