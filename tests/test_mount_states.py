@@ -31,7 +31,7 @@ def _with_mount(tmp_path, line):
 def _one_dof(law, m=100.0, c=300.0):
     """A mass m on the mount ``law`` (the matrices hold it as its static k and some c)."""
     k = law.static
-    axis = MountAxis("m y", law.model, np.ones(1), k, c, law.dynamic_stiffness, law.state_form)
+    axis = MountAxis("m y", np.ones(1), k, c, law)
     zero = np.zeros((1, 2))
     return LinearSystem([[m]], [[c]], [[k]], zero, zero, ("y",), 1.0, mounts=(axis,))
 
@@ -170,11 +170,46 @@ def test_fractional_mount_modes_and_its_refusals(tmp_path):
 
         w_at = np.sqrt(eigh(Kw, sys.M, eigvals_only=True))
         assert np.min(np.abs(w_at - w)) <= 1e-9 * w
-    t = np.linspace(0, 0.1, 101)
     with pytest.raises(InputError, match="front x.*fractional mount, which has no state form"):
-        model.time_response(t, Sinusoid(0.005, 2.5, 20.0))
-    with pytest.raises(InputError, match="no state form"):
         model.state_space(library="scipy")
+
+
+def test_fractional_time_response_is_its_maxwell_approximation(tmp_path):
+    """The time response of a fractional mount is that of its stated Maxwell approximation: its
+    steady state equals the frequency response of a model with those Maxwell mounts."""
+    model = _with_mount(tmp_path, FRACTIONAL)
+    road = Sinusoid(0.005, 2.5, 20.0)
+    h = 2.5e-5
+    slowest = min(-lam.real for lam in model.modal().eigenvalues)
+    t = np.arange(0.0, 20 / slowest + 1.0, h)
+    r = model.time_response(t, road)
+    assert [name for name, _ in r.mount_approximations] == ["front x", "front y", "rear x", "rear y"]
+    fit = r.mount_approximations[1][1]
+    assert fit.band_hz == pytest.approx((1 / t[-1], 0.5 / h))
+    f = np.geomspace(*fit.band_hz, 4000)              # 10 x the fit's own grid: the stated error holds between
+    exact = mounts.fractional(fit.mount.static, 0.34e-3, 0.3).K(f)
+    Kf = fit.mount.K(f)
+    assert np.max(np.abs(np.abs(Kf) / np.abs(exact) - 1)) * 100 <= 1.05 * fit.worst_magnitude_pct + 1e-3
+    assert fit.worst_magnitude_pct < 1 and fit.worst_loss_angle_deg < 1
+    lines = []
+    for iso in ("front", "rear"):
+        for ax in ("x", "y"):
+            fa = dict(r.mount_approximations)[f"{iso} {ax}"]
+            br = ", ".join(f'[{k:.17g}, {c:.17g}]' for k, c in fa.mount.values["branches"])
+            lines.append((iso, f"mount_{ax} = {{ model = \"maxwell\", branches = [{br}] }}"))
+    text = KAUL
+    for iso, line in lines:                           # each [[isolators]] table gets its own two lines
+        at = text.index(f'name = "{iso}"')
+        end = text.index('angle = "0 deg"\n', at) + len('angle = "0 deg"\n')
+        text = text[:end] + line + "\n" + text[end:]
+    (tmp_path / "mx.toml").write_text(text)
+    twin = isoride.load(tmp_path / "mx.toml")
+    H = twin.frf([road.frequency_hz], kind="displacement", speed=road.speed).values[0]
+    w = 2 * np.pi * road.frequency_hz
+    last = t > t[-1] - 1.0
+    steady = np.imag(road.amplitude * H[None, :] * np.exp(1j * w * t[last])[:, None])
+    err = np.abs(r.displacement[last] - steady).max(0) / np.abs(steady).max(0)
+    assert np.all(err < 1e-6), err                   # as test_time_response_settles_to_the_frequency_response
 
 
 def test_the_fmu_refuses_frequency_dependent_mounts(tmp_path):
@@ -184,3 +219,26 @@ def test_the_fmu_refuses_frequency_dependent_mounts(tmp_path):
     with pytest.raises(InputError, match="maxwell mount.*the FMU"):
         build_fmu(model, tmp_path / "m.fmu")
     assert not (tmp_path / "m.fmu").exists()
+
+
+def test_study_quantities_refuse_frequency_dependent_mounts(tmp_path):
+    from isoride.core.errors import ConfigError
+    from isoride.studies.objectives import read_quantity
+
+    model = _with_mount(tmp_path, MAXWELL_Y)
+    with pytest.raises(ConfigError, match=r"s\.toml.*objectives\[0\]\.quantity.*maxwell mount \(isolators\[0\]"
+                                          r"\.mount_y"):
+        read_quantity("s.toml", "objectives[0]", {"quantity": "seat_av"}, model)
+    q = read_quantity("s.toml", "objectives[0]", {"quantity": "seat_av", "speed": "20 m/s", "road": "B"},
+                      isoride.load("kaul2019"))
+    assert q.kind == "seat_av"
+
+
+def test_calibration_modes_take_the_mounts(tmp_path):
+    from isoride.studies.calibrate import _Problem
+    from isoride.studies.targets import load_targets
+
+    model = _with_mount(tmp_path, HYDRAULIC_Y)
+    prob = _Problem(model, load_targets("paper-table1"), ["iso1_ky"])
+    got = prob._modes(model, model.parameter_vector())
+    assert np.array_equal(got.undamped_hz, model.modal().undamped_hz) and got.mount_modes

@@ -47,7 +47,7 @@ import numpy as np
 
 from ..core.errors import InputError
 
-__all__ = ["Mount", "StateForm", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
+__all__ = ["Mount", "StateForm", "MaxwellApproximation", "maxwell_approximation", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
            "HYDRAULIC_UNITS", "MODELS"]
 
 MODELS = ("kelvin-voigt", "maxwell", "fractional", "hydraulic", "table")
@@ -224,6 +224,66 @@ def table(f, magnitude, loss_angle, extrapolate=False) -> Mount:
                  {"f_min": "Hz", "f_max": "Hz", "points": ""}, K)
 
 
+# --- a Maxwell approximation of a mount without a state form -----------------------------------
+
+BRANCHES_PER_DECADE = 2
+
+
+@dataclass(frozen=True)
+class MaxwellApproximation:
+    """A Maxwell model standing in for a fractional or table mount over ``band_hz``, with its worst
+    errors there: |K*| in %, delta in degrees."""
+
+    mount: Mount
+    band_hz: tuple
+    worst_magnitude_pct: float
+    worst_loss_angle_deg: float
+
+    def describe(self) -> str:
+        return (f"Maxwell approximation over {self.band_hz[0]:g}-{self.band_hz[1]:g} Hz, "
+                f"{len(self.mount.values['branches'])} branches: worst error |K*| "
+                f"{self.worst_magnitude_pct:.3g} %, delta {self.worst_loss_angle_deg:.3g} deg")
+
+
+def maxwell_approximation(mount: Mount, band_hz, per_decade=BRANCHES_PER_DECADE) -> MaxwellApproximation:
+    """The Maxwell model with the mount's static stiffness and relaxation times log-spaced
+    ``per_decade`` over ``band_hz`` (and half a decade beyond each end) whose branch stiffnesses,
+    non-negative (so that the model is passive and stable), fit K* over the band in relative
+    least squares (SciPy's NNLS)."""
+    from scipy.optimize import nnls
+
+    lo, hi = (float(x) for x in band_hz)
+    if not 0 < lo < hi:
+        raise InputError(f"the band of a Maxwell approximation must have 0 < f_lo < f_hi, got {lo:g}, {hi:g} Hz")
+    decades = np.log10(hi / lo)
+    f = np.geomspace(lo, hi, int(np.ceil(40 * decades)) + 2)
+    K = mount.K(f)
+    w = 2 * np.pi * f
+    taus = 1 / (2 * np.pi * np.geomspace(lo / 10**0.5, hi * 10**0.5, int(np.ceil(per_decade * (decades + 1))) + 1))
+    iwt = 1j * np.multiply.outer(w, taus)
+    basis = (iwt / (1 + iwt)) / np.abs(K)[:, None]
+    if mount.model == "table":          # no static stiffness given: k_inf is fitted too
+        basis = np.hstack([(1 / np.abs(K))[:, None], basis])
+        target = K / np.abs(K)
+    else:
+        target = (K - mount.static) / np.abs(K)
+    k, _ = nnls(np.vstack([basis.real, basis.imag]), np.r_[target.real, target.imag])
+    if mount.model == "table":
+        k_inf, k = k[0], k[1:]
+        if not k_inf > 0:
+            raise InputError(f"the mount table's K* over {lo:g}-{hi:g} Hz has no Maxwell form with a positive "
+                             "static stiffness")
+    else:
+        k_inf = mount.static
+    keep = k > 0
+    if not np.any(keep):
+        raise InputError(f"a {mount.model} mount with no rise of |K*| over {lo:g}-{hi:g} Hz has no Maxwell form")
+    fitted = maxwell(k_inf, [(ki, ki * ti) for ki, ti in zip(k[keep], taus[keep])])
+    Kf = fitted.K(f)
+    return MaxwellApproximation(fitted, (lo, hi), float(np.max(np.abs(np.abs(Kf) / np.abs(K) - 1))) * 100,
+                                float(np.degrees(np.max(np.abs(np.angle(Kf) - np.angle(K))))))
+
+
 # --- mounts in a model's frequency responses ----------------------------------------------------
 
 def axis_model(axis, k) -> Mount:
@@ -301,9 +361,10 @@ def mount_terms(model, p, Cq, f_hz):
     A, Dd, Delta = [], [], []
     for axis in axes:
         jk, jc, a, d = _axis_columns(model, axis, p, Cq, jac, mats)
-        delta = np.empty((P.shape[0], w.size), complex)
-        for b, row in enumerate(P):
-            delta[b] = axis_model(axis, row[jk]).K(f_hz) - row[jk] - 1j * w * row[jc]
+        # K* depends on a set through the axis' static stiffness alone: once per distinct value
+        ks, which = np.unique(P[:, jk], return_inverse=True)
+        K = np.stack([axis_model(axis, k).K(f_hz) for k in ks])
+        delta = K[which] - P[:, jk, None] - 1j * w * P[:, jc, None]
         A.append(a)
         Dd.append(d)
         Delta.append(delta if np.ndim(p) == 2 else delta[0])
@@ -325,7 +386,6 @@ def mount_axes(model, p, Cq) -> tuple:
     for axis in axes:
         jk, jc, a, d = _axis_columns(model, axis, p, Cq, jac, mats)
         law = axis_model(axis, p[jk])
-        out.append(MountAxis(f"{axis.name} {axis.axis}", axis.model, a, float(p[jk]), float(p[jc]),
-                             law.dynamic_stiffness, law.state_form))
+        out.append(MountAxis(f"{axis.name} {axis.axis}", a, float(p[jk]), float(p[jc]), law))
         cols.append(d)
     return tuple(out), np.stack(cols, axis=-1)

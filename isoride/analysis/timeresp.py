@@ -5,7 +5,10 @@ so the input term Khat u + Chat ud is linear in time and one matrix exponential 
 augmented system gives the exact step: no fixed-step explicit scheme, no step-size error
 beyond the input's interpolation. A model's Maxwell and hydraulic mounts add their internal
 states to the state vector (:meth:`isoride.kernels.system.LinearSystem.state_matrix`), so the
-response with them is exact too; a fractional or table mount has no state form and is refused.
+response with them is exact too. A fractional or table mount has no state form: it is replaced
+by its Maxwell approximation (:func:`isoride.analysis.mounts.maxwell_approximation`) over the
+band the record resolves, from 1 / (its length) to 1 / (2 dt), and the result states each
+approximation's worst error over that band (``mount_approximations``).
 """
 from __future__ import annotations
 
@@ -39,6 +42,7 @@ class TimeResponse:
     dof_units: tuple
     internal: np.ndarray = None  # (len(t), n_internal): the mounts' states (empty without them)
     internal_states: tuple = ()  # (name, unit) of each
+    mount_approximations: tuple = ()   # (axis name, MaxwellApproximation) of each mount without a state form
 
     def __array__(self, dtype=None, copy=None):
         return np.asarray(self.displacement, dtype=dtype)
@@ -169,12 +173,14 @@ def time_response(model_or_system, t, road, params=None, route="auto", threads=N
     first = parts[0]
     stack = lambda name: np.stack([getattr(r, name) for r in parts])  # noqa: E731
     return TimeResponse(t, stack("displacement"), stack("velocity"), stack("acceleration"), stack("road"),
-                        first.dofs, first.dof_units, stack("internal"), first.internal_states)
+                        first.dofs, first.dof_units, stack("internal"), first.internal_states,
+                        tuple(r.mount_approximations for r in parts))
 
 
 def _response(sys, t, road) -> TimeResponse:
     n = sys.n
     u, ud = road.inputs(t, sys.wheelbase)
+    sys, approximations = _with_state_forms(sys, (1 / (t[-1] - t[0]), 0.5 / np.min(np.diff(t))))
     A = sys.state_matrix()
     # Input w = [u, ud]: over a step u is linear and ud its (constant) slope.
     B = np.hstack(sys.state_input_matrices())
@@ -203,4 +209,24 @@ def _response(sys, t, road) -> TimeResponse:
         Minv = np.linalg.inv(sys.M)
         qdd = (Minv @ (sys.Khat @ u.T + sys.Chat @ ud.T - sys.K @ q.T - sys.C @ qd.T)).T
         internal_states = ()
-    return TimeResponse(t, q, qd, qdd, u, sys.dofs, sys.dof_units, x[:, 2 * n:], internal_states)
+    return TimeResponse(t, q, qd, qdd, u, sys.dofs, sys.dof_units, x[:, 2 * n:], internal_states, approximations)
+
+
+def _with_state_forms(sys, band_hz):
+    """``sys`` with each mount that has no state form replaced by its Maxwell approximation over
+    ``band_hz``, and ((axis name, approximation), ...)."""
+    import dataclasses
+
+    from .mounts import maxwell_approximation
+
+    if sys.has_state_form:
+        return sys, ()
+    axes, notes = [], []
+    for m in sys.mounts:
+        if m.state_form is None:
+            fit = maxwell_approximation(m.law, band_hz)
+            m = dataclasses.replace(m, law=fit.mount)
+            notes.append((m.name, fit))
+        axes.append(m)
+    return dataclasses.replace(sys, mounts=tuple(axes)), tuple(notes)
+

@@ -197,6 +197,7 @@ def cmd_time(args):
     w = _name_width(model.dofs)
     lines += [f"  {d:>{w}}: " + (f"{np.degrees(p):.4f} deg" if u == "rad" else f"{p * 1e3:.4f} mm")
               for d, u, p in zip(model.dofs, model.dof_units, peak)]
+    lines += [f"  mount {name}: {fit.describe()}" for name, fit in r.mount_approximations]
     from ..analysis.iso2631 import UNITS, shock_measures
 
     s = shock_measures(r, model.seat)

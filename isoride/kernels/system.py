@@ -35,20 +35,27 @@ def default_dof_units(dofs) -> tuple:
 
 @dataclass(frozen=True)
 class MountAxis:
-    """A frequency-dependent isolator axis: elongation e = a^T q, held in the matrices as k and c.
-
-    ``stiffness(w)``: K*(w), complex N/m, at w rad/s (real); ``state_form``: its
-    :class:`isoride.analysis.mounts.StateForm` (f = d0 e + d1 e' + c^T z, z' = A z + b e), or
-    None where it has none (a fractional or a table mount).
-    """
+    """A frequency-dependent isolator axis: elongation e = a^T q, held in the matrices as k and c,
+    whose law (an :class:`isoride.analysis.mounts.Mount`) gives K*(w) and, where it has one,
+    its state form (f = d0 e + d1 e' + c^T z, z' = A z + b e)."""
 
     name: str               # e.g. "front y"
-    model: str              # "maxwell", "hydraulic", "fractional", "table"
     a: np.ndarray           # (n,)
     k: float                # N/m
     c: float                # N*s/m
-    stiffness: object
-    state_form: object = None
+    law: object
+
+    @property
+    def model(self) -> str:
+        return self.law.model
+
+    @property
+    def state_form(self):
+        return self.law.state_form
+
+    def stiffness(self, w):
+        """K* (complex N/m) at w rad/s."""
+        return self.law.dynamic_stiffness(w)
 
 
 @dataclass(frozen=True)

@@ -225,7 +225,8 @@ class _Problem:
 
     def _modes(self, model, p):
         M = model.kernel.matrices_numpy(p)
-        sys = LinearSystem(*M, dofs=model.dofs, wheelbase=1.0, dof_descriptions=model.dof_descriptions)
+        sys = LinearSystem(*M, dofs=model.dofs, wheelbase=1.0, dof_descriptions=model.dof_descriptions,
+                           mounts=model.mount_axes(p))
         return modal(sys)
 
     def evaluate(self, x, strict=False):

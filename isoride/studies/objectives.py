@@ -802,6 +802,18 @@ CATALOGUE = {
 COMMON = ("quantity", "name", "min", "max", "sense")
 
 
+def _refuse_mounts(source, key, kind, model):
+    """The catalogue's values and exact gradients take each isolator axis as a spring beside a
+    damper: a model with frequency-dependent mounts is refused, naming the mount's config key."""
+    from ..analysis.mounts import frequency_dependent_axes
+
+    axes = frequency_dependent_axes(model) if getattr(model, "config", None) is not None else ()
+    if axes:
+        raise ConfigError(source, key, f"{kind}: the model has a frequency-dependent {axes[0].model} mount "
+                                       f"({axes[0].key} of {model.config.source}); study quantities take every "
+                                       "isolator axis as Kelvin-Voigt (k and c)")
+
+
 def read_quantity(source, key, table: dict, model) -> Quantity:
     """A catalogue quantity from a study table (``quantity = "seat_av"``, its options).
 
@@ -821,6 +833,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
                                                       f"{', '.join([*entry.options, *COMMON[1:]])}")
     if entry.needs_isolated and not model.topology.isolated:
         raise ConfigError(source, f"{key}.quantity", f"{kind} needs an isolated powertrain")
+    _refuse_mounts(source, f"{key}.quantity", kind, model)
     options = {}
     for opt, (reader, default) in entry.options.items():
         where = f"{key}.{opt}"
