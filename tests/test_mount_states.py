@@ -242,3 +242,48 @@ def test_calibration_modes_take_the_mounts(tmp_path):
     prob = _Problem(model, load_targets("paper-table1"), ["iso1_ky"])
     got = prob._modes(model, model.parameter_vector())
     assert np.array_equal(got.undamped_hz, model.modal().undamped_hz) and got.mount_modes
+
+
+class _Ramp:
+    """The road under the front tyre rising at a constant rate (smooth: no kinks to integrate over)."""
+
+    rate = 0.1          # m/s
+
+    def inputs(self, t, wheelbase):
+        t = np.asarray(t, float)
+        u = np.zeros((t.size, 2))
+        u[:, 0] = self.rate * t
+        ud = np.zeros_like(u)
+        ud[:, 0] = self.rate
+        return u, ud
+
+
+def test_energy_balance_with_the_branch_dampers():
+    """A mass on a Maxwell mount, driven through a tyre spring and damper by a ramp: the road's
+    work equals the kinetic and potential energy plus what the tyre's and the branch's dampers
+    dissipate."""
+    from scipy.integrate import simpson
+
+    from isoride.analysis.timeresp import time_response
+
+    m, k_inf, k1, c1, k_t, c_t, c_m = 120.0, 8e4, 6e4, 120.0, 2e5, 400.0, 300.0
+    law = mounts.maxwell(k_inf, [(k1, c1)])
+    axis = MountAxis("m y", np.ones(1), k_inf, c_m, law)
+    sys = LinearSystem([[m]], [[c_m + c_t]], [[k_inf + k_t]], [[k_t, 0.0]], [[c_t, 0.0]], ("y",), 1.0,
+                       mounts=(axis,))
+    road = _Ramp()
+    t = np.arange(0.0, 0.5 + 1e-12, 2e-5)
+    r = time_response(sys, t, road)
+    q, v, z = r.displacement[:, 0], r.velocity[:, 0], r.internal[:, 0]
+    u, ud = road.inputs(t, 1.0)
+    u, ud = u[:, 0], ud[:, 0]
+    zd = (q - z) * k1 / c1                                    # the branch damper's rate
+    work = simpson((k_t * (u - q) + c_t * (ud - v)) * ud, x=t)
+    dissipated = simpson(c_t * (ud - v) ** 2 + c1 * zd**2, x=t)
+    stored = 0.5 * m * v[-1] ** 2 + 0.5 * k_t * (u[-1] - q[-1]) ** 2 + 0.5 * k_inf * q[-1] ** 2 \
+        + 0.5 * k1 * (q[-1] - z[-1]) ** 2
+    # composite Simpson with h = 2e-5 s on signals whose fastest time scale is the branch's
+    # c1/k1 = 2 ms: error ~ (h/tau)^4 / 180 = 6e-11 of the work; the integration itself is exact
+    assert abs(work - stored - dissipated) <= 1e-9 * abs(work)
+    branch = simpson(c1 * zd**2, x=t)
+    assert branch > 1e-6 * work                               # the branch's share is 1000 x the tolerance
