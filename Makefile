@@ -48,12 +48,14 @@ demo: $(STAMP)
 	$(VENV)/bin/isoride report kaul2019 --targets paper-table1 --out report
 
 ## The benchmarks; results in build/bench/results.json (PSD routes), build/bench/optimize.json
-## (layout studies: batched designs/s, exact-gradient polish) and build/bench/robust.json (Monte
-## Carlo samples/s, direct and low-rank paths, with DGEMM); the committed tree stays clean.
+## (layout studies: batched designs/s, exact-gradient polish), build/bench/robust.json (Monte
+## Carlo samples/s, direct and low-rank paths, with DGEMM) and build/bench/mounts.json (the C
+## transfer route with frequency-dependent mounts beside Kelvin-Voigt); the committed tree stays clean.
 bench: $(STAMP)
 	$(PY) bench/run.py --out build/bench/results.json
 	$(PY) bench/optimize.py --out build/bench/optimize.json
 	$(PY) bench/robust.py --out build/bench/robust.json
+	$(PY) bench/mounts.py --out build/bench/mounts.json
 
 ## The benchmarks, rewriting the committed bench/results.json and bench/optimize.json, then the
 ## figures of README.md and docs/optimization.md from them.

@@ -45,6 +45,10 @@
  *   always pivot alike, so the general path is rare.
  * - The wheelbase phase exp(-i w p/V) comes from a vectorised sincos (no libm call per
  *   frequency); PSD values and the trapezoid-rule rms accumulate in vectors in the same pass.
+ * - A per-frequency correction dZ (lane vectors, factor_dz_; frequency-dependent mounts in
+ *   isoride_transfer.h) is added to each column as it is formed, on every path; the symmetric
+ *   path takes it only where it lies within Z's structure (structure_covers_). Without one
+ *   (factor_) nothing of it is compiled in.
  *
  * Threads: the batch functions split parameter sets over OpenMP threads when compiled with
  * -fopenmp and called with nthreads > 1, four sets at a time to whichever thread is free (on
@@ -217,6 +221,8 @@ typedef struct {
     double pM[N_ * N_], pC[N_ * N_], pK[N_ * N_];   /* rows permuted */
     int perm[N_];               /* row r of the permuted copies is row perm[r] of the originals */
     int wait;                   /* blocks to go before the symmetric path is tried again */
+    int dense;                  /* nonzero: the symmetric path is never tried (a correction of Z
+                                 * outside the structure it assumes, see structure_covers_) */
 } set_;
 
 static void set_permute_(set_ *restrict s)
@@ -241,6 +247,7 @@ static void set_init_(set_ *restrict s, const double *restrict params)
     for (r = 0; r < N_; ++r)
         s->perm[r] = r;
     s->wait = 0;
+    s->dense = 0;
     set_permute_(s);
 }
 
@@ -295,9 +302,28 @@ typedef struct {
     vd_ re[N_][N_], im[N_][N_];
 } lu_;
 
+/* A correction of Z for one block, dZ (lane vectors, DOF order, row-major): the factorisations
+ * below factor Z + dZ where one is given (NULL: none, and no work for it). */
+typedef struct {
+    vd_ re[N_ * N_], im[N_ * N_];
+} dz_;
+
+/* Whether a correction of Z that is nonzero only in the rows and columns of bit mask `rows` (DOF
+ * order) lies within the union of the patterns of M, C and K, from which the symmetric path's
+ * factor pattern (fill-in included) was derived: only then may that path factor Z + dZ. */
+static INLINE_ int structure_covers_(unsigned long long rows)
+{
+    int i, j;
+    for (j = 0; j < N_; ++j)
+        for (i = 0; i < N_; ++i)
+            if (((rows >> i) & (rows >> j) & 1u) && !(NZ_(m, i, j) || NZ_(c, i, j) || NZ_(k, i, j)))
+                return 0;
+    return 1;
+}
+
 /* Left-looking LU of Z in the set's current row order. Returns nonzero when, in some lane,
  * partial pivoting would have chosen another row at some step (the factors are then void). */
-static INLINE_ int factor_fixed_(const set_ *restrict s, vd_ w, vd_ w2, lu_ *restrict lu)
+static INLINE_ int factor_fixed_(const set_ *restrict s, vd_ w, vd_ w2, const dz_ *restrict dz, lu_ *restrict lu)
 {
     vl_ bad = GT_(w, w + 1.0);     /* all false */
     int i, j, k;
@@ -308,6 +334,10 @@ static INLINE_ int factor_fixed_(const set_ *restrict s, vd_ w, vd_ w2, lu_ *res
         for (i = 0; i < N_; ++i) {
             ar[i] = s->pK[i * N_ + j] - w2 * s->pM[i * N_ + j];
             ai[i] = w * s->pC[i * N_ + j];
+            if (dz) {                     /* row i of the permuted copies is row perm[i] */
+                ar[i] = ar[i] + dz->re[s->perm[i] * N_ + j];
+                ai[i] = ai[i] + dz->im[s->perm[i] * N_ + j];
+            }
         }
         UNROLL_
         for (k = 0; k < j; ++k) {         /* apply the factor columns before j */
@@ -345,7 +375,8 @@ static INLINE_ int factor_fixed_(const set_ *restrict s, vd_ w, vd_ w2, lu_ *res
 /* The same with partial pivoting chosen per lane (first largest modulus, as LAPACK), rows
  * swapped by blending. rid[r] (per lane) is the row of the set's current order that ended
  * up in row r. */
-static void factor_pivoting_(const set_ *restrict s, vd_ w, vd_ w2, lu_ *restrict lu, vl_ rid[N_])
+static void factor_pivoting_(const set_ *restrict s, vd_ w, vd_ w2, const dz_ *restrict dz, lu_ *restrict lu,
+    vl_ rid[N_])
 {
     vd_ ar[N_][N_], ai[N_][N_];     /* [row][column] */
     int i, j, k;
@@ -353,6 +384,10 @@ static void factor_pivoting_(const set_ *restrict s, vd_ w, vd_ w2, lu_ *restric
         for (j = 0; j < N_; ++j) {
             ar[i][j] = s->pK[i * N_ + j] - w2 * s->pM[i * N_ + j];
             ai[i][j] = w * s->pC[i * N_ + j];
+            if (dz) {
+                ar[i][j] = ar[i][j] + dz->re[s->perm[i] * N_ + j];
+                ai[i][j] = ai[i][j] + dz->im[s->perm[i] * N_ + j];
+            }
         }
         rid[i] = bits_(w) * 0 + i;
     }
@@ -426,7 +461,8 @@ static void adopt_order_(set_ *restrict s, const vl_ rid[N_])
  * some lane has a multiplier |L[i][j]| above ISORIDE_THRESHOLD or a pivot whose squared
  * modulus is not a normal double (zero, subnormal, infinite or NaN, so that 1 / |d|^2 would
  * not be finite): the factors are then void and the block goes to partial pivoting. */
-static INLINE_ int factor_symmetric_(const set_ *restrict s, vd_ w, vd_ w2, lu_ *restrict lu)
+static INLINE_ int factor_symmetric_(const set_ *restrict s, vd_ w, vd_ w2, const dz_ *restrict dz,
+    lu_ *restrict lu)
 {
     const vd_ zero = w * 0.0;
     vl_ bad = GT_(w, w + 1.0);     /* all false */
@@ -447,6 +483,10 @@ static INLINE_ int factor_symmetric_(const set_ *restrict s, vd_ w, vd_ w2, lu_ 
             else
                 ar[i] = zero;
             ai[i] = NZ_(c, qi, qj) ? w * s->C[e] : zero;
+            if (dz && (NZ_(k, qi, qj) || NZ_(m, qi, qj) || NZ_(c, qi, qj))) {   /* (zero elsewhere: */
+                ar[i] = ar[i] + dz->re[e];                                   /* structure_covers_) */
+                ai[i] = ai[i] + dz->im[e];
+            }
         }
         UNROLL_
         for (k = 0; k < j; ++k) {
@@ -565,36 +605,42 @@ static INLINE_ void substitute_(const lu_ *restrict lu, int sparse, unsigned lon
     }
 }
 
-/* Factor one block: by the symmetric path where the topology has one and its threshold holds
- * in every lane (after a refusal it rests RETRY_ blocks); else in the set's row order where
- * partial pivoting agrees in every lane; else with pivots per lane. Returns the PATH_ taken;
- * for PATH_PIVOTED_ rid holds the rows, and adopt_order_ follows once the block is solved. */
+/* Factor one block of Z + dZ (dZ NULL: Z): by the symmetric path where the topology has one,
+ * the set allows it (not dense) and its threshold holds in every lane (after a refusal it rests
+ * RETRY_ blocks); else in the set's row order where partial pivoting agrees in every lane; else
+ * with pivots per lane. Returns the PATH_ taken; for PATH_PIVOTED_ rid holds the rows, and
+ * adopt_order_ follows once the block is solved. */
 #ifdef ISORIDE_STATS
 long isoride_pivoted_blocks, isoride_symmetric_blocks;
 #endif
-static INLINE_ int factor_(set_ *restrict s, vd_ w, lu_ *restrict lu, vl_ rid[N_])
+static INLINE_ int factor_dz_(set_ *restrict s, vd_ w, const dz_ *restrict dz, lu_ *restrict lu, vl_ rid[N_])
 {
     const vd_ w2 = w * w;
 #ifdef ISORIDE_SYMMETRIC
-    if (s->wait == 0) {
-        if (!factor_symmetric_(s, w, w2, lu)) {
+    if (s->wait == 0 && !s->dense) {
+        if (!factor_symmetric_(s, w, w2, dz, lu)) {
 #ifdef ISORIDE_STATS
             ++isoride_symmetric_blocks;
 #endif
             return PATH_SYMMETRIC_;
         }
         s->wait = RETRY_;
-    } else {
+    } else if (s->wait > 0) {
         --s->wait;
     }
 #endif
-    if (!factor_fixed_(s, w, w2, lu))
+    if (!factor_fixed_(s, w, w2, dz, lu))
         return PATH_ORDER_;
 #ifdef ISORIDE_STATS
     ++isoride_pivoted_blocks;
 #endif
-    factor_pivoting_(s, w, w2, lu, rid);
+    factor_pivoting_(s, w, w2, dz, lu, rid);
     return PATH_PIVOTED_;
+}
+
+static INLINE_ int factor_(set_ *restrict s, vd_ w, lu_ *restrict lu, vl_ rid[N_])
+{
+    return factor_dz_(s, w, NULL, lu, rid);
 }
 
 /* x = Z^-1 b with the block's factors: b (DOF order) is brought into the factors' row order,

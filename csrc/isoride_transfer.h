@@ -17,6 +17,14 @@
  *   H[y][u] = (Cq + i w Cv - w^2 Ca)[y, :] x + (Du + i w Dud)[y, u],
  * with the block factorisation of isoride_solver.h (one SIMD block of frequencies per pass: 8
  * with AVX-512): one factorisation per block, one substitution per chosen input.
+ *
+ * Frequency-dependent mounts (transfer_mounts_batch): r isolator axes, each with its elongation
+ * row a_m (NDOF), its output column d_m (one entry per output row) and a complex Delta_m(w) per
+ * set and frequency (the mount's dynamic stiffness less the Kelvin-Voigt k + i w c that M, C, K
+ * hold for that axis), enter as
+ *   Z <- Z + sum_m a_m Delta_m a_m^T (in the assembly of each factor column),
+ *   H[y][u] <- H[y][u] + sum_m d_m[y] Delta_m a_m^T x (in each output row's coefficients),
+ * so that nothing leaves C per frequency; r = 0 is transfer_batch, unchanged.
  */
 #ifndef ISORIDE_TRANSFER_H
 #define ISORIDE_TRANSFER_H
@@ -47,6 +55,7 @@
 #endif
 #define NS_ ISORIDE_NSIGNAL
 #define NLOAD_ ISORIDE_NLOAD
+#define MAXAXIS_ 64     /* frequency-dependent axes per call */
 
 /* The output matrices of one parameter set (rows = NOUTPUT + 2 npoints), in one allocation. */
 typedef struct {
@@ -83,31 +92,118 @@ static INLINE_ void signal_rhs_(const set_ *restrict s, const double *restrict B
     }
 }
 
+/* The frequency-dependent axes of one parameter set (see the top of this file). */
+typedef struct {
+    size_t naxis;
+    const double *a;            /* (naxis, N_): elongation rows a_m */
+    const double *d;            /* (rows, naxis): output columns d_m */
+    const double *delta;        /* (nfreq, naxis, 2): Delta_m(w_k), re and im */
+    unsigned long long rows;    /* the DOFs some a_m moves, as a bit mask ... */
+    int sup[N_], nsup;          /* ... and as a list */
+    double *aa;                 /* (naxis, N_, N_) workspace: a_m[i] a_m[j] */
+    unsigned char *active;      /* (nout) workspace: output y has a nonzero d_m[y] */
+} mounts_;
+
+static void mounts_set_(mounts_ *restrict mt, size_t naxis, const double *a, const double *d,
+    const double *delta, size_t nout, const int *restrict out_index)
+{
+    size_t m, y;
+    int i, j;
+    mt->naxis = naxis;
+    mt->a = a;
+    mt->d = d;
+    mt->delta = delta;
+    mt->rows = 0;
+    mt->nsup = 0;
+    for (m = 0; m < naxis; ++m)
+        for (i = 0; i < N_; ++i) {
+            if (a[m * N_ + (size_t)i] != 0.0)
+                mt->rows |= 1ull << i;
+            for (j = 0; j < N_; ++j)
+                mt->aa[(m * N_ + (size_t)i) * N_ + (size_t)j] = a[m * N_ + (size_t)i] * a[m * N_ + (size_t)j];
+        }
+    for (i = 0; i < N_; ++i)
+        if ((mt->rows >> i) & 1u)
+            mt->sup[mt->nsup++] = i;
+    for (y = 0; y < nout; ++y) {
+        const double *row = d + (size_t)out_index[y] * naxis;
+        mt->active[y] = 0;
+        for (m = 0; m < naxis; ++m)
+            mt->active[y] |= row[m] != 0.0;
+    }
+}
+
+/* Delta_m of block k0 in lanes (lanes past the grid's end repeat its last point, as block_load_
+ * does), and dZ = sum_m a_m Delta_m a_m^T on the rows and columns the axes move (the rest of dz
+ * stays as the set's start left it: zero). */
+static INLINE_ void mounts_block_(const mounts_ *restrict mt, size_t k0, size_t nfreq, vd_ dr[MAXAXIS_],
+    vd_ di[MAXAXIS_], dz_ *restrict dz)
+{
+    const size_t naxis = mt->naxis;
+    size_t m;
+    int p, q, l;
+    for (m = 0; m < naxis; ++m) {
+        double tr[L_], ti[L_];
+        for (l = 0; l < L_; ++l) {
+            const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
+            tr[l] = mt->delta[(k * naxis + m) * 2];
+            ti[l] = mt->delta[(k * naxis + m) * 2 + 1];
+        }
+        memcpy(&dr[m], tr, sizeof tr);
+        memcpy(&di[m], ti, sizeof ti);
+    }
+    for (p = 0; p < mt->nsup; ++p)
+        for (q = 0; q <= p; ++q) {
+            const size_t i = (size_t)mt->sup[p], j = (size_t)mt->sup[q];
+            vd_ zr = splat_(0.0), zi = zr;
+            for (m = 0; m < naxis; ++m) {
+                const double c = mt->aa[(m * N_ + i) * N_ + j];
+                zr = zr + c * dr[m];
+                zi = zi + c * di[m];
+            }
+            dz->re[i * N_ + j] = zr;
+            dz->im[i * N_ + j] = zi;
+            dz->re[j * N_ + i] = zr;
+            dz->im[j * N_ + i] = zi;
+        }
+}
+
 /* One parameter set: out (nfreq, nout, nin, 2), interleaved re, im. Per block: factor once,
  * solve up to NS_ inputs, then per output row form (Cq - w^2 Ca) and w Cv once and project
- * every solved input onto it. */
-static void transfer_one_(const double *restrict params, size_t nfreq, const double *restrict f_hz,
+ * every solved input onto it. With mounts (mt not NULL) Z and the output rows take their
+ * corrections first; without (a constant NULL) the compiler drops that code. */
+static INLINE_ void transfer_core_(const double *restrict params, size_t nfreq, const double *restrict f_hz,
     size_t npoints, const double *restrict points, size_t nin, const int *restrict in_index, size_t nout,
-    const int *restrict out_index, const signals_ *restrict o, double *restrict out)
+    const int *restrict out_index, const signals_ *restrict o, const mounts_ *restrict mt, double *restrict out)
 {
     set_ s;
     lu_ lu;
     block_ blk;
+    dz_ dz;
     vl_ rid[N_];
-    vd_ xr[NS_][N_], xi[NS_][N_];
+    vd_ xr[NS_][N_], xi[NS_][N_], dr[MAXAXIS_], di[MAXAXIS_];
     double B[N_ * (NLOAD_ > 0 ? NLOAD_ : 1)];
-    size_t k0, c0, c, y;
+    size_t k0, c0, c, y, m;
     int i, l;
     set_init_(&s, params);
     ISORIDE_LOADS(params, B);
     ISORIDE_OUTPUTS(params, npoints, points, o->Cq, o->Cv, o->Ca, o->Du, o->Dud);
+    if (mt) {
+        memset(&dz, 0, sizeof dz);
+        s.dense = !structure_covers_(mt->rows);
+    }
     for (k0 = 0; k0 < nfreq; k0 += L_) {
         const vd_ zero = splat_(0.0);
         vd_ w2;
         int path;
         block_load_(&blk, k0, nfreq, f_hz, NULL);
         w2 = blk.w * blk.w;
-        path = factor_(&s, blk.w, &lu, rid);
+        if (mt) {
+            mounts_block_(mt, k0, nfreq, dr, di, &dz);
+            path = factor_dz_(&s, blk.w, &dz, &lu, rid);
+        } else {
+            path = factor_(&s, blk.w, &lu, rid);
+        }
         for (c0 = 0; c0 < nin; c0 += NS_) {     /* inputs in groups of at most NS_ */
             const size_t nc = nin - c0 < NS_ ? nin - c0 : NS_;
             for (c = 0; c < nc; ++c) {
@@ -123,6 +219,18 @@ static void transfer_one_(const double *restrict params, size_t nfreq, const dou
                 for (i = 0; i < N_; ++i) {
                     a[i] = cq[i] - w2 * ca[i];
                     b[i] = blk.w * cv[i];
+                }
+                if (mt && mt->active[y]) {      /* + sum_m d_m[y] Delta_m a_m^T */
+                    const double *dm = mt->d + row * mt->naxis;
+                    for (m = 0; m < mt->naxis; ++m) {
+                        const vd_ cr = dm[m] * dr[m], ci = dm[m] * di[m];
+                        const double *am = mt->a + m * N_;
+                        UNROLL_
+                        for (i = 0; i < N_; ++i) {      /* (every DOF: a and b stay in registers) */
+                            a[i] = a[i] + cr * am[i];
+                            b[i] = b[i] + ci * am[i];
+                        }
+                    }
                 }
                 for (c = 0; c < nc; ++c) {
                     const size_t u = (size_t)in_index[c0 + c];
@@ -157,15 +265,33 @@ static void transfer_one_(const double *restrict params, size_t nfreq, const dou
     }
 }
 
-int ISORIDE_FN(transfer_batch)(size_t count, const double *params, size_t nfreq, const double *f_hz,
-    size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index,
-    double *out, int nthreads)
+static void transfer_one_(const double *restrict params, size_t nfreq, const double *restrict f_hz,
+    size_t npoints, const double *restrict points, size_t nin, const int *restrict in_index, size_t nout,
+    const int *restrict out_index, const signals_ *restrict o, double *restrict out)
+{
+    transfer_core_(params, nfreq, f_hz, npoints, points, nin, in_index, nout, out_index, o, NULL, out);
+}
+
+static void transfer_mounted_one_(const double *restrict params, size_t nfreq, const double *restrict f_hz,
+    size_t npoints, const double *restrict points, size_t nin, const int *restrict in_index, size_t nout,
+    const int *restrict out_index, const signals_ *restrict o, const mounts_ *restrict mt, double *restrict out)
+{
+    transfer_core_(params, nfreq, f_hz, npoints, points, nin, in_index, nout, out_index, o, mt, out);
+}
+
+/* Both exported functions: the checks, then the sets over the threads, each thread with its own
+ * workspace (naxis = 0: no mounts, and axes, dout, delta unused). */
+static int transfer_run_(size_t count, const double *params, size_t nfreq, const double *f_hz, size_t npoints,
+    const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index, size_t naxis,
+    const double *axes, const double *dout, const double *delta, double *out, int nthreads)
 {
     const size_t rows = ISORIDE_NOUTPUT + 2 * npoints;
     long b;
     int failed = 0;
     size_t k;
-    if (nfreq == 0 || nin == 0 || nout == 0)
+    if (nfreq == 0 || nin == 0 || nout == 0 || naxis > MAXAXIS_)
+        return -1;
+    if (naxis > 0 && (!axes || !dout || !delta))
         return -1;
     for (k = 0; k < nin; ++k)
         if (in_index[k] < 0 || in_index[k] >= NS_)
@@ -179,19 +305,53 @@ int ISORIDE_FN(transfer_batch)(size_t count, const double *params, size_t nfreq,
 #endif
     {
         signals_ o;
+        mounts_ mt;
         double *work = signals_alloc_(rows, &o);
-        if (!work)
+        double *aa = naxis ? (double *)malloc(sizeof(double) * naxis * N_ * N_) : NULL;
+        unsigned char *active = naxis ? (unsigned char *)malloc(nout) : NULL;
+        const int ok = work && (!naxis || (aa && active));
+        if (!ok)
             failed = 1;
+        mt.aa = aa;
+        mt.active = active;
 #ifdef _OPENMP
 #pragma omp for schedule(dynamic, 4)
 #endif
-        for (b = 0; b < (long)count; ++b)
-            if (work)
+        for (b = 0; b < (long)count; ++b) {
+            double *ob = out + (size_t)b * nfreq * nout * nin * 2;
+            if (!ok)
+                continue;
+            if (naxis) {
+                mounts_set_(&mt, naxis, axes + (size_t)b * naxis * N_, dout + (size_t)b * rows * naxis,
+                    delta + (size_t)b * nfreq * naxis * 2, nout, out_index);
+                transfer_mounted_one_(params + (size_t)b * ISORIDE_NPARAM, nfreq, f_hz, npoints, points, nin,
+                    in_index, nout, out_index, &o, &mt, ob);
+            } else {
                 transfer_one_(params + (size_t)b * ISORIDE_NPARAM, nfreq, f_hz, npoints, points, nin, in_index,
-                    nout, out_index, &o, out + (size_t)b * nfreq * nout * nin * 2);
+                    nout, out_index, &o, ob);
+            }
+        }
+        free(active);
+        free(aa);
         free(work);
     }
     return failed ? -2 : 0;
+}
+
+int ISORIDE_FN(transfer_batch)(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index,
+    double *out, int nthreads)
+{
+    return transfer_run_(count, params, nfreq, f_hz, npoints, points, nin, in_index, nout, out_index, 0, NULL,
+        NULL, NULL, out, nthreads);
+}
+
+int ISORIDE_FN(transfer_mounts_batch)(size_t count, const double *params, size_t nfreq, const double *f_hz,
+    size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index,
+    size_t naxis, const double *axes, const double *dout, const double *delta, double *out, int nthreads)
+{
+    return transfer_run_(count, params, nfreq, f_hz, npoints, points, nin, in_index, nout, out_index, naxis,
+        axes, dout, delta, out, nthreads);
 }
 
 #undef UNROLL_
@@ -201,4 +361,5 @@ int ISORIDE_FN(transfer_batch)(size_t count, const double *params, size_t nfreq,
 #undef L_
 #undef NS_
 #undef NLOAD_
+#undef MAXAXIS_
 #endif /* ISORIDE_TRANSFER_H */

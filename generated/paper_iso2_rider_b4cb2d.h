@@ -140,6 +140,19 @@ int paper_iso2_rider_b4cb2d_modal_psd_batch(size_t count, const double *lam, con
  */
 int paper_iso2_rider_b4cb2d_transfer_batch(size_t count, const double *params, size_t nfreq, const double *f_hz, size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index, double *out, int nthreads);
 
+/*
+ * transfer_batch with frequency-dependent mounts (csrc/isoride_transfer.h; its Python binding is
+ * isoride.kernels.bindings.c_transfer_mounts_batch). Each of naxis (0 to 64) isolator axes m has,
+ * per parameter set b, its elongation row a_m = axes[b][m] (count, naxis, NDOF), its output column
+ * d_m = dout[b][.][m] (count, rows, naxis; rows as for transfer_batch) and, per frequency,
+ * Delta_m = delta[b][k][m] (count, nfreq, naxis, 2; re, im, N/m): the mount's dynamic stiffness
+ * K*(w) less the k + i w c that M, C and K hold for that axis. Then
+ *   Z <- Z + sum_m a_m Delta_m a_m^T,  H[y][u] <- H[y][u] + sum_m d_m[out_index[y]] Delta_m a_m^T x,
+ * x the solution of the corrected Z. naxis = 0 is transfer_batch (axes, dout, delta unused).
+ * Returns as transfer_batch, -1 also for naxis > 64 or a NULL array with naxis > 0.
+ */
+int paper_iso2_rider_b4cb2d_transfer_mounts_batch(size_t count, const double *params, size_t nfreq, const double *f_hz, size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index, size_t naxis, const double *axes, const double *dout, const double *delta, double *out, int nthreads);
+
 #ifdef __cplusplus
 }
 #endif

@@ -49,7 +49,8 @@ class Model:
         check_parameter_sets(top.parameters, [config.values[n] for n in top.parameter_names], label="values")
         self.config = config
         self.topology = top
-        self.kernel = get_kernel(top)
+        self.kernel = get_kernel(top.without_mounts())
+        self._kernel_count = len(top.kernel_parameters)
         check_restrained(self)
 
     # --- description -------------------------------------------------------------------
@@ -87,8 +88,13 @@ class Model:
         return self.config.seat
 
     def parameter_vector(self) -> np.ndarray:
-        """The parameter values in kernel order, SI units."""
+        """The parameter values in the order of :attr:`parameter_names`, SI units."""
         return self.config.parameter_vector()
+
+    def kernel_params(self, params) -> np.ndarray:
+        """The kernels' part of parameter vector(s) (..., P): all but the mounts' own parameters,
+        which follow them (:func:`isoride.core.spec.mount_parameter_entries`)."""
+        return params[..., :self._kernel_count]
 
     def __repr__(self):
         return f"<isoride.Model {self.name!r}: {self.topology.name}, {len(self.dofs)} DOF>"
@@ -130,7 +136,8 @@ class Model:
         route = check_route(route)
         p = self.check_params(params)
         use_c = route.startswith("c") or (route == "auto" and p.ndim == 2)
-        out = self.kernel.matrices_c(p) if use_c else self.kernel.matrices_numpy(p)
+        k = self.kernel_params(p)
+        out = self.kernel.matrices_c(k) if use_c else self.kernel.matrices_numpy(k)
         return Matrices(*out)
 
     def matrix_jacobians(self, params=None) -> Matrices:
@@ -146,9 +153,10 @@ class Model:
         Matrices
             Five arrays with a parameter axis before the matrix axes: (P, n, n) and (P, n, 2),
             or (B, P, n, n) and (B, P, n, 2) for a batch; entry [k] is the derivative by
-            ``parameter_names[k]``, in the matrix entry's SI unit per the parameter's.
+            ``parameter_names[k]``, in the matrix entry's SI unit per the parameter's. P counts
+            the kernel's parameters: the mounts' own, last in the vector, move no matrix.
         """
-        return Matrices(*_jacobian_module(self.kernel).matrix_jacobians(self.check_params(params)))
+        return Matrices(*_jacobian_module(self.kernel).matrix_jacobians(self.kernel_params(self.check_params(params))))
 
     def signal_jacobians(self, params=None, points=None):
         """Exact sensitivities of the signal matrices: dB/dp of the engine-load matrix
@@ -168,7 +176,8 @@ class Model:
         namedtuple (B, Cq, Cv, Ca, Du, Dud)
             Arrays with a parameter axis before the matrix axes, like :meth:`matrix_jacobians`:
             B (P, n, 3), Cq, Cv, Ca (P, n_out, n), Du, Dud (P, n_out, 5), a leading (B,) for a
-            batch; entry [k] is the derivative by ``parameter_names[k]``, SI units.
+            batch; entry [k] is the derivative by ``parameter_names[k]``, SI units (the kernel's
+            parameters only, as for :meth:`matrix_jacobians`).
         """
         if points is None:
             points = list(self.points.values())
@@ -176,7 +185,7 @@ class Model:
         pts = pts.reshape(0, 2) if pts.size == 0 else np.atleast_2d(pts)
         if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
             raise InputError(f"points must be finite (k, 2) coordinates in m, got shape {pts.shape}")
-        return _jacobian_module(self.kernel).signal_jacobians(self.check_params(params), pts)
+        return _jacobian_module(self.kernel).signal_jacobians(self.kernel_params(self.check_params(params)), pts)
 
     def system(self, params=None):
         """The :class:`~isoride.kernels.system.LinearSystem` at one parameter vector."""
@@ -199,7 +208,7 @@ class Model:
         if not frequency_dependent_axes(self):
             return ()
         p = self.check_params(params)
-        return mount_axes(self, p, self.kernel.module.outputs(p, point_array(self))[0])[0]
+        return mount_axes(self, p, self.kernel.module.outputs(self.kernel_params(p), point_array(self))[0])[0]
 
     # --- variants ----------------------------------------------------------------------
     def with_values(self, **values) -> "Model":
@@ -262,7 +271,6 @@ class Model:
         """Acceleration PSD on a random road; see :func:`isoride.analysis.psd.psd`."""
         from .analysis.psd import psd
 
-        _refuse_mounts(self, "psd")
         return psd(self, f_hz, speed, road=road, params=params, rms_only=rms_only, route=route,
                    threads=threads)
 
@@ -277,7 +285,6 @@ class Model:
         as an added rider's (``at="y_rider"``); see :func:`isoride.analysis.comfort.comfort`."""
         from .analysis.comfort import comfort
 
-        _refuse_mounts(self, "comfort")
         return comfort(self, speed, road=road, seat=seat, f_hz=f_hz, params=params, route=route,
                        threads=threads, at=at)
 
@@ -340,7 +347,6 @@ class Model:
         engine orders; see :func:`isoride.analysis.exposure.exposure`."""
         from .analysis.exposure import exposure
 
-        _refuse_mounts(self, "exposure")
         return exposure(self, rpm, speed, road=road, points=points, hours=hours, params=params, f_hz=f_hz,
                         route=route, threads=threads)
 
@@ -356,15 +362,7 @@ class Model:
         :func:`isoride.analysis.events.event`."""
         from .analysis.events import event
 
-        _refuse_mounts(self, "event")
         return event(self, case, params=params, duration=duration, dt=dt, contacts=contacts)
-
-
-def _refuse_mounts(model, what):
-    """An InputError where the model has frequency-dependent mounts (frequency responses only)."""
-    from .analysis.mounts import refuse_mounts
-
-    refuse_mounts(model, what)
 
 
 @functools.lru_cache(maxsize=None)
@@ -388,8 +386,8 @@ def check_restrained(model: Model) -> None:
     positive kind, 5 % of its design range otherwise) moves the offending eigenvalue most.
     """
     floor, spread = (2 * np.pi * 0.01) ** 2, 1e-12
-    source, pars = model.config.source, model.parameters
-    p0 = model.parameter_vector()
+    source, pars = model.config.source, model.topology.kernel_parameters     # what K and M depend on
+    p0 = model.kernel_params(model.parameter_vector())
 
     def eigen(P):
         M, _, K, *_ = model.kernel.matrices_numpy(P)

@@ -221,17 +221,35 @@ def test_the_fmu_refuses_frequency_dependent_mounts(tmp_path):
     assert not (tmp_path / "m.fmu").exists()
 
 
-def test_study_quantities_refuse_frequency_dependent_mounts(tmp_path):
+def test_study_quantities_with_frequency_dependent_mounts(tmp_path):
+    """The quantities whose analyses take the mounts evaluate them (values only: no exact
+    gradient); the others refuse the model naming the mount's key."""
     from isoride.core.errors import ConfigError
+    from isoride.studies.distributed import Pool
     from isoride.studies.objectives import read_quantity
+    from isoride.studies.optimize import optimize
+    from isoride.studies.study import parse_study
 
-    model = _with_mount(tmp_path, MAXWELL_Y)
-    with pytest.raises(ConfigError, match=r"s\.toml.*objectives\[0\]\.quantity.*maxwell mount \(isolators\[0\]"
-                                          r"\.mount_y"):
-        read_quantity("s.toml", "objectives[0]", {"quantity": "seat_av"}, model)
-    q = read_quantity("s.toml", "objectives[0]", {"quantity": "seat_av", "speed": "20 m/s", "road": "B"},
-                      isoride.load("kaul2019"))
-    assert q.kind == "seat_av"
+    model = _with_mount(tmp_path, FRACTIONAL)
+    with pytest.raises(ConfigError, match=r"s\.toml.*constraints\[0\]\.quantity.*fractional mount \(isolators\[0\]"
+                                          r"\.mount.*powertrain_hz does not take"):
+        read_quantity("s.toml", "constraints[0]", {"quantity": "powertrain_hz", "which": "max"}, model)
+    seat = read_quantity("s.toml", "objectives[0]", {"quantity": "seat_av", "speed": "20 m/s", "road": "B",
+                                                     "points": 100}, model)
+    assert seat.mounted and not seat.smooth
+    study = parse_study({"variables": {"iso1_ky": ["0.5x", "2x"], "iso1_tau": ["0.1 ms", "1 ms"]},
+                         "objectives": [{"quantity": "seat_av", "speed": "20 m/s", "road": "B", "points": 100}],
+                         "constraints": [{"quantity": "sag", "max": "5 mm"}],
+                         "optimizer": {"population": 6, "generations": 2, "seed": 2}}, model, "s.toml")
+    with Pool(local="process") as pool:
+        result = optimize(study, pool, quiet=True)
+    assert result.polish is None and any("no exact gradient" in n for n in result.notes)
+    # the study's value of its best design is the model's comfort there, mounts and tau included
+    p = study.params(result.X)[0]
+    assert p[model.parameter_names.index("iso1_tau")] != model.config.values["iso1_tau"]
+    f = np.geomspace(0.5, 80, 100)
+    expected = model.comfort(20.0, "B", f_hz=f, params=p).total
+    assert result.objectives[0, 0] == pytest.approx(expected, rel=1e-12)
 
 
 def test_calibration_modes_take_the_mounts(tmp_path):
@@ -287,3 +305,49 @@ def test_energy_balance_with_the_branch_dampers():
     assert abs(work - stored - dissipated) <= 1e-9 * abs(work)
     branch = simpson(c1 * zd**2, x=t)
     assert branch > 1e-6 * work                               # the branch's share is 1000 x the tolerance
+
+
+# --- load cases with the mounts' states -------------------------------------------------------------
+
+@pytest.mark.parametrize("line", [MAXWELL_Y, HYDRAULIC_Y], ids=["maxwell", "hydraulic"])
+def test_below_the_clearances_an_event_is_the_mounted_time_response(tmp_path, line):
+    """As tests/test_events.py's check for Kelvin-Voigt mounts: a piecewise-linear road whose kinks
+    lie on the grid is integrated exactly by both, so they differ by rounding alone."""
+    from isoride.analysis.events import RoadProfile
+    from isoride.core.contacts import parse_contacts
+
+    model = _with_mount(tmp_path, line)
+    spec = parse_contacts({"isolators": [{"name": "front"}, {"name": "rear"}],
+                           "snubbers": {"front": {"clearance": ["-40 mm", "40 mm"], "stiffness": "2000 N/mm"}}})
+    x = np.arange(0.0, 2.01, 0.05)
+    road = RoadProfile(x, 0.004 * np.sin(2 * np.pi * x / 0.8) * (x <= 1.6), 10.0, start=0.1)
+    dt = 1e-3
+    r = model.event(road, dt=dt, duration=1.5, contacts=spec)
+    t = np.arange(0.0, 1.5 + dt / 2, dt)
+    lin = model.time_response(t, road)
+    assert r.events == () and r.t.size == t.size
+    for got, want in ((r.displacement, lin.displacement), (r.velocity, lin.velocity)):
+        assert np.all(np.abs(got - want) <= 1e-9 * np.abs(want).max(0))
+    # the isolator force output takes the mount's force: against the state space's output map
+    ss = state_space_matrices(model)
+    col = ss.outputs.index("iso1_fy")
+    X = np.hstack([lin.displacement, lin.velocity, lin.internal])
+    u, ud = road.inputs(t, model.wheelbase)
+    w = np.hstack([u, ud, np.zeros((t.size, ss.B.shape[1] - 4))])
+    want = X @ ss.C[col] + w @ ss.D[col]
+    kinks = np.concatenate([0.1 + x / 10, 0.1 + 0.14 + x / 10])
+    smooth = np.abs(t[:, None] - kinks[None, :]).min(1) > dt / 2     # the force reads the road's rate
+    got = r.output("iso1_fy")
+    assert np.all(np.abs(got[smooth] - want[smooth]) <= 1e-9 * np.abs(want).max())
+    assert abs(r.energy["residual"]) <= 1e-8 * abs(r.energy["input"])
+
+
+@pytest.mark.parametrize("line", [MAXWELL_Y, HYDRAULIC_Y, FRACTIONAL], ids=["maxwell", "hydraulic", "fractional"])
+def test_a_snubbed_kerb_with_mounts_closes_its_energy_balance(tmp_path, line):
+    """kaul2019's kerb with its snubbers and bump stops, on each mount."""
+    model = _with_mount(tmp_path, line)
+    r = model.event("kerb", duration=0.6)
+    assert r.events                                   # contacts change state
+    # the exact integration's balance (Gauss quadrature of the dampers' power per step)
+    assert abs(r.energy["residual"]) <= 1e-8 * abs(r.energy["input"])
+    assert bool(r.mount_approximations) == (line is FRACTIONAL)

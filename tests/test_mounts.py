@@ -222,11 +222,10 @@ def test_model_mounts_are_each_axis_with_its_dynamic_stiffness(tmp_path):
 def test_routes_that_cannot_take_mounts_refuse_naming_the_isolator(tmp_path):
     model = _with_mount(tmp_path, 'mount_y = { model = "maxwell", branches = [["80 N/mm", "250 N*s/m"]] }')
     f = np.geomspace(1, 50, 5)
-    for call in (lambda: model.psd(f, 20.0, route="modal"), lambda: model.transfer(f, route="c"),
-                 lambda: model.frf(f, route="modal")):
+    for call in (lambda: model.psd(f, 20.0, route="modal"), lambda: model.frf(f, route="modal")):
         with pytest.raises(InputError, match="isolator 'front'.*route=\"solve\""):
             call()
-    model.engine_response(np.linspace(2000, 6000, 5))      # the NumPy route under "auto"
+    model.engine_response(np.linspace(2000, 6000, 5))      # "auto": the C route with the mounts
 
 
 @pytest.mark.parametrize("line,key", [

@@ -45,11 +45,14 @@ def held_but(model, *names):
 
 def test_the_spec_states_each_kinds_production_scatter(kaul):
     want = {"stiffness": ("relative", 0.15), "damping": ("relative", 0.15), "mass": ("relative", 0.02),
-            "inertia": ("relative", 0.02), "length": ("absolute", 2e-3), "angle": ("absolute", math.pi / 180)}
+            "inertia": ("relative", 0.02), "length": ("absolute", 2e-3), "angle": ("absolute", math.pi / 180),
+            "time": ("relative", 0.15), "order": ("absolute", 0.03), "area": ("relative", 0.02),
+            "compliance": ("relative", 0.15), "inertance": ("relative", 0.1), "resistance": ("relative", 0.15)}
     assert {k: v.scatter for k, v in KINDS.items()} == want
     assert {k: scatter_text(v) for k, v in KINDS.items()} == {
         "stiffness": "±15 %", "damping": "±15 %", "mass": "±2 %", "inertia": "±2 %", "length": "±2 mm",
-        "angle": "±1 deg"}
+        "angle": "±1 deg", "time": "±15 %", "order": "±0.03", "area": "±2 %", "compliance": "±15 %",
+        "inertance": "±10 %", "resistance": "±15 %"}
     for p in kaul.parameters:
         assert p.scatter == KINDS[p.kind.name].scatter
     # three sigma of the default: 15 % of a stiffness, 2 mm of a length, whatever its value

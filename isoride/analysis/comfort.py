@@ -19,6 +19,7 @@ from ..core.limits import check_number
 from ..core.spec import KINDS
 from .common import map_motion, point_map
 from .frf import frf
+from .psd import mount_route, mounted_road_response
 from .roads import road_spectrum
 from ..kernels.system import check_frequencies, check_speed, default_grid
 
@@ -212,7 +213,8 @@ def comfort(model, speed, road="A", seat=None, f_hz=None, params=None, route="au
     params : array_like, optional
         One parameter vector (P,) or a batch (B, P): a batch gives arrays over the sets.
     route, threads
-        As for :func:`isoride.analysis.frf.frf`.
+        As for :func:`isoride.analysis.frf.frf`; a model with frequency-dependent mounts takes
+        the routes of :func:`isoride.analysis.psd.mount_route` (its mounts on every one).
     at : str, optional
         Where the vertical acceleration is measured: ``"seat"`` (default: the seat point), a
         vertical DOF such as ``"y_rider"``, or a vertical acceleration output.
@@ -225,18 +227,22 @@ def comfort(model, speed, road="A", seat=None, f_hz=None, params=None, route="au
     spectrum = road_spectrum(road)
     Gz = spectrum.acceleration_input(f, v)          # 0 at 0 Hz, where the acceleration vanishes
     p = model.check_params(params)
-    if p.ndim == 1:
+    mounted = mount_route(model, route, "comfort") is not None
+    if p.ndim == 1 and not mounted:
         H = frf(model, f, kind="acceleration", speed=v, params=p, route=route, threads=threads).values
         weighted, plain, total = _seat_rms(H, A, f, Gz)
     else:   # in chunks of sets, so memory stays bounded whatever the batch size
-        parts = []
-        for start in range(0, p.shape[0], COMFORT_CHUNK):
-            H = frf(model, f, kind="acceleration", speed=v, params=p[start:start + COMFORT_CHUNK],
-                    route=route, threads=threads).values
-            parts.append(_seat_rms(H, A, f, Gz))
+        if mounted:     # each frequency-dependent mount's K*(w)
+            chunks = (H for _, H in mounted_road_response(model, f, v, p, route, threads))
+        else:
+            chunks = (frf(model, f, kind="acceleration", speed=v, params=p[start:start + COMFORT_CHUNK],
+                          route=route, threads=threads).values for start in range(0, p.shape[0], COMFORT_CHUNK))
+        parts = [_seat_rms(H, A, f, Gz) for H in chunks]
         weighted = {a: np.concatenate([w[a] for w, _, _ in parts]) for a in FACTORS}
         plain = {a: np.concatenate([q[a] for _, q, _ in parts]) for a in FACTORS}
         total = np.concatenate([tot for *_, tot in parts])
+        if p.ndim == 1:     # one set, mounted: its own values
+            weighted, plain, total = {a: x[0] for a, x in weighted.items()}, {a: x[0] for a, x in plain.items()}, total[0]
     band = (float(f[0]), float(f[-1]))
     if not np.all(np.isfinite(total)):
         where = "" if np.ndim(total) == 0 else f" of parameter set {int(np.flatnonzero(~np.isfinite(total))[0])}"

@@ -642,6 +642,7 @@ class Plant:
     Bk: np.ndarray
     Bc: np.ndarray
     contacts: tuple = ()
+    mounts: tuple = ()          # frequency-dependent isolator axes with state forms (MountAxis)
 
     def __post_init__(self):
         for key in ("M", "C", "K", "Bk", "Bc"):
@@ -656,6 +657,22 @@ class Plant:
     @property
     def n(self) -> int:
         return self.M.shape[0]
+
+    @property
+    def ns(self) -> int:
+        """The state's size: q, qd and the mounts' states."""
+        return 2 * self.n + sum(m.state_form.b.size for m in self.mounts)
+
+    def mount_forces(self, x) -> np.ndarray:
+        """(..., r) each mount's force beyond the k e + c e' its axis holds in K and C, from the
+        states x (..., ns): (d0 - k) e + (d1 - c) e' + c^T z."""
+        n, at, out = self.n, 2 * self.n, []
+        for m in self.mounts:
+            form, size = m.state_form, m.state_form.b.size
+            e, ed = x[..., :n] @ m.a, x[..., n:2 * n] @ m.a
+            out.append((form.d0 - m.k) * e + (form.d1 - m.c) * ed + x[..., at:at + size] @ form.c)
+            at += size
+        return np.stack(out, axis=-1) if out else np.zeros(x.shape[:-1] + (0,))
 
 
 class _Mode:
@@ -679,8 +696,14 @@ class _Mode:
             f0 += factor * (k * c.offset - c.sign * intercept) * c.a
         self.state, self.K, self.C, self.Bk, self.Bc, self.f0 = state, K, C, Bk, Bc, f0
         self.Minv = np.linalg.inv(plant.M)
-        self.A = np.block([[np.zeros((n, n)), np.eye(n)], [-self.Minv @ K, -self.Minv @ C]])
-        self.Bm = np.vstack([np.zeros((n, n)), self.Minv])
+        if plant.mounts:
+            from ..kernels.system import mount_state_matrix
+
+            self.A = mount_state_matrix(self.Minv, K, C, plant.mounts)
+            self.Bm = np.vstack([np.zeros((n, n)), self.Minv, np.zeros((plant.ns - 2 * n, n))])
+        else:
+            self.A = np.block([[np.zeros((n, n)), np.eye(n)], [-self.Minv @ K, -self.Minv @ C]])
+            self.Bm = np.vstack([np.zeros((n, n)), self.Minv])
         self._steps = {}
 
     def forcing(self, U, UD):
@@ -821,14 +844,21 @@ def _initial(plant, case, ctx):
     u0 = case.preload(ctx)
     q, state = _static_state(plant, u0)
     qd = np.zeros(n)
+    # the mounts' states at rest: z' = A z + b e = 0 (K and C hold each axis at K*(0) already)
+    z = [-np.linalg.solve(m.state_form.A, m.state_form.b) * (m.a @ q) for m in plant.mounts]
     for w, orders, amp in case.running(ctx):
         for k, a in zip(orders, amp):
             wk = k * w
             Z = plant.K - wk**2 * plant.M + 1j * wk * plant.C
+            for m in plant.mounts:
+                Z = Z + np.outer(m.a, m.a) * (complex(m.stiffness(wk)) - m.k - 1j * wk * m.c)
             Q = np.linalg.solve(Z, plant.Bk @ (a * w**2))
             q, qd = q + Q.real, qd + np.real(1j * wk * Q)
+            for j, m in enumerate(plant.mounts):
+                form = m.state_form
+                z[j] = z[j] + np.real(np.linalg.solve(1j * wk * np.eye(form.b.size) - form.A, form.b) * (m.a @ Q))
     u, ud = case.signals(np.array([0.0]), ctx)
-    return np.concatenate([q, qd]), _states_at(plant, q, qd, u[0], ud[0])
+    return np.concatenate([q, qd, *z]), _states_at(plant, q, qd, u[0], ud[0])
 
 
 def _states_at(plant, q, qd, u, ud) -> tuple:
@@ -879,11 +909,11 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
     """
     times = np.asarray(times, float)
     n = plant.n
-    x = np.zeros(2 * n) if x0 is None else np.asarray(x0, float).copy()
+    x = np.zeros(plant.ns) if x0 is None else np.asarray(x0, float).copy()
     contacts = plant.contacts
     if state0 is None:
         u, ud = signals(times[:1])
-        state0 = _states_at(plant, x[:n], x[n:], u[0], ud[0])
+        state0 = _states_at(plant, x[:n], x[n:2 * n], u[0], ud[0])
     state = tuple(state0)
     modes = {}
 
@@ -910,9 +940,9 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
         U, UD = _fit(signals, t0, h)
         F = mode.forcing(U, UD)
         S = h.size
-        X = np.empty((S + 1, 2 * n))
+        X = np.empty((S + 1, plant.ns))
         X[0] = x
-        drive = np.empty((S, 2 * n))
+        drive = np.empty((S, plant.ns))
         phis = [None] * S
         for hk in np.unique(h):
             ks = np.flatnonzero(h == hk)
@@ -928,8 +958,8 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
             flagged = []
             u_end, ud_end = _poly(U, h), _poly(UD, h)
             u_beg, ud_beg = U[:, 0, :], UD[:, 0, :]
-            pen1, pend1 = _gap(plant, X[1:, :n], X[1:, n:], u_end, ud_end)
-            pen0, pend0 = _gap(plant, X[:-1, :n], X[:-1, n:], u_beg, ud_beg)
+            pen1, pend1 = _gap(plant, X[1:, :n], X[1:, n:2 * n], u_end, ud_end)
+            pen0, pend0 = _gap(plant, X[:-1, :n], X[:-1, n:2 * n], u_beg, ud_beg)
             for item in watch.items:
                 ci, what, seg = item
                 c = contacts[ci]
@@ -1022,7 +1052,7 @@ def _event_in_step(plant, mode, items, x0, F, U, UD, h, tol):
     def gap_at(tau):
         xs = state_at(tau)
         u, ud = _poly(U, tau), _poly(UD, tau)
-        pen, pend = _gap(plant, xs[None, :n], xs[None, n:], u[None], ud[None])
+        pen, pend = _gap(plant, xs[None, :n], xs[None, n:2 * n], u[None], ud[None])
         return pen[0], pend[0]
 
     best = None
@@ -1077,11 +1107,15 @@ def _energy(plant, mode_of, steps, events, X, states, u):
             tau = h * xi
             Phi, G = mode.step(tau)
             xs = x0 @ Phi.T + np.einsum("jab,sjb->sa", G, F)
-            q, qd = xs[:, :n], xs[:, n:]
+            q, qd = xs[:, :n], xs[:, n:2 * n]
             un, udn = _poly(U, tau), _poly(UD, tau)
             power = np.einsum("si,si->s", qd, un @ plant.Bk.T + udn @ plant.Bc.T)
             work["input"] += wi * h * power.sum()
             work["dissipated"] += wi * h * np.einsum("si,ij,sj->s", qd, plant.C, qd).sum()
+            for m, y, _ in _mount_coordinates(plant, xs):   # each mount's dampers in place of its axis' c
+                ed = qd @ m.a
+                work["dissipated"] += wi * h * np.sum((m.state_form.d1 - m.c) * ed**2
+                                                      + np.einsum("si,ij,sj->s", y, m.state_form.dissipation, y))
             if contacts:
                 pen, pend = _gap(plant, q, qd, un, udn)
                 for ci, c in enumerate(contacts):
@@ -1103,9 +1137,11 @@ def _energy(plant, mode_of, steps, events, X, states, u):
         work["dissipated"] += held if old >= 0 else -held
 
     def stored(x, s, uu):
-        q, qd = x[:n], x[n:]
+        q, qd = x[:n], x[n:2 * n]
         e_kin = 0.5 * qd @ plant.M @ qd
         e_pot = 0.5 * q @ plant.K @ q
+        for m, y, e in _mount_coordinates(plant, x[None]):     # each mount's springs in place of its axis' k
+            e_pot += float(0.5 * y[0] @ m.state_form.storage @ y[0] - 0.5 * m.k * e[0] ** 2)
         if contacts:
             pen, _ = _gap(plant, q[None], qd[None], uu[None], np.zeros_like(uu)[None])
             e_pot += sum(float(c.potential(max(pen[0, ci], 0.0))) for ci, c in enumerate(contacts)
@@ -1117,6 +1153,16 @@ def _energy(plant, mode_of, steps, events, X, states, u):
            "dissipated": work["dissipated"]}
     out["residual"] = out["input"] + out["lift_off"] - out["kinetic"] - out["potential"] - out["dissipated"]
     return out
+
+
+def _mount_coordinates(plant, x):
+    """(mount, y = [e, z] (..., 1 + m), e (...,)) of each mount at the states x (..., ns)."""
+    n, at = plant.n, 2 * plant.n
+    for m in plant.mounts:
+        size = m.state_form.b.size
+        e = x[..., :n] @ m.a
+        yield m, np.concatenate([e[..., None], x[..., at:at + size]], axis=-1), e
+        at += size
 
 
 # --- the model's contacts -------------------------------------------------------------------------
@@ -1137,6 +1183,8 @@ class _Setup:
     frame_rotation: int | None
     dofs: tuple
     dof_units: tuple
+    mount_columns: np.ndarray = None   # (n_out, r): the outputs each mount's force moves (analysis.mounts.mount_axes)
+    mount_approximations: tuple = ()   # (axis name, MaxwellApproximation) of each mount without a state form
 
 
 def _setup(model, p, spec: ContactSpec) -> _Setup:
@@ -1189,9 +1237,12 @@ def _setup(model, p, spec: ContactSpec) -> _Setup:
     frame = model.topology.mechanism.body(FRAME)
     rotation = next((model.dofs.index(d.name) for d in frame.dofs if d.motion == "rotation"), None)
     isolators = tuple((i, iso_names[i - 1], float(values.get(f"iso{i}_angle", 0.0))) for i in range(1, n_iso + 1))
-    return _Setup(Plant(M, C, K, Bk, Bc, tuple(contacts)), signals, (Cq, Cv, Ca, Du, Dud), inputs, st.tyre_load,
-                  st.isolator_deflection, tuple(elements), isolators, rotation, tuple(model.dofs),
-                  tuple(model.dof_units))
+    from .mounts import mount_axes
+
+    axes, columns = mount_axes(model, p, Cq)
+    return _Setup(Plant(M, C, K, Bk, Bc, tuple(contacts), axes), signals, (Cq, Cv, Ca, Du, Dud), inputs,
+                  st.tyre_load, st.isolator_deflection, tuple(elements), isolators, rotation, tuple(model.dofs),
+                  tuple(model.dof_units), columns)
 
 
 def _context(model, p, inputs) -> _Context:
@@ -1284,6 +1335,7 @@ class EventResult:
     energy: dict
     dt: float
     contacts: tuple = ()         # the contacts' names
+    mount_approximations: tuple = ()   # (axis name, MaxwellApproximation) of each fractional or table mount
 
     @property
     def outputs(self):
@@ -1334,6 +1386,7 @@ class EventResult:
                 axes.append(f"{axis} {e.minimum[k] * 1e3:8.3f} {e.maximum[k] * 1e3:8.3f}{clear}")
             lines.append(f"  {e.name:<10} {';  '.join(axes)};  largest {e.largest * 1e3:.3f} mm;  "
                          f"{self.peak_forces['mounts'][e.name]:.4g} N")
+        lines += [f"  mount {name}: {fit.describe()}" for name, fit in self.mount_approximations]
         for what, label in (("snubbers", "snubber"), ("bump_stops", "bump stop")):
             for name, f in self.peak_forces.get(what, {}).items():
                 lines.append(f"  {label} {name}: peak {f:.4g} N")
@@ -1453,6 +1506,9 @@ def _event(model, lc, p, spec, duration=None, dt=None, energy=True) -> EventResu
                          "give a larger dt or a shorter duration")
     steps = max(int(math.ceil(duration / dt - 1e-9)), 1)           # uniform, at most dt apart
     dt = duration / steps
+    if not all(m.state_form is not None for m in plant.mounts):     # fractional, table: their Maxwell fits
+        setup = _with_state_forms(setup, (1 / duration, 0.5 / dt))
+        plant = setup.plant
     check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
     times = _times(duration, steps, lc.breakpoints(ctx))
     x0, state0 = _initial(plant, lc, ctx)
@@ -1460,10 +1516,26 @@ def _event(model, lc, p, spec, duration=None, dt=None, energy=True) -> EventResu
     return _result(model, setup, lc, traj, dt)
 
 
+def _with_state_forms(setup, band_hz):
+    """The setup with each mount without a state form replaced by its Maxwell approximation over
+    ``band_hz`` (as :func:`isoride.analysis.timeresp.time_response` does)."""
+    from .mounts import maxwell_approximation
+
+    axes, notes = [], []
+    for m in setup.plant.mounts:
+        if m.state_form is None:
+            fit = maxwell_approximation(m.law, band_hz)
+            m = dataclasses.replace(m, law=fit.mount)
+            notes.append((m.name, fit))
+        axes.append(m)
+    return dataclasses.replace(setup, plant=dataclasses.replace(setup.plant, mounts=tuple(axes)),
+                               mount_approximations=tuple(notes))
+
+
 def _result(model, setup, lc, traj, dt) -> EventResult:
     plant = setup.plant
     n = plant.n
-    q, qd = traj.x[:, :n], traj.x[:, n:]
+    q, qd = traj.x[:, :n], traj.x[:, n:2 * n]
     u, ud = traj.u, traj.ud
     qdd = np.empty_like(q)
     keys, which = np.unique(traj.states.reshape(q.shape[0], -1), axis=0, return_inverse=True)
@@ -1473,7 +1545,13 @@ def _result(model, setup, lc, traj, dt) -> EventResult:
         rhs = u[rows] @ mode.Bk.T + ud[rows] @ mode.Bc.T + mode.f0 - q[rows] @ mode.K.T - qd[rows] @ mode.C.T
         qdd[rows] = rhs @ mode.Minv.T
     Cq, Cv, Ca, Du, Dud = setup.maps
-    Y = q @ Cq.T + qd @ Cv.T + qdd @ Ca.T + u @ Du.T + ud @ Dud.T
+    Y = q @ Cq.T + qd @ Cv.T + u @ Du.T + ud @ Dud.T
+    if plant.mounts:          # each mount's force beyond its axis' k e + c e': on the DOFs and the outputs
+        extra_force = plant.mount_forces(traj.x)                                   # (N, r)
+        axes_a = np.array([m.a for m in plant.mounts])                             # (r, n)
+        qdd -= (extra_force @ axes_a) @ np.linalg.inv(plant.M).T
+        Y += extra_force @ setup.mount_columns.T
+    Y += qdd @ Ca.T
     names = [s.name for s in setup.outputs]
     units = [s.unit for s in setup.outputs]
     N = traj.t.size
@@ -1564,7 +1642,7 @@ def _result(model, setup, lc, traj, dt) -> EventResult:
     return EventResult(model.name, lc.describe(), traj.t, all_names, all_units, values, setup.dofs, setup.dof_units,
                        q, qd, qdd, setup.inputs, u, tuple(envelope), peaks, events,
                        {k: float(v) for k, v in traj.energy.items()}, float(dt),
-                       tuple(c.name for c in plant.contacts))
+                       tuple(c.name for c in plant.contacts), setup.mount_approximations)
 
 
 def snubber_forces(model, cases, P, mount="all") -> np.ndarray:

@@ -36,6 +36,7 @@ from ..core.units import column
 from .comfort import AXES, FACTORS, SEAT, check_band, comfort, measured_at, weighting
 from .common import map_motion
 from .engine import check_rpm, engine_response
+from .psd import mount_route
 from .roads import road_spectrum
 from .transfer import transfer
 from ..kernels.system import check_speed, wheelbase_delay
@@ -376,7 +377,8 @@ def exposure(model, rpm, speed, road="A", points=None, hours=REFERENCE_HOURS, pa
         The grid the hand-arm road rms integrates over; default :func:`hand_grid`. The seat's
         is ISO 2631-1's, :func:`isoride.kernels.system.default_grid`.
     route, threads
-        As for :func:`isoride.analysis.transfer.transfer`.
+        As for :func:`isoride.analysis.transfer.transfer`; every part takes a model's
+        frequency-dependent mounts (routes: :func:`isoride.analysis.psd.mount_route`).
 
     Raises
     ------
@@ -391,6 +393,7 @@ def exposure(model, rpm, speed, road="A", points=None, hours=REFERENCE_HOURS, pa
     h = check_hours(hours)
     f = hand_grid() if f_hz is None else check_band(f_hz)
     p = model.check_params(params)
+    mount_route(model, route, "exposure")            # a route that cannot take the mounts: refused before any work
     hand_road, hand_engine = hand_arm_rms(model, r, v, spectrum, names, p, f, route, threads)
     seat_road, seat_engine, seat_band, seat_points = seat_rms(model, r, v, spectrum, p, None, route, threads)
     shape = lambda x: _scalar(x[..., 0]) if single else x                 # noqa: E731

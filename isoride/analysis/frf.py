@@ -18,7 +18,9 @@ from ..kernels.system import (LinearSystem, as_system, check_frequencies, check_
 from ..kernels.threads import resolve_threads
 from .common import DEFAULT_KIND, KINDS, batch_params, check_kind, require_finite
 
-__all__ = ["FRFResult", "frf", "KINDS", "DEFAULT_KIND"]
+__all__ = ["FRFResult", "frf", "KINDS", "DEFAULT_KIND", "MOUNTED_ROUTES"]
+
+MOUNTED_ROUTES = ("auto", "c", "c-lu", "solve")     # the routes of a model with frequency-dependent mounts
 
 
 @dataclass(frozen=True)
@@ -113,7 +115,9 @@ def frf(model_or_system, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route
         One of :data:`isoride.kernels.options.ROUTES` (see :mod:`isoride.kernels.routes`), taken
         for a single set as for a batch, except "auto": a batch on C where it builds (else
         "modal"), a single set one NumPy solve per frequency. A LinearSystem has no C kernel:
-        "auto", "modal" or "solve".
+        "auto", "modal" or "solve". A model with frequency-dependent mounts takes
+        :data:`MOUNTED_ROUTES` ("auto" the C solver with the mounts, for one set too, where it
+        builds).
     threads : int, optional
         Threads over the batch on the C routes (default ``$ISORIDE_THREADS`` or every core);
         checked on every route.
@@ -134,14 +138,14 @@ def frf(model_or_system, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route
         from .mounts import frequency_dependent_axes, refuse_mounts
 
         if frequency_dependent_axes(m):
-            if route not in ("auto", "solve"):
-                refuse_mounts(m, f"frf route {route!r}", 'route="solve"')
-            return _mounted_frf(m, f, kind, v, m.parameter_vector() if p is None else p, batched)
+            if route not in MOUNTED_ROUTES:
+                refuse_mounts(m, f"frf route {route!r}", 'route="solve" (or "auto", "c", "c-lu")')
+            return _mounted_frf(m, f, kind, v, m.parameter_vector() if p is None else p, batched, route, threads)
     if not isinstance(m, LinearSystem) and (batched or route != "auto"):
         from ..kernels.routes import frf_batch
 
         sets = p if batched else (m.parameter_vector() if p is None else p)[None]
-        values = frf_batch(m.kernel, f, sets, kind=kind, speed=v, route=route, threads=threads)
+        values = frf_batch(m.kernel, f, m.kernel_params(sets), kind=kind, speed=v, route=route, threads=threads)
         require_finite(values, "frequency response", batched)
         return FRFResult(f, values if batched else values[0], kind, m.dofs, m.dof_units, v)
     sys = as_system(m, p)
@@ -163,14 +167,15 @@ def frf(model_or_system, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route
     return FRFResult(f, T, kind, sys.dofs, sys.dof_units, v)
 
 
-def _mounted_frf(model, f, kind, speed, p, batched) -> FRFResult:
+def _mounted_frf(model, f, kind, speed, p, batched, route, threads) -> FRFResult:
     """:func:`frf` of a model with frequency-dependent mounts: the road columns of the DOF rows of
-    :func:`isoride.analysis.transfer.signal_response` (NumPy, with the mounts' corrections)."""
+    :func:`isoride.analysis.transfer.signal_response` with the mounts' corrections, on its C route
+    (``route`` "auto", "c", "c-lu": the C solver where it builds) or NumPy's ("solve")."""
     from .transfer import select, signal_names, signal_response
 
     rows = select(list(model.dofs), signal_names(model, "output"), "output")
     cols = select(["road_front", "road_rear"], signal_names(model, "input"), "input")
-    T = signal_response(model, f, rows, cols, p, "solve")
+    T = signal_response(model, f, rows, cols, p, route, threads)
     if kind == "acceleration":
         T = -((2 * np.pi * f) ** 2)[:, None, None] * T
     if speed is not None:

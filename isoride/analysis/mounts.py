@@ -88,6 +88,16 @@ class StateForm:
     c: np.ndarray           # (m,), N/m per unit of each state
     states: tuple           # name of each state (suffixes such as "branch1", "fluid", "fluid_vel")
     units: tuple            # its SI unit
+    storage: np.ndarray = None      # S (1 + m, 1 + m): stored energy 1/2 y^T S y of y = [e, z], J
+    dissipation: np.ndarray = None  # D (1 + m, 1 + m): the internal dampers' power y^T D y, W
+
+    def power_check(self, e, ed, z) -> float:
+        """f e' - d/dt(1/2 y^T S y) - d1 e'^2 - y^T D y at one state: 0 for a passive form whose
+        storage and dissipation are stated (the energy balance's terms)."""
+        y = np.r_[e, z]
+        yd = np.r_[ed, self.A @ z + self.b * e]
+        f = self.d0 * e + self.d1 * ed + self.c @ z
+        return float(f * ed - y @ self.storage @ yd - self.d1 * ed**2 - y @ self.dissipation @ y)
 
     def stiffness(self, s) -> np.ndarray:
         """K*(s) at complex s (rad/s) from the state form."""
@@ -140,7 +150,7 @@ def kelvin_voigt(k, c) -> Mount:
     k, c = _positive("k", k), _positive("c", c, allow_zero=True)
     empty = np.zeros(0)
     return Mount("kelvin-voigt", {"k": k, "c": c}, {"k": "N/m", "c": "N*s/m"}, lambda w: k + 1j * w * c,
-                 StateForm(k, c, np.zeros((0, 0)), empty, empty, (), ()))
+                 StateForm(k, c, np.zeros((0, 0)), empty, empty, (), (), np.array([[k]]), np.zeros((1, 1))))
 
 
 def maxwell(k_inf, branches) -> Mount:
@@ -160,8 +170,15 @@ def maxwell(k_inf, branches) -> Mount:
         iwt = 1j * np.multiply.outer(w, taus)
         return k_inf + np.sum(ks * iwt / (1 + iwt), axis=-1)
     rate = 1 / taus
+    # stored: 1/2 k_inf e^2 + sum 1/2 k_i (e - z_i)^2; dissipated: sum c_i z_i'^2 = (k_i^2 / c_i) (e - z_i)^2
+    m = ks.size
+    S = np.zeros((m + 1, m + 1))
+    S[0, 0], S[0, 1:], S[1:, 0], S[1:, 1:] = k_inf + ks.sum(), -ks, -ks, np.diag(ks)
+    g = ks**2 / (ks * taus)
+    D = np.zeros((m + 1, m + 1))
+    D[0, 0], D[0, 1:], D[1:, 0], D[1:, 1:] = g.sum(), -g, -g, np.diag(g)
     form = StateForm(k_inf + ks.sum(), 0.0, np.diag(-rate), rate, -ks,
-                     tuple(f"branch{i + 1}" for i in range(ks.size)), ("m",) * ks.size)
+                     tuple(f"branch{i + 1}" for i in range(ks.size)), ("m",) * ks.size, S, D)
     return Mount("maxwell", {"k_inf": k_inf, "branches": pairs}, {"k_inf": "N/m", "branches": "(N/m, N*s/m)"}, K,
                  form)
 
@@ -188,8 +205,11 @@ def hydraulic(k_r, c_r, A_p, C1, C2, I_i, R_i) -> Mount:
         return v["k_r"] + v["c_r"] * s + v["A_p"] ** 2 * Y / (v["C1"] * Y + v["C2"])
     m_f, c_f = v["I_i"] * v["A_p"] ** 2, v["R_i"] * v["A_p"] ** 2
     k1, k2 = v["A_p"] ** 2 / v["C1"], v["A_p"] ** 2 / v["C2"]
+    # stored: 1/2 k_r e^2 + 1/2 k_1 (e - x_f)^2 + 1/2 k_2 x_f^2 + 1/2 m_f x_f'^2; dissipated: c_r e'^2 + c_f x_f'^2
+    S = np.array([[v["k_r"] + k1, -k1, 0.0], [-k1, k1 + k2, 0.0], [0.0, 0.0, m_f]])
     form = StateForm(v["k_r"] + k1, v["c_r"], np.array([[0.0, 1.0], [-(k1 + k2) / m_f, -c_f / m_f]]),
-                     np.array([0.0, k1 / m_f]), np.array([-k1, 0.0]), ("fluid", "fluid_vel"), ("m", "m/s"))
+                     np.array([0.0, k1 / m_f]), np.array([-k1, 0.0]), ("fluid", "fluid_vel"), ("m", "m/s"),
+                     S, np.diag([0.0, 0.0, c_f]))
     return Mount("hydraulic", v, dict(HYDRAULIC_UNITS), K, form)
 
 
@@ -303,6 +323,31 @@ def axis_model(axis, k) -> Mount:
     raise InputError(f"isolator {axis.name!r}, axis {axis.axis}: no frequency-dependent model {axis.model!r}")
 
 
+def axis_stiffness(axis, k, f_hz) -> np.ndarray:
+    """K* (B, N) of a config's frequency-dependent axis at static stiffnesses ``k`` (B,) N/m and
+    ``f_hz`` (N,) Hz: :func:`axis_model`'s K* per set, the frequency dependence evaluated once. A set
+    enters through its k alone, as a factor (fractional: K* = k (1 + (i w tau)^alpha)) or a term
+    (Maxwell: k_inf = k; hydraulic: k_r = k - A_p^2 / (C1 + C2)), whose rest is evaluated at the
+    config's k (``axis.values["k"]``), so that a set's K* does not depend on the others in its batch;
+    the softest set is checked."""
+    k = np.asarray(k, dtype=float)
+    axis_model(axis, float(k.min()))            # an InputError where it leaves no model (hydraulic k_r <= 0)
+    if axis.model == "fractional":
+        return k[:, None] * axis_model(axis, 1.0).K(f_hz)
+    if axis.model in ("maxwell", "hydraulic"):
+        ref = float(axis.values["k"])
+        return k[:, None] + (axis_model(axis, ref).K(f_hz) - ref)
+    ks, which = np.unique(k, return_inverse=True)
+    return np.stack([axis_model(axis, x).K(f_hz) for x in ks])[which]
+
+
+def _parameter_indices(axis, pnames) -> list:
+    """Indices in ``pnames`` of the mount's own parameters (:meth:`AxisMount.parameter_names`)."""
+    names = axis.parameter_names()
+    flat = [n for key, v in names.items() for n in ([x for pair in v for x in pair] if key == "branches" else [v])]
+    return [pnames.index(n) for n in flat]
+
+
 def frequency_dependent_axes(model) -> tuple:
     """The model's frequency-dependent isolator axes (:func:`isoride.core.mounts.axis_mounts`)."""
     from ..core.mounts import axis_mounts
@@ -358,13 +403,23 @@ def mount_terms(model, p, Cq, f_hz):
     mats = model.matrix_jacobians(p)
     w = 2 * np.pi * np.asarray(f_hz, float)
     P = np.atleast_2d(p)
+    pnames = model.parameter_names
     A, Dd, Delta = [], [], []
     for axis in axes:
         jk, jc, a, d = _axis_columns(model, axis, p, Cq, jac, mats)
-        # K* depends on a set through the axis' static stiffness alone: once per distinct value
-        ks, which = np.unique(P[:, jk], return_inverse=True)
-        K = np.stack([axis_model(axis, k).K(f_hz) for k in ks])
-        delta = K[which] - P[:, jk, None] - 1j * w * P[:, jc, None]
+        own = _parameter_indices(axis, pnames)        # the mount's own parameters: per distinct set of them
+        groups, which = np.unique(P[:, own], axis=0, return_inverse=True)
+        which = which.reshape(-1)
+        at = lambda row: axis.at(dict(zip((pnames[c] for c in own), row)).__getitem__)  # noqa: E731
+        if len(groups) == 1:
+            delta = axis_stiffness(at(groups[0]), P[:, jk], f_hz)
+        else:
+            delta = np.empty((P.shape[0], w.size), complex)
+            for g, row in enumerate(groups):
+                sel = which == g
+                delta[sel] = axis_stiffness(at(row), P[sel, jk], f_hz)
+        delta -= P[:, jk, None]                   # Delta = K* - k - i w c, in place
+        delta -= 1j * w * P[:, jc, None]
         A.append(a)
         Dd.append(d)
         Delta.append(delta if np.ndim(p) == 2 else delta[0])
@@ -385,7 +440,8 @@ def mount_axes(model, p, Cq) -> tuple:
     out, cols = [], []
     for axis in axes:
         jk, jc, a, d = _axis_columns(model, axis, p, Cq, jac, mats)
-        law = axis_model(axis, p[jk])
+        own = _parameter_indices(axis, model.parameter_names)
+        law = axis_model(axis.at(dict(zip((model.parameter_names[c] for c in own), p[own])).__getitem__), p[jk])
         out.append(MountAxis(f"{axis.name} {axis.axis}", a, float(p[jk]), float(p[jc]), law))
         cols.append(d)
     return tuple(out), np.stack(cols, axis=-1)

@@ -15,10 +15,12 @@ solved per frequency. The accelerations of named sprung-body points (``seat_ax``
 
 Routes: ``"c"`` (``"c-lu"``) is the C solver (csrc/isoride_transfer.h on the block LU of
 csrc/isoride_solver.h), threaded over the batch; ``"solve"`` is ``numpy.linalg.solve`` per
-frequency; ``"auto"`` takes C where it builds. :func:`isoride.analysis.frf.frf` and
-:func:`isoride.analysis.psd.psd` are special cases: the road inputs to the DOF outputs
-(``y``, ``y_vel``, ``y_acc`` …), the rear input delayed by p/V with a speed; their C
-kernels fold that delay into one right-hand side (tested equal to this function).
+frequency; ``"auto"`` takes C where it builds. Frequency-dependent mounts take every route: their
+rank-one corrections (:func:`isoride.analysis.mounts.mount_terms`, computed in NumPy per chunk of
+parameter sets) are added to Z and to the outputs inside the C solver, per frequency.
+:func:`isoride.analysis.frf.frf` and :func:`isoride.analysis.psd.psd` are special cases: the road
+inputs to the DOF outputs (``y``, ``y_vel``, ``y_acc`` …), the rear input delayed by p/V with a
+speed; their C kernels fold that delay into one right-hand side (tested equal to this function).
 """
 from __future__ import annotations
 
@@ -41,6 +43,8 @@ TRANSFER_ROUTES = ("auto", "c", "c-lu", "solve")
 
 Signal = namedtuple("Signal", "name unit description")
 CHUNK = 16   # parameter sets per solve
+MOUNT_CHUNK = 128        # parameter sets per C call with mounts (their terms' Jacobians: ~0.5 MB a set) ...
+MOUNT_VALUES = 2**22     # ... and at most this many complex Delta values (sets x frequencies x axes): 64 MiB
 
 
 def input_signals(model) -> tuple:
@@ -117,18 +121,13 @@ def require_finite_response(H, f, p, what: str, at=None) -> None:
 
 
 def transfer_route(model, route) -> str:
-    """"c" or "solve" for a ``route=`` argument of :func:`transfer`; else an InputError."""
+    """"c" or "solve" for a ``route=`` argument of :func:`transfer` (with or without frequency-dependent
+    mounts); else an InputError."""
     check_route(route)
     if route not in TRANSFER_ROUTES:
         raise InputError(f"transfer has no modal-superposition route: route must be one of "
                          f"{', '.join(TRANSFER_ROUTES)}, got {route!r}")
     if route == "solve":
-        return "solve"
-    from .mounts import frequency_dependent_axes, refuse_mounts
-
-    if route != "auto":
-        refuse_mounts(model, f"route {route!r}", 'route="solve" (or "auto")')
-    elif frequency_dependent_axes(model):
         return "solve"
     return "c" if model.kernel.c_library() is not None else "solve"   # c_library() warns if it fails
 
@@ -140,8 +139,9 @@ def signal_matrices(model, params=None):
     """
     p = model.check_params(params)
     M, C, K, Kh, Ch = model.matrices(p, route="modal")
-    B = model.kernel.module.loads(p)
-    O = model.kernel.module.outputs(p, point_array(model))
+    k = model.kernel_params(p)             # the mounts' own parameters are not the kernel's
+    B = model.kernel.module.loads(k)
+    O = model.kernel.module.outputs(k, point_array(model))
     Bk = np.concatenate([Kh, B], axis=-1)
     Bc = np.concatenate([Ch, np.zeros_like(B)], axis=-1)
     return (M, C, K, Bk, Bc, *O)
@@ -179,6 +179,45 @@ def _response(model, p, f, rows, cols):
 
     mats = signal_matrices(model, p)
     return frequency_response(mats, f, rows, cols, mount_terms(model, p, mats[5], f))
+
+
+def _mounted_c(model, P, f, rows, cols, axes, threads) -> np.ndarray:
+    """The C route of a model with ``axes`` frequency-dependent mount axes at parameter sets P (B, P):
+    their corrections from :func:`isoride.analysis.mounts.mount_terms`, a chunk of sets at a time
+    (:data:`MOUNT_CHUNK`, :data:`MOUNT_VALUES`), into the C solver. With two threads or more, one
+    of them computes the next chunk's corrections (NumPy) while the others solve this one (C, which
+    releases the GIL); each set's result is the same either way."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ..kernels.bindings import c_transfer_mounts_batch
+    from .mounts import mount_terms
+
+    pts = point_array(model)
+    out = np.empty((P.shape[0], f.size, len(rows), len(cols)), complex)
+    step = max(1, min(MOUNT_CHUNK, MOUNT_VALUES // (f.size * axes)))
+    starts = range(0, P.shape[0], step)
+
+    def terms(start):
+        k = model.kernel_params(P[start:start + step])        # the mounts' own parameters are not the kernel's
+        return k, mount_terms(model, P[start:start + step], model.kernel.module.outputs(k, pts)[0], f)
+
+    def solve(start, k, A, Dd, Delta, n):
+        c_transfer_mounts_batch(model.kernel, k, f, pts, cols, rows, A, Dd, Delta, n, out=out[start:start + len(k)])
+
+    if threads < 2 or len(starts) < 2:
+        for start in starts:
+            k, (A, Dd, Delta) = terms(start)
+            solve(start, k, A, Dd, Delta, threads)
+        return out
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        pending = None
+        for start in starts:
+            k, (A, Dd, Delta) = terms(start)
+            if pending is not None:
+                pending.result()
+            pending = pool.submit(solve, start, k, A, Dd, Delta, threads - 1)
+        pending.result()
+    return out
 
 
 def transfer(model, f_hz, inputs=None, outputs=None, params=None, route="auto", threads=None) -> np.ndarray:
@@ -227,9 +266,14 @@ def signal_response(model, f, rows, cols, p, route="auto", threads=None) -> np.n
                      f"the response ({sets} sets x {f.size} frequencies x {len(rows)} outputs x {len(cols)} inputs)")
     if transfer_route(model, route) == "c":
         from ..kernels.bindings import c_transfer_batch
+        from .mounts import frequency_dependent_axes
 
-        H = c_transfer_batch(model.kernel, np.atleast_2d(p), f, point_array(model), cols, rows,
-                             resolve_threads(threads))
+        axes = len(frequency_dependent_axes(model))
+        if axes:
+            H = _mounted_c(model, np.atleast_2d(p), f, rows, cols, axes, resolve_threads(threads))
+        else:
+            H = c_transfer_batch(model.kernel, model.kernel_params(np.atleast_2d(p)), f, point_array(model), cols, rows,
+                                 resolve_threads(threads))
         return H[0] if p.ndim == 1 else H
     if p.ndim == 1:
         return _response(model, p, f, rows, cols)

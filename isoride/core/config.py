@@ -21,7 +21,7 @@ from .contacts import CONTACT_TABLES, parse_contacts
 from .engine import parse_engine
 from .errors import ConfigError
 from .extras import STRUCTURAL_KEYS, parse_extras
-from .mounts import MOUNT_KEYS, parse_mounts
+from .mounts import MOUNT_KEYS, mount_layout, mount_values, parse_mounts
 from .points import parse_points
 from .spec import CONFIG_FIELDS, SPEC, Spec, format_key
 from .topology import KINEMATICS, MAX_ISOLATORS, MOUNTS, Topology
@@ -245,8 +245,9 @@ def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfi
         names[name] = i
 
     extras = parse_extras(data, source, model["kinematics"], model["powertrain"] == "isolated", len(raw_isolators))
-    topology = Topology(model["kinematics"], model["powertrain"], len(raw_isolators), spec, extras)
-    params = topology.parameters
+    layout = mount_layout(data, source) if model["powertrain"] == "isolated" else ()
+    topology = Topology(model["kinematics"], model["powertrain"], len(raw_isolators), spec, extras, layout)
+    params = topology.kernel_parameters
     unused = spec.unused(topology)
     items = [(p.path, p) for p in (*params, *(p for p, _ in unused), *CONFIG_FIELDS)]
     read = _read_tables(r, data, items)
@@ -255,6 +256,12 @@ def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfi
             r.fail(par.path[:2] if isinstance(par.path[-1], int) else par.path, group.unused)
 
     values = {p.name: read[p.path] for p in params}
+    mounted = mount_values(data, source)
+    for par in topology.parameters[len(params):]:
+        problem = par.problem(mounted[par.name])
+        if problem:
+            r.fail(par.path, f"{problem}, got {mounted[par.name]:g} {par.unit}")
+        values[par.name] = mounted[par.name]
     for rel in spec.relations:
         if rel.small in values and rel.large in values and not values[rel.small] < values[rel.large]:
             par = next(p for p in params if p.name == rel.small)

@@ -136,7 +136,11 @@ def apply_values(text: str, topology: Topology, values: dict, comments: dict, so
             parent[path[-1]] = item
         else:
             old = node.get(last) if hasattr(node, "get") else None
-            item = tomlkit.string(format_value(value, par, written_unit(old, par.unit)))
-            item.comment(source + (": " + comments[name] if comments.get(name) else ""))
+            if par.unit == "1":            # a pure number (a fractional mount's order) is written bare
+                item = tomlkit.item(float(value))
+            else:
+                item = tomlkit.string(format_value(value, par, written_unit(old, par.unit)))
+            if not isinstance(node, tomlkit.items.InlineTable):     # an inline table (a mount's) holds no comments
+                item.comment(source + (": " + comments[name] if comments.get(name) else ""))
             node[last] = item
     return tomlkit.dumps(doc)

@@ -18,6 +18,11 @@ and the mass-spring check of every model use; its damping is replaced by the mou
 
 Values are strings with units or bare SI numbers, as everywhere in a config. Every problem is a
 :class:`~isoride.core.errors.ConfigError` naming the file and the key.
+
+Each value is a parameter of the model (:func:`isoride.core.spec.mount_parameter_entries`:
+``iso1_tau``, ``iso1y_k2`` ...), after the kernel's in its parameter vector, so that it can be
+calibrated, swept and scattered like any other; :func:`mount_layout` is the structure that
+names them, :func:`mount_values` their values.
 """
 from __future__ import annotations
 
@@ -26,7 +31,7 @@ from dataclasses import dataclass
 from .errors import ConfigError
 from .units import UnitSyntaxError, parse_quantity
 
-__all__ = ["MOUNT_KEYS", "MOUNT_MODELS", "AxisMount", "parse_mounts", "axis_mounts"]
+__all__ = ["MOUNT_KEYS", "MOUNT_MODELS", "AxisMount", "parse_mounts", "axis_mounts", "mount_layout", "mount_values"]
 
 MOUNT_KEYS = ("mount", "mount_x", "mount_y")
 MAX_BRANCHES = 16
@@ -57,6 +62,27 @@ class AxisMount:
     @property
     def frequency_dependent(self) -> bool:
         return self.model != "kelvin-voigt"
+
+    @property
+    def prefix(self) -> str:
+        """The start of its parameters' names: ``iso1`` (key ``mount``), ``iso1y`` (``mount_y``)."""
+        return f"iso{self.isolator}" + ("" if self.key.endswith(".mount") else self.key[-1])
+
+    def parameter_names(self) -> dict:
+        """{value key: parameter name}; a Maxwell model's ``branches``: ((k name, c name), ...)."""
+        out = {k: f"{self.prefix}_{k}" for k in self.values if k not in ("branches", "k")}
+        if "branches" in self.values:
+            out["branches"] = tuple((f"{self.prefix}_k{j + 1}", f"{self.prefix}_c{j + 1}")
+                                    for j in range(len(self.values["branches"])))
+        return out
+
+    def at(self, lookup) -> "AxisMount":
+        """The same mount with every parameter's value ``lookup(name)`` (SI)."""
+        values = dict(self.values)
+        for key, name in self.parameter_names().items():
+            values[key] = (tuple((float(lookup(a)), float(lookup(b))) for a, b in name) if key == "branches"
+                           else float(lookup(name)))
+        return AxisMount(self.isolator, self.name, self.axis, self.model, values, self.key)
 
 
 def _show(value) -> str:
@@ -140,6 +166,36 @@ def parse_mounts(data: dict, source="<config>") -> tuple:
     return tuple(out)
 
 
+def mount_layout(data: dict, source="<config>") -> tuple:
+    """((isolator index, key, model, branches), ...): the structure of the config's mounts other
+    than Kelvin-Voigt, one per ``mount`` / ``mount_x`` / ``mount_y`` key, in isolator order."""
+    out = []
+    isolators = data.get("isolators", []) if isinstance(data, dict) else []
+    for i, iso in enumerate(isolators if isinstance(isolators, list) else []):
+        if not isinstance(iso, dict):
+            continue
+        for key in MOUNT_KEYS:
+            if key in iso:
+                model, values = _read_mount(source, f"isolators[{i}].{key}", iso[key])
+                if model != "kelvin-voigt":
+                    out.append((i, key, model, len(values.get("branches", ()))))
+    return tuple(out)
+
+
+def mount_values(data: dict, source="<config>") -> dict:
+    """{parameter name: SI value} of the config's mounts (the names of :func:`mount_layout`'s
+    entries, :func:`isoride.core.spec.mount_parameter_entries`)."""
+    out = {}
+    for m in parse_mounts(data, source):
+        for key, name in m.parameter_names().items():
+            if key == "branches":
+                for (kn, cn), (k, c) in zip(name, m.values["branches"]):
+                    out[kn], out[cn] = k, c
+            else:
+                out[name] = m.values[key]
+    return out
+
+
 def axis_mounts(config) -> tuple:
     """The frequency-dependent axes of a :class:`~isoride.core.config.ModelConfig` (none for a
     rigid powertrain), each with the axis' static stiffness ``k`` (N/m) among its values.
@@ -156,7 +212,7 @@ def axis_mounts(config) -> tuple:
         if not m.frequency_dependent:
             continue
         k = config.values[f"iso{m.isolator}_k{m.axis}"]
-        values = {**m.values, "k": k}
+        values = {**m.at(config.values.__getitem__).values, "k": k}
         if m.model == "hydraulic":
             k_r = k - values["A_p"] ** 2 / (values["C1"] + values["C2"])
             if not k_r > 0:

@@ -19,7 +19,8 @@ from functools import lru_cache
 from .errors import InputError
 
 __all__ = ["Kind", "KINDS", "Entry", "Group", "Less", "Parameter", "Spec", "SPEC", "CONFIG_FIELDS",
-           "format_key", "check_parameter_sets", "parameter_set_problems", "extra_parameter_entries"]
+           "format_key", "check_parameter_sets", "parameter_set_problems", "extra_parameter_entries",
+           "mount_parameter_entries", "MOUNT_PARAMETERS"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,19 @@ KINDS = {k.name: k for k in (
          (0.0, 1e7), ("N*s/m", 1.0), (1.0, 1e5), (10.0, 10**3.5), True, ("relative", 0.15)),
     Kind("angle", "rad", "an angle", "5 deg", "any", (0.0, math.pi), ("deg", DEG),
          (-math.pi / 4, math.pi / 4), (-0.6, 0.6), False, ("absolute", DEG)),
+    # a mount's own parameters (isoride.core.mounts)
+    Kind("time", "s", "a time", "0.5 ms", "positive", (1e-9, 1e3), ("ms", 1e-3), (1e-7, 10.0), (1e-5, 1.0),
+         True, ("relative", 0.15)),
+    Kind("order", "1", "a fractional order, between 0 and 1", "0.25", "positive", (1e-6, 1 - 1e-6), ("", 1.0),
+         (1e-3, 0.999), (0.05, 0.6), False, ("absolute", 0.03)),
+    Kind("area", "m^2", "an area", "30 cm^2", "positive", (1e-8, 1.0), ("cm^2", 1e-4), (1e-6, 0.1), (1e-4, 1e-2),
+         True, ("relative", 0.02)),
+    Kind("compliance", "m^5/N", "a fluid compliance (volume/pressure)", "3e-11 m^5/N", "positive", (1e-20, 1e-3),
+         ("m^5/N", 1.0), (1e-16, 1e-6), (1e-13, 1e-8), True, ("relative", 0.15)),
+    Kind("inertance", "kg/m^4", "a fluid inertance", "5e5 kg/m^4", "positive", (1.0, 1e12), ("kg/m^4", 1.0),
+         (1e2, 1e10), (1e4, 1e8), True, ("relative", 0.1)),
+    Kind("resistance", "N*s/m^5", "a fluid resistance", "1e7 N*s/m^5", "non-negative", (0.0, 1e14),
+         ("N*s/m^5", 1.0), (1e3, 1e12), (1e5, 1e10), True, ("relative", 0.15)),
 )}
 
 
@@ -318,6 +332,44 @@ def extra_parameter_entries(extras) -> tuple:
     from .mechanism import extra_parameters
 
     return tuple(_make(Entry(name, kind, path, what)) for name, kind, path, what in extra_parameters(extras))
+
+
+# The parameters of each mount model (isoride.core.mounts): {model: ((key, kind, what), ...)};
+# a Maxwell model's branches are read apart, two entries each.
+MOUNT_PARAMETERS = {
+    "kelvin-voigt": (),
+    "fractional": (("tau", "time", "relaxation time tau of K* = k (1 + (i w tau)^alpha)"),
+                   ("alpha", "order", "fractional order alpha of K* = k (1 + (i w tau)^alpha)")),
+    "maxwell": (),
+    "hydraulic": (("c_r", "damping", "rubber path damping"), ("A_p", "area", "effective piston area"),
+                  ("C1", "compliance", "upper chamber compliance"), ("C2", "compliance", "lower chamber compliance"),
+                  ("I_i", "inertance", "inertia track inertance"), ("R_i", "resistance", "inertia track resistance")),
+}
+
+
+@lru_cache(maxsize=64)
+def mount_parameter_entries(layout) -> tuple:
+    """The parameters of a config's mounts, in the order of ``layout``: ((isolator index, key,
+    model, branches), ...) with key ``mount`` (both axes: names ``iso{n}_tau`` ...) or
+    ``mount_x`` / ``mount_y`` (one: ``iso{n}y_tau`` ...); a Maxwell model's branch j has
+    ``..._k{j}`` and ``..._c{j}`` (path ``branches[j - 1][0]`` and ``[1]``). They follow the
+    kernel's parameters in a model's parameter vector: the kernels never see them."""
+    out = []
+    for i, key, model, branches in layout:
+        prefix = f"iso{i + 1}" + ("" if key == "mount" else key[-1])
+        axes = "both axes" if key == "mount" else f"its {key[-1]} axis"
+        where = f"isolators[{i}].{key}"
+        what = f"isolator {i + 1} {model} mount ({axes}):"
+        for name, kind, text in MOUNT_PARAMETERS[model]:
+            sign = "non-negative" if name in ("c_r", "R_i") else None
+            out.append(_make(Entry(f"{prefix}_{name}", kind, f"{where}.{name}", f"{what} {text}", sign=sign,
+                                   limits=(0.0, KINDS[kind].limits[1]) if sign else None)))
+        for j in range(branches):
+            out.append(_make(Entry(f"{prefix}_k{j + 1}", "stiffness", f"{where}.branches[{j}][0]",
+                                   f"{what} branch {j + 1} stiffness")))
+            out.append(_make(Entry(f"{prefix}_c{j + 1}", "damping", f"{where}.branches[{j}][1]",
+                                   f"{what} branch {j + 1} damping", sign="positive", limits=(1e-9, 1e7))))
+    return tuple(out)
 
 
 # Config values that are not kernel parameters (read by the analyses that need them).

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import jinja2
 
-from .spec import CONFIG_FIELDS, KINDS, SPEC, Spec
+from .spec import CONFIG_FIELDS, KINDS, SPEC, Spec, mount_parameter_entries
 from .topology import Topology
 
 __all__ = ["reference_page", "scatter_text", "main"]
@@ -43,6 +43,8 @@ def reference_page(spec: Spec = SPEC) -> str:
 
     return env.get_template("parameters.md.jinja").render(
         kinds=list(KINDS.values()), groups=groups, relations=spec.relations, fields=CONFIG_FIELDS,
+        mounts=mount_parameter_entries(((0, "mount", "fractional", 0), (0, "mount", "hydraulic", 0),
+                                        (0, "mount_y", "maxwell", 1))),
         pair=pair, limits=limits, scatter=scatter_text)
 
 
@@ -52,7 +54,7 @@ def scatter_text(kind) -> str:
     if how == "relative":
         return f"±{_num(100 * three_sigma)} %"
     unit, size = kind.display
-    return f"±{_num(three_sigma / size)} {unit}"
+    return f"±{_num(three_sigma / size)} {unit}".rstrip()
 
 
 def main(argv=None) -> int:

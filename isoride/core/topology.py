@@ -17,7 +17,7 @@ from functools import lru_cache
 
 from .errors import InputError
 from .mechanism import Extras, Mechanism, standard_mechanism
-from .spec import SPEC, Parameter, Spec, extra_parameter_entries
+from .spec import SPEC, Parameter, Spec, extra_parameter_entries, mount_parameter_entries
 
 __all__ = ["KINEMATICS", "MOUNTS", "MAX_ISOLATORS", "Parameter", "Topology", "names_added_bodies"]
 
@@ -42,6 +42,7 @@ class Topology:
     n_isolators: int
     spec: Spec = field(default=SPEC, compare=False, repr=False)
     extras: Extras = Extras()
+    mounts: tuple = ()      # the config's mounts other than Kelvin-Voigt (isoride.core.mounts.mount_layout)
 
     def __post_init__(self):
         # A config's [model] table is checked before a Topology is made (ConfigError, naming
@@ -59,6 +60,8 @@ class Topology:
             raise InputError(f"an isolated powertrain needs 1 to {MAX_ISOLATORS} isolators, got n_isolators={n}")
         if not isinstance(self.extras, Extras):
             raise InputError(f"extras must be an isoride.core.mechanism.Extras, got {type(self.extras).__name__}")
+        if self.mounts and not self.isolated:
+            raise InputError("a rigid powertrain has no isolators to mount")
 
     @property
     def name(self) -> str:
@@ -118,10 +121,21 @@ class Topology:
         """The same bike with the powertrain fixed to the sprung body (no isolators)."""
         return Topology(self.kinematics, "rigid", 0, self.spec, self.extras)
 
+    def without_mounts(self) -> "Topology":
+        """The topology the kernel is derived for: the mounts' laws are the runtime's."""
+        return Topology(self.kinematics, self.powertrain, self.n_isolators, self.spec, self.extras) if self.mounts \
+            else self
+
     @property
     def parameters(self) -> tuple[Parameter, ...]:
         """The parameter vector's entries (spec entries: ``.name``, ``.unit``, ``.path``,
         ``.bounds``, ``.id_bounds`` ...), in kernel order."""
+        return self.kernel_parameters + mount_parameter_entries(self.mounts)
+
+    @property
+    def kernel_parameters(self) -> tuple[Parameter, ...]:
+        """The entries the generated kernels take: every parameter but the mounts' own, which
+        follow them in the parameter vector."""
         return self.spec.parameters(self) + extra_parameter_entries(self.extras)
 
     @property

@@ -6,6 +6,8 @@ rendered from the same spec as the C header's prototypes (``derive/codegen.py``,
 against it before the C function runs: dtype float64, C-contiguous, writeable outputs, and
 the exact shape, with sizes resolved from the other arguments. A mismatch is an
 :class:`~isoride.core.errors.InputError` naming the expected shape; nothing reaches C unchecked.
+:data:`SOLVER_FUNCTIONS` adds, in the same form, what the hand-written solver (csrc/) defines for
+every kernel beside that table.
 """
 from __future__ import annotations
 
@@ -15,8 +17,8 @@ import numpy as np
 
 from ..core.errors import InputError
 
-__all__ = ["DOUBLE_P", "INT_P", "bind", "call", "c_psd_batch", "c_modal_psd_batch", "c_frf_batch", "c_matrices_batch",
-           "c_loads", "c_outputs", "c_transfer_batch"]
+__all__ = ["DOUBLE_P", "INT_P", "SOLVER_FUNCTIONS", "bind", "call", "c_psd_batch", "c_modal_psd_batch",
+           "c_frf_batch", "c_matrices_batch", "c_loads", "c_outputs", "c_transfer_batch", "c_transfer_mounts_batch"]
 
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 INT_P = ctypes.POINTER(ctypes.c_int)
@@ -25,10 +27,28 @@ _DTYPE = {"in": np.float64, "out": np.float64, "out?": np.float64, "index": np.i
 _SCALAR = {"size": ctypes.c_size_t, "int": ctypes.c_int, "double": ctypes.c_double}
 _RESULT = {"void": None, "int": ctypes.c_int}
 
+# Functions of csrc/isoride_transfer.h outside the kernel's C_FUNCTIONS (whose generated modules
+# do not change with the solver), declared in each kernel's header by templates/kernel.h.jinja:
+# name -> (result, arguments), as in C_FUNCTIONS.
+SOLVER_FUNCTIONS = {
+    "transfer_mounts_batch": ("int", (
+        ("count", "size", ()), ("params", "in", ("count", "NPARAM")), ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)), ("npoints", "size", ()), ("points", "in", ("npoints", 2)),
+        ("nin", "size", ()), ("in_index", "index", ("nin",)), ("nout", "size", ()),
+        ("out_index", "index", ("nout",)), ("naxis", "size", ()), ("axes", "in", ("count", "naxis", "NDOF")),
+        ("dout", "in", ("count", "rows", "naxis")), ("delta", "in", ("count", "nfreq", "naxis", 2)),
+        ("out", "out", ("count", "nfreq", "nout", "nin", 2)), ("nthreads", "int", ()))),
+}
+
+
+def _functions(module) -> dict:
+    return {**module.C_FUNCTIONS, **SOLVER_FUNCTIONS}
+
 
 def bind(lib, module) -> None:
-    """Set the argument and result types of every function in ``module.C_FUNCTIONS``."""
-    for fname, (result, args) in module.C_FUNCTIONS.items():
+    """Set the argument and result types of every function in ``module.C_FUNCTIONS`` and
+    :data:`SOLVER_FUNCTIONS`."""
+    for fname, (result, args) in _functions(module).items():
         fn = getattr(lib, f"{module.TOPOLOGY}_{fname}")
         fn.argtypes = [_SCALAR.get(kind) or _POINTER[kind] for _, kind, _ in args]
         fn.restype = _RESULT[result]
@@ -70,7 +90,7 @@ def call(kernel, fname: str, **kw):
     """
     lib = kernel.c_library()
     module = kernel.module
-    result, args = module.C_FUNCTIONS[fname]
+    result, args = _functions(module)[fname]
     names = {name for name, _, _ in args}
     unknown = set(kw) - names - {"nrhs"}
     if unknown:
@@ -212,3 +232,34 @@ def c_transfer_batch(kernel, params, f_hz, points, in_index, out_index, threads)
          npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size, out_index=rows,
          out=out, nthreads=int(threads))
     return out.view(np.complex128)[..., 0]        # (re, im) pairs are complex128's layout
+
+
+def c_transfer_mounts_batch(kernel, params, f_hz, points, in_index, out_index, axes, dout, delta, threads,
+                            out=None):
+    """:func:`c_transfer_batch` with the rank-one corrections of frequency-dependent mounts
+    (:func:`isoride.analysis.mounts.mount_terms`): ``axes`` (B, r, n), ``dout`` (B, rows, r) and
+    ``delta`` (B, N, r) complex, N/m. Returns H (B, N, len(out_index), len(in_index)) complex,
+    written into ``out`` where given (complex128, C-contiguous, that shape)."""
+    params = _doubles(params, "params", 2)
+    f_hz = _doubles(f_hz, "f_hz", 1)
+    pts = _points(points)
+    sizes = _sizes(kernel.module, npoints=pts.shape[0])
+    cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
+    axes, dout = _doubles(axes, "axes", 3), _doubles(dout, "dout", 3)
+    try:
+        delta = np.ascontiguousarray(delta, dtype=np.complex128)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"delta must be an array of complex numbers: {exc}") from None
+    if delta.ndim != 3:
+        raise InputError(f"delta must have 3 dimensions (sets, frequencies, axes), got shape {delta.shape}")
+    shape = (params.shape[0], f_hz.size, rows.size, cols.size)
+    if out is None:
+        out = np.empty(shape, complex)
+    elif not (isinstance(out, np.ndarray) and out.dtype == np.complex128 and out.shape == shape
+              and out.flags.c_contiguous and out.flags.writeable):
+        raise InputError(f"out must be a writeable C-contiguous complex128 array of shape {shape}")
+    call(kernel, "transfer_mounts_batch", count=params.shape[0], params=params, nfreq=f_hz.size, f_hz=f_hz,
+         npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size, out_index=rows,
+         naxis=axes.shape[1], axes=axes, dout=dout, delta=delta.view(np.float64).reshape(delta.shape + (2,)),
+         out=out.view(np.float64).reshape(shape + (2,)), nthreads=int(threads))   # complex128: (re, im) pairs
+    return out

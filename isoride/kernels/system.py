@@ -18,7 +18,7 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.mechanism import standard_mechanism
 
-__all__ = ["LinearSystem", "MountAxis", "default_dof_units", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
+__all__ = ["LinearSystem", "MountAxis", "mount_state_matrix", "default_dof_units", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
            "DEFAULT_BAND_HZ", "DEFAULT_POINTS", "MAX_SPEED", "MIN_SPEED", "MAX_POINTS", "MAX_FREQUENCY_HZ",
            "transmissibility", "wheelbase_delay", "wheelbase_filter", "integrate_rms"]
 
@@ -133,25 +133,7 @@ class LinearSystem:
         if not self.mounts:
             return np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ self.K, -Minv @ self.C]])
         self._require_state_form()
-        K, C = self.K.copy(), self.C.copy()
-        blocks = []
-        for m in self.mounts:
-            form, aa = m.state_form, np.outer(m.a, m.a)
-            K += (form.d0 - m.k) * aa
-            C += (form.d1 - m.c) * aa
-            blocks.append(form)
-        nz = sum(f.b.size for f in blocks)
-        A = np.zeros((2 * n + nz, 2 * n + nz))
-        A[:n, n:2 * n] = np.eye(n)
-        A[n:2 * n, :n], A[n:2 * n, n:2 * n] = -Minv @ K, -Minv @ C
-        at = 2 * n
-        for m, form in zip(self.mounts, blocks):
-            z = slice(at, at + form.b.size)
-            A[n:2 * n, z] = -Minv @ np.outer(m.a, form.c)        # the states' force c^T z along a
-            A[z, :n] = np.outer(form.b, m.a)                     # z' = A z + b a^T q
-            A[z, z] = form.A
-            at += form.b.size
-        return A
+        return mount_state_matrix(Minv, self.K, self.C, self.mounts)
 
     def state_input_matrices(self) -> tuple:
         """Bu, Bud (n_states, 2) with d/dt x = A x + Bu u + Bud ud (the road and its rate)."""
@@ -160,6 +142,30 @@ class LinearSystem:
         Bu, Bud = np.zeros((ns, 2)), np.zeros((ns, 2))
         Bu[n:2 * n], Bud[n:2 * n] = Minv @ self.Khat, Minv @ self.Chat
         return Bu, Bud
+
+
+def mount_state_matrix(Minv, K, C, mounts) -> np.ndarray:
+    """The state matrix of x = [q, qd, z] with the mounts' states z, from M^-1 and K, C that
+    hold each mount axis as its k and c (:class:`MountAxis`, each with a state form)."""
+    n = K.shape[0]
+    K, C = K.copy(), C.copy()
+    for m in mounts:
+        aa = np.outer(m.a, m.a)
+        K += (m.state_form.d0 - m.k) * aa
+        C += (m.state_form.d1 - m.c) * aa
+    nz = sum(m.state_form.b.size for m in mounts)
+    A = np.zeros((2 * n + nz, 2 * n + nz))
+    A[:n, n:2 * n] = np.eye(n)
+    A[n:2 * n, :n], A[n:2 * n, n:2 * n] = -Minv @ K, -Minv @ C
+    at = 2 * n
+    for m in mounts:
+        form = m.state_form
+        z = slice(at, at + form.b.size)
+        A[n:2 * n, z] = -Minv @ np.outer(m.a, form.c)        # the states' force c^T z along a
+        A[z, :n] = np.outer(form.b, m.a)                     # z' = A z + b a^T q
+        A[z, z] = form.A
+        at += form.b.size
+    return A
 
 
 def as_system(obj, params=None) -> LinearSystem:

@@ -26,6 +26,7 @@ from ..kernels.system import DEFAULT_BAND_HZ, DEFAULT_POINTS
 from . import content
 from .engine_section import engine_section
 from .events_section import events_section
+from .mounts_section import mounts_section
 from .templating import render
 
 __all__ = ["write_report", "REPORT_SETTINGS", "REPORT_KIND"]
@@ -159,6 +160,7 @@ def _figures(model, out: Path, settings):
     _save(plot_bands(bands, title=_title(cap)), out, "fig16_seat_bands", figures, cap)
     results["engine"] = engine_section(model, out, figures, _save, speed=v1, road=settings["road"])
     results["events"] = events_section(model, out, figures, _save, _next_figure(figures))
+    results["mounts"] = mounts_section(model, out, figures, _save, _next_figure(figures))
     _added_figures(model, out, figures, T, resp, P1, R1, results["road_text"])
     return figures, results
 
@@ -312,7 +314,8 @@ def _html(model, figures, results, settings, targets=None) -> str:
                                               "topology": model.topology.name, "dofs": ", ".join(model.dofs),
                                               "isolated": model.topology.isolated},
                   provenance=content.config_provenance(model), sections=sections, facts=facts, summary=summary,
-                  figures=figures, engine=results.get("engine"), events=results.get("events"))
+                  figures=figures, engine=results.get("engine"), events=results.get("events"),
+                  mounts=results.get("mounts"))
 
 
 def write_report(model, out_dir, settings=None, targets=None) -> Path:

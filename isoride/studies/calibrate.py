@@ -224,7 +224,7 @@ class _Problem:
         return p
 
     def _modes(self, model, p):
-        M = model.kernel.matrices_numpy(p)
+        M = model.kernel.matrices_numpy(model.kernel_params(p))
         sys = LinearSystem(*M, dofs=model.dofs, wheelbase=1.0, dof_descriptions=model.dof_descriptions,
                            mounts=model.mount_axes(p))
         return modal(sys)

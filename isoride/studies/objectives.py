@@ -94,10 +94,13 @@ class Quantity:
     label: str
     unit: str
     options: dict = field(default_factory=dict)
+    mounted: bool = False      # of a model with frequency-dependent mounts: values only
 
     @property
     def smooth(self) -> bool:
-        return CATALOGUE[self.kind].gradient is not None
+        """Whether it has an exact gradient: not with frequency-dependent mounts, whose K* the
+        catalogue's sensitivities do not differentiate."""
+        return CATALOGUE[self.kind].gradient is not None and not self.mounted
 
     def values(self, model, P, cache=None) -> np.ndarray:
         """(B,) values for the parameter sets ``P`` (B, P), SI."""
@@ -106,8 +109,9 @@ class Quantity:
     def gradient(self, model, p, indices):
         """(value, d value / d p[indices]) at one parameter set ``p`` (P,), exact."""
         entry = CATALOGUE[self.kind]
-        if entry.gradient is None:
-            raise NotImplementedError(f"{self.kind} has no gradient")
+        if entry.gradient is None or self.mounted:
+            raise NotImplementedError(f"{self.kind} has no gradient" + (" with frequency-dependent mounts"
+                                                                        if self.mounted else ""))
         return entry.gradient(self, model, np.asarray(p, float), list(indices))
 
 
@@ -622,8 +626,9 @@ def _sag_values(q, model, P, cache):
     from ..analysis.transfer import output_signals
 
     mod = model.kernel.module
-    M, _, K, _, _ = mod.matrices(P)
-    Cq = mod.outputs(P, np.zeros((0, 2)))[0]                           # (B, outputs, n)
+    k = model.kernel_params(P)
+    M, _, K, _, _ = mod.matrices(k)
+    Cq = mod.outputs(k, np.zeros((0, 2)))[0]                           # (B, outputs, n)
     rows = _sag_rows(q, model, [s.name for s in output_signals(model)])
     u = np.linalg.solve(K, gravity_load(M, unit_lift(model))[..., None])[..., 0]
     return np.abs(np.einsum("bri,bi->br", Cq[:, rows], u)).max(axis=1)
@@ -802,16 +807,24 @@ CATALOGUE = {
 COMMON = ("quantity", "name", "min", "max", "sense")
 
 
-def _refuse_mounts(source, key, kind, model):
-    """The catalogue's values and exact gradients take each isolator axis as a spring beside a
-    damper: a model with frequency-dependent mounts is refused, naming the mount's config key."""
+# Quantities whose values take a model's frequency-dependent mounts (through comfort, psd,
+# transfer, engine_response, exposure and the load cases, or statics at K*(0)); the others take every isolator
+# axis as a spring beside a damper and refuse such a model.
+MOUNT_AWARE = ("seat_av", "rms_acc", "handling", "ratio", "frame_force", "hav", "wbv", "rms_output", "sag",
+               "excursion", "snubber_force")
+
+
+def _mounted(source, key, kind, model) -> bool:
+    """Whether ``model`` has frequency-dependent mounts; a ConfigError naming the mount's key for
+    a quantity that cannot take them."""
     from ..analysis.mounts import frequency_dependent_axes
 
     axes = frequency_dependent_axes(model) if getattr(model, "config", None) is not None else ()
-    if axes:
+    if axes and kind not in MOUNT_AWARE:
         raise ConfigError(source, key, f"{kind}: the model has a frequency-dependent {axes[0].model} mount "
-                                       f"({axes[0].key} of {model.config.source}); study quantities take every "
-                                       "isolator axis as Kelvin-Voigt (k and c)")
+                                       f"({axes[0].key} of {model.config.source}), which {kind} does not take "
+                                       f"(it holds every isolator axis as k and c); these do: {', '.join(MOUNT_AWARE)}")
+    return bool(axes)
 
 
 def read_quantity(source, key, table: dict, model) -> Quantity:
@@ -833,7 +846,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
                                                       f"{', '.join([*entry.options, *COMMON[1:]])}")
     if entry.needs_isolated and not model.topology.isolated:
         raise ConfigError(source, f"{key}.quantity", f"{kind} needs an isolated powertrain")
-    _refuse_mounts(source, f"{key}.quantity", kind, model)
+    mounted = _mounted(source, f"{key}.quantity", kind, model)
     options = {}
     for opt, (reader, default) in entry.options.items():
         where = f"{key}.{opt}"
@@ -889,7 +902,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
             model.engine
         except ConfigError as exc:
             raise ConfigError(source, f"{key}.quantity", f"{kind} needs the config's [engine] table: {exc}") from None
-    return Quantity(kind, _label(kind, options, table.get("name")), unit, options)
+    return Quantity(kind, _label(kind, options, table.get("name")), unit, options, mounted)
 
 
 def _rpm_label(rpm) -> str:

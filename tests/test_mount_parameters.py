@@ -1,0 +1,103 @@
+"""A mount's own values are parameters of the model: in the spec (unit, key, bounds, scatter),
+in the parameter vector after the kernel's, varied per set, checked and written back."""
+import pathlib
+
+import numpy as np
+import pytest
+
+import isoride
+from isoride.analysis import mounts
+from isoride.core.configwrite import apply_values
+from isoride.core.errors import ConfigError
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+KAUL = (ROOT / "models" / "kaul2019.toml").read_text()
+LINES = ('mount_y = { model = "maxwell", branches = [["80 N/mm", "250 N*s/m"], ["60 N/mm", "20 N*s/m"]] }\n'
+         'mount_x = { model = "fractional", tau = "0.34 ms", alpha = 0.3 }\n')
+HYDRAULIC = ('mount = { model = "hydraulic", c_r = "100 N*s/m", A_p = "20 cm^2", C1 = "4e-12 m^5/N", '
+             'C2 = "4e-11 m^5/N", I_i = "9e6 kg/m^4", R_i = "5e8 N*s/m^5" }\n')
+
+
+def _text(lines=LINES, front_only=True):
+    return KAUL.replace('angle = "0 deg"\n', 'angle = "0 deg"\n' + lines, 1 if front_only else -1)
+
+
+def _load(tmp_path, text, name="m.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return isoride.load(path)
+
+
+def test_mount_parameters_follow_the_kernels_in_the_spec(tmp_path):
+    model = _load(tmp_path, _text())
+    names = model.parameter_names
+    kernel = model.kernel.module.PARAMETER_NAMES
+    assert names[:len(kernel)] == tuple(kernel)
+    assert names[len(kernel):] == ("iso1x_tau", "iso1x_alpha", "iso1y_k1", "iso1y_c1", "iso1y_k2", "iso1y_c2")
+    by = {p.name: p for p in model.parameters}
+    assert (by["iso1x_tau"].unit, by["iso1x_tau"].toml_key) == ("s", "isolators[0].mount_x.tau")
+    assert (by["iso1y_c2"].unit, by["iso1y_c2"].toml_key) == ("N*s/m", "isolators[0].mount_y.branches[1][1]")
+    assert by["iso1y_k2"].scatter == ("relative", 0.15) and by["iso1x_alpha"].unit == "1"
+    v = model.config.values
+    assert (v["iso1x_tau"], v["iso1x_alpha"], v["iso1y_k2"], v["iso1y_c2"]) == (0.34e-3, 0.3, 60e3, 20.0)
+    assert model.kernel.name == isoride.load("kaul2019").kernel.name       # one kernel whatever the mounts
+    hyd = _load(tmp_path, _text(HYDRAULIC, front_only=False), "h.toml")
+    assert [n for n in hyd.parameter_names if n.startswith("iso2_")][-6:] == \
+        ["iso2_c_r", "iso2_A_p", "iso2_C1", "iso2_C2", "iso2_I_i", "iso2_R_i"]
+    assert hyd.config.values["iso1_A_p"] == pytest.approx(20e-4, rel=1e-15)
+
+
+def test_a_set_takes_its_own_mount_values(tmp_path):
+    """A batch varying the mounts' own parameters gives, set by set, the response of the config
+    with those values written in."""
+    model = _load(tmp_path, _text())
+    names = model.parameter_names
+    P = np.tile(model.parameter_vector(), (3, 1))
+    P[1, names.index("iso1x_tau")] = 0.8e-3
+    P[2, names.index("iso1y_k2")] = 90e3
+    P[2, names.index("iso1x_alpha")] = 0.2
+    f = np.geomspace(1, 300, 30)
+    H = model.transfer(f, outputs=["frame_fy", "seat_ay"], params=P, route="solve")
+    alone = [_text(), _text().replace('"0.34 ms"', '"0.8 ms"'),
+             _text().replace('"60 N/mm"', '"90 N/mm"').replace("alpha = 0.3", "alpha = 0.2")]
+    for b, text in enumerate(alone):
+        ref = _load(tmp_path, text, f"s{b}.toml").transfer(f, outputs=["frame_fy", "seat_ay"], route="solve")
+        assert np.allclose(H[b], ref, rtol=1e-13, atol=0)
+    assert not np.allclose(H[0], H[1], rtol=1e-3)               # the value moves the response
+    # and the modes: a set's Maxwell branch rate is its own (a Maxwell mount alone: a state form)
+    maxwell_only = _load(tmp_path, _text(LINES.splitlines(keepends=True)[0]), "mx.toml")
+    w = maxwell_only.with_values(iso1y_k2=90e3, iso1y_c2=45.0)
+    taus = sorted(m.time_constant_s for m in w.modal().mount_modes)
+    assert min(abs(t - 45.0 / 90e3) for t in taus) < 0.2 * 45.0 / 90e3
+
+
+def test_values_are_checked_naming_the_key(tmp_path):
+    with pytest.raises(ConfigError, match=r"isolators\[0\]\.mount_x\.tau.*plausible"):
+        _load(tmp_path, _text().replace('"0.34 ms"', '"5000 s"'))
+    model = _load(tmp_path, _text())
+    with pytest.raises(isoride.InputError, match="iso1x_alpha"):
+        model.with_values(iso1x_alpha=1.5)
+
+
+def test_written_back_and_read_again(tmp_path):
+    text = _text()
+    model = _load(tmp_path, text)
+    new = {"iso1y_k2": 7.5e4, "iso1x_tau": 5e-4, "iso1x_alpha": 0.25, "iso1y_c1": 300.0}
+    out = apply_values(text, model.topology, new, {}, "test")
+    again = _load(tmp_path, out, "w.toml")
+    for name, value in new.items():
+        # written with 6 significant figures in the display unit (N/mm, ms ...)
+        assert again.config.values[name] == pytest.approx(value, rel=1e-6)
+    assert 'alpha = 0.25' in out                                # a pure number stays bare
+
+
+def test_hydraulic_parameters_are_the_closed_form(tmp_path):
+    model = _load(tmp_path, _text(HYDRAULIC, front_only=False))
+    f = np.geomspace(1, 300, 20)
+    ax = model.mount_axes()[1]                                   # front y
+    v = model.config.values
+    k = v["iso1_ky"]
+    k_r = k - v["iso1_A_p"] ** 2 / (v["iso1_C1"] + v["iso1_C2"])
+    ref = mounts.hydraulic(k_r, v["iso1_c_r"], v["iso1_A_p"], v["iso1_C1"], v["iso1_C2"], v["iso1_I_i"],
+                           v["iso1_R_i"]).K(f)
+    assert np.allclose(ax.stiffness(2 * np.pi * f), ref, rtol=1e-14, atol=0)
