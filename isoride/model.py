@@ -52,6 +52,10 @@ class Model:
         self.kernel = get_kernel(top.without_mounts())
         self._kernel_count = len(top.kernel_parameters)
         check_restrained(self)
+        if top.mounts:
+            from .core.mounts import axis_mounts
+
+            axis_mounts(config)       # each mount's values: a ConfigError where they leave no mount
 
     # --- description -------------------------------------------------------------------
     @property

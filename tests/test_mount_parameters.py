@@ -101,3 +101,34 @@ def test_hydraulic_parameters_are_the_closed_form(tmp_path):
     ref = mounts.hydraulic(k_r, v["iso1_c_r"], v["iso1_A_p"], v["iso1_C1"], v["iso1_C2"], v["iso1_I_i"],
                            v["iso1_R_i"]).K(f)
     assert np.allclose(ax.stiffness(2 * np.pi * f), ref, rtol=1e-14, atol=0)
+
+
+def test_a_mount_beside_both_axes_own_is_refused(tmp_path):
+    text = _text('mount = { model = "fractional", tau = "0.34 ms", alpha = 0.3 }\n'
+                 'mount_x = { model = "maxwell", branches = [["80 N/mm", "250 N*s/m"]] }\n'
+                 'mount_y = { model = "maxwell", branches = [["60 N/mm", "20 N*s/m"]] }\n')
+    with pytest.raises(ConfigError, match=r"isolators\[0\]\.mount: applies to no axis"):
+        _load(tmp_path, text)
+
+
+def test_values_that_leave_a_hydraulic_mount_no_rubber_are_refused_at_once(tmp_path):
+    model = _load(tmp_path, _text(HYDRAULIC, front_only=False))
+    with pytest.raises(ConfigError, match=r"isolators\[0\]\.mount.*k_r would not be positive"):
+        model.with_values(iso1_A_p=0.02)
+
+
+def test_a_batch_whose_maxwell_fits_differ_keeps_each_sets_states(tmp_path):
+    from isoride.analysis.roads import Sinusoid
+
+    model = _load(tmp_path, _text('mount_x = { model = "fractional", tau = "0.34 ms", alpha = 0.3 }\n'))
+    i = model.parameter_names.index("iso1x_alpha")
+    P = np.tile(model.parameter_vector(), (3, 1))
+    P[:, i] = [0.1, 0.3, 0.5]
+    t = np.arange(0, 0.2, 1e-3)
+    road = Sinusoid(amplitude=0.005, wavelength=1.0, speed=10.0)
+    r = model.time_response(t, road, params=P)
+    for b in range(3):
+        one = model.time_response(t, road, params=P[b])
+        assert np.array_equal(r.displacement[b], one.displacement)
+        states = r.internal[b] if isinstance(r.internal, tuple) else r.internal[b]
+        assert np.array_equal(states, one.internal)

@@ -222,18 +222,20 @@ def test_the_fmu_refuses_frequency_dependent_mounts(tmp_path):
 
 
 def test_study_quantities_with_frequency_dependent_mounts(tmp_path):
-    """The quantities whose analyses take the mounts evaluate them (values only: no exact
-    gradient); the others refuse the model naming the mount's key."""
-    from isoride.core.errors import ConfigError
+    """Every quantity evaluates a model with mounts through analyses that take them (values only:
+    no exact gradient, so no polish)."""
     from isoride.studies.distributed import Pool
     from isoride.studies.objectives import read_quantity
     from isoride.studies.optimize import optimize
     from isoride.studies.study import parse_study
 
     model = _with_mount(tmp_path, FRACTIONAL)
-    with pytest.raises(ConfigError, match=r"s\.toml.*constraints\[0\]\.quantity.*fractional mount \(isolators\[0\]"
-                                          r"\.mount.*powertrain_hz does not take"):
-        read_quantity("s.toml", "constraints[0]", {"quantity": "powertrain_hz", "which": "max"}, model)
+    top = read_quantity("s.toml", "constraints[0]", {"quantity": "powertrain_hz", "which": "max"}, model)
+    got = top.values(model, model.parameter_vector()[None])[0]
+    undamped = model.modal().undamped_hz                   # each mode at its mounts' storage stiffness
+    assert np.min(np.abs(undamped - got)) <= 1e-12 * got
+    kv = isoride.load("kaul2019")
+    assert abs(got - top.values(kv, kv.parameter_vector()[None])[0]) > 1e-3 * got
     seat = read_quantity("s.toml", "objectives[0]", {"quantity": "seat_av", "speed": "20 m/s", "road": "B",
                                                      "points": 100}, model)
     assert seat.mounted and not seat.smooth

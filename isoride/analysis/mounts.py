@@ -365,21 +365,42 @@ def refuse_mounts(model, what: str, instead: str = 'route="solve" of transfer, e
                          f"{what} does not take: use {instead}")
 
 
-def _axis_columns(model, axis, p, Cq, jac, mats):
+_INPUTS_CHECKED = set()      # (kernel name, stiffness index) whose stiffness moves no input matrix
+
+
+def _check_inputs(model, axis, jk):
+    """An InputError where the axis' stiffness moves an input matrix (Khat or the engine loads): a
+    property of the kernel's structure, checked once per kernel at the config's values."""
+    key = (model.kernel.name, jk)
+    if key in _INPUTS_CHECKED:
+        return
+    p = model.parameter_vector()
+    moved = (np.abs(model.matrix_jacobians(p).Khat[jk]).max()
+             + np.abs(model.signal_jacobians(p, np.zeros((0, 2))).B[jk]).max())
+    if moved > 0:
+        raise InputError(f"isolator {axis.name!r}: its stiffness moves an input matrix; a frequency-dependent "
+                         "mount there is not supported")
+    _INPUTS_CHECKED.add(key)
+
+
+def _axis_columns(model, axis, p, Cq):
     """(jk, jc, a, d) of one axis: its stiffness' and damping's parameter indices, its elongation
-    row a of ``Cq`` and the output column d that its force moves (d e = dCq/dk e)."""
+    row a of ``Cq`` (the outputs at ``p``, with the config's points) and the output column d that
+    its force moves. The outputs are affine in the stiffness k (each force output is k e plus the
+    others' terms), so d a^T = (Cq(k) - Cq(0)) / k, exact to rounding."""
+    from .transfer import point_array
+
     names = [o[0] for o in model.kernel.module.OUTPUTS]
     pnames = model.parameter_names
     jk = pnames.index(f"iso{axis.isolator}_k{axis.axis}")
     jc = pnames.index(f"iso{axis.isolator}_c{axis.axis}")
+    _check_inputs(model, axis, jk)
     a = Cq[..., names.index(f"iso{axis.isolator}_d{axis.axis}"), :]
-    inputs_moved = np.abs(mats.Khat[..., jk, :, :]).max() + np.abs(jac.B[..., jk, :, :]).max()
-    if inputs_moved > 0:
-        raise InputError(f"isolator {axis.name!r}: its stiffness moves an input matrix; a frequency-dependent "
-                         "mount there is not supported")
-    dCq = jac.Cq[..., jk, :, :]
-    d = np.einsum("...on,...n->...o", dCq, a) / np.einsum("...n,...n->...", a, a)[..., None]
-    d = np.concatenate([d, np.zeros(d.shape[:-1] + (Cq.shape[-2] - dCq.shape[-2],))], axis=-1)   # points: none
+    kp = model.kernel_params(np.asarray(p, float)).copy()
+    k = kp[..., jk].copy()
+    kp[..., jk] = 0.0
+    Cq0 = model.kernel.module.outputs(kp, point_array(model))[0]
+    d = np.einsum("...on,...n->...o", Cq - Cq0, a) / (k * np.einsum("...n,...n->...", a, a))[..., None]
     return jk, jc, a, d
 
 
@@ -399,14 +420,13 @@ def mount_terms(model, p, Cq, f_hz):
     axes = frequency_dependent_axes(model)
     if not axes:
         return None
-    jac = model.signal_jacobians(p, np.zeros((0, 2)))
-    mats = model.matrix_jacobians(p)
     w = 2 * np.pi * np.asarray(f_hz, float)
     P = np.atleast_2d(p)
     pnames = model.parameter_names
-    A, Dd, Delta = [], [], []
-    for axis in axes:
-        jk, jc, a, d = _axis_columns(model, axis, p, Cq, jac, mats)
+    A, Dd = [], []
+    Delta = np.empty((P.shape[0], w.size, len(axes)), complex)          # filled axis by axis: no stacking
+    for j, axis in enumerate(axes):
+        jk, jc, a, d = _axis_columns(model, axis, p, Cq)
         own = _parameter_indices(axis, pnames)        # the mount's own parameters: per distinct set of them
         groups, which = np.unique(P[:, own], axis=0, return_inverse=True)
         which = which.reshape(-1)
@@ -418,12 +438,10 @@ def mount_terms(model, p, Cq, f_hz):
             for g, row in enumerate(groups):
                 sel = which == g
                 delta[sel] = axis_stiffness(at(row), P[sel, jk], f_hz)
-        delta -= P[:, jk, None]                   # Delta = K* - k - i w c, in place
-        delta -= 1j * w * P[:, jc, None]
+        np.subtract(delta, P[:, jk, None] + 1j * w * P[:, jc, None], out=Delta[..., j])    # K* - k - i w c
         A.append(a)
         Dd.append(d)
-        Delta.append(delta if np.ndim(p) == 2 else delta[0])
-    return np.stack(A, axis=-2), np.stack(Dd, axis=-1), np.stack(Delta, axis=-1)
+    return np.stack(A, axis=-2), np.stack(Dd, axis=-1), (Delta if np.ndim(p) == 2 else Delta[0])
 
 
 def mount_axes(model, p, Cq) -> tuple:
@@ -435,11 +453,9 @@ def mount_axes(model, p, Cq) -> tuple:
     axes = frequency_dependent_axes(model)
     if not axes:
         return (), None
-    jac = model.signal_jacobians(p, np.zeros((0, 2)))
-    mats = model.matrix_jacobians(p)
     out, cols = [], []
     for axis in axes:
-        jk, jc, a, d = _axis_columns(model, axis, p, Cq, jac, mats)
+        jk, jc, a, d = _axis_columns(model, axis, p, Cq)
         own = _parameter_indices(axis, model.parameter_names)
         law = axis_model(axis.at(dict(zip((model.parameter_names[c] for c in own), p[own])).__getitem__), p[jk])
         out.append(MountAxis(f"{axis.name} {axis.axis}", a, float(p[jk]), float(p[jc]), law))

@@ -40,8 +40,8 @@ class TimeResponse:
     road: np.ndarray             # (len(t), 2): front and rear road displacement, m
     dofs: tuple
     dof_units: tuple
-    internal: np.ndarray = None  # (len(t), n_internal): the mounts' states (empty without them)
-    internal_states: tuple = ()  # (name, unit) of each
+    internal: np.ndarray = None  # (len(t), n_internal): the mounts' states (empty without them); a
+    internal_states: tuple = ()  # (name, unit) of each      batch whose sets' states differ: one per set
     mount_approximations: tuple = ()   # (axis name, MaxwellApproximation) of each mount without a state form
 
     def __array__(self, dtype=None, copy=None):
@@ -172,8 +172,11 @@ def time_response(model_or_system, t, road, params=None, route="auto", threads=N
         return parts[0]
     first = parts[0]
     stack = lambda name: np.stack([getattr(r, name) for r in parts])  # noqa: E731
+    same = all(r.internal_states == first.internal_states for r in parts)   # a set's Maxwell fit may differ
     return TimeResponse(t, stack("displacement"), stack("velocity"), stack("acceleration"), stack("road"),
-                        first.dofs, first.dof_units, stack("internal"), first.internal_states,
+                        first.dofs, first.dof_units,
+                        stack("internal") if same else tuple(r.internal for r in parts),
+                        first.internal_states if same else tuple(r.internal_states for r in parts),
                         tuple(r.mount_approximations for r in parts))
 
 

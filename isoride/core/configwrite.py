@@ -137,7 +137,7 @@ def apply_values(text: str, topology: Topology, values: dict, comments: dict, so
         else:
             old = node.get(last) if hasattr(node, "get") else None
             if par.unit == "1":            # a pure number (a fractional mount's order) is written bare
-                item = tomlkit.item(float(value))
+                item = tomlkit.item(float(f"{value:.6g}"))
             else:
                 item = tomlkit.string(format_value(value, par, written_unit(old, par.unit)))
             if not isinstance(node, tomlkit.items.InlineTable):     # an inline table (a mount's) holds no comments

@@ -148,6 +148,13 @@ def _read_mount(source, key, node) -> tuple:
     return model, values
 
 
+def _check_shadowed(source, i, iso) -> None:
+    """A ``mount`` beside both ``mount_x`` and ``mount_y`` applies to no axis: refused."""
+    if all(k in iso for k in MOUNT_KEYS):
+        raise ConfigError(source, f"isolators[{i}].mount", "applies to no axis: mount_x and mount_y give both "
+                                                          "axes their own; remove it")
+
+
 def parse_mounts(data: dict, source="<config>") -> tuple:
     """Every axis with a ``mount`` key in the ``[[isolators]]`` tables of a TOML document, as
     :class:`AxisMount` (isolator order, x before y); axes without one are left out."""
@@ -157,6 +164,7 @@ def parse_mounts(data: dict, source="<config>") -> tuple:
         if not isinstance(iso, dict) or not any(k in iso for k in MOUNT_KEYS):
             continue
         name = iso.get("name", f"iso{i + 1}")
+        _check_shadowed(source, i, iso)
         read = {k: _read_mount(source, f"isolators[{i}].{k}", iso[k]) for k in MOUNT_KEYS if k in iso}
         for axis in ("x", "y"):
             key = f"mount_{axis}" if f"mount_{axis}" in read else "mount"
@@ -174,6 +182,7 @@ def mount_layout(data: dict, source="<config>") -> tuple:
     for i, iso in enumerate(isolators if isinstance(isolators, list) else []):
         if not isinstance(iso, dict):
             continue
+        _check_shadowed(source, i, iso)
         for key in MOUNT_KEYS:
             if key in iso:
                 model, values = _read_mount(source, f"isolators[{i}].{key}", iso[key])

@@ -225,13 +225,20 @@ def _handling_gradient(q, model, p, indices):
 def _modes(model, P, cache):
     """Undamped frequencies (B, n) in Hz, ascending, mass-normalised shapes (B, n, n) and
     each mode's powertrain share of kinetic energy (B, n); cached per batch."""
-    if "modes" not in cache:
+    if "modes" not in cache and _mounted(model):        # each mode at its mounts' K* (analysis.modal)
+        M = model.matrices(P, route="solve").M
+        r = model.modal(params=np.atleast_2d(P))
+        phi = np.swapaxes(np.asarray(r.mode_shapes), -1, -2)
+        phi = phi / np.sqrt(np.einsum("bik,bij,bjk->bk", phi, M, phi))[:, None, :]
+        lam = (2 * np.pi * np.asarray(r.undamped_hz)) ** 2
+    elif "modes" not in cache:
         M, _, K, *_ = model.matrices(P, route="solve")
         L = np.linalg.cholesky(M)
         Linv = np.linalg.inv(L)
         A = Linv @ K @ np.swapaxes(Linv, -1, -2)
         lam, V = np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2)
         phi = np.swapaxes(Linv, -1, -2) @ V                         # columns: phi^T M phi = 1
+    if "modes" not in cache:
         powertrain = {d.name for d in model.topology.mechanism.body(POWERTRAIN).dofs}
         pt = [i for i, d in enumerate(model.dofs) if d in powertrain]     # none where it is jointed
         share = np.einsum("bik,bij,bjk->bk", phi[:, pt], M[:, pt][:, :, pt], phi[:, pt]) if pt else None
@@ -807,24 +814,13 @@ CATALOGUE = {
 COMMON = ("quantity", "name", "min", "max", "sense")
 
 
-# Quantities whose values take a model's frequency-dependent mounts (through comfort, psd,
-# transfer, engine_response, exposure and the load cases, or statics at K*(0)); the others take every isolator
-# axis as a spring beside a damper and refuse such a model.
-MOUNT_AWARE = ("seat_av", "rms_acc", "handling", "ratio", "frame_force", "hav", "wbv", "rms_output", "sag",
-               "excursion", "snubber_force")
-
-
-def _mounted(source, key, kind, model) -> bool:
-    """Whether ``model`` has frequency-dependent mounts; a ConfigError naming the mount's key for
-    a quantity that cannot take them."""
+def _mounted(model) -> bool:
+    """Whether ``model`` has frequency-dependent mounts: every quantity's values take them (through
+    the analyses, the modes of :func:`isoride.analysis.modal.modal` among them), its exact
+    gradients do not."""
     from ..analysis.mounts import frequency_dependent_axes
 
-    axes = frequency_dependent_axes(model) if getattr(model, "config", None) is not None else ()
-    if axes and kind not in MOUNT_AWARE:
-        raise ConfigError(source, key, f"{kind}: the model has a frequency-dependent {axes[0].model} mount "
-                                       f"({axes[0].key} of {model.config.source}), which {kind} does not take "
-                                       f"(it holds every isolator axis as k and c); these do: {', '.join(MOUNT_AWARE)}")
-    return bool(axes)
+    return bool(frequency_dependent_axes(model)) if getattr(model, "config", None) is not None else False
 
 
 def read_quantity(source, key, table: dict, model) -> Quantity:
@@ -846,7 +842,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
                                                       f"{', '.join([*entry.options, *COMMON[1:]])}")
     if entry.needs_isolated and not model.topology.isolated:
         raise ConfigError(source, f"{key}.quantity", f"{kind} needs an isolated powertrain")
-    mounted = _mounted(source, f"{key}.quantity", kind, model)
+    mounted = _mounted(model)
     options = {}
     for opt, (reader, default) in entry.options.items():
         where = f"{key}.{opt}"
