@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 
 import isoride  # noqa: E402
 from isoride.analysis import mounts  # noqa: E402
-from isoride.cli.mount import read_mount_csv  # noqa: E402
+from isoride.analysis.mounts import read_mount_csv  # noqa: E402
 
 VARIED = "iso1_ky"
 INPUTS = ("engine_fy", "road_front")

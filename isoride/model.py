@@ -52,10 +52,16 @@ class Model:
         self.kernel = get_kernel(top.without_mounts())
         self._kernel_count = len(top.kernel_parameters)
         check_restrained(self)
-        if top.mounts:
+        if top.mounts:                # each mount's values and tables: a ConfigError where they leave no mount
+            from .analysis.mounts import axis_model
             from .core.mounts import axis_mounts
 
-            axis_mounts(config)       # each mount's values: a ConfigError where they leave no mount
+            for m in axis_mounts(config):
+                if m.model == "table":
+                    try:
+                        axis_model(m, m.values["k"])
+                    except InputError as exc:
+                        raise ConfigError(config.source, f"{m.key}.file", str(exc)) from None
 
     # --- description -------------------------------------------------------------------
     @property

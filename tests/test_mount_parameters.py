@@ -132,3 +132,44 @@ def test_a_batch_whose_maxwell_fits_differ_keeps_each_sets_states(tmp_path):
         assert np.array_equal(r.displacement[b], one.displacement)
         states = r.internal[b] if isinstance(r.internal, tuple) else r.internal[b]
         assert np.array_equal(states, one.internal)
+
+
+# --- a measured table in a config -------------------------------------------------------------------
+
+SHIPPED = ROOT / "models" / "mounts" / "rubber-mount.csv"
+
+
+def test_a_table_mount_is_its_csv(tmp_path):
+    """The shipped CSV is K* = k (1 + (i w tau)^alpha), k = 300 N/mm, tau = 10.4 ms, alpha = 0.2, with
+    1 % noise: a model with it as a table follows the model with that fractional mount to a few
+    % over its band, and the table's own K* exactly."""
+    import shutil
+
+    shutil.copy(SHIPPED, tmp_path / "rubber.csv")
+    table = _load(tmp_path, _text('mount_y = { model = "table", file = "rubber.csv" }\n'), "t.toml")
+    frac = _load(tmp_path, _text('mount_y = { model = "fractional", tau = "10.4 ms", alpha = 0.2 }\n'),
+                 "f.toml").with_values(iso1_ky=300e3)                      # the CSV's k
+    assert not any(n.startswith("iso1y_") for n in table.parameter_names)      # a table has no parameters
+    f = np.geomspace(5.0, 300.0, 40)
+    ax = table.mount_axes()[0]                          # front y
+    ref = mounts.table(*mounts.read_mount_csv(SHIPPED)).K(f)
+    assert np.array_equal(ax.stiffness(2 * np.pi * f), ref)
+    H_t = table.transfer(f, inputs=["engine_fy"], outputs=["frame_fy"])
+    H_f = frac.transfer(f, inputs=["engine_fy"], outputs=["frame_fy"])
+    # the table's K* is the fractional one's within its 1 % noise (3 sigma 3 %) in |K*| and delta;
+    # the force through the mounts moves with K* by no more than that over the band, of its peak
+    assert np.max(np.abs(H_t - H_f)) < 0.05 * np.max(np.abs(H_f))
+    assert np.max(np.abs(H_t - H_f)) > 1e-4 * np.max(np.abs(H_f))            # and the table is what is used
+    with pytest.raises(isoride.InputError, match="covers 5 to 300 Hz only"):
+        table.transfer([1.0], inputs=["engine_fy"], outputs=["frame_fy"])
+    held = _load(tmp_path, _text('mount_y = { model = "table", file = "rubber.csv", extrapolate = true }\n'),
+                 "h.toml")
+    held.transfer([1.0], inputs=["engine_fy"], outputs=["frame_fy"])
+
+
+def test_a_table_mount_names_its_file_and_key(tmp_path):
+    with pytest.raises(ConfigError, match=r"isolators\[0\]\.mount_y\.file: no file"):
+        _load(tmp_path, _text('mount_y = { model = "table", file = "missing.csv" }\n'))
+    (tmp_path / "bad.csv").write_text("f (Hz),|K*| (N/mm)\n1,2\n")
+    with pytest.raises(ConfigError, match=r"isolators\[0\]\.mount_y\.file: .*bad\.csv: no column 'delta'"):
+        _load(tmp_path, _text('mount_y = { model = "table", file = "bad.csv" }\n'))

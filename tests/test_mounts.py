@@ -9,7 +9,8 @@ import isoride
 from conftest import ROOT, cli
 from isoride.analysis import mounts
 from isoride.analysis.transfer import frequency_response, signal_matrices, signal_names
-from isoride.cli.mount import fit_mount, read_mount_csv
+from isoride.analysis.mounts import read_mount_csv
+from isoride.cli.mount import fit_mount
 from isoride.core.errors import ConfigError, InputError
 
 F = np.geomspace(5.0, 300.0, 60)

@@ -13,7 +13,7 @@ import isoride
 from conftest import GENERATED, ROOT, run, slow_beyond
 from isoride.analysis import mounts
 from isoride.analysis.transfer import frequency_response, point_array, signal_matrices
-from isoride.cli.mount import read_mount_csv
+from isoride.analysis.mounts import read_mount_csv
 from isoride.core.errors import InputError
 from isoride.kernels.bindings import SOLVER_FUNCTIONS, c_transfer_batch, c_transfer_mounts_batch
 

@@ -41,13 +41,17 @@ its force on the elongation e
 """
 from __future__ import annotations
 
+import csv
+import io
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.units import parse_quantity
 
-__all__ = ["Mount", "StateForm", "MaxwellApproximation", "maxwell_approximation", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
+__all__ = ["Mount", "StateForm", "read_mount_csv", "MaxwellApproximation", "maxwell_approximation", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
            "HYDRAULIC_UNITS", "MODELS"]
 
 MODELS = ("kelvin-voigt", "maxwell", "fractional", "hydraulic", "table")
@@ -244,6 +248,65 @@ def table(f, magnitude, loss_angle, extrapolate=False) -> Mount:
                  {"f_min": "Hz", "f_max": "Hz", "points": ""}, K)
 
 
+# --- a measured table from its CSV ------------------------------------------------------------
+
+MAX_ROWS = 100_000          # rows of a mount CSV
+
+
+def _unit_of(header: str, name: str, si_unit: str, path) -> float:
+    """The SI factor of the unit in parentheses of a CSV header ``name (unit)``."""
+    text = header.strip()
+    if "(" not in text or not text.endswith(")"):
+        raise InputError(f"{path}: column {header!r} states no unit; write it as '{name} ({si_unit})'")
+    unit = text[text.index("(") + 1:-1].strip()
+    try:
+        return parse_quantity(f"1 {unit}", si_unit)
+    except ValueError as exc:
+        raise InputError(f"{path}: column {header!r}: {unit!r} is not a unit of {si_unit} ({exc})") from None
+
+
+def read_mount_csv(path):
+    """(f Hz, |K*| N/m, delta rad) from a CSV with columns ``f (Hz)``, ``|K*| (N/m)`` (any unit of
+    stiffness), ``delta (deg)`` (or rad); lines starting with # are comments."""
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            text = fh.read(1 << 24)
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not UTF-8 text") from None
+    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    rows = list(csv.reader(io.StringIO("\n".join(lines))))
+    if len(rows) < 2:
+        raise InputError(f"{path}: expected a header 'f (Hz), |K*| (N/m), delta (deg)' and data rows")
+    header = [h.strip() for h in rows[0]]
+    wanted = {"f": "Hz", "|K*|": "N/m", "delta": "rad"}
+    found = {}
+    for i, h in enumerate(header):
+        key = h.split("(")[0].strip()
+        if key in wanted:
+            found[key] = (i, _unit_of(h, key, wanted[key], path))
+    missing = [k for k in wanted if k not in found]
+    if missing:
+        raise InputError(f"{path}: no column {', '.join(repr(m) for m in missing)}; the header has "
+                         f"{', '.join(map(repr, header))} (expected 'f (Hz)', '|K*| (N/m)', 'delta (deg)')")
+    if len(rows) - 1 > MAX_ROWS:
+        raise InputError(f"{path}: more than {MAX_ROWS} rows")
+    data = np.empty((len(rows) - 1, 3))
+    for r, row in enumerate(rows[1:]):
+        for j, key in enumerate(wanted):
+            i, factor = found[key]
+            try:
+                data[r, j] = float(row[i]) * factor
+            except (IndexError, ValueError):
+                raise InputError(f"{path}: row {r + 2}: cannot read column {header[i]!r} as a number") from None
+    order = np.argsort(data[:, 0])
+    data = data[order]
+    table(*data.T)                   # the same checks as a table: positive, increasing, |delta| < 90 deg
+    return data[:, 0], data[:, 1], data[:, 2]
+
+
+
 # --- a Maxwell approximation of a mount without a state form -----------------------------------
 
 BRANCHES_PER_DECADE = 2
@@ -320,7 +383,15 @@ def axis_model(axis, k) -> Mount:
             raise InputError(f"isolator {axis.name!r}, axis {axis.axis}: a static stiffness of {k:g} N/m leaves its "
                              f"hydraulic mount's rubber path k_r = {k_r:g} N/m, not positive")
         return hydraulic(k_r, v["c_r"], v["A_p"], v["C1"], v["C2"], v["I_i"], v["R_i"])
+    if axis.model == "table":                 # measured: the axis' k is its static stiffness, for statics
+        return _table_file(v["file"], bool(v.get("extrapolate", False)))
     raise InputError(f"isolator {axis.name!r}, axis {axis.axis}: no frequency-dependent model {axis.model!r}")
+
+
+@lru_cache(maxsize=32)
+def _table_file(path, extrapolate) -> Mount:
+    """The table mount of a CSV file (read once per path)."""
+    return table(*read_mount_csv(path), extrapolate=extrapolate)
 
 
 def axis_stiffness(axis, k, f_hz) -> np.ndarray:
@@ -337,6 +408,8 @@ def axis_stiffness(axis, k, f_hz) -> np.ndarray:
     if axis.model in ("maxwell", "hydraulic"):
         ref = float(axis.values["k"])
         return k[:, None] + (axis_model(axis, ref).K(f_hz) - ref)
+    if axis.model == "table":                 # measured: the same K* whatever the set's k
+        return np.broadcast_to(axis_model(axis, float(k[0])).K(f_hz), (k.size, np.size(f_hz))).copy()
     ks, which = np.unique(k, return_inverse=True)
     return np.stack([axis_model(axis, x).K(f_hz) for x in ks])[which]
 

@@ -8,75 +8,18 @@ s^2 = |r|^2 / (m - n), m residuals and n parameters.
 """
 from __future__ import annotations
 
-import csv
 import io
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..analysis import mounts
+from ..analysis.mounts import read_mount_csv
 from ..core.errors import InputError
-from ..core.units import parse_quantity
 
-__all__ = ["register", "read_mount_csv", "fit_mount", "MountFit", "FIT_MODELS"]
+__all__ = ["register", "fit_mount", "MountFit", "FIT_MODELS"]
 
 FIT_MODELS = ("maxwell", "fractional", "hydraulic")
-MAX_ROWS = 100_000
-
-
-def _unit_of(header: str, name: str, si_unit: str, path) -> float:
-    """The SI factor of the unit in parentheses of a CSV header ``name (unit)``."""
-    text = header.strip()
-    if "(" not in text or not text.endswith(")"):
-        raise InputError(f"{path}: column {header!r} states no unit; write it as '{name} ({si_unit})'")
-    unit = text[text.index("(") + 1:-1].strip()
-    try:
-        return parse_quantity(f"1 {unit}", si_unit)
-    except ValueError as exc:
-        raise InputError(f"{path}: column {header!r}: {unit!r} is not a unit of {si_unit} ({exc})") from None
-
-
-def read_mount_csv(path):
-    """(f Hz, |K*| N/m, delta rad) from a CSV with columns ``f (Hz)``, ``|K*| (N/m)`` (any unit of
-    stiffness), ``delta (deg)`` (or rad); lines starting with # are comments."""
-    try:
-        with open(path, encoding="utf-8-sig") as fh:
-            text = fh.read(1 << 24)
-    except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not UTF-8 text") from None
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    rows = list(csv.reader(io.StringIO("\n".join(lines))))
-    if len(rows) < 2:
-        raise InputError(f"{path}: expected a header 'f (Hz), |K*| (N/m), delta (deg)' and data rows")
-    header = [h.strip() for h in rows[0]]
-    wanted = {"f": "Hz", "|K*|": "N/m", "delta": "rad"}
-    found = {}
-    for i, h in enumerate(header):
-        key = h.split("(")[0].strip()
-        if key in wanted:
-            found[key] = (i, _unit_of(h, key, wanted[key], path))
-    missing = [k for k in wanted if k not in found]
-    if missing:
-        raise InputError(f"{path}: no column {', '.join(repr(m) for m in missing)}; the header has "
-                         f"{', '.join(map(repr, header))} (expected 'f (Hz)', '|K*| (N/m)', 'delta (deg)')")
-    if len(rows) - 1 > MAX_ROWS:
-        raise InputError(f"{path}: more than {MAX_ROWS} rows")
-    data = np.empty((len(rows) - 1, 3))
-    for r, row in enumerate(rows[1:]):
-        for j, key in enumerate(wanted):
-            i, factor = found[key]
-            try:
-                data[r, j] = float(row[i]) * factor
-            except (IndexError, ValueError):
-                raise InputError(f"{path}: row {r + 2}: cannot read column {header[i]!r} as a number") from None
-    order = np.argsort(data[:, 0])
-    data = data[order]
-    mounts.table(*data.T)            # the same checks as a table: positive, increasing, |delta| < 90 deg
-    return data[:, 0], data[:, 1], data[:, 2]
-
-
 # --- the models' parameter vectors ------------------------------------------------------------
 
 @dataclass(frozen=True)

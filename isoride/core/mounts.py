@@ -15,6 +15,8 @@ and the mass-spring check of every model use; its damping is replaced by the mou
   a list of [stiffness, damping] pairs.
 - ``"hydraulic"``: the inertia-track mount of :mod:`isoride.analysis.mounts`: ``c_r``, ``A_p``,
   ``C1``, ``C2``, ``I_i``, ``R_i``; its rubber stiffness k_r = k - A_p^2 / (C1 + C2) must be positive.
+- ``"table"``: measured |K*| and delta from ``file`` (a CSV, relative to the config's folder, as
+  ``isoride mount fit`` reads it), refused outside its band unless ``extrapolate = true``.
 
 Values are strings with units or bare SI numbers, as everywhere in a config. Every problem is a
 :class:`~isoride.core.errors.ConfigError` naming the file and the key.
@@ -27,6 +29,7 @@ names them, :func:`mount_values` their values.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from .errors import ConfigError
 from .units import UnitSyntaxError, parse_quantity
@@ -43,6 +46,7 @@ MOUNT_MODELS = {
     "maxwell": {"branches": (None, True)},
     "hydraulic": {"c_r": ("N*s/m", True), "A_p": ("m^2", True), "C1": ("m^5/N", True), "C2": ("m^5/N", True),
                   "I_i": ("kg/m^4", True), "R_i": ("N*s/m^5", True)},
+    "table": {"file": (None, True), "extrapolate": (None, False)},
 }
 _MAY_BE_ZERO = {"c_r", "R_i"}
 
@@ -69,8 +73,11 @@ class AxisMount:
         return f"iso{self.isolator}" + ("" if self.key.endswith(".mount") else self.key[-1])
 
     def parameter_names(self) -> dict:
-        """{value key: parameter name}; a Maxwell model's ``branches``: ((k name, c name), ...)."""
-        out = {k: f"{self.prefix}_{k}" for k in self.values if k not in ("branches", "k")}
+        """{value key: parameter name}; a Maxwell model's ``branches``: ((k name, c name), ...). A
+        table's file and its ``extrapolate`` are no parameters."""
+        from .spec import MOUNT_PARAMETERS
+
+        out = {k: f"{self.prefix}_{k}" for k, _, _ in MOUNT_PARAMETERS[self.model] if k in self.values}
         if "branches" in self.values:
             out["branches"] = tuple((f"{self.prefix}_k{j + 1}", f"{self.prefix}_c{j + 1}")
                                     for j in range(len(self.values["branches"])))
@@ -138,6 +145,20 @@ def _read_mount(source, key, node) -> tuple:
                 pairs.append((_quantity(source, f"{where}[{i}][0]", pair[0], "N/m"),
                               _quantity(source, f"{where}[{i}][1]", pair[1], "N*s/m")))
             values[k] = tuple(pairs)
+        elif k == "file":
+            name = node[k]
+            if not isinstance(name, str) or not name.strip():
+                raise ConfigError(source, where, f"expected the path of a CSV of measured |K*| and delta, "
+                                                 f"got {_show(name)}")
+            folder = Path(str(source)).parent if str(source) != "<config>" else Path.cwd()
+            path = folder / name
+            if not path.is_file():
+                raise ConfigError(source, where, f"no file {str(path)!r} (a path relative to the config's folder)")
+            values[k] = str(path)
+        elif k == "extrapolate":
+            if not isinstance(node[k], bool):
+                raise ConfigError(source, where, f"expected true or false, got {_show(node[k])}")
+            values[k] = node[k]
         elif k == "alpha":
             a = node[k]
             if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0 < a < 1:

@@ -344,6 +344,7 @@ MOUNT_PARAMETERS = {
     "hydraulic": (("c_r", "damping", "rubber path damping"), ("A_p", "area", "effective piston area"),
                   ("C1", "compliance", "upper chamber compliance"), ("C2", "compliance", "lower chamber compliance"),
                   ("I_i", "inertance", "inertia track inertance"), ("R_i", "resistance", "inertia track resistance")),
+    "table": (),
 }
 
 
