@@ -10,11 +10,9 @@ several rounds in which the models take turns; each row's ``ratio_vs_kelvin_voig
 points/s over the Kelvin-Voigt row's at the same thread count. Accuracy: the largest error against
 ``route="solve"`` on 10 sets, relative to each response's peak over frequency.
 
-The table row uses the shipped table models/mounts/rubber-mount.csv (5-300 Hz, hence the grid) as
-every axis' K*: a config has no ``table`` mount key, so for the run the fractional model's axes are
-"table" axes whose ``axis_model`` is that table (``frequency_dependent_axes`` and ``axis_model``
-replaced); everything else is the route as a config takes it, K* evaluated once per distinct
-static stiffness (``axis_stiffness`` for a model it does not take apart).
+The table row takes the shipped table models/mounts/rubber-mount.csv (5-300 Hz, hence the grid)
+as a config's ``table`` mount on every axis; K* is evaluated once per distinct static stiffness
+(a table's once in all).
 """
 from __future__ import annotations
 
@@ -24,14 +22,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")    # before NumPy is imported
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import contextlib  # noqa: E402
-import dataclasses  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
-from unittest import mock  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -40,7 +35,6 @@ sys.path.insert(0, str(ROOT))
 
 import isoride  # noqa: E402
 from isoride.analysis import mounts  # noqa: E402
-from isoride.analysis.mounts import read_mount_csv  # noqa: E402
 
 VARIED = "iso1_ky"
 INPUTS = ("engine_fy", "road_front")
@@ -49,7 +43,7 @@ TABLE = ROOT / "models" / "mounts" / "rubber-mount.csv"
 F_LO, F_HI = 5.0, 300.0          # the table's band
 MOUNTS = {                        # name -> line added to both [[isolators]] tables
     "fractional": 'mount = { model = "fractional", tau = "0.34 ms", alpha = 0.3 }',
-    "table": 'mount = { model = "fractional", tau = "0.34 ms", alpha = 0.3 }',      # K* from TABLE
+    "table": 'mount = { model = "table", file = "{table}" }',
     "maxwell": 'mount = { model = "maxwell", branches = [["40 N/mm", "640 N*s/m"], ["60 N/mm", "190 N*s/m"], '
                '["80 N/mm", "64 N*s/m"]] }',
     "hydraulic": 'mount_y = { model = "hydraulic", c_r = "100 N*s/m", A_p = "20 cm^2", C1 = "1.6e-11 m^5/N", '
@@ -63,27 +57,9 @@ def load(name, folder):
         return isoride.load("kaul2019")
     text = (ROOT / "models" / "kaul2019.toml").read_text()
     path = Path(folder) / f"kaul2019-{name}.toml"
-    path.write_text(text.replace('angle = "0 deg"\n', f'angle = "0 deg"\n{MOUNTS[name]}\n'))
+    line = MOUNTS[name].replace("{table}", str(TABLE))
+    path.write_text(text.replace('angle = "0 deg"\n', f'angle = "0 deg"\n{line}\n'))
     return isoride.load(path)
-
-
-def table_mount():
-    f, mag, delta = read_mount_csv(TABLE)
-    return mounts.table(f, mag, delta)
-
-
-def context(name):
-    """The table row's K*: every axis' model is the shipped table."""
-    if name != "table":
-        return contextlib.nullcontext()
-    table = table_mount()
-    axes, model_of = mounts.frequency_dependent_axes, mounts.axis_model
-    stack = contextlib.ExitStack()
-    stack.enter_context(mock.patch.object(
-        mounts, "frequency_dependent_axes", lambda m: tuple(dataclasses.replace(a, model="table") for a in axes(m))))
-    stack.enter_context(mock.patch.object(
-        mounts, "axis_model", lambda axis, k: table if axis.model == "table" else model_of(axis, k)))
-    return stack
 
 
 def parameter_sets(model, B):
@@ -102,14 +78,12 @@ def measure(models, f, B, threads, rounds) -> dict:
     sets = {name: parameter_sets(model, B) for name, model in models.items()}
     best = dict.fromkeys(models, float("inf"))
     for name, model in models.items():
-        with context(name):
-            transfer(model, f, sets[name][:2], "c", threads)     # warm up (C build, caches)
+        transfer(model, f, sets[name][:2], "c", threads)         # warm up (C build, caches)
     for _ in range(rounds):
         for name, model in models.items():
-            with context(name):
-                t = time.perf_counter()
-                transfer(model, f, sets[name], "c", threads)
-                best[name] = min(best[name], time.perf_counter() - t)
+            t = time.perf_counter()
+            transfer(model, f, sets[name], "c", threads)
+            best[name] = min(best[name], time.perf_counter() - t)
     return {name: B * f.size / t for name, t in best.items()}
 
 
@@ -138,9 +112,8 @@ def main(argv=None):
         for threads in (1, 2):
             pps = measure(models, f, B, threads, args.rounds)
             for name, model in models.items():
-                with context(name):
-                    err = accuracy(model, f, parameter_sets(model, 10)) if threads == 1 else None
-                    axes = len(mounts.frequency_dependent_axes(model))
+                err = accuracy(model, f, parameter_sets(model, 10)) if threads == 1 else None
+                axes = len(mounts.frequency_dependent_axes(model))
                 rows.append({"mount": name, "threads": threads, "axes": axes, "points_per_s": pps[name],
                              "max_rel_err_vs_solve": err})
                 log(f"  {name:<13} {threads}t  {pps[name]:12.4g} points/s  ({axes} frequency-dependent axes)")
