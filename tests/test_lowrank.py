@@ -203,7 +203,9 @@ def test_responses_match_the_direct_solve_within_the_bound(kaul, seed):
     print(f"cond(C) up to {cond_cap.max():.3g}; error up to {(err / bound).max():.3g} of the bound")
 
 
-def test_the_pivoted_fallback_gives_the_same_responses(kaul, monkeypatch):
+@pytest.mark.parametrize("engine", ["numpy", "auto"])
+def test_the_pivoted_fallback_gives_the_same_responses(kaul, monkeypatch, engine):
+    """Every point pivoted (no multiplier accepted), by NumPy's elimination and by the C solver's."""
     model = kaul
     p0 = model.parameter_vector()
     idx = rate_indices(model)
@@ -212,18 +214,29 @@ def test_the_pivoted_fallback_gives_the_same_responses(kaul, monkeypatch):
     w = 2 * np.pi * grid_with_resonances(model, P, np.geomspace(0.5, 300, 20))
     dk, dc = f.rates(P[:, idx] - p0[idx])
     M, C, K, Bk, Bc = signal_matrices(model, p0)[:5]
-    plain = low_rank_frf(M, C, K, Bk, Bc, f.U, f.E, w, dk, dc)
+    plain = low_rank_frf(M, C, K, Bk, Bc, f.U, f.E, w, dk, dc, engine=engine)
     accepted = []
-    real = lowrank._capacitance_solve
+    if engine == "numpy":
+        real = lowrank._capacitance_solve
 
-    def counting(*args):
-        c, ok = real(*args)
-        accepted.append(int(ok.sum()))
-        return c, ok
+        def counting(*args):
+            c, ok = real(*args)
+            accepted.append(int(ok.sum()))
+            return c, ok
 
+        monkeypatch.setattr(lowrank, "_capacitance_solve", counting)
+    else:
+        assert lowrank._c_block() is not None                                 # the C solver builds here
+        real = lowrank.c_capacitance_block
+
+        def counting(*args, **kw):
+            out, ok = real(*args, **kw)
+            accepted.append(int(ok.sum()))
+            return out, ok
+
+        monkeypatch.setattr(lowrank, "c_capacitance_block", counting)
     monkeypatch.setattr(lowrank, "MAX_MULTIPLIER", 0.0)                      # every point pivoted
-    monkeypatch.setattr(lowrank, "_capacitance_solve", counting)
-    pivoted = low_rank_frf(M, C, K, Bk, Bc, f.U, f.E, w, dk, dc)
+    pivoted = low_rank_frf(M, C, K, Bk, Bc, f.U, f.E, w, dk, dc, engine=engine)
     assert accepted and not any(accepted)
     mats = signal_matrices(model, P)
     Zs = dynamic_stiffness(mats, w)
@@ -426,3 +439,27 @@ def test_a_dask_pool_gives_the_low_rank_path_the_same_numbers(kaul, here_pool):
         pooled = robust(kaul, 32, study="kaul2019-isolators", scatter=scatter, pool=pool)
     assert pooled.path == "low-rank"
     np.testing.assert_array_equal(pooled.values, here.values)
+
+
+def test_the_c_solver_is_the_numpy_elimination(kaul):
+    """The C solver (csrc/isoride_lowrank.c) runs the NumPy elimination's operations point by
+    point: the two differ by the rounding of a few dozen complex operations of multipliers below
+    MAX_MULTIPLIER, far below 1e-12 of each response's peak; so do their mean squares."""
+    model = kaul
+    p0 = model.parameter_vector()
+    idx = rate_indices(model)
+    f = low_rank_factors(*sensitivities(model, p0, idx))
+    P = scattered_sets(model, idx, 40, 7)
+    w = 2 * np.pi * grid_with_resonances(model, P, np.geomspace(0.5, 300, 60))
+    dk, dc = f.rates(P[:, idx] - p0[idx])
+    dk[3, 0] = dc[3, 0] = 0.0                                                # an axis left alone
+    M, C, K, Bk, Bc = signal_matrices(model, p0)[:5]
+    assert lowrank._c_block() is not None
+    c = low_rank_frf(M, C, K, Bk, Bc, f.U, f.E, w, dk, dc)
+    ref = low_rank_frf(M, C, K, Bk, Bc, f.U, f.E, w, dk, dc, engine="numpy")
+    assert np.all(np.abs(c - ref) <= 1e-12 * np.abs(ref).max(axis=1, keepdims=True))
+    R = Bk[None] + 1j * w[:, None, None] * Bc[None]
+    wt = np.random.default_rng(3).uniform(0.5, 2.0, (w.size, M.shape[0], Bk.shape[1]))
+    a = lowrank.LowRankResponse(M, C, K, f.U, w, R, E=np.broadcast_to(f.E.T, (w.size, *f.E.T.shape)))
+    b = lowrank.LowRankResponse(M, C, K, f.U, w, R, E=np.broadcast_to(f.E.T, (w.size, *f.E.T.shape)), engine="numpy")
+    assert np.allclose(a.mean_square(dk, dc, wt), b.mean_square(dk, dc, wt), rtol=1e-12, atol=0)

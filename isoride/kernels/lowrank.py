@@ -16,8 +16,9 @@ one LU of Z0 per frequency (at construction: ``numpy.linalg.solve`` over the sta
 frequencies, each factored once for the axes and the loads together) and one r x r solve per
 set and frequency. That solve is the symmetric capacitance form (D^-1 + S) c = -g0 (S is complex
 symmetric as Z0 is), factored as L D L^T without pivoting in NumPy operations over every (set,
-frequency) point of a block at once; the sets of a frequency share S and differ in the diagonal
-alone. A point whose multipliers exceed :data:`MAX_MULTIPLIER` is solved again as
+frequency) point of a block at once, or in C point by point (csrc/isoride_lowrank.c, the same
+operations) where a compiler builds it; the sets of a frequency share S and differ in the
+diagonal alone. A point whose multipliers exceed :data:`MAX_MULTIPLIER` is solved again as
 (I + D S) c = -D g0 by LU with partial pivoting (``numpy.linalg.solve``).
 
 The r x r work per point grows as r^3: it pays where r is well below the n DOFs of the direct
@@ -222,6 +223,62 @@ def _capacitance_solve(inv_d, S, g0):
     return b, ok
 
 
+# --- the same solves in C (csrc/isoride_lowrank.c), where a compiler builds it ------------------
+
+_C_LIBRARY = []          # [ctypes function or None], built on first use
+C_MAX_RANK, C_MAX_COLUMNS = 32, 8
+
+
+def _c_block():
+    """The C block solver, or None (no compiler: NumPy's elimination serves, with one warning)."""
+    if not _C_LIBRARY:
+        import ctypes
+        import warnings
+
+        from .cbuild import CompilerUnavailable, compile_shared, load_library
+        from .loader import CFallbackWarning, solver_dir
+
+        try:
+            folder = solver_dir()
+            lib = load_library(compile_shared([folder / "isoride_lowrank.c"], [folder], "isoride_lowrank"))
+            fn = lib.isoride_lowrank_block
+            ptr = ctypes.c_void_p
+            fn.argtypes = [ctypes.c_int] * 5 + [ptr] * 7 + [ctypes.c_double] * 2 + [ptr] * 4
+            fn.restype = ctypes.c_int
+            _C_LIBRARY.append(fn)
+        except (CompilerUnavailable, OSError) as exc:
+            warnings.warn(f"the low-rank C solver is unavailable, using NumPy: {exc}", CFallbackWarning,
+                          stacklevel=3)
+            _C_LIBRARY.append(None)
+    return _C_LIBRARY[0]
+
+
+def c_capacitance_block(dk, dc, w, S, g0, H, Y0, weights=None):
+    """The capacitance solves of a block of sets at every frequency by the C solver (the layouts
+    of ``LowRankResponse``): (Y (m, c, s, N), ok (s, N)), or with ``weights`` (m, c, N) each set's
+    sum of weights |y|^2 over its points that are ok, (ms (s,), ok); None without the solver."""
+    fn = _c_block()
+    r, N = S.shape[0], S.shape[-1]
+    m, c = Y0.shape[0], Y0.shape[1]
+    s = dk.shape[0]
+    if fn is None or r > C_MAX_RANK or c > C_MAX_COLUMNS:
+        return None
+    reals = [np.ascontiguousarray(x, float) for x in (dk, dc, w)]
+    arrays = [np.ascontiguousarray(x, complex) for x in (S, g0, H, Y0)]
+    ok = np.empty((s, N), np.uint8)
+    if weights is None:
+        Y, ms, wt = np.empty((m, c, s, N), complex), None, None
+    else:
+        Y, ms, wt = None, np.empty(s), np.ascontiguousarray(weights, float)
+    status = fn(r, s, N, m, c, *(a.ctypes.data for a in reals), *(a.ctypes.data for a in arrays),
+                MAX_MULTIPLIER / np.sqrt(2), TINY, None if wt is None else wt.ctypes.data,
+                None if Y is None else Y.ctypes.data, None if ms is None else ms.ctypes.data, ok.ctypes.data)
+    if status != 0:
+        raise InputError("the low-rank C solver is out of memory" if status == 2 else
+                         f"the low-rank C solver refused its sizes (r={r}, c={c})")
+    return (Y if weights is None else ms), ok.astype(bool)
+
+
 class LowRankResponse:
     """Outputs of many scattered sets at frequencies ``w`` from one factorisation of the nominal.
 
@@ -243,6 +300,9 @@ class LowRankResponse:
         The nominal feedthrough (Du + i w Dud) u (default none).
     Dd : ndarray (m, r) or (N, m, r), optional
         The axes' coupling into the outputs (default none).
+    engine : {"auto", "numpy"}
+        Who runs the r x r solves: the C solver (csrc/isoride_lowrank.c) where it builds, else
+        NumPy's elimination; "numpy" always the latter. The two differ by rounding.
 
     Raises
     ------
@@ -250,7 +310,10 @@ class LowRankResponse:
         Where Z0 is singular at a frequency.
     """
 
-    def __init__(self, M, C, K, U, w, R, E=None, Cy=None, F=None, Dd=None):
+    def __init__(self, M, C, K, U, w, R, E=None, Cy=None, F=None, Dd=None, engine="auto"):
+        if engine not in ("auto", "numpy"):
+            raise InputError(f"engine must be 'auto' (the C solver where it builds) or 'numpy', got {engine!r}")
+        self.engine = engine
         M, C, K, U = (np.asarray(x, float) for x in (M, C, K, U))
         w = np.atleast_1d(np.asarray(w, float))
         R = np.asarray(R, complex)
@@ -291,32 +354,59 @@ class LowRankResponse:
             raise InputError(f"dk and dc must both have shape (S, {self.rank}), got {dk.shape} and {dc.shape}")
         return dk, dc
 
-    def _block(self, dk, dc):
-        """Outputs (m, c, s, N) of a block of s sets."""
+    def _block(self, dk, dc, weights=None):
+        """Outputs (m, c, s, N) of a block of s sets; with ``weights`` (m, c, N) each set's sum of
+        weights |y|^2 instead, (s,)."""
         r, w = self.rank, self.w
+        if r > 0 and self.engine != "numpy":
+            done = c_capacitance_block(dk, dc, w, self._S, self._g0, self._H, self._Y0, weights)
+            if done is not None:
+                out, ok = done
+                if not ok.all():                                                  # pivoted LU there
+                    bad = np.nonzero(~ok)
+                    Yb = self._pivoted(dk, dc, bad)                               # (k, m, c)
+                    if weights is None:
+                        out[(slice(None), slice(None), *bad)] = np.moveaxis(Yb, 0, -1)
+                    else:
+                        np.add.at(out, bad[0], np.einsum("kmc,kmc->k", np.abs(Yb) ** 2,
+                                                          np.moveaxis(weights[..., bad[1]], -1, 0)))
+                return out
         Y = np.broadcast_to(self._Y0[:, :, None, :], (*self.shape, dk.shape[0], w.size)).copy()
-        if r == 0:
+        if r > 0:
+            D = dk.T[:, :, None] + 1j * w * dc.T[:, :, None]                     # (r, s, N)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv_d = 1.0 / np.where(D == 0, TINY, D)                           # an axis left alone: c = 0
+            cvec, ok = _capacitance_solve(inv_d, self._S, self._g0)
+            if not ok.all():                                                      # pivoted LU there
+                bad = np.nonzero(~ok)
+                Db = D[(slice(None), *bad)].T                                     # (k, r)
+                Sb = np.moveaxis(self._S[..., bad[1]], -1, 0)                      # (k, r, r)
+                gb = np.moveaxis(self._g0[..., bad[1]], -1, 0)                     # (k, r, c)
+                cap = np.eye(r) + Db[:, :, None] * Sb
+                cvec[(slice(None), slice(None), *bad)] = np.moveaxis(np.linalg.solve(cap, -Db[:, :, None] * gb),
+                                                                     0, -1)
+            for j in range(r):
+                Y += self._H[:, j][:, None, None, :] * cvec[j][None]
+        if weights is None:
             return Y
-        D = dk.T[:, :, None] + 1j * w * dc.T[:, :, None]                         # (r, s, N)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv_d = 1.0 / np.where(D == 0, TINY, D)                               # an axis left alone: c = 0
-        cvec, ok = _capacitance_solve(inv_d, self._S, self._g0)
-        if not ok.all():                                                          # pivoted LU there
-            bad = np.nonzero(~ok)
-            Db = D[(slice(None), *bad)].T                                         # (k, r)
-            Sb = np.moveaxis(self._S[..., bad[1]], -1, 0)                          # (k, r, r)
-            gb = np.moveaxis(self._g0[..., bad[1]], -1, 0)                         # (k, r, c)
-            cap = np.eye(r) + Db[:, :, None] * Sb
-            cvec[(slice(None), slice(None), *bad)] = np.moveaxis(np.linalg.solve(cap, -Db[:, :, None] * gb), 0, -1)
-        for j in range(r):
-            Y += self._H[:, j][:, None, None, :] * cvec[j][None]
-        return Y
+        return np.einsum("mcsn,mcn->s", Y.real ** 2 + Y.imag ** 2, weights)
 
-    def _blocks(self, dk, dc):
+    def _pivoted(self, dk, dc, bad):
+        """y (k, m, c) at the points ``bad`` (set, frequency indices) by LU with partial pivoting of
+        (I + D S) c = -D g0."""
+        r = self.rank
+        Db = dk[bad[0]] + 1j * self.w[bad[1], None] * dc[bad[0]]                   # (k, r)
+        Sb = np.moveaxis(self._S[..., bad[1]], -1, 0)
+        gb = np.moveaxis(self._g0[..., bad[1]], -1, 0)
+        cb = np.linalg.solve(np.eye(r) + Db[:, :, None] * Sb, -Db[:, :, None] * gb)    # (k, r, c)
+        Hb = np.moveaxis(self._H[..., bad[1]], -1, 0)                               # (k, m, r)
+        return np.moveaxis(self._Y0[..., bad[1]], -1, 0) + Hb @ cb
+
+    def _blocks(self, dk, dc, weights=None):
         dk, dc = self._rates(dk, dc)
         step = max(1, BLOCK_POINTS // max(1, self.w.size))
         for start in range(0, dk.shape[0], step):
-            yield start, self._block(dk[start:start + step], dc[start:start + step])
+            yield start, self._block(dk[start:start + step], dc[start:start + step], weights)
 
     def responses(self, dk, dc) -> np.ndarray:
         """Outputs (S, N, m, c) of the sets whose axes' rates move by ``dk``, ``dc`` (S, r)."""
@@ -331,20 +421,22 @@ class LowRankResponse:
         wt = np.asarray(weights, float)
         wt = np.moveaxis(wt if wt.ndim == 3 else wt[..., None], 0, -1)             # (m, c, N)
         wt = np.broadcast_to(wt, (*self.shape, self.w.size))
+        wt = np.ascontiguousarray(wt)
         dk, dc = self._rates(dk, dc)
         out = np.empty(dk.shape[0])
-        for start, Y in self._blocks(dk, dc):
-            out[start:start + Y.shape[2]] = np.einsum("mcsn,mcn->s", Y.real ** 2 + Y.imag ** 2, wt)
+        for start, ms in self._blocks(dk, dc, wt):
+            out[start:start + ms.shape[0]] = ms
         return out
 
 
-def low_rank_frf(M, C, K, Bk, Bc, U, E, w, dk, dc) -> np.ndarray:
+def low_rank_frf(M, C, K, Bk, Bc, U, E, w, dk, dc, engine="auto") -> np.ndarray:
     """X (S, N, n, n_in) solving (Z0 + U D U^T) X = (Bk + i w Bc) + U D E^T for every set.
 
     ``M, C, K`` (n, n) and ``Bk, Bc`` (n, n_in) nominal, ``U`` (n, r), ``E`` (n_in, r), ``w``
-    (N,) rad/s, ``dk, dc`` (S, r) each set's change of the axes' rates (D = diag(dk + i w dc)).
+    (N,) rad/s, ``dk, dc`` (S, r) each set's change of the axes' rates (D = diag(dk + i w dc));
+    ``engine`` as for :class:`LowRankResponse`.
     """
     w = np.atleast_1d(np.asarray(w, float))
     R = np.asarray(Bk)[None] + 1j * w[:, None, None] * np.asarray(Bc)[None]
     Et = np.broadcast_to(np.asarray(E, float).T, (w.size, *np.shape(E)[::-1]))
-    return LowRankResponse(M, C, K, U, w, R, E=Et).responses(dk, dc)
+    return LowRankResponse(M, C, K, U, w, R, E=Et, engine=engine).responses(dk, dc)
