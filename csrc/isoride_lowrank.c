@@ -9,7 +9,8 @@
  * by L D L^T without pivoting, in the same order of operations as the NumPy elimination
  * (_capacitance_solve): a point whose multiplier exceeds ``bound`` in its real or imaginary part,
  * or whose result is not finite, is flagged (ok = 0) and its y left for the caller to solve again
- * with pivoting. Layouts are C order, the frequency last, complex as (re, im) pairs:
+ * with pivoting. Layouts are C order, the frequency last; the nominal's arrays come as their real
+ * and imaginary parts apart, Y as (re, im) pairs:
  *
  *     dk, dc (s, r) real, w (N) real, S (r, r, N), g0 (r, c, N), H (m, r, N), Y0 (m, c, N) in;
  *     Y (m, c, s, N) and ok (s, N) out; or, with weights wt (m, c, N) real, Y unused (NULL) and
@@ -32,13 +33,14 @@
 #define AT(x, e, p) ((x)[(size_t)(e) * TILE + (p)])
 
 int isoride_lowrank_block(int r, int s, int N, int m, int c, const double *dk, const double *dc, const double *w,
-                          const double *S, const double *g0, const double *H, const double *Y0, double bound,
+                          const double *Sr, const double *Si, const double *g0r, const double *g0i,
+                          const double *Hr, const double *Hi, const double *Y0r, const double *Y0i, double bound,
                           double tiny, const double *wt, double *Y, double *ms, unsigned char *ok)
 {
     if (r < 1 || r > MAX_RANK || c < 1 || c > MAX_COLUMNS || s < 0 || N < 0 || m < 0)
         return 1;
     const size_t rr = (size_t)r * r, rc = (size_t)r * c;
-    double *work = malloc(sizeof(double) * TILE * (2 * rr + 2 * rc + 4 * (size_t)r + 1));
+    double *work = malloc(sizeof(double) * TILE * (2 * rr + 2 * rc + 4 * (size_t)r + 3));
     if (work == NULL)
         return 2;
     double *ar = work, *ai = ar + rr * TILE;                 /* the lower triangle, then L and 1/D */
@@ -46,6 +48,7 @@ int isoride_lowrank_block(int r, int s, int N, int m, int c, const double *dk, c
     double *lr = bi + rc * TILE, *li = lr + (size_t)r * TILE;    /* a column's multipliers */
     double *cr = li + (size_t)r * TILE, *ci = cr + (size_t)r * TILE;  /* the column before scaling */
     double *good = ci + (size_t)r * TILE;
+    double *yr_ = good + TILE, *yi_ = yr_ + TILE;             /* one output's tile */
     const size_t sN = (size_t)s * (size_t)N;
     if (wt)
         for (int si = 0; si < s; si++)
@@ -56,10 +59,10 @@ int isoride_lowrank_block(int r, int s, int N, int m, int c, const double *dk, c
             const size_t base = (size_t)si * N + n0;         /* this tile's first point in (s, N) */
             for (int i = 0; i < r; i++) {
                 for (int j = 0; j <= i; j++) {
-                    const double *src = S + 2 * (((size_t)i * r + j) * N + n0);
+                    const size_t at = ((size_t)i * r + j) * N + n0;
                     for (int p = 0; p < t; p++) {
-                        AT(ar, i * r + j, p) = src[2 * p];
-                        AT(ai, i * r + j, p) = src[2 * p + 1];
+                        AT(ar, i * r + j, p) = Sr[at + p];
+                        AT(ai, i * r + j, p) = Si[at + p];
                     }
                 }
                 const double k_i = dk[(size_t)si * r + i], c_i = dc[(size_t)si * r + i];
@@ -72,10 +75,10 @@ int isoride_lowrank_block(int r, int s, int N, int m, int c, const double *dk, c
                     AT(ai, i * r + i, p) -= xi / d;
                 }
                 for (int q = 0; q < c; q++) {
-                    const double *src = g0 + 2 * (((size_t)i * c + q) * N + n0);
+                    const size_t at = ((size_t)i * c + q) * N + n0;
                     for (int p = 0; p < t; p++) {
-                        AT(br, i * c + q, p) = -src[2 * p];
-                        AT(bi, i * c + q, p) = -src[2 * p + 1];
+                        AT(br, i * c + q, p) = -g0r[at + p];
+                        AT(bi, i * c + q, p) = -g0i[at + p];
                     }
                 }
             }
@@ -153,23 +156,29 @@ int isoride_lowrank_block(int r, int s, int N, int m, int c, const double *dk, c
             double sum = 0.0;
             for (int mm = 0; mm < m; mm++)
                 for (int q = 0; q < c; q++) {
-                    const double *y0 = Y0 + 2 * (((size_t)mm * c + q) * N + n0);
-                    double *y = wt ? NULL : Y + 2 * (((size_t)mm * c + q) * sN + base);
-                    const double *wq = wt ? wt + ((size_t)mm * c + q) * N + n0 : NULL;
+                    const size_t at = ((size_t)mm * c + q) * N + n0;
                     for (int p = 0; p < t; p++) {
-                        double yr = y0[2 * p], yi = y0[2 * p + 1];
-                        for (int j = 0; j < r; j++) {
-                            const double *h = H + 2 * (((size_t)mm * r + j) * N + n0);
-                            const double hr = h[2 * p], hi = h[2 * p + 1];
+                        yr_[p] = Y0r[at + p];
+                        yi_[p] = Y0i[at + p];
+                    }
+                    for (int j = 0; j < r; j++) {
+                        const size_t hj = ((size_t)mm * r + j) * N + n0;
+                        for (int p = 0; p < t; p++) {
+                            const double hr = Hr[hj + p], hi = Hi[hj + p];
                             const double xr = AT(br, j * c + q, p), xi = AT(bi, j * c + q, p);
-                            yr += hr * xr - hi * xi;
-                            yi += hr * xi + hi * xr;
+                            yr_[p] += hr * xr - hi * xi;
+                            yi_[p] += hr * xi + hi * xr;
                         }
-                        if (wq)
-                            sum += good[p] != 0.0 ? wq[p] * (yr * yr + yi * yi) : 0.0;
-                        else {
-                            y[2 * p] = yr;
-                            y[2 * p + 1] = yi;
+                    }
+                    if (wt) {
+                        const double *wq = wt + at;
+                        for (int p = 0; p < t; p++)
+                            sum += good[p] != 0.0 ? wq[p] * (yr_[p] * yr_[p] + yi_[p] * yi_[p]) : 0.0;
+                    } else {
+                        double *y = Y + 2 * (((size_t)mm * c + q) * sN + base);
+                        for (int p = 0; p < t; p++) {
+                            y[2 * p] = yr_[p];
+                            y[2 * p + 1] = yi_[p];
                         }
                     }
                 }

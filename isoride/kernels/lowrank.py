@@ -243,7 +243,7 @@ def _c_block():
             lib = load_library(compile_shared([folder / "isoride_lowrank.c"], [folder], "isoride_lowrank"))
             fn = lib.isoride_lowrank_block
             ptr = ctypes.c_void_p
-            fn.argtypes = [ctypes.c_int] * 5 + [ptr] * 7 + [ctypes.c_double] * 2 + [ptr] * 4
+            fn.argtypes = [ctypes.c_int] * 5 + [ptr] * 11 + [ctypes.c_double] * 2 + [ptr] * 4
             fn.restype = ctypes.c_int
             _C_LIBRARY.append(fn)
         except (CompilerUnavailable, OSError) as exc:
@@ -253,18 +253,25 @@ def _c_block():
     return _C_LIBRARY[0]
 
 
-def c_capacitance_block(dk, dc, w, S, g0, H, Y0, weights=None):
-    """The capacitance solves of a block of sets at every frequency by the C solver (the layouts
-    of ``LowRankResponse``): (Y (m, c, s, N), ok (s, N)), or with ``weights`` (m, c, N) each set's
-    sum of weights |y|^2 over its points that are ok, (ms (s,), ok); None without the solver."""
+def split_parts(S, g0, H, Y0) -> tuple:
+    """The real and imaginary parts of the nominal's arrays apart, contiguous, as
+    :func:`c_capacitance_block` takes them."""
+    return tuple(np.ascontiguousarray(part) for x in (S, g0, H, Y0) for part in (x.real, x.imag))
+
+
+def c_capacitance_block(dk, dc, w, parts, weights=None):
+    """The capacitance solves of a block of sets at every frequency by the C solver, ``parts``
+    the nominal's S (r, r, N), g0 (r, c, N), H (m, r, N), Y0 (m, c, N) from :func:`split_parts`:
+    (Y (m, c, s, N), ok (s, N)), or with ``weights`` (m, c, N) each set's sum of weights |y|^2
+    over its points that are ok, (ms (s,), ok); None without the solver."""
     fn = _c_block()
-    r, N = S.shape[0], S.shape[-1]
-    m, c = Y0.shape[0], Y0.shape[1]
+    r, N = parts[0].shape[0], parts[0].shape[-1]
+    m, c = parts[6].shape[0], parts[6].shape[1]
     s = dk.shape[0]
     if fn is None or r > C_MAX_RANK or c > C_MAX_COLUMNS:
         return None
     reals = [np.ascontiguousarray(x, float) for x in (dk, dc, w)]
-    arrays = [np.ascontiguousarray(x, complex) for x in (S, g0, H, Y0)]
+    arrays = parts
     ok = np.empty((s, N), np.uint8)
     if weights is None:
         Y, ms, wt = np.empty((m, c, s, N), complex), None, None
@@ -347,6 +354,7 @@ class LowRankResponse:
         self._g0 = np.ascontiguousarray(np.moveaxis(g0, 0, -1))
         self._H = np.ascontiguousarray(np.moveaxis(H, 0, -1))
         self._Y0 = np.ascontiguousarray(np.moveaxis(Y0, 0, -1))
+        self._parts = None                     # their real and imaginary parts apart, for the C solver
 
     def _rates(self, dk, dc):
         dk, dc = np.atleast_2d(np.asarray(dk, float)), np.atleast_2d(np.asarray(dc, float))
@@ -359,7 +367,9 @@ class LowRankResponse:
         weights |y|^2 instead, (s,)."""
         r, w = self.rank, self.w
         if r > 0 and self.engine != "numpy":
-            done = c_capacitance_block(dk, dc, w, self._S, self._g0, self._H, self._Y0, weights)
+            if self._parts is None:
+                self._parts = split_parts(self._S, self._g0, self._H, self._Y0)
+            done = c_capacitance_block(dk, dc, w, self._parts, weights)
             if done is not None:
                 out, ok = done
                 if not ok.all():                                                  # pivoted LU there
