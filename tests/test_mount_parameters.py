@@ -173,3 +173,28 @@ def test_a_table_mount_names_its_file_and_key(tmp_path):
     (tmp_path / "bad.csv").write_text("f (Hz),|K*| (N/mm)\n1,2\n")
     with pytest.raises(ConfigError, match=r"isolators\[0\]\.mount_y\.file: .*bad\.csv: no column 'delta'"):
         _load(tmp_path, _text('mount_y = { model = "table", file = "bad.csv" }\n'))
+
+
+def test_an_axis_damping_replaced_by_its_mount_is_not_varied(tmp_path):
+    """A mounted axis' c moves nothing (the tests of test_mount_states show every route takes
+    K* in its place): calibration, sweeps and studies refuse to vary it, naming why."""
+    from isoride.studies.calibrate import calibrate
+    from isoride.studies.study import parse_study
+    from isoride.studies.sweep import sweep
+    from isoride.studies.targets import load_targets
+
+    model = _load(tmp_path, _text())
+    f = np.geomspace(1, 50, 20)
+    base = model.transfer(f, outputs=["frame_fy"], route="solve")
+    moved = model.with_values(iso1_cy=5 * model.config.values["iso1_cy"]).transfer(f, outputs=["frame_fy"],
+                                                                                  route="solve")
+    # the premise: it moves nothing but rounding (its c enters C and leaves through Delta again)
+    assert np.all(np.abs(moved - base) <= 1e-12 * np.abs(base).max(axis=0))
+    with pytest.raises(isoride.InputError, match=r"--free: iso1_cy moves nothing: isolator 'front' axis y has a "
+                                                 r"maxwell mount \(isolators\[0\]\.mount_y\)"):
+        calibrate(model, load_targets("paper-table1"), ["iso1_cy"], starts=1)
+    with pytest.raises(isoride.InputError, match="sweep: iso1_cx moves nothing"):
+        sweep(model, {"iso1_cx": [100.0, 200.0]}, f, 20.0, local="process")
+    with pytest.raises(ConfigError, match=r"variables\.iso1_cy.*moves nothing"):
+        parse_study({"variables": {"iso1_cy": ["0.5x", "2x"]},
+                     "objectives": [{"quantity": "seat_av", "speed": "20 m/s", "road": "B"}]}, model, "s.toml")

@@ -51,7 +51,7 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.units import parse_quantity
 
-__all__ = ["Mount", "StateForm", "read_mount_csv", "MaxwellApproximation", "maxwell_approximation", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
+__all__ = ["Mount", "StateForm", "read_mount_csv", "unused_parameters", "MaxwellApproximation", "maxwell_approximation", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
            "HYDRAULIC_UNITS", "MODELS"]
 
 MODELS = ("kelvin-voigt", "maxwell", "fractional", "hydraulic", "table")
@@ -419,6 +419,14 @@ def _parameter_indices(axis, pnames) -> list:
     names = axis.parameter_names()
     flat = [n for key, v in names.items() for n in ([x for pair in v for x in pair] if key == "branches" else [v])]
     return [pnames.index(n) for n in flat]
+
+
+def unused_parameters(model) -> dict:
+    """{parameter name: why} for the parameters a model's mounts leave without effect: the damping
+    of an axis whose mount's K* replaces it (its stiffness stays the static one)."""
+    return {f"iso{a.isolator}_c{a.axis}": f"isolator {a.name!r} axis {a.axis} has a {a.model} mount ({a.key}), "
+                                          "whose K* replaces its damping"
+            for a in (frequency_dependent_axes(model) if getattr(model, "config", None) is not None else ())}
 
 
 def frequency_dependent_axes(model) -> tuple:

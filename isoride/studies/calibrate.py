@@ -194,6 +194,12 @@ class _Problem:
                              f"{', '.join(names)}")
         if len(set(flat)) != len(flat) or not groups or any(not g for g in groups):
             raise InputError("--free must name each parameter once")
+        from ..analysis.mounts import unused_parameters
+
+        idle = {n: why for n, why in unused_parameters(model).items() if n in flat}
+        if idle:
+            name, why = next(iter(idle.items()))
+            raise InputError(f"--free: {name} moves nothing: {why}")
         units = {p.name: p.unit for p in model.parameters}
         lo, hi, self.log = search_bounds(model.parameters, groups)
         self.model, self.free = model, ["=".join(g) for g in groups]

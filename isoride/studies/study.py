@@ -392,10 +392,15 @@ def _variable(source, key, spec, model) -> Variable:
     names = [n.strip() for n in key.split("=")]
     where = format_key(("variables", key))
     params = {p.name: (k, p) for k, p in enumerate(model.parameters)}
+    from ..analysis.mounts import unused_parameters
+
+    idle = unused_parameters(model)
     for n in names:
         if n not in params:
             raise ConfigError(source, where, f"unknown parameter {n!r}; this model's parameters are "
                                              f"{', '.join(model.parameter_names)}")
+        if n in idle:
+            raise ConfigError(source, where, f"{n} moves nothing: {idle[n]}")
     if len(set(names)) != len(names):
         raise ConfigError(source, where, "a parameter is tied to itself")
     if isinstance(spec, list):

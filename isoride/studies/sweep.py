@@ -134,6 +134,12 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
     unknown = [n for n in names if n not in model.parameter_names]
     if unknown or not names:
         raise InputError(f"sweep: unknown parameters {', '.join(unknown)}" if unknown else "sweep: nothing varied")
+    from ..analysis.mounts import unused_parameters
+
+    idle = {n: why for n, why in unused_parameters(model).items() if n in names}
+    if idle:
+        name, why = next(iter(idle.items()))
+        raise InputError(f"sweep: {name} moves nothing: {why}")
     count = int(np.prod([len(v) for v in varied.values()], dtype=float))
     if count > MAX_SETS:
         raise InputError(f"the sweep has {count} parameter sets; at most {MAX_SETS}")
