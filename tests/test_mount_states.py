@@ -91,12 +91,12 @@ def test_one_dof_undamped_mode_is_at_the_storage_stiffness_of_its_own_frequency(
     law, m = mounts.fractional(1e5, 5e-4, 0.3), 50.0
     result = modal(_one_dof(law, m))
     w = 2 * np.pi * result.undamped_hz[0]
-    # the fixed point's tolerance is 1e-11 of w
+    # Brent's method's tolerance is 1e-12 of w
     assert w == pytest.approx(np.sqrt(law.K(w / (2 * np.pi)).real / m), rel=1e-10)
-    # damped: the root of m s^2 + K*(|Im s|) = 0 with K* at the damped frequency
+    # damped: the root of m s^2 + c' s + k' = 0 with k' + i w c' = K* at the undamped frequency
     lam = result.eigenvalues[0]
-    Kd = law.K(lam.imag / (2 * np.pi))
-    assert abs(m * lam**2 + Kd.real + lam * Kd.imag / lam.imag) <= 1e-9 * abs(Kd)
+    Ku = law.K(w / (2 * np.pi))
+    assert abs(m * lam**2 + Ku.real + lam * Ku.imag / w) <= 1e-9 * abs(Ku)
 
 
 # --- the motorcycle ---------------------------------------------------------------------------------

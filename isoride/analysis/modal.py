@@ -5,14 +5,14 @@ their displacement shapes, with a one-to-one assignment: heavily damped modes re
 sort order would pair them wrongly.
 
 With frequency-dependent mounts (a system's ``mounts``), each undamped mode is that of K
-with every mount axis at its storage stiffness Re K*(w) at the mode's own frequency, found by
-iteration. The damped modes are the eigenvalues of the exact state form where every mount has
+with every mount axis at its storage stiffness Re K*(w) at the mode's own frequency: the k-th
+is where the k-th lowest eigenfrequency of (Re K*(w), M) crosses w, found by Brent's method. The damped modes are the eigenvalues of the exact state form where every mount has
 one (Maxwell, hydraulic): the structural modes are told apart from the mounts' own (a Maxwell
 branch's relaxation, a hydraulic mount's fluid column) by the assignment above, weighted by
 the share of each eigenvector in the structure's DOFs rather than in the mounts' states; the
 rest are :class:`MountMode`. Without a state form (fractional, table), each damped mode is
-that of the equivalent system at its own damped frequency (K' = Re K*, C' = Im K* / w), again
-by iteration.
+that of the equivalent system at the mode's undamped frequency (K' = Re K*, C' = Im K* / w
+there): a damped root's own frequency need not give itself back where close modes swap.
 """
 from __future__ import annotations
 
@@ -28,8 +28,8 @@ from .common import batch_params, systems_at
 
 __all__ = ["ModalResult", "MountMode", "modal", "mac", "describe_mode"]
 
-FREQUENCY_RTOL = 1e-11     # the fixed point's tolerance on a mode's frequency with frequency-dependent mounts
-MAX_ITERATIONS = 200
+FREQUENCY_RTOL = 1e-12     # the tolerance on a mode's frequency with frequency-dependent mounts (Brent's method)
+MAX_DOUBLINGS = 60
 
 
 def mac(a, b) -> np.ndarray:
@@ -251,41 +251,49 @@ def _modal_one(sys: LinearSystem) -> ModalResult:
                        mount_modes)
 
 
-def _fixed_point(step, w0, what):
-    """The w > 0 with step(w) = w (rad/s), by iteration from w0; halves the step where it
-    oscillates. ``step(w)`` returns (w_new, payload); returns the converged (w, payload)."""
-    w, payload = w0, None
-    relax = 1.0
-    last = np.inf
-    for _ in range(MAX_ITERATIONS):
-        w_new, payload = step(w)
-        change = abs(w_new - w)
-        if change <= FREQUENCY_RTOL * w_new:
-            return w_new, payload
-        if change >= last:
-            relax = max(relax / 2, 1 / 64)
-        last = change
-        w = w + relax * (w_new - w)
-    raise InputError(f"{what}: the mode's frequency does not settle with the mounts' frequency-dependent "
-                     f"stiffness (last change {last / (2 * np.pi):.3g} Hz after {MAX_ITERATIONS} iterations)")
+def _crossing(g, w0, what):
+    """The w > 0 where g(w) = (a mode's frequency at the mounts' stiffness of w) - w turns from
+    positive to negative, bracketed from w0 (halving down, doubling up) and found by Brent's
+    method to :data:`FREQUENCY_RTOL`. ``g(w)`` returns (value, payload); returns (w, payload)."""
+    from scipy.optimize import brentq
+
+    lo, hi = w0, w0
+    for _ in range(MAX_DOUBLINGS):
+        if g(lo)[0] >= 0:
+            break
+        lo /= 2
+    else:
+        raise InputError(f"{what}: no frequency below {lo / (2 * np.pi):.3g} Hz is under the mode's own")
+    for _ in range(MAX_DOUBLINGS):
+        if g(hi)[0] < 0:
+            break
+        hi *= 2
+    else:
+        raise InputError(f"{what}: the mounts stiffen too fast with frequency for the mode to settle "
+                         f"(still above {hi / (2 * np.pi):.3g} Hz)")
+    if lo == hi:
+        lo = hi / 2
+        while g(lo)[0] < 0:
+            lo /= 2
+    w = brentq(lambda x: g(x)[0], lo, hi, xtol=1e-300, rtol=FREQUENCY_RTOL, maxiter=500)
+    return w, g(w)[1]
 
 
 def _undamped_mounted(sys: LinearSystem):
-    """Undamped modes with each mount at Re K* of the mode's own frequency (module docstring)."""
+    """Undamped modes with each mount at Re K* of the mode's own frequency (module docstring): the
+    k-th is the frequency at which the k-th lowest eigenfrequency of (Re K*(w), M) equals w (the
+    eigenfrequencies in ascending order are continuous in w: no mode tracking to jump)."""
     from scipy.linalg import eigh
 
-    f0, shapes0 = _undamped(sys)                      # the static stiffness: the starting point
+    f0, _ = _undamped(sys)                            # the static stiffness: the bracket's start
     freqs, shapes = np.empty(sys.n), np.empty((sys.n, sys.n))
     for k in range(sys.n):
-        ref = shapes0[k]
-
-        def step(w, ref=ref):
+        def g(w, k=k):
             Kw, _ = sys.stiffness_at(w)
             w2, phi = eigh(Kw, sys.M)
-            j = int(np.argmax(mac(ref[:, None], phi)[0]))
-            return float(np.sqrt(max(w2[j], 0.0))), phi[:, j]
+            return float(np.sqrt(max(w2[k], 0.0))) - w, phi[:, k]
 
-        w, phi = _fixed_point(step, max(2 * np.pi * f0[k], 1e-6), f"undamped mode {k + 1}")
+        w, phi = _crossing(g, max(2 * np.pi * f0[k], 1e-6), f"undamped mode {k + 1}")
         freqs[k], shapes[k] = w / (2 * np.pi), normalise_shape(phi)
     order = np.argsort(freqs, kind="stable")
     return freqs[order], shapes[order]
@@ -350,18 +358,14 @@ def _damped_state_form(sys: LinearSystem, shapes):
 
 def _damped_equivalent(sys: LinearSystem, shapes, f_u):
     """Damped modes of mounts without a state form: each that of the system with every mount
-    axis at K* of its own damped frequency (module docstring)."""
+    axis at K* of the mode's undamped frequency (module docstring)."""
     n = sys.n
     out_lam = np.empty(n, complex)
     zeta, fd, quality = np.empty(n), np.empty(n), np.empty(n)
     for r in range(n):
-        def step(w, r=r):
-            Kw, Cw = sys.stiffness_at(w)
-            eq = LinearSystem(sys.M, Cw, Kw, sys.Khat, sys.Chat, sys.dofs, sys.wheelbase, sys.dof_units,
-                              sys.dof_descriptions, sys.name)
-            lam, f, z, q = _damped(eq, shapes)
-            w_new = lam[r].imag if f[r] > 0 else abs(lam[r])
-            return float(w_new), (lam[r], f[r], z[r], q[r])
-
-        _, (out_lam[r], fd[r], zeta[r], quality[r]) = _fixed_point(step, 2 * np.pi * f_u[r], f"damped mode {r + 1}")
+        Kw, Cw = sys.stiffness_at(2 * np.pi * f_u[r])
+        eq = LinearSystem(sys.M, Cw, Kw, sys.Khat, sys.Chat, sys.dofs, sys.wheelbase, sys.dof_units,
+                          sys.dof_descriptions, sys.name)
+        lam, f, z, q = _damped(eq, shapes)
+        out_lam[r], fd[r], zeta[r], quality[r] = lam[r], f[r], z[r], q[r]
     return out_lam, fd, zeta, quality
