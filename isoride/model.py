@@ -54,9 +54,8 @@ class Model:
         check_restrained(self)
         if top.mounts:                # each mount's values and tables: a ConfigError where they leave no mount
             from .analysis.mounts import axis_model
-            from .core.mounts import axis_mounts
 
-            for m in axis_mounts(config):
+            for m in self.mount_definitions:
                 if m.model == "table":
                     try:
                         axis_model(m, m.values["k"])
@@ -208,6 +207,19 @@ class Model:
         return LinearSystem(*mats, dofs=self.dofs, wheelbase=float(p[self.parameter_names.index("p")]),
                             dof_units=self.dof_units, dof_descriptions=self.dof_descriptions, name=self.name,
                             mounts=self.mount_axes(p))
+
+    @functools.cached_property
+    def mount_definitions(self) -> tuple:
+        """The config's frequency-dependent isolator axes as it states them
+        (:func:`isoride.core.mounts.axis_mounts`), read once; none for Kelvin-Voigt mounts.
+
+        Raises
+        ------
+        ConfigError
+            Where a mount's values leave no mount (a hydraulic one's rubber path k_r <= 0)."""
+        from .core.mounts import axis_mounts
+
+        return axis_mounts(self.config)
 
     def mount_axes(self, params=None) -> tuple:
         """The frequency-dependent isolator axes at one parameter vector, as

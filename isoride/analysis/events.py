@@ -665,14 +665,10 @@ class Plant:
 
     def mount_forces(self, x) -> np.ndarray:
         """(..., r) each mount's force beyond the k e + c e' its axis holds in K and C, from the
-        states x (..., ns): (d0 - k) e + (d1 - c) e' + c^T z."""
-        n, at, out = self.n, 2 * self.n, []
-        for m in self.mounts:
-            form, size = m.state_form, m.state_form.b.size
-            e, ed = x[..., :n] @ m.a, x[..., n:2 * n] @ m.a
-            out.append((form.d0 - m.k) * e + (form.d1 - m.c) * ed + x[..., at:at + size] @ form.c)
-            at += size
-        return np.stack(out, axis=-1) if out else np.zeros(x.shape[:-1] + (0,))
+        states x (..., ns) (:func:`isoride.kernels.system.mount_force_map`)."""
+        from ..kernels.system import mount_force_map
+
+        return x @ mount_force_map(self.n, self.mounts).T
 
 
 class _Mode:
@@ -1519,17 +1515,11 @@ def _event(model, lc, p, spec, duration=None, dt=None, energy=True) -> EventResu
 def _with_state_forms(setup, band_hz):
     """The setup with each mount without a state form replaced by its Maxwell approximation over
     ``band_hz`` (as :func:`isoride.analysis.timeresp.time_response` does)."""
-    from .mounts import maxwell_approximation
+    from .mounts import with_state_forms
 
-    axes, notes = [], []
-    for m in setup.plant.mounts:
-        if m.state_form is None:
-            fit = maxwell_approximation(m.law, band_hz)
-            m = dataclasses.replace(m, law=fit.mount)
-            notes.append((m.name, fit))
-        axes.append(m)
-    return dataclasses.replace(setup, plant=dataclasses.replace(setup.plant, mounts=tuple(axes)),
-                               mount_approximations=tuple(notes))
+    axes, notes = with_state_forms(setup.plant.mounts, band_hz)
+    return dataclasses.replace(setup, plant=dataclasses.replace(setup.plant, mounts=axes),
+                               mount_approximations=notes)
 
 
 def _result(model, setup, lc, traj, dt) -> EventResult:

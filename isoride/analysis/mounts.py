@@ -51,7 +51,7 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.units import parse_quantity
 
-__all__ = ["Mount", "StateForm", "read_mount_csv", "unused_parameters", "MaxwellApproximation", "maxwell_approximation", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
+__all__ = ["Mount", "StateForm", "read_mount_csv", "unused_parameters", "with_state_forms", "MaxwellApproximation", "maxwell_approximation", "kelvin_voigt", "maxwell", "fractional", "table", "hydraulic", "loss_angle",
            "HYDRAULIC_UNITS", "MODELS"]
 
 MODELS = ("kelvin-voigt", "maxwell", "fractional", "hydraulic", "table")
@@ -367,6 +367,22 @@ def maxwell_approximation(mount: Mount, band_hz, per_decade=BRANCHES_PER_DECADE)
                                 float(np.degrees(np.max(np.abs(np.angle(Kf) - np.angle(K))))))
 
 
+def with_state_forms(axes, band_hz) -> tuple:
+    """(axes, notes): the mount axes (:class:`isoride.kernels.system.MountAxis`) with each one that
+    has no state form (fractional, table) given its :func:`maxwell_approximation` over ``band_hz``,
+    and ((axis name, approximation), ...) of those."""
+    import dataclasses
+
+    out, notes = [], []
+    for m in axes:
+        if m.state_form is None:
+            fit = maxwell_approximation(m.law, band_hz)
+            m = dataclasses.replace(m, law=fit.mount)
+            notes.append((m.name, fit))
+        out.append(m)
+    return tuple(out), tuple(notes)
+
+
 # --- mounts in a model's frequency responses ----------------------------------------------------
 
 def axis_model(axis, k) -> Mount:
@@ -430,10 +446,9 @@ def unused_parameters(model) -> dict:
 
 
 def frequency_dependent_axes(model) -> tuple:
-    """The model's frequency-dependent isolator axes (:func:`isoride.core.mounts.axis_mounts`)."""
-    from ..core.mounts import axis_mounts
-
-    return axis_mounts(model.config)
+    """The model's frequency-dependent isolator axes (:func:`isoride.core.mounts.axis_mounts`, read
+    once per model: ``Model.mount_definitions``)."""
+    return model.mount_definitions
 
 
 def refuse_mounts(model, what: str, instead: str = 'route="solve" of transfer, engine_response or frf') -> None:

@@ -220,16 +220,9 @@ def _with_state_forms(sys, band_hz):
     ``band_hz``, and ((axis name, approximation), ...)."""
     import dataclasses
 
-    from .mounts import maxwell_approximation
+    from .mounts import with_state_forms
 
     if sys.has_state_form:
         return sys, ()
-    axes, notes = [], []
-    for m in sys.mounts:
-        if m.state_form is None:
-            fit = maxwell_approximation(m.law, band_hz)
-            m = dataclasses.replace(m, law=fit.mount)
-            notes.append((m.name, fit))
-        axes.append(m)
-    return dataclasses.replace(sys, mounts=tuple(axes)), tuple(notes)
-
+    axes, notes = with_state_forms(sys.mounts, band_hz)
+    return dataclasses.replace(sys, mounts=axes), notes

@@ -183,7 +183,7 @@ def _with_mount_states(M, C, K, Bq, Cq, Cv, Ca, axes, Dd):
     axis' force moves (its column of Dd) takes the mount's force in place of k e + c e'.
 
     Returns (A, B, C, names of the states z)."""
-    from ..kernels.system import LinearSystem
+    from ..kernels.system import LinearSystem, mount_force_map
 
     n = M.shape[0]
     zero = np.zeros((n, 2))
@@ -193,14 +193,7 @@ def _with_mount_states(M, C, K, Bq, Cq, Cv, Ca, axes, Dd):
     B = np.zeros((ns, Bq.shape[1]))
     B[n:2 * n] = Bq
     Cs = np.hstack([Cq, Cv, np.zeros((Cq.shape[0], ns - 2 * n))]) + Ca @ A[n:2 * n]
-    at = 2 * n
-    for j, m in enumerate(axes):
-        form, size = m.state_form, m.state_form.b.size
-        force = np.zeros(ns)                          # the force beyond k e + c e' in terms of x
-        force[:n], force[n:2 * n] = (form.d0 - m.k) * m.a, (form.d1 - m.c) * m.a
-        force[at:at + size] = form.c
-        Cs += np.outer(Dd[:, j], force)
-        at += size
+    Cs += Dd @ mount_force_map(n, axes)               # the mounts' forces beyond k e + c e'
     return A, B, Cs, tuple(name for name, _ in sys.internal_states)
 
 

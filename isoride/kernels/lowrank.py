@@ -387,16 +387,12 @@ class LowRankResponse:
             with np.errstate(divide="ignore", invalid="ignore"):
                 inv_d = 1.0 / np.where(D == 0, TINY, D)                           # an axis left alone: c = 0
             cvec, ok = _capacitance_solve(inv_d, self._S, self._g0)
-            if not ok.all():                                                      # pivoted LU there
-                bad = np.nonzero(~ok)
-                Db = D[(slice(None), *bad)].T                                     # (k, r)
-                Sb = np.moveaxis(self._S[..., bad[1]], -1, 0)                      # (k, r, r)
-                gb = np.moveaxis(self._g0[..., bad[1]], -1, 0)                     # (k, r, c)
-                cap = np.eye(r) + Db[:, :, None] * Sb
-                cvec[(slice(None), slice(None), *bad)] = np.moveaxis(np.linalg.solve(cap, -Db[:, :, None] * gb),
-                                                                     0, -1)
+            bad = np.nonzero(~ok)
+            cvec[(slice(None), slice(None), *bad)] = 0.0                          # solved below, pivoted
             for j in range(r):
                 Y += self._H[:, j][:, None, None, :] * cvec[j][None]
+            if bad[0].size:
+                Y[(slice(None), slice(None), *bad)] = np.moveaxis(self._pivoted(dk, dc, bad), 0, -1)
         if weights is None:
             return Y
         return np.einsum("mcsn,mcn->s", Y.real ** 2 + Y.imag ** 2, weights)

@@ -18,7 +18,7 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.mechanism import standard_mechanism
 
-__all__ = ["LinearSystem", "MountAxis", "mount_state_matrix", "default_dof_units", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
+__all__ = ["LinearSystem", "MountAxis", "mount_state_matrix", "mount_force_map", "default_dof_units", "as_system", "frequency_grid", "default_grid", "check_speed", "check_frequencies",
            "DEFAULT_BAND_HZ", "DEFAULT_POINTS", "MAX_SPEED", "MIN_SPEED", "MAX_POINTS", "MAX_FREQUENCY_HZ",
            "transmissibility", "wheelbase_delay", "wheelbase_filter", "integrate_rms"]
 
@@ -166,6 +166,20 @@ def mount_state_matrix(Minv, K, C, mounts) -> np.ndarray:
         A[z, z] = form.A
         at += form.b.size
     return A
+
+
+def mount_force_map(n, mounts) -> np.ndarray:
+    """F (r, 2 n + n_z) with F x each mount's force beyond the k e + c e' its axis holds in K and C,
+    x = [q, qd, z]: (d0 - k) e + (d1 - c) e' + c^T z (each :class:`MountAxis` with a state form)."""
+    nz = sum(m.state_form.b.size for m in mounts)
+    F = np.zeros((len(mounts), 2 * n + nz))
+    at = 2 * n
+    for j, m in enumerate(mounts):
+        form, size = m.state_form, m.state_form.b.size
+        F[j, :n], F[j, n:2 * n] = (form.d0 - m.k) * m.a, (form.d1 - m.c) * m.a
+        F[j, at:at + size] = form.c
+        at += size
+    return F
 
 
 def as_system(obj, params=None) -> LinearSystem:
