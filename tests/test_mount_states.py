@@ -137,7 +137,7 @@ def test_time_response_settles_to_the_frequency_response(tmp_path):
     road = Sinusoid(0.005, 2.5, 20.0)                # 8 Hz
     w = 2 * np.pi * road.frequency_hz
     slowest = min(-lam.real for lam in model.modal().eigenvalues)
-    h = 2.5e-5
+    h = 1.25e-5
     t = np.arange(0.0, 20 / slowest + 1.0, h)        # the start's transient decays below e^-20
     r = model.time_response(t, road)
     assert r.internal.shape == (t.size, 4) and len(r.internal_states) == 4
@@ -145,9 +145,9 @@ def test_time_response_settles_to_the_frequency_response(tmp_path):
     last = t > t[-1] - 1.0
     steady = np.imag(road.amplitude * H[None, :] * np.exp(1j * w * t[last])[:, None])
     err = np.abs(r.displacement[last] - steady).max(0) / np.abs(steady).max(0)
-    # the road is sampled linearly between steps: its error is at most (w h)^2 / 8 = 2e-7 of the
-    # amplitude; with the response's gain of order one at and above the drive, 1e-6 leaves margin
-    assert (w * h) ** 2 / 8 < 2.1e-7
+    # the road is sampled linearly between steps: its error is at most (w h)^2 / 8 = 5e-8 of the
+    # amplitude; with the response's gain of order one at and above the drive, 1e-6 leaves 20x
+    assert (w * h) ** 2 / 8 < 5.2e-8
     assert np.all(err < 1e-6), err
 
 
@@ -179,7 +179,7 @@ def test_fractional_time_response_is_its_maxwell_approximation(tmp_path):
     steady state equals the frequency response of a model with those Maxwell mounts."""
     model = _with_mount(tmp_path, FRACTIONAL)
     road = Sinusoid(0.005, 2.5, 20.0)
-    h = 2.5e-5
+    h = 1.25e-5
     slowest = min(-lam.real for lam in model.modal().eigenvalues)
     t = np.arange(0.0, 20 / slowest + 1.0, h)
     r = model.time_response(t, road)

@@ -217,11 +217,13 @@ def hydraulic(k_r, c_r, A_p, C1, C2, I_i, R_i) -> Mount:
     return Mount("hydraulic", v, dict(HYDRAULIC_UNITS), K, form)
 
 
-def table(f, magnitude, loss_angle, extrapolate=False) -> Mount:
+def table(f, magnitude, loss_angle, extrapolate=False, where="the mount table",
+          allow="extrapolate=True holds its end values") -> Mount:
     """Measured |K*| (N/m) and delta (rad) at ``f`` (Hz), interpolated linearly in log f.
 
-    Outside the measured band the table is refused (an InputError naming the band) unless
-    ``extrapolate``, which holds the end values; ``static`` is then the lowest point's K'.
+    Outside the measured band the table is refused (an InputError naming ``where`` and the band,
+    and saying ``allow``) unless ``extrapolate``, which holds the end values; ``static`` is then
+    the lowest point's K'.
     """
     f, mag, delta = (np.asarray(x, dtype=float).ravel() for x in (f, magnitude, loss_angle))
     if not (f.size == mag.size == delta.size) or f.size < 2:
@@ -240,8 +242,8 @@ def table(f, magnitude, loss_angle, extrapolate=False) -> Mount:
     def K(w):
         fq = np.asarray(w) / (2 * np.pi)
         if not extrapolate and np.any((fq < lo * (1 - 1e-12)) | (fq > hi * (1 + 1e-12))):
-            raise InputError(f"the mount table covers {lo:g} to {hi:g} Hz only; asked for "
-                             f"{np.min(fq):g} to {np.max(fq):g} Hz (extrapolate=True holds its end values)")
+            raise InputError(f"{where} covers {lo:g} to {hi:g} Hz only; asked for "
+                             f"{np.min(fq):g} to {np.max(fq):g} Hz ({allow})")
         x = np.log(np.clip(fq, lo, hi))
         return np.exp(np.interp(x, logf, logm)) * np.exp(1j * np.interp(x, logf, delta))
     return Mount("table", {"f_min": lo, "f_max": hi, "points": float(f.size)},
@@ -400,14 +402,15 @@ def axis_model(axis, k) -> Mount:
                              f"hydraulic mount's rubber path k_r = {k_r:g} N/m, not positive")
         return hydraulic(k_r, v["c_r"], v["A_p"], v["C1"], v["C2"], v["I_i"], v["R_i"])
     if axis.model == "table":                 # measured: the axis' k is its static stiffness, for statics
-        return _table_file(v["file"], bool(v.get("extrapolate", False)))
+        return _table_file(v["file"], bool(v.get("extrapolate", False)), axis.key)
     raise InputError(f"isolator {axis.name!r}, axis {axis.axis}: no frequency-dependent model {axis.model!r}")
 
 
 @lru_cache(maxsize=32)
-def _table_file(path, extrapolate) -> Mount:
-    """The table mount of a CSV file (read once per path)."""
-    return table(*read_mount_csv(path), extrapolate=extrapolate)
+def _table_file(path, extrapolate, key) -> Mount:
+    """The table mount of a CSV file (read once per path) as config key ``key`` names it."""
+    return table(*read_mount_csv(path), extrapolate=extrapolate, where=f"{key} ({path})",
+                 allow=f"extrapolate = true in {key} holds its end values")
 
 
 def axis_stiffness(axis, k, f_hz) -> np.ndarray:
