@@ -345,7 +345,7 @@ def test_excursion_is_the_largest_mount_deflection_over_the_cases(snubbed_path, 
     front = next(e for e in kerb.envelope if e.name == "front")
     p = snubbed.parameter_vector()
     value = q.values(snubbed, p[None])
-    assert value[0] == pytest.approx(max(abs(front.minimum[1]), front.maximum[1]), rel=1e-12)
+    assert value[0] == pytest.approx(max(abs(front.minimum[1]), front.maximum[1]), rel=1e-9)   # C or Python route
     bad = tmp_path / "bad.toml"
     bad.write_text('[study]\nname = "x"\n[variables]\niso1_ky = ["0.5x", "2x"]\n'
                    '[[objectives]]\nquantity = "excursion"\ncases = ["curb"]\n')
@@ -405,7 +405,8 @@ def test_a_profile_from_a_csv_file_with_units(tmp_path, capsys, model):
 
 def test_snubber_force_quantity_is_the_events_peak_over_cases_and_mounts(tmp_path):
     """``snubber_force`` over a batch equals the largest peak snubber force of each set's own
-    events, as model.event reports them, over every mount or over the one named."""
+    events, as model.event reports them, over every mount or over the one named (the batch runs
+    on the C integrator where one is built: 1e-9, the bound of tests/test_events_c.py)."""
     from isoride.studies.objectives import read_quantity
 
     model = isoride.load("kaul2019")
@@ -417,8 +418,8 @@ def test_snubber_force_quantity_is_the_events_peak_over_cases_and_mounts(tmp_pat
     got = q.values(model, np.stack([p0, stiff]))
     for b, p in enumerate((p0, stiff)):
         want = max(max(model.event(c, params=p).peak_forces["snubbers"].values()) for c in ("kerb", "hole"))
-        assert got[b] == want
+        assert got[b] == pytest.approx(want, rel=1e-9)
     assert got[0] > 0.0
     rear = read_quantity("s.toml", "c", {"quantity": "snubber_force", "cases": ["kerb"], "mount": "rear"}, model)
-    assert rear.values(model, p0[None])[0] == max(v for k, v in model.event("kerb").peak_forces["snubbers"].items()
-                                                   if k.startswith("rear "))
+    assert rear.values(model, p0[None])[0] == pytest.approx(
+        max(v for k, v in model.event("kerb").peak_forces["snubbers"].items() if k.startswith("rear ")), rel=1e-9)

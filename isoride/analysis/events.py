@@ -40,7 +40,7 @@ from ..core.mechanism import FRAME
 __all__ = ["LoadCase", "Bump", "Pothole", "RoadProfile", "Launch", "Reversal", "RunDown", "RunUp", "Combined",
            "load_case", "case_from_fields", "Contact", "Plant", "Trajectory", "integrate", "EventResult",
            "MountEnvelope", "ContactEvent", "event", "SETTLE", "DEFAULT_START", "MAX_EVENTS", "excursions",
-           "snubber_forces"]
+           "snubber_forces", "case_peaks", "CasePeaks", "ENGINES", "batch_peaks"]
 
 SETTLE = 1.0               # s after the last change of the inputs, by default
 DEFAULT_START = 0.1        # s of rest before a load case begins, by default
@@ -765,8 +765,8 @@ def _fit(signals, t0, h):
     u, ud = signals(times.ravel())
     S, m = t0.size, u.shape[-1]
     scale = (_FACT[None, :] / h[:, None] ** np.arange(4)[None, :])[..., None]          # (S, 4, 1)
-    U = np.einsum("jk,skm->sjm", _FIT, u.reshape(S, 4, m)) * scale
-    UD = np.einsum("jk,skm->sjm", _FIT, ud.reshape(S, 4, m)) * scale
+    U = np.matmul(_FIT, u.reshape(S, 4, m)) * scale
+    UD = np.matmul(_FIT, ud.reshape(S, 4, m)) * scale
     return U, UD
 
 
@@ -1484,7 +1484,20 @@ def event(model, case, params=None, duration=None, dt=None, contacts=None) -> Ev
     return _event(model, lc, p, spec, duration, dt)
 
 
-def _event(model, lc, p, spec, duration=None, dt=None, energy=True) -> EventResult:
+@dataclass(frozen=True)
+class _Run:
+    """One parameter set's load case, ready to integrate: its setup, the sample times (uniform
+    steps of dt, and the inputs' kinks), the inputs and the start."""
+
+    setup: _Setup
+    times: np.ndarray
+    dt: float
+    signals: object          # t -> (u, u')
+    x0: np.ndarray
+    state0: tuple
+
+
+def _prepared(model, lc, p, spec, duration=None, dt=None) -> _Run:
     if not model.topology.isolated:                   # the rigid-mount twin: no mounts to snub
         spec = dataclasses.replace(spec, snubbers=())
     setup = _setup(model, p, spec)
@@ -1508,8 +1521,13 @@ def _event(model, lc, p, spec, duration=None, dt=None, energy=True) -> EventResu
     check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
     times = _times(duration, steps, lc.breakpoints(ctx))
     x0, state0 = _initial(plant, lc, ctx)
-    traj = integrate(plant, lambda t: lc.signals(t, ctx), times, x0, state0, energy=energy)
-    return _result(model, setup, lc, traj, dt)
+    return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0)
+
+
+def _event(model, lc, p, spec, duration=None, dt=None, energy=True) -> EventResult:
+    run = _prepared(model, lc, p, spec, duration, dt)
+    traj = integrate(run.setup.plant, run.signals, run.times, run.x0, run.state0, energy=energy)
+    return _result(model, run.setup, lc, traj, run.dt)
 
 
 def _with_state_forms(setup, band_hz):
@@ -1635,44 +1653,201 @@ def _result(model, setup, lc, traj, dt) -> EventResult:
                        tuple(c.name for c in plant.contacts), setup.mount_approximations)
 
 
-def snubber_forces(model, cases, P, mount="all") -> np.ndarray:
+# --- many parameter sets at once ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CasePeaks:
+    """One parameter set's peaks over a load case: each isolator's deflection (its own axes) at
+    its least and largest (n_iso, 2) and largest in any direction (n_iso,), and each snubber's
+    largest force by its label ("<isolator> <axis><side>")."""
+
+    isolators: tuple         # (index, name)
+    least: np.ndarray
+    largest_xy: np.ndarray
+    largest: np.ndarray
+    snubbers: dict
+
+
+def _peaks_python(model, lc, P, spec) -> list:
+    out = []
+    for p in P:
+        r = _event(model, lc, p, spec, energy=False)
+        out.append(CasePeaks(tuple((e.index, e.name) for e in r.envelope),
+                              np.array([e.minimum for e in r.envelope]).reshape(-1, 2),
+                              np.array([e.maximum for e in r.envelope]).reshape(-1, 2),
+                              np.array([e.largest for e in r.envelope]), dict(r.peak_forces.get("snubbers", {}))))
+    return out
+
+
+def _tracked_rows(setup):
+    """The isolators' deflections (their own axes) as rows on the state and the inputs:
+    (Tx (R, ns), Tu, Tud (R, m)) in the order iso1 x, iso1 y, iso2 x ..., or None where a row
+    reads the accelerations."""
+    from ..kernels.system import mount_force_map
+
+    plant, n = setup.plant, setup.plant.n
+    Cq, Cv, Ca, Du, Dud = setup.maps
+    names = [sig.name for sig in setup.outputs]
+    rows = [names.index(f"iso{i}_d{axis}") for i, _, _ in setup.isolators for axis in "xy"]
+    if np.any(Ca[rows]):
+        return None
+    Tx = np.zeros((len(rows), plant.ns))
+    Tx[:, :n], Tx[:, n:2 * n] = Cq[rows], Cv[rows]
+    if plant.mounts:
+        Tx += setup.mount_columns[rows] @ mount_force_map(n, plant.mounts)
+    return Tx, Du[rows], Dud[rows]
+
+
+def _grid_inputs(signals, times):
+    """The sample grid's steps as :func:`integrate` takes them: (nominal step, U, UD (N, 4, m)
+    the inputs' cubic coefficients per step, us, uds (N + 1, m) the inputs at the samples)."""
+    h = np.diff(times)
+    nominal = float(np.median(h))
+    h = np.where(np.abs(h - nominal) <= 1e-9 * nominal, nominal, h)
+    U, UD = _fit(signals, times[:-1], h)
+    us, uds = signals(times)
+    return nominal, U, UD, us, uds
+
+
+def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1):
+    """Integrate many plants (one size of state, the same contacts by kind) at once in C:
+    ``signals``, ``times``, ``x0``, ``state0`` as :func:`integrate` takes them, one per plant;
+    ``tracked`` per plant (Tx (R, ns), Tu, Tud (R, m)): the outputs y = Tx x + Tu u + Tud u'
+    whose least and largest values (and the largest magnitude of each of ``pairs`` (P, 2) of
+    them) are wanted. Returns :class:`isoride.kernels.eventkernel.EventPeaks`."""
+    from ..kernels.eventkernel import EventArrays, c_events
+
+    B, first = len(plants), plants[0]
+    ns, n, m, k = first.ns, first.n, first.Bk.shape[1], len(first.contacts)
+    N = max(np.size(t) for t in times) - 1
+    smax = max([c.segments for c in first.contacts] or [1])
+    arrays = EventArrays(
+        A0=np.empty((B, ns, ns)), Minv=np.empty((B, n, n)), Bk=np.empty((B, n, m)), Bc=np.empty((B, n, m)),
+        a=np.zeros((B, k, n)), b=np.zeros((B, k, m)), sign=np.zeros((B, k)), offset=np.zeros((B, k)),
+        damping=np.zeros((B, k)), pens=np.full((B, k, smax + 1), np.nan), forces=np.full((B, k, smax + 1), np.nan),
+        segments=np.zeros((B, k), int), baseline=np.array([c.baseline for c in first.contacts], int),
+        steps=np.array([np.size(t) - 1 for t in times]), nominal=np.empty(B), times=np.zeros((B, N + 1)),
+        U=np.zeros((B, N, 4, m)), UD=np.zeros((B, N, 4, m)), us=np.zeros((B, N + 1, m)),
+        uds=np.zeros((B, N + 1, m)), x0=np.empty((B, ns)), state0=np.empty((B, k), int),
+        Tx=np.array([t[0] for t in tracked]), Tu=np.array([t[1] for t in tracked]),
+        Tud=np.array([t[2] for t in tracked]), pairs=np.asarray(pairs, int).reshape(-1, 2))
+    for j, plant in enumerate(plants):
+        if plant.ns != ns or len(plant.contacts) != k:
+            raise InputError("batch_peaks takes plants of one state size and one number of contacts")
+        rest = _Mode(plant, tuple(0 if c.baseline else -1 for c in plant.contacts))     # no contact changes
+        arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
+        for ci, c in enumerate(plant.contacts):
+            arrays.a[j, ci], arrays.b[j, ci] = c.a, c.b
+            arrays.sign[j, ci], arrays.offset[j, ci], arrays.damping[j, ci] = c.sign, c.offset, c.damping
+            arrays.pens[j, ci, :c.pens.size], arrays.forces[j, ci, :c.forces.size] = c.pens, c.forces
+            arrays.segments[j, ci] = c.segments
+        t = np.asarray(times[j], float)
+        steps = t.size - 1                                # the rest of the rows is padding
+        arrays.times[j, :steps + 1] = t
+        arrays.nominal[j], arrays.U[j, :steps], arrays.UD[j, :steps], arrays.us[j, :steps + 1], \
+            arrays.uds[j, :steps + 1] = _grid_inputs(signals[j], t)
+        arrays.x0[j] = np.zeros(ns) if x0[j] is None else x0[j]
+        if state0[j] is None:
+            u, ud = signals[j](t[:1])
+            x = arrays.x0[j]
+            state0_j = _states_at(plant, x[:n], x[n:2 * n], u[0], ud[0])
+        else:
+            state0_j = state0[j]
+        arrays.state0[j] = state0_j
+    return c_events(arrays, threads=threads, max_events=MAX_EVENTS)
+
+
+def _peaks_c(model, lc, P, spec, threads) -> list:
+    runs = [_prepared(model, lc, p, spec) for p in P]
+    tracked = [_tracked_rows(run.setup) for run in runs]
+    if any(t is None for t in tracked):
+        return _peaks_python(model, lc, P, spec)
+    out = [None] * len(runs)
+    groups = {}
+    for b, run in enumerate(runs):       # sets of one size run together (a fitted mount's states may differ)
+        plant = run.setup.plant
+        groups.setdefault((plant.ns, len(plant.contacts)), []).append(b)
+    for members in groups.values():
+        pairs = np.arange(2 * len(runs[members[0]].setup.isolators)).reshape(-1, 2)     # (x, y) of each isolator
+        peaks = batch_peaks([runs[b].setup.plant for b in members], [runs[b].signals for b in members],
+                            [runs[b].times for b in members], [runs[b].x0 for b in members],
+                            [runs[b].state0 for b in members], [tracked[b] for b in members], pairs, threads)
+        for j, bidx in enumerate(members):
+            setup = runs[bidx].setup
+            snubbers = {}
+            for ci, el in enumerate(setup.elements):
+                if el[0] == "snubber":
+                    snubbers[setup.plant.contacts[ci].name.split(" ", 1)[-1]] = float(peaks.force_max[j, ci])
+            out[bidx] = CasePeaks(tuple((i, name) for i, name, _ in setup.isolators),
+                                  peaks.ymin[j].reshape(-1, 2), peaks.ymax[j].reshape(-1, 2), peaks.pair_max[j],
+                                  snubbers)
+    return out
+
+
+ENGINES = ("auto", "c", "python")
+
+
+def case_peaks(model, case, P, engine="auto", threads=None) -> list:
+    """Each parameter set's peaks over one load case (a :class:`CasePeaks` per row of ``P``).
+
+    ``engine``: "c" the batched C integrator (csrc/isoride_events.c, the sets split over
+    ``threads``), "python" :func:`integrate` set by set, "auto" C where a compiler builds it.
+    Both integrate the same piecewise-linear system exactly between changes of contact state;
+    where a change falls inside a step, Python fits the inputs' cubic again over the rest of the
+    step, C restricts the step's cubic to it (the two differ by the cubic's interpolation error).
+    """
+    from ..kernels.threads import resolve_threads
+
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    lc = load_case(model, case)
+    P = np.atleast_2d(model.check_params(P))
+    spec = contacts_of(model.config)
+    if engine == "python":
+        return _peaks_python(model, lc, P, spec)
+    from ..kernels.eventkernel import events_library
+
+    if events_library() is None:
+        if engine == "c":
+            raise InputError("engine='c': the load cases' C integrator could not be built (no C compiler?)")
+        return _peaks_python(model, lc, P, spec)
+    return _peaks_c(model, lc, P, spec, resolve_threads(threads))
+
+
+def snubber_forces(model, cases, P, mount="all", engine="auto", threads=None) -> np.ndarray:
     """The largest snubber force (N) of ``mount`` (an isolator's name or ``iso<i>``, or "all"),
     any axis and side, over the load ``cases`` (as for :func:`excursions`), for each
-    parameter set of ``P`` (B, P): (B,)."""
+    parameter set of ``P`` (B, P): (B,). ``engine``, ``threads``: as :func:`case_peaks`."""
     P = np.atleast_2d(model.check_params(P))
-    lcs = [load_case(model, c) for c in cases]
-    spec = contacts_of(model.config)
+    lcs = [load_case(model, c) for c in cases]           # every case checked before any work
     names = {f"iso{i + 1}": n for i, n in enumerate(model.config.isolator_names)}
     wanted = names.get(mount, mount)
     out = np.zeros(P.shape[0])
-    for b, p in enumerate(P):
-        for lc in lcs:
-            r = _event(model, lc, p, spec, energy=False)
-            for label, force in r.peak_forces.get("snubbers", {}).items():
+    for case in lcs:
+        for b, peaks in enumerate(case_peaks(model, case, P, engine, threads)):
+            for label, force in peaks.snubbers.items():
                 if wanted in ("all", label.rsplit(" ", 1)[0]):
                     out[b] = max(out[b], force)
     return out
 
 
-def excursions(model, cases, P, mount="all", axis="any") -> np.ndarray:
+def excursions(model, cases, P, mount="all", axis="any", engine="auto", threads=None) -> np.ndarray:
     """The largest deflection (m) of ``mount`` (an isolator's name or ``iso<i>``, or "all") along
     ``axis`` ("x", "y": the largest size either way; "any": in any direction) over the load
     ``cases`` (names of the config's [load_cases] or load cases), for each parameter set of
-    ``P`` (B, P): (B,)."""
+    ``P`` (B, P): (B,). ``engine``, ``threads``: as :func:`case_peaks`."""
     P = np.atleast_2d(model.check_params(P))
-    lcs = [load_case(model, c) for c in cases]
-    spec = contacts_of(model.config)
+    lcs = [load_case(model, c) for c in cases]           # every case checked before any work
     out = np.zeros(P.shape[0])
-    for b, p in enumerate(P):
-        for lc in lcs:
-            r = _event(model, lc, p, spec, energy=False)
-            for e in r.envelope:
-                if mount not in ("all", e.name, f"iso{e.index}"):
+    for case in lcs:
+        for b, peaks in enumerate(case_peaks(model, case, P, engine, threads)):
+            for j, (index, name) in enumerate(peaks.isolators):
+                if mount not in ("all", name, f"iso{index}"):
                     continue
                 if axis == "any":
-                    value = e.largest
+                    value = peaks.largest[j]
                 else:
                     k = "xy".index(axis)
-                    value = max(abs(e.minimum[k]), abs(e.maximum[k]))
+                    value = max(abs(peaks.least[j, k]), abs(peaks.largest_xy[j, k]))
                 out[b] = max(out[b], value)
     return out

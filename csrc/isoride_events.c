@@ -1,0 +1,640 @@
+/* Load cases in time for a batch of parameter sets: the linear model with its contacts
+ * (snubbers, bump stops, tyre lift-off), integrated as isoride.analysis.events.integrate does,
+ * one set per thread.
+ *
+ * Between changes of contact state the system x' = A x + Bm f(t) is linear; each step of the
+ * sample grid is integrated exactly by the matrix exponential of an augmented system, the
+ * generalised force f a cubic over the step, f = sum_j F_j t^j / j! with
+ * F_j = Bk U_j + Bc UD_j (+ f0 for j = 0): U, UD are the inputs' cubic coefficients per grid
+ * step (fitted by the caller from the load case's signals at four interior Chebyshev points).
+ * A uniform step uses Phi = e^{A h} and G_j from one Van Loan exponential per contact state;
+ * a step of any other length (a breakpoint's, or the rest of a step after a change of state)
+ * one exponential of the (ns + 4) system carrying its forcing. The rest of a step after a change
+ * is integrated under the step's own cubic, restricted to it.
+ *
+ * A contact on the deflection d = a q + b u has penetration pen = sign (d - offset) and force
+ * spring(pen) + damping pen' in contact (a piecewise-linear spring from (0, 0)). Its state is the
+ * spring's segment, or -1 out of contact. Each step's end is checked for an event function
+ * turning positive (contact on: min(pen, force) > 0; off: the opposite; the next or previous
+ * segment), a contact grazed within a step from the penetration's cubic Hermite; the change is
+ * located by Brent's method on the exact solution within the step, and integration restarts there.
+ *
+ * Per set it returns the least and largest values of R tracked outputs (rows on x, u, u'), the
+ * largest magnitude of P pairs of them, each contact's largest force, over every sample: the
+ * grid's and each change of state's (its right limit).
+ *
+ * Layouts: C order, the set first. Status per set: 0 done, 1 more than max_events changes (the
+ * contacts chatter), 2 an exponential failed (values not finite), 3 out of memory, 4 a step count
+ * out of range.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "expm.h"          /* csrc/fmu/: the FMU's matrix exponential */
+
+#define MODE_SLOTS 16       /* contact states kept per set with their step matrices */
+
+enum { OK = 0, CHATTER = 1, NOT_FINITE = 2, NO_MEMORY = 3, BAD_STEPS = 4 };
+enum { ON, OFF, UP, DOWN };
+
+typedef struct {
+    int n, ns, m, nc, smax, R, P;
+    /* the set's data */
+    const double *A0, *Minv, *Bk, *Bc;
+    const double *ca, *cb, *sign, *offset, *damping, *pens, *forces;
+    const int *baseline, *segments;
+    const double *Tx, *Tu, *Tud;
+    const int *pairs;
+} Set;
+
+typedef struct {
+    int used;
+    int *key;                    /* nc contact states */
+    double *A, *Bk, *Bc, *f0;    /* ns x ns, n x m, n x m, n */
+    double *Phi, *G;             /* ns x ns, 4 x ns x n: the uniform step's */
+    int stepped;
+} Mode;
+
+typedef struct {
+    const Set *set;
+    Mode modes[MODE_SLOTS];
+    int next_slot;
+    double *E, *X, *work;        /* exponential scratch, sized for the Van Loan system */
+    double *Ma;                  /* nc x n: Minv a of each contact */
+    double *F, *xs, *ys;         /* 4 x n forcing; ns state; scratch */
+    double h_uniform;
+} Work;
+
+/* --- the contacts' springs and gaps --------------------------------------------------------- */
+
+static int segment(const Set *s, int c, double pen)
+{
+    const double *p = s->pens + (size_t)c * (s->smax + 1);
+    int k = s->segments[c], j = 0;
+    while (j < k && p[j + 1] <= pen) j++;      /* searchsorted(pens, pen, right) - 1, clipped */
+    if (j > k - 1) j = k - 1;
+    return j;
+}
+
+static double spring(const Set *s, int c, double pen)
+{
+    const double *p = s->pens + (size_t)c * (s->smax + 1), *f = s->forces + (size_t)c * (s->smax + 1);
+    int j = segment(s, c, pen);
+    return f[j] + (f[j + 1] - f[j]) / (p[j + 1] - p[j]) * (pen - p[j]);
+}
+
+static double dot(int n, const double *a, const double *b)
+{
+    double r = 0.0;
+    for (int i = 0; i < n; i++) r += a[i] * b[i];
+    return r;
+}
+
+/* penetration and its rate of contact c at state x and inputs u, ud */
+static void gap(const Set *s, int c, const double *x, const double *u, const double *ud, double *pen, double *pend)
+{
+    const double *a = s->ca + (size_t)c * s->n, *b = s->cb + (size_t)c * s->m;
+    *pen = s->sign[c] * (dot(s->n, a, x) + dot(s->m, b, u) - s->offset[c]);
+    *pend = s->sign[c] * (dot(s->n, a, x + s->n) + dot(s->m, b, ud));
+}
+
+static double event_value(const Set *s, int c, int what, int seg, double pen, double pend)
+{
+    const double *p = s->pens + (size_t)c * (s->smax + 1);
+    if (what == ON || what == OFF) {
+        double force = spring(s, c, pen) + s->damping[c] * pend;
+        double g = pen < force ? pen : force;
+        return what == ON ? g : -g;
+    }
+    if (what == UP) return pen - p[seg];
+    return p[seg + 1] - pen;
+}
+
+/* --- the linear system in one contact state ---------------------------------------------------- */
+
+static Mode *mode_of(Work *w, const int *state)
+{
+    const Set *s = w->set;
+    const int n = s->n, ns = s->ns, m = s->m, nc = s->nc;
+    for (int k = 0; k < MODE_SLOTS; k++)
+        if (w->modes[k].used && memcmp(w->modes[k].key, state, (size_t)nc * sizeof(int)) == 0) return &w->modes[k];
+    Mode *md = &w->modes[w->next_slot];
+    w->next_slot = (w->next_slot + 1) % MODE_SLOTS;
+    md->used = 1;
+    md->stepped = 0;
+    memcpy(md->key, state, (size_t)nc * sizeof(int));
+    memcpy(md->A, s->A0, (size_t)ns * ns * sizeof(double));
+    memcpy(md->Bk, s->Bk, (size_t)n * m * sizeof(double));
+    memcpy(md->Bc, s->Bc, (size_t)n * m * sizeof(double));
+    memset(md->f0, 0, (size_t)n * sizeof(double));
+    for (int c = 0; c < nc; c++) {
+        double factor = s->baseline[c] ? (state[c] >= 0 ? 0.0 : -1.0) : (state[c] >= 0 ? 1.0 : 0.0);
+        if (factor == 0.0) continue;
+        const double *p = s->pens + (size_t)c * (s->smax + 1), *f = s->forces + (size_t)c * (s->smax + 1);
+        int j = state[c] > 0 ? state[c] : 0;
+        double k = (f[j + 1] - f[j]) / (p[j + 1] - p[j]), cd = s->damping[c];
+        double intercept = f[j] - k * p[j];
+        const double *a = s->ca + (size_t)c * n, *b = s->cb + (size_t)c * m, *ma = w->Ma + (size_t)c * n;
+        for (int i = 0; i < n; i++) {           /* qdd rows: -Minv (dK q + dC qd) */
+            double *row = md->A + (size_t)(n + i) * ns;
+            for (int l = 0; l < n; l++) {
+                row[l] -= factor * k * ma[i] * a[l];
+                row[n + l] -= factor * cd * ma[i] * a[l];
+            }
+            for (int l = 0; l < m; l++) {
+                md->Bk[(size_t)i * m + l] -= factor * k * a[i] * b[l];
+                md->Bc[(size_t)i * m + l] -= factor * cd * a[i] * b[l];
+            }
+            md->f0[i] += factor * (k * s->offset[c] - s->sign[c] * intercept) * a[i];
+        }
+    }
+    return md;
+}
+
+/* Phi and G_j of the uniform step h: the top rows of expm(h [[A, Bm, 0, 0, 0], [0, 0, I, 0, 0], ...]) */
+static int step_matrices(Work *w, Mode *md, double h)
+{
+    const Set *s = w->set;
+    const int n = s->n, ns = s->ns, ne = ns + 4 * n;
+    double *E = w->E;
+    memset(E, 0, (size_t)ne * ne * sizeof(double));
+    for (int i = 0; i < ns; i++)
+        for (int j = 0; j < ns; j++) E[(size_t)i * ne + j] = h * md->A[(size_t)i * ns + j];
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) E[(size_t)(n + i) * ne + ns + j] = h * s->Minv[(size_t)i * n + j];
+    for (int b = 0; b < 3; b++)
+        for (int i = 0; i < n; i++) E[(size_t)(ns + b * n + i) * ne + ns + (b + 1) * n + i] = h;
+    if (isoride_expm((size_t)ne, E, w->X, w->work) != 0) return NOT_FINITE;
+    for (int i = 0; i < ns; i++) {
+        memcpy(md->Phi + (size_t)i * ns, w->X + (size_t)i * ne, (size_t)ns * sizeof(double));
+        for (int b = 0; b < 4; b++)
+            memcpy(md->G + ((size_t)b * ns + i) * n, w->X + (size_t)i * ne + ns + b * n, (size_t)n * sizeof(double));
+    }
+    md->stepped = 1;
+    return OK;
+}
+
+/* the forcing coefficients F (4 x n) of input coefficients U, UD (4 x m) */
+static void forcing(const Set *s, const Mode *md, const double *U, const double *UD, double *F)
+{
+    const int n = s->n, m = s->m;
+    for (int j = 0; j < 4; j++)
+        for (int i = 0; i < n; i++)
+            F[j * n + i] = dot(m, md->Bk + (size_t)i * m, U + j * m) + dot(m, md->Bc + (size_t)i * m, UD + j * m)
+                           + (j == 0 ? md->f0[i] : 0.0);
+}
+
+/* x(tau) from x0 under the forcing F: one exponential of the (ns + 4) system */
+static int dense(Work *w, const Mode *md, const double *x0, const double *F, double tau, double *x)
+{
+    const Set *s = w->set;
+    const int n = s->n, ns = s->ns, nd = ns + 4;
+    double *E = w->E;
+    if (tau == 0.0) {
+        memcpy(x, x0, (size_t)ns * sizeof(double));
+        return OK;
+    }
+    memset(E, 0, (size_t)nd * nd * sizeof(double));
+    for (int i = 0; i < ns; i++)
+        for (int j = 0; j < ns; j++) E[(size_t)i * nd + j] = tau * md->A[(size_t)i * ns + j];
+    for (int b = 0; b < 4; b++)
+        for (int i = 0; i < n; i++) E[(size_t)(n + i) * nd + ns + b] = tau * dot(n, s->Minv + (size_t)i * n, F + b * n);
+    for (int b = 1; b < 4; b++) E[(size_t)(ns + b) * nd + ns + b - 1] = tau;
+    if (isoride_expm((size_t)nd, E, w->X, w->work) != 0) return NOT_FINITE;
+    for (int i = 0; i < ns; i++) x[i] = dot(ns, w->X + (size_t)i * nd, x0) + w->X[(size_t)i * nd + ns];
+    return OK;
+}
+
+/* sum_j C_j tau^j / j! of cubic coefficients C (4 x m) */
+static void poly(int m, const double *C, double tau, double *out)
+{
+    for (int l = 0; l < m; l++)
+        out[l] = C[l] + tau * (C[m + l] + tau / 2 * (C[2 * m + l] + tau / 3 * C[3 * m + l]));
+}
+
+/* the coefficients of the same cubic from tau on */
+static void shift(int m, const double *C, double tau, double *out)
+{
+    for (int l = 0; l < m; l++) {
+        double c0 = C[l], c1 = C[m + l], c2 = C[2 * m + l], c3 = C[3 * m + l];
+        out[l] = c0 + tau * (c1 + tau / 2 * (c2 + tau / 3 * c3));
+        out[m + l] = c1 + tau * (c2 + tau / 2 * c3);
+        out[2 * m + l] = c2 + tau * c3;
+        out[3 * m + l] = c3;
+    }
+}
+
+/* --- one step's event location ------------------------------------------------------------------ */
+
+typedef struct {
+    Work *w;
+    const Mode *md;
+    const double *x0, *F, *U, *UD;
+    int c, what, seg;
+    int status;
+    double *x, *u, *ud;
+} Probe;
+
+static double probe_gap(Probe *pr, double tau, double *pend)
+{
+    const Set *s = pr->w->set;
+    int st = dense(pr->w, pr->md, pr->x0, pr->F, tau, pr->x);
+    if (st != OK) pr->status = st;
+    poly(s->m, pr->U, tau, pr->u);
+    poly(s->m, pr->UD, tau, pr->ud);
+    double pen;
+    gap(s, pr->c, pr->x, pr->u, pr->ud, &pen, pend);
+    return pen;
+}
+
+static double probe_value(Probe *pr, double tau)
+{
+    double pend, pen = probe_gap(pr, tau, &pend);
+    return event_value(pr->w->set, pr->c, pr->what, pr->seg, pen, pend);
+}
+
+/* Brent's method for a root of f in [a, b] with f(a) f(b) < 0, to xtol + rtol |x| */
+static double brent_root(Probe *pr, double a, double b, double fa, double fb, double xtol, double rtol)
+{
+    double xpre = a, xcur = b, fpre = fa, fcur = fb, xblk = 0.0, fblk = 0.0, spre = 0.0, scur = 0.0;
+    if (fpre == 0.0) return xpre;
+    if (fcur == 0.0) return xcur;
+    for (int it = 0; it < 200; it++) {
+        if (fpre != 0.0 && fcur != 0.0 && (signbit(fpre) != signbit(fcur))) {
+            xblk = xpre;
+            fblk = fpre;
+            spre = scur = xcur - xpre;
+        }
+        if (fabs(fblk) < fabs(fcur)) {
+            xpre = xcur; xcur = xblk; xblk = xpre;
+            fpre = fcur; fcur = fblk; fblk = fpre;
+        }
+        double delta = (xtol + rtol * fabs(xcur)) / 2, sbis = (xblk - xcur) / 2;
+        if (fcur == 0.0 || fabs(sbis) < delta) return xcur;
+        if (fabs(spre) > delta && fabs(fcur) < fabs(fpre)) {
+            double stry;
+            if (xpre == xblk) {
+                stry = -fcur * (xcur - xpre) / (fcur - fpre);                    /* secant */
+            } else {                                                             /* inverse quadratic */
+                double dpre = (fpre - fcur) / (xpre - xcur), dblk = (fblk - fcur) / (xblk - xcur);
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre));
+            }
+            double lim = fabs(spre) < 3 * fabs(sbis) - delta ? fabs(spre) : 3 * fabs(sbis) - delta;
+            if (2 * fabs(stry) < lim) {
+                spre = scur;
+                scur = stry;
+            } else {
+                spre = sbis;
+                scur = sbis;
+            }
+        } else {
+            spre = sbis;
+            scur = sbis;
+        }
+        xpre = xcur;
+        fpre = fcur;
+        xcur += fabs(scur) > delta ? scur : (sbis > 0 ? delta : -delta);
+        fcur = probe_value(pr, xcur);
+    }
+    return xcur;
+}
+
+/* (lo, hi) bracketing the first turn of the event function positive, about tol wide */
+static void locate(Probe *pr, double lo, double hi, double f_lo, double f_hi, double tol, double *out_lo, double *out_hi)
+{
+    if (f_lo == 0.0) {
+        *out_lo = lo;
+        *out_hi = f_hi <= 0.0 ? lo : hi;
+        return;
+    }
+    double r = brent_root(pr, lo, hi, f_lo, f_hi, tol, 4 * 2.220446049250313e-16);
+    if (probe_value(pr, r) > 0.0) {
+        *out_lo = r - tol > lo ? r - tol : lo;
+        *out_hi = r;
+        return;
+    }
+    for (double step = tol;; step *= 2) {
+        double b = r + step < hi ? r + step : hi;
+        if (b >= hi || probe_value(pr, b) > 0.0) {
+            *out_lo = r;
+            *out_hi = b;
+            return;
+        }
+    }
+}
+
+/* where the penetration is largest within [0, h]: golden-section search */
+static double largest_gap_at(Probe *pr, double h)
+{
+    const double g = 0.6180339887498949;
+    double a = 0.0, b = h, x1 = b - g * (b - a), x2 = a + g * (b - a), pend;
+    double f1 = probe_gap(pr, x1, &pend), f2 = probe_gap(pr, x2, &pend);
+    while (b - a > 1e-9 * h) {
+        if (f1 > f2) {
+            b = x2; x2 = x1; f2 = f1;
+            x1 = b - g * (b - a);
+            f1 = probe_gap(pr, x1, &pend);
+        } else {
+            a = x1; x1 = x2; f1 = f2;
+            x2 = a + g * (b - a);
+            f2 = probe_gap(pr, x2, &pend);
+        }
+    }
+    return f1 > f2 ? x1 : x2;
+}
+
+/* The step's penetration's cubic Hermite (ends p0, p1 <= 0, end slopes m0, m1 per step) rises
+ * near 0 inside? */
+static int grazed(double p0, double p1, double m0, double m1)
+{
+    if (!(m0 > 0 && m1 < 0 && p0 <= 0 && p1 <= 0)) return 0;
+    double a = 2 * p0 - 2 * p1 + m0 + m1, b = -3 * p0 + 3 * p1 - 2 * m0 - m1;
+    double roots[2];
+    int nr = 0;
+    double qa = 3 * a, qb = 2 * b, qc = m0;          /* qa s^2 + qb s + qc = 0 */
+    if (qa != 0.0) {
+        double disc = qb * qb - 4 * qa * qc;
+        if (disc >= 0) {
+            double sq = sqrt(disc);
+            roots[nr++] = (-qb + sq) / (2 * qa);
+            roots[nr++] = (-qb - sq) / (2 * qa);
+        }
+    } else if (qb != 0.0) {
+        roots[nr++] = -qc / qb;
+    }
+    double peak = -INFINITY;
+    for (int k = 0; k < nr; k++) {
+        double r = roots[k];
+        if (r > 0 && r < 1) {
+            double v = ((a * r + b) * r + m0) * r + p0;
+            if (v > peak) peak = v;
+        }
+    }
+    double scale = fabs(p0) > fabs(p1) ? fabs(p0) : fabs(p1);
+    return peak > -0.05 * scale;
+}
+
+/* --- one parameter set ------------------------------------------------------------------------- */
+
+typedef struct {
+    double *ymin, *ymax, *pmax, *fmax;
+} Peaks;
+
+static void record(const Set *s, const double *x, const int *state, const double *u, const double *ud, Peaks *pk,
+                   double *y)
+{
+    for (int r = 0; r < s->R; r++) {
+        y[r] = dot(s->ns, s->Tx + (size_t)r * s->ns, x) + dot(s->m, s->Tu + (size_t)r * s->m, u)
+               + dot(s->m, s->Tud + (size_t)r * s->m, ud);
+        if (y[r] < pk->ymin[r]) pk->ymin[r] = y[r];
+        if (y[r] > pk->ymax[r]) pk->ymax[r] = y[r];
+    }
+    for (int p = 0; p < s->P; p++) {
+        double v = hypot(y[s->pairs[2 * p]], y[s->pairs[2 * p + 1]]);
+        if (v > pk->pmax[p]) pk->pmax[p] = v;
+    }
+    for (int c = 0; c < s->nc; c++) {
+        double force = 0.0;
+        if (state[c] >= 0) {
+            double pen, pend;
+            gap(s, c, x, u, ud, &pen, &pend);
+            force = spring(s, c, pen) + s->damping[c] * pend;
+            if (force < 0) force = 0.0;
+        }
+        if (force > pk->fmax[c]) pk->fmax[c] = force;
+    }
+}
+
+static void *alloc(size_t count, int *failed)
+{
+    void *p = calloc(count ? count : 1, sizeof(double));
+    if (!p) *failed = 1;
+    return p;
+}
+
+static int run_set(const Set *s, int steps, double nominal, const double *times, const double *U, const double *UD,
+                   const double *us, const double *uds, const double *x0, const int *state0, int max_events,
+                   Peaks *pk, int *n_events)
+{
+    const int n = s->n, ns = s->ns, m = s->m, nc = s->nc, ne = ns + 4 * n;
+    Work w;
+    int failed = 0, status = OK;
+    memset(&w, 0, sizeof w);
+    w.set = s;
+    for (int k = 0; k < MODE_SLOTS; k++) {
+        Mode *md = &w.modes[k];
+        md->key = calloc((size_t)(nc ? nc : 1), sizeof(int));
+        if (!md->key) failed = 1;
+        md->A = alloc((size_t)ns * ns, &failed);
+        md->Bk = alloc((size_t)n * m, &failed);
+        md->Bc = alloc((size_t)n * m, &failed);
+        md->f0 = alloc((size_t)n, &failed);
+        md->Phi = alloc((size_t)ns * ns, &failed);
+        md->G = alloc((size_t)4 * ns * n, &failed);
+    }
+    w.E = alloc((size_t)ne * ne, &failed);
+    w.X = alloc((size_t)ne * ne, &failed);
+    w.work = alloc(isoride_expm_work((size_t)ne), &failed);
+    w.Ma = alloc((size_t)nc * n, &failed);
+    double *F = alloc(4 * (size_t)n, &failed), *x = alloc((size_t)ns, &failed), *x1 = alloc((size_t)ns, &failed);
+    double *y = alloc((size_t)s->R, &failed), *Cu = alloc(8 * (size_t)m, &failed);
+    double *u = alloc(2 * (size_t)m, &failed), *px = alloc((size_t)ns, &failed), *pu = alloc(2 * (size_t)m, &failed);
+    int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
+    if (!state || !cand) failed = 1;
+    if (failed) {
+        status = NO_MEMORY;
+        goto done;
+    }
+    for (int c = 0; c < nc; c++)
+        for (int i = 0; i < n; i++) w.Ma[(size_t)c * n + i] = dot(n, s->Minv + (size_t)i * n, s->ca + (size_t)c * n);
+
+    const double tol = 8 * 2.220446049250313e-16 * (fabs(times[steps]) > 1.0 ? fabs(times[steps]) : 1.0);
+    double *ud = u + m, *Cud = Cu + 4 * m;
+    memcpy(x, x0, (size_t)ns * sizeof(double));
+    memcpy(state, state0, (size_t)nc * sizeof(int));
+    double t = times[0];
+    record(s, x, state, us, uds, pk, y);
+    int i = 1;
+    while (i <= steps) {
+        Mode *md = mode_of(&w, state);
+        const double t_end = times[i], t_grid = times[i - 1];
+        double h = t_end - t;
+        const int uniform = t == t_grid && fabs(h - nominal) <= 1e-9 * nominal;
+        if (uniform) h = nominal;
+        const double *Ug = U + (size_t)(i - 1) * 4 * m, *UDg = UD + (size_t)(i - 1) * 4 * m;
+        if (t == t_grid) {
+            memcpy(Cu, Ug, 4 * (size_t)m * sizeof(double));
+            memcpy(Cud, UDg, 4 * (size_t)m * sizeof(double));
+        } else {                                  /* the rest of the step after a change of state */
+            shift(m, Ug, t - t_grid, Cu);
+            shift(m, UDg, t - t_grid, Cud);
+        }
+        forcing(s, md, Cu, Cud, F);
+        if (uniform) {
+            if (!md->stepped && (status = step_matrices(&w, md, h)) != OK) goto done;
+            for (int a = 0; a < ns; a++) {
+                double v = dot(ns, md->Phi + (size_t)a * ns, x);
+                for (int b = 0; b < 4; b++) v += dot(n, md->G + ((size_t)b * ns + a) * n, F + b * n);
+                x1[a] = v;
+            }
+        } else if ((status = dense(&w, md, x, F, h, x1)) != OK) {
+            goto done;
+        }
+        /* the event functions of the contacts in their states, at the step's ends */
+        poly(m, Cu, h, u);
+        poly(m, Cud, h, ud);
+        int nflag = 0;
+        for (int c = 0; c < nc; c++) {
+            double p0, d0, p1, d1;
+            gap(s, c, x, Cu, Cud, &p0, &d0);
+            gap(s, c, x1, u, ud, &p1, &d1);
+            int items[3][2], ni = 0;
+            if (state[c] < 0) {
+                items[ni][0] = ON; items[ni++][1] = 0;
+            } else {
+                items[ni][0] = OFF; items[ni++][1] = 0;
+                if (state[c] > 0) { items[ni][0] = DOWN; items[ni++][1] = state[c] - 1; }
+                if (state[c] < s->segments[c] - 1) { items[ni][0] = UP; items[ni++][1] = state[c] + 1; }
+            }
+            for (int k = 0; k < ni; k++) {
+                int what = items[k][0], seg = items[k][1];
+                int hit = event_value(s, c, what, seg, p1, d1) > 0 || event_value(s, c, what, seg, p0, d0) > 0;
+                if (!hit && what == ON) hit = grazed(p0, p1, d0 * h, d1 * h);
+                if (hit) {
+                    cand[3 * nflag] = c;
+                    cand[3 * nflag + 1] = what;
+                    cand[3 * nflag + 2] = seg;
+                    nflag++;
+                }
+            }
+        }
+        double best = -1.0;
+        int nbest = 0, *best_items = cand + 3 * nflag;   /* indices into cand */
+        if (nflag) {
+            Probe pr = {&w, md, x, F, Cu, Cud, 0, 0, 0, OK, px, pu, pu + m};
+            for (int k = 0; k < nflag; k++) {
+                pr.c = cand[3 * k];
+                pr.what = cand[3 * k + 1];
+                pr.seg = cand[3 * k + 2];
+                double f0 = probe_value(&pr, 0.0), f1 = probe_value(&pr, h), lo, hi;
+                if (f0 > 0) {
+                    lo = hi = 0.0;
+                } else if (f1 > 0) {
+                    locate(&pr, 0.0, h, f0, f1, tol, &lo, &hi);
+                } else if (pr.what == ON) {           /* both ends clear: a graze reaching in? */
+                    double r = largest_gap_at(&pr, h), fr = probe_value(&pr, r);
+                    if (!(fr > 0)) continue;
+                    locate(&pr, 0.0, r, f0, fr, tol, &lo, &hi);
+                } else {
+                    continue;
+                }
+                if (pr.status != OK) {
+                    status = pr.status;
+                    goto done;
+                }
+                (void)lo;
+                if (best < 0 || hi < best - tol) {
+                    best = hi;
+                    nbest = 0;
+                    best_items[nbest++] = k;
+                } else if (fabs(hi - best) <= tol) {
+                    best_items[nbest++] = k;
+                }
+            }
+        }
+        if (best < 0) {                            /* no change of state in the step */
+            memcpy(x, x1, (size_t)ns * sizeof(double));
+            t = t_end;
+            record(s, x, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
+            i++;
+            continue;
+        }
+        const double tau = best;
+        if ((status = dense(&w, md, x, F, tau, x1)) != OK) goto done;
+        poly(m, Cu, tau, u);
+        poly(m, Cud, tau, ud);
+        for (int k = 0; k < nbest; k++) {
+            int j = best_items[k], c = cand[3 * j], what = cand[3 * j + 1], seg = cand[3 * j + 2];
+            double pen, pend;
+            gap(s, c, x1, u, ud, &pen, &pend);
+            state[c] = what == ON ? segment(s, c, pen > 0 ? pen : 0.0) : what == OFF ? -1 : seg;
+        }
+        if (++*n_events > max_events) {
+            status = CHATTER;
+            goto done;
+        }
+        memcpy(x, x1, (size_t)ns * sizeof(double));
+        t = t + tau;
+        if (t_end - t <= tol) {                    /* the change is on the sample: that sample is it */
+            t = t_end;
+            i++;
+        }
+        record(s, x, state, u, ud, pk, y);
+    }
+done:
+    for (int k = 0; k < MODE_SLOTS; k++) {
+        Mode *md = &w.modes[k];
+        free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0); free(md->Phi); free(md->G);
+    }
+    free(w.E); free(w.X); free(w.work); free(w.Ma);
+    free(F); free(x); free(x1); free(y); free(Cu); free(u); free(px); free(pu); free(state); free(cand);
+    return status;
+}
+
+/* B sets of n DOFs, ns states, m inputs, nc contacts (springs of at most smax segments), R tracked
+ * outputs and P pairs of them, up to N grid steps (steps[b] of set b, nominal[b] its uniform step):
+ *
+ *   A0 (B, ns, ns), Minv (B, n, n), Bk, Bc (B, n, m);
+ *   ca (B, nc, n), cb (B, nc, m), sign, offset, damping (B, nc), pens, forces (B, nc, smax + 1),
+ *   baseline (nc) and segments (B, nc) ints;
+ *   times (B, N + 1), U, UD (B, N, 4, m), us, uds (B, N + 1, m) the inputs at the grid's samples;
+ *   x0 (B, ns), state0 (B, nc) ints;
+ *   Tx (B, R, ns), Tu, Tud (B, R, m), pairs (P, 2) ints;
+ *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events and status (B) ints.
+ */
+int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, int P, int N, int threads,
+                         int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
+                         const double *ca, const double *cb, const double *sign, const double *offset,
+                         const double *damping, const double *pens, const double *forces, const int *baseline,
+                         const int *segments, const int *steps, const double *nominal, const double *times,
+                         const double *U, const double *UD, const double *us, const double *uds,
+                         const double *x0, const int *state0, const double *Tx, const double *Tu,
+                         const double *Tud, const int *pairs, double *ymin, double *ymax, double *pmax,
+                         double *fmax, int *events, int *status)
+{
+    if (B < 0 || n < 1 || ns < 2 * n || m < 0 || nc < 0 || smax < 1 || R < 0 || P < 0 || N < 1 || threads < 1)
+        return 1;
+    for (int p = 0; p < P; p++)
+        if (pairs[2 * p] < 0 || pairs[2 * p] >= R || pairs[2 * p + 1] < 0 || pairs[2 * p + 1] >= R) return 1;
+    (void)threads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+#endif
+    for (int b = 0; b < B; b++) {
+        const size_t sb = (size_t)b;
+        Set s = {n, ns, m, nc, smax, R, P,
+                 A0 + sb * ns * ns, Minv + sb * n * n, Bk + sb * n * m, Bc + sb * n * m,
+                 ca + sb * nc * n, cb + sb * nc * m, sign + sb * nc, offset + sb * nc, damping + sb * nc,
+                 pens + sb * nc * (smax + 1), forces + sb * nc * (smax + 1), baseline, segments + sb * nc,
+                 Tx + sb * R * ns, Tu + sb * R * m, Tud + sb * R * m, pairs};
+        Peaks pk = {ymin + sb * R, ymax + sb * R, pmax + sb * P, fmax + sb * nc};
+        for (int r = 0; r < R; r++) {
+            pk.ymin[r] = INFINITY;
+            pk.ymax[r] = -INFINITY;
+        }
+        for (int p = 0; p < P; p++) pk.pmax[p] = 0.0;
+        for (int c = 0; c < nc; c++) pk.fmax[c] = 0.0;
+        events[b] = 0;
+        int st = steps[b];
+        if (st < 1 || st > N) {
+            status[b] = BAD_STEPS;
+            continue;
+        }
+        status[b] = run_set(&s, st, nominal[b], times + sb * (N + 1), U + sb * N * 4 * m, UD + sb * N * 4 * m,
+                            us + sb * (N + 1) * m, uds + sb * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
+                            max_events, &pk, &events[b]);
+    }
+    return 0;
+}

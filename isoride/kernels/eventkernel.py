@@ -1,0 +1,148 @@
+"""Load cases of many parameter sets at once, in C (csrc/isoride_events.c): arrays in, peaks out.
+
+Each set is a linear plant x' = A x + Bm f with contacts on deflections d = a q + b u, a sample
+grid with the inputs' cubic coefficients per step, and a start state; the kernel integrates
+every set as :func:`isoride.analysis.events.integrate` does (one set per thread) and returns,
+per set, the least and largest values of the tracked outputs, the largest magnitude of pairs of
+them and each contact's largest force over the samples. This module takes arrays only;
+:mod:`isoride.analysis.events` builds them from a model.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.errors import InputError
+
+__all__ = ["EventArrays", "EventPeaks", "c_events", "events_library"]
+
+_LIBRARY = []            # [ctypes function or None], built on first use
+STATUS = {1: "chatter", 2: "an exponential that is not finite", 3: "memory", 4: "a step count out of range"}
+
+
+def events_library():
+    """The C batch integrator, or None where no compiler builds it (the caller's Python loop
+    serves, with one warning)."""
+    if not _LIBRARY:
+        import ctypes
+        import warnings
+
+        from .cbuild import CompilerUnavailable, compile_shared, load_library
+        from .loader import CFallbackWarning, solver_dir
+
+        try:
+            folder = solver_dir()
+            lib = load_library(compile_shared([folder / "isoride_events.c", folder / "fmu" / "expm.c"],
+                                              [folder, folder / "fmu"], "isoride_events"))
+            fn = lib.isoride_events_batch
+            fn.argtypes = [ctypes.c_int] * 11 + [ctypes.c_void_p] * 32
+            fn.restype = ctypes.c_int
+            _LIBRARY.append(fn)
+        except (CompilerUnavailable, OSError) as exc:
+            warnings.warn(f"the load cases' C integrator is unavailable, using Python: {exc}", CFallbackWarning,
+                          stacklevel=3)
+            _LIBRARY.append(None)
+    return _LIBRARY[0]
+
+
+@dataclass
+class EventArrays:
+    """B sets of one load case, stacked (the set first); see csrc/isoride_events.c.
+
+    A0 (B, ns, ns) the state matrix without contact changes, Minv (B, n, n), Bk, Bc (B, n, m);
+    contacts: a (B, k, n), b (B, k, m), sign, offset, damping (B, k), pens, forces (B, k, s + 1)
+    (padded past each spring's own points), segments (B, k), baseline (k,);
+    times (B, N + 1) (set b's first steps[b] + 1), nominal (B,) its uniform step, U, UD
+    (B, N, 4, m) the inputs' cubic coefficients per step, us, uds (B, N + 1, m) the inputs at the
+    samples; x0 (B, ns), state0 (B, k); tracked outputs Tx (B, R, ns), Tu, Tud (B, R, m) and
+    pairs (P, 2) of them.
+    """
+
+    A0: np.ndarray
+    Minv: np.ndarray
+    Bk: np.ndarray
+    Bc: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    sign: np.ndarray
+    offset: np.ndarray
+    damping: np.ndarray
+    pens: np.ndarray
+    forces: np.ndarray
+    segments: np.ndarray
+    baseline: np.ndarray
+    steps: np.ndarray
+    nominal: np.ndarray
+    times: np.ndarray
+    U: np.ndarray
+    UD: np.ndarray
+    us: np.ndarray
+    uds: np.ndarray
+    x0: np.ndarray
+    state0: np.ndarray
+    Tx: np.ndarray
+    Tu: np.ndarray
+    Tud: np.ndarray
+    pairs: np.ndarray
+
+
+@dataclass(frozen=True)
+class EventPeaks:
+    """Per set: the tracked outputs' least and largest values (B, R), the pairs' largest
+    magnitude (B, P), each contact's largest force (B, k), the changes of contact state (B,)."""
+
+    ymin: np.ndarray
+    ymax: np.ndarray
+    pair_max: np.ndarray
+    force_max: np.ndarray
+    events: np.ndarray
+
+
+def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> EventPeaks:
+    """Integrate every set of ``arrays`` in C on ``threads`` threads.
+
+    Raises
+    ------
+    InputError
+        A set whose contacts chatter (more than ``max_events`` changes of state), or whose
+        exponential is not finite; naming the set.
+    RuntimeError
+        No C integrator (see :func:`events_library`).
+    """
+    fn = events_library()
+    if fn is None:
+        raise RuntimeError("the load cases' C integrator is not built")
+    f64 = lambda x: np.ascontiguousarray(x, dtype=np.float64)   # noqa: E731
+    i32 = lambda x: np.ascontiguousarray(x, dtype=np.int32)     # noqa: E731
+    A0 = f64(arrays.A0)
+    B, ns = A0.shape[0], A0.shape[1]
+    n, m = arrays.Bk.shape[1], arrays.Bk.shape[2]
+    k = arrays.sign.shape[1]
+    smax = max(arrays.pens.shape[2] - 1, 1)
+    if arrays.pens.shape[2] < 2:           # no contacts: one dummy segment keeps the layout valid
+        shape = (B, k, 2)
+        arrays.pens, arrays.forces = np.zeros(shape), np.zeros(shape)
+    R, P, N = arrays.Tx.shape[1], arrays.pairs.shape[0], arrays.U.shape[1]
+    ins = [A0, f64(arrays.Minv), f64(arrays.Bk), f64(arrays.Bc), f64(arrays.a), f64(arrays.b), f64(arrays.sign),
+           f64(arrays.offset), f64(arrays.damping), f64(arrays.pens), f64(arrays.forces), i32(arrays.baseline),
+           i32(arrays.segments), i32(arrays.steps), f64(arrays.nominal), f64(arrays.times), f64(arrays.U),
+           f64(arrays.UD), f64(arrays.us), f64(arrays.uds), f64(arrays.x0), i32(arrays.state0), f64(arrays.Tx),
+           f64(arrays.Tu), f64(arrays.Tud), i32(arrays.pairs.reshape(P, 2))]
+    ymin, ymax = np.empty((B, R)), np.empty((B, R))
+    pmax, fmax = np.empty((B, P)), np.empty((B, k))
+    events, status = np.zeros(B, np.int32), np.zeros(B, np.int32)
+    outs = [ymin, ymax, pmax, fmax, events, status]
+    code = fn(B, n, ns, m, k, smax, R, P, N, int(threads), int(max_events), *(a.ctypes.data for a in ins),
+              *(a.ctypes.data for a in outs))
+    if code != 0:
+        raise InputError(f"the load cases' C integrator refused its sizes (n={n}, states={ns}, inputs={m}, "
+                         f"contacts={k}, steps={N})")
+    bad = np.flatnonzero(status)
+    if bad.size:
+        b = int(bad[0])
+        if status[b] == 1:
+            raise InputError(f"parameter set {b}: more than {max_events} changes of contact state: the contacts "
+                             "chatter (a stiff contact with little damping on a light body?)")
+        raise InputError(f"parameter set {b}: the load case's integration failed ({STATUS.get(int(status[b]), '?')})")
+    return EventPeaks(ymin, ymax, pmax, fmax, events.astype(int))

@@ -1,0 +1,358 @@
+"""The load cases' batched C integrator (csrc/isoride_events.c through
+isoride.analysis.events.batch_peaks): a one-DOF oscillator between stops against its closed
+form, a two-DOF plant with a snubber under a road bump against SciPy's Radau with event location,
+the snubbed kaul2019 against the Python integrator, on two threads, and the C source alone under
+AddressSanitizer and UndefinedBehaviorSanitizer.
+
+Tolerances. The C and Python integrators take the same exact step (the exponential of the same
+augmented system) and locate each change of state to 8 eps of the end time; they differ in the
+exponential's implementation (each within a few eps of e^{Ah}), in summation order and where a
+change falls inside a step (Python fits the inputs' cubic again over the rest of the step, C
+restricts the step's cubic: the same cubic where the inputs are cubic over the step, else they
+differ by its interpolation error, below 1e-13 of the input for the cases here: h^4 max|u''''|
+/ 3072 with h = 0.14 ms and a 78 rad/s half-sine). Rounding of 1e-16 per step over the 8000
+steps of a case, through propagators of norm below 10, bounds their difference near 1e-11 of a
+peak: 1e-9 leaves a hundredfold margin.
+"""
+import math
+
+import numpy as np
+import pytest
+
+import isoride
+from conftest import run, slow_beyond
+from test_events import SNUBBED, _exact_oscillator, _oscillator_at
+from isoride.analysis.events import Contact, Plant, batch_peaks, case_peaks, excursions, integrate, snubber_forces
+from isoride.core.errors import InputError
+
+
+@pytest.fixture
+def c_integrator(cc):
+    from isoride.kernels.eventkernel import events_library
+
+    if events_library() is None:
+        pytest.fail("a C compiler is on PATH but the load cases' C integrator was not built")
+    return events_library()
+
+
+def _zero(t):
+    return np.zeros((np.size(t), 1)), np.zeros((np.size(t), 1))
+
+
+@pytest.mark.parametrize("lower,upper", [(-0.01, 0.01), (-0.005, 0.015)], ids=["symmetric", "asymmetric"])
+def test_a_batch_of_one_dof_oscillators_between_stops_is_piecewise_harmonic(c_integrator, lower, upper):
+    """Three oscillators (three start velocities) in one call on two threads: each one's least
+    and largest deflection, its stops' largest forces and its number of changes of state against
+    the closed form at the same samples (the grid's and each change's). Both are exact up to
+    rounding and each change's location (1e-15 s): 1e-8 of the largest deflection is wide."""
+    m, k, c, ks, cs = 2.0, 800.0, 2.0, 2e4, 20.0
+    law = dict(pens=(0.0, 1.0), forces=(0.0, ks), damping=cs)
+    stops = (Contact("upper", [1.0], [0.0], 1.0, upper, **law), Contact("lower", [1.0], [0.0], -1.0, lower, **law))
+    plant = Plant([[m]], [[c]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), stops)
+    t = np.arange(0.0, 1.5 + 5e-4, 1e-3)
+    speeds = (0.6, 0.45, -0.7)
+    tracked = (np.array([[1.0, 0.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+    peaks = batch_peaks([plant] * 3, [_zero] * 3, [t] * 3, [[0.0, v] for v in speeds], [None] * 3, [tracked] * 3,
+                        np.zeros((0, 2), int), threads=2)
+    for j, v0 in enumerate(speeds):
+        phases, changes = _exact_oscillator(m, k, c, ks, cs, lower, upper, v0, t[-1])
+        samples = np.union1d(t, changes)
+        x = _oscillator_at(phases, m, k, c, ks, cs, lower, upper, samples)
+        scale = np.abs(x).max()
+        assert peaks.events[j] == len(changes) >= 6
+        assert peaks.ymin[j, 0] == pytest.approx(x.min(), abs=1e-8 * scale)
+        assert peaks.ymax[j, 0] == pytest.approx(x.max(), abs=1e-8 * scale)
+        xs = _oscillator_at(phases, m, k, c, ks, cs, lower, upper, samples + 1e-7)      # the rate, from the
+        v = (xs - x) / 1e-7                                                           # closed form's slope
+        f_up = np.maximum(ks * (x - upper) + cs * v, 0.0) * (x > upper)
+        f_lo = np.maximum(ks * (lower - x) - cs * v, 0.0) * (x < lower)
+        # the forward difference's error is about 1e-7 |x''| cs: far below 1e-5 of the peak force
+        assert peaks.force_max[j, 0] == pytest.approx(f_up.max(), rel=1e-5)
+        assert peaks.force_max[j, 1] == pytest.approx(f_lo.max(), rel=1e-5)
+
+
+def _two_dof():
+    """A 40 kg body on a 6 kg wheel: tyre 2e5 N/m on the road, suspension 2e4 N/m, 600 N s/m, a
+    snubber 5 mm out on the suspension's compression (2e6 N/m, 800 N s/m)."""
+    M = np.diag([40.0, 6.0])
+    K = np.array([[2e4, -2e4], [-2e4, 2.2e5]])
+    C = np.array([[600.0, -600.0], [-600.0, 600.0]])
+    Bk, Bc = np.array([[0.0], [2e5]]), np.zeros((2, 1))
+    snubber = Contact("snubber", [-1.0, 1.0], [0.0], 1.0, 0.005, (0.0, 1.0), (0.0, 2e6), 800.0)
+    return Plant(M, C, K, Bk, Bc, (snubber,))
+
+
+def _bump(height, length_s):
+    """u = h sin^2(pi t / T) for t < T (smooth at both ends), u' its rate."""
+    def signals(t):
+        t = np.asarray(t, float)
+        inside = (t > 0) & (t < length_s)
+        w = np.pi / length_s
+        u = np.where(inside, height * np.sin(w * t) ** 2, 0.0)
+        ud = np.where(inside, height * w * np.sin(2 * w * t), 0.0)
+        return u[:, None], ud[:, None]
+    return signals
+
+
+def _radau(plant, signals, t_grid):
+    """The reference: SciPy's Radau with the exact Jacobian, rtol 1e-12, ending at each change of
+    the snubber's state (min(pen, force) through zero), restarted in the new state; the states at
+    the grid's samples and at each change."""
+    from scipy.integrate import solve_ivp
+
+    M, C, K, Bk = plant.M, plant.C, plant.K, plant.Bk
+    c = plant.contacts[0]
+    a = c.a
+    ks, cs = c.forces[1], c.damping
+    Minv = np.linalg.inv(M)
+
+    def matrices(on):
+        Ke = K + (ks * np.outer(a, a) if on else 0.0)
+        Ce = C + (cs * np.outer(a, a) if on else 0.0)
+        f0 = ks * c.offset * a if on else np.zeros(2)
+        A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Minv @ Ke, -Minv @ Ce]])
+        return A, f0
+
+    def g(x):
+        pen, pend = a @ x[:2] - c.offset, a @ x[2:]
+        return min(pen, ks * pen + cs * pend)
+
+    t, x, on = 0.0, np.zeros(4), False
+    samples, states, changes = [0.0], [x.copy()], 0
+    while t < t_grid[-1]:
+        A, f0 = matrices(on)
+
+        def rhs(tt, xx):
+            u, _ = signals(np.array([tt]))
+            return A @ xx + np.concatenate([np.zeros(2), Minv @ (Bk @ u[0] + f0)])
+
+        event = (lambda tt, xx: g(xx)) if not on else (lambda tt, xx: -g(xx))
+        event.terminal, event.direction = True, 1.0
+        r = solve_ivp(rhs, (t, t_grid[-1]), x, method="Radau", jac=lambda tt, xx: A, rtol=1e-12,
+                      atol=1e-15, dense_output=True, events=event, max_step=2e-4)
+        end = r.t[-1]
+        inside = t_grid[(t_grid > t) & (t_grid <= end)]
+        samples.extend(inside)
+        states.extend(r.sol(inside).T)
+        t, x = end, r.y[:, -1].copy()
+        if r.status == 1:
+            on = not on
+            changes += 1
+            samples.append(t)
+            states.append(x.copy())
+    return np.array(samples), np.array(states), changes
+
+
+def test_a_two_dof_bump_against_scipy_radau(c_integrator):
+    """The snubber closes and opens over a 45 mm bump; the C integrator (two sets, two threads)
+    against Radau at rtol 1e-12. The C side's inputs are a cubic per 0.2 ms step: for this
+    70 rad/s sin^2 its error is below (w h)^4 / 3072 ~ 1e-10 of the height; Radau's is near its
+    rtol: 1e-8 of each peak is a wide margin for both."""
+    plant = _two_dof()
+    signals = _bump(0.045, 0.045)
+    t = np.linspace(0.0, 0.4, 2001)
+    tracked = (np.array([[-1.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]]), np.zeros((2, 1)), np.zeros((2, 1)))
+    peaks = batch_peaks([plant, plant], [signals, signals], [t, t], [None, None], [None, None], [tracked, tracked],
+                        [[0, 1]], threads=2)
+    samples, X, changes = _radau(plant, signals, t)
+    assert changes >= 2 and peaks.events[0] == changes
+    y = X @ tracked[0].T
+    for j in range(2):
+        for r in range(2):
+            scale = np.abs(y[:, r]).max()
+            assert peaks.ymax[j, r] == pytest.approx(y[:, r].max(), abs=1e-8 * scale)
+            assert peaks.ymin[j, r] == pytest.approx(y[:, r].min(), abs=1e-8 * scale)
+        assert peaks.pair_max[j, 0] == pytest.approx(np.hypot(y[:, 0], y[:, 1]).max(), rel=1e-8)
+    c = plant.contacts[0]
+    pen, pend = X[:, :2] @ c.a - c.offset, X[:, 2:] @ c.a
+    force = np.where(pen > 0, np.maximum(c.forces[1] * pen + c.damping * pend, 0.0), 0.0)
+    assert peaks.force_max[0, 0] == pytest.approx(force.max(), rel=1e-8)
+
+
+@pytest.fixture(scope="module")
+def snubbed(tmp_path_factory):
+    path = tmp_path_factory.mktemp("events_c") / "snubbed.toml"
+    path.write_text(SNUBBED)
+    return isoride.load(path)
+
+
+def _designs(model):
+    p = model.parameter_vector()
+    P = np.tile(p, (3, 1))
+    for j, name in enumerate(model.parameter_names):
+        if name.startswith("iso") and name.endswith(("_kx", "_ky")):
+            P[1, j] *= 0.7
+            P[2, j] *= 1.3
+    return P
+
+
+@pytest.mark.parametrize("case", slow_beyond(["kerb", "pull", "kerb_pull"], {"kerb"}))
+def test_the_c_route_is_the_python_integrator_on_the_snubbed_model(c_integrator, snubbed, case):
+    """Three designs (the isolators' rates at 0.7x, 1x, 1.3x), two threads: each isolator's
+    least, largest and largest-in-any-direction deflection and each snubber's largest force,
+    to 1e-9 of the peak (the module's bound)."""
+    P = _designs(snubbed)
+    c = case_peaks(snubbed, case, P, engine="c", threads=2)
+    py = case_peaks(snubbed, case, P, engine="python")
+    for a, b in zip(c, py):
+        assert a.isolators == b.isolators
+        scale = np.abs(b.largest).max()
+        np.testing.assert_allclose(a.least, b.least, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(a.largest_xy, b.largest_xy, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(a.largest, b.largest, rtol=0, atol=1e-9 * scale)
+        assert a.snubbers.keys() == b.snubbers.keys()
+        top = max(b.snubbers.values())
+        for label, force in b.snubbers.items():
+            assert a.snubbers[label] == pytest.approx(force, abs=1e-9 * max(top, 1.0))
+    if case == "kerb":
+        assert max(max(b.snubbers.values()) for b in py) > 100.0       # the snubbers do engage
+
+
+def test_the_quantities_take_either_engine(c_integrator, snubbed):
+    P = _designs(snubbed)
+    a = excursions(snubbed, ["kerb"], P, mount="front", axis="y", engine="c", threads=1)
+    b = excursions(snubbed, ["kerb"], P, mount="front", axis="y", engine="python")
+    np.testing.assert_allclose(a, b, rtol=1e-9)
+    a = snubber_forces(snubbed, ["kerb"], P, engine="c")
+    b = snubber_forces(snubbed, ["kerb"], P, engine="python")
+    np.testing.assert_allclose(a, b, rtol=1e-9)
+    with pytest.raises(InputError, match="engine must be one of auto, c, python"):
+        case_peaks(snubbed, "kerb", P, engine="fortran")
+    with pytest.raises(Exception, match="curb"):
+        excursions(snubbed, ["kerb", "curb"], P)
+
+
+def test_chattering_contacts_are_refused_naming_the_set(c_integrator):
+    """A stiff undamped stop against an undamped spring driven into it: more changes of state
+    than allowed is an InputError naming the parameter set."""
+    from isoride.kernels import eventkernel
+
+    m, k, ks = 1.0, 100.0, 1e6
+    stop = Contact("upper", [1.0], [0.0], 1.0, 1e-4, (0.0, 1.0), (0.0, ks))
+    plant = Plant([[m]], [[0.0]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), (stop,))
+    t = np.arange(0.0, 2.0, 1e-3)
+    tracked = (np.array([[1.0, 0.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+    original = eventkernel.c_events
+    try:
+        eventkernel.c_events = lambda arrays, threads=1, max_events=0: original(arrays, threads, 5)
+        with pytest.raises(InputError, match=r"parameter set 1: more than 5 changes of contact state"):
+            batch_peaks([plant, plant], [_zero] * 2, [t, t], [[0.0, 0.0], [0.0, 0.5]], [None] * 2, [tracked] * 2,
+                        np.zeros((0, 2), int))
+    finally:
+        eventkernel.c_events = original
+
+
+HARNESS = r"""
+#include <stdio.h>
+#include <stdlib.h>
+
+int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, int P, int N, int threads,
+                         int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
+                         const double *ca, const double *cb, const double *sign, const double *offset,
+                         const double *damping, const double *pens, const double *forces, const int *baseline,
+                         const int *segments, const int *steps, const double *nominal, const double *times,
+                         const double *U, const double *UD, const double *us, const double *uds,
+                         const double *x0, const int *state0, const double *Tx, const double *Tu,
+                         const double *Tud, const int *pairs, double *ymin, double *ymax, double *pmax,
+                         double *fmax, int *events, int *status);
+
+static void *take(FILE *f, size_t count, size_t size)
+{
+    void *p = malloc(count * size + 1);
+    if (!p || fread(p, size, count, f) != count) { fprintf(stderr, "short input\n"); exit(2); }
+    return p;
+}
+
+int main(int argc, char **argv)
+{
+    FILE *f = fopen(argv[1], "rb");
+    int d[11];
+    if (argc < 3 || !f || fread(d, sizeof(int), 11, f) != 11) return 2;
+    size_t B = d[0], n = d[1], ns = d[2], m = d[3], k = d[4], s1 = d[5] + 1, R = d[6], P = d[7], N = d[8];
+    double *A0 = take(f, B * ns * ns, 8), *Minv = take(f, B * n * n, 8), *Bk = take(f, B * n * m, 8);
+    double *Bc = take(f, B * n * m, 8), *ca = take(f, B * k * n, 8), *cb = take(f, B * k * m, 8);
+    double *sign = take(f, B * k, 8), *offset = take(f, B * k, 8), *damping = take(f, B * k, 8);
+    double *pens = take(f, B * k * s1, 8), *forces = take(f, B * k * s1, 8);
+    int *baseline = take(f, k, 4), *segments = take(f, B * k, 4), *steps = take(f, B, 4);
+    double *nominal = take(f, B, 8), *times = take(f, B * (N + 1), 8), *U = take(f, B * N * 4 * m, 8);
+    double *UD = take(f, B * N * 4 * m, 8), *us = take(f, B * (N + 1) * m, 8), *uds = take(f, B * (N + 1) * m, 8);
+    double *x0 = take(f, B * ns, 8);
+    int *state0 = take(f, B * k, 4);
+    double *Tx = take(f, B * R * ns, 8), *Tu = take(f, B * R * m, 8), *Tud = take(f, B * R * m, 8);
+    int *pairs = take(f, 2 * P, 4);
+    fclose(f);
+    double *ymin = malloc(B * R * 8 + 8), *ymax = malloc(B * R * 8 + 8), *pmax = malloc(B * P * 8 + 8);
+    double *fmax = malloc(B * k * 8 + 8);
+    int *events = malloc(B * 4 + 4), *status = malloc(B * 4 + 4);
+    int code = isoride_events_batch(d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8], d[9], d[10], A0, Minv,
+                                    Bk, Bc, ca, cb, sign, offset, damping, pens, forces, baseline, segments, steps,
+                                    nominal, times, U, UD, us, uds, x0, state0, Tx, Tu, Tud, pairs, ymin, ymax,
+                                    pmax, fmax, events, status);
+    FILE *o = fopen(argv[2], "wb");
+    if (code != 0 || !o) return 3;
+    fwrite(ymin, 8, B * R, o); fwrite(ymax, 8, B * R, o); fwrite(pmax, 8, B * P, o); fwrite(fmax, 8, B * k, o);
+    fwrite(events, 4, B, o); fwrite(status, 4, B, o);
+    fclose(o);
+    free(A0); free(Minv); free(Bk); free(Bc); free(ca); free(cb); free(sign); free(offset); free(damping);
+    free(pens); free(forces); free(baseline); free(segments); free(steps); free(nominal); free(times); free(U);
+    free(UD); free(us); free(uds); free(x0); free(state0); free(Tx); free(Tu); free(Tud); free(pairs);
+    free(ymin); free(ymax); free(pmax); free(fmax); free(events); free(status);
+    return 0;
+}
+"""
+
+BUILDS = {"strict": ["-O2"], "sanitizers": ["-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]}
+
+
+@pytest.mark.parametrize("build", slow_beyond(list(BUILDS), {"sanitizers"}))
+def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path, build):
+    """The kernel's source with the FMU's exponential, strict C99 with -Wall -Wextra -Werror
+    (and under the sanitizers), OpenMP on two threads, on the snubbed model's kerb for three
+    designs: the same peaks as the library (1e-9 of each: the module's bound, for another
+    build's rounding)."""
+    from pathlib import Path
+
+    from isoride.analysis import events as ev
+    from isoride.kernels import eventkernel
+
+    root = Path(__file__).resolve().parent.parent / "csrc"
+    captured = {}
+    original = eventkernel.c_events
+
+    def capture(arrays, threads=1, max_events=20000):
+        captured["arrays"], captured["max_events"] = arrays, max_events
+        return original(arrays, threads, max_events)
+
+    eventkernel.c_events = capture
+    try:
+        want = ev.case_peaks(snubbed, "kerb", _designs(snubbed), engine="c", threads=2)
+    finally:
+        eventkernel.c_events = original
+    a = captured["arrays"]
+    B, ns, n, m, k = a.A0.shape[0], a.A0.shape[1], a.Bk.shape[1], a.Bk.shape[2], a.sign.shape[1]
+    R, P, N = a.Tx.shape[1], a.pairs.shape[0], a.U.shape[1]
+    f64, i32 = (lambda x: np.ascontiguousarray(x, np.float64).tobytes()), (lambda x: np.ascontiguousarray(x, np.int32).tobytes())
+    blob = np.array([B, n, ns, m, k, a.pens.shape[2] - 1, R, P, N, 2, captured["max_events"]], np.int32).tobytes()
+    blob += b"".join([f64(a.A0), f64(a.Minv), f64(a.Bk), f64(a.Bc), f64(a.a), f64(a.b), f64(a.sign), f64(a.offset),
+                      f64(a.damping), f64(a.pens), f64(a.forces), i32(a.baseline), i32(a.segments), i32(a.steps),
+                      f64(a.nominal), f64(a.times), f64(a.U), f64(a.UD), f64(a.us), f64(a.uds), f64(a.x0),
+                      i32(a.state0), f64(a.Tx), f64(a.Tu), f64(a.Tud), i32(a.pairs)])
+    (tmp_path / "in.bin").write_bytes(blob)
+    (tmp_path / "main.c").write_text(HARNESS)
+    exe = tmp_path / "main"
+    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-fopenmp", *BUILDS[build], "-I", str(root / "fmu"),
+             "-o", str(exe), str(tmp_path / "main.c"), str(root / "isoride_events.c"), str(root / "fmu" / "expm.c"),
+             "-lm"])
+    assert r.returncode == 0, r.stderr
+    r = run([str(exe), str(tmp_path / "in.bin"), str(tmp_path / "out.bin")])
+    assert r.returncode == 0, r.stderr
+    out = np.frombuffer((tmp_path / "out.bin").read_bytes()[:8 * B * (2 * R + P + k)], np.float64)
+    ymin, ymax = out[:B * R].reshape(B, R), out[B * R:2 * B * R].reshape(B, R)
+    pmax = out[2 * B * R:2 * B * R + B * P].reshape(B, P)
+    tail = np.frombuffer((tmp_path / "out.bin").read_bytes()[8 * B * (2 * R + P + k):], np.int32)
+    assert np.all(tail[B:] == 0), tail                                  # every set's status
+    for j, peaks in enumerate(want):
+        scale = np.abs(peaks.largest).max()
+        np.testing.assert_allclose(ymin[j].reshape(-1, 2), peaks.least, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(ymax[j].reshape(-1, 2), peaks.largest_xy, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(pmax[j], peaks.largest, rtol=0, atol=1e-9 * scale)
