@@ -107,6 +107,13 @@ def test_model_description(model, fmus):
     assert units["N*m"] == {"kg": "1", "m": "2", "s": "-2"}
 
 
+def test_kelvin_voigt_has_no_mount_states(model, fmus):
+    """Without frequency-dependent mounts the state is [q, qd] and no variable is local."""
+    for path in fmus.values():
+        assert [v.name for v in fmpy.read_model_description(str(path)).modelVariables if v.causality == "local"] == []
+    assert fmpy.read_model_description(str(fmus["me"])).numberOfContinuousStates == 2 * len(model.dofs)
+
+
 def sinusoid_case(model, dt=1e-3, duration=3.0):
     """The paper's road (20 mm, 6 m, 17 m/s), each rate the slope to the next sample."""
     road = Sinusoid(0.02, 6.0, 17.0)

@@ -212,11 +212,13 @@ def test_fractional_time_response_is_its_maxwell_approximation(tmp_path):
     assert np.all(err < 1e-6), err                   # as test_time_response_settles_to_the_frequency_response
 
 
-def test_the_fmu_refuses_frequency_dependent_mounts(tmp_path):
+def test_the_fmu_refuses_a_mount_without_internal_states(tmp_path):
+    """A fractional mount has no finite set of states for the FMU to carry (Maxwell and
+    hydraulic ones it carries: tests/test_fmu_mounts.py)."""
     from isoride.export.fmu import build_fmu
 
-    model = _with_mount(tmp_path, MAXWELL_Y)
-    with pytest.raises(InputError, match="maxwell mount.*the FMU"):
+    model = _with_mount(tmp_path, FRACTIONAL)
+    with pytest.raises(InputError, match="fractional mount.*the FMU"):
         build_fmu(model, tmp_path / "m.fmu")
     assert not (tmp_path / "m.fmu").exists()
 

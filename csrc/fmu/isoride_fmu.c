@@ -7,8 +7,16 @@
  * with M, C, K, Khat, Chat, B and the output matrices from the generated kernel
  * (<topology>_matrices, _loads, _outputs), u the road heights under the front and rear tyre
  * (m), r their vertical velocities (m/s) and F the engine's force and moment at the
- * powertrain CoM. The inputs are w = (u_f, u_r, r_f, r_r, F...). States x = (q, qd); the model
- * starts at rest.
+ * powertrain CoM. The inputs are w = (u_f, u_r, r_f, r_r, F...). States x = (q, qd, z), z the
+ * mounts' internal states; the model starts at rest.
+ *
+ * Maxwell and hydraulic mounts (isoride.analysis.mounts): an axis with one has the elongation
+ * e = a^T q (a: its deflection output's row of Cq) and the force f = d0 e + d1 e' + c^T z,
+ * z' = A z + b e. The kernel holds the axis as a spring k beside a damper c; the mount adds
+ * (d0 - k) a a^T to K, (d1 - c) a a^T to C and the states' force a c^T z, and every output
+ * that the axis' force moves takes (d0 - k) e + (d1 - c) e' + c^T z times its entry of the
+ * axis' output column d. The outputs are affine in k, so d a^T = (Cq(k) - Cq(k = 0)) / k. The
+ * state forms, a and d are recomputed from the parameters whenever one changes.
  *
  * Co-simulation integrates one communication step [t, t + h] exactly for inputs linear over
  * the step (first-order hold, as isoride's time_response):
@@ -21,8 +29,14 @@
  * Compile-time configuration (isoride_fmu_config.h, written by isoride.export.fmu):
  * ISO_KERNEL_HEADER, ISO_MATRICES, ISO_LOADS, ISO_OUTPUTS, ISO_NDOF, ISO_NPARAM, ISO_NU (the
  * kernel's inputs, the two road heights first), ISO_NKOUT (its output rows), ISO_NPOINTS and
- * iso_points (sprung-body points, m), ISO_GUID and iso_start_values.
- * Value references: parameters 0..P-1, then the inputs w, then the outputs y.
+ * iso_points (sprung-body points, m), ISO_GUID, iso_start_values and iso_param_names; the
+ * mounts: ISO_NMOUNT, ISO_NZ (their states), and per mount iso_mount_model (MOUNT_MAXWELL or
+ * MOUNT_HYDRAULIC), iso_mount_k and iso_mount_c (the axis' stiffness and damping parameters),
+ * iso_mount_row (its deflection output), iso_mount_nz (its states), iso_mount_first (where its
+ * own parameters start in iso_mount_params: a Maxwell mount's k1, c1, k2, c2 ..., a hydraulic
+ * one's c_r, A_p, C1, C2, I_i, R_i) and iso_mount_names.
+ * Value references: parameters 0..P-1, then the inputs w, the outputs y, the mounts' states z
+ * and their derivatives.
  */
 #include "isoride_fmu_config.h"
 #include ISO_KERNEL_HEADER
@@ -35,14 +49,21 @@
 
 #define N ISO_NDOF
 #define NP ISO_NPARAM
-#define NS (2 * N)            /* states */
+#define NM ISO_NMOUNT         /* mounts with internal states */
+#define NZ ISO_NZ             /* their states */
+#define NS (2 * N + NZ)       /* states */
 #define NU ISO_NU             /* kernel inputs: road heights, then the engine loads */
 #define NW (NU + 2)           /* FMU inputs: the road heights, their rates, the engine loads */
 #define NY (ISO_NKOUT + 2 * ISO_NPOINTS)
 #define NE (NS + 2 * NW)      /* augmented first-order-hold system */
 #define VR_INPUT NP
 #define VR_OUT (NP + NW)
-#define NVR (VR_OUT + NY)
+#define VR_Z (VR_OUT + NY)
+#define VR_DZ (VR_Z + NZ)
+#define NVR (VR_DZ + NZ)
+#define NR (2 * N + NW + NZ)  /* right-hand sides of the mass matrix' solve */
+
+enum { MOUNT_MAXWELL = 1, MOUNT_HYDRAULIC = 2 };     /* as isoride.export.fmu writes them */
 
 enum phase { INSTANTIATED, INITIALISING, RUNNING, TERMINATED, FAILED };
 
@@ -60,11 +81,20 @@ typedef struct {
     int dw_set[NW];
     int dirty;                /* parameters changed: matrices and step matrices stale */
     double h;                 /* step the step matrices belong to (0: none) */
-    double MinvK[N * N], MinvC[N * N], MinvBw[N * NW];   /* qdd = MinvBw w - MinvK q - MinvC qd */
+    char msg[320];            /* why the matrices could not be assembled */
+    /* qdd = MinvBw w - MinvK q - MinvC qd - MinvZ z */
+    double MinvK[N * N], MinvC[N * N], MinvBw[N * NW], MinvZ[N * NZ + 1];
     double Cq[NY * N], Cv[NY * N], Ca[NY * N], Dw[NY * NW];
+    /* each mount: its axis a, output column d, d0 - k and d1 - c; its states' z' = Az z + bz e,
+     * force cz^T z (Az block-diagonal over the mounts) */
+    double ma[NM * N + 1], md[NM * NY + 1], dk[NM + 1], dc[NM + 1];
+    double Az[NZ * NZ + 1], bz[NZ + 1], cz[NZ + 1];
+    int zmount[NZ + 1];       /* the mount of each state */
     double Phi[NS * NS], G0[NS * NW], G1[NS * NW];
     double work[NE * NE * 2 + 8 * NE * NE + 2 * NE];
 } Instance;
+
+static const char *const SINGULAR = "the mass matrix is singular or a matrix is not finite at these parameters";
 
 static void logf_(Instance *in, fmi2Status status, const char *msg)
 {
@@ -90,17 +120,121 @@ static void input_columns(size_t rows, const double *Kh, const double *Ch, const
     }
 }
 
-/* M^-1 [K C Bw] and the output matrices from the kernel; -1 if M is singular or a matrix is
- * not finite. */
+/* Parameter j of mount m, checked: positive (or, with may_be_zero, non-negative) and finite;
+ * NAN with the reason in in->msg otherwise. */
+static double mount_value(Instance *in, int m, int j, const char *what, int may_be_zero)
+{
+    const double v = in->p[j];
+    if (isfinite(v) && (v > 0.0 || (may_be_zero && v == 0.0))) return v;
+    snprintf(in->msg, sizeof in->msg, "%s = %g: the %s mount's %s must be %s and finite", iso_param_names[j], v,
+             iso_mount_names[m], what, may_be_zero ? "non-negative" : "positive");
+    return NAN;
+}
+
+/* The state form of mount m (K* = d0 + d1 s + c^T (s I - A)^-1 b) at the parameters, static
+ * stiffness k: d0 and d1 in *d0, *d1, A, b, c in its rows `at` of Az, bz, cz. -1 (in->msg says
+ * why) for values that leave no mount, as isoride.analysis.mounts refuses them. */
+static int mount_form(Instance *in, int m, double k, size_t at, double *d0, double *d1)
+{
+    const int *own = iso_mount_params + iso_mount_first[m];
+    const size_t nz = (size_t)iso_mount_nz[m];
+    double *A = in->Az + at * NZ + at, *b = in->bz + at, *c = in->cz + at;
+    if (iso_mount_model[m] == MOUNT_MAXWELL) {
+        /* z_i the deflection of branch i's damper: z_i' = (e - z_i) k_i / c_i, f = (k + sum k_i) e - sum k_i z_i */
+        *d0 = k;
+        *d1 = 0.0;
+        for (size_t i = 0; i < nz; i++) {
+            const double ki = mount_value(in, m, own[2 * i], "branch stiffness", 0);
+            const double ci = mount_value(in, m, own[2 * i + 1], "branch damping", 0);
+            if (isnan(ki) || isnan(ci)) return -1;
+            *d0 += ki;
+            A[i * NZ + i] = -ki / ci;
+            b[i] = ki / ci;
+            c[i] = -ki;
+        }
+        return 0;
+    }
+    /* hydraulic: the fluid column x_f (m) and its velocity; m_f x_f'' + c_f x_f' + (k1 + k2) x_f = k1 e,
+     * f = (k_r + k1) e + c_r e' - k1 x_f */
+    const double c_r = mount_value(in, m, own[0], "rubber damping c_r", 1);
+    const double A_p = mount_value(in, m, own[1], "piston area A_p", 0);
+    const double C1 = mount_value(in, m, own[2], "upper chamber compliance C1", 0);
+    const double C2 = mount_value(in, m, own[3], "lower chamber compliance C2", 0);
+    const double I_i = mount_value(in, m, own[4], "inertia track inertance I_i", 0);
+    const double R_i = mount_value(in, m, own[5], "inertia track resistance R_i", 1);
+    if (isnan(c_r) || isnan(A_p) || isnan(C1) || isnan(C2) || isnan(I_i) || isnan(R_i)) return -1;
+    const double A2 = A_p * A_p, k_r = k - A2 / (C1 + C2);
+    if (!(k_r > 0.0)) {
+        snprintf(in->msg, sizeof in->msg, "%s = %g N/m leaves the %s hydraulic mount's rubber path k_r = %g N/m, "
+                 "not positive (its fluid path alone, A_p^2/(C1 + C2), is %g N/m)",
+                 iso_param_names[iso_mount_k[m]], k, iso_mount_names[m], k_r, A2 / (C1 + C2));
+        return -1;
+    }
+    const double m_f = I_i * A2, c_f = R_i * A2, k1 = A2 / C1, k2 = A2 / C2;
+    *d0 = k_r + k1;
+    *d1 = c_r;
+    A[0] = 0.0;               A[1] = 1.0;
+    A[NZ] = -(k1 + k2) / m_f; A[NZ + 1] = -c_f / m_f;
+    b[0] = 0.0; b[1] = k1 / m_f;
+    c[0] = -k1; c[1] = 0.0;
+    return 0;
+}
+
+/* Each mount's axis a, output column d and state form, with K and C (the kernel's) corrected
+ * and the states' force columns a c^T in Z (N x NZ). -1 with in->msg set where they fail. */
+static int mounts(Instance *in, double *K, double *C, double *Z)
+{
+    double p0[NP], Cq0[NY * N], Cv0[NY * N], Ca0[NY * N], Du0[NY * NU], Dud0[NY * NU];
+    size_t at = 0;
+    memset(in->Az, 0, sizeof in->Az);
+    for (int m = 0; m < NM; m++) {
+        const int jk = iso_mount_k[m], jc = iso_mount_c[m];
+        const double k = in->p[jk];
+        double *a = in->ma + m * N, *d = in->md + m * NY, aa = 0.0, d0, d1;
+        if (!(isfinite(k) && k > 0.0)) {
+            snprintf(in->msg, sizeof in->msg, "%s = %g: the static stiffness of the %s mount must be positive "
+                     "and finite", iso_param_names[jk], k, iso_mount_names[m]);
+            return -1;
+        }
+        memcpy(a, in->Cq + iso_mount_row[m] * N, N * sizeof(double));
+        for (int j = 0; j < N; j++) aa += a[j] * a[j];
+        memcpy(p0, in->p, sizeof p0);              /* the outputs without the axis' spring */
+        p0[jk] = 0.0;
+        ISO_OUTPUTS(p0, ISO_NPOINTS, iso_points, Cq0, Cv0, Ca0, Du0, Dud0);
+        for (int r = 0; r < NY; r++) {
+            double v = 0.0;
+            for (int j = 0; j < N; j++) v += (in->Cq[r * N + j] - Cq0[r * N + j]) * a[j];
+            d[r] = v / (k * aa);
+        }
+        if (mount_form(in, m, k, at, &d0, &d1) != 0) return -1;
+        in->dk[m] = d0 - k;
+        in->dc[m] = d1 - in->p[jc];
+        for (int i = 0; i < N; i++) {
+            for (int j = 0; j < N; j++) {
+                K[i * N + j] += in->dk[m] * a[i] * a[j];
+                C[i * N + j] += in->dc[m] * a[i] * a[j];
+            }
+            for (int s = 0; s < iso_mount_nz[m]; s++) Z[i * NZ + at + s] = a[i] * in->cz[at + s];
+        }
+        for (int s = 0; s < iso_mount_nz[m]; s++) in->zmount[at + s] = m;
+        at += (size_t)iso_mount_nz[m];
+    }
+    return 0;
+}
+
+/* M^-1 [K C Bw Z] and the output matrices from the kernel, with the mounts; -1 (in->msg says
+ * why) if M is singular, a matrix is not finite or a mount's values leave no mount. */
 static int assemble(Instance *in)
 {
     double M[N * N], C[N * N], K[N * N], Khat[N * 2], Chat[N * 2], B[N * (NU - 2) + 1];
-    double R[N * (2 * N + NW)], Bw[N * NW];
+    double R[N * NR], Bw[N * NW], Z[N * NZ + 1];
     double Du[NY * NU], Dud[NY * NU], Dr[NY * 2], Ddr[NY * 2], Dl[NY * (NU - 2) + 1];
     size_t piv[N];
+    snprintf(in->msg, sizeof in->msg, "%s", SINGULAR);
     ISO_MATRICES(in->p, M, C, K, Khat, Chat);
     ISO_LOADS(in->p, B);
     ISO_OUTPUTS(in->p, ISO_NPOINTS, iso_points, in->Cq, in->Cv, in->Ca, Du, Dud);
+    if (mounts(in, K, C, Z) != 0) return -1;
     input_columns(N, Khat, Chat, B, NU - 2, Bw);
     for (int i = 0; i < NY; i++) {               /* split Du, Dud into road and load columns */
         Dr[2 * i] = Du[i * NU]; Dr[2 * i + 1] = Du[i * NU + 1];
@@ -109,19 +243,23 @@ static int assemble(Instance *in)
     }
     input_columns(NY, Dr, Ddr, Dl, NU - 2, in->Dw);
     for (int i = 0; i < N; i++) {
-        double *row = R + i * (2 * N + NW);
+        double *row = R + i * NR;
         memcpy(row, K + i * N, N * sizeof(double));
         memcpy(row + N, C + i * N, N * sizeof(double));
         memcpy(row + 2 * N, Bw + i * NW, NW * sizeof(double));
+        memcpy(row + 2 * N + NW, Z + i * NZ, NZ * sizeof(double));
     }
-    if (isoride_lu_solve(N, 2 * N + NW, M, R, piv) != 0) return -1;
-    for (int i = 0; i < N * (2 * N + NW); i++)
+    if (isoride_lu_solve(N, NR, M, R, piv) != 0) return -1;
+    for (int i = 0; i < N * NR; i++)
         if (!isfinite(R[i])) return -1;
+    for (int i = 0; i < NM * NY; i++)
+        if (!isfinite(in->md[i])) return -1;
     for (int i = 0; i < N; i++) {
-        const double *row = R + i * (2 * N + NW);
+        const double *row = R + i * NR;
         memcpy(in->MinvK + i * N, row, N * sizeof(double));
         memcpy(in->MinvC + i * N, row + N, N * sizeof(double));
         memcpy(in->MinvBw + i * NW, row + 2 * N, NW * sizeof(double));
+        memcpy(in->MinvZ + i * NZ, row + 2 * N + NW, NZ * sizeof(double));
     }
     in->dirty = 0;
     in->h = 0.0;
@@ -140,20 +278,45 @@ static void acceleration(const Instance *in, const double *x, const double *w, d
         double a = 0.0;
         for (int k = 0; k < NW; k++) a += in->MinvBw[i * NW + k] * w[k];
         for (int j = 0; j < N; j++) a -= in->MinvK[i * N + j] * x[j] + in->MinvC[i * N + j] * x[N + j];
+        for (int s = 0; s < NZ; s++) a -= in->MinvZ[i * NZ + s] * x[2 * N + s];
         qdd[i] = a;
+    }
+}
+
+/* The elongation e = a^T q of mount m's axis at x (its rate with the velocities: offset N). */
+static double elongation(const Instance *in, int m, const double *q)
+{
+    double e = 0.0;
+    for (int j = 0; j < N; j++) e += in->ma[m * N + j] * q[j];
+    return e;
+}
+
+/* z' of the mounts' states at state x. */
+static void mount_rates(const Instance *in, const double *x, double *dz)
+{
+    for (int s = 0; s < NZ; s++) {
+        double v = in->bz[s] * elongation(in, in->zmount[s], x);
+        for (int r = 0; r < NZ; r++) v += in->Az[s * NZ + r] * x[2 * N + r];
+        dz[s] = v;
     }
 }
 
 /* Every output at state x and inputs w. */
 static void outputs(const Instance *in, const double *x, const double *w, double *y)
 {
-    double qdd[N];
+    double qdd[N], f[NM + 1];
     acceleration(in, x, w, qdd);
+    for (int m = 0, s = 0; m < NM; m++) {          /* each mount's force beyond the axis' k e + c e' */
+        double v = in->dk[m] * elongation(in, m, x) + in->dc[m] * elongation(in, m, x + N);
+        for (int end = s + iso_mount_nz[m]; s < end; s++) v += in->cz[s] * x[2 * N + s];
+        f[m] = v;
+    }
     for (int r = 0; r < NY; r++) {
         double v = 0.0;
         for (int j = 0; j < N; j++)
             v += in->Cq[r * N + j] * x[j] + in->Cv[r * N + j] * x[N + j] + in->Ca[r * N + j] * qdd[j];
         for (int k = 0; k < NW; k++) v += in->Dw[r * NW + k] * w[k];
+        for (int m = 0; m < NM; m++) v += in->md[m * NY + r] * f[m];
         y[r] = v;
     }
 }
@@ -170,7 +333,13 @@ static int step_matrices(Instance *in, double h)
             row[j] = -h * in->MinvK[i * N + j];
             row[N + j] = -h * in->MinvC[i * N + j];
         }
+        for (int s = 0; s < NZ; s++) row[2 * N + s] = -h * in->MinvZ[i * NZ + s];
         for (int k = 0; k < NW; k++) row[NS + k] = h * in->MinvBw[i * NW + k];
+    }
+    for (int s = 0; s < NZ; s++) {                                           /* z' = Az z + bz a^T q */
+        double *row = E + (2 * N + s) * NE;
+        for (int j = 0; j < N; j++) row[j] = h * in->bz[s] * in->ma[in->zmount[s] * N + j];
+        for (int r = 0; r < NZ; r++) row[2 * N + r] = h * in->Az[s * NZ + r];
     }
     for (int k = 0; k < NW; k++) E[(NS + k) * NE + NS + NW + k] = h;         /* w' = w1 */
     if (isoride_expm(NE, E, F, work) != 0) return -1;
@@ -256,7 +425,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     if (!in) return fmi2Error;
     if (ensure_matrices(in) != 0) {
         in->phase = FAILED;
-        return fail(in, "the mass matrix is singular or a matrix is not finite at these parameters");
+        return fail(in, in->msg);
     }
     in->phase = RUNNING;
     return fmi2OK;
@@ -281,21 +450,28 @@ fmi2Status fmi2Reset(fmi2Component c)
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
     Instance *in = (Instance *)c;
-    double y[NY];
-    int have_y = 0;
+    double y[NY], dz[NZ + 1];
+    int have_y = 0, have_dz = 0;
     if (!in) return fmi2Error;
     for (size_t k = 0; k < nvr; k++) {
         const fmi2ValueReference r = vr[k];
         if (r < NP) value[k] = in->p[r];
         else if (r < VR_OUT) value[k] = in->w[r - VR_INPUT];
-        else if (r < NVR) {
+        else if (r < VR_Z) {
             if (!have_y) {
-                if (ensure_matrices(in) != 0)
-                    return fail(in, "the mass matrix is singular or a matrix is not finite at these parameters");
+                if (ensure_matrices(in) != 0) return fail(in, in->msg);
                 outputs(in, in->x, in->w_now, y);
                 have_y = 1;
             }
             value[k] = y[r - VR_OUT];
+        } else if (r < VR_DZ) value[k] = in->x[2 * N + (r - VR_Z)];
+        else if (r < NVR) {
+            if (!have_dz) {
+                if (ensure_matrices(in) != 0) return fail(in, in->msg);
+                mount_rates(in, in->x, dz);
+                have_dz = 1;
+            }
+            value[k] = dz[r - VR_DZ];
         } else return fail(in, "unknown value reference");
     }
     return fmi2OK;
@@ -404,10 +580,10 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
     Instance *in = (Instance *)c;
     if (!in) return fmi2Error;
     if (nx != NS) return fail(in, "wrong number of continuous states");
-    if (ensure_matrices(in) != 0)
-        return fail(in, "the mass matrix is singular or a matrix is not finite at these parameters");
+    if (ensure_matrices(in) != 0) return fail(in, in->msg);
     memcpy(dx, in->x + N, N * sizeof(double));
     acceleration(in, in->x, in->w_now, dx + N);
+    mount_rates(in, in->x, dx + 2 * N);
     return fmi2OK;
 }
 
@@ -448,8 +624,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (!in) return fmi2Error;
     if (in->phase != RUNNING) return fail(in, "fmi2DoStep outside step mode");
     if (!(h > 0.0) || !isfinite(h)) return fail(in, "the communication step must be positive");
-    if (ensure_matrices(in) != 0)
-        return fail(in, "the mass matrix is singular or a matrix is not finite at these parameters");
+    if (ensure_matrices(in) != 0) return fail(in, in->msg);
     if (in->h != h && step_matrices(in, h) != 0)
         return fail(in, "the step's matrix exponential is not finite");
     for (int k = 0; k < NW; k++)                              /* held, or as the master says */

@@ -5,7 +5,7 @@ __all__ = ["register"]
 
 
 def cmd_fmu(args):
-    from ..export.fmu import KINDS, build_fmu
+    from ..export.fmu import KINDS, build_fmu, mount_states
     from .commands import load_model
 
     model = load_model(args)
@@ -15,9 +15,12 @@ def cmd_fmu(args):
     from ..export.statespace import signals
 
     ins, outs = signals(model)
+    states = mount_states(model)
+    mounts = (f"; {len(states)} mount states ({', '.join(name for name, _, _ in states)}) beside "
+              f"{2 * len(model.dofs)} DOF states" if states else "")
     print(f"wrote {path}: FMI 2.0 {KINDS[args.kind]} of {model.name} ({model.topology.name}) for "
           f"{fmpy.platform}; {len(model.parameter_names)} tunable parameters, {len(ins)} inputs "
-          f"({', '.join(s.name for s in ins)}), {len(outs)} outputs")
+          f"({', '.join(s.name for s in ins)}), {len(outs)} outputs{mounts}")
 
 
 def register(command, with_config):

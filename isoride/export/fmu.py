@@ -14,7 +14,18 @@ Variables, in value-reference order:
   ``engine_fy`` (N) and ``engine_m`` (N*m) at the powertrain CoM;
 - outputs: every one of ``model.outputs``: each DOF ``<dof>`` (m or rad), ``<dof>_vel`` and
   ``<dof>_acc``, the isolator forces and deflections, the loads on the frame, the swing-arm and
-  tyre loads, the suspension travel and the accelerations of the seat and other named points.
+  tyre loads, the suspension travel and the accelerations of the seat and other named points;
+- with Maxwell or hydraulic mounts, each mount state of ``model.state_space()`` (``front_y_branch1``,
+  ``rear_y_fluid`` ...), ``causality="local"``, and its rate ``der(<state>)``: in model exchange
+  they are continuous states of their own, after q and qd.
+
+A Maxwell or hydraulic mount is exact, as in :func:`isoride.export.statespace.state_space`: its
+internal states z are in the continuous state [q, qd, z], its force in the isolator and frame
+outputs. Its values stay tunable parameters: the C code recomputes the mount's state form, its
+axis (the deflection output's row) and the outputs its force moves from the parameters. Its
+model and number of branches are fixed when the FMU is built; the axis' damping parameter has no
+effect (the mount replaces it; its description says so). A fractional or table mount has no
+finite set of internal states: the FMU refuses it, naming a Maxwell model as what it takes.
 
 Co-simulation integrates each communication step exactly for inputs linear over the step
 (see ``csrc/fmu/isoride_fmu.c``): the road height moves with the rate input over the step (or
@@ -35,11 +46,14 @@ from xml.etree import ElementTree as ET
 from ..core.errors import InputError, IsorideError
 from .statespace import signals
 
-__all__ = ["FMUBuildError", "KINDS", "build_fmu", "model_description", "fmi2_headers", "model_identifier"]
+__all__ = ["FMUBuildError", "KINDS", "build_fmu", "model_description", "mount_states", "fmi2_headers",
+           "model_identifier"]
 
 KINDS = {"cs": "co-simulation", "me": "model exchange"}
 CONFIG_KIND = "isoride FMU config"          # the cache entry of an FMU's configuration header
 CONFIG_HEADER = "isoride_fmu_config.h"
+MOUNT_CODES = {"maxwell": 1, "hydraulic": 2}     # the mounts with a state form, as the C code names them
+HYDRAULIC_ORDER = ("c_r", "A_p", "C1", "C2", "I_i", "R_i")   # a hydraulic mount's parameters, in the C code's order
 # SI base-unit exponents of the unit symbols used by the parameter spec and the outputs.
 _BASE = {"kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "rad": {"rad": 1},
          "N": {"kg": 1, "m": 1, "s": -2}, "Hz": {"s": -1}}
@@ -105,6 +119,61 @@ def _signals(model):
     return ins, outs
 
 
+def _refuse_without_state_form(model) -> None:
+    """An InputError where a mount of ``model`` has no state form (fractional, table)."""
+    bad = [a for a in model.mount_definitions if a.model not in MOUNT_CODES]
+    if bad:
+        a = bad[0]
+        more = f" (and {len(bad) - 1} more axes)" if len(bad) > 1 else ""
+        data = a.values["file"] if a.model == "table" else "DATA.csv"
+        raise InputError(f"isolator {a.name!r} axis {a.axis} has a {a.model} mount ({a.key}){more}, which the FMU "
+                         f"does not take (it has no finite set of internal states): give it a Maxwell mount "
+                         f"(model = \"maxwell\"; isoride mount fit {data} --model maxwell fits one)")
+
+
+def _state_description(axis_name, model, state):
+    if model == "maxwell":
+        return f"deflection of {state.replace('branch', 'branch ')}'s damper in the {axis_name} Maxwell mount"
+    what = {"fluid": "fluid column (equivalent piston displacement)", "fluid_vel": "fluid column's velocity"}[state]
+    return f"{what} of the {axis_name} hydraulic mount"
+
+
+def _rate_unit(unit: str) -> str:
+    return f"{unit}^2" if unit.endswith("/s") else f"{unit}/s"
+
+
+def mount_states(model) -> tuple:
+    """The mounts' internal states as the FMU holds them: ((name, unit, description), ...) in the
+    order of the state vector (those of ``model.state_space()``); none without mounts."""
+    if not model.mount_definitions:
+        return ()
+    _refuse_without_state_form(model)
+    names = iter(model.system().internal_states)
+    out = []
+    for axis in model.mount_axes():
+        for state in axis.state_form.states:
+            name, unit = next(names)
+            out.append((name, unit, _state_description(axis.name, axis.model, state)))
+    return tuple(out)
+
+
+def _mount_layout(model) -> tuple:
+    """((model code, stiffness index, damping index, deflection output row, own parameter indices,
+    axis name), ...) of the model's mounts, as the C code reads them (see its header comment)."""
+    _refuse_without_state_form(model)
+    pnames = model.parameter_names
+    rows = [o[0] for o in model.kernel.module.OUTPUTS]
+    out = []
+    for a in model.mount_definitions:
+        names = a.parameter_names()
+        own = ([n for pair in names["branches"] for n in pair] if a.model == "maxwell"
+               else [names[k] for k in HYDRAULIC_ORDER])
+        out.append((MOUNT_CODES[a.model], pnames.index(f"iso{a.isolator}_k{a.axis}"),
+                    pnames.index(f"iso{a.isolator}_c{a.axis}"), rows.index(f"iso{a.isolator}_d{a.axis}"),
+                    tuple(pnames.index(n) for n in own), f"{a.name} {a.axis}"))
+    return tuple(out)
+
+
 def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-0000-000000000000}") -> str:
     """The modelDescription.xml of ``model``'s FMU (FMI 2.0)."""
     from .. import __version__
@@ -132,7 +201,9 @@ def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-
     ins, outs = _signals(model)
     params = model.parameters
     values = model.parameter_vector()
-    units = sorted({p.unit for p in params} | {s.unit for s in (*ins, *outs)})
+    states = mount_states(model)
+    units = sorted({p.unit for p in params} | {s.unit for s in (*ins, *outs)}
+                   | {u for _, unit, _ in states for u in (unit, _rate_unit(unit))})
     ud = ET.SubElement(root, "UnitDefinitions")
     for u in units:
         ET.SubElement(ET.SubElement(ud, "Unit", {"name": u}), "BaseUnit",
@@ -148,9 +219,13 @@ def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-
             attrs["initial"] = initial
         ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), "Real", real)
 
+    from ..analysis.mounts import unused_parameters
+
+    unused = unused_parameters(model)
     vr = 0
     for p, v in zip(params, values):
-        var(p.name, vr, "parameter", "tunable", p.description, {"unit": p.unit, "start": repr(float(v))})
+        text = f"{p.description} (no effect: {unused[p.name]})" if p.name in unused else p.description
+        var(p.name, vr, "parameter", "tunable", text, {"unit": p.unit, "start": repr(float(v))})
         vr += 1
     for sig in ins:
         var(sig.name, vr, "input", "continuous", sig.description, {"unit": sig.unit, "start": "0.0"})
@@ -167,6 +242,21 @@ def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-
         else:
             var(name, vr, "output", "continuous", text, real)
         vr += 1
+    first_state = vr + 1                     # 1-based index of the first mount state
+    for name, unit, text in states:          # the mounts' states: at rest at the start
+        var(name, vr, "local", "continuous", text, {"unit": unit, "start": "0.0"}, initial="exact")
+        vr += 1
+    for k, (name, unit, text) in enumerate(states):
+        real = {"unit": _rate_unit(unit)}
+        if kind == "me":
+            real["derivative"] = str(first_state + k)
+        var(f"der({name})", vr, "local", "continuous", f"rate of the {text}", real)
+        vr += 1
+    taken = [v.get("name") for v in mv]
+    twice = sorted({t for t in taken if taken.count(t) > 1})
+    if twice:
+        raise FMUBuildError(f"{model.name}: the mount state {twice[0]!r} has the name of another variable")
+    first_rate = first_state + len(states)
     ms = ET.SubElement(root, "ModelStructure")
     out_list = ET.SubElement(ms, "Outputs")
     for k in range(len(outs)):
@@ -175,11 +265,50 @@ def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-
         ders = ET.SubElement(ms, "Derivatives")
         for k in range(n, 3 * n):
             ET.SubElement(ders, "Unknown", {"index": str(first_out + k)})
+        for k in range(len(states)):
+            ET.SubElement(ders, "Unknown", {"index": str(first_rate + k)})
     init = ET.SubElement(ms, "InitialUnknowns")
     for k in range(2 * n, len(outs)):
         ET.SubElement(init, "Unknown", {"index": str(first_out + k)})
+    if kind == "me":                         # the mount states' rates, calculated
+        for k in range(len(states)):
+            ET.SubElement(init, "Unknown", {"index": str(first_rate + k)})
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _c_string(text: str) -> str:
+    """A C string literal of ``text``: printable ASCII as is, every other byte (and the quote,
+    the backslash and ?, which could start a trigraph) escaped."""
+    out = []
+    for b in text.encode("utf-8"):
+        ch = chr(b)
+        out.append(f"\\{b:03o}" if b < 0x20 or b > 0x7e or ch in '"\\?' else ch)
+    return '"' + "".join(out) + '"'
+
+
+def _c_array(ctype: str, name: str, size: str, items) -> str:
+    return f"static const {ctype} {name}[{size}] = {{{', '.join(items)}}};\n"
+
+
+def _mount_tables(model) -> str:
+    """The mounts' part of the configuration header (see csrc/fmu/isoride_fmu.c); a dummy last
+    entry keeps every array non-empty."""
+    layout = _mount_layout(model)
+    nz = [len(own) // 2 if code == MOUNT_CODES["maxwell"] else 2 for code, _, _, _, own, _ in layout]
+    first = [sum(len(m[4]) for m in layout[:j]) for j in range(len(layout))]
+    own = [i for m in layout for i in m[4]]
+    ints = lambda xs: [str(int(x)) for x in [*xs, 0]]    # noqa: E731
+    return (f"#define ISO_NMOUNT {len(layout)}\n"
+            f"#define ISO_NZ {sum(nz)}\n"
+            + _c_array("int", "iso_mount_model", "ISO_NMOUNT + 1", ints(m[0] for m in layout))
+            + _c_array("int", "iso_mount_k", "ISO_NMOUNT + 1", ints(m[1] for m in layout))
+            + _c_array("int", "iso_mount_c", "ISO_NMOUNT + 1", ints(m[2] for m in layout))
+            + _c_array("int", "iso_mount_row", "ISO_NMOUNT + 1", ints(m[3] for m in layout))
+            + _c_array("int", "iso_mount_nz", "ISO_NMOUNT + 1", ints(nz))
+            + _c_array("int", "iso_mount_first", "ISO_NMOUNT + 1", ints(first))
+            + _c_array("int", "iso_mount_params", f"{len(own)} + 1", ints(own))
+            + _c_array("char *const", "iso_mount_names", "ISO_NMOUNT + 1", [*(_c_string(m[5]) for m in layout), '""']))
 
 
 def _config_header(model, guid: str) -> str:
@@ -188,6 +317,7 @@ def _config_header(model, guid: str) -> str:
     topo = model.kernel.name
     values = ",\n    ".join(repr(float(v)) for v in model.parameter_vector())
     points = [float(c) for xy in sprung_points(model.config).values() for c in xy]
+    names = ",\n    ".join(_c_string(n) for n in model.parameter_names)
     return (f"/* FMU configuration of {model.name}, written by isoride.export.fmu. */\n"
             f"#define ISO_KERNEL_HEADER \"{topo}.h\"\n"
             f"#define ISO_MATRICES {topo}_matrices\n"
@@ -200,7 +330,9 @@ def _config_header(model, guid: str) -> str:
             f"#define ISO_NPOINTS {len(points) // 2}\n"
             f"#define ISO_GUID \"{guid}\"\n"
             f"static const double iso_start_values[ISO_NPARAM] = {{\n    {values}\n}};\n"
-            f"static const double iso_points[2 * ISO_NPOINTS + 1] = {{{', '.join(map(repr, points + [0.0]))}}};\n")
+            f"static const double iso_points[2 * ISO_NPOINTS + 1] = {{{', '.join(map(repr, points + [0.0]))}}};\n"
+            f"static const char *const iso_param_names[ISO_NPARAM] = {{\n    {names}\n}};\n"
+            + _mount_tables(model))
 
 
 def _kernel_sources(model):
@@ -237,13 +369,12 @@ def build_fmu(model, out, kind: str = "cs") -> Path:
     FMUBuildError
         No C compiler, no FMI headers (FMPy), or a failed compile.
     InputError
-        An unknown ``kind``, or a model with frequency-dependent mounts (the FMU's C code holds
-        every isolator axis as a spring beside a damper).
+        An unknown ``kind``, or a fractional or table mount (no state form: the FMU takes Maxwell
+        and hydraulic mounts, exactly).
     """
-    from ..analysis.mounts import refuse_mounts
     from ..core.output import write_bytes_atomic
 
-    refuse_mounts(model, "the FMU", "model.state_space() (exact with Maxwell and hydraulic mounts)")
+    _refuse_without_state_form(model)
     from ..kernels.cache import CacheError, UntrustedCache, cache_subdir, store_entry, valid_entry
     from ..kernels.cbuild import CompilerUnavailable, compile_shared
 
