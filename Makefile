@@ -49,13 +49,16 @@ demo: $(STAMP)
 
 ## The benchmarks; results in build/bench/results.json (PSD routes), build/bench/optimize.json
 ## (layout studies: batched designs/s, exact-gradient polish), build/bench/robust.json (Monte
-## Carlo samples/s, direct and low-rank paths, with DGEMM) and build/bench/mounts.json (the C
-## transfer route with frequency-dependent mounts beside Kelvin-Voigt); the committed tree stays clean.
+## Carlo samples/s, direct and low-rank paths, with DGEMM), build/bench/mounts.json (the C
+## transfer route with frequency-dependent mounts beside Kelvin-Voigt) and build/bench/events.json
+## (load cases: the batched C integrator beside Python and SciPy, a generation with an excursion
+## constraint); the committed tree stays clean.
 bench: $(STAMP)
 	$(PY) bench/run.py --out build/bench/results.json
 	$(PY) bench/optimize.py --out build/bench/optimize.json
 	$(PY) bench/robust.py --out build/bench/robust.json
 	$(PY) bench/mounts.py --out build/bench/mounts.json
+	$(PY) bench/events.py --out build/bench/events.json
 
 ## The benchmarks, rewriting the committed bench/results.json and bench/optimize.json, then the
 ## figures of README.md and docs/optimization.md from them.

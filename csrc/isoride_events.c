@@ -100,6 +100,25 @@ static void gap(const Set *s, int c, const double *x, const double *u, const dou
     *pend = s->sign[c] * (dot(s->n, a, x + s->n) + dot(s->m, b, ud));
 }
 
+/* each contact's a q and a qd at state x (into aq, aqd, nc each) */
+static void contact_rows(const Set *s, const double *x, double *aq, double *aqd)
+{
+    for (int c = 0; c < s->nc; c++) {
+        const double *a = s->ca + (size_t)c * s->n;
+        aq[c] = dot(s->n, a, x);
+        aqd[c] = dot(s->n, a, x + s->n);
+    }
+}
+
+/* gap() from contact c's rows aq, aqd at the state */
+static void gap_of_rows(const Set *s, int c, double aq, double aqd, const double *u, const double *ud, double *pen,
+                        double *pend)
+{
+    const double *b = s->cb + (size_t)c * s->m;
+    *pen = s->sign[c] * (aq + dot(s->m, b, u) - s->offset[c]);
+    *pend = s->sign[c] * (aqd + dot(s->m, b, ud));
+}
+
 static double event_value(const Set *s, int c, int what, int seg, double pen, double pend)
 {
     const double *p = s->pens + (size_t)c * (s->smax + 1);
@@ -382,8 +401,8 @@ typedef struct {
     double *ymin, *ymax, *pmax, *fmax;
 } Peaks;
 
-static void record(const Set *s, const double *x, const int *state, const double *u, const double *ud, Peaks *pk,
-                   double *y)
+static void record(const Set *s, const double *x, const double *aq, const double *aqd, const int *state,
+                   const double *u, const double *ud, Peaks *pk, double *y)
 {
     for (int r = 0; r < s->R; r++) {
         y[r] = dot(s->ns, s->Tx + (size_t)r * s->ns, x) + dot(s->m, s->Tu + (size_t)r * s->m, u)
@@ -399,7 +418,7 @@ static void record(const Set *s, const double *x, const int *state, const double
         double force = 0.0;
         if (state[c] >= 0) {
             double pen, pend;
-            gap(s, c, x, u, ud, &pen, &pend);
+            gap_of_rows(s, c, aq[c], aqd[c], u, ud, &pen, &pend);
             force = spring(s, c, pen) + s->damping[c] * pend;
             if (force < 0) force = 0.0;
         }
@@ -441,6 +460,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     double *F = alloc(4 * (size_t)n, &failed), *x = alloc((size_t)ns, &failed), *x1 = alloc((size_t)ns, &failed);
     double *y = alloc((size_t)s->R, &failed), *Cu = alloc(8 * (size_t)m, &failed);
     double *u = alloc(2 * (size_t)m, &failed), *px = alloc((size_t)ns, &failed), *pu = alloc(2 * (size_t)m, &failed);
+    double *aq0 = alloc((size_t)nc, &failed), *aqd0 = alloc((size_t)nc, &failed);
+    double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
     if (!state || !cand) failed = 1;
     if (failed) {
@@ -455,7 +476,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     memcpy(x, x0, (size_t)ns * sizeof(double));
     memcpy(state, state0, (size_t)nc * sizeof(int));
     double t = times[0];
-    record(s, x, state, us, uds, pk, y);
+    contact_rows(s, x, aq0, aqd0);
+    record(s, x, aq0, aqd0, state, us, uds, pk, y);
     int i = 1;
     while (i <= steps) {
         Mode *md = mode_of(&w, state);
@@ -483,13 +505,14 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             goto done;
         }
         /* the event functions of the contacts in their states, at the step's ends */
+        contact_rows(s, x1, aq1, aqd1);
         poly(m, Cu, h, u);
         poly(m, Cud, h, ud);
         int nflag = 0;
         for (int c = 0; c < nc; c++) {
             double p0, d0, p1, d1;
-            gap(s, c, x, Cu, Cud, &p0, &d0);
-            gap(s, c, x1, u, ud, &p1, &d1);
+            gap_of_rows(s, c, aq0[c], aqd0[c], Cu, Cud, &p0, &d0);
+            gap_of_rows(s, c, aq1[c], aqd1[c], u, ud, &p1, &d1);
             int items[3][2], ni = 0;
             if (state[c] < 0) {
                 items[ni][0] = ON; items[ni++][1] = 0;
@@ -545,9 +568,12 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             }
         }
         if (best < 0) {                            /* no change of state in the step */
+            double *swap;
             memcpy(x, x1, (size_t)ns * sizeof(double));
+            swap = aq0; aq0 = aq1; aq1 = swap;
+            swap = aqd0; aqd0 = aqd1; aqd1 = swap;
             t = t_end;
-            record(s, x, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
+            record(s, x, aq0, aqd0, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
             i++;
             continue;
         }
@@ -571,7 +597,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             t = t_end;
             i++;
         }
-        record(s, x, state, u, ud, pk, y);
+        contact_rows(s, x, aq0, aqd0);
+        record(s, x, aq0, aqd0, state, u, ud, pk, y);
     }
 done:
     for (int k = 0; k < MODE_SLOTS; k++) {
@@ -580,6 +607,7 @@ done:
     }
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(Cu); free(u); free(px); free(pu); free(state); free(cand);
+    free(aq0); free(aqd0); free(aq1); free(aqd1);
     return status;
 }
 

@@ -765,8 +765,15 @@ def _fit(signals, t0, h):
     u, ud = signals(times.ravel())
     S, m = t0.size, u.shape[-1]
     scale = (_FACT[None, :] / h[:, None] ** np.arange(4)[None, :])[..., None]          # (S, 4, 1)
-    U = np.matmul(_FIT, u.reshape(S, 4, m)) * scale
-    UD = np.matmul(_FIT, ud.reshape(S, 4, m)) * scale
+    def coefficients(values):          # _FIT applied to each step's four values, term by term over all steps
+        v = values.reshape(S, 4, m)
+        out = np.empty((S, 4, m))
+        for j in range(4):
+            out[:, j, :] = _FIT[j, 0] * v[:, 0, :] + _FIT[j, 1] * v[:, 1, :] + _FIT[j, 2] * v[:, 2, :] \
+                + _FIT[j, 3] * v[:, 3, :]
+        return out * scale
+
+    U, UD = coefficients(u), coefficients(ud)
     return U, UD
 
 
@@ -1183,16 +1190,19 @@ class _Setup:
     mount_approximations: tuple = ()   # (axis name, MaxwellApproximation) of each mount without a state form
 
 
-def _setup(model, p, spec: ContactSpec) -> _Setup:
-    from .static import static
+def _setup(model, p, spec: ContactSpec, mats=None) -> _Setup:
+    """The plant and what the results need at the checked parameter vector ``p`` (``mats``: its
+    :func:`isoride.analysis.transfer.signal_matrices`, computed when not given)."""
+    from .static import equilibrium
     from .transfer import signal_matrices
 
-    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = signal_matrices(model, p)
+    mats = signal_matrices(model, p) if mats is None else mats
+    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
     signals = tuple(model.outputs)
     names = [s.name for s in signals]
     inputs = tuple(s.name for s in model.inputs)
     m = len(inputs)
-    st = static(model, params=p)
+    st = equilibrium(model, p, mats)
     contacts, elements = [], []
     values = dict(zip(model.parameter_names, p))
     n_iso = model.topology.n_isolators
@@ -1497,10 +1507,10 @@ class _Run:
     state0: tuple
 
 
-def _prepared(model, lc, p, spec, duration=None, dt=None) -> _Run:
+def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None) -> _Run:
     if not model.topology.isolated:                   # the rigid-mount twin: no mounts to snub
         spec = dataclasses.replace(spec, snubbers=())
-    setup = _setup(model, p, spec)
+    setup = _setup(model, p, spec, mats)
     ctx = _context(model, p, setup.inputs)
     plant = setup.plant
     end = lc.end(ctx)
@@ -1758,7 +1768,10 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1):
 
 
 def _peaks_c(model, lc, P, spec, threads) -> list:
-    runs = [_prepared(model, lc, p, spec) for p in P]
+    from .transfer import signal_matrices
+
+    mats = signal_matrices(model, P)                      # every set's matrices in one batch
+    runs = [_prepared(model, lc, p, spec, mats=tuple(x[b] for x in mats)) for b, p in enumerate(P)]
     tracked = [_tracked_rows(run.setup) for run in runs]
     if any(t is None for t in tracked):
         return _peaks_python(model, lc, P, spec)

@@ -91,7 +91,16 @@ def static(model, loads=None, gravity=True, params=None) -> StaticResult:
     p = model.check_params(params)
     if p.ndim != 1:
         raise InputError("static() takes one parameter vector (P,)")
-    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = signal_matrices(model, p)
+    return equilibrium(model, p, signal_matrices(model, p), load, gravity)
+
+
+def equilibrium(model, p, mats, load=None, gravity=True) -> StaticResult:
+    """:func:`static` at the checked parameter vector ``p`` whose
+    :func:`isoride.analysis.transfer.signal_matrices` are ``mats``, under the constant inputs
+    ``load`` ({input index: value})."""
+    load = load or {}
+    names = signal_names(model, "input")
+    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
     u = np.zeros(Bk.shape[-1])
     u[list(load)] = list(load.values())
     F = Bk @ u + (gravity_load(M, unit_lift(model)) if gravity else 0.0)
