@@ -209,6 +209,8 @@ def test_the_c_route_is_the_python_integrator_on_the_snubbed_model(c_integrator,
 
 
 def test_the_quantities_take_either_engine(c_integrator, snubbed):
+    from isoride.analysis import events as ev
+
     P = _designs(snubbed)
     a = excursions(snubbed, ["kerb"], P, mount="front", axis="y", engine="c", threads=1)
     b = excursions(snubbed, ["kerb"], P, mount="front", axis="y", engine="python")
@@ -216,6 +218,14 @@ def test_the_quantities_take_either_engine(c_integrator, snubbed):
     a = snubber_forces(snubbed, ["kerb"], P, engine="c")
     b = snubber_forces(snubbed, ["kerb"], P, engine="python")
     np.testing.assert_allclose(a, b, rtol=1e-9)
+    whole = case_peaks(snubbed, "kerb", P, engine="c")
+    ev.BATCH_SETS, size = 2, ev.BATCH_SETS                  # the same sets in calls of two
+    try:
+        parts = case_peaks(snubbed, "kerb", P, engine="c")
+    finally:
+        ev.BATCH_SETS = size
+    for x, y in zip(whole, parts):                         # a batch's matrices may round otherwise: the bound
+        np.testing.assert_allclose(x.largest, y.largest, rtol=1e-9)
     with pytest.raises(InputError, match="engine must be one of auto, c, python"):
         case_peaks(snubbed, "kerb", P, engine="fortran")
     with pytest.raises(Exception, match="curb"):

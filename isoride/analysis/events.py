@@ -1767,7 +1767,13 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1):
     return c_events(arrays, threads=threads, max_events=MAX_EVENTS)
 
 
+BATCH_SETS = 32      # parameter sets per call of the C integrator: its input arrays stay near 100 MB
+
+
 def _peaks_c(model, lc, P, spec, threads) -> list:
+    if P.shape[0] > BATCH_SETS:
+        return [peaks for start in range(0, P.shape[0], BATCH_SETS)
+                for peaks in _peaks_c(model, lc, P[start:start + BATCH_SETS], spec, threads)]
     from .transfer import signal_matrices
 
     mats = signal_matrices(model, P)                      # every set's matrices in one batch
