@@ -435,7 +435,7 @@ static void *alloc(size_t count, int *failed)
 
 static int run_set(const Set *s, int steps, double nominal, const double *times, const double *U, const double *UD,
                    const double *us, const double *uds, const double *x0, const int *state0, int max_events,
-                   Peaks *pk, int *n_events)
+                   Peaks *pk, int *n_events, int *last_contact, double *last_time)
 {
     const int n = s->n, ns = s->ns, m = s->m, nc = s->nc, ne = ns + 4 * n;
     Work w;
@@ -587,6 +587,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             gap(s, c, x1, u, ud, &pen, &pend);
             state[c] = what == ON ? segment(s, c, pen > 0 ? pen : 0.0) : what == OFF ? -1 : seg;
         }
+        *last_contact = cand[3 * best_items[0]];
+        *last_time = t + tau;
         if (++*n_events > max_events) {
             status = CHATTER;
             goto done;
@@ -620,7 +622,8 @@ done:
  *   times (B, N + 1), U, UD (B, N, 4, m), us, uds (B, N + 1, m) the inputs at the grid's samples;
  *   x0 (B, ns), state0 (B, nc) ints;
  *   Tx (B, R, ns), Tu, Tud (B, R, m), pairs (P, 2) ints;
- *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events and status (B) ints.
+ *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events (B) ints, the last change's contact
+ *   (B) ints and time (B), status (B) ints.
  */
 int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, int P, int N, int threads,
                          int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
@@ -630,7 +633,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          const double *U, const double *UD, const double *us, const double *uds,
                          const double *x0, const int *state0, const double *Tx, const double *Tu,
                          const double *Tud, const int *pairs, double *ymin, double *ymax, double *pmax,
-                         double *fmax, int *events, int *status)
+                         double *fmax, int *events, int *last_contact, double *last_time, int *status)
 {
     if (B < 0 || n < 1 || ns < 2 * n || m < 0 || nc < 0 || smax < 1 || R < 0 || P < 0 || N < 1 || threads < 1)
         return 1;
@@ -655,6 +658,8 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         for (int p = 0; p < P; p++) pk.pmax[p] = 0.0;
         for (int c = 0; c < nc; c++) pk.fmax[c] = 0.0;
         events[b] = 0;
+        last_contact[b] = -1;
+        last_time[b] = 0.0;
         int st = steps[b];
         if (st < 1 || st > N) {
             status[b] = BAD_STEPS;
@@ -662,7 +667,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         }
         status[b] = run_set(&s, st, nominal[b], times + sb * (N + 1), U + sb * N * 4 * m, UD + sb * N * 4 * m,
                             us + sb * (N + 1) * m, uds + sb * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
-                            max_events, &pk, &events[b]);
+                            max_events, &pk, &events[b], &last_contact[b], &last_time[b]);
     }
     return 0;
 }

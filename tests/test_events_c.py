@@ -234,7 +234,7 @@ def test_the_quantities_take_either_engine(c_integrator, snubbed):
 
 def test_chattering_contacts_are_refused_naming_the_set(c_integrator):
     """A stiff undamped stop against an undamped spring driven into it: more changes of state
-    than allowed is an InputError naming the parameter set."""
+    than allowed is an InputError naming the parameter set, the contact and the time."""
     from isoride.kernels import eventkernel
 
     m, k, ks = 1.0, 100.0, 1e6
@@ -245,11 +245,14 @@ def test_chattering_contacts_are_refused_naming_the_set(c_integrator):
     original = eventkernel.c_events
     try:
         eventkernel.c_events = lambda arrays, threads=1, max_events=0: original(arrays, threads, 5)
-        with pytest.raises(InputError, match=r"parameter set 1: more than 5 changes of contact state"):
+        with pytest.raises(InputError, match=r"parameter set 1: more than 5 changes of contact state, the last at "
+                                             r"t = 0\.\d+ s on 'upper'"):
             batch_peaks([plant, plant], [_zero] * 2, [t, t], [[0.0, 0.0], [0.0, 0.5]], [None] * 2, [tracked] * 2,
                         np.zeros((0, 2), int))
     finally:
         eventkernel.c_events = original
+    with pytest.raises(InputError, match=r"^more than 5 changes of contact state, the last at t = 0\.\d+ s on 'upper'"):
+        integrate(plant, _zero, t, x0=[0.0, 0.5], max_events=5)        # the Python integrator says the same
 
 
 HARNESS = r"""
@@ -264,7 +267,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          const double *U, const double *UD, const double *us, const double *uds,
                          const double *x0, const int *state0, const double *Tx, const double *Tu,
                          const double *Tud, const int *pairs, double *ymin, double *ymax, double *pmax,
-                         double *fmax, int *events, int *status);
+                         double *fmax, int *events, int *last_contact, double *last_time, int *status);
 
 static void *take(FILE *f, size_t count, size_t size)
 {
@@ -293,11 +296,12 @@ int main(int argc, char **argv)
     fclose(f);
     double *ymin = malloc(B * R * 8 + 8), *ymax = malloc(B * R * 8 + 8), *pmax = malloc(B * P * 8 + 8);
     double *fmax = malloc(B * k * 8 + 8);
-    int *events = malloc(B * 4 + 4), *status = malloc(B * 4 + 4);
+    int *events = malloc(B * 4 + 4), *status = malloc(B * 4 + 4), *last = malloc(B * 4 + 4);
+    double *when = malloc(B * 8 + 8);
     int code = isoride_events_batch(d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8], d[9], d[10], A0, Minv,
                                     Bk, Bc, ca, cb, sign, offset, damping, pens, forces, baseline, segments, steps,
                                     nominal, times, U, UD, us, uds, x0, state0, Tx, Tu, Tud, pairs, ymin, ymax,
-                                    pmax, fmax, events, status);
+                                    pmax, fmax, events, last, when, status);
     FILE *o = fopen(argv[2], "wb");
     if (code != 0 || !o) return 3;
     fwrite(ymin, 8, B * R, o); fwrite(ymax, 8, B * R, o); fwrite(pmax, 8, B * P, o); fwrite(fmax, 8, B * k, o);
@@ -306,7 +310,7 @@ int main(int argc, char **argv)
     free(A0); free(Minv); free(Bk); free(Bc); free(ca); free(cb); free(sign); free(offset); free(damping);
     free(pens); free(forces); free(baseline); free(segments); free(steps); free(nominal); free(times); free(U);
     free(UD); free(us); free(uds); free(x0); free(state0); free(Tx); free(Tu); free(Tud); free(pairs);
-    free(ymin); free(ymax); free(pmax); free(fmax); free(events); free(status);
+    free(ymin); free(ymax); free(pmax); free(fmax); free(events); free(status); free(last); free(when);
     return 0;
 }
 """

@@ -1003,7 +1003,8 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
             events.append((t0[first] + tau, ci, state[ci], s, pen))
             new[ci] = s
         if len(events) > max_events:
-            raise InputError(f"more than {max_events} changes of contact state: the contacts chatter "
+            raise InputError(f"more than {max_events} changes of contact state, the last at t = {events[-1][0]:.6g} s "
+                             f"on {contacts[events[-1][1]].name!r}: the contacts chatter "
                              "(a stiff contact with little damping on a light body?)")
         state, t, x = tuple(new), float(t0[first] + tau), x_hit
         i = i + first
@@ -1740,7 +1741,8 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1):
         U=np.zeros((B, N, 4, m)), UD=np.zeros((B, N, 4, m)), us=np.zeros((B, N + 1, m)),
         uds=np.zeros((B, N + 1, m)), x0=np.empty((B, ns)), state0=np.empty((B, k), int),
         Tx=np.array([t[0] for t in tracked]), Tu=np.array([t[1] for t in tracked]),
-        Tud=np.array([t[2] for t in tracked]), pairs=np.asarray(pairs, int).reshape(-1, 2))
+        Tud=np.array([t[2] for t in tracked]), pairs=np.asarray(pairs, int).reshape(-1, 2),
+        names=tuple(c.name for c in first.contacts))
     for j, plant in enumerate(plants):
         if plant.ns != ns or len(plant.contacts) != k:
             raise InputError("batch_peaks takes plants of one state size and one number of contacts")

@@ -36,7 +36,7 @@ def events_library():
             lib = load_library(compile_shared([folder / "isoride_events.c", folder / "fmu" / "expm.c"],
                                               [folder, folder / "fmu"], "isoride_events"))
             fn = lib.isoride_events_batch
-            fn.argtypes = [ctypes.c_int] * 11 + [ctypes.c_void_p] * 32
+            fn.argtypes = [ctypes.c_int] * 11 + [ctypes.c_void_p] * 34
             fn.restype = ctypes.c_int
             _LIBRARY.append(fn)
         except (CompilerUnavailable, OSError) as exc:
@@ -56,7 +56,7 @@ class EventArrays:
     times (B, N + 1) (set b's first steps[b] + 1), nominal (B,) its uniform step, U, UD
     (B, N, 4, m) the inputs' cubic coefficients per step, us, uds (B, N + 1, m) the inputs at the
     samples; x0 (B, ns), state0 (B, k); tracked outputs Tx (B, R, ns), Tu, Tud (B, R, m) and
-    pairs (P, 2) of them.
+    pairs (P, 2) of them; the contacts' names (for messages).
     """
 
     A0: np.ndarray
@@ -85,6 +85,7 @@ class EventArrays:
     Tu: np.ndarray
     Tud: np.ndarray
     pairs: np.ndarray
+    names: tuple = ()        # the contacts' names, for messages
 
 
 @dataclass(frozen=True)
@@ -131,8 +132,9 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
            f64(arrays.Tu), f64(arrays.Tud), i32(arrays.pairs.reshape(P, 2))]
     ymin, ymax = np.empty((B, R)), np.empty((B, R))
     pmax, fmax = np.empty((B, P)), np.empty((B, k))
-    events, status = np.zeros(B, np.int32), np.zeros(B, np.int32)
-    outs = [ymin, ymax, pmax, fmax, events, status]
+    events, status, last = np.zeros(B, np.int32), np.zeros(B, np.int32), np.zeros(B, np.int32)
+    when = np.zeros(B)
+    outs = [ymin, ymax, pmax, fmax, events, last, when, status]
     code = fn(B, n, ns, m, k, smax, R, P, N, int(threads), int(max_events), *(a.ctypes.data for a in ins),
               *(a.ctypes.data for a in outs))
     if code != 0:
@@ -142,7 +144,9 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
     if bad.size:
         b = int(bad[0])
         if status[b] == 1:
-            raise InputError(f"parameter set {b}: more than {max_events} changes of contact state: the contacts "
-                             "chatter (a stiff contact with little damping on a light body?)")
+            names = arrays.names or tuple(f"contact {c}" for c in range(k))
+            raise InputError(f"parameter set {b}: more than {max_events} changes of contact state, the last at "
+                             f"t = {when[b]:.6g} s on {names[last[b]]!r}: the contacts chatter (a stiff contact with "
+                             "little damping on a light body?)")
         raise InputError(f"parameter set {b}: the load case's integration failed ({STATUS.get(int(status[b]), '?')})")
     return EventPeaks(ymin, ymax, pmax, fmax, events.astype(int))
