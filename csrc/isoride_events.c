@@ -54,6 +54,7 @@ typedef struct {
     int *key;                    /* nc contact states */
     double *A, *Bk, *Bc, *f0;    /* ns x ns, n x m, n x m, n */
     double *Phi, *G;             /* ns x ns, 4 x ns x n: the uniform step's */
+    double *W, *g0;              /* ns x (ns + 8 m): [Phi, G_j Bk, G_j Bc], and G_0 f0: the step on [x, U, UD] */
     int stepped;
 } Mode;
 
@@ -190,6 +191,24 @@ static int step_matrices(Work *w, Mode *md, double h)
         memcpy(md->Phi + (size_t)i * ns, w->X + (size_t)i * ne, (size_t)ns * sizeof(double));
         for (int b = 0; b < 4; b++)
             memcpy(md->G + ((size_t)b * ns + i) * n, w->X + (size_t)i * ne + ns + b * n, (size_t)n * sizeof(double));
+    }
+    const int m = s->m, nw = ns + 8 * m;
+    for (int a = 0; a < ns; a++) {
+        double *row = md->W + (size_t)a * nw;
+        memcpy(row, md->Phi + (size_t)a * ns, (size_t)ns * sizeof(double));
+        for (int b = 0; b < 4; b++) {
+            const double *g = md->G + ((size_t)b * ns + a) * n;
+            for (int l = 0; l < m; l++) {
+                double vk = 0.0, vc = 0.0;
+                for (int i = 0; i < n; i++) {
+                    vk += g[i] * md->Bk[(size_t)i * m + l];
+                    vc += g[i] * md->Bc[(size_t)i * m + l];
+                }
+                row[ns + b * m + l] = vk;
+                row[ns + 4 * m + b * m + l] = vc;
+            }
+        }
+        md->g0[a] = dot(n, md->G + (size_t)a * n, md->f0);
     }
     md->stepped = 1;
     return OK;
@@ -452,13 +471,16 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         md->f0 = alloc((size_t)n, &failed);
         md->Phi = alloc((size_t)ns * ns, &failed);
         md->G = alloc((size_t)4 * ns * n, &failed);
+        md->W = alloc((size_t)ns * (ns + 8 * m), &failed);
+        md->g0 = alloc((size_t)ns, &failed);
     }
     w.E = alloc((size_t)ne * ne, &failed);
     w.X = alloc((size_t)ne * ne, &failed);
     w.work = alloc(isoride_expm_work((size_t)ne), &failed);
     w.Ma = alloc((size_t)nc * n, &failed);
     double *F = alloc(4 * (size_t)n, &failed), *x = alloc((size_t)ns, &failed), *x1 = alloc((size_t)ns, &failed);
-    double *y = alloc((size_t)s->R, &failed), *Cu = alloc(8 * (size_t)m, &failed);
+    double *y = alloc((size_t)s->R, &failed), *xv = alloc((size_t)ns + 8 * (size_t)m, &failed);
+    double *Cu = xv + ns;                         /* the step's input cubics (U, then UD) after a copy of x */
     double *u = alloc(2 * (size_t)m, &failed), *px = alloc((size_t)ns, &failed), *pu = alloc(2 * (size_t)m, &failed);
     double *aq0 = alloc((size_t)nc, &failed), *aqd0 = alloc((size_t)nc, &failed);
     double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
@@ -493,16 +515,16 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             shift(m, Ug, t - t_grid, Cu);
             shift(m, UDg, t - t_grid, Cud);
         }
-        forcing(s, md, Cu, Cud, F);
+        int forced = 0;                           /* F is formed where a dense solution needs it */
         if (uniform) {
             if (!md->stepped && (status = step_matrices(&w, md, h)) != OK) goto done;
-            for (int a = 0; a < ns; a++) {
-                double v = dot(ns, md->Phi + (size_t)a * ns, x);
-                for (int b = 0; b < 4; b++) v += dot(n, md->G + ((size_t)b * ns + a) * n, F + b * n);
-                x1[a] = v;
-            }
-        } else if ((status = dense(&w, md, x, F, h, x1)) != OK) {
-            goto done;
+            const int nw = ns + 8 * m;
+            memcpy(xv, x, (size_t)ns * sizeof(double));          /* [x, U, UD]: Cud follows Cu */
+            for (int a = 0; a < ns; a++) x1[a] = dot(nw, md->W + (size_t)a * nw, xv) + md->g0[a];
+        } else {
+            forcing(s, md, Cu, Cud, F);
+            forced = 1;
+            if ((status = dense(&w, md, x, F, h, x1)) != OK) goto done;
         }
         /* the event functions of the contacts in their states, at the step's ends */
         contact_rows(s, x1, aq1, aqd1);
@@ -536,6 +558,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         double best = -1.0;
         int nbest = 0, *best_items = cand + 3 * nflag;   /* indices into cand */
         if (nflag) {
+            if (!forced) forcing(s, md, Cu, Cud, F);
+            forced = 1;
             Probe pr = {&w, md, x, F, Cu, Cud, 0, 0, 0, OK, px, pu, pu + m};
             for (int k = 0; k < nflag; k++) {
                 pr.c = cand[3 * k];
@@ -577,7 +601,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             i++;
             continue;
         }
-        const double tau = best;
+        const double tau = best;                  /* F is formed: a change needs a flagged item */
         if ((status = dense(&w, md, x, F, tau, x1)) != OK) goto done;
         poly(m, Cu, tau, u);
         poly(m, Cud, tau, ud);
@@ -606,9 +630,10 @@ done:
     for (int k = 0; k < MODE_SLOTS; k++) {
         Mode *md = &w.modes[k];
         free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0); free(md->Phi); free(md->G);
+        free(md->W); free(md->g0);
     }
     free(w.E); free(w.X); free(w.work); free(w.Ma);
-    free(F); free(x); free(x1); free(y); free(Cu); free(u); free(px); free(pu); free(state); free(cand);
+    free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1);
     return status;
 }
