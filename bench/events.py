@@ -7,7 +7,7 @@ Python one and a SciPy solve_ivp loop, and what an excursion constraint adds to 
    scattered), ``engine="python"`` (isoride's integrator set by set), and SciPy's ``solve_ivp``
    (Radau with the exact Jacobian, rtol 1e-8, each contact's event function terminal, restarted
    in the new contact state) on a few sets. The C rows include the Python set-up of each set
-   (matrices, static state, the inputs' cubics), reported apart.
+   (matrices, static state, the inputs' cubics); the C kernel's own seconds are reported beside.
 2. A generation of models/studies/kaul2019-isolators.toml (48 designs in its bounds, a Latin
    hypercube):
    ``study.evaluate`` with its frequency-domain objectives and constraints, and again with an
@@ -123,13 +123,29 @@ def throughput_rows(model, B, n_scipy, log):
     runs = [ev._prepared(model, lc, p, spec) for p in P]
     setup_s = time.perf_counter() - t0
     del runs
+    from isoride.kernels import eventkernel
+
+    kernel = eventkernel.c_events
     for threads in (1, 2):
-        t0 = time.perf_counter()
-        c = ev.case_peaks(model, CASE, P, engine="c", threads=threads)
-        wall = time.perf_counter() - t0
+        inside = [0.0]
+
+        def timed_kernel(*args, **kw):
+            t1 = time.perf_counter()
+            out = kernel(*args, **kw)
+            inside[0] += time.perf_counter() - t1
+            return out
+
+        eventkernel.c_events = timed_kernel
+        try:
+            t0 = time.perf_counter()
+            c = ev.case_peaks(model, CASE, P, engine="c", threads=threads)
+            wall = time.perf_counter() - t0
+        finally:
+            eventkernel.c_events = kernel
         rows.append({"engine": f"isoride C, {threads} thread{'s' * (threads > 1)}", "sets": B, "seconds": wall,
-                     "set_seconds_per_second": B * simulated / wall})
-        log(f"  C {threads} thread(s): {B} sets in {wall:.2f} s ({B * simulated / wall:.1f} set-s/s)")
+                     "c_kernel_seconds": inside[0], "set_seconds_per_second": B * simulated / wall})
+        log(f"  C {threads} thread(s): {B} sets in {wall:.2f} s ({B * simulated / wall:.1f} set-s/s), of which the "
+            f"C kernel {inside[0]:.2f} s")
     k = max(2, B // 8)
     t0 = time.perf_counter()
     py = ev.case_peaks(model, CASE, P[:k], engine="python")
