@@ -1,7 +1,8 @@
 """`make bench`: the Monte Carlo over production scatter at scale, the direct path beside the
 low-rank one (isoride.kernels.lowrank), in one run.
 
-    .venv/bin/python bench/robust.py [--samples 4096] [--quick] [--out build/bench/robust.json]
+    .venv/bin/python bench/robust.py [--samples 4096] [--goal-samples 1000000] [--quick]
+                                     [--out build/bench/robust.json]
 
 1. ``robust()`` on models/studies/kaul2019-isolators.toml (its two objectives and three
    constraints, the full quantity set) under the production scatter (three sigma 15 %) of every
@@ -21,6 +22,9 @@ low-rank one (isoride.kernels.lowrank), in one run.
    independent one-thread processes running at once beside one two-thread process and one
    one-thread process alone, each over the same wall-clock window; the ratio of the two-thread
    run to the independent pair.
+5. The goal itself, not extrapolated: 10^6 samples (``--goal-samples``) of the isolators' rates
+   on the low-rank path as two one-thread processes at once, each half the samples, timed as
+   part 1's (the slower process's robust() call).
 """
 from __future__ import annotations
 
@@ -120,6 +124,15 @@ def two_processes(path, samples, keep):
     procs = [subprocess.Popen([sys.executable, "-c", ROBUST_WORKER, path, str(half), str(seed), repr(start),
                                ",".join(keep or [])], stdout=subprocess.PIPE, text=True) for seed in (1, 2)]
     return 2 * half / max(float(p.communicate()[0]) for p in procs)
+
+
+def goal_run(samples, log):
+    """Part 5: ``samples`` of the isolators' rates on the low-rank path as two processes at once."""
+    rate = two_processes("low-rank", samples, SCATTERS["isolator rates"])
+    log(f"  {samples} samples, isolator rates, low-rank, 2 processes: {rate:.4g} samples/s, "
+        f"{samples / rate:.4g} s (goal {GOAL_S:g} s for {GOAL_SAMPLES})")
+    return {"samples": samples, "samples_per_s": rate, "seconds": samples / rate,
+            "scatter": "isolator rates", "path": "low-rank", "where": "2 processes"}
 
 
 def robust_rows(model, samples, log):
@@ -243,8 +256,14 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=Path("build/bench/robust.json"))
     ap.add_argument("--samples", type=int, default=4096, help="sets per robust() run (default 4096)")
     ap.add_argument("--sets", type=int, default=256, help="sets per crossover measurement (default 256)")
-    ap.add_argument("--quick", action="store_true", help="a smoke run: 512 samples, 64 sets, four rate counts")
+    ap.add_argument("--goal-samples", type=int, default=GOAL_SAMPLES,
+                    help=f"samples of part 5, the goal measured (default {GOAL_SAMPLES}; 0 skips it)")
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke run: 512 samples, 64 sets, four rate counts, no goal run")
     args = ap.parse_args(argv)
+    if args.goal_samples != 0 and not 4 <= args.goal_samples <= 2 * 10**7:
+        ap.error(f"--goal-samples must be 0 (no goal run) or from 4 to 2e7 (two processes of half each), "
+                 f"got {args.goal_samples}")
     log = lambda s: print(s, flush=True)  # noqa: E731
     samples, sets = (512, 64) if args.quick else (args.samples, args.sets)
     counts = (1, 8, 12, 18) if args.quick else (1, 2, 4, 6, 8, 10, 12, 14, 16, 18)
@@ -274,6 +293,10 @@ def main(argv=None):
         + ", ".join(f"{k} {text}" for k, text in said.items()))
     log("two threads, the C solver:")
     threads = two_threads(2.0 if args.quick else 3.0, 1 if args.quick else 2, log)
+    measured = None
+    if not args.quick and args.goal_samples > 0:
+        log("the goal, measured:")
+        measured = goal_run(args.goal_samples, log)
     best = max(r["samples_per_s"] for r in robust_table)
     from isoride.core.output import dumps, write_text_atomic
 
@@ -282,7 +305,9 @@ def main(argv=None):
         "peak_gflops": peak, "dgemm_gflops_before_after": peaks,
         "goal": {"samples": GOAL_SAMPLES, "seconds": GOAL_S, "cores": 2,
                  "best_samples_per_s": best, "best_seconds_for_goal": GOAL_SAMPLES / best,
-                 "met": GOAL_SAMPLES / best <= GOAL_S},
+                 "met": GOAL_SAMPLES / best <= GOAL_S, "measured": measured,
+                 "met_measured": None if measured is None or measured["samples"] != GOAL_SAMPLES
+                 else measured["seconds"] <= GOAL_S},
         "robust": robust_table, "crossover": cross, "by_rates": rows, "two_threads": threads,
         "settings": {"model": "kaul2019", "study": STUDY, "scatter": "three sigma 15 % of the rates named",
                      "scatters": {k: v or "every stiffness and damping" for k, v in SCATTERS.items()},

@@ -21,7 +21,24 @@ is compared with errs by e |Z^-1| |Z| |X| (Z the set's own dynamic stiffness), s
 by at most the sum; an output y = Cy X by |Cy| times it (Cy the set's own output rows). An rms,
 a weighted 2-norm of outputs over the grid, differs by at most the weighted norm of that (the
 triangle inequality); a peak force (1-Lipschitz in its two phasors) by the largest over the grid.
+
+The modes. Both routes reduce a set's pencil with the same X = L^-1 of the config's mass matrix
+(M does not scatter): the direct one solves A = X K X^T, the low-rank one A0 + W D W^T with
+A0 = X K0 X^T, W = X U; in exact arithmetic both are X (K0 + U D U^T) X^T. Eigenvalues of
+symmetric matrices move by at most the 2-norm of a change (Weyl), a backward-stable eigensolver
+adds e ||A||_2, and the products err componentwise by e times the products of the magnitudes:
+
+    |lam_lr - lam_d| <= || e (|X| |K0| |X^T| + |W| |D| |W^T| + |X| |Ks| |X^T|) + |X| |dK| |X^T| ||_2
+                        + e (||A_lr||_2 + ||A_d||_2) + 2 || |dX| |Ks| |X^T| ||_2,
+
+Ks the set's own stiffness, dK = K0 + U D U^T - Ks the factors' representation of it (its
+rounding), dX the difference of the two routes' X where they were computed apart; a frequency
+f = sqrt(lam) / 2 pi then differs by |lam_lr - lam_d| / (4 pi^2 (f_lr + f_d)). The bound is on the
+absolute error, e ||A||_2 with ||A||_2 the highest eigenvalue: relative to the lowest modes it is
+(f_max / f)^2 times larger, which the test shows stays within the promise for the modes it reads.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -133,6 +150,32 @@ def smw_bound(M, C, K, U, w, R, Et, dk, dc, Zs, Rs):
     lr = dX0[None] + dG[None] @ np.abs(c) + np.abs(G)[None] @ dc_
     direct = e_d * np.abs(np.linalg.inv(Zs)) @ np.abs(Zs) @ np.abs(X)
     return lr + direct, np.linalg.cond(cap)
+
+
+def modal_bound(model, plan, P, dk):
+    """(bound (S, n) on |f_lowrank - f_direct| of every mode (ascending) of the sets ``P`` (the
+    module docstring), the direct route's frequencies (S, n)), the sets' rate changes ``dk``
+    (S, r) on the plan's axes."""
+    update = next(e for e in plan.evaluators if e is not None and hasattr(e, "update")).update
+    n, r = update.W.shape
+    e = 4 * (n + r) * U_ROUND
+    M0, _, K0 = signal_matrices(model, model.parameter_vector())[:3]
+    Ms, _, Ks = signal_matrices(model, P)[:3]
+    assert np.array_equal(Ms, np.broadcast_to(M0, Ms.shape))                 # M does not scatter
+    X_lr = update.inv_lt.T
+    X_d = np.linalg.inv(np.linalg.cholesky(Ms))                              # as the direct evaluation forms it
+    U = np.linalg.solve(X_lr, update.W)                                      # the axes: W = X U
+    aX, aK0, aKs = np.abs(X_lr), np.abs(K0), np.abs(Ks)
+    dK = K0[None] + (U[None] * dk[:, None, :]) @ U.T - Ks
+    terms = (e * (aX @ aK0 @ aX.T + (np.abs(update.W)[None] * np.abs(dk)[:, None, :]) @ np.abs(update.W).T
+                  + aX @ aKs @ aX.T) + aX @ np.abs(dK) @ aX.T + 2 * np.abs(X_d - X_lr) @ aKs @ aX.T)
+    A_lr = update.A0 + (update.W[None] * dk[:, None, :]) @ update.W.T
+    A_d = X_d @ Ks @ np.swapaxes(X_d, -1, -2)
+    dlam = np.linalg.norm(terms, 2, axis=(-2, -1)) + e * (np.linalg.norm(A_lr, 2, axis=(-2, -1))
+                                                          + np.linalg.norm(A_d, 2, axis=(-2, -1)))
+    f_lr = np.sqrt(np.linalg.eigvalsh(A_lr)) / (2 * np.pi)
+    f_d = np.sqrt(np.linalg.eigvalsh(A_d)) / (2 * np.pi)
+    return dlam[:, None] / (4 * np.pi**2 * (f_lr + f_d)), f_d
 
 
 def dynamic_stiffness(mats, w):
@@ -362,15 +405,23 @@ def quantity_bound(model, q, P, f):
     return (np.abs(Cy) @ b).max(axis=(1, 2, 3))
 
 
+MODES = {
+    "mode 2": {"quantity": "mode_hz", "mode": 2},
+    "powertrain": {"quantity": "powertrain_hz", "which": "max"},
+    "lowest powertrain": {"quantity": "powertrain_hz", "which": "min"},
+    "band": {"quantity": "band_clearance", "band": ["8 Hz", "12 Hz"]},
+}
+
+
 @pytest.mark.parametrize("seed", [4, 5])
 def test_quantities_match_the_direct_path_within_their_bounds(kaul, seed):
     model = random_layout(kaul, seed)
-    qs = [read_quantity("<test>", key, table, model) for key, table in QUANTITIES.items()]
-    qs.append(read_quantity("<test>", "modes", {"quantity": "mode_hz", "mode": 2}, model))
+    qs = [read_quantity("<test>", key, table, model) for key, table in {**QUANTITIES, **MODES}.items()]
+    qs.append(read_quantity("<test>", "decoupling", {"quantity": "decoupling", "mode": "bounce"}, model))
     idx = rate_indices(model)
     sigma = np.array([model.parameter_vector()[j] * 0.05 for j in idx])
     plan, refused = low_rank_plan(model, idx, qs, sigma)
-    assert refused == {} and plan.rank == 9 and plan.evaluators[-1] is None    # the mode: directly
+    assert refused == {} and plan.rank == 9 and plan.evaluators[-1] is None    # decoupling: directly
     P = scattered_sets(model, idx, 8, seed)
     f = low_rank_factors(*sensitivities(model, model.parameter_vector(), idx))
     with Pool(local="process") as pool:
@@ -380,12 +431,43 @@ def test_quantities_match_the_direct_path_within_their_bounds(kaul, seed):
         (low,) = low_rank_chunk(ref, P, pool.handle(plan, lambda x: x), qs)
         (direct,) = quantities_chunk(ref, P, qs)
     np.testing.assert_array_equal(low[:, -1], direct[:, -1])
+    modes, f_d = modal_bound(model, plan, P, plan.rates(P)[0])               # (S, n)
+    rows = np.arange(len(P))
     for k, q in enumerate(qs[:-1]):
-        bound = quantity_bound(model, q, P, f)
+        if q.kind == "mode_hz":
+            bound = modes[:, q.options["mode"] - 1]
+        elif q.kind == "powertrain_hz":    # the mode the direct route picked (the nearest frequency)
+            bound = modes[rows, np.argmin(np.abs(f_d - direct[:, k, None]), axis=1)]
+        elif q.kind == "band_clearance":   # max(lo - f, f - hi) of the mode nearest the band: 1-Lipschitz
+            lo, hi = q.options["band"]
+            bound = modes[rows, np.argmin(np.maximum(lo - f_d, f_d - hi), axis=1)]
+        else:
+            bound = quantity_bound(model, q, P, f)
         assert np.all(np.abs(low[:, k] - direct[:, k]) <= bound), q.label
         assert np.all(bound <= REQUIRED * np.abs(direct[:, k])), q.label    # so the promise holds here
         print(f"{q.label}: error up to {np.max(np.abs(low[:, k] - direct[:, k]) / np.abs(direct[:, k])):.2g}, "
               f"bound up to {np.max(bound / np.abs(direct[:, k])):.2g} of the value")
+
+
+def test_modes_without_shares_take_the_eigenvalues_alone(kaul):
+    """No powertrain_hz among the quantities: the modes' eigenvalues alone, within the same bound."""
+    qs = [read_quantity("<test>", key, table, kaul) for key, table in
+          (("seat", QUANTITIES["seat"]), ("mode 2", MODES["mode 2"]), ("band", MODES["band"]))]
+    idx = rate_indices(kaul)
+    plan, _ = low_rank_plan(kaul, idx, qs, np.array([kaul.parameter_vector()[j] * 0.05 for j in idx]))
+    assert not plan.evaluators[1].update.shares
+    P = scattered_sets(kaul, idx, 8, 6)
+    with Pool(local="process") as pool:
+        from isoride.studies.distributed import model_spec
+
+        ref = pool.handle(kaul, model_spec)
+        (low,) = low_rank_chunk(ref, P, pool.handle(plan, lambda x: x), qs)
+        (direct,) = quantities_chunk(ref, P, qs)
+    modes, f_d = modal_bound(kaul, plan, P, plan.rates(P)[0])
+    lo, hi = qs[2].options["band"]
+    nearest = np.argmin(np.maximum(lo - f_d, f_d - hi), axis=1)
+    assert np.all(np.abs(low[:, 1] - direct[:, 1]) <= modes[:, 1])
+    assert np.all(np.abs(low[:, 2] - direct[:, 2]) <= modes[np.arange(len(P)), nearest])
 
 
 # --------------------------------------------------------------------------- robust()
@@ -431,6 +513,23 @@ def test_the_low_rank_path_names_what_it_cannot_take(kaul, here_pool):
         robust(kaul, 16, pool=here_pool, path="smw")
 
 
+def test_frequency_dependent_mounts_take_the_direct_path(kaul, here_pool, tmp_path):
+    """The factors hold the config's rates, not a mount's K*(w): auto solves every set directly
+    (the same numbers as path="direct"), and path="low-rank" is refused naming the mount."""
+    config = tmp_path / "mounted.toml"
+    config.write_text(Path(kaul.config.source).read_text().replace(
+        'angle = "0 deg"\n', 'angle = "0 deg"\nmount = { model = "fractional", tau = "0.34 ms", alpha = 0.3 }\n', 1))
+    mounted = isoride.load(config)
+    scatter = isolator_rates(mounted)
+    auto = robust(mounted, 16, study="kaul2019-isolators", scatter=scatter, pool=here_pool)
+    direct = robust(mounted, 16, study="kaul2019-isolators", scatter=scatter, pool=here_pool, path="direct")
+    assert auto.path == "direct"
+    np.testing.assert_array_equal(auto.values, direct.values)
+    with pytest.raises(InputError, match=r"frequency-dependent fractional mount .*low-rank path does not take: "
+                                         r"use path='direct'"):
+        robust(mounted, 16, study="kaul2019-isolators", scatter=scatter, pool=here_pool, path="low-rank")
+
+
 def test_a_dask_pool_gives_the_low_rank_path_the_same_numbers(kaul, here_pool):
     pytest.importorskip("distributed")
     scatter = isolator_rates(kaul)
@@ -463,3 +562,67 @@ def test_the_c_solver_is_the_numpy_elimination(kaul):
     a = lowrank.LowRankResponse(M, C, K, f.U, w, R, E=np.broadcast_to(f.E.T, (w.size, *f.E.T.shape)))
     b = lowrank.LowRankResponse(M, C, K, f.U, w, R, E=np.broadcast_to(f.E.T, (w.size, *f.E.T.shape)), engine="numpy")
     assert np.allclose(a.mean_square(dk, dc, wt), b.mean_square(dk, dc, wt), rtol=1e-12, atol=0)
+
+
+def one_input_case(M, C, K, U, E, w, dk, dc, R0):
+    """The C solver's responses and mean squares of one right-hand side ``R0`` (n,) with the
+    axes ``U`` (n, r) coupled to it by ``E`` (r,), against the direct solve of each set's own
+    Z0 + U D U^T, R0 + U D E: (errors, bounds) of the responses (S, N, n) and of the weighted
+    rms (S,) (a weighted 2-norm moves by at most the weighted norm of its argument's change)."""
+    n, r = U.shape
+    W = w[:, None, None]
+    R = np.broadcast_to(R0[:, None] + 0j, (w.size, n, 1))
+    Et = np.broadcast_to(E[:, None], (w.size, r, 1))
+    response = LowRankResponse(M, C, K, U, w, R, E=Et)
+    X = response.responses(dk, dc)[..., 0]                                     # (S, N, n)
+    D = dk[:, None, :] + 1j * w[None, :, None] * dc[:, None, :]               # (S, N, r)
+    Z0 = K[None] - W**2 * M[None] + 1j * W * C[None]
+    Zs = Z0[None] + (U[None, None] * D[:, :, None, :]) @ U.T
+    Rs = R[None] + (U[None, None] * D[:, :, None, :]) @ Et[None]
+    direct = np.linalg.solve(Zs, Rs)[..., 0]
+    bound = smw_bound(M, C, K, U, w, R, Et, dk, dc, Zs, Rs)[0][..., 0]
+    wt = np.random.default_rng(r).uniform(0.5, 2.0, (w.size, n))
+    rms = np.sqrt(response.mean_square(dk, dc, wt))
+    rms_direct = np.sqrt(np.einsum("snk,nk->s", np.abs(direct) ** 2, wt))
+    rms_bound = np.sqrt(np.einsum("snk,nk->s", bound**2, wt))
+    return (np.abs(X - direct), bound), (np.abs(rms - rms_direct), rms_bound)
+
+
+@pytest.mark.parametrize("axes", [[0], [0, 1, 2, 3], list(range(9))])
+def test_the_c_solver_for_one_input_at_each_rank(kaul, axes):
+    """One right-hand side takes the C solver's copy compiled for its rank: an odd number of sets
+    (two are solved side by side) at an odd number of frequencies (a part-filled last tile of
+    lanes), an axis left alone in one set, within the bound of the direct solve."""
+    assert lowrank._c_block() is not None
+    p0 = kaul.parameter_vector()
+    idx = rate_indices(kaul)
+    f = low_rank_factors(*sensitivities(kaul, p0, idx))
+    P = scattered_sets(kaul, idx, 7, 11)
+    freq = grid_with_resonances(kaul, P, np.geomspace(0.5, 300, 40))
+    freq = freq if freq.size % 2 else freq[1:]
+    dk, dc = f.rates(P[:, idx] - p0[idx])
+    dk[2, 0] = dc[2, 0] = 0.0
+    M, C, K, Bk = signal_matrices(kaul, p0)[:4]
+    front = [s.name for s in kaul.inputs].index("road_front")
+    (err, bound), (rms_err, rms_bound) = one_input_case(M, C, K, f.U[:, axes], f.E[front, axes], 2 * np.pi * freq,
+                                                        dk[:, axes], dc[:, axes], Bk[:, front])
+    assert np.all(err <= bound) and np.all(rms_err <= rms_bound)
+
+
+def test_the_c_solver_beyond_its_compiled_ranks():
+    """Fourteen axes on twenty DOFs: the C solver's code with the rank at run time, within the
+    bound of the direct solve."""
+    assert lowrank._c_block() is not None
+    rng = np.random.default_rng(8)
+    n, r = 20, 14
+    Q = rng.standard_normal((n, n))
+    M = Q @ Q.T / n + np.eye(n)
+    K = 1e4 * (np.diag(rng.uniform(0.5, 2.0, n)) + 0.1 * np.ones((n, n)))
+    C = 2e-3 * K + 0.5 * M
+    U = rng.standard_normal((n, r))
+    dk = 1e3 * rng.uniform(-0.15, 0.15, (5, r))
+    dc = rng.uniform(-0.15, 0.15, (5, r))
+    w = 2 * np.pi * np.geomspace(0.5, 60, 23)
+    (err, bound), (rms_err, rms_bound) = one_input_case(M, C, K, U, rng.standard_normal(r), w, dk, dc,
+                                                        rng.standard_normal(n))
+    assert np.all(err <= bound) and np.all(rms_err <= rms_bound)

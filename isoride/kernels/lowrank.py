@@ -16,9 +16,9 @@ one LU of Z0 per frequency (at construction: ``numpy.linalg.solve`` over the sta
 frequencies, each factored once for the axes and the loads together) and one r x r solve per
 set and frequency. That solve is the symmetric capacitance form (D^-1 + S) c = -g0 (S is complex
 symmetric as Z0 is), factored as L D L^T without pivoting in NumPy operations over every (set,
-frequency) point of a block at once, or in C point by point (csrc/isoride_lowrank.c, the same
-operations) where a compiler builds it; the sets of a frequency share S and differ in the
-diagonal alone. A point whose multipliers exceed :data:`MAX_MULTIPLIER` is solved again as
+frequency) point of a block at once, or in C a SIMD lane per frequency (csrc/isoride_lowrank.c,
+the same operations) where a compiler builds it; the sets of a frequency share S and differ in
+the diagonal alone. A point whose multipliers exceed :data:`MAX_MULTIPLIER` is solved again as
 (I + D S) c = -D g0 by LU with partial pivoting (``numpy.linalg.solve``).
 
 The r x r work per point grows as r^3: it pays where r is well below the n DOFs of the direct
@@ -36,9 +36,10 @@ import numpy as np
 from ..core.errors import InputError
 
 __all__ = ["LowRankFactors", "LowRankResponse", "low_rank_factors", "low_rank_frf", "rank_one",
-           "BLOCK_POINTS", "MAX_MULTIPLIER", "RANK_RTOL"]
+           "BLOCK_POINTS", "C_BLOCK_POINTS", "MAX_MULTIPLIER", "RANK_RTOL"]
 
 BLOCK_POINTS = 4096     # (set, frequency) points per elimination block: bounded memory, long NumPy calls
+C_BLOCK_POINTS = 1 << 18    # per call of the C solver: its outputs (m, c, s, N) bounded, few calls per chunk
 MAX_MULTIPLIER = 4.0    # largest |L[i, k]| accepted without pivoting
 RANK_RTOL = 1e-10       # a sensitivity is rank one where the rest is below this share of it
 TINY = 1e-300           # stands for a rate change of exactly zero: its 1/D stays finite
@@ -408,9 +409,14 @@ class LowRankResponse:
         Hb = np.moveaxis(self._H[..., bad[1]], -1, 0)                               # (k, m, r)
         return np.moveaxis(self._Y0[..., bad[1]], -1, 0) + Hb @ cb
 
+    def _c_solves(self) -> bool:
+        """Whether the C solver takes this response's solves (it builds, and r and c are within its sizes)."""
+        return (self.rank > 0 and self.engine != "numpy" and self.rank <= C_MAX_RANK
+                and self.shape[1] <= C_MAX_COLUMNS and _c_block() is not None)
+
     def _blocks(self, dk, dc, weights=None):
         dk, dc = self._rates(dk, dc)
-        step = max(1, BLOCK_POINTS // max(1, self.w.size))
+        step = max(1, (C_BLOCK_POINTS if self._c_solves() else BLOCK_POINTS) // max(1, self.w.size))
         for start in range(0, dk.shape[0], step):
             yield start, self._block(dk[start:start + step], dc[start:start + step], weights)
 

@@ -23,8 +23,11 @@ differ from the config's by a rank-one term per connector axis, and the road qua
 where the scattered connectors have fewer axes than the model has DOFs): one
 factorisation of the config's dynamic stiffness per frequency, then an r x r solve per set
 (:mod:`isoride.kernels.lowrank`, r the number of axes), within 1e-9 of each direct value (the
-bound is derived and checked in tests/test_lowrank.py). The modal quantities are evaluated
-directly in the same chunks.
+bound is derived and checked in tests/test_lowrank.py). On that path the undamped modes
+(``mode_hz``, ``powertrain_hz``, ``band_clearance``; not with frequency-dependent mounts) come
+from the config's mass factor L: a set's L^-1 K L^-T is the config's plus a rank-r update,
+one symmetric eigendecomposition per set (bound checked in the same tests); the other
+quantities are evaluated directly in the same chunks.
 """
 from __future__ import annotations
 
@@ -174,11 +177,13 @@ def quantities_chunk(spec, P, quantities):
 # --- the low-rank path ----------------------------------------------------------------------
 # Where only connector rates scatter, a set's matrices differ from the nominal by rank-one terms
 # per axis (isoride.kernels.lowrank): one factorisation of the nominal per frequency serves every
-# set. The road and engine-order quantities and the statics take that path; the others (modes)
-# are evaluated directly in the same chunk.
+# set. The road and engine-order quantities and the statics take that path; the undamped modes
+# come from the nominal's mass factor and the stiffness update; the others are evaluated directly
+# in the same chunk.
 
 PATHS = ("auto", "direct", "low-rank")
 LOW_RANK_KINDS = ("seat_av", "rms_acc", "rms_output", "frame_force", "sag", "handling")
+MODAL_KINDS = ("mode_hz", "powertrain_hz", "band_clearance")
 _RATE_KINDS = ("stiffness", "damping")
 
 
@@ -195,7 +200,7 @@ class _LowRankQuantity:
     grid: tuple = ()                      # (rpm points, orders) of "peak_force"
     statistic: str = "max"
 
-    def values(self, dk, dc) -> np.ndarray:
+    def values(self, dk, dc, cache=None) -> np.ndarray:
         if self.response is None:
             return np.zeros(dk.shape[0])
         if self.reduce == "rms":
@@ -211,6 +216,68 @@ class _LowRankQuantity:
         if self.reduce == "max_abs":
             return np.abs(Y.real).max(axis=(-2, -1))
         return Y.real[:, 0, 0]
+
+
+@dataclass(frozen=True)
+class _ModalUpdate:
+    """The undamped modes of sets whose stiffness differs from the nominal's by U diag(dk) U^T,
+    the mass matrix held: with L the nominal's Cholesky factor of M, a set's L^-1 K L^-T is
+    ``A0 + W diag(dk) W^T`` (W = L^-1 U), its eigenvectors V give the mass-normalised shapes
+    L^-T V, as the direct evaluation (:mod:`isoride.studies.objectives`) forms them."""
+
+    A0: np.ndarray                        # (n, n) the nominal's L^-1 K L^-T
+    W: np.ndarray                         # (n, r)
+    inv_lt: np.ndarray                    # (n, n) L^-T
+    pt: tuple                             # the powertrain's DOFs
+    M_pt: np.ndarray                      # their block of M
+    shares: bool                          # whether a quantity reads the shares (else no eigenvectors)
+
+    def modes(self, dk):
+        """(frequencies (B, n) in Hz ascending, each mode's powertrain share of kinetic energy (B, n),
+        or None where no quantity reads it or no DOF is the powertrain's)."""
+        A = self.A0 + (self.W * dk[:, None, :]) @ self.W.T
+        A = (A + np.swapaxes(A, -1, -2)) / 2
+        if not (self.shares and self.pt):
+            return np.sqrt(np.clip(np.linalg.eigvalsh(A), 0, None)) / (2 * np.pi), None
+        lam, V = np.linalg.eigh(A)
+        phi = (self.inv_lt @ V)[:, list(self.pt)]
+        return np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi), np.einsum("bik,ij,bjk->bk", phi, self.M_pt, phi)
+
+
+@dataclass(frozen=True)
+class _LowRankMode:
+    """A modal quantity (:data:`MODAL_KINDS`) of scattered sets from the :class:`_ModalUpdate`
+    its plan shares (one eigendecomposition per chunk, kept in ``cache``)."""
+
+    quantity: object
+    update: _ModalUpdate
+
+    def values(self, dk, dc, cache=None) -> np.ndarray:
+        from .objectives import _mode_pick
+
+        cache = {} if cache is None else cache
+        if "modes" not in cache:
+            cache["modes"] = self.update.modes(dk)
+        f, share = cache["modes"]
+        fk = f[np.arange(f.shape[0]), _mode_pick(self.quantity, f, share)]
+        if self.quantity.kind == "band_clearance":
+            lo, hi = self.quantity.options["band"]
+            return np.maximum(lo - fk, fk - hi)
+        return fk
+
+
+def _modal_update(model, mats, factors, shares) -> _ModalUpdate:
+    """The :class:`_ModalUpdate` of the config's matrices ``mats`` (:func:`signal_matrices`) and
+    axes; ``shares`` whether a quantity reads the modes' powertrain shares."""
+    from ..core.mechanism import POWERTRAIN
+
+    M, K = mats[0], mats[2]
+    inv_l = np.linalg.inv(np.linalg.cholesky(M))
+    A0 = inv_l @ K @ inv_l.T
+    powertrain = {d.name for d in model.topology.mechanism.body(POWERTRAIN).dofs}
+    pt = tuple(i for i, d in enumerate(model.dofs) if d in powertrain)
+    return _ModalUpdate((A0 + A0.T) / 2, inv_l @ factors.U, np.ascontiguousarray(inv_l.T), pt,
+                        M[np.ix_(pt, pt)], shares)
 
 
 @dataclass(frozen=True)
@@ -236,7 +303,8 @@ class LowRankPlan:
 
 
 def _low_rank_quantity(q, model, mats, factors, base):
-    """A :class:`_LowRankQuantity` for a catalogue quantity of :data:`LOW_RANK_KINDS`, else None."""
+    """A :class:`_LowRankQuantity` for a catalogue quantity of :data:`LOW_RANK_KINDS`, else None
+    (also where the model has frequency-dependent mounts, whose K*(w) the factors do not hold)."""
     from ..analysis.comfort import AXES, FACTORS, weighting
     from ..analysis.common import POINT_AXES, point_map
     from ..analysis.engine import shaking_orders
@@ -247,7 +315,7 @@ def _low_rank_quantity(q, model, mats, factors, base):
     from .objectives import (Quantity, _frame_force_setup, _grid, _kept_orders, _load_vector, _sag_rows,
                              trapezoid_weights)
 
-    if not isinstance(q, Quantity) or q.kind not in LOW_RANK_KINDS:
+    if not isinstance(q, Quantity) or q.kind not in LOW_RANK_KINDS or q.mounted:
         return None
     kind, options = q.kind, q.options
     M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
@@ -311,10 +379,12 @@ def low_rank_plan(model, indices, quantities, shift):
     (:func:`isoride.kernels.lowrank.low_rank_factors`: a connector's stiffness or damping,
     nothing of the masses or positions) at the config's values and at the values moved by
     ``shift`` (len(indices),), so that the matrices are affine in it over the scatter. The plan
-    is None where a parameter is refused or no quantity has a low-rank form.
+    is None where a parameter is refused or no quantity has a low-rank form (none has with
+    frequency-dependent mounts).
     """
     from ..analysis.transfer import signal_matrices
     from ..kernels.lowrank import RANK_RTOL, low_rank_factors
+    from .objectives import Quantity
 
     idx = list(indices)
     names = [model.parameter_names[j] for j in idx]
@@ -345,10 +415,15 @@ def low_rank_plan(model, indices, quantities, shift):
     if refused:
         return None, refused
     mats = signal_matrices(model, base)
-    evaluators = tuple(_low_rank_quantity(q, model, mats, factors, base) for q in quantities)
+    evaluators = [_low_rank_quantity(q, model, mats, factors, base) for q in quantities]
     if all(e is None for e in evaluators):
         return None, {}
-    return LowRankPlan(tuple(idx), base[idx], factors.k_map, factors.c_map, evaluators), {}
+    modal = [k for k, q in enumerate(quantities) if isinstance(q, Quantity) and q.kind in MODAL_KINDS and not q.mounted]
+    if modal:
+        update = _modal_update(model, mats, factors, any(quantities[k].kind == "powertrain_hz" for k in modal))
+        for k in modal:
+            evaluators[k] = _LowRankMode(quantities[k], update)
+    return LowRankPlan(tuple(idx), base[idx], factors.k_map, factors.c_map, tuple(evaluators)), {}
 
 
 def low_rank_chunk(spec, P, plan, quantities):
@@ -358,13 +433,13 @@ def low_rank_chunk(spec, P, plan, quantities):
 
     plan = _LOCAL[plan.key] if isinstance(plan, LocalRef) else plan
     dk, dc = plan.rates(P)
-    model, cache, columns = None, {}, []
+    model, cache, shared, columns = None, {}, {}, []
     for q, evaluator in zip(quantities, plan.evaluators):
         if evaluator is None:
             model = _build_model(spec) if model is None else model
             columns.append(np.asarray(q.values(model, P, cache), float).reshape(-1))
         else:
-            columns.append(evaluator.values(dk, dc))
+            columns.append(evaluator.values(dk, dc, shared))
     return (np.stack(columns, axis=-1),)
 
 
@@ -602,10 +677,12 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
         How the road, engine-order and static quantities are evaluated: "direct" solves every
         set; "low-rank" factors the config's matrices once per frequency and updates them per
         set by the scattered connector rates (:func:`low_rank_plan`; within 1e-9 of the direct
-        values), which needs every scattered parameter to be a stiffness or damping rate;
+        values), which needs every scattered parameter to be a stiffness or damping rate and
+        no frequency-dependent mounts;
         "auto" takes it where they all are and their connectors have fewer axes than the model
-        has DOFs (else the r x r solve per set is no smaller than the direct one). The other
-        quantities are evaluated directly.
+        has DOFs (else the r x r solve per set is no smaller than the direct one). On it the
+        undamped modes update the config's reduced stiffness; the other quantities are
+        evaluated directly.
 
     Returns
     -------
@@ -679,6 +756,9 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
     qs = tuple(q for q, *_ in quantities)
     plan, refused = None, {}
     if path == "low-rank":
+        from ..analysis.mounts import refuse_mounts
+
+        refuse_mounts(model, "the low-rank path", "path='direct'")
         plan, refused = low_rank_plan(model, idx, qs, sigma)
     elif path == "auto":
         try:
