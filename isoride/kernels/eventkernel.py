@@ -17,33 +17,19 @@ from ..core.errors import InputError
 
 __all__ = ["EventArrays", "EventPeaks", "c_events", "events_library"]
 
-_LIBRARY = []            # [ctypes function or None], built on first use
 STATUS = {1: "chatter", 2: "an exponential that is not finite", 3: "memory", 4: "a step count out of range"}
 
 
 def events_library():
     """The C batch integrator, or None where no compiler builds it (the caller's Python loop
     serves, with one warning)."""
-    if not _LIBRARY:
-        import ctypes
-        import warnings
+    import ctypes
 
-        from .cbuild import CompilerUnavailable, compile_shared, load_library
-        from .loader import CFallbackWarning, solver_dir
+    from .loader import solver_function
 
-        try:
-            folder = solver_dir()
-            lib = load_library(compile_shared([folder / "isoride_events.c", folder / "fmu" / "expm.c"],
-                                              [folder, folder / "fmu"], "isoride_events"))
-            fn = lib.isoride_events_batch
-            fn.argtypes = [ctypes.c_int] * 11 + [ctypes.c_void_p] * 34
-            fn.restype = ctypes.c_int
-            _LIBRARY.append(fn)
-        except (CompilerUnavailable, OSError) as exc:
-            warnings.warn(f"the load cases' C integrator is unavailable, using Python: {exc}", CFallbackWarning,
-                          stacklevel=3)
-            _LIBRARY.append(None)
-    return _LIBRARY[0]
+    return solver_function(["isoride_events.c", "fmu/expm.c"], "isoride_events", "isoride_events_batch",
+                           [ctypes.c_int] * 11 + [ctypes.c_void_p] * 34,
+                           "the load cases' C integrator is unavailable, using Python")
 
 
 @dataclass
@@ -120,10 +106,7 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
     B, ns = A0.shape[0], A0.shape[1]
     n, m = arrays.Bk.shape[1], arrays.Bk.shape[2]
     k = arrays.sign.shape[1]
-    smax = max(arrays.pens.shape[2] - 1, 1)
-    if arrays.pens.shape[2] < 2:           # no contacts: one dummy segment keeps the layout valid
-        shape = (B, k, 2)
-        arrays.pens, arrays.forces = np.zeros(shape), np.zeros(shape)
+    smax = arrays.pens.shape[2] - 1          # at least one segment, contacts or none (the C refuses less)
     R, P, N = arrays.Tx.shape[1], arrays.pairs.shape[0], arrays.U.shape[1]
     ins = [A0, f64(arrays.Minv), f64(arrays.Bk), f64(arrays.Bc), f64(arrays.a), f64(arrays.b), f64(arrays.sign),
            f64(arrays.offset), f64(arrays.damping), f64(arrays.pens), f64(arrays.forces), i32(arrays.baseline),

@@ -107,6 +107,31 @@ def solver_dir() -> Path:
     return Path(next(iter(spec.submodule_search_locations)))
 
 
+_C_FUNCTIONS = {}          # library name -> the ctypes function, or None where it could not be built
+
+
+def solver_function(sources, name: str, symbol: str, argtypes, what: str):
+    """The C function ``symbol`` (returning int) of the library ``name`` built from ``sources``
+    (paths under :func:`solver_dir`, whose folders are the include path), on first use; None
+    where no compiler builds it, with one CFallbackWarning "``what``: <why>".
+    """
+    if name not in _C_FUNCTIONS:
+        import ctypes
+
+        try:
+            folder = solver_dir()
+            paths = [folder / s for s in sources]
+            includes = list(dict.fromkeys(p.parent for p in paths))
+            fn = getattr(load_library(compile_shared(paths, includes, name)), symbol)
+            fn.argtypes = list(argtypes)
+            fn.restype = ctypes.c_int
+            _C_FUNCTIONS[name] = fn
+        except (CompilerUnavailable, OSError) as exc:
+            warnings.warn(f"{what}: {exc}", CFallbackWarning, stacklevel=4)     # at the caller's caller
+            _C_FUNCTIONS[name] = None
+    return _C_FUNCTIONS[name]
+
+
 def _import_generated(name: str):
     try:
         generated = importlib.import_module("isoride.generated")

@@ -226,32 +226,19 @@ def _capacitance_solve(inv_d, S, g0):
 
 # --- the same solves in C (csrc/isoride_lowrank.c), where a compiler builds it ------------------
 
-_C_LIBRARY = []          # [ctypes function or None], built on first use
 C_MAX_RANK, C_MAX_COLUMNS = 32, 8
 
 
 def _c_block():
     """The C block solver, or None (no compiler: NumPy's elimination serves, with one warning)."""
-    if not _C_LIBRARY:
-        import ctypes
-        import warnings
+    import ctypes
 
-        from .cbuild import CompilerUnavailable, compile_shared, load_library
-        from .loader import CFallbackWarning, solver_dir
+    from .loader import solver_function
 
-        try:
-            folder = solver_dir()
-            lib = load_library(compile_shared([folder / "isoride_lowrank.c"], [folder], "isoride_lowrank"))
-            fn = lib.isoride_lowrank_block
-            ptr = ctypes.c_void_p
-            fn.argtypes = [ctypes.c_int] * 5 + [ptr] * 11 + [ctypes.c_double] * 2 + [ptr] * 4
-            fn.restype = ctypes.c_int
-            _C_LIBRARY.append(fn)
-        except (CompilerUnavailable, OSError) as exc:
-            warnings.warn(f"the low-rank C solver is unavailable, using NumPy: {exc}", CFallbackWarning,
-                          stacklevel=3)
-            _C_LIBRARY.append(None)
-    return _C_LIBRARY[0]
+    ptr = ctypes.c_void_p
+    return solver_function(["isoride_lowrank.c"], "isoride_lowrank", "isoride_lowrank_block",
+                           [ctypes.c_int] * 5 + [ptr] * 11 + [ctypes.c_double] * 2 + [ptr] * 4,
+                           "the low-rank C solver is unavailable, using NumPy")
 
 
 def split_parts(S, g0, H, Y0) -> tuple:
