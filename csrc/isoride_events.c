@@ -7,7 +7,8 @@
  * generalised force f a cubic over the step, f = sum_j F_j t^j / j! with
  * F_j = Bk U_j + Bc UD_j (+ f0 for j = 0): U, UD are the inputs' cubic coefficients per grid
  * step (fitted by the caller from the load case's signals at four interior Chebyshev points).
- * A uniform step uses Phi = e^{A h} and G_j from one Van Loan exponential per contact state;
+ * A uniform step uses Phi = e^{A h} and G_j from one Van Loan exponential per contact state,
+ * applied as one product of [Phi, G_j Bk, G_j Bc] with [x, U, UD];
  * a step of any other length (a breakpoint's, or the rest of a step after a change of state)
  * one exponential of the (ns + 4) system carrying its forcing. The rest of a step after a change
  * is integrated under the step's own cubic, restricted to it.
@@ -33,6 +34,7 @@
 #include <string.h>
 
 #include "expm.h"          /* csrc/fmu/: the FMU's matrix exponential */
+#include "isoride_events.h"
 
 #define MODE_SLOTS 16       /* contact states kept per set with their step matrices */
 
@@ -53,8 +55,7 @@ typedef struct {
     int used;
     int *key;                    /* nc contact states */
     double *A, *Bk, *Bc, *f0;    /* ns x ns, n x m, n x m, n */
-    double *Phi, *G;             /* ns x ns, 4 x ns x n: the uniform step's */
-    double *W, *g0;              /* ns x (ns + 8 m): [Phi, G_j Bk, G_j Bc], and G_0 f0: the step on [x, U, UD] */
+    double *W, *g0;              /* ns x (ns + 8 m): [Phi, G_j Bk, G_j Bc], and G_0 f0: the uniform step on [x, U, UD] */
     int stepped;
 } Mode;
 
@@ -64,8 +65,6 @@ typedef struct {
     int next_slot;
     double *E, *X, *work;        /* exponential scratch, sized for the Van Loan system */
     double *Ma;                  /* nc x n: Minv a of each contact */
-    double *F, *xs, *ys;         /* 4 x n forcing; ns state; scratch */
-    double h_uniform;
 } Work;
 
 /* --- the contacts' springs and gaps --------------------------------------------------------- */
@@ -93,14 +92,6 @@ static double dot(int n, const double *a, const double *b)
     return r;
 }
 
-/* penetration and its rate of contact c at state x and inputs u, ud */
-static void gap(const Set *s, int c, const double *x, const double *u, const double *ud, double *pen, double *pend)
-{
-    const double *a = s->ca + (size_t)c * s->n, *b = s->cb + (size_t)c * s->m;
-    *pen = s->sign[c] * (dot(s->n, a, x) + dot(s->m, b, u) - s->offset[c]);
-    *pend = s->sign[c] * (dot(s->n, a, x + s->n) + dot(s->m, b, ud));
-}
-
 /* each contact's a q and a qd at state x (into aq, aqd, nc each) */
 static void contact_rows(const Set *s, const double *x, double *aq, double *aqd)
 {
@@ -111,13 +102,20 @@ static void contact_rows(const Set *s, const double *x, double *aq, double *aqd)
     }
 }
 
-/* gap() from contact c's rows aq, aqd at the state */
+/* penetration and its rate of contact c from its rows aq = a q, aqd = a qd and the inputs u, ud */
 static void gap_of_rows(const Set *s, int c, double aq, double aqd, const double *u, const double *ud, double *pen,
                         double *pend)
 {
     const double *b = s->cb + (size_t)c * s->m;
     *pen = s->sign[c] * (aq + dot(s->m, b, u) - s->offset[c]);
     *pend = s->sign[c] * (aqd + dot(s->m, b, ud));
+}
+
+/* the same at state x */
+static void gap(const Set *s, int c, const double *x, const double *u, const double *ud, double *pen, double *pend)
+{
+    const double *a = s->ca + (size_t)c * s->n;
+    gap_of_rows(s, c, dot(s->n, a, x), dot(s->n, a, x + s->n), u, ud, pen, pend);
 }
 
 static double event_value(const Set *s, int c, int what, int seg, double pen, double pend)
@@ -173,7 +171,8 @@ static Mode *mode_of(Work *w, const int *state)
     return md;
 }
 
-/* Phi and G_j of the uniform step h: the top rows of expm(h [[A, Bm, 0, 0, 0], [0, 0, I, 0, 0], ...]) */
+/* The uniform step h on [x, U, UD]: Phi and G_j are the top rows of
+ * X = expm(h [[A, Bm, 0, 0, 0], [0, 0, I, 0, 0], ...]), W = [Phi, G_j Bk, G_j Bc], g0 = G_0 f0. */
 static int step_matrices(Work *w, Mode *md, double h)
 {
     const Set *s = w->set;
@@ -187,17 +186,13 @@ static int step_matrices(Work *w, Mode *md, double h)
     for (int b = 0; b < 3; b++)
         for (int i = 0; i < n; i++) E[(size_t)(ns + b * n + i) * ne + ns + (b + 1) * n + i] = h;
     if (isoride_expm((size_t)ne, E, w->X, w->work) != 0) return NOT_FINITE;
-    for (int i = 0; i < ns; i++) {
-        memcpy(md->Phi + (size_t)i * ns, w->X + (size_t)i * ne, (size_t)ns * sizeof(double));
-        for (int b = 0; b < 4; b++)
-            memcpy(md->G + ((size_t)b * ns + i) * n, w->X + (size_t)i * ne + ns + b * n, (size_t)n * sizeof(double));
-    }
     const int m = s->m, nw = ns + 8 * m;
     for (int a = 0; a < ns; a++) {
+        const double *top = w->X + (size_t)a * ne;          /* row a: [Phi, G_0, ..., G_3, ...] */
         double *row = md->W + (size_t)a * nw;
-        memcpy(row, md->Phi + (size_t)a * ns, (size_t)ns * sizeof(double));
+        memcpy(row, top, (size_t)ns * sizeof(double));
         for (int b = 0; b < 4; b++) {
-            const double *g = md->G + ((size_t)b * ns + a) * n;
+            const double *g = top + ns + b * n;
             for (int l = 0; l < m; l++) {
                 double vk = 0.0, vc = 0.0;
                 for (int i = 0; i < n; i++) {
@@ -208,7 +203,7 @@ static int step_matrices(Work *w, Mode *md, double h)
                 row[ns + 4 * m + b * m + l] = vc;
             }
         }
-        md->g0[a] = dot(n, md->G + (size_t)a * n, md->f0);
+        md->g0[a] = dot(n, top + ns, md->f0);
     }
     md->stepped = 1;
     return OK;
@@ -469,8 +464,6 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         md->Bk = alloc((size_t)n * m, &failed);
         md->Bc = alloc((size_t)n * m, &failed);
         md->f0 = alloc((size_t)n, &failed);
-        md->Phi = alloc((size_t)ns * ns, &failed);
-        md->G = alloc((size_t)4 * ns * n, &failed);
         md->W = alloc((size_t)ns * (ns + 8 * m), &failed);
         md->g0 = alloc((size_t)ns, &failed);
     }
@@ -629,7 +622,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
 done:
     for (int k = 0; k < MODE_SLOTS; k++) {
         Mode *md = &w.modes[k];
-        free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0); free(md->Phi); free(md->G);
+        free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0);
         free(md->W); free(md->g0);
     }
     free(w.E); free(w.X); free(w.work); free(w.Ma);
@@ -638,18 +631,7 @@ done:
     return status;
 }
 
-/* B sets of n DOFs, ns states, m inputs, nc contacts (springs of at most smax segments), R tracked
- * outputs and P pairs of them, up to N grid steps (steps[b] of set b, nominal[b] its uniform step):
- *
- *   A0 (B, ns, ns), Minv (B, n, n), Bk, Bc (B, n, m);
- *   ca (B, nc, n), cb (B, nc, m), sign, offset, damping (B, nc), pens, forces (B, nc, smax + 1),
- *   baseline (nc) and segments (B, nc) ints;
- *   times (B, N + 1), U, UD (B, N, 4, m), us, uds (B, N + 1, m) the inputs at the grid's samples;
- *   x0 (B, ns), state0 (B, nc) ints;
- *   Tx (B, R, ns), Tu, Tud (B, R, m), pairs (P, 2) ints;
- *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events (B) ints, the last change's contact
- *   (B) ints and time (B), status (B) ints.
- */
+/* The batch: see isoride_events.h. */
 int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, int P, int N, int threads,
                          int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
                          const double *ca, const double *cb, const double *sign, const double *offset,

@@ -259,15 +259,7 @@ HARNESS = r"""
 #include <stdio.h>
 #include <stdlib.h>
 
-int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, int P, int N, int threads,
-                         int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
-                         const double *ca, const double *cb, const double *sign, const double *offset,
-                         const double *damping, const double *pens, const double *forces, const int *baseline,
-                         const int *segments, const int *steps, const double *nominal, const double *times,
-                         const double *U, const double *UD, const double *us, const double *uds,
-                         const double *x0, const int *state0, const double *Tx, const double *Tu,
-                         const double *Tud, const int *pairs, double *ymin, double *ymax, double *pmax,
-                         double *fmax, int *events, int *last_contact, double *last_time, int *status);
+#include "isoride_events.h"
 
 static void *take(FILE *f, size_t count, size_t size)
 {
@@ -354,7 +346,8 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
     (tmp_path / "in.bin").write_bytes(blob)
     (tmp_path / "main.c").write_text(HARNESS)
     exe = tmp_path / "main"
-    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-fopenmp", *BUILDS[build], "-I", str(root / "fmu"),
+    r = run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-fopenmp", *BUILDS[build], "-I", str(root),
+             "-I", str(root / "fmu"),
              "-o", str(exe), str(tmp_path / "main.c"), str(root / "isoride_events.c"), str(root / "fmu" / "expm.c"),
              "-lm"])
     assert r.returncode == 0, r.stderr

@@ -1,0 +1,31 @@
+/* The load cases' batch integrator (isoride_events.c, with the FMU's exponential csrc/fmu/expm.c and
+ * csrc/fmu on the include path; -fopenmp splits the sets over threads). Per set b of B, the status
+ * (see isoride_events.c) is in status[b]; the call returns 0, or 1 for sizes out of range.
+ *
+ * B sets of n DOFs, ns states, m inputs, nc contacts (springs of at most smax segments), R tracked
+ * outputs and P pairs of them, up to N grid steps (steps[b] of set b, nominal[b] its uniform step);
+ * C order, the set first:
+ *
+ *   A0 (B, ns, ns), Minv (B, n, n), Bk, Bc (B, n, m);
+ *   ca (B, nc, n), cb (B, nc, m), sign, offset, damping (B, nc), pens, forces (B, nc, smax + 1),
+ *   baseline (nc) and segments (B, nc) ints;
+ *   times (B, N + 1), U, UD (B, N, 4, m), us, uds (B, N + 1, m) the inputs at the grid's samples;
+ *   x0 (B, ns), state0 (B, nc) ints;
+ *   Tx (B, R, ns), Tu, Tud (B, R, m), pairs (P, 2) ints;
+ *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events (B) ints, the last change's contact
+ *   (B) ints and time (B), status (B) ints.
+ */
+#ifndef ISORIDE_EVENTS_H
+#define ISORIDE_EVENTS_H
+
+int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, int P, int N, int threads,
+                         int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
+                         const double *ca, const double *cb, const double *sign, const double *offset,
+                         const double *damping, const double *pens, const double *forces, const int *baseline,
+                         const int *segments, const int *steps, const double *nominal, const double *times,
+                         const double *U, const double *UD, const double *us, const double *uds,
+                         const double *x0, const int *state0, const double *Tx, const double *Tu,
+                         const double *Tud, const int *pairs, double *ymin, double *ymax, double *pmax,
+                         double *fmax, int *events, int *last_contact, double *last_time, int *status);
+
+#endif
