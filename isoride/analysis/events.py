@@ -759,6 +759,16 @@ def _poly(coef, tau):
     return coef[..., 0, :] + tau * coef[..., 1, :] + tau**2 / 2 * coef[..., 2, :] + tau**3 / 6 * coef[..., 3, :]
 
 
+def _nominal_step(times) -> float:
+    """The sample grid's uniform step (its steps' median), 0 for a single sample."""
+    return float(np.median(np.diff(times))) if np.size(times) > 1 else 0.0
+
+
+def _snapped(h, nominal):
+    """Steps within 1e-9 of the nominal taken as exactly it: one exponential serves them all."""
+    return np.where(np.abs(h - nominal) <= 1e-9 * nominal, nominal, h)
+
+
 def _fit(signals, t0, h):
     """Cubic coefficients (S, 4, m) of u and u' over steps [t0, t0 + h] from four interior points."""
     times = t0[:, None] + h[:, None] * _NODES[None, :]
@@ -932,14 +942,14 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
     i = 1                 # the next sample time
     tol_t = 8 * np.finfo(float).eps * max(1.0, float(abs(times[-1])))
     chunk = 16
-    nominal = float(np.median(np.diff(times))) if times.size > 1 else 0.0
+    nominal = _nominal_step(times)
     while i < times.size:
         mode = mode_of(state)
         stop = min(i + chunk, times.size)
         ends = times[i:stop]
         t0 = np.concatenate([[t], ends[:-1]])
         h = ends - t0
-        h = np.where(np.abs(h - nominal) <= 1e-9 * nominal, nominal, h)      # one exponential per uniform step
+        h = _snapped(h, nominal)
         U, UD = _fit(signals, t0, h)
         F = mode.forcing(U, UD)
         S = h.size
@@ -1712,10 +1722,8 @@ def _tracked_rows(setup):
 def _grid_inputs(signals, times):
     """The sample grid's steps as :func:`integrate` takes them: (nominal step, U, UD (N, 4, m)
     the inputs' cubic coefficients per step, us, uds (N + 1, m) the inputs at the samples)."""
-    h = np.diff(times)
-    nominal = float(np.median(h))
-    h = np.where(np.abs(h - nominal) <= 1e-9 * nominal, nominal, h)
-    U, UD = _fit(signals, times[:-1], h)
+    nominal = _nominal_step(times)
+    U, UD = _fit(signals, times[:-1], _snapped(np.diff(times), nominal))
     us, uds = signals(times)
     return nominal, U, UD, us, uds
 
@@ -1817,35 +1825,41 @@ def case_peaks(model, case, P, engine="auto", threads=None) -> list:
     where a change falls inside a step, Python fits the inputs' cubic again over the rest of the
     step, C restricts the step's cubic to it (the two differ by the cubic's interpolation error).
     """
+    peaks_of, P = _peaks_route(model, P, engine, threads)
+    return peaks_of(load_case(model, case), P)
+
+
+def _peaks_route(model, P, engine, threads):
+    """(lc, P -> [CasePeaks], P checked (B, n_par)): the route ``engine`` picks, checked once for
+    any number of load cases."""
     from ..kernels.threads import resolve_threads
 
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    lc = load_case(model, case)
     P = np.atleast_2d(model.check_params(P))
     spec = contacts_of(model.config)
-    if engine == "python":
-        return _peaks_python(model, lc, P, spec)
-    from ..kernels.eventkernel import events_library
+    if engine != "python":
+        from ..kernels.eventkernel import events_library
 
-    if events_library() is None:
+        if events_library() is not None:
+            n_threads = resolve_threads(threads)
+            return (lambda lc, P: _peaks_c(model, lc, P, spec, n_threads)), P
         if engine == "c":
             raise InputError("engine='c': the load cases' C integrator could not be built (no C compiler?)")
-        return _peaks_python(model, lc, P, spec)
-    return _peaks_c(model, lc, P, spec, resolve_threads(threads))
+    return (lambda lc, P: _peaks_python(model, lc, P, spec)), P
 
 
 def snubber_forces(model, cases, P, mount="all", engine="auto", threads=None) -> np.ndarray:
     """The largest snubber force (N) of ``mount`` (an isolator's name or ``iso<i>``, or "all"),
     any axis and side, over the load ``cases`` (as for :func:`excursions`), for each
     parameter set of ``P`` (B, P): (B,). ``engine``, ``threads``: as :func:`case_peaks`."""
-    P = np.atleast_2d(model.check_params(P))
+    peaks_of, P = _peaks_route(model, P, engine, threads)
     lcs = [load_case(model, c) for c in cases]           # every case checked before any work
     names = {f"iso{i + 1}": n for i, n in enumerate(model.config.isolator_names)}
     wanted = names.get(mount, mount)
     out = np.zeros(P.shape[0])
-    for case in lcs:
-        for b, peaks in enumerate(case_peaks(model, case, P, engine, threads)):
+    for lc in lcs:
+        for b, peaks in enumerate(peaks_of(lc, P)):
             for label, force in peaks.snubbers.items():
                 if wanted in ("all", label.rsplit(" ", 1)[0]):
                     out[b] = max(out[b], force)
@@ -1857,11 +1871,11 @@ def excursions(model, cases, P, mount="all", axis="any", engine="auto", threads=
     ``axis`` ("x", "y": the largest size either way; "any": in any direction) over the load
     ``cases`` (names of the config's [load_cases] or load cases), for each parameter set of
     ``P`` (B, P): (B,). ``engine``, ``threads``: as :func:`case_peaks`."""
-    P = np.atleast_2d(model.check_params(P))
+    peaks_of, P = _peaks_route(model, P, engine, threads)
     lcs = [load_case(model, c) for c in cases]           # every case checked before any work
     out = np.zeros(P.shape[0])
-    for case in lcs:
-        for b, peaks in enumerate(case_peaks(model, case, P, engine, threads)):
+    for lc in lcs:
+        for b, peaks in enumerate(peaks_of(lc, P)):
             for j, (index, name) in enumerate(peaks.isolators):
                 if mount not in ("all", name, f"iso{index}"):
                     continue
