@@ -69,8 +69,7 @@ def scipy_event(model, lc, p, spec, rtol=1e-8):
     t, t_end = float(run.times[0]), float(run.times[-1])
     largest = 0.0
     scale = np.abs(x).max() + 1e-3
-    kinks = sorted(float(k) for k in run.times if any(abs(k - b) < 1e-12 for b in lc.breakpoints(ev._context(
-        model, p, run.setup.inputs))))
+    kinks = sorted(float(b) for b in lc.breakpoints(ev._context(model, p, run.setup.inputs)) if 0 < b < t_end)
     while t < t_end:
         mode = ev._Mode(plant, state)
         A = mode.A
