@@ -62,20 +62,26 @@ def kerb(snubbed):
 
 # --- the checks: linear below the clearances, the exact one-DOF motion, the energy balance -------------
 
+def event_below_the_clearances(model):
+    """(event, time_response, sample times, road, its profile's points x, dt) over a 4 mm
+    piecewise-linear road whose kinks (front, and rear p/V later) lie on the 1 ms grid, snubbers
+    40 mm away (never reached)."""
+    spec = parse_contacts({"isolators": [{"name": "front"}, {"name": "rear"}],
+                           "snubbers": {"front": {"clearance": ["-40 mm", "40 mm"], "stiffness": "2000 N/mm"}}})
+    x = np.arange(0.0, 2.01, 0.05)                       # 5 ms apart at 10 m/s; p/V = 0.14 s
+    road = RoadProfile(x, 0.004 * np.sin(2 * np.pi * x / 0.8) * (x <= 1.6), 10.0, start=0.1)
+    dt = 1e-3
+    t = np.arange(0.0, 1.5 + dt / 2, dt)
+    return model.event(road, dt=dt, duration=1.5, contacts=spec), model.time_response(t, road), t, road, x, dt
+
+
 def test_below_the_clearances_the_event_is_the_linear_time_response(model):
     """A piecewise-linear road whose kinks (front, and rear p/V later) lie on the sample grid:
     time_response is exact for it, and so is the event's integration (matrix exponentials,
     the inputs interpolated exactly), so the two differ by rounding alone: about N eps times the
     exponentials' growth over N = 1500 steps, far below the 1e-9 of the peak asserted. No contact
     is reached: snubbers 40 mm away, the tyres loaded throughout."""
-    spec = parse_contacts({"isolators": [{"name": "front"}, {"name": "rear"}],
-                           "snubbers": {"front": {"clearance": ["-40 mm", "40 mm"], "stiffness": "2000 N/mm"}}})
-    x = np.arange(0.0, 2.01, 0.05)                       # 5 ms apart at 10 m/s; p/V = 0.14 s
-    road = RoadProfile(x, 0.004 * np.sin(2 * np.pi * x / 0.8) * (x <= 1.6), 10.0, start=0.1)
-    dt = 1e-3
-    r = model.event(road, dt=dt, duration=1.5, contacts=spec)
-    t = np.arange(0.0, 1.5 + dt / 2, dt)
-    lin = model.time_response(t, road)
+    r, lin, t, _, x, dt = event_below_the_clearances(model)
     assert r.events == () and r.t.size == t.size
     np.testing.assert_allclose(r.t, t, rtol=0, atol=1e-15)
     for got, want in ((r.displacement, lin.displacement), (r.velocity, lin.velocity)):

@@ -317,18 +317,10 @@ def test_energy_balance_with_the_branch_dampers():
 def test_below_the_clearances_an_event_is_the_mounted_time_response(tmp_path, line):
     """As tests/test_events.py's check for Kelvin-Voigt mounts: a piecewise-linear road whose kinks
     lie on the grid is integrated exactly by both, so they differ by rounding alone."""
-    from isoride.analysis.events import RoadProfile
-    from isoride.core.contacts import parse_contacts
+    from test_events import event_below_the_clearances
 
     model = _with_mount(tmp_path, line)
-    spec = parse_contacts({"isolators": [{"name": "front"}, {"name": "rear"}],
-                           "snubbers": {"front": {"clearance": ["-40 mm", "40 mm"], "stiffness": "2000 N/mm"}}})
-    x = np.arange(0.0, 2.01, 0.05)
-    road = RoadProfile(x, 0.004 * np.sin(2 * np.pi * x / 0.8) * (x <= 1.6), 10.0, start=0.1)
-    dt = 1e-3
-    r = model.event(road, dt=dt, duration=1.5, contacts=spec)
-    t = np.arange(0.0, 1.5 + dt / 2, dt)
-    lin = model.time_response(t, road)
+    r, lin, t, road, x, dt = event_below_the_clearances(model)
     assert r.events == () and r.t.size == t.size
     for got, want in ((r.displacement, lin.displacement), (r.velocity, lin.velocity)):
         assert np.all(np.abs(got - want) <= 1e-9 * np.abs(want).max(0))
