@@ -62,13 +62,15 @@ def test_a_batch_of_one_dof_oscillators_between_stops_is_piecewise_harmonic(c_in
         assert peaks.events[j] == len(changes) >= 6
         assert peaks.ymin[j, 0] == pytest.approx(x.min(), abs=1e-8 * scale)
         assert peaks.ymax[j, 0] == pytest.approx(x.max(), abs=1e-8 * scale)
-        xs = _oscillator_at(phases, m, k, c, ks, cs, lower, upper, samples + 1e-7)      # the rate, from the
-        v = (xs - x) / 1e-7                                                           # closed form's slope
+        # the rate from the closed form's right-sided slopes over 1e-7 and 5e-8 s (each sample's own
+        # phase), Richardson-combined: error about h^2 |x'''| / 3 ~ 5e-11 m/s (|x'''| ~ w^3 |x| ~ 2e4 m/s^3),
+        # rounding eps |x| / h ~ 1e-10 m/s: cs times that is below 1e-10 of the peak force, against 1e-8
+        slope = lambda h: (_oscillator_at(phases, m, k, c, ks, cs, lower, upper, samples + h) - x) / h  # noqa: E731
+        v = 2 * slope(5e-8) - slope(1e-7)
         f_up = np.maximum(ks * (x - upper) + cs * v, 0.0) * (x > upper)
         f_lo = np.maximum(ks * (lower - x) - cs * v, 0.0) * (x < lower)
-        # the forward difference's error is about 1e-7 |x''| cs: far below 1e-5 of the peak force
-        assert peaks.force_max[j, 0] == pytest.approx(f_up.max(), rel=1e-5)
-        assert peaks.force_max[j, 1] == pytest.approx(f_lo.max(), rel=1e-5)
+        assert peaks.force_max[j, 0] == pytest.approx(f_up.max(), rel=1e-8)
+        assert peaks.force_max[j, 1] == pytest.approx(f_lo.max(), rel=1e-8)
 
 
 def _two_dof():
