@@ -232,6 +232,15 @@ def test_the_quantities_take_either_engine(c_integrator, snubbed):
         case_peaks(snubbed, "kerb", P, engine="fortran")
     with pytest.raises(Exception, match="curb"):
         excursions(snubbed, ["kerb", "curb"], P)
+    with pytest.raises(InputError, match=r"mount must be \"all\", an isolator's name \(front, rear\) or iso1..iso2, "
+                                         r"got 'middle'"):
+        excursions(snubbed, ["kerb"], P, mount="middle")           # not a silent zero
+    with pytest.raises(InputError, match="mount must be"):
+        snubber_forces(snubbed, ["kerb"], P, mount="middle")
+    with pytest.raises(InputError, match=r'axis must be "x", "y" or "any", got \'z\''):
+        excursions(snubbed, ["kerb"], P, axis="z")
+    np.testing.assert_array_equal(excursions(snubbed, ["kerb"], P[:1], mount="iso1", axis="y", engine="c"),
+                                  excursions(snubbed, ["kerb"], P[:1], mount="front", axis="y", engine="c"))
 
 
 def test_chattering_contacts_are_refused_naming_the_set(c_integrator):

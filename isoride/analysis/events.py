@@ -1849,14 +1849,26 @@ def _peaks_route(model, P, engine, threads):
     return (lambda lc, P: _peaks_python(model, lc, P, spec)), P
 
 
+def _isolator_named(model, mount) -> str:
+    """``mount`` as an isolator's name ("all" stays), from its name or ``iso<i>``; an InputError
+    naming the choices for anything else."""
+    names = tuple(model.config.isolator_names) or tuple(f"iso{i}" for i in range(1, model.topology.n_isolators + 1))
+    aliases = {f"iso{i + 1}": n for i, n in enumerate(names)}
+    if mount == "all" or mount in names:
+        return mount
+    if mount in aliases:
+        return aliases[mount]
+    raise InputError(f"mount must be \"all\", an isolator's name ({', '.join(names)}) or iso1..iso{len(names)}, "
+                     f"got {mount!r}")
+
+
 def snubber_forces(model, cases, P, mount="all", engine="auto", threads=None) -> np.ndarray:
     """The largest snubber force (N) of ``mount`` (an isolator's name or ``iso<i>``, or "all"),
     any axis and side, over the load ``cases`` (as for :func:`excursions`), for each
     parameter set of ``P`` (B, P): (B,). ``engine``, ``threads``: as :func:`case_peaks`."""
+    wanted = _isolator_named(model, mount)
     peaks_of, P = _peaks_route(model, P, engine, threads)
     lcs = [load_case(model, c) for c in cases]           # every case checked before any work
-    names = {f"iso{i + 1}": n for i, n in enumerate(model.config.isolator_names)}
-    wanted = names.get(mount, mount)
     out = np.zeros(P.shape[0])
     for lc in lcs:
         for b, peaks in enumerate(peaks_of(lc, P)):
@@ -1871,13 +1883,16 @@ def excursions(model, cases, P, mount="all", axis="any", engine="auto", threads=
     ``axis`` ("x", "y": the largest size either way; "any": in any direction) over the load
     ``cases`` (names of the config's [load_cases] or load cases), for each parameter set of
     ``P`` (B, P): (B,). ``engine``, ``threads``: as :func:`case_peaks`."""
+    wanted = _isolator_named(model, mount)
+    if axis not in ("x", "y", "any"):
+        raise InputError(f'axis must be "x", "y" or "any", got {axis!r}')
     peaks_of, P = _peaks_route(model, P, engine, threads)
     lcs = [load_case(model, c) for c in cases]           # every case checked before any work
     out = np.zeros(P.shape[0])
     for lc in lcs:
         for b, peaks in enumerate(peaks_of(lc, P)):
             for j, (index, name) in enumerate(peaks.isolators):
-                if mount not in ("all", name, f"iso{index}"):
+                if wanted not in ("all", name):
                     continue
                 if axis == "any":
                     value = peaks.largest[j]
