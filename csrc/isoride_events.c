@@ -20,6 +20,16 @@
  * segment), a contact grazed within a step from the penetration's cubic Hermite; the change is
  * located by Brent's method on the exact solution within the step, and integration restarts there.
  *
+ * Blocks of steps (stride, stride / 4, stride / 16 steps): where the inputs are constant over a
+ * block, every contact at rest (out, or a tyre in) and the set's modal data given, the block is one
+ * exact step if it cannot hold a change of state or a new peak. With x - x_inf = V z (A = V L V^-1,
+ * x_inf the state the constant inputs hold), any row r x over the block varies from its start by
+ * at most sum_k |r V_k| |z_k| min(|l_k| H, 2) (|e^{l t} - 1| <= min(|l| t, 2) for Re l <= 0), z
+ * taken with its rounding bound. A block is taken where that keeps every contact's penetration on
+ * its side (and a contact in on its segment, its force positive), every tracked output and pair
+ * within 1e-10 of its peak so far and every force below its own; the peaks are then those of the
+ * step-by-step integration to that 1e-10 (and rounding), and so are the states.
+ *
  * Per set it returns the least and largest values of R tracked outputs (rows on x, u, u'), the
  * largest magnitude of P pairs of them, each contact's largest force, over every sample: the
  * grid's and each change of state's (its right limit).
@@ -51,18 +61,32 @@ typedef struct {
     const int *pairs;
 } Set;
 
+typedef struct {              /* the modal data of the set's rest state, for blocks (NULL: none) */
+    double cond;                 /* the condition number of V */
+    const double *lam_abs;       /* ns: |l_k| */
+    const double *Vr, *Vi;       /* ns x ns: V^-1 */
+    const double *TVa;           /* R x ns: |Tx V| */
+    const double *Pr, *Pi, *Dr, *Di;   /* nc x ns: a V on q and on qd */
+    const double *Xinf;          /* ns x n: -A^-1 Bm, the state the generalised force f holds */
+} Skip;
+
 typedef struct {
     int used;
     int *key;                    /* nc contact states */
     double *A, *Bk, *Bc, *f0;    /* ns x ns, n x m, n x m, n */
     double *W, *g0;              /* ns x (ns + 8 m): [Phi, G_j Bk, G_j Bc], and G_0 f0: the uniform step on [x, U, UD] */
     int stepped;
+    double norm;                 /* ||A^2||^(1/2) (infinity norm): the series' rate */
 } Mode;
+
+#define LEVELS 3           /* block sizes: stride, stride / 4, stride / 16 */
 
 typedef struct {
     const Set *set;
     Mode modes[MODE_SLOTS];
     int next_slot;
+    double *Wl[LEVELS], *gl[LEVELS];   /* the rest state's block steps, as Mode.W and Mode.g0 */
+    int ready[LEVELS];
     double *E, *X, *work;        /* exponential scratch, sized for the Van Loan system */
     double *Ma;                  /* nc x n: Minv a of each contact */
 } Work;
@@ -90,6 +114,17 @@ static double dot(int n, const double *a, const double *b)
     double r = 0.0;
     for (int i = 0; i < n; i++) r += a[i] * b[i];
     return r;
+}
+
+static double norm_inf(int rows, int cols, const double *A)
+{
+    double best = 0.0;
+    for (int i = 0; i < rows; i++) {
+        double r = 0.0;
+        for (int j = 0; j < cols; j++) r += fabs(A[(size_t)i * cols + j]);
+        if (r > best) best = r;
+    }
+    return best;
 }
 
 /* each contact's a q and a qd at state x (into aq, aqd, nc each) */
@@ -168,12 +203,29 @@ static Mode *mode_of(Work *w, const int *state)
             md->f0[i] += factor * (k * s->offset[c] - s->sign[c] * intercept) * a[i];
         }
     }
+    double *A2 = w->E;                            /* scratch: ||A^2||^(1/2), which the states' units do not inflate */
+    for (int i = 0; i < ns; i++)
+        for (int j = 0; j < ns; j++) {
+            double r = 0.0;
+            for (int l = 0; l < ns; l++) r += md->A[(size_t)i * ns + l] * md->A[(size_t)l * ns + j];
+            A2[(size_t)i * ns + j] = r;
+        }
+    md->norm = sqrt(norm_inf(ns, ns, A2));
     return md;
 }
 
 /* The uniform step h on [x, U, UD]: Phi and G_j are the top rows of
  * X = expm(h [[A, Bm, 0, 0, 0], [0, 0, I, 0, 0], ...]), W = [Phi, G_j Bk, G_j Bc], g0 = G_0 f0. */
+static int van_loan(Work *w, const Mode *md, double h, double *W, double *g0);
+
 static int step_matrices(Work *w, Mode *md, double h)
+{
+    int st = van_loan(w, md, h, md->W, md->g0);
+    if (st == OK) md->stepped = 1;
+    return st;
+}
+
+static int van_loan(Work *w, const Mode *md, double h, double *Wout, double *g0)
 {
     const Set *s = w->set;
     const int n = s->n, ns = s->ns, ne = ns + 4 * n;
@@ -189,7 +241,7 @@ static int step_matrices(Work *w, Mode *md, double h)
     const int m = s->m, nw = ns + 8 * m;
     for (int a = 0; a < ns; a++) {
         const double *top = w->X + (size_t)a * ne;          /* row a: [Phi, G_0, ..., G_3, ...] */
-        double *row = md->W + (size_t)a * nw;
+        double *row = Wout + (size_t)a * nw;
         memcpy(row, top, (size_t)ns * sizeof(double));
         for (int b = 0; b < 4; b++) {
             const double *g = top + ns + b * n;
@@ -203,9 +255,8 @@ static int step_matrices(Work *w, Mode *md, double h)
                 row[ns + 4 * m + b * m + l] = vc;
             }
         }
-        md->g0[a] = dot(n, top + ns, md->f0);
+        g0[a] = dot(n, top + ns, md->f0);
     }
-    md->stepped = 1;
     return OK;
 }
 
@@ -240,6 +291,76 @@ static int dense(Work *w, const Mode *md, const double *x0, const double *F, dou
     return OK;
 }
 
+/* The solution within one step as a Taylor series in tau: x(tau) = sum_j tau^j / j! v_j with
+ * v_j the state rows of E^j z0 (E, z0 the augmented system of dense()), built once per step and
+ * evaluated anywhere in it by Horner's rule (the event searches evaluate it many times). Terms are
+ * taken until two in a row fall below 1e-17 of the largest at tau = h; where ||A^2||^(1/2) h (infinity
+ * norm: near the spectral radius, where ||A|| carries the states' units) exceeds SERIES_NORM, or the
+ * series has not converged by SERIES_TERMS, dense()'s exponential serves. Rounding: about
+ * e^{SERIES_NORM} eps of the largest term. */
+#define SERIES_TERMS 48
+#define SERIES_NORM 4.0
+
+typedef struct {
+    int J;                      /* terms 0..J, or -1: not built (use dense()) */
+    double h;
+    double *v;                  /* (SERIES_TERMS + 1) x (ns + 4) */
+    double *mf;                 /* 4 x n: Minv F_b */
+} Series;
+
+static void series_build(const Set *s, const Mode *md, double a_norm, const double *x0, const double *F, double h,
+                         Series *se)
+{
+    const int n = s->n, ns = s->ns, nz = ns + 4;
+    se->J = -1;
+    se->h = h;
+    if (!(a_norm * h <= SERIES_NORM)) return;
+    for (int b = 0; b < 4; b++)
+        for (int i = 0; i < n; i++) se->mf[b * n + i] = dot(n, s->Minv + (size_t)i * n, F + b * n);
+    double *v = se->v;
+    memcpy(v, x0, (size_t)ns * sizeof(double));
+    v[ns] = 1.0;
+    v[ns + 1] = v[ns + 2] = v[ns + 3] = 0.0;
+    double largest = 0.0, scale = 1.0;          /* scale: h^j / j! */
+    int small = 0;
+    for (int j = 0; j <= SERIES_TERMS; j++) {
+        const double *z = v + (size_t)j * nz;
+        double size = 0.0;
+        for (int a = 0; a < ns; a++) size = fmax(size, fabs(z[a]));
+        size *= scale;
+        largest = fmax(largest, size);
+        if (j > 0 && size <= 1e-17 * largest) {
+            if (++small == 2) {
+                se->J = j;
+                return;
+            }
+        } else {
+            small = 0;
+        }
+        if (j == SERIES_TERMS) return;
+        double *next = v + (size_t)(j + 1) * nz;           /* E z */
+        for (int a = 0; a < ns; a++) next[a] = dot(ns, md->A + (size_t)a * ns, z);
+        for (int i = 0; i < n; i++)
+            for (int b = 0; b < 4; b++) next[n + i] += se->mf[b * n + i] * z[ns + b];
+        next[ns] = 0.0;
+        next[ns + 1] = z[ns];
+        next[ns + 2] = z[ns + 1];
+        next[ns + 3] = z[ns + 2];
+        scale *= h / (j + 1);
+    }
+}
+
+static void series_at(const Set *s, const Series *se, double tau, double *x)
+{
+    const int ns = s->ns, nz = ns + 4;
+    const double *v = se->v;
+    memcpy(x, v + (size_t)se->J * nz, (size_t)ns * sizeof(double));
+    for (int j = se->J - 1; j >= 0; j--) {
+        const double f = tau / (j + 1), *z = v + (size_t)j * nz;
+        for (int a = 0; a < ns; a++) x[a] = z[a] + f * x[a];
+    }
+}
+
 /* sum_j C_j tau^j / j! of cubic coefficients C (4 x m) */
 static void poly(int m, const double *C, double tau, double *out)
 {
@@ -264,6 +385,7 @@ static void shift(int m, const double *C, double tau, double *out)
 typedef struct {
     Work *w;
     const Mode *md;
+    const Series *se;            /* the step's series where built, else the exponential */
     const double *x0, *F, *U, *UD;
     int c, what, seg;
     int status;
@@ -273,8 +395,12 @@ typedef struct {
 static double probe_gap(Probe *pr, double tau, double *pend)
 {
     const Set *s = pr->w->set;
-    int st = dense(pr->w, pr->md, pr->x0, pr->F, tau, pr->x);
-    if (st != OK) pr->status = st;
+    if (pr->se->J >= 0) {
+        series_at(s, pr->se, tau, pr->x);
+    } else {
+        int st = dense(pr->w, pr->md, pr->x0, pr->F, tau, pr->x);
+        if (st != OK) pr->status = st;
+    }
     poly(s->m, pr->U, tau, pr->u);
     poly(s->m, pr->UD, tau, pr->ud);
     double pen;
@@ -440,6 +566,117 @@ static void record(const Set *s, const double *x, const double *aq, const double
     }
 }
 
+/* --- blocks of steps at rest under constant inputs ------------------------------------------------ */
+
+/* whether the step's input cubics C (4 x m; U then UD) are constant over h to 1e-12 of their value */
+static int constant_cubic(int m, const double *C, double h)
+{
+    for (int l = 0; l < m; l++) {
+        double change = fabs(C[m + l]) * h + fabs(C[2 * m + l]) * h * h / 2 + fabs(C[3 * m + l]) * h * h * h / 6;
+        if (!(change <= 1e-12 * fabs(C[l]))) return 0;
+    }
+    return 1;
+}
+
+static int same_constant(int m, const double *A, const double *B)
+{
+    for (int l = 0; l < m; l++)
+        if (!(fabs(A[l] - B[l]) <= 1e-12 * fmax(fabs(A[l]), fabs(B[l])))) return 0;
+    return 1;
+}
+
+/* every contact at rest: out of contact, or a baseline contact (a tyre) in */
+static int at_rest(const Set *s, const int *state)
+{
+    for (int c = 0; c < s->nc; c++)
+        if (s->baseline[c] ? state[c] < 0 : state[c] >= 0) return 0;
+    return 1;
+}
+
+/* The modal coordinates' bounds of x over a block from x under the constant force f: v_k (ns) with
+ * |z_k| <= v_k (z = V^-1 (x - x_inf), plus its rounding: cond(V) ns eps sum_j |V^-1_kj| |d_j|) */
+static void modal_bounds(const Set *s, const Skip *sk, const double *x, const double *f, double *d, double *v)
+{
+    const int n = s->n, ns = s->ns;
+    for (int a = 0; a < ns; a++) d[a] = x[a] - dot(n, sk->Xinf + (size_t)a * n, f);
+    const double err = sk->cond * ns * 2.220446049250313e-16;
+    for (int k = 0; k < ns; k++) {
+        const double *vr = sk->Vr + (size_t)k * ns, *vi = sk->Vi + (size_t)k * ns;
+        double zr = 0.0, zi = 0.0, size = 0.0;
+        for (int j = 0; j < ns; j++) {
+            zr += vr[j] * d[j];
+            zi += vi[j] * d[j];
+            size += (fabs(vr[j]) + fabs(vi[j])) * fabs(d[j]);
+        }
+        v[k] = hypot(zr, zi) + err * size;
+    }
+}
+
+typedef struct {             /* the moduli the blocks' bounds sum, per set */
+    double *pair;            /* P x ns: |(Tx V)_a, (Tx V)_b| of each pair */
+    double *pen;             /* nc x ns: |a V| on q */
+    double *force;           /* nc x smax x ns: |slope_j a V on q + damping a V on qd| */
+} Moduli;
+
+static void moduli_of(const Set *s, const Skip *sk, Moduli *mo)
+{
+    const int ns = s->ns;
+    for (int p = 0; p < s->P; p++) {
+        const double *ta = sk->TVa + (size_t)s->pairs[2 * p] * ns, *tb = sk->TVa + (size_t)s->pairs[2 * p + 1] * ns;
+        for (int k = 0; k < ns; k++) mo->pair[(size_t)p * ns + k] = hypot(ta[k], tb[k]);
+    }
+    for (int c = 0; c < s->nc; c++) {
+        const double *pr = sk->Pr + (size_t)c * ns, *pi = sk->Pi + (size_t)c * ns;
+        const double *dr = sk->Dr + (size_t)c * ns, *di = sk->Di + (size_t)c * ns;
+        const double *pp = s->pens + (size_t)c * (s->smax + 1), *ff = s->forces + (size_t)c * (s->smax + 1);
+        for (int k = 0; k < ns; k++) mo->pen[(size_t)c * ns + k] = hypot(pr[k], pi[k]);
+        for (int j = 0; j < s->segments[c]; j++) {
+            double slope = (ff[j + 1] - ff[j]) / (pp[j + 1] - pp[j]), cd = s->damping[c];
+            double *out = mo->force + ((size_t)c * s->smax + j) * ns;
+            for (int k = 0; k < ns; k++) out[k] = hypot(slope * pr[k] + cd * dr[k], slope * pi[k] + cd * di[k]);
+        }
+    }
+}
+
+/* Whether a block of length H from state x under the constant inputs u, ud (the force f) can hold
+ * no change of state and no new peak (see the header); y (R) the tracked outputs at x. */
+static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int *state, const double *x,
+                       const double *u, const double *ud, const double *y, const double *v, double H,
+                       const Peaks *pk, double *g)
+{
+    const int ns = s->ns;
+    for (int k = 0; k < ns; k++) {
+        double grow = sk->lam_abs[k] * H;
+        g[k] = v[k] * (grow < 2.0 ? grow : 2.0) * (1 + 1e-6);
+    }
+    for (int r = 0; r < s->R; r++) {
+        double amp = dot(ns, sk->TVa + (size_t)r * ns, g);
+        double tol = 1e-10 * fmax(fabs(pk->ymax[r]), fabs(pk->ymin[r]));
+        if (!(y[r] + amp <= pk->ymax[r] + tol && y[r] - amp >= pk->ymin[r] - tol)) return 0;
+    }
+    for (int p = 0; p < s->P; p++) {
+        double amp = dot(ns, mo->pair + (size_t)p * ns, g);
+        if (!(hypot(y[s->pairs[2 * p]], y[s->pairs[2 * p + 1]]) + amp <= pk->pmax[p] * (1 + 1e-10))) return 0;
+    }
+    for (int c = 0; c < s->nc; c++) {
+        double pen, pend, amp = dot(ns, mo->pen + (size_t)c * ns, g);
+        gap(s, c, x, u, ud, &pen, &pend);
+        if (state[c] < 0) {
+            if (!(pen + amp < 0.0)) return 0;              /* stays out: no contact, no graze */
+            continue;
+        }
+        const double *pp = s->pens + (size_t)c * (s->smax + 1);
+        int j = state[c];
+        double famp = dot(ns, mo->force + ((size_t)c * s->smax + j) * ns, g);      /* sign (slope a_q + damping a_qd) */
+        double force = spring(s, c, pen) + s->damping[c] * pend;
+        if (!(pen - amp > 0.0 && force - famp > 0.0)) return 0;                     /* stays in */
+        if (j > 0 && !(pen - amp > pp[j])) return 0;                                /* on its segment */
+        if (j < s->segments[c] - 1 && !(pen + amp < pp[j + 1])) return 0;
+        if (!(force + famp <= pk->fmax[c] * (1 + 1e-10))) return 0;                 /* no new largest force */
+    }
+    return 1;
+}
+
 static void *alloc(size_t count, int *failed)
 {
     void *p = calloc(count ? count : 1, sizeof(double));
@@ -449,7 +686,8 @@ static void *alloc(size_t count, int *failed)
 
 static int run_set(const Set *s, int steps, double nominal, const double *times, const double *U, const double *UD,
                    const double *us, const double *uds, const double *x0, const int *state0, int max_events,
-                   Peaks *pk, int *n_events, int *last_contact, double *last_time)
+                   const Skip *sk, int stride, Peaks *pk, int *n_events, int *last_contact, double *last_time,
+                   int *blocks)
 {
     const int n = s->n, ns = s->ns, m = s->m, nc = s->nc, ne = ns + 4 * n;
     Work w;
@@ -479,6 +717,25 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
     if (!state || !cand) failed = 1;
+    Series se = {-1, 0.0, alloc((size_t)(SERIES_TERMS + 1) * (ns + 4), &failed), alloc(4 * (size_t)n, &failed)};
+    int *run = NULL;                              /* run[i]: constant, uniform steps from step i on */
+    Moduli mo = {NULL, NULL, NULL};
+    double *fz = NULL, *dz = NULL, *vz = NULL, *gz = NULL;
+    if (sk && stride >= 2) {
+        for (int l = 0; l < LEVELS; l++) {
+            w.Wl[l] = alloc((size_t)ns * (ns + 8 * m), &failed);
+            w.gl[l] = alloc((size_t)ns, &failed);
+        }
+        run = calloc((size_t)steps + 2, sizeof(int));
+        if (!run) failed = 1;
+        mo.pair = alloc((size_t)(s->P ? s->P : 1) * ns, &failed);
+        mo.pen = alloc((size_t)(nc ? nc : 1) * ns, &failed);
+        mo.force = alloc((size_t)(nc ? nc : 1) * s->smax * ns, &failed);
+        fz = alloc((size_t)n, &failed);
+        dz = alloc((size_t)ns, &failed);
+        vz = alloc((size_t)ns, &failed);
+        gz = alloc((size_t)ns, &failed);
+    }
     if (failed) {
         status = NO_MEMORY;
         goto done;
@@ -486,6 +743,17 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     for (int c = 0; c < nc; c++)
         for (int i = 0; i < n; i++) w.Ma[(size_t)c * n + i] = dot(n, s->Minv + (size_t)i * n, s->ca + (size_t)c * n);
 
+    if (run) {
+        moduli_of(s, sk, &mo);
+        for (int j = steps; j >= 1; j--) {
+            const double *Uj = U + (size_t)(j - 1) * 4 * m, *UDj = UD + (size_t)(j - 1) * 4 * m;
+            int ok = fabs(times[j] - times[j - 1] - nominal) <= 1e-9 * nominal && constant_cubic(m, Uj, nominal)
+                     && constant_cubic(m, UDj, nominal);
+            run[j] = !ok ? 0 : (j < steps && run[j + 1] && same_constant(m, Uj, Uj + 4 * m)
+                                && same_constant(m, UDj, UDj + 4 * m)) ? run[j + 1] + 1 : 1;
+        }
+    }
+    int next_try = 1, backoff = 1;                /* a block is tried again after backoff steps */
     const double tol = 8 * 2.220446049250313e-16 * (fabs(times[steps]) > 1.0 ? fabs(times[steps]) : 1.0);
     double *ud = u + m, *Cud = Cu + 4 * m;
     memcpy(x, x0, (size_t)ns * sizeof(double));
@@ -496,6 +764,43 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     int i = 1;
     while (i <= steps) {
         Mode *md = mode_of(&w, state);
+        if (run && i >= next_try && run[i] >= 2 && t == times[i - 1] && at_rest(s, state)) {
+            const double *Ug = U + (size_t)(i - 1) * 4 * m, *UDg = UD + (size_t)(i - 1) * 4 * m;
+            for (int a = 0; a < n; a++)
+                fz[a] = dot(m, md->Bk + (size_t)a * m, Ug) + dot(m, md->Bc + (size_t)a * m, UDg) + md->f0[a];
+            modal_bounds(s, sk, x, fz, dz, vz);
+            for (int r = 0; r < s->R; r++)
+                y[r] = dot(ns, s->Tx + (size_t)r * ns, x) + dot(m, s->Tu + (size_t)r * m, Ug)
+                       + dot(m, s->Tud + (size_t)r * m, UDg);
+            int taken = 0;
+            for (int l = 0, F = stride; l < LEVELS && F >= 2; l++, F /= 4) {
+                if (run[i] < F || !block_clear(s, sk, &mo, state, x, Ug, UDg, y, vz, F * nominal, pk, gz)) continue;
+                if (!w.ready[l]) {
+                    if ((status = van_loan(&w, md, F * nominal, w.Wl[l], w.gl[l])) != OK) goto done;
+                    w.ready[l] = 1;
+                }
+                const int nw = ns + 8 * m;                /* [x, U, UD] with the inputs' constants alone */
+                memset(xv, 0, (size_t)nw * sizeof(double));
+                memcpy(xv, x, (size_t)ns * sizeof(double));
+                memcpy(Cu, Ug, (size_t)m * sizeof(double));
+                memcpy(Cud, UDg, (size_t)m * sizeof(double));
+                for (int a = 0; a < ns; a++) x1[a] = dot(nw, w.Wl[l] + (size_t)a * nw, xv) + w.gl[l][a];
+                memcpy(x, x1, (size_t)ns * sizeof(double));
+                i += F;
+                t = times[i - 1];
+                contact_rows(s, x, aq0, aqd0);
+                record(s, x, aq0, aqd0, state, us + (size_t)(i - 1) * m, uds + (size_t)(i - 1) * m, pk, y);
+                ++*blocks;
+                taken = 1;
+                break;
+            }
+            if (taken) {
+                backoff = 1;
+                continue;
+            }
+            next_try = i + backoff;
+            backoff = backoff < 16 ? 2 * backoff : 16;
+        }
         const double t_end = times[i], t_grid = times[i - 1];
         double h = t_end - t;
         const int uniform = t == t_grid && fabs(h - nominal) <= 1e-9 * nominal;
@@ -508,7 +813,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             shift(m, Ug, t - t_grid, Cu);
             shift(m, UDg, t - t_grid, Cud);
         }
-        int forced = 0;                           /* F is formed where a dense solution needs it */
+        int forced = 0, built = 0;                /* F (and the series) formed where a dense solution needs it */
         if (uniform) {
             if (!md->stepped && (status = step_matrices(&w, md, h)) != OK) goto done;
             const int nw = ns + 8 * m;
@@ -517,7 +822,10 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         } else {
             forcing(s, md, Cu, Cud, F);
             forced = 1;
-            if ((status = dense(&w, md, x, F, h, x1)) != OK) goto done;
+            series_build(s, md, md->norm, x, F, h, &se);
+            built = 1;
+            if (se.J >= 0) series_at(s, &se, h, x1);
+            else if ((status = dense(&w, md, x, F, h, x1)) != OK) goto done;
         }
         /* the event functions of the contacts in their states, at the step's ends */
         contact_rows(s, x1, aq1, aqd1);
@@ -553,7 +861,9 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         if (nflag) {
             if (!forced) forcing(s, md, Cu, Cud, F);
             forced = 1;
-            Probe pr = {&w, md, x, F, Cu, Cud, 0, 0, 0, OK, px, pu, pu + m};
+            if (!built) series_build(s, md, md->norm, x, F, h, &se);
+            built = 1;
+            Probe pr = {&w, md, &se, x, F, Cu, Cud, 0, 0, 0, OK, px, pu, pu + m};
             for (int k = 0; k < nflag; k++) {
                 pr.c = cand[3 * k];
                 pr.what = cand[3 * k + 1];
@@ -594,8 +904,9 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             i++;
             continue;
         }
-        const double tau = best;                  /* F is formed: a change needs a flagged item */
-        if ((status = dense(&w, md, x, F, tau, x1)) != OK) goto done;
+        const double tau = best;                  /* F and the series are formed: a change needs a flagged item */
+        if (se.J >= 0) series_at(s, &se, tau, x1);
+        else if ((status = dense(&w, md, x, F, tau, x1)) != OK) goto done;
         poly(m, Cu, tau, u);
         poly(m, Cud, tau, ud);
         for (int k = 0; k < nbest; k++) {
@@ -625,6 +936,12 @@ done:
         free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0);
         free(md->W); free(md->g0);
     }
+    for (int l = 0; l < LEVELS; l++) {
+        free(w.Wl[l]);
+        free(w.gl[l]);
+    }
+    free(se.v); free(se.mf);
+    free(run); free(fz); free(dz); free(vz); free(gz); free(mo.pair); free(mo.pen); free(mo.force);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1);
@@ -639,10 +956,14 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          const int *segments, const int *steps, const double *nominal, const double *times,
                          const double *U, const double *UD, const double *us, const double *uds,
                          const double *x0, const int *state0, const double *Tx, const double *Tu,
-                         const double *Tud, const int *pairs, double *ymin, double *ymax, double *pmax,
-                         double *fmax, int *events, int *last_contact, double *last_time, int *status)
+                         const double *Tud, const int *pairs, int stride, const int *modal, const double *cond,
+                         const double *lam_abs, const double *Vr, const double *Vi, const double *TVa,
+                         const double *Pr, const double *Pi, const double *Dr, const double *Di,
+                         const double *Xinf, double *ymin, double *ymax, double *pmax, double *fmax, int *events,
+                         int *last_contact, double *last_time, int *status, int *blocks)
 {
-    if (B < 0 || n < 1 || ns < 2 * n || m < 0 || nc < 0 || smax < 1 || R < 0 || P < 0 || N < 1 || threads < 1)
+    if (B < 0 || n < 1 || ns < 2 * n || m < 0 || nc < 0 || smax < 1 || R < 0 || P < 0 || N < 1 || threads < 1
+        || stride < 1)
         return 1;
     for (int p = 0; p < P; p++)
         if (pairs[2 * p] < 0 || pairs[2 * p] >= R || pairs[2 * p + 1] < 0 || pairs[2 * p + 1] >= R) return 1;
@@ -665,6 +986,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         for (int p = 0; p < P; p++) pk.pmax[p] = 0.0;
         for (int c = 0; c < nc; c++) pk.fmax[c] = 0.0;
         events[b] = 0;
+        blocks[b] = 0;
         last_contact[b] = -1;
         last_time[b] = 0.0;
         int st = steps[b];
@@ -672,9 +994,12 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
             status[b] = BAD_STEPS;
             continue;
         }
+        Skip sk = {cond[b], lam_abs + sb * ns, Vr + sb * ns * ns, Vi + sb * ns * ns, TVa + sb * R * ns,
+                   Pr + sb * nc * ns, Pi + sb * nc * ns, Dr + sb * nc * ns, Di + sb * nc * ns, Xinf + sb * ns * n};
         status[b] = run_set(&s, st, nominal[b], times + sb * (N + 1), U + sb * N * 4 * m, UD + sb * N * 4 * m,
                             us + sb * (N + 1) * m, uds + sb * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
-                            max_events, &pk, &events[b], &last_contact[b], &last_time[b]);
+                            max_events, modal[b] ? &sk : NULL, stride, &pk, &events[b], &last_contact[b],
+                            &last_time[b], &blocks[b]);
     }
     return 0;
 }

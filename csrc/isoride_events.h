@@ -12,8 +12,13 @@
  *   times (B, N + 1), U, UD (B, N, 4, m), us, uds (B, N + 1, m) the inputs at the grid's samples;
  *   x0 (B, ns), state0 (B, nc) ints;
  *   Tx (B, R, ns), Tu, Tud (B, R, m), pairs (P, 2) ints;
+ *   blocks of up to stride steps (2 or more; 1: none) where modal[b] (ints) is 1, from set b's rest
+ *   state (every contact out, a tyre in): cond (B) the condition number of its eigenvectors V,
+ *   lam_abs (B, ns) |eigenvalue|, Vr, Vi (B, ns, ns) V^-1, TVa (B, R, ns) |Tx V|, Pr, Pi, Dr, Di
+ *   (B, nc, ns) each contact's a V on q and on qd, Xinf (B, ns, n) -A^-1 Bm (all read only where
+ *   modal[b] is 1);
  *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events (B) ints, the last change's contact
- *   (B) ints and time (B), status (B) ints.
+ *   (B) ints and time (B), status (B) ints, the blocks taken (B) ints.
  */
 #ifndef ISORIDE_EVENTS_H
 #define ISORIDE_EVENTS_H
@@ -25,7 +30,10 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          const int *segments, const int *steps, const double *nominal, const double *times,
                          const double *U, const double *UD, const double *us, const double *uds,
                          const double *x0, const int *state0, const double *Tx, const double *Tu,
-                         const double *Tud, const int *pairs, double *ymin, double *ymax, double *pmax,
-                         double *fmax, int *events, int *last_contact, double *last_time, int *status);
+                         const double *Tud, const int *pairs, int stride, const int *modal, const double *cond,
+                         const double *lam_abs, const double *Vr, const double *Vi, const double *TVa,
+                         const double *Pr, const double *Pi, const double *Dr, const double *Di,
+                         const double *Xinf, double *ymin, double *ymax, double *pmax, double *fmax, int *events,
+                         int *last_contact, double *last_time, int *status, int *blocks);
 
 #endif

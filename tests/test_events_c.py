@@ -243,6 +243,76 @@ def test_the_quantities_take_either_engine(c_integrator, snubbed):
                                   excursions(snubbed, ["kerb"], P[:1], mount="front", axis="y", engine="c"))
 
 
+def _beating(stop):
+    """Two 1 kg masses on 1e4 N/m springs coupled by 500 N/m, lightly damped (0.5 N s/m each): the
+    first released from 1 mm, its energy passes to the second and back (a beat of about 1.3 s);
+    a stop ``stop`` m out on the second mass' travel."""
+    M, k, kc, c = np.eye(2), 1e4, 500.0, 0.5
+    K = np.array([[k + kc, -kc], [-kc, k + kc]])
+    law = dict(pens=(0.0, 1.0), forces=(0.0, 1e6), damping=10.0)
+    stops = (Contact("stop", [0.0, 1.0], [0.0], 1.0, stop, **law),)
+    return Plant(M, c * np.eye(2), K, np.zeros((2, 1)), np.zeros((2, 1)), stops)
+
+
+@pytest.mark.parametrize("stop", [0.002, 0.0007], ids=["clear", "touched"])
+def test_blocks_of_steps_keep_every_peak_of_a_beat(c_integrator, stop):
+    """The second mass' motion grows for half a beat, so a block may be taken only where its bound
+    says the motion cannot reach the peak so far; with the stop touched near the beat's top, only
+    where it cannot reach the stop. Blocks (stride 64) against the Python integrator's samples on
+    the same grid: the kernel's bound keeps each peak within 1e-10 of the step-by-step one, the
+    rest is rounding (about 1e-13 over 3000 steps): 1e-9 of the peak."""
+    plant = _beating(stop)
+    t = np.linspace(0.0, 3.0, 3001)
+    tracked = (np.eye(4)[:2], np.zeros((2, 1)), np.zeros((2, 1)))
+    x0 = [0.001, 0.0, 0.0, 0.0]
+    traj = integrate(plant, _zero, t, x0=x0, energy=False)
+    y = traj.x @ tracked[0].T
+    peaks = batch_peaks([plant], [_zero], [t], [x0], [None], [tracked], [[0, 1]], stride=64)
+    steps = batch_peaks([plant], [_zero], [t], [x0], [None], [tracked], [[0, 1]], stride=1)
+    assert peaks.blocks[0] > 10 and steps.blocks[0] == 0
+    assert peaks.events[0] == steps.events[0] == len(traj.events)
+    assert (len(traj.events) > 0) == (stop < 0.001)          # it reaches about 0.85 mm at 0.64 s
+    for r in range(2):
+        scale = np.abs(y[:, r]).max()
+        assert peaks.ymax[0, r] == pytest.approx(y[:, r].max(), abs=1e-9 * scale)
+        assert peaks.ymin[0, r] == pytest.approx(y[:, r].min(), abs=1e-9 * scale)
+        assert peaks.ymax[0, r] == pytest.approx(steps.ymax[0, r], abs=1e-9 * scale)
+    assert peaks.pair_max[0, 0] == pytest.approx(np.hypot(y[:, 0], y[:, 1]).max(), rel=1e-9)
+    assert peaks.force_max[0, 0] == pytest.approx(steps.force_max[0, 0], abs=1e-9 * max(steps.force_max[0, 0], 1.0))
+
+
+@pytest.mark.parametrize("case", slow_beyond(["kerb", "pull", "kerb_pull"], {"pull"}))
+def test_blocks_of_steps_change_no_peak_of_the_snubbed_model(c_integrator, snubbed, case):
+    """The C integrator with blocks (the default) and step by step (stride 1) on three designs:
+    each tracked peak and force to 1e-9 of the peak (the blocks' 1e-10 and rounding), with blocks
+    taken."""
+    from isoride.analysis import events as ev
+    from isoride.kernels import eventkernel
+
+    captured = {}
+    original = eventkernel.c_events
+
+    def capture(arrays, threads=1, max_events=20000):
+        captured["arrays"] = arrays
+        return original(arrays, threads, max_events)
+
+    eventkernel.c_events = capture
+    try:
+        ev.case_peaks(snubbed, case, _designs(snubbed), engine="c", threads=2)
+    finally:
+        eventkernel.c_events = original
+    arrays = captured["arrays"]
+    blocks = original(arrays, threads=2)
+    arrays.stride = 1
+    steps = original(arrays, threads=2)
+    assert np.all(blocks.blocks > 0) and np.all(steps.blocks == 0)
+    scale = np.abs(steps.pair_max).max()
+    np.testing.assert_allclose(blocks.ymax, steps.ymax, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(blocks.ymin, steps.ymin, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(blocks.pair_max, steps.pair_max, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(blocks.force_max, steps.force_max, rtol=0, atol=1e-9 * max(steps.force_max.max(), 1.0))
+
+
 def test_chattering_contacts_are_refused_naming_the_set(c_integrator):
     """A stiff undamped stop against an undamped spring driven into it: more changes of state
     than allowed is an InputError naming the parameter set, the contact and the time."""
@@ -295,25 +365,33 @@ int main(int argc, char **argv)
     double *x0 = take(f, B * ns, 8);
     int *state0 = take(f, B * k, 4);
     double *Tx = take(f, B * R * ns, 8), *Tu = take(f, B * R * m, 8), *Tud = take(f, B * R * m, 8);
-    int *pairs = take(f, 2 * P, 4);
+    int *pairs = take(f, 2 * P, 4), *stride = take(f, 1, 4), *modal = take(f, B, 4);
+    double *cond = take(f, B, 8), *lam = take(f, B * ns, 8), *Vr = take(f, B * ns * ns, 8);
+    double *Vi = take(f, B * ns * ns, 8), *TVa = take(f, B * R * ns, 8), *Pr = take(f, B * k * ns, 8);
+    double *Pi = take(f, B * k * ns, 8), *Dr = take(f, B * k * ns, 8), *Di = take(f, B * k * ns, 8);
+    double *Xinf = take(f, B * ns * n, 8);
     fclose(f);
     double *ymin = malloc(B * R * 8 + 8), *ymax = malloc(B * R * 8 + 8), *pmax = malloc(B * P * 8 + 8);
     double *fmax = malloc(B * k * 8 + 8);
     int *events = malloc(B * 4 + 4), *status = malloc(B * 4 + 4), *last = malloc(B * 4 + 4);
+    int *blocks = malloc(B * 4 + 4);
     double *when = malloc(B * 8 + 8);
     int code = isoride_events_batch(d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8], d[9], d[10], A0, Minv,
                                     Bk, Bc, ca, cb, sign, offset, damping, pens, forces, baseline, segments, steps,
-                                    nominal, times, U, UD, us, uds, x0, state0, Tx, Tu, Tud, pairs, ymin, ymax,
-                                    pmax, fmax, events, last, when, status);
+                                    nominal, times, U, UD, us, uds, x0, state0, Tx, Tu, Tud, pairs, *stride,
+                                    modal, cond, lam, Vr, Vi, TVa, Pr, Pi, Dr, Di, Xinf, ymin, ymax, pmax, fmax,
+                                    events, last, when, status, blocks);
     FILE *o = fopen(argv[2], "wb");
     if (code != 0 || !o) return 3;
     fwrite(ymin, 8, B * R, o); fwrite(ymax, 8, B * R, o); fwrite(pmax, 8, B * P, o); fwrite(fmax, 8, B * k, o);
-    fwrite(events, 4, B, o); fwrite(status, 4, B, o);
+    fwrite(events, 4, B, o); fwrite(status, 4, B, o); fwrite(blocks, 4, B, o);
     fclose(o);
     free(A0); free(Minv); free(Bk); free(Bc); free(ca); free(cb); free(sign); free(offset); free(damping);
     free(pens); free(forces); free(baseline); free(segments); free(steps); free(nominal); free(times); free(U);
     free(UD); free(us); free(uds); free(x0); free(state0); free(Tx); free(Tu); free(Tud); free(pairs);
     free(ymin); free(ymax); free(pmax); free(fmax); free(events); free(status); free(last); free(when);
+    free(stride); free(modal); free(cond); free(lam); free(Vr); free(Vi); free(TVa); free(Pr); free(Pi); free(Dr);
+    free(Di); free(Xinf); free(blocks);
     return 0;
 }
 """
@@ -353,7 +431,9 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
     blob += b"".join([f64(a.A0), f64(a.Minv), f64(a.Bk), f64(a.Bc), f64(a.a), f64(a.b), f64(a.sign), f64(a.offset),
                       f64(a.damping), f64(a.pens), f64(a.forces), i32(a.baseline), i32(a.segments), i32(a.steps),
                       f64(a.nominal), f64(a.times), f64(a.U), f64(a.UD), f64(a.us), f64(a.uds), f64(a.x0),
-                      i32(a.state0), f64(a.Tx), f64(a.Tu), f64(a.Tud), i32(a.pairs)])
+                      i32(a.state0), f64(a.Tx), f64(a.Tu), f64(a.Tud), i32(a.pairs), i32([a.stride]), i32(a.modal),
+                      f64(a.cond), f64(a.lam_abs), f64(a.Vinv.real), f64(a.Vinv.imag), f64(a.TVa), f64(a.PV.real),
+                      f64(a.PV.imag), f64(a.DV.real), f64(a.DV.imag), f64(a.Xinf)])
     (tmp_path / "in.bin").write_bytes(blob)
     (tmp_path / "main.c").write_text(HARNESS)
     exe = tmp_path / "main"
@@ -368,7 +448,8 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
     ymin, ymax = out[:B * R].reshape(B, R), out[B * R:2 * B * R].reshape(B, R)
     pmax = out[2 * B * R:2 * B * R + B * P].reshape(B, P)
     tail = np.frombuffer((tmp_path / "out.bin").read_bytes()[8 * B * (2 * R + P + k):], np.int32)
-    assert np.all(tail[B:] == 0), tail                                  # every set's status
+    assert np.all(tail[B:2 * B] == 0), tail                             # every set's status
+    assert a.stride >= 2 and np.all(a.modal == 1) and np.all(tail[2 * B:] > 0)   # blocks were taken
     for j, peaks in enumerate(want):
         scale = np.abs(peaks.largest).max()
         np.testing.assert_allclose(ymin[j].reshape(-1, 2), peaks.least, rtol=0, atol=1e-9 * scale)

@@ -1516,6 +1516,7 @@ class _Run:
     signals: object          # t -> (u, u')
     x0: np.ndarray
     state0: tuple
+    inputs_key: tuple = ()   # equal for runs whose grid and inputs are the same (one fit serves them)
 
 
 def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None) -> _Run:
@@ -1527,6 +1528,7 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None) -> _Run:
     end = lc.end(ctx)
     duration = end + SETTLE if duration is None else check_number(duration, "duration", 1e-6, 3600.0, "s")
     top = _highest_hz(plant)
+    default_dt = dt is None
     if dt is None:
         dt = min(0.1 / top if top > 0 else 1e-3, lc.time_scale(ctx) / 50, 1e-3)
     else:
@@ -1535,14 +1537,27 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None) -> _Run:
         raise InputError(f"{duration / dt:.3g} samples of {dt:g} s over {duration:g} s: more than {MAX_SAMPLES}; "
                          "give a larger dt or a shorter duration")
     steps = max(int(math.ceil(duration / dt - 1e-9)), 1)           # uniform, at most dt apart
+    if default_dt:
+        steps = _on_ladder(steps)
     dt = duration / steps
     if not all(m.state_form is not None for m in plant.mounts):     # fractional, table: their Maxwell fits
         setup = _with_state_forms(setup, (1 / duration, 0.5 / dt))
         plant = setup.plant
     check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
-    times = _times(duration, steps, lc.breakpoints(ctx))
+    kinks = tuple(float(b) for b in lc.breakpoints(ctx))
+    times = _times(duration, steps, kinks)
     x0, state0 = _initial(plant, lc, ctx)
-    return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0)
+    return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0, (ctx.wheelbase, duration, steps, kinks))
+
+
+LADDER = 32       # step counts per octave of the default grid
+
+
+def _on_ladder(steps: int) -> int:
+    """``steps`` rounded up to the next of LADDER counts per octave (at most 1/LADDER more), so that
+    parameter sets whose highest modes lie close share one sample grid, and the fit of its inputs."""
+    unit = 1 << max(steps.bit_length() - LADDER.bit_length(), 0)
+    return -(-steps // unit) * unit
 
 
 def _event(model, lc, p, spec, duration=None, dt=None, energy=True) -> EventResult:
@@ -1728,14 +1743,36 @@ def _grid_inputs(signals, times):
     return nominal, U, UD, us, uds
 
 
-def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1):
+STRIDE = 64          # the most steps the C integrator takes as one block (csrc/isoride_events.c)
+MODAL_COND = 1e8     # the most ill-conditioned eigenvectors a set's blocks are bounded with
+
+
+def _modal_data(rest, Tx, n):
+    """The rest state's modal data for the C integrator's blocks: (cond, |l|, V^-1, |Tx V|, a V on q,
+    a V on qd (per contact), -A^-1 Bm), or None where a mode does not decay or V is too
+    ill-conditioned for the blocks' bound."""
+    lam, V = np.linalg.eig(rest.A)
+    if not (np.all(np.isfinite(lam)) and np.all(lam.real < 0)):
+        return None
+    cond = float(np.linalg.cond(V))
+    if not cond < MODAL_COND:
+        return None
+    return cond, np.abs(lam), np.linalg.inv(V), np.abs(Tx @ V), V[:n], V[n:2 * n], -np.linalg.solve(rest.A, rest.Bm)
+
+
+def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, inputs_keys=None, stride=None):
     """Integrate many plants (one size of state, the same contacts by kind) at once in C:
     ``signals``, ``times``, ``x0``, ``state0`` as :func:`integrate` takes them, one per plant;
     ``tracked`` per plant (Tx (R, ns), Tu, Tud (R, m)): the outputs y = Tx x + Tu u + Tud u'
     whose least and largest values (and the largest magnitude of each of ``pairs`` (P, 2) of
-    them) are wanted. Returns :class:`isoride.kernels.eventkernel.EventPeaks`."""
+    them) are wanted; ``inputs_keys`` per plant, optional: plants of one key have the same grid
+    and inputs, fitted once; ``stride``: the most steps taken as one block where the inputs are
+    constant, the contacts at rest and no change or peak can fall inside (1: none; default
+    :data:`STRIDE`). Returns
+    :class:`isoride.kernels.eventkernel.EventPeaks`."""
     from ..kernels.eventkernel import EventArrays, c_events
 
+    stride = STRIDE if stride is None else int(stride)
     B, first = len(plants), plants[0]
     ns, n, m, k = first.ns, first.n, first.Bk.shape[1], len(first.contacts)
     N = max(np.size(t) for t in times) - 1
@@ -1750,12 +1787,26 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1):
         uds=np.zeros((B, N + 1, m)), x0=np.empty((B, ns)), state0=np.empty((B, k), int),
         Tx=np.array([t[0] for t in tracked]), Tu=np.array([t[1] for t in tracked]),
         Tud=np.array([t[2] for t in tracked]), pairs=np.asarray(pairs, int).reshape(-1, 2),
-        names=tuple(c.name for c in first.contacts))
+        names=tuple(c.name for c in first.contacts), stride=int(stride))
+    if stride >= 2:
+        R = arrays.Tx.shape[1]
+        arrays.modal, arrays.cond, arrays.lam_abs = np.zeros(B, int), np.ones(B), np.zeros((B, ns))
+        arrays.Vinv, arrays.TVa = np.zeros((B, ns, ns), complex), np.zeros((B, R, ns))
+        arrays.PV, arrays.DV, arrays.Xinf = np.zeros((B, k, ns), complex), np.zeros((B, k, ns), complex), \
+            np.zeros((B, ns, n))
+    fitted = {}
     for j, plant in enumerate(plants):
         if plant.ns != ns or len(plant.contacts) != k:
             raise InputError("batch_peaks takes plants of one state size and one number of contacts")
         rest = _Mode(plant, tuple(0 if c.baseline else -1 for c in plant.contacts))     # no contact changes
         arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
+        modal = _modal_data(rest, arrays.Tx[j], n) if stride >= 2 else None
+        if modal is not None:
+            cond, lam_abs, Vinv, TVa, Vq, Vqd, Xinf = modal
+            arrays.modal[j], arrays.cond[j], arrays.lam_abs[j], arrays.Vinv[j], arrays.TVa[j] = 1, cond, lam_abs, \
+                Vinv, TVa
+            contact_rows = np.array([c.a for c in plant.contacts]).reshape(k, n)
+            arrays.PV[j], arrays.DV[j], arrays.Xinf[j] = contact_rows @ Vq, contact_rows @ Vqd, Xinf
         for ci, c in enumerate(plant.contacts):
             arrays.a[j, ci], arrays.b[j, ci] = c.a, c.b
             arrays.sign[j, ci], arrays.offset[j, ci], arrays.damping[j, ci] = c.sign, c.offset, c.damping
@@ -1764,8 +1815,11 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1):
         t = np.asarray(times[j], float)
         steps = t.size - 1                                # the rest of the rows is padding
         arrays.times[j, :steps + 1] = t
+        key = None if inputs_keys is None else inputs_keys[j]
+        if key is None or key not in fitted:
+            fitted[key] = _grid_inputs(signals[j], t)
         arrays.nominal[j], arrays.U[j, :steps], arrays.UD[j, :steps], arrays.us[j, :steps + 1], \
-            arrays.uds[j, :steps + 1] = _grid_inputs(signals[j], t)
+            arrays.uds[j, :steps + 1] = fitted[key]
         arrays.x0[j] = np.zeros(ns) if x0[j] is None else x0[j]
         if state0[j] is None:
             u, ud = signals[j](t[:1])
@@ -1800,7 +1854,8 @@ def _peaks_c(model, lc, P, spec, threads) -> list:
         pairs = np.arange(2 * len(runs[members[0]].setup.isolators)).reshape(-1, 2)     # (x, y) of each isolator
         peaks = batch_peaks([runs[b].setup.plant for b in members], [runs[b].signals for b in members],
                             [runs[b].times for b in members], [runs[b].x0 for b in members],
-                            [runs[b].state0 for b in members], [tracked[b] for b in members], pairs, threads)
+                            [runs[b].state0 for b in members], [tracked[b] for b in members], pairs, threads,
+                            [runs[b].inputs_key for b in members])
         for j, bidx in enumerate(members):
             setup = runs[bidx].setup
             snubbers = {}

@@ -28,7 +28,7 @@ def events_library():
     from .loader import solver_function
 
     return solver_function(["isoride_events.c", "fmu/expm.c"], "isoride_events", "isoride_events_batch",
-                           [ctypes.c_int] * 11 + [ctypes.c_void_p] * 34,
+                           [ctypes.c_int] * 11 + [ctypes.c_void_p] * 26 + [ctypes.c_int] + [ctypes.c_void_p] * 20,
                            "the load cases' C integrator is unavailable, using Python")
 
 
@@ -43,6 +43,11 @@ class EventArrays:
     (B, N, 4, m) the inputs' cubic coefficients per step, us, uds (B, N + 1, m) the inputs at the
     samples; x0 (B, ns), state0 (B, k); tracked outputs Tx (B, R, ns), Tu, Tud (B, R, m) and
     pairs (P, 2) of them; the contacts' names (for messages).
+
+    Blocks (optional, see csrc/isoride_events.c): ``stride`` (at most that many steps in one, 1
+    none) and per set whose ``modal`` is 1 its rest state's modal data: ``cond`` (B,), ``lam_abs``
+    (B, ns), ``Vinv`` (B, ns, ns) complex, ``TVa`` (B, R, ns), ``PV``, ``DV`` (B, k, ns) complex,
+    ``Xinf`` (B, ns, n).
     """
 
     A0: np.ndarray
@@ -72,18 +77,29 @@ class EventArrays:
     Tud: np.ndarray
     pairs: np.ndarray
     names: tuple = ()        # the contacts' names, for messages
+    stride: int = 1
+    modal: np.ndarray = None
+    cond: np.ndarray = None
+    lam_abs: np.ndarray = None
+    Vinv: np.ndarray = None
+    TVa: np.ndarray = None
+    PV: np.ndarray = None
+    DV: np.ndarray = None
+    Xinf: np.ndarray = None
 
 
 @dataclass(frozen=True)
 class EventPeaks:
     """Per set: the tracked outputs' least and largest values (B, R), the pairs' largest
-    magnitude (B, P), each contact's largest force (B, k), the changes of contact state (B,)."""
+    magnitude (B, P), each contact's largest force (B, k), the changes of contact state (B,) and
+    the blocks of steps taken as one (B,)."""
 
     ymin: np.ndarray
     ymax: np.ndarray
     pair_max: np.ndarray
     force_max: np.ndarray
     events: np.ndarray
+    blocks: np.ndarray = None
 
 
 def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> EventPeaks:
@@ -113,13 +129,21 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
            i32(arrays.segments), i32(arrays.steps), f64(arrays.nominal), f64(arrays.times), f64(arrays.U),
            f64(arrays.UD), f64(arrays.us), f64(arrays.uds), f64(arrays.x0), i32(arrays.state0), f64(arrays.Tx),
            f64(arrays.Tu), f64(arrays.Tud), i32(arrays.pairs.reshape(P, 2))]
+    if arrays.modal is None or arrays.stride < 2:      # no blocks: the modal data are not read
+        stride, skip = 1, [np.zeros(B, np.int32)] + [np.zeros(1)] * 10
+    else:
+        stride = int(arrays.stride)
+        skip = [i32(arrays.modal), f64(arrays.cond), f64(arrays.lam_abs), f64(arrays.Vinv.real),
+                f64(arrays.Vinv.imag), f64(arrays.TVa), f64(arrays.PV.real), f64(arrays.PV.imag), f64(arrays.DV.real),
+                f64(arrays.DV.imag), f64(arrays.Xinf)]
     ymin, ymax = np.empty((B, R)), np.empty((B, R))
     pmax, fmax = np.empty((B, P)), np.empty((B, k))
     events, status, last = np.zeros(B, np.int32), np.zeros(B, np.int32), np.zeros(B, np.int32)
     when = np.zeros(B)
-    outs = [ymin, ymax, pmax, fmax, events, last, when, status]
-    code = fn(B, n, ns, m, k, smax, R, P, N, int(threads), int(max_events), *(a.ctypes.data for a in ins),
-              *(a.ctypes.data for a in outs))
+    blocks = np.zeros(B, np.int32)
+    outs = [ymin, ymax, pmax, fmax, events, last, when, status, blocks]
+    code = fn(B, n, ns, m, k, smax, R, P, N, int(threads), int(max_events), *(a.ctypes.data for a in ins), stride,
+              *(a.ctypes.data for a in skip), *(a.ctypes.data for a in outs))
     if code != 0:
         raise InputError(f"the load cases' C integrator refused its sizes (n={n}, states={ns}, inputs={m}, "
                          f"contacts={k}, steps={N})")
@@ -132,4 +156,4 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
                              f"t = {when[b]:.6g} s on {names[last[b]]!r}: the contacts chatter (a stiff contact with "
                              "little damping on a light body?)")
         raise InputError(f"parameter set {b}: the load case's integration failed ({STATUS.get(int(status[b]), '?')})")
-    return EventPeaks(ymin, ymax, pmax, fmax, events.astype(int))
+    return EventPeaks(ymin, ymax, pmax, fmax, events.astype(int), blocks.astype(int))
