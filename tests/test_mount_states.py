@@ -224,8 +224,8 @@ def test_the_fmu_refuses_a_mount_without_internal_states(tmp_path):
 
 
 def test_study_quantities_with_frequency_dependent_mounts(tmp_path):
-    """Every quantity evaluates a model with mounts through analyses that take them (values only:
-    no exact gradient, so no polish)."""
+    """Every quantity evaluates a model with mounts through analyses that take them, and keeps its
+    exact gradient (tests/test_mount_gradients.py checks them), so a one-objective study is polished."""
     from isoride.studies.distributed import Pool
     from isoride.studies.objectives import read_quantity
     from isoride.studies.optimize import optimize
@@ -240,14 +240,14 @@ def test_study_quantities_with_frequency_dependent_mounts(tmp_path):
     assert abs(got - top.values(kv, kv.parameter_vector()[None])[0]) > 1e-3 * got
     seat = read_quantity("s.toml", "objectives[0]", {"quantity": "seat_av", "speed": "20 m/s", "road": "B",
                                                      "points": 100}, model)
-    assert seat.mounted and not seat.smooth
+    assert seat.mounted and seat.smooth
     study = parse_study({"variables": {"iso1_ky": ["0.5x", "2x"], "iso1_tau": ["0.1 ms", "1 ms"]},
                          "objectives": [{"quantity": "seat_av", "speed": "20 m/s", "road": "B", "points": 100}],
                          "constraints": [{"quantity": "sag", "max": "5 mm"}],
                          "optimizer": {"population": 6, "generations": 2, "seed": 2}}, model, "s.toml")
     with Pool(local="process") as pool:
         result = optimize(study, pool, quiet=True)
-    assert result.polish is None and any("no exact gradient" in n for n in result.notes)
+    assert result.polish is not None and not any("no exact gradient" in n for n in result.notes)
     # the study's value of its best design is the model's comfort there, mounts and tau included
     p = study.params(result.X)[0]
     assert p[model.parameter_names.index("iso1_tau")] != model.config.values["iso1_tau"]

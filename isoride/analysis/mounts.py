@@ -560,3 +560,210 @@ def mount_axes(model, p, Cq) -> tuple:
         out.append(MountAxis(f"{axis.name} {axis.axis}", a, float(p[jk]), float(p[jc]), law))
         cols.append(d)
     return tuple(out), np.stack(cols, axis=-1)
+
+
+# --- derivatives of K*: by each model's parameters and by frequency -----------------------------
+
+def stiffness_derivatives(mount: Mount, w) -> dict:
+    """{parameter: dK*/dtheta} (complex, shaped as ``w``, rad/s >= 0) of a mount's closed form, by
+    the parameters it is made of: Kelvin-Voigt k, c; Maxwell k_inf and each branch's k1, c1, k2 ...
+    (at fixed c_i: tau_i = c_i / k_i moves with k_i); fractional k, tau, alpha; hydraulic k_r, c_r,
+    A_p, C1, C2, I_i, R_i. A table has none (its data are not parameters)."""
+    w = np.asarray(w, dtype=float)
+    v = mount.values
+    if mount.model == "kelvin-voigt":
+        return {"k": np.ones(w.shape, complex), "c": 1j * w}
+    if mount.model == "maxwell":
+        out = {"k_inf": np.ones(w.shape, complex)}
+        for i, (k, c) in enumerate(v["branches"]):
+            u = 1j * w * (c / k)
+            out[f"k{i + 1}"] = u**2 / (1 + u) ** 2             # k u/(1+u) with u = i w c/k
+            out[f"c{i + 1}"] = 1j * w / (1 + u) ** 2
+        return out
+    if mount.model == "fractional":
+        k, tau, alpha = v["k"], v["tau"], v["alpha"]
+        x = w * tau
+        z = x**alpha * np.exp(0.5j * np.pi * alpha)            # (i w tau)^alpha
+        with np.errstate(divide="ignore", invalid="ignore"):
+            log = np.where(x > 0, np.log(np.where(x > 0, x, 1.0)), 0.0) + 0.5j * np.pi
+        return {"k": 1 + z, "tau": k * alpha * z / tau, "alpha": np.where(x > 0, k * z * log, 0.0)}
+    if mount.model == "hydraulic":
+        s = 1j * w
+        A, C1, C2, I, R = v["A_p"], v["C1"], v["C2"], v["I_i"], v["R_i"]
+        Y = 1 + C2 * R * s + C2 * I * s**2
+        D = C1 * Y + C2
+        dY = A**2 * C2 / D**2                                  # dK*/dY
+        return {"k_r": np.ones(w.shape, complex), "c_r": s, "A_p": 2 * A * Y / D, "C1": -A**2 * Y**2 / D**2,
+                "C2": -A**2 * Y / D**2 + dY * (R * s + I * s**2), "I_i": dY * C2 * s**2, "R_i": dY * C2 * s}
+    if mount.model == "table":
+        return {}
+    raise InputError(f"no derivatives of a {mount.model!r} mount")
+
+
+def frequency_derivative(mount: Mount, w) -> np.ndarray:
+    """dK*/dw (complex, shaped as ``w``, rad/s > 0) of a mount's closed form; a table's is its
+    interpolation's slope: use :func:`table_frequency_derivative`."""
+    w = np.asarray(w, dtype=float)
+    v = mount.values
+    if mount.model == "kelvin-voigt":
+        return np.full(w.shape, 1j * v["c"])
+    if mount.model == "maxwell":
+        out = np.zeros(w.shape, complex)
+        for k, c in v["branches"]:
+            out = out + 1j * c / (1 + 1j * w * (c / k)) ** 2
+        return out
+    if mount.model == "fractional":
+        k, tau, alpha = v["k"], v["tau"], v["alpha"]
+        return k * alpha * (w * tau) ** alpha * np.exp(0.5j * np.pi * alpha) / w
+    if mount.model == "hydraulic":
+        s = 1j * w
+        C1, C2, I, R = v["C1"], v["C2"], v["I_i"], v["R_i"]
+        D = C1 * (1 + C2 * R * s + C2 * I * s**2) + C2
+        return 1j * (v["c_r"] + v["A_p"] ** 2 * C2 / D**2 * (C2 * R + 2 * C2 * I * s))
+    raise InputError(f"a {mount.model} mount's dK*/dw: use table_frequency_derivative")
+
+
+def table_frequency_derivative(f, magnitude, loss_angle, w, extrapolate=False) -> np.ndarray:
+    """dK*/dw of :func:`table`'s interpolation at ``w`` (rad/s > 0): K* (slope of log|K*| + i slope
+    of delta, per unit of log f) / w on the segment holding w (the one above a node), 0 where an
+    extrapolated table holds its end values."""
+    f, mag, delta = (np.asarray(x, dtype=float).ravel() for x in (f, magnitude, loss_angle))
+    w = np.asarray(w, dtype=float)
+    K = table(f, mag, delta, extrapolate=extrapolate).dynamic_stiffness(w)
+    logf = np.log(f)
+    x = np.log(w / (2 * np.pi))
+    seg = np.clip(np.searchsorted(logf, x, side="right") - 1, 0, f.size - 2)
+    slope = (np.diff(np.log(mag)) + 1j * np.diff(delta)) / np.diff(logf)
+    inside = (x >= logf[0]) & (x <= logf[-1])
+    return np.where(inside, K * slope[seg] / w, 0.0)
+
+
+def _named(axis) -> dict:
+    """{value key of :func:`stiffness_derivatives`: parameter name} of a config's axis."""
+    names = axis.parameter_names()
+    out = {key: name for key, name in names.items() if key != "branches"}
+    for i, (kn, cn) in enumerate(names.get("branches", ())):
+        out[f"k{i + 1}"], out[f"c{i + 1}"] = kn, cn
+    return out
+
+
+def axis_derivatives(axis, k, w) -> dict:
+    """{parameter name: dK*/dp} (complex, shaped as ``w``, rad/s) of a config's frequency-dependent
+    axis (an :class:`isoride.core.mounts.AxisMount` at one set's values) whose static stiffness is
+    ``k`` N/m, by the model's parameters: the axis' stiffness ``iso{n}_k{x,y}`` and the mount's own.
+    The static stiffness enters as :func:`axis_stiffness` takes it: k_inf = k (Maxwell), the factor
+    k (fractional), k_r = k - A_p^2/(C1 + C2) (hydraulic, so A_p, C1 and C2 move k_r too); a
+    table's K* moves with none."""
+    law = axis_model(axis, k)
+    own = stiffness_derivatives(law, w)
+    kname = f"iso{axis.isolator}_k{axis.axis}"
+    zero = np.zeros(np.shape(w), complex)
+    if axis.model == "table":
+        return {kname: zero}
+    names = _named(axis)
+    if axis.model == "maxwell":
+        out = {kname: own.pop("k_inf")}
+    elif axis.model == "fractional":
+        out = {kname: own.pop("k")}
+    else:                                     # hydraulic: k_r = k - A_p^2 / (C1 + C2)
+        v = law.values
+        out = {kname: own.pop("k_r")}
+        C = v["C1"] + v["C2"]
+        own["A_p"] = own["A_p"] - 2 * v["A_p"] / C
+        own["C1"] = own["C1"] + v["A_p"] ** 2 / C**2
+        own["C2"] = own["C2"] + v["A_p"] ** 2 / C**2
+    out.update({names[key]: d for key, d in own.items()})
+    return out
+
+
+@lru_cache(maxsize=32)
+def _table_data(path) -> tuple:
+    return read_mount_csv(path)
+
+
+def axis_frequency_derivative(axis, k, w) -> np.ndarray:
+    """dK*/dw (rad/s > 0) of a config's frequency-dependent axis at static stiffness ``k``."""
+    if axis.model == "table":
+        return table_frequency_derivative(*_table_data(axis.values["file"]), w,
+                                          bool(axis.values.get("extrapolate", False)))
+    return frequency_derivative(axis_model(axis, k), w)
+
+
+def mount_term_derivatives(model, p, Cq, dCq, f_hz, indices):
+    """:func:`mount_terms` at one parameter vector ``p`` (P,) and their exact derivatives by
+    ``p[indices]``: ((A, Dd, Delta), (dA, dDd, dDelta)) with dA (len(indices), r, n), dDd
+    (len(indices), n_out, r), dDelta (len(indices), N, r); None without frequency-dependent axes.
+
+    ``dCq`` (P, n_out, n) is dCq/dp at ``p`` (:meth:`isoride.Model.signal_jacobians`, zero rows for
+    the mounts' own parameters). da is a row of dCq; d = (Cq - Cq0) a / (k a^T a), Cq0 the outputs at
+    the axis' k = 0, so dd follows from dCq and dCq0 (the sensitivities at k = 0: Cq is affine in k,
+    so this is exact); dDelta = dK*/dp - [p is k] - i w [p is c] (:func:`axis_derivatives`).
+    """
+    from ..kernels.loader import sensitivities
+    from .transfer import point_array
+
+    terms = mount_terms(model, p, Cq, f_hz)
+    if terms is None:
+        return None
+    A, Dd, _ = terms
+    axes = frequency_dependent_axes(model)
+    w = 2 * np.pi * np.asarray(f_hz, float)
+    pnames = model.parameter_names
+    kp = model.kernel_params(np.asarray(p, float))
+    nk = kp.shape[-1]                           # the mounts' own parameters move no Cq
+    n_idx = len(indices)
+    dA = np.zeros((n_idx, *A.shape))
+    dDd = np.zeros((n_idx, *Dd.shape))
+    dDelta = np.zeros((n_idx, w.size, len(axes)), complex)
+    names = [o[0] for o in model.kernel.module.OUTPUTS]
+    for j, axis in enumerate(axes):
+        jk, jc, a, d = _axis_columns(model, axis, p, Cq)
+        row = names.index(f"iso{axis.isolator}_d{axis.axis}")
+        kp0 = kp.copy()
+        kp0[jk] = 0.0
+        Cq0 = model.kernel.module.outputs(kp0, point_array(model))[0]
+        dCq0 = sensitivities(model.kernel).signal_jacobians(kp0, point_array(model)).Cq
+        own = _parameter_indices(axis, pnames)
+        at = axis.at(dict(zip((pnames[c] for c in own), p[own])).__getitem__)
+        dK = axis_derivatives(at, float(p[jk]), w)
+        aa = a @ a
+        for i, k in enumerate(indices):
+            if k < nk:
+                da = dCq[k, row]
+                dN = (dCq[k] - (0.0 if k == jk else dCq0[k])) @ a + (Cq - Cq0) @ da
+                dden = (a @ a if k == jk else 0.0) + 2 * p[jk] * (a @ da)
+                dA[i, j] = da
+                dDd[i, :, j] = (dN - d * dden) / (p[jk] * aa)
+            dDelta[i, :, j] = dK.get(pnames[k], 0.0) - (k == jk) - 1j * w * (k == jc)
+    return terms, (dA, dDd, dDelta)
+
+
+def storage_terms(model, p, Cq, dCq, w, indices):
+    """The mounts' part of the undamped stiffness at one w rad/s (> 0), as
+    :func:`isoride.analysis.modal.modal` takes it: S = sum_j (Re K*_j(w) - k_j) a_j a_j^T (n, n),
+    dS/dp[indices] at fixed w (len(indices), n, n) and dS/dw (n, n); None without
+    frequency-dependent axes. ``dCq`` as for :func:`mount_term_derivatives`."""
+    axes = frequency_dependent_axes(model)
+    if not axes:
+        return None
+    pnames = model.parameter_names
+    names = [o[0] for o in model.kernel.module.OUTPUTS]
+    n, nk = Cq.shape[-1], model.kernel_params(np.asarray(p, float)).shape[-1]
+    S, dS, dSdw = np.zeros((n, n)), np.zeros((len(indices), n, n)), np.zeros((n, n))
+    for axis in axes:
+        jk, _, a, _ = _axis_columns(model, axis, p, Cq)
+        row = names.index(f"iso{axis.isolator}_d{axis.axis}")
+        own = _parameter_indices(axis, pnames)
+        at = axis.at(dict(zip((pnames[c] for c in own), p[own])).__getitem__)
+        k = float(p[jk])
+        s = float(np.real(axis_model(at, k).dynamic_stiffness(w))) - k
+        aa = np.outer(a, a)
+        S += s * aa
+        dK = axis_derivatives(at, k, np.asarray(float(w)))
+        for i, q in enumerate(indices):
+            if q < nk:                            # the mounts' own parameters move no Cq
+                da = dCq[q, row]
+                dS[i] += s * (np.outer(da, a) + np.outer(a, da))
+            dS[i] += (float(np.real(dK.get(pnames[q], 0.0))) - (q == jk)) * aa
+        dSdw += float(np.real(axis_frequency_derivative(at, k, np.asarray(float(w))))) * aa
+    return S, dS, dSdw

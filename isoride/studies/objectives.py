@@ -55,6 +55,14 @@ maximum, as ``band_clearance`` is at the nearest mode: the gradient is one-sided
 entries tie. The force's peak magnitude (the semi-major axis
 of its ellipse, :func:`isoride.analysis.engine.peak_magnitude`) is not differentiable where the
 force turns in a circle (vx^2 + vy^2 = 0); the term of that kink is taken as zero there.
+
+With frequency-dependent mounts (:mod:`isoride.analysis.mounts`) every quantity with a gradient
+keeps it exact. Z gains sum_j a_j Delta_j a_j^T and the outputs d_j Delta_j a_j^T X, whose
+derivatives (:func:`isoride.analysis.mounts.mount_term_derivatives`) join dZ and dCy above. The
+statics take the axes' static stiffness, as without mounts. A mode solves (K + S(w) - w^2 M) phi = 0,
+S(w) = sum_j (Re K*_j(w) - k_j) a_j a_j^T (:func:`isoride.analysis.mounts.storage_terms`), so
+dw = phi^T (dK + dS - w^2 dM) phi / (2 w - phi^T dS/dw phi), and the ``decoupling`` shape's
+expansion is over the eigenbasis of (K + S(w_r), M) with dK + dS + dS/dw dw.
 """
 from __future__ import annotations
 
@@ -94,13 +102,12 @@ class Quantity:
     label: str
     unit: str
     options: dict = field(default_factory=dict)
-    mounted: bool = False      # of a model with frequency-dependent mounts: values only
+    mounted: bool = False      # of a model with frequency-dependent mounts (their K* differentiated too)
 
     @property
     def smooth(self) -> bool:
-        """Whether it has an exact gradient: not with frequency-dependent mounts, whose K* the
-        catalogue's sensitivities do not differentiate."""
-        return CATALOGUE[self.kind].gradient is not None and not self.mounted
+        """Whether it has an exact gradient (with frequency-dependent mounts too)."""
+        return CATALOGUE[self.kind].gradient is not None
 
     def values(self, model, P, cache=None) -> np.ndarray:
         """(B,) values for the parameter sets ``P`` (B, P), SI."""
@@ -109,10 +116,48 @@ class Quantity:
     def gradient(self, model, p, indices):
         """(value, d value / d p[indices]) at one parameter set ``p`` (P,), exact."""
         entry = CATALOGUE[self.kind]
-        if entry.gradient is None or self.mounted:
-            raise NotImplementedError(f"{self.kind} has no gradient" + (" with frequency-dependent mounts"
-                                                                        if self.mounted else ""))
+        if entry.gradient is None:
+            raise NotImplementedError(f"{self.kind} has no gradient")
         return entry.gradient(self, model, np.asarray(p, float), list(indices))
+
+
+# --- sensitivities with the mounts' own parameters ------------------------------------------
+
+def _padded(J, P):
+    """Sensitivities (namedtuple of (P_kernel, ...) arrays) with zero entries appended for the
+    mounts' own parameters, which follow the kernel's and move no matrix of the kernel."""
+    if all(x.shape[0] == P for x in J):
+        return J
+    return type(J)(*(np.concatenate([x, np.zeros((P - x.shape[0], *x.shape[1:]), x.dtype)]) for x in J))
+
+
+def _matrix_jacobians(model, p):
+    return _padded(model.matrix_jacobians(p), len(model.parameter_names))
+
+
+def _signal_jacobians(model, p):
+    return _padded(model.signal_jacobians(p), len(model.parameter_names))
+
+
+def _mount_sensitivity(model, p, f, indices, Cq=None, dCq=None):
+    """((A, Dd, Delta), (dA, dDd, dDelta)) of the model's frequency-dependent axes at ``p`` over ``f``
+    Hz (:func:`isoride.analysis.mounts.mount_term_derivatives`), or None without them."""
+    from ..analysis.mounts import mount_term_derivatives
+    from ..analysis.transfer import point_array
+
+    if not _mounted(model):
+        return None
+    if Cq is None:
+        Cq = model.kernel.module.outputs(model.kernel_params(p), point_array(model))[0]
+        dCq = _signal_jacobians(model, p).Cq
+    return mount_term_derivatives(model, p, Cq, dCq, f, indices)
+
+
+def _mount_dZ(A, Delta, dA, dDelta):
+    """d(A^T diag(Delta) A) per frequency (N, n, n) from dA (r, n) and dDelta (N, r)."""
+    At = A.T[None]
+    return ((At * dDelta[:, None, :]) @ A + (dA.T[None] * Delta[:, None, :]) @ A
+            + (At * Delta[:, None, :]) @ dA)
 
 
 # --- the road quantities --------------------------------------------------------------
@@ -136,10 +181,15 @@ def _rms_values(q, model, P, cache):
 def _frf_sensitivity(model, p, f, speed, indices):
     """H (N, n) wheelbase-filtered acceleration FRF and dH (len(indices), N, n), exact."""
     M, C, K, Kh, Ch = model.matrices(p, route="solve")
-    J = model.matrix_jacobians(p)
+    J = _matrix_jacobians(model, p)
     w = 2 * np.pi * f
     iw = 1j * w[:, None, None]
-    Zinv = np.linalg.inv(K[None] - (w**2)[:, None, None] * M[None] + iw * C[None])
+    Z = K[None] - (w**2)[:, None, None] * M[None] + iw * C[None]
+    mounts = _mount_sensitivity(model, p, f, indices)
+    if mounts is not None:                                         # Z + A^T diag(Delta) A
+        (A, _, Delta), (dA, _, dDelta) = mounts
+        Z = Z + (A.T[None] * Delta[:, None, :]) @ A
+    Zinv = np.linalg.inv(Z)
     T = Zinv @ (Kh[None] + iw * Ch[None])                          # (N, n, 2)
     ip = model.parameter_names.index("p")
     delay = wheelbase_delay(f, speed, p[ip])[:, None]
@@ -148,6 +198,8 @@ def _frf_sensitivity(model, p, f, speed, indices):
     dH = np.empty((len(indices), *H.shape), complex)
     for j, k in enumerate(indices):
         dZ = J.K[k] - (w**2)[:, None, None] * J.M[k] + iw * J.C[k]
+        if mounts is not None:
+            dZ = dZ + _mount_dZ(A, Delta, dA[j], dDelta[j])
         dT = Zinv @ (J.Khat[k] + iw * J.Chat[k] - dZ @ T)
         dH[j] = acc * (dT[..., 0] + dT[..., 1] * delay)
         if k == ip:                                                # the rear input's delay
@@ -214,7 +266,7 @@ def _handling_values(q, model, P, cache):
 
 def _handling_gradient(q, model, p, indices):
     K = model.matrices(p, route="solve").K
-    dK = model.matrix_jacobians(p).K
+    dK = _matrix_jacobians(model, p).K                             # zero for the mounts' own: statics take k
     g = _load_vector(model, q)
     u = np.linalg.solve(K, g)
     return float(u @ g), np.array([-u @ dK[k] @ u for k in indices])
@@ -269,14 +321,49 @@ def _mode_values(q, model, P, cache):
     return fk
 
 
+def _mode_sensitivity(model, p, lam, v, indices):
+    """d(w^2)/dp[indices] of the mode at eigenvalue ``lam`` = w^2 with mass-normalised shape ``v``,
+    and, with frequency-dependent mounts, (lam_all, phi_all, dK) for its shape's derivative, else None.
+
+    Without mounts d(w^2) = v^T (dK - w^2 dM) v. With them the mode solves the nonlinear problem
+    (K + S(w) - w^2 M) v = 0, S(w) the mounts' storage stiffness at its own frequency
+    (:func:`isoride.analysis.mounts.storage_terms`); differentiating it, with g = v^T (dK + dS -
+    w^2 dM) v at fixed w and h = v^T dS/dw v, dw = g / (2 w - h), so d(w^2) = 2 w g / (2 w - h).
+    dK then holds each parameter's total dK + dS + dS/dw dw, the derivative of the stiffness of
+    the linear problem (K + S(w), M) whose eigenbasis (lam_all, phi_all) the shape's expansion takes."""
+    from ..analysis.mounts import storage_terms
+    from ..analysis.transfer import point_array
+
+    J = _matrix_jacobians(model, p)
+    if not _mounted(model):
+        return np.array([v @ (J.K[j] - lam * J.M[j]) @ v for j in indices]), None
+    w = math.sqrt(lam)
+    Cq = model.kernel.module.outputs(model.kernel_params(p), point_array(model))[0]
+    S, dS, dSdw = storage_terms(model, p, Cq, _signal_jacobians(model, p).Cq, w, indices)
+    g = np.array([v @ (J.K[j] + dS[i] - lam * J.M[j]) @ v for i, j in enumerate(indices)])
+    dw = g / (2 * w - v @ dSdw @ v)
+    M, _, K, *_ = model.matrices(p, route="solve")
+    lam_all, phi_all = _mass_normalised_modes(M, K + S)
+    dK = {j: J.K[j] + dS[i] + dSdw * dw[i] for i, j in enumerate(indices)}
+    return 2 * w * dw, (lam_all, phi_all, dK)
+
+
+def _mass_normalised_modes(M, K):
+    """Eigenvalues (n,) ascending and mass-normalised shapes (n, n, in columns) of (K, M)."""
+    L = np.linalg.cholesky(M)
+    Linv = np.linalg.inv(L)
+    A = Linv @ K @ Linv.T
+    lam, V = np.linalg.eigh((A + A.T) / 2)
+    return lam, Linv.T @ V
+
+
 def _mode_gradient(q, model, p, indices):
     cache = {}
     P = p[None]
     f, phi, share, lam = _modes(model, P, cache)
     k = int(_mode_pick(q, f, share)[0])
     fk, v = float(f[0, k]), phi[0, :, k]
-    J = model.matrix_jacobians(p)
-    dlam = np.array([v @ (J.K[j] - lam[0, k] * J.M[j]) @ v for j in indices])
+    dlam = _mode_sensitivity(model, p, float(lam[0, k]), v, indices)[0]
     df = dlam / (8 * np.pi**2 * fk)
     if q.kind == "band_clearance":
         lo, hi = q.options["band"]
@@ -353,8 +440,17 @@ def _decoupling_gradient(q, model, p, indices):
     _, phi, _, lam = _modes(model, P, cache)
     share, assigned, cols, motions, M = _powertrain_modes(model, P, cache)
     k = motions.index(q.options["mode"])
-    return _share_sensitivity(phi[0], lam[0], M[0], model.matrix_jacobians(p), int(assigned[0, k]), cols[k],
-                              indices)
+    r = int(assigned[0, k])
+    J = _matrix_jacobians(model, p)
+    mounted = _mode_sensitivity(model, p, float(lam[0, r]), phi[0, :, r], indices)[1] if _mounted(model) else None
+    if mounted is None:
+        return _share_sensitivity(phi[0], lam[0], M[0], J, r, cols[k], indices)
+    # with mounts: the shape of the linear problem (K + S(w_r), M) at the mode's own frequency,
+    # its stiffness moving by the total dK (w_r moving with the parameters)
+    lam_all, phi_all, dK = mounted
+    r_all = int(np.argmin(np.abs(lam_all - lam[0, r])))
+    moved = type(J)(M=J.M, C=J.C, K=dK, Khat=J.Khat, Chat=J.Chat)
+    return _share_sensitivity(phi_all, lam_all, M[0], moved, r_all, cols[k], indices)
 
 
 def _firing_margin_gradient(q, model, p, indices):
@@ -363,8 +459,7 @@ def _firing_margin_gradient(q, model, p, indices):
     f, phi, _, lam = _modes(model, P, cache)
     assigned = _powertrain_modes(model, P, cache)[1][0]
     r = int(assigned[np.argmax(f[0, assigned])])                   # the active highest powertrain mode
-    v, J = phi[0, :, r], model.matrix_jacobians(p)
-    dlam = np.array([v @ (J.K[j] - lam[0, r] * J.M[j]) @ v for j in indices])
+    dlam = _mode_sensitivity(model, p, float(lam[0, r]), phi[0, :, r], indices)[0]
     return _firing_limit(model) - float(f[0, r]), -dlam / (8 * np.pi**2 * f[0, r])
 
 
@@ -404,21 +499,27 @@ def _signal_setup(model, p):
     from ..analysis.transfer import output_signals, signal_matrices
 
     mats = signal_matrices(model, p)
-    return mats, model.matrix_jacobians(p), model.signal_jacobians(p), [s.name for s in output_signals(model)]
+    return mats, _matrix_jacobians(model, p), _signal_jacobians(model, p), [s.name for s in output_signals(model)]
 
 
-def _output_response(mats, J, S, rows, cols, w, U, indices):
+def _output_response(mats, J, S, rows, cols, w, U, indices, mounts=None):
     """Outputs ``rows`` Y (N, m, c) = Cy Z^-1 R U + D U at w (N,) rad/s, and dY (len(indices), N, m, c).
 
     R = Bk + i w Bc and D = Du + i w Dud restricted to the input columns ``cols``; U (N, len(cols), c)
-    the input phasors per frequency (fixed: they do not depend on the parameters).
+    the input phasors per frequency (fixed: they do not depend on the parameters). ``mounts``
+    (:func:`_mount_sensitivity` over w / 2 pi): Z gains A^T diag(Delta) A and Cy gains
+    Dd diag(Delta) A, each differentiated with its terms.
     """
     M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
     W = w[:, None, None]
     Z = K[None] - W**2 * M[None] + 1j * W * C[None]
     R = (Bk[None][..., cols] + 1j * W * Bc[None][..., cols]) @ U             # (N, n, c)
-    X = np.linalg.solve(Z, R)
     Cy = Cq[None, rows] + 1j * W * Cv[None, rows] - W**2 * Ca[None, rows]    # (N, m, n)
+    if mounts is not None:
+        (A, Dd, Delta), (dA, dDd, dDelta) = mounts
+        Z = Z + (A.T[None] * Delta[:, None, :]) @ A
+        Cy = Cy + (Dd[rows][None] * Delta[:, None, :]) @ A
+    X = np.linalg.solve(Z, R)
     D = Du[rows][:, cols][None] + 1j * W * Dud[rows][:, cols][None]          # (N, m, len(cols))
     Y = Cy @ X + D @ U
     lam = np.swapaxes(np.linalg.solve(np.swapaxes(Z, -1, -2), np.swapaxes(Cy, -1, -2)), -1, -2)  # Cy Z^-1
@@ -430,6 +531,11 @@ def _output_response(mats, J, S, rows, cols, w, U, indices):
         dBc = np.concatenate([J.Chat[k], np.zeros((K.shape[0], n_in - J.Chat.shape[-1]))], axis=-1)
         dR = (dBk[None][..., cols] + 1j * W * dBc[None][..., cols]) @ U
         dCy = S.Cq[k][None, rows] + 1j * W * S.Cv[k][None, rows] - W**2 * S.Ca[k][None, rows]
+        if mounts is not None:
+            dZ = dZ + _mount_dZ(A, Delta, dA[j], dDelta[j])
+            D_, dD_ = Dd[rows][None], dDd[j][rows][None]
+            dCy = dCy + ((dD_ * Delta[:, None, :]) @ A + (D_ * dDelta[j][:, None, :]) @ A
+                         + (D_ * Delta[:, None, :]) @ dA[j])
         dD = S.Du[k][rows][:, cols][None] + 1j * W * S.Dud[k][rows][:, cols][None]
         dY[j] = dCy @ X + lam @ (dR - dZ @ X) + dD @ U
     return Y, dY
@@ -489,7 +595,8 @@ def _frame_force_gradient(q, model, p, indices):
     w_crank = 2 * np.pi * rpm / 60                                      # (R,)
     forcing = (w_crank**2)[:, None, None] * amp[keep][None]             # (R, K, 3): rpm only
     w = (orders[keep][None, :] * w_crank[:, None]).reshape(-1)          # order k at k rpm / 60 Hz
-    Y, dY = _output_response(mats, J, S, rows, cols, w, forcing.reshape(-1, 3)[..., None], indices)
+    Y, dY = _output_response(mats, J, S, rows, cols, w, forcing.reshape(-1, 3)[..., None], indices,
+                             _mount_sensitivity(model, p, w / (2 * np.pi), indices, mats[5], S.Cq))
     mag, dmag = _peak_magnitude_sensitivity(Y[:, 0, 0], Y[:, 1, 0], dY[:, :, 0, 0], dY[:, :, 1, 0])
     if q.options["statistic"] == "max":
         a = int(np.argmax(mag))                                         # the active maximum
@@ -538,7 +645,8 @@ def _exposure_sensitivity(q, model, p, indices, names, weightings, f):
     w = 2 * np.pi * f
     eye = np.broadcast_to(np.eye(2), (f.size, 2, 2))
     H, dH = _output_response(mats, J, S, rows, [inputs.index("road_front"), inputs.index("road_rear")], w, eye,
-                             indices)                                 # (N, m, 2), (n, N, m, 2)
+                             indices, _mount_sensitivity(model, p, f, indices, mats[5], S.Cq))
+    # H (N, m, 2), dH (n, N, m, 2)
     ip = model.parameter_names.index("p")
     delay = wheelbase_delay(f, v, p[ip])[:, None]
     y = H[..., 0] + H[..., 1] * delay
@@ -555,7 +663,8 @@ def _exposure_sensitivity(q, model, p, indices, names, weightings, f):
     forcing = (w_crank ** 2)[:, None, None] * amp[None]                 # (R, K, 3)
     we = (orders[None, :] * w_crank[:, None]).reshape(-1)
     cols = [inputs.index(n) for n in ("engine_fx", "engine_fy", "engine_m")]
-    Y, dY = _output_response(mats, J, S, rows, cols, we, forcing.reshape(-1, 3)[..., None], indices)
+    Y, dY = _output_response(mats, J, S, rows, cols, we, forcing.reshape(-1, 3)[..., None], indices,
+                             _mount_sensitivity(model, p, we / (2 * np.pi), indices, mats[5], S.Cq))
     Y, dY = Y[..., 0], dY[..., 0]                                       # (RK, m), (n, RK, m)
     W2e = np.stack([np.abs(weighting(name, we / (2 * np.pi))) ** 2 for name in weightings], axis=-1)
     shape = (w_crank.size, orders.size, len(names))
@@ -609,7 +718,8 @@ def _rms_output_gradient(q, model, p, indices):
     cols = [inputs.index("road_front"), inputs.index("road_rear")]
     w = 2 * np.pi * f
     eye = np.broadcast_to(np.eye(2), (f.size, 2, 2))                   # both road inputs, one at a time
-    H, dH = _output_response(mats, J, S, [outs.index(q.options["output"])], cols, w, eye, indices)
+    H, dH = _output_response(mats, J, S, [outs.index(q.options["output"])], cols, w, eye, indices,
+                             _mount_sensitivity(model, p, f, indices, mats[5], S.Cq))
     ip = model.parameter_names.index("p")
     delay = wheelbase_delay(f, v, p[ip])
     y = H[:, 0, 0] + H[:, 0, 1] * delay
