@@ -20,7 +20,8 @@
  * segment), a contact grazed within a step from the penetration's cubic Hermite; the change is
  * located by Brent's method on the exact solution within the step, and integration restarts there.
  *
- * Blocks of steps (stride, stride / 4, stride / 16 steps): where the inputs are constant over a
+ * Blocks of steps (stride, stride / 4, stride / 16 steps, stride a power of two; their step matrices
+ * by doubling the uniform step's): where the inputs are constant over a
  * block, every contact at rest (out, or a tyre in) and the set's modal data given, the block is one
  * exact step if it cannot hold a change of state or a new peak. With x - x_inf = V z (A = V L V^-1,
  * x_inf the state the constant inputs hold), any row r x over the block varies from its start by
@@ -76,7 +77,7 @@ typedef struct {
     double *A, *Bk, *Bc, *f0;    /* ns x ns, n x m, n x m, n */
     double *W, *g0;              /* ns x (ns + 8 m): [Phi, G_j Bk, G_j Bc], and G_0 f0: the uniform step on [x, U, UD] */
     int stepped;
-    double norm;                 /* ||A^2||^(1/2) (infinity norm): the series' rate */
+    double norm;                 /* ||A^4||^(1/4) (infinity norm): the series' rate */
 } Mode;
 
 #define LEVELS 3           /* block sizes: stride, stride / 4, stride / 16 */
@@ -85,8 +86,8 @@ typedef struct {
     const Set *set;
     Mode modes[MODE_SLOTS];
     int next_slot;
-    double *Wl[LEVELS], *gl[LEVELS];   /* the rest state's block steps, as Mode.W and Mode.g0 */
-    int ready[LEVELS];
+    double *Wl[LEVELS];          /* the rest state's blocks under constant inputs: [Phi, G_0 Bk, G_0 Bc, G_0 f0] */
+    int ready;
     double *E, *X, *work;        /* exponential scratch, sized for the Van Loan system */
     double *Ma;                  /* nc x n: Minv a of each contact */
 } Work;
@@ -125,6 +126,17 @@ static double norm_inf(int rows, int cols, const double *A)
         if (r > best) best = r;
     }
     return best;
+}
+
+/* B = A A (n x n) */
+static void square(int n, const double *A, double *B)
+{
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double r = 0.0;
+            for (int l = 0; l < n; l++) r += A[(size_t)i * n + l] * A[(size_t)l * n + j];
+            B[(size_t)i * n + j] = r;
+        }
 }
 
 /* each contact's a q and a qd at state x (into aq, aqd, nc each) */
@@ -203,14 +215,10 @@ static Mode *mode_of(Work *w, const int *state)
             md->f0[i] += factor * (k * s->offset[c] - s->sign[c] * intercept) * a[i];
         }
     }
-    double *A2 = w->E;                            /* scratch: ||A^2||^(1/2), which the states' units do not inflate */
-    for (int i = 0; i < ns; i++)
-        for (int j = 0; j < ns; j++) {
-            double r = 0.0;
-            for (int l = 0; l < ns; l++) r += md->A[(size_t)i * ns + l] * md->A[(size_t)l * ns + j];
-            A2[(size_t)i * ns + j] = r;
-        }
-    md->norm = sqrt(norm_inf(ns, ns, A2));
+    double *A2 = w->E, *A4 = w->X;                /* scratch: ||A^4||^(1/4), which the states' units do not inflate */
+    square(ns, md->A, A2);
+    square(ns, A2, A4);
+    md->norm = sqrt(sqrt(norm_inf(ns, ns, A4)));
     return md;
 }
 
@@ -294,7 +302,7 @@ static int dense(Work *w, const Mode *md, const double *x0, const double *F, dou
 /* The solution within one step as a Taylor series in tau: x(tau) = sum_j tau^j / j! v_j with
  * v_j the state rows of E^j z0 (E, z0 the augmented system of dense()), built once per step and
  * evaluated anywhere in it by Horner's rule (the event searches evaluate it many times). Terms are
- * taken until two in a row fall below 1e-17 of the largest at tau = h; where ||A^2||^(1/2) h (infinity
+ * taken until two in a row fall below 1e-17 of the largest at tau = h; where ||A^4||^(1/4) h (infinity
  * norm: near the spectral radius, where ||A|| carries the states' units) exceeds SERIES_NORM, or the
  * series has not converged by SERIES_TERMS, dense()'s exponential serves. Rounding: about
  * e^{SERIES_NORM} eps of the largest term. */
@@ -612,6 +620,36 @@ static void modal_bounds(const Set *s, const Skip *sk, const double *x, const do
     }
 }
 
+/* The blocks' steps under constant inputs, from the uniform step's [Phi, G_0 Bk, G_0 Bc] and G_0 f0 by
+ * doubling: [Phi, Gamma] over 2F steps is [Phi^2, Gamma + Phi Gamma] over F; Wl[l] holds stride >> 2 l
+ * steps (stride a power of two), as [Phi, G_0 Bk, G_0 Bc, G_0 f0] (ns x (ns + 2 m + 1)). */
+static void block_matrices(const Set *s, const Mode *md, int stride, double **Wl, double *cur, double *next)
+{
+    const int ns = s->ns, m = s->m, nb = ns + 2 * m + 1, nw = ns + 8 * m;
+    for (int a = 0; a < ns; a++) {
+        const double *row = md->W + (size_t)a * nw;
+        double *out = cur + (size_t)a * nb;
+        memcpy(out, row, (size_t)ns * sizeof(double));
+        memcpy(out + ns, row + ns, (size_t)m * sizeof(double));              /* G_0 Bk */
+        memcpy(out + ns + m, row + ns + 4 * m, (size_t)m * sizeof(double));  /* G_0 Bc */
+        out[ns + 2 * m] = md->g0[a];
+    }
+    for (int F = 1; F < stride; F *= 2) {
+        for (int a = 0; a < ns; a++) {
+            const double *ra = cur + (size_t)a * nb;
+            double *out = next + (size_t)a * nb;
+            for (int j = 0; j < nb; j++) {
+                double r = j < ns ? 0.0 : ra[j];
+                for (int l = 0; l < ns; l++) r += ra[l] * cur[(size_t)l * nb + j];
+                out[j] = r;
+            }
+        }
+        memcpy(cur, next, (size_t)ns * nb * sizeof(double));
+        for (int l = 0; l < LEVELS; l++)
+            if ((stride >> (2 * l)) == 2 * F) memcpy(Wl[l], cur, (size_t)ns * nb * sizeof(double));
+    }
+}
+
 typedef struct {             /* the moduli the blocks' bounds sum, per set */
     double *pair;            /* P x ns: |(Tx V)_a, (Tx V)_b| of each pair */
     double *pen;             /* nc x ns: |a V| on q */
@@ -720,12 +758,11 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     Series se = {-1, 0.0, alloc((size_t)(SERIES_TERMS + 1) * (ns + 4), &failed), alloc(4 * (size_t)n, &failed)};
     int *run = NULL;                              /* run[i]: constant, uniform steps from step i on */
     Moduli mo = {NULL, NULL, NULL};
-    double *fz = NULL, *dz = NULL, *vz = NULL, *gz = NULL;
+    double *fz = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
     if (sk && stride >= 2) {
-        for (int l = 0; l < LEVELS; l++) {
-            w.Wl[l] = alloc((size_t)ns * (ns + 8 * m), &failed);
-            w.gl[l] = alloc((size_t)ns, &failed);
-        }
+        for (int l = 0; l < LEVELS; l++) w.Wl[l] = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
+        bcur = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
+        bnext = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
         run = calloc((size_t)steps + 2, sizeof(int));
         if (!run) failed = 1;
         mo.pair = alloc((size_t)(s->P ? s->P : 1) * ns, &failed);
@@ -773,18 +810,19 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 y[r] = dot(ns, s->Tx + (size_t)r * ns, x) + dot(m, s->Tu + (size_t)r * m, Ug)
                        + dot(m, s->Tud + (size_t)r * m, UDg);
             int taken = 0;
-            for (int l = 0, F = stride; l < LEVELS && F >= 2; l++, F /= 4) {
+            for (int l = 0, F = stride; l < LEVELS && F >= 2; l++, F >>= 2) {
                 if (run[i] < F || !block_clear(s, sk, &mo, state, x, Ug, UDg, y, vz, F * nominal, pk, gz)) continue;
-                if (!w.ready[l]) {
-                    if ((status = van_loan(&w, md, F * nominal, w.Wl[l], w.gl[l])) != OK) goto done;
-                    w.ready[l] = 1;
+                if (!w.ready) {
+                    if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
+                    block_matrices(s, md, stride, w.Wl, bcur, bnext);
+                    w.ready = 1;
                 }
-                const int nw = ns + 8 * m;                /* [x, U, UD] with the inputs' constants alone */
-                memset(xv, 0, (size_t)nw * sizeof(double));
+                const int nb = ns + 2 * m + 1;            /* [x, u, u', 1] */
                 memcpy(xv, x, (size_t)ns * sizeof(double));
-                memcpy(Cu, Ug, (size_t)m * sizeof(double));
-                memcpy(Cud, UDg, (size_t)m * sizeof(double));
-                for (int a = 0; a < ns; a++) x1[a] = dot(nw, w.Wl[l] + (size_t)a * nw, xv) + w.gl[l][a];
+                memcpy(xv + ns, Ug, (size_t)m * sizeof(double));
+                memcpy(xv + ns + m, UDg, (size_t)m * sizeof(double));
+                xv[ns + 2 * m] = 1.0;
+                for (int a = 0; a < ns; a++) x1[a] = dot(nb, w.Wl[l] + (size_t)a * nb, xv);
                 memcpy(x, x1, (size_t)ns * sizeof(double));
                 i += F;
                 t = times[i - 1];
@@ -936,12 +974,9 @@ done:
         free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0);
         free(md->W); free(md->g0);
     }
-    for (int l = 0; l < LEVELS; l++) {
-        free(w.Wl[l]);
-        free(w.gl[l]);
-    }
+    for (int l = 0; l < LEVELS; l++) free(w.Wl[l]);
     free(se.v); free(se.mf);
-    free(run); free(fz); free(dz); free(vz); free(gz); free(mo.pair); free(mo.pen); free(mo.force);
+    free(run); free(fz); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1);
@@ -963,7 +998,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          int *last_contact, double *last_time, int *status, int *blocks)
 {
     if (B < 0 || n < 1 || ns < 2 * n || m < 0 || nc < 0 || smax < 1 || R < 0 || P < 0 || N < 1 || threads < 1
-        || stride < 1)
+        || stride < 1 || (stride & (stride - 1)) != 0)
         return 1;
     for (int p = 0; p < P; p++)
         if (pairs[2 * p] < 0 || pairs[2 * p] >= R || pairs[2 * p + 1] < 0 || pairs[2 * p + 1] >= R) return 1;

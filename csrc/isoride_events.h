@@ -12,7 +12,7 @@
  *   times (B, N + 1), U, UD (B, N, 4, m), us, uds (B, N + 1, m) the inputs at the grid's samples;
  *   x0 (B, ns), state0 (B, nc) ints;
  *   Tx (B, R, ns), Tu, Tud (B, R, m), pairs (P, 2) ints;
- *   blocks of up to stride steps (2 or more; 1: none) where modal[b] (ints) is 1, from set b's rest
+ *   blocks of up to stride steps (a power of two; 1: none) where modal[b] (ints) is 1, from set b's rest
  *   state (every contact out, a tyre in): cond (B) the condition number of its eigenvectors V,
  *   lam_abs (B, ns) |eigenvalue|, Vr, Vi (B, ns, ns) V^-1, TVa (B, R, ns) |Tx V|, Pr, Pi, Dr, Di
  *   (B, nc, ns) each contact's a V on q and on qd, Xinf (B, ns, n) -A^-1 Bm (all read only where

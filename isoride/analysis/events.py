@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -1278,8 +1279,10 @@ def _highest_hz(plant) -> float:
     return float(np.sqrt(max(lam.max(), 0.0)) / (2 * np.pi))
 
 
+@functools.lru_cache(maxsize=64)
 def _times(duration, steps, breakpoints):
-    """``steps`` uniform steps from 0 to ``duration``, and the inputs' kinks."""
+    """``steps`` uniform steps from 0 to ``duration``, and the inputs' kinks (a tuple): read only,
+    shared by the sets that have them."""
     grid = np.linspace(0.0, duration, steps + 1)
     dt = duration / steps
     kinks = np.sort(np.array([b for b in breakpoints if 0 < b < duration], float))
@@ -1287,6 +1290,7 @@ def _times(duration, steps, breakpoints):
         kinks = kinks[np.concatenate([[True], np.diff(kinks) > 1e-9 * dt])]
         near = np.abs(grid[:, None] - kinks[None, :]).min(axis=1) <= 1e-9 * dt
         grid = np.union1d(grid[~near | (grid == 0)], kinks)
+    grid.setflags(write=False)
     return grid
 
 
@@ -1519,11 +1523,13 @@ class _Run:
     inputs_key: tuple = ()   # equal for runs whose grid and inputs are the same (one fit serves them)
 
 
-def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None) -> _Run:
+def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None) -> _Run:
+    """One set's run; ``base``: a :func:`_context` of the model at another set (its wheelbase replaced)."""
     if not model.topology.isolated:                   # the rigid-mount twin: no mounts to snub
         spec = dataclasses.replace(spec, snubbers=())
     setup = _setup(model, p, spec, mats)
-    ctx = _context(model, p, setup.inputs)
+    ctx = _context(model, p, setup.inputs) if base is None else \
+        dataclasses.replace(base, wheelbase=float(p[model.parameter_names.index("p")]))
     plant = setup.plant
     end = lc.end(ctx)
     duration = end + SETTLE if duration is None else check_number(duration, "duration", 1e-6, 3600.0, "s")
@@ -1545,7 +1551,7 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None) -> _Run:
         plant = setup.plant
     check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
     kinks = tuple(float(b) for b in lc.breakpoints(ctx))
-    times = _times(duration, steps, kinks)
+    times = _times(float(duration), steps, kinks)
     x0, state0 = _initial(plant, lc, ctx)
     return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0, (ctx.wheelbase, duration, steps, kinks))
 
@@ -1841,7 +1847,8 @@ def _peaks_c(model, lc, P, spec, threads) -> list:
     from .transfer import signal_matrices
 
     mats = signal_matrices(model, P)                      # every set's matrices in one batch
-    runs = [_prepared(model, lc, p, spec, mats=tuple(x[b] for x in mats)) for b, p in enumerate(P)]
+    base = _context(model, P[0], tuple(s.name for s in model.inputs))
+    runs = [_prepared(model, lc, p, spec, mats=tuple(x[b] for x in mats), base=base) for b, p in enumerate(P)]
     tracked = [_tracked_rows(run.setup) for run in runs]
     if any(t is None for t in tracked):
         return _peaks_python(model, lc, P, spec)
