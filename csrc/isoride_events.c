@@ -35,9 +35,9 @@
  * largest magnitude of P pairs of them, each contact's largest force, over every sample: the
  * grid's and each change of state's (its right limit).
  *
- * Layouts: C order, the set first. Status per set: 0 done, 1 more than max_events changes (the
- * contacts chatter), 2 an exponential failed (values not finite), 3 out of memory, 4 a step count
- * out of range.
+ * Layouts: C order, the set first (the grid first for the sample grids and their inputs, which sets
+ * share). Status per set: 0 done, 1 more than max_events changes (the contacts chatter), 2 an
+ * exponential failed (values not finite), 3 out of memory, 4 a step count or grid out of range.
  */
 #include <math.h>
 #include <stddef.h>
@@ -988,7 +988,8 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
                          const double *ca, const double *cb, const double *sign, const double *offset,
                          const double *damping, const double *pens, const double *forces, const int *baseline,
-                         const int *segments, const int *steps, const double *nominal, const double *times,
+                         const int *segments, int G, const int *grid, const int *steps, const double *nominal,
+                         const double *times,
                          const double *U, const double *UD, const double *us, const double *uds,
                          const double *x0, const int *state0, const double *Tx, const double *Tu,
                          const double *Tud, const int *pairs, int stride, const int *modal, const double *cond,
@@ -997,7 +998,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          const double *Xinf, double *ymin, double *ymax, double *pmax, double *fmax, int *events,
                          int *last_contact, double *last_time, int *status, int *blocks)
 {
-    if (B < 0 || n < 1 || ns < 2 * n || m < 0 || nc < 0 || smax < 1 || R < 0 || P < 0 || N < 1 || threads < 1
+    if (B < 0 || n < 1 || ns < 2 * n || m < 0 || nc < 0 || smax < 1 || R < 0 || P < 0 || N < 1 || G < 1 || threads < 1
         || stride < 1 || (stride & (stride - 1)) != 0)
         return 1;
     for (int p = 0; p < P; p++)
@@ -1024,15 +1025,21 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         blocks[b] = 0;
         last_contact[b] = -1;
         last_time[b] = 0.0;
-        int st = steps[b];
+        const int gb = grid[b];
+        if (gb < 0 || gb >= G) {
+            status[b] = BAD_STEPS;
+            continue;
+        }
+        const size_t sg = (size_t)gb;
+        int st = steps[gb];
         if (st < 1 || st > N) {
             status[b] = BAD_STEPS;
             continue;
         }
         Skip sk = {cond[b], lam_abs + sb * ns, Vr + sb * ns * ns, Vi + sb * ns * ns, TVa + sb * R * ns,
                    Pr + sb * nc * ns, Pi + sb * nc * ns, Dr + sb * nc * ns, Di + sb * nc * ns, Xinf + sb * ns * n};
-        status[b] = run_set(&s, st, nominal[b], times + sb * (N + 1), U + sb * N * 4 * m, UD + sb * N * 4 * m,
-                            us + sb * (N + 1) * m, uds + sb * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
+        status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
+                            us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
                             max_events, modal[b] ? &sk : NULL, stride, &pk, &events[b], &last_contact[b],
                             &last_time[b], &blocks[b]);
     }

@@ -3,13 +3,14 @@
  * (see isoride_events.c) is in status[b]; the call returns 0, or 1 for sizes out of range.
  *
  * B sets of n DOFs, ns states, m inputs, nc contacts (springs of at most smax segments), R tracked
- * outputs and P pairs of them, up to N grid steps (steps[b] of set b, nominal[b] its uniform step);
- * C order, the set first:
+ * outputs and P pairs of them; G sample grids of up to N steps (steps[g] of grid g, nominal[g] its
+ * uniform step), set b on grid[b]; C order, the set (or the grid) first:
  *
  *   A0 (B, ns, ns), Minv (B, n, n), Bk, Bc (B, n, m);
  *   ca (B, nc, n), cb (B, nc, m), sign, offset, damping (B, nc), pens, forces (B, nc, smax + 1),
  *   baseline (nc) and segments (B, nc) ints;
- *   times (B, N + 1), U, UD (B, N, 4, m), us, uds (B, N + 1, m) the inputs at the grid's samples;
+ *   grid (B) ints; times (G, N + 1), U, UD (G, N, 4, m), us, uds (G, N + 1, m) the inputs at the
+ *   grid's samples;
  *   x0 (B, ns), state0 (B, nc) ints;
  *   Tx (B, R, ns), Tu, Tud (B, R, m), pairs (P, 2) ints;
  *   blocks of up to stride steps (a power of two; 1: none) where modal[b] (ints) is 1, from set b's rest
@@ -27,7 +28,8 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
                          const double *ca, const double *cb, const double *sign, const double *offset,
                          const double *damping, const double *pens, const double *forces, const int *baseline,
-                         const int *segments, const int *steps, const double *nominal, const double *times,
+                         const int *segments, int G, const int *grid, const int *steps, const double *nominal,
+                         const double *times,
                          const double *U, const double *UD, const double *us, const double *uds,
                          const double *x0, const int *state0, const double *Tx, const double *Tu,
                          const double *Tud, const int *pairs, int stride, const int *modal, const double *cond,

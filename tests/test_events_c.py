@@ -359,9 +359,11 @@ int main(int argc, char **argv)
     double *Bc = take(f, B * n * m, 8), *ca = take(f, B * k * n, 8), *cb = take(f, B * k * m, 8);
     double *sign = take(f, B * k, 8), *offset = take(f, B * k, 8), *damping = take(f, B * k, 8);
     double *pens = take(f, B * k * s1, 8), *forces = take(f, B * k * s1, 8);
-    int *baseline = take(f, k, 4), *segments = take(f, B * k, 4), *steps = take(f, B, 4);
-    double *nominal = take(f, B, 8), *times = take(f, B * (N + 1), 8), *U = take(f, B * N * 4 * m, 8);
-    double *UD = take(f, B * N * 4 * m, 8), *us = take(f, B * (N + 1) * m, 8), *uds = take(f, B * (N + 1) * m, 8);
+    int *baseline = take(f, k, 4), *segments = take(f, B * k, 4), *G = take(f, 1, 4);
+    size_t g = (size_t)*G;
+    int *grid = take(f, B, 4), *steps = take(f, g, 4);
+    double *nominal = take(f, g, 8), *times = take(f, g * (N + 1), 8), *U = take(f, g * N * 4 * m, 8);
+    double *UD = take(f, g * N * 4 * m, 8), *us = take(f, g * (N + 1) * m, 8), *uds = take(f, g * (N + 1) * m, 8);
     double *x0 = take(f, B * ns, 8);
     int *state0 = take(f, B * k, 4);
     double *Tx = take(f, B * R * ns, 8), *Tu = take(f, B * R * m, 8), *Tud = take(f, B * R * m, 8);
@@ -377,8 +379,9 @@ int main(int argc, char **argv)
     int *blocks = malloc(B * 4 + 4);
     double *when = malloc(B * 8 + 8);
     int code = isoride_events_batch(d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8], d[9], d[10], A0, Minv,
-                                    Bk, Bc, ca, cb, sign, offset, damping, pens, forces, baseline, segments, steps,
-                                    nominal, times, U, UD, us, uds, x0, state0, Tx, Tu, Tud, pairs, *stride,
+                                    Bk, Bc, ca, cb, sign, offset, damping, pens, forces, baseline, segments, *G,
+                                    grid, steps, nominal, times, U, UD, us, uds, x0, state0, Tx, Tu, Tud, pairs,
+                                    *stride,
                                     modal, cond, lam, Vr, Vi, TVa, Pr, Pi, Dr, Di, Xinf, ymin, ymax, pmax, fmax,
                                     events, last, when, status, blocks);
     FILE *o = fopen(argv[2], "wb");
@@ -387,7 +390,7 @@ int main(int argc, char **argv)
     fwrite(events, 4, B, o); fwrite(status, 4, B, o); fwrite(blocks, 4, B, o);
     fclose(o);
     free(A0); free(Minv); free(Bk); free(Bc); free(ca); free(cb); free(sign); free(offset); free(damping);
-    free(pens); free(forces); free(baseline); free(segments); free(steps); free(nominal); free(times); free(U);
+    free(pens); free(forces); free(baseline); free(segments); free(G); free(grid); free(steps); free(nominal); free(times); free(U);
     free(UD); free(us); free(uds); free(x0); free(state0); free(Tx); free(Tu); free(Tud); free(pairs);
     free(ymin); free(ymax); free(pmax); free(fmax); free(events); free(status); free(last); free(when);
     free(stride); free(modal); free(cond); free(lam); free(Vr); free(Vi); free(TVa); free(Pr); free(Pi); free(Dr);
@@ -429,7 +432,8 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
     f64, i32 = (lambda x: np.ascontiguousarray(x, np.float64).tobytes()), (lambda x: np.ascontiguousarray(x, np.int32).tobytes())
     blob = np.array([B, n, ns, m, k, a.pens.shape[2] - 1, R, P, N, 2, captured["max_events"]], np.int32).tobytes()
     blob += b"".join([f64(a.A0), f64(a.Minv), f64(a.Bk), f64(a.Bc), f64(a.a), f64(a.b), f64(a.sign), f64(a.offset),
-                      f64(a.damping), f64(a.pens), f64(a.forces), i32(a.baseline), i32(a.segments), i32(a.steps),
+                      f64(a.damping), f64(a.pens), f64(a.forces), i32(a.baseline), i32(a.segments),
+                      i32([a.times.shape[0]]), i32(a.grid), i32(a.steps),
                       f64(a.nominal), f64(a.times), f64(a.U), f64(a.UD), f64(a.us), f64(a.uds), f64(a.x0),
                       i32(a.state0), f64(a.Tx), f64(a.Tu), f64(a.Tud), i32(a.pairs), i32([a.stride]), i32(a.modal),
                       f64(a.cond), f64(a.lam_abs), f64(a.Vinv.real), f64(a.Vinv.imag), f64(a.TVa), f64(a.PV.real),

@@ -1772,7 +1772,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     ``tracked`` per plant (Tx (R, ns), Tu, Tud (R, m)): the outputs y = Tx x + Tu u + Tud u'
     whose least and largest values (and the largest magnitude of each of ``pairs`` (P, 2) of
     them) are wanted; ``inputs_keys`` per plant, optional: plants of one key have the same grid
-    and inputs, fitted once; ``stride``: the most steps taken as one block where the inputs are
+    and inputs, fitted once and passed once; ``stride``: the most steps taken as one block where the inputs are
     constant, the contacts at rest and no change or peak can fall inside (1: none; default
     :data:`STRIDE`). Returns
     :class:`isoride.kernels.eventkernel.EventPeaks`."""
@@ -1783,14 +1783,19 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     ns, n, m, k = first.ns, first.n, first.Bk.shape[1], len(first.contacts)
     N = max(np.size(t) for t in times) - 1
     smax = max([c.segments for c in first.contacts] or [1])
+    keys = list(range(B)) if inputs_keys is None else [j if key is None else key for j, key in enumerate(inputs_keys)]
+    grid_of = {}
+    for j, key in enumerate(keys):                        # one grid and one fit of the inputs per key
+        grid_of.setdefault(key, (len(grid_of), j))
+    G = len(grid_of)
     arrays = EventArrays(
         A0=np.empty((B, ns, ns)), Minv=np.empty((B, n, n)), Bk=np.empty((B, n, m)), Bc=np.empty((B, n, m)),
         a=np.zeros((B, k, n)), b=np.zeros((B, k, m)), sign=np.zeros((B, k)), offset=np.zeros((B, k)),
         damping=np.zeros((B, k)), pens=np.full((B, k, smax + 1), np.nan), forces=np.full((B, k, smax + 1), np.nan),
         segments=np.zeros((B, k), int), baseline=np.array([c.baseline for c in first.contacts], int),
-        steps=np.array([np.size(t) - 1 for t in times]), nominal=np.empty(B), times=np.zeros((B, N + 1)),
-        U=np.zeros((B, N, 4, m)), UD=np.zeros((B, N, 4, m)), us=np.zeros((B, N + 1, m)),
-        uds=np.zeros((B, N + 1, m)), x0=np.empty((B, ns)), state0=np.empty((B, k), int),
+        steps=np.zeros(G, int), nominal=np.empty(G), times=np.zeros((G, N + 1)), U=np.zeros((G, N, 4, m)),
+        UD=np.zeros((G, N, 4, m)), us=np.zeros((G, N + 1, m)), uds=np.zeros((G, N + 1, m)),
+        grid=np.array([grid_of[key][0] for key in keys]), x0=np.empty((B, ns)), state0=np.empty((B, k), int),
         Tx=np.array([t[0] for t in tracked]), Tu=np.array([t[1] for t in tracked]),
         Tud=np.array([t[2] for t in tracked]), pairs=np.asarray(pairs, int).reshape(-1, 2),
         names=tuple(c.name for c in first.contacts), stride=int(stride))
@@ -1800,7 +1805,12 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         arrays.Vinv, arrays.TVa = np.zeros((B, ns, ns), complex), np.zeros((B, R, ns))
         arrays.PV, arrays.DV, arrays.Xinf = np.zeros((B, k, ns), complex), np.zeros((B, k, ns), complex), \
             np.zeros((B, ns, n))
-    fitted = {}
+    for g, j in grid_of.values():
+        t = np.asarray(times[j], float)
+        steps = t.size - 1                                # the rest of the rows is padding
+        arrays.steps[g], arrays.times[g, :steps + 1] = steps, t
+        arrays.nominal[g], arrays.U[g, :steps], arrays.UD[g, :steps], arrays.us[g, :steps + 1], \
+            arrays.uds[g, :steps + 1] = _grid_inputs(signals[j], t)
     for j, plant in enumerate(plants):
         if plant.ns != ns or len(plant.contacts) != k:
             raise InputError("batch_peaks takes plants of one state size and one number of contacts")
@@ -1818,17 +1828,9 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
             arrays.sign[j, ci], arrays.offset[j, ci], arrays.damping[j, ci] = c.sign, c.offset, c.damping
             arrays.pens[j, ci, :c.pens.size], arrays.forces[j, ci, :c.forces.size] = c.pens, c.forces
             arrays.segments[j, ci] = c.segments
-        t = np.asarray(times[j], float)
-        steps = t.size - 1                                # the rest of the rows is padding
-        arrays.times[j, :steps + 1] = t
-        key = None if inputs_keys is None else inputs_keys[j]
-        if key is None or key not in fitted:
-            fitted[key] = _grid_inputs(signals[j], t)
-        arrays.nominal[j], arrays.U[j, :steps], arrays.UD[j, :steps], arrays.us[j, :steps + 1], \
-            arrays.uds[j, :steps + 1] = fitted[key]
         arrays.x0[j] = np.zeros(ns) if x0[j] is None else x0[j]
         if state0[j] is None:
-            u, ud = signals[j](t[:1])
+            u, ud = signals[j](np.asarray(times[j], float)[:1])
             x = arrays.x0[j]
             state0_j = _states_at(plant, x[:n], x[n:2 * n], u[0], ud[0])
         else:

@@ -28,7 +28,8 @@ def events_library():
     from .loader import solver_function
 
     return solver_function(["isoride_events.c", "fmu/expm.c"], "isoride_events", "isoride_events_batch",
-                           [ctypes.c_int] * 11 + [ctypes.c_void_p] * 26 + [ctypes.c_int] + [ctypes.c_void_p] * 20,
+                           [ctypes.c_int] * 11 + [ctypes.c_void_p] * 13 + [ctypes.c_int] + [ctypes.c_void_p] * 14
+                           + [ctypes.c_int] + [ctypes.c_void_p] * 20,
                            "the load cases' C integrator is unavailable, using Python")
 
 
@@ -39,10 +40,11 @@ class EventArrays:
     A0 (B, ns, ns) the state matrix without contact changes, Minv (B, n, n), Bk, Bc (B, n, m);
     contacts: a (B, k, n), b (B, k, m), sign, offset, damping (B, k), pens, forces (B, k, s + 1)
     (padded past each spring's own points), segments (B, k), baseline (k,);
-    times (B, N + 1) (set b's first steps[b] + 1), nominal (B,) its uniform step, U, UD
-    (B, N, 4, m) the inputs' cubic coefficients per step, us, uds (B, N + 1, m) the inputs at the
-    samples; x0 (B, ns), state0 (B, k); tracked outputs Tx (B, R, ns), Tu, Tud (B, R, m) and
-    pairs (P, 2) of them; the contacts' names (for messages).
+    the sample grids (G of them: one per set, or as ``grid`` (B,) assigns them): times (G, N + 1)
+    (grid g's first steps[g] + 1), nominal (G,) its uniform step, U, UD (G, N, 4, m) the inputs'
+    cubic coefficients per step, us, uds (G, N + 1, m) the inputs at the samples; x0 (B, ns),
+    state0 (B, k); tracked outputs Tx (B, R, ns), Tu, Tud (B, R, m) and pairs (P, 2) of them; the
+    contacts' names (for messages).
 
     Blocks (optional, see csrc/isoride_events.c): ``stride`` (at most that many steps in one, 1
     none) and per set whose ``modal`` is 1 its rest state's modal data: ``cond`` (B,), ``lam_abs``
@@ -77,6 +79,7 @@ class EventArrays:
     Tud: np.ndarray
     pairs: np.ndarray
     names: tuple = ()        # the contacts' names, for messages
+    grid: np.ndarray = None  # (B,) each set's sample grid; None: set b on grid b
     stride: int = 1
     modal: np.ndarray = None
     cond: np.ndarray = None
@@ -124,11 +127,14 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
     k = arrays.sign.shape[1]
     smax = arrays.pens.shape[2] - 1          # at least one segment, contacts or none (the C refuses less)
     R, P, N = arrays.Tx.shape[1], arrays.pairs.shape[0], arrays.U.shape[1]
-    ins = [A0, f64(arrays.Minv), f64(arrays.Bk), f64(arrays.Bc), f64(arrays.a), f64(arrays.b), f64(arrays.sign),
-           f64(arrays.offset), f64(arrays.damping), f64(arrays.pens), f64(arrays.forces), i32(arrays.baseline),
-           i32(arrays.segments), i32(arrays.steps), f64(arrays.nominal), f64(arrays.times), f64(arrays.U),
-           f64(arrays.UD), f64(arrays.us), f64(arrays.uds), f64(arrays.x0), i32(arrays.state0), f64(arrays.Tx),
-           f64(arrays.Tu), f64(arrays.Tud), i32(arrays.pairs.reshape(P, 2))]
+    G = arrays.times.shape[0]
+    grid = i32(np.arange(B) if arrays.grid is None else arrays.grid)
+    sets = [A0, f64(arrays.Minv), f64(arrays.Bk), f64(arrays.Bc), f64(arrays.a), f64(arrays.b), f64(arrays.sign),
+            f64(arrays.offset), f64(arrays.damping), f64(arrays.pens), f64(arrays.forces), i32(arrays.baseline),
+            i32(arrays.segments)]
+    grids = [grid, i32(arrays.steps), f64(arrays.nominal), f64(arrays.times), f64(arrays.U), f64(arrays.UD),
+             f64(arrays.us), f64(arrays.uds), f64(arrays.x0), i32(arrays.state0), f64(arrays.Tx), f64(arrays.Tu),
+             f64(arrays.Tud), i32(arrays.pairs.reshape(P, 2))]
     if arrays.modal is None or arrays.stride < 2:      # no blocks: the modal data are not read
         stride, skip = 1, [np.zeros(B, np.int32)] + [np.zeros(1)] * 10
     else:
@@ -142,8 +148,8 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
     when = np.zeros(B)
     blocks = np.zeros(B, np.int32)
     outs = [ymin, ymax, pmax, fmax, events, last, when, status, blocks]
-    code = fn(B, n, ns, m, k, smax, R, P, N, int(threads), int(max_events), *(a.ctypes.data for a in ins), stride,
-              *(a.ctypes.data for a in skip), *(a.ctypes.data for a in outs))
+    code = fn(B, n, ns, m, k, smax, R, P, N, int(threads), int(max_events), *(a.ctypes.data for a in sets), G,
+              *(a.ctypes.data for a in grids), stride, *(a.ctypes.data for a in skip), *(a.ctypes.data for a in outs))
     if code != 0:
         raise InputError(f"the load cases' C integrator refused its sizes (n={n}, states={ns}, inputs={m}, "
                          f"contacts={k}, steps={N})")
