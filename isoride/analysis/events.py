@@ -610,13 +610,15 @@ class Contact:
         object.__setattr__(self, "forces", forces)
         object.__setattr__(self, "a", np.asarray(self.a, float))
         object.__setattr__(self, "b", np.asarray(self.b, float))
-        object.__setattr__(self, "slopes", np.diff(forces) / np.diff(pens))
+        object.__setattr__(self, "slopes", (forces[1:] - forces[:-1]) / (pens[1:] - pens[:-1]))
 
     @property
     def segments(self) -> int:
         return self.pens.size - 1
 
     def segment(self, pen) -> np.ndarray:
+        if self.segments == 1:                    # one rate: segment 0 wherever pen is
+            return np.zeros(np.shape(pen), int) if np.ndim(pen) else 0
         return np.clip(np.searchsorted(self.pens, pen, side="right") - 1, 0, self.segments - 1)
 
     def spring(self, pen):
@@ -654,6 +656,7 @@ class Plant:
                 np.array([c.b for c in self.contacts]).reshape(k, m),
                 np.array([c.sign for c in self.contacts], float), np.array([c.offset for c in self.contacts], float))
         object.__setattr__(self, "rows", rows)
+        object.__setattr__(self, "Minv", np.linalg.inv(self.M))
 
     @property
     def n(self) -> int:
@@ -692,7 +695,7 @@ class _Mode:
             Bc -= factor * cd * np.outer(c.a, c.b)
             f0 += factor * (k * c.offset - c.sign * intercept) * c.a
         self.state, self.K, self.C, self.Bk, self.Bc, self.f0 = state, K, C, Bk, Bc, f0
-        self.Minv = np.linalg.inv(plant.M)
+        self.Minv = plant.Minv
         if plant.mounts:
             from ..kernels.system import mount_state_matrix
 
@@ -1223,7 +1226,7 @@ def _setup(model, p, spec: ContactSpec, mats=None) -> _Setup:
         if not 1 <= sn.index <= n_iso:
             raise InputError(f"a snubber on isolator {sn.index}: the model has {n_iso} isolators")
         row = names.index(f"iso{sn.index}_d{sn.axis}")
-        if np.any(Cv[row]) or np.any(Ca[row]) or np.any(Du[row]) or np.any(Dud[row]):
+        if Cv[row].any() or Ca[row].any() or Du[row].any() or Dud[row].any():
             raise InputError(f"isolator {sn.index}'s deflection is not a map of the displacements alone")
         pens, forces = sn.law.points()
         for sign, offset, side in ((1.0, sn.upper, "+"), (-1.0, sn.lower, "-")):
@@ -1242,7 +1245,7 @@ def _setup(model, p, spec: ContactSpec, mats=None) -> _Setup:
             row, j = names.index(f"tyre_{wheel}"), inputs.index(f"road_{wheel}")
             kt, ct = Du[row, j], Dud[row, j]
             a = Cq[row] / kt
-            if not (kt > 0 and np.allclose(Cv[row], ct * a, rtol=1e-12, atol=1e-12 * abs(ct))):
+            if not (kt > 0 and np.all(np.abs(Cv[row] - ct * a) <= 1e-12 * (abs(ct) + np.abs(ct * a)))):
                 raise InputError(f"the {wheel} tyre's load is not a spring and damper on the road input")
             if not st.tyre_load[k] > 0:
                 raise InputError(f"the {wheel} tyre carries no static load ({st.tyre_load[k]:g} N): the bike "
@@ -1839,7 +1842,8 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     return c_events(arrays, threads=threads, max_events=MAX_EVENTS)
 
 
-BATCH_SETS = 32      # parameter sets per call of the C integrator: its input arrays stay near 100 MB
+BATCH_SETS = 128     # parameter sets per call of the C integrator: sets share a grid's inputs (about 2.6 MB for
+                     # kaul2019's 8000 steps) where their wheelbase and highest mode agree; at worst 128 grids
 
 
 def _peaks_c(model, lc, P, spec, threads) -> list:
