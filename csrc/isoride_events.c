@@ -828,7 +828,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 t = times[i - 1];
                 contact_rows(s, x, aq0, aqd0);
                 record(s, x, aq0, aqd0, state, us + (size_t)(i - 1) * m, uds + (size_t)(i - 1) * m, pk, y);
-                ++*blocks;
+                *blocks += F;                     /* the grid steps a block covers */
                 taken = 1;
                 break;
             }

@@ -19,7 +19,7 @@
  *   (B, nc, ns) each contact's a V on q and on qd, Xinf (B, ns, n) -A^-1 Bm (all read only where
  *   modal[b] is 1);
  *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events (B) ints, the last change's contact
- *   (B) ints and time (B), status (B) ints, the blocks taken (B) ints.
+ *   (B) ints and time (B), status (B) ints, the grid steps covered by blocks (B) ints.
  */
 #ifndef ISORIDE_EVENTS_H
 #define ISORIDE_EVENTS_H

@@ -95,7 +95,7 @@ class EventArrays:
 class EventPeaks:
     """Per set: the tracked outputs' least and largest values (B, R), the pairs' largest
     magnitude (B, P), each contact's largest force (B, k), the changes of contact state (B,) and
-    the blocks of steps taken as one (B,)."""
+    the grid steps covered by blocks (B,): taken as one where nothing could happen inside."""
 
     ymin: np.ndarray
     ymax: np.ndarray
