@@ -76,6 +76,7 @@ typedef struct {
     int *key;                    /* nc contact states */
     double *A, *Bk, *Bc, *f0;    /* ns x ns, n x m, n x m, n */
     double *W, *g0;              /* ns x (ns + 8 m): [Phi, G_j Bk, G_j Bc], and G_0 f0: the uniform step on [x, U, UD] */
+    double *WT;                  /* W transposed, for the step's product */
     int stepped;
     double norm;                 /* ||A^4||^(1/4) (infinity norm): the series' rate */
 } Mode;
@@ -226,10 +227,32 @@ static Mode *mode_of(Work *w, const int *state)
  * X = expm(h [[A, Bm, 0, 0, 0], [0, 0, I, 0, 0], ...]), W = [Phi, G_j Bk, G_j Bc], g0 = G_0 f0. */
 static int van_loan(Work *w, const Mode *md, double h, double *W, double *g0);
 
+/* T = A^T for A (rows x cols), row-major */
+static void transpose(int rows, int cols, const double *A, double *T)
+{
+    for (int i = 0; i < rows; i++)
+        for (int j = 0; j < cols; j++) T[(size_t)j * rows + i] = A[(size_t)i * cols + j];
+}
+
+/* out = A v + c (c may be NULL) for A given as its transpose AT (cols x rows): the rows are summed
+ * side by side (each accumulator independent, so the compiler vectorises them) */
+static void matvec_t(int rows, int cols, const double *AT, const double *v, const double *c, double *out)
+{
+    if (c) memcpy(out, c, (size_t)rows * sizeof(double));
+    else memset(out, 0, (size_t)rows * sizeof(double));
+    for (int j = 0; j < cols; j++) {
+        const double vj = v[j], *col = AT + (size_t)j * rows;
+        for (int a = 0; a < rows; a++) out[a] += col[a] * vj;
+    }
+}
+
 static int step_matrices(Work *w, Mode *md, double h)
 {
     int st = van_loan(w, md, h, md->W, md->g0);
-    if (st == OK) md->stepped = 1;
+    if (st == OK) {
+        transpose(w->set->ns, w->set->ns + 8 * w->set->m, md->W, md->WT);
+        md->stepped = 1;
+    }
     return st;
 }
 
@@ -622,7 +645,7 @@ static void modal_bounds(const Set *s, const Skip *sk, const double *x, const do
 
 /* The blocks' steps under constant inputs, from the uniform step's [Phi, G_0 Bk, G_0 Bc] and G_0 f0 by
  * doubling: [Phi, Gamma] over 2F steps is [Phi^2, Gamma + Phi Gamma] over F; Wl[l] holds stride >> 2 l
- * steps (stride a power of two), as [Phi, G_0 Bk, G_0 Bc, G_0 f0] (ns x (ns + 2 m + 1)). */
+ * steps (stride a power of two), as [Phi, G_0 Bk, G_0 Bc, G_0 f0] (ns x (ns + 2 m + 1)), transposed. */
 static void block_matrices(const Set *s, const Mode *md, int stride, double **Wl, double *cur, double *next)
 {
     const int ns = s->ns, m = s->m, nb = ns + 2 * m + 1, nw = ns + 8 * m;
@@ -646,7 +669,7 @@ static void block_matrices(const Set *s, const Mode *md, int stride, double **Wl
         }
         memcpy(cur, next, (size_t)ns * nb * sizeof(double));
         for (int l = 0; l < LEVELS; l++)
-            if ((stride >> (2 * l)) == 2 * F) memcpy(Wl[l], cur, (size_t)ns * nb * sizeof(double));
+            if ((stride >> (2 * l)) == 2 * F) transpose(ns, nb, cur, Wl[l]);
     }
 }
 
@@ -724,8 +747,8 @@ static void *alloc(size_t count, int *failed)
 
 static int run_set(const Set *s, int steps, double nominal, const double *times, const double *U, const double *UD,
                    const double *us, const double *uds, const double *x0, const int *state0, int max_events,
-                   const Skip *sk, int stride, Peaks *pk, int *n_events, int *last_contact, double *last_time,
-                   int *blocks)
+                   const Skip *sk, int stride, const int *runs, Peaks *pk, int *n_events, int *last_contact,
+                   double *last_time, int *blocks)
 {
     const int n = s->n, ns = s->ns, m = s->m, nc = s->nc, ne = ns + 4 * n;
     Work w;
@@ -741,6 +764,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         md->Bc = alloc((size_t)n * m, &failed);
         md->f0 = alloc((size_t)n, &failed);
         md->W = alloc((size_t)ns * (ns + 8 * m), &failed);
+        md->WT = alloc((size_t)ns * (ns + 8 * m), &failed);
         md->g0 = alloc((size_t)ns, &failed);
     }
     w.E = alloc((size_t)ne * ne, &failed);
@@ -756,15 +780,13 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
     if (!state || !cand) failed = 1;
     Series se = {-1, 0.0, alloc((size_t)(SERIES_TERMS + 1) * (ns + 4), &failed), alloc(4 * (size_t)n, &failed)};
-    int *run = NULL;                              /* run[i]: constant, uniform steps from step i on */
+    const int *run = sk && stride >= 2 ? runs : NULL;   /* run[i]: constant, uniform steps from step i on */
     Moduli mo = {NULL, NULL, NULL};
     double *fz = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
-    if (sk && stride >= 2) {
+    if (run) {
         for (int l = 0; l < LEVELS; l++) w.Wl[l] = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
         bcur = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
         bnext = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
-        run = calloc((size_t)steps + 2, sizeof(int));
-        if (!run) failed = 1;
         mo.pair = alloc((size_t)(s->P ? s->P : 1) * ns, &failed);
         mo.pen = alloc((size_t)(nc ? nc : 1) * ns, &failed);
         mo.force = alloc((size_t)(nc ? nc : 1) * s->smax * ns, &failed);
@@ -780,16 +802,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     for (int c = 0; c < nc; c++)
         for (int i = 0; i < n; i++) w.Ma[(size_t)c * n + i] = dot(n, s->Minv + (size_t)i * n, s->ca + (size_t)c * n);
 
-    if (run) {
-        moduli_of(s, sk, &mo);
-        for (int j = steps; j >= 1; j--) {
-            const double *Uj = U + (size_t)(j - 1) * 4 * m, *UDj = UD + (size_t)(j - 1) * 4 * m;
-            int ok = fabs(times[j] - times[j - 1] - nominal) <= 1e-9 * nominal && constant_cubic(m, Uj, nominal)
-                     && constant_cubic(m, UDj, nominal);
-            run[j] = !ok ? 0 : (j < steps && run[j + 1] && same_constant(m, Uj, Uj + 4 * m)
-                                && same_constant(m, UDj, UDj + 4 * m)) ? run[j + 1] + 1 : 1;
-        }
-    }
+    if (run) moduli_of(s, sk, &mo);
     int next_try = 1, backoff = 1;                /* a block is tried again after backoff steps */
     const double tol = 8 * 2.220446049250313e-16 * (fabs(times[steps]) > 1.0 ? fabs(times[steps]) : 1.0);
     double *ud = u + m, *Cud = Cu + 4 * m;
@@ -822,7 +835,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 memcpy(xv + ns, Ug, (size_t)m * sizeof(double));
                 memcpy(xv + ns + m, UDg, (size_t)m * sizeof(double));
                 xv[ns + 2 * m] = 1.0;
-                for (int a = 0; a < ns; a++) x1[a] = dot(nb, w.Wl[l] + (size_t)a * nb, xv);
+                matvec_t(ns, nb, w.Wl[l], xv, NULL, x1);
                 memcpy(x, x1, (size_t)ns * sizeof(double));
                 i += F;
                 t = times[i - 1];
@@ -856,7 +869,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             if (!md->stepped && (status = step_matrices(&w, md, h)) != OK) goto done;
             const int nw = ns + 8 * m;
             memcpy(xv, x, (size_t)ns * sizeof(double));          /* [x, U, UD]: Cud follows Cu */
-            for (int a = 0; a < ns; a++) x1[a] = dot(nw, md->W + (size_t)a * nw, xv) + md->g0[a];
+            matvec_t(ns, nw, md->WT, xv, md->g0, x1);
         } else {
             forcing(s, md, Cu, Cud, F);
             forced = 1;
@@ -972,15 +985,30 @@ done:
     for (int k = 0; k < MODE_SLOTS; k++) {
         Mode *md = &w.modes[k];
         free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0);
-        free(md->W); free(md->g0);
+        free(md->W); free(md->WT); free(md->g0);
     }
     for (int l = 0; l < LEVELS; l++) free(w.Wl[l]);
     free(se.v); free(se.mf);
-    free(run); free(fz); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
+    free(fz); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1);
     return status;
+}
+
+/* run[j] (j = 1 .. steps) of one grid: how many steps from step j on are uniform with inputs constant
+ * (to 1e-12 of their values) and equal; 0 where step j is not */
+static void constant_runs(int m, int steps, double nominal, const double *times, const double *U, const double *UD,
+                          int *run)
+{
+    run[0] = run[steps + 1] = 0;
+    for (int j = steps; j >= 1; j--) {
+        const double *Uj = U + (size_t)(j - 1) * 4 * m, *UDj = UD + (size_t)(j - 1) * 4 * m;
+        int ok = fabs(times[j] - times[j - 1] - nominal) <= 1e-9 * nominal && constant_cubic(m, Uj, nominal)
+                 && constant_cubic(m, UDj, nominal);
+        run[j] = !ok ? 0 : (j < steps && run[j + 1] && same_constant(m, Uj, Uj + 4 * m)
+                            && same_constant(m, UDj, UDj + 4 * m)) ? run[j + 1] + 1 : 1;
+    }
 }
 
 /* The batch: see isoride_events.h. */
@@ -1004,6 +1032,21 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
     for (int p = 0; p < P; p++)
         if (pairs[2 * p] < 0 || pairs[2 * p] >= R || pairs[2 * p + 1] < 0 || pairs[2 * p + 1] >= R) return 1;
     (void)threads;
+    int *runs = NULL;                           /* per grid, for the blocks */
+    if (stride >= 2) {
+        runs = calloc((size_t)G * (N + 2), sizeof(int));
+        if (!runs) {
+            for (int b = 0; b < B; b++) status[b] = NO_MEMORY;
+            return 0;
+        }
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+#endif
+        for (int g = 0; g < G; g++)
+            if (steps[g] >= 1 && steps[g] <= N)
+                constant_runs(m, steps[g], nominal[g], times + (size_t)g * (N + 1), U + (size_t)g * N * 4 * m,
+                              UD + (size_t)g * N * 4 * m, runs + (size_t)g * (N + 2));
+    }
 #ifdef _OPENMP
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
 #endif
@@ -1040,8 +1083,9 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                    Pr + sb * nc * ns, Pi + sb * nc * ns, Dr + sb * nc * ns, Di + sb * nc * ns, Xinf + sb * ns * n};
         status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
                             us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
-                            max_events, modal[b] ? &sk : NULL, stride, &pk, &events[b], &last_contact[b],
-                            &last_time[b], &blocks[b]);
+                            max_events, modal[b] ? &sk : NULL, stride, runs ? runs + sg * (N + 2) : NULL, &pk,
+                            &events[b], &last_contact[b], &last_time[b], &blocks[b]);
     }
+    free(runs);
     return 0;
 }
