@@ -25,6 +25,15 @@
  *   Z <- Z + sum_m a_m Delta_m a_m^T (in the assembly of each factor column),
  *   H[y][u] <- H[y][u] + sum_m d_m[y] Delta_m a_m^T x (in each output row's coefficients),
  * so that nothing leaves C per frequency; r = 0 is transfer_batch, unchanged.
+ *
+ * transfer_mounts_factored_batch takes each Delta_m in factored form instead, formed per set inside
+ * the threads, per block of frequencies: within a group of sets sharing a mount's own parameters,
+ *   Delta_m(w) = s_m G_g(w)[m] + t_m - i w c_m,
+ * G (ngroup, nfreq, naxis, 2) shared by the sets whose group[b][m] is g, and s_m, t_m, c_m
+ * (coef[b][m][0..2]) the set's own (fractional K* = k K1(w): s = k, G = K1, t = -k; Maxwell and
+ * hydraulic K* = k + K_ref(w) - k_ref: s = 1, G = K_ref - k_ref, t = 0; a table: s = 1, G = K_tab,
+ * t = -k; c the axis' Kelvin-Voigt damping). transfer_mounts_batch is its case G = delta, one
+ * group per set, s = 1, t = c = 0 (Delta = G exactly).
  */
 #ifndef ISORIDE_TRANSFER_H
 #define ISORIDE_TRANSFER_H
@@ -65,6 +74,7 @@ typedef struct {
 static double *signals_alloc_(size_t rows, signals_ *o)
 {
     double *work = (double *)malloc(sizeof(double) * rows * (3 * N_ + 2 * NS_));
+    o->Cq = o->Cv = o->Ca = o->Du = o->Dud = NULL;     /* (unused where the allocation failed) */
     if (work) {
         o->Cq = work;
         o->Cv = o->Cq + rows * N_;
@@ -97,22 +107,32 @@ typedef struct {
     size_t naxis;
     const double *a;            /* (naxis, N_): elongation rows a_m */
     const double *d;            /* (rows, naxis): output columns d_m */
-    const double *delta;        /* (nfreq, naxis, 2): Delta_m(w_k), re and im */
+    const double *g[MAXAXIS_];  /* per axis: G_m(w_k) of its group at g[m][k * naxis * 2], re and im */
+    double s[MAXAXIS_], t[MAXAXIS_], c[MAXAXIS_];   /* Delta_m = s_m G_m + t_m - i w c_m */
     unsigned long long rows;    /* the DOFs some a_m moves, as a bit mask ... */
     int sup[N_], nsup;          /* ... and as a list */
     double *aa;                 /* (naxis, N_, N_) workspace: a_m[i] a_m[j] */
     unsigned char *active;      /* (nout) workspace: output y has a nonzero d_m[y] */
 } mounts_;
 
-static void mounts_set_(mounts_ *restrict mt, size_t naxis, const double *a, const double *d,
-    const double *delta, size_t nout, const int *restrict out_index)
+/* One set's axes: a, d as above; G_m at stiffness + (group[m] nfreq naxis + m) 2 with the
+ * coefficients coef[m] = (s_m, t_m, c_m), or (group and coef NULL) at stiffness + 2 m, the set's
+ * own Delta_m, with s = 1 and t = c = 0. */
+static void mounts_set_(mounts_ *restrict mt, size_t naxis, const double *a, const double *d, size_t nfreq,
+    const double *stiffness, const int *group, const double *coef, size_t nout, const int *restrict out_index)
 {
     size_t m, y;
     int i, j;
     mt->naxis = naxis;
     mt->a = a;
     mt->d = d;
-    mt->delta = delta;
+    for (m = 0; m < naxis; ++m) {
+        const size_t g = group ? (size_t)group[m] : 0;
+        mt->g[m] = stiffness + (g * nfreq * naxis + m) * 2;
+        mt->s[m] = coef ? coef[m * 3] : 1.0;
+        mt->t[m] = coef ? coef[m * 3 + 1] : 0.0;
+        mt->c[m] = coef ? coef[m * 3 + 2] : 0.0;
+    }
     mt->rows = 0;
     mt->nsup = 0;
     for (m = 0; m < naxis; ++m)
@@ -133,24 +153,28 @@ static void mounts_set_(mounts_ *restrict mt, size_t naxis, const double *a, con
     }
 }
 
-/* Delta_m of block k0 in lanes (lanes past the grid's end repeat its last point, as block_load_
- * does), and dZ = sum_m a_m Delta_m a_m^T on the rows and columns the axes move (the rest of dz
- * stays as the set's start left it: zero). */
-static INLINE_ void mounts_block_(const mounts_ *restrict mt, size_t k0, size_t nfreq, vd_ dr[MAXAXIS_],
+/* Delta_m = s_m G_m + t_m - i w c_m of block k0 in lanes (lanes past the grid's end repeat its
+ * last point, as block_load_ does: w is the block's), and dZ = sum_m a_m Delta_m a_m^T on the rows
+ * and columns the axes move (the rest of dz stays as the set's start left it: zero). */
+static INLINE_ void mounts_block_(const mounts_ *restrict mt, size_t k0, size_t nfreq, vd_ w, vd_ dr[MAXAXIS_],
     vd_ di[MAXAXIS_], dz_ *restrict dz)
 {
     const size_t naxis = mt->naxis;
     size_t m;
     int p, q, l;
     for (m = 0; m < naxis; ++m) {
+        const double *gm = mt->g[m];
         double tr[L_], ti[L_];
+        vd_ gr, gi;
         for (l = 0; l < L_; ++l) {
             const size_t k = k0 + (size_t)l < nfreq ? k0 + (size_t)l : nfreq - 1;
-            tr[l] = mt->delta[(k * naxis + m) * 2];
-            ti[l] = mt->delta[(k * naxis + m) * 2 + 1];
+            tr[l] = gm[k * naxis * 2];
+            ti[l] = gm[k * naxis * 2 + 1];
         }
-        memcpy(&dr[m], tr, sizeof tr);
-        memcpy(&di[m], ti, sizeof ti);
+        memcpy(&gr, tr, sizeof tr);
+        memcpy(&gi, ti, sizeof ti);
+        dr[m] = mt->s[m] * gr + mt->t[m];
+        di[m] = mt->s[m] * gi - mt->c[m] * w;
     }
     for (p = 0; p < mt->nsup; ++p)
         for (q = 0; q <= p; ++q) {
@@ -199,7 +223,7 @@ static INLINE_ void transfer_core_(const double *restrict params, size_t nfreq, 
         block_load_(&blk, k0, nfreq, f_hz, NULL);
         w2 = blk.w * blk.w;
         if (mt) {
-            mounts_block_(mt, k0, nfreq, dr, di, &dz);
+            mounts_block_(mt, k0, nfreq, blk.w, dr, di, &dz);
             path = factor_dz_(&s, blk.w, &dz, &lu, rid);
         } else {
             path = factor_(&s, blk.w, &lu, rid);
@@ -279,11 +303,14 @@ static void transfer_mounted_one_(const double *restrict params, size_t nfreq, c
     transfer_core_(params, nfreq, f_hz, npoints, points, nin, in_index, nout, out_index, o, mt, out);
 }
 
-/* Both exported functions: the checks, then the sets over the threads, each thread with its own
- * workspace (naxis = 0: no mounts, and axes, dout, delta unused). */
+/* The exported functions: the checks, then the sets over the threads, each thread with its own
+ * workspace (naxis = 0: no mounts, and axes, dout, stiffness, group, coef unused). With group and
+ * coef NULL, stiffness is each set's own Delta (count, nfreq, naxis, 2); else G (ngroup, nfreq,
+ * naxis, 2), group (count, naxis) and coef (count, naxis, 3). */
 static int transfer_run_(size_t count, const double *params, size_t nfreq, const double *f_hz, size_t npoints,
     const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index, size_t naxis,
-    const double *axes, const double *dout, const double *delta, double *out, int nthreads)
+    const double *axes, const double *dout, size_t ngroup, const double *stiffness, const int *group,
+    const double *coef, double *out, int nthreads)
 {
     const size_t rows = ISORIDE_NOUTPUT + 2 * npoints;
     long b;
@@ -291,8 +318,12 @@ static int transfer_run_(size_t count, const double *params, size_t nfreq, const
     size_t k;
     if (nfreq == 0 || nin == 0 || nout == 0 || naxis > MAXAXIS_)
         return -1;
-    if (naxis > 0 && (!axes || !dout || !delta))
+    if (naxis > 0 && (!axes || !dout || !stiffness || !group != !coef))
         return -1;
+    if (naxis > 0 && group)
+        for (k = 0; k < count * naxis; ++k)
+            if (group[k] < 0 || (size_t)group[k] >= ngroup)
+                return -1;
     for (k = 0; k < nin; ++k)
         if (in_index[k] < 0 || in_index[k] >= NS_)
             return -1;
@@ -322,8 +353,12 @@ static int transfer_run_(size_t count, const double *params, size_t nfreq, const
             if (!ok)
                 continue;
             if (naxis) {
-                mounts_set_(&mt, naxis, axes + (size_t)b * naxis * N_, dout + (size_t)b * rows * naxis,
-                    delta + (size_t)b * nfreq * naxis * 2, nout, out_index);
+                if (group)
+                    mounts_set_(&mt, naxis, axes + (size_t)b * naxis * N_, dout + (size_t)b * rows * naxis, nfreq,
+                        stiffness, group + (size_t)b * naxis, coef + (size_t)b * naxis * 3, nout, out_index);
+                else
+                    mounts_set_(&mt, naxis, axes + (size_t)b * naxis * N_, dout + (size_t)b * rows * naxis, nfreq,
+                        stiffness + (size_t)b * nfreq * naxis * 2, NULL, NULL, nout, out_index);
                 transfer_mounted_one_(params + (size_t)b * ISORIDE_NPARAM, nfreq, f_hz, npoints, points, nin,
                     in_index, nout, out_index, &o, &mt, ob);
             } else {
@@ -343,7 +378,7 @@ int ISORIDE_FN(transfer_batch)(size_t count, const double *params, size_t nfreq,
     double *out, int nthreads)
 {
     return transfer_run_(count, params, nfreq, f_hz, npoints, points, nin, in_index, nout, out_index, 0, NULL,
-        NULL, NULL, out, nthreads);
+        NULL, 0, NULL, NULL, NULL, out, nthreads);
 }
 
 int ISORIDE_FN(transfer_mounts_batch)(size_t count, const double *params, size_t nfreq, const double *f_hz,
@@ -351,7 +386,21 @@ int ISORIDE_FN(transfer_mounts_batch)(size_t count, const double *params, size_t
     size_t naxis, const double *axes, const double *dout, const double *delta, double *out, int nthreads)
 {
     return transfer_run_(count, params, nfreq, f_hz, npoints, points, nin, in_index, nout, out_index, naxis,
-        axes, dout, delta, out, nthreads);
+        axes, dout, count, delta, NULL, NULL, out, nthreads);
+}
+
+/* transfer_mounts_batch with each Delta_m in factored form (see the top of this file): stiffness
+ * G (ngroup, nfreq, naxis, 2), group (count, naxis) indices into G's first axis, coef (count,
+ * naxis, 3) the (s, t, c) of each set and axis. -1 also for a group index outside 0 .. ngroup - 1. */
+int ISORIDE_FN(transfer_mounts_factored_batch)(size_t count, const double *params, size_t nfreq,
+    const double *f_hz, size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout,
+    const int *out_index, size_t naxis, const double *axes, const double *dout, size_t ngroup,
+    const double *stiffness, const int *group, const double *coef, double *out, int nthreads)
+{
+    if (naxis > 0 && (!group || !coef))
+        return -1;
+    return transfer_run_(count, params, nfreq, f_hz, npoints, points, nin, in_index, nout, out_index, naxis,
+        axes, dout, ngroup, stiffness, group, coef, out, nthreads);
 }
 
 #undef UNROLL_

@@ -1756,17 +1756,20 @@ STRIDE = 64          # the most steps the C integrator takes as one block (csrc/
 MODAL_COND = 1e8     # the most ill-conditioned eigenvectors a set's blocks are bounded with
 
 
-def _modal_data(rest, Tx, n):
-    """The rest state's modal data for the C integrator's blocks: (cond, |l|, V^-1, |Tx V|, a V on q,
-    a V on qd (per contact), -A^-1 Bm), or None where a mode does not decay or V is too
-    ill-conditioned for the blocks' bound."""
-    lam, V = np.linalg.eig(rest.A)
-    if not (np.all(np.isfinite(lam)) and np.all(lam.real < 0)):
-        return None
-    cond = float(np.linalg.cond(V))
-    if not cond < MODAL_COND:
-        return None
-    return cond, np.abs(lam), np.linalg.inv(V), np.abs(Tx @ V), V[:n], V[n:2 * n], -np.linalg.solve(rest.A, rest.Bm)
+def _modal_data(A, Bm, Tx, rows, n):
+    """The rest states' modal data for the C integrator's blocks, for B sets at once from their
+    state matrices A (B, ns, ns), force maps Bm (B, ns, n), tracked rows Tx (B, R, ns) and contact
+    rows (B, k, n): (usable (B,) bool, cond, |l|, V^-1, |Tx V|, a V on q, a V on qd, -A^-1 Bm). A
+    set is usable where every mode decays and V is well enough conditioned for the blocks' bound."""
+    lam, V = np.linalg.eig(A)
+    usable = np.all(np.isfinite(lam), axis=-1) & np.all(lam.real < 0, axis=-1)
+    V = np.where(usable[:, None, None], V, np.eye(A.shape[-1]))       # the others' data are not read
+    cond = np.linalg.cond(V)
+    usable &= cond < MODAL_COND
+    V = np.where(usable[:, None, None], V, np.eye(A.shape[-1]))
+    A_safe = np.where(usable[:, None, None], A, -np.eye(A.shape[-1]))
+    return (usable, np.where(usable, cond, 1.0), np.abs(lam), np.linalg.inv(V), np.abs(Tx @ V), rows @ V[:, :n],
+            rows @ V[:, n:2 * n], -np.linalg.solve(A_safe, Bm))
 
 
 def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, inputs_keys=None, stride=None):
@@ -1802,12 +1805,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         Tx=np.array([t[0] for t in tracked]), Tu=np.array([t[1] for t in tracked]),
         Tud=np.array([t[2] for t in tracked]), pairs=np.asarray(pairs, int).reshape(-1, 2),
         names=tuple(c.name for c in first.contacts), stride=int(stride))
-    if stride >= 2:
-        R = arrays.Tx.shape[1]
-        arrays.modal, arrays.cond, arrays.lam_abs = np.zeros(B, int), np.ones(B), np.zeros((B, ns))
-        arrays.Vinv, arrays.TVa = np.zeros((B, ns, ns), complex), np.zeros((B, R, ns))
-        arrays.PV, arrays.DV, arrays.Xinf = np.zeros((B, k, ns), complex), np.zeros((B, k, ns), complex), \
-            np.zeros((B, ns, n))
+    Bm = np.zeros((B, ns, n))
     for g, j in grid_of.values():
         t = np.asarray(times[j], float)
         steps = t.size - 1                                # the rest of the rows is padding
@@ -1819,13 +1817,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
             raise InputError("batch_peaks takes plants of one state size and one number of contacts")
         rest = _Mode(plant, tuple(0 if c.baseline else -1 for c in plant.contacts))     # no contact changes
         arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
-        modal = _modal_data(rest, arrays.Tx[j], n) if stride >= 2 else None
-        if modal is not None:
-            cond, lam_abs, Vinv, TVa, Vq, Vqd, Xinf = modal
-            arrays.modal[j], arrays.cond[j], arrays.lam_abs[j], arrays.Vinv[j], arrays.TVa[j] = 1, cond, lam_abs, \
-                Vinv, TVa
-            contact_rows = np.array([c.a for c in plant.contacts]).reshape(k, n)
-            arrays.PV[j], arrays.DV[j], arrays.Xinf[j] = contact_rows @ Vq, contact_rows @ Vqd, Xinf
+        Bm[j] = rest.Bm
         for ci, c in enumerate(plant.contacts):
             arrays.a[j, ci], arrays.b[j, ci] = c.a, c.b
             arrays.sign[j, ci], arrays.offset[j, ci], arrays.damping[j, ci] = c.sign, c.offset, c.damping
@@ -1839,6 +1831,10 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         else:
             state0_j = state0[j]
         arrays.state0[j] = state0_j
+    if stride >= 2:
+        usable, arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = \
+            _modal_data(arrays.A0, Bm, arrays.Tx, arrays.a, n)
+        arrays.modal = usable.astype(int)
     return c_events(arrays, threads=threads, max_events=MAX_EVENTS)
 
 
