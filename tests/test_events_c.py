@@ -217,9 +217,12 @@ def test_the_quantities_take_either_engine(c_integrator, snubbed):
     a = excursions(snubbed, ["kerb"], P, mount="front", axis="y", engine="c", threads=1)
     b = excursions(snubbed, ["kerb"], P, mount="front", axis="y", engine="python")
     np.testing.assert_allclose(a, b, rtol=1e-9)
-    a = snubber_forces(snubbed, ["kerb"], P, engine="c")
-    b = snubber_forces(snubbed, ["kerb"], P, engine="python")
+    a = snubber_forces(snubbed, ["kerb", "pull"], P, engine="c")          # two cases: one setup per set serves both
+    b = snubber_forces(snubbed, ["kerb", "pull"], P, engine="python")
     np.testing.assert_allclose(a, b, rtol=1e-9)
+    both = excursions(snubbed, ["pull", "kerb"], P, engine="c")
+    np.testing.assert_allclose(both, np.maximum(excursions(snubbed, ["kerb"], P, engine="c"),
+                                                excursions(snubbed, ["pull"], P, engine="c")), rtol=1e-12)
     whole = case_peaks(snubbed, "kerb", P, engine="c")
     ev.BATCH_SETS, size = 2, ev.BATCH_SETS                  # the same sets in calls of two
     try:

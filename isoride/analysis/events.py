@@ -1526,11 +1526,15 @@ class _Run:
     inputs_key: tuple = ()   # equal for runs whose grid and inputs are the same (one fit serves them)
 
 
-def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None) -> _Run:
-    """One set's run; ``base``: a :func:`_context` of the model at another set (its wheelbase replaced)."""
-    if not model.topology.isolated:                   # the rigid-mount twin: no mounts to snub
-        spec = dataclasses.replace(spec, snubbers=())
-    setup = _setup(model, p, spec, mats)
+def _snubbed(model, spec):
+    """The contacts ``spec`` as the model takes them: the rigid-mount twin has no mounts to snub."""
+    return spec if model.topology.isolated else dataclasses.replace(spec, snubbers=())
+
+
+def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, setup=None) -> _Run:
+    """One set's run; ``base``: a :func:`_context` of the model at another set (its wheelbase
+    replaced); ``setup``: the set's :func:`_setup`, where already made."""
+    setup = _setup(model, p, _snubbed(model, spec), mats) if setup is None else setup
     ctx = _context(model, p, setup.inputs) if base is None else \
         dataclasses.replace(base, wheelbase=float(p[model.parameter_names.index("p")]))
     plant = setup.plant
@@ -1772,7 +1776,8 @@ def _modal_data(A, Bm, Tx, rows, n):
             rows @ V[:, n:2 * n], -np.linalg.solve(A_safe, Bm))
 
 
-def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, inputs_keys=None, stride=None):
+def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, inputs_keys=None, stride=None,
+                memo=None):
     """Integrate many plants (one size of state, the same contacts by kind) at once in C:
     ``signals``, ``times``, ``x0``, ``state0`` as :func:`integrate` takes them, one per plant;
     ``tracked`` per plant (Tx (R, ns), Tu, Tud (R, m)): the outputs y = Tx x + Tu u + Tud u'
@@ -1780,7 +1785,8 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     them) are wanted; ``inputs_keys`` per plant, optional: plants of one key have the same grid
     and inputs, fitted once and passed once; ``stride``: the most steps taken as one block where the inputs are
     constant, the contacts at rest and no change or peak can fall inside (1: none; default
-    :data:`STRIDE`). Returns
+    :data:`STRIDE`); ``memo``: a dict that keeps the blocks' modal data of these very plants for
+    another call. Returns
     :class:`isoride.kernels.eventkernel.EventPeaks`."""
     from ..kernels.eventkernel import EventArrays, c_events
 
@@ -1832,8 +1838,14 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
             state0_j = state0[j]
         arrays.state0[j] = state0_j
     if stride >= 2:
-        usable, arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = \
-            _modal_data(arrays.A0, Bm, arrays.Tx, arrays.a, n)
+        key = ("modal", tuple(id(p) for p in plants))         # the memo keeps the plants, so their ids hold
+        if memo is None or key not in memo:
+            data = _modal_data(arrays.A0, Bm, arrays.Tx, arrays.a, n)
+            if memo is not None:
+                memo[key] = (data, plants)
+        else:
+            data = memo[key][0]
+        usable, arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = data
         arrays.modal = usable.astype(int)
     return c_events(arrays, threads=threads, max_events=MAX_EVENTS)
 
@@ -1842,15 +1854,23 @@ BATCH_SETS = 128     # parameter sets per call of the C integrator: sets share a
                      # kaul2019's 8000 steps) where their wheelbase and highest mode agree; at worst 128 grids
 
 
-def _peaks_c(model, lc, P, spec, threads) -> list:
+def _peaks_c(model, lc, P, spec, threads, memo=None) -> list:
+    """Each set's :class:`CasePeaks` of one load case by the C integrator; ``memo``: a dict kept across
+    the load cases of one call, holding what does not depend on the case (each set's setup, the
+    blocks' modal data)."""
     if P.shape[0] > BATCH_SETS:
         return [peaks for start in range(0, P.shape[0], BATCH_SETS)
-                for peaks in _peaks_c(model, lc, P[start:start + BATCH_SETS], spec, threads)]
+                for peaks in _peaks_c(model, lc, P[start:start + BATCH_SETS], spec, threads, memo)]
     from .transfer import signal_matrices
 
-    mats = signal_matrices(model, P)                      # every set's matrices in one batch
-    base = _context(model, P[0], tuple(s.name for s in model.inputs))
-    runs = [_prepared(model, lc, p, spec, mats=tuple(x[b] for x in mats), base=base) for b, p in enumerate(P)]
+    memo = {} if memo is None else memo
+    key = ("setups", P.shape, P.tobytes())
+    if key not in memo:
+        mats = signal_matrices(model, P)                  # every set's matrices in one batch
+        memo[key] = (_context(model, P[0], tuple(s.name for s in model.inputs)),
+                     [_setup(model, p, _snubbed(model, spec), tuple(x[b] for x in mats)) for b, p in enumerate(P)])
+    base, setups = memo[key]
+    runs = [_prepared(model, lc, p, spec, base=base, setup=setups[b]) for b, p in enumerate(P)]
     tracked = [_tracked_rows(run.setup) for run in runs]
     if any(t is None for t in tracked):
         return _peaks_python(model, lc, P, spec)
@@ -1861,10 +1881,11 @@ def _peaks_c(model, lc, P, spec, threads) -> list:
         groups.setdefault((plant.ns, len(plant.contacts)), []).append(b)
     for members in groups.values():
         pairs = np.arange(2 * len(runs[members[0]].setup.isolators)).reshape(-1, 2)     # (x, y) of each isolator
-        peaks = batch_peaks([runs[b].setup.plant for b in members], [runs[b].signals for b in members],
+        plants = [runs[b].setup.plant for b in members]
+        peaks = batch_peaks(plants, [runs[b].signals for b in members],
                             [runs[b].times for b in members], [runs[b].x0 for b in members],
                             [runs[b].state0 for b in members], [tracked[b] for b in members], pairs, threads,
-                            [runs[b].inputs_key for b in members])
+                            [runs[b].inputs_key for b in members], memo=memo)
         for j, bidx in enumerate(members):
             setup = runs[bidx].setup
             snubbers = {}
@@ -1906,8 +1927,8 @@ def _peaks_route(model, P, engine, threads):
         from ..kernels.eventkernel import events_library
 
         if events_library() is not None:
-            n_threads = resolve_threads(threads)
-            return (lambda lc, P: _peaks_c(model, lc, P, spec, n_threads)), P
+            n_threads, memo = resolve_threads(threads), {}      # the memo serves every load case of this call
+            return (lambda lc, P: _peaks_c(model, lc, P, spec, n_threads, memo)), P
         if engine == "c":
             raise InputError("engine='c': the load cases' C integrator could not be built (no C compiler?)")
     return (lambda lc, P: _peaks_python(model, lc, P, spec)), P
