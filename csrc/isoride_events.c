@@ -8,7 +8,8 @@
  * F_j = Bk U_j + Bc UD_j (+ f0 for j = 0): U, UD are the inputs' cubic coefficients per grid
  * step (fitted by the caller from the load case's signals at four interior Chebyshev points).
  * A uniform step uses Phi = e^{A h} and G_j from one Van Loan exponential per contact state,
- * applied as one product of [Phi, G_j Bk, G_j Bc] with [x, U, UD];
+ * applied as one product of [Phi, G_j Bk, G_j Bc] with [x, U, UD] (a state's first LAZY_STEPS
+ * uniform steps are taken by the step's Taylor series below, so a short contact forms none);
  * a step of any other length (a breakpoint's, or the rest of a step after a change of state)
  * one exponential of the (ns + 4) system carrying its forcing. The rest of a step after a change
  * is integrated under the step's own cubic, restricted to it.
@@ -48,6 +49,8 @@
 #include "isoride_events.h"
 
 #define MODE_SLOTS 16       /* contact states kept per set with their step matrices */
+#define LAZY_STEPS 64       /* a contact state's first uniform steps are taken by its series: a short
+                               contact needs no Van Loan exponential */
 
 enum { OK = 0, CHATTER = 1, NOT_FINITE = 2, NO_MEMORY = 3, BAD_STEPS = 4 };
 enum { ON, OFF, UP, DOWN };
@@ -77,6 +80,8 @@ typedef struct {
     double *A, *Bk, *Bc, *f0;    /* ns x ns, n x m, n x m, n */
     double *W, *g0;              /* ns x (ns + 8 m): [Phi, G_j Bk, G_j Bc], and G_0 f0: the uniform step on [x, U, UD] */
     double *WT;                  /* W transposed, for the step's product */
+    double *AT;                  /* A transposed, for the series' products */
+    int series_steps;            /* uniform steps taken by the series before W is formed */
     int stepped;
     double norm;                 /* ||A^4||^(1/4) (infinity norm): the series' rate */
 } Mode;
@@ -127,6 +132,25 @@ static double norm_inf(int rows, int cols, const double *A)
         if (r > best) best = r;
     }
     return best;
+}
+
+/* T = A^T for A (rows x cols), row-major */
+static void transpose(int rows, int cols, const double *A, double *T)
+{
+    for (int i = 0; i < rows; i++)
+        for (int j = 0; j < cols; j++) T[(size_t)j * rows + i] = A[(size_t)i * cols + j];
+}
+
+/* out = A v + c (c may be NULL) for A given as its transpose AT (cols x rows): the rows are summed
+ * side by side (each accumulator independent, so the compiler vectorises them) */
+static void matvec_t(int rows, int cols, const double *AT, const double *v, const double *c, double *out)
+{
+    if (c) memcpy(out, c, (size_t)rows * sizeof(double));
+    else memset(out, 0, (size_t)rows * sizeof(double));
+    for (int j = 0; j < cols; j++) {
+        const double vj = v[j], *col = AT + (size_t)j * rows;
+        for (int a = 0; a < rows; a++) out[a] += col[a] * vj;
+    }
 }
 
 /* B = A A (n x n) */
@@ -220,31 +244,14 @@ static Mode *mode_of(Work *w, const int *state)
     square(ns, md->A, A2);
     square(ns, A2, A4);
     md->norm = sqrt(sqrt(norm_inf(ns, ns, A4)));
+    transpose(ns, ns, md->A, md->AT);
+    md->series_steps = 0;
     return md;
 }
 
 /* The uniform step h on [x, U, UD]: Phi and G_j are the top rows of
  * X = expm(h [[A, Bm, 0, 0, 0], [0, 0, I, 0, 0], ...]), W = [Phi, G_j Bk, G_j Bc], g0 = G_0 f0. */
 static int van_loan(Work *w, const Mode *md, double h, double *W, double *g0);
-
-/* T = A^T for A (rows x cols), row-major */
-static void transpose(int rows, int cols, const double *A, double *T)
-{
-    for (int i = 0; i < rows; i++)
-        for (int j = 0; j < cols; j++) T[(size_t)j * rows + i] = A[(size_t)i * cols + j];
-}
-
-/* out = A v + c (c may be NULL) for A given as its transpose AT (cols x rows): the rows are summed
- * side by side (each accumulator independent, so the compiler vectorises them) */
-static void matvec_t(int rows, int cols, const double *AT, const double *v, const double *c, double *out)
-{
-    if (c) memcpy(out, c, (size_t)rows * sizeof(double));
-    else memset(out, 0, (size_t)rows * sizeof(double));
-    for (int j = 0; j < cols; j++) {
-        const double vj = v[j], *col = AT + (size_t)j * rows;
-        for (int a = 0; a < rows; a++) out[a] += col[a] * vj;
-    }
-}
 
 static int step_matrices(Work *w, Mode *md, double h)
 {
@@ -370,7 +377,7 @@ static void series_build(const Set *s, const Mode *md, double a_norm, const doub
         }
         if (j == SERIES_TERMS) return;
         double *next = v + (size_t)(j + 1) * nz;           /* E z */
-        for (int a = 0; a < ns; a++) next[a] = dot(ns, md->A + (size_t)a * ns, z);
+        matvec_t(ns, ns, md->AT, z, NULL, next);
         for (int i = 0; i < n; i++)
             for (int b = 0; b < 4; b++) next[n + i] += se->mf[b * n + i] * z[ns + b];
         next[ns] = 0.0;
@@ -582,7 +589,8 @@ static void record(const Set *s, const double *x, const double *aq, const double
         if (y[r] > pk->ymax[r]) pk->ymax[r] = y[r];
     }
     for (int p = 0; p < s->P; p++) {
-        double v = hypot(y[s->pairs[2 * p]], y[s->pairs[2 * p + 1]]);
+        const double ya = y[s->pairs[2 * p]], yb = y[s->pairs[2 * p + 1]];
+        double v = sqrt(ya * ya + yb * yb);        /* deflections: no overflow to guard against */
         if (v > pk->pmax[p]) pk->pmax[p] = v;
     }
     for (int c = 0; c < s->nc; c++) {
@@ -717,7 +725,8 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
     }
     for (int p = 0; p < s->P; p++) {
         double amp = dot(ns, mo->pair + (size_t)p * ns, g);
-        if (!(hypot(y[s->pairs[2 * p]], y[s->pairs[2 * p + 1]]) + amp <= pk->pmax[p] * (1 + 1e-10))) return 0;
+        const double ya = y[s->pairs[2 * p]], yb = y[s->pairs[2 * p + 1]];
+        if (!(sqrt(ya * ya + yb * yb) + amp <= pk->pmax[p] * (1 + 1e-10))) return 0;
     }
     for (int c = 0; c < s->nc; c++) {
         double pen, pend, amp = dot(ns, mo->pen + (size_t)c * ns, g);
@@ -760,6 +769,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         md->key = calloc((size_t)(nc ? nc : 1), sizeof(int));
         if (!md->key) failed = 1;
         md->A = alloc((size_t)ns * ns, &failed);
+        md->AT = alloc((size_t)ns * ns, &failed);
         md->Bk = alloc((size_t)n * m, &failed);
         md->Bc = alloc((size_t)n * m, &failed);
         md->f0 = alloc((size_t)n, &failed);
@@ -865,7 +875,15 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             shift(m, UDg, t - t_grid, Cud);
         }
         int forced = 0, built = 0;                /* F (and the series) formed where a dense solution needs it */
-        if (uniform) {
+        if (uniform && !md->stepped && md->series_steps < LAZY_STEPS) {
+            forcing(s, md, Cu, Cud, F);                          /* a state's first steps: by its series */
+            forced = 1;
+            series_build(s, md, md->norm, x, F, h, &se);
+            built = 1;
+            md->series_steps++;
+            if (se.J >= 0) series_at(s, &se, h, x1);
+            else if ((status = dense(&w, md, x, F, h, x1)) != OK) goto done;
+        } else if (uniform) {
             if (!md->stepped && (status = step_matrices(&w, md, h)) != OK) goto done;
             const int nw = ns + 8 * m;
             memcpy(xv, x, (size_t)ns * sizeof(double));          /* [x, U, UD]: Cud follows Cu */
@@ -897,7 +915,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             }
             for (int k = 0; k < ni; k++) {
                 int what = items[k][0], seg = items[k][1];
-                int hit = event_value(s, c, what, seg, p1, d1) > 0 || event_value(s, c, what, seg, p0, d0) > 0;
+                int hit = what == ON && p0 <= 0.0 && p1 <= 0.0     /* min(pen, force) > 0 needs pen > 0 */
+                          ? 0 : event_value(s, c, what, seg, p1, d1) > 0 || event_value(s, c, what, seg, p0, d0) > 0;
                 if (!hit && what == ON) hit = grazed(p0, p1, d0 * h, d1 * h);
                 if (hit) {
                     cand[3 * nflag] = c;
@@ -985,7 +1004,7 @@ done:
     for (int k = 0; k < MODE_SLOTS; k++) {
         Mode *md = &w.modes[k];
         free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0);
-        free(md->W); free(md->WT); free(md->g0);
+        free(md->W); free(md->WT); free(md->AT); free(md->g0);
     }
     for (int l = 0; l < LEVELS; l++) free(w.Wl[l]);
     free(se.v); free(se.mf);

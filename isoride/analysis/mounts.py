@@ -543,6 +543,78 @@ def mount_terms(model, p, Cq, f_hz):
     return np.stack(A, axis=-2), np.stack(Dd, axis=-1), (Delta if np.ndim(p) == 2 else Delta[0])
 
 
+def axis_factors(axis, k, f_hz) -> tuple:
+    """:func:`axis_stiffness` less the static stiffness, factored: (G (n, N) complex, which (B,) int,
+    s (B,), t (B,)) such that K*[b] - k[b] = s[b] G[which[b]] + t[b] (N/m), the frequency dependence
+    G evaluated once per distinct set of what it depends on besides k (a set's K* the same numbers as
+    :func:`axis_stiffness`'s, to rounding):
+
+    - fractional, K* = k K1(w), K1 = 1 + (i w tau)^alpha: s = k, G = K1, t = -k;
+    - Maxwell and hydraulic, K* = k + (K_ref(w) - k_ref) at the config's k_ref: s = 1, G = K_ref - k_ref, t = 0;
+    - a table, K* = K_tab(w): s = 1, G = K_tab, t = -k;
+    - any other model: one G = K*(w) per distinct k, s = 1, t = -k.
+    """
+    k = np.asarray(k, dtype=float)
+    axis_model(axis, float(k.min()))            # an InputError where it leaves no model (hydraulic k_r <= 0)
+    ones, zeros = np.ones_like(k), np.zeros(k.size, dtype=np.intp)
+    if axis.model == "fractional":
+        return axis_model(axis, 1.0).K(f_hz)[None], zeros, k.copy(), -k
+    if axis.model in ("maxwell", "hydraulic"):
+        ref = float(axis.values["k"])
+        return (axis_model(axis, ref).K(f_hz) - ref)[None], zeros, ones, np.zeros_like(k)
+    if axis.model == "table":                 # measured: the same K* whatever the set's k
+        return axis_model(axis, float(k[0])).K(f_hz)[None], zeros, ones, -k
+    ks, which = np.unique(k, return_inverse=True)
+    return np.stack([axis_model(axis, x).K(f_hz) for x in ks]), which.reshape(-1), ones, -k
+
+
+def mount_factors(model, p, Cq, f_hz):
+    """:func:`mount_terms` with each Delta in factored form, for the C route to form per set
+    (csrc/isoride_transfer.h, ``transfer_mounts_factored_batch``), or None where the model has no
+    frequency-dependent axes:
+
+        Delta[b, :, j] = s[b, j] G[group[b, j], :, j] + t[b, j] - i w c[b, j],
+
+    G per group of sets sharing axis j's mount parameters (and, for a model that needs it, its
+    static stiffness: :func:`axis_factors`), c the axis' Kelvin-Voigt damping. Nothing per set and
+    frequency is formed.
+
+    Returns (A (..., r, n), Dd (..., n_out, r), G (ngroup, N, r) complex, group (..., r) intc,
+    coef (..., r, 3) = (s, t, c)); A and Dd as :func:`mount_terms`'.
+    """
+    axes = frequency_dependent_axes(model)
+    if not axes:
+        return None
+    P = np.atleast_2d(p)
+    pnames = model.parameter_names
+    A, Dd, Gs = [], [], []
+    group = np.empty((P.shape[0], len(axes)), dtype=np.intc)
+    coef = np.empty((P.shape[0], len(axes), 3))
+    for j, axis in enumerate(axes):
+        jk, jc, a, d = _axis_columns(model, axis, p, Cq)
+        own = _parameter_indices(axis, pnames)        # the mount's own parameters: per distinct set of them
+        groups, which = np.unique(P[:, own], axis=0, return_inverse=True)
+        which = which.reshape(-1)
+        at = lambda row: axis.at(dict(zip((pnames[c] for c in own), row)).__getitem__)  # noqa: E731
+        rows = []
+        for g, row in enumerate(groups):
+            sel = which == g if len(groups) > 1 else slice(None)
+            G, index, s, t = axis_factors(at(row), P[sel, jk], f_hz)
+            group[sel, j] = sum(len(x) for x in rows) + index
+            coef[sel, j, 0], coef[sel, j, 1] = s, t
+            rows.append(G)
+        coef[:, j, 2] = P[:, jc]
+        Gs.append(np.concatenate(rows))
+        A.append(a)
+        Dd.append(d)
+    G = np.zeros((max(len(x) for x in Gs), np.size(f_hz), len(axes)), complex)
+    for j, x in enumerate(Gs):
+        G[:len(x), :, j] = x
+    one = np.ndim(p) == 1
+    return (np.stack(A, axis=-2), np.stack(Dd, axis=-1), G, group[0] if one else group,
+            coef[0] if one else coef)
+
+
 def mount_axes(model, p, Cq) -> tuple:
     """The model's frequency-dependent axes at one parameter vector ``p`` (P,) as
     :class:`isoride.kernels.system.MountAxis` (elongation row from ``Cq``, the outputs' matrix at

@@ -16,8 +16,9 @@ solved per frequency. The accelerations of named sprung-body points (``seat_ax``
 Routes: ``"c"`` (``"c-lu"``) is the C solver (csrc/isoride_transfer.h on the block LU of
 csrc/isoride_solver.h), threaded over the batch; ``"solve"`` is ``numpy.linalg.solve`` per
 frequency; ``"auto"`` takes C where it builds. Frequency-dependent mounts take every route: their
-rank-one corrections (:func:`isoride.analysis.mounts.mount_terms`, computed in NumPy per chunk of
-parameter sets) are added to Z and to the outputs inside the C solver, per frequency.
+rank-one corrections (:func:`isoride.analysis.mounts.mount_terms`; on the C route in factored form,
+:func:`isoride.analysis.mounts.mount_factors`, from which C forms each set's Delta in its own
+thread) are added to Z and to the outputs inside the C solver, per frequency.
 :func:`isoride.analysis.frf.frf` and :func:`isoride.analysis.psd.psd` are special cases: the road
 inputs to the DOF outputs (``y``, ``y_vel``, ``y_acc`` …), the rear input delayed by p/V with a
 speed; their C kernels fold that delay into one right-hand side (tested equal to this function).
@@ -44,7 +45,7 @@ TRANSFER_ROUTES = ("auto", "c", "c-lu", "solve")
 Signal = namedtuple("Signal", "name unit description")
 CHUNK = 16   # parameter sets per solve
 MOUNT_CHUNK = 128        # parameter sets per C call with mounts (their terms' Jacobians: ~0.5 MB a set) ...
-MOUNT_VALUES = 2**22     # ... and at most this many complex Delta values (sets x frequencies x axes): 64 MiB
+MOUNT_VALUES = 2**22     # ... and at most this many complex G values (groups x frequencies x axes): 64 MiB
 
 
 def input_signals(model) -> tuple:
@@ -182,41 +183,23 @@ def _response(model, p, f, rows, cols):
 
 
 def _mounted_c(model, P, f, rows, cols, axes, threads) -> np.ndarray:
-    """The C route of a model with ``axes`` frequency-dependent mount axes at parameter sets P (B, P):
-    their corrections from :func:`isoride.analysis.mounts.mount_terms`, a chunk of sets at a time
-    (:data:`MOUNT_CHUNK`, :data:`MOUNT_VALUES`), into the C solver. With two threads or more, one
-    of them computes the next chunk's corrections (NumPy) while the others solve this one (C, which
-    releases the GIL); each set's result is the same either way."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from ..kernels.bindings import c_transfer_mounts_batch
-    from .mounts import mount_terms
+    """The C route of a model with ``axes`` frequency-dependent mount axes at parameter sets P (B, P),
+    a chunk of sets at a time (:data:`MOUNT_CHUNK`, :data:`MOUNT_VALUES`): their corrections in
+    factored form (:func:`isoride.analysis.mounts.mount_factors`: per group of sets sharing a mount's
+    own parameters its frequency dependence, per set and axis three numbers), from which C forms each
+    set's Delta in the thread that solves it."""
+    from ..kernels.bindings import c_transfer_mounts_factored_batch
+    from .mounts import mount_factors
 
     pts = point_array(model)
     out = np.empty((P.shape[0], f.size, len(rows), len(cols)), complex)
     step = max(1, min(MOUNT_CHUNK, MOUNT_VALUES // (f.size * axes)))
-    starts = range(0, P.shape[0], step)
-
-    def terms(start):
-        k = model.kernel_params(P[start:start + step])        # the mounts' own parameters are not the kernel's
-        return k, mount_terms(model, P[start:start + step], model.kernel.module.outputs(k, pts)[0], f)
-
-    def solve(start, k, A, Dd, Delta, n):
-        c_transfer_mounts_batch(model.kernel, k, f, pts, cols, rows, A, Dd, Delta, n, out=out[start:start + len(k)])
-
-    if threads < 2 or len(starts) < 2:
-        for start in starts:
-            k, (A, Dd, Delta) = terms(start)
-            solve(start, k, A, Dd, Delta, threads)
-        return out
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        pending = None
-        for start in starts:
-            k, (A, Dd, Delta) = terms(start)
-            if pending is not None:
-                pending.result()
-            pending = pool.submit(solve, start, k, A, Dd, Delta, threads - 1)
-        pending.result()
+    for start in range(0, P.shape[0], step):
+        part = P[start:start + step]
+        k = model.kernel_params(part)        # the mounts' own parameters are not the kernel's
+        A, Dd, G, group, coef = mount_factors(model, part, model.kernel.module.outputs(k, pts)[0], f)
+        c_transfer_mounts_factored_batch(model.kernel, k, f, pts, cols, rows, A, Dd, G, group, coef, threads,
+                                         out=out[start:start + len(part)])
     return out
 
 

@@ -7,7 +7,8 @@ against it before the C function runs: dtype float64, C-contiguous, writeable ou
 the exact shape, with sizes resolved from the other arguments. A mismatch is an
 :class:`~isoride.core.errors.InputError` naming the expected shape; nothing reaches C unchecked.
 :data:`SOLVER_FUNCTIONS` adds, in the same form, what the hand-written solver (csrc/) defines for
-every kernel beside that table.
+every kernel beside that table (and :data:`UNDECLARED_SOLVER_FUNCTIONS` what it defines that the
+generated headers do not declare).
 """
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ import numpy as np
 from ..core.errors import InputError
 
 __all__ = ["DOUBLE_P", "INT_P", "SOLVER_FUNCTIONS", "bind", "call", "c_psd_batch", "c_modal_psd_batch",
-           "c_frf_batch", "c_matrices_batch", "c_loads", "c_outputs", "c_transfer_batch", "c_transfer_mounts_batch"]
+           "c_frf_batch", "c_matrices_batch", "c_loads", "c_outputs", "c_transfer_batch", "c_transfer_mounts_batch",
+           "c_transfer_mounts_factored_batch", "UNDECLARED_SOLVER_FUNCTIONS"]
 
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 INT_P = ctypes.POINTER(ctypes.c_int)
@@ -40,9 +42,23 @@ SOLVER_FUNCTIONS = {
         ("out", "out", ("count", "nfreq", "nout", "nin", 2)), ("nthreads", "int", ()))),
 }
 
+# Defined by csrc/isoride_transfer.h beside SOLVER_FUNCTIONS but not (yet) declared in the generated
+# headers (templates/kernel.h.jinja): bound and checked the same way.
+UNDECLARED_SOLVER_FUNCTIONS = {
+    "transfer_mounts_factored_batch": ("int", (
+        ("count", "size", ()), ("params", "in", ("count", "NPARAM")), ("nfreq", "size", ()),
+        ("f_hz", "in", ("nfreq",)), ("npoints", "size", ()), ("points", "in", ("npoints", 2)),
+        ("nin", "size", ()), ("in_index", "index", ("nin",)), ("nout", "size", ()),
+        ("out_index", "index", ("nout",)), ("naxis", "size", ()), ("axes", "in", ("count", "naxis", "NDOF")),
+        ("dout", "in", ("count", "rows", "naxis")), ("ngroup", "size", ()),
+        ("stiffness", "in", ("ngroup", "nfreq", "naxis", 2)), ("group", "index", ("count", "naxis")),
+        ("coef", "in", ("count", "naxis", 3)), ("out", "out", ("count", "nfreq", "nout", "nin", 2)),
+        ("nthreads", "int", ()))),
+}
+
 
 def _functions(module) -> dict:
-    return {**module.C_FUNCTIONS, **SOLVER_FUNCTIONS}
+    return {**module.C_FUNCTIONS, **SOLVER_FUNCTIONS, **UNDECLARED_SOLVER_FUNCTIONS}
 
 
 def bind(lib, module) -> None:
@@ -232,6 +248,55 @@ def c_transfer_batch(kernel, params, f_hz, points, in_index, out_index, threads)
          npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size, out_index=rows,
          out=out, nthreads=int(threads))
     return out.view(np.complex128)[..., 0]        # (re, im) pairs are complex128's layout
+
+
+def _response_out(out, shape):
+    """``out`` checked as the complex128 result of shape ``shape``, or a new one."""
+    if out is None:
+        return np.empty(shape, complex)
+    if not (isinstance(out, np.ndarray) and out.dtype == np.complex128 and out.shape == shape
+            and out.flags.c_contiguous and out.flags.writeable):
+        raise InputError(f"out must be a writeable C-contiguous complex128 array of shape {shape}")
+    return out
+
+
+def _complex(a, what, ndim, axes):
+    try:
+        a = np.ascontiguousarray(a, dtype=np.complex128)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what} must be an array of complex numbers: {exc}") from None
+    if a.ndim != ndim:
+        raise InputError(f"{what} must have {ndim} dimensions ({axes}), got shape {a.shape}")
+    return a
+
+
+def c_transfer_mounts_factored_batch(kernel, params, f_hz, points, in_index, out_index, axes, dout, stiffness,
+                                     group, coef, threads, out=None):
+    """:func:`c_transfer_mounts_batch` with each set's Delta in factored form, formed inside C (per set,
+    in its thread): Delta[b, :, m] = s G[group[b, m], :, m] + t - i w c with (s, t, c) = coef[b, m].
+    ``stiffness`` G (ngroup, N, r) complex, N/m (or 1 where s carries the unit), ``group`` (B, r)
+    integers 0 to ngroup - 1, ``coef`` (B, r, 3) real; ``axes``, ``dout`` and the result as
+    :func:`c_transfer_mounts_batch`'s (:func:`isoride.analysis.mounts.mount_factors` gives them all)."""
+    params = _doubles(params, "params", 2)
+    f_hz = _doubles(f_hz, "f_hz", 1)
+    pts = _points(points)
+    sizes = _sizes(kernel.module, npoints=pts.shape[0])
+    cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
+    axes, dout, coef = _doubles(axes, "axes", 3), _doubles(dout, "dout", 3), _doubles(coef, "coef", 3)
+    G = _complex(stiffness, "stiffness", 3, "groups, frequencies, axes")
+    g = np.asarray(group)
+    if g.ndim != 2 or g.dtype.kind not in "iu" or (g.size and (g.min() < 0 or g.max() >= G.shape[0])):
+        raise InputError(f"group must be integers 0 to {G.shape[0] - 1} of shape (sets, axes), got "
+                         f"{g.dtype} of shape {g.shape}")
+    g = np.ascontiguousarray(g, dtype=np.intc)
+    shape = (params.shape[0], f_hz.size, rows.size, cols.size)
+    out = _response_out(out, shape)
+    call(kernel, "transfer_mounts_factored_batch", count=params.shape[0], params=params, nfreq=f_hz.size,
+         f_hz=f_hz, npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size,
+         out_index=rows, naxis=axes.shape[1], axes=axes, dout=dout, ngroup=G.shape[0],
+         stiffness=G.view(np.float64).reshape(G.shape + (2,)), group=g, coef=coef,
+         out=out.view(np.float64).reshape(shape + (2,)), nthreads=int(threads))   # complex128: (re, im) pairs
+    return out
 
 
 def c_transfer_mounts_batch(kernel, params, f_hz, points, in_index, out_index, axes, dout, delta, threads,
