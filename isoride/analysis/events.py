@@ -1203,6 +1203,7 @@ class _Setup:
     dof_units: tuple
     mount_columns: np.ndarray = None   # (n_out, r): the outputs each mount's force moves (analysis.mounts.mount_axes)
     mount_approximations: tuple = ()   # (axis name, MaxwellApproximation) of each mount without a state form
+    top_hz: float = 0.0                # the highest undamped frequency of the plant, Hz
 
 
 def _setup(model, p, spec: ContactSpec, mats=None) -> _Setup:
@@ -1261,9 +1262,10 @@ def _setup(model, p, spec: ContactSpec, mats=None) -> _Setup:
     from .mounts import mount_axes
 
     axes, columns = mount_axes(model, p, Cq)
-    return _Setup(Plant(M, C, K, Bk, Bc, tuple(contacts), axes), signals, (Cq, Cv, Ca, Du, Dud), inputs,
-                  st.tyre_load, st.isolator_deflection, tuple(elements), isolators, rotation, tuple(model.dofs),
-                  tuple(model.dof_units), columns)
+    plant = Plant(M, C, K, Bk, Bc, tuple(contacts), axes)
+    return _Setup(plant, signals, (Cq, Cv, Ca, Du, Dud), inputs, st.tyre_load, st.isolator_deflection,
+                  tuple(elements), isolators, rotation, tuple(model.dofs), tuple(model.dof_units), columns,
+                  top_hz=_highest_hz(plant))
 
 
 def _context(model, p, inputs) -> _Context:
@@ -1531,16 +1533,17 @@ def _snubbed(model, spec):
     return spec if model.topology.isolated else dataclasses.replace(spec, snubbers=())
 
 
-def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, setup=None) -> _Run:
+def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, setup=None, memo=None) -> _Run:
     """One set's run; ``base``: a :func:`_context` of the model at another set (its wheelbase
-    replaced); ``setup``: the set's :func:`_setup`, where already made."""
+    replaced); ``setup``: the set's :func:`_setup`, where already made; ``memo``: a dict that keeps
+    the static start of each plant and preload for other load cases."""
     setup = _setup(model, p, _snubbed(model, spec), mats) if setup is None else setup
     ctx = _context(model, p, setup.inputs) if base is None else \
         dataclasses.replace(base, wheelbase=float(p[model.parameter_names.index("p")]))
     plant = setup.plant
     end = lc.end(ctx)
     duration = end + SETTLE if duration is None else check_number(duration, "duration", 1e-6, 3600.0, "s")
-    top = _highest_hz(plant)
+    top = setup.top_hz
     default_dt = dt is None
     if dt is None:
         dt = min(0.1 / top if top > 0 else 1e-3, lc.time_scale(ctx) / 50, 1e-3)
@@ -1559,7 +1562,13 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
     check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
     kinks = tuple(float(b) for b in lc.breakpoints(ctx))
     times = _times(float(duration), steps, kinks)
-    x0, state0 = _initial(plant, lc, ctx)
+    if memo is None or lc.running(ctx):
+        x0, state0 = _initial(plant, lc, ctx)
+    else:                                   # at rest: the static state under the preload, per plant
+        key = ("initial", id(plant), np.asarray(lc.preload(ctx), float).tobytes())
+        if key not in memo:
+            memo[key] = (_initial(plant, lc, ctx), plant)
+        x0, state0 = memo[key][0]
     return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0, (ctx.wheelbase, duration, steps, kinks))
 
 
@@ -1818,17 +1827,24 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         arrays.steps[g], arrays.times[g, :steps + 1] = steps, t
         arrays.nominal[g], arrays.U[g, :steps], arrays.UD[g, :steps], arrays.us[g, :steps + 1], \
             arrays.uds[g, :steps + 1] = _grid_inputs(signals[j], t)
+    key = ("plants", tuple(id(p) for p in plants))             # the memo keeps the plants, so their ids hold
+    if memo is not None and key in memo:
+        fields = memo[key][0]
+        for name, value in fields.items():
+            setattr(arrays, name, value)
+        Bm = fields["Bm"]
     for j, plant in enumerate(plants):
         if plant.ns != ns or len(plant.contacts) != k:
             raise InputError("batch_peaks takes plants of one state size and one number of contacts")
-        rest = _Mode(plant, tuple(0 if c.baseline else -1 for c in plant.contacts))     # no contact changes
-        arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
-        Bm[j] = rest.Bm
-        for ci, c in enumerate(plant.contacts):
-            arrays.a[j, ci], arrays.b[j, ci] = c.a, c.b
-            arrays.sign[j, ci], arrays.offset[j, ci], arrays.damping[j, ci] = c.sign, c.offset, c.damping
-            arrays.pens[j, ci, :c.pens.size], arrays.forces[j, ci, :c.forces.size] = c.pens, c.forces
-            arrays.segments[j, ci] = c.segments
+        if memo is None or key not in memo:
+            rest = _Mode(plant, tuple(0 if c.baseline else -1 for c in plant.contacts))     # no contact changes
+            arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
+            Bm[j] = rest.Bm
+            for ci, c in enumerate(plant.contacts):
+                arrays.a[j, ci], arrays.b[j, ci] = c.a, c.b
+                arrays.sign[j, ci], arrays.offset[j, ci], arrays.damping[j, ci] = c.sign, c.offset, c.damping
+                arrays.pens[j, ci, :c.pens.size], arrays.forces[j, ci, :c.forces.size] = c.pens, c.forces
+                arrays.segments[j, ci] = c.segments
         arrays.x0[j] = np.zeros(ns) if x0[j] is None else x0[j]
         if state0[j] is None:
             u, ud = signals[j](np.asarray(times[j], float)[:1])
@@ -1837,6 +1853,9 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         else:
             state0_j = state0[j]
         arrays.state0[j] = state0_j
+    if memo is not None and key not in memo:
+        names = ("A0", "Minv", "Bk", "Bc", "a", "b", "sign", "offset", "damping", "pens", "forces", "segments")
+        memo[key] = ({**{name: getattr(arrays, name) for name in names}, "Bm": Bm}, plants)
     if stride >= 2:
         key = ("modal", tuple(id(p) for p in plants))         # the memo keeps the plants, so their ids hold
         if memo is None or key not in memo:
@@ -1870,8 +1889,13 @@ def _peaks_c(model, lc, P, spec, threads, memo=None) -> list:
         memo[key] = (_context(model, P[0], tuple(s.name for s in model.inputs)),
                      [_setup(model, p, _snubbed(model, spec), tuple(x[b] for x in mats)) for b, p in enumerate(P)])
     base, setups = memo[key]
-    runs = [_prepared(model, lc, p, spec, base=base, setup=setups[b]) for b, p in enumerate(P)]
-    tracked = [_tracked_rows(run.setup) for run in runs]
+    runs = [_prepared(model, lc, p, spec, base=base, setup=setups[b], memo=memo) for b, p in enumerate(P)]
+    tracked = []
+    for run in runs:
+        key = ("tracked", id(run.setup))
+        if key not in memo:
+            memo[key] = (_tracked_rows(run.setup), run.setup)
+        tracked.append(memo[key][0])
     if any(t is None for t in tracked):
         return _peaks_python(model, lc, P, spec)
     out = [None] * len(runs)
