@@ -14,6 +14,7 @@ differ by its interpolation error, below 1e-13 of the input for the cases here: 
 steps of a case, through propagators of norm below 10, bounds their difference near 1e-11 of a
 peak: 1e-9 leaves a hundredfold margin.
 """
+import dataclasses
 import math
 
 import numpy as np
@@ -231,6 +232,15 @@ def test_the_quantities_take_either_engine(c_integrator, snubbed):
         ev.BATCH_SETS = size
     for x, y in zip(whole, parts):                         # a batch's matrices may round otherwise: the bound
         np.testing.assert_allclose(x.largest, y.largest, rtol=1e-9)
+    ev._FITS.clear()                                       # the inputs' fits kept across calls: the same peaks
+    fresh = case_peaks(snubbed, "kerb", P, engine="c")
+    assert len(ev._FITS) == 1
+    again = case_peaks(snubbed, "kerb", P, engine="c")
+    for x, y in zip(fresh, again):
+        np.testing.assert_array_equal(x.largest, y.largest)
+    other = dataclasses.replace(ev.load_case(snubbed, "kerb"), height=0.02)   # another case: its own fit
+    case_peaks(snubbed, other, P[:1], engine="c")
+    assert len(ev._FITS) == 2
     with pytest.raises(InputError, match="engine must be one of auto, c, python"):
         case_peaks(snubbed, "kerb", P, engine="fortran")
     with pytest.raises(Exception, match="curb"):

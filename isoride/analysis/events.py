@@ -1525,7 +1525,8 @@ class _Run:
     signals: object          # t -> (u, u')
     x0: np.ndarray
     state0: tuple
-    inputs_key: tuple = ()   # equal for runs whose grid and inputs are the same (one fit serves them)
+    inputs_key: tuple = ()   # ((load case, inputs, engine) or None, wheelbase, duration, steps, kinks): equal
+                             # for runs of one grid and inputs, which one fit serves
 
 
 def _snubbed(model, spec):
@@ -1569,7 +1570,14 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
         if key not in memo:
             memo[key] = (_initial(plant, lc, ctx), plant)
         x0, state0 = memo[key][0]
-    return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0, (ctx.wheelbase, duration, steps, kinks))
+    try:                                    # a load case of numbers, on the model's inputs and engine: its
+        engine = None if ctx.engine_orders is None else tuple(np.asarray(a).tobytes() for a in ctx.engine_orders)
+        case = (lc, ctx.inputs, engine, ctx.idle_rpm)       # fits may serve later calls too
+        hash(case)
+    except TypeError:                       # (a road profile holds arrays)
+        case = None
+    return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0,
+                (case, ctx.wheelbase, float(duration), steps, kinks))
 
 
 LADDER = 32       # step counts per octave of the default grid
@@ -1756,6 +1764,22 @@ def _tracked_rows(setup):
     return Tx, Du[rows], Dud[rows]
 
 
+_FITS = {}            # the last few grids' fitted inputs, by their runs' inputs_key
+_FITS_KEPT = 8
+
+
+def _fitted(key, signals, times):
+    """:func:`_grid_inputs`, kept across calls where ``key`` is an inputs_key naming its load case
+    (the same case on the same grid: every generation of a study asks for it again)."""
+    if not (isinstance(key, tuple) and key and key[0] is not None):
+        return _grid_inputs(signals, times)
+    if key not in _FITS:
+        if len(_FITS) >= _FITS_KEPT:
+            _FITS.pop(next(iter(_FITS)))
+        _FITS[key] = _grid_inputs(signals, times)
+    return _FITS[key]
+
+
 def _grid_inputs(signals, times):
     """The sample grid's steps as :func:`integrate` takes them: (nominal step, U, UD (N, 4, m)
     the inputs' cubic coefficients per step, us, uds (N + 1, m) the inputs at the samples)."""
@@ -1826,7 +1850,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         steps = t.size - 1                                # the rest of the rows is padding
         arrays.steps[g], arrays.times[g, :steps + 1] = steps, t
         arrays.nominal[g], arrays.U[g, :steps], arrays.UD[g, :steps], arrays.us[g, :steps + 1], \
-            arrays.uds[g, :steps + 1] = _grid_inputs(signals[j], t)
+            arrays.uds[g, :steps + 1] = _fitted(keys[j], signals[j], t)
     key = ("plants", tuple(id(p) for p in plants))             # the memo keeps the plants, so their ids hold
     if memo is not None and key in memo:
         fields = memo[key][0]
