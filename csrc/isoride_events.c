@@ -164,14 +164,11 @@ static void square(int n, const double *A, double *B)
         }
 }
 
-/* each contact's a q and a qd at state x (into aq, aqd, nc each) */
-static void contact_rows(const Set *s, const double *x, double *aq, double *aqd)
+/* each contact's a q and a qd at state x (into aq, aqd, nc each); caT: the rows a transposed (n x nc) */
+static void contact_rows(const Set *s, const double *caT, const double *x, double *aq, double *aqd)
 {
-    for (int c = 0; c < s->nc; c++) {
-        const double *a = s->ca + (size_t)c * s->n;
-        aq[c] = dot(s->n, a, x);
-        aqd[c] = dot(s->n, a, x + s->n);
-    }
+    matvec_t(s->nc, s->n, caT, x, NULL, aq);
+    matvec_t(s->nc, s->n, caT, x + s->n, NULL, aqd);
 }
 
 /* penetration and its rate of contact c from its rows aq = a q, aqd = a qd and the inputs u, ud */
@@ -579,12 +576,12 @@ typedef struct {
     double *ymin, *ymax, *pmax, *fmax;
 } Peaks;
 
-static void record(const Set *s, const double *x, const double *aq, const double *aqd, const int *state,
-                   const double *u, const double *ud, Peaks *pk, double *y)
+static void record(const Set *s, const double *TxT, const double *x, const double *aq, const double *aqd,
+                   const int *state, const double *u, const double *ud, Peaks *pk, double *y)
 {
+    matvec_t(s->R, s->ns, TxT, x, NULL, y);            /* Tx x, Tx given transposed (ns x R) */
     for (int r = 0; r < s->R; r++) {
-        y[r] = dot(s->ns, s->Tx + (size_t)r * s->ns, x) + dot(s->m, s->Tu + (size_t)r * s->m, u)
-               + dot(s->m, s->Tud + (size_t)r * s->m, ud);
+        y[r] += dot(s->m, s->Tu + (size_t)r * s->m, u) + dot(s->m, s->Tud + (size_t)r * s->m, ud);
         if (y[r] < pk->ymin[r]) pk->ymin[r] = y[r];
         if (y[r] > pk->ymax[r]) pk->ymax[r] = y[r];
     }
@@ -786,6 +783,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     double *Cu = xv + ns;                         /* the step's input cubics (U, then UD) after a copy of x */
     double *u = alloc(2 * (size_t)m, &failed), *px = alloc((size_t)ns, &failed), *pu = alloc(2 * (size_t)m, &failed);
     double *aq0 = alloc((size_t)nc, &failed), *aqd0 = alloc((size_t)nc, &failed);
+    double *caT = alloc((size_t)nc * n, &failed), *TxT = alloc((size_t)s->R * ns, &failed);
     double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
     if (!state || !cand) failed = 1;
@@ -811,6 +809,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     }
     for (int c = 0; c < nc; c++)
         for (int i = 0; i < n; i++) w.Ma[(size_t)c * n + i] = dot(n, s->Minv + (size_t)i * n, s->ca + (size_t)c * n);
+    transpose(nc, n, s->ca, caT);
+    transpose(s->R, ns, s->Tx, TxT);
 
     if (run) moduli_of(s, sk, &mo);
     int next_try = 1, backoff = 1;                /* a block is tried again after backoff steps */
@@ -819,8 +819,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     memcpy(x, x0, (size_t)ns * sizeof(double));
     memcpy(state, state0, (size_t)nc * sizeof(int));
     double t = times[0];
-    contact_rows(s, x, aq0, aqd0);
-    record(s, x, aq0, aqd0, state, us, uds, pk, y);
+    contact_rows(s, caT, x, aq0, aqd0);
+    record(s, TxT, x, aq0, aqd0, state, us, uds, pk, y);
     int i = 1;
     while (i <= steps) {
         Mode *md = mode_of(&w, state);
@@ -849,8 +849,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 memcpy(x, x1, (size_t)ns * sizeof(double));
                 i += F;
                 t = times[i - 1];
-                contact_rows(s, x, aq0, aqd0);
-                record(s, x, aq0, aqd0, state, us + (size_t)(i - 1) * m, uds + (size_t)(i - 1) * m, pk, y);
+                contact_rows(s, caT, x, aq0, aqd0);
+                record(s, TxT, x, aq0, aqd0, state, us + (size_t)(i - 1) * m, uds + (size_t)(i - 1) * m, pk, y);
                 *blocks += F;                     /* the grid steps a block covers */
                 taken = 1;
                 break;
@@ -897,7 +897,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             else if ((status = dense(&w, md, x, F, h, x1)) != OK) goto done;
         }
         /* the event functions of the contacts in their states, at the step's ends */
-        contact_rows(s, x1, aq1, aqd1);
+        contact_rows(s, caT, x1, aq1, aqd1);
         poly(m, Cu, h, u);
         poly(m, Cud, h, ud);
         int nflag = 0;
@@ -970,7 +970,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             swap = aq0; aq0 = aq1; aq1 = swap;
             swap = aqd0; aqd0 = aqd1; aqd1 = swap;
             t = t_end;
-            record(s, x, aq0, aqd0, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
+            record(s, TxT, x, aq0, aqd0, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
             i++;
             continue;
         }
@@ -997,8 +997,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             t = t_end;
             i++;
         }
-        contact_rows(s, x, aq0, aqd0);
-        record(s, x, aq0, aqd0, state, u, ud, pk, y);
+        contact_rows(s, caT, x, aq0, aqd0);
+        record(s, TxT, x, aq0, aqd0, state, u, ud, pk, y);
     }
 done:
     for (int k = 0; k < MODE_SLOTS; k++) {
@@ -1011,7 +1011,7 @@ done:
     free(fz); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
-    free(aq0); free(aqd0); free(aq1); free(aqd1);
+    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(TxT);
     return status;
 }
 
