@@ -11,8 +11,9 @@ Python one and a SciPy solve_ivp loop, and what an excursion constraint adds to 
 2. A generation of models/studies/kaul2019-isolators.toml (48 designs in its bounds, a Latin
    hypercube):
    ``study.evaluate`` with its frequency-domain objectives and constraints, and again with an
-   ``excursion`` constraint over two load cases (kerb, pull_away) added; the ratio of what the
-   constraint adds to what the rest costs, on one and two threads.
+   ``excursion`` constraint over two load cases (kerb, pull_away) added, at the default sample
+   interval and sampled every 1 ms; the ratio of what the constraint adds to what the rest costs,
+   on one and two threads, and how far the coarser sampling moves the excursion.
 3. The machine's limit: single-core DGEMM (bench/run.py's measure) in the same run.
 
     .venv/bin/python bench/events.py [--sets 48] [--scipy 2] [--out FILE]
@@ -43,6 +44,7 @@ from run import peak_gflops  # noqa: E402
 
 CASE = "kerb"
 CONSTRAINT_CASES = ["kerb", "pull_away"]
+SAMPLED = "1 ms"                 # the constraint again with this sample interval
 
 
 def scattered(model, B, seed=1):
@@ -181,26 +183,38 @@ def generation_rows(model, log):
     raw_c["constraints"] = list(raw["constraints"]) + [{"quantity": "excursion", "cases": CONSTRAINT_CASES,
                                                        "max": "6 mm"}]
     constrained = parse_study(raw_c, model, "kaul2019-isolators + excursion")
+    raw_s = dict(raw)
+    raw_s["constraints"] = list(raw["constraints"]) + [{"quantity": "excursion", "cases": CONSTRAINT_CASES,
+                                                       "max": "6 mm", "sample": SAMPLED}]
+    sampled = parse_study(raw_s, model, f"kaul2019-isolators + excursion sampled every {SAMPLED}")
     lo, hi = plain.bounds()
     X = qmc.scale(qmc.LatinHypercube(len(lo), seed=1).random(48), lo, hi)
     out = []
     for threads in (1, 2):
         os.environ["ISORIDE_THREADS"] = str(threads)
-        plain.evaluate(X[:2])
-        constrained.evaluate(X[:2])
-        best_plain, best_con = np.inf, np.inf
+        for study in (plain, constrained, sampled):     # warm: the library, and each grid's fit of the inputs
+            study.evaluate(X[:2])                       # (kept across calls, as across a study's generations)
+        best = {"plain": np.inf, "default": np.inf, "sampled": np.inf}
         for _ in range(2):
-            t0 = time.perf_counter()
-            plain.evaluate(X)
-            best_plain = min(best_plain, time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            constrained.evaluate(X)
-            best_con = min(best_con, time.perf_counter() - t0)
-        ratio = (best_con - best_plain) / best_plain
-        out.append({"threads": threads, "frequency_domain_s": best_plain, "with_excursion_s": best_con,
-                    "added_s": best_con - best_plain, "added_over_frequency_domain": ratio})
-        log(f"  {threads} thread(s): the study's quantities {best_plain:.3f} s, with the excursion constraint "
-            f"{best_con:.3f} s: it adds {ratio:.1f}x what the rest costs")
+            for name, study in (("plain", plain), ("default", constrained), ("sampled", sampled)):
+                t0 = time.perf_counter()
+                study.evaluate(X)
+                best[name] = min(best[name], time.perf_counter() - t0)
+        row = {"threads": threads, "frequency_domain_s": best["plain"]}
+        for name in ("default", "sampled"):
+            ratio = (best[name] - best["plain"]) / best["plain"]
+            row[name] = {"with_excursion_s": best[name], "added_s": best[name] - best["plain"],
+                         "added_over_frequency_domain": ratio}
+            log(f"  {threads} thread(s): the study's quantities {best['plain']:.3f} s, with the excursion constraint "
+                f"({'sampled every ' + SAMPLED if name == 'sampled' else 'default sampling'}) {best[name]:.3f} s: "
+                f"it adds {ratio:.1f}x what the rest costs")
+        P = plain.evaluation_sets(X)
+        default = constrained.quantities[-1].values(model, P)
+        coarse = sampled.quantities[-1].values(model, P)
+        row["sampled_vs_default_largest_rel"] = float(np.max(np.abs(coarse - default) / default))
+        log(f"  the excursion sampled every {SAMPLED} against the default: within "
+            f"{row['sampled_vs_default_largest_rel']:.1e} of the excursion")
+        out.append(row)
     os.environ.pop("ISORIDE_THREADS", None)
     return out
 

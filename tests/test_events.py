@@ -359,6 +359,28 @@ def test_excursion_is_the_largest_mount_deflection_over_the_cases(snubbed_path, 
         load_study(bad, snubbed)
 
 
+def test_an_excursion_sampled_coarser_is_the_event_at_that_sample_interval(snubbed, tmp_path):
+    """``sample = "1 ms"``: the quantity is the event's envelope at dt = 1 ms (either route: the C
+    integrator's 1e-9 bound), not the default grid's; bad intervals are refused naming the key."""
+    from isoride.studies.study import load_study
+
+    head = '[study]\nname = "x"\n[variables]\niso1_ky = ["0.5x", "2x"]\n[[objectives]]\nquantity = "excursion"\n'
+    study = tmp_path / "study.toml"
+    study.write_text(head + 'cases = ["kerb"]\nmount = "front"\naxis = "y"\nsample = "1 ms"\n')
+    q = load_study(study, snubbed).objectives[0].quantity
+    assert q.label.endswith("sampled every 1 ms")
+    p = snubbed.parameter_vector()
+    front = next(e for e in snubbed.event("kerb", dt=1e-3).envelope if e.name == "front")
+    fine = next(e for e in snubbed.event("kerb").envelope if e.name == "front")
+    value = q.values(snubbed, p[None])[0]
+    assert value == pytest.approx(max(abs(front.minimum[1]), front.maximum[1]), rel=1e-9)
+    assert value != pytest.approx(max(abs(fine.minimum[1]), fine.maximum[1]), rel=1e-9)     # another grid
+    for bad, message in (('"1 kg"', "cannot read '1 kg'"), ('"50 ms"', "from 1 us to 10 ms"), ("-1", "positive")):
+        study.write_text(head + f'cases = ["kerb"]\nsample = {bad}\n')
+        with pytest.raises(ConfigError, match=r"objectives\[0\]\.sample: .*" + message):
+            load_study(study, snubbed)
+
+
 def test_the_result_plots_each_mount_against_its_clearances(kerb):
     pytest.importorskip("matplotlib")
     import matplotlib.pyplot as plt

@@ -1734,10 +1734,10 @@ class CasePeaks:
     snubbers: dict
 
 
-def _peaks_python(model, lc, P, spec) -> list:
+def _peaks_python(model, lc, P, spec, dt=None) -> list:
     out = []
     for p in P:
-        r = _event(model, lc, p, spec, energy=False)
+        r = _event(model, lc, p, spec, dt=dt, energy=False)
         out.append(CasePeaks(tuple((e.index, e.name) for e in r.envelope),
                               np.array([e.minimum for e in r.envelope]).reshape(-1, 2),
                               np.array([e.maximum for e in r.envelope]).reshape(-1, 2),
@@ -1897,13 +1897,13 @@ BATCH_SETS = 128     # parameter sets per call of the C integrator: sets share a
                      # kaul2019's 8000 steps) where their wheelbase and highest mode agree; at worst 128 grids
 
 
-def _peaks_c(model, lc, P, spec, threads, memo=None) -> list:
+def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
     """Each set's :class:`CasePeaks` of one load case by the C integrator; ``memo``: a dict kept across
     the load cases of one call, holding what does not depend on the case (each set's setup, the
     blocks' modal data)."""
     if P.shape[0] > BATCH_SETS:
         return [peaks for start in range(0, P.shape[0], BATCH_SETS)
-                for peaks in _peaks_c(model, lc, P[start:start + BATCH_SETS], spec, threads, memo)]
+                for peaks in _peaks_c(model, lc, P[start:start + BATCH_SETS], spec, threads, memo, dt)]
     from .transfer import signal_matrices
 
     memo = {} if memo is None else memo
@@ -1913,7 +1913,7 @@ def _peaks_c(model, lc, P, spec, threads, memo=None) -> list:
         memo[key] = (_context(model, P[0], tuple(s.name for s in model.inputs)),
                      [_setup(model, p, _snubbed(model, spec), tuple(x[b] for x in mats)) for b, p in enumerate(P)])
     base, setups = memo[key]
-    runs = [_prepared(model, lc, p, spec, base=base, setup=setups[b], memo=memo) for b, p in enumerate(P)]
+    runs = [_prepared(model, lc, p, spec, dt=dt, base=base, setup=setups[b], memo=memo) for b, p in enumerate(P)]
     tracked = []
     for run in runs:
         key = ("tracked", id(run.setup))
@@ -1921,7 +1921,7 @@ def _peaks_c(model, lc, P, spec, threads, memo=None) -> list:
             memo[key] = (_tracked_rows(run.setup), run.setup)
         tracked.append(memo[key][0])
     if any(t is None for t in tracked):
-        return _peaks_python(model, lc, P, spec)
+        return _peaks_python(model, lc, P, spec, dt)
     out = [None] * len(runs)
     groups = {}
     for b, run in enumerate(runs):       # sets of one size run together (a fitted mount's states may differ)
@@ -1949,7 +1949,7 @@ def _peaks_c(model, lc, P, spec, threads, memo=None) -> list:
 ENGINES = ("auto", "c", "python")
 
 
-def case_peaks(model, case, P, engine="auto", threads=None) -> list:
+def case_peaks(model, case, P, engine="auto", threads=None, dt=None) -> list:
     """Each parameter set's peaks over one load case (a :class:`CasePeaks` per row of ``P``).
 
     ``engine``: "c" the batched C integrator (csrc/isoride_events.c, the sets split over
@@ -1957,18 +1957,24 @@ def case_peaks(model, case, P, engine="auto", threads=None) -> list:
     Both integrate the same piecewise-linear system exactly between changes of contact state;
     where a change falls inside a step, Python fits the inputs' cubic again over the rest of the
     step, C restricts the step's cubic to it (the two differ by the cubic's interpolation error).
+    ``dt``: the sample interval, s (default: a tenth of each set's highest mode's period, as
+    :func:`event`); the peaks are over the samples (and each change of state), so a coarser one
+    is faster and may miss a peak between samples by up to about 1 - cos(pi f dt) of the motion
+    at f.
     """
-    peaks_of, P = _peaks_route(model, P, engine, threads)
+    peaks_of, P = _peaks_route(model, P, engine, threads, dt)
     return peaks_of(load_case(model, case), P)
 
 
-def _peaks_route(model, P, engine, threads):
+def _peaks_route(model, P, engine, threads, dt=None):
     """(lc, P -> [CasePeaks], P checked (B, n_par)): the route ``engine`` picks, checked once for
     any number of load cases."""
     from ..kernels.threads import resolve_threads
 
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if dt is not None:
+        dt = check_number(dt, "dt", 1e-7, 1.0, "s")
     P = np.atleast_2d(model.check_params(P))
     spec = contacts_of(model.config)
     if engine != "python":
@@ -1976,10 +1982,10 @@ def _peaks_route(model, P, engine, threads):
 
         if events_library() is not None:
             n_threads, memo = resolve_threads(threads), {}      # the memo serves every load case of this call
-            return (lambda lc, P: _peaks_c(model, lc, P, spec, n_threads, memo)), P
+            return (lambda lc, P: _peaks_c(model, lc, P, spec, n_threads, memo, dt)), P
         if engine == "c":
             raise InputError("engine='c': the load cases' C integrator could not be built (no C compiler?)")
-    return (lambda lc, P: _peaks_python(model, lc, P, spec)), P
+    return (lambda lc, P: _peaks_python(model, lc, P, spec, dt)), P
 
 
 def _isolator_named(model, mount) -> str:
@@ -1995,12 +2001,12 @@ def _isolator_named(model, mount) -> str:
                      f"got {mount!r}")
 
 
-def snubber_forces(model, cases, P, mount="all", engine="auto", threads=None) -> np.ndarray:
+def snubber_forces(model, cases, P, mount="all", engine="auto", threads=None, dt=None) -> np.ndarray:
     """The largest snubber force (N) of ``mount`` (an isolator's name or ``iso<i>``, or "all"),
     any axis and side, over the load ``cases`` (as for :func:`excursions`), for each
-    parameter set of ``P`` (B, P): (B,). ``engine``, ``threads``: as :func:`case_peaks`."""
+    parameter set of ``P`` (B, P): (B,). ``engine``, ``threads``, ``dt``: as :func:`case_peaks`."""
     wanted = _isolator_named(model, mount)
-    peaks_of, P = _peaks_route(model, P, engine, threads)
+    peaks_of, P = _peaks_route(model, P, engine, threads, dt)
     lcs = [load_case(model, c) for c in cases]           # every case checked before any work
     out = np.zeros(P.shape[0])
     for lc in lcs:
@@ -2011,15 +2017,15 @@ def snubber_forces(model, cases, P, mount="all", engine="auto", threads=None) ->
     return out
 
 
-def excursions(model, cases, P, mount="all", axis="any", engine="auto", threads=None) -> np.ndarray:
+def excursions(model, cases, P, mount="all", axis="any", engine="auto", threads=None, dt=None) -> np.ndarray:
     """The largest deflection (m) of ``mount`` (an isolator's name or ``iso<i>``, or "all") along
     ``axis`` ("x", "y": the largest size either way; "any": in any direction) over the load
     ``cases`` (names of the config's [load_cases] or load cases), for each parameter set of
-    ``P`` (B, P): (B,). ``engine``, ``threads``: as :func:`case_peaks`."""
+    ``P`` (B, P): (B,). ``engine``, ``threads``, ``dt``: as :func:`case_peaks`."""
     wanted = _isolator_named(model, mount)
     if axis not in ("x", "y", "any"):
         raise InputError(f'axis must be "x", "y" or "any", got {axis!r}')
-    peaks_of, P = _peaks_route(model, P, engine, threads)
+    peaks_of, P = _peaks_route(model, P, engine, threads, dt)
     lcs = [load_case(model, c) for c in cases]           # every case checked before any work
     out = np.zeros(P.shape[0])
     for lc in lcs:

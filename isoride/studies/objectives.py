@@ -33,8 +33,10 @@ and the output matrices Cq, Cv, Ca, Du, Dud (:meth:`isoride.Model.signal_jacobia
 - ``excursion``: the largest deflection of the mounts (or of one: ``mount``) along ``axis``
   ("any" direction, "x", "y") over a list of the config's load cases (``cases``), integrated in
   time with the config's snubbers, bump stops and tyre lift-off (m;
-  :func:`isoride.analysis.events.excursions`). It has no exact gradient (a largest value over
-  time of a motion with contacts): a study holding it is not polished.
+  :func:`isoride.analysis.events.excursions`), over the samples every ``sample`` s ("auto":
+  a tenth of the highest mode's period; a coarser one is faster and may miss a peak between
+  samples). It has no exact gradient (a largest value over time of a motion with contacts): a
+  study holding it is not polished.
 - ``snubber_force``: the largest snubber force (N) of the mounts (or of one) over the same
   load cases (:func:`isoride.analysis.events.snubber_forces`); no exact gradient either.
 
@@ -767,16 +769,30 @@ def _sag_gradient(q, model, p, indices):
     return float(abs(d[a])), sign * np.array(grad)
 
 
+def _sample_interval(q):
+    return None if q.options["sample"] == "auto" else q.options["sample"]
+
+
 def _excursion_values(q, model, P, cache):
     from ..analysis.events import excursions
 
-    return excursions(model, q.options["cases"], P, q.options["mount"], q.options["axis"])
+    return excursions(model, q.options["cases"], P, q.options["mount"], q.options["axis"], dt=_sample_interval(q))
 
 
 def _snubber_force_values(q, model, P, cache):
     from ..analysis.events import snubber_forces
 
-    return snubber_forces(model, q.options["cases"], P, q.options["mount"])
+    return snubber_forces(model, q.options["cases"], P, q.options["mount"], dt=_sample_interval(q))
+
+
+def _sample(source, key, value):
+    """The load cases' sample interval: "auto" (a tenth of the highest mode's period) or a time."""
+    if value == "auto":
+        return value
+    dt = _si(source, key, value, "s", positive=True)
+    if not 1e-6 <= dt <= 0.01:
+        raise ConfigError(source, key, f"expected \"auto\" or a sample interval from 1 us to 10 ms, got {value!r}")
+    return dt
 
 
 def _case_names(source, key, value):
@@ -917,9 +933,11 @@ CATALOGUE = {
     "rms_output": _Entry(_rms_output_values, _rms_output_gradient, "", {**ROAD, "output": (None, None)}),
     "sag": _Entry(_sag_values, _sag_gradient, "m", {"axis": (_choice("y", "x", "both"), "both")}, needs_isolated=True),
     "excursion": _Entry(_excursion_values, None, "m", {"cases": (_case_names, None), "mount": (_mount_name, "all"),
-                                                       "axis": (_choice("any", "x", "y"), "any")}, needs_isolated=True),
+                                                       "axis": (_choice("any", "x", "y"), "any"),
+                                                       "sample": (_sample, "auto")}, needs_isolated=True),
     "snubber_force": _Entry(_snubber_force_values, None, "N", {"cases": (_case_names, None),
-                                                                "mount": (_mount_name, "all")}, needs_isolated=True),
+                                                                "mount": (_mount_name, "all"),
+                                                                "sample": (_sample, "auto")}, needs_isolated=True),
 }
 COMMON = ("quantity", "name", "min", "max", "sense")
 
@@ -1011,6 +1029,11 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
     return Quantity(kind, _label(kind, options, table.get("name")), unit, options, mounted)
 
 
+def _sampled(options) -> str:
+    dt = options.get("sample", "auto")
+    return "" if dt == "auto" else f", sampled every {dt * 1e3:g} ms"
+
+
 def _rpm_label(rpm) -> str:
     lo, hi = rpm or (0, 0)
     return f"{lo:g} rpm" if lo == hi else f"worst of {lo:g}-{hi:g} rpm"
@@ -1036,7 +1059,7 @@ def _label(kind, o, name) -> str:
             "rms_output": f"rms {o.get('output')}, {road}",
             "sag": f"isolator static sag ({o.get('axis')})",
             "excursion": f"largest deflection of {'the mounts' if o.get('mount') == 'all' else o.get('mount')} "
-                         f"({o.get('axis')}) over {', '.join(o.get('cases', ()))}",
+                         f"({o.get('axis')}) over {', '.join(o.get('cases', ()))}{_sampled(o)}",
             "snubber_force": f"largest snubber force of {'the mounts' if o.get('mount') == 'all' else o.get('mount')} "
-                             f"over {', '.join(o.get('cases', ()))}"}[kind]
+                             f"over {', '.join(o.get('cases', ()))}{_sampled(o)}"}[kind]
     return re.sub(r"\s+", " ", text)
