@@ -4,15 +4,17 @@ kaul2019 as shipped (Kelvin-Voigt isolators) and with a mount model on every iso
 hydraulic one on the vertical axes, as a hydraulic mount is built), B parameter sets (the front
 isolator's vertical rate varied, as in bench/run.py's transfer case) x N frequencies, two inputs to
 five outputs through ``model.transfer(route="c")``: the C solver, with the mounts' rank-one
-corrections computed in NumPy (``isoride.analysis.mounts.mount_terms``) and added inside C per
-frequency. Throughput is frequency points per second (sets x frequencies / s), the fastest of
-several rounds in which the models take turns; each row's ``ratio_vs_kelvin_voigt`` is its
-points/s over the Kelvin-Voigt row's at the same thread count. Accuracy: the largest error against
-``route="solve"`` on 10 sets, relative to each response's peak over frequency.
+corrections in factored form (``isoride.analysis.mounts.mount_factors``: each axis' frequency
+dependence once per group of sets sharing its mount's own parameters, three numbers per set), from
+which C forms each set's Delta in the thread that solves it, per block of frequencies, and adds it
+to Z and to the outputs. Throughput is frequency points per second (sets x frequencies / s), the
+fastest of several rounds in which the models take turns; each row's ``ratio_vs_kelvin_voigt`` is
+its points/s over the Kelvin-Voigt row's at the same thread count. Accuracy: the largest error
+against ``route="solve"`` on 10 sets, relative to each response's peak over frequency.
 
 The table row takes the shipped table models/mounts/rubber-mount.csv (5-300 Hz, hence the grid)
-as a config's ``table`` mount on every axis; K* is evaluated once per distinct static stiffness
-(a table's once in all).
+as a config's ``table`` mount on every axis. The sets share their mounts' own parameters (one
+group per axis): K*'s frequency dependence is evaluated once per axis and chunk of sets.
 """
 from __future__ import annotations
 

@@ -593,7 +593,10 @@ def mount_factors(model, p, Cq, f_hz):
     for j, axis in enumerate(axes):
         jk, jc, a, d = _axis_columns(model, axis, p, Cq)
         own = _parameter_indices(axis, pnames)        # the mount's own parameters: per distinct set of them
-        groups, which = np.unique(P[:, own], axis=0, return_inverse=True)
+        if np.all(P[:, own] == P[:1, own]):           # (the common case: shared by every set, no sort)
+            groups, which = P[:1, own], np.zeros(P.shape[0], dtype=np.intp)
+        else:
+            groups, which = np.unique(P[:, own], axis=0, return_inverse=True)
         which = which.reshape(-1)
         at = lambda row: axis.at(dict(zip((pnames[c] for c in own), row)).__getitem__)  # noqa: E731
         rows = []
