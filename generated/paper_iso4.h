@@ -162,6 +162,16 @@ int paper_iso4_transfer_batch(size_t count, const double *params, size_t nfreq, 
  */
 int paper_iso4_transfer_mounts_batch(size_t count, const double *params, size_t nfreq, const double *f_hz, size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index, size_t naxis, const double *axes, const double *dout, const double *delta, double *out, int nthreads);
 
+/*
+ * transfer_mounts_batch with each Delta formed in C (its Python binding is
+ * isoride.kernels.bindings.c_transfer_mounts_factored_batch): for set b, axis m and frequency w,
+ *   Delta_m = s G[group[b][m]][k][m] + t - i w c,  (s, t, c) = coef[b][m] (count, naxis, 3),
+ * G (ngroup, nfreq, naxis, 2; re, im) the mounts' frequency dependence shared by the sets of a
+ * group (isoride.analysis.mounts.mount_factors). Returns as transfer_mounts_batch, -1 also for a
+ * group index outside 0 .. ngroup - 1.
+ */
+int paper_iso4_transfer_mounts_factored_batch(size_t count, const double *params, size_t nfreq, const double *f_hz, size_t npoints, const double *points, size_t nin, const int *in_index, size_t nout, const int *out_index, size_t naxis, const double *axes, const double *dout, size_t ngroup, const double *stiffness, const int *group, const double *coef, double *out, int nthreads);
+
 #ifdef __cplusplus
 }
 #endif

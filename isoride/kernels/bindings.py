@@ -7,8 +7,7 @@ against it before the C function runs: dtype float64, C-contiguous, writeable ou
 the exact shape, with sizes resolved from the other arguments. A mismatch is an
 :class:`~isoride.core.errors.InputError` naming the expected shape; nothing reaches C unchecked.
 :data:`SOLVER_FUNCTIONS` adds, in the same form, what the hand-written solver (csrc/) defines for
-every kernel beside that table (and :data:`UNDECLARED_SOLVER_FUNCTIONS` what it defines that the
-generated headers do not declare).
+every kernel beside that table.
 """
 from __future__ import annotations
 
@@ -20,7 +19,7 @@ from ..core.errors import InputError
 
 __all__ = ["DOUBLE_P", "INT_P", "SOLVER_FUNCTIONS", "bind", "call", "c_psd_batch", "c_modal_psd_batch",
            "c_frf_batch", "c_matrices_batch", "c_loads", "c_outputs", "c_transfer_batch", "c_transfer_mounts_batch",
-           "c_transfer_mounts_factored_batch", "UNDECLARED_SOLVER_FUNCTIONS"]
+           "c_transfer_mounts_factored_batch"]
 
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 INT_P = ctypes.POINTER(ctypes.c_int)
@@ -40,11 +39,6 @@ SOLVER_FUNCTIONS = {
         ("out_index", "index", ("nout",)), ("naxis", "size", ()), ("axes", "in", ("count", "naxis", "NDOF")),
         ("dout", "in", ("count", "rows", "naxis")), ("delta", "in", ("count", "nfreq", "naxis", 2)),
         ("out", "out", ("count", "nfreq", "nout", "nin", 2)), ("nthreads", "int", ()))),
-}
-
-# Defined by csrc/isoride_transfer.h beside SOLVER_FUNCTIONS but not (yet) declared in the generated
-# headers (templates/kernel.h.jinja): bound and checked the same way.
-UNDECLARED_SOLVER_FUNCTIONS = {
     "transfer_mounts_factored_batch": ("int", (
         ("count", "size", ()), ("params", "in", ("count", "NPARAM")), ("nfreq", "size", ()),
         ("f_hz", "in", ("nfreq",)), ("npoints", "size", ()), ("points", "in", ("npoints", 2)),
@@ -58,7 +52,7 @@ UNDECLARED_SOLVER_FUNCTIONS = {
 
 
 def _functions(module) -> dict:
-    return {**module.C_FUNCTIONS, **SOLVER_FUNCTIONS, **UNDECLARED_SOLVER_FUNCTIONS}
+    return {**module.C_FUNCTIONS, **SOLVER_FUNCTIONS}
 
 
 def bind(lib, module) -> None:
