@@ -364,7 +364,7 @@ static void series_build(const Set *s, const Mode *md, double a_norm, const doub
         for (int a = 0; a < ns; a++) size = fmax(size, fabs(z[a]));
         size *= scale;
         largest = fmax(largest, size);
-        if (j > 0 && size <= 1e-17 * largest) {
+        if (j > 4 && size <= 1e-17 * largest) {        /* past the terms the cubic forcing enters */
             if (++small == 2) {
                 se->J = j;
                 return;
@@ -779,7 +779,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     w.work = alloc(isoride_expm_work((size_t)ne), &failed);
     w.Ma = alloc((size_t)nc * n, &failed);
     double *F = alloc(4 * (size_t)n, &failed), *x = alloc((size_t)ns, &failed), *x1 = alloc((size_t)ns, &failed);
-    double *y = alloc((size_t)s->R, &failed), *xv = alloc((size_t)ns + 8 * (size_t)m, &failed);
+    double *y = alloc((size_t)s->R, &failed), *xv = alloc((size_t)ns + 8 * (size_t)m + 1, &failed);  /* [x, U, UD] or a
+                                                                                         block's [x, u, u', 1] */
     double *Cu = xv + ns;                         /* the step's input cubics (U, then UD) after a copy of x */
     double *u = alloc(2 * (size_t)m, &failed), *px = alloc((size_t)ns, &failed), *pu = alloc(2 * (size_t)m, &failed);
     double *aq0 = alloc((size_t)nc, &failed), *aqd0 = alloc((size_t)nc, &failed);
@@ -1098,8 +1099,10 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
             status[b] = BAD_STEPS;
             continue;
         }
-        Skip sk = {cond[b], lam_abs + sb * ns, Vr + sb * ns * ns, Vi + sb * ns * ns, TVa + sb * R * ns,
-                   Pr + sb * nc * ns, Pi + sb * nc * ns, Dr + sb * nc * ns, Di + sb * nc * ns, Xinf + sb * ns * n};
+        Skip sk = {0};                            /* the modal data are read only where given */
+        if (modal[b])
+            sk = (Skip){cond[b], lam_abs + sb * ns, Vr + sb * ns * ns, Vi + sb * ns * ns, TVa + sb * R * ns,
+                        Pr + sb * nc * ns, Pi + sb * nc * ns, Dr + sb * nc * ns, Di + sb * nc * ns, Xinf + sb * ns * n};
         status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
                             us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
                             max_events, modal[b] ? &sk : NULL, stride, runs ? runs + sg * (N + 2) : NULL, &pk,

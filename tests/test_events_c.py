@@ -23,7 +23,8 @@ import pytest
 import isoride
 from conftest import run, slow_beyond
 from test_events import SNUBBED, _exact_oscillator, _oscillator_at
-from isoride.analysis.events import Contact, Plant, batch_peaks, case_peaks, excursions, integrate, snubber_forces
+from isoride.analysis.events import (Contact, Plant, RoadProfile, batch_peaks, case_peaks, excursions, integrate,
+                                     snubber_forces)
 from isoride.core.errors import InputError
 
 
@@ -241,6 +242,12 @@ def test_the_quantities_take_either_engine(c_integrator, snubbed):
     other = dataclasses.replace(ev.load_case(snubbed, "kerb"), height=0.02)   # another case: its own fit
     case_peaks(snubbed, other, P[:1], engine="c")
     assert len(ev._FITS) == 2
+    x = np.linspace(0.0, 2.0, 41)                          # two profiles on the same distances: each its own
+    low, high = (RoadProfile(x, h * np.sin(np.pi * x / 2.0) ** 2, 10.0) for h in (0.004, 0.04))
+    a = excursions(snubbed, [high], P[:1], engine="c")
+    excursions(snubbed, [low], P[:1], engine="c")
+    np.testing.assert_array_equal(excursions(snubbed, [high], P[:1], engine="c"), a)
+    np.testing.assert_allclose(a, excursions(snubbed, [high], P[:1], engine="python"), rtol=1e-9)
     with pytest.raises(InputError, match="engine must be one of auto, c, python"):
         case_peaks(snubbed, "kerb", P, engine="fortran")
     with pytest.raises(Exception, match="curb"):
@@ -324,6 +331,25 @@ def test_blocks_of_steps_change_no_peak_of_the_snubbed_model(c_integrator, snubb
     np.testing.assert_allclose(blocks.ymin, steps.ymin, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(blocks.pair_max, steps.pair_max, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(blocks.force_max, steps.force_max, rtol=0, atol=1e-9 * max(steps.force_max.max(), 1.0))
+
+
+def test_blocks_without_inputs_and_with_blocks_off(c_integrator):
+    """A plant with no inputs (m = 0) takes blocks (its block vector is [x, 1]), and step by step
+    (stride 1, the modal data not passed) gives the same peaks, on several sets: a damped oscillator
+    released from 1 mm, its largest deflection the closed form's at the samples (1e-9)."""
+    m, k, c = 1.0, 1e4, 2.0
+    plant = Plant([[m]], [[c]], [[k]], np.zeros((1, 0)), np.zeros((1, 0)), ())
+    zero = lambda t: (np.zeros((np.size(t), 0)), np.zeros((np.size(t), 0)))   # noqa: E731
+    t = np.linspace(0.0, 1.0, 2001)
+    tracked = (np.array([[1.0, 0.0]]), np.zeros((1, 0)), np.zeros((1, 0)))
+    args = ([plant] * 3, [zero] * 3, [t] * 3, [[0.001, 0.0]] * 3, [()] * 3, [tracked] * 3, np.zeros((0, 2), int))
+    blocks, steps = batch_peaks(*args, stride=64), batch_peaks(*args, stride=1)
+    assert np.all(blocks.blocks > 0) and np.all(steps.blocks == 0)
+    wd, z = math.sqrt(k / m - (c / (2 * m)) ** 2), c / (2 * m)
+    x = 0.001 * np.exp(-z * t) * (np.cos(wd * t) + z / wd * np.sin(wd * t))
+    np.testing.assert_allclose(blocks.ymin[:, 0], x.min(), rtol=0, atol=1e-9 * 0.001)
+    np.testing.assert_allclose(steps.ymin[:, 0], x.min(), rtol=0, atol=1e-9 * 0.001)
+    np.testing.assert_allclose(blocks.ymax[:, 0], 0.001, rtol=0, atol=1e-12)
 
 
 def test_chattering_contacts_are_refused_naming_the_set(c_integrator):

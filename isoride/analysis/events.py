@@ -1284,7 +1284,7 @@ def _highest_hz(plant) -> float:
     return float(np.sqrt(max(lam.max(), 0.0)) / (2 * np.pi))
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=8)
 def _times(duration, steps, breakpoints):
     """``steps`` uniform steps from 0 to ``duration``, and the inputs' kinks (a tuple): read only,
     shared by the sets that have them."""
@@ -1550,12 +1550,13 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
         dt = min(0.1 / top if top > 0 else 1e-3, lc.time_scale(ctx) / 50, 1e-3)
     else:
         dt = check_number(dt, "dt", 1e-7, 1.0, "s")
-    if duration / dt > MAX_SAMPLES:
-        raise InputError(f"{duration / dt:.3g} samples of {dt:g} s over {duration:g} s: more than {MAX_SAMPLES}; "
-                         "give a larger dt or a shorter duration")
-    steps = max(int(math.ceil(duration / dt - 1e-9)), 1)           # uniform, at most dt apart
-    if default_dt:
+    wanted = duration / dt
+    steps = max(int(math.ceil(wanted - 1e-9)), 1) if wanted <= MAX_SAMPLES else MAX_SAMPLES + 1
+    if default_dt:                                                 # uniform, at most dt apart
         steps = _on_ladder(steps)
+    if steps > MAX_SAMPLES:
+        raise InputError(f"{max(wanted, steps):.3g} samples of {dt:g} s over {duration:g} s: more than "
+                         f"{MAX_SAMPLES}; give a larger dt or a shorter duration")
     dt = duration / steps
     if not all(m.state_form is not None for m in plant.mounts):     # fractional, table: their Maxwell fits
         setup = _with_state_forms(setup, (1 / duration, 0.5 / dt))
@@ -1566,16 +1567,15 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
     if memo is None or lc.running(ctx):
         x0, state0 = _initial(plant, lc, ctx)
     else:                                   # at rest: the static state under the preload, per plant
-        key = ("initial", id(plant), np.asarray(lc.preload(ctx), float).tobytes())
+        u0, ud0 = lc.signals(np.array([0.0]), ctx)        # the contacts' states at the start read them
+        key = ("initial", id(plant), np.asarray(lc.preload(ctx), float).tobytes(), u0.tobytes(), ud0.tobytes())
         if key not in memo:
             memo[key] = (_initial(plant, lc, ctx), plant)
         x0, state0 = memo[key][0]
-    try:                                    # a load case of numbers, on the model's inputs and engine: its
+    case = None                             # a load case of numbers, on the model's inputs and engine: its
+    if not any(isinstance(part, RoadProfile) for part in lc.parts()):   # fits may serve later calls too (a
         engine = None if ctx.engine_orders is None else tuple(np.asarray(a).tobytes() for a in ctx.engine_orders)
-        case = (lc, ctx.inputs, engine, ctx.idle_rpm)       # fits may serve later calls too
-        hash(case)
-    except TypeError:                       # (a road profile holds arrays)
-        case = None
+        case = (lc, ctx.inputs, engine, ctx.idle_rpm)     # profile's arrays are not in its equality)
     return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0,
                 (case, ctx.wheelbase, float(duration), steps, kinks))
 
@@ -1766,6 +1766,7 @@ def _tracked_rows(setup):
 
 _FITS = {}            # the last few grids' fitted inputs, by their runs' inputs_key
 _FITS_KEPT = 8
+_FITS_BYTES = 64e6   # a fit larger than this is not kept
 
 
 def _fitted(key, signals, times):
@@ -1773,11 +1774,14 @@ def _fitted(key, signals, times):
     (the same case on the same grid: every generation of a study asks for it again)."""
     if not (isinstance(key, tuple) and key and key[0] is not None):
         return _grid_inputs(signals, times)
-    if key not in _FITS:
-        if len(_FITS) >= _FITS_KEPT:
-            _FITS.pop(next(iter(_FITS)))
-        _FITS[key] = _grid_inputs(signals, times)
-    return _FITS[key]
+    fit = _FITS.get(key)
+    if fit is None:
+        fit = _grid_inputs(signals, times)
+        if sum(np.asarray(x).nbytes for x in fit) <= _FITS_BYTES:
+            while len(_FITS) >= _FITS_KEPT:
+                _FITS.pop(next(iter(_FITS)), None)
+            _FITS[key] = fit
+    return fit
 
 
 def _grid_inputs(signals, times):
@@ -1816,7 +1820,9 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     ``tracked`` per plant (Tx (R, ns), Tu, Tud (R, m)): the outputs y = Tx x + Tu u + Tud u'
     whose least and largest values (and the largest magnitude of each of ``pairs`` (P, 2) of
     them) are wanted; ``inputs_keys`` per plant, optional: plants of one key have the same grid
-    and inputs, fitted once and passed once; ``stride``: the most steps taken as one block where the inputs are
+    and inputs, fitted once and passed once (a key whose first item is not None, as a run's
+    ``inputs_key`` names its load case, model inputs and engine, may serve later calls too);
+    ``stride``: the most steps taken as one block where the inputs are
     constant, the contacts at rest and no change or peak can fall inside (1: none; default
     :data:`STRIDE`); ``memo``: a dict that keeps the blocks' modal data of these very plants for
     another call. Returns
