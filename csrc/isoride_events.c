@@ -335,28 +335,30 @@ static int dense(Work *w, const Mode *md, const double *x0, const double *F, dou
  * e^{SERIES_NORM} eps of the largest term. */
 #define SERIES_TERMS 48
 #define SERIES_NORM 4.0
+#define SERIES_PIECES 16        /* a longer step is split in up to this many pieces, a series each */
 
 typedef struct {
-    int J;                      /* terms 0..J, or -1: not built (use dense()) */
-    double h;
-    double *v;                  /* (SERIES_TERMS + 1) x (ns + 4) */
-    double *mf;                 /* 4 x n: Minv F_b */
+    int k;                      /* pieces of the step, or 0: not built (use dense()) */
+    double h, hp;               /* the step, each piece's length */
+    int J[SERIES_PIECES];       /* each piece's terms 0..J */
+    double *v;                  /* SERIES_PIECES x (SERIES_TERMS + 1) x (ns + 4) */
+    double *mf;                 /* 4 x n: Minv F_b of the piece being built */
+    double *Fp;                 /* 4 x n: the forcing's coefficients from the piece's start */
 } Series;
 
-static void series_build(const Set *s, const Mode *md, double a_norm, const double *x0, const double *F, double h,
-                         Series *se)
+static void shift(int m, const double *C, double tau, double *out);
+
+/* one piece: the series of E z0 from x0 under the forcing F (4 x n) over hp; its J, or -1 */
+static int piece_build(const Set *s, const Mode *md, const double *x0, const double *F, double hp, double *mf,
+                       double *v)
 {
     const int n = s->n, ns = s->ns, nz = ns + 4;
-    se->J = -1;
-    se->h = h;
-    if (!(a_norm * h <= SERIES_NORM)) return;
     for (int b = 0; b < 4; b++)
-        for (int i = 0; i < n; i++) se->mf[b * n + i] = dot(n, s->Minv + (size_t)i * n, F + b * n);
-    double *v = se->v;
-    memcpy(v, x0, (size_t)ns * sizeof(double));
+        for (int i = 0; i < n; i++) mf[b * n + i] = dot(n, s->Minv + (size_t)i * n, F + b * n);
+    if (v != x0) memcpy(v, x0, (size_t)ns * sizeof(double));      /* (a later piece starts in place) */
     v[ns] = 1.0;
     v[ns + 1] = v[ns + 2] = v[ns + 3] = 0.0;
-    double largest = 0.0, scale = 1.0;          /* scale: h^j / j! */
+    double largest = 0.0, scale = 1.0;          /* scale: hp^j / j! */
     int small = 0;
     for (int j = 0; j <= SERIES_TERMS; j++) {
         const double *z = v + (size_t)j * nz;
@@ -365,35 +367,68 @@ static void series_build(const Set *s, const Mode *md, double a_norm, const doub
         size *= scale;
         largest = fmax(largest, size);
         if (j > 4 && size <= 1e-17 * largest) {        /* past the terms the cubic forcing enters */
-            if (++small == 2) {
-                se->J = j;
-                return;
-            }
+            if (++small == 2) return j;
         } else {
             small = 0;
         }
-        if (j == SERIES_TERMS) return;
+        if (j == SERIES_TERMS) return -1;
         double *next = v + (size_t)(j + 1) * nz;           /* E z */
         matvec_t(ns, ns, md->AT, z, NULL, next);
         for (int i = 0; i < n; i++)
-            for (int b = 0; b < 4; b++) next[n + i] += se->mf[b * n + i] * z[ns + b];
+            for (int b = 0; b < 4; b++) next[n + i] += mf[b * n + i] * z[ns + b];
         next[ns] = 0.0;
         next[ns + 1] = z[ns];
         next[ns + 2] = z[ns + 1];
         next[ns + 3] = z[ns + 2];
-        scale *= h / (j + 1);
+        scale *= hp / (j + 1);
     }
+    return -1;
+}
+
+static void piece_at(const Set *s, const double *v, int J, double tau, double *x)
+{
+    const int ns = s->ns, nz = ns + 4;
+    memcpy(x, v + (size_t)J * nz, (size_t)ns * sizeof(double));
+    for (int j = J - 1; j >= 0; j--) {
+        const double f = tau / (j + 1), *z = v + (size_t)j * nz;
+        for (int a = 0; a < ns; a++) x[a] = z[a] + f * x[a];
+    }
+}
+
+/* The step's series: k = ceil(rate h / SERIES_NORM) pieces, each from the last one's end state under
+ * the forcing's cubic shifted to its start; not built where that needs more than SERIES_PIECES. */
+static void series_build(const Set *s, const Mode *md, double rate, const double *x0, const double *F, double h,
+                         Series *se)
+{
+    const int ns = s->ns, nz = ns + 4;
+    const size_t stride = (size_t)(SERIES_TERMS + 1) * nz;
+    se->k = 0;
+    se->h = h;
+    double pieces = ceil(rate * h / SERIES_NORM);
+    if (!(pieces <= SERIES_PIECES)) return;
+    const int k = pieces < 1 ? 1 : (int)pieces;
+    se->hp = h / k;
+    for (int p = 0; p < k; p++) {
+        double *v = se->v + (size_t)p * stride;
+        const double *start = x0;
+        if (p > 0) {                                  /* the last piece's end, as the next one's start */
+            piece_at(s, se->v + (size_t)(p - 1) * stride, se->J[p - 1], se->hp, v);
+            start = v;
+        }
+        shift(s->n, F, p * se->hp, se->Fp);
+        se->J[p] = piece_build(s, md, start, se->Fp, se->hp, se->mf, v);
+        if (se->J[p] < 0) return;
+    }
+    se->k = k;
 }
 
 static void series_at(const Set *s, const Series *se, double tau, double *x)
 {
-    const int ns = s->ns, nz = ns + 4;
-    const double *v = se->v;
-    memcpy(x, v + (size_t)se->J * nz, (size_t)ns * sizeof(double));
-    for (int j = se->J - 1; j >= 0; j--) {
-        const double f = tau / (j + 1), *z = v + (size_t)j * nz;
-        for (int a = 0; a < ns; a++) x[a] = z[a] + f * x[a];
-    }
+    const int nz = s->ns + 4;
+    int p = (int)(tau / se->hp);
+    if (p > se->k - 1) p = se->k - 1;
+    if (p < 0) p = 0;
+    piece_at(s, se->v + (size_t)p * (SERIES_TERMS + 1) * nz, se->J[p], tau - p * se->hp, x);
 }
 
 /* sum_j C_j tau^j / j! of cubic coefficients C (4 x m) */
@@ -430,7 +465,7 @@ typedef struct {
 static double probe_gap(Probe *pr, double tau, double *pend)
 {
     const Set *s = pr->w->set;
-    if (pr->se->J >= 0) {
+    if (pr->se->k > 0) {
         series_at(s, pr->se, tau, pr->x);
     } else {
         int st = dense(pr->w, pr->md, pr->x0, pr->F, tau, pr->x);
@@ -788,7 +823,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
     if (!state || !cand) failed = 1;
-    Series se = {-1, 0.0, alloc((size_t)(SERIES_TERMS + 1) * (ns + 4), &failed), alloc(4 * (size_t)n, &failed)};
+    Series se = {0, 0.0, 0.0, {0}, alloc((size_t)SERIES_PIECES * (SERIES_TERMS + 1) * (ns + 4), &failed),
+                 alloc(4 * (size_t)n, &failed), alloc(4 * (size_t)n, &failed)};
     const int *run = sk && stride >= 2 ? runs : NULL;   /* run[i]: constant, uniform steps from step i on */
     Moduli mo = {NULL, NULL, NULL};
     double *fz = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
@@ -876,13 +912,13 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             shift(m, UDg, t - t_grid, Cud);
         }
         int forced = 0, built = 0;                /* F (and the series) formed where a dense solution needs it */
-        if (uniform && !md->stepped && md->series_steps < LAZY_STEPS) {
+        if (uniform && !md->stepped && md->series_steps < LAZY_STEPS && md->norm * h <= SERIES_NORM) {
             forcing(s, md, Cu, Cud, F);                          /* a state's first steps: by its series */
             forced = 1;
             series_build(s, md, md->norm, x, F, h, &se);
             built = 1;
             md->series_steps++;
-            if (se.J >= 0) series_at(s, &se, h, x1);
+            if (se.k > 0) series_at(s, &se, h, x1);
             else if ((status = dense(&w, md, x, F, h, x1)) != OK) goto done;
         } else if (uniform) {
             if (!md->stepped && (status = step_matrices(&w, md, h)) != OK) goto done;
@@ -894,7 +930,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             forced = 1;
             series_build(s, md, md->norm, x, F, h, &se);
             built = 1;
-            if (se.J >= 0) series_at(s, &se, h, x1);
+            if (se.k > 0) series_at(s, &se, h, x1);
             else if ((status = dense(&w, md, x, F, h, x1)) != OK) goto done;
         }
         /* the event functions of the contacts in their states, at the step's ends */
@@ -976,7 +1012,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             continue;
         }
         const double tau = best;                  /* F and the series are formed: a change needs a flagged item */
-        if (se.J >= 0) series_at(s, &se, tau, x1);
+        if (se.k > 0) series_at(s, &se, tau, x1);
         else if ((status = dense(&w, md, x, F, tau, x1)) != OK) goto done;
         poly(m, Cu, tau, u);
         poly(m, Cud, tau, ud);
@@ -1008,7 +1044,7 @@ done:
         free(md->W); free(md->WT); free(md->AT); free(md->g0);
     }
     for (int l = 0; l < LEVELS; l++) free(w.Wl[l]);
-    free(se.v); free(se.mf);
+    free(se.v); free(se.mf); free(se.Fp);
     free(fz); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
