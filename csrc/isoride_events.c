@@ -329,10 +329,11 @@ static int dense(Work *w, const Mode *md, const double *x0, const double *F, dou
 /* The solution within one step as a Taylor series in tau: x(tau) = sum_j tau^j / j! v_j with
  * v_j the state rows of E^j z0 (E, z0 the augmented system of dense()), built once per step and
  * evaluated anywhere in it by Horner's rule (the event searches evaluate it many times). Terms are
- * taken until two in a row fall below 1e-17 of the largest at tau = h; where ||A^4||^(1/4) h (infinity
- * norm: near the spectral radius, where ||A|| carries the states' units) exceeds SERIES_NORM, or the
- * series has not converged by SERIES_TERMS, dense()'s exponential serves. Rounding: about
- * e^{SERIES_NORM} eps of the largest term. */
+ * taken (past the fourth) until two in a row fall below 1e-17 of the largest at the piece's end. A
+ * step is split in pieces of ||A^4||^(1/4) hp <= SERIES_NORM (infinity norm: near the spectral
+ * radius, where ||A|| carries the states' units), each a series from the last one's end; where
+ * that needs more than SERIES_PIECES, or a series has not converged by SERIES_TERMS, dense()'s
+ * exponential serves. Rounding: about e^{SERIES_NORM} eps of the largest term per piece. */
 #define SERIES_TERMS 48
 #define SERIES_NORM 4.0
 #define SERIES_PIECES 16        /* a longer step is split in up to this many pieces, a series each */
