@@ -612,12 +612,13 @@ typedef struct {
     double *ymin, *ymax, *pmax, *fmax;
 } Peaks;
 
-static void record(const Set *s, const double *TxT, const double *x, const double *aq, const double *aqd,
-                   const int *state, const double *u, const double *ud, Peaks *pk, double *y)
+static void record(const Set *s, const double *TxT, const int *reads, const double *x, const double *aq,
+                   const double *aqd, const int *state, const double *u, const double *ud, Peaks *pk, double *y)
 {
     matvec_t(s->R, s->ns, TxT, x, NULL, y);            /* Tx x, Tx given transposed (ns x R) */
     for (int r = 0; r < s->R; r++) {
-        y[r] += dot(s->m, s->Tu + (size_t)r * s->m, u) + dot(s->m, s->Tud + (size_t)r * s->m, ud);
+        if (reads[r])                                   /* the row has a term on u or u' */
+            y[r] += dot(s->m, s->Tu + (size_t)r * s->m, u) + dot(s->m, s->Tud + (size_t)r * s->m, ud);
         if (y[r] < pk->ymin[r]) pk->ymin[r] = y[r];
         if (y[r] > pk->ymax[r]) pk->ymax[r] = y[r];
     }
@@ -680,7 +681,7 @@ static void modal_bounds(const Set *s, const Skip *sk, const double *x, const do
             zi += vi[j] * d[j];
             size += (fabs(vr[j]) + fabs(vi[j])) * fabs(d[j]);
         }
-        v[k] = hypot(zr, zi) + err * size;
+        v[k] = sqrt(zr * zr + zi * zi) + err * size;      /* (modal coordinates of a deflection: no overflow) */
     }
 }
 
@@ -821,6 +822,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     double *u = alloc(2 * (size_t)m, &failed), *px = alloc((size_t)ns, &failed), *pu = alloc(2 * (size_t)m, &failed);
     double *aq0 = alloc((size_t)nc, &failed), *aqd0 = alloc((size_t)nc, &failed);
     double *caT = alloc((size_t)nc * n, &failed), *TxT = alloc((size_t)s->R * ns, &failed);
+    int *reads = calloc((size_t)(s->R ? s->R : 1), sizeof(int));
+    if (!reads) failed = 1;
     double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
     if (!state || !cand) failed = 1;
@@ -849,6 +852,9 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         for (int i = 0; i < n; i++) w.Ma[(size_t)c * n + i] = dot(n, s->Minv + (size_t)i * n, s->ca + (size_t)c * n);
     transpose(nc, n, s->ca, caT);
     transpose(s->R, ns, s->Tx, TxT);
+    for (int r = 0; r < s->R; r++)
+        for (int l = 0; l < m; l++)
+            if (s->Tu[(size_t)r * m + l] != 0.0 || s->Tud[(size_t)r * m + l] != 0.0) reads[r] = 1;
 
     if (run) moduli_of(s, sk, &mo);
     int next_try = 1, backoff = 1;                /* a block is tried again after backoff steps */
@@ -858,7 +864,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     memcpy(state, state0, (size_t)nc * sizeof(int));
     double t = times[0];
     contact_rows(s, caT, x, aq0, aqd0);
-    record(s, TxT, x, aq0, aqd0, state, us, uds, pk, y);
+    record(s, TxT, reads, x, aq0, aqd0, state, us, uds, pk, y);
     int i = 1;
     while (i <= steps) {
         Mode *md = mode_of(&w, state);
@@ -888,7 +894,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 i += F;
                 t = times[i - 1];
                 contact_rows(s, caT, x, aq0, aqd0);
-                record(s, TxT, x, aq0, aqd0, state, us + (size_t)(i - 1) * m, uds + (size_t)(i - 1) * m, pk, y);
+                record(s, TxT, reads, x, aq0, aqd0, state, us + (size_t)(i - 1) * m, uds + (size_t)(i - 1) * m, pk, y);
                 *blocks += F;                     /* the grid steps a block covers */
                 taken = 1;
                 break;
@@ -1008,7 +1014,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             swap = aq0; aq0 = aq1; aq1 = swap;
             swap = aqd0; aqd0 = aqd1; aqd1 = swap;
             t = t_end;
-            record(s, TxT, x, aq0, aqd0, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
+            record(s, TxT, reads, x, aq0, aqd0, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
             i++;
             continue;
         }
@@ -1036,7 +1042,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             i++;
         }
         contact_rows(s, caT, x, aq0, aqd0);
-        record(s, TxT, x, aq0, aqd0, state, u, ud, pk, y);
+        record(s, TxT, reads, x, aq0, aqd0, state, u, ud, pk, y);
     }
 done:
     for (int k = 0; k < MODE_SLOTS; k++) {
@@ -1049,7 +1055,7 @@ done:
     free(fz); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
-    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(TxT);
+    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(TxT); free(reads);
     return status;
 }
 
