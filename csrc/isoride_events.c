@@ -22,14 +22,15 @@
  * located by Brent's method on the exact solution within the step, and integration restarts there.
  *
  * Blocks of steps (stride, stride / 4, stride / 16 steps, stride a power of two; their step matrices
- * by doubling the uniform step's): where the inputs are constant over a
- * block, every contact at rest (out, or a tyre in) and the set's modal data given, the block is one
- * exact step if it cannot hold a change of state or a new peak. With x - x_inf = V z (A = V L V^-1,
- * x_inf the state the constant inputs hold), any row r x over the block varies from its start by
- * at most sum_k |r V_k| |z_k| min(|l_k| H, 2) (|e^{l t} - 1| <= min(|l| t, 2) for Re l <= 0), z
- * taken with its rounding bound. A block is taken where that keeps every contact's penetration on
- * its side (and a contact in on its segment, its force positive), every tracked output and pair
- * within 1e-10 of its peak so far and every force below its own; the peaks are then those of the
+ * by doubling the uniform step's): where the inputs carry one cubic on over a block (constant, a
+ * ramp, a profile's straight stretch), every contact is at rest (out, or a tyre in) and the set's
+ * modal data are given, the block is one exact step if it cannot hold a change of state or a new
+ * peak. With x - x_p = V z (A = V L V^-1, x_p the particular solution of the block's forcing
+ * cubic), any row r x over the block varies from its start by at most its forced cubic's travel
+ * plus sum_k |r V_k| |z_k| min(|l_k| H, 2) (|e^{l t} - 1| <= min(|l| t, 2) for Re l <= 0), z taken
+ * with its rounding bound. A block is taken where that keeps every contact's penetration on its
+ * side (and a contact in on its segment, its force positive), every tracked output and pair within
+ * 1e-10 of its peak so far and every force below its own; the peaks are then those of the
  * step-by-step integration to that 1e-10 (and rounding), and so are the states.
  *
  * Per set it returns the least and largest values of R tracked outputs (rows on x, u, u'), the
@@ -71,7 +72,7 @@ typedef struct {              /* the modal data of the set's rest state, for blo
     const double *Vr, *Vi;       /* ns x ns: V^-1 */
     const double *TVa;           /* R x ns: |Tx V| */
     const double *Pr, *Pi, *Dr, *Di;   /* nc x ns: a V on q and on qd */
-    const double *Xinf;          /* ns x n: -A^-1 Bm, the state the generalised force f holds */
+    const double *Xinf;          /* 4 x ns x n: X_k = -A^-(k+1) Bm, the forced motion's maps */
 } Skip;
 
 typedef struct {
@@ -348,6 +349,7 @@ typedef struct {
 } Series;
 
 static void shift(int m, const double *C, double tau, double *out);
+static void poly(int m, const double *C, double tau, double *out);
 
 /* one piece: the series of E z0 from x0 under the forcing F (4 x n) over hp; its J, or -1 */
 static int piece_build(const Set *s, const Mode *md, const double *x0, const double *F, double hp, double *mf,
@@ -641,23 +643,6 @@ static void record(const Set *s, const double *TxT, const int *reads, const doub
 
 /* --- blocks of steps at rest under constant inputs ------------------------------------------------ */
 
-/* whether the step's input cubics C (4 x m; U then UD) are constant over h to 1e-12 of their value */
-static int constant_cubic(int m, const double *C, double h)
-{
-    for (int l = 0; l < m; l++) {
-        double change = fabs(C[m + l]) * h + fabs(C[2 * m + l]) * h * h / 2 + fabs(C[3 * m + l]) * h * h * h / 6;
-        if (!(change <= 1e-12 * fabs(C[l]))) return 0;
-    }
-    return 1;
-}
-
-static int same_constant(int m, const double *A, const double *B)
-{
-    for (int l = 0; l < m; l++)
-        if (!(fabs(A[l] - B[l]) <= 1e-12 * fmax(fabs(A[l]), fabs(B[l])))) return 0;
-    return 1;
-}
-
 /* every contact at rest: out of contact, or a baseline contact (a tyre) in */
 static int at_rest(const Set *s, const int *state)
 {
@@ -666,12 +651,27 @@ static int at_rest(const Set *s, const int *state)
     return 1;
 }
 
-/* The modal coordinates' bounds of x over a block from x under the constant force f: v_k (ns) with
- * |z_k| <= v_k (z = V^-1 (x - x_inf), plus its rounding: cond(V) ns eps sum_j |V^-1_kj| |d_j|) */
-static void modal_bounds(const Set *s, const Skip *sk, const double *x, const double *f, double *d, double *v)
+/* The forced motion under the cubic forcing F (4 x n, coefficients of t^j / j!): the particular
+ * solution x_p(t) = sum_j xp_j t^j / j! of x' = A x + Bm f, xp_j = sum_k X_k F_{j+k} with
+ * X_k = -A^-(k+1) Bm (4 x ns x n given) */
+static void particular(const Set *s, const Skip *sk, const double *F, double *xp)
 {
     const int n = s->n, ns = s->ns;
-    for (int a = 0; a < ns; a++) d[a] = x[a] - dot(n, sk->Xinf + (size_t)a * n, f);
+    for (int j = 0; j < 4; j++)
+        for (int a = 0; a < ns; a++) {
+            double r = 0.0;
+            for (int k = 0; j + k < 4; k++) r += dot(n, sk->Xinf + ((size_t)k * ns + a) * n, F + (size_t)(j + k) * n);
+            xp[(size_t)j * ns + a] = r;
+        }
+}
+
+/* The modal coordinates' bounds of the free motion d = x - xp0 (x less the particular solution at
+ * the block's start): v_k (ns) with |z_k| <= v_k (z = V^-1 d, plus its rounding: cond(V) ns eps
+ * sum_j |V^-1_kj| |d_j|) */
+static void modal_bounds(const Set *s, const Skip *sk, const double *x, const double *xp0, double *d, double *v)
+{
+    const int ns = s->ns;
+    for (int a = 0; a < ns; a++) d[a] = x[a] - xp0[a];
     const double err = sk->cond * ns * 2.220446049250313e-16;
     for (int k = 0; k < ns; k++) {
         const double *vr = sk->Vr + (size_t)k * ns, *vi = sk->Vi + (size_t)k * ns;
@@ -685,29 +685,42 @@ static void modal_bounds(const Set *s, const Skip *sk, const double *x, const do
     }
 }
 
-/* The blocks' steps under constant inputs, from the uniform step's [Phi, G_0 Bk, G_0 Bc] and G_0 f0 by
- * doubling: [Phi, Gamma] over 2F steps is [Phi^2, Gamma + Phi Gamma] over F; Wl[l] holds stride >> 2 l
- * steps (stride a power of two), as [Phi, G_0 Bk, G_0 Bc, G_0 f0] (ns x (ns + 2 m + 1)), transposed. */
-static void block_matrices(const Set *s, const Mode *md, int stride, double **Wl, double *cur, double *next)
+/* sum_{j >= 1} |c_j| H^j / j! of a cubic's coefficients c (of t^j / j!): how far it moves over [0, H] */
+static double cubic_travel(const double *c, double H)
 {
-    const int ns = s->ns, m = s->m, nb = ns + 2 * m + 1, nw = ns + 8 * m;
+    return fabs(c[1]) * H + fabs(c[2]) * H * H / 2 + fabs(c[3]) * H * H * H / 6;
+}
+
+/* The blocks' steps under cubic inputs, from the uniform step's W = [Phi, G_j Bk, G_j Bc] and G_0 f0 by
+ * doubling: over 2H, Phi^2, and for input coefficient l (of t^l / l!, U or UD) Phi W_l + sum_{j <= l}
+ * W_j H^(l - j) / (l - j)! (the second half sees the cubic shifted by H), G_0 f0 -> Phi g + g.
+ * Wl[l] holds stride >> 2 l steps (stride a power of two) as [Phi, W_U, W_UD, g] (ns x (ns + 8 m + 1)),
+ * transposed. */
+static void block_matrices(const Set *s, const Mode *md, int stride, double h, double **Wl, double *cur,
+                           double *next)
+{
+    const int ns = s->ns, m = s->m, nb = ns + 8 * m + 1, nw = ns + 8 * m;
     for (int a = 0; a < ns; a++) {
-        const double *row = md->W + (size_t)a * nw;
-        double *out = cur + (size_t)a * nb;
-        memcpy(out, row, (size_t)ns * sizeof(double));
-        memcpy(out + ns, row + ns, (size_t)m * sizeof(double));              /* G_0 Bk */
-        memcpy(out + ns + m, row + ns + 4 * m, (size_t)m * sizeof(double));  /* G_0 Bc */
-        out[ns + 2 * m] = md->g0[a];
+        memcpy(cur + (size_t)a * nb, md->W + (size_t)a * nw, (size_t)nw * sizeof(double));
+        cur[(size_t)a * nb + nw] = md->g0[a];
     }
-    for (int F = 1; F < stride; F *= 2) {
+    double H = h;
+    for (int F = 1; F < stride; F *= 2, H *= 2) {
         for (int a = 0; a < ns; a++) {
             const double *ra = cur + (size_t)a * nb;
             double *out = next + (size_t)a * nb;
-            for (int j = 0; j < nb; j++) {
+            for (int j = 0; j < nb; j++) {             /* Phi times the first half's */
                 double r = j < ns ? 0.0 : ra[j];
                 for (int l = 0; l < ns; l++) r += ra[l] * cur[(size_t)l * nb + j];
                 out[j] = r;
             }
+            for (int half = 0; half < 2; half++)       /* the second half's own, under the shifted cubic */
+                for (int l = 1; l < 4; l++)
+                    for (int j = 0; j < l; j++) {
+                        const double f = l - j == 1 ? H : l - j == 2 ? H * H / 2 : H * H * H / 6;
+                        for (int q = 0; q < m; q++)
+                            out[ns + half * 4 * m + l * m + q] += ra[ns + half * 4 * m + j * m + q] * f;
+                    }
         }
         memcpy(cur, next, (size_t)ns * nb * sizeof(double));
         for (int l = 0; l < LEVELS; l++)
@@ -741,42 +754,76 @@ static void moduli_of(const Set *s, const Skip *sk, Moduli *mo)
     }
 }
 
-/* Whether a block of length H from state x under the constant inputs u, ud (the force f) can hold
- * no change of state and no new peak (see the header); y (R) the tracked outputs at x. */
-static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int *state, const double *x,
-                       const double *u, const double *ud, const double *y, const double *v, double H,
-                       const Peaks *pk, double *g)
+/* whether the cubics C (4 x m) of a block's first step, carried over its F steps of h, meet the
+ * inputs at every sample of the block (the grid's values at F + 1 samples from the block's start,
+ * (F + 1) x m) to 1e-12 of their size: a fitted cubic's rounding in its higher terms, harmless
+ * over one step, grows as the block's length cubed */
+static int carries_over(int m, const double *C, const double *samples, int F, double h, double *tmp)
 {
-    const int ns = s->ns;
+    double size = 0.0;
+    for (int k = 0; k <= F; k++)
+        for (int q = 0; q < m; q++) size = fmax(size, fabs(samples[(size_t)k * m + q]));
+    for (int k = 1; k <= F; k++) {
+        poly(m, C, k * h, tmp);
+        for (int q = 0; q < m; q++)
+            if (!(fabs(tmp[q] - samples[(size_t)k * m + q]) <= 1e-12 * size)) return 0;
+    }
+    return 1;
+}
+
+/* Whether a block of length H from state x under the inputs' cubics U, UD (4 x m each) can hold no
+ * change of state and no new peak (see the header); y (R) the tracked outputs at x, v the free
+ * motion's modal bounds, xp (4 x ns) the particular solution's coefficients. Each row moves by at
+ * most its free motion's bound plus its forced cubic's travel. */
+static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int *state, const double *x,
+                       const double *U, const double *UD, const double *xp, const double *y, const double *v,
+                       double H, const Peaks *pk, double *g)
+{
+    const int n = s->n, ns = s->ns, m = s->m;
     for (int k = 0; k < ns; k++) {
         double grow = sk->lam_abs[k] * H;
         g[k] = v[k] * (grow < 2.0 ? grow : 2.0) * (1 + 1e-6);
     }
+    double c[4];
     for (int r = 0; r < s->R; r++) {
-        double amp = dot(ns, sk->TVa + (size_t)r * ns, g);
+        for (int j = 0; j < 4; j++)
+            c[j] = dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns) + dot(m, s->Tu + (size_t)r * m, U + j * m)
+                   + dot(m, s->Tud + (size_t)r * m, UD + j * m);
+        double amp = dot(ns, sk->TVa + (size_t)r * ns, g) + cubic_travel(c, H) * (1 + 1e-6);
         double tol = 1e-10 * fmax(fabs(pk->ymax[r]), fabs(pk->ymin[r]));
         if (!(y[r] + amp <= pk->ymax[r] + tol && y[r] - amp >= pk->ymin[r] - tol)) return 0;
+        g[ns + r] = cubic_travel(c, H) * (1 + 1e-6);      /* kept for the pairs */
     }
     for (int p = 0; p < s->P; p++) {
-        double amp = dot(ns, mo->pair + (size_t)p * ns, g);
+        const double ta = g[ns + s->pairs[2 * p]], tb = g[ns + s->pairs[2 * p + 1]];
+        double amp = dot(ns, mo->pair + (size_t)p * ns, g) + sqrt(ta * ta + tb * tb);
         const double ya = y[s->pairs[2 * p]], yb = y[s->pairs[2 * p + 1]];
         if (!(sqrt(ya * ya + yb * yb) + amp <= pk->pmax[p] * (1 + 1e-10))) return 0;
     }
-    for (int c = 0; c < s->nc; c++) {
-        double pen, pend, amp = dot(ns, mo->pen + (size_t)c * ns, g);
-        gap(s, c, x, u, ud, &pen, &pend);
-        if (state[c] < 0) {
+    for (int ci = 0; ci < s->nc; ci++) {
+        const double *a = s->ca + (size_t)ci * n, *b = s->cb + (size_t)ci * m;
+        double cq[4], cd[4];                              /* the penetration's and its rate's forced cubics */
+        for (int j = 0; j < 4; j++) {
+            cq[j] = dot(n, a, xp + (size_t)j * ns) + dot(m, b, U + j * m);
+            cd[j] = dot(n, a, xp + (size_t)j * ns + n) + dot(m, b, UD + j * m);
+        }
+        const double tq = cubic_travel(cq, H) * (1 + 1e-6), td = cubic_travel(cd, H) * (1 + 1e-6);
+        double pen, pend, amp = dot(ns, mo->pen + (size_t)ci * ns, g) + tq;
+        gap(s, ci, x, U, UD, &pen, &pend);
+        if (state[ci] < 0) {
             if (!(pen + amp < 0.0)) return 0;              /* stays out: no contact, no graze */
             continue;
         }
-        const double *pp = s->pens + (size_t)c * (s->smax + 1);
-        int j = state[c];
-        double famp = dot(ns, mo->force + ((size_t)c * s->smax + j) * ns, g);      /* sign (slope a_q + damping a_qd) */
-        double force = spring(s, c, pen) + s->damping[c] * pend;
+        const double *pp = s->pens + (size_t)ci * (s->smax + 1), *ff = s->forces + (size_t)ci * (s->smax + 1);
+        int j = state[ci];
+        double slope = (ff[j + 1] - ff[j]) / (pp[j + 1] - pp[j]);
+        double famp = dot(ns, mo->force + ((size_t)ci * s->smax + j) * ns, g)    /* sign (slope a_q + damping a_qd) */
+                      + fabs(slope) * tq + fabs(s->damping[ci]) * td;
+        double force = spring(s, ci, pen) + s->damping[ci] * pend;
         if (!(pen - amp > 0.0 && force - famp > 0.0)) return 0;                     /* stays in */
         if (j > 0 && !(pen - amp > pp[j])) return 0;                                /* on its segment */
-        if (j < s->segments[c] - 1 && !(pen + amp < pp[j + 1])) return 0;
-        if (!(force + famp <= pk->fmax[c] * (1 + 1e-10))) return 0;                 /* no new largest force */
+        if (j < s->segments[ci] - 1 && !(pen + amp < pp[j + 1])) return 0;
+        if (!(force + famp <= pk->fmax[ci] * (1 + 1e-10))) return 0;                /* no new largest force */
     }
     return 1;
 }
@@ -831,18 +878,19 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                  alloc(4 * (size_t)n, &failed), alloc(4 * (size_t)n, &failed)};
     const int *run = sk && stride >= 2 ? runs : NULL;   /* run[i]: constant, uniform steps from step i on */
     Moduli mo = {NULL, NULL, NULL};
-    double *fz = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
+    double *fz = NULL, *xp = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
     if (run) {
-        for (int l = 0; l < LEVELS; l++) w.Wl[l] = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
-        bcur = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
-        bnext = alloc((size_t)ns * (ns + 2 * m + 1), &failed);
+        for (int l = 0; l < LEVELS; l++) w.Wl[l] = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
+        bcur = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
+        bnext = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
         mo.pair = alloc((size_t)(s->P ? s->P : 1) * ns, &failed);
         mo.pen = alloc((size_t)(nc ? nc : 1) * ns, &failed);
         mo.force = alloc((size_t)(nc ? nc : 1) * s->smax * ns, &failed);
-        fz = alloc((size_t)n, &failed);
+        fz = alloc(4 * (size_t)n, &failed);
+        xp = alloc(4 * (size_t)ns, &failed);
         dz = alloc((size_t)ns, &failed);
         vz = alloc((size_t)ns, &failed);
-        gz = alloc((size_t)ns, &failed);
+        gz = alloc((size_t)ns + (size_t)s->R, &failed);
     }
     if (failed) {
         status = NO_MEMORY;
@@ -870,25 +918,28 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         Mode *md = mode_of(&w, state);
         if (run && i >= next_try && run[i] >= 2 && t == times[i - 1] && at_rest(s, state)) {
             const double *Ug = U + (size_t)(i - 1) * 4 * m, *UDg = UD + (size_t)(i - 1) * 4 * m;
-            for (int a = 0; a < n; a++)
-                fz[a] = dot(m, md->Bk + (size_t)a * m, Ug) + dot(m, md->Bc + (size_t)a * m, UDg) + md->f0[a];
-            modal_bounds(s, sk, x, fz, dz, vz);
+            forcing(s, md, Ug, UDg, fz);                  /* the block's forcing cubic, its forced motion */
+            particular(s, sk, fz, xp);
+            modal_bounds(s, sk, x, xp, dz, vz);
             for (int r = 0; r < s->R; r++)
                 y[r] = dot(ns, s->Tx + (size_t)r * ns, x) + dot(m, s->Tu + (size_t)r * m, Ug)
                        + dot(m, s->Tud + (size_t)r * m, UDg);
             int taken = 0;
             for (int l = 0, F = stride; l < LEVELS && F >= 2; l++, F >>= 2) {
-                if (run[i] < F || !block_clear(s, sk, &mo, state, x, Ug, UDg, y, vz, F * nominal, pk, gz)) continue;
+                if (run[i] < F || !carries_over(m, Ug, us + (size_t)(i - 1) * m, F, nominal, u)
+                    || !carries_over(m, UDg, uds + (size_t)(i - 1) * m, F, nominal, u)
+                    || !block_clear(s, sk, &mo, state, x, Ug, UDg, xp, y, vz, F * nominal, pk, gz))
+                    continue;
                 if (!w.ready) {
                     if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
-                    block_matrices(s, md, stride, w.Wl, bcur, bnext);
+                    block_matrices(s, md, stride, nominal, w.Wl, bcur, bnext);
                     w.ready = 1;
                 }
-                const int nb = ns + 2 * m + 1;            /* [x, u, u', 1] */
+                const int nb = ns + 8 * m + 1;            /* [x, U, UD, 1]: the first step's cubics */
                 memcpy(xv, x, (size_t)ns * sizeof(double));
-                memcpy(xv + ns, Ug, (size_t)m * sizeof(double));
-                memcpy(xv + ns + m, UDg, (size_t)m * sizeof(double));
-                xv[ns + 2 * m] = 1.0;
+                memcpy(xv + ns, Ug, 4 * (size_t)m * sizeof(double));
+                memcpy(xv + ns + 4 * m, UDg, 4 * (size_t)m * sizeof(double));
+                xv[ns + 8 * m] = 1.0;
                 matvec_t(ns, nb, w.Wl[l], xv, NULL, x1);
                 memcpy(x, x1, (size_t)ns * sizeof(double));
                 i += F;
@@ -1052,25 +1103,41 @@ done:
     }
     for (int l = 0; l < LEVELS; l++) free(w.Wl[l]);
     free(se.v); free(se.mf); free(se.Fp);
-    free(fz); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
+    free(fz); free(xp); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(TxT); free(reads);
     return status;
 }
 
-/* run[j] (j = 1 .. steps) of one grid: how many steps from step j on are uniform with inputs constant
- * (to 1e-12 of their values) and equal; 0 where step j is not */
-static void constant_runs(int m, int steps, double nominal, const double *times, const double *U, const double *UD,
-                          int *run)
+/* whether the cubics B (4 x m) continue A (4 x m) a step h later, to 1e-12 of how far each moves over
+ * the step (tmp: 4 m scratch) */
+static int continues(int m, const double *A, const double *B, double h, double *tmp)
 {
+    shift(m, A, h, tmp);
+    for (int q = 0; q < m; q++) {
+        const double size = fabs(A[q]) + fabs(A[m + q]) * h + fabs(A[2 * m + q]) * h * h / 2
+                            + fabs(A[3 * m + q]) * h * h * h / 6;
+        const double scale[4] = {1.0, h, h * h / 2, h * h * h / 6};
+        for (int j = 0; j < 4; j++)
+            if (!(fabs(B[j * m + q] - tmp[j * m + q]) * scale[j] <= 1e-12 * size)) return 0;
+    }
+    return 1;
+}
+
+/* run[j] (j = 1 .. steps) of one grid: how many uniform steps from step j on carry step j's input
+ * cubics on (the same polynomial: constant, a ramp, a profile's straight stretch); 0 where step j is
+ * not uniform */
+static void continuing_runs(int m, int steps, double nominal, const double *times, const double *U, const double *UD,
+                            int *run)
+{
+    double tmp[4 * 64];                          /* m <= 64 inputs (the caller checks) */
     run[0] = run[steps + 1] = 0;
     for (int j = steps; j >= 1; j--) {
         const double *Uj = U + (size_t)(j - 1) * 4 * m, *UDj = UD + (size_t)(j - 1) * 4 * m;
-        int ok = fabs(times[j] - times[j - 1] - nominal) <= 1e-9 * nominal && constant_cubic(m, Uj, nominal)
-                 && constant_cubic(m, UDj, nominal);
-        run[j] = !ok ? 0 : (j < steps && run[j + 1] && same_constant(m, Uj, Uj + 4 * m)
-                            && same_constant(m, UDj, UDj + 4 * m)) ? run[j + 1] + 1 : 1;
+        int ok = fabs(times[j] - times[j - 1] - nominal) <= 1e-9 * nominal;
+        run[j] = !ok ? 0 : (j < steps && run[j + 1] && continues(m, Uj, Uj + 4 * m, nominal, tmp)
+                            && continues(m, UDj, UDj + 4 * m, nominal, tmp)) ? run[j + 1] + 1 : 1;
     }
 }
 
@@ -1096,7 +1163,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         if (pairs[2 * p] < 0 || pairs[2 * p] >= R || pairs[2 * p + 1] < 0 || pairs[2 * p + 1] >= R) return 1;
     (void)threads;
     int *runs = NULL;                           /* per grid, for the blocks */
-    if (stride >= 2) {
+    if (stride >= 2 && m <= 64) {                /* blocks (at most 64 inputs, as any model has) */
         runs = calloc((size_t)G * (N + 2), sizeof(int));
         if (!runs) {
             for (int b = 0; b < B; b++) status[b] = NO_MEMORY;
@@ -1107,8 +1174,8 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
 #endif
         for (int g = 0; g < G; g++)
             if (steps[g] >= 1 && steps[g] <= N)
-                constant_runs(m, steps[g], nominal[g], times + (size_t)g * (N + 1), U + (size_t)g * N * 4 * m,
-                              UD + (size_t)g * N * 4 * m, runs + (size_t)g * (N + 2));
+                continuing_runs(m, steps[g], nominal[g], times + (size_t)g * (N + 1), U + (size_t)g * N * 4 * m,
+                                UD + (size_t)g * N * 4 * m, runs + (size_t)g * (N + 2));
     }
 #ifdef _OPENMP
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
@@ -1145,7 +1212,8 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         Skip sk = {0};                            /* the modal data are read only where given */
         if (modal[b])
             sk = (Skip){cond[b], lam_abs + sb * ns, Vr + sb * ns * ns, Vi + sb * ns * ns, TVa + sb * R * ns,
-                        Pr + sb * nc * ns, Pi + sb * nc * ns, Dr + sb * nc * ns, Di + sb * nc * ns, Xinf + sb * ns * n};
+                        Pr + sb * nc * ns, Pi + sb * nc * ns, Dr + sb * nc * ns, Di + sb * nc * ns,
+                        Xinf + sb * 4 * ns * n};
         status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
                             us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
                             max_events, modal[b] ? &sk : NULL, stride, runs ? runs + sg * (N + 2) : NULL, &pk,

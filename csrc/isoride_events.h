@@ -16,8 +16,8 @@
  *   blocks of up to stride steps (a power of two; 1: none) where modal[b] (ints) is 1, from set b's rest
  *   state (every contact out, a tyre in): cond (B) the condition number of its eigenvectors V,
  *   lam_abs (B, ns) |eigenvalue|, Vr, Vi (B, ns, ns) V^-1, TVa (B, R, ns) |Tx V|, Pr, Pi, Dr, Di
- *   (B, nc, ns) each contact's a V on q and on qd, Xinf (B, ns, n) -A^-1 Bm (all read only where
- *   modal[b] is 1);
+ *   (B, nc, ns) each contact's a V on q and on qd, Xinf (B, 4, ns, n) X_k = -A^-(k+1) Bm (all read
+ *   only where modal[b] is 1);
  *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events (B) ints, the last change's contact
  *   (B) ints and time (B), status (B) ints, the grid steps covered by blocks (B) ints.
  */

@@ -333,6 +333,49 @@ def test_blocks_of_steps_change_no_peak_of_the_snubbed_model(c_integrator, snubb
     np.testing.assert_allclose(blocks.force_max, steps.force_max, rtol=0, atol=1e-9 * max(steps.force_max.max(), 1.0))
 
 
+def test_blocks_under_a_ramp_keep_every_peak(c_integrator):
+    """A damped oscillator released from 2 mm with a force ramping from 0 to 5 N over the whole run
+    (the input never constant): blocks are taken under the ramp once the free motion has decayed
+    below its first peak (the bound adds the forced motion's travel), and the peaks are those of
+    stepping sample by sample and of the Python integrator at the same samples (1e-9)."""
+    m, k, c = 1.0, 1e4, 4.0
+    plant = Plant([[m]], [[c]], [[k]], np.array([[1.0]]), np.zeros((1, 1)), ())
+    T = 2.0
+    ramp = lambda t: (5.0 * np.asarray(t, float)[:, None] / T, np.full((np.size(t), 1), 5.0 / T))   # noqa: E731
+    t = np.linspace(0.0, T, 4001)
+    tracked = (np.array([[1.0, 0.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+    args = ([plant], [ramp], [t], [[0.002, 0.0]], [()], [tracked], np.zeros((0, 2), int))
+    blocks, steps = batch_peaks(*args, stride=64), batch_peaks(*args, stride=1)
+    assert blocks.blocks[0] > 1000 and steps.blocks[0] == 0
+    y = integrate(plant, ramp, t, x0=[0.002, 0.0], energy=False).x[:, 0]
+    for peaks in (blocks, steps):
+        assert peaks.ymax[0, 0] == pytest.approx(y.max(), abs=1e-9 * 0.002)
+        assert peaks.ymin[0, 0] == pytest.approx(y.min(), abs=1e-9 * 0.002)
+
+
+def test_a_ramp_into_a_stop_meets_it_where_stepping_does(c_integrator):
+    """A force ramping from 0 to 30 N over 2 s pushes a damped oscillator (static 3 mm) into a stop
+    1 mm out: the blocks under the ramp (the forced motion's travel in their bound) must end before
+    the contact, found as stepping sample by sample and the Python integrator find it: the same
+    changes, the rate's extremes (tracked: they come early, so blocks may follow) and the stop's
+    force to 1e-9."""
+    m, k, c = 1.0, 1e4, 4.0
+    stop = Contact("stop", [1.0], [0.0], 1.0, 0.001, (0.0, 1.0), (0.0, 1e6), 10.0)
+    plant = Plant([[m]], [[c]], [[k]], np.array([[1.0]]), np.zeros((1, 1)), (stop,))
+    ramp = lambda t: (15.0 * np.asarray(t, float)[:, None], np.full((np.size(t), 1), 15.0))   # noqa: E731
+    t = np.linspace(0.0, 2.0, 4001)
+    tracked = (np.array([[0.0, 1.0]]), np.zeros((1, 1)), np.zeros((1, 1)))     # the rate: its peak comes early
+    args = ([plant], [ramp], [t], [[0.0, 0.0]], [None], [tracked], np.zeros((0, 2), int))
+    blocks, steps = batch_peaks(*args, stride=64), batch_peaks(*args, stride=1)
+    traj = integrate(plant, ramp, t, energy=False)
+    assert blocks.blocks[0] > 500 and len(traj.events) >= 1
+    assert blocks.events[0] == steps.events[0] == len(traj.events)
+    v = traj.x[:, 1]
+    assert blocks.ymax[0, 0] == pytest.approx(v.max(), abs=1e-9 * v.max())
+    assert blocks.ymin[0, 0] == pytest.approx(v.min(), abs=1e-9 * v.max())
+    assert blocks.force_max[0, 0] == pytest.approx(steps.force_max[0, 0], rel=1e-9)
+
+
 def test_blocks_without_inputs_and_with_blocks_off(c_integrator):
     """A plant with no inputs (m = 0) takes blocks (its block vector is [x, 1]), and step by step
     (stride 1, the modal data not passed) gives the same peaks, on several sets: a damped oscillator
@@ -410,7 +453,7 @@ int main(int argc, char **argv)
     double *cond = take(f, B, 8), *lam = take(f, B * ns, 8), *Vr = take(f, B * ns * ns, 8);
     double *Vi = take(f, B * ns * ns, 8), *TVa = take(f, B * R * ns, 8), *Pr = take(f, B * k * ns, 8);
     double *Pi = take(f, B * k * ns, 8), *Dr = take(f, B * k * ns, 8), *Di = take(f, B * k * ns, 8);
-    double *Xinf = take(f, B * ns * n, 8);
+    double *Xinf = take(f, B * 4 * ns * n, 8);
     fclose(f);
     double *ymin = malloc(B * R * 8 + 8), *ymax = malloc(B * R * 8 + 8), *pmax = malloc(B * P * 8 + 8);
     double *fmax = malloc(B * k * 8 + 8);

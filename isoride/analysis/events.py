@@ -1800,8 +1800,9 @@ MODAL_COND = 1e8     # the most ill-conditioned eigenvectors a set's blocks are 
 def _modal_data(A, Bm, Tx, rows, n):
     """The rest states' modal data for the C integrator's blocks, for B sets at once from their
     state matrices A (B, ns, ns), force maps Bm (B, ns, n), tracked rows Tx (B, R, ns) and contact
-    rows (B, k, n): (usable (B,) bool, cond, |l|, V^-1, |Tx V|, a V on q, a V on qd, -A^-1 Bm). A
-    set is usable where every mode decays and V is well enough conditioned for the blocks' bound."""
+    rows (B, k, n): (usable (B,) bool, cond, |l|, V^-1, |Tx V|, a V on q, a V on qd, X (B, 4, ns, n)
+    the forced motion's maps X_k = -A^-(k+1) Bm). A set is usable where every mode decays and V is
+    well enough conditioned for the blocks' bound."""
     lam, V = np.linalg.eig(A)
     usable = np.all(np.isfinite(lam), axis=-1) & np.all(lam.real < 0, axis=-1)
     V = np.where(usable[:, None, None], V, np.eye(A.shape[-1]))       # the others' data are not read
@@ -1809,8 +1810,11 @@ def _modal_data(A, Bm, Tx, rows, n):
     usable &= cond < MODAL_COND
     V = np.where(usable[:, None, None], V, np.eye(A.shape[-1]))
     A_safe = np.where(usable[:, None, None], A, -np.eye(A.shape[-1]))
+    X = [-np.linalg.solve(A_safe, Bm)]
+    for _ in range(3):
+        X.append(np.linalg.solve(A_safe, X[-1]))
     return (usable, np.where(usable, cond, 1.0), np.abs(lam), np.linalg.inv(V), np.abs(Tx @ V), rows @ V[:, :n],
-            rows @ V[:, n:2 * n], -np.linalg.solve(A_safe, Bm))
+            rows @ V[:, n:2 * n], np.stack(X, axis=1))
 
 
 def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, inputs_keys=None, stride=None,
@@ -1823,7 +1827,8 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     and inputs, fitted once and passed once (a key whose first item is not None, as a run's
     ``inputs_key`` names its load case, model inputs and engine, may serve later calls too);
     ``stride``: the most steps taken as one block where the inputs are
-    constant, the contacts at rest and no change or peak can fall inside (1: none; default
+    polynomial (one cubic carried on: constant, a ramp), the contacts at rest and no change or peak
+    can fall inside (1: none; default
     :data:`STRIDE`); ``memo``: a dict that keeps the blocks' modal data of these very plants for
     another call. Returns
     :class:`isoride.kernels.eventkernel.EventPeaks`."""

@@ -49,7 +49,7 @@ class EventArrays:
     Blocks (optional, see csrc/isoride_events.c): ``stride`` (at most that many steps in one, 1
     none) and per set whose ``modal`` is 1 its rest state's modal data: ``cond`` (B,), ``lam_abs``
     (B, ns), ``Vinv`` (B, ns, ns) complex, ``TVa`` (B, R, ns), ``PV``, ``DV`` (B, k, ns) complex,
-    ``Xinf`` (B, ns, n).
+    ``Xinf`` (B, 4, ns, n) the forced motion's maps -A^-(k+1) Bm.
     """
 
     A0: np.ndarray
