@@ -654,13 +654,15 @@ static int at_rest(const Set *s, const int *state)
 /* The forced motion under the cubic forcing F (4 x n, coefficients of t^j / j!): the particular
  * solution x_p(t) = sum_j xp_j t^j / j! of x' = A x + Bm f, xp_j = sum_k X_k F_{j+k} with
  * X_k = -A^-(k+1) Bm (4 x ns x n given) */
-static void particular(const Set *s, const Skip *sk, const double *F, double *xp)
+static void particular(const Set *s, const Skip *sk, const double *F, int steady, double *xp)
 {
     const int n = s->n, ns = s->ns;
-    for (int j = 0; j < 4; j++)
+    if (steady) memset(xp + ns, 0, 3 * (size_t)ns * sizeof(double));    /* a constant force: xp_0 alone */
+    for (int j = 0; j < (steady ? 1 : 4); j++)
         for (int a = 0; a < ns; a++) {
             double r = 0.0;
-            for (int k = 0; j + k < 4; k++) r += dot(n, sk->Xinf + ((size_t)k * ns + a) * n, F + (size_t)(j + k) * n);
+            for (int k = 0; j + k < (steady ? 1 : 4); k++)
+                r += dot(n, sk->Xinf + ((size_t)k * ns + a) * n, F + (size_t)(j + k) * n);
             xp[(size_t)j * ns + a] = r;
         }
 }
@@ -754,6 +756,16 @@ static void moduli_of(const Set *s, const Skip *sk, Moduli *mo)
     }
 }
 
+/* C (4 x m) with its higher terms dropped where they move it by no more than 1e-12 of its value
+ * over a step h (a constant input's fit, whose rounding there would grow over a block) */
+static void constant_if_so(int m, double *C, double h)
+{
+    for (int q = 0; q < m; q++) {
+        const double change = fabs(C[m + q]) * h + fabs(C[2 * m + q]) * h * h / 2 + fabs(C[3 * m + q]) * h * h * h / 6;
+        if (change <= 1e-12 * fabs(C[q])) C[m + q] = C[2 * m + q] = C[3 * m + q] = 0.0;
+    }
+}
+
 /* whether the cubics C (4 x m) of a block's first step, carried over its F steps of h, meet the
  * inputs at every sample of the block (the grid's values at F + 1 samples from the block's start,
  * (F + 1) x m) to 1e-12 of their size: a fitted cubic's rounding in its higher terms, harmless
@@ -762,7 +774,10 @@ static int carries_over(int m, const double *C, const double *samples, int F, do
 {
     double size = 0.0;
     for (int k = 0; k <= F; k++)
-        for (int q = 0; q < m; q++) size = fmax(size, fabs(samples[(size_t)k * m + q]));
+        for (int q = 0; q < m; q++) {
+            const double v = fabs(samples[(size_t)k * m + q]);
+            size = v > size ? v : size;
+        }
     for (int k = 1; k <= F; k++) {
         poly(m, C, k * h, tmp);
         for (int q = 0; q < m; q++)
@@ -776,8 +791,8 @@ static int carries_over(int m, const double *C, const double *samples, int F, do
  * motion's modal bounds, xp (4 x ns) the particular solution's coefficients. Each row moves by at
  * most its free motion's bound plus its forced cubic's travel. */
 static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int *state, const double *x,
-                       const double *U, const double *UD, const double *xp, const double *y, const double *v,
-                       double H, const Peaks *pk, double *g)
+                       const double *U, const double *UD, const double *xp, int steady, const double *y,
+                       const double *v, double H, const Peaks *pk, double *g)
 {
     const int n = s->n, ns = s->ns, m = s->m;
     for (int k = 0; k < ns; k++) {
@@ -786,9 +801,9 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
     }
     double c[4];
     for (int r = 0; r < s->R; r++) {
-        for (int j = 0; j < 4; j++)
-            c[j] = dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns) + dot(m, s->Tu + (size_t)r * m, U + j * m)
-                   + dot(m, s->Tud + (size_t)r * m, UD + j * m);
+        for (int j = 0; j < 4; j++)                       /* steady: no forced travel */
+            c[j] = steady ? 0.0 : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns)
+                                  + dot(m, s->Tu + (size_t)r * m, U + j * m) + dot(m, s->Tud + (size_t)r * m, UD + j * m);
         double amp = dot(ns, sk->TVa + (size_t)r * ns, g) + cubic_travel(c, H) * (1 + 1e-6);
         double tol = 1e-10 * fmax(fabs(pk->ymax[r]), fabs(pk->ymin[r]));
         if (!(y[r] + amp <= pk->ymax[r] + tol && y[r] - amp >= pk->ymin[r] - tol)) return 0;
@@ -804,8 +819,8 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
         const double *a = s->ca + (size_t)ci * n, *b = s->cb + (size_t)ci * m;
         double cq[4], cd[4];                              /* the penetration's and its rate's forced cubics */
         for (int j = 0; j < 4; j++) {
-            cq[j] = dot(n, a, xp + (size_t)j * ns) + dot(m, b, U + j * m);
-            cd[j] = dot(n, a, xp + (size_t)j * ns + n) + dot(m, b, UD + j * m);
+            cq[j] = steady ? 0.0 : dot(n, a, xp + (size_t)j * ns) + dot(m, b, U + j * m);
+            cd[j] = steady ? 0.0 : dot(n, a, xp + (size_t)j * ns + n) + dot(m, b, UD + j * m);
         }
         const double tq = cubic_travel(cq, H) * (1 + 1e-6), td = cubic_travel(cd, H) * (1 + 1e-6);
         double pen, pend, amp = dot(ns, mo->pen + (size_t)ci * ns, g) + tq;
@@ -878,7 +893,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                  alloc(4 * (size_t)n, &failed), alloc(4 * (size_t)n, &failed)};
     const int *run = sk && stride >= 2 ? runs : NULL;   /* run[i]: constant, uniform steps from step i on */
     Moduli mo = {NULL, NULL, NULL};
-    double *fz = NULL, *xp = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
+    double *fz = NULL, *xp = NULL, *Ub = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
     if (run) {
         for (int l = 0; l < LEVELS; l++) w.Wl[l] = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
         bcur = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
@@ -888,6 +903,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         mo.force = alloc((size_t)(nc ? nc : 1) * s->smax * ns, &failed);
         fz = alloc(4 * (size_t)n, &failed);
         xp = alloc(4 * (size_t)ns, &failed);
+        Ub = alloc(8 * (size_t)m, &failed);
         dz = alloc((size_t)ns, &failed);
         vz = alloc((size_t)ns, &failed);
         gz = alloc((size_t)ns + (size_t)s->R, &failed);
@@ -917,18 +933,24 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     while (i <= steps) {
         Mode *md = mode_of(&w, state);
         if (run && i >= next_try && run[i] >= 2 && t == times[i - 1] && at_rest(s, state)) {
-            const double *Ug = U + (size_t)(i - 1) * 4 * m, *UDg = UD + (size_t)(i - 1) * 4 * m;
+            double *Ug = Ub, *UDg = Ub + 4 * m;          /* the first step's cubics, a constant's as one */
+            memcpy(Ug, U + (size_t)(i - 1) * 4 * m, 4 * (size_t)m * sizeof(double));
+            memcpy(UDg, UD + (size_t)(i - 1) * 4 * m, 4 * (size_t)m * sizeof(double));
+            constant_if_so(m, Ug, nominal);
+            constant_if_so(m, UDg, nominal);
+            int steady = 1;                               /* both constant: no forced travel to bound */
+            for (int q = m; q < 4 * m; q++) steady = steady && Ug[q] == 0.0 && UDg[q] == 0.0;
             forcing(s, md, Ug, UDg, fz);                  /* the block's forcing cubic, its forced motion */
-            particular(s, sk, fz, xp);
+            particular(s, sk, fz, steady, xp);
             modal_bounds(s, sk, x, xp, dz, vz);
             for (int r = 0; r < s->R; r++)
                 y[r] = dot(ns, s->Tx + (size_t)r * ns, x) + dot(m, s->Tu + (size_t)r * m, Ug)
                        + dot(m, s->Tud + (size_t)r * m, UDg);
             int taken = 0;
             for (int l = 0, F = stride; l < LEVELS && F >= 2; l++, F >>= 2) {
-                if (run[i] < F || !carries_over(m, Ug, us + (size_t)(i - 1) * m, F, nominal, u)
-                    || !carries_over(m, UDg, uds + (size_t)(i - 1) * m, F, nominal, u)
-                    || !block_clear(s, sk, &mo, state, x, Ug, UDg, xp, y, vz, F * nominal, pk, gz))
+                if (run[i] < F || (!steady && !(carries_over(m, Ug, us + (size_t)(i - 1) * m, F, nominal, u)
+                                                 && carries_over(m, UDg, uds + (size_t)(i - 1) * m, F, nominal, u)))
+                    || !block_clear(s, sk, &mo, state, x, Ug, UDg, xp, steady, y, vz, F * nominal, pk, gz))
                     continue;
                 if (!w.ready) {
                     if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
@@ -1103,7 +1125,7 @@ done:
     }
     for (int l = 0; l < LEVELS; l++) free(w.Wl[l]);
     free(se.v); free(se.mf); free(se.Fp);
-    free(fz); free(xp); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
+    free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(TxT); free(reads);
