@@ -12,17 +12,15 @@ import pytest
 import isoride
 from conftest import ROOT
 from isoride.analysis import mounts, transfer
-from isoride.analysis.transfer import point_array, signal_matrices
+from isoride.analysis.transfer import point_array
 from isoride.core.errors import InputError
 from isoride.kernels.bindings import c_transfer_mounts_batch, c_transfer_mounts_factored_batch, call
+from test_mounts_c import COND_MAX, F, TOL, _close, _cond_max, _perturbed
+from test_mounts_c import MOUNTS as C_MOUNTS
 
 KAUL = (ROOT / "models" / "kaul2019.toml").read_text()
 TABLE = ROOT / "models" / "mounts" / "rubber-mount.csv"
-FRACTIONAL = 'mount = { model = "fractional", tau = "0.34 ms", alpha = 0.3 }'
-MAXWELL = ('mount = { model = "maxwell", branches = [["40 N/mm", "640 N*s/m"], ["60 N/mm", "190 N*s/m"], '
-           '["80 N/mm", "64 N*s/m"]] }')
-HYDRAULIC = ('mount_y = { model = "hydraulic", c_r = "100 N*s/m", A_p = "20 cm^2", C1 = "1.6e-11 m^5/N", '
-             'C2 = "1.6e-10 m^5/N", I_i = "4e6 kg/m^4", R_i = "2e8 N*s/m^5" }')
+FRACTIONAL, MAXWELL, HYDRAULIC = (C_MOUNTS[k] for k in ("fractional", "maxwell", "hydraulic"))
 MOUNTS = {                                  # name -> (front isolator's line, rear isolator's line)
     "fractional": (FRACTIONAL, FRACTIONAL),
     "maxwell": (MAXWELL, MAXWELL),
@@ -30,18 +28,15 @@ MOUNTS = {                                  # name -> (front isolator's line, re
     "table": (f'mount = {{ model = "table", file = "{TABLE}" }}',) * 2,
     "mixed": (FRACTIONAL, 'mount_y = { model = "maxwell", branches = [["50 N/mm", "300 N*s/m"]] }'),
 }
-F = np.concatenate([[0.0], np.geomspace(0.2, 300.0, 211)])     # static, the modes, the engine orders
 F_TABLE = np.geomspace(5.0, 300.0, 157)                          # the table's band
 # Sets 0..5: the front isolator's mount parameters in three groups, the rear's in two, each group
 # shared by two or more sets, not in order.
 FRONT, REAR = (0, 1, 0, 2, 1, 2), (0, 0, 1, 1, 0, 1)
-# As in tests/test_mounts_c.py: both routes factor the same Z(w), each backward stable with small
-# growth, so their solutions differ by about n cond(Z) eps times the response's peak; the factored
-# and the per-set Delta differ by a few rounding errors of K* (a relative perturbation of Z of a
-# few eps), which adds as much again. With cond(Z) below COND_MAX over the grid (checked):
-# 8 * 5e5 * 2.2e-16 = 8.9e-10 < TOL = 1e-9, the issue's criterion.
-TOL = 1e-9
-COND_MAX = 5e5
+# TOL and COND_MAX as in tests/test_mounts_c.py: both routes factor the same Z(w), each backward
+# stable with small growth, so their solutions differ by about n cond(Z) eps times the response's
+# peak; the factored and the per-set Delta differ by a few rounding errors of K* (a relative
+# perturbation of Z of a few eps), which adds as much again. With cond(Z) below COND_MAX over the
+# grid (checked): 8 * 5e5 * 2.2e-16 = 8.9e-10 < TOL = 1e-9, the issue's criterion.
 
 
 @pytest.fixture(scope="module")
@@ -81,21 +76,11 @@ def _own(model):
 def _grouped_sets(model, rng, spread=0.2):
     """Six sets: the kernel's positive parameters scaled by up to +-spread per set; each isolator's
     mounts' own parameters scaled by 1 + 0.15 g for its group g (FRONT, REAR)."""
-    P = np.tile(model.parameter_vector(), (len(FRONT), 1))
-    kernel = model.kernel_params(P)          # a view of the kernel's part of P
-    positive = kernel[0] > 0
-    kernel[:, positive] *= 1 + spread * rng.uniform(-1, 1, (len(FRONT), int(positive.sum())))
+    P = _perturbed(model, rng, len(FRONT), spread)
     for isolator, idx in _own(model).items():
         g = np.array(FRONT if isolator == 1 else REAR)
         P[:, idx] *= (1 + 0.15 * g)[:, None]
     return P
-
-
-def _close(a, b, tol=TOL):
-    """|a - b| within tol of each response's peak |b| over frequency (axis -3)."""
-    scale = np.abs(b).max(axis=-3, keepdims=True)
-    err = (np.abs(a - b) / np.where(scale > 0, scale, 1.0)).max()
-    assert err <= tol, f"largest difference {err:.3g} of the peak"
 
 
 def _terms(model, P, f):
@@ -141,16 +126,6 @@ def test_the_factors_give_each_sets_own_dynamic_stiffness(models, name, rng):
     want_A, want_Dd, _ = mounts.mount_terms(model, P, Cq, f)
     np.testing.assert_array_equal(A, want_A)                 # the same rows and columns as mount_terms'
     np.testing.assert_array_equal(Dd, want_Dd)
-
-
-def _cond_max(model, P, f):
-    mats = signal_matrices(model, P)
-    M, C, K = mats[:3]
-    A, _, Delta = mounts.mount_terms(model, P, mats[5], f)
-    w = 2 * np.pi * f[:, None, None]
-    Z = K[:, None] - w**2 * M[:, None] + 1j * w * C[:, None]
-    Z = Z + (np.swapaxes(A[:, None], -1, -2) * Delta[..., None, :]) @ A[:, None]
-    return np.linalg.cond(Z).max()
 
 
 @pytest.mark.parametrize("name", list(MOUNTS))

@@ -305,18 +305,9 @@ def c_transfer_mounts_batch(kernel, params, f_hz, points, in_index, out_index, a
     sizes = _sizes(kernel.module, npoints=pts.shape[0])
     cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
     axes, dout = _doubles(axes, "axes", 3), _doubles(dout, "dout", 3)
-    try:
-        delta = np.ascontiguousarray(delta, dtype=np.complex128)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"delta must be an array of complex numbers: {exc}") from None
-    if delta.ndim != 3:
-        raise InputError(f"delta must have 3 dimensions (sets, frequencies, axes), got shape {delta.shape}")
+    delta = _complex(delta, "delta", 3, "sets, frequencies, axes")
     shape = (params.shape[0], f_hz.size, rows.size, cols.size)
-    if out is None:
-        out = np.empty(shape, complex)
-    elif not (isinstance(out, np.ndarray) and out.dtype == np.complex128 and out.shape == shape
-              and out.flags.c_contiguous and out.flags.writeable):
-        raise InputError(f"out must be a writeable C-contiguous complex128 array of shape {shape}")
+    out = _response_out(out, shape)
     call(kernel, "transfer_mounts_batch", count=params.shape[0], params=params, nfreq=f_hz.size, f_hz=f_hz,
          npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size, out_index=rows,
          naxis=axes.shape[1], axes=axes, dout=dout, delta=delta.view(np.float64).reshape(delta.shape + (2,)),
