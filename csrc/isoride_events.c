@@ -687,10 +687,11 @@ static void modal_bounds(const Set *s, const Skip *sk, const double *x, const do
     }
 }
 
-/* sum_{j >= 1} |c_j| H^j / j! of a cubic's coefficients c (of t^j / j!): how far it moves over [0, H] */
-static double cubic_travel(const double *c, double H)
+/* sum_{j >= 1} |c_j| H^j / j! of a cubic's coefficients c_j = c[j * stride] (of t^j / j!): how far
+ * it moves over [0, H] at most */
+static double cubic_travel(const double *c, int stride, double H)
 {
-    return fabs(c[1]) * H + fabs(c[2]) * H * H / 2 + fabs(c[3]) * H * H * H / 6;
+    return fabs(c[stride]) * H + fabs(c[2 * stride]) * H * H / 2 + fabs(c[3 * stride]) * H * H * H / 6;
 }
 
 /* The blocks' steps under cubic inputs, from the uniform step's W = [Phi, G_j Bk, G_j Bc] and G_0 f0 by
@@ -761,8 +762,7 @@ static void moduli_of(const Set *s, const Skip *sk, Moduli *mo)
 static void constant_if_so(int m, double *C, double h)
 {
     for (int q = 0; q < m; q++) {
-        const double change = fabs(C[m + q]) * h + fabs(C[2 * m + q]) * h * h / 2 + fabs(C[3 * m + q]) * h * h * h / 6;
-        if (change <= 1e-12 * fabs(C[q])) C[m + q] = C[2 * m + q] = C[3 * m + q] = 0.0;
+        if (cubic_travel(C + q, m, h) <= 1e-12 * fabs(C[q])) C[m + q] = C[2 * m + q] = C[3 * m + q] = 0.0;
     }
 }
 
@@ -804,10 +804,10 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
         for (int j = 0; j < 4; j++)                       /* steady: no forced travel */
             c[j] = steady ? 0.0 : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns)
                                   + dot(m, s->Tu + (size_t)r * m, U + j * m) + dot(m, s->Tud + (size_t)r * m, UD + j * m);
-        double amp = dot(ns, sk->TVa + (size_t)r * ns, g) + cubic_travel(c, H) * (1 + 1e-6);
+        g[ns + r] = cubic_travel(c, 1, H) * (1 + 1e-6);   /* the forced travel, kept for the pairs */
+        double amp = dot(ns, sk->TVa + (size_t)r * ns, g) + g[ns + r];
         double tol = 1e-10 * fmax(fabs(pk->ymax[r]), fabs(pk->ymin[r]));
         if (!(y[r] + amp <= pk->ymax[r] + tol && y[r] - amp >= pk->ymin[r] - tol)) return 0;
-        g[ns + r] = cubic_travel(c, H) * (1 + 1e-6);      /* kept for the pairs */
     }
     for (int p = 0; p < s->P; p++) {
         const double ta = g[ns + s->pairs[2 * p]], tb = g[ns + s->pairs[2 * p + 1]];
@@ -822,7 +822,7 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
             cq[j] = steady ? 0.0 : dot(n, a, xp + (size_t)j * ns) + dot(m, b, U + j * m);
             cd[j] = steady ? 0.0 : dot(n, a, xp + (size_t)j * ns + n) + dot(m, b, UD + j * m);
         }
-        const double tq = cubic_travel(cq, H) * (1 + 1e-6), td = cubic_travel(cd, H) * (1 + 1e-6);
+        const double tq = cubic_travel(cq, 1, H) * (1 + 1e-6), td = cubic_travel(cd, 1, H) * (1 + 1e-6);
         double pen, pend, amp = dot(ns, mo->pen + (size_t)ci * ns, g) + tq;
         gap(s, ci, x, U, UD, &pen, &pend);
         if (state[ci] < 0) {
@@ -1138,8 +1138,7 @@ static int continues(int m, const double *A, const double *B, double h, double *
 {
     shift(m, A, h, tmp);
     for (int q = 0; q < m; q++) {
-        const double size = fabs(A[q]) + fabs(A[m + q]) * h + fabs(A[2 * m + q]) * h * h / 2
-                            + fabs(A[3 * m + q]) * h * h * h / 6;
+        const double size = fabs(A[q]) + cubic_travel(A + q, m, h);
         const double scale[4] = {1.0, h, h * h / 2, h * h * h / 6};
         for (int j = 0; j < 4; j++)
             if (!(fabs(B[j * m + q] - tmp[j * m + q]) * scale[j] <= 1e-12 * size)) return 0;
