@@ -23,15 +23,18 @@
  *
  * Blocks of steps (stride, stride / 4, stride / 16 steps, stride a power of two; their step matrices
  * by doubling the uniform step's): where the inputs carry one cubic on over a block (constant, a
- * ramp, a profile's straight stretch), every contact is at rest (out, or a tyre in) and the set's
- * modal data are given, the block is one exact step if it cannot hold a change of state or a new
- * peak. With x - x_p = V z (A = V L V^-1, x_p the particular solution of the block's forcing
- * cubic), any row r x over the block varies from its start by at most its forced cubic's travel
- * plus sum_k |r V_k| |z_k| min(|l_k| H, 2) (|e^{l t} - 1| <= min(|l| t, 2) for Re l <= 0), z taken
+ * ramp, a profile's straight stretch) and the set's modal data of its contact state are given (the
+ * rest state's, every contact out and a tyre in, and any other the caller adds: a state held at the
+ * case's end), the block is one exact step if it cannot hold a change of state or a new peak.
+ * With x - x_p = V z (A = V L V^-1, x_p the particular solution of the block's forcing cubic), any
+ * row r x over the block varies from its start by at most its forced cubic's travel plus sum_k |r V_k| |z_k| min(|l_k| H, 2) (|e^{l t} - 1| <= min(|l| t, 2) for Re l <= 0), z taken
  * with its rounding bound. A block is taken where that keeps every contact's penetration on its
  * side (and a contact in on its segment, its force positive), every tracked output and pair within
  * 1e-10 of its peak so far and every force below its own; the peaks are then those of the
- * step-by-step integration to that 1e-10 (and rounding), and so are the states.
+ * step-by-step integration to that 1e-10 (and rounding), and so are the states. Where the bound
+ * keeps every contact in its state but a peak may come, the block's steps are a stretch: taken one
+ * by one under the block's cubic with its forcing folded into one increment per step and without
+ * their event checks, each sample recorded.
  *
  * Per set it returns the least and largest values of R tracked outputs (rows on x, u, u'), the
  * largest magnitude of P pairs of them, each contact's largest force, over every sample: the
@@ -66,7 +69,10 @@ typedef struct {
     const int *pairs;
 } Set;
 
-typedef struct {              /* the modal data of the set's rest state, for blocks (NULL: none) */
+#define MODAL_STATES 4     /* contact states per set with modal data, for blocks */
+
+typedef struct {              /* the modal data of one contact state of the set, for blocks */
+    const int *key;              /* nc: the contact state */
     double cond;                 /* the condition number of V */
     const double *lam_abs;       /* ns: |l_k| */
     const double *Vr, *Vi;       /* ns x ns: V^-1 */
@@ -84,6 +90,7 @@ typedef struct {
     double *AT;                  /* A transposed, for the series' products */
     int series_steps;            /* uniform steps taken by the series before W is formed */
     int stepped;
+    int modal;                   /* which of the set's modal data are this state's, or -1: none */
     double norm;                 /* ||A^4||^(1/4) (infinity norm): the series' rate */
 } Mode;
 
@@ -91,10 +98,12 @@ typedef struct {
 
 typedef struct {
     const Set *set;
+    const Skip *sks;             /* K states' modal data (NULL: no blocks) */
+    int K;
     Mode modes[MODE_SLOTS];
     int next_slot;
-    double *Wl[LEVELS];          /* the rest state's blocks under constant inputs: [Phi, G_0 Bk, G_0 Bc, G_0 f0] */
-    int ready;
+    double *Wl[MODAL_STATES][LEVELS];   /* each modal state's blocks: [Phi, W_U, W_UD, g], transposed */
+    int ready[MODAL_STATES];
     double *E, *X, *work;        /* exponential scratch, sized for the Van Loan system */
     double *Ma;                  /* nc x n: Minv a of each contact */
 } Work;
@@ -212,6 +221,9 @@ static Mode *mode_of(Work *w, const int *state)
     w->next_slot = (w->next_slot + 1) % MODE_SLOTS;
     md->used = 1;
     md->stepped = 0;
+    md->modal = -1;
+    for (int k = 0; k < w->K && md->modal < 0; k++)
+        if (w->sks[k].key && memcmp(w->sks[k].key, state, (size_t)nc * sizeof(int)) == 0) md->modal = k;
     memcpy(md->key, state, (size_t)nc * sizeof(int));
     memcpy(md->A, s->A0, (size_t)ns * ns * sizeof(double));
     memcpy(md->Bk, s->Bk, (size_t)n * m * sizeof(double));
@@ -641,15 +653,7 @@ static void record(const Set *s, const double *TxT, const int *reads, const doub
     }
 }
 
-/* --- blocks of steps at rest under constant inputs ------------------------------------------------ */
-
-/* every contact at rest: out of contact, or a baseline contact (a tyre) in */
-static int at_rest(const Set *s, const int *state)
-{
-    for (int c = 0; c < s->nc; c++)
-        if (s->baseline[c] ? state[c] < 0 : state[c] >= 0) return 0;
-    return 1;
-}
+/* --- blocks and stretches of steps where no contact can change state --------------------------- */
 
 /* The forced motion under the cubic forcing F (4 x n, coefficients of t^j / j!): the particular
  * solution x_p(t) = sum_j xp_j t^j / j! of x' = A x + Bm f, xp_j = sum_k X_k F_{j+k} with
@@ -787,13 +791,14 @@ static int carries_over(int m, const double *C, const double *samples, int F, do
 }
 
 /* Whether a block of length H from state x under the inputs' cubics U, UD (4 x m each) can hold no
- * change of state and no new peak (see the header); y (R) the tracked outputs at x, v the free
- * motion's modal bounds, xp (4 x ns) the particular solution's coefficients. Each row moves by at
- * most its free motion's bound plus its forced cubic's travel. */
+ * change of state (see the header), and in *quiet whether it can hold no new peak either; y (R) the
+ * tracked outputs at x, v the free motion's modal bounds, xp (4 x ns) the particular solution's
+ * coefficients. Each row moves by at most its free motion's bound plus its forced cubic's travel. */
 static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int *state, const double *x,
                        const double *U, const double *UD, const double *xp, int steady, const double *y,
-                       const double *v, double H, const Peaks *pk, double *g)
+                       const double *v, double H, const Peaks *pk, double *g, int *quiet)
 {
+    *quiet = 1;
     const int n = s->n, ns = s->ns, m = s->m;
     for (int k = 0; k < ns; k++) {
         double grow = sk->lam_abs[k] * H;
@@ -807,13 +812,13 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
         g[ns + r] = cubic_travel(c, 1, H) * (1 + 1e-6);   /* the forced travel, kept for the pairs */
         double amp = dot(ns, sk->TVa + (size_t)r * ns, g) + g[ns + r];
         double tol = 1e-10 * fmax(fabs(pk->ymax[r]), fabs(pk->ymin[r]));
-        if (!(y[r] + amp <= pk->ymax[r] + tol && y[r] - amp >= pk->ymin[r] - tol)) return 0;
+        if (!(y[r] + amp <= pk->ymax[r] + tol && y[r] - amp >= pk->ymin[r] - tol)) *quiet = 0;
     }
     for (int p = 0; p < s->P; p++) {
         const double ta = g[ns + s->pairs[2 * p]], tb = g[ns + s->pairs[2 * p + 1]];
         double amp = dot(ns, mo->pair + (size_t)p * ns, g) + sqrt(ta * ta + tb * tb);
         const double ya = y[s->pairs[2 * p]], yb = y[s->pairs[2 * p + 1]];
-        if (!(sqrt(ya * ya + yb * yb) + amp <= pk->pmax[p] * (1 + 1e-10))) return 0;
+        if (!(sqrt(ya * ya + yb * yb) + amp <= pk->pmax[p] * (1 + 1e-10))) *quiet = 0;
     }
     for (int ci = 0; ci < s->nc; ci++) {
         const double *a = s->ca + (size_t)ci * n, *b = s->cb + (size_t)ci * m;
@@ -838,9 +843,47 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
         if (!(pen - amp > 0.0 && force - famp > 0.0)) return 0;                     /* stays in */
         if (j > 0 && !(pen - amp > pp[j])) return 0;                                /* on its segment */
         if (j < s->segments[ci] - 1 && !(pen + amp < pp[j + 1])) return 0;
-        if (!(force + famp <= pk->fmax[ci] * (1 + 1e-10))) return 0;                /* no new largest force */
+        if (!(force + famp <= pk->fmax[ci] * (1 + 1e-10))) *quiet = 0;              /* no new largest force */
     }
     return 1;
+}
+
+/* A stretch: F uniform steps of h in which no contact can change state (block_clear said so) but a
+ * peak may come, taken without the steps' event checks, each sample recorded as stepping records it.
+ * Under the cubics C = [U, UD] (8 m) carried on, step j's forcing is the cubic shifted by j h, so
+ * its forced increment is sum_q j^q g_q with g_q = h^q / q! [W_U, W_UD] C^(q) (+ G_0 f0 for q = 0),
+ * C^(q) the cubics' coefficients moved down q terms: x_{j+1} = Phi x_j + sum_q j^q g_q.
+ * gq: 4 ns scratch, cq: 8 m, gs: ns; x, x1 (ns) the state in and scratch; aq, aqd the contact rows
+ * at the stretch's end on return. */
+static void stretch(const Set *s, const Mode *md, const double *TxT, const double *caT, const int *reads,
+                    const int *state, const double *C, int steady, int F, double h, const double *us,
+                    const double *uds, Peaks *pk, double *x, double *x1, double *gq, double *cq, double *gs,
+                    double *aq, double *aqd, double *y)
+{
+    const int ns = s->ns, m = s->m, terms = steady ? 1 : 4;
+    for (int q = 0; q < terms; q++) {
+        for (int half = 0; half < 2; half++)
+            for (int l = 0; l < 4; l++)
+                for (int i = 0; i < m; i++)
+                    cq[half * 4 * m + l * m + i] = l + q <= 3 ? C[half * 4 * m + (l + q) * m + i] : 0.0;
+        matvec_t(ns, 8 * m, md->WT + (size_t)ns * ns, cq, q == 0 ? md->g0 : NULL, gq + (size_t)q * ns);
+        const double f = q == 0 ? 1.0 : q == 1 ? h : q == 2 ? h * h / 2 : h * h * h / 6;
+        if (q > 0)
+            for (int a = 0; a < ns; a++) gq[(size_t)q * ns + a] *= f;
+    }
+    for (int j = 0; j < F; j++) {
+        const double *g = gq;
+        if (terms > 1) {                                          /* sum_q j^q g_q by Horner's rule */
+            const double jj = (double)j;
+            for (int a = 0; a < ns; a++)
+                gs[a] = ((gq[3 * (size_t)ns + a] * jj + gq[2 * (size_t)ns + a]) * jj + gq[(size_t)ns + a]) * jj + gq[a];
+            g = gs;
+        }
+        matvec_t(ns, ns, md->WT, x, g, x1);
+        memcpy(x, x1, (size_t)ns * sizeof(double));
+        contact_rows(s, caT, x, aq, aqd);
+        record(s, TxT, reads, x, aq, aqd, state, us + (size_t)(j + 1) * m, uds + (size_t)(j + 1) * m, pk, y);
+    }
 }
 
 static void *alloc(size_t count, int *failed)
@@ -852,14 +895,16 @@ static void *alloc(size_t count, int *failed)
 
 static int run_set(const Set *s, int steps, double nominal, const double *times, const double *U, const double *UD,
                    const double *us, const double *uds, const double *x0, const int *state0, int max_events,
-                   const Skip *sk, int stride, const int *runs, Peaks *pk, int *n_events, int *last_contact,
-                   double *last_time, int *blocks)
+                   const Skip *sks, int K, int stride, const int *runs, Peaks *pk, int *n_events,
+                   int *last_contact, double *last_time, int *blocks, int *stretched)
 {
     const int n = s->n, ns = s->ns, m = s->m, nc = s->nc, ne = ns + 4 * n;
     Work w;
     int failed = 0, status = OK;
     memset(&w, 0, sizeof w);
     w.set = s;
+    w.sks = sks;
+    w.K = sks ? K : 0;
     for (int k = 0; k < MODE_SLOTS; k++) {
         Mode *md = &w.modes[k];
         md->key = calloc((size_t)(nc ? nc : 1), sizeof(int));
@@ -891,16 +936,24 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     if (!state || !cand) failed = 1;
     Series se = {0, 0.0, 0.0, {0}, alloc((size_t)SERIES_PIECES * (SERIES_TERMS + 1) * (ns + 4), &failed),
                  alloc(4 * (size_t)n, &failed), alloc(4 * (size_t)n, &failed)};
-    const int *run = sk && stride >= 2 ? runs : NULL;   /* run[i]: constant, uniform steps from step i on */
-    Moduli mo = {NULL, NULL, NULL};
+    const int *run = w.K && stride >= 2 ? runs : NULL;  /* run[i]: uniform steps from step i on under its cubic */
+    Moduli mo[MODAL_STATES];
+    memset(mo, 0, sizeof mo);
     double *fz = NULL, *xp = NULL, *Ub = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
+    double *gq = NULL, *cq = NULL, *gs = NULL;
     if (run) {
-        for (int l = 0; l < LEVELS; l++) w.Wl[l] = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
+        for (int k = 0; k < w.K; k++) {
+            if (!sks[k].key) continue;                /* no modal data for this one */
+            for (int l = 0; l < LEVELS; l++) w.Wl[k][l] = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
+            mo[k].pair = alloc((size_t)(s->P ? s->P : 1) * ns, &failed);
+            mo[k].pen = alloc((size_t)(nc ? nc : 1) * ns, &failed);
+            mo[k].force = alloc((size_t)(nc ? nc : 1) * s->smax * ns, &failed);
+        }
         bcur = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
         bnext = alloc((size_t)ns * (ns + 8 * m + 1), &failed);
-        mo.pair = alloc((size_t)(s->P ? s->P : 1) * ns, &failed);
-        mo.pen = alloc((size_t)(nc ? nc : 1) * ns, &failed);
-        mo.force = alloc((size_t)(nc ? nc : 1) * s->smax * ns, &failed);
+        gq = alloc(4 * (size_t)ns, &failed);
+        cq = alloc(8 * (size_t)m, &failed);
+        gs = alloc((size_t)ns, &failed);
         fz = alloc(4 * (size_t)n, &failed);
         xp = alloc(4 * (size_t)ns, &failed);
         Ub = alloc(8 * (size_t)m, &failed);
@@ -920,7 +973,9 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         for (int l = 0; l < m; l++)
             if (s->Tu[(size_t)r * m + l] != 0.0 || s->Tud[(size_t)r * m + l] != 0.0) reads[r] = 1;
 
-    if (run) moduli_of(s, sk, &mo);
+    if (run)
+        for (int k = 0; k < w.K; k++)
+            if (sks[k].key) moduli_of(s, &sks[k], &mo[k]);
     int next_try = 1, backoff = 1;                /* a block is tried again after backoff steps */
     const double tol = 8 * 2.220446049250313e-16 * (fabs(times[steps]) > 1.0 ? fabs(times[steps]) : 1.0);
     double *ud = u + m, *Cud = Cu + 4 * m;
@@ -932,7 +987,9 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     int i = 1;
     while (i <= steps) {
         Mode *md = mode_of(&w, state);
-        if (run && i >= next_try && run[i] >= 2 && t == times[i - 1] && at_rest(s, state)) {
+        if (run && md->modal >= 0 && i >= next_try && run[i] >= 2 && t == times[i - 1]) {
+            const int ms = md->modal;
+            const Skip *sk = &sks[ms];
             double *Ug = Ub, *UDg = Ub + 4 * m;          /* the first step's cubics, a constant's as one */
             memcpy(Ug, U + (size_t)(i - 1) * 4 * m, 4 * (size_t)m * sizeof(double));
             memcpy(UDg, UD + (size_t)(i - 1) * 4 * m, 4 * (size_t)m * sizeof(double));
@@ -946,23 +1003,28 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             for (int r = 0; r < s->R; r++)
                 y[r] = dot(ns, s->Tx + (size_t)r * ns, x) + dot(m, s->Tu + (size_t)r * m, Ug)
                        + dot(m, s->Tud + (size_t)r * m, UDg);
-            int taken = 0;
+            int taken = 0, longest = 0;               /* longest: the longest stretch found clear */
             for (int l = 0, F = stride; l < LEVELS && F >= 2; l++, F >>= 2) {
+                int quiet;
                 if (run[i] < F || (!steady && !(carries_over(m, Ug, us + (size_t)(i - 1) * m, F, nominal, u)
                                                  && carries_over(m, UDg, uds + (size_t)(i - 1) * m, F, nominal, u)))
-                    || !block_clear(s, sk, &mo, state, x, Ug, UDg, xp, steady, y, vz, F * nominal, pk, gz))
+                    || !block_clear(s, sk, &mo[ms], state, x, Ug, UDg, xp, steady, y, vz, F * nominal, pk, gz, &quiet))
                     continue;
-                if (!w.ready) {
+                if (!quiet) {                             /* a peak may come: a stretch, if no block is quiet */
+                    if (!longest) longest = F;
+                    continue;
+                }
+                if (!w.ready[ms]) {
                     if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
-                    block_matrices(s, md, stride, nominal, w.Wl, bcur, bnext);
-                    w.ready = 1;
+                    block_matrices(s, md, stride, nominal, w.Wl[ms], bcur, bnext);
+                    w.ready[ms] = 1;
                 }
                 const int nb = ns + 8 * m + 1;            /* [x, U, UD, 1]: the first step's cubics */
                 memcpy(xv, x, (size_t)ns * sizeof(double));
                 memcpy(xv + ns, Ug, 4 * (size_t)m * sizeof(double));
                 memcpy(xv + ns + 4 * m, UDg, 4 * (size_t)m * sizeof(double));
                 xv[ns + 8 * m] = 1.0;
-                matvec_t(ns, nb, w.Wl[l], xv, NULL, x1);
+                matvec_t(ns, nb, w.Wl[ms][l], xv, NULL, x1);
                 memcpy(x, x1, (size_t)ns * sizeof(double));
                 i += F;
                 t = times[i - 1];
@@ -971,6 +1033,17 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 *blocks += F;                     /* the grid steps a block covers */
                 taken = 1;
                 break;
+            }
+            if (!taken && longest) {                      /* the steps one by one, without their event checks */
+                if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
+                memcpy(Cu, Ug, 4 * (size_t)m * sizeof(double));
+                memcpy(Cu + 4 * m, UDg, 4 * (size_t)m * sizeof(double));
+                stretch(s, md, TxT, caT, reads, state, Cu, steady, longest, nominal, us + (size_t)(i - 1) * m,
+                        uds + (size_t)(i - 1) * m, pk, x, x1, gq, cq, gs, aq0, aqd0, y);
+                i += longest;
+                t = times[i - 1];
+                *stretched += longest;
+                taken = 1;
             }
             if (taken) {
                 backoff = 1;
@@ -1123,9 +1196,13 @@ done:
         free(md->key); free(md->A); free(md->Bk); free(md->Bc); free(md->f0);
         free(md->W); free(md->WT); free(md->AT); free(md->g0);
     }
-    for (int l = 0; l < LEVELS; l++) free(w.Wl[l]);
+    for (int k = 0; k < MODAL_STATES; k++) {
+        for (int l = 0; l < LEVELS; l++) free(w.Wl[k][l]);
+        free(mo[k].pair); free(mo[k].pen); free(mo[k].force);
+    }
+    free(gq); free(cq); free(gs);
     free(se.v); free(se.mf); free(se.Fp);
-    free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext); free(mo.pair); free(mo.pen); free(mo.force);
+    free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext);
     free(w.E); free(w.X); free(w.work); free(w.Ma);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(TxT); free(reads);
@@ -1171,14 +1248,14 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          const double *times,
                          const double *U, const double *UD, const double *us, const double *uds,
                          const double *x0, const int *state0, const double *Tx, const double *Tu,
-                         const double *Tud, const int *pairs, int stride, const int *modal, const double *cond,
-                         const double *lam_abs, const double *Vr, const double *Vi, const double *TVa,
-                         const double *Pr, const double *Pi, const double *Dr, const double *Di,
-                         const double *Xinf, double *ymin, double *ymax, double *pmax, double *fmax, int *events,
-                         int *last_contact, double *last_time, int *status, int *blocks)
+                         const double *Tud, const int *pairs, int stride, int K, const int *modal,
+                         const int *mkeys, const double *cond, const double *lam_abs, const double *Vr,
+                         const double *Vi, const double *TVa, const double *Pr, const double *Pi, const double *Dr,
+                         const double *Di, const double *Xinf, double *ymin, double *ymax, double *pmax, double *fmax,
+                         int *events, int *last_contact, double *last_time, int *status, int *blocks, int *stretched)
 {
     if (B < 0 || n < 1 || ns < 2 * n || m < 0 || nc < 0 || smax < 1 || R < 0 || P < 0 || N < 1 || G < 1 || threads < 1
-        || stride < 1 || (stride & (stride - 1)) != 0)
+        || stride < 1 || (stride & (stride - 1)) != 0 || K < 0 || K > MODAL_STATES)
         return 1;
     for (int p = 0; p < P; p++)
         if (pairs[2 * p] < 0 || pairs[2 * p] >= R || pairs[2 * p + 1] < 0 || pairs[2 * p + 1] >= R) return 1;
@@ -1217,6 +1294,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         for (int c = 0; c < nc; c++) pk.fmax[c] = 0.0;
         events[b] = 0;
         blocks[b] = 0;
+        stretched[b] = 0;
         last_contact[b] = -1;
         last_time[b] = 0.0;
         const int gb = grid[b];
@@ -1230,15 +1308,21 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
             status[b] = BAD_STEPS;
             continue;
         }
-        Skip sk = {0};                            /* the modal data are read only where given */
-        if (modal[b])
-            sk = (Skip){cond[b], lam_abs + sb * ns, Vr + sb * ns * ns, Vi + sb * ns * ns, TVa + sb * R * ns,
-                        Pr + sb * nc * ns, Pi + sb * nc * ns, Dr + sb * nc * ns, Di + sb * nc * ns,
-                        Xinf + sb * 4 * ns * n};
+        Skip sks[MODAL_STATES];                   /* the modal data are read only where given */
+        int any = 0;
+        memset(sks, 0, sizeof sks);
+        for (int k = 0; k < K; k++) {
+            const size_t e = sb * K + k;
+            if (!modal[e]) continue;
+            sks[k] = (Skip){mkeys + e * nc, cond[e], lam_abs + e * ns, Vr + e * ns * ns, Vi + e * ns * ns,
+                            TVa + e * R * ns, Pr + e * nc * ns, Pi + e * nc * ns, Dr + e * nc * ns,
+                            Di + e * nc * ns, Xinf + e * 4 * ns * n};
+            any = 1;
+        }
         status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
                             us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
-                            max_events, modal[b] ? &sk : NULL, stride, runs ? runs + sg * (N + 2) : NULL, &pk,
-                            &events[b], &last_contact[b], &last_time[b], &blocks[b]);
+                            max_events, any ? sks : NULL, K, stride, runs ? runs + sg * (N + 2) : NULL, &pk,
+                            &events[b], &last_contact[b], &last_time[b], &blocks[b], &stretched[b]);
     }
     free(runs);
     return 0;

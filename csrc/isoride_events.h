@@ -13,13 +13,14 @@
  *   grid's samples;
  *   x0 (B, ns), state0 (B, nc) ints;
  *   Tx (B, R, ns), Tu, Tud (B, R, m), pairs (P, 2) ints;
- *   blocks of up to stride steps (a power of two; 1: none) where modal[b] (ints) is 1, from set b's rest
- *   state (every contact out, a tyre in): cond (B) the condition number of its eigenvectors V,
- *   lam_abs (B, ns) |eigenvalue|, Vr, Vi (B, ns, ns) V^-1, TVa (B, R, ns) |Tx V|, Pr, Pi, Dr, Di
- *   (B, nc, ns) each contact's a V on q and on qd, Xinf (B, 4, ns, n) X_k = -A^-(k+1) Bm (all read
- *   only where modal[b] is 1);
+ *   blocks of up to stride steps (a power of two; 1: none) in up to K (at most 4) contact states per
+ *   set, state k of set b where modal[b, k] (ints, (B, K)) is 1: mkeys (B, K, nc) ints the contact
+ *   state, cond (B, K) the condition number of its eigenvectors V, lam_abs (B, K, ns) |eigenvalue|,
+ *   Vr, Vi (B, K, ns, ns) V^-1, TVa (B, K, R, ns) |Tx V|, Pr, Pi, Dr, Di (B, K, nc, ns) each contact's
+ *   a V on q and on qd, Xinf (B, K, 4, ns, n) X_k = -A^-(k+1) Bm (all read only where modal is 1);
  *   out: ymin, ymax (B, R), pmax (B, P), fmax (B, nc), events (B) ints, the last change's contact
- *   (B) ints and time (B), status (B) ints, the grid steps covered by blocks (B) ints.
+ *   (B) ints and time (B), status (B) ints, the grid steps covered by blocks (B) ints and by
+ *   stretches (B) ints.
  */
 #ifndef ISORIDE_EVENTS_H
 #define ISORIDE_EVENTS_H
@@ -32,10 +33,10 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                          const double *times,
                          const double *U, const double *UD, const double *us, const double *uds,
                          const double *x0, const int *state0, const double *Tx, const double *Tu,
-                         const double *Tud, const int *pairs, int stride, const int *modal, const double *cond,
-                         const double *lam_abs, const double *Vr, const double *Vi, const double *TVa,
-                         const double *Pr, const double *Pi, const double *Dr, const double *Di,
-                         const double *Xinf, double *ymin, double *ymax, double *pmax, double *fmax, int *events,
-                         int *last_contact, double *last_time, int *status, int *blocks);
+                         const double *Tud, const int *pairs, int stride, int K, const int *modal,
+                         const int *mkeys, const double *cond, const double *lam_abs, const double *Vr,
+                         const double *Vi, const double *TVa, const double *Pr, const double *Pi, const double *Dr,
+                         const double *Di, const double *Xinf, double *ymin, double *ymax, double *pmax, double *fmax,
+                         int *events, int *last_contact, double *last_time, int *status, int *blocks, int *stretched);
 
 #endif

@@ -289,7 +289,7 @@ def test_blocks_of_steps_keep_every_peak_of_a_beat(c_integrator, stop):
     y = traj.x @ tracked[0].T
     peaks = batch_peaks([plant], [_zero], [t], [x0], [None], [tracked], [[0, 1]], stride=64)
     steps = batch_peaks([plant], [_zero], [t], [x0], [None], [tracked], [[0, 1]], stride=1)
-    assert peaks.blocks[0] > 10 and steps.blocks[0] == 0
+    assert peaks.blocks[0] > 10 and peaks.stretched[0] > 10 and steps.blocks[0] == steps.stretched[0] == 0
     assert peaks.events[0] == steps.events[0] == len(traj.events)
     assert (len(traj.events) > 0) == (stop < 0.001)          # it reaches about 0.85 mm at 0.64 s
     for r in range(2):
@@ -376,6 +376,43 @@ def test_a_ramp_into_a_stop_meets_it_where_stepping_does(c_integrator):
     assert blocks.force_max[0, 0] == pytest.approx(steps.force_max[0, 0], rel=1e-9)
 
 
+def _ramp_and_hold(t):
+    """A force rising from 0 to 30 N over 0.5 s, then held."""
+    t = np.asarray(t, float)
+    return 30.0 * np.minimum(t / 0.5, 1.0)[:, None], np.where(t < 0.5, 60.0, 0.0)[:, None]
+
+
+def test_blocks_and_stretches_in_a_contact_state_held_at_the_end(c_integrator):
+    """A damped oscillator (static 3 mm under the held 30 N) pushed onto a stop 1 mm out, where it
+    settles: with the held state's modal data (the static state under the final inputs) the blocks
+    go on in contact, where without them every step is stepped; and where a peak may still come
+    the steps are a stretch. The peaks, the stop's largest force and the changes are those of
+    stepping sample by sample and of the Python integrator on the same samples (1e-9)."""
+    from isoride.analysis.events import _static_state
+
+    m, k, c = 1.0, 1e4, 4.0
+    stop = Contact("stop", [1.0], [0.0], 1.0, 0.001, (0.0, 1.0), (0.0, 1e5), 20.0)
+    plant = Plant([[m]], [[c]], [[k]], np.array([[1.0]]), np.zeros((1, 1)), (stop,))
+    t = np.linspace(0.0, 2.0, 4001)
+    held = _static_state(plant, np.array([30.0]))[1]
+    assert held == (0,)                                       # on the stop at the end
+    tracked = (np.eye(2), np.zeros((2, 1)), np.zeros((2, 1)))
+    args = ([plant], [_ramp_and_hold], [t], [[0.0, 0.0]], [None], [tracked], np.zeros((0, 2), int))
+    with_held = batch_peaks(*args, stride=64, held=[held])
+    rest_only = batch_peaks(*args, stride=64)
+    steps = batch_peaks(*args, stride=1)
+    traj = integrate(plant, _ramp_and_hold, t, energy=False)
+    assert with_held.blocks[0] > rest_only.blocks[0] + 1000 and with_held.stretched[0] > 0
+    assert with_held.events[0] == rest_only.events[0] == steps.events[0] == len(traj.events) >= 1
+    for r in range(2):
+        y = traj.x[:, r]
+        scale = np.abs(y).max()
+        for peaks in (with_held, rest_only, steps):
+            assert peaks.ymax[0, r] == pytest.approx(y.max(), abs=1e-9 * scale)
+            assert peaks.ymin[0, r] == pytest.approx(y.min(), abs=1e-9 * scale)
+    assert with_held.force_max[0, 0] == pytest.approx(steps.force_max[0, 0], rel=1e-9)
+
+
 def test_blocks_without_inputs_and_with_blocks_off(c_integrator):
     """A plant with no inputs (m = 0) takes blocks (its block vector is [x, 1]), and step by step
     (stride 1, the modal data not passed) gives the same peaks, on several sets: a damped oscillator
@@ -449,34 +486,36 @@ int main(int argc, char **argv)
     double *x0 = take(f, B * ns, 8);
     int *state0 = take(f, B * k, 4);
     double *Tx = take(f, B * R * ns, 8), *Tu = take(f, B * R * m, 8), *Tud = take(f, B * R * m, 8);
-    int *pairs = take(f, 2 * P, 4), *stride = take(f, 1, 4), *modal = take(f, B, 4);
-    double *cond = take(f, B, 8), *lam = take(f, B * ns, 8), *Vr = take(f, B * ns * ns, 8);
-    double *Vi = take(f, B * ns * ns, 8), *TVa = take(f, B * R * ns, 8), *Pr = take(f, B * k * ns, 8);
-    double *Pi = take(f, B * k * ns, 8), *Dr = take(f, B * k * ns, 8), *Di = take(f, B * k * ns, 8);
-    double *Xinf = take(f, B * 4 * ns * n, 8);
+    int *pairs = take(f, 2 * P, 4), *stride = take(f, 1, 4), *K = take(f, 1, 4);
+    size_t e = B * (size_t)*K;
+    int *modal = take(f, e, 4), *mkeys = take(f, e * k, 4);
+    double *cond = take(f, e, 8), *lam = take(f, e * ns, 8), *Vr = take(f, e * ns * ns, 8);
+    double *Vi = take(f, e * ns * ns, 8), *TVa = take(f, e * R * ns, 8), *Pr = take(f, e * k * ns, 8);
+    double *Pi = take(f, e * k * ns, 8), *Dr = take(f, e * k * ns, 8), *Di = take(f, e * k * ns, 8);
+    double *Xinf = take(f, e * 4 * ns * n, 8);
     fclose(f);
     double *ymin = malloc(B * R * 8 + 8), *ymax = malloc(B * R * 8 + 8), *pmax = malloc(B * P * 8 + 8);
     double *fmax = malloc(B * k * 8 + 8);
     int *events = malloc(B * 4 + 4), *status = malloc(B * 4 + 4), *last = malloc(B * 4 + 4);
-    int *blocks = malloc(B * 4 + 4);
+    int *blocks = malloc(B * 4 + 4), *stretched = malloc(B * 4 + 4);
     double *when = malloc(B * 8 + 8);
     int code = isoride_events_batch(d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8], d[9], d[10], A0, Minv,
                                     Bk, Bc, ca, cb, sign, offset, damping, pens, forces, baseline, segments, *G,
                                     grid, steps, nominal, times, U, UD, us, uds, x0, state0, Tx, Tu, Tud, pairs,
-                                    *stride,
-                                    modal, cond, lam, Vr, Vi, TVa, Pr, Pi, Dr, Di, Xinf, ymin, ymax, pmax, fmax,
-                                    events, last, when, status, blocks);
+                                    *stride, *K,
+                                    modal, mkeys, cond, lam, Vr, Vi, TVa, Pr, Pi, Dr, Di, Xinf, ymin, ymax, pmax,
+                                    fmax, events, last, when, status, blocks, stretched);
     FILE *o = fopen(argv[2], "wb");
     if (code != 0 || !o) return 3;
     fwrite(ymin, 8, B * R, o); fwrite(ymax, 8, B * R, o); fwrite(pmax, 8, B * P, o); fwrite(fmax, 8, B * k, o);
-    fwrite(events, 4, B, o); fwrite(status, 4, B, o); fwrite(blocks, 4, B, o);
+    fwrite(events, 4, B, o); fwrite(status, 4, B, o); fwrite(blocks, 4, B, o); fwrite(stretched, 4, B, o);
     fclose(o);
     free(A0); free(Minv); free(Bk); free(Bc); free(ca); free(cb); free(sign); free(offset); free(damping);
     free(pens); free(forces); free(baseline); free(segments); free(G); free(grid); free(steps); free(nominal); free(times); free(U);
     free(UD); free(us); free(uds); free(x0); free(state0); free(Tx); free(Tu); free(Tud); free(pairs);
     free(ymin); free(ymax); free(pmax); free(fmax); free(events); free(status); free(last); free(when);
-    free(stride); free(modal); free(cond); free(lam); free(Vr); free(Vi); free(TVa); free(Pr); free(Pi); free(Dr);
-    free(Di); free(Xinf); free(blocks);
+    free(stride); free(K); free(modal); free(mkeys); free(cond); free(lam); free(Vr); free(Vi); free(TVa); free(Pr); free(Pi); free(Dr);
+    free(Di); free(Xinf); free(blocks); free(stretched);
     return 0;
 }
 """
@@ -517,8 +556,8 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
                       f64(a.damping), f64(a.pens), f64(a.forces), i32(a.baseline), i32(a.segments),
                       i32([a.times.shape[0]]), i32(a.grid), i32(a.steps),
                       f64(a.nominal), f64(a.times), f64(a.U), f64(a.UD), f64(a.us), f64(a.uds), f64(a.x0),
-                      i32(a.state0), f64(a.Tx), f64(a.Tu), f64(a.Tud), i32(a.pairs), i32([a.stride]), i32(a.modal),
-                      f64(a.cond), f64(a.lam_abs), f64(a.Vinv.real), f64(a.Vinv.imag), f64(a.TVa), f64(a.PV.real),
+                      i32(a.state0), f64(a.Tx), f64(a.Tu), f64(a.Tud), i32(a.pairs), i32([a.stride]),
+                      i32([a.modal.shape[1]]), i32(a.modal), i32(a.modal_states), f64(a.cond), f64(a.lam_abs), f64(a.Vinv.real), f64(a.Vinv.imag), f64(a.TVa), f64(a.PV.real),
                       f64(a.PV.imag), f64(a.DV.real), f64(a.DV.imag), f64(a.Xinf)])
     (tmp_path / "in.bin").write_bytes(blob)
     (tmp_path / "main.c").write_text(HARNESS)
@@ -535,7 +574,7 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
     pmax = out[2 * B * R:2 * B * R + B * P].reshape(B, P)
     tail = np.frombuffer((tmp_path / "out.bin").read_bytes()[8 * B * (2 * R + P + k):], np.int32)
     assert np.all(tail[B:2 * B] == 0), tail                             # every set's status
-    assert a.stride >= 2 and np.all(a.modal == 1) and np.all(tail[2 * B:] > 0)   # blocks were taken
+    assert a.stride >= 2 and np.all(a.modal[:, 0] == 1) and np.all(tail[2 * B:3 * B] > 0)   # blocks were taken
     for j, peaks in enumerate(want):
         scale = np.abs(peaks.largest).max()
         np.testing.assert_allclose(ymin[j].reshape(-1, 2), peaks.least, rtol=0, atol=1e-9 * scale)

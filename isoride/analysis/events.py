@@ -1818,7 +1818,7 @@ def _modal_data(A, Bm, Tx, rows, n):
 
 
 def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, inputs_keys=None, stride=None,
-                memo=None):
+                memo=None, held=None):
     """Integrate many plants (one size of state, the same contacts by kind) at once in C:
     ``signals``, ``times``, ``x0``, ``state0`` as :func:`integrate` takes them, one per plant;
     ``tracked`` per plant (Tx (R, ns), Tu, Tud (R, m)): the outputs y = Tx x + Tu u + Tud u'
@@ -1827,11 +1827,11 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     and inputs, fitted once and passed once (a key whose first item is not None, as a run's
     ``inputs_key`` names its load case, model inputs and engine, may serve later calls too);
     ``stride``: the most steps taken as one block where the inputs are
-    polynomial (one cubic carried on: constant, a ramp), the contacts at rest and no change or peak
-    can fall inside (1: none; default
-    :data:`STRIDE`); ``memo``: a dict that keeps the blocks' modal data of these very plants for
-    another call. Returns
-    :class:`isoride.kernels.eventkernel.EventPeaks`."""
+    polynomial (one cubic carried on: constant, a ramp), the contacts at rest (or as ``held`` says)
+    and no change or peak can fall inside (1: none; default :data:`STRIDE`); ``memo``: a dict that
+    keeps the blocks' modal data of these very plants for another call; ``held`` per plant, optional:
+    another contact state (a tuple, or None) whose modal data the blocks get too, as a state the load
+    case holds at its end. Returns :class:`isoride.kernels.eventkernel.EventPeaks`."""
     from ..kernels.eventkernel import EventArrays, c_events
 
     stride = STRIDE if stride is None else int(stride)
@@ -1899,9 +1899,49 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
                 memo[key] = (data, plants)
         else:
             data = memo[key][0]
-        usable, arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = data
-        arrays.modal = usable.astype(int)
+        rest = tuple(0 if c.baseline else -1 for c in first.contacts)
+        others = [j for j in range(B) if held is not None and held[j] is not None and tuple(held[j]) != rest]
+        K = 2 if others else 1
+        usable = np.zeros((B, K), bool)
+        fields = [np.zeros((B, K) + x.shape[1:], x.dtype) for x in data[1:]]
+        usable[:, 0] = data[0]
+        for f, x in zip(fields, data[1:]):
+            f[:, 0] = x
+        states = np.tile(np.array(rest, int), (B, K, 1))
+        if others:
+            key = ("modal held", tuple(id(plants[j]) for j in others), tuple(tuple(held[j]) for j in others))
+            if memo is None or key not in memo:
+                modes = [_Mode(plants[j], tuple(held[j])) for j in others]
+                extra = _modal_data(np.array([md.A for md in modes]), Bm[others], arrays.Tx[others],
+                                    arrays.a[others], n)
+                if memo is not None:
+                    memo[key] = (extra, [plants[j] for j in others])
+            else:
+                extra = memo[key][0]
+            usable[others, 1] = extra[0]
+            for f, x in zip(fields, extra[1:]):
+                f[others, 1] = x
+            states[others, 1] = [held[j] for j in others]
+        arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = fields
+        arrays.modal, arrays.modal_states = usable.astype(int), states
     return c_events(arrays, threads=threads, max_events=MAX_EVENTS)
+
+
+def _held_state(run, memo):
+    """The contact state of the static equilibrium under the run's inputs at its end, where they are
+    held there (no rate), or None: a state the load case may settle in (the powertrain on a snubber
+    under a held torque), whose modal data let the C integrator take blocks in it too."""
+    u, ud = run.signals(np.asarray(run.times, float)[-1:])
+    if np.any(ud != 0) or not run.setup.plant.contacts:
+        return None
+    key = ("held", id(run.setup.plant), u.tobytes())
+    if key not in memo:
+        try:
+            state = _static_state(run.setup.plant, u[0])[1]
+        except InputError:                  # no equilibrium there: no such state
+            state = None
+        memo[key] = (state, run.setup.plant)
+    return memo[key][0]
 
 
 BATCH_SETS = 128     # parameter sets per call of the C integrator: sets share a grid's inputs (about 2.6 MB for
@@ -1944,7 +1984,8 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
         peaks = batch_peaks(plants, [runs[b].signals for b in members],
                             [runs[b].times for b in members], [runs[b].x0 for b in members],
                             [runs[b].state0 for b in members], [tracked[b] for b in members], pairs, threads,
-                            [runs[b].inputs_key for b in members], memo=memo)
+                            [runs[b].inputs_key for b in members], memo=memo,
+                            held=[_held_state(runs[b], memo) for b in members])
         for j, bidx in enumerate(members):
             setup = runs[bidx].setup
             snubbers = {}

@@ -29,7 +29,7 @@ def events_library():
 
     return solver_function(["isoride_events.c", "fmu/expm.c"], "isoride_events", "isoride_events_batch",
                            [ctypes.c_int] * 11 + [ctypes.c_void_p] * 13 + [ctypes.c_int] + [ctypes.c_void_p] * 14
-                           + [ctypes.c_int] + [ctypes.c_void_p] * 20,
+                           + [ctypes.c_int] * 2 + [ctypes.c_void_p] * 22,
                            "the load cases' C integrator is unavailable, using Python")
 
 
@@ -47,9 +47,11 @@ class EventArrays:
     contacts' names (for messages).
 
     Blocks (optional, see csrc/isoride_events.c): ``stride`` (at most that many steps in one, 1
-    none) and per set whose ``modal`` is 1 its rest state's modal data: ``cond`` (B,), ``lam_abs``
-    (B, ns), ``Vinv`` (B, ns, ns) complex, ``TVa`` (B, R, ns), ``PV``, ``DV`` (B, k, ns) complex,
-    ``Xinf`` (B, 4, ns, n) the forced motion's maps -A^-(k+1) Bm.
+    none) and the modal data of up to four contact states per set, state j of set b where
+    ``modal[b, j]`` is 1: ``modal_states`` (B, K, k) the contact states, ``cond`` (B, K), ``lam_abs``
+    (B, K, ns), ``Vinv`` (B, K, ns, ns) complex, ``TVa`` (B, K, R, ns), ``PV``, ``DV`` (B, K, k, ns)
+    complex, ``Xinf`` (B, K, 4, ns, n) the forced motion's maps -A^-(k+1) Bm. Without the K axis
+    (``modal`` (B,)) the one state is the rest state: every contact out, a tyre in.
     """
 
     A0: np.ndarray
@@ -89,13 +91,15 @@ class EventArrays:
     PV: np.ndarray = None
     DV: np.ndarray = None
     Xinf: np.ndarray = None
+    modal_states: np.ndarray = None
 
 
 @dataclass(frozen=True)
 class EventPeaks:
     """Per set: the tracked outputs' least and largest values (B, R), the pairs' largest
     magnitude (B, P), each contact's largest force (B, k), the changes of contact state (B,) and
-    the grid steps covered by blocks (B,): taken as one where nothing could happen inside."""
+    the grid steps covered by blocks (B,), taken as one where nothing could happen inside, and by
+    stretches (B,), taken one by one without event checks where no contact could change state."""
 
     ymin: np.ndarray
     ymax: np.ndarray
@@ -103,6 +107,7 @@ class EventPeaks:
     force_max: np.ndarray
     events: np.ndarray
     blocks: np.ndarray = None
+    stretched: np.ndarray = None
 
 
 def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> EventPeaks:
@@ -136,20 +141,31 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
              f64(arrays.us), f64(arrays.uds), f64(arrays.x0), i32(arrays.state0), f64(arrays.Tx), f64(arrays.Tu),
              f64(arrays.Tud), i32(arrays.pairs.reshape(P, 2))]
     if arrays.modal is None or arrays.stride < 2:      # no blocks: the modal data are not read
-        stride, skip = 1, [np.zeros(B, np.int32)] + [np.zeros(1)] * 10
+        stride, K, skip = 1, 0, [np.zeros(B, np.int32), np.zeros(1, np.int32)] + [np.zeros(1)] * 10
     else:
         stride = int(arrays.stride)
-        skip = [i32(arrays.modal), f64(arrays.cond), f64(arrays.lam_abs), f64(arrays.Vinv.real),
-                f64(arrays.Vinv.imag), f64(arrays.TVa), f64(arrays.PV.real), f64(arrays.PV.imag), f64(arrays.DV.real),
-                f64(arrays.DV.imag), f64(arrays.Xinf)]
+        modal, keys, data = np.asarray(arrays.modal), arrays.modal_states, (
+            arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf)
+        if modal.ndim == 1:                            # the rest state's alone
+            rest = np.array([0 if base else -1 for base in arrays.baseline], int)
+            modal, keys = modal[:, None], np.broadcast_to(rest, (B, 1, k))
+            data = tuple(np.asarray(a)[:, None] for a in data)
+        cond, lam_abs, Vinv, TVa, PV, DV, Xinf = data
+        K = modal.shape[1]
+        if K > 4:
+            raise InputError(f"the load cases' C integrator takes modal data of at most 4 contact states per set, "
+                             f"got {K}")
+        skip = [i32(modal), i32(keys), f64(cond), f64(lam_abs), f64(Vinv.real), f64(Vinv.imag), f64(TVa),
+                f64(PV.real), f64(PV.imag), f64(DV.real), f64(DV.imag), f64(Xinf)]
     ymin, ymax = np.empty((B, R)), np.empty((B, R))
     pmax, fmax = np.empty((B, P)), np.empty((B, k))
     events, status, last = np.zeros(B, np.int32), np.zeros(B, np.int32), np.zeros(B, np.int32)
     when = np.zeros(B)
-    blocks = np.zeros(B, np.int32)
-    outs = [ymin, ymax, pmax, fmax, events, last, when, status, blocks]
+    blocks, stretched = np.zeros(B, np.int32), np.zeros(B, np.int32)
+    outs = [ymin, ymax, pmax, fmax, events, last, when, status, blocks, stretched]
     code = fn(B, n, ns, m, k, smax, R, P, N, int(threads), int(max_events), *(a.ctypes.data for a in sets), G,
-              *(a.ctypes.data for a in grids), stride, *(a.ctypes.data for a in skip), *(a.ctypes.data for a in outs))
+              *(a.ctypes.data for a in grids), stride, K, *(a.ctypes.data for a in skip),
+              *(a.ctypes.data for a in outs))
     if code != 0:
         raise InputError(f"the load cases' C integrator refused its sizes (n={n}, states={ns}, inputs={m}, "
                          f"contacts={k}, steps={N})")
@@ -162,4 +178,4 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
                              f"t = {when[b]:.6g} s on {names[last[b]]!r}: the contacts chatter (a stiff contact with "
                              "little damping on a light body?)")
         raise InputError(f"parameter set {b}: the load case's integration failed ({STATUS.get(int(status[b]), '?')})")
-    return EventPeaks(ymin, ymax, pmax, fmax, events.astype(int), blocks.astype(int))
+    return EventPeaks(ymin, ymax, pmax, fmax, events.astype(int), blocks.astype(int), stretched.astype(int))
