@@ -27,8 +27,9 @@
  * rest state's, every contact out and a tyre in, and any other the caller adds: a state held at the
  * case's end), the block is one exact step if it cannot hold a change of state or a new peak.
  * With x - x_p = V z (A = V L V^-1, x_p the particular solution of the block's forcing cubic), any
- * row r x over the block varies from its start by at most its forced cubic's travel plus sum_k |r V_k| |z_k| min(|l_k| H, 2) (|e^{l t} - 1| <= min(|l| t, 2) for Re l <= 0), z taken
- * with its rounding bound. A block is taken where that keeps every contact's penetration on its
+ * row r x over the block varies from its start by at most its forced cubic's travel plus
+ * sum_k |r V_k| |z_k| min(|l_k| H, 2) (|e^{l t} - 1| <= min(|l| t, 2) for Re l <= 0), z taken with
+ * its rounding bound. A block is taken where that keeps every contact's penetration on its
  * side (and a contact in on its segment, its force positive), every tracked output and pair within
  * 1e-10 of its peak so far and every force below its own; the peaks are then those of the
  * step-by-step integration to that 1e-10 (and rounding), and so are the states. Where the bound
