@@ -7,12 +7,12 @@
  * generalised force f a cubic over the step, f = sum_j F_j t^j / j! with
  * F_j = Bk U_j + Bc UD_j (+ f0 for j = 0): U, UD are the inputs' cubic coefficients per grid
  * step (fitted by the caller from the load case's signals at four interior Chebyshev points).
- * A uniform step uses Phi = e^{A h} and G_j from one Van Loan exponential per contact state,
- * applied as one product of [Phi, G_j Bk, G_j Bc] with [x, U, UD] (a state's first LAZY_STEPS
- * uniform steps are taken by the step's Taylor series below, so a short contact forms none);
- * a step of any other length (a breakpoint's, or the rest of a step after a change of state)
- * one exponential of the (ns + 4) system carrying its forcing. The rest of a step after a change
- * is integrated under the step's own cubic, restricted to it.
+ * A uniform step uses Phi = e^{A h} and G_j, formed once per contact state from their Taylor
+ * series over h / 2^s and doubled s times, applied as one product of [Phi, G_j Bk, G_j Bc] with
+ * [x, U, UD]; a step of any other length (a breakpoint's, or the rest of a step after a change of
+ * state) the step's Taylor series below (or one exponential of the (ns + 4) system carrying its
+ * forcing, where the series would need too many pieces). The rest of a step after a change is
+ * integrated under the step's own cubic, restricted to it.
  *
  * A contact on the deflection d = a q + b u has penetration pen = sign (d - offset) and force
  * spring(pen) + damping pen' in contact (a piecewise-linear spring from (0, 0)). Its state is the
@@ -54,8 +54,6 @@
 #include "isoride_events.h"
 
 #define MODE_SLOTS 16       /* contact states kept per set with their step matrices */
-#define LAZY_STEPS 64       /* a contact state's first uniform steps are taken by its series: a short
-                               contact needs no Van Loan exponential */
 
 enum { OK = 0, CHATTER = 1, NOT_FINITE = 2, NO_MEMORY = 3, BAD_STEPS = 4 };
 enum { ON, OFF, UP, DOWN };
@@ -89,7 +87,6 @@ typedef struct {
     double *W, *g0;              /* ns x (ns + 8 m): [Phi, G_j Bk, G_j Bc], and G_0 f0: the uniform step on [x, U, UD] */
     double *WT;                  /* W transposed, for the step's product */
     double *AT;                  /* A transposed, for the series' products */
-    int series_steps;            /* uniform steps taken by the series before W is formed */
     int stepped;
     int modal;                   /* which of the set's modal data are this state's, or -1: none */
     double norm;                 /* ||A^4||^(1/4) (infinity norm): the series' rate */
@@ -106,6 +103,7 @@ typedef struct {
     double *Wl[MODAL_STATES][LEVELS];   /* each modal state's blocks: [Phi, W_U, W_UD, g], transposed */
     int ready[MODAL_STATES];
     double *E, *X, *work;        /* exponential scratch, sized for the Van Loan system */
+    double *tay;                 /* the step matrices' series: 7 ns^2 + 2 ns (ns + 8 m + 1) + 4 n */
     double *Ma;                  /* nc x n: Minv a of each contact */
 } Work;
 
@@ -256,7 +254,6 @@ static Mode *mode_of(Work *w, const int *state)
     square(ns, A2, A4);
     md->norm = sqrt(sqrt(norm_inf(ns, ns, A4)));
     transpose(ns, ns, md->A, md->AT);
-    md->series_steps = 0;
     return md;
 }
 
@@ -264,14 +261,96 @@ static Mode *mode_of(Work *w, const int *state)
  * X = expm(h [[A, Bm, 0, 0, 0], [0, 0, I, 0, 0], ...]), W = [Phi, G_j Bk, G_j Bc], g0 = G_0 f0. */
 static int van_loan(Work *w, const Mode *md, double h, double *W, double *g0);
 
+static void doubled(int ns, int m, double H, double *cur, double *next);
+
+#define TAYLOR_NORM 0.5     /* the step matrices' series is summed over h / 2^s with ||A^4||^(1/4) h / 2^s <= this */
+#define TAYLOR_TERMS 40
+
+/* W and g0 of the uniform step h without an exponential of the Van Loan system: over h' = h / 2^s,
+ * Phi = sum_k (h' A)^k / k! and G_j = h'^(j+1) sum_k (h' A)^k / (k + j + 1)! Bm (Bm = Minv on the
+ * qdd rows), the sums stopped where a term no longer moves them; then doubled s times as the blocks
+ * are (the second half's cubic shifted). */
 static int step_matrices(Work *w, Mode *md, double h)
 {
-    int st = van_loan(w, md, h, md->W, md->g0);
-    if (st == OK) {
-        transpose(w->set->ns, w->set->ns + 8 * w->set->m, md->W, md->WT);
-        md->stepped = 1;
+    const Set *s = w->set;
+    const int n = s->n, ns = s->ns, m = s->m, nw = ns + 8 * m, nb = nw + 1;
+    const size_t q = (size_t)ns * ns;
+    double *P = w->tay, *Pn = P + q, *Phi = Pn + q, *S = Phi + q, *cur = S + 4 * q, *next = cur + (size_t)ns * nb;
+    double *gm = next + (size_t)ns * nb;           /* 4 n: row a of G_j = h'^(j+1) S_j Bm */
+    int sq = 0;
+    double hs = h;
+    while (md->norm * hs > TAYLOR_NORM && sq < 1000) {
+        hs /= 2;
+        sq++;
     }
-    return st;
+    memset(P, 0, q * sizeof(double));
+    for (int a = 0; a < ns; a++) P[(size_t)a * ns + a] = 1.0;
+    memcpy(Phi, P, q * sizeof(double));
+    double fact[TAYLOR_TERMS + 5];                 /* 1 / k! */
+    fact[0] = 1.0;
+    for (int k = 1; k < TAYLOR_TERMS + 5; k++) fact[k] = fact[k - 1] / k;
+    for (int j = 0; j < 4; j++)
+        for (size_t e = 0; e < q; e++) S[j * q + e] = P[e] * fact[j + 1];
+    int converged = 0, small = 0;                  /* two terms in a row that no longer move the sums */
+    for (int k = 1; k <= TAYLOR_TERMS && !converged; k++) {
+        for (int a = 0; a < ns; a++)               /* P <- P (h' A) */
+            for (int b = 0; b < ns; b++) {
+                double r = 0.0;
+                for (int l = 0; l < ns; l++) r += P[(size_t)a * ns + l] * md->A[(size_t)l * ns + b];
+                Pn[(size_t)a * ns + b] = r * hs;
+            }
+        memcpy(P, Pn, q * sizeof(double));
+        double term = 0.0, sum = 0.0;
+        for (size_t e = 0; e < q; e++) {
+            const double t = P[e] * fact[k];
+            Phi[e] += t;
+            term = fmax(term, fabs(t));
+            sum = fmax(sum, fabs(Phi[e]));
+            for (int j = 0; j < 4; j++) S[j * q + e] += P[e] * fact[k + j + 1];
+        }
+        small = term <= 1e-17 * sum ? small + 1 : 0;
+        converged = small >= 2;
+    }
+    if (!converged) {                              /* (a norm this far off A's size: the exponential) */
+        int st = van_loan(w, md, h, md->W, md->g0);
+        if (st != OK) return st;
+        transpose(ns, nw, md->W, md->WT);
+        md->stepped = 1;
+        return OK;
+    }
+    for (int a = 0; a < ns; a++) {                 /* [Phi, G_j Bk, G_j Bc, G_0 f0] over h' */
+        double *row = cur + (size_t)a * nb;
+        memcpy(row, Phi + (size_t)a * ns, (size_t)ns * sizeof(double));
+        double f = hs;
+        for (int j = 0; j < 4; j++, f *= hs)
+            for (int i = 0; i < n; i++) {
+                double r = 0.0;
+                for (int l = 0; l < n; l++) r += S[j * q + (size_t)a * ns + n + l] * s->Minv[(size_t)l * n + i];
+                gm[(size_t)j * n + i] = r * f;
+            }
+        for (int j = 0; j < 4; j++)
+            for (int l = 0; l < m; l++) {
+                double vk = 0.0, vc = 0.0;
+                for (int i = 0; i < n; i++) {
+                    vk += gm[(size_t)j * n + i] * md->Bk[(size_t)i * m + l];
+                    vc += gm[(size_t)j * n + i] * md->Bc[(size_t)i * m + l];
+                }
+                row[ns + j * m + l] = vk;
+                row[ns + 4 * m + j * m + l] = vc;
+            }
+        row[nw] = dot(n, gm, md->f0);
+    }
+    double H = hs;
+    for (int k = 0; k < sq; k++, H *= 2) doubled(ns, m, H, cur, next);
+    for (int a = 0; a < ns; a++) {
+        memcpy(md->W + (size_t)a * nw, cur + (size_t)a * nb, (size_t)nw * sizeof(double));
+        md->g0[a] = cur[(size_t)a * nb + nw];
+    }
+    for (int e = 0; e < ns * nw; e++)
+        if (!isfinite(md->W[e])) return NOT_FINITE;
+    transpose(ns, nw, md->W, md->WT);
+    md->stepped = 1;
+    return OK;
 }
 
 static int van_loan(Work *w, const Mode *md, double h, double *Wout, double *g0)
@@ -699,6 +778,31 @@ static double cubic_travel(const double *c, int stride, double H)
     return fabs(c[stride]) * H + fabs(c[2 * stride]) * H * H / 2 + fabs(c[3 * stride]) * H * H * H / 6;
 }
 
+/* cur (ns x (ns + 8 m + 1), [Phi, W_U, W_UD, g] of a step H) over 2 H: Phi^2, and for input
+ * coefficient l (of t^l / l!, U or UD) Phi W_l + sum_{j <= l} W_j H^(l - j) / (l - j)! (the second
+ * half sees the cubic shifted by H), g -> Phi g + g; next is scratch */
+static void doubled(int ns, int m, double H, double *cur, double *next)
+{
+    const int nb = ns + 8 * m + 1;
+    for (int a = 0; a < ns; a++) {
+        const double *ra = cur + (size_t)a * nb;
+        double *out = next + (size_t)a * nb;
+        for (int j = 0; j < nb; j++) {             /* Phi times the first half's */
+            double r = j < ns ? 0.0 : ra[j];
+            for (int l = 0; l < ns; l++) r += ra[l] * cur[(size_t)l * nb + j];
+            out[j] = r;
+        }
+        for (int half = 0; half < 2; half++)       /* the second half's own, under the shifted cubic */
+            for (int l = 1; l < 4; l++)
+                for (int j = 0; j < l; j++) {
+                    const double f = l - j == 1 ? H : l - j == 2 ? H * H / 2 : H * H * H / 6;
+                    for (int q = 0; q < m; q++)
+                        out[ns + half * 4 * m + l * m + q] += ra[ns + half * 4 * m + j * m + q] * f;
+                }
+    }
+    memcpy(cur, next, (size_t)ns * nb * sizeof(double));
+}
+
 /* The blocks' steps under cubic inputs, from the uniform step's W = [Phi, G_j Bk, G_j Bc] and G_0 f0 by
  * doubling: over 2H, Phi^2, and for input coefficient l (of t^l / l!, U or UD) Phi W_l + sum_{j <= l}
  * W_j H^(l - j) / (l - j)! (the second half sees the cubic shifted by H), G_0 f0 -> Phi g + g.
@@ -714,23 +818,7 @@ static void block_matrices(const Set *s, const Mode *md, int stride, double h, d
     }
     double H = h;
     for (int F = 1; F < stride; F *= 2, H *= 2) {
-        for (int a = 0; a < ns; a++) {
-            const double *ra = cur + (size_t)a * nb;
-            double *out = next + (size_t)a * nb;
-            for (int j = 0; j < nb; j++) {             /* Phi times the first half's */
-                double r = j < ns ? 0.0 : ra[j];
-                for (int l = 0; l < ns; l++) r += ra[l] * cur[(size_t)l * nb + j];
-                out[j] = r;
-            }
-            for (int half = 0; half < 2; half++)       /* the second half's own, under the shifted cubic */
-                for (int l = 1; l < 4; l++)
-                    for (int j = 0; j < l; j++) {
-                        const double f = l - j == 1 ? H : l - j == 2 ? H * H / 2 : H * H * H / 6;
-                        for (int q = 0; q < m; q++)
-                            out[ns + half * 4 * m + l * m + q] += ra[ns + half * 4 * m + j * m + q] * f;
-                    }
-        }
-        memcpy(cur, next, (size_t)ns * nb * sizeof(double));
+        doubled(ns, m, H, cur, next);
         for (int l = 0; l < LEVELS; l++)
             if ((stride >> (2 * l)) == 2 * F) transpose(ns, nb, cur, Wl[l]);
     }
@@ -920,6 +1008,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         md->g0 = alloc((size_t)ns, &failed);
     }
     w.E = alloc((size_t)ne * ne, &failed);
+    w.tay = alloc(7 * (size_t)ns * ns + 2 * (size_t)ns * (ns + 8 * m + 1) + 4 * (size_t)n, &failed);
     w.X = alloc((size_t)ne * ne, &failed);
     w.work = alloc(isoride_expm_work((size_t)ne), &failed);
     w.Ma = alloc((size_t)nc * n, &failed);
@@ -1066,15 +1155,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             shift(m, UDg, t - t_grid, Cud);
         }
         int forced = 0, built = 0;                /* F (and the series) formed where a dense solution needs it */
-        if (uniform && !md->stepped && md->series_steps < LAZY_STEPS && md->norm * h <= SERIES_NORM) {
-            forcing(s, md, Cu, Cud, F);                          /* a state's first steps: by its series */
-            forced = 1;
-            series_build(s, md, md->norm, x, F, h, &se);
-            built = 1;
-            md->series_steps++;
-            if (se.k > 0) series_at(s, &se, h, x1);
-            else if ((status = dense(&w, md, x, F, h, x1)) != OK) goto done;
-        } else if (uniform) {
+        if (uniform) {
             if (!md->stepped && (status = step_matrices(&w, md, h)) != OK) goto done;
             const int nw = ns + 8 * m;
             memcpy(xv, x, (size_t)ns * sizeof(double));          /* [x, U, UD]: Cud follows Cu */
@@ -1204,7 +1285,7 @@ done:
     free(gq); free(cq); free(gs);
     free(se.v); free(se.mf); free(se.Fp);
     free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext);
-    free(w.E); free(w.X); free(w.work); free(w.Ma);
+    free(w.E); free(w.X); free(w.work); free(w.Ma); free(w.tay);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(TxT); free(reads);
     return status;
