@@ -451,3 +451,36 @@ def test_snubber_force_quantity_is_the_events_peak_over_cases_and_mounts(tmp_pat
     rear = read_quantity("s.toml", "c", {"quantity": "snubber_force", "cases": ["kerb"], "mount": "rear"}, model)
     assert rear.values(model, p0[None])[0] == pytest.approx(
         max(v for k, v in model.event("kerb").peak_forces["snubbers"].items() if k.startswith("rear ")), rel=1e-9)
+
+
+def test_the_static_states_of_many_sets_at_once_are_each_sets_own(snubbed):
+    """The batched static solve (the contact states iterated side by side) against the one set at a
+    time, on five designs of the snubbed model under torques that leave the snubbers clear, lean on
+    the front one and push the rear one onto its progressive table's second segment: the same
+    contact states, and q within the solve's rounding bound (10 n cond(K) eps |q|: the two assemble
+    the stiffness in another order)."""
+    from isoride.analysis import events as ev
+
+    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    p = snubbed.parameter_vector()
+    P = np.tile(p, (5, 1))
+    for j, name in enumerate(snubbed.parameter_names):
+        if name.startswith("iso") and name.endswith(("_kx", "_ky")):
+            P[:, j] *= np.linspace(0.6, 1.4, 5)
+    plants = [ev._setup(snubbed, row, spec).plant for row in P]
+    column = [s.name for s in snubbed.inputs].index("engine_m")
+    seen = set()
+    for torque in (0.0, 400.0, -400.0, 1500.0, -1500.0):
+        u0 = np.zeros(len(snubbed.inputs))
+        u0[column] = torque
+        memo = {}
+        ev._static_states(plants, [u0] * len(plants), memo)
+        for plant in plants:
+            q_batch, state_batch = ev._static_state(plant, u0, memo)
+            q_one, state_one = ev._static_state(plant, u0)
+            assert state_batch == state_one
+            Km = ev._Mode(plant, state_one).K
+            bound = 10 * plant.n * np.linalg.cond(Km) * np.finfo(float).eps * np.abs(q_one).max()
+            assert np.abs(q_batch - q_one).max() <= bound
+            seen.add(state_one)
+    assert len(seen) >= 3                     # rest, and contacts on either side

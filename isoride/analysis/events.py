@@ -831,9 +831,20 @@ def _gap(plant, q, qd, u, ud):
     return sign * (q @ A.T + u @ B.T - offset), sign * (qd @ A.T + ud @ B.T)
 
 
-def _static_state(plant, u0):
+NO_STATIC = ("no static equilibrium was found with the contacts at the start of the load case (the preload "
+             "leans on a contact whose state does not settle)")
+
+
+def _static_state(plant, u0, memo=None):
     """The static equilibrium (q, state) under the constant inputs u0, contacts included (their
-    springs), by iterating the contact states; qd = 0."""
+    springs), by iterating the contact states; qd = 0. ``memo``: a dict where
+    :func:`_static_states` may have put it."""
+    if memo is not None:
+        found = memo.get(("static", id(plant), np.asarray(u0, float).tobytes()))
+        if found is not None:
+            if found[0] is None:
+                raise InputError(NO_STATIC)
+            return found[0]
     n = plant.n
     state = tuple(0 if c.baseline else -1 for c in plant.contacts)
     seen = set()
@@ -850,16 +861,92 @@ def _static_state(plant, u0):
             break
         seen.add(state)
         state = new
-    raise InputError("no static equilibrium was found with the contacts at the start of the load case "
-                     "(the preload leans on a contact whose state does not settle)")
+    raise InputError(NO_STATIC)
 
 
-def _initial(plant, case, ctx):
+def _static_states(plants, U0, memo):
+    """:func:`_static_state` of many plants of one structure (state size, contacts by kind) at
+    once, each under its inputs U0[j], into ``memo`` (None where there is none): the contact states
+    iterated side by side, each set's matrices in that state in one batch."""
+    first = plants[0]
+    n, k = first.n, len(first.contacts)
+    U0 = np.asarray(U0, float).reshape(len(plants), -1)
+    keys = [("static", id(p), u.tobytes()) for p, u in zip(plants, U0)]
+    todo = [j for j, key in enumerate(keys) if key not in memo]
+    if not todo:
+        return
+    if k == 0 or any(len(plants[j].contacts) != k or plants[j].n != n for j in todo):
+        for j in todo:                                     # (not one structure: one by one)
+            try:
+                memo[keys[j]] = (_static_state(plants[j], U0[j]), plants[j])
+            except InputError:
+                memo[keys[j]] = (None, plants[j])
+        return
+    P = [plants[j] for j in todo]
+    u = U0[todo]
+    K = np.array([p.K for p in P])
+    Bk = np.array([p.Bk for p in P])
+    A = np.array([p.rows[0] for p in P])                   # (b, k, n), (b, k, m), (b, k), (b, k)
+    Bu = np.array([p.rows[1] for p in P])
+    sign = np.array([p.rows[2] for p in P])
+    offset = np.array([p.rows[3] for p in P])
+    smax = max(c.segments for c in first.contacts)
+    pens = np.full((len(P), k, smax + 1), np.inf)
+    forces = np.zeros((len(P), k, smax + 1))
+    slopes = np.zeros((len(P), k, smax))
+    for b, p in enumerate(P):
+        for c, con in enumerate(p.contacts):
+            pens[b, c, :con.pens.size], forces[b, c, :con.forces.size] = con.pens, con.forces
+            slopes[b, c, :con.slopes.size] = con.slopes
+    segments = np.array([[c.segments for c in p.contacts] for p in P])
+    baseline = np.array([c.baseline for c in first.contacts], bool)
+    state = np.tile(np.where(baseline, 0, -1), (len(P), 1))
+    drive = np.einsum("bil,bl->bi", Bk, u)
+    road = np.einsum("bcl,bl->bc", Bu, u)                  # b u of each contact
+    seen = [set() for _ in P]
+    live = np.arange(len(P))
+    cols = np.arange(k)[None, :]
+    for _ in range(64):
+        if live.size == 0:
+            break
+        st = state[live]
+        inside = st >= 0
+        factor = np.where(baseline, np.where(inside, 0.0, -1.0), np.where(inside, 1.0, 0.0))
+        j = np.maximum(st, 0)
+        slope = slopes[live[:, None], cols, j]
+        intercept = forces[live[:, None], cols, j] - slope * pens[live[:, None], cols, j]
+        w = factor * slope
+        a = A[live]
+        Km = K[live] + np.einsum("bc,bci,bcj->bij", w, a, a)
+        rhs = drive[live] - np.einsum("bc,bci,bc->bi", w, a, road[live]) \
+            + np.einsum("bc,bci->bi", factor * (slope * offset[live] - sign[live] * intercept), a)
+        q = np.linalg.solve(Km, rhs[..., None])[..., 0]
+        pen = sign[live] * (np.einsum("bci,bi->bc", a, q) + road[live] - offset[live])
+        count = (pens[live][:, :, :smax] <= pen[..., None]).sum(axis=-1) - 1
+        seg = np.clip(count, 0, segments[live] - 1)
+        new = np.where(pen > 0, seg, -1)
+        keep = []
+        for i, b in enumerate(live):
+            j_ = todo[b]
+            if np.array_equal(new[i], st[i]):
+                memo[keys[j_]] = ((q[i], tuple(int(x) for x in st[i])), plants[j_])
+            elif tuple(new[i]) in seen[b]:
+                memo[keys[j_]] = (None, plants[j_])
+            else:
+                seen[b].add(tuple(st[i]))
+                state[b] = new[i]
+                keep.append(b)
+        live = np.array(keep, int)
+    for b in live:                                         # not settled in 64 rounds
+        memo[keys[todo[b]]] = (None, plants[todo[b]])
+
+
+def _initial(plant, case, ctx, memo=None):
     """(x0, state0): the static equilibrium under the case's preload, plus the periodic steady
     state of an engine already running (linear: contacts left out of the periodic part)."""
     n = plant.n
     u0 = case.preload(ctx)
-    q, state = _static_state(plant, u0)
+    q, state = _static_state(plant, u0, memo)
     qd = np.zeros(n)
     # the mounts' states at rest: z' = A z + b e = 0 (K and C hold each axis at K*(0) already)
     z = [-np.linalg.solve(m.state_form.A, m.state_form.b) * (m.a @ q) for m in plant.mounts]
@@ -1570,7 +1657,7 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
         u0, ud0 = lc.signals(np.array([0.0]), ctx)        # the contacts' states at the start read them
         key = ("initial", id(plant), np.asarray(lc.preload(ctx), float).tobytes(), u0.tobytes(), ud0.tobytes())
         if key not in memo:
-            memo[key] = (_initial(plant, lc, ctx), plant)
+            memo[key] = (_initial(plant, lc, ctx, memo), plant)
         x0, state0 = memo[key][0]
     case = None                             # a load case of numbers, on the model's inputs and engine: its
     if not any(isinstance(part, RoadProfile) for part in lc.parts()):   # fits may serve later calls too (a
@@ -1927,21 +2014,19 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     return c_events(arrays, threads=threads, max_events=MAX_EVENTS)
 
 
-def _held_state(run, memo):
-    """The contact state of the static equilibrium under the run's inputs at its end, where they are
-    held there (no rate), or None: a state the load case may settle in (the powertrain on a snubber
-    under a held torque), whose modal data let the C integrator take blocks in it too."""
-    u, ud = run.signals(np.asarray(run.times, float)[-1:])
+def _held_state(run, memo, end=None):
+    """The contact state of the static equilibrium under the run's inputs at its end (``end``: (u,
+    u') there, where known), where they are held there (no rate), or None: a state the load case may
+    settle in (the powertrain on a snubber under a held torque), whose modal data let the C
+    integrator take blocks in it too."""
+    u, ud = run.signals(np.asarray(run.times, float)[-1:]) if end is None else end
     if np.any(ud != 0) or not run.setup.plant.contacts:
         return None
-    key = ("held", id(run.setup.plant), u.tobytes())
-    if key not in memo:
-        try:
-            state = _static_state(run.setup.plant, u[0])[1]
-        except InputError:                  # no equilibrium there: no such state
-            state = None
-        memo[key] = (state, run.setup.plant)
-    return memo[key][0]
+    found = memo.get(("static", id(run.setup.plant), u[0].tobytes()))
+    if found is None:
+        _static_states([run.setup.plant], u, memo)
+        found = memo[("static", id(run.setup.plant), u[0].tobytes())]
+    return None if found[0] is None else found[0][1]      # None: no equilibrium there
 
 
 BATCH_SETS = 128     # parameter sets per call of the C integrator: sets share a grid's inputs (about 2.6 MB for
@@ -1964,7 +2049,14 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
         memo[key] = (_context(model, P[0], tuple(s.name for s in model.inputs)),
                      [_setup(model, p, _snubbed(model, spec), tuple(x[b] for x in mats)) for b, p in enumerate(P)])
     base, setups = memo[key]
+    ctx = dataclasses.replace(base, wheelbase=float(P[0, model.parameter_names.index("p")]))
+    if not lc.running(ctx):                                # the static starts, in one batch
+        _static_states([st.plant for st in setups], [lc.preload(ctx)] * len(setups), memo)
     runs = [_prepared(model, lc, p, spec, dt=dt, base=base, setup=setups[b], memo=memo) for b, p in enumerate(P)]
+    ends = [run.signals(np.asarray(run.times, float)[-1:]) for run in runs]
+    still = [b for b, (u, ud) in enumerate(ends) if not np.any(ud) and runs[b].setup.plant.contacts]
+    if still:                                              # the states held at the end, in one batch
+        _static_states([runs[b].setup.plant for b in still], [ends[b][0][0] for b in still], memo)
     tracked = []
     for run in runs:
         key = ("tracked", id(run.setup))
@@ -1985,7 +2077,7 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
                             [runs[b].times for b in members], [runs[b].x0 for b in members],
                             [runs[b].state0 for b in members], [tracked[b] for b in members], pairs, threads,
                             [runs[b].inputs_key for b in members], memo=memo,
-                            held=[_held_state(runs[b], memo) for b in members])
+                            held=[_held_state(runs[b], memo, ends[b]) for b in members])
         for j, bidx in enumerate(members):
             setup = runs[bidx].setup
             snubbers = {}

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numbers
 import re
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 from .errors import InputError
 from .mechanism import Extras, Mechanism, standard_mechanism
@@ -126,7 +126,7 @@ class Topology:
         return Topology(self.kinematics, self.powertrain, self.n_isolators, self.spec, self.extras) if self.mounts \
             else self
 
-    @property
+    @cached_property                 # (a frozen topology's: formed once)
     def parameters(self) -> tuple[Parameter, ...]:
         """The parameter vector's entries (spec entries: ``.name``, ``.unit``, ``.path``,
         ``.bounds``, ``.id_bounds`` ...), in kernel order."""
@@ -138,7 +138,7 @@ class Topology:
         follow them in the parameter vector."""
         return self.spec.parameters(self) + extra_parameter_entries(self.extras)
 
-    @property
+    @cached_property
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.parameters)
 
