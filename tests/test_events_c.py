@@ -580,3 +580,36 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
         np.testing.assert_allclose(ymin[j].reshape(-1, 2), peaks.least, rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(ymax[j].reshape(-1, 2), peaks.largest_xy, rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(pmax[j], peaks.largest, rtol=0, atol=1e-9 * scale)
+
+
+def test_the_other_states_matrices_are_each_states_own(snubbed):
+    """The state matrices of the blocks' other contact states (each tyre lifted off, a snubber
+    leaning, a table's second segment), formed for many sets at once from the rest matrix, against
+    the plant's own in that state (:class:`_Mode`): to the rounding of the rank-one updates, 1e-12
+    of the matrix' largest entry."""
+    from types import SimpleNamespace
+
+    from isoride.analysis import events as ev
+
+    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    plants = [ev._setup(snubbed, row, spec).plant for row in _designs(snubbed)]
+    contacts = plants[0].contacts
+    k, smax = len(contacts), max(c.segments for c in contacts)
+    rest = tuple(0 if c.baseline else -1 for c in contacts)
+    pens, forces = np.full((3, k, smax + 1), np.nan), np.full((3, k, smax + 1), np.nan)
+    for j, plant in enumerate(plants):
+        for c, con in enumerate(plant.contacts):
+            pens[j, c, :con.pens.size], forces[j, c, :con.forces.size] = con.pens, con.forces
+    arrays = SimpleNamespace(A0=np.array([ev._Mode(p, rest).A for p in plants]),
+                             Minv=np.array([p.Minv for p in plants]), baseline=np.array([c.baseline for c in contacts]), pens=pens, forces=forces,
+                             a=np.array([[c.a for c in p.contacts] for p in plants]),
+                             damping=np.array([[c.damping for c in p.contacts] for p in plants]))
+    table = next(c for c, con in enumerate(contacts) if con.segments > 1)
+    states = ev._other_states(contacts, 1, None)[0] + [rest[:table] + (1,) + rest[table + 1:],
+                                                       rest[:0] + (0,) + rest[1:]]
+    assert len(states) == 4 and all(st != rest for st in states)
+    sets = np.repeat(np.arange(3), len(states))
+    A = ev._state_matrices(arrays, sets, np.array(states * 3))
+    for r, (j, st) in enumerate(zip(sets, states * 3)):
+        want = ev._Mode(plants[j], st).A
+        assert np.abs(A[r] - want).max() <= 1e-12 * np.abs(want).max()

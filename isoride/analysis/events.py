@@ -1987,31 +1987,90 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         else:
             data = memo[key][0]
         rest = tuple(0 if c.baseline else -1 for c in first.contacts)
-        others = [j for j in range(B) if held is not None and held[j] is not None and tuple(held[j]) != rest]
-        K = 2 if others else 1
+        extra = _other_states(first.contacts, B, held)
+        K = 1 + max(len(e) for e in extra)
         usable = np.zeros((B, K), bool)
         fields = [np.zeros((B, K) + x.shape[1:], x.dtype) for x in data[1:]]
         usable[:, 0] = data[0]
         for f, x in zip(fields, data[1:]):
             f[:, 0] = x
         states = np.tile(np.array(rest, int), (B, K, 1))
-        if others:
-            key = ("modal held", tuple(id(plants[j]) for j in others), tuple(tuple(held[j]) for j in others))
+        slots = [(j, i + 1, st) for j in range(B) for i, st in enumerate(extra[j])]
+        if slots:
+            key = ("modal others", tuple(id(p) for p in plants), tuple(slots))
             if memo is None or key not in memo:
-                modes = [_Mode(plants[j], tuple(held[j])) for j in others]
-                extra = _modal_data(np.array([md.A for md in modes]), Bm[others], arrays.Tx[others],
-                                    arrays.a[others], n)
+                sets = np.array([j for j, _, _ in slots])
+                A = _state_matrices(arrays, sets, np.array([st for _, _, st in slots]))
+                more = _modal_data(A, Bm[sets], arrays.Tx[sets], arrays.a[sets], n)
                 if memo is not None:
-                    memo[key] = (extra, [plants[j] for j in others])
+                    memo[key] = (more, plants)
             else:
-                extra = memo[key][0]
-            usable[others, 1] = extra[0]
-            for f, x in zip(fields, extra[1:]):
-                f[others, 1] = x
-            states[others, 1] = [held[j] for j in others]
+                more = memo[key][0]
+            for r, (j, i, st) in enumerate(slots):
+                usable[j, i] = more[0][r]
+                for f, x in zip(fields, more[1:]):
+                    f[j, i] = x[r]
+                states[j, i] = st
         arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = fields
         arrays.modal, arrays.modal_states = usable.astype(int), states
-    return c_events(arrays, threads=threads, max_events=MAX_EVENTS)
+    return c_events(_active_inputs(arrays), threads=threads, max_events=MAX_EVENTS)
+
+
+MODAL_STATES = 4     # contact states per set with the blocks' modal data (csrc/isoride_events.c)
+
+
+def _other_states(contacts, B, held):
+    """Per set, the contact states besides the rest state whose modal data the blocks get: the
+    state ``held`` at the case's end (where given and not the rest state), then each tyre lifted
+    off alone (a wheel in the air after a bump), at most MODAL_STATES - 1 in all."""
+    rest = tuple(0 if c.baseline else -1 for c in contacts)
+    lifted = [rest[:c] + (-1,) + rest[c + 1:] for c, con in enumerate(contacts) if con.baseline]
+    out = []
+    for j in range(B):
+        mine = [tuple(int(x) for x in held[j])] if held is not None and held[j] is not None else []
+        mine = [st for st in mine if st != rest]
+        mine += [st for st in lifted if st not in mine]
+        out.append(mine[:MODAL_STATES - 1])
+    return out
+
+
+def _state_matrices(arrays, sets, states):
+    """The state matrices of sets ``sets`` (r,) in contact states ``states`` (r, k), from each
+    set's rest matrix A0 as the C integrator forms them: each contact whose state differs from rest
+    adds (a contact in) or removes (a tyre out) its segment's spring and damper on the qdd rows."""
+    A = arrays.A0[sets].copy()
+    n = arrays.Minv.shape[1]
+    baseline = np.asarray(arrays.baseline, bool)
+    inside = states >= 0
+    factor = np.where(baseline, np.where(inside, 0.0, -1.0), np.where(inside, 1.0, 0.0))
+    j = np.maximum(states, 0)
+    pens, forces = arrays.pens[sets], arrays.forces[sets]
+    rows, cols = np.arange(len(sets))[:, None], np.arange(states.shape[1])[None, :]
+    slope = (forces[rows, cols, j + 1] - forces[rows, cols, j]) / (pens[rows, cols, j + 1] - pens[rows, cols, j])
+    slope = np.where(factor != 0, slope, 0.0)
+    a = arrays.a[sets]                                          # (r, k, n)
+    Ma = np.einsum("rij,rcj->rci", arrays.Minv[sets], a)        # Minv a of each contact
+    A[:, n:2 * n, :n] -= np.einsum("rc,rci,rcl->ril", factor * slope, Ma, a)
+    A[:, n:2 * n, n:2 * n] -= np.einsum("rc,rci,rcl->ril", factor * arrays.damping[sets], Ma, a)
+    return A
+
+
+def _active_inputs(arrays):
+    """The arrays without the inputs that are zero at every sample and in every step's cubic of
+    every grid (a kerb's engine torque, a launch's road): their terms are exact zeros, and every
+    product of the integrator shrinks with them."""
+    m = arrays.Bk.shape[2]
+    used = np.zeros(m, bool)
+    for x in (arrays.U, arrays.UD):
+        used |= np.any(x != 0, axis=(0, 1, 2))
+    for x in (arrays.us, arrays.uds):
+        used |= np.any(x != 0, axis=(0, 1))
+    if used.all():
+        return arrays
+    keep = np.flatnonzero(used)
+    return dataclasses.replace(arrays, Bk=arrays.Bk[:, :, keep], Bc=arrays.Bc[:, :, keep], b=arrays.b[:, :, keep],
+                               U=arrays.U[..., keep], UD=arrays.UD[..., keep], us=arrays.us[..., keep],
+                               uds=arrays.uds[..., keep], Tu=arrays.Tu[:, :, keep], Tud=arrays.Tud[:, :, keep])
 
 
 def _held_state(run, memo, end=None):
