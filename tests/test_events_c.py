@@ -605,9 +605,10 @@ def test_the_other_states_matrices_are_each_states_own(snubbed):
                              a=np.array([[c.a for c in p.contacts] for p in plants]),
                              damping=np.array([[c.damping for c in p.contacts] for p in plants]))
     table = next(c for c, con in enumerate(contacts) if con.segments > 1)
-    states = ev._other_states(contacts, 1, None)[0] + [rest[:table] + (1,) + rest[table + 1:],
-                                                       rest[:0] + (0,) + rest[1:]]
+    lifted = [rest[:c] + (-1,) + rest[c + 1:] for c, con in enumerate(contacts) if con.baseline]
+    states = lifted + [rest[:table] + (1,) + rest[table + 1:], (0,) + rest[1:]]
     assert len(states) == 4 and all(st != rest for st in states)
+    assert ev._other_states(contacts, 2, [None, states[2]]) == [[], [states[2]]]
     sets = np.repeat(np.arange(3), len(states))
     A = ev._state_matrices(arrays, sets, np.array(states * 3))
     for r, (j, st) in enumerate(zip(sets, states * 3)):

@@ -1893,14 +1893,20 @@ def _modal_data(A, Bm, Tx, rows, n):
     lam, V = np.linalg.eig(A)
     usable = np.all(np.isfinite(lam), axis=-1) & np.all(lam.real < 0, axis=-1)
     V = np.where(usable[:, None, None], V, np.eye(A.shape[-1]))       # the others' data are not read
-    cond = np.linalg.cond(V)
-    usable &= cond < MODAL_COND
-    V = np.where(usable[:, None, None], V, np.eye(A.shape[-1]))
+    eye = np.eye(A.shape[-1])
+    try:                                            # cond_F = |V|_F |V^-1|_F >= cond_2, without an SVD
+        Vinv = np.linalg.inv(V)
+        cond = np.linalg.norm(V, axis=(-2, -1)) * np.linalg.norm(Vinv, axis=(-2, -1))
+    except np.linalg.LinAlgError:                   # an exactly singular V among them
+        Vinv, cond = None, np.linalg.cond(V)
+    usable &= np.isfinite(cond) & (cond < MODAL_COND)
+    V = np.where(usable[:, None, None], V, eye)
+    Vinv = np.linalg.inv(V) if Vinv is None else np.where(usable[:, None, None], Vinv, eye)
     A_safe = np.where(usable[:, None, None], A, -np.eye(A.shape[-1]))
     X = [-np.linalg.solve(A_safe, Bm)]
     for _ in range(3):
         X.append(np.linalg.solve(A_safe, X[-1]))
-    return (usable, np.where(usable, cond, 1.0), np.abs(lam), np.linalg.inv(V), np.abs(Tx @ V), rows @ V[:, :n],
+    return (usable, np.where(usable, cond, 1.0), np.abs(lam), Vinv, np.abs(Tx @ V), rows @ V[:, :n],
             rows @ V[:, n:2 * n], np.stack(X, axis=1))
 
 
@@ -2021,16 +2027,14 @@ MODAL_STATES = 4     # contact states per set with the blocks' modal data (csrc/
 
 def _other_states(contacts, B, held):
     """Per set, the contact states besides the rest state whose modal data the blocks get: the
-    state ``held`` at the case's end (where given and not the rest state), then each tyre lifted
-    off alone (a wheel in the air after a bump), at most MODAL_STATES - 1 in all."""
+    state ``held`` at the case's end, where given and not the rest state. (Each tyre lifted off
+    alone, a wheel in the air after a bump, was measured not to pay: its eigenvectors cost the
+    batch more than its blocks save.)"""
     rest = tuple(0 if c.baseline else -1 for c in contacts)
-    lifted = [rest[:c] + (-1,) + rest[c + 1:] for c, con in enumerate(contacts) if con.baseline]
     out = []
     for j in range(B):
         mine = [tuple(int(x) for x in held[j])] if held is not None and held[j] is not None else []
-        mine = [st for st in mine if st != rest]
-        mine += [st for st in lifted if st not in mine]
-        out.append(mine[:MODAL_STATES - 1])
+        out.append([st for st in mine if st != rest][:MODAL_STATES - 1])
     return out
 
 
