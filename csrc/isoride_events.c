@@ -850,12 +850,15 @@ static void moduli_of(const Set *s, const Skip *sk, Moduli *mo)
     }
 }
 
-/* C (4 x m) with its higher terms dropped where they move it by no more than 1e-12 of its value
- * over a step h (a constant input's fit, whose rounding there would grow over a block) */
-static void constant_if_so(int m, double *C, double h)
+/* C (4 x m) with its highest terms dropped, from the cubic one down, while each moves it by no
+ * more than 1e-12 of its size over a step h: the fit's rounding in the terms a constant or a ramp
+ * does not have, harmless over a step, would grow over a block as its length to that power */
+static void drop_rounding(int m, double *C, double h)
 {
+    const double scale[4] = {1.0, h, h * h / 2, h * h * h / 6};
     for (int q = 0; q < m; q++) {
-        if (cubic_travel(C + q, m, h) <= 1e-12 * fabs(C[q])) C[m + q] = C[2 * m + q] = C[3 * m + q] = 0.0;
+        const double size = fabs(C[q]) + cubic_travel(C + q, m, h);
+        for (int j = 3; j >= 1 && fabs(C[j * m + q]) * scale[j] <= 1e-12 * size; j--) C[j * m + q] = 0.0;
     }
 }
 
@@ -1080,11 +1083,11 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         if (run && md->modal >= 0 && i >= next_try && run[i] >= 2 && t == times[i - 1]) {
             const int ms = md->modal;
             const Skip *sk = &sks[ms];
-            double *Ug = Ub, *UDg = Ub + 4 * m;          /* the first step's cubics, a constant's as one */
+            double *Ug = Ub, *UDg = Ub + 4 * m;          /* the first step's cubics, its rounding dropped */
             memcpy(Ug, U + (size_t)(i - 1) * 4 * m, 4 * (size_t)m * sizeof(double));
             memcpy(UDg, UD + (size_t)(i - 1) * 4 * m, 4 * (size_t)m * sizeof(double));
-            constant_if_so(m, Ug, nominal);
-            constant_if_so(m, UDg, nominal);
+            drop_rounding(m, Ug, nominal);
+            drop_rounding(m, UDg, nominal);
             int steady = 1;                               /* both constant: no forced travel to bound */
             for (int q = m; q < 4 * m; q++) steady = steady && Ug[q] == 0.0 && UDg[q] == 0.0;
             forcing(s, md, Ug, UDg, fz);                  /* the block's forcing cubic, its forced motion */
