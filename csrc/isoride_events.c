@@ -125,11 +125,19 @@ static double spring(const Set *s, int c, double pen)
     return f[j] + (f[j + 1] - f[j]) / (p[j + 1] - p[j]) * (pen - p[j]);
 }
 
+/* four partial sums side by side: the additions do not wait on each other */
 static double dot(int n, const double *a, const double *b)
 {
-    double r = 0.0;
-    for (int i = 0; i < n; i++) r += a[i] * b[i];
-    return r;
+    double r0 = 0.0, r1 = 0.0, r2 = 0.0, r3 = 0.0;
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+        r0 += a[i] * b[i];
+        r1 += a[i + 1] * b[i + 1];
+        r2 += a[i + 2] * b[i + 2];
+        r3 += a[i + 3] * b[i + 3];
+    }
+    for (; i < n; i++) r0 += a[i] * b[i];
+    return (r0 + r1) + (r2 + r3);
 }
 
 static double norm_inf(int rows, int cols, const double *A)
@@ -293,20 +301,28 @@ static int step_matrices(Work *w, Mode *md, double h)
         for (size_t e = 0; e < q; e++) S[j * q + e] = P[e] * fact[j + 1];
     int converged = 0, small = 0;                  /* two terms in a row that no longer move the sums */
     for (int k = 1; k <= TAYLOR_TERMS && !converged; k++) {
-        for (int a = 0; a < ns; a++)               /* P <- P (h' A) */
-            for (int b = 0; b < ns; b++) {
-                double r = 0.0;
-                for (int l = 0; l < ns; l++) r += P[(size_t)a * ns + l] * md->A[(size_t)l * ns + b];
-                Pn[(size_t)a * ns + b] = r * hs;
+        memset(Pn, 0, q * sizeof(double));
+        for (int a = 0; a < ns; a++)               /* P <- P (h' A), rows of A summed side by side */
+            for (int l = 0; l < ns; l++) {
+                const double pal = P[(size_t)a * ns + l] * hs, *Al = md->A + (size_t)l * ns;
+                double *out = Pn + (size_t)a * ns;
+                for (int b = 0; b < ns; b++) out[b] += pal * Al[b];
             }
         memcpy(P, Pn, q * sizeof(double));
         double term = 0.0, sum = 0.0;
+        const double f0 = fact[k], f1 = fact[k + 1], f2 = fact[k + 2], f3 = fact[k + 3], f4 = fact[k + 4];
         for (size_t e = 0; e < q; e++) {
-            const double t = P[e] * fact[k];
+            const double t = P[e] * f0;
             Phi[e] += t;
-            term = fmax(term, fabs(t));
-            sum = fmax(sum, fabs(Phi[e]));
-            for (int j = 0; j < 4; j++) S[j * q + e] += P[e] * fact[k + j + 1];
+            S[e] += P[e] * f1;
+            S[q + e] += P[e] * f2;
+            S[2 * q + e] += P[e] * f3;
+            S[3 * q + e] += P[e] * f4;
+        }
+        for (size_t e = 0; e < q; e++) {
+            const double at = fabs(P[e] * f0), as = fabs(Phi[e]);
+            term = at > term ? at : term;
+            sum = as > sum ? as : sum;
         }
         small = term <= 1e-17 * sum ? small + 1 : 0;
         converged = small >= 2;
@@ -787,10 +803,11 @@ static void doubled(int ns, int m, double H, double *cur, double *next)
     for (int a = 0; a < ns; a++) {
         const double *ra = cur + (size_t)a * nb;
         double *out = next + (size_t)a * nb;
-        for (int j = 0; j < nb; j++) {             /* Phi times the first half's */
-            double r = j < ns ? 0.0 : ra[j];
-            for (int l = 0; l < ns; l++) r += ra[l] * cur[(size_t)l * nb + j];
-            out[j] = r;
+        memset(out, 0, (size_t)ns * sizeof(double));           /* Phi times the first half's */
+        memcpy(out + ns, ra + ns, (size_t)(nb - ns) * sizeof(double));
+        for (int l = 0; l < ns; l++) {
+            const double al = ra[l], *rl = cur + (size_t)l * nb;
+            for (int j = 0; j < nb; j++) out[j] += al * rl[j];
         }
         for (int half = 0; half < 2; half++)       /* the second half's own, under the shifted cubic */
             for (int l = 1; l < 4; l++)
