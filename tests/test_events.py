@@ -484,3 +484,34 @@ def test_the_static_states_of_many_sets_at_once_are_each_sets_own(snubbed):
             assert np.abs(q_batch - q_one).max() <= bound
             seen.add(state_one)
     assert len(seen) >= 3                     # rest, and contacts on either side
+
+
+def test_the_static_loads_and_top_frequency_of_a_batch_are_each_sets_own(snubbed):
+    """_batch_statics (the gravity equilibrium and the highest undamped frequency of many sets in
+    one batch) against equilibrium and _highest_hz set by set, on five designs: the tyre loads and
+    isolator deflections within the rounding of a product in another order (4 n eps |Cq| |q|),
+    the frequency within 1e-12 (the same eigenvalue routine on the same matrix)."""
+    from isoride.analysis import events as ev
+    from isoride.analysis.static import equilibrium
+    from isoride.analysis.transfer import signal_matrices
+
+    p = snubbed.parameter_vector()
+    P = np.tile(p, (5, 1))
+    for j, name in enumerate(snubbed.parameter_names):
+        if name.startswith("iso") and name.endswith(("_kx", "_ky")):
+            P[:, j] *= np.linspace(0.6, 1.4, 5)
+    mats = signal_matrices(snubbed, P)
+    batch = ev._batch_statics(snubbed, mats)
+    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    for b in range(5):
+        one = tuple(x[b] for x in mats)
+        st = equilibrium(snubbed, P[b], one)
+        Cq = one[5]
+        bound = 4 * Cq.shape[1] * np.finfo(float).eps * (np.abs(Cq) @ np.abs(st.displacement))
+        names = [s.name for s in snubbed.outputs]
+        rows_t = [names.index("tyre_front"), names.index("tyre_rear")]
+        assert np.all(np.abs(batch[b][0].tyre_load - st.tyre_load) <= bound[rows_t])
+        rows_i = [names.index(f"iso{i}_d{a}") for i in (1, 2) for a in "xy"]
+        assert np.all(np.abs(batch[b][0].isolator_deflection - st.isolator_deflection).ravel() <= bound[rows_i])
+        top = ev._highest_hz(ev._setup(snubbed, P[b], spec, one).plant)
+        assert batch[b][1] == pytest.approx(top, rel=1e-12)

@@ -1293,9 +1293,10 @@ class _Setup:
     top_hz: float = 0.0                # the highest undamped frequency of the plant, Hz
 
 
-def _setup(model, p, spec: ContactSpec, mats=None) -> _Setup:
+def _setup(model, p, spec: ContactSpec, mats=None, batch=None) -> _Setup:
     """The plant and what the results need at the checked parameter vector ``p`` (``mats``: its
-    :func:`isoride.analysis.transfer.signal_matrices`, computed when not given)."""
+    :func:`isoride.analysis.transfer.signal_matrices`, computed when not given; ``batch``: its
+    static state and highest frequency from :func:`_batch_statics`, where made for many sets)."""
     from .static import equilibrium
     from .transfer import signal_matrices
 
@@ -1305,7 +1306,7 @@ def _setup(model, p, spec: ContactSpec, mats=None) -> _Setup:
     names = [s.name for s in signals]
     inputs = tuple(s.name for s in model.inputs)
     m = len(inputs)
-    st = equilibrium(model, p, mats)
+    st = equilibrium(model, p, mats) if batch is None else batch[0]
     contacts, elements = [], []
     values = dict(zip(model.parameter_names, p))
     n_iso = model.topology.n_isolators
@@ -1352,7 +1353,37 @@ def _setup(model, p, spec: ContactSpec, mats=None) -> _Setup:
     plant = Plant(M, C, K, Bk, Bc, tuple(contacts), axes)
     return _Setup(plant, signals, (Cq, Cv, Ca, Du, Dud), inputs, st.tyre_load, st.isolator_deflection,
                   tuple(elements), isolators, rotation, tuple(model.dofs), tuple(model.dof_units), columns,
-                  top_hz=_highest_hz(plant))
+                  top_hz=_highest_hz(plant) if batch is None else batch[1])
+
+
+@dataclass(frozen=True)
+class _Statics:
+    tyre_load: np.ndarray
+    isolator_deflection: np.ndarray
+
+
+def _batch_statics(model, mats) -> list:
+    """Per set of the batch ``mats`` (:func:`isoride.analysis.transfer.signal_matrices` of many
+    sets): (its static tyre loads and isolator deflections under gravity, its highest undamped
+    frequency, Hz), as :func:`_setup` forms them one by one; None for a set where that is not
+    finite (its own set-up then says why)."""
+    from .static import gravity_load, unit_lift
+
+    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
+    names = [s.name for s in model.outputs]
+    tyres = [names.index("tyre_front"), names.index("tyre_rear")]
+    iso = [names.index(f"iso{i}_d{a}") for i in range(1, model.topology.n_isolators + 1) for a in "xy"]
+    try:
+        with np.errstate(all="ignore"):
+            q = np.linalg.solve(K, gravity_load(M, unit_lift(model))[..., None])[..., 0]
+            values = np.einsum("bij,bj->bi", Cq, q)
+            lam = np.linalg.eigvals(np.linalg.solve(M, K)).real
+    except np.linalg.LinAlgError:
+        return [None] * M.shape[0]
+    top = np.sqrt(np.maximum(lam.max(axis=-1), 0.0)) / (2 * np.pi)
+    ok = np.all(np.isfinite(q), axis=-1) & np.all(np.isfinite(values), axis=-1) & np.isfinite(top)
+    return [(_Statics(values[b, tyres], values[b, iso].reshape(-1, 2)), float(top[b])) if ok[b] else None
+            for b in range(M.shape[0])]
 
 
 def _context(model, p, inputs) -> _Context:
@@ -1857,14 +1888,22 @@ _FITS_BYTES = 64e6   # a fit larger than this is not kept
 
 
 def _fitted(key, signals, times):
-    """:func:`_grid_inputs`, kept across calls where ``key`` is an inputs_key naming its load case
-    (the same case on the same grid: every generation of a study asks for it again)."""
+    """:func:`_grid_inputs` and which inputs are not zero throughout it ((m,) bool), kept across
+    calls where ``key`` is an inputs_key naming its load case (the same case on the same grid:
+    every generation of a study asks for it again)."""
+    def fitted():
+        fit = _grid_inputs(signals, times)
+        used = np.zeros(fit[1].shape[-1], bool)
+        for x in fit[1:]:
+            used |= np.any(x != 0, axis=tuple(range(x.ndim - 1)))
+        return fit, used
+
     if not (isinstance(key, tuple) and key and key[0] is not None):
-        return _grid_inputs(signals, times)
+        return fitted()
     fit = _FITS.get(key)
     if fit is None:
-        fit = _grid_inputs(signals, times)
-        if sum(np.asarray(x).nbytes for x in fit) <= _FITS_BYTES:
+        fit = fitted()
+        if sum(np.asarray(x).nbytes for x in fit[0]) <= _FITS_BYTES:
             while len(_FITS) >= _FITS_KEPT:
                 _FITS.pop(next(iter(_FITS)), None)
             _FITS[key] = fit
@@ -1949,12 +1988,15 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         Tud=np.array([t[2] for t in tracked]), pairs=np.asarray(pairs, int).reshape(-1, 2),
         names=tuple(c.name for c in first.contacts), stride=int(stride))
     Bm = np.zeros((B, ns, n))
+    used = np.zeros(m, bool)                              # the inputs not zero throughout
     for g, j in grid_of.values():
         t = np.asarray(times[j], float)
         steps = t.size - 1                                # the rest of the rows is padding
         arrays.steps[g], arrays.times[g, :steps + 1] = steps, t
+        fit, used_g = _fitted(keys[j], signals[j], t)
         arrays.nominal[g], arrays.U[g, :steps], arrays.UD[g, :steps], arrays.us[g, :steps + 1], \
-            arrays.uds[g, :steps + 1] = _fitted(keys[j], signals[j], t)
+            arrays.uds[g, :steps + 1] = fit
+        used |= used_g
     key = ("plants", tuple(id(p) for p in plants))             # the memo keeps the plants, so their ids hold
     if memo is not None and key in memo:
         fields = memo[key][0]
@@ -2019,7 +2061,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
                 states[j, i] = st
         arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = fields
         arrays.modal, arrays.modal_states = usable.astype(int), states
-    return c_events(_active_inputs(arrays), threads=threads, max_events=MAX_EVENTS)
+    return c_events(_active_inputs(arrays, used), threads=threads, max_events=MAX_EVENTS)
 
 
 MODAL_STATES = 4     # contact states per set with the blocks' modal data (csrc/isoride_events.c)
@@ -2059,16 +2101,10 @@ def _state_matrices(arrays, sets, states):
     return A
 
 
-def _active_inputs(arrays):
+def _active_inputs(arrays, used):
     """The arrays without the inputs that are zero at every sample and in every step's cubic of
-    every grid (a kerb's engine torque, a launch's road): their terms are exact zeros, and every
-    product of the integrator shrinks with them."""
-    m = arrays.Bk.shape[2]
-    used = np.zeros(m, bool)
-    for x in (arrays.U, arrays.UD):
-        used |= np.any(x != 0, axis=(0, 1, 2))
-    for x in (arrays.us, arrays.uds):
-        used |= np.any(x != 0, axis=(0, 1))
+    every grid (``used`` False: a kerb's engine torque, a launch's road): their terms are exact
+    zeros, and every product of the integrator shrinks with them."""
     if used.all():
         return arrays
     keep = np.flatnonzero(used)
@@ -2109,8 +2145,10 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
     key = ("setups", P.shape, P.tobytes())
     if key not in memo:
         mats = signal_matrices(model, P)                  # every set's matrices in one batch
+        statics = _batch_statics(model, mats)
         memo[key] = (_context(model, P[0], tuple(s.name for s in model.inputs)),
-                     [_setup(model, p, _snubbed(model, spec), tuple(x[b] for x in mats)) for b, p in enumerate(P)])
+                     [_setup(model, p, _snubbed(model, spec), tuple(x[b] for x in mats), statics[b])
+                      for b, p in enumerate(P)])
     base, setups = memo[key]
     ctx = dataclasses.replace(base, wheelbase=float(P[0, model.parameter_names.index("p")]))
     if not lc.running(ctx):                                # the static starts, in one batch
