@@ -941,9 +941,10 @@ def _static_states(plants, U0, memo):
         memo[keys[todo[b]]] = (None, plants[todo[b]])
 
 
-def _initial(plant, case, ctx, memo=None):
+def _initial(plant, case, ctx, memo=None, start=None):
     """(x0, state0): the static equilibrium under the case's preload, plus the periodic steady
-    state of an engine already running (linear: contacts left out of the periodic part)."""
+    state of an engine already running (linear: contacts left out of the periodic part); ``start``:
+    the inputs (u, u') at t = 0, where known."""
     n = plant.n
     u0 = case.preload(ctx)
     q, state = _static_state(plant, u0, memo)
@@ -961,7 +962,7 @@ def _initial(plant, case, ctx, memo=None):
             for j, m in enumerate(plant.mounts):
                 form = m.state_form
                 z[j] = z[j] + np.real(np.linalg.solve(1j * wk * np.eye(form.b.size) - form.A, form.b) * (m.a @ Q))
-    u, ud = case.signals(np.array([0.0]), ctx)
+    u, ud = case.signals(np.array([0.0]), ctx) if start is None else start
     return np.concatenate([q, qd, *z]), _states_at(plant, q, qd, u[0], ud[0])
 
 
@@ -1682,20 +1683,32 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
     check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
     kinks = tuple(float(b) for b in lc.breakpoints(ctx))
     times = _times(float(duration), steps, kinks)
-    if memo is None or lc.running(ctx):
-        x0, state0 = _initial(plant, lc, ctx)
-    else:                                   # at rest: the static state under the preload, per plant
-        u0, ud0 = lc.signals(np.array([0.0]), ctx)        # the contacts' states at the start read them
-        key = ("initial", id(plant), np.asarray(lc.preload(ctx), float).tobytes(), u0.tobytes(), ud0.tobytes())
-        if key not in memo:
-            memo[key] = (_initial(plant, lc, ctx, memo), plant)
-        x0, state0 = memo[key][0]
     case = None                             # a load case of numbers, on the model's inputs and engine: its
     if not any(isinstance(part, RoadProfile) for part in lc.parts()):   # fits may serve later calls too (a
         engine = None if ctx.engine_orders is None else tuple(np.asarray(a).tobytes() for a in ctx.engine_orders)
         case = (lc, ctx.inputs, engine, ctx.idle_rpm)     # profile's arrays are not in its equality)
+    if memo is None or lc.running(ctx):
+        x0, state0 = _initial(plant, lc, ctx)
+    else:                                   # at rest: the static state under the preload, per plant
+        start = _signals_at(lc, ctx, case, 0.0, memo)     # the contacts' states at the start read them
+        key = ("initial", id(plant), np.asarray(lc.preload(ctx), float).tobytes(), start[0].tobytes(),
+               start[1].tobytes())
+        if key not in memo:
+            memo[key] = (_initial(plant, lc, ctx, memo, start), plant)
+        x0, state0 = memo[key][0]
     return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0,
                 (case, ctx.wheelbase, float(duration), steps, kinks))
+
+
+def _signals_at(lc, ctx, case, t, memo):
+    """The case's inputs (u, u') at the one instant ``t`` (each (1, m)), kept in ``memo`` for the sets
+    of one wheelbase where the case is one of numbers (``case`` not None)."""
+    if case is None:
+        return lc.signals(np.array([t]), ctx)
+    key = ("signals at", case, ctx.wheelbase, float(t))
+    if key not in memo:
+        memo[key] = lc.signals(np.array([t]), ctx)
+    return memo[key]
 
 
 LADDER = 32       # step counts per octave of the default grid
@@ -2154,7 +2167,8 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
     if not lc.running(ctx):                                # the static starts, in one batch
         _static_states([st.plant for st in setups], [lc.preload(ctx)] * len(setups), memo)
     runs = [_prepared(model, lc, p, spec, dt=dt, base=base, setup=setups[b], memo=memo) for b, p in enumerate(P)]
-    ends = [run.signals(np.asarray(run.times, float)[-1:]) for run in runs]
+    ends = [_signals_at(lc, dataclasses.replace(base, wheelbase=run.inputs_key[1]), run.inputs_key[0],
+                        float(run.times[-1]), memo) for run in runs]
     still = [b for b, (u, ud) in enumerate(ends) if not np.any(ud) and runs[b].setup.plant.contacts]
     if still:                                              # the states held at the end, in one batch
         _static_states([runs[b].setup.plant for b in still], [ends[b][0][0] for b in still], memo)
