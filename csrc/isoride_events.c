@@ -722,11 +722,11 @@ typedef struct {
     double *ymin, *ymax, *pmax, *fmax;
 } Peaks;
 
-static void record(const Set *s, const double *TxT, const int *reads, const double *x, const double *aq,
+static void record(const Set *s, const int *reads, const double *x, const double *aq,
                    const double *aqd, const int *state, const double *u, const double *ud, Peaks *pk, double *y)
 {
-    matvec_t(s->R, s->ns, TxT, x, NULL, y);            /* Tx x, Tx given transposed (ns x R) */
     for (int r = 0; r < s->R; r++) {
+        y[r] = dot(s->ns, s->Tx + (size_t)r * s->ns, x);   /* a few rows: one dot each */
         if (reads[r])                                   /* the row has a term on u or u' */
             y[r] += dot(s->m, s->Tu + (size_t)r * s->m, u) + dot(s->m, s->Tud + (size_t)r * s->m, ud);
         if (y[r] < pk->ymin[r]) pk->ymin[r] = y[r];
@@ -964,7 +964,7 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
  * C^(q) the cubics' coefficients moved down q terms: x_{j+1} = Phi x_j + sum_q j^q g_q.
  * gq: 4 ns scratch, cq: 8 m, gs: ns; x, x1 (ns) the state in and scratch; aq, aqd the contact rows
  * at the stretch's end on return. */
-static void stretch(const Set *s, const Mode *md, const double *TxT, const double *caT, const int *reads,
+static void stretch(const Set *s, const Mode *md, const double *caT, const int *reads,
                     const int *state, const double *C, int steady, int F, double h, const double *us,
                     const double *uds, Peaks *pk, double *x, double *x1, double *gq, double *cq, double *gs,
                     double *aq, double *aqd, double *y)
@@ -990,9 +990,14 @@ static void stretch(const Set *s, const Mode *md, const double *TxT, const doubl
         }
         matvec_t(ns, ns, md->WT, x, g, x1);
         memcpy(x, x1, (size_t)ns * sizeof(double));
-        contact_rows(s, caT, x, aq, aqd);
-        record(s, TxT, reads, x, aq, aqd, state, us + (size_t)(j + 1) * m, uds + (size_t)(j + 1) * m, pk, y);
+        for (int c = 0; c < s->nc; c++)                           /* the rows of the contacts in, alone */
+            if (state[c] >= 0) {
+                aq[c] = dot(s->n, s->ca + (size_t)c * s->n, x);
+                aqd[c] = dot(s->n, s->ca + (size_t)c * s->n, x + s->n);
+            }
+        record(s, reads, x, aq, aqd, state, us + (size_t)(j + 1) * m, uds + (size_t)(j + 1) * m, pk, y);
     }
+    contact_rows(s, caT, x, aq, aqd);
 }
 
 static void *alloc(size_t count, int *failed)
@@ -1038,7 +1043,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     double *Cu = xv + ns;                         /* the step's input cubics (U, then UD) after a copy of x */
     double *u = alloc(2 * (size_t)m, &failed), *px = alloc((size_t)ns, &failed), *pu = alloc(2 * (size_t)m, &failed);
     double *aq0 = alloc((size_t)nc, &failed), *aqd0 = alloc((size_t)nc, &failed);
-    double *caT = alloc((size_t)nc * n, &failed), *TxT = alloc((size_t)s->R * ns, &failed);
+    double *caT = alloc((size_t)nc * n, &failed);
     int *reads = calloc((size_t)(s->R ? s->R : 1), sizeof(int));
     if (!reads) failed = 1;
     double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
@@ -1078,7 +1083,6 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     for (int c = 0; c < nc; c++)
         for (int i = 0; i < n; i++) w.Ma[(size_t)c * n + i] = dot(n, s->Minv + (size_t)i * n, s->ca + (size_t)c * n);
     transpose(nc, n, s->ca, caT);
-    transpose(s->R, ns, s->Tx, TxT);
     for (int r = 0; r < s->R; r++)
         for (int l = 0; l < m; l++)
             if (s->Tu[(size_t)r * m + l] != 0.0 || s->Tud[(size_t)r * m + l] != 0.0) reads[r] = 1;
@@ -1093,7 +1097,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     memcpy(state, state0, (size_t)nc * sizeof(int));
     double t = times[0];
     contact_rows(s, caT, x, aq0, aqd0);
-    record(s, TxT, reads, x, aq0, aqd0, state, us, uds, pk, y);
+    record(s, reads, x, aq0, aqd0, state, us, uds, pk, y);
     int i = 1;
     while (i <= steps) {
         Mode *md = mode_of(&w, state);
@@ -1139,7 +1143,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 i += F;
                 t = times[i - 1];
                 contact_rows(s, caT, x, aq0, aqd0);
-                record(s, TxT, reads, x, aq0, aqd0, state, us + (size_t)(i - 1) * m, uds + (size_t)(i - 1) * m, pk, y);
+                record(s, reads, x, aq0, aqd0, state, us + (size_t)(i - 1) * m, uds + (size_t)(i - 1) * m, pk, y);
                 *blocks += F;                     /* the grid steps a block covers */
                 taken = 1;
                 break;
@@ -1148,7 +1152,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
                 memcpy(Cu, Ug, 4 * (size_t)m * sizeof(double));
                 memcpy(Cu + 4 * m, UDg, 4 * (size_t)m * sizeof(double));
-                stretch(s, md, TxT, caT, reads, state, Cu, steady, longest, nominal, us + (size_t)(i - 1) * m,
+                stretch(s, md, caT, reads, state, Cu, steady, longest, nominal, us + (size_t)(i - 1) * m,
                         uds + (size_t)(i - 1) * m, pk, x, x1, gq, cq, gs, aq0, aqd0, y);
                 i += longest;
                 t = times[i - 1];
@@ -1262,7 +1266,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             swap = aq0; aq0 = aq1; aq1 = swap;
             swap = aqd0; aqd0 = aqd1; aqd1 = swap;
             t = t_end;
-            record(s, TxT, reads, x, aq0, aqd0, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
+            record(s, reads, x, aq0, aqd0, state, us + (size_t)i * m, uds + (size_t)i * m, pk, y);
             i++;
             continue;
         }
@@ -1290,7 +1294,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             i++;
         }
         contact_rows(s, caT, x, aq0, aqd0);
-        record(s, TxT, reads, x, aq0, aqd0, state, u, ud, pk, y);
+        record(s, reads, x, aq0, aqd0, state, u, ud, pk, y);
     }
 done:
     for (int k = 0; k < MODE_SLOTS; k++) {
@@ -1307,7 +1311,7 @@ done:
     free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext);
     free(w.E); free(w.X); free(w.work); free(w.Ma); free(w.tay);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
-    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(TxT); free(reads);
+    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(reads);
     return status;
 }
 
