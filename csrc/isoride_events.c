@@ -751,17 +751,17 @@ static void record(const Set *s, const int *reads, const double *x, const double
 
 /* --- blocks and stretches of steps where no contact can change state --------------------------- */
 
-/* The forced motion under the cubic forcing F (4 x n, coefficients of t^j / j!): the particular
- * solution x_p(t) = sum_j xp_j t^j / j! of x' = A x + Bm f, xp_j = sum_k X_k F_{j+k} with
- * X_k = -A^-(k+1) Bm (4 x ns x n given) */
-static void particular(const Set *s, const Skip *sk, const double *F, int steady, double *xp)
+/* The forced motion under the forcing F (4 x n, coefficients of t^j / j!, none past t^deg): the
+ * particular solution x_p(t) = sum_j xp_j t^j / j! of x' = A x + Bm f, xp_j = sum_k X_k F_{j+k}
+ * with X_k = -A^-(k+1) Bm (4 x ns x n given); xp_j = 0 past deg */
+static void particular(const Set *s, const Skip *sk, const double *F, int deg, double *xp)
 {
     const int n = s->n, ns = s->ns;
-    if (steady) memset(xp + ns, 0, 3 * (size_t)ns * sizeof(double));    /* a constant force: xp_0 alone */
-    for (int j = 0; j < (steady ? 1 : 4); j++)
+    memset(xp + (size_t)(deg + 1) * ns, 0, (size_t)(3 - deg) * ns * sizeof(double));
+    for (int j = 0; j <= deg; j++)
         for (int a = 0; a < ns; a++) {
             double r = 0.0;
-            for (int k = 0; j + k < (steady ? 1 : 4); k++)
+            for (int k = 0; j + k <= deg; k++)
                 r += dot(n, sk->Xinf + ((size_t)k * ns + a) * n, F + (size_t)(j + k) * n);
             xp[(size_t)j * ns + a] = r;
         }
@@ -903,22 +903,44 @@ static int carries_over(int m, const double *C, const double *samples, int F, do
  * change of state (see the header), and in *quiet whether it can hold no new peak either; y (R) the
  * tracked outputs at x, v the free motion's modal bounds, xp (4 x ns) the particular solution's
  * coefficients. Each row moves by at most its free motion's bound plus its forced cubic's travel. */
-static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int *state, const double *x,
-                       const double *U, const double *UD, const double *xp, int steady, const double *y,
-                       const double *v, double H, const Peaks *pk, double *g, int *quiet)
+#define FORCED 11          /* per contact in a block's start: pen, pen', force, the forced cubics of pen and pen' */
+
+/* What a block's bound needs from its start, whatever its length: each tracked row's forced cubic
+ * rc (R x 4: Tx xp_j + Tu U_j + Tud UD_j for 1 <= j <= deg, the rest zero: a cubic's travel reads
+ * no constant term) and per contact cc (nc x FORCED): its penetration and rate at x, its force (in
+ * contact), and their forced cubics. */
+static void block_start(const Set *s, const int *state, const double *x, const double *U, const double *UD,
+                        const double *xp, int deg, double *rc, double *cc)
+{
+    const int n = s->n, ns = s->ns, m = s->m;
+    for (int r = 0; r < s->R; r++)
+        for (int j = 0; j < 4; j++)
+            rc[4 * r + j] = j == 0 || j > deg ? 0.0 : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns)
+                                  + dot(m, s->Tu + (size_t)r * m, U + j * m) + dot(m, s->Tud + (size_t)r * m, UD + j * m);
+    for (int ci = 0; ci < s->nc; ci++) {
+        const double *a = s->ca + (size_t)ci * n, *b = s->cb + (size_t)ci * m;
+        double *c = cc + (size_t)ci * FORCED;
+        for (int j = 0; j < 4; j++) {                     /* the penetration's and its rate's forced cubics */
+            c[3 + j] = j == 0 || j > deg ? 0.0 : dot(n, a, xp + (size_t)j * ns) + dot(m, b, U + j * m);
+            c[7 + j] = j == 0 || j > deg ? 0.0 : dot(n, a, xp + (size_t)j * ns + n) + dot(m, b, UD + j * m);
+        }
+        gap(s, ci, x, U, UD, &c[0], &c[1]);
+        c[2] = state[ci] >= 0 ? spring(s, ci, c[0]) + s->damping[ci] * c[1] : 0.0;
+    }
+}
+
+static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int *state, const double *rc,
+                       const double *cc, const double *y, const double *v, double H, const Peaks *pk, double *g,
+                       int *quiet)
 {
     *quiet = 1;
-    const int n = s->n, ns = s->ns, m = s->m;
+    const int ns = s->ns;
     for (int k = 0; k < ns; k++) {
         double grow = sk->lam_abs[k] * H;
         g[k] = v[k] * (grow < 2.0 ? grow : 2.0) * (1 + 1e-6);
     }
-    double c[4];
     for (int r = 0; r < s->R; r++) {
-        for (int j = 0; j < 4; j++)                       /* steady: no forced travel */
-            c[j] = steady ? 0.0 : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns)
-                                  + dot(m, s->Tu + (size_t)r * m, U + j * m) + dot(m, s->Tud + (size_t)r * m, UD + j * m);
-        g[ns + r] = cubic_travel(c, 1, H) * (1 + 1e-6);   /* the forced travel, kept for the pairs */
+        g[ns + r] = cubic_travel(rc + 4 * r, 1, H) * (1 + 1e-6);   /* the forced travel, kept for the pairs */
         double amp = dot(ns, sk->TVa + (size_t)r * ns, g) + g[ns + r];
         double tol = 1e-10 * fmax(fabs(pk->ymax[r]), fabs(pk->ymin[r]));
         if (!(y[r] + amp <= pk->ymax[r] + tol && y[r] - amp >= pk->ymin[r] - tol)) *quiet = 0;
@@ -930,15 +952,9 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
         if (!(sqrt(ya * ya + yb * yb) + amp <= pk->pmax[p] * (1 + 1e-10))) *quiet = 0;
     }
     for (int ci = 0; ci < s->nc; ci++) {
-        const double *a = s->ca + (size_t)ci * n, *b = s->cb + (size_t)ci * m;
-        double cq[4], cd[4];                              /* the penetration's and its rate's forced cubics */
-        for (int j = 0; j < 4; j++) {
-            cq[j] = steady ? 0.0 : dot(n, a, xp + (size_t)j * ns) + dot(m, b, U + j * m);
-            cd[j] = steady ? 0.0 : dot(n, a, xp + (size_t)j * ns + n) + dot(m, b, UD + j * m);
-        }
-        const double tq = cubic_travel(cq, 1, H) * (1 + 1e-6), td = cubic_travel(cd, 1, H) * (1 + 1e-6);
-        double pen, pend, amp = dot(ns, mo->pen + (size_t)ci * ns, g) + tq;
-        gap(s, ci, x, U, UD, &pen, &pend);
+        const double *c = cc + (size_t)ci * FORCED, pen = c[0], force = c[2];
+        const double tq = cubic_travel(c + 3, 1, H) * (1 + 1e-6), td = cubic_travel(c + 7, 1, H) * (1 + 1e-6);
+        const double amp = dot(ns, mo->pen + (size_t)ci * ns, g) + tq;
         if (state[ci] < 0) {
             if (!(pen + amp < 0.0)) return 0;              /* stays out: no contact, no graze */
             continue;
@@ -948,7 +964,6 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
         double slope = (ff[j + 1] - ff[j]) / (pp[j + 1] - pp[j]);
         double famp = dot(ns, mo->force + ((size_t)ci * s->smax + j) * ns, g)    /* sign (slope a_q + damping a_qd) */
                       + fabs(slope) * tq + fabs(s->damping[ci]) * td;
-        double force = spring(s, ci, pen) + s->damping[ci] * pend;
         if (!(pen - amp > 0.0 && force - famp > 0.0)) return 0;                     /* stays in */
         if (j > 0 && !(pen - amp > pp[j])) return 0;                                /* on its segment */
         if (j < s->segments[ci] - 1 && !(pen + amp < pp[j + 1])) return 0;
@@ -965,11 +980,11 @@ static int block_clear(const Set *s, const Skip *sk, const Moduli *mo, const int
  * gq: 4 ns scratch, cq: 8 m, gs: ns; x, x1 (ns) the state in and scratch; aq, aqd the contact rows
  * at the stretch's end on return. */
 static void stretch(const Set *s, const Mode *md, const double *caT, const int *reads,
-                    const int *state, const double *C, int steady, int F, double h, const double *us,
+                    const int *state, const double *C, int deg, int F, double h, const double *us,
                     const double *uds, Peaks *pk, double *x, double *x1, double *gq, double *cq, double *gs,
                     double *aq, double *aqd, double *y)
 {
-    const int ns = s->ns, m = s->m, terms = steady ? 1 : 4;
+    const int ns = s->ns, m = s->m, terms = deg + 1;
     for (int q = 0; q < terms; q++) {
         for (int half = 0; half < 2; half++)
             for (int l = 0; l < 4; l++)
@@ -980,6 +995,7 @@ static void stretch(const Set *s, const Mode *md, const double *caT, const int *
         if (q > 0)
             for (int a = 0; a < ns; a++) gq[(size_t)q * ns + a] *= f;
     }
+    memset(gq + (size_t)terms * ns, 0, (size_t)(4 - terms) * ns * sizeof(double));   /* none past the degree */
     for (int j = 0; j < F; j++) {
         const double *g = gq;
         if (terms > 1) {                                          /* sum_q j^q g_q by Horner's rule */
@@ -1055,7 +1071,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     Moduli mo[MODAL_STATES];
     memset(mo, 0, sizeof mo);
     double *fz = NULL, *xp = NULL, *Ub = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
-    double *gq = NULL, *cq = NULL, *gs = NULL;
+    double *gq = NULL, *cq = NULL, *gs = NULL, *rc = NULL, *cc = NULL;
     if (run) {
         for (int k = 0; k < w.K; k++) {
             if (!sks[k].key) continue;                /* no modal data for this one */
@@ -1069,6 +1085,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         gq = alloc(4 * (size_t)ns, &failed);
         cq = alloc(8 * (size_t)m, &failed);
         gs = alloc((size_t)ns, &failed);
+        rc = alloc(4 * (size_t)s->R, &failed);
+        cc = alloc((size_t)FORCED * nc, &failed);
         fz = alloc(4 * (size_t)n, &failed);
         xp = alloc(4 * (size_t)ns, &failed);
         Ub = alloc(8 * (size_t)m, &failed);
@@ -1109,11 +1127,14 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             memcpy(UDg, UD + (size_t)(i - 1) * 4 * m, 4 * (size_t)m * sizeof(double));
             drop_rounding(m, Ug, nominal);
             drop_rounding(m, UDg, nominal);
-            int steady = 1;                               /* both constant: no forced travel to bound */
-            for (int q = m; q < 4 * m; q++) steady = steady && Ug[q] == 0.0 && UDg[q] == 0.0;
+            int deg = 0;                                  /* the cubics' degree (0: constant, no forced travel) */
+            for (int q = m; q < 4 * m; q++)
+                if (Ug[q] != 0.0 || UDg[q] != 0.0) deg = q / m;
+            const int steady = deg == 0;
             forcing(s, md, Ug, UDg, fz);                  /* the block's forcing cubic, its forced motion */
-            particular(s, sk, fz, steady, xp);
+            particular(s, sk, fz, deg, xp);
             modal_bounds(s, sk, x, xp, dz, vz);
+            block_start(s, state, x, Ug, UDg, xp, deg, rc, cc);
             for (int r = 0; r < s->R; r++)
                 y[r] = dot(ns, s->Tx + (size_t)r * ns, x) + dot(m, s->Tu + (size_t)r * m, Ug)
                        + dot(m, s->Tud + (size_t)r * m, UDg);
@@ -1122,7 +1143,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 int quiet;
                 if (run[i] < F || (!steady && !(carries_over(m, Ug, us + (size_t)(i - 1) * m, F, nominal, u)
                                                  && carries_over(m, UDg, uds + (size_t)(i - 1) * m, F, nominal, u)))
-                    || !block_clear(s, sk, &mo[ms], state, x, Ug, UDg, xp, steady, y, vz, F * nominal, pk, gz, &quiet))
+                    || !block_clear(s, sk, &mo[ms], state, rc, cc, y, vz, F * nominal, pk, gz, &quiet))
                     continue;
                 if (!quiet) {                             /* a peak may come: a stretch, if no block is quiet */
                     if (!longest) longest = F;
@@ -1152,7 +1173,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
                 memcpy(Cu, Ug, 4 * (size_t)m * sizeof(double));
                 memcpy(Cu + 4 * m, UDg, 4 * (size_t)m * sizeof(double));
-                stretch(s, md, caT, reads, state, Cu, steady, longest, nominal, us + (size_t)(i - 1) * m,
+                stretch(s, md, caT, reads, state, Cu, deg, longest, nominal, us + (size_t)(i - 1) * m,
                         uds + (size_t)(i - 1) * m, pk, x, x1, gq, cq, gs, aq0, aqd0, y);
                 i += longest;
                 t = times[i - 1];
@@ -1306,7 +1327,7 @@ done:
         for (int l = 0; l < LEVELS; l++) free(w.Wl[k][l]);
         free(mo[k].pair); free(mo[k].pen); free(mo[k].force);
     }
-    free(gq); free(cq); free(gs);
+    free(gq); free(cq); free(gs); free(rc); free(cc);
     free(se.v); free(se.mf); free(se.Fp);
     free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext);
     free(w.E); free(w.X); free(w.work); free(w.Ma); free(w.tay);

@@ -333,20 +333,30 @@ def test_blocks_of_steps_change_no_peak_of_the_snubbed_model(c_integrator, snubb
     np.testing.assert_allclose(blocks.force_max, steps.force_max, rtol=0, atol=1e-9 * max(steps.force_max.max(), 1.0))
 
 
-def test_blocks_under_a_ramp_keep_every_peak(c_integrator):
-    """A damped oscillator released from 2 mm with a force ramping from 0 to 5 N over the whole run
-    (the input never constant): blocks are taken under the ramp once the free motion has decayed
-    below its first peak (the bound adds the forced motion's travel), and the peaks are those of
-    stepping sample by sample and of the Python integrator at the same samples (1e-9)."""
+def _ramp(T):
+    return lambda t: (5.0 * np.asarray(t, float)[:, None] / T, np.full((np.size(t), 1), 5.0 / T))
+
+
+def _parabola(T):
+    return lambda t: (5.0 * (np.asarray(t, float)[:, None] / T) ** 2, 10.0 * np.asarray(t, float)[:, None] / T**2)
+
+
+@pytest.mark.parametrize("shape", [_ramp, _parabola], ids=["ramp", "parabola"])
+def test_blocks_under_a_ramp_keep_every_peak(c_integrator, shape):
+    """A damped oscillator released from 2 mm with a force rising from 0 to 5 N over the whole run,
+    linearly or as a parabola (the input never constant; the blocks' cubic of degree 1 or 2): blocks
+    and stretches are taken under it once the free motion has decayed below its first peak (the
+    bound adds the forced motion's travel), and the peaks are those of stepping sample by sample and
+    of the Python integrator at the same samples (1e-9)."""
     m, k, c = 1.0, 1e4, 4.0
     plant = Plant([[m]], [[c]], [[k]], np.array([[1.0]]), np.zeros((1, 1)), ())
     T = 2.0
-    ramp = lambda t: (5.0 * np.asarray(t, float)[:, None] / T, np.full((np.size(t), 1), 5.0 / T))   # noqa: E731
+    ramp = shape(T)
     t = np.linspace(0.0, T, 4001)
     tracked = (np.array([[1.0, 0.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
     args = ([plant], [ramp], [t], [[0.002, 0.0]], [()], [tracked], np.zeros((0, 2), int))
     blocks, steps = batch_peaks(*args, stride=64), batch_peaks(*args, stride=1)
-    assert blocks.blocks[0] > 1000 and steps.blocks[0] == 0
+    assert blocks.blocks[0] > 1000 and blocks.stretched[0] > 0 and steps.blocks[0] == 0
     y = integrate(plant, ramp, t, x0=[0.002, 0.0], energy=False).x[:, 0]
     for peaks in (blocks, steps):
         assert peaks.ymax[0, 0] == pytest.approx(y.max(), abs=1e-9 * 0.002)
