@@ -915,8 +915,9 @@ static void block_start(const Set *s, const int *state, const double *x, const d
     const int n = s->n, ns = s->ns, m = s->m;
     for (int r = 0; r < s->R; r++)
         for (int j = 0; j < 4; j++)
-            rc[4 * r + j] = j == 0 || j > deg ? 0.0 : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns)
-                                  + dot(m, s->Tu + (size_t)r * m, U + j * m) + dot(m, s->Tud + (size_t)r * m, UD + j * m);
+            rc[4 * r + j] = j == 0 || j > deg ? 0.0
+                            : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns) + dot(m, s->Tu + (size_t)r * m, U + j * m)
+                              + dot(m, s->Tud + (size_t)r * m, UD + j * m);
     for (int ci = 0; ci < s->nc; ci++) {
         const double *a = s->ca + (size_t)ci * n, *b = s->cb + (size_t)ci * m;
         double *c = cc + (size_t)ci * FORCED;

@@ -611,7 +611,8 @@ def test_the_other_states_matrices_are_each_states_own(snubbed):
         for c, con in enumerate(plant.contacts):
             pens[j, c, :con.pens.size], forces[j, c, :con.forces.size] = con.pens, con.forces
     arrays = SimpleNamespace(A0=np.array([ev._Mode(p, rest).A for p in plants]),
-                             Minv=np.array([p.Minv for p in plants]), baseline=np.array([c.baseline for c in contacts]), pens=pens, forces=forces,
+                             Minv=np.array([p.Minv for p in plants]),
+                             baseline=np.array([c.baseline for c in contacts]), pens=pens, forces=forces,
                              a=np.array([[c.a for c in p.contacts] for p in plants]),
                              damping=np.array([[c.damping for c in p.contacts] for p in plants]))
     table = next(c for c, con in enumerate(contacts) if con.segments > 1)
