@@ -299,15 +299,25 @@ static int step_matrices(Work *w, Mode *md, double h)
     for (int k = 1; k < TAYLOR_TERMS + 5; k++) fact[k] = fact[k - 1] / k;
     for (int j = 0; j < 4; j++)
         for (size_t e = 0; e < q; e++) S[j * q + e] = P[e] * fact[j + 1];
+    int second_order = ns == 2 * n;                /* A = [[0, I], [X, Y]]: its top rows need no products */
+    for (int a = 0; a < n && second_order; a++)
+        for (int b = 0; b < ns; b++)
+            if (md->A[(size_t)a * ns + b] != (b == n + a ? 1.0 : 0.0)) second_order = 0;
     int converged = 0, small = 0;                  /* two terms in a row that no longer move the sums */
     for (int k = 1; k <= TAYLOR_TERMS && !converged; k++) {
         memset(Pn, 0, q * sizeof(double));
-        for (int a = 0; a < ns; a++)               /* P <- P (h' A), rows of A summed side by side */
-            for (int l = 0; l < ns; l++) {
-                const double pal = P[(size_t)a * ns + l] * hs, *Al = md->A + (size_t)l * ns;
-                double *out = Pn + (size_t)a * ns;
+        for (int a = 0; a < ns; a++) {             /* P <- P (h' A), rows of A summed side by side */
+            double *out = Pn + (size_t)a * ns;
+            const double *pa = P + (size_t)a * ns;
+            int l = 0;
+            if (second_order) {                    /* rows l < n of A: the unit vectors e_{n + l} */
+                for (; l < n; l++) out[n + l] += pa[l] * hs;
+            }
+            for (; l < ns; l++) {
+                const double pal = pa[l] * hs, *Al = md->A + (size_t)l * ns;
                 for (int b = 0; b < ns; b++) out[b] += pal * Al[b];
             }
+        }
         memcpy(P, Pn, q * sizeof(double));
         double term = 0.0, sum = 0.0;
         const double f0 = fact[k], f1 = fact[k + 1], f2 = fact[k + 2], f3 = fact[k + 3], f4 = fact[k + 4];
