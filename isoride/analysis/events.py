@@ -662,6 +662,17 @@ class Plant:
     def n(self) -> int:
         return self.M.shape[0]
 
+    @functools.cached_property
+    def laws(self) -> tuple:
+        """The contacts' dampings (k,), segment counts (k,), and spring points pens, forces
+        (k, s + 1), NaN past each spring's own."""
+        size = max([c.pens.size for c in self.contacts] or [1])
+        pens, forces = np.full((len(self.contacts), size), np.nan), np.full((len(self.contacts), size), np.nan)
+        for c, con in enumerate(self.contacts):
+            pens[c, :con.pens.size], forces[c, :con.forces.size] = con.pens, con.forces
+        return (np.array([c.damping for c in self.contacts], float), np.array([c.segments for c in self.contacts]),
+                pens, forces)
+
     @property
     def ns(self) -> int:
         """The state's size: q, qd and the mounts' states."""
@@ -925,15 +936,17 @@ def _static_states(plants, U0, memo):
         count = (pens[live][:, :, :smax] <= pen[..., None]).sum(axis=-1) - 1
         seg = np.clip(count, 0, segments[live] - 1)
         new = np.where(pen > 0, seg, -1)
+        settled = np.all(new == st, axis=1)
+        for i in np.flatnonzero(settled):
+            j_ = todo[live[i]]
+            memo[keys[j_]] = ((q[i], tuple(st[i].tolist())), plants[j_])
         keep = []
-        for i, b in enumerate(live):
-            j_ = todo[b]
-            if np.array_equal(new[i], st[i]):
-                memo[keys[j_]] = ((q[i], tuple(int(x) for x in st[i])), plants[j_])
-            elif tuple(new[i]) in seen[b]:
+        for i in np.flatnonzero(~settled):
+            b, j_ = live[i], todo[live[i]]
+            if tuple(new[i].tolist()) in seen[b]:
                 memo[keys[j_]] = (None, plants[j_])
             else:
-                seen[b].add(tuple(st[i]))
+                seen[b].add(tuple(st[i].tolist()))
                 state[b] = new[i]
                 keep.append(b)
         live = np.array(keep, int)
@@ -2023,11 +2036,10 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
             rest = _Mode(plant, tuple(0 if c.baseline else -1 for c in plant.contacts))     # no contact changes
             arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
             Bm[j] = rest.Bm
-            for ci, c in enumerate(plant.contacts):
-                arrays.a[j, ci], arrays.b[j, ci] = c.a, c.b
-                arrays.sign[j, ci], arrays.offset[j, ci], arrays.damping[j, ci] = c.sign, c.offset, c.damping
-                arrays.pens[j, ci, :c.pens.size], arrays.forces[j, ci, :c.forces.size] = c.pens, c.forces
-                arrays.segments[j, ci] = c.segments
+            if k:
+                arrays.a[j], arrays.b[j], arrays.sign[j], arrays.offset[j] = plant.rows
+                arrays.damping[j], arrays.segments[j], pens, forces = plant.laws
+                arrays.pens[j, :, :pens.shape[1]], arrays.forces[j, :, :forces.shape[1]] = pens, forces
         arrays.x0[j] = np.zeros(ns) if x0[j] is None else x0[j]
         if state0[j] is None:
             u, ud = signals[j](np.asarray(times[j], float)[:1])
