@@ -1150,6 +1150,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 y[r] = dot(ns, s->Tx + (size_t)r * ns, x) + dot(m, s->Tu + (size_t)r * m, Ug)
                        + dot(m, s->Tud + (size_t)r * m, UDg);
             int taken = 0, longest = 0;               /* longest: the longest stretch found clear */
+            const int rest = steps - i + 1;           /* the grid steps left */
+            int done_here = 0;                        /* nothing can happen in them */
             for (int l = 0, F = stride; l < LEVELS && F >= 2; l++, F >>= 2) {
                 int quiet;
                 if (run[i] < F || (!steady && !(carries_over(m, Ug, us + (size_t)(i - 1) * m, F, nominal, u)
@@ -1159,6 +1161,13 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 if (!quiet) {                             /* a peak may come: a stretch, if no block is quiet */
                     if (!longest) longest = F;
                     continue;
+                }
+                if (l == 0 && steady && rest > stride && run[i] >= rest       /* constant to the end, and */
+                    && block_clear(s, sk, &mo[ms], state, rc, cc, y, vz, times[steps] - t, pk, gz, &quiet)
+                    && quiet) {                           /* nothing can happen there (|e^{l t} - 1| <= 2 for */
+                    *blocks += rest;                      /* any t): the peaks are final, the state past them */
+                    done_here = 1;                        /* is not wanted */
+                    break;
                 }
                 if (!w.ready[ms]) {
                     if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
@@ -1180,6 +1189,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                 taken = 1;
                 break;
             }
+            if (done_here) break;
             if (!taken && longest) {                      /* the steps one by one, without their event checks */
                 if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
                 memcpy(Cu, Ug, 4 * (size_t)m * sizeof(double));
