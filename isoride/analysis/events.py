@@ -610,7 +610,11 @@ class Contact:
         object.__setattr__(self, "forces", forces)
         object.__setattr__(self, "a", np.asarray(self.a, float))
         object.__setattr__(self, "b", np.asarray(self.b, float))
-        object.__setattr__(self, "slopes", (forces[1:] - forces[:-1]) / (pens[1:] - pens[:-1]))
+
+    @functools.cached_property
+    def slopes(self) -> np.ndarray:
+        """Each segment's rate (formed on first use: a batch of sets reads its laws as arrays)."""
+        return (self.forces[1:] - self.forces[:-1]) / (self.pens[1:] - self.pens[:-1])
 
     @property
     def segments(self) -> int:
@@ -901,15 +905,13 @@ def _static_states(plants, U0, memo):
     Bu = np.array([p.rows[1] for p in P])
     sign = np.array([p.rows[2] for p in P])
     offset = np.array([p.rows[3] for p in P])
-    smax = max(c.segments for c in first.contacts)
-    pens = np.full((len(P), k, smax + 1), np.inf)
-    forces = np.zeros((len(P), k, smax + 1))
-    slopes = np.zeros((len(P), k, smax))
-    for b, p in enumerate(P):
-        for c, con in enumerate(p.contacts):
-            pens[b, c, :con.pens.size], forces[b, c, :con.forces.size] = con.pens, con.forces
-            slopes[b, c, :con.slopes.size] = con.slopes
-    segments = np.array([[c.segments for c in p.contacts] for p in P])
+    laws = [p.laws for p in P]                             # dampings, segments, pens, forces (NaN padded)
+    segments = np.array([law[1] for law in laws])
+    pens, forces = np.array([law[2] for law in laws]), np.array([law[3] for law in laws])
+    slopes = np.nan_to_num((forces[..., 1:] - forces[..., :-1]) / (pens[..., 1:] - pens[..., :-1]))
+    pens = np.where(np.isnan(pens), np.inf, pens)          # past a spring's own points: never reached
+    forces = np.nan_to_num(forces)
+    smax = pens.shape[-1] - 1
     baseline = np.array([c.baseline for c in first.contacts], bool)
     state = np.tile(np.where(baseline, 0, -1), (len(P), 1))
     drive = np.einsum("bil,bl->bi", Bk, u)
