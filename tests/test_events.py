@@ -515,3 +515,27 @@ def test_the_static_loads_and_top_frequency_of_a_batch_are_each_sets_own(snubbed
         assert np.all(np.abs(batch[b][0].isolator_deflection - st.isolator_deflection).ravel() <= bound[rows_i])
         top = ev._highest_hz(ev._setup(snubbed, P[b], spec, one).plant)
         assert batch[b][1] == pytest.approx(top, rel=1e-12)
+
+
+def test_the_contact_states_read_side_by_side_are_each_contacts_own():
+    """_states_at (every contact's segment and force from the plant's padded laws at once) against
+    each Contact's own segment() and spring(), on 2,000 random states of a plant with a one-rate
+    stop, a three-point table on the input and a tyre: the same states, each one."""
+    from isoride.analysis.events import _states_at
+
+    rng = np.random.default_rng(1)
+    contacts = (Contact("stop", [1.0, 0.0], [0.0], 1.0, 0.001, (0.0, 1.0), (0.0, 1e5), 20.0),
+                Contact("table", [0.0, 1.0], [1.0], -1.0, -0.002, (0.0, 0.001, 0.003), (0.0, 900.0, 6000.0), 5.0),
+                Contact("tyre", [1.0, -1.0], [1.0], 1.0, -0.01, (0.0, 1.0), (0.0, 2e5), 100.0, baseline=True))
+    plant = Plant(np.eye(2), np.eye(2), np.eye(2), np.ones((2, 1)), np.zeros((2, 1)), contacts)
+    seen = set()
+    for _ in range(2000):
+        q, qd = rng.normal(0, 0.005, 2), rng.normal(0, 0.5, 2)
+        u, ud = rng.normal(0, 0.005, 1), rng.normal(0, 0.5, 1)
+        pen = [c.sign * (c.a @ q + c.b @ u - c.offset) for c in contacts]
+        pend = [c.sign * (c.a @ qd + c.b @ ud) for c in contacts]
+        own = tuple(int(c.segment(p)) if min(p, c.spring(p) + c.damping * pd) > 0 else -1
+                    for c, p, pd in zip(contacts, pen, pend))
+        assert _states_at(plant, q, qd, u, ud) == own
+        seen.add(own)
+    assert {s[1] for s in seen} == {-1, 0, 1} and {s[0] for s in seen} == {-1, 0}   # both table segments

@@ -983,9 +983,15 @@ def _initial(plant, case, ctx, memo=None, start=None):
 
 def _states_at(plant, q, qd, u, ud) -> tuple:
     """Each contact's state where min(pen, force) says: in contact (its segment) or not (-1)."""
-    pen, pend = _gap(plant, q[None], qd[None], u[None], ud[None])
-    return tuple(int(c.segment(p)) if min(p, c.spring(p) + c.damping * pd) > 0 else -1
-                 for c, p, pd in zip(plant.contacts, pen[0], pend[0]))
+    if not plant.contacts:
+        return ()
+    pen, pend = (x[0] for x in _gap(plant, q[None], qd[None], u[None], ud[None]))
+    damping, segments, pens, forces = plant.laws             # each contact's spring, side by side
+    seg = np.clip((pens <= pen[:, None]).sum(axis=1) - 1, 0, segments - 1)
+    rows = np.arange(pen.size)
+    p0, f0 = pens[rows, seg], forces[rows, seg]
+    force = f0 + (forces[rows, seg + 1] - f0) / (pens[rows, seg + 1] - p0) * (pen - p0) + damping * pend
+    return tuple(np.where(np.minimum(pen, force) > 0, seg, -1).tolist())
 
 
 def _locate(fun, lo, hi, f_lo, f_hi, tol):
