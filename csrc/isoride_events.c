@@ -926,8 +926,8 @@ static void block_start(const Set *s, const int *state, const double *x, const d
     for (int r = 0; r < s->R; r++)
         for (int j = 0; j < 4; j++)
             rc[4 * r + j] = j == 0 || j > deg ? 0.0
-                            : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns) + dot(m, s->Tu + (size_t)r * m, U + j * m)
-                              + dot(m, s->Tud + (size_t)r * m, UD + j * m);
+                            : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns)
+                              + dot(m, s->Tu + (size_t)r * m, U + j * m) + dot(m, s->Tud + (size_t)r * m, UD + j * m);
     for (int ci = 0; ci < s->nc; ci++) {
         const double *a = s->ca + (size_t)ci * n, *b = s->cb + (size_t)ci * m;
         double *c = cc + (size_t)ci * FORCED;
@@ -1036,7 +1036,7 @@ static void *alloc(size_t count, int *failed)
 
 static int run_set(const Set *s, int steps, double nominal, const double *times, const double *U, const double *UD,
                    const double *us, const double *uds, const double *x0, const int *state0, int max_events,
-                   const Skip *sks, int K, int stride, const int *runs, Peaks *pk, int *n_events,
+                   const Skip *sks, int K, int stride, const int *runs, const int *flat, Peaks *pk, int *n_events,
                    int *last_contact, double *last_time, int *blocks, int *stretched)
 {
     const int n = s->n, ns = s->ns, m = s->m, nc = s->nc, ne = ns + 4 * n;
@@ -1162,7 +1162,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
                     if (!longest) longest = F;
                     continue;
                 }
-                if (l == 0 && steady && rest > stride && run[i] >= rest       /* constant to the end, and */
+                if (l == 0 && steady && rest > stride && run[i] >= rest && flat[i]   /* constant to the end, */
                     && block_clear(s, sk, &mo[ms], state, rc, cc, y, vz, times[steps] - t, pk, gz, &quiet)
                     && quiet) {                           /* nothing can happen there (|e^{l t} - 1| <= 2 for */
                     *blocks += rest;                      /* any t): the peaks are final, the state past them */
@@ -1387,6 +1387,27 @@ static void continuing_runs(int m, int steps, double nominal, const double *time
     }
 }
 
+/* flat[j] (j = 1 .. steps) of one grid: whether the inputs at its samples j - 1 .. steps all lie within
+ * 1e-12 of their size of each other (constant to the end: a step's cubic carried on by run[] may
+ * drift by that much a step, and over a long rest much more) */
+static void flat_to_end(int m, int steps, const double *us, const double *uds, int *flat)
+{
+    double lo[128], hi[128];                     /* u then u' (m <= 64 inputs, as the caller checks) */
+    for (int q = 0; q < 2 * m; q++) lo[q] = hi[q] = q < m ? us[(size_t)steps * m + q] : uds[(size_t)steps * m + q - m];
+    flat[0] = flat[steps + 1] = 0;
+    for (int j = steps; j >= 1; j--) {
+        int ok = 1;
+        for (int q = 0; q < 2 * m; q++) {
+            const double v = q < m ? us[(size_t)(j - 1) * m + q] : uds[(size_t)(j - 1) * m + q - m];
+            lo[q] = v < lo[q] ? v : lo[q];
+            hi[q] = v > hi[q] ? v : hi[q];
+            const double size = fabs(lo[q]) > fabs(hi[q]) ? fabs(lo[q]) : fabs(hi[q]);
+            ok = ok && hi[q] - lo[q] <= 1e-12 * size;
+        }
+        flat[j] = ok;
+    }
+}
+
 /* The batch: see isoride_events.h. */
 int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, int P, int N, int threads,
                          int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
@@ -1410,7 +1431,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
     (void)threads;
     int *runs = NULL;                           /* per grid, for the blocks */
     if (stride >= 2 && m <= 64) {                /* blocks (at most 64 inputs, as any model has) */
-        runs = calloc((size_t)G * (N + 2), sizeof(int));
+        runs = calloc(2 * (size_t)G * (N + 2), sizeof(int));     /* each grid's run[], then its flat[] */
         if (!runs) {
             for (int b = 0; b < B; b++) status[b] = NO_MEMORY;
             return 0;
@@ -1420,8 +1441,12 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
 #endif
         for (int g = 0; g < G; g++)
             if (steps[g] >= 1 && steps[g] <= N)
+            {
                 continuing_runs(m, steps[g], nominal[g], times + (size_t)g * (N + 1), U + (size_t)g * N * 4 * m,
                                 UD + (size_t)g * N * 4 * m, runs + (size_t)g * (N + 2));
+                flat_to_end(m, steps[g], us + (size_t)g * (N + 1) * m, uds + (size_t)g * (N + 1) * m,
+                            runs + (size_t)(G + g) * (N + 2));
+            }
     }
 #ifdef _OPENMP
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
@@ -1469,7 +1494,8 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         }
         status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
                             us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
-                            max_events, any ? sks : NULL, K, stride, runs ? runs + sg * (N + 2) : NULL, &pk,
+                            max_events, any ? sks : NULL, K, stride, runs ? runs + sg * (N + 2) : NULL,
+                            runs ? runs + ((size_t)G + sg) * (N + 2) : NULL, &pk,
                             &events[b], &last_contact[b], &last_time[b], &blocks[b], &stretched[b]);
     }
     free(runs);

@@ -423,6 +423,35 @@ def test_blocks_and_stretches_in_a_contact_state_held_at_the_end(c_integrator):
     assert with_held.force_max[0, 0] == pytest.approx(steps.force_max[0, 0], rel=1e-9)
 
 
+def test_a_run_ends_early_only_where_its_inputs_stay_constant_to_the_end(c_integrator):
+    """A well damped oscillator (damping ratio 0.75) under a force of 1000 N that creeps up by 0.9e-12
+    of itself a step (below what a block's cubic keeps: each block takes it as constant) over 4000
+    steps: its deflection follows the force, so its peak is at the last sample, 3.6e-9 of itself
+    above where the run could otherwise have ended. The blocks end a run early only where the samples
+    left stay within 1e-12 of each other, so the peak is stepping's to 1e-10; under a force constant
+    to the end (the same plant released from 3 mm off its static deflection), the peaks are
+    stepping's too."""
+    m, k, c = 1.0, 1e4, 150.0
+    plant = Plant([[m]], [[c]], [[k]], np.array([[1.0]]), np.zeros((1, 1)), ())
+    t = np.linspace(0.0, 2.0, 4001)
+    slope = 0.9e-12 * 1000.0 / (t[1] - t[0])
+    creep = lambda tt: (1000.0 + slope * np.asarray(tt, float)[:, None],   # noqa: E731
+                        np.full((np.size(tt), 1), slope))
+    tracked = (np.array([[1.0, 0.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+    x0 = [0.1, 0.0]                                     # the static deflection under the first 1000 N
+    args = ([plant], [creep], [t], [x0], [()], [tracked], np.zeros((0, 2), int))
+    blocks, steps = batch_peaks(*args, stride=64), batch_peaks(*args, stride=1)
+    assert blocks.blocks[0] > 1000
+    assert blocks.ymax[0, 0] == pytest.approx(steps.ymax[0, 0], rel=1e-10)
+    assert steps.ymax[0, 0] - 0.1 > 3e-9 * 0.1                 # the creep is there to be missed
+    held = lambda tt: (np.full((np.size(tt), 1), 1000.0), np.zeros((np.size(tt), 1)))   # noqa: E731
+    args = ([plant], [held], [t], [[0.103, 0.0]], [()], [tracked], np.zeros((0, 2), int))
+    blocks, steps = batch_peaks(*args, stride=64), batch_peaks(*args, stride=1)
+    assert blocks.blocks[0] > 1000
+    assert blocks.ymax[0, 0] == pytest.approx(steps.ymax[0, 0], rel=1e-10)
+    assert blocks.ymin[0, 0] == pytest.approx(steps.ymin[0, 0], rel=1e-10)
+
+
 def test_blocks_without_inputs_and_with_blocks_off(c_integrator):
     """A plant with no inputs (m = 0) takes blocks (its block vector is [x, 1]), and step by step
     (stride 1, the modal data not passed) gives the same peaks, on several sets: a damped oscillator
@@ -533,12 +562,14 @@ int main(int argc, char **argv)
 BUILDS = {"strict": ["-O2"], "sanitizers": ["-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]}
 
 
+@pytest.mark.parametrize("case", ["kerb", "hard launch"])
 @pytest.mark.parametrize("build", slow_beyond(list(BUILDS), {"sanitizers"}))
-def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path, build):
+def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path, build, case):
     """The kernel's source with the FMU's exponential, strict C99 with -Wall -Wextra -Werror
-    (and under the sanitizers), OpenMP on two threads, on the snubbed model's kerb for three
-    designs: the same peaks as the library (1e-9 of each: the module's bound, for another
-    build's rounding)."""
+    (and under the sanitizers), OpenMP on two threads, on the snubbed model's kerb and on a launch
+    of 1500 N m (under which the powertrain settles on its snubbers: blocks in a second contact
+    state) for three designs: the same peaks as the library (1e-9 of each: the module's bound, for
+    another build's rounding)."""
     from pathlib import Path
 
     from isoride.analysis import events as ev
@@ -554,7 +585,9 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
 
     eventkernel.c_events = capture
     try:
-        want = ev.case_peaks(snubbed, "kerb", _designs(snubbed), engine="c", threads=2)
+        lc = ev.load_case(snubbed, "kerb") if case == "kerb" else \
+            dataclasses.replace(ev.load_case(snubbed, "pull"), torque=1500.0)
+        want = ev.case_peaks(snubbed, lc, _designs(snubbed), engine="c", threads=2)
     finally:
         eventkernel.c_events = original
     a = captured["arrays"]
@@ -585,6 +618,7 @@ def test_the_c_source_on_its_own_two_threads(c_integrator, snubbed, cc, tmp_path
     tail = np.frombuffer((tmp_path / "out.bin").read_bytes()[8 * B * (2 * R + P + k):], np.int32)
     assert np.all(tail[B:2 * B] == 0), tail                             # every set's status
     assert a.stride >= 2 and np.all(a.modal[:, 0] == 1) and np.all(tail[2 * B:3 * B] > 0)   # blocks were taken
+    assert case == "kerb" or (a.modal.shape[1] == 2 and np.any(a.modal[:, 1] == 1))       # and a held state
     for j, peaks in enumerate(want):
         scale = np.abs(peaks.largest).max()
         np.testing.assert_allclose(ymin[j].reshape(-1, 2), peaks.least, rtol=0, atol=1e-9 * scale)

@@ -857,15 +857,20 @@ def _static_state(plant, u0, memo=None):
     if memo is not None:
         found = memo.get(("static", id(plant), np.asarray(u0, float).tobytes()))
         if found is not None:
-            if found[0] is None:
-                raise InputError(NO_STATIC)
+            if isinstance(found[0], InputError):          # none there, and why
+                raise InputError(str(found[0]))
             return found[0]
     n = plant.n
     state = tuple(0 if c.baseline else -1 for c in plant.contacts)
     seen = set()
     for _ in range(64):
         mode = _Mode(plant, state)
-        q = np.linalg.solve(mode.K, mode.Bk @ u0 + mode.f0)
+        try:
+            q = np.linalg.solve(mode.K, mode.Bk @ u0 + mode.f0)
+        except np.linalg.LinAlgError:
+            off = [c.name for c, s in zip(plant.contacts, state) if c.baseline and s < 0]
+            raise InputError("no static equilibrium under the load case's inputs: the stiffness is singular with "
+                             + (", ".join(off) + " off the ground" if off else "the contacts as they are")) from None
         if not plant.contacts:
             return q, state
         pen, _ = _gap(plant, q, np.zeros(n), u0, np.zeros_like(u0))
@@ -881,7 +886,7 @@ def _static_state(plant, u0, memo=None):
 
 def _static_states(plants, U0, memo):
     """:func:`_static_state` of many plants of one structure (state size, contacts by kind) at
-    once, each under its inputs U0[j], into ``memo`` (None where there is none): the contact states
+    once, each under its inputs U0[j], into ``memo`` (the InputError where there is none): the contact states
     iterated side by side, each set's matrices in that state in one batch."""
     first = plants[0]
     n, k = first.n, len(first.contacts)
@@ -890,12 +895,15 @@ def _static_states(plants, U0, memo):
     todo = [j for j, key in enumerate(keys) if key not in memo]
     if not todo:
         return
-    if k == 0 or any(len(plants[j].contacts) != k or plants[j].n != n for j in todo):
-        for j in todo:                                     # (not one structure: one by one)
+    def one_by_one(js):
+        for j in js:
             try:
                 memo[keys[j]] = (_static_state(plants[j], U0[j]), plants[j])
-            except InputError:
-                memo[keys[j]] = (None, plants[j])
+            except InputError as exc:                      # none there
+                memo[keys[j]] = (exc, plants[j])
+
+    if k == 0 or any(len(plants[j].contacts) != k or plants[j].n != n for j in todo):
+        one_by_one(todo)                                   # (not one structure)
         return
     P = [plants[j] for j in todo]
     u = U0[todo]
@@ -933,7 +941,11 @@ def _static_states(plants, U0, memo):
         Km = K[live] + np.einsum("bc,bci,bcj->bij", w, a, a)
         rhs = drive[live] - np.einsum("bc,bci,bc->bi", w, a, road[live]) \
             + np.einsum("bc,bci->bi", factor * (slope * offset[live] - sign[live] * intercept), a)
-        q = np.linalg.solve(Km, rhs[..., None])[..., 0]
+        try:
+            q = np.linalg.solve(Km, rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:                      # a set without support in this state: each alone
+            one_by_one([todo[b] for b in live])
+            return
         pen = sign[live] * (np.einsum("bci,bi->bc", a, q) + road[live] - offset[live])
         count = (pens[live][:, :, :smax] <= pen[..., None]).sum(axis=-1) - 1
         seg = np.clip(count, 0, segments[live] - 1)
@@ -946,14 +958,14 @@ def _static_states(plants, U0, memo):
         for i in np.flatnonzero(~settled):
             b, j_ = live[i], todo[live[i]]
             if tuple(new[i].tolist()) in seen[b]:
-                memo[keys[j_]] = (None, plants[j_])
+                memo[keys[j_]] = (InputError(NO_STATIC), plants[j_])
             else:
                 seen[b].add(tuple(st[i].tolist()))
                 state[b] = new[i]
                 keep.append(b)
         live = np.array(keep, int)
     for b in live:                                         # not settled in 64 rounds
-        memo[keys[todo[b]]] = (None, plants[todo[b]])
+        memo[keys[todo[b]]] = (InputError(NO_STATIC), plants[todo[b]])
 
 
 def _initial(plant, case, ctx, memo=None, start=None):
@@ -2060,7 +2072,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         names = ("A0", "Minv", "Bk", "Bc", "a", "b", "sign", "offset", "damping", "pens", "forces", "segments")
         memo[key] = ({**{name: getattr(arrays, name) for name in names}, "Bm": Bm}, plants)
     if stride >= 2:
-        key = ("modal", tuple(id(p) for p in plants))         # the memo keeps the plants, so their ids hold
+        key = ("modal", tuple(id(p) for p in plants), arrays.Tx.tobytes())   # the memo keeps the plants
         if memo is None or key not in memo:
             data = _modal_data(arrays.A0, Bm, arrays.Tx, arrays.a, n)
             if memo is not None:
@@ -2078,7 +2090,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         states = np.tile(np.array(rest, int), (B, K, 1))
         slots = [(j, i + 1, st) for j in range(B) for i, st in enumerate(extra[j])]
         if slots:
-            key = ("modal others", tuple(id(p) for p in plants), tuple(slots))
+            key = ("modal others", tuple(id(p) for p in plants), tuple(slots), arrays.Tx.tobytes())
             if memo is None or key not in memo:
                 sets = np.array([j for j, _, _ in slots])
                 A = _state_matrices(arrays, sets, np.array([st for _, _, st in slots]))
@@ -2154,11 +2166,11 @@ def _held_state(run, memo, end=None):
     u, ud = run.signals(np.asarray(run.times, float)[-1:]) if end is None else end
     if np.any(ud != 0) or not run.setup.plant.contacts:
         return None
-    found = memo.get(("static", id(run.setup.plant), u[0].tobytes()))
-    if found is None:
+    key = ("static", id(run.setup.plant), np.asarray(u[0], float).tobytes())
+    if key not in memo:
         _static_states([run.setup.plant], u, memo)
-        found = memo[("static", id(run.setup.plant), u[0].tobytes())]
-    return None if found[0] is None else found[0][1]      # None: no equilibrium there
+    found = memo[key]
+    return None if isinstance(found[0], InputError) else found[0][1]   # None: no equilibrium there
 
 
 BATCH_SETS = 128     # parameter sets per call of the C integrator: sets share a grid's inputs (about 2.6 MB for
