@@ -139,13 +139,17 @@ def call(kernel, fname: str, **kw):
     return rc
 
 
-def _doubles(a, what, ndim):
+def _doubles(a, what, ndim, axes=None, dtype=np.float64):
+    """``a`` as a C-contiguous array of ``dtype`` with ``ndim`` dimensions (named ``axes``, for the
+    message), else an InputError naming ``what``."""
+    kind = "complex" if dtype == np.complex128 else "real"
     try:
-        out = np.ascontiguousarray(a, dtype=np.float64)
+        out = np.ascontiguousarray(a, dtype=dtype)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"{what} must be an array of real numbers: {exc}") from None
+        raise InputError(f"{what} must be an array of {kind} numbers: {exc}") from None
     if out.ndim != ndim:
-        raise InputError(f"{what} must have {ndim} dimension{'s' if ndim > 1 else ''}, got shape {out.shape}")
+        named = ("s" if ndim > 1 else "") + (f" ({axes})" if axes else "")
+        raise InputError(f"{what} must have {ndim} dimension{named}, got shape {out.shape}")
     return out
 
 
@@ -254,16 +258,6 @@ def _response_out(out, shape):
     return out
 
 
-def _complex(a, what, ndim, axes):
-    try:
-        a = np.ascontiguousarray(a, dtype=np.complex128)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{what} must be an array of complex numbers: {exc}") from None
-    if a.ndim != ndim:
-        raise InputError(f"{what} must have {ndim} dimensions ({axes}), got shape {a.shape}")
-    return a
-
-
 def c_transfer_mounts_factored_batch(kernel, params, f_hz, points, in_index, out_index, axes, dout, stiffness,
                                      group, coef, threads, out=None):
     """:func:`c_transfer_mounts_batch` with each set's Delta in factored form, formed inside C (per set,
@@ -277,7 +271,7 @@ def c_transfer_mounts_factored_batch(kernel, params, f_hz, points, in_index, out
     sizes = _sizes(kernel.module, npoints=pts.shape[0])
     cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
     axes, dout, coef = _doubles(axes, "axes", 3), _doubles(dout, "dout", 3), _doubles(coef, "coef", 3)
-    G = _complex(stiffness, "stiffness", 3, "groups, frequencies, axes")
+    G = _doubles(stiffness, "stiffness", 3, "groups, frequencies, axes", np.complex128)
     g = np.asarray(group)
     if g.ndim != 2 or g.dtype.kind not in "iu" or (g.size and (g.min() < 0 or g.max() >= G.shape[0])):
         raise InputError(f"group must be integers 0 to {G.shape[0] - 1} of shape (sets, axes), got "
@@ -305,7 +299,7 @@ def c_transfer_mounts_batch(kernel, params, f_hz, points, in_index, out_index, a
     sizes = _sizes(kernel.module, npoints=pts.shape[0])
     cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
     axes, dout = _doubles(axes, "axes", 3), _doubles(dout, "dout", 3)
-    delta = _complex(delta, "delta", 3, "sets, frequencies, axes")
+    delta = _doubles(delta, "delta", 3, "sets, frequencies, axes", np.complex128)
     shape = (params.shape[0], f_hz.size, rows.size, cols.size)
     out = _response_out(out, shape)
     call(kernel, "transfer_mounts_batch", count=params.shape[0], params=params, nfreq=f_hz.size, f_hz=f_hz,
