@@ -50,8 +50,7 @@ class EventArrays:
     none) and the modal data of up to four contact states per set, state j of set b where
     ``modal[b, j]`` is 1: ``modal_states`` (B, K, k) the contact states, ``cond`` (B, K), ``lam_abs``
     (B, K, ns), ``Vinv`` (B, K, ns, ns) complex, ``TVa`` (B, K, R, ns), ``PV``, ``DV`` (B, K, k, ns)
-    complex, ``Xinf`` (B, K, 4, ns, n) the forced motion's maps -A^-(k+1) Bm. Without the K axis
-    (``modal`` (B,)) the one state is the rest state: every contact out, a tyre in.
+    complex, ``Xinf`` (B, K, 4, ns, n) the forced motion's maps -A^-(k+1) Bm.
     """
 
     A0: np.ndarray
@@ -144,13 +143,9 @@ def c_events(arrays: EventArrays, threads: int = 1, max_events: int = 20000) -> 
         stride, K, skip = 1, 0, [np.zeros(B, np.int32), np.zeros(1, np.int32)] + [np.zeros(1)] * 10
     else:
         stride = int(arrays.stride)
-        modal, keys, data = np.asarray(arrays.modal), arrays.modal_states, (
-            arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf)
-        if modal.ndim == 1:                            # the rest state's alone
-            rest = np.array([0 if base else -1 for base in arrays.baseline], int)
-            modal, keys = modal[:, None], np.broadcast_to(rest, (B, 1, k))
-            data = tuple(np.asarray(a)[:, None] for a in data)
-        cond, lam_abs, Vinv, TVa, PV, DV, Xinf = data
+        modal, keys = np.asarray(arrays.modal), arrays.modal_states
+        cond, lam_abs, Vinv, TVa, PV, DV, Xinf = (arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV,
+                                                  arrays.DV, arrays.Xinf)
         K = modal.shape[1]
         if K > 4:
             raise InputError(f"the load cases' C integrator takes modal data of at most 4 contact states per set, "
