@@ -846,6 +846,16 @@ def _gap(plant, q, qd, u, ud):
     return sign * (q @ A.T + u @ B.T - offset), sign * (qd @ A.T + ud @ B.T)
 
 
+def _rest_state(contacts) -> tuple:
+    """Every contact out of contact, a tyre (a baseline contact) in: the linear model as it stands."""
+    return tuple(0 if c.baseline else -1 for c in contacts)
+
+
+def _static_key(plant, u0) -> tuple:
+    """The memo key of ``plant``'s static state under the constant inputs ``u0``."""
+    return ("static", id(plant), np.asarray(u0, float).tobytes())
+
+
 NO_STATIC = ("no static equilibrium was found with the contacts at the start of the load case (the preload "
              "leans on a contact whose state does not settle)")
 
@@ -855,13 +865,13 @@ def _static_state(plant, u0, memo=None):
     springs), by iterating the contact states; qd = 0. ``memo``: a dict where
     :func:`_static_states` may have put it."""
     if memo is not None:
-        found = memo.get(("static", id(plant), np.asarray(u0, float).tobytes()))
+        found = memo.get(_static_key(plant, u0))
         if found is not None:
             if isinstance(found[0], InputError):          # none there, and why
                 raise InputError(str(found[0]))
             return found[0]
     n = plant.n
-    state = tuple(0 if c.baseline else -1 for c in plant.contacts)
+    state = _rest_state(plant.contacts)
     seen = set()
     for _ in range(64):
         mode = _Mode(plant, state)
@@ -891,7 +901,7 @@ def _static_states(plants, U0, memo):
     first = plants[0]
     n, k = first.n, len(first.contacts)
     U0 = np.asarray(U0, float).reshape(len(plants), -1)
-    keys = [("static", id(p), u.tobytes()) for p, u in zip(plants, U0)]
+    keys = [_static_key(p, u) for p, u in zip(plants, U0)]
     todo = [j for j, key in enumerate(keys) if key not in memo]
     if not todo:
         return
@@ -1977,8 +1987,8 @@ def _modal_data(A, Bm, Tx, rows, n):
     well enough conditioned for the blocks' bound."""
     lam, V = np.linalg.eig(A)
     usable = np.all(np.isfinite(lam), axis=-1) & np.all(lam.real < 0, axis=-1)
-    V = np.where(usable[:, None, None], V, np.eye(A.shape[-1]))       # the others' data are not read
     eye = np.eye(A.shape[-1])
+    V = np.where(usable[:, None, None], V, eye)                       # the others' data are not read
     try:                                            # cond_F = |V|_F |V^-1|_F >= cond_2, without an SVD
         Vinv = np.linalg.inv(V)
         cond = np.linalg.norm(V, axis=(-2, -1)) * np.linalg.norm(Vinv, axis=(-2, -1))
@@ -1987,7 +1997,7 @@ def _modal_data(A, Bm, Tx, rows, n):
     usable &= np.isfinite(cond) & (cond < MODAL_COND)
     V = np.where(usable[:, None, None], V, eye)
     Vinv = np.linalg.inv(V) if Vinv is None else np.where(usable[:, None, None], Vinv, eye)
-    A_safe = np.where(usable[:, None, None], A, -np.eye(A.shape[-1]))
+    A_safe = np.where(usable[:, None, None], A, -eye)
     X = [-np.linalg.solve(A_safe, Bm)]
     for _ in range(3):
         X.append(np.linalg.solve(A_safe, X[-1]))
@@ -2053,7 +2063,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         if plant.ns != ns or len(plant.contacts) != k:
             raise InputError("batch_peaks takes plants of one state size and one number of contacts")
         if memo is None or key not in memo:
-            rest = _Mode(plant, tuple(0 if c.baseline else -1 for c in plant.contacts))     # no contact changes
+            rest = _Mode(plant, _rest_state(plant.contacts))     # no contact changes
             arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
             Bm[j] = rest.Bm
             if k:
@@ -2079,7 +2089,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
                 memo[key] = (data, plants)
         else:
             data = memo[key][0]
-        rest = tuple(0 if c.baseline else -1 for c in first.contacts)
+        rest = _rest_state(first.contacts)
         extra = _other_states(first.contacts, B, held)
         K = 1 + max(len(e) for e in extra)
         usable = np.zeros((B, K), bool)
@@ -2117,7 +2127,7 @@ def _other_states(contacts, B, held):
     state ``held`` at the case's end, where given and not the rest state. (Each tyre lifted off
     alone, a wheel in the air after a bump, was measured not to pay: its eigenvectors cost the
     batch more than its blocks save.)"""
-    rest = tuple(0 if c.baseline else -1 for c in contacts)
+    rest = _rest_state(contacts)
     out = []
     for j in range(B):
         mine = [tuple(int(x) for x in held[j])] if held is not None and held[j] is not None else []
@@ -2158,21 +2168,6 @@ def _active_inputs(arrays, used):
                                uds=arrays.uds[..., keep], Tu=arrays.Tu[:, :, keep], Tud=arrays.Tud[:, :, keep])
 
 
-def _held_state(run, memo, end=None):
-    """The contact state of the static equilibrium under the run's inputs at its end (``end``: (u,
-    u') there, where known), where they are held there (no rate), or None: a state the load case may
-    settle in (the powertrain on a snubber under a held torque), whose modal data let the C
-    integrator take blocks in it too."""
-    u, ud = run.signals(np.asarray(run.times, float)[-1:]) if end is None else end
-    if np.any(ud != 0) or not run.setup.plant.contacts:
-        return None
-    key = ("static", id(run.setup.plant), np.asarray(u[0], float).tobytes())
-    if key not in memo:
-        _static_states([run.setup.plant], u, memo)
-    found = memo[key]
-    return None if isinstance(found[0], InputError) else found[0][1]   # None: no equilibrium there
-
-
 BATCH_SETS = 128     # parameter sets per call of the C integrator: sets share a grid's inputs (about 2.6 MB for
                      # kaul2019's 8000 steps) where their wheelbase and highest mode agree; at worst 128 grids
 
@@ -2201,9 +2196,17 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
     runs = [_prepared(model, lc, p, spec, dt=dt, base=base, setup=setups[b], memo=memo) for b, p in enumerate(P)]
     ends = [_signals_at(lc, dataclasses.replace(base, wheelbase=run.inputs_key[1]), run.inputs_key[0],
                         float(run.times[-1]), memo) for run in runs]
+    # Each set's held state: the contacts of its static equilibrium under its inputs at the end, where they
+    # are held there (no rate): a state the case may settle in (the powertrain on a snubber under a held
+    # torque), whose modal data let the blocks go on in it too; None where there is none.
+    held = [None] * len(runs)
     still = [b for b, (u, ud) in enumerate(ends) if not np.any(ud) and runs[b].setup.plant.contacts]
-    if still:                                              # the states held at the end, in one batch
-        _static_states([runs[b].setup.plant for b in still], [ends[b][0][0] for b in still], memo)
+    if still:
+        plants = [runs[b].setup.plant for b in still]
+        _static_states(plants, [ends[b][0][0] for b in still], memo)          # in one batch
+        for b, plant in zip(still, plants):
+            found = memo[_static_key(plant, ends[b][0][0])][0]
+            held[b] = None if isinstance(found, InputError) else found[1]
     tracked = []
     for run in runs:
         key = ("tracked", id(run.setup))
@@ -2224,7 +2227,7 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
                             [runs[b].times for b in members], [runs[b].x0 for b in members],
                             [runs[b].state0 for b in members], [tracked[b] for b in members], pairs, threads,
                             [runs[b].inputs_key for b in members], memo=memo,
-                            held=[_held_state(runs[b], memo, ends[b]) for b in members])
+                            held=[held[b] for b in members])
         for j, bidx in enumerate(members):
             setup = runs[bidx].setup
             snubbers = {}
