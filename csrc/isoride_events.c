@@ -1192,9 +1192,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             if (done_here) break;
             if (!taken && longest) {                      /* the steps one by one, without their event checks */
                 if (!md->stepped && (status = step_matrices(&w, md, nominal)) != OK) goto done;
-                memcpy(Cu, Ug, 4 * (size_t)m * sizeof(double));
-                memcpy(Cu + 4 * m, UDg, 4 * (size_t)m * sizeof(double));
-                stretch(s, md, caT, reads, state, Cu, deg, longest, nominal, us + (size_t)(i - 1) * m,
+                stretch(s, md, caT, reads, state, Ub, deg, longest, nominal, us + (size_t)(i - 1) * m,   /* [Ug, UDg] */
                         uds + (size_t)(i - 1) * m, pk, x, x1, gq, cq, gs, aq0, aqd0, y);
                 i += longest;
                 t = times[i - 1];
