@@ -234,13 +234,20 @@ def c_outputs(kernel, params, points):
     return tuple(out[k] for k in ("Cq", "Cv", "Ca", "Du", "Dud"))
 
 
-def c_transfer_batch(kernel, params, f_hz, points, in_index, out_index, threads):
-    """H (B, N, len(out_index), len(in_index)) complex between named signals, through the C kernel."""
+def _transfer_args(kernel, params, f_hz, points, in_index, out_index):
+    """The transfer routes' common arguments checked: (params (B, P), f_hz (N,), points, input
+    columns, output rows)."""
     params = _doubles(params, "params", 2)
     f_hz = _doubles(f_hz, "f_hz", 1)
     pts = _points(points)
     sizes = _sizes(kernel.module, npoints=pts.shape[0])
     cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
+    return params, f_hz, pts, cols, rows
+
+
+def c_transfer_batch(kernel, params, f_hz, points, in_index, out_index, threads):
+    """H (B, N, len(out_index), len(in_index)) complex between named signals, through the C kernel."""
+    params, f_hz, pts, cols, rows = _transfer_args(kernel, params, f_hz, points, in_index, out_index)
     out = np.empty((params.shape[0], f_hz.size, rows.size, cols.size, 2))
     call(kernel, "transfer_batch", count=params.shape[0], params=params, nfreq=f_hz.size, f_hz=f_hz,
          npoints=pts.shape[0], points=pts, nin=cols.size, in_index=cols, nout=rows.size, out_index=rows,
@@ -265,11 +272,7 @@ def c_transfer_mounts_factored_batch(kernel, params, f_hz, points, in_index, out
     ``stiffness`` G (ngroup, N, r) complex, N/m (or 1 where s carries the unit), ``group`` (B, r)
     integers 0 to ngroup - 1, ``coef`` (B, r, 3) real; ``axes``, ``dout`` and the result as
     :func:`c_transfer_mounts_batch`'s (:func:`isoride.analysis.mounts.mount_factors` gives them all)."""
-    params = _doubles(params, "params", 2)
-    f_hz = _doubles(f_hz, "f_hz", 1)
-    pts = _points(points)
-    sizes = _sizes(kernel.module, npoints=pts.shape[0])
-    cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
+    params, f_hz, pts, cols, rows = _transfer_args(kernel, params, f_hz, points, in_index, out_index)
     axes, dout, coef = _doubles(axes, "axes", 3), _doubles(dout, "dout", 3), _doubles(coef, "coef", 3)
     G = _doubles(stiffness, "stiffness", 3, "groups, frequencies, axes", np.complex128)
     g = np.asarray(group)
@@ -293,11 +296,7 @@ def c_transfer_mounts_batch(kernel, params, f_hz, points, in_index, out_index, a
     (:func:`isoride.analysis.mounts.mount_terms`): ``axes`` (B, r, n), ``dout`` (B, rows, r) and
     ``delta`` (B, N, r) complex, N/m. Returns H (B, N, len(out_index), len(in_index)) complex,
     written into ``out`` where given (complex128, C-contiguous, that shape)."""
-    params = _doubles(params, "params", 2)
-    f_hz = _doubles(f_hz, "f_hz", 1)
-    pts = _points(points)
-    sizes = _sizes(kernel.module, npoints=pts.shape[0])
-    cols, rows = _indices(in_index, "input", sizes["NSIGNAL"]), _indices(out_index, "output", sizes["rows"])
+    params, f_hz, pts, cols, rows = _transfer_args(kernel, params, f_hz, points, in_index, out_index)
     axes, dout = _doubles(axes, "axes", 3), _doubles(dout, "dout", 3)
     delta = _doubles(delta, "delta", 3, "sets, frequencies, axes", np.complex128)
     shape = (params.shape[0], f_hz.size, rows.size, cols.size)
