@@ -287,11 +287,7 @@ def _modes(model, P, cache):
         lam = (2 * np.pi * np.asarray(r.undamped_hz)) ** 2
     elif "modes" not in cache:
         M, _, K, *_ = model.matrices(P, route="solve")
-        L = np.linalg.cholesky(M)
-        Linv = np.linalg.inv(L)
-        A = Linv @ K @ np.swapaxes(Linv, -1, -2)
-        lam, V = np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2)
-        phi = np.swapaxes(Linv, -1, -2) @ V                         # columns: phi^T M phi = 1
+        lam, phi = _mass_normalised_modes(M, K)                     # columns: phi^T M phi = 1
     if "modes" not in cache:
         powertrain = {d.name for d in model.topology.mechanism.body(POWERTRAIN).dofs}
         pt = [i for i, d in enumerate(model.dofs) if d in powertrain]     # none where it is jointed
@@ -351,12 +347,13 @@ def _mode_sensitivity(model, p, lam, v, indices):
 
 
 def _mass_normalised_modes(M, K):
-    """Eigenvalues (n,) ascending and mass-normalised shapes (n, n, in columns) of (K, M)."""
-    L = np.linalg.cholesky(M)
-    Linv = np.linalg.inv(L)
-    A = Linv @ K @ Linv.T
-    lam, V = np.linalg.eigh((A + A.T) / 2)
-    return lam, Linv.T @ V
+    """Eigenvalues (..., n) ascending and mass-normalised shapes (..., n, n, in columns) of (K, M),
+    for one pair of matrices or a stack."""
+    Linv = np.linalg.inv(np.linalg.cholesky(M))
+    LinvT = np.swapaxes(Linv, -1, -2)
+    A = Linv @ K @ LinvT
+    lam, V = np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2)
+    return lam, LinvT @ V
 
 
 def _mode_gradient(q, model, p, indices):
