@@ -503,6 +503,22 @@ def _axis_columns(model, axis, p, Cq):
     return jk, jc, a, d
 
 
+def _axis_at(axis, own, values, pnames):
+    """``axis`` with its own parameters (indices ``own`` into ``pnames``) at ``values``."""
+    return axis.at(dict(zip((pnames[c] for c in own), values)).__getitem__)
+
+
+def _own_groups(axis, P, pnames):
+    """The distinct sets of ``axis``' own parameters among the rows of P (g, own), each row's set
+    (B,), and the axis at one set of them (row -> axis)."""
+    own = _parameter_indices(axis, pnames)
+    if np.all(P[:, own] == P[:1, own]):           # (the common case: shared by every set, no sort)
+        groups, which = P[:1, own], np.zeros(P.shape[0], dtype=np.intp)
+    else:
+        groups, which = np.unique(P[:, own], axis=0, return_inverse=True)
+    return groups, which.reshape(-1), lambda row: _axis_at(axis, own, row, pnames)
+
+
 def mount_terms(model, p, Cq, f_hz):
     """Rank-one corrections of the model's frequency-dependent axes at parameters ``p`` (P,) or
     (B, P), or None where it has none.
@@ -526,10 +542,7 @@ def mount_terms(model, p, Cq, f_hz):
     Delta = np.empty((P.shape[0], w.size, len(axes)), complex)          # filled axis by axis: no stacking
     for j, axis in enumerate(axes):
         jk, jc, a, d = _axis_columns(model, axis, p, Cq)
-        own = _parameter_indices(axis, pnames)        # the mount's own parameters: per distinct set of them
-        groups, which = np.unique(P[:, own], axis=0, return_inverse=True)
-        which = which.reshape(-1)
-        at = lambda row: axis.at(dict(zip((pnames[c] for c in own), row)).__getitem__)  # noqa: E731
+        groups, which, at = _own_groups(axis, P, pnames)
         if len(groups) == 1:
             delta = axis_stiffness(at(groups[0]), P[:, jk], f_hz)
         else:
@@ -592,13 +605,7 @@ def mount_factors(model, p, Cq, f_hz):
     coef = np.empty((P.shape[0], len(axes), 3))
     for j, axis in enumerate(axes):
         jk, jc, a, d = _axis_columns(model, axis, p, Cq)
-        own = _parameter_indices(axis, pnames)        # the mount's own parameters: per distinct set of them
-        if np.all(P[:, own] == P[:1, own]):           # (the common case: shared by every set, no sort)
-            groups, which = P[:1, own], np.zeros(P.shape[0], dtype=np.intp)
-        else:
-            groups, which = np.unique(P[:, own], axis=0, return_inverse=True)
-        which = which.reshape(-1)
-        at = lambda row: axis.at(dict(zip((pnames[c] for c in own), row)).__getitem__)  # noqa: E731
+        groups, which, at = _own_groups(axis, P, pnames)
         rows = []
         for g, row in enumerate(groups):
             sel = which == g if len(groups) > 1 else slice(None)
@@ -631,7 +638,7 @@ def mount_axes(model, p, Cq) -> tuple:
     for axis in axes:
         jk, jc, a, d = _axis_columns(model, axis, p, Cq)
         own = _parameter_indices(axis, model.parameter_names)
-        law = axis_model(axis.at(dict(zip((model.parameter_names[c] for c in own), p[own])).__getitem__), p[jk])
+        law = axis_model(_axis_at(axis, own, p[own], model.parameter_names), p[jk])
         out.append(MountAxis(f"{axis.name} {axis.axis}", a, float(p[jk]), float(p[jc]), law))
         cols.append(d)
     return tuple(out), np.stack(cols, axis=-1)
@@ -799,7 +806,7 @@ def mount_term_derivatives(model, p, Cq, dCq, f_hz, indices):
         Cq0 = model.kernel.module.outputs(kp0, point_array(model))[0]
         dCq0 = sensitivities(model.kernel).signal_jacobians(kp0, point_array(model)).Cq
         own = _parameter_indices(axis, pnames)
-        at = axis.at(dict(zip((pnames[c] for c in own), p[own])).__getitem__)
+        at = _axis_at(axis, own, p[own], pnames)
         dK = axis_derivatives(at, float(p[jk]), w)
         aa = a @ a
         for i, k in enumerate(indices):
@@ -829,7 +836,7 @@ def storage_terms(model, p, Cq, dCq, w, indices):
         jk, _, a, _ = _axis_columns(model, axis, p, Cq)
         row = names.index(f"iso{axis.isolator}_d{axis.axis}")
         own = _parameter_indices(axis, pnames)
-        at = axis.at(dict(zip((pnames[c] for c in own), p[own])).__getitem__)
+        at = _axis_at(axis, own, p[own], pnames)
         k = float(p[jk])
         s = float(np.real(axis_model(at, k).dynamic_stiffness(w))) - k
         aa = np.outer(a, a)
