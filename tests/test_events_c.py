@@ -421,6 +421,11 @@ def test_blocks_and_stretches_in_a_contact_state_held_at_the_end(c_integrator):
             assert peaks.ymax[0, r] == pytest.approx(y.max(), abs=1e-9 * scale)
             assert peaks.ymin[0, r] == pytest.approx(y.min(), abs=1e-9 * scale)
     assert with_held.force_max[0, 0] == pytest.approx(steps.force_max[0, 0], rel=1e-9)
+    for bad in ((0, 0), (1,), (-2,)):                         # not a state of the one one-rate stop
+        with pytest.raises(InputError, match=r"held\[0\] must be a state of each of the 1 contacts"):
+            batch_peaks(*args, stride=64, held=[bad])
+    with pytest.raises(InputError, match="held must give a contact state"):
+        batch_peaks(*args, stride=64, held=[held, held])
 
 
 def test_a_run_ends_early_only_where_its_inputs_stay_constant_to_the_end(c_integrator):

@@ -2128,9 +2128,15 @@ def _other_states(contacts, B, held):
     alone, a wheel in the air after a bump, was measured not to pay: its eigenvectors cost the
     batch more than its blocks save.)"""
     rest = _rest_state(contacts)
+    if held is not None and len(held) != B:
+        raise InputError(f"held must give a contact state (or None) for each of the {B} plants, got {len(held)}")
     out = []
     for j in range(B):
         mine = [tuple(int(x) for x in held[j])] if held is not None and held[j] is not None else []
+        for st in mine:
+            if len(st) != len(contacts) or not all(-1 <= x < c.segments for x, c in zip(st, contacts)):
+                raise InputError(f"held[{j}] must be a state of each of the {len(contacts)} contacts (-1 out, or "
+                                 f"its segment 0 .. {[c.segments - 1 for c in contacts]}), got {st}")
         out.append([st for st in mine if st != rest][:MODAL_STATES - 1])
     return out
 
