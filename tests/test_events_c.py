@@ -433,7 +433,7 @@ def test_a_run_ends_early_only_where_its_inputs_stay_constant_to_the_end(c_integ
     of itself a step (below what a block's cubic keeps: each block takes it as constant) over 4000
     steps: its deflection follows the force, so its peak is at the last sample, 3.6e-9 of itself
     above where the run could otherwise have ended. The blocks end a run early only where the samples
-    left stay within 1e-12 of each other, so the peak is stepping's to 1e-10; under a force constant
+    left stay within 1e-12 of each other, so the peak is stepping's to 3e-10; under a force constant
     to the end (the same plant released from 3 mm off its static deflection), the peaks are
     stepping's too."""
     m, k, c = 1.0, 1e4, 150.0
@@ -447,7 +447,9 @@ def test_a_run_ends_early_only_where_its_inputs_stay_constant_to_the_end(c_integ
     args = ([plant], [creep], [t], [x0], [()], [tracked], np.zeros((0, 2), int))
     blocks, steps = batch_peaks(*args, stride=64), batch_peaks(*args, stride=1)
     assert blocks.blocks[0] > 1000
-    assert blocks.ymax[0, 0] == pytest.approx(steps.ymax[0, 0], rel=1e-10)
+    # the blocks' own bound (1e-10 of the peak) plus a block's constant against the creep it leaves
+    # out, at most 64 steps x 0.9e-12: 1.6e-10, taken twice; an early end would lose about 2.5e-9
+    assert blocks.ymax[0, 0] == pytest.approx(steps.ymax[0, 0], rel=3e-10)
     assert steps.ymax[0, 0] - 0.1 > 3e-9 * 0.1                 # the creep is there to be missed
     held = lambda tt: (np.full((np.size(tt), 1), 1000.0), np.zeros((np.size(tt), 1)))   # noqa: E731
     args = ([plant], [held], [t], [[0.103, 0.0]], [()], [tracked], np.zeros((0, 2), int))
