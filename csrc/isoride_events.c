@@ -66,6 +66,8 @@ typedef struct {
     const int *baseline, *segments;
     const double *Tx, *Tu, *Tud;
     const int *pairs;
+    const unsigned char *on_inputs;  /* nc: whether the contact's deflection has a term on the inputs (b != 0),
+                                        formed by with_derived */
 } Set;
 
 #define MODAL_STATES 4     /* contact states per set with modal data, for blocks */
@@ -192,9 +194,15 @@ static void contact_rows(const Set *s, const double *caT, const double *x, doubl
 static void gap_of_rows(const Set *s, int c, double aq, double aqd, const double *u, const double *ud, double *pen,
                         double *pend)
 {
-    const double *b = s->cb + (size_t)c * s->m;
-    *pen = s->sign[c] * (aq + dot(s->m, b, u) - s->offset[c]);
-    *pend = s->sign[c] * (aqd + dot(s->m, b, ud));
+    if (s->on_inputs[c]) {
+        const double *b = s->cb + (size_t)c * s->m;
+        for (int l = 0; l < s->m; l++) {
+            aq += b[l] * u[l];
+            aqd += b[l] * ud[l];
+        }
+    }
+    *pen = s->sign[c] * (aq - s->offset[c]);
+    *pend = s->sign[c] * aqd;
 }
 
 /* the same at state x */
@@ -1128,8 +1136,9 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     contact_rows(s, caT, x, aq0, aqd0);
     record(s, reads, x, aq0, aqd0, state, us, uds, pk, y);
     int i = 1;
+    Mode *md = NULL;                              /* the current state's, looked up again after a change */
     while (i <= steps) {
-        Mode *md = mode_of(&w, state);
+        if (!md) md = mode_of(&w, state);
         if (run && md->modal >= 0 && i >= next_try && run[i] >= 2 && t == times[i - 1]) {
             const int ms = md->modal;
             const Skip *sk = &sks[ms];
@@ -1321,6 +1330,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             gap(s, c, x1, u, ud, &pen, &pend);
             state[c] = what == ON ? segment(s, c, pen > 0 ? pen : 0.0) : what == OFF ? -1 : seg;
         }
+        md = NULL;
         *last_contact = cand[3 * best_items[0]];
         *last_time = t + tau;
         if (++*n_events > max_events) {
@@ -1406,6 +1416,20 @@ static void flat_to_end(int m, int steps, const double *us, const double *uds, i
     }
 }
 
+/* s's derived fields, in one allocation that the caller frees (NULL: out of memory) */
+static void *with_derived(Set *s)
+{
+    const size_t nc = (size_t)s->nc, m = (size_t)s->m;
+    unsigned char *on_inputs = malloc(nc + 1);
+    if (!on_inputs) return NULL;
+    for (size_t c = 0; c < nc; c++) {
+        on_inputs[c] = 0;
+        for (size_t l = 0; l < m; l++) on_inputs[c] |= s->cb[c * m + l] != 0.0;
+    }
+    s->on_inputs = on_inputs;
+    return on_inputs;
+}
+
 /* The batch: see isoride_events.h. */
 int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, int P, int N, int threads,
                          int max_events, const double *A0, const double *Minv, const double *Bk, const double *Bc,
@@ -1455,7 +1479,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                  A0 + sb * ns * ns, Minv + sb * n * n, Bk + sb * n * m, Bc + sb * n * m,
                  ca + sb * nc * n, cb + sb * nc * m, sign + sb * nc, offset + sb * nc, damping + sb * nc,
                  pens + sb * nc * (smax + 1), forces + sb * nc * (smax + 1), baseline, segments + sb * nc,
-                 Tx + sb * R * ns, Tu + sb * R * m, Tud + sb * R * m, pairs};
+                 Tx + sb * R * ns, Tu + sb * R * m, Tud + sb * R * m, pairs, NULL};
         Peaks pk = {ymin + sb * R, ymax + sb * R, pmax + sb * P, fmax + sb * nc};
         for (int r = 0; r < R; r++) {
             pk.ymin[r] = INFINITY;
@@ -1490,11 +1514,17 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                             Di + e * nc * ns, Xinf + e * 4 * ns * n};
             any = 1;
         }
+        void *derived = with_derived(&s);
+        if (!derived) {
+            status[b] = NO_MEMORY;
+            continue;
+        }
         status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
                             us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
                             max_events, any ? sks : NULL, K, stride, runs ? runs + sg * (N + 2) : NULL,
                             runs ? runs + ((size_t)G + sg) * (N + 2) : NULL, &pk,
                             &events[b], &last_contact[b], &last_time[b], &blocks[b], &stretched[b]);
+        free(derived);
     }
     free(runs);
     return 0;
