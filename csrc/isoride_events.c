@@ -1250,6 +1250,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             double p0, d0, p1, d1;
             gap_of_rows(s, c, aq0[c], aqd0[c], Cu, Cud, &p0, &d0);
             gap_of_rows(s, c, aq1[c], aqd1[c], u, ud, &p1, &d1);
+            if (state[c] < 0 && p0 <= 0.0 && p1 <= 0.0 && !(d0 > 0 && d1 < 0)) continue;   /* out, not reaching in:
+                                                                                     no item below can fire */
             int items[3][2], ni = 0;
             if (state[c] < 0) {
                 items[ni][0] = ON; items[ni++][1] = 0;
