@@ -1337,66 +1337,121 @@ class _Setup:
     top_hz: float = 0.0                # the highest undamped frequency of the plant, Hz
 
 
-def _setup(model, p, spec: ContactSpec, mats=None, batch=None) -> _Setup:
+@dataclass(frozen=True)
+class _SetupPlan:
+    """What :func:`_setup` forms alike at every parameter set of a model and its contacts: the
+    outputs, the inputs, each contact's output row with its law and element, the frame's
+    rotation, the isolators' names (:func:`_setup_plan`)."""
+
+    signals: tuple
+    inputs: tuple
+    snubbers: tuple         # (name, row, sign, offset, pens, forces, damping, element)
+    bump_stops: tuple       # the same
+    tyres: tuple            # (wheel, row, input column)
+    rotation: int | None
+    isolators: tuple        # (index, name, index of its angle in the parameters or None)
+    dofs: tuple
+    dof_units: tuple
+    no_inputs: np.ndarray   # (m,) zeros, read only: the b of a contact on the displacements alone
+
+
+def _setup_plan(model, spec: ContactSpec) -> _SetupPlan:
+    """The :class:`_SetupPlan` of ``model`` with the contacts ``spec`` (refusing a snubber on an
+    isolator the model does not have)."""
+    signals = tuple(model.outputs)
+    names = [sig.name for sig in signals]
+    inputs = tuple(sig.name for sig in model.inputs)
+    n_iso = model.topology.n_isolators
+    iso_names = tuple(model.config.isolator_names) or tuple(f"iso{i}" for i in range(1, n_iso + 1))
+    snubbers = []
+    for sn in spec.snubbers:
+        if not 1 <= sn.index <= n_iso:
+            raise InputError(f"a snubber on isolator {sn.index}: the model has {n_iso} isolators")
+        pens, forces = (_frozen(x) for x in sn.law.points())
+        for sign, offset, side in ((1.0, sn.upper, "+"), (-1.0, sn.lower, "-")):
+            snubbers.append((f"snubber {sn.isolator} {sn.axis}{side}", names.index(f"iso{sn.index}_d{sn.axis}"),
+                             sign, offset, pens, forces, sn.law.damping, ("snubber", sn.index, sn.axis, sign)))
+    bump_stops = []
+    for bs in spec.bump_stops:
+        sign, offset = (1.0, bs.travel) if bs.side == "compression" else (-1.0, -bs.travel)
+        pens, forces = (_frozen(x) for x in bs.law.points())
+        bump_stops.append((f"bump stop {bs.wheel} {bs.side}", names.index(f"susp_{bs.wheel}"), sign, offset, pens,
+                           forces, bs.law.damping, ("bump_stop", bs.wheel, bs.side, sign)))
+    tyres = tuple((wheel, names.index(f"tyre_{wheel}"), inputs.index(f"road_{wheel}"))
+                  for wheel in ("front", "rear")) if spec.tyre_lift_off else ()
+    frame = model.topology.mechanism.body(FRAME)
+    rotation = next((model.dofs.index(d.name) for d in frame.dofs if d.motion == "rotation"), None)
+    par = {name: j for j, name in enumerate(model.parameter_names)}
+    isolators = tuple((i, iso_names[i - 1], par.get(f"iso{i}_angle")) for i in range(1, n_iso + 1))
+    return _SetupPlan(signals, inputs, tuple(snubbers), tuple(bump_stops), tyres, rotation, isolators,
+                      tuple(model.dofs), tuple(model.dof_units), _frozen(np.zeros(len(inputs))))
+
+
+def _frozen(x) -> np.ndarray:
+    """``x`` as a read-only float array, for arrays that many sets share."""
+    x = np.array(x, float)
+    x.setflags(write=False)
+    return x
+
+
+def _maps_refused(plan: _SetupPlan, maps, batched=False):
+    """Why the output maps (Cq, Cv, Ca, Du, Dud, with a set axis first where ``batched``) cannot
+    carry the contacts of ``plan``, or None: a snubbed deflection must read the displacements
+    alone, a tyre's load must be a spring and damper on its road input. Checks every set of a
+    batch at once; the message names the first failing set's contact."""
+    Cq, Cv, Ca, Du, Dud = (np.asarray(x)[None] if not batched else np.asarray(x) for x in maps)
+    for _, row, *_, element in plan.snubbers:
+        if Cv[:, row].any() or Ca[:, row].any() or Du[:, row].any() or Dud[:, row].any():
+            return f"isolator {element[1]}'s deflection is not a map of the displacements alone"
+    for wheel, row, j in plan.tyres:
+        kt, ct = Du[:, row, j], Dud[:, row, j]
+        a = Cq[:, row] / np.where(kt > 0, kt, 1.0)[:, None]
+        ok = (kt > 0) & np.all(np.abs(Cv[:, row] - ct[:, None] * a)
+                               <= 1e-12 * (np.abs(ct)[:, None] + np.abs(ct[:, None] * a)), axis=-1)
+        if not ok.all():
+            return f"the {wheel} tyre's load is not a spring and damper on the road input"
+    return None
+
+
+def _setup(model, p, spec: ContactSpec, mats=None, batch=None, plan=None) -> _Setup:
     """The plant and what the results need at the checked parameter vector ``p`` (``mats``: its
     :func:`isoride.analysis.transfer.signal_matrices`, computed when not given; ``batch``: its
-    static state and highest frequency from :func:`_batch_statics`, where made for many sets)."""
+    static state and highest frequency from :func:`_batch_statics`, where made for many sets;
+    ``plan``: the model's :func:`_setup_plan`, with its maps checked by :func:`_maps_refused` for
+    the whole batch, where made for many sets)."""
     from .static import equilibrium
     from .transfer import signal_matrices
 
     mats = signal_matrices(model, p) if mats is None else mats
     M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
-    signals = tuple(model.outputs)
-    names = [s.name for s in signals]
-    inputs = tuple(s.name for s in model.inputs)
-    m = len(inputs)
+    if plan is None:
+        plan = _setup_plan(model, spec)
+        why = _maps_refused(plan, (Cq, Cv, Ca, Du, Dud))
+        if why:
+            raise InputError(why)
+    m = len(plan.inputs)
     st = equilibrium(model, p, mats) if batch is None else batch[0]
     contacts, elements = [], []
-    values = dict(zip(model.parameter_names, p))
-    n_iso = model.topology.n_isolators
-    iso_names = tuple(model.config.isolator_names) or tuple(f"iso{i}" for i in range(1, n_iso + 1))
-    for sn in spec.snubbers:
-        if not 1 <= sn.index <= n_iso:
-            raise InputError(f"a snubber on isolator {sn.index}: the model has {n_iso} isolators")
-        row = names.index(f"iso{sn.index}_d{sn.axis}")
-        if Cv[row].any() or Ca[row].any() or Du[row].any() or Dud[row].any():
-            raise InputError(f"isolator {sn.index}'s deflection is not a map of the displacements alone")
-        pens, forces = sn.law.points()
-        for sign, offset, side in ((1.0, sn.upper, "+"), (-1.0, sn.lower, "-")):
-            contacts.append(Contact(f"snubber {sn.isolator} {sn.axis}{side}", Cq[row], np.zeros(m), sign, offset,
-                                    pens, forces, sn.law.damping))
-            elements.append(("snubber", sn.index, sn.axis, sign))
-    for bs in spec.bump_stops:
-        row = names.index(f"susp_{bs.wheel}")
-        sign, offset = (1.0, bs.travel) if bs.side == "compression" else (-1.0, -bs.travel)
-        pens, forces = bs.law.points()
-        contacts.append(Contact(f"bump stop {bs.wheel} {bs.side}", Cq[row], np.zeros(m), sign, offset, pens, forces,
-                                bs.law.damping))
-        elements.append(("bump_stop", bs.wheel, bs.side, sign))
-    if spec.tyre_lift_off:
-        for k, wheel in enumerate(("front", "rear")):
-            row, j = names.index(f"tyre_{wheel}"), inputs.index(f"road_{wheel}")
-            kt, ct = Du[row, j], Dud[row, j]
-            a = Cq[row] / kt
-            if not (kt > 0 and np.all(np.abs(Cv[row] - ct * a) <= 1e-12 * (abs(ct) + np.abs(ct * a)))):
-                raise InputError(f"the {wheel} tyre's load is not a spring and damper on the road input")
-            if not st.tyre_load[k] > 0:
-                raise InputError(f"the {wheel} tyre carries no static load ({st.tyre_load[k]:g} N): the bike "
-                                 "does not stand on it")
-            b = np.zeros(m)
-            b[j] = 1.0
-            contacts.append(Contact(f"tyre {wheel}", a, b, 1.0, -st.tyre_load[k] / kt, (0.0, 1.0), (0.0, kt), ct,
-                                    baseline=True))
-            elements.append(("tyre", wheel, None, 1.0))
-    frame = model.topology.mechanism.body(FRAME)
-    rotation = next((model.dofs.index(d.name) for d in frame.dofs if d.motion == "rotation"), None)
-    isolators = tuple((i, iso_names[i - 1], float(values.get(f"iso{i}_angle", 0.0))) for i in range(1, n_iso + 1))
+    for name, row, sign, offset, pens, forces, damping, element in plan.snubbers + plan.bump_stops:
+        contacts.append(Contact(name, Cq[row], plan.no_inputs, sign, offset, pens, forces, damping))
+        elements.append(element)
+    for k, (wheel, row, j) in enumerate(plan.tyres):
+        kt, ct = Du[row, j], Dud[row, j]
+        if not st.tyre_load[k] > 0:
+            raise InputError(f"the {wheel} tyre carries no static load ({st.tyre_load[k]:g} N): the bike "
+                             "does not stand on it")
+        b = np.zeros(m)
+        b[j] = 1.0
+        contacts.append(Contact(f"tyre {wheel}", Cq[row] / kt, b, 1.0, -st.tyre_load[k] / kt, (0.0, 1.0), (0.0, kt),
+                                ct, baseline=True))
+        elements.append(("tyre", wheel, None, 1.0))
+    isolators = tuple((i, name, 0.0 if at is None else float(p[at])) for i, name, at in plan.isolators)
     from .mounts import mount_axes
 
     axes, columns = mount_axes(model, p, Cq)
     plant = Plant(M, C, K, Bk, Bc, tuple(contacts), axes)
-    return _Setup(plant, signals, (Cq, Cv, Ca, Du, Dud), inputs, st.tyre_load, st.isolator_deflection,
-                  tuple(elements), isolators, rotation, tuple(model.dofs), tuple(model.dof_units), columns,
+    return _Setup(plant, plan.signals, (Cq, Cv, Ca, Du, Dud), plan.inputs, st.tyre_load, st.isolator_deflection,
+                  tuple(elements), isolators, plan.rotation, plan.dofs, plan.dof_units, columns,
                   top_hz=_highest_hz(plant) if batch is None else batch[1])
 
 
@@ -2192,9 +2247,11 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
     if key not in memo:
         mats = signal_matrices(model, P)                  # every set's matrices in one batch
         statics = _batch_statics(model, mats)
-        memo[key] = (_context(model, P[0], tuple(s.name for s in model.inputs)),
-                     [_setup(model, p, _snubbed(model, spec), tuple(x[b] for x in mats), statics[b])
-                      for b, p in enumerate(P)])
+        plan = _setup_plan(model, _snubbed(model, spec))
+        checked = _maps_refused(plan, mats[5:], batched=True) is None      # else each set's own says why
+        memo[key] = (_context(model, P[0], plan.inputs),
+                     [_setup(model, p, _snubbed(model, spec), tuple(x[b] for x in mats), statics[b],
+                             plan if checked else None) for b, p in enumerate(P)])
     base, setups = memo[key]
     ctx = dataclasses.replace(base, wheelbase=float(P[0, model.parameter_names.index("p")]))
     if not lc.running(ctx):                                # the static starts, in one batch
