@@ -666,3 +666,39 @@ def test_the_other_states_matrices_are_each_states_own(snubbed):
     for r, (j, st) in enumerate(zip(sets, states * 3)):
         want = ev._Mode(plants[j], st).A
         assert np.abs(A[r] - want).max() <= 1e-12 * np.abs(want).max()
+
+
+def test_the_batch_set_up_is_each_sets_own(snubbed):
+    """The set-up formed for a batch (one plan, the maps checked for every set at once) equals each
+    set's own, contact by contact; and the batch check refuses what a set's own refuses, in its
+    words: a snubbed deflection that reads a velocity, a tyre load that is no spring and damper."""
+    from isoride.analysis import events as ev
+    from isoride.analysis.transfer import signal_matrices
+
+    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    P = _designs(snubbed)
+    mats = signal_matrices(snubbed, P)
+    plan = ev._setup_plan(snubbed, spec)
+    assert ev._maps_refused(plan, mats[5:], batched=True) is None
+    for b, p in enumerate(P):
+        own = ev._setup(snubbed, p, spec)
+        shared = ev._setup(snubbed, p, spec, tuple(x[b] for x in mats), plan=plan)
+        assert [c.name for c in own.plant.contacts] == [c.name for c in shared.plant.contacts]
+        assert own.elements == shared.elements and own.isolators == shared.isolators
+        for mine, theirs in zip(own.plant.contacts, shared.plant.contacts):
+            for field in ("a", "b", "pens", "forces"):
+                assert np.array_equal(getattr(mine, field), getattr(theirs, field))
+            assert (mine.sign, mine.offset, mine.damping) == (theirs.sign, theirs.offset, theirs.damping)
+    names = [s.name for s in snubbed.outputs]
+    bad_iso = [np.array(x, copy=True) for x in mats[5:]]
+    bad_iso[1][1, names.index("iso1_dx"), 0] = 1.0             # set 1's front deflection reads a velocity
+    bad_tyre = [np.array(x, copy=True) for x in mats[5:]]
+    bad_tyre[1][2, names.index("tyre_rear"), 0] += 1.0          # set 2's rear tyre load: no spring-damper pair
+    for bad, words in ((bad_iso, "deflection is not a map of the displacements alone"),
+                       (bad_tyre, "rear tyre's load is not a spring and damper")):
+        why = ev._maps_refused(plan, bad, batched=True)
+        assert why is not None and words in why
+        b = 1 if bad is bad_iso else 2
+        with pytest.raises(InputError, match=words):
+            ev._setup(snubbed, P[b], spec, tuple(x[b] for x in mats[:5]) + tuple(x[b] for x in bad))
+        assert ev._maps_refused(plan, [x[0] for x in bad]) is None      # set 0 was left as it was
