@@ -702,3 +702,29 @@ def test_the_batch_set_up_is_each_sets_own(snubbed):
         with pytest.raises(InputError, match=words):
             ev._setup(snubbed, P[b], spec, tuple(x[b] for x in mats[:5]) + tuple(x[b] for x in bad))
         assert ev._maps_refused(plan, [x[0] for x in bad]) is None      # set 0 was left as it was
+
+
+def test_the_batched_rest_matrices_are_each_plants_own(c_integrator, snubbed, monkeypatch):
+    """batch_peaks forms the rest state's A, M^-1, Bk, Bc of plants without mount states in one
+    batch: each against the plant's own (:class:`_Mode`), to the rounding of the products M^-1 K,
+    M^-1 C (1e-13 of the largest entry)."""
+    from isoride.analysis import events as ev
+    from isoride.kernels import eventkernel
+
+    seen = []
+    kernel = eventkernel.c_events
+    monkeypatch.setattr(eventkernel, "c_events", lambda arrays, **kw: seen.append(arrays) or kernel(arrays, **kw))
+    P = _designs(snubbed)
+    case_peaks(snubbed, "kerb", P, engine="c")
+    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    arrays = seen[-1]
+    for j, p in enumerate(P):
+        plant = ev._setup(snubbed, p, spec).plant
+        assert not plant.mounts
+        own = ev._Mode(plant, ev._rest_state(plant.contacts))
+        for got, want in ((arrays.A0[j], own.A), (arrays.Minv[j], own.Minv)):
+            assert np.abs(got - want).max() <= 1e-13 * np.abs(want).max()
+        keep = [i for i, s in enumerate(snubbed.inputs) if s.name.startswith("road_")]   # the kerb's inputs
+        assert arrays.Bk.shape[2] == len(keep) == 2
+        for got, want in ((arrays.Bk[j], own.Bk[:, keep]), (arrays.Bc[j], own.Bc[:, keep])):
+            assert np.array_equal(got, want)

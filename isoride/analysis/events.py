@@ -2114,13 +2114,27 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         for name, value in fields.items():
             setattr(arrays, name, value)
         Bm = fields["Bm"]
+    if any(plant.ns != ns or len(plant.contacts) != k for plant in plants):
+        raise InputError("batch_peaks takes plants of one state size and one number of contacts")
+    formed = memo is not None and key in memo
+    if not formed:                                        # the rest state's matrices, in one batch where
+        plain = [j for j, plant in enumerate(plants) if not plant.mounts]     # no mount has states
+        if plain:
+            Minv = np.array([plants[j].Minv for j in plain])
+            A = np.zeros((len(plain), ns, ns))
+            A[:, :n, n:] = np.eye(n)
+            A[:, n:, :n] = -Minv @ np.array([plants[j].K for j in plain])
+            A[:, n:, n:] = -Minv @ np.array([plants[j].C for j in plain])
+            arrays.A0[plain], arrays.Minv[plain] = A, Minv
+            arrays.Bk[plain] = np.array([plants[j].Bk for j in plain])
+            arrays.Bc[plain] = np.array([plants[j].Bc for j in plain])
+            Bm[plain, n:2 * n] = Minv
     for j, plant in enumerate(plants):
-        if plant.ns != ns or len(plant.contacts) != k:
-            raise InputError("batch_peaks takes plants of one state size and one number of contacts")
-        if memo is None or key not in memo:
-            rest = _Mode(plant, _rest_state(plant.contacts))     # no contact changes
-            arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
-            Bm[j] = rest.Bm
+        if not formed:
+            if plant.mounts:
+                rest = _Mode(plant, _rest_state(plant.contacts))     # no contact changes
+                arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
+                Bm[j] = rest.Bm
             if k:
                 arrays.a[j], arrays.b[j], arrays.sign[j], arrays.offset[j] = plant.rows
                 arrays.damping[j], arrays.segments[j], pens, forces = plant.laws
