@@ -897,7 +897,7 @@ def _static_state(plant, u0, memo=None):
 def _static_states(plants, U0, memo):
     """:func:`_static_state` of many plants of one structure (state size, contacts by kind) at
     once, each under its inputs U0[j], into ``memo`` (the InputError where there is none): the contact states
-    iterated side by side, each set's matrices in that state in one batch."""
+    iterated side by side (:func:`_static_batch`)."""
     first = plants[0]
     n, k = first.n, len(first.contacts)
     U0 = np.asarray(U0, float).reshape(len(plants), -1)
@@ -916,26 +916,38 @@ def _static_states(plants, U0, memo):
         one_by_one(todo)                                   # (not one structure)
         return
     P = [plants[j] for j in todo]
-    u = U0[todo]
-    K = np.array([p.K for p in P])
-    Bk = np.array([p.Bk for p in P])
-    A = np.array([p.rows[0] for p in P])                   # (b, k, n), (b, k, m), (b, k), (b, k)
-    Bu = np.array([p.rows[1] for p in P])
-    sign = np.array([p.rows[2] for p in P])
-    offset = np.array([p.rows[3] for p in P])
     laws = [p.laws for p in P]                             # dampings, segments, pens, forces (NaN padded)
-    segments = np.array([law[1] for law in laws])
-    pens, forces = np.array([law[2] for law in laws]), np.array([law[3] for law in laws])
-    slopes = np.nan_to_num((forces[..., 1:] - forces[..., :-1]) / (pens[..., 1:] - pens[..., :-1]))
+    q, state, ok = _static_batch(np.array([p.K for p in P]), np.array([p.Bk for p in P]),
+                                 *(np.array([p.rows[i] for p in P]) for i in range(4)),
+                                 np.array([law[1] for law in laws]), np.array([law[2] for law in laws]),
+                                 np.array([law[3] for law in laws]), np.array([c.baseline for c in first.contacts]),
+                                 U0[todo])
+    for i in np.flatnonzero(ok):
+        memo[keys[todo[i]]] = ((q[i], tuple(state[i].tolist())), plants[todo[i]])
+    one_by_one([todo[i] for i in np.flatnonzero(~ok)])      # each says why it has none
+
+
+def _static_batch(K, Bk, A, Bu, sign, offset, segments, pens, forces, baseline, U0):
+    """The static equilibria of B plants of one structure under their constant inputs U0 (B, m),
+    their contacts' states iterated side by side from the rest state: stiffness K (B, n, n), input
+    map Bk (B, n, m), the contacts as :class:`_ContactArrays` holds them (A, Bu the rows on q and
+    u, sign, offset, segments (B, k), pens, forces (B, k, s + 1) NaN padded, baseline (k,)).
+    Returns (q (B, n), state (B, k), found (B,)): found False where no state settles or a
+    stiffness is singular on the way (:func:`_static_state` says which)."""
+    B, n = K.shape[0], K.shape[1]
+    k = A.shape[1]
+    q_out, state_out, found = np.zeros((B, n)), np.zeros((B, k), int), np.zeros(B, bool)
+    with np.errstate(invalid="ignore"):
+        slopes = np.nan_to_num((forces[..., 1:] - forces[..., :-1]) / (pens[..., 1:] - pens[..., :-1]))
     pens = np.where(np.isnan(pens), np.inf, pens)          # past a spring's own points: never reached
     forces = np.nan_to_num(forces)
     smax = pens.shape[-1] - 1
-    baseline = np.array([c.baseline for c in first.contacts], bool)
-    state = np.tile(np.where(baseline, 0, -1), (len(P), 1))
-    drive = np.einsum("bil,bl->bi", Bk, u)
-    road = np.einsum("bcl,bl->bc", Bu, u)                  # b u of each contact
-    seen = [set() for _ in P]
-    live = np.arange(len(P))
+    baseline = np.asarray(baseline, bool)
+    state = np.tile(np.where(baseline, 0, -1), (B, 1))
+    drive = np.einsum("bil,bl->bi", Bk, U0)
+    road = np.einsum("bcl,bl->bc", Bu, U0)                 # b u of each contact
+    seen = [set() for _ in range(B)]
+    live = np.arange(B)
     cols = np.arange(k)[None, :]
     for _ in range(64):
         if live.size == 0:
@@ -953,29 +965,24 @@ def _static_states(plants, U0, memo):
             + np.einsum("bc,bci->bi", factor * (slope * offset[live] - sign[live] * intercept), a)
         try:
             q = np.linalg.solve(Km, rhs[..., None])[..., 0]
-        except np.linalg.LinAlgError:                      # a set without support in this state: each alone
-            one_by_one([todo[b] for b in live])
-            return
+        except np.linalg.LinAlgError:                      # a set without support in this state: not found
+            break
         pen = sign[live] * (np.einsum("bci,bi->bc", a, q) + road[live] - offset[live])
         count = (pens[live][:, :, :smax] <= pen[..., None]).sum(axis=-1) - 1
         seg = np.clip(count, 0, segments[live] - 1)
         new = np.where(pen > 0, seg, -1)
         settled = np.all(new == st, axis=1)
-        for i in np.flatnonzero(settled):
-            j_ = todo[live[i]]
-            memo[keys[j_]] = ((q[i], tuple(st[i].tolist())), plants[j_])
+        done = live[settled]
+        q_out[done], state_out[done], found[done] = q[settled], st[settled], True
         keep = []
         for i in np.flatnonzero(~settled):
-            b, j_ = live[i], todo[live[i]]
-            if tuple(new[i].tolist()) in seen[b]:
-                memo[keys[j_]] = (InputError(NO_STATIC), plants[j_])
-            else:
+            b = live[i]
+            if tuple(new[i].tolist()) not in seen[b]:
                 seen[b].add(tuple(st[i].tolist()))
                 state[b] = new[i]
                 keep.append(b)
         live = np.array(keep, int)
-    for b in live:                                         # not settled in 64 rounds
-        memo[keys[todo[b]]] = (InputError(NO_STATIC), plants[todo[b]])
+    return q_out, state_out, found
 
 
 def _initial(plant, case, ctx, memo=None, start=None):
@@ -1008,12 +1015,18 @@ def _states_at(plant, q, qd, u, ud) -> tuple:
     if not plant.contacts:
         return ()
     pen, pend = (x[0] for x in _gap(plant, q[None], qd[None], u[None], ud[None]))
-    damping, segments, pens, forces = plant.laws             # each contact's spring, side by side
-    seg = np.clip((pens <= pen[:, None]).sum(axis=1) - 1, 0, segments - 1)
-    rows = np.arange(pen.size)
-    p0, f0 = pens[rows, seg], forces[rows, seg]
-    force = f0 + (forces[rows, seg + 1] - f0) / (pens[rows, seg + 1] - p0) * (pen - p0) + damping * pend
-    return tuple(np.where(np.minimum(pen, force) > 0, seg, -1).tolist())
+    return tuple(_contact_states(pen, pend, *plant.laws).tolist())
+
+
+def _contact_states(pen, pend, damping, segments, pens, forces) -> np.ndarray:
+    """The contacts' states (..., k) at penetrations ``pen`` and rates ``pend`` (..., k), their
+    laws as :attr:`Plant.laws` holds them (any leading axes): in contact (the spring's segment)
+    where min(pen, force) > 0, else -1."""
+    seg = np.clip((pens <= pen[..., None]).sum(axis=-1) - 1, 0, segments - 1)
+    at = lambda x, j: np.take_along_axis(x, j[..., None], axis=-1)[..., 0]   # noqa: E731
+    p0, f0 = at(pens, seg), at(forces, seg)
+    force = f0 + (at(forces, seg + 1) - f0) / (at(pens, seg + 1) - p0) * (pen - p0) + damping * pend
+    return np.where(np.minimum(pen, force) > 0, seg, -1)
 
 
 def _locate(fun, lo, hi, f_lo, f_hi, tol):
@@ -1352,7 +1365,6 @@ class _SetupPlan:
     isolators: tuple        # (index, name, index of its angle in the parameters or None)
     dofs: tuple
     dof_units: tuple
-    no_inputs: np.ndarray   # (m,) zeros, read only: the b of a contact on the displacements alone
 
 
 def _setup_plan(model, spec: ContactSpec) -> _SetupPlan:
@@ -1384,7 +1396,7 @@ def _setup_plan(model, spec: ContactSpec) -> _SetupPlan:
     par = {name: j for j, name in enumerate(model.parameter_names)}
     isolators = tuple((i, iso_names[i - 1], par.get(f"iso{i}_angle")) for i in range(1, n_iso + 1))
     return _SetupPlan(signals, inputs, tuple(snubbers), tuple(bump_stops), tyres, rotation, isolators,
-                      tuple(model.dofs), tuple(model.dof_units), _frozen(np.zeros(len(inputs))))
+                      tuple(model.dofs), tuple(model.dof_units))
 
 
 def _frozen(x) -> np.ndarray:
@@ -1413,6 +1425,53 @@ def _maps_refused(plan: _SetupPlan, maps, batched=False):
     return None
 
 
+@dataclass(frozen=True)
+class _ContactArrays:
+    """The contacts of a :class:`_SetupPlan` at B parameter sets, side by side, as
+    :attr:`Plant.rows` and :attr:`Plant.laws` hold them (the set first): a (B, k, n), b (B, k, m),
+    sign, offset, damping (B, k), segments (k,), pens, forces (B, k, s + 1) padded with NaN."""
+
+    names: tuple
+    elements: tuple
+    baseline: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    sign: np.ndarray
+    offset: np.ndarray
+    damping: np.ndarray
+    segments: np.ndarray
+    pens: np.ndarray
+    forces: np.ndarray
+
+
+def _contact_arrays(plan: _SetupPlan, Cq, Du, Dud, tyre_load) -> _ContactArrays:
+    """The contacts of ``plan`` at B sets from their output maps Cq (B, n_out, n), Du, Dud
+    (B, n_out, m) and static tyre loads (B, 2): the snubbers and bump stops on their output rows,
+    then each tyre, a spring (its rate from the map) and damper on the road that pushes only,
+    offset by its static load."""
+    fixed = plan.snubbers + plan.bump_stops
+    B, n, m = Cq.shape[0], Cq.shape[2], len(plan.inputs)
+    k = len(fixed) + len(plan.tyres)
+    width = max([len(c[4]) for c in fixed] + [2] * bool(plan.tyres) or [1])
+    a, b = np.zeros((B, k, n)), np.zeros((B, k, m))
+    sign, offset, damping = np.ones((B, k)), np.zeros((B, k)), np.zeros((B, k))
+    pens, forces = np.full((B, k, width), np.nan), np.full((B, k, width), np.nan)
+    for c, (_, row, sign_c, offset_c, pens_c, forces_c, damping_c, _) in enumerate(fixed):
+        a[:, c], sign[:, c], offset[:, c], damping[:, c] = Cq[:, row], sign_c, offset_c, damping_c
+        pens[:, c, :len(pens_c)], forces[:, c, :len(forces_c)] = pens_c, forces_c
+    for t, (wheel, row, j) in enumerate(plan.tyres):
+        c, kt = len(fixed) + t, Du[:, row, j]
+        with np.errstate(all="ignore"):                  # (a set without its tyre's rate is refused before)
+            a[:, c], offset[:, c] = Cq[:, row] / kt[:, None], -tyre_load[:, t] / kt
+        b[:, c, j], damping[:, c] = 1.0, Dud[:, row, j]
+        pens[:, c, :2], forces[:, c, 0], forces[:, c, 1] = (0.0, 1.0), 0.0, kt
+    segments = np.array([len(c[4]) - 1 for c in fixed] + [1] * len(plan.tyres), int)
+    names = tuple(c[0] for c in fixed) + tuple(f"tyre {wheel}" for wheel, _, _ in plan.tyres)
+    elements = tuple(c[7] for c in fixed) + tuple(("tyre", wheel, None, 1.0) for wheel, _, _ in plan.tyres)
+    baseline = np.array([False] * len(fixed) + [True] * len(plan.tyres))
+    return _ContactArrays(names, elements, baseline, a, b, sign, offset, damping, segments, pens, forces)
+
+
 def _setup(model, p, spec: ContactSpec, mats=None, batch=None, plan=None) -> _Setup:
     """The plant and what the results need at the checked parameter vector ``p`` (``mats``: its
     :func:`isoride.analysis.transfer.signal_matrices`, computed when not given; ``batch``: its
@@ -1429,22 +1488,16 @@ def _setup(model, p, spec: ContactSpec, mats=None, batch=None, plan=None) -> _Se
         why = _maps_refused(plan, (Cq, Cv, Ca, Du, Dud))
         if why:
             raise InputError(why)
-    m = len(plan.inputs)
     st = equilibrium(model, p, mats) if batch is None else batch[0]
-    contacts, elements = [], []
-    for name, row, sign, offset, pens, forces, damping, element in plan.snubbers + plan.bump_stops:
-        contacts.append(Contact(name, Cq[row], plan.no_inputs, sign, offset, pens, forces, damping))
-        elements.append(element)
-    for k, (wheel, row, j) in enumerate(plan.tyres):
-        kt, ct = Du[row, j], Dud[row, j]
+    for k, (wheel, _, _) in enumerate(plan.tyres):
         if not st.tyre_load[k] > 0:
             raise InputError(f"the {wheel} tyre carries no static load ({st.tyre_load[k]:g} N): the bike "
                              "does not stand on it")
-        b = np.zeros(m)
-        b[j] = 1.0
-        contacts.append(Contact(f"tyre {wheel}", Cq[row] / kt, b, 1.0, -st.tyre_load[k] / kt, (0.0, 1.0), (0.0, kt),
-                                ct, baseline=True))
-        elements.append(("tyre", wheel, None, 1.0))
+    ca = _contact_arrays(plan, Cq[None], Du[None], Dud[None], np.asarray(st.tyre_load, float)[None])
+    contacts = [Contact(name, ca.a[0, c], ca.b[0, c], ca.sign[0, c], ca.offset[0, c],
+                        ca.pens[0, c, :ca.segments[c] + 1], ca.forces[0, c, :ca.segments[c] + 1], ca.damping[0, c],
+                        bool(ca.baseline[c])) for c, name in enumerate(ca.names)]
+    elements = ca.elements
     isolators = tuple((i, name, 0.0 if at is None else float(p[at])) for i, name, at in plan.isolators)
     from .mounts import mount_axes
 
