@@ -660,7 +660,8 @@ def test_the_other_states_matrices_are_each_states_own(snubbed):
     lifted = [rest[:c] + (-1,) + rest[c + 1:] for c, con in enumerate(contacts) if con.baseline]
     states = lifted + [rest[:table] + (1,) + rest[table + 1:], (0,) + rest[1:]]
     assert len(states) == 4 and all(st != rest for st in states)
-    assert ev._other_states(contacts, 2, [None, states[2]]) == [[], [states[2]]]
+    assert ev._other_states([c.baseline for c in contacts], [c.segments for c in contacts], 2,
+                             [None, states[2]]) == [[], [states[2]]]
     sets = np.repeat(np.arange(3), len(states))
     A = ev._state_matrices(arrays, sets, np.array(states * 3))
     for r, (j, st) in enumerate(zip(sets, states * 3)):

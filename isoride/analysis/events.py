@@ -2128,30 +2128,102 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     keeps the blocks' modal data of these very plants for another call; ``held`` per plant, optional:
     another contact state (a tuple, or None) whose modal data the blocks get too, as a state the load
     case holds at its end. Returns :class:`isoride.kernels.eventkernel.EventPeaks`."""
+    first = plants[0]
+    ns, k = first.ns, len(first.contacts)
+    if any(plant.ns != ns or len(plant.contacts) != k for plant in plants):
+        raise InputError("batch_peaks takes plants of one state size and one number of contacts")
+    memo_id = tuple(id(p) for p in plants)              # the memo keeps the plants, so their ids hold
+    key = ("plants", memo_id)
+    if memo is None or key not in memo:
+        fields = _plant_fields(plants)
+        if memo is not None:
+            memo[key] = (fields, plants)
+    else:
+        fields = memo[key][0]
+    n = first.n
+    x0 = [np.zeros(ns) if x is None else np.asarray(x, float) for x in x0]
+    starts = []
+    for j, plant in enumerate(plants):
+        if state0[j] is None:
+            u, ud = signals[j](np.asarray(times[j], float)[:1])
+            starts.append(_states_at(plant, x0[j][:n], x0[j][n:2 * n], u[0], ud[0]))
+        else:
+            starts.append(state0[j])
+    Tx, Tu, Tud = (np.array([t[i] for t in tracked]) for i in range(3))
+    return _batch_run(fields, signals, times, np.array(x0), np.array(starts, int).reshape(len(plants), k),
+                      (Tx, Tu, Tud), pairs, threads, inputs_keys, stride, memo, (memo_id, plants), held,
+                      tuple(c.name for c in first.contacts))
+
+
+def _rest_matrices(Minv, K, C):
+    """The rest state's state matrices A (B, 2n, 2n) and force maps Bm (B, 2n, n) of B plants
+    without mount states from M^-1, K, C (B, n, n): [[0, I], [-M^-1 K, -M^-1 C]] and [0; M^-1]."""
+    B, n = K.shape[0], K.shape[1]
+    A = np.zeros((B, 2 * n, 2 * n))
+    A[:, :n, n:] = np.eye(n)
+    A[:, n:, :n] = -Minv @ K
+    A[:, n:, n:] = -Minv @ C
+    Bm = np.zeros((B, 2 * n, n))
+    Bm[:, n:] = Minv
+    return A, Bm
+
+
+def _plant_fields(plants) -> dict:
+    """The plants' rest-state matrices and contacts as :func:`_batch_run` takes them: A0, Minv,
+    Bk, Bc, Bm, and the contacts' a, b, sign, offset, damping, segments, pens, forces (padded
+    with NaN to the widest spring), baseline; the rest state's matrices in one batch where no
+    mount has states, a :class:`_Mode` each where one has."""
+    B, first = len(plants), plants[0]
+    ns, n, m, k = first.ns, first.n, first.Bk.shape[1], len(first.contacts)
+    smax = max([c.segments for c in first.contacts] or [1])
+    f = dict(A0=np.empty((B, ns, ns)), Minv=np.empty((B, n, n)), Bk=np.array([p.Bk for p in plants]),
+             Bc=np.array([p.Bc for p in plants]), Bm=np.zeros((B, ns, n)), a=np.zeros((B, k, n)),
+             b=np.zeros((B, k, m)), sign=np.zeros((B, k)), offset=np.zeros((B, k)), damping=np.zeros((B, k)),
+             segments=np.zeros((B, k), int), pens=np.full((B, k, smax + 1), np.nan),
+             forces=np.full((B, k, smax + 1), np.nan), baseline=np.array([c.baseline for c in first.contacts], int))
+    plain = [j for j, plant in enumerate(plants) if not plant.mounts]
+    if plain:
+        Minv = np.array([plants[j].Minv for j in plain])
+        f["A0"][plain], f["Bm"][plain] = _rest_matrices(Minv, np.array([plants[j].K for j in plain]),
+                                                        np.array([plants[j].C for j in plain]))
+        f["Minv"][plain] = Minv
+    for j, plant in enumerate(plants):
+        if plant.mounts:
+            rest = _Mode(plant, _rest_state(plant.contacts))     # no contact changes
+            f["A0"][j], f["Minv"][j], f["Bk"][j], f["Bc"][j], f["Bm"][j] = rest.A, rest.Minv, rest.Bk, rest.Bc, rest.Bm
+        if k:
+            f["a"][j], f["b"][j], f["sign"][j], f["offset"][j] = plant.rows
+            f["damping"][j], f["segments"][j], pens, forces = plant.laws
+            f["pens"][j, :, :pens.shape[1]], f["forces"][j, :, :forces.shape[1]] = pens, forces
+    return f
+
+
+def _batch_run(fields, signals, times, x0, state0, tracked, pairs, threads, inputs_keys, stride, memo, memo_of,
+               held, names):
+    """:func:`batch_peaks` on arrays: ``fields`` as :func:`_plant_fields` forms them, ``x0`` (B, ns),
+    ``state0`` (B, k), ``tracked`` (Tx (B, R, ns), Tu, Tud (B, R, m)); ``memo_of``: (a key naming
+    these very sets, the object it names, which the memo keeps alive); ``names``: the contacts'.
+    Returns :class:`isoride.kernels.eventkernel.EventPeaks`."""
     from ..kernels.eventkernel import EventArrays, c_events
 
     stride = STRIDE if stride is None else int(stride)
-    B, first = len(plants), plants[0]
-    ns, n, m, k = first.ns, first.n, first.Bk.shape[1], len(first.contacts)
+    A0 = fields["A0"]
+    B, n, m = A0.shape[0], fields["Minv"].shape[1], fields["Bk"].shape[2]
     N = max(np.size(t) for t in times) - 1
-    smax = max([c.segments for c in first.contacts] or [1])
     keys = list(range(B)) if inputs_keys is None else [j if key is None else key for j, key in enumerate(inputs_keys)]
     grid_of = {}
     for j, key in enumerate(keys):                        # one grid and one fit of the inputs per key
         grid_of.setdefault(key, (len(grid_of), j))
     G = len(grid_of)
+    Tx, Tu, Tud = tracked
     arrays = EventArrays(
-        A0=np.empty((B, ns, ns)), Minv=np.empty((B, n, n)), Bk=np.empty((B, n, m)), Bc=np.empty((B, n, m)),
-        a=np.zeros((B, k, n)), b=np.zeros((B, k, m)), sign=np.zeros((B, k)), offset=np.zeros((B, k)),
-        damping=np.zeros((B, k)), pens=np.full((B, k, smax + 1), np.nan), forces=np.full((B, k, smax + 1), np.nan),
-        segments=np.zeros((B, k), int), baseline=np.array([c.baseline for c in first.contacts], int),
+        **{name: fields[name] for name in ("A0", "Minv", "Bk", "Bc", "a", "b", "sign", "offset", "damping", "pens",
+                                            "forces", "segments", "baseline")},
         steps=np.zeros(G, int), nominal=np.empty(G), times=np.zeros((G, N + 1)), U=np.zeros((G, N, 4, m)),
         UD=np.zeros((G, N, 4, m)), us=np.zeros((G, N + 1, m)), uds=np.zeros((G, N + 1, m)),
-        grid=np.array([grid_of[key][0] for key in keys]), x0=np.empty((B, ns)), state0=np.empty((B, k), int),
-        Tx=np.array([t[0] for t in tracked]), Tu=np.array([t[1] for t in tracked]),
-        Tud=np.array([t[2] for t in tracked]), pairs=np.asarray(pairs, int).reshape(-1, 2),
-        names=tuple(c.name for c in first.contacts), stride=int(stride))
-    Bm = np.zeros((B, ns, n))
+        grid=np.array([grid_of[key][0] for key in keys]), x0=x0, state0=state0, Tx=Tx, Tu=Tu, Tud=Tud,
+        pairs=np.asarray(pairs, int).reshape(-1, 2), names=names, stride=int(stride))
+    Bm = fields["Bm"]
     used = np.zeros(m, bool)                              # the inputs not zero throughout
     for g, j in grid_of.values():
         t = np.asarray(times[j], float)
@@ -2161,82 +2233,42 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
         arrays.nominal[g], arrays.U[g, :steps], arrays.UD[g, :steps], arrays.us[g, :steps + 1], \
             arrays.uds[g, :steps + 1] = fit
         used |= used_g
-    key = ("plants", tuple(id(p) for p in plants))             # the memo keeps the plants, so their ids hold
-    if memo is not None and key in memo:
-        fields = memo[key][0]
-        for name, value in fields.items():
-            setattr(arrays, name, value)
-        Bm = fields["Bm"]
-    if any(plant.ns != ns or len(plant.contacts) != k for plant in plants):
-        raise InputError("batch_peaks takes plants of one state size and one number of contacts")
-    formed = memo is not None and key in memo
-    if not formed:                                        # the rest state's matrices, in one batch where
-        plain = [j for j, plant in enumerate(plants) if not plant.mounts]     # no mount has states
-        if plain:
-            Minv = np.array([plants[j].Minv for j in plain])
-            A = np.zeros((len(plain), ns, ns))
-            A[:, :n, n:] = np.eye(n)
-            A[:, n:, :n] = -Minv @ np.array([plants[j].K for j in plain])
-            A[:, n:, n:] = -Minv @ np.array([plants[j].C for j in plain])
-            arrays.A0[plain], arrays.Minv[plain] = A, Minv
-            arrays.Bk[plain] = np.array([plants[j].Bk for j in plain])
-            arrays.Bc[plain] = np.array([plants[j].Bc for j in plain])
-            Bm[plain, n:2 * n] = Minv
-    for j, plant in enumerate(plants):
-        if not formed:
-            if plant.mounts:
-                rest = _Mode(plant, _rest_state(plant.contacts))     # no contact changes
-                arrays.A0[j], arrays.Minv[j], arrays.Bk[j], arrays.Bc[j] = rest.A, rest.Minv, rest.Bk, rest.Bc
-                Bm[j] = rest.Bm
-            if k:
-                arrays.a[j], arrays.b[j], arrays.sign[j], arrays.offset[j] = plant.rows
-                arrays.damping[j], arrays.segments[j], pens, forces = plant.laws
-                arrays.pens[j, :, :pens.shape[1]], arrays.forces[j, :, :forces.shape[1]] = pens, forces
-        arrays.x0[j] = np.zeros(ns) if x0[j] is None else x0[j]
-        if state0[j] is None:
-            u, ud = signals[j](np.asarray(times[j], float)[:1])
-            x = arrays.x0[j]
-            state0_j = _states_at(plant, x[:n], x[n:2 * n], u[0], ud[0])
-        else:
-            state0_j = state0[j]
-        arrays.state0[j] = state0_j
-    if memo is not None and key not in memo:
-        names = ("A0", "Minv", "Bk", "Bc", "a", "b", "sign", "offset", "damping", "pens", "forces", "segments")
-        memo[key] = ({**{name: getattr(arrays, name) for name in names}, "Bm": Bm}, plants)
+    memo_id, keep = memo_of
     if stride >= 2:
-        key = ("modal", tuple(id(p) for p in plants), arrays.Tx.tobytes())   # the memo keeps the plants
+        key = ("modal", memo_id, arrays.Tx.tobytes())                  # the memo keeps what the id names
         if memo is None or key not in memo:
             data = _modal_data(arrays.A0, Bm, arrays.Tx, arrays.a, n)
             if memo is not None:
-                memo[key] = (data, plants)
+                memo[key] = (data, keep)
         else:
             data = memo[key][0]
-        rest = _rest_state(first.contacts)
-        extra = _other_states(first.contacts, B, held)
+        baseline = np.asarray(fields["baseline"], bool)
+        rest = tuple(int(x) for x in np.where(baseline, 0, -1))
+        extra = _other_states(baseline, fields["segments"], B, held)
         K = 1 + max(len(e) for e in extra)
         usable = np.zeros((B, K), bool)
-        fields = [np.zeros((B, K) + x.shape[1:], x.dtype) for x in data[1:]]
+        fields_k = [np.zeros((B, K) + x.shape[1:], x.dtype) for x in data[1:]]
         usable[:, 0] = data[0]
-        for f, x in zip(fields, data[1:]):
+        for f, x in zip(fields_k, data[1:]):
             f[:, 0] = x
         states = np.tile(np.array(rest, int), (B, K, 1))
         slots = [(j, i + 1, st) for j in range(B) for i, st in enumerate(extra[j])]
         if slots:
-            key = ("modal others", tuple(id(p) for p in plants), tuple(slots), arrays.Tx.tobytes())
+            key = ("modal others", memo_id, tuple(slots), arrays.Tx.tobytes())
             if memo is None or key not in memo:
                 sets = np.array([j for j, _, _ in slots])
                 A = _state_matrices(arrays, sets, np.array([st for _, _, st in slots]))
                 more = _modal_data(A, Bm[sets], arrays.Tx[sets], arrays.a[sets], n)
                 if memo is not None:
-                    memo[key] = (more, plants)
+                    memo[key] = (more, keep)
             else:
                 more = memo[key][0]
             for r, (j, i, st) in enumerate(slots):
                 usable[j, i] = more[0][r]
-                for f, x in zip(fields, more[1:]):
+                for f, x in zip(fields_k, more[1:]):
                     f[j, i] = x[r]
                 states[j, i] = st
-        arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = fields
+        arrays.cond, arrays.lam_abs, arrays.Vinv, arrays.TVa, arrays.PV, arrays.DV, arrays.Xinf = fields_k
         arrays.modal, arrays.modal_states = usable.astype(int), states
     return c_events(_active_inputs(arrays, used), threads=threads, max_events=MAX_EVENTS)
 
@@ -2244,21 +2276,24 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
 MODAL_STATES = 4     # contact states per set with the blocks' modal data (csrc/isoride_events.c)
 
 
-def _other_states(contacts, B, held):
+def _other_states(baseline, segments, B, held):
     """Per set, the contact states besides the rest state whose modal data the blocks get: the
-    state ``held`` at the case's end, where given and not the rest state. (Each tyre lifted off
-    alone, a wheel in the air after a bump, was measured not to pay: its eigenvectors cost the
-    batch more than its blocks save.)"""
-    rest = _rest_state(contacts)
+    state ``held`` at the case's end, where given and not the rest state (``baseline`` (k,) the
+    tyres, ``segments`` (B, k) or (k,) each spring's). (Each tyre lifted off alone, a wheel in the
+    air after a bump, was measured not to pay: its eigenvectors cost the batch more than its blocks
+    save.)"""
+    baseline = np.asarray(baseline, bool)
+    rest = tuple(int(x) for x in np.where(baseline, 0, -1))
+    segments = np.broadcast_to(np.asarray(segments, int), (B, baseline.size))
     if held is not None and len(held) != B:
         raise InputError(f"held must give a contact state (or None) for each of the {B} plants, got {len(held)}")
     out = []
     for j in range(B):
         mine = [tuple(int(x) for x in held[j])] if held is not None and held[j] is not None else []
         for st in mine:
-            if len(st) != len(contacts) or not all(-1 <= x < c.segments for x, c in zip(st, contacts)):
-                raise InputError(f"held[{j}] must be a state of each of the {len(contacts)} contacts (-1 out, or "
-                                 f"its segment 0 .. {[c.segments - 1 for c in contacts]}), got {st}")
+            if len(st) != baseline.size or not all(-1 <= x < c for x, c in zip(st, segments[j])):
+                raise InputError(f"held[{j}] must be a state of each of the {baseline.size} contacts (-1 out, or "
+                                 f"its segment 0 .. {[int(c) - 1 for c in segments[j]]}), got {st}")
         out.append([st for st in mine if st != rest][:MODAL_STATES - 1])
     return out
 
