@@ -1812,32 +1812,14 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
     ctx = _context(model, p, setup.inputs) if base is None else \
         dataclasses.replace(base, wheelbase=float(p[model.parameter_names.index("p")]))
     plant = setup.plant
-    end = lc.end(ctx)
-    duration = end + SETTLE if duration is None else check_number(duration, "duration", 1e-6, 3600.0, "s")
-    top = setup.top_hz
-    default_dt = dt is None
-    if dt is None:
-        dt = min(0.1 / top if top > 0 else 1e-3, lc.time_scale(ctx) / 50, 1e-3)
-    else:
-        dt = check_number(dt, "dt", 1e-7, 1.0, "s")
-    wanted = duration / dt
-    steps = max(int(math.ceil(wanted - 1e-9)), 1) if wanted <= MAX_SAMPLES else MAX_SAMPLES + 1
-    if default_dt:                                                 # uniform, at most dt apart
-        steps = _on_ladder(steps)
-    if steps > MAX_SAMPLES:
-        raise InputError(f"{max(wanted, steps):.3g} samples of {dt:g} s over {duration:g} s: more than "
-                         f"{MAX_SAMPLES}; give a larger dt or a shorter duration")
-    dt = duration / steps
+    duration, scale, kinks = _timing(lc, ctx, duration)
+    steps, dt = _grid_steps(duration, setup.top_hz, scale, dt)
     if not all(m.state_form is not None for m in plant.mounts):     # fractional, table: their Maxwell fits
         setup = _with_state_forms(setup, (1 / duration, 0.5 / dt))
         plant = setup.plant
     check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
-    kinks = tuple(float(b) for b in lc.breakpoints(ctx))
     times = _times(float(duration), steps, kinks)
-    case = None                             # a load case of numbers, on the model's inputs and engine: its
-    if not any(isinstance(part, RoadProfile) for part in lc.parts()):   # fits may serve later calls too (a
-        engine = None if ctx.engine_orders is None else tuple(np.asarray(a).tobytes() for a in ctx.engine_orders)
-        case = (lc, ctx.inputs, engine, ctx.idle_rpm)     # profile's arrays are not in its equality)
+    case = _case_key(lc, ctx)
     if memo is None or lc.running(ctx):
         x0, state0 = _initial(plant, lc, ctx)
     else:                                   # at rest: the static state under the preload, per plant
@@ -1849,6 +1831,42 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
         x0, state0 = memo[key][0]
     return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0,
                 (case, ctx.wheelbase, float(duration), steps, kinks))
+
+
+def _timing(lc, ctx, duration=None) -> tuple:
+    """(duration (the case's end and SETTLE, unless given), the inputs' shortest time scale, their
+    kinks) of load case ``lc`` at ``ctx``: what a set's grid takes from the case."""
+    duration = lc.end(ctx) + SETTLE if duration is None else check_number(duration, "duration", 1e-6, 3600.0, "s")
+    return duration, lc.time_scale(ctx), tuple(float(b) for b in lc.breakpoints(ctx))
+
+
+def _grid_steps(duration, top_hz, time_scale, dt=None) -> tuple:
+    """(steps, dt) of a set's sample grid over ``duration``: ``dt`` given, or by default a tenth of
+    the period of its highest mode ``top_hz`` or a fiftieth of the inputs' ``time_scale`` where less,
+    at most 1 ms, the step count on the ladder (:func:`_on_ladder`)."""
+    default_dt = dt is None
+    if dt is None:
+        dt = min(0.1 / top_hz if top_hz > 0 else 1e-3, time_scale / 50, 1e-3)
+    else:
+        dt = check_number(dt, "dt", 1e-7, 1.0, "s")
+    wanted = duration / dt
+    steps = max(int(math.ceil(wanted - 1e-9)), 1) if wanted <= MAX_SAMPLES else MAX_SAMPLES + 1
+    if default_dt:                                                 # uniform, at most dt apart
+        steps = _on_ladder(steps)
+    if steps > MAX_SAMPLES:
+        raise InputError(f"{max(wanted, steps):.3g} samples of {dt:g} s over {duration:g} s: more than "
+                         f"{MAX_SAMPLES}; give a larger dt or a shorter duration")
+    return steps, duration / steps
+
+
+def _case_key(lc, ctx):
+    """A load case of numbers on the model's inputs and engine, whose fits may serve later calls
+    too, as a key: (case, inputs, engine, idle speed); None for a case with a road profile (a
+    profile's arrays are not in its equality)."""
+    if any(isinstance(part, RoadProfile) for part in lc.parts()):
+        return None
+    engine = None if ctx.engine_orders is None else tuple(np.asarray(a).tobytes() for a in ctx.engine_orders)
+    return (lc, ctx.inputs, engine, ctx.idle_rpm)
 
 
 def _signals_at(lc, ctx, case, t, memo):
