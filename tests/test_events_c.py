@@ -729,3 +729,29 @@ def test_the_batched_rest_matrices_are_each_plants_own(c_integrator, snubbed, mo
         assert arrays.Bk.shape[2] == len(keep) == 2
         for got, want in ((arrays.Bk[j], own.Bk[:, keep]), (arrays.Bc[j], own.Bc[:, keep])):
             assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("case", ["kerb", "pull"])
+def test_the_batch_route_is_the_per_set_route(c_integrator, snubbed, case, monkeypatch):
+    """The C route set up from the batch's arrays (no plant per set) gives every set's peaks
+    exactly as the route that sets each one up alone: the same grids, starts, held states,
+    tracked rows and matrices, formed by the same operations set by set, so equal to the bit."""
+    from isoride.analysis import events as ev
+
+    rng = np.random.default_rng(5)
+    P = np.tile(snubbed.parameter_vector(), (6, 1))
+    for j, name in enumerate(snubbed.parameter_names):
+        if name.startswith("iso") and name.endswith(("_kx", "_ky")):
+            P[:, j] *= np.exp(0.3 * rng.standard_normal(6))
+    P = snubbed.check_params(P)
+    routes = []
+    batched = ev._peaks_batch
+    monkeypatch.setattr(ev, "_peaks_batch", lambda *a, **k: routes.append("batch") or batched(*a, **k))
+    together = case_peaks(snubbed, case, P, engine="c")
+    monkeypatch.setattr(ev, "_batch_setup", lambda *a, **k: None)
+    alone = case_peaks(snubbed, case, P, engine="c")
+    assert routes == ["batch"]                      # the first call took the batch route, the second not
+    for x, y in zip(together, alone):
+        assert x.isolators == y.isolators and x.snubbers == y.snubbers
+        for field in ("least", "largest_xy", "largest"):
+            assert np.array_equal(getattr(x, field), getattr(y, field))

@@ -2363,10 +2363,18 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
     from .transfer import signal_matrices
 
     memo = {} if memo is None else memo
-    key = ("setups", P.shape, P.tobytes())
+    key = ("batch", P.shape, P.tobytes())
     if key not in memo:
         mats = signal_matrices(model, P)                  # every set's matrices in one batch
         statics = _batch_statics(model, mats)
+        memo[key] = (mats, statics, _batch_setup(model, P, _snubbed(model, spec), mats, statics))
+    mats, statics, batch = memo[key]
+    if batch is not None:
+        out = _peaks_batch(model, lc, batch, threads, memo, dt)
+        if out is not None:
+            return out
+    key = ("setups", P.shape, P.tobytes())               # each set's own set-up
+    if key not in memo:
         plan = _setup_plan(model, _snubbed(model, spec))
         checked = _maps_refused(plan, mats[5:], batched=True) is None      # else each set's own says why
         memo[key] = (_context(model, P[0], plan.inputs),
@@ -2421,6 +2429,114 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
                                   peaks.ymin[j].reshape(-1, 2), peaks.ymax[j].reshape(-1, 2), peaks.pair_max[j],
                                   snubbers)
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class _BatchSetup:
+    """B parameter sets' plants side by side, as the C route takes them where none has mount
+    states: what :func:`_setup` forms one by one, as arrays (:func:`_batch_setup`)."""
+
+    plan: _SetupPlan
+    P: np.ndarray             # (B, n_par) the sets
+    K: np.ndarray             # (B, n, n)
+    C: np.ndarray
+    Bk: np.ndarray            # (B, n, m)
+    Bc: np.ndarray
+    Minv: np.ndarray
+    maps: tuple               # Cq, Cv, Ca, Du, Dud (B, n_out, .)
+    contacts: _ContactArrays
+    top_hz: np.ndarray        # (B,) each set's highest undamped frequency
+
+
+def _batch_setup(model, P, spec, mats, statics):
+    """The :class:`_BatchSetup` of the checked sets P from their matrices ``mats``
+    (:func:`isoride.analysis.transfer.signal_matrices`, batched) and :func:`_batch_statics`;
+    None where a set needs its own set-up, which then says what is wrong or takes what the batch
+    does not: a mount with states, a set without a finite static state, output maps that cannot
+    carry the contacts, a tyre without static load."""
+    from .mounts import frequency_dependent_axes
+
+    if frequency_dependent_axes(model) or any(st is None for st in statics):
+        return None
+    plan = _setup_plan(model, spec)
+    if _maps_refused(plan, mats[5:], batched=True) is not None:
+        return None
+    tyre_load = np.array([st[0].tyre_load for st in statics], float).reshape(len(P), -1)
+    if plan.tyres and not np.all(tyre_load > 0):
+        return None
+    M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
+    return _BatchSetup(plan, P, K, C, Bk, Bc, np.linalg.inv(M), (Cq, Cv, Ca, Du, Dud),
+                       _contact_arrays(plan, Cq, Du, Dud, tyre_load), np.array([st[1] for st in statics]))
+
+
+def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
+    """Each set's :class:`CasePeaks` of one load case by the C integrator, set up from the
+    batch's arrays (as :func:`_prepared` and :func:`batch_peaks` do set by set: the same grids,
+    start and held states, tracked rows); None where a set needs its own route: an engine running
+    at the start, a start without a static state, a tracked row on the accelerations."""
+    plan, ca, P = bs.plan, bs.contacts, bs.P
+    B, n = bs.K.shape[0], bs.K.shape[1]
+    k = len(ca.names)
+    base = _context(model, P[0], plan.inputs)
+    if lc.running(base):
+        return None
+    wheelbase = P[:, model.parameter_names.index("p")]
+    contexts, timing, times, keys, ctx_of = {}, {}, [], [], []
+    for b in range(B):                                   # the grids: one timing per wheelbase
+        wb = float(wheelbase[b])
+        if wb not in contexts:
+            contexts[wb] = dataclasses.replace(base, wheelbase=wb)
+            timing[wb] = _timing(lc, contexts[wb])
+        ctx, (duration, scale, kinks) = contexts[wb], timing[wb]
+        steps, _ = _grid_steps(duration, float(bs.top_hz[b]), scale, dt)
+        times.append(_times(float(duration), steps, kinks))
+        keys.append((_case_key(lc, ctx), wb, float(duration), steps, kinks))
+        ctx_of.append(ctx)
+    n_out = len(plan.signals)
+    for steps in {key[3] for key in keys}:
+        check_allocation(8.0 * steps * (n_out + 4 * n + 12), f"the event ({steps} samples)")
+
+    def gaps(q, qd, u, ud):                              # every set's contacts at q, qd (B, n) under u, ud
+        return (ca.sign * (np.einsum("bcn,bn->bc", ca.a, q) + np.einsum("bcm,bm->bc", ca.b, u) - ca.offset),
+                ca.sign * (np.einsum("bcn,bn->bc", ca.a, qd) + np.einsum("bcm,bm->bc", ca.b, ud)))
+
+    def statics_under(U0, sets):                         # the static states of sets ``sets`` under U0 (each row)
+        return _static_batch(bs.K[sets], bs.Bk[sets], ca.a[sets], ca.b[sets], ca.sign[sets], ca.offset[sets],
+                             np.tile(ca.segments, (len(sets), 1)), ca.pens[sets], ca.forces[sets], ca.baseline, U0)
+
+    q, _, found = statics_under(np.array([lc.preload(ctx) for ctx in ctx_of], float).reshape(B, -1), np.arange(B))
+    if not found.all():
+        return None
+    starts = [_signals_at(lc, ctx_of[b], keys[b][0], 0.0, memo) for b in range(B)]
+    u0, ud0 = (np.array([st[i][0] for st in starts]) for i in range(2))
+    pen, pend = gaps(q, np.zeros_like(q), u0, ud0)
+    state0 = _contact_states(pen, pend, ca.damping, ca.segments, ca.pens, ca.forces)
+    x0 = np.concatenate([q, np.zeros_like(q)], axis=1)
+    ends = [_signals_at(lc, ctx_of[b], keys[b][0], float(times[b][-1]), memo) for b in range(B)]
+    held = [None] * B                                    # the state the case may settle in (as _peaks_c says)
+    still = [b for b in range(B) if not np.any(ends[b][1])] if k else []
+    if still:
+        _, states, found = statics_under(np.array([ends[b][0][0] for b in still]), np.array(still))
+        for i, b in enumerate(still):
+            held[b] = tuple(states[i].tolist()) if found[i] else None
+    Cq, Cv, Ca, Du, Dud = bs.maps
+    names = [sig.name for sig in plan.signals]
+    rows = [names.index(f"iso{i}_d{axis}") for i, _, _ in plan.isolators for axis in "xy"]
+    if np.any(Ca[:, rows]):
+        return None
+    Tx = np.concatenate([Cq[:, rows], Cv[:, rows]], axis=2)
+    A0, Bm = _rest_matrices(bs.Minv, bs.K, bs.C)
+    fields = dict(A0=A0, Bm=Bm, Minv=bs.Minv, Bk=bs.Bk, Bc=bs.Bc, a=ca.a, b=ca.b, sign=ca.sign, offset=ca.offset,
+                  damping=ca.damping, segments=np.tile(ca.segments, (B, 1)), pens=ca.pens, forces=ca.forces,
+                  baseline=ca.baseline.astype(int))
+    signals = [(lambda t, ctx=ctx: lc.signals(t, ctx)) for ctx in ctx_of]
+    pairs = np.arange(2 * len(plan.isolators)).reshape(-1, 2)
+    peaks = _batch_run(fields, signals, times, x0, state0, (Tx, Du[:, rows], Dud[:, rows]), pairs, threads, keys,
+                       None, memo, (("batch", id(bs)), bs), held, ca.names)
+    isolators = tuple((i, name) for i, name, _ in plan.isolators)
+    snubbers = [(c, name.split(" ", 1)[-1]) for c, name in enumerate(ca.names) if ca.elements[c][0] == "snubber"]
+    return [CasePeaks(isolators, peaks.ymin[b].reshape(-1, 2), peaks.ymax[b].reshape(-1, 2), peaks.pair_max[b],
+                      {label: float(peaks.force_max[b, c]) for c, label in snubbers}) for b in range(B)]
 
 
 ENGINES = ("auto", "c", "python")
