@@ -2301,18 +2301,26 @@ def _other_states(baseline, segments, B, held):
     air after a bump, was measured not to pay: its eigenvectors cost the batch more than its blocks
     save.)"""
     baseline = np.asarray(baseline, bool)
-    rest = tuple(int(x) for x in np.where(baseline, 0, -1))
-    segments = np.broadcast_to(np.asarray(segments, int), (B, baseline.size))
+    k = baseline.size
+    rest = np.where(baseline, 0, -1)
     if held is not None and len(held) != B:
         raise InputError(f"held must give a contact state (or None) for each of the {B} plants, got {len(held)}")
-    out = []
-    for j in range(B):
-        mine = [tuple(int(x) for x in held[j])] if held is not None and held[j] is not None else []
-        for st in mine:
-            if len(st) != baseline.size or not all(-1 <= x < c for x, c in zip(st, segments[j])):
-                raise InputError(f"held[{j}] must be a state of each of the {baseline.size} contacts (-1 out, or "
-                                 f"its segment 0 .. {[int(c) - 1 for c in segments[j]]}), got {st}")
-        out.append([st for st in mine if st != rest][:MODAL_STATES - 1])
+    given = [] if held is None else [j for j in range(B) if held[j] is not None]
+    out = [[] for _ in range(B)]
+    if not given:
+        return out
+    segments = np.broadcast_to(np.asarray(segments, int), (B, k))[given]
+    sizes = [np.size(held[j]) for j in given]
+    states = np.array([np.ravel(held[j]) for j in given], float) if set(sizes) == {k} else None
+    ok = np.zeros(len(given), bool) if states is None else \
+        np.all((states == np.round(states)) & (states >= -1) & (states < segments), axis=1)
+    if not ok.all():                                        # the first wrong one, named
+        i = int(np.flatnonzero(~ok)[0])
+        raise InputError(f"held[{given[i]}] must be a state of each of the {k} contacts (-1 out, or its segment "
+                         f"0 .. {[int(c) - 1 for c in segments[i]]}), got {tuple(np.ravel(held[given[i]]).tolist())}")
+    states = states.astype(int)
+    for i in np.flatnonzero(np.any(states != rest, axis=1)):
+        out[given[i]] = [tuple(states[i].tolist())][:MODAL_STATES - 1]
     return out
 
 
@@ -2477,7 +2485,10 @@ def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
     plan, ca, P = bs.plan, bs.contacts, bs.P
     B, n = bs.K.shape[0], bs.K.shape[1]
     k = len(ca.names)
-    base = _context(model, P[0], plan.inputs)
+    key = ("context", id(bs))                            # the memo keeps bs, so its id holds
+    if key not in memo:
+        memo[key] = (_context(model, P[0], plan.inputs), bs)
+    base = memo[key][0]
     if lc.running(base):
         return None
     wheelbase = P[:, model.parameter_names.index("p")]
