@@ -960,9 +960,9 @@ def _static_batch(K, Bk, A, Bu, sign, offset, segments, pens, forces, baseline, 
         intercept = forces[live[:, None], cols, j] - slope * pens[live[:, None], cols, j]
         w = factor * slope
         a = A[live]
-        Km = K[live] + np.einsum("bc,bci,bcj->bij", w, a, a)
-        rhs = drive[live] - np.einsum("bc,bci,bc->bi", w, a, road[live]) \
-            + np.einsum("bc,bci->bi", factor * (slope * offset[live] - sign[live] * intercept), a)
+        Km = K[live] + (a * w[..., None]).transpose(0, 2, 1) @ a          # K + sum_c w_c a_c a_c^T
+        rhs = drive[live] + np.einsum("bci,bc->bi", a, factor * (slope * offset[live] - sign[live] * intercept)
+                                      - w * road[live])
         try:
             q = np.linalg.solve(Km, rhs[..., None])[..., 0]
         except np.linalg.LinAlgError:                      # a set without support in this state: not found
