@@ -422,14 +422,17 @@ static int van_loan(Work *w, const Mode *md, double h, double *Wout, double *g0)
     return OK;
 }
 
-/* the forcing coefficients F (4 x n) of input coefficients U, UD (4 x m) */
-static void forcing(const Set *s, const Mode *md, const double *U, const double *UD, double *F)
+/* the forcing coefficients F (4 x n) of input coefficients U, UD (4 x m), none past U's and UD's degree deg */
+static void forcing(const Set *s, const Mode *md, const double *U, const double *UD, int deg, double *F)
 {
     const int n = s->n, m = s->m;
-    for (int j = 0; j < 4; j++)
-        for (int i = 0; i < n; i++)
-            F[j * n + i] = dot(m, md->Bk + (size_t)i * m, U + j * m) + dot(m, md->Bc + (size_t)i * m, UD + j * m)
-                           + (j == 0 ? md->f0[i] : 0.0);
+    memset(F, 0, 4 * (size_t)n * sizeof(double));
+    for (int i = 0; i < n; i++) {
+        const double *bk = md->Bk + (size_t)i * m, *bc = md->Bc + (size_t)i * m;
+        F[i] = md->f0[i];
+        for (int j = 0; j <= deg; j++)
+            for (int l = 0; l < m; l++) F[j * n + i] += bk[l] * U[j * m + l] + bc[l] * UD[j * m + l];
+    }
 }
 
 /* x(tau) from x0 under the forcing F: one exponential of the (ns + 4) system */
@@ -927,24 +930,36 @@ static int carries_over(int m, const double *C, const double *samples, int F, do
  * rc (R x 4: Tx xp_j + Tu U_j + Tud UD_j for 1 <= j <= deg, the rest zero: a cubic's travel reads
  * no constant term) and per contact cc (nc x FORCED): its penetration and rate at x, its force (in
  * contact), and their forced cubics. */
-static void block_start(const Set *s, const int *state, const double *x, const double *U, const double *UD,
-                        const double *xp, int deg, double *rc, double *cc)
+static void block_start(const Set *s, const int *state, const double *caT, const double *aq, const double *aqd,
+                        const double *U, const double *UD, const double *xp, int deg, double *rc, double *cc,
+                        double *rows)
 {
-    const int n = s->n, ns = s->ns, m = s->m;
+    const int ns = s->ns, m = s->m, nc = s->nc;
     for (int r = 0; r < s->R; r++)
         for (int j = 0; j < 4; j++)
             rc[4 * r + j] = j == 0 || j > deg ? 0.0
                             : dot(ns, s->Tx + (size_t)r * ns, xp + (size_t)j * ns)
                               + dot(m, s->Tu + (size_t)r * m, U + j * m) + dot(m, s->Tud + (size_t)r * m, UD + j * m);
-    for (int ci = 0; ci < s->nc; ci++) {
-        const double *a = s->ca + (size_t)ci * n, *b = s->cb + (size_t)ci * m;
+    for (int ci = 0; ci < nc; ci++) {
         double *c = cc + (size_t)ci * FORCED;
-        for (int j = 0; j < 4; j++) {                     /* the penetration's and its rate's forced cubics */
-            c[3 + j] = j == 0 || j > deg ? 0.0 : dot(n, a, xp + (size_t)j * ns) + dot(m, b, U + j * m);
-            c[7 + j] = j == 0 || j > deg ? 0.0 : dot(n, a, xp + (size_t)j * ns + n) + dot(m, b, UD + j * m);
-        }
-        gap(s, ci, x, U, UD, &c[0], &c[1]);
+        for (int j = 0; j < 4; j++) c[3 + j] = c[7 + j] = 0.0;
+        gap_of_rows(s, ci, aq[ci], aqd[ci], U, UD, &c[0], &c[1]);       /* at the start: the cubics' values */
         c[2] = state[ci] >= 0 ? spring(s, ci, c[0]) + s->damping[ci] * c[1] : 0.0;
+    }
+    for (int j = 1; j <= deg; j++) {                      /* the penetrations' and their rates' forced cubics */
+        contact_rows(s, caT, xp + (size_t)j * ns, rows, rows + nc);
+        for (int ci = 0; ci < nc; ci++) {
+            double *c = cc + (size_t)ci * FORCED, p = rows[ci], pd = rows[nc + ci];
+            if (s->on_inputs[ci]) {
+                const double *b = s->cb + (size_t)ci * m;
+                for (int l = 0; l < m; l++) {
+                    p += b[l] * U[j * m + l];
+                    pd += b[l] * UD[j * m + l];
+                }
+            }
+            c[3 + j] = p;
+            c[7 + j] = pd;
+        }
     }
 }
 
@@ -1090,7 +1105,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     Moduli mo[MODAL_STATES];
     memset(mo, 0, sizeof mo);
     double *fz = NULL, *xp = NULL, *Ub = NULL, *dz = NULL, *vz = NULL, *gz = NULL, *bcur = NULL, *bnext = NULL;
-    double *gq = NULL, *cq = NULL, *gs = NULL, *rc = NULL, *cc = NULL;
+    double *gq = NULL, *cq = NULL, *gs = NULL, *rc = NULL, *cc = NULL, *crows = NULL;
     if (run) {
         for (int k = 0; k < w.K; k++) {
             if (!sks[k].key) continue;                /* no modal data for this one */
@@ -1106,6 +1121,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         gs = alloc((size_t)ns, &failed);
         rc = alloc(4 * (size_t)s->R, &failed);
         cc = alloc((size_t)FORCED * nc, &failed);
+        crows = alloc(2 * (size_t)nc, &failed);
         fz = alloc(4 * (size_t)n, &failed);
         xp = alloc(4 * (size_t)ns, &failed);
         Ub = alloc(8 * (size_t)m, &failed);
@@ -1151,10 +1167,10 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             for (int q = m; q < 4 * m; q++)
                 if (Ug[q] != 0.0 || UDg[q] != 0.0) deg = q / m;
             const int steady = deg == 0;
-            forcing(s, md, Ug, UDg, fz);                  /* the block's forcing cubic, its forced motion */
+            forcing(s, md, Ug, UDg, deg, fz);                  /* the block's forcing cubic, its forced motion */
             particular(s, sk, fz, deg, xp);
             modal_bounds(s, sk, x, xp, dz, vz);
-            block_start(s, state, x, Ug, UDg, xp, deg, rc, cc);
+            block_start(s, state, caT, aq0, aqd0, Ug, UDg, xp, deg, rc, cc, crows);
             for (int r = 0; r < s->R; r++)
                 y[r] = dot(ns, s->Tx + (size_t)r * ns, x) + dot(m, s->Tu + (size_t)r * m, Ug)
                        + dot(m, s->Tud + (size_t)r * m, UDg);
@@ -1234,7 +1250,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
             memcpy(xv, x, (size_t)ns * sizeof(double));          /* [x, U, UD]: Cud follows Cu */
             matvec_t(ns, nw, md->WT, xv, md->g0, x1);
         } else {
-            forcing(s, md, Cu, Cud, F);
+            forcing(s, md, Cu, Cud, 3, F);
             forced = 1;
             series_build(s, md, md->norm, x, F, h, &se);
             built = 1;
@@ -1276,7 +1292,7 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
         double best = -1.0;
         int nbest = 0, *best_items = cand + 3 * nflag;   /* indices into cand */
         if (nflag) {
-            if (!forced) forcing(s, md, Cu, Cud, F);
+            if (!forced) forcing(s, md, Cu, Cud, 3, F);
             forced = 1;
             if (!built) series_build(s, md, md->norm, x, F, h, &se);
             built = 1;
@@ -1358,7 +1374,7 @@ done:
         for (int l = 0; l < LEVELS; l++) free(w.Wl[k][l]);
         free(mo[k].pair); free(mo[k].pen); free(mo[k].force);
     }
-    free(gq); free(cq); free(gs); free(rc); free(cc);
+    free(gq); free(cq); free(gs); free(rc); free(cc); free(crows);
     free(se.v); free(se.mf); free(se.Fp);
     free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext);
     free(w.E); free(w.X); free(w.work); free(w.Ma); free(w.tay);
