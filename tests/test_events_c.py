@@ -755,3 +755,43 @@ def test_the_batch_route_is_the_per_set_route(c_integrator, snubbed, case, monke
         assert x.isolators == y.isolators and x.snubbers == y.snubbers
         for field in ("least", "largest_xy", "largest"):
             assert np.array_equal(getattr(x, field), getattr(y, field))
+
+
+def test_a_singular_set_leaves_the_other_sets_static_states():
+    """The static states iterated side by side: a set whose stiffness turns singular on the way (its
+    tyre lifted, nothing else holding it) is not found, and the others' iteration goes on as it
+    would alone (one DOF on a tyre and a stop; set 0 pulled off the ground, set 1 pushed onto
+    its stop)."""
+    from isoride.analysis import events as ev
+
+    def arrays(B):
+        return (np.full((B, 1, 1), 1000.0), np.ones((B, 1, 1)), np.ones((B, 2, 1)), np.zeros((B, 2, 1)),
+                np.full((B, 2), -1.0), np.tile([0.01, -0.005], (B, 1)), np.ones((B, 2), int),
+                np.tile([[0.0, 1.0], [0.0, 1.0]], (B, 1, 1)), np.tile([[0.0, 1000.0], [0.0, 5e4]], (B, 1, 1)),
+                np.array([True, False]))
+
+    U = np.array([[20.0], [-10.0]])
+    q, state, found = ev._static_batch(*arrays(2), U)
+    q1, state1, found1 = ev._static_batch(*arrays(1), U[1:])
+    assert found.tolist() == [False, True] and found1.tolist() == [True]
+    assert np.array_equal(q[1], q1[0]) and np.array_equal(state[1], state1[0])
+    assert state1[0].tolist() == [0, 0]                  # on its tyre and on its stop
+
+
+def test_the_batch_route_with_no_contacts(c_integrator, tmp_path, monkeypatch):
+    """A model with no snubbers, no bump stops and its tyres held to the road: the batch route's
+    spring tables still have the one segment the kernel takes, and its peaks are the per-set
+    route's."""
+    from isoride.analysis import events as ev
+
+    path = tmp_path / "bare.toml"
+    path.write_text('[model]\nextends = "three-isolator"\nname = "bare"\n\n[contacts]\ntyre_lift_off = false\n')
+    bare = isoride.load(path)
+    P = np.tile(bare.parameter_vector(), (2, 1))
+    kerb = ev.Bump(0.05, 0.4, 10.0)
+    together = case_peaks(bare, kerb, P, engine="c")
+    monkeypatch.setattr(ev, "_batch_setup", lambda *a, **k: None)
+    alone = case_peaks(bare, kerb, P, engine="c")
+    for x, y in zip(together, alone):
+        assert np.array_equal(x.largest, y.largest) and np.array_equal(x.least, y.least)
+        assert x.snubbers == y.snubbers == {}

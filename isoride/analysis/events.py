@@ -842,7 +842,17 @@ class _Watch:
 
 def _gap(plant, q, qd, u, ud):
     """Penetrations and their rates (..., n_contacts)."""
-    A, B, sign, offset = plant.rows
+    return _gap_rows(plant.rows, q, qd, u, ud)
+
+
+def _gap_rows(rows, q, qd, u, ud):
+    """Penetrations and their rates (..., k) of the contacts ``rows`` (a (k, n) or (B, k, n) on q,
+    b on u, sign, offset (k,) or (B, k)) at q, qd (..., n) or (B, n), under u, u'."""
+    A, B, sign, offset = rows
+    if A.ndim == 3:                                     # a batch of sets, each its own rows
+        A, B = A.transpose(0, 2, 1), B.transpose(0, 2, 1)
+        return (sign * ((q[:, None] @ A + u[:, None] @ B)[:, 0] - offset),
+                sign * (qd[:, None] @ A + ud[:, None] @ B)[:, 0])
     return sign * (q @ A.T + u @ B.T - offset), sign * (qd @ A.T + ud @ B.T)
 
 
@@ -932,8 +942,9 @@ def _static_batch(K, Bk, A, Bu, sign, offset, segments, pens, forces, baseline, 
     their contacts' states iterated side by side from the rest state: stiffness K (B, n, n), input
     map Bk (B, n, m), the contacts as :class:`_ContactArrays` holds them (A, Bu the rows on q and
     u, sign, offset, segments (B, k), pens, forces (B, k, s + 1) NaN padded, baseline (k,)).
-    Returns (q (B, n), state (B, k), found (B,)): found False where no state settles or a
-    stiffness is singular on the way (:func:`_static_state` says which)."""
+    Returns (q (B, n), state (B, k), found (B,)): found False where no state settles or the set's
+    stiffness is singular on the way (:func:`_static_state` says which); a singular set leaves the
+    others' iteration as it was."""
     B, n = K.shape[0], K.shape[1]
     k = A.shape[1]
     q_out, state_out, found = np.zeros((B, n)), np.zeros((B, k), int), np.zeros(B, bool)
@@ -965,8 +976,14 @@ def _static_batch(K, Bk, A, Bu, sign, offset, segments, pens, forces, baseline, 
                                       - w * road[live])
         try:
             q = np.linalg.solve(Km, rhs[..., None])[..., 0]
-        except np.linalg.LinAlgError:                      # a set without support in this state: not found
-            break
+        except np.linalg.LinAlgError:                      # a set without support in this state: that set
+            q, alive = np.zeros_like(rhs), np.ones(live.size, bool)     # not found, the others solved alone
+            for i in range(live.size):
+                try:
+                    q[i] = np.linalg.solve(Km[i], rhs[i])
+                except np.linalg.LinAlgError:
+                    alive[i] = False
+            live, st, a, q = live[alive], st[alive], a[alive], q[alive]
         pen = sign[live] * (np.einsum("bci,bi->bc", a, q) + road[live] - offset[live])
         count = (pens[live][:, :, :smax] <= pen[..., None]).sum(axis=-1) - 1
         seg = np.clip(count, 0, segments[live] - 1)
@@ -1452,7 +1469,7 @@ def _contact_arrays(plan: _SetupPlan, Cq, Du, Dud, tyre_load) -> _ContactArrays:
     fixed = plan.snubbers + plan.bump_stops
     B, n, m = Cq.shape[0], Cq.shape[2], len(plan.inputs)
     k = len(fixed) + len(plan.tyres)
-    width = max([len(c[4]) for c in fixed] + [2] * bool(plan.tyres) or [1])
+    width = max([len(c[4]) for c in fixed] + [2])          # a segment at least, contacts or none
     a, b = np.zeros((B, k, n)), np.zeros((B, k, m))
     sign, offset, damping = np.ones((B, k)), np.zeros((B, k)), np.zeros((B, k))
     pens, forces = np.full((B, k, width), np.nan), np.full((B, k, width), np.nan)
@@ -2052,16 +2069,33 @@ def _tracked_rows(setup):
     from ..kernels.system import mount_force_map
 
     plant, n = setup.plant, setup.plant.n
-    Cq, Cv, Ca, Du, Dud = setup.maps
-    names = [sig.name for sig in setup.outputs]
-    rows = [names.index(f"iso{i}_d{axis}") for i, _, _ in setup.isolators for axis in "xy"]
-    if np.any(Ca[rows]):
+    rows = _isolator_rows(setup.outputs, setup.isolators)
+    tracked = _tracked_maps(setup.maps, rows, plant.ns)
+    if tracked is None:
         return None
-    Tx = np.zeros((len(rows), plant.ns))
-    Tx[:, :n], Tx[:, n:2 * n] = Cq[rows], Cv[rows]
+    Tx, Tu, Tud = tracked
     if plant.mounts:
         Tx += setup.mount_columns[rows] @ mount_force_map(n, plant.mounts)
-    return Tx, Du[rows], Dud[rows]
+    return Tx, Tu, Tud
+
+
+def _isolator_rows(signals, isolators) -> list:
+    """The output rows of the isolators' deflections, iso1 x, iso1 y, iso2 x ..."""
+    names = [sig.name for sig in signals]
+    return [names.index(f"iso{i}_d{axis}") for i, _, _ in isolators for axis in "xy"]
+
+
+def _tracked_maps(maps, rows, ns):
+    """(Tx (..., R, ns), Tu, Tud (..., R, m)): the output ``rows`` of the maps (Cq, Cv, Ca, Du, Dud,
+    any leading axes) as rows on the state (q, qd, the mounts' states left zero) and the inputs; None
+    where one reads the accelerations."""
+    Cq, Cv, Ca, Du, Dud = maps
+    if np.any(Ca[..., rows, :]):
+        return None
+    n = Cq.shape[-1]
+    Tx = np.zeros(Cq.shape[:-2] + (len(rows), ns))
+    Tx[..., :n], Tx[..., n:2 * n] = Cq[..., rows, :], Cv[..., rows, :]
+    return Tx, Du[..., rows, :], Dud[..., rows, :]
 
 
 _FITS = {}            # the last few grids' fitted inputs, by their runs' inputs_key
@@ -2427,32 +2461,35 @@ def _peaks_c(model, lc, P, spec, threads, memo=None, dt=None) -> list:
                             [runs[b].state0 for b in members], [tracked[b] for b in members], pairs, threads,
                             [runs[b].inputs_key for b in members], memo=memo,
                             held=[held[b] for b in members])
+        setup = runs[members[0]].setup
+        found = _case_peaks_of(peaks, setup.isolators, [c.name for c in setup.plant.contacts], setup.elements)
         for j, bidx in enumerate(members):
-            setup = runs[bidx].setup
-            snubbers = {}
-            for ci, el in enumerate(setup.elements):
-                if el[0] == "snubber":
-                    snubbers[setup.plant.contacts[ci].name.split(" ", 1)[-1]] = float(peaks.force_max[j, ci])
-            out[bidx] = CasePeaks(tuple((i, name) for i, name, _ in setup.isolators),
-                                  peaks.ymin[j].reshape(-1, 2), peaks.ymax[j].reshape(-1, 2), peaks.pair_max[j],
-                                  snubbers)
+            out[bidx] = found[j]
     return out
+
+
+def _case_peaks_of(peaks, isolators, names, elements) -> list:
+    """Each set's :class:`CasePeaks` from the kernel's :class:`EventPeaks` of sets with these
+    ``isolators`` (index, name, angle) and contacts (``names``, ``elements``)."""
+    labels = [(c, name.split(" ", 1)[-1]) for c, name in enumerate(names) if elements[c][0] == "snubber"]
+    mounts = tuple((i, name) for i, name, _ in isolators)
+    return [CasePeaks(mounts, peaks.ymin[j].reshape(-1, 2), peaks.ymax[j].reshape(-1, 2), peaks.pair_max[j],
+                      {label: float(peaks.force_max[j, c]) for c, label in labels}) for j in range(len(peaks.ymin))]
 
 
 @dataclass(frozen=True, eq=False)
 class _BatchSetup:
     """B parameter sets' plants side by side, as the C route takes them where none has mount
-    states: what :func:`_setup` forms one by one, as arrays (:func:`_batch_setup`)."""
+    states: what :func:`_setup`, :func:`_tracked_rows` and :func:`batch_peaks` form one by one, as
+    arrays (:func:`_batch_setup`)."""
 
     plan: _SetupPlan
     P: np.ndarray             # (B, n_par) the sets
     K: np.ndarray             # (B, n, n)
-    C: np.ndarray
     Bk: np.ndarray            # (B, n, m)
-    Bc: np.ndarray
-    Minv: np.ndarray
-    maps: tuple               # Cq, Cv, Ca, Du, Dud (B, n_out, .)
     contacts: _ContactArrays
+    fields: dict              # the rest state's matrices and the contacts, as _plant_fields forms them
+    tracked: tuple            # Tx (B, R, ns), Tu, Tud (B, R, m): the isolators' deflections
     top_hz: np.ndarray        # (B,) each set's highest undamped frequency
 
 
@@ -2461,7 +2498,7 @@ def _batch_setup(model, P, spec, mats, statics):
     (:func:`isoride.analysis.transfer.signal_matrices`, batched) and :func:`_batch_statics`;
     None where a set needs its own set-up, which then says what is wrong or takes what the batch
     does not: a mount with states, a set without a finite static state, output maps that cannot
-    carry the contacts, a tyre without static load."""
+    carry the contacts or whose deflections read the accelerations, a tyre without static load."""
     from .mounts import frequency_dependent_axes
 
     if frequency_dependent_axes(model) or any(st is None for st in statics):
@@ -2473,18 +2510,25 @@ def _batch_setup(model, P, spec, mats, statics):
     if plan.tyres and not np.all(tyre_load > 0):
         return None
     M, C, K, Bk, Bc, Cq, Cv, Ca, Du, Dud = mats
-    return _BatchSetup(plan, P, K, C, Bk, Bc, np.linalg.inv(M), (Cq, Cv, Ca, Du, Dud),
-                       _contact_arrays(plan, Cq, Du, Dud, tyre_load), np.array([st[1] for st in statics]))
+    tracked = _tracked_maps(mats[5:], _isolator_rows(plan.signals, plan.isolators), 2 * K.shape[1])
+    if tracked is None:
+        return None
+    ca = _contact_arrays(plan, Cq, Du, Dud, tyre_load)
+    Minv = np.linalg.inv(M)
+    A0, Bm = _rest_matrices(Minv, K, C)
+    fields = dict(A0=A0, Bm=Bm, Minv=Minv, Bk=Bk, Bc=Bc, a=ca.a, b=ca.b, sign=ca.sign, offset=ca.offset,
+                  damping=ca.damping, segments=np.tile(ca.segments, (len(P), 1)), pens=ca.pens, forces=ca.forces,
+                  baseline=ca.baseline.astype(int))
+    return _BatchSetup(plan, P, K, Bk, ca, fields, tracked, np.array([st[1] for st in statics]))
 
 
 def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
     """Each set's :class:`CasePeaks` of one load case by the C integrator, set up from the
     batch's arrays (as :func:`_prepared` and :func:`batch_peaks` do set by set: the same grids,
-    start and held states, tracked rows); None where a set needs its own route: an engine running
-    at the start, a start without a static state, a tracked row on the accelerations."""
+    start and held states); None where a set needs its own route: an engine running at the start,
+    a start without a static state."""
     plan, ca, P = bs.plan, bs.contacts, bs.P
     B, n = bs.K.shape[0], bs.K.shape[1]
-    k = len(ca.names)
     key = ("context", id(bs))                            # the memo keeps bs, so its id holds
     if key not in memo:
         memo[key] = (_context(model, P[0], plan.inputs), bs)
@@ -2492,7 +2536,8 @@ def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
     if lc.running(base):
         return None
     wheelbase = P[:, model.parameter_names.index("p")]
-    contexts, timing, times, keys, ctx_of = {}, {}, [], [], []
+    n_out = len(plan.signals)
+    contexts, timing, times, keys, ctx_of, checked = {}, {}, [], [], [], set()
     for b in range(B):                                   # the grids: one timing per wheelbase
         wb = float(wheelbase[b])
         if wb not in contexts:
@@ -2500,54 +2545,42 @@ def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
             timing[wb] = _timing(lc, contexts[wb])
         ctx, (duration, scale, kinks) = contexts[wb], timing[wb]
         steps, _ = _grid_steps(duration, float(bs.top_hz[b]), scale, dt)
+        if steps not in checked:                         # as _prepared checks each set, in their order
+            check_allocation(8.0 * steps * (n_out + 4 * n + 12), f"the event ({steps} samples)")
+            checked.add(steps)
         times.append(_times(float(duration), steps, kinks))
         keys.append((_case_key(lc, ctx), wb, float(duration), steps, kinks))
         ctx_of.append(ctx)
-    n_out = len(plan.signals)
-    for steps in {key[3] for key in keys}:
-        check_allocation(8.0 * steps * (n_out + 4 * n + 12), f"the event ({steps} samples)")
-
-    def gaps(q, qd, u, ud):                              # every set's contacts at q, qd (B, n) under u, ud
-        return (ca.sign * (np.einsum("bcn,bn->bc", ca.a, q) + np.einsum("bcm,bm->bc", ca.b, u) - ca.offset),
-                ca.sign * (np.einsum("bcn,bn->bc", ca.a, qd) + np.einsum("bcm,bm->bc", ca.b, ud)))
 
     def statics_under(U0, sets):                         # the static states of sets ``sets`` under U0 (each row)
-        return _static_batch(bs.K[sets], bs.Bk[sets], ca.a[sets], ca.b[sets], ca.sign[sets], ca.offset[sets],
-                             np.tile(ca.segments, (len(sets), 1)), ca.pens[sets], ca.forces[sets], ca.baseline, U0)
+        key = ("batch static", id(bs), np.asarray(sets).tobytes(), U0.tobytes())
+        if key not in memo:
+            memo[key] = (_static_batch(bs.K[sets], bs.Bk[sets], ca.a[sets], ca.b[sets], ca.sign[sets],
+                                       ca.offset[sets], bs.fields["segments"][sets], ca.pens[sets],
+                                       ca.forces[sets], ca.baseline, U0), bs)
+        return memo[key][0]
 
     q, _, found = statics_under(np.array([lc.preload(ctx) for ctx in ctx_of], float).reshape(B, -1), np.arange(B))
     if not found.all():
         return None
     starts = [_signals_at(lc, ctx_of[b], keys[b][0], 0.0, memo) for b in range(B)]
     u0, ud0 = (np.array([st[i][0] for st in starts]) for i in range(2))
-    pen, pend = gaps(q, np.zeros_like(q), u0, ud0)
+    rows = (ca.a, ca.b, ca.sign, ca.offset)
+    pen, pend = _gap_rows(rows, q, np.zeros_like(q), u0, ud0)
     state0 = _contact_states(pen, pend, ca.damping, ca.segments, ca.pens, ca.forces)
     x0 = np.concatenate([q, np.zeros_like(q)], axis=1)
     ends = [_signals_at(lc, ctx_of[b], keys[b][0], float(times[b][-1]), memo) for b in range(B)]
     held = [None] * B                                    # the state the case may settle in (as _peaks_c says)
-    still = [b for b in range(B) if not np.any(ends[b][1])] if k else []
-    if still:
-        _, states, found = statics_under(np.array([ends[b][0][0] for b in still]), np.array(still))
+    still = np.array([b for b in range(B) if not np.any(ends[b][1])] if len(ca.names) else [], int)
+    if still.size:
+        _, states, found = statics_under(np.array([ends[b][0][0] for b in still]), still)
         for i, b in enumerate(still):
             held[b] = tuple(states[i].tolist()) if found[i] else None
-    Cq, Cv, Ca, Du, Dud = bs.maps
-    names = [sig.name for sig in plan.signals]
-    rows = [names.index(f"iso{i}_d{axis}") for i, _, _ in plan.isolators for axis in "xy"]
-    if np.any(Ca[:, rows]):
-        return None
-    Tx = np.concatenate([Cq[:, rows], Cv[:, rows]], axis=2)
-    A0, Bm = _rest_matrices(bs.Minv, bs.K, bs.C)
-    fields = dict(A0=A0, Bm=Bm, Minv=bs.Minv, Bk=bs.Bk, Bc=bs.Bc, a=ca.a, b=ca.b, sign=ca.sign, offset=ca.offset,
-                  damping=ca.damping, segments=np.tile(ca.segments, (B, 1)), pens=ca.pens, forces=ca.forces,
-                  baseline=ca.baseline.astype(int))
     signals = [(lambda t, ctx=ctx: lc.signals(t, ctx)) for ctx in ctx_of]
     pairs = np.arange(2 * len(plan.isolators)).reshape(-1, 2)
-    peaks = _batch_run(fields, signals, times, x0, state0, (Tx, Du[:, rows], Dud[:, rows]), pairs, threads, keys,
-                       None, memo, (("batch", id(bs)), bs), held, ca.names)
-    isolators = tuple((i, name) for i, name, _ in plan.isolators)
-    snubbers = [(c, name.split(" ", 1)[-1]) for c, name in enumerate(ca.names) if ca.elements[c][0] == "snubber"]
-    return [CasePeaks(isolators, peaks.ymin[b].reshape(-1, 2), peaks.ymax[b].reshape(-1, 2), peaks.pair_max[b],
-                      {label: float(peaks.force_max[b, c]) for c, label in snubbers}) for b in range(B)]
+    peaks = _batch_run(bs.fields, signals, times, x0, state0, bs.tracked, pairs, threads, keys, None, memo,
+                       (("batch", id(bs)), bs), held, ca.names)
+    return _case_peaks_of(peaks, plan.isolators, ca.names, ca.elements)
 
 
 ENGINES = ("auto", "c", "python")
