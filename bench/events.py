@@ -195,7 +195,7 @@ def generation_rows(model, log):
         for study in (plain, constrained, sampled):     # warm: the library, and each grid's fit of the inputs
             study.evaluate(X[:2])                       # (kept across calls, as across a study's generations)
         best = {"plain": np.inf, "default": np.inf, "sampled": np.inf}
-        for _ in range(2):
+        for _ in range(5):
             for name, study in (("plain", plain), ("default", constrained), ("sampled", sampled)):
                 t0 = time.perf_counter()
                 study.evaluate(X)
