@@ -245,3 +245,46 @@ def test_parameter_reference_is_current():
     r = run([sys.executable, "-m", "isoride.core.specdoc", "--out", str(ROOT / "docs" / "parameters.md"),
              "--check"])
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("mount", ["", 'mount = { model = "hydraulic", c_r = "100 N*s/m", A_p = "20 cm^2", '
+                                   'C1 = "4e-12 m^5/N", C2 = "4e-11 m^5/N", I_i = "9e6 kg/m^4", R_i = "5e8 N*s/m^5" }\n'])
+def test_every_sets_first_broken_rule_is_found_with_all_rules_at_once(tmp_path, mount):
+    """parameter_set_problems checks every rule on every set at once: against the rules taken one
+    parameter after another (the first broken one of each set named), on sets spoiled at random
+    (non-finite, zero, negative, beyond a limit, a length past the wheelbase), on kaul2019 and with
+    a hydraulic mount's parameters besides."""
+    import isoride
+    from isoride.core.spec import parameter_set_problems
+
+    path = tmp_path / "m.toml"
+    path.write_text((ROOT / "models" / "kaul2019.toml").read_text().replace('angle = "0 deg"\n',
+                                                                           'angle = "0 deg"\n' + mount, 1))
+    model = isoride.load(path)
+    pars = model.parameters
+    rng = np.random.default_rng(7)
+    V = np.tile(model.parameter_vector(), (200, 1))
+    for k in range(1, 200):                                    # set 0 stays valid
+        for j in rng.choice(V.shape[1], size=rng.integers(1, 4), replace=False):
+            V[k, j] = rng.choice([np.nan, np.inf, 0.0, -abs(V[k, j]), 1e12, V[k, j] * 1.1])
+
+    def one_by_one(values):
+        out, bad = {}, np.zeros(values.shape[0], bool)
+        for j, par in enumerate(pars):
+            for k in range(values.shape[0]):
+                v = float(values[k, j])
+                if not bad[k] and par.problem(v) is not None:
+                    out[k] = f"{par.name} ({par.toml_key}) = {v:.6g} {par.unit}: {par.problem(v)}"
+                    bad[k] = True
+        return out, bad
+
+    want, bad = one_by_one(V)
+    index = {par.name: j for j, par in enumerate(pars)}
+    for rel in SPEC.relations:                                 # then the rules between parameters
+        if rel.small in index and rel.large in index:
+            for k in np.flatnonzero(~bad & ~(V[:, index[rel.small]] < V[:, index[rel.large]])):
+                want[int(k)] = parameter_set_problems(pars, V[k:k + 1])[0]
+                bad[k] = True
+    got = parameter_set_problems(pars, V)
+    assert 0 not in got and len(want) > 150
+    assert got == dict(sorted(want.items()))

@@ -406,20 +406,18 @@ def parameter_set_problems(parameters, values, relations=SPEC.relations) -> dict
 
     V = np.asarray(values, dtype=float)
     out = {}
-    bad = np.zeros(V.shape[0], bool)
-    for j, par in enumerate(parameters):
-        v = V[:, j]
-        lo, hi = par.limits
-        size = np.abs(v) if par.sign == "any" else v
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(v) & (size >= lo) & (size <= hi)
-            if par.sign == "positive":
-                ok &= v > 0
-            elif par.sign == "non-negative":
-                ok &= v >= 0
-        for k in np.flatnonzero(~ok & ~bad):
-            out[int(k)] = f"{par.name} ({par.toml_key}) = {v[k]:.6g} {par.unit}: {par.problem(float(v[k]))}"
-        bad |= ~ok
+    signs = [par.sign for par in parameters]                 # every rule on every set at once
+    lo, hi = (np.array([par.limits[i] for par in parameters], float) for i in (0, 1))
+    size = np.where(np.array([sg == "any" for sg in signs]), np.abs(V), V)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(V) & (size >= lo) & (size <= hi)
+        ok &= ~np.array([sg == "positive" for sg in signs]) | (V > 0)
+        ok &= ~np.array([sg == "non-negative" for sg in signs]) | (V >= 0)
+    bad = ~ok.all(axis=1)
+    for k in np.flatnonzero(bad):                             # each bad set's first broken rule
+        j = int(np.argmin(ok[k]))
+        par, v = parameters[j], float(V[k, j])
+        out[int(k)] = f"{par.name} ({par.toml_key}) = {v:.6g} {par.unit}: {par.problem(v)}"
     index = {p.name: j for j, p in enumerate(parameters)}
     for rel in relations:
         if rel.small not in index or rel.large not in index:
