@@ -2537,19 +2537,20 @@ def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
         return None
     wheelbase = P[:, model.parameter_names.index("p")]
     n_out = len(plan.signals)
-    contexts, timing, times, keys, ctx_of, checked = {}, {}, [], [], [], set()
-    for b in range(B):                                   # the grids: one timing per wheelbase
-        wb = float(wheelbase[b])
+    contexts, grids, times, keys, ctx_of = {}, {}, [], [], []
+    for b in range(B):                                   # the grids: one timing per wheelbase, one grid
+        wb = float(wheelbase[b])                         # (times, key) per wheelbase and step count
         if wb not in contexts:
-            contexts[wb] = dataclasses.replace(base, wheelbase=wb)
-            timing[wb] = _timing(lc, contexts[wb])
-        ctx, (duration, scale, kinks) = contexts[wb], timing[wb]
+            ctx = dataclasses.replace(base, wheelbase=wb)
+            contexts[wb] = (ctx, _timing(lc, ctx), _case_key(lc, ctx))
+        ctx, (duration, scale, kinks), case = contexts[wb]
         steps, _ = _grid_steps(duration, float(bs.top_hz[b]), scale, dt)
-        if steps not in checked:                         # as _prepared checks each set, in their order
+        if (wb, steps) not in grids:                     # as _prepared checks each set, in their order
             check_allocation(8.0 * steps * (n_out + 4 * n + 12), f"the event ({steps} samples)")
-            checked.add(steps)
-        times.append(_times(float(duration), steps, kinks))
-        keys.append((_case_key(lc, ctx), wb, float(duration), steps, kinks))
+            grids[wb, steps] = (_times(float(duration), steps, kinks), (case, wb, float(duration), steps, kinks))
+        grid, key = grids[wb, steps]
+        times.append(grid)
+        keys.append(key)
         ctx_of.append(ctx)
 
     def statics_under(U0, sets):                         # the static states of sets ``sets`` under U0 (each row)
@@ -2560,16 +2561,20 @@ def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
                                        ca.forces[sets], ca.baseline, U0), bs)
         return memo[key][0]
 
-    q, _, found = statics_under(np.array([lc.preload(ctx) for ctx in ctx_of], float).reshape(B, -1), np.arange(B))
+    at_wheelbase = {}                                    # per wheelbase: the preload, the inputs at 0 and at the end
+    for wb, (ctx, (duration, _, _), case) in contexts.items():
+        at_wheelbase[wb] = (np.asarray(lc.preload(ctx), float).ravel(), _signals_at(lc, ctx, case, 0.0, memo),
+                            _signals_at(lc, ctx, case, float(duration), memo))
+    mine = [at_wheelbase[float(w)] for w in wheelbase]
+    q, _, found = statics_under(np.array([x[0] for x in mine]), np.arange(B))
     if not found.all():
         return None
-    starts = [_signals_at(lc, ctx_of[b], keys[b][0], 0.0, memo) for b in range(B)]
-    u0, ud0 = (np.array([st[i][0] for st in starts]) for i in range(2))
+    u0, ud0 = (np.array([x[1][i][0] for x in mine]) for i in range(2))
     rows = (ca.a, ca.b, ca.sign, ca.offset)
     pen, pend = _gap_rows(rows, q, np.zeros_like(q), u0, ud0)
     state0 = _contact_states(pen, pend, ca.damping, ca.segments, ca.pens, ca.forces)
     x0 = np.concatenate([q, np.zeros_like(q)], axis=1)
-    ends = [_signals_at(lc, ctx_of[b], keys[b][0], float(times[b][-1]), memo) for b in range(B)]
+    ends = [x[2] for x in mine]
     held = [None] * B                                    # the state the case may settle in (as _peaks_c says)
     still = np.array([b for b in range(B) if not np.any(ends[b][1])] if len(ca.names) else [], int)
     if still.size:
