@@ -2344,8 +2344,10 @@ def _other_states(baseline, segments, B, held):
     if not given:
         return out
     segments = np.broadcast_to(np.asarray(segments, int), (B, k))[given]
-    sizes = [np.size(held[j]) for j in given]
-    states = np.array([np.ravel(held[j]) for j in given], float) if set(sizes) == {k} else None
+    try:                                                    # one array where every state has k entries
+        states = np.array([held[j] for j in given], float).reshape(len(given), k)
+    except ValueError:
+        states = None
     ok = np.zeros(len(given), bool) if states is None else \
         np.all((states == np.round(states)) & (states >= -1) & (states < segments), axis=1)
     if not ok.all():                                        # the first wrong one, named
