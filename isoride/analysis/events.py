@@ -1427,7 +1427,8 @@ def _maps_refused(plan: _SetupPlan, maps, batched=False):
     """Why the output maps (Cq, Cv, Ca, Du, Dud, with a set axis first where ``batched``) cannot
     carry the contacts of ``plan``, or None: a snubbed deflection must read the displacements
     alone, a tyre's load must be a spring and damper on its road input. Checks every set of a
-    batch at once; the message names the first failing set's contact."""
+    batch at once; the message names the first contact some set cannot carry (a set's own check
+    says which set, as :func:`_setup` runs it)."""
     Cq, Cv, Ca, Du, Dud = (np.asarray(x)[None] if not batched else np.asarray(x) for x in maps)
     for _, row, *_, element in plan.snubbers:
         if Cv[:, row].any() or Ca[:, row].any() or Du[:, row].any() or Dud[:, row].any():
