@@ -21,7 +21,7 @@
  * segment), a contact grazed within a step from the penetration's cubic Hermite; the change is
  * located by Brent's method on the exact solution within the step, and integration restarts there.
  *
- * Blocks of steps (stride, stride / 4, stride / 16 steps, stride a power of two; their step matrices
+ * Blocks of steps (stride and stride / 4 steps, stride a power of two; their step matrices
  * by doubling the uniform step's): where the inputs carry one cubic on over a block (constant, a
  * ramp, a profile's straight stretch) and the set's modal data of its contact state are given (the
  * rest state's, every contact out and a tyre in, and any other the caller adds: a state held at the
@@ -94,7 +94,8 @@ typedef struct {
     double norm;                 /* ||A^4||^(1/4) (infinity norm): the series' rate */
 } Mode;
 
-#define LEVELS 3           /* block sizes: stride, stride / 4, stride / 16 */
+#define LEVELS 2           /* block sizes: stride, stride / 4 (a block of stride / 16 steps, tried too, cost
+                              about what stepping its 4 steps does) */
 
 typedef struct {
     const Set *set;

@@ -278,16 +278,17 @@ def _beating(stop):
 def test_blocks_of_steps_keep_every_peak_of_a_beat(c_integrator, stop):
     """The second mass' motion grows for half a beat, so a block may be taken only where its bound
     says the motion cannot reach the peak so far; with the stop touched near the beat's top, only
-    where it cannot reach the stop. Blocks (stride 64) against the Python integrator's samples on
-    the same grid: the kernel's bound keeps each peak within 1e-10 of the step-by-step one, the
-    rest is rounding (about 1e-13 over 3000 steps): 1e-9 of the peak."""
+    where it cannot reach the stop. Blocks (stride 16: blocks of 16 and 4 steps, the only ones this
+    beat allows) against the Python integrator's samples on the same grid: the kernel's bound keeps
+    each peak within 1e-10 of the step-by-step one, the rest is rounding (about 1e-13 over 3000
+    steps): 1e-9 of the peak."""
     plant = _beating(stop)
     t = np.linspace(0.0, 3.0, 3001)
     tracked = (np.eye(4)[:2], np.zeros((2, 1)), np.zeros((2, 1)))
     x0 = [0.001, 0.0, 0.0, 0.0]
     traj = integrate(plant, _zero, t, x0=x0, energy=False)
     y = traj.x @ tracked[0].T
-    peaks = batch_peaks([plant], [_zero], [t], [x0], [None], [tracked], [[0, 1]], stride=64)
+    peaks = batch_peaks([plant], [_zero], [t], [x0], [None], [tracked], [[0, 1]], stride=16)
     steps = batch_peaks([plant], [_zero], [t], [x0], [None], [tracked], [[0, 1]], stride=1)
     assert peaks.blocks[0] > 10 and peaks.stretched[0] > 10 and steps.blocks[0] == steps.stretched[0] == 0
     assert peaks.events[0] == steps.events[0] == len(traj.events)
