@@ -287,4 +287,5 @@ def test_every_sets_first_broken_rule_is_found_with_all_rules_at_once(tmp_path, 
                 bad[k] = True
     got = parameter_set_problems(pars, V)
     assert 0 not in got and len(want) > 150
-    assert got == dict(sorted(want.items()))
+    assert list(got.items()) == sorted(want.items())          # the same messages, by set in order
+    assert parameter_set_problems((), np.zeros((3, 0))) == {}

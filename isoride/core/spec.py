@@ -408,11 +408,11 @@ def parameter_set_problems(parameters, values, relations=SPEC.relations) -> dict
     out = {}
     signs = [par.sign for par in parameters]                 # every rule on every set at once
     lo, hi = (np.array([par.limits[i] for par in parameters], float) for i in (0, 1))
-    size = np.where(np.array([sg == "any" for sg in signs]), np.abs(V), V)
+    size = np.where(np.array([sg == "any" for sg in signs], bool), np.abs(V), V)
     with np.errstate(invalid="ignore"):
         ok = np.isfinite(V) & (size >= lo) & (size <= hi)
-        ok &= ~np.array([sg == "positive" for sg in signs]) | (V > 0)
-        ok &= ~np.array([sg == "non-negative" for sg in signs]) | (V >= 0)
+        ok &= ~np.array([sg == "positive" for sg in signs], bool) | (V > 0)
+        ok &= ~np.array([sg == "non-negative" for sg in signs], bool) | (V >= 0)
     bad = ~ok.all(axis=1)
     for k in np.flatnonzero(bad):                             # each bad set's first broken rule
         j = int(np.argmin(ok[k]))
