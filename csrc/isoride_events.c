@@ -67,7 +67,7 @@ typedef struct {
     const double *Tx, *Tu, *Tud;
     const int *pairs;
     const unsigned char *on_inputs;  /* nc: whether the contact's deflection has a term on the inputs (b != 0),
-                                        formed by with_derived */
+                                        formed by run_set */
 } Set;
 
 #define MODAL_STATES 4     /* contact states per set with modal data, for blocks */
@@ -1058,11 +1058,13 @@ static void *alloc(size_t count, int *failed)
     return p;
 }
 
-static int run_set(const Set *s, int steps, double nominal, const double *times, const double *U, const double *UD,
-                   const double *us, const double *uds, const double *x0, const int *state0, int max_events,
-                   const Skip *sks, int K, int stride, const int *runs, const int *flat, Peaks *pk, int *n_events,
-                   int *last_contact, double *last_time, int *blocks, int *stretched)
+static int run_set(const Set *given, int steps, double nominal, const double *times, const double *U,
+                   const double *UD, const double *us, const double *uds, const double *x0, const int *state0,
+                   int max_events, const Skip *sks, int K, int stride, const int *runs, const int *flat, Peaks *pk,
+                   int *n_events, int *last_contact, double *last_time, int *blocks, int *stretched)
 {
+    Set own = *given;                             /* the set, with its contacts' on_inputs formed below */
+    const Set *s = &own;
     const int n = s->n, ns = s->ns, m = s->m, nc = s->nc, ne = ns + 4 * n;
     Work w;
     int failed = 0, status = OK;
@@ -1096,7 +1098,8 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     double *aq0 = alloc((size_t)nc, &failed), *aqd0 = alloc((size_t)nc, &failed);
     double *caT = alloc((size_t)nc * n, &failed);
     int *reads = calloc((size_t)(s->R ? s->R : 1), sizeof(int));
-    if (!reads) failed = 1;
+    unsigned char *on_inputs = calloc((size_t)nc + 1, 1);
+    if (!reads || !on_inputs) failed = 1;
     double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
     if (!state || !cand) failed = 1;
@@ -1140,6 +1143,9 @@ static int run_set(const Set *s, int steps, double nominal, const double *times,
     for (int r = 0; r < s->R; r++)
         for (int l = 0; l < m; l++)
             if (s->Tu[(size_t)r * m + l] != 0.0 || s->Tud[(size_t)r * m + l] != 0.0) reads[r] = 1;
+    for (int c = 0; c < nc; c++)
+        for (int l = 0; l < m; l++) on_inputs[c] |= s->cb[(size_t)c * m + l] != 0.0;
+    own.on_inputs = on_inputs;
 
     if (run)
         for (int k = 0; k < w.K; k++)
@@ -1380,7 +1386,7 @@ done:
     free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext);
     free(w.E); free(w.X); free(w.work); free(w.Ma); free(w.tay);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
-    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(reads);
+    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(reads); free(on_inputs);
     return status;
 }
 
@@ -1433,20 +1439,6 @@ static void flat_to_end(int m, int steps, const double *us, const double *uds, i
         }
         flat[j] = ok;
     }
-}
-
-/* s's derived fields, in one allocation that the caller frees (NULL: out of memory) */
-static void *with_derived(Set *s)
-{
-    const size_t nc = (size_t)s->nc, m = (size_t)s->m;
-    unsigned char *on_inputs = malloc(nc + 1);
-    if (!on_inputs) return NULL;
-    for (size_t c = 0; c < nc; c++) {
-        on_inputs[c] = 0;
-        for (size_t l = 0; l < m; l++) on_inputs[c] |= s->cb[c * m + l] != 0.0;
-    }
-    s->on_inputs = on_inputs;
-    return on_inputs;
 }
 
 /* The batch: see isoride_events.h. */
@@ -1533,17 +1525,11 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                             Di + e * nc * ns, Xinf + e * 4 * ns * n};
             any = 1;
         }
-        void *derived = with_derived(&s);
-        if (!derived) {
-            status[b] = NO_MEMORY;
-            continue;
-        }
         status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
                             us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
                             max_events, any ? sks : NULL, K, stride, runs ? runs + sg * (N + 2) : NULL,
                             runs ? runs + ((size_t)G + sg) * (N + 2) : NULL, &pk,
                             &events[b], &last_contact[b], &last_time[b], &blocks[b], &stretched[b]);
-        free(derived);
     }
     free(runs);
     return 0;
