@@ -2488,8 +2488,7 @@ class _BatchSetup:
 
     plan: _SetupPlan
     P: np.ndarray             # (B, n_par) the sets
-    K: np.ndarray             # (B, n, n)
-    Bk: np.ndarray            # (B, n, m)
+    K: np.ndarray             # (B, n, n), for the static states (Bk is in fields)
     contacts: _ContactArrays
     fields: dict              # the rest state's matrices and the contacts, as _plant_fields forms them
     tracked: tuple            # Tx (B, R, ns), Tu, Tud (B, R, m): the isolators' deflections
@@ -2522,7 +2521,7 @@ def _batch_setup(model, P, spec, mats, statics):
     fields = dict(A0=A0, Bm=Bm, Minv=Minv, Bk=Bk, Bc=Bc, a=ca.a, b=ca.b, sign=ca.sign, offset=ca.offset,
                   damping=ca.damping, segments=np.tile(ca.segments, (len(P), 1)), pens=ca.pens, forces=ca.forces,
                   baseline=ca.baseline.astype(int))
-    return _BatchSetup(plan, P, K, Bk, ca, fields, tracked, np.array([st[1] for st in statics]))
+    return _BatchSetup(plan, P, K, ca, fields, tracked, np.array([st[1] for st in statics]))
 
 
 def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
@@ -2559,7 +2558,7 @@ def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
     def statics_under(U0, sets):                         # the static states of sets ``sets`` under U0 (each row)
         key = ("batch static", id(bs), np.asarray(sets).tobytes(), U0.tobytes())
         if key not in memo:
-            memo[key] = (_static_batch(bs.K[sets], bs.Bk[sets], ca.a[sets], ca.b[sets], ca.sign[sets],
+            memo[key] = (_static_batch(bs.K[sets], bs.fields["Bk"][sets], ca.a[sets], ca.b[sets], ca.sign[sets],
                                        ca.offset[sets], bs.fields["segments"][sets], ca.pens[sets],
                                        ca.forces[sets], ca.baseline, U0), bs)
         return memo[key][0]
