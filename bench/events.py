@@ -40,6 +40,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import isoride  # noqa: E402
 from isoride.analysis import events as ev  # noqa: E402
+from isoride.core.contacts import contacts_of  # noqa: E402
 from run import peak_gflops  # noqa: E402
 
 CASE = "kerb"
@@ -63,32 +64,32 @@ def scipy_event(model, lc, p, spec, rtol=1e-8):
     the largest isolator deflection in any direction over the solver's own steps."""
     from scipy.integrate import solve_ivp
 
-    run = ev._prepared(model, lc, p, spec)
+    run = ev.prepare._prepared(model, lc, p, spec)
     plant = run.setup.plant
     n = plant.n
-    Tx, Tu, Tud = ev._tracked_rows(run.setup)
+    Tx, Tu, Tud = ev.batch._tracked_rows(run.setup)
     x, state = run.x0.copy(), tuple(run.state0)
     t, t_end = float(run.times[0]), float(run.times[-1])
     largest = 0.0
     scale = np.abs(x).max() + 1e-3
-    kinks = sorted(float(b) for b in lc.breakpoints(ev._context(model, p, run.setup.inputs)) if 0 < b < t_end)
+    kinks = sorted(float(b) for b in lc.breakpoints(ev.prepare._context(model, p, run.setup.inputs)) if 0 < b < t_end)
     while t < t_end:
-        mode = ev._Mode(plant, state)
+        mode = ev.plant._Mode(plant, state)
         A = mode.A
 
         def rhs(tt, xx, mode=mode):
             u, ud = run.signals(np.array([tt]))
             return A @ xx + mode.Bm @ (mode.Bk @ u[0] + mode.Bc @ ud[0] + mode.f0)
 
-        watch = ev._Watch(plant, state)
+        watch = ev.integrate._Watch(plant, state)
         funcs = []
         for ci, what, seg in watch.items:
             c = plant.contacts[ci]
 
             def g(tt, xx, c=c, ci=ci, what=what, seg=seg):
                 u, ud = run.signals(np.array([tt]))
-                pen, pend = ev._gap(plant, xx[None, :n], xx[None, n:2 * n], u, ud)
-                return float(ev._Watch.value(c, what, seg, pen[0, ci], pend[0, ci]))
+                pen, pend = ev.plant._gap(plant, xx[None, :n], xx[None, n:2 * n], u, ud)
+                return float(ev.integrate._Watch.value(c, what, seg, pen[0, ci], pend[0, ci]))
             g.terminal, g.direction = True, 1.0
             funcs.append(g)
         stop = min([k for k in kinks if k > t + 1e-12] + [t_end])      # the inputs' next kink
@@ -107,21 +108,21 @@ def scipy_event(model, lc, p, spec, rtol=1e-8):
         for k in fired:
             ci, what, seg = watch.items[k]
             uu, uud = run.signals(np.array([t]))
-            pen, _ = ev._gap(plant, x[None, :n], x[None, n:2 * n], uu, uud)
-            new[ci] = ev._Watch.new_state(plant.contacts[ci], what, seg, float(pen[0, ci]))
+            pen, _ = ev.plant._gap(plant, x[None, :n], x[None, n:2 * n], uu, uud)
+            new[ci] = ev.integrate._Watch.new_state(plant.contacts[ci], what, seg, float(pen[0, ci]))
         state = tuple(new)
     return largest, run.times[-1] - run.times[0]
 
 
 def throughput_rows(model, B, n_scipy, log):
     lc = ev.load_case(model, CASE)
-    spec = ev.contacts_of(model.config)
+    spec = contacts_of(model.config)
     P = scattered(model, B)
-    simulated = float(ev._prepared(model, lc, P[0], spec).times[-1])
+    simulated = float(ev.prepare._prepared(model, lc, P[0], spec).times[-1])
     rows = []
     ev.case_peaks(model, CASE, P[:2], engine="c")                  # build the library first
     t0 = time.perf_counter()
-    runs = [ev._prepared(model, lc, p, spec) for p in P]
+    runs = [ev.prepare._prepared(model, lc, p, spec) for p in P]
     setup_s = time.perf_counter() - t0
     del runs
     from isoride.kernels import eventkernel

@@ -14,7 +14,7 @@ import isoride
 from conftest import cli
 from test_output_units import check_units, read_csv
 from isoride.analysis.events import (Bump, Combined, Contact, Launch, Plant, Pothole, RoadProfile, integrate)
-from isoride.core.contacts import SPEED_RANGE, ContactSpec, parse_contacts
+from isoride.core.contacts import SPEED_RANGE, ContactSpec, contacts_of, parse_contacts
 from isoride.core.errors import ConfigError, InputError
 
 SNUBBED = """
@@ -461,25 +461,25 @@ def test_the_static_states_of_many_sets_at_once_are_each_sets_own(snubbed):
     the stiffness in another order)."""
     from isoride.analysis import events as ev
 
-    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    spec = ev.prepare._snubbed(snubbed, contacts_of(snubbed.config))
     p = snubbed.parameter_vector()
     P = np.tile(p, (5, 1))
     for j, name in enumerate(snubbed.parameter_names):
         if name.startswith("iso") and name.endswith(("_kx", "_ky")):
             P[:, j] *= np.linspace(0.6, 1.4, 5)
-    plants = [ev._setup(snubbed, row, spec).plant for row in P]
+    plants = [ev.prepare._setup(snubbed, row, spec).plant for row in P]
     column = [s.name for s in snubbed.inputs].index("engine_m")
     seen = set()
     for torque in (0.0, 400.0, -400.0, 1500.0, -1500.0):
         u0 = np.zeros(len(snubbed.inputs))
         u0[column] = torque
         memo = {}
-        ev._static_states(plants, [u0] * len(plants), memo)
+        ev.statics._static_states(plants, [u0] * len(plants), memo)
         for plant in plants:
-            q_batch, state_batch = ev._static_state(plant, u0, memo)
-            q_one, state_one = ev._static_state(plant, u0)
+            q_batch, state_batch = ev.statics._static_state(plant, u0, memo)
+            q_one, state_one = ev.statics._static_state(plant, u0)
             assert state_batch == state_one
-            Km = ev._Mode(plant, state_one).K
+            Km = ev.plant._Mode(plant, state_one).K
             bound = 10 * plant.n * np.linalg.cond(Km) * np.finfo(float).eps * np.abs(q_one).max()
             assert np.abs(q_batch - q_one).max() <= bound
             seen.add(state_one)
@@ -501,8 +501,8 @@ def test_the_static_loads_and_top_frequency_of_a_batch_are_each_sets_own(snubbed
         if name.startswith("iso") and name.endswith(("_kx", "_ky")):
             P[:, j] *= np.linspace(0.6, 1.4, 5)
     mats = signal_matrices(snubbed, P)
-    batch = ev._batch_statics(snubbed, mats)
-    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    batch = ev.prepare._batch_statics(snubbed, mats)
+    spec = ev.prepare._snubbed(snubbed, contacts_of(snubbed.config))
     for b in range(5):
         one = tuple(x[b] for x in mats)
         st = equilibrium(snubbed, P[b], one)
@@ -513,7 +513,7 @@ def test_the_static_loads_and_top_frequency_of_a_batch_are_each_sets_own(snubbed
         assert np.all(np.abs(batch[b][0].tyre_load - st.tyre_load) <= bound[rows_t])
         rows_i = [names.index(f"iso{i}_d{a}") for i in (1, 2) for a in "xy"]
         assert np.all(np.abs(batch[b][0].isolator_deflection - st.isolator_deflection).ravel() <= bound[rows_i])
-        top = ev._highest_hz(ev._setup(snubbed, P[b], spec, one).plant)
+        top = ev.prepare._highest_hz(ev.prepare._setup(snubbed, P[b], spec, one).plant)
         assert batch[b][1] == pytest.approx(top, rel=1e-12)
 
 
@@ -521,7 +521,7 @@ def test_the_contact_states_read_side_by_side_are_each_contacts_own():
     """_states_at (every contact's segment and force from the plant's padded laws at once) against
     each Contact's own segment() and spring(), on 2,000 random states of a plant with a one-rate
     stop, a three-point table on the input and a tyre: the same states, each one."""
-    from isoride.analysis.events import _states_at
+    from isoride.analysis.events.plant import _states_at
 
     rng = np.random.default_rng(1)
     contacts = (Contact("stop", [1.0, 0.0], [0.0], 1.0, 0.001, (0.0, 1.0), (0.0, 1e5), 20.0),

@@ -25,6 +25,7 @@ from conftest import run, slow_beyond
 from test_events import SNUBBED, _exact_oscillator, _oscillator_at
 from isoride.analysis.events import (Contact, Plant, RoadProfile, batch_peaks, case_peaks, excursions, integrate,
                                      snubber_forces)
+from isoride.core.contacts import contacts_of
 from isoride.core.errors import InputError
 
 
@@ -226,22 +227,22 @@ def test_the_quantities_take_either_engine(c_integrator, snubbed):
     np.testing.assert_allclose(both, np.maximum(excursions(snubbed, ["kerb"], P, engine="c"),
                                                 excursions(snubbed, ["pull"], P, engine="c")), rtol=1e-12)
     whole = case_peaks(snubbed, "kerb", P, engine="c")
-    ev.BATCH_SETS, size = 2, ev.BATCH_SETS                  # the same sets in calls of two
+    ev.batch.BATCH_SETS, size = 2, ev.batch.BATCH_SETS                  # the same sets in calls of two
     try:
         parts = case_peaks(snubbed, "kerb", P, engine="c")
     finally:
-        ev.BATCH_SETS = size
+        ev.batch.BATCH_SETS = size
     for x, y in zip(whole, parts):                         # a batch's matrices may round otherwise: the bound
         np.testing.assert_allclose(x.largest, y.largest, rtol=1e-9)
-    ev._FITS.clear()                                       # the inputs' fits kept across calls: the same peaks
+    ev.batch._FITS.clear()                                       # the inputs' fits kept across calls: the same peaks
     fresh = case_peaks(snubbed, "kerb", P, engine="c")
-    assert len(ev._FITS) == 1
+    assert len(ev.batch._FITS) == 1
     again = case_peaks(snubbed, "kerb", P, engine="c")
     for x, y in zip(fresh, again):
         np.testing.assert_array_equal(x.largest, y.largest)
     other = dataclasses.replace(ev.load_case(snubbed, "kerb"), height=0.02)   # another case: its own fit
     case_peaks(snubbed, other, P[:1], engine="c")
-    assert len(ev._FITS) == 2
+    assert len(ev.batch._FITS) == 2
     x = np.linspace(0.0, 2.0, 41)                          # two profiles on the same distances: each its own
     low, high = (RoadProfile(x, h * np.sin(np.pi * x / 2.0) ** 2, 10.0) for h in (0.004, 0.04))
     a = excursions(snubbed, [high], P[:1], engine="c")
@@ -399,7 +400,7 @@ def test_blocks_and_stretches_in_a_contact_state_held_at_the_end(c_integrator):
     go on in contact, where without them every step is stepped; and where a peak may still come
     the steps are a stretch. The peaks, the stop's largest force and the changes are those of
     stepping sample by sample and of the Python integrator on the same samples (1e-9)."""
-    from isoride.analysis.events import _static_state
+    from isoride.analysis.events.statics import _static_state
 
     m, k, c = 1.0, 1e4, 4.0
     stop = Contact("stop", [1.0], [0.0], 1.0, 0.001, (0.0, 1.0), (0.0, 1e5), 20.0)
@@ -643,8 +644,8 @@ def test_the_other_states_matrices_are_each_states_own(snubbed):
 
     from isoride.analysis import events as ev
 
-    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
-    plants = [ev._setup(snubbed, row, spec).plant for row in _designs(snubbed)]
+    spec = ev.prepare._snubbed(snubbed, contacts_of(snubbed.config))
+    plants = [ev.prepare._setup(snubbed, row, spec).plant for row in _designs(snubbed)]
     contacts = plants[0].contacts
     k, smax = len(contacts), max(c.segments for c in contacts)
     rest = tuple(0 if c.baseline else -1 for c in contacts)
@@ -652,7 +653,7 @@ def test_the_other_states_matrices_are_each_states_own(snubbed):
     for j, plant in enumerate(plants):
         for c, con in enumerate(plant.contacts):
             pens[j, c, :con.pens.size], forces[j, c, :con.forces.size] = con.pens, con.forces
-    arrays = SimpleNamespace(A0=np.array([ev._Mode(p, rest).A for p in plants]),
+    arrays = SimpleNamespace(A0=np.array([ev.plant._Mode(p, rest).A for p in plants]),
                              Minv=np.array([p.Minv for p in plants]),
                              baseline=np.array([c.baseline for c in contacts]), pens=pens, forces=forces,
                              a=np.array([[c.a for c in p.contacts] for p in plants]),
@@ -661,12 +662,12 @@ def test_the_other_states_matrices_are_each_states_own(snubbed):
     lifted = [rest[:c] + (-1,) + rest[c + 1:] for c, con in enumerate(contacts) if con.baseline]
     states = lifted + [rest[:table] + (1,) + rest[table + 1:], (0,) + rest[1:]]
     assert len(states) == 4 and all(st != rest for st in states)
-    assert ev._other_states([c.baseline for c in contacts], [c.segments for c in contacts], 2,
+    assert ev.batch._other_states([c.baseline for c in contacts], [c.segments for c in contacts], 2,
                              [None, states[2]]) == [[], [states[2]]]
     sets = np.repeat(np.arange(3), len(states))
-    A = ev._state_matrices(arrays, sets, np.array(states * 3))
+    A = ev.batch._state_matrices(arrays, sets, np.array(states * 3))
     for r, (j, st) in enumerate(zip(sets, states * 3)):
-        want = ev._Mode(plants[j], st).A
+        want = ev.plant._Mode(plants[j], st).A
         assert np.abs(A[r] - want).max() <= 1e-12 * np.abs(want).max()
 
 
@@ -677,14 +678,14 @@ def test_the_batch_set_up_is_each_sets_own(snubbed):
     from isoride.analysis import events as ev
     from isoride.analysis.transfer import signal_matrices
 
-    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    spec = ev.prepare._snubbed(snubbed, contacts_of(snubbed.config))
     P = _designs(snubbed)
     mats = signal_matrices(snubbed, P)
-    plan = ev._setup_plan(snubbed, spec)
-    assert ev._maps_refused(plan, mats[5:], batched=True) is None
+    plan = ev.prepare._setup_plan(snubbed, spec)
+    assert ev.prepare._maps_refused(plan, mats[5:], batched=True) is None
     for b, p in enumerate(P):
-        own = ev._setup(snubbed, p, spec)
-        shared = ev._setup(snubbed, p, spec, tuple(x[b] for x in mats), plan=plan)
+        own = ev.prepare._setup(snubbed, p, spec)
+        shared = ev.prepare._setup(snubbed, p, spec, tuple(x[b] for x in mats), plan=plan)
         assert [c.name for c in own.plant.contacts] == [c.name for c in shared.plant.contacts]
         assert own.elements == shared.elements and own.isolators == shared.isolators
         for mine, theirs in zip(own.plant.contacts, shared.plant.contacts):
@@ -698,12 +699,12 @@ def test_the_batch_set_up_is_each_sets_own(snubbed):
     bad_tyre[1][2, names.index("tyre_rear"), 0] += 1.0          # set 2's rear tyre load: no spring-damper pair
     for bad, words in ((bad_iso, "deflection is not a map of the displacements alone"),
                        (bad_tyre, "rear tyre's load is not a spring and damper")):
-        why = ev._maps_refused(plan, bad, batched=True)
+        why = ev.prepare._maps_refused(plan, bad, batched=True)
         assert why is not None and words in why
         b = 1 if bad is bad_iso else 2
         with pytest.raises(InputError, match=words):
-            ev._setup(snubbed, P[b], spec, tuple(x[b] for x in mats[:5]) + tuple(x[b] for x in bad))
-        assert ev._maps_refused(plan, [x[0] for x in bad]) is None      # set 0 was left as it was
+            ev.prepare._setup(snubbed, P[b], spec, tuple(x[b] for x in mats[:5]) + tuple(x[b] for x in bad))
+        assert ev.prepare._maps_refused(plan, [x[0] for x in bad]) is None      # set 0 was left as it was
 
 
 def test_the_batched_rest_matrices_are_each_plants_own(c_integrator, snubbed, monkeypatch):
@@ -718,12 +719,12 @@ def test_the_batched_rest_matrices_are_each_plants_own(c_integrator, snubbed, mo
     monkeypatch.setattr(eventkernel, "c_events", lambda arrays, **kw: seen.append(arrays) or kernel(arrays, **kw))
     P = _designs(snubbed)
     case_peaks(snubbed, "kerb", P, engine="c")
-    spec = ev._snubbed(snubbed, ev.contacts_of(snubbed.config))
+    spec = ev.prepare._snubbed(snubbed, contacts_of(snubbed.config))
     arrays = seen[-1]
     for j, p in enumerate(P):
-        plant = ev._setup(snubbed, p, spec).plant
+        plant = ev.prepare._setup(snubbed, p, spec).plant
         assert not plant.mounts
-        own = ev._Mode(plant, ev._rest_state(plant.contacts))
+        own = ev.plant._Mode(plant, ev.plant._rest_state(plant.contacts))
         for got, want in ((arrays.A0[j], own.A), (arrays.Minv[j], own.Minv)):
             assert np.abs(got - want).max() <= 1e-13 * np.abs(want).max()
         keep = [i for i, s in enumerate(snubbed.inputs) if s.name.startswith("road_")]   # the kerb's inputs
@@ -746,10 +747,10 @@ def test_the_batch_route_is_the_per_set_route(c_integrator, snubbed, case, monke
             P[:, j] *= np.exp(0.3 * rng.standard_normal(6))
     P = snubbed.check_params(P)
     routes = []
-    batched = ev._peaks_batch
-    monkeypatch.setattr(ev, "_peaks_batch", lambda *a, **k: routes.append("batch") or batched(*a, **k))
+    batched = ev.batch._peaks_batch
+    monkeypatch.setattr(ev.batch, "_peaks_batch", lambda *a, **k: routes.append("batch") or batched(*a, **k))
     together = case_peaks(snubbed, case, P, engine="c")
-    monkeypatch.setattr(ev, "_batch_setup", lambda *a, **k: None)
+    monkeypatch.setattr(ev.batch, "_batch_setup", lambda *a, **k: None)
     alone = case_peaks(snubbed, case, P, engine="c")
     assert routes == ["batch"]                      # the first call took the batch route, the second not
     for x, y in zip(together, alone):
@@ -772,8 +773,8 @@ def test_a_singular_set_leaves_the_other_sets_static_states():
                 np.array([True, False]))
 
     U = np.array([[20.0], [-10.0]])
-    q, state, found = ev._static_batch(*arrays(2), U)
-    q1, state1, found1 = ev._static_batch(*arrays(1), U[1:])
+    q, state, found = ev.statics._static_batch(*arrays(2), U)
+    q1, state1, found1 = ev.statics._static_batch(*arrays(1), U[1:])
     assert found.tolist() == [False, True] and found1.tolist() == [True]
     assert np.array_equal(q[1], q1[0]) and np.array_equal(state[1], state1[0])
     assert state1[0].tolist() == [0, 0]                  # on its tyre and on its stop
@@ -791,7 +792,7 @@ def test_the_batch_route_with_no_contacts(c_integrator, tmp_path, monkeypatch):
     P = np.tile(bare.parameter_vector(), (2, 1))
     kerb = ev.Bump(0.05, 0.4, 10.0)
     together = case_peaks(bare, kerb, P, engine="c")
-    monkeypatch.setattr(ev, "_batch_setup", lambda *a, **k: None)
+    monkeypatch.setattr(ev.batch, "_batch_setup", lambda *a, **k: None)
     alone = case_peaks(bare, kerb, P, engine="c")
     for x, y in zip(together, alone):
         assert np.array_equal(x.largest, y.largest) and np.array_equal(x.least, y.least)

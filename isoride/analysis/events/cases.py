@@ -1,0 +1,547 @@
+"""The load cases: a bump, a pothole, a road profile, a launch, a torque reversal, a run-down or
+run-up, and their combinations, as inputs u(t), u'(t) with the times where they kink."""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...core.contacts import CASE_KINDS, load_cases_of, read_case_field, read_case_fields
+from ...core.errors import ConfigError, InputError
+
+
+SETTLE = 1.0               # s after the last change of the inputs, by default
+
+
+DEFAULT_START = 0.1        # s of rest before a load case begins, by default
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What a load case needs of the model: the wheelbase (m), the input names, and the engine's
+    shaking orders (orders (k,), phasors (k, 3) per (rad/s)^2) with its idle speed (rpm)."""
+
+    wheelbase: float
+    inputs: tuple
+    engine_orders: tuple | None = None
+    idle_rpm: float | None = None
+
+    def column(self, name) -> int:
+        return self.inputs.index(name)
+
+
+class LoadCase:
+    """A load case: inputs u(t), u'(t) (N, 5) for the named inputs, the times where they kink,
+    a static preload at t = 0 and, for an engine already running, its periodic steady state."""
+
+    kind = ""
+
+    def signals(self, t, ctx):
+        raise NotImplementedError
+
+    def breakpoints(self, ctx) -> list:
+        return []
+
+    def end(self, ctx) -> float:
+        """When the inputs stop changing, s."""
+        return 0.0
+
+    def time_scale(self, ctx) -> float:
+        """The shortest time over which the inputs vary smoothly (the step resolves it), s."""
+        return math.inf
+
+    def preload(self, ctx) -> np.ndarray:
+        return np.zeros(len(ctx.inputs))
+
+    def running(self, ctx) -> list:
+        """[(crank speed rad/s, orders (k,), phasors (k, 5))] already running at t = 0."""
+        return []
+
+    def parts(self) -> tuple:
+        return (self,)
+
+    def describe(self) -> str:
+        return self.kind
+
+
+def _checked(obj, kind):
+    """Check a load case's fields by the config's rules (an InputError naming the field), and
+    keep them in SI; a field left None takes its default (None for the engine's idle speed)."""
+    def fail(name, problem):
+        raise InputError(f"{kind} {name}: {problem}")
+    given = {}
+    for n in CASE_KINDS[kind]:
+        v = getattr(obj, n)
+        if v is not None:
+            given[n] = float(v) if isinstance(v, (np.integer, np.floating)) else v
+    for n, v in read_case_fields(kind, given, fail).items():
+        object.__setattr__(obj, n, None if v == "idle" else v)
+
+
+def _mm(x) -> str:
+    return f"{x * 1e3:g} mm"
+
+
+@dataclass(frozen=True)
+class _RoadEvent(LoadCase):
+    """A shape z(s) along the road met by the front tyre at ``start`` and by the rear a
+    wheelbase later, at ``speed``."""
+
+    def _shape(self, s):
+        raise NotImplementedError
+
+    def _length(self) -> float:
+        raise NotImplementedError
+
+    def signals(self, t, ctx):
+        t = np.asarray(t, float)
+        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+        s = self.speed * (t - self.start)
+        for name, shift in (("road_front", 0.0), ("road_rear", ctx.wheelbase)):
+            z, dz = self._shape(s - shift)
+            u[..., ctx.column(name)] = z
+            ud[..., ctx.column(name)] = self.speed * dz
+        return u, ud
+
+    def breakpoints(self, ctx) -> list:
+        edges = [self.start + x / self.speed for x in self._edges()]
+        return sorted({t + shift for t in edges for shift in (0.0, ctx.wheelbase / self.speed)})
+
+    def _edges(self):
+        return (0.0, self._length())
+
+    def end(self, ctx) -> float:
+        return self.start + (self._length() + ctx.wheelbase) / self.speed
+
+
+@dataclass(frozen=True)
+class Bump(_RoadEvent):
+    """A half-sine bump ``height`` (m) high and ``length`` (m) long, at ``speed`` (m/s); the
+    front tyre meets it at ``start`` (s)."""
+
+    height: float
+    length: float
+    speed: float
+    start: float = DEFAULT_START
+    kind = "bump"
+
+    def __post_init__(self):
+        _checked(self, "bump")
+
+    def _length(self):
+        return self.length
+
+    def _shape(self, s):
+        on = (s >= 0) & (s <= self.length)
+        k = np.pi / self.length
+        return (np.where(on, self.height * np.sin(k * s), 0.0), np.where(on, self.height * k * np.cos(k * s), 0.0))
+
+    def time_scale(self, ctx):
+        return self.length / self.speed
+
+    def describe(self):
+        return (f"bump {_mm(self.height)} high, {self.length:g} m long at {self.speed:g} m/s "
+                f"(front tyre at {self.start:g} s)")
+
+
+@dataclass(frozen=True)
+class Pothole(_RoadEvent):
+    """A half-sine dip ``depth`` (m) deep and ``length`` (m) long, at ``speed`` (m/s); the front
+    tyre meets it at ``start`` (s). (Its edges are rounded, as a tyre's footprint rounds them.)"""
+
+    depth: float
+    length: float
+    speed: float
+    start: float = DEFAULT_START
+    kind = "pothole"
+
+    def __post_init__(self):
+        _checked(self, "pothole")
+
+    def _length(self):
+        return self.length
+
+    def _shape(self, s):
+        on = (s >= 0) & (s <= self.length)
+        k = np.pi / self.length
+        return (np.where(on, -self.depth * np.sin(k * s), 0.0), np.where(on, -self.depth * k * np.cos(k * s), 0.0))
+
+    def time_scale(self, ctx):
+        return self.length / self.speed
+
+    def describe(self):
+        return (f"pothole {_mm(self.depth)} deep, {self.length:g} m long at {self.speed:g} m/s "
+                f"(front tyre at {self.start:g} s)")
+
+
+MAX_PROFILE_POINTS = 1_000_000
+
+
+@dataclass(frozen=True, eq=False)
+class RoadProfile(_RoadEvent):
+    """A road profile: heights (m) at distances (m, increasing), linear between them, taken from
+    the first point's height; the front tyre is at the first point at ``start`` (s), the road
+    level before it and at the last height after."""
+
+    distance: np.ndarray
+    height: np.ndarray
+    speed: float
+    start: float = DEFAULT_START
+    label: str = "profile"
+    source: str = ""              # the file it was read from
+    kind = "profile"
+
+    def __post_init__(self):
+        x = np.asarray(self.distance, float).ravel()
+        z = np.asarray(self.height, float).ravel()
+        if x.size != z.size or not 2 <= x.size <= MAX_PROFILE_POINTS:
+            raise InputError(f"a road profile needs 2 to {MAX_PROFILE_POINTS} (distance, height) points of "
+                             f"equal count, got {x.size} and {z.size}")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
+            raise InputError("a road profile's distances and heights must be finite")
+        if np.any(np.diff(x) <= 0):
+            raise InputError("a road profile's distances must increase")
+        if np.abs(z - z[0]).max() > 10.0:
+            raise InputError("a road profile's heights vary by more than 10 m: not a road under a tyre (units?)")
+        object.__setattr__(self, "distance", x - x[0])
+        object.__setattr__(self, "height", z - z[0])
+        object.__setattr__(self, "speed", _field("profile", "speed", self.speed))
+        object.__setattr__(self, "start", _field("profile", "start", self.start))
+
+    @classmethod
+    def from_csv(cls, path, speed, start=DEFAULT_START):
+        x, z = read_profile_csv(path)
+        return cls(x, z, speed, start, label=Path(path).name, source=str(path))
+
+    def _length(self):
+        return float(self.distance[-1])
+
+    def _edges(self):
+        return tuple(self.distance)
+
+    def _shape(self, s):
+        s = np.asarray(s, float)
+        x, z = self.distance, self.height
+        slope = np.diff(z) / np.diff(x)
+        k = np.clip(np.searchsorted(x, s, side="right") - 1, 0, x.size - 2)
+        inside = (s >= 0) & (s < x[-1])
+        zs = np.where(s < 0, 0.0, np.where(inside, z[k] + slope[k] * (s - x[k]), z[-1]))
+        return zs, np.where(inside, slope[k], 0.0)
+
+    def inputs(self, t, wheelbase):
+        """(u, u') (N, 2) under the front and rear tyres: the road protocol of
+        :func:`isoride.analysis.timeresp.time_response`."""
+        ctx = _Context(wheelbase, ("road_front", "road_rear"))
+        return self.signals(t, ctx)
+
+    def describe(self):
+        return (f"road profile {self.label} ({self.distance.size} points over {self._length():g} m, "
+                f"{_mm(np.ptp(self.height))} from lowest to highest) at {self.speed:g} m/s "
+                f"(front tyre at {self.start:g} s)")
+
+
+def _field(kind, name, value):
+    def fail(n, problem):
+        raise InputError(f"{kind} {n}: {problem}")
+    return read_case_field(name, float(value) if isinstance(value, (np.integer, np.floating)) else value, fail)
+
+
+def read_profile_csv(path):
+    """(distance (m), height (m)) from a CSV file of two columns, an optional header naming each
+    column's unit as isoride writes them (``x (m)``, ``z (mm)``; SI where none)."""
+    from ...core.units import UnitSyntaxError, si_factor
+
+    p = Path(path)
+    try:
+        with open(p, newline="", encoding="utf-8-sig") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{p}: cannot read the road profile: {getattr(exc, 'strerror', None) or exc}") from None
+    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    scale = [1.0, 1.0]
+    if rows:
+        try:
+            [float(c) for c in rows[0]]
+        except ValueError:
+            header, rows = rows[0], rows[1:]
+            if len(header) != 2:
+                raise InputError(f"{p}: the road profile has two columns (distance, height), got {len(header)}")
+            for i, name in enumerate(header):
+                if "(" in name and name.rstrip().endswith(")"):
+                    unit = name[name.index("(") + 1:name.rstrip().rindex(")")]
+                    try:
+                        scale[i] = si_factor(unit, "m")
+                    except UnitSyntaxError as exc:
+                        raise InputError(f"{p}: column {name.strip()!r}: {exc}") from None
+    if len(rows) > MAX_PROFILE_POINTS:
+        raise InputError(f"{p}: at most {MAX_PROFILE_POINTS} points in a road profile, got {len(rows)}")
+    try:
+        data = np.array([[float(c) for c in r] for r in rows], float)
+    except ValueError as exc:
+        raise InputError(f"{p}: the road profile holds a value that is not a number ({exc})") from None
+    if data.ndim != 2 or data.shape[0] < 2 or data.shape[1] != 2:
+        raise InputError(f"{p}: a road profile is two columns (distance, height) of at least two rows")
+    return data[:, 0] * scale[0], data[:, 1] * scale[1]
+
+
+@dataclass(frozen=True)
+class Launch(LoadCase):
+    """A launch: the moment on the powertrain (``engine_m``, N*m, counter-clockwise) ramps from 0
+    to ``torque`` over ``ramp`` (s) from ``start`` (s), then holds."""
+
+    torque: float
+    ramp: float
+    start: float = DEFAULT_START
+    kind = "launch"
+
+    def __post_init__(self):
+        _checked(self, "launch")
+
+    def signals(self, t, ctx):
+        t = np.asarray(t, float)
+        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+        s = (t - self.start) / self.ramp
+        u[..., ctx.column("engine_m")] = self.torque * np.clip(s, 0.0, 1.0)
+        ud[..., ctx.column("engine_m")] = np.where((s >= 0) & (s < 1), self.torque / self.ramp, 0.0)
+        return u, ud
+
+    def breakpoints(self, ctx):
+        return [self.start, self.start + self.ramp]
+
+    def end(self, ctx):
+        return self.start + self.ramp
+
+    def describe(self):
+        return f"launch: engine_m to {self.torque:g} N*m over {self.ramp:g} s from {self.start:g} s"
+
+
+@dataclass(frozen=True)
+class Reversal(LoadCase):
+    """A torque reversal: the moment on the powertrain (``engine_m``, N*m) goes from ``drive``
+    (held before, the bike at its static equilibrium under it) to ``overrun`` in ``time`` (s)
+    from ``start`` (s)."""
+
+    drive: float
+    overrun: float
+    time: float
+    start: float = DEFAULT_START
+    kind = "reversal"
+
+    def __post_init__(self):
+        _checked(self, "reversal")
+
+    def signals(self, t, ctx):
+        t = np.asarray(t, float)
+        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+        s = (t - self.start) / self.time
+        rate = (self.overrun - self.drive) / self.time
+        u[..., ctx.column("engine_m")] = self.drive + (self.overrun - self.drive) * np.clip(s, 0.0, 1.0)
+        ud[..., ctx.column("engine_m")] = np.where((s >= 0) & (s < 1), rate, 0.0)
+        return u, ud
+
+    def breakpoints(self, ctx):
+        return [self.start, self.start + self.time]
+
+    def end(self, ctx):
+        return self.start + self.time
+
+    def preload(self, ctx):
+        u = np.zeros(len(ctx.inputs))
+        u[ctx.column("engine_m")] = self.drive
+        return u
+
+    def describe(self):
+        return (f"torque reversal: engine_m {self.drive:g} N*m to {self.overrun:g} N*m in {self.time:g} s "
+                f"from {self.start:g} s")
+
+
+@dataclass(frozen=True)
+class _EngineSpeedEvent(LoadCase):
+    """The engine's shaking orders (:func:`isoride.analysis.engine.shaking_orders`) while the
+    crank speed changes linearly; quasi-steady: the forces of the crank's angular acceleration
+    are left out (they are of relative size w'/w^2)."""
+
+    def _rpm(self, ctx) -> float:
+        if self.rpm is not None:
+            return self.rpm
+        if ctx.idle_rpm is None:
+            raise InputError(f"a {self.kind} needs the config's [engine] table (or an rpm)")
+        return ctx.idle_rpm
+
+    def _speed_angle(self, t, w0):
+        raise NotImplementedError
+
+    def signals(self, t, ctx):
+        if ctx.engine_orders is None:
+            raise InputError(f"a {self.kind} needs the config's [engine] table (see docs/engine.md)")
+        t = np.asarray(t, float)
+        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+        orders, amp = ctx.engine_orders
+        w, phi = self._speed_angle(t, 2 * np.pi * self._rpm(ctx) / 60)
+        phase = np.exp(1j * np.multiply.outer(phi, orders))                    # (..., k)
+        force = np.real((w**2)[..., None] * (phase @ amp))                     # (..., 3)
+        for j, name in enumerate(("engine_fx", "engine_fy", "engine_m")):
+            u[..., ctx.column(name)] = force[..., j]
+        return u, ud
+
+    def breakpoints(self, ctx):
+        return [self.start, self.start + self.time]
+
+    def end(self, ctx):
+        return self.start + self.time
+
+    def time_scale(self, ctx):
+        if ctx.engine_orders is None:
+            return math.inf
+        orders = ctx.engine_orders[0]
+        return 1.0 / (max(float(np.max(orders)), 1.0) * self._rpm(ctx) / 60)
+
+
+@dataclass(frozen=True)
+class RunDown(_EngineSpeedEvent):
+    """A run-down: the engine at ``rpm`` (default: the config's idle) until ``start`` (s), in its
+    periodic steady state, then its speed falls linearly to zero in ``time`` (s)."""
+
+    time: float
+    rpm: float | None = None
+    start: float = DEFAULT_START
+    kind = "rundown"
+
+    def __post_init__(self):
+        _checked(self, "rundown")
+
+    def _speed_angle(self, t, w0):
+        tau = np.clip(t - self.start, 0.0, self.time)
+        w = np.where(t < self.start, w0, w0 * (1 - tau / self.time))
+        phi = w0 * np.minimum(t, self.start) + w0 * (tau - tau**2 / (2 * self.time))
+        return w, phi
+
+    def running(self, ctx):
+        if ctx.engine_orders is None:
+            raise InputError("a rundown needs the config's [engine] table (see docs/engine.md)")
+        orders, amp = ctx.engine_orders
+        full = np.zeros((orders.size, len(ctx.inputs)), complex)
+        for j, name in enumerate(("engine_fx", "engine_fy", "engine_m")):
+            full[:, ctx.column(name)] = amp[:, j]
+        return [(2 * np.pi * self._rpm(ctx) / 60, orders, full)]
+
+    def describe(self):
+        rpm = "idle" if self.rpm is None else f"{self.rpm:g} rpm"
+        return f"run-down: engine orders from {rpm} to rest in {self.time:g} s from {self.start:g} s"
+
+
+@dataclass(frozen=True)
+class RunUp(_EngineSpeedEvent):
+    """A run-up: the engine at rest until ``start`` (s), then its speed rises linearly to ``rpm``
+    (default: the config's idle) in ``time`` (s), and holds."""
+
+    time: float
+    rpm: float | None = None
+    start: float = DEFAULT_START
+    kind = "runup"
+
+    def __post_init__(self):
+        _checked(self, "runup")
+
+    def _speed_angle(self, t, w0):
+        tau = np.clip(t - self.start, 0.0, None)
+        ramp = np.minimum(tau, self.time)
+        w = w0 * ramp / self.time
+        phi = w0 * ramp**2 / (2 * self.time) + w0 * (tau - ramp)
+        return w, phi
+
+    def describe(self):
+        rpm = "idle" if self.rpm is None else f"{self.rpm:g} rpm"
+        return f"run-up: engine orders from rest to {rpm} in {self.time:g} s from {self.start:g} s"
+
+
+@dataclass(frozen=True)
+class Combined(LoadCase):
+    """Several load cases at once (a bump during a launch): their inputs add."""
+
+    cases: tuple
+    kind = "combined"
+
+    def __post_init__(self):
+        flat = []
+        for c in self.cases:
+            if not isinstance(c, LoadCase):
+                raise InputError(f"a combined load case takes load cases, got {c!r}")
+            flat.extend(c.parts())
+        if not flat:
+            raise InputError("a combined load case needs at least one load case")
+        object.__setattr__(self, "cases", tuple(flat))
+
+    def parts(self):
+        return self.cases
+
+    def signals(self, t, ctx):
+        u, ud = self.cases[0].signals(t, ctx)
+        for c in self.cases[1:]:
+            du, dud = c.signals(t, ctx)
+            u, ud = u + du, ud + dud
+        return u, ud
+
+    def breakpoints(self, ctx):
+        return sorted({b for c in self.cases for b in c.breakpoints(ctx)})
+
+    def end(self, ctx):
+        return max(c.end(ctx) for c in self.cases)
+
+    def time_scale(self, ctx):
+        return min(c.time_scale(ctx) for c in self.cases)
+
+    def preload(self, ctx):
+        return sum(c.preload(ctx) for c in self.cases)
+
+    def running(self, ctx):
+        return [r for c in self.cases for r in c.running(ctx)]
+
+    def describe(self):
+        return " + ".join(c.describe() for c in self.cases)
+
+
+_CLASSES = {"bump": Bump, "pothole": Pothole, "launch": Launch, "reversal": Reversal, "rundown": RunDown,
+            "runup": RunUp}
+
+
+def case_from_fields(kind, values: dict, folder=None) -> LoadCase:
+    """A load case from SI ``values`` as :func:`isoride.core.contacts.read_case_fields` gives
+    them; a profile's file is read relative to ``folder``."""
+    if kind == "profile":
+        path = Path(values["file"])
+        if folder is not None and not path.is_absolute():
+            path = Path(folder) / path
+        return RoadProfile.from_csv(path, values["speed"], values["start"])
+    values = {k: (None if v == "idle" else v) for k, v in values.items()}
+    return _CLASSES[kind](**values)
+
+
+def load_case(model, case) -> LoadCase:
+    """``case`` as a LoadCase: one, a name of the config's ``[load_cases]``, or a list of those
+    (combined)."""
+    if isinstance(case, LoadCase):
+        return case
+    if isinstance(case, (list, tuple)):
+        if not case:
+            raise InputError("no load case given")
+        return Combined(tuple(load_case(model, c) for c in case))
+    if isinstance(case, str):
+        cases = load_cases_of(model.config)
+        if case not in cases:
+            known = ", ".join(cases) or "none"
+            raise InputError(f"no load case {case!r} in the config's [load_cases] (named there: {known}); "
+                             f"or give a load case such as isoride.analysis.events.Bump(...)")
+        spec = cases[case]
+        folder = Path(model.config.source).parent if model.config.source != "<config>" else None
+        try:
+            if spec.kind == "combine":
+                return Combined(tuple(case_from_fields(cases[p].kind, cases[p].values, folder) for p in spec.parts))
+            return case_from_fields(spec.kind, spec.values, folder)
+        except InputError as exc:
+            raise ConfigError(model.config.source, f"load_cases.{case}", str(exc)) from None
+    raise InputError(f"case must be a load case (isoride.analysis.events.Bump, Launch, ...), the name of one "
+                     f"in the config's [load_cases], or a list of those; got {case!r}")

@@ -1,0 +1,230 @@
+"""The contacts (snubbers, bump stops, tyre lift-off) on the linear model's matrices: the plant, and
+its state matrices in each contact state."""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+
+
+@dataclass(frozen=True, eq=False)
+class Contact:
+    """One contact on the deflection d = a q + b u: penetration pen = sign (d - offset); force
+    spring(pen) + damping pen' (``pens``, ``forces``: the spring's points from (0, 0), linear
+    between, the last slope beyond) while in contact. ``baseline``: its force is in the linear
+    model already (a tyre), and leaving contact removes it."""
+
+    name: str
+    a: np.ndarray
+    b: np.ndarray
+    sign: float
+    offset: float
+    pens: np.ndarray
+    forces: np.ndarray
+    damping: float = 0.0
+    baseline: bool = False
+
+    def __post_init__(self):
+        pens, forces = np.asarray(self.pens, float), np.asarray(self.forces, float)
+        object.__setattr__(self, "pens", pens)
+        object.__setattr__(self, "forces", forces)
+        object.__setattr__(self, "a", np.asarray(self.a, float))
+        object.__setattr__(self, "b", np.asarray(self.b, float))
+
+    @functools.cached_property
+    def slopes(self) -> np.ndarray:
+        """Each segment's rate (formed on first use: a batch of sets reads its laws as arrays)."""
+        return (self.forces[1:] - self.forces[:-1]) / (self.pens[1:] - self.pens[:-1])
+
+    @property
+    def segments(self) -> int:
+        return self.pens.size - 1
+
+    def segment(self, pen) -> np.ndarray:
+        if self.segments == 1:                    # one rate: segment 0 wherever pen is
+            return np.zeros(np.shape(pen), int) if np.ndim(pen) else 0
+        return np.clip(np.searchsorted(self.pens, pen, side="right") - 1, 0, self.segments - 1)
+
+    def spring(self, pen):
+        """The spring force at ``pen`` (any sign; linear extension of the first segment below 0)."""
+        j = self.segment(pen)
+        return self.forces[j] + self.slopes[j] * (pen - self.pens[j])
+
+    def potential(self, pen):
+        """The spring's energy at ``pen`` >= 0 (the integral of :meth:`spring` from 0), J."""
+        pen = np.asarray(pen, float)
+        j = self.segment(pen)
+        full = np.concatenate([[0.0], np.cumsum(0.5 * (self.forces[1:] + self.forces[:-1]) * np.diff(self.pens))])
+        d = pen - self.pens[j]
+        return full[j] + self.forces[j] * d + 0.5 * self.slopes[j] * d**2
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """M qdd + C qd + K q = Bk u + Bc u' + (contact forces): the linear model and its contacts."""
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Bk: np.ndarray
+    Bc: np.ndarray
+    contacts: tuple = ()
+    mounts: tuple = ()          # frequency-dependent isolator axes with state forms (MountAxis)
+
+    def __post_init__(self):
+        for key in ("M", "C", "K", "Bk", "Bc"):
+            object.__setattr__(self, key, np.asarray(getattr(self, key), float))
+        object.__setattr__(self, "contacts", tuple(self.contacts))
+        k, n, m = len(self.contacts), self.M.shape[0], self.Bk.shape[1]
+        rows = (np.array([c.a for c in self.contacts]).reshape(k, n),
+                np.array([c.b for c in self.contacts]).reshape(k, m),
+                np.array([c.sign for c in self.contacts], float), np.array([c.offset for c in self.contacts], float))
+        object.__setattr__(self, "rows", rows)
+        object.__setattr__(self, "Minv", np.linalg.inv(self.M))
+
+    @property
+    def n(self) -> int:
+        return self.M.shape[0]
+
+    @functools.cached_property
+    def laws(self) -> tuple:
+        """The contacts' dampings (k,), segment counts (k,), and spring points pens, forces
+        (k, s + 1), NaN past each spring's own."""
+        size = max([c.pens.size for c in self.contacts] or [1])
+        pens, forces = np.full((len(self.contacts), size), np.nan), np.full((len(self.contacts), size), np.nan)
+        for c, con in enumerate(self.contacts):
+            pens[c, :con.pens.size], forces[c, :con.forces.size] = con.pens, con.forces
+        return (np.array([c.damping for c in self.contacts], float), np.array([c.segments for c in self.contacts]),
+                pens, forces)
+
+    @property
+    def ns(self) -> int:
+        """The state's size: q, qd and the mounts' states."""
+        return 2 * self.n + sum(m.state_form.b.size for m in self.mounts)
+
+    def mount_forces(self, x) -> np.ndarray:
+        """(..., r) each mount's force beyond the k e + c e' its axis holds in K and C, from the
+        states x (..., ns) (:func:`isoride.kernels.system.mount_force_map`)."""
+        from ...kernels.system import mount_force_map
+
+        return x @ mount_force_map(self.n, self.mounts).T
+
+
+class _Mode:
+    """The linear system while each contact is in a given state (segment index, -1 out of contact)."""
+
+    def __init__(self, plant: Plant, state: tuple):
+        n = plant.n
+        K, C, Bk, Bc = plant.K.copy(), plant.C.copy(), plant.Bk.copy(), plant.Bc.copy()
+        f0 = np.zeros(n)
+        for c, s in zip(plant.contacts, state):
+            factor = (0.0 if s >= 0 else -1.0) if c.baseline else (1.0 if s >= 0 else 0.0)
+            if factor == 0.0:
+                continue
+            j = max(s, 0)
+            k, cd = c.slopes[j], c.damping
+            intercept = c.forces[j] - k * c.pens[j]
+            K += factor * k * np.outer(c.a, c.a)
+            C += factor * cd * np.outer(c.a, c.a)
+            Bk -= factor * k * np.outer(c.a, c.b)
+            Bc -= factor * cd * np.outer(c.a, c.b)
+            f0 += factor * (k * c.offset - c.sign * intercept) * c.a
+        self.state, self.K, self.C, self.Bk, self.Bc, self.f0 = state, K, C, Bk, Bc, f0
+        self.Minv = plant.Minv
+        if plant.mounts:
+            from ...kernels.system import mount_state_matrix
+
+            self.A = mount_state_matrix(self.Minv, K, C, plant.mounts)
+            self.Bm = np.vstack([np.zeros((n, n)), self.Minv, np.zeros((plant.ns - 2 * n, n))])
+        else:
+            self.A = np.block([[np.zeros((n, n)), np.eye(n)], [-self.Minv @ K, -self.Minv @ C]])
+            self.Bm = np.vstack([np.zeros((n, n)), self.Minv])
+        self._steps = {}
+
+    def forcing(self, U, UD):
+        """Generalised-force coefficients (..., 4, n) of input coefficients U, UD (..., 4, m)."""
+        F = U @ self.Bk.T + UD @ self.Bc.T
+        F[..., 0, :] += self.f0
+        return F
+
+    def step(self, h):
+        """(Phi, G (4, 2n, n)) with x(h) = Phi x(0) + sum_j G_j F_j for the forcing sum_j F_j t^j / j!."""
+        key = float(h)
+        if key not in self._steps:
+            from scipy.linalg import expm
+
+            n2, n = self.A.shape[0], self.Minv.shape[0]
+            E = np.zeros((n2 + 4 * n, n2 + 4 * n))
+            E[:n2, :n2], E[:n2, n2:n2 + n] = self.A, self.Bm
+            for j in range(3):
+                E[n2 + j * n:n2 + (j + 1) * n, n2 + (j + 1) * n:n2 + (j + 2) * n] = np.eye(n)
+            X = expm(E * key)
+            G = np.stack([X[:n2, n2 + j * n:n2 + (j + 1) * n] for j in range(4)])
+            if len(self._steps) > 4096:
+                self._steps.clear()
+            self._steps[key] = (X[:n2, :n2], G)
+        return self._steps[key]
+
+    def dense(self, x0, F, tau):
+        """x(tau) from x0 under the forcing coefficients F (4, n), by one small exponential."""
+        from scipy.linalg import expm
+
+        n2 = self.A.shape[0]
+        E = np.zeros((n2 + 4, n2 + 4))
+        E[:n2, :n2] = self.A
+        E[:n2, n2:] = self.Bm @ F.T
+        E[n2 + 1, n2], E[n2 + 2, n2 + 1], E[n2 + 3, n2 + 2] = 1.0, 1.0, 1.0
+        z0 = np.concatenate([x0, [1.0, 0.0, 0.0, 0.0]])
+        return (expm(E * tau) @ z0)[:n2]
+
+
+def _gap(plant, q, qd, u, ud):
+    """Penetrations and their rates (..., n_contacts)."""
+    return _gap_rows(plant.rows, q, qd, u, ud)
+
+
+def _gap_rows(rows, q, qd, u, ud):
+    """Penetrations and their rates (..., k) of the contacts ``rows`` (a (k, n) or (B, k, n) on q,
+    b on u, sign, offset (k,) or (B, k)) at q, qd (..., n) or (B, n), under u, u'."""
+    A, B, sign, offset = rows
+    if A.ndim == 3:                                     # a batch of sets, each its own rows
+        A, B = A.transpose(0, 2, 1), B.transpose(0, 2, 1)
+        return (sign * ((q[:, None] @ A + u[:, None] @ B)[:, 0] - offset),
+                sign * (qd[:, None] @ A + ud[:, None] @ B)[:, 0])
+    return sign * (q @ A.T + u @ B.T - offset), sign * (qd @ A.T + ud @ B.T)
+
+
+def _rest_state(contacts) -> tuple:
+    """Every contact out of contact, a tyre (a baseline contact) in: the linear model as it stands."""
+    return tuple(0 if c.baseline else -1 for c in contacts)
+
+
+def _states_at(plant, q, qd, u, ud) -> tuple:
+    """Each contact's state where min(pen, force) says: in contact (its segment) or not (-1)."""
+    if not plant.contacts:
+        return ()
+    pen, pend = (x[0] for x in _gap(plant, q[None], qd[None], u[None], ud[None]))
+    return tuple(_contact_states(pen, pend, *plant.laws).tolist())
+
+
+def _contact_states(pen, pend, damping, segments, pens, forces) -> np.ndarray:
+    """The contacts' states (..., k) at penetrations ``pen`` and rates ``pend`` (..., k), their
+    laws as :attr:`Plant.laws` holds them (any leading axes): in contact (the spring's segment)
+    where min(pen, force) > 0, else -1."""
+    seg = np.clip((pens <= pen[..., None]).sum(axis=-1) - 1, 0, segments - 1)
+    at = lambda x, j: np.take_along_axis(x, j[..., None], axis=-1)[..., 0]   # noqa: E731
+    p0, f0 = at(pens, seg), at(forces, seg)
+    force = f0 + (at(forces, seg + 1) - f0) / (at(pens, seg + 1) - p0) * (pen - p0) + damping * pend
+    return np.where(np.minimum(pen, force) > 0, seg, -1)
+
+
+def _mount_coordinates(plant, x):
+    """(mount, y = [e, z] (..., 1 + m), e (...,)) of each mount at the states x (..., ns)."""
+    n, at = plant.n, 2 * plant.n
+    for m in plant.mounts:
+        size = m.state_form.b.size
+        e = x[..., :n] @ m.a
+        yield m, np.concatenate([e[..., None], x[..., at:at + size]], axis=-1), e
+        at += size

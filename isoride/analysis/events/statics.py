@@ -1,0 +1,174 @@
+"""The static equilibrium with the contacts at a load case's start, set by set or for many sets at
+once."""
+from __future__ import annotations
+
+import numpy as np
+
+from ...core.errors import InputError
+from .plant import _Mode, _gap, _rest_state, _states_at
+
+
+def _static_key(plant, u0) -> tuple:
+    """The memo key of ``plant``'s static state under the constant inputs ``u0``."""
+    return ("static", id(plant), np.asarray(u0, float).tobytes())
+
+
+NO_STATIC = ("no static equilibrium was found with the contacts at the start of the load case (the preload "
+             "leans on a contact whose state does not settle)")
+
+
+def _static_state(plant, u0, memo=None):
+    """The static equilibrium (q, state) under the constant inputs u0, contacts included (their
+    springs), by iterating the contact states; qd = 0. ``memo``: a dict where
+    :func:`_static_states` may have put it."""
+    if memo is not None:
+        found = memo.get(_static_key(plant, u0))
+        if found is not None:
+            if isinstance(found[0], InputError):          # none there, and why
+                raise InputError(str(found[0]))
+            return found[0]
+    n = plant.n
+    state = _rest_state(plant.contacts)
+    seen = set()
+    for _ in range(64):
+        mode = _Mode(plant, state)
+        try:
+            q = np.linalg.solve(mode.K, mode.Bk @ u0 + mode.f0)
+        except np.linalg.LinAlgError:
+            off = [c.name for c, s in zip(plant.contacts, state) if c.baseline and s < 0]
+            raise InputError("no static equilibrium under the load case's inputs: the stiffness is singular with "
+                             + (", ".join(off) + " off the ground" if off else "the contacts as they are")) from None
+        if not plant.contacts:
+            return q, state
+        pen, _ = _gap(plant, q, np.zeros(n), u0, np.zeros_like(u0))
+        new = tuple(int(c.segment(p)) if p > 0 else -1 for c, p in zip(plant.contacts, pen))
+        if new == state:
+            return q, state
+        if new in seen:
+            break
+        seen.add(state)
+        state = new
+    raise InputError(NO_STATIC)
+
+
+def _static_states(plants, U0, memo):
+    """:func:`_static_state` of many plants of one structure (state size, contacts by kind) at
+    once, each under its inputs U0[j], into ``memo`` (the InputError where there is none): the contact states
+    iterated side by side (:func:`_static_batch`)."""
+    first = plants[0]
+    n, k = first.n, len(first.contacts)
+    U0 = np.asarray(U0, float).reshape(len(plants), -1)
+    keys = [_static_key(p, u) for p, u in zip(plants, U0)]
+    todo = [j for j, key in enumerate(keys) if key not in memo]
+    if not todo:
+        return
+    def one_by_one(js):
+        for j in js:
+            try:
+                memo[keys[j]] = (_static_state(plants[j], U0[j]), plants[j])
+            except InputError as exc:                      # none there
+                memo[keys[j]] = (exc, plants[j])
+
+    if k == 0 or any(len(plants[j].contacts) != k or plants[j].n != n for j in todo):
+        one_by_one(todo)                                   # (not one structure)
+        return
+    P = [plants[j] for j in todo]
+    laws = [p.laws for p in P]                             # dampings, segments, pens, forces (NaN padded)
+    q, state, ok = _static_batch(np.array([p.K for p in P]), np.array([p.Bk for p in P]),
+                                 *(np.array([p.rows[i] for p in P]) for i in range(4)),
+                                 np.array([law[1] for law in laws]), np.array([law[2] for law in laws]),
+                                 np.array([law[3] for law in laws]), np.array([c.baseline for c in first.contacts]),
+                                 U0[todo])
+    for i in np.flatnonzero(ok):
+        memo[keys[todo[i]]] = ((q[i], tuple(state[i].tolist())), plants[todo[i]])
+    one_by_one([todo[i] for i in np.flatnonzero(~ok)])      # each says why it has none
+
+
+def _static_batch(K, Bk, A, Bu, sign, offset, segments, pens, forces, baseline, U0):
+    """The static equilibria of B plants of one structure under their constant inputs U0 (B, m),
+    their contacts' states iterated side by side from the rest state: stiffness K (B, n, n), input
+    map Bk (B, n, m), the contacts as :class:`_ContactArrays` holds them (A, Bu the rows on q and
+    u, sign, offset, segments (B, k), pens, forces (B, k, s + 1) NaN padded, baseline (k,)).
+    Returns (q (B, n), state (B, k), found (B,)): found False where no state settles or the set's
+    stiffness is singular on the way (:func:`_static_state` says which); a singular set leaves the
+    others' iteration as it was."""
+    B, n = K.shape[0], K.shape[1]
+    k = A.shape[1]
+    q_out, state_out, found = np.zeros((B, n)), np.zeros((B, k), int), np.zeros(B, bool)
+    with np.errstate(invalid="ignore"):
+        slopes = np.nan_to_num((forces[..., 1:] - forces[..., :-1]) / (pens[..., 1:] - pens[..., :-1]))
+    pens = np.where(np.isnan(pens), np.inf, pens)          # past a spring's own points: never reached
+    forces = np.nan_to_num(forces)
+    smax = pens.shape[-1] - 1
+    baseline = np.asarray(baseline, bool)
+    state = np.tile(np.where(baseline, 0, -1), (B, 1))
+    drive = np.einsum("bil,bl->bi", Bk, U0)
+    road = np.einsum("bcl,bl->bc", Bu, U0)                 # b u of each contact
+    seen = [set() for _ in range(B)]
+    live = np.arange(B)
+    cols = np.arange(k)[None, :]
+    for _ in range(64):
+        if live.size == 0:
+            break
+        st = state[live]
+        inside = st >= 0
+        factor = np.where(baseline, np.where(inside, 0.0, -1.0), np.where(inside, 1.0, 0.0))
+        j = np.maximum(st, 0)
+        slope = slopes[live[:, None], cols, j]
+        intercept = forces[live[:, None], cols, j] - slope * pens[live[:, None], cols, j]
+        w = factor * slope
+        a = A[live]
+        Km = K[live] + (a * w[..., None]).transpose(0, 2, 1) @ a          # K + sum_c w_c a_c a_c^T
+        rhs = drive[live] + np.einsum("bci,bc->bi", a, factor * (slope * offset[live] - sign[live] * intercept)
+                                      - w * road[live])
+        try:
+            q = np.linalg.solve(Km, rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:                      # a set without support in this state: that set
+            q, alive = np.zeros_like(rhs), np.ones(live.size, bool)     # not found, the others solved alone
+            for i in range(live.size):
+                try:
+                    q[i] = np.linalg.solve(Km[i], rhs[i])
+                except np.linalg.LinAlgError:
+                    alive[i] = False
+            live, st, a, q = live[alive], st[alive], a[alive], q[alive]
+        pen = sign[live] * (np.einsum("bci,bi->bc", a, q) + road[live] - offset[live])
+        count = (pens[live][:, :, :smax] <= pen[..., None]).sum(axis=-1) - 1
+        seg = np.clip(count, 0, segments[live] - 1)
+        new = np.where(pen > 0, seg, -1)
+        settled = np.all(new == st, axis=1)
+        done = live[settled]
+        q_out[done], state_out[done], found[done] = q[settled], st[settled], True
+        keep = []
+        for i in np.flatnonzero(~settled):
+            b = live[i]
+            if tuple(new[i].tolist()) not in seen[b]:
+                seen[b].add(tuple(st[i].tolist()))
+                state[b] = new[i]
+                keep.append(b)
+        live = np.array(keep, int)
+    return q_out, state_out, found
+
+
+def _initial(plant, case, ctx, memo=None, start=None):
+    """(x0, state0): the static equilibrium under the case's preload, plus the periodic steady
+    state of an engine already running (linear: contacts left out of the periodic part); ``start``:
+    the inputs (u, u') at t = 0, where known."""
+    n = plant.n
+    u0 = case.preload(ctx)
+    q, state = _static_state(plant, u0, memo)
+    qd = np.zeros(n)
+    # the mounts' states at rest: z' = A z + b e = 0 (K and C hold each axis at K*(0) already)
+    z = [-np.linalg.solve(m.state_form.A, m.state_form.b) * (m.a @ q) for m in plant.mounts]
+    for w, orders, amp in case.running(ctx):
+        for k, a in zip(orders, amp):
+            wk = k * w
+            Z = plant.K - wk**2 * plant.M + 1j * wk * plant.C
+            for m in plant.mounts:
+                Z = Z + np.outer(m.a, m.a) * (complex(m.stiffness(wk)) - m.k - 1j * wk * m.c)
+            Q = np.linalg.solve(Z, plant.Bk @ (a * w**2))
+            q, qd = q + Q.real, qd + np.real(1j * wk * Q)
+            for j, m in enumerate(plant.mounts):
+                form = m.state_form
+                z[j] = z[j] + np.real(np.linalg.solve(1j * wk * np.eye(form.b.size) - form.A, form.b) * (m.a @ Q))
+    u, ud = case.signals(np.array([0.0]), ctx) if start is None else start
+    return np.concatenate([q, qd, *z]), _states_at(plant, q, qd, u[0], ud[0])
