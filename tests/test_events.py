@@ -180,18 +180,97 @@ def test_a_one_dof_oscillator_between_stops_is_piecewise_harmonic(lower, upper):
 
 
 def test_a_contact_shorter_than_a_step_is_found():
-    """A stop 0.1 mm inside the free amplitude is touched for 7.8 ms: with steps of 10 and 23 ms
+    """A stop 0.1 mm inside the free amplitude is touched for 7.8 ms: with steps of 10 and 15 ms
     both samples around it lie clear, and the penetration's Hermite over the step finds it; the
-    contact and release times are those of 0.1 ms steps (each located to about 1e-15 s)."""
+    contact and release times are those of 0.1 ms steps (each located to about 1e-15 s). A step
+    longer than a quarter of the stop's own period (63 ms) is refused."""
     m, k, ks = 2.0, 800.0, 2e4
     stop = Contact("upper", [1.0], [0.0], 1.0, 0.6 / math.sqrt(k / m) - 1e-4, (0.0, 1.0), (0.0, ks))
     plant = Plant([[m]], [[0.0]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), (stop,))
     zero = lambda tt: (np.zeros((np.size(tt), 1)), np.zeros((np.size(tt), 1)))  # noqa: E731
     fine = integrate(plant, zero, np.arange(0.0, 0.5, 1e-4), x0=[0.0, 0.6])
     assert len(fine.events) == 4 and fine.events[1][0] - fine.events[0][0] < 0.008
-    for dt in (1e-2, 2.3e-2):
+    for dt in (1e-2, 1.5e-2):
         coarse = integrate(plant, zero, np.arange(0.0, 0.5, dt), x0=[0.0, 0.6])
         np.testing.assert_allclose([e[0] for e in coarse.events], [e[0] for e in fine.events], rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="longer than a quarter of the period of upper's own mode"):
+        integrate(plant, zero, np.arange(0.0, 0.5, 2.3e-2), x0=[0.0, 0.6])
+
+
+def test_a_stiff_stop_is_released_at_any_step_it_allows():
+    """1 kg on 100 N/m hits a stop 1 mm out of 1e8 N/m at 0.2 m/s: in contact it rings at
+    1592 Hz, so the contact lasts half that period, pi / sqrt(k_s / m), and ends with the speed
+    reversed. Every step up to a quarter of the period finds that release (a longer one is
+    refused: it could hold the whole contact and miss it). Reference: the two harmonic arcs."""
+    m, k, ks, gap, v0 = 1.0, 100.0, 1e8, 1e-3, 0.2
+    stop = Contact("stop", [1.0], [0.0], 1.0, gap, (0.0, 1.0), (0.0, ks))
+    plant = Plant([[m]], [[0.0]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), (stop,))
+    zero = lambda tt: (np.zeros((np.size(tt), 1)), np.zeros((np.size(tt), 1)))  # noqa: E731
+    w0 = math.sqrt(k / m)
+    t_on = math.asin(gap * w0 / v0) / w0                       # x = v0 / w0 sin(w0 t) reaches the gap
+    v_on = v0 * math.cos(w0 * t_on)
+    w1, x_eq = math.sqrt((k + ks) / m), ks * gap / (k + ks)    # in contact: about x_eq, at w1
+    t_off = t_on + 2 * math.atan2(v_on / w1, gap - x_eq) / w1   # back at the gap, x - x_eq = R cos(w1 t - phi)
+    assert plant.fastest_contact[1] == "stop" and abs(plant.fastest_contact[0] - math.sqrt(ks / m) / 2 / math.pi) < 1e-9
+    limit = 0.25 / plant.fastest_contact[0]
+    for dt in np.linspace(1e-5, limit, 12):
+        traj = integrate(plant, zero, np.arange(0.0, 0.012, dt), x0=[0.0, v0], energy=False)
+        times = [e[0] for e in traj.events]
+        assert len(times) == 2 and [e[3] for e in traj.events] == [0, -1], (dt, traj.events)
+        np.testing.assert_allclose(times, [t_on, t_off], rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="longer than a quarter of the period of stop's own mode"):
+        integrate(plant, zero, np.arange(0.0, 0.012, 1.01 * limit), x0=[0.0, v0])
+
+
+def test_the_default_step_resolves_every_contact_states_highest_mode(model):
+    """The default sample step is a tenth of the period of a bound on the highest mode of any
+    contact state (Weyl: each contact in adds k a M^-1 a^T to the top eigenvalue of M^-1 K, the
+    two sides of one deflection never at once). Checked against the eigenvalues of every state
+    of kaul2019's snubbers on one side, its bump stops in, and with its snubbers made stiff."""
+    import itertools
+
+    from isoride.analysis.events import prepare
+
+    def states_top_hz(plant):
+        tops = []
+        by_row = {}
+        for c, con in enumerate(plant.contacts):
+            if not con.baseline:
+                by_row.setdefault(tuple(np.round(con.a, 12)), []).append(c)
+        for pick in itertools.product(*[[None] + cs for cs in by_row.values()]):
+            K = plant.K.copy()
+            for c in pick:
+                if c is not None:
+                    con = plant.contacts[c]
+                    K += np.max(np.diff(con.forces) / np.diff(con.pens)) * np.outer(con.a, con.a)
+            tops.append(np.sqrt(np.linalg.eigvals(np.linalg.solve(plant.M, K)).real.max()) / (2 * np.pi))
+        return max(tops)
+
+    from isoride.core.contacts import contacts_of
+
+    spec = prepare._snubbed(model, contacts_of(model.config))
+    for scale in (1.0, 1e4):
+        stiff = dataclasses_replace_snubbers(spec, scale)
+        setup = prepare._setup(model, model.parameter_vector(), stiff)
+        true_top = states_top_hz(setup.plant)
+        rows = len({tuple(np.round(c.a, 12)) for c in setup.plant.contacts if not c.baseline})
+        assert true_top <= setup.top_hz * (1 + 1e-12), (scale, true_top, setup.top_hz)
+        # and not far above it: bound^2 = top^2 + the sides' sum <= (1 + rows) true_top^2, for each own
+        # k a M^-1 a^T is at most true_top^2 (the Rayleigh quotient at M^-1 a^T)
+        assert setup.top_hz <= math.sqrt(1 + rows) * true_top, (scale, true_top, setup.top_hz)
+    assert setup.top_hz > 5 * prepare._highest_hz(setup.plant)         # the stiff snubbers set it
+
+
+def dataclasses_replace_snubbers(spec, scale):
+    """``spec`` with each snubber's rate (or force table) ``scale`` times."""
+    import dataclasses
+
+    def law(lw):
+        if lw.force:
+            return dataclasses.replace(lw, force=tuple((p, f * scale) for p, f in lw.force))
+        return dataclasses.replace(lw, stiffness=lw.stiffness * scale)
+
+    return dataclasses.replace(spec, snubbers=tuple(dataclasses.replace(s, law=law(s.law)) for s in spec.snubbers))
 
 
 def test_the_energy_balance_closes_with_contact_damping(kerb):
@@ -331,6 +410,10 @@ def test_the_command_line_reports_the_envelope_with_units(capsys, tmp_path, snub
     (["--case", "hump"], "unknown load case 'hump'"),
     (["--case", "launch", "--torque", "400", "--ramp", "0.2", "--duration", "-1"], "must be a positive time"),
     (["--case", "profile", "--profile", "/nonexistent/road.csv", "--speed", "10"], "cannot read the road profile"),
+    (["--case", "bump", "--height", "50 mm", "--length", "5 m", "--speed", "10", "--duration", "0.3"],
+     "the road is longer than the duration 0.3 s"),
+    (["--case", "kerb", "--dt", "5e-7"], "dt must be between 1e-06 and 1 s"),
+    (["--case", "kerb", "--dt", "0.01"], "longer than a quarter of the period of snubber"),
 ])
 def test_a_bad_event_request_is_one_line(capsys, argv, message):
     rc, out, err = cli(capsys, "event", "kaul2019", *argv)
@@ -420,7 +503,7 @@ def test_a_profile_from_a_csv_file_with_units(tmp_path, capsys, model):
     cfg = tmp_path / "road.toml"
     cfg.write_text('[model]\nextends = "kaul2019"\nname = "road"\n'
                    '[load_cases]\nramp = { kind = "profile", file = "road.csv", speed = "5 m/s" }\n')
-    r = isoride.load(cfg).event("ramp", duration=0.5)
+    r = isoride.load(cfg).event("ramp", duration=0.6)
     front = r.inputs[:, r.input_names.index("road_front")]
     t = r.t
     want = np.interp(5.0 * (t - 0.1), [0.0, 0.5, 1.0], [0.0, 0.02, 0.0])

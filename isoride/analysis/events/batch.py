@@ -10,9 +10,10 @@ import numpy as np
 from ...core.errors import InputError
 from ...core.limits import check_allocation
 from .integrate import MAX_EVENTS, _fit, _nominal_step, _snapped
-from .plant import _Mode, _contact_states, _gap_rows, _rest_state, _states_at
-from .prepare import (_ContactArrays, _SetupPlan, _batch_statics, _case_key, _contact_arrays, _context, _grid_steps,
-                      _maps_refused, _prepared, _setup, _setup_plan, _signals_at, _snubbed, _times, _timing)
+from .plant import _Mode, _contact_states, _gap_rows, _rest_state, _states_at, _step_refused
+from .prepare import (_ContactArrays, _SetupPlan, _batch_statics, _case_key, _contact_arrays, _contact_hz, _context,
+                      _grid_steps, _maps_refused, _prepared, _setup, _setup_plan, _signals_at, _snubbed, _times,
+                      _timing)
 from .results import _case_peaks_of, _peaks_python
 from .statics import _static_batch, _static_key, _static_states
 
@@ -145,6 +146,11 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     ns, k = first.ns, len(first.contacts)
     if any(plant.ns != ns or len(plant.contacts) != k for plant in plants):
         raise InputError("batch_peaks takes plants of one state size and one number of contacts")
+    for j, plant in enumerate(plants):
+        why = _step_refused(plant.fastest_contact, float(np.diff(np.asarray(times[j], float)).max(initial=0.0)),
+                            f"plant {j}'s longest step")
+        if why:
+            raise InputError(why)
     memo_id = tuple(id(p) for p in plants)              # the memo keeps the plants, so their ids hold
     key = ("plants", memo_id)
     if memo is None or key not in memo:
@@ -443,7 +449,8 @@ class _BatchSetup:
     contacts: _ContactArrays
     fields: dict              # the rest state's matrices and the contacts, as _plant_fields forms them
     tracked: tuple            # Tx (B, R, ns), Tu, Tud (B, R, m): the isolators' deflections
-    top_hz: np.ndarray        # (B,) each set's highest undamped frequency
+    top_hz: np.ndarray        # (B,) each set's bound on the highest undamped frequency of its contact states
+    fastest: tuple            # (Hz (B,), contact index (B,)): each set's contact of the highest own frequency
 
 
 def _batch_setup(model, P, spec, mats, statics):
@@ -472,7 +479,8 @@ def _batch_setup(model, P, spec, mats, statics):
     fields = dict(A0=A0, Bm=Bm, Minv=Minv, Bk=Bk, Bc=Bc, a=ca.a, b=ca.b, sign=ca.sign, offset=ca.offset,
                   damping=ca.damping, segments=np.tile(ca.segments, (len(P), 1)), pens=ca.pens, forces=ca.forces,
                   baseline=ca.baseline.astype(int))
-    return _BatchSetup(plan, P, K, ca, fields, tracked, np.array([st[1] for st in statics]))
+    top, fastest, which = _contact_hz(np.array([st[1] for st in statics]), Minv, ca)
+    return _BatchSetup(plan, P, K, ca, fields, tracked, top, (fastest, which))
 
 
 def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
@@ -497,7 +505,8 @@ def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
             ctx = dataclasses.replace(base, wheelbase=wb)
             contexts[wb] = (ctx, _timing(lc, ctx), _case_key(lc, ctx))
         ctx, (duration, scale, kinks), case = contexts[wb]
-        steps, _ = _grid_steps(duration, float(bs.top_hz[b]), scale, dt)
+        fastest = (float(bs.fastest[0][b]), ca.names[bs.fastest[1][b]] if ca.names else "")
+        steps, _ = _grid_steps(duration, float(bs.top_hz[b]), scale, dt, fastest)
         if (wb, steps) not in grids:                     # as _prepared checks each set, in their order
             check_allocation(8.0 * steps * (n_out + 4 * n + 12), f"the event ({steps} samples)")
             grids[wb, steps] = (_times(float(duration), steps, kinks), (case, wb, float(duration), steps, kinks))

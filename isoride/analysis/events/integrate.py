@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...core.errors import InputError
-from .plant import _Mode, Plant, _gap, _mount_coordinates, _states_at
+from .plant import Plant, _Mode, _gap, _mount_coordinates, _states_at, _step_refused
 
 
 MAX_EVENTS = 20000         # changes of contact state before the contacts count as chattering
@@ -153,6 +153,9 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
         Whether to compute the energy balance (``Trajectory.energy``; ``{}`` without).
     """
     times = np.asarray(times, float)
+    why = _step_refused(plant.fastest_contact, float(np.diff(times).max(initial=0.0)), "the longest step")
+    if why:
+        raise InputError(why)
     n = plant.n
     x = np.zeros(plant.ns) if x0 is None else np.asarray(x0, float).copy()
     contacts = plant.contacts

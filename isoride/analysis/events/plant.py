@@ -61,6 +61,33 @@ class Contact:
         return full[j] + self.forces[j] * d + 0.5 * self.slopes[j] * d**2
 
 
+STEPS_PER_CONTACT = 4   # steps per period of a contact's own mode, at least
+
+
+def _own_omega2(a, Minv, pens, forces, baseline) -> np.ndarray:
+    """Each contact's own frequency squared, (rad/s)^2 (B, k), from its rows a (B, k, n), the
+    inverse masses Minv (B, n, n) and its spring's points pens, forces (B, k, s + 1) (NaN past its
+    own): k a M^-1 a^T, k its spring's stiffest segment, the stop against the mass it moves; 0 for
+    a tyre (``baseline``), whose leaving only removes stiffness."""
+    with np.errstate(invalid="ignore"):                                # the NaN padding past each spring
+        slopes = np.diff(forces, axis=-1) / np.diff(pens, axis=-1)
+    stiffest = np.max(np.where(np.isfinite(slopes), slopes, 0.0), axis=-1, initial=0.0)
+    return np.where(np.asarray(baseline, bool)[None, :], 0.0,
+                    np.maximum(stiffest, 0.0) * np.einsum("bci,bij,bcj->bc", a, Minv, a))
+
+
+def _step_refused(fastest, h, what="a step"):
+    """Why ``what`` of ``h`` s is too long for the contact ``fastest`` (Hz, name), or None: a contact
+    lasts about half the period of its own mode, so a step longer than a quarter of it may hold a
+    whole contact and miss its release."""
+    hz, name = fastest
+    if hz > 0 and h > (1 + 1e-9) / (STEPS_PER_CONTACT * hz):
+        return (f"{what} = {h:g} s is longer than a quarter of the period of {name}'s own mode ({hz:.4g} Hz, the "
+                f"stop against the mass it moves): a contact shorter than a step would be missed; give {what} "
+                f"<= {1 / (STEPS_PER_CONTACT * hz):.3g} s")
+    return None
+
+
 @dataclass(frozen=True, eq=False)
 class Plant:
     """M qdd + C qd + K q = Bk u + Bc u' + (contact forces): the linear model and its contacts."""
@@ -87,6 +114,17 @@ class Plant:
     @property
     def n(self) -> int:
         return self.M.shape[0]
+
+    @functools.cached_property
+    def fastest_contact(self) -> tuple:
+        """(Hz, name): the contact of the highest own frequency (:func:`_own_omega2`); (0, "") with none."""
+        if not self.contacts:
+            return 0.0, ""
+        _, _, pens, forces = self.laws
+        own = _own_omega2(self.rows[0][None], self.Minv[None], pens[None], forces[None],
+                          [c.baseline for c in self.contacts])[0]
+        c = int(own.argmax())
+        return float(np.sqrt(own[c]) / (2 * np.pi)), self.contacts[c].name
 
     @functools.cached_property
     def laws(self) -> tuple:

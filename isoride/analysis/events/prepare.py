@@ -13,8 +13,8 @@ from ...core.contacts import ContactSpec
 from ...core.errors import InputError
 from ...core.limits import check_allocation, check_number
 from ...core.mechanism import FRAME
-from .cases import SETTLE, _Context, RoadProfile
-from .plant import Contact, Plant
+from .cases import SETTLE, RoadProfile, _Context, _RoadEvent
+from .plant import Contact, Plant, _own_omega2, _step_refused
 from .statics import _initial
 
 
@@ -39,7 +39,8 @@ class _Setup:
     dof_units: tuple
     mount_columns: np.ndarray = None   # (n_out, r): the outputs each mount's force moves (analysis.mounts.mount_axes)
     mount_approximations: tuple = ()   # (axis name, MaxwellApproximation) of each mount without a state form
-    top_hz: float = 0.0                # the highest undamped frequency of the plant, Hz
+    top_hz: float = 0.0                # the bound on the highest undamped frequency of its contact states, Hz
+    fastest: tuple = (0.0, "")         # (Hz, name): the contact whose own frequency is the highest (_contact_hz)
 
 
 @dataclass(frozen=True)
@@ -122,10 +123,12 @@ def _maps_refused(plan: _SetupPlan, maps, batched=False):
 class _ContactArrays:
     """The contacts of a :class:`_SetupPlan` at B parameter sets, side by side, as
     :attr:`Plant.rows` and :attr:`Plant.laws` hold them (the set first): a (B, k, n), b (B, k, m),
-    sign, offset, damping (B, k), segments (k,), pens, forces (B, k, s + 1) padded with NaN."""
+    sign, offset, damping (B, k), segments (k,), pens, forces (B, k, s + 1) padded with NaN; rows
+    (k,): each contact's output row (two contacts on one row are the two sides of one deflection)."""
 
     names: tuple
     elements: tuple
+    rows: tuple
     baseline: np.ndarray
     a: np.ndarray
     b: np.ndarray
@@ -162,7 +165,27 @@ def _contact_arrays(plan: _SetupPlan, Cq, Du, Dud, tyre_load) -> _ContactArrays:
     names = tuple(c[0] for c in fixed) + tuple(f"tyre {wheel}" for wheel, _, _ in plan.tyres)
     elements = tuple(c[7] for c in fixed) + tuple(("tyre", wheel, None, 1.0) for wheel, _, _ in plan.tyres)
     baseline = np.array([False] * len(fixed) + [True] * len(plan.tyres))
-    return _ContactArrays(names, elements, baseline, a, b, sign, offset, damping, segments, pens, forces)
+    rows = tuple(c[1] for c in fixed) + tuple(row for _, row, _ in plan.tyres)
+    return _ContactArrays(names, elements, rows, baseline, a, b, sign, offset, damping, segments, pens, forces)
+
+
+def _contact_hz(top_hz, Minv, ca: _ContactArrays) -> tuple:
+    """Per set of the contacts ``ca`` with inverse masses Minv (B, n, n) and highest undamped
+    frequency ``top_hz`` (B,) at rest: (the bound on the highest undamped frequency of any of its
+    contact states, Hz (B,); the highest own frequency of one contact, Hz (B,), and its contact's index).
+
+    A contact in adds the rank-one stiffness k a^T a (k its spring's stiffest segment) to K, which
+    raises the largest eigenvalue of M^-1 K by at most k a M^-1 a^T (Weyl's inequality, on
+    M^-1/2 K M^-1/2); the two sides of one deflection are never in at once, and a tyre leaving
+    only removes stiffness (:func:`_own_omega2`: each contact's own frequency)."""
+    own = _own_omega2(ca.a, Minv, ca.pens, ca.forces, ca.baseline)
+    added = np.zeros(own.shape[0])
+    for row in dict.fromkeys(ca.rows):                                 # the worse side of each deflection
+        added += own[:, [c for c, r in enumerate(ca.rows) if r == row]].max(axis=1)
+    bound = np.sqrt((2 * np.pi * np.asarray(top_hz, float)) ** 2 + added) / (2 * np.pi)
+    which = own.argmax(axis=1) if own.shape[1] else np.zeros(own.shape[0], int)
+    fastest = np.sqrt(own.max(axis=1, initial=0.0)) / (2 * np.pi)
+    return bound, fastest, which
 
 
 def _setup(model, p, spec: ContactSpec, mats=None, batch=None, plan=None) -> _Setup:
@@ -196,9 +219,10 @@ def _setup(model, p, spec: ContactSpec, mats=None, batch=None, plan=None) -> _Se
 
     axes, columns = mount_axes(model, p, Cq)
     plant = Plant(M, C, K, Bk, Bc, tuple(contacts), axes)
+    top, fastest, which = _contact_hz([_highest_hz(plant) if batch is None else batch[1]], plant.Minv[None], ca)
     return _Setup(plant, plan.signals, (Cq, Cv, Ca, Du, Dud), plan.inputs, st.tyre_load, st.isolator_deflection,
-                  tuple(elements), isolators, plan.rotation, plan.dofs, plan.dof_units, columns,
-                  top_hz=_highest_hz(plant) if batch is None else batch[1])
+                  tuple(elements), isolators, plan.rotation, plan.dofs, plan.dof_units, columns, top_hz=float(top[0]),
+                  fastest=(float(fastest[0]), ca.names[which[0]] if ca.names else ""))
 
 
 @dataclass(frozen=True)
@@ -291,7 +315,7 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
         dataclasses.replace(base, wheelbase=float(p[model.parameter_names.index("p")]))
     plant = setup.plant
     duration, scale, kinks = _timing(lc, ctx, duration)
-    steps, dt = _grid_steps(duration, setup.top_hz, scale, dt)
+    steps, dt = _grid_steps(duration, setup.top_hz, scale, dt, setup.fastest)
     if not all(m.state_form is not None for m in plant.mounts):     # fractional, table: their Maxwell fits
         setup = _with_state_forms(setup, (1 / duration, 0.5 / dt))
         plant = setup.plant
@@ -313,20 +337,43 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
 
 def _timing(lc, ctx, duration=None) -> tuple:
     """(duration (the case's end and SETTLE, unless given), the inputs' shortest time scale, their
-    kinks) of load case ``lc`` at ``ctx``: what a set's grid takes from the case."""
-    duration = lc.end(ctx) + SETTLE if duration is None else check_number(duration, "duration", 1e-6, 3600.0, "s")
+    kinks) of load case ``lc`` at ``ctx``: what a set's grid takes from the case. A duration given
+    must hold the whole road (the rear wheel off a bump or a profile's end); an engine's torque or
+    speed may be cut (the start of a run-down)."""
+    if duration is None:
+        duration = lc.end(ctx) + SETTLE
+    else:
+        duration = check_number(duration, "duration", 1e-6, 3600.0, "s")
+        for part in lc.parts():
+            end = part.end(ctx) if isinstance(part, _RoadEvent) else 0.0
+            if duration < end:
+                raise InputError(f"the road is longer than the duration {duration:g} s: {part.describe()} ends at "
+                                 f"{end:.4g} s, the rear wheel off it; give a duration of {end:.4g} s or more, or none")
     return duration, lc.time_scale(ctx), tuple(float(b) for b in lc.breakpoints(ctx))
 
 
-def _grid_steps(duration, top_hz, time_scale, dt=None) -> tuple:
+MIN_DT = 1e-6     # s: the finest sample step of an event
+
+
+def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tuple:
     """(steps, dt) of a set's sample grid over ``duration``: ``dt`` given, or by default a tenth of
-    the period of its highest mode ``top_hz`` or a fiftieth of the inputs' ``time_scale`` where less,
-    at most 1 ms, the step count on the ladder (:func:`_on_ladder`)."""
+    the period of its highest mode ``top_hz`` (in any contact state: :func:`_contact_hz`) or a
+    fiftieth of the inputs' ``time_scale`` where less, at most 1 ms, the step count on the ladder
+    (:func:`_on_ladder`). ``fastest``: (Hz, name) the contact of the highest own frequency; a
+    ``dt`` given must be at most a quarter of its period, so that no contact (about half that
+    period long) is shorter than a step, where its release would be missed."""
     default_dt = dt is None
     if dt is None:
         dt = min(0.1 / top_hz if top_hz > 0 else 1e-3, time_scale / 50, 1e-3)
+        if dt < MIN_DT:
+            stiff = f", with {fastest[1]} in; soften that contact" if fastest[1] else ""
+            raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: a tenth of the period "
+                             f"of its fastest mode ({top_hz:.4g} Hz{stiff})")
     else:
-        dt = check_number(dt, "dt", 1e-7, 1.0, "s")
+        dt = check_number(dt, "dt", MIN_DT, 1.0, "s")
+        why = _step_refused(fastest, dt, "dt")
+        if why:
+            raise InputError(why + ", or no dt")
     wanted = duration / dt
     steps = max(int(math.ceil(wanted - 1e-9)), 1) if wanted <= MAX_SAMPLES else MAX_SAMPLES + 1
     if default_dt:                                                 # uniform, at most dt apart
