@@ -1102,7 +1102,9 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
     if (!reads || !on_inputs) failed = 1;
     double *aq1 = alloc((size_t)nc, &failed), *aqd1 = alloc((size_t)nc, &failed);
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
-    if (!state || !cand) failed = 1;
+    int *changed_from = calloc((size_t)(nc ? nc : 1), sizeof(int));   /* each contact's last change: its old state, */
+    double *changed_at = alloc((size_t)(nc ? nc : 1), &failed);        /* and when */
+    if (!state || !cand || !changed_from) failed = 1;
     Series se = {0, 0.0, 0.0, {0}, alloc((size_t)SERIES_PIECES * (SERIES_TERMS + 1) * (ns + 4), &failed),
                  alloc(4 * (size_t)n, &failed), alloc(4 * (size_t)n, &failed)};
     const int *run = w.K && stride >= 2 ? runs : NULL;  /* run[i]: uniform steps from step i on under its cubic */
@@ -1156,6 +1158,7 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
     memcpy(x, x0, (size_t)ns * sizeof(double));
     memcpy(state, state0, (size_t)nc * sizeof(int));
     double t = times[0];
+    for (int c = 0; c < nc; c++) changed_at[c] = -INFINITY;
     contact_rows(s, caT, x, aq0, aqd0);
     record(s, reads, x, aq0, aqd0, state, us, uds, pk, y);
     int i = 1;
@@ -1353,12 +1356,21 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
             int j = best_items[k], c = cand[3 * j], what = cand[3 * j + 1], seg = cand[3 * j + 2];
             double pen, pend;
             gap(s, c, x1, u, ud, &pen, &pend);
+            const int old = state[c];
             state[c] = what == ON ? segment(s, c, pen > 0 ? pen : 0.0) : what == OFF ? -1 : seg;
+            if (t + tau - changed_at[c] <= tol && changed_from[c] == state[c]) {
+                --*n_events;                  /* a change undone at the same instant (rounding at a root): none */
+                changed_at[c] = -INFINITY;
+            } else {
+                ++*n_events;                  /* each contact's change, as isoride.analysis.events.integrate lists them */
+                changed_at[c] = t + tau;
+                changed_from[c] = old;
+            }
         }
         md = NULL;
         *last_contact = cand[3 * best_items[0]];
         *last_time = t + tau;
-        if (++*n_events > max_events) {
+        if (*n_events > max_events) {
             status = CHATTER;
             goto done;
         }
@@ -1387,6 +1399,7 @@ done:
     free(w.E); free(w.X); free(w.work); free(w.Ma); free(w.tay);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(reads); free(on_inputs);
+    free(changed_from); free(changed_at);
     return status;
 }
 

@@ -512,6 +512,11 @@ def test_a_profile_from_a_csv_file_with_units(tmp_path, capsys, model):
                        "--csv", str(csv_path))
     assert rc == 2 and "refusing to write --csv" in err and err.count("\n") == 1, err
     assert csv_path.read_text().startswith("x (m)")
+    holed = tmp_path / "holed.csv"
+    holed.write_text("x (m),z (mm)\n0,0\n1,nan\n")
+    rc, out, err = cli(capsys, "event", "kaul2019", "--case", "profile", "--profile", str(holed), "--speed", "5")
+    assert rc == 2 and err.count("\n") == 1 and f"{holed}: the road profile's distances and heights must be finite" \
+        in err and "row 2" in err, err
 
 
 def test_snubber_force_quantity_is_the_events_peak_over_cases_and_mounts(tmp_path):

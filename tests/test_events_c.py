@@ -797,3 +797,26 @@ def test_the_batch_route_with_no_contacts(c_integrator, tmp_path, monkeypatch):
     for x, y in zip(together, alone):
         assert np.array_equal(x.largest, y.largest) and np.array_equal(x.least, y.least)
         assert x.snubbers == y.snubbers == {}
+
+
+def test_a_change_undone_at_its_own_instant_is_no_change(c_integrator):
+    """kaul2019's kerb throws the front wheel off at 0.12 s with the tyre still compressed (its
+    damper's pull takes the load to zero): at that root the landing test reads the load back at
+    +0 by rounding, and a lift-off, a landing and a lift-off came within 1e-13 s. Such a pair is
+    no change: each tyre now leaves once and lands once per bump, and the C kernel counts the
+    changes the Python integrator lists."""
+    from isoride.analysis import events as ev
+
+    model = isoride.load("kaul2019")
+    run = ev.prepare._prepared(model, ev.load_case(model, "kerb"), model.parameter_vector(),
+                               ev.prepare._snubbed(model, contacts_of(model.config)))
+    plant = run.setup.plant
+    traj = integrate(plant, run.signals, run.times, run.x0, run.state0, energy=False)
+    names = [plant.contacts[e[1]].name for e in traj.events]
+    assert names.count("tyre front") == names.count("tyre rear") == 2, names
+    for c in {e[1] for e in traj.events}:
+        t = [e[0] for e in traj.events if e[1] == c]
+        assert np.all(np.diff(t) > 1e-9), (plant.contacts[c].name, t)
+    tracked = ev.batch._tracked_rows(run.setup)
+    peaks = batch_peaks([plant], [run.signals], [run.times], [run.x0], [run.state0], [tracked], [[0, 1]])
+    assert peaks.events[0] == len(traj.events)

@@ -508,7 +508,7 @@ def _peaks_batch(model, lc, bs: _BatchSetup, threads, memo, dt=None):
         fastest = (float(bs.fastest[0][b]), ca.names[bs.fastest[1][b]] if ca.names else "")
         steps, _ = _grid_steps(duration, float(bs.top_hz[b]), scale, dt, fastest)
         if (wb, steps) not in grids:                     # as _prepared checks each set, in their order
-            check_allocation(8.0 * steps * (n_out + 4 * n + 12), f"the event ({steps} samples)")
+            check_allocation(8.0 * steps * (n_out + 4 * n + 12), f"the event ({steps} steps of its sample grid)")
             grids[wb, steps] = (_times(float(duration), steps, kinks), (case, wb, float(duration), steps, kinks))
         grid, key = grids[wb, steps]
         times.append(grid)

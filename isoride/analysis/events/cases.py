@@ -284,6 +284,10 @@ def read_profile_csv(path):
         raise InputError(f"{p}: the road profile holds a value that is not a number ({exc})") from None
     if data.ndim != 2 or data.shape[0] < 2 or data.shape[1] != 2:
         raise InputError(f"{p}: a road profile is two columns (distance, height) of at least two rows")
+    bad = np.flatnonzero(~np.isfinite(data).all(axis=1))
+    if bad.size:
+        raise InputError(f"{p}: the road profile's distances and heights must be finite, got "
+                         f"{', '.join(rows[bad[0]])} in data row {bad[0] + 1}")
     return data[:, 0] * scale[0], data[:, 1] * scale[1]
 
 

@@ -243,9 +243,15 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
         tau, x_hit, changes = hit
         if tau > 0:
             steps.append((state, t0[first], tau, X[first], U[first], UD[first]))
-        new = list(state)
+        new, now = list(state), t0[first] + tau
         for ci, s, pen in changes:
-            events.append((t0[first] + tau, ci, state[ci], s, pen))
+            back = len(events) - 1                    # this contact's last change, if at this instant
+            while back >= 0 and now - events[back][0] <= tol_t and events[back][1] != ci:
+                back -= 1
+            if back >= 0 and now - events[back][0] <= tol_t and events[back][1] == ci and events[back][2] == s:
+                del events[back]                      # undone at once (rounding at a root): no change
+            else:
+                events.append((now, ci, state[ci], s, pen))
             new[ci] = s
         if len(events) > max_events:
             raise InputError(f"more than {max_events} changes of contact state, the last at t = {events[-1][0]:.6g} s "

@@ -319,7 +319,7 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
     if not all(m.state_form is not None for m in plant.mounts):     # fractional, table: their Maxwell fits
         setup = _with_state_forms(setup, (1 / duration, 0.5 / dt))
         plant = setup.plant
-    check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} samples)")
+    check_allocation(8.0 * steps * (len(setup.outputs) + 4 * plant.n + 12), f"the event ({steps} steps of its sample grid)")
     times = _times(float(duration), steps, kinks)
     case = _case_key(lc, ctx)
     if memo is None or lc.running(ctx):
