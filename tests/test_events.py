@@ -627,3 +627,19 @@ def test_the_contact_states_read_side_by_side_are_each_contacts_own():
         assert _states_at(plant, q, qd, u, ud) == own
         seen.add(own)
     assert {s[1] for s in seen} == {-1, 0, 1} and {s[0] for s in seen} == {-1, 0}   # both table segments
+
+
+def test_a_result_beyond_the_small_angle_model_says_so(model):
+    """The model is linear in its rotations: the kerb stays well inside 0.1 rad and says nothing;
+    a torque reversal of 1e5 N*m (250 times a motorcycle's) turns the bike over and the result's
+    table says which rotations pass 0.1 rad."""
+    from isoride.analysis.events import Reversal
+
+    kerb = model.event("kerb")
+    pitch = [k for k, u in enumerate(kerb.dof_units) if u == "rad"]
+    assert pitch and np.abs(kerb.displacement[:, pitch]).max() < 0.05
+    assert kerb.beyond_small_angles() == () and "small-angle" not in kerb.table()
+    wild = model.event(Reversal(1e5, -1e5, 0.1), duration=0.3)
+    beyond = dict(wild.beyond_small_angles())
+    assert beyond and all(a > 0.1 for a in beyond.values())
+    assert all(f"note: {dof} reaches" in wild.table() for dof in beyond)

@@ -46,6 +46,9 @@ class MountEnvelope:
                 "static": list(self.static)}
 
 
+SMALL_ANGLE = 0.1     # rad: the rotations past which a result is outside the small-angle model
+
+
 @dataclass(frozen=True, eq=False)
 class EventResult:
     """Every named output against time under a load case, with the contacts' events.
@@ -88,6 +91,14 @@ class EventResult:
         if name not in self.names:
             raise InputError(f"unknown output {name!r}; the event's outputs: {', '.join(self.names)}")
         return self.values[:, self.names.index(name)]
+
+    def beyond_small_angles(self, limit=SMALL_ANGLE) -> tuple:
+        """The rotations (DOF name, largest |angle| rad) that pass ``limit`` rad: the model is
+        linear in them (sin a = a, cos a = 1), which errs by a^2 / 6 and a^2 / 2 (0.17 % and 0.5 %
+        at 0.1 rad), so a motion beyond it is outside the model."""
+        return tuple((dof, float(np.abs(self.displacement[:, k]).max())) for k, (dof, unit)
+                     in enumerate(zip(self.dofs, self.dof_units))
+                     if unit == "rad" and np.abs(self.displacement[:, k]).max() > limit)
 
     @property
     def largest_deflection(self) -> float:
@@ -145,6 +156,9 @@ class EventResult:
                      f"kinetic {e['kinetic']:.5g} J "
                      f"+ potential {e['potential']:.5g} J + dissipated {e['dissipated']:.5g} J "
                      f"(balance to {abs(e['residual']) / scale:.1e})")
+        for dof, angle in self.beyond_small_angles():
+            lines.append(f"  note: {dof} reaches {angle:.3g} rad ({math.degrees(angle):.3g} deg), beyond the "
+                         f"small-angle model's {SMALL_ANGLE:g} rad: the result is outside the model")
         return "\n".join(lines)
 
     def plot(self, ax=None, outputs=None):
