@@ -81,7 +81,7 @@ def scipy_event(model, lc, p, spec, rtol=1e-8):
             u, ud = run.signals(np.array([tt]))
             return A @ xx + mode.Bm @ (mode.Bk @ u[0] + mode.Bc @ ud[0] + mode.f0)
 
-        watch = ev.integrate._Watch(plant, state)
+        watch = ev.integrator._Watch(plant, state)
         funcs = []
         for ci, what, seg in watch.items:
             c = plant.contacts[ci]
@@ -89,7 +89,7 @@ def scipy_event(model, lc, p, spec, rtol=1e-8):
             def g(tt, xx, c=c, ci=ci, what=what, seg=seg):
                 u, ud = run.signals(np.array([tt]))
                 pen, pend = ev.plant._gap(plant, xx[None, :n], xx[None, n:2 * n], u, ud)
-                return float(ev.integrate._Watch.value(c, what, seg, pen[0, ci], pend[0, ci]))
+                return float(ev.integrator._Watch.value(c, what, seg, pen[0, ci], pend[0, ci]))
             g.terminal, g.direction = True, 1.0
             funcs.append(g)
         stop = min([k for k in kinks if k > t + 1e-12] + [t_end])      # the inputs' next kink
@@ -109,7 +109,7 @@ def scipy_event(model, lc, p, spec, rtol=1e-8):
             ci, what, seg = watch.items[k]
             uu, uud = run.signals(np.array([t]))
             pen, _ = ev.plant._gap(plant, x[None, :n], x[None, n:2 * n], uu, uud)
-            new[ci] = ev.integrate._Watch.new_state(plant.contacts[ci], what, seg, float(pen[0, ci]))
+            new[ci] = ev.integrator._Watch.new_state(plant.contacts[ci], what, seg, float(pen[0, ci]))
         state = tuple(new)
     return largest, run.times[-1] - run.times[0]
 

@@ -643,3 +643,17 @@ def test_a_result_beyond_the_small_angle_model_says_so(model):
     beyond = dict(wild.beyond_small_angles())
     assert beyond and all(a > 0.1 for a in beyond.values())
     assert all(f"note: {dof} reaches" in wild.table() for dof in beyond)
+
+
+def test_each_module_of_the_events_package_is_its_attribute():
+    """No name the package exports hides one of its modules (``events.integrate``, the function,
+    once hid the module that defines it)."""
+    import importlib
+    import pkgutil
+
+    import isoride.analysis.events as ev
+
+    modules = [info.name for info in pkgutil.iter_modules(ev.__path__)]
+    assert len(modules) == 8
+    for name in modules:
+        assert getattr(ev, name) is importlib.import_module(f"{ev.__name__}.{name}"), name

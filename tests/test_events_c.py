@@ -820,3 +820,85 @@ def test_a_change_undone_at_its_own_instant_is_no_change(c_integrator):
     tracked = ev.batch._tracked_rows(run.setup)
     peaks = batch_peaks([plant], [run.signals], [run.times], [run.x0], [run.state0], [tracked], [[0, 1]])
     assert peaks.events[0] == len(traj.events)
+
+
+def _radau_samples(run, rtol=1e-10):
+    """One set's run by SciPy's Radau (the exact Jacobian, steps at most the sample step),
+    restarted at each change of contact state (each event function terminal) and at each kink of
+    the inputs: the state at every sample of the run's grid and at each change (t, X)."""
+    from scipy.integrate import solve_ivp
+
+    from isoride.analysis.events import integrator as integ
+    from isoride.analysis.events import plant as pl
+
+    plant = run.setup.plant
+    n = plant.n
+    x, state = run.x0.copy(), tuple(run.state0)
+    times = run.times
+    t, t_end = float(times[0]), float(times[-1])
+    scale = np.abs(x).max() + 1e-3
+    out_t, out_x = [t], [x.copy()]
+    while t < t_end:
+        mode = pl._Mode(plant, state)
+        A = mode.A
+
+        def rhs(tt, xx, mode=mode):
+            u, ud = run.signals(np.array([tt]))
+            return A @ xx + mode.Bm @ (mode.Bk @ u[0] + mode.Bc @ ud[0] + mode.f0)
+
+        watch = integ._Watch(plant, state)
+        funcs = []
+        for ci, what, seg in watch.items:
+            def g(tt, xx, c=plant.contacts[ci], ci=ci, what=what, seg=seg):
+                u, ud = run.signals(np.array([tt]))
+                pen, pend = pl._gap(plant, xx[None, :n], xx[None, n:2 * n], u, ud)
+                return float(integ._Watch.value(c, what, seg, pen[0, ci], pend[0, ci]))
+            g.terminal, g.direction = True, 1.0
+            funcs.append(g)
+        inside = times[times > t + 1e-12]
+        stop = float(inside[0]) if inside.size else t_end      # each grid time is a kink or a sample: one at a time
+        r = solve_ivp(rhs, (t, stop), x, method="Radau", jac=lambda tt, xx: A, rtol=rtol, atol=rtol * scale,
+                      events=funcs, max_step=run.dt)
+        assert r.status in (0, 1), r.message
+        t, x = float(r.t[-1]), r.y[:, -1].copy()
+        out_t.append(t)
+        out_x.append(x.copy())
+        if r.status == 1:
+            new = list(state)
+            for k in [k for k, te in enumerate(r.t_events) if te.size]:
+                ci, what, seg = watch.items[k]
+                uu, uud = run.signals(np.array([t]))
+                pen, _ = pl._gap(plant, x[None, :n], x[None, n:2 * n], uu, uud)
+                new[ci] = integ._Watch.new_state(plant.contacts[ci], what, seg, float(pen[0, ci]))
+            state = tuple(new)
+    return np.array(out_t), np.array(out_x)
+
+
+@pytest.mark.slow
+def test_the_c_kernel_is_scipys_radau_on_the_paper_model(c_integrator):
+    """kaul2019's kerb (50 mm x 0.4 m at 10 m/s: each tyre's lift-off, the front snubber; 0.3 s)
+    for two designs on two threads, the second against SciPy's Radau (rtol 1e-10, the exact Jacobian,
+    restarted at every change of contact state, each state taken at every sample): each
+    isolator's least and largest deflection along its own axes to 1e-8 of the largest, the
+    issue's bound (the kernel's blocks keep 1e-10; the two were seen to agree to about 1e-12, and to
+    4e-11 with Radau at rtol 1e-8: rounding on another CPU is far inside the bound)."""
+    from isoride.analysis import events as ev
+
+    model = isoride.load("kaul2019")
+    lc = ev.load_case(model, "kerb")
+    spec = ev.prepare._snubbed(model, contacts_of(model.config))
+    P = np.tile(model.parameter_vector(), (2, 1))
+    P[1, model.parameter_names.index("iso1_ky")] *= 0.7
+    runs = [ev.prepare._prepared(model, lc, p, spec, duration=0.3) for p in P]
+    tracked = [ev.batch._tracked_rows(r.setup) for r in runs]
+    c = batch_peaks([r.setup.plant for r in runs], [r.signals for r in runs], [r.times for r in runs],
+                    [r.x0 for r in runs], [r.state0 for r in runs], tracked, [[0, 1]], threads=2)
+    for j, r in list(enumerate(runs))[1:]:                     # (the reference takes about a minute a set)
+        t, X = _radau_samples(r)
+        u, ud = r.signals(t)
+        Tx, Tu, Tud = tracked[j]
+        y = X @ Tx.T + u @ Tu.T + ud @ Tud.T
+        scale = np.abs(y).max()
+        assert scale > 1e-3                                     # millimetres: the snubber is reached
+        np.testing.assert_allclose(c.ymax[j], y.max(axis=0), rtol=0, atol=1e-8 * scale)
+        np.testing.assert_allclose(c.ymin[j], y.min(axis=0), rtol=0, atol=1e-8 * scale)

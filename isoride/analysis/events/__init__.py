@@ -23,7 +23,7 @@ Gauss-Legendre quadrature over each step of the same solution.
 
 
 The package in the order of that pipeline: :mod:`.cases` (the load cases' inputs), :mod:`.plant`
-(the contacts on the linear model), :mod:`.integrate` (one plant through its contact states),
+(the contacts on the linear model), :mod:`.integrator` (one plant through its contact states),
 :mod:`.statics` (the static start), :mod:`.prepare` (a parameter set's plant and sample grid),
 :mod:`.results` (what a load case gives), :mod:`.batch` (many sets at once by the C integrator) and
 :mod:`.quantities` (the study quantities: excursion, snubber force).
@@ -31,7 +31,7 @@ The package in the order of that pipeline: :mod:`.cases` (the load cases' inputs
 from .batch import batch_peaks
 from .cases import (DEFAULT_START, SETTLE, Bump, Combined, Launch, LoadCase, Pothole, Reversal, RoadProfile, RunDown,
                     RunUp, case_from_fields, load_case)
-from .integrate import MAX_EVENTS, Trajectory, integrate
+from .integrator import MAX_EVENTS, Trajectory, integrate
 from .plant import Contact, Plant
 from .quantities import ENGINES, case_peaks, excursions, snubber_forces
 from .results import CasePeaks, ContactEvent, EventResult, MountEnvelope, event

@@ -9,7 +9,7 @@ import numpy as np
 
 from ...core.errors import InputError
 from ...core.limits import check_allocation
-from .integrate import MAX_EVENTS, _fit, _nominal_step, _snapped
+from .integrator import MAX_EVENTS, _fit, _nominal_step, _snapped
 from .plant import _Mode, _contact_states, _gap_rows, _rest_state, _states_at, _step_refused
 from .prepare import (_ContactArrays, _SetupPlan, _batch_statics, _case_key, _contact_arrays, _contact_hz, _context,
                       _grid_steps, _maps_refused, _prepared, _setup, _setup_plan, _signals_at, _snubbed, _times,

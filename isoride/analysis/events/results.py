@@ -11,7 +11,7 @@ import numpy as np
 from ...core.contacts import ContactSpec, contacts_of
 from ...core.errors import InputError
 from .cases import load_case
-from .integrate import integrate
+from .integrator import integrate
 from .plant import _Mode, _gap
 from .prepare import _prepared
 
