@@ -1104,7 +1104,9 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
     int *state = calloc((size_t)(nc ? nc : 1), sizeof(int)), *cand = calloc((size_t)(12 * nc + 1), sizeof(int));   /* 3 items per contact, 3 ints each, and the earliest */
     int *changed_from = calloc((size_t)(nc ? nc : 1), sizeof(int));   /* each contact's last change: its old state, */
     double *changed_at = alloc((size_t)(nc ? nc : 1), &failed);        /* and when */
-    if (!state || !cand || !changed_from) failed = 1;
+    int *before = calloc((size_t)(nc ? nc : 1), sizeof(int)), *stamp = calloc((size_t)(nc ? nc : 1), sizeof(int));
+    int serial = 0;                               /* the changes' instants, counted: stamp[c] = the last one c changed at */
+    if (!state || !cand || !changed_from || !before || !stamp) failed = 1;
     Series se = {0, 0.0, 0.0, {0}, alloc((size_t)SERIES_PIECES * (SERIES_TERMS + 1) * (ns + 4), &failed),
                  alloc(4 * (size_t)n, &failed), alloc(4 * (size_t)n, &failed)};
     const int *run = w.K && stride >= 2 ? runs : NULL;  /* run[i]: uniform steps from step i on under its cubic */
@@ -1352,19 +1354,28 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
         else if ((status = dense(&w, md, x, F, tau, x1)) != OK) goto done;
         poly(m, Cu, tau, u);
         poly(m, Cud, tau, ud);
-        for (int k = 0; k < nbest; k++) {
+        serial++;
+        for (int k = 0; k < nbest; k++) {         /* the items in order: a contact's last one sets its state */
             int j = best_items[k], c = cand[3 * j], what = cand[3 * j + 1], seg = cand[3 * j + 2];
             double pen, pend;
             gap(s, c, x1, u, ud, &pen, &pend);
-            const int old = state[c];
+            if (stamp[c] != serial) {
+                stamp[c] = serial;
+                before[c] = state[c];
+            }
             state[c] = what == ON ? segment(s, c, pen > 0 ? pen : 0.0) : what == OFF ? -1 : seg;
+        }
+        for (int k = 0; k < nbest; k++) {         /* each contact changed once, as the Python integrator lists it */
+            const int c = cand[3 * best_items[k]];
+            if (stamp[c] != serial) continue;     /* counted */
+            stamp[c] = 0;
             if (t + tau - changed_at[c] <= tol && changed_from[c] == state[c]) {
-                --*n_events;                  /* a change undone at the same instant (rounding at a root): none */
+                --*n_events;                      /* its last change undone at once (rounding at a root): none */
                 changed_at[c] = -INFINITY;
             } else {
-                ++*n_events;                  /* each contact's change, as isoride.analysis.events.integrate lists them */
+                ++*n_events;
                 changed_at[c] = t + tau;
-                changed_from[c] = old;
+                changed_from[c] = before[c];
             }
         }
         md = NULL;
@@ -1399,7 +1410,7 @@ done:
     free(w.E); free(w.X); free(w.work); free(w.Ma); free(w.tay);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
     free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(reads); free(on_inputs);
-    free(changed_from); free(changed_at);
+    free(changed_from); free(changed_at); free(before); free(stamp);
     return status;
 }
 

@@ -211,7 +211,8 @@ def test_a_stiff_stop_is_released_at_any_step_it_allows():
     v_on = v0 * math.cos(w0 * t_on)
     w1, x_eq = math.sqrt((k + ks) / m), ks * gap / (k + ks)    # in contact: about x_eq, at w1
     t_off = t_on + 2 * math.atan2(v_on / w1, gap - x_eq) / w1   # back at the gap, x - x_eq = R cos(w1 t - phi)
-    assert plant.fastest_contact[1] == "stop" and abs(plant.fastest_contact[0] - math.sqrt(ks / m) / 2 / math.pi) < 1e-9
+    assert plant.fastest_contact[1] == "stop"
+    assert plant.fastest_contact[0] == pytest.approx(w1 / 2 / math.pi, rel=1e-12)      # one mass: its contact mode
     limit = 0.25 / plant.fastest_contact[0]
     for dt in np.linspace(1e-5, limit, 12):
         traj = integrate(plant, zero, np.arange(0.0, 0.012, dt), x0=[0.0, v0], energy=False)
@@ -222,35 +223,62 @@ def test_a_stiff_stop_is_released_at_any_step_it_allows():
         integrate(plant, zero, np.arange(0.0, 0.012, 1.01 * limit), x0=[0.0, v0])
 
 
+def test_a_soft_stop_grazed_by_a_stiff_oscillator_is_found_at_any_step_it_allows():
+    """1 kg on 1e4 N/m swinging 10 mm grazes a soft stop (100 N/m) 9 mm out for about 9 ms each
+    half period. The stop alone would ring at 1.6 Hz; the contact's own mode counts the structure's
+    stiffness at the stop too, sqrt((100 + 1e4) / 1) rad/s, so steps up to a quarter of its period
+    find every one of the 20 contacts and releases that 0.1 ms steps find, and longer ones are
+    refused."""
+    m, k, ks = 1.0, 1e4, 100.0
+    stop = Contact("stop", [1.0], [0.0], 1.0, 0.009, (0.0, 1.0), (0.0, ks))
+    plant = Plant([[m]], [[0.0]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), (stop,))
+    zero = lambda tt: (np.zeros((np.size(tt), 1)), np.zeros((np.size(tt), 1)))  # noqa: E731
+    assert plant.fastest_contact[0] == pytest.approx(math.sqrt((k + ks) / m) / 2 / math.pi, rel=1e-12)
+    limit = 0.25 / plant.fastest_contact[0]
+    fine = integrate(plant, zero, np.arange(0.0, 0.6, 1e-4), x0=[0.0, 1.0], energy=False)
+    assert len(fine.events) == 20
+    for dt in (5e-3, 1e-2, limit):
+        coarse = integrate(plant, zero, np.arange(0.0, 0.6, dt), x0=[0.0, 1.0], energy=False)
+        np.testing.assert_allclose([e[0] for e in coarse.events], [e[0] for e in fine.events], rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="longer than a quarter of the period of stop's own mode"):
+        integrate(plant, zero, np.arange(0.0, 0.6, 0.05), x0=[0.0, 1.0])
+
+
 def test_the_default_step_resolves_every_contact_states_highest_mode(model):
     """The default sample step is a tenth of the period of a bound on the highest mode of any
     contact state (Weyl: each contact in adds k a M^-1 a^T to the top eigenvalue of M^-1 K, the
     two sides of one deflection never at once). Checked against the eigenvalues of every state
-    of kaul2019's snubbers on one side, its bump stops in, and with its snubbers made stiff."""
+    of kaul2019's snubbers on one side, its bump stops in, and with its snubbers made stiff (also
+    with a second pair of stops on one deflection: both stops of a side may be in at once)."""
+    import dataclasses
     import itertools
 
     from isoride.analysis.events import prepare
 
     def states_top_hz(plant):
+        """The highest undamped frequency over the states: per deflection none in, or every stop of
+        one side in (more stiffness only raises it, so these are the worst)."""
         tops = []
-        by_row = {}
+        sides = {}
         for c, con in enumerate(plant.contacts):
             if not con.baseline:
-                by_row.setdefault(tuple(np.round(con.a, 12)), []).append(c)
-        for pick in itertools.product(*[[None] + cs for cs in by_row.values()]):
+                sides.setdefault(tuple(np.round(con.a, 12)), {}).setdefault(con.sign, []).append(c)
+        for pick in itertools.product(*[[[]] + list(by_sign.values()) for by_sign in sides.values()]):
             K = plant.K.copy()
-            for c in pick:
-                if c is not None:
-                    con = plant.contacts[c]
-                    K += np.max(np.diff(con.forces) / np.diff(con.pens)) * np.outer(con.a, con.a)
+            for c in itertools.chain(*pick):
+                con = plant.contacts[c]
+                K += np.max(np.diff(con.forces) / np.diff(con.pens)) * np.outer(con.a, con.a)
             tops.append(np.sqrt(np.linalg.eigvals(np.linalg.solve(plant.M, K)).real.max()) / (2 * np.pi))
         return max(tops)
 
     from isoride.core.contacts import contacts_of
 
     spec = prepare._snubbed(model, contacts_of(model.config))
-    for scale in (1.0, 1e4):
-        stiff = dataclasses_replace_snubbers(spec, scale)
+    front_y = [sn for sn in spec.snubbers if sn.isolator == "front" and sn.axis == "y"][0]
+    doubled = dataclasses.replace(spec, snubbers=spec.snubbers + (dataclasses.replace(
+        front_y, lower=2 * front_y.lower, upper=2 * front_y.upper),))     # two stops on each side of one deflection
+    for scale, contacts in ((1.0, spec), (1e4, spec), (1e4, doubled)):
+        stiff = dataclasses_replace_snubbers(contacts, scale)
         setup = prepare._setup(model, model.parameter_vector(), stiff)
         true_top = states_top_hz(setup.plant)
         rows = len({tuple(np.round(c.a, 12)) for c in setup.plant.contacts if not c.baseline})
@@ -414,6 +442,8 @@ def test_the_command_line_reports_the_envelope_with_units(capsys, tmp_path, snub
      "the road is longer than the duration 0.3 s"),
     (["--case", "kerb", "--dt", "5e-7"], "dt must be between 1e-06 and 1 s"),
     (["--case", "kerb", "--dt", "0.01"], "longer than a quarter of the period of snubber"),
+    (["--case", "reversal", "--drive", "300", "--overrun", "-150", "--time", "0.1", "--duration", "0.02"],
+     "ends before the load case begins"),
 ])
 def test_a_bad_event_request_is_one_line(capsys, argv, message):
     rc, out, err = cli(capsys, "event", "kaul2019", *argv)
@@ -513,10 +543,10 @@ def test_a_profile_from_a_csv_file_with_units(tmp_path, capsys, model):
     assert rc == 2 and "refusing to write --csv" in err and err.count("\n") == 1, err
     assert csv_path.read_text().startswith("x (m)")
     holed = tmp_path / "holed.csv"
-    holed.write_text("x (m),z (mm)\n0,0\n1,nan\n")
+    holed.write_text("x (m),z (mm)\n0,0\n\n1,nan\n")
     rc, out, err = cli(capsys, "event", "kaul2019", "--case", "profile", "--profile", str(holed), "--speed", "5")
     assert rc == 2 and err.count("\n") == 1 and f"{holed}: the road profile's distances and heights must be finite" \
-        in err and "row 2" in err, err
+        in err and "1, nan on line 4" in err, err
 
 
 def test_snubber_force_quantity_is_the_events_peak_over_cases_and_mounts(tmp_path):
@@ -657,3 +687,44 @@ def test_each_module_of_the_events_package_is_its_attribute():
     assert len(modules) == 8
     for name in modules:
         assert getattr(ev, name) is importlib.import_module(f"{ev.__name__}.{name}"), name
+
+
+def test_the_step_bound_counts_every_stop_of_one_side():
+    """One mass (1 kg on 1e4 N/m) with two stops of 1e8 N/m on one side (at 1 and 2 mm) and one on
+    the other: with both of a side in, the top is sqrt(1e4 + 2e8) rad/s, which the bound must reach
+    (the two sides never at once: not sqrt(1e4 + 3e8))."""
+    from isoride.analysis.events import prepare
+
+    k, ks = 1e4, 1e8
+    one = np.ones((1, 3, 1))
+    pens = np.tile([0.0, 1.0], (1, 3, 1))
+    forces = np.tile([0.0, ks], (1, 3, 1))
+    ca = prepare._ContactArrays(("a+", "b+", "c-"), (None,) * 3, (0, 0, 0), np.zeros(3, bool), one,
+                                np.zeros((1, 3, 1)), np.array([[1.0, 1.0, -1.0]]), np.array([[1e-3, 2e-3, -1e-3]]),
+                                np.zeros((1, 3)), np.ones(3, int), pens, forces)
+    top = math.sqrt(k) / (2 * math.pi)
+    bound, fastest, which = prepare._contact_hz([top], np.eye(1)[None], k * np.eye(1)[None], ca)
+    assert bound[0] == pytest.approx(math.sqrt(k + 2 * ks) / (2 * math.pi), rel=1e-12)
+    assert fastest[0] == pytest.approx(math.sqrt(k + ks) / (2 * math.pi), rel=1e-12) and which[0] == 0
+
+
+@pytest.mark.parametrize("engine", ["c", "python"])
+def test_a_batch_sample_too_coarse_for_a_set_is_made_fine_enough_for_it(model, engine):
+    """A study's ``sample`` is an upper bound: a set whose fastest contact needs a finer step takes
+    a quarter of that contact's period instead of stopping the batch, and gets the peaks of that
+    step given exactly; one event asked for at the coarse step is refused, naming the contact."""
+    from isoride.analysis.events import excursions, prepare
+    from isoride.core.contacts import contacts_of
+
+    if engine == "c":
+        from isoride.kernels.eventkernel import events_library
+
+        if events_library() is None:
+            pytest.skip("no C compiler: the C integrator is not built")
+    p = model.parameter_vector()
+    hz, name = prepare._setup(model, p, prepare._snubbed(model, contacts_of(model.config))).fastest
+    limit = 0.25 / hz
+    coarse = excursions(model, ["kerb"], p[None], engine=engine, dt=3 * limit)
+    np.testing.assert_array_equal(coarse, excursions(model, ["kerb"], p[None], engine=engine, dt=limit))
+    with pytest.raises(InputError, match=re.escape(f"quarter of the period of {name}'s own mode")):
+        model.event("kerb", dt=3 * limit)

@@ -33,9 +33,10 @@ and the output matrices Cq, Cv, Ca, Du, Dud (:meth:`isoride.Model.signal_jacobia
 - ``excursion``: the largest deflection of the mounts (or of one: ``mount``) along ``axis``
   ("any" direction, "x", "y") over a list of the config's load cases (``cases``), integrated in
   time with the config's snubbers, bump stops and tyre lift-off (m;
-  :func:`isoride.analysis.events.excursions`), over the samples every ``sample`` s ("auto":
-  a tenth of the highest mode's period; a coarser one is faster and may miss a peak between
-  samples). It has no exact gradient (a largest value over time of a motion with contacts): a
+  :func:`isoride.analysis.events.excursions`), over the samples at most every ``sample`` s
+  ("auto": a tenth of the period of the highest mode of any contact state; a coarser one is
+  faster and may miss a peak between samples; a design whose fastest contact needs a finer one
+  gets a quarter of its period). It has no exact gradient (a largest value over time of a motion with contacts): a
   study holding it is not polished.
 - ``snubber_force``: the largest snubber force (N) of the mounts (or of one) over the same
   load cases (:func:`isoride.analysis.events.snubber_forces`); no exact gradient either.

@@ -479,7 +479,7 @@ def _batch_setup(model, P, spec, mats, statics):
     fields = dict(A0=A0, Bm=Bm, Minv=Minv, Bk=Bk, Bc=Bc, a=ca.a, b=ca.b, sign=ca.sign, offset=ca.offset,
                   damping=ca.damping, segments=np.tile(ca.segments, (len(P), 1)), pens=ca.pens, forces=ca.forces,
                   baseline=ca.baseline.astype(int))
-    top, fastest, which = _contact_hz(np.array([st[1] for st in statics]), Minv, ca)
+    top, fastest, which = _contact_hz(np.array([st[1] for st in statics]), Minv, K, ca)
     return _BatchSetup(plan, P, K, ca, fields, tracked, top, (fastest, which))
 
 

@@ -260,13 +260,14 @@ def read_profile_csv(path):
             rows = list(csv.reader(fh))
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{p}: cannot read the road profile: {getattr(exc, 'strerror', None) or exc}") from None
-    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    lines = [k for k, r in enumerate(rows, 1) if r and any(c.strip() for c in r)]     # each row's line of the file
+    rows = [rows[k - 1] for k in lines]
     scale = [1.0, 1.0]
     if rows:
         try:
             [float(c) for c in rows[0]]
         except ValueError:
-            header, rows = rows[0], rows[1:]
+            header, rows, lines = rows[0], rows[1:], lines[1:]
             if len(header) != 2:
                 raise InputError(f"{p}: the road profile has two columns (distance, height), got {len(header)}")
             for i, name in enumerate(header):
@@ -287,7 +288,7 @@ def read_profile_csv(path):
     bad = np.flatnonzero(~np.isfinite(data).all(axis=1))
     if bad.size:
         raise InputError(f"{p}: the road profile's distances and heights must be finite, got "
-                         f"{', '.join(rows[bad[0]])} in data row {bad[0] + 1}")
+                         f"{', '.join(rows[bad[0]])} on line {lines[bad[0]]}")
     return data[:, 0] * scale[0], data[:, 1] * scale[1]
 
 

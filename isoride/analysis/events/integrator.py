@@ -172,7 +172,7 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
 
     out_t, out_x, out_s = [times[0]], [x.copy()], [state]
     steps = []            # (mode state, t0, h, x0, U, UD) for the energy quadrature
-    events = []
+    events, last, live = [], {}, 0    # the changes (None: undone), each contact's last (t, old, index), their count
     t = float(times[0])
     i = 1                 # the next sample time
     tol_t = 8 * np.finfo(float).eps * max(1.0, float(abs(times[-1])))
@@ -244,18 +244,19 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
         if tau > 0:
             steps.append((state, t0[first], tau, X[first], U[first], UD[first]))
         new, now = list(state), t0[first] + tau
-        for ci, s, pen in changes:
-            back = len(events) - 1                    # this contact's last change, if at this instant
-            while back >= 0 and now - events[back][0] <= tol_t and events[back][1] != ci:
-                back -= 1
-            if back >= 0 and now - events[back][0] <= tol_t and events[back][1] == ci and events[back][2] == s:
-                del events[back]                      # undone at once (rounding at a root): no change
+        for ci, s, pen in changes:                    # one per contact
+            t_last, old, index = last.get(ci, (-np.inf, None, None))
+            if now - t_last <= tol_t and old == s:    # undone at once (rounding at a root): no change
+                events[index], last[ci] = None, (-np.inf, None, None)
+                live -= 1
             else:
+                last[ci] = (now, state[ci], len(events))
                 events.append((now, ci, state[ci], s, pen))
+                live += 1
             new[ci] = s
-        if len(events) > max_events:
-            raise InputError(f"more than {max_events} changes of contact state, the last at t = {events[-1][0]:.6g} s "
-                             f"on {contacts[events[-1][1]].name!r}: the contacts chatter "
+        if live > max_events:
+            raise InputError(f"more than {max_events} changes of contact state, the last at t = {now:.6g} s "
+                             f"on {contacts[changes[-1][0]].name!r}: the contacts chatter "
                              "(a stiff contact with little damping on a light body?)")
         state, t, x = tuple(new), float(t0[first] + tau), x_hit
         i = i + first
@@ -267,6 +268,7 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
             out_t.append(t)
             out_x.append(x.copy())
             out_s.append(state)
+    events = [e for e in events if e is not None]
     t_out = np.array(out_t)
     u, ud = signals(t_out)
     traj_energy = _energy(plant, mode_of, steps, events, np.array(out_x), tuple(out_s), u) if energy else {}

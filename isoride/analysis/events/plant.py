@@ -64,27 +64,44 @@ class Contact:
 STEPS_PER_CONTACT = 4   # steps per period of a contact's own mode, at least
 
 
-def _own_omega2(a, Minv, pens, forces, baseline) -> np.ndarray:
-    """Each contact's own frequency squared, (rad/s)^2 (B, k), from its rows a (B, k, n), the
-    inverse masses Minv (B, n, n) and its spring's points pens, forces (B, k, s + 1) (NaN past its
-    own): k a M^-1 a^T, k its spring's stiffest segment, the stop against the mass it moves; 0 for
-    a tyre (``baseline``), whose leaving only removes stiffness."""
+def _contact_rates(a, Minv, K, pens, forces, baseline) -> tuple:
+    """Per contact (B, k), from its rows a (B, k, n), the inverse masses Minv and stiffnesses K
+    (B, n, n) and its spring's points pens, forces (B, k, s + 1) (NaN past its own), in (rad/s)^2:
+    (added: k a M^-1 a^T, k its spring's stiffest segment, by which it can raise the largest
+    eigenvalue of M^-1 K (Weyl's inequality; 0 for a tyre, whose leaving only removes stiffness);
+    own: (k + k_s) a M^-1 a^T, its own mode: the stop and the structure's static stiffness at its
+    deflection, k_s = 1 / (a K^-1 a^T) (0 where K is singular), against the mass it moves).
+    Exact for one mass; a contact in lasts about half that mode's period."""
     with np.errstate(invalid="ignore"):                                # the NaN padding past each spring
         slopes = np.diff(forces, axis=-1) / np.diff(pens, axis=-1)
-    stiffest = np.max(np.where(np.isfinite(slopes), slopes, 0.0), axis=-1, initial=0.0)
-    return np.where(np.asarray(baseline, bool)[None, :], 0.0,
-                    np.maximum(stiffest, 0.0) * np.einsum("bci,bij,bcj->bc", a, Minv, a))
+    stiffest = np.maximum(np.max(np.where(np.isfinite(slopes), slopes, 0.0), axis=-1, initial=0.0), 0.0)
+    stiffest = np.where(np.asarray(baseline, bool)[None, :], 0.0, stiffest)
+    mobility = np.einsum("bci,bij,bcj->bc", a, Minv, a)
+    try:
+        with np.errstate(all="ignore"):
+            compliance = np.einsum("bci,bci->bc", a, np.linalg.solve(K, np.swapaxes(a, 1, 2)).swapaxes(1, 2))
+    except np.linalg.LinAlgError:                                      # a mechanism: no static stiffness
+        compliance = np.full(mobility.shape, np.inf)
+    structure = np.where(np.isfinite(compliance) & (compliance > 0), 1.0 / np.where(compliance > 0, compliance, 1.0),
+                         0.0)
+    return stiffest * mobility, (stiffest + structure) * mobility
+
+
+def _floor3(x) -> float:
+    """``x`` > 0 rounded down to three significant digits."""
+    unit = 10.0 ** (np.floor(np.log10(x)) - 2)
+    return float(np.floor(x / unit * (1 + 1e-12)) * unit)
 
 
 def _step_refused(fastest, h, what="a step"):
     """Why ``what`` of ``h`` s is too long for the contact ``fastest`` (Hz, name), or None: a contact
-    lasts about half the period of its own mode, so a step longer than a quarter of it may hold a
-    whole contact and miss its release."""
+    lasts about half the period of its own mode (:func:`_contact_rates`), so a step longer than a
+    quarter of it may hold a whole contact and miss its release."""
     hz, name = fastest
     if hz > 0 and h > (1 + 1e-9) / (STEPS_PER_CONTACT * hz):
-        return (f"{what} = {h:g} s is longer than a quarter of the period of {name}'s own mode ({hz:.4g} Hz, the "
-                f"stop against the mass it moves): a contact shorter than a step would be missed; give {what} "
-                f"<= {1 / (STEPS_PER_CONTACT * hz):.3g} s")
+        return (f"{what} = {h:g} s is longer than a quarter of the period of {name}'s own mode ({hz:.4g} Hz: the "
+                f"stop and the structure at it against the mass it moves), so a contact could be shorter than a "
+                f"step and be missed; give {what} <= {_floor3(1 / (STEPS_PER_CONTACT * hz)):g} s")
     return None
 
 
@@ -117,12 +134,12 @@ class Plant:
 
     @functools.cached_property
     def fastest_contact(self) -> tuple:
-        """(Hz, name): the contact of the highest own frequency (:func:`_own_omega2`); (0, "") with none."""
+        """(Hz, name): the contact of the highest own frequency (:func:`_contact_rates`); (0, "") with none."""
         if not self.contacts:
             return 0.0, ""
         _, _, pens, forces = self.laws
-        own = _own_omega2(self.rows[0][None], self.Minv[None], pens[None], forces[None],
-                          [c.baseline for c in self.contacts])[0]
+        own = _contact_rates(self.rows[0][None], self.Minv[None], self.K[None], pens[None], forces[None],
+                             [c.baseline for c in self.contacts])[1][0]
         c = int(own.argmax())
         return float(np.sqrt(own[c]) / (2 * np.pi)), self.contacts[c].name
 

@@ -14,7 +14,7 @@ from ...core.errors import InputError
 from ...core.limits import check_allocation, check_number
 from ...core.mechanism import FRAME
 from .cases import SETTLE, RoadProfile, _Context, _RoadEvent
-from .plant import Contact, Plant, _own_omega2, _step_refused
+from .plant import STEPS_PER_CONTACT, Contact, Plant, _contact_rates, _step_refused
 from .statics import _initial
 
 
@@ -169,19 +169,21 @@ def _contact_arrays(plan: _SetupPlan, Cq, Du, Dud, tyre_load) -> _ContactArrays:
     return _ContactArrays(names, elements, rows, baseline, a, b, sign, offset, damping, segments, pens, forces)
 
 
-def _contact_hz(top_hz, Minv, ca: _ContactArrays) -> tuple:
-    """Per set of the contacts ``ca`` with inverse masses Minv (B, n, n) and highest undamped
-    frequency ``top_hz`` (B,) at rest: (the bound on the highest undamped frequency of any of its
-    contact states, Hz (B,); the highest own frequency of one contact, Hz (B,), and its contact's index).
+def _contact_hz(top_hz, Minv, K, ca: _ContactArrays) -> tuple:
+    """Per set of the contacts ``ca`` with inverse masses Minv and stiffnesses K (B, n, n) and
+    highest undamped frequency ``top_hz`` (B,) at rest: (the bound on the highest undamped
+    frequency of any of its contact states, Hz (B,); the highest own frequency of one contact,
+    Hz (B,), and its contact's index).
 
     A contact in adds the rank-one stiffness k a^T a (k its spring's stiffest segment) to K, which
     raises the largest eigenvalue of M^-1 K by at most k a M^-1 a^T (Weyl's inequality, on
-    M^-1/2 K M^-1/2); the two sides of one deflection are never in at once, and a tyre leaving
-    only removes stiffness (:func:`_own_omega2`: each contact's own frequency)."""
-    own = _own_omega2(ca.a, Minv, ca.pens, ca.forces, ca.baseline)
+    M^-1/2 K M^-1/2); the stops on one side of a deflection may all be in at once, but never with
+    those on its other side, and a tyre leaving only removes stiffness (:func:`_contact_rates`)."""
+    added_c, own = _contact_rates(ca.a, Minv, K, ca.pens, ca.forces, ca.baseline)
     added = np.zeros(own.shape[0])
     for row in dict.fromkeys(ca.rows):                                 # the worse side of each deflection
-        added += own[:, [c for c, r in enumerate(ca.rows) if r == row]].max(axis=1)
+        sides = [[c for c, r in enumerate(ca.rows) if r == row and ca.sign[0, c] == side] for side in (-1.0, 1.0)]
+        added += np.max([added_c[:, side].sum(axis=1) for side in sides], axis=0)
     bound = np.sqrt((2 * np.pi * np.asarray(top_hz, float)) ** 2 + added) / (2 * np.pi)
     which = own.argmax(axis=1) if own.shape[1] else np.zeros(own.shape[0], int)
     fastest = np.sqrt(own.max(axis=1, initial=0.0)) / (2 * np.pi)
@@ -219,7 +221,8 @@ def _setup(model, p, spec: ContactSpec, mats=None, batch=None, plan=None) -> _Se
 
     axes, columns = mount_axes(model, p, Cq)
     plant = Plant(M, C, K, Bk, Bc, tuple(contacts), axes)
-    top, fastest, which = _contact_hz([_highest_hz(plant) if batch is None else batch[1]], plant.Minv[None], ca)
+    top, fastest, which = _contact_hz([_highest_hz(plant) if batch is None else batch[1]], plant.Minv[None],
+                                      plant.K[None], ca)
     return _Setup(plant, plan.signals, (Cq, Cv, Ca, Du, Dud), plan.inputs, st.tyre_load, st.isolator_deflection,
                   tuple(elements), isolators, plan.rotation, plan.dofs, plan.dof_units, columns, top_hz=float(top[0]),
                   fastest=(float(fastest[0]), ca.names[which[0]] if ca.names else ""))
@@ -338,8 +341,8 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
 def _timing(lc, ctx, duration=None) -> tuple:
     """(duration (the case's end and SETTLE, unless given), the inputs' shortest time scale, their
     kinks) of load case ``lc`` at ``ctx``: what a set's grid takes from the case. A duration given
-    must hold the whole road (the rear wheel off a bump or a profile's end); an engine's torque or
-    speed may be cut (the start of a run-down)."""
+    must hold the whole road (the rear wheel off a bump or a profile's end) and reach past the
+    case's first change; an engine's torque or speed may be cut (the start of a run-down)."""
     if duration is None:
         duration = lc.end(ctx) + SETTLE
     else:
@@ -348,11 +351,27 @@ def _timing(lc, ctx, duration=None) -> tuple:
             end = part.end(ctx) if isinstance(part, _RoadEvent) else 0.0
             if duration < end:
                 raise InputError(f"the road is longer than the duration {duration:g} s: {part.describe()} ends at "
-                                 f"{end:.4g} s, the rear wheel off it; give a duration of {end:.4g} s or more, or none")
+                                 f"{end:.6g} s, the rear wheel off it; give a duration of {_ceil4(end):g} s or more, "
+                                 "or none")
+        begin = min(lc.breakpoints(ctx), default=0.0)
+        if duration <= begin:
+            raise InputError(f"the duration {duration:g} s ends before the load case begins ({lc.describe()}, at "
+                             f"{begin:.6g} s); give more, or none")
     return duration, lc.time_scale(ctx), tuple(float(b) for b in lc.breakpoints(ctx))
 
 
 MIN_DT = 1e-6     # s: the finest sample step of an event
+
+
+def _ceil4(x) -> float:
+    """``x`` > 0 rounded up to four significant digits."""
+    unit = 10.0 ** (math.floor(math.log10(x)) - 3)
+    return math.ceil(x / unit * (1 - 1e-12)) * unit
+
+
+class AtMost(float):
+    """A sample interval that a set whose fastest contact needs a finer one (:func:`_step_refused`)
+    takes finer: many sets' peaks (a study's ``sample``) are not stopped by one stiff design."""
 
 
 def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tuple:
@@ -361,18 +380,25 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
     fiftieth of the inputs' ``time_scale`` where less, at most 1 ms, the step count on the ladder
     (:func:`_on_ladder`). ``fastest``: (Hz, name) the contact of the highest own frequency; a
     ``dt`` given must be at most a quarter of its period, so that no contact (about half that
-    period long) is shorter than a step, where its release would be missed."""
+    period long) is shorter than a step, where it could be missed (an :class:`AtMost` one is made
+    that fine instead)."""
     default_dt = dt is None
     if dt is None:
-        dt = min(0.1 / top_hz if top_hz > 0 else 1e-3, time_scale / 50, 1e-3)
+        by_mode = 0.1 / top_hz if top_hz > 0 else 1e-3
+        dt = min(by_mode, time_scale / 50, 1e-3)
         if dt < MIN_DT:
-            stiff = f", with {fastest[1]} in; soften that contact" if fastest[1] else ""
-            raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: a tenth of the period "
-                             f"of its fastest mode ({top_hz:.4g} Hz{stiff})")
+            cause = (f"a fiftieth of the inputs' shortest time scale ({time_scale:.3g} s)" if time_scale / 50 < by_mode
+                     else f"a tenth of the period of the fastest mode of any contact state ({top_hz:.4g} Hz; the "
+                          f"stiffest contact {fastest[1]})" if fastest[1] else
+                     f"a tenth of the period of the fastest mode ({top_hz:.4g} Hz)")
+            raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: {cause}")
     else:
+        capped = isinstance(dt, AtMost)
         dt = check_number(dt, "dt", MIN_DT, 1.0, "s")
         why = _step_refused(fastest, dt, "dt")
-        if why:
+        if why and capped:
+            dt = max(1.0 / (STEPS_PER_CONTACT * fastest[0]), MIN_DT)
+        elif why:
             raise InputError(why + ", or no dt")
     wanted = duration / dt
     steps = max(int(math.ceil(wanted - 1e-9)), 1) if wanted <= MAX_SAMPLES else MAX_SAMPLES + 1

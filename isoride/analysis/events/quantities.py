@@ -9,6 +9,7 @@ from ...core.errors import InputError
 from ...core.limits import check_number
 from .batch import _peaks_c
 from .cases import load_case
+from .prepare import MIN_DT, AtMost
 from .results import _peaks_python
 
 
@@ -23,10 +24,11 @@ def case_peaks(model, case, P, engine="auto", threads=None, dt=None) -> list:
     Both integrate the same piecewise-linear system exactly between changes of contact state;
     where a change falls inside a step, Python fits the inputs' cubic again over the rest of the
     step, C restricts the step's cubic to it (the two differ by the cubic's interpolation error).
-    ``dt``: the sample interval, s (default: a tenth of each set's highest mode's period, as
-    :func:`event`); the peaks are over the samples (and each change of state), so a coarser one
-    is faster and may miss a peak between samples by up to about 1 - cos(pi f dt) of the motion
-    at f.
+    ``dt``: the sample interval at most, s (default: a tenth of the period of each set's highest
+    mode in any contact state, as :func:`event`; a set whose fastest contact needs a finer step
+    gets a quarter of its period, :class:`isoride.analysis.events.prepare.AtMost`); the peaks are
+    over the samples (and each change of state), so a coarser one is faster and may miss a peak
+    between samples by up to about 1 - cos(pi f dt) of the motion at f.
     """
     peaks_of, P = _peaks_route(model, P, engine, threads, dt)
     return peaks_of(load_case(model, case), P)
@@ -39,8 +41,8 @@ def _peaks_route(model, P, engine, threads, dt=None):
 
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    if dt is not None:
-        dt = check_number(dt, "dt", 1e-7, 1.0, "s")
+    if dt is not None:                     # at most: each set's fastest contact may need a finer one
+        dt = AtMost(check_number(dt, "dt", MIN_DT, 1.0, "s"))
     P = np.atleast_2d(model.check_params(P))
     spec = contacts_of(model.config)
     if engine != "python":
