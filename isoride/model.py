@@ -10,7 +10,7 @@ import numpy as np
 
 from .analysis.frf import DEFAULT_KIND
 from .core.config import ModelConfig, load_config
-from .core.errors import ConfigError, InputError, KernelError
+from .core.errors import ConfigError, InputError
 from .core.spec import check_parameter_sets
 from .kernels.loader import get_kernel
 from .kernels.options import ROUTES, check_route

@@ -170,6 +170,19 @@ def test_cli_bad_input_is_one_line(capsys, argv, match):
     assert rc == 2 and err.count("\n") == 1 and match in err and "Traceback" not in err, err
 
 
+def test_cli_hydraulic_fit_reads_the_piston_area_and_inertance_with_units(capsys, tmp_path):
+    """The hydraulic fit's known fluid column from the command line, with units: the fit runs and
+    its fragment carries them in SI (50 cm^2 = 5e-3 m^2). (It once stopped on a missing import.)"""
+    import tomllib
+
+    out = tmp_path / "h.toml"
+    rc, text, err = cli(capsys, "mount", "fit", str(SHIPPED_CSV), "--model", "hydraulic", "--piston-area", "50 cm^2",
+                        "--inertance", "5e6 kg/m^4", "--out", str(out))
+    assert rc == 0 and "hydraulic fit" in text and "R_i" in text, err
+    mount = tomllib.loads(out.read_text())["mount"]
+    assert mount["model"] == "hydraulic" and mount["A_p"] == "0.005 m^2" and mount["I_i"] == "5000000 kg/m^4", mount
+
+
 def test_cli_bad_csv_is_one_line(capsys, tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("f,|K*| (N/mm),delta (deg)\n5,300,8\n10,310,9\n")

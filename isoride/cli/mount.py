@@ -230,6 +230,7 @@ def _plot(fit, path):
 
 def cmd_mount(args):
     from ..core.output import write_text_atomic
+    from ..core.units import parse_quantity
 
     known = {}
     for option, text, unit, example in (("--piston-area", args.piston_area, "m^2", "50 cm^2"),
