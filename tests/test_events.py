@@ -223,25 +223,33 @@ def test_a_stiff_stop_is_released_at_any_step_it_allows():
         integrate(plant, zero, np.arange(0.0, 0.012, 1.01 * limit), x0=[0.0, v0])
 
 
-def test_a_soft_stop_grazed_by_a_stiff_oscillator_is_found_at_any_step_it_allows():
+@pytest.mark.parametrize("ground", [None, 100.0], ids=["on ground", "on a second mass"])
+def test_a_soft_stop_grazed_by_a_stiff_oscillator_is_found_at_any_step_it_allows(ground):
     """1 kg on 1e4 N/m swinging 10 mm grazes a soft stop (100 N/m) 9 mm out for about 9 ms each
-    half period. The stop alone would ring at 1.6 Hz; the contact's own mode counts the structure's
-    stiffness at the stop too, sqrt((100 + 1e4) / 1) rad/s, so steps up to a quarter of its period
-    find every one of the 20 contacts and releases that 0.1 ms steps find, and longer ones are
-    refused."""
+    half period; the 1e4 N/m holds it to the ground, or to a 100 kg mass on 100 N/m (whose static
+    stiffness at the stop is then only about 99 N/m). The stop alone would ring at 1.6 Hz; the
+    contact's own mode, the Rayleigh quotient at the shape an impulse at it starts (here the 1 kg
+    mass alone), is sqrt((1e4 + 100) / 1) rad/s either way, so steps up to a quarter of its period
+    find every contact and release that 0.1 ms steps find, and longer ones are refused."""
     m, k, ks = 1.0, 1e4, 100.0
-    stop = Contact("stop", [1.0], [0.0], 1.0, 0.009, (0.0, 1.0), (0.0, ks))
-    plant = Plant([[m]], [[0.0]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), (stop,))
+    if ground is None:
+        M, K, a, x0 = [[m]], [[k]], [1.0], [0.0, 1.0]
+    else:
+        M, K, a, x0 = np.diag([m, 100.0]), [[k, -k], [-k, k + ground]], [1.0, 0.0], [0.0, 0.0, 1.0, 0.0]
+    n = len(a)
+    stop = Contact("stop", a, [0.0], 1.0, 0.009, (0.0, 1.0), (0.0, ks))
+    plant = Plant(M, np.zeros((n, n)), K, np.zeros((n, 1)), np.zeros((n, 1)), (stop,))
     zero = lambda tt: (np.zeros((np.size(tt), 1)), np.zeros((np.size(tt), 1)))  # noqa: E731
     assert plant.fastest_contact[0] == pytest.approx(math.sqrt((k + ks) / m) / 2 / math.pi, rel=1e-12)
     limit = 0.25 / plant.fastest_contact[0]
-    fine = integrate(plant, zero, np.arange(0.0, 0.6, 1e-4), x0=[0.0, 1.0], energy=False)
-    assert len(fine.events) == 20
+    fine = integrate(plant, zero, np.arange(0.0, 0.6, 1e-4), x0=x0, energy=False)
+    assert len(fine.events) >= 18
     for dt in (5e-3, 1e-2, limit):
-        coarse = integrate(plant, zero, np.arange(0.0, 0.6, dt), x0=[0.0, 1.0], energy=False)
+        coarse = integrate(plant, zero, np.arange(0.0, 0.6, dt), x0=x0, energy=False)
+        assert len(coarse.events) == len(fine.events), dt
         np.testing.assert_allclose([e[0] for e in coarse.events], [e[0] for e in fine.events], rtol=0, atol=1e-12)
     with pytest.raises(InputError, match="longer than a quarter of the period of stop's own mode"):
-        integrate(plant, zero, np.arange(0.0, 0.6, 0.05), x0=[0.0, 1.0])
+        integrate(plant, zero, np.arange(0.0, 0.6, 0.03), x0=x0)
 
 
 def test_the_default_step_resolves_every_contact_states_highest_mode(model):
@@ -481,7 +489,7 @@ def test_an_excursion_sampled_coarser_is_the_event_at_that_sample_interval(snubb
     study = tmp_path / "study.toml"
     study.write_text(head + 'cases = ["kerb"]\nmount = "front"\naxis = "y"\nsample = "1 ms"\n')
     q = load_study(study, snubbed).objectives[0].quantity
-    assert q.label.endswith("sampled every 1 ms")
+    assert q.label.endswith("sampled at most every 1 ms")
     p = snubbed.parameter_vector()
     front = next(e for e in snubbed.event("kerb", dt=1e-3).envelope if e.name == "front")
     fine = next(e for e in snubbed.event("kerb").envelope if e.name == "front")
@@ -721,10 +729,15 @@ def test_a_batch_sample_too_coarse_for_a_set_is_made_fine_enough_for_it(model, e
 
         if events_library() is None:
             pytest.skip("no C compiler: the C integrator is not built")
-    p = model.parameter_vector()
-    hz, name = prepare._setup(model, p, prepare._snubbed(model, contacts_of(model.config))).fastest
-    limit = 0.25 / hz
-    coarse = excursions(model, ["kerb"], p[None], engine=engine, dt=3 * limit)
-    np.testing.assert_array_equal(coarse, excursions(model, ["kerb"], p[None], engine=engine, dt=limit))
-    with pytest.raises(InputError, match=re.escape(f"quarter of the period of {name}'s own mode")):
-        model.event("kerb", dt=3 * limit)
+    spec = prepare._snubbed(model, contacts_of(model.config))
+    P = np.tile(model.parameter_vector(), (2, 1))
+    P[1, model.parameter_names.index("k_sa")] *= 1.5         # a stiffer swing arm: a faster front snubber x
+    (hz0, name0), (hz1, _) = (prepare._setup(model, p, spec).fastest for p in P)
+    assert hz1 > 1.05 * hz0
+    dt = 0.5 * (0.25 / hz0 + 0.25 / hz1)                       # set 0 keeps it, set 1 needs finer
+    both = excursions(model, ["kerb"], P, engine=engine, dt=dt)
+    assert both[0] == excursions(model, ["kerb"], P[:1], engine=engine, dt=dt)[0]
+    assert both[1] == excursions(model, ["kerb"], P[1:], engine=engine, dt=0.25 / hz1)[0]
+    assert both[0] != excursions(model, ["kerb"], P[:1], engine=engine, dt=0.25 / hz1)[0]
+    with pytest.raises(InputError, match=re.escape(f"quarter of the period of {name0}'s own mode")):
+        model.event("kerb", dt=3 * 0.25 / hz0)

@@ -243,8 +243,8 @@ def cmd_mount(args):
             known[option] = parse_quantity(text, unit)
         except ValueError as exc:
             raise InputError(f"{option} {text!r}: {exc} (e.g. '{example}')") from None
-        if not known[option] > 0:
-            raise InputError(f"{option} must be positive, got {text!r}")
+        if not 0 < known[option] < float("inf"):
+            raise InputError(f"{option} must be positive and finite, got {text!r}")
     if args.model != "maxwell" and args.terms != 3:
         raise InputError("--terms applies to --model maxwell only")
     f, mag, delta = read_mount_csv(args.data)

@@ -1029,7 +1029,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
 
 def _sampled(options) -> str:
     dt = options.get("sample", "auto")
-    return "" if dt == "auto" else f", sampled every {dt * 1e3:g} ms"
+    return "" if dt == "auto" else f", sampled at most every {dt * 1e3:g} ms"
 
 
 def _rpm_label(rpm) -> str:

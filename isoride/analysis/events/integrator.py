@@ -256,7 +256,7 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
             new[ci] = s
         if live > max_events:
             raise InputError(f"more than {max_events} changes of contact state, the last at t = {now:.6g} s "
-                             f"on {contacts[changes[-1][0]].name!r}: the contacts chatter "
+                             f"on {contacts[changes[0][0]].name!r}: the contacts chatter "
                              "(a stiff contact with little damping on a light body?)")
         state, t, x = tuple(new), float(t0[first] + tau), x_hit
         i = i + first

@@ -67,24 +67,21 @@ STEPS_PER_CONTACT = 4   # steps per period of a contact's own mode, at least
 def _contact_rates(a, Minv, K, pens, forces, baseline) -> tuple:
     """Per contact (B, k), from its rows a (B, k, n), the inverse masses Minv and stiffnesses K
     (B, n, n) and its spring's points pens, forces (B, k, s + 1) (NaN past its own), in (rad/s)^2:
-    (added: k a M^-1 a^T, k its spring's stiffest segment, by which it can raise the largest
-    eigenvalue of M^-1 K (Weyl's inequality; 0 for a tyre, whose leaving only removes stiffness);
-    own: (k + k_s) a M^-1 a^T, its own mode: the stop and the structure's static stiffness at its
-    deflection, k_s = 1 / (a K^-1 a^T) (0 where K is singular), against the mass it moves).
-    Exact for one mass; a contact in lasts about half that mode's period."""
+    (added: k g, g = a M^-1 a^T and k its spring's stiffest segment, by which it can raise the
+    largest eigenvalue of M^-1 K (Weyl's inequality; 0 for a tyre, whose leaving only removes
+    stiffness); own: its own mode, the Rayleigh quotient of K + k a^T a at v = M^-1 a^T, the shape
+    an impulse at the contact starts: (a M^-1 K M^-1 a^T) / g + k g). Exact for one mass; never
+    above the contact state's highest mode, never below the stop and the structure's static
+    stiffness at it against the mass it moves (Cauchy-Schwarz); a contact in lasts about half that
+    mode's period."""
     with np.errstate(invalid="ignore"):                                # the NaN padding past each spring
         slopes = np.diff(forces, axis=-1) / np.diff(pens, axis=-1)
     stiffest = np.maximum(np.max(np.where(np.isfinite(slopes), slopes, 0.0), axis=-1, initial=0.0), 0.0)
     stiffest = np.where(np.asarray(baseline, bool)[None, :], 0.0, stiffest)
-    mobility = np.einsum("bci,bij,bcj->bc", a, Minv, a)
-    try:
-        with np.errstate(all="ignore"):
-            compliance = np.einsum("bci,bci->bc", a, np.linalg.solve(K, np.swapaxes(a, 1, 2)).swapaxes(1, 2))
-    except np.linalg.LinAlgError:                                      # a mechanism: no static stiffness
-        compliance = np.full(mobility.shape, np.inf)
-    structure = np.where(np.isfinite(compliance) & (compliance > 0), 1.0 / np.where(compliance > 0, compliance, 1.0),
-                         0.0)
-    return stiffest * mobility, (stiffest + structure) * mobility
+    v = np.einsum("bij,bcj->bci", Minv, a)                             # M^-1 a^T of each contact
+    g = np.einsum("bci,bci->bc", a, v)
+    local = np.einsum("bci,bij,bcj->bc", v, K, v) / np.where(g > 0, g, 1.0)
+    return stiffest * g, np.where(g > 0, np.maximum(local, 0.0) + stiffest * g, 0.0)
 
 
 def _floor3(x) -> float:
@@ -100,8 +97,8 @@ def _step_refused(fastest, h, what="a step"):
     hz, name = fastest
     if hz > 0 and h > (1 + 1e-9) / (STEPS_PER_CONTACT * hz):
         return (f"{what} = {h:g} s is longer than a quarter of the period of {name}'s own mode ({hz:.4g} Hz: the "
-                f"stop and the structure at it against the mass it moves), so a contact could be shorter than a "
-                f"step and be missed; give {what} <= {_floor3(1 / (STEPS_PER_CONTACT * hz)):g} s")
+                f"motion an impulse there starts), so a contact could be shorter than a step and be missed; give "
+                f"{what} <= {_floor3(1 / (STEPS_PER_CONTACT * hz)):g} s")
     return None
 
 

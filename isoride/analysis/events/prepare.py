@@ -349,7 +349,7 @@ def _timing(lc, ctx, duration=None) -> tuple:
         duration = check_number(duration, "duration", 1e-6, 3600.0, "s")
         for part in lc.parts():
             end = part.end(ctx) if isinstance(part, _RoadEvent) else 0.0
-            if duration < end:
+            if duration < end * (1 - 1e-12):
                 raise InputError(f"the road is longer than the duration {duration:g} s: {part.describe()} ends at "
                                  f"{end:.6g} s, the rear wheel off it; give a duration of {_ceil4(end):g} s or more, "
                                  "or none")
@@ -389,7 +389,7 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
         if dt < MIN_DT:
             cause = (f"a fiftieth of the inputs' shortest time scale ({time_scale:.3g} s)" if time_scale / 50 < by_mode
                      else f"a tenth of the period of the fastest mode of any contact state ({top_hz:.4g} Hz; the "
-                          f"stiffest contact {fastest[1]})" if fastest[1] else
+                          f"contact of the fastest own mode: {fastest[1]})" if fastest[1] else
                      f"a tenth of the period of the fastest mode ({top_hz:.4g} Hz)")
             raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: {cause}")
     else:
