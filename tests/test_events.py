@@ -322,6 +322,63 @@ def test_the_energy_balance_closes_with_contact_damping(kerb):
     assert abs(e["residual"]) <= 1e-8 * work
 
 
+def test_the_energy_terms_are_the_closed_forms_on_the_oscillator_between_stops():
+    """The energy terms against an independent reference: the damped oscillator between damped
+    stops of the piecewise-harmonic check, whose motion is known in closed form per phase. The
+    dissipation is SciPy's adaptive quadrature of c v^2 (and cs v^2 in contact) over each phase of
+    the closed form, plus the stop's spring energy ks pen^2 / 2 at each release where the damped
+    force reached zero first; the kinetic and potential changes from the closed form's end. Both
+    sides are exact to rounding and quadrature (quad to 1e-13 of each phase's integral), so 1e-9
+    of the initial energy is a wide margin (about 1e-14 is seen); and the balance needs the
+    released spring energy: about 2 % of the energy here, so leaving it out fails."""
+    from scipy.integrate import quad
+
+    m, k, c, ks, cs, v0 = 2.0, 800.0, 2.0, 2e4, 20.0, 0.6
+    lower, upper = -0.005, 0.015
+    law = dict(pens=(0.0, 1.0), forces=(0.0, ks), damping=cs)
+    stops = (Contact("upper", [1.0], [0.0], 1.0, upper, **law), Contact("lower", [1.0], [0.0], -1.0, lower, **law))
+    plant = Plant([[m]], [[c]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), stops)
+    t = np.arange(0.0, 1.5 + 5e-4, 1e-3)
+    zero = lambda tt: (np.zeros((np.size(tt), 1)), np.zeros((np.size(tt), 1)))  # noqa: E731
+    e = integrate(plant, zero, t, x0=[0.0, v0]).energy
+    phases, _ = _exact_oscillator(m, k, c, ks, cs, lower, upper, v0, t[-1])
+    ends = [p[0] for p in phases[1:]] + [float(t[-1])]
+
+    def velocity(tt, j):                                     # the closed form's x' in phase j, by its x
+        h = 1e-6 * (ends[j] - phases[j][0])
+        return (_oscillator_at(phases[j:j + 1], m, k, c, ks, cs, lower, upper, np.array([tt + h]))[0]
+                - _oscillator_at(phases[j:j + 1], m, k, c, ks, cs, lower, upper, np.array([tt - h]))[0]) / (2 * h)
+
+    def v_of(tt, j):                                         # exact x' from the phase's damped harmonic
+        t0, side, x0, vv0 = phases[j]
+        ke, ce = (k, c) if side == 0 else (k + ks, c + cs)
+        f = 0.0 if side == 0 else ks * (upper if side == 1 else lower)
+        w0, a = math.sqrt(ke / m), ce / (2 * m)
+        wd, y0, sx = math.sqrt(w0**2 - a**2), x0 - f / ke, tt - t0
+        return math.exp(-a * sx) * (vv0 * math.cos(wd * sx) - (a * vv0 + w0**2 * y0) / wd * math.sin(wd * sx))
+
+    dissipated = released = 0.0
+    for j, (t0, side, x0, _) in enumerate(phases):
+        ce = c if side == 0 else c + cs
+        value, err = quad(lambda tt: ce * v_of(tt, j) ** 2, t0, ends[j], epsabs=0.0, epsrel=1e-13, limit=200)
+        dissipated += value
+        if side != 0 and j + 1 < len(phases):              # the release: the spring's energy at its pen
+            x_rel = phases[j + 1][2]
+            pen = x_rel - upper if side == 1 else lower - x_rel
+            released += 0.5 * ks * max(pen, 0.0) ** 2
+    assert abs(v_of(phases[1][0] - 1e-9, 0) - velocity(phases[1][0] - 1e-9, 0)) < 1e-6      # v_of is x'
+    x_end = float(_oscillator_at(phases, m, k, c, ks, cs, lower, upper, np.array([t[-1]]))[0])
+    v_end = v_of(float(t[-1]), len(phases) - 1)
+    e0 = 0.5 * m * v0**2
+    scale = 1e-9 * e0
+    assert released > 1e-3 * e0                              # the clipped releases matter here
+    assert e["input"] == 0.0 and e["lift_off"] == 0.0
+    assert e["kinetic"] == pytest.approx(0.5 * m * v_end**2 - e0, abs=scale)
+    assert e["potential"] == pytest.approx(0.5 * k * x_end**2, abs=scale)       # out of contact at the end
+    assert e["dissipated"] == pytest.approx(dissipated + released, abs=scale)
+    assert phases[-1][1] == 0
+
+
 # --- snubbers, tyres, the config's tables -----------------------------------------------------------
 
 def test_a_bump_closes_a_snubber_and_its_force_acts_only_in_contact(kerb):
