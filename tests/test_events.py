@@ -798,3 +798,11 @@ def test_a_batch_sample_too_coarse_for_a_set_is_made_fine_enough_for_it(model, e
     assert both[0] != excursions(model, ["kerb"], P[:1], engine=engine, dt=0.25 / hz1)[0]
     with pytest.raises(InputError, match=re.escape(f"quarter of the period of {name0}'s own mode")):
         model.event("kerb", dt=3 * 0.25 / hz0)
+
+
+@pytest.mark.parametrize("kind", ["rundown", "runup"])
+def test_an_engine_case_on_a_model_without_an_engine_says_so_first(capsys, kind):
+    """Whatever else is asked (here a dt too coarse for its tyres), a run-down or run-up on a model
+    without an [engine] table is refused for that, in one line."""
+    rc, out, err = cli(capsys, "event", "three-isolator", "--case", kind, "--time", "1 s", "--dt", "0.02")
+    assert rc == 2 and err.count("\n") == 1 and f"a {kind} needs the config's [engine] table" in err, err

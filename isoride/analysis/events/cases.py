@@ -399,8 +399,8 @@ class _EngineSpeedEvent(LoadCase):
         return self.start + self.time
 
     def time_scale(self, ctx):
-        if ctx.engine_orders is None:
-            return math.inf
+        if ctx.engine_orders is None:                 # (asked before any work: said first)
+            raise InputError(f"a {self.kind} needs the config's [engine] table (see docs/engine.md)")
         orders = ctx.engine_orders[0]
         return 1.0 / (max(float(np.max(orders)), 1.0) * self._rpm(ctx) / 60)
 
