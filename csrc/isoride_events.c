@@ -192,16 +192,21 @@ static void contact_rows(const Set *s, const double *caT, const double *x, doubl
 }
 
 /* penetration and its rate of contact c from its rows aq = a q, aqd = a qd and the inputs u, ud */
+/* the contact's deflection b u and its rate b u' added to *aq, *aqd, where it has input terms */
+static void add_inputs(const Set *s, int c, const double *u, const double *ud, double *aq, double *aqd)
+{
+    if (!s->on_inputs[c]) return;
+    const double *b = s->cb + (size_t)c * s->m;
+    for (int l = 0; l < s->m; l++) {
+        *aq += b[l] * u[l];
+        *aqd += b[l] * ud[l];
+    }
+}
+
 static void gap_of_rows(const Set *s, int c, double aq, double aqd, const double *u, const double *ud, double *pen,
                         double *pend)
 {
-    if (s->on_inputs[c]) {
-        const double *b = s->cb + (size_t)c * s->m;
-        for (int l = 0; l < s->m; l++) {
-            aq += b[l] * u[l];
-            aqd += b[l] * ud[l];
-        }
-    }
+    add_inputs(s, c, u, ud, &aq, &aqd);
     *pen = s->sign[c] * (aq - s->offset[c]);
     *pend = s->sign[c] * aqd;
 }
@@ -951,13 +956,7 @@ static void block_start(const Set *s, const int *state, const double *caT, const
         contact_rows(s, caT, xp + (size_t)j * ns, rows, rows + nc);
         for (int ci = 0; ci < nc; ci++) {
             double *c = cc + (size_t)ci * FORCED, p = rows[ci], pd = rows[nc + ci];
-            if (s->on_inputs[ci]) {
-                const double *b = s->cb + (size_t)ci * m;
-                for (int l = 0; l < m; l++) {
-                    p += b[l] * U[j * m + l];
-                    pd += b[l] * UD[j * m + l];
-                }
-            }
+            add_inputs(s, ci, U + j * m, UD + j * m, &p, &pd);
             c[3 + j] = p;
             c[7 + j] = pd;
         }
