@@ -806,3 +806,13 @@ def test_an_engine_case_on_a_model_without_an_engine_says_so_first(capsys, kind)
     without an [engine] table is refused for that, in one line."""
     rc, out, err = cli(capsys, "event", "three-isolator", "--case", kind, "--time", "1 s", "--dt", "0.02")
     assert rc == 2 and err.count("\n") == 1 and f"a {kind} needs the config's [engine] table" in err, err
+
+
+def test_a_batch_step_the_fastest_contact_would_take_below_1_us_is_refused():
+    """An upper-bound sample made as fine as a contact needs is still held to 1 us: a contact of
+    300 kHz would need 0.83 us, and is refused naming it, not run at a step too long for it."""
+    from isoride.analysis.events import prepare
+
+    assert prepare._grid_steps(1.0, 1e3, math.inf, prepare.AtMost(1e-3), (1e3, "soft"))[1] == pytest.approx(2.5e-4)
+    with pytest.raises(InputError, match=r"below 1e-06 s: a quarter of the period of hard's own mode \(3e\+05 Hz\)"):
+        prepare._grid_steps(1.0, 1e3, math.inf, prepare.AtMost(1e-3), (3e5, "hard"))

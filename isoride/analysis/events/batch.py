@@ -10,7 +10,7 @@ import numpy as np
 from ...core.errors import InputError
 from ...core.limits import check_allocation
 from .integrator import MAX_EVENTS, _fit, _nominal_step, _snapped
-from .plant import _Mode, _contact_states, _gap_rows, _rest_state, _states_at, _step_refused
+from .plant import _Mode, _contact_states, _gap_rows, _rest_state, _states_at, _steps_refused
 from .prepare import (_ContactArrays, _SetupPlan, _batch_statics, _case_key, _contact_arrays, _contact_hz, _context,
                       _grid_steps, _maps_refused, _prepared, _setup, _setup_plan, _signals_at, _snubbed, _times,
                       _timing)
@@ -147,8 +147,7 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     if any(plant.ns != ns or len(plant.contacts) != k for plant in plants):
         raise InputError("batch_peaks takes plants of one state size and one number of contacts")
     for j, plant in enumerate(plants):
-        why = _step_refused(plant.fastest_contact, float(np.diff(np.asarray(times[j], float)).max(initial=0.0)),
-                            f"plant {j}'s longest step")
+        why = _steps_refused(plant, times[j], f"plant {j}'s longest step")
         if why:
             raise InputError(why)
     memo_id = tuple(id(p) for p in plants)              # the memo keeps the plants, so their ids hold

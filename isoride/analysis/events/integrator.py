@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...core.errors import InputError
-from .plant import Plant, _Mode, _gap, _mount_coordinates, _states_at, _step_refused
+from .plant import Plant, _Mode, _gap, _mount_coordinates, _states_at, _steps_refused
 
 
 MAX_EVENTS = 20000         # changes of contact state before the contacts count as chattering
@@ -153,7 +153,7 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
         Whether to compute the energy balance (``Trajectory.energy``; ``{}`` without).
     """
     times = np.asarray(times, float)
-    why = _step_refused(plant.fastest_contact, float(np.diff(times).max(initial=0.0)), "the longest step")
+    why = _steps_refused(plant, times, "the longest step")
     if why:
         raise InputError(why)
     n = plant.n

@@ -64,6 +64,13 @@ class Contact:
 STEPS_PER_CONTACT = 4   # steps per period of a contact's own mode, at least
 
 
+def _padded_slopes(pens, forces) -> np.ndarray:
+    """Each segment's rate of springs side by side, their points pens, forces (..., s + 1) padded
+    with NaN past each spring's own: (..., s), 0 past a spring's own segments."""
+    with np.errstate(invalid="ignore"):
+        return np.nan_to_num((forces[..., 1:] - forces[..., :-1]) / (pens[..., 1:] - pens[..., :-1]))
+
+
 def _contact_rates(a, Minv, K, pens, forces, baseline) -> tuple:
     """Per contact (B, k), from its rows a (B, k, n), the inverse masses Minv and stiffnesses K
     (B, n, n) and its spring's points pens, forces (B, k, s + 1) (NaN past its own), in (rad/s)^2:
@@ -74,9 +81,7 @@ def _contact_rates(a, Minv, K, pens, forces, baseline) -> tuple:
     above the contact state's highest mode, never below the stop and the structure's static
     stiffness at it against the mass it moves (Cauchy-Schwarz); a contact in lasts about half that
     mode's period."""
-    with np.errstate(invalid="ignore"):                                # the NaN padding past each spring
-        slopes = np.diff(forces, axis=-1) / np.diff(pens, axis=-1)
-    stiffest = np.maximum(np.max(np.where(np.isfinite(slopes), slopes, 0.0), axis=-1, initial=0.0), 0.0)
+    stiffest = np.maximum(np.max(_padded_slopes(pens, forces), axis=-1, initial=0.0), 0.0)
     stiffest = np.where(np.asarray(baseline, bool)[None, :], 0.0, stiffest)
     v = np.einsum("bij,bcj->bci", Minv, a)                             # M^-1 a^T of each contact
     g = np.einsum("bci,bci->bc", a, v)
@@ -88,6 +93,11 @@ def _floor3(x) -> float:
     """``x`` > 0 rounded down to three significant digits."""
     unit = 10.0 ** (np.floor(np.log10(x)) - 2)
     return float(np.floor(x / unit * (1 + 1e-12)) * unit)
+
+
+def _steps_refused(plant, times, what) -> str | None:
+    """:func:`_step_refused` for the longest step of the sample ``times`` given to ``plant``."""
+    return _step_refused(plant.fastest_contact, float(np.diff(np.asarray(times, float)).max(initial=0.0)), what)
 
 
 def _step_refused(fastest, h, what="a step"):

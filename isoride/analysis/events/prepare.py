@@ -383,23 +383,27 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
     period long) is shorter than a step, where it could be missed (an :class:`AtMost` one is made
     that fine instead)."""
     default_dt = dt is None
-    if dt is None:
+    if default_dt:
         by_mode = 0.1 / top_hz if top_hz > 0 else 1e-3
         dt = min(by_mode, time_scale / 50, 1e-3)
-        if dt < MIN_DT:
-            cause = (f"a fiftieth of the inputs' shortest time scale ({time_scale:.3g} s)" if time_scale / 50 < by_mode
-                     else f"a tenth of the period of the fastest mode of any contact state ({top_hz:.4g} Hz; the "
-                          f"contact of the fastest own mode: {fastest[1]})" if fastest[1] else
-                     f"a tenth of the period of the fastest mode ({top_hz:.4g} Hz)")
-            raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: {cause}")
+        if time_scale / 50 < by_mode:
+            cause = f"a fiftieth of the inputs' shortest time scale ({time_scale:.3g} s)"
+        elif fastest[1]:
+            cause = (f"a tenth of the period of the fastest mode of any contact state ({top_hz:.4g} Hz; the contact "
+                     f"of the fastest own mode: {fastest[1]})")
+        else:
+            cause = f"a tenth of the period of the fastest mode ({top_hz:.4g} Hz)"
     else:
         capped = isinstance(dt, AtMost)
         dt = check_number(dt, "dt", MIN_DT, 1.0, "s")
         why = _step_refused(fastest, dt, "dt")
-        if why and capped:
-            dt = max(1.0 / (STEPS_PER_CONTACT * fastest[0]), MIN_DT)
-        elif why:
+        if why and not capped:
             raise InputError(why + ", or no dt")
+        if why:                                                    # an upper bound: as fine as the contact needs
+            dt = 1.0 / (STEPS_PER_CONTACT * fastest[0])
+            cause = f"a quarter of the period of {fastest[1]}'s own mode ({fastest[0]:.4g} Hz)"
+    if dt < MIN_DT:
+        raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: {cause}")
     wanted = duration / dt
     steps = max(int(math.ceil(wanted - 1e-9)), 1) if wanted <= MAX_SAMPLES else MAX_SAMPLES + 1
     if default_dt:                                                 # uniform, at most dt apart

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...core.errors import InputError
-from .plant import _Mode, _gap, _rest_state, _states_at
+from .plant import _Mode, _gap, _padded_slopes, _rest_state, _states_at
 
 
 def _static_key(plant, u0) -> tuple:
@@ -95,8 +95,7 @@ def _static_batch(K, Bk, A, Bu, sign, offset, segments, pens, forces, baseline, 
     B, n = K.shape[0], K.shape[1]
     k = A.shape[1]
     q_out, state_out, found = np.zeros((B, n)), np.zeros((B, k), int), np.zeros(B, bool)
-    with np.errstate(invalid="ignore"):
-        slopes = np.nan_to_num((forces[..., 1:] - forces[..., :-1]) / (pens[..., 1:] - pens[..., :-1]))
+    slopes = _padded_slopes(pens, forces)
     pens = np.where(np.isnan(pens), np.inf, pens)          # past a spring's own points: never reached
     forces = np.nan_to_num(forces)
     smax = pens.shape[-1] - 1
