@@ -117,8 +117,25 @@ class _RoadEvent(LoadCase):
         return self.start + (self._length() + ctx.wheelbase) / self.speed
 
 
+def _half_sine(peak, length, s):
+    """A half sine ``peak`` (m) high over ``length`` (m) at the distances ``s`` along it, and its slope."""
+    on = (s >= 0) & (s <= length)
+    k = np.pi / length
+    return np.where(on, peak * np.sin(k * s), 0.0), np.where(on, peak * k * np.cos(k * s), 0.0)
+
+
+class _HalfSineRoad(_RoadEvent):
+    """A bump or a pothole: a half sine ``length`` (m) long, passed at ``speed`` (m/s)."""
+
+    def _length(self):
+        return self.length
+
+    def time_scale(self, ctx):
+        return self.length / self.speed
+
+
 @dataclass(frozen=True)
-class Bump(_RoadEvent):
+class Bump(_HalfSineRoad):
     """A half-sine bump ``height`` (m) high and ``length`` (m) long, at ``speed`` (m/s); the
     front tyre meets it at ``start`` (s)."""
 
@@ -131,16 +148,8 @@ class Bump(_RoadEvent):
     def __post_init__(self):
         _checked(self, "bump")
 
-    def _length(self):
-        return self.length
-
     def _shape(self, s):
-        on = (s >= 0) & (s <= self.length)
-        k = np.pi / self.length
-        return (np.where(on, self.height * np.sin(k * s), 0.0), np.where(on, self.height * k * np.cos(k * s), 0.0))
-
-    def time_scale(self, ctx):
-        return self.length / self.speed
+        return _half_sine(self.height, self.length, s)
 
     def describe(self):
         return (f"bump {_mm(self.height)} high, {self.length:g} m long at {self.speed:g} m/s "
@@ -148,7 +157,7 @@ class Bump(_RoadEvent):
 
 
 @dataclass(frozen=True)
-class Pothole(_RoadEvent):
+class Pothole(_HalfSineRoad):
     """A half-sine dip ``depth`` (m) deep and ``length`` (m) long, at ``speed`` (m/s); the front
     tyre meets it at ``start`` (s). (Its edges are rounded, as a tyre's footprint rounds them.)"""
 
@@ -161,16 +170,8 @@ class Pothole(_RoadEvent):
     def __post_init__(self):
         _checked(self, "pothole")
 
-    def _length(self):
-        return self.length
-
     def _shape(self, s):
-        on = (s >= 0) & (s <= self.length)
-        k = np.pi / self.length
-        return (np.where(on, -self.depth * np.sin(k * s), 0.0), np.where(on, -self.depth * k * np.cos(k * s), 0.0))
-
-    def time_scale(self, ctx):
-        return self.length / self.speed
+        return _half_sine(-self.depth, self.length, s)
 
     def describe(self):
         return (f"pothole {_mm(self.depth)} deep, {self.length:g} m long at {self.speed:g} m/s "
@@ -292,6 +293,17 @@ def read_profile_csv(path):
     return data[:, 0] * scale[0], data[:, 1] * scale[1]
 
 
+def _torque_ramp(t, ctx, before, after, start, duration):
+    """(u, u') at the times ``t``: the moment on the powertrain (``engine_m``, N*m) from ``before`` to
+    ``after`` linearly over ``duration`` (s) from ``start`` (s), held at each end."""
+    t = np.asarray(t, float)
+    u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
+    s = (t - start) / duration
+    u[..., ctx.column("engine_m")] = before + (after - before) * np.clip(s, 0.0, 1.0)
+    ud[..., ctx.column("engine_m")] = np.where((s >= 0) & (s < 1), (after - before) / duration, 0.0)
+    return u, ud
+
+
 @dataclass(frozen=True)
 class Launch(LoadCase):
     """A launch: the moment on the powertrain (``engine_m``, N*m, counter-clockwise) ramps from 0
@@ -306,12 +318,7 @@ class Launch(LoadCase):
         _checked(self, "launch")
 
     def signals(self, t, ctx):
-        t = np.asarray(t, float)
-        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
-        s = (t - self.start) / self.ramp
-        u[..., ctx.column("engine_m")] = self.torque * np.clip(s, 0.0, 1.0)
-        ud[..., ctx.column("engine_m")] = np.where((s >= 0) & (s < 1), self.torque / self.ramp, 0.0)
-        return u, ud
+        return _torque_ramp(t, ctx, 0.0, self.torque, self.start, self.ramp)
 
     def breakpoints(self, ctx):
         return [self.start, self.start + self.ramp]
@@ -339,13 +346,7 @@ class Reversal(LoadCase):
         _checked(self, "reversal")
 
     def signals(self, t, ctx):
-        t = np.asarray(t, float)
-        u, ud = np.zeros(t.shape + (len(ctx.inputs),)), np.zeros(t.shape + (len(ctx.inputs),))
-        s = (t - self.start) / self.time
-        rate = (self.overrun - self.drive) / self.time
-        u[..., ctx.column("engine_m")] = self.drive + (self.overrun - self.drive) * np.clip(s, 0.0, 1.0)
-        ud[..., ctx.column("engine_m")] = np.where((s >= 0) & (s < 1), rate, 0.0)
-        return u, ud
+        return _torque_ramp(t, ctx, self.drive, self.overrun, self.start, self.time)
 
     def breakpoints(self, ctx):
         return [self.start, self.start + self.time]
