@@ -68,6 +68,9 @@ typedef struct {
     const int *pairs;
     const unsigned char *on_inputs;  /* nc: whether the contact's deflection has a term on the inputs (b != 0),
                                         formed by run_set */
+    int nu;                          /* the contacts' distinct rows a (a snubber's two sides share one), */
+    const int *row_of;               /* nc: each contact's among them, */
+    double *urows;                   /* 2 nu scratch: their a q and a qd; formed by run_set */
 } Set;
 
 #define MODAL_STATES 4     /* contact states per set with modal data, for blocks */
@@ -184,11 +187,24 @@ static void square(int n, const double *A, double *B)
         }
 }
 
-/* each contact's a q and a qd at state x (into aq, aqd, nc each); caT: the rows a transposed (n x nc) */
+/* each contact's a q and a qd at state x (into aq, aqd, nc each); caT: the distinct rows a transposed
+ * (n x nu), summed side by side for q and qd at once, then read out per contact */
 static void contact_rows(const Set *s, const double *caT, const double *x, double *aq, double *aqd)
 {
-    matvec_t(s->nc, s->n, caT, x, NULL, aq);
-    matvec_t(s->nc, s->n, caT, x + s->n, NULL, aqd);
+    const int n = s->n, nu = s->nu;
+    double *ra = s->urows, *rd = s->urows + nu;
+    memset(ra, 0, 2 * (size_t)nu * sizeof(double));
+    for (int j = 0; j < n; j++) {
+        const double xj = x[j], vj = x[n + j], *col = caT + (size_t)j * nu;
+        for (int a = 0; a < nu; a++) {
+            ra[a] += col[a] * xj;
+            rd[a] += col[a] * vj;
+        }
+    }
+    for (int c = 0; c < s->nc; c++) {
+        aq[c] = ra[s->row_of[c]];
+        aqd[c] = rd[s->row_of[c]];
+    }
 }
 
 /* penetration and its rate of contact c from its rows aq = a q, aqd = a qd and the inputs u, ud */
@@ -209,6 +225,18 @@ static void gap_of_rows(const Set *s, int c, double aq, double aqd, const double
     add_inputs(s, c, u, ud, &aq, &aqd);
     *pen = s->sign[c] * (aq - s->offset[c]);
     *pend = s->sign[c] * aqd;
+}
+
+/* every contact's penetration and rate from its rows, as gap_of_rows forms each (into pen, pend: nc each) */
+static void gaps(const Set *s, const double *aq, const double *aqd, const double *u, const double *ud, double *pen,
+                 double *pend)
+{
+    for (int c = 0; c < s->nc; c++) {
+        double q = aq[c], qd = aqd[c];
+        add_inputs(s, c, u, ud, &q, &qd);
+        pen[c] = s->sign[c] * (q - s->offset[c]);
+        pend[c] = s->sign[c] * qd;
+    }
 }
 
 /* the same at state x */
@@ -336,18 +364,20 @@ static int step_matrices(Work *w, Mode *md, double h)
         double term = 0.0, sum = 0.0;
         const double f0 = fact[k], f1 = fact[k + 1], f2 = fact[k + 2], f3 = fact[k + 3], f4 = fact[k + 4];
         for (size_t e = 0; e < q; e++) {
-            const double t = P[e] * f0;
+            const double t = P[e] * f0, at = fabs(t);
             Phi[e] += t;
-            S[e] += P[e] * f1;
-            S[q + e] += P[e] * f2;
-            S[2 * q + e] += P[e] * f3;
-            S[3 * q + e] += P[e] * f4;
-        }
-        for (size_t e = 0; e < q; e++) {
-            const double at = fabs(P[e] * f0), as = fabs(Phi[e]);
+            const double as = fabs(Phi[e]);
             term = at > term ? at : term;
             sum = as > sum ? as : sum;
         }
+        for (int a = 0; a < ns; a++)               /* the G_j read S_j's columns n .. 2n - 1 alone */
+            for (int l = n; l < 2 * n; l++) {
+                const size_t e = (size_t)a * ns + l;
+                S[e] += P[e] * f1;
+                S[q + e] += P[e] * f2;
+                S[2 * q + e] += P[e] * f3;
+                S[3 * q + e] += P[e] * f4;
+            }
         small = term <= 1e-17 * sum ? small + 1 : 0;
         converged = small >= 2;
     }
@@ -363,10 +393,15 @@ static int step_matrices(Work *w, Mode *md, double h)
         memcpy(row, Phi + (size_t)a * ns, (size_t)ns * sizeof(double));
         double f = hs;
         for (int j = 0; j < 4; j++, f *= hs)
-            for (int i = 0; i < n; i++) {
-                double r = 0.0;
-                for (int l = 0; l < n; l++) r += S[j * q + (size_t)a * ns + n + l] * s->Minv[(size_t)l * n + i];
-                gm[(size_t)j * n + i] = r * f;
+            {
+                double *r = gm + (size_t)j * n;           /* row a of S_j's qd columns times Minv, row by row */
+                const double *sa = S + j * q + (size_t)a * ns + n;
+                memset(r, 0, (size_t)n * sizeof(double));
+                for (int l = 0; l < n; l++) {
+                    const double sl = sa[l], *ml = s->Minv + (size_t)l * n;
+                    for (int i = 0; i < n; i++) r[i] += sl * ml[i];
+                }
+                for (int i = 0; i < n; i++) r[i] *= f;
             }
         for (int j = 0; j < 4; j++)
             for (int l = 0; l < m; l++) {
@@ -827,6 +862,7 @@ static double cubic_travel(const double *c, int stride, double H)
 static void doubled(int ns, int m, double H, double *cur, double *next)
 {
     const int nb = ns + 8 * m + 1;
+    const double shifts[4] = {1.0, H, H * H / 2, H * H * H / 6};
     for (int a = 0; a < ns; a++) {
         const double *ra = cur + (size_t)a * nb;
         double *out = next + (size_t)a * nb;
@@ -839,9 +875,10 @@ static void doubled(int ns, int m, double H, double *cur, double *next)
         for (int half = 0; half < 2; half++)       /* the second half's own, under the shifted cubic */
             for (int l = 1; l < 4; l++)
                 for (int j = 0; j < l; j++) {
-                    const double f = l - j == 1 ? H : l - j == 2 ? H * H / 2 : H * H * H / 6;
-                    for (int q = 0; q < m; q++)
-                        out[ns + half * 4 * m + l * m + q] += ra[ns + half * 4 * m + j * m + q] * f;
+                    const double f = shifts[l - j];
+                    double *o = out + ns + half * 4 * m + l * m;
+                    const double *r = ra + ns + half * 4 * m + j * m;
+                    for (int q = 0; q < m; q++) o[q] += r[q] * f;
                 }
     }
     memcpy(cur, next, (size_t)ns * nb * sizeof(double));
@@ -1095,7 +1132,10 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
     double *Cu = xv + ns;                         /* the step's input cubics (U, then UD) after a copy of x */
     double *u = alloc(2 * (size_t)m, &failed), *px = alloc((size_t)ns, &failed), *pu = alloc(2 * (size_t)m, &failed);
     double *aq0 = alloc((size_t)nc, &failed), *aqd0 = alloc((size_t)nc, &failed);
-    double *caT = alloc((size_t)nc * n, &failed);
+    double *caT = alloc((size_t)nc * n, &failed), *urows = alloc(2 * (size_t)nc, &failed);
+    double *ends = alloc(4 * (size_t)nc, &failed);   /* each contact's pen and pen' at a step's two ends */
+    int *row_of = calloc((size_t)(nc ? nc : 1), sizeof(int));
+    failed |= row_of == NULL;
     int *reads = calloc((size_t)(s->R ? s->R : 1), sizeof(int));
     unsigned char *on_inputs = calloc((size_t)nc + 1, 1);
     if (!reads || !on_inputs) failed = 1;
@@ -1142,7 +1182,22 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
     }
     for (int c = 0; c < nc; c++)
         for (int i = 0; i < n; i++) w.Ma[(size_t)c * n + i] = dot(n, s->Minv + (size_t)i * n, s->ca + (size_t)c * n);
-    transpose(nc, n, s->ca, caT);
+    int nu = 0;                                   /* the distinct contact rows, transposed */
+    for (int c = 0; c < nc; c++) {
+        int u = 0;
+        while (u < c && memcmp(s->ca + (size_t)u * n, s->ca + (size_t)c * n, (size_t)n * sizeof(double)) != 0) u++;
+        if (u == c) {
+            for (int i = 0; i < n; i++) caT[(size_t)i * nc + nu] = s->ca[(size_t)c * n + i];
+            row_of[c] = nu++;
+        } else {
+            row_of[c] = row_of[u];
+        }
+    }
+    for (int i = 1; i < n; i++)                   /* packed: column i of nu entries */
+        memmove(caT + (size_t)i * nu, caT + (size_t)i * nc, (size_t)nu * sizeof(double));
+    own.nu = nu;
+    own.row_of = row_of;
+    own.urows = urows;
     for (int r = 0; r < s->R; r++)
         for (int l = 0; l < m; l++)
             if (s->Tu[(size_t)r * m + l] != 0.0 || s->Tud[(size_t)r * m + l] != 0.0) reads[r] = 1;
@@ -1273,10 +1328,10 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
         poly(m, Cu, h, u);
         poly(m, Cud, h, ud);
         int nflag = 0;
+        gaps(s, aq0, aqd0, Cu, Cud, ends, ends + nc);
+        gaps(s, aq1, aqd1, u, ud, ends + 2 * nc, ends + 3 * nc);
         for (int c = 0; c < nc; c++) {
-            double p0, d0, p1, d1;
-            gap_of_rows(s, c, aq0[c], aqd0[c], Cu, Cud, &p0, &d0);
-            gap_of_rows(s, c, aq1[c], aqd1[c], u, ud, &p1, &d1);
+            const double p0 = ends[c], d0 = ends[nc + c], p1 = ends[2 * nc + c], d1 = ends[3 * nc + c];
             if (state[c] < 0 && p0 <= 0.0 && p1 <= 0.0 && !(d0 > 0 && d1 < 0)) continue;   /* out, not reaching in:
                                                                                      no item below can fire */
             int items[3][2], ni = 0;
@@ -1408,7 +1463,7 @@ done:
     free(fz); free(xp); free(Ub); free(dz); free(vz); free(gz); free(bcur); free(bnext);
     free(w.E); free(w.X); free(w.work); free(w.Ma); free(w.tay);
     free(F); free(x); free(x1); free(y); free(xv); free(u); free(px); free(pu); free(state); free(cand);
-    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(reads); free(on_inputs);
+    free(aq0); free(aqd0); free(aq1); free(aqd1); free(caT); free(urows); free(ends); free(row_of); free(reads); free(on_inputs);
     free(changed_from); free(changed_at); free(before); free(stamp);
     return status;
 }
@@ -1513,7 +1568,7 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                  A0 + sb * ns * ns, Minv + sb * n * n, Bk + sb * n * m, Bc + sb * n * m,
                  ca + sb * nc * n, cb + sb * nc * m, sign + sb * nc, offset + sb * nc, damping + sb * nc,
                  pens + sb * nc * (smax + 1), forces + sb * nc * (smax + 1), baseline, segments + sb * nc,
-                 Tx + sb * R * ns, Tu + sb * R * m, Tud + sb * R * m, pairs, NULL};
+                 Tx + sb * R * ns, Tu + sb * R * m, Tud + sb * R * m, pairs, NULL, 0, NULL, NULL};
         Peaks pk = {ymin + sb * R, ymax + sb * R, pmax + sb * P, fmax + sb * nc};
         for (int r = 0; r < R; r++) {
             pk.ymin[r] = INFINITY;
