@@ -816,3 +816,31 @@ def test_a_batch_step_the_fastest_contact_would_take_below_1_us_is_refused():
     assert prepare._grid_steps(1.0, 1e3, math.inf, prepare.AtMost(1e-3), (1e3, "soft"))[1] == pytest.approx(2.5e-4)
     with pytest.raises(InputError, match=r"below 1e-06 s: a quarter of the period of hard's own mode \(3e\+05 Hz\)"):
         prepare._grid_steps(1.0, 1e3, math.inf, prepare.AtMost(1e-3), (3e5, "hard"))
+
+
+def test_a_static_start_whose_contact_iteration_cycles_is_found():
+    """Three stops on two DOF where solving with each contact state in turn and taking the next
+    from the penetrations runs in a cycle (checked here); the balance is convex (K symmetric and
+    positive, each stop a spring from zero force), so it has one equilibrium: found by enumerating
+    all eight contact states, and found by _static_state's damped Newton steps, the same q."""
+    import itertools
+
+    from isoride.analysis.events.statics import _solved_in, _state_of, _static_state
+
+    K = np.array([[1.0, -0.35], [-0.35, 0.37]])
+    stops = (Contact("stop A", [0.38, 0.5], [0.0], -1.0, 0.46, (0.0, 1.0), (0.0, 30.0)),
+             Contact("stop B", [-1.66, 0.15], [0.0], -1.0, -0.24, (0.0, 1.0), (0.0, 11.0)),
+             Contact("stop C", [2.58, 1.4], [0.0], -1.0, 0.32, (0.0, 1.0), (0.0, 14.0)))
+    plant = Plant(np.eye(2), np.zeros((2, 2)), K, np.array([[2.0], [-0.6]]), np.zeros((2, 1)), stops)
+    u0 = np.array([1.0])
+    state, tried = (-1, -1, -1), []
+    while state not in tried:                       # the plain iteration
+        tried.append(state)
+        state = _state_of(plant, _solved_in(plant, state, u0), u0)
+    assert state != tried[-1]                       # it returned to an earlier state: a cycle, not a fixed point
+    consistent = [(st, _solved_in(plant, st, u0)) for st in itertools.product((-1, 0), repeat=3)
+                  if _state_of(plant, _solved_in(plant, st, u0), u0) == st]
+    assert [st for st, _ in consistent] == [(0, 0, -1)]
+    q, found = _static_state(plant, u0)
+    assert found == (0, 0, -1)
+    np.testing.assert_allclose(q, consistent[0][1], rtol=1e-12)

@@ -13,42 +13,87 @@ def _static_key(plant, u0) -> tuple:
     return ("static", id(plant), np.asarray(u0, float).tobytes())
 
 
-NO_STATIC = ("no static equilibrium was found with the contacts at the start of the load case (the preload "
-             "leans on a contact whose state does not settle)")
+def _unsettled(plant, states) -> str:
+    """Why the contact states ``states`` (the iteration's, in order) found no static equilibrium: the
+    contacts whose state changes among them, named."""
+    names = [c.name for i, c in enumerate(plant.contacts) if len({st[i] for st in states}) > 1]
+    return ("no static equilibrium with the contacts at the start of the load case (t = 0): the state of "
+            + ", ".join(repr(n) for n in names) + " does not settle (in and out by turns as the preload is "
+            "solved with each contact state)")
+
+
+def _state_of(plant, q, u0) -> tuple:
+    """The contact state at rest at q under u0: each contact's segment where it penetrates, else -1."""
+    pen, _ = _gap(plant, q, np.zeros(plant.n), u0, np.zeros_like(u0))
+    return tuple(int(c.segment(p)) if p > 0 else -1 for c, p in zip(plant.contacts, pen))
+
+
+def _solved_in(plant, state, u0) -> np.ndarray:
+    """q of the linear balance of contact state ``state`` under u0; an InputError where it is singular."""
+    mode = _Mode(plant, state)
+    try:
+        return np.linalg.solve(mode.K, mode.Bk @ u0 + mode.f0)
+    except np.linalg.LinAlgError:
+        off = [c.name for c, s in zip(plant.contacts, state) if c.baseline and s < 0]
+        raise InputError("no static equilibrium under the load case's inputs: the stiffness is singular with "
+                         + (", ".join(off) + " off the ground" if off else "the contacts as they are")) from None
+
+
+def _out_of_balance(plant, q, u0) -> float:
+    """The size of the static balance's residual at q (the linear balance of the contact state q is
+    in: continuous in q, as every spring starts from zero force)."""
+    mode = _Mode(plant, _state_of(plant, q, u0))
+    return float(np.linalg.norm(mode.K @ q - mode.Bk @ u0 - mode.f0))
+
+
+def _damped(plant, q, u0, tried):
+    """The static equilibrium from q where the contact states' plain iteration runs in a cycle:
+    Newton's steps on the piecewise-linear balance (each the solution in the contact state q is in),
+    each halved until it reduces the residual. ``tried``: the states so far, for the message."""
+    size = _out_of_balance(plant, q, u0)
+    for _ in range(200):
+        state = _state_of(plant, q, u0)
+        full = _solved_in(plant, state, u0)
+        if _state_of(plant, full, u0) == state:
+            return full, state
+        tried.append(state)
+        step, alpha = full - q, 1.0
+        while alpha > 2.0 ** -40:
+            trial = q + alpha * step
+            trial_size = _out_of_balance(plant, trial, u0)
+            if trial_size < (1 - 1e-4 * alpha) * size:
+                break
+            alpha /= 2
+        else:
+            break
+        q, size = trial, trial_size
+    raise InputError(_unsettled(plant, tried[-8:]))
 
 
 def _static_state(plant, u0, memo=None):
     """The static equilibrium (q, state) under the constant inputs u0, contacts included (their
-    springs), by iterating the contact states; qd = 0. ``memo``: a dict where
-    :func:`_static_states` may have put it."""
+    springs), by iterating the contact states (and, should that run in a cycle, by damped Newton
+    steps on the balance); qd = 0. ``memo``: a dict where :func:`_static_states` may have put it."""
     if memo is not None:
         found = memo.get(_static_key(plant, u0))
         if found is not None:
             if isinstance(found[0], InputError):          # none there, and why
                 raise InputError(str(found[0]))
             return found[0]
-    n = plant.n
     state = _rest_state(plant.contacts)
-    seen = set()
+    tried = [state]                                    # the states tried, in order
     for _ in range(64):
-        mode = _Mode(plant, state)
-        try:
-            q = np.linalg.solve(mode.K, mode.Bk @ u0 + mode.f0)
-        except np.linalg.LinAlgError:
-            off = [c.name for c, s in zip(plant.contacts, state) if c.baseline and s < 0]
-            raise InputError("no static equilibrium under the load case's inputs: the stiffness is singular with "
-                             + (", ".join(off) + " off the ground" if off else "the contacts as they are")) from None
+        q = _solved_in(plant, state, u0)
         if not plant.contacts:
             return q, state
-        pen, _ = _gap(plant, q, np.zeros(n), u0, np.zeros_like(u0))
-        new = tuple(int(c.segment(p)) if p > 0 else -1 for c, p in zip(plant.contacts, pen))
+        new = _state_of(plant, q, u0)
         if new == state:
             return q, state
-        if new in seen:
-            break
-        seen.add(state)
+        if new in tried:                               # a cycle
+            return _damped(plant, q, u0, tried)
+        tried.append(new)
         state = new
-    raise InputError(NO_STATIC)
+    return _damped(plant, q, u0, tried)
 
 
 def _static_states(plants, U0, memo):
