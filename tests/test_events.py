@@ -610,8 +610,8 @@ def test_a_profile_from_a_csv_file_with_units(tmp_path, capsys, model):
     holed = tmp_path / "holed.csv"
     holed.write_text("x (m),z (mm)\n0,0\n\n1,nan\n")
     rc, out, err = cli(capsys, "event", "kaul2019", "--case", "profile", "--profile", str(holed), "--speed", "5")
-    assert rc == 2 and err.count("\n") == 1 and f"{holed}: the road profile's distances and heights must be finite" \
-        in err and "1, nan on line 4" in err, err
+    assert rc == 2 and err.count("\n") == 1 and \
+        f"{holed}, line 4: the road profile's distances and heights must be finite, got 1, nan" in err, err
 
 
 def test_snubber_force_quantity_is_the_events_peak_over_cases_and_mounts(tmp_path):
@@ -844,3 +844,114 @@ def test_a_static_start_whose_contact_iteration_cycles_is_found():
     q, found = _static_state(plant, u0)
     assert found == (0, 0, -1)
     np.testing.assert_allclose(q, consistent[0][1], rtol=1e-12)
+
+
+@pytest.mark.parametrize("text, line, problem", [
+    ("x (m),z (mm)\n0,0\n1,10\n0.8,20\n", 4, "distances must increase, got 0.8 after 1"),
+    ("x (m),z (mm)\n0,0\n1,10\n1,20\n", 4, "distances must increase, got 1 after 1"),
+    ("x (m),z (mm)\n0,0\n1\n2,30\n", 3, "row is two values (distance, height), got 1"),
+    ("x (m),z (mm)\n0,0\n1,abc\n", 3, "'abc' is not a number"),
+    ("x (m),z (m)\n0,0\n1,0.01\n2,30\n", 4, "the height 30 is more than 10 m from the first"),
+    ("z (mm),x (m)\n0,0\n10,1\n", 1, "columns are distance, then height"),
+    ("# a comment\nx (m),z (kg)\n0,0\n1,10\n", 2, "'kg' is not a unit of m"),
+])
+def test_a_bad_profile_csv_is_refused_naming_the_file_and_line(tmp_path, capsys, text, line, problem):
+    """Each problem of a road profile's CSV in one line naming the file and the line (a comment
+    line counted, not read)."""
+    path = tmp_path / "road.csv"
+    path.write_text(text)
+    rc, out, err = cli(capsys, "event", "kaul2019", "--case", "profile", "--profile", str(path), "--speed", "5")
+    assert rc == 2 and err.count("\n") == 1 and f"{path}, line {line}: " in err and problem in err, err
+
+
+def test_a_base_configs_road_profile_is_read_beside_the_base(tmp_path):
+    """A profile case inherited through [model] extends reads its CSV from the folder of the config
+    that declares it, not from the one that extends it."""
+    base, child = tmp_path / "base", tmp_path / "child"
+    base.mkdir()
+    child.mkdir()
+    (base / "road.csv").write_text("x (m),z (mm)\n0,0\n0.5,20\n1.0,0\n")
+    (base / "parent.toml").write_text('[model]\nextends = "kaul2019"\nname = "parent"\n'
+                                      '[load_cases]\nramp = { kind = "profile", file = "road.csv", speed = "5 m/s" }\n')
+    (child / "child.toml").write_text('[model]\nextends = "../base/parent.toml"\nname = "child"\n')
+    r = isoride.load(child / "child.toml").event("ramp", duration=0.6)
+    front = r.inputs[:, r.input_names.index("road_front")]
+    np.testing.assert_allclose(front, np.interp(5.0 * (r.t - 0.1), [0.0, 0.5, 1.0], [0.0, 0.02, 0.0]),
+                               rtol=0, atol=1e-15)
+
+
+def test_combinations_nest_and_refuse_a_cycle_or_a_case_added_twice(tmp_path, capsys):
+    """A combination may name combinations (before or after it in the table): it adds up their
+    cases; one that names itself through others, or adds a case twice, is refused when the config
+    loads, and so is a case named twice on the command line or in a study's cases."""
+    from isoride.analysis.events import load_case
+
+    def config(cases):
+        path = tmp_path / "c.toml"
+        path.write_text('[model]\nextends = "kaul2019"\nname = "c"\n[load_cases]\n' + cases)
+        return path
+
+    nested = isoride.load(config('d = { combine = ["c", "pull_away"] }\nc = { combine = ["kerb", "hole"] }\n'))
+    assert [p.kind for p in load_case(nested, "d").parts()] == ["bump", "pothole", "launch"]
+    r = nested.event("d", duration=0.6)
+    want = nested.event(["kerb", "hole", "pull_away"], duration=0.6)
+    np.testing.assert_array_equal(r.displacement, want.displacement)
+    with pytest.raises(ConfigError, match=r"load_cases\.a\.combine: the combinations name one another in a cycle: "
+                                          r"a -> b -> a"):
+        isoride.load(config('a = { combine = ["kerb", "b"] }\nb = { combine = ["hole", "a"] }\n'))
+    with pytest.raises(ConfigError, match=r"load_cases\.e\.combine: adds load case 'kerb' twice"):
+        isoride.load(config('c = { combine = ["kerb", "hole"] }\ne = { combine = ["c", "kerb"] }\n'))
+    for case in ("kerb,kerb", "bump,bump"):
+        rc, out, err = cli(capsys, "event", "kaul2019", "--case", case, "--height", "50 mm", "--length", "0.4 m",
+                           "--speed", "10 m/s") if case == "bump,bump" else cli(capsys, "event", "kaul2019",
+                                                                                  "--case", case)
+        assert rc == 2 and err.count("\n") == 1 and "twice" in err, err
+    with pytest.raises(InputError, match="add 'kerb' twice"):
+        load_case(isoride.load("kaul2019"), ["kerb", "kerb"])
+
+
+def test_a_given_dt_must_follow_the_inputs():
+    """Where no contact limits the step, a dt given is still held to a tenth of the inputs'
+    shortest time scale (a bump's 40 ms passage: 4 ms); a study's upper bound is made that fine; a
+    case too long to sample at the longest step allowed says so, not to give a larger dt."""
+    from isoride.analysis.events.prepare import AtMost, _grid_steps
+
+    with pytest.raises(InputError, match=r"dt = 0\.5 s is longer than a tenth of the inputs' shortest time scale "
+                                         r"\(0\.04 s.*give dt <= 0\.004 s"):
+        _grid_steps(1.0, 600.0, 0.04, 0.5)
+    assert _grid_steps(1.0, 600.0, 0.04, 0.004) == (250, 0.004)
+    steps, dt = _grid_steps(1.0, 600.0, 0.04, AtMost(0.5))
+    assert steps == 250 and dt == pytest.approx(0.004, rel=1e-12)
+    with pytest.raises(InputError, match=r"even at the longest step its contacts and inputs allow \(0\.001 s\)"):
+        _grid_steps(1e4, 600.0, 0.04, None, (250.0, "stop"))
+
+
+def test_the_json_of_a_result_beyond_the_model_says_so(capsys):
+    """The small-angle note is in the JSON ("notes") and on stderr, as it is in the table."""
+    rc, out, err = cli(capsys, "event", "kaul2019", "--case", "bump", "--height", "300 mm", "--length", "0.5 m",
+                       "--speed", "15 m/s", "--json")
+    notes = json.loads(out)["notes"]
+    assert rc == 0 and notes and all("beyond the small-angle model" in n for n in notes)
+    assert err.count("isoride: note: ") == len(notes)
+
+
+def test_the_docs_config_blocks_are_toml_and_the_contacts_block_loads(tmp_path):
+    """Every ```toml block of the docs and the README parses; docs/events.md's contacts block,
+    put on kaul2019, loads and gives the rear isolator one snubbed axis."""
+    import pathlib
+    import tomllib
+
+    from isoride.core.contacts import contacts_of
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    blocks = {}
+    for doc in sorted(root.glob("docs/*.md")) + [root / "README.md"]:
+        for k, m in enumerate(re.finditer(r"```toml\n(.*?)```", doc.read_text(), re.S)):
+            tomllib.loads(m.group(1))                      # raises, naming the line, where it is not TOML
+            blocks[doc.name, k] = m.group(1)
+    contacts = next(b for (name, _), b in blocks.items() if name == "events.md" and "[snubbers]" in b)
+    path = tmp_path / "doc.toml"
+    path.write_text('[model]\nextends = "kaul2019"\nname = "doc"\n' + contacts)
+    spec = contacts_of(isoride.load(path).config)
+    rear = [s for s in spec.snubbers if s.isolator == "rear"]
+    assert rear and {s.axis for s in rear} == {"y"}

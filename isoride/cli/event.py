@@ -28,6 +28,11 @@ def cases_from_args(model, args):
                          f"[load_cases], comma-separated; got {args.case!r}")
     given = {f: getattr(args, f) for f in OPTIONS if getattr(args, f) is not None}
     named = load_cases_of(model.config)
+    adds = [p for n in names for p in (named[n].parts if n in named and named[n].kind == "combine" else (n,))]
+    twice = sorted({p for p in adds if adds.count(p) > 1})
+    if twice:
+        raise InputError(f"--case {args.case} adds {', '.join(map(repr, twice))} twice: a combination takes each "
+                         "case once (the options give one case of each kind)")
     used, cases = set(), []
     for name in names:
         if name in CASE_KINDS:
@@ -47,7 +52,7 @@ def cases_from_args(model, args):
                              f"config's [load_cases] ({', '.join(named) or 'none'})")
     unused = [OPTIONS[f] for f in given if f not in used]
     if unused:
-        kinds = ", ".join(n for n in names if n in CASE_KINDS) or "no kind given (only config cases)"
+        kinds = ", ".join(n for n in names if n in CASE_KINDS) or "only the config's cases, whose fields it gives"
         raise InputError(f"{', '.join(unused)} {'has' if len(unused) == 1 else 'have'} no effect on "
                          f"--case {args.case} ({kinds}): drop {'it' if len(unused) == 1 else 'them'}")
     return cases[0] if len(cases) == 1 else Combined(tuple(cases))
@@ -83,6 +88,8 @@ def cmd_event(args):
     write_result(r, args.csv, sys.stdout if args.json else None)
     if not args.json:
         print(r.table())
+    for note in r.notes() if args.json else ():     # (in the JSON too, under "notes")
+        print(f"isoride: note: {note}", file=sys.stderr)
 
 
 def register(command, with_config):

@@ -305,7 +305,7 @@ def with_base(data: dict, source, depth: int = 0) -> dict:
             path = resolve_model_path(name)
         except ConfigError as exc:
             raise ConfigError(source, where, f"{name!r}: {exc.problem}") from None
-    base = with_base(read_toml(path), path, depth + 1)
+    base = _files_rebased(with_base(read_toml(path), path, depth + 1), Path(path).resolve().parent)
     merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
     for key, value in data.items():
         if isinstance(value, dict) and isinstance(merged.get(key), dict):
@@ -314,6 +314,18 @@ def with_base(data: dict, source, depth: int = 0) -> dict:
             merged[key] = value
     merged["model"] = {k: v for k, v in merged["model"].items() if k != "extends"}
     return merged
+
+
+def _files_rebased(node, folder: Path):
+    """``node`` with every relative ``file = "..."`` (a road profile's CSV, a mount's measured table)
+    made a path from ``folder``: a base config's files stay relative to the base, not to the config
+    that extends it."""
+    if isinstance(node, dict):
+        return {k: (str(folder / v) if k == "file" and isinstance(v, str) and v.strip()
+                    and not Path(v).is_absolute() else _files_rebased(v, folder)) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_files_rebased(v, folder) for v in node]
+    return node
 
 
 def _check_extension_tables(data: dict, source) -> None:

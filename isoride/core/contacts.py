@@ -399,18 +399,28 @@ def parse_load_cases(table, source="<config>") -> dict:
         given = {k: v for k, v in entry.items() if k != "kind"}
         values = read_case_fields(kind, given, lambda f, problem: r.fail((name, f), problem))
         out[name] = LoadCaseSpec(name, kind, values, source=str(source))
-    for name, entry in table.items():
-        if "combine" not in entry:
-            continue
-        parts = entry["combine"]
+    combines = {name: entry["combine"] for name, entry in table.items() if "combine" in entry}
+    for name, parts in combines.items():
         if not isinstance(parts, list) or len(parts) < 2 or not all(isinstance(p, str) for p in parts):
             r.fail((name, "combine"), f"expected a list of two or more load case names, got {_show(parts)}")
         for i, part in enumerate(parts):
-            if part not in out:
-                known = ", ".join(n for n, e in table.items() if "combine" not in e) or "none"
-                r.fail((name, "combine", i), f"no load case {part!r} to combine (cases of one kind: {known})")
-        if len(set(parts)) != len(parts):
-            r.fail((name, "combine"), "names a load case twice")
+            if part not in table:
+                r.fail((name, "combine", i), f"no load case {part!r} to combine (named: {', '.join(table)})")
+
+    def flattened(name, path):                  # the cases of one kind a combine adds up, in order
+        if name not in combines:
+            return [name]
+        if name in path:
+            r.fail((path[0], "combine"), "the combinations name one another in a cycle: "
+                                         + " -> ".join(path[path.index(name):] + (name,)))
+        return [p for part in combines[name] for p in flattened(part, path + (name,))]
+
+    for name in combines:
+        parts = flattened(name, ())
+        twice = sorted({p for p in parts if parts.count(p) > 1})
+        if twice:
+            r.fail((name, "combine"), f"adds load case {', '.join(map(repr, twice))} twice (through the cases it "
+                                      "combines); a combination takes each case once")
         out[name] = LoadCaseSpec(name, "combine", parts=tuple(parts), source=str(source))
     return out
 

@@ -798,6 +798,10 @@ def _case_names(source, key, value):
             or not all(isinstance(v, str) and v for v in value)):
         raise ConfigError(source, key, f"expected a list of the config's load case names such as ['kerb'], "
                                        f"got {value!r}")
+    twice = sorted({v for v in value if value.count(v) > 1})
+    if twice:
+        raise ConfigError(source, key, f"names {', '.join(map(repr, twice))} twice (the quantity is the largest "
+                                       "over the cases, each taken once)")
     return tuple(value)
 
 

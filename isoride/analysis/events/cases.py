@@ -252,45 +252,71 @@ def _field(kind, name, value):
 
 def read_profile_csv(path):
     """(distance (m), height (m)) from a CSV file of two columns, an optional header naming each
-    column's unit as isoride writes them (``x (m)``, ``z (mm)``; SI where none)."""
+    column's unit as isoride writes them (``x (m)``, ``z (mm)``; SI where none); lines that begin
+    with ``#`` are comments. Each problem names the file and its line."""
     from ...core.units import UnitSyntaxError, si_factor
 
     p = Path(path)
     try:
         with open(p, newline="", encoding="utf-8-sig") as fh:
             rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise InputError(f"{p}: cannot read the road profile: {getattr(exc, 'strerror', None) or exc}") from None
-    lines = [k for k, r in enumerate(rows, 1) if r and any(c.strip() for c in r)]     # each row's line of the file
+    lines = [k for k, r in enumerate(rows, 1)                 # each row's line of the file
+             if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
     rows = [rows[k - 1] for k in lines]
     scale = [1.0, 1.0]
-    if rows:
+
+    def number(cell):
         try:
-            [float(c) for c in rows[0]]
+            return float(cell)
         except ValueError:
-            header, rows, lines = rows[0], rows[1:], lines[1:]
-            if len(header) != 2:
-                raise InputError(f"{p}: the road profile has two columns (distance, height), got {len(header)}")
-            for i, name in enumerate(header):
-                if "(" in name and name.rstrip().endswith(")"):
-                    unit = name[name.index("(") + 1:name.rstrip().rindex(")")]
-                    try:
-                        scale[i] = si_factor(unit, "m")
-                    except UnitSyntaxError as exc:
-                        raise InputError(f"{p}: column {name.strip()!r}: {exc}") from None
+            return None
+
+    if rows and any(number(c) is None for c in rows[0]):     # a header
+        header, rows, line, lines = rows[0], rows[1:], lines[0], lines[1:]
+        if len(header) != 2:
+            raise InputError(f"{p}, line {line}: the road profile has two columns (distance, height), got "
+                             f"{len(header)} ({', '.join(c.strip() for c in header)})")
+        names = [c.strip().lower() for c in header]
+        if names[0].startswith(("z", "height")) and names[1].startswith(("x", "distance")):
+            raise InputError(f"{p}, line {line}: the road profile's columns are distance, then height; the header "
+                             f"names them the other way round ({', '.join(c.strip() for c in header)})")
+        for i, name in enumerate(header):
+            if "(" in name and name.rstrip().endswith(")"):
+                unit = name[name.index("(") + 1:name.rstrip().rindex(")")]
+                try:
+                    scale[i] = si_factor(unit, "m")
+                except UnitSyntaxError as exc:
+                    raise InputError(f"{p}, line {line}: column {name.strip()!r}: {exc}") from None
     if len(rows) > MAX_PROFILE_POINTS:
         raise InputError(f"{p}: at most {MAX_PROFILE_POINTS} points in a road profile, got {len(rows)}")
-    try:
-        data = np.array([[float(c) for c in r] for r in rows], float)
-    except ValueError as exc:
-        raise InputError(f"{p}: the road profile holds a value that is not a number ({exc})") from None
-    if data.ndim != 2 or data.shape[0] < 2 or data.shape[1] != 2:
-        raise InputError(f"{p}: a road profile is two columns (distance, height) of at least two rows")
-    bad = np.flatnonzero(~np.isfinite(data).all(axis=1))
-    if bad.size:
-        raise InputError(f"{p}: the road profile's distances and heights must be finite, got "
-                         f"{', '.join(rows[bad[0]])} on line {lines[bad[0]]}")
-    return data[:, 0] * scale[0], data[:, 1] * scale[1]
+    if len(rows) < 2:
+        raise InputError(f"{p}: a road profile is two columns (distance, height) of at least two rows, got "
+                         f"{len(rows)} row{'s' * (len(rows) != 1)}")
+    data = np.empty((len(rows), 2))
+    for k, (row, line) in enumerate(zip(rows, lines)):
+        if len(row) != 2:
+            raise InputError(f"{p}, line {line}: a road profile's row is two values (distance, height), got "
+                             f"{len(row)}: {','.join(row)}")
+        values = [number(c) for c in row]
+        if None in values:
+            raise InputError(f"{p}, line {line}: {row[values.index(None)].strip()!r} is not a number")
+        if not all(math.isfinite(v) for v in values):
+            raise InputError(f"{p}, line {line}: the road profile's distances and heights must be finite, got "
+                             f"{', '.join(row)}")
+        data[k] = values
+    x, z = data[:, 0] * scale[0], data[:, 1] * scale[1]
+    back = np.flatnonzero(np.diff(x) <= 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise InputError(f"{p}, line {lines[k]}: a road profile's distances must increase, got {rows[k][0].strip()} "
+                         f"after {rows[k - 1][0].strip()}")
+    far = np.flatnonzero(np.abs(z - z[0]) > 10.0)
+    if far.size:
+        raise InputError(f"{p}, line {lines[int(far[0])]}: the height {rows[int(far[0])][1].strip()} is more than "
+                         "10 m from the first: not a road under a tyre (the column's unit?)")
+    return x, z
 
 
 def _torque_ramp(t, ctx, before, after, start, duration):
@@ -534,6 +560,13 @@ def load_case(model, case) -> LoadCase:
     if isinstance(case, (list, tuple)):
         if not case:
             raise InputError("no load case given")
+        named = load_cases_of(model.config) if any(isinstance(c, str) for c in case) else {}
+        adds = [p for c in case if isinstance(c, str) and c in named
+                for p in (named[c].parts if named[c].kind == "combine" else (c,))]
+        twice = sorted({p for p in adds if adds.count(p) > 1})
+        if twice:
+            raise InputError(f"the load cases given add {', '.join(map(repr, twice))} twice; a combination takes "
+                             "each case once")
         return Combined(tuple(load_case(model, c) for c in case))
     if isinstance(case, str):
         cases = load_cases_of(model.config)

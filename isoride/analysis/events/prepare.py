@@ -14,7 +14,7 @@ from ...core.errors import InputError
 from ...core.limits import check_allocation, check_number
 from ...core.mechanism import FRAME
 from .cases import SETTLE, RoadProfile, _Context, _RoadEvent
-from .plant import STEPS_PER_CONTACT, Contact, Plant, _contact_rates, _step_refused
+from .plant import STEPS_PER_CONTACT, Contact, Plant, _contact_rates, _floor3, _step_refused
 from .statics import _initial
 
 
@@ -361,6 +361,7 @@ def _timing(lc, ctx, duration=None) -> tuple:
 
 
 MIN_DT = 1e-6     # s: the finest sample step of an event
+INPUT_STEPS = 10  # a dt given is at most this fraction of the inputs' shortest time scale
 
 
 def _ceil4(x) -> float:
@@ -402,6 +403,14 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
         if why:                                                    # an upper bound: as fine as the contact needs
             dt = 1.0 / (STEPS_PER_CONTACT * fastest[0])
             cause = f"a quarter of the period of {fastest[1]}'s own mode ({fastest[0]:.4g} Hz)"
+        if dt > (1 + 1e-9) * time_scale / INPUT_STEPS:             # the inputs' cubic per step must follow them
+            if not capped:
+                raise InputError(f"dt = {dt:g} s is longer than a tenth of the inputs' shortest time scale "
+                                 f"({time_scale:.4g} s: a bump's passage, a ramp, an engine order's period), whose "
+                                 f"peaks it would step over; give dt <= {_floor3(time_scale / INPUT_STEPS):g} s, "
+                                 "or no dt")
+            dt = time_scale / INPUT_STEPS
+            cause = f"a tenth of the inputs' shortest time scale ({time_scale:.3g} s)"
     if dt < MIN_DT:
         raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: {cause}")
     wanted = duration / dt
@@ -409,8 +418,14 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
     if default_dt:                                                 # uniform, at most dt apart
         steps = _on_ladder(steps)
     if steps > MAX_SAMPLES:
+        longest = min(time_scale / INPUT_STEPS, 1.0 / (STEPS_PER_CONTACT * fastest[0]) if fastest[0] > 0 else 1.0)
+        if duration / longest > MAX_SAMPLES:                      # no dt serves: the case is too long
+            raise InputError(f"the event lasts {duration:.4g} s: even at the longest step its contacts and inputs "
+                             f"allow ({_floor3(longest):g} s) that is {duration / longest:.3g} samples, more than "
+                             f"{MAX_SAMPLES}; give a shorter case (a shorter road, a faster speed) or duration")
         raise InputError(f"{max(wanted, steps):.3g} samples of {dt:g} s over {duration:g} s: more than "
-                         f"{MAX_SAMPLES}; give a larger dt or a shorter duration")
+                         f"{MAX_SAMPLES}; give dt between {_ceil4(duration / MAX_SAMPLES):g} s and "
+                         f"{_floor3(longest):g} s, or a shorter duration")
     return steps, duration / steps
 
 

@@ -105,8 +105,13 @@ class EventResult:
         """The largest deflection of any mount in any direction, m."""
         return max((e.largest for e in self.envelope), default=0.0)
 
+    def notes(self) -> list:
+        """What the result says of its own validity: each rotation beyond the small-angle model."""
+        return [f"{dof} reaches {angle:.3g} rad ({math.degrees(angle):.3g} deg), beyond the small-angle model's "
+                f"{SMALL_ANGLE:g} rad: the result is outside the model" for dof, angle in self.beyond_small_angles()]
+
     def to_dict(self) -> dict:
-        return {"model": self.model, "case": self.case, "t": self.t,
+        return {"model": self.model, "case": self.case, "notes": self.notes(), "t": self.t,
                 "outputs": {n: self.values[:, i] for i, n in enumerate(self.names)},
                 "inputs": {n: self.inputs[:, i] for i, n in enumerate(self.input_names)},
                 "envelope": [e.to_dict() for e in self.envelope], "peak_forces": self.peak_forces,
@@ -156,9 +161,7 @@ class EventResult:
                      f"kinetic {e['kinetic']:.5g} J "
                      f"+ potential {e['potential']:.5g} J + dissipated {e['dissipated']:.5g} J "
                      f"(balance to {abs(e['residual']) / scale:.1e})")
-        for dof, angle in self.beyond_small_angles():
-            lines.append(f"  note: {dof} reaches {angle:.3g} rad ({math.degrees(angle):.3g} deg), beyond the "
-                         f"small-angle model's {SMALL_ANGLE:g} rad: the result is outside the model")
+        lines += [f"  note: {note}" for note in self.notes()]
         return "\n".join(lines)
 
     def plot(self, ax=None, outputs=None):
