@@ -16,6 +16,7 @@ peak: 1e-9 leaves a hundredfold margin.
 """
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -902,3 +903,77 @@ def test_the_c_kernel_is_scipys_radau_on_the_paper_model(c_integrator):
         assert scale > 1e-3                                     # millimetres: the snubber is reached
         np.testing.assert_allclose(c.ymax[j], y.max(axis=0), rtol=0, atol=1e-8 * scale)
         np.testing.assert_allclose(c.ymin[j], y.min(axis=0), rtol=0, atol=1e-8 * scale)
+
+
+@pytest.mark.parametrize("make, problem", [
+    (lambda: Contact("s", [-1.0, 1.0], [0.0], 2.0, 0.005, (0.0, 1.0), (0.0, 2e6)), "sign must be 1 or -1"),
+    (lambda: Contact("s", [-1.0, 1.0], [0.0], 1.0, 0.005, (0.001, 1.0), (0.0, 2e6)), "start at (0, 0)"),
+    (lambda: Contact("s", [-1.0, 1.0], [0.0], 1.0, 0.005, (0.0, 0.0, 1.0), (0.0, 0.0, 2e6)), "must increase"),
+    (lambda: Contact("s", [-1.0, 1.0], [0.0], 1.0, 0.005, (0.0,), (0.0,)), "at least two points"),
+    (lambda: Contact("s", [-1.0, np.nan], [0.0], 1.0, 0.005, (0.0, 1.0), (0.0, 2e6)), "finite numbers"),
+    (lambda: Contact("s", [-1.0, 1.0], [0.0], 1.0, 0.005, (0.0, 1.0), (0.0, 2e6), -5.0), "damping must be"),
+    (lambda: Plant(np.eye(2), np.eye(2), [[1.0, np.nan], [0.0, 1.0]], np.ones((2, 1)), np.zeros((2, 1))),
+     "K must be finite"),
+    (lambda: Plant(np.eye(2), np.eye(2), np.eye(3), np.ones((2, 1)), np.zeros((2, 1))), "K must be 2 x 2"),
+    (lambda: Plant(np.eye(2), np.eye(2), np.eye(2), np.ones((2, 1)), np.zeros((2, 1)),
+                   (Contact("s", [1.0], [0.0], 1.0, 0.0, (0.0, 1.0), (0.0, 1.0)),)), "the plant's 2 DOF"),
+])
+def test_a_bad_contact_or_plant_is_refused_naming_what(make, problem):
+    with pytest.raises(InputError, match=re.escape(problem)):
+        make()
+
+
+def test_bad_run_arguments_are_refused_on_both_routes(c_integrator):
+    """Each of these is one InputError from integrate and from batch_peaks alike (before, the C
+    kernel read outside its arrays for a state past a spring's segments, and dropped NaN inputs)."""
+    plant = _two_dof()
+    signals = _bump(0.045, 0.045)
+    t = np.linspace(0.0, 0.2, 1001)
+    tracked = (np.array([[-1.0, 1.0, 0.0, 0.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+
+    def nan_after(s):
+        def sig(tt):
+            u, ud = s(tt)
+            return np.where(np.asarray(tt)[:, None] > 0.1, np.nan, u), ud
+        return sig
+
+    runs = [(dict(times=t[::-1]), "the sample times must increase"),
+            (dict(times=np.concatenate([t[:5], t[4:]])), "the sample times must increase"),
+            (dict(times=t[:1]), "at least two finite numbers"),
+            (dict(x0=np.array([0.0, np.nan, 0.0, 0.0])), "x0 must be 4 finite numbers"),
+            (dict(state0=(1,)), "state0 must give each of the 1 contacts its state"),
+            (dict(state0=(-2,)), "state0 must give each of the 1 contacts its state"),
+            (dict(signals=nan_after(signals)), "inputs are not finite at t = 0.1002 s")]
+    for change, problem in runs:
+        args = dict(signals=signals, times=t, x0=None, state0=None) | change
+        with pytest.raises(InputError, match=re.escape(problem)):
+            integrate(plant, args["signals"], args["times"], x0=args["x0"], state0=args["state0"])
+        with pytest.raises(InputError, match=re.escape(problem)):
+            batch_peaks([plant], [args["signals"]], [args["times"]], [args["x0"]], [args["state0"]], [tracked], [])
+    for kw, problem in ((dict(pairs=[[0, 1]]), "pairs must be (P, 2) indices of the 1 tracked rows"),
+                        (dict(stride=3), "stride must be a power of two"), (dict(threads=0), "threads must be"),
+                        (dict(tracked=[(tracked[0], np.zeros((1, 2)), tracked[2])]), "tracked[0] must be Tx")):
+        args = dict(pairs=[], stride=None, threads=1, tracked=[tracked]) | kw
+        with pytest.raises(InputError, match=re.escape(problem)):
+            batch_peaks([plant], [signals], [t], [None], [None], args["tracked"], args["pairs"], threads=args["threads"],
+                        stride=args["stride"])
+
+
+def test_a_batch_of_plants_whose_springs_differ_in_width_is_each_alone(c_integrator):
+    """A one-rate snubber and a two-segment one in one batch (the wider second: its table was cut to
+    the first's width before), in either order: each set's peaks are those of its plant alone."""
+    one = _two_dof()
+    s = one.contacts[0]
+    two = Plant(one.M, one.C, one.K, one.Bk, one.Bc,
+                (Contact("snubber", s.a, s.b, s.sign, s.offset, (0.0, 0.001, 1.0), (0.0, 2e3, 4e6), s.damping),))
+    signals = _bump(0.045, 0.045)
+    t = np.linspace(0.0, 0.3, 1501)
+    tracked = (np.array([[-1.0, 1.0, 0.0, 0.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+    alone = [batch_peaks([p], [signals], [t], [None], [None], [tracked], []) for p in (one, two)]
+    assert alone[0].ymax[0, 0] != alone[1].ymax[0, 0]
+    for order in ((0, 1), (1, 0)):
+        plants = [(one, two)[k] for k in order]
+        both = batch_peaks(plants, [signals] * 2, [t] * 2, [None] * 2, [None] * 2, [tracked] * 2, [])
+        for row, k in enumerate(order):
+            assert both.ymax[row, 0] == alone[k].ymax[0, 0] and both.ymin[row, 0] == alone[k].ymin[0, 0]
+            assert both.events[row] == alone[k].events[0]

@@ -10,7 +10,7 @@ import numpy as np
 from ...core.errors import InputError
 from ...core.limits import check_allocation
 from .integrator import MAX_EVENTS, _fit, _nominal_step, _snapped
-from .plant import _Mode, _contact_states, _gap_rows, _rest_state, _states_at, _steps_refused
+from .plant import _Mode, _contact_states, _gap_rows, _rest_state, _run_problem, _states_at, _steps_refused
 from .prepare import (_ContactArrays, _SetupPlan, _batch_statics, _case_key, _contact_arrays, _contact_hz, _context,
                       _grid_steps, _maps_refused, _prepared, _setup, _setup_plan, _signals_at, _snubbed, _times,
                       _timing)
@@ -142,14 +142,33 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     keeps the blocks' modal data of these very plants for another call; ``held`` per plant, optional:
     another contact state (a tuple, or None) whose modal data the blocks get too, as a state the load
     case holds at its end. Returns :class:`isoride.kernels.eventkernel.EventPeaks`."""
+    if not plants:
+        raise InputError("batch_peaks takes one plant or more")
     first = plants[0]
-    ns, k = first.ns, len(first.contacts)
-    if any(plant.ns != ns or len(plant.contacts) != k for plant in plants):
-        raise InputError("batch_peaks takes plants of one state size and one number of contacts")
+    ns, k, m = first.ns, len(first.contacts), first.Bk.shape[1]
+    if any(plant.ns != ns or len(plant.contacts) != k or plant.Bk.shape[1] != m for plant in plants):
+        raise InputError("batch_peaks takes plants of one state size, one number of inputs and of contacts")
+    B = len(plants)
+    if not all(len(x) == B for x in (signals, times, x0, state0, tracked)):
+        raise InputError(f"batch_peaks takes signals, times, x0, state0 and tracked for each of the {B} plants")
+    if threads is None or int(threads) != threads or threads < 1:
+        raise InputError(f"threads must be a whole number of 1 or more, got {threads!r}")
+    if stride is not None and not (int(stride) == stride and stride >= 1 and int(stride) & (int(stride) - 1) == 0):
+        raise InputError(f"stride must be a power of two (1: no blocks), got {stride!r}")
+    R = np.shape(tracked[0][0])[0] if np.ndim(tracked[0][0]) == 2 else -1
+    for j, (Tx, Tu, Tud) in enumerate(tracked):
+        if np.shape(Tx) != (R, ns) or np.shape(Tu) != (R, m) or np.shape(Tud) != (R, m):
+            raise InputError(f"tracked[{j}] must be Tx ({R}, {ns}), Tu and Tud ({R}, {m}) as the first plant's, "
+                             f"got {np.shape(Tx)}, {np.shape(Tu)}, {np.shape(Tud)}")
+    pairs_a = np.asarray(pairs)
+    if pairs_a.size and (pairs_a.ndim != 2 or pairs_a.shape[1] != 2 or pairs_a.min() < 0 or pairs_a.max() >= R
+                         or not np.issubdtype(pairs_a.dtype, np.integer)):
+        raise InputError(f"pairs must be (P, 2) indices of the {R} tracked rows, got {pairs_a.tolist()}")
     for j, plant in enumerate(plants):
-        why = _steps_refused(plant, times[j], f"plant {j}'s longest step")
+        why = _run_problem(plant, times[j], x0[j], state0[j]) or _steps_refused(plant, times[j],
+                                                                               f"plant {j}'s longest step")
         if why:
-            raise InputError(why)
+            raise InputError(f"plant {j}: {why}" if not why.startswith("plant") else why)
     memo_id = tuple(id(p) for p in plants)              # the memo keeps the plants, so their ids hold
     key = ("plants", memo_id)
     if memo is None or key not in memo:
@@ -193,7 +212,7 @@ def _plant_fields(plants) -> dict:
     mount has states, a :class:`_Mode` each where one has."""
     B, first = len(plants), plants[0]
     ns, n, m, k = first.ns, first.n, first.Bk.shape[1], len(first.contacts)
-    smax = max([c.segments for c in first.contacts] or [1])
+    smax = max([c.segments for plant in plants for c in plant.contacts] or [1])   # the widest spring of any
     f = dict(A0=np.empty((B, ns, ns)), Minv=np.empty((B, n, n)), Bk=np.array([p.Bk for p in plants]),
              Bc=np.array([p.Bc for p in plants]), Bm=np.zeros((B, ns, n)), a=np.zeros((B, k, n)),
              b=np.zeros((B, k, m)), sign=np.zeros((B, k)), offset=np.zeros((B, k)), damping=np.zeros((B, k)),
@@ -248,6 +267,9 @@ def _batch_run(fields, signals, times, x0, state0, tracked, pairs, threads, inpu
         steps = t.size - 1                                # the rest of the rows is padding
         arrays.steps[g], arrays.times[g, :steps + 1] = steps, t
         fit, used_g = _fitted(keys[j], signals[j], t)
+        bad = np.flatnonzero(~(np.isfinite(fit[3]).all(axis=-1) & np.isfinite(fit[4]).all(axis=-1)))
+        if bad.size:
+            raise InputError(f"plant {j}'s inputs are not finite at t = {t[bad[0]]:.6g} s (sample {int(bad[0])})")
         arrays.nominal[g], arrays.U[g, :steps], arrays.UD[g, :steps], arrays.us[g, :steps + 1], \
             arrays.uds[g, :steps + 1] = fit
         used |= used_g

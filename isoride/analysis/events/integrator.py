@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...core.errors import InputError
-from .plant import Plant, _Mode, _gap, _mount_coordinates, _states_at, _steps_refused
+from .plant import Plant, _Mode, _gap, _mount_coordinates, _run_problem, _states_at, _steps_refused
 
 
 MAX_EVENTS = 20000         # changes of contact state before the contacts count as chattering
@@ -152,6 +152,9 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
     energy : bool
         Whether to compute the energy balance (``Trajectory.energy``; ``{}`` without).
     """
+    why = _run_problem(plant, times, x0, state0, signals)
+    if why:
+        raise InputError(why)
     times = np.asarray(times, float)
     why = _steps_refused(plant, times, "the longest step")
     if why:

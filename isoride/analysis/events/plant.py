@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...core.errors import InputError
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,6 +34,27 @@ class Contact:
         object.__setattr__(self, "forces", forces)
         object.__setattr__(self, "a", np.asarray(self.a, float))
         object.__setattr__(self, "b", np.asarray(self.b, float))
+        why = self._problem()
+        if why:
+            raise InputError(f"contact {self.name!r}: {why}")
+
+    def _problem(self) -> str | None:
+        """What is wrong with the contact's numbers, or None."""
+        pens, forces = self.pens, self.forces
+        if self.a.ndim != 1 or self.b.ndim != 1 or not (np.isfinite(self.a).all() and np.isfinite(self.b).all()):
+            return "its rows a and b must be vectors of finite numbers"
+        if self.sign not in (1, -1) or not np.isfinite(self.offset):
+            return f"sign must be 1 or -1 and offset finite, got sign {self.sign!r}, offset {self.offset!r}"
+        if not (np.isfinite(self.damping) and self.damping >= 0):
+            return f"damping must be finite and 0 or more, got {self.damping!r}"
+        if pens.ndim != 1 or pens.shape != forces.shape or pens.size < 2:
+            return (f"its spring is two lists of one length, at least two points from (0, 0), got {pens.size} "
+                    f"penetrations and {forces.size} forces")
+        if not (np.isfinite(pens).all() and np.isfinite(forces).all()) or pens[0] != 0 or forces[0] != 0:
+            return "its spring's points must be finite and start at (0, 0)"
+        if np.any(np.diff(pens) <= 0):
+            return f"its spring's penetrations must increase, got {pens.tolist()}"
+        return None
 
     @functools.cached_property
     def slopes(self) -> np.ndarray:
@@ -95,6 +118,35 @@ def _floor3(x) -> float:
     return float(np.floor(x / unit * (1 + 1e-12)) * unit)
 
 
+def _run_problem(plant, times, x0, state0, signals=None) -> str | None:
+    """What is wrong with a run's sample ``times``, start ``x0`` (or None) and contact states
+    ``state0`` (or None) for ``plant``, and with its inputs at the samples where ``signals`` is
+    given; or None."""
+    t = np.asarray(times, float)
+    if t.ndim != 1 or t.size < 2 or not np.isfinite(t).all():
+        return f"the sample times must be at least two finite numbers in a row, got shape {t.shape}"
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if back.size:
+        k = int(back[0]) + 1
+        return f"the sample times must increase, got {t[k]:.17g} s after {t[k - 1]:.17g} s (sample {k})"
+    if x0 is not None:
+        x = np.asarray(x0, float)
+        if x.shape != (plant.ns,) or not np.isfinite(x).all():
+            return f"x0 must be {plant.ns} finite numbers (q, qd and the mounts' states), got shape {x.shape}"
+    if state0 is not None:
+        st = tuple(state0)
+        if len(st) != len(plant.contacts) or not all(
+                isinstance(s, (int, np.integer)) and -1 <= s < c.segments for s, c in zip(st, plant.contacts)):
+            return (f"state0 must give each of the {len(plant.contacts)} contacts its state (-1 out, or its "
+                    f"segment 0 .. {[c.segments - 1 for c in plant.contacts]}), got {st}")
+    if signals is not None:
+        u, ud = signals(t)
+        bad = np.flatnonzero(~(np.isfinite(u).all(axis=-1) & np.isfinite(ud).all(axis=-1)))
+        if bad.size:
+            return f"the inputs are not finite at t = {t[bad[0]]:.6g} s (sample {int(bad[0])})"
+    return None
+
+
 def _steps_refused(plant, times, what) -> str | None:
     """:func:`_step_refused` for the longest step of the sample ``times`` given to ``plant``."""
     return _step_refused(plant.fastest_contact, float(np.diff(np.asarray(times, float)).max(initial=0.0)), what)
@@ -128,7 +180,23 @@ class Plant:
         for key in ("M", "C", "K", "Bk", "Bc"):
             object.__setattr__(self, key, np.asarray(getattr(self, key), float))
         object.__setattr__(self, "contacts", tuple(self.contacts))
-        k, n, m = len(self.contacts), self.M.shape[0], self.Bk.shape[1]
+        M = self.M
+        if M.ndim != 2 or M.shape[0] != M.shape[1] or M.shape[0] < 1:
+            raise InputError(f"a plant's M must be square, got shape {M.shape}")
+        n = M.shape[0]
+        for key in ("C", "K"):
+            if getattr(self, key).shape != (n, n):
+                raise InputError(f"a plant's {key} must be {n} x {n} as M is, got shape {getattr(self, key).shape}")
+        if self.Bk.ndim != 2 or self.Bk.shape[0] != n or self.Bc.shape != self.Bk.shape:
+            raise InputError(f"a plant's Bk and Bc must be {n} x m alike, got shapes {self.Bk.shape}, {self.Bc.shape}")
+        bad = [key for key in ("M", "C", "K", "Bk", "Bc") if not np.isfinite(getattr(self, key)).all()]
+        if bad:
+            raise InputError(f"a plant's {', '.join(bad)} must be finite")
+        k, m = len(self.contacts), self.Bk.shape[1]
+        for c in self.contacts:
+            if c.a.size != n or c.b.size != m:
+                raise InputError(f"contact {c.name!r}: its rows a and b must have the plant's {n} DOF and {m} "
+                                 f"inputs, got {c.a.size} and {c.b.size}")
         rows = (np.array([c.a for c in self.contacts]).reshape(k, n),
                 np.array([c.b for c in self.contacts]).reshape(k, m),
                 np.array([c.sign for c in self.contacts], float), np.array([c.offset for c in self.contacts], float))
