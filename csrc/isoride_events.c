@@ -703,7 +703,10 @@ static double brent_root(Probe *pr, double a, double b, double fa, double fb, do
     return xcur;
 }
 
-/* (lo, hi) bracketing the first turn of the event function positive, about tol wide */
+/* (lo, hi) bracketing the first turn of the event function positive, about tol wide. Where Brent's
+ * root is not past the turn (a value of exactly 0, the rounding of a penetration at the instant a
+ * contact began), the first point past it, by steps doubling from it, and the bracket halved down
+ * to tol (as the Python integrator's _locate) */
 static void locate(Probe *pr, double lo, double hi, double f_lo, double f_hi, double tol, double *out_lo, double *out_hi)
 {
     if (f_lo == 0.0) {
@@ -717,14 +720,21 @@ static void locate(Probe *pr, double lo, double hi, double f_lo, double f_hi, do
         *out_hi = r;
         return;
     }
-    for (double step = tol;; step *= 2) {
-        double b = r + step < hi ? r + step : hi;
-        if (b >= hi || probe_value(pr, b) > 0.0) {
-            *out_lo = r;
-            *out_hi = b;
-            return;
+    double a = r, b = hi;
+    for (double step = tol; r + step < hi; step *= 2) {
+        if (probe_value(pr, r + step) > 0.0) {
+            b = r + step;
+            break;
         }
+        a = r + step;
     }
+    while (b - a > tol) {
+        const double mid = a + (b - a) / 2;
+        if (probe_value(pr, mid) > 0.0) b = mid;
+        else a = mid;
+    }
+    *out_lo = a;
+    *out_hi = b;
 }
 
 /* where the penetration is largest within [0, h]: golden-section search */

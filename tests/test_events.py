@@ -955,3 +955,18 @@ def test_the_docs_config_blocks_are_toml_and_the_contacts_block_loads(tmp_path):
     spec = contacts_of(isoride.load(path).config)
     rear = [s for s in spec.snubbers if s.isolator == "rear"]
     assert rear and {s.axis for s in rear} == {"y"}
+
+
+def test_locating_a_turn_past_a_root_of_rounding():
+    """The event function is exactly 0 just after the bracket's start (a penetration's rounding at
+    the instant a contact began), then negative, and turns positive at 3 us: Brent's method stops
+    at the zero; the turn is then found by steps doubling from it and the bracket halved to the
+    tolerance (the doubling alone overshot to 4.3 us)."""
+    from isoride.analysis.events.integrator import _locate
+
+    def fun(t):
+        return -1e-19 if t == 0 else 0.0 if t <= 1e-9 else -1.0 if t < 3e-6 else 1.0
+
+    tol = 1e-15
+    lo, hi = _locate(fun, 0.0, 1e-4, fun(0.0), fun(1e-4), tol)
+    assert fun(lo) <= 0 < fun(hi) and lo < 3e-6 <= hi and hi - lo <= tol

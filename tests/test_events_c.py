@@ -977,3 +977,31 @@ def test_a_batch_of_plants_whose_springs_differ_in_width_is_each_alone(c_integra
         for row, k in enumerate(order):
             assert both.ymax[row, 0] == alone[k].ymax[0, 0] and both.ymin[row, 0] == alone[k].ymin[0, 0]
             assert both.events[row] == alone[k].events[0]
+
+
+def test_a_damped_stop_grazed_for_two_microseconds(c_integrator):
+    """A stop (3.8e5 N/m, 593 N s/m) touched for 1.8 us, 6e-13 m deep, inside one 1.87 ms step: the
+    penetration rounds to exactly 0 just after the touch, so Brent's method on the release's event
+    function stopped there, and the search past it doubled its step over the release (at 1.8 us)
+    to 3.6 us: the C kernel held the damper on twice as long and its graze changed the later peak
+    of the stop's deflection rate by 8e-10 of it instead of 1.6e-8 (SciPy's Radau at rtol 1e-13:
+    1.624e-8, as the Python integrator). Now C and Python agree to 1e-9 of the peak (the module's
+    bound) and the graze's effect is there."""
+    M = np.diag([1.1611717743654157, 10.397664548603844])
+    C = np.array([[2.874940281621041, -0.25318726663673885], [-0.25318726663673885, 6.023708413051237]])
+    K = np.array([[2116.5235236060375, -186.3958041632839], [-186.3958041632839, 4872.413877270967]])
+    Bk = np.array([[0.0], [437.77548249436165]])
+    stop = Contact("stop", [-1.0, 1.0], [0.0], -1.0, -0.0008149792947938334, (0.0, 1.0), (0.0, 380087.64480847993),
+                   593.209931686013)
+    plant, free = Plant(M, C, K, Bk, np.zeros((2, 1)), (stop,)), Plant(M, C, K, Bk, np.zeros((2, 1)))
+    signals = _bump(0.007906449005710227, 0.3401482016396556)
+    t = np.linspace(0.0, 1.8689461628552504, 1001)
+    tracked = (np.array([[0.0, 0.0, -1.0, 1.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+    untouched = (integrate(free, signals, t).x @ tracked[0].T)[:, 0]
+    py = integrate(plant, signals, t)
+    c = batch_peaks([plant], [signals], [t], [None], [None], [tracked], [])
+    scale = np.abs(untouched).max()
+    assert len(py.events) == c.events[0] == 2
+    graze = (py.x @ tracked[0].T)[:, 0].max() - untouched.max()
+    assert graze < -1e-8 * scale                      # the graze's effect, well above the bound
+    assert abs(c.ymax[0, 0] - untouched.max() - graze) <= 1e-9 * scale

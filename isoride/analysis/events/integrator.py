@@ -115,7 +115,9 @@ class _Watch:
 
 def _locate(fun, lo, hi, f_lo, f_hi, tol):
     """(lo, hi) bracketing the first turn of ``fun`` positive, f(lo) <= 0 < f(hi), hi - lo about
-    ``tol`` (Brent's method, then the bracket's positive end)."""
+    ``tol`` (Brent's method, then the bracket's positive end). Where Brent's root is not past the
+    turn (a value of exactly 0, the rounding of a penetration at the instant a contact began), the
+    first point past it, by steps doubling from it, and the bracket halved down to ``tol``."""
     from scipy.optimize import brentq
 
     if f_lo == 0:
@@ -123,12 +125,19 @@ def _locate(fun, lo, hi, f_lo, f_hi, tol):
     r = brentq(fun, lo, hi, xtol=tol, rtol=4 * np.finfo(float).eps, maxiter=200)
     if fun(r) > 0:
         return max(lo, r - tol), r
-    step = tol
-    while True:
-        b = min(hi, r + step)
-        if b >= hi or fun(b) > 0:
-            return r, b
-        step *= 2
+    a, b, step = r, hi, tol
+    while r + step < hi:
+        if fun(r + step) > 0:
+            b = r + step
+            break
+        a, step = r + step, 2 * step
+    while b - a > tol:
+        mid = a + (b - a) / 2
+        if fun(mid) > 0:
+            b = mid
+        else:
+            a = mid
+    return a, b
 
 
 def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: int = MAX_EVENTS,
