@@ -970,3 +970,18 @@ def test_locating_a_turn_past_a_root_of_rounding():
     tol = 1e-15
     lo, hi = _locate(fun, 0.0, 1e-4, fun(0.0), fun(1e-4), tol)
     assert fun(lo) <= 0 < fun(hi) and lo < 3e-6 <= hi and hi - lo <= tol
+
+
+def test_an_engine_speed_in_hertz_and_the_cli_naming_its_options(capsys):
+    """An engine speed in Hz is revolutions per second (25 Hz = 1500 rpm, the same run-down); a
+    --dt or --duration out of range is refused naming the option."""
+    from isoride.core.units import parse_quantity
+
+    assert parse_quantity("25 Hz", "rpm") == pytest.approx(1500.0, rel=1e-15)
+    assert parse_quantity("1 rps", "rpm") == pytest.approx(60.0, rel=1e-15)
+    with pytest.raises(ValueError, match="is not a unit of rpm"):
+        parse_quantity("2 s", "rpm")
+    rc, out, err = cli(capsys, "event", "kaul2019", "--case", "kerb", "--dt", "1e-7")
+    assert rc == 2 and err.startswith("isoride: error: --dt must be between") and err.count("\n") == 1, err
+    rc, out, err = cli(capsys, "event", "kaul2019", "--case", "kerb", "--duration", "5000")
+    assert rc == 2 and err.startswith("isoride: error: --duration must be between") and err.count("\n") == 1, err

@@ -84,6 +84,13 @@ def cmd_event(args):
     case = cases_from_args(model, args)
     profiles = [("the road profile", c.source) for c in case.parts() if getattr(c, "source", "")]
     check_apart(profiles, [("--csv", args.csv, False)])
+    from ..analysis.events.prepare import MIN_DT
+    from ..core.limits import check_number
+
+    if args.dt is not None:
+        check_number(args.dt, "--dt", MIN_DT, 1.0, "s")
+    if args.duration is not None:
+        check_number(args.duration, "--duration", 1e-6, 3600.0, "s")
     r = model.event(case, duration=args.duration, dt=args.dt)
     write_result(r, args.csv, sys.stdout if args.json else None)
     if not args.json:

@@ -173,6 +173,8 @@ def _si_factor_pint(text: str, expr: str, si_unit: str) -> float:
         if name:
             raise UnitSyntaxError(f"unknown unit {name[0] if isinstance(name, (list, tuple)) else name!r}") from None
         raise UnitSyntaxError(f"cannot read the unit {expr.strip()!r}") from None
+    if si_unit == "rpm" and root == ureg.get_root_units("Hz")[1]:   # a rotation's frequency: revolutions per
+        return float(factor) * 60.0                                   # second, as rps
     if root != target_root:
         got = "a pure number" if root.dimensionless else str(ureg.parse_units(text).dimensionality)
         raise DimensionError(f"{expr.strip()!r} is not a unit of {si_unit} ({got})", got)

@@ -137,13 +137,14 @@ class EventResult:
         if self.envelope:
             lines.append("  mount deflection from the ride position (mm): min, max per own axis [clearance]; "
                          "largest in any direction; peak force through the mount")
+        width = max([10] + [len(e.name) for e in self.envelope])
         for e in self.envelope:
             axes = []
             for k, axis in enumerate("xy"):
                 gap = e.clearance[k]
                 clear = f" [{gap[0] * 1e3:g}, {gap[1] * 1e3:g}]" if gap is not None else ""
                 axes.append(f"{axis} {e.minimum[k] * 1e3:8.3f} {e.maximum[k] * 1e3:8.3f}{clear}")
-            lines.append(f"  {e.name:<10} {';  '.join(axes)};  largest {e.largest * 1e3:.3f} mm;  "
+            lines.append(f"  {e.name:<{width}} {';  '.join(axes)};  largest {e.largest * 1e3:.3f} mm;  "
                          f"{self.peak_forces['mounts'][e.name]:.4g} N")
         lines += [f"  mount {name}: {fit.describe()}" for name, fit in self.mount_approximations]
         for what, label in (("snubbers", "snubber"), ("bump_stops", "bump stop")):
