@@ -56,7 +56,7 @@
 #define MODE_SLOTS 16       /* contact states kept per set with their step matrices */
 
 enum { OK = 0, CHATTER = 1, NOT_FINITE = 2, NO_MEMORY = 3, BAD_STEPS = 4 };
-enum { ON, OFF, UP, DOWN };
+enum { ON, OFF, UP, DOWN, GAP };    /* GAP: the penetration itself, for a graze's rise */
 
 typedef struct {
     int n, ns, m, nc, smax, R, P;
@@ -255,6 +255,7 @@ static double event_value(const Set *s, int c, int what, int seg, double pen, do
         return what == ON ? g : -g;
     }
     if (what == UP) return pen - p[seg];
+    if (what == GAP) return pen;
     return p[seg + 1] - pen;
 }
 
@@ -705,20 +706,22 @@ static double brent_root(Probe *pr, double a, double b, double fa, double fb, do
 
 /* (lo, hi) bracketing the first turn of the event function positive, about tol wide. Where Brent's
  * root is not past the turn (a value of exactly 0, the rounding of a penetration at the instant a
- * contact began), the first point past it, by steps doubling from it, and the bracket halved down
- * to tol (as the Python integrator's _locate) */
+ * contact began), or f_lo is exactly 0, the first point past it, by steps doubling from it, and the
+ * bracket halved down to tol (as the Python integrator's _locate) */
 static void locate(Probe *pr, double lo, double hi, double f_lo, double f_hi, double tol, double *out_lo, double *out_hi)
 {
-    if (f_lo == 0.0) {
-        *out_lo = lo;
-        *out_hi = f_hi <= 0.0 ? lo : hi;
+    if (f_hi <= 0.0) {
+        *out_lo = *out_hi = lo;
         return;
     }
-    double r = brent_root(pr, lo, hi, f_lo, f_hi, tol, 4 * 2.220446049250313e-16);
-    if (probe_value(pr, r) > 0.0) {
-        *out_lo = r - tol > lo ? r - tol : lo;
-        *out_hi = r;
-        return;
+    double r = lo;                                 /* f_lo exactly 0: a root at lo itself, the turn past it */
+    if (f_lo != 0.0) {
+        r = brent_root(pr, lo, hi, f_lo, f_hi, tol, 4 * 2.220446049250313e-16);
+        if (probe_value(pr, r) > 0.0) {
+            *out_lo = r - tol > lo ? r - tol : lo;
+            *out_hi = r;
+            return;
+        }
     }
     double a = r, b = hi;
     for (double step = tol; r + step < hi; step *= 2) {
@@ -728,7 +731,7 @@ static void locate(Probe *pr, double lo, double hi, double f_lo, double f_hi, do
         }
         a = r + step;
     }
-    while (b - a > tol) {
+    for (int it = 0; it < 200 && b - a > tol; it++) {     /* (a bound: a midpoint may round to an end) */
         const double mid = a + (b - a) / 2;
         if (probe_value(pr, mid) > 0.0) b = mid;
         else a = mid;
@@ -1194,13 +1197,13 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
         for (int i = 0; i < n; i++) w.Ma[(size_t)c * n + i] = dot(n, s->Minv + (size_t)i * n, s->ca + (size_t)c * n);
     int nu = 0;                                   /* the distinct contact rows, transposed */
     for (int c = 0; c < nc; c++) {
-        int u = 0;
-        while (u < c && memcmp(s->ca + (size_t)u * n, s->ca + (size_t)c * n, (size_t)n * sizeof(double)) != 0) u++;
-        if (u == c) {
+        int e = 0;                                /* the first contact of the same row */
+        while (e < c && memcmp(s->ca + (size_t)e * n, s->ca + (size_t)c * n, (size_t)n * sizeof(double)) != 0) e++;
+        if (e == c) {
             for (int i = 0; i < n; i++) caT[(size_t)i * nc + nu] = s->ca[(size_t)c * n + i];
             row_of[c] = nu++;
         } else {
-            row_of[c] = row_of[u];
+            row_of[c] = row_of[e];
         }
     }
     for (int i = 1; i < n; i++)                   /* packed: column i of nu entries */
@@ -1383,7 +1386,19 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
                 } else if (f1 > 0) {
                     locate(&pr, 0.0, h, f0, f1, tol, &lo, &hi);
                 } else if (pr.what == ON) {           /* both ends clear: a graze reaching in? */
-                    double r = largest_gap_at(&pr, h), fr = probe_value(&pr, r);
+                    double r = largest_gap_at(&pr, h), fr = probe_value(&pr, r), pend;
+                    if (!(fr > 0) && probe_gap(&pr, r, &pend) > 0) {   /* in, but past the deepest point a
+                                                                         damper pulls: take the rise */
+                        Probe pg = pr;
+                        pg.what = GAP;
+                        double g0 = probe_value(&pg, 0.0), g1 = probe_value(&pg, r), glo, ghi;
+                        if (g0 <= 0.0) {
+                            locate(&pg, 0.0, r, g0, g1, tol, &glo, &ghi);
+                            if (pg.status != OK) pr.status = pg.status;
+                            r = ghi;
+                            fr = probe_value(&pr, r);
+                        }
+                    }
                     if (!(fr > 0)) continue;
                     locate(&pr, 0.0, r, f0, fr, tol, &lo, &hi);
                 } else {

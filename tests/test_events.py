@@ -901,6 +901,10 @@ def test_combinations_nest_and_refuse_a_cycle_or_a_case_added_twice(tmp_path, ca
         isoride.load(config('a = { combine = ["kerb", "b"] }\nb = { combine = ["hole", "a"] }\n'))
     with pytest.raises(ConfigError, match=r"load_cases\.e\.combine: adds load case 'kerb' twice"):
         isoride.load(config('c = { combine = ["kerb", "hole"] }\ne = { combine = ["c", "kerb"] }\n'))
+    chain = "".join(f'l{i} = {{ combine = ["l{i - 1}", "l{i - 1}"] }}\n' for i in range(2, 40))
+    with pytest.raises(ConfigError, match=r"load_cases\.l2\.combine: adds load case 'kerb' twice"):
+        isoride.load(config('l1 = { combine = ["kerb", "hole"] }\n' + chain))   # refused at the first, not
+        #                                                                          expanded 2^38 times
     for case in ("kerb,kerb", "bump,bump"):
         rc, out, err = cli(capsys, "event", "kaul2019", "--case", case, "--height", "50 mm", "--length", "0.4 m",
                            "--speed", "10 m/s") if case == "bump,bump" else cli(capsys, "event", "kaul2019",
@@ -985,3 +989,31 @@ def test_an_engine_speed_in_hertz_and_the_cli_naming_its_options(capsys):
     assert rc == 2 and err.startswith("isoride: error: --dt must be between") and err.count("\n") == 1, err
     rc, out, err = cli(capsys, "event", "kaul2019", "--case", "kerb", "--duration", "5000")
     assert rc == 2 and err.startswith("isoride: error: --duration must be between") and err.count("\n") == 1, err
+
+
+def test_locating_a_turn_just_past_a_bracket_starting_at_zero():
+    """The event function exactly 0 at the step's start (a second stop at the instant the first one
+    changed, its penetration rounding to 0) and positive from 1 ns on: the change is there, not at
+    the step's end (a mirror-symmetric pair of stops took its second 0.8 of a step late)."""
+    from isoride.analysis.events.integrator import _locate
+
+    def fun(t):
+        return 0.0 if t < 1e-9 else 1.0
+
+    tol = 1e-15
+    lo, hi = _locate(fun, 0.0, 1e-3, 0.0, 1.0, tol)
+    assert fun(lo) <= 0 < fun(hi) and lo < 1e-9 <= hi and hi - lo <= tol
+
+
+def test_a_static_start_on_a_body_held_only_by_a_stop():
+    """A second mass on no spring but a stop (1e5 N/m, 2 mm away), pushed into it by 50 N: the rest
+    state's stiffness is singular, so the contact-state iteration cannot begin; the states tried
+    outright find the stop in, q2 = 2 mm + 50 N / 1e5 N/m (closed form)."""
+    from isoride.analysis.events.statics import _static_state
+
+    stop = Contact("stop", [0.0, 1.0], [0.0], 1.0, 0.002, (0.0, 1.0), (0.0, 1e5))
+    plant = Plant(np.eye(2), np.zeros((2, 2)), np.diag([1e4, 0.0]), np.array([[0.0], [50.0]]), np.zeros((2, 1)),
+                  (stop,))
+    q, state = _static_state(plant, np.array([1.0]))
+    assert state == (0,)
+    np.testing.assert_allclose(q, [0.0, 0.002 + 50.0 / 1e5], rtol=1e-12, atol=1e-18)

@@ -1005,3 +1005,32 @@ def test_a_damped_stop_grazed_for_two_microseconds(c_integrator):
     graze = (py.x @ tracked[0].T)[:, 0].max() - untouched.max()
     assert graze < -1e-8 * scale                      # the graze's effect, well above the bound
     assert abs(c.ymax[0, 0] - untouched.max() - graze) <= 1e-9 * scale
+
+
+@pytest.mark.parametrize("depth", [1e-12, 1e-10, 1e-8])
+def test_a_damped_stop_just_reached_at_a_free_peak_is_touched(c_integrator, depth):
+    """A 1 kg oscillator (1e4 N/m, 2 N s/m) set moving at 1 m/s meets a damped stop (3.7e5 N/m,
+    290 N s/m) placed `depth` of the way below its first free peak (closed form), the peak inside a
+    step: the stop is touched. Past the deepest point the penetration is flat to rounding while the
+    damper already pulls, so a search for the deepest point that lands there saw no contact (the C
+    kernel missed such grazes up to 3e-9 of the peak); both routes now take the contact on its rise:
+    two changes each, and the same peaks."""
+    m, k, c = 1.0, 1e4, 2.0
+    w = math.sqrt(k / m)
+    zeta = c / (2 * m * w)
+    wd = w * math.sqrt(1 - zeta**2)
+    t_peak = math.atan(wd / (zeta * w)) / wd
+    peak = (1.0 / wd) * math.exp(-zeta * w * t_peak) * math.sin(wd * t_peak)
+    stop = Contact("stop", [1.0], [0.0], 1.0, peak * (1 - depth), (0.0, 1.0), (0.0, 3.7e5), 290.0)
+    plant = Plant([[m]], [[c]], [[k]], np.zeros((1, 1)), np.zeros((1, 1)), (stop,))
+    h = t_peak / 40.4                                      # the peak 0.4 of the way into a step
+    t = np.arange(0.0, 0.05, h)
+    x0 = np.array([0.0, 1.0])
+    zero = lambda tt: (np.zeros((np.size(tt), 1)), np.zeros((np.size(tt), 1)))   # noqa: E731
+    tracked = (np.array([[1.0, 0.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+    py = integrate(plant, zero, t, x0=x0)
+    cs = batch_peaks([plant], [zero], [t], [x0], [None], [tracked], [], stride=1)
+    assert len(py.events) == 2 and cs.events[0] == 2
+    y = py.x[:, 0]
+    assert cs.ymax[0, 0] == pytest.approx(y.max(), rel=1e-9) and cs.ymin[0, 0] == pytest.approx(y.min(), rel=1e-9)
+    assert cs.force_max[0, 0] > 0

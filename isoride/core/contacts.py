@@ -407,21 +407,27 @@ def parse_load_cases(table, source="<config>") -> dict:
             if part not in table:
                 r.fail((name, "combine", i), f"no load case {part!r} to combine (named: {', '.join(table)})")
 
-    def flattened(name, path):                  # the cases of one kind a combine adds up, in order
+    done = {}                                   # each combination's cases of one kind, in order
+
+    def flattened(name, path):
         if name not in combines:
-            return [name]
+            return (name,)
         if name in path:
             r.fail((path[0], "combine"), "the combinations name one another in a cycle: "
                                          + " -> ".join(path[path.index(name):] + (name,)))
-        return [p for part in combines[name] for p in flattened(part, path + (name,))]
+        if name not in done:
+            parts = []
+            for part in combines[name]:
+                for p in flattened(part, path + (name,)):
+                    if p in parts:              # at once: a case taken twice is never expanded further
+                        r.fail((name, "combine"), f"adds load case {p!r} twice (through the cases it combines); "
+                                                  "a combination takes each case once")
+                    parts.append(p)
+            done[name] = tuple(parts)
+        return done[name]
 
     for name in combines:
-        parts = flattened(name, ())
-        twice = sorted({p for p in parts if parts.count(p) > 1})
-        if twice:
-            r.fail((name, "combine"), f"adds load case {', '.join(map(repr, twice))} twice (through the cases it "
-                                      "combines); a combination takes each case once")
-        out[name] = LoadCaseSpec(name, "combine", parts=tuple(parts), source=str(source))
+        out[name] = LoadCaseSpec(name, "combine", parts=flattened(name, ()), source=str(source))
     return out
 
 

@@ -151,9 +151,9 @@ def batch_peaks(plants, signals, times, x0, state0, tracked, pairs, threads=1, i
     B = len(plants)
     if not all(len(x) == B for x in (signals, times, x0, state0, tracked)):
         raise InputError(f"batch_peaks takes signals, times, x0, state0 and tracked for each of the {B} plants")
-    if threads is None or int(threads) != threads or threads < 1:
+    if not isinstance(threads, (int, np.integer)) or isinstance(threads, bool) or threads < 1:
         raise InputError(f"threads must be a whole number of 1 or more, got {threads!r}")
-    if stride is not None and not (int(stride) == stride and stride >= 1 and int(stride) & (int(stride) - 1) == 0):
+    if stride is not None and not (isinstance(stride, (int, np.integer)) and stride >= 1 and stride & (stride - 1) == 0):
         raise InputError(f"stride must be a power of two (1: no blocks), got {stride!r}")
     R = np.shape(tracked[0][0])[0] if np.ndim(tracked[0][0]) == 2 else -1
     for j, (Tx, Tu, Tud) in enumerate(tracked):

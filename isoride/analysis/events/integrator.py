@@ -116,22 +116,28 @@ class _Watch:
 def _locate(fun, lo, hi, f_lo, f_hi, tol):
     """(lo, hi) bracketing the first turn of ``fun`` positive, f(lo) <= 0 < f(hi), hi - lo about
     ``tol`` (Brent's method, then the bracket's positive end). Where Brent's root is not past the
-    turn (a value of exactly 0, the rounding of a penetration at the instant a contact began), the
-    first point past it, by steps doubling from it, and the bracket halved down to ``tol``."""
+    turn (a value of exactly 0, the rounding of a penetration at the instant a contact began), or
+    f(lo) is exactly 0, the first point past it, by steps doubling from it, and the bracket halved
+    down to ``tol``."""
     from scipy.optimize import brentq
 
-    if f_lo == 0:
-        return lo, lo if f_hi <= 0 else hi
-    r = brentq(fun, lo, hi, xtol=tol, rtol=4 * np.finfo(float).eps, maxiter=200)
-    if fun(r) > 0:
-        return max(lo, r - tol), r
+    if f_hi <= 0:
+        return lo, lo
+    if f_lo == 0:                      # a root at lo itself: the turn is past it
+        r = lo
+    else:
+        r = brentq(fun, lo, hi, xtol=tol, rtol=4 * np.finfo(float).eps, maxiter=200)
+        if fun(r) > 0:
+            return max(lo, r - tol), r
     a, b, step = r, hi, tol
     while r + step < hi:
         if fun(r + step) > 0:
             b = r + step
             break
         a, step = r + step, 2 * step
-    while b - a > tol:
+    for _ in range(200):                   # (a bound: a midpoint may round to an end)
+        if b - a <= tol:
+            break
         mid = a + (b - a) / 2
         if fun(mid) > 0:
             b = mid
@@ -336,9 +342,14 @@ def _event_in_step(plant, mode, items, x0, F, U, UD, h, tol):
         elif what == "on":                            # both ends clear: a graze reaching in?
             r = minimize_scalar(lambda tau: -gap_at(tau)[0][ci], bounds=(0.0, h), method="bounded",
                                 options={"xatol": tol})
-            if not fun(r.x) > 0:
+            deepest = r.x
+            pen_of = lambda tau: float(gap_at(tau)[0][ci])  # noqa: E731
+            # in, but past the deepest point, where a damper pulls: the contact is on the rise
+            if not fun(deepest) > 0 and pen_of(deepest) > 0 >= pen_of(0.0):
+                deepest = _locate(pen_of, 0.0, deepest, pen_of(0.0), pen_of(deepest), tol)[1]
+            if not fun(deepest) > 0:
                 continue
-            lo, hi = _locate(fun, 0.0, r.x, f0, fun(r.x), tol)
+            lo, hi = _locate(fun, 0.0, deepest, f0, fun(deepest), tol)
         else:
             continue
         if best is None or hi < best[0] - tol:

@@ -418,7 +418,7 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
     if default_dt:                                                 # uniform, at most dt apart
         steps = _on_ladder(steps)
     if steps > MAX_SAMPLES:
-        longest = min(time_scale / INPUT_STEPS, 1.0 / (STEPS_PER_CONTACT * fastest[0]) if fastest[0] > 0 else 1.0)
+        longest = min(time_scale / INPUT_STEPS, 1.0 / (STEPS_PER_CONTACT * fastest[0]) if fastest[0] > 0 else 1.0, 1.0)
         if duration / longest > MAX_SAMPLES:                      # no dt serves: the case is too long
             raise InputError(f"the event lasts {duration:.4g} s: even at the longest step its contacts and inputs "
                              f"allow ({_floor3(longest):g} s) that is {duration / longest:.3g} samples, more than "

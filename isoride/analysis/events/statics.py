@@ -2,6 +2,8 @@
 once."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ...core.errors import InputError
@@ -16,7 +18,8 @@ def _static_key(plant, u0) -> tuple:
 def _unsettled(plant, states) -> str:
     """Why the contact states ``states`` (the iteration's, in order) found no static equilibrium: the
     contacts whose state changes among them, named."""
-    names = [c.name for i, c in enumerate(plant.contacts) if len({st[i] for st in states}) > 1]
+    names = [c.name for i, c in enumerate(plant.contacts) if len({st[i] for st in states}) > 1] or \
+        [c.name for c in plant.contacts]              # (the damped steps stalled in one state)
     return ("no static equilibrium with the contacts at the start of the load case (t = 0): the state of "
             + ", ".join(repr(n) for n in names) + " does not settle (in and out by turns as the preload is "
             "solved with each contact state)")
@@ -70,6 +73,30 @@ def _damped(plant, q, u0, tried):
     raise InputError(_unsettled(plant, tried[-8:]))
 
 
+MAX_TRIED = 4096     # contact states tried one by one at most, where the iterations find none
+
+
+def _tried_outright(plant, u0):
+    """The static equilibrium by trying every contact state (each contact out or on one of its
+    segments) until one is consistent, the rest state's neighbours first: where the iterations
+    find none (a stiffness singular in the states they meet, or damped steps that stall). None
+    where there are more than MAX_TRIED states or none is consistent."""
+    import itertools
+
+    choices = [(-1,) + tuple(range(c.segments)) for c in plant.contacts]
+    if math.prod(len(c) for c in choices) > MAX_TRIED:
+        return None
+    rest = _rest_state(plant.contacts)
+    for state in sorted(itertools.product(*choices), key=lambda st: sum(a != b for a, b in zip(st, rest))):
+        try:
+            q = _solved_in(plant, state, u0)
+        except InputError:                             # singular in this state
+            continue
+        if _state_of(plant, q, u0) == state:
+            return q, state
+    return None
+
+
 def _static_state(plant, u0, memo=None):
     """The static equilibrium (q, state) under the constant inputs u0, contacts included (their
     springs), by iterating the contact states (and, should that run in a cycle, by damped Newton
@@ -82,18 +109,26 @@ def _static_state(plant, u0, memo=None):
             return found[0]
     state = _rest_state(plant.contacts)
     tried = [state]                                    # the states tried, in order
-    for _ in range(64):
-        q = _solved_in(plant, state, u0)
+    try:
+        for _ in range(64):
+            q = _solved_in(plant, state, u0)
+            if not plant.contacts:
+                return q, state
+            new = _state_of(plant, q, u0)
+            if new == state:
+                return q, state
+            if new in tried:                           # a cycle
+                return _damped(plant, q, u0, tried)
+            tried.append(new)
+            state = new
+        return _damped(plant, q, u0, tried)
+    except InputError:                                 # singular where the iteration went, or stalled
         if not plant.contacts:
-            return q, state
-        new = _state_of(plant, q, u0)
-        if new == state:
-            return q, state
-        if new in tried:                               # a cycle
-            return _damped(plant, q, u0, tried)
-        tried.append(new)
-        state = new
-    return _damped(plant, q, u0, tried)
+            raise
+        found = _tried_outright(plant, u0)
+        if found is None:
+            raise
+        return found
 
 
 def _static_states(plants, U0, memo):
