@@ -1034,3 +1034,16 @@ def test_a_damped_stop_just_reached_at_a_free_peak_is_touched(c_integrator, dept
     y = py.x[:, 0]
     assert cs.ymax[0, 0] == pytest.approx(y.max(), rel=1e-9) and cs.ymin[0, 0] == pytest.approx(y.min(), rel=1e-9)
     assert cs.force_max[0, 0] > 0
+
+
+def test_a_zero_clearance_snubber_engages_when_the_launch_begins(c_integrator, tmp_path):
+    """A front snubber with no clearance: at rest its penetration is exactly 0, so the first
+    contact's event function is 0 at the start of the step where the launch's torque begins, and
+    the change came at that step's end (t = 0.1 + dt for any dt); now at 0.1 s on both routes."""
+    path = tmp_path / "zero.toml"
+    path.write_text('[model]\nextends = "kaul2019"\nname = "zero"\n[snubbers]\n'
+                    'front = { clearance = ["0 mm", "0 mm"], stiffness = "2000 N/mm", damping = "500 N*s/m" }\n')
+    model = isoride.load(path)
+    for dt in (2e-4, 5e-5):
+        first = model.event("pull_away", dt=dt, duration=0.3).events[0]
+        assert first.t == pytest.approx(0.1, abs=1e-9), (dt, first)
