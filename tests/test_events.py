@@ -1017,3 +1017,47 @@ def test_a_static_start_on_a_body_held_only_by_a_stop():
     q, state = _static_state(plant, np.array([1.0]))
     assert state == (0,)
     np.testing.assert_allclose(q, [0.0, 0.002 + 50.0 / 1e5], rtol=1e-12, atol=1e-18)
+
+
+def test_a_written_design_config_keeps_its_paths_from_its_new_folder(tmp_path):
+    """An optimiser's best-*.toml is the config's text written into --out: a relative extends and a
+    road profile's file are rewritten to hold from there, so the written config loads and runs."""
+    from isoride.core.configwrite import apply_values
+
+    src, out = tmp_path / "cfg", tmp_path / "out"
+    (src / "sub").mkdir(parents=True)
+    out.mkdir()
+    (src / "sub" / "base.toml").write_text('[model]\nextends = "kaul2019"\nname = "base"\n')
+    (src / "road.csv").write_text("x (m),z (mm)\n0,0\n0.5,20\n1.0,0\n")
+    child = src / "child.toml"
+    child.write_text('[model]\nextends = "sub/base.toml"\nname = "child"\n'
+                     '[load_cases]\nramp = { kind = "profile", file = "road.csv", speed = "5 m/s" }\n')
+    model = isoride.load(child)
+    written = out / "best.toml"
+    written.write_text(apply_values(child.read_text(), model.topology, {}, {}, config_path=child, to_folder=out))
+    assert '"../cfg/sub/base.toml"' in written.read_text() and '"../cfg/road.csv"' in written.read_text()
+    r = isoride.load(written).event("ramp", duration=0.6)
+    np.testing.assert_array_equal(r.displacement, model.event("ramp", duration=0.6).displacement)
+    same = apply_values(child.read_text(), model.topology, {}, {}, config_path=child, to_folder=src)
+    assert same == child.read_text()                      # written beside it: the paths stay as they are
+
+
+def test_a_config_load_case_is_checked_as_every_config_value(tmp_path):
+    """A string without a unit is refused as everywhere in a config; a run-down in a config
+    without [engine] is refused when the config loads, naming the case; the cases keep the
+    config's order, combinations among them."""
+    from isoride.core.contacts import load_cases_of
+
+    def config(extra, base="kaul2019"):
+        path = tmp_path / "c.toml"
+        path.write_text(f'[model]\nextends = "{base}"\nname = "c"\n[load_cases]\n' + extra)
+        return path
+
+    with pytest.raises(ConfigError, match=r"load_cases\.b\.height: '0\.05' has no unit"):
+        isoride.load(config('b = { kind = "bump", height = "0.05", length = "0.4 m", speed = "10 m/s" }\n'))
+    assert isoride.load(config('b = { kind = "bump", height = 0.05, length = "0.4 m", speed = "10 m/s" }\n'))
+    with pytest.raises(ConfigError, match=r"load_cases\.rd\.kind: a rundown needs the config's \[engine\] table"):
+        isoride.load(config('rd = { kind = "rundown", time = "2 s" }\n', base="three-isolator"))
+    cases = load_cases_of(isoride.load(config('z = { combine = ["kerb", "hole"] }\n'
+                                              'a = { kind = "launch", torque = "300 N*m", ramp = "0.1 s" }\n')).config)
+    assert list(cases)[-2:] == ["z", "a"]

@@ -36,7 +36,7 @@ def cmd_optimize(args):
            "generations": study.optimizer["generations"], "stall_generations": study.optimizer["stall_generations"],
            "where": where, "seconds": seconds}
     text = resolve_model_path(args.config).read_text(encoding="utf-8")
-    files = pareto_files(study, result, text, baseline, run, html=not args.no_html)
+    files = pareto_files(study, result, text, baseline, run, html=not args.no_html, out=args.out)
     write_folder(args.out, files, kind=KIND)
     if args.json:
         import json

@@ -336,6 +336,12 @@ def _check_extension_tables(data: dict, source) -> None:
         parse_points(data["points"], source)
     if any(t in data for t in CONTACT_TABLES):
         parse_contacts(data, source)
+    cases = data.get("load_cases")
+    if isinstance(cases, dict) and "engine" not in data:        # a run-down shakes with the engine's orders
+        for name, entry in cases.items():
+            if isinstance(entry, dict) and entry.get("kind") in ("rundown", "runup"):
+                raise ConfigError(source, f"load_cases.{name}.kind", f"a {entry['kind']} needs the config's "
+                                  "[engine] table (its shaking orders and idle speed), and this config has none")
     parse_mounts(data, source)
 
 

@@ -93,14 +93,44 @@ def _inherited(doc, merged: dict, path) -> None:
         node = node[part]
 
 
+def _paths_moved(doc, config_path, to_folder) -> None:
+    """The config's relative paths (``[model] extends`` naming a file, each ``file = "..."``),
+    read from ``config_path``'s folder, rewritten relative to ``to_folder``, where it is written."""
+    import os
+    from pathlib import Path
+
+    here = Path(str(config_path)).resolve().parent
+    there = Path(to_folder).resolve()
+    if here == there:
+        return
+
+    def moved(value):
+        return os.path.relpath(here / value, there)
+
+    model = doc.get("model")
+    if isinstance(model, dict) and isinstance(model.get("extends"), str) and (here / model["extends"]).is_file():
+        model["extends"] = moved(str(model["extends"]))
+
+    def walk(node):
+        items = node.items() if hasattr(node, "items") else enumerate(node) if isinstance(node, list) else ()
+        for key, value in list(items):
+            if key == "file" and isinstance(value, str) and value.strip() and not Path(str(value)).is_absolute():
+                node[key] = moved(str(value))
+            elif hasattr(value, "items") or isinstance(value, list):
+                walk(value)
+    walk(doc)
+
+
 def apply_values(text: str, topology: Topology, values: dict, comments: dict, source: str = "",
-                 config_path=None) -> str:
+                 config_path=None, to_folder=None) -> str:
     """The config ``text`` with ``values`` (kernel names, SI) written in.
 
     Each written value gets the comment ``source: detail``, ``comments`` giving the detail
     per parameter; the components of one array share a comment ("x: ...; y: ..."). A config
     that ``extends`` another (found from ``config_path``'s folder) gets the tables it
     inherits where a value must go: a table of its own, or the base's whole array of tables.
+    ``to_folder``: where the config is written, if not beside ``config_path``: its relative
+    paths are rewritten to hold from there.
     """
     doc = tomlkit.parse(text)
     merged = _merged(doc, text, config_path)
@@ -143,4 +173,6 @@ def apply_values(text: str, topology: Topology, values: dict, comments: dict, so
             if not isinstance(node, tomlkit.items.InlineTable):     # an inline table (a mount's) holds no comments
                 item.comment(source + (": " + comments[name] if comments.get(name) else ""))
             node[last] = item
+    if config_path is not None and to_folder is not None:
+        _paths_moved(doc, config_path, to_folder)
     return tomlkit.dumps(doc)

@@ -397,6 +397,14 @@ def parse_load_cases(table, source="<config>") -> dict:
         if kind not in CASE_KINDS:
             r.fail((name, "kind"), f"must be one of {', '.join(CASE_KINDS)}, got {_show(kind)}")
         given = {k: v for k, v in entry.items() if k != "kind"}
+        for key, value in given.items():               # as every config value: a string has a unit
+            if key in CASE_FIELDS and CASE_FIELDS[key][0] is not None and isinstance(value, str):
+                try:
+                    float(value)
+                except ValueError:
+                    continue
+                r.fail((name, key), f"{value!r} has no unit: write it with one, such as "
+                                    f"'{CASE_FIELDS[key][4]}', or as a bare number in {CASE_FIELDS[key][0]}")
         values = read_case_fields(kind, given, lambda f, problem: r.fail((name, f), problem))
         out[name] = LoadCaseSpec(name, kind, values, source=str(source))
     combines = {name: entry["combine"] for name, entry in table.items() if "combine" in entry}
@@ -428,7 +436,7 @@ def parse_load_cases(table, source="<config>") -> dict:
 
     for name in combines:
         out[name] = LoadCaseSpec(name, "combine", parts=flattened(name, ()), source=str(source))
-    return out
+    return {name: out[name] for name in table}          # in the config's order
 
 
 def load_cases_of(config) -> dict:

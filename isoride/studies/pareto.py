@@ -131,7 +131,7 @@ def _robust_record(study):
             "units": {"samples": "1", "k": "1"}}
 
 
-def pareto_files(study, result, config_text: str, baseline, run: dict, html: bool = True) -> dict:
+def pareto_files(study, result, config_text: str, baseline, run: dict, html: bool = True, out=None) -> dict:
     """{file name: text or bytes} for the output folder.
 
     Parameters
@@ -206,7 +206,7 @@ def pareto_files(study, result, config_text: str, baseline, run: dict, html: boo
                 notes[n] = f"was {v.start / scale:.6g} {shown}"
         files[f"{stem}.toml"] = apply_values(config_text, top, values, notes,
                                              source=f"[optimized] {study.name}, design {k + 1} (isoride optimize)",
-                                             config_path=study.model.config.source)
+                                             config_path=study.model.config.source, to_folder=out)
     if html:
         page = _html(study, result, baseline, chosen, run_summary(result, {**run, "seconds": seconds}),
                      run_notes(study, result))
