@@ -985,6 +985,13 @@ def test_an_engine_speed_in_hertz_and_the_cli_naming_its_options(capsys):
     assert parse_quantity("1 rps", "rpm") == pytest.approx(60.0, rel=1e-15)
     with pytest.raises(ValueError, match="is not a unit of rpm"):
         parse_quantity("2 s", "rpm")
+    from isoride.core.contacts import read_case_field
+
+    def fail(field, problem):
+        raise InputError(f"{field}: {problem}")
+    assert read_case_field("rpm", "idle", fail) == "idle"          # the default, given by name
+    with pytest.raises(InputError, match="rpm: cannot read 'fast'"):
+        read_case_field("rpm", "fast", fail)
     rc, out, err = cli(capsys, "event", "kaul2019", "--case", "kerb", "--dt", "1e-7")
     assert rc == 2 and err.startswith("isoride: error: --dt must be between") and err.count("\n") == 1, err
     rc, out, err = cli(capsys, "event", "kaul2019", "--case", "kerb", "--duration", "5000")

@@ -103,7 +103,7 @@ def register(command, with_config):
     from .options import output_file
 
     p = with_config(command("event", cmd_event, "response in time to a large load (bump, pothole, road profile, "
-                                                "launch, torque reversal, run-down) with snubbers, bump stops "
+                                                "launch, torque reversal, run-down, run-up) with snubbers, bump stops "
                                                 "and tyre lift-off"))
     p.add_argument("--case", required=True,
                    help=f"the load case: a kind ({', '.join(CASE_KINDS)}) or a name of the config's [load_cases]; "

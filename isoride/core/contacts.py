@@ -333,6 +333,8 @@ def read_case_field(name: str, value, fail):
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
         fail(name, f"expected {what} such as '{example}', got {_show(value)}")
+    if isinstance(value, str) and value.strip() == CASE_FIELDS[name][5] == "idle":    # the default, given
+        return "idle"
     if isinstance(value, str):
         try:
             number = float(value)          # a bare number is SI
