@@ -1068,3 +1068,27 @@ def test_a_config_load_case_is_checked_as_every_config_value(tmp_path):
     cases = load_cases_of(isoride.load(config('z = { combine = ["kerb", "hole"] }\n'
                                               'a = { kind = "launch", torque = "300 N*m", ramp = "0.1 s" }\n')).config)
     assert list(cases)[-2:] == ["z", "a"]
+
+
+def test_a_snubber_force_where_there_is_no_snubber_is_refused(tmp_path):
+    """A study's snubber_force on a config without [snubbers], or of a mount without one, would be
+    0 throughout: refused when the study is read, naming its key."""
+    from isoride.studies.study import parse_study
+
+    path = tmp_path / "c.toml"
+    path.write_text('[model]\nextends = "three-isolator"\nname = "c"\n[load_cases]\n'
+                    'kerb = { kind = "bump", height = "50 mm", length = "0.4 m", speed = "10 m/s" }\n')
+    model = isoride.load(path)
+    raw = {"study": {"name": "s"}, "variables": {"iso1_ky": ["0.5x", "2x"]},
+           "objectives": [{"quantity": "excursion", "cases": ["kerb"]}],
+           "constraints": [{"quantity": "snubber_force", "cases": ["kerb"], "max": "1 kN"}]}
+    with pytest.raises(ConfigError, match=r"constraints\[0\]: a snubber force, but the config has no \[snubbers\]"):
+        parse_study(raw, model, "s")
+    path.write_text(path.read_text() + '[snubbers]\nfront = { clearance = ["-4 mm", "4 mm"], stiffness = "2000 N/mm" }\n')
+    one = isoride.load(path)
+    raw["constraints"][0]["mount"] = "top"
+    with pytest.raises(ConfigError, match=r"constraints\[0\]\.mount: 'top' has no snubber \(snubbed: front\)"):
+        parse_study(raw, one, "s")
+    for mount in ("front", "iso1", "all"):
+        raw["constraints"][0]["mount"] = mount
+        parse_study(raw, one, "s")

@@ -796,8 +796,8 @@ def _sample(source, key, value):
 def _case_names(source, key, value):
     if (not isinstance(value, list) or not value or len(value) > 16
             or not all(isinstance(v, str) and v for v in value)):
-        raise ConfigError(source, key, f"expected a list of the config's load case names such as ['kerb'], "
-                                       f"got {value!r}")
+        raise ConfigError(source, key, f"expected a list of 1 to 16 of the config's load case names such as "
+                                       f"['kerb'], got {value!r}")
     twice = sorted({v for v in value if value.count(v) > 1})
     if twice:
         raise ConfigError(source, key, f"names {', '.join(map(repr, twice))} twice (the quantity is the largest "
@@ -1014,6 +1014,17 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
             options[opt] = reader(source, where, table[opt])
     if kind in ("excursion", "snubber_force"):
         _check_excursion(source, key, options, model)
+    if kind == "snubber_force":                 # a force that would be 0 throughout
+        from ..core.contacts import contacts_of
+
+        snubbers = contacts_of(model.config).snubbers
+        names = {s.isolator for s in snubbers} | {f"iso{s.index}" for s in snubbers}
+        if not snubbers:
+            raise ConfigError(source, key, "a snubber force, but the config has no [snubbers]: it would be 0")
+        if options["mount"] != "all" and options["mount"] not in names:
+            raise ConfigError(source, f"{key}.mount", f"{options['mount']!r} has no snubber (snubbed: "
+                                                      f"{', '.join(sorted({s.isolator for s in snubbers}))}): its "
+                                                      "force would be 0")
     if kind in ("decoupling", "firing_margin"):
         _check_powertrain_quantity(source, key, kind, options, model)
     if kind == "mode_hz" and options["mode"] > len(model.dofs):
