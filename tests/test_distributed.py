@@ -220,3 +220,23 @@ def test_cli_takes_the_scheduler_from_the_environment(tmp_path, cluster):
     assert len(doc["designs"]) == len(local.X)
     got = np.array([list(d["objectives"].values()) for d in doc["designs"]])
     np.testing.assert_allclose(got, local.objectives, rtol=1e-12)
+
+
+def test_a_worker_elsewhere_rebuilds_a_relative_config_with_its_files(tmp_path, monkeypatch):
+    """A config loaded by a relative path, with a road profile relative to it: the task carries
+    the config's absolute path, so a worker started in another folder reads the profile."""
+    import isoride
+    from isoride.studies import distributed
+
+    (tmp_path / "road.csv").write_text("x (m),z (mm)\n0,0\n0.5,20\n1.0,0\n")
+    (tmp_path / "c.toml").write_text('[model]\nextends = "kaul2019"\nname = "c"\n'
+                                     '[load_cases]\nramp = { kind = "profile", file = "road.csv", speed = "5 m/s" }\n')
+    monkeypatch.chdir(tmp_path)
+    model = isoride.load("c.toml")
+    here = model.event("ramp", duration=0.6).displacement
+    spec = distributed.model_spec(model)
+    assert spec.source == str((tmp_path / "c.toml").resolve())
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    rebuilt = distributed._build_model(spec)
+    np.testing.assert_array_equal(rebuilt.event("ramp", duration=0.6).displacement, here)

@@ -27,6 +27,8 @@ another (or a restarted) one, up to ``RETRIES`` times.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import asyncio
 import concurrent.futures
 import itertools
@@ -109,7 +111,10 @@ def model_spec(model) -> ModelSpec:
     if not cfg.raw:
         raise InputError(f"the model {cfg.name!r} has no config document for a Dask cluster's workers "
                          "to rebuild it from: load it from a config file")
-    return ModelSpec(cfg.raw, cfg.source, rigid=not model.topology.isolated and bool(cfg.raw.get("isolators")))
+    source = cfg.source                     # absolute: a worker started elsewhere finds the config's files
+    if source != "<config>" and Path(str(source)).is_file():
+        source = str(Path(str(source)).resolve())
+    return ModelSpec(cfg.raw, source, rigid=not model.topology.isolated and bool(cfg.raw.get("isolators")))
 
 
 def study_spec(study) -> StudySpec:
