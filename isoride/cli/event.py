@@ -21,6 +21,7 @@ def cases_from_args(model, args):
     """The load case of ``--case`` (kinds and config case names, comma-separated) and the field
     options; an option no case uses is refused."""
     from ..analysis.events import Combined, case_from_fields, load_case
+    from ..analysis.events.cases import added_twice
 
     names = [c.strip() for c in (args.case or "").split(",")]
     if not names or not all(names):
@@ -28,8 +29,7 @@ def cases_from_args(model, args):
                          f"[load_cases], comma-separated; got {args.case!r}")
     given = {f: getattr(args, f) for f in OPTIONS if getattr(args, f) is not None}
     named = load_cases_of(model.config)
-    adds = [p for n in names for p in (named[n].parts if n in named and named[n].kind == "combine" else (n,))]
-    twice = sorted({p for p in adds if adds.count(p) > 1})
+    twice = added_twice(named, names)
     if twice:
         raise InputError(f"--case {args.case} adds {', '.join(map(repr, twice))} twice: a combination takes each "
                          "case once (the options give one case of each kind)")
@@ -84,13 +84,13 @@ def cmd_event(args):
     case = cases_from_args(model, args)
     profiles = [("the road profile", c.source) for c in case.parts() if getattr(c, "source", "")]
     check_apart(profiles, [("--csv", args.csv, False)])
-    from ..analysis.events.prepare import MIN_DT
+    from ..analysis.events.prepare import DURATION_RANGE, MIN_DT
     from ..core.limits import check_number
 
     if args.dt is not None:
         check_number(args.dt, "--dt", MIN_DT, 1.0, "s")
     if args.duration is not None:
-        check_number(args.duration, "--duration", 1e-6, 3600.0, "s")
+        check_number(args.duration, "--duration", *DURATION_RANGE, "s")
     r = model.event(case, duration=args.duration, dt=args.dt)
     write_result(r, args.csv, sys.stdout if args.json else None)
     if not args.json:

@@ -316,13 +316,17 @@ def with_base(data: dict, source, depth: int = 0) -> dict:
     return merged
 
 
+def is_relative_file(key, value) -> bool:
+    """Whether a config entry ``key = value`` names a file by a path relative to the config's folder
+    (a road profile's CSV, a mount's measured table: ``file = "..."``)."""
+    return key == "file" and isinstance(value, str) and bool(value.strip()) and not Path(str(value)).is_absolute()
+
+
 def _files_rebased(node, folder: Path):
-    """``node`` with every relative ``file = "..."`` (a road profile's CSV, a mount's measured table)
-    made a path from ``folder``: a base config's files stay relative to the base, not to the config
-    that extends it."""
+    """``node`` with every relative ``file = "..."`` (:func:`is_relative_file`) made a path from
+    ``folder``: a base config's files stay relative to the base, not to the config that extends it."""
     if isinstance(node, dict):
-        return {k: (str(folder / v) if k == "file" and isinstance(v, str) and v.strip()
-                    and not Path(v).is_absolute() else _files_rebased(v, folder)) for k, v in node.items()}
+        return {k: (str(folder / v) if is_relative_file(k, v) else _files_rebased(v, folder)) for k, v in node.items()}
     if isinstance(node, list):
         return [_files_rebased(v, folder) for v in node]
     return node

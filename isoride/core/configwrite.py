@@ -99,6 +99,8 @@ def _paths_moved(doc, config_path, to_folder) -> None:
     import os
     from pathlib import Path
 
+    from .config import is_relative_file
+
     here = Path(str(config_path)).resolve().parent
     there = Path(to_folder).resolve()
     if here == there:
@@ -114,7 +116,7 @@ def _paths_moved(doc, config_path, to_folder) -> None:
     def walk(node):
         items = node.items() if hasattr(node, "items") else enumerate(node) if isinstance(node, list) else ()
         for key, value in list(items):
-            if key == "file" and isinstance(value, str) and value.strip() and not Path(str(value)).is_absolute():
+            if is_relative_file(key, value):
                 node[key] = moved(str(value))
             elif hasattr(value, "items") or isinstance(value, list):
                 walk(value)

@@ -552,6 +552,13 @@ def case_from_fields(kind, values: dict, folder=None) -> LoadCase:
     return _CLASSES[kind](**values)
 
 
+def added_twice(named, names) -> list:
+    """The cases of one kind that ``names`` (kinds, or names of the config's cases ``named``, as
+    :func:`isoride.core.contacts.load_cases_of` gives them) add more than once, sorted."""
+    adds = [p for n in names for p in (named[n].parts if n in named and named[n].kind == "combine" else (n,))]
+    return sorted({p for p in adds if adds.count(p) > 1})
+
+
 def load_case(model, case) -> LoadCase:
     """``case`` as a LoadCase: one, a name of the config's ``[load_cases]``, or a list of those
     (combined)."""
@@ -561,9 +568,7 @@ def load_case(model, case) -> LoadCase:
         if not case:
             raise InputError("no load case given")
         named = load_cases_of(model.config) if any(isinstance(c, str) for c in case) else {}
-        adds = [p for c in case if isinstance(c, str) and c in named
-                for p in (named[c].parts if named[c].kind == "combine" else (c,))]
-        twice = sorted({p for p in adds if adds.count(p) > 1})
+        twice = added_twice(named, [c for c in case if isinstance(c, str) and c in named])
         if twice:
             raise InputError(f"the load cases given add {', '.join(map(repr, twice))} twice; a combination takes "
                              "each case once")

@@ -152,15 +152,22 @@ def _steps_refused(plant, times, what) -> str | None:
     return _step_refused(plant.fastest_contact, float(np.diff(np.asarray(times, float)).max(initial=0.0)), what)
 
 
+def _longest_step(fastest) -> float:
+    """The longest step (s) the contact ``fastest`` (Hz, name) allows: a quarter of its own mode's
+    period (inf without a contact)."""
+    return 1.0 / (STEPS_PER_CONTACT * fastest[0]) if fastest[0] > 0 else np.inf
+
+
 def _step_refused(fastest, h, what="a step"):
     """Why ``what`` of ``h`` s is too long for the contact ``fastest`` (Hz, name), or None: a contact
     lasts about half the period of its own mode (:func:`_contact_rates`), so a step longer than a
     quarter of it may hold a whole contact and miss its release."""
     hz, name = fastest
-    if hz > 0 and h > (1 + 1e-9) / (STEPS_PER_CONTACT * hz):
+    longest = _longest_step(fastest)
+    if h > (1 + 1e-9) * longest:
         return (f"{what} = {h:g} s is longer than a quarter of the period of {name}'s own mode ({hz:.4g} Hz: the "
                 f"motion an impulse there starts), so a contact could be shorter than a step and be missed; give "
-                f"{what} <= {_floor3(1 / (STEPS_PER_CONTACT * hz)):g} s")
+                f"{what} <= {_floor3(longest):g} s")
     return None
 
 

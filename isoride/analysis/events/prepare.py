@@ -14,7 +14,7 @@ from ...core.errors import InputError
 from ...core.limits import check_allocation, check_number
 from ...core.mechanism import FRAME
 from .cases import SETTLE, RoadProfile, _Context, _RoadEvent
-from .plant import STEPS_PER_CONTACT, Contact, Plant, _contact_rates, _floor3, _step_refused
+from .plant import Contact, Plant, _contact_rates, _floor3, _longest_step, _step_refused
 from .statics import _initial
 
 
@@ -346,7 +346,7 @@ def _timing(lc, ctx, duration=None) -> tuple:
     if duration is None:
         duration = lc.end(ctx) + SETTLE
     else:
-        duration = check_number(duration, "duration", 1e-6, 3600.0, "s")
+        duration = check_number(duration, "duration", *DURATION_RANGE, "s")
         for part in lc.parts():
             end = part.end(ctx) if isinstance(part, _RoadEvent) else 0.0
             if duration < end * (1 - 1e-12):
@@ -361,6 +361,7 @@ def _timing(lc, ctx, duration=None) -> tuple:
 
 
 MIN_DT = 1e-6     # s: the finest sample step of an event
+DURATION_RANGE = (1e-6, 3600.0)   # s: an event's duration given
 INPUT_STEPS = 10  # a dt given is at most this fraction of the inputs' shortest time scale
 
 
@@ -401,7 +402,7 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
         if why and not capped:
             raise InputError(why + ", or no dt")
         if why:                                                    # an upper bound: as fine as the contact needs
-            dt = 1.0 / (STEPS_PER_CONTACT * fastest[0])
+            dt = _longest_step(fastest)
             cause = f"a quarter of the period of {fastest[1]}'s own mode ({fastest[0]:.4g} Hz)"
         if dt > (1 + 1e-9) * time_scale / INPUT_STEPS:             # the inputs' cubic per step must follow them
             if not capped:
@@ -418,7 +419,7 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
     if default_dt:                                                 # uniform, at most dt apart
         steps = _on_ladder(steps)
     if steps > MAX_SAMPLES:
-        longest = min(time_scale / INPUT_STEPS, 1.0 / (STEPS_PER_CONTACT * fastest[0]) if fastest[0] > 0 else 1.0, 1.0)
+        longest = min(time_scale / INPUT_STEPS, _longest_step(fastest), 1.0)
         if duration / longest > MAX_SAMPLES:                      # no dt serves: the case is too long
             raise InputError(f"the event lasts {duration:.4g} s: even at the longest step its contacts and inputs "
                              f"allow ({_floor3(longest):g} s) that is {duration / longest:.3g} samples, more than "
