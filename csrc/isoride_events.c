@@ -980,20 +980,22 @@ static void drop_rounding(int m, double *C, double h)
 
 /* whether the cubics C (4 x m) of a block's first step, carried over its F steps of h, meet the
  * inputs at every sample of the block (the grid's values at F + 1 samples from the block's start,
- * (F + 1) x m) to 1e-12 of their size: a fitted cubic's rounding in its higher terms, harmless
- * over one step, grows as the block's length cubed */
+ * (F + 1) x m) to 1e-12 of each input's own size there (inputs differ in unit and scale: a size
+ * shared by all would let a small input drift by 1e-12 of a large one): a fitted cubic's rounding
+ * in its higher terms, harmless over one step, grows as the block's length cubed. tmp: 2 m scratch */
 static int carries_over(int m, const double *C, const double *samples, int F, double h, double *tmp)
 {
-    double size = 0.0;
+    double *size = tmp + m;
+    for (int q = 0; q < m; q++) size[q] = 0.0;
     for (int k = 0; k <= F; k++)
         for (int q = 0; q < m; q++) {
             const double v = fabs(samples[(size_t)k * m + q]);
-            size = v > size ? v : size;
+            size[q] = v > size[q] ? v : size[q];
         }
     for (int k = 1; k <= F; k++) {
         poly(m, C, k * h, tmp);
         for (int q = 0; q < m; q++)
-            if (!(fabs(tmp[q] - samples[(size_t)k * m + q]) <= 1e-12 * size)) return 0;
+            if (!(fabs(tmp[q] - samples[(size_t)k * m + q]) <= 1e-12 * size[q])) return 0;
     }
     return 1;
 }

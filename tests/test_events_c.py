@@ -1093,6 +1093,7 @@ def _stretch_case_errors(stride):
     force, changes = _stretch_case_python()
     c = batch_peaks([plant], [signals], [times], [x0], [None], [tracked], pairs, threads=1, stride=stride)
     assert c.events[0] == changes
+    assert c.stretched[0] > 0 or stride == 1             # the stretches are exercised
     hit = force > 0
     return float(np.max(np.abs(c.force_max[0][hit] - force[hit]) / force[hit]))
 
@@ -1107,8 +1108,9 @@ def test_a_fuzzed_plant_stepped_sample_by_sample_agrees_with_python():
     assert _stretch_case_errors(1) < STRETCH_CASE_TOL
 
 
-@pytest.mark.xfail(strict=True, reason="a known defect: on this fuzzed plant the stretches (stride 16) put a barely "
-                                       "entered progressive stop's largest force 2.1e-8 of itself from Python's, "
-                                       "beyond the rounding the docs claim for them; not yet found")
 def test_a_fuzzed_plant_in_stretches_agrees_with_python():
+    """The same in stretches and blocks (stride 16 and 64). A small input (a sine of 7e-3) beside
+    a large one (a ramp to 4.5) once let a stretch carry the small one's cubic on while it drifted
+    by 1e-12 of the large one's size: 2.1e-8 of this barely entered stop's force. (At stride 64
+    the sine's cubic now carries over no 64 steps, so no stretch is taken there.)"""
     assert _stretch_case_errors(16) < STRETCH_CASE_TOL
