@@ -287,3 +287,49 @@ def test_compare_pairs_modes_by_shape_not_index():
     assert pairs == {0: 0, 1: 1, 2: 5, 3: 6, 4: 7}     # powertrain modes 3-5 have no rigid partner
     assert c.unpaired() == [2, 3, 4]
     assert "paired by mode shape" in c.table() and "(isolated only)" in c.table()
+
+
+def test_a_mode_is_described_by_its_kinetic_energy_not_its_amplitudes():
+    """Two DOFs, one in m (200 kg), one in rad (1 kg m^2), coupled: in the lower mode the rotation
+    has the larger amplitude (in rad) but the translation the larger share of the kinetic energy
+    (phi_i (M phi)_i / phi^T M phi, computed here from SciPy's eigh); the description names the
+    translation first, and names the rotation only at its energy share."""
+    from scipy.linalg import eigh
+
+    M, K = np.diag([200.0, 1.0]), np.array([[4.0e4, 2.0e3], [2.0e3, 1.0e3]])
+    system = LinearSystem(M, 1e-3 * K, K, np.zeros((2, 2)), np.zeros((2, 2)), ("z", "a"), 1.0,
+                          dof_units=("m", "rad"), dof_descriptions=("bounce", "pitch"))
+    _, phi = eigh(K, M)
+    for k in range(2):
+        shape = phi[:, k]
+        energy = shape * (M @ shape) / (shape @ M @ shape)
+        main, other = np.argmax(energy), np.argmin(energy)
+        assert energy[main] > energy[other]
+        expected = ("bounce", "pitch")[main]
+        if energy[other] >= 0.15:
+            expected += " coupled with " + ("bounce", "pitch")[other]
+        elif energy[other] >= 0.05:
+            expected += " with some " + ("bounce", "pitch")[other]
+        assert modal(system).description[k] == expected
+    lower = phi[:, 0]
+    assert abs(lower[1]) > abs(lower[0]) and "bounce" == modal(system).description[0].split()[0]   # the case bites
+
+
+def test_the_modes_main_motions_are_the_papers(paper_model):
+    """Table 1 names each mode by its main motion first; seven of the eight are the DOF of the
+    largest kinetic energy share. The 13.64 Hz mode, which the paper calls powertrain pitch, holds
+    47 % of its kinetic energy in powertrain bounce and 18 % in its pitch (amplitudes in rad, not
+    energy, make it a pitch), so the model names bounce first there."""
+    from isoride.studies.targets import PHRASES, _phrases
+
+    paper = ["Sprung mass bounce coupled with sprung mass pitch, powertrain bounce and powertrain pitch",
+             "Sprung mass pitch coupled with powertrain pitch", "Powertrain fore-aft coupled with rear unsprung fore-aft",
+             "Powertrain pitch with some powertrain bounce", "Powertrain pitch with some rear unsprung hop",
+             "Rear unsprung hop with some powertrain pitch", "Front unsprung hop mode", "Rear unsprung fore-aft mode"]
+    r = modal(paper_model.system())
+    ours = [_phrases(d, PHRASES)[0][0] for d in r.description]
+    theirs = [_phrases(d, PHRASES)[0][0] for d in paper]
+    assert [k for k in range(8) if ours[k] != theirs[k]] == [3]
+    assert (ours[3], theirs[3]) == ("y_p", "gamma")
+    e = r.energy_distribution[3]
+    assert e[r.dofs.index("y_p")] > 0.4 and 0.1 < e[r.dofs.index("gamma")] < 0.25

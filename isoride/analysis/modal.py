@@ -45,13 +45,16 @@ def normalise_shape(phi) -> np.ndarray:
     return phi / phi[k]
 
 
-def describe_mode(shape, descriptions, strong=0.5, weak=0.15) -> str:
-    """"A coupled with B, with some C": DOFs named by their share of the shape."""
-    order = np.argsort(-np.abs(shape))
-    main = descriptions[order[0]]
-    coupled = [descriptions[i] for i in order[1:] if abs(shape[i]) >= strong]
-    some = [descriptions[i] for i in order[1:] if weak <= abs(shape[i]) < strong]
-    text = main
+def describe_mode(shares, descriptions, strong=0.15, weak=0.05) -> str:
+    """"A coupled with B, with some C": DOFs named by their share of the mode's kinetic energy
+    (a row of :attr:`ModalResult.energy_distribution`), the largest first; "coupled with" those of
+    at least ``strong``, "with some" those of at least ``weak``. Energy shares, not the shape's
+    amplitudes, which mix metres and radians (a pitch of 1 rad is no more motion than 1 m)."""
+    shares = np.asarray(shares, float)
+    order = np.argsort(-shares, kind="stable")
+    text = descriptions[order[0]]
+    coupled = [descriptions[i] for i in order[1:] if shares[i] >= strong]
+    some = [descriptions[i] for i in order[1:] if weak <= shares[i] < strong]
     if coupled:
         text += " coupled with " + ", ".join(coupled)
     if some:
@@ -244,9 +247,9 @@ def _modal_one(sys: LinearSystem) -> ModalResult:
             lam, f_d, zeta, quality, mount_modes = _damped_state_form(sys, shapes)
         else:
             lam, f_d, zeta, quality = _damped_equivalent(sys, shapes, f_u)
-    descriptions = tuple(describe_mode(s, sys.dof_descriptions) for s in shapes)
     Mphi = shapes @ sys.M                         # rows: (M phi_k)^T, M symmetric
     energy = shapes * Mphi / np.sum(shapes * Mphi, axis=1, keepdims=True)
+    descriptions = tuple(describe_mode(e, sys.dof_descriptions) for e in energy)
     return ModalResult(sys.dofs, f_u, f_d, zeta, shapes, descriptions, quality, lam, energy, tuple(sys.dof_units),
                        mount_modes)
 
