@@ -980,18 +980,13 @@ static void drop_rounding(int m, double *C, double h)
 
 /* whether the cubics C (4 x m) of a block's first step, carried over its F steps of h, meet the
  * inputs at every sample of the block (the grid's values at F + 1 samples from the block's start,
- * (F + 1) x m) to 1e-12 of each input's own size there (inputs differ in unit and scale: a size
- * shared by all would let a small input drift by 1e-12 of a large one): a fitted cubic's rounding
- * in its higher terms, harmless over one step, grows as the block's length cubed. tmp: 2 m scratch */
-static int carries_over(int m, const double *C, const double *samples, int F, double h, double *tmp)
+ * (F + 1) x m) to 1e-12 of each input's own size over the whole grid, size (m): a fitted cubic's
+ * rounding in its higher terms, harmless over one step, grows as the block's length cubed. Each
+ * input by its own size: inputs differ in unit and scale, and a size shared by all would let a
+ * small input drift by 1e-12 of a large one. tmp: m scratch */
+static int carries_over(int m, const double *C, const double *samples, int F, double h, const double *size,
+                        double *tmp)
 {
-    double *size = tmp + m;
-    for (int q = 0; q < m; q++) size[q] = 0.0;
-    for (int k = 0; k <= F; k++)
-        for (int q = 0; q < m; q++) {
-            const double v = fabs(samples[(size_t)k * m + q]);
-            size[q] = v > size[q] ? v : size[q];
-        }
     for (int k = 1; k <= F; k++) {
         poly(m, C, k * h, tmp);
         for (int q = 0; q < m; q++)
@@ -1133,8 +1128,9 @@ static void *alloc(size_t count, int *failed)
 
 static int run_set(const Set *given, int steps, double nominal, const double *times, const double *U,
                    const double *UD, const double *us, const double *uds, const double *x0, const int *state0,
-                   int max_events, const Skip *sks, int K, int stride, const int *runs, const int *flat, Peaks *pk,
-                   int *n_events, int *last_contact, double *last_time, int *blocks, int *stretched)
+                   int max_events, const Skip *sks, int K, int stride, const int *runs, const int *flat,
+                   const double *sizes, Peaks *pk, int *n_events, int *last_contact, double *last_time, int *blocks,
+                   int *stretched)
 {
     Set own = *given;                             /* the set, with its contacts' on_inputs formed below */
     const Set *s = &own;
@@ -1282,8 +1278,9 @@ static int run_set(const Set *given, int steps, double nominal, const double *ti
             int done_here = 0;                        /* nothing can happen in them */
             for (int l = 0, F = stride; l < LEVELS && F >= 2; l++, F >>= 2) {
                 int quiet;
-                if (run[i] < F || (!steady && !(carries_over(m, Ug, us + (size_t)(i - 1) * m, F, nominal, u)
-                                                 && carries_over(m, UDg, uds + (size_t)(i - 1) * m, F, nominal, u)))
+                if (run[i] < F || (!steady && !(carries_over(m, Ug, us + (size_t)(i - 1) * m, F, nominal, sizes, u)
+                                                 && carries_over(m, UDg, uds + (size_t)(i - 1) * m, F, nominal,
+                                                                 sizes + m, u)))
                     || !block_clear(s, sk, &mo[ms], state, rc, cc, y, vz, F * nominal, pk, gz, &quiet))
                     continue;
                 if (!quiet) {                             /* a peak may come: a stretch, if no block is quiet */
@@ -1547,6 +1544,18 @@ static void continuing_runs(int m, int steps, double nominal, const double *time
     }
 }
 
+/* size (2 m) of one grid: each input's and then each rate's largest magnitude over its samples */
+static void input_sizes(int m, int steps, const double *us, const double *uds, double *size)
+{
+    for (int q = 0; q < 2 * m; q++) size[q] = 0.0;
+    for (int j = 0; j <= steps; j++)
+        for (int q = 0; q < m; q++) {
+            const double v = fabs(us[(size_t)j * m + q]), vd = fabs(uds[(size_t)j * m + q]);
+            size[q] = v > size[q] ? v : size[q];
+            size[m + q] = vd > size[m + q] ? vd : size[m + q];
+        }
+}
+
 /* flat[j] (j = 1 .. steps) of one grid: whether the inputs at its samples j - 1 .. steps all lie within
  * 1e-12 of their size of each other (constant to the end: a step's cubic carried on by run[] may
  * drift by that much a step, and over a long rest much more) */
@@ -1590,9 +1599,13 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         if (pairs[2 * p] < 0 || pairs[2 * p] >= R || pairs[2 * p + 1] < 0 || pairs[2 * p + 1] >= R) return 1;
     (void)threads;
     int *runs = NULL;                           /* per grid, for the blocks */
+    double *sizes = NULL;                       /* per grid, its inputs' sizes (2 m) */
     if (stride >= 2 && m <= 64) {                /* blocks (at most 64 inputs, as any model has) */
         runs = calloc(2 * (size_t)G * (N + 2), sizeof(int));     /* each grid's run[], then its flat[] */
-        if (!runs) {
+        sizes = calloc(2 * (size_t)G * m + 1, sizeof(double));
+        if (!runs || !sizes) {
+            free(runs);
+            free(sizes);
             for (int b = 0; b < B; b++) status[b] = NO_MEMORY;
             return 0;
         }
@@ -1606,6 +1619,8 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
                                 UD + (size_t)g * N * 4 * m, runs + (size_t)g * (N + 2));
                 flat_to_end(m, steps[g], us + (size_t)g * (N + 1) * m, uds + (size_t)g * (N + 1) * m,
                             runs + (size_t)(G + g) * (N + 2));
+                input_sizes(m, steps[g], us + (size_t)g * (N + 1) * m, uds + (size_t)g * (N + 1) * m,
+                            sizes + (size_t)g * 2 * m);
             }
     }
 #ifdef _OPENMP
@@ -1655,9 +1670,10 @@ int isoride_events_batch(int B, int n, int ns, int m, int nc, int smax, int R, i
         status[b] = run_set(&s, st, nominal[gb], times + sg * (N + 1), U + sg * N * 4 * m, UD + sg * N * 4 * m,
                             us + sg * (N + 1) * m, uds + sg * (N + 1) * m, x0 + sb * ns, state0 + sb * nc,
                             max_events, any ? sks : NULL, K, stride, runs ? runs + sg * (N + 2) : NULL,
-                            runs ? runs + ((size_t)G + sg) * (N + 2) : NULL, &pk,
+                            runs ? runs + ((size_t)G + sg) * (N + 2) : NULL, sizes ? sizes + sg * 2 * m : NULL, &pk,
                             &events[b], &last_contact[b], &last_time[b], &blocks[b], &stretched[b]);
     }
     free(runs);
+    free(sizes);
     return 0;
 }

@@ -1109,7 +1109,7 @@ def test_a_fuzzed_plant_stepped_sample_by_sample_agrees_with_python():
 
 
 def test_a_fuzzed_plant_in_stretches_agrees_with_python():
-    """The same in stretches and blocks (stride 16 and 64). A small input (a sine of 7e-3) beside
+    """The same in stretches (stride 16). A small input (a sine of 7e-3) beside
     a large one (a ramp to 4.5) once let a stretch carry the small one's cubic on while it drifted
     by 1e-12 of the large one's size: 2.1e-8 of this barely entered stop's force. (At stride 64
     the sine's cubic now carries over no 64 steps, so no stretch is taken there.)"""
