@@ -144,6 +144,17 @@ def test_the_shipped_set_is_its_stated_model_and_a_three_branch_maxwell_fits_it(
     assert fit.worst_magnitude_pct <= 5 and fit.worst_loss_angle_deg <= 2
 
 
+def test_a_loss_angle_column_without_an_angle_unit_is_refused_naming_deg_and_rad(tmp_path):
+    """'delta (1)' could be radians or the loss factor tan(delta): refused, the message naming
+    the units that are read, and 'delta (rad)' read as radians."""
+    path = tmp_path / "m.csv"
+    path.write_text("f (Hz),|K*| (N/m),delta (1)\n1,1e5,0.1\n10,2e5,0.2\n")
+    with pytest.raises(InputError, match=r"m.csv: column 'delta \(1\)'.*'deg' or 'rad'.*loss factor"):
+        read_mount_csv(path)
+    path.write_text("f (Hz),|K*| (N/m),delta (rad)\n1,1e5,0.1\n10,2e5,0.2\n")
+    assert np.allclose(read_mount_csv(path)[2], [0.1, 0.2])
+
+
 # --- the command line -----------------------------------------------------------------------------
 
 def test_cli_fits_writes_the_fragment_and_the_plot(capsys, tmp_path):

@@ -274,6 +274,8 @@ def _unit_of(header: str, name: str, si_unit: str, path) -> float:
     except ValueError as exc:
         got = getattr(exc, "got", None)              # a unit of another dimension, or no unit at all
         why = f"it is {got}" if got else str(exc)
+        if si_unit == "rad":                         # a bare number could be radians or the loss factor tan(delta)
+            why += "; write the angle in 'deg' or 'rad' (a loss factor tan(delta) is not an angle)"
         raise InputError(f"{path}: column {header!r}: {unit!r} is not a unit of {si_unit} ({why})") from None
 
 
