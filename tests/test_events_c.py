@@ -1114,3 +1114,32 @@ def test_a_fuzzed_plant_in_stretches_agrees_with_python():
     by 1e-12 of the large one's size: 2.1e-8 of this barely entered stop's force. (At stride 64
     the sine's cubic now carries over no 64 steps, so no stretch is taken there.)"""
     assert _stretch_case_errors(16) < STRETCH_CASE_TOL
+
+
+def test_a_change_at_the_start_where_the_input_rate_jumps_reads_the_rate_after_it(c_integrator):
+    """A wheel on its tyre meets a half-sine dip at t = 0: the road's rate jumps from 0 to H w
+    there and the tyre lifts off at once. Both routes record that sample as its right limit, the
+    state and the input rate after the change: the least u' is H w (the Python integrator read the
+    signal's value at t = 0, 0, and so found the least u' a sample later)."""
+    m, kt, ct, weight = 10.0, 1e5, 400.0, 50.0
+    H, T = -0.01, 0.05
+    w = np.pi / T
+    tyre = Contact("tyre", [-1.0], [1.0], 1.0, -weight / kt, (0.0, 1.0), (0.0, kt), ct, baseline=True)
+    plant = Plant([[m]], [[ct]], [[kt]], [[kt]], [[ct]], (tyre,))
+
+    def signals(t):
+        t = np.asarray(t, float)
+        inside = (t > 0) & (t < T)
+        return (np.where(inside, H * np.sin(w * t), 0.0)[:, None],
+                np.where(inside, H * w * np.cos(w * t), 0.0)[:, None])
+
+    t = np.linspace(0.0, 0.2, 401)
+    tracked = (np.zeros((1, 2)), np.zeros((1, 1)), np.ones((1, 1)))          # y = u'
+    traj = integrate(plant, signals, t, x0=np.zeros(2), energy=False)
+    assert traj.events[0][0] == 0.0 and traj.t[0] == 0.0
+    c = batch_peaks([plant], [signals], [t], [np.zeros(2)], [None], [tracked], np.zeros((0, 2), int), threads=2)
+    assert c.events[0] == len(traj.events)
+    # the fit's cubic over the first step gives the rate after 0 within its interpolation error, (w h)^4 / 192
+    bound = (w * (t[1] - t[0])) ** 4 / 192 * abs(H * w)
+    assert abs(traj.ud[:, 0].min() - H * w) <= bound and abs(c.ymin[0, 0] - H * w) <= bound
+    assert abs(c.ymin[0, 0] - traj.ud[:, 0].min()) <= 1e-12 * abs(H * w)

@@ -189,6 +189,7 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
         return modes[s]
 
     out_t, out_x, out_s = [times[0]], [x.copy()], [state]
+    rates_after = {}      # sample index -> u' just after it: a change at a step's start, where u' may jump
     steps = []            # (mode state, t0, h, x0, U, UD) for the energy quadrature
     events, last, live = [], {}, 0    # the changes (None: undone), each contact's last (t, old, index), their count
     t = float(times[0])
@@ -286,9 +287,13 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
             out_t.append(t)
             out_x.append(x.copy())
             out_s.append(state)
+        if tau == 0:                                  # its inputs too: the rate the step starts with
+            rates_after[len(out_t) - 1] = UD[first][0]
     events = [e for e in events if e is not None]
     t_out = np.array(out_t)
     u, ud = signals(t_out)
+    for k, rate in rates_after.items():
+        ud[k] = rate
     traj_energy = _energy(plant, mode_of, steps, events, np.array(out_x), tuple(out_s), u) if energy else {}
     return Trajectory(t_out, np.array(out_x), u, ud,
                       np.array(out_s, dtype=int).reshape(len(out_s), len(contacts)), tuple(events), traj_energy)
