@@ -46,7 +46,7 @@ def assemble(topology, v):
     Kh, Ch = np.zeros((n, 2)), np.zeros((n, 2))
 
     def connector(k, c, terms, road=None):
-        nonlocal K, C, Kh, Ch
+        nonlocal K, C
         g = _gradient(dofs, terms)
         K += k * np.outer(g, g)
         C += c * np.outer(g, g)

@@ -13,7 +13,7 @@ from isoride.analysis.frf import frf
 from isoride.kernels.system import wheelbase_filter
 from isoride.analysis.modal import modal
 from isoride.analysis.psd import psd
-from isoride.analysis.roads import ISO8608, ISO8608_CLASSES, RoadSpectrum, Sinusoid, road_spectrum
+from isoride.analysis.roads import ISO8608, ISO8608_CLASSES, Sinusoid, road_spectrum
 from isoride.kernels.system import LinearSystem
 from isoride.analysis.timeresp import time_response
 
@@ -174,7 +174,6 @@ def test_comfort_seat_checks(paper_model):
 
 def _track_by_continuation(system, steps=400):
     """Follow each undamped mode's eigenvalue as damping grows from 0 to its full value."""
-    n = system.n
     from scipy.linalg import eigh
 
     w2, _ = eigh(system.K, system.M)

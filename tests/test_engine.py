@@ -2,7 +2,6 @@
 differentiation of the exact piston motion, engine response against the transfer functions,
 static sag against K^-1 of a hand-assembled gravity load, bad tables, the CLI."""
 import json
-import sys
 
 import numpy as np
 import pytest

@@ -8,7 +8,6 @@ import pytest
 
 import isoride
 from isoride.core.errors import ConfigError
-from isoride.core.topology import Topology
 from isoride.studies.study import load_study, parse_study
 from reference_assembly import assemble
 
