@@ -550,3 +550,20 @@ def test_a_bad_time_limit_in_the_environment_names_the_variable(monkeypatch, nam
     assert seconds_from_env(name, 7.5) == 2.5
     monkeypatch.delenv("ISORIDE_CC_TIMEOUT", raising=False)
     assert compiler_timeout() == DEFAULT_CC_TIMEOUT
+
+
+def test_an_output_may_not_overwrite_a_base_config_or_a_file_a_config_names(tmp_path, capsys):
+    """A config's base (down its extends chain) and the files its tables name (a road profile) are
+    read as much as the config itself: --csv onto any of them is refused, the file left as it was."""
+    from conftest import cli
+
+    (tmp_path / "road.csv").write_text("x (m),z (mm)\n0,0\n0.5,20\n1.0,0\n")
+    (tmp_path / "base.toml").write_text('[model]\nextends = "kaul2019"\nname = "base"\n'
+                                        '[load_cases]\nramp = { kind = "profile", file = "road.csv", speed = "5 m/s" }\n')
+    (tmp_path / "child.toml").write_text('[model]\nextends = "base.toml"\nname = "child"\n')
+    for target, what in (("base.toml", "the config child.toml extends"), ("road.csv", "load_cases.ramp.file in base.toml")):
+        before = (tmp_path / target).read_text()
+        rc, out, err = cli(capsys, "event", str(tmp_path / "child.toml"), "--case", "ramp",
+                           "--csv", str(tmp_path / target))
+        assert rc == 2 and err.count("\n") == 1 and f"it is {what}" in err, err
+        assert (tmp_path / target).read_text() == before

@@ -182,7 +182,7 @@ def refuse_collisions(args, parser: Parser) -> None:
     OutputError
         Naming the output and the input.
     """
-    from ..core.config import resolve_path
+    from ..core.config import files_read, resolve_path
 
     command = parser.commands.choices.get(getattr(args, "command", None)) if parser.commands else None
     if command is None:
@@ -200,7 +200,10 @@ def refuse_collisions(args, parser: Parser) -> None:
         if action.dest in INPUT_FILES:
             for v in values:
                 try:
-                    inputs.append((_label(action), resolve_path(v, INPUT_FILES[action.dest])))
+                    path = resolve_path(v, INPUT_FILES[action.dest])
                 except IsorideError:          # the command itself says what is wrong with it
                     continue
+                inputs.append((_label(action), path))
+                if INPUT_FILES[action.dest] == "model":       # its base configs and the files they name
+                    inputs += files_read(path)
     check_apart(inputs, outputs, in_place)

@@ -354,6 +354,41 @@ def with_base(data: dict, source, depth: int = 0) -> dict:
     return merged
 
 
+def files_read(path) -> list:
+    """[(what, path)] of the files loading the config ``path`` reads besides itself: each config
+    down its ``extends`` chain, and every ``file = "..."`` any of them names (a road profile, a
+    mount's table), so that no output overwrites one. What cannot be read is left out (loading the
+    config says what is wrong with it)."""
+    out, source, depth = [], Path(path), 0
+    while True:
+        try:
+            raw = read_toml(source)
+        except (ConfigError, OSError):
+            return out
+        folder = source.resolve().parent
+
+        def named(node, where):
+            if isinstance(node, dict):
+                for k, v in node.items():
+                    if k == "file" and isinstance(v, str) and v.strip():
+                        out.append((f"{where + '.' if where else ''}file in {source.name}", folder / v))
+                    else:
+                        named(v, f"{where}.{k}" if where else k)
+            elif isinstance(node, list):
+                for i, v in enumerate(node):
+                    named(v, f"{where}[{i}]")
+        named(raw, "")
+        name = raw.get("model", {}).get("extends") if isinstance(raw.get("model"), dict) else None
+        if not isinstance(name, str) or not name.strip() or depth >= MAX_EXTENDS:
+            return out
+        try:
+            source = _base_path(name, source, "model.extends")
+        except ConfigError:
+            return out
+        out.append((f"the config {Path(path).name} extends", source))
+        depth += 1
+
+
 def is_relative_file(key, value) -> bool:
     """Whether a config entry ``key = value`` names a file by a path relative to the config's folder
     (a road profile's CSV, a mount's measured table: ``file = "..."``)."""
