@@ -16,6 +16,7 @@ from test_output_units import check_units, read_csv
 from isoride.analysis.events import (Bump, Combined, Contact, Launch, Plant, Pothole, RoadProfile, integrate)
 from isoride.core.contacts import SPEED_RANGE, ContactSpec, contacts_of, parse_contacts
 from isoride.core.errors import ConfigError, InputError
+from isoride.core.profiles import read_profile_csv
 
 SNUBBED = """
 [model]
@@ -1203,3 +1204,28 @@ def test_the_report_says_why_a_bolted_configs_load_cases_have_no_envelope(tmp_pa
     out = events_section(isoride.load(path), tmp_path, [], lambda *a: pytest.fail("nothing to draw"), 9)
     assert out["table"] is None and out["cases"] == "kerb" and "bolted to the frame" in out["note"]
     assert events_section(isoride.load("kaul2019-rigid"), tmp_path, [], None, 9) is None    # no load cases
+
+
+@pytest.mark.parametrize("body,problem", [
+    ("x (m),z (mm)\n0,0\n1,5\n2,abc\n3,0\n", "road.csv, line 4: 'abc' is not a number"),
+    ("x (m),z (mm)\n0,0\n1,5\n,\n3,0\n", "road.csv, line 4: an empty cell (a row left blank?)"),
+    (None, "road.csv: cannot read the road profile"),
+])
+def test_a_profile_case_s_file_is_read_when_the_config_loads(tmp_path, body, problem):
+    """A bad row (or no file) in a [load_cases] profile fails isoride.load itself, naming the
+    config, the case's key, the file and its line: not the first command that integrates it."""
+    if body is not None:
+        (tmp_path / "road.csv").write_text(body)
+    cfg = tmp_path / "p.toml"
+    cfg.write_text('[model]\nextends = "kaul2019"\nname = "p"\n'
+                   '[load_cases]\nrough = { kind = "profile", file = "road.csv", speed = "10 m/s" }\n')
+    with pytest.raises(ConfigError, match=re.escape(f"p.toml: load_cases.rough.file: ") + ".*" + re.escape(problem)):
+        isoride.load(cfg)
+
+
+def test_a_blank_line_in_a_profile_is_no_row(tmp_path):
+    path = tmp_path / "road.csv"
+    path.write_text("x (m),z (mm)\n0,0\n\n1,5\n   \n3,0\n")
+    x, z = read_profile_csv(path)
+    np.testing.assert_array_equal(x, [0.0, 1.0, 3.0])
+    np.testing.assert_allclose(z, [0.0, 0.005, 0.0], rtol=0, atol=1e-18)

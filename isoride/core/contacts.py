@@ -376,6 +376,23 @@ def read_case_fields(kind: str, given: dict, fail) -> dict:
     return values
 
 
+def _check_profile(file, source, fail) -> None:
+    """A profile case's CSV, read relative to the config's folder (a base config's files are
+    already paths from its own): ``fail`` with what is wrong with it."""
+    from pathlib import Path
+
+    from .errors import InputError
+    from .profiles import read_profile_csv
+
+    path = Path(file)
+    if not path.is_absolute() and str(source) != "<config>":
+        path = Path(str(source)).parent / path
+    try:
+        read_profile_csv(path)
+    except InputError as exc:
+        fail(str(exc))
+
+
 def parse_load_cases(table, source="<config>") -> dict:
     """``{name: LoadCaseSpec}`` from a ``[load_cases]`` table, validated."""
     r = _Reader(source, "load_cases")
@@ -409,6 +426,8 @@ def parse_load_cases(table, source="<config>") -> dict:
                 r.fail((name, key), f"{value!r} has no unit: write it with one, such as "
                                     f"'{CASE_FIELDS[key][4]}', or as a bare number in {CASE_FIELDS[key][0]}")
         values = read_case_fields(kind, given, lambda f, problem: r.fail((name, f), problem))
+        if kind == "profile":                            # its file is read now, as the other tables are
+            _check_profile(values["file"], source, lambda problem: r.fail((name, "file"), problem))
         out[name] = LoadCaseSpec(name, kind, values, source=str(source))
     combines = {name: entry["combine"] for name, entry in table.items() if "combine" in entry}
     for name, parts in combines.items():
