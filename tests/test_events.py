@@ -1229,3 +1229,26 @@ def test_a_blank_line_in_a_profile_is_no_row(tmp_path):
     x, z = read_profile_csv(path)
     np.testing.assert_array_equal(x, [0.0, 1.0, 3.0])
     np.testing.assert_allclose(z, [0.0, 0.005, 0.0], rtol=0, atol=1e-18)
+
+
+def test_an_inherited_snubber_of_an_isolator_the_config_no_longer_has(tmp_path):
+    """A config that renames kaul2019's isolators inherits its [snubbers] entries by name: the
+    error names the inherited key, where it comes from and the two ways out; `rear = "none"`
+    drops it (and `front = "none"` a snubber whose isolator is still there)."""
+    isolators = "".join(f'[[isolators]]\nname = "{n}"\nposition = ["{x} mm", "{y} mm"]\n'
+                        f'stiffness = ["300 N/mm", "250 N/mm"]\ndamping = ["600 N*s/m", "500 N*s/m"]\n'
+                        for n, x, y in (("front", 300, 30), ("rear-lower", -300, -60)))
+    head = '[model]\nextends = "kaul2019"\nname = "renamed"\n' + isolators
+    cfg = tmp_path / "renamed.toml"
+    cfg.write_text(head)
+    with pytest.raises(ConfigError, match=re.escape(
+            "renamed.toml: snubbers.rear: no isolator named 'rear' (the config's isolators: front, rear-lower); "
+            "snubbers.rear comes from kaul2019, which renamed.toml extends: give snubbers.rear in renamed.toml, "
+            'or drop it there with rear = "none"')):
+        isoride.load(cfg)
+    cfg.write_text(head + '[snubbers]\nrear = "none"\n')
+    assert {s.isolator for s in contacts_of(isoride.load(cfg).config).snubbers} == {"front"}
+    cfg.write_text(head + '[snubbers]\nrear = "none"\nfront = "none"\n[bump_stops]\nfront = "none"\n')
+    spec = contacts_of(isoride.load(cfg).config)
+    base = contacts_of(isoride.load("kaul2019").config)
+    assert not spec.snubbers and {b.wheel for b in spec.bump_stops} == {b.wheel for b in base.bump_stops} - {"front"}

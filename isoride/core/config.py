@@ -12,6 +12,7 @@ path is taken, by one rule (:func:`resolve_path`).
 from __future__ import annotations
 
 import os
+import re
 import stat
 import tomllib
 from dataclasses import dataclass, field
@@ -209,9 +210,32 @@ def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfi
         return _parse_merged(merged, source, spec)
     except ConfigError as exc:
         base = _faulty_base(data, source, exc, spec)
-        if base is None:
+        if base is not None:
+            raise ConfigError(base.source, base.key, f"{base.problem} (inherited by {Path(str(source)).name})") from None
+        inherited = _inherited_entry(data, source, exc)
+        if inherited is None:
             raise
-        raise ConfigError(base.source, base.key, f"{base.problem} (inherited by {Path(str(source)).name})") from None
+        table, entry = inherited
+        drop = f", or drop it there with {entry} = \"none\"" if table in ("snubbers", "bump_stops") else ""
+        raise ConfigError(exc.source, exc.key, f"{exc.problem}; {table}.{entry} comes from "
+                          f"{Path(str(data['model']['extends'])).name}, which {Path(str(source)).name} extends: "
+                          f"give {table}.{entry} in {Path(str(source)).name}{drop}") from None
+
+
+def _inherited_entry(data, source, exc):
+    """(table, entry) of the key ``exc`` names where the config ``data`` itself does not set it
+    (it comes from its base, merged in): the second level of the key, as a table's entries are
+    merged whole; else None."""
+    if exc.source != str(source) or not exc.key:
+        return None
+    parts = re.split(r"[.\[]", exc.key)
+    if len(parts) < 2:
+        return None
+    table, entry = parts[0], parts[1]
+    own = data.get(table)
+    if isinstance(own, dict) and entry in own:
+        return None
+    return table, entry
 
 
 def _faulty_base(data, source, exc, spec):

@@ -217,6 +217,9 @@ def _per(r: _Reader, parts, names):
     return pick_for
 
 
+NONE = "none"     # a snubber's or a wheel's bump stops written as this: there are none (a base's dropped)
+
+
 def _snubbers(r: _Reader, node, isolators) -> list:
     if not isinstance(node, dict):
         r.fail((), f"expected a table of snubbers by isolator name, got {_show(node)}")
@@ -224,6 +227,8 @@ def _snubbers(r: _Reader, node, isolators) -> list:
         r.fail((), "a rigid powertrain has no isolators to snub")
     out = []
     for name, entry in node.items():
+        if entry == NONE:                              # none there: drops a base config's snubber
+            continue
         if name not in isolators:
             r.fail((name,), f"no isolator named {name!r} (the config's isolators: {', '.join(isolators)})")
         r.table((name,), entry, ("clearance", "stiffness", "force", "damping"))
@@ -256,6 +261,8 @@ def _bump_stops(r: _Reader, node) -> list:
     r.table((), node, WHEELS, "a table of bump stops by wheel (front, rear)")
     out = []
     for wheel, entry in node.items():
+        if entry == NONE:                              # none there: drops a base config's stops
+            continue
         r.table((wheel,), entry, (*SIDES, "stiffness", "force", "damping"))
         sides = [s for s in SIDES if s in entry]
         if not sides:
