@@ -229,9 +229,9 @@ def test_a_power_tower_does_not_hang(tmp_path):
     ('"45"', r"swingarm\.angle: cannot read '45' as an angle .*has no unit; for degrees write '45 deg'"),
     ("45", r"swingarm\.angle: is not a plausible angle: expected at most 3\.14159 rad \(180 deg\) either way, "
            r"got 45 rad; a bare number is in radians, for degrees write '45 deg'"),
-    ('"45 percent"', r"swingarm\.angle: expected an angle such as '5 deg', got '45 percent' \(a pure number\)"),
-    ('"3 m/km"', r"expected an angle .*\(a pure number\)"),
-    ('"3 m"', r"expected an angle .*\[length\]"),
+    ('"45 percent"', r"swingarm\.angle: expected an angle such as '5 deg', got '45 percent': it is a pure number"),
+    ('"3 m/km"', r"expected an angle .*: it is a pure number"),
+    ('"3 m"', r"expected an angle .*: it is a unit of a length \(m\)"),
 ])
 def test_an_angle_needs_an_angle_unit(tmp_path, value, message):
     path = variant(tmp_path, 'angle = "3.87279 deg"', f"angle = {value}")
@@ -352,3 +352,17 @@ def test_modes_spread_too_wide_blame_the_stiffest_part(tmp_path):
         isoride.load(path)
     # The closed form of the highest mode: the front wheel on its tyre, sqrt(k_tf / m_f).
     assert math.sqrt(1e11 / 0.01) / (2 * math.pi) == pytest.approx(5.03e5, rel=1e-2)
+
+
+@pytest.mark.parametrize("value,unit,told", [("2000 N", "N/m", "'N' is not a unit of N/m: it is a unit of a force (N)"),
+                                             ("2 m", "s", "'m' is not a unit of s: it is a unit of a length (m)"),
+                                             ("3 kg*m/s", "N", "'kg*m/s' is not a unit of N: it is a unit of "
+                                                               "[mass] * [length] / [time]")])
+def test_a_unit_of_another_dimension_is_named_by_what_it_measures(value, unit, told):
+    """The refusal says what the unit given measures (a force, a length), not the dimensions
+    beside the unit wanted, which read as if they were the wanted unit's."""
+    from isoride.core.units import DimensionError, parse_quantity
+
+    with pytest.raises(DimensionError) as info:
+        parse_quantity(value, unit)
+    assert str(info.value) == told

@@ -82,7 +82,7 @@ def read_scalar(source, path, value, par) -> float:
             number = parse_quantity(value, kind.unit)
         except DimensionError as exc:
             raise ConfigError(source, where, f"expected {kind.what} such as '{kind.example}', got "
-                                             f"{_show(value)} ({exc.got})") from None
+                                             f"{_show(value)}: it is {exc.got}") from None
         except UnitSyntaxError as exc:
             hint = (f"; for degrees write '{value.strip()} deg'" if kind.name == "angle" and str(exc) == "has no unit"
                     else "")

@@ -163,6 +163,21 @@ def si_factor(expr: str, si_unit: str) -> float:
     return factor
 
 
+# What a unit of another dimension than the one wanted measures, for the message that refuses it.
+_KINDS = (("m", "a length"), ("s", "a time"), ("kg", "a mass"), ("N", "a force"), ("N*m", "a moment or an energy"),
+          ("N/m", "a stiffness"), ("N*s/m", "a damping rate"), ("N*m/rad", "a rotational stiffness"),
+          ("Hz", "a frequency"), ("m/s", "a speed"), ("m/s**2", "an acceleration"), ("kg*m**2", "an inertia"),
+          ("Pa", "a pressure"), ("W", "a power"), ("m**2", "an area"), ("m**3", "a volume"))
+
+
+def _what(ureg, dimensionality) -> str:
+    """'a unit of a force (N)' for a dimensionality, or its dimensions where none of _KINDS has it."""
+    for unit, kind in _KINDS:
+        if ureg.parse_units(unit).dimensionality == dimensionality:
+            return f"a unit of {kind} ({unit.replace('**', '^')})"
+    return f"a unit of {dimensionality}"
+
+
 def _si_factor_pint(text: str, expr: str, si_unit: str) -> float:
     ureg = _registry()
     try:
@@ -176,8 +191,8 @@ def _si_factor_pint(text: str, expr: str, si_unit: str) -> float:
     if si_unit == "rpm" and root == ureg.get_root_units("Hz")[1]:   # a rotation's frequency: revolutions per
         return float(factor) * 60.0                                   # second, as rps
     if root != target_root:
-        got = "a pure number" if root.dimensionless else str(ureg.parse_units(text).dimensionality)
-        raise DimensionError(f"{expr.strip()!r} is not a unit of {si_unit} ({got})", got)
+        got = "a pure number" if root.dimensionless else _what(ureg, ureg.parse_units(text).dimensionality)
+        raise DimensionError(f"{expr.strip()!r} is not a unit of {si_unit}: it is {got}", got)
     return float(factor) / float(target_factor)
 
 
