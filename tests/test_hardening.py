@@ -769,3 +769,13 @@ def test_a_table_or_array_where_a_name_belongs_is_a_config_error(tmp_path, capsy
     rc, out, err = cli(capsys, argv[0], str(config), *argv[1:])
     source = study if where == "study quantity" else config
     assert rc == 2 and err.count("\n") == 1 and f"{source}: {key}: " in err and "internal error" not in err, err
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (a device that is always full)")
+def test_a_full_standard_output_is_named_in_the_error():
+    """`--json > /dev/full`: one line naming standard output as what could not be written."""
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run(ISORIDE + ["modal", "kaul2019", "--json"], stdout=full, stderr=subprocess.PIPE,
+                              text=True)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert proc.stderr.startswith("isoride: error: ") and proc.stderr.rstrip().endswith("(standard output)"), proc.stderr

@@ -219,6 +219,31 @@ def _progress_to_stderr():
     return undo
 
 
+class _NamedStdout:
+    """sys.stdout, whose failed writes name it: "No space left on device (standard output)"
+    where the system gives no file name of its own."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _named(self, call, *args):
+        try:
+            return call(*args)
+        except OSError as exc:
+            if exc.filename is not None or exc.errno is None:
+                raise
+            raise type(exc)(exc.errno, exc.strerror, "standard output") from None
+
+    def write(self, text):
+        return self._named(self._stream.write, text)
+
+    def flush(self):
+        return self._named(self._stream.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv=None) -> int:
     """Run the command line; returns the exit status (see the module's docstring)."""
     parser = build_parser()
@@ -228,6 +253,7 @@ def main(argv=None) -> int:
     if not debug:
         warnings.formatwarning = _warning_line
     quiet = _progress_to_stderr()
+    stdout, sys.stdout = sys.stdout, _NamedStdout(sys.stdout)
     try:
         refuse_conflicts(args)
         refuse_collisions(args, parser)
@@ -260,6 +286,7 @@ def main(argv=None) -> int:
         return _fail(f"internal error: {type(exc).__name__}: {_one_line(exc)}. This is a bug in "
                      "isoride: please report it with the command line (--traceback shows details)", 1, debug)
     finally:
+        sys.stdout = stdout
         warnings.formatwarning = shown
         quiet()
     return int(rc or 0)
