@@ -342,3 +342,21 @@ def test_cli_bad_input_is_one_line_without_traceback(capsys, tmp_path, argv, say
     assert rc == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
     assert says in err, err
     assert not (tmp_path / "e.csv").exists()
+
+
+def test_cli_rpm_takes_a_unit_and_a_speed_past_redline_is_noted(capsys):
+    """--rpm "6000 rpm" (or "100 Hz", 6000 rev/min) is --rpm 6000; a speed past the config's
+    redline (10,500 rpm for kaul2019) is computed and noted on stderr, as `isoride event` notes it."""
+    texts = []
+    for value in ("6000", "6000 rpm", "100 Hz"):
+        rc, out, err = cli(capsys, "exposure", "kaul2019", "--rpm", value, "--json")
+        assert rc == 0 and not err, err
+        texts.append(json.loads(out))
+    assert texts[0] == texts[1] == texts[2]
+    rc, out, err = cli(capsys, "exposure", "kaul2019", "--rpm", "12000 rpm")
+    assert rc == 0 and err == ("isoride: note: the engine speeds reach 12000 rpm, past the config's redline "
+                               "(10500 rpm): its shaking orders are extrapolated there\n"), err
+    rc, out, err = cli(capsys, "engine", "kaul2019", "--rpm", "1000:12000:3")
+    assert rc == 0 and "past the config's redline (10500 rpm)" in err and err.count("\n") == 1, err
+    rc, out, err = cli(capsys, "engine", "kaul2019", "--rpm", "1000:10500:3")
+    assert rc == 0 and not err, err

@@ -29,7 +29,7 @@ from ..core.limits import RPM_RANGE
 from ..kernels.system import MAX_POINTS, _real_array
 from .transfer import output_signals, require_finite_response, select, signal_names, signal_response
 
-__all__ = ["cylinders", "shaking_orders", "shaking_force", "peak_magnitude", "EngineResponse",
+__all__ = ["cylinders", "redline_note", "shaking_orders", "shaking_force", "peak_magnitude", "EngineResponse",
            "engine_response", "check_rpm"]
 
 _SAMPLES = 16      # per revolution: exact for the orders 1 and 2 of the truncated series
@@ -104,6 +104,16 @@ def peak_magnitude(vx, vy):
     vx, vy = np.asarray(vx), np.asarray(vy)
     s = np.abs(vx) ** 2 + np.abs(vy) ** 2
     return np.sqrt(np.maximum(0.5 * (s + np.abs(vx * vx + vy * vy)), 0.0))
+
+
+def redline_note(rpm, engine) -> str | None:
+    """The note for engine speeds ``rpm`` past ``engine``'s redline (its shaking orders are
+    extrapolated there), or None."""
+    top = float(np.max(rpm))
+    if top <= engine.redline_rpm:
+        return None
+    return (f"the engine speeds reach {top:.0f} rpm, past the config's redline ({engine.redline_rpm:g} rpm): "
+            "its shaking orders are extrapolated there")
 
 
 def check_rpm(rpm, what: str = "rpm") -> np.ndarray:

@@ -114,10 +114,16 @@ def cmd_engine(args):
     from ..core.output import write_result
     from ..model import load
 
-    s = engine_summary(load(args.config), args.rpm)
+    from ..analysis.engine import redline_note
+
+    model = load(args.config)
+    s = engine_summary(model, args.rpm)
     write_result(s, args.csv, sys.stdout if args.json else None)
     if not args.json:
         print(s.table())
+    note = redline_note(s.rpm, model.engine)
+    if note:
+        print(f"isoride: note: {note}", file=sys.stderr)
 
 
 def register(command, with_config):

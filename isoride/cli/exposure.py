@@ -37,6 +37,7 @@ def quantity(unit: str, plain: str, scale: float = 1.0):
 
 
 speed_value = quantity("m/s", "m/s")
+rpm_value = quantity("rpm", "rpm")
 hours_value = quantity("s", "h", 3600.0)       # parsed in s, reported in h
 
 
@@ -80,7 +81,7 @@ def cmd_exposure(args):
 
     if args.rpm is not None and args.rpm_range is not None:
         raise InputError("--rpm (one speed) and --rpm-range (a range) both give the engine speed: give one")
-    from ..analysis.engine import check_rpm
+    from ..analysis.engine import check_rpm, redline_note
     from ..analysis.exposure import check_hours
     from ..kernels.system import check_speed
     from .engine import parse_rpm
@@ -100,15 +101,18 @@ def cmd_exposure(args):
     write_result(r, args.csv, sys.stdout if args.json else None)
     if not args.json:
         print(exposure_table(r))
+    note = redline_note(rpm, model.engine)
+    if note:
+        print(f"isoride: note: {note}", file=sys.stderr)
 
 
 def register(command, with_config):
-    from .options import finite, output_file
+    from .options import output_file
 
     p = with_config(command("exposure", cmd_exposure, "daily vibration exposure at the grips, pegs and seat "
                                                       "(ISO 5349-1, ISO 2631-1, Directive 2002/44/EC)"))
-    p.add_argument("--rpm", type=finite, default=None, metavar="RPM",
-                   help="one engine speed, rev/min (not with --rpm-range)")
+    p.add_argument("--rpm", type=rpm_value, default=None, metavar="RPM",
+                   help="one engine speed: rev/min, or with a unit ('6000 rpm', '100 Hz'; not with --rpm-range)")
     p.add_argument("--rpm-range", default=None, metavar="LO:HI:N",
                    help="engine speeds, rev/min, and the worst of them (default: the [engine] table's idle to "
                         "redline, 201 speeds)")
