@@ -13,7 +13,8 @@ import pytest
 import isoride
 from conftest import cli
 from test_output_units import check_units, read_csv
-from isoride.analysis.events import (Bump, Combined, Contact, Launch, Plant, Pothole, RoadProfile, integrate)
+from isoride.analysis.events import (Bump, Combined, Contact, Launch, Plant, Pothole, Reversal, RoadProfile,
+                                    integrate)
 from isoride.core.contacts import SPEED_RANGE, ContactSpec, contacts_of, parse_contacts
 from isoride.core.errors import ConfigError, InputError
 from isoride.core.profiles import read_profile_csv
@@ -1252,3 +1253,15 @@ def test_an_inherited_snubber_of_an_isolator_the_config_no_longer_has(tmp_path):
     spec = contacts_of(isoride.load(cfg).config)
     base = contacts_of(isoride.load("kaul2019").config)
     assert not spec.snubbers and {b.wheel for b in spec.bump_stops} == {b.wheel for b in base.bump_stops} - {"front"}
+
+
+def test_a_reversal_that_does_not_reverse_is_run_and_noted(model):
+    """drive 400 and overrun +150 N*m (a minus sign left out) is run as given, and noted; -150 is
+    not noted; a combination carries its parts' notes."""
+    same = Reversal(400.0, 150.0, 0.05)
+    assert same.notes() == ["the torque reversal does not reverse: drive 400 N*m and overrun 150 N*m have one "
+                            "sign (an overrun is usually negative: a minus sign left out?)"]
+    assert Reversal(400.0, -150.0, 0.05).notes() == [] and Bump(0.05, 0.4, 10.0).notes() == []
+    assert Combined((Bump(0.05, 0.4, 10.0), same)).notes() == same.notes()
+    r = model.event(same, duration=0.3)
+    assert r.notes()[0] == same.notes()[0] and r.to_dict()["notes"][0] == same.notes()[0]

@@ -67,6 +67,10 @@ class LoadCase:
     def parts(self) -> tuple:
         return (self,)
 
+    def notes(self) -> list:
+        """What looks like a slip in the case's own numbers (run as given), each a sentence."""
+        return [n for c in self.parts() if c is not self for n in c.notes()]
+
     def describe(self) -> str:
         return self.kind
 
@@ -318,6 +322,12 @@ class Reversal(LoadCase):
         u = np.zeros(len(ctx.inputs))
         u[ctx.column("engine_m")] = self.drive
         return u
+
+    def notes(self):
+        if self.drive * self.overrun > 0 or self.drive == self.overrun:
+            return [f"the torque reversal does not reverse: drive {self.drive:g} N*m and overrun {self.overrun:g} N*m "
+                    "have one sign (an overrun is usually negative: a minus sign left out?)"]
+        return []
 
     def describe(self):
         return (f"torque reversal: engine_m {self.drive:g} N*m to {self.overrun:g} N*m in {self.time:g} s "

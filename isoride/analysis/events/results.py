@@ -87,6 +87,7 @@ class EventResult:
     mount_approximations: tuple = ()   # (axis name, MaxwellApproximation) of each fractional or table mount
     engine_rpm: np.ndarray | None = None   # (N,) the engine's speed where the case turns it (a run-down, a run-up)
     redline_rpm: float | None = None       # the config's engine redline
+    case_notes: tuple = ()                 # the load case's own (a reversal that does not reverse)
 
     @property
     def outputs(self):
@@ -115,9 +116,11 @@ class EventResult:
         return max((e.largest for e in self.envelope), default=0.0)
 
     def notes(self) -> list:
-        """What the result says of its own validity: each rotation beyond the small-angle model, and
-        an engine turned past the config's redline."""
-        notes = [f"{dof} reaches {angle:.3g} rad ({math.degrees(angle):.3g} deg), beyond the small-angle model's "
+        """What the result says of its own validity: the case's own notes (a torque reversal that
+        does not reverse), each rotation beyond the small-angle model, and an engine turned past
+        the config's redline."""
+        notes = list(self.case_notes)
+        notes += [f"{dof} reaches {angle:.3g} rad ({math.degrees(angle):.3g} deg), beyond the small-angle model's "
                  f"{SMALL_ANGLE:g} rad: the result is outside the model" for dof, angle in self.beyond_small_angles()]
         if self.engine_rpm is not None and self.redline_rpm is not None and self.engine_rpm.max() > self.redline_rpm:
             notes.append(f"the engine reaches {self.engine_rpm.max():.0f} rpm, past the config's redline "
@@ -404,7 +407,8 @@ def _result(model, setup, lc, traj, dt, engine_rpm=None, redline_rpm=None) -> Ev
     return EventResult(model.name, lc.describe(), traj.t, all_names, all_units, values, setup.dofs, setup.dof_units,
                        q, qd, qdd, setup.inputs, u, tuple(envelope), peaks, events,
                        {k: float(v) for k, v in traj.energy.items()}, float(dt),
-                       tuple(c.name for c in plant.contacts), setup.mount_approximations, engine_rpm, redline_rpm)
+                       tuple(c.name for c in plant.contacts), setup.mount_approximations, engine_rpm, redline_rpm,
+                       tuple(lc.notes()))
 
 
 @dataclass(frozen=True)
