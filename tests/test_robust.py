@@ -365,3 +365,18 @@ def test_the_cli_offers_the_paths_robust_takes(capsys):
     rc, out, err = cli(capsys, "robust", "kaul2019", "--samples", "64", "--path", "direct", "--json")
     assert rc == 0, err
     assert json.loads(out)["path"] == "direct"
+
+
+def test_the_text_shows_a_constraint_in_the_unit_its_bound_is_written_in(kaul, here_pool, tmp_path):
+    """A sag constraint written max = "2.5 mm" is shown in mm (its statistics and its bound), as
+    `isoride optimize` shows its margin; the result's arrays and JSON stay SI."""
+    from isoride.cli.robust import summary
+
+    path = tmp_path / "sag.toml"
+    path.write_text('[[objectives]]\nquantity = "handling"\n[[constraints]]\nquantity = "sag"\naxis = "y"\n'
+                    'max = "2.5 mm"\n[scatter]\niso1_ky = "20 %"\n', encoding="utf-8")
+    r = robust(kaul, 16, study=str(path), pool=here_pool)
+    assert r.display == (("m/N", 1.0), ("mm", 1e-3)) and r.units[1] == "m"
+    line = next(ln for ln in summary(r, 1.0).splitlines() if ln.lstrip().startswith("isolator static sag"))
+    assert f"(mm): {r.mean[1] * 1e3:.5g} ± {r.std[1] * 1e3:.3g} (nominal {r.nominal[1] * 1e3:.5g})" in line
+    assert "P(max 2.5 met)" in summary(r, 1.0)

@@ -51,11 +51,11 @@ def summary(r, seconds: float) -> str:
     lines = [f"{r.model}, {what}: {r.evaluated} of {r.drawn} parameter sets ({r.method}, seed {r.seed}{excluded}), "
              f"{len(r.parameters)} parameters scattered, on {r.where} in {seconds:.2f} s"]
     for q, label in enumerate(r.labels):
-        u = r.units[q]
-        lines.append(f"  {label} ({u}): {r.mean[q]:.5g} ± {r.std[q]:.3g} (nominal {r.nominal[q]:.5g}), "
-                     f"0.135-99.865 %: {r.low[q]:.5g} to {r.high[q]:.5g}")
+        u, k = r.display[q] if r.display else (r.units[q], 1.0)        # as the study writes its bounds
+        lines.append(f"  {label} ({u}): {r.mean[q] / k:.5g} ± {r.std[q] / k:.3g} (nominal {r.nominal[q] / k:.5g}), "
+                     f"0.135-99.865 %: {r.low[q] / k:.5g} to {r.high[q] / k:.5g}")
         if r.roles[q] == "constraint":
-            bounds = " and ".join(f"{side} {b:.5g}" for side, b in (("min", r.lower[q]), ("max", r.upper[q]))
+            bounds = " and ".join(f"{side} {b / k:.5g}" for side, b in (("min", r.lower[q]), ("max", r.upper[q]))
                                   if math.isfinite(b))
             lines.append(f"    P({bounds} met) = {r.p_met[q]:.4g}")
         top = ", ".join(f"{name} {_percent(share)}" for name, share in r.top(q))

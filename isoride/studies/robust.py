@@ -444,6 +444,21 @@ def low_rank_chunk(spec, P, plan, quantities):
     return (np.stack(columns, axis=-1),)
 
 
+def _display(model, study):
+    """(unit, SI units per unit) of each quantity of :func:`_quantities`: a constraint's as its
+    bounds are written ("7 mm"), else the quantity's SI unit."""
+    quantities = _quantities(model, study)
+    constraints = list(getattr(study, "constraints", ()))
+    out = []
+    for k, (q, role, _, _) in enumerate(quantities):
+        c = constraints[k - (len(quantities) - len(constraints))] if role == "constraint" else None
+        if c is not None and c.probability is None and c.display_unit:
+            out.append((c.display_unit, c.display_scale))
+        else:
+            out.append((q.unit or "1", 1.0))
+    return tuple(out)
+
+
 def _quantities(model, study):
     """[(quantity, role, lower, upper)] of a study, or the model's natural frequencies."""
     if study is None:
@@ -550,6 +565,7 @@ class RobustResult:
     warnings: tuple = ()
     where: str = ""
     path: str = "direct"          # "direct" or "low-rank" (:func:`robust`)
+    display: tuple = ()           # (unit, SI units per unit) per quantity, as the study writes its bounds
 
     @property
     def evaluated(self) -> int:
@@ -815,7 +831,7 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
         units=tuple(q.unit or "1" for q in qs), roles=roles, lower=lower, upper=upper, nominal=nominal,
         mean=Y.mean(axis=0), std=Y.std(axis=0, ddof=1), low=lo_q, high=hi_q, p_met=p_met, shares=shares, r2=r2,
         values=Y, samples=P[:, idx], indices=tuple(idx), base=base, warnings=tuple(notes), where=where,
-        path="direct" if plan is None else "low-rank")
+        path="direct" if plan is None else "low-rank", display=_display(model, study))
 
 
 def _norm_ppf(U):
