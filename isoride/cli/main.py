@@ -252,6 +252,10 @@ def main(argv=None) -> int:
     shown = warnings.formatwarning
     if not debug:
         warnings.formatwarning = _warning_line
+        # A local Dask cluster shut down under load may leave a timed-out future behind, which
+        # asyncio reports on stderr at exit ("Future exception was never retrieved"): not the
+        # command's outcome, and no line of it is the user's to act on.
+        logging.getLogger("asyncio").setLevel(logging.CRITICAL)
     quiet = _progress_to_stderr()
     stdout, sys.stdout = sys.stdout, _NamedStdout(sys.stdout)
     try:

@@ -162,6 +162,10 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
     f, v, label, route = check_frequencies(f_hz), check_speed(speed), road_spectrum(road).label, check_route(route)
     if threads is not None:
         resolve_threads(threads)
+    if route == "c":                     # the compiled kernels' folder must be trusted: refused here, not in a task
+        from ..core.cachedir import cache_dir
+
+        cache_dir()
     with Pool(scheduler=scheduler, workers=workers, chunk=DEFAULT_CHUNK if chunk is None else chunk,
               local=local) as pool:
         rms, av = pool.sweep(model, P, f, v, road, comfort, route, threads, progress=progress)
