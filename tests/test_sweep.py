@@ -48,7 +48,7 @@ def test_cli_sweep_csv(tmp_path):
     r = run([*ISORIDE, "sweep", "kaul2019", "--vary", "iso2_ky=0.5x:1.5x:5", "--points", "50", "--csv", str(out)])
     assert r.returncode == 0, r.stderr
     lines = out.read_text().splitlines()
-    assert lines[0].startswith("iso2_ky (N/m),rms_y (m/s^2),rms_theta (rad/s^2)") and len(lines) == 6
+    assert lines[0].startswith("iso2_ky (N/m),rms_y (m/s²),rms_theta (rad/s²)") and len(lines) == 6
     assert "lowest rms theta" in r.stdout
 
 

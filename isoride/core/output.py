@@ -647,13 +647,10 @@ def dumps(obj) -> str:
     return buf.getvalue()
 
 
-_ASCII_UNITS = str.maketrans({"²": "^2", "³": "^3", "⁴": "^4", "·": "*"})
-
-
 def _csv_chunks(header, rows):
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow([str(h).translate(_ASCII_UNITS) for h in header])     # one spelling of a unit in every file: m/s^2
+    w.writerow(header)
     for k, row in enumerate(rows, 1):
         w.writerow([repr(float(v)) if isinstance(v, (float, np.floating)) else v for v in row])
         if k % 4096 == 0:
