@@ -1209,7 +1209,9 @@ def test_the_report_says_why_a_bolted_configs_load_cases_have_no_envelope(tmp_pa
 
 @pytest.mark.parametrize("body,problem", [
     ("x (m),z (mm)\n0,0\n1,5\n2,abc\n3,0\n", "road.csv, line 4: 'abc' is not a number"),
-    ("x (m),z (mm)\n0,0\n1,5\n,\n3,0\n", "road.csv, line 4: an empty cell (a row left blank?)"),
+    ("x (m),z (mm)\n0,0\n1,5\n,\n3,0\n", "road.csv, line 4: an empty row (a spreadsheet's blank row?)"),
+    (",\nx (m),z (mm)\n0,0\n1,5\n", "road.csv, line 1: an empty row"),
+    ("x (m),z (mm)\n0,0\n1,\n3,0\n", "road.csv, line 3: an empty cell (a row left blank?)"),
     (None, "road.csv: cannot read the road profile"),
 ])
 def test_a_profile_case_s_file_is_read_when_the_config_loads(tmp_path, body, problem):
@@ -1244,7 +1246,7 @@ def test_an_inherited_snubber_of_an_isolator_the_config_no_longer_has(tmp_path):
     cfg.write_text(head)
     with pytest.raises(ConfigError, match=re.escape(
             "renamed.toml: snubbers.rear: no isolator named 'rear' (the config's isolators: front, rear-lower); "
-            "snubbers.rear comes from kaul2019, which renamed.toml extends: give snubbers.rear in renamed.toml, "
+            "snubbers.rear comes from kaul2019.toml, which renamed.toml extends: give snubbers.rear in renamed.toml, "
             'or drop it there with rear = "none"')):
         isoride.load(cfg)
     cfg.write_text(head + '[snubbers]\nrear = "none"\n')
@@ -1265,3 +1267,41 @@ def test_a_reversal_that_does_not_reverse_is_run_and_noted(model):
     assert Combined((Bump(0.05, 0.4, 10.0), same)).notes() == same.notes()
     r = model.event(same, duration=0.3)
     assert r.notes()[0] == same.notes()[0] and r.to_dict()["notes"][0] == same.notes()[0]
+
+
+def test_a_profile_is_read_again_only_where_its_file_changed(tmp_path, monkeypatch):
+    """The profile's parsed points are kept by the file's path, modification time and size: a
+    second read of the same file does not parse it again, a changed file is read anew."""
+    import isoride.core.profiles as profiles
+
+    path = tmp_path / "road.csv"
+    path.write_text("x (m),z (mm)\n0,0\n1,5\n")
+    parsed = []
+    real = profiles._read
+    monkeypatch.setattr(profiles, "_read", lambda p: parsed.append(p) or real(p))
+    first = read_profile_csv(path)
+    first[1][:] = 99.0                                      # a caller's copy: the kept points are not touched
+    second = read_profile_csv(path)
+    assert len(parsed) == 1 and np.allclose(second[1], [0.0, 0.005])
+    path.write_text("x (m),z (mm)\n0,0\n1,50\n2,0\n")
+    assert np.allclose(read_profile_csv(path)[1], [0.0, 0.05, 0.0]) and len(parsed) == 2
+
+
+def test_an_array_of_tables_key_gets_no_inherited_hint_and_a_rigid_child_drops_snubbers(tmp_path):
+    """A bad value in the config's own [[isolators]] is its own (no "comes from" hint, which
+    would be garbled for isolators[0]); a rigid child of kaul2019 drops its snubbers with "none"
+    (and is told so where it does not)."""
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[model]\nextends = "kaul2019"\nname = "bad"\n'
+                   + "".join(f'[[isolators]]\nname = "{n}"\nposition = ["{x} mm", "0 mm"]\n'
+                             f'stiffness = ["300 N/mm", "{k} N/mm"]\ndamping = ["600 N*s/m", "500 N*s/m"]\n'
+                             for n, x, k in (("front", 300, -250), ("rear", -300, 250))))
+    with pytest.raises(ConfigError) as info:
+        isoride.load(cfg)
+    assert str(info.value).endswith("isolators[0].stiffness[1]: must be positive, got '-250 N/mm'"), str(info.value)
+    rigid = tmp_path / "rigid.toml"
+    rigid.write_text('isolators = []\n[model]\nextends = "kaul2019"\nname = "rigid"\npowertrain = "rigid"\n')
+    with pytest.raises(ConfigError, match='no isolators to snub .*writing each as "none"'):
+        isoride.load(rigid)
+    rigid.write_text(rigid.read_text() + '[snubbers]\nfront = "none"\nrear = "none"\n')
+    assert not contacts_of(isoride.load(rigid).config).snubbers

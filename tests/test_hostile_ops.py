@@ -10,6 +10,7 @@ import os
 import shutil
 import socket
 import stat
+import subprocess
 import threading
 import time
 import tracemalloc
@@ -567,3 +568,31 @@ def test_an_output_may_not_overwrite_a_base_config_or_a_file_a_config_names(tmp_
                            "--csv", str(tmp_path / target))
         assert rc == 2 and err.count("\n") == 1 and f"it is {what}" in err, err
         assert (tmp_path / target).read_text() == before
+
+
+def test_a_config_on_a_pipe_is_read_once_by_the_command(tmp_path):
+    """The outputs' check reads a config's base and files, but not a config on a pipe: the
+    command itself reads it, once."""
+    from conftest import ISORIDE, ROOT
+
+    text = (ROOT / "models" / "kaul2019.toml").read_text()
+    proc = subprocess.run(ISORIDE + ["modal", "/dev/stdin"], input=text, capture_output=True, text=True)
+    assert proc.returncode == 0 and "undamped Hz" in proc.stdout, proc.stderr
+
+
+def test_a_linked_config_s_files_are_guarded_where_the_loader_reads_them(tmp_path, capsys):
+    """B/link.toml -> ../A/cfg.toml names file = "road.csv": the loader reads B/road.csv (beside
+    the name the config was given by), so --csv onto B/road.csv is refused, and B's file kept."""
+    from conftest import cli
+
+    (tmp_path / "A").mkdir()
+    (tmp_path / "B").mkdir()
+    road = "x (m),z (mm)\n0,0\n1,5\n2,0\n"
+    for folder in ("A", "B"):
+        (tmp_path / folder / "road.csv").write_text(road)
+    (tmp_path / "A" / "cfg.toml").write_text('[model]\nextends = "kaul2019"\nname = "s"\n[load_cases]\n'
+                                             'r1 = { kind = "profile", file = "road.csv", speed = "10 m/s" }\n')
+    (tmp_path / "B" / "link.toml").symlink_to(Path("..") / "A" / "cfg.toml")
+    rc, out, err = cli(capsys, "modal", str(tmp_path / "B" / "link.toml"), "--csv", str(tmp_path / "B" / "road.csv"))
+    assert rc == 2 and "it is load_cases.r1.file in link.toml" in err, err
+    assert (tmp_path / "B" / "road.csv").read_text() == road

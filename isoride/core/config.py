@@ -215,27 +215,42 @@ def parse_config(data: dict, source="<config>", spec: Spec = SPEC) -> ModelConfi
         inherited = _inherited_entry(data, source, exc)
         if inherited is None:
             raise
-        table, entry = inherited
+        table, entry, base = inherited
         drop = f", or drop it there with {entry} = \"none\"" if table in ("snubbers", "bump_stops") else ""
-        raise ConfigError(exc.source, exc.key, f"{exc.problem}; {table}.{entry} comes from "
-                          f"{Path(str(data['model']['extends'])).name}, which {Path(str(source)).name} extends: "
-                          f"give {table}.{entry} in {Path(str(source)).name}{drop}") from None
+        here = Path(str(source)).name
+        raise ConfigError(exc.source, exc.key, f"{exc.problem}; {table}.{entry} comes from {Path(base).name}, "
+                          f"which {here} extends: give {table}.{entry} in {here}{drop}") from None
 
 
 def _inherited_entry(data, source, exc):
-    """(table, entry) of the key ``exc`` names where the config ``data`` itself does not set it
-    (it comes from its base, merged in): the second level of the key, as a table's entries are
-    merged whole; else None."""
+    """(table, entry, the base config that sets it) of the key ``exc`` names where the config
+    ``data`` itself does not set it, as a table's entries are merged from its base one by one
+    (``snubbers.rear``); else None (its own key, or one of an array of tables, which a config
+    replaces whole)."""
     if exc.source != str(source) or not exc.key:
         return None
     parts = re.split(r"[.\[]", exc.key)
-    if len(parts) < 2:
+    if len(parts) < 2 or not re.fullmatch(r"[A-Za-z0-9_-]+", parts[1]):
         return None
     table, entry = parts[0], parts[1]
     own = data.get(table)
-    if isinstance(own, dict) and entry in own:
+    if own is not None and (not isinstance(own, dict) or entry in own):
         return None
-    return table, entry
+    here, name = source, data["model"]["extends"]
+    for _ in range(MAX_EXTENDS):                      # the nearest base that sets it
+        try:
+            path = _base_path(name, here, "model.extends")
+            raw = read_toml(path)
+        except ConfigError:
+            return None
+        if isinstance(raw.get(table), dict) and entry in raw[table]:
+            return table, entry, path
+        model = raw.get("model")
+        name = model.get("extends") if isinstance(model, dict) else None
+        if not isinstance(name, str):
+            return None
+        here = path
+    return None
 
 
 def _faulty_base(data, source, exc, spec):
@@ -381,15 +396,19 @@ def with_base(data: dict, source, depth: int = 0) -> dict:
 def files_read(path) -> list:
     """[(what, path)] of the files loading the config ``path`` reads besides itself: each config
     down its ``extends`` chain, and every ``file = "..."`` any of them names (a road profile, a
-    mount's table), so that no output overwrites one. What cannot be read is left out (loading the
-    config says what is wrong with it)."""
-    out, source, depth = [], Path(path), 0
-    while True:
+    mount's table), each resolved as loading resolves it, so that no output overwrites one. What
+    cannot be read is left out, and so is a stream (a pipe is read once, by the command itself):
+    loading the config says what is wrong with it."""
+    out, source = [], Path(path)
+    for depth in range(MAX_EXTENDS + 1):
         try:
+            if not source.is_file():
+                return out
             raw = read_toml(source)
         except (ConfigError, OSError):
             return out
-        folder = source.resolve().parent
+        # the config's own files from its folder as named; a base's from its real folder (_files_rebased)
+        folder = source.parent if depth == 0 else source.resolve().parent
 
         def named(node, where):
             if isinstance(node, dict):
@@ -403,14 +422,15 @@ def files_read(path) -> list:
                     named(v, f"{where}[{i}]")
         named(raw, "")
         name = raw.get("model", {}).get("extends") if isinstance(raw.get("model"), dict) else None
-        if not isinstance(name, str) or not name.strip() or depth >= MAX_EXTENDS:
+        if not isinstance(name, str) or not name.strip():
             return out
         try:
-            source = _base_path(name, source, "model.extends")
+            base = _base_path(name, source, "model.extends")
         except ConfigError:
             return out
-        out.append((f"the config {Path(path).name} extends", source))
-        depth += 1
+        out.append((f"the config {source.name} extends", base))
+        source = base
+    return out
 
 
 def is_relative_file(key, value) -> bool:

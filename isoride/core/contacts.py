@@ -223,8 +223,9 @@ NONE = "none"     # a snubber's or a wheel's bump stops written as this: there a
 def _snubbers(r: _Reader, node, isolators) -> list:
     if not isinstance(node, dict):
         r.fail((), f"expected a table of snubbers by isolator name, got {_show(node)}")
-    if not isolators and node:
-        r.fail((), "a rigid powertrain has no isolators to snub")
+    if not isolators and any(entry != NONE for entry in node.values()):
+        r.fail((), "a rigid powertrain has no isolators to snub (a base config's snubbers are dropped by "
+                   "writing each as \"none\")")
     out = []
     for name, entry in node.items():
         if entry == NONE:                              # none there: drops a base config's snubber
@@ -394,6 +395,8 @@ def _check_profile(file, source, fail) -> None:
     path = Path(file)
     if not path.is_absolute() and str(source) != "<config>":
         path = Path(str(source)).parent / path
+    if path.exists() and not path.is_file():           # a pipe: read once, where the case is integrated
+        return
     try:
         read_profile_csv(path)
     except InputError as exc:

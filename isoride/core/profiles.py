@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -15,11 +16,36 @@ from .units import UnitSyntaxError, si_factor
 MAX_PROFILE_POINTS = 1_000_000
 
 
+_READ = {}          # (path, its modification time and size) -> (x, z): a config's profiles are read once
+_READ_KEPT = 8
+_READ_LOCK = threading.Lock()
+
+
 def read_profile_csv(path):
     """(distance (m), height (m)) from a CSV file of two columns, an optional header naming each
     column's unit as isoride writes them (``x (m)``, ``z (mm)``; SI where none); lines that begin
-    with ``#`` are comments. Each problem names the file and its line."""
+    with ``#`` are comments. Each problem names the file and its line. A file read before and not
+    changed since (its modification time and size) is not read again."""
     p = Path(path)
+    try:
+        st = p.stat()
+        key = (str(p.resolve()), st.st_mtime_ns, st.st_size) if p.is_file() else None
+    except OSError:
+        key = None
+    with _READ_LOCK:
+        known = _READ.get(key)
+    if known is not None:
+        return known[0].copy(), known[1].copy()
+    x, z = _read(p)
+    if key is not None:
+        with _READ_LOCK:
+            while len(_READ) >= _READ_KEPT:
+                _READ.pop(next(iter(_READ)))
+            _READ[key] = (x.copy(), z.copy())
+    return x, z
+
+
+def _read(p: Path):
     try:
         with open(p, newline="", encoding="utf-8-sig") as fh:
             rows = list(csv.reader(fh))
@@ -28,6 +54,10 @@ def read_profile_csv(path):
     lines = [k for k, r in enumerate(rows, 1)                 # each row's line of the file; a blank line
              if (len(r) > 1 or r and r[0].strip()) and not r[0].lstrip().startswith("#")]   # is no row
     rows = [rows[k - 1] for k in lines]
+    for row, line in zip(rows, lines):
+        if not any(c.strip() for c in row):                 # ",": not a header, nor a point
+            raise InputError(f"{p}, line {line}: an empty row (a spreadsheet's blank row?): every row is a "
+                             "distance and a height")
     scale = [1.0, 1.0]
 
     def number(cell):
