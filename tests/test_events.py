@@ -1222,7 +1222,7 @@ def test_a_profile_case_s_file_is_read_when_the_config_loads(tmp_path, body, pro
     cfg = tmp_path / "p.toml"
     cfg.write_text('[model]\nextends = "kaul2019"\nname = "p"\n'
                    '[load_cases]\nrough = { kind = "profile", file = "road.csv", speed = "10 m/s" }\n')
-    with pytest.raises(ConfigError, match=re.escape(f"p.toml: load_cases.rough.file: ") + ".*" + re.escape(problem)):
+    with pytest.raises(ConfigError, match=re.escape("p.toml: load_cases.rough.file: ") + ".*" + re.escape(problem)):
         isoride.load(cfg)
 
 
