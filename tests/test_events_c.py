@@ -1050,28 +1050,39 @@ def test_a_zero_clearance_snubber_engages_when_the_launch_begins(c_integrator, t
         assert first.t == pytest.approx(0.1, abs=1e-9), (dt, first)
 
 
-def _stretch_case():
+def _stretch_case(file="stretch_case.npz"):
     """A random 13-DOF plant (26 states) with a two-sided snubber, two one-sided stops (one of three
     segments), a tyre and three inputs, each grid step's inputs an exact cubic (both integrators see
     the same inputs): found by fuzzing the C kernel against the Python integrator, stored in
-    tests/data/stretch_case.npz."""
+    tests/data/stretch_case.npz (or another fuzzed plant stored so, ``file``)."""
     from pathlib import Path
 
-    d = np.load(Path(__file__).parent / "data" / "stretch_case.npz")
+    d = np.load(Path(__file__).parent / "data" / file)
     contacts = tuple(Contact(str(name), d[f"c{i}_a"], d[f"c{i}_b"], float(d[f"c{i}_scalars"][0]),
                              float(d[f"c{i}_scalars"][1]), d[f"c{i}_pens"], d[f"c{i}_forces"],
                              float(d[f"c{i}_scalars"][2]), bool(d[f"c{i}_scalars"][3]))
                      for i, name in enumerate(d["names"]))
     plant = Plant(d["M"], d["C"], d["K"], d["Bk"], d["Bc"], contacts)
-    times, cu, cud = d["times"], d["cu"], d["cud"]
-    t0, h = times[:-1], np.diff(times)
+    times = d["times"]
+    if "sin2" in d:                                # one input, H sin^2(pi (t - t0) / T) over (t0, t0 + T)
+        start, T, H = d["sin2"]
 
-    def signals(t):
-        t = np.asarray(t, float).ravel()
-        k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, t0.size - 1)
-        pw = ((t - t0[k]) / h[k])[:, None] ** np.arange(4)[None, :]
-        return np.einsum("sj,sjm->sm", pw, cu[k]), np.einsum("sj,sjm->sm", pw, cud[k])
-    return plant, signals, times, d["x0"], (d["Tx"], d["Tu"], d["Tud"]), d["pairs"]
+        def signals(t):
+            tau = np.asarray(t, float).ravel() - start
+            inside, w = (tau > 0) & (tau < T), np.pi / T
+            return (np.where(inside, H * np.sin(w * tau) ** 2, 0.0)[:, None],
+                    np.where(inside, H * w * np.sin(2 * w * tau), 0.0)[:, None])
+    else:                                          # each grid step's inputs an exact cubic
+        cu, cud = d["cu"], d["cud"]
+        t0, h = times[:-1], np.diff(times)
+
+        def signals(t):
+            t = np.asarray(t, float).ravel()
+            k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, t0.size - 1)
+            pw = ((t - t0[k]) / h[k])[:, None] ** np.arange(4)[None, :]
+            return np.einsum("sj,sjm->sm", pw, cu[k]), np.einsum("sj,sjm->sm", pw, cud[k])
+    tracked = (d["Tx"], d["Tu"], d["Tud"]) if "Tx" in d else None
+    return plant, signals, times, d["x0"], tracked, d["pairs"] if "pairs" in d else None
 
 
 @functools.lru_cache(maxsize=1)
@@ -1143,3 +1154,39 @@ def test_a_change_at_the_start_where_the_input_rate_jumps_reads_the_rate_after_i
     bound = (w * (t[1] - t[0])) ** 4 / 192 * abs(H * w)
     assert abs(traj.ud[:, 0].min() - H * w) <= bound and abs(c.ymin[0, 0] - H * w) <= bound
     assert abs(c.ymin[0, 0] - traj.ud[:, 0].min()) <= 1e-12 * abs(H * w)
+
+
+def test_a_contact_that_flips_state_without_time_advancing_is_refused():
+    """A fuzzed 2-DOF plant whose progressive snubber has segments 3e-8 wide, crossed at 5e7 per
+    second: faster than the time tolerance, so on the machine that found it the state flipped
+    between two segments at one instant, each pair undone at once, and the Python integrator
+    never ended. It ends now: refused, naming the contact and the instant, where the rounding
+    makes it flip (as it did there); integrated, where another CPU's rounding does not."""
+    plant, signals, times, x0, _, _ = _stretch_case("stuck_case.npz")
+    try:
+        traj = integrate(plant, signals, times, x0=x0, energy=False)
+    except InputError as exc:
+        assert re.fullmatch(r"'snub1\+' changes state 256 times at t = 0\.28\d* s without time advancing \(.*",
+                            str(exc)), str(exc)
+    else:
+        assert traj.t[-1] == times[-1] and len(traj.events) < 20_000
+
+
+def test_a_large_input_costs_the_python_integrator_no_accuracy():
+    """A fuzzed 4-DOF plant under one sin^2 input of 900 (its forcing column 2.5e11 beside a state
+    matrix of 7e6): the Python integrator's exponential within a step lost A's accuracy to the
+    column's size, and its largest force drifted 3.6e-8 from C's (C agreeing with DOP853 to
+    1e-14); with the column scaled to A's size, 5e-12. Checked at 1e-9 of each force: the C
+    kernel's own 1e-12, and 200 times what the two give here."""
+    from isoride.analysis.events.plant import _gap
+
+    plant, signals, times, x0, tracked, pairs = _stretch_case("scaled_case.npz")
+    traj = integrate(plant, signals, times, x0=x0, energy=False)
+    n = plant.n
+    pen, pend = _gap(plant, traj.x[:, :n], traj.x[:, n:], traj.u, traj.ud)
+    force = np.stack([np.where(traj.states[:, i] >= 0, np.maximum(c.spring(pen[:, i]) + c.damping * pend[:, i], 0), 0)
+                      for i, c in enumerate(plant.contacts)], -1).max(0)
+    c = batch_peaks([plant], [signals], [times], [x0], [None], [tracked], pairs, threads=2)
+    assert c.events[0] == len(traj.events)
+    hit = force > 1e-9 * force.max()
+    assert np.max(np.abs(c.force_max[0][hit] - force[hit]) / force[hit]) < 1e-9

@@ -192,6 +192,7 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
     rates_after = {}      # sample index -> u' just after it: a change at a step's start, where u' may jump
     steps = []            # (mode state, t0, h, x0, U, UD) for the energy quadrature
     events, last, live = [], {}, 0    # the changes (None: undone), each contact's last (t, old, index), their count
+    stuck = (None, 0)                 # (time, changes there): changes that do not advance time
     t = float(times[0])
     i = 1                 # the next sample time
     tol_t = 8 * np.finfo(float).eps * max(1.0, float(abs(times[-1])))
@@ -263,6 +264,11 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
         if tau > 0:
             steps.append((state, t0[first], tau, X[first], U[first], UD[first]))
         new, now = list(state), t0[first] + tau
+        stuck = (now, stuck[1] + 1) if stuck[0] is not None and now - stuck[0] <= tol_t else (now, 1)
+        if stuck[1] > _STUCK:
+            raise InputError(f"{contacts[changes[0][0]].name!r} changes state {_STUCK} times at t = {now:.9g} s "
+                             "without time advancing (a progressive spring whose segments the penetration crosses "
+                             "faster than the time resolution? widen them)")
         for ci, s, pen in changes:                    # one per contact
             t_last, old, index = last.get(ci, (-np.inf, None, None))
             if now - t_last <= tol_t and old == s:    # undone at once (rounding at a root): no change
@@ -297,6 +303,9 @@ def integrate(plant: Plant, signals, times, x0=None, state0=None, max_events: in
     traj_energy = _energy(plant, mode_of, steps, events, np.array(out_x), tuple(out_s), u) if energy else {}
     return Trajectory(t_out, np.array(out_x), u, ud,
                       np.array(out_s, dtype=int).reshape(len(out_s), len(contacts)), tuple(events), traj_energy)
+
+
+_STUCK = 256          # changes of contact state at one instant (within the time tolerance) before a refusal
 
 
 def _grazed(p0, p1, m0, m1) -> int:

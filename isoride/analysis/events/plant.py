@@ -311,9 +311,14 @@ class _Mode:
         n2 = self.A.shape[0]
         E = np.zeros((n2 + 4, n2 + 4))
         E[:n2, :n2] = self.A
-        E[:n2, n2:] = self.Bm @ F.T
+        column = self.Bm @ F.T
+        # The forcing's chain scaled to A's size, its start by as much (the same solution): a
+        # column many orders above A (a large input) would cost the exponential A's accuracy.
+        big, size = float(np.abs(column).max()), float(np.abs(self.A).max())
+        scale = big / size if size > 0 and big > size else 1.0
+        E[:n2, n2:] = column / scale
         E[n2 + 1, n2], E[n2 + 2, n2 + 1], E[n2 + 3, n2 + 2] = 1.0, 1.0, 1.0
-        z0 = np.concatenate([x0, [1.0, 0.0, 0.0, 0.0]])
+        z0 = np.concatenate([x0, [scale, 0.0, 0.0, 0.0]])
         return (expm(E * tau) @ z0)[:n2]
 
 
