@@ -354,7 +354,7 @@ def test_cli_rpm_takes_a_unit_and_a_speed_past_redline_is_noted(capsys):
         texts.append(json.loads(out))
     assert texts[0] == texts[1] == texts[2]
     rc, out, err = cli(capsys, "exposure", "kaul2019", "--rpm", "12000 rpm")
-    assert rc == 0 and err == ("isoride: note: the engine speeds reach 12000 rpm, past the config's redline "
+    assert rc == 0 and err == ("isoride: note: the engine reaches 12000 rpm, past the config's redline "
                                "(10500 rpm): its shaking orders are extrapolated there\n"), err
     rc, out, err = cli(capsys, "engine", "kaul2019", "--rpm", "1000:12000:3")
     assert rc == 0 and "past the config's redline (10500 rpm)" in err and err.count("\n") == 1, err

@@ -106,13 +106,13 @@ def peak_magnitude(vx, vy):
     return np.sqrt(np.maximum(0.5 * (s + np.abs(vx * vx + vy * vy)), 0.0))
 
 
-def redline_note(rpm, engine) -> str | None:
-    """The note for engine speeds ``rpm`` past ``engine``'s redline (its shaking orders are
-    extrapolated there), or None."""
+def redline_note(rpm, redline_rpm) -> str | None:
+    """The note for engine speeds ``rpm`` past the config's ``redline_rpm`` (its shaking orders
+    are extrapolated there), or None."""
     top = float(np.max(rpm))
-    if top <= engine.redline_rpm:
+    if top <= redline_rpm:
         return None
-    return (f"the engine speeds reach {top:.0f} rpm, past the config's redline ({engine.redline_rpm:g} rpm): "
+    return (f"the engine reaches {top:.0f} rpm, past the config's redline ({redline_rpm:g} rpm): "
             "its shaking orders are extrapolated there")
 
 

@@ -121,7 +121,7 @@ def cmd_engine(args):
     write_result(s, args.csv, sys.stdout if args.json else None)
     if not args.json:
         print(s.table())
-    note = redline_note(s.rpm, model.engine)
+    note = redline_note(s.rpm, model.engine.redline_rpm)
     if note:
         print(f"isoride: note: {note}", file=sys.stderr)
 

@@ -101,7 +101,7 @@ def cmd_exposure(args):
     write_result(r, args.csv, sys.stdout if args.json else None)
     if not args.json:
         print(exposure_table(r))
-    note = redline_note(rpm, model.engine)
+    note = redline_note(rpm, model.engine.redline_rpm)
     if note:
         print(f"isoride: note: {note}", file=sys.stderr)
 

@@ -20,13 +20,12 @@ SETTLE = 1.0               # s after the last change of the inputs, by default
 @dataclass(frozen=True)
 class _Context:
     """What a load case needs of the model: the wheelbase (m), the input names, and the engine's
-    shaking orders (orders (k,), phasors (k, 3) per (rad/s)^2) with its idle speed and redline (rpm)."""
+    shaking orders (orders (k,), phasors (k, 3) per (rad/s)^2) with its idle speed (rpm)."""
 
     wheelbase: float
     inputs: tuple
     engine_orders: tuple | None = None
     idle_rpm: float | None = None
-    redline_rpm: float | None = None
 
     def column(self, name) -> int:
         return self.inputs.index(name)

@@ -266,7 +266,7 @@ def _context(model, p, inputs) -> _Context:
     from ..engine import shaking_orders
 
     spec = model.engine
-    return _Context(wheelbase, inputs, shaking_orders(spec), spec.idle_rpm, spec.redline_rpm)
+    return _Context(wheelbase, inputs, shaking_orders(spec), spec.idle_rpm)
 
 
 def _highest_hz(plant) -> float:
@@ -303,7 +303,6 @@ class _Run:
     inputs_key: tuple = ()   # ((load case, inputs, engine) or None, wheelbase, duration, steps, kinks): equal
                              # for runs of one grid and inputs, which one fit serves
     engine_speed: object = None   # t -> the engine's speed (rpm) where the case turns it, else None
-    redline_rpm: float | None = None   # the config's engine redline, where it has an engine
 
 
 def _snubbed(model, spec):
@@ -337,7 +336,7 @@ def _prepared(model, lc, p, spec, duration=None, dt=None, mats=None, base=None, 
             memo[key] = (_initial(plant, lc, ctx, memo, start), plant)
         x0, state0 = memo[key][0]
     return _Run(setup, times, dt, lambda t: lc.signals(t, ctx), x0, state0,
-                (case, ctx.wheelbase, float(duration), steps, kinks), lambda t: lc.engine_speed(t, ctx), ctx.redline_rpm)
+                (case, ctx.wheelbase, float(duration), steps, kinks), lambda t: lc.engine_speed(t, ctx))
 
 
 def _timing(lc, ctx, duration=None) -> tuple:

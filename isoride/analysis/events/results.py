@@ -122,9 +122,11 @@ class EventResult:
         notes = list(self.case_notes)
         notes += [f"{dof} reaches {angle:.3g} rad ({math.degrees(angle):.3g} deg), beyond the small-angle model's "
                  f"{SMALL_ANGLE:g} rad: the result is outside the model" for dof, angle in self.beyond_small_angles()]
-        if self.engine_rpm is not None and self.redline_rpm is not None and self.engine_rpm.max() > self.redline_rpm:
-            notes.append(f"the engine reaches {self.engine_rpm.max():.0f} rpm, past the config's redline "
-                         f"({self.redline_rpm:g} rpm): its shaking orders are extrapolated there")
+        if self.engine_rpm is not None and self.redline_rpm is not None:
+            from ..engine import redline_note
+
+            past = redline_note(self.engine_rpm, self.redline_rpm)
+            notes += [past] if past else []
         return notes
 
     def to_dict(self) -> dict:
@@ -293,10 +295,10 @@ def _event(model, lc, p, spec, duration=None, dt=None, energy=True, named=None) 
         raise InputError(f"{named}: {exc}") from None
     traj = integrate(run.setup.plant, run.signals, run.times, run.x0, run.state0, energy=energy)
     rpm = None if run.engine_speed is None else run.engine_speed(traj.t)
-    return _result(model, run.setup, lc, traj, run.dt, None if rpm is None else np.asarray(rpm, float), run.redline_rpm)
+    return _result(model, run.setup, lc, traj, run.dt, None if rpm is None else np.asarray(rpm, float))
 
 
-def _result(model, setup, lc, traj, dt, engine_rpm=None, redline_rpm=None) -> EventResult:
+def _result(model, setup, lc, traj, dt, engine_rpm=None) -> EventResult:
     plant = setup.plant
     n = plant.n
     q, qd = traj.x[:, :n], traj.x[:, n:2 * n]
@@ -407,8 +409,8 @@ def _result(model, setup, lc, traj, dt, engine_rpm=None, redline_rpm=None) -> Ev
     return EventResult(model.name, lc.describe(), traj.t, all_names, all_units, values, setup.dofs, setup.dof_units,
                        q, qd, qdd, setup.inputs, u, tuple(envelope), peaks, events,
                        {k: float(v) for k, v in traj.energy.items()}, float(dt),
-                       tuple(c.name for c in plant.contacts), setup.mount_approximations, engine_rpm, redline_rpm,
-                       tuple(lc.notes()))
+                       tuple(c.name for c in plant.contacts), setup.mount_approximations, engine_rpm,
+                       None if engine_rpm is None else model.engine.redline_rpm, tuple(lc.notes()))
 
 
 @dataclass(frozen=True)
