@@ -236,21 +236,35 @@ def _inherited_entry(data, source, exc):
     own = data.get(table)
     if own is not None and (not isinstance(own, dict) or entry in own):
         return None
-    here, name = source, data["model"]["extends"]
-    for _ in range(MAX_EXTENDS):                      # the nearest base that sets it
-        try:
-            path = _base_path(name, here, "model.extends")
-            raw = read_toml(path)
-        except ConfigError:
+    for path, raw in _bases(data, source):               # the nearest base that sets it
+        if raw is None:
             return None
         if isinstance(raw.get(table), dict) and entry in raw[table]:
             return table, entry, path
+    return None
+
+
+def _bases(raw, source):
+    """(path, document or None where it cannot be read) of each config down the ``extends`` chain
+    of the document ``raw`` read from ``source``, nearest first, at most MAX_EXTENDS, up to the first
+    that cannot be found or read."""
+    for _ in range(MAX_EXTENDS):
         model = raw.get("model")
         name = model.get("extends") if isinstance(model, dict) else None
-        if not isinstance(name, str):
-            return None
-        here = path
-    return None
+        if not isinstance(name, str) or not name.strip():
+            return
+        try:
+            path = _base_path(name, source, "model.extends")
+        except ConfigError:
+            return
+        try:
+            raw = read_toml(path) if path.is_file() else None
+        except (ConfigError, OSError):
+            raw = None
+        yield path, raw
+        if raw is None:
+            return
+        source = path
 
 
 def _faulty_base(data, source, exc, spec):
@@ -399,37 +413,35 @@ def files_read(path) -> list:
     mount's table), each resolved as loading resolves it, so that no output overwrites one. What
     cannot be read is left out, and so is a stream (a pipe is read once, by the command itself):
     loading the config says what is wrong with it."""
-    out, source = [], Path(path)
-    for depth in range(MAX_EXTENDS + 1):
-        try:
-            if not source.is_file():
-                return out
-            raw = read_toml(source)
-        except (ConfigError, OSError):
-            return out
-        # the config's own files from its folder as named; a base's from its real folder (_files_rebased)
-        folder = source.parent if depth == 0 else source.resolve().parent
-
-        def named(node, where):
-            if isinstance(node, dict):
-                for k, v in node.items():
-                    if k == "file" and isinstance(v, str) and v.strip():
-                        out.append((f"{where + '.' if where else ''}file in {source.name}", folder / v))
-                    else:
-                        named(v, f"{where}.{k}" if where else k)
-            elif isinstance(node, list):
-                for i, v in enumerate(node):
-                    named(v, f"{where}[{i}]")
-        named(raw, "")
-        name = raw.get("model", {}).get("extends") if isinstance(raw.get("model"), dict) else None
-        if not isinstance(name, str) or not name.strip():
-            return out
-        try:
-            base = _base_path(name, source, "model.extends")
-        except ConfigError:
-            return out
+    source = Path(path)
+    try:
+        if not source.is_file():
+            return []
+        raw = read_toml(source)
+    except (ConfigError, OSError):
+        return []
+    out = _files_named(raw, source.name, source.parent)         # from its folder as named
+    for base, base_raw in _bases(raw, source):
         out.append((f"the config {source.name} extends", base))
+        if base_raw is not None:                                   # a base's from its real folder (_files_rebased)
+            out += _files_named(base_raw, base.name, base.resolve().parent)
         source = base
+    return out
+
+
+def _files_named(node, name, folder, where="") -> list:
+    """[(what, path)] of every ``file = "..."`` in the document ``node`` of the config ``name``,
+    from ``folder``."""
+    out = []
+    if isinstance(node, dict):
+        for k, v in node.items():
+            if k == "file" and isinstance(v, str) and v.strip():
+                out.append((f"{where + '.' if where else ''}file in {name}", folder / v))
+            else:
+                out += _files_named(v, name, folder, f"{where}.{k}" if where else k)
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            out += _files_named(v, name, folder, f"{where}[{i}]")
     return out
 
 
