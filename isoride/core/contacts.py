@@ -390,11 +390,9 @@ def _check_profile(file, source, fail) -> None:
     from pathlib import Path
 
     from .errors import InputError
-    from .profiles import read_profile_csv
+    from .profiles import profile_path, read_profile_csv
 
-    path = Path(file)
-    if not path.is_absolute() and str(source) != "<config>":
-        path = Path(str(source)).parent / path
+    path = profile_path(file, None if str(source) == "<config>" else Path(str(source)).parent)
     if path.exists() and not path.is_file():           # a pipe: read once, where the case is integrated
         return
     try:

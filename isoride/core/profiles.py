@@ -16,6 +16,12 @@ from .units import UnitSyntaxError, si_factor
 MAX_PROFILE_POINTS = 1_000_000
 
 
+def profile_path(file, folder=None) -> Path:
+    """A profile case's ``file``: from ``folder`` (its config's, as named) where relative."""
+    path = Path(file)
+    return path if folder is None or path.is_absolute() else Path(folder) / path
+
+
 _READ = {}          # (path, its modification time and size) -> (x, z): a config's profiles are read once
 _READ_KEPT = 8
 _READ_LOCK = threading.Lock()

@@ -11,7 +11,7 @@ import numpy as np
 from ...core.contacts import (CASE_KINDS, DEFAULT_START, load_cases_of, read_case_field, read_case_fields,
                              speeds_overlap)
 from ...core.errors import ConfigError, InputError
-from ...core.profiles import MAX_PROFILE_POINTS, read_profile_csv
+from ...core.profiles import MAX_PROFILE_POINTS, profile_path, read_profile_csv
 
 
 SETTLE = 1.0               # s after the last change of the inputs, by default
@@ -498,10 +498,7 @@ def case_from_fields(kind, values: dict, folder=None) -> LoadCase:
     """A load case from SI ``values`` as :func:`isoride.core.contacts.read_case_fields` gives
     them; a profile's file is read relative to ``folder``."""
     if kind == "profile":
-        path = Path(values["file"])
-        if folder is not None and not path.is_absolute():
-            path = Path(folder) / path
-        return RoadProfile.from_csv(path, values["speed"], values["start"])
+        return RoadProfile.from_csv(profile_path(values["file"], folder), values["speed"], values["start"])
     values = {k: (None if v == "idle" else v) for k, v in values.items()}
     return _CLASSES[kind](**values)
 
