@@ -444,19 +444,15 @@ def low_rank_chunk(spec, P, plan, quantities):
     return (np.stack(columns, axis=-1),)
 
 
-def _display(model, study):
-    """(unit, SI units per unit) of each quantity of :func:`_quantities`: a constraint's as its
-    bounds are written ("7 mm"), else the quantity's SI unit."""
-    quantities = _quantities(model, study)
-    constraints = list(getattr(study, "constraints", ()))
-    out = []
-    for k, (q, role, _, _) in enumerate(quantities):
-        c = constraints[k - (len(quantities) - len(constraints))] if role == "constraint" else None
-        if c is not None and c.probability is None and c.display_unit:
-            out.append((c.display_unit, c.display_scale))
-        else:
-            out.append((q.unit or "1", 1.0))
-    return tuple(out)
+def _display(study, quantities):
+    """(unit, SI units per unit) of each of ``quantities`` (:func:`_quantities` of ``study``): a
+    constraint's as its bounds are written ("7 mm"), else the quantity's SI unit."""
+    def written(c):
+        return (c.display_unit, c.display_scale) if c.probability is None and c.display_unit else None
+
+    shown = [None] * len(getattr(study, "objectives", ())) + [written(c) for c in getattr(study, "constraints", ())]
+    shown += [None] * (len(quantities) - len(shown))               # the natural frequencies of no study
+    return tuple(w or (q.unit or "1", 1.0) for w, (q, *_) in zip(shown, quantities))
 
 
 def _quantities(model, study):
@@ -831,7 +827,7 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
         units=tuple(q.unit or "1" for q in qs), roles=roles, lower=lower, upper=upper, nominal=nominal,
         mean=Y.mean(axis=0), std=Y.std(axis=0, ddof=1), low=lo_q, high=hi_q, p_met=p_met, shares=shares, r2=r2,
         values=Y, samples=P[:, idx], indices=tuple(idx), base=base, warnings=tuple(notes), where=where,
-        path="direct" if plan is None else "low-rank", display=_display(model, study))
+        path="direct" if plan is None else "low-rank", display=_display(study, quantities))
 
 
 def _norm_ppf(U):
