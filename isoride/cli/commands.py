@@ -13,8 +13,8 @@ from ..core.errors import InputError, MissingDependency
 from ..kernels.options import ROUTES
 from ..kernels.system import DEFAULT_BAND_HZ, DEFAULT_POINTS
 from ..kernels.threads import resolve_threads
-from .options import (DEFAULT_ROAD, DEFAULT_SEED, DEFAULT_WAVINESS, MAX_STARTS, MAX_WORKERS, finite, nonnegative_int,
-                      output_file, output_folder, positive, positive_int, positive_int_at_most)
+from .options import (DEFAULT_ROAD, DEFAULT_SEED, DEFAULT_WAVINESS, MAX_STARTS, MAX_WORKERS, emit, finite,
+                      nonnegative_int, output_file, output_folder, positive, positive_int, positive_int_at_most)
 
 __all__ = ["register"]
 
@@ -40,15 +40,6 @@ def _grid(args):
     return frequency_grid(args.fmin, args.fmax, args.points, log=not args.linear)
 
 
-def _emit(args, result, text):
-    """--json to stdout, --csv to a file (whole or not at all), each streamed; else the text form."""
-    from ..core.output import write_result
-
-    write_result(result, getattr(args, "csv", None), sys.stdout if args.json else None)
-    if not args.json and text is not None:
-        print(text)
-
-
 class ModalTable:
     """``isoride modal``'s result: the modes, with their decoupling under the key "decoupling"
     (JSON) and its per-mode columns after the modal ones (CSV)."""
@@ -71,7 +62,7 @@ class ModalTable:
 def cmd_modal(args):
     model = load_model(args)
     r = ModalTable(model.modal(), model.decoupling())
-    _emit(args, r, r.text())
+    emit(args, r, r.text())
 
 
 def cmd_frf(args):
@@ -86,7 +77,7 @@ def cmd_frf(args):
         for i, d in enumerate(model.dofs):
             k = int(np.argmax(mag[:, i, j]))
             lines.append(f"    {d:>{w}}: {mag[k, i, j]:10.4g} {r.unit(i):<10} at {r.f_hz[k]:8.3f} Hz")
-    _emit(args, r, "\n".join(lines))
+    emit(args, r, "\n".join(lines))
 
 
 class TransferTable:
@@ -150,7 +141,7 @@ def cmd_transfer(args):
     H = model.transfer(f, inputs=inputs, outputs=outputs, route=args.route)     # checks the names
     pick = lambda signals, names: [{s.name: s for s in signals}[n] for n in names] if names else list(signals)  # noqa: E731
     r = TransferTable(f, H, pick(model.outputs, outputs), pick(model.inputs, inputs))
-    _emit(args, r, r.text(f"frequency response of {model.name}, {f[0]:g}-{f[-1]:g} Hz: peak |H| and its frequency"))
+    emit(args, r, r.text(f"frequency response of {model.name}, {f[0]:g}-{f[-1]:g} Hz: peak |H| and its frequency"))
 
 
 def _road(args):
@@ -169,7 +160,7 @@ def cmd_psd(args):
              f"  {'DOF':>{w}} {'rms':>11} {'peak Hz':>8}"]
     for i, d in enumerate(model.dofs):
         lines.append(f"  {d:>{w}} {r.rms[i]:11.4g} {r.peak_hz()[i]:8.2f}  ({model.dof_units[i]}/s²)")
-    _emit(args, r, "\n".join(lines))
+    emit(args, r, "\n".join(lines))
 
 
 def cmd_time(args):
@@ -208,7 +199,7 @@ def cmd_time(args):
                      f"VDV = {s.vdv[ax]:.4g} {UNITS[ax].replace('s²', 's^1.75')}, "
                      f"crest factor {s.crest_factor[ax]:.3g}"
                      + (", MTVV/VDV needed (6.3.3)" if extra[ax] else ""))
-    _emit(args, r, "\n".join(lines))
+    emit(args, r, "\n".join(lines))
 
 
 def cmd_comfort(args):
@@ -340,7 +331,7 @@ def cmd_sweep(args):
     if r.comfort is not None:
         k = int(np.argmin(r.comfort))
         lines.append(f"  lowest seat a_v (ISO 2631-1): {r.comfort[k]:.4g} m/s² at {at(k)}")
-    _emit(args, r, "\n".join(lines))
+    emit(args, r, "\n".join(lines))
 
 
 def cmd_calibrate(args):

@@ -1,13 +1,12 @@
 """`isoride engine`: the worst engine-order force on the frame, per mount, isolated beside rigid."""
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 
 from ..analysis.engine import check_rpm
 from ..core.errors import InputError
 from ..kernels.system import MAX_POINTS
+from .options import emit
 
 __all__ = ["register", "parse_rpm", "engine_summary"]
 
@@ -111,19 +110,14 @@ def engine_summary(model, rpm=None) -> EngineSummary:
 
 
 def cmd_engine(args):
-    from ..core.output import write_result
     from ..model import load
 
     from ..analysis.engine import redline_note
 
     model = load(args.config)
     s = engine_summary(model, args.rpm)
-    write_result(s, args.csv, sys.stdout if args.json else None)
-    if not args.json:
-        print(s.table())
     note = redline_note(s.rpm, model.engine.redline_rpm)
-    if note:
-        print(f"isoride: note: {note}", file=sys.stderr)
+    emit(args, s, s.table(), [note] if note else ())
 
 
 def register(command, with_config):

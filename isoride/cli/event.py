@@ -4,10 +4,10 @@ lift-off: each mount's deflection envelope against its clearance, and the peak f
 from __future__ import annotations
 
 import argparse
-import sys
 
 from ..core.contacts import CASE_FIELDS, CASE_KINDS, load_cases_of, read_case_fields
 from ..core.errors import InputError
+from .options import emit
 
 __all__ = ["register", "cases_from_args"]
 
@@ -84,7 +84,7 @@ _seconds.__name__ = "time"
 def cmd_event(args):
     from ..analysis.events.prepare import DURATION_RANGE, MIN_DT
     from ..core.limits import check_number
-    from ..core.output import check_apart, write_result
+    from ..core.output import check_apart
     from .commands import load_model
 
     model = load_model(args)
@@ -99,11 +99,7 @@ def cmd_event(args):
     if all(n in named for n in names):                # the config's own: refusals name their keys
         case = names[0] if len(names) == 1 else names
     r = model.event(case, duration=args.duration, dt=args.dt)
-    write_result(r, args.csv, sys.stdout if args.json else None)
-    if not args.json:
-        print(r.table())
-    for note in r.notes() if args.json else ():     # (in the JSON too, under "notes")
-        print(f"isoride: note: {note}", file=sys.stderr)
+    emit(args, r, r.table(), r.notes() if args.json else ())     # (the table and the JSON hold them too)
 
 
 def register(command, with_config):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 
 import numpy as np
 
@@ -12,6 +11,7 @@ from ..analysis.exposure import HAND_WEIGHTING, LEVELS, REFERENCE_HOURS, THRESHO
 from ..analysis.roads import ISO8608_CLASSES
 from ..core.errors import InputError
 from ..core.units import UnitSyntaxError, parse_quantity
+from .options import emit
 
 __all__ = ["register", "quantity", "exposure_table"]
 
@@ -76,7 +76,6 @@ def exposure_table(r) -> str:
 
 
 def cmd_exposure(args):
-    from ..core.output import write_result
     from .commands import load_model
 
     if args.rpm is not None and args.rpm_range is not None:
@@ -98,12 +97,8 @@ def cmd_exposure(args):
             raise InputError(str(exc).replace("--rpm ", "--rpm-range ")) from None
         rpm = float(rpm[0]) if rpm.size == 1 else rpm
     r = model.exposure(rpm, args.speed, road=args.road, hours=hours)
-    write_result(r, args.csv, sys.stdout if args.json else None)
-    if not args.json:
-        print(exposure_table(r))
     note = redline_note(rpm, model.engine.redline_rpm)
-    if note:
-        print(f"isoride: note: {note}", file=sys.stderr)
+    emit(args, r, exposure_table(r), [note] if note else ())
 
 
 def register(command, with_config):

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from ..core.errors import InputError, IsorideError
 from ..core.output import OutputError, check_apart, check_file_target
 
-__all__ = ["Parser", "finite", "positive", "positive_int", "nonnegative_int", "output_file",
+__all__ = ["Parser", "emit", "finite", "positive", "positive_int", "nonnegative_int", "output_file",
            "output_folder", "refuse_conflicts", "refuse_collisions", "INPUT_FILES", "IN_PLACE",
            "DEFAULT_ROAD",
            "DEFAULT_WAVINESS", "DEFAULT_SEED"]
@@ -49,6 +50,18 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def emit(args, result, text, notes=()) -> None:
+    """A command's result: --json to stdout, --csv to a file (whole or not at all), each streamed;
+    else ``text`` on stdout; then each of ``notes`` on stderr as ``isoride: note: ...``."""
+    from ..core.output import write_result
+
+    write_result(result, getattr(args, "csv", None), sys.stdout if args.json else None)
+    if not args.json and text is not None:
+        print(text)
+    for note in notes:
+        print(f"isoride: note: {note}", file=sys.stderr)
 
 
 def _number(text: str) -> float:
