@@ -73,7 +73,7 @@ def outputs(e: Energies) -> list:
     for d, qd, u in zip(top.dofs, v.qd, units):
         out.append(Output(f"{d}_vel", f"{u}/s", f"{d}: velocity", qd))
     for d, qdd, u in zip(top.dofs, v.qdd, units):
-        out.append(Output(f"{d}_acc", f"{u}/s^2", f"{d}: acceleration", qdd))
+        out.append(Output(f"{d}_acc", f"{u}/s²", f"{d}: acceleration", qdd))
 
     Fe = v.u[2:]  # engine_fx, engine_fy, engine_m
     theta = v.q[1]
@@ -141,8 +141,8 @@ def point_outputs(e: Energies):
     pt = (sp.Symbol("pt_x", real=True), sp.Symbol("pt_y", real=True))
     qdd = accelerations(e)
     ax, ay = -pt[1] * qdd[1], qdd[0] + pt[0] * qdd[1]   # point on a body: (u - r_y phi, v + r_x phi)
-    return pt, [Output("ax", "m/s^2", "acceleration, forward", ax),
-                Output("ay", "m/s^2", "acceleration, up", ay)]
+    return pt, [Output("ax", "m/s²", "acceleration, forward", ax),
+                Output("ay", "m/s²", "acceleration, up", ay)]
 
 
 def output_matrices(e: Energies, outs) -> dict:

@@ -545,15 +545,15 @@ OUTPUTS = (  # (name, SI unit, meaning and sign)
     ("y_p_vel", "m/s", "y_p: velocity"),
     ("gamma_vel", "rad/s", "gamma: velocity"),
     ("y_rider_vel", "m/s", "y_rider: velocity"),
-    ("y_acc", "m/s^2", "y: acceleration"),
-    ("theta_acc", "rad/s^2", "theta: acceleration"),
-    ("y_f_acc", "m/s^2", "y_f: acceleration"),
-    ("x_r_acc", "m/s^2", "x_r: acceleration"),
-    ("y_r_acc", "m/s^2", "y_r: acceleration"),
-    ("x_p_acc", "m/s^2", "x_p: acceleration"),
-    ("y_p_acc", "m/s^2", "y_p: acceleration"),
-    ("gamma_acc", "rad/s^2", "gamma: acceleration"),
-    ("y_rider_acc", "m/s^2", "y_rider: acceleration"),
+    ("y_acc", "m/s²", "y: acceleration"),
+    ("theta_acc", "rad/s²", "theta: acceleration"),
+    ("y_f_acc", "m/s²", "y_f: acceleration"),
+    ("x_r_acc", "m/s²", "x_r: acceleration"),
+    ("y_r_acc", "m/s²", "y_r: acceleration"),
+    ("x_p_acc", "m/s²", "x_p: acceleration"),
+    ("y_p_acc", "m/s²", "y_p: acceleration"),
+    ("gamma_acc", "rad/s²", "gamma: acceleration"),
+    ("y_rider_acc", "m/s²", "y_rider: acceleration"),
     ("iso1_fx", "N", "isolator 1: force on the frame, forward"),
     ("iso1_fy", "N", "isolator 1: force on the frame, up"),
     ("iso1_dx", "m", "isolator 1: deflection along its own x axis (powertrain end relative to frame end)"),
@@ -575,8 +575,8 @@ OUTPUTS = (  # (name, SI unit, meaning and sign)
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
 POINT_OUTPUTS = (  # appended per sprung-body point: (suffix, SI unit, meaning)
-    ("ax", "m/s^2", "acceleration, forward"),
-    ("ay", "m/s^2", "acceleration, up"),
+    ("ax", "m/s²", "acceleration, forward"),
+    ("ay", "m/s²", "acceleration, up"),
 )
 OUTPUT_OPERATION_COUNT = 236
 

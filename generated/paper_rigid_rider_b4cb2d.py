@@ -361,12 +361,12 @@ OUTPUTS = (  # (name, SI unit, meaning and sign)
     ("x_r_vel", "m/s", "x_r: velocity"),
     ("y_r_vel", "m/s", "y_r: velocity"),
     ("y_rider_vel", "m/s", "y_rider: velocity"),
-    ("y_acc", "m/s^2", "y: acceleration"),
-    ("theta_acc", "rad/s^2", "theta: acceleration"),
-    ("y_f_acc", "m/s^2", "y_f: acceleration"),
-    ("x_r_acc", "m/s^2", "x_r: acceleration"),
-    ("y_r_acc", "m/s^2", "y_r: acceleration"),
-    ("y_rider_acc", "m/s^2", "y_rider: acceleration"),
+    ("y_acc", "m/s²", "y: acceleration"),
+    ("theta_acc", "rad/s²", "theta: acceleration"),
+    ("y_f_acc", "m/s²", "y_f: acceleration"),
+    ("x_r_acc", "m/s²", "x_r: acceleration"),
+    ("y_r_acc", "m/s²", "y_r: acceleration"),
+    ("y_rider_acc", "m/s²", "y_rider: acceleration"),
     ("frame_fx", "N", "total force of the mount (bolted powertrain) on the frame, forward"),
     ("frame_fy", "N", "total force of the mount (bolted powertrain) on the frame, up"),
     ("frame_m", "N*m", "moment of the mount (bolted powertrain) on the sprung body about its CoM, counter-clockwise (generalised force on theta)"),
@@ -380,8 +380,8 @@ OUTPUTS = (  # (name, SI unit, meaning and sign)
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
 POINT_OUTPUTS = (  # appended per sprung-body point: (suffix, SI unit, meaning)
-    ("ax", "m/s^2", "acceleration, forward"),
-    ("ay", "m/s^2", "acceleration, up"),
+    ("ax", "m/s²", "acceleration, forward"),
+    ("ay", "m/s²", "acceleration, up"),
 )
 OUTPUT_OPERATION_COUNT = 80
 

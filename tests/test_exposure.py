@@ -279,7 +279,7 @@ def test_the_quantities_are_the_exposure_values(kaul):
     hav = read_quantity(SRC, "objectives[0]", {"quantity": "hav", "point": "handlebar", "rpm": [1300, 9000],
                                                 "rpm_points": 16, "speed": "20 m/s", "road": "B"}, kaul)
     wbv = read_quantity(SRC, "objectives[1]", {"quantity": "wbv", "rpm": 6000, "speed": "20 m/s", "road": "B"}, kaul)
-    assert hav.unit == wbv.unit == "m/s^2" and hav.options["points"] == HAND_POINTS
+    assert hav.unit == wbv.unit == "m/s²" and hav.options["points"] == HAND_POINTS
     assert hav.label == "a_hv at handlebar, worst of 1300-9000 rpm, class B at 20 m/s"
     np.testing.assert_allclose(hav.values(kaul, P), kaul.exposure(rpm, 20.0, "B", params=P).a_hv["handlebar"].max(-1),
                                rtol=1e-12)

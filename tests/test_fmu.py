@@ -103,7 +103,7 @@ def test_model_description(model, fmus):
     units = {u.get("name"): u.find("BaseUnit").attrib for u in root.iter("Unit")}
     assert units["N*s/m"] == {"kg": "1", "s": "-1"}
     assert units["kg*m^2"] == {"kg": "1", "m": "2"}
-    assert units["rad/s^2"] == {"rad": "1", "s": "-2"}
+    assert units["rad/s²"] == {"rad": "1", "s": "-2"} and units["m/s²"] == {"m": "1", "s": "-2"}
     assert units["N*m"] == {"kg": "1", "m": "2", "s": "-2"}
 
 

@@ -135,6 +135,19 @@ def test_psd_csv_is_h_squared_times_the_road_in_the_stated_unit(kaul, capsys, tm
     np.testing.assert_allclose(np.column_stack([cols[d][1] for d in kaul.dofs]), want, rtol=1e-9)
 
 
+def test_an_acceleration_is_spelt_one_way_in_every_result(kaul):
+    """m/s² and rad/s²: the generated outputs (time and event CSVs, the FMU), the analysis
+    results (PSD, comfort, exposure) and the study quantities write accelerations alike."""
+    from isoride.studies.objectives import CATALOGUE
+
+    outputs = {u for _, u, _ in kaul.outputs}
+    assert {u for u in outputs if u.endswith(("s²", "s^2"))} == {"m/s²", "rad/s²"}
+    psd = kaul.psd(np.array([2.0, 5.0]), 20.0, road="B")
+    assert {psd.unit(i) for i in range(len(kaul.dofs))} == {"(m/s²)²/Hz", "(rad/s²)²/Hz"}
+    assert {CATALOGUE[q].unit for q in ("seat_av", "hav", "wbv")} == {"m/s²"}
+    assert not [u for u in outputs | {e.unit for e in CATALOGUE.values()} if "^" in u]
+
+
 @pytest.mark.parametrize("kind, symbol", [("displacement", "|T|"), ("acceleration", "|H|")])
 def test_frf_csv_magnitude_and_phase_units(kaul, capsys, tmp_path, kind, symbol):
     rc, _, err = cli(capsys, "frf", "kaul2019", "--kind", kind, "--points", "6", "--csv", str(tmp_path / "f.csv"))

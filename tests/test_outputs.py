@@ -240,8 +240,8 @@ def test_inputs_and_outputs_have_units():
     model = load("kaul2019")
     assert [s.name for s in model.inputs] == ["road_front", "road_rear", "engine_fx", "engine_fy", "engine_m"]
     units = {s.name: s.unit for s in model.outputs}
-    assert units["iso2_fy"] == "N" and units["frame_m"] == "N*m" and units["theta_acc"] == "rad/s^2"
-    assert units["seat_ay"] == "m/s^2" and units["iso1_dx"] == "m"
+    assert units["iso2_fy"] == "N" and units["frame_m"] == "N*m" and units["theta_acc"] == "rad/s²"
+    assert units["seat_ay"] == "m/s²" and units["iso1_dx"] == "m"
 
 
 @pytest.mark.parametrize("name", generated.TOPOLOGIES)

@@ -95,7 +95,7 @@ def model_identifier(name: str) -> str:
 
 def _unit_exponents(unit: str) -> dict:
     out: dict = {}
-    num, *den = unit.split("/")
+    num, *den = unit.replace("²", "^2").replace("³", "^3").replace("·", "*").split("/")
     for sign, part in [(1, num), *((-1, d) for d in den)]:
         for tok in part.split("*"):
             sym, _, exp = tok.strip().partition("^")
@@ -139,7 +139,7 @@ def _state_description(axis_name, model, state):
 
 
 def _rate_unit(unit: str) -> str:
-    return f"{unit}^2" if unit.endswith("/s") else f"{unit}/s"
+    return f"{unit}²" if unit.endswith("/s") else f"{unit}/s"
 
 
 def mount_states(model) -> tuple:

@@ -912,7 +912,7 @@ def _mode_index(source, key, value):
 
 ROAD = {"speed": (_speed, None), "road": (_road, None), "points": (_points, DEFAULT_POINTS)}
 CATALOGUE = {
-    "seat_av": _Entry(_seat_values, _seat_gradient, "m/s^2", ROAD),
+    "seat_av": _Entry(_seat_values, _seat_gradient, "m/s²", ROAD),
     "rms_acc": _Entry(_rms_values, _rms_gradient, "", {**ROAD, "dof": (None, None)}),
     "handling": _Entry(_handling_values, _handling_gradient, "m/N",
                        {"direction": (_choice("fore-aft", "vertical"), "fore-aft")}),
@@ -927,10 +927,10 @@ CATALOGUE = {
     "frame_force": _Entry(_frame_force_values, _frame_force_gradient, "N",
                           {"rpm": (_rpm, None), "points": (_points, 100), "order": (_order, "all"),
                            "statistic": (_choice("max", "rms"), "max"), "mount": (None, "frame")}),
-    "hav": _Entry(_hav_values, _hav_gradient, "m/s^2",
+    "hav": _Entry(_hav_values, _hav_gradient, "m/s²",
                   {"point": (None, None), "rpm": (_rpm_or_band, None), "rpm_points": (_points, 100),
                    **ROAD, "points": (_points, HAND_POINTS)}),
-    "wbv": _Entry(_wbv_values, _wbv_gradient, "m/s^2",
+    "wbv": _Entry(_wbv_values, _wbv_gradient, "m/s²",
                   {"rpm": (_rpm_or_band, None), "rpm_points": (_points, 100), **ROAD}),
     "rms_output": _Entry(_rms_output_values, _rms_output_gradient, "", {**ROAD, "output": (None, None)}),
     "sag": _Entry(_sag_values, _sag_gradient, "m", {"axis": (_choice("y", "x", "both"), "both")}, needs_isolated=True),
