@@ -160,6 +160,26 @@ def test_cli_calibrate_writes_a_loadable_config(tmp_path):
     assert zeta["Front unsprung hop"] == pytest.approx(0.5, rel=1e-4)
 
 
+def test_a_config_written_to_another_folder_keeps_its_files(tmp_path):
+    """calibrate --out into another folder rewrites the config's relative paths (the base it
+    extends, a profile's file) to hold from there: the written config loads and runs the case."""
+    src_dir, out_dir = tmp_path / "bikes", tmp_path / "fits" / "today"
+    src_dir.mkdir()
+    (tmp_path / "base.toml").write_text((ROOT / "models" / "kaul2019.toml").read_text())
+    (src_dir / "road.csv").write_text("x (m),z (mm)\n0,0\n1,10\n2,0\n")
+    src = src_dir / "my.toml"
+    src.write_text('[model]\nextends = "../base.toml"\nname = "my"\n\n'
+                   '[load_cases]\nroad = { kind = "profile", file = "road.csv", speed = "15 m/s" }\n')
+    out = out_dir / "fitted.toml"
+    r = run([*ISORIDE, "calibrate", str(src), "--targets", str(PAPER_TARGETS), "--free", "c_f,c_r",
+             "--starts", "1", "--out", str(out)])
+    assert r.returncode == 0, r.stderr
+    text = out.read_text()
+    assert 'extends = "../../base.toml"' in text and 'file = "../../bikes/road.csv"' in text
+    r = isoride.load(out).event("road")                       # the profile read from its own folder
+    assert r.case.startswith("road profile road.csv (3 points") and np.all(np.isfinite(r.outputs["iso1_dy"]))
+
+
 def test_cli_calibrate_unknown_free_parameter(tmp_path):
     out = tmp_path / "x.toml"
     r = run([*ISORIDE, "calibrate", "kaul2019", "--targets", str(PAPER_TARGETS), "--free", "c_q",

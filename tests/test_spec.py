@@ -289,3 +289,19 @@ def test_every_sets_first_broken_rule_is_found_with_all_rules_at_once(tmp_path, 
     assert 0 not in got and len(want) > 150
     assert list(got.items()) == sorted(want.items())          # the same messages, by set in order
     assert parameter_set_problems((), np.zeros((3, 0))) == {}
+
+
+def test_rewriting_one_component_keeps_the_others_notes():
+    """A vector written one component at a time keeps the notes of the components it does not
+    write: a source's own ``x ...; y ...`` parts, or another source's whole comment."""
+    cfg = parse_config(tomllib.loads(BASE), "kaul2019.toml")
+    source = "[fitted] to Kaul (2019), Table 1 and Section 3.1 (isoride calibrate)"
+    out = apply_values(BASE, cfg.topology, {"iso1_cx": 900.0}, {"iso1_cx": "std. error 0.5%"}, source=source)
+    line = next(ln for ln in out.splitlines() if ln.startswith('damping = ["900 N*s/m"'))
+    assert line.endswith(f"# {source}: x std. error 0.5%; y std. error 1.3%")
+    out = apply_values(BASE, cfg.topology, {"iso1_ky": 2.5e5}, {"iso1_ky": "best of 40"}, source="[optimised]")
+    line = next(ln for ln in out.splitlines() if ln.startswith("stiffness = ["))
+    assert line.endswith("# [optimised]: x as before: [paper] k_1fx, k_1fy; y best of 40")
+    both = apply_values(BASE, cfg.topology, {"iso1_kx": 3e5, "iso1_ky": 2.5e5}, {"iso1_kx": "a", "iso1_ky": "b"},
+                        source="[optimised]")
+    assert next(ln for ln in both.splitlines() if ln.startswith("stiffness = [")).endswith("# [optimised]: x a; y b")

@@ -123,6 +123,21 @@ def _paths_moved(doc, config_path, to_folder) -> None:
     walk(doc)
 
 
+def _earlier_notes(array, source: str) -> dict:
+    """{component: note} of an array's comment before it is rewritten: each ``x ...``/``y ...``
+    part where ``source`` wrote it, else the whole comment for every component ("as before: ...")."""
+    comment = getattr(getattr(array, "trivia", None), "comment", "") or ""
+    comment = comment.lstrip("#").strip()
+    if not comment:
+        return {}
+    prefix = source + ": "
+    if comment.startswith(prefix):
+        parts = comment[len(prefix):].split("; ")
+        if all(len(p) > 2 and p[0] in "xy" and p[1] == " " for p in parts):
+            return {"xy".index(p[0]): p[2:] for p in parts}
+    return {i: f"as before: {comment}" for i in range(len(array))}
+
+
 def apply_values(text: str, topology: Topology, values: dict, comments: dict, source: str = "",
                  config_path=None, to_folder=None) -> str:
     """The config ``text`` with ``values`` (kernel names, SI) written in.
@@ -161,7 +176,9 @@ def apply_values(text: str, topology: Topology, values: dict, comments: dict, so
             parent = doc
             for part in path[:-1]:
                 parent = parent[part]
-            notes = array_notes.setdefault(tuple(path), {})
+            if tuple(path) not in array_notes:       # the components not written now keep their notes
+                array_notes[tuple(path)] = _earlier_notes(node, source)
+            notes = array_notes[tuple(path)]
             notes[last] = comments.get(name, "")
             kept = {i: n for i, n in notes.items()}
             item.comment(source + ": " + "; ".join(f"{'xy'[i]} {n}" for i, n in sorted(kept.items())))

@@ -50,7 +50,7 @@ class CalibrationResult:
                 out[n] = (self.values[n], note)
         return out
 
-    def config_text(self, config=None) -> str:
+    def config_text(self, config=None, to_folder=None) -> str:
         """The text of ``config`` with the fitted values written in.
 
         Each fitted parameter the config's topology has is written in the unit the config uses
@@ -62,6 +62,9 @@ class CalibrationResult:
         config : str or Path, optional
             A config file or a shipped model's name (e.g. the rigid-mount twin); default the
             calibrated model's own file.
+        to_folder : str or Path, optional
+            Where the text is to be written, if not beside ``config``: its relative paths (a base
+            it extends, a profile's or a mount table's file) are rewritten to hold from there.
         """
         from ..core.config import load_config, resolve_model_path
         from ..core.configwrite import apply_values
@@ -75,7 +78,8 @@ class CalibrationResult:
         fitted = {n: v for n, v in self._fitted().items() if n in topology.parameter_names}
         return apply_values(path.read_text(encoding="utf-8"), topology, {n: v for n, (v, _) in fitted.items()},
                             {n: note for n, (_, note) in fitted.items()},
-                            source=f"[fitted] to {self.targets_title} (isoride calibrate)", config_path=path)
+                            source=f"[fitted] to {self.targets_title} (isoride calibrate)", config_path=path,
+                            to_folder=to_folder)
 
     def write_config(self, out, config=None, rigid_twin=None) -> list:
         """Write :meth:`config_text` of ``config`` to ``out``; with ``rigid_twin`` (a rigid-mount
@@ -88,9 +92,9 @@ class CalibrationResult:
 
         from ..core.output import write_text_atomic
 
-        texts = [(Path(out), self.config_text(config))]
+        texts = [(Path(out), self.config_text(config, to_folder=Path(out).parent))]
         if rigid_twin is not None:
-            texts.append((Path(rigid_twin), self.config_text(rigid_twin)))
+            texts.append((Path(rigid_twin), self.config_text(rigid_twin, to_folder=Path(rigid_twin).parent)))
         for dest, text in texts:
             write_text_atomic(dest, text)
         return [dest for dest, _ in texts]
