@@ -171,6 +171,20 @@ def test_cli_fits_writes_the_fragment_and_the_plot(capsys, tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_cli_plot_is_written_in_the_format_its_name_asks_for(capsys, tmp_path):
+    """--plot fit.pdf writes a PDF and fit.svg an SVG; a name of another format is refused before
+    the fit, and nothing is written."""
+    pytest.importorskip("matplotlib")
+    for name, magic in (("fit.pdf", b"%PDF"), ("fit.svg", b"<?xml")):
+        rc, _, err = cli(capsys, "mount", "fit", str(SHIPPED_CSV), "--plot", str(tmp_path / name), "--starts", "1")
+        assert rc == 0, err
+        assert (tmp_path / name).read_bytes()[:len(magic)] == magic
+    rc, out, err = cli(capsys, "mount", "fit", str(SHIPPED_CSV), "--plot", str(tmp_path / "fit.xyz"))
+    assert rc == 2 and err.count("\n") == 1 and out == "", err
+    assert "the figure's format is read from its name, which must end in .png, .pdf, .svg" in err
+    assert not (tmp_path / "fit.xyz").exists()
+
+
 @pytest.mark.parametrize("argv,match", [
     (["--model", "hydraulic"], "--piston-area and --inertance"),
     (["--model", "fractional", "--terms", "2"], "--terms applies"),

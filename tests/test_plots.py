@@ -240,3 +240,15 @@ def test_engine_figures_state_what_the_model_can_and_cannot_isolate(tmp_path):
         assert "no fore-aft DOF" in captions[stem]
         assert "passes 1.00 of a fore-aft shaking force to it and 0.62 of a vertical one" in captions[stem]
         assert "Lateral, roll and yaw" in captions[stem]
+
+
+def test_an_unknown_dof_is_named_and_one_name_is_a_list_of_one(model):
+    f = np.linspace(2.0, 20.0, 5)
+    results = [model.psd(f, 20.0, road="A"), model.frf(f),
+               model.time_response(np.linspace(0, 0.2, 41), Sinusoid(0.01, 6.0, 17.0))]
+    for r in results:
+        with pytest.raises(InputError, match=r"dofs: unknown DOF 'nope'; the result has y, theta, y_f"):
+            r.plot(dofs=["y", "nope"])
+    ax = _one_axes()
+    results[0].plot(dofs="theta", ax=ax)
+    assert _labels(ax) == ["theta [(rad/s²)²/Hz]"]

@@ -200,6 +200,20 @@ def fit_mount(f, magnitude, loss_angle, model="maxwell", terms=3, piston_area=No
                     starts)
 
 
+FIGURE_FORMATS = ("png", "pdf", "svg")     # --plot's, read from the file's name
+
+
+def _figure_format(path) -> str:
+    """The figure's format from its file's name (``fit.pdf``: pdf), one of :data:`FIGURE_FORMATS`."""
+    from pathlib import Path
+
+    fmt = Path(path).suffix.lower().lstrip(".")
+    if fmt not in FIGURE_FORMATS:
+        raise InputError(f"--plot {path}: the figure's format is read from its name, which must end in "
+                         f"{', '.join('.' + f for f in FIGURE_FORMATS)}")
+    return fmt
+
+
 def _plot(fit, path):
     import matplotlib
 
@@ -223,7 +237,7 @@ def _plot(fit, path):
         a.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
+    fig.savefig(buf, format=_figure_format(path), dpi=120)
     plt.close(fig)
     write_bytes_atomic(path, buf.getvalue())
 
@@ -248,6 +262,8 @@ def cmd_mount(args):
     if args.model != "maxwell" and args.terms != 3:
         raise InputError("--terms applies to --model maxwell only")
     check_apart([("DATA", args.data)], [("--out", args.out, False), ("--plot", args.plot, False)])
+    if args.plot:
+        _figure_format(args.plot)                     # before the fit
     f, mag, delta = read_mount_csv(args.data)
     fit = fit_mount(f, mag, delta, args.model, args.terms, known.get("--piston-area"), known.get("--inertance"),
                     args.fit_starts, args.seed)
@@ -277,5 +293,6 @@ def register(command, with_config):
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random starts (default 0)")
     p.add_argument("--out", type=output_file, default=None, metavar="FILE",
                    help="write a config fragment (mount = {...}) to paste into an [[isolators]] table")
-    p.add_argument("--plot", type=output_file, default=None, metavar="PNG",
-                   help="draw |K*| and delta against f, data and model")
+    p.add_argument("--plot", type=output_file, default=None, metavar="FIGURE",
+                   help="draw |K*| and delta against f, data and model, in the format the name ends in "
+                        f"({', '.join('.' + f for f in FIGURE_FORMATS)})")

@@ -120,6 +120,17 @@ def _legend(fig, axes, ax_given):
                    fontsize=8, frameon=False)
 
 
+def _chosen_dofs(dofs, result) -> list:
+    """The DOFs to plot: ``dofs`` (one name or several; default all of the result's), each one of
+    the result's, else an InputError naming it."""
+    chosen = list(result.dofs) if dofs is None or (not isinstance(dofs, str) and len(dofs) == 0) else \
+        [dofs] if isinstance(dofs, str) else list(dofs)
+    for d in chosen:
+        if d not in result.dofs:
+            raise InputError(f"dofs: unknown DOF {d!r}; the result has {', '.join(result.dofs)}")
+    return chosen
+
+
 def plot_frf(result, dofs=None, ax=None, title=None, phase=None):
     """|FRF| of the chosen DOFs, each to the front and the rear input (or wheelbase-filtered),
     with the phase (deg, unwrapped) beside the magnitude (``phase``: default on new figures).
@@ -127,7 +138,7 @@ def plot_frf(result, dofs=None, ax=None, title=None, phase=None):
     ``ax``: one Axes (two with ``phase``) draws every curve on it, each labelled with its DOF,
     input and unit; one (two) per DOF draws each DOF on its own.
     """
-    dofs = list(dofs or result.dofs)
+    dofs = _chosen_dofs(dofs, result)
     phase = ax is None if phase is None else phase
     cols = 2 if phase else 1
     fig, axes, one_row = _axes(ax, len(dofs), cols, sharex=True,
@@ -168,7 +179,7 @@ def plot_psd(result, dofs=None, ax=None, label=None, others=(), title=None):
     """
     if result.values is None:
         raise InputError("this PSD was computed with rms_only=True: it has no values to plot")
-    dofs = list(dofs or result.dofs)
+    dofs = _chosen_dofs(dofs, result)
     fig, axes, one_row = _axes(ax, len(dofs), sharex=True)
     curves = [(result, label or f"{result.speed:g} m/s")] + list(others)
     units = [result.unit(result.dofs.index(d)) for d in dofs]
@@ -211,7 +222,7 @@ def plot_time(result, dofs=None, ax=None, title=None, acceleration=None):
     ``ax``: one Axes (two with ``acceleration``) draws every curve on it, each labelled with its
     DOF and unit, and each road drawn once; one (two) per DOF draws each DOF on its own.
     """
-    dofs = list(dofs or result.dofs)
+    dofs = _chosen_dofs(dofs, result)
     acceleration = ax is None if acceleration is None else acceleration
     cols = 2 if acceleration else 1
     fig, axes, one_row = _axes(ax, len(dofs), cols, sharex=True,
