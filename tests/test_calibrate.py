@@ -228,3 +228,22 @@ def test_calibration_refuses_an_invalid_start(paper_model):
     with pytest.raises(InputError, match=r"m_f \(front_unsprung\.mass\) = -1 kg: must be positive"):
         bad = isoride.Model(dataclasses.replace(cfg, values={**cfg.values, "m_f": -1.0}))   # refused here
         calibrate(bad, synthetic_targets(paper_model), ["c_f"], starts=1)
+
+
+def test_very_stiff_isolators_give_the_papers_rigid_column():
+    """README and docs/reproduction.md: the isolated model's isolator stiffnesses x1.43e6 (past a
+    config's plausible range, so on the generated matrices) give 1.65, 16.91, 18.15, 580.66 and
+    915.0 Hz, as stated to their printed digits."""
+    import scipy.linalg
+
+    from generated import paper_iso2
+
+    model = isoride.load("kaul2019")
+    p = model.parameter_vector().copy()
+    for j, name in enumerate(model.parameter_names):
+        if name.startswith("iso") and name.endswith(("_kx", "_ky")):
+            p[j] *= 1.43e6
+    mats = paper_iso2.matrices(p)
+    hz = np.sqrt(np.sort(scipy.linalg.eigh(mats.K, mats.M, eigvals_only=True))) / (2 * np.pi)
+    np.testing.assert_allclose(hz[:4], [1.65, 16.91, 18.15, 580.66], atol=0.005)
+    assert hz[4] == pytest.approx(915.0, abs=0.05)
