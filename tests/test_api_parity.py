@@ -66,7 +66,9 @@ def test_time_grid_refuses_a_step_that_misses_the_highest_mode(model):
     M, C, K, *_ = model.matrices()
     f_top = float(np.sqrt(np.max(np.linalg.eigvals(np.linalg.solve(M, K)).real)) / (2 * np.pi))
     assert time_grid(model, 0.1, 0.5 / f_top * (1 - 1e-9)).size > 1        # half the period: accepted
-    with pytest.raises(InputError, match=rf"dt = .* does not resolve the highest mode \({f_top:.1f} Hz\)"):
+    with pytest.raises(InputError, match=rf"dt = .* does not resolve the highest mode \({f_top:.1f} Hz\): "
+                                         rf"dt must be at most {0.5 / f_top:.2g} s \(half its period\); "
+                                         rf"{0.1 / f_top:.2g} s \(a tenth of it\) or less draws it well"):
         time_grid(model, 0.1, 0.5 / f_top * (1 + 1e-6))
 
 

@@ -123,7 +123,8 @@ def time_grid(model_or_system, duration=DEFAULT_DURATION, dt=DEFAULT_DT, params=
     f_top = float(np.max(modal(model_or_system, params=params).undamped_hz))
     if dt > 0.5 / f_top:
         raise InputError(f"dt = {dt:g} s does not resolve the highest mode ({f_top:.1f} Hz): "
-                         f"use dt = {0.1 / f_top:.2g} s or less (at most {0.5 / f_top:.2g} s)")
+                         f"dt must be at most {0.5 / f_top:.2g} s (half its period); {0.1 / f_top:.2g} s "
+                         "(a tenth of it) or less draws it well")
     return np.arange(0.0, duration + 0.5 * dt, dt)
 
 
