@@ -347,3 +347,42 @@ def test_a_snubbed_kerb_with_mounts_closes_its_energy_balance(tmp_path, line):
     # the exact integration's balance (Gauss quadrature of the dampers' power per step)
     assert abs(r.energy["residual"]) <= 1e-8 * abs(r.energy["input"])
     assert bool(r.mount_approximations) == (line is FRACTIONAL)
+
+
+@pytest.mark.parametrize("law", [mounts.maxwell(3e5, [(8e4, 250), (6e4, 20)]), mounts.hydraulic(**HYDRAULIC),
+                                 mounts.fractional(3e5, 3.4e-4, 0.3)])
+def test_a_systems_frequency_response_takes_its_mounts(law):
+    """frf of a LinearSystem with a mount axis: a mass on the mount and on a tyre against the
+    closed form (k_t + i w c_t) / (K*(w) + k_t + i w c_t - w^2 m); route 'modal' (constant
+    matrices) refused."""
+    from isoride.analysis.frf import frf
+
+    m, k_t, c_t, c = 40.0, 2e5, 150.0, 300.0
+    k = law.static
+    axis = MountAxis("m y", np.ones(1), k, c, law)
+    sys = LinearSystem([[m]], [[c + c_t]], [[k + k_t]], [[k_t, 0.0]], [[c_t, 0.0]], ("y",), 1.0, mounts=(axis,))
+    f = np.geomspace(0.5, 300, 40)
+    w = 2 * np.pi * f
+    want = (k_t + 1j * w * c_t) / (law.dynamic_stiffness(w) + k_t + 1j * w * c_t - w**2 * m)
+    for route in ("auto", "solve"):
+        got = np.asarray(frf(sys, f, route=route))[:, 0, 0]
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+    with pytest.raises(InputError, match=r"route 'modal' cannot take the system's frequency-dependent mounts \(m y\)"):
+        frf(sys, f, route="modal")
+
+
+def test_a_models_system_gives_the_models_frf_and_psd(tmp_path):
+    """model.system() carries the mounts, and its frf and psd are the model's (another assembly:
+    the model's transfer with the mounts' corrections)."""
+    from isoride.analysis.frf import frf
+    from isoride.analysis.psd import psd
+
+    model = _with_mount(tmp_path, HYDRAULIC_Y)
+    sys = model.system()
+    assert sys.mounts
+    f = np.geomspace(0.5, 80, 60)
+    want = np.asarray(model.frf(f, kind="acceleration", speed=15.0))
+    got = np.asarray(frf(sys, f, kind="acceleration", speed=15.0))
+    # two dense solves of the 8-DOF Z, as test_state_space_is_the_frequency_response bounds them
+    assert np.abs(got - want).max() <= 1e-9 * np.abs(want).max()
+    np.testing.assert_allclose(psd(sys, f, 20.0, "A").rms, model.psd(f, 20.0, "A").rms, rtol=1e-9)

@@ -149,8 +149,11 @@ def frf(model_or_system, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route
         require_finite(values, "frequency response", batched)
         return FRFResult(f, values if batched else values[0], kind, m.dofs, m.dof_units, v)
     sys = as_system(m, p)
-    if route == "auto":      # one set: a NumPy solve per frequency
-        T = transmissibility(sys.M, sys.C, sys.K, sys.Khat, sys.Chat, f)
+    if sys.mounts and route == "modal":      # (modes of constant matrices)
+        raise InputError(f"route 'modal' cannot take the system's frequency-dependent mounts "
+                         f"({', '.join(a.name for a in sys.mounts)}): take route 'auto' or 'solve'")
+    if route == "auto" or (route == "solve" and sys.mounts):      # one set: a NumPy solve per frequency
+        T = transmissibility(sys.M, sys.C, sys.K, sys.Khat, sys.Chat, f, sys.mounts)
         if kind == "acceleration":
             T = -((2 * np.pi * f) ** 2)[:, None, None] * T
         if v is not None:

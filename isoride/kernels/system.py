@@ -279,10 +279,13 @@ def check_speed(speed) -> float:
     return v
 
 
-def transmissibility(M, C, K, Khat, Chat, f_hz) -> np.ndarray:
-    """T of Eq. 9 for one system, shape (len(f_hz), n, 2), by a solve per frequency."""
+def transmissibility(M, C, K, Khat, Chat, f_hz, mounts=()) -> np.ndarray:
+    """T of Eq. 9 for one system, shape (len(f_hz), n, 2), by a solve per frequency; ``mounts``
+    (:class:`MountAxis`): each axis' k + i w c in the matrices replaced by its K*(w)."""
     w = 2 * np.pi * np.asarray(f_hz, dtype=float)
     Z = K[None] - (w**2)[:, None, None] * M[None] + 1j * w[:, None, None] * C[None]
+    for m in mounts:
+        Z = Z + (m.stiffness(w) - (m.k + 1j * w * m.c))[:, None, None] * np.outer(m.a, m.a)[None]
     rhs = Khat[None] + 1j * w[:, None, None] * Chat[None]
     return np.linalg.solve(Z, rhs)
 
