@@ -331,3 +331,38 @@ def test_points_and_signals_are_read_only_and_built_once(model):
     assert list(model.points) == ["seat", "handlebar", "footpegs"] and model.points["seat"] == tuple(model.seat)
     with pytest.raises(TypeError):
         model.points["handlebar"] = (0.5, 0.4)
+
+
+def test_a_batch_results_csv_table_and_plot_are_refused_naming_the_batch(model):
+    """A CSV, a table or a plot shows one parameter set: of a batch result each is an InputError
+    saying so (they raised IndexError or TypeError, or wrote a row per set holding whole arrays);
+    a PSD without values has no CSV."""
+    pytest.importorskip("matplotlib").use("Agg")
+    P = np.tile(model.parameter_vector(), (3, 1))
+    P[1, 0] *= 1.1
+    f = np.geomspace(1.0, 50.0, 6)
+    batch = [(model.modal(params=P), ("csv_rows", "table", "plot")),
+             (model.frf(f, params=P), ("csv_rows", "plot")),
+             (model.frf(f, speed=20.0, params=P), ("csv_rows", "plot")),
+             (model.psd(f, 20.0, "A", params=P), ("csv_rows", "plot")),
+             (model.decoupling(params=P), ("csv_rows", "table", "mode_columns"))]
+    for result, methods in batch:
+        for name in methods:
+            with pytest.raises(InputError, match=r"one parameter set: this result holds a batch of 3; index its"):
+                getattr(result, name)()
+    with pytest.raises(InputError, match="rms_only=True: it has no values for a CSV"):
+        model.psd(f, 20.0, "A", rms_only=True).csv_rows()
+    header, rows = model.modal().csv_rows()                    # one set: a row per mode
+    assert len(rows) == len(model.dofs) and all(np.ndim(x) == 0 for x in rows[0][1:-1])
+
+
+def test_arguments_of_the_wrong_type_are_named(model):
+    from isoride.analysis.comfort import comfort
+    from isoride.studies.robust import robust
+
+    with pytest.raises(InputError, match=r"powertrain must name distinct DOFs of y, theta.* got 3"):
+        model.decoupling(powertrain=3)
+    with pytest.raises(InputError, match=r"study must be a Study, a study file's path .* got 3"):
+        robust(model, samples=4, study=3)
+    with pytest.raises(InputError, match=r"comfort takes a Model .* not a LinearSystem"):
+        comfort(model.system(), 20.0)

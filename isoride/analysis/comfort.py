@@ -21,7 +21,7 @@ from .common import map_motion, point_map
 from .frf import frf
 from .psd import mount_route, mounted_road_response
 from .roads import road_spectrum
-from ..kernels.system import check_frequencies, check_speed, default_grid
+from ..kernels.system import LinearSystem, check_frequencies, check_speed, default_grid
 
 __all__ = ["WEIGHTINGS", "AXES", "weighting", "ComfortResult", "comfort", "comfort_batch", "comfort_bands", "BANDS",
            "check_band", "measured_at", "SEAT"]
@@ -219,6 +219,9 @@ def comfort(model, speed, road="A", seat=None, f_hz=None, params=None, route="au
         Where the vertical acceleration is measured: ``"seat"`` (default: the seat point), a
         vertical DOF such as ``"y_rider"``, or a vertical acceleration output.
     """
+    if isinstance(model, LinearSystem):            # no seat, no named outputs
+        raise InputError("comfort takes a Model (its seat and its sprung body's point motion), not a LinearSystem: "
+                         "take psd() of the system for its DOFs' accelerations")
     v = check_speed(speed)
     seat = _check_seat(model, seat)
     A = measured_at(model, seat, at)

@@ -11,11 +11,19 @@ from ..core.errors import InputError
 from ..core.mechanism import FRAME, standard_mechanism
 from ..kernels.system import LinearSystem
 
-__all__ = ["KINDS", "DEFAULT_KIND", "check_kind", "batch_params", "systems_at", "require_finite", "POINT_AXES", "point_map",
+__all__ = ["KINDS", "DEFAULT_KIND", "check_kind", "one_set", "batch_params", "systems_at", "require_finite", "POINT_AXES", "point_map",
            "body_point_map", "point_motion", "map_motion", "length_value"]
 
 KINDS = ("displacement", "acceleration")
 DEFAULT_KIND = "displacement"
+
+
+def one_set(values, ndim: int, what: str) -> None:
+    """Refuse ``what`` (a CSV, a table, a plot) of a batch result: ``values`` has ``ndim`` axes for
+    one parameter set, one more (the batch) for several."""
+    if np.ndim(values) > ndim:
+        raise InputError(f"{what} one parameter set: this result holds a batch of {np.shape(values)[0]}; "
+                         "index its arrays for one set")
 
 
 def check_kind(kind) -> str:

@@ -28,6 +28,7 @@ from ..core.errors import ConfigError, InputError
 from ..core.mechanism import MOTION_WORDS
 from ..core.mechanism import POWERTRAIN
 from ..kernels.system import LinearSystem
+from .common import one_set
 
 __all__ = ["DecouplingResult", "decoupling", "energy_shares", "assign_modes", "powertrain_dofs",
            "idle_firing_hz", "MOTION_WORDS"]
@@ -189,6 +190,7 @@ class DecouplingResult:
         powertrain DOF ``intended_<dof>``, the share of the mode intended for it (NaN in the others)."""
         from ..core.units import column
 
+        one_set(self.frequency_hz, 1, "a CSV holds")
         header = [column("dominant_share", "1"), *(column(f"intended_{d}", "1") for d in self.powertrain_dofs)]
         n = self.frequency_hz.shape[-1]
         intended = np.full((n, len(self.powertrain_dofs)), np.nan)
@@ -207,8 +209,7 @@ class DecouplingResult:
     def table(self) -> str:
         """The powertrain modes (intended motion, frequency, share, largest other share) and the
         firing margin, for one parameter set."""
-        if self.frequency_hz.ndim != 1:
-            raise InputError("table() shows one parameter set; index the batch's arrays instead")
+        one_set(self.frequency_hz, 1, "a table shows")
         lines = ["Powertrain modes, assigned by kinetic-energy share in the powertrain's DOFs"]
         if not self.powertrain_dofs:
             lines.append("  none: the powertrain has no DOFs of its own")
@@ -254,7 +255,13 @@ def _powertrain(model_or_system, powertrain):
             return (), ()
         pairs = powertrain_dofs(model_or_system)
         return tuple(n for n, _ in pairs), tuple(m for _, m in pairs)
-    names = [powertrain] if isinstance(powertrain, str) else list(powertrain)
+    if isinstance(powertrain, str):
+        names = [powertrain]
+    elif isinstance(powertrain, (list, tuple)) and all(isinstance(n, str) for n in powertrain):
+        names = list(powertrain)
+    else:
+        raise InputError(f"powertrain must name distinct DOFs of {', '.join(dofs)} (a name or a list of them), "
+                         f"got {powertrain!r}")
     unknown = [n for n in names if n not in dofs]
     if unknown or len(set(names)) != len(names):
         raise InputError(f"powertrain must name distinct DOFs of {', '.join(dofs)}, got {names!r}")

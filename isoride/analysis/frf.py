@@ -16,7 +16,7 @@ from ..kernels.options import check_route
 from ..kernels.system import (LinearSystem, as_system, check_frequencies, check_speed, transmissibility,
                               wheelbase_filter)
 from ..kernels.threads import resolve_threads
-from .common import DEFAULT_KIND, KINDS, batch_params, check_kind, require_finite
+from .common import DEFAULT_KIND, KINDS, batch_params, check_kind, one_set, require_finite
 
 __all__ = ["FRFResult", "frf", "KINDS", "DEFAULT_KIND", "MOUNTED_ROUTES"]
 
@@ -71,6 +71,7 @@ class FRFResult:
                           "magnitude": units if self.filtered else [[u, u] for u in units]}}
 
     def csv_rows(self):
+        one_set(self.values, 2 if self.filtered else 3, "a CSV holds")
         symbol = "|T|" if self.kind == "displacement" else "|H|"
         cols = [column("f", "Hz")]
         inputs = [""] if self.filtered else ["/front", "/rear"]
@@ -92,6 +93,7 @@ class FRFResult:
         DOF, input and unit; one per DOF (two with ``phase``) one DOF each. Returns the figure."""
         from ..present.plots import plot_frf
 
+        one_set(self.values, 2 if self.filtered else 3, "a plot draws")
         return plot_frf(self, dofs=dofs, ax=ax, phase=phase)
 
 

@@ -24,7 +24,7 @@ from ..core.errors import InputError
 from ..kernels.options import check_route
 from ..kernels.system import LinearSystem
 from ..kernels.threads import resolve_threads
-from .common import batch_params, systems_at
+from .common import batch_params, one_set, systems_at
 
 __all__ = ["ModalResult", "MountMode", "modal", "mac", "describe_mode"]
 
@@ -136,6 +136,7 @@ class ModalResult:
     def csv_rows(self):
         from ..core.units import column
 
+        one_set(self.undamped_hz, 1, "a CSV holds")
         header = ["mode", column("undamped", "Hz"), column("damped", "Hz"), column("damping_ratio", "1"),
                   *[column(f"shape_{d}", u) for d, u in zip(self.dofs, self.dof_units)],
                   *[column(f"energy_{d}", "1") for d in self.dofs], "description"]
@@ -145,6 +146,7 @@ class ModalResult:
         return header, rows
 
     def table(self) -> str:
+        one_set(self.undamped_hz, 1, "a table shows")
         rows = [f"{'mode':>4} {'undamped Hz':>12} {'damped Hz':>10} {'zeta':>7}  description"]
         for i, (fu, fd, z, d) in enumerate(zip(self.undamped_hz, self.damped_hz, self.damping_ratio, self.description)):
             rows.append(f"{i + 1:>4} {fu:>12.3f} {fd:>10.3f} {z:>7.3f}  {d}")
@@ -161,6 +163,7 @@ class ModalResult:
         lines on one given Axes. Returns the figure."""
         from ..present.plots import plot_modes
 
+        one_set(self.undamped_hz, 1, "a plot draws")
         return plot_modes(self, ax=ax)
 
 

@@ -22,7 +22,7 @@ from ..core.units import column, psd_unit
 from ..kernels.options import check_route
 from ..kernels.system import LinearSystem, check_frequencies, check_speed, integrate_rms, wheelbase_delay
 from ..kernels.threads import resolve_threads
-from .common import batch_params, require_finite
+from .common import batch_params, one_set, require_finite
 
 __all__ = ["PSDResult", "psd", "mount_route", "mounted_road_response", "MOUNT_CHUNK"]
 
@@ -87,6 +87,10 @@ class PSDResult:
                           "peak_hz": "Hz"}}
 
     def csv_rows(self):
+        if self.values is None:
+            raise InputError("this PSD was computed with rms_only=True: it has no values for a CSV (its rms is in "
+                             "the JSON)")
+        one_set(self.values, 2, "a CSV holds")
         header = [column("f", "Hz"), *(column(d, self.unit(i)) for i, d in enumerate(self.dofs))]
         return header, [[f, *row] for f, row in zip(self.f_hz, self.values)]
 
@@ -95,6 +99,8 @@ class PSDResult:
         one per DOF one DOF each. Returns the figure."""
         from ..present.plots import plot_psd
 
+        if self.values is not None:
+            one_set(self.values, 2, "a plot draws")
         return plot_psd(self, dofs=dofs, ax=ax, label=label)
 
 

@@ -727,8 +727,13 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
     if not isinstance(path, str) or path not in PATHS:
         raise InputError(f"path must be one of {', '.join(map(repr, PATHS))}, got {path!r}")
     samples, seed = int(samples), int(seed)
+    from .study import Study
+
     if isinstance(study, (str, os.PathLike)):
         study, overrides, _ = load_robust_study(study, model)
+    elif study is not None and not isinstance(study, Study):
+        raise InputError(f"study must be a Study, a study file's path or a shipped study's name, or None for the "
+                         f"model's natural frequencies, got {study!r}")
     elif study is not None and getattr(study, "model", model) is not model:
         raise InputError("the study is bound to another model: load it for this one")
     else:
