@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import isoride
-from conftest import cli
+from conftest import ROOT, cli
 from isoride.analysis.decoupling import assign_modes, decoupling, idle_firing_hz
 from isoride.analysis.modal import mac
 from isoride.core.engine import parse_engine
@@ -135,6 +135,43 @@ def test_assign_modes_takes_the_modes_with_most_powertrain_energy():
     np.testing.assert_array_equal(assign_modes(share, [2]), [1])
     with pytest.raises(InputError, match="powertrain must name distinct DOFs"):
         decoupling(system(np.eye(2), np.diag([1.0, 2.0])), powertrain=("a", "c"))
+
+
+def test_the_powertrain_modes_are_those_that_strain_the_isolators(kaul):
+    """A scattered kaul2019 set (tests/data/frame_mode_case.npz) whose 1.6 Hz bounce of the whole
+    machine carries more powertrain kinetic energy than its 16.8 Hz pitch mode: the isolators'
+    share of potential energy, checked against twice K less K with the isolators' rates halved
+    (K is linear in them), picks 11.6, 13.2 and 16.8 Hz, and the study's powertrain_hz and
+    firing_margin read the same modes. By kinetic energy alone the bounce would be taken."""
+    import scipy.linalg
+
+    from isoride.analysis.decoupling import isolator_energy_shares
+    from isoride.studies.objectives import read_quantity
+
+    data = np.load(ROOT / "tests" / "data" / "frame_mode_case.npz")
+    assert list(data["names"]) == list(kaul.parameter_names)
+    p = data["params"]
+    d = decoupling(kaul, params=p)
+    half = p.copy()
+    for j, name in enumerate(kaul.parameter_names):
+        if name.startswith("iso") and name.endswith(("_kx", "_ky")):
+            half[j] /= 2
+    M, _, K, *_ = kaul.matrices(p, route="solve")
+    K_iso = 2 * (K - kaul.matrices(half, route="solve").K)
+    lam, phi = scipy.linalg.eigh(K, M)
+    want = np.einsum("im,ij,jm->m", phi, K_iso, phi) / lam           # phi^T M phi = 1: phi^T K phi = lam
+    np.testing.assert_allclose(isolator_energy_shares(kaul, p, phi), want, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(d.isolator_share, want, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(d.powertrain_modes, [2, 3, 5])
+    np.testing.assert_allclose(d.powertrain_hz, [11.575, 13.244, 16.814], atol=5e-4)
+    assert d.isolator_share[0] < 0.02 and d.isolator_share[5] > 0.5
+    kinetic = d.energy_share[:, [5, 6, 7]].sum(axis=1)
+    assert kinetic[0] > kinetic[5]                                      # the old rule's pick
+    np.testing.assert_array_equal(assign_modes(d.energy_share, [5, 6, 7]), [2, 0, 3])
+    top = read_quantity(SRC, "q", {"quantity": "powertrain_hz", "which": "max"}, kaul)
+    assert float(top.values(kaul, p[None])[0]) == pytest.approx(16.814, abs=5e-4)
+    margin = read_quantity(SRC, "q", {"quantity": "firing_margin"}, kaul)
+    assert float(margin.values(kaul, p[None])[0]) == pytest.approx(d.margin_hz, abs=1e-9)
 
 
 def test_the_powertrain_modes_follow_their_content_through_a_veering(kaul):

@@ -6,10 +6,13 @@ below zero where M couples DOFs). A well-decoupled mount puts at least 90 % of e
 powertrain mode's energy in its intended motion.
 
 The powertrain modes are found by content, never by index: as many modes as the powertrain
-body (from the model's mechanism) has DOFs, those with the largest share in its DOFs, each
-given its intended motion by a one-to-one assignment to those DOFs that maximises the summed
-shares of the chosen modes in their DOFs. With a transverse crankshaft the powertrain's pitch
-mode is its torque-roll mode.
+body (from the model's mechanism) has DOFs, those with the largest share of their potential
+energy in the isolators (the modes in which the powertrain moves on its mounts; a frame mode
+it rides along in, such as the whole machine's bounce on its suspension, strains them little),
+each given its intended motion by a one-to-one assignment to those DOFs that maximises the
+summed kinetic-energy shares of the chosen modes in their DOFs. A LinearSystem has no
+isolators: its powertrain modes are those with the largest kinetic-energy share in the DOFs
+given. With a transverse crankshaft the powertrain's pitch mode is its torque-roll mode.
 
 A four-stroke fires each cylinder once per two revolutions: the firing frequency at idle is
 n_cyl * idle_rpm / 120 Hz (the mean over the cycle for an unevenly firing layout). The common
@@ -30,8 +33,8 @@ from ..core.mechanism import POWERTRAIN
 from ..kernels.system import LinearSystem
 from .common import one_set
 
-__all__ = ["DecouplingResult", "decoupling", "energy_shares", "assign_modes", "powertrain_dofs",
-           "idle_firing_hz", "MOTION_WORDS"]
+__all__ = ["DecouplingResult", "decoupling", "energy_shares", "isolator_energy_shares", "assign_modes",
+           "powertrain_dofs", "idle_firing_hz", "MOTION_WORDS"]
 
 STROKES = 4                  # the firing frequency assumes a four-stroke: one firing per cylinder per 2 revolutions
 
@@ -44,14 +47,37 @@ def energy_shares(M, phi) -> np.ndarray:
     return np.swapaxes(e / e.sum(axis=-2, keepdims=True), -1, -2)
 
 
-def assign_modes(share, columns) -> np.ndarray:
+def isolator_energy_shares(model, params, phi) -> np.ndarray | None:
+    """Each mode's share of its potential energy in the isolators, sum_a k_a (d_a phi)^2 /
+    (phi^T K phi) over the isolators' axes a (d_a the row of the deflection output
+    ``iso<i>_d<x|y>``, in the isolator's own axes, k_a its rate ``iso<i>_k<x|y>``): (..., n_modes)
+    for the modes in the columns of ``phi`` (..., n_dofs, n_modes) at the parameter sets
+    ``params`` (..., P); None for a model without isolators."""
+    from .transfer import signal_matrices
+
+    n_iso = model.topology.n_isolators
+    if not n_iso:
+        return None
+    P = np.atleast_2d(params)
+    mats = signal_matrices(model, P)
+    K, Cq = mats[2], mats[5]
+    outs = [sig.name for sig in model.outputs]
+    axes = [(i, a) for i in range(1, n_iso + 1) for a in "xy"]
+    rows = Cq[:, [outs.index(f"iso{i}_d{a}") for i, a in axes]]                    # (B, 2 n_iso, n)
+    k = P[:, [model.parameter_names.index(f"iso{i}_k{a}") for i, a in axes]]        # (B, 2 n_iso)
+    phi = np.asarray(phi, float).reshape((P.shape[0],) + np.shape(phi)[-2:])
+    strained = np.einsum("ba,bam->bm", k, (rows @ phi) ** 2)
+    total = np.einsum("bim,bij,bjm->bm", phi, K, phi)
+    return (strained / total).reshape(np.shape(params)[:-1] + (phi.shape[-1],))
+
+
+def assign_modes(share, columns, isolator_share=None) -> np.ndarray:
     """The mode (index from 0) assigned to each DOF of ``columns``: (..., len(columns)).
 
-    From ``share`` (..., n_modes, n_dofs) restricted to those columns: the len(columns) modes
-    with the largest summed share in them, each given the DOF of a one-to-one assignment that
-    maximises the summed share of every chosen mode in its DOF. A frame mode the powertrain
-    rides along in is so never taken for a powertrain mode while a mode with more powertrain
-    energy is left out.
+    The len(columns) modes with the largest ``isolator_share`` (..., n_modes) where it is given
+    (:func:`isolator_energy_shares`), else with the largest summed kinetic-energy share in those
+    columns of ``share`` (..., n_modes, n_dofs); each given the DOF of a one-to-one assignment
+    that maximises the summed share of every chosen mode in its DOF.
     """
     from scipy.optimize import linear_sum_assignment
 
@@ -59,9 +85,11 @@ def assign_modes(share, columns) -> np.ndarray:
     cols = list(columns)
     lead = share.shape[:-2]
     sub = share[..., cols].reshape((math.prod(lead), share.shape[-2], len(cols)))
+    strained = None if isolator_share is None else np.asarray(isolator_share, float).reshape(sub.shape[:2])
     out = np.empty((sub.shape[0], len(cols)), int)
     for b, s in enumerate(sub):
-        chosen = np.argsort(-s.sum(axis=-1), kind="stable")[:len(cols)]
+        content = s.sum(axis=-1) if strained is None else strained[b]
+        chosen = np.argsort(-content, kind="stable")[:len(cols)]
         modes, dofs = linear_sum_assignment(-s[chosen])
         out[b, dofs] = chosen[modes]
     return out.reshape(lead + (len(cols),))
@@ -113,6 +141,9 @@ class DecouplingResult:
         ``limit_hz`` minus the highest powertrain mode, Hz; None where ``note`` says why.
     note : str
         How the firing frequency was found, or why there is no margin.
+    isolator_share : ndarray (n_modes,) or None
+        Each mode's share of its potential energy in the isolators, which chose the powertrain
+        modes (:func:`isolator_energy_shares`); None for a LinearSystem.
     """
 
     dofs: tuple
@@ -126,6 +157,7 @@ class DecouplingResult:
     limit_hz: float | None
     margin_hz: float | np.ndarray | None
     note: str
+    isolator_share: np.ndarray | None = None
 
     # --- per mode ---------------------------------------------------------------------
     @property
@@ -180,8 +212,8 @@ class DecouplingResult:
         return {"dofs": list(self.dofs), "frequency_hz": self.frequency_hz, "energy_share": self.energy_share,
                 "dominant_dof": self.dominant_dof, "dominant_share": self.dominant_share,
                 "powertrain": powertrain, "firing_hz": self.firing_hz, "limit_hz": self.limit_hz,
-                "margin_hz": self.margin_hz, "note": self.note,
-                "units": {"frequency_hz": "Hz", "energy_share": "1", "dominant_share": "1",
+                "margin_hz": self.margin_hz, "note": self.note, "isolator_share": self.isolator_share,
+                "units": {"frequency_hz": "Hz", "energy_share": "1", "dominant_share": "1", "isolator_share": "1",
                           "powertrain": {"frequency_hz": "Hz", "share": "1", "other_share": "1"},
                           "firing_hz": "Hz", "limit_hz": "Hz", "margin_hz": "Hz"}}
 
@@ -196,7 +228,11 @@ class DecouplingResult:
         intended = np.full((n, len(self.powertrain_dofs)), np.nan)
         for k, (r, s) in enumerate(zip(self.powertrain_modes, self.powertrain_share)):
             intended[r, k] = s
-        return header, [[d, *row] for d, row in zip(self.dominant_share, intended)]
+        rows = [[d, *row] for d, row in zip(self.dominant_share, intended)]
+        if self.isolator_share is not None:
+            header.append(column("isolator_share", "1"))
+            rows = [[*row, e] for row, e in zip(rows, self.isolator_share)]
+        return header, rows
 
     def csv_rows(self):
         from ..core.units import column
@@ -210,20 +246,24 @@ class DecouplingResult:
         """The powertrain modes (intended motion, frequency, share, largest other share) and the
         firing margin, for one parameter set."""
         one_set(self.frequency_hz, 1, "a table shows")
-        lines = ["Powertrain modes, assigned by kinetic-energy share in the powertrain's DOFs"]
+        lines = ["Powertrain modes, assigned by kinetic-energy share in the powertrain's DOFs" if self.isolator_share is None
+                 else "Powertrain modes: those that strain the isolators most (isolators %: their share of the mode's "
+                      "potential energy), each assigned its motion by kinetic-energy share"]
         if not self.powertrain_dofs:
             lines.append("  none: the powertrain has no DOFs of its own")
         else:
             other, other_share = self._other()
             intended = [f"{m} ({d})" for d, m in zip(self.powertrain_dofs, self.powertrain_motions)]
             w = max(16, *map(len, intended))
+            strained = self.isolator_share is not None
             lines.append(f"{'intended motion':<{w}} {'mode':>4} {'undamped Hz':>12} {'share %':>8}  "
-                         "largest other share")
+                         + (f"{'isolators %':>11}  " if strained else "") + "largest other share")
             for k, text in enumerate(intended):
-                j = int(other[k])
-                lines.append(f"{text:<{w}} {int(self.powertrain_modes[k]) + 1:>4} {self.powertrain_hz[k]:>12.3f} "
-                             f"{100 * self.powertrain_share[k]:>8.1f}  {self.dof_descriptions[j]} ({self.dofs[j]}) "
-                             f"{100 * other_share[k]:.1f} %")
+                j, r = int(other[k]), int(self.powertrain_modes[k])
+                lines.append(f"{text:<{w}} {r + 1:>4} {self.powertrain_hz[k]:>12.3f} "
+                             f"{100 * self.powertrain_share[k]:>8.1f}  "
+                             + (f"{100 * self.isolator_share[r]:>11.1f}  " if strained else "")
+                             + f"{self.dof_descriptions[j]} ({self.dofs[j]}) {100 * other_share[k]:.1f} %")
         if self.margin_hz is None:
             lines.append(f"Firing margin: none ({self.note})")
         else:
@@ -305,7 +345,11 @@ def decoupling(model_or_system, params=None, powertrain=None, engine=None, route
     dofs = tuple(model_or_system.dofs)
     share = modes.energy_distribution
     f = modes.undamped_hz
-    assigned = assign_modes(share, [dofs.index(n) for n in names])
+    strained = None
+    if names and not isinstance(model_or_system, LinearSystem):
+        p = model_or_system.parameter_vector() if params is None else model_or_system.check_params(params)
+        strained = isolator_energy_shares(model_or_system, p, np.swapaxes(np.asarray(modes.mode_shapes), -1, -2))
+    assigned = assign_modes(share, [dofs.index(n) for n in names], strained)
     firing = limit = margin = None
     if spec is not None:
         from .engine import cylinders
@@ -323,4 +367,4 @@ def decoupling(model_or_system, params=None, powertrain=None, engine=None, route
         top = np.take_along_axis(f, assigned, -1).max(axis=-1)
         margin = limit - top if np.ndim(top) else float(limit - top)
     return DecouplingResult(dofs, tuple(model_or_system.dof_descriptions), f, share, names, motions, assigned,
-                            firing, limit, margin, note)
+                            firing, limit, margin, note, strained)

@@ -10,8 +10,8 @@ and the output matrices Cq, Cv, Ca, Du, Dud (:meth:`isoride.Model.signal_jacobia
 - ``handling``: static compliance of the rear axle relative to the frame under a unit
   fore-aft (or vertical) load pair, from K (m/N): the isolators let the swing-arm pivot float;
 - ``mode_hz``: the k-th undamped natural frequency (Hz);
-- ``powertrain_hz``: the highest (or lowest) frequency of the three modes with the largest
-  share of kinetic energy in the powertrain (Hz);
+- ``powertrain_hz``: the highest (or lowest) frequency of the powertrain modes, as many as the
+  powertrain has DOFs, those with the largest share of potential energy in the isolators (Hz);
 - ``decoupling``: the kinetic-energy share of the powertrain mode whose intended motion is
   ``mode`` ("fore-aft", "bounce", "pitch") in the powertrain DOF of that motion (1; the modes
   assigned by content, :func:`isoride.analysis.decoupling.assign_modes`);
@@ -278,8 +278,10 @@ def _handling_gradient(q, model, p, indices):
 # --- modes ------------------------------------------------------------------------------
 
 def _modes(model, P, cache):
-    """Undamped frequencies (B, n) in Hz, ascending, mass-normalised shapes (B, n, n) and
-    each mode's powertrain share of kinetic energy (B, n); cached per batch."""
+    """Undamped frequencies (B, n) in Hz, ascending, mass-normalised shapes (B, n, n) and what
+    picks the powertrain modes (B, n): each mode's share of potential energy in the isolators
+    (:func:`isoride.analysis.decoupling.isolator_energy_shares`), or where the model has none its
+    powertrain share of kinetic energy; cached per batch."""
     if "modes" not in cache and _mounted(model):        # each mode at its mounts' K* (analysis.modal)
         M = model.matrices(P, route="solve").M
         r = model.modal(params=np.atleast_2d(P))
@@ -293,16 +295,22 @@ def _modes(model, P, cache):
         powertrain = {d.name for d in model.topology.mechanism.body(POWERTRAIN).dofs}
         pt = [i for i, d in enumerate(model.dofs) if d in powertrain]     # none where it is jointed
         share = np.einsum("bik,bij,bjk->bk", phi[:, pt], M[:, pt][:, :, pt], phi[:, pt]) if pt else None
+        if pt and model.topology.n_isolators:
+            from ..analysis.decoupling import isolator_energy_shares
+
+            share = isolator_energy_shares(model, P, phi)
         cache["modes"] = (np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi), phi, share, lam)
     return cache["modes"]
 
 
-def _mode_pick(q, f, share):
+def _mode_pick(q, model, f, share):
     """Index (B,) of the mode a quantity reads."""
     if q.kind == "mode_hz":
         return np.full(f.shape[0], q.options["mode"] - 1)
-    if q.kind == "powertrain_hz":
-        top = np.argsort(-share, axis=-1)[:, :3]
+    if q.kind == "powertrain_hz":               # of the powertrain's modes, as many as it has DOFs
+        from ..analysis.decoupling import powertrain_dofs
+
+        top = np.argsort(-share, axis=-1, kind="stable")[:, :max(1, len(powertrain_dofs(model)))]
         ft = np.take_along_axis(f, top, -1)
         pick = np.argmax(ft, -1) if q.options["which"] == "max" else np.argmin(ft, -1)
         return np.take_along_axis(top, pick[:, None], -1)[:, 0]
@@ -312,7 +320,7 @@ def _mode_pick(q, f, share):
 
 def _mode_values(q, model, P, cache):
     f, _, share, _ = _modes(model, P, cache)
-    k = _mode_pick(q, f, share)
+    k = _mode_pick(q, model, f, share)
     fk = f[np.arange(f.shape[0]), k]
     if q.kind == "band_clearance":
         lo, hi = q.options["band"]
@@ -361,7 +369,7 @@ def _mode_gradient(q, model, p, indices):
     cache = {}
     P = p[None]
     f, phi, share, lam = _modes(model, P, cache)
-    k = int(_mode_pick(q, f, share)[0])
+    k = int(_mode_pick(q, model, f, share)[0])
     fk, v = float(f[0, k]), phi[0, :, k]
     dlam = _mode_sensitivity(model, p, float(lam[0, k]), v, indices)[0]
     df = dlam / (8 * np.pi**2 * fk)
@@ -379,12 +387,13 @@ def _powertrain_modes(model, P, cache):
     from ..analysis.decoupling import assign_modes, energy_shares, powertrain_dofs
 
     if "powertrain_modes" not in cache:
-        _, phi, _, _ = _modes(model, P, cache)
+        _, phi, picks, _ = _modes(model, P, cache)
         M = model.matrices(P, route="solve").M
         share = energy_shares(M, phi)
         pairs = powertrain_dofs(model)
         cols = [model.dofs.index(n) for n, _ in pairs]
-        cache["powertrain_modes"] = (share, assign_modes(share, cols), cols, [m for _, m in pairs], M)
+        strained = picks if model.topology.n_isolators else None
+        cache["powertrain_modes"] = (share, assign_modes(share, cols, strained), cols, [m for _, m in pairs], M)
     return cache["powertrain_modes"]
 
 
