@@ -26,8 +26,9 @@ def test_the_engine_section_tabulates_decoupling_and_exposure(tmp_path):
     dec = model.decoupling()
     rows = statics["decoupling"].rows
     assert [r[0] for r in rows] == [f"{m} ({d})" for d, m in zip(dec.powertrain_dofs, dec.powertrain_motions)]
-    for r, hz, share in zip(rows, dec.powertrain_hz, dec.powertrain_share):
+    for r, hz, share, mode in zip(rows, dec.powertrain_hz, dec.powertrain_share, dec.powertrain_modes):
         assert r[2] == f"{hz:.2f}" and r[3] == f"{100 * share:.1f} %"
+        assert r[4] == f"{100 * dec.isolator_share[mode]:.1f} %"              # what chose the mode
     assert f"{abs(dec.margin_hz):.2f} Hz above" in statics["firing"]        # kaul2019's mounts sit above the limit
     spec = model.engine
     x = model.exposure(rpm=float(spec.idle_rpm), speed=20.0, road="A", hours=EXPOSURE_HOURS)

@@ -166,10 +166,14 @@ def statics_section(model) -> dict | None:
                    [[str(k + 1), f"{m.undamped_hz[k]:.2f}", *(f"{100 * e:.0f} %" if e >= 0.005 else "" for e in E[k])]
                     for k in range(E.shape[0])], numeric=list(range(0, 2 + len(model.dofs))))
     dec = model.decoupling().to_dict()
-    decoupling = Table(["intended motion", "mode", "undamped Hz", "share in it", "largest other share"],
+    strained = dec["isolator_share"]            # the share of each mode's potential energy in the isolators
+    decoupling = Table(["intended motion", "mode", "undamped Hz", "share in it",
+                        *(["isolators' share of its energy"] if strained is not None else []), "largest other share"],
                        [[f"{p['motion']} ({p['dof']})", str(int(p["mode"])), f"{float(p['frequency_hz']):.2f}",
-                         f"{100 * float(p['share']):.1f} %", f"{p['other_dof']} {100 * float(p['other_share']):.1f} %"]
-                        for p in dec["powertrain"]], numeric=[1, 2, 3])
+                         f"{100 * float(p['share']):.1f} %",
+                         *([f"{100 * float(strained[int(p['mode']) - 1]):.1f} %"] if strained is not None else []),
+                         f"{p['other_dof']} {100 * float(p['other_share']):.1f} %"]
+                        for p in dec["powertrain"]], numeric=[1, 2, 3] + ([4] if strained is not None else []))
     if dec["margin_hz"] is None:
         firing = f"no firing margin: {dec['note']}"
     else:
