@@ -172,6 +172,12 @@ def test_the_powertrain_modes_are_those_that_strain_the_isolators(kaul):
     assert float(top.values(kaul, p[None])[0]) == pytest.approx(16.814, abs=5e-4)
     margin = read_quantity(SRC, "q", {"quantity": "firing_margin"}, kaul)
     assert float(margin.values(kaul, p[None])[0]) == pytest.approx(d.margin_hz, abs=1e-9)
+    # other DOFs given: the modes with most kinetic energy in them, as before (no isolators' share)
+    np.testing.assert_array_equal(decoupling(kaul, powertrain=("y", "theta")).powertrain_modes, [0, 1])
+    gamma_only = decoupling(kaul, powertrain="gamma")
+    assert gamma_only.isolator_share is None and int(gamma_only.powertrain_modes[0]) == 4
+    same = decoupling(kaul, params=p, powertrain=np.array(["gamma", "x_p", "y_p"]))     # the body's own, as an array
+    np.testing.assert_array_equal(same.powertrain_modes, [2, 3, 5])
 
 
 def test_the_powertrain_modes_follow_their_content_through_a_veering(kaul):

@@ -345,13 +345,16 @@ def test_a_batch_results_csv_table_and_plot_are_refused_naming_the_batch(model):
              (model.frf(f, params=P), ("csv_rows", "plot")),
              (model.frf(f, speed=20.0, params=P), ("csv_rows", "plot")),
              (model.psd(f, 20.0, "A", params=P), ("csv_rows", "plot")),
-             (model.decoupling(params=P), ("csv_rows", "table", "mode_columns"))]
+             (model.decoupling(params=P), ("csv_rows", "table", "mode_columns")),
+             (model.time_response(np.linspace(0.0, 0.1, 21), Sinusoid(0.01, 6.0, 17.0), params=P), ("csv_rows", "plot"))]
     for result, methods in batch:
         for name in methods:
             with pytest.raises(InputError, match=r"one parameter set: this result holds a batch of 3; index its"):
                 getattr(result, name)()
     with pytest.raises(InputError, match="rms_only=True: it has no values for a CSV"):
         model.psd(f, 20.0, "A", rms_only=True).csv_rows()
+    batch_time = batch[-1][0]                                  # a batch's peaks are over time, per set
+    np.testing.assert_array_equal(batch_time.to_dict()["peak_abs"], np.abs(batch_time.displacement).max(axis=1))
     header, rows = model.modal().csv_rows()                    # one set: a row per mode
     assert len(rows) == len(model.dofs) and all(np.ndim(x) == 0 for x in rows[0][1:-1])
 

@@ -422,6 +422,8 @@ def test_quantities_match_the_direct_path_within_their_bounds(kaul, seed):
     sigma = np.array([model.parameter_vector()[j] * 0.05 for j in idx])
     plan, refused = low_rank_plan(model, idx, qs, sigma)
     assert refused == {} and plan.rank == 9 and plan.evaluators[-1] is None    # decoupling: directly
+    direct_kinds = [k for k, q in enumerate(qs) if q.kind in ("decoupling", "powertrain_hz")]
+    assert [k for k, e in enumerate(plan.evaluators) if e is None] == direct_kinds   # and what reads the shapes
     P = scattered_sets(model, idx, 8, seed)
     f = low_rank_factors(*sensitivities(model, model.parameter_vector(), idx))
     with Pool(local="process") as pool:
@@ -430,14 +432,14 @@ def test_quantities_match_the_direct_path_within_their_bounds(kaul, seed):
         ref = pool.handle(model, model_spec)
         (low,) = low_rank_chunk(ref, P, pool.handle(plan, lambda x: x), qs)
         (direct,) = quantities_chunk(ref, P, qs)
-    np.testing.assert_array_equal(low[:, -1], direct[:, -1])
+    np.testing.assert_array_equal(low[:, direct_kinds], direct[:, direct_kinds])
     modes, f_d = modal_bound(model, plan, P, plan.rates(P)[0])               # (S, n)
     rows = np.arange(len(P))
     for k, q in enumerate(qs[:-1]):
+        if q.kind == "powertrain_hz":
+            continue
         if q.kind == "mode_hz":
             bound = modes[:, q.options["mode"] - 1]
-        elif q.kind == "powertrain_hz":    # the mode the direct route picked (the nearest frequency)
-            bound = modes[rows, np.argmin(np.abs(f_d - direct[:, k, None]), axis=1)]
         elif q.kind == "band_clearance":   # max(lo - f, f - hi) of the mode nearest the band: 1-Lipschitz
             lo, hi = q.options["band"]
             bound = modes[rows, np.argmin(np.maximum(lo - f_d, f_d - hi), axis=1)]
@@ -449,13 +451,13 @@ def test_quantities_match_the_direct_path_within_their_bounds(kaul, seed):
               f"bound up to {np.max(bound / np.abs(direct[:, k])):.2g} of the value")
 
 
-def test_modes_without_shares_take_the_eigenvalues_alone(kaul):
-    """No powertrain_hz among the quantities: the modes' eigenvalues alone, within the same bound."""
+def test_modes_take_the_eigenvalues_alone(kaul):
+    """The low-rank modes are eigenvalues alone (powertrain_hz, which reads the shapes and the
+    isolators' energy, is evaluated directly), within the same bound."""
     qs = [read_quantity("<test>", key, table, kaul) for key, table in
           (("seat", QUANTITIES["seat"]), ("mode 2", MODES["mode 2"]), ("band", MODES["band"]))]
     idx = rate_indices(kaul)
     plan, _ = low_rank_plan(kaul, idx, qs, np.array([kaul.parameter_vector()[j] * 0.05 for j in idx]))
-    assert not plan.evaluators[1].update.shares
     P = scattered_sets(kaul, idx, 8, 6)
     with Pool(local="process") as pool:
         from isoride.studies.distributed import model_spec

@@ -146,6 +146,11 @@ def test_an_acceleration_is_spelt_one_way_in_every_result(kaul):
     assert {psd.unit(i) for i in range(len(kaul.dofs))} == {"(m/s²)²/Hz", "(rad/s²)²/Hz"}
     assert {CATALOGUE[q].unit for q in ("seat_av", "hav", "wbv")} == {"m/s²"}
     assert not [u for u in outputs | {e.unit for e in CATALOGUE.values()} if "^" in u]
+    from isoride.studies.objectives import read_quantity
+
+    for dof, unit in (("y", "m/s²"), ("theta", "rad/s²")):      # rms_acc's unit is its DOF's
+        table = {"quantity": "rms_acc", "dof": dof, "speed": "20 m/s", "road": "B"}
+        assert read_quantity("<test>", "q", table, kaul).unit == unit
 
 
 @pytest.mark.parametrize("kind, symbol", [("displacement", "|T|"), ("acceleration", "|H|")])

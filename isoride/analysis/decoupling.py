@@ -10,9 +10,9 @@ body (from the model's mechanism) has DOFs, those with the largest share of thei
 energy in the isolators (the modes in which the powertrain moves on its mounts; a frame mode
 it rides along in, such as the whole machine's bounce on its suspension, strains them little),
 each given its intended motion by a one-to-one assignment to those DOFs that maximises the
-summed kinetic-energy shares of the chosen modes in their DOFs. A LinearSystem has no
-isolators: its powertrain modes are those with the largest kinetic-energy share in the DOFs
-given. With a transverse crankshaft the powertrain's pitch mode is its torque-roll mode.
+summed kinetic-energy shares of the chosen modes in their DOFs. Other DOFs given (and a
+LinearSystem's, which has no isolators) take the modes with the largest kinetic-energy share in
+them. With a transverse crankshaft the powertrain's pitch mode is its torque-roll mode.
 
 A four-stroke fires each cylinder once per two revolutions: the firing frequency at idle is
 n_cyl * idle_rpm / 120 Hz (the mean over the cycle for an unevenly firing layout). The common
@@ -295,11 +295,11 @@ def _powertrain(model_or_system, powertrain):
             return (), ()
         pairs = powertrain_dofs(model_or_system)
         return tuple(n for n, _ in pairs), tuple(m for _, m in pairs)
-    if isinstance(powertrain, str):
-        names = [powertrain]
-    elif isinstance(powertrain, (list, tuple)) and all(isinstance(n, str) for n in powertrain):
-        names = list(powertrain)
-    else:
+    try:
+        names = [powertrain] if isinstance(powertrain, str) else list(powertrain)
+    except TypeError:
+        names = None
+    if names is None or not all(isinstance(n, str) for n in names):
         raise InputError(f"powertrain must name distinct DOFs of {', '.join(dofs)} (a name or a list of them), "
                          f"got {powertrain!r}")
     unknown = [n for n in names if n not in dofs]
@@ -325,7 +325,8 @@ def decoupling(model_or_system, params=None, powertrain=None, engine=None, route
         One parameter vector (P,) or a batch (B, P), SI, as for :func:`isoride.analysis.modal.modal`.
     powertrain : sequence of str, optional
         The DOFs whose modes are assigned; default the model's powertrain body's (none for a
-        LinearSystem).
+        LinearSystem). The modes of the powertrain body's DOFs are those that strain the
+        isolators most; of other DOFs, those with the most kinetic energy in them.
     engine : EngineSpec, optional
         Default: the config's ``[engine]`` table, where it has one.
     route, threads
@@ -345,8 +346,8 @@ def decoupling(model_or_system, params=None, powertrain=None, engine=None, route
     dofs = tuple(model_or_system.dofs)
     share = modes.energy_distribution
     f = modes.undamped_hz
-    strained = None
-    if names and not isinstance(model_or_system, LinearSystem):
+    strained = None                 # the isolators' energy picks the powertrain body's own modes
+    if names and not isinstance(model_or_system, LinearSystem) and names == _powertrain(model_or_system, None)[0]:
         p = model_or_system.parameter_vector() if params is None else model_or_system.check_params(params)
         strained = isolator_energy_shares(model_or_system, p, np.swapaxes(np.asarray(modes.mode_shapes), -1, -2))
     assigned = assign_modes(share, [dofs.index(n) for n in names], strained)

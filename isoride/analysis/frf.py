@@ -117,7 +117,8 @@ def frf(model_or_system, f_hz, kind=DEFAULT_KIND, speed=None, params=None, route
         One of :data:`isoride.kernels.options.ROUTES` (see :mod:`isoride.kernels.routes`), taken
         for a single set as for a batch, except "auto": a batch on C where it builds (else
         "modal"), a single set one NumPy solve per frequency. A LinearSystem has no C kernel:
-        "auto", "modal" or "solve". A model with frequency-dependent mounts takes
+        "auto", "modal" or "solve" ("auto" or "solve" where it has frequency-dependent mounts,
+        whose K*(w) replaces their k + i w c). A model with frequency-dependent mounts takes
         :data:`MOUNTED_ROUTES` ("auto" the C solver with the mounts, for one set too, where it
         builds).
     threads : int, optional

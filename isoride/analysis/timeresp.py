@@ -21,7 +21,7 @@ from ..core.limits import check_allocation, check_number
 from ..kernels.options import check_route
 from ..kernels.system import _real_array
 from ..kernels.threads import resolve_threads
-from .common import batch_params, systems_at
+from .common import batch_params, one_set, systems_at
 
 __all__ = ["TimeResponse", "time_response", "time_grid", "foh_step_matrices", "DEFAULT_DURATION", "DEFAULT_DT"]
 
@@ -49,13 +49,14 @@ class TimeResponse:
 
     def to_dict(self) -> dict:
         return {"dofs": list(self.dofs), "t": self.t, "displacement": self.displacement,
-                "road": self.road, "peak_abs": np.abs(self.displacement).max(0),
+                "road": self.road, "peak_abs": np.abs(self.displacement).max(-2),      # over time
                 "units": {"t": "s", "displacement": list(self.dof_units), "road": "m",
                           "peak_abs": list(self.dof_units)}}
 
     def csv_rows(self):
         from ..core.units import column
 
+        one_set(self.displacement, 2, "a CSV holds")
         header = [column("t", "s"), column("u_f", "m"), column("u_r", "m"),
                   *(column(d, u) for d, u in zip(self.dofs, self.dof_units))]
         return header, [[t, *u, *q] for t, u, q in zip(self.t, self.road, self.displacement)]
@@ -66,6 +67,7 @@ class TimeResponse:
         per DOF one DOF each. Returns the figure."""
         from ..present.plots import plot_time
 
+        one_set(self.displacement, 2, "a plot draws")
         return plot_time(self, dofs=dofs, ax=ax, acceleration=acceleration)
 
 

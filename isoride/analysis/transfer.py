@@ -224,7 +224,7 @@ def transfer(model, f_hz, inputs=None, outputs=None, params=None, route="auto", 
     -------
     ndarray, complex, shape (N, n_outputs, n_inputs), or (B, N, n_outputs, n_inputs)
         In SI units of output per unit of input (e.g. N/N for ``frame_fy`` by ``engine_fy``,
-        m/s^2 per m for ``seat_ay`` by ``road_front``).
+        m/s² per m for ``seat_ay`` by ``road_front``).
 
     Raises
     ------

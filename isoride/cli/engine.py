@@ -117,7 +117,7 @@ def cmd_engine(args):
     model = load(args.config)
     s = engine_summary(model, args.rpm)
     note = redline_note(s.rpm, model.engine.redline_rpm)
-    emit(args, s, s.table(), [note] if note else ())
+    emit(args, s, None if args.json else s.table(), [note] if note else ())
 
 
 def register(command, with_config):

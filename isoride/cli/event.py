@@ -99,7 +99,7 @@ def cmd_event(args):
     if all(n in named for n in names):                # the config's own: refusals name their keys
         case = names[0] if len(names) == 1 else names
     r = model.event(case, duration=args.duration, dt=args.dt)
-    emit(args, r, r.table(), r.notes() if args.json else ())     # (the table and the JSON hold them too)
+    emit(args, r, None if args.json else r.table(), r.notes() if args.json else ())    # (both hold the notes)
 
 
 def register(command, with_config):

@@ -98,7 +98,7 @@ def cmd_exposure(args):
         rpm = float(rpm[0]) if rpm.size == 1 else rpm
     r = model.exposure(rpm, args.speed, road=args.road, hours=hours)
     note = redline_note(rpm, model.engine.redline_rpm)
-    emit(args, r, exposure_table(r), [note] if note else ())
+    emit(args, r, None if args.json else exposure_table(r), [note] if note else ())
 
 
 def register(command, with_config):

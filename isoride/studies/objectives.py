@@ -1040,7 +1040,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
         raise ConfigError(source, f"{key}.mode", f"this model has {len(model.dofs)} modes")
     unit = entry.unit
     if kind == "rms_acc":
-        unit = f"{model.dof_units[model.dofs.index(options['dof'])]}/s^2"
+        unit = f"{model.dof_units[model.dofs.index(options['dof'])]}/s²"
     if kind == "rms_output":
         unit = next(sig.unit for sig in model.outputs if sig.name == options["output"])
     if kind in ("frame_force", "hav", "wbv"):

@@ -184,7 +184,7 @@ def quantities_chunk(spec, P, quantities):
 
 PATHS = ("auto", "direct", "low-rank")
 LOW_RANK_KINDS = ("seat_av", "rms_acc", "rms_output", "frame_force", "sag", "handling")
-MODAL_KINDS = ("mode_hz", "powertrain_hz", "band_clearance")
+MODAL_KINDS = ("mode_hz", "band_clearance")    # (powertrain_hz reads the isolators' energy: direct)
 _RATE_KINDS = ("stiffness", "damping")
 
 
@@ -221,28 +221,19 @@ class _LowRankQuantity:
 
 @dataclass(frozen=True)
 class _ModalUpdate:
-    """The undamped modes of sets whose stiffness differs from the nominal's by U diag(dk) U^T,
-    the mass matrix held: with L the nominal's Cholesky factor of M, a set's L^-1 K L^-T is
-    ``A0 + W diag(dk) W^T`` (W = L^-1 U), its eigenvectors V give the mass-normalised shapes
-    L^-T V, as the direct evaluation (:mod:`isoride.studies.objectives`) forms them."""
+    """The undamped frequencies of sets whose stiffness differs from the nominal's by
+    U diag(dk) U^T, the mass matrix held: with L the nominal's Cholesky factor of M, a set's
+    L^-1 K L^-T is ``A0 + W diag(dk) W^T`` (W = L^-1 U), whose eigenvalues are its w^2."""
 
     A0: np.ndarray                        # (n, n) the nominal's L^-1 K L^-T
     W: np.ndarray                         # (n, r)
     inv_lt: np.ndarray                    # (n, n) L^-T
-    pt: tuple                             # the powertrain's DOFs
-    M_pt: np.ndarray                      # their block of M
-    shares: bool                          # whether a quantity reads the shares (else no eigenvectors)
 
     def modes(self, dk):
-        """(frequencies (B, n) in Hz ascending, each mode's powertrain share of kinetic energy (B, n),
-        or None where no quantity reads it or no DOF is the powertrain's)."""
+        """The frequencies (B, n) in Hz, ascending."""
         A = self.A0 + (self.W * dk[:, None, :]) @ self.W.T
         A = (A + np.swapaxes(A, -1, -2)) / 2
-        if not (self.shares and self.pt):
-            return np.sqrt(np.clip(np.linalg.eigvalsh(A), 0, None)) / (2 * np.pi), None
-        lam, V = np.linalg.eigh(A)
-        phi = (self.inv_lt @ V)[:, list(self.pt)]
-        return np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi), np.einsum("bik,ij,bjk->bk", phi, self.M_pt, phi)
+        return np.sqrt(np.clip(np.linalg.eigvalsh(A), 0, None)) / (2 * np.pi)
 
 
 @dataclass(frozen=True)
@@ -259,26 +250,21 @@ class _LowRankMode:
         cache = {} if cache is None else cache
         if "modes" not in cache:
             cache["modes"] = self.update.modes(dk)
-        f, share = cache["modes"]
-        fk = f[np.arange(f.shape[0]), _mode_pick(self.quantity, f, share)]
+        f = cache["modes"]
+        fk = f[np.arange(f.shape[0]), _mode_pick(self.quantity, None, f, None)]
         if self.quantity.kind == "band_clearance":
             lo, hi = self.quantity.options["band"]
             return np.maximum(lo - fk, fk - hi)
         return fk
 
 
-def _modal_update(model, mats, factors, shares) -> _ModalUpdate:
+def _modal_update(mats, factors) -> _ModalUpdate:
     """The :class:`_ModalUpdate` of the config's matrices ``mats`` (:func:`signal_matrices`) and
-    axes; ``shares`` whether a quantity reads the modes' powertrain shares."""
-    from ..core.mechanism import POWERTRAIN
-
+    axes."""
     M, K = mats[0], mats[2]
     inv_l = np.linalg.inv(np.linalg.cholesky(M))
     A0 = inv_l @ K @ inv_l.T
-    powertrain = {d.name for d in model.topology.mechanism.body(POWERTRAIN).dofs}
-    pt = tuple(i for i, d in enumerate(model.dofs) if d in powertrain)
-    return _ModalUpdate((A0 + A0.T) / 2, inv_l @ factors.U, np.ascontiguousarray(inv_l.T), pt,
-                        M[np.ix_(pt, pt)], shares)
+    return _ModalUpdate((A0 + A0.T) / 2, inv_l @ factors.U, np.ascontiguousarray(inv_l.T))
 
 
 @dataclass(frozen=True)
@@ -421,7 +407,7 @@ def low_rank_plan(model, indices, quantities, shift):
         return None, {}
     modal = [k for k, q in enumerate(quantities) if isinstance(q, Quantity) and q.kind in MODAL_KINDS and not q.mounted]
     if modal:
-        update = _modal_update(model, mats, factors, any(quantities[k].kind == "powertrain_hz" for k in modal))
+        update = _modal_update(mats, factors)
         for k in modal:
             evaluators[k] = _LowRankMode(quantities[k], update)
     return LowRankPlan(tuple(idx), base[idx], factors.k_map, factors.c_map, tuple(evaluators)), {}
