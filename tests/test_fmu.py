@@ -194,8 +194,11 @@ def test_one_step_is_exact_for_a_ramp(model, fmus, T):
     assert np.abs(got - x).max() <= 1e-9 * np.abs(x).max()
 
 
-def test_input_derivatives(model, fmus):
-    """canInterpolateInputs: heights held at 0 with their derivative set give the ramp."""
+@pytest.mark.parametrize("rates_set", [True, False])
+def test_input_derivatives(model, fmus, rates_set):
+    """canInterpolateInputs: the heights with their derivative set give the ramp, the rate inputs
+    set to the slope too or left at 0 (a height's derivative is its rate: it moves the tyre's
+    damper as well; the dampers once read a rate of 0, 15 % of the peak off)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -209,7 +212,7 @@ def test_input_derivatives(model, fmus):
     slave.exitInitializationMode()
     c, h = np.array([0.01, -0.004]), 0.05
     for k in range(10):
-        slave.setReal([vr[n] for n in INPUTS[:4]], [*(c * k * h), *c])
+        slave.setReal([vr[n] for n in INPUTS[:4]], [*(c * k * h), *(c if rates_set else (0.0, 0.0))])
         slave.setRealInputDerivatives([vr["road_front"], vr["road_rear"]], [1, 1], list(c))
         slave.doStep(k * h, h)
     got = np.array(slave.getReal([vr[d] for d in model.dofs]))
@@ -277,12 +280,13 @@ def test_model_exchange_derivatives(model, fmus):
 
 
 def test_model_exchange_simulates(model, fmus):
-    """FMPy's CVode holds the inputs over each output interval: against SciPy's ZOH lsim."""
+    """FMPy's CVode holds the inputs over each output interval: against SciPy's ZOH lsim, at the
+    relative tolerance docs/fmu.md gives (at 1e-10 CVode can stop at a held input's jump)."""
     from scipy import signal
 
     c, T, h = np.array([0.01, -0.004]), 0.5, 0.01
     t = np.arange(0.0, T + h / 2, h)
-    res = fmpy.simulate_fmu(str(fmus["me"]), stop_time=T, output_interval=h, relative_tolerance=1e-10,
+    res = fmpy.simulate_fmu(str(fmus["me"]), stop_time=T, output_interval=h, relative_tolerance=1e-8,
                             input=signals(np.array([0.0, T]), np.outer([0.0, T], c), np.tile(c, (2, 1))),
                             output=list(model.dofs))
     A, B = state_form(model)

@@ -102,7 +102,7 @@ def test_model_description_holds_the_mount_states(case):
         for name in internal:
             z, dz = variables[name], variables[f"der({name})"]
             assert (z.causality, z.initial, float(z.start)) == ("local", "exact", 0.0)
-            assert dz.causality == "local" and dz.unit == (f"{z.unit}^2" if z.unit == "m/s" else f"{z.unit}/s")
+            assert dz.causality == "local" and dz.unit == (f"{z.unit}²" if z.unit == "m/s" else f"{z.unit}/s")
             assert (dz.derivative is z) == (k == "me")
         if k == "me":                              # the state vector [q, qd, z], as the state space's
             assert md.numberOfContinuousStates == len(ss.states) == 2 * n + 4

@@ -22,7 +22,8 @@
  * the step (first-order hold, as isoride's time_response):
  *   w(t + s) = w0 + w1 s,  w = (u, r),  x(t + h) = Phi x + G0 w0 + G1 w1,
  *   [Phi G0 G1] = the top rows of expm(h [[A, B, 0], [0, 0, I], [0, 0, 0]]).
- * The heights' slope w1 is the rate input r (or its input derivative, if the master set one);
+ * The heights' slope w1 is the rate input r, or its input derivative where the master set one,
+ * which is then the rate too (a master that sets the heights' derivatives need not set r);
  * every other input's slope is its input derivative, or 0 (held). expm is recomputed when h
  * or a parameter changes.
  *
@@ -619,7 +620,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
     Instance *in = (Instance *)c;
-    double w1[NW], xn[NS];
+    double w0[NW], w1[NW], xn[NS];
     (void)noSetPrior;
     if (!in) return fmi2Error;
     if (in->phase != RUNNING) return fail(in, "fmi2DoStep outside step mode");
@@ -627,19 +628,22 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (ensure_matrices(in) != 0) return fail(in, in->msg);
     if (in->h != h && step_matrices(in, h) != 0)
         return fail(in, "the step's matrix exponential is not finite");
+    memcpy(w0, in->w, sizeof w0);
     for (int k = 0; k < NW; k++)                              /* held, or as the master says */
         w1[k] = in->dw_set[k] ? in->dw[k] : 0.0;
-    for (int k = 0; k < 2; k++)                               /* a height moves with its rate */
-        if (!in->dw_set[k]) w1[k] = in->w[2 + k];
+    for (int k = 0; k < 2; k++) {                             /* a height moves with its rate, */
+        if (in->dw_set[k]) w0[2 + k] = in->dw[k];             /* which its derivative gives where set */
+        else w1[k] = in->w[2 + k];
+    }
     for (int i = 0; i < NS; i++) {
         double v = 0.0;
         for (int j = 0; j < NS; j++) v += in->Phi[i * NS + j] * in->x[j];
-        for (int k = 0; k < NW; k++) v += in->G0[i * NW + k] * in->w[k] + in->G1[i * NW + k] * w1[k];
+        for (int k = 0; k < NW; k++) v += in->G0[i * NW + k] * w0[k] + in->G1[i * NW + k] * w1[k];
         xn[i] = v;
     }
     memcpy(in->x, xn, sizeof xn);
     for (int k = 0; k < NW; k++) {
-        in->w_now[k] = in->w[k] + w1[k] * h;
+        in->w_now[k] = w0[k] + w1[k] * h;
         in->dw_set[k] = 0;
     }
     in->t = t + h;
