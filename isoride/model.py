@@ -124,8 +124,11 @@ class Model:
         if p.ndim not in (1, 2) or p.shape[-1] != P or p.size == 0:
             raise InputError(f"params must have shape ({P},) or (B, {P}) in the order of "
                              f"model.parameter_names, got {p.shape}")
-        # The same rules as a config's values (signs, plausible ranges, 0 < b < p).
-        return np.ascontiguousarray(check_parameter_sets(self.parameters, p))
+        # The same rules as a config's values (signs, plausible ranges, 0 < b < p), and as a model's
+        # restraint (check_restrained): a set that leaves a motion free is named.
+        p = np.ascontiguousarray(check_parameter_sets(self.parameters, p))
+        _refuse_unrestrained(self, p)
+        return p
 
     # --- matrices ----------------------------------------------------------------------
     def matrices(self, params=None, route: str = "auto") -> Matrices:
@@ -398,6 +401,42 @@ def _jacobian_module(kernel):
     return sensitivities(kernel)
 
 
+RESTRAINT_FLOOR_HZ = 0.01     # a mode below this is a motion nothing restrains (check_restrained)
+RESTRAINT_SPREAD = 1e-12      # the least ratio of the lowest to the highest eigenvalue the arithmetic resolves
+
+
+def _refuse_unrestrained(model: Model, p) -> None:
+    """An InputError naming the first parameter set of ``p`` ((P,) or (B, P), checked values) whose
+    stiffness leaves a motion unrestrained or whose modes span more than the arithmetic resolves,
+    by the rules of :func:`check_restrained` (which names the key to blame, for one model)."""
+    P = np.atleast_2d(p)
+    with np.errstate(all="ignore"):
+        M, _, K, *_ = model.kernel.matrices_numpy(model.kernel_params(P))
+        try:
+            L = np.linalg.cholesky(M)
+        except np.linalg.LinAlgError:
+            return                                        # (values the spec accepts keep M positive definite)
+        A = np.linalg.solve(L, np.swapaxes(np.linalg.solve(L, K), -1, -2))       # L^-1 K L^-T
+        lam, vec = np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2)
+    floor = (2 * np.pi * RESTRAINT_FLOOR_HZ) ** 2
+    lo, hi = lam[:, 0], lam[:, -1]
+    bad = np.flatnonzero(~np.isfinite(lam).all(axis=1) | (lo < floor) | (lo < RESTRAINT_SPREAD * hi))
+    if not bad.size:
+        return
+    b = int(bad[0])
+    where = "params" if np.ndim(p) == 1 else f"params[{b}]"
+    freq = lambda x: np.sqrt(max(x, 0.0)) / (2 * np.pi)   # noqa: E731
+    if not np.isfinite(lam[b]).all():
+        raise InputError(f"{where}: the stiffness matrix is not finite")
+    if lo[b] < floor:
+        shape = np.abs(np.linalg.solve(np.swapaxes(L[b], -1, -2), vec[b, :, 0]))      # the mode, L^-T v
+        dofs = [model.dofs[i] for i in np.argsort(-shape) if shape[i] > 0.3 * shape.max()]
+        raise InputError(f"{where}: the stiffness matrix is singular: nothing restrains a motion of mostly "
+                         f"{', '.join(dofs[:3])} (lowest mode {freq(lo[b]):.2g} Hz)")
+    raise InputError(f"{where}: the modes span too wide a range ({freq(lo[b]):.3g} Hz to {freq(hi[b]):.3g} Hz): "
+                     "the lowest are lost to rounding")
+
+
 def check_restrained(model: Model) -> None:
     """Raise a ConfigError, naming the key to blame, if the model is singular or absurd.
 
@@ -410,7 +449,7 @@ def check_restrained(model: Model) -> None:
     within rounding error. The key blamed is the parameter whose change (x1.5 or /1.5 for a
     positive kind, 5 % of its design range otherwise) moves the offending eigenvalue most.
     """
-    floor, spread = (2 * np.pi * 0.01) ** 2, 1e-12
+    floor, spread = (2 * np.pi * RESTRAINT_FLOOR_HZ) ** 2, RESTRAINT_SPREAD
     source, pars = model.config.source, model.topology.kernel_parameters     # what K and M depend on
     p0 = model.kernel_params(model.parameter_vector())
 

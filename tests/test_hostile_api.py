@@ -369,3 +369,18 @@ def test_arguments_of_the_wrong_type_are_named(model):
         robust(model, samples=4, study=3)
     with pytest.raises(InputError, match=r"comfort takes a Model .* not a LinearSystem"):
         comfort(model.system(), 20.0)
+
+
+def test_a_set_that_leaves_a_motion_free_is_named(model):
+    """A batch (or one params=) whose stiffness restrains nothing in some motion is refused as a
+    config would be (check_restrained), naming the set: a swing arm at 90 degrees leaves the rear
+    axle free fore-aft (it gave a 0 Hz mode and finite, meaningless responses)."""
+    P = np.tile(model.parameter_vector(), (3, 1))
+    P[2, model.parameter_names.index("alpha_sa")] = np.pi / 2
+    for call in (lambda: model.modal(params=P), lambda: model.psd(np.geomspace(1, 20, 5), 20.0, params=P)):
+        with pytest.raises(InputError, match=r"params\[2\]: the stiffness matrix is singular: nothing restrains a "
+                                             r"motion of mostly x_r \(lowest mode"):
+            call()
+    with pytest.raises(InputError, match=r"^params: the stiffness matrix is singular"):
+        model.modal(params=P[2])
+    assert model.modal(params=P[:2]).undamped_hz.shape == (2, len(model.dofs))

@@ -386,3 +386,14 @@ def test_a_models_system_gives_the_models_frf_and_psd(tmp_path):
     # two dense solves of the 8-DOF Z, as test_state_space_is_the_frequency_response bounds them
     assert np.abs(got - want).max() <= 1e-9 * np.abs(want).max()
     np.testing.assert_allclose(psd(sys, f, 20.0, "A").rms, model.psd(f, 20.0, "A").rms, rtol=1e-9)
+
+
+def test_a_hydraulic_set_without_a_rubber_path_is_named(tmp_path):
+    """A batch whose piston area leaves one set's hydraulic mount no rubber path (k_r <= 0) names
+    that set and the mount's values (it named neither)."""
+    model = _with_mount(tmp_path, HYDRAULIC_Y)
+    P = np.tile(model.parameter_vector(), (3, 1))
+    P[1, model.parameter_names.index("iso1y_A_p")] *= 4
+    with pytest.raises(InputError, match=r"params\[1\] \(iso1_ky = .*iso1y_A_p = 0\.012.*\): isolator 'front', "
+                                         r"axis y: .* k_r = .* not positive"):
+        model.frf(np.geomspace(1, 20, 5), params=P)

@@ -537,6 +537,23 @@ def _own_groups(axis, P, pnames):
     return groups, which.reshape(-1), lambda row: _axis_at(axis, own, row, pnames)
 
 
+def _check_sets(axis, P, jk, groups, which, at, batched, pnames):
+    """Each group's softest set leaves ``axis`` a mount model (a hydraulic mount's k_r > 0), else
+    the InputError of :func:`axis_model`, naming the set (``params[b]``, its static stiffness and
+    the mount's own parameters) in a batch."""
+    own = [jk, *_parameter_indices(axis, pnames)]
+    for g, row in enumerate(groups):
+        rows = np.flatnonzero(which == g)
+        b = int(rows[np.argmin(P[rows, jk])])
+        try:
+            axis_model(at(row), float(P[b, jk]))
+        except InputError as exc:
+            if not batched:
+                raise
+            values = ", ".join(f"{pnames[c]} = {P[b, c]:.4g}" for c in own)
+            raise InputError(f"params[{b}] ({values}): {exc}") from None
+
+
 def mount_terms(model, p, Cq, f_hz):
     """Rank-one corrections of the model's frequency-dependent axes at parameters ``p`` (P,) or
     (B, P), or None where it has none.
@@ -561,6 +578,7 @@ def mount_terms(model, p, Cq, f_hz):
     for j, axis in enumerate(axes):
         jk, jc, a, d = _axis_columns(model, axis, p, Cq)
         groups, which, at = _own_groups(axis, P, pnames)
+        _check_sets(axis, P, jk, groups, which, at, np.ndim(p) == 2, pnames)
         if len(groups) == 1:
             delta = axis_stiffness(at(groups[0]), P[:, jk], f_hz)
         else:
@@ -624,6 +642,7 @@ def mount_factors(model, p, Cq, f_hz):
     for j, axis in enumerate(axes):
         jk, jc, a, d = _axis_columns(model, axis, p, Cq)
         groups, which, at = _own_groups(axis, P, pnames)
+        _check_sets(axis, P, jk, groups, which, at, np.ndim(p) == 2, pnames)
         rows = []
         for g, row in enumerate(groups):
             sel = which == g if len(groups) > 1 else slice(None)
