@@ -391,3 +391,24 @@ def test_every_shipped_topology(name, tmp_path):
     for i, d in enumerate(("y", "theta")):
         scale = np.abs(ref.displacement[:, i]).max()
         assert np.abs(res[d] - ref.displacement[:, i]).max() <= 1e-9 * scale
+
+
+def test_a_parameter_the_spec_refuses_is_refused_by_the_unit(model, fmus):
+    """The unit refuses a value the parameter spec refuses, naming it (it ran a negative mass to
+    diverging numbers): a sign, a plausible range, b < p; the modelDescription states each
+    parameter's min and max."""
+    from isoride.export.fmu import parameter_range
+
+    md = fmpy.read_model_description(str(fmus["cs"]))
+    by_name = {v.name: v for v in md.modelVariables}
+    for par in model.parameters:
+        lo, hi = parameter_range(par)
+        assert float(by_name[par.name].min) == lo and float(by_name[par.name].max) == hi
+    for values in ({"m": -200.0}, {"k_tf": -1.8e5}, {"p": 0.0}, {"m": 2e5}):
+        with pytest.raises(Exception, match="fmi2SetReal"):
+            fmpy.simulate_fmu(str(fmus["cs"]), stop_time=0.01, output_interval=0.005, start_values=values,
+                              validate=False)
+    with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+        fmpy.simulate_fmu(str(fmus["cs"]), stop_time=0.01, output_interval=0.005, start_values={"b": 2.0})
+    ok = fmpy.simulate_fmu(str(fmus["cs"]), stop_time=0.01, output_interval=0.005, start_values={"m": 210.0})
+    assert np.isfinite(ok["y"]).all()

@@ -244,21 +244,22 @@ def _slave(path, name="bad"):
     return unit, {v.name: v.valueReference for v in md.modelVariables}
 
 
-@pytest.mark.parametrize("mount, values, message", [
-    ("maxwell", {"iso1y_c1": -250.0},
-     "iso1y_c1 = -250: the front y mount's branch damping must be positive and finite"),
-    ("hydraulic", {"iso2y_C1": 0.0},
-     "iso2y_C1 = 0: the rear y mount's upper chamber compliance C1 must be positive and finite"),
-    ("hydraulic", {"iso1_ky": 1.5e4}, "iso1_ky = 15000 N/m leaves the front y hydraulic mount's rubber path k_r = "),
+@pytest.mark.parametrize("mount, values, when, message", [
+    ("maxwell", {"iso1y_c1": -250.0}, "fmi2SetReal",
+     "parameter iso1y_c1 = -250 is outside what it may be: 1e-09 to 1e+07 (SI units"),
+    ("hydraulic", {"iso2y_C1": 0.0}, "fmi2SetReal", "parameter iso2y_C1 = 0 is outside what it may be: 1e-20 to 0.001"),
+    ("hydraulic", {"iso1_ky": 1.5e4}, "fmi2ExitInitializationMode",
+     "iso1_ky = 15000 N/m leaves the front y hydraulic mount's rubber path k_r = "),
 ], ids=["maxwell damping", "hydraulic compliance", "hydraulic rubber path"])
-def test_values_that_leave_no_mount_are_refused_at_run_time(built, mount, values, message, capsys):
-    """Tuned values that leave no mount fail the initialization, the log naming the parameter."""
+def test_values_that_leave_no_mount_are_refused_at_run_time(built, mount, values, when, message, capsys):
+    """Tuned values that leave no mount are refused, the log naming the parameter: one the
+    parameter spec refuses as it is set, one that leaves no rubber path at the initialization."""
     _, _, fmus = built(mount)
     unit, vr = _slave(fmus["cs"])
     unit.setupExperiment(startTime=0.0)
     unit.enterInitializationMode()
-    unit.setReal([vr[k] for k in values], list(values.values()))
-    with pytest.raises(FMICallException, match="fmi2ExitInitializationMode"):
+    with pytest.raises(FMICallException, match=when):
+        unit.setReal([vr[k] for k in values], list(values.values()))
         unit.exitInitializationMode()
     assert message in capsys.readouterr().out
     unit.freeInstance()

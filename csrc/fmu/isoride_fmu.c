@@ -30,7 +30,9 @@
  * Compile-time configuration (isoride_fmu_config.h, written by isoride.export.fmu):
  * ISO_KERNEL_HEADER, ISO_MATRICES, ISO_LOADS, ISO_OUTPUTS, ISO_NDOF, ISO_NPARAM, ISO_NU (the
  * kernel's inputs, the two road heights first), ISO_NKOUT (its output rows), ISO_NPOINTS and
- * iso_points (sprung-body points, m), ISO_GUID, iso_start_values and iso_param_names; the
+ * iso_points (sprung-body points, m), ISO_GUID, iso_start_values and iso_param_names, the
+ * parameter spec's rules (iso_param_min, iso_param_max, iso_param_positive: a value set outside
+ * is refused; ISO_NORDERED pairs iso_param_ordered that must be ordered, b < p); the
  * mounts: ISO_NMOUNT, ISO_NZ (their states), and per mount iso_mount_model (MOUNT_MAXWELL or
  * MOUNT_HYDRAULIC), iso_mount_k and iso_mount_c (the axis' stiffness and damping parameters),
  * iso_mount_row (its deflection output), iso_mount_nz (its states), iso_mount_first (where its
@@ -269,7 +271,16 @@ static int assemble(Instance *in)
 
 static int ensure_matrices(Instance *in)
 {
-    return in->dirty ? assemble(in) : 0;
+    if (!in->dirty) return 0;
+    for (int k = 0; k < ISO_NORDERED; k++) {             /* b < p: the rear contact inside the wheelbase */
+        const int a = iso_param_ordered[2 * k], b = iso_param_ordered[2 * k + 1];
+        if (!(in->p[a] < in->p[b])) {
+            snprintf(in->msg, sizeof in->msg, "parameter %s = %g must be less than %s = %g", iso_param_names[a],
+                     in->p[a], iso_param_names[b], in->p[b]);
+            return -1;
+        }
+    }
+    return assemble(in);
 }
 
 /* qdd at state x and inputs w. */
@@ -485,7 +496,15 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     for (size_t k = 0; k < nvr; k++) {
         const fmi2ValueReference r = vr[k];
         if (r < NP) {
-            if (in->p[r] != value[k]) { in->p[r] = value[k]; in->dirty = 1; }
+            const double v = value[k];
+            if (!(v >= iso_param_min[r] && v <= iso_param_max[r]) || (iso_param_positive[r] && !(v > 0.0))) {
+                snprintf(in->msg, sizeof in->msg, "parameter %s = %g is outside what it may be: %s%g to %g "
+                         "(SI units; the parameter spec's plausible range)", iso_param_names[r], v,
+                         iso_param_positive[r] && iso_param_min[r] <= 0.0 ? "above 0, " : "", iso_param_min[r],
+                         iso_param_max[r]);
+                return fail(in, in->msg);
+            }
+            if (in->p[r] != v) { in->p[r] = v; in->dirty = 1; }
         } else if (r < VR_OUT) {
             in->w[r - VR_INPUT] = in->w_now[r - VR_INPUT] = value[k];
         } else return fail(in, "only parameters and inputs can be set");

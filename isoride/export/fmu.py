@@ -225,7 +225,9 @@ def model_description(model, kind: str = "cs", guid: str = "{00000000-0000-0000-
     vr = 0
     for p, v in zip(params, values):
         text = f"{p.description} (no effect: {unused[p.name]})" if p.name in unused else p.description
-        var(p.name, vr, "parameter", "tunable", text, {"unit": p.unit, "start": repr(float(v))})
+        lo, hi = parameter_range(p)
+        var(p.name, vr, "parameter", "tunable", text, {"unit": p.unit, "start": repr(float(v)), "min": repr(lo),
+                                                       "max": repr(hi)})
         vr += 1
     for sig in ins:
         var(sig.name, vr, "input", "continuous", sig.description, {"unit": sig.unit, "start": "0.0"})
@@ -332,7 +334,38 @@ def _config_header(model, guid: str) -> str:
             f"static const double iso_start_values[ISO_NPARAM] = {{\n    {values}\n}};\n"
             f"static const double iso_points[2 * ISO_NPOINTS + 1] = {{{', '.join(map(repr, points + [0.0]))}}};\n"
             f"static const char *const iso_param_names[ISO_NPARAM] = {{\n    {names}\n}};\n"
+            + _parameter_rules(model)
             + _mount_tables(model))
+
+
+def _parameter_rules(model) -> str:
+    """The parameter spec's rules for the unit to refuse a value with: each parameter's allowed
+    interval (:func:`parameter_range`), whether it must be above 0, and the pairs that must be
+    ordered (b < p), as C arrays."""
+    from ..core.spec import SPEC
+
+    lo, hi = zip(*(parameter_range(par) for par in model.parameters))
+    names = list(model.parameter_names)
+    pairs = [(names.index(r.small), names.index(r.large)) for r in SPEC.relations
+             if r.small in names and r.large in names]
+    flat = [str(i) for pair in pairs for i in pair] + ["0"]
+    return (f"#define ISO_NORDERED {len(pairs)}\n"
+            + _c_array("double", "iso_param_min", "ISO_NPARAM", [repr(float(x)) for x in lo])
+            + _c_array("double", "iso_param_max", "ISO_NPARAM", [repr(float(x)) for x in hi])
+            + _c_array("int", "iso_param_positive", "ISO_NPARAM", ["1" if par.sign == "positive" else "0"
+                                                                   for par in model.parameters])
+            + _c_array("int", "iso_param_ordered", "2 * ISO_NORDERED + 1", flat))
+
+
+def parameter_range(par) -> tuple:
+    """(min, max) SI of the values the parameter spec accepts for ``par``: its plausible range
+    (of the magnitude where its sign is "any"), within its sign."""
+    lo, hi = (float(x) for x in par.limits)
+    if par.sign == "any":
+        return -hi, hi
+    if par.sign == "non-negative":
+        return max(lo, 0.0), hi
+    return lo, hi
 
 
 def _kernel_sources(model):
