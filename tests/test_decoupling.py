@@ -140,8 +140,8 @@ def test_assign_modes_takes_the_modes_with_most_powertrain_energy():
 def test_the_powertrain_modes_are_those_that_strain_the_isolators(kaul):
     """A scattered kaul2019 set (tests/data/frame_mode_case.npz) whose 1.6 Hz bounce of the whole
     machine carries more powertrain kinetic energy than its 16.8 Hz pitch mode: the isolators'
-    share of potential energy, checked against twice K less K with the isolators' rates halved
-    (K is linear in them), picks 11.6, 13.2 and 16.8 Hz, and the study's powertrain_hz and
+    share of potential energy, checked against sum k_a (d_a phi)^2 over the isolators' axes (d_a
+    the deflection output's row, another assembly than K's), picks 11.6, 13.2 and 16.8 Hz, and the study's powertrain_hz and
     firing_margin read the same modes. By kinetic energy alone the bounce would be taken."""
     import scipy.linalg
 
@@ -152,14 +152,15 @@ def test_the_powertrain_modes_are_those_that_strain_the_isolators(kaul):
     assert list(data["names"]) == list(kaul.parameter_names)
     p = data["params"]
     d = decoupling(kaul, params=p)
-    half = p.copy()
-    for j, name in enumerate(kaul.parameter_names):
-        if name.startswith("iso") and name.endswith(("_kx", "_ky")):
-            half[j] /= 2
+    from isoride.analysis.transfer import signal_matrices
+
     M, _, K, *_ = kaul.matrices(p, route="solve")
-    K_iso = 2 * (K - kaul.matrices(half, route="solve").K)
     lam, phi = scipy.linalg.eigh(K, M)
-    want = np.einsum("im,ij,jm->m", phi, K_iso, phi) / lam           # phi^T M phi = 1: phi^T K phi = lam
+    Cq = signal_matrices(kaul, p[None])[5][0]                          # each isolator axis' deflection row
+    names = [sig.name for sig in kaul.outputs]
+    strained = sum(p[kaul.parameter_names.index(f"iso{i}_k{a}")] * (Cq[names.index(f"iso{i}_d{a}")] @ phi) ** 2
+                   for i in (1, 2) for a in "xy")
+    want = strained / lam                                              # phi^T M phi = 1: phi^T K phi = lam
     np.testing.assert_allclose(isolator_energy_shares(kaul, p, phi), want, rtol=0, atol=1e-9)
     np.testing.assert_allclose(d.isolator_share, want, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(d.powertrain_modes, [2, 3, 5])

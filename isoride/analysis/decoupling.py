@@ -48,25 +48,21 @@ def energy_shares(M, phi) -> np.ndarray:
 
 
 def isolator_energy_shares(model, params, phi) -> np.ndarray | None:
-    """Each mode's share of its potential energy in the isolators, sum_a k_a (d_a phi)^2 /
-    (phi^T K phi) over the isolators' axes a (d_a the row of the deflection output
-    ``iso<i>_d<x|y>``, in the isolator's own axes, k_a its rate ``iso<i>_k<x|y>``): (..., n_modes)
-    for the modes in the columns of ``phi`` (..., n_dofs, n_modes) at the parameter sets
-    ``params`` (..., P); None for a model without isolators."""
-    from .transfer import signal_matrices
-
+    """Each mode's share of its potential energy in the isolators, phi^T K_iso phi / (phi^T K phi),
+    (..., n_modes) for the modes in the columns of ``phi`` (..., n_dofs, n_modes) at the parameter
+    sets ``params`` (..., P); None for a model without isolators. K is linear in the isolators'
+    rates ``iso<i>_k<x|y>``, so K_iso is K less K with those rates at zero (the generated kernel's
+    assembly, twice: no output maps)."""
     n_iso = model.topology.n_isolators
     if not n_iso:
         return None
-    P = np.atleast_2d(params)
-    mats = signal_matrices(model, P)
-    K, Cq = mats[2], mats[5]
-    outs = [sig.name for sig in model.outputs]
-    axes = [(i, a) for i in range(1, n_iso + 1) for a in "xy"]
-    rows = Cq[:, [outs.index(f"iso{i}_d{a}") for i, a in axes]]                    # (B, 2 n_iso, n)
-    k = P[:, [model.parameter_names.index(f"iso{i}_k{a}") for i, a in axes]]        # (B, 2 n_iso)
+    P = np.atleast_2d(np.asarray(params, float))
+    bare = P.copy()
+    bare[:, [model.parameter_names.index(f"iso{i}_k{a}") for i in range(1, n_iso + 1) for a in "xy"]] = 0.0
+    K = model.kernel.matrices_numpy(model.kernel_params(P))[2]
+    K_iso = K - model.kernel.matrices_numpy(model.kernel_params(bare))[2]
     phi = np.asarray(phi, float).reshape((P.shape[0],) + np.shape(phi)[-2:])
-    strained = np.einsum("ba,bam->bm", k, (rows @ phi) ** 2)
+    strained = np.einsum("bim,bij,bjm->bm", phi, K_iso, phi)
     total = np.einsum("bim,bij,bjm->bm", phi, K, phi)
     return (strained / total).reshape(np.shape(params)[:-1] + (phi.shape[-1],))
 
