@@ -1,6 +1,8 @@
 """The model a user loads: a validated config bound to its topology's kernels."""
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import functools
 import os
@@ -127,7 +129,8 @@ class Model:
         # The same rules as a config's values (signs, plausible ranges, 0 < b < p), and as a model's
         # restraint (check_restrained): a set that leaves a motion free is named.
         p = np.ascontiguousarray(check_parameter_sets(self.parameters, p))
-        _refuse_unrestrained(self, p)
+        if _REFUSE_UNRESTRAINED.get():
+            _refuse_unrestrained(self, p)
         return p
 
     # --- matrices ----------------------------------------------------------------------
@@ -402,6 +405,23 @@ def _jacobian_module(kernel):
 
 
 RESTRAINT_FLOOR_HZ = 0.01     # a mode below this is a motion nothing restrains (check_restrained)
+
+# Whether check_params refuses a set that leaves a motion unrestrained: yes for a caller's params=,
+# no inside a study's quantities (study_sets), whose designs and scattered sets are taken as they come.
+_REFUSE_UNRESTRAINED = contextvars.ContextVar("isoride_refuse_unrestrained", default=True)
+
+
+@contextlib.contextmanager
+def study_sets():
+    """Within: :meth:`Model.check_params` applies the value rules alone. A study's quantities
+    evaluate its designs so (an optimiser may propose a design that leaves a motion free; it gets
+    that design's numbers, a 0 Hz mode among them, not an error that stops the run), and without
+    the restraint check's cost on every call of a generation."""
+    token = _REFUSE_UNRESTRAINED.set(False)
+    try:
+        yield
+    finally:
+        _REFUSE_UNRESTRAINED.reset(token)
 RESTRAINT_SPREAD = 1e-12      # the least ratio of the lowest to the highest eigenvalue the arithmetic resolves
 
 
@@ -410,15 +430,26 @@ def _refuse_unrestrained(model: Model, p) -> None:
     stiffness leaves a motion unrestrained or whose modes span more than the arithmetic resolves,
     by the rules of :func:`check_restrained` (which names the key to blame, for one model)."""
     P = np.atleast_2d(p)
+    floor = (2 * np.pi * RESTRAINT_FLOOR_HZ) ** 2
     with np.errstate(all="ignore"):
         M, _, K, *_ = model.kernel.matrices_numpy(model.kernel_params(P))
+        # A screen without eigenvalues: K - s M positive definite, s the larger of the floor and
+        # the spread times trace(M^-1 K) >= the highest eigenvalue, means every eigenvalue passes
+        # both rules; only a batch that fails it is decided by the eigenvalues themselves.
+        top = np.trace(np.linalg.solve(M, K), axis1=-2, axis2=-1)
+        shift = np.maximum(floor, RESTRAINT_SPREAD * top)
+        try:
+            if np.all(np.isfinite(top)):
+                np.linalg.cholesky(K - shift[:, None, None] * M)
+                return
+        except np.linalg.LinAlgError:
+            pass
         try:
             L = np.linalg.cholesky(M)
         except np.linalg.LinAlgError:
             return                                        # (values the spec accepts keep M positive definite)
         A = np.linalg.solve(L, np.swapaxes(np.linalg.solve(L, K), -1, -2))       # L^-1 K L^-T
         lam, vec = np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2)
-    floor = (2 * np.pi * RESTRAINT_FLOOR_HZ) ** 2
     lo, hi = lam[:, 0], lam[:, -1]
     bad = np.flatnonzero(~np.isfinite(lam).all(axis=1) | (lo < floor) | (lo < RESTRAINT_SPREAD * hi))
     if not bad.size:

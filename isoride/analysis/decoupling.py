@@ -59,11 +59,11 @@ def isolator_energy_shares(model, params, phi) -> np.ndarray | None:
     P = np.atleast_2d(np.asarray(params, float))
     bare = P.copy()
     bare[:, [model.parameter_names.index(f"iso{i}_k{a}") for i in range(1, n_iso + 1) for a in "xy"]] = 0.0
-    K = model.kernel.matrices_numpy(model.kernel_params(P))[2]
-    K_iso = K - model.kernel.matrices_numpy(model.kernel_params(bare))[2]
+    K, K_rest = model.kernel.matrices_numpy(model.kernel_params(np.concatenate([P, bare])))[2].reshape(
+        (2, P.shape[0]) + (len(model.dofs),) * 2)
     phi = np.asarray(phi, float).reshape((P.shape[0],) + np.shape(phi)[-2:])
-    strained = np.einsum("bim,bij,bjm->bm", phi, K_iso, phi)
-    total = np.einsum("bim,bij,bjm->bm", phi, K, phi)
+    total = np.sum(phi * (K @ phi), axis=-2)
+    strained = total - np.sum(phi * (K_rest @ phi), axis=-2)
     return (strained / total).reshape(np.shape(params)[:-1] + (phi.shape[-1],))
 
 

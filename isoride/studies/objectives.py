@@ -113,15 +113,22 @@ class Quantity:
         return CATALOGUE[self.kind].gradient is not None
 
     def values(self, model, P, cache=None) -> np.ndarray:
-        """(B,) values for the parameter sets ``P`` (B, P), SI."""
-        return CATALOGUE[self.kind].values(self, model, np.atleast_2d(P), {} if cache is None else cache)
+        """(B,) values for the parameter sets ``P`` (B, P), SI, each set as it comes
+        (:func:`isoride.model.study_sets`)."""
+        from ..model import study_sets
+
+        with study_sets():
+            return CATALOGUE[self.kind].values(self, model, np.atleast_2d(P), {} if cache is None else cache)
 
     def gradient(self, model, p, indices):
         """(value, d value / d p[indices]) at one parameter set ``p`` (P,), exact."""
+        from ..model import study_sets
+
         entry = CATALOGUE[self.kind]
         if entry.gradient is None:
             raise NotImplementedError(f"{self.kind} has no gradient")
-        return entry.gradient(self, model, np.asarray(p, float), list(indices))
+        with study_sets():
+            return entry.gradient(self, model, np.asarray(p, float), list(indices))
 
 
 # --- sensitivities with the mounts' own parameters ------------------------------------------
@@ -278,29 +285,37 @@ def _handling_gradient(q, model, p, indices):
 # --- modes ------------------------------------------------------------------------------
 
 def _modes(model, P, cache):
-    """Undamped frequencies (B, n) in Hz, ascending, mass-normalised shapes (B, n, n) and what
-    picks the powertrain modes (B, n): each mode's share of potential energy in the isolators
-    (:func:`isoride.analysis.decoupling.isolator_energy_shares`), or where the model has none its
-    powertrain share of kinetic energy; cached per batch."""
+    """Undamped frequencies (B, n) in Hz, ascending, mass-normalised shapes (B, n, n), the mass
+    matrices (B, n, n) and the eigenvalues w^2 (B, n); cached per batch."""
     if "modes" not in cache and _mounted(model):        # each mode at its mounts' K* (analysis.modal)
         M = model.matrices(P, route="solve").M
         r = model.modal(params=np.atleast_2d(P))
         phi = np.swapaxes(np.asarray(r.mode_shapes), -1, -2)
         phi = phi / np.sqrt(np.einsum("bik,bij,bjk->bk", phi, M, phi))[:, None, :]
         lam = (2 * np.pi * np.asarray(r.undamped_hz)) ** 2
+        cache["modes"] = (np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi), phi, M, lam)
     elif "modes" not in cache:
         M, _, K, *_ = model.matrices(P, route="solve")
         lam, phi = _mass_normalised_modes(M, K)                     # columns: phi^T M phi = 1
-    if "modes" not in cache:
+        cache["modes"] = (np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi), phi, M, lam)
+    return cache["modes"]
+
+
+def _picks(model, P, cache):
+    """What picks the powertrain modes (B, n): each mode's share of potential energy in the
+    isolators (:func:`isoride.analysis.decoupling.isolator_energy_shares`), or where the model
+    has none its powertrain share of kinetic energy (None without powertrain DOFs); cached."""
+    if "picks" not in cache:
+        _, phi, M, _ = _modes(model, P, cache)
         powertrain = {d.name for d in model.topology.mechanism.body(POWERTRAIN).dofs}
         pt = [i for i, d in enumerate(model.dofs) if d in powertrain]     # none where it is jointed
-        share = np.einsum("bik,bij,bjk->bk", phi[:, pt], M[:, pt][:, :, pt], phi[:, pt]) if pt else None
         if pt and model.topology.n_isolators:
             from ..analysis.decoupling import isolator_energy_shares
 
-            share = isolator_energy_shares(model, P, phi)
-        cache["modes"] = (np.sqrt(np.clip(lam, 0, None)) / (2 * np.pi), phi, share, lam)
-    return cache["modes"]
+            cache["picks"] = isolator_energy_shares(model, P, phi)
+        else:
+            cache["picks"] = np.einsum("bik,bij,bjk->bk", phi[:, pt], M[:, pt][:, :, pt], phi[:, pt]) if pt else None
+    return cache["picks"]
 
 
 def _mode_pick(q, model, f, share):
@@ -319,8 +334,8 @@ def _mode_pick(q, model, f, share):
 
 
 def _mode_values(q, model, P, cache):
-    f, _, share, _ = _modes(model, P, cache)
-    k = _mode_pick(q, model, f, share)
+    f = _modes(model, P, cache)[0]
+    k = _mode_pick(q, model, f, _picks(model, P, cache) if q.kind == "powertrain_hz" else None)
     fk = f[np.arange(f.shape[0]), k]
     if q.kind == "band_clearance":
         lo, hi = q.options["band"]
@@ -368,8 +383,8 @@ def _mass_normalised_modes(M, K):
 def _mode_gradient(q, model, p, indices):
     cache = {}
     P = p[None]
-    f, phi, share, lam = _modes(model, P, cache)
-    k = int(_mode_pick(q, model, f, share)[0])
+    f, phi, _, lam = _modes(model, P, cache)
+    k = int(_mode_pick(q, model, f, _picks(model, P, cache) if q.kind == "powertrain_hz" else None)[0])
     fk, v = float(f[0, k]), phi[0, :, k]
     dlam = _mode_sensitivity(model, p, float(lam[0, k]), v, indices)[0]
     df = dlam / (8 * np.pi**2 * fk)
@@ -387,8 +402,8 @@ def _powertrain_modes(model, P, cache):
     from ..analysis.decoupling import assign_modes, energy_shares, powertrain_dofs
 
     if "powertrain_modes" not in cache:
-        _, phi, picks, _ = _modes(model, P, cache)
-        M = model.matrices(P, route="solve").M
+        _, phi, M, _ = _modes(model, P, cache)
+        picks = _picks(model, P, cache)
         share = energy_shares(M, phi)
         pairs = powertrain_dofs(model)
         cols = [model.dofs.index(n) for n, _ in pairs]
