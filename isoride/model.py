@@ -111,13 +111,18 @@ class Model:
         return f"<isoride.Model {self.name!r}: {self.topology.name}, {len(self.dofs)} DOF>"
 
     # --- parameters --------------------------------------------------------------------
-    def check_params(self, params=None) -> np.ndarray:
+    def check_params(self, params=None, restrained=True) -> np.ndarray:
         """``params`` as a float array of shape (P,) or (B, P), checked; default: the config's.
+
+        ``restrained``: refuse a set that leaves a motion unrestrained (as a config is), except
+        inside :func:`study_sets`; :meth:`matrices` and the Jacobians take any valid values, so
+        that such a set's K can be looked at.
 
         Raises
         ------
         InputError
-            For anything but a real array of that shape, or values the parameter spec refuses.
+            For anything but a real array of that shape, values the parameter spec refuses, or
+            (``restrained``) a set that leaves a motion free, naming the first such set.
         """
         if params is None:
             return self.parameter_vector()
@@ -129,8 +134,14 @@ class Model:
         # The same rules as a config's values (signs, plausible ranges, 0 < b < p), and as a model's
         # restraint (check_restrained): a set that leaves a motion free is named.
         p = np.ascontiguousarray(check_parameter_sets(self.parameters, p))
-        if _REFUSE_UNRESTRAINED.get():
+        if restrained and _REFUSE_UNRESTRAINED.get():
+            from .analysis.mounts import frequency_dependent_axes, mount_set_problem
+
             _refuse_unrestrained(self, p)
+            if frequency_dependent_axes(self):          # the whole batch, before any chunk of it runs
+                found = mount_set_problem(self, np.atleast_2d(p))
+                if found is not None:
+                    raise InputError(f"{'params' if p.ndim == 1 else f'params[{found[0]}]'} {found[1]}")
         return p
 
     # --- matrices ----------------------------------------------------------------------
@@ -149,7 +160,7 @@ class Model:
             one thread.
         """
         route = check_route(route)
-        p = self.check_params(params)
+        p = self.check_params(params, restrained=False)
         use_c = route.startswith("c") or (route == "auto" and p.ndim == 2)
         k = self.kernel_params(p)
         out = self.kernel.matrices_c(k) if use_c else self.kernel.matrices_numpy(k)
@@ -171,7 +182,8 @@ class Model:
             ``parameter_names[k]``, in the matrix entry's SI unit per the parameter's. P counts
             the kernel's parameters: the mounts' own, last in the vector, move no matrix.
         """
-        return Matrices(*_jacobian_module(self.kernel).matrix_jacobians(self.kernel_params(self.check_params(params))))
+        return Matrices(*_jacobian_module(self.kernel).matrix_jacobians(
+            self.kernel_params(self.check_params(params, restrained=False))))
 
     def signal_jacobians(self, params=None, points=None):
         """Exact sensitivities of the signal matrices: dB/dp of the engine-load matrix
@@ -200,7 +212,8 @@ class Model:
         pts = pts.reshape(0, 2) if pts.size == 0 else np.atleast_2d(pts)
         if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
             raise InputError(f"points must be finite (k, 2) coordinates in m, got shape {pts.shape}")
-        return _jacobian_module(self.kernel).signal_jacobians(self.kernel_params(self.check_params(params)), pts)
+        return _jacobian_module(self.kernel).signal_jacobians(
+            self.kernel_params(self.check_params(params, restrained=False)), pts)
 
     def system(self, params=None):
         """The :class:`~isoride.kernels.system.LinearSystem` at one parameter vector."""
@@ -425,47 +438,69 @@ def study_sets():
 RESTRAINT_SPREAD = 1e-12      # the least ratio of the lowest to the highest eigenvalue the arithmetic resolves
 
 
+RESTRAINT_CHUNK = 4096       # sets checked at once: the check's memory stays bounded whatever the batch
+
+
 def _refuse_unrestrained(model: Model, p) -> None:
     """An InputError naming the first parameter set of ``p`` ((P,) or (B, P), checked values) whose
-    stiffness leaves a motion unrestrained or whose modes span more than the arithmetic resolves,
-    by the rules of :func:`check_restrained` (which names the key to blame, for one model)."""
+    stiffness leaves a motion unrestrained or whose modes span more than the arithmetic resolves
+    (:func:`restraint_problem`)."""
+    found = restraint_problem(model, p)
+    if found is not None:
+        b, text = found
+        raise InputError(f"{'params' if np.ndim(p) == 1 else f'params[{b}]'}: {text}")
+
+
+def restraint_problem(model: Model, p):
+    """(index, what is wrong) of the first set of ``p`` ((P,) or (B, P), checked values) that
+    leaves a motion unrestrained or whose modes span more than the arithmetic resolves, by the
+    rules of :func:`check_restrained` (which names the key to blame, for one model); None where
+    every set is restrained. In chunks of :data:`RESTRAINT_CHUNK` sets."""
     P = np.atleast_2d(p)
+    for start in range(0, P.shape[0], RESTRAINT_CHUNK):
+        found = _restraint_chunk(model, P[start:start + RESTRAINT_CHUNK])
+        if found is not None:
+            return start + found[0], found[1]
+    return None
+
+
+def _restraint_chunk(model: Model, P):
+    """:func:`restraint_problem` of the sets ``P`` (b, P)."""
     floor = (2 * np.pi * RESTRAINT_FLOOR_HZ) ** 2
     with np.errstate(all="ignore"):
         M, _, K, *_ = model.kernel.matrices_numpy(model.kernel_params(P))
         # A screen without eigenvalues: K - s M positive definite, s the larger of the floor and
         # the spread times trace(M^-1 K) >= the highest eigenvalue, means every eigenvalue passes
         # both rules; only a batch that fails it is decided by the eigenvalues themselves.
-        top = np.trace(np.linalg.solve(M, K), axis1=-2, axis2=-1)
-        shift = np.maximum(floor, RESTRAINT_SPREAD * top)
         try:
+            top = np.trace(np.linalg.solve(M, K), axis1=-2, axis2=-1)
+            shift = np.maximum(floor, RESTRAINT_SPREAD * top)
             if np.all(np.isfinite(top)):
                 np.linalg.cholesky(K - shift[:, None, None] * M)
-                return
+                return None
         except np.linalg.LinAlgError:
             pass
         try:
             L = np.linalg.cholesky(M)
         except np.linalg.LinAlgError:
-            return                                        # (values the spec accepts keep M positive definite)
+            return None                                   # (values the spec accepts keep M positive definite)
         A = np.linalg.solve(L, np.swapaxes(np.linalg.solve(L, K), -1, -2))       # L^-1 K L^-T
         lam, vec = np.linalg.eigh((A + np.swapaxes(A, -1, -2)) / 2)
     lo, hi = lam[:, 0], lam[:, -1]
     bad = np.flatnonzero(~np.isfinite(lam).all(axis=1) | (lo < floor) | (lo < RESTRAINT_SPREAD * hi))
     if not bad.size:
-        return
+        return None
     b = int(bad[0])
-    where = "params" if np.ndim(p) == 1 else f"params[{b}]"
     freq = lambda x: np.sqrt(max(x, 0.0)) / (2 * np.pi)   # noqa: E731
     if not np.isfinite(lam[b]).all():
-        raise InputError(f"{where}: the stiffness matrix is not finite")
+        return b, "the stiffness matrix is not finite"
     if lo[b] < floor:
         shape = np.abs(np.linalg.solve(np.swapaxes(L[b], -1, -2), vec[b, :, 0]))      # the mode, L^-T v
         dofs = [model.dofs[i] for i in np.argsort(-shape) if shape[i] > 0.3 * shape.max()]
-        raise InputError(f"{where}: the stiffness matrix is singular: nothing restrains a motion of mostly "
-                         f"{', '.join(dofs[:3])} (lowest mode {freq(lo[b]):.2g} Hz)")
-    raise InputError(f"{where}: the modes span too wide a range ({freq(lo[b]):.3g} Hz to {freq(hi[b]):.3g} Hz): "
-                     "the lowest are lost to rounding")
+        return b, (f"the stiffness matrix is singular: nothing restrains a motion of mostly {', '.join(dofs[:3])} "
+                   f"(lowest mode {freq(lo[b]):.2g} Hz)")
+    return b, (f"the modes span too wide a range ({freq(lo[b]):.3g} Hz to {freq(hi[b]):.3g} Hz): the lowest are "
+               "lost to rounding")
 
 
 def check_restrained(model: Model) -> None:

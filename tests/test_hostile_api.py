@@ -384,3 +384,19 @@ def test_a_set_that_leaves_a_motion_free_is_named(model):
     with pytest.raises(InputError, match=r"^params: the stiffness matrix is singular"):
         model.modal(params=P[2])
     assert model.modal(params=P[:2]).undamped_hz.shape == (2, len(model.dofs))
+    assert np.linalg.matrix_rank(model.matrices(params=P[2]).K) < len(model.dofs)    # its K can be looked at
+
+
+def test_the_set_named_is_the_callers_whatever_the_chunks(model, monkeypatch, capsys):
+    """The restraint check runs in chunks; the set it names is the caller's index, and a sweep
+    names its own set and values before any chunk runs (they named a row of an inner chunk)."""
+    import isoride.model as model_module
+
+    monkeypatch.setattr(model_module, "RESTRAINT_CHUNK", 2)
+    P = np.tile(model.parameter_vector(), (5, 1))
+    P[3, model.parameter_names.index("alpha_sa")] = np.pi / 2
+    with pytest.raises(InputError, match=r"^params\[3\]: the stiffness matrix is singular"):
+        model.check_params(P)
+    rc, out, err = cli(capsys, "sweep", "kaul2019", "--vary", "alpha_sa=1.5:1.5707963267948966:300")
+    assert rc == 2 and out == "" and one_line(err).startswith(
+        "isoride: error: sweep: set 293 (alpha_sa = 1.56938): the stiffness matrix is singular: nothing restrains")

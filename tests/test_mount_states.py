@@ -392,8 +392,11 @@ def test_a_hydraulic_set_without_a_rubber_path_is_named(tmp_path):
     """A batch whose piston area leaves one set's hydraulic mount no rubber path (k_r <= 0) names
     that set and the mount's values (it named neither)."""
     model = _with_mount(tmp_path, HYDRAULIC_Y)
-    P = np.tile(model.parameter_vector(), (3, 1))
-    P[1, model.parameter_names.index("iso1y_A_p")] *= 4
-    with pytest.raises(InputError, match=r"params\[1\] \(iso1_ky = .*iso1y_A_p = 0\.012.*\): isolator 'front', "
-                                         r"axis y: .* k_r = .* not positive"):
-        model.frf(np.geomspace(1, 20, 5), params=P)
+    P = np.tile(model.parameter_vector(), (200, 1))            # more sets than a chunk of the solvers
+    P[150, model.parameter_names.index("iso1y_A_p")] *= 4
+    f = np.geomspace(1, 20, 5)
+    for call in (lambda: model.frf(f, params=P), lambda: model.psd(f, 20.0, params=P),
+                 lambda: model.comfort(20.0, params=P)):
+        with pytest.raises(InputError, match=r"params\[150\] \(iso1_ky = .*iso1y_A_p = 0\.012.*\): isolator "
+                                             r"'front', axis y: .* k_r = .* not positive"):
+            call()

@@ -170,6 +170,22 @@ seed = 2
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "variables.iso9_x" in r.stderr
 
 
+def test_a_design_that_leaves_a_motion_free_is_a_design_not_an_error(tmp_path):
+    """A study may reach a design nothing restrains in some motion (a swing arm at 90 degrees):
+    the optimiser gets its numbers (a 0 Hz mode) and the page draws it; refusing it as a caller's
+    params= is would stop the run (it did, after the run, when the page was drawn)."""
+    study = tmp_path / "free.toml"
+    study.write_text('[variables]\nalpha_sa = ["3.8 deg", "90 deg"]\n[[objectives]]\nquantity = "mode_hz"\n'
+                     'mode = 1\n[optimizer]\npopulation = 12\ngenerations = 4\nseed = 1\n')
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "isoride", "optimize", "kaul2019", "--study", str(study),
+                        "--out", str(out), "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert (out / "index.html").is_file()
+    assert min(d["objectives"]["mode 1 frequency"] for d in doc["designs"]) < 0.01    # the free design, kept
+
+
 def test_the_progress_bar_draws_only_on_a_terminal(monkeypatch):
     """The optimiser's bar (generations, designs/s, best so far) on a terminal; nothing into a
     pipe or when quiet."""

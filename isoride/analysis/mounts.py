@@ -541,6 +541,15 @@ def _check_sets(axis, P, jk, groups, which, at, batched, pnames):
     """Each group's softest set leaves ``axis`` a mount model (a hydraulic mount's k_r > 0), else
     the InputError of :func:`axis_model`, naming the set (``params[b]``, its static stiffness and
     the mount's own parameters) in a batch."""
+    found = _set_problem(axis, P, jk, groups, which, at, pnames)
+    if found is not None:
+        b, text = found
+        raise InputError(text if not batched else f"params[{b}] {text}")
+
+
+def _set_problem(axis, P, jk, groups, which, at, pnames):
+    """(set, "(its values): what is wrong") of the first group's softest set that leaves ``axis``
+    no mount model, or None."""
     own = [jk, *_parameter_indices(axis, pnames)]
     for g, row in enumerate(groups):
         rows = np.flatnonzero(which == g)
@@ -548,10 +557,23 @@ def _check_sets(axis, P, jk, groups, which, at, batched, pnames):
         try:
             axis_model(at(row), float(P[b, jk]))
         except InputError as exc:
-            if not batched:
-                raise
             values = ", ".join(f"{pnames[c]} = {P[b, c]:.4g}" for c in own)
-            raise InputError(f"params[{b}] ({values}): {exc}") from None
+            return b, f"({values}): {exc}"
+    return None
+
+
+def mount_set_problem(model, P):
+    """(index, what is wrong) of the first parameter set of ``P`` (B, P) that leaves one of the
+    model's frequency-dependent axes no mount model (a hydraulic mount without a rubber path),
+    or None; :meth:`isoride.model.Model.check_params` names it before any chunk of a batch runs."""
+    pnames = model.parameter_names
+    for axis in frequency_dependent_axes(model):
+        jk = pnames.index(f"iso{axis.isolator}_k{axis.axis}")
+        groups, which, at = _own_groups(axis, P, pnames)
+        found = _set_problem(axis, P, jk, groups, which, at, pnames)
+        if found is not None:
+            return found
+    return None
 
 
 def mount_terms(model, p, Cq, f_hz):

@@ -209,8 +209,11 @@ def pareto_files(study, result, config_text: str, baseline, run: dict, html: boo
                                              source=f"[optimized] {study.name}, design {k + 1} (isoride optimize)",
                                              config_path=study.model.config.source, to_folder=out)
     if html:
-        page = _html(study, result, baseline, chosen, run_summary(result, {**run, "seconds": seconds}),
-                     run_notes(study, result))
+        from ..model import study_sets
+
+        with study_sets():                      # the study's own designs, drawn as they came
+            page = _html(study, result, baseline, chosen, run_summary(result, {**run, "seconds": seconds}),
+                         run_notes(study, result))
         if page is not None:
             files["index.html"] = page
     return files

@@ -153,6 +153,13 @@ def sweep(model, varied: dict, f_hz, speed, road="A", threads=None, route="auto"
         at = ", ".join(f"{n} = {v:g}" for n, v in zip(names, grid[k]))
         more = f"; {len(problems) - 1} more sets are invalid" if len(problems) > 1 else ""
         raise InputError(f"sweep: set {k} ({at}): {message}{more}")
+    from ..model import restraint_problem
+
+    free = restraint_problem(model, P)                  # the whole grid, before any chunk runs
+    if free is not None:
+        k, message = free
+        at = ", ".join(f"{n} = {v:g}" for n, v in zip(names, grid[k]))
+        raise InputError(f"sweep: set {k} ({at}): {message}")
     from ..analysis.roads import road_spectrum
     from ..kernels.options import check_route
     from ..kernels.system import check_frequencies, check_speed
