@@ -418,6 +418,8 @@ def _jacobian_module(kernel):
 
 
 RESTRAINT_FLOOR_HZ = 0.01     # a mode below this is a motion nothing restrains (check_restrained)
+RESTRAINT_SPREAD = 1e-12      # the least ratio of the lowest to the highest eigenvalue the arithmetic resolves
+RESTRAINT_CHUNK = 4096        # sets checked at once: the check's memory stays bounded whatever the batch
 
 # Whether check_params refuses a set that leaves a motion unrestrained: yes for a caller's params=,
 # no inside a study's quantities (study_sets), whose designs and scattered sets are taken as they come.
@@ -435,10 +437,6 @@ def study_sets():
         yield
     finally:
         _REFUSE_UNRESTRAINED.reset(token)
-RESTRAINT_SPREAD = 1e-12      # the least ratio of the lowest to the highest eigenvalue the arithmetic resolves
-
-
-RESTRAINT_CHUNK = 4096       # sets checked at once: the check's memory stays bounded whatever the batch
 
 
 def _refuse_unrestrained(model: Model, p) -> None:

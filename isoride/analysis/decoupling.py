@@ -344,7 +344,7 @@ def decoupling(model_or_system, params=None, powertrain=None, engine=None, route
     f = modes.undamped_hz
     strained = None                 # the isolators' energy picks the powertrain body's own modes
     if names and not isinstance(model_or_system, LinearSystem) and names == _powertrain(model_or_system, None)[0]:
-        p = model_or_system.parameter_vector() if params is None else model_or_system.check_params(params)
+        p = model_or_system.check_params(params, restrained=False)      # (modal() refused a free set)
         strained = isolator_energy_shares(model_or_system, p, np.swapaxes(np.asarray(modes.mode_shapes), -1, -2))
     assigned = assign_modes(share, [dofs.index(n) for n in names], strained)
     firing = limit = margin = None
