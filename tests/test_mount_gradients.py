@@ -214,6 +214,43 @@ def test_modal_gradients(mounted, spec):
     _check(mounted, spec, 1e-4, rounding)
 
 
+def test_the_isolators_share_takes_each_mode_at_its_mounts_stiffness(mounted):
+    """With frequency-dependent mounts a mode's potential energy is that of Re K*(w) at its own
+    frequency (as modal() finds it): the isolators' share against sum_a Re K*_a(w) (d_a phi)^2 (d_a
+    each axis' deflection row from the output maps) over phi^T K'(w) phi (K' from the system's own
+    stiffness_at, another assembly than the kernel's K). Every isolator axis of this model is
+    frequency-dependent; the static rates would move a share by more than 1 % of the energy.
+    Each share is a ratio of sums of 16 terms, each exact to 1e-15 of the largest: 1e-12 holds."""
+    from isoride.analysis.decoupling import decoupling, isolator_energy_shares
+    from isoride.analysis.transfer import signal_matrices
+
+    p = mounted.parameter_vector()
+    sys = mounted.system()
+    r = mounted.modal()
+    phi = r.mode_shapes.T                                               # columns: the undamped modes
+    w = 2 * np.pi * r.undamped_hz
+    Cq = signal_matrices(mounted, p[None])[5][0]
+    names = [sig.name for sig in mounted.outputs]
+    laws = {m.name: m for m in sys.mounts}
+    assert sorted(laws) == ["front x", "front y", "rear x", "rear y"]
+    want = np.empty(len(w))
+    for k, wk in enumerate(w):
+        Kw = sys.stiffness_at(wk)[0]
+        strained = sum(complex(laws[f"{side} {a}"].stiffness(wk)).real * (Cq[names.index(f"iso{i}_d{a}")] @ phi[:, k]) ** 2
+                       for i, side in ((1, "front"), (2, "rear")) for a in "xy")
+        want[k] = strained / (phi[:, k] @ Kw @ phi[:, k])
+    got = isolator_energy_shares(mounted, p, phi, r.undamped_hz)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    K = mounted.matrices(p, route="solve").K                           # the static rates: the old rule
+    static = sum(p[mounted.parameter_names.index(f"iso{i}_k{a}")] * (Cq[names.index(f"iso{i}_d{a}")] @ phi) ** 2
+                 for i in (1, 2) for a in "xy") / np.einsum("ik,ij,jk->k", phi, K, phi)
+    assert np.abs(static - want).max() > 0.01
+    d = decoupling(mounted)
+    np.testing.assert_allclose(d.isolator_share, want, rtol=0, atol=1e-12)
+    with pytest.raises(isoride.InputError, match="needs each mode's frequency"):
+        isolator_energy_shares(mounted, p, phi)
+
+
 def test_statics_ignore_the_mounts_own_parameters(mounted):
     """Sag and handling take the axes' static stiffness: the mounts' own parameters have no
     gradient, and the values are the Kelvin-Voigt model's."""

@@ -47,12 +47,16 @@ def energy_shares(M, phi) -> np.ndarray:
     return np.swapaxes(e / e.sum(axis=-2, keepdims=True), -1, -2)
 
 
-def isolator_energy_shares(model, params, phi) -> np.ndarray | None:
+def isolator_energy_shares(model, params, phi, hz=None) -> np.ndarray | None:
     """Each mode's share of its potential energy in the isolators, phi^T K_iso phi / (phi^T K phi),
     (..., n_modes) for the modes in the columns of ``phi`` (..., n_dofs, n_modes) at the parameter
     sets ``params`` (..., P); None for a model without isolators. K is linear in the isolators'
     rates ``iso<i>_k<x|y>``, so K_iso is K less K with those rates at zero (the generated kernel's
-    assembly, twice: no output maps)."""
+    assembly, twice: no output maps).
+
+    With frequency-dependent mounts a mode's stiffness is that at its own frequency (``hz``,
+    (..., n_modes), required then), as :func:`isoride.analysis.modal.modal` takes it: each such
+    axis adds (Re K*(w) - k) (a^T phi)^2 to both the isolators' and the whole energy."""
     n_iso = model.topology.n_isolators
     if not n_iso:
         return None
@@ -64,7 +68,27 @@ def isolator_energy_shares(model, params, phi) -> np.ndarray | None:
     phi = np.asarray(phi, float).reshape((P.shape[0],) + np.shape(phi)[-2:])
     total = np.sum(phi * (K @ phi), axis=-2)
     strained = total - np.sum(phi * (K_rest @ phi), axis=-2)
-    return (strained / total).reshape(np.shape(params)[:-1] + (phi.shape[-1],))
+    storage = _mount_storage(model, P, phi, hz)
+    return ((strained + storage) / (total + storage)).reshape(np.shape(params)[:-1] + (phi.shape[-1],))
+
+
+def _mount_storage(model, P, phi, hz):
+    """sum over the frequency-dependent axes of (Re K*(w_r) - k) (a^T phi_r)^2: (B, n_modes), zero
+    without such axes."""
+    from .mounts import frequency_dependent_axes
+
+    out = np.zeros((P.shape[0], phi.shape[-1]))
+    if getattr(model, "config", None) is None or not frequency_dependent_axes(model):
+        return out
+    if hz is None:
+        raise InputError("isolator_energy_shares: a model with frequency-dependent mounts needs each mode's "
+                         "frequency (hz=), at which its mounts' stiffness is taken")
+    w = 2 * np.pi * np.asarray(hz, float).reshape(out.shape)
+    for b in range(P.shape[0]):
+        for axis in model.mount_axes(P[b]):
+            stored = np.array([complex(axis.stiffness(x)).real for x in w[b]]) - axis.k
+            out[b] += stored * (axis.a @ phi[b]) ** 2
+    return out
 
 
 def assign_modes(share, columns, isolator_share=None) -> np.ndarray:
@@ -345,7 +369,7 @@ def decoupling(model_or_system, params=None, powertrain=None, engine=None, route
     strained = None                 # the isolators' energy picks the powertrain body's own modes
     if names and not isinstance(model_or_system, LinearSystem) and names == _powertrain(model_or_system, None)[0]:
         p = model_or_system.check_params(params, restrained=False)      # (modal() refused a free set)
-        strained = isolator_energy_shares(model_or_system, p, np.swapaxes(np.asarray(modes.mode_shapes), -1, -2))
+        strained = isolator_energy_shares(model_or_system, p, np.swapaxes(np.asarray(modes.mode_shapes), -1, -2), f)
     assigned = assign_modes(share, [dofs.index(n) for n in names], strained)
     firing = limit = margin = None
     if spec is not None:

@@ -306,13 +306,13 @@ def _picks(model, P, cache):
     isolators (:func:`isoride.analysis.decoupling.isolator_energy_shares`), or where the model
     has none its powertrain share of kinetic energy (None without powertrain DOFs); cached."""
     if "picks" not in cache:
-        _, phi, M, _ = _modes(model, P, cache)
+        f, phi, M, _ = _modes(model, P, cache)
         powertrain = {d.name for d in model.topology.mechanism.body(POWERTRAIN).dofs}
         pt = [i for i, d in enumerate(model.dofs) if d in powertrain]     # none where it is jointed
         if pt and model.topology.n_isolators:
             from ..analysis.decoupling import isolator_energy_shares
 
-            cache["picks"] = isolator_energy_shares(model, P, phi)
+            cache["picks"] = isolator_energy_shares(model, P, phi, f)     # f: the mounts' K* per mode
         else:
             cache["picks"] = np.einsum("bik,bij,bjk->bk", phi[:, pt], M[:, pt][:, :, pt], phi[:, pt]) if pt else None
     return cache["picks"]
