@@ -47,7 +47,7 @@ def main(argv=None):
         subprocess.run([*isoride_cli, "optimize", config, "--study", "kaul2019-isolators", "--out", str(out / name),
                         "--workers", "1"], check=True)
     print("each best layout, evaluated with the rubber mounts (the study's objectives):")
-    print(f"{'layout':<18} {'chosen with':<14} {'frame force N':>14} {'seat a_v m/s^2':>15}")
+    print(f"{'layout':<18} {'chosen with':<14} {'frame force N':>14} {'seat a_v m/s²':>15}")
     for best in BEST:
         for name in ("kelvin-voigt", "rubber"):
             path = out / name / f"{best}.toml"

@@ -47,6 +47,6 @@ int main(void)
     }
     if (paper_iso2_psd_batch(1, params, NF, f, road, speed, NULL, rms, 1) != 0)
         return 1;
-    printf("rms acceleration of y on class A at %g m/s, 0.5-80 Hz: %.4g m/s^2\n", speed, rms[0]);
+    printf("rms acceleration of y on class A at %g m/s, 0.5-80 Hz: %.4g m/s²\n", speed, rms[0]);
     return 0;
 }

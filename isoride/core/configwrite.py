@@ -6,6 +6,8 @@ unit), or in the spec's display unit where the config leaves the key out.
 """
 from __future__ import annotations
 
+import re
+
 import tomlkit
 
 from .errors import InputError
@@ -132,7 +134,7 @@ def _earlier_notes(array, source: str) -> dict:
         return {}
     prefix = source + ": "
     if comment.startswith(prefix):
-        parts = comment[len(prefix):].split("; ")
+        parts = re.split(r"; (?=[xy] )", comment[len(prefix):])       # a note may hold "; " itself
         if all(len(p) > 2 and p[0] in "xy" and p[1] == " " for p in parts):
             return {"xy".index(p[0]): p[2:] for p in parts}
     return {i: f"as before: {comment}" for i in range(len(array))}
