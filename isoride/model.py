@@ -115,8 +115,9 @@ class Model:
         """``params`` as a float array of shape (P,) or (B, P), checked; default: the config's.
 
         ``restrained``: refuse a set that leaves a motion unrestrained (as a config is), except
-        inside :func:`study_sets`; :meth:`matrices` and the Jacobians take any valid values, so
-        that such a set's K can be looked at.
+        inside :func:`study_sets`, and one that leaves a frequency-dependent mount no model (a
+        hydraulic mount without a rubber path), inside too; :meth:`matrices` and the Jacobians
+        take any valid values, so that such a set's K can be looked at.
 
         Raises
         ------
@@ -134,10 +135,11 @@ class Model:
         # The same rules as a config's values (signs, plausible ranges, 0 < b < p), and as a model's
         # restraint (check_restrained): a set that leaves a motion free is named.
         p = np.ascontiguousarray(check_parameter_sets(self.parameters, p))
-        if restrained and _REFUSE_UNRESTRAINED.get():
+        if restrained:
             from .analysis.mounts import frequency_dependent_axes, mount_set_problem
 
-            _refuse_unrestrained(self, p)
+            if _REFUSE_UNRESTRAINED.get():
+                _refuse_unrestrained(self, p)
             if frequency_dependent_axes(self):          # the whole batch, before any chunk of it runs
                 found = mount_set_problem(self, np.atleast_2d(p))
                 if found is not None:

@@ -1,5 +1,6 @@
 """Mounts with internal states (Maxwell branches, a hydraulic mount's fluid column) in the modes,
 the time response and the state-space form, against closed forms and the frequency response."""
+import contextlib
 import pathlib
 
 import numpy as np
@@ -12,6 +13,7 @@ from isoride.analysis.roads import Sinusoid
 from isoride.core.errors import InputError
 from isoride.export.statespace import state_space_matrices
 from isoride.kernels.system import LinearSystem, MountAxis
+from isoride.model import study_sets
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 KAUL = (ROOT / "models" / "kaul2019.toml").read_text()
@@ -397,6 +399,8 @@ def test_a_hydraulic_set_without_a_rubber_path_is_named(tmp_path):
     f = np.geomspace(1, 20, 5)
     for call in (lambda: model.frf(f, params=P), lambda: model.psd(f, 20.0, params=P),
                  lambda: model.comfort(20.0, params=P)):
-        with pytest.raises(InputError, match=r"params\[150\] \(iso1_ky = .*iso1y_A_p = 0\.012.*\): isolator "
-                                             r"'front', axis y: .* k_r = .* not positive"):
-            call()
+        for inside_a_study in (False, True):    # a study's quantities take their sets so; still the caller's index
+            with study_sets() if inside_a_study else contextlib.nullcontext():
+                with pytest.raises(InputError, match=r"params\[150\] \(iso1_ky = .*iso1y_A_p = 0\.012.*\): "
+                                                     r"isolator 'front', axis y: .* k_r = .* not positive"):
+                    call()
