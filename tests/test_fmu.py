@@ -279,23 +279,32 @@ def test_model_exchange_derivatives(model, fmus):
     fmu.freeInstance()
 
 
-def test_model_exchange_simulates(model, fmus):
-    """FMPy's CVode holds the inputs over each output interval: against SciPy's ZOH lsim, at the
-    relative tolerance docs/fmu.md gives (at 1e-10 CVode can stop at a held input's jump)."""
+@pytest.mark.parametrize("c", [(0.01, -0.004), (0.01, 0.0)], ids=["both ramps", "front ramp"])
+@pytest.mark.parametrize("rtol", [1e-8, 1e-10])
+def test_model_exchange_simulates(model, fmus, c, rtol):
+    """The model-exchange unit under FMPy's CVode against SciPy's ZOH lsim, the held input given
+    as the staircase it is (each jump a repeated time row: FMPy stops there as at an input event
+    and restarts CVode; a two-row table, changed only at output points without an event, took
+    effect late by up to 1.4 % of a step, about 2e-4 of the peak whatever the rtol). CVode holds
+    each step's local error to rtol; over 50 restarted intervals of a stable linear system the
+    global error stays within 1000 rtol of the peak."""
     from scipy import signal
 
-    c, T, h = np.array([0.01, -0.004]), 0.5, 0.01
+    c, T, h = np.array(c), 0.5, 0.01
     t = np.arange(0.0, T + h / 2, h)
-    res = fmpy.simulate_fmu(str(fmus["me"]), stop_time=T, output_interval=h, relative_tolerance=1e-8,
-                            input=signals(np.array([0.0, T]), np.outer([0.0, T], c), np.tile(c, (2, 1))),
+    ts = np.repeat(t, 2)[1:-1]                          # 0, h, h, 2h, 2h, ..., T
+    held = np.repeat(np.outer(t, c)[:-1], 2, axis=0)    # the height held over [t_k, t_k+1)
+    res = fmpy.simulate_fmu(str(fmus["me"]), stop_time=T, output_interval=h, relative_tolerance=rtol,
+                            record_events=False, input=signals(ts, held, np.tile(c, (ts.size, 1))),
                             output=list(model.dofs))
+    assert res.size == t.size and np.abs(res["time"] - t).max() < 1e-12
     A, B = state_form(model)
     n = len(model.dofs)
     sys_ = signal.StateSpace(A, B, np.hstack([np.eye(n), np.zeros((n, n))]), np.zeros((n, 7)))
     w = np.hstack([np.outer(t, c), np.tile(c, (t.size, 1)), np.zeros((t.size, 3))])
     _, y, _ = signal.lsim(sys_, w, t, interp=False)
     got = np.stack([res[d] for d in model.dofs], -1)
-    assert np.abs(got - y).max() <= 1e-3 * np.abs(y).max()
+    assert np.abs(got - y).max() <= 1e3 * rtol * np.abs(y).max()
 
 
 def test_expm_against_scipy():
