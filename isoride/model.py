@@ -143,7 +143,7 @@ class Model:
             if frequency_dependent_axes(self):          # the whole batch, before any chunk of it runs
                 found = mount_set_problem(self, np.atleast_2d(p))
                 if found is not None:
-                    raise InputError(f"{'params' if p.ndim == 1 else f'params[{found[0]}]'} {found[1]}")
+                    raise InputError(f"{_set_name(p, found[0])} {found[1]}")
         return p
 
     # --- matrices ----------------------------------------------------------------------
@@ -441,6 +441,11 @@ def study_sets():
         _REFUSE_UNRESTRAINED.reset(token)
 
 
+def _set_name(p, b) -> str:
+    """How an error names set ``b`` of ``p``: "params" for one vector, "params[b]" in a batch."""
+    return "params" if np.ndim(p) == 1 else f"params[{b}]"
+
+
 def _refuse_unrestrained(model: Model, p) -> None:
     """An InputError naming the first parameter set of ``p`` ((P,) or (B, P), checked values) whose
     stiffness leaves a motion unrestrained or whose modes span more than the arithmetic resolves
@@ -448,7 +453,7 @@ def _refuse_unrestrained(model: Model, p) -> None:
     found = restraint_problem(model, p)
     if found is not None:
         b, text = found
-        raise InputError(f"{'params' if np.ndim(p) == 1 else f'params[{b}]'}: {text}")
+        raise InputError(f"{_set_name(p, b)}: {text}")
 
 
 def restraint_problem(model: Model, p):

@@ -318,8 +318,15 @@ def _picks(model, P, cache):
     return cache["picks"]
 
 
+def _picked_mode(q, model, P, cache):
+    """Index (B,) of the mode a quantity reads at the sets ``P`` (B, P)."""
+    f = _modes(model, P, cache)[0]
+    return _mode_pick(q, model, f, _picks(model, P, cache) if q.kind == "powertrain_hz" else None)
+
+
 def _mode_pick(q, model, f, share):
-    """Index (B,) of the mode a quantity reads."""
+    """Index (B,) of the mode a quantity reads, given the modes' frequencies ``f`` (B, n) and, for
+    ``powertrain_hz``, what picks the powertrain modes (:func:`_picks`)."""
     if q.kind == "mode_hz":
         return np.full(f.shape[0], q.options["mode"] - 1)
     if q.kind == "powertrain_hz":               # of the powertrain's modes, as many as it has DOFs
@@ -335,7 +342,7 @@ def _mode_pick(q, model, f, share):
 
 def _mode_values(q, model, P, cache):
     f = _modes(model, P, cache)[0]
-    k = _mode_pick(q, model, f, _picks(model, P, cache) if q.kind == "powertrain_hz" else None)
+    k = _picked_mode(q, model, P, cache)
     fk = f[np.arange(f.shape[0]), k]
     if q.kind == "band_clearance":
         lo, hi = q.options["band"]
@@ -384,7 +391,7 @@ def _mode_gradient(q, model, p, indices):
     cache = {}
     P = p[None]
     f, phi, _, lam = _modes(model, P, cache)
-    k = int(_mode_pick(q, model, f, _picks(model, P, cache) if q.kind == "powertrain_hz" else None)[0])
+    k = int(_picked_mode(q, model, P, cache)[0])
     fk, v = float(f[0, k]), phi[0, :, k]
     dlam = _mode_sensitivity(model, p, float(lam[0, k]), v, indices)[0]
     df = dlam / (8 * np.pi**2 * fk)
