@@ -47,11 +47,13 @@ def test_slider_crank_forces_match_differentiated_piston_motion(layout, rotation
     h = 1e-4 / w
     acc = lambda fn: (fn(t + h) - 2 * fn(t) + fn(t - h)) / h**2  # noqa: E731  (d^2/dt^2)
     F = np.zeros((t.size, 2))
+    pins = 1 if layout == "v-twin-90" else len(cylinders(spec))      # a V-twin's rods share one pin
     for k in range(len(cylinders(spec))):
         piston = lambda tt, k=k: _exact_positions(spec, w * tt)[k][0]  # noqa: E731
         pin = lambda tt, k=k: _exact_positions(spec, w * tt)[k][1]     # noqa: E731
         F -= spec.reciprocating_mass * acc(piston)
-        F -= (spec.rotating_mass - spec.counterweight * spec.reciprocating_mass) * acc(pin)
+        if k < pins:
+            F -= (spec.rotating_mass - spec.counterweight * spec.reciprocating_mass) * acc(pin)
     got = shaking_force(spec, t, rpm)
     lam = spec.crank_ratio
     # the series keeps orders 1 and 2: the exact series adds lambda^3/4 (cos 2phi - cos 4phi) + ...
@@ -94,6 +96,26 @@ def test_layout_resultants_from_the_balance_notes():
     bal = shaking_orders(parse_engine({**BASE, "layout": "single", "primary_balancer": 1.0, "secondary_balancer": 0.25}))[1]
     np.testing.assert_allclose(bal[0], 0, atol=1e-15)
     np.testing.assert_allclose(bal[1], 0.75 * amp["single"][1], rtol=1e-12)   # order 2: no counterweight part
+
+
+def test_a_v_twins_shared_pin_takes_its_counterweight_once():
+    """The 90-degree V-twin's two cylinders share one pin: its primary, a rotating force of one
+    cylinder's m r w^2, is cancelled by a counterweight of one cylinder's reciprocating mass
+    (beta = 1), and a rotating mass on the pin adds m_rot r w^2 once (the closed forms of
+    docs/engine.md; counting the pin per cylinder gave beta = 1/2 and 2 m_rot r w^2)."""
+    m, r = 0.45, 0.033
+    orders = lambda **v: shaking_orders(parse_engine({**BASE, "layout": "v-twin-90", **v}))[1]  # noqa: E731
+    np.testing.assert_allclose(orders(counterweight=1.0, rotating_mass=0.0)[0], 0, atol=1e-15)
+    half = orders(counterweight=0.5, rotating_mass=0.0)[0]
+    np.testing.assert_allclose(peak_magnitude(half[0], half[1]), 0.5 * m * r, rtol=1e-12)
+    pin = orders(counterweight=1.0, rotating_mass="2 kg", reciprocating_mass="0 kg")[0]
+    np.testing.assert_allclose(peak_magnitude(pin[0], pin[1]), 2.0 * r, rtol=1e-12)
+    assert abs(abs(pin[0]) - abs(pin[1])) <= 1e-15                     # rotating with the pin
+    # a 360-degree twin has a pin per cylinder: at beta = 1/2 each turns its cylinder's primary into
+    # a rotating force of half its size, together one of m r w^2
+    twin = shaking_orders(parse_engine({**BASE, "layout": "twin-360", "counterweight": 0.5, "rotating_mass": 0.0}))[1]
+    np.testing.assert_allclose(peak_magnitude(twin[0, 0], twin[0, 1]), m * r, rtol=1e-12)
+    np.testing.assert_allclose(abs(twin[0, 0]), abs(twin[0, 1]), rtol=1e-12)
 
 
 def test_engine_response_equals_transfer_times_the_order_forces():

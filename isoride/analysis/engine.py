@@ -8,10 +8,11 @@ has axis angle psi_k and crank throw offset delta_k; its crank pin points at
 a_k = psi_1 + s (phi + delta_k), and its crank angle from its own TDC is
 phi_k = phi + delta_k - s (psi_k - psi_1). The shaking force on the housing is
 
-    F = w^2 r sum_k [ m_rec (cos phi_k + lambda cos 2 phi_k) u_k + (m_rot - beta m_rec) e(a_k) ]
+    F = w^2 r [ sum_k m_rec (cos phi_k + lambda cos 2 phi_k) u_k + sum_j (m_rot - beta m_rec) e(a_j) ]
 
-with u_k = e(psi_k) the cylinder axis (toward the head) and beta the counterweight
-overbalance; balance shafts remove the fractions b1, b2 of the net first and second orders.
+with u_k = e(psi_k) the cylinder axis (toward the head), j over the crank throws (one per
+cylinder, but one pin for both of a 90-degree V-twin: m_rot and the counterweight are per
+throw), and beta the counterweight overbalance as a fraction of one cylinder's m_rec; balance shafts remove the fractions b1, b2 of the net first and second orders.
 The moment on the powertrain is M = d_x F_y - d_y F_x, (d_x, d_y) the crank axis from the
 powertrain CoM. Orders 4, 6, … (of size lambda^3 and smaller) are dropped.
 
@@ -29,7 +30,7 @@ from ..core.limits import RPM_RANGE
 from ..kernels.system import MAX_POINTS, _real_array
 from .transfer import output_signals, require_finite_response, select, signal_names, signal_response
 
-__all__ = ["cylinders", "redline_note", "shaking_orders", "shaking_force", "peak_magnitude", "EngineResponse",
+__all__ = ["cylinders", "throws", "redline_note", "shaking_orders", "shaking_force", "peak_magnitude", "EngineResponse",
            "engine_response", "check_rpm"]
 
 _SAMPLES = 16      # per revolution: exact for the orders 1 and 2 of the truncated series
@@ -48,6 +49,14 @@ def cylinders(spec: EngineSpec) -> list:
     }[spec.layout]
 
 
+def throws(spec: EngineSpec) -> list:
+    """The throw offset delta_j of each crank throw (pin), rad: one per cylinder, except the
+    90-degree V-twin's two cylinders on one pin."""
+    if spec.layout == "v-twin-90":
+        return [0.0]
+    return [delta for _, delta in cylinders(spec)]
+
+
 def _direction(a):
     return np.stack([np.sin(a), np.cos(a)], axis=-1)
 
@@ -64,9 +73,9 @@ def _slider_crank_force(spec: EngineSpec, phi):
     F = np.zeros(phi.shape + (2,))
     for psi, delta in cyl:
         phik = phi + delta - s * (psi - psi1)
-        a = psi1 + s * (phi + delta)
         F += r * spec.reciprocating_mass * (np.cos(phik) + lam * np.cos(2 * phik))[..., None] * _direction(psi)
-        F += r * (spec.rotating_mass - spec.counterweight * spec.reciprocating_mass) * _direction(a)
+    for delta in throws(spec):                     # each pin's unbalance and counterweight, once
+        F += r * (spec.rotating_mass - spec.counterweight * spec.reciprocating_mass) * _direction(psi1 + s * (phi + delta))
     return F
 
 

@@ -12,7 +12,7 @@ forces themselves are computed in :mod:`isoride.analysis.engine`.
     conrod_length = "120 mm"
     cylinder_angle = "30 deg"      # cylinder axis from vertical, leaning forward (V: bisector)
     crank_position = ["60 mm", "-40 mm"]   # crank axis from the powertrain CoM (forward, up)
-    counterweight = 0.0            # overbalance: crank counterweight as a fraction of m_rec
+    counterweight = 0.0            # overbalance per throw: a fraction of one cylinder's m_rec
     primary_balancer = 0.0         # fraction of the net first-order force cancelled by shafts
     secondary_balancer = 0.0       # fraction of the net second-order force cancelled
     rotation = "forward"           # crank turns like the wheels (forward) or against them
