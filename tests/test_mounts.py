@@ -185,6 +185,45 @@ def test_cli_plot_is_written_in_the_format_its_name_asks_for(capsys, tmp_path):
     assert not (tmp_path / "fit.xyz").exists()
 
 
+def test_cli_writes_both_files_or_neither(capsys, tmp_path, monkeypatch):
+    """A --plot without matplotlib is refused before the fit; a fragment that cannot be written
+    after the figure was leaves no figure (it left the other file, exit 2, the fit printed)."""
+    pytest.importorskip("matplotlib")
+    import sys
+
+    from isoride.core import output
+    from isoride.core.output import OutputError
+
+    out, png = tmp_path / "fragment.toml", tmp_path / "fit.png"
+    argv = ("mount", "fit", str(SHIPPED_CSV), "--out", str(out), "--plot", str(png), "--starts", "1")
+    with monkeypatch.context() as m:
+        m.setitem(sys.modules, "matplotlib", None)                   # import matplotlib: ImportError
+        rc, text, err = cli(capsys, *argv)
+    assert rc == 2 and err.count("\n") == 1 and text == "" and "pip install 'isoride[plot]'" in err, err
+    assert not out.exists() and not png.exists()
+    real = output.write_bytes_atomic
+
+    def refuse_the_fragment(path, data, **kw):
+        if str(path).endswith(".toml"):
+            raise OutputError(f"cannot write {path}: no space left on device")
+        return real(path, data, **kw)
+
+    monkeypatch.setattr(output, "write_bytes_atomic", refuse_the_fragment)
+    rc, text, err = cli(capsys, *argv)
+    assert rc == 2 and err.count("\n") == 1 and "no space left" in err and text == "", err
+    assert not out.exists() and not png.exists()
+    png.write_bytes(b"an earlier figure")                              # not this run's: kept
+    rc, text, err = cli(capsys, *argv)
+    assert rc == 2 and png.exists() and not out.exists()
+
+
+def test_cli_a_bad_value_in_the_table_names_the_file(capsys, tmp_path):
+    bad = tmp_path / "neg.csv"
+    bad.write_text("f (Hz),|K*| (N/mm),delta (deg)\n5,300,8\n5.5,-3,8\n10,310,9\n")
+    rc, _, err = cli(capsys, "mount", "fit", str(bad))
+    assert rc == 2 and err.count("\n") == 1 and f"{bad}: a table's |K*| must be positive: at f = 5.5 Hz" in err, err
+
+
 @pytest.mark.parametrize("argv,match", [
     (["--model", "hydraulic"], "--piston-area and --inertance"),
     (["--model", "fractional", "--terms", "2"], "--terms applies"),

@@ -316,7 +316,10 @@ def read_mount_csv(path):
                 raise InputError(f"{path}: row {r + 2}: cannot read column {header[i]!r} as a number") from None
     order = np.argsort(data[:, 0])
     data = data[order]
-    table(*data.T)                   # the same checks as a table: positive, increasing, |delta| < 90 deg
+    try:
+        table(*data.T)               # the same checks as a table: positive, increasing, |delta| < 90 deg
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
     return data[:, 0], data[:, 1], data[:, 2]
 
 

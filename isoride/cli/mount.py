@@ -9,6 +9,7 @@ s^2 = |r|^2 / (m - n), m residuals and n parameters.
 from __future__ import annotations
 
 import io
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -214,13 +215,12 @@ def _figure_format(path) -> str:
     return fmt
 
 
-def _plot(fit, path):
+def _figure(fit, path) -> bytes:
+    """The fit's figure, in the format ``path`` names, as bytes (written by the caller)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from ..core.output import write_bytes_atomic
 
     fg = np.geomspace(fit.f[0], fit.f[-1], 400)
     K = fit.mount.K(fg)
@@ -239,11 +239,11 @@ def _plot(fit, path):
     buf = io.BytesIO()
     fig.savefig(buf, format=_figure_format(path), dpi=120)
     plt.close(fig)
-    write_bytes_atomic(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def cmd_mount(args):
-    from ..core.output import check_apart, write_text_atomic
+    from ..core.output import check_apart, write_bytes_atomic
     from ..core.units import parse_quantity
 
     known = {}
@@ -262,16 +262,29 @@ def cmd_mount(args):
     if args.model != "maxwell" and args.terms != 3:
         raise InputError("--terms applies to --model maxwell only")
     check_apart([("DATA", args.data)], [("--out", args.out, False), ("--plot", args.plot, False)])
-    if args.plot:
-        _figure_format(args.plot)                     # before the fit
+    if args.plot:                                     # before the fit: the name's format, the extra
+        _figure_format(args.plot)
+        from .commands import _require_matplotlib
+
+        _require_matplotlib("mount fit --plot")
     f, mag, delta = read_mount_csv(args.data)
     fit = fit_mount(f, mag, delta, args.model, args.terms, known.get("--piston-area"), known.get("--inertance"),
                     args.fit_starts, args.seed)
-    print(fit.table())
+    files = [(args.plot, _figure(fit, args.plot))] if args.plot else []
     if args.out:
-        write_text_atomic(args.out, fit.fragment(args.data))
-    if args.plot:
-        _plot(fit, args.plot)
+        files.append((args.out, fit.fragment(args.data).encode("utf-8")))
+    made = []                             # a file new from this run is removed if the next fails
+    try:
+        for path, data in files:
+            new = not os.path.lexists(path)
+            written = write_bytes_atomic(path, data)
+            if new:
+                made.append(written)
+    except BaseException:
+        for path in made:
+            path.unlink(missing_ok=True)
+        raise
+    print(fit.table())
 
 
 def register(command, with_config):
