@@ -27,7 +27,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -41,6 +40,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import isoride  # noqa: E402
 from isoride.analysis import events as ev  # noqa: E402
 from isoride.core.contacts import contacts_of  # noqa: E402
+from machine import machine  # noqa: E402
 from run import peak_gflops  # noqa: E402
 
 CASE = "kerb"
@@ -236,7 +236,7 @@ def main(argv=None):
     generation = generation_rows(model, log)
     peaks.append(peak_gflops())
     log(f"single-core DGEMM again: {peaks[-1]:.1f} GFLOP/s")
-    result = {"machine": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+    result = {"machine": machine(), "cores": os.cpu_count(),
               "dgemm_gflops_before_after": peaks, "throughput": through, "generation": generation}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".tmp")

@@ -24,7 +24,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")    # before NumPy is imported
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -34,8 +33,10 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import isoride  # noqa: E402
+from machine import machine  # noqa: E402
 from isoride.analysis import mounts  # noqa: E402
 
 VARIED = "iso1_ky"
@@ -133,7 +134,7 @@ def main(argv=None):
         "model": "kaul2019", "varied": VARIED, "inputs": list(INPUTS), "outputs": list(OUTPUTS),
         "sets": B, "grid": f"geomspace({F_LO:g}, {F_HI:g}, {N}) Hz", "rounds": args.rounds,
         "mounts": {k: v for k, v in MOUNTS.items()}, "table": str(TABLE.relative_to(ROOT)),
-        "blas_threads": os.environ["OPENBLAS_NUM_THREADS"], "machine": platform.processor() or platform.machine(),
+        "blas_threads": os.environ["OPENBLAS_NUM_THREADS"], "machine": machine(),
         "cpus": os.cpu_count(), "load_average_at_start": load_at_start}}))
     log(f"wrote {args.out}")
 

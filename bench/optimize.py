@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -30,8 +29,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import isoride  # noqa: E402
+from machine import machine  # noqa: E402
 from isoride.core.config import parse_config, read_toml, resolve_model_path  # noqa: E402
 from isoride.model import Model  # noqa: E402
 from isoride.studies.optimize import polish  # noqa: E402
@@ -114,7 +115,7 @@ def main(argv=None):
                       "seconds": time.perf_counter() - t}
     runs["time_ratio"] = runs["finite_differences"]["seconds"] / runs["exact"]["seconds"]
     result["polish"] = runs
-    result["settings"] = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+    result["settings"] = {"machine": machine(), "cpus": os.cpu_count(),
                           "load_average_at_start": load_at_start}
     text = json.dumps(result, indent=2)
     print(text)

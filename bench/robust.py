@@ -35,7 +35,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import math  # noqa: E402
-import platform  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -48,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import isoride  # noqa: E402
+from machine import machine  # noqa: E402
 from run import peak_gflops  # noqa: E402
 from isoride.studies.distributed import Pool  # noqa: E402
 from isoride.studies.robust import _quantities, load_robust_study, low_rank_plan, robust  # noqa: E402
@@ -313,7 +313,7 @@ def main(argv=None):
                      "scatters": {k: v or "every stiffness and damping" for k, v in SCATTERS.items()},
                      "order_of_rates": list(RATES), "samples": samples, "sets": sets,
                      "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
-                     "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+                     "machine": machine(), "cpus": os.cpu_count(),
                      "load_average_at_start": load_at_start, "load_average_at_end": os.getloadavg()[0]}}))
     log(f"wrote {args.out}")
 

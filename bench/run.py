@@ -24,7 +24,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -35,6 +34,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import isoride  # noqa: E402
+from machine import machine  # noqa: E402
 from isoride.analysis.roads import road_spectrum  # noqa: E402
 
 SPEED, ROAD, VARIED = 20.0, "A", "iso1_ky"
@@ -390,7 +390,7 @@ def main(argv=None):
                                            "model": "kaul2019", "varied": VARIED, "speed": SPEED, "road": ROAD,
                                            "grid": "geomspace(0.5, 100, N) Hz", "rounds": args.rounds,
                                            "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
-                                           "machine": platform.processor() or platform.machine(),
+                                           "machine": machine(),
                                            "cpus": os.cpu_count(),
                                            "load_average_at_start": load_at_start}}))
     log(f"wrote {args.out}")
