@@ -217,12 +217,13 @@ def test_rigid_twin_has_the_merged_dofs(paper_model):
 
 
 @pytest.mark.parametrize("args,message", [
-    (["psd", "kaul2019", "--speed", "0"], "argument --speed: must be a positive finite number"),
+    (["psd", "kaul2019", "--speed", "0"], "argument --speed: must be a positive finite value in m/s"),
+    (["frf", "kaul2019", "--speed", "20 kg"], "argument --speed: cannot read '20 kg' as a value in m/s"),
     (["frf", "kaul2019", "--fmin", "10", "--fmax", "1"], "fmin must be below fmax"),
     (["frf", "kaul2019", "--points", "0"], "argument --points: must be a positive integer"),
     (["psd", "kaul2019", "--road", "Q"], "argument --road: invalid choice: 'Q'"),
     (["comfort", "kaul2019", "--seat", "1.5", "0.3"], "within the wheelbase"),
-    (["time", "kaul2019", "--dt", "-1"], "argument --dt: must be a positive finite number"),
+    (["time", "kaul2019", "--dt", "-1"], "argument --dt: must be a positive finite value in s"),
 ])
 def test_cli_argument_errors(args, message, tmp_path):
     out = tmp_path / "x.csv"
@@ -230,6 +231,27 @@ def test_cli_argument_errors(args, message, tmp_path):
     assert r.returncode == 2, r.stdout
     assert message in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
+
+
+def test_cli_speeds_and_times_take_their_units(capsys):
+    """--speed "72 km/h" is 20 m/s, --duration "500 ms" 0.5 s, --wavelength "600 cm" 6 m: the
+    same results as the bare SI numbers."""
+    import json
+
+    from conftest import cli
+
+    for bare, united in ((["psd", "kaul2019", "--points", "9", "--speed", "20"], ["--speed", "72 km/h"]),
+                         (["frf", "kaul2019", "--points", "9", "--speed", "20"], ["--speed", "72 km/h"]),
+                         (["time", "kaul2019", "--duration", "0.5", "--wavelength", "6"],
+                          ["--duration", "500 ms", "--wavelength", "600 cm"])):
+        rc, a, err = cli(capsys, *bare, "--json")
+        assert rc == 0, err
+        swapped = list(bare)
+        for k in range(0, len(united), 2):
+            swapped[swapped.index(united[k]) + 1] = united[k + 1]
+        rc, b, err = cli(capsys, *swapped, "--json")
+        assert rc == 0, err
+        assert json.loads(a) == json.loads(b)
 
 
 def test_cli_modal_json_keys():

@@ -30,7 +30,8 @@ def test_sweep_matches_single_psd_calls(model):
     ("nope=1:2:3", "unknown parameter 'nope'"),
     ("iso1_ky=-1:2:3", r"iso1_ky \(isolators\[0\]\.stiffness\[1\]\) = -1 N/m: must be positive"),
     ("c_f=-5:2:3", "must not be negative"),
-    ("c_f=a:2:3", "'a' is not a number"),
+    ("c_f=a:2:3", "cannot read 'a' as a number"),
+    ("iso1_ky=100 kg:2x:3", r"cannot read '100 kg' as a number \(SI\), a multiple .* or a value in N/m: 'kg' is not a unit of N/m"),
     ("p=0:1:3", r"p \(sprung\.wheelbase\) = 0 m: must be positive"),
     ("c_f=nan:1:3", r"c_f \(front_suspension\.damping\) = nan N\*s/m: must be finite"),
     ("k_f=1:inf:3", "must be finite"),
@@ -41,6 +42,15 @@ def test_sweep_matches_single_psd_calls(model):
 def test_bad_vary(model, spec, message):
     with pytest.raises(InputError, match=message):
         parse_vary(model, spec)
+
+
+def test_vary_takes_values_with_their_units(model):
+    """LO and HI with a unit are converted to the parameter's SI unit (100 N/mm = 1e5 N/m, 1.2 kN*s/m
+    = 1200 N*s/m), beside SI numbers and multiples of the config's value."""
+    name, values = parse_vary(model, "iso1_ky=100 N/mm:400 N/mm:4")
+    assert name == "iso1_ky" and list(values) == [1e5, 2e5, 3e5, 4e5]
+    base = model.config.values["c_r"]
+    assert list(parse_vary(model, "c_r=0.5x:1.2 kN*s/m:2")[1]) == pytest.approx([0.5 * base, 1200.0], rel=1e-15)
 
 
 def test_cli_sweep_csv(tmp_path):

@@ -14,7 +14,8 @@ from ..kernels.options import ROUTES
 from ..kernels.system import DEFAULT_BAND_HZ, DEFAULT_POINTS
 from ..kernels.threads import resolve_threads
 from .options import (DEFAULT_ROAD, DEFAULT_SEED, DEFAULT_WAVINESS, MAX_STARTS, MAX_WORKERS, emit, finite,
-                      nonnegative_int, output_file, output_folder, positive, positive_int, positive_int_at_most)
+                      nonnegative_int, output_file, output_folder, positive, positive_int, positive_int_at_most,
+                      quantity, speed_value)
 
 __all__ = ["register"]
 
@@ -392,12 +393,12 @@ def register(command, with_config):
     p.add_argument("--kind", choices=KINDS, default=DEFAULT_KIND,
                    help=f"displacement transmissibility or acceleration per road displacement "
                         f"(default {DEFAULT_KIND})")
-    p.add_argument("--speed", type=positive, default=None, help="m/s: wheelbase-filtered H* (Eq. 12)")
+    p.add_argument("--speed", type=speed_value, default=None, help="m/s, or with its unit: wheelbase-filtered H* (Eq. 12)")
     grid(p)
     outputs(p)
 
     p = with_config(command("psd", cmd_psd, "acceleration PSD on an ISO 8608 road (Eq. 13)"))
-    p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
+    p.add_argument("--speed", type=speed_value, default=20.0, help="m/s, or with its unit, e.g. '72 km/h' (default 20 m/s)")
     road(p)
     grid(p)
     outputs(p)
@@ -414,23 +415,24 @@ def register(command, with_config):
     outputs(p)
 
     p = with_config(command("time", cmd_time, "time response to a sinusoidal or random road (Eq. 10)"))
-    p.add_argument("--speed", type=positive, default=PAPER_SINUSOID.speed,
+    p.add_argument("--speed", type=speed_value, default=PAPER_SINUSOID.speed,
                    help=f"m/s (default {PAPER_SINUSOID.speed:g}, the paper's)")
     p.add_argument("--amplitude", type=finite, default=None,
                    help=f"sinusoid amplitude, m (default {PAPER_SINUSOID.amplitude:g}, the paper's)")
-    p.add_argument("--wavelength", type=positive, default=None,
+    p.add_argument("--wavelength", type=quantity("m", "m"), default=None,
                    help=f"sinusoid wavelength, m (default {PAPER_SINUSOID.wavelength:g}, the paper's)")
     p.add_argument("--random", metavar="CLASS", type=str.upper, choices=ROAD_CLASSES, default=None,
                    help="a random ISO 8608 road of this class instead")
     p.add_argument("--seed", type=nonnegative_int, default=None,
                    help=f"seed of the random road's phases (with --random; default {DEFAULT_SEED})")
-    p.add_argument("--duration", type=positive, default=DEFAULT_DURATION, help=f"s (default {DEFAULT_DURATION:g})")
-    p.add_argument("--dt", type=positive, default=DEFAULT_DT,
+    p.add_argument("--duration", type=quantity("s", "s"), default=DEFAULT_DURATION,
+                   help=f"s, or with its unit (default {DEFAULT_DURATION:g} s)")
+    p.add_argument("--dt", type=quantity("s", "s"), default=DEFAULT_DT,
                    help=f"sample interval, s: at most half the highest mode's period (default {DEFAULT_DT:g})")
     outputs(p)
 
     p = with_config(command("comfort", cmd_comfort, "ISO 2631-1 weighted acceleration at the seat"))
-    p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
+    p.add_argument("--speed", type=speed_value, default=20.0, help="m/s, or with its unit, e.g. '72 km/h' (default 20 m/s)")
     p.add_argument("--seat", type=finite, nargs=2, metavar=("X", "Y"), help="seat on the sprung mass from its CoM, m")
     p.add_argument("--at", default=None, metavar="NAME",
                    help="where the vertical acceleration is measured: seat (default), a vertical DOF (e.g. "
@@ -440,14 +442,14 @@ def register(command, with_config):
     outputs(p, csv=False)
 
     p = with_config(command("compare", cmd_compare, "isolated versus rigid mount"), rigid=False)
-    p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
+    p.add_argument("--speed", type=speed_value, default=20.0, help="m/s, or with its unit, e.g. '72 km/h' (default 20 m/s)")
     road(p)
     outputs(p, csv=False)
 
     p = with_config(command("sweep", cmd_sweep, "rms acceleration over a grid of parameter values (batched)"))
     p.add_argument("--vary", action="append", required=True, metavar="NAME=LO:HI:N",
                    help="a kernel parameter and its values (SI, or multiples of the config's with x); repeatable")
-    p.add_argument("--speed", type=positive, default=20.0, help="m/s (default 20)")
+    p.add_argument("--speed", type=speed_value, default=20.0, help="m/s, or with its unit, e.g. '72 km/h' (default 20 m/s)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="threads, at most the available cores (default $ISORIDE_THREADS or every core)")
     p.add_argument("--route", choices=ROUTES, default="auto",

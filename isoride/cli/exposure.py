@@ -2,7 +2,6 @@
 action and limit values of Directive 2002/44/EC."""
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
@@ -10,33 +9,13 @@ import numpy as np
 from ..analysis.exposure import HAND_WEIGHTING, LEVELS, REFERENCE_HOURS, THRESHOLDS
 from ..analysis.roads import ISO8608_CLASSES
 from ..core.errors import InputError
-from ..core.units import UnitSyntaxError, parse_quantity
-from .options import emit
+from .options import emit, quantity, speed_value
 
-__all__ = ["register", "quantity", "exposure_table"]
+__all__ = ["register", "exposure_table"]
 
 DEFAULT_SPEED = 20.0      # m/s
 
 
-def quantity(unit: str, plain: str, scale: float = 1.0):
-    """An argument type: a bare number, in ``plain`` units (``scale`` ``unit`` each), or a value
-    with units (``"72 km/h"``, ``"90 min"``); a positive finite number in ``unit``."""
-    def read(text: str) -> float:
-        try:
-            value = float(text) * scale
-        except ValueError:
-            try:
-                value = parse_quantity(text, unit)
-            except UnitSyntaxError as exc:
-                raise argparse.ArgumentTypeError(f"cannot read {text!r} as a value in {plain}: {exc}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"must be a positive finite value in {plain}, got {text!r}")
-        return value
-    read.__name__ = plain          # argparse names the type in its messages
-    return read
-
-
-speed_value = quantity("m/s", "m/s")
 rpm_value = quantity("rpm", "rpm")
 hours_value = quantity("s", "h", 3600.0)       # parsed in s, reported in h
 

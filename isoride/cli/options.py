@@ -9,7 +9,7 @@ import sys
 from ..core.errors import InputError, IsorideError
 from ..core.output import OutputError, check_apart, check_file_target
 
-__all__ = ["Parser", "emit", "finite", "positive", "positive_int", "nonnegative_int", "output_file",
+__all__ = ["Parser", "emit", "finite", "positive", "quantity", "speed_value", "positive_int", "nonnegative_int", "output_file",
            "output_folder", "refuse_conflicts", "refuse_collisions", "INPUT_FILES", "IN_PLACE",
            "DEFAULT_ROAD",
            "DEFAULT_WAVINESS", "DEFAULT_SEED"]
@@ -85,6 +85,29 @@ def positive(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
     return value
+
+
+def quantity(unit: str, plain: str, scale: float = 1.0):
+    """An argument type: a bare number, in ``plain`` units (``scale`` ``unit`` each), or a value
+    with units (``"72 km/h"``, ``"90 min"``); a positive finite number in ``unit``."""
+    from ..core.units import UnitSyntaxError, parse_quantity
+
+    def read(text: str) -> float:
+        try:
+            value = float(text) * scale
+        except ValueError:
+            try:
+                value = parse_quantity(text, unit)
+            except UnitSyntaxError as exc:
+                raise argparse.ArgumentTypeError(f"cannot read {text!r} as a value in {plain}: {exc}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive finite value in {plain}, got {text!r}")
+        return value
+    read.__name__ = plain          # argparse names the type in its messages
+    return read
+
+
+speed_value = quantity("m/s", "m/s")
 
 
 def _integer(text: str) -> int:

@@ -37,17 +37,24 @@ def parse_vary(model, spec: str):
     if not 1 <= n <= MAX_SETS:
         raise InputError(f"--vary {spec!r}: N must be from 1 to {MAX_SETS}")
     base = model.config.values[name]
+    par = next(p for p in model.parameters if p.name == name)
 
     def value(text):
+        from ..core.units import UnitSyntaxError, parse_quantity
+
         text = text.strip()
         try:
             return float(text[:-1]) * base if text.endswith("x") else float(text)
         except ValueError:
-            raise InputError(f"--vary {spec!r}: {text!r} is not a number") from None
+            pass
+        try:                                   # a value with its unit, e.g. 100 N/mm
+            return parse_quantity(text, par.unit)
+        except (UnitSyntaxError, ValueError) as exc:
+            raise InputError(f"--vary {spec!r}: cannot read {text!r} as a number (SI), a multiple of the "
+                             f"config's value (2x) or a value in {par.unit}: {exc}") from None
 
     with np.errstate(all="ignore"):
         values = np.linspace(value(lo), value(hi), n)
-    par = next(p for p in model.parameters if p.name == name)
     problems = parameter_set_problems([par], values[:, None], relations=())
     if problems:
         raise InputError(f"--vary {spec!r}: {next(iter(problems.values()))}")
