@@ -131,7 +131,9 @@ def test_target_shape_that_matches_no_mode(tmp_path, paper_model):
     ('undamped_hz = -3.0', r"mode\[0\]\.undamped_hz: a frequency must be positive"),
     ('damped_hz = 3.0\ndamping_ratio = 1.2', r"mode\[0\]\.damping_ratio: 1\.2 >= 1 means no oscillation"),
     ('damping_ratio = -0.1', r"must not be negative"),
-    ('undamped_hz = "fast"', r"must be a finite number"),
+    ('undamped_hz = "fast"', r"mode\[0\]\.undamped_hz: a bare number in Hz or a value with its unit \('1\.59 Hz'\)"),
+    ('undamped_hz = "3 kg"', r"a value with its unit .*'kg' is not a unit of Hz"),
+    ('damping_ratio = "0.1"', r"mode\[0\]\.damping_ratio: must be a finite number \(a ratio, no unit\)"),
     ('colour = 3', r"mode\[0\]\.colour: unknown key"),
 ])
 def test_bad_target_values(tmp_path, body, message):
@@ -139,6 +141,14 @@ def test_bad_target_values(tmp_path, body, message):
     with pytest.raises(ConfigError, match=message) as info:
         load_targets(p)
     assert str(p) in str(info.value)
+
+
+def test_a_target_frequency_may_carry_its_unit(tmp_path):
+    bare = load_targets(write(tmp_path, '[[mode]]\ndescription = "Front unsprung hop"\nundamped_hz = 18.16\n'))
+    (tmp_path / "u").mkdir()
+    united = load_targets(write(tmp_path / "u", '[[mode]]\ndescription = "Front unsprung hop"\n'
+                                                'undamped_hz = "0.01816 kHz"\n'))
+    assert united.targets[0].values["undamped_hz"] == pytest.approx(bare.targets[0].values["undamped_hz"], rel=1e-15)
 
 
 def test_cli_calibrate_writes_a_loadable_config(tmp_path):

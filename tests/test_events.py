@@ -1033,6 +1033,12 @@ def test_an_engine_speed_in_hertz_and_the_cli_naming_its_options(capsys):
     assert parse_quantity("1 rps", "rpm") == pytest.approx(60.0, rel=1e-15)
     with pytest.raises(ValueError, match="is not a unit of rpm"):
         parse_quantity("2 s", "rpm")
+    # and back: a rotation rate given for a frequency is its cycles per second (it was refused as
+    # "not a unit of Hz: it is a unit of a frequency")
+    assert parse_quantity("1500 rpm", "Hz") == pytest.approx(25.0, rel=1e-15)
+    assert parse_quantity(f"{2 * np.pi} rad/s", "Hz") == pytest.approx(1.0, rel=1e-15)
+    with pytest.raises(ValueError, match="is not a unit of Hz"):
+        parse_quantity("2 s", "Hz")
     from isoride.core.contacts import read_case_field
 
     def fail(field, problem):

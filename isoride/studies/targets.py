@@ -201,9 +201,17 @@ def load_targets(path) -> TargetSet:
             for q in QUANTITIES:
                 if q in entry:
                     v = entry[q]
+                    if isinstance(v, str) and q.endswith("_hz"):           # a frequency with its unit
+                        from ..core.units import UnitSyntaxError, parse_quantity
+
+                        try:
+                            v = parse_quantity(v, "Hz")
+                        except (UnitSyntaxError, ValueError) as exc:
+                            fail(f"{key}.{q}", f"a bare number in Hz or a value with its unit ('1.59 Hz'): {exc}")
                     if isinstance(v, bool) or not isinstance(v, (int, float)) or abs(v) > 1e12 \
                             or not math.isfinite(v):      # (abs first: math.isfinite overflows on huge ints)
-                        fail(f"{key}.{q}", f"must be a finite number, got {str(v)[:40]!r}")
+                        fail(f"{key}.{q}", f"must be a finite number{' (a ratio, no unit)' if q == 'damping_ratio' else ''}, "
+                                           f"got {str(v)[:40]!r}")
                     if q.endswith("_hz") and v <= 0:
                         fail(f"{key}.{q}", f"a frequency must be positive, got {v!r}")
                     if q == "damping_ratio" and v < 0:
