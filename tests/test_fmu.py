@@ -363,6 +363,16 @@ def test_bad_config(tmp_path, capsys):
         isoride.load(str(cfg))
 
 
+def test_an_fmu_is_written_under_a_name_ending_in_fmu(capsys, tmp_path):
+    """isoride fmu --out f/k.txt is refused before any build, in one line (it wrote an FMU under
+    that name)."""
+    from conftest import cli
+
+    rc, out, err = cli(capsys, "fmu", "kaul2019", "--out", str(tmp_path / "f" / "k.txt"))
+    assert rc == 2 and err.count("\n") == 1 and "must end in .fmu" in err and out == "", err
+    assert not (tmp_path / "f").exists()
+
+
 def test_missing_compiler(model, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     out = tmp_path / "bike.fmu"

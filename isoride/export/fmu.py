@@ -402,11 +402,13 @@ def build_fmu(model, out, kind: str = "cs") -> Path:
     FMUBuildError
         No C compiler, no FMI headers (FMPy), or a failed compile.
     InputError
-        An unknown ``kind``, or a fractional or table mount (no state form: the FMU takes Maxwell
-        and hydraulic mounts, exactly).
+        A name not ending in .fmu, an unknown ``kind``, or a fractional or table mount (no state
+        form: the FMU takes Maxwell and hydraulic mounts, exactly).
     """
     from ..core.output import write_bytes_atomic
 
+    if Path(out).suffix.lower() != ".fmu":
+        raise InputError(f"{out}: an FMU's file name must end in .fmu, as FMI importers look for it")
     _refuse_without_state_form(model)
     from ..kernels.cache import CacheError, UntrustedCache, cache_subdir, store_entry, valid_entry
     from ..kernels.cbuild import CompilerUnavailable, compile_shared
