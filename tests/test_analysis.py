@@ -3,6 +3,7 @@ road spectrum's variance, ISO 8041-1 Annex B, and mode pairing under heavy dampi
 import json
 
 import numpy as np
+import scipy.linalg
 import pytest
 
 import isoride
@@ -40,6 +41,50 @@ def test_sdof_modes_and_transmissibility_peak_closed_form():
     f_fine = np.linspace(0.99, 1.01, 20001) * r_peak * wn / (2 * np.pi)
     got = f_fine[np.argmax(np.abs(frf(s, f_fine).values[:, 0, 0]))]
     assert got == pytest.approx(r_peak * wn / (2 * np.pi), rel=1e-5)
+
+
+def test_overdamped_modes_closed_form():
+    """An overdamped mode has two real roots l1 l2 = wn^2, l1 + l2 = -2 zeta wn: its zeta is
+    -(l1 + l2) / (2 sqrt(l1 l2)), its damped frequency 0. A mass on a spring with zeta = 3, and
+    a two-DOF system with stiffness-proportional damping (zeta_r = beta w_r / 2) whose upper mode
+    is overdamped (1.5) and lower one not. The roots' rounding is that of eig, a few eps of the
+    largest |lambda| (under 40 times the smallest here): 1e-12."""
+    m, k = 10.0, 4e4
+    wn = np.sqrt(k / m)
+    r = modal(sdof(m, k, 3 * 2 * np.sqrt(k * m)))
+    assert r.damping_ratio[0] == pytest.approx(3.0, rel=1e-12) and r.damped_hz[0] == 0.0
+    assert r.eigenvalues[0].real == pytest.approx(-wn * (3 - np.sqrt(8)), rel=1e-12)    # the slower root
+    M, K = np.diag([2.0, 1.0]), 1e4 * np.array([[3.0, -1.0], [-1.0, 1.0]])
+    w = np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True))
+    beta = 2 * 1.5 / w[1]
+    two = LinearSystem(M, beta * K, K, np.zeros((2, 2)), np.zeros((2, 2)), ("a", "b"), 1.0)
+    r = modal(two)
+    np.testing.assert_allclose(r.undamped_hz, w / (2 * np.pi), rtol=1e-12)
+    np.testing.assert_allclose(r.damping_ratio, [beta * w[0] / 2, 1.5], rtol=1e-12)
+    assert r.damped_hz[1] == 0.0 and r.damped_hz[0] == pytest.approx(w[0] * np.sqrt(1 - (beta * w[0] / 2) ** 2)
+                                                                       / (2 * np.pi), rel=1e-12)
+
+
+def test_an_overdamped_mode_on_a_maxwell_mount_closed_form():
+    """A mass on a Maxwell mount (k_inf + a branch k1, c1) and a damper of three times critical:
+    m s^2 + c s + k_inf + k1 c1 s / (k1 + c1 s) = 0 is a cubic with three real roots, the fastest
+    near the branch's relaxation -k1/c1 (a mount mode), the other two the structure's overdamped
+    pair, whose zeta is -(l1 + l2) / (2 sqrt(l1 l2)). np.roots and eig each to a few eps of the
+    largest root (100 times the smallest): 1e-11."""
+    from isoride.analysis import mounts
+    from isoride.kernels.system import MountAxis
+
+    m, k_inf, k1, c1 = 10.0, 4e4, 1e4, 10.0
+    c = 3 * 2 * np.sqrt(k_inf * m)
+    axis = MountAxis("m y", np.ones(1), k_inf, 0.0, mounts.maxwell(k_inf, [(k1, c1)]))
+    zero = np.zeros((1, 2))
+    r = modal(LinearSystem([[m]], [[c]], [[k_inf]], zero, zero, ("y",), 1.0, mounts=(axis,)))
+    roots = np.roots(np.polymul([m, c, k_inf], [c1, k1]) + [0.0, 0.0, k1 * c1, 0.0])
+    assert np.all(np.abs(roots.imag) == 0)
+    l_slow, l_fast, l_mount = sorted(roots.real, key=abs)
+    assert r.damping_ratio[0] == pytest.approx(-(l_slow + l_fast) / (2 * np.sqrt(l_slow * l_fast)), rel=1e-11)
+    assert r.damped_hz[0] == 0.0 and r.eigenvalues[0].real == pytest.approx(l_slow, rel=1e-11)
+    assert len(r.mount_modes) == 1 and r.mount_modes[0].eigenvalue.real == pytest.approx(l_mount, rel=1e-11)
 
 
 def test_two_dof_quarter_car_closed_form_frequencies():
