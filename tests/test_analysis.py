@@ -121,19 +121,28 @@ def paper_model():
 
 
 def test_time_domain_steady_state_matches_frequency_response(paper_model):
+    """The time response's steady state against the FRF, amplitude and phase. The integrator is
+    exact for the input it is given, the samples joined by straight lines; that line's component
+    at w is the sine's times sinc^2(w h / 2) (the triangle's transform, real: no phase), which is
+    divided out. What remains is the start's transient, below exp(-sigma t0) of it at t0 = 12 s,
+    sigma = min zeta w = 1.59 /s: 5e-9 times the transient's size over the steady state's, so
+    1e-7 allows it 20 times the steady state."""
     road = Sinusoid(0.02, 6.0, 17.0)
     f0 = road.frequency_hz
     dt = 1.0 / (f0 * 400)
-    t = np.arange(0.0, 8.0, dt)
+    t = np.arange(0.0, 14.0, dt)
     r = time_response(paper_model, t, road)
-    tail = t > 6.0
+    modes = paper_model.modal()
+    sigma = np.min(modes.damping_ratio * 2 * np.pi * modes.undamped_hz)
+    assert np.exp(-sigma * 12.0) < 6e-9
+    tail = t > 12.0
     X = np.column_stack([np.sin(2 * np.pi * f0 * t[tail]), np.cos(2 * np.pi * f0 * t[tail])])
     coef, *_ = np.linalg.lstsq(X, r.displacement[tail], rcond=None)
     measured = (coef[0] + 1j * coef[1])  # response = Im(A e^{i w t}) -> A = a_sin + i a_cos
     H = frf(paper_model, [f0], kind="displacement", speed=17.0).values[0]
-    expected = 0.02 * H
-    np.testing.assert_allclose(np.abs(measured), np.abs(expected), rtol=1e-3)
-    np.testing.assert_allclose(np.angle(measured), np.angle(expected), atol=1e-3)
+    wh = 2 * np.pi * f0 * dt
+    expected = 0.02 * H * (np.sin(wh / 2) / (wh / 2)) ** 2
+    np.testing.assert_allclose(measured / expected, 1.0, rtol=0, atol=1e-7)
 
 
 def test_time_response_integrates_a_free_sdof_exactly():

@@ -85,32 +85,39 @@ def test_seat_bands_sum_in_power_to_the_broadband_weighted_rms():
 
 
 def test_time_domain_weighted_rms_matches_the_frequency_domain():
-    """Seat acceleration on the sinusoidal road, weighted in the time domain, against the
-    FRF at the road's frequency times the digital weighting's response H there: the steady
-    state Im(G amp e^(i w t_k)), G = H x seat FRF, rms over the very samples of the tail.
+    """Seat acceleration on the sinusoidal road, weighted in the time domain, against the FRF at
+    the road's frequency times the digital weighting's response there: the complex amplitude
+    fitted to the tail's samples (amplitude and phase, so its rms too), at 1 and 2 kHz.
 
-    What remains is the time response's first-order hold, O((w h)^2) = 3.2e-4 at 2.83 Hz and
-    h = 1 ms (the hold passes the sinusoid times sinc^2(w h / 2), 1 - (w h)^2 / 12), and the
-    transients left after 10 s (1.2e-7, the bounce mode; 2e-8, the weighting): rel=3e-3 is
-    10 (w h)^2.
-    """
+    The time response is exact for the samples joined by straight lines, whose component at w is
+    the sine's times sinc^2(w h / 2), divided out here; what the samples of the acceleration then
+    hold besides is of order (w h)^2 (that line's images at k fs +- f0, aliased onto f0 by the
+    sampling, which the acceleration passes at its high-frequency gain). So the error is below
+    (w h)^2 (3.2e-4 at 2.83 Hz and 1 ms) and falls by 4 (3.6 to 4.4) as h halves; the transients
+    left after 10 s (1.2e-7, the bounce mode; 2e-8, the weighting) sit far below both."""
     model = isoride.load("kaul2019")
     amp, wl, v = 0.005, 6.0, 17.0
     f0 = v / wl
-    fs = 1000.0
-    t = np.arange(0, 30.0, 1 / fs)
-    resp = model.time_response(t, Sinusoid(amp, wl, v))
-    seat = model.seat
-    acc = iso2631.seat_accelerations(resp, seat)
     H = model.frf([f0], kind="acceleration", speed=v).values[0]
     i_y, i_th = model.dofs.index("y"), model.dofs.index("theta")
+    seat = model.seat
     seat_h = {"vertical": H[i_y] + seat[0] * H[i_th], "fore-aft": -seat[1] * H[i_th], "pitch": H[i_th]}
-    tail = slice(int(10 * fs), None)                    # the last 20 s (56.7 cycles): transient gone
-    for axis, w in iso2631.AXES.items():
-        aw = iso2631.weighted(acc[axis], fs, w)[tail]
-        G = sosfreqz(iso2631.weighting_sos(w, fs), worN=[f0], fs=fs)[1][0] * seat_h[axis] * amp
-        want = np.sqrt(np.mean(np.imag(G * np.exp(2j * np.pi * f0 * t[tail])) ** 2))
-        assert np.sqrt(np.mean(aw ** 2)) == pytest.approx(want, rel=3e-3), axis
+    errors = {}
+    for fs in (1000.0, 2000.0):
+        t = np.arange(0, 30.0, 1 / fs)
+        acc = iso2631.seat_accelerations(model.time_response(t, Sinusoid(amp, wl, v)), seat)
+        tail = slice(int(10 * fs), None)                    # the last 20 s (56.7 cycles): transient gone
+        X = np.column_stack([np.sin(2 * np.pi * f0 * t[tail]), np.cos(2 * np.pi * f0 * t[tail])])
+        wh = 2 * np.pi * f0 / fs
+        hold = (np.sin(wh / 2) / (wh / 2)) ** 2
+        for axis, w in iso2631.AXES.items():
+            aw = iso2631.weighted(acc[axis], fs, w)[tail]
+            (a_sin, a_cos), *_ = np.linalg.lstsq(X, aw, rcond=None)
+            G = sosfreqz(iso2631.weighting_sos(w, fs), worN=[f0], fs=fs)[1][0] * seat_h[axis] * amp * hold
+            errors[fs, axis] = abs((a_sin + 1j * a_cos) / G - 1)      # Im(G e^{iwt}) = a_sin sin + a_cos cos
+            assert errors[fs, axis] <= wh ** 2, (fs, axis, errors[fs, axis])
+    for axis in iso2631.AXES:
+        assert 3.6 <= errors[1000.0, axis] / errors[2000.0, axis] <= 4.4, axis
 
 
 def test_shock_measures_of_the_paper_road():
