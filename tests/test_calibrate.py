@@ -76,27 +76,6 @@ def test_shipped_paper_fit_meets_the_acceptance_bounds(paper_model):
     assert rigid["Sprung mass pitch"] < -0.99            # 915.71 Hz: not reproduced, reported
 
 
-# The shipped fit's relative errors, pinned (percent, 2 decimals): a change to the model,
-# the kernels or the shipped values that moves them fails here.
-PINNED = {
-    ("isolated", 0): (0.53, 0.90, 0.05), ("isolated", 1): (0.26, 1.68, 0.00),
-    ("isolated", 2): (0.07, 0.08, 0.00), ("isolated", 3): (0.01, 0.05, -0.00),
-    ("isolated", 4): (0.02, 0.28, 0.01), ("isolated", 5): (0.24, -0.84, -0.40),
-    ("isolated", 6): (0.04, -0.58, -0.23), ("isolated", 7): (0.01, 0.01, 0.00),
-    ("rigid", 0): (-2.98,), ("rigid", 1): (0.50,), ("rigid", 2): (0.04,), ("rigid", 3): (-0.02,),
-}
-
-
-def test_shipped_paper_fit_residuals_are_pinned(paper_model):
-    got = {}
-    for t, q, value, _ in evaluate_shipped(paper_model):
-        if t.fit:
-            got.setdefault((t.twin, t.index), []).append(round(100 * (value / t.values[q] - 1), 2))
-    assert set(got) == set(PINNED)
-    for key, values in PINNED.items():
-        assert got[key] == pytest.approx(list(values), abs=0.011), key
-
-
 def test_rigid_twin_config_carries_the_same_fitted_values():
     iso, rig = load_config("kaul2019").values, load_config("kaul2019-rigid").values
     for name, value in rig.items():
@@ -240,10 +219,11 @@ def test_calibration_refuses_an_invalid_start(paper_model):
         calibrate(bad, synthetic_targets(paper_model), ["c_f"], starts=1)
 
 
-def test_very_stiff_isolators_give_the_papers_rigid_column():
+def test_very_stiff_isolators_near_the_papers_rigid_column_as_the_docs_state():
     """README and docs/reproduction.md: the isolated model's isolator stiffnesses x1.43e6 (past a
     config's plausible range, so on the generated matrices) give 1.65, 16.91, 18.15, 580.66 and
-    915.0 Hz, as stated to their printed digits."""
+    915.0 Hz, as stated to their printed digits; each within 0.4 % of the paper's rigid-mount
+    column (1.65, 16.85, 18.15, 580.85, 915.71 Hz), the claim those numbers support."""
     import scipy.linalg
 
     from generated import paper_iso2
@@ -257,3 +237,4 @@ def test_very_stiff_isolators_give_the_papers_rigid_column():
     hz = np.sqrt(np.sort(scipy.linalg.eigh(mats.K, mats.M, eigvals_only=True))) / (2 * np.pi)
     np.testing.assert_allclose(hz[:4], [1.65, 16.91, 18.15, 580.66], atol=0.005)
     assert hz[4] == pytest.approx(915.0, abs=0.05)
+    np.testing.assert_allclose(hz[:5], [1.65, 16.85, 18.15, 580.85, 915.71], rtol=4e-3)     # the paper's

@@ -164,13 +164,14 @@ def test_the_powertrain_modes_are_those_that_strain_the_isolators(kaul):
     np.testing.assert_allclose(isolator_energy_shares(kaul, p, phi), want, rtol=0, atol=1e-9)
     np.testing.assert_allclose(d.isolator_share, want, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(d.powertrain_modes, [2, 3, 5])
-    np.testing.assert_allclose(d.powertrain_hz, [11.575, 13.244, 16.814], atol=5e-4)
+    hz = np.sqrt(lam) / (2 * np.pi)                                    # eigh's, as the eigensolvers round
+    np.testing.assert_allclose(d.powertrain_hz, hz[[2, 3, 5]], rtol=1e-12)
     assert d.isolator_share[0] < 0.02 and d.isolator_share[5] > 0.5
     kinetic = d.energy_share[:, [5, 6, 7]].sum(axis=1)
     assert kinetic[0] > kinetic[5]                                      # the old rule's pick
     np.testing.assert_array_equal(assign_modes(d.energy_share, [5, 6, 7]), [2, 0, 3])
     top = read_quantity(SRC, "q", {"quantity": "powertrain_hz", "which": "max"}, kaul)
-    assert float(top.values(kaul, p[None])[0]) == pytest.approx(16.814, abs=5e-4)
+    assert float(top.values(kaul, p[None])[0]) == pytest.approx(hz[5], rel=1e-12)
     margin = read_quantity(SRC, "q", {"quantity": "firing_margin"}, kaul)
     assert float(margin.values(kaul, p[None])[0]) == pytest.approx(d.margin_hz, abs=1e-9)
     # other DOFs given: the modes with most kinetic energy in them, as before (no isolators' share)

@@ -258,12 +258,17 @@ def test_csv_to_nowhere_a_folder_or_below_a_file_is_one_line(tmp_path, capsys, w
     assert (tmp_path / "plain.txt").read_text() == "x\n"
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into a read-only folder")
 def test_csv_into_a_read_only_folder_is_one_line(tmp_path, capsys):
-    ro = tmp_path / "ro"
-    ro.mkdir(mode=0o500)
+    if os.geteuid() == 0:
+        ro = Path("/sys/fs")            # root writes anywhere but where the kernel forbids it
+        if not ro.is_dir() or (ro / "x.csv").exists() or os.stat(ro).st_mode & 0o022:
+            pytest.skip("no folder here that even root cannot write into")
+    else:
+        ro = tmp_path / "ro"
+        ro.mkdir(mode=0o500)
     rc, _, err = cli(capsys, "modal", "kaul2019", "--csv", str(ro / "x.csv"))
-    assert rc == 2 and "permission denied" in one_line_error(err)
+    assert rc == 2 and "permission denied" in one_line_error(err).lower()
+    assert not (ro / "x.csv").exists()
 
 
 def test_reproduce_out_to_a_folder_is_one_line(tmp_path, capsys):
