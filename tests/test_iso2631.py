@@ -84,6 +84,20 @@ def test_seat_bands_sum_in_power_to_the_broadband_weighted_rms():
     assert v.nominal[int(np.argmax(v.rms))] in ("1.6", "2", "12.5", "16")
 
 
+def test_the_hand_arm_weighting_digital_as_its_docstring_states():
+    """The bilinear Wh (band to 1250 Hz) against the analytic weighting over 8-1000 Hz: the
+    transform warps a frequency f by about (pi f / fs)^2 / 3 of itself, so the error falls as
+    1/fs^2 (a quarter as fs doubles, to within 10 %) and is at most (pi 1000 / fs)^2 / 2 (1.2 %
+    at 20 kHz, the docstring's 0.9 %)."""
+    from isoride.analysis.comfort import weighting
+
+    f = np.geomspace(8, 1000, 200)
+    err = {fs: np.abs(sosfreqz(iso2631.weighting_sos("Wh", fs), worN=f, fs=fs)[1] / weighting("Wh", f) - 1).max()
+           for fs in (10000.0, 20000.0)}
+    assert err[20000.0] <= (np.pi * 1000 / 20000) ** 2 / 2
+    assert 0.9 * 4 <= err[10000.0] / err[20000.0] <= 1.1 * 4
+
+
 def test_time_domain_weighted_rms_matches_the_frequency_domain():
     """Seat acceleration on the sinusoidal road, weighted in the time domain, against the FRF at
     the road's frequency times the digital weighting's response there: the complex amplitude
