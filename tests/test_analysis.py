@@ -308,6 +308,23 @@ def test_cli_speeds_and_times_take_their_units(capsys):
         assert json.loads(a) == json.loads(b)
 
 
+def test_a_time_response_notes_rotations_beyond_the_small_angle_model(capsys):
+    """The response is linear: a 5 m sinusoid on a 6 m wavelength turns theta through 10 rad,
+    which the result notes (text, --json) as events do; the paper's road (20 mm, 1.8 deg) has no
+    note."""
+    import json
+
+    from conftest import cli
+
+    rc, text, err = cli(capsys, "time", "kaul2019", "--amplitude", "5", "--json")
+    assert rc == 0, err
+    notes = json.loads(text)["notes"]
+    assert any(n.startswith("theta reaches") and "beyond the small-angle model's 0.1 rad" in n for n in notes)
+    assert [f"isoride: note: {n}" for n in notes] == err.splitlines()
+    rc, text, err = cli(capsys, "time", "kaul2019", "--json")
+    assert rc == 0 and json.loads(text)["notes"] == [] and err == ""
+
+
 def test_cli_modal_json_keys():
     r = run([*ISORIDE, "modal", "kaul2019", "--json"])
     assert r.returncode == 0, r.stderr

@@ -163,3 +163,22 @@ def map_motion(A, X) -> dict:
     for axis, row in zip(POINT_AXES, A):
         out[axis] = sum((X[..., j] * row[j] for j in np.flatnonzero(row)), np.zeros_like(X[..., 0]))
     return out
+
+
+SMALL_ANGLE = 0.1     # rad: the rotations past which a result is outside the small-angle model
+
+
+def beyond_small_angles(dofs, dof_units, displacement, limit=SMALL_ANGLE) -> tuple:
+    """The rotations (DOF name, largest |angle| rad) of ``displacement`` (..., n) that pass
+    ``limit`` rad: the model is linear in them (sin a = a, cos a = 1), which errs by a^2 / 6 and
+    a^2 / 2 (0.17 % and 0.5 % at 0.1 rad), so a motion beyond it is outside the model."""
+    d = np.asarray(displacement)
+    peak = np.abs(d.reshape(-1, d.shape[-1])).max(axis=0) if d.size else np.zeros(len(dofs))
+    return tuple((dof, float(p)) for dof, unit, p in zip(dofs, dof_units, peak) if unit == "rad" and p > limit)
+
+
+def small_angle_notes(dofs, dof_units, displacement) -> list:
+    """One note per rotation of :func:`beyond_small_angles`."""
+    return [f"{dof} reaches {angle:.3g} rad ({np.degrees(angle):.3g} deg), beyond the small-angle model's "
+            f"{SMALL_ANGLE:g} rad: the result is outside the model"
+            for dof, angle in beyond_small_angles(dofs, dof_units, displacement)]

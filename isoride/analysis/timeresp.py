@@ -21,7 +21,7 @@ from ..core.limits import check_allocation, check_number
 from ..kernels.options import check_route
 from ..kernels.system import _real_array
 from ..kernels.threads import resolve_threads
-from .common import batch_params, one_set, systems_at
+from .common import batch_params, one_set, small_angle_notes, systems_at
 
 __all__ = ["TimeResponse", "time_response", "time_grid", "foh_step_matrices", "DEFAULT_DURATION", "DEFAULT_DT"]
 
@@ -47,8 +47,14 @@ class TimeResponse:
     def __array__(self, dtype=None, copy=None):
         return np.asarray(self.displacement, dtype=dtype)
 
+    def notes(self) -> list:
+        """What the result says of its own validity: each rotation beyond the small-angle model
+        (:func:`isoride.analysis.common.beyond_small_angles`; the response is linear, so a road
+        large enough takes any rotation)."""
+        return small_angle_notes(self.dofs, self.dof_units, self.displacement)
+
     def to_dict(self) -> dict:
-        return {"dofs": list(self.dofs), "t": self.t, "displacement": self.displacement,
+        return {"dofs": list(self.dofs), "t": self.t, "displacement": self.displacement, "notes": self.notes(),
                 "road": self.road, "peak_abs": np.abs(self.displacement).max(-2),      # over time
                 "units": {"t": "s", "displacement": list(self.dof_units), "road": "m",
                           "peak_abs": list(self.dof_units)}}

@@ -200,7 +200,7 @@ def cmd_time(args):
                      f"VDV = {s.vdv[ax]:.4g} {UNITS[ax].replace('s²', 's^1.75')}, "
                      f"crest factor {s.crest_factor[ax]:.3g}"
                      + (", MTVV/VDV needed (6.3.3)" if extra[ax] else ""))
-    emit(args, r, "\n".join(lines))
+    emit(args, r, "\n".join(lines), r.notes())
 
 
 def cmd_comfort(args):

@@ -10,6 +10,7 @@ import numpy as np
 
 from ...core.contacts import ContactSpec, contacts_of
 from ...core.errors import ConfigError, InputError
+from ..common import SMALL_ANGLE, beyond_small_angles, small_angle_notes
 from .cases import load_case
 from .integrator import integrate
 from .plant import _Mode, _gap
@@ -49,7 +50,6 @@ class MountEnvelope:
                 "clearance": [None if c is None else list(c) for c in self.clearance], "static": list(self.static)}
 
 
-SMALL_ANGLE = 0.1     # rad: the rotations past which a result is outside the small-angle model
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,12 +99,8 @@ class EventResult:
         return self.values[:, self.names.index(name)]
 
     def beyond_small_angles(self, limit=SMALL_ANGLE) -> tuple:
-        """The rotations (DOF name, largest |angle| rad) that pass ``limit`` rad: the model is
-        linear in them (sin a = a, cos a = 1), which errs by a^2 / 6 and a^2 / 2 (0.17 % and 0.5 %
-        at 0.1 rad), so a motion beyond it is outside the model."""
-        return tuple((dof, float(np.abs(self.displacement[:, k]).max())) for k, (dof, unit)
-                     in enumerate(zip(self.dofs, self.dof_units))
-                     if unit == "rad" and np.abs(self.displacement[:, k]).max() > limit)
+        """:func:`isoride.analysis.common.beyond_small_angles` of the result's rotations."""
+        return beyond_small_angles(self.dofs, self.dof_units, self.displacement, limit)
 
     def engine_rpm_at(self, t) -> float | None:
         """The engine's speed (rpm) at time ``t`` (s) of a run-down or run-up, else None."""
@@ -120,8 +116,7 @@ class EventResult:
         does not reverse), each rotation beyond the small-angle model, and an engine turned past
         the config's redline."""
         notes = list(self.case_notes)
-        notes += [f"{dof} reaches {angle:.3g} rad ({math.degrees(angle):.3g} deg), beyond the small-angle model's "
-                 f"{SMALL_ANGLE:g} rad: the result is outside the model" for dof, angle in self.beyond_small_angles()]
+        notes += small_angle_notes(self.dofs, self.dof_units, self.displacement)
         if self.engine_rpm is not None and self.redline_rpm is not None:
             from ..engine import redline_note
 
