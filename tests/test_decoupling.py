@@ -166,6 +166,7 @@ def test_the_powertrain_modes_are_those_that_strain_the_isolators(kaul):
     np.testing.assert_array_equal(d.powertrain_modes, [2, 3, 5])
     hz = np.sqrt(lam) / (2 * np.pi)                                    # eigh's, as the eigensolvers round
     np.testing.assert_allclose(d.powertrain_hz, hz[[2, 3, 5]], rtol=1e-12)
+    np.testing.assert_allclose(hz[[2, 3, 5]], [11.6, 13.2, 16.8], atol=0.05)      # as the docstring has them
     assert d.isolator_share[0] < 0.02 and d.isolator_share[5] > 0.5
     kinetic = d.energy_share[:, [5, 6, 7]].sum(axis=1)
     assert kinetic[0] > kinetic[5]                                      # the old rule's pick

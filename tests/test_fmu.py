@@ -286,8 +286,8 @@ def test_model_exchange_simulates(model, fmus, c, rtol):
     as the staircase it is (each jump a repeated time row: FMPy stops there as at an input event
     and restarts CVode; a two-row table, changed only at output points without an event, took
     effect late by up to 1.4 % of a step, about 2e-4 of the peak whatever the rtol). CVode holds
-    each step's local error to rtol; over 50 restarted intervals of a stable linear system the
-    global error stays within 1000 rtol of the peak."""
+    each step's local error to rtol; its global error over 50 restarted intervals of a stable
+    linear system is some tens to hundreds of rtol (40 to 185 here): 1000 rtol of the peak."""
     from scipy import signal
 
     c, T, h = np.array(c), 0.5, 0.01

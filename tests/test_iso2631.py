@@ -88,13 +88,13 @@ def test_the_hand_arm_weighting_digital_as_its_docstring_states():
     """The bilinear Wh (band to 1250 Hz) against the analytic weighting over 8-1000 Hz: the
     transform warps a frequency f by about (pi f / fs)^2 / 3 of itself, so the error falls as
     1/fs^2 (a quarter as fs doubles, to within 10 %) and is at most (pi 1000 / fs)^2 / 2 (1.2 %
-    at 20 kHz, the docstring's 0.9 %)."""
+    at 20 kHz and 4.9 % at 10 kHz, where the docstring states 0.9 % and 3.7 %)."""
     from isoride.analysis.comfort import weighting
 
     f = np.geomspace(8, 1000, 200)
     err = {fs: np.abs(sosfreqz(iso2631.weighting_sos("Wh", fs), worN=f, fs=fs)[1] / weighting("Wh", f) - 1).max()
            for fs in (10000.0, 20000.0)}
-    assert err[20000.0] <= (np.pi * 1000 / 20000) ** 2 / 2
+    assert err[20000.0] <= (np.pi * 1000 / 20000) ** 2 / 2 and err[10000.0] <= (np.pi * 1000 / 10000) ** 2 / 2
     assert 0.9 * 4 <= err[10000.0] / err[20000.0] <= 1.1 * 4
 
 

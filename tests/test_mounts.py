@@ -187,12 +187,13 @@ def test_cli_plot_is_written_in_the_format_its_name_asks_for(capsys, tmp_path):
 
 def test_cli_writes_both_files_or_neither(capsys, tmp_path, monkeypatch):
     """A --plot without matplotlib is refused before the fit; a fragment that cannot be written
-    after the figure was leaves no figure (it left the other file, exit 2, the fit printed)."""
+    leaves the figure as it was, new or not, and no staged file behind (it wrote the one file,
+    or replaced an earlier figure, then failed with exit 2)."""
     pytest.importorskip("matplotlib")
+    import errno
     import sys
 
     from isoride.core import output
-    from isoride.core.output import OutputError
 
     out, png = tmp_path / "fragment.toml", tmp_path / "fit.png"
     argv = ("mount", "fit", str(SHIPPED_CSV), "--out", str(out), "--plot", str(png), "--starts", "1")
@@ -201,20 +202,25 @@ def test_cli_writes_both_files_or_neither(capsys, tmp_path, monkeypatch):
         rc, text, err = cli(capsys, *argv)
     assert rc == 2 and err.count("\n") == 1 and text == "" and "pip install 'isoride[plot]'" in err, err
     assert not out.exists() and not png.exists()
-    real = output.write_bytes_atomic
+    real = output._create
 
-    def refuse_the_fragment(path, data, **kw):
-        if str(path).endswith(".toml"):
-            raise OutputError(f"cannot write {path}: no space left on device")
-        return real(path, data, **kw)
+    def no_space_for_the_fragment(path, data, *args, **kw):
+        if ".fragment.toml." in path.name:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, data, *args, **kw)
 
-    monkeypatch.setattr(output, "write_bytes_atomic", refuse_the_fragment)
+    monkeypatch.setattr(output, "_create", no_space_for_the_fragment)
+    for earlier in (None, b"an earlier figure"):
+        if earlier is not None:
+            png.write_bytes(earlier)
+        rc, text, err = cli(capsys, *argv)
+        assert rc == 2 and err.count("\n") == 1 and "No space left on device" in err and text == "", err
+        assert not out.exists()
+        assert (png.read_bytes() == earlier) if earlier is not None else not png.exists()
+        assert sorted(f.name for f in tmp_path.iterdir()) == ([] if earlier is None else ["fit.png"])
+    monkeypatch.undo()
     rc, text, err = cli(capsys, *argv)
-    assert rc == 2 and err.count("\n") == 1 and "no space left" in err and text == "", err
-    assert not out.exists() and not png.exists()
-    png.write_bytes(b"an earlier figure")                              # not this run's: kept
-    rc, text, err = cli(capsys, *argv)
-    assert rc == 2 and png.exists() and not out.exists()
+    assert rc == 0 and out.exists() and png.read_bytes()[:4] == b"\x89PNG" and "std. error" in text, err
 
 
 def test_cli_a_bad_value_in_the_table_names_the_file(capsys, tmp_path):

@@ -305,9 +305,10 @@ def test_rewriting_one_component_keeps_the_others_notes():
     both = apply_values(BASE, cfg.topology, {"iso1_kx": 3e5, "iso1_ky": 2.5e5}, {"iso1_kx": "a", "iso1_ky": "b"},
                         source="[optimised]")
     assert next(ln for ln in both.splitlines() if ln.startswith("stiffness = [")).endswith("# [optimised]: x a; y b")
-    # a note holding "; " itself is still the component's note when the other is rewritten
+    # a note holding "; " (even "; y ...") is written with ", ", and is still the component's note
+    # when the other is rewritten
     semi = apply_values(BASE, cfg.topology, {"iso1_kx": 3e5, "iso1_ky": 2.5e5},
-                        {"iso1_kx": "best of 40; polished", "iso1_ky": "b"}, source="[optimised]")
+                        {"iso1_kx": "tuned; y then x", "iso1_ky": "b"}, source="[optimised]")
     again = apply_values(semi, cfg.topology, {"iso1_ky": 2.6e5}, {"iso1_ky": "c"}, source="[optimised]")
     assert next(ln for ln in again.splitlines() if ln.startswith("stiffness = [")).endswith(
-        "# [optimised]: x best of 40; polished; y c")
+        "# [optimised]: x tuned, y then x; y c")

@@ -46,9 +46,9 @@ def weighting_sos(name: str, fs: float) -> np.ndarray:
     Parameters
     ----------
     name : str
-        "Wk", "Wd" or "We"; or "Wh" (ISO 5349-1, hand-arm), whose band reaches 1250 Hz.
+        "Wk", "Wd" or "We"; or "Wh" (ISO 5349-1, hand-arm), whose band reaches 1259 Hz.
     fs : float
-        Sampling rate, Hz; it must exceed twice the band limit f2 (100 Hz; 1250 Hz for Wh). Over
+        Sampling rate, Hz; it must exceed twice the band limit f2 (100 Hz; 1259 Hz for Wh). Over
         0.1-80 Hz the complex response is within 0.6 % of the analytic one at 2 kHz (2.3 % at
         1 kHz; the error falls as 1/fs²). Wh needs a faster rate for the same accuracy: over
         8-1000 Hz it is within 0.9 % at 20 kHz, 3.7 % at 10 kHz, but 87 % off at 2.6 kHz.

@@ -448,7 +448,8 @@ def register(command, with_config):
 
     p = with_config(command("sweep", cmd_sweep, "rms acceleration over a grid of parameter values (batched)"))
     p.add_argument("--vary", action="append", required=True, metavar="NAME=LO:HI:N",
-                   help="a kernel parameter and its values (SI, or multiples of the config's with x); repeatable")
+                   help="a kernel parameter and its values (SI, multiples of the config's with x, or with "
+                        "their unit: iso1_ky=100 N/mm:400 N/mm:7); repeatable")
     p.add_argument("--speed", type=speed_value, default=20.0, help="m/s, or with its unit, e.g. '72 km/h' (default 20 m/s)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="threads, at most the available cores (default $ISORIDE_THREADS or every core)")

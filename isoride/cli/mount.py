@@ -9,7 +9,6 @@ s^2 = |r|^2 / (m - n), m residuals and n parameters.
 from __future__ import annotations
 
 import io
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -243,7 +242,7 @@ def _figure(fit, path) -> bytes:
 
 
 def cmd_mount(args):
-    from ..core.output import check_apart, write_bytes_atomic
+    from ..core.output import check_apart, write_files_atomic
     from ..core.units import parse_quantity
 
     known = {}
@@ -273,17 +272,7 @@ def cmd_mount(args):
     files = [(args.plot, _figure(fit, args.plot))] if args.plot else []
     if args.out:
         files.append((args.out, fit.fragment(args.data).encode("utf-8")))
-    made = []                             # a file new from this run is removed if the next fails
-    try:
-        for path, data in files:
-            new = not os.path.lexists(path)
-            written = write_bytes_atomic(path, data)
-            if new:
-                made.append(written)
-    except BaseException:
-        for path in made:
-            path.unlink(missing_ok=True)
-        raise
+    write_files_atomic(files)                         # both files or neither
     print(fit.table())
 
 

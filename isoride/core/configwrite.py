@@ -183,7 +183,8 @@ def apply_values(text: str, topology: Topology, values: dict, comments: dict, so
             notes = array_notes[tuple(path)]
             notes[last] = comments.get(name, "")
             kept = {i: n for i, n in notes.items()}
-            item.comment(source + ": " + "; ".join(f"{'xy'[i]} {n}" for i, n in sorted(kept.items())))
+            item.comment(source + ": " + "; ".join(f"{'xy'[i]} {n.replace('; ', ', ')}"     # "; " parts them
+                                                   for i, n in sorted(kept.items())))
             parent[path[-1]] = item
         else:
             old = node.get(last) if hasattr(node, "get") else None

@@ -28,6 +28,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["OutputError", "MANIFEST", "write_text_atomic", "write_bytes_atomic", "write_chunks_atomic",
+           "write_files_atomic",
            "check_file_target", "check_folder_target", "check_apart", "write_folder", "verify_folder",
            "read_manifest", "manifest_text", "file_digest", "remove_folder", "make_private",
            "private_mkdirs", "to_jsonable", "dumps", "write_json", "csv_text", "write_csv",
@@ -177,6 +178,49 @@ def write_chunks_atomic(path, chunks, *, private: bool = False) -> Path:
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     return target
+
+
+def write_files_atomic(files) -> list:
+    """Write each ``(path, bytes)`` of ``files`` whole, and all of them or none: every file is
+    staged beside its target first and put in place only once all are staged (a stream such as
+    ``/dev/stdout`` is written last, as it cannot be staged). Returns the targets.
+
+    Raises
+    ------
+    OutputError
+        Where a file cannot be written; no target is changed then.
+    """
+    staged, streams, targets = [], [], []
+    try:
+        for path, data in files:
+            target = check_file_target(path)
+            targets.append(target)
+            if _is_stream(target):
+                streams.append((target, data))
+                continue
+            try:
+                _mkdirs(target.parent, False)
+                try:
+                    keep = stat.S_IMODE(os.stat(target).st_mode)
+                except FileNotFoundError:
+                    keep = None
+                tmp = target.parent / f".{target.name}.{secrets.token_hex(4)}.tmp"
+                _create(tmp, bytes(data), 0o666, keep)
+                staged.append((tmp, target))
+            except OSError as exc:
+                raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        for tmp, target in staged:
+            os.replace(tmp, target)
+        staged = []
+        for target, data in streams:
+            with open(target, "wb") as fh:
+                fh.write(data)
+    except OSError as exc:
+        raise OutputError(f"cannot write: {exc.strerror or exc}") from None
+    finally:
+        for tmp, _ in staged:
+            _unlink(tmp)
+    return targets
 
 
 def write_bytes_atomic(path, data: bytes, *, private: bool = False) -> Path:

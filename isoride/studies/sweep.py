@@ -1,7 +1,8 @@
 """Parameter sweeps: a grid of parameter sets through the batched PSD, rms per DOF.
 
-Each varied parameter gets values ``LO:HI:N`` in SI units, or as multiples of the config's
-value with an ``x`` suffix (``iso1_ky=0.5x:2x:31``); the sets are the Cartesian product. Every
+Each varied parameter gets values ``LO:HI:N`` in SI units, as multiples of the config's value
+with an ``x`` suffix (``iso1_ky=0.5x:2x:31``) or with their unit (``iso1_ky=100 N/mm:400 N/mm:7``);
+the sets are the Cartesian product. Every
 value and every set is checked against the parameter spec (sign, plausible range, ``0 < b < p``)
 before anything is computed.
 """
@@ -21,7 +22,8 @@ MAX_SETS = 1_000_000
 
 
 def parse_vary(model, spec: str):
-    """``NAME=LO:HI:N`` -> (name, values); ``x`` marks multiples of the config's value."""
+    """``NAME=LO:HI:N`` -> (name, values); ``x`` marks multiples of the config's value, and a
+    value with a unit is converted to the parameter's SI unit."""
     if not isinstance(spec, str):
         raise InputError(f"--vary: expected NAME=LO:HI:N, got {spec!r}")
     try:
