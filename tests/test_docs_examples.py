@@ -1,6 +1,5 @@
 """Every Python block of README.md and docs/*.md runs as written: the blocks of one file in order,
 in one namespace, in a scratch folder (what they write lands there)."""
-import os
 import pathlib
 import re
 

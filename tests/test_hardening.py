@@ -258,14 +258,22 @@ def test_csv_to_nowhere_a_folder_or_below_a_file_is_one_line(tmp_path, capsys, w
     assert (tmp_path / "plain.txt").read_text() == "x\n"
 
 
-def test_csv_into_a_read_only_folder_is_one_line(tmp_path, capsys):
+def read_only_folder(tmp_path, name):
+    """A folder this user cannot write ``name`` into: a read-only one of its own, or for root
+    /sys/fs (root writes anywhere but where the kernel forbids it); skips where there is none."""
     if os.geteuid() == 0:
-        ro = Path("/sys/fs")            # root writes anywhere but where the kernel forbids it
-        if not ro.is_dir() or (ro / "x.csv").exists() or os.stat(ro).st_mode & 0o022:
+        ro = Path("/sys/fs")
+        if not ro.is_dir() or (ro / name).exists() or os.stat(ro).st_mode & 0o022:
             pytest.skip("no folder here that even root cannot write into")
-    else:
-        ro = tmp_path / "ro"
-        ro.mkdir(mode=0o500)
+        return ro
+    ro = tmp_path / "ro"
+    ro.mkdir(mode=0o700)
+    os.chmod(ro, 0o500)
+    return ro
+
+
+def test_csv_into_a_read_only_folder_is_one_line(tmp_path, capsys):
+    ro = read_only_folder(tmp_path, "x.csv")
     rc, _, err = cli(capsys, "modal", "kaul2019", "--csv", str(ro / "x.csv"))
     assert rc == 2 and "permission denied" in one_line_error(err).lower()
     assert not (ro / "x.csv").exists()
@@ -541,14 +549,7 @@ def test_a_planted_derived_module_is_not_run(derived, tmp_path):
 
 
 def test_a_topology_to_derive_with_a_read_only_cache_is_one_line(tmp_path):
-    if os.geteuid() == 0:
-        ro = Path("/sys/fs")            # root writes anywhere but where the kernel forbids it
-        if not ro.is_dir() or (ro / "derived").exists() or os.stat(ro).st_mode & 0o022:
-            pytest.skip("no folder here that even root cannot write into")
-    else:
-        ro = tmp_path / "ro"
-        ro.mkdir(mode=0o700)
-        os.chmod(ro, 0o500)
+    ro = read_only_folder(tmp_path, "derived")
     cfg = tmp_path / "five.toml"
     cfg.write_text((ROOT / "models" / "kaul2019.toml").read_text() + FIVE)
     r = run([*ISORIDE, "modal", str(cfg)], env=env_with(ISORIDE_CACHE_DIR=ro))

@@ -153,6 +153,23 @@ def _create(path: Path, data, mode: int, keep_mode=None) -> None:
         os.close(fd)
 
 
+def _stage(target: Path, data, private: bool) -> Path:
+    """A new file beside ``target`` holding ``data`` (bytes or chunks of them), with the mode the
+    target has if it exists; its folders made. Removed again if writing it fails."""
+    _mkdirs(target.parent, private)
+    try:
+        keep = stat.S_IMODE(os.stat(target).st_mode)
+    except FileNotFoundError:
+        keep = None
+    tmp = target.parent / f".{target.name}.{secrets.token_hex(4)}.tmp"
+    try:
+        _create(tmp, data, 0o600 if private else 0o666, keep)
+    except BaseException:
+        _unlink(tmp)
+        raise
+    return tmp
+
+
 def write_chunks_atomic(path, chunks, *, private: bool = False) -> Path:
     """Write the bytes of the iterable ``chunks`` to ``path`` whole or not at all, as they
     come (the whole content is never held in memory); otherwise as :func:`write_bytes_atomic`."""
@@ -163,14 +180,8 @@ def write_chunks_atomic(path, chunks, *, private: bool = False) -> Path:
                 for chunk in chunks:
                     fh.write(chunk)
             return target
-        _mkdirs(target.parent, private)
+        tmp = _stage(target, chunks, private)
         try:
-            keep = stat.S_IMODE(os.stat(target).st_mode)
-        except FileNotFoundError:
-            keep = None
-        tmp = target.parent / f".{target.name}.{secrets.token_hex(4)}.tmp"
-        try:
-            _create(tmp, chunks, 0o600 if private else 0o666, keep)
             os.replace(tmp, target)
         except BaseException:
             _unlink(tmp)
@@ -199,14 +210,7 @@ def write_files_atomic(files) -> list:
                 streams.append((target, data))
                 continue
             try:
-                _mkdirs(target.parent, False)
-                try:
-                    keep = stat.S_IMODE(os.stat(target).st_mode)
-                except FileNotFoundError:
-                    keep = None
-                tmp = target.parent / f".{target.name}.{secrets.token_hex(4)}.tmp"
-                _create(tmp, bytes(data), 0o666, keep)
-                staged.append((tmp, target))
+                staged.append((_stage(target, bytes(data), False), target))
             except OSError as exc:
                 raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
         for tmp, target in staged:
