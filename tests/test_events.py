@@ -1039,6 +1039,8 @@ def test_an_engine_speed_in_hertz_and_the_cli_naming_its_options(capsys):
     assert parse_quantity(f"{2 * np.pi} rad/s", "Hz") == pytest.approx(1.0, rel=1e-15)
     with pytest.raises(ValueError, match="is not a unit of Hz"):
         parse_quantity("2 s", "Hz")
+    with pytest.raises(ValueError, match=r"'rpm' is not a unit of m/s: it is a unit of a rotation rate \(rad/s, rpm\)"):
+        parse_quantity("3 rpm", "m/s")
     from isoride.core.contacts import read_case_field
 
     def fail(field, problem):

@@ -193,7 +193,10 @@ def _si_factor_pint(text: str, expr: str, si_unit: str) -> float:
     if si_unit == "Hz" and root == ureg.get_root_units("rad/s")[1]:  # a rotation rate (rpm, rad/s): its
         return float(factor) / (2 * math.pi)                          # frequency, one cycle per 2 pi rad
     if root != target_root:
-        got = "a pure number" if root.dimensionless else _what(ureg, ureg.parse_units(text).dimensionality)
+        if root == ureg.get_root_units("rad/s")[1]:       # pint's radian is no dimension: name it here
+            got = "a unit of a rotation rate (rad/s, rpm)"
+        else:
+            got = "a pure number" if root.dimensionless else _what(ureg, ureg.parse_units(text).dimensionality)
         raise DimensionError(f"{expr.strip()!r} is not a unit of {si_unit}: it is {got}", got)
     return float(factor) / float(target_factor)
 
