@@ -353,6 +353,12 @@ max = "30 Hz"
      "500 % at three sigma: the lowest of the 8 draws scales iso1_ky by -1.05, to zero or below, for every design"),
     ("[robust]\nsamples = 8\n[scatter]\np = \"500 %\"\n", "scatter.p", "scales p by .*, to zero or below"),
     ("[robust]\nsamples = 8\n[scatter]\niso1_cx = \"500 %\"\n", "scatter.iso1_cx", "scales iso1_cx by .*, below zero"),
+    # absolute: at the lowest value a design gives it (it stopped the optimiser at a design there)
+    ("[robust]\nsamples = 8\n[scatter]\niso1_ky = \"500 kN/m\"\n", "scatter.iso1_ky",
+     "500000 N/m at three sigma: the lowest of the 8 draws takes iso1_ky from variables.iso1_ky's lower bound, "
+     ".* N/m, to -.* N/m; narrow it .* or raise the bound"),
+    ("[robust]\nsamples = 8\n[scatter]\niso2_ky = \"5000 kN/m\"\n", "scatter.iso2_ky",
+     "takes iso2_ky from the config's value, .* N/m, to -.* N/m; narrow it \\(below .* N/m with these draws\\)$"),
 ])
 def test_a_bad_table_names_the_file_and_the_key(kaul, tmp_path, extra, key, words):
     path = tmp_path / "robust.toml"

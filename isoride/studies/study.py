@@ -473,8 +473,9 @@ def _whole(source, where, value, low, high):
     return value
 
 
-def _robust(source, table, model, scatter) -> Robustness:
-    """The Monte Carlo of a ``[robust]`` table over the study's scatter."""
+def _robust(source, table, model, scatter, variables=()) -> Robustness:
+    """The Monte Carlo of a ``[robust]`` table over the study's scatter; an absolute scatter of a
+    positive kind is checked at the lowest value the ``variables`` (or the config) give it."""
     if not isinstance(table, dict):
         raise ConfigError(source, "robust", f"expected a table with {', '.join(ROBUST_DEFAULTS)}, got {table!r}")
     out = dict(ROBUST_DEFAULTS)
@@ -497,7 +498,7 @@ def _robust(source, table, model, scatter) -> Robustness:
         raise ConfigError(source, "scatter", "nothing scatters: every parameter is held at its value, so [robust] "
                                              "has nothing to sample")
     draws, notes = standard_normal_draws(out["method"], out["samples"], len(chosen), out["seed"])
-    for j, (_, par, how, three, _) in enumerate(chosen):     # relative: each draw scales every design alike
+    for j, (par_index, par, how, three, _) in enumerate(chosen):   # relative: each draw scales every design alike
         if how == "relative" and par.sign in ("positive", "non-negative") and three > 0 and draws[:, j].min() < 0:
             low = 1 + draws[:, j].min() * three / 3
             if low < 0 or (low == 0 and par.sign == "positive"):
@@ -505,6 +506,16 @@ def _robust(source, table, model, scatter) -> Robustness:
                 raise ConfigError(source, f"scatter.{par.name}", f"{100 * three:g} % at three sigma: the lowest of the "
                                   f"{out['samples']} draws scales {par.name} by {low:.3g}, {limit}, for every "
                                   f"design; narrow it (below {300 / -draws[:, j].min():.3g} % with these draws)")
+        if how != "relative" and par.sign in ("positive", "non-negative") and three > 0 and draws[:, j].min() < 0:
+            held = [v for v in variables if par.name in v.parameters]        # absolute: the lowest design's
+            base = held[0].lower if held else float(model.parameter_vector()[par_index])
+            low = base + draws[:, j].min() * three / 3
+            if low < 0 or (low == 0 and par.sign == "positive"):
+                where = f"variables.{held[0].name}'s lower bound" if held else "the config's value"
+                raise ConfigError(source, f"scatter.{par.name}", f"{three:g} {par.unit} at three sigma: the lowest of "
+                                  f"the {out['samples']} draws takes {par.name} from {where}, {base:g} {par.unit}, "
+                                  f"to {low:.4g} {par.unit}; narrow it (below {3 * base / -draws[:, j].min():.4g} "
+                                  f"{par.unit} with these draws){' or raise the bound' if held else ''}")
     return Robustness(out["samples"], float(out["k"]), out["method"], out["seed"],
                       tuple(par.name for _, par, *_ in chosen), tuple(j for j, *_ in chosen),
                       np.array([how == "relative" for _, _, how, _, _ in chosen]),
@@ -579,7 +590,7 @@ def parse_study(data: dict, model, source="<study>", design=True) -> Study:
     if not objectives:
         raise ConfigError(source, "objectives", "missing: a study needs at least one objective")
     scatter = read_scatter(data.get("scatter", {}), model, source=source)
-    robust = _robust(source, data["robust"], model, scatter) if "robust" in data else None
+    robust = _robust(source, data["robust"], model, scatter, variables) if "robust" in data else None
     if robust is not None:
         import warnings
 
