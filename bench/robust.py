@@ -16,7 +16,7 @@ low-rank one (isoride.kernels.lowrank), in one run.
    rates), and the crossover: the fewest scattered rates at which the low-rank path no longer
    beats the direct one, for each quantity and for the set.
 3. The machine's limit: single-core DGEMM (bench/run.py's measure) before and after; each
-   low-rank row states the flop rate of its r x r work (:func:`lowrank_flop_per_point`) and its
+   low-rank row states the flop rate of its r x r work (:func:`isoride.kernels.lowrank.capacitance_flop_per_point`) and its
    fraction of that peak.
 4. Two threads: the C solver (``model.psd``, route "c", rms only, B=256 x N=1000) as two
    independent one-thread processes running at once beside one two-thread process and one
@@ -49,6 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import isoride  # noqa: E402
 from machine import machine  # noqa: E402
 from run import peak_gflops  # noqa: E402
+from isoride.kernels.lowrank import capacitance_flop_per_point  # noqa: E402
 from isoride.studies.distributed import Pool  # noqa: E402
 from isoride.studies.robust import _quantities, load_robust_study, low_rank_plan, robust  # noqa: E402
 
@@ -57,21 +58,6 @@ GOAL_SAMPLES, GOAL_S = 10**6, 60.0
 # the rates in the order the crossover scatters them: each connector's stiffness, then its damping
 RATES = ("iso1_ky", "iso1_cy", "iso1_kx", "iso1_cx", "iso2_ky", "iso2_cy", "iso2_kx", "iso2_cx",
          "k_f", "c_f", "k_r", "c_r", "k_tf", "c_tf", "k_tr", "c_tr", "k_sa", "c_sa")
-
-
-def lowrank_flop_per_point(r: int, m: int) -> int:
-    """Floating-point operations of one (set, frequency) point of the low-rank path, r axes, m
-    outputs, one right-hand side (a complex multiply-add 8, a multiply 6, a reciprocal 7):
-
-    - D = dk + i w dc and 1/D: 2 + 7 per axis; the diagonal of D^-1 + S: 2 per axis;
-    - L D L^T, step k with p = r-1-k rows below the pivot: reciprocal 7, multipliers 6 p, the
-      lower triangle's update 8 p (p + 1) / 2, the right-hand side 8 p;
-    - D^-1 6 r, back substitution 8 r (r - 1) / 2; the outputs 8 r m, |y|^2 weighted 4 m.
-
-    The nominal's factorisation per frequency is shared by every set and not counted.
-    """
-    elimination = sum(7 + 6 * p + 4 * p * (p + 1) + 8 * p for p in range(r))
-    return 11 * r + elimination + 6 * r + 4 * r * (r - 1) + 8 * r * m + 4 * m
 
 
 OUTPUTS = {"seat_av": 3, "frame_force": 2, "rms_acc": 1, "rms_output": 1, "sag": 4, "handling": 1}
@@ -183,7 +169,7 @@ def crossover_rows(model, sets, counts, log):
             entry = {"direct_samples_per_s": direct, "low_rank_samples_per_s": low, "low_rank": evaluator is not None}
             if evaluator is not None and q.kind in OUTPUTS:
                 points = evaluator.response.w.size if evaluator.response is not None else 0
-                flops = lowrank_flop_per_point(plan.rank, OUTPUTS[q.kind]) * points
+                flops = capacitance_flop_per_point(plan.rank, OUTPUTS[q.kind]) * points
                 entry.update(points=points, low_rank_gflops=low * flops / 1e9)
             row["quantities"][q.kind] = entry
         full = {path: 1 / sum(1 / e[f"{path}_samples_per_s"] for e in row["quantities"].values())

@@ -34,31 +34,14 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import isoride  # noqa: E402
+from isoride.kernels.lowrank import lu_flop_per_point  # noqa: E402
 from machine import machine  # noqa: E402
 from isoride.analysis.roads import road_spectrum  # noqa: E402
 
 SPEED, ROAD, VARIED = 20.0, "A", "iso1_ky"
 
 
-def flop_per_point(n: int) -> int:
-    """Floating-point operations of one frequency point of the LU route, n DOFs, a multiply-add
-    counted as two (what DGEMM's 2 n^3 counts):
-
-    - Z = K - w^2 M + i w C: 3 per entry, 3 n^2;
-    - the right-hand side (Khat + i w Chat)[1, e^{-i w p/V}]: 10 per row, 10 n;
-    - LU with partial pivoting, step k = 0..n-1 with m = n-1-k rows below the pivot: moduli
-      3 (m + 1), reciprocal of the pivot 4, multipliers 6 m, the complex update 8 m^2;
-    - forward substitution 8 per entry of L, back substitution 8 per entry of U above the
-      diagonal and 6 per diagonal entry: 8 n (n - 1) + 6 n;
-    - the wheelbase phase (sincos) 40; PSD |x|^2 w^4 G 4 n + 3, rms accumulation 2 n.
-
-    For n = 8: 192 + 80 + 1428 + 496 + 40 + 35 + 16 = 2287.
-    """
-    lu = sum(3 * (m + 1) + 4 + 6 * m + 8 * m * m for m in range(n))
-    return 3 * n * n + 10 * n + lu + 8 * n * (n - 1) + 6 * n + 40 + 4 * n + 3 + 2 * n
-
-
-FLOP_PER_POINT = flop_per_point(8)
+FLOP_PER_POINT = lu_flop_per_point(8)     # isoride.kernels.lowrank's count of the LU route
 
 DGEMM = """
 import time, numpy as np

@@ -496,12 +496,16 @@ def test_auto_takes_the_low_rank_path_where_few_rates_scatter(kaul, here_pool):
     assert np.all(np.abs(low.values - direct.values) <= REQUIRED * np.abs(direct.values))
     np.testing.assert_array_equal(low.nominal, direct.nominal)
     assert robust(kaul, 64, study=study, pool=here_pool).path == "direct"   # masses and positions scatter too
-    # every rate: nine axes, no fewer than the eight DOFs, so auto solves directly; asked for, the
-    # low-rank path gives the same numbers
+    # every rate: nine axes for eight DOFs, 2,044 flop a point against the direct solve's 2,287, so
+    # auto takes the low-rank path still (it solved directly where r >= n), with the same numbers
     every = robust(kaul, 64, study=study, scatter=rates_only(kaul), pool=here_pool)
-    forced = robust(kaul, 64, study=study, scatter=rates_only(kaul), pool=here_pool, path="low-rank")
-    assert (every.path, forced.path) == ("direct", "low-rank")
-    assert np.all(np.abs(forced.values - every.values) <= REQUIRED * np.abs(every.values))
+    direct = robust(kaul, 64, study=study, scatter=rates_only(kaul), pool=here_pool, path="direct")
+    assert (every.path, direct.path) == ("low-rank", "direct")
+    assert np.all(np.abs(every.values - direct.values) <= REQUIRED * np.abs(direct.values))
+    from isoride.kernels.lowrank import capacitance_flop_per_point, low_rank_pays, lu_flop_per_point
+
+    assert (capacitance_flop_per_point(9, 1), lu_flop_per_point(8)) == (2044, 2287)
+    assert low_rank_pays(9, 8) and not low_rank_pays(10, 8) and low_rank_pays(5, 5) and not low_rank_pays(6, 5)
 
 
 def test_the_low_rank_path_names_what_it_cannot_take(kaul, here_pool):

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..core.errors import InputError
 
-__all__ = ["LowRankFactors", "LowRankResponse", "low_rank_factors", "low_rank_frf", "rank_one",
+__all__ = ["capacitance_flop_per_point", "lu_flop_per_point", "low_rank_pays", "LowRankFactors", "LowRankResponse", "low_rank_factors", "low_rank_frf", "rank_one",
            "BLOCK_POINTS", "C_BLOCK_POINTS", "MAX_MULTIPLIER", "RANK_RTOL"]
 
 BLOCK_POINTS = 4096     # (set, frequency) points per elimination block: bounded memory, long NumPy calls
@@ -46,6 +46,46 @@ TINY = 1e-300           # stands for a rate change of exactly zero: its 1/D stay
 
 
 # --- the factors from the sensitivities -----------------------------------------------------
+
+def capacitance_flop_per_point(r: int, m: int) -> int:
+    """Floating-point operations of one (set, frequency) point of the low-rank path, r axes, m
+    outputs, one right-hand side (a complex multiply-add 8, a multiply 6, a reciprocal 7):
+
+    - D = dk + i w dc and 1/D: 2 + 7 per axis; the diagonal of D^-1 + S: 2 per axis;
+    - L D L^T, step k with p = r-1-k rows below the pivot: reciprocal 7, multipliers 6 p, the
+      lower triangle's update 8 p (p + 1) / 2, the right-hand side 8 p;
+    - D^-1 6 r, back substitution 8 r (r - 1) / 2; the outputs 8 r m, |y|^2 weighted 4 m.
+
+    The nominal's factorisation per frequency is shared by every set and not counted.
+    """
+    elimination = sum(7 + 6 * p + 4 * p * (p + 1) + 8 * p for p in range(r))
+    return 11 * r + elimination + 6 * r + 4 * r * (r - 1) + 8 * r * m + 4 * m
+
+
+def lu_flop_per_point(n: int) -> int:
+    """Floating-point operations of one frequency point of the direct (LU) route, n DOFs, a
+    multiply-add counted as two (what DGEMM's 2 n^3 counts):
+
+    - Z = K - w^2 M + i w C: 3 per entry, 3 n^2;
+    - the right-hand side (Khat + i w Chat)[1, e^{-i w p/V}]: 10 per row, 10 n;
+    - LU with partial pivoting, step k = 0..n-1 with m = n-1-k rows below the pivot: moduli
+      3 (m + 1), reciprocal of the pivot 4, multipliers 6 m, the complex update 8 m^2;
+    - forward substitution 8 per entry of L, back substitution 8 per entry of U above the
+      diagonal and 6 per diagonal entry: 8 n (n - 1) + 6 n;
+    - the wheelbase phase (sincos) 40; PSD |x|^2 w^4 G 4 n + 3, rms accumulation 2 n.
+
+    For n = 8: 192 + 80 + 1428 + 496 + 40 + 35 + 16 = 2287.
+    """
+    lu = sum(3 * (m + 1) + 4 + 6 * m + 8 * m * m for m in range(n))
+    return 3 * n * n + 10 * n + lu + 8 * n * (n - 1) + 6 * n + 40 + 4 * n + 3 + 2 * n
+
+
+def low_rank_pays(rank: int, n: int) -> bool:
+    """Whether a rank-``rank`` update per set costs no more arithmetic per (set, frequency) than
+    solving the n-DOF system directly (one output: the road quantities' usual case); e.g. up to
+    9 axes for 8 DOFs (2,044 flop against 2,287), 5 for 5."""
+    return capacitance_flop_per_point(rank, 1) <= lu_flop_per_point(n)
+
 
 def rank_one(A, rtol=RANK_RTOL):
     """(a, sign) with A = sign a a^T for a symmetric rank-one ``A`` (n, n), else None."""

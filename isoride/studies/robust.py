@@ -20,11 +20,14 @@ Where every scattered parameter is a connector's stiffness or damping rate, a se
 differ from the config's by a rank-one term per connector axis, and the road quantities
 (``seat_av``, ``rms_acc``, ``rms_output``), the engine-order ``frame_force`` and the statics
 (``sag``, ``handling``) may take the low-rank path (``path="low-rank"``; ``"auto"`` takes it
-where the scattered connectors have fewer axes than the model has DOFs): one
+where its r x r work per set costs no more arithmetic than the direct n x n solve,
+:func:`isoride.kernels.lowrank.low_rank_pays`: up to nine axes for the eight DOFs of kaul2019): one
 factorisation of the config's dynamic stiffness per frequency, then an r x r solve per set
 (:mod:`isoride.kernels.lowrank`, r the number of axes), within 1e-9 of each direct value (the
-bound is derived and checked in tests/test_lowrank.py). On that path the undamped modes
-(``mode_hz``, ``powertrain_hz``, ``band_clearance``; not with frequency-dependent mounts) come
+bound is derived and checked in tests/test_lowrank.py; where a connector is stiff enough that a
+mode's own rounding, eps times the highest eigenvalue over its own, passes that, the two differ
+by the direct path's rounding). On that path the undamped modes (``mode_hz``, ``band_clearance``;
+not with frequency-dependent mounts) come
 from the config's mass factor L: a set's L^-1 K L^-T is the config's plus a rank-r update,
 one symmetric eigendecomposition per set (bound checked in the same tests); the other
 quantities are evaluated directly in the same chunks.
@@ -678,8 +681,8 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
         set by the scattered connector rates (:func:`low_rank_plan`; within 1e-9 of the direct
         values), which needs every scattered parameter to be a stiffness or damping rate and
         no frequency-dependent mounts;
-        "auto" takes it where they all are and their connectors have fewer axes than the model
-        has DOFs (else the r x r solve per set is no smaller than the direct one). On it the
+        "auto" takes it where they all are and its r x r work costs no more arithmetic than the
+        direct solve (:func:`isoride.kernels.lowrank.low_rank_pays`). On it the
         undamped modes update the config's reduced stiffness; the other quantities are
         evaluated directly.
 
@@ -765,12 +768,14 @@ def robust(model, samples=10000, study=None, seed=0, method="sobol", scatter=Non
         refuse_mounts(model, "the low-rank path", DIRECT_HINT)
         plan, refused = low_rank_plan(model, idx, qs, sigma)
     elif path == "auto":
+        from ..kernels.lowrank import low_rank_pays
+
         try:
             plan, refused = low_rank_plan(model, idx, qs, sigma)
         except KernelError:                 # no sensitivities for this topology: solve every set
             pass
-        if plan is not None and plan.rank >= len(model.dofs):
-            plan = None                     # an r x r solve no smaller than the direct n x n one
+        if plan is not None and not low_rank_pays(plan.rank, len(model.dofs)):
+            plan = None                     # an r x r solve costlier than the direct n x n one
     if path == "low-rank" and plan is None:
         if refused:
             by_reason = {}                  # one reason, the parameters it refuses
