@@ -4,6 +4,8 @@ static sag against K^-1 of a hand-assembled gravity load, bad tables, the CLI.""
 import json
 
 import numpy as np
+
+from isoride.core.units import parse_quantity
 import pytest
 
 from conftest import ISORIDE, ROOT, random_values, run
@@ -218,6 +220,26 @@ def test_static_sag_against_k_inverse_of_the_gravity_load(config, rigid, rng):
                                        rtol=1e-8, atol=1e-9)
         total = G * (v["m"] + v["m_f"] + v["m_r"] + v["m_p"])
         np.testing.assert_allclose(s.tyre_load.sum(), total, rtol=1e-9)   # the tyres carry the weight
+
+
+def test_paper_kinematics_moves_the_tyre_loads_by_the_isolators_horizontal_moment():
+    """docs/engine.md: under paper kinematics the moment of the isolators' horizontal forces,
+    sum y_i F_ix, never reaches the frame, so the front tyre carries it over the wheelbase less
+    than the rigid twin's lever rule (20.8 N on kaul2019); with rigid-body kinematics the isolated
+    model's tyre loads are its rigid twin's. Solves of K q = F: 1e-9 of the weight."""
+    paper = load("kaul2019")
+    s, r = paper.static(), paper.rigid().static()
+    F = np.asarray(s.isolator_force)
+    ys = [iso["position"][1] for iso in paper.config.raw["isolators"]]
+    y = [parse_quantity(v, "m") for v in ys]
+    moment = sum(y[i] * F[i, 0] for i in range(len(y)))
+    wheelbase = paper.parameter_vector()[paper.parameter_names.index("p")]
+    weight = s.tyre_load.sum()
+    np.testing.assert_allclose(s.tyre_load - r.tyre_load, [-moment / wheelbase, moment / wheelbase],
+                               rtol=0, atol=1e-9 * weight)
+    assert moment / wheelbase == pytest.approx(20.8, abs=0.05)
+    body = load("kaul2019-rigid-body")
+    np.testing.assert_allclose(body.static().tyre_load, body.rigid().static().tyre_load, rtol=0, atol=1e-9 * weight)
 
 
 def test_static_extra_load_and_frame_force_balance():
