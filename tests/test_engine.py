@@ -4,8 +4,6 @@ static sag against K^-1 of a hand-assembled gravity load, bad tables, the CLI.""
 import json
 
 import numpy as np
-
-from isoride.core.units import parse_quantity
 import pytest
 
 from conftest import ISORIDE, ROOT, random_values, run
@@ -14,6 +12,7 @@ from isoride.analysis.engine import cylinders, peak_magnitude, shaking_force, sh
 from isoride.analysis.modal import modal
 from isoride.core.engine import LAYOUTS, parse_engine
 from isoride.core.errors import ConfigError, InputError
+from isoride.core.units import parse_quantity
 from isoride.kernels.system import LinearSystem
 from isoride.model import load
 
