@@ -573,6 +573,13 @@ def check_restrained(model: Model) -> None:
         if gain[best] >= floor:
             par = pars[index[best]]
             raise ConfigError(source, par.toml_key, f"{text}; changing {par.name} restrains it most")
+        lead = dofs[0]
+        for i, body in enumerate(model.topology.extras.bodies):      # a body the config adds, held too little
+            motion = next((m for m, d in body.dofs if d == lead), None)
+            if motion is not None:
+                along = {"x": "along x", "y": "along y"}.get(motion, "in pitch")
+                raise ConfigError(source, f"bodies[{i}]", f"{text}; no connector holds {body.name} {along}: "
+                                                          f"add a [[connectors]] entry that does")
         key = "isolators" if model.topology.isolated else "swingarm"
         raise ConfigError(source, key, f"{text}; move or add isolators")
     with np.errstate(all="ignore"):

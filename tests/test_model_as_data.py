@@ -323,6 +323,20 @@ def write_mistake(tmp_path, label):
     return path, (keys,) if isinstance(keys, str) else keys, (path,)
 
 
+def test_a_body_free_in_a_motion_is_named(tmp_path, capsys):
+    """A rider that moves in x and y but whose one connector acts along y is free fore-aft: the
+    error names the body and says what to add (it named the isolators: 'move or add isolators')."""
+    path = tmp_path / "free.toml"
+    path.write_text(HEAD + edit(BODY, '{ y = "y_rider" }', '{ x = "x_rider", y = "y_rider" }') + CONNECTOR)
+    rc, out, err = cli(capsys, "modal", str(path))
+    assert rc == 2 and out == "", err
+    last = err.splitlines()[-1]                  # the lowest mode: 0 Hz, or rounding's few microhertz
+    assert re.fullmatch(re.escape(f"isoride: error: {path}: bodies[0]: the stiffness matrix is singular: nothing "
+                                  "restrains a motion of mostly x_rider (lowest mode ") + r"[0-9.e+-]+"
+                        + re.escape(" Hz); no connector holds rider along x: add a [[connectors]] entry that does"),
+                        last), last
+
+
 @pytest.mark.parametrize("label", [*MISTAKES, "extends cycle"])
 def test_structural_mistakes_name_the_file_and_the_key(tmp_path, capsys, label):
     path, keys, files = write_mistake(tmp_path, label)
