@@ -68,7 +68,9 @@ def test_a_new_benchmark_changes_the_figures_and_the_goals(dn, committed):
             r["fraction_of_peak"], r["points_per_s"] = 0.75, 2.5e7
     optimize["batched_designs_per_s"], optimize["speedup"] = 123456.0, 6000.0
     speed = " ".join(dn.render_speed(results, optimize).split())
-    assert "is met by the `c`, rms-only and `c-lu` rows (77 %, 71 %, 75 %);" in speed
+    row = {r["name"]: r for r in committed[0]["rows"]}
+    c, rms = (dn.pct(row[n]["fraction_of_peak"]) for n in ("isoride-c-1t", "isoride-c-rms-1t"))
+    assert f"is met by the `c`, rms-only and `c-lu` rows ({c}, {rms}, 75 %);" in speed
     assert "2e7 points/s on one thread is met (2.50e7 at best)" in speed
     assert "1.23e5 designs/s batched" in speed and "(6,000×)" in speed
     assert "**6,000× faster batched**" in dn.render_optimize(results, optimize)
@@ -80,7 +82,9 @@ def test_a_hand_edited_region_is_stale_and_rewritten(dn, committed, tmp_path):
     for name in ("bench/results.json", "bench/optimize.json", "README.md", "docs/optimization.md"):
         (tmp_path / name).write_text((ROOT / name).read_text())
     doc = tmp_path / "docs/optimization.md"
-    doc.write_text(doc.read_text().replace("**177× faster batched**", "**18× faster batched**"))
+    figure = f"**{dn.times(committed[1]['speedup'])} faster batched**"       # the committed run's
+    assert figure in doc.read_text()
+    doc.write_text(doc.read_text().replace(figure, "**18× faster batched**"))
     assert dn.stale(tmp_path) == ["docs/optimization.md"]
     assert dn.main(["--check", "--root", str(tmp_path)]) == 1
     assert dn.main(["--root", str(tmp_path)]) == 0
