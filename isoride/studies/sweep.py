@@ -55,8 +55,12 @@ def parse_vary(model, spec: str):
             raise InputError(f"--vary {spec!r}: cannot read {text!r} as a number (SI), a multiple of the "
                              f"config's value (2x) or a value in {par.unit}: {exc}") from None
 
+    ends = np.array([value(lo), value(hi)])          # each end checked first: inf - inf is no value
+    problems = parameter_set_problems([par], ends[:, None], relations=())
+    if problems:
+        raise InputError(f"--vary {spec!r}: {next(iter(problems.values()))}")
     with np.errstate(all="ignore"):
-        values = np.linspace(value(lo), value(hi), n)
+        values = np.linspace(ends[0], ends[1], n)
     problems = parameter_set_problems([par], values[:, None], relations=())
     if problems:
         raise InputError(f"--vary {spec!r}: {next(iter(problems.values()))}")
