@@ -113,6 +113,24 @@ def test_differential_evolution_then_polish(kaul):
     assert a.objectives[0, 0] <= s.evaluate(s.start()[None]).objectives[0, 0]
 
 
+def test_a_polish_ending_on_a_constraint_keeps_the_design_feasible(kaul):
+    """The shipped study with its frame-force objective alone: SLSQP ends on the handling
+    constraint, which it meets only to its tolerance (the compliance 1.2e-16 m/N over the limit).
+    The polished design is drawn back inside along its way from the start: it meets every
+    constraint, better than the start (it was refused: "none of the 112 designs meets every
+    constraint at once", nothing written)."""
+    from isoride.core.config import read_toml, resolve_path
+
+    raw = read_toml(resolve_path("kaul2019-isolators", "study"))
+    raw = {**raw, "objectives": [o for o in raw["objectives"] if o["quantity"] == "frame_force"],
+           "optimizer": {"population": 16, "generations": 6, "seed": 1}}
+    s = parse_study(raw, kaul, "one.toml")
+    r = optimize(s, None, quiet=True)
+    assert r.method == "de" and r.feasible.all() and np.all(r.margins >= 0)
+    assert r.polish["accepted"] and r.polish["end"] < r.polish["start"]
+    np.testing.assert_allclose(r.objectives[0, 0], r.polish["end"], rtol=1e-12)
+
+
 @pytest.mark.slow
 def test_polish_exact_against_finite_differences(kaul):
     """SLSQP with exact gradients reaches the finite-difference run's optimum (or better)."""

@@ -448,6 +448,8 @@ def polish(study, x0, tol=1e-9, maxiter=200, exact=True):
     e = study.evaluate(x[None])
     ok = not study.constraints or np.all(e.margins >= -1e-9 * scale)
     better = sense * e.objectives[0, 0] <= sense * f0
+    if ok and better and study.constraints and not np.all(e.margins >= 0):
+        x, ok = _back_inside(study, np.clip(x0, lo, hi), x, sense * f0)
     if not (ok and better):                                # keep the start where SLSQP did not help
         x = np.asarray(x0, float)
     record = {"start": f0, "end": float(study.evaluate(x[None]).objectives[0, 0]), "iterations": int(r.nit),
@@ -455,6 +457,25 @@ def polish(study, x0, tol=1e-9, maxiter=200, exact=True):
               "exact_gradients": bool(exact), "seconds": time.perf_counter() - t0, "message": str(r.message),
               "accepted": bool(ok and better)}
     return x, record
+
+
+def _back_inside(study, x0, x, f0, halvings=40):
+    """SLSQP meets an active constraint to its own tolerance, so its point may miss it by a
+    rounding's worth (1e-16 of a compliance): the point nearest ``x`` on the way back to ``x0``
+    that meets every constraint and is no worse than ``f0`` (the minimised start), from one
+    batch of points x0 + (1 - 2^-k)(x - x0); ``(x, True)``, or ``(x0, False)`` where none does
+    (a start that misses a constraint itself keeps the polish as SLSQP left it)."""
+    e0 = study.evaluate(x0[None])
+    if not np.all(e0.margins >= 0):
+        return x, True
+    t = 1.0 - 0.5 ** np.arange(1, halvings + 1)
+    X = x0 + t[::-1, None] * (x - x0)                      # nearest x first
+    e = study.evaluate(X)
+    sense = study.objectives[0].sense
+    good = np.all(e.margins >= 0, axis=1) & (sense * e.objectives[:, 0] <= f0)
+    if not good.any():
+        return x0, False
+    return X[int(np.argmax(good))], True
 
 
 def _method(study) -> str:
