@@ -616,6 +616,37 @@ def test_an_interrupt_is_one_line_and_status_130(capsys, monkeypatch):
     assert rc == 130 and one_line_error(err) == "isoride: interrupted"
 
 
+def test_an_interrupt_swallowed_by_a_callback_still_stops_the_command(capsys, monkeypatch):
+    """A Ctrl-C that lands in a weak reference's callback (as one did in a report's run: Python
+    printed "Exception ignored in: <WeakSet ...>" and the report ran to its end, exit 0) stops the
+    command all the same: one line, status 130, nothing after it run."""
+    import time
+    import weakref
+
+    from isoride.cli import commands
+
+    reached = []
+
+    class Thing:
+        pass
+
+    def landed_in_a_callback(ref):
+        raise KeyboardInterrupt
+
+    def long_command(args):
+        thing = Thing()
+        ref = weakref.ref(thing, landed_in_a_callback)      # noqa: F841 (held for its callback)
+        del thing                                           # the callback runs, its interrupt is swallowed
+        for _ in range(2000):                               # the rest of the work: up to 2 s
+            time.sleep(1e-3)
+        reached.append("the end")
+
+    monkeypatch.setattr(commands, "cmd_modal", long_command)
+    rc, _, err = cli(capsys, "modal", "kaul2019")
+    assert rc == 130 and err.splitlines()[-1] == "isoride: interrupted" and reached == [], err
+    assert "Exception ignored" not in err
+
+
 def test_an_unexpected_error_is_one_line_asking_for_a_report(capsys, monkeypatch):
     from isoride.cli import commands
 

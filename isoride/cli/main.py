@@ -10,9 +10,12 @@ shown on stderr, as lines starting ``isoride:``.
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import signal
 import sys
+import threading
 import traceback
 import warnings
 
@@ -244,6 +247,36 @@ class _NamedStdout:
         return getattr(self._stream, name)
 
 
+@contextlib.contextmanager
+def interrupts_not_swallowed():
+    """Within: a Ctrl-C that lands in a finaliser or a weak reference's callback, where Python
+    prints "Exception ignored in ..." and carries on, is raised again a millisecond later where
+    the command runs (a one-shot timer), so the command stops (exit 130) rather than running to
+    its end. (Where there is no such timer, as on Windows, nothing changes.)"""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+        yield
+        return
+    hook = sys.unraisablehook
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    def again(unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            signal.setitimer(signal.ITIMER_REAL, 1e-3)
+        else:
+            hook(unraisable)
+
+    alarm = signal.signal(signal.SIGALRM, interrupt)
+    sys.unraisablehook = again
+    try:
+        yield
+    finally:
+        sys.unraisablehook = hook
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, alarm)
+
+
 def main(argv=None) -> int:
     """Run the command line; returns the exit status (see the module's docstring)."""
     parser = build_parser()
@@ -261,7 +294,8 @@ def main(argv=None) -> int:
     try:
         refuse_conflicts(args)
         refuse_collisions(args, parser)
-        rc = args.func(args)
+        with interrupts_not_swallowed():
+            rc = args.func(args)
         sys.stdout.flush()            # a closed pipe shows here, not at exit
     except BrokenPipeError:
         # The reader went away (e.g. `| head -1`): nothing more can be written to stdout.
