@@ -35,6 +35,8 @@ def test_sweep_matches_single_psd_calls(model):
     ("p=0:1:3", r"p \(sprung\.wheelbase\) = 0 m: must be positive"),
     ("c_f=nan:1:3", r"c_f \(front_suspension\.damping\) = nan N\*s/m: must be finite"),
     ("k_f=1:inf:3", "must be finite"),
+    ("iso1_angle=0.5x:2x:3", r"the config's value of iso1_angle is 0, so every multiple of it is 0: give '0\.5x' "
+                             r"in SI or with its unit"),     # it ran three equal sets
     ("iso1_ky=1e5:1e999 N/mm:3", r"iso1_ky \(isolators\[0\]\.stiffness\[1\]\) = inf N/m: must be finite"),  # was nan
     ("m_f=1e-12:1:2", r"m_f .* = 1e-12 kg: is not a plausible mass"),
     ("alpha_sa=0:5:2", r"alpha_sa \(swingarm\.angle\) = 5 rad: is not a plausible angle"),

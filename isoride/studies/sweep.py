@@ -45,6 +45,9 @@ def parse_vary(model, spec: str):
         from ..core.units import UnitSyntaxError, parse_quantity
 
         text = text.strip()
+        if text.endswith("x") and base == 0:
+            raise InputError(f"--vary {spec!r}: the config's value of {name} is 0, so every multiple of it is "
+                             f"0: give {text!r} in SI or with its unit")
         try:
             return float(text[:-1]) * base if text.endswith("x") else float(text)
         except ValueError:
