@@ -258,6 +258,16 @@ def test_csv_to_nowhere_a_folder_or_below_a_file_is_one_line(tmp_path, capsys, w
     assert (tmp_path / "plain.txt").read_text() == "x\n"
 
 
+@pytest.mark.parametrize("command", [("report", "kaul2019"), ("optimize", "kaul2019", "--study", "kaul2019-isolators")])
+def test_an_output_folder_below_a_file_says_so(tmp_path, capsys, command):
+    """--out plain.txt/sub: the file in the way is named as no folder (it said permission denied)."""
+    (tmp_path / "plain.txt").write_text("x\n")
+    rc, out, err = cli(capsys, *command, "--out", str(tmp_path / "plain.txt" / "sub"))
+    assert rc == 2 and out == ""
+    assert one_line_error(err) == f"isoride: error: cannot write {tmp_path / 'plain.txt' / 'sub'}: " \
+                                  f"{tmp_path / 'plain.txt'} is not a folder"
+
+
 def read_only_folder(tmp_path, name):
     """A folder this user cannot write ``name`` into: a read-only one of its own, or for root
     /sys/fs (root writes anywhere but where the kernel forbids it); skips where there is none."""

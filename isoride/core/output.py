@@ -396,7 +396,9 @@ def check_folder_target(path, kind: str, ignore=(), owned=None) -> Path:
     parent = target.parent
     while not parent.exists():
         parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+    if not parent.is_dir():
+        raise OutputError(f"cannot write {path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"cannot write {path}: permission denied in {parent}")
     return target
 
