@@ -208,6 +208,14 @@ def test_free_parameters_are_a_list_or_a_string_as_on_the_command_line():
         parse_free(3)
     with pytest.raises(InputError, match=r"free parameters: expected parameter names .* got \['c_f', 2\]"):
         parse_free(["c_f", 2])
+    from isoride.studies.calibrate import _Problem
+
+    model = isoride.load("kaul2019")
+    targets = synthetic_targets(model)
+    with pytest.raises(InputError, match=r"^free parameters: none named; give kernel parameter names"):
+        _Problem(model, targets, "")                          # it said "name each parameter once"
+    with pytest.raises(InputError, match=r"^free parameters: c_f named more than once; name each parameter once$"):
+        _Problem(model, targets, "c_f,c_r=c_f")
 
 
 def test_calibration_refuses_an_invalid_start(paper_model):

@@ -202,8 +202,12 @@ class _Problem:
         if unknown:
             raise InputError(f"free parameters: unknown {', '.join(unknown)}; this model has "
                              f"{', '.join(names)}")
-        if len(set(flat)) != len(flat) or not groups or any(not g for g in groups):
-            raise InputError("free parameters: name each parameter once")
+        if not groups or any(not g for g in groups):
+            raise InputError("free parameters: none named; give kernel parameter names, comma-separated "
+                             "(a=b ties two), e.g. c_f,c_r,iso1_cx=iso2_cx")
+        if len(set(flat)) != len(flat):
+            twice = sorted({n for n in flat if flat.count(n) > 1})
+            raise InputError(f"free parameters: {', '.join(twice)} named more than once; name each parameter once")
         from ..analysis.mounts import unused_parameters
 
         idle = {n: why for n, why in unused_parameters(model).items() if n in flat}
