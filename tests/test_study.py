@@ -133,7 +133,10 @@ def test_study_file_and_shipped_example(tmp_path, kaul):
     ({"objectives": [{"quantity": "seat_av", "road": "B"}]}, "objectives[0].speed", "missing"),
     ({"objectives": [{"quantity": "seat_av", "speed": "20 m/s", "road": "Z"}]}, "objectives[0].road", "ISO 8608"),
     ({"objectives": [{"quantity": "rms_acc", "dof": "z", "speed": 20, "road": "A"}]}, "objectives[0].dof", "unknown DOF"),
-    ({"objectives": [{"quantity": "handling", "colour": "red"}]}, "objectives[0].colour", "unknown option"),
+    ({"objectives": [{"quantity": "handling", "colour": "red"}]}, "objectives[0].colour",
+     "unknown option of handling; allowed: direction, name, sense"),      # an objective's: no min or max
+    ({"constraints": [{"quantity": "handling", "colour": "red", "max": 1}]}, "constraints[0].colour",
+     "unknown option of handling; allowed: direction, name, min, max"),
     ({"objectives": []}, "objectives", "at least one"),
     ({"objectives": [{"quantity": "ratio", "of": ["iso1_x", "iso2_angle"]}]}, "objectives[0].of", "may be zero"),
     ({"objectives": [{"quantity": "ratio", "of": ["iso1_ky", "c_f"]}]}, "objectives[0].of", "may be zero"),

@@ -999,8 +999,10 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
     entry = CATALOGUE[kind]
     for opt in table:
         if opt not in entry.options and opt not in COMMON:
+            common = (("name", "sense") if str(key).startswith("objectives") else    # what this table takes
+                      ("name", "min", "max") if str(key).startswith("constraints") else COMMON[1:])
             raise ConfigError(source, f"{key}.{opt}", f"unknown option of {kind}; allowed: "
-                                                      f"{', '.join([*entry.options, *COMMON[1:]])}")
+                                                      f"{', '.join([*entry.options, *common])}")
     if entry.needs_isolated and not model.topology.isolated:
         raise ConfigError(source, f"{key}.quantity", f"{kind} needs an isolated powertrain")
     mounted = _mounted(model)
