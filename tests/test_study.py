@@ -142,6 +142,8 @@ def test_study_file_and_shipped_example(tmp_path, kaul):
     ({"objectives": [{"quantity": "ratio", "of": ["iso1_ky", "c_f"]}]}, "objectives[0].of", "may be zero"),
     ({"constraints": [{"quantity": "mode_hz", "mode": 2}]}, "constraints[0]", "min, max"),
     ({"constraints": [{"quantity": "mode_hz", "mode": 2, "max": "3 kg"}]}, "constraints[0].max", "Hz"),
+    ({"constraints": [{"quantity": "sag", "min": "3 mm", "max": "2.5 mm"}]}, "constraints[0]",
+     "min must be below max, got 3 mm and 2.5 mm"),                        # in the unit written (it gave m)
     ({"constraints": [{"quantity": "band_clearance", "band": ["9 Hz", "5 Hz"], "min": 0}]},
      "constraints[0].band", "empty"),
     ({"optimizer": {"population": 2}}, "optimizer.population", "at least 4"),

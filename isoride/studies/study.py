@@ -614,11 +614,12 @@ def parse_study(data: dict, model, source="<study>", design=True) -> Study:
         unit = q.unit or "1"
         lo, hi = (_limit(source, f"{key}.{side}", t[side], unit) if side in t else default
                   for side, default in (("min", -math.inf), ("max", math.inf)))
-        if not lo < hi:
-            raise ConfigError(source, key, f"min must be below max, got {lo:g} and {hi:g}")
         written = [written_unit(t[side], unit if unit != "1" else "dimensionless")
                    for side in ("max", "min") if side in t]
         shown, scale = next((w for w in written if w is not None and w[0] != "dimensionless"), None) or (unit, 1.0)
+        if not lo < hi:
+            u = "" if shown in ("1", "dimensionless") else f" {shown}"
+            raise ConfigError(source, key, f"min must be below max, got {lo / scale:g}{u} and {hi / scale:g}{u}")
         constraints.append(Constraint(q, lo, hi, shown, scale, probability))
     for what, items in (("objectives", objectives), ("constraints", constraints)):
         labels = {}                      # the outputs' columns: one per objective, one per constraint's margin
