@@ -657,6 +657,43 @@ def test_an_interrupt_swallowed_by_a_callback_still_stops_the_command(capsys, mo
     assert "Exception ignored" not in err
 
 
+def test_the_interrupt_guard_keeps_another_timer_and_a_late_interrupt():
+    """interrupts_not_swallowed leaves another's SIGALRM handler and timer as they were (a test's
+    time limit: it cancelled the timer), and an interrupt swallowed just before the block ends is
+    raised as it ends (the timer was cancelled before it fired, exit 0)."""
+    import signal
+    import weakref
+
+    from isoride.cli.main import interrupts_not_swallowed
+
+    if not hasattr(signal, "setitimer"):
+        pytest.skip("no interval timer on this platform")
+    fired = []
+    previous = signal.signal(signal.SIGALRM, lambda *a: fired.append(True))
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 30.0)
+        with interrupts_not_swallowed():
+            pass
+        remaining = signal.getitimer(signal.ITIMER_REAL)[0]
+        assert 29.0 < remaining <= 30.0 and signal.getsignal(signal.SIGALRM) is not None and not fired
+
+        class Thing:
+            pass
+
+        def landed_in_a_callback(ref):
+            raise KeyboardInterrupt
+
+        with pytest.raises(KeyboardInterrupt):
+            with interrupts_not_swallowed():
+                thing = Thing()
+                ref = weakref.ref(thing, landed_in_a_callback)       # noqa: F841
+                del thing                                            # swallowed, then the block ends at once
+        assert 28.0 < signal.getitimer(signal.ITIMER_REAL)[0] <= 30.0 and not fired
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def test_an_unexpected_error_is_one_line_asking_for_a_report(capsys, monkeypatch):
     from isoride.cli import commands
 

@@ -368,6 +368,19 @@ def test_a_bad_table_names_the_file_and_the_key(kaul, tmp_path, extra, key, word
     assert info.value.key == key
 
 
+def test_an_absolute_scatter_is_checked_where_the_sets_are_drawn(kaul, tmp_path):
+    """In a study the lowest design is the variable's lower bound; `isoride robust --study` draws
+    about the config alone (design=False), so the same scatter, harmless at the config's value, is
+    not refused there for a bound no set is drawn at (it was)."""
+    from isoride.studies.study import parse_study
+
+    data = {"variables": {"iso1_ky": ["0.5x", "2x"]}, "objectives": [{"quantity": "handling"}],
+            "robust": {"samples": 8}, "scatter": {"iso1_ky": "400 kN/m"}}
+    with pytest.raises(ConfigError, match=r"scatter\.iso1_ky: .* from variables\.iso1_ky's lower bound"):
+        parse_study(data, kaul, "s.toml")
+    assert parse_study(data, kaul, "s.toml", design=False).robust.samples == 8
+
+
 @pytest.mark.parametrize("value, with_robust, words", [
     ("1.5", True, "a probability between 0 and 1"),
     ("0", True, "a probability between 0 and 1"),

@@ -136,7 +136,7 @@ def test_study_file_and_shipped_example(tmp_path, kaul):
     ({"objectives": [{"quantity": "handling", "colour": "red"}]}, "objectives[0].colour",
      "unknown option of handling; allowed: direction, name, sense"),      # an objective's: no min or max
     ({"constraints": [{"quantity": "handling", "colour": "red", "max": 1}]}, "constraints[0].colour",
-     "unknown option of handling; allowed: direction, name, min, max"),
+     "unknown option of handling; allowed: direction, name, min, max, probability"),
     ({"objectives": []}, "objectives", "at least one"),
     ({"objectives": [{"quantity": "ratio", "of": ["iso1_x", "iso2_angle"]}]}, "objectives[0].of", "may be zero"),
     ({"objectives": [{"quantity": "ratio", "of": ["iso1_ky", "c_f"]}]}, "objectives[0].of", "may be zero"),

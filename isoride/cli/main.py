@@ -16,6 +16,7 @@ import os
 import signal
 import sys
 import threading
+import time
 import traceback
 import warnings
 
@@ -251,18 +252,27 @@ class _NamedStdout:
 def interrupts_not_swallowed():
     """Within: a Ctrl-C that lands in a finaliser or a weak reference's callback, where Python
     prints "Exception ignored in ..." and carries on, is raised again a millisecond later where
-    the command runs (a one-shot timer), so the command stops (exit 130) rather than running to
-    its end. (Where there is no such timer, as on Windows, nothing changes.)"""
+    the command runs (a one-shot timer), or as the block ends, so the command stops (exit 130)
+    rather than running to its end. Another's SIGALRM handler and timer (a test's time limit) are
+    kept: an alarm that is not this one goes to that handler, and its timer runs on afterwards.
+    (Where there is no such timer, as on Windows, nothing changes.)"""
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
         yield
         return
-    hook = sys.unraisablehook
+    hook, pending = sys.unraisablehook, []
+    outer, began = signal.getitimer(signal.ITIMER_REAL), time.monotonic()     # (remaining, interval)
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt
+        if pending:
+            pending.clear()
+            raise KeyboardInterrupt
+        if callable(alarm):
+            return alarm(signum, frame)
+        return None
 
     def again(unraisable):
         if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            pending.append(True)
             signal.setitimer(signal.ITIMER_REAL, 1e-3)
         else:
             hook(unraisable)
@@ -273,8 +283,15 @@ def interrupts_not_swallowed():
         yield
     finally:
         sys.unraisablehook = hook
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, alarm)
+        try:
+            if pending:                              # swallowed in the block's last millisecond
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                pending.clear()
+                raise KeyboardInterrupt
+        finally:
+            signal.signal(signal.SIGALRM, alarm)
+            if outer[0] > 0:
+                signal.setitimer(signal.ITIMER_REAL, max(outer[0] - (time.monotonic() - began), 1e-6), outer[1])
 
 
 def main(argv=None) -> int:

@@ -1000,7 +1000,7 @@ def read_quantity(source, key, table: dict, model) -> Quantity:
     for opt in table:
         if opt not in entry.options and opt not in COMMON:
             common = (("name", "sense") if str(key).startswith("objectives") else    # what this table takes
-                      ("name", "min", "max") if str(key).startswith("constraints") else COMMON[1:])
+                      ("name", "min", "max", "probability") if str(key).startswith("constraints") else COMMON[1:])
             raise ConfigError(source, f"{key}.{opt}", f"unknown option of {kind}; allowed: "
                                                       f"{', '.join([*entry.options, *common])}")
     if entry.needs_isolated and not model.topology.isolated:

@@ -590,7 +590,8 @@ def parse_study(data: dict, model, source="<study>", design=True) -> Study:
     if not objectives:
         raise ConfigError(source, "objectives", "missing: a study needs at least one objective")
     scatter = read_scatter(data.get("scatter", {}), model, source=source)
-    robust = _robust(source, data["robust"], model, scatter, variables) if "robust" in data else None
+    robust = (_robust(source, data["robust"], model, scatter, variables if design else ())   # no design: the config's
+              if "robust" in data else None)
     if robust is not None:
         import warnings
 
