@@ -162,7 +162,7 @@ def modal_bound(model, plan, P, dk):
     M0, _, K0 = signal_matrices(model, model.parameter_vector())[:3]
     Ms, _, Ks = signal_matrices(model, P)[:3]
     assert np.array_equal(Ms, np.broadcast_to(M0, Ms.shape))                 # M does not scatter
-    X_lr = update.inv_lt.T
+    X_lr = np.linalg.inv(np.linalg.cholesky(M0))                             # the nominal's L^-1, as the plan forms it
     X_d = np.linalg.inv(np.linalg.cholesky(Ms))                              # as the direct evaluation forms it
     U = np.linalg.solve(X_lr, update.W)                                      # the axes: W = X U
     aX, aK0, aKs = np.abs(X_lr), np.abs(K0), np.abs(Ks)

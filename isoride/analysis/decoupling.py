@@ -75,7 +75,8 @@ def isolator_energy_shares(model, params, phi, hz=None) -> np.ndarray | None:
 def _mount_storage(model, P, phi, hz):
     """sum over the frequency-dependent axes of (Re K*(w_r) - k) (a^T phi_r)^2: (B, n_modes), zero
     without such axes."""
-    from .mounts import frequency_dependent_axes
+    from .mounts import frequency_dependent_axes, mount_axes
+    from .transfer import point_array
 
     out = np.zeros((P.shape[0], phi.shape[-1]))
     if getattr(model, "config", None) is None or not frequency_dependent_axes(model):
@@ -84,8 +85,9 @@ def _mount_storage(model, P, phi, hz):
         raise InputError("isolator_energy_shares: a model with frequency-dependent mounts needs each mode's "
                          "frequency (hz=), at which its mounts' stiffness is taken")
     w = 2 * np.pi * np.asarray(hz, float).reshape(out.shape)
-    for b in range(P.shape[0]):
-        for axis in model.mount_axes(P[b]):
+    Cq = model.kernel.module.outputs(model.kernel_params(P), point_array(model))[0]    # one batch; sets checked
+    for b in range(P.shape[0]):                                                       # by the caller
+        for axis in mount_axes(model, P[b], Cq[b])[0]:
             stored = np.array([complex(axis.stiffness(x)).real for x in w[b]]) - axis.k
             out[b] += stored * (axis.a @ phi[b]) ** 2
     return out

@@ -190,10 +190,11 @@ def _si_factor_pint(text: str, expr: str, si_unit: str) -> float:
         raise UnitSyntaxError(f"cannot read the unit {expr.strip()!r}") from None
     if si_unit == "rpm" and root == ureg.get_root_units("Hz")[1]:   # a rotation's frequency: revolutions per
         return float(factor) * 60.0                                   # second, as rps
-    if si_unit == "Hz" and root == ureg.get_root_units("rad/s")[1]:  # a rotation rate (rpm, rad/s): its
+    rotation = root == ureg.get_root_units("rad/s")[1]               # pint keeps the radian as a unit
+    if si_unit == "Hz" and rotation:                                  # a rotation rate (rpm, rad/s): its
         return float(factor) / (2 * math.pi)                          # frequency, one cycle per 2 pi rad
     if root != target_root:
-        if root == ureg.get_root_units("rad/s")[1]:       # pint's radian is no dimension: name it here
+        if rotation:                                      # pint's radian is no dimension: name it here
             got = "a unit of a rotation rate (rad/s, rpm)"
         else:
             got = "a pure number" if root.dimensionless else _what(ureg, ureg.parse_units(text).dimensionality)

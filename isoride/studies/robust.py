@@ -230,7 +230,6 @@ class _ModalUpdate:
 
     A0: np.ndarray                        # (n, n) the nominal's L^-1 K L^-T
     W: np.ndarray                         # (n, r)
-    inv_lt: np.ndarray                    # (n, n) L^-T
 
     def modes(self, dk):
         """The frequencies (B, n) in Hz, ascending."""
@@ -267,7 +266,7 @@ def _modal_update(mats, factors) -> _ModalUpdate:
     M, K = mats[0], mats[2]
     inv_l = np.linalg.inv(np.linalg.cholesky(M))
     A0 = inv_l @ K @ inv_l.T
-    return _ModalUpdate((A0 + A0.T) / 2, inv_l @ factors.U, np.ascontiguousarray(inv_l.T))
+    return _ModalUpdate((A0 + A0.T) / 2, inv_l @ factors.U)
 
 
 @dataclass(frozen=True)
