@@ -861,9 +861,27 @@ def test_a_batch_step_the_fastest_contact_would_take_below_1_us_is_refused():
     300 kHz would need 0.83 us, and is refused naming it, not run at a step too long for it."""
     from isoride.analysis.events import prepare
 
-    assert prepare._grid_steps(1.0, 1e3, math.inf, prepare.AtMost(1e-3), (1e3, "soft"))[1] == pytest.approx(2.5e-4)
+    steps, dt = prepare._grid_steps(1.0, 1e3, math.inf, prepare.AtMost(1e-3), (1e3, "soft"))
+    assert steps == 4096 and dt == 1 / 4096           # 4,000 steps of 0.25 ms, up to the next of 4 per octave
     with pytest.raises(InputError, match=r"below 1e-06 s: a quarter of the period of hard's own mode \(3e\+05 Hz\)"):
         prepare._grid_steps(1.0, 1e3, math.inf, prepare.AtMost(1e-3), (3e5, "hard"))
+
+
+def test_sets_whose_fastest_contacts_refine_a_study_sample_share_a_few_grids():
+    """A study's sample interval coarser than its sets' fastest contacts allow makes each set's step
+    a quarter of its contact's period, rounded finer onto four step counts per octave: 48 sets
+    whose contacts spread over an octave share at most five grids (each a fit of the inputs, kept
+    across generations), each step within that quarter period and at most a fifth finer; sets
+    whose contacts allow the sample keep it exactly."""
+    from isoride.analysis.events import prepare
+
+    hz = np.geomspace(200.0, 400.0, 48)
+    grids = [prepare._grid_steps(1.1, 600.0, math.inf, prepare.AtMost(5e-3), (f, "front_x")) for f in hz]
+    assert len({steps for steps, _ in grids}) <= 5
+    for f, (steps, dt) in zip(hz, grids):
+        quarter = 1 / (4 * f)
+        assert 0.8 * quarter <= dt <= quarter
+    assert prepare._grid_steps(1.0, 600.0, math.inf, prepare.AtMost(2e-3), (100.0, "soft")) == (500, 2e-3)
 
 
 def test_a_static_start_whose_contact_iteration_cycles_is_found():

@@ -277,6 +277,34 @@ def _beating(stop):
     return Plant(M, c * np.eye(2), K, np.zeros((2, 1)), np.zeros((2, 1)), stops)
 
 
+def test_the_inputs_fits_of_a_studys_grids_are_kept_across_generations(monkeypatch):
+    """Two load cases on a few grids each (sets whose highest modes differ) are all kept: the next
+    generation fits none again; the oldest goes once the kept fits pass their count or their bytes."""
+    from isoride.analysis import events as ev
+
+    monkeypatch.setattr(ev.batch, "_FITS", {})
+    fits = []
+
+    def signals(t):
+        fits.append(len(t))
+        return np.outer(np.sin(t), [1.0, 0.0]), np.outer(np.cos(t), [1.0, 0.0])
+
+    grids = [np.linspace(0.0, 1.0, steps + 1) for steps in range(100, 124)]        # 24 grids
+    for generation in range(2):
+        for j, t in enumerate(grids):
+            fit, used = ev.batch._fitted(("case", j), signals, t)
+            assert used.tolist() == [True, False]
+    assert len(fits) == 2 * len(grids)                     # each grid's signals taken twice (fit, samples), once
+    monkeypatch.setattr(ev.batch, "_FITS_BYTES", 1.5 * ev.batch._fit_bytes(ev.batch._FITS[("case", 0)]))
+    ev.batch._fitted(("case", 99), signals, grids[0])
+    kept = list(ev.batch._FITS)                            # the newest, within four times that in all
+    first = kept[0][1]
+    assert kept == [("case", j) for j in range(first, 24)] + [("case", 99)] and first > 0
+    total = sum(map(ev.batch._fit_bytes, ev.batch._FITS.values()))
+    older = ev.batch._fit_bytes((ev.batch._grid_inputs(signals, grids[first - 1]), None))
+    assert total <= 4 * ev.batch._FITS_BYTES < total + older
+
+
 @pytest.mark.parametrize("stop", [0.002, 0.0007], ids=["clear", "touched"])
 def test_blocks_of_steps_keep_every_peak_of_a_beat(c_integrator, stop):
     """The second mass' motion grows for half a beat, so a block may be taken only where its bound

@@ -57,10 +57,10 @@ def _tracked_maps(maps, rows, ns):
 _FITS = {}            # the last few grids' fitted inputs, by their runs' inputs_key
 
 
-_FITS_KEPT = 8
+_FITS_KEPT = 64      # grids: a study's load cases, each on a few grids (its sets' highest modes)
 
 
-_FITS_BYTES = 64e6   # a fit larger than this is not kept
+_FITS_BYTES = 64e6   # a fit larger than this is not kept; nor more than four times this in all
 
 
 def _fitted(key, signals, times):
@@ -79,11 +79,16 @@ def _fitted(key, signals, times):
     fit = _FITS.get(key)
     if fit is None:
         fit = fitted()
-        if sum(np.asarray(x).nbytes for x in fit[0]) <= _FITS_BYTES:
-            while len(_FITS) >= _FITS_KEPT:
+        size = _fit_bytes(fit)
+        if size <= _FITS_BYTES:
+            while _FITS and (len(_FITS) >= _FITS_KEPT or size + sum(map(_fit_bytes, _FITS.values())) > 4 * _FITS_BYTES):
                 _FITS.pop(next(iter(_FITS)), None)
             _FITS[key] = fit
     return fit
+
+
+def _fit_bytes(fit):
+    return sum(np.asarray(x).nbytes for x in fit[0])
 
 
 def _grid_inputs(signals, times):

@@ -384,8 +384,9 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
     (:func:`_on_ladder`). ``fastest``: (Hz, name) the contact of the highest own frequency; a
     ``dt`` given must be at most a quarter of its period, so that no contact (about half that
     period long) is shorter than a step, where it could be missed (an :class:`AtMost` one is made
-    that fine instead)."""
-    default_dt = dt is None
+    that fine instead, its step count rounded up to the next of REFINED_LADDER per octave, so
+    that the sets of a batch share a few grids)."""
+    default_dt, refined = dt is None, False
     if default_dt:
         by_mode = 0.1 / top_hz if top_hz > 0 else 1e-3
         dt = min(by_mode, time_scale / 50, 1e-3)
@@ -402,6 +403,7 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
         why = _step_refused(fastest, dt, "dt")
         if why and not capped:
             raise InputError(why + ", or no dt")
+        refined = bool(why)
         if why:                                                    # an upper bound: as fine as the contact needs
             dt = _longest_step(fastest)
             cause = f"a quarter of the period of {fastest[1]}'s own mode ({fastest[0]:.4g} Hz)"
@@ -413,12 +415,15 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
                                  "or no dt")
             dt = time_scale / INPUT_STEPS
             cause = f"a tenth of the inputs' shortest time scale ({time_scale:.3g} s)"
+            refined = False                                        # (the case's own, not the set's)
     if dt < MIN_DT:
         raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: {cause}")
     wanted = duration / dt
     steps = max(int(math.ceil(wanted - 1e-9)), 1) if wanted <= MAX_SAMPLES else MAX_SAMPLES + 1
     if default_dt:                                                 # uniform, at most dt apart
         steps = _on_ladder(steps)
+    elif refined:                                                  # each set's own contact: coarse rungs, so
+        steps = _on_ladder(steps, REFINED_LADDER)                  # that a batch's sets share a few grids
     if steps > MAX_SAMPLES:
         longest = min(time_scale / INPUT_STEPS, _longest_step(fastest), 1.0)
         if duration / longest > MAX_SAMPLES:                      # no dt serves: the case is too long
@@ -452,13 +457,15 @@ def _signals_at(lc, ctx, case, t, memo):
     return memo[key]
 
 
-LADDER = 32       # step counts per octave of the default grid
+LADDER = 32          # step counts per octave of the default grid
+REFINED_LADDER = 4   # ... of a study's sample interval made finer for a set's fastest contact
 
 
-def _on_ladder(steps: int) -> int:
-    """``steps`` rounded up to the next of LADDER counts per octave (at most 1/LADDER more), so that
-    parameter sets whose highest modes lie close share one sample grid, and the fit of its inputs."""
-    unit = 1 << max(steps.bit_length() - LADDER.bit_length(), 0)
+def _on_ladder(steps: int, rungs: int = LADDER) -> int:
+    """``steps`` rounded up to the next of ``rungs`` counts per octave (a power of two; at most
+    1/rungs more), so that parameter sets whose highest modes lie close share one sample grid, and
+    the fit of its inputs."""
+    unit = 1 << max(steps.bit_length() - rungs.bit_length(), 0)
     return -(-steps // unit) * unit
 
 
