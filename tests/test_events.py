@@ -824,8 +824,9 @@ def test_the_step_bound_counts_every_stop_of_one_side():
 @pytest.mark.parametrize("engine", ["c", "python"])
 def test_a_batch_sample_too_coarse_for_a_set_is_made_fine_enough_for_it(model, engine):
     """A study's ``sample`` is an upper bound: a set whose fastest contact needs a finer step takes
-    a quarter of that contact's period instead of stopping the batch, and gets the peaks of that
-    step given exactly; one event asked for at the coarse step is refused, naming the contact."""
+    a quarter of that contact's period (its step count rounded up to the next of four per octave)
+    instead of stopping the batch, and gets the peaks of that step given exactly; one event asked
+    for at the coarse step is refused, naming the contact."""
     from isoride.analysis.events import excursions, prepare
     from isoride.core.contacts import contacts_of
 
@@ -842,8 +843,13 @@ def test_a_batch_sample_too_coarse_for_a_set_is_made_fine_enough_for_it(model, e
     dt = 0.5 * (0.25 / hz0 + 0.25 / hz1)                       # set 0 keeps it, set 1 needs finer
     both = excursions(model, ["kerb"], P, engine=engine, dt=dt)
     assert both[0] == excursions(model, ["kerb"], P[:1], engine=engine, dt=dt)[0]
-    assert both[1] == excursions(model, ["kerb"], P[1:], engine=engine, dt=0.25 / hz1)[0]
-    assert both[0] != excursions(model, ["kerb"], P[:1], engine=engine, dt=0.25 / hz1)[0]
+    duration = model.event("kerb", P[1], dt=0.25 / hz1).t[-1]
+    steps = math.ceil(duration / (0.25 / hz1) - 1e-9)
+    unit = 1 << max(steps.bit_length() - 3, 0)                # four counts per octave: 4, 5, 6, 7 x 2^k
+    fine = duration / (-(-steps // unit) * unit)
+    assert 0.8 * 0.25 / hz1 <= fine <= 0.25 / hz1
+    assert both[1] == excursions(model, ["kerb"], P[1:], engine=engine, dt=fine)[0]
+    assert both[0] != excursions(model, ["kerb"], P[:1], engine=engine, dt=fine)[0]
     with pytest.raises(InputError, match=re.escape(f"quarter of the period of {name0}'s own mode")):
         model.event("kerb", dt=3 * 0.25 / hz0)
 
