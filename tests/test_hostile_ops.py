@@ -596,3 +596,36 @@ def test_a_linked_config_s_files_are_guarded_where_the_loader_reads_them(tmp_pat
     rc, out, err = cli(capsys, "modal", str(tmp_path / "B" / "link.toml"), "--csv", str(tmp_path / "B" / "road.csv"))
     assert rc == 2 and "it is load_cases.r1.file in link.toml" in err, err
     assert (tmp_path / "B" / "road.csv").read_text() == road
+
+
+def test_a_failed_write_leaves_no_folder_it_made(tmp_path, monkeypatch):
+    """Nothing is written half, folders included: a write that fails removes the folders it made
+    for its files (where still empty), for a pair of files, one file and a whole folder; a folder
+    that was there before stays."""
+    from isoride.core import output
+
+    (tmp_path / "plain.txt").write_text("x\n")
+    with pytest.raises(OutputError):                      # the second file cannot be: neither is, nor new/a
+        output.write_files_atomic([(tmp_path / "new" / "a" / "fit.toml", b"1"),
+                                   (tmp_path / "plain.txt" / "fit.png", b"2")])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.txt"]
+
+    def refused(src, dst):
+        raise PermissionError(13, "Permission denied")
+
+    (tmp_path / "kept").mkdir()
+    monkeypatch.setattr(output.os, "replace", refused)
+    with pytest.raises(OutputError, match="Permission denied"):
+        output.write_bytes_atomic(tmp_path / "kept" / "b" / "c" / "x.csv", b"1")
+    with pytest.raises(OutputError, match="Permission denied"):
+        output.write_files_atomic([(tmp_path / "new" / "x.csv", b"1")])
+    monkeypatch.undo()
+
+    def half(stage):
+        (stage / "part.txt").write_text("1")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OutputError, match="No space left"):
+        write_folder(tmp_path / "kept" / "d" / "report", half, kind="report")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept", "plain.txt"]
+    assert list((tmp_path / "kept").iterdir()) == []

@@ -14,7 +14,8 @@ with u_k = e(psi_k) the cylinder axis (toward the head), j over the crank throws
 cylinder, but one pin for both of a 90-degree V-twin: m_rot and the counterweight are per
 throw), and beta the counterweight overbalance as a fraction of one cylinder's m_rec; balance shafts remove the fractions b1, b2 of the net first and second orders.
 The moment on the powertrain is M = d_x F_y - d_y F_x, (d_x, d_y) the crank axis from the
-powertrain CoM. Orders 4, 6, … (of size lambda^3 and smaller) are dropped.
+powertrain CoM. The terms of size lambda^3 and smaller are dropped: orders 4, 6, …, and the
+second order's own lambda^3 / 4 (1.8 % of it at lambda = 0.27).
 
 Every amplitude is a phasor per (rad/s)^2 of crank speed: F(t) = Re(F_k w^2 exp(i k w t)).
 """

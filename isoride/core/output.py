@@ -125,7 +125,13 @@ def make_private(folder) -> None:
                 os.chmod(p, stat.S_IMODE(st.st_mode) & 0o700)
 
 
-def _mkdirs(folder: Path, private: bool) -> None:
+def _mkdirs(folder: Path, private: bool) -> list:
+    """Make ``folder`` and its missing parents; returns those it made, deepest first (for
+    :func:`_remove_made` should the write they serve fail)."""
+    made, up = [], folder
+    while not os.path.lexists(up) and up.parent != up:
+        made.append(up)
+        up = up.parent
     try:
         if private:
             private_mkdirs(folder)
@@ -133,8 +139,21 @@ def _mkdirs(folder: Path, private: bool) -> None:
             folder.mkdir(parents=True, exist_ok=True, mode=0o777)
     except FileExistsError:
         raise OutputError(f"cannot write into {folder}: it is a file, not a folder") from None
+    except BaseException:
+        _remove_made(made)
+        raise
     if not folder.is_dir():
         raise OutputError(f"cannot write into {folder}: it is a file, not a folder")
+    return made
+
+
+def _remove_made(made) -> None:
+    """Remove the folders a failed write made (deepest first), where they are still empty."""
+    for folder in made:
+        try:
+            os.rmdir(folder)
+        except OSError:
+            pass
 
 
 def _create(path: Path, data, mode: int, keep_mode=None) -> None:
@@ -153,10 +172,13 @@ def _create(path: Path, data, mode: int, keep_mode=None) -> None:
         os.close(fd)
 
 
-def _stage(target: Path, data, private: bool) -> Path:
+def _stage(target: Path, data, private: bool, made=None) -> Path:
     """A new file beside ``target`` holding ``data`` (bytes or chunks of them), with the mode the
-    target has if it exists; its folders made. Removed again if writing it fails."""
-    _mkdirs(target.parent, private)
+    target has if it exists; its folders made (and added to the list ``made``, deepest first). The
+    file, and the folders made for it, removed again if writing it fails."""
+    mine = _mkdirs(target.parent, private)
+    if made is not None:
+        made[:0] = mine
     try:
         keep = stat.S_IMODE(os.stat(target).st_mode)
     except FileNotFoundError:
@@ -166,6 +188,7 @@ def _stage(target: Path, data, private: bool) -> Path:
         _create(tmp, data, 0o600 if private else 0o666, keep)
     except BaseException:
         _unlink(tmp)
+        _remove_made(mine)
         raise
     return tmp
 
@@ -180,11 +203,13 @@ def write_chunks_atomic(path, chunks, *, private: bool = False) -> Path:
                 for chunk in chunks:
                     fh.write(chunk)
             return target
-        tmp = _stage(target, chunks, private)
+        made = []
+        tmp = _stage(target, chunks, private, made)
         try:
             os.replace(tmp, target)
         except BaseException:
             _unlink(tmp)
+            _remove_made(made)
             raise
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
@@ -201,7 +226,7 @@ def write_files_atomic(files) -> list:
     OutputError
         Where a file cannot be written; no target is changed then.
     """
-    staged, streams, targets = [], [], []
+    staged, streams, targets, made = [], [], [], []
     try:
         for path, data in files:
             target = check_file_target(path)
@@ -210,7 +235,7 @@ def write_files_atomic(files) -> list:
                 streams.append((target, data))
                 continue
             try:
-                staged.append((_stage(target, bytes(data), False), target))
+                staged.append((_stage(target, bytes(data), False, made), target))
             except OSError as exc:
                 raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
         for tmp, target in staged:
@@ -222,8 +247,10 @@ def write_files_atomic(files) -> list:
     except OSError as exc:
         raise OutputError(f"cannot write: {exc.strerror or exc}") from None
     finally:
-        for tmp, _ in staged:
-            _unlink(tmp)
+        if staged:                      # not all put in place: the rest removed, and the folders
+            for tmp, _ in staged:       # made for them where empty
+                _unlink(tmp)
+            _remove_made(made)
     return targets
 
 
@@ -496,13 +523,15 @@ def write_folder(path, content, *, kind: str, private: bool = False, replace: bo
     """
     target = (check_folder_target(path, kind, ignore, owned) if replace
               else Path(os.path.realpath(os.fspath(path))))
+    made = []
     try:
-        _mkdirs(target.parent, private)
+        made = _mkdirs(target.parent, private)
         stage = target.parent / f".{target.name}.{secrets.token_hex(4)}.tmp"
         os.mkdir(stage, 0o700 if private else 0o777)
         if private:
             os.chmod(stage, 0o700)
     except OSError as exc:
+        _remove_made(made)
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         if callable(content):
@@ -543,9 +572,11 @@ def write_folder(path, content, *, kind: str, private: bool = False, replace: bo
             shutil.rmtree(old, ignore_errors=True)
     except OSError as exc:
         remove_folder(stage)
+        _remove_made(made)
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     except BaseException:
         remove_folder(stage)
+        _remove_made(made)
         raise
     return target
 
