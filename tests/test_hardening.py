@@ -863,3 +863,21 @@ def test_a_full_standard_output_is_named_in_the_error():
                               text=True)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert proc.stderr.startswith("isoride: error: ") and proc.stderr.rstrip().endswith("(standard output)"), proc.stderr
+
+
+@pytest.mark.parametrize("argv, named", [
+    (("event", "kaul2019", "--case", "kerb", "--case", "hole"),
+     "argument --case: given twice ('kerb', then 'hole'): give it once; combine load cases with commas"),
+    (("event", "kaul2019", "--case", "bump", "--height", "50mm", "--height", "30mm", "--length", "0.4m",
+      "--speed", "10"), "argument --height: given twice ('50mm', then '30mm'): give it once"),
+    (("modal", "kaul2019", "--csv", "a.csv", "--csv", "b.csv"), "argument --csv: given twice"),
+])
+def test_an_option_given_twice_is_refused(tmp_path, monkeypatch, capsys, argv, named):
+    """argparse keeps the last of an option given twice; isoride refuses it, before any work and
+    writing nothing (``--case kerb --case hole`` ran the pothole alone)."""
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = cli(capsys, *argv)
+    assert rc == 2 and out == "" and named in one_line_error(err, "isoride " + argv[0])
+    assert list(tmp_path.iterdir()) == []
+    rc, out, _ = cli(capsys, "modal", "kaul2019", "--csv", "a.csv")          # once is fine, and the
+    assert rc == 0 and (tmp_path / "a.csv").exists()                          # record is not kept

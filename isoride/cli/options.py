@@ -31,13 +31,43 @@ INPUT_FILES = {"config": "model", "configs": "model", "study": "study", "targets
 IN_PLACE = {("calibrate", "out"): "config", ("calibrate", "rigid_twin"): "rigid_twin"}
 
 
+GIVEN = "_options_given"     # the namespace's record of the options given, while parsing
+
+
+class _StoreOnce(argparse._StoreAction):
+    """argparse's plain ``store``, refusing an option given twice (argparse keeps the last one
+    silently: ``--case kerb --case hole`` ran the pothole alone)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = getattr(namespace, GIVEN, None)
+        if given is None:
+            given = {}
+            setattr(namespace, GIVEN, given)
+        if option_string is not None and self.dest in given:
+            hint = "; combine load cases with commas (--case kerb,hole)" if self.dest == "case" else ""
+            both = (f" ({given[self.dest]!r}, then {values!r})"
+                    if isinstance(values, str) and isinstance(given[self.dest], str) else "")
+            raise argparse.ArgumentError(self, f"given twice{both}: give it once{hint}")
+        given[self.dest] = values
+        super().__call__(parser, namespace, values, option_string)
+
+
 class Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line on stderr (exit status 2); it keeps
-    its arguments (``arguments``) and subcommands (``commands``) for the checks below."""
+    its arguments (``arguments``) and subcommands (``commands``) for the checks below, and refuses
+    an option given twice."""
 
     def __init__(self, *args, **kwargs):
         self.arguments, self.commands = [], None
         super().__init__(*args, **kwargs)
+        self.register("action", None, _StoreOnce)
+        self.register("action", "store", _StoreOnce)
+
+    def parse_args(self, args=None, namespace=None):
+        parsed = super().parse_args(args, namespace)
+        if hasattr(parsed, GIVEN):
+            delattr(parsed, GIVEN)
+        return parsed
 
     def add_argument(self, *args, **kwargs):
         action = super().add_argument(*args, **kwargs)
