@@ -881,3 +881,33 @@ def test_an_option_given_twice_is_refused(tmp_path, monkeypatch, capsys, argv, n
     assert list(tmp_path.iterdir()) == []
     rc, out, _ = cli(capsys, "modal", "kaul2019", "--csv", "a.csv")          # once is fine, and the
     assert rc == 0 and (tmp_path / "a.csv").exists()                          # record is not kept
+
+
+def test_a_termination_removes_the_output_being_written_and_is_status_143(tmp_path):
+    """SIGTERM (a job's time limit) while a file is written: the staged file is removed, as after
+    an interrupt, one line, status 143 (Python's default ended the process at once and left a
+    hidden .tmp of 52 MB behind)."""
+    code = """
+import importlib, os, signal, sys
+from isoride.cli import commands
+from isoride.core.output import write_chunks_atomic
+cli_main = importlib.import_module("isoride.cli.main")
+
+def writing(args):
+    def chunks():
+        yield b"x" * 100000
+        os.kill(os.getpid(), signal.SIGTERM)
+        yield b"y" * 100000
+    write_chunks_atomic(sys.argv[1], chunks())
+    return 0
+
+commands.cmd_modal = writing
+rc = cli_main.main(["modal", "kaul2019"])
+assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL      # restored
+sys.exit(rc)
+"""
+    p = run([sys.executable, "-c", code, str(tmp_path / "big.csv")], cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert p.returncode == 143, p.stderr
+    assert one_line_error(p.stderr) == "isoride: terminated"
+    assert list(tmp_path.iterdir()) == []

@@ -2,7 +2,8 @@
 
 Every failure is one line on stderr: a refused input, a bad config, a missing optional
 dependency (naming the extra to install), an unwritable output, a closed pipe: exit status 2.
-An interrupt: exit status 130. Anything else is a bug in isoride: one line naming the error
+An interrupt: exit status 130; a termination (SIGTERM, as a job's time limit sends it): 143, the
+outputs being written removed as after an interrupt. Anything else is a bug in isoride: one line naming the error
 type and asking for a report, exit status 1, so a script can tell "my input was refused"
 (2) from "isoride failed" (1). ``isoride --traceback ...`` or ``ISORIDE_DEBUG=1`` shows the
 full traceback of any failure. Progress of slow first-time work (deriving a new topology) is
@@ -248,6 +249,31 @@ class _NamedStdout:
         return getattr(self._stream, name)
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that the outputs being written are removed (as
+    KeyboardInterrupt removes them) before the process ends: Python's own default ends it at once,
+    leaving a staged file behind."""
+
+
+@contextlib.contextmanager
+def terminations_raised():
+    """Within the block, SIGTERM raises :class:`Terminated` in the main thread (elsewhere, or
+    where a handler other than the default is set, nothing changes)."""
+    if threading.current_thread() is not threading.main_thread() \
+            or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def terminate(signum, frame):
+        raise Terminated
+
+    signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 @contextlib.contextmanager
 def interrupts_not_swallowed():
     """Within: a Ctrl-C that lands in a finaliser or a weak reference's callback, where Python
@@ -311,7 +337,7 @@ def main(argv=None) -> int:
     try:
         refuse_conflicts(args)
         refuse_collisions(args, parser)
-        with interrupts_not_swallowed():
+        with terminations_raised(), interrupts_not_swallowed():
             rc = args.func(args)
         sys.stdout.flush()            # a closed pipe shows here, not at exit
     except BrokenPipeError:
@@ -322,6 +348,8 @@ def main(argv=None) -> int:
         return _fail("error: standard output was closed before all output was written", 2, debug)
     except KeyboardInterrupt:
         return _fail("interrupted", 130, debug)
+    except Terminated:
+        return _fail("terminated", 143, debug)
     except IsorideError as exc:
         return _fail(f"error: {_one_line(exc)}", 2, debug)
     except ImportError as exc:
