@@ -555,10 +555,14 @@ def test_an_excursion_sampled_coarser_is_the_event_at_that_sample_interval(snubb
     value = q.values(snubbed, p[None])[0]
     assert value == pytest.approx(max(abs(front.minimum[1]), front.maximum[1]), rel=1e-9)
     assert value != pytest.approx(max(abs(fine.minimum[1]), fine.maximum[1]), rel=1e-9)     # another grid
-    for bad, message in (('"1 kg"', "cannot read '1 kg'"), ('"50 ms"', "from 1 us to 10 ms"), ("-1", "positive")):
+    wrong = 'expected "auto" or a sample interval from 1 us to 10 ms such as "1 ms", got '
+    for bad, message in (('"1 kg"', "'1 kg' (cannot read '1 kg' as a value in s)"), ('"50 ms"', "'50 ms'"),
+                         ("-1", "-1"), ('"AUTO"', "'AUTO' (cannot read 'AUTO' as a value in s)"), ("true", "True"),
+                         ('["1 ms"]', "['1 ms']")):
         study.write_text(head + f'cases = ["kerb"]\nsample = {bad}\n')
-        with pytest.raises(ConfigError, match=r"objectives\[0\]\.sample: .*" + message):
+        with pytest.raises(ConfigError) as refused:
             load_study(study, snubbed)
+        assert str(refused.value).endswith("objectives[0].sample: " + wrong + message), str(refused.value)
 
 
 def test_the_result_plots_each_mount_against_its_clearances(kerb):

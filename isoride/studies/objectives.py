@@ -818,9 +818,16 @@ def _sample(source, key, value):
     """The load cases' sample interval: "auto" (a tenth of the highest mode's period) or a time."""
     if value == "auto":
         return value
-    dt = _si(source, key, value, "s", positive=True)
+    wrong = f"expected \"auto\" or a sample interval from 1 us to 10 ms such as \"1 ms\", got {value!r}"
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise ConfigError(source, key, wrong)
+    try:
+        dt = _si(source, key, value, "s", positive=True)
+    except ConfigError as exc:
+        why = exc.problem.split(": ", 1)[0] if exc.problem.startswith("cannot read") else None
+        raise ConfigError(source, key, wrong + (f" ({why})" if why else "")) from None
     if not 1e-6 <= dt <= 0.01:
-        raise ConfigError(source, key, f"expected \"auto\" or a sample interval from 1 us to 10 ms, got {value!r}")
+        raise ConfigError(source, key, wrong)
     return dt
 
 
