@@ -792,6 +792,17 @@ def test_a_result_beyond_the_small_angle_model_says_so(model):
     assert all(f"note: {dof} reaches" in wild.table() for dof in beyond)
 
 
+def test_the_tables_header_names_clearances_only_where_mounts_have_them(capsys, model):
+    """A config without snubbers prints no clearance column, so its header promises none."""
+    rc, out, err = cli(capsys, "event", "three-isolator", "--case", "bump", "--height", "50mm", "--length", "0.4m",
+                       "--speed", "10")
+    assert rc == 0, err
+    header = next(line for line in out.splitlines() if "mount deflection" in line)
+    assert "per own axis;" in header and "[" not in header
+    kerb = model.event("kerb").table()
+    assert "per own axis [clearance];" in kerb and "[-4, 4]" in kerb
+
+
 def test_each_module_of_the_events_package_is_its_attribute():
     """No name the package exports hides one of its modules (``events.integrate``, the function,
     once hid the module that defines it)."""
@@ -956,6 +967,22 @@ def test_a_base_configs_road_profile_is_read_beside_the_base(tmp_path):
                                rtol=0, atol=1e-15)
 
 
+def test_a_run_down_and_run_up_on_the_command_line_point_to_the_config(capsys, tmp_path):
+    """The command line gives both kinds one --start, --time and --rpm, so the pair always turns
+    the engine at once: refused saying where such a pair is written; named from a config it runs."""
+    rc, out, err = cli(capsys, "event", "kaul2019", "--case", "rundown,runup", "--time", "1 s", "--rpm", "5000",
+                       "--start", "2")
+    assert rc == 2 and out == "" and err.count("\n") == 1
+    assert "share one --start, --time and --rpm" in err and "config's [load_cases]" in err, err
+    config = tmp_path / "c.toml"
+    config.write_text('[model]\nextends = "kaul2019"\nname = "c"\n[load_cases]\n'
+                      'rd = { kind = "rundown", time = "0.2 s" }\nru = { kind = "runup", time = "0.2 s", start = "0.4 s" }\n'
+                      'both = { combine = ["rd", "ru"] }\n')
+    rc, out, err = cli(capsys, "event", str(config), "--case", "both", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["t"][-1] > 0.6
+
+
 def test_combinations_nest_and_refuse_a_cycle_or_a_case_added_twice(tmp_path, capsys):
     """A combination may name combinations (before or after it in the table): it adds up their
     cases; one that names itself through others, or adds a case twice, is refused when the config
@@ -1002,7 +1029,8 @@ def test_a_given_dt_must_follow_the_inputs():
     assert _grid_steps(1.0, 600.0, 0.04, 0.004) == (250, 0.004)
     steps, dt = _grid_steps(1.0, 600.0, 0.04, AtMost(0.5))
     assert steps == 250 and dt == pytest.approx(0.004, rel=1e-12)
-    with pytest.raises(InputError, match=r"even at the longest step its contacts and inputs allow \(0\.001 s\)"):
+    with pytest.raises(InputError, match=r"even at the longest step its contacts and inputs allow \(0\.001 s\).*"
+                                         r"a faster speed\), or a shorter duration where no road sets it$"):
         _grid_steps(1e4, 600.0, 0.04, None, (250.0, "stop"))
 
 

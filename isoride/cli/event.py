@@ -38,6 +38,10 @@ def cases_from_args(model, args):
     if twice:
         raise InputError(f"--case {args.case} adds {', '.join(map(repr, twice))} twice: a combination takes each "
                          "case once (the options give one case of each kind)")
+    if {"rundown", "runup"} <= set(names):
+        raise InputError(f"--case {args.case}: a run-down and a run-up given here share one --start, --time and "
+                         "--rpm, so they would turn the engine at once; write the pair in the config's "
+                         "[load_cases] (one may start once the other has ended: docs/events.md) and name it")
     used, cases = set(), []
     for name in names:
         if name in CASE_KINDS:

@@ -429,7 +429,8 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
         if duration / longest > MAX_SAMPLES:                      # no dt serves: the case is too long
             raise InputError(f"the event lasts {duration:.4g} s: even at the longest step its contacts and inputs "
                              f"allow ({_floor3(longest):g} s) that is {duration / longest:.3g} samples, more than "
-                             f"{MAX_SAMPLES}; give a shorter case (a shorter road, a faster speed) or duration")
+                             f"{MAX_SAMPLES}; give a shorter case (a shorter road, a faster speed), or a shorter "
+                             "duration where no road sets it")
         raise InputError(f"{max(wanted, steps):.3g} samples of {dt:g} s over {duration:g} s: more than "
                          f"{MAX_SAMPLES}; give dt between {_ceil4(duration / MAX_SAMPLES):g} s and "
                          f"{_floor3(longest):g} s, or a shorter duration")

@@ -154,7 +154,8 @@ class EventResult:
         lines = [f"{self.case} on {self.model}: 0 to {self.t[-1]:.4g} s ({self.t.size} samples, dt "
                  f"{self.dt * 1e3:.3g} ms), {len(self.events)} contact changes"]
         if self.envelope:
-            lines.append("  mount deflection from the ride position (mm): min, max per own axis [clearance]; "
+            gaps = " [clearance]" if any(g is not None for e in self.envelope for g in e.clearance) else ""
+            lines.append(f"  mount deflection from the ride position (mm): min, max per own axis{gaps}; "
                          "largest in any direction and when" + (" (the engine's speed then)" if self.engine_rpm is not None
                                                                  else "") + "; peak force through the mount")
         width = max([10] + [len(e.name) for e in self.envelope])
