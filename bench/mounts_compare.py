@@ -94,7 +94,11 @@ def main() -> int:
     print(f"Its front vertical axis: static {mount.static / 1e3:.1f} N/mm; loss angle peak {d.max():.1f}° at "
           f"{f[np.argmax(d)]:.1f} Hz; |K*| {abs(mount.K(f_b)) / 1e3:.0f} N/mm at the bounce mode, "
           f"{abs(mount.K(spec.idle_rpm / 60)) / 1e3:.0f} N/mm at idle's first order ({spec.idle_rpm / 60:.1f} Hz), "
-          f"{abs(mount.K(175.0)) / 1e3:.0f} N/mm at 175 Hz.\n")
+          f"{abs(mount.K(175.0)) / 1e3:.0f} N/mm at 175 Hz.")
+    above = f >= f_b
+    ratio = abs(mount.K(f[above])) / mount.static
+    print(f"From the bounce mode up to 400 Hz |K*| is {ratio.min():.2f} to {ratio.max():.2f} times static (the most "
+          f"at {f[above][np.argmax(ratio)]:.1f} Hz, the least at {f[above][np.argmin(ratio)]:.0f} Hz).\n")
     head = "| mount | " + " | ".join(f"order {k:g}: worst frame force" for k in orders) + " | seat a_v |"
     print(head)
     print("|---" * (len(orders) + 2) + "|")

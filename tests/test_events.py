@@ -903,6 +903,8 @@ def test_sets_whose_fastest_contacts_refine_a_study_sample_share_a_few_grids():
         quarter = 1 / (4 * f)
         assert 0.8 * quarter <= dt <= quarter
     assert prepare._grid_steps(1.0, 600.0, math.inf, prepare.AtMost(2e-3), (100.0, "soft")) == (500, 2e-3)
+    steps, dt = prepare._grid_steps(95.0, 600.0, math.inf, prepare.AtMost(1e-3), (5000.0, "stiff"))
+    assert (steps, dt) == (1_900_000, 5e-5)        # its rung (2^21) past the most samples: the step it needs
 
 
 def test_a_static_start_whose_contact_iteration_cycles_is_found():

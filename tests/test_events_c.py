@@ -305,6 +305,43 @@ def test_the_inputs_fits_of_a_studys_grids_are_kept_across_generations(monkeypat
     assert total <= 4 * ev.batch._FITS_BYTES < total + older
 
 
+def test_the_kept_fits_are_safe_to_share_between_threads(monkeypatch):
+    """A local Dask cluster's threads fit grids at once: keeping and dropping fits from several
+    threads never fails (the dropping loop read the dict as others changed it: "dictionary
+    changed size during iteration"), and the count stays bounded."""
+    import itertools
+    import sys
+    import threading
+
+    from isoride.analysis import events as ev
+
+    monkeypatch.setattr(ev.batch, "_FITS", {})
+    t = np.linspace(0.0, 1.0, 11)
+    keys, errors = itertools.count(), []
+
+    def signals(tt):
+        return np.outer(np.sin(tt), [1.0, 0.0]), np.outer(np.cos(tt), [1.0, 0.0])
+
+    def work():
+        try:
+            for _ in range(500):
+                ev.batch._fitted(("case", next(keys)), signals, t)
+        except Exception as exc:                           # noqa: BLE001 (what the test looks for)
+            errors.append(repr(exc))
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)                            # switch threads as often as can be
+    try:
+        threads = [threading.Thread(target=work) for _ in range(4)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert errors == [] and len(ev.batch._FITS) == ev.batch._FITS_KEPT
+
+
 @pytest.mark.parametrize("stop", [0.002, 0.0007], ids=["clear", "touched"])
 def test_blocks_of_steps_keep_every_peak_of_a_beat(c_integrator, stop):
     """The second mass' motion grows for half a beat, so a block may be taken only where its bound

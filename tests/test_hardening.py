@@ -626,14 +626,18 @@ def test_an_interrupt_is_one_line_and_status_130(capsys, monkeypatch):
     assert rc == 130 and one_line_error(err) == "isoride: interrupted"
 
 
-def test_an_interrupt_swallowed_by_a_callback_still_stops_the_command(capsys, monkeypatch):
+@pytest.mark.parametrize("what, status, line", [("interrupt", 130, "isoride: interrupted"),
+                                                 ("termination", 143, "isoride: terminated")])
+def test_an_interrupt_swallowed_by_a_callback_still_stops_the_command(capsys, monkeypatch, what, status, line):
     """A Ctrl-C that lands in a weak reference's callback (as one did in a report's run: Python
     printed "Exception ignored in: <WeakSet ...>" and the report ran to its end, exit 0) stops the
-    command all the same: one line, status 130, nothing after it run."""
+    command all the same: one line, status 130, nothing after it run; so does a SIGTERM's
+    Terminated (status 143)."""
     import time
     import weakref
 
     from isoride.cli import commands
+    from isoride.cli.main import Terminated
 
     reached = []
 
@@ -641,7 +645,7 @@ def test_an_interrupt_swallowed_by_a_callback_still_stops_the_command(capsys, mo
         pass
 
     def landed_in_a_callback(ref):
-        raise KeyboardInterrupt
+        raise KeyboardInterrupt if what == "interrupt" else Terminated
 
     def long_command(args):
         thing = Thing()
@@ -653,7 +657,7 @@ def test_an_interrupt_swallowed_by_a_callback_still_stops_the_command(capsys, mo
 
     monkeypatch.setattr(commands, "cmd_modal", long_command)
     rc, _, err = cli(capsys, "modal", "kaul2019")
-    assert rc == 130 and err.splitlines()[-1] == "isoride: interrupted" and reached == [], err
+    assert rc == status and err.splitlines()[-1] == line and reached == [], err
     assert "Exception ignored" not in err
 
 
@@ -879,8 +883,12 @@ def test_an_option_given_twice_is_refused(tmp_path, monkeypatch, capsys, argv, n
     rc, out, err = cli(capsys, *argv)
     assert rc == 2 and out == "" and named in one_line_error(err, "isoride " + argv[0])
     assert list(tmp_path.iterdir()) == []
-    rc, out, _ = cli(capsys, "modal", "kaul2019", "--csv", "a.csv")          # once is fine, and the
-    assert rc == 0 and (tmp_path / "a.csv").exists()                          # record is not kept
+    rc, out, _ = cli(capsys, "modal", "kaul2019", "--csv", "a.csv")          # once is fine
+    assert rc == 0 and (tmp_path / "a.csv").exists()
+    from isoride.cli.main import build_parser
+    from isoride.cli.options import GIVEN
+
+    assert GIVEN not in vars(build_parser().parse_args(["modal", "kaul2019", "--csv", "a.csv"]))   # nor kept
 
 
 def test_a_termination_removes_the_output_being_written_and_is_status_143(tmp_path):

@@ -629,3 +629,26 @@ def test_a_failed_write_leaves_no_folder_it_made(tmp_path, monkeypatch):
         write_folder(tmp_path / "kept" / "d" / "report", half, kind="report")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kept", "plain.txt"]
     assert list((tmp_path / "kept").iterdir()) == []
+
+
+def test_a_failed_write_keeps_a_folder_another_made_meanwhile(tmp_path, monkeypatch):
+    """Of the folders missing when a write began, one that another writer makes meanwhile is not
+    the failed write's to remove: only the levels it made itself go."""
+    from isoride.core import output
+
+    mkdir, theirs = os.mkdir, tmp_path / "shared"
+
+    def raced(path, mode=0o777):
+        if Path(path) == theirs:
+            mkdir(path, mode)                             # the other writer, a moment before
+            raise FileExistsError(17, "File exists", str(path))
+        return mkdir(path, mode)
+
+    def refused(src, dst):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(output.os, "mkdir", raced)
+    monkeypatch.setattr(output.os, "replace", refused)
+    with pytest.raises(OutputError, match="Permission denied"):
+        output.write_bytes_atomic(theirs / "mine" / "x.csv", b"1")
+    assert theirs.is_dir() and list(theirs.iterdir()) == []

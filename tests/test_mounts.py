@@ -332,6 +332,8 @@ def test_routes_that_cannot_take_mounts_refuse_naming_the_isolator(tmp_path):
     ('mount = { model = "fractional", tau = "0.5 N", alpha = 0.2 }', "isolators[0].mount.tau"),
     ('mount_x = { model = "maxwell", branches = [["1 N/mm"]] }', "isolators[0].mount_x.branches[0]"),
     ('mount = { model = "kelvin-voigt", tau = "1 s" }', "isolators[0].mount.tau"),
+    ('mount = { model = "fractional", tau = "0.5 ms", alpha = 1.0 }',
+     "isolators[0].mount.alpha: expected a number above 0 and below 1 (the fractional order), got 1.0"),
 ])
 def test_bad_mount_keys_name_the_file_and_key(tmp_path, line, key):
     with pytest.raises(ConfigError) as exc:

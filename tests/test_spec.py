@@ -144,6 +144,20 @@ def test_an_added_parameter_flows_into_validation_writing_and_bounds(tmp_path):
     assert "| `k_fork` | `front_suspension.fork_stiffness` | stiffness |" in reference_page(spec)
 
 
+def test_the_reference_page_lists_each_parameters_own_plausible_range_and_the_config_keeps_it(tmp_path):
+    """A parameter whose plausible range is its own (the wheelbase, a Maxwell branch's damping) is
+    listed under its table with that range, and a config value just outside it is refused."""
+    from isoride.core.specdoc import reference_page
+
+    page = reference_page()
+    assert "Plausible ranges of their own, not their kind's: `p` 0.1 to 10 m (positive), `b` 0.001 to 10 m" in page
+    assert "`iso1y_c1` 1e-09 to 1e+07 N*s/m (positive)" in page
+    path = tmp_path / "c.toml"
+    path.write_text('[model]\nextends = "kaul2019"\nname = "c"\n[sprung]\nwheelbase = "80 mm"\n')
+    with pytest.raises(ConfigError, match=r"sprung\.wheelbase: .*expected 0\.1 to 10 m"):
+        load_config(path)
+
+
 def test_a_group_only_some_topologies_have():
     extra = Group((Entry("fork_offset", "length", "front_suspension.offset", "fork offset", default=0.0),),
                   when="cg-offset", unused="only with rigid-body kinematics")

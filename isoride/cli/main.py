@@ -276,10 +276,10 @@ def terminations_raised():
 
 @contextlib.contextmanager
 def interrupts_not_swallowed():
-    """Within: a Ctrl-C that lands in a finaliser or a weak reference's callback, where Python
-    prints "Exception ignored in ..." and carries on, is raised again a millisecond later where
-    the command runs (a one-shot timer), or as the block ends, so the command stops (exit 130)
-    rather than running to its end. Another's SIGALRM handler and timer (a test's time limit) are
+    """Within: a Ctrl-C (or a SIGTERM's :class:`Terminated`) that lands in a finaliser or a weak
+    reference's callback, where Python prints "Exception ignored in ..." and carries on, is raised
+    again a millisecond later where the command runs (a one-shot timer), or as the block ends, so
+    the command stops (exit 130, or 143) rather than running to its end. Another's SIGALRM handler and timer (a test's time limit) are
     kept: an alarm that is not this one goes to that handler, and its timer runs on afterwards.
     (Where there is no such timer, as on Windows, nothing changes.)"""
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
@@ -290,15 +290,16 @@ def interrupts_not_swallowed():
 
     def interrupt(signum, frame):
         if pending:
+            kind = pending[0]
             pending.clear()
-            raise KeyboardInterrupt
+            raise kind
         if callable(alarm):
             return alarm(signum, frame)
         return None
 
     def again(unraisable):
-        if isinstance(unraisable.exc_value, KeyboardInterrupt):
-            pending.append(True)
+        if isinstance(unraisable.exc_value, (KeyboardInterrupt, Terminated)):
+            pending.append(type(unraisable.exc_value))
             signal.setitimer(signal.ITIMER_REAL, 1e-3)
         else:
             hook(unraisable)
@@ -312,8 +313,9 @@ def interrupts_not_swallowed():
         try:
             if pending:                              # swallowed in the block's last millisecond
                 signal.setitimer(signal.ITIMER_REAL, 0)
+                kind = pending[0]
                 pending.clear()
-                raise KeyboardInterrupt
+                raise kind
         finally:
             signal.signal(signal.SIGALRM, alarm)
             if outer[0] > 0:

@@ -163,7 +163,8 @@ def _read_mount(source, key, node) -> tuple:
         elif k == "alpha":
             a = node[k]
             if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0 < a < 1:
-                raise ConfigError(source, where, f"expected a number between 0 and 1, got {_show(a)}")
+                raise ConfigError(source, where,
+                                  f"expected a number above 0 and below 1 (the fractional order), got {_show(a)}")
             values[k] = float(a)
         else:
             values[k] = _quantity(source, where, node[k], unit, k in _MAY_BE_ZERO)

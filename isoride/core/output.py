@@ -95,17 +95,29 @@ def private_mkdirs(folder) -> Path:
     (``Path.mkdir(parents=True)`` gives the ancestors the umask's permissions.)
     """
     folder = Path(folder)
-    missing = []
-    while not folder.exists() and not folder.is_symlink() and folder != folder.parent:
-        missing.append(folder)
-        folder = folder.parent
+    _make_levels(folder, private=True)
+    return folder
+
+
+def _make_levels(folder: Path, private: bool, made=None) -> list:
+    """Make each missing level of ``folder`` (0700 whatever the umask where ``private``, else
+    0777 less the umask); returns the levels this call made, deepest first, in ``made`` where
+    given, as they are made (one made meanwhile by another is not counted: its owner and mode
+    are checked by its user)."""
+    missing, up = [], Path(folder)
+    while not os.path.lexists(up) and up != up.parent:
+        missing.append(up)
+        up = up.parent
+    made = [] if made is None else made
     for level in reversed(missing):
         try:
-            os.mkdir(level, 0o700)
+            os.mkdir(level, 0o700 if private else 0o777)
         except FileExistsError:
-            continue                   # made meanwhile: its owner and mode are checked by its user
-        os.chmod(level, 0o700)         # mkdir's mode is masked by the umask
-    return Path(folder) if not missing else missing[0]
+            continue
+        made.insert(0, level)
+        if private:
+            os.chmod(level, 0o700)     # mkdir's mode is masked by the umask
+    return made
 
 
 def make_private(folder) -> None:
@@ -128,21 +140,17 @@ def make_private(folder) -> None:
 def _mkdirs(folder: Path, private: bool) -> list:
     """Make ``folder`` and its missing parents; returns those it made, deepest first (for
     :func:`_remove_made` should the write they serve fail)."""
-    made, up = [], folder
-    while not os.path.lexists(up) and up.parent != up:
-        made.append(up)
-        up = up.parent
+    made = []
     try:
-        if private:
-            private_mkdirs(folder)
-        else:
-            folder.mkdir(parents=True, exist_ok=True, mode=0o777)
-    except FileExistsError:
+        _make_levels(folder, private, made)
+    except (FileExistsError, NotADirectoryError):          # a file where a folder is wanted
+        _remove_made(made)
         raise OutputError(f"cannot write into {folder}: it is a file, not a folder") from None
     except BaseException:
         _remove_made(made)
         raise
     if not folder.is_dir():
+        _remove_made(made)
         raise OutputError(f"cannot write into {folder}: it is a file, not a folder")
     return made
 

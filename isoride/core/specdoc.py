@@ -41,11 +41,17 @@ def reference_page(spec: Spec = SPEC) -> str:
     def limits(sign, lim):
         return f"\\|x\\| ≤ {_num(lim[1])}" if sign == "any" else pair(lim)
 
+    def own_ranges(parameters):
+        """The parameters whose sign or plausible range is their own, not their kind's: "`p` 0.1 to
+        10 m, ..." (empty where there are none)."""
+        return ", ".join(f"`{p.name}` {limits(p.sign, p.limits)} {p.unit} ({p.sign})" for p in parameters
+                         if p.sign != p.kind.sign or tuple(p.limits) != tuple(p.kind.limits))
+
     return env.get_template("parameters.md.jinja").render(
         kinds=list(KINDS.values()), groups=groups, relations=spec.relations, fields=CONFIG_FIELDS,
         mounts=mount_parameter_entries(((0, "mount", "fractional", 0), (0, "mount", "hydraulic", 0),
                                         (0, "mount_y", "maxwell", 1))),
-        pair=pair, limits=limits, scatter=scatter_text)
+        pair=pair, limits=limits, scatter=scatter_text, own_ranges=own_ranges)
 
 
 def scatter_text(kind) -> str:

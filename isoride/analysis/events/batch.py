@@ -3,6 +3,7 @@ the blocks' modal data, and each set's peaks."""
 from __future__ import annotations
 
 import dataclasses
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,6 +56,7 @@ def _tracked_maps(maps, rows, ns):
 
 
 _FITS = {}            # the last few grids' fitted inputs, by their runs' inputs_key
+_FITS_LOCK = threading.Lock()   # a local Dask cluster's threads share it
 
 
 _FITS_KEPT = 64      # grids: a study's load cases, each on a few grids (its sets' highest modes)
@@ -76,14 +78,17 @@ def _fitted(key, signals, times):
 
     if not (isinstance(key, tuple) and key and key[0] is not None):
         return fitted()
-    fit = _FITS.get(key)
+    with _FITS_LOCK:
+        fit = _FITS.get(key)
     if fit is None:
-        fit = fitted()
+        fit = fitted()                                  # (outside the lock: two threads may both fit)
         size = _fit_bytes(fit)
         if size <= _FITS_BYTES:
-            while _FITS and (len(_FITS) >= _FITS_KEPT or size + sum(map(_fit_bytes, _FITS.values())) > 4 * _FITS_BYTES):
-                _FITS.pop(next(iter(_FITS)), None)
-            _FITS[key] = fit
+            with _FITS_LOCK:
+                while _FITS and (len(_FITS) >= _FITS_KEPT
+                                 or size + sum(map(_fit_bytes, _FITS.values())) > 4 * _FITS_BYTES):
+                    _FITS.pop(next(iter(_FITS)))
+                _FITS[key] = fit
     return fit
 
 

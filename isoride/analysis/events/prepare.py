@@ -420,10 +420,10 @@ def _grid_steps(duration, top_hz, time_scale, dt=None, fastest=(0.0, "")) -> tup
         raise InputError(f"the event needs a sample step of {dt:.3g} s, below {MIN_DT:g} s: {cause}")
     wanted = duration / dt
     steps = max(int(math.ceil(wanted - 1e-9)), 1) if wanted <= MAX_SAMPLES else MAX_SAMPLES + 1
-    if default_dt:                                                 # uniform, at most dt apart
+    if default_dt and _on_ladder(steps) <= MAX_SAMPLES:            # uniform, at most dt apart
         steps = _on_ladder(steps)
-    elif refined:                                                  # each set's own contact: coarse rungs, so
-        steps = _on_ladder(steps, REFINED_LADDER)                  # that a batch's sets share a few grids
+    elif refined and _on_ladder(steps, REFINED_LADDER) <= MAX_SAMPLES:   # each set's own contact: coarse
+        steps = _on_ladder(steps, REFINED_LADDER)                  # rungs, so that a batch's sets share a few grids
     if steps > MAX_SAMPLES:
         longest = min(time_scale / INPUT_STEPS, _longest_step(fastest), 1.0)
         if duration / longest > MAX_SAMPLES:                      # no dt serves: the case is too long
