@@ -299,6 +299,35 @@ def test_a_derivation_is_quiet_in_library_use_and_logged_when_asked(tmp_path, mo
     assert len(msgs) == len(DERIVE_STEPS) + 2
 
 
+def test_a_derived_kernel_says_when_it_compiles_and_a_committed_one_does_not(monkeypatch, tmp_path, caplog):
+    """The C kernel of a derived topology (not committed) is compiled on its first use, some
+    seconds: the progress log says so and how long it took, once; a cached library loads quietly,
+    and a committed topology's kernel compiles quietly (once per machine)."""
+    from isoride.kernels import loader
+
+    committed = loader.get_kernel("paper_iso2")
+    if committed.c_library() is None:
+        pytest.skip("no C compiler: no kernel to compile")
+    monkeypatch.setenv("ISORIDE_CACHE_DIR", str(tmp_path / "cache"))       # nothing compiled yet
+    with caplog.at_level(logging.INFO, logger="isoride.kernels.loader"):
+        for _ in range(2):                                                   # compiled, then cached
+            derived = loader.Kernel(committed.module, committed.source_dir, topology=object())
+            assert derived.c_library() is not None
+        assert caplog.messages[0] == "compiling the C kernel of paper_iso2 (first use; cached afterwards)"
+        assert re.fullmatch(r"compiled the C kernel of paper_iso2 in \d+ s", caplog.messages[1])
+        assert len(caplog.messages) == 2, caplog.messages
+    asked = []
+
+    def compile_shared(*args, on_build=None):
+        asked.append(on_build)
+        raise loader.CompilerUnavailable("not this time")
+
+    monkeypatch.setattr(loader, "compile_shared", compile_shared)
+    with pytest.warns(loader.CFallbackWarning, match="not this time"):
+        loader.Kernel(committed.module, committed.source_dir).c_library()      # committed: compiled quietly
+    assert asked == [None]
+
+
 @pytest.mark.parametrize("json_out", [False, True])
 def test_the_cli_shows_isoride_progress_on_stderr(capsys, monkeypatch, json_out):
     import isoride.model as model_module

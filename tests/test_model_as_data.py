@@ -308,6 +308,14 @@ MISTAKES = {   # id: (config text, the key the error names, or the keys either o
     "dof name of a node": (HEAD + edit(BODY, '"y_rider"', '"cushion_node"') + CONNECTOR
                            + 'node = { mass = "1 kg", stiffness = "1e5 N/m", damping = "100 N*s/m" }\n',
                            ("bodies[0].dofs.y", "connectors[0].node")),    # the node's DOF is cushion_node
+    "dof named as an output": (HEAD + edit(BODY, '"y_rider"', '"frame_fx"') + CONNECTOR, "bodies[0].dofs.y"),
+    "dof whose velocity is an output": (HEAD + edit(BODY, '"y_rider"', '"y"') + CONNECTOR, "bodies[0].dofs.y"),
+    "dof named as a point's output": (HEAD + edit(BODY, '"y_rider"', '"seat_ax"') + CONNECTOR, "bodies[0].dofs.y"),
+    "dof named as an input": (HEAD + edit(BODY, '"y_rider"', '"road_front"') + CONNECTOR, "bodies[0].dofs.y"),
+    "dof named as an event output": (HEAD + edit(BODY, '"y_rider"', '"iso1_snubber_x"') + CONNECTOR,
+                                     "bodies[0].dofs.y"),
+    "connector whose force is an output": (HEAD + BODY + edit(CONNECTOR, 'name = "cushion"', 'name = "swingarm"'),
+                                           "connectors[0].name"),
 }
 
 
@@ -378,6 +386,32 @@ def test_a_bad_value_of_the_base_is_blamed_on_the_base(tmp_path):
     child.write_text('[model]\nname = "child"\nextends = "road.csv"\n')
     with pytest.raises(ConfigError, match=r"child\.toml: model\.extends: 'road\.csv' is not a config: .*not valid TOML"):
         load_config(child)
+
+
+@pytest.mark.parametrize("name", ["kaul2019", "four-isolator", "kaul2019-rigid", "kaul2019-rider"])
+def test_the_names_a_config_may_not_take_are_those_the_model_gives(name):
+    """reserved_output_names follows derive/outputs.py, the points and the events: for a shipped
+    model it is every output, input and event signal the model names (less a config's own
+    bodies' and connectors')."""
+    from isoride.core.extras import reserved_output_names
+    from isoride.core.topology import Topology
+
+    model = isoride.load(name)
+    top = model.config.topology
+    base = Topology(top.kinematics, "isolated" if top.isolated else "rigid", top.n_isolators)
+    from isoride.analysis.events import Bump
+
+    given = {s[0] for s in model.outputs} | {s[0] for s in model.inputs} | {"t", "engine_speed"}
+    if name == "kaul2019":                                # an event's own signals (the names, not the motion)
+        given |= set(model.event(Bump(0.05, 0.4, 10.0), duration=0.3, dt=1e-3).names)
+    dofs = [d for b in top.extras.bodies for _, d in b.dofs] + [f"{c.name}_node" for c in top.extras.connectors
+                                                                if c.node]
+    own = {n for d in dofs for n in (d, f"{d}_vel", f"{d}_acc")} \
+        | {f"{c.name}_{s}" for c in top.extras.connectors for s in ("force", "defl")}
+    reserved = reserved_output_names(base, tuple(model.points))
+    assert given - own <= reserved
+    if name == "kaul2019":                                # snubbers, bump stops and tyres: every name in use
+        assert given == reserved
 
 
 def test_the_mistakes_base_config_is_good(tmp_path):

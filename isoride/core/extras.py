@@ -31,7 +31,7 @@ from .errors import ConfigError
 from .mechanism import MOTIONS, ExtraBody, ExtraConnector, Extras, extra_parameters
 from .topology import Topology
 
-__all__ = ["parse_extras", "STRUCTURAL_KEYS", "MAX_EXTRAS"]
+__all__ = ["parse_extras", "reserved_output_names", "STRUCTURAL_KEYS", "MAX_EXTRAS"]
 
 NAME = re.compile(r"[a-z][a-z0-9_]{0,23}")
 MAX_EXTRAS = 8            # bodies, and connectors, a config may add
@@ -73,6 +73,35 @@ def _text(source, key, value):
     return value
 
 
+def reserved_output_names(top: Topology, points=("seat",)) -> set:
+    """The names a model of topology ``top`` (no bodies or connectors of a config's own) gives
+    its signals, as derive/outputs.py, the sprung-body points and the load cases in time name
+    them: each DOF and its _vel and _acc, the isolators', frame's, swing arm's, tyres' and
+    suspensions' outputs, each point's _ax and _ay, an event's snubber, bump-stop and total
+    forces, the inputs, and an event table's t and engine_speed. A config's body DOF or
+    connector may not take one (tests/test_model_as_data.py holds this to the kernels)."""
+    names = {"t", "engine_speed", "road_front", "road_rear", "engine_fx", "engine_fy", "engine_m",
+             "frame_fx", "frame_fy", "frame_m", "swingarm_force", "frame_total_fx", "frame_total_fy",
+             "frame_total_m"}
+    for body in top.mechanism.bodies:
+        for d in body.dofs:
+            names |= {d.name, f"{d.name}_vel", f"{d.name}_acc"}
+    for i in range(1, top.n_isolators + 1 if top.isolated else 1):
+        names |= {f"iso{i}_{s}" for s in ("fx", "fy", "dx", "dy", "snubber_x", "snubber_y", "total_fx", "total_fy")}
+    for side in ("front", "rear"):
+        names |= {f"tyre_{side}", f"susp_{side}", f"bump_stop_{side}", f"tyre_{side}_load"}
+    for point in points:
+        names |= {f"{point}_ax", f"{point}_ay"}
+    return names
+
+
+def _output_names(source, key, names, reserved, what):
+    """Refuse the first of ``names`` (a body DOF's or connector's outputs) the model names already."""
+    for name in names:
+        if name in reserved:
+            _fail(source, key, f"its output {name!r} is a name the model gives {reserved[name]}: rename the {what}")
+
+
 def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolators: int) -> Extras:
     """The structure of a config's ``[[bodies]]`` and ``[[connectors]]`` (ConfigError naming
     the key on any problem)."""
@@ -82,6 +111,9 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
     base = paper_bike.mechanism
     taken = {b.name: "a body of the model" for b in base.bodies}
     dofs = {d.name: "a DOF of the model" for b in base.bodies for d in b.dofs}
+    points = ("seat", *(p for p in data.get("points", {}) if isinstance(p, str))) \
+        if isinstance(data.get("points", {}), dict) else ("seat",)
+    outputs = {name: "already (an output, input or event signal)" for name in reserved_output_names(paper_bike, points)}
     bodies = []
     for i, entry in enumerate(_entries(data, "bodies", source)):
         key = f"bodies[{i}]"
@@ -99,6 +131,9 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
             if motion in table:
                 own.append((motion, _name(source, f"{key}.dofs.{motion}", table[motion], dofs, "DOF")))
                 dofs[own[-1][1]] = f"{key}.dofs.{motion}"
+                d = own[-1][1]
+                _output_names(source, f"{key}.dofs.{motion}", (d, f"{d}_vel", f"{d}_acc"), outputs, "DOF")
+                outputs.update({n: f"for {key}.dofs.{motion}" for n in (d, f"{d}_vel", f"{d}_acc")})
         for motion in table:
             if motion not in MOTIONS:
                 _fail(source, f"{key}.dofs.{motion}", f"unknown motion; allowed: {', '.join(MOTIONS)}")
@@ -118,6 +153,8 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
                 _fail(source, f"{key}.{required}", "missing")
         name = _name(source, f"{key}.name", entry["name"], conn_taken, "connector")
         conn_taken[name] = key
+        _output_names(source, f"{key}.name", (f"{name}_force", f"{name}_defl"), outputs, "connector")
+        outputs.update({n: f"for {key}.name" for n in (f"{name}_force", f"{name}_defl")})
         ends = []
         for end in ("from", "to"):
             value = entry[end]
@@ -142,6 +179,9 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
         if node is not None:
             _name(source, f"{key}.node", f"{name}_node", dofs, "node DOF")
             dofs[f"{name}_node"] = f"{key}.node"
+            d = f"{name}_node"
+            _output_names(source, f"{key}.node", (d, f"{d}_vel", f"{d}_acc"), outputs, "connector")
+            outputs.update({n: f"for {key}.node" for n in (d, f"{d}_vel", f"{d}_acc")})
         connectors.append(ExtraConnector(name, ends[0], ends[1], entry["direction"], node is not None,
                                          _text(source, f"{key}.description", entry.get("description", ""))))
         connected |= set(ends)

@@ -160,10 +160,11 @@ def _verify_cached_inputs(paths) -> None:
                                       + (f"; {entry} was removed" if entry != root else ""))
 
 
-def compile_shared(sources, include_dirs, name: str, extra_flags=None) -> Path:
+def compile_shared(sources, include_dirs, name: str, extra_flags=None, on_build=None) -> Path:
     """Build ``lib<name>.so`` from ``sources`` unless the cache holds an intact one.
 
-    Without ``extra_flags``, each set of :data:`OPTIONAL_FLAGS` is tried in turn.
+    Without ``extra_flags``, each set of :data:`OPTIONAL_FLAGS` is tried in turn. ``on_build``,
+    where given, is called once as the compiler is about to run (not for a cached library).
 
     Returns
     -------
@@ -176,10 +177,15 @@ def compile_shared(sources, include_dirs, name: str, extra_flags=None) -> Path:
         No compiler, a failed or timed-out build, or a cache that cannot be used.
     """
     if extra_flags is None:
-        errors = []
+        errors, told = [], []
+
+        def once():                    # one call however many flag sets are tried
+            if on_build is not None and not told:
+                told.append(True)
+                on_build()
         for flags in OPTIONAL_FLAGS:
             try:
-                return compile_shared(sources, include_dirs, name, flags)
+                return compile_shared(sources, include_dirs, name, flags, once)
             except (_CompilerTimeout, _Unverified):
                 raise
             except CompilerUnavailable as exc:
@@ -199,6 +205,8 @@ def compile_shared(sources, include_dirs, name: str, extra_flags=None) -> Path:
             return entry / libname
 
         def build(stage: Path):
+            if on_build is not None:
+                on_build()
             out = stage / libname
             proc = _run([*cmd, *flags, "-o", str(out), *map(str, sources), "-lm"],
                         f"compiling {', '.join(s.name for s in sources)}")

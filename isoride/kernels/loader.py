@@ -62,10 +62,20 @@ class Kernel:
         return self.source_dir / self.module.C_SOURCE
 
     def c_library(self):
-        """The compiled C kernel (built on first use), or ``None`` with a warning."""
+        """The compiled C kernel (built on first use), or ``None`` with a warning; the kernel of a
+        derived topology (not committed) says on the progress log when its compiler runs (some
+        seconds, once: the library is cached)."""
         if self._c is None and self._c_error is None:
             try:
-                lib = load_library(compile_shared([self.c_source], [solver_dir(), self.source_dir], self.name))
+                began = []
+
+                def compiling():
+                    began.append(time.perf_counter())
+                    log.info("compiling the C kernel of %s (first use; cached afterwards)", self.name)
+                lib = load_library(compile_shared([self.c_source], [solver_dir(), self.source_dir], self.name,
+                                                  on_build=compiling if self.topology is not None else None))
+                if began:
+                    log.info("compiled the C kernel of %s in %.0f s", self.name, time.perf_counter() - began[0])
                 bind(lib, self.module)
                 self._c = lib
             except (CompilerUnavailable, OSError) as exc:
