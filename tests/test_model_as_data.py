@@ -316,6 +316,14 @@ MISTAKES = {   # id: (config text, the key the error names, or the keys either o
                                      "bodies[0].dofs.y"),
     "connector whose force is an output": (HEAD + BODY + edit(CONNECTOR, 'name = "cushion"', 'name = "swingarm"'),
                                            "connectors[0].name"),
+    "dof named as an acceleration symbol": (HEAD + edit(BODY, '"y_rider"', '"y_ddot"') + CONNECTOR,
+                                            "bodies[0].dofs.y"),           # it corrupted y_acc
+    "dof named as a road input's symbol": (HEAD + edit(BODY, '"y_rider"', '"u_f"') + CONNECTOR, "bodies[0].dofs.y"),
+    "dof named as a parameter": (HEAD + edit(BODY, '"y_rider"', '"k_f"') + CONNECTOR, "bodies[0].dofs.y"),
+    "dof whose rate is a symbol": (HEAD + edit(BODY, '"y_rider"', '"y_rider"') + CONNECTOR
+                                   + '[[bodies]]\nname = "hands"\ndofs = { y = "y_rider_dot" }\nmass = "2 kg"\n'
+                                   + edit(CONNECTOR, 'name = "cushion"', 'name = "grip"').replace('"rider"', '"hands"'),
+                                   "bodies[1].dofs.y"),
 }
 
 
@@ -412,6 +420,26 @@ def test_the_names_a_config_may_not_take_are_those_the_model_gives(name):
     assert given - own <= reserved
     if name == "kaul2019":                                # snubbers, bump stops and tyres: every name in use
         assert given == reserved
+
+
+@pytest.mark.parametrize("kinematics, powertrain, n", [("paper", "isolated", 2), ("rigid-body", "rigid", 0),
+                                                      ("rigid-body", "isolated", 3)])
+def test_the_derivations_symbols_are_those_a_dof_may_not_take(kinematics, powertrain, n):
+    """derivation_symbols holds every symbol the derivation names (its energies, equations of
+    motion, outputs and point outputs): a DOF of a config's own that took one would be it."""
+    pytest.importorskip("sympy")
+    from derive import lagrange, outputs
+    from derive.energies import energies
+    from isoride.core.extras import derivation_symbols
+    from isoride.core.topology import Topology
+
+    top = Topology(kinematics, powertrain, n)
+    e = energies(top)
+    exprs = [e.T, e.V, e.D, *lagrange.equations_of_motion(e), *(o.expr for o in outputs.outputs(e)),
+             *(o.expr for o in outputs.point_outputs(e)[1])]
+    named = {s.name for x in exprs for s in x.free_symbols}
+    named |= {s.name for s in lagrange._accelerations(e.coords.qd)}       # y_dot -> y_dotdot
+    assert named <= derivation_symbols(top), sorted(named - derivation_symbols(top))
 
 
 def test_the_mistakes_base_config_is_good(tmp_path):

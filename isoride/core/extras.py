@@ -28,10 +28,10 @@ from __future__ import annotations
 import re
 
 from .errors import ConfigError
-from .mechanism import MOTIONS, ExtraBody, ExtraConnector, Extras, extra_parameters
+from .mechanism import MOTIONS, ROADS, ExtraBody, ExtraConnector, Extras, extra_parameters
 from .topology import Topology
 
-__all__ = ["parse_extras", "reserved_output_names", "STRUCTURAL_KEYS", "MAX_EXTRAS"]
+__all__ = ["parse_extras", "reserved_output_names", "derivation_symbols", "STRUCTURAL_KEYS", "MAX_EXTRAS"]
 
 NAME = re.compile(r"[a-z][a-z0-9_]{0,23}")
 MAX_EXTRAS = 8            # bodies, and connectors, a config may add
@@ -95,11 +95,32 @@ def reserved_output_names(top: Topology, points=("seat",)) -> set:
     return names
 
 
+def derivation_symbols(top: Topology) -> set:
+    """The names the derivation gives its SymPy symbols for a topology ``top`` (no bodies or
+    connectors of a config's own), one namespace with a config's DOFs (derive/energies.py,
+    loads.py, lagrange.py, outputs.py): the parameters, the road inputs (u_f, u_r) and the
+    engine's loads with their rates (_dot), each DOF with its velocity (_dot) and acceleration
+    (_ddot, _dotdot), and a sprung-body point's pt_x, pt_y. A DOF that took one would be that
+    symbol (y_ddot corrupted y_acc)."""
+    names = set(top.parameter_names) | {"pt_x", "pt_y"}
+    for u in (*ROADS.values(), "engine_fx", "engine_fy", "engine_m"):
+        names |= {u, f"{u}_dot"}
+    for body in top.mechanism.bodies:
+        for d in body.dofs:
+            names |= {d.name, f"{d.name}_dot", f"{d.name}_ddot", f"{d.name}_dotdot"}
+    return names
+
+
+def _dof_symbols(d: str) -> tuple:
+    return (d, f"{d}_dot", f"{d}_ddot", f"{d}_dotdot")
+
+
 def _output_names(source, key, names, reserved, what):
-    """Refuse the first of ``names`` (a body DOF's or connector's outputs) the model names already."""
+    """Refuse the first of ``names`` (a body DOF's or connector's outputs or symbols) that is
+    taken: ``reserved`` maps each taken name to what takes it."""
     for name in names:
         if name in reserved:
-            _fail(source, key, f"its output {name!r} is a name the model gives {reserved[name]}: rename the {what}")
+            _fail(source, key, f"its name {name!r} is taken ({reserved[name]}): rename the {what}")
 
 
 def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolators: int) -> Extras:
@@ -113,7 +134,11 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
     dofs = {d.name: "a DOF of the model" for b in base.bodies for d in b.dofs}
     points = ("seat", *(p for p in data.get("points", {}) if isinstance(p, str))) \
         if isinstance(data.get("points", {}), dict) else ("seat",)
-    outputs = {name: "already (an output, input or event signal)" for name in reserved_output_names(paper_bike, points)}
+    outputs = {name: "a signal of the model: an output, input, point or event" + (" column" if name in ("t", "engine_speed")
+                                                                                   else "")
+               for name in reserved_output_names(paper_bike, points)}
+    symbols = {name: "a symbol of the model's derivation: a parameter, input or DOF rate"
+               for name in derivation_symbols(paper_bike)}
     bodies = []
     for i, entry in enumerate(_entries(data, "bodies", source)):
         key = f"bodies[{i}]"
@@ -131,9 +156,11 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
             if motion in table:
                 own.append((motion, _name(source, f"{key}.dofs.{motion}", table[motion], dofs, "DOF")))
                 dofs[own[-1][1]] = f"{key}.dofs.{motion}"
-                d = own[-1][1]
-                _output_names(source, f"{key}.dofs.{motion}", (d, f"{d}_vel", f"{d}_acc"), outputs, "DOF")
-                outputs.update({n: f"for {key}.dofs.{motion}" for n in (d, f"{d}_vel", f"{d}_acc")})
+                d, where = own[-1][1], f"{key}.dofs.{motion}"
+                _output_names(source, where, _dof_symbols(d), symbols, "DOF")
+                _output_names(source, where, (d, f"{d}_vel", f"{d}_acc"), outputs, "DOF")
+                symbols.update({n: f"by {where}" for n in _dof_symbols(d)})
+                outputs.update({n: f"by {where}" for n in (d, f"{d}_vel", f"{d}_acc")})
         for motion in table:
             if motion not in MOTIONS:
                 _fail(source, f"{key}.dofs.{motion}", f"unknown motion; allowed: {', '.join(MOTIONS)}")
@@ -154,7 +181,7 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
         name = _name(source, f"{key}.name", entry["name"], conn_taken, "connector")
         conn_taken[name] = key
         _output_names(source, f"{key}.name", (f"{name}_force", f"{name}_defl"), outputs, "connector")
-        outputs.update({n: f"for {key}.name" for n in (f"{name}_force", f"{name}_defl")})
+        outputs.update({n: f"by {key}.name" for n in (f"{name}_force", f"{name}_defl")})
         ends = []
         for end in ("from", "to"):
             value = entry[end]
@@ -180,8 +207,10 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
             _name(source, f"{key}.node", f"{name}_node", dofs, "node DOF")
             dofs[f"{name}_node"] = f"{key}.node"
             d = f"{name}_node"
+            _output_names(source, f"{key}.node", _dof_symbols(d), symbols, "connector")
             _output_names(source, f"{key}.node", (d, f"{d}_vel", f"{d}_acc"), outputs, "connector")
-            outputs.update({n: f"for {key}.node" for n in (d, f"{d}_vel", f"{d}_acc")})
+            symbols.update({n: f"by {key}.node" for n in _dof_symbols(d)})
+            outputs.update({n: f"by {key}.node" for n in (d, f"{d}_vel", f"{d}_acc")})
         connectors.append(ExtraConnector(name, ends[0], ends[1], entry["direction"], node is not None,
                                          _text(source, f"{key}.description", entry.get("description", ""))))
         connected |= set(ends)
@@ -192,6 +221,6 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
     extras = Extras(tuple(bodies), tuple(connectors))
     standard = set(paper_bike.parameter_names)
     for name, _, path, _ in extra_parameters(extras):
-        if name in standard or name in dofs:
+        if name in standard or name in dofs or name in symbols:
             _fail(source, path, f"its parameter name {name!r} is taken by the model: rename the body or connector")
     return extras
