@@ -115,12 +115,19 @@ def _dof_symbols(d: str) -> tuple:
     return (d, f"{d}_dot", f"{d}_ddot", f"{d}_dotdot")
 
 
-def _output_names(source, key, names, reserved, what):
-    """Refuse the first of ``names`` (a body DOF's or connector's outputs or symbols) that is
-    taken: ``reserved`` maps each taken name to what takes it."""
+def _claim(source, key, names, taken, what):
+    """Refuse the first of ``names`` (an added DOF's or connector's outputs or symbols) that
+    ``taken`` (each name: what takes it) holds, else record them as ``key``'s."""
     for name in names:
-        if name in reserved:
-            _fail(source, key, f"its name {name!r} is taken ({reserved[name]}): rename the {what}")
+        if name in taken:
+            _fail(source, key, f"its name {name!r} is taken ({taken[name]}): rename the {what}")
+    taken.update({name: f"by {key}" for name in names})
+
+
+def _claim_dof(source, key, d, symbols, outputs, what):
+    """An added DOF ``d``'s symbols (itself and its rates) and outputs (itself, _vel, _acc)."""
+    _claim(source, key, _dof_symbols(d), symbols, what)
+    _claim(source, key, (d, f"{d}_vel", f"{d}_acc"), outputs, what)
 
 
 def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolators: int) -> Extras:
@@ -134,8 +141,8 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
     dofs = {d.name: "a DOF of the model" for b in base.bodies for d in b.dofs}
     points = ("seat", *(p for p in data.get("points", {}) if isinstance(p, str))) \
         if isinstance(data.get("points", {}), dict) else ("seat",)
-    outputs = {name: "a signal of the model: an output, input, point or event" + (" column" if name in ("t", "engine_speed")
-                                                                                   else "")
+    signal = "a signal of the model: an output, input, point or event"
+    outputs = {name: signal + (" column" if name in ("t", "engine_speed") else "")
                for name in reserved_output_names(paper_bike, points)}
     symbols = {name: "a symbol of the model's derivation: a parameter, input or DOF rate"
                for name in derivation_symbols(paper_bike)}
@@ -156,11 +163,7 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
             if motion in table:
                 own.append((motion, _name(source, f"{key}.dofs.{motion}", table[motion], dofs, "DOF")))
                 dofs[own[-1][1]] = f"{key}.dofs.{motion}"
-                d, where = own[-1][1], f"{key}.dofs.{motion}"
-                _output_names(source, where, _dof_symbols(d), symbols, "DOF")
-                _output_names(source, where, (d, f"{d}_vel", f"{d}_acc"), outputs, "DOF")
-                symbols.update({n: f"by {where}" for n in _dof_symbols(d)})
-                outputs.update({n: f"by {where}" for n in (d, f"{d}_vel", f"{d}_acc")})
+                _claim_dof(source, f"{key}.dofs.{motion}", own[-1][1], symbols, outputs, "DOF")
         for motion in table:
             if motion not in MOTIONS:
                 _fail(source, f"{key}.dofs.{motion}", f"unknown motion; allowed: {', '.join(MOTIONS)}")
@@ -180,8 +183,7 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
                 _fail(source, f"{key}.{required}", "missing")
         name = _name(source, f"{key}.name", entry["name"], conn_taken, "connector")
         conn_taken[name] = key
-        _output_names(source, f"{key}.name", (f"{name}_force", f"{name}_defl"), outputs, "connector")
-        outputs.update({n: f"by {key}.name" for n in (f"{name}_force", f"{name}_defl")})
+        _claim(source, f"{key}.name", (f"{name}_force", f"{name}_defl"), outputs, "connector")
         ends = []
         for end in ("from", "to"):
             value = entry[end]
@@ -206,11 +208,7 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
         if node is not None:
             _name(source, f"{key}.node", f"{name}_node", dofs, "node DOF")
             dofs[f"{name}_node"] = f"{key}.node"
-            d = f"{name}_node"
-            _output_names(source, f"{key}.node", _dof_symbols(d), symbols, "connector")
-            _output_names(source, f"{key}.node", (d, f"{d}_vel", f"{d}_acc"), outputs, "connector")
-            symbols.update({n: f"by {key}.node" for n in _dof_symbols(d)})
-            outputs.update({n: f"by {key}.node" for n in (d, f"{d}_vel", f"{d}_acc")})
+            _claim_dof(source, f"{key}.node", f"{name}_node", symbols, outputs, "connector")
         connectors.append(ExtraConnector(name, ends[0], ends[1], entry["direction"], node is not None,
                                          _text(source, f"{key}.description", entry.get("description", ""))))
         connected |= set(ends)
@@ -219,8 +217,7 @@ def parse_extras(data: dict, source, kinematics: str, isolated: bool, n_isolator
             _fail(source, f"bodies[{i}]", f"body {b.name!r} is held by no connector: add a [[connectors]] entry "
                                           "from or to it")
     extras = Extras(tuple(bodies), tuple(connectors))
-    standard = set(paper_bike.parameter_names)
-    for name, _, path, _ in extra_parameters(extras):
-        if name in standard or name in dofs or name in symbols:
+    for name, _, path, _ in extra_parameters(extras):       # symbols: the parameters and every DOF, added too
+        if name in symbols:
             _fail(source, path, f"its parameter name {name!r} is taken by the model: rename the body or connector")
     return extras

@@ -35,8 +35,9 @@ import numpy as np
 
 from ..core.errors import InputError
 
-__all__ = ["capacitance_flop_per_point", "lu_flop_per_point", "low_rank_pays", "LowRankFactors", "LowRankResponse", "low_rank_factors", "low_rank_frf", "rank_one",
-           "BLOCK_POINTS", "C_BLOCK_POINTS", "MAX_MULTIPLIER", "RANK_RTOL"]
+__all__ = ["capacitance_flop_per_point", "lu_flop_per_point", "low_rank_pays", "LowRankFactors", "LowRankResponse",
+           "low_rank_factors", "low_rank_frf", "rank_one", "BLOCK_POINTS", "C_BLOCK_POINTS", "MAX_MULTIPLIER",
+           "RANK_RTOL"]
 
 BLOCK_POINTS = 4096     # (set, frequency) points per elimination block: bounded memory, long NumPy calls
 C_BLOCK_POINTS = 1 << 18    # per call of the C solver: its outputs (m, c, s, N) bounded, few calls per chunk
