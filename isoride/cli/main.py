@@ -3,10 +3,10 @@
 Every failure is one line on stderr: a refused input, a bad config, a missing optional
 dependency (naming the extra to install), an unwritable output, a closed pipe: exit status 2.
 An interrupt: exit status 130; a termination (SIGTERM, as a job's time limit sends it): 143, the
-outputs being written removed as after an interrupt. Anything else is a bug in isoride: one line naming the error
-type and asking for a report, exit status 1, so a script can tell "my input was refused"
-(2) from "isoride failed" (1). ``isoride --traceback ...`` or ``ISORIDE_DEBUG=1`` shows the
-full traceback of any failure. Progress of slow first-time work (deriving a new topology) is
+outputs being written removed as after an interrupt. Anything else is a bug in isoride: one
+line naming the error type and asking for a report, exit status 1, so a script can tell "my
+input was refused" (2) from "isoride failed" (1). ``isoride --traceback ...`` or
+``ISORIDE_DEBUG=1`` shows the full traceback of any failure. Progress of slow first-time work (deriving a new topology) is
 shown on stderr, as lines starting ``isoride:``.
 """
 from __future__ import annotations
@@ -279,8 +279,9 @@ def interrupts_not_swallowed():
     """Within: a Ctrl-C (or a SIGTERM's :class:`Terminated`) that lands in a finaliser or a weak
     reference's callback, where Python prints "Exception ignored in ..." and carries on, is raised
     again a millisecond later where the command runs (a one-shot timer), or as the block ends, so
-    the command stops (exit 130, or 143) rather than running to its end. Another's SIGALRM handler and timer (a test's time limit) are
-    kept: an alarm that is not this one goes to that handler, and its timer runs on afterwards.
+    the command stops (exit 130, or 143) rather than running to its end. Another's SIGALRM
+    handler and timer (a test's time limit) are kept: an alarm that is not this one goes to that
+    handler, and its timer runs on afterwards.
     (Where there is no such timer, as on Windows, nothing changes.)"""
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
         yield
